@@ -1,0 +1,1 @@
+"""Lark grammars of redundpost, shipped as package data (``redundpost.grammars``)."""
