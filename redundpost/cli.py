@@ -39,3 +39,34 @@ def main() -> None:
 
 if __name__ == "__main__":  # pragma: no cover
     main()
+
+
+# --- machine -----------------------------------------------------------------------------------
+
+MACHINE_HELP = "Built-in machine name or path to a machine TOML file."
+
+
+@main.group()
+def machine() -> None:
+    """Inspect machine descriptions (URDF + TOML)."""
+
+
+@machine.command("list")
+@report_errors
+def machine_list() -> None:
+    """List the built-in machines."""
+    from .machine import builtin_machines
+
+    for name in builtin_machines():
+        click.echo(name)
+
+
+@machine.command("show")
+@click.argument("spec", required=False, default="kr500-rail", metavar="[NAME|PATH]")
+@report_errors
+def machine_show(spec: str) -> None:
+    """Print axes, limits, speeds, IPO clock, gains and the TCP pose at home."""
+    from .machine import load_machine
+    from .machine_text import describe
+
+    click.echo(describe(load_machine(spec)))

@@ -1,0 +1,408 @@
+"""Machine description: a URDF (kinematics) plus a TOML file (everything else), loaded with Pinocchio.
+
+The TOML (units: mm, deg, s) has these tables; keys marked * are required, the rest default as shown::
+
+    [machine]
+    name = "my-cell"                 # default: the TOML file stem
+    urdf* = "cell.urdf"              # path relative to the TOML file
+    tcp_frame* = "tcp"               # URDF link whose pose the program describes
+    program_frame = "world"          # URDF link (fixed to the world) the program is expressed in
+    orientation = "kuka-abc"         # A B C: R = Rz(A) Ry(B) Rx(C) (the only convention so far)
+    [ipo]
+    clock_s = 0.004                  # IPO clock t_IPO in s
+    [clik]
+    gains = [1, 1, 1, 10, 2, 2]      # K_x K_y K_z K_phi K_theta K_psi in 1/s (paper Table 1, empiric)
+    orientation_error = "rotvec"     # "rotvec" or "rpy"
+    nullspace_gain = 0.0             # 1/s, pull to the preferred posture (0 = plain pseudoinverse)
+    max_error_mm = 1.0               # divergence guard on the pose error
+    manipulability_threshold = 0.0   # damped least squares below this (0 = never damp)
+    damping_max = 0.05               # damping lambda at zero manipulability
+    [path]
+    acceleration_mm_s2 = 2000.0      # tangential path acceleration
+    rapid_speed_mm_s = 1000.0        # G0 speed
+    orientation_speed_deg_s = 60.0   # TCP rotation rate limit
+    orientation_acceleration_deg_s2 = 300.0
+    corner_angle_deg = 3.0           # tangent change below which speed carries through a block end
+    [[axes]]                         # output axes, in output order; one per URDF joint
+    name* = "E1"                     # word written in the output program
+    joint* = "rail_e1"               # URDF joint it drives (prismatic or revolute, 1 DoF)
+    sign = 1                         # controller value = sign * joint value + offset
+    offset = 0.0                     # output units: mm (prismatic) or deg (revolute)
+    min, max                         # joint range in mm / deg (default: the URDF limits)
+    max_speed                        # mm/s or deg/s (default: the URDF velocity limit)
+    weight = 1.0                     # weighted pseudoinverse: larger = this axis moves less
+    home = 0.0                       # seed posture of the start solve, mm / deg (joint value)
+    preferred                        # posture the null-space term pulls to (omit: no preference)
+
+Internally everything is SI (m, rad). ``home``, ``preferred``, ``min`` and ``max`` are joint values
+(before sign/offset), in mm or deg.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import MachineError
+
+AxisKind = Literal["prismatic", "revolute"]
+GAIN_NAMES = ("K_x", "K_y", "K_z", "K_phi", "K_theta", "K_psi")
+ORIENTATION_ERRORS = ("rotvec", "rpy")
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One output axis: an URDF joint, its output word and its limits (SI: m or rad)."""
+
+    name: str
+    joint: str
+    kind: AxisKind
+    q_index: int
+    sign: float
+    offset: float  # output units (mm or deg)
+    lower: float  # m or rad
+    upper: float  # m or rad
+    max_speed: float  # m/s or rad/s
+    weight: float
+    home: float  # m or rad
+    preferred: float | None  # m or rad
+
+    @property
+    def scale(self) -> float:
+        """Output units per SI unit: 1000 mm/m or 180/pi deg/rad."""
+        return 1000.0 if self.kind == "prismatic" else 180.0 / math.pi
+
+    @property
+    def unit(self) -> str:
+        return "mm" if self.kind == "prismatic" else "deg"
+
+
+@dataclass
+class Machine:
+    """A loaded machine: the Pinocchio model, frames, axes, IPO clock, gains and path limits."""
+
+    name: str
+    toml_path: Path
+    urdf_path: Path
+    model: pin.Model
+    tcp_frame: str
+    program_frame: str
+    tcp_fid: int
+    world_T_program: pin.SE3
+    axes: tuple[Axis, ...]
+    ipo_s: float
+    gains: np.ndarray  # (6,) 1/s
+    orientation_error: str
+    nullspace_gain: float  # 1/s
+    max_error_m: float
+    manipulability_threshold: float
+    damping_max: float
+    path_acc: float  # m/s^2
+    rapid_speed: float  # m/s
+    orient_speed: float  # rad/s
+    orient_acc: float  # rad/s^2
+    corner_angle: float  # rad
+    data: pin.Data = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.data = self.model.createData()
+
+    # --- joint vectors, model order (SI) ---------------------------------------------------
+    def _by_q(self, values: list[float]) -> np.ndarray:
+        q = np.zeros(self.model.nq)
+        for axis, value in zip(self.axes, values):
+            q[axis.q_index] = value
+        return q
+
+    @property
+    def q_home(self) -> np.ndarray:
+        return self._by_q([a.home for a in self.axes])
+
+    @property
+    def q_preferred(self) -> np.ndarray:
+        """Preferred posture (model order); axes without a preference hold 0 there."""
+        return self._by_q([a.preferred if a.preferred is not None else 0.0 for a in self.axes])
+
+    @property
+    def preferred_mask(self) -> np.ndarray:
+        """1.0 where an axis has a preferred value, 0.0 where it is free."""
+        return self._by_q([0.0 if a.preferred is None else 1.0 for a in self.axes])
+
+    @property
+    def weights(self) -> np.ndarray:
+        return self._by_q([a.weight for a in self.axes])
+
+    @property
+    def q_lower(self) -> np.ndarray:
+        return self._by_q([a.lower for a in self.axes])
+
+    @property
+    def q_upper(self) -> np.ndarray:
+        return self._by_q([a.upper for a in self.axes])
+
+    @property
+    def q_speed(self) -> np.ndarray:
+        return self._by_q([a.max_speed for a in self.axes])
+
+    @property
+    def output_index(self) -> np.ndarray:
+        """Model q index of each output axis, in output order."""
+        return np.array([a.q_index for a in self.axes], dtype=np.int64)
+
+    @property
+    def output_scale(self) -> np.ndarray:
+        """sign * (mm/m or deg/rad) per output axis."""
+        return np.array([a.sign * a.scale for a in self.axes])
+
+    @property
+    def output_offset(self) -> np.ndarray:
+        return np.array([a.offset for a in self.axes])
+
+    def to_output(self, q: np.ndarray) -> np.ndarray:
+        """Joint vectors (..., nq) in model order, SI -> controller values in output order (mm, deg)."""
+        q = np.asarray(q, dtype=float)
+        return q[..., self.output_index] * self.output_scale + self.output_offset
+
+    def from_output(self, values: np.ndarray) -> np.ndarray:
+        """Controller values in output order (mm, deg) -> joint vectors in model order (SI)."""
+        values = np.asarray(values, dtype=float)
+        q = np.empty(values.shape[:-1] + (self.model.nq,))
+        q[..., self.output_index] = (values - self.output_offset) / self.output_scale
+        return q
+
+    # --- kinematics --------------------------------------------------------------------------
+    def fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """TCP pose in the program frame: position (3,) in m, rotation (3, 3)."""
+        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        pose = self.world_T_program.actInv(self.data.oMf[self.tcp_fid])
+        return pose.translation.copy(), pose.rotation.copy()
+
+    def tcp_abc(self, q: np.ndarray) -> tuple[float, float, float, float, float, float]:
+        """TCP pose in the program frame as G-code numbers: X Y Z in mm, A B C in deg (KUKA ABC)."""
+        p, R = self.fk(q)
+        c, b, a = pin.rpy.matrixToRpy(R)
+        x, y, z = p * 1000.0
+        return (x, y, z, math.degrees(a), math.degrees(b), math.degrees(c))
+
+    def time_law(self, ipo_s: float | None = None):  # -> sampling.TimeLaw
+        """The sampler's limits from this machine (``ipo_s`` overrides the machine's IPO clock)."""
+        from .sampling import TimeLaw
+
+        return TimeLaw(
+            ipo_s=self.ipo_s if ipo_s is None else ipo_s,
+            path_acc=self.path_acc,
+            rapid_speed=self.rapid_speed,
+            orient_speed=self.orient_speed,
+            orient_acc=self.orient_acc,
+            corner_angle=self.corner_angle,
+        )
+
+
+# --- loading ---------------------------------------------------------------------------------
+
+
+def builtin_machines() -> list[str]:
+    """Names of the machines shipped with redundpost."""
+    folder = resources.files("redundpost.machines")
+    return sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def resolve_machine_path(spec: str | Path) -> Path:
+    """A built-in machine name (``kr500-rail``) or a path to a TOML file -> the TOML path."""
+    text = str(spec)
+    if not text.endswith(".toml") and "/" not in text and text in builtin_machines():
+        return Path(str(resources.files("redundpost.machines") / f"{text}.toml"))
+    path = Path(text)
+    if not path.is_file():
+        known = ", ".join(builtin_machines())
+        raise MachineError(f"no such machine file (built-in machines: {known})", str(path))
+    return path
+
+
+def load_machine(spec: str | Path = "kr500-rail") -> Machine:
+    """Load a machine from a built-in name or a TOML path; raise MachineError on any problem."""
+    path = resolve_machine_path(spec)
+    cfg = _read_toml(path)
+    return _build(path, cfg)
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except OSError as err:
+        raise MachineError(f"cannot read: {err.strerror}", str(path)) from None
+    except tomllib.TOMLDecodeError as err:
+        raise MachineError(f"malformed TOML: {err}", str(path)) from None
+
+
+class _Table:
+    """Typed access to one TOML table, with errors naming the file and the key."""
+
+    def __init__(self, data: Any, where: str, file: Path) -> None:
+        if not isinstance(data, dict):
+            raise MachineError(f"[{where}] must be a table", str(file))
+        self.data, self.where, self.file = data, where, file
+
+    def _fail(self, key: str, what: str) -> MachineError:
+        return MachineError(f"[{self.where}] {key}: {what}", str(self.file))
+
+    def get(self, key: str, kind: type, default: Any = ..., ) -> Any:
+        if key not in self.data:
+            if default is ...:
+                raise self._fail(key, "required key is missing")
+            return default
+        value = self.data[key]
+        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
+            raise self._fail(key, f"must be a {kind.__name__}, got {value!r}")
+        return value
+
+    def positive(self, key: str, default: float) -> float:
+        value = self.get(key, float, default)
+        if not value > 0 or not math.isfinite(value):
+            raise self._fail(key, f"must be a positive number, got {value!r}")
+        return value
+
+
+def _build(path: Path, cfg: dict[str, Any]) -> Machine:
+    mach = _Table(cfg.get("machine"), "machine", path) if "machine" in cfg else None
+    if mach is None:
+        raise MachineError("[machine] table is missing", str(path))
+    urdf_path = (path.parent / mach.get("urdf", str)).resolve()
+    model = _load_urdf(urdf_path)
+    tcp_frame = mach.get("tcp_frame", str)
+    program_frame = mach.get("program_frame", str, "world")
+    orientation = mach.get("orientation", str, "kuka-abc")
+    if orientation != "kuka-abc":
+        raise MachineError(f"[machine] orientation: unknown convention {orientation!r} (known: kuka-abc)", str(path))
+    tcp_fid = _frame_id(model, tcp_frame, "tcp_frame", path)
+    world_T_program = _fixed_frame_pose(model, program_frame, path)
+
+    ipo = _Table(cfg.get("ipo", {}), "ipo", path)
+    clik = _Table(cfg.get("clik", {}), "clik", path)
+    path_t = _Table(cfg.get("path", {}), "path", path)
+    ipo_s = ipo.positive("clock_s", 0.004)
+    gains = _gains(clik.get("gains", list, [1.0, 1.0, 1.0, 10.0, 2.0, 2.0]), path)
+    form = clik.get("orientation_error", str, "rotvec")
+    if form not in ORIENTATION_ERRORS:
+        raise MachineError(f"[clik] orientation_error: must be one of {ORIENTATION_ERRORS}, got {form!r}", str(path))
+    axes = _axes(cfg.get("axes"), model, path)
+    return Machine(
+        name=mach.get("name", str, path.stem),
+        toml_path=path,
+        urdf_path=urdf_path,
+        model=model,
+        tcp_frame=tcp_frame,
+        program_frame=program_frame,
+        tcp_fid=tcp_fid,
+        world_T_program=world_T_program,
+        axes=axes,
+        ipo_s=ipo_s,
+        gains=gains,
+        orientation_error=form,
+        nullspace_gain=clik.get("nullspace_gain", float, 0.0),
+        max_error_m=clik.positive("max_error_mm", 1.0) / 1000.0,
+        manipulability_threshold=clik.get("manipulability_threshold", float, 0.0),
+        damping_max=clik.get("damping_max", float, 0.05),
+        path_acc=path_t.positive("acceleration_mm_s2", 2000.0) / 1000.0,
+        rapid_speed=path_t.positive("rapid_speed_mm_s", 1000.0) / 1000.0,
+        orient_speed=math.radians(path_t.positive("orientation_speed_deg_s", 60.0)),
+        orient_acc=math.radians(path_t.positive("orientation_acceleration_deg_s2", 300.0)),
+        corner_angle=math.radians(path_t.get("corner_angle_deg", float, 3.0)),
+    )
+
+
+def _load_urdf(urdf_path: Path) -> pin.Model:
+    try:
+        text = urdf_path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        raise MachineError(f"cannot read URDF: {getattr(err, 'strerror', None) or err}", str(urdf_path)) from None
+    try:
+        return pin.buildModelFromXML(text)
+    except (ValueError, RuntimeError) as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise MachineError(f"malformed URDF: {first}", str(urdf_path)) from None
+
+
+def _frame_id(model: pin.Model, name: str, key: str, path: Path) -> int:
+    if not model.existFrame(name):
+        raise MachineError(f"[machine] {key}: the URDF has no link {name!r}", str(path))
+    return model.getFrameId(name)
+
+
+def _fixed_frame_pose(model: pin.Model, name: str, path: Path) -> pin.SE3:
+    """Pose of a frame fixed to the world (its parent joint is the universe)."""
+    fid = _frame_id(model, name, "program_frame", path)
+    frame = model.frames[fid]
+    if frame.parentJoint != 0:
+        raise MachineError(f"[machine] program_frame: link {name!r} moves with joint "
+                           f"{model.names[frame.parentJoint]!r}; it must be fixed to the world", str(path))
+    return frame.placement.copy()
+
+
+def _gains(values: list[Any], path: Path) -> np.ndarray:
+    if len(values) != 6 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+        raise MachineError(f"[clik] gains: need 6 numbers {', '.join(GAIN_NAMES)} in 1/s, got {values!r}", str(path))
+    return np.array(values, dtype=float)
+
+
+def _axes(entries: Any, model: pin.Model, path: Path) -> tuple[Axis, ...]:
+    if not isinstance(entries, list) or not entries:
+        raise MachineError("[[axes]]: at least one output axis is required", str(path))
+    axes = tuple(_axis(_Table(e, f"axes {i + 1}", path), model, path) for i, e in enumerate(entries))
+    names = [a.name for a in axes]
+    joints = [a.joint for a in axes]
+    for label, seq in (("name", names), ("joint", joints)):
+        dup = sorted({n for n in seq if seq.count(n) > 1})
+        if dup:
+            raise MachineError(f"[[axes]]: {label} used twice: {', '.join(dup)}", str(path))
+    actuated = {model.names[j] for j in range(1, model.njoints)}
+    missing = sorted(actuated - set(joints))
+    if missing:
+        raise MachineError(f"[[axes]]: URDF joints without an output axis: {', '.join(missing)}", str(path))
+    return axes
+
+
+def _axis(t: _Table, model: pin.Model, path: Path) -> Axis:
+    name = t.get("name", str)
+    joint = t.get("joint", str)
+    if not model.existJointName(joint):
+        raise MachineError(f"[{t.where}] joint: the URDF has no movable joint {joint!r}", str(path))
+    jid = model.getJointId(joint)
+    jmodel = model.joints[jid]
+    if jmodel.nq != 1 or jmodel.nv != 1:
+        raise MachineError(f"[{t.where}] joint {joint!r}: only 1-DoF prismatic/revolute joints are supported", str(path))
+    short = jmodel.shortname()
+    if not short.startswith(("JointModelP", "JointModelR")):
+        raise MachineError(f"[{t.where}] joint {joint!r}: only prismatic/revolute joints are supported", str(path))
+    kind: AxisKind = "prismatic" if short.startswith("JointModelP") else "revolute"
+    scale = 1000.0 if kind == "prismatic" else 180.0 / math.pi
+    qi = jmodel.idx_q
+    lower = t.get("min", float, float(model.lowerPositionLimit[qi]) * scale) / scale
+    upper = t.get("max", float, float(model.upperPositionLimit[qi]) * scale) / scale
+    if not (math.isfinite(lower) and math.isfinite(upper) and lower < upper):
+        raise MachineError(f"[{t.where}] {name}: joint range must be finite with min < max "
+                           f"(got {lower * scale:g} .. {upper * scale:g} {'mm' if kind == 'prismatic' else 'deg'})", str(path))
+    speed = t.get("max_speed", float, float(model.velocityLimit[qi]) * scale) / scale
+    if not speed > 0:
+        raise MachineError(f"[{t.where}] {name}: max_speed must be positive", str(path))
+    sign = t.get("sign", float, 1.0)
+    if sign not in (1.0, -1.0):
+        raise MachineError(f"[{t.where}] sign: must be 1 or -1, got {sign:g}", str(path))
+    weight = t.positive("weight", 1.0)
+    preferred = t.get("preferred", float, None)
+    return Axis(
+        name=name, joint=joint, kind=kind, q_index=qi, sign=sign,
+        offset=t.get("offset", float, 0.0), lower=lower, upper=upper, max_speed=speed,
+        weight=weight, home=t.get("home", float, 0.0) / scale,
+        preferred=None if preferred is None else preferred / scale,
+    )

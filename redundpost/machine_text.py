@@ -1,0 +1,38 @@
+"""Human-readable description of a machine (``redundpost machine show``)."""
+
+from __future__ import annotations
+
+import math
+
+from .machine import GAIN_NAMES, Machine
+
+
+def describe(m: Machine) -> str:
+    """Axes with joint types, limits and speeds; IPO clock; gains; TCP pose at home."""
+    lines = [
+        f"machine   {m.name}",
+        f"toml      {m.toml_path.name}",
+        f"urdf      {m.urdf_path.name}",
+        f"frames    tcp={m.tcp_frame}  program={m.program_frame}",
+        f"ipo       {m.ipo_s * 1000:g} ms",
+        "gains     " + "  ".join(f"{n}={k:g}" for n, k in zip(GAIN_NAMES, m.gains)) + "  (1/s)",
+        f"clik      orientation_error={m.orientation_error}  nullspace_gain={m.nullspace_gain:g} 1/s"
+        f"  max_error={m.max_error_m * 1000:g} mm",
+        f"path      acc={m.path_acc * 1000:g} mm/s^2  rapid={m.rapid_speed * 1000:g} mm/s"
+        f"  orient={math.degrees(m.orient_speed):g} deg/s  corner={math.degrees(m.corner_angle):g} deg",
+        "",
+        f"{'axis':<5} {'joint':<10} {'type':<9} {'min':>10} {'max':>10} {'speed':>9} {'unit':<4}"
+        f" {'sign':>4} {'offset':>8} {'weight':>6} {'home':>9} {'pref':>9}",
+    ]
+    for a in m.axes:
+        s = a.scale
+        pref = "-" if a.preferred is None else f"{a.preferred * s:.3f}"
+        lines.append(
+            f"{a.name:<5} {a.joint:<10} {a.kind:<9} {a.lower * s:>10.3f} {a.upper * s:>10.3f}"
+            f" {a.max_speed * s:>9.2f} {a.unit:<4} {a.sign:>4g} {a.offset:>8g} {a.weight:>6g}"
+            f" {a.home * s:>9.3f} {pref:>9}"
+        )
+    x, y, z, aa, bb, cc = m.tcp_abc(m.q_home)
+    lines += ["", f"tcp at home (in {m.program_frame}): X {x:.4f} Y {y:.4f} Z {z:.4f} mm"
+                  f"  A {aa:.5f} B {bb:.5f} C {cc:.5f} deg"]
+    return "\n".join(lines)
