@@ -37,6 +37,32 @@ def main() -> None:
     """Post-process 6-axis Cartesian G-code for robots with a redundant rail axis."""
 
 
+# --- redundpost check (G-code front end, issue 3) ------------------------------------------------
+
+
+@main.command("check")
+@click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=True, path_type=str))
+@report_errors
+def check_command(files: tuple[str, ...]) -> None:
+    """Parse and interpret FILE... without converting; one summary line (or error) per file.
+
+    Exit 0 when every file is valid, 2 otherwise. Warnings go to stderr.
+    """
+    from .check import check_file
+
+    failed = False
+    for path in files:
+        try:
+            summary = check_file(path, warn=lambda text: click.echo(f"redundpost: warning: {text}", err=True))
+        except RedundpostError as err:
+            click.echo(f"redundpost: error: {err}", err=True)
+            failed = True
+            continue
+        click.echo(summary.line())
+    if failed:
+        sys.exit(2)
+
+
 if __name__ == "__main__":  # pragma: no cover
     main()
 

@@ -1,0 +1,137 @@
+"""``redundpost check``: parse and interpret a program without converting it, and summarise it.
+
+Lengths in the summary are in mm (the unit users read G-code in); the front end itself is SI.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+from .gcode.interpreter import arc_radius, arc_sweep, interpret
+from .gcode.parser import Block, parse_file
+from .gcode.program import Pose, Segment
+
+_MOTION = ("rapid", "line", "arc")
+
+
+@dataclass(frozen=True, slots=True)
+class CheckSummary:
+    """What ``check`` reports for one valid program.
+
+    - ``blocks``: non-blank lines read as blocks (``%`` lines excluded, reading stops at M2/M30).
+    - ``segments``: motion segments (rapid, line, arc; not the start pose, not dwells).
+    - ``path_length_mm``: TCP path length in mm over all motion segments, rapids included, arcs
+      by their true (helical) length.
+    - ``extents_mm``: ``((xmin, xmax), (ymin, ymax), (zmin, zmax))`` in mm of the whole path
+      (arc bulges included), or None if the program never positions the tool.
+    """
+
+    file: str
+    blocks: int
+    segments: int
+    path_length_mm: float
+    extents_mm: tuple[tuple[float, float], tuple[float, float], tuple[float, float]] | None
+
+    def line(self) -> str:
+        """The one-line summary the CLI prints."""
+        text = (f"{self.file}: ok, {self.blocks} blocks, {self.segments} motion segments, "
+                f"path {self.path_length_mm:.3f} mm")
+        if self.extents_mm is None:
+            return text + ", no motion"
+        spans = " ".join(f"{axis} [{lo:.3f}, {hi:.3f}]" for axis, (lo, hi) in zip("XYZ", self.extents_mm))
+        return f"{text}, extents mm {spans}"
+
+
+class _Extents:
+    """Running min/max of x y z in m."""
+
+    def __init__(self) -> None:
+        self.lo = [math.inf] * 3
+        self.hi = [-math.inf] * 3
+
+    def add(self, point: Pose | tuple[float, float, float]) -> None:
+        for i in range(3):
+            value = point[i]
+            if value < self.lo[i]:
+                self.lo[i] = value
+            if value > self.hi[i]:
+                self.hi[i] = value
+
+    def result(self) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]] | None:
+        if self.lo[0] > self.hi[0]:
+            return None
+        lo, hi = self.lo, self.hi
+        return ((lo[0] * 1e3, hi[0] * 1e3), (lo[1] * 1e3, hi[1] * 1e3), (lo[2] * 1e3, hi[2] * 1e3))
+
+
+def segment_length(segment: Segment) -> float:
+    """TCP path length of a segment in m (helical arc length for arcs, 0 for start/dwell)."""
+    if segment.kind in ("line", "rapid"):
+        return math.dist(segment.start[:3], segment.end[:3])
+    if segment.kind != "arc":
+        return 0.0
+    rise = segment.end[segment.normal] - segment.start[segment.normal]
+    return math.hypot(arc_radius(segment) * arc_sweep(segment), rise)
+
+
+def _arc_extremes(segment: Segment) -> list[tuple[float, float, float]]:
+    """The points where an arc crosses its plane axes' extreme directions (within its sweep)."""
+    n = segment.normal
+    u, v = [(0, 1), (2, 0), (1, 2)][[2, 1, 0].index(n)]
+    c = segment.center
+    assert c is not None
+    r = arc_radius(segment)
+    sweep = arc_sweep(segment)
+    a0 = math.atan2(segment.start[v] - c[v], segment.start[u] - c[u])
+    sign = -1.0 if segment.clockwise else 1.0
+    rise = segment.end[n] - segment.start[n]
+    points = []
+    for k in range(4):
+        quadrant = k * math.pi / 2.0
+        along = ((quadrant - a0) * sign) % (2.0 * math.pi)
+        if along <= sweep:
+            point = [0.0, 0.0, 0.0]
+            point[u] = c[u] + r * math.cos(quadrant)
+            point[v] = c[v] + r * math.sin(quadrant)
+            point[n] = segment.start[n] + rise * min(along / sweep, 1.0)
+            points.append((point[0], point[1], point[2]))
+    return points
+
+
+def check_file(path: str | Path, initial: Pose | None = None,
+               warn: Callable[[str], None] | None = None) -> CheckSummary:
+    """Parse and interpret ``path``; raise the first RedundpostError, else summarise it."""
+    name = str(path)
+    counter = _Counter()
+    segments = 0
+    length = 0.0
+    extents = _Extents()
+    for item in interpret(counter.count(parse_file(path)), name, initial, warn):
+        if not isinstance(item, Segment):
+            continue
+        extents.add(item.end)
+        if item.kind not in _MOTION:
+            continue
+        segments += 1
+        length += segment_length(item)
+        if item.kind == "arc":
+            for point in _arc_extremes(item):
+                extents.add(point)
+    return CheckSummary(name, counter.blocks, segments, length * 1e3, extents.result())
+
+
+class _Counter:
+    """Counts the blocks flowing from the parser to the interpreter."""
+
+    def __init__(self) -> None:
+        self.blocks = 0
+
+    def count(self, blocks: Iterator[Block]) -> Iterator[Block]:
+        """Pass ``blocks`` through, counting them."""
+        for block in blocks:
+            self.blocks += 1
+            yield block
+
