@@ -1,0 +1,536 @@
+"""Time law and IPO sampling: motion segments -> desired TCP poses x_des(t_i), in chunks.
+
+Geometry (per block, path coordinate ``s`` in [0, S], progress ``u = s / S``):
+
+- line: ``p(u) = p0 + u (p1 - p0)``, ``S = |p1 - p0|`` (m).
+- arc in the plane (e_i, e_j) of normal e_n (G17: xy/z, G18: zx/y, G19: yz/x), right-handed so that
+  counter-clockwise (G3) seen down +e_n is a positive angle:
+  ``p(u) = c + r(u) (cos th(u) e_i + sin th(u) e_j) + u dh e_n``, ``th = th0 + u dth``,
+  ``r(u) = r0 + u (r1 - r0)`` (equal for a proper arc; the interpolation only makes the end exact),
+  ``dth`` the signed sweep including extra turns, ``dh`` the helical rise;
+  ``S = sqrt((r dth)^2 + dh^2)``. Curvature ``k = r dth^2 / S^2``; the speed is capped so the normal
+  acceleration ``v^2 k`` stays within ``path_acc``.
+- orientation: ``R(u) = R0 exp3(u w)``, ``w = log3(R0^T R1)`` (shortest rotation, angle in [0, pi],
+  so A 179 deg -> -179 deg is a 2 deg move), i.e. a constant angular rate ``|w| / S * v`` in step
+  with the path length. A feed block is capped at ``v <= orient_speed * S / |w|`` and
+  ``a <= orient_acc * S / |w|``. A block that moves less than 1e-9 m but rotates is
+  rotation-only: its path coordinate is the angle (rad), timed by orient_speed / orient_acc.
+  Blocks that neither move 1e-9 m nor rotate 1e-9 rad are dropped (their events move on).
+
+Time law: per block a trapezoid (triangle when short) in ``s``: accelerate at ``a`` from the entry
+speed ``v0``, cruise at ``vc = min(vmax, sqrt((2 a S + v0^2 + v1^2) / 2))``, decelerate to the exit
+speed ``v1``. ``vmax`` is the programmed feed F (G94), ``rapid_speed`` (G0), ``S / duration`` (G93),
+each lowered by the orientation and arc-curvature caps, so the planned speed never exceeds F.
+Junction speeds come from a bounded look-ahead: blocks are buffered ``law.lookahead`` at a time, a
+backward pass (``v_j <= sqrt(v_{j+1}^2 + 2 a S)``, speed 0 assumed at the end of the buffer) and a
+forward pass from the committed entry speed plan them, then the first half is committed and sampled
+(so memory is flat in program length and a committed speed is always one the tool can stop from).
+
+Corner rule: two consecutive blocks carry speed through their junction only if they are the same
+kind of motion (G94 feed with G94 feed, G93 with G93, G0 with G0) and the angle between the exit
+tangent of the first and the entry tangent of the second is below ``corner_angle``; then the
+junction speed is ``min(vmax_1, vmax_2)`` (a feed change decelerates to the lower feed before the
+slower block) and also ``<= orient_acc * ipo_s / |k1 - k2|``, where ``k`` is the world angular rate
+per metre of path (rad/m), so the TCP angular velocity jumps by at most one IPO cycle of
+orient_acc. Every other junction is a stop (v = 0): sharper corners, dwells, rotation-only
+blocks, G0 <-> G1 and G93 <-> G94 changes, and program end.
+
+G93 (inverse time): the look-ahead plans with ``vmax = S / duration``; then the cruise speed is
+solved so the block, with its planned entry/exit speeds, takes exactly ``duration``:
+``vc^2 - (a T + v0 + v1) vc + a S + (v0^2 + v1^2) / 2 = 0`` (smaller root). The cruise speed is then
+slightly above ``S / duration`` when the block has to accelerate. If no such profile exists within
+``path_acc`` (or the orientation cap), the block runs in its minimum time, longer than programmed.
+
+Sampling, choice (a): a uniform global grid ``t_i = i * ipo_s`` plus one explicit sample at every
+block end (and dwell end). So 0 < dt <= ipo_s, and block ends are hit exactly (the end sample is
+the programmed end pose). A block end within ``_EPS_T`` = 1e-9 s of a grid time is moved onto it
+(the block's time law is stretched by that much), so no dt is below 1e-9 s. A dwell repeats the
+dwell pose on the grid for its duration. ``v`` is the planned path speed (m/s; 0 while rotating
+only or dwelling), ``omega`` the planned TCP angular rate (rad/s).
+
+Not done: S-curves (``path_jerk`` must be None).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Iterable, Iterator
+
+import numpy as np
+
+from redundpost.errors import GcodeError
+from redundpost.gcode.program import Event, Segment
+from redundpost.rotations import abc_to_matrix, log3, skew
+
+_EPS_T = 1e-9  # s: block ends closer than this to a grid time are moved onto it
+_EPS_LEN = 1e-9  # m: blocks shorter than this do not translate
+_EPS_ANG = 1e-9  # rad: rotations smaller than this are none
+_PIECE = 16384  # samples evaluated per numpy pass (fixed, so results never depend on chunk_size)
+
+# motion modes for the corner rule; only equal modes below _ORIENT may carry speed
+_FEED, _INVERSE, _RAPID, _ORIENT, _DWELL = 0, 1, 2, 3, 4
+
+
+@dataclass(frozen=True)
+class TimeLaw:
+    """Machine limits for the time law, SI."""
+
+    ipo_s: float = 0.004  # IPO clock, s
+    path_acc: float = 2.0  # m/s^2, tangential path acceleration limit (also caps v^2 k on arcs)
+    path_jerk: float | None = None  # m/s^3 (S-curve; not implemented, must be None)
+    rapid_speed: float = 1.0  # m/s, G0 path speed
+    orient_speed: float = 1.0  # rad/s, limit of the TCP rotation rate
+    orient_acc: float = 5.0  # rad/s^2
+    corner_angle: float = 0.05  # rad: smoother junctions carry speed, sharper ones stop
+    lookahead: int = 256  # blocks in the look-ahead buffer (the first half is committed per pass)
+
+
+@dataclass
+class SampleChunk:
+    """A run of consecutive IPO samples (see the module docstring for the meaning of each array)."""
+
+    index0: int  # global index of the first sample in this chunk
+    t: np.ndarray  # (n,) s, strictly increasing over the whole stream, t[0] of the run = 0
+    p: np.ndarray  # (n, 3) m, desired TCP position in the program frame
+    R: np.ndarray  # (n, 3, 3) desired TCP rotation in the program frame
+    line: np.ndarray  # (n,) int64 source block line of each sample
+    v: np.ndarray  # (n,) m/s planned path speed
+    block_end: np.ndarray  # (n,) bool: this sample is exactly a programmed block end
+    events: list[tuple[int, Event]]  # (global sample index k, event): the event comes before sample k
+    omega: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (n,) rad/s planned TCP rotation rate
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+_ARRAYS = ("t", "p", "R", "line", "v", "block_end", "omega")
+
+
+# --------------------------------------------------------------------------------------------
+# block table: struct of arrays for a run of consecutive motion blocks
+
+
+@dataclass
+class _Blocks:
+    a: dict[str, np.ndarray]
+    events: list[list[Event]]
+
+    def __len__(self) -> int:
+        return len(self.events)
+
+    def take(self, sl: slice) -> _Blocks:
+        return _Blocks({k: v[sl] for k, v in self.a.items()}, self.events[sl])
+
+    @staticmethod
+    def join(x: _Blocks | None, y: _Blocks) -> _Blocks:
+        if x is None or len(x) == 0:
+            return y
+        return _Blocks({k: np.concatenate([x.a[k], y.a[k]]) for k in x.a}, x.events + y.events)
+
+
+def _check(seg: Segment) -> None:
+    if seg.kind == "start":
+        raise GcodeError("a second start block", line=seg.line, column=seg.column)
+    if seg.kind in ("line", "arc") and seg.feed is None and seg.duration is None:
+        raise GcodeError("feed move without feed rate", line=seg.line, column=seg.column)
+    if seg.kind == "arc" and seg.center is None:
+        raise GcodeError("arc without centre", line=seg.line, column=seg.column)
+    if seg.kind == "dwell" and (seg.duration is None or seg.duration < 0):
+        raise GcodeError("dwell without a duration >= 0", line=seg.line, column=seg.column)
+    if seg.feed is not None and not seg.feed > 0:
+        raise GcodeError("feed rate must be > 0", line=seg.line, column=seg.column)
+    if seg.duration is not None and seg.kind != "dwell" and not seg.duration > 0:
+        raise GcodeError("inverse-time duration must be > 0", line=seg.line, column=seg.column)
+
+
+def _arc_geometry(p0: np.ndarray, p1: np.ndarray, segs: list[Segment]) -> dict[str, np.ndarray]:
+    """Per-block arc parameters (also computed, unused, for non-arcs; cheap and branch-free)."""
+    normal = np.array([s.normal for s in segs], dtype=np.int64)
+    cw = np.array([s.clockwise for s in segs], dtype=bool)
+    turns = np.array([s.turns for s in segs], dtype=float)
+    center = np.array([s.center if s.center is not None else (0.0, 0.0, 0.0) for s in segs], float)
+    eye = np.eye(3)
+    ei, ej, en = eye[(normal + 1) % 3], eye[(normal + 2) % 3], eye[normal]
+    base = center + ((p0 - center) * en).sum(1, keepdims=True) * en  # centre at the start's height
+    d0, d1 = p0 - base, p1 - base
+    x0, y0 = (d0 * ei).sum(1), (d0 * ej).sum(1)
+    x1, y1 = (d1 * ei).sum(1), (d1 * ej).sum(1)
+    r0, r1 = np.hypot(x0, y0), np.hypot(x1, y1)
+    th0, th1 = np.arctan2(y0, x0), np.arctan2(y1, x1)
+    ccw = np.mod(th1 - th0, 2 * np.pi)
+    cwd = np.mod(th0 - th1, 2 * np.pi)
+    sweep = np.where(cw, cwd, ccw)
+    sweep = np.where(sweep < 1e-12, sweep + 2 * np.pi, sweep) + 2 * np.pi * turns
+    dth = np.where(cw, -sweep, sweep)
+    dh = ((p1 - p0) * en).sum(1)
+    rm = 0.5 * (r0 + r1)
+    length = np.hypot(rm * dth, dh)
+    kappa = rm * dth * dth / np.maximum(length * length, 1e-300)
+
+    def tangent(th: np.ndarray, r: np.ndarray) -> np.ndarray:
+        ct, st = np.cos(th)[:, None], np.sin(th)[:, None]
+        d = (r * dth)[:, None] * (-st * ei + ct * ej) + (r1 - r0)[:, None] * (ct * ei + st * ej)
+        d = d + dh[:, None] * en
+        return d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
+
+    return dict(base=base, ei=ei, ej=ej, en=en, r0=r0, r1=r1, th0=th0, dth=dth, dh=dh,
+                arc_len=length, kappa=kappa, arc_tin=tangent(th0, r0), arc_tout=tangent(th0 + dth, r1))
+
+
+def _prepare(raw: list[tuple[Segment, list[Event]]], carry: list[Event], law: TimeLaw) -> tuple[_Blocks, list[Event]]:
+    """Vectorised per-block geometry and speed limits; returns kept blocks and events left over."""
+    segs = [s for s, _ in raw]
+    for s in segs:
+        _check(s)
+    start = np.array([s.start for s in segs], dtype=float)
+    end = np.array([s.end for s in segs], dtype=float)
+    kind = [s.kind for s in segs]
+    is_dwell = np.array([k == "dwell" for k in kind])
+    is_rapid = np.array([k == "rapid" for k in kind])
+    is_arc = np.array([k == "arc" for k in kind])
+    feed = np.array([s.feed if s.feed is not None else np.nan for s in segs], dtype=float)
+    dur = np.array([s.duration if s.duration is not None else np.nan for s in segs], dtype=float)
+    p0, p1 = start[:, :3], np.where(is_dwell[:, None], start[:, :3], end[:, :3])
+    R0 = abc_to_matrix(start[:, 3], start[:, 4], start[:, 5])
+    R1 = np.where(is_dwell[:, None, None], R0, abc_to_matrix(end[:, 3], end[:, 4], end[:, 5]))
+    w = log3(np.swapaxes(R0, 1, 2) @ R1)
+    theta = np.linalg.norm(w, axis=1)
+    axis = w / np.where(theta > 0, theta, 1.0)[:, None]
+    K = skew(axis)
+    RK = R0 @ K
+    RKK = RK @ K
+
+    arc = _arc_geometry(p0, p1, segs)
+    d = p1 - p0
+    line_len = np.linalg.norm(d, axis=1)
+    line_dir = d / np.where(line_len > 0, line_len, 1.0)[:, None]
+    length = np.where(is_arc, arc["arc_len"], line_len)
+    trans = (length > _EPS_LEN) & ~is_dwell
+    rot_only = ~trans & (theta > _EPS_ANG) & ~is_dwell
+    is_arc = is_arc & trans
+    keep = trans | rot_only | (is_dwell & (np.nan_to_num(dur) > 0))
+
+    S = np.where(trans, length, np.where(rot_only, theta, 0.0))
+    rot_per_s = theta / np.where(S > 0, S, 1.0)  # rad per unit of s
+    with np.errstate(divide="ignore"):
+        o_cap_v = np.where(trans & (theta > 0), law.orient_speed / rot_per_s, np.inf)
+        o_cap_a = np.where(trans & (theta > 0), law.orient_acc / rot_per_s, np.inf)
+        k_cap = np.where(is_arc & (arc["kappa"] > 0), np.sqrt(law.path_acc / arc["kappa"]), np.inf)
+    vcap = np.where(rot_only, law.orient_speed, np.minimum(o_cap_v, k_cap))
+    acc = np.where(rot_only, law.orient_acc, np.minimum(law.path_acc, o_cap_a))
+    timed = ~np.isnan(dur) & ~is_dwell
+    prog_v = np.where(timed, S / np.where(timed, dur, 1.0),
+                      np.where(rot_only, np.inf, np.where(is_rapid, law.rapid_speed, feed)))
+    vmax = np.where(is_dwell, 0.0, np.minimum(prog_v, vcap))
+    mode = np.where(is_dwell, _DWELL, np.where(rot_only, _ORIENT,
+                    np.where(is_rapid, _RAPID, np.where(timed, _INVERSE, _FEED))))
+    t_in = np.where(is_arc[:, None], arc["arc_tin"], line_dir)
+    t_out = np.where(is_arc[:, None], arc["arc_tout"], line_dir)
+    kw = np.where(trans[:, None], (R0 @ w[:, :, None])[:, :, 0] / np.where(S > 0, S, 1.0)[:, None], 0.0)
+
+    a = dict(p0=p0, p1=p1, R0=R0, R1=R1, RK=RK, RKK=RKK, theta=theta, S=S, vmax=vmax, vcap=vcap,
+             acc=acc, dur=np.where(timed | is_dwell, dur, np.nan), mode=mode, trans=trans,
+             rot_only=rot_only, is_arc=is_arc, t_in=t_in, t_out=t_out, kw=kw,
+             line=np.array([s.line for s in segs], dtype=np.int64),
+             **{k: arc[k] for k in ("base", "ei", "ej", "r0", "r1", "th0", "dth", "dh", "en")})
+    events: list[list[Event]] = []
+    pending = list(carry)
+    for (_, ev), kept in zip(raw, keep.tolist()):
+        pending.extend(ev)
+        if kept:
+            events.append(pending)
+            pending = []
+    blocks = _Blocks({k: v[keep] for k, v in a.items()}, events)
+    return blocks, pending
+
+
+# --------------------------------------------------------------------------------------------
+# look-ahead
+
+
+def _junction_limits(b: _Blocks, law: TimeLaw) -> np.ndarray:
+    """Speed limit at each inner junction (len(b) - 1): the corner rule of the module docstring."""
+    a = b.a
+    m0, m1 = a["mode"][:-1], a["mode"][1:]
+    cosang = np.clip((a["t_out"][:-1] * a["t_in"][1:]).sum(1), -1.0, 1.0)
+    smooth = np.arccos(cosang) < law.corner_angle
+    dk = np.linalg.norm(a["kw"][:-1] - a["kw"][1:], axis=1)
+    with np.errstate(divide="ignore"):
+        lim_o = np.where(dk > 0, law.orient_acc * law.ipo_s / dk, np.inf)
+    v = np.minimum(np.minimum(a["vmax"][:-1], a["vmax"][1:]), lim_o)
+    return np.where((m0 == m1) & (m0 < _ORIENT) & smooth, v, 0.0)
+
+
+def _plan(b: _Blocks, v_in: float, law: TimeLaw) -> list[float]:
+    """Junction speeds v[0..n] (v[0] = v_in, v[n] = 0) by a backward then a forward pass."""
+    n = len(b)
+    lim = [v_in] + _junction_limits(b, law).tolist() + [0.0]
+    reach = (2.0 * b.a["acc"] * b.a["S"]).tolist()  # v_out^2 - v_in^2 bound per block
+    for j in range(n - 1, -1, -1):
+        lim[j] = min(lim[j], (lim[j + 1] ** 2 + reach[j]) ** 0.5)
+    lim[0] = v_in
+    for j in range(n):
+        lim[j + 1] = min(lim[j + 1], (lim[j] ** 2 + reach[j]) ** 0.5)
+    return lim
+
+
+def _lookahead(stream: Iterator[_Blocks], law: TimeLaw) -> Iterator[tuple[_Blocks, np.ndarray, np.ndarray]]:
+    """Yield committed (blocks, v0, v1) batches; the buffer never exceeds about law.lookahead blocks."""
+    window = max(2, law.lookahead)
+    half = window // 2
+    buf: _Blocks | None = None
+    v_in = 0.0
+    for new in stream:
+        buf = _Blocks.join(buf, new)
+        while len(buf) >= window:
+            v = np.array(_plan(buf, v_in, law))
+            yield buf.take(slice(0, half)), v[:half], v[1:half + 1]
+            v_in = float(v[half])
+            buf = buf.take(slice(half, None))
+    if buf is not None and len(buf):
+        v = np.array(_plan(buf, v_in, law))
+        yield buf, v[:-1], v[1:]
+
+
+# --------------------------------------------------------------------------------------------
+# time law per block and sampling
+
+
+def _profiles(b: _Blocks, v0: np.ndarray, v1: np.ndarray) -> dict[str, np.ndarray]:
+    """Trapezoid per block: cruise speed vc, phase times ta, tc, td, total T (s)."""
+    a, S, dur = b.a["acc"], b.a["S"], b.a["dur"]
+    vc = np.minimum(b.a["vmax"], np.sqrt(0.5 * (2 * a * S + v0 * v0 + v1 * v1)))
+    vc = np.maximum(vc, np.maximum(v0, v1))
+    timed = ~np.isnan(dur) & (S > 0)
+    if np.any(timed):
+        vc = np.where(timed, _inverse_time_speed(a, S, np.where(timed, dur, 1.0), v0, v1, b.a["vcap"]), vc)
+    moving = S > 0
+    asafe = np.where(moving, a, 1.0)
+    ta = np.where(moving, (vc - v0) / asafe, 0.0)
+    td = np.where(moving, (vc - v1) / asafe, 0.0)
+    dc = S - (vc * vc - v0 * v0) / (2 * asafe) - (vc * vc - v1 * v1) / (2 * asafe)
+    tc = np.where(moving, np.maximum(dc, 0.0) / np.where(vc > 0, vc, 1.0), 0.0)
+    T = np.where(moving, ta + tc + td, np.nan_to_num(dur))
+    return dict(vc=vc, ta=ta, tc=tc, td=td, T=T, v0=v0, v1=v1)
+
+
+def _inverse_time_speed(a: np.ndarray, S: np.ndarray, T: np.ndarray, v0: np.ndarray, v1: np.ndarray,
+                        vcap: np.ndarray) -> np.ndarray:
+    """Cruise speed making the block last exactly T (G93); falls back to the minimum-time profile."""
+    B = a * T + v0 + v1
+    C = a * S + 0.5 * (v0 * v0 + v1 * v1)
+    disc = B * B - 4 * C
+    vc = 0.5 * (B - np.sqrt(np.maximum(disc, 0.0)))
+    ok = (disc >= 0) & (vc <= vcap * (1 + 1e-12)) & (vc >= np.maximum(v0, v1) * (1 - 1e-12))
+    ok &= (2 * vc * vc - v0 * v0 - v1 * v1) / (2 * a) <= S * (1 + 1e-12)
+    slowest = np.maximum(np.minimum(vcap, np.sqrt(0.5 * (2 * a * S + v0 * v0 + v1 * v1))), np.maximum(v0, v1))
+    return np.where(ok, vc, slowest)
+
+
+def _block_times(T: np.ndarray, t_start: float, ipo: float) -> np.ndarray:
+    """Block end times (s): cumulative durations, each end moved onto the grid if within _EPS_T."""
+    ends = t_start + np.cumsum(T)
+    g = np.round(ends / ipo) * ipo
+    return np.where(np.abs(g - ends) < _EPS_T, g, ends)
+
+
+def _grid_counts(T0: np.ndarray, T1: np.ndarray, ipo: float) -> tuple[np.ndarray, np.ndarray]:
+    """First grid index strictly after T0 and number of grid times strictly inside (T0, T1)."""
+    lo = np.floor(T0 / ipo).astype(np.int64) + 1
+    lo += (lo * ipo <= T0)
+    lo -= ((lo - 1) * ipo > T0)
+    hi = np.ceil(T1 / ipo).astype(np.int64) - 1
+    hi -= (hi * ipo >= T1)
+    hi += ((hi + 1) * ipo < T1)
+    return lo, np.maximum(hi - lo + 1, 0)
+
+
+def _sample_batch(b: _Blocks, prof: dict[str, np.ndarray], T0: np.ndarray, T1: np.ndarray,
+                  ipo: float, lo: np.ndarray, ngrid: np.ndarray, first: np.ndarray,
+                  total: int) -> Iterator[dict[str, np.ndarray]]:
+    """Samples of consecutive blocks (grid times inside each block, then its end), in pieces."""
+    for s0 in range(0, total, _PIECE):
+        idx = np.arange(s0, min(total, s0 + _PIECE))
+        bi = np.searchsorted(first, idx, side="right") - 1
+        k = idx - first[bi]
+        is_end = k >= ngrid[bi]
+        t = np.where(is_end, T1[bi], (lo[bi] + k) * ipo)
+        yield _evaluate(b, prof, bi, t, is_end, T0, T1)
+
+
+def _evaluate(b: _Blocks, prof: dict[str, np.ndarray], bi: np.ndarray, t: np.ndarray,
+              is_end: np.ndarray, T0: np.ndarray, T1: np.ndarray) -> dict[str, np.ndarray]:
+    """Pose, speed of each sample from its block's time law (all vectorised over samples)."""
+    a = b.a
+    T = prof["T"][bi]
+    span = T1[bi] - T0[bi]  # equals T up to the < _EPS_T grid snap of the block end
+    tau = np.where(is_end, T, (t - T0[bi]) * (T / np.where(span > 0, span, 1.0)))
+    s, sdot = _trapezoid(tau, {k: prof[k][bi] for k in ("v0", "vc", "v1", "ta", "tc")}, a["acc"][bi], a["S"][bi])
+    sdot = np.where(is_end, prof["v1"][bi], sdot)  # the planned junction speed, exactly
+    S = a["S"][bi]
+    u = np.where(is_end, 1.0, np.clip(s / np.where(S > 0, S, 1.0), 0.0, 1.0))
+    p = _positions(a, bi, u)
+    ang = u * a["theta"][bi]
+    sn, cs1 = np.sin(ang)[:, None, None], (1.0 - np.cos(ang))[:, None, None]
+    R = a["R0"][bi] + sn * a["RK"][bi] + cs1 * a["RKK"][bi]
+    p[is_end] = a["p1"][bi[is_end]]
+    R[is_end] = a["R1"][bi[is_end]]
+    trans, rot_only = a["trans"][bi], a["rot_only"][bi]
+    v = np.where(trans, sdot, 0.0)
+    omega = np.where(trans, sdot * a["theta"][bi] / np.where(S > 0, S, 1.0), np.where(rot_only, sdot, 0.0))
+    return dict(t=t, p=p, R=R, line=a["line"][bi], v=v, block_end=is_end, omega=omega)
+
+
+def _trapezoid(tau: np.ndarray, q: dict[str, np.ndarray], acc: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """s(tau), ds/dtau of the trapezoid: accelerate over ta, cruise over tc, then decelerate."""
+    v0, vc, ta, tc = q["v0"], q["vc"], q["ta"], q["tc"]
+    sa = v0 * ta + 0.5 * acc * ta * ta
+    t1 = tau - ta
+    t2 = tau - ta - tc
+    s = np.where(tau < ta, v0 * tau + 0.5 * acc * tau * tau,
+                 np.where(t2 < 0, sa + vc * t1, sa + vc * tc + vc * t2 - 0.5 * acc * t2 * t2))
+    sdot = np.where(tau < ta, v0 + acc * tau, np.where(t2 < 0, vc, vc - acc * t2))
+    return np.clip(s, 0.0, S), np.maximum(sdot, 0.0)
+
+
+def _positions(a: dict[str, np.ndarray], bi: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Line or arc position at progress u (arc formula only evaluated for arc samples)."""
+    p0 = a["p0"][bi]
+    p = p0 + u[:, None] * (a["p1"][bi] - p0)
+    arc = a["is_arc"][bi]
+    if np.any(arc):
+        ba, ua = bi[arc], u[arc]
+        th = a["th0"][ba] + ua * a["dth"][ba]
+        r = a["r0"][ba] + ua * (a["r1"][ba] - a["r0"][ba])
+        p[arc] = (a["base"][ba] + (r * np.cos(th))[:, None] * a["ei"][ba] + (r * np.sin(th))[:, None] * a["ej"][ba]
+                  + (ua * a["dh"][ba])[:, None] * a["en"][ba])
+    return p
+
+
+# --------------------------------------------------------------------------------------------
+# driver
+
+
+class _Chunker:
+    """Re-slices sample pieces into chunks of exactly chunk_size (the last one shorter)."""
+
+    def __init__(self, size: int) -> None:
+        self.size = max(1, int(size))
+        self.parts: list[dict[str, np.ndarray]] = []
+        self.pending = 0
+        self.index0 = 0
+        self.events: list[tuple[int, Event]] = []
+
+    def add(self, piece: dict[str, np.ndarray]) -> Iterator[SampleChunk]:
+        self.parts.append(piece)
+        self.pending += len(piece["t"])
+        while self.pending > self.size:  # strictly: the last chunk always holds >= 1 sample
+            yield self._cut(self.size)
+
+    def finish(self) -> Iterator[SampleChunk]:
+        if self.pending or self.events:
+            yield self._cut(self.pending, last=True)
+
+    def _cut(self, n: int, last: bool = False) -> SampleChunk:
+        if self.parts:
+            joined = {k: np.concatenate([p[k] for p in self.parts]) for k in _ARRAYS}
+        else:
+            joined = _empty()
+        head = {k: v[:n] for k, v in joined.items()}
+        rest = {k: v[n:] for k, v in joined.items()}
+        self.parts = [rest] if len(rest["t"]) else []
+        self.pending -= n
+        end = self.index0 + n
+        ev = self.events if last else [e for e in self.events if e[0] < end]
+        self.events = [] if last else [e for e in self.events if e[0] >= end]
+        chunk = SampleChunk(index0=self.index0, events=ev, **head)
+        self.index0 = end
+        return chunk
+
+
+def _empty() -> dict[str, np.ndarray]:
+    return dict(t=np.zeros(0), p=np.zeros((0, 3)), R=np.zeros((0, 3, 3)), line=np.zeros(0, np.int64),
+                v=np.zeros(0), block_end=np.zeros(0, bool), omega=np.zeros(0))
+
+
+def _start_sample(seg: Segment) -> dict[str, np.ndarray]:
+    x, y, z, a, b, c = (float(q) for q in seg.end)
+    return dict(t=np.zeros(1), p=np.array([[x, y, z]]), R=abc_to_matrix(a, b, c)[None],
+                line=np.array([seg.line], np.int64), v=np.zeros(1), block_end=np.ones(1, bool),
+                omega=np.zeros(1))
+
+
+def _read(items: Iterable[Segment | Event], law: TimeLaw, out: _Chunker,
+          tail: list[Event]) -> Iterator[_Blocks]:
+    """Consume the item stream: the start sample goes to ``out``, motion blocks come out in batches.
+
+    Events before the start attach to sample 0; events left after the last block go to ``tail``.
+    """
+    batch = max(1, law.lookahead // 2)
+    raw: list[tuple[Segment, list[Event]]] = []
+    pending: list[Event] = []
+    carry: list[Event] = []
+    started = False
+    for item in items:
+        if isinstance(item, Event):
+            pending.append(item)
+        elif not started:
+            if item.kind != "start":
+                raise GcodeError("motion before the start pose is known", line=item.line, column=item.column)
+            out.events.extend((0, e) for e in pending)
+            pending = []
+            started = True
+            out.parts.append(_start_sample(item))
+            out.pending += 1
+        else:
+            raw.append((item, pending))
+            pending = []
+            if len(raw) >= batch:
+                blocks, carry = _prepare(raw, carry, law)
+                raw = []
+                yield blocks
+    if raw:
+        blocks, carry = _prepare(raw, carry, law)
+        yield blocks
+    tail.extend(carry + pending)
+
+
+def sample_program(items: Iterable[Segment | Event], law: TimeLaw, chunk_size: int = 8192) -> Iterator[SampleChunk]:
+    """Sample the program at the IPO clock; yields chunks of ``chunk_size`` samples (the last shorter).
+
+    Memory is bounded by ``law.lookahead`` blocks plus one piece of samples, whatever the length of
+    the program. Raises :class:`GcodeError` for motion before the start block or bad blocks.
+    """
+    if law.path_jerk is not None:
+        raise NotImplementedError("S-curve time law (path_jerk) is not implemented; set it to None")
+    if not (law.ipo_s > 0 and law.path_acc > 0 and law.rapid_speed > 0 and law.orient_speed > 0 and law.orient_acc > 0):
+        raise ValueError(f"time-law limits must be > 0: {law}")
+    out = _Chunker(chunk_size)
+    tail: list[Event] = []
+    t_end = 0.0
+    blocks = (b for b in _read(items, law, out, tail) if len(b))
+    for b, v0, v1 in _lookahead(blocks, law):
+        prof = _profiles(b, v0, v1)
+        T1 = _block_times(prof["T"], t_end, law.ipo_s)
+        T0 = np.concatenate([[t_end], T1[:-1]])
+        t_end = float(T1[-1])
+        lo, ngrid = _grid_counts(T0, T1, law.ipo_s)
+        count = ngrid + (T1 - T0 > 0.5 * _EPS_T)  # a block too short to time gets no end sample
+        first = np.concatenate([[0], np.cumsum(count)[:-1]])
+        k0 = out.index0 + out.pending  # global index of the batch's first sample
+        out.events.extend((k0 + int(f), e) for f, evs in zip(first, b.events) for e in evs)
+        for piece in _sample_batch(b, prof, T0, T1, law.ipo_s, lo, ngrid, first, int(count.sum())):
+            yield from out.add(piece)
+    out.events.extend((out.index0 + out.pending, e) for e in tail)
+    yield from out.finish()
+
+
+def sample_all(items: Iterable[Segment | Event], law: TimeLaw) -> SampleChunk:
+    """All samples in one chunk (for tests and the tuner, which reuse one sampled path)."""
+    chunks = list(sample_program(items, law, chunk_size=1 << 62))
+    if not chunks:
+        return SampleChunk(index0=0, events=[], **_empty())
+    if len(chunks) == 1:
+        return chunks[0]
+    arrays = {k: np.concatenate([getattr(c, k) for c in chunks]) for k in _ARRAYS}
+    return SampleChunk(index0=0, events=[e for c in chunks for e in c.events], **arrays)
