@@ -44,7 +44,8 @@ slightly above ``S / duration`` when the block has to accelerate. If no such pro
 Sampling, choice (a): a uniform global grid ``t_i = i * ipo_s`` plus one explicit sample at every
 block end (and dwell end). So 0 < dt <= ipo_s, and block ends are hit exactly (the end sample is
 the programmed end pose). A block end within ``_EPS_T`` = 1e-9 s of a grid time is moved onto it
-(the block's time law is stretched by that much), so no dt is below 1e-9 s. A dwell repeats the
+(the block's time law is stretched by that much), so no dt is below 1e-9 s. Grid times are
+computed as ``i * ipo_s``, so a grid step may exceed ipo_s by float rounding (~1e-15 s). A dwell repeats the
 dwell pose on the grid for its duration. ``v`` is the planned path speed (m/s; 0 while rotating
 only or dwelling), ``omega`` the planned TCP angular rate (rad/s).
 

@@ -380,3 +380,21 @@ def test_property_speed_never_exceeds_feed(blocks: list[tuple[float, float, floa
     expected = np.array([items[0].end[:3]] + [s.end[:3] for s in items[1:]])
     assert np.abs(ends - expected).max() < 1e-12
     assert c.v[-1] == 0.0
+
+
+def test_stream_is_lazy_and_buffer_bounded() -> None:
+    law = TimeLaw(lookahead=32)
+    consumed = 0
+
+    def source():  # noqa: ANN202
+        nonlocal consumed
+        for item in zigzag(5000):
+            consumed += 1
+            yield item
+
+    it = sample_program(source(), law, chunk_size=64)
+    first = next(it)
+    assert first.index0 == 0 and len(first.t) == 64
+    assert consumed < 3 * law.lookahead  # a window of blocks, not the whole program
+    rest = sum(len(ch.t) for ch in it)
+    assert consumed > 5000 and rest > 0

@@ -1,0 +1,46 @@
+"""Sampler throughput: samples per second on a generated long program.
+
+20,000 short G1 blocks (2 mm, feed 0.1 m/s, gentle heading and orientation changes, every 40th
+block a sharp corner), sampled at 4 ms. Run: ``python benchmarks/sample.py [blocks]``.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Iterator
+
+from redundpost.gcode.program import Event, Segment
+from redundpost.sampling import TimeLaw, sample_program
+
+
+def program(n: int) -> Iterator[Segment | Event]:
+    pose = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    yield Segment("start", pose, pose, line=1)
+    heading = 0.0
+    for k in range(n):
+        heading += math.pi / 2 if k % 40 == 39 else 0.01
+        step = (0.002 * math.cos(heading), 0.002 * math.sin(heading), 0.0001 * math.sin(k / 50),
+                0.002 * math.sin(k / 30), 0.001 * math.cos(k / 70), 0.0)
+        end = tuple(p + d for p, d in zip(pose, step))
+        yield Segment("line", pose, end, line=k + 2, feed=0.1)
+        if k % 500 == 0:
+            yield Event("comment", f"block {k}", k + 2)
+        pose = end
+
+
+def main(n: int = 20_000) -> None:
+    law = TimeLaw()
+    items = list(program(n))  # generated beforehand: the figure is the sampler's alone
+    t0 = time.perf_counter()
+    samples = 0
+    for chunk in sample_program(items, law):
+        samples += len(chunk.t)
+    dt = time.perf_counter() - t0
+    print(f"{n} blocks -> {samples} samples in {dt:.3f} s: {samples / dt:,.0f} samples/s "
+          f"({n / dt:,.0f} blocks/s)")
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 20_000)
