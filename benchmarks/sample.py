@@ -33,13 +33,15 @@ def program(n: int) -> Iterator[Segment | Event]:
 def main(n: int = 20_000) -> None:
     law = TimeLaw()
     items = list(program(n))  # generated beforehand: the figure is the sampler's alone
-    t0 = time.perf_counter()
-    samples = 0
-    for chunk in sample_program(items, law):
-        samples += len(chunk.t)
-    dt = time.perf_counter() - t0
-    print(f"{n} blocks -> {samples} samples in {dt:.3f} s: {samples / dt:,.0f} samples/s "
-          f"({n / dt:,.0f} blocks/s)")
+    best = math.inf
+    for _ in range(3):  # best of 3: the machine is shared
+        t0 = time.perf_counter()
+        samples = 0
+        for chunk in sample_program(items, law):
+            samples += len(chunk.t)
+        best = min(best, time.perf_counter() - t0)
+    print(f"{n} blocks -> {samples} samples in {best:.3f} s (best of 3): {samples / best:,.0f} samples/s "
+          f"({n / best:,.0f} blocks/s)")
 
 
 if __name__ == "__main__":

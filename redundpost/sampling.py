@@ -144,12 +144,21 @@ def _check(seg: Segment) -> None:
         raise GcodeError("inverse-time duration must be > 0", line=seg.line, column=seg.column)
 
 
-def _arc_geometry(p0: np.ndarray, p1: np.ndarray, segs: list[Segment]) -> dict[str, np.ndarray]:
+_KIND = {"rapid": 0, "line": 1, "arc": 2, "dwell": 3}
+_NO_CENTRE = (0.0, 0.0, 0.0)
+
+
+def _scalars(segs: list[Segment]) -> np.ndarray:
+    """One float row per segment: start(6) end(6) centre(3) kind feed duration normal cw turns line."""
+    nan = float("nan")
+    return np.array([(*s.start, *s.end, *(s.center or _NO_CENTRE), _KIND[s.kind],
+                      nan if s.feed is None else s.feed, nan if s.duration is None else s.duration,
+                      s.normal, s.clockwise, s.turns, s.line) for s in segs], dtype=float).reshape(-1, 22)
+
+
+def _arc_geometry(p0: np.ndarray, p1: np.ndarray, center: np.ndarray, normal: np.ndarray, cw: np.ndarray,
+                  turns: np.ndarray) -> dict[str, np.ndarray]:
     """Per-block arc parameters (also computed, unused, for non-arcs; cheap and branch-free)."""
-    normal = np.array([s.normal for s in segs], dtype=np.int64)
-    cw = np.array([s.clockwise for s in segs], dtype=bool)
-    turns = np.array([s.turns for s in segs], dtype=float)
-    center = np.array([s.center if s.center is not None else (0.0, 0.0, 0.0) for s in segs], float)
     eye = np.eye(3)
     ei, ej, en = eye[(normal + 1) % 3], eye[(normal + 2) % 3], eye[normal]
     base = center + ((p0 - center) * en).sum(1, keepdims=True) * en  # centre at the start's height
@@ -183,14 +192,11 @@ def _prepare(raw: list[tuple[Segment, list[Event]]], carry: list[Event], law: Ti
     segs = [s for s, _ in raw]
     for s in segs:
         _check(s)
-    start = np.array([s.start for s in segs], dtype=float)
-    end = np.array([s.end for s in segs], dtype=float)
-    kind = [s.kind for s in segs]
-    is_dwell = np.array([k == "dwell" for k in kind])
-    is_rapid = np.array([k == "rapid" for k in kind])
-    is_arc = np.array([k == "arc" for k in kind])
-    feed = np.array([s.feed if s.feed is not None else np.nan for s in segs], dtype=float)
-    dur = np.array([s.duration if s.duration is not None else np.nan for s in segs], dtype=float)
+    tab = _scalars(segs)
+    start, end, center = tab[:, 0:6], tab[:, 6:12], tab[:, 12:15]
+    kind = tab[:, 15]
+    is_dwell, is_rapid, is_arc = kind == _KIND["dwell"], kind == _KIND["rapid"], kind == _KIND["arc"]
+    feed, dur = tab[:, 16], tab[:, 17]
     p0, p1 = start[:, :3], np.where(is_dwell[:, None], start[:, :3], end[:, :3])
     R0 = abc_to_matrix(start[:, 3], start[:, 4], start[:, 5])
     R1 = np.where(is_dwell[:, None, None], R0, abc_to_matrix(end[:, 3], end[:, 4], end[:, 5]))
@@ -201,7 +207,7 @@ def _prepare(raw: list[tuple[Segment, list[Event]]], carry: list[Event], law: Ti
     RK = R0 @ K
     RKK = RK @ K
 
-    arc = _arc_geometry(p0, p1, segs)
+    arc = _arc_geometry(p0, p1, center, tab[:, 18].astype(np.int64), tab[:, 19] != 0, tab[:, 20])
     d = p1 - p0
     line_len = np.linalg.norm(d, axis=1)
     line_dir = d / np.where(line_len > 0, line_len, 1.0)[:, None]
@@ -232,7 +238,7 @@ def _prepare(raw: list[tuple[Segment, list[Event]]], carry: list[Event], law: Ti
     a = dict(p0=p0, p1=p1, R0=R0, R1=R1, RK=RK, RKK=RKK, theta=theta, S=S, vmax=vmax, vcap=vcap,
              acc=acc, dur=np.where(timed | is_dwell, dur, np.nan), mode=mode, trans=trans,
              rot_only=rot_only, is_arc=is_arc, t_in=t_in, t_out=t_out, kw=kw,
-             line=np.array([s.line for s in segs], dtype=np.int64),
+             line=tab[:, 21].astype(np.int64),
              **{k: arc[k] for k in ("base", "ei", "ej", "r0", "r1", "th0", "dth", "dh", "en")})
     events: list[list[Event]] = []
     pending = list(carry)
