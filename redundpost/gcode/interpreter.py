@@ -168,7 +168,8 @@ class _Interpreter:
         gs = self.g_codes(gwords, block.line)
         self.apply_modes(gs, words, block.line)
         axis_words = [w for w in words.values() if w.letter in _AXIS_INDEX]
-        self.check_unused(gs, words, axis_words, block.line)
+        if len(words) > len(axis_words) + ("F" in words) or gs.machine or gs.tool_length:
+            self.check_unused(gs, words, axis_words, block.line)
         if gs.dwell is not None:
             out.append(self.dwell(gs.dwell, words, axis_words, block.line))
         elif axis_words:

@@ -150,7 +150,8 @@ class _FastPath:
         self.prefix = re.compile(
             f"{blank}({rx('BLOCK_DELETE')})?{blank}({rx('LINE_NUMBER')})?{blank}"
         )
-        self.item = re.compile(f"(?:({rx('WORD')})|({rx('COMMENT')})){blank}")
+        self.items = re.compile(
+            f"((?:{ignore})*)(?:({rx('WORD')})|({rx('COMMENT')})|\\Z)")
 
 
 @lru_cache(maxsize=1)
@@ -168,7 +169,8 @@ def parse_line(text: str, line: int = 1, file: str = "<input>") -> Block:
         return _lark().parse(text)  # type: ignore[no-any-return]
     except UnexpectedInput as err:
         column = max(int(getattr(err, "column", 1) or 1), 1)
-        raise GcodeError(_explain(text, err, column), file, line, column) from None
+        message, column = _explain(text, err, column)
+        raise GcodeError(message, file, line, column) from None
     except _Refusal as err:
         raise GcodeError(err.message, file, line, err.column) from None
     except VisitError as err:
@@ -179,41 +181,49 @@ def parse_line(text: str, line: int = 1, file: str = "<input>") -> Block:
 
 
 def _parse_fast(text: str, line: int, file: str) -> Block | None:
-    """The block of a line made only of grammar terminals, or None to use the LALR parser."""
+    """The block of a line made only of grammar terminals, or None to use the LALR parser.
+
+    ``findall`` returns (blank, word, comment) per item (the last one: trailing blanks at the end);
+    they must cover the whole line (their lengths add up to the line's), otherwise the line goes
+    to the LALR parser.
+    """
     fast = _fast()
     head = fast.prefix.match(text)
     pos = head.end()  # type: ignore[union-attr]  # the prefix pattern always matches
     words: list[Word] = []
     comments: list[Comment] = []
-    match = fast.item.match
-    end = len(text)
-    while pos < end:
-        item = match(text, pos)
-        if item is None:
-            return None
-        word = item.group(1)
-        if word is not None:
+    new = tuple.__new__
+    for blank, word, comment in fast.items.findall(text, pos):
+        pos += len(blank)
+        if word:
             number = word[1:].lstrip(" \t")
-            value = float(number)
-            if not math.isfinite(value):
-                raise GcodeError(f"number {number[:20]!r} is out of range", file, line, pos + 1)
-            words.append(Word(word[0].upper(), value, number, pos + 1))
-        else:
-            comment = item.group(2)
-            comments.append(Comment(comment[1:-1] if comment[0] == "(" else comment[1:], pos + 1))
-        pos = item.end()
+            words.append(new(Word, (word[0].upper(), float(number), number, pos + 1)))
+            pos += len(word)
+        elif comment:
+            text_ = comment[1:-1] if comment[0] == "(" else comment[1:]
+            comments.append(new(Comment, (text_, pos + 1)))
+            pos += len(comment)
+    if pos != len(text):
+        return None
+    for word_ in words:
+        if not math.isfinite(word_.value):
+            raise GcodeError(f"number {word_.text[:20]!r} is out of range", file, line, word_.column)
     delete, number_word = head.group(1, 2)  # type: ignore[union-attr]
     line_number = int(number_word[1:]) if number_word else None
     return Block(line, tuple(words), tuple(comments), delete is not None, line_number)
 
-
-def _explain(text: str, err: UnexpectedInput, column: int) -> str:
-    """A human message for where the grammar stopped matching (column is 1-based)."""
+def _explain(text: str, err: UnexpectedInput, column: int) -> tuple[str, int]:
+    """A human message and its column for where the grammar stopped matching (1-based)."""
     if isinstance(err, UnexpectedToken) and err.token.type != "$END":
-        return _explain_token(err.token)
+        return _explain_token(err.token), column
     if not isinstance(err, UnexpectedCharacters):
-        return "unexpected end of block"
-    return _explain_char(text, column - 1)
+        return "unexpected end of block", column
+    after = column
+    while after < len(text) and text[after] in " \t":
+        after += 1
+    if text[column - 1].isalpha() and after < len(text) and text[after] in "#[":
+        return _CHAR_MESSAGES[text[after]], after + 1
+    return _explain_char(text, column - 1), column
 
 
 def _explain_token(tok: Token) -> str:
@@ -328,7 +338,10 @@ def parse_lines(lines: Iterable[str], file: str = "<input>") -> Iterator[Block]:
 
 def parse_text(text: str, file: str = "<input>") -> Iterator[Block]:
     """Parse a whole program held in a string (convenience for tests and small inputs)."""
-    return parse_lines(text.split("\n"), file)
+    lines = text.split("\n")
+    if lines and not lines[-1]:
+        lines.pop()  # a final line end does not start another line (as when reading a file)
+    return parse_lines(lines, file)
 
 
 def read_lines(path: str | Path) -> Iterator[str]:
