@@ -1,0 +1,309 @@
+"""Compiled small-matrix arithmetic of the CLIK step (numba, cached on disk after the first run).
+
+Pinocchio computes forward kinematics and Jacobians; what remains per IPO sample is 6x7 and 3x3
+arithmetic, where numpy's per-call overhead (about 1 us per call, some 20 calls per step) costs more
+than the maths. These kernels do that arithmetic in one compiled call per sample. No kinematics are
+computed here: the kernels take the Jacobian and the TCP pose Pinocchio produced.
+
+Layouts (all float64):
+
+- desired rows ``S[r]`` (program frame): ``p(3) R(9, row-major) dt(1)``; row 0 is the sample before
+  the chunk, rows 1..n the chunk's samples; ``dt`` of row r is t_r - t_{r-1} (s).
+- constants ``C``: see :func:`pack_constants`.
+- outputs ``O[i]``: ``q(nq) e(6) manipulability damped iterations``.
+- state ``st``: ``e(6)`` the error at the last stored sample.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+FORM_ROTVEC = 0
+FORM_RPY = 1
+_NC_FIXED = 6 + 9 + 3 + 7  # K, Rpw, tpw, [thr, damping_max, tol, max_it, form, max_err, nq]
+
+
+def pack_constants(gains: np.ndarray, k_null: np.ndarray, q_pref: np.ndarray, winv: np.ndarray,
+                   R_pw: np.ndarray, t_pw: np.ndarray, threshold: float, damping_max: float,
+                   tol: float | None, max_iter: int, form: int, max_error: float) -> np.ndarray:
+    """Constants of a run as one vector: K(6) Rpw(9) tpw(3) thr damp tol max_it form max_err nq
+    then k_null(nq) q_pref(nq) winv(nq). ``tol`` < 0 means no corrector."""
+    nq = len(q_pref)
+    head = np.concatenate([gains, R_pw.reshape(9), t_pw,
+                           [threshold, damping_max, -1.0 if tol is None else tol, float(max_iter),
+                            float(form), max_error, float(nq)]])
+    return np.concatenate([head, k_null, q_pref, winv])
+
+
+@njit(cache=True)
+def log3(R: np.ndarray, out: np.ndarray) -> None:
+    """Rotation vector w with exp(skew(w)) = R (R is (3,3) or a 9-vector, row-major)."""
+    r00, r01, r02 = R[0], R[1], R[2]
+    r10, r11, r12 = R[3], R[4], R[5]
+    r20, r21, r22 = R[6], R[7], R[8]
+    c = 0.5 * (r00 + r11 + r22 - 1.0)
+    c = min(1.0, max(-1.0, c))
+    theta = math.acos(c)
+    wx, wy, wz = r21 - r12, r02 - r20, r10 - r01
+    if theta < 1e-4:
+        f = 0.5 * (1.0 + theta * theta / 6.0 + 7.0 * theta ** 4 / 360.0)  # theta / (2 sin theta)
+        out[0], out[1], out[2] = f * wx, f * wy, f * wz
+    elif theta < math.pi - 1e-4:
+        f = theta / (2.0 * math.sin(theta))
+        out[0], out[1], out[2] = f * wx, f * wy, f * wz
+    else:  # near pi: axis from the symmetric part, c I + (1 - c) a a^T
+        d = 1.0 - c
+        a0 = math.sqrt(max(0.0, (r00 - c) / d))
+        a1 = math.sqrt(max(0.0, (r11 - c) / d))
+        a2 = math.sqrt(max(0.0, (r22 - c) / d))
+        if a0 >= a1 and a0 >= a2:
+            a1 = 0.5 * (r01 + r10) / (d * a0)
+            a2 = 0.5 * (r02 + r20) / (d * a0)
+        elif a1 >= a2:
+            a0 = 0.5 * (r01 + r10) / (d * a1)
+            a2 = 0.5 * (r12 + r21) / (d * a1)
+        else:
+            a0 = 0.5 * (r02 + r20) / (d * a2)
+            a1 = 0.5 * (r12 + r21) / (d * a2)
+        if a0 * wx + a1 * wy + a2 * wz < 0.0:
+            a0, a1, a2 = -a0, -a1, -a2
+        out[0], out[1], out[2] = theta * a0, theta * a1, theta * a2
+
+
+@njit(cache=True)
+def rpy(R: np.ndarray, out: np.ndarray) -> None:
+    """Roll, pitch, yaw with R = Rz(yaw) Ry(pitch) Rx(roll) (R row-major 9-vector), as Pinocchio."""
+    m = math.sqrt(R[7] * R[7] + R[8] * R[8])
+    p = math.atan2(-R[6], m)
+    if abs(abs(p) - 0.5 * math.pi) < 1e-3:
+        out[0] = 0.0
+        out[2] = math.atan2(-R[1], R[4])
+    else:
+        out[2] = math.atan2(R[3], R[0])
+        out[0] = math.atan2(R[7], R[8])
+    out[1] = p
+
+
+@njit(cache=True)
+def _wrap(a: float) -> float:
+    """Angle to (-pi, pi]."""
+    return math.pi - ((math.pi - a) % (2.0 * math.pi))
+
+
+@njit(cache=True)
+def _matmul3t(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
+    """out = A B^T for row-major 9-vectors."""
+    for i in range(3):
+        for j in range(3):
+            out[3 * i + j] = A[3 * i] * B[3 * j] + A[3 * i + 1] * B[3 * j + 1] + A[3 * i + 2] * B[3 * j + 2]
+
+
+@njit(cache=True)
+def pose_error(des: np.ndarray, p: np.ndarray, R: np.ndarray, form: int, e: np.ndarray) -> None:
+    """e = x_des - x_act in program axes: position (m), then log3(R_des R^T) or wrapped RPY (rad)."""
+    e[0], e[1], e[2] = des[0] - p[0], des[1] - p[1], des[2] - p[2]
+    if form == FORM_ROTVEC:
+        D = np.empty(9)
+        _matmul3t(des[3:12], R, D)
+        log3(D, e[3:6])
+    else:
+        a = np.empty(3)
+        b = np.empty(3)
+        rpy(des[3:12], a)
+        rpy(R, b)
+        for j in range(3):
+            e[3 + j] = _wrap(a[j] - b[j])
+
+
+@njit(cache=True)
+def pose_increment(prev: np.ndarray, cur: np.ndarray, form: int, dx: np.ndarray) -> None:
+    """Feed-forward dx_des = x_des,i - x_des,i-1: position, then log3(R_i R_i-1^T) or wrapped dRPY."""
+    dx[0], dx[1], dx[2] = cur[0] - prev[0], cur[1] - prev[1], cur[2] - prev[2]
+    if form == FORM_ROTVEC:
+        D = np.empty(9)
+        _matmul3t(cur[3:12], prev[3:12], D)
+        log3(D, dx[3:6])
+    else:
+        a = np.empty(3)
+        b = np.empty(3)
+        rpy(cur[3:12], a)
+        rpy(prev[3:12], b)
+        for j in range(3):
+            dx[3 + j] = _wrap(a[j] - b[j])
+
+
+@njit(cache=True)
+def task_jacobian(J: np.ndarray, H: np.ndarray, C: np.ndarray, form: int,
+                  Jt: np.ndarray, p: np.ndarray, R: np.ndarray) -> None:
+    """Jacobian and TCP pose in program axes from Pinocchio's world-aligned J and world pose H.
+
+    rotvec: J_t = blockdiag(R_pw, R_pw) J (geometric). rpy: angular rows mapped by E(rpy)^-1 with
+    omega = E(rpy) d(rpy)/dt, E = [[cy cp, -sy, 0], [sy cp, cy, 0], [-sp, 0, 1]] (J_a of the paper).
+    """
+    nq = J.shape[1]
+    Rpw = C[6:15]
+    for i in range(3):
+        p[i] = Rpw[3 * i] * H[0, 3] + Rpw[3 * i + 1] * H[1, 3] + Rpw[3 * i + 2] * H[2, 3] + C[15 + i]
+        for j in range(3):
+            R[3 * i + j] = Rpw[3 * i] * H[0, j] + Rpw[3 * i + 1] * H[1, j] + Rpw[3 * i + 2] * H[2, j]
+    for c in range(nq):
+        for i in range(3):
+            Jt[i, c] = Rpw[3 * i] * J[0, c] + Rpw[3 * i + 1] * J[1, c] + Rpw[3 * i + 2] * J[2, c]
+            Jt[3 + i, c] = Rpw[3 * i] * J[3, c] + Rpw[3 * i + 1] * J[4, c] + Rpw[3 * i + 2] * J[5, c]
+    if form == FORM_RPY:
+        a = np.empty(3)
+        rpy(R, a)
+        sy, cy = math.sin(a[2]), math.cos(a[2])
+        sp, cp = math.sin(a[1]), math.cos(a[1])
+        for c in range(nq):
+            wx, wy, wz = Jt[3, c], Jt[4, c], Jt[5, c]
+            rr = (cy * wx + sy * wy) / cp
+            Jt[3, c] = rr
+            Jt[4, c] = -sy * wx + cy * wy
+            Jt[5, c] = wz + sp * rr
+
+
+@njit(cache=True)
+def _cholesky6(A: np.ndarray, L: np.ndarray) -> bool:
+    """Lower Cholesky factor of a 6x6 SPD matrix; False if not positive definite."""
+    for j in range(6):
+        s = A[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:
+            return False
+        L[j, j] = math.sqrt(s)
+        for i in range(j + 1, 6):
+            t = A[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / L[j, j]
+    return True
+
+
+@njit(cache=True)
+def min_norm_step(Jt: np.ndarray, v: np.ndarray, winv: np.ndarray, threshold: float,
+                  damping_max: float, dq: np.ndarray) -> tuple[float, bool]:
+    """dq = W^-1 J^T (J W^-1 J^T + lambda^2 I)^-1 v; returns (manipulability, damped).
+
+    manipulability = sqrt(det(J W^-1 J^T)) = prod(diag(L)); lambda = 0 unless it falls below
+    ``threshold``, then lambda = damping_max (1 - (mu/threshold)^2).
+    """
+    nq = Jt.shape[1]
+    A = np.zeros((6, 6))
+    for i in range(6):
+        for j in range(i + 1):
+            s = 0.0
+            for c in range(nq):
+                s += Jt[i, c] * winv[c] * Jt[j, c]
+            A[i, j] = s
+            A[j, i] = s
+    L = np.zeros((6, 6))
+    ok = _cholesky6(A, L)
+    mu = 1.0
+    if ok:
+        for i in range(6):
+            mu *= L[i, i]
+    else:
+        mu = 0.0
+    damped = False
+    if mu < threshold or not ok:
+        lam = damping_max * (1.0 - (mu / threshold) ** 2) if threshold > 0.0 else damping_max
+        for i in range(6):
+            A[i, i] += lam * lam
+        damped = True
+        if not _cholesky6(A, L):
+            for c in range(nq):
+                dq[c] = math.nan
+            return mu, damped
+    y = np.empty(6)
+    for i in range(6):  # forward: L y' = v
+        s = v[i]
+        for k in range(i):
+            s -= L[i, k] * y[k]
+        y[i] = s / L[i, i]
+    for i in range(5, -1, -1):  # backward: L^T y = y'
+        s = y[i]
+        for k in range(i + 1, 6):
+            s -= L[k, i] * y[k]
+        y[i] = s / L[i, i]
+    for c in range(nq):
+        s = 0.0
+        for i in range(6):
+            s += Jt[i, c] * y[i]
+        dq[c] = winv[c] * s
+    return mu, damped
+
+
+@njit(cache=True)
+def clik_iteration(k: int, J: np.ndarray, H: np.ndarray, q: np.ndarray, S: np.ndarray,
+                   C: np.ndarray, O: np.ndarray, st: np.ndarray) -> int:
+    """One visit of the loop; J, H are Pinocchio's Jacobian and TCP pose at the current q.
+
+    For k >= 1 first the error of sample k-1 is evaluated (exact mode: a corrector step
+    q += J# e is taken instead and 0 returned, so the caller re-evaluates J, H and calls again);
+    sample k-1 is stored. Then, for k < n, the eq. 9 step into sample k:
+    q += z + J# (dx_k + dt_k K e_{k-1} - J z), z = dt_k k_0 (q_pref - q). Returns 1 to advance,
+    0 after a corrector step, -1 if the error of sample k-1 exceeds the divergence bound (or NaN).
+    """
+    nq = q.shape[0]
+    n = S.shape[0] - 1
+    thr, damp, tol, max_it = C[18], C[19], C[20], int(C[21])
+    form, max_err = int(C[22]), C[23]
+    kn = C[25:25 + nq]
+    qp = C[25 + nq:25 + 2 * nq]
+    winv = C[25 + 2 * nq:25 + 3 * nq]
+    Jt = np.empty((6, nq))
+    p = np.empty(3)
+    R = np.empty(9)
+    task_jacobian(J, H, C, form, Jt, p, R)
+    e = np.empty(6)
+    dq = np.empty(nq)
+    if k >= 1:
+        pose_error(S[k], p, R, form, e)
+        ep = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
+        er = e[3] * e[3] + e[4] * e[4] + e[5] * e[5]
+        if not (ep <= max_err * max_err and er <= max_err * max_err):
+            return -1
+        row = O[k - 1]
+        if tol >= 0.0 and (ep > tol * tol or er > tol * tol) and row[nq + 8] < max_it:
+            min_norm_step(Jt, e, winv, thr, damp, dq)
+            for c in range(nq):
+                q[c] += dq[c]
+            row[nq + 8] += 1.0
+            return 0
+        for c in range(nq):
+            row[c] = q[c]
+        for j in range(6):
+            row[nq + j] = e[j]
+            st[j] = e[j]
+    else:
+        for j in range(6):
+            e[j] = st[j]
+    if k == n:
+        return 1
+    h = S[k + 1, 12]
+    v = np.empty(6)
+    if h > 0.0:
+        pose_increment(S[k], S[k + 1], form, v)
+        z = np.empty(nq)
+        for c in range(nq):
+            z[c] = h * kn[c] * (qp[c] - q[c])
+        for j in range(6):
+            s = v[j] + h * C[j] * e[j]
+            for c in range(nq):
+                s -= Jt[j, c] * z[c]
+            v[j] = s
+        mu, damped = min_norm_step(Jt, v, winv, thr, damp, dq)
+        for c in range(nq):
+            q[c] += z[c] + dq[c]
+        O[k, nq + 7] = 1.0 if damped else 0.0
+    else:
+        for j in range(6):
+            v[j] = 0.0
+        mu, damped = min_norm_step(Jt, v, winv, thr, damp, dq)
+    O[k, nq + 6] = mu
+    return 1

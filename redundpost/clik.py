@@ -1,0 +1,279 @@
+"""Closed-loop inverse kinematics (CLIK), the paper's eq. 9, sampled at the IPO clock.
+
+For every IPO sample i (dt_i = t_i - t_{i-1} <= t_IPO)::
+
+    q_i = q_{i-1} + z_i + J#(q_{i-1}) [ dx_des_i + dt_i K e_{i-1} - J z_i ]
+    e_{i-1} = x_des(t_{i-1}) - FK(q_{i-1})                     (eq. 8)
+    J# = W^-1 J^T (J W^-1 J^T + lambda^2 I)^-1                 (eq. 6, weighted, damped)
+    z_i = dt_i k_0 M (q_pref - q_{i-1})                         (null-space pull: J# J z drops out)
+
+K = diag(K_x, K_y, K_z, K_phi, K_theta, K_psi) in 1/s is the continuous-time gain of the paper's
+Lyapunov proof; the paper's eq. 9 writes ``K e`` where the discrete step needs ``dt K e``. With
+J J# = I the error obeys e_i = (I - dt K) e_{i-1} + d_i, so each gain needs 0 < K_j t_IPO < 2
+(K_j = 1/t_IPO is dead-beat); gains outside are refused. With k_0 = 0, W = I and lambda = 0 the
+step is exactly the paper's plain pseudoinverse J^T (J J^T)^-1.
+
+Orientation error and Jacobian, two forms (``orientation_error``), both in program-frame axes:
+
+- ``rotvec`` (default): geometric Jacobian, e_rot = log3(R_des R_act^T), dx_rot =
+  log3(R_des,i R_des,i-1^T); components about the program x, y, z axes get K_phi, K_theta, K_psi.
+  Well defined at every orientation, including B = +-90 deg where the KR 500's HOME flange sits,
+  which is why it is the default.
+- ``rpy``: the paper's analytical Jacobian J_a = [J_v; E(rpy)^-1 J_w] with RPY error components
+  (roll phi = C, pitch theta = B, yaw psi = A), singular at B = +-90 deg.
+
+Exact mode (``tol_m``): Newton corrector steps q += J#(q) e(q) on the same machinery after each
+CLIK step until |e_pos| <= tol_m and |e_rot| <= tol_m / (1 m) rad. Damped least squares only where
+the manipulability sqrt(det(J W^-1 J^T)) falls below a threshold.
+
+The arithmetic per sample runs in one compiled kernel (:mod:`redundpost._kernels`); Pinocchio
+computes FK and the Jacobian. Everything here is SI (m, rad, s); nothing here knows G-code text.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from . import _kernels as kern
+from .errors import SolverError, UsageError
+from .machine import GAIN_NAMES, Machine
+from .sampling import SampleChunk
+
+PRESETS: dict[str, tuple[float, ...]] = {
+    "empiric": (1.0, 1.0, 1.0, 10.0, 2.0, 2.0),  # paper, Table 1, empirical setting
+    "paper": (1.92, 1.84, 1.87, 11.09, 5.98, 2.27),  # paper, Table 1, simulation-based optimisation
+}
+FORMS = {"rotvec": kern.FORM_ROTVEC, "rpy": kern.FORM_RPY}
+WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+def parse_gains(text: str) -> np.ndarray:
+    """``empiric``, ``paper`` or ``KX,KY,KZ,KPHI,KTHETA,KPSI`` (1/s) -> (6,) array."""
+    if text in PRESETS:
+        return np.array(PRESETS[text])
+    try:
+        values = [float(p) for p in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 6:
+        raise UsageError(f"--gains: expected a preset ({', '.join(PRESETS)}) or six numbers "
+                         f"{','.join(GAIN_NAMES)} in 1/s, got {text!r}")
+    return np.array(values)
+
+
+def check_gains(gains: np.ndarray, ipo_s: float) -> None:
+    """Refuse gains outside the discrete stability region 0 < K_j t_IPO < 2."""
+    for name, k in zip(GAIN_NAMES, gains):
+        if not (math.isfinite(k) and 0.0 < k * ipo_s < 2.0):
+            raise UsageError(f"gain {name}={k:g} 1/s is outside the discrete stability bound "
+                             f"0 < K*t_IPO < 2 (t_IPO={ipo_s:g} s: need 0 < K < {2.0 / ipo_s:g} 1/s)")
+
+
+@dataclass(frozen=True)
+class ClikSettings:
+    """Solver settings; :meth:`from_machine` takes the defaults from the machine TOML."""
+
+    gains: np.ndarray  # (6,) 1/s
+    orientation_error: str = "rotvec"
+    nullspace_gain: float = 0.0  # 1/s
+    tol_m: float | None = None  # exact mode: corrector until below this (m; rad for orientation)
+    max_corrector_iters: int = 50
+    max_error_m: float = 1e-3  # divergence guard (m, and rad for orientation)
+    manipulability_threshold: float = 0.0
+    damping_max: float = 0.05
+    allow_limits: bool = False
+    ipo_s: float = 0.004
+
+    @classmethod
+    def from_machine(cls, m: Machine, **overrides) -> "ClikSettings":
+        """Machine defaults; keyword arguments that are not None override them."""
+        base = dict(gains=m.gains.copy(), orientation_error=m.orientation_error,
+                    nullspace_gain=m.nullspace_gain, max_error_m=m.max_error_m,
+                    manipulability_threshold=m.manipulability_threshold,
+                    damping_max=m.damping_max, ipo_s=m.ipo_s)
+        base.update({k: v for k, v in overrides.items() if v is not None})
+        return cls(**base)
+
+
+@dataclass
+class Violation:
+    """A joint position or speed limit exceeded (output units: mm, deg, mm/s, deg/s)."""
+
+    axis: str
+    kind: str  # "position" or "speed"
+    value: float
+    limit: float
+    line: int
+    t: float
+
+    def message(self, unit: str) -> str:
+        rate = "/s" if self.kind == "speed" else ""
+        return (f"axis {self.axis} {self.kind} {self.value:.4f} {unit}{rate} beyond its limit "
+                f"{self.limit:.4f} {unit}{rate}")
+
+
+@dataclass
+class SolutionChunk:
+    """The solver's result for one sample chunk (rows align with the chunk's samples)."""
+
+    samples: SampleChunk
+    q: np.ndarray  # (n, nq) joint values, model order, SI
+    e: np.ndarray  # (n, 6) x_des - FK(q) after the step: m, then rad (form's components), program axes
+    iterations: np.ndarray  # (n,) corrector iterations
+    manipulability: np.ndarray  # (n,) sqrt(det(J W^-1 J^T)) of the Jacobian used for the step
+    damped: np.ndarray  # (n,) bool: damped least squares was used for the step
+    violations: list[Violation] = field(default_factory=list)
+
+
+class ClikSolver:
+    """Runs eq. 9 over a stream of sample chunks, carrying its state from chunk to chunk."""
+
+    def __init__(self, machine: Machine, settings: ClikSettings, file: str = "<input>") -> None:
+        check_gains(settings.gains, settings.ipo_s)
+        if settings.orientation_error not in FORMS:
+            raise UsageError(f"orientation error form must be one of {', '.join(FORMS)}, "
+                             f"got {settings.orientation_error!r}")
+        if machine.model.nq < 6:
+            raise UsageError(f"machine {machine.name} has {machine.model.nq} axes; 6 or more are needed")
+        self.m, self.s, self.file = machine, settings, file
+        self.model, self.data = machine.model, machine.model.createData()
+        self.fid = machine.tcp_fid
+        pTw = machine.world_T_program.inverse()
+        self.C = kern.pack_constants(
+            settings.gains, settings.nullspace_gain * machine.preferred_mask, machine.q_preferred,
+            1.0 / machine.weights, pTw.rotation, pTw.translation, settings.manipulability_threshold,
+            settings.damping_max, settings.tol_m, settings.max_corrector_iters,
+            FORMS[settings.orientation_error], settings.max_error_m)
+        self.q: np.ndarray | None = None
+        self.st = np.zeros(6)  # error at the last stored sample
+        self.prev_row = np.zeros(13)  # desired row of the last sample (p, R, dt)
+        self.q_last: np.ndarray | None = None
+
+    # --- start -------------------------------------------------------------------------------
+    def start(self, p0: np.ndarray, R0: np.ndarray, line: int, q_seed: np.ndarray | None = None,
+              tol: float = 1e-13, max_iter: int = 500) -> np.ndarray:
+        """Solve FK(q_0) = x_des(t_0) from the home seed, the rail placed by the null-space pull.
+
+        Newton steps q += z + J# (s e - J z), z = 0.5 M (q_pref - q), s limiting a step to 0.2 m or
+        rad, until |e| < ``tol`` and the null-space motion has settled. SolverError if out of reach.
+        """
+        row = _rows(np.asarray(p0)[None], np.asarray(R0)[None], np.zeros(1))[0]
+        q = (self.m.q_home if q_seed is None else q_seed).astype(float).copy()
+        pull = 0.5 * self.m.preferred_mask
+        winv = 1.0 / self.m.weights
+        e = np.zeros(6)
+        dq = np.zeros_like(q)
+        for _ in range(max_iter):
+            Jt, e = self._task(q, row)
+            norm = max(np.linalg.norm(e[:3]), np.linalg.norm(e[3:]))
+            scale = min(1.0, 0.2 / norm) if norm > 0 else 1.0
+            z = pull * (self.m.q_preferred - q)
+            kern.min_norm_step(Jt, scale * e - Jt @ z, winv, 0.0, 1e-3, dq)
+            q = q + z + dq
+            if not np.all(np.isfinite(q)) or (norm < tol and np.linalg.norm(z + dq) < 1e-11):
+                break
+        Jt, e = self._task(q, row)
+        if not (np.all(np.isfinite(e)) and np.linalg.norm(e[:3]) < 1e-9 and np.linalg.norm(e[3:]) < 1e-9):
+            raise SolverError(f"start pose is out of reach of the machine (remaining error "
+                              f"{np.linalg.norm(e[:3]) * 1000:.3f} mm, "
+                              f"{math.degrees(np.linalg.norm(e[3:])):.3f} deg)", line=line, t=0.0,
+                              file=self.file)
+        self.q, self.st, self.prev_row = q, e, row
+        return q
+
+    def _task(self, q: np.ndarray, row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Task Jacobian (program axes, the form's coordinates) and pose error at q."""
+        J = pin.computeFrameJacobian(self.model, self.data, q, self.fid, WORLD)
+        H = self.data.oMf[self.fid].homogeneous
+        Jt, p, R, e = np.empty((6, len(q))), np.empty(3), np.empty(9), np.empty(6)
+        form = FORMS[self.s.orientation_error]
+        kern.task_jacobian(J, H, self.C, form, Jt, p, R)
+        kern.pose_error(row, p, R, form, e)
+        return Jt, e
+
+    def disturb(self, dq: np.ndarray) -> None:
+        """Add a joint displacement to the current state (a fault), to watch the loop recover."""
+        assert self.q is not None
+        self.q = self.q + dq
+        self.st = self._task(self.q, self.prev_row)[1]
+
+    # --- the loop ----------------------------------------------------------------------------
+    def run(self, chunk: SampleChunk) -> SolutionChunk:
+        """Advance the loop over one chunk (the stream's first sample is the start pose, dt = 0)."""
+        if self.q is None:
+            self.start(chunk.p[0], chunk.R[0], int(chunk.line[0]))
+            t_before = float(chunk.t[0])
+        else:
+            t_before = self._t_last
+        n, nq = len(chunk.t), self.model.nq
+        S = np.empty((n + 1, 13))
+        S[0] = self.prev_row
+        S[1:] = _rows(chunk.p, chunk.R, np.diff(np.concatenate([[t_before], chunk.t])))
+        O = np.zeros((n, nq + 9))
+        q = self.q.copy()
+        self._loop(q, S, O, chunk)
+        self.q, self.prev_row, self._t_last = q, S[-1].copy(), float(chunk.t[-1])
+        sol = SolutionChunk(chunk, O[:, :nq], O[:, nq:nq + 6], O[:, nq + 8].astype(np.int64),
+                            O[:, nq + 6], O[:, nq + 7] > 0.5)
+        self._check_limits(sol, S[1:, 12])
+        return sol
+
+    def _loop(self, q: np.ndarray, S: np.ndarray, O: np.ndarray, chunk: SampleChunk) -> None:
+        """Per sample: Pinocchio's Jacobian + FK, then one compiled kernel call."""
+        model, data, fid, C, st = self.model, self.data, self.fid, self.C, self.st
+        cfj, oMf, step = pin.computeFrameJacobian, data.oMf, kern.clik_iteration
+        n = len(O)
+        k = 0
+        while k <= n:
+            J = cfj(model, data, q, fid, WORLD)
+            r = step(k, J, oMf[fid].homogeneous, q, S, C, O, st)
+            if r < 0:
+                self._diverged(k - 1, q, S, chunk)
+            k += r
+
+    def _diverged(self, i: int, q: np.ndarray, S: np.ndarray, chunk: SampleChunk) -> None:
+        _, e = self._task(q, S[i + 1])
+        raise SolverError(
+            f"path error {np.linalg.norm(e[:3]) * 1000:.4g} mm / {math.degrees(np.linalg.norm(e[3:])):.4g} deg "
+            f"exceeds the divergence bound {self.s.max_error_m * 1000:g} mm: the pose is out of reach "
+            f"or too close to a singularity", line=int(chunk.line[i]), t=float(chunk.t[i]), file=self.file)
+
+    def _check_limits(self, sol: SolutionChunk, dt: np.ndarray) -> None:
+        """Joint position and speed limits over the chunk (vectorised); stop unless allowed."""
+        Q = sol.q
+        q_prev = np.vstack([Q[:1] if self.q_last is None else self.q_last[None], Q[:-1]])
+        self.q_last = Q[-1].copy()
+        with np.errstate(divide="ignore", invalid="ignore"):
+            speed = np.where(dt[:, None] > 0, np.abs(Q - q_prev) / dt[:, None], 0.0)
+        out: list[Violation] = []
+        ch = sol.samples
+        for axis in self.m.axes:
+            j, s = axis.q_index, axis.scale
+            col = Q[:, j]
+            for kind, mask, limit in (
+                ("position", col < axis.lower, axis.lower), ("position", col > axis.upper, axis.upper),
+                ("speed", speed[:, j] > axis.max_speed * (1 + 1e-9), axis.max_speed),
+            ):
+                for i in np.flatnonzero(mask)[:1]:  # the first per axis and kind in this chunk
+                    value = speed[i, j] if kind == "speed" else col[i]
+                    out.append(Violation(axis.name, kind, float(value * s), float(limit * s),
+                                         int(ch.line[i]), float(ch.t[i])))
+        sol.violations = sorted(out, key=lambda v: (v.t, v.axis))
+        if sol.violations and not self.s.allow_limits:
+            v = sol.violations[0]
+            unit = next(a.unit for a in self.m.axes if a.name == v.axis)
+            raise SolverError(v.message(unit) + " (--allow-limits reports it instead of stopping)",
+                              line=v.line, t=v.t, file=self.file)
+
+
+def _rows(p: np.ndarray, R: np.ndarray, dt: np.ndarray) -> np.ndarray:
+    """Desired rows for the kernel: p(3), R(9, row-major), dt(1)."""
+    S = np.empty((len(p), 13))
+    S[:, :3] = p
+    S[:, 3:12] = R.reshape(len(p), 9)
+    S[:, 12] = dt
+    return S
