@@ -10,7 +10,7 @@ Layouts (all float64):
 - desired rows ``S[r]`` (program frame): ``p(3) R(9, row-major) dt(1)``; row 0 is the sample before
   the chunk, rows 1..n the chunk's samples; ``dt`` of row r is t_r - t_{r-1} (s).
 - constants ``C``: see :func:`pack_constants`.
-- outputs ``O[i]``: ``q(nq) e(6) manipulability damped iterations``.
+- outputs ``O[i]``: ``q(nq) e(6) manipulability damped iterations angle`` (angle: |log3(R_des R^T)|).
 - state ``st``: ``e(6)`` the error at the last stored sample.
 """
 
@@ -116,6 +116,16 @@ def pose_error(des: np.ndarray, p: np.ndarray, R: np.ndarray, form: int, e: np.n
         rpy(R, b)
         for j in range(3):
             e[3 + j] = _wrap(a[j] - b[j])
+
+
+@njit(cache=True)
+def rotation_angle(des: np.ndarray, R: np.ndarray) -> float:
+    """Angle (rad) of the rotation R_des R^T: |log3|, accurate for small angles too."""
+    D = np.empty(9)
+    w = np.empty(3)
+    _matmul3t(des[3:12], R, D)
+    log3(D, w)
+    return math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
 
 
 @njit(cache=True)
@@ -280,6 +290,7 @@ def clik_iteration(k: int, J: np.ndarray, H: np.ndarray, q: np.ndarray, S: np.nd
         for j in range(6):
             row[nq + j] = e[j]
             st[j] = e[j]
+        row[nq + 9] = rotation_angle(S[k], R) if form != FORM_ROTVEC else math.sqrt(er)
     else:
         for j in range(6):
             e[j] = st[j]

@@ -126,6 +126,7 @@ class SolutionChunk:
     iterations: np.ndarray  # (n,) corrector iterations
     manipulability: np.ndarray  # (n,) sqrt(det(J W^-1 J^T)) of the Jacobian used for the step
     damped: np.ndarray  # (n,) bool: damped least squares was used for the step
+    angle: np.ndarray  # (n,) rad, rotation angle |log3(R_des R_act^T)| (equals |e_rot| in rotvec form)
     violations: list[Violation] = field(default_factory=list)
 
 
@@ -213,12 +214,12 @@ class ClikSolver:
         S = np.empty((n + 1, 13))
         S[0] = self.prev_row
         S[1:] = _rows(chunk.p, chunk.R, np.diff(np.concatenate([[t_before], chunk.t])))
-        O = np.zeros((n, nq + 9))
+        O = np.zeros((n, nq + 10))
         q = self.q.copy()
         self._loop(q, S, O, chunk)
         self.q, self.prev_row, self._t_last = q, S[-1].copy(), float(chunk.t[-1])
         sol = SolutionChunk(chunk, O[:, :nq], O[:, nq:nq + 6], O[:, nq + 8].astype(np.int64),
-                            O[:, nq + 6], O[:, nq + 7] > 0.5)
+                            O[:, nq + 6], O[:, nq + 7] > 0.5, O[:, nq + 9])
         self._check_limits(sol, S[1:, 12])
         return sol
 
