@@ -1,0 +1,466 @@
+"""Gain tuning by simulation-based optimisation (the paper's section 3.3 and Table 1).
+
+A metaheuristic (scipy's differential evolution) varies the six CLIK gains
+K = diag(K_x, K_y, K_z, K_phi, K_theta, K_psi) in 1/s; the simulator is the CLIK run of the real
+program (:class:`redundpost.clik.ClikSolver`, the same code ``convert`` uses) on a path sampled once.
+
+Criterion. For a gain vector K the simulator gives the pose error e_ij (sample i, path axis
+j = x y z phi theta psi; m for position, rad for orientation, program axes). Per axis::
+
+    S_j(K) = sum_i |e_ij|        (the paper's "error sum of each path axis over all IPO cycles")
+    M_j(K) = max_i |e_ij|        (the alternative, ``criterion="max"``)
+
+Metres and radians cannot be added, so each axis is normalised by its own value under the empiric
+gains K_emp = (1, 1, 1, 10, 2, 2) 1/s on the same program and clock, and the ratios are averaged::
+
+    J_sum(K) = mean_{j in A} S_j(K) / S_j(K_emp)        J_max(K) = mean_{j in A} M_j(K) / M_j(K_emp)
+
+so J(K_emp) = 1 exactly and J = 0.5 means "half the empiric error on average over the axes".
+A = the active axes: those whose empiric max error exceeds ``ACTIVE_FLOOR`` = 1e-9 (m or rad).
+An axis the program does not excite (a straight line leaves the orientation error at ~1e-15 rad,
+rounding noise) would otherwise turn noise into a huge ratio; its gain is then not determined by
+this program (the search still varies it, and the table still shows its errors).
+
+Search space: u_j = ln K_j with K_j in [K_MIN, KT_MAX / t_IPO] = [0.05, 1.9 / t_IPO] 1/s, i.e. the
+discrete stability region 0 < K_j t_IPO < 2 with a 5 % margin at the top (log-scaled: the
+paper's gains (1-11 1/s) and dead-beat (1/t_IPO = 250 1/s at 4 ms) are orders of magnitude apart).
+Every vector handed to the simulator is checked against 0 < K_j t_IPO < 2 before it runs and is
+recorded in :attr:`TuneResult.evaluations`.
+
+Budget: ``budget`` bounds the number of simulator runs, counted exactly: the reference runs
+(empiric, paper, the machine's gains; identical vectors run once) come first, then the search.
+The optimiser's map function evaluates at most the remaining budget and then stops the search;
+the result is the best evaluated vector (references included), earliest on ties.
+
+Reproducibility: DE's random numbers come from ``seed``; with ``updating="deferred"`` DE hands a
+whole generation to one ``map`` call, which evaluates it in order (``Pool.imap``), so the result
+does not depend on ``jobs``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing as mp
+import os
+import re
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.optimize import differential_evolution
+
+from .clik import PRESETS, ClikSettings, ClikSolver
+from .errors import MachineError, SolverError, UsageError
+from .machine import GAIN_NAMES, Machine, load_machine
+from .pipeline import sample_file_all
+from .sampling import SampleChunk
+
+K_MIN = 0.05  # 1/s: lower search bound of every gain
+KT_MAX = 1.9  # upper search bound of K_j * t_IPO (stability needs < 2)
+ACTIVE_FLOOR = 1e-9  # m or rad: axes with a smaller empiric max error are left out of the criterion
+PENALTY = 1e6  # criterion of a run the solver refuses (divergence, joint limit): never the best
+CRITERIA = ("sum", "max")
+AXIS_NAMES = ("x", "y", "z", "phi", "theta", "psi")
+AXIS_UNITS = ("mm", "mm", "mm", "deg", "deg", "deg")
+AXIS_SCALE = np.array([1000.0, 1000.0, 1000.0, 180.0 / math.pi, 180.0 / math.pi, 180.0 / math.pi])
+
+
+@dataclass(frozen=True)
+class ErrorStats:
+    """Per-axis error statistics of one CLIK run (SI: m, then rad)."""
+
+    sum: np.ndarray  # (6,) S_j = sum_i |e_ij|
+    max: np.ndarray  # (6,) M_j = max_i |e_ij|
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """One simulator run: the gains (1/s), its statistics (None if refused) and its criterion."""
+
+    gains: np.ndarray
+    stats: ErrorStats | None
+    criterion: float
+    failure: str | None = None
+
+
+@dataclass(frozen=True)
+class Criterion:
+    """J(K) = mean over active axes of (statistic under K) / (statistic under the empiric gains)."""
+
+    kind: str  # "sum" or "max"
+    reference: ErrorStats  # the empiric run
+    active: np.ndarray  # (6,) bool
+
+    @classmethod
+    def from_reference(cls, kind: str, reference: ErrorStats) -> "Criterion":
+        active = reference.max > ACTIVE_FLOOR
+        if not active.any():
+            raise UsageError("the program leaves every path axis at rounding-noise error under the empiric "
+                             "gains: there is nothing to tune")
+        return cls(kind, reference, active)
+
+    def value(self, stats: ErrorStats) -> float:
+        """The scalar criterion (dimensionless; 1.0 for the empiric gains)."""
+        v = stats.sum if self.kind == "sum" else stats.max
+        ref = self.reference.sum if self.kind == "sum" else self.reference.max
+        return float(np.mean(v[self.active] / ref[self.active]))
+
+
+def error_stats(e: np.ndarray) -> ErrorStats:
+    """S_j and M_j of a pose-error array e (n, 6)."""
+    a = np.abs(e)
+    return ErrorStats(a.sum(axis=0), a.max(axis=0))
+
+
+def simulate(machine: Machine, chunk: SampleChunk, base: ClikSettings, gains: np.ndarray) -> ErrorStats:
+    """One CLIK run of the whole sampled path with these gains (fresh solver, exact start pose)."""
+    solver = ClikSolver(machine, replace(base, gains=np.asarray(gains, dtype=float)))
+    return error_stats(solver.run(chunk).e)
+
+
+@dataclass
+class TuneResult:
+    """What :func:`tune` found, with every evaluation it made."""
+
+    gains: np.ndarray  # (6,) the best gains, 1/s
+    criterion: float  # J of the best gains
+    best: Evaluation
+    kind: str
+    references: dict[str, Evaluation]  # "empiric", "paper", "machine" (as evaluated)
+    evaluations: list[Evaluation]  # every simulator run, in order (references first)
+    budget: int
+    runs: int  # simulator runs made (<= budget)
+    search_seconds: float  # wall time of the search phase (pool start included)
+    search_runs: int
+    ipo_s: float
+    bounds: tuple[float, float]  # 1/s, for every gain
+    active: np.ndarray
+    seed: int
+    jobs: int
+    machine: Machine
+    program: str
+    population: int
+    skipped: list[str] = field(default_factory=list)  # reference rows unstable at this clock
+
+    @property
+    def evals_per_s(self) -> float:
+        return self.search_runs / self.search_seconds if self.search_seconds > 0 else float("nan")
+
+
+# --- worker processes ------------------------------------------------------------------------
+
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(machine: Machine, chunk: SampleChunk, base: ClikSettings) -> None:
+    """Pool initializer: the machine and the sampled path arrive once per process."""
+    _WORKER.update(machine=machine, chunk=chunk, base=base)
+
+
+def _run_guarded(machine: Machine, chunk: SampleChunk, base: ClikSettings,
+                 gains: np.ndarray) -> tuple[ErrorStats | None, str | None]:
+    try:
+        return simulate(machine, chunk, base, gains), None
+    except SolverError as err:
+        return None, str(err)
+
+
+def _worker_run(gains: np.ndarray) -> tuple[ErrorStats | None, str | None]:
+    return _run_guarded(_WORKER["machine"], _WORKER["chunk"], _WORKER["base"], gains)
+
+
+class _BudgetExhausted(Exception):
+    """Raised by the map function when the simulator budget is used up (ends the search)."""
+
+
+class _Evaluator:
+    """Counts, checks, runs (locally or in a pool, in order) and records every simulator run."""
+
+    def __init__(self, machine: Machine, chunk: SampleChunk, base: ClikSettings, budget: int,
+                 progress: Callable[[int], None] | None) -> None:
+        self.machine, self.chunk, self.base, self.budget = machine, chunk, base, budget
+        self.progress = progress
+        self.pool: Any = None
+        self.criterion: Criterion | None = None
+        self.evaluations: list[Evaluation] = []
+        self.bounds = (0.0, math.inf)
+
+    @property
+    def runs(self) -> int:
+        return len(self.evaluations)
+
+    def _check(self, gains: np.ndarray) -> None:
+        ipo = self.base.ipo_s
+        lo, hi = self.bounds
+        ok = (gains.shape == (6,) and np.all(np.isfinite(gains)) and np.all(gains * ipo > 0.0)
+              and np.all(gains * ipo < 2.0) and np.all(gains >= lo * (1 - 1e-12)) and np.all(gains <= hi * (1 + 1e-12)))
+        if not ok:  # a programming error, not a user error: never hand the simulator such a vector
+            raise RuntimeError(f"tuner proposed gains outside the search box / stability region: {gains}")
+
+    def run(self, gain_list: Sequence[np.ndarray]) -> list[Evaluation]:
+        """Run these gain vectors in order (at most the remaining budget); record them."""
+        gain_list = [np.array(g, dtype=float) for g in gain_list][: self.budget - self.runs]
+        for g in gain_list:
+            self._check(g)
+        if self.pool is not None:
+            results = self.pool.imap(_worker_run, gain_list)
+        else:
+            results = (_run_guarded(self.machine, self.chunk, self.base, g) for g in gain_list)
+        out = []
+        for g, (stats, failure) in zip(gain_list, results):
+            if stats is None:
+                value = PENALTY
+            elif self.criterion is None:
+                value = math.nan  # the empiric reference, before the criterion exists
+            else:
+                value = self.criterion.value(stats)
+            ev = Evaluation(g, stats, value, failure)
+            self.evaluations.append(ev)
+            out.append(ev)
+            if self.progress is not None:
+                self.progress(1)
+        return out
+
+    def __call__(self, func: Any, xs: Any) -> list[float]:
+        """DE's ``workers`` map: xs are rows of u = ln K; returns the criteria in order."""
+        xs = [np.asarray(x, dtype=float) for x in xs]
+        if xs and self.runs >= self.budget:
+            raise _BudgetExhausted
+        evs = self.run([np.exp(x) for x in xs])
+        if len(evs) < len(xs):
+            raise _BudgetExhausted
+        return [ev.criterion for ev in evs]
+
+
+def _objective(u: np.ndarray) -> float:  # pragma: no cover - evaluation goes through _Evaluator
+    raise RuntimeError("the tuner evaluates through its map function only")
+
+
+def population_size(budget: int) -> int:
+    """DE population: 6 * k rows with k = clip(floor(sqrt(budget) / 4), 1, 6)."""
+    return 6 * int(min(6, max(1, math.isqrt(max(budget, 1)) // 4)))
+
+
+def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget: int = 300, seed: int = 0,
+         jobs: int = 1, criterion: str = "sum", ipo_s: float | None = None,
+         progress: Callable[[int], None] | None = None, k_min: float = K_MIN, kt_max: float = KT_MAX) -> TuneResult:
+    """Optimise the six CLIK gains for one program; see the module docstring for the maths.
+
+    ``budget``: simulator runs in total (references + search). ``jobs``: worker processes.
+    ``ipo_s``: IPO clock in s (default: the machine's). ``progress(n)`` is called after each run.
+    """
+    m = machine if isinstance(machine, Machine) else load_machine(machine)
+    if criterion not in CRITERIA:
+        raise UsageError(f"--criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
+    if jobs < 1:
+        raise UsageError(f"-j/--jobs must be at least 1, got {jobs}")
+    ipo = m.ipo_s if ipo_s is None else float(ipo_s)
+    if not (math.isfinite(ipo) and ipo > 0):
+        raise UsageError(f"--ipo must be a positive number of seconds, got {ipo_s!r}")
+    lo, hi = float(k_min), float(kt_max) / ipo
+    if not (0 < lo < hi and 0 < kt_max < 2):
+        raise UsageError(f"empty search box: K in [{lo:g}, {hi:g}] 1/s at t_IPO={ipo:g} s")
+
+    refs: dict[str, np.ndarray] = {}
+    skipped: list[str] = []
+    for name, g in (("empiric", np.array(PRESETS["empiric"])), ("paper", np.array(PRESETS["paper"])),
+                    ("machine", m.gains.astype(float))):
+        if np.all(g * ipo > 0) and np.all(g * ipo < 2) and np.all(g >= lo) and np.all(g <= hi):
+            refs[name] = g
+        elif name == "empiric":
+            raise UsageError(f"the empiric gains (the criterion's reference) are outside the search box "
+                             f"[{lo:g}, {hi:g}] 1/s at t_IPO={ipo:g} s")
+        else:
+            skipped.append(name)
+    unique: list[np.ndarray] = []
+    for g in refs.values():
+        if not any(np.array_equal(g, u) for u in unique):
+            unique.append(g)
+    n_pop = population_size(budget)
+    minimum = len(unique) + n_pop
+    if budget < minimum:
+        raise UsageError(f"--budget {budget} is too small: {len(unique)} reference runs and a first DE "
+                         f"population of {n_pop} need at least {minimum}")
+
+    chunk = sample_file_all(path, m, ipo)
+    base = ClikSettings.from_machine(m, ipo_s=ipo)
+    ev = _Evaluator(m, chunk, base, budget, progress)
+    ev.bounds = (lo, hi)
+    ref_evs = ev.run(unique)
+    emp = ref_evs[0]
+    if emp.stats is None:
+        raise SolverError(f"the empiric gains fail on this program, so there is no reference: {emp.failure}")
+    crit = Criterion.from_reference(criterion, emp.stats)
+    ev.criterion = crit
+    ev.evaluations = [Evaluation(e.gains, e.stats, crit.value(e.stats) if e.stats is not None else PENALTY,
+                                 e.failure) for e in ev.evaluations]
+    references = {name: next(e for e in ev.evaluations if np.array_equal(e.gains, g)) for name, g in refs.items()}
+
+    t0 = time.perf_counter()
+    runs_before = ev.runs
+    try:
+        if jobs > 1:
+            ev.pool = mp.get_context("fork" if os.name == "posix" else "spawn").Pool(
+                jobs, initializer=_init_worker, initargs=(m, chunk, base))
+        generations = (budget - ev.runs) // n_pop + 2
+        differential_evolution(
+            _objective, [(math.log(lo), math.log(hi))] * 6, strategy="best1bin", maxiter=generations,
+            popsize=n_pop // 6, tol=0.0, atol=0.0, mutation=(0.5, 1.0), recombination=0.7,
+            rng=np.random.default_rng(seed), polish=False, init="latinhypercube",
+            updating="deferred", workers=ev)
+    except _BudgetExhausted:
+        pass
+    finally:
+        if ev.pool is not None:
+            ev.pool.close()
+            ev.pool.join()
+            ev.pool = None
+    seconds = time.perf_counter() - t0
+
+    best = min(ev.evaluations, key=lambda e: e.criterion)  # min() keeps the earliest on ties
+    return TuneResult(
+        gains=best.gains.copy(), criterion=best.criterion, best=best, kind=criterion, references=references,
+        evaluations=list(ev.evaluations), budget=budget, runs=ev.runs, search_seconds=seconds,
+        search_runs=ev.runs - runs_before, ipo_s=ipo, bounds=(lo, hi), active=crit.active.copy(),
+        seed=seed, jobs=jobs, machine=m, program=str(path), population=n_pop, skipped=skipped)
+
+
+# --- Table 1 ---------------------------------------------------------------------------------
+
+
+def table(result: TuneResult) -> str:
+    """Table-1 style comparison: gains, per-axis error sum and max (mm, deg) and both criteria."""
+    crit = Criterion.from_reference(result.kind, result.references["empiric"].stats)  # type: ignore[arg-type]
+    other = Criterion(("max" if result.kind == "sum" else "sum"), crit.reference, crit.active)
+    cols: list[tuple[str, Evaluation]] = [(name if name != "machine" else f"machine ({result.machine.name})", e)
+                                          for name, e in result.references.items()]
+    cols.append(("optimised", result.best))
+    width = max(12, *(len(c[0]) + 2 for c in cols))
+    lines = ["".ljust(22) + "".join(name.rjust(width) for name, _ in cols)]
+
+    def row(label: str, values: list[str]) -> None:
+        lines.append(label.ljust(22) + "".join(v.rjust(width) for v in values))
+
+    for j, g in enumerate(GAIN_NAMES):
+        row(f"{g} [1/s]", [f"{e.gains[j]:.2f}" for _, e in cols])
+    for label, attr in (("sum", "sum"), ("max", "max")):
+        for j, (a, u) in enumerate(zip(AXIS_NAMES, AXIS_UNITS)):
+            mark = "" if result.active[j] else " (n/a)"
+            row(f"{label}|e_{a}| [{u}]{mark}",
+                ["-" if e.stats is None else f"{getattr(e.stats, attr)[j] * AXIS_SCALE[j]:.4g}" for _, e in cols])
+    for c in (crit, other):
+        star = " *" if c is crit else ""
+        row(f"J_{c.kind}{star}", ["-" if e.stats is None else f"{c.value(e.stats):.4f}" for _, e in cols])
+    lines.append(f"(* criterion optimised; J = mean over axes {', '.join(a for a, on in zip(AXIS_NAMES, result.active) if on)} "
+                 f"of the axis's error / its empiric error; t_IPO = {result.ipo_s:g} s, "
+                 f"search K in [{result.bounds[0]:g}, {result.bounds[1]:g}] 1/s)")
+    for name in result.skipped:
+        lines.append(f"({name} gains left out: outside the search box at this IPO clock)")
+    return "\n".join(lines)
+
+
+def summary(result: TuneResult) -> str:
+    """Runs, speed and the outcome, one line each."""
+    return "\n".join([
+        f"simulator runs: {result.runs} of budget {result.budget} ({result.runs - result.search_runs} references, "
+        f"{result.search_runs} search; DE population {result.population}, seed {result.seed}, -j {result.jobs})",
+        f"search: {result.search_seconds:.2f} s, {result.evals_per_s:.1f} evaluations/s",
+        "gains = [" + ", ".join(repr(float(g)) for g in result.gains) + f"]  J_{result.kind} = {result.criterion!r}",
+    ])
+
+
+# --- writing the tuned machine TOML ----------------------------------------------------------
+
+_HEADER = re.compile(r"^\s*\[\[?\s*([A-Za-z0-9_.\-\"']+)\s*\]\]?\s*(#.*)?$")
+
+
+def _toml_string(text: str) -> str:
+    """A TOML basic string (JSON string escapes are valid TOML escapes)."""
+    return json.dumps(text, ensure_ascii=False)
+
+
+def _table_span(lines: list[str], table: str) -> tuple[int, int] | None:
+    """[header line, end) of a ``[table]`` in the file's lines, or None."""
+    start = None
+    for i, line in enumerate(lines):
+        h = _HEADER.match(line)
+        if h is None:
+            continue
+        if start is not None:
+            return start, i
+        if line.strip().startswith("[") and not line.strip().startswith("[[") and h.group(1) == table:
+            start = i
+    return None if start is None else (start, len(lines))
+
+
+def _set_key(lines: list[str], table: str, key: str, value: str, comment: str | None) -> list[str]:
+    """Replace ``key = ...`` inside ``[table]`` (a value may span lines up to its closing ``]``).
+
+    The key's own trailing comment is replaced by ``comment`` (None keeps it); every other line is
+    kept. A missing key goes right under the header; a missing table is appended at the end.
+    """
+    new = f"{key} = {value}"
+    span = _table_span(lines, table)
+    if span is None:
+        tail = [""] if lines and lines[-1].strip() else []
+        return lines + tail + [f"[{table}]", new + (f"   # {comment}" if comment else "")]
+    start, end = span
+    pat = re.compile(rf"^\s*{re.escape(key)}\s*=")
+    for i in range(start + 1, end):
+        if not pat.match(lines[i]):
+            continue
+        j = i
+        code = lines[i].split("#", 1)[0]
+        if code.split("=", 1)[1].strip().startswith("[") and "]" not in code:
+            j = i + 1
+            while j < end and "]" not in lines[j].split("#", 1)[0]:
+                j += 1
+            if j >= end:
+                raise MachineError(f"[{table}] {key}: array without its closing ']'", "<toml>")
+        old_comment = lines[j].split("#", 1)[1].strip() if "#" in lines[j] else None
+        keep = old_comment if comment is None else comment
+        return lines[:i] + [new + (f"   # {keep}" if keep else "")] + lines[j + 1:]
+    return lines[:start + 1] + [new + (f"   # {comment}" if comment else "")] + lines[start + 1:]
+
+
+def write_toml(machine: Machine, gains: np.ndarray, out: str | Path, ipo_s: float | None = None,
+               note: str = "tuned by redundpost tune") -> Path:
+    """Copy the machine TOML to ``out`` with ``[clik] gains`` replaced (a textual edit).
+
+    The ``urdf`` path becomes absolute (the original is relative to the original TOML), and
+    ``[ipo] clock_s`` is set when the gains were tuned at another clock. Floats are written with
+    ``repr`` (shortest round-tripping form), so the gains read back bit for bit. The input is never
+    touched: the text goes to a temp file next to ``out``, is loaded back and checked, then renamed.
+    """
+    src = Path(machine.toml_path)
+    out = Path(out)
+    if out.exists() and out.resolve() == src.resolve():
+        raise UsageError(f"--write {out}: refusing to overwrite the input machine file")
+    gains = np.asarray(gains, dtype=float)
+    lines = src.read_text(encoding="utf-8").splitlines()
+    lines = _set_key(lines, "clik", "gains", "[" + ", ".join(repr(float(g)) for g in gains) + "]",
+                     f"{' '.join(GAIN_NAMES)} in 1/s: {note}")
+    lines = _set_key(lines, "machine", "urdf", _toml_string(str(Path(machine.urdf_path).resolve())),
+                     "absolute path, written by redundpost tune")
+    if ipo_s is not None and float(ipo_s) != machine.ipo_s:
+        lines = _set_key(lines, "ipo", "clock_s", repr(float(ipo_s)), "s: the clock the gains were tuned at")
+    text = "\n".join(lines) + "\n"
+    folder = out.parent if str(out.parent) else Path(".")
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=folder)
+    tmp = Path(tmp_name)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        back = load_machine(tmp)
+        if not np.array_equal(back.gains, gains):
+            raise MachineError(f"written gains read back as {back.gains}, not {gains}", str(out))
+        os.replace(tmp, out)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return out
