@@ -96,3 +96,51 @@ def machine_show(spec: str) -> None:
     from .machine_text import describe
 
     click.echo(describe(load_machine(spec)))
+
+
+# --- redundpost tune (gain tuning, issue 7) ------------------------------------------------------
+
+
+@main.command("tune")
+@click.argument("program", type=click.Path(exists=True, dir_okay=False, path_type=str), metavar="IN.nc")
+@click.option("--machine", "machine_spec", default="kr500-rail", show_default=True, metavar="NAME|PATH",
+              help="Built-in machine name or path to a machine TOML file.")
+@click.option("--budget", type=click.IntRange(min=1), default=300, show_default=True,
+              help="Simulator (CLIK) runs in total, reference runs included.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the optimiser.")
+@click.option("-j", "--jobs", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Parallel simulator processes (the result does not depend on it).")
+@click.option("--criterion", type=click.Choice(["sum", "max"]), default="sum", show_default=True,
+              help="Per-axis error sum or max error, each normalised by its empiric-gain value.")
+@click.option("--ipo", "ipo_s", type=float, default=None, metavar="SECONDS",
+              help="IPO clock in s (default: the machine's).")
+@click.option("--write", "out_toml", type=click.Path(dir_okay=False, path_type=str), default=None,
+              metavar="OUT.toml", help="Write a copy of the machine TOML with the optimised gains.")
+@report_errors
+def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: int, criterion: str,
+                 ipo_s: float | None, out_toml: str | None) -> None:
+    """Optimise the six CLIK gains K for IN.nc by simulation (the paper's Table 1).
+
+    Differential evolution varies ln K inside the stability region 0 < K t_IPO < 2; each candidate
+    is scored by a CLIK run of the program. Prints a Table-1 style comparison.
+    """
+    from .machine import load_machine
+    from .tune import summary, table, tune, write_toml
+
+    m = load_machine(machine_spec)
+    if ipo_s is not None and not (ipo_s > 0):
+        from .errors import UsageError
+
+        raise UsageError(f"--ipo must be a positive number of seconds, got {ipo_s:g}")
+    if sys.stderr.isatty():
+        with click.progressbar(length=budget, label="tuning", file=sys.stderr) as bar:
+            result = tune(program, m, budget, seed, jobs, criterion, ipo_s, progress=bar.update)
+    else:
+        result = tune(program, m, budget, seed, jobs, criterion, ipo_s)
+    click.echo(table(result))
+    click.echo(summary(result))
+    if out_toml is not None:
+        write_toml(m, result.gains, out_toml, ipo_s,
+                   note=f"tuned by redundpost tune ({result.program}, criterion {criterion}, "
+                        f"budget {budget}, seed {seed}: J = {result.criterion:.6g})")
+        click.echo(f"wrote {out_toml}")
