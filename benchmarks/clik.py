@@ -1,0 +1,68 @@
+"""CLIK loop throughput on the built-in machine, against a bare Pinocchio floor.
+
+The wing-edge sample (``samples/wing-edge.nc``, ~24,600 IPO samples at 4 ms) is sampled once
+beforehand (the figure is the solver's alone). The solver runs once untimed as a warm-up, so numba's
+compilation / cache loading and Pinocchio's first-call costs are excluded; then best of 3 (the
+machine is shared). The floor, in the same process and for the same number of samples, is a bare
+Python loop calling ``pin.computeFrameJacobian`` (which runs forward kinematics too) and reading
+``data.oMf[fid]``, the least work any Jacobian-based step has to do per sample.
+
+Run: ``python benchmarks/clik.py [program.nc]``. Targets (issue 5): <= 10 us/sample, ratio <= 8.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from redundpost.clik import ClikSettings, ClikSolver
+from redundpost.machine import load_machine
+from redundpost.pipeline import sample_file
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def time_clik(chunks: list, machine, settings: ClikSettings) -> float:
+    """Seconds for one CLIK run over all chunks (a fresh solver: the start solve is included)."""
+    t0 = time.perf_counter()
+    solver = ClikSolver(machine, settings)
+    for c in chunks:
+        solver.run(c)
+    return time.perf_counter() - t0
+
+
+def time_floor(machine, qs: np.ndarray) -> float:
+    """Seconds for computeFrameJacobian + reading oMf[fid] at each of the given configurations."""
+    model, data, fid = machine.model, machine.model.createData(), machine.tcp_fid
+    cfj, world, oMf = pin.computeFrameJacobian, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED, data.oMf
+    t0 = time.perf_counter()
+    for q in qs:
+        cfj(model, data, q, fid, world)
+        oMf[fid].homogeneous
+    return time.perf_counter() - t0
+
+
+def main(path: str = str(ROOT / "samples" / "wing-edge.nc")) -> None:
+    machine = load_machine()
+    chunks = list(sample_file(path, machine))
+    n = sum(len(c) for c in chunks)
+    settings = ClikSettings.from_machine(machine)
+    solver = ClikSolver(machine, settings)  # warm-up (numba compile/cache load), untimed
+    qs = np.concatenate([solver.run(c).q for c in chunks])
+    clik = min(time_clik(chunks, machine, settings) for _ in range(3))
+    floor = min(time_floor(machine, qs) for _ in range(3))
+    us, us_floor = clik / n * 1e6, floor / n * 1e6
+    print(f"program            {Path(path).name}: {n} IPO samples")
+    print(f"CLIK loop          {us:.2f} us/sample  ({n / clik:,.0f} samples/s, best of 3, warm)")
+    print(f"Pinocchio floor    {us_floor:.2f} us/sample  (computeFrameJacobian + oMf, same samples)")
+    print(f"ratio              {clik / floor:.2f}")
+    print(f"targets            <= 10 us/sample: {'met' if us <= 10 else 'MISSED'}; "
+          f"ratio <= 8: {'met' if clik / floor <= 8 else 'MISSED'}")
+
+
+if __name__ == "__main__":
+    main(*sys.argv[1:])
