@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import sys
+from pathlib import Path
 from collections.abc import Callable
 from typing import Any
 
@@ -96,6 +97,108 @@ def machine_show(spec: str) -> None:
     from .machine_text import describe
 
     click.echo(describe(load_machine(spec)))
+
+
+# --- redundpost convert / batch (issue 6) -------------------------------------------------------
+
+
+def convert_options(func: Callable[..., Any]) -> Callable[..., Any]:
+    """Options shared by ``convert`` and ``batch``."""
+    opts = [
+        click.option("--machine", "machine_spec", default="kr500-rail", show_default=True, metavar="NAME|PATH",
+                     help=MACHINE_HELP),
+        click.option("--ipo", "ipo_s", type=float, default=None, metavar="SECONDS",
+                     help="IPO clock in s (default: the machine's, 0.004 for kr500-rail)."),
+        click.option("--gains", default=None, metavar="PRESET|K6",
+                     help="empiric, paper, or KX,KY,KZ,KPHI,KTHETA,KPSI in 1/s (default: the machine's)."),
+        click.option("--orientation-error", type=click.Choice(["rotvec", "rpy"]), default=None,
+                     help="Orientation error form (default: the machine's; rotvec for kr500-rail)."),
+        click.option("--tol", "tol_mm", type=float, default=None, metavar="MM",
+                     help="Exact mode: corrector iterations until the pose error is below MM "
+                          "(orientation: the same number in mrad)."),
+        click.option("--allow-limits", is_flag=True, help="Report joint limit/speed violations instead of stopping."),
+        click.option("--every", type=int, default=1, show_default=True, metavar="N",
+                     help="One block per N IPO samples (block ends always kept)."),
+        click.option("--chord-tol", "chord_tol_mm", type=float, default=None, metavar="MM",
+                     help="Drop blocks while joint-linear interpolation stays within MM of the path."),
+        click.option("--path-tol", "path_tol_mm", type=float, default=0.01, show_default=True, metavar="MM",
+                     help="Verdict: largest allowed position deviation of the emitted program."),
+        click.option("--path-tol-deg", "path_tol_deg", type=float, default=0.01, show_default=True, metavar="DEG",
+                     help="Verdict: largest allowed orientation deviation of the emitted program."),
+        click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary."),
+    ]
+    for opt in reversed(opts):
+        func = opt(func)
+    return func
+
+
+def _options(machine_spec: str, **kw: Any):  # -> ConvertOptions
+    from .convert import ConvertOptions
+
+    kw.pop("quiet", None)
+    return ConvertOptions(machine=machine_spec, **kw)
+
+
+def _summary_line(result: Any) -> str:
+    r = result.report
+    em = r["emitted"]
+    verdict = "OK" if result.ok else "FAIL: " + "; ".join(result.problems)
+    return (f"{result.source}: {r['samples']} samples, {r['duration_s']:.2f} s, rail {r['rail_mm']['min']:.1f}.."
+            f"{r['rail_mm']['max']:.1f} mm, CLIK error max {r['error']['position_mm']['max']:.2e} mm / "
+            f"{r['error']['orientation_deg']['max']:.2e} deg, emitted {em['blocks']} blocks max dev "
+            f"{em['position_dev_mm_max']:.2e} mm / {em['orientation_dev_deg_max']:.2e} deg, "
+            f"Lyapunov {'stable' if r['lyapunov']['stable'] else 'NOT stable'}: {verdict}")
+
+
+@main.command("convert")
+@click.argument("program", type=click.Path(dir_okay=False, path_type=Path), metavar="IN.nc")
+@click.option("-o", "--output", default=None, metavar="OUT.nc",
+              help="Joint program to write ('-' for stdout; default: IN.joint.nc next to the input).")
+@click.option("--report", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="R.json",
+              help="Write the error report (JSON).")
+@click.option("--csv", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="S.csv",
+              help="Write the per-sample time series (CSV).")
+@click.option("--plot", type=click.Path(file_okay=False, path_type=Path), default=None, metavar="DIR",
+              help="Write PNG plots of the path error and dV/dt (needs redundpost[plot]).")
+@convert_options
+@report_errors
+def convert_command(program: Path, output: str | None, report: Path | None, csv: Path | None,
+                    plot: Path | None, quiet: bool, **kw: Any) -> None:
+    """Convert a 6-axis Cartesian program IN.nc into a 7-axis joint program.
+
+    Exit code 0 when the emitted program is within the path tolerance and the loop is stable,
+    1 when it was written but the verdict failed or the run stopped (limits, divergence),
+    2 on bad input or options.
+    """
+    from .convert import convert
+
+    opts = _options(report=report, csv=csv, plot=plot, **kw)
+    warn = None if quiet else (lambda msg: click.echo(f"redundpost: warning: {msg}", err=True))
+    show = not quiet and sys.stderr.isatty()
+    if show:
+        total = _count_lines(program)
+        with click.progressbar(length=total, label="converting", file=sys.stderr) as bar:
+            state = {"at": 0}
+
+            def progress(line: int) -> None:
+                bar.update(max(0, line - state["at"]))
+                state["at"] = max(state["at"], line)
+
+            result = convert(program, output, opts, progress=progress, warn=warn)
+    else:
+        result = convert(program, output, opts, warn=warn)
+    if not quiet:
+        click.echo(_summary_line(result), err=True)
+    if not result.ok:
+        sys.exit(1)
+
+
+def _count_lines(path: Path) -> int:
+    try:
+        with open(path, "rb") as fh:
+            return max(1, sum(1 for _ in fh))
+    except OSError:
+        return 1
 
 
 # --- redundpost tune (gain tuning, issue 7) ------------------------------------------------------

@@ -184,6 +184,18 @@ class Machine:
         pose = self.world_T_program.actInv(self.data.oMf[self.tcp_fid])
         return pose.translation.copy(), pose.rotation.copy()
 
+    def fk_batch(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """TCP poses in the program frame for joint vectors Q (n, nq): positions (n, 3) m, rotations (n, 3, 3)."""
+        model, data, fid = self.model, self.data, self.tcp_fid
+        H = np.empty((len(Q), 4, 4))
+        ffk, oMf = pin.framesForwardKinematics, data.oMf
+        for i, q in enumerate(np.asarray(Q, dtype=float)):
+            ffk(model, data, q)
+            H[i] = oMf[fid].homogeneous
+        pTw = self.world_T_program.inverse()
+        Rp, tp = pTw.rotation, pTw.translation
+        return H[:, :3, 3] @ Rp.T + tp, np.einsum("ij,njk->nik", Rp, H[:, :3, :3])
+
     def tcp_abc(self, q: np.ndarray) -> tuple[float, float, float, float, float, float]:
         """TCP pose in the program frame as G-code numbers: X Y Z in mm, A B C in deg (KUKA ABC)."""
         p, R = self.fk(q)

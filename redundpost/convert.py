@@ -1,0 +1,288 @@
+"""The main job: a 6-axis Cartesian program in, a 7-axis joint program and its error report out.
+
+parse -> interpret -> sample -> CLIK -> emit / report, streamed chunk by chunk. Outputs (program,
+report, CSV) are written to temporary files beside their targets and renamed only when the whole
+run succeeded, so a failure leaves nothing behind; the input is only read.
+
+The emitted check (``report.emitted``) measures the written program itself: FK of the written,
+rounded joint values at every block and at the joint-linear midpoint between consecutive blocks,
+as distance to the programmed path of the source (:class:`redundpost.path.PathTracker`, the same
+helper ``redundpost verify`` uses).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import sys
+import tempfile
+from collections.abc import Callable
+from contextlib import ExitStack
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from . import __version__
+from .clik import ClikSettings, ClikSolver, SolutionChunk, check_gains, parse_gains
+from .emit import ChordSelector, EverySelector, JointWriter
+from .errors import UsageError
+from .machine import GAIN_NAMES, Machine, load_machine
+from .path import PathTracker
+from .pipeline import read_program, sample_file
+from .report import CsvWriter, ReportBuilder, write_json, write_plots
+
+
+@dataclass
+class ConvertOptions:
+    """Options of a conversion (units in the names: s, mm, deg)."""
+
+    machine: str | Path | Machine = "kr500-rail"
+    ipo_s: float | None = None  # IPO clock override
+    gains: str | None = None  # preset name or six gains in 1/s, "KX,KY,KZ,KPHI,KTHETA,KPSI"
+    orientation_error: str | None = None  # rotvec | rpy
+    tol_mm: float | None = None  # exact mode corrector tolerance
+    allow_limits: bool = False
+    every: int = 1
+    chord_tol_mm: float | None = None
+    path_tol_mm: float = 0.01  # verdict: emitted position deviation allowed
+    path_tol_deg: float = 0.01  # verdict: emitted orientation deviation allowed
+    report: Path | None = None
+    csv: Path | None = None
+    plot: Path | None = None
+
+
+@dataclass
+class ConvertResult:
+    source: Path
+    output: Path | None  # None when written to stdout
+    report: dict[str, Any]
+    ok: bool  # the verdict: within tolerance, stable, no limit reported
+    problems: list[str] = field(default_factory=list)
+
+
+def default_output(src: Path) -> Path:
+    """``<stem>.joint.nc`` next to the input."""
+    return src.with_name(src.stem + ".joint.nc")
+
+
+def settings_for(m: Machine, opts: ConvertOptions) -> ClikSettings:
+    """CLIK settings: the machine's defaults overridden by the options; gains checked."""
+    ipo = opts.ipo_s if opts.ipo_s is not None else m.ipo_s
+    if not (ipo > 0 and math.isfinite(ipo)):
+        raise UsageError(f"--ipo must be a positive number of seconds, got {ipo:g}")
+    if opts.tol_mm is not None and not opts.tol_mm > 0:
+        raise UsageError(f"--tol must be a positive length in mm, got {opts.tol_mm:g}")
+    gains = parse_gains(opts.gains) if opts.gains else None
+    s = ClikSettings.from_machine(m, gains=gains, orientation_error=opts.orientation_error, ipo_s=ipo,
+                                  tol_m=None if opts.tol_mm is None else opts.tol_mm * 1e-3,
+                                  allow_limits=opts.allow_limits)
+    check_gains(s.gains, s.ipo_s)
+    return s
+
+
+def _check_options(opts: ConvertOptions) -> None:
+    if opts.every < 1:
+        raise UsageError(f"--every must be a whole number >= 1, got {opts.every}")
+    if opts.chord_tol_mm is not None:
+        if not opts.chord_tol_mm > 0:
+            raise UsageError(f"--chord-tol must be a positive length in mm, got {opts.chord_tol_mm:g}")
+        if opts.every != 1:
+            raise UsageError("--every and --chord-tol exclude each other")
+
+
+def header_lines(src: Path, m: Machine, s: ClikSettings, opts: ConvertOptions) -> list[str]:
+    """Header comments: tool version, source file name, machine, IPO clock, gains, mode, density."""
+    gains = " ".join(f"{n}={k:g}" for n, k in zip(GAIN_NAMES, s.gains))
+    density = f"chord-tol {opts.chord_tol_mm:g} mm" if opts.chord_tol_mm else f"every {opts.every} IPO samples"
+    mode = "clik" if s.tol_m is None else f"exact, tol {s.tol_m * 1e3:g} mm"
+    units = ", ".join(f"{a.name} {a.unit}" for a in m.axes)
+    return [
+        f"redundpost {__version__} joint program",
+        f"source: {src.name}",
+        f"machine: {m.name}",
+        f"ipo: {s.ipo_s:g} s",
+        f"gains: {gains} 1/s",
+        f"mode: {mode}, orientation error {s.orientation_error}, nullspace gain {s.nullspace_gain:g} 1/s",
+        f"density: {density}",
+        f"axes: {units}; feed G93 inverse time, F = 60 / block time in s",
+    ]
+
+
+class _EmittedCheck:
+    """FK of the written blocks and of the midpoints between them, against the programmed path."""
+
+    def __init__(self, m: Machine, src: Path) -> None:
+        self.m = m
+        self.tracker = PathTracker(read_program(src))
+        self.prev: np.ndarray | None = None
+        self.pos_max = 0.0
+        self.rot_max = 0.0
+        self.pos_line = 0
+        self.blocks = 0
+
+    def add(self, values: list[list[float]], lines: list[int]) -> None:
+        if not values:
+            return
+        V = np.array(values)
+        poses = []
+        src_lines = []
+        for i, v in enumerate(V):
+            if self.prev is not None:
+                poses.append(0.5 * (self.prev + v))
+                src_lines.append(lines[i])
+            poses.append(v)
+            src_lines.append(lines[i])
+            self.prev = v
+        P, R = self.m.fk_batch(self.m.from_output(np.array(poses)))
+        dpos, drot = self.tracker.deviation(P, R)
+        i = int(np.argmax(dpos))
+        if dpos[i] > self.pos_max:
+            self.pos_max, self.pos_line = float(dpos[i]), src_lines[i]
+        self.rot_max = max(self.rot_max, float(np.max(drot)))
+        self.blocks += len(values)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"blocks": self.blocks, "position_dev_mm_max": self.pos_max * 1e3,
+                "orientation_dev_deg_max": math.degrees(self.rot_max), "position_dev_max_line": self.pos_line}
+
+
+class _Outputs:
+    """Temporary files that become the real outputs only on :meth:`commit`."""
+
+    def __init__(self) -> None:
+        self.pending: list[tuple[Path, Path]] = []
+        self.stack = ExitStack()
+
+    def open(self, target: Path) -> TextIO:
+        target = Path(target)
+        folder = target.parent if str(target.parent) else Path(".")
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+        fh = self.stack.enter_context(os.fdopen(fd, "w", encoding="utf-8", newline="\n"))
+        self.pending.append((Path(tmp), target))
+        return fh
+
+    def commit(self) -> None:
+        self.stack.close()
+        for tmp, target in self.pending:
+            os.replace(tmp, target)
+        self.pending = []
+
+    def discard(self) -> None:
+        self.stack.close()
+        for tmp, _ in self.pending:
+            tmp.unlink(missing_ok=True)
+        self.pending = []
+
+
+def convert(src: str | Path, out: str | Path | None, opts: ConvertOptions,
+            progress: Callable[[int], None] | None = None,
+            warn: Callable[[str], None] | None = None, stdout: TextIO | None = None) -> ConvertResult:
+    """Convert ``src`` into a joint program at ``out`` (``"-"``: ``stdout``; None: next to the input).
+
+    ``progress`` receives the source line reached after each chunk. Raises RedundpostError on bad
+    input or a failed run; then no output file exists.
+    """
+    src = Path(src)
+    _check_options(opts)
+    m = opts.machine if isinstance(opts.machine, Machine) else load_machine(opts.machine)
+    s = settings_for(m, opts)
+    target = None if out == "-" else Path(out) if out is not None else default_output(src)
+    for label, path in (("--report", opts.report), ("--csv", opts.csv), ("-o", target)):
+        if path is not None and Path(path).resolve() == src.resolve():
+            raise UsageError(f"{label} {path} would overwrite the input")
+    outputs = _Outputs()
+    try:
+        result = _run(src, target, opts, m, s, outputs, progress, warn, stdout or sys.stdout)
+        outputs.commit()
+        return result
+    except BaseException:
+        outputs.discard()
+        raise
+
+
+def _run(src: Path, target: Path | None, opts: ConvertOptions, m: Machine, s: ClikSettings,
+         outputs: _Outputs, progress: Callable[[int], None] | None, warn: Callable[[str], None] | None,
+         stdout: TextIO) -> ConvertResult:
+    buffer = tempfile.TemporaryFile("w+", encoding="utf-8", newline="\n") if target is None else None
+    out = buffer if buffer is not None else outputs.open(target)
+    csv_writer = CsvWriter(outputs.open(opts.csv), m) if opts.csv else None
+    writer = JointWriter(out, m, header_lines(src, m, s, opts))
+    builder = ReportBuilder(m, s, keep_series=opts.plot is not None)
+    selector = ChordSelector(m, opts.chord_tol_mm * 1e-3) if opts.chord_tol_mm else EverySelector(opts.every)
+    check = _EmittedCheck(m, src)
+    solver = ClikSolver(m, s, str(src))
+    pending: list = []  # events not yet written: (global sample index, Event)
+    t_prev: float | None = None
+    chunks = sample_file(src, m, s.ipo_s, warn)
+    chunk = next(chunks, None)
+    while chunk is not None:
+        nxt = next(chunks, None)
+        sol = solver.run(chunk)
+        if csv_writer is not None:
+            csv_writer.add(sol, *builder.vdot(sol))
+        builder.add(sol)
+        pending.extend(chunk.events)
+        t_prev = _emit_chunk(writer, check, sol, selector.keep(sol, nxt is None), pending, t_prev, m)
+        if progress is not None:
+            progress(int(chunk.line[-1]))
+        chunk = nxt
+    if builder.n == 0:
+        raise UsageError(f"{src}: the program has no motion: nothing to convert")
+    writer.events([ev for _, ev in pending])
+    writer.finish()
+    builder.emitted = check.as_dict()
+    report = builder.as_dict({"source": src.name, "machine": m.name, "tool_version": __version__})
+    ok, problems = verdict(report, opts)
+    report["verdict"] = {"ok": ok, "problems": problems,
+                         "path_tol_mm": opts.path_tol_mm, "path_tol_deg": opts.path_tol_deg}
+    if opts.report is not None:
+        write_json(outputs.open(opts.report), report)
+    if opts.plot is not None:
+        write_plots(Path(opts.plot), builder, src.stem)
+    if buffer is not None:  # stdout gets the program only once the whole run succeeded
+        buffer.seek(0)
+        shutil.copyfileobj(buffer, stdout)
+        stdout.flush()
+        buffer.close()
+    return ConvertResult(src, target, report, ok, problems)
+
+
+def _emit_chunk(writer: JointWriter, check: _EmittedCheck, sol: SolutionChunk, keep: np.ndarray,
+                pending: list, t_prev: float | None, m: Machine) -> float | None:
+    """Write the kept samples of a chunk (with the events due before each) and check them."""
+    ch = sol.samples
+    values = m.to_output(sol.q)
+    written, lines = [], []
+    for i in np.flatnonzero(keep).tolist():
+        g = ch.index0 + i
+        due = [ev for k, ev in pending if k <= g]
+        if due:
+            writer.events(due)
+            pending[:] = [(k, ev) for k, ev in pending if k > g]
+        dt = 0.0 if t_prev is None else float(ch.t[i] - t_prev)
+        block = writer.block(values[i], dt, int(ch.line[i]))
+        t_prev = float(ch.t[i])
+        written.append(block.values)
+        lines.append(block.line)
+    check.add(written, lines)
+    return t_prev
+
+
+def verdict(report: dict[str, Any], opts: ConvertOptions) -> tuple[bool, list[str]]:
+    """Within the path tolerance, Lyapunov-stable, no limit violation reported."""
+    problems = []
+    em = report["emitted"]
+    if em["position_dev_mm_max"] > opts.path_tol_mm:
+        problems.append(f"emitted position deviation {em['position_dev_mm_max']:.4g} mm > {opts.path_tol_mm:g} mm")
+    if em["orientation_dev_deg_max"] > opts.path_tol_deg:
+        problems.append(f"emitted orientation deviation {em['orientation_dev_deg_max']:.4g} deg "
+                        f"> {opts.path_tol_deg:g} deg")
+    if not report["lyapunov"]["stable"]:
+        problems.append("Lyapunov check failed")
+    if report["limits"]["violations"]:
+        problems.append(f"{len(report['limits']['violations'])} limit violation(s) reported")
+    return not problems, problems

@@ -1,0 +1,184 @@
+"""Joint-space program writer: which samples become blocks, and how a block is written.
+
+Output format (the reader in :mod:`redundpost.joint_program` parses exactly this)::
+
+    (redundpost 0.1.0 joint program)        header comments: source, machine, IPO, gains, mode
+    G90 G93
+    N10 G0 E1=960.0000 A1=90.00000 ... A6=0.00000          the start posture (joint rapid)
+    T1 M6 (router D10)                                      pass-through words/comments, in order
+    N20 G1 E1=960.0123 A1=90.00001 ... A6=0.00000 F15000.0000
+    M30
+
+- Every motion block carries every output axis as ``NAME=value`` (controller value = sign * joint
+  + offset), values continuous (A4/A6 are never wrapped), 4 decimals for mm, 5 for deg.
+- Timing: inverse-time feed G93, ``F = 60 / dt`` (1/min, 4 decimals) with dt the time in s since
+  the previous block, so the program runs in the planned time; the controller interpolates the
+  joints linearly in time between blocks.
+- Density: ``every=N`` keeps one block per N IPO samples; ``chord_tol_m`` keeps only the blocks
+  needed for joint-linear interpolation between kept blocks to stay within the tolerance of the
+  desired path (position in m, orientation the same number in rad per m: 0.01 mm <-> 1e-5 rad),
+  checked with FK at every dropped sample. Programmed block ends and the last sample are always
+  kept.
+- Deterministic: no timestamps, no absolute paths; the same input gives byte-identical output.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from typing import TextIO
+
+import numpy as np
+
+from .clik import SolutionChunk
+from .gcode.program import Event
+from .machine import Machine
+from .rotations import log3
+
+DECIMALS = {"prismatic": 4, "revolute": 5}
+"""Decimals written per axis kind: mm to 0.1 um, deg to 1e-5 deg."""
+
+
+@dataclass
+class Block:
+    """One emitted motion block: joint values (output order, rounded as written) and timing."""
+
+    number: int
+    rapid: bool
+    values: list[float]  # output units, exactly the written decimals
+    dt: float  # s since the previous block (0 for the first)
+    line: int  # source block line
+    text: str  # the written line
+
+
+def _no_negative_zero(word: str) -> str:
+    """``-0.00000`` (a value that rounds to zero from below) is written ``0.00000``."""
+    return word[1:] if word.startswith("-") and not word.strip("-0.") else word
+
+
+def comment(text: str) -> str:
+    """A ``( )`` comment; parentheses inside become brackets so the comment cannot end early."""
+    return "(" + text.replace("(", "[").replace(")", "]") + ")"
+
+
+class JointWriter:
+    """Writes the joint program to a text stream, block by block."""
+
+    def __init__(self, out: TextIO, machine: Machine, header: Iterable[str]) -> None:
+        self.out, self.m = out, machine
+        self.number = 0
+        self.blocks = 0
+        self.ended = False
+        self._fmt = [f"{{:.{DECIMALS[a.kind]}f}}" for a in machine.axes]
+        self._names = [a.name for a in machine.axes]
+        for line in header:
+            out.write(comment(line) + "\n")
+        out.write("G90 G93\n")
+
+    def events(self, events: list[Event]) -> None:
+        """Pass-through words and comments; consecutive events of one source line share a line."""
+        group: list[str] = []
+        line = None
+        for ev in events:
+            if group and ev.line != line:
+                self.out.write(" ".join(group) + "\n")
+                group = []
+            line = ev.line
+            group.append(comment(ev.text) if ev.kind == "comment" else ev.text)
+            if ev.kind == "M" and ev.text.upper().lstrip("M").lstrip("0") in ("2", "30"):
+                self.ended = True
+        if group:
+            self.out.write(" ".join(group) + "\n")
+
+    def block(self, values: np.ndarray, dt: float, line: int) -> Block:
+        """Write one motion block; the first is a G0 to the start posture, the rest G93 G1."""
+        self.number += 10
+        words = [_no_negative_zero(f.format(v)) for f, v in zip(self._fmt, values.tolist())]
+        rapid = self.blocks == 0
+        axes = " ".join(f"{n}={w}" for n, w in zip(self._names, words))
+        if rapid:
+            text = f"N{self.number} G0 {axes}"
+        else:
+            text = f"N{self.number} G1 {axes} F{60.0 / dt:.4f}"
+        self.out.write(text + "\n")
+        self.blocks += 1
+        return Block(self.number, rapid, [float(w) for w in words], dt, line, text)
+
+    def finish(self) -> None:
+        """Program end (M30) unless the program's own M2/M30 was passed through."""
+        if not self.ended:
+            self.out.write("M30\n")
+
+
+# --- which samples become blocks ---------------------------------------------------------------
+
+
+class EverySelector:
+    """Keep every N-th sample (global index), every programmed block end and the last sample."""
+
+    def __init__(self, every: int) -> None:
+        self.every = every
+
+    def keep(self, sol: SolutionChunk, last_chunk: bool) -> np.ndarray:
+        ch = sol.samples
+        idx = ch.index0 + np.arange(len(ch.t))
+        mask = (idx % self.every == 0) | ch.block_end
+        if last_chunk:
+            mask[-1] = True
+        return mask
+
+
+class ChordSelector:
+    """Greedy chord decimation: extend each block as far as joint-linear interpolation stays in tolerance.
+
+    Works inside one sample chunk between always-kept samples: programmed block ends, the chunk's
+    first and last samples (chunks are 8192 samples long, so this costs at most two blocks per
+    8192 samples) and the program's last sample.
+    """
+
+    def __init__(self, machine: Machine, tol_m: float) -> None:
+        self.m, self.tol = machine, tol_m
+
+    def keep(self, sol: SolutionChunk, last_chunk: bool) -> np.ndarray:
+        n = len(sol.samples.t)
+        mask = sol.samples.block_end.copy()
+        mask[0] = mask[-1] = True
+        hard = np.flatnonzero(mask)
+        for a, b in zip(hard[:-1].tolist(), hard[1:].tolist()):
+            mask[self._greedy(sol, a, b)] = True
+        return mask
+
+    def _greedy(self, sol: SolutionChunk, a: int, b: int) -> list[int]:
+        """Kept rows strictly between a and b (both kept): exponential then binary search."""
+        kept = []
+        while b - a > 1 and not self._ok(sol, a, b):
+            good, step = a + 1, 1
+            while good + step < b and self._ok(sol, a, good + step):
+                good += step
+                step *= 2
+            lo, hi = good, min(good + step, b)
+            while hi - lo > 1:
+                mid = (lo + hi) // 2
+                lo, hi = (mid, hi) if self._ok(sol, a, mid) else (lo, mid)
+            kept.append(lo)
+            a = lo
+        return kept
+
+    def _ok(self, sol: SolutionChunk, a: int, b: int) -> bool:
+        """Joint-linear interpolation a -> b stays within tolerance at every sample between."""
+        t, q, ch = sol.samples.t, sol.q, sol.samples
+        for i in range(a + 1, b):
+            s = (t[i] - t[a]) / (t[b] - t[a])
+            p, R = self.m.fk(q[a] + s * (q[b] - q[a]))
+            if np.linalg.norm(p - ch.p[i]) > self.tol or np.linalg.norm(log3(ch.R[i] @ R.T)) > self.tol:
+                return False
+        return True
+
+
+def selected_rows(sol: SolutionChunk, mask: np.ndarray, t_prev: float | None) -> Iterator[tuple[int, float]]:
+    """(row, dt) of the kept rows; dt is measured from the previous kept sample (``t_prev``)."""
+    t = sol.samples.t
+    for i in np.flatnonzero(mask).tolist():
+        dt = 0.0 if t_prev is None else float(t[i] - t_prev)
+        t_prev = float(t[i])
+        yield i, dt

@@ -1,0 +1,270 @@
+"""Error report of a run: path error statistics, Lyapunov check, limits, singular intervals.
+
+Built incrementally from the SolutionChunk stream (memory flat), then written as JSON (schema in
+the README), optionally with a per-sample CSV and PNG plots like the paper's Fig. 3 and Fig. 4.
+
+Lyapunov (paper eq. 13-16), with e in m and rad and K in 1/s:
+
+- V = 1/2 e^T K e
+- model: V'_model = -e^T K K e (eq. 16, valid when J J# = I): <= 0 by construction for K > 0;
+- measured: V'_meas = e^T K (x'_des - x'_act) = e^T K e' (eq. 14) with the backward difference
+  e'_i = (e_i - e_{i-1}) / dt_i along the run. It may be positive where the path accelerates
+  (the feed-forward mismatch d_i of e_i = (I - dt K) e_{i-1} + d_i); that is an input, not a loss
+  of stability. ``stable`` says: every gain inside the discrete bound 0 < K t_IPO < 2 (so the
+  error map I - dt K is a contraction), V'_model <= 0 everywhere, and the error stayed bounded
+  below the divergence guard.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from .clik import ClikSettings, SolutionChunk, Violation
+from .errors import RedundpostError
+from .machine import Machine
+
+COMPONENTS = ("x", "y", "z", "phi", "theta", "psi")
+UNIT_SCALE = np.array([1e3, 1e3, 1e3, 180 / math.pi, 180 / math.pi, 180 / math.pi])
+"""m -> mm for x y z, rad -> deg for phi theta psi."""
+
+
+def component_stats(e: np.ndarray) -> dict[str, dict[str, float]]:
+    """max_abs, rms, sum_abs per component of errors e (n, 6) in m / rad -> mm / deg."""
+    a = np.abs(e) * UNIT_SCALE
+    n = max(len(e), 1)
+    return {c: {"max_abs": float(a[:, j].max(initial=0.0)), "rms": float(math.sqrt(np.sum(a[:, j] ** 2) / n)),
+                "sum_abs": float(a[:, j].sum())} for j, c in enumerate(COMPONENTS)}
+
+
+@dataclass
+class _Running:
+    """Running max / sum / sum of squares of one quantity."""
+
+    max: float = 0.0
+    sum: float = 0.0
+    sq: float = 0.0
+
+    def add(self, x: np.ndarray) -> None:
+        if len(x):
+            self.max = max(self.max, float(np.max(x)))
+            self.sum += float(np.sum(x))
+            self.sq += float(np.sum(x * x))
+
+    def rms(self, n: int) -> float:
+        return math.sqrt(self.sq / n) if n else 0.0
+
+
+@dataclass
+class ReportBuilder:
+    """Accumulates a run's statistics chunk by chunk."""
+
+    machine: Machine
+    settings: ClikSettings
+    keep_series: bool = False  # keep t, e, V' for plots
+    n: int = 0
+    duration: float = 0.0
+    comp_max: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    comp_sum: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    comp_sq: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    pos: _Running = field(default_factory=_Running)
+    rot: _Running = field(default_factory=_Running)
+    vdot_model_max: float = -math.inf
+    vdot_meas_max: float = -math.inf
+    vdot_negative: int = 0
+    vdot_counted: int = 0
+    rail_min: float = math.inf
+    rail_max: float = -math.inf
+    manip_min: float = math.inf
+    iterations: int = 0
+    iterations_max: int = 0
+    violations: list[Violation] = field(default_factory=list)
+    singular: list[dict[str, Any]] = field(default_factory=list)
+    emitted: dict[str, Any] = field(default_factory=dict)
+    _e_prev: np.ndarray | None = None
+    _open_interval: dict[str, Any] | None = None
+    _series: list[tuple[np.ndarray, ...]] = field(default_factory=list)
+
+    def vdot(self, sol: SolutionChunk) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """V, V'_model, V'_measured per sample of a chunk (units: m^2/s and m^2/s^2 mixed with rad)."""
+        K = self.settings.gains
+        e = sol.e
+        V = 0.5 * np.einsum("ij,j,ij->i", e, K, e)
+        model = -np.einsum("ij,j,ij->i", e, K * K, e)
+        prev = np.vstack([e[:1] if self._e_prev is None else self._e_prev[None], e[:-1]])
+        dt = np.diff(np.concatenate([[sol.samples.t[0]], sol.samples.t]))
+        if self._e_prev is not None:
+            dt[0] = sol.samples.t[0] - self._t_prev
+        with np.errstate(divide="ignore", invalid="ignore"):
+            meas = np.where(dt > 0, np.einsum("ij,j,ij->i", e, K, e - prev) / np.where(dt > 0, dt, 1.0), 0.0)
+        return V, model, meas
+
+    def add(self, sol: SolutionChunk) -> None:
+        e, ch = sol.e, sol.samples
+        n = len(e)
+        a = np.abs(e)
+        self.comp_max = np.maximum(self.comp_max, a.max(axis=0))
+        self.comp_sum += a.sum(axis=0)
+        self.comp_sq += (a * a).sum(axis=0)
+        self.pos.add(np.sqrt(np.sum(e[:, :3] ** 2, axis=1)))
+        self.rot.add(sol.angle)
+        V, model, meas = self.vdot(sol)
+        valid = np.diff(np.concatenate([[ch.t[0] if self._e_prev is None else self._t_prev], ch.t])) > 0
+        self.vdot_model_max = max(self.vdot_model_max, float(model.max()))
+        if valid.any():
+            self.vdot_meas_max = max(self.vdot_meas_max, float(meas[valid].max()))
+            self.vdot_negative += int(np.sum(meas[valid] < 0))
+            self.vdot_counted += int(valid.sum())
+        rail = sol.q[:, self.machine.axes[0].q_index] * self.machine.axes[0].scale
+        self.rail_min = min(self.rail_min, float(rail.min()))
+        self.rail_max = max(self.rail_max, float(rail.max()))
+        stepped = sol.manipulability > 0
+        if stepped.any():
+            self.manip_min = min(self.manip_min, float(sol.manipulability[stepped].min()))
+        self.iterations += int(sol.iterations.sum())
+        self.iterations_max = max(self.iterations_max, int(sol.iterations.max(initial=0)))
+        self.violations.extend(sol.violations)
+        self._intervals(sol)
+        if self.keep_series:
+            self._series.append((ch.t.copy(), e.copy(), V, model, meas))
+        self.n += n
+        self.duration = float(ch.t[-1])
+        self._e_prev, self._t_prev = e[-1].copy(), float(ch.t[-1])
+
+    def _intervals(self, sol: SolutionChunk) -> None:
+        """Contiguous runs of damped steps -> singular intervals (t, block line, min manipulability)."""
+        ch = sol.samples
+        for i in range(len(ch.t)):
+            if sol.damped[i]:
+                iv = self._open_interval
+                if iv is None:
+                    iv = self._open_interval = {"t_start": float(ch.t[i]), "t_end": float(ch.t[i]),
+                                                "line": int(ch.line[i]),
+                                                "min_manipulability": float(sol.manipulability[i])}
+                    self.singular.append(iv)
+                iv["t_end"] = float(ch.t[i])
+                iv["min_manipulability"] = min(iv["min_manipulability"], float(sol.manipulability[i]))
+            else:
+                self._open_interval = None
+
+    # --- results -----------------------------------------------------------------------------
+    def stable(self) -> bool:
+        K, dt = self.settings.gains, self.settings.ipo_s
+        bound = bool(np.all((K * dt > 0) & (K * dt < 2)))
+        return bound and self.vdot_model_max <= 0.0 and self.pos.max < self.settings.max_error_m
+
+    def as_dict(self, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+        n = self.n
+        comps = {c: {"max_abs": float(self.comp_max[j] * UNIT_SCALE[j]),
+                     "rms": float(math.sqrt(self.comp_sq[j] / n) * UNIT_SCALE[j]) if n else 0.0,
+                     "sum_abs": float(self.comp_sum[j] * UNIT_SCALE[j])} for j, c in enumerate(COMPONENTS)}
+        units = {a.name: a.unit for a in self.machine.axes}
+        out: dict[str, Any] = {
+            "samples": n,
+            "ipo_s": self.settings.ipo_s,
+            "duration_s": self.duration,
+            "gains": [float(k) for k in self.settings.gains],
+            "mode": self.mode(),
+            "orientation_error": self.settings.orientation_error,
+            "error": {
+                "position_mm": {"max": self.pos.max * 1e3, "rms": self.pos.rms(n) * 1e3},
+                "orientation_deg": {"max": math.degrees(self.rot.max), "rms": math.degrees(self.rot.rms(n))},
+                "components": comps,
+            },
+            "lyapunov": {
+                "vdot_model_max": self.vdot_model_max if n else 0.0,
+                "vdot_measured_max": self.vdot_meas_max if self.vdot_counted else 0.0,
+                "negative_fraction": self.vdot_negative / self.vdot_counted if self.vdot_counted else 1.0,
+                "stable": self.stable(),
+            },
+            "rail_mm": {"min": self.rail_min, "max": self.rail_max, "travel": self.rail_max - self.rail_min},
+            "limits": {"violations": [
+                {"axis": v.axis, "kind": v.kind, "value": v.value, "limit": v.limit, "unit": units[v.axis]
+                 + ("/s" if v.kind == "speed" else ""), "line": v.line, "t": v.t} for v in self.violations]},
+            "singular_intervals": self.singular,
+            "manipulability_min": self.manip_min if math.isfinite(self.manip_min) else None,
+            "corrector": {"iterations_total": self.iterations, "iterations_max": self.iterations_max,
+                          "iterations_mean": self.iterations / n if n else 0.0},
+            "emitted": self.emitted,
+        }
+        if extra:
+            out.update(extra)
+        return out
+
+    def mode(self) -> str:
+        if self.settings.tol_m is None:
+            return "clik"
+        return f"exact (tol {self.settings.tol_m * 1e3:g} mm)"
+
+    def series(self) -> tuple[np.ndarray, ...]:
+        """t, e, V, V'_model, V'_measured over the whole run (only with keep_series)."""
+        return tuple(np.concatenate([s[k] for s in self._series]) for k in range(5))
+
+
+def write_json(path: Path | TextIO, data: dict[str, Any]) -> None:
+    text = json.dumps(data, indent=2, sort_keys=False, allow_nan=False) + "\n"
+    if isinstance(path, Path):
+        path.write_text(text)
+    else:
+        path.write(text)
+
+
+class CsvWriter:
+    """Per-sample time series: t, line, e_x..e_psi (mm, deg), V, V_dot model/measured, axes (mm/deg)."""
+
+    def __init__(self, out: TextIO, machine: Machine) -> None:
+        self.m = machine
+        self.w = csv.writer(out, lineterminator="\n")
+        self.w.writerow(["t_s", "line", "e_x_mm", "e_y_mm", "e_z_mm", "e_phi_deg", "e_theta_deg", "e_psi_deg",
+                         "V", "V_dot_model", "V_dot_measured"]
+                        + [f"{a.name}_{a.unit}" for a in machine.axes])
+
+    def add(self, sol: SolutionChunk, V: np.ndarray, model: np.ndarray, meas: np.ndarray) -> None:
+        e = sol.e * UNIT_SCALE
+        vals = self.m.to_output(sol.q)
+        t, line = sol.samples.t, sol.samples.line
+        for i in range(len(t)):
+            self.w.writerow([f"{t[i]:.6f}", int(line[i])] + [f"{x:.6e}" for x in e[i]]
+                            + [f"{V[i]:.6e}", f"{model[i]:.6e}", f"{meas[i]:.6e}"]
+                            + [f"{x:.6f}" for x in vals[i]])
+
+
+def write_plots(folder: Path, builder: ReportBuilder, stem: str) -> list[Path]:
+    """PNGs like the paper's Fig. 3 (position error over time) and Fig. 4 (V_dot over time)."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise RedundpostError("--plot needs matplotlib: pip install 'redundpost[plot]'") from None
+    t, e, _V, model, meas = builder.series()
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    fig, ax = plt.subplots(figsize=(9, 4))
+    for j, name in enumerate(("e_x", "e_y", "e_z")):
+        ax.plot(t, e[:, j] * 1e3, label=name, lw=0.8)
+    ax.set(xlabel="t in s", ylabel="position error in mm", title="Path error e, position of the TCP (cf. Fig. 3)")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    paths.append(folder / f"{stem}.position_error.png")
+    fig.tight_layout()
+    fig.savefig(paths[-1], dpi=120, metadata={"Software": None})
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(9, 4))
+    ax.plot(t, meas, label="V' measured (eq. 14)", lw=0.8)
+    ax.plot(t, model, label="V' model -e^T K K e (eq. 16)", lw=0.8)
+    ax.set(xlabel="t in s", ylabel="dV/dt", title="Time derivative of the Lyapunov function (cf. Fig. 4)")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    paths.append(folder / f"{stem}.lyapunov.png")
+    fig.tight_layout()
+    fig.savefig(paths[-1], dpi=120, metadata={"Software": None})
+    plt.close(fig)
+    return paths
