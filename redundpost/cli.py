@@ -201,6 +201,33 @@ def _count_lines(path: Path) -> int:
         return 1
 
 
+@main.command("batch")
+@click.argument("indir", type=click.Path(file_okay=False, path_type=Path), metavar="INDIR")
+@click.option("-o", "--output", "outdir", required=True, type=click.Path(file_okay=False, path_type=Path),
+              metavar="OUTDIR", help="Folder for the joint programs and reports (same relative paths).")
+@click.option("-j", "--jobs", type=click.IntRange(min=1), default=None, metavar="N",
+              help="Parallel processes (default: the number of cores).")
+@convert_options
+@report_errors
+def batch_command(indir: Path, outdir: Path, jobs: int | None, quiet: bool, **kw: Any) -> None:
+    """Convert every *.nc *.ngc *.mpf *.gcode below INDIR into OUTDIR, a report beside each.
+
+    Goes on past failing files; prints one summary table; exit 1 if any file failed.
+    """
+    from .batch import batch, summary_table
+
+    opts = _options(**kw)
+
+    def progress(row: Any) -> None:
+        if not quiet:
+            click.echo(f"{'ok  ' if row.ok else 'FAIL'} {row.source}", err=True)
+
+    rows = batch(indir, outdir, opts, jobs, progress)
+    click.echo(summary_table(rows))
+    if not all(r.ok for r in rows):
+        sys.exit(1)
+
+
 # --- redundpost tune (gain tuning, issue 7) ------------------------------------------------------
 
 

@@ -1,0 +1,105 @@
+"""Convert a folder of programs: same relative paths below the output folder, a report beside each.
+
+Files taken: ``*.nc *.ngc *.mpf *.gcode`` below the input folder (recursively, sorted), except
+``*.joint.nc`` (redundpost's own output). The input folder is never written to: an output folder
+inside it (or equal to it) is refused. Files are converted in N processes; a failing file does not
+stop the others, and its error (file, line, column) goes into the summary.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from .convert import ConvertOptions, convert
+from .errors import RedundpostError, UsageError
+
+PATTERNS = ("*.nc", "*.ngc", "*.mpf", "*.gcode")
+
+
+@dataclass(frozen=True)
+class BatchRow:
+    """The outcome of one file."""
+
+    source: str  # relative to the input folder
+    ok: bool
+    samples: int = 0
+    duration_s: float = 0.0
+    error_mm: float = 0.0  # CLIK position error max
+    emitted_dev_mm: float = 0.0
+    message: str = ""  # the error, or the verdict's problems
+
+
+def find_programs(indir: Path) -> list[Path]:
+    """Programs below ``indir``, sorted by relative path."""
+    found = {p for pattern in PATTERNS for p in indir.rglob(pattern) if p.is_file()}
+    return sorted((p for p in found if not p.name.endswith(".joint.nc")), key=lambda p: p.relative_to(indir).as_posix())
+
+
+def outputs_for(indir: Path, outdir: Path, src: Path) -> tuple[Path, Path]:
+    """Joint program and report paths of one source file."""
+    rel = src.relative_to(indir)
+    out = outdir / rel
+    return out, out.with_name(out.stem + ".report.json")
+
+
+def _convert_one(args: tuple[Path, Path, Path, ConvertOptions]) -> BatchRow:
+    indir, outdir, src, opts = args
+    rel = src.relative_to(indir).as_posix()
+    out, report = outputs_for(indir, outdir, src)
+    try:
+        result = convert(src, out, replace(opts, report=report))
+    except RedundpostError as err:
+        return BatchRow(rel, False, message=str(err))
+    except Exception as err:  # noqa: BLE001 - a bug in one file must not stop the batch
+        return BatchRow(rel, False, message=f"internal error: {type(err).__name__}: {err}")
+    r = result.report
+    return BatchRow(rel, result.ok, r["samples"], r["duration_s"], r["error"]["position_mm"]["max"],
+                    r["emitted"]["position_dev_mm_max"], "; ".join(result.problems))
+
+
+def batch(indir: str | Path, outdir: str | Path, opts: ConvertOptions, jobs: int | None = None,
+          progress: Callable[[BatchRow], None] | None = None) -> list[BatchRow]:
+    """Convert every program below ``indir`` into ``outdir``; one row per file, in path order."""
+    indir, outdir = Path(indir), Path(outdir)
+    if not indir.is_dir():
+        raise UsageError(f"{indir}: not a folder")
+    a, b = indir.resolve(), outdir.resolve()
+    if b == a or a in b.parents:
+        raise UsageError(f"output folder {outdir} lies inside the input folder {indir}: batch never writes into it")
+    files = find_programs(indir)
+    if not files:
+        raise UsageError(f"{indir}: no {' '.join(PATTERNS)} files found")
+    jobs = jobs or os.cpu_count() or 1
+    tasks = [(indir, outdir, f, opts) for f in files]
+    rows: list[BatchRow] = []
+    if jobs == 1 or len(files) == 1:
+        for t in tasks:
+            rows.append(_convert_one(t))
+            if progress:
+                progress(rows[-1])
+        return rows
+    with ProcessPoolExecutor(max_workers=min(jobs, len(files))) as pool:
+        for row in pool.map(_convert_one, tasks):
+            rows.append(row)
+            if progress:
+                progress(row)
+    return rows
+
+
+def summary_table(rows: list[BatchRow]) -> str:
+    """The table printed at the end of a batch run."""
+    width = max([len(r.source) for r in rows] + [4])
+    lines = [f"{'file':<{width}}  {'result':<6} {'samples':>8} {'time s':>8} {'clik mm':>9} {'emit mm':>9}  message",
+             "-" * (width + 50)]
+    for r in rows:
+        status = "ok" if r.ok else ("FAIL" if r.samples else "ERROR")
+        nums = (f"{r.samples:>8} {r.duration_s:>8.2f} {r.error_mm:>9.2e} {r.emitted_dev_mm:>9.2e}"
+                if r.samples else f"{'-':>8} {'-':>8} {'-':>9} {'-':>9}")
+        lines.append(f"{r.source:<{width}}  {status:<6} {nums}  {r.message}")
+    failed = sum(not r.ok for r in rows)
+    lines.append(f"{len(rows)} files, {len(rows) - failed} ok, {failed} failed")
+    return "\n".join(lines)
