@@ -40,19 +40,22 @@ def pack_constants(gains: np.ndarray, k_null: np.ndarray, q_pref: np.ndarray, wi
 
 @njit(cache=True)
 def log3(R: np.ndarray, out: np.ndarray) -> None:
-    """Rotation vector w with exp(skew(w)) = R (R is (3,3) or a 9-vector, row-major)."""
+    """Rotation vector w with exp(skew(w)) = R (R a 9-vector, row-major; a (3, 3) array does not type)."""
     r00, r01, r02 = R[0], R[1], R[2]
     r10, r11, r12 = R[3], R[4], R[5]
     r20, r21, r22 = R[6], R[7], R[8]
     c = 0.5 * (r00 + r11 + r22 - 1.0)
-    c = min(1.0, max(-1.0, c))
-    theta = math.acos(c)
     wx, wy, wz = r21 - r12, r02 - r20, r10 - r01
+    s2 = math.sqrt(wx * wx + wy * wy + wz * wz)  # 2 sin theta
+    # atan2, not acos(c): acos loses ~1e-16 / sin(theta) near pi, which f = theta / (2 sin theta)
+    # then amplifies by another 1 / sin(theta) (2.5e-8 rad wrong at pi - 1.4e-4)
+    theta = math.atan2(0.5 * s2, c)
+    c = min(1.0, max(-1.0, c))
     if theta < 1e-4:
         f = 0.5 * (1.0 + theta * theta / 6.0 + 7.0 * theta ** 4 / 360.0)  # theta / (2 sin theta)
         out[0], out[1], out[2] = f * wx, f * wy, f * wz
     elif theta < math.pi - 1e-4:
-        f = theta / (2.0 * math.sin(theta))
+        f = theta / s2
         out[0], out[1], out[2] = f * wx, f * wy, f * wz
     else:  # near pi: axis from the symmetric part, c I + (1 - c) a a^T
         d = 1.0 - c
