@@ -399,22 +399,30 @@ def random_rotations(rng: np.random.Generator, n: int) -> list[np.ndarray]:
 
 
 def test_kernel_log3_vs_pinocchio() -> None:
+    """Against the rotation vector each R was built from (pin.exp3) and against pin.log3.
+
+    Near pi the axis comes from R's symmetric part; the angle must come from atan2, not acos
+    (acos loses ~1e-16 / sin(theta), and theta / (2 sin theta) amplifies it again: the old kernel
+    was 2.5e-8 rad off at pi - 1.4e-4). 1e-11 is a few hundred ulps of pi.
+    """
     rng = np.random.default_rng(3)
-    Rs = random_rotations(rng, 300)
-    for scale in (1e-9, 1e-6, 1e-4 * 0.999, 1e-4 * 1.001, 1e-2):  # near 0, both sides of the switch
+    cases = []
+    for _ in range(300):
         w = rng.normal(size=3)
-        Rs.append(pin.exp3(w / np.linalg.norm(w) * scale))
-    for eps in (1e-9, 1e-6, 0.999e-4, 1.001e-4, 1e-3):  # near pi, both sides of the switch
+        cases.append(w / np.linalg.norm(w) * rng.uniform(0, math.pi))
+    for angle in (1e-12, 1e-9, 1e-6, 0.999e-4, 1.001e-4, 1e-2):  # near 0, both sides of the switch
         w = rng.normal(size=3)
-        Rs.append(pin.exp3(w / np.linalg.norm(w) * (math.pi - eps)))
+        cases.append(w / np.linalg.norm(w) * angle)
+    for eps in (1e-11, 1e-9, 1e-6, 0.999e-4, 1.001e-4, 1.37e-4, 1e-3):  # near pi, both sides
+        for _ in range(5):
+            w = rng.normal(size=3)
+            cases.append(w / np.linalg.norm(w) * (math.pi - eps))
     out = np.empty(3)
-    for R in Rs:
+    for w in cases:
+        R = pin.exp3(w)
         kern.log3(np.ascontiguousarray(R).reshape(9), out)
-        ref = pin.log3(R)
-        # 1e-7 near pi: both extract the axis from R's symmetric part, where sqrt amplifies rounding
-        tol = 1e-7 if np.linalg.norm(ref) > math.pi - 1e-3 else 1e-12
-        np.testing.assert_allclose(out, ref, atol=tol)
-        np.testing.assert_allclose(pin.exp3(out), R, atol=1e-12)
+        np.testing.assert_allclose(out, w, atol=1e-11)
+        np.testing.assert_allclose(out, pin.log3(R), atol=1e-10)
 
 
 def test_kernel_rpy_vs_pinocchio() -> None:
