@@ -274,3 +274,34 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
                    note=f"tuned by redundpost tune ({result.program}, criterion {criterion}, "
                         f"budget {budget}, seed {seed}: J = {result.criterion:.6g})")
         click.echo(f"wrote {out_toml}")
+
+
+# --- redundpost verify (issue 6) -------------------------------------------------------------
+
+
+@main.command("verify")
+@click.argument("joint_program", metavar="OUT.nc", type=click.Path(dir_okay=False, path_type=str))
+@click.option("--against", "source", required=True, metavar="IN.nc",
+              type=click.Path(dir_okay=False, path_type=str), help="The Cartesian source program.")
+@click.option("--machine", "machine_spec", default="kr500-rail", show_default=True, metavar="NAME|PATH",
+              help="Built-in machine name or path to a machine TOML file.")
+@click.option("--tol", "tol_mm", type=float, default=0.01, show_default=True, metavar="MM",
+              help="Largest allowed position deviation from the programmed path.")
+@click.option("--tol-deg", "tol_deg", type=float, default=0.01, show_default=True, metavar="DEG",
+              help="Largest allowed orientation deviation from the programmed orientation.")
+@report_errors
+def verify_command(joint_program: str, source: str, machine_spec: str, tol_mm: float, tol_deg: float) -> None:
+    """Check a joint program OUT.nc against the path programmed in IN.nc.
+
+    FK of every block and of the joint-linear midpoint between consecutive blocks, measured
+    against the programmed path. Prints one verdict line; exit 0 within the tolerances, 1 above,
+    2 on bad input.
+    """
+    from .machine import load_machine
+    from .verify import verify
+
+    result = verify(joint_program, source, load_machine(machine_spec), tol_mm, tol_deg,
+                    warn=lambda text: click.echo(f"redundpost: warning: {text}", err=True))
+    click.echo(result.line())
+    if not result.passed:
+        sys.exit(1)

@@ -1,0 +1,215 @@
+"""Reader of the joint-space programs redundpost writes (the input of ``redundpost verify``).
+
+Format (one item per line; the emitter writes exactly this)::
+
+    (redundpost 0.1.0 joint program)          header: comment lines only
+    (source: wing-edge.nc)
+    G90 G93                                   once, before the first motion block
+    N10 G0 E1=960.0000 A1=90.00000 ... A6=0.00000
+    T1 M6 (router D10)                        pass-through: M S T words and comments
+    N20 G1 E1=960.0123 ... A6=0.00000 F15000.0000
+    M30                                       program end (or M2): the last line
+
+- motion blocks: ``N<int>`` (increasing), ``G0`` or ``G1``, then every output axis of the machine
+  exactly once as ``NAME=value`` (no blanks around ``=``; values in the machine's output units,
+  mm or deg; any order, returned in the machine's output order); ``G1`` blocks end with
+  ``F<inverse time>`` in 1/min (G93), the block lasts ``60 / F`` s; ``G0`` carries no F.
+- other lines: comments ``( ... )`` and words G M S T with a number; the only G words allowed
+  are the ``G90 G93`` of the mode line (absolute, inverse time), so a motion block is never
+  mistaken for a pass-through line.
+- no blank lines, nothing after ``M30``/``M2``, line ends ``\\n`` or ``\\r\\n``, UTF-8.
+
+The line syntax is ``grammars/joint.lark`` (Lark LALR, shipped as ``redundpost.grammars``); the
+program-level rules above are checked here. Anything else is a
+:class:`~redundpost.errors.GcodeError` ``FILE:LINE:COL: message``.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from lark import Lark, Token, Tree
+from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedToken
+
+from .errors import GcodeError
+from .gcode.parser import read_lines
+
+
+@dataclass(frozen=True, slots=True)
+class JointBlock:
+    """One motion block of a joint program.
+
+    ``line`` the 1-based file line, ``number`` its N value, ``kind`` ``"G0"`` or ``"G1"``,
+    ``values`` (n_axes,) in the machine's output order and units (mm, deg), ``time_s`` the block
+    time 60 / F in s for G1, None for G0.
+    """
+
+    line: int
+    number: int
+    kind: Literal["G0", "G1"]
+    values: np.ndarray
+    time_s: float | None
+
+
+@lru_cache(maxsize=1)
+def _lark() -> Lark:
+    text = (resources.files("redundpost.grammars") / "joint.lark").read_text(encoding="utf-8")
+    return Lark(text, parser="lalr", lexer="contextual")
+
+
+def read_joint_program(path: str | Path, axis_names: Sequence[str]) -> Iterator[JointBlock]:
+    """Motion blocks of a joint program file, lazily, in file order (see the module docstring)."""
+    return read_joint_lines(read_lines(path), axis_names, str(path))
+
+
+def read_joint_text(text: str, axis_names: Sequence[str], file: str = "<input>") -> Iterator[JointBlock]:
+    """As :func:`read_joint_program`, from a string (tests, small inputs)."""
+    lines = text.split("\n")
+    if lines and not lines[-1]:
+        lines.pop()
+    return read_joint_lines(lines, axis_names, file)
+
+
+def read_joint_lines(lines: Iterator[str] | Sequence[str], axis_names: Sequence[str],
+                     file: str = "<input>") -> Iterator[JointBlock]:
+    """The program-level reader over lines (line ends optional)."""
+    order = {name: k for k, name in enumerate(axis_names)}
+    if len(order) != len(axis_names):
+        raise ValueError(f"axis names must be distinct: {list(axis_names)}")
+    modes_seen = False
+    ended_at = 0
+    last_number: int | None = None
+    number = 0
+    for number, raw in enumerate(lines, start=1):
+        text = raw.rstrip("\r\n")
+        if ended_at:
+            raise GcodeError(f"text after the program end (M30/M2 on line {ended_at})", file, number, 1)
+        if not text.strip(" \t"):
+            raise GcodeError("blank line", file, number, 1)
+        tree = _parse(text, number, file)
+        if tree.data == "motion":
+            if not modes_seen:
+                raise GcodeError("motion block before the 'G90 G93' line", file, number, 1)
+            block = _motion(tree, text, order, number, file)
+            if last_number is not None and block.number <= last_number:
+                raise GcodeError(f"N{block.number} does not increase (previous N{last_number})",
+                                 file, number, 1)
+            last_number = block.number
+            yield block
+            continue
+        words = [t for t in tree.children if t.type == "WORD"]
+        gwords = [t for t in words if t.value[0] == "G"]
+        if gwords:
+            if [w.value for w in words] != ["G90", "G93"]:
+                raise GcodeError("the only G words allowed outside motion blocks are 'G90 G93' "
+                                 "alone on their line", file, number, gwords[0].column)
+            if modes_seen:
+                raise GcodeError("a second 'G90 G93' line", file, number, gwords[0].column)
+            modes_seen = True
+            continue
+        ends = [t for t in words if t.value in ("M30", "M2", "M02")]
+        if ends:
+            if len(words) != 1:
+                raise GcodeError("program end M30/M2 must stand alone on its line", file, number, ends[0].column)
+            ended_at = number
+        elif words and not modes_seen:
+            raise GcodeError("only comments may come before the 'G90 G93' line", file, number, words[0].column)
+    if not ended_at:
+        raise GcodeError("program end M30/M2 missing", file, number + 1, 1)
+
+
+def _parse(text: str, line: int, file: str) -> Tree:
+    """One line -> its parse tree; grammar failures become GcodeError with the column."""
+    try:
+        return _lark().parse(text)
+    except UnexpectedInput as err:
+        column = max(int(getattr(err, "column", 1) or 1), 1)
+        raise GcodeError(_explain(text, err, column), file, line, column) from None
+
+
+def _explain(text: str, err: UnexpectedInput, column: int) -> str:
+    if isinstance(err, UnexpectedToken):
+        tok = err.token
+        if tok.type == "$END":
+            return "incomplete block: NAME=value expected"
+        if tok.type == "LINE_NUMBER":
+            return "N is only allowed at the start of a motion block"
+        if tok.type == "MOTION" or (tok.type == "WORD" and tok.value[0] == "G"):
+            return f"unexpected {tok.value!r}: a motion block is 'N<number> G0|G1 NAME=value ...'"
+        if tok.type == "FEED":
+            return "F must come after the last axis value"
+        if tok.type == "EQUALS":
+            return "'=' without an axis name"
+        if "NUMBER" in err.expected:
+            return "bad number: a value must follow '=' (signed decimal, like -12.34567)"
+        if tok.type == "AXIS_NAME":
+            return "axis values belong in motion blocks 'N<number> G0|G1 NAME=value ...'"
+        return f"unexpected {tok.value!r}"
+    if isinstance(err, UnexpectedCharacters):
+        i = column - 1
+        if i > 0 and text[i - 1] == "=" or (i < len(text) and text[i] in "+-.0123456789"):
+            return "bad number (signed decimal expected, like -12.34567)"
+        if i < len(text) and text[i] == "(":
+            return "unclosed or nested comment"
+        if i < len(text) and text[i] == "=":
+            return "'=' must follow the axis name directly"
+        run = re.match(r"[A-Za-z_][A-Za-z0-9_]*", text[i:])
+        if run and text[i + run.end():].lstrip(" \t").startswith("="):
+            return "no blanks allowed before '='"
+        if run:
+            return (f"unknown word {run.group()!r} (outside motion blocks only M S T words, "
+                    "comments and 'G90 G93')")
+        return f"unexpected character {text[i]!r}" if i < len(text) else "unexpected end of line"
+    return "cannot parse this line"
+
+
+def _motion(tree: Tree, text: str, order: dict[str, int], line: int, file: str) -> JointBlock:
+    """Check one motion block (every axis once, F on G1 only) and build its JointBlock."""
+    tokens: list[Token] = []
+    assignments: list[Tree] = []
+    for child in tree.children:
+        if isinstance(child, Tree):
+            assignments.append(child)
+        else:
+            tokens.append(child)
+    num_tok, motion = tokens[0], tokens[1]
+    feed = next((t for t in tokens if t.type == "FEED"), None)
+    values = np.full(len(order), np.nan)
+    for a in assignments:
+        name, eq, num = a.children
+        if name.value not in order:
+            raise GcodeError(f"unknown axis {name.value!r} (this machine's axes: {' '.join(order)})",
+                             file, line, name.column)
+        k = order[name.value]
+        if not np.isnan(values[k]):
+            raise GcodeError(f"axis {name.value} given twice", file, line, name.column)
+        if num.column != eq.column + 1:
+            raise GcodeError("no blanks allowed after '='", file, line, eq.column + 1)
+        value = float(num.value)
+        if not np.isfinite(value):
+            raise GcodeError("bad number (out of range)", file, line, num.column)
+        values[k] = value
+    missing = [n for n, k in order.items() if np.isnan(values[k])]
+    if missing:
+        last = assignments[-1].children[2]
+        raise GcodeError(f"motion block without {', '.join(missing)} (every axis is required)",
+                         file, line, last.end_column if last.end_column else len(text) + 1)
+    kind: Literal["G0", "G1"] = "G0" if motion.value == "G0" else "G1"
+    time_s: float | None = None
+    if kind == "G0" and feed is not None:
+        raise GcodeError("G0 blocks carry no F", file, line, feed.column)
+    if kind == "G1":
+        if feed is None:
+            raise GcodeError("G1 block without F (inverse time, 1/min)", file, line, len(text.rstrip()) + 1)
+        f = float(feed.value[1:])
+        if not (f > 0 and np.isfinite(f)):
+            raise GcodeError("F must be > 0 (inverse time, 1/min)", file, line, feed.column)
+        time_s = 60.0 / f
+    return JointBlock(line, int(num_tok.value[1:]), kind, values, time_s)

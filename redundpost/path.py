@@ -1,0 +1,339 @@
+"""The programmed path of a program and the deviation of TCP poses from it.
+
+Used by ``redundpost verify`` and by the report's check of the emitted program: both ask, for
+poses in path order, how far each lies from the path the G-code programs, in position (m) and in
+orientation (rad). The geometry is re-derived here from the :class:`Segment` data (not taken from
+the sampler), so a check through this module is independent of the sampler's code.
+
+Path pieces (per segment, progress ``u`` in [0, 1]; ``p0``, ``p1`` start/end position, m):
+
+- line and rapid (G1, G0): ``p(u) = p0 + u (p1 - p0)``. Rapid moves are part of the path: the
+  sampler moves G0 blocks along the straight Cartesian line too, and the emitted program follows
+  them. Nearest point: ``u = clamp((x - p0).d / |d|^2, 0, 1)``, ``d = p1 - p0``.
+- arc (G2/G3 in G17 XY / G18 ZX / G19 YZ, helical, multi-turn): in the right-handed frame
+  ``(e_i, e_j, e_n)`` of the plane (e_n the normal axis; counter-clockwise seen down +e_n is
+  positive), centre ``c`` moved to the start's height along e_n,
+  ``p(u) = c + r(u) (cos th(u) e_i + sin th(u) e_j) + u dh e_n``, ``th = th0 + u dth``,
+  ``r(u) = r0 + u (r1 - r0)``, ``dth`` the signed sweep (a full circle when start and end angle
+  coincide) plus ``2 pi turns``, ``dh`` the rise along e_n. Nearest point: ``g(u) = |p(u) - x|^2``
+  is minimised by Newton steps on ``g'(u) = 0`` (step at most a quarter turn, ``u`` clamped to
+  [0, 1]) from one start per turn where ``th(u)`` equals the point's polar angle (the exact answer
+  for a planar arc), and from both ends; the smallest distance wins.
+- point (start block, dwell, rotation-only block of less than 1e-9 m): ``p(u) = p0``.
+
+Orientation at progress ``u``: ``R(u) = R0 exp(u [w]x)``, ``w = log3(R0^T R1)`` (the slerp on the
+shortest rotation, the rotation fraction equal to the path-length fraction, as the sampler does).
+The orientation deviation of a pose ``R`` from segment point ``u`` is the angle of ``R(u)^T R``.
+On a point segment the position is constant, so ``u`` is the nearest orientation along the
+geodesic: with ``M = R0^T R``, ``K = [w/|w|]x``, ``tr(exp(-phi K) M) = tr M - a sin phi +
+b (1 - cos phi)`` (``a = tr(K M)``, ``b = tr(K^2 M)``) is largest at ``phi = atan2(-a, -b)``,
+else at the nearer end of ``[0, |w|]``.
+
+Which segment a pose belongs to: the position deviation is the smallest distance over the
+segments looked at. Several segments may be about as near (a corner, a rotation-only block
+between two lines): among those within ``tie_m`` (default 0.1 mm) of the smallest distance, the
+one with the smallest orientation deviation is taken, and its distance, angle and source line are
+returned. So a pose turning on the spot at a corner is measured against the rotation-only block,
+not against the end of the line before it.
+
+Streaming: poses come in path order, so a cursor (the segment of the last well-tracked pose, one
+nearer than ``lock_m``) only moves forward, and each pose is compared with the segments
+``[cursor - window, cursor + window]``; older segments are dropped, memory stays flat in program
+length. When a pose's nearest segment is the last one of that window and more follow, the pose
+may be nearer to a segment beyond it: the cursor is moved to that segment (search forward) and
+the pose and the ones after it are measured again, until a pose's nearest segment lies inside the
+window. A pose further than ``window`` segments from where the path order puts it is measured
+against the window only: its deviation is then the distance to part of the path, an upper bound of
+the distance to the whole path (a check may fail where the path crosses itself, never pass wrongly).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from .gcode.program import Event, Segment
+from .rotations import abc_to_matrix, log3, skew
+
+_EPS_LEN = 1e-9  # m: segments moving less than this are points (the sampler's rotation-only rule)
+_NEWTON_STEPS = 8
+_LOAD_BATCH = 64  # segments prepared per numpy pass
+
+
+@dataclass(frozen=True)
+class Deviation:
+    """Deviation of poses from the programmed path (arrays aligned with the poses)."""
+
+    position_m: np.ndarray  # (m,) distance to the nearest path point, m
+    orientation_rad: np.ndarray  # (m,) angle between the pose and the programmed orientation there
+    line: np.ndarray  # (m,) source line of the segment the pose was measured against
+    u: np.ndarray  # (m,) progress in [0, 1] along that segment
+
+
+class _Segs:
+    """Geometry of consecutive segments as arrays (one row per segment)."""
+
+    FIELDS = ("p0", "d", "dd", "R0", "RK", "RKK", "theta", "arc", "point", "base", "ei", "ej", "en",
+              "r0", "dr", "th0", "dth", "dh", "line")
+
+    def __init__(self, a: dict[str, np.ndarray]) -> None:
+        self.a = a
+
+    def __len__(self) -> int:
+        return len(self.a["line"])
+
+    @classmethod
+    def prepare(cls, segs: list[Segment]) -> "_Segs":
+        start = np.array([s.start for s in segs], dtype=float).reshape(-1, 6)
+        end = np.array([s.end for s in segs], dtype=float).reshape(-1, 6)
+        kinds = [s.kind for s in segs]
+        fixed = np.array([k in ("start", "dwell") for k in kinds])
+        end = np.where(fixed[:, None], start, end)
+        is_arc = np.array([k == "arc" for k in kinds])
+        p0, p1 = start[:, :3], end[:, :3]
+        R0 = abc_to_matrix(start[:, 3], start[:, 4], start[:, 5])
+        R1 = abc_to_matrix(end[:, 3], end[:, 4], end[:, 5])
+        w = log3(np.swapaxes(R0, 1, 2) @ R1)
+        theta = np.linalg.norm(w, axis=1)
+        K = skew(w / np.where(theta > 0, theta, 1.0)[:, None])
+        RK = R0 @ K
+        d = p1 - p0
+        n = len(segs)
+        normal = np.array([s.normal for s in segs], dtype=np.int64)
+        eye = np.eye(3)
+        ei, ej, en = eye[(normal + 1) % 3], eye[(normal + 2) % 3], eye[normal]
+        center = np.array([s.center if s.center is not None else (0.0, 0.0, 0.0) for s in segs],
+                          dtype=float).reshape(-1, 3)
+        base = center + ((p0 - center) * en).sum(1, keepdims=True) * en
+        v0, v1 = p0 - base, p1 - base
+        x0, y0 = (v0 * ei).sum(1), (v0 * ej).sum(1)
+        x1, y1 = (v1 * ei).sum(1), (v1 * ej).sum(1)
+        r0, r1 = np.hypot(x0, y0), np.hypot(x1, y1)
+        th0, th1 = np.arctan2(y0, x0), np.arctan2(y1, x1)
+        cw = np.array([s.clockwise for s in segs], dtype=bool)
+        turns = np.array([s.turns for s in segs], dtype=float)
+        sweep = np.mod(np.where(cw, th0 - th1, th1 - th0), 2 * np.pi)
+        sweep = np.where(sweep < 1e-12, 2 * np.pi, sweep) + 2 * np.pi * turns
+        dth = np.where(cw, -sweep, sweep)
+        dh = (d * en).sum(1)
+        length = np.where(is_arc, np.hypot(0.5 * (r0 + r1) * dth, dh), np.linalg.norm(d, axis=1))
+        point = length <= _EPS_LEN
+        arc = is_arc & ~point
+        d = np.where(point[:, None], 0.0, d)
+        a = dict(p0=p0, d=d, dd=(d * d).sum(1), R0=R0, RK=RK, RKK=RK @ K, theta=theta, arc=arc,
+                 point=point, base=base, ei=ei, ej=ej, en=en, r0=r0, dr=r1 - r0, th0=th0, dth=dth,
+                 dh=dh, line=np.array([s.line for s in segs], dtype=np.int64).reshape(n))
+        return cls(a)
+
+    @classmethod
+    def join(cls, first: "_Segs | None", second: "_Segs") -> "_Segs":
+        if first is None or not len(first):
+            return second
+        return cls({k: np.concatenate([first.a[k], second.a[k]]) for k in cls.FIELDS})
+
+    def take(self, sl: slice) -> "_Segs":
+        return _Segs({k: v[sl] for k, v in self.a.items()})
+
+
+class PathTracker:
+    """Programmed path of a program (its motion segments, in order) and deviation of poses from it.
+
+    ``items`` is the interpreter's stream (events are skipped); it is read lazily, ``window``
+    segments behind and ahead of the cursor are kept. Call :meth:`deviation` (or :meth:`measure`)
+    repeatedly with consecutive batches of poses in path order.
+    """
+
+    def __init__(self, items: Iterable[Segment | Event], window: int = 16, tie_m: float = 1e-4,
+                 lock_m: float = 1e-3) -> None:
+        if window < 2:
+            raise ValueError("window must be >= 2 segments")
+        self._items: Iterator[Segment | Event] = iter(items)
+        self._window = int(window)
+        self._tie = float(tie_m)
+        self._lock = float(lock_m)
+        self._segs: _Segs | None = None
+        self._base = 0  # global index of self._segs row 0
+        self._loaded = 0  # global index one past the last loaded segment
+        self._done = False
+        self._cursor = 0
+        self._batch = 1024
+
+    # --- segment window ---------------------------------------------------------------------
+    def _load_until(self, end: int) -> None:
+        """Read segments until ``end`` (global index) are loaded or the program ends."""
+        while self._loaded < end and not self._done:
+            raw: list[Segment] = []
+            for item in self._items:
+                if isinstance(item, Segment):
+                    raw.append(item)
+                    if len(raw) >= _LOAD_BATCH:
+                        break
+            else:
+                self._done = True
+            if raw:
+                self._segs = _Segs.join(self._segs, _Segs.prepare(raw))
+                self._loaded += len(raw)
+
+    def _drop_before(self, index: int) -> None:
+        """Forget segments before global ``index`` (done in steps, so arrays are not copied often)."""
+        if self._segs is not None and index - self._base >= 4 * _LOAD_BATCH:
+            self._segs = self._segs.take(slice(index - self._base, None))
+            self._base = index
+
+    # --- public API ---------------------------------------------------------------------------
+    def deviation(self, p: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For poses in path order (p (m,3) m, R (m,3,3)): distance (m) to the nearest point of the
+        programmed path, and the rotation angle (rad) between R and the programmed orientation at
+        that point."""
+        dev = self.measure(p, R)
+        return dev.position_m, dev.orientation_rad
+
+    def measure(self, p: np.ndarray, R: np.ndarray) -> Deviation:
+        """As :meth:`deviation`, with the source line and progress of the segment measured against."""
+        p = np.asarray(p, dtype=float).reshape(-1, 3)
+        R = np.asarray(R, dtype=float).reshape(-1, 3, 3)
+        m = len(p)
+        out_d, out_a = np.empty(m), np.empty(m)
+        out_l, out_u = np.zeros(m, np.int64), np.empty(m)
+        i = 0
+        while i < m:
+            W = self._window
+            self._load_until(self._cursor + W + 1)
+            if self._loaded == 0:
+                raise ValueError("the program has no motion segments to measure against")
+            self._cursor = min(self._cursor, self._loaded - 1)
+            lo = max(self._cursor - W, self._base)
+            hi = min(self._cursor + W + 1, self._loaded)
+            more = hi < self._loaded or not self._done
+            nb = min(self._batch, m - i)
+            segs = self._segs.take(slice(lo - self._base, hi - self._base))  # type: ignore[union-attr]
+            dist, u = _distances(segs, p[i:i + nb])
+            best = np.argmin(dist, axis=1)
+            if more:
+                at_edge = np.flatnonzero(best == hi - lo - 1)
+                if len(at_edge):
+                    k = int(at_edge[0])
+                    if k == 0:  # search forward from the first pose
+                        self._cursor = lo + int(best[0])
+                        self._batch = max(64, self._batch // 2)
+                        continue
+                    nb = k
+                    dist, u, best = dist[:nb], u[:nb], best[:nb]
+            d, ang, j, uu = _choose(segs, dist, u, R[i:i + nb], self._tie)
+            sl = slice(i, i + nb)
+            out_d[sl], out_a[sl], out_l[sl], out_u[sl] = d, ang, segs.a["line"][j], uu
+            good = np.flatnonzero(d <= self._lock)
+            if len(good):
+                self._cursor = max(self._cursor, lo + int(j[good[-1]]))
+            self._batch = min(8192, 2 * self._batch) if nb == self._batch else max(64, 2 * nb)
+            self._drop_before(self._cursor - W)
+            i += nb
+        return Deviation(out_d, out_a, out_l, out_u)
+
+
+# --------------------------------------------------------------------------------------------
+# geometry, vectorised over (poses, segments)
+
+
+def _distances(s: _Segs, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance (n, w) of each pose position to each segment, and the progress u of the nearest point."""
+    a = s.a
+    rel = x[:, None, :] - a["p0"][None]  # (n, w, 3)
+    dd = a["dd"]
+    u = np.einsum("nwk,wk->nw", rel, a["d"]) / np.where(dd > 0, dd, 1.0)
+    u = np.clip(u, 0.0, 1.0)
+    diff = rel - u[..., None] * a["d"][None]
+    dist = np.sqrt(np.einsum("nwk,nwk->nw", diff, diff))
+    arcs = np.flatnonzero(a["arc"])
+    if len(arcs):
+        da, ua = _arc_distances({k: a[k][arcs] for k in ("base", "ei", "ej", "en", "r0", "dr", "th0",
+                                                          "dth", "dh")}, x)
+        dist[:, arcs], u[:, arcs] = da, ua
+    return dist, u
+
+
+def _arc_distances(a: dict[str, np.ndarray], x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest point on each (helical) arc: Newton on g'(u) = 0 from one start per turn and the ends."""
+    rel = x[:, None, :] - a["base"][None]  # (n, w, 3)
+    xi = np.einsum("nwk,wk->nw", rel, a["ei"])
+    yj = np.einsum("nwk,wk->nw", rel, a["ej"])
+    h = np.einsum("nwk,wk->nw", rel, a["en"])
+    th0, dth, r0, dr, dh = a["th0"], a["dth"], a["r0"], a["dr"], a["dh"]
+    adth = np.abs(dth)
+    nturn = int(np.ceil(adth.max() / (2 * np.pi))) + 1
+    phi = np.arctan2(yj, xi)
+    delta = np.mod(np.sign(dth) * (phi - th0), 2 * np.pi)  # (n, w)
+    k = np.arange(nturn)
+    starts = (delta[..., None] + 2 * np.pi * k) / adth[None, :, None]  # (n, w, nturn)
+    u = np.concatenate([starts, np.zeros(delta.shape + (1,)), np.ones(delta.shape + (1,))], axis=-1)
+    u = np.clip(u, 0.0, 1.0)
+    X, Y, H = xi[..., None], yj[..., None], h[..., None]
+    T0, DT, R0, DR, DH = (v[None, :, None] for v in (th0, dth, r0, dr, dh))
+    max_step = (0.5 * np.pi) / adth[None, :, None]
+    for _ in range(_NEWTON_STEPS):
+        th = T0 + u * DT
+        c, sn = np.cos(th), np.sin(th)
+        r = R0 + u * DR
+        ex, ey, ez = r * c - X, r * sn - Y, u * DH - H
+        px, py = DR * c - r * DT * sn, DR * sn + r * DT * c  # p'(u), z part DH
+        qx = -2 * DR * DT * sn - r * DT * DT * c  # p''(u), z part 0
+        qy = 2 * DR * DT * c - r * DT * DT * sn
+        g1 = ex * px + ey * py + ez * DH
+        g2 = px * px + py * py + DH * DH + ex * qx + ey * qy
+        step = np.where(g2 > 0, -g1 / np.where(g2 > 0, g2, 1.0), -np.sign(g1) * max_step)
+        u = np.clip(u + np.clip(step, -max_step, max_step), 0.0, 1.0)
+    th = T0 + u * DT
+    r = R0 + u * DR
+    d2 = (r * np.cos(th) - X) ** 2 + (r * np.sin(th) - Y) ** 2 + (u * DH - H) ** 2
+    best = np.argmin(d2, axis=-1)[..., None]
+    return np.sqrt(np.take_along_axis(d2, best, -1)[..., 0]), np.take_along_axis(u, best, -1)[..., 0]
+
+
+def _choose(s: _Segs, dist: np.ndarray, u: np.ndarray, R: np.ndarray,
+            tie: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per pose, among segments within ``tie`` of the nearest, the one of least orientation angle."""
+    n = len(dist)
+    dmin = dist.min(axis=1)
+    rows, cols = np.nonzero(dist <= (dmin + tie)[:, None])
+    uu = u[rows, cols]
+    ang, uu = _orientation(s, cols, uu, R[rows])
+    table = np.full(dist.shape, np.inf)
+    table[rows, cols] = ang
+    utab = np.zeros(dist.shape)
+    utab[rows, cols] = uu
+    j = np.argmin(table, axis=1)
+    ar = np.arange(n)
+    return dist[ar, j], table[ar, j], j, utab[ar, j]
+
+
+def _orientation(s: _Segs, j: np.ndarray, u: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Angle (rad) between R and the orientation of segment j at u; on points, the nearest u."""
+    a = s.a
+    theta = a["theta"][j]
+    R0, RK, RKK = a["R0"][j], a["RK"][j], a["RKK"][j]
+    point = a["point"][j] & (theta > 0)
+    if np.any(point):
+        M = np.swapaxes(R0[point], 1, 2) @ R[point]  # R0^T R
+        K = np.swapaxes(R0[point], 1, 2) @ RK[point]  # R0^T R0 K
+        KM = K @ M
+        alpha = np.trace(KM, axis1=1, axis2=2)
+        beta = np.trace(K @ KM, axis1=1, axis2=2)
+        th = theta[point]
+        star = np.mod(np.arctan2(-alpha, -beta), 2 * np.pi)
+        h = lambda f: -alpha * np.sin(f) - beta * np.cos(f)  # noqa: E731
+        ends = np.where(h(th) > h(0.0), th, 0.0)
+        phi = np.where(star <= th, star, ends)
+        u = u.copy()
+        u[point] = phi / th
+    ang = u * theta
+    Ru = R0 + np.sin(ang)[:, None, None] * RK + (1.0 - np.cos(ang))[:, None, None] * RKK
+    rel = np.swapaxes(Ru, 1, 2) @ R
+    return _angle(rel), u
+
+
+def _angle(M: np.ndarray) -> np.ndarray:
+    """Rotation angle in [0, pi] of rotation matrices (..., 3, 3), accurate near 0 and pi."""
+    v = np.stack([M[..., 2, 1] - M[..., 1, 2], M[..., 0, 2] - M[..., 2, 0], M[..., 1, 0] - M[..., 0, 1]], -1)
+    return np.arctan2(0.5 * np.linalg.norm(v, axis=-1), 0.5 * (np.trace(M, axis1=-2, axis2=-1) - 1.0))
