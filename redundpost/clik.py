@@ -177,6 +177,7 @@ class ClikSolver:
             q = q + z + dq
             if not np.all(np.isfinite(q)) or (norm < tol and np.linalg.norm(z + dq) < 1e-11):
                 break
+        q = self._wrap_revolute(q, self.m.q_home if q_seed is None else q_seed)
         Jt, e = self._task(q, row)
         if not (np.all(np.isfinite(e)) and np.linalg.norm(e[:3]) < 1e-9 and np.linalg.norm(e[3:]) < 1e-9):
             raise SolverError(f"start pose is out of reach of the machine (remaining error "
@@ -184,6 +185,21 @@ class ClikSolver:
                               f"{math.degrees(np.linalg.norm(e[3:])):.3f} deg)", line=line, t=0.0,
                               file=self.file)
         self.q, self.st, self.prev_row = q, e, row
+        return q
+
+    def _wrap_revolute(self, q: np.ndarray, seed: np.ndarray) -> np.ndarray:
+        """Shift revolute joints by whole turns (same pose) to the turn nearest the seed, and into
+        their range when a whole turn gets them there: Newton knows nothing of 2 pi."""
+        q = q.copy()
+        turn = 2.0 * math.pi
+        for axis in self.m.axes:
+            if axis.kind != "revolute" or not np.isfinite(q[axis.q_index]):
+                continue
+            j = axis.q_index
+            q[j] -= turn * round((q[j] - seed[j]) / turn)
+            for k in (1.0, -1.0):
+                if not axis.lower <= q[j] <= axis.upper and axis.lower <= q[j] - k * turn <= axis.upper:
+                    q[j] -= k * turn
         return q
 
     def _task(self, q: np.ndarray, row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
