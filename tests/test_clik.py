@@ -357,6 +357,18 @@ def test_start_on_path_and_rail_by_preference(machine: Machine) -> None:
     assert starts[0.0][1] == pytest.approx(math.pi / 2, abs=1e-9)
 
 
+@pytest.mark.parametrize("form", ["rotvec", "rpy"])
+def test_start_posture_within_joint_ranges(machine: Machine, form: str) -> None:
+    """Tool tilted to B = 80 deg: the rpy-form Newton start used to land on A5 = 262 deg, a whole
+    turn off an in-range posture of the same pose (-98 deg), and the run stopped at t = 0."""
+    R = abc_to_matrix(0.0, math.radians(80.0), 0.0)
+    p = np.array([0.0, 0.0, 0.6])
+    q0 = ClikSolver(machine, ClikSettings.from_machine(machine, orientation_error=form)).start(p, R, line=1)
+    assert np.all(machine.q_lower <= q0) and np.all(q0 <= machine.q_upper)
+    pa, Ra = machine.fk(q0)
+    assert np.linalg.norm(pa - p) < 1e-9 and np.linalg.norm(pin.log3(R @ Ra.T)) < 1e-9
+
+
 def test_run_starts_on_path(machine: Machine, line6: list[SampleChunk]) -> None:
     sol = ClikSolver(machine, ClikSettings.from_machine(machine)).run(line6[0])
     assert np.abs(sol.e[0]).max() < 1e-9
