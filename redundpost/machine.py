@@ -290,7 +290,7 @@ def _build(path: Path, cfg: dict[str, Any]) -> Machine:
     if mach is None:
         raise MachineError("[machine] table is missing", str(path))
     urdf_path = (path.parent / mach.get("urdf", str)).resolve()
-    model = _load_urdf(urdf_path)
+    model = _load_urdf(urdf_path, path)
     tcp_frame = mach.get("tcp_frame", str)
     program_frame = mach.get("program_frame", str, "world")
     orientation = mach.get("orientation", str, "kuka-abc")
@@ -333,11 +333,12 @@ def _build(path: Path, cfg: dict[str, Any]) -> Machine:
     )
 
 
-def _load_urdf(urdf_path: Path) -> pin.Model:
+def _load_urdf(urdf_path: Path, toml_path: Path) -> pin.Model:
     try:
         text = urdf_path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as err:
-        raise MachineError(f"cannot read URDF: {getattr(err, 'strerror', None) or err}", str(urdf_path)) from None
+        raise MachineError(f"[machine] urdf: cannot read URDF {urdf_path}: "
+                           f"{getattr(err, 'strerror', None) or err}", str(toml_path)) from None
     try:
         return pin.buildModelFromXML(text)
     except (ValueError, RuntimeError) as err:

@@ -1,0 +1,200 @@
+"""Machine description: the built-in kr500-rail against hand geometry, and bad machine files.
+
+Expected values come from the joint table in shared/reference/robot-kr500-rail.md worked by hand
+(not from running the code): links 0.5 / 1.3 / (1.025, -0.055) / 0.29 m, A1 axis at z 1.045 m.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from click.testing import CliRunner
+
+from redundpost.cli import main
+from redundpost.errors import MachineError
+from redundpost.machine import load_machine, resolve_machine_path
+
+HOME = [0.0, -90.0, 90.0, 0.0, 0.0, 0.0]  # KUKA HOME, deg
+
+
+@pytest.fixture(scope="module")
+def m():
+    return load_machine("kr500-rail")
+
+
+def frame_pose(m, q: np.ndarray, frame: str) -> tuple[np.ndarray, tuple[float, float, float]]:
+    """World pose of a URDF frame: position in mm and KUKA (A, B, C) in deg."""
+    data = m.model.createData()
+    pin.framesForwardKinematics(m.model, data, q)
+    M = data.oMf[m.model.getFrameId(frame)]
+    r, p, y = pin.rpy.matrixToRpy(M.rotation)
+    return M.translation * 1000.0, (math.degrees(y), math.degrees(p), math.degrees(r))
+
+
+def q_of(m, rail_mm: float, arm_deg: list[float]) -> np.ndarray:
+    return m.from_output(np.array([rail_mm] + arm_deg))
+
+
+def test_flange_at_home_is_the_kuka_check_value(m) -> None:
+    # $FLANGE at HOME: X 1815, Y 0, Z 2290 mm, A 0, B 90, C 0 relative to the robot base (rail at 0).
+    p, (a, b, c) = frame_pose(m, q_of(m, 0.0, HOME), "flange")
+    np.testing.assert_allclose(p, [1815.0, 0.0, 2290.0], atol=1e-9)
+    assert b == pytest.approx(90.0, abs=1e-6)
+    # At the gimbal lock only A - C is defined; A = C = 0 means the frame is exactly Ry(90 deg).
+    data = m.model.createData()
+    pin.framesForwardKinematics(m.model, data, q_of(m, 0.0, HOME))
+    R = data.oMf[m.model.getFrameId("flange")].rotation
+    np.testing.assert_allclose(R, [[0, 0, 1], [0, 1, 0], [-1, 0, 0]], atol=1e-12)
+
+
+def test_flange_with_a1_turned_90_deg(m) -> None:
+    # A1 turns about -z: +90 deg maps the HOME flange point (1815, 0, 2290) to (0, -1815, 2290).
+    p, _ = frame_pose(m, q_of(m, 0.0, [90.0, -90.0, 90.0, 0.0, 0.0, 0.0]), "flange")
+    np.testing.assert_allclose(p, [0.0, -1815.0, 2290.0], atol=1e-9)
+
+
+def test_flange_with_the_arm_stretched_up(m) -> None:
+    # A2 = -90, A3 = 0: upper arm and forearm point up. Elbow (500, 0, 1045 + 1300); the forearm
+    # offset (1025, 0, -55) turned by Ry(-90) is (55, 0, 1025); then 290 up to the flange:
+    # (555, 0, 3660) mm, and the flange frame is Ry(-90) Ry(+90) = identity: A 0 B 0 C 0.
+    p, abc = frame_pose(m, q_of(m, 0.0, [0.0, -90.0, 0.0, 0.0, 0.0, 0.0]), "flange")
+    np.testing.assert_allclose(p, [555.0, 0.0, 3660.0], atol=1e-9)
+    np.testing.assert_allclose(abc, [0.0, 0.0, 0.0], atol=1e-9)
+
+
+def test_tcp_is_350_mm_out_of_the_flange_along_its_z(m) -> None:
+    # At HOME the flange z points along +x: TCP at (1815 + 350, 0, 2290) in world.
+    p, _ = frame_pose(m, q_of(m, 0.0, HOME), "tcp")
+    np.testing.assert_allclose(p, [2165.0, 0.0, 2290.0], atol=1e-9)
+
+
+def test_tcp_in_the_program_frame_at_home(m) -> None:
+    # workpiece frame at world (1.0, -2.0, 0.6): the HOME TCP (2165, 0, 2290) mm is (1165, 2000, 1690).
+    x, y, z, a, b, c = m.tcp_abc(q_of(m, 0.0, HOME))
+    np.testing.assert_allclose([x, y, z], [1165.0, 2000.0, 1690.0], atol=1e-9)
+
+
+@pytest.mark.parametrize("rail_mm", [0.0, 1234.5, 8000.0])
+def test_rail_moves_the_tcp_by_exactly_its_displacement_along_x(m, rail_mm: float) -> None:
+    arm = [31.0, -70.0, 110.0, 15.0, 40.0, -25.0]
+    p0, R0 = m.fk(q_of(m, 0.0, arm))
+    p1, R1 = m.fk(q_of(m, rail_mm, arm))
+    np.testing.assert_allclose(p1 - p0, [rail_mm / 1000.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(R1, R0, atol=1e-15)
+
+
+def test_axes_limits_and_speeds_from_the_reference(m) -> None:
+    by = {a.name: a for a in m.axes}
+    assert [a.name for a in m.axes] == ["E1", "A1", "A2", "A3", "A4", "A5", "A6"]
+    assert by["E1"].kind == "prismatic" and by["E1"].upper - by["E1"].lower >= 8.0
+    ranges = {"A1": (-185, 185), "A2": (-130, 20), "A3": (-100, 144), "A4": (-350, 350), "A5": (-120, 120),
+              "A6": (-350, 350)}
+    speeds = {"A1": 100, "A2": 79.5, "A3": 90, "A4": 90, "A5": 100, "A6": 163}
+    for name, (lo, hi) in ranges.items():
+        assert math.degrees(by[name].lower) == pytest.approx(lo)
+        assert math.degrees(by[name].upper) == pytest.approx(hi)
+        assert math.degrees(by[name].max_speed) == pytest.approx(speeds[name])
+    assert m.ipo_s == 0.004
+
+
+def test_output_mapping_applies_sign_and_offset(tmp_path: Path) -> None:
+    folder = _copy_builtin(tmp_path)
+    toml = folder / "kr500-rail.toml"
+    text = toml.read_text().replace('name = "A6"\njoint = "a6"\nsign = 1\noffset = 0.0',
+                                    'name = "A6"\njoint = "a6"\nsign = -1\noffset = 10.0')
+    toml.write_text(text)
+    m = load_machine(toml)
+    q = np.zeros(7)
+    q[6] = math.radians(5.0)
+    assert m.to_output(q)[6] == pytest.approx(-5.0 + 10.0)
+    np.testing.assert_allclose(m.from_output(m.to_output(q)), q, atol=1e-15)
+
+
+def test_show_prints_axes_gains_ipo_and_home_pose() -> None:
+    result = CliRunner().invoke(main, ["machine", "show", "kr500-rail"])
+    assert result.exit_code == 0, result.output
+    out = result.output
+    for word in ("E1", "A6", "prismatic", "revolute", "4 ms", "K_phi=10", "tcp at home"):
+        assert word in out
+
+
+def test_every_command_has_help_and_the_tool_a_version() -> None:
+    runner = CliRunner()
+    assert "0.1.0" in runner.invoke(main, ["--version"]).output
+    for cmd in (["convert"], ["verify"], ["batch"], ["check"], ["tune"], ["machine", "show"], ["machine", "list"]):
+        result = runner.invoke(main, cmd + ["--help"])
+        assert result.exit_code == 0 and "Usage" in result.output, (cmd, result.output)
+
+
+# --- bad machine files ---------------------------------------------------------------------
+
+
+def _copy_builtin(tmp_path: Path) -> Path:
+    src = resolve_machine_path("kr500-rail").parent
+    folder = tmp_path / "cell"
+    folder.mkdir()
+    for name in ("kr500-rail.toml", "kr500-rail.urdf"):
+        shutil.copy(src / name, folder / name)
+    return folder
+
+
+def _refused(path: Path, *words: str) -> None:
+    result = CliRunner().invoke(main, ["machine", "show", str(path)])
+    assert result.exit_code == 2, result.output
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in result.output
+    assert str(path) in lines[0] or path.name in lines[0]
+    for w in words:
+        assert w in lines[0], lines[0]
+
+
+def test_missing_toml(tmp_path: Path) -> None:
+    _refused(tmp_path / "nope.toml", "no such machine file")
+
+
+def test_malformed_toml(tmp_path: Path) -> None:
+    folder = _copy_builtin(tmp_path)
+    toml = folder / "kr500-rail.toml"
+    toml.write_text(toml.read_text().replace('[machine]\nname = "kr500-rail"', '[machine\nname = "kr500-rail"'))
+    _refused(toml, "malformed TOML")
+
+
+def test_toml_missing_urdf(tmp_path: Path) -> None:
+    folder = _copy_builtin(tmp_path)
+    toml = folder / "kr500-rail.toml"
+    toml.write_text(toml.read_text().replace('urdf = "kr500-rail.urdf"', ""))
+    _refused(toml, "urdf", "required key is missing")
+
+
+def test_urdf_file_missing(tmp_path: Path) -> None:
+    folder = _copy_builtin(tmp_path)
+    (folder / "kr500-rail.urdf").unlink()
+    _refused(folder / "kr500-rail.toml", "cannot read URDF")
+
+
+def test_malformed_urdf(tmp_path: Path) -> None:
+    folder = _copy_builtin(tmp_path)
+    (folder / "kr500-rail.urdf").write_text("<robot name='x'><link name='a'></robot")
+    result = CliRunner().invoke(main, ["machine", "show", str(folder / "kr500-rail.toml")])
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    assert "malformed URDF" in result.output and "kr500-rail.urdf" in result.output
+
+
+def test_axis_naming_a_joint_that_does_not_exist(tmp_path: Path) -> None:
+    folder = _copy_builtin(tmp_path)
+    toml = folder / "kr500-rail.toml"
+    toml.write_text(toml.read_text().replace('joint = "a3"', 'joint = "a33"'))
+    _refused(toml, "a33", "no movable joint")
+
+
+def test_unknown_tcp_frame(tmp_path: Path) -> None:
+    folder = _copy_builtin(tmp_path)
+    toml = folder / "kr500-rail.toml"
+    toml.write_text(toml.read_text().replace('tcp_frame = "tcp"', 'tcp_frame = "spindle"'))
+    with pytest.raises(MachineError, match="no link 'spindle'"):
+        load_machine(toml)
