@@ -1,0 +1,179 @@
+"""PathTracker: distances and angles against hand geometry."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from redundpost.gcode.program import Event, Segment
+from redundpost.path import PathTracker
+from redundpost.rotations import abc_to_matrix
+
+D = math.radians
+
+
+def start(x=0.0, y=0.0, z=0.0, a=0.0, b=0.0, c=0.0):
+    pose = (x, y, z, a, b, c)
+    return Segment("start", pose, pose, 1)
+
+
+def rot(a=0.0, b=0.0, c=0.0, n=1):
+    return np.repeat(abc_to_matrix(a, b, c)[None], n, axis=0)
+
+
+def test_point_off_a_line_is_the_perpendicular_distance():
+    # line along x at z = 0.05; offset (0, 0.003, 0.004) from its interior: a 3-4-5 triangle
+    s = (0.0, 0.0, 0.05, 0.0, 0.0, 0.0)
+    e = (0.3, 0.0, 0.05, 0.0, 0.0, 0.0)
+    t = PathTracker([start(*s), Event("comment", "x", 1), Segment("line", s, e, 2)])
+    d, ang = t.deviation(np.array([[0.1, 0.003, 0.054]]), rot())
+    assert d[0] == pytest.approx(0.005, abs=1e-15)
+    assert ang[0] == pytest.approx(0.0, abs=1e-15)
+
+
+def test_clamping_at_both_ends_of_a_line():
+    s = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    e = (0.3, 0.0, 0.0, 0.0, 0.0, 0.0)
+    t = PathTracker([start(*s), Segment("rapid", s, e, 2)])
+    d, _ = t.deviation(np.array([[-0.1, 0.03, 0.04], [0.4, 0.0, 0.0]]), rot(n=2))
+    assert d[0] == pytest.approx(math.sqrt(0.1**2 + 0.03**2 + 0.04**2), abs=1e-15)
+    assert d[1] == pytest.approx(0.1, abs=1e-15)
+
+
+@pytest.mark.parametrize("normal", [2, 1, 0])
+def test_point_off_a_quarter_arc_in_each_plane(normal):
+    # plane axes (e_i, e_j) = (x, y) for G17, (z, x) for G18, (y, z) for G19; ccw quarter circle
+    # of r = 0.1 from +e_i to +e_j about the origin.
+    ei, ej = np.eye(3)[(normal + 1) % 3], np.eye(3)[(normal + 2) % 3]
+    en = np.eye(3)[normal]
+    p0, p1 = 0.1 * ei, 0.1 * ej
+    s = (*p0, 0.0, 0.0, 0.0)
+    e = (*p1, 0.0, 0.0, 0.0)
+    arc = Segment("arc", s, e, 2, center=(0.0, 0.0, 0.0), normal=normal, clockwise=False)
+    t = PathTracker([start(*s), arc])
+    c45, s45 = math.cos(D(45)), math.sin(D(45))
+    pts = np.array([
+        0.13 * (c45 * ei + s45 * ej) + 0.02 * en,  # radially 0.03 out, 0.02 up: hypot(0.03, 0.02)
+        0.1 * (c45 * ei - s45 * ej),  # at -45 deg, outside the sweep: nearest is the start point
+        np.zeros(3),  # the centre: every arc point is r away
+    ])
+    d, _ = t.deviation(pts, rot(n=3))
+    assert d[0] == pytest.approx(math.hypot(0.03, 0.02), abs=1e-13)
+    assert d[1] == pytest.approx(2 * 0.1 * math.sin(D(22.5)), abs=1e-13)
+    assert d[2] == pytest.approx(0.1, abs=1e-13)
+
+
+def test_clockwise_arc_sweeps_the_other_way():
+    # G2 from (0.1, 0) to (0, 0.1) about the origin sweeps 270 deg through -y: the point at
+    # -90 deg (0, -0.1) lies on it, the point at +45 deg is nearest to the ends
+    s, e = (0.1, 0.0, 0.0, 0.0, 0.0, 0.0), (0.0, 0.1, 0.0, 0.0, 0.0, 0.0)
+    t = PathTracker([start(*s), Segment("arc", s, e, 2, center=(0.0, 0.0, 0.0), normal=2, clockwise=True)])
+    c45 = math.cos(D(45))
+    d, _ = t.deviation(np.array([[0.0, -0.1, 0.0], [0.1 * c45, 0.1 * c45, 0.0]]), rot(n=2))
+    assert d[0] == pytest.approx(0.0, abs=1e-13)
+    assert d[1] == pytest.approx(2 * 0.1 * math.sin(D(22.5)), abs=1e-13)
+
+
+def test_helix_with_two_turns():
+    # G3 from (0.1, 0, 0) with P2 (one extra turn) to (0.1, 0, 0.04): two turns, rise 0.02 per
+    # turn. A point 0.02 radially outside the helix point at angle a (height 0.02 a / 2 pi): the
+    # radial direction is normal to the helix tangent, so the distance is 0.02 (the other turn is
+    # 0.02 away in height and 0.02 radially: further).
+    s, e = (0.1, 0.0, 0.0, 0.0, 0.0, 0.0), (0.1, 0.0, 0.04, 0.0, 0.0, 0.0)
+    t = PathTracker([start(*s), Segment("arc", s, e, 2, center=(0.0, 0.0, 0.0), normal=2, turns=1)])
+    a = np.array([0.3, 2.0, 4.0, 7.0, 11.0])
+    pts = np.stack([0.12 * np.cos(a), 0.12 * np.sin(a), 0.02 * a / (2 * np.pi)], 1)
+    axis_pt = np.array([[0.0, 0.0, 0.013]])  # on the axis within the rise: r away
+    d, _ = t.deviation(np.vstack([pts, axis_pt]), rot(n=6))
+    np.testing.assert_allclose(d, [0.02] * 5 + [0.1], atol=1e-12)
+
+
+def test_orientation_deviation_is_the_rotation_angle():
+    # C goes 180 -> 190 deg along the line (innermost Rx): at the middle the programmed C is 185;
+    # a pose with C = 187 deviates by Rx(2 deg), a pose rotated 0.01 rad about the tool y axis by 0.01
+    s = (0.0, 0.0, 0.0, D(90), 0.0, D(180))
+    e = (0.2, 0.0, 0.0, D(90), 0.0, D(190))
+    t = PathTracker([start(*s), Segment("line", s, e, 2)])
+    R_mid = abc_to_matrix(D(90), 0.0, D(185))
+    Ry = abc_to_matrix(0.0, 0.01, 0.0)
+    R = np.stack([abc_to_matrix(D(90), 0.0, D(187)), R_mid @ Ry, R_mid])
+    p = np.array([[0.1, 0.0, 0.0]] * 3)
+    d, ang = t.deviation(p, R)
+    np.testing.assert_allclose(d, 0.0, atol=1e-15)
+    np.testing.assert_allclose(ang, [D(2), 0.01, 0.0], atol=1e-12)
+
+
+def test_rotation_only_segment_takes_the_nearest_orientation_on_its_geodesic():
+    # at a fixed point, C turns 0 -> 90 deg (R = Rx(c)). Rx(30) lies on it; Rx(120) is 30 past the
+    # end; Rx(-20) 20 before the start; Rx(50) Ry(0.2): tr(Rx(-f) Rx(50) Ry(.2)) =
+    # cos .2 + cos(50-f) (1 + cos .2) is largest at f = 50, leaving the angle 0.2.
+    p = (0.5, 0.1, 0.2)
+    s, e = (*p, 0.0, 0.0, 0.0), (*p, 0.0, 0.0, D(90))
+    t = PathTracker([start(*s), Segment("line", s, e, 2)])
+    R = np.stack([abc_to_matrix(0, 0, D(30)), abc_to_matrix(0, 0, D(120)), abc_to_matrix(0, 0, D(-20)),
+                  abc_to_matrix(0, 0, D(50)) @ abc_to_matrix(0, 0.2, 0)])
+    dev = t.measure(np.array([p] * 4), R)
+    np.testing.assert_allclose(dev.orientation_rad, [0.0, D(30), D(20), 0.2], atol=1e-12)
+    np.testing.assert_allclose(dev.position_m, 0.0, atol=1e-15)
+    assert dev.u[0] == pytest.approx(1 / 3, abs=1e-12)
+
+
+def test_turning_at_a_corner_is_measured_against_the_rotation_only_block():
+    # line x 0 -> 0.1, then C 0 -> 90 deg on the spot, then line y 0 -> 0.1. A pose 1 um past the
+    # corner along x, turned 45 deg: nearest in position is the line end (1 um) but it is the
+    # rotation block (1 um too, within tie) that matches the orientation: angle 0.
+    a = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    b = (0.1, 0.0, 0.0, 0.0, 0.0, 0.0)
+    c = (0.1, 0.0, 0.0, 0.0, 0.0, D(90))
+    d_ = (0.1, 0.1, 0.0, 0.0, 0.0, D(90))
+    t = PathTracker([start(*a), Segment("line", a, b, 2), Segment("line", b, c, 3), Segment("line", c, d_, 4)])
+    dev = t.measure(np.array([[0.1 + 1e-6, 0.0, 0.0]]), abc_to_matrix(0, 0, D(45))[None])
+    assert dev.position_m[0] == pytest.approx(1e-6, abs=1e-15)
+    assert dev.orientation_rad[0] == pytest.approx(0.0, abs=1e-12)
+    assert dev.line[0] == 3
+
+
+def test_dwell_and_start_are_points():
+    s = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    t = PathTracker([start(*s), Segment("dwell", s, s, 2, duration=1.0)])
+    d, ang = t.deviation(np.array([[0.0, 0.003, 0.004]]), abc_to_matrix(0, 0, 0.1)[None])
+    assert d[0] == pytest.approx(0.005, abs=1e-15)
+    assert ang[0] == pytest.approx(0.1, abs=1e-12)
+
+
+def test_search_forward_beyond_the_window_and_batches_in_pieces():
+    # 400 segments of 1 mm along x, window 4: poses jump 31 segments at a time; each is 2 um off
+    # in y, so every distance is 2 um. Fed in two calls to check the cursor carries over.
+    n = 400
+    x = np.arange(n + 1) * 1e-3
+    segs = [start()] + [Segment("line", (x[i], 0, 0, 0, 0, 0), (x[i + 1], 0, 0, 0, 0, 0), i + 2) for i in range(n)]
+    t = PathTracker(segs, window=4)
+    k = np.arange(13)
+    px = (31 * k + 0.4) * 1e-3  # inside segment 31 k (source line 31 k + 2)
+    p = np.stack([px, np.full(len(px), 2e-6), np.zeros(len(px))], 1)
+    h = len(p) // 2
+    d1, _ = t.deviation(p[:h], rot(n=h))
+    dev = t.measure(p[h:], rot(n=len(p) - h))
+    np.testing.assert_allclose(np.concatenate([d1, dev.position_m]), 2e-6, atol=1e-15)
+    assert list(dev.line) == list(31 * k[h:] + 2)
+
+
+def test_fifty_thousand_poses_well_under_a_second():
+    # 5000 segments (a 5 m line with C turning by 1e-4 rad per segment), 50,000 poses 1 um off it
+    n, m = 5000, 50_000
+    xs = np.linspace(0.0, 5.0, n + 1)
+    segs = [start()] + [Segment("line", (xs[i], 0, 0, 0, 0, 1e-4 * i), (xs[i + 1], 0, 0, 0, 0, 1e-4 * (i + 1)), i + 2)
+                        for i in range(n)]
+    t = PathTracker(segs)
+    x = np.linspace(0.0, 5.0, m)
+    p = np.stack([x, np.full(m, 1e-6), np.zeros(m)], 1)
+    R = abc_to_matrix(0.0, 0.0, x / 5.0 * n * 1e-4)
+    t0 = time.perf_counter()
+    d, ang = t.deviation(p, R)
+    elapsed = time.perf_counter() - t0
+    np.testing.assert_allclose(d, 1e-6, atol=1e-12)
+    assert ang.max() < 1e-9
+    assert elapsed < 1.0, f"{m} poses took {elapsed:.2f} s"
