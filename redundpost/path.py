@@ -31,10 +31,11 @@ else at the nearer end of ``[0, |w|]``.
 
 Which segment a pose belongs to: the position deviation is the smallest distance over the
 segments looked at. Several segments may be about as near (a corner, a rotation-only block
-between two lines): among those within ``tie_m`` (default 0.1 mm) of the smallest distance, the
-one with the smallest orientation deviation is taken, and its distance, angle and source line are
-returned. So a pose turning on the spot at a corner is measured against the rotation-only block,
-not against the end of the line before it.
+between two lines): the position deviation is always the smallest distance; the orientation
+deviation is the smallest angle among the segments within ``tie_m`` (default 0.1 mm) of it, and the
+source line and progress returned are those of that segment (of the nearest one among equal
+angles, 1e-9 rad). So a pose turning on the spot at a corner is measured against the
+rotation-only block, not against the end of the line before it.
 
 Streaming: poses come in path order, so a cursor (the segment of the last well-tracked pose, one
 nearer than ``lock_m``) only moves forward, and each pose is compared with the segments
@@ -60,6 +61,7 @@ from .rotations import abc_to_matrix, log3, skew
 _EPS_LEN = 1e-9  # m: segments moving less than this are points (the sampler's rotation-only rule)
 _NEWTON_STEPS = 8
 _LOAD_BATCH = 64  # segments prepared per numpy pass
+_ANGLE_TIE = 1e-9  # rad: candidates this close in angle are told apart by distance
 
 
 @dataclass(frozen=True)
@@ -303,9 +305,11 @@ def _choose(s: _Segs, dist: np.ndarray, u: np.ndarray, R: np.ndarray,
     table[rows, cols] = ang
     utab = np.zeros(dist.shape)
     utab[rows, cols] = uu
-    j = np.argmin(table, axis=1)
     ar = np.arange(n)
-    return dist[ar, j], table[ar, j], j, utab[ar, j]
+    amin = table.min(axis=1)
+    near = np.where(table <= (amin + _ANGLE_TIE)[:, None], dist, np.inf)  # equal angles: the nearest
+    j = np.argmin(near, axis=1)
+    return dmin, table[ar, j], j, utab[ar, j]
 
 
 def _orientation(s: _Segs, j: np.ndarray, u: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
