@@ -177,3 +177,14 @@ def test_fifty_thousand_poses_well_under_a_second():
     np.testing.assert_allclose(d, 1e-6, atol=1e-12)
     assert ang.max() < 1e-9
     assert elapsed < 1.0, f"{m} poses took {elapsed:.2f} s"
+
+
+def test_pose_just_after_the_start_is_on_the_line_not_at_the_start_point():
+    # regression: the start point (16 um away) and the line (0 away) have the same orientation;
+    # the position deviation must be the nearest distance, 0, not the start point's 16 um
+    s = (0.0, 0.0, 0.05, D(90), 0.0, D(180))
+    e = (0.3, 0.0, 0.05, D(90), 0.0, D(180))
+    t = PathTracker([start(*s), Segment("line", s, e, 3)])
+    dev = t.measure(np.array([[1.6e-5, 0.0, 0.05]]), rot(D(90), 0.0, D(180)))
+    assert dev.position_m[0] == pytest.approx(0.0, abs=1e-15)
+    assert dev.line[0] == 3
