@@ -180,9 +180,12 @@ class ClikSolver:
         q = self._wrap_revolute(q, self.m.q_home if q_seed is None else q_seed)
         Jt, e = self._task(q, row)
         if not (np.all(np.isfinite(e)) and np.linalg.norm(e[:3]) < 1e-9 and np.linalg.norm(e[3:]) < 1e-9):
+            pitch = math.degrees(abs(pin.rpy.matrixToRpy(np.asarray(R0))[1]))
+            hint = (" - the rpy orientation error is singular at B = +-90 deg; use "
+                    "--orientation-error rotvec" if self.s.orientation_error == "rpy" and abs(pitch - 90) < 1.0 else "")
             raise SolverError(f"start pose is out of reach of the machine (remaining error "
                               f"{np.linalg.norm(e[:3]) * 1000:.3f} mm, "
-                              f"{math.degrees(np.linalg.norm(e[3:])):.3f} deg)", line=line, t=0.0,
+                              f"{math.degrees(np.linalg.norm(e[3:])):.3f} deg){hint}", line=line, t=0.0,
                               file=self.file)
         self.q, self.st, self.prev_row = q, e, row
         return q

@@ -281,6 +281,9 @@ def verdict(report: dict[str, Any], opts: ConvertOptions) -> tuple[bool, list[st
     if em["orientation_dev_deg_max"] > opts.path_tol_deg:
         problems.append(f"emitted orientation deviation {em['orientation_dev_deg_max']:.4g} deg "
                         f"> {opts.path_tol_deg:g} deg")
+    if report["corrector"]["not_converged"]:
+        problems.append(f"exact mode: {report['corrector']['not_converged']} sample(s) above the tolerance "
+                        f"after {report['corrector']['iterations_max']} corrector iterations")
     if not report["lyapunov"]["stable"]:
         problems.append("Lyapunov check failed")
     if report["limits"]["violations"]:

@@ -84,6 +84,7 @@ class ReportBuilder:
     manip_min: float = math.inf
     iterations: int = 0
     iterations_max: int = 0
+    not_converged: int = 0
     violations: list[Violation] = field(default_factory=list)
     singular: list[dict[str, Any]] = field(default_factory=list)
     emitted: dict[str, Any] = field(default_factory=dict)
@@ -129,6 +130,10 @@ class ReportBuilder:
             self.manip_min = min(self.manip_min, float(sol.manipulability[stepped].min()))
         self.iterations += int(sol.iterations.sum())
         self.iterations_max = max(self.iterations_max, int(sol.iterations.max(initial=0)))
+        if self.settings.tol_m is not None:  # capped samples: the corrector gave up above the tolerance
+            tol = self.settings.tol_m
+            over = (np.sqrt(np.sum(e[:, :3] ** 2, axis=1)) > tol) | (sol.angle > tol)
+            self.not_converged += int(np.sum(over))
         self.violations.extend(sol.violations)
         self._intervals(sol)
         if self.keep_series:
@@ -190,7 +195,8 @@ class ReportBuilder:
             "singular_intervals": self.singular,
             "manipulability_min": self.manip_min if math.isfinite(self.manip_min) else None,
             "corrector": {"iterations_total": self.iterations, "iterations_max": self.iterations_max,
-                          "iterations_mean": self.iterations / n if n else 0.0},
+                          "iterations_mean": self.iterations / n if n else 0.0,
+                          "not_converged": self.not_converged},
             "emitted": self.emitted,
         }
         if extra:
@@ -207,8 +213,20 @@ class ReportBuilder:
         return tuple(np.concatenate([s[k] for s in self._series]) for k in range(5))
 
 
+def _rounded(x: Any) -> Any:
+    """Floats to 10 significant digits: stable text for golden-file diffs, far below any tolerance."""
+    if isinstance(x, float):
+        return float(f"{x:.10g}")
+    if isinstance(x, dict):
+        return {k: _rounded(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_rounded(v) for v in x]
+    return x
+
+
 def write_json(path: Path | TextIO, data: dict[str, Any]) -> None:
-    text = json.dumps(data, indent=2, sort_keys=False, allow_nan=False) + "\n"
+    """The report as JSON, floats rounded to 10 significant digits."""
+    text = json.dumps(_rounded(data), indent=2, sort_keys=False, allow_nan=False) + "\n"
     if isinstance(path, Path):
         path.write_text(text)
     else:

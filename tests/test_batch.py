@@ -1,0 +1,62 @@
+"""batch: a folder of programs, one broken among good ones."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from click.testing import CliRunner
+
+from redundpost.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def make_folder(tmp_path: Path) -> Path:
+    indir = tmp_path / "in"
+    (indir / "sub").mkdir(parents=True)
+    shutil.copy(ROOT / "samples" / "line.nc", indir / "line.nc")
+    shutil.copy(ROOT / "samples" / "arc.nc", indir / "arc.ngc")
+    shutil.copy(ROOT / "samples" / "g91.nc", indir / "sub" / "g91.gcode")
+    (indir / "sub" / "broken.nc").write_text("G0 X0 Y0 Z50 A90 B0 C180\nG1 X10 F1000\nG1 X[1+2]\n")
+    (indir / "notes.txt").write_text("not a program\n")
+    return indir
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_batch_converts_the_good_ones_and_reports_the_broken_one(tmp_path: Path) -> None:
+    indir = make_folder(tmp_path)
+    before = snapshot(indir)
+    outdir = tmp_path / "out"
+    result = CliRunner().invoke(main, ["batch", str(indir), "-o", str(outdir), "-j", "2", "-q"])
+    assert result.exit_code == 1, result.output
+    files = snapshot(outdir)
+    for rel in ("line.nc", "arc.ngc", "sub/g91.gcode"):
+        assert rel in files and files[rel].startswith(b"(redundpost")
+        report = rel.rsplit(".", 1)[0] + ".report.json"
+        assert report in files
+    assert not any(name.startswith("sub/broken") for name in files)  # no partial file
+    assert not any(name.endswith(".tmp") for name in files)
+    row = next(ln for ln in result.output.splitlines() if ln.startswith("sub/broken.nc"))
+    assert "ERROR" in row and "broken.nc:3:5:" in row
+    assert "4 files, 3 ok, 1 failed" in result.output
+    assert snapshot(indir) == before  # never writes into INDIR
+
+
+def test_batch_refuses_an_output_folder_inside_the_input(tmp_path: Path) -> None:
+    indir = make_folder(tmp_path)
+    result = CliRunner().invoke(main, ["batch", str(indir), "-o", str(indir / "out")])
+    assert result.exit_code == 2 and "inside the input folder" in result.output
+    assert not (indir / "out").exists()
+
+
+def test_batch_all_good_exits_0(tmp_path: Path) -> None:
+    indir = tmp_path / "in"
+    indir.mkdir()
+    shutil.copy(ROOT / "samples" / "line.nc", indir / "a.nc")
+    result = CliRunner().invoke(main, ["batch", str(indir), "-o", str(tmp_path / "o"), "-j", "1", "-q"])
+    assert result.exit_code == 0, result.output
+    assert "1 files, 1 ok, 0 failed" in result.output

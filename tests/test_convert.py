@@ -1,0 +1,238 @@
+"""End-to-end conversion: the main job of the tool (issue 6)."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import redundpost.clik as clik_module
+from redundpost.cli import main
+from redundpost.convert import ConvertOptions, convert
+from redundpost.errors import UsageError
+from redundpost.machine import load_machine
+
+ROOT = Path(__file__).resolve().parents[1]
+WING = ROOT / "samples" / "wing-edge.nc"
+LINE = ROOT / "samples" / "line.nc"
+AXES = ("E1", "A1", "A2", "A3", "A4", "A5", "A6")
+MOTION = re.compile(r"^N\d+ G[01] ")
+
+
+@pytest.fixture(scope="module")
+def wing(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    folder = tmp_path_factory.mktemp("wing")
+    out, rep = folder / "wing.joint.nc", folder / "wing.json"
+    result = CliRunner().invoke(main, ["convert", str(WING), "-o", str(out), "--report", str(rep), "-q"])
+    assert result.exit_code == 0, result.output
+    return out, json.loads(rep.read_text())
+
+
+def motion_lines(path: Path) -> list[str]:
+    return [ln for ln in path.read_text().splitlines() if MOTION.match(ln)]
+
+
+def axis_values(line: str) -> dict[str, float]:
+    return {k: float(v) for k, v in re.findall(r"\b([A-Z]\d)=(-?\d+\.\d+)", line)}
+
+
+def test_wing_follows_the_path_within_10_um_and_the_rail_travels(wing) -> None:
+    out, rep = wing
+    assert rep["emitted"]["position_dev_mm_max"] < 0.01
+    assert rep["emitted"]["orientation_dev_deg_max"] < 0.01
+    assert rep["rail_mm"]["max"] - rep["rail_mm"]["min"] > 5000.0
+    assert rep["lyapunov"]["stable"] and rep["verdict"]["ok"]
+    # The rail column of the written program itself moves more than 5 m.
+    rail = [axis_values(ln)["E1"] for ln in motion_lines(out)]
+    assert max(rail) - min(rail) > 5000.0
+
+
+def test_every_block_carries_all_seven_axes_with_fixed_decimals(wing) -> None:
+    out, rep = wing
+    lines = motion_lines(out)
+    assert len(lines) == rep["emitted"]["blocks"] == rep["samples"]
+    for ln in lines:
+        words = re.findall(r"\b([A-Z]\d)=(-?\d+\.(\d+))", ln)
+        assert [w[0] for w in words] == list(AXES), ln
+        assert [len(w[2]) for w in words] == [4, 5, 5, 5, 5, 5, 5], ln
+
+
+def test_g93_block_times_add_up_to_the_planned_duration(wing) -> None:
+    out, rep = wing
+    lines = motion_lines(out)
+    assert lines[0].split()[1] == "G0" and all(ln.split()[1] == "G1" for ln in lines[1:])
+    total = sum(60.0 / float(ln.rsplit("F", 1)[1]) for ln in lines[1:])
+    # F has 4 decimals: each block time is exact to ~1e-9 relative.
+    assert total == pytest.approx(rep["duration_s"], rel=1e-7)
+
+
+def test_pass_through_words_and_comments_in_order(wing) -> None:
+    out, _ = wing
+    text = out.read_text().splitlines()
+    first_motion = next(i for i, ln in enumerate(text) if MOTION.match(ln))
+    assert text.index("T1 M6 (router D10)") < text.index("S18000 M3") < first_motion
+    assert text[-2:] == ["M5", "M30"]
+    assert sum(1 for ln in text if ln == "M30") == 1
+
+
+def test_header_names_source_machine_ipo_gains_mode_version(wing) -> None:
+    out, _ = wing
+    head = out.read_text().split("G90 G93")[0]
+    for word in ("redundpost 0.1.0", "source: wing-edge.nc", "machine: kr500-rail", "ipo: 0.004 s",
+                 "K_phi=10", "mode: clik"):
+        assert word in head
+    assert str(ROOT) not in head  # no absolute paths
+
+
+def test_report_has_the_documented_keys(wing) -> None:
+    _, rep = wing
+    for key in ("samples", "ipo_s", "duration_s", "gains", "mode"):
+        assert key in rep
+    assert set(rep["error"]["position_mm"]) >= {"max", "rms"}
+    assert set(rep["error"]["orientation_deg"]) >= {"max", "rms"}
+    for c in ("x", "y", "z", "phi", "theta", "psi"):
+        assert set(rep["error"]["components"][c]) >= {"max_abs", "rms", "sum_abs"}
+    assert set(rep["lyapunov"]) >= {"vdot_model_max", "vdot_measured_max", "negative_fraction", "stable"}
+    assert set(rep["rail_mm"]) >= {"min", "max"}
+    assert rep["limits"]["violations"] == []
+    assert rep["singular_intervals"] == []
+    assert set(rep["emitted"]) >= {"blocks", "position_dev_mm_max", "orientation_dev_deg_max"}
+    # The model V' = -e^T K K e can never be positive.
+    assert rep["lyapunov"]["vdot_model_max"] <= 0.0
+    # rms <= max, and the position norm bounds each component.
+    pm = rep["error"]["position_mm"]
+    assert pm["rms"] <= pm["max"]
+    assert max(rep["error"]["components"][c]["max_abs"] for c in "xyz") <= pm["max"] + 1e-12
+
+
+def test_two_runs_are_byte_identical(wing, tmp_path: Path) -> None:
+    out, _ = wing
+    again = tmp_path / "again.nc"
+    convert(WING, again, ConvertOptions())
+    assert again.read_bytes() == out.read_bytes()
+
+
+def test_stdout_output_and_default_output_name(tmp_path: Path) -> None:
+    src = tmp_path / "line.nc"
+    src.write_bytes(LINE.read_bytes())
+    runner = CliRunner()
+    result = runner.invoke(main, ["convert", str(src), "-o", "-", "-q"])
+    assert result.exit_code == 0
+    assert result.output.startswith("(redundpost 0.1.0 joint program)")
+    result = runner.invoke(main, ["convert", str(src), "-q"])
+    assert result.exit_code == 0
+    default = tmp_path / "line.joint.nc"
+    assert default.read_text() == runner.invoke(main, ["convert", str(src), "-o", "-", "-q"]).output
+    assert src.read_bytes() == LINE.read_bytes()  # input untouched
+
+
+def test_a_crash_mid_run_leaves_no_output(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    calls = {"n": 0}
+    real = clik_module.ClikSolver.run
+
+    def exploding(self, chunk):  # noqa: ANN001
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise RuntimeError("injected solver failure")
+        return real(self, chunk)
+
+    monkeypatch.setattr(clik_module.ClikSolver, "run", exploding)
+    out, rep = tmp_path / "w.nc", tmp_path / "w.json"
+    with pytest.raises(RuntimeError, match="injected"):
+        convert(WING, out, ConvertOptions(report=rep, csv=tmp_path / "w.csv"))
+    assert calls["n"] == 2
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_bad_input_gives_file_line_column_and_no_output(tmp_path: Path) -> None:
+    src = tmp_path / "bad.nc"
+    src.write_text("G0 X0 Y0 Z50 A90 B0 C180\nG1 X10 F1000\nG1 X#1\n")
+    out = tmp_path / "bad.joint.nc"
+    result = CliRunner().invoke(main, ["convert", str(src), "-o", str(out)])
+    assert result.exit_code == 2
+    assert f"{src}:3:5:" in result.output and "Traceback" not in result.output
+    assert not out.exists()
+
+
+def test_missing_input_file(tmp_path: Path) -> None:
+    result = CliRunner().invoke(main, ["convert", str(tmp_path / "nope.nc")])
+    assert result.exit_code == 2 and "nope.nc" in result.output and "Traceback" not in result.output
+
+
+def test_refused_options() -> None:
+    with pytest.raises(UsageError, match="--every"):
+        convert(LINE, "-", ConvertOptions(every=0))
+    with pytest.raises(UsageError, match="exclude"):
+        convert(LINE, "-", ConvertOptions(every=2, chord_tol_mm=0.01))
+    with pytest.raises(UsageError, match="stability bound"):
+        convert(LINE, "-", ConvertOptions(gains="1,1,1,10,2,600"))
+    with pytest.raises(UsageError, match="overwrite the input"):
+        convert(LINE, LINE, ConvertOptions())
+
+
+def test_every_n_keeps_block_ends(tmp_path: Path) -> None:
+    full, sparse = tmp_path / "full.nc", tmp_path / "sparse.nc"
+    convert(WING, full, ConvertOptions())
+    r = convert(WING, sparse, ConvertOptions(every=10))
+    n_full, n_sparse = len(motion_lines(full)), len(motion_lines(sparse))
+    blocks = 243  # motion blocks of the wing program (N50 .. the retract), each end kept
+    assert n_full / 10 <= n_sparse <= n_full / 10 + blocks + 2
+    assert r.report["emitted"]["position_dev_mm_max"] < 0.01
+
+
+def test_chord_tolerance_drops_blocks_and_stays_within_it(tmp_path: Path) -> None:
+    out = tmp_path / "chord.nc"
+    r = convert(LINE, out, ConvertOptions(chord_tol_mm=0.005))
+    n = len(motion_lines(out))
+    assert n < r.report["samples"] / 5
+    assert r.report["emitted"]["position_dev_mm_max"] < 0.005 + 0.002  # + rounding of the written values
+
+
+def test_csv_has_one_row_per_sample(tmp_path: Path) -> None:
+    csv = tmp_path / "s.csv"
+    r = convert(LINE, tmp_path / "o.nc", ConvertOptions(csv=csv))
+    rows = csv.read_text().splitlines()
+    assert rows[0].startswith("t_s,line,e_x_mm")
+    assert len(rows) == r.report["samples"] + 1
+
+
+def test_limit_violation_stops_or_is_reported(tmp_path: Path) -> None:
+    # Rail stroke cut to 1200 mm (the start puts the rail at the TCP x, 1000 mm): the 1500 mm line needs the rail beyond it.
+    m = load_machine()
+    folder = tmp_path / "cell"
+    folder.mkdir()
+    toml = (Path(m.toml_path)).read_text().replace("max = 8500.0", "max = 1200.0")
+    (folder / "cell.toml").write_text(toml.replace('urdf = "kr500-rail.urdf"', f'urdf = "{m.urdf_path}"'))
+    out = tmp_path / "o.nc"
+    result = CliRunner().invoke(main, ["convert", str(LINE), "-o", str(out), "--machine", str(folder / "cell.toml")])
+    assert result.exit_code == 1 and "E1" in result.output and "limit" in result.output
+    assert not out.exists()
+    result = CliRunner().invoke(main, ["convert", str(LINE), "-o", str(out), "--machine", str(folder / "cell.toml"),
+                                       "--allow-limits", "--report", str(tmp_path / "r.json")])
+    assert result.exit_code == 1 and out.exists()
+    rep = json.loads((tmp_path / "r.json").read_text())
+    v = rep["limits"]["violations"][0]
+    assert v["axis"] == "E1" and v["limit"] == 1200.0 and v["value"] > 1200.0 and v["line"] == 4  # N30 G1 X1500 is line 4
+
+
+def test_exact_mode_is_exact(tmp_path: Path) -> None:
+    r = convert(LINE, tmp_path / "o.nc", ConvertOptions(tol_mm=1e-6))
+    assert r.report["error"]["position_mm"]["max"] <= 1e-6
+    assert r.report["corrector"]["iterations_total"] > 0
+    assert r.report["mode"].startswith("exact")
+
+
+def test_written_values_match_the_solver_to_their_decimals(tmp_path: Path) -> None:
+    # Independent of the report: FK of the written values of the straight line program stays on
+    # the line y = 0, z = 50 mm (program frame) within the CLIK error plus rounding.
+    out = tmp_path / "o.nc"
+    convert(LINE, out, ConvertOptions())
+    m = load_machine()
+    vals = np.array([[axis_values(ln)[a] for a in AXES] for ln in motion_lines(out)])
+    P, _ = m.fk_batch(m.from_output(vals))
+    assert np.abs(P[:, 1]).max() < 1e-5 and np.abs(P[:, 2] - 0.05).max() < 1e-5
+    assert P[:, 0].min() > -1e-5 and P[:, 0].max() < 1.5 + 1e-5
