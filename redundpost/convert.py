@@ -123,26 +123,25 @@ class _EmittedCheck:
         self.pos_line = 0
         self.blocks = 0
 
-    def add(self, values: list[list[float]], lines: list[int]) -> None:
-        if not values:
+    def add(self, values: np.ndarray, lines: np.ndarray) -> None:
+        """Written blocks (k, axes) in output units, with their source lines."""
+        if not len(values):
             return
-        V = np.array(values)
-        poses = []
-        src_lines = []
-        for i, v in enumerate(V):
-            if self.prev is not None:
-                poses.append(0.5 * (self.prev + v))
-                src_lines.append(lines[i])
-            poses.append(v)
-            src_lines.append(lines[i])
-            self.prev = v
-        P, R = self.m.fk_batch(self.m.from_output(np.array(poses)))
+        prev = values[:1] if self.prev is None else self.prev[None]
+        mids = 0.5 * (np.vstack([prev, values[:-1]]) + values)
+        poses = np.empty((2 * len(values), values.shape[1]))
+        poses[0::2], poses[1::2] = mids, values  # path order: midpoint, then the block it leads to
+        src = np.repeat(np.asarray(lines), 2)
+        if self.prev is None:
+            poses, src = poses[1:], src[1:]  # the first block has no midpoint before it
+        P, R = self.m.fk_batch(self.m.from_output(poses))
         dpos, drot = self.tracker.deviation(P, R)
         i = int(np.argmax(dpos))
         if dpos[i] > self.pos_max:
-            self.pos_max, self.pos_line = float(dpos[i]), src_lines[i]
+            self.pos_max, self.pos_line = float(dpos[i]), int(src[i])
         self.rot_max = max(self.rot_max, float(np.max(drot)))
         self.blocks += len(values)
+        self.prev = values[-1].copy()
 
     def as_dict(self) -> dict[str, Any]:
         return {"blocks": self.blocks, "position_dev_mm_max": self.pos_max * 1e3,
@@ -253,23 +252,31 @@ def _run(src: Path, target: Path | None, opts: ConvertOptions, m: Machine, s: Cl
 
 def _emit_chunk(writer: JointWriter, check: _EmittedCheck, sol: SolutionChunk, keep: np.ndarray,
                 pending: list, t_prev: float | None, m: Machine) -> float | None:
-    """Write the kept samples of a chunk (with the events due before each) and check them."""
+    """Write the kept samples of a chunk, each run of blocks preceded by the events due before it."""
     ch = sol.samples
-    values = m.to_output(sol.q)
-    written, lines = [], []
-    for i in np.flatnonzero(keep).tolist():
-        g = ch.index0 + i
-        due = [ev for k, ev in pending if k <= g]
-        if due:
+    rows = np.flatnonzero(keep)
+    if not len(rows):
+        return t_prev
+    t = ch.t[rows]
+    dts = np.diff(np.concatenate([[t[0] if t_prev is None else t_prev], t]))
+    values = m.to_output(sol.q[rows])
+    g = ch.index0 + rows
+    # Split the kept rows where events fall due: an event at sample k goes before the first kept
+    # row with global index >= k.
+    cuts = sorted({int(np.searchsorted(g, k)) for k, _ in pending if k <= g[-1]})
+    start = 0
+    written = []
+    for cut in cuts + [len(rows)]:
+        due = [ev for k, ev in pending if k <= (g[cut] if cut < len(rows) else g[-1])]
+        if cut < len(rows) and due:
+            if cut > start:
+                written.append(writer.blocks(values[start:cut], dts[start:cut]))
             writer.events(due)
-            pending[:] = [(k, ev) for k, ev in pending if k > g]
-        dt = 0.0 if t_prev is None else float(ch.t[i] - t_prev)
-        block = writer.block(values[i], dt, int(ch.line[i]))
-        t_prev = float(ch.t[i])
-        written.append(block.values)
-        lines.append(block.line)
-    check.add(written, lines)
-    return t_prev
+            pending[:] = [(k, ev) for k, ev in pending if k > g[cut]]
+            start = cut
+    written.append(writer.blocks(values[start:], dts[start:]))
+    check.add(np.vstack(written), ch.line[rows])
+    return float(t[-1])
 
 
 def verdict(report: dict[str, Any], opts: ConvertOptions) -> tuple[bool, list[str]]:

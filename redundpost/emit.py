@@ -25,7 +25,6 @@ Output format (the reader in :mod:`redundpost.joint_program` parses exactly this
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass
 from typing import TextIO
 
 import numpy as np
@@ -39,23 +38,6 @@ DECIMALS = {"prismatic": 4, "revolute": 5}
 """Decimals written per axis kind: mm to 0.1 um, deg to 1e-5 deg."""
 
 
-@dataclass
-class Block:
-    """One emitted motion block: joint values (output order, rounded as written) and timing."""
-
-    number: int
-    rapid: bool
-    values: list[float]  # output units, exactly the written decimals
-    dt: float  # s since the previous block (0 for the first)
-    line: int  # source block line
-    text: str  # the written line
-
-
-def _no_negative_zero(word: str) -> str:
-    """``-0.00000`` (a value that rounds to zero from below) is written ``0.00000``."""
-    return word[1:] if word.startswith("-") and not word.strip("-0.") else word
-
-
 def comment(text: str) -> str:
     """A ``( )`` comment; parentheses inside become brackets so the comment cannot end early."""
     return "(" + text.replace("(", "[").replace(")", "]") + ")"
@@ -67,10 +49,12 @@ class JointWriter:
     def __init__(self, out: TextIO, machine: Machine, header: Iterable[str]) -> None:
         self.out, self.m = out, machine
         self.number = 0
-        self.blocks = 0
+        self.n_blocks = 0
         self.ended = False
-        self._fmt = [f"{{:.{DECIMALS[a.kind]}f}}" for a in machine.axes]
-        self._names = [a.name for a in machine.axes]
+        self._decimals = [DECIMALS[a.kind] for a in machine.axes]
+        axes = " ".join(f"{a.name}={{:.{DECIMALS[a.kind]}f}}" for a in machine.axes)
+        self._g0 = f"N{{}} G0 {axes}\n"
+        self._g1 = f"N{{}} G1 {axes} F{{:.4f}}\n"
         for line in header:
             out.write(comment(line) + "\n")
         out.write("G90 G93\n")
@@ -90,19 +74,24 @@ class JointWriter:
         if group:
             self.out.write(" ".join(group) + "\n")
 
-    def block(self, values: np.ndarray, dt: float, line: int) -> Block:
-        """Write one motion block; the first is a G0 to the start posture, the rest G93 G1."""
-        self.number += 10
-        words = [_no_negative_zero(f.format(v)) for f, v in zip(self._fmt, values.tolist())]
-        rapid = self.blocks == 0
-        axes = " ".join(f"{n}={w}" for n, w in zip(self._names, words))
-        if rapid:
-            text = f"N{self.number} G0 {axes}"
-        else:
-            text = f"N{self.number} G1 {axes} F{60.0 / dt:.4f}"
-        self.out.write(text + "\n")
-        self.blocks += 1
-        return Block(self.number, rapid, [float(w) for w in words], dt, line, text)
+    def blocks(self, values: np.ndarray, dts: np.ndarray) -> np.ndarray:
+        """Write motion blocks (values (k, axes) in output units, dts (k,) s since the previous
+        block); the first block of the program is a G0 to the start posture, the rest G93 G1.
+        Returns the values as written (rounded to the written decimals)."""
+        written = np.empty_like(values, dtype=float)
+        for j, d in enumerate(self._decimals):
+            written[:, j] = np.round(values[:, j], d)
+        written += 0.0  # -0.0 (rounded up from a tiny negative) is written 0.0
+        out = []
+        for row, dt in zip(written.tolist(), np.asarray(dts, dtype=float).tolist()):
+            self.number += 10
+            if self.n_blocks == 0:
+                out.append(self._g0.format(self.number, *row))
+            else:
+                out.append(self._g1.format(self.number, *row, 60.0 / dt))
+            self.n_blocks += 1
+        self.out.write("".join(out))
+        return written
 
     def finish(self) -> None:
         """Program end (M30) unless the program's own M2/M30 was passed through."""

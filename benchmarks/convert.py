@@ -1,0 +1,78 @@
+"""End-to-end conversion speed (parse + sample + CLIK + emit + report) and peak memory.
+
+    python benchmarks/convert.py
+
+Runs each case in a fresh subprocess (so each peak RSS is that run's own) after one warm-up run
+that lets numba load its cached kernels: the bundled wing sample (~24,600 IPO samples) and
+generated programs of ~100,000 and ~500,000 samples (back-and-forth passes over the wing with a
+changing tool orientation). Prints IPO samples per second and the peak resident memory; flat
+memory means the two generated sizes peak at about the same RSS. Target: >= 50,000 samples/s.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def generate(path: Path, passes: int) -> None:
+    """Back-and-forth passes over x 0..6000 mm, 20 mm blocks, F6000, orientation varying."""
+    lines = ["G90 G21 G94", "G0 X0 Y0 Z20 A90 B0 C180", "G1 Z0 F6000"]
+    for k in range(passes):
+        xs = range(0, 6001, 20) if k % 2 == 0 else range(6000, -1, -20)
+        y = -30.0 + (k % 13) * 5.0
+        for x in xs:
+            u = x / 6000.0
+            lines.append(f"G1 X{x} Y{y + 5 * math.sin(6 * math.pi * u):.3f} Z{3 * u:.3f} "
+                         f"A{90 + 4 * math.sin(math.pi * u):.3f} B{5 * math.sin(2 * math.pi * u):.3f} C180")
+    lines += ["G1 Z20", "M30"]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def one(src: str) -> None:
+    """Child process: convert ``src`` and print samples, seconds and peak RSS as JSON."""
+    from redundpost.convert import ConvertOptions, convert
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        r = convert(src, Path(tmp) / "out.nc", ConvertOptions(report=Path(tmp) / "r.json"))
+        dt = time.perf_counter() - t0
+    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    print(json.dumps({"samples": r.report["samples"], "seconds": dt, "peak_rss_mb": rss_mb}))
+
+
+def run_child(src: Path) -> dict:
+    out = subprocess.run([sys.executable, __file__, "--one", str(src)], check=True, capture_output=True, text=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    wing = ROOT / "samples" / "wing-edge.nc"
+    run_child(wing)  # warm-up: numba compiles or loads its cache
+    with tempfile.TemporaryDirectory() as tmp:
+        cases = [("wing-edge.nc", wing)]
+        for passes, label in ((7, "generated ~100k samples"), (34, "generated ~500k samples")):
+            path = Path(tmp) / f"gen{passes}.nc"
+            generate(path, passes)
+            cases.append((label, path))
+        print(f"{'program':<26} {'samples':>9} {'seconds':>8} {'samples/s':>10} {'peak RSS MB':>12}")
+        for label, path in cases:
+            r = run_child(path)
+            print(f"{label:<26} {r['samples']:>9} {r['seconds']:>8.2f} {r['samples'] / r['seconds']:>10.0f}"
+                  f" {r['peak_rss_mb']:>12.1f}")
+    print("target: >= 50,000 samples/s on one core; peak memory flat in program length")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 3 and sys.argv[1] == "--one":
+        one(sys.argv[2])
+    else:
+        main()
