@@ -116,7 +116,7 @@ class _EmittedCheck:
 
     def __init__(self, m: Machine, src: Path) -> None:
         self.m = m
-        self.tracker = PathTracker(read_program(src))
+        self.tracker = PathTracker(read_program(src), window=4)  # poses arrive in exact path order
         self.prev: np.ndarray | None = None
         self.pos_max = 0.0
         self.rot_max = 0.0

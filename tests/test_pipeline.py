@@ -1,0 +1,65 @@
+"""The stages chained: G91 equivalence through parse -> interpret -> sample, and the plot option."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from redundpost.convert import ConvertOptions, convert
+from redundpost.errors import RedundpostError
+from redundpost.machine import load_machine
+from redundpost.pipeline import sample_file_all
+
+ROOT = Path(__file__).resolve().parents[1]
+
+INCREMENTAL = """G90 G21 G94
+G0 X0 Y0 Z50 A90 B0 C180
+G91
+G1 X300 F4000
+G1 Y40 Z-20
+G1 X300 A5
+G2 X100 Y0 I50 J0
+G90
+M30
+"""
+# The same path written absolutely, by hand: 0+300, 0+40 / 50-20, 300+300 / 90+5, 600+100.
+ABSOLUTE = """G90 G21 G94
+G0 X0 Y0 Z50 A90 B0 C180
+G90
+G1 X300 F4000
+G1 Y40 Z30
+G1 X600 A95
+G2 X700 Y40 I50 J0
+G90
+M30
+"""
+
+
+def test_g91_program_gives_the_samples_of_its_absolute_equivalent(tmp_path: Path) -> None:
+    m = load_machine()
+    inc, ab = tmp_path / "inc.nc", tmp_path / "abs.nc"
+    inc.write_text(INCREMENTAL)
+    ab.write_text(ABSOLUTE)
+    a, b = sample_file_all(inc, m), sample_file_all(ab, m)
+    assert len(a.t) == len(b.t) > 1000
+    np.testing.assert_allclose(a.t, b.t, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a.p, b.p, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a.R, b.R, rtol=0, atol=1e-12)
+    assert np.array_equal(a.line, b.line) and np.array_equal(a.block_end, b.block_end)
+
+
+def test_plot_writes_the_two_figures_or_says_what_is_missing(tmp_path: Path) -> None:
+    src = ROOT / "samples" / "line.nc"
+    plots = tmp_path / "plots"
+    if importlib.util.find_spec("matplotlib") is None:
+        with pytest.raises(RedundpostError, match=r"pip install 'redundpost\[plot\]'"):
+            convert(src, tmp_path / "o.nc", ConvertOptions(plot=plots))
+        assert not (tmp_path / "o.nc").exists()
+    else:
+        convert(src, tmp_path / "o.nc", ConvertOptions(plot=plots))
+        names = sorted(p.name for p in plots.iterdir())
+        assert names == ["line.lyapunov.png", "line.position_error.png"]
+        assert all((plots / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for n in names)
