@@ -29,6 +29,7 @@ from . import __version__
 from .clik import ClikSettings, ClikSolver, SolutionChunk, check_gains, parse_gains
 from .emit import ChordSelector, EverySelector, JointWriter
 from .errors import UsageError
+from .files import temp_beside
 from .machine import GAIN_NAMES, Machine, load_machine
 from .path import PathTracker
 from .pipeline import read_program, sample_file
@@ -157,11 +158,9 @@ class _Outputs:
 
     def open(self, target: Path) -> TextIO:
         target = Path(target)
-        folder = target.parent if str(target.parent) else Path(".")
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+        fd, tmp = temp_beside(target)
         fh = self.stack.enter_context(os.fdopen(fd, "w", encoding="utf-8", newline="\n"))
-        self.pending.append((Path(tmp), target))
+        self.pending.append((tmp, target))
         return fh
 
     def commit(self) -> None:

@@ -44,7 +44,6 @@ import math
 import multiprocessing as mp
 import os
 import re
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
@@ -56,6 +55,7 @@ from scipy.optimize import differential_evolution
 
 from .clik import PRESETS, ClikSettings, ClikSolver
 from .errors import MachineError, SolverError, UsageError
+from .files import temp_beside
 from .machine import GAIN_NAMES, Machine, load_machine
 from .pipeline import sample_file_all
 from .sampling import SampleChunk
@@ -450,9 +450,7 @@ def write_toml(machine: Machine, gains: np.ndarray, out: str | Path, ipo_s: floa
     if ipo_s is not None and float(ipo_s) != machine.ipo_s:
         lines = _set_key(lines, "ipo", "clock_s", repr(float(ipo_s)), "s: the clock the gains were tuned at")
     text = "\n".join(lines) + "\n"
-    folder = out.parent if str(out.parent) else Path(".")
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=folder)
-    tmp = Path(tmp_name)
+    fd, tmp = temp_beside(out)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fh.write(text)

@@ -236,3 +236,14 @@ def test_written_values_match_the_solver_to_their_decimals(tmp_path: Path) -> No
     P, _ = m.fk_batch(m.from_output(vals))
     assert np.abs(P[:, 1]).max() < 1e-5 and np.abs(P[:, 2] - 0.05).max() < 1e-5
     assert P[:, 0].min() > -1e-5 and P[:, 0].max() < 1.5 + 1e-5
+
+
+def test_outputs_get_ordinary_file_permissions(tmp_path: Path) -> None:
+    import os
+
+    out = tmp_path / "o.nc"
+    convert(LINE, out, ConvertOptions(report=tmp_path / "r.json"))
+    mask = os.umask(0)
+    os.umask(mask)
+    for p in (out, tmp_path / "r.json"):
+        assert p.stat().st_mode & 0o777 == 0o666 & ~mask
