@@ -64,10 +64,6 @@ def check_command(files: tuple[str, ...]) -> None:
         sys.exit(2)
 
 
-if __name__ == "__main__":  # pragma: no cover
-    main()
-
-
 # --- machine -----------------------------------------------------------------------------------
 
 MACHINE_HELP = "Built-in machine name or path to a machine TOML file."
@@ -305,3 +301,7 @@ def verify_command(joint_program: str, source: str, machine_spec: str, tol_mm: f
     click.echo(result.line())
     if not result.passed:
         sys.exit(1)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()
