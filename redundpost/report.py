@@ -264,25 +264,26 @@ def write_plots(folder: Path, builder: ReportBuilder, stem: str) -> list[Path]:
         raise RedundpostError("--plot needs matplotlib: pip install 'redundpost[plot]'") from None
     t, e, _V, model, meas = builder.series()
     folder.mkdir(parents=True, exist_ok=True)
-    paths = []
+    position = [(f"e_{c}", e[:, j] * 1e3) for j, c in enumerate("xyz")]
+    lyapunov = [("V' measured (eq. 14)", meas), ("V' model -e^T K K e (eq. 16)", model)]
+    return [
+        _figure(plt, folder / f"{stem}.position_error.png", t, position, "position error in mm",
+                "Path error e, position of the TCP (cf. Fig. 3)"),
+        _figure(plt, folder / f"{stem}.lyapunov.png", t, lyapunov, "dV/dt",
+                "Time derivative of the Lyapunov function (cf. Fig. 4)"),
+    ]
+
+
+def _figure(plt: Any, path: Path, t: np.ndarray, curves: list[tuple[str, np.ndarray]], ylabel: str,
+            title: str) -> Path:
+    """One time plot, saved without a software/date stamp."""
     fig, ax = plt.subplots(figsize=(9, 4))
-    for j, name in enumerate(("e_x", "e_y", "e_z")):
-        ax.plot(t, e[:, j] * 1e3, label=name, lw=0.8)
-    ax.set(xlabel="t in s", ylabel="position error in mm", title="Path error e, position of the TCP (cf. Fig. 3)")
+    for label, y in curves:
+        ax.plot(t, y, label=label, lw=0.8)
+    ax.set(xlabel="t in s", ylabel=ylabel, title=title)
     ax.legend()
     ax.grid(alpha=0.3)
-    paths.append(folder / f"{stem}.position_error.png")
     fig.tight_layout()
-    fig.savefig(paths[-1], dpi=120, metadata={"Software": None})
+    fig.savefig(path, dpi=120, metadata={"Software": None})
     plt.close(fig)
-    fig, ax = plt.subplots(figsize=(9, 4))
-    ax.plot(t, meas, label="V' measured (eq. 14)", lw=0.8)
-    ax.plot(t, model, label="V' model -e^T K K e (eq. 16)", lw=0.8)
-    ax.set(xlabel="t in s", ylabel="dV/dt", title="Time derivative of the Lyapunov function (cf. Fig. 4)")
-    ax.legend()
-    ax.grid(alpha=0.3)
-    paths.append(folder / f"{stem}.lyapunov.png")
-    fig.tight_layout()
-    fig.savefig(paths[-1], dpi=120, metadata={"Software": None})
-    plt.close(fig)
-    return paths
+    return path
