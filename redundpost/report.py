@@ -89,21 +89,25 @@ class ReportBuilder:
     singular: list[dict[str, Any]] = field(default_factory=list)
     emitted: dict[str, Any] = field(default_factory=dict)
     _e_prev: np.ndarray | None = None
+    _t_prev: float = 0.0
     _open_interval: dict[str, Any] | None = None
     _series: list[tuple[np.ndarray, ...]] = field(default_factory=list)
 
+    def _dt(self, sol: SolutionChunk) -> np.ndarray:
+        """Time step of each sample in s (0 for the run's first sample)."""
+        t = sol.samples.t
+        return np.diff(np.concatenate([[t[0] if self._e_prev is None else self._t_prev], t]))
+
     def vdot(self, sol: SolutionChunk) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """V, V'_model, V'_measured per sample of a chunk (units: m^2/s and m^2/s^2 mixed with rad)."""
+        """V, V'_model and V'_measured per sample of a chunk (e in m and rad, K in 1/s)."""
         K = self.settings.gains
         e = sol.e
         V = 0.5 * np.einsum("ij,j,ij->i", e, K, e)
         model = -np.einsum("ij,j,ij->i", e, K * K, e)
         prev = np.vstack([e[:1] if self._e_prev is None else self._e_prev[None], e[:-1]])
-        dt = np.diff(np.concatenate([[sol.samples.t[0]], sol.samples.t]))
-        if self._e_prev is not None:
-            dt[0] = sol.samples.t[0] - self._t_prev
-        with np.errstate(divide="ignore", invalid="ignore"):
-            meas = np.where(dt > 0, np.einsum("ij,j,ij->i", e, K, e - prev) / np.where(dt > 0, dt, 1.0), 0.0)
+        dt = self._dt(sol)
+        safe = np.where(dt > 0, dt, 1.0)
+        meas = np.where(dt > 0, np.einsum("ij,j,ij->i", e, K, e - prev) / safe, 0.0)
         return V, model, meas
 
     def add(self, sol: SolutionChunk) -> None:
@@ -116,7 +120,7 @@ class ReportBuilder:
         self.pos.add(np.sqrt(np.sum(e[:, :3] ** 2, axis=1)))
         self.rot.add(sol.angle)
         V, model, meas = self.vdot(sol)
-        valid = np.diff(np.concatenate([[ch.t[0] if self._e_prev is None else self._t_prev], ch.t])) > 0
+        valid = self._dt(sol) > 0
         self.vdot_model_max = max(self.vdot_model_max, float(model.max()))
         if valid.any():
             self.vdot_meas_max = max(self.vdot_meas_max, float(meas[valid].max()))
