@@ -2,8 +2,8 @@
 
     python benchmarks/convert.py
 
-Runs each case in a fresh subprocess (so each peak RSS is that run's own) after one warm-up run
-that lets numba load its cached kernels: the bundled wing sample (~24,600 IPO samples) and
+Runs each case in a fresh subprocess (so each peak RSS is that run's own); inside it a small
+conversion first pays the one-time start-up (numba loading its cached kernels), printed apart: the bundled wing sample (~24,600 IPO samples) and
 generated programs of ~100,000 and ~500,000 samples (back-and-forth passes over the wing with a
 changing tool orientation). Prints IPO samples per second and the peak resident memory; flat
 memory means the two generated sizes peak at about the same RSS. Target: >= 50,000 samples/s.
@@ -38,15 +38,18 @@ def generate(path: Path, passes: int) -> None:
 
 
 def one(src: str) -> None:
-    """Child process: convert ``src`` and print samples, seconds and peak RSS as JSON."""
+    """Child process: one small conversion (loads numba's cached kernels: the per-process start-up
+    cost), then ``src``; prints samples, seconds, start-up seconds and peak RSS as JSON."""
     from redundpost.convert import ConvertOptions, convert
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
+        convert(ROOT / "samples" / "line.nc", Path(tmp) / "warm.nc", ConvertOptions())
+        t1 = time.perf_counter()
         r = convert(src, Path(tmp) / "out.nc", ConvertOptions(report=Path(tmp) / "r.json"))
-        dt = time.perf_counter() - t0
+        dt = time.perf_counter() - t1
     rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    print(json.dumps({"samples": r.report["samples"], "seconds": dt, "peak_rss_mb": rss_mb}))
+    print(json.dumps({"samples": r.report["samples"], "seconds": dt, "startup_s": t1 - t0, "peak_rss_mb": rss_mb}))
 
 
 def run_child(src: Path) -> dict:
@@ -63,11 +66,13 @@ def main() -> None:
             path = Path(tmp) / f"gen{passes}.nc"
             generate(path, passes)
             cases.append((label, path))
-        print(f"{'program':<26} {'samples':>9} {'seconds':>8} {'samples/s':>10} {'peak RSS MB':>12}")
+        print(f"{'program':<26} {'samples':>9} {'seconds':>8} {'samples/s':>10} {'peak RSS MB':>12} {'start-up s':>11}")
         for label, path in cases:
             r = run_child(path)
             print(f"{label:<26} {r['samples']:>9} {r['seconds']:>8.2f} {r['samples'] / r['seconds']:>10.0f}"
-                  f" {r['peak_rss_mb']:>12.1f}")
+                  f" {r['peak_rss_mb']:>12.1f} {r['startup_s']:>11.2f}")
+    print("samples/s: parse + sample + CLIK + emit + report + emitted-path check, after the process's")
+    print("one-time start-up (numba loading its cached kernels, timed on samples/line.nc: start-up s)")
     print("target: >= 50,000 samples/s on one core; peak memory flat in program length")
 
 
