@@ -154,6 +154,7 @@ class _Outputs:
 
     def __init__(self) -> None:
         self.pending: list[tuple[Path, Path]] = []
+        self.staging: list[Path] = []
         self.stack = ExitStack()
 
     def open(self, target: Path) -> TextIO:
@@ -163,17 +164,36 @@ class _Outputs:
         self.pending.append((tmp, target))
         return fh
 
+    def stage_dir(self, folder: Path) -> None:
+        """A temporary folder (for the plots) removed at the end either way."""
+        self.staging.append(folder)
+
     def commit(self) -> None:
         self.stack.close()
         for tmp, target in self.pending:
+            target.parent.mkdir(parents=True, exist_ok=True)
             os.replace(tmp, target)
         self.pending = []
+        self._clean()
 
     def discard(self) -> None:
         self.stack.close()
         for tmp, _ in self.pending:
             tmp.unlink(missing_ok=True)
         self.pending = []
+        self._clean()
+
+    def _clean(self) -> None:
+        for folder in self.staging:
+            shutil.rmtree(folder, ignore_errors=True)
+        self.staging = []
+
+
+def _folder_of(target: Path) -> Path:
+    """The existing folder a new file or folder ``target`` will be created in (made if missing)."""
+    parent = target.parent if str(target.parent) else Path(".")
+    parent.mkdir(parents=True, exist_ok=True)
+    return parent
 
 
 def convert(src: str | Path, out: str | Path | None, opts: ConvertOptions,
@@ -240,7 +260,10 @@ def _run(src: Path, target: Path | None, opts: ConvertOptions, m: Machine, s: Cl
     if opts.report is not None:
         write_json(outputs.open(opts.report), report)
     if opts.plot is not None:
-        write_plots(Path(opts.plot), builder, src.stem)
+        staging = Path(tempfile.mkdtemp(prefix=".redundpost-plots.", dir=_folder_of(Path(opts.plot))))
+        outputs.stage_dir(staging)
+        for png in write_plots(staging, builder, src.stem):
+            outputs.pending.append((png, Path(opts.plot) / png.name))
     if buffer is not None:  # stdout gets the program only once the whole run succeeded
         buffer.seek(0)
         shutil.copyfileobj(buffer, stdout)
