@@ -181,6 +181,7 @@ def convert_command(program: Path, output: str | None, report: Path | None, csv:
                 state["at"] = max(state["at"], line)
 
             result = convert(program, output, opts, progress=progress, warn=warn)
+            bar.update(total - state["at"])  # the lines after the last motion block
     else:
         result = convert(program, output, opts, warn=warn)
     if not quiet:
