@@ -152,7 +152,7 @@ def test_arm_alone_cannot_follow_6m(machine: Machine, line6: list[SampleChunk], 
     span = arm_alone_x_span(0.6, -2.0)
     assert span < 6.0
     assert 3.9 < span < 4.0  # sanity of the hand numbers
-    locked = machine_variant(tmp_path, {"weight = 1.0": "weight = 1e12"})
+    locked = machine_variant(tmp_path, {"weight = 0.1 ": "weight = 1e12 "})  # the rail's weight
     with pytest.raises(SolverError) as err:
         run(line6, locked)
     s_fail = 0.1 * err.value.t - 0.0025  # path length at the failure time (trapezoid, see LINE6)
@@ -165,14 +165,17 @@ def test_arm_alone_cannot_follow_6m(machine: Machine, line6: list[SampleChunk], 
 # --- 2. plain pseudoinverse reproduced independently ----------------------------------------
 
 
-def plain_pinv_run(m: Machine, q0: np.ndarray, chunk: SampleChunk, gains: np.ndarray) -> np.ndarray:
-    """Eq. 9 with J^T (J J^T)^-1, geometric Jacobian and log3 errors, numpy + Pinocchio only."""
+def plain_pinv_run(m: Machine, q0: np.ndarray, chunk: SampleChunk, gains: np.ndarray,
+                   winv: np.ndarray | None = None) -> np.ndarray:
+    """Eq. 9 with J^T (J J^T)^-1 (or W^-1 J^T (J W^-1 J^T)^-1), geometric Jacobian and log3
+    errors, numpy + Pinocchio only."""
     model, data = m.model, m.model.createData()
     fid = model.getFrameId(m.tcp_frame)
     wTp = m.world_T_program
     Rpw = wTp.rotation.T
     B = np.zeros((6, 6))
     B[:3, :3] = B[3:, 3:] = Rpw
+    Winv = np.eye(len(q0)) if winv is None else np.diag(winv)
     qs = [q0.copy()]
     q = q0.copy()
     for i in range(1, len(chunk)):
@@ -181,12 +184,16 @@ def plain_pinv_run(m: Machine, q0: np.ndarray, chunk: SampleChunk, gains: np.nda
         e = np.concatenate([chunk.p[i - 1] - act.translation, pin.log3(chunk.R[i - 1] @ act.rotation.T)])
         dx = np.concatenate([chunk.p[i] - chunk.p[i - 1], pin.log3(chunk.R[i] @ chunk.R[i - 1].T)])
         dt = chunk.t[i] - chunk.t[i - 1]
-        q = q + J.T @ np.linalg.solve(J @ J.T, dx + dt * gains * e)
+        q = q + Winv @ J.T @ np.linalg.solve(J @ Winv @ J.T, dx + dt * gains * e)
         qs.append(q.copy())
     return np.array(qs)
 
 
-def test_plain_pseudoinverse_reproduced(machine: Machine, tmp_path: Path) -> None:
+@pytest.mark.parametrize("rail_weight", [1.0, 0.1])
+def test_plain_pseudoinverse_reproduced(tmp_path: Path, rail_weight: float) -> None:
+    """Null-space gain 0: unit weights give J^T (J J^T)^-1 exactly; the built-in rail weight 0.1
+    gives the weighted W^-1 J^T (J W^-1 J^T)^-1 exactly."""
+    machine = machine_variant(tmp_path, {"weight = 0.1 ": f"weight = {rail_weight} "})
     chunks = program(tmp_path, "N10 G0 X0 Y0 Z0 A90 B0 C180\nN20 G1 X300 Y-100 Z50 A80 B10 C175 F6000\n",
                      machine)
     c = _concat(chunks)
@@ -195,10 +202,12 @@ def test_plain_pseudoinverse_reproduced(machine: Machine, tmp_path: Path) -> Non
     gains = np.array([3.0, 5.0, 7.0, 20.0, 30.0, 40.0])  # large enough for the feedback to matter
     settings = ClikSettings.from_machine(machine, gains=gains, nullspace_gain=0.0,
                                          manipulability_threshold=0.0)
-    assert np.all(machine.weights == 1.0)
+    expected = np.ones(7)
+    expected[0] = rail_weight
+    assert np.all(machine.weights == expected)
     sol = ClikSolver(machine, settings).run(head)
     assert not sol.damped.any()
-    ref = plain_pinv_run(machine, sol.q[0], head, gains)
+    ref = plain_pinv_run(machine, sol.q[0], head, gains, None if rail_weight == 1.0 else 1.0 / expected)
     assert np.abs(ref[-1] - ref[0]).max() > 1e-3  # the path really moves the joints
     np.testing.assert_allclose(sol.q, ref, rtol=0, atol=1e-12)
 

@@ -55,8 +55,13 @@ def test_optimised_criterion_beats_empiric_and_paper(result):
     assert result.references["empiric"].criterion == 1.0  # normalised by itself
     assert result.criterion < 0.5  # far below the empiric setting, not a rounding-level gain
     assert result.criterion < result.references["paper"].criterion
-    # the line along the rail excites x and y only: z and orientation are rounding noise
-    assert result.active.tolist() == [True, True, False, False, False, False]
+    # the axes the tuner counts are those whose empiric max error is above 1 nm / 1 nrad, derived
+    # here from a separate empiric run; on a line along the rail the orientation is rounding noise
+    chunk = sample_file_all(LINE, result.machine)
+    e0 = ClikSolver(result.machine, ClikSettings.from_machine(result.machine,
+                                                                    gains=EMPIRIC)).run(chunk).e
+    assert result.active.tolist() == (np.abs(e0).max(axis=0) > 1e-9).tolist()
+    assert result.active.any() and not result.active[3:].any()
 
 
 def test_written_toml_reproduces_the_criterion_bit_for_bit(result, machine_copy, tmp_path, monkeypatch):

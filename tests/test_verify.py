@@ -73,7 +73,7 @@ def tamper(lines: list[str], index: int, axis: str, delta: float) -> list[str]:
     return out
 
 
-@pytest.mark.parametrize("axis", ["A1", "A6"])
+@pytest.mark.parametrize("axis", ["A2", "A6"])
 def test_tampered_block_fails_at_its_line(built, tmp_path, axis):
     src, _, lines = built
     k = len(lines) // 2  # a block in the middle of the line
@@ -83,12 +83,13 @@ def test_tampered_block_fails_at_its_line(built, tmp_path, axis):
     assert res.exit_code == 1, res.output
     assert "FAIL" in res.output
     r = verify(bad, src, load_machine("kr500-rail"))
-    # A6 turns the tool about its own axis: orientation 0.1 deg off, the worst at that block;
-    # A1 swings the whole arm: the TCP moves sideways by (its distance from the A1 axis) x 0.1 deg
-    # = about 1 mm per 0.6 m, partly along the path (which does not count); above 0.01 mm anyway
+    # A6 turns the tool about its own axis: orientation 0.1 deg off, the worst at that block.
+    # A2 (its axis along the rail while A1 = 90 deg faces the workpiece) swings the arm in the
+    # y-z plane, across the line: the TCP moves by its distance from the A2 axis (> 1 m) x 0.1 deg
+    # > 1.7 mm off the path, and the tool tilts by 0.1 deg.
     assert r.orientation_line == k + 1
     assert r.orientation_max_deg == pytest.approx(0.1, rel=0.05)
-    if axis == "A1":
+    if axis == "A2":
         assert r.position_line == k + 1 and r.position_max_mm > 0.05
 
 
