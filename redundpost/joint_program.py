@@ -93,11 +93,12 @@ def read_joint_lines(lines: Iterator[str] | Sequence[str], axis_names: Sequence[
             raise GcodeError(f"text after the program end (M30/M2 on line {ended_at})", file, number, 1)
         if not text.strip(" \t"):
             raise GcodeError("blank line", file, number, 1)
-        tree = _parse(text, number, file)
-        if tree.data == "motion":
+        parts = _fast_motion(text)
+        tree = None if parts is not None else _parse(text, number, file)
+        if parts is not None or tree.data == "motion":
             if not modes_seen:
                 raise GcodeError("motion block before the 'G90 G93' line", file, number, 1)
-            block = _motion(tree, text, order, number, file)
+            block = _motion(parts if parts is not None else _parts(tree), text, order, number, file)
             if last_number is not None and block.number <= last_number:
                 raise GcodeError(f"N{block.number} does not increase (previous N{last_number})",
                                  file, number, 1)
@@ -170,46 +171,87 @@ def _explain(text: str, err: UnexpectedInput, column: int) -> str:
     return "cannot parse this line"
 
 
-def _motion(tree: Tree, text: str, order: dict[str, int], line: int, file: str) -> JointBlock:
-    """Check one motion block (every axis once, F on G1 only) and build its JointBlock."""
-    tokens: list[Token] = []
-    assignments: list[Tree] = []
-    for child in tree.children:
-        if isinstance(child, Tree):
-            assignments.append(child)
-        else:
-            tokens.append(child)
-    num_tok, motion = tokens[0], tokens[1]
+@dataclass(frozen=True, slots=True)
+class _Assign:
+    """One ``NAME=value`` of a motion block, with 1-based columns."""
+
+    name: str
+    name_col: int
+    eq_col: int
+    num: str
+    num_col: int
+
+
+@dataclass(frozen=True, slots=True)
+class _MotionParts:
+    """A motion line taken apart (by the grammar, or by the fast path that matches its subset)."""
+
+    number: int
+    kind: str  # "G0" or "G1"
+    assigns: list[_Assign]
+    feed: str | None  # the number after F
+    feed_col: int
+
+
+_NUMBER = r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)"  # the grammar's NUMBER; FEED is the same unsigned
+_FAST_LINE = re.compile(rf"N([0-9]+) (G[01])((?: [A-Za-z_][A-Za-z0-9_]*={_NUMBER})+)(?: F({_NUMBER[5:]}))?")
+_FAST_ASSIGN = re.compile(rf" ([A-Za-z_][A-Za-z0-9_]*)=({_NUMBER})")
+
+
+def _fast_motion(text: str) -> _MotionParts | None:
+    """Motion lines as the emitter writes them (single blanks, no comments), by one regex built
+    from the grammar's terminals; anything else (None) goes to the grammar. The equivalence of the
+    two is a property test (tests/test_joint_program.py)."""
+    m = _FAST_LINE.fullmatch(text)
+    if m is None:
+        return None
+    base = m.start(3)
+    assigns = [_Assign(a.group(1), base + a.start(1) + 1, base + a.end(1) + 1, a.group(2), base + a.start(2) + 1)
+               for a in _FAST_ASSIGN.finditer(m.group(3))]
+    feed_col = m.start(4) if m.group(4) is not None else 0  # column of 'F' (1-based = index of the number)
+    return _MotionParts(int(m.group(1)), m.group(2), assigns, m.group(4), feed_col)
+
+
+def _parts(tree: Tree) -> _MotionParts:
+    """The grammar's motion tree as :class:`_MotionParts`."""
+    tokens = [c for c in tree.children if not isinstance(c, Tree)]
+    assigns = [_Assign(n.value, n.column, e.column, v.value, v.column)
+               for n, e, v in (a.children for a in tree.children if isinstance(a, Tree))]
     feed = next((t for t in tokens if t.type == "FEED"), None)
+    return _MotionParts(int(tokens[0].value[1:]), tokens[1].value, assigns,
+                        None if feed is None else feed.value[1:], 0 if feed is None else feed.column)
+
+
+def _motion(parts: _MotionParts, text: str, order: dict[str, int], line: int, file: str) -> JointBlock:
+    """Check one motion block (every axis once, F on G1 only) and build its JointBlock."""
     values = np.full(len(order), np.nan)
-    for a in assignments:
-        name, eq, num = a.children
-        if name.value not in order:
-            raise GcodeError(f"unknown axis {name.value!r} (this machine's axes: {' '.join(order)})",
-                             file, line, name.column)
-        k = order[name.value]
+    for a in parts.assigns:
+        if a.name not in order:
+            raise GcodeError(f"unknown axis {a.name!r} (this machine's axes: {' '.join(order)})",
+                             file, line, a.name_col)
+        k = order[a.name]
         if not np.isnan(values[k]):
-            raise GcodeError(f"axis {name.value} given twice", file, line, name.column)
-        if num.column != eq.column + 1:
-            raise GcodeError("no blanks allowed after '='", file, line, eq.column + 1)
-        value = float(num.value)
+            raise GcodeError(f"axis {a.name} given twice", file, line, a.name_col)
+        if a.num_col != a.eq_col + 1:
+            raise GcodeError("no blanks allowed after '='", file, line, a.eq_col + 1)
+        value = float(a.num)
         if not np.isfinite(value):
-            raise GcodeError("bad number (out of range)", file, line, num.column)
+            raise GcodeError("bad number (out of range)", file, line, a.num_col)
         values[k] = value
     missing = [n for n, k in order.items() if np.isnan(values[k])]
     if missing:
-        last = assignments[-1].children[2]
+        last = parts.assigns[-1]
         raise GcodeError(f"motion block without {', '.join(missing)} (every axis is required)",
-                         file, line, last.end_column if last.end_column else len(text) + 1)
-    kind: Literal["G0", "G1"] = "G0" if motion.value == "G0" else "G1"
+                         file, line, last.num_col + len(last.num))
+    kind: Literal["G0", "G1"] = "G0" if parts.kind == "G0" else "G1"
     time_s: float | None = None
-    if kind == "G0" and feed is not None:
-        raise GcodeError("G0 blocks carry no F", file, line, feed.column)
+    if kind == "G0" and parts.feed is not None:
+        raise GcodeError("G0 blocks carry no F", file, line, parts.feed_col)
     if kind == "G1":
-        if feed is None:
+        if parts.feed is None:
             raise GcodeError("G1 block without F (inverse time, 1/min)", file, line, len(text.rstrip()) + 1)
-        f = float(feed.value[1:])
+        f = float(parts.feed)
         if not (f > 0 and np.isfinite(f)):
-            raise GcodeError("F must be > 0 (inverse time, 1/min)", file, line, feed.column)
+            raise GcodeError("F must be > 0 (inverse time, 1/min)", file, line, parts.feed_col)
         time_s = 60.0 / f
-    return JointBlock(line, int(num_tok.value[1:]), kind, values, time_s)
+    return JointBlock(line, parts.number, kind, values, time_s)

@@ -89,3 +89,44 @@ def test_g0_with_f_is_refused():
     with pytest.raises(GcodeError, match="G0 blocks carry no F") as info:
         list(read_joint_text(bad, NAMES, "j.nc"))
     assert (info.value.line, info.value.column) == (4, bad.split("\n")[3].index("F100") + 1)
+
+
+# --- the fast path reads exactly what the grammar reads ---------------------------------------
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from redundpost.joint_program import _fast_motion, _parse, _parts  # noqa: E402
+
+_numbers = st.from_regex(r"\A[+-]?(?:[0-9]{1,5}\.?[0-9]{0,6}|\.[0-9]{1,6})\Z")
+_names = st.sampled_from(NAMES + ["X1", "E", "a_b", "Q9"])
+_blank = st.sampled_from([" "] * 30 + ["  ", "\t"])  # mostly the fast path's single blank
+
+
+@st.composite
+def motion_lines(draw: st.DrawFn) -> str:
+    parts = [f"N{draw(st.integers(0, 10**6))}", draw(st.sampled_from(["G0", "G1"]))]
+    for _ in range(draw(st.integers(1, 9))):
+        parts.append(f"{draw(_names)}={draw(_numbers)}")
+    if draw(st.booleans()):
+        parts.append("F" + draw(_numbers).lstrip("+-"))
+    if draw(st.integers(0, 9)) == 0:
+        parts.append("(note)")
+    text = parts[0]
+    for p in parts[1:]:
+        text += draw(_blank) + p
+    return text
+
+
+@settings(max_examples=400, deadline=None)
+@given(motion_lines())
+def test_fast_path_agrees_with_the_grammar(text: str) -> None:
+    fast = _fast_motion(text)
+    if fast is None:
+        return  # not in the fast path's subset: the grammar alone reads it
+    assert fast == _parts(_parse(text, 1, "<t>"))
+
+
+def test_fast_path_takes_the_emitters_lines() -> None:
+    assert _fast_motion(G1) is not None
+    assert _fast_motion(G1 + " (comment)") is None and _fast_motion(G1 + " ") is None
