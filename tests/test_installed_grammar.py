@@ -21,7 +21,7 @@ SCRIPT = (
 def test_grammar_found_from_installed_wheel(tmp_path: Path) -> None:
     wheels = tmp_path / "wheels"
     build = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(wheels), str(REPO)],
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), str(REPO)],
         capture_output=True, text=True, cwd=tmp_path)
     built = list(wheels.glob("redundpost-*.whl"))
     if build.returncode != 0 or not built:
@@ -30,7 +30,7 @@ def test_grammar_found_from_installed_wheel(tmp_path: Path) -> None:
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)], check=True)
     python = venv / "bin" / "python"
-    subprocess.run([str(python), "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation", str(built[0])],
+    subprocess.run([str(python), "-m", "pip", "install", "-q", "--no-deps", str(built[0])],
                    check=True, capture_output=True, cwd=tmp_path)
     run = subprocess.run([str(python), "-c", SCRIPT], capture_output=True, text=True, cwd=tmp_path)
     assert run.returncode == 0, run.stderr
@@ -38,8 +38,9 @@ def test_grammar_found_from_installed_wheel(tmp_path: Path) -> None:
 
 
 def build_lib_fallback(tmp_path: Path) -> None:
-    """No ``wheel`` package here: let setuptools lay out the installed tree (package_dir and
-    package_data applied as for a wheel) and import from it alone, outside the repo."""
+    """Where no wheel can be built (pip wheel needs its build backend from the package index):
+    let setuptools lay out the installed tree (package_dir and package_data applied as for a
+    wheel) and import from it alone, outside the repo."""
     lib = tmp_path / "build_lib"
     done = subprocess.run([sys.executable, "-c", "from setuptools import setup; setup()", "build_py",
                            "--build-lib", str(lib)], capture_output=True, text=True, cwd=REPO)
