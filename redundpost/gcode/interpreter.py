@@ -352,7 +352,7 @@ class _Interpreter:
         if missing:
             raise self.error(
                 f"first positioning block leaves {' '.join(missing)} unknown "
-                "(program them or give the machine's initial pose)", line, axis_words[0].column)
+                "(the start pose needs all of X Y Z A B C)", line, axis_words[0].column)
         st.pose = target
         st.started = True
         pose = self.pose()
