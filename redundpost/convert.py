@@ -28,7 +28,7 @@ import numpy as np
 from . import __version__
 from .clik import ClikSettings, ClikSolver, SolutionChunk, check_gains, parse_gains
 from .emit import ChordSelector, EverySelector, JointWriter
-from .errors import UsageError
+from .errors import RedundpostError, UsageError
 from .files import temp_beside
 from .machine import GAIN_NAMES, Machine, load_machine
 from .path import PathTracker
@@ -210,13 +210,22 @@ def convert(src: str | Path, out: str | Path | None, opts: ConvertOptions,
     s = settings_for(m, opts)
     target = None if out == "-" else Path(out) if out is not None else default_output(src)
     for label, path in (("--report", opts.report), ("--csv", opts.csv), ("-o", target)):
-        if path is not None and Path(path).resolve() == src.resolve():
+        if path is None:
+            continue
+        if Path(path).resolve() == src.resolve():
             raise UsageError(f"{label} {path} would overwrite the input")
+        if Path(path).is_dir():
+            raise UsageError(f"{label} {path} is a folder, not a file")
+    if opts.plot is not None and Path(opts.plot).exists() and not Path(opts.plot).is_dir():
+        raise UsageError(f"--plot {opts.plot} is a file, not a folder")
     outputs = _Outputs()
     try:
         result = _run(src, target, opts, m, s, outputs, progress, warn, stdout or sys.stdout)
         outputs.commit()
         return result
+    except OSError as err:  # an output that cannot be written (permissions, full disk, ...)
+        outputs.discard()
+        raise RedundpostError(f"{err.filename or target}: cannot write: {err.strerror or err}") from None
     except BaseException:
         outputs.discard()
         raise
@@ -239,6 +248,10 @@ def _run(src: Path, target: Path | None, opts: ConvertOptions, m: Machine, s: Cl
     chunk = next(chunks, None)
     while chunk is not None:
         nxt = next(chunks, None)
+        if not len(chunk.t):  # a chunk of events only (a program without motion)
+            pending.extend(chunk.events)
+            chunk = nxt
+            continue
         sol = solver.run(chunk)
         if csv_writer is not None:
             csv_writer.add(sol, *builder.vdot(sol))

@@ -55,6 +55,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import UsageError
 from .gcode.program import Event, Segment
 from .rotations import abc_to_matrix, log3, skew
 
@@ -204,7 +205,7 @@ class PathTracker:
             W = self._window
             self._load_until(self._cursor + W + 1)
             if self._loaded == 0:
-                raise ValueError("the program has no motion segments to measure against")
+                raise UsageError("the source program has no motion segments to measure against")
             self._cursor = min(self._cursor, self._loaded - 1)
             lo = max(self._cursor - W, self._base)
             hi = min(self._cursor + W + 1, self._loaded)

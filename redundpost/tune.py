@@ -288,6 +288,8 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
                          f"population of {n_pop} need at least {minimum}")
 
     chunk = sample_file_all(path, m, ipo)
+    if not len(chunk.t):
+        raise UsageError(f"{path}: the program has no motion: nothing to tune on")
     base = ClikSettings.from_machine(m, ipo_s=ipo)
     ev = _Evaluator(m, chunk, base, budget, progress)
     ev.bounds = (lo, hi)

@@ -247,3 +247,19 @@ def test_outputs_get_ordinary_file_permissions(tmp_path: Path) -> None:
     os.umask(mask)
     for p in (out, tmp_path / "r.json"):
         assert p.stat().st_mode & 0o777 == 0o666 & ~mask
+
+
+def test_program_without_motion_and_folder_outputs_are_refused(tmp_path: Path) -> None:
+    src = tmp_path / "comments.nc"
+    src.write_text("(only a comment)\nM30\n")
+    runner = CliRunner()
+    for args in (["convert", str(src), "-o", str(tmp_path / "o.nc")], ["tune", str(src), "--budget", "20"],
+                 ["verify", str(ROOT / "tests" / "golden" / "line.joint.nc"), "--against", str(src)]):
+        result = runner.invoke(main, args)
+        assert result.exit_code == 2 and "no motion" in result.output, (args, result.output)
+        assert "Traceback" not in result.output
+    folder = tmp_path / "adir.nc"
+    folder.mkdir()
+    result = runner.invoke(main, ["convert", str(LINE), "-o", str(folder)])
+    assert result.exit_code == 2 and "is a folder" in result.output
+    assert not any(p.name.endswith(".tmp") for p in tmp_path.iterdir())
