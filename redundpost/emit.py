@@ -24,7 +24,7 @@ Output format (the reader in :mod:`redundpost.joint_program` parses exactly this
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
 from typing import TextIO
 
 import numpy as np
@@ -162,12 +162,3 @@ class ChordSelector:
             if np.linalg.norm(p - ch.p[i]) > self.tol or np.linalg.norm(log3(ch.R[i] @ R.T)) > self.tol:
                 return False
         return True
-
-
-def selected_rows(sol: SolutionChunk, mask: np.ndarray, t_prev: float | None) -> Iterator[tuple[int, float]]:
-    """(row, dt) of the kept rows; dt is measured from the previous kept sample (``t_prev``)."""
-    t = sol.samples.t
-    for i in np.flatnonzero(mask).tolist():
-        dt = 0.0 if t_prev is None else float(t[i] - t_prev)
-        t_prev = float(t[i])
-        yield i, dt

@@ -148,10 +148,6 @@ class Machine:
         return self._by_q([a.upper for a in self.axes])
 
     @property
-    def q_speed(self) -> np.ndarray:
-        return self._by_q([a.max_speed for a in self.axes])
-
-    @property
     def output_index(self) -> np.ndarray:
         """Model q index of each output axis, in output order."""
         return np.array([a.q_index for a in self.axes], dtype=np.int64)

@@ -35,14 +35,6 @@ UNIT_SCALE = np.array([1e3, 1e3, 1e3, 180 / math.pi, 180 / math.pi, 180 / math.p
 """m -> mm for x y z, rad -> deg for phi theta psi."""
 
 
-def component_stats(e: np.ndarray) -> dict[str, dict[str, float]]:
-    """max_abs, rms, sum_abs per component of errors e (n, 6) in m / rad -> mm / deg."""
-    a = np.abs(e) * UNIT_SCALE
-    n = max(len(e), 1)
-    return {c: {"max_abs": float(a[:, j].max(initial=0.0)), "rms": float(math.sqrt(np.sum(a[:, j] ** 2) / n)),
-                "sum_abs": float(a[:, j].sum())} for j, c in enumerate(COMPONENTS)}
-
-
 @dataclass
 class _Running:
     """Running max / sum / sum of squares of one quantity."""
