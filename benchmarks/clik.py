@@ -42,7 +42,7 @@ def time_floor(machine, qs: np.ndarray) -> float:
     t0 = time.perf_counter()
     for q in qs:
         cfj(model, data, q, fid, world)
-        oMf[fid].homogeneous
+        _ = oMf[fid].homogeneous  # the loop reads the pose like the CLIK loop does
     return time.perf_counter() - t0
 
 

@@ -129,7 +129,6 @@ class ChordSelector:
         self.m, self.tol = machine, tol_m
 
     def keep(self, sol: SolutionChunk, last_chunk: bool) -> np.ndarray:
-        n = len(sol.samples.t)
         mask = sol.samples.block_end.copy()
         mask[0] = mask[-1] = True
         hard = np.flatnonzero(mask)
