@@ -34,6 +34,7 @@ from .machine import GAIN_NAMES, Machine, load_machine
 from .path import PathTracker
 from .pipeline import read_program, sample_file
 from .report import CsvWriter, ReportBuilder, write_json, write_plots
+from .verify import poses_in_path_order
 
 
 @dataclass
@@ -118,7 +119,7 @@ class _EmittedCheck:
     def __init__(self, m: Machine, src: Path) -> None:
         self.m = m
         self.tracker = PathTracker(read_program(src), window=4)  # poses arrive in exact path order
-        self.prev: np.ndarray | None = None
+        self.prev: tuple[np.ndarray, int] | None = None  # the last block written: values, line
         self.pos_max = 0.0
         self.rot_max = 0.0
         self.pos_line = 0
@@ -128,13 +129,7 @@ class _EmittedCheck:
         """Written blocks (k, axes) in output units, with their source lines."""
         if not len(values):
             return
-        prev = values[:1] if self.prev is None else self.prev[None]
-        mids = 0.5 * (np.vstack([prev, values[:-1]]) + values)
-        poses = np.empty((2 * len(values), values.shape[1]))
-        poses[0::2], poses[1::2] = mids, values  # path order: midpoint, then the block it leads to
-        src = np.repeat(np.asarray(lines), 2)
-        if self.prev is None:
-            poses, src = poses[1:], src[1:]  # the first block has no midpoint before it
+        poses, src = poses_in_path_order(values, lines, self.prev)
         P, R = self.m.fk_batch(self.m.from_output(poses))
         dpos, drot = self.tracker.deviation(P, R)
         i = int(np.argmax(dpos))
@@ -142,7 +137,7 @@ class _EmittedCheck:
             self.pos_max, self.pos_line = float(dpos[i]), int(src[i])
         self.rot_max = max(self.rot_max, float(np.max(drot)))
         self.blocks += len(values)
-        self.prev = values[-1].copy()
+        self.prev = (values[-1].copy(), int(lines[-1]))
 
     def as_dict(self) -> dict[str, Any]:
         return {"blocks": self.blocks, "position_dev_mm_max": self.pos_max * 1e3,

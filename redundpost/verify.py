@@ -74,11 +74,12 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, to
     counts = dict(blocks=0, mid=0, pos_over=0, ori_over=0)
     prev: JointBlock | None = None
     for chunk in _chunks(read_joint_program(joint_path, names)):
-        values, lines = _poses_in_order(chunk, prev)
+        values, lines = poses_in_path_order(np.stack([b.values for b in chunk]), [b.line for b in chunk],
+                                            None if prev is None else (prev.values, prev.line))
         counts["blocks"] += len(chunk)
         counts["mid"] += len(values) - len(chunk)
         prev = chunk[-1]
-        p, R = _fk(machine, values)
+        p, R = machine.fk_batch(machine.from_output(values))
         dev = tracker.measure(p, R)
         pos_mm = dev.position_m * 1000.0
         ori_deg = np.degrees(dev.orientation_rad)
@@ -107,32 +108,23 @@ def _chunks(blocks: Iterator[JointBlock]) -> Iterator[list[JointBlock]]:
         yield chunk
 
 
-def _poses_in_order(chunk: list[JointBlock], prev: JointBlock | None) -> tuple[np.ndarray, np.ndarray]:
-    """Output values (mm, deg) in path order and their joint-file lines.
+def poses_in_path_order(values: np.ndarray, lines: np.ndarray,
+                        prev: tuple[np.ndarray, int] | None) -> tuple[np.ndarray, np.ndarray]:
+    """Blocks and the joint-linear midpoints between them, in path order, with their lines.
 
-    With a previous block: mid(prev, b0), b0, mid(b0, b1), b1, ...; without (the program's first
-    chunk): b0, mid(b0, b1), b1, ... A midpoint carries the line of the block ending its move.
+    ``values`` (k, axes) output values (mm, deg) of consecutive blocks, ``lines`` (k,) their lines;
+    ``prev`` the block before them (values, line) or None at the program's first block. Returns
+    mid(prev, b0), b0, mid(b0, b1), b1, ... (without prev: b0, mid(b0, b1), b1, ...); a midpoint
+    carries the line of the block that ends its move.
     """
-    vals = np.stack([b.values for b in chunk])
-    lines = np.array([b.line for b in chunk], dtype=np.int64)
+    lines = np.asarray(lines, dtype=np.int64)
     if prev is not None:
-        vals = np.concatenate([[prev.values], vals])
-        lines = np.concatenate([[prev.line], lines])
-    mids = 0.5 * (vals[:-1] + vals[1:])
-    out = np.empty((2 * len(vals) - 1, vals.shape[1]))
+        values = np.concatenate([prev[0][None], values])
+        lines = np.concatenate([[prev[1]], lines])
+    out = np.empty((2 * len(values) - 1, values.shape[1]))
     out_lines = np.empty(len(out), dtype=np.int64)
-    out[0::2], out[1::2] = vals, mids
+    out[0::2], out[1::2] = values, 0.5 * (values[:-1] + values[1:])
     out_lines[0::2], out_lines[1::2] = lines, lines[1:]
-    if prev is not None:  # prev was measured with the chunk before
+    if prev is not None:  # prev itself was measured with the blocks before
         out, out_lines = out[1:], out_lines[1:]
     return out, out_lines
-
-
-def _fk(machine: Machine, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """TCP positions (m) and rotations in the program frame of output values (mm, deg)."""
-    q = machine.from_output(values)
-    p = np.empty((len(q), 3))
-    R = np.empty((len(q), 3, 3))
-    for k, qk in enumerate(q):
-        p[k], R[k] = machine.fk(qk)
-    return p, R
