@@ -69,6 +69,19 @@ def read_joint_program(path: str | Path, axis_names: Sequence[str]) -> Iterator[
     return read_joint_lines(read_lines(path), axis_names, str(path))
 
 
+def read_header(path: str | Path) -> dict[str, str]:
+    """The ``(key: value)`` comments before the ``G90 G93`` line (``source``, ``machine``, ...)."""
+    fields: dict[str, str] = {}
+    for raw in read_lines(path):
+        text = raw.strip()
+        m = re.fullmatch(r"\(([a-z ]+): (.*)\)", text)
+        if m:
+            fields.setdefault(m.group(1), m.group(2))
+        elif not text.startswith("("):
+            break
+    return fields
+
+
 def read_joint_text(text: str, axis_names: Sequence[str], file: str = "<input>") -> Iterator[JointBlock]:
     """As :func:`read_joint_program`, from a string (tests, small inputs)."""
     lines = text.split("\n")

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import UsageError
-from .joint_program import JointBlock, read_joint_program
+from .joint_program import JointBlock, read_header, read_joint_program
 from .machine import Machine
 from .path import PathTracker
 from .pipeline import read_program
@@ -69,6 +69,9 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, to
     if not (tol_mm > 0 and tol_deg > 0):
         raise UsageError(f"tolerances must be > 0 (got {tol_mm} mm, {tol_deg} deg)")
     names = [a.name for a in machine.axes]
+    written_for = read_header(joint_path).get("machine")
+    if warn is not None and written_for is not None and written_for != machine.name:
+        warn(f"{joint_path}: written for machine {written_for!r}, checked with {machine.name!r}")
     tracker = PathTracker(read_program(source_path, warn))
     worst = dict(pos=-1.0, pos_line=0, pos_src=0, ori=-1.0, ori_line=0, ori_src=0)
     counts = dict(blocks=0, mid=0, pos_over=0, ori_over=0)

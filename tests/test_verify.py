@@ -140,3 +140,14 @@ def test_converted_sample_verifies_and_tampering_is_caught(tmp_path, machine):
     res = CliRunner().invoke(main, ["verify", str(bad), "--against", str(src)])
     assert res.exit_code == 1
     assert verify(bad, src, machine).orientation_line == k + 1
+
+
+def test_warns_when_the_file_was_written_for_another_machine(built, tmp_path):
+    src, good, _ = built
+    text = "(machine: kr1000-titan)\n" + good.read_text()
+    other = tmp_path / "other.nc"
+    other.write_text(text)
+    seen = []
+    r = verify(other, src, load_machine("kr500-rail"), warn=seen.append)
+    assert r.passed
+    assert any("written for machine 'kr1000-titan', checked with 'kr500-rail'" in w for w in seen)
