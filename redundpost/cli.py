@@ -135,15 +135,21 @@ def _options(machine_spec: str, **kw: Any):  # -> ConvertOptions
     return ConvertOptions(machine=machine_spec, **kw)
 
 
-def _summary_line(result: Any) -> str:
+def _summary(result: Any) -> str:
+    """The short run summary convert prints on stderr."""
     r = result.report
-    em = r["emitted"]
+    em, err, rail = r["emitted"], r["error"], r["rail_mm"]
+    target = "stdout" if result.output is None else str(result.output)
+    tol = r["verdict"]
     verdict = "OK" if result.ok else "FAIL: " + "; ".join(result.problems)
-    return (f"{result.source}: {r['samples']} samples, {r['duration_s']:.2f} s, rail {r['rail_mm']['min']:.1f}.."
-            f"{r['rail_mm']['max']:.1f} mm, CLIK error max {r['error']['position_mm']['max']:.2e} mm / "
-            f"{r['error']['orientation_deg']['max']:.2e} deg, emitted {em['blocks']} blocks max dev "
-            f"{em['position_dev_mm_max']:.2e} mm / {em['orientation_dev_deg_max']:.2e} deg, "
-            f"Lyapunov {'stable' if r['lyapunov']['stable'] else 'NOT stable'}: {verdict}")
+    return "\n".join([
+        f"{result.source} -> {target}: {r['samples']} IPO samples ({r['duration_s']:.2f} s), {em['blocks']} blocks",
+        f"  rail {rail['min']:.1f} .. {rail['max']:.1f} mm (travel {rail['travel']:.1f} mm); CLIK error max "
+        f"{err['position_mm']['max']:.2g} mm / {err['orientation_deg']['max']:.2g} deg; Lyapunov "
+        f"{'stable' if r['lyapunov']['stable'] else 'NOT stable'}",
+        f"  emitted program deviation max {em['position_dev_mm_max']:.2g} mm / {em['orientation_dev_deg_max']:.2g} deg"
+        f" (tolerance {tol['path_tol_mm']:g} mm / {tol['path_tol_deg']:g} deg): {verdict}",
+    ])
 
 
 @main.command("convert")
@@ -185,7 +191,7 @@ def convert_command(program: Path, output: str | None, report: Path | None, csv:
     else:
         result = convert(program, output, opts, warn=warn)
     if not quiet:
-        click.echo(_summary_line(result), err=True)
+        click.echo(_summary(result), err=True)
     if not result.ok:
         sys.exit(1)
 

@@ -314,7 +314,11 @@ def verdict(report: dict[str, Any], opts: ConvertOptions) -> tuple[bool, list[st
     problems = []
     em = report["emitted"]
     if em["position_dev_mm_max"] > opts.path_tol_mm:
-        problems.append(f"emitted position deviation {em['position_dev_mm_max']:.4g} mm > {opts.path_tol_mm:g} mm")
+        hint = ""
+        if report["mode"] == "clik" and report["error"]["position_mm"]["max"] > 0.5 * opts.path_tol_mm:
+            hint = " (the CLIK lag: exact mode --tol 0.0001 or higher --gains remove it)"
+        problems.append(f"emitted position deviation {em['position_dev_mm_max']:.4g} mm > {opts.path_tol_mm:g} mm"
+                        + hint)
     if em["orientation_dev_deg_max"] > opts.path_tol_deg:
         problems.append(f"emitted orientation deviation {em['orientation_dev_deg_max']:.4g} deg "
                         f"> {opts.path_tol_deg:g} deg")
