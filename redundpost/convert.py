@@ -118,7 +118,7 @@ class _EmittedCheck:
 
     def __init__(self, m: Machine, src: Path) -> None:
         self.m = m
-        self.tracker = PathTracker(read_program(src), window=4)  # poses arrive in exact path order
+        self.tracker = PathTracker(read_program(src))
         self.prev: tuple[np.ndarray, int] | None = None  # the last block written: values, line
         self.pos_max = 0.0
         self.rot_max = 0.0

@@ -206,3 +206,19 @@ def test_arc_tolerance_boundary() -> None:
 def test_first_positioning_block_cannot_be_an_arc_nor_dwell() -> None:
     assert error("G2 X1 Y1 Z0 A0 B0 C0 I1 F10\n").line == 1
     assert "pose unknown" in error("G4 P1\n").message
+
+
+def test_stop_codes_act_after_the_blocks_motion_the_others_before() -> None:
+    # RS274/NGC order of execution: spindle/tool/coolant words before the motion, M0 M1 M2 M30 after.
+    items = run(HOME + "G1 X10 F600 M3 S1000 (cut)\nG1 X20 M0\nG1 X30 M30\n")
+    kinds = [(type(i).__name__, getattr(i, "text", getattr(i, "kind", ""))) for i in items]
+    assert kinds == [("Segment", "start"), ("Event", "M3"), ("Event", "S1000"), ("Event", "cut"),
+                     ("Segment", "line"), ("Segment", "line"), ("Event", "M0"),
+                     ("Segment", "line"), ("Event", "M30")]
+
+
+def test_blocks_after_the_program_end_are_not_read_and_said_so() -> None:
+    seen: list[str] = []
+    items = run(HOME + "G1 X10 F600 M30\nG1 X20\n", warn=seen.append)
+    assert [i.kind for i in items if isinstance(i, Segment)] == ["start", "line"]
+    assert seen == ["<input>:3:1: the program ended with M2/M30 on line 2; this and the following blocks are not read"]

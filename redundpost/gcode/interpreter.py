@@ -132,11 +132,30 @@ def interpret(
     receives ``FILE:LINE:COL: message`` strings (once per kind). Raises GcodeError.
     """
     machine = _Interpreter(file, initial, warn)
+    blocks = iter(blocks)
     for block in blocks:
         if skip_deleted and block.block_delete:
             continue
         yield from machine.run(block)
         if machine.ended:
+            _warn_after_end(blocks, block.line, file, warn)
+            return
+
+
+def _is_stop(word: Word) -> bool:
+    """M0 M1 M2 M30 M60: act after the block's motion."""
+    return word.letter == "M" and word.value in (0.0, 1.0, 2.0, 30.0, 60.0)
+
+
+def _warn_after_end(blocks: Iterator[Block], end_line: int, file: str,
+                    warn: Callable[[str], None] | None) -> None:
+    """Say so when words follow the program end (they are not read, as RS274/NGC says)."""
+    if warn is None:
+        return
+    for block in blocks:
+        if block.words:
+            warn(f"{file}:{block.line}:1: the program ended with M2/M30 on line {end_line}; "
+                 f"this and the following blocks are not read")
             return
 
 
@@ -161,9 +180,15 @@ class _Interpreter:
             self.warn(f"{self.file}:{line}:{column}: {_WARNINGS[kind]}")
 
     def run(self, block: Block) -> list[Segment | Event]:
-        """All the output of one block: its events, then its segment (if any)."""
+        """All the output of one block: its events, its segment (if any), then its stop codes.
+
+        RS274/NGC order of execution: M0 M1 M2 M30 M60 (program stop and end) act after the
+        block's motion; the other M words (spindle, tool change, coolant), S and T before it.
+        """
         gwords, events, words = self.split(block)
-        out: list[Segment | Event] = self.events(block, events)
+        before = self.events(block, [w for w in events if not _is_stop(w)])
+        after = self.events(block, [w for w in events if _is_stop(w)], comments=False)
+        out: list[Segment | Event] = before
         self.ended = any(w.letter == "M" and w.value in (2.0, 30.0) for w in events)
         gs = self.g_codes(gwords, block.line)
         self.apply_modes(gs, words, block.line)
@@ -174,7 +199,7 @@ class _Interpreter:
             out.append(self.dwell(gs.dwell, words, axis_words, block.line))
         elif axis_words:
             out.append(self.move(gs, words, axis_words, block.line))
-        return out
+        return out + after
 
     def split(self, block: Block) -> tuple[list[Word], list[Word], dict[str, Word]]:
         """G words, pass-through words (M S T) and the other words by letter (no repeats)."""
@@ -195,9 +220,9 @@ class _Interpreter:
                 words[letter] = word
         return gwords, events, words
 
-    def events(self, block: Block, words: list[Word]) -> list[Segment | Event]:
-        """M S T words and comments as events, in source order."""
-        if not block.comments:
+    def events(self, block: Block, words: list[Word], comments: bool = True) -> list[Segment | Event]:
+        """M S T words (and the block's comments) as events, in source order."""
+        if not block.comments or not comments:
             return [Event(w.letter, w.letter + _number(w.value), block.line) for w in words]  # type: ignore[arg-type]
         items = sorted([*words, *block.comments], key=lambda item: item.column)
         return [
