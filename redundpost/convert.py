@@ -37,6 +37,10 @@ from .report import CsvWriter, ReportBuilder, write_json, write_plots
 from .verify import poses_in_path_order
 
 
+IPO_RANGE_S = (1e-4, 0.1)
+"""IPO clocks accepted (s): real controllers run 0.5 to 12 ms."""
+
+
 @dataclass
 class ConvertOptions:
     """Options of a conversion (units in the names: s, mm, deg)."""
@@ -73,9 +77,10 @@ def default_output(src: Path) -> Path:
 def settings_for(m: Machine, opts: ConvertOptions) -> ClikSettings:
     """CLIK settings: the machine's defaults overridden by the options; gains checked."""
     ipo = opts.ipo_s if opts.ipo_s is not None else m.ipo_s
-    if not (ipo > 0 and math.isfinite(ipo)):
-        raise UsageError(f"--ipo must be a positive number of seconds, got {ipo:g}")
-    if opts.tol_mm is not None and not opts.tol_mm > 0:
+    if not (IPO_RANGE_S[0] <= ipo <= IPO_RANGE_S[1]):
+        raise UsageError(f"--ipo must be between {IPO_RANGE_S[0]:g} and {IPO_RANGE_S[1]:g} s "
+                         f"(controllers run 0.5 to 12 ms), got {ipo:g}")
+    if opts.tol_mm is not None and not _positive(opts.tol_mm):
         raise UsageError(f"--tol must be a positive length in mm, got {opts.tol_mm:g}")
     gains = parse_gains(opts.gains) if opts.gains else None
     s = ClikSettings.from_machine(m, gains=gains, orientation_error=opts.orientation_error, ipo_s=ipo,
@@ -85,11 +90,18 @@ def settings_for(m: Machine, opts: ConvertOptions) -> ClikSettings:
     return s
 
 
+def _positive(x: float) -> bool:
+    return math.isfinite(x) and x > 0
+
+
 def _check_options(opts: ConvertOptions) -> None:
     if opts.every < 1:
         raise UsageError(f"--every must be a whole number >= 1, got {opts.every}")
+    for name, value in (("--path-tol", opts.path_tol_mm), ("--path-tol-deg", opts.path_tol_deg)):
+        if not _positive(value):
+            raise UsageError(f"{name} must be a positive number, got {value:g}")
     if opts.chord_tol_mm is not None:
-        if not opts.chord_tol_mm > 0:
+        if not _positive(opts.chord_tol_mm):
             raise UsageError(f"--chord-tol must be a positive length in mm, got {opts.chord_tol_mm:g}")
         if opts.every != 1:
             raise UsageError("--every and --chord-tol exclude each other")
@@ -204,9 +216,18 @@ def convert(src: str | Path, out: str | Path | None, opts: ConvertOptions,
     m = opts.machine if isinstance(opts.machine, Machine) else load_machine(opts.machine)
     s = settings_for(m, opts)
     target = None if out == "-" else Path(out) if out is not None else default_output(src)
-    for label, path in (("--report", opts.report), ("--csv", opts.csv), ("-o", target)):
-        if path is None:
-            continue
+    named = [(label, path) for label, path in (("-o", target), ("--report", opts.report), ("--csv", opts.csv))
+             if path is not None]
+    for label, path in named[1:]:
+        if str(path) == "-":
+            raise UsageError(f"{label} -: only the joint program (-o -) can go to stdout")
+    seen: dict[Path, str] = {}
+    for label, path in named:
+        real = Path(path).resolve()
+        if real in seen:
+            raise UsageError(f"{label} and {seen[real]} name the same file {path}")
+        seen[real] = label
+    for label, path in named:
         if Path(path).resolve() == src.resolve():
             raise UsageError(f"{label} {path} would overwrite the input")
         if Path(path).is_dir():

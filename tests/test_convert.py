@@ -172,6 +172,27 @@ def test_refused_options() -> None:
         convert(LINE, "-", ConvertOptions(gains="1,1,1,10,2,600"))
     with pytest.raises(UsageError, match="overwrite the input"):
         convert(LINE, LINE, ConvertOptions())
+    for bad in (float("nan"), float("inf"), -1.0, 0.0):
+        with pytest.raises(UsageError, match="--path-tol must be a positive number"):
+            convert(LINE, "-", ConvertOptions(path_tol_mm=bad))
+        with pytest.raises(UsageError, match="--path-tol-deg must be a positive number"):
+            convert(LINE, "-", ConvertOptions(path_tol_deg=bad))
+        with pytest.raises(UsageError, match="--tol must be a positive length"):
+            convert(LINE, "-", ConvertOptions(tol_mm=bad))
+    for ipo in (0.0, 1e-9, 5.0, float("nan")):
+        with pytest.raises(UsageError, match="--ipo must be between"):
+            convert(LINE, "-", ConvertOptions(ipo_s=ipo))
+
+
+def test_two_outputs_on_one_path_are_refused(tmp_path: Path) -> None:
+    out = tmp_path / "o.nc"
+    with pytest.raises(UsageError, match="name the same file"):
+        convert(LINE, out, ConvertOptions(report=out))
+    with pytest.raises(UsageError, match="name the same file"):
+        convert(LINE, out, ConvertOptions(report=tmp_path / "r.json", csv=tmp_path / "r.json"))
+    with pytest.raises(UsageError, match="only the joint program"):
+        convert(LINE, out, ConvertOptions(report=Path("-")))
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_every_n_keeps_block_ends(tmp_path: Path) -> None:
