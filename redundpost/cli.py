@@ -7,6 +7,7 @@ never a traceback.
 from __future__ import annotations
 
 import functools
+import signal
 import sys
 from pathlib import Path
 from collections.abc import Callable
@@ -36,6 +37,12 @@ def report_errors(func: Callable[..., Any]) -> Callable[..., Any]:
 @click.version_option(__version__, prog_name="redundpost")
 def main() -> None:
     """Post-process 6-axis Cartesian G-code for robots with a redundant rail axis."""
+    signal.signal(signal.SIGTERM, _terminated)
+
+
+def _terminated(signum: int, frame: Any) -> None:
+    """SIGTERM (a CI timeout, a killed job) unwinds like Ctrl-C, so no temporary file stays behind."""
+    raise SystemExit(128 + signum)
 
 
 # --- redundpost check (G-code front end, issue 3) ------------------------------------------------
@@ -258,13 +265,15 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
     is scored by a CLIK run of the program. Prints a Table-1 style comparison.
     """
     from .machine import load_machine
-    from .tune import summary, table, tune, write_toml
+    from .tune import check_write_target, summary, table, tune, write_toml
 
     m = load_machine(machine_spec)
     if ipo_s is not None and not (ipo_s > 0):
         from .errors import UsageError
 
         raise UsageError(f"--ipo must be a positive number of seconds, got {ipo_s:g}")
+    if out_toml is not None:
+        check_write_target(out_toml, m, program)  # before the tune: a bad target costs no run
     if sys.stderr.isatty():
         with click.progressbar(length=budget, label="tuning", file=sys.stderr) as bar:
             result = tune(program, m, budget, seed, jobs, criterion, ipo_s, progress=bar.update)
@@ -275,7 +284,7 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
     if out_toml is not None:
         write_toml(m, result.gains, out_toml, ipo_s,
                    note=f"tuned by redundpost tune ({result.program}, criterion {criterion}, "
-                        f"budget {budget}, seed {seed}: J = {result.criterion:.6g})")
+                        f"budget {budget}, seed {seed}: J = {result.criterion:.6g})", program=program)
         click.echo(f"wrote {out_toml}")
 
 

@@ -18,7 +18,6 @@ import shutil
 import sys
 import tempfile
 from collections.abc import Callable
-from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -29,7 +28,7 @@ from . import __version__
 from .clik import ClikSettings, ClikSolver, SolutionChunk, check_gains, parse_gains
 from .emit import ChordSelector, EverySelector, JointWriter
 from .errors import RedundpostError, UsageError
-from .files import temp_beside
+from .files import PendingFile
 from .machine import GAIN_NAMES, Machine, load_machine
 from .path import PathTracker
 from .pipeline import read_program, sample_file
@@ -157,37 +156,34 @@ class _EmittedCheck:
 
 
 class _Outputs:
-    """Temporary files that become the real outputs only on :meth:`commit`."""
+    """The run's outputs, pending until :meth:`commit` (all of them) or :meth:`discard` (none)."""
 
     def __init__(self) -> None:
-        self.pending: list[tuple[Path, Path]] = []
+        self.files: list[PendingFile] = []
+        self.moves: list[tuple[Path, Path]] = []  # finished files (plots) to rename on commit
         self.staging: list[Path] = []
-        self.stack = ExitStack()
 
     def open(self, target: Path) -> TextIO:
-        target = Path(target)
-        fd, tmp = temp_beside(target)
-        fh = self.stack.enter_context(os.fdopen(fd, "w", encoding="utf-8", newline="\n"))
-        self.pending.append((tmp, target))
-        return fh
+        self.files.append(PendingFile(Path(target)))
+        return self.files[-1].fh
 
     def stage_dir(self, folder: Path) -> None:
         """A temporary folder (for the plots) removed at the end either way."""
         self.staging.append(folder)
 
     def commit(self) -> None:
-        self.stack.close()
-        for tmp, target in self.pending:
+        for f in self.files:
+            f.commit()
+        for tmp, target in self.moves:
             target.parent.mkdir(parents=True, exist_ok=True)
             os.replace(tmp, target)
-        self.pending = []
+        self.files, self.moves = [], []
         self._clean()
 
     def discard(self) -> None:
-        self.stack.close()
-        for tmp, _ in self.pending:
-            tmp.unlink(missing_ok=True)
-        self.pending = []
+        for f in self.files:
+            f.discard()
+        self.files, self.moves = [], []
         self._clean()
 
     def _clean(self) -> None:
@@ -292,7 +288,7 @@ def _run(src: Path, target: Path | None, opts: ConvertOptions, m: Machine, s: Cl
         staging = Path(tempfile.mkdtemp(prefix=".redundpost-plots.", dir=_folder_of(Path(opts.plot))))
         outputs.stage_dir(staging)
         for png in write_plots(staging, builder, src.stem):
-            outputs.pending.append((png, Path(opts.plot) / png.name))
+            outputs.moves.append((png, Path(opts.plot) / png.name))
     if buffer is not None:  # stdout gets the program only once the whole run succeeded
         buffer.seek(0)
         shutil.copyfileobj(buffer, stdout)

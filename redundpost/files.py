@@ -1,10 +1,18 @@
-"""Output files that appear only when complete: a temporary file beside the target, then a rename."""
+"""Output files that appear only when complete: a temporary file beside the target, then a rename.
+
+A target that is a symlink is written through (the file it points to is replaced, the link kept);
+a target that exists but is not a regular file (``/dev/null``, a FIFO, a terminal) cannot be
+renamed onto, so its content is staged in an anonymous temporary file and copied into it on
+commit: it still receives nothing from a failed run.
+"""
 
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
 from pathlib import Path
+from typing import TextIO
 
 
 def temp_beside(target: Path) -> tuple[int, Path]:
@@ -19,3 +27,34 @@ def temp_beside(target: Path) -> tuple[int, Path]:
     os.umask(mask)
     os.fchmod(fd, 0o666 & ~mask)
     return fd, Path(name)
+
+
+class PendingFile:
+    """A text output being written; it becomes ``target`` on :meth:`commit`, nothing on :meth:`discard`."""
+
+    def __init__(self, target: Path) -> None:
+        self.target = Path(target)
+        self.real = self.target.resolve() if self.target.is_symlink() else self.target
+        self.stream = self.real.exists() and not self.real.is_file()
+        self.tmp: Path | None = None
+        if self.stream:
+            self.fh: TextIO = tempfile.TemporaryFile("w+", encoding="utf-8", newline="\n")
+        else:
+            fd, self.tmp = temp_beside(self.real)
+            self.fh = os.fdopen(fd, "w", encoding="utf-8", newline="\n")
+
+    def commit(self) -> None:
+        if self.stream:
+            self.fh.seek(0)
+            with open(self.real, "w", encoding="utf-8", newline="\n") as out:
+                shutil.copyfileobj(self.fh, out)
+            self.fh.close()
+        else:
+            self.fh.close()
+            assert self.tmp is not None
+            os.replace(self.tmp, self.real)
+
+    def discard(self) -> None:
+        self.fh.close()
+        if self.tmp is not None:
+            self.tmp.unlink(missing_ok=True)

@@ -284,3 +284,38 @@ def test_program_without_motion_and_folder_outputs_are_refused(tmp_path: Path) -
     result = runner.invoke(main, ["convert", str(LINE), "-o", str(folder)])
     assert result.exit_code == 2 and "is a folder" in result.output
     assert not any(p.name.endswith(".tmp") for p in tmp_path.iterdir())
+
+
+def test_symlinks_are_written_through_and_devices_stay_devices(tmp_path: Path) -> None:
+    import os
+    import stat
+
+    real = tmp_path / "real.nc"
+    link = tmp_path / "link.nc"
+    link.symlink_to(real)
+    convert(LINE, link, ConvertOptions())
+    assert link.is_symlink() and real.read_text().startswith("(redundpost")
+    convert(LINE, Path(os.devnull), ConvertOptions())
+    assert stat.S_ISCHR(os.stat(os.devnull).st_mode)
+
+
+def test_sigterm_leaves_no_temporary_file(tmp_path: Path) -> None:
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    src = tmp_path / "long.nc"
+    moves = "\n".join(f"G1 X{(i % 2) * 3000} Y{i % 7}" for i in range(200))
+    src.write_text(f"G0 X0 Y0 Z50 A90 B0 C180\nG1 F6000\n{moves}\nM30\n")  # ~10 min of motion
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "redundpost.cli", "convert", str(src), "-o", str(out / "o.nc"),
+                             "--csv", str(out / "o.csv"), "-q"], stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not (out.exists() and any(out.iterdir())) and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.05)  # until the temporary outputs exist
+    assert proc.poll() is None, proc.stderr.read()
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(30) == 128 + signal.SIGTERM
+    assert "Traceback" not in proc.stderr.read()
+    assert list(out.iterdir()) == []
