@@ -1,6 +1,7 @@
 """Machine description: a URDF (kinematics) plus a TOML file (everything else), loaded with Pinocchio.
 
-The TOML (units: mm, deg, s) has these tables; keys marked * are required, the rest default as shown::
+The TOML (units: mm, deg, s) has these tables; keys marked * are required, the rest default as shown.
+Any other table or key is refused (a typo would otherwise be silently ignored)::
 
     [machine]
     name = "my-cell"                 # default: the TOML file stem
@@ -9,38 +10,43 @@ The TOML (units: mm, deg, s) has these tables; keys marked * are required, the r
     program_frame = "world"          # URDF link (fixed to the world) the program is expressed in
     orientation = "kuka-abc"         # A B C: R = Rz(A) Ry(B) Rx(C) (the only convention so far)
     [ipo]
-    clock_s = 0.004                  # IPO clock t_IPO in s
+    clock_s = 0.004                  # IPO clock t_IPO in s, > 0
     [clik]
-    gains = [1, 1, 1, 10, 2, 2]      # K_x K_y K_z K_phi K_theta K_psi in 1/s (paper Table 1, empiric)
+    gains = [1, 1, 1, 10, 2, 2]      # K_x K_y K_z K_phi K_theta K_psi in 1/s (paper Table 1, empiric), each > 0
+                                     # (the stability bound K t_IPO < 2 is checked when the solver starts)
     orientation_error = "rotvec"     # "rotvec" or "rpy"
-    nullspace_gain = 0.0             # 1/s, pull to the preferred posture (0 = plain pseudoinverse)
-    max_error_mm = 1.0               # divergence guard on the pose error
-    manipulability_threshold = 0.0   # damped least squares below this (0 = never damp)
-    damping_max = 0.05               # damping lambda at zero manipulability
+    nullspace_gain = 0.0             # 1/s, >= 0, pull to the preferred posture (0 = plain pseudoinverse)
+    max_error_mm = 1.0               # > 0, divergence guard on the pose error
+    manipulability_threshold = 0.0   # >= 0, damped least squares below this (0 = never damp)
+    damping_max = 0.05               # >= 0, damping lambda at zero manipulability
     [path]
-    acceleration_mm_s2 = 2000.0      # tangential path acceleration
-    rapid_speed_mm_s = 1000.0        # G0 speed
-    orientation_speed_deg_s = 60.0   # TCP rotation rate limit
-    orientation_acceleration_deg_s2 = 300.0
-    corner_angle_deg = 3.0           # tangent change below which speed carries through a block end
+    acceleration_mm_s2 = 2000.0      # > 0, tangential path acceleration
+    rapid_speed_mm_s = 1000.0        # > 0, G0 speed
+    orientation_speed_deg_s = 60.0   # > 0, TCP rotation rate limit
+    orientation_acceleration_deg_s2 = 300.0   # > 0
+    corner_angle_deg = 3.0           # in [0, 180): tangent change below which speed carries through a block end
     [[axes]]                         # output axes, in output order; one per URDF joint
-    name* = "E1"                     # word written in the output program
+    name* = "E1"                     # word written in the output program: upper-case word ^[A-Z][A-Z0-9_]*$,
+                                     # unique, not a G-code letter G M N F S T P H Q I J K R L O D
     joint* = "rail_e1"               # URDF joint it drives (prismatic or revolute, 1 DoF)
     sign = 1                         # controller value = sign * joint value + offset
     offset = 0.0                     # output units: mm (prismatic) or deg (revolute)
-    min, max                         # joint range in mm / deg (default: the URDF limits)
-    max_speed                        # mm/s or deg/s (default: the URDF velocity limit)
-    weight = 1.0                     # weighted pseudoinverse: larger = this axis moves less
-    home = 0.0                       # seed posture of the start solve, mm / deg (joint value)
-    preferred                        # posture the null-space term pulls to (omit: no preference)
+    min, max                         # joint range in mm / deg, min < max (default: the URDF limits)
+    max_speed                        # > 0, mm/s or deg/s (default: the URDF velocity limit)
+    weight = 1.0                     # > 0, weighted pseudoinverse: larger = this axis moves less
+    home = 0.0                       # in [min, max]: seed posture of the start solve, mm / deg (joint value)
+    preferred                        # in [min, max]: posture the null-space term pulls to (omit: no preference)
 
-Internally everything is SI (m, rad). ``home``, ``preferred``, ``min`` and ``max`` are joint values
-(before sign/offset), in mm or deg.
+Every number must be finite (TOML's ``nan`` and ``inf`` are refused). Internally everything is SI
+(m, rad). ``home``, ``preferred``, ``min`` and ``max`` are joint values (before sign/offset), in mm or deg.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import re
+import sys
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -55,6 +61,20 @@ from .errors import MachineError
 AxisKind = Literal["prismatic", "revolute"]
 GAIN_NAMES = ("K_x", "K_y", "K_z", "K_phi", "K_theta", "K_psi")
 ORIENTATION_ERRORS = ("rotvec", "rpy")
+
+# Known keys of every table; anything else is a typo and refused.
+TABLE_KEYS: dict[str, tuple[str, ...]] = {
+    "machine": ("name", "urdf", "tcp_frame", "program_frame", "orientation"),
+    "ipo": ("clock_s",),
+    "clik": ("gains", "orientation_error", "nullspace_gain", "max_error_mm", "manipulability_threshold",
+             "damping_max"),
+    "path": ("acceleration_mm_s2", "rapid_speed_mm_s", "orientation_speed_deg_s",
+             "orientation_acceleration_deg_s2", "corner_angle_deg"),
+    "axes": ("name", "joint", "sign", "offset", "min", "max", "max_speed", "weight", "home", "preferred"),
+}
+AXIS_NAME = re.compile(r"[A-Z][A-Z0-9_]*")
+# Single letters the joint program reader takes for G-code words, not axis values.
+RESERVED_AXIS_NAMES = frozenset("GMNFSTPHQIJKRLOD")
 
 
 @dataclass(frozen=True)
@@ -228,6 +248,8 @@ def resolve_machine_path(spec: str | Path) -> Path:
     if not text.endswith(".toml") and "/" not in text and text in builtin_machines():
         return Path(str(resources.files("redundpost.machines") / f"{text}.toml"))
     path = Path(text)
+    if path.is_dir():
+        raise MachineError("is a folder, not a machine TOML file", str(path))
     if not path.is_file():
         known = ", ".join(builtin_machines())
         raise MachineError(f"no such machine file (built-in machines: {known})", str(path))
@@ -254,10 +276,14 @@ def _read_toml(path: Path) -> dict[str, Any]:
 class _Table:
     """Typed access to one TOML table, with errors naming the file and the key."""
 
-    def __init__(self, data: Any, where: str, file: Path) -> None:
+    def __init__(self, data: Any, where: str, file: Path, known: tuple[str, ...]) -> None:
         if not isinstance(data, dict):
             raise MachineError(f"[{where}] must be a table", str(file))
         self.data, self.where, self.file = data, where, file
+        unknown = [k for k in data if k not in known]
+        if unknown:
+            raise MachineError(f"[{where}] unknown key{'s' if len(unknown) > 1 else ''} "
+                               f"{', '.join(map(repr, unknown))} (known: {', '.join(known)})", str(file))
 
     def _fail(self, key: str, what: str) -> MachineError:
         return MachineError(f"[{self.where}] {key}: {what}", str(self.file))
@@ -272,6 +298,8 @@ class _Table:
             value = float(value)
         if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
             raise self._fail(key, f"must be a {kind.__name__}, got {value!r}")
+        if kind is float and not math.isfinite(value):
+            raise self._fail(key, f"must be a finite number, got {value!r}")
         return value
 
     def positive(self, key: str, default: float) -> float:
@@ -280,11 +308,22 @@ class _Table:
             raise self._fail(key, f"must be a positive number, got {value!r}")
         return value
 
+    def non_negative(self, key: str, default: float) -> float:
+        value = self.get(key, float, default)
+        if not value >= 0:
+            raise self._fail(key, f"must be >= 0, got {value!r}")
+        return value
+
 
 def _build(path: Path, cfg: dict[str, Any]) -> Machine:
-    mach = _Table(cfg.get("machine"), "machine", path) if "machine" in cfg else None
-    if mach is None:
+    unknown = [k for k in cfg if k not in TABLE_KEYS]
+    if unknown:
+        tables = ", ".join(f"[{k}]" if k != "axes" else "[[axes]]" for k in TABLE_KEYS)
+        raise MachineError(f"unknown table{'s' if len(unknown) > 1 else ''} or key{'s' if len(unknown) > 1 else ''} "
+                           f"{', '.join(map(repr, unknown))} at the top level (known tables: {tables})", str(path))
+    if "machine" not in cfg:
         raise MachineError("[machine] table is missing", str(path))
+    mach = _Table(cfg["machine"], "machine", path, TABLE_KEYS["machine"])
     urdf_path = (path.parent / mach.get("urdf", str)).resolve()
     model = _load_urdf(urdf_path, path)
     tcp_frame = mach.get("tcp_frame", str)
@@ -295,14 +334,17 @@ def _build(path: Path, cfg: dict[str, Any]) -> Machine:
     tcp_fid = _frame_id(model, tcp_frame, "tcp_frame", path)
     world_T_program = _fixed_frame_pose(model, program_frame, path)
 
-    ipo = _Table(cfg.get("ipo", {}), "ipo", path)
-    clik = _Table(cfg.get("clik", {}), "clik", path)
-    path_t = _Table(cfg.get("path", {}), "path", path)
+    ipo = _Table(cfg.get("ipo", {}), "ipo", path, TABLE_KEYS["ipo"])
+    clik = _Table(cfg.get("clik", {}), "clik", path, TABLE_KEYS["clik"])
+    path_t = _Table(cfg.get("path", {}), "path", path, TABLE_KEYS["path"])
     ipo_s = ipo.positive("clock_s", 0.004)
     gains = _gains(clik.get("gains", list, [1.0, 1.0, 1.0, 10.0, 2.0, 2.0]), path)
     form = clik.get("orientation_error", str, "rotvec")
     if form not in ORIENTATION_ERRORS:
         raise MachineError(f"[clik] orientation_error: must be one of {ORIENTATION_ERRORS}, got {form!r}", str(path))
+    corner = path_t.non_negative("corner_angle_deg", 3.0)
+    if not corner < 180.0:
+        raise MachineError(f"[path] corner_angle_deg: must be in [0, 180) deg, got {corner!r}", str(path))
     axes = _axes(cfg.get("axes"), model, path)
     return Machine(
         name=mach.get("name", str, path.stem),
@@ -317,15 +359,15 @@ def _build(path: Path, cfg: dict[str, Any]) -> Machine:
         ipo_s=ipo_s,
         gains=gains,
         orientation_error=form,
-        nullspace_gain=clik.get("nullspace_gain", float, 0.0),
+        nullspace_gain=clik.non_negative("nullspace_gain", 0.0),
         max_error_m=clik.positive("max_error_mm", 1.0) / 1000.0,
-        manipulability_threshold=clik.get("manipulability_threshold", float, 0.0),
-        damping_max=clik.get("damping_max", float, 0.05),
+        manipulability_threshold=clik.non_negative("manipulability_threshold", 0.0),
+        damping_max=clik.non_negative("damping_max", 0.05),
         path_acc=path_t.positive("acceleration_mm_s2", 2000.0) / 1000.0,
         rapid_speed=path_t.positive("rapid_speed_mm_s", 1000.0) / 1000.0,
         orient_speed=math.radians(path_t.positive("orientation_speed_deg_s", 60.0)),
         orient_acc=math.radians(path_t.positive("orientation_acceleration_deg_s2", 300.0)),
-        corner_angle=math.radians(path_t.get("corner_angle_deg", float, 3.0)),
+        corner_angle=math.radians(corner),
     )
 
 
@@ -336,10 +378,42 @@ def _load_urdf(urdf_path: Path, toml_path: Path) -> pin.Model:
         raise MachineError(f"[machine] urdf: cannot read URDF {urdf_path}: "
                            f"{getattr(err, 'strerror', None) or err}", str(toml_path)) from None
     try:
-        return pin.buildModelFromXML(text)
+        with _stderr_silenced():
+            return pin.buildModelFromXML(text)
     except (ValueError, RuntimeError) as err:
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise MachineError(f"malformed URDF: {first}", str(urdf_path)) from None
+
+
+class _stderr_silenced:
+    """Point the process's file descriptor 2 at /dev/null for the block (urdfdom's C++ parser prints
+    ``at line ... in /project/urdfdom/...`` there before raising; our own error says what is wrong)."""
+
+    def __enter__(self) -> None:
+        self.saved = None
+        try:
+            sys.stderr.flush()
+        except (AttributeError, ValueError, OSError):
+            pass
+        try:
+            self.saved = os.dup(2)
+            devnull = os.open(os.devnull, os.O_WRONLY)
+        except OSError:  # no fd 2 to redirect (or no /dev/null): leave stderr as it is
+            if self.saved is not None:
+                os.close(self.saved)
+                self.saved = None
+            return
+        try:
+            os.dup2(devnull, 2)
+        finally:
+            os.close(devnull)
+
+    def __exit__(self, *exc: object) -> None:
+        if self.saved is not None:
+            try:
+                os.dup2(self.saved, 2)
+            finally:
+                os.close(self.saved)
 
 
 def _frame_id(model: pin.Model, name: str, key: str, path: Path) -> int:
@@ -361,13 +435,17 @@ def _fixed_frame_pose(model: pin.Model, name: str, path: Path) -> pin.SE3:
 def _gains(values: list[Any], path: Path) -> np.ndarray:
     if len(values) != 6 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
         raise MachineError(f"[clik] gains: need 6 numbers {', '.join(GAIN_NAMES)} in 1/s, got {values!r}", str(path))
+    for name, k in zip(GAIN_NAMES, values):
+        if not (math.isfinite(k) and k > 0):
+            raise MachineError(f"[clik] gains: {name} must be a positive finite number in 1/s, got {k!r}", str(path))
     return np.array(values, dtype=float)
 
 
 def _axes(entries: Any, model: pin.Model, path: Path) -> tuple[Axis, ...]:
     if not isinstance(entries, list) or not entries:
         raise MachineError("[[axes]]: at least one output axis is required", str(path))
-    axes = tuple(_axis(_Table(e, f"axes {i + 1}", path), model, path) for i, e in enumerate(entries))
+    axes = tuple(_axis(_Table(e, f"axes {i + 1}", path, TABLE_KEYS["axes"]), model, path)
+                 for i, e in enumerate(entries))
     names = [a.name for a in axes]
     joints = [a.joint for a in axes]
     for label, seq in (("name", names), ("joint", joints)):
@@ -383,6 +461,13 @@ def _axes(entries: Any, model: pin.Model, path: Path) -> tuple[Axis, ...]:
 
 def _axis(t: _Table, model: pin.Model, path: Path) -> Axis:
     name = t.get("name", str)
+    if not AXIS_NAME.fullmatch(name):
+        raise MachineError(f"[{t.where}] name: {name!r} is not an upper-case word (a letter A-Z, then A-Z, 0-9 "
+                           f"or _, e.g. E1): it is written as NAME=value in the output program", str(path))
+    if name in RESERVED_AXIS_NAMES:
+        raise MachineError(f"[{t.where}] name: {name!r} is a G-code word letter (reserved: "
+                           f"{' '.join(sorted(RESERVED_AXIS_NAMES))}) the joint program reader would misread; "
+                           f"use another name, e.g. E1", str(path))
     joint = t.get("joint", str)
     if not model.existJointName(joint):
         raise MachineError(f"[{t.where}] joint: the URDF has no movable joint {joint!r}", str(path))
@@ -395,23 +480,32 @@ def _axis(t: _Table, model: pin.Model, path: Path) -> Axis:
         raise MachineError(f"[{t.where}] joint {joint!r}: only prismatic/revolute joints are supported", str(path))
     kind: AxisKind = "prismatic" if short.startswith("JointModelP") else "revolute"
     scale = 1000.0 if kind == "prismatic" else 180.0 / math.pi
+    unit = "mm" if kind == "prismatic" else "deg"
     qi = jmodel.idx_q
-    lower = t.get("min", float, float(model.lowerPositionLimit[qi]) * scale) / scale
-    upper = t.get("max", float, float(model.upperPositionLimit[qi]) * scale) / scale
-    if not (math.isfinite(lower) and math.isfinite(upper) and lower < upper):
+    lo = t.get("min", float, float(model.lowerPositionLimit[qi]) * scale)  # mm / deg
+    hi = t.get("max", float, float(model.upperPositionLimit[qi]) * scale)
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
         raise MachineError(f"[{t.where}] {name}: joint range must be finite with min < max "
-                           f"(got {lower * scale:g} .. {upper * scale:g} {'mm' if kind == 'prismatic' else 'deg'})", str(path))
+                           f"(got {lo:g} .. {hi:g} {unit})", str(path))
+    lower, upper = lo / scale, hi / scale
     speed = t.get("max_speed", float, float(model.velocityLimit[qi]) * scale) / scale
-    if not speed > 0:
-        raise MachineError(f"[{t.where}] {name}: max_speed must be positive", str(path))
+    if not (speed > 0 and math.isfinite(speed)):
+        raise MachineError(f"[{t.where}] {name}: max_speed must be a positive finite number, "
+                           f"got {speed * scale:g} {unit}/s", str(path))
     sign = t.get("sign", float, 1.0)
     if sign not in (1.0, -1.0):
         raise MachineError(f"[{t.where}] sign: must be 1 or -1, got {sign:g}", str(path))
     weight = t.positive("weight", 1.0)
+    home = t.get("home", float, 0.0)
     preferred = t.get("preferred", float, None)
+    slack = 1e-9 * max(1.0, abs(lo), abs(hi))  # URDF limits converted to mm / deg may round
+    for key, value in (("home", home), ("preferred", preferred)):
+        if value is not None and not (lo - slack <= value <= hi + slack):
+            raise MachineError(f"[{t.where}] {name}: {key} = {value:g} {unit} is outside the axis range "
+                               f"[{lo:g}, {hi:g}] {unit} (joint value, before sign/offset)", str(path))
     return Axis(
         name=name, joint=joint, kind=kind, q_index=qi, sign=sign,
         offset=t.get("offset", float, 0.0), lower=lower, upper=upper, max_speed=speed,
-        weight=weight, home=t.get("home", float, 0.0) / scale,
+        weight=weight, home=home / scale,
         preferred=None if preferred is None else preferred / scale,
     )

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import shutil
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -198,3 +199,121 @@ def test_unknown_tcp_frame(tmp_path: Path) -> None:
     toml.write_text(toml.read_text().replace('tcp_frame = "tcp"', 'tcp_frame = "spindle"'))
     with pytest.raises(MachineError, match="no link 'spindle'"):
         load_machine(toml)
+
+
+def _edit(tmp_path: Path, old: str, new: str) -> Path:
+    """The built-in machine copied to tmp_path with the first ``old`` replaced by ``new``."""
+    toml = _copy_builtin(tmp_path) / "kr500-rail.toml"
+    text = toml.read_text()
+    assert old in text, old
+    toml.write_text(text.replace(old, new, 1))
+    return toml
+
+
+@pytest.mark.parametrize("old, new, words", [
+    ("nullspace_gain = 2.0", "nullspace_gain = nan", ["nullspace_gain", "finite", "nan"]),
+    ("damping_max = 0.05", "damping_max = inf", ["damping_max", "finite", "inf"]),
+    ("clock_s = 0.004", "clock_s = -inf", ["clock_s", "finite"]),
+    ("acceleration_mm_s2 = 2000.0", "acceleration_mm_s2 = nan", ["acceleration_mm_s2", "finite"]),
+    ("offset = 0.0", "offset = nan", ["offset", "finite"]),
+    ("home = 1000.0", "home = nan", ["home", "finite"]),
+    ("max = 8500.0", "max = inf", ["max", "finite"]),
+    ("nullspace_gain = 2.0", "nullspace_gain = -0.5", ["nullspace_gain", ">= 0", "-0.5"]),
+    ("damping_max = 0.05", "damping_max = -1", ["damping_max", ">= 0"]),
+    ("manipulability_threshold = 0.02", "manipulability_threshold = -0.02", ["manipulability_threshold", ">= 0"]),
+    ("corner_angle_deg = 3.0", "corner_angle_deg = 180", ["corner_angle_deg", "[0, 180)", "180"]),
+    ("corner_angle_deg = 3.0", "corner_angle_deg = -1", ["corner_angle_deg", ">= 0"]),
+    ("max_error_mm = 1.0", "max_error_mm = 0", ["max_error_mm", "positive"]),
+    ("gains = [100.0, 100.0, 100.0, 100.0, 100.0, 100.0]", "gains = [100.0, 100.0, 100.0, nan, 100.0, 100.0]",
+     ["gains", "K_phi", "positive finite", "nan"]),
+    ("gains = [100.0, 100.0, 100.0, 100.0, 100.0, 100.0]", "gains = [100.0, 0, 100.0, 100.0, 100.0, 100.0]",
+     ["gains", "K_y", "positive finite"]),
+    ("gains = [100.0, 100.0, 100.0, 100.0, 100.0, 100.0]", "gains = [100.0, 100.0, -3, 100.0, 100.0, 100.0]",
+     ["gains", "K_z"]),
+    ("weight = 0.1", "weight = 0", ["weight", "positive"]),
+    ("max_speed = 2500.0", "max_speed = 0", ["E1", "max_speed", "positive"]),
+    ("max_speed = 2500.0", "max_speed = -5", ["E1", "max_speed", "-5 mm/s"]),
+    ("max = 8500.0", "max = -10.0", ["E1", "min < max", "mm"]),
+])
+def test_numbers_must_be_finite_and_in_range(tmp_path: Path, old: str, new: str, words: list[str]) -> None:
+    _refused(_edit(tmp_path, old, new), *words)
+
+
+def test_range_edges_are_accepted(tmp_path: Path) -> None:
+    toml = _edit(tmp_path, "nullspace_gain = 2.0", "nullspace_gain = 0.0\ndamping_max = 0\nmanipulability_threshold = 0")
+    text = toml.read_text().replace("manipulability_threshold = 0.02", "").replace("damping_max = 0.05", "")
+    text = text.replace("corner_angle_deg = 3.0", "corner_angle_deg = 0.0").replace("home = 1000.0", "home = 8500")
+    text = text.replace("home = 90.0", "home = -185.0")
+    toml.write_text(text)
+    m = load_machine(toml)
+    assert m.nullspace_gain == 0.0 and m.damping_max == 0.0 and m.corner_angle == 0.0
+    assert m.axes[0].home == pytest.approx(8.5) and math.degrees(m.axes[1].home) == pytest.approx(-185.0)
+
+
+@pytest.mark.parametrize("old, new, words", [
+    ("clock_s = 0.004", "clok = 0.004", ["[ipo]", "unknown key", "'clok'", "known: clock_s"]),
+    ("[ipo]", "[ipoo]", ["unknown table", "'ipoo'", "[machine]", "[ipo]", "[[axes]]"]),
+    ("[machine]\n", "speed = 3\n[machine]\n", ["unknown table", "'speed'"]),
+    ("damping_max = 0.05", "damping_max = 0.05\ndampnig = 1", ["[clik]", "'dampnig'", "nullspace_gain"]),
+    ("corner_angle_deg = 3.0", "corner_angle = 3.0", ["[path]", "'corner_angle'", "corner_angle_deg"]),
+    ('tcp_frame = "tcp"', 'tcp_frame = "tcp"\ntcp = "tcp"', ["[machine]", "'tcp'", "tcp_frame"]),
+    ("home = 90.0", "home = 90.0\nprefered = 90.0", ["[axes 2]", "unknown key", "'prefered'", "known:",
+                                                    "preferred", "max_speed"]),
+])
+def test_unknown_keys_and_tables_are_refused(tmp_path: Path, old: str, new: str, words: list[str]) -> None:
+    _refused(_edit(tmp_path, old, new), *words)
+
+
+@pytest.mark.parametrize("old, new, words", [
+    ("home = 1000.0", "home = 99999", ["E1", "home = 99999 mm", "outside", "[0, 8500] mm"]),
+    ("home = 1000.0", "home = -0.5", ["E1", "home = -0.5 mm", "[0, 8500] mm"]),
+    ("home = 90.0", "home = 185.5", ["A1", "home = 185.5 deg", "[-185, 185] deg"]),
+    ("preferred = -60.0", "preferred = 30.0", ["A2", "preferred = 30 deg", "outside", "[-130, 20] deg"]),
+])
+def test_home_and_preferred_outside_the_axis_range(tmp_path: Path, old: str, new: str, words: list[str]) -> None:
+    _refused(_edit(tmp_path, old, new), *words)
+
+
+@pytest.mark.parametrize("name, words", [
+    ("E 1", ["'E 1'", "upper-case word"]),
+    ("e1", ["'e1'", "upper-case word"]),
+    ("1E", ["'1E'", "upper-case word"]),
+    ("", ["''", "upper-case word"]),
+    ("E-1", ["'E-1'", "upper-case word"]),
+    ("E1=", ["'E1='", "upper-case word"]),
+    ("G", ["'G'", "G-code word", "reader"]),
+    ("F", ["'F'", "G-code word"]),
+    ("N", ["'N'", "G-code word"]),
+    ("D", ["'D'", "G-code word"]),
+])
+def test_axis_names_must_be_upper_case_words_and_not_gcode_letters(tmp_path: Path, name: str,
+                                                                   words: list[str]) -> None:
+    _refused(_edit(tmp_path, 'name = "E1"', f'name = "{name}"'), "[axes 1] name", *words)
+
+
+def test_good_axis_names_are_accepted(tmp_path: Path) -> None:
+    toml = _edit(tmp_path, 'name = "E1"', 'name = "RAIL_E1"')
+    toml.write_text(toml.read_text().replace('name = "A6"', 'name = "X"'))
+    assert [a.name for a in load_machine(toml).axes] == ["RAIL_E1", "A1", "A2", "A3", "A4", "A5", "X"]
+
+
+def test_axis_names_must_be_unique(tmp_path: Path) -> None:
+    _refused(_edit(tmp_path, 'name = "A2"', 'name = "A1"'), "name used twice", "A1")
+
+
+def test_machine_path_is_a_folder(tmp_path: Path) -> None:
+    _refused(tmp_path, "is a folder", "not a machine TOML file")
+    result = CliRunner().invoke(main, ["convert", "x.nc", "--machine", str(tmp_path)])
+    assert "is a folder" in result.output and "no such machine file" not in result.output
+
+
+def test_malformed_urdf_prints_no_parser_noise_on_stderr(tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
+    folder = _copy_builtin(tmp_path)
+    (folder / "kr500-rail.urdf").write_text("<robot name='x'><link name='a'></robot")
+    print("before", file=sys.stderr, flush=True)
+    with pytest.raises(MachineError, match="malformed URDF"):
+        load_machine(folder / "kr500-rail.toml")
+    print("after", file=sys.stderr, flush=True)
+    err = capfd.readouterr().err
+    assert "urdfdom" not in err and "at line" not in err and "XML_ERROR" not in err
+    assert err.split() == ["before", "after"]  # fd 2 is restored after the parse
