@@ -10,12 +10,15 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+import numpy as np
+
 from .clik import ClikSettings, ClikSolver, SolutionChunk
+from .errors import UsageError
 from .gcode.interpreter import interpret
 from .gcode.parser import parse_file
 from .gcode.program import Event, Segment
 from .machine import Machine
-from .sampling import SampleChunk, sample_all, sample_program
+from .sampling import SampleChunk, sample_program
 
 
 def read_program(path: str | Path, warn: Callable[[str], None] | None = None) -> Iterator[Segment | Event]:
@@ -30,9 +33,32 @@ def sample_file(path: str | Path, machine: Machine, ipo_s: float | None = None,
 
 
 def sample_file_all(path: str | Path, machine: Machine, ipo_s: float | None = None,
-                    warn: Callable[[str], None] | None = None) -> SampleChunk:
-    """The whole sampled path as one chunk (the tuner reuses it for every evaluation)."""
-    return sample_all(read_program(path, warn), machine.time_law(ipo_s))
+                    warn: Callable[[str], None] | None = None, max_samples: int | None = None,
+                    chunk_size: int = 65536) -> SampleChunk:
+    """The whole sampled path as one chunk (the tuner reuses it for every evaluation).
+
+    The samples are streamed in chunks of ``chunk_size`` and joined at the end. ``max_samples``
+    (None: no bound) caps the path held in memory: :class:`UsageError` as soon as the running count
+    exceeds it, before more than one further chunk is built (a single enormous move is sampled
+    piece by piece too, so the refusal comes after about ``max_samples`` samples' worth of work).
+    """
+    chunks: list[SampleChunk] = []
+    count = 0
+    for chunk in sample_file(path, machine, ipo_s, warn, chunk_size):
+        count += len(chunk)
+        if max_samples is not None and count > max_samples:
+            raise UsageError(f"{path}: program too long for tune: more than {max_samples:,} IPO samples "
+                             f"(at t_IPO = {machine.time_law(ipo_s).ipo_s:g} s)")
+        chunks.append(chunk)
+    if len(chunks) == 1:
+        return chunks[0]
+    if not chunks:
+        return SampleChunk(index0=0, t=np.zeros(0), p=np.zeros((0, 3)), R=np.zeros((0, 3, 3)),
+                           line=np.zeros(0, np.int64), v=np.zeros(0), block_end=np.zeros(0, bool),
+                           events=[], omega=np.zeros(0))
+    arrays = {k: np.concatenate([getattr(c, k) for c in chunks])
+              for k in ("t", "p", "R", "line", "v", "block_end", "omega")}
+    return SampleChunk(index0=0, events=[e for c in chunks for e in c.events], **arrays)
 
 
 def solve(chunks: Iterator[SampleChunk] | list[SampleChunk], machine: Machine, settings: ClikSettings,

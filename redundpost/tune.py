@@ -19,7 +19,9 @@ so J(K_emp) = 1 exactly and J = 0.5 means "half the empiric error on average ove
 A = the active axes: those whose empiric max error exceeds ``ACTIVE_FLOOR`` = 1e-9 (m or rad).
 An axis the program does not excite (a straight line leaves the orientation error at ~1e-15 rad,
 rounding noise) would otherwise turn noise into a huge ratio; its gain is then not determined by
-this program (the search still varies it, and the table still shows its errors).
+this program. Such an inactive axis keeps the machine's current gain (clipped into the search box
+if the machine's gain lies outside it at this clock): the search varies only the active gains, and
+every search vector carries the kept inactive gains (the table still shows the inactive errors).
 
 Search space: u_j = ln K_j with K_j in [K_MIN, KT_MAX / t_IPO] = [0.05, 1.9 / t_IPO] 1/s, i.e. the
 discrete stability region 0 < K_j t_IPO < 2 with a 5 % margin at the top (log-scaled: the
@@ -28,9 +30,15 @@ Every vector handed to the simulator is checked against 0 < K_j t_IPO < 2 before
 recorded in :attr:`TuneResult.evaluations`.
 
 Budget: ``budget`` bounds the number of simulator runs, counted exactly: the reference runs
-(empiric, paper, the machine's gains; identical vectors run once) come first, then the search.
-The optimiser's map function evaluates at most the remaining budget and then stops the search;
-the result is the best evaluated vector (references included), earliest on ties.
+(empiric, paper, the machine's gains; identical vectors run once) come first, then the search,
+then one final run. The optimiser's map function evaluates at most the remaining budget less one
+and then stops the search. The final run re-evaluates the best evaluated vector (references
+included, earliest on ties) with its inactive gains replaced by the kept ones: a reference row
+(empiric, paper) carries other inactive gains, and the inactive gains do enter the simulation
+(the CLIK loop is coupled through the Jacobian), so the criterion of the replaced vector is
+measured, not assumed. The result is the best of the evaluations that carry the kept inactive
+gains (the search vectors, the final run, the machine row if its gains are in the box), earliest
+on ties; its printed criterion is that of a run with exactly the gains written by ``--write``.
 
 Reproducibility: DE's random numbers come from ``seed``; with ``updating="deferred"`` DE hands a
 whole generation to one ``map`` call, which evaluates it in order (``Pool.imap``), so the result
@@ -63,6 +71,7 @@ from .sampling import SampleChunk
 K_MIN = 0.05  # 1/s: lower search bound of every gain
 KT_MAX = 1.9  # upper search bound of K_j * t_IPO (stability needs < 2)
 ACTIVE_FLOOR = 1e-9  # m or rad: axes with a smaller empiric max error are left out of the criterion
+MAX_SAMPLES = 5_000_000  # IPO samples: a longer program is refused (the path is held in memory)
 PENALTY = 1e6  # criterion of a run the solver refuses (divergence, joint limit): never the best
 CRITERIA = ("sum", "max")
 AXIS_NAMES = ("x", "y", "z", "phi", "theta", "psi")
@@ -117,9 +126,12 @@ def error_stats(e: np.ndarray) -> ErrorStats:
     return ErrorStats(a.sum(axis=0), a.max(axis=0))
 
 
-def simulate(machine: Machine, chunk: SampleChunk, base: ClikSettings, gains: np.ndarray) -> ErrorStats:
-    """One CLIK run of the whole sampled path with these gains (fresh solver, exact start pose)."""
-    solver = ClikSolver(machine, replace(base, gains=np.asarray(gains, dtype=float)))
+def simulate(machine: Machine, chunk: SampleChunk, base: ClikSettings, gains: np.ndarray,
+             file: str = "<input>") -> ErrorStats:
+    """One CLIK run of the whole sampled path with these gains (fresh solver, exact start pose).
+
+    ``file`` is the program's path, named in the solver's error messages."""
+    solver = ClikSolver(machine, replace(base, gains=np.asarray(gains, dtype=float)), file)
     return error_stats(solver.run(chunk).e)
 
 
@@ -140,6 +152,7 @@ class TuneResult:
     ipo_s: float
     bounds: tuple[float, float]  # 1/s, for every gain
     active: np.ndarray
+    kept: np.ndarray  # (6,) the gains kept for the inactive axes (the machine's, clipped into the box)
     seed: int
     jobs: int
     machine: Machine
@@ -157,21 +170,21 @@ class TuneResult:
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(machine: Machine, chunk: SampleChunk, base: ClikSettings) -> None:
+def _init_worker(machine: Machine, chunk: SampleChunk, base: ClikSettings, file: str) -> None:
     """Pool initializer: the machine and the sampled path arrive once per process."""
-    _WORKER.update(machine=machine, chunk=chunk, base=base)
+    _WORKER.update(machine=machine, chunk=chunk, base=base, file=file)
 
 
-def _run_guarded(machine: Machine, chunk: SampleChunk, base: ClikSettings,
-                 gains: np.ndarray) -> tuple[ErrorStats | None, str | None]:
+def _run_guarded(machine: Machine, chunk: SampleChunk, base: ClikSettings, gains: np.ndarray,
+                 file: str) -> tuple[ErrorStats | None, str | None]:
     try:
-        return simulate(machine, chunk, base, gains), None
+        return simulate(machine, chunk, base, gains, file), None
     except SolverError as err:
         return None, str(err)
 
 
 def _worker_run(gains: np.ndarray) -> tuple[ErrorStats | None, str | None]:
-    return _run_guarded(_WORKER["machine"], _WORKER["chunk"], _WORKER["base"], gains)
+    return _run_guarded(_WORKER["machine"], _WORKER["chunk"], _WORKER["base"], gains, _WORKER["file"])
 
 
 class _BudgetExhausted(Exception):
@@ -182,9 +195,12 @@ class _Evaluator:
     """Counts, checks, runs (locally or in a pool, in order) and records every simulator run."""
 
     def __init__(self, machine: Machine, chunk: SampleChunk, base: ClikSettings, budget: int,
-                 progress: Callable[[int], None] | None) -> None:
+                 progress: Callable[[int], None] | None, file: str = "<input>") -> None:
         self.machine, self.chunk, self.base, self.budget = machine, chunk, base, budget
-        self.progress = progress
+        self.limit = budget  # runs allowed so far (the search stops one short: the final run)
+        self.progress, self.file = progress, file
+        self.active = np.ones(6, bool)  # the gains the search varies
+        self.kept = np.zeros(6)  # the other gains of every search vector
         self.pool: Any = None
         self.criterion: Criterion | None = None
         self.evaluations: list[Evaluation] = []
@@ -204,13 +220,13 @@ class _Evaluator:
 
     def run(self, gain_list: Sequence[np.ndarray]) -> list[Evaluation]:
         """Run these gain vectors in order (at most the remaining budget); record them."""
-        gain_list = [np.array(g, dtype=float) for g in gain_list][: self.budget - self.runs]
+        gain_list = [np.array(g, dtype=float) for g in gain_list][: max(0, self.limit - self.runs)]
         for g in gain_list:
             self._check(g)
         if self.pool is not None:
             results = self.pool.imap(_worker_run, gain_list)
         else:
-            results = (_run_guarded(self.machine, self.chunk, self.base, g) for g in gain_list)
+            results = (_run_guarded(self.machine, self.chunk, self.base, g, self.file) for g in gain_list)
         out = []
         for g, (stats, failure) in zip(gain_list, results):
             if stats is None:
@@ -226,12 +242,18 @@ class _Evaluator:
                 self.progress(1)
         return out
 
+    def gains_of(self, u: np.ndarray) -> np.ndarray:
+        """The full gain vector of a DE row u = ln K of the active gains (the others kept)."""
+        g = self.kept.copy()
+        g[self.active] = np.exp(u)
+        return g
+
     def __call__(self, func: Any, xs: Any) -> list[float]:
-        """DE's ``workers`` map: xs are rows of u = ln K; returns the criteria in order."""
+        """DE's ``workers`` map: xs are rows of u = ln K_active; returns the criteria in order."""
         xs = [np.asarray(x, dtype=float) for x in xs]
-        if xs and self.runs >= self.budget:
+        if xs and self.runs >= self.limit:
             raise _BudgetExhausted
-        evs = self.run([np.exp(x) for x in xs])
+        evs = self.run([self.gains_of(x) for x in xs])
         if len(evs) < len(xs):
             raise _BudgetExhausted
         return [ev.criterion for ev in evs]
@@ -241,18 +263,21 @@ def _objective(u: np.ndarray) -> float:  # pragma: no cover - evaluation goes th
     raise RuntimeError("the tuner evaluates through its map function only")
 
 
-def population_size(budget: int) -> int:
-    """DE population: 6 * k rows with k = clip(floor(sqrt(budget) / 4), 1, 6)."""
-    return 6 * int(min(6, max(1, math.isqrt(max(budget, 1)) // 4)))
+def population_size(budget: int, dims: int = 6) -> int:
+    """DE population: dims * k rows with k = clip(floor(sqrt(budget) / 4), 1, 6) (dims = active axes)."""
+    return dims * int(min(6, max(1, math.isqrt(max(budget, 1)) // 4)))
 
 
 def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget: int = 300, seed: int = 0,
          jobs: int = 1, criterion: str = "sum", ipo_s: float | None = None,
-         progress: Callable[[int], None] | None = None, k_min: float = K_MIN, kt_max: float = KT_MAX) -> TuneResult:
+         progress: Callable[[int], None] | None = None, k_min: float = K_MIN, kt_max: float = KT_MAX,
+         max_samples: int | None = MAX_SAMPLES) -> TuneResult:
     """Optimise the six CLIK gains for one program; see the module docstring for the maths.
 
-    ``budget``: simulator runs in total (references + search). ``jobs``: worker processes.
-    ``ipo_s``: IPO clock in s (default: the machine's). ``progress(n)`` is called after each run.
+    ``budget``: simulator runs in total (references + search + the final run). ``jobs``: worker
+    processes. ``ipo_s``: IPO clock in s (default: the machine's). ``progress(n)`` is called after
+    each run. ``max_samples``: a program with more IPO samples is refused (UsageError) while it is
+    being sampled, before the path fills the memory.
     """
     m = machine if isinstance(machine, Machine) else load_machine(machine)
     if criterion not in CRITERIA:
@@ -281,18 +306,20 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
     for g in refs.values():
         if not any(np.array_equal(g, u) for u in unique):
             unique.append(g)
-    n_pop = population_size(budget)
-    minimum = len(unique) + n_pop
+    n_pop = population_size(budget)  # six active axes: the largest population the search can need
+    minimum = len(unique) + n_pop + 1
     if budget < minimum:
-        raise UsageError(f"--budget {budget} is too small: {len(unique)} reference runs and a first DE "
-                         f"population of {n_pop} need at least {minimum}")
+        raise UsageError(f"--budget {budget} is too small: {len(unique)} reference runs, a first DE "
+                         f"population of {n_pop} and the final run need at least {minimum}")
 
-    chunk = sample_file_all(path, m, ipo)
+    file = str(path)
+    chunk = sample_file_all(path, m, ipo, max_samples=max_samples)
     if not len(chunk.t):
         raise UsageError(f"{path}: the program has no motion: nothing to tune on")
     base = ClikSettings.from_machine(m, ipo_s=ipo)
-    ev = _Evaluator(m, chunk, base, budget, progress)
+    ev = _Evaluator(m, chunk, base, budget, progress, file)
     ev.bounds = (lo, hi)
+    ev.limit = budget - 1  # the last run is the final re-evaluation
     ref_evs = ev.run(unique)
     emp = ref_evs[0]
     if emp.stats is None:
@@ -302,17 +329,21 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
     ev.evaluations = [Evaluation(e.gains, e.stats, crit.value(e.stats) if e.stats is not None else PENALTY,
                                  e.failure) for e in ev.evaluations]
     references = {name: next(e for e in ev.evaluations if np.array_equal(e.gains, g)) for name, g in refs.items()}
+    ev.active = crit.active.copy()
+    ev.kept = np.clip(m.gains.astype(float), lo, hi)
+    dims = int(ev.active.sum())
+    n_pop = population_size(budget, dims)
 
     t0 = time.perf_counter()
     runs_before = ev.runs
     try:
         if jobs > 1:
             ev.pool = mp.get_context("fork" if os.name == "posix" else "spawn").Pool(
-                jobs, initializer=_init_worker, initargs=(m, chunk, base))
-        generations = (budget - ev.runs) // n_pop + 2
+                jobs, initializer=_init_worker, initargs=(m, chunk, base, file))
+        generations = (ev.limit - ev.runs) // n_pop + 2
         differential_evolution(
-            _objective, [(math.log(lo), math.log(hi))] * 6, strategy="best1bin", maxiter=generations,
-            popsize=n_pop // 6, tol=0.0, atol=0.0, mutation=(0.5, 1.0), recombination=0.7,
+            _objective, [(math.log(lo), math.log(hi))] * dims, strategy="best1bin", maxiter=generations,
+            popsize=n_pop // dims, tol=0.0, atol=0.0, mutation=(0.5, 1.0), recombination=0.7,
             rng=np.random.default_rng(seed), polish=False, init="latinhypercube",
             updating="deferred", workers=ev)
     except _BudgetExhausted:
@@ -323,13 +354,21 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
             ev.pool.join()
             ev.pool = None
     seconds = time.perf_counter() - t0
+    search_runs = ev.runs - runs_before
 
-    best = min(ev.evaluations, key=lambda e: e.criterion)  # min() keeps the earliest on ties
+    # the final run: the best vector so far with the kept inactive gains, measured (see the docstring)
+    lead = min(ev.evaluations, key=lambda e: e.criterion)  # min() keeps the earliest on ties
+    final = np.where(ev.active, lead.gains, ev.kept)
+    ev.limit = budget
+    ev.run([final])
+    inactive = ~ev.active
+    own = [e for e in ev.evaluations if np.array_equal(e.gains[inactive], ev.kept[inactive])]
+    best = min(own, key=lambda e: e.criterion)
     return TuneResult(
         gains=best.gains.copy(), criterion=best.criterion, best=best, kind=criterion, references=references,
         evaluations=list(ev.evaluations), budget=budget, runs=ev.runs, search_seconds=seconds,
-        search_runs=ev.runs - runs_before, ipo_s=ipo, bounds=(lo, hi), active=crit.active.copy(),
-        seed=seed, jobs=jobs, machine=m, program=str(path), population=n_pop, skipped=skipped)
+        search_runs=search_runs, ipo_s=ipo, bounds=(lo, hi), active=crit.active.copy(), kept=ev.kept.copy(),
+        seed=seed, jobs=jobs, machine=m, program=file, population=n_pop, skipped=skipped)
 
 
 # --- Table 1 ---------------------------------------------------------------------------------
@@ -361,18 +400,35 @@ def table(result: TuneResult) -> str:
     lines.append(f"(* criterion optimised; J = mean over axes {', '.join(a for a, on in zip(AXIS_NAMES, result.active) if on)} "
                  f"of the axis's error / its empiric error; t_IPO = {result.ipo_s:g} s, "
                  f"search K in [{result.bounds[0]:g}, {result.bounds[1]:g}] 1/s)")
+    lines.extend(f"({n})" for n in _kept_notes(result))
     for name in result.skipped:
         lines.append(f"({name} gains left out: outside the search box at this IPO clock)")
     return "\n".join(lines)
 
 
+def _kept_notes(result: TuneResult) -> list[str]:
+    """One sentence on the gains of the inactive axes, if there are any."""
+    off = [j for j in range(6) if not result.active[j]]
+    if not off:
+        return []
+    names = ", ".join(GAIN_NAMES[j] for j in off)
+    clipped = [GAIN_NAMES[j] for j in off if result.kept[j] != float(result.machine.gains[j])]
+    text = (f"{names}: the program does not excite {'this axis' if len(off) == 1 else 'these axes'} (n/a), "
+            f"so the optimised column keeps the machine's gain")
+    if clipped:
+        text += f" ({', '.join(clipped)} clipped into the search box)"
+    return [text]
+
+
 def summary(result: TuneResult) -> str:
     """Runs, speed and the outcome, one line each."""
     return "\n".join([
-        f"simulator runs: {result.runs} of budget {result.budget} ({result.runs - result.search_runs} references, "
-        f"{result.search_runs} search; DE population {result.population}, seed {result.seed}, -j {result.jobs})",
+        f"simulator runs: {result.runs} of budget {result.budget} ({result.runs - result.search_runs - 1} references, "
+        f"{result.search_runs} search, 1 final; DE population {result.population}, seed {result.seed}, "
+        f"-j {result.jobs})",
         f"search: {result.search_seconds:.2f} s, {result.evals_per_s:.1f} evaluations/s",
         "gains = [" + ", ".join(repr(float(g)) for g in result.gains) + f"]  J_{result.kind} = {result.criterion!r}",
+        *_kept_notes(result),
     ])
 
 
@@ -430,19 +486,45 @@ def _set_key(lines: list[str], table: str, key: str, value: str, comment: str | 
     return lines[:start + 1] + [new + (f"   # {comment}" if comment else "")] + lines[start + 1:]
 
 
+def _same_file(a: Path, b: Path) -> bool:
+    """a and b name the same file: equal resolved paths (symlinks followed), or one inode (hard links)."""
+    try:
+        if a.resolve() == b.resolve():
+            return True
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def check_write_target(out: str | Path, machine: Machine, program: str | Path | None = None) -> Path:
+    """Refuse a ``--write`` target that is not a ``.toml`` file name or that names an input.
+
+    The inputs are the G-code program, the machine TOML and the machine's URDF (compared after
+    resolving symlinks, and by inode). UsageError (exit 2) otherwise; returns ``out`` as a Path.
+    The CLI calls this before tuning, so a bad target costs no simulator run.
+    """
+    out = Path(out)
+    inputs = [("the program", program), ("the machine TOML", machine.toml_path), ("the machine URDF", machine.urdf_path)]
+    for what, src in inputs:
+        if src is not None and _same_file(out, Path(src)):
+            raise UsageError(f"--write {out}: refusing to overwrite {what} ({src})")
+    if out.suffix.lower() != ".toml":
+        raise UsageError(f"--write {out}: the target must be a machine TOML file ending in .toml")
+    return out
+
+
 def write_toml(machine: Machine, gains: np.ndarray, out: str | Path, ipo_s: float | None = None,
-               note: str = "tuned by redundpost tune") -> Path:
+               note: str = "tuned by redundpost tune", program: str | Path | None = None) -> Path:
     """Copy the machine TOML to ``out`` with ``[clik] gains`` replaced (a textual edit).
 
     The ``urdf`` path becomes absolute (the original is relative to the original TOML), and
     ``[ipo] clock_s`` is set when the gains were tuned at another clock. Floats are written with
     ``repr`` (shortest round-tripping form), so the gains read back bit for bit. The input is never
     touched: the text goes to a temp file next to ``out``, is loaded back and checked, then renamed.
+    ``out`` must pass :func:`check_write_target` (``program``: the tuned G-code file, if any).
     """
     src = Path(machine.toml_path)
-    out = Path(out)
-    if out.exists() and out.resolve() == src.resolve():
-        raise UsageError(f"--write {out}: refusing to overwrite the input machine file")
+    out = check_write_target(out, machine, program)
     gains = np.asarray(gains, dtype=float)
     lines = src.read_text(encoding="utf-8").splitlines()
     lines = _set_key(lines, "clik", "gains", "[" + ", ".join(repr(float(g)) for g in gains) + "]",
