@@ -11,7 +11,7 @@ Output format (the reader in :mod:`redundpost.joint_program` parses exactly this
 
 - Every motion block carries every output axis as ``NAME=value`` (controller value = sign * joint
   + offset), values continuous (A4/A6 are never wrapped), 4 decimals for mm, 5 for deg.
-- Timing: inverse-time feed G93, ``F = 60 / dt`` (1/min, 4 decimals) with dt the time in s since
+- Timing: inverse-time feed G93, ``F = 60 / dt`` (1/min, about 8 significant digits) with dt the time in s since
   the previous block, so the program runs in the planned time; the controller interpolates the
   joints linearly in time between blocks.
 - Density: ``every=N`` keeps one block per N IPO samples; ``chord_tol_m`` keeps only the blocks
@@ -24,6 +24,7 @@ Output format (the reader in :mod:`redundpost.joint_program` parses exactly this
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from typing import TextIO
 
@@ -39,8 +40,18 @@ DECIMALS = {"prismatic": 4, "revolute": 5}
 
 
 def comment(text: str) -> str:
-    """A ``( )`` comment; parentheses inside become brackets so the comment cannot end early."""
-    return "(" + text.replace("(", "[").replace(")", "]") + ")"
+    """A ``( )`` comment on one line; parentheses inside become brackets so the comment cannot
+    end early, line breaks (from a file name, say) blanks."""
+    text = text.replace("(", "[").replace(")", "]").replace("\r", " ").replace("\n", " ")
+    return "(" + text + ")"
+
+
+def feed_word(f: float) -> str:
+    """Inverse-time feed F (1/min) to about 8 significant digits: 4 decimals from F 1000 up (a
+    block of 60 ms or less), more below, so a long block or dwell keeps its time too
+    (F0.048602673 for 1234.5 s)."""
+    decimals = 4 if f >= 1000.0 else min(12, 7 - math.floor(math.log10(f)))
+    return f"{f:.{decimals}f}"
 
 
 class JointWriter:
@@ -54,7 +65,7 @@ class JointWriter:
         self._decimals = [DECIMALS[a.kind] for a in machine.axes]
         axes = " ".join(f"{a.name}={{:.{DECIMALS[a.kind]}f}}" for a in machine.axes)
         self._g0 = f"N{{}} G0 {axes}\n"
-        self._g1 = f"N{{}} G1 {axes} F{{:.4f}}\n"
+        self._g1 = f"N{{}} G1 {axes} F{{}}\n"
         for line in header:
             out.write(comment(line) + "\n")
         out.write("G90 G93\n")
@@ -88,7 +99,7 @@ class JointWriter:
             if self.n_blocks == 0:
                 out.append(self._g0.format(self.number, *row))
             else:
-                out.append(self._g1.format(self.number, *row, 60.0 / dt))
+                out.append(self._g1.format(self.number, *row, feed_word(60.0 / dt)))
             self.n_blocks += 1
         self.out.write("".join(out))
         return written
@@ -111,7 +122,10 @@ class EverySelector:
     def keep(self, sol: SolutionChunk, last_chunk: bool) -> np.ndarray:
         ch = sol.samples
         idx = ch.index0 + np.arange(len(ch.t))
-        mask = (idx % self.every == 0) | ch.block_end
+        # Samples standing still (a dwell: no path speed, no rotation) are dropped: the dwell
+        # becomes one block from its start to its end, not one per IPO sample.
+        still = (ch.v == 0.0) & (ch.omega == 0.0) if len(ch.omega) == len(ch.t) else np.zeros(len(ch.t), bool)
+        mask = ((idx % self.every == 0) & ~still) | ch.block_end
         if last_chunk:
             mask[-1] = True
         return mask

@@ -319,3 +319,18 @@ def test_sigterm_leaves_no_temporary_file(tmp_path: Path) -> None:
     assert proc.wait(30) == 128 + signal.SIGTERM
     assert "Traceback" not in proc.stderr.read()
     assert list(out.iterdir()) == []
+
+
+def test_a_dwell_is_one_block_that_keeps_its_time(tmp_path: Path) -> None:
+    src = tmp_path / "dwell.nc"
+    src.write_text("G0 X0 Y0 Z50 A90 B0 C180\nG1 X10 F3000\nG4 P1234.5\nG1 X20\nM30\n")
+    out = tmp_path / "o.nc"
+    r = convert(src, out, ConvertOptions(report=tmp_path / "r.json"))
+    lines = motion_lines(out)
+    times = [60.0 / float(ln.rsplit("F", 1)[1]) for ln in lines[1:]]
+    # the dwell is the one block of 1234.5 s (written F0.048602673 -> 1234.5000037 s)
+    assert sum(1 for t in times if t > 1.0) == 1
+    assert max(times) == pytest.approx(1234.5, abs=1e-5)
+    # 10 mm at F3000 twice (0.2 s cruise each, plus ramps) and the dwell: far fewer blocks than samples
+    assert len(lines) < r.report["samples"] - 300000
+    assert sum(times) == pytest.approx(r.report["duration_s"], rel=1e-8)
