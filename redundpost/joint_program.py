@@ -19,6 +19,10 @@ Format (one item per line; the emitter writes exactly this)::
   mistaken for a pass-through line.
 - no blank lines, nothing after ``M30``/``M2``, line ends ``\\n`` or ``\\r\\n``, UTF-8.
 
+:func:`read_joint_program` yields the motion blocks; :func:`read_joint_items` also the
+pass-through lines' words (:class:`PassThrough`: the M S T words of one line, comments dropped,
+the ``G90 G93`` mode line left out), in file order.
+
 The line syntax is ``grammars/joint.lark`` (Lark LALR, shipped as ``redundpost.grammars``); the
 program-level rules above are checked here. Anything else is a
 :class:`~redundpost.errors.GcodeError` ``FILE:LINE:COL: message``.
@@ -58,6 +62,15 @@ class JointBlock:
     time_s: float | None
 
 
+@dataclass(frozen=True, slots=True)
+class PassThrough:
+    """The M, S, T words of one non-motion line (``line`` 1-based), as written (``"M03"``, ``"S18000"``);
+    comments are dropped, lines holding only comments and the ``G90 G93`` mode line are not yielded."""
+
+    line: int
+    words: tuple[str, ...]
+
+
 @lru_cache(maxsize=1)
 def _lark() -> Lark:
     text = (resources.files("redundpost.grammars") / "joint.lark").read_text(encoding="utf-8")
@@ -67,6 +80,11 @@ def _lark() -> Lark:
 def read_joint_program(path: str | Path, axis_names: Sequence[str]) -> Iterator[JointBlock]:
     """Motion blocks of a joint program file, lazily, in file order (see the module docstring)."""
     return read_joint_lines(read_lines(path), axis_names, str(path))
+
+
+def read_joint_items(path: str | Path, axis_names: Sequence[str]) -> Iterator[JointBlock | PassThrough]:
+    """Motion blocks and pass-through words of a joint program file, lazily, in file order."""
+    return _read_items(read_lines(path), axis_names, str(path))
 
 
 def read_header(path: str | Path) -> dict[str, str]:
@@ -93,6 +111,12 @@ def read_joint_text(text: str, axis_names: Sequence[str], file: str = "<input>")
 def read_joint_lines(lines: Iterator[str] | Sequence[str], axis_names: Sequence[str],
                      file: str = "<input>") -> Iterator[JointBlock]:
     """The program-level reader over lines (line ends optional)."""
+    return (item for item in _read_items(lines, axis_names, file) if isinstance(item, JointBlock))
+
+
+def _read_items(lines: Iterator[str] | Sequence[str], axis_names: Sequence[str],
+                file: str = "<input>") -> Iterator[JointBlock | PassThrough]:
+    """Blocks and pass-through words over lines, checking the program-level rules."""
     order = {name: k for k, name in enumerate(axis_names)}
     if len(order) != len(axis_names):
         raise ValueError(f"axis names must be distinct: {list(axis_names)}")
@@ -135,6 +159,8 @@ def read_joint_lines(lines: Iterator[str] | Sequence[str], axis_names: Sequence[
             ended_at = number
         elif words and not modes_seen:
             raise GcodeError("only comments may come before the 'G90 G93' line", file, number, words[0].column)
+        if words:
+            yield PassThrough(number, tuple(w.value for w in words))
     if not ended_at:
         raise GcodeError("program end M30/M2 missing", file, number + 1, 1)
 

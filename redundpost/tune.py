@@ -264,8 +264,10 @@ def _objective(u: np.ndarray) -> float:  # pragma: no cover - evaluation goes th
 
 
 def population_size(budget: int, dims: int = 6) -> int:
-    """DE population: dims * k rows with k = clip(floor(sqrt(budget) / 4), 1, 6) (dims = active axes)."""
-    return dims * int(min(6, max(1, math.isqrt(max(budget, 1)) // 4)))
+    """DE population: max(5, dims * k) rows with k = clip(floor(sqrt(budget) / 4), 1, 6).
+
+    ``dims`` = the active axes, the gains the search varies; 5 is scipy's smallest population."""
+    return max(5, dims * int(min(6, max(1, math.isqrt(max(budget, 1)) // 4))))
 
 
 def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget: int = 300, seed: int = 0,
@@ -332,7 +334,8 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
     ev.active = crit.active.copy()
     ev.kept = np.clip(m.gains.astype(float), lo, hi)
     dims = int(ev.active.sum())
-    n_pop = population_size(budget, dims)
+    n_pop = population_size(budget, dims)  # <= the six-axis population the budget check used
+    k = population_size(budget) // 6
 
     t0 = time.perf_counter()
     runs_before = ev.runs
@@ -343,7 +346,7 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
         generations = (ev.limit - ev.runs) // n_pop + 2
         differential_evolution(
             _objective, [(math.log(lo), math.log(hi))] * dims, strategy="best1bin", maxiter=generations,
-            popsize=n_pop // dims, tol=0.0, atol=0.0, mutation=(0.5, 1.0), recombination=0.7,
+            popsize=k, tol=0.0, atol=0.0, mutation=(0.5, 1.0), recombination=0.7,
             rng=np.random.default_rng(seed), polish=False, init="latinhypercube",
             updating="deferred", workers=ev)
     except _BudgetExhausted:
@@ -428,7 +431,6 @@ def summary(result: TuneResult) -> str:
         f"-j {result.jobs})",
         f"search: {result.search_seconds:.2f} s, {result.evals_per_s:.1f} evaluations/s",
         "gains = [" + ", ".join(repr(float(g)) for g in result.gains) + f"]  J_{result.kind} = {result.criterion!r}",
-        *_kept_notes(result),
     ])
 
 

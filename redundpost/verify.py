@@ -1,18 +1,49 @@
-"""Verify a written joint program against the programmed path of its source.
+"""Verify a written joint program against its source: path, coverage, timing and events.
 
-For every motion block ``k`` of the joint program: ``q_k = Machine.from_output(values_k)``, the TCP
-pose ``(p_k, R_k) = FK(q_k)`` in the program frame; and between consecutive blocks the
+Four checks, all streamed (memory flat in program length); the verdict passes only if all do.
+
+Path. For every motion block ``k`` of the joint program: ``q_k = Machine.from_output(values_k)``,
+the TCP pose ``(p_k, R_k) = FK(q_k)`` in the program frame; and between consecutive blocks the
 joint-linear midpoint ``q = (q_{k-1} + q_k) / 2`` (the controller interpolates joints linearly;
 the midpoint is where a chord strays furthest for a short, evenly curved move). The first block
 (G0 to the start) is checked as a block; there is no midpoint before it. Each pose is measured
 against the source's programmed path with :class:`~redundpost.path.PathTracker` (distance to the
 nearest path point, m; angle to the programmed orientation there, rad), in path order:
 block 0, midpoint 0-1, block 1, midpoint 1-2, ... A midpoint is reported at the line of the block
-that ends its move.
+that ends its move. Over tolerance (``tol_mm``, ``tol_deg``) anywhere fails.
+
+Coverage. The emitter writes a block exactly at every programmed block end (the ``end`` pose of
+every :class:`~redundpost.gcode.program.Segment`: start, rapid, line, arc, dwell). A cursor walks
+the programmed block ends in order while the joint blocks are read in order: a block whose FK pose
+lies within ``tol_mm`` (position) and ``tol_deg`` (rotation angle of ``R_end^T R``, R of the ends
+from KUKA ABC) of the next expected end moves the cursor on, and the same block may match several
+consecutive ends that coincide (a dwell, a block too short to move). Fails unless every end was
+reached, the first block is at the start pose and the last block at the final pose; the verdict
+names the source line of the first end never reached. A path with parts cut out (truncated, only
+its tail, a gap) fails here even though each remaining block lies on the path.
+
+Timing. The sum of the block times ``60 / F`` of the G1 blocks is compared with the planned
+duration: the source re-sampled (:func:`redundpost.pipeline.sample_file`) at the IPO clock of the
+file's ``(ipo: ... s)`` header (else the machine's), last sample time minus first. Tolerance:
+F is written with 4 decimals, so the written ``F_w`` differs from the exact ``60 / dt`` by at most
+``h = 0.5e-4`` 1/min and the block time ``60 / F_w`` from ``dt`` by at most
+``60 h / (F_w (F_w - h))`` s (``|60/F_w - 60/F| = 60 |F - F_w| / (F F_w)`` with ``F >= F_w - h``;
+``F_w >= 1e-4 > h``); these bounds are summed over the blocks, plus float rounding of the two sums
+(``4 n eps`` times the duration, n blocks). Allowed difference: the larger of that sum and
+``1e-6`` of the planned duration (covers an IPO clock that the header prints to 6 digits). A
+program written with other feeds (scaled F, blocks dropped) fails here.
+
+Events. The M, S, T words of the joint program's pass-through lines (comments ignored), in order,
+must equal the M/S/T :class:`~redundpost.gcode.program.Event` of the source, in order, compared
+case-insensitively with numbers normalised (``M03`` == ``M3``, ``S18000.0`` == ``S18000``); the
+joint program may end with an added ``M30`` when the source has no M2/M30. The verdict names the
+first mismatch (joint line and source line; 0 where a side has none).
 """
 
 from __future__ import annotations
 
+import math
+import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,17 +51,23 @@ from pathlib import Path
 import numpy as np
 
 from .errors import UsageError
-from .joint_program import JointBlock, read_header, read_joint_program
+from .gcode.program import Event, Segment
+from .joint_program import JointBlock, PassThrough, read_header, read_joint_items
 from .machine import Machine
 from .path import PathTracker
-from .pipeline import read_program
+from .pipeline import read_program, sample_file
+from .rotations import abc_to_matrix
 
 _CHUNK = 4096  # blocks per FK + deviation pass
+F_HALF_DIGIT = 0.5e-4  # 1/min: F is written with 4 decimals
+TIME_REL_FLOOR = 1e-6  # smallest allowed relative difference of program time and planned time
+_EPS = float(np.finfo(float).eps)
 
 
 @dataclass
 class VerifyResult:
-    """Worst deviations of a joint program from its source path (mm, deg) and where they occur."""
+    """Worst deviations of a joint program from its source path (mm, deg) and where they occur;
+    coverage of the programmed block ends, program time against planned time, pass-through events."""
 
     joint_file: str
     source_file: str
@@ -46,10 +83,45 @@ class VerifyResult:
     tol_deg: float
     position_over: int  # poses (blocks + midpoints) above tol_mm
     orientation_over: int  # poses above tol_deg
+    # coverage of the programmed block ends (Segment.end poses)
+    block_ends: int = 0  # programmed block ends in the source
+    ends_reached: int = 0  # reached in order by the cursor
+    unreached_line: int = 0  # source line of the first end never reached (0: all reached)
+    start_ok: bool = True  # the first block is at the start pose
+    start_line: int = 0  # source line of the start block
+    final_ok: bool = True  # the last block is at the final pose
+    final_line: int = 0  # source line of the last programmed block end
+    # timing
+    time_s: float = 0.0  # sum of the G1 block times 60 / F, s
+    planned_s: float = 0.0  # planned duration of the source at the file's IPO clock, s
+    time_tol_s: float = 0.0  # allowed |time_s - planned_s|, s
+    ipo_s: float = 0.0  # IPO clock used to re-sample the source, s
+    # events (M S T words)
+    events: int = 0  # words of the joint program matched against source events
+    source_events: int = 0  # M/S/T events of the source
+    event_mismatch: str = ""  # first mismatch, described ("": none)
+    event_line: int = 0  # joint line of the first mismatch (0: the joint program has none there)
+    event_source_line: int = 0  # source line of the first mismatch (0: the source has none there)
+
+    @property
+    def path_ok(self) -> bool:
+        return self.position_over == 0 and self.orientation_over == 0 and self.blocks > 0
+
+    @property
+    def coverage_ok(self) -> bool:
+        return self.unreached_line == 0 and self.start_ok and self.final_ok and self.block_ends > 0
+
+    @property
+    def timing_ok(self) -> bool:
+        return abs(self.time_s - self.planned_s) <= self.time_tol_s
+
+    @property
+    def events_ok(self) -> bool:
+        return not self.event_mismatch
 
     @property
     def passed(self) -> bool:
-        return self.position_over == 0 and self.orientation_over == 0 and self.blocks > 0
+        return self.path_ok and self.coverage_ok and self.timing_ok and self.events_ok
 
     def line(self) -> str:
         """The one-line verdict the CLI prints."""
@@ -60,29 +132,64 @@ class VerifyResult:
                 f"max orientation deviation {self.orientation_max_deg:.5f} deg "
                 f"(line {self.orientation_line}, source line {self.orientation_source_line}); "
                 f"over tolerance ({self.tol_mm:g} mm / {self.tol_deg:g} deg): "
-                f"{self.position_over} position, {self.orientation_over} orientation")
+                f"{self.position_over} position, {self.orientation_over} orientation; "
+                f"{self._coverage_text()}; {self._timing_text()}; {self._events_text()}")
+
+    def _coverage_text(self) -> str:
+        problems = []
+        if self.block_ends == 0:
+            problems.append("the source programs no block end")
+        if not self.start_ok and self.block_ends:
+            problems.append(f"first block not at the start pose (source line {self.start_line})")
+        if self.unreached_line:
+            problems.append(f"{self.ends_reached} of {self.block_ends} block ends reached, first not "
+                            f"reached: source line {self.unreached_line}")
+        if not self.final_ok and self.block_ends:
+            problems.append(f"last block not at the final pose (source line {self.final_line})")
+        if not problems:
+            return f"coverage: all {self.block_ends} block ends reached"
+        return "coverage FAIL: " + ", ".join(problems)
+
+    def _timing_text(self) -> str:
+        head = "time" if self.timing_ok else "time FAIL:"
+        return (f"{head} {self.time_s:.3f} s (planned {self.planned_s:.3f} s at ipo {self.ipo_s:g} s, "
+                f"difference {self.time_s - self.planned_s:.3g} s, allowed {self.time_tol_s:.2g} s)")
+
+    def _events_text(self) -> str:
+        if self.events_ok:
+            return f"events: {self.events} match"
+        return f"events FAIL: {self.event_mismatch}"
 
 
 def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, tol_mm: float = 0.01,
            tol_deg: float = 0.01, warn: Callable[[str], None] | None = None) -> VerifyResult:
-    """Check the joint program at ``joint_path`` against the path programmed in ``source_path``."""
+    """Check the joint program at ``joint_path`` against the program in ``source_path``: path,
+    coverage of the block ends, program time and pass-through events (see the module docstring)."""
     if not (tol_mm > 0 and tol_deg > 0):
         raise UsageError(f"tolerances must be > 0 (got {tol_mm} mm, {tol_deg} deg)")
     names = [a.name for a in machine.axes]
-    written_for = read_header(joint_path).get("machine")
+    header = read_header(joint_path)
+    written_for = header.get("machine")
     if warn is not None and written_for is not None and written_for != machine.name:
         warn(f"{joint_path}: written for machine {written_for!r}, checked with {machine.name!r}")
+    ipo_s = _header_ipo(header, joint_path, warn)
     tracker = PathTracker(read_program(source_path, warn))
+    coverage = _Coverage(read_program(source_path), tol_mm * 1e-3, math.radians(tol_deg))
+    events = _Events(read_program(source_path))
+    timer = _Timer()
     worst = dict(pos=-1.0, pos_line=0, pos_src=0, ori=-1.0, ori_line=0, ori_src=0)
     counts = dict(blocks=0, mid=0, pos_over=0, ori_over=0)
     prev: JointBlock | None = None
-    for chunk in _chunks(read_joint_program(joint_path, names)):
+    for chunk in _chunks(read_joint_items(joint_path, names), events):
+        timer.add(chunk)
         values, lines = poses_in_path_order(np.stack([b.values for b in chunk]), [b.line for b in chunk],
                                             None if prev is None else (prev.values, prev.line))
         counts["blocks"] += len(chunk)
         counts["mid"] += len(values) - len(chunk)
+        first_block = 0 if prev is None else 1  # values: [mid,] b0, mid, b1, ...
         prev = chunk[-1]
         p, R = machine.fk_batch(machine.from_output(values))
+        coverage.feed(p[first_block::2], R[first_block::2], [b.line for b in chunk])
         dev = tracker.measure(p, R)
         pos_mm = dev.position_m * 1000.0
         ori_deg = np.degrees(dev.orientation_rad)
@@ -94,15 +201,213 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, to
         k = int(np.argmax(ori_deg))
         if ori_deg[k] > worst["ori"]:
             worst.update(ori=float(ori_deg[k]), ori_line=int(lines[k]), ori_src=int(dev.line[k]))
+    coverage.finish()
+    events.finish()
+    planned = _planned_duration(source_path, machine, ipo_s)
+    time_tol = max(TIME_REL_FLOOR * planned, timer.bound_s + 4 * timer.n * _EPS * max(planned, timer.total_s))
     return VerifyResult(str(joint_path), str(source_path), counts["blocks"], counts["mid"],
                         max(worst["pos"], 0.0), worst["pos_line"], worst["pos_src"],
                         max(worst["ori"], 0.0), worst["ori_line"], worst["ori_src"], tol_mm, tol_deg,
-                        counts["pos_over"], counts["ori_over"])
+                        counts["pos_over"], counts["ori_over"],
+                        block_ends=coverage.total, ends_reached=coverage.reached,
+                        unreached_line=coverage.unreached_line, start_ok=coverage.start_ok,
+                        start_line=coverage.start_line, final_ok=coverage.final_ok,
+                        final_line=coverage.final_line,
+                        time_s=timer.total_s, planned_s=planned, time_tol_s=time_tol,
+                        ipo_s=machine.ipo_s if ipo_s is None else ipo_s,
+                        events=events.matched, source_events=events.source_count,
+                        event_mismatch=events.mismatch, event_line=events.joint_line,
+                        event_source_line=events.source_line)
 
 
-def _chunks(blocks: Iterator[JointBlock]) -> Iterator[list[JointBlock]]:
+def _header_ipo(header: dict[str, str], joint_path: str | Path, warn: Callable[[str], None] | None) -> float | None:
+    """The IPO clock of the ``(ipo: 0.004 s)`` header line, s; None without one (or unreadable)."""
+    text = header.get("ipo")
+    if text is None:
+        return None
+    m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][+-]?[0-9]+)?)\s*s\s*", text)
+    value = float(m.group(1)) if m else float("nan")
+    if not (value > 0 and math.isfinite(value)):
+        if warn is not None:
+            warn(f"{joint_path}: cannot read the IPO clock from the header '(ipo: {text})'; "
+                 "timing checked at the machine's")
+        return None
+    return value
+
+
+def _planned_duration(source_path: str | Path, machine: Machine, ipo_s: float | None) -> float:
+    """Planned program time of the source at the IPO clock: last sample time minus first, s."""
+    first = last = None
+    for chunk in sample_file(source_path, machine, ipo_s):
+        if len(chunk.t):
+            if first is None:
+                first = float(chunk.t[0])
+            last = float(chunk.t[-1])
+    return 0.0 if first is None or last is None else last - first
+
+
+class _Timer:
+    """Sum of the G1 block times and of their bounds from the F rounding (module docstring)."""
+
+    def __init__(self) -> None:
+        self.total_s = 0.0
+        self.bound_s = 0.0
+        self.n = 0
+
+    def add(self, chunk: list[JointBlock]) -> None:
+        times = np.array([b.time_s for b in chunk if b.time_s is not None], dtype=float)
+        if not len(times):
+            return
+        f = 60.0 / times  # the written F (to float rounding)
+        h = F_HALF_DIGIT
+        self.total_s += float(math.fsum(times.tolist()))
+        self.bound_s += float(np.sum(60.0 * h / (f * np.maximum(f - h, h))))
+        self.n += len(times)
+
+
+def _angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
+    """Rotation angle of Ra^T Rb for stacks (n, 3, 3) against (3, 3): from the Frobenius norm,
+    |Ra - Rb|_F = 2 sqrt(2) sin(theta / 2), accurate for small angles."""
+    d = np.linalg.norm((Ra - Rb).reshape(len(Ra), 9), axis=1)
+    return 2.0 * np.arcsin(np.minimum(d / (2.0 * math.sqrt(2.0)), 1.0))
+
+
+class _Coverage:
+    """The cursor over the programmed block ends (module docstring); holds one pending end."""
+
+    def __init__(self, items: Iterator[Segment | Event], tol_m: float, tol_rad: float) -> None:
+        self.ends = ((s.line, np.array(s.end[:3], dtype=float), abc_to_matrix(*s.end[3:]))
+                     for s in items if isinstance(s, Segment))
+        self.tol_m, self.tol_rad = tol_m, tol_rad
+        self.next = next(self.ends, None)
+        self.total = 0 if self.next is None else 1  # ends pulled from the source so far
+        self.reached = 0
+        self.blocks = 0  # joint blocks seen
+        self.start_ok = False
+        self.start_line = 0 if self.next is None else self.next[0]
+        self.final_ok = False
+        self.final_line = 0
+        self.unreached_line = 0
+        self.last_block: tuple[np.ndarray, np.ndarray] | None = None
+        self.last_end = self.next
+
+    def _match(self, p: np.ndarray, R: np.ndarray, end: tuple[int, np.ndarray, np.ndarray]) -> np.ndarray:
+        return (np.linalg.norm(p - end[1], axis=1) <= self.tol_m) & (_angle(R, end[2]) <= self.tol_rad)
+
+    def _advance(self) -> None:
+        self.reached += 1
+        self.next = next(self.ends, None)
+        if self.next is not None:
+            self.total += 1
+            self.last_end = self.next
+
+    def feed(self, p: np.ndarray, R: np.ndarray, lines: list[int]) -> None:
+        """Block poses (k, 3) m, (k, 3, 3), in file order."""
+        n = len(p)
+        i = 0  # the block the cursor stands at (it may match the following ends too)
+        while self.next is not None and i < n:
+            j = self._first_match(p, R, i, self.next)
+            if j is None:
+                break
+            if self.reached == 0:
+                self.start_ok = self.blocks + j == 0
+            i = j
+            self._advance()
+        self.blocks += n
+        if n:
+            self.last_block = (p[-1], R[-1])
+
+    def _first_match(self, p: np.ndarray, R: np.ndarray, i: int,
+                     end: tuple[int, np.ndarray, np.ndarray]) -> int | None:
+        """Index of the first block at or after i within tolerance of ``end`` (growing windows)."""
+        width = 16
+        while i < len(p):
+            stop = min(len(p), i + width)
+            ok = self._match(p[i:stop], R[i:stop], end)
+            if ok.any():
+                return i + int(np.argmax(ok))
+            i, width = stop, width * 4
+        return None
+
+    def finish(self) -> None:
+        """Count the ends never reached (keeping only the first and the last)."""
+        if self.next is not None:
+            self.unreached_line = self.next[0]
+            for end in self.ends:
+                self.total += 1
+                self.last_end = end
+        if self.last_end is not None:
+            self.final_line = self.last_end[0]
+            if self.last_block is not None:
+                self.final_ok = bool(self._match(self.last_block[0][None], self.last_block[1][None],
+                                                 self.last_end)[0])
+
+
+def _norm_word(word: str) -> str:
+    """``M03`` -> ``M3``, ``s18000.0`` -> ``S18000``, ``M6.10`` -> ``M6.1``."""
+    letter, number = word[0].upper(), word[1:]
+    try:
+        value = float(number)
+    except ValueError:
+        return word.upper()
+    return letter + (str(int(value)) if value.is_integer() else repr(value))
+
+
+class _Events:
+    """The joint program's M S T words against the source's M/S/T events, in order, streamed."""
+
+    def __init__(self, items: Iterator[Segment | Event]) -> None:
+        self.source = (e for e in items if isinstance(e, Event) and e.kind in ("M", "S", "T"))
+        self.matched = 0
+        self.source_count = 0
+        self.source_ended = False  # the source has its own M2/M30
+        self.mismatch = ""
+        self.joint_line = 0
+        self.source_line = 0
+
+    def _pull(self) -> Event | None:
+        ev = next(self.source, None)
+        if ev is not None:
+            self.source_count += 1
+            if _norm_word(ev.text) in ("M2", "M30"):
+                self.source_ended = True
+        return ev
+
+    def feed(self, item: PassThrough) -> None:
+        for word in item.words:
+            if self.mismatch:
+                return
+            ev = self._pull()
+            w = _norm_word(word)
+            if ev is None:
+                if w == "M30" and not self.source_ended:
+                    continue  # the program end the emitter adds (always the last line)
+                self._fail(f"joint line {item.line} {word!r} is not in the source", item.line, 0)
+            elif _norm_word(ev.text) != w:
+                self._fail(f"joint line {item.line} {word!r} where source line {ev.line} has {ev.text!r}",
+                           item.line, ev.line)
+            else:
+                self.matched += 1
+
+    def _fail(self, text: str, joint_line: int, source_line: int) -> None:
+        self.mismatch, self.joint_line, self.source_line = text, joint_line, source_line
+
+    def finish(self) -> None:
+        """Source events left over are missing from the joint program; count the rest."""
+        ev = self._pull()
+        if ev is not None and not self.mismatch:
+            self._fail(f"source line {ev.line} {ev.text!r} missing from the joint program", 0, ev.line)
+        while self._pull() is not None:
+            pass
+
+
+def _chunks(items: Iterator[JointBlock | PassThrough], events: _Events) -> Iterator[list[JointBlock]]:
+    """Motion blocks in chunks of _CHUNK; pass-through words go to ``events`` as they come."""
     chunk: list[JointBlock] = []
-    for b in blocks:
+    for b in items:
+        if isinstance(b, PassThrough):
+            events.feed(b)
+            continue
         chunk.append(b)
         if len(chunk) >= _CHUNK:
             yield chunk
