@@ -1,7 +1,9 @@
 """Convert a folder of programs: same relative paths below the output folder, a report beside each.
 
-Files taken: ``*.nc *.ngc *.mpf *.gcode`` below the input folder (recursively, sorted), except
-``*.joint.nc`` (redundpost's own output). The input folder is never written to: an output folder
+Files taken: ``*.nc *.ngc *.mpf *.gcode`` (any case) below the input folder (recursively,
+sorted), except ``*.joint.nc`` (redundpost's own output). The report of ``part.nc`` is
+``part.report.json``; when ``part.nc`` and ``part.mpf`` share a folder, ``part.nc.report.json``
+and ``part.mpf.report.json``. The input folder is never written to: an output folder
 inside it (or equal to it) is refused. Files are converted in N processes; a failing file does not
 stop the others, and its error (file, line, column) goes into the summary.
 """
@@ -33,23 +35,29 @@ class BatchRow:
     message: str = ""  # the error, or the verdict's problems
 
 
+SUFFIXES = {pattern[1:] for pattern in PATTERNS}
+
+
 def find_programs(indir: Path) -> list[Path]:
-    """Programs below ``indir``, sorted by relative path."""
-    found = {p for pattern in PATTERNS for p in indir.rglob(pattern) if p.is_file()}
-    return sorted((p for p in found if not p.name.endswith(".joint.nc")), key=lambda p: p.relative_to(indir).as_posix())
+    """Programs below ``indir`` (suffixes in any case: ``.NC`` too), sorted by relative path."""
+    found = [p for p in indir.rglob("*") if p.suffix.lower() in SUFFIXES and p.is_file()
+             and not p.name.lower().endswith(".joint.nc")]
+    return sorted(found, key=lambda p: p.relative_to(indir).as_posix())
 
 
-def outputs_for(indir: Path, outdir: Path, src: Path) -> tuple[Path, Path]:
-    """Joint program and report paths of one source file."""
-    rel = src.relative_to(indir)
-    out = outdir / rel
-    return out, out.with_name(out.stem + ".report.json")
+def outputs_for(indir: Path, outdir: Path, src: Path, files: list[Path]) -> tuple[Path, Path]:
+    """Joint program and report paths of one source file: ``<stem>.report.json`` beside the
+    program, or ``<name>.report.json`` when another program in its folder has the same stem
+    (``part.nc`` and ``part.mpf``), so no two reports share a path."""
+    out = outdir / src.relative_to(indir)
+    twins = sum(1 for f in files if f.parent == src.parent and f.stem == src.stem)
+    return out, out.with_name((out.name if twins > 1 else out.stem) + ".report.json")
 
 
-def _convert_one(args: tuple[Path, Path, Path, ConvertOptions]) -> BatchRow:
-    indir, outdir, src, opts = args
+def _convert_one(args: tuple[Path, Path, Path, ConvertOptions, Path]) -> BatchRow:
+    indir, outdir, src, opts, report = args
     rel = src.relative_to(indir).as_posix()
-    out, report = outputs_for(indir, outdir, src)
+    out = outdir / src.relative_to(indir)
     try:
         result = convert(src, out, replace(opts, report=report))
     except RedundpostError as err:
@@ -74,7 +82,7 @@ def batch(indir: str | Path, outdir: str | Path, opts: ConvertOptions, jobs: int
     if not files:
         raise UsageError(f"{indir}: no {' '.join(PATTERNS)} files found")
     jobs = jobs or os.cpu_count() or 1
-    tasks = [(indir, outdir, f, opts) for f in files]
+    tasks = [(indir, outdir, f, opts, outputs_for(indir, outdir, f, files)[1]) for f in files]
     rows: list[BatchRow] = []
     if jobs == 1 or len(files) == 1:
         for t in tasks:

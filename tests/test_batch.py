@@ -60,3 +60,16 @@ def test_batch_all_good_exits_0(tmp_path: Path) -> None:
     result = CliRunner().invoke(main, ["batch", str(indir), "-o", str(tmp_path / "o"), "-j", "1", "-q"])
     assert result.exit_code == 0, result.output
     assert "1 files, 1 ok, 0 failed" in result.output
+
+
+def test_twin_stems_get_their_own_reports_and_upper_case_suffixes_count(tmp_path: Path) -> None:
+    indir = tmp_path / "in"
+    indir.mkdir()
+    for name in ("part.nc", "part.mpf", "OTHER.NC"):
+        shutil.copy(ROOT / "samples" / "line.nc", indir / name)
+    outdir = tmp_path / "out"
+    result = CliRunner().invoke(main, ["batch", str(indir), "-o", str(outdir), "-j", "1", "-q"])
+    assert result.exit_code == 0, result.output
+    names = sorted(p.name for p in outdir.iterdir())
+    assert names == ["OTHER.NC", "OTHER.report.json", "part.mpf", "part.mpf.report.json", "part.nc",
+                     "part.nc.report.json"]
