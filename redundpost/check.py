@@ -37,7 +37,7 @@ class CheckSummary:
 
     def line(self) -> str:
         """The one-line summary the CLI prints."""
-        text = (f"{self.file}: ok, {self.blocks} blocks, {self.segments} motion segments, "
+        text = (f"{self.file}: ok, {self.blocks} blocks, {self.segments} motion segment{'' if self.segments == 1 else 's'}, "
                 f"path {self.path_length_mm:.3f} mm")
         if self.extents_mm is None:
             return text + ", no motion"

@@ -237,7 +237,7 @@ def convert(src: str | Path, out: str | Path | None, opts: ConvertOptions,
         return result
     except OSError as err:  # an output that cannot be written (permissions, full disk, ...)
         outputs.discard()
-        raise RedundpostError(f"{err.filename or target}: cannot write: {err.strerror or err}") from None
+        raise RedundpostError(f"{err.filename or target or 'stdout'}: cannot write: {err.strerror or err}") from None
     except BaseException:
         outputs.discard()
         raise
@@ -332,7 +332,8 @@ def verdict(report: dict[str, Any], opts: ConvertOptions) -> tuple[bool, list[st
     em = report["emitted"]
     if em["position_dev_mm_max"] > opts.path_tol_mm:
         hint = ""
-        if report["mode"] == "clik" and report["error"]["position_mm"]["max"] > 0.5 * opts.path_tol_mm:
+        clik_mm = report["error"]["position_mm"]["max"]
+        if report["mode"] == "clik" and clik_mm > 0.5 * max(opts.path_tol_mm, em["position_dev_mm_max"]):
             hint = " (the CLIK lag: exact mode --tol 0.0001 or higher --gains remove it)"
         problems.append(f"emitted position deviation {em['position_dev_mm_max']:.4g} mm > {opts.path_tol_mm:g} mm"
                         + hint)

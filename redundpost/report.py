@@ -240,8 +240,8 @@ class CsvWriter:
                         + [f"{a.name}_{a.unit}" for a in machine.axes])
 
     def add(self, sol: SolutionChunk, V: np.ndarray, model: np.ndarray, meas: np.ndarray) -> None:
-        e = sol.e * UNIT_SCALE
-        vals = self.m.to_output(sol.q)
+        e = sol.e * UNIT_SCALE + 0.0  # + 0.0: no -0.0 in the text
+        vals = self.m.to_output(sol.q) + 0.0
         t, line = sol.samples.t, sol.samples.line
         for i in range(len(t)):
             self.w.writerow([f"{t[i]:.6f}", int(line[i])] + [f"{x:.6e}" for x in e[i]]

@@ -162,3 +162,13 @@ def test_cam_like_lines_only_raise_gcode_error(lines: list[str]) -> None:
             pass
     except GcodeError as err:
         assert err.line >= 1 and err.column >= 1
+
+
+def test_a_utf8_byte_order_mark_is_skipped(tmp_path) -> None:
+    from redundpost.gcode.parser import parse_file
+
+    path = tmp_path / "bom.nc"
+    path.write_bytes(b"\xef\xbb\xbfG0 X1\r\nG1 X2 F100\r\n")
+    blocks = list(parse_file(path))
+    assert [(b.words[0].letter, b.words[0].value) for b in blocks] == [("G", 0.0), ("G", 1.0)]
+    assert blocks[0].words[1].column == 4  # columns count from after the mark

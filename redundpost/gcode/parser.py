@@ -356,6 +356,8 @@ def read_lines(path: str | Path) -> Iterator[str]:
         raise RedundpostError(f"{name}: cannot read file: {err.strerror or err}") from None
     try:
         for number, raw in enumerate(_read_raw(handle, name), start=1):
+            if number == 1 and raw.startswith(b"\xef\xbb\xbf"):
+                raw = raw[3:]  # a UTF-8 byte order mark, as Windows CAM posts often write
             yield _decode(raw, name, number)
     finally:
         handle.close()
