@@ -94,7 +94,8 @@ class Evaluation:
     gains: np.ndarray
     stats: ErrorStats | None
     criterion: float
-    failure: str | None = None
+    failure: str | None = None  # the solver's message, located (FILE:LINE: t=...: what)
+    where: tuple[int, float, str] | None = None  # a refused run: (line, t in s, bare message)
 
 
 @dataclass(frozen=True)
@@ -106,7 +107,7 @@ class Criterion:
     active: np.ndarray  # (6,) bool
 
     @classmethod
-    def from_reference(cls, kind: str, reference: ErrorStats) -> "Criterion":
+    def from_reference(cls, kind: str, reference: ErrorStats) -> Criterion:
         active = reference.max > ACTIVE_FLOOR
         if not active.any():
             raise UsageError("the program leaves every path axis at rounding-noise error under the empiric "
@@ -175,15 +176,18 @@ def _init_worker(machine: Machine, chunk: SampleChunk, base: ClikSettings, file:
     _WORKER.update(machine=machine, chunk=chunk, base=base, file=file)
 
 
+_Outcome = tuple[ErrorStats | None, str | None, tuple[int, float, str] | None]
+
+
 def _run_guarded(machine: Machine, chunk: SampleChunk, base: ClikSettings, gains: np.ndarray,
-                 file: str) -> tuple[ErrorStats | None, str | None]:
+                 file: str) -> _Outcome:
     try:
-        return simulate(machine, chunk, base, gains, file), None
+        return simulate(machine, chunk, base, gains, file), None, None
     except SolverError as err:
-        return None, str(err)
+        return None, str(err), (err.line, err.t, err.message)
 
 
-def _worker_run(gains: np.ndarray) -> tuple[ErrorStats | None, str | None]:
+def _worker_run(gains: np.ndarray) -> _Outcome:
     return _run_guarded(_WORKER["machine"], _WORKER["chunk"], _WORKER["base"], gains, _WORKER["file"])
 
 
@@ -228,14 +232,14 @@ class _Evaluator:
         else:
             results = (_run_guarded(self.machine, self.chunk, self.base, g, self.file) for g in gain_list)
         out = []
-        for g, (stats, failure) in zip(gain_list, results):
+        for g, (stats, failure, where) in zip(gain_list, results):
             if stats is None:
                 value = PENALTY
             elif self.criterion is None:
                 value = math.nan  # the empiric reference, before the criterion exists
             else:
                 value = self.criterion.value(stats)
-            ev = Evaluation(g, stats, value, failure)
+            ev = Evaluation(g, stats, value, failure, where)
             self.evaluations.append(ev)
             out.append(ev)
             if self.progress is not None:
@@ -325,11 +329,13 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
     ref_evs = ev.run(unique)
     emp = ref_evs[0]
     if emp.stats is None:
-        raise SolverError(f"the empiric gains fail on this program, so there is no reference: {emp.failure}")
+        line, t, what = emp.where  # type: ignore[misc]
+        raise SolverError(f"the empiric gains (the criterion's reference) fail on this program: {what}",
+                          line=line, t=t, file=file)
     crit = Criterion.from_reference(criterion, emp.stats)
     ev.criterion = crit
     ev.evaluations = [Evaluation(e.gains, e.stats, crit.value(e.stats) if e.stats is not None else PENALTY,
-                                 e.failure) for e in ev.evaluations]
+                                 e.failure, e.where) for e in ev.evaluations]
     references = {name: next(e for e in ev.evaluations if np.array_equal(e.gains, g)) for name, g in refs.items()}
     ev.active = crit.active.copy()
     ev.kept = np.clip(m.gains.astype(float), lo, hi)
@@ -426,9 +432,9 @@ def _kept_notes(result: TuneResult) -> list[str]:
 def summary(result: TuneResult) -> str:
     """Runs, speed and the outcome, one line each."""
     return "\n".join([
-        f"simulator runs: {result.runs} of budget {result.budget} ({result.runs - result.search_runs - 1} references, "
-        f"{result.search_runs} search, 1 final; DE population {result.population}, seed {result.seed}, "
-        f"-j {result.jobs})",
+        (f"simulator runs: {result.runs} of budget {result.budget} ({result.runs - result.search_runs - 1} "
+         f"references, {result.search_runs} search, 1 final; DE population {result.population}, "
+         f"seed {result.seed}, -j {result.jobs})"),
         f"search: {result.search_seconds:.2f} s, {result.evals_per_s:.1f} evaluations/s",
         "gains = [" + ", ".join(repr(float(g)) for g in result.gains) + f"]  J_{result.kind} = {result.criterion!r}",
     ])

@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import re
 import shutil
+import time
 import tomllib
 from pathlib import Path
 
@@ -185,3 +186,148 @@ def test_cli_bad_option_values_exit_2_with_a_message(args, text):
     assert res.exit_code == 2
     assert text in res.output
     assert "Traceback" not in res.output
+
+
+# --- QA fixes: --write targets, the sample bound, inactive axes, located solver errors ----------
+
+
+def _program_copy(tmp_path: Path, name: str = "prog.nc", text: str | None = None) -> Path:
+    p = tmp_path / name
+    p.write_text(LINE.read_text() if text is None else text)
+    return p
+
+
+@pytest.mark.parametrize("target, what", [
+    ("program", "refusing to overwrite the program"),
+    ("program-symlink.toml", "refusing to overwrite the program"),
+    ("machine", "refusing to overwrite the machine TOML"),
+    ("urdf", "refusing to overwrite the machine URDF"),
+    ("out.nc", "ending in .toml"),
+    ("out", "ending in .toml"),
+])
+def test_cli_write_refuses_inputs_and_non_toml_targets_before_tuning(target, what, machine_copy, tmp_path,
+                                                                    monkeypatch):
+    prog = _program_copy(tmp_path)
+    paths = {"program": prog, "machine": machine_copy, "urdf": machine_copy.parent / "kr500-rail.urdf"}
+    if target == "program-symlink.toml":  # a .toml name that resolves to the program
+        (tmp_path / target).symlink_to(prog)
+    out = paths.get(target, tmp_path / target)
+    hashes = {k: hashlib.sha256(p.read_bytes()).hexdigest() for k, p in paths.items()}
+
+    def no_tune(*a, **k):  # the refusal must come before any simulator run
+        raise AssertionError("tune ran although --write was refused")
+
+    monkeypatch.setattr(tune_mod, "tune", no_tune)
+    res = CliRunner().invoke(main, ["tune", str(prog), "--machine", str(machine_copy), "--budget", "30",
+                                    "--write", str(out)])
+    assert res.exit_code == 2, res.output
+    assert what in res.output and "Traceback" not in res.output
+    assert {k: hashlib.sha256(p.read_bytes()).hexdigest() for k, p in paths.items()} == hashes
+    assert not (tmp_path / "out.nc").exists() and not (tmp_path / "out").exists()
+
+
+def test_write_toml_refuses_the_program_and_non_toml_names(result, tmp_path):
+    prog = _program_copy(tmp_path)
+    before = prog.read_bytes()
+    with pytest.raises(tune_mod.UsageError, match="the program"):
+        write_toml(result.machine, result.gains, prog, program=prog)
+    with pytest.raises(tune_mod.UsageError, match=r"\.toml"):
+        write_toml(result.machine, result.gains, tmp_path / "gains.txt")
+    assert prog.read_bytes() == before and not (tmp_path / "gains.txt").exists()
+    assert write_toml(result.machine, result.gains, tmp_path / "OK.TOML", program=prog).exists()
+
+
+def test_sample_bound_is_exact(machine_copy):
+    """The bound compares the running sample count: n samples pass with max_samples = n, fail at n - 1
+    (n from an unbounded sampling; chunk_size 7 makes the count cross the bound mid-stream)."""
+    m = load_machine(machine_copy)
+    full = sample_file_all(LINE, m)
+    n = len(full)
+    streamed = sample_file_all(LINE, m, max_samples=n, chunk_size=7)
+    for k in ("t", "p", "R", "line", "v", "block_end", "omega"):
+        assert np.array_equal(getattr(streamed, k), getattr(full, k)), k
+    assert streamed.events == full.events
+    with pytest.raises(tune_mod.UsageError, match=f"more than {n - 1:,} IPO samples"):
+        sample_file_all(LINE, m, max_samples=n - 1, chunk_size=7)
+
+
+def test_enormous_move_is_refused_within_seconds(machine_copy, tmp_path):
+    """100 km at 3 m/min lasts 2e6 s, i.e. 5e8 IPO samples at 4 ms, about a hundred times the bound: the
+    refusal must come while sampling, not after materialising the path."""
+    prog = _program_copy(tmp_path, "huge.nc", "N10 G90 G21 G94\nN20 G0 X0 Y0 Z50 A90 B0 C180\n"
+                                              "N30 G1 X99999999 F3000\nN40 M30\n")
+    assert 99999.999 / (3.0 / 60.0) / 0.004 > 99 * tune_mod.MAX_SAMPLES
+    t0 = time.perf_counter()
+    res = CliRunner().invoke(main, ["tune", str(prog), "--machine", str(machine_copy), "--budget", "30"])
+    assert time.perf_counter() - t0 < 20.0
+    assert res.exit_code == 2, res.output
+    assert f"program too long for tune: more than {tune_mod.MAX_SAMPLES:,} IPO samples" in res.output
+    # a small bound through the API: refused at once
+    t0 = time.perf_counter()
+    with pytest.raises(tune_mod.UsageError, match="more than 1,000 IPO samples"):
+        tune(prog, machine_copy, budget=30, max_samples=1000)
+    assert time.perf_counter() - t0 < 5.0
+
+
+def test_inactive_axes_keep_the_machine_gains(result, machine_copy, tmp_path):
+    m = load_machine(machine_copy)
+    off = ~result.active
+    assert off.any()  # line.nc leaves at least the orientation axes at rounding noise
+    # inside the box at 4 ms (100 1/s < 475 1/s), so kept as they are
+    assert np.array_equal(result.gains[off], m.gains[off])
+    # every search vector and the final run carry them; the references come first
+    n_ref = result.runs - result.search_runs - 1
+    for e in result.evaluations[n_ref:]:
+        assert np.array_equal(e.gains[off], m.gains[off])
+    out = write_toml(result.machine, result.gains, tmp_path / "kept.toml")
+    back = load_machine(out)
+    assert np.array_equal(back.gains[off], m.gains[off])
+    text = tune_mod.table(result)
+    assert "keeps the machine's gain" in text
+    for j in np.flatnonzero(off):
+        assert tune_mod.GAIN_NAMES[j] in text.splitlines()[-1]
+
+
+def test_final_run_re_evaluates_a_reference_winner_with_the_kept_gains(machine_copy, monkeypatch):
+    """The paper row set to the top of the box (K t_IPO = 1.9) wins the search (the error falls like 1/K)
+    but carries 475 1/s on the inactive axes: the counted final run measures it with the machine's
+    inactive gains, and that measured run is the result."""
+    hi = 1.9 / 0.004
+    monkeypatch.setitem(tune_mod.PRESETS, "paper", (hi,) * 6)
+    r = tune(LINE, machine_copy, budget=30, seed=2)
+    m = load_machine(machine_copy)
+    off = ~r.active
+    lead = min(r.evaluations[:-1], key=lambda e: e.criterion)
+    assert lead is r.references["paper"]
+    final = r.evaluations[-1]
+    assert np.array_equal(final.gains, np.where(r.active, hi, m.gains))
+    assert r.runs == 30 == len(r.evaluations)
+    assert np.array_equal(r.gains[off], m.gains[off])
+    assert r.criterion == min(e.criterion for e in r.evaluations if np.array_equal(e.gains[off], m.gains[off]))
+    assert criterion_from_scratch(m, r.gains) == r.criterion
+
+
+def test_inactive_gain_outside_the_box_is_clipped(machine_copy):
+    """At t_IPO = 20 ms the box top is 1.9 / 0.02 = 95 1/s, below the machine's 100 1/s: the machine row
+    is left out and the inactive axes keep 95 1/s, the nearest gain inside the box."""
+    r = tune(LINE, machine_copy, budget=30, seed=0, ipo_s=0.02)
+    off = ~r.active
+    assert "machine" in r.skipped
+    assert np.all(r.gains[off] == 1.9 / 0.02)
+    assert "clipped into the search box" in tune_mod.table(r)
+
+
+def test_solver_errors_name_the_program(machine_copy, tmp_path):
+    """6 m straight up from Z50 leaves the reach of the arm: the empiric run diverges, and the message
+    is located in the program (its path and the line of the G1), not at <input>:0."""
+    prog = _program_copy(tmp_path, "far.nc", "N10 G90 G21 G94\nN20 G0 X0 Y0 Z50 A90 B0 C180\n"
+                                             "N30 G1 Z6000 F30000\nN40 M30\n")
+    res = CliRunner().invoke(main, ["tune", str(prog), "--machine", str(machine_copy), "--budget", "30"])
+    assert res.exit_code == 1, res.output
+    assert f"error: {prog}:3: t=" in res.output
+    assert "<input>" not in res.output
+    m = load_machine(machine_copy)
+    chunk = sample_file_all(prog, m)
+    with pytest.raises(tune_mod.SolverError) as info:
+        simulate(m, chunk, ClikSettings.from_machine(m, gains=EMPIRIC), EMPIRIC, str(prog))
+    assert info.value.file == str(prog)
