@@ -83,7 +83,8 @@ class TimeLaw:
     orient_speed: float = 1.0  # rad/s, limit of the TCP rotation rate
     orient_acc: float = 5.0  # rad/s^2
     corner_angle: float = 0.05  # rad: smoother junctions carry speed, sharper ones stop
-    lookahead: int = 256  # blocks in the look-ahead buffer (the first half is committed per pass)
+    lookahead: int = 4096  # blocks in the look-ahead buffer (the first half is committed per pass);
+    # 256 was too short for CAM point clouds: 0.001 mm blocks at F3000 ran at half the feed
 
 
 @dataclass

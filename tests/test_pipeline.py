@@ -63,3 +63,16 @@ def test_plot_writes_the_two_figures_or_says_what_is_missing(tmp_path: Path) -> 
         names = sorted(p.name for p in plots.iterdir())
         assert names == ["line.lyapunov.png", "line.position_error.png"]
         assert all((plots / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for n in names)
+
+
+def test_tiny_cam_blocks_hold_the_programmed_feed(tmp_path: Path) -> None:
+    # 20,000 collinear blocks of 0.001 mm at F3000 (50 mm/s), path acceleration 2000 mm/s^2
+    # (kr500-rail): one trapezoid over 20 mm, T = L/F + F/a = 0.4 s + 0.025 s. Stopping from
+    # 50 mm/s takes v^2 / 2a = 0.625 mm = 625 blocks, so the look-ahead must see past them.
+    m = load_machine()
+    src = tmp_path / "tiny.nc"
+    moves = "\n".join(f"X{(i + 1) * 0.001:.3f}" for i in range(20000))
+    src.write_text(f"G0 X0 Y0 Z50 A90 B0 C180\nG1 F3000\n{moves}\nM30\n")
+    chunk = sample_file_all(src, m)
+    assert chunk.t[-1] == pytest.approx(0.425, abs=1e-9)
+    assert chunk.v.max() == pytest.approx(0.05, rel=1e-12)
