@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from redundpost.errors import GcodeError
-from redundpost.joint_program import read_joint_program, read_joint_text
+from redundpost.joint_program import JointBlock, PassThrough, read_joint_items, read_joint_program, read_joint_text
 
 NAMES = ["E1", "A1", "A2", "A3", "A4", "A5", "A6"]
 G1 = "N20 G1 E1=960.0123 A1=90.00001 A2=-49.36941 A3=96.75820 A4=0.00000 A5=42.61110 A6=0.00000 F15000.0000"
@@ -27,6 +27,19 @@ def test_reads_blocks_in_output_order_with_block_times():
     assert list(blocks[1].values) == [960.0123, 90.00001, -49.36941, 96.75820, 0.0, 42.61110, 0.0]
     assert blocks[0].time_s is None
     assert blocks[1].time_s == pytest.approx(60.0 / 15000.0)
+
+
+def test_items_give_the_pass_through_words_in_file_order(tmp_path):
+    f = tmp_path / "j.nc"
+    f.write_text(GOOD.replace("S18000 M3", "S18000 (spindle) M03\n(only a comment)"))
+    items = list(read_joint_items(f, NAMES))
+    kinds = [(type(i).__name__, i.line) for i in items]
+    # the header comments, the G90 G93 line and the comment-only line are not items
+    assert kinds == [("JointBlock", 4), ("PassThrough", 5), ("PassThrough", 6), ("JointBlock", 8),
+                     ("PassThrough", 9)]
+    words = [i.words for i in items if isinstance(i, PassThrough)]
+    assert words == [("T1", "M6"), ("S18000", "M03"), ("M30",)]
+    assert [b.line for b in items if isinstance(b, JointBlock)] == [b.line for b in read_joint_program(f, NAMES)]
 
 
 def test_axis_order_in_the_line_does_not_matter(tmp_path):

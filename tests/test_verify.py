@@ -8,13 +8,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
 from redundpost.cli import main
 from redundpost.clik import ClikSettings
 from redundpost.machine import load_machine
-from redundpost.pipeline import sample_file, solve
+from redundpost.path import PathTracker
+from redundpost.pipeline import read_program, sample_file, solve
 from redundpost.verify import verify
 
 SOURCE = "G90 G21 G94\nG0 X0 Y0 Z50 A90 B0 C180\nG1 X300 F3000\nM30\n"
@@ -151,3 +153,147 @@ def test_warns_when_the_file_was_written_for_another_machine(built, tmp_path):
     r = verify(other, src, load_machine("kr500-rail"), warn=seen.append)
     assert r.passed
     assert any("written for machine 'kr1000-titan', checked with 'kr500-rail'" in w for w in seen)
+
+
+# --- coverage, timing and events (a whole converted program, then damaged copies of it) --------
+
+WING = REPO / "samples" / "wing-edge.nc"
+MOTION_LINE = re.compile(r"N\d+ G[01] ")
+
+
+def _source_facts(path: Path) -> tuple[list[int], list[tuple[int, str]]]:
+    """From the source text alone: the lines that program a block end (a motion block with an axis
+    word, or a G4 dwell) and the M/S/T words with their lines (comments removed)."""
+    ends, events = [], []
+    for number, raw in enumerate(path.read_text().splitlines(), start=1):
+        text = re.sub(r"\([^)]*\)", "", raw).upper()
+        if re.search(r"\b[XYZABC][-+.0-9]", text) or re.search(r"\bG0?4\b", text):
+            ends.append(number)
+        events += [(number, w) for w in re.findall(r"\b[MST]\d+", text)]
+    return ends, events
+
+
+def _f_times(lines: list[str]) -> float:
+    """Sum of 60 / F over the G1 lines of a joint program text."""
+    return sum(60.0 / float(m.group(1)) for line in lines if (m := re.search(r" F([0-9.]+)$", line)))
+
+
+@pytest.fixture(scope="module")
+def wing(tmp_path_factory):
+    from redundpost.convert import ConvertOptions, convert
+    out = tmp_path_factory.mktemp("wing") / "wing.joint.nc"
+    convert(WING, out, ConvertOptions())
+    return out, out.read_text().split("\n")[:-1]
+
+
+def _write(tmp_path: Path, name: str, lines: list[str]) -> Path:
+    f = tmp_path / name
+    f.write_text("\n".join(lines) + "\n")
+    return f
+
+
+def test_converted_wing_passes_with_every_block_end_reached(wing, machine):
+    out, lines = wing
+    ends, events = _source_facts(WING)
+    assert len(ends) == 244 and [w for _, w in events] == ["T1", "M6", "S18000", "M3", "M5", "M30"]
+    r = verify(out, WING, machine)
+    assert r.passed, r.line()
+    assert (r.block_ends, r.ends_reached, r.unreached_line) == (len(ends), len(ends), 0)
+    assert r.start_ok and r.final_ok and (r.start_line, r.final_line) == (ends[0], ends[-1])
+    assert r.events == r.source_events == len(events)
+    assert r.time_s == pytest.approx(_f_times(lines), rel=1e-12)
+    assert abs(r.time_s - r.planned_s) <= r.time_tol_s
+    assert r.ipo_s == 0.004  # from the header
+    assert f"coverage: all {len(ends)} block ends reached" in r.line()
+    assert f"events: {len(events)} match" in r.line() and r.line().count("\n") == 0
+
+
+def test_truncated_program_fails_coverage_at_the_next_block_end(wing, machine, tmp_path):
+    out, lines = wing
+    bad = _write(tmp_path, "trm.nc", lines[:12000] + ["M30"])
+    # The last kept block: on which programmed segment does it lie (PathTracker, not the cursor)?
+    last = next(line for line in reversed(lines[:12000]) if MOTION_LINE.match(line))
+    values = np.array([float(v) for v in re.findall(r"=(-?[0-9.]+)", last)])
+    p, R = machine.fk_batch(machine.from_output(values[None]))
+    seg_line = int(PathTracker(read_program(WING)).measure(p, R).line[0])
+    ends, _ = _source_facts(WING)
+    assert seg_line in ends
+    r = verify(bad, WING, machine)
+    assert not r.passed and not r.coverage_ok
+    # the block lies inside its segment (not at its end), so that segment's end is the first missed
+    assert r.unreached_line == seg_line
+    assert r.ends_reached == ends.index(seg_line)
+    assert r.start_ok and not r.final_ok
+    assert f"first not reached: source line {seg_line}" in r.line()
+    assert r.path_ok  # every block left is still on the path
+    res = CliRunner().invoke(main, ["verify", str(bad), "--against", str(WING)])
+    assert res.exit_code == 1 and "FAIL" in res.output
+
+
+def test_tail_only_program_fails_start_not_reached(wing, machine, tmp_path):
+    out, lines = wing
+    motion = [i for i, line in enumerate(lines) if MOTION_LINE.match(line)]
+    keep = motion[len(motion) // 2]
+    tail = lines[:motion[0]] + [lines[keep].replace(" G1 ", " G0 ").rsplit(" F", 1)[0]] + lines[keep + 1:]
+    bad = _write(tmp_path, "tail.nc", tail)
+    r = verify(bad, WING, machine)
+    ends, _ = _source_facts(WING)
+    assert not r.passed and not r.start_ok
+    assert r.start_line == ends[0] == 7
+    assert r.unreached_line == ends[0] and r.ends_reached == 0
+    assert f"first block not at the start pose (source line {ends[0]})" in r.line()
+
+
+def test_removed_event_line_fails_events(wing, machine, tmp_path):
+    out, lines = wing
+    k = lines.index("S18000 M3")
+    cut = lines[:k] + lines[k + 1:]
+    bad = _write(tmp_path, "noev.nc", cut)
+    r = verify(bad, WING, machine)
+    assert not r.passed and not r.events_ok
+    assert r.coverage_ok and r.timing_ok and r.path_ok
+    s_line = next(n for n, w in _source_facts(WING)[1] if w == "S18000")
+    m5_line = cut.index("M5") + 1  # the next word of the joint file, 1-based
+    assert (r.event_line, r.event_source_line) == (m5_line, s_line)
+    assert f"joint line {m5_line} 'M5' where source line {s_line} has 'S18000'" in r.line()
+
+
+def test_feeds_divided_by_ten_fail_timing(wing, machine, tmp_path):
+    out, lines = wing
+    slow = [re.sub(r" F([0-9.]+)$", lambda m: f" F{float(m.group(1)) / 10:.4f}", line) for line in lines]
+    bad = _write(tmp_path, "slow.nc", slow)
+    r = verify(bad, WING, machine)
+    assert not r.passed and not r.timing_ok
+    assert r.coverage_ok and r.events_ok and r.path_ok
+    assert r.time_s == pytest.approx(10 * _f_times(lines), rel=1e-5)
+    assert r.planned_s == pytest.approx(_f_times(lines), rel=1e-6)
+    assert "time FAIL:" in r.line()
+
+
+def test_timing_tolerance_is_the_relative_floor_for_dense_programs(built, machine, tmp_path):
+    """line.nc at 15000 1/min: the F rounding bound is 60 h / F^2 = 1.3e-11 s a block, ~5e-8 s in
+    all, so the 1e-6 relative floor decides: F scaled by 1 + 3e-7 passes, by 1 + 3e-6 fails."""
+    src, good, lines = built
+    for scale, ok in ((1 + 3e-7, True), (1 + 3e-6, False)):
+        scaled = [re.sub(r" F([0-9.]+)$", lambda m: f" F{float(m.group(1)) * scale:.4f}", line) for line in lines]
+        r = verify(_write(tmp_path, "scaled.nc", scaled), src, machine)
+        assert r.time_tol_s == pytest.approx(1e-6 * r.planned_s)
+        assert r.timing_ok is ok and r.passed is ok
+
+
+def test_events_normalised_and_added_program_end(built, machine, tmp_path):
+    src, good, lines = built
+    # numbers normalised: the joint program's "M03 S1000.0" is the source's "M3 S1000"
+    source = src.read_text().replace("M30\n", "M3 S1000\nM30\n")
+    s2 = _write(tmp_path, "ev.nc", source.rstrip("\n").split("\n"))
+    joint = lines[:-1] + ["M03 S1000.0", "M30"]
+    r = verify(_write(tmp_path, "ev.joint.nc", joint), s2, machine)
+    assert r.events_ok and r.events == 3, r.line()
+    # a source without program end: the joint program's M30 is the one the emitter adds
+    s3 = _write(tmp_path, "noend.nc", src.read_text().replace("M30\n", "").rstrip("\n").split("\n"))
+    r = verify(good, s3, machine)
+    assert r.events_ok and r.events == 0 and r.passed, r.line()
+    # a source ending with M2: the joint's M30 is a mismatch
+    s4 = _write(tmp_path, "m2.nc", src.read_text().replace("M30\n", "M2\n").rstrip("\n").split("\n"))
+    r = verify(good, s4, machine)
+    assert not r.events_ok and r.event_source_line == 4 and r.event_line == len(lines)
