@@ -12,12 +12,13 @@ helper ``redundpost verify`` uses).
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import shutil
 import sys
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -31,7 +32,9 @@ from .errors import RedundpostError, UsageError
 from .files import PendingFile
 from .machine import GAIN_NAMES, Machine, load_machine
 from .path import PathTracker
-from .pipeline import read_program, sample_file
+from .gcode.program import Event, Segment
+from .pipeline import read_program
+from .sampling import sample_program
 from .report import CsvWriter, ReportBuilder, write_json, write_plots
 from .verify import poses_in_path_order
 
@@ -127,9 +130,9 @@ def header_lines(src: Path, m: Machine, s: ClikSettings, opts: ConvertOptions) -
 class _EmittedCheck:
     """FK of the written blocks and of the midpoints between them, against the programmed path."""
 
-    def __init__(self, m: Machine, src: Path) -> None:
+    def __init__(self, m: Machine, items: Iterator[Segment | Event]) -> None:
         self.m = m
-        self.tracker = PathTracker(read_program(src))
+        self.tracker = PathTracker(items)
         self.prev: tuple[np.ndarray, int] | None = None  # the last block written: values, line
         self.pos_max = 0.0
         self.rot_max = 0.0
@@ -252,11 +255,14 @@ def _run(src: Path, target: Path | None, opts: ConvertOptions, m: Machine, s: Cl
     writer = JointWriter(out, m, header_lines(src, m, s, opts))
     builder = ReportBuilder(m, s, keep_series=opts.plot is not None)
     selector = ChordSelector(m, opts.chord_tol_mm * 1e-3) if opts.chord_tol_mm else EverySelector(opts.every)
-    check = _EmittedCheck(m, src)
+    # One parse feeds both the sampler and the emitted-path check (itertools.tee keeps only the
+    # segments between the two: the sampler's look-ahead ahead of the check, memory stays flat).
+    to_sampler, to_check = itertools.tee(read_program(src, warn))
+    check = _EmittedCheck(m, to_check)
     solver = ClikSolver(m, s, str(src))
     pending: list = []  # events not yet written: (global sample index, Event)
     t_prev: float | None = None
-    chunks = sample_file(src, m, s.ipo_s, warn)
+    chunks = sample_program(to_sampler, m.time_law(s.ipo_s))
     chunk = next(chunks, None)
     while chunk is not None:
         nxt = next(chunks, None)
