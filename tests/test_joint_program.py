@@ -5,7 +5,13 @@ from __future__ import annotations
 import pytest
 
 from redundpost.errors import GcodeError
-from redundpost.joint_program import JointBlock, PassThrough, read_joint_items, read_joint_program, read_joint_text
+from redundpost.joint_program import (
+    JointBlock,
+    PassThrough,
+    read_joint_items,
+    read_joint_program,
+    read_joint_text,
+)
 
 NAMES = ["E1", "A1", "A2", "A3", "A4", "A5", "A6"]
 G1 = "N20 G1 E1=960.0123 A1=90.00001 A2=-49.36941 A3=96.75820 A4=0.00000 A5=42.61110 A6=0.00000 F15000.0000"

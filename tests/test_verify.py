@@ -209,7 +209,7 @@ def test_converted_wing_passes_with_every_block_end_reached(wing, machine):
 
 
 def test_truncated_program_fails_coverage_at_the_next_block_end(wing, machine, tmp_path):
-    out, lines = wing
+    _, lines = wing
     bad = _write(tmp_path, "trm.nc", lines[:12000] + ["M30"])
     # The last kept block: on which programmed segment does it lie (PathTracker, not the cursor)?
     last = next(line for line in reversed(lines[:12000]) if MOTION_LINE.match(line))
@@ -231,7 +231,7 @@ def test_truncated_program_fails_coverage_at_the_next_block_end(wing, machine, t
 
 
 def test_tail_only_program_fails_start_not_reached(wing, machine, tmp_path):
-    out, lines = wing
+    _, lines = wing
     motion = [i for i, line in enumerate(lines) if MOTION_LINE.match(line)]
     keep = motion[len(motion) // 2]
     tail = lines[:motion[0]] + [lines[keep].replace(" G1 ", " G0 ").rsplit(" F", 1)[0]] + lines[keep + 1:]
@@ -245,7 +245,7 @@ def test_tail_only_program_fails_start_not_reached(wing, machine, tmp_path):
 
 
 def test_removed_event_line_fails_events(wing, machine, tmp_path):
-    out, lines = wing
+    _, lines = wing
     k = lines.index("S18000 M3")
     cut = lines[:k] + lines[k + 1:]
     bad = _write(tmp_path, "noev.nc", cut)
@@ -259,7 +259,7 @@ def test_removed_event_line_fails_events(wing, machine, tmp_path):
 
 
 def test_feeds_divided_by_ten_fail_timing(wing, machine, tmp_path):
-    out, lines = wing
+    _, lines = wing
     slow = [re.sub(r" F([0-9.]+)$", lambda m: f" F{float(m.group(1)) / 10:.4f}", line) for line in lines]
     bad = _write(tmp_path, "slow.nc", slow)
     r = verify(bad, WING, machine)
@@ -273,9 +273,11 @@ def test_feeds_divided_by_ten_fail_timing(wing, machine, tmp_path):
 def test_timing_tolerance_is_the_relative_floor_for_dense_programs(built, machine, tmp_path):
     """line.nc at 15000 1/min: the F rounding bound is 60 h / F^2 = 1.3e-11 s a block, ~5e-8 s in
     all, so the 1e-6 relative floor decides: F scaled by 1 + 3e-7 passes, by 1 + 3e-6 fails."""
-    src, good, lines = built
+    src, _, lines = built
     for scale, ok in ((1 + 3e-7, True), (1 + 3e-6, False)):
-        scaled = [re.sub(r" F([0-9.]+)$", lambda m: f" F{float(m.group(1)) * scale:.4f}", line) for line in lines]
+        def bump(m: re.Match, scale: float = scale) -> str:
+            return f" F{float(m.group(1)) * scale:.4f}"
+        scaled = [re.sub(r" F([0-9.]+)$", bump, line) for line in lines]
         r = verify(_write(tmp_path, "scaled.nc", scaled), src, machine)
         assert r.time_tol_s == pytest.approx(1e-6 * r.planned_s)
         assert r.timing_ok is ok and r.passed is ok
