@@ -303,11 +303,13 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
               help="Largest allowed orientation deviation from the programmed orientation.")
 @report_errors
 def verify_command(joint_program: str, source: str, machine_spec: str, tol_mm: float, tol_deg: float) -> None:
-    """Check a joint program OUT.nc against the path programmed in IN.nc.
+    """Check a joint program OUT.nc against the program IN.nc it was made from.
 
-    FK of every block and of the joint-linear midpoint between consecutive blocks, measured
-    against the programmed path. Prints one verdict line; exit 0 within the tolerances, 1 above,
-    2 on bad input.
+    FK of every block and of the joint-linear midpoint between consecutive blocks against the
+    programmed path; every programmed block end reached, in order, from the start pose to the
+    final pose; the block times adding up to the planned program time; the M/S/T words in the
+    source's order. Prints one verdict line; exit 0 when all hold, 1 when one fails, 2 on bad
+    input.
     """
     from .machine import load_machine
     from .verify import verify

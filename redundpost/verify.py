@@ -25,7 +25,7 @@ its tail, a gap) fails here even though each remaining block lies on the path.
 Timing. The sum of the block times ``60 / F`` of the G1 blocks is compared with the planned
 duration: the source re-sampled (:func:`redundpost.pipeline.sample_file`) at the IPO clock of the
 file's ``(ipo: ... s)`` header (else the machine's), last sample time minus first. Tolerance:
-F is written with 4 decimals, so the written ``F_w`` differs from the exact ``60 / dt`` by at most
+F is written with at least 4 decimals, so the written ``F_w`` differs from the exact ``60 / dt`` by at most
 ``h = 0.5e-4`` 1/min and the block time ``60 / F_w`` from ``dt`` by at most
 ``60 h / (F_w (F_w - h))`` s (``|60/F_w - 60/F| = 60 |F - F_w| / (F F_w)`` with ``F >= F_w - h``;
 ``F_w >= 1e-4 > h``); these bounds are summed over the blocks, plus float rounding of the two sums
@@ -59,7 +59,7 @@ from .pipeline import read_program, sample_file
 from .rotations import abc_to_matrix
 
 _CHUNK = 4096  # blocks per FK + deviation pass
-F_HALF_DIGIT = 0.5e-4  # 1/min: F is written with 4 decimals
+F_HALF_DIGIT = 0.5e-4  # 1/min: F is written with at least 4 decimals
 TIME_REL_FLOOR = 1e-6  # smallest allowed relative difference of program time and planned time
 _EPS = float(np.finfo(float).eps)
 
