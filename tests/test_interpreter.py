@@ -222,3 +222,10 @@ def test_blocks_after_the_program_end_are_not_read_and_said_so() -> None:
     items = run(HOME + "G1 X10 F600 M30\nG1 X20\n", warn=seen.append)
     assert [i.kind for i in items if isinstance(i, Segment)] == ["start", "line"]
     assert seen == ["<input>:3:1: the program ended with M2/M30 on line 2; this and the following blocks are not read"]
+
+
+@pytest.mark.parametrize("word", ["M98", "M99"])
+def test_subprogram_calls_are_refused_by_name(word: str) -> None:
+    err = error(HOME + f"{word} P100\n")
+    assert (err.line, err.column) == (2, 1)
+    assert f"{word} subprogram calls and returns are not supported" in err.message

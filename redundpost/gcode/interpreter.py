@@ -214,6 +214,9 @@ class _Interpreter:
             if letter in words:
                 first = words[letter].column
                 raise self.error(f"repeated {letter} word (first at column {first})", block.line, word.column)
+            if letter == "M" and word.value in (98.0, 99.0):
+                raise self.error(f"M{word.text.lstrip('+')} subprogram calls and returns are not supported "
+                                 "(write the program out flat)", block.line, word.column)
             if letter in "MST":
                 events.append(word)
             if letter != "M":

@@ -327,7 +327,8 @@ def parse_lines(lines: Iterable[str], file: str = "<input>") -> Iterator[Block]:
                 return
             if seen_block:
                 column = text.index("%") + 1
-                raise GcodeError("'%' is only allowed as the first and the last line", file, number, column)
+                raise GcodeError("'%' is only allowed as the first line and, when the program starts "
+                                 "with one, as its closing line", file, number, column)
             percent_open = True
         else:
             yield block
