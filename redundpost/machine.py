@@ -204,10 +204,10 @@ class Machine:
         """TCP poses in the program frame for joint vectors Q (n, nq): positions (n, 3) m, rotations (n, 3, 3)."""
         model, data, fid = self.model, self.data, self.tcp_fid
         H = np.empty((len(Q), 4, 4))
-        ffk, oMf = pin.framesForwardKinematics, data.oMf
+        fk, frame = pin.forwardKinematics, pin.updateFramePlacement  # the TCP frame only, not all frames
         for i, q in enumerate(np.asarray(Q, dtype=float)):
-            ffk(model, data, q)
-            H[i] = oMf[fid].homogeneous
+            fk(model, data, q)
+            H[i] = frame(model, data, fid).homogeneous
         pTw = self.world_T_program.inverse()
         Rp, tp = pTw.rotation, pTw.translation
         return H[:, :3, 3] @ Rp.T + tp, np.einsum("ij,njk->nik", Rp, H[:, :3, :3])
