@@ -41,8 +41,15 @@ def main() -> None:
 
 
 def _terminated(signum: int, frame: Any) -> None:
-    """SIGTERM (a CI timeout, a killed job) unwinds like Ctrl-C, so no temporary file stays behind."""
-    raise SystemExit(128 + signum)
+    """SIGTERM (a CI timeout, a killed job) unwinds like Ctrl-C, so no temporary file stays behind.
+
+    An exception raised while C code runs a Python callback (numba compiling through llvmlite)
+    is swallowed there, so the handler re-arms itself on SIGALRM and raises again every second
+    until the unwinding takes.
+    """
+    signal.signal(signal.SIGALRM, _terminated)
+    signal.setitimer(signal.ITIMER_REAL, 1.0)
+    raise SystemExit(128 + signal.SIGTERM)
 
 
 # --- redundpost check (G-code front end, issue 3) ------------------------------------------------
