@@ -144,8 +144,12 @@ class _EmittedCheck:
         if not len(values):
             return
         poses, src = poses_in_path_order(values, lines, self.prev)
+        lines = np.asarray(lines, dtype=np.int64)
+        before = np.concatenate([[lines[0] if self.prev is None else self.prev[1]], lines[:-1]])
+        lo = np.repeat(before, 2)[1:] if self.prev is None else np.repeat(before, 2)  # aligned with src
         P, R = self.m.fk_batch(self.m.from_output(poses))
-        dpos, drot = self.tracker.deviation(P, R)
+        # each written pose is measured against the segments of the blocks it lies between
+        dpos, drot = self.tracker.deviation_on_lines(P, R, lo, src)
         i = int(np.argmax(dpos))
         if dpos[i] > self.pos_max:
             self.pos_max, self.pos_line = float(dpos[i]), int(src[i])

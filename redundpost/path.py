@@ -193,6 +193,39 @@ class PathTracker:
         dev = self.measure(p, R)
         return dev.position_m, dev.orientation_rad
 
+    def deviation_on_lines(self, p: np.ndarray, R: np.ndarray, lo: np.ndarray,
+                           hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """As :meth:`deviation`, for poses whose source lines are known (the report's check of the
+        emitted program knows the block each written pose comes from): pose i is measured only
+        against the segments with source lines in ``[lo_i, hi_i]``. That is exact where the path
+        retraces itself (a window search may lock onto the wrong pass) and needs no search.
+        Lines must not decrease from call to call; do not mix with :meth:`measure` on one tracker.
+        """
+        p = np.asarray(p, dtype=float).reshape(-1, 3)
+        R = np.asarray(R, dtype=float).reshape(-1, 3, 3)
+        lo, hi = np.asarray(lo, dtype=np.int64), np.asarray(hi, dtype=np.int64)
+        top = int(hi.max())
+        while not self._done and (self._segs is None or not len(self._segs) or self._segs.a["line"][-1] < top):
+            self._load_until(self._loaded + _LOAD_BATCH)
+        if self._segs is None or not len(self._segs):
+            raise UsageError("the source program has no motion segments to measure against")
+        s = self._segs
+        lines = s.a["line"]
+        first = np.searchsorted(lines, lo, "left")
+        last = np.maximum(np.searchsorted(lines, hi, "right"), first + 1)  # at least one candidate
+        first = np.minimum(first, len(lines) - 1)
+        last = np.minimum(last, len(lines))
+        count = last - first
+        starts = np.cumsum(count) - count
+        pose = np.repeat(np.arange(len(p)), count)
+        seg = first[pose] + np.arange(len(pose)) - starts[pose]
+        dist, u = _pair_distances(s, seg, p[pose])
+        ang, _ = _orientation(s, seg, u, R[pose])
+        dmin = np.minimum.reduceat(dist, starts)
+        amin = np.minimum.reduceat(np.where(dist <= dmin[pose] + self._tie, ang, np.inf), starts)
+        self._drop_before(self._base + int(first.min()))
+        return dmin, amin
+
     def measure(self, p: np.ndarray, R: np.ndarray) -> Deviation:
         """As :meth:`deviation`, with the source line and progress of the segment measured against."""
         p = np.asarray(p, dtype=float).reshape(-1, 3)
@@ -254,6 +287,23 @@ def _distances(s: _Segs, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         da, ua = _arc_distances({k: a[k][arcs] for k in ("base", "ei", "ej", "en", "r0", "dr", "th0",
                                                           "dth", "dh")}, x)
         dist[:, arcs], u[:, arcs] = da, ua
+    return dist, u
+
+
+def _pair_distances(s: _Segs, j: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance (k,) of pose position x[i] to segment j[i], and the progress u of the nearest point."""
+    a = s.a
+    rel = x - a["p0"][j]
+    d, dd = a["d"][j], a["dd"][j]
+    u = np.clip(np.einsum("ik,ik->i", rel, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+    diff = rel - u[:, None] * d
+    dist = np.sqrt(np.einsum("ik,ik->i", diff, diff))
+    arcs = a["arc"][j]
+    for k in np.unique(j[arcs]):  # arcs: the (poses x 1 segment) solver per arc
+        rows = np.flatnonzero(arcs & (j == k))
+        fields = {f: a[f][k:k + 1] for f in ("base", "ei", "ej", "en", "r0", "dr", "th0", "dth", "dh")}
+        da, ua = _arc_distances(fields, x[rows])
+        dist[rows], u[rows] = da[:, 0], ua[:, 0]
     return dist, u
 
 
