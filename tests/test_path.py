@@ -188,3 +188,47 @@ def test_pose_just_after_the_start_is_on_the_line_not_at_the_start_point():
     dev = t.measure(np.array([[1.6e-5, 0.0, 0.05]]), rot(D(90), 0.0, D(180)))
     assert dev.position_m[0] == pytest.approx(0.0, abs=1e-15)
     assert dev.line[0] == 3
+
+
+def retracing_path(passes: int) -> list[Segment]:
+    """Back and forth over x 0..0.040 m in 1 mm segments, then a 10 mm rise at x = 0.040 or 0:
+    every pass lies on the same line y = z = 0, source line = segment number + 1."""
+    segs = [start()]
+    x, line = 0.0, 2
+    for k in range(passes):
+        for _ in range(40):
+            nx = x + (0.001 if k % 2 == 0 else -0.001)
+            segs.append(Segment("line", (x, 0, 0, 0, 0, 0), (nx, 0, 0, 0, 0, 0), line))
+            x, line = nx, line + 1
+    segs.append(Segment("line", (x, 0, 0, 0, 0, 0), (x, 0, 0.010, 0, 0, 0), line))
+    return segs
+
+
+def test_known_lines_make_a_retracing_path_exact():
+    # Poses 0.5 mm off the rise (x offset) and 0.2 mm off the line in y during the last pass:
+    # by hand, distances 0.0005 and 0.0002 m, measured against the segments of their lines.
+    segs = retracing_path(6)
+    rise = segs[-1]
+    last_pass = segs[-41:-1]
+    x_end = rise.start[0]
+    p = np.array([[last_pass[10].start[0], 0.0002, 0.0], [x_end + 0.0005, 0.0, 0.005]])
+    lines = np.array([last_pass[10].line, rise.line])
+    t = PathTracker(segs)
+    d, ang = t.deviation_on_lines(p, rot(n=2), lines, lines)
+    np.testing.assert_allclose(d, [0.0002, 0.0005], atol=1e-15)
+    np.testing.assert_allclose(ang, [0.0, 0.0], atol=1e-15)
+
+
+def test_known_lines_agree_with_the_search_on_a_simple_path():
+    # a line then an arc (XY, centre (0.1, 0.05)): poses on and off both, in path order
+    s0 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    s1 = (0.1, 0.0, 0.0, 0.0, 0.0, 0.0)
+    s2 = (0.15, 0.05, 0.0, 0.0, 0.0, 0.0)
+    segs = [start(*s0), Segment("line", s0, s1, 2),
+            Segment("arc", s1, s2, 3, center=(0.1, 0.05, 0.0), normal=2, clockwise=False)]
+    p = np.array([[0.05, 0.001, 0.0], [0.1, 0.0, 0.0], [0.1 + 0.06 * math.sin(0.5), 0.05 - 0.06 * math.cos(0.5), 0.0]])
+    lines = np.array([2, 2, 3])
+    d_lines, _ = PathTracker(segs).deviation_on_lines(p, rot(n=3), np.array([2, 2, 2]), lines)
+    d_search, _ = PathTracker(segs).deviation(p, rot(n=3))
+    np.testing.assert_allclose(d_lines, [0.001, 0.0, 0.01], atol=1e-12)  # radius 0.06 vs 0.05: 0.01 m
+    np.testing.assert_allclose(d_lines, d_search, atol=1e-15)
