@@ -180,6 +180,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, to
     worst = dict(pos=-1.0, pos_line=0, pos_src=0, ori=-1.0, ori_line=0, ori_src=0)
     counts = dict(blocks=0, mid=0, pos_over=0, ori_over=0)
     prev: JointBlock | None = None
+    prev_lo: int | None = None  # lo line of the previous chunk's last block
     for chunk in _chunks(read_joint_items(joint_path, names), events):
         timer.add(chunk)
         values, lines = poses_in_path_order(np.stack([b.values for b in chunk]), [b.line for b in chunk],
@@ -189,18 +190,26 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, to
         first_block = 0 if prev is None else 1  # values: [mid,] b0, mid, b1, ...
         prev = chunk[-1]
         p, R = machine.fk_batch(machine.from_output(values))
-        coverage.feed(p[first_block::2], R[first_block::2], [b.line for b in chunk])
-        dev = tracker.measure(p, R)
-        pos_mm = dev.position_m * 1000.0
-        ori_deg = np.degrees(dev.orientation_rad)
+        b_lo, b_hi = coverage.feed(p[first_block::2], R[first_block::2], [b.line for b in chunk])
+        # per pose the segments it lies between: a block those of its own move, a midpoint from
+        # the start of the move before it to the end of the move after it
+        lo = np.repeat(np.concatenate([[b_lo[0] if prev_lo is None else prev_lo], b_lo[:-1]]), 2)
+        hi = np.repeat(b_hi, 2)
+        lo[1::2] = b_lo
+        if prev_lo is None:
+            lo, hi = lo[1:], hi[1:]
+        prev_lo = int(b_lo[-1])
+        dpos, drot = tracker.deviation_on_lines(p, R, lo, hi)
+        pos_mm = dpos * 1000.0
+        ori_deg = np.degrees(drot)
         counts["pos_over"] += int(np.count_nonzero(pos_mm > tol_mm))
         counts["ori_over"] += int(np.count_nonzero(ori_deg > tol_deg))
         k = int(np.argmax(pos_mm))
         if pos_mm[k] > worst["pos"]:
-            worst.update(pos=float(pos_mm[k]), pos_line=int(lines[k]), pos_src=int(dev.line[k]))
+            worst.update(pos=float(pos_mm[k]), pos_line=int(lines[k]), pos_src=int(hi[k]))
         k = int(np.argmax(ori_deg))
         if ori_deg[k] > worst["ori"]:
-            worst.update(ori=float(ori_deg[k]), ori_line=int(lines[k]), ori_src=int(dev.line[k]))
+            worst.update(ori=float(ori_deg[k]), ori_line=int(lines[k]), ori_src=int(hi[k]))
     coverage.finish()
     events.finish()
     planned = _planned_duration(source_path, machine, ipo_s)
@@ -290,6 +299,7 @@ class _Coverage:
         self.unreached_line = 0
         self.last_block: tuple[np.ndarray, np.ndarray] | None = None
         self.last_end = self.next
+        self.prev_line = self.start_line  # source line of the last block end reached
 
     def _match(self, p: np.ndarray, R: np.ndarray, end: tuple[int, np.ndarray, np.ndarray]) -> np.ndarray:
         return (np.linalg.norm(p - end[1], axis=1) <= self.tol_m) & (_angle(R, end[2]) <= self.tol_rad)
@@ -301,21 +311,32 @@ class _Coverage:
             self.total += 1
             self.last_end = self.next
 
-    def feed(self, p: np.ndarray, R: np.ndarray, lines: list[int]) -> None:
-        """Block poses (k, 3) m, (k, 3, 3), in file order."""
+    def feed(self, p: np.ndarray, R: np.ndarray, lines: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        """Block poses (k, 3) m, (k, 3, 3), in file order. Returns, per block, the source lines
+        (lo, hi) of the programmed segments it lies between: from the last block end reached
+        before it to the end it moves towards (the path check measures it against those)."""
         n = len(p)
+        lo, hi = np.empty(n, np.int64), np.empty(n, np.int64)
         i = 0  # the block the cursor stands at (it may match the following ends too)
+        done = 0  # blocks [0, done) have their lines
         while self.next is not None and i < n:
             j = self._first_match(p, R, i, self.next)
             if j is None:
                 break
             if self.reached == 0:
                 self.start_ok = self.blocks + j == 0
+            lo[min(i, done):j + 1], hi[min(i, done):j + 1] = self.prev_line, self.next[0]
+            done = j + 1
             i = j
+            self.prev_line = self.next[0]
             self._advance()
+        # blocks still on the way to the next end (or past the last one)
+        lo[done:] = self.prev_line
+        hi[done:] = self.next[0] if self.next is not None else self.prev_line
         self.blocks += n
         if n:
             self.last_block = (p[-1], R[-1])
+        return lo, hi
 
     def _first_match(self, p: np.ndarray, R: np.ndarray, i: int,
                      end: tuple[int, np.ndarray, np.ndarray]) -> int | None:

@@ -299,3 +299,26 @@ def test_events_normalised_and_added_program_end(built, machine, tmp_path):
     s4 = _write(tmp_path, "m2.nc", src.read_text().replace("M30\n", "M2\n").rstrip("\n").split("\n"))
     r = verify(good, s4, machine)
     assert not r.events_ok and r.event_source_line == 4 and r.event_line == len(lines)
+
+
+def test_a_path_that_retraces_itself_is_checked_exactly(tmp_path):
+    from redundpost.convert import ConvertOptions, convert
+
+    # six passes back and forth over the same 40 mm in 1 mm blocks, then a rise: every pass lies
+    # on one line, so only the order of the block ends tells the passes apart
+    moves = []
+    for k in range(6):
+        xs = range(1, 41) if k % 2 == 0 else range(39, -1, -1)
+        moves += [f"X{1000 + x}" for x in xs]
+    src = tmp_path / "retrace.nc"
+    src.write_text("G0 X1000 Y0 Z50 A90 B0 C180\nG1 F3000\n" + "\n".join(moves) + "\nZ60\nM30\n")
+    out = tmp_path / "retrace.joint.nc"
+    convert(src, out, ConvertOptions())
+    m = load_machine("kr500-rail")
+    good = verify(out, src, m)
+    assert good.passed and good.position_max_mm < 0.01, good.line()
+    lines = out.read_text().splitlines()
+    k = next(i for i, ln in enumerate(lines) if ln.startswith("N") and i > 0.8 * len(lines))  # in the 5th-6th pass
+    out.write_text("\n".join(tamper(lines, k, "A2", 0.1)) + "\n")
+    bad = verify(out, src, m)
+    assert not bad.passed and bad.position_line == k + 1 and bad.position_max_mm > 1.0
