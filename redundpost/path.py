@@ -143,6 +143,10 @@ class _Segs:
 class PathTracker:
     """Programmed path of a program (its motion segments, in order) and deviation of poses from it.
 
+    Two ways to ask: :meth:`deviation_on_lines` when each pose's source lines are known (convert's
+    check of the written program, verify after its coverage cursor placed the blocks): exact and
+    direct; :meth:`deviation` / :meth:`measure` for a bare pose stream, by a forward search.
+
     ``items`` is the interpreter's stream (events are skipped); it is read lazily, ``window``
     segments behind and ahead of the cursor are kept. Call :meth:`deviation` (or :meth:`measure`)
     repeatedly with consecutive batches of poses in path order.
