@@ -10,15 +10,13 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-import numpy as np
-
 from .clik import ClikSettings, ClikSolver, SolutionChunk
 from .errors import UsageError
 from .gcode.interpreter import interpret
 from .gcode.parser import parse_file
 from .gcode.program import Event, Segment
 from .machine import Machine
-from .sampling import SampleChunk, sample_program
+from .sampling import SampleChunk, concat_chunks, sample_program
 
 
 def read_program(path: str | Path, warn: Callable[[str], None] | None = None) -> Iterator[Segment | Event]:
@@ -50,15 +48,7 @@ def sample_file_all(path: str | Path, machine: Machine, ipo_s: float | None = No
             raise UsageError(f"{path}: program too long for tune: more than {max_samples:,} IPO samples "
                              f"(at t_IPO = {machine.time_law(ipo_s).ipo_s:g} s)")
         chunks.append(chunk)
-    if len(chunks) == 1:
-        return chunks[0]
-    if not chunks:
-        return SampleChunk(index0=0, t=np.zeros(0), p=np.zeros((0, 3)), R=np.zeros((0, 3, 3)),
-                           line=np.zeros(0, np.int64), v=np.zeros(0), block_end=np.zeros(0, bool),
-                           events=[], omega=np.zeros(0))
-    arrays = {k: np.concatenate([getattr(c, k) for c in chunks])
-              for k in ("t", "p", "R", "line", "v", "block_end", "omega")}
-    return SampleChunk(index0=0, events=[e for c in chunks for e in c.events], **arrays)
+    return concat_chunks(chunks)
 
 
 def solve(chunks: Iterator[SampleChunk] | list[SampleChunk], machine: Machine, settings: ClikSettings,
