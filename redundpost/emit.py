@@ -168,10 +168,11 @@ class ChordSelector:
 
     def _ok(self, sol: SolutionChunk, a: int, b: int) -> bool:
         """Joint-linear interpolation a -> b stays within tolerance at every sample between."""
+        if b - a < 2:
+            return True
         t, q, ch = sol.samples.t, sol.q, sol.samples
-        for i in range(a + 1, b):
-            s = (t[i] - t[a]) / (t[b] - t[a])
-            p, R = self.m.fk(q[a] + s * (q[b] - q[a]))
-            if np.linalg.norm(p - ch.p[i]) > self.tol or np.linalg.norm(log3(ch.R[i] @ R.T)) > self.tol:
-                return False
-        return True
+        s = ((t[a + 1:b] - t[a]) / (t[b] - t[a]))[:, None]
+        p, R = self.m.fk_batch(q[a] + s * (q[b] - q[a]))
+        pos = np.linalg.norm(p - ch.p[a + 1:b], axis=1)
+        rot = np.linalg.norm(log3(ch.R[a + 1:b] @ np.swapaxes(R, 1, 2)), axis=1)
+        return bool(np.all(pos <= self.tol) and np.all(rot <= self.tol))
