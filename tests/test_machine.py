@@ -159,17 +159,11 @@ def test_missing_toml(tmp_path: Path) -> None:
 
 
 def test_malformed_toml(tmp_path: Path) -> None:
-    folder = _copy_builtin(tmp_path)
-    toml = folder / "kr500-rail.toml"
-    toml.write_text(toml.read_text().replace('[machine]\nname = "kr500-rail"', '[machine\nname = "kr500-rail"'))
-    _refused(toml, "malformed TOML")
+    _refused(_edit(tmp_path, '[machine]\nname = "kr500-rail"', '[machine\nname = "kr500-rail"'), "malformed TOML")
 
 
 def test_toml_missing_urdf(tmp_path: Path) -> None:
-    folder = _copy_builtin(tmp_path)
-    toml = folder / "kr500-rail.toml"
-    toml.write_text(toml.read_text().replace('urdf = "kr500-rail.urdf"', ""))
-    _refused(toml, "urdf", "required key is missing")
+    _refused(_edit(tmp_path, 'urdf = "kr500-rail.urdf"', ""), "urdf", "required key is missing")
 
 
 def test_urdf_file_missing(tmp_path: Path) -> None:
@@ -187,18 +181,12 @@ def test_malformed_urdf(tmp_path: Path) -> None:
 
 
 def test_axis_naming_a_joint_that_does_not_exist(tmp_path: Path) -> None:
-    folder = _copy_builtin(tmp_path)
-    toml = folder / "kr500-rail.toml"
-    toml.write_text(toml.read_text().replace('joint = "a3"', 'joint = "a33"'))
-    _refused(toml, "a33", "no movable joint")
+    _refused(_edit(tmp_path, 'joint = "a3"', 'joint = "a33"'), "a33", "no movable joint")
 
 
 def test_unknown_tcp_frame(tmp_path: Path) -> None:
-    folder = _copy_builtin(tmp_path)
-    toml = folder / "kr500-rail.toml"
-    toml.write_text(toml.read_text().replace('tcp_frame = "tcp"', 'tcp_frame = "spindle"'))
     with pytest.raises(MachineError, match="no link 'spindle'"):
-        load_machine(toml)
+        load_machine(_edit(tmp_path, 'tcp_frame = "tcp"', 'tcp_frame = "spindle"'))
 
 
 def _edit(tmp_path: Path, old: str, new: str) -> Path:
