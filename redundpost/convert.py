@@ -275,9 +275,9 @@ def _run(src: Path, target: Path | None, opts: ConvertOptions, m: Machine, s: Cl
             chunk = nxt
             continue
         sol = solver.run(chunk)
+        lyapunov = builder.add(sol)
         if csv_writer is not None:
-            csv_writer.add(sol, *builder.vdot(sol))
-        builder.add(sol)
+            csv_writer.add(sol, *lyapunov)
         pending.extend(chunk.events)
         t_prev = _emit_chunk(writer, check, sol, selector.keep(sol, nxt is None), pending, t_prev, m)
         if progress is not None:

@@ -102,7 +102,8 @@ class ReportBuilder:
         meas = np.where(dt > 0, np.einsum("ij,j,ij->i", e, K, e - prev) / safe, 0.0)
         return V, model, meas
 
-    def add(self, sol: SolutionChunk) -> None:
+    def add(self, sol: SolutionChunk) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Take in one chunk; returns its V, V'_model, V'_measured (for the CSV)."""
         e, ch = sol.e, sol.samples
         n = len(e)
         a = np.abs(e)
@@ -118,7 +119,8 @@ class ReportBuilder:
             self.vdot_meas_max = max(self.vdot_meas_max, float(meas[valid].max()))
             self.vdot_negative += int(np.sum(meas[valid] < 0))
             self.vdot_counted += int(valid.sum())
-        rail = sol.q[:, self.machine.axes[0].q_index] * self.machine.axes[0].scale
+        rail_axis = next((a for a in self.machine.axes if a.kind == "prismatic"), self.machine.axes[0])
+        rail = sol.q[:, rail_axis.q_index] * rail_axis.scale
         self.rail_min = min(self.rail_min, float(rail.min()))
         self.rail_max = max(self.rail_max, float(rail.max()))
         stepped = sol.manipulability > 0
@@ -137,6 +139,7 @@ class ReportBuilder:
         self.n += n
         self.duration = float(ch.t[-1])
         self._e_prev, self._t_prev = e[-1].copy(), float(ch.t[-1])
+        return V, model, meas
 
     def _intervals(self, sol: SolutionChunk) -> None:
         """Contiguous runs of damped steps -> singular intervals (t, block line, min manipulability)."""

@@ -334,3 +334,16 @@ def test_a_dwell_is_one_block_that_keeps_its_time(tmp_path: Path) -> None:
     # 10 mm at F3000 twice (0.2 s cruise each, plus ramps) and the dwell: far fewer blocks than samples
     assert len(lines) < r.report["samples"] - 300000
     assert sum(times) == pytest.approx(r.report["duration_s"], rel=1e-8)
+
+
+def test_the_rail_is_the_prismatic_axis_wherever_it_stands(tmp_path: Path) -> None:
+    # The same machine with E1 listed last: the report's rail_mm must still be E1's positions.
+    m = load_machine()
+    text = Path(m.toml_path).read_text().replace('urdf = "kr500-rail.urdf"', f'urdf = "{m.urdf_path}"')
+    head, *axes = text.split("[[axes]]")
+    moved = tmp_path / "moved.toml"
+    moved.write_text(head + "[[axes]]" + "[[axes]]".join(axes[1:] + [axes[0].rstrip() + "\n"]))
+    a = convert(LINE, tmp_path / "a.nc", ConvertOptions()).report["rail_mm"]
+    b = convert(LINE, tmp_path / "b.nc", ConvertOptions(machine=moved)).report["rail_mm"]
+    assert load_machine(moved).axes[-1].name == "E1"
+    assert b == a and a["travel"] > 1000.0
