@@ -196,9 +196,8 @@ class Machine:
     # --- kinematics --------------------------------------------------------------------------
     def fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """TCP pose in the program frame: position (3,) in m, rotation (3, 3)."""
-        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
-        pose = self.world_T_program.actInv(self.data.oMf[self.tcp_fid])
-        return pose.translation.copy(), pose.rotation.copy()
+        P, R = self.fk_batch(np.asarray(q, dtype=float)[None])
+        return P[0], R[0]
 
     def fk_batch(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """TCP poses in the program frame for joint vectors Q (n, nq): positions (n, 3) m, rotations (n, 3, 3)."""
