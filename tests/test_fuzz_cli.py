@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import shutil
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
 from click.testing import CliRunner
@@ -44,6 +45,18 @@ def programs(draw) -> bytes:
     return text.encode("utf-8", "surrogateescape")
 
 
+@contextmanager
+def _program(data: bytes, prefix: str):
+    """A fresh folder holding ``p.nc`` with ``data``; yields the program's path, removes the folder."""
+    folder = Path(tempfile.mkdtemp(prefix=prefix))
+    try:
+        src = folder / "p.nc"
+        src.write_bytes(data)
+        yield src
+    finally:
+        shutil.rmtree(folder)
+
+
 def _clean(res) -> None:
     assert res.exit_code in (0, 1, 2), (res.exit_code, res.output)
     assert res.exception is None or isinstance(res.exception, SystemExit), repr(res.exception)
@@ -57,22 +70,15 @@ FUZZ = settings(max_examples=40, deadline=None, suppress_health_check=[HealthChe
 @FUZZ
 @given(programs())
 def test_check_never_crashes(data):
-    folder = Path(tempfile.mkdtemp(prefix="fuzz-check-"))
-    try:
-        src = folder / "p.nc"
-        src.write_bytes(data)
+    with _program(data, "fuzz-check-") as src:
         _clean(CliRunner().invoke(main, ["check", str(src)]))
-    finally:
-        shutil.rmtree(folder)
 
 
 @settings(FUZZ, max_examples=25)
 @given(programs())
 def test_convert_never_crashes_and_leaves_nothing_on_failure(data):
-    folder = Path(tempfile.mkdtemp(prefix="fuzz-convert-"))
-    try:
-        src = folder / "p.nc"
-        src.write_bytes(data)
+    with _program(data, "fuzz-convert-") as src:
+        folder = src.parent
         res = CliRunner().invoke(main, ["convert", str(src), "-o", str(folder / "o.nc"), "--report",
                                         str(folder / "o.json"), "-q", "--max-duration", "30"])
         _clean(res)
@@ -84,5 +90,3 @@ def test_convert_never_crashes_and_leaves_nothing_on_failure(data):
         else:  # 1: a failed verdict writes both, a stopped solver neither; never one, never a temp file
             assert left in (["p.nc"], ["o.json", "o.nc", "p.nc"]), (left, res.output)
         assert src.read_bytes() == data  # the input is never touched
-    finally:
-        shutil.rmtree(folder)

@@ -51,26 +51,27 @@ class Budget:
         """A batch of planned blocks: source ``lines`` and the program time at each block's end
         (s). Raise :class:`GcodeError` at the first block over the limit (over :data:`HARD_MAX_S`
         even without one: the sample grid's indices would overflow)."""
-        hard = np.flatnonzero(~(t_end <= HARD_MAX_S))
-        if len(hard):
-            k = int(hard[0])
-            raise GcodeError(f"the planned motion reaches {t_end[k]:.6g} s by the end of this block, more "
-                             f"than redundpost can sample ({HARD_MAX_S:g} s)", self.file, int(lines[k]), 1)
+        reach = "the planned motion reaches {:.6g} s by the end of this block, "
+        self._refuse_first(~(t_end <= HARD_MAX_S), lines, t_end,
+                           reach + f"more than redundpost can sample ({HARD_MAX_S:g} s)")
         if self.max_duration_s is not None:
-            over = np.flatnonzero(t_end > self.max_duration_s)
-            if len(over):
-                k = int(over[0])
-                raise GcodeError(f"the planned motion reaches {t_end[k]:.6g} s by the end of this block, over "
-                                 f"the limit of {self.max_duration_s:g} s (a feed typo? --max-duration S allows "
-                                 "longer programs)", self.file, int(lines[k]), 1)
+            self._refuse_first(t_end > self.max_duration_s, lines, t_end,
+                               reach + f"over the limit of {self.max_duration_s:g} s (a feed typo? "
+                               "--max-duration S allows longer programs)")
 
     def check_samples(self, lines: np.ndarray, samples_after: np.ndarray) -> None:
         """The sample count once each block of the batch is sampled; :class:`GcodeError` at the
         first block over the limit."""
         if self.max_samples is not None:
-            over = np.flatnonzero(samples_after > self.max_samples)
-            if len(over):
-                k = int(over[0])
-                raise GcodeError(f"the program makes {int(samples_after[k]):,} IPO samples by the end of this "
-                                 f"block, over the limit of {self.max_samples:,} blocks (--max-blocks N allows "
-                                 "more)", self.file, int(lines[k]), 1)
+            self._refuse_first(samples_after > self.max_samples, lines, samples_after.astype(np.int64),
+                               "the program makes {:,} IPO samples by the end of this block, over the "
+                               f"limit of {self.max_samples:,} samples (each at most one written block; "
+                               "--max-blocks N allows more)")
+
+    def _refuse_first(self, over: np.ndarray, lines: np.ndarray, values: np.ndarray, message: str) -> None:
+        """:class:`GcodeError` at the first block where ``over`` holds; ``message`` formats its value."""
+        hit = np.flatnonzero(over)
+        if len(hit):
+            k = int(hit[0])
+            value = values[k].item()
+            raise GcodeError(message.format(value), self.file, int(lines[k]), 1)
