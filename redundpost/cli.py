@@ -6,6 +6,7 @@ never a traceback.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 import signal
@@ -381,15 +382,30 @@ def _count_lines(path: Path) -> int:
         return 1
 
 
+def scheduler_options(func: Callable[..., Any]) -> Callable[..., Any]:
+    """``--scheduler`` and ``--connect-timeout``, shared by ``batch`` and ``tune``."""
+    from redundpost.jobs.executor import CONNECT_TIMEOUT_S
+
+    func = click.option("--connect-timeout", "connect_timeout_s", type=float, default=CONNECT_TIMEOUT_S,
+                        show_default=True, metavar="SECONDS",
+                        help="With --scheduler: how long the scheduler may take to answer and have a worker.")(func)
+    return click.option("--scheduler", default=None, metavar="ADDRESS",
+                        help="Run the work on a Dask cluster: tcp://HOST:PORT of a running scheduler, or "
+                             "local:N for N local worker processes (needs redundpost[dask]; paths must be "
+                             "visible to every worker).")(func)
+
+
 @main.command("batch")
 @click.argument("indir", type=click.Path(file_okay=False, path_type=Path), metavar="INDIR")
 @click.option("-o", "--output", "outdir", required=True, type=click.Path(file_okay=False, path_type=Path),
               metavar="OUTDIR", help="Folder for the joint programs and reports (same relative paths).")
 @click.option("-j", "--jobs", type=click.IntRange(min=1), default=None, metavar="N",
               help="Parallel processes (default: the number of cores).")
+@scheduler_options
 @convert_options
 @report_errors
-def batch_command(indir: Path, outdir: Path, jobs: int | None, quiet: bool, **kw: Any) -> None:
+def batch_command(indir: Path, outdir: Path, jobs: int | None, scheduler: str | None, connect_timeout_s: float,
+                  quiet: bool, **kw: Any) -> None:
     """Convert every *.nc *.ngc *.mpf *.gcode below INDIR into OUTDIR, a report beside each.
 
     Goes on past failing files; prints one summary table; exit 1 if any file failed.
@@ -397,15 +413,43 @@ def batch_command(indir: Path, outdir: Path, jobs: int | None, quiet: bool, **kw
     from redundpost.jobs.batch import batch, summary_table
 
     opts = _options(**kw)
-
-    def progress(row: Any) -> None:
-        if not quiet:
-            click.echo(f"{'ok  ' if row.ok else 'FAIL'} {row.source}", err=True)
-
-    rows = batch(indir, outdir, opts, jobs, progress)
+    with _Progress("converting", quiet) as bar:
+        rows = batch(indir, outdir, opts, jobs, bar.row, scheduler, connect_timeout_s)
     click.echo(summary_table(rows))
     if not all(r.ok for r in rows):
         sys.exit(1)
+
+
+class _Progress:
+    """Batch progress on stderr: a bar on a terminal, one line per finished file otherwise;
+    nothing with ``-q``."""
+
+    def __init__(self, label: str, quiet: bool) -> None:
+        self.label, self.quiet = label, quiet
+        self.tty = not quiet and sys.stderr.isatty()
+        self.bar: Any = None
+
+    def __enter__(self) -> _Progress:
+        return self
+
+    def row(self, row: Any, total: int) -> None:
+        """``row`` None: the run starts (``total`` files); else one file finished."""
+        if self.quiet:
+            return
+        if self.tty and self.bar is None:
+            self.bar = click.progressbar(length=total, label=self.label, file=sys.stderr,
+                                         item_show_func=lambda name: name)
+            self.bar.__enter__()
+        if row is None:
+            return
+        if self.bar is None:
+            click.echo(f"{'ok  ' if row.ok else 'FAIL'} {row.source}", err=True)
+        else:
+            self.bar.update(1, row.source)
+
+    def __exit__(self, *exc: Any) -> None:
+        if self.bar is not None:
+            self.bar.__exit__(*exc)
 
 
 # --- redundpost tune (gain tuning, issue 7) ------------------------------------------------------
@@ -421,8 +465,8 @@ def batch_command(indir: Path, outdir: Path, jobs: int | None, quiet: bool, **kw
                    "a smaller budget is refused with the count it needs.")
 @click.option("--seed", type=click.IntRange(min=0, max=2**32 - 1), default=0, show_default=True,
               help="Seed of the optimiser.")
-@click.option("-j", "--jobs", type=click.IntRange(min=1), default=1, show_default=True,
-              help="Parallel simulator processes (the result does not depend on it).")
+@click.option("-j", "--jobs", type=click.IntRange(min=1), default=None,
+              help="Parallel simulator processes, default 1 (the result does not depend on it).")
 @click.option("--criterion", type=click.Choice(["sum", "max"]), default="sum", show_default=True,
               help="Per-axis error sum or max error, each normalised by its empiric-gain value.")
 @click.option("--ipo", "ipo_s", type=float, default=None, metavar="SECONDS",
@@ -438,10 +482,13 @@ def batch_command(indir: Path, outdir: Path, jobs: int | None, quiet: bool, **kw
               metavar="OUT.toml", help="Write a copy of the machine TOML with the optimised gains.")
 @input_options
 @frame_options
+@scheduler_options
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar.")
 @report_errors
-def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: int, criterion: str,
+def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: int | None, criterion: str,
                  ipo_s: float | None, kt_max: float | None, robust: bool, out_toml: str | None,
-                 input_dialect: str, start_from_home: bool, tool: str | None, base: str | None) -> None:
+                 input_dialect: str, start_from_home: bool, tool: str | None, base: str | None,
+                 scheduler: str | None, connect_timeout_s: float, quiet: bool) -> None:
     """Optimise the six CLIK gains K for IN.nc by simulation (the paper's Table 1).
 
     Differential evolution varies ln K inside 0 < K t_IPO <= --kt-max; each candidate is scored by
@@ -463,13 +510,20 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
         raise UsageError(f"--ipo must be a positive number of seconds, got {ipo_s:g}")
     if out_toml is not None:
         check_write_target(out_toml, m, program)  # before the tune: a bad target costs no run
-    if sys.stderr.isatty():
-        with click.progressbar(length=budget, label="tuning", file=sys.stderr) as bar:
-            result = tune(program, m, budget, seed, jobs, criterion, ipo_s, progress=bar.update, inputs=inputs,
-                          kt_max=kt_max, robust=robust)
+    if scheduler is not None:
+        from redundpost.jobs.executor import open_executor
+
+        cluster: Any = open_executor(scheduler, jobs, connect_timeout_s)  # refuses -j with --scheduler
     else:
-        result = tune(program, m, budget, seed, jobs, criterion, ipo_s, inputs=inputs, kt_max=kt_max,
-                      robust=robust)
+        cluster = contextlib.nullcontext()
+    with cluster as executor:
+        if not quiet and sys.stderr.isatty():
+            with click.progressbar(length=budget, label="tuning", file=sys.stderr) as bar:
+                result = tune(program, m, budget, seed, jobs or 1, criterion, ipo_s, progress=bar.update,
+                              inputs=inputs, kt_max=kt_max, robust=robust, executor=executor)
+        else:
+            result = tune(program, m, budget, seed, jobs or 1, criterion, ipo_s, inputs=inputs, kt_max=kt_max,
+                          robust=robust, executor=executor)
     click.echo(table(result))
     click.echo(summary(result))
     if out_toml is not None:

@@ -75,3 +75,8 @@ class SolverError(RedundpostError):
 
     def __str__(self) -> str:
         return f"{self.file}:{self.line}: t={self.t:.3f} s: {self.message}"
+
+
+class ClusterError(RedundpostError):
+    """``--scheduler``: Dask is not installed, the scheduler cannot be reached or has no workers,
+    a worker runs another redundpost version, or the scheduler was lost during the run."""

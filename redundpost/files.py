@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import glob
 import os
+import re
 import shutil
 import tempfile
 from pathlib import Path
@@ -93,3 +95,35 @@ class PendingFile:
         self.fh.close()
         if self.tmp is not None:
             self.tmp.unlink(missing_ok=True)
+
+
+def remove_stale_temps(target: Path, siblings: bool = False) -> list[Path]:
+    """Remove the temporary files :func:`temp_beside` made for ``target`` (``.NAME.XXXXXXXX.tmp``
+    beside it) that a process killed mid-write (SIGKILL, a lost cluster worker) left behind;
+    ``siblings``: also those of the files a dialect writes beside its program, named
+    ``<stem>_...`` (krl's motion modules ``<stem>_001.src``).
+
+    Only for a caller that knows no writer of ``target`` is still running (batch, after its last
+    task). Returns the removed paths; never raises (a folder that vanished or cannot be read, a
+    symlink loop at ``target``: nothing removed there), as it runs on the way out of errors."""
+    removed: list[Path] = []
+    try:
+        target = Path(target)
+        target = resolve(target) if target.is_symlink() else target  # PendingFile writes beside the real file
+        folder = target.parent if str(target.parent) else Path(".")
+        if not folder.is_dir():
+            return removed
+        for tmp in folder.glob(f".{glob.escape(target.stem if siblings else target.name)}*.tmp"):
+            m = _TEMP.match(tmp.name)
+            if m is None or not tmp.is_file():
+                continue
+            name = m.group(1)
+            if name == target.name or (siblings and name.startswith(target.stem + "_")):
+                tmp.unlink(missing_ok=True)
+                removed.append(tmp)
+    except (OSError, RedundpostError):
+        pass
+    return removed
+
+
+_TEMP = re.compile(r"^\.(.+)\.[a-z0-9_]{8}\.tmp$")  # temp_beside's names (mkstemp: 8 of [a-z0-9_])

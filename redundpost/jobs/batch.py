@@ -4,23 +4,37 @@ Files taken: ``*.nc *.ngc *.mpf *.gcode`` (any case) below the input folder (rec
 sorted), except ``*.joint.nc`` (redundpost's own output). The report of ``part.nc`` is
 ``part.report.json``; when ``part.nc`` and ``part.mpf`` share a folder, ``part.nc.report.json``
 and ``part.mpf.report.json``. The input folder is never written to: an output folder
-inside it (or equal to it) is refused. Files are converted in N processes; a failing file does not
-stop the others, and its error (file, line, column) goes into the summary.
+inside it (or equal to it) is refused. A failing file does not stop the others, and its error
+(file, line, column) goes into the summary.
+
+One task per file on an executor (:mod:`redundpost.jobs.executor`): N local processes, or the
+workers of a Dask cluster (``scheduler``). The settings (the loaded machine included) travel to
+each worker once, not once per file. On a cluster the workers get absolute
+paths (they need not share the client's working directory, only its file system); the error
+messages they return name the files as the caller gave them, so the summary is the local one.
+A cluster worker killed mid-file leaves its temporary files behind (the outputs themselves never
+appear partially); the task is retried elsewhere, and once the last task is done the temporary
+files beside the targets of the tasks the dead worker had are removed (those tasks only: a
+convert of its own writing onto another target at the same time keeps its file). A signal (SIGINT, SIGTERM,
+SIGHUP) ends the workers at once (see :mod:`redundpost.jobs.executor`), and the temporary files
+beside the targets of the unfinished tasks are removed on the way out.
+
+Entries that cannot be taken (see :func:`find_programs`) are SKIP rows at the top of the summary,
+counted as failed.
 """
 
 from __future__ import annotations
 
 import os
-import signal
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from redundpost import dialects, signals
+from redundpost import dialects
+from redundpost.errors import RedundpostError, UsageError
+from redundpost.files import remove_stale_temps
 from redundpost.jobs.convert import ConvertSettings, convert
-from redundpost.errors import RedundpostError, UsageError, WorkerError
+from redundpost.jobs.executor import CONNECT_TIMEOUT_S, TaskLost, open_executor
 
 PATTERNS = ("*.nc", "*.ngc", "*.mpf", "*.gcode")
 
@@ -113,68 +127,43 @@ def output_names(indir: Path, outdir: Path, files: list[Path],
             twins[f] = True
 
 
-def _worker_init() -> None:
-    """A worker process: the CLI's signal handlers (inherited through fork, set anew under spawn),
-    without the parent's state."""
-    signals.install()
+@dataclass(frozen=True)
+class _Task:
+    """One file: where it is read and written (absolute on a cluster) and its name as given."""
+
+    rel: str  # relative to the input folder
+    src: Path
+    out: Path
+    report: Path
+    shown: str  # the source path as the caller named it, for error messages
 
 
-def _convert_in_worker(args: tuple[Path, Path, Path, ConvertSettings, Path, Path]) -> BatchRow:
-    """:func:`_convert_one` in a worker: a signal ends the worker once convert removed its
-    temporary files (the pool would otherwise keep an idle worker alive, or orphan it)."""
+def _convert_one(opts: ConvertSettings, task: _Task) -> BatchRow:
     try:
-        return _convert_one(args)
-    except (signals.Terminated, KeyboardInterrupt) as err:
-        signals.unwinding()
-        os._exit(signals.exit_code(err.signum if isinstance(err, signals.Terminated) else signal.SIGINT))
-
-
-def _end_workers(pool: ProcessPoolExecutor) -> None:
-    """Stop a pool now: pending tasks cancelled, running workers sent SIGTERM (each removes its
-    temporary files and exits), killed if still alive after 10 s; all joined."""
-    procs = list(getattr(pool, "_processes", {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for p in procs:
-        if p.is_alive():
-            try:
-                os.kill(p.pid, signal.SIGTERM)
-            except ProcessLookupError:
-                pass
-    for p in procs:
-        p.join(timeout=30)
-        if p.is_alive():
-            p.kill()
-            p.join(timeout=5)
-
-
-def _sweep_temp_files(tasks: list) -> None:
-    """Temporary outputs of unfinished tasks (a worker killed before its own cleanup, or one that
-    was creating its file when the signal came): ``.<name>.*.tmp`` beside each target."""
-    for task in tasks:
-        for target in task[-2:]:
-            folder = Path(target).parent
-            if folder.is_dir():
-                for tmp in folder.glob(f".{Path(target).name}.*.tmp"):
-                    tmp.unlink(missing_ok=True)
-
-
-def _convert_one(args: tuple[Path, Path, Path, ConvertSettings, Path, Path]) -> BatchRow:
-    indir, outdir, src, opts, report, out = args
-    rel = src.relative_to(indir).as_posix()
-    try:
-        result = convert(src, out, opts.with_outputs(report=report))
+        result = convert(task.src, task.out, opts.with_outputs(report=task.report))
     except RedundpostError as err:
-        return BatchRow(rel, False, message=str(err))
+        message = str(err)
+        if message.startswith(str(task.src)):
+            message = task.shown + message[len(str(task.src)):]
+        return BatchRow(task.rel, False, message=message)
     except Exception as err:  # noqa: BLE001 - a bug in one file must not stop the batch
-        return BatchRow(rel, False, message=f"internal error: {type(err).__name__}: {err}")
+        return BatchRow(task.rel, False, message=f"internal error: {type(err).__name__}: {err}")
     r = result.report
-    return BatchRow(rel, result.ok, r["samples"], r["duration_s"], r["error"]["position_mm"]["max"],
+    return BatchRow(task.rel, result.ok, r["samples"], r["duration_s"], r["error"]["position_mm"]["max"],
                     r["emitted"]["position_dev_mm_max"], "; ".join(result.problems))
 
 
 def batch(indir: str | Path, outdir: str | Path, opts: ConvertSettings, jobs: int | None = None,
-          progress: Callable[[BatchRow], None] | None = None) -> list[BatchRow]:
-    """Convert every program below ``indir`` into ``outdir``; one row per file, in path order."""
+          progress: Callable[[BatchRow | None, int], None] | None = None, scheduler: str | None = None,
+          connect_timeout_s: float = CONNECT_TIMEOUT_S) -> list[BatchRow]:
+    """Convert every program below ``indir`` into ``outdir``; one row per file: the skipped
+    entries first, then the programs in path order.
+
+    ``jobs``: local processes (default: the cores); ``scheduler``: a Dask scheduler address or
+    ``local:N`` instead (see :func:`redundpost.jobs.executor.open_executor`). ``progress(None,
+    total)`` is called once the workers are ready (``total`` rows), then ``progress(row, total)``
+    for each skipped entry and as each file finishes (in completion order).
+    """
     indir, outdir = Path(indir), Path(outdir)
     if not indir.is_dir():
         raise UsageError(f"{indir}: not a folder")
@@ -186,36 +175,46 @@ def batch(indir: str | Path, outdir: str | Path, opts: ConvertSettings, jobs: in
     if not files:
         extra = f" ({len(skipped)} entries could not be taken, first: {skipped[0][0]}: {skipped[0][1]})" if skipped else ""
         raise UsageError(f"{indir}: no {' '.join(PATTERNS)} files found{extra}")
-    jobs = jobs or os.cpu_count() or 1
+    remote = scheduler is not None
     names = output_names(indir, outdir, files, opts.dialect)
-    tasks = [(indir, outdir, f, opts, *reversed(names[f])) for f in files]
-    rows: list[BatchRow] = [BatchRow(rel, False, message=why, skipped=True) for rel, why in skipped]
-    if progress:
-        for row in rows:
-            progress(row)
-    if jobs == 1 or len(files) == 1:
-        for t in tasks:
-            rows.append(_convert_one(t))
-            if progress:
-                progress(rows[-1])
-        return rows
-    pool = ProcessPoolExecutor(max_workers=min(jobs, len(files)), initializer=_worker_init)
+    tasks = []
+    for f in files:
+        out, report = names[f]
+        if remote:
+            tasks.append(_Task(f.relative_to(indir).as_posix(), a / f.relative_to(indir), b / out.relative_to(outdir),
+                               b / report.relative_to(outdir), str(f)))
+        else:
+            tasks.append(_Task(f.relative_to(indir).as_posix(), f, out, report, str(f)))
+    skip_rows = [BatchRow(rel, False, message=why, skipped=True) for rel, why in skipped]
+    total = len(skip_rows) + len(tasks)
+    rows: list[BatchRow | None] = [None] * len(tasks)
+    lost: set[int] = set()
+    opened = False
     try:
-        for row in pool.map(_convert_in_worker, tasks):
-            rows.append(row)
+        local_jobs = jobs if remote else min(jobs or os.cpu_count() or 1, len(files))
+        with open_executor(scheduler, local_jobs, connect_timeout_s) as ex:
+            opened = True
             if progress:
-                progress(row)
-    except BrokenProcessPool:
-        _end_workers(pool)
-        raise WorkerError(f"a worker process died (killed from outside or out of memory) after "
-                          f"{len(rows)} of {len(tasks)} files; its output was not written") from None
-    except BaseException:  # a signal: end the workers now, not after their files
-        signals.unwinding()
-        _end_workers(pool)
-        _sweep_temp_files(tasks[len(rows):])
-        raise
-    pool.shutdown()
-    return rows
+                progress(None, total)
+                for row in skip_rows:
+                    progress(row, total)
+            for i, row in ex.as_completed(_convert_one, tasks, opts):
+                if isinstance(row, TaskLost):
+                    row = BatchRow(tasks[i].rel, False, message=f"not converted: {row.message}")
+                rows[i] = row
+                if progress:
+                    progress(row, total)
+            lost = ex.lost_items()
+    finally:
+        # every task has ended: what a killed worker (or one ended by a signal before its own
+        # cleanup) left half-written goes. Only beside the targets of unfinished tasks and of
+        # those a dead cluster worker had before they were retried: a convert of its own writing
+        # onto another target at the same time keeps its temporary file.
+        for i, t in enumerate(tasks):
+            if opened and (rows[i] is None or i in lost):
+                remove_stale_temps(t.out, siblings=True)
+                remove_stale_temps(t.report)
+    return skip_rows + [r for r in rows if r is not None]
 
 
 def _printable(text: str) -> str:

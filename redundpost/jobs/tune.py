@@ -41,15 +41,17 @@ gains (the search vectors, the final run, the machine row if its gains are in th
 on ties; its printed criterion is that of a run with exactly the gains written by ``--write``.
 
 Reproducibility: DE's random numbers come from ``seed``; with ``updating="deferred"`` DE hands a
-whole generation to one ``map`` call, which evaluates it in order (``Pool.imap``), so the result
-does not depend on ``jobs``.
+whole generation to one ``map`` call, whose evaluations are spread over the executor's workers
+(:mod:`redundpost.jobs.executor`: ``jobs`` local processes or a Dask cluster, ``scheduler``) and
+recorded in the generation's order, so the result depends neither on ``jobs`` nor on where the
+runs happen. The reference runs happen in the calling process; the machine, the sampled path and
+the settings travel once to each worker.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import multiprocessing as mp
 import os
 import tempfile
 import re
@@ -67,8 +69,9 @@ from redundpost.jobs.robustness import (NOMINAL, PERTURBED, Case, ErrorStats, Ou
 from redundpost.solver import stability
 from redundpost.solver.clik import ClikSolver
 from redundpost.solver.settings import PRESETS, ClikSettings, check_kt_max, within_stability_bound
-from redundpost.errors import MachineError, SolverError, UsageError
+from redundpost.errors import ClusterError, MachineError, SolverError, UsageError
 from redundpost.files import temp_beside
+from redundpost.jobs.executor import Executor, TaskLost, open_executor
 from redundpost.machine.model import GAIN_NAMES, Machine, load_machine
 from redundpost.inputs import tool_vector
 from redundpost.pipeline import InputOptions, sample_file_all
@@ -178,6 +181,7 @@ class TuneResult:
     scenarios: tuple[Scenario, ...] = ()  # the perturbed cases in the criterion
     dropped: list[tuple[Scenario, str]] = field(default_factory=list)  # cases the empiric gains fail: why
     criterion_def: Criterion | None = None  # the criterion the search minimised
+    where: str = ""  # where the search ran: "-j N" or "--scheduler ADDRESS (N workers)"
 
     @property
     def evals_per_s(self) -> float:
@@ -186,16 +190,13 @@ class TuneResult:
 
 # --- worker processes ------------------------------------------------------------------------
 
-_WORKER: dict[str, Any] = {}
+_Shared = tuple[list[Case], str]  # what every worker receives once: the cases (machines, paths, settings), file
 
 
-def _init_worker(cases: list[Case], file: str) -> None:
-    """Pool initializer: the cases (machines, sampled paths, settings) arrive once per process."""
-    _WORKER.update(cases=cases, file=file)
-
-
-def _worker_run(gains: np.ndarray) -> list[Outcome]:
-    return run_cases(_WORKER["cases"], gains, _WORKER["file"])
+def _worker_run(shared: _Shared, gains: np.ndarray) -> list[Outcome]:
+    """One search candidate on a worker (the search stops a candidate at its first refused case)."""
+    cases, file = shared
+    return run_cases(cases, gains, file, True)
 
 
 class _BudgetExhausted(Exception):
@@ -203,7 +204,7 @@ class _BudgetExhausted(Exception):
 
 
 class _Evaluator:
-    """Counts, checks, runs (locally or in a pool, in order) and records every evaluation.
+    """Counts, checks, runs (here or on an executor's workers, recorded in order) and records every evaluation.
 
     An evaluation runs every case (the nominal one first, then the perturbed ones) for one gain
     vector; the budget counts evaluations."""
@@ -216,11 +217,20 @@ class _Evaluator:
         self.progress, self.file = progress, file
         self.active = np.ones(6, bool)  # the gains the search varies
         self.kept = np.zeros(6)  # the other gains of every search vector
-        self.pool: Any = None
+        self.executor: Executor | None = None  # None: run in this process
         self.criterion: Criterion | None = None
         self.evaluations: list[Evaluation] = []
         self.bounds = (0.0, math.inf)
         self.stop_early = True  # the references run every case (see tune())
+        self._shared: _Shared | None = None
+
+    @property
+    def shared(self) -> _Shared:
+        """What the workers receive once: the same object while the cases stay the same (a new one
+        would start a new local pool, or scatter the paths to the cluster again)."""
+        if self._shared is None or self._shared[0] is not self.cases:
+            self._shared = (self.cases, self.file)
+        return self._shared
 
     @property
     def runs(self) -> int:
@@ -254,8 +264,8 @@ class _Evaluator:
         gain_list = [np.array(g, dtype=float) for g in gain_list][: max(0, self.limit - self.runs)]
         for g in gain_list:
             self._check(g)
-        if self.pool is not None:
-            results = self.pool.imap(_worker_run, gain_list)
+        if self.executor is not None:
+            results = self._checked(self.executor.map(_worker_run, gain_list, self.shared))
         else:
             results = (run_cases(self.cases, g, self.file, self.stop_early) for g in gain_list)
         out = []
@@ -266,6 +276,12 @@ class _Evaluator:
             if self.progress is not None:
                 self.progress(1)
         return out
+
+    def _checked(self, results: Any) -> Any:
+        for r in results:
+            if isinstance(r, TaskLost):  # the search cannot skip a run without changing its result
+                raise ClusterError(f"a simulator run was lost: {r.message}")
+            yield r
 
     def gains_of(self, u: np.ndarray) -> np.ndarray:
         """The full gain vector of a DE row u = ln K of the active gains (the others kept)."""
@@ -299,15 +315,18 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
          jobs: int = 1, criterion: str = "sum", ipo_s: float | None = None,
          progress: Callable[[int], None] | None = None, k_min: float = K_MIN, kt_max: float = KT_MAX,
          max_samples: int | None = MAX_SAMPLES, inputs: InputOptions | None = None, robust: bool = True,
-         scenarios: Sequence[Scenario] = PERTURBED) -> TuneResult:
+         scenarios: Sequence[Scenario] = PERTURBED, executor: Executor | None = None) -> TuneResult:
     """Optimise the six CLIK gains for one program; see the module docstring for the maths.
 
     ``budget``: evaluations in total (references + search + the final one); an evaluation is one
     CLIK run, or with ``robust`` one run per case (nominal + ``scenarios``,
     :mod:`redundpost.jobs.robustness`). ``kt_max``: the top of the search box, K t_IPO (default
-    ``KT_MAX``). ``jobs``: worker processes. ``ipo_s``: IPO clock in s (default: the machine's).
-    ``progress(n)`` is called after each evaluation. ``max_samples``: a program with more IPO
-    samples is refused (UsageError) while it is being sampled, before the path fills the memory.
+    ``KT_MAX``). ``jobs``: local worker processes of the search; or ``executor`` (e.g. a Dask
+    cluster from :func:`redundpost.jobs.executor.open_executor`, left open for the caller to
+    close) runs the search's evaluations instead. ``ipo_s``: IPO clock in s (default: the
+    machine's). ``progress(n)`` is called after each evaluation. ``max_samples``: a program with
+    more IPO samples is refused (UsageError) while it is being sampled, before the path fills the
+    memory.
     """
     m = machine if isinstance(machine, Machine) else load_machine(machine)
     if criterion not in CRITERIA:
@@ -388,10 +407,10 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
 
     t0 = time.perf_counter()
     runs_before = ev.runs
+    own_executor = executor is None and jobs > 1
+    where = executor.describe() if executor is not None else f"-j {jobs}"
     try:
-        if jobs > 1:
-            ev.pool = mp.get_context("fork" if os.name == "posix" else "spawn").Pool(
-                jobs, initializer=_init_worker, initargs=(ev.cases, file))
+        ev.executor = open_executor(None, jobs) if own_executor else executor
         generations = (ev.limit - ev.runs) // n_pop + 2
         differential_evolution(
             _objective, [(math.log(lo), math.log(hi))] * dims, strategy="best1bin", maxiter=generations,
@@ -401,10 +420,9 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
     except _BudgetExhausted:
         pass
     finally:
-        if ev.pool is not None:
-            ev.pool.close()
-            ev.pool.join()
-            ev.pool = None
+        if own_executor and ev.executor is not None:
+            ev.executor.close()
+        ev.executor = None  # the final run happens here
     seconds = time.perf_counter() - t0
     search_runs = ev.runs - runs_before
 
@@ -421,7 +439,7 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
         evaluations=list(ev.evaluations), budget=budget, runs=ev.runs, search_seconds=seconds,
         search_runs=search_runs, ipo_s=ipo, bounds=(lo, hi), active=crit.active.copy(), kept=ev.kept.copy(),
         seed=seed, jobs=jobs, machine=m, program=file, population=n_pop, skipped=skipped, kt_max=kt_max,
-        robust=robust, scenarios=crit.scenarios, dropped=dropped, criterion_def=crit)
+        robust=robust, scenarios=crit.scenarios, dropped=dropped, criterion_def=crit, where=where)
 
 
 # --- Table 1 ---------------------------------------------------------------------------------
@@ -503,7 +521,7 @@ def summary(result: TuneResult) -> str:
         (f"evaluations: {result.runs} of budget {result.budget} ({result.runs - result.search_runs - 1} "
          f"references, {result.search_runs} search, 1 final; {1 + len(result.scenarios)} CLIK "
          f"run{'s' if result.scenarios else ''} each; DE population {result.population}, "
-         f"seed {result.seed}, -j {result.jobs})"),
+         f"seed {result.seed}, {result.where or f'-j {result.jobs}'})"),
         f"search: {result.search_seconds:.2f} s, {result.evals_per_s:.1f} evaluations/s",
         "gains = [" + ", ".join(repr(float(g)) for g in result.gains) + f"]  "
         f"J_{'robust_' if result.robust else ''}{result.kind} = {result.criterion!r}",

@@ -1,0 +1,232 @@
+"""Where the parallel work of ``batch`` and ``tune`` runs: a local process pool or a Dask cluster.
+
+An executor maps one module-level function over a list of items and hands the results back to
+the client. Both backends keep the same contract, so the jobs do not know where they run:
+
+- ``as_completed(fn, items, shared)`` yields ``(index, result)`` as each item finishes;
+  ``map(fn, items, shared)`` yields the results in item order. ``fn`` is a module-level function
+  (pickled by reference, so every worker must import the same redundpost), called as ``fn(item)``,
+  or ``fn(shared, item)`` when ``shared`` is given. ``shared`` travels once per worker process, not
+  once per task (tune's sampled path is the same for every evaluation).
+- A dead worker process (killed from outside, out of memory): a local pool cannot finish its
+  items elsewhere, so the run ends with :class:`~redundpost.errors.WorkerError` (exit 1); on a
+  cluster the scheduler reruns them on other workers, and only an item whose tasks killed several
+  workers comes back as a :class:`TaskLost` result (batch reports it as that file's error, tune
+  stops with it). Exceptions raised by ``fn`` itself propagate (the jobs catch their own per-item
+  errors in ``fn``).
+- Signals (:mod:`redundpost.signals`): local worker processes get the CLI's handlers; a signal in
+  a worker ends that worker once its ``fn`` has unwound (convert removes its temporary files).
+- ``close()`` (also on leaving the ``with`` block) is idempotent. Leaving on an exception (a
+  signal's :class:`~redundpost.signals.Terminated`, Ctrl-C) first calls
+  :func:`redundpost.signals.unwinding`, then ends the work at once: a local pool's pending items
+  are cancelled and its running workers get SIGTERM (each removes its temporary files and exits;
+  killed after 30 s), all joined before close returns; a cluster's unfinished tasks are cancelled
+  (a task already running on a remote worker cannot be interrupted: it finishes on its own and,
+  writing through :mod:`redundpost.files`, leaves a complete output or none).
+
+Backends, chosen by :func:`open_executor`:
+
+- :class:`LocalExecutor` (the default, no Dask needed): N forked processes
+  (:class:`concurrent.futures.ProcessPoolExecutor`); N = 1 runs in the calling process.
+- :class:`redundpost.jobs.dask_executor.DaskExecutor` for ``--scheduler ADDRESS``
+  (``tcp://host:port`` of a running ``dask scheduler``, or ``local:N`` for a cluster of N worker
+  processes started and stopped with the run). Its module, and Dask, are imported only then.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import signal
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from typing import Any
+
+from redundpost import signals
+from redundpost.errors import WorkerError
+
+
+@dataclass(frozen=True)
+class TaskLost:
+    """The result of an item whose worker died without finishing it (and no retry succeeded)."""
+
+    message: str
+
+
+class Executor:
+    """Maps a function over items somewhere; see the module docstring for the contract."""
+
+    #: parallel task slots (worker processes x threads); ``describe`` says where they are
+    workers: int = 1
+
+    def as_completed(self, fn: Callable[..., Any], items: Sequence[Any],
+                     shared: Any = None) -> Iterator[tuple[int, Any]]:
+        raise NotImplementedError
+
+    def map(self, fn: Callable[..., Any], items: Sequence[Any], shared: Any = None) -> Iterator[Any]:
+        """The results in item order (each yielded as soon as it and all before it are done)."""
+        done: dict[int, Any] = {}
+        nxt = 0
+        for i, result in self.as_completed(fn, items, shared):
+            done[i] = result
+            while nxt in done:
+                yield done.pop(nxt)
+                nxt += 1
+
+    def describe(self) -> str:
+        return f"-j {self.workers}"
+
+    def lost_items(self) -> set[int]:
+        """The indices of the last ``as_completed``/``map`` call's items that were running or
+        queued on a worker process that died, and were then finished elsewhere (the dead worker
+        may have left half-written temporary files behind). A local pool never finishes them
+        elsewhere (it raises instead): empty."""
+        return set()
+
+    def close(self, cancel: bool = False) -> None:
+        """Release the workers; ``cancel``: drop the items not yet started."""
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        if exc_type is not None:
+            signals.unwinding()  # cleanup is never interrupted by a second signal
+        self.close(cancel=exc_type is not None)
+
+
+# --- local processes ----------------------------------------------------------------------------
+
+_SHARED: dict[int, Any] = {}  # in a pool process: the shared objects of this pool, by id
+
+
+def _install_shared(objects: dict[int, Any]) -> None:
+    """Pool initializer: the CLI's signal handlers (inherited through fork, set anew under spawn,
+    without the parent's state) and the shared objects, once per process."""
+    signals.install()
+    _SHARED.clear()
+    _SHARED.update(objects)
+
+
+def _run_in_worker(fn: Callable[..., Any], key: int | None, item: Any) -> Any:
+    """``fn`` in a pool process: a signal ends the process once ``fn`` has unwound (convert has
+    removed its temporary files); the pool would otherwise keep an idle worker alive, or orphan it."""
+    try:
+        return fn(item) if key is None else fn(_SHARED[key], item)
+    except (signals.Terminated, KeyboardInterrupt) as err:
+        signals.unwinding()
+        os._exit(signals.exit_code(err.signum if isinstance(err, signals.Terminated) else signal.SIGINT))
+
+
+def _end_workers(pool: ProcessPoolExecutor) -> None:
+    """Stop a pool now: pending tasks cancelled, running workers sent SIGTERM (each removes its
+    temporary files and exits), killed if still alive after 30 s; all joined."""
+    procs = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        if p.is_alive():
+            try:
+                os.kill(p.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+    for p in procs:
+        p.join(timeout=30)
+        if p.is_alive():
+            p.kill()
+            p.join(timeout=5)
+
+
+class LocalExecutor(Executor):
+    """``workers`` forked processes on this machine; 1 runs every item in the calling process.
+
+    The pool starts at the first call, its processes receive the shared object of that call
+    (the pool initializer); a later call with another shared object starts a new pool.
+    """
+
+    def __init__(self, workers: int = 1) -> None:
+        self.workers = max(1, int(workers))
+        self._pool: ProcessPoolExecutor | None = None
+        self._shared_key: int | None = None
+        self._shared_obj: Any = None
+
+    def _pool_for(self, shared: Any) -> ProcessPoolExecutor:
+        key = id(shared)
+        if self._pool is not None and (self._shared_key != key or self._shared_obj is not shared):
+            self._pool.shutdown(wait=True)
+            self._pool = None
+        if self._pool is None:
+            ctx = mp.get_context("fork" if os.name == "posix" else "spawn")
+            self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_install_shared,
+                                             initargs=({key: shared} if shared is not None else {},))
+            self._shared_key, self._shared_obj = key, shared
+        return self._pool
+
+    def as_completed(self, fn: Callable[..., Any], items: Sequence[Any],
+                     shared: Any = None) -> Iterator[tuple[int, Any]]:
+        if self.workers == 1:
+            for i, item in enumerate(items):
+                yield i, (fn(item) if shared is None else fn(shared, item))
+            return
+        if not items:
+            return
+        pool = self._pool_for(shared)
+        key = None if shared is None else id(shared)
+        futures = {pool.submit(_run_in_worker, fn, key, item): i for i, item in enumerate(items)}
+        pending: set[Future[Any]] = set(futures)
+        try:
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for f in sorted(done, key=futures.__getitem__):
+                    try:
+                        result = f.result()
+                    except BrokenProcessPool:
+                        self.close(cancel=True)
+                        unfinished = len(pending) + sum(1 for g in done if g.exception() is not None)
+                        raise WorkerError(f"a worker process died (killed from outside or out of memory) with "
+                                          f"{unfinished} of {len(items)} tasks unfinished; their outputs "
+                                          f"were not written") from None
+                    yield futures[f], result
+        finally:
+            for f in pending:
+                f.cancel()
+
+    def close(self, cancel: bool = False) -> None:
+        """``cancel``: end the workers now (see the module docstring); else wait for them."""
+        pool, self._pool = self._pool, None
+        if pool is not None:
+            if cancel:
+                _end_workers(pool)
+            else:
+                pool.shutdown(wait=True)
+        self._shared_key, self._shared_obj = None, None
+
+
+# --- choosing one -------------------------------------------------------------------------------
+
+#: s: how long a ``--scheduler`` address may take to answer (and to have at least one worker)
+CONNECT_TIMEOUT_S = 10.0
+
+
+def open_executor(scheduler: str | None = None, jobs: int | None = None,
+                  connect_timeout_s: float = CONNECT_TIMEOUT_S) -> Executor:
+    """The executor for ``--scheduler`` / ``-j``: a local pool of ``jobs`` processes (default: the
+    number of cores) without a scheduler; a Dask client with one (``jobs`` must then be None).
+
+    Raises :class:`~redundpost.errors.UsageError` for both at once or a malformed address and
+    :class:`~redundpost.errors.ClusterError` when Dask is missing or the scheduler cannot be
+    reached within ``connect_timeout_s`` (both exit 2).
+    """
+    from redundpost.errors import UsageError
+
+    if scheduler is None:
+        return LocalExecutor(jobs or os.cpu_count() or 1)
+    if jobs is not None:
+        raise UsageError("-j/--jobs sets the local processes; with --scheduler the cluster's workers do "
+                         "the work (local:N for N local worker processes)")
+    if not (connect_timeout_s > 0):
+        raise UsageError(f"--connect-timeout must be a positive number of seconds, got {connect_timeout_s:g}")
+    from redundpost.jobs import dask_executor  # imports dask.distributed, or says how to install it
+
+    return dask_executor.DaskExecutor(scheduler, connect_timeout_s)
