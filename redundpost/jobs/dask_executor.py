@@ -38,10 +38,19 @@ from redundpost.errors import ClusterError, UsageError
 from redundpost.jobs.executor import Executor, TaskLost
 
 try:
+    import dask
     import distributed
 except ImportError:  # the optional extra is not installed
     raise ClusterError("--scheduler needs dask.distributed, which is not installed: "
                        "pip install 'redundpost[dask]'") from None
+
+
+#: Dask's workers sample the stack of the running task every 10 ms for the dashboard's profile;
+#: on the CLIK loop (a Python loop around one compiled call per IPO sample) that made a
+#: conversion 1.3-2 times slower than in a local process. ``local:N`` starts its workers with the
+#: profiler off; for a cluster of your own, start the workers with
+#: ``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False`` (the README says so).
+PROFILING = "distributed.worker.profile.enabled"
 
 
 def _worker_version() -> str:
@@ -83,9 +92,10 @@ class DaskExecutor(Executor):
             raise UsageError(f"--scheduler {address}: expected tcp://HOST:PORT or local:N")
         try:
             if n_local is not None:
-                self.cluster = distributed.LocalCluster(
-                    n_workers=n_local, threads_per_worker=1, processes=True, host="127.0.0.1",
-                    dashboard_address=None, silence_logs=logging.ERROR)
+                with dask.config.set({PROFILING: False}):
+                    self.cluster = distributed.LocalCluster(
+                        n_workers=n_local, threads_per_worker=1, processes=True, host="127.0.0.1",
+                        dashboard_address=None, silence_logs=logging.ERROR)
                 address = self.cluster.scheduler_address
             self.client = distributed.Client(address, timeout=connect_timeout_s, set_as_default=False)
         except ClusterError:
