@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
 
@@ -73,3 +74,25 @@ def test_twin_stems_get_their_own_reports_and_upper_case_suffixes_count(tmp_path
     names = sorted(p.name for p in outdir.iterdir())
     assert names == ["OTHER.NC", "OTHER.report.json", "part.mpf", "part.mpf.report.json", "part.nc",
                      "part.nc.report.json"]
+
+
+def test_temp_files_a_killed_run_left_are_removed_and_nothing_else(tmp_path: Path) -> None:
+    """A worker killed mid-write leaves ``.NAME.XXXXXXXX.tmp`` beside its target (files.temp_beside);
+    the batch removes those of its own targets once its last task ended, and no other file."""
+    from redundpost.files import temp_beside
+
+    indir = tmp_path / "in"
+    indir.mkdir()
+    shutil.copy(ROOT / "samples" / "line.nc", indir / "a.nc")
+    outdir = tmp_path / "out"
+    outdir.mkdir()
+    for target in (outdir / "a.nc", outdir / "a.report.json"):
+        fd, _ = temp_beside(target)
+        os.write(fd, b"half a program")
+        os.close(fd)
+    keep = [outdir / ".a.nc.notes.tmp", outdir / ".b.nc.12345678.tmp", outdir / "a.nc.12345678.tmp"]
+    for k in keep:
+        k.write_text("not ours\n")
+    result = CliRunner().invoke(main, ["batch", str(indir), "-o", str(outdir), "-j", "1", "-q"])
+    assert result.exit_code == 0, result.output
+    assert sorted(p.name for p in outdir.iterdir()) == sorted(["a.nc", "a.report.json"] + [k.name for k in keep])
