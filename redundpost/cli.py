@@ -391,8 +391,8 @@ def scheduler_options(func: Callable[..., Any]) -> Callable[..., Any]:
                         help="With --scheduler: how long the scheduler may take to answer and have a worker.")(func)
     return click.option("--scheduler", default=None, metavar="ADDRESS",
                         help="Run the work on a Dask cluster: tcp://HOST:PORT of a running scheduler, or "
-                             "local:N for N local worker processes (needs redundpost[dask]; paths must be "
-                             "visible to every worker).")(func)
+                             "local:N for N local worker processes (needs redundpost[dask]; batch: INDIR and "
+                             "OUTDIR must be at the same paths on every worker).")(func)
 
 
 @main.command("batch")
@@ -465,7 +465,7 @@ class _Progress:
                    "a smaller budget is refused with the count it needs.")
 @click.option("--seed", type=click.IntRange(min=0, max=2**32 - 1), default=0, show_default=True,
               help="Seed of the optimiser.")
-@click.option("-j", "--jobs", type=click.IntRange(min=1), default=None,
+@click.option("-j", "--jobs", type=click.IntRange(min=1), default=None, metavar="J",
               help="Parallel simulator processes, default 1 (the result does not depend on it).")
 @click.option("--criterion", type=click.Choice(["sum", "max"]), default="sum", show_default=True,
               help="Per-axis error sum or max error, each normalised by its empiric-gain value.")

@@ -82,28 +82,27 @@ class DaskExecutor(Executor):
         self._scattered: tuple[Any, Any] | None = None  # (object, its future on the cluster)
         self._running: list[Any] = []
         self._last: tuple[str, int] | None = None  # the last call's task key prefix and item count
+        n_local = _local_workers(address)
+        if n_local is None and "://" not in address and ":" not in address:
+            raise UsageError(f"--scheduler {address}: expected tcp://HOST:PORT or local:N")
         # dask logs connection trouble as tracebacks on stderr; our errors say it in one line
         self._levels = {name: logging.getLogger(name).level for name in list(logging.root.manager.loggerDict)
                         if name == "distributed" or name.startswith("distributed.")}
         for name in self._levels:
             logging.getLogger(name).setLevel(logging.CRITICAL)
-        n_local = _local_workers(address)
-        if n_local is None and "://" not in address and ":" not in address:
-            raise UsageError(f"--scheduler {address}: expected tcp://HOST:PORT or local:N")
         try:
             if n_local is not None:
                 with dask.config.set({PROFILING: False}):
                     self.cluster = distributed.LocalCluster(
                         n_workers=n_local, threads_per_worker=1, processes=True, host="127.0.0.1",
-                        dashboard_address=None, silence_logs=logging.ERROR)
+                        dashboard_address=None, silence_logs=logging.CRITICAL)
                 address = self.cluster.scheduler_address
             self.client = distributed.Client(address, timeout=connect_timeout_s, set_as_default=False)
-        except ClusterError:
-            raise
         except Exception as err:  # noqa: BLE001 - OSError, TimeoutError, dask's own: one message
+            what = ("cannot start a local cluster" if n_local is not None and self.cluster is None
+                    else f"cannot reach the Dask scheduler within {connect_timeout_s:g} s")
             self.close()
-            raise ClusterError(f"--scheduler {self.address}: cannot reach the Dask scheduler within "
-                               f"{connect_timeout_s:g} s ({type(err).__name__}: {err})") from None
+            raise ClusterError(f"--scheduler {self.address}: {what} ({type(err).__name__}: {err})") from None
         try:
             self.client.wait_for_workers(1, timeout=connect_timeout_s)
         except Exception:  # noqa: BLE001 - dask raises TimeoutError (its own in older versions)
