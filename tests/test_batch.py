@@ -78,7 +78,8 @@ def test_twin_stems_get_their_own_reports_and_upper_case_suffixes_count(tmp_path
 
 def test_temp_files_a_killed_run_left_are_removed_and_nothing_else(tmp_path: Path) -> None:
     """A worker killed mid-write leaves ``.NAME.XXXXXXXX.tmp`` beside its target (files.temp_beside);
-    the batch removes those of its own targets once its last task ended, and no other file."""
+    the batch removes those of its own targets (and of the ``<stem>_...`` files a dialect writes
+    beside a program) once its last task ended, and no other file."""
     from redundpost.files import temp_beside
 
     indir = tmp_path / "in"
@@ -86,11 +87,12 @@ def test_temp_files_a_killed_run_left_are_removed_and_nothing_else(tmp_path: Pat
     shutil.copy(ROOT / "samples" / "line.nc", indir / "a.nc")
     outdir = tmp_path / "out"
     outdir.mkdir()
-    for target in (outdir / "a.nc", outdir / "a.report.json"):
+    for target in (outdir / "a.nc", outdir / "a.report.json", outdir / "a_001.src"):  # a dialect's sibling
         fd, _ = temp_beside(target)
         os.write(fd, b"half a program")
         os.close(fd)
-    keep = [outdir / ".a.nc.notes.tmp", outdir / ".b.nc.12345678.tmp", outdir / "a.nc.12345678.tmp"]
+    keep = [outdir / ".a.nc.notes.tmp", outdir / ".b.nc.12345678.tmp", outdir / "a.nc.12345678.tmp",
+            outdir / ".ab.nc.12345678.tmp"]
     for k in keep:
         k.write_text("not ours\n")
     result = CliRunner().invoke(main, ["batch", str(indir), "-o", str(outdir), "-j", "1", "-q"])
