@@ -228,7 +228,7 @@ def test_worker_killed_mid_file_the_batch_completes_without_partial_outputs(clus
 def test_tune_on_a_local_cluster_gives_the_local_result(tmp_path):
     """Same seed -> the same gains and table on ``--scheduler local:2`` as with ``-j 2``."""
     shutil.copy(ROOT / "samples" / "arc.nc", tmp_path / "arc.nc")
-    common = ["tune", "arc.nc", "--budget", "40", "--seed", "5"]
+    common = ["tune", "arc.nc", "--budget", "24", "--seed", "5"]  # robust: five CLIK runs per evaluation
     local = redundpost(*common, "-j", "2", "--write", "local.toml", cwd=tmp_path)
     assert local.returncode == 0, local.stderr
     proc = subprocess.Popen([sys.executable, "-m", "redundpost.cli", *common, "--scheduler", "local:2",
