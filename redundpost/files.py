@@ -56,10 +56,29 @@ def temp_beside(target: Path) -> tuple[int, Path]:
     """Create a temporary file in ``target``'s folder (made if missing) with the permissions a
     plain ``open`` would give (0666 less the umask; mkstemp's own 0600 would hide outputs from
     the cell's other users). Returns the open descriptor and the path; rename it onto ``target``
-    with :func:`os.replace` once it is complete."""
+    with :func:`os.replace` once it is complete, before closing the descriptor.
+
+    The descriptor holds an exclusive ``flock`` on the file: it marks the file as being written
+    by a live process (the kernel releases it when the process ends, however it ends), so
+    :func:`remove_stale_temps` removes only what dead writers left. A file system without locks
+    gives no mark (and no sweep)."""
     folder = target.parent if str(target.parent) else Path(".")
     folder.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+    while True:
+        fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:  # a sweeper holds it between its lock and its unlink: it goes
+            os.close(fd)
+            continue
+        except OSError:  # no locks on this file system
+            break
+        try:  # a sweeper may have removed it between mkstemp and our lock: then make another
+            if os.stat(name).st_ino == os.fstat(fd).st_ino:
+                break
+        except FileNotFoundError:
+            pass
+        os.close(fd)
     mask = os.umask(0)
     os.umask(mask)
     os.fchmod(fd, 0o666 & ~mask)
@@ -87,9 +106,10 @@ class PendingFile:
                 shutil.copyfileobj(self.fh, out)
             self.fh.close()
         else:
-            self.fh.close()
             assert self.tmp is not None
-            os.replace(self.tmp, self.real)
+            self.fh.flush()
+            os.replace(self.tmp, self.real)  # still open: its lock keeps sweepers off until here
+            self.fh.close()
 
     def discard(self) -> None:
         self.fh.close()
@@ -103,9 +123,10 @@ def remove_stale_temps(target: Path, siblings: bool = False) -> list[Path]:
     ``siblings``: also those of the files a dialect writes beside its program, named
     ``<stem>_...`` (krl's motion modules ``<stem>_001.src``).
 
-    Only for a caller that knows no writer of ``target`` is still running (batch, after its last
-    task). Returns the removed paths; never raises (a folder that vanished or cannot be read, a
-    symlink loop at ``target``: nothing removed there), as it runs on the way out of errors."""
+    A file whose ``flock`` is held belongs to a live writer (another convert onto the same target,
+    a cluster task still running) and is kept; so is every file on a file system without locks.
+    Returns the removed paths; never raises (a folder that vanished or cannot be read, a symlink
+    loop at ``target``: nothing removed there), as it runs on the way out of errors."""
     removed: list[Path] = []
     try:
         target = Path(target)
@@ -118,12 +139,32 @@ def remove_stale_temps(target: Path, siblings: bool = False) -> list[Path]:
             if m is None or not tmp.is_file():
                 continue
             name = m.group(1)
-            if name == target.name or (siblings and name.startswith(target.stem + "_")):
-                tmp.unlink(missing_ok=True)
+            if (name == target.name or (siblings and name.startswith(target.stem + "_"))) and _unlink_if_dead(tmp):
                 removed.append(tmp)
     except (OSError, RedundpostError):
         pass
     return removed
+
+
+def _unlink_if_dead(tmp: Path) -> bool:
+    """Unlink ``tmp`` if no live process holds its ``flock`` (taken while unlinking, so a writer
+    that locks it later sees it gone: :func:`temp_beside`)."""
+    try:
+        fd = os.open(tmp, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:  # held by a live writer, or no locks here: keep it
+        os.close(fd)
+        return False
+    try:
+        os.unlink(tmp)
+        return True
+    except OSError:
+        return False
+    finally:
+        os.close(fd)
 
 
 _TEMP = re.compile(r"^\.(.+)\.[a-z0-9_]{8}\.tmp$")  # temp_beside's names (mkstemp: 8 of [a-z0-9_])

@@ -79,7 +79,8 @@ def test_twin_stems_get_their_own_reports_and_upper_case_suffixes_count(tmp_path
 def test_temp_files_a_killed_run_left_are_removed_and_nothing_else(tmp_path: Path) -> None:
     """A worker killed mid-write leaves ``.NAME.XXXXXXXX.tmp`` beside its target (files.temp_beside);
     the batch removes those of its own targets (and of the ``<stem>_...`` files a dialect writes
-    beside a program) once its last task ended, and no other file."""
+    beside a program) once its last task ended, and no other file: not one a live writer (another
+    convert onto the same target) still holds."""
     from redundpost.files import temp_beside
 
     indir = tmp_path / "in"
@@ -95,6 +96,11 @@ def test_temp_files_a_killed_run_left_are_removed_and_nothing_else(tmp_path: Pat
             outdir / ".ab.nc.12345678.tmp"]
     for k in keep:
         k.write_text("not ours\n")
-    result = CliRunner().invoke(main, ["batch", str(indir), "-o", str(outdir), "-j", "1", "-q"])
-    assert result.exit_code == 0, result.output
-    assert sorted(p.name for p in outdir.iterdir()) == sorted(["a.nc", "a.report.json"] + [k.name for k in keep])
+    live_fd, live = temp_beside(outdir / "a.report.json")  # a writer still at work (holds its lock)
+    try:
+        result = CliRunner().invoke(main, ["batch", str(indir), "-o", str(outdir), "-j", "1", "-q"])
+        assert result.exit_code == 0, result.output
+        names = sorted(p.name for p in outdir.iterdir())
+    finally:
+        os.close(live_fd)
+    assert names == sorted(["a.nc", "a.report.json", live.name] + [k.name for k in keep])

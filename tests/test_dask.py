@@ -141,7 +141,8 @@ def cluster(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def work(tmp_path_factory):
-    """A folder of programs (one broken, two slow ones) and its local batch run (-j 2)."""
+    """A folder of programs (one broken, two slow ones, twin stems, an entry that is skipped) and
+    its local batch run (-j 2)."""
     base = tmp_path_factory.mktemp("batch")
     indir = base / "in"
     (indir / "sub").mkdir(parents=True)
@@ -151,9 +152,12 @@ def work(tmp_path_factory):
     (indir / "sub" / "broken.nc").write_text("G0 X0 Y0 Z50 A90 B0 C180\nG1 X10 F1000\nG1 X[1+2]\n")
     (indir / "slow1.nc").write_text(SLOW.format(x=1500))
     (indir / "slow2.ngc").write_text(SLOW.format(x=1400))
+    shutil.copy(ROOT / "samples" / "line.nc", indir / "line.mpf")  # twin stem: line.mpf.report.json
+    (indir / "sub" / "gone.nc").symlink_to(indir / "sub" / "nowhere.nc")  # a SKIP row
     local = redundpost("batch", "in", "-o", "local", "-j", "2", cwd=base)
     assert local.returncode == 1, local.stderr  # the broken file
-    assert "7 files, 6 ok, 1 failed" in local.stdout
+    assert "9 files, 7 ok, 2 failed" in local.stdout
+    assert "SKIP" in local.stdout and "line.mpf.report.json" in snapshot(base / "local")
     return base, local
 
 
@@ -172,7 +176,7 @@ def test_batch_on_a_scheduler_is_byte_identical_to_the_local_run(cluster, work):
     run = redundpost("batch", "in", "-o", "remote", "--scheduler", cluster.address, cwd=base)
     check_same_as_local(base, "remote", run, local)
     assert "in/sub/broken.nc:3:5:" in run.stdout  # the name the user gave, not the workers' absolute path
-    assert run.stderr.count("ok   ") == 6 and "FAIL sub/broken.nc" in run.stderr  # per-file lines (no tty)
+    assert run.stderr.count("ok   ") == 7 and "FAIL sub/broken.nc" in run.stderr  # per-file lines (no tty)
 
 
 def test_worker_killed_mid_file_the_batch_completes_without_partial_outputs(cluster, work):

@@ -14,10 +14,9 @@ paths (they need not share the client's working directory, only its file system)
 messages they return name the files as the caller gave them, so the summary is the local one.
 A cluster worker killed mid-file leaves its temporary files behind (the outputs themselves never
 appear partially); the task is retried elsewhere, and once the last task is done the temporary
-files beside the targets of the tasks the dead worker had are removed (those tasks only: a
-convert of its own writing onto another target at the same time keeps its file). A signal (SIGINT, SIGTERM,
-SIGHUP) ends the workers at once (see :mod:`redundpost.jobs.executor`), and the temporary files
-beside the targets of the unfinished tasks are removed on the way out.
+files that dead writers left beside this batch's targets are removed (a live writer's are kept:
+:func:`redundpost.files.remove_stale_temps`). A signal (SIGINT, SIGTERM, SIGHUP) ends the
+workers at once (see :mod:`redundpost.jobs.executor`), and the same sweep runs on the way out.
 
 Entries that cannot be taken (see :func:`find_programs`) are SKIP rows at the top of the summary,
 counted as failed.
@@ -188,7 +187,6 @@ def batch(indir: str | Path, outdir: str | Path, opts: ConvertSettings, jobs: in
     skip_rows = [BatchRow(rel, False, message=why, skipped=True) for rel, why in skipped]
     total = len(skip_rows) + len(tasks)
     rows: list[BatchRow | None] = [None] * len(tasks)
-    lost: set[int] = set()
     opened = False
     try:
         local_jobs = jobs if remote else min(jobs or os.cpu_count() or 1, len(files))
@@ -204,14 +202,12 @@ def batch(indir: str | Path, outdir: str | Path, opts: ConvertSettings, jobs: in
                 rows[i] = row
                 if progress:
                     progress(row, total)
-            lost = ex.lost_items()
     finally:
-        # every task has ended: what a killed worker (or one ended by a signal before its own
-        # cleanup) left half-written goes. Only beside the targets of unfinished tasks and of
-        # those a dead cluster worker had before they were retried: a convert of its own writing
-        # onto another target at the same time keeps its temporary file.
-        for i, t in enumerate(tasks):
-            if opened and (rows[i] is None or i in lost):
+        # every task has ended (or, on a cluster after a signal, is left to finish on its own):
+        # what a killed worker left half-written goes; files.remove_stale_temps keeps what a live
+        # writer holds (a task still running remotely, a convert of its own onto the same target)
+        for t in tasks:
+            if opened:
                 remove_stale_temps(t.out, siblings=True)
                 remove_stale_temps(t.report)
     return skip_rows + [r for r in rows if r is not None]

@@ -81,7 +81,6 @@ class DaskExecutor(Executor):
         self.client: Any = None
         self._scattered: tuple[Any, Any] | None = None  # (object, its future on the cluster)
         self._running: list[Any] = []
-        self._last: tuple[str, int] | None = None  # the last call's task key prefix and item count
         n_local = _local_workers(address)
         if n_local is None and "://" not in address and ":" not in address:
             raise UsageError(f"--scheduler {address}: expected tcp://HOST:PORT or local:N")
@@ -148,7 +147,6 @@ class DaskExecutor(Executor):
                                f"({type(err).__name__}: {err})") from None
         index = {f.key: i for i, f in enumerate(futures)}
         self._running = futures
-        self._last = (tag, len(items))
         try:
             for f in distributed.as_completed(futures, loop=self.client.loop):
                 i = index[f.key]
@@ -171,27 +169,6 @@ class DaskExecutor(Executor):
                 except Exception:  # noqa: BLE001 - no scheduler to tell: nothing more to cancel
                     pass
             self._running = []
-
-    def lost_items(self) -> set[int]:
-        """From the scheduler's event log: the items of the last call whose tasks were processing
-        (running or queued) on a worker when it was removed. If the log cannot be read, every item
-        of the call (the caller's cleanup then covers them all)."""
-        if self._last is None:
-            return set()
-        tag, n = self._last
-        try:
-            events = self.client.get_events("all")
-        except Exception:  # noqa: BLE001 - the scheduler is gone
-            return set(range(n))
-        lost = set()
-        for _, msg in events:
-            if isinstance(msg, dict) and msg.get("action") == "remove-worker":
-                if "processing-tasks" not in msg:  # a scheduler that does not say: all of them
-                    return set(range(n))
-                for key in msg["processing-tasks"] or ():
-                    if isinstance(key, str) and key.startswith(tag + "-") and key[len(tag) + 1:].isdigit():
-                        lost.add(int(key[len(tag) + 1:]))
-        return lost
 
     def close(self, cancel: bool = False) -> None:
         client, cluster = self.client, self.cluster

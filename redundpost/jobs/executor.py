@@ -78,13 +78,6 @@ class Executor:
     def describe(self) -> str:
         return f"-j {self.workers}"
 
-    def lost_items(self) -> set[int]:
-        """The indices of the last ``as_completed``/``map`` call's items that were running or
-        queued on a worker process that died, and were then finished elsewhere (the dead worker
-        may have left half-written temporary files behind). A local pool never finishes them
-        elsewhere (it raises instead): empty."""
-        return set()
-
     def close(self, cancel: bool = False) -> None:
         """Release the workers; ``cancel``: drop the items not yet started."""
 

@@ -653,12 +653,13 @@ def write_toml(machine: Machine, gains: np.ndarray, out: str | Path, ipo_s: floa
     text = "\n".join(lines) + "\n"
     fd, tmp = temp_beside(out)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:  # open (locked, files.temp_beside) until renamed
             fh.write(text)
-        back = load_machine(tmp)
-        if not np.array_equal(back.gains, gains):
-            raise MachineError(f"written gains read back as {back.gains}, not {gains}", str(out))
-        os.replace(tmp, out)
+            fh.flush()
+            back = load_machine(tmp)
+            if not np.array_equal(back.gains, gains):
+                raise MachineError(f"written gains read back as {back.gains}, not {gains}", str(out))
+            os.replace(tmp, out)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
