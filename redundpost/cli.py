@@ -322,7 +322,9 @@ def _feed_line(feed: dict | None) -> str:
     first = feed["stretches"][0]
     pct = 100 * feed["longer_s"] / feed["programmed_s"] if feed["programmed_s"] > 0 else 0.0
     return (f"  feed held back on {len(feed['stretches'])} stretch{'es' if len(feed['stretches']) > 1 else ''} "
-            f"(first: line {first['line']}, {first['planned']:.0f} -> {first['achieved']:.0f} {first['unit']}, "
+            f"(first: line {first['line']}, {first['planned']:.0f} -> {first['achieved']:.0f} {first['unit']}"
+            + (f", junction {first['junction_planned']:.0f} -> {first['junction_achieved']:.0f} mm/min"
+               if "junction_planned" in first else "") + ", "
             f"{first['axis']} {first['limit']}): the program runs {feed['longer_s']:.2f} s ({pct:.1f} %) longer{note}")
 
 

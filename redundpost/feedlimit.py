@@ -55,10 +55,13 @@ class _Line:
     sdot: float = 0.0  # peak planned path speed (m/s, or rad/s for a rotation-only block)
     sddot: float = 0.0  # peak planned path acceleration (m/s^2 or rad/s^2)
     rotation: bool = False  # a rotation-only block: sdot in rad/s
+    junction: float = 0.0  # worst acceleration utilisation at the junction into the line (speed carried)
+    junction_axis: int = 0
+    vj: float = 0.0  # planned path speed at that junction (m/s)
 
     @property
     def ratio(self) -> float:
-        return max(self.speed, math.sqrt(self.acc))
+        return max(self.speed, math.sqrt(self.acc), self.junction)
 
 
 class AxisUtilisation:
@@ -76,6 +79,8 @@ class AxisUtilisation:
         self._v: np.ndarray | None = None  # joint velocity of the last step
         self._dt = 0.0
         self._sd = 0.0
+        self._be = False  # the last sample was a block end
+        self._vv = 0.0  # its planned path speed
         self.t_end = 0.0
         self.speed_max = 0.0
         self.acc_max = 0.0
@@ -96,32 +101,48 @@ class AxisUtilisation:
         v_prev = np.vstack([np.zeros((1, Q.shape[1])) if self._v is None else self._v[None], V[:-1]])
         dt_prev = np.concatenate([[self._dt], dt[:-1]])
         sd_prev = np.concatenate([[self._sd], sd[:-1]])
+        # the sample before is a block end that carries speed: the window of this sample holds the
+        # junction's jump of dq/ds (direction and orientation rate change at a corner)
+        cart = np.ones(n, bool) if ch.q is None else ~np.isfinite(ch.q[:, 0])  # not a joint move's
+        be_prev = np.concatenate([[self._be], ch.block_end[:-1] & cart[:-1]])
+        v_carry = np.concatenate([[self._vv], ch.v[:-1]])
+        junction = ok & (dt_prev > 0) & be_prev & (v_carry > 0) & (self._q is not None or np.arange(n) > 0)
         mid = 0.5 * (dt + dt_prev)
         acc_ok = ok & (dt >= MIN_DT_S) & (dt_prev >= MIN_DT_S)
         A = np.zeros_like(Q)
-        A[acc_ok] = (V[acc_ok] - v_prev[acc_ok]) / mid[acc_ok, None]
+        diff_ok = acc_ok | junction
+        A[diff_ok] = (V[diff_ok] - v_prev[diff_ok]) / mid[diff_ok, None]
+        # planned path acceleration: the change of the planned (instantaneous) speed over the step
+        # between the two samples, a mean of s'' over it (over ``mid`` it overestimated short steps)
         sdd = np.zeros(n)
-        sdd[acc_ok] = np.abs(sd[acc_ok] - sd_prev[acc_ok]) / mid[acc_ok]
+        sd_ok = acc_ok & ~junction
+        sdd[sd_ok] = np.abs(sd[sd_ok] - sd_prev[sd_ok]) / dt[sd_ok]
         rv = np.abs(V) / self.vmax
         ra = np.abs(A) / self.amax
+        rj = np.where(junction[:, None], ra, 0.0)
+        ra = np.where(junction[:, None], 0.0, ra)
         self.speed_max = max(self.speed_max, float(rv.max()))
-        self.acc_max = max(self.acc_max, float(ra.max()))
+        self.acc_max = max(self.acc_max, float(ra.max()), float(rj.max()))
         if ch.q is not None:
             self.skip.update(int(x) for x in np.unique(ch.line[np.isfinite(ch.q[:, 0])]))
         starts = np.concatenate([[0], np.flatnonzero(np.diff(ch.line)) + 1])
         for a, b in zip(starts, np.concatenate([starts[1:], [n]])):
             line = int(ch.line[a])
             rec = self.lines.setdefault(line, _Line())
-            sv, sa = rv[a:b].max(axis=0), ra[a:b].max(axis=0)
+            sv, sa, sj = rv[a:b].max(axis=0), ra[a:b].max(axis=0), rj[a:b].max(axis=0)
             if sv.max() > rec.speed:
                 rec.speed, rec.speed_axis = float(sv.max()), int(np.argmax(sv))
             if sa.max() > rec.acc:
                 rec.acc, rec.acc_axis = float(sa.max()), int(np.argmax(sa))
+            if sj.max() > rec.junction:
+                k = a + int(np.argmax(rj[a:b].max(axis=1)))
+                rec.junction, rec.junction_axis, rec.vj = float(sj.max()), int(np.argmax(sj)), float(v_carry[k])
             rec.sdot = max(rec.sdot, float(sd[a:b].max()))
             rec.rotation = rec.rotation or bool(np.any((ch.v[a:b] == 0) & (ch.omega[a:b] > 0)))
             rec.sddot = max(rec.sddot, float(sdd[a:b].max()))
         self._q, self._t, self._v = Q[-1].copy(), float(ch.t[-1]), V[-1].copy()
         self._dt, self._sd = float(dt[-1]), float(sd[-1])
+        self._be, self._vv = bool(ch.block_end[-1] and cart[-1]), float(ch.v[-1])
         self.t_end = float(ch.t[-1])
 
     def over(self) -> dict[int, _Line]:
@@ -129,20 +150,31 @@ class AxisUtilisation:
         return {k: r for k, r in self.lines.items() if r.ratio > 1.0 + TOLERANCE and k not in self.skip}
 
 
-def tighten(caps: dict[int, tuple[float, float]], over: dict[int, _Line],
-            why: dict[int, tuple[str, int]]) -> dict[int, tuple[float, float]]:
-    """New caps (line -> (path speed, path acceleration)) for the lines ``over`` a limit; ``why``
-    gets the limit ("speed" or "acceleration") and output axis index of each newly capped line."""
+def tighten(caps: dict[int, tuple[float, float, float]], over: dict[int, _Line],
+            why: dict[int, tuple[str, int]]) -> dict[int, tuple[float, float, float]]:
+    """New caps (line -> (path speed, path acceleration, junction speed)) for the lines ``over`` a
+    limit; ``why`` gets the limit ("speed" or "acceleration") and output axis index of each newly
+    capped line. Inside a block the time scaling lambda lowers accelerations by lambda^2; at a
+    junction the jump of the joint velocity is the junction speed times the jump of dq/ds, so it
+    falls with lambda only: the junction speed gets ``margin / r^2`` of its planned value (the
+    square because the junction's finite difference also holds the smooth acceleration of both
+    sides, which a slower junction does not lower)."""
     out = dict(caps)
     for line, rec in over.items():
         if line not in why:
-            why[line] = ("speed", rec.speed_axis) if rec.speed >= math.sqrt(rec.acc) else \
-                ("acceleration", rec.acc_axis)
-        lam = MARGIN / rec.ratio
-        v_old, a_old = caps.get(line, (math.inf, math.inf))
-        v = min(v_old, lam * rec.sdot) if rec.sdot > 0 else v_old
-        a = min(a_old, lam * lam * rec.sddot) if rec.sddot > 0 else a_old
-        out[line] = (v, a)
+            why[line] = ("speed", rec.speed_axis) if rec.speed >= max(math.sqrt(rec.acc), rec.junction) else \
+                ("acceleration", rec.acc_axis if math.sqrt(rec.acc) >= rec.junction else rec.junction_axis)
+        v_old, a_old, j_old = caps.get(line, (math.inf, math.inf, math.inf))
+        v, a, j = v_old, a_old, j_old
+        inner = max(rec.speed, math.sqrt(rec.acc))
+        if inner > 1.0 + TOLERANCE:
+            lam = MARGIN / inner
+            v = min(v_old, lam * rec.sdot) if rec.sdot > 0 else v_old
+            a = min(a_old, lam * lam * rec.sddot) if rec.sddot > 0 else a_old
+        if rec.junction > 1.0 + TOLERANCE and rec.vj > 0:  # over-corrected: the window also
+            # holds the smooth acceleration on both sides, which the junction speed does not lower
+            j = min(j_old, MARGIN / rec.junction ** 2 * rec.vj)
+        out[line] = (v, a, j)
     return out
 
 
@@ -166,11 +198,13 @@ class FeedReport:
                 "not_feed_driven": self.not_feed_driven}
 
 
-def feed_report(machine, caps: dict[int, tuple[float, float]], first: AxisUtilisation,
+def feed_report(machine, caps: dict[int, tuple[float, float, float]], first: AxisUtilisation,
                 last: AxisUtilisation, runs: int, why: dict[int, tuple[str, int]]) -> FeedReport:
     """Stretches of consecutive capped lines: first/last line, planned and achieved feed (the
     stretch's peak planned path speed in the first and in the last run: mm/min, deg/min for
-    rotation-only blocks), the limiting axis and limit of the stretch's first line."""
+    rotation-only blocks), the limiting axis and limit of the stretch's first line; where the
+    junction into that line was slowed, ``junction_planned`` / ``junction_achieved`` (mm/min: the
+    planned path speed at that junction, 0 where it became a stop)."""
     rep = FeedReport(runs, first.t_end, last.t_end, [], last.speed_max, last.acc_max)
     keys = list(first.lines)  # program order
     stretch: dict[str, Any] | None = None
@@ -189,6 +223,9 @@ def feed_report(machine, caps: dict[int, tuple[float, float]], first: AxisUtilis
             kind, axis = why.get(line, ("speed", 0))
             stretch = {"line": line, "last_line": line, "planned": rec.sdot * scale, "achieved": now.sdot * scale,
                        "unit": unit, "axis": machine.axes[axis].name, "limit": kind}
+            if len(caps[line]) > 2 and caps[line][2] < math.inf:  # the junction into the line slowed
+                stretch["junction_planned"] = rec.vj * 60e3
+                stretch["junction_achieved"] = (now.vj if line in last.lines else rec.vj) * 60e3
             rep.stretches.append(stretch)
         prev = pos
     return rep
@@ -198,7 +235,7 @@ def feed_report(machine, caps: dict[int, tuple[float, float]], first: AxisUtilis
 class FeedPlan:
     """The caps for the time law, and what they did."""
 
-    caps: dict[int, tuple[float, float]]
+    caps: dict[int, tuple[float, float, float]]
     report: FeedReport
 
     def header(self) -> str:
@@ -221,7 +258,7 @@ def plan(src, machine, settings, inputs=None, ipo_s: float | None = None, budget
 
     s = replace(settings, stop_on_speed=False)
     ipo = s.ipo_s if ipo_s is None else ipo_s
-    caps: dict[int, tuple[float, float]] = {}
+    caps: dict[int, tuple[float, float, float]] = {}
     why: dict[int, tuple[str, int]] = {}
     first: AxisUtilisation | None = None
     before: dict[int, float] = {}  # each capped line's utilisation in the run that capped it
@@ -238,6 +275,14 @@ def plan(src, machine, settings, inputs=None, ipo_s: float | None = None, budget
         # a line a slower feed did not relieve (by 10 %) is not driven by the feed (a junction
         # spike, the null-space motion, the end of a joint move): it gets its feed back
         new = {k for k, r in over.items() if k in before and r.ratio > 0.9 * before[k]}
+        for k in sorted(new):  # a junction can always be relieved: a stop there has no jump
+            r = over[k]
+            v, a, j = caps.get(k, (math.inf, math.inf, math.inf))
+            if r.junction >= max(r.speed, math.sqrt(r.acc)) and j > 0:
+                caps[k] = (v, a, 0.0)
+                before[k] = r.ratio
+                new.discard(k)
+                why.setdefault(k, ("acceleration", r.junction_axis))
         if new:
             stuck |= new
             caps = {k: v for k, v in caps.items() if k not in stuck}
@@ -250,7 +295,12 @@ def plan(src, machine, settings, inputs=None, ipo_s: float | None = None, budget
     rep = feed_report(machine, caps, first, util, run, why)
     for k in sorted(stuck, key=list(first.lines).index):
         rec = util.lines.get(k, first.lines[k])
-        kind, axis = ("speed", rec.speed_axis) if rec.speed >= math.sqrt(rec.acc) else ("acceleration", rec.acc_axis)
+        if rec.speed >= max(math.sqrt(rec.acc), rec.junction):
+            kind, axis, amount = "speed", rec.speed_axis, rec.speed
+        elif math.sqrt(rec.acc) >= rec.junction:
+            kind, axis, amount = "acceleration", rec.acc_axis, rec.acc
+        else:
+            kind, axis, amount = "acceleration", rec.junction_axis, rec.junction
         rep.not_feed_driven.append({"line": k, "axis": machine.axes[axis].name, "limit": kind,
-                                    "utilisation": rec.speed if kind == "speed" else rec.acc})
+                                    "utilisation": amount})
     return FeedPlan(caps, rep)

@@ -127,3 +127,27 @@ def test_feed_within_limits_is_left_alone(tmp_path: Path) -> None:
     assert report["feed_limited"]["stretches"] == [] and report["feed_limited"]["longer_s"] == 0.0
     assert "feed limits" not in out.read_text()  # no header line: the program is as before
     assert "feed as programmed" in output
+
+
+CORNER = ("N10 G90 G21 G94\nN20 G0 X0 Y0 Z0 A90 B0 C180\nN30 G1 X1500 F60000\nN40 G1 X3000 Y60\n"
+          "N50 G1 X4000 Y60 A100\nN60 M30\n")
+# line 4 turns by atan(60 / 1500) = 2.29 deg, below the 3 deg corner angle, so 1 m/s carries
+# through the junction: the tool's velocity turns by 40 mm/s within one IPO step (10 m/s^2 of
+# TCP acceleration for 4 ms), the arm joints jump with it; line 5 starts turning A at full speed
+
+
+def test_smooth_corners_are_slowed_for_the_joint_accelerations(tmp_path: Path) -> None:
+    """The junctions the corner rule lets through at full feed: the feed plan slows the junction
+    (the joint velocity jump is the junction speed times the jump of dq/ds), and the written
+    program, differentiated on every axis, stays within every acceleration limit and on the path."""
+    report, src, out, output = convert(tmp_path, CORNER)
+    first = report["feed_limited"]["stretches"][0]
+    assert first["line"] == 4 and first["limit"] == "acceleration"
+    assert first["junction_planned"] == pytest.approx(60000.0, rel=1e-9)  # the feed, carried through
+    assert first["junction_achieved"] < 0.2 * 60000.0
+    assert report["feed_limited"]["not_feed_driven"] == []
+    assert_within_limits("kr500-rail", out)
+    assert report["emitted"]["position_dev_mm_max"] < report["verdict"]["path_tol_mm"] and report["verdict"]["ok"]
+    assert "junction 60000 -> " in output
+    res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), "--accelerations"])
+    assert res.exit_code == 0, res.output

@@ -164,35 +164,55 @@ def test_axis_speed_allowance_is_the_written_rounding():
     assert check.speed.count == 1 and check.speed.first_line == 3  # 150 mm/s fails, 125 does not
 
 
+def _first_over_acceleration(text: list[str], limits: dict[str, float]) -> tuple[int | None, str | None]:
+    """The first file line (1-based) where an axis' acceleration between blocks, by finite
+    differences of the text's values and F, exceeds its limit by more than 1 %, and the axis
+    furthest over its limit there."""
+    rows = [i for i, ln in enumerate(text) if ln.startswith("N")]  # the G0 start block too
+    for a, b, c in zip(rows, rows[1:], rows[2:]):
+        ratio = {}
+        for name, limit in limits.items():  # every axis
+            v1 = (_values(text[b])[name] - _values(text[a])[name]) / _dt(text[b])
+            v2 = (_values(text[c])[name] - _values(text[b])[name]) / _dt(text[c])
+            ratio[name] = abs(v2 - v1) / (0.5 * (_dt(text[b]) + _dt(text[c]))) / limit
+        worst = max(ratio, key=ratio.get)
+        if ratio[worst] > 1.01:
+            return c + 1, worst
+    return None, None
+
+
 def test_axis_accelerations_from_the_machine_toml_are_checked(machine, tmp_path):
-    # samples/orient.nc turns the tool on the spot; an axis acceleration between blocks, taken
-    # from the text, still exceeds its limit at junctions the feed limit cannot relieve (the
-    # rotation rate jumps there): verify must name the first such line and axis
+    # samples/orient.nc turns the tool on the spot. Converted, every axis stays within its
+    # acceleration (the feed plan holds each rotation back, issue 14), by finite differences of
+    # the text. One block written in half its time and the next in 1.5 times (the total and every
+    # position unchanged) makes the axes jump in speed: verify must name the first such line
     from redundpost.jobs.convert import ConvertSettings, convert
     src = REPO / "samples" / "orient.nc"
     out = tmp_path / "orient.joint.nc"
     convert(src, out, ConvertSettings.build())
-    text = out.read_text().split("\n")
-    rows = [i for i, ln in enumerate(text) if ln.startswith("N")]  # the G0 start block too
+    text = out.read_text().split("\n")[:-1]
     limits = {a.name: a.max_acc * a.scale for a in machine.axes}
     assert limits["E1"] == pytest.approx(2000.0)
-    first, axis = None, None
-    for a, b, c in zip(rows, rows[1:], rows[2:]):
-        for name, limit in limits.items():  # every axis, in output order, by finite differences
-            v1 = (_values(text[b])[name] - _values(text[a])[name]) / _dt(text[b])
-            v2 = (_values(text[c])[name] - _values(text[b])[name]) / _dt(text[c])
-            acc = (v2 - v1) / (0.5 * (_dt(text[b]) + _dt(text[c])))
-            if abs(acc) > limit * 1.01:
-                first, axis = c + 1, name
-                break
-        if first is not None:
-            break
-    r = verify(out, src, machine, accelerations=True)
-    assert first is not None and r.acceleration is not None
+    assert _first_over_acceleration(text, limits) == (None, None)
+    assert verify(out, src, machine, accelerations=True).passed
+    rows = _motion_rows(text)
+    # the block where A5 moves fastest (deg per block time), not next to a block end
+    speed = {i: abs(_values(text[i])["A5"] - _values(text[i - 1])["A5"]) / _dt(text[i]) for i in rows[5:-5]}
+    k = max(speed, key=speed.get)
+    dt = _dt(text[k])
+    n, body, _ = _parts(text[k])
+    text[k] = f"{n}{body} F{60.0 / (0.5 * dt):.4f}"
+    n, body, _ = _parts(text[k + 1])
+    text[k + 1] = f"{n}{body} F{60.0 / (_dt(text[k + 1]) + 0.5 * dt):.4f}"
+    bad = _write(tmp_path, "tampered.nc", text)
+    first, axis = _first_over_acceleration(text, limits)
+    assert first == k + 1  # A5 doubles its speed over the halved block: at least 20 deg/s in 3 ms
+    r = verify(bad, src, machine, accelerations=True)
+    assert r.acceleration is not None
     assert r.acceleration.first_line == first and r.acceleration.first_text.startswith(f"{axis} at ")
     assert r.speed.ok and r.progress.ok and r.block_timing.ok and r.path_ok and not r.passed
-    # by default reported, not in the verdict (the time law does not limit axis accelerations)
-    r = verify(out, src, machine)
+    # by default reported, not in the verdict
+    r = verify(bad, src, machine)
     assert r.passed and "not in the verdict (--accelerations): acceleration FAIL" in r.line()
-    res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), "--accelerations"])
+    res = CliRunner().invoke(main, ["verify", str(bad), "--against", str(src), "--accelerations"])
     assert res.exit_code == 1 and f"first line {first}: {axis} at" in res.output

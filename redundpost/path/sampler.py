@@ -170,10 +170,12 @@ def _prepare(raw: list[tuple[Segment, list[Event]]], carry: list[Event], law: Ti
     timed = ~np.isnan(dur) & ~is_dwell
     prog_v = np.where(timed, S / np.where(timed, dur, 1.0),
                       np.where(rot_only, np.inf, np.where(is_rapid, law.rapid_speed, feed)))
+    vj = np.full(len(segs), np.inf)  # speed cap of the junction into each block
     if law.caps:  # feed held back where an axis cannot follow (redundpost.feedlimit)
-        capped = [law.caps.get(int(x), (np.inf, np.inf)) for x in tab[:, 21]]
+        capped = [law.caps.get(int(x), (np.inf, np.inf, np.inf)) for x in tab[:, 21]]
         vcap = np.minimum(vcap, np.array([c[0] for c in capped]))
         acc = np.minimum(acc, np.array([c[1] for c in capped]))
+        vj = np.array([c[2] if len(c) > 2 else np.inf for c in capped])
     vmax = np.where(is_dwell, 0.0, np.minimum(prog_v, vcap))
     mode = np.where(is_dwell, _DWELL, np.where(rot_only, _ORIENT,
                     np.where(is_rapid, _RAPID, np.where(timed, _INVERSE, _FEED))))
@@ -182,7 +184,7 @@ def _prepare(raw: list[tuple[Segment, list[Event]]], carry: list[Event], law: Ti
     kw = np.where(trans[:, None], (R0 @ w[:, :, None])[:, :, 0] / np.where(S > 0, S, 1.0)[:, None], 0.0)
 
     a = dict(p0=p0, p1=p1, R0=R0, R1=R1, RK=RK, RKK=RKK, theta=theta, S=S, vmax=vmax, vcap=vcap,
-             acc=acc, dur=np.where(timed | is_dwell, dur, np.nan), mode=mode, trans=trans,
+             acc=acc, vj=vj, dur=np.where(timed | is_dwell, dur, np.nan), mode=mode, trans=trans,
              rot_only=rot_only, is_arc=is_arc, t_in=t_in, t_out=t_out, kw=kw,
              line=tab[:, 21].astype(np.int64),
              **{k: arc[k] for k in ("base", "ei", "ej", "r0", "r1", "th0", "dth", "dh", "en")})

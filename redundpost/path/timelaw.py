@@ -25,8 +25,9 @@ slightly above ``S / duration`` when the block has to accelerate. If no such pro
 ``path_acc`` (or the orientation cap), the block runs in its minimum time, longer than programmed.
 
 Feed caps (``TimeLaw.caps``, per source line, from :mod:`redundpost.feedlimit`) lower a block's
-``vcap`` and ``acc`` before planning, so the look-ahead slows its neighbours down into it; the
-geometry is unchanged.
+``vcap`` and ``acc`` before planning, and the speed of the junction into it (``vj``: where the
+joint velocity jumps with the tangent or orientation-rate change at a smooth corner), so the
+look-ahead slows its neighbours down into it; the geometry is unchanged.
 
 Limits come from the machine TOML (:meth:`TimeLaw.from_machine`), the one place they are defaulted.
 """
@@ -55,9 +56,10 @@ class TimeLaw:
     path_jerk: float | None = None  # m/s^3 (S-curve; not implemented, must be None)
     lookahead: int = 4096  # blocks in the look-ahead buffer (the first half is committed per pass);
     # 256 was too short for CAM point clouds: 0.001 mm blocks at F3000 ran at half the feed
-    caps: dict | None = None  # source line -> (path speed cap, path acceleration cap): m/s and m/s^2
-    # (rad/s, rad/s^2 for a rotation-only block), set where an axis cannot follow the programmed
-    # feed (redundpost.feedlimit); every block of that line is held below both
+    caps: dict | None = None  # source line -> (path speed cap, path acceleration cap, junction
+    # speed cap): m/s, m/s^2 (rad/s, rad/s^2 for a rotation-only block) and m/s, set where an axis
+    # cannot follow the programmed feed (redundpost.feedlimit); every block of that line is held
+    # below the first two, and the junction into it (when it carries speed) below the third
 
     @classmethod
     def from_machine(cls, m, ipo_s: float | None = None, **overrides) -> "TimeLaw":  # m: Machine
@@ -103,7 +105,7 @@ def _junction_limits(b: _Blocks, law: TimeLaw) -> np.ndarray:
     dk = np.linalg.norm(a["kw"][:-1] - a["kw"][1:], axis=1)
     with np.errstate(divide="ignore"):
         lim_o = np.where(dk > 0, law.orient_acc * law.ipo_s / dk, np.inf)
-    v = np.minimum(np.minimum(a["vmax"][:-1], a["vmax"][1:]), lim_o)
+    v = np.minimum(np.minimum(np.minimum(a["vmax"][:-1], a["vmax"][1:]), lim_o), a["vj"][1:])
     return np.where((m0 == m1) & (m0 < _ORIENT) & smooth, v, 0.0)
 
 
