@@ -245,7 +245,8 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         from redundpost.feedlimit import plan as feed_plan
         from redundpost.solver.settings import ClikSettings
 
-        settings = ClikSettings.from_machine(machine, ipo_s=ipo_used, rail=header.get("rail"))
+        settings = ClikSettings.from_machine(machine, ipo_s=ipo_used, rail=header.get("rail"),
+                                             orientation_error="axis" if axis_only else None)
         caps = feed_plan(source_path, machine, settings, inputs, ipo_used).caps
     plan = PlanTiming(sample_file(source_path, machine, ipo_s, opts=inputs, caps=caps), ipo_used, tol_mm * 1e-3,
                       math.radians(tol_deg), axis_only)
