@@ -37,6 +37,25 @@ Any other table or key is refused (a typo would otherwise be silently ignored)::
     [verdict]
     path_tol_mm = 0.01               # > 0, largest deviation of a written program from the programmed path
     path_tol_deg = 0.01              # > 0, the same for the orientation
+    [status]                         # per-line status table (convert/verify --status; redundpost/quality/status.py)
+    joint_margin_warn_deg = 5.0      # > 0: a revolute axis closer than this to an end of its range warns
+    joint_margin_fail_deg = 0.0      # <= warn: closer than this (0: beyond the range) fails
+    joint_margin_warn_mm = 50.0      # > 0: the same for prismatic axes (the rail)
+    joint_margin_fail_mm = 0.0       # <= warn
+    manipulability_warn = 0.1        # > 0: arm manipulability |det J_arm| (m^3) below this warns
+    manipulability_fail = 0.01       # <= warn
+    wrist_warn_deg = 10.0            # > 0: wrist within this of A4 || A6 (asin|sin A5|) warns
+    wrist_fail_deg = 1.0             # <= warn
+    elbow_warn_deg = 10.0            # > 0: elbow within this of stretched / folded warns
+    elbow_fail_deg = 1.0             # <= warn
+    shoulder_warn_mm = 100.0         # > 0: wrist centre within this of the A1 axis warns
+    shoulder_fail_mm = 10.0          # <= warn
+    speed_warn = 0.9                 # > 0: an axis above this fraction of its max_speed warns
+    speed_fail = 1.0                 # >= warn: above this fails
+    feed_warn = 0.01                 # > 0: a line whose feed differs from the programmed by more than
+    feed_fail = 0.5                  # >= warn: this fraction (time law's line duration) warns / fails
+    jump_warn_deg = 10.0             # > 0: a revolute axis moving more than this between consecutive
+    jump_fail_deg = 30.0             # >= warn: samples (blocks in verify) warns / fails: a configuration change
     [output]
     dialect = "rs274-named"          # default output dialect (redundpost.dialects.names(); --dialect overrides)
     min_block_s                      # >= 0, s: shortest block written (default: the dialect's, a few servo
@@ -102,6 +121,10 @@ TABLE_KEYS: dict[str, tuple[str, ...]] = {
     "path": ("acceleration_mm_s2", "rapid_speed_mm_s", "orientation_speed_deg_s",
              "orientation_acceleration_deg_s2", "corner_angle_deg"),
     "verdict": ("path_tol_mm", "path_tol_deg"),
+    "status": ("joint_margin_warn_deg", "joint_margin_fail_deg", "joint_margin_warn_mm", "joint_margin_fail_mm",
+               "manipulability_warn", "manipulability_fail", "wrist_warn_deg", "wrist_fail_deg",
+               "elbow_warn_deg", "elbow_fail_deg", "shoulder_warn_mm", "shoulder_fail_mm",
+               "speed_warn", "speed_fail", "feed_warn", "feed_fail", "jump_warn_deg", "jump_fail_deg"),
     "output": ("dialect", "min_block_s"),  # plus one sub-table per dialect, [output.NAME]
     "axes": ("name", "joint", "sign", "offset", "min", "max", "max_speed", "max_acceleration", "weight", "home",
              "preferred"),
@@ -135,6 +158,44 @@ class Axis:
     @property
     def unit(self) -> str:
         return "mm" if self.kind == "prismatic" else "deg"
+
+
+# [status] defaults, key -> (warn, fail) in the TOML's units; "low": a value below the threshold
+# is bad (margins, singularity proximities), "high": above it (utilisations, jumps).
+STATUS_DEFAULTS: dict[str, tuple[float, float, str]] = {
+    "joint_margin_deg": (5.0, 0.0, "low"),
+    "joint_margin_mm": (50.0, 0.0, "low"),
+    "manipulability": (0.1, 0.01, "low"),
+    "wrist_deg": (10.0, 1.0, "low"),
+    "elbow_deg": (10.0, 1.0, "low"),
+    "shoulder_mm": (100.0, 10.0, "low"),
+    "speed": (0.9, 1.0, "high"),
+    "feed": (0.01, 0.5, "high"),
+    "jump_deg": (10.0, 30.0, "high"),
+}
+
+
+def _status_key(measure: str, which: str) -> str:
+    """``joint_margin_deg``, ``warn`` -> ``joint_margin_warn_deg`` (the unit stays last)."""
+    for unit in ("_deg", "_mm"):
+        if measure.endswith(unit):
+            return f"{measure[: -len(unit)]}_{which}{unit}"
+    return f"{measure}_{which}"
+
+
+@dataclass(frozen=True)
+class StatusThresholds:
+    """The ``[status]`` table: per measure (``STATUS_DEFAULTS``' names) the warn and fail
+    thresholds in the TOML's units (mm, deg, m^3, fractions)."""
+
+    limits: dict[str, tuple[float, float]] = field(
+        default_factory=lambda: {k: (w, f) for k, (w, f, _) in STATUS_DEFAULTS.items()})
+
+    def warn(self, measure: str) -> float:
+        return self.limits[measure][0]
+
+    def fail(self, measure: str) -> float:
+        return self.limits[measure][1]
 
 
 @dataclass
@@ -172,6 +233,7 @@ class Machine:
     joint_limit_zone: float = 0.1  # fraction of each axis' range
     singularity_gain: float = 0.0  # rad^2/s, singularity objective
     singularity_zone: float = 0.1  # manipulability below which it acts
+    status: StatusThresholds = field(default_factory=StatusThresholds)  # [status] table
     data: pin.Data = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -549,7 +611,23 @@ def _build(path: Path, cfg: dict[str, Any]) -> Machine:
         joint_limit_zone=jl_zone,
         singularity_gain=clik.non_negative("singularity_gain", 0.0),
         singularity_zone=clik.positive("singularity_zone", 0.1),
+        status=_status(_Table(cfg.get("status", {}), "status", path, TABLE_KEYS["status"]), path),
     )
+
+
+def _status(t: "_Table", path: Path) -> StatusThresholds:
+    """The [status] thresholds: warn > 0; fail on the bad side of warn (<= for "low" measures,
+    >= for "high" ones), and >= 0."""
+    limits: dict[str, tuple[float, float]] = {}
+    for measure, (warn_default, fail_default, side) in STATUS_DEFAULTS.items():
+        wkey, fkey = _status_key(measure, "warn"), _status_key(measure, "fail")
+        warn = t.positive(wkey, warn_default)
+        fail = t.non_negative(fkey, fail_default)
+        if (side == "low" and fail > warn) or (side == "high" and fail < warn):
+            rel = "<=" if side == "low" else ">="
+            raise MachineError(f"[status] {fkey}: must be {rel} {wkey} ({warn:g}), got {fail:g}", str(path))
+        limits[measure] = (warn, fail)
+    return StatusThresholds(limits)
 
 
 def _pose_key(mach: "_Table", key: str, path: Path) -> tuple[float, ...] | None:

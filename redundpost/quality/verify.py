@@ -66,6 +66,7 @@ from redundpost.dialects.base import DECIMALS, Dialect, JointBlock, PassThrough,
 from redundpost.machine.model import Machine
 from redundpost.path.tracker import Location, PathTracker
 from redundpost.quality.motion import AxisLimitCheck, Finding, PlanTiming, ProgressCheck
+from redundpost.quality.status import StatusTable, line_durations
 from redundpost.quality.trace import Recording
 from redundpost.quality.verdict import Verdict
 from redundpost.path.joint_path import expand_joint_moves
@@ -207,14 +208,16 @@ class VerifyResult:
 def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, verdict: Verdict | None = None,
            warn: Callable[[str], None] | None = None, dialect: str | Dialect | None = None,
            inputs: InputOptions | None = None, record: Recording | None = None,
-           accelerations: bool = False) -> VerifyResult:
+           accelerations: bool = False, status: StatusTable | None = None) -> VerifyResult:
     """Check the joint program at ``joint_path`` against the program in ``source_path``: path,
     coverage of the block ends, program time and pass-through events (see the module docstring).
 
     ``verdict``: the path tolerances (default: the machine's). ``dialect``: the joint program's
     dialect (a name or a Dialect); None detects it from the file's header
     (:func:`redundpost.dialects.detect`), falling back to the default dialect. ``record``: keeps
-    the header, a decimated trace of every pose and the poses over tolerance for ``--html``."""
+    the header, a decimated trace of every pose and the poses over tolerance for ``--html``.
+    ``status``: fed the written blocks (FK side) and the programmed plan for ``--status``
+    (:mod:`redundpost.quality.status`)."""
     v = Verdict.from_machine(machine) if verdict is None else verdict
     tol_mm, tol_deg = v.path_tol_mm, v.path_tol_deg
     if isinstance(dialect, str):
@@ -282,6 +285,8 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         progress.feed(_take(loc, slice(first_block, None, 2)), block_lines)
         T, tau = _clock(clock, dt, dt_err, ipo_used)
         plan.feed(T, tau, p[first_block::2], R[first_block::2], block_lines)
+        if status is not None:  # per source line: the line each block moves towards
+            status.feed(q[first_block::2], T, b_hi, block_lines)
         pos_mm = dpos * 1000.0
         ori_deg = np.degrees(drot)
         counts["pos_over"] += int(np.count_nonzero(pos_mm > tol_mm))
@@ -294,6 +299,8 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         k = int(np.argmax(ori_deg))
         if ori_deg[k] > worst["ori"]:
             worst.update(ori=float(ori_deg[k]), ori_line=int(lines[k]), ori_src=int(hi[k]))
+    if status is not None:  # the programmed plan (no feed caps): what the written line times are measured against
+        status.plan(line_durations(sample_file(source_path, machine, ipo_s, opts=inputs)), caps or ())
     coverage.finish()
     events.finish()
     plan.finish()

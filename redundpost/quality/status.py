@@ -1,0 +1,414 @@
+"""Per-line status: one row per programmed block with motion, each measure classed ok/warn/fail.
+
+What a user reads after a conversion (``convert --status S.csv``, from the solved IPO samples) or
+a verification (``verify --status S.csv``, from the written program: the FK of its blocks and
+finite differences between them, the independent side, so an edited block shows up at its line).
+Rows are keyed by the source line (the programmed block) in program order; every sample (convert)
+or block (verify) belongs to the line it moves towards. The thresholds are the machine TOML's
+``[status]`` table (:class:`redundpost.machine.model.StatusThresholds`, defaults documented in
+:mod:`redundpost.machine.model`); a "low" measure warns below its warn threshold and fails below
+its fail threshold, a "high" one above.
+
+Measures, per sample (SI inside, the CSV in mm, deg, m^3, fractions):
+
+Joint-limit margin. Per axis ``d = min(q - q_min, q_max - q)`` in mm (prismatic) or deg
+(revolute): negative beyond the range. The row's worst axis is the one with the worst class,
+then the smallest ``d / warn`` (warn: ``joint_margin_warn_mm`` or ``_deg`` of its kind).
+Joint-linear interpolation between samples or blocks puts the extremes at them, so the minimum
+over them is the minimum over the motion.
+
+Singularities of the KUKA arm (six revolute joints A1..A6, a spherical wrist, any number of rails
+before them; the model's revolute axes in chain order). From the joint placements and the
+Jacobian of one Pinocchio call (``computeJointJacobians``: world-frame joint axes ``w_k``, the
+angular rows of J, and joint origins ``p_k``), with the wrist centre ``c = p_5`` (the A5 origin,
+on the A4 axis for both KUKA arms: A4 to A5 is an offset along A4's own axis, and A6's axis runs
+through it):
+
+- wrist: ``s_w = det[w_4 w_5 w_6]``. A5 is perpendicular to A4 and A6, so ``|s_w| = |sin A5|``
+  (A4 and A6 aligned at A5 = 0); reported as the angle ``wrist_deg = asin |s_w|``.
+- elbow: ``a = p_3 - p_2`` (the lower arm), ``b = c - p_3`` (A3 to the wrist centre),
+  ``s_e = w_3 . (a x b) / (|a| |b|)``, the sine of the angle between them: 0 with the arm
+  stretched or folded (the wrist centre at the largest or smallest distance from A2). On the
+  KR 500 (forearm (1025, -55) mm in A3's frame) that is ``|sin(A3 + atan2(55, 1025))|``: stretched
+  at A3 = -3.07 deg. Reported as ``elbow_deg = asin |s_e|``.
+- shoulder: ``shoulder_mm = |(c - p_1) x w_1|``, the wrist centre's distance from the A1 axis
+  (A1 cannot move the wrist centre where it is 0). Its sign, for the crossing test, is that of
+  ``(c - p_1) . f`` with ``f`` the forward direction of the A2 offset (``p_2 - p_1`` without its
+  ``w_1`` part): the wrist centre over the A1 axis to the back.
+- manipulability ``mu = |det J_arm|`` (m^3), the six revolute columns of the geometric Jacobian
+  (its reference point does not change the determinant). At the wrist centre ``J_arm`` is block
+  triangular, so ``mu = |det J_11| |det J_22|`` with ``|det J_22| = |sin A5|`` and
+  ``|det J_11| = shoulder * |a| * |b| * |sin elbow|`` (A1's column ``w_1 x (c - p_1)`` is normal to
+  the arm's plane, A2's and A3's span the plane with area ``|a x b|``): the three proximities are
+  its factors.
+
+A signed measure that changes sign between two consecutive samples (blocks) passed through zero
+in between (each is continuous along the joint-linear motion): its value for the second one is
+taken as 0. A program that drives A5 through 0 between two blocks therefore shows wrist 0 at that
+block's line however coarse the blocks.
+
+Speed utilisation, per axis: ``|q_i - q_i-1| / (t_i - t_i-1)`` over its ``max_speed`` (a step
+with no time and a change: infinite), the row's peak per axis.
+
+Feed: ``1 - T_plan / T`` with ``T`` the line's time in the run (sum of its samples' steps) and
+``T_plan`` the line's time in the programmed plan (the source sampled by the time law without
+feed caps, :func:`line_durations`). Where a line starts and ends in a written program is known to
+within one block (verify gives a block to the programmed end it is the first to reach within the
+path tolerance; a decimated program's blocks are long), so a difference within one IPO clock plus
+the step into the line's first sample and the one into the next line's first sample counts as
+none: tight for a program of IPO-clock blocks, loose for a decimated one. 0.2: the line takes 25 % longer than programmed (its mean feed is 80 %);
+negative: faster than programmed. Classed on its magnitude. ``feed_limited``: the line is capped
+by the feed plan (:mod:`redundpost.feedlimit`).
+
+Configuration change: the largest ``|q_i - q_i-1|`` of a revolute axis between consecutive
+samples (blocks), deg: a wrist flip through a singularity moves A4 and A6 by up to 180 deg at once.
+
+Deterministic: fixed columns and number formats (:data:`COLUMNS`, :func:`write_csv`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any, TextIO
+
+import numpy as np
+import pinocchio as pin
+
+from redundpost.errors import UsageError
+from redundpost.machine.model import STATUS_DEFAULTS, Machine, StatusThresholds
+
+CLASSES = ("ok", "warn", "fail")
+# the classed measures, in the order of the CSV and of a row's cause
+MEASURES = ("margin", "manipulability", "wrist", "elbow", "shoulder", "speed", "feed", "jump")
+
+
+class ArmGeometry:
+    """The singularity measures of a KUKA-type 6R arm (module docstring) at joint vectors."""
+
+    def __init__(self, machine: Machine) -> None:
+        model = machine.model
+        revolute = sorted((a for a in machine.axes if a.kind == "revolute"), key=lambda a: a.q_index)
+        if len(revolute) != 6:
+            raise UsageError(f"--status: machine {machine.name} has {len(revolute)} revolute axes; the "
+                             "singularity measures need a six-axis arm (A1..A6)")
+        self.jid = [model.getJointId(a.joint) for a in revolute]
+        self.vcol = [model.joints[j].idx_v for j in self.jid]
+        self.model, self.data = model, model.createData()
+
+    def measures(self, Q: np.ndarray) -> dict[str, np.ndarray]:
+        """Per joint vector (n, nq) model order SI: ``mu`` (m^3), signed ``wrist``, ``elbow``
+        (sines), ``shoulder`` (m, >= 0) and ``shoulder_sign``."""
+        n = len(Q)
+        J = np.empty((n, 6, 6))
+        P = np.empty((n, 4, 3))  # origins of A1, A2, A3, A5
+        W = np.empty((n, 6, 3))  # world axes of A1..A6
+        model, data, jid, cols = self.model, self.data, self.jid, self.vcol
+        for i, q in enumerate(np.asarray(Q, dtype=float)):
+            Jw = pin.computeJointJacobians(model, data, q)
+            J[i] = Jw[:, cols]
+            for k, j in enumerate((jid[0], jid[1], jid[2], jid[4])):
+                P[i, k] = data.oMi[j].translation
+        W[:] = np.swapaxes(J[:, 3:, :], 1, 2)
+        mu = np.abs(np.linalg.det(J))
+        wrist = np.einsum("ni,ni->n", W[:, 3], np.cross(W[:, 4], W[:, 5]))
+        p1, p2, p3, c = P[:, 0], P[:, 1], P[:, 2], P[:, 3]
+        a, b = p3 - p2, c - p3
+        den = np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
+        elbow = np.einsum("ni,ni->n", W[:, 2], np.cross(a, b)) / np.where(den > 0, den, 1.0)
+        r = c - p1
+        shoulder = np.linalg.norm(np.cross(r, W[:, 0]), axis=1)
+        f = p2 - p1
+        f = f - np.einsum("ni,ni->n", f, W[:, 0])[:, None] * W[:, 0]
+        side = np.einsum("ni,ni->n", r, f)
+        side = np.where(np.linalg.norm(f, axis=1) > 1e-9, side, 1.0)  # no A2 offset: no side to tell
+        return {"mu": mu, "wrist": wrist, "elbow": elbow, "shoulder": shoulder, "shoulder_sign": side}
+
+
+def line_durations(chunks: Iterable[Any]) -> dict[int, float]:
+    """Time per source line (s) of a SampleChunk stream: each sample's step from the one before
+    it belongs to the sample's line."""
+    out: dict[int, float] = {}
+    t_prev: float | None = None
+    for ch in chunks:
+        if not len(ch.t):
+            continue
+        t = np.asarray(ch.t, dtype=float)
+        dt = np.diff(np.concatenate([[t[0] if t_prev is None else t_prev], t]))
+        for line, d in _sum_by_line(np.asarray(ch.line), dt):
+            out[line] = out.get(line, 0.0) + d
+        t_prev = float(t[-1])
+    return out
+
+
+def _sum_by_line(lines: np.ndarray, values: np.ndarray) -> list[tuple[int, float]]:
+    starts = np.concatenate([[0], np.flatnonzero(np.diff(lines)) + 1])
+    sums = np.add.reduceat(values, starts) if len(values) else np.zeros(0)
+    return [(int(lines[s]), float(v)) for s, v in zip(starts, sums)]
+
+
+@dataclass
+class _Row:
+    line: int
+    joint_line: int  # first joint-program line (verify), 0: not known (convert)
+    t_start: float
+    t_end: float
+    samples: int = 0
+    duration: float = 0.0
+    first_step: float = 0.0  # s, the step into the row's first sample (its start is known to within it)
+    margin: np.ndarray = field(default_factory=lambda: np.zeros(0))  # per output axis, mm / deg
+    mu: float = math.inf
+    wrist: float = math.inf  # deg
+    elbow: float = math.inf  # deg
+    shoulder: float = math.inf  # mm
+    speed: np.ndarray = field(default_factory=lambda: np.zeros(0))  # per output axis, fraction
+    jump: float = 0.0  # deg
+    jump_axis: int = -1  # output axis index, -1: none
+
+
+@dataclass(frozen=True)
+class StatusRow:
+    """One finished row: the values and the class of each measure, the row's class and cause."""
+
+    line: int
+    joint_line: int
+    t_start: float
+    duration: float
+    samples: int
+    margin_axis: str
+    margin: float  # mm or deg
+    margin_unit: str
+    mu: float
+    wrist: float
+    elbow: float
+    shoulder: float
+    speed: tuple[float, ...]  # per output axis
+    speed_axis: str
+    feed: float  # reduction, 1 - T_plan / T
+    feed_limited: bool
+    jump_axis: str
+    jump: float
+    classes: dict[str, str]
+
+    @property
+    def status(self) -> str:
+        return max(self.classes.values(), key=CLASSES.index)
+
+    @property
+    def cause(self) -> str:
+        worst = self.status
+        return "" if worst == "ok" else "+".join(k for k in MEASURES if self.classes[k] == worst)
+
+    def value(self, measure: str) -> str:
+        """``wrist 0.3 deg``: the measure's value as the summary says it."""
+        if measure == "margin":
+            return f"{self.margin_axis} {self.margin:.4g} {self.margin_unit} from its limit"
+        if measure == "speed":
+            return f"{self.speed_axis} at {100 * max(self.speed):.0f} % of its speed"
+        if measure == "jump":
+            return f"{self.jump_axis} jumps {self.jump:.4g} deg"
+        if measure == "feed":
+            return f"feed {100 * self.feed:+.1f} % off the programmed"
+        return {"manipulability": f"manipulability {self.mu:.3g}", "wrist": f"wrist {self.wrist:.3g} deg",
+                "elbow": f"elbow {self.elbow:.3g} deg", "shoulder": f"shoulder {self.shoulder:.4g} mm"}[measure]
+
+
+class StatusTable:
+    """Streams joint vectors with their times and source lines; rows per line (module docstring)."""
+
+    def __init__(self, machine: Machine, ipo_s: float | None = None) -> None:
+        self.m = machine
+        self.th: StatusThresholds = machine.status
+        self.geometry = ArmGeometry(machine)
+        self.ipo_s = machine.ipo_s if ipo_s is None else ipo_s
+        axes = machine.axes
+        self.idx = machine.output_index
+        self.scale = np.array([a.scale for a in axes])
+        self.lower = np.array([a.lower for a in axes])
+        self.upper = np.array([a.upper for a in axes])
+        self.vmax = np.array([a.max_speed for a in axes])
+        self.revolute = np.array([a.kind == "revolute" for a in axes])
+        self.names = [a.name for a in axes]
+        self.units = [a.unit for a in axes]
+        self.rows: dict[int, _Row] = {}
+        self._prev: tuple[np.ndarray, float, np.ndarray] | None = None  # q (output order, SI), t, signs
+        self.plan_s: dict[int, float] | None = None
+        self.capped: set[int] = set()
+
+    def feed(self, Q: np.ndarray, t: np.ndarray, lines: np.ndarray, joint_lines: np.ndarray | None = None) -> None:
+        """Consecutive samples: joint vectors ``Q`` (n, nq) model order SI, times ``t`` (n,) s,
+        source ``lines`` (n,), the joint program's lines (verify) or None."""
+        Q = np.asarray(Q, dtype=float)
+        n = len(Q)
+        if not n:
+            return
+        X = Q[:, self.idx]  # output order, SI
+        t = np.asarray(t, dtype=float)
+        lines = np.asarray(lines, dtype=np.int64)
+        g = self.geometry.measures(Q)
+        signs = np.stack([np.sign(g["wrist"]), np.sign(g["elbow"]), np.sign(g["shoulder_sign"])], axis=1)
+        wrist, elbow, shoulder = np.abs(g["wrist"]), np.abs(g["elbow"]), g["shoulder"].copy()
+        if self._prev is None:
+            x_before = np.vstack([X[:1], X[:-1]])
+            t_before = np.concatenate([[t[0]], t[:-1]])
+            s_before = np.vstack([signs[:1], signs[:-1]])
+            first = np.zeros(n, bool)
+            first[0] = True
+        else:
+            x_before = np.vstack([self._prev[0][None], X[:-1]])
+            t_before = np.concatenate([[self._prev[1]], t[:-1]])
+            s_before = np.vstack([self._prev[2][None], signs[:-1]])
+            first = np.zeros(n, bool)
+        crossed = (signs * s_before) < 0
+        wrist[crossed[:, 0]] = 0.0
+        elbow[crossed[:, 1]] = 0.0
+        shoulder[crossed[:, 2]] = 0.0
+        dx = np.abs(X - x_before)
+        dt = t - t_before
+        with np.errstate(divide="ignore", invalid="ignore"):
+            speed = np.where(dt[:, None] > 0, dx / np.where(dt > 0, dt, 1.0)[:, None] / self.vmax,
+                             np.where(dx > 0, np.inf, 0.0))
+        speed[first] = 0.0
+        jumps = np.where(self.revolute, dx, 0.0) * self.scale
+        margin = np.minimum(X - self.lower, self.upper - X) * self.scale
+        wrist_deg = np.degrees(np.arcsin(np.minimum(wrist, 1.0)))
+        elbow_deg = np.degrees(np.arcsin(np.minimum(elbow, 1.0)))
+        starts = np.concatenate([[0], np.flatnonzero(np.diff(lines)) + 1])
+        for a, b in zip(starts, np.concatenate([starts[1:], [n]])):
+            line = int(lines[a])
+            row = self.rows.get(line)
+            if row is None:
+                row = self.rows[line] = _Row(line, 0 if joint_lines is None else int(joint_lines[a]),
+                                             float(t_before[a]), float(t[a]),
+                                             margin=np.full(len(self.idx), np.inf), speed=np.zeros(len(self.idx)),
+                                             first_step=float(dt[a]) if np.isfinite(dt[a]) else 0.0)
+            row.samples += b - a
+            row.duration += float(dt[a:b].sum())
+            row.t_end = float(t[b - 1])
+            row.margin = np.minimum(row.margin, margin[a:b].min(axis=0))
+            row.mu = min(row.mu, float(g["mu"][a:b].min()))
+            row.wrist = min(row.wrist, float(wrist_deg[a:b].min()))
+            row.elbow = min(row.elbow, float(elbow_deg[a:b].min()))
+            row.shoulder = min(row.shoulder, float(shoulder[a:b].min()) * 1000.0)
+            row.speed = np.maximum(row.speed, speed[a:b].max(axis=0))
+            jm = jumps[a:b].max(axis=0)
+            if jm.max() > row.jump:
+                row.jump, row.jump_axis = float(jm.max()), int(np.argmax(jm))
+        self._prev = (X[-1].copy(), float(t[-1]), signs[-1].copy())
+
+    def plan(self, durations: dict[int, float], capped: Iterable[int] = ()) -> None:
+        """The programmed plan's time per line (:func:`line_durations`) and the lines the feed plan caps."""
+        self.plan_s = dict(durations)
+        self.capped = set(capped)
+
+    # --- classing --------------------------------------------------------------------------
+    def _class(self, measure: str, value: float) -> str:
+        warn, fail = self.th.warn(measure), self.th.fail(measure)
+        if STATUS_DEFAULTS[measure][2] == "low":
+            return "fail" if value < fail else "warn" if value < warn else "ok"
+        return "fail" if value > fail else "warn" if value > warn else "ok"
+
+    def _feed(self, row: _Row, after: _Row | None) -> float:
+        if self.plan_s is None or row.duration <= 0:
+            return 0.0
+        planned = self.plan_s.get(row.line, 0.0)
+        slack = self.ipo_s + row.first_step + (after.first_step if after is not None else 0.0)
+        if abs(row.duration - planned) <= slack * (1 + 1e-9):
+            return 0.0
+        return 1.0 - planned / row.duration
+
+    def finish(self) -> list[StatusRow]:
+        """The rows in program order, classed."""
+        out = []
+        rows = list(self.rows.values())
+        for i, row in enumerate(rows):
+            kinds = ["joint_margin_mm" if u == "mm" else "joint_margin_deg" for u in self.units]
+            per_axis = [self._class(k, float(v)) for k, v in zip(kinds, row.margin)]
+            score = [float(v) / self.th.warn(k) for k, v in zip(kinds, row.margin)]
+            j = min(range(len(per_axis)), key=lambda i: (-CLASSES.index(per_axis[i]), score[i]))
+            feed = self._feed(row, rows[i + 1] if i + 1 < len(rows) else None)
+            classes = {
+                "margin": per_axis[j],
+                "manipulability": self._class("manipulability", row.mu),
+                "wrist": self._class("wrist_deg", row.wrist),
+                "elbow": self._class("elbow_deg", row.elbow),
+                "shoulder": self._class("shoulder_mm", row.shoulder),
+                "speed": self._class("speed", float(row.speed.max())),
+                "feed": self._class("feed", abs(feed)),
+                "jump": self._class("jump_deg", row.jump),
+            }
+            out.append(StatusRow(row.line, row.joint_line, row.t_start, row.duration, row.samples,
+                                 self.names[j], float(row.margin[j]), self.units[j], row.mu, row.wrist,
+                                 row.elbow, row.shoulder, tuple(float(v) for v in row.speed),
+                                 self.names[int(np.argmax(row.speed))], feed, row.line in self.capped,
+                                 self.names[row.jump_axis] if row.jump_axis >= 0 else "", row.jump, classes))
+        return out
+
+
+@dataclass(frozen=True)
+class StatusSummary:
+    """Counts per class and the first warn and first fail row."""
+
+    rows: int
+    counts: dict[str, int]
+    first_warn: StatusRow | None
+    first_fail: StatusRow | None
+
+    @classmethod
+    def of(cls, rows: list[StatusRow]) -> "StatusSummary":
+        counts = {c: sum(1 for r in rows if r.status == c) for c in CLASSES}
+        return cls(len(rows), counts, next((r for r in rows if r.status == "warn"), None),
+                   next((r for r in rows if r.status == "fail"), None))
+
+    def line(self) -> str:
+        """``status: 12 lines: 10 ok, 1 warn, 1 fail; first warn: line 5 (wrist 6.2 deg); ...``"""
+        c = self.counts
+        text = f"status: {self.rows} lines: {c['ok']} ok, {c['warn']} warn, {c['fail']} fail"
+        for what, row in (("warn", self.first_warn), ("fail", self.first_fail)):
+            if row is not None:
+                causes = ", ".join(row.value(k) for k in MEASURES if row.classes[k] == what)
+                text += f"; first {what}: line {row.line} ({causes})"
+        return text
+
+    def as_dict(self) -> dict[str, Any]:
+        def first(row: StatusRow | None) -> dict[str, Any] | None:
+            return None if row is None else {"line": row.line, "cause": row.cause}
+        return {"lines": self.rows, **self.counts, "first_warn": first(self.first_warn),
+                "first_fail": first(self.first_fail)}
+
+
+def columns(machine: Machine) -> list[str]:
+    """The CSV's columns (one speed column per output axis)."""
+    return (["line", "joint_line", "t_start_s", "duration_s", "samples", "status", "cause",
+             "margin_axis", "margin", "margin_unit", "margin_class",
+             "manipulability_m3", "manipulability_class", "wrist_deg", "wrist_class", "elbow_deg", "elbow_class",
+             "shoulder_mm", "shoulder_class"]
+            + [f"speed_{a.name}" for a in machine.axes]
+            + ["speed_axis", "speed_class", "feed_reduction", "feed_limited", "feed_class",
+               "jump_axis", "jump_deg", "jump_class"])
+
+
+def _num(value: float, digits: int) -> str:
+    if math.isinf(value):
+        return "inf" if value > 0 else "-inf"
+    if math.isnan(value):
+        return "nan"
+    text = f"{value:.{digits}f}"
+    return "0." + "0" * digits if text == "-0." + "0" * digits else text
+
+
+def write_csv(fh: TextIO, machine: Machine, rows: list[StatusRow]) -> None:
+    """The table onto ``fh``: a header line, one line per row, fixed decimals."""
+    fh.write(",".join(columns(machine)) + "\n")
+    for r in rows:
+        c = r.classes
+        fields = [str(r.line), str(r.joint_line) if r.joint_line else "", _num(r.t_start, 6), _num(r.duration, 6),
+                  str(r.samples), r.status, r.cause,
+                  r.margin_axis, _num(r.margin, 4), r.margin_unit, c["margin"],
+                  _num(r.mu, 6), c["manipulability"], _num(r.wrist, 4), c["wrist"], _num(r.elbow, 4), c["elbow"],
+                  _num(r.shoulder, 3), c["shoulder"]]
+        fields += [_num(v, 4) for v in r.speed]
+        fields += [r.speed_axis, c["speed"], _num(r.feed, 4), "1" if r.feed_limited else "0", c["feed"],
+                   r.jump_axis, _num(r.jump, 5), c["jump"]]
+        fh.write(",".join(fields) + "\n")
