@@ -295,7 +295,7 @@ def _summary(result: Any) -> str:
         f"{'stable' if r['lyapunov']['stable'] else 'NOT stable'}",
         f"  emitted program deviation max {em['position_dev_mm_max']:.2g} mm / {em['orientation_dev_deg_max']:.2g} deg"
         f" (tolerance {tol['path_tol_mm']:g} mm / {tol['path_tol_deg']:g} deg): {verdict}",
-    ] + _start_line(r))
+    ] + _start_line(r) + ([f"  {result.status.line()}"] if result.status is not None else []))
 
 
 def _start_line(report: dict[str, Any]) -> list[str]:
@@ -340,10 +340,12 @@ def _feed_line(feed: dict | None) -> str:
               help="Write PNG plots of the path error and dV/dt (needs redundpost[plot]).")
 @click.option("--html", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="R.html",
               help="Write the visual report: the machine playing the program, plots (needs redundpost[html]).")
+@click.option("--status", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="S.csv",
+              help="Write the per-line status table (CSV): limits, singularities, speeds, feed, jumps, ok/warn/fail.")
 @convert_options
 @report_errors
 def convert_command(program: Path, output: str | None, report: Path | None, csv: Path | None,
-                    plot: Path | None, html: Path | None, quiet: bool, **kw: Any) -> None:
+                    plot: Path | None, html: Path | None, status: Path | None, quiet: bool, **kw: Any) -> None:
     """Convert a 6-axis Cartesian program IN.nc into a 7-axis joint program.
 
     Exit code 0 when the emitted program is within the path tolerance and the loop is stable,
@@ -352,7 +354,7 @@ def convert_command(program: Path, output: str | None, report: Path | None, csv:
     """
     from redundpost.jobs.convert import convert
 
-    opts = _options(report=report, csv=csv, plot=plot, html=html, **kw)
+    opts = _options(report=report, csv=csv, plot=plot, html=html, status=status, **kw)
     warn = None if quiet else (lambda msg: click.echo(f"redundpost: warning: {msg}", err=True))
     show = not quiet and sys.stderr.isatty()
     if show:
@@ -554,10 +556,13 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
               help="Write the visual report: the machine playing the joint program, plots, the failing lines (needs redundpost[html]).")
 @click.option("--accelerations", is_flag=True,
               help="Axis accelerations over the machine's max_acceleration fail the verdict (default: reported only).")
+@click.option("--status", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="S.csv",
+              help="Write the per-line status table of the written program (CSV) and print its counts.")
 @report_errors
 def verify_command(joint_program: str, source: str, machine_spec: str, path_tol_mm: float | None,
                    path_tol_deg: float | None, dialect: str | None, input_dialect: str, start_from_home: bool,
-                   tool: str | None, base: str | None, html: Path | None, accelerations: bool) -> None:
+                   tool: str | None, base: str | None, html: Path | None, accelerations: bool,
+                   status: Path | None) -> None:
     """Check a joint program OUT.nc against the program IN.nc it was made from.
 
     FK of every block and of the joint-linear midpoint between consecutive blocks against the
@@ -581,12 +586,22 @@ def verify_command(joint_program: str, source: str, machine_spec: str, path_tol_
 
         page.check_target(html, [joint_program, source])
         record = Recording(page.verify_trace(m))
+    table = None
+    if status is not None:
+        from redundpost.quality.status import StatusTable, check_target
+
+        check_target(status, [joint_program, source, html])
+        table = StatusTable(m)
     result = verify(joint_program, source, m, Verdict.from_machine(m, path_tol_mm, path_tol_deg),
                     warn=lambda text: click.echo(f"redundpost: warning: {text}", err=True), dialect=dialect,
-                    inputs=inputs, record=record, accelerations=accelerations)
+                    inputs=inputs, record=record, accelerations=accelerations, status=table)
     if record is not None:
         page.save_verify_page(html, m, result, record, source, inputs)
     click.echo(result.line())
+    if table is not None:
+        from redundpost.quality.status import save
+
+        click.echo(save(status, m, table))
     if not result.passed:
         sys.exit(1)
 

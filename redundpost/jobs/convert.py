@@ -41,6 +41,8 @@ from redundpost.pipeline import InputOptions, read_program, sample, solve
 from redundpost.program import Event, Segment
 from redundpost.quality import html
 from redundpost.quality.trace import Recording
+from redundpost.quality.status import PoseSteps, StatusSummary, StatusTable, line_durations
+from redundpost.quality.status import write_csv as write_status
 from redundpost.quality.report import CsvWriter, ReportBuilder, write_json, write_plots
 from redundpost.quality.verdict import Verdict
 from redundpost.quality.verify import poses_in_path_order
@@ -56,6 +58,7 @@ class Outputs:
     csv: Path | None = None  # per-sample time series
     plot: Path | None = None  # folder for the PNG plots
     html: Path | None = None  # the visual report (redundpost.quality.html)
+    status: Path | None = None  # the per-line status table (redundpost.quality.status)
 
 
 @dataclass(frozen=True)
@@ -78,7 +81,7 @@ class ConvertSettings:
               chord_tol_mm: float | None = None, min_block_s: float | None = None, dialect: str | None = None,
               path_tol_mm: float | None = None, path_tol_deg: float | None = None, report: Path | None = None,
               csv: Path | None = None, plot: Path | None = None, html: Path | None = None,
-              input_dialect: str = "auto",
+              status: Path | None = None, input_dialect: str = "auto",
               start_from_home: bool = False, tool: str | None = None, base: str | None = None,
               max_duration_s: float | None = None, max_blocks: int | None = None,
               rail: str | None = None, free_spin: bool = False) -> "ConvertSettings":
@@ -102,7 +105,7 @@ class ConvertSettings:
                    Density.for_dialect(d, m, verdict.path_tol_mm, every, chord_tol_mm, min_block_s),
                    verdict,
                    d.name,
-                   Outputs(report, csv, plot, html),
+                   Outputs(report, csv, plot, html, status),
                    InputOptions(input_dialect, start_from_home),
                    Budget.from_options(max_duration_s, max_blocks))
 
@@ -117,6 +120,7 @@ class ConvertResult:
     report: dict[str, Any]
     ok: bool  # the verdict: within tolerance, stable, no limit reported
     problems: list[str] = field(default_factory=list)
+    status: StatusSummary | None = None  # with --status: counts and the first warn / fail line
 
 
 def default_output(src: Path, dialect: str = dialects.DEFAULT) -> Path:
@@ -291,7 +295,7 @@ def convert(src: str | Path, out: str | Path | None, settings: ConvertSettings,
 def _check_targets(src: Path, target: Path | None, o: Outputs) -> None:
     """Distinct output files, none of them the input or a folder; only the program may go to stdout."""
     named = [(label, path) for label, path in (("-o", target), ("--report", o.report), ("--csv", o.csv),
-                                               ("--html", o.html)) if path is not None]
+                                               ("--html", o.html), ("--status", o.status)) if path is not None]
     for label, path in named[1:]:
         if str(path) == "-":
             raise UsageError(f"{label} -: only the joint program (-o -) can go to stdout")
@@ -326,7 +330,7 @@ def _run(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
     info = replace(program_info(src, m, s, cs.density, cs.verdict.path_tol_mm), rail=s.rail.describe(),
                    feed_limits=feed.header())
     dialect = dialects.get(cs.dialect)
-    taken = [p for p in (target, o.report, o.csv, o.html) if p is not None]
+    taken = [p for p in (target, o.report, o.csv, o.html, o.status) if p is not None]
     writer = dialect.writer(out, m, info, _Siblings(src, target, outputs, taken))
     builder = ReportBuilder(m, s, keep_series=o.plot is not None)
     record = None
@@ -334,6 +338,8 @@ def _run(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
         record = Recording(html.convert_trace(m), dialect.header_lines(m, info), poses=html.verify_trace(m))
         builder.trace = record.trace
     selector = cs.density.selector(m)
+    table = StatusTable(m, s.ipo_s) if o.status is not None else None
+    steps = PoseSteps()
     # One parse feeds both the sampler and the emitted-path check (itertools.tee keeps only the
     # segments between the two: the sampler's look-ahead ahead of the check, memory stays flat).
     start: dict[str, Any] = {}
@@ -352,6 +358,8 @@ def _run(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
         lyapunov = builder.add(sol)
         if csv_writer is not None:
             csv_writer.add(sol, *lyapunov)
+        if table is not None:
+            table.feed(sol.q, sol.samples.t, sol.samples.line, moving=steps.moving(sol.samples))
         t_prev = _emit_chunk(writer, check, sol, selector.keep(sol, step.last), pending, t_prev, m)
         if progress is not None:
             progress(int(step.samples.line[-1]))
@@ -366,6 +374,13 @@ def _run(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
     report["feed_limited"] = feed.report.as_dict()
     ok, problems = cs.verdict.judge(report)
     report["verdict"] = cs.verdict.as_dict(ok, problems)
+    summary = None
+    if table is not None:  # against the programmed plan: the source sampled without the feed caps
+        table.plan(line_durations(sample(read_program(src, None, m, cs.inputs), m, s.ipo_s)), feed.caps)
+        rows = table.finish()
+        write_status(outputs.open(o.status), m, rows)
+        summary = StatusSummary.of(rows)
+        report["status"] = summary.as_dict()
     if o.report is not None:
         write_json(outputs.open(o.report), report)
     if record is not None:
@@ -383,7 +398,7 @@ def _run(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
         shutil.copyfileobj(buffer, stdout)
         stdout.flush()
         buffer.close()
-    return ConvertResult(src, target, report, ok, problems)
+    return ConvertResult(src, target, report, ok, problems, summary)
 
 
 def _note_start(items: Iterator[Segment | Event], start: dict[str, Any]) -> Iterator[Segment | Event]:

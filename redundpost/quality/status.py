@@ -3,8 +3,11 @@
 What a user reads after a conversion (``convert --status S.csv``, from the solved IPO samples) or
 a verification (``verify --status S.csv``, from the written program: the FK of its blocks and
 finite differences between them, the independent side, so an edited block shows up at its line).
-Rows are keyed by the source line (the programmed block) in program order; every sample (convert)
-or block (verify) belongs to the line it moves towards. The thresholds are the machine TOML's
+Rows are keyed by the source line (the programmed block) in program order; every sample (convert:
+the sampler's line) or block (verify: the line of the programmed segment its FK pose lies on,
+:meth:`redundpost.path.tracker.PathTracker.locate_on_lines`; a block off the path by more than
+the tolerance: the line whose block end it moves towards, so an edited block stays at its line) belongs to a line, and a line
+without motion time (the start pose, a zero-length block) is joined to the next one. The thresholds are the machine TOML's
 ``[status]`` table (:class:`redundpost.machine.model.StatusThresholds`, defaults documented in
 :mod:`redundpost.machine.model`); a "low" measure warns below its warn threshold and fails below
 its fail threshold, a "high" one above.
@@ -47,10 +50,16 @@ in between (each is continuous along the joint-linear motion): its value for the
 taken as 0. A program that drives A5 through 0 between two blocks therefore shows wrist 0 at that
 block's line however coarse the blocks.
 
+The line's time (``duration_s``) is its motion time: the steps that move (convert: the desired
+pose; verify: the FK pose of the written blocks, by more than a tenth of the path tolerance,
+:class:`TcpSteps`), so a dwell's time counts on neither side (the null space may move the axes
+while the tool stands), and a line without motion time
+(the start pose, a dwell, a zero-length block) is joined to the next one.
+
 Speed utilisation, per axis: ``|q_i - q_i-1| / (t_i - t_i-1)`` over its ``max_speed`` (a step
 with no time and a change: infinite), the row's peak per axis.
 
-Feed: ``1 - T_plan / T`` with ``T`` the line's time in the run (sum of its samples' steps) and
+Feed: ``1 - T_plan / T`` with ``T`` the line's motion time in the run and
 ``T_plan`` the line's time in the programmed plan (the source sampled by the time law without
 feed caps, :func:`line_durations`). Where a line starts and ends in a written program is known to
 within one block (verify gives a block to the programmed end it is the first to reach within the
@@ -71,13 +80,17 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
 import pinocchio as pin
 
+from redundpost import files
 from redundpost.errors import UsageError
+from redundpost.files import PendingFile
 from redundpost.machine.model import STATUS_DEFAULTS, Machine, StatusThresholds
+from redundpost.rotations import orientation_angle
 
 CLASSES = ("ok", "warn", "fail")
 # the classed measures, in the order of the CSV and of a row's cause
@@ -126,16 +139,51 @@ class ArmGeometry:
         return {"mu": mu, "wrist": wrist, "elbow": elbow, "shoulder": shoulder, "shoulder_sign": side}
 
 
+class PoseSteps:
+    """Which steps of a SampleChunk stream move the desired TCP pose (a dwell's samples do not)."""
+
+    def __init__(self) -> None:
+        self._last: tuple[np.ndarray, np.ndarray] | None = None
+
+    def moving(self, ch: Any) -> np.ndarray:
+        p, R = np.asarray(ch.p, dtype=float), np.asarray(ch.R, dtype=float)
+        p0 = np.concatenate([p[:1] if self._last is None else self._last[0][None], p[:-1]])
+        R0 = np.concatenate([R[:1] if self._last is None else self._last[1][None], R[:-1]])
+        if len(p):
+            self._last = (p[-1].copy(), R[-1].copy())
+        return np.any(p != p0, axis=1) | np.any((R != R0).reshape(len(R), -1), axis=1)
+
+
+class TcpSteps:
+    """Which steps between written blocks move the TCP (FK poses) by more than ``tol_m`` or
+    ``tol_rad``: a dwell's hold block does not, though the null space may move the axes."""
+
+    def __init__(self, tol_m: float, tol_rad: float, axis_only: bool = False) -> None:
+        self.tol_m, self.tol_rad, self.axis_only = tol_m, tol_rad, axis_only
+        self._last: tuple[np.ndarray, np.ndarray] | None = None
+
+    def moving(self, p: np.ndarray, R: np.ndarray) -> np.ndarray:
+        if not len(p):
+            return np.zeros(0, bool)
+        p0 = np.concatenate([p[:1] if self._last is None else self._last[0][None], p[:-1]])
+        R0 = np.concatenate([R[:1] if self._last is None else self._last[1][None], R[:-1]])
+        self._last = (p[-1].copy(), R[-1].copy())
+        turn = orientation_angle(np.swapaxes(R0, 1, 2) @ R, self.axis_only)
+        return (np.linalg.norm(p - p0, axis=1) > self.tol_m) | (turn > self.tol_rad)
+
+
 def line_durations(chunks: Iterable[Any]) -> dict[int, float]:
-    """Time per source line (s) of a SampleChunk stream: each sample's step from the one before
-    it belongs to the sample's line."""
+    """Motion time per source line (s) of a SampleChunk stream: each sample's step from the one
+    before it belongs to the sample's line; steps that do not move the pose (dwells) left out."""
     out: dict[int, float] = {}
     t_prev: float | None = None
+    steps = PoseSteps()
     for ch in chunks:
         if not len(ch.t):
             continue
         t = np.asarray(ch.t, dtype=float)
         dt = np.diff(np.concatenate([[t[0] if t_prev is None else t_prev], t]))
+        dt = np.where(steps.moving(ch), dt, 0.0)
         for line, d in _sum_by_line(np.asarray(ch.line), dt):
             out[line] = out.get(line, 0.0) + d
         t_prev = float(t[-1])
@@ -236,9 +284,12 @@ class StatusTable:
         self.plan_s: dict[int, float] | None = None
         self.capped: set[int] = set()
 
-    def feed(self, Q: np.ndarray, t: np.ndarray, lines: np.ndarray, joint_lines: np.ndarray | None = None) -> None:
+    def feed(self, Q: np.ndarray, t: np.ndarray, lines: np.ndarray, joint_lines: np.ndarray | None = None,
+             moving: np.ndarray | None = None) -> None:
         """Consecutive samples: joint vectors ``Q`` (n, nq) model order SI, times ``t`` (n,) s,
-        source ``lines`` (n,), the joint program's lines (verify) or None."""
+        source ``lines`` (n,), the joint program's lines (verify) or None; ``moving`` (n,) the
+        steps that count as motion time (convert: the desired pose moves, :class:`PoseSteps`;
+        verify: the tool moves, :class:`TcpSteps`; None: some axis moves)."""
         Q = np.asarray(Q, dtype=float)
         n = len(Q)
         if not n:
@@ -266,6 +317,8 @@ class StatusTable:
         shoulder[crossed[:, 2]] = 0.0
         dx = np.abs(X - x_before)
         dt = t - t_before
+        moving = np.any(dx > 0, axis=1) if moving is None else np.asarray(moving, bool)
+        dt_move = np.where(moving & np.isfinite(dt), dt, 0.0)
         with np.errstate(divide="ignore", invalid="ignore"):
             speed = np.where(dt[:, None] > 0, dx / np.where(dt > 0, dt, 1.0)[:, None] / self.vmax,
                              np.where(dx > 0, np.inf, 0.0))
@@ -282,9 +335,11 @@ class StatusTable:
                 row = self.rows[line] = _Row(line, 0 if joint_lines is None else int(joint_lines[a]),
                                              float(t_before[a]), float(t[a]),
                                              margin=np.full(len(self.idx), np.inf), speed=np.zeros(len(self.idx)),
-                                             first_step=float(dt[a]) if np.isfinite(dt[a]) else 0.0)
+                                             )
+            if row.first_step == 0.0 and dt_move[a:b].any():
+                row.first_step = float(dt_move[a:b][np.flatnonzero(dt_move[a:b])[0]])
             row.samples += b - a
-            row.duration += float(dt[a:b].sum())
+            row.duration += float(dt_move[a:b].sum())
             row.t_end = float(t[b - 1])
             row.margin = np.minimum(row.margin, margin[a:b].min(axis=0))
             row.mu = min(row.mu, float(g["mu"][a:b].min()))
@@ -321,7 +376,7 @@ class StatusTable:
     def finish(self) -> list[StatusRow]:
         """The rows in program order, classed."""
         out = []
-        rows = list(self.rows.values())
+        rows = _merge_still(list(self.rows.values()))
         for i, row in enumerate(rows):
             kinds = ["joint_margin_mm" if u == "mm" else "joint_margin_deg" for u in self.units]
             per_axis = [self._class(k, float(v)) for k, v in zip(kinds, row.margin)]
@@ -344,6 +399,42 @@ class StatusTable:
                                  self.names[int(np.argmax(row.speed))], feed, row.line in self.capped,
                                  self.names[row.jump_axis] if row.jump_axis >= 0 else "", row.jump, classes))
         return out
+
+
+def _merge_still(rows: list[_Row]) -> list[_Row]:
+    """Rows without motion time (the start pose, a zero-length block) joined to the next row (the
+    last one to the row before it): a table of lines with motion."""
+    out: list[_Row] = []
+    held: list[_Row] = []
+    for row in rows:
+        if row.duration <= 0:
+            held.append(row)
+            continue
+        for still in held:
+            _join(row, still)
+            row.t_start = min(row.t_start, still.t_start)
+            row.joint_line = still.joint_line or row.joint_line
+        held = []
+        out.append(row)
+    if out:
+        for still in held:
+            _join(out[-1], still)
+    else:
+        out = held[:1]
+        for still in held[1:]:
+            _join(out[0], still)
+    return out
+
+
+def _join(row: _Row, other: _Row) -> None:
+    """``other``'s extremes into ``row`` (its line, times and steps stay ``row``'s)."""
+    row.samples += other.samples
+    row.margin = np.minimum(row.margin, other.margin)
+    row.mu, row.wrist = min(row.mu, other.mu), min(row.wrist, other.wrist)
+    row.elbow, row.shoulder = min(row.elbow, other.elbow), min(row.shoulder, other.shoulder)
+    row.speed = np.maximum(row.speed, other.speed)
+    if other.jump > row.jump:
+        row.jump, row.jump_axis = other.jump, other.jump_axis
 
 
 @dataclass(frozen=True)
@@ -412,3 +503,29 @@ def write_csv(fh: TextIO, machine: Machine, rows: list[StatusRow]) -> None:
         fields += [r.speed_axis, c["speed"], _num(r.feed, 4), "1" if r.feed_limited else "0", c["feed"],
                    r.jump_axis, _num(r.jump, 5), c["jump"]]
         fh.write(",".join(fields) + "\n")
+
+
+def check_target(target: Path, others: list[str | Path | None]) -> None:
+    """``verify --status``: a file that is none of the run's inputs or other outputs, not a folder
+    (checked before the work)."""
+    if Path(target).is_dir():
+        raise UsageError(f"--status {target} is a folder, not a file")
+    for other in others:
+        if other is not None and files.resolve(other) == files.resolve(target):
+            raise UsageError(f"--status {target} would overwrite {other}")
+
+
+def save(target: Path, machine: Machine, table: StatusTable) -> str:
+    """Write the table to ``target`` (a temporary file renamed when complete); the summary line."""
+    rows = table.finish()
+    out = PendingFile(Path(target))
+    try:
+        write_csv(out.fh, machine, rows)
+        out.commit()
+    except OSError as err:
+        out.discard()
+        raise UsageError(f"{target}: cannot write: {err.strerror or err}") from None
+    except BaseException:
+        out.discard()
+        raise
+    return StatusSummary.of(rows).line()

@@ -66,7 +66,7 @@ from redundpost.dialects.base import DECIMALS, Dialect, JointBlock, PassThrough,
 from redundpost.machine.model import Machine
 from redundpost.path.tracker import Location, PathTracker
 from redundpost.quality.motion import AxisLimitCheck, Finding, PlanTiming, ProgressCheck
-from redundpost.quality.status import StatusTable, line_durations
+from redundpost.quality.status import StatusTable, TcpSteps, line_durations
 from redundpost.quality.trace import Recording
 from redundpost.quality.verdict import Verdict
 from redundpost.path.joint_path import expand_joint_moves
@@ -254,6 +254,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     plan = PlanTiming(sample_file(source_path, machine, ipo_s, opts=inputs, caps=caps), ipo_used, tol_mm * 1e-3,
                       math.radians(tol_deg), axis_only)
     clock = dict(T=0.0, bound=0.0, n=0)
+    tcp_steps = TcpSteps(0.1 * tol_mm * 1e-3, 0.1 * math.radians(tol_deg), axis_only)
     worst = dict(pos=-1.0, pos_line=0, pos_src=0, ori=-1.0, ori_line=0, ori_src=0)
     counts = dict(blocks=0, mid=0, pos_over=0, ori_over=0)
     prev: JointBlock | None = None
@@ -285,12 +286,14 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         progress.feed(_take(loc, slice(first_block, None, 2)), block_lines)
         T, tau = _clock(clock, dt, dt_err, ipo_used)
         plan.feed(T, tau, p[first_block::2], R[first_block::2], block_lines)
-        if status is not None:  # per source line: the line each block moves towards
-            status.feed(q[first_block::2], T, b_hi, block_lines)
         pos_mm = dpos * 1000.0
         ori_deg = np.degrees(drot)
         counts["pos_over"] += int(np.count_nonzero(pos_mm > tol_mm))
         counts["ori_over"] += int(np.count_nonzero(ori_deg > tol_deg))
+        if status is not None:  # per source line: the segment a block lies on, off the path the one it moves to
+            on_path = (pos_mm[first_block::2] <= tol_mm) & (ori_deg[first_block::2] <= tol_deg)
+            status.feed(q[first_block::2], T, np.where(on_path, loc.line[first_block::2], b_hi), block_lines,
+                        moving=tcp_steps.moving(p[first_block::2], R[first_block::2]))
         if record is not None:
             record.add_poses(T, q, p, lines, hi, pos_mm, ori_deg, tol_mm, tol_deg)
         k = int(np.argmax(pos_mm))
@@ -300,6 +303,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         if ori_deg[k] > worst["ori"]:
             worst.update(ori=float(ori_deg[k]), ori_line=int(lines[k]), ori_src=int(hi[k]))
     if status is not None:  # the programmed plan (no feed caps): what the written line times are measured against
+        status.ipo_s = ipo_used
         status.plan(line_durations(sample_file(source_path, machine, ipo_s, opts=inputs)), caps or ())
     coverage.finish()
     events.finish()
