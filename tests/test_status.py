@@ -261,3 +261,18 @@ def test_status_thresholds_from_the_toml(tmp_path: Path) -> None:
 def test_bad_status_thresholds_are_refused(tmp_path: Path, table: str, err: str) -> None:
     with pytest.raises(MachineError, match=err):
         load_machine(variant(tmp_path, table))
+
+
+def test_allow_limits_run_fails_its_line_by_the_written_overshoot(tmp_path: Path) -> None:
+    """tests/test_objectives.py's tilt (B-76 C215 from the tool-down start) runs A5 past its
+    120 deg limit; with --allow-limits the program is written, and the status fails line 3 on
+    A5 with the margin 120 deg minus the largest A5 of the written program."""
+    src, out, table = tmp_path / "tilt.nc", tmp_path / "tilt.joint.nc", tmp_path / "s.csv"
+    src.write_text("N10 G90 G21 G94\nN20 G0 X0 Y0 Z0 A90 B0 C180\nN30 G1 B-76 C215 F3000\nN40 M30\n")
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--allow-limits", "--status", str(table)])
+    assert res.exit_code == 1, res.output  # the verdict reports the violation
+    a5 = [float(w[3:]) for line in out.read_text().splitlines() for w in line.split() if w.startswith("A5=")]
+    (row,) = rows_of(table.read_text())
+    assert (row["line"], row["status"], row["margin_axis"], row["margin_class"]) == ("3", "fail", "A5", "fail")
+    assert float(row["margin"]) == pytest.approx(120.0 - max(a5), abs=2e-5)
+    assert float(row["margin"]) < 0

@@ -114,16 +114,18 @@ class ArmGeometry:
         """Per joint vector (n, nq) model order SI: ``mu`` (m^3), signed ``wrist``, ``elbow``
         (sines), ``shoulder`` (m, >= 0) and ``shoulder_sign``."""
         n = len(Q)
-        J = np.empty((n, 6, 6))
+        model, data, jid = self.model, self.data, self.jid
+        J_all = np.empty((n, 6, model.nv))
         P = np.empty((n, 4, 3))  # origins of A1, A2, A3, A5
-        W = np.empty((n, 6, 3))  # world axes of A1..A6
-        model, data, jid, cols = self.model, self.data, self.jid, self.vcol
+        oMi = data.oMi
+        j1, j2, j3, j5 = jid[0], jid[1], jid[2], jid[4]
+        jacobians = pin.computeJointJacobians
         for i, q in enumerate(np.asarray(Q, dtype=float)):
-            Jw = pin.computeJointJacobians(model, data, q)
-            J[i] = Jw[:, cols]
-            for k, j in enumerate((jid[0], jid[1], jid[2], jid[4])):
-                P[i, k] = data.oMi[j].translation
-        W[:] = np.swapaxes(J[:, 3:, :], 1, 2)
+            J_all[i] = jacobians(model, data, q)
+            P[i, 0], P[i, 1], P[i, 2], P[i, 3] = (oMi[j1].translation, oMi[j2].translation,
+                                                  oMi[j3].translation, oMi[j5].translation)
+        J = J_all[:, :, self.vcol]
+        W = np.swapaxes(J[:, 3:, :], 1, 2)  # world axes of A1..A6
         mu = np.abs(np.linalg.det(J))
         wrist = np.einsum("ni,ni->n", W[:, 3], np.cross(W[:, 4], W[:, 5]))
         p1, p2, p3, c = P[:, 0], P[:, 1], P[:, 2], P[:, 3]
@@ -508,6 +510,8 @@ def write_csv(fh: TextIO, machine: Machine, rows: list[StatusRow]) -> None:
 def check_target(target: Path, others: list[str | Path | None]) -> None:
     """``verify --status``: a file that is none of the run's inputs or other outputs, not a folder
     (checked before the work)."""
+    if str(target) == "-":
+        raise UsageError("--status -: the status table is a file (only convert's joint program can go to stdout)")
     if Path(target).is_dir():
         raise UsageError(f"--status {target} is a folder, not a file")
     for other in others:
