@@ -20,6 +20,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 psutil = pytest.importorskip("psutil", reason="the Dask tests need psutil (a dependency of distributed)")
@@ -349,3 +350,49 @@ def test_progress_bar_on_a_terminal_and_none_with_q(cluster, tmp_path):
     assert rc == 0 and "converting" in text and "100%" in text, text
     rc, text = stderr_on_a_tty("batch", "in", "-o", "o2", "-q", "--scheduler", cluster.address)
     assert rc == 0 and text == "", text
+
+
+def test_robust_tune_spreads_every_generation_over_the_cluster_workers():
+    """In-process: the robust criterion (the default) on ``local:2`` evaluates every search
+    candidate as one task (its five CLIK runs, nominal + four perturbed, on one worker), both
+    workers take some, the references stay on the client, and every evaluation equals that of
+    the run in this process (same seed); the cluster's processes end with the executor."""
+    import distributed
+
+    from redundpost.jobs.dask_executor import DaskExecutor
+    from redundpost.jobs.tune import tune
+
+    arc = ROOT / "samples" / "arc.nc"
+    here = tune(arc, budget=24, seed=5, jobs=1)
+    assert here.robust and len(here.scenarios) == 4
+    before = {p.pid for p in psutil.Process().children(recursive=True)}
+    with DaskExecutor("local:2", 60) as ex, distributed.get_task_stream(ex.client) as stream:
+        there = tune(arc, budget=24, seed=5, executor=ex)
+        workers = set(ex.client.nthreads())
+    tasks = [t for t in stream.data if str(t["key"]).startswith("_worker_run-")]
+    assert len(tasks) == there.search_runs > 0  # one task per search evaluation, none elsewhere
+    assert {t["worker"] for t in tasks} == workers and len(workers) == 2
+    assert np.array_equal(there.gains, here.gains) and there.criterion == here.criterion
+    assert [e.criterion for e in there.evaluations] == [e.criterion for e in here.evaluations]
+
+    def raw(evaluation) -> list[bytes | None]:  # every case's error statistics, bit for bit
+        return [None if c is None else c.sum.tobytes() + c.max.tobytes() for c in (evaluation.stats, *evaluation.cases)]
+
+    assert [raw(e) for e in there.evaluations] == [raw(e) for e in here.evaluations]
+    assert all(len(e.cases) == 4 for e in there.evaluations)
+    assert "--scheduler local:2 (2 workers)" == there.where
+
+    def cluster_processes() -> set[int]:  # new children, but multiprocessing's resource tracker
+        out = set()                        # (one per interpreter, lives until this one exits)
+        for p in psutil.Process().children(recursive=True):
+            try:
+                if p.status() != psutil.STATUS_ZOMBIE and "resource_tracker" not in " ".join(p.cmdline()):
+                    out.add(p.pid)
+            except psutil.NoSuchProcess:
+                pass
+        return out - before
+
+    deadline = time.monotonic() + 20
+    while cluster_processes():
+        assert time.monotonic() < deadline, "the local:2 cluster's processes outlived the executor"
+        time.sleep(0.1)
