@@ -396,3 +396,44 @@ def test_robust_tune_spreads_every_generation_over_the_cluster_workers():
     while cluster_processes():
         assert time.monotonic() < deadline, "the local:2 cluster's processes outlived the executor"
         time.sleep(0.1)
+
+
+def test_sigterm_to_a_batch_on_a_local_cluster_ends_its_workers_at_once(tmp_path):
+    """Like a local pool's (tests/test_signals.py): the worker processes of ``local:2`` are ended,
+    not left to finish their files; exit 128 + 15, one line, no temporary file, the file being
+    written at the signal has no output, no process of the run is left."""
+    (tmp_path / "in").mkdir()
+    for k in range(4):
+        shutil.copy(ROOT / "samples" / "wing-edge.nc", tmp_path / "in" / f"w{k}.nc")
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "redundpost.cli", "batch", "in", "-o", "out", "-q",
+                             "--scheduler", "local:2"], cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        early = None
+        deadline = time.monotonic() + RUN
+        while early is None and proc.poll() is None and time.monotonic() < deadline:
+            for tmp in out.glob(".w*.nc.*.tmp") if out.is_dir() else ():
+                try:
+                    if tmp.stat().st_size < 500_000:  # early in a 2.6 MB program
+                        early = out / tmp.name[1:].rsplit(".", 2)[0]
+                        break
+                except FileNotFoundError:
+                    continue
+            time.sleep(0.02)
+        assert early is not None, "no program was caught early in its writing"
+        proc.send_signal(signal.SIGTERM)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 128 + signal.SIGTERM, stderr
+    assert stderr.strip().splitlines() == ["redundpost: interrupted: ended by SIGTERM (outputs of unfinished "
+                                           "runs removed)"]
+    assert not wait_gone(proc.pid, 15), "a process of the run outlived it"
+    assert not early.exists() and not early.with_name(early.stem + ".report.json").exists()
+    names = sorted(p.name for p in out.iterdir())
+    assert not [n for n in names if n.endswith(".tmp")], names
+    programs = {n[:-3] for n in names if n.endswith(".nc")}
+    assert programs == {n[: -len(".report.json")] for n in names if n.endswith(".report.json")}  # in pairs

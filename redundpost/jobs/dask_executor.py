@@ -23,12 +23,16 @@ Contract, on top of the executor's:
 - While the executor is open, the ``distributed`` logger is at CRITICAL: Dask would print a
   traceback for each connection problem, which the one error line already says.
 - ``close(cancel=True)`` cancels the tasks not finished; the client disconnects and a ``local:N``
-  cluster is shut down (its worker processes ended) before close returns.
+  cluster is shut down before close returns. On ``cancel`` (a signal) its worker processes are
+  killed first, like a local pool's: closing a Dask worker waits for its running task, which
+  would finish and commit its file after the signal.
 """
 
 from __future__ import annotations
 
 import logging
+import os
+import signal
 import uuid
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
@@ -94,7 +98,10 @@ class DaskExecutor(Executor):
                 with dask.config.set({PROFILING: False}):
                     self.cluster = distributed.LocalCluster(
                         n_workers=n_local, threads_per_worker=1, processes=True, host="127.0.0.1",
-                        dashboard_address=None, silence_logs=logging.CRITICAL)
+                        dashboard_address=None, silence_logs=logging.CRITICAL,
+                        # no dashboard; the scheduler's small HTTP server on a free port (its
+                        # default 8787 taken, by another run say, printed a warning)
+                        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
                 address = self.cluster.scheduler_address
             self.client = distributed.Client(address, timeout=connect_timeout_s, set_as_default=False)
         except Exception as err:  # noqa: BLE001 - OSError, TimeoutError, dask's own: one message
@@ -185,9 +192,25 @@ class DaskExecutor(Executor):
             except Exception:  # noqa: BLE001 - closing a client of a dead scheduler
                 pass
         if cluster is not None:
+            if cancel:  # our own worker processes: ended now, as a local pool's are (no task finishes)
+                _kill_workers(cluster)
             try:
                 cluster.close(timeout=20)
             except Exception:  # noqa: BLE001 - its workers are ended either way
                 pass
         for name, level in self._levels.items():
             logging.getLogger(name).setLevel(level)
+
+
+def _kill_workers(cluster: Any) -> None:
+    """SIGKILL the worker processes of a ``local:N`` cluster: a running task cannot be interrupted
+    otherwise (closing a worker waits for it, so a signal would let it finish and commit its
+    outputs). Their temporary files stay behind, their locks released with the process: batch's
+    sweep removes them. A nanny that restarts its worker meanwhile has it closed with the cluster."""
+    for nanny in list(getattr(cluster, "workers", {}).values()):
+        pid = getattr(nanny, "pid", None)
+        if pid:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass

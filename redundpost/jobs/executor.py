@@ -21,8 +21,9 @@ the client. Both backends keep the same contract, so the jobs do not know where 
   :func:`redundpost.signals.unwinding`, then ends the work at once: a local pool's pending items
   are cancelled and its running workers get SIGTERM (each removes its temporary files and exits;
   killed after 30 s), all joined before close returns; a cluster's unfinished tasks are cancelled
-  (a task already running on a remote worker cannot be interrupted: it finishes on its own and,
-  writing through :mod:`redundpost.files`, leaves a complete output or none).
+  and the worker processes of a ``local:N`` cluster are killed (a task already running on a
+  worker of a cluster of one's own cannot be interrupted: it finishes on its own and, writing
+  through :mod:`redundpost.files`, leaves a complete output or none).
 
 Backends, chosen by :func:`open_executor`:
 
