@@ -223,6 +223,17 @@ def apply_options(opts: list[Callable[..., Any]]) -> Callable[..., Any]:
     return decorate
 
 
+def time_law_options(func: Callable[..., Any]) -> Callable[..., Any]:
+    """The S-curve switches of ``convert``, ``batch`` and ``tune``."""
+    return apply_options([
+        click.option("--s-curve", "s_curve", is_flag=True,
+                     help="Jerk-limited (S-curve) path acceleration with the machine's [path] jerk_mm_s3 "
+                          "(default 20000 mm/s^3) instead of trapezoids."),
+        click.option("--path-jerk", "path_jerk_mm_s3", type=float, default=None, metavar="MM/S3",
+                     help="S-curve with this path jerk in mm/s^3 (implies --s-curve)."),
+    ])(func)
+
+
 def convert_options(func: Callable[..., Any]) -> Callable[..., Any]:
     """Options shared by ``convert`` and ``batch``."""
     opts = [
@@ -268,7 +279,7 @@ def convert_options(func: Callable[..., Any]) -> Callable[..., Any]:
                      help="Refuse programs of more IPO samples (blocks) than N (default 25000000; 0: no limit)."),
         click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary."),
     ]
-    return frame_options(input_options(apply_options(opts)(func)))
+    return time_law_options(frame_options(input_options(apply_options(opts)(func))))
 
 
 def _options(machine_spec: str, **kw: Any):  # -> ConvertSettings
@@ -488,11 +499,13 @@ class _Progress:
 @frame_options
 @scheduler_options
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar.")
+@time_law_options
 @report_errors
 def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: int | None, criterion: str,
                  ipo_s: float | None, kt_max: float | None, robust: bool, out_toml: str | None,
                  input_dialect: str, start_from_home: bool, tool: str | None, base: str | None,
-                 scheduler: str | None, connect_timeout_s: float, quiet: bool) -> None:
+                 scheduler: str | None, connect_timeout_s: float, quiet: bool, s_curve: bool = False,
+                 path_jerk_mm_s3: float | None = None) -> None:
     """Optimise the six CLIK gains K for IN.nc by simulation (the paper's Table 1).
 
     Differential evolution varies ln K inside 0 < K t_IPO <= --kt-max; each candidate is scored by
@@ -506,7 +519,7 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
 
     kt_max = check_kt_max(KT_MAX if kt_max is None else kt_max)  # before any work: a bad value costs nothing
 
-    m = load_machine(machine_spec, tool, base)
+    m = load_machine(machine_spec, tool, base).with_time_law(s_curve, path_jerk_mm_s3)
     inputs = InputOptions(input_dialect, start_from_home)
     if ipo_s is not None and not (ipo_s > 0):
         from redundpost.errors import UsageError

@@ -81,6 +81,7 @@ class ProgramInfo:
     path_tol_mm: float = 0.01  # the verdict's path tolerance (a dialect may give part of it to blending)
     rail: str = "auto"  # the --rail strategy (a header line only when not auto)
     feed_limits: str = ""  # where the feed was held back (redundpost.feedlimit; a header line only when set)
+    time_law: str = ""  # "s-curve, path jerk J mm/s^3" (a header line only for the S-curve; verify reads it)
 
     def fields(self) -> list[tuple[str, str]]:
         """The header as ``(key, value)`` pairs, the same in every dialect (the first one is the
@@ -96,7 +97,22 @@ class ProgramInfo:
                      f"nullspace gain {self.nullspace_gain:g} 1/s"),
             ("density", self.density),
         ] + ([("rail", self.rail)] if self.rail != "auto" else []) + (
-            [("feed limits", self.feed_limits)] if self.feed_limits else [])
+            [("feed limits", self.feed_limits)] if self.feed_limits else []) + (
+            [("time law", self.time_law)] if self.time_law else [])
+
+
+def time_law_field(s_curve: bool, path_jerk: float) -> str:
+    """The header's ``time law`` value for a machine's time law ("" for trapezoids; path_jerk m/s^3)."""
+    return f"s-curve, path jerk {path_jerk * 1000.0:.12g} mm/s^3" if s_curve else ""
+
+
+def parse_time_law(text: str | None) -> float | None:
+    """The path jerk (mm/s^3) of a header's ``time law`` field; None if absent (trapezoids) or unreadable."""
+    if not text:
+        return None
+    m = re.fullmatch(r"\s*s-curve, path jerk ([0-9]*\.?[0-9]+(?:[eE][+-]?[0-9]+)?) mm/s\^3\s*", text)
+    value = float(m.group(1)) if m else float("nan")
+    return value if value > 0 and math.isfinite(value) else None
 
 
 def parse_ipo(text: str | None) -> float | None:

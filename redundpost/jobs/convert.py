@@ -27,7 +27,7 @@ import numpy as np
 
 from redundpost import __version__, signals
 from redundpost import dialects, feedlimit
-from redundpost.dialects.base import BlockWriter, Dialect, ProgramInfo, SiblingFiles
+from redundpost.dialects.base import BlockWriter, Dialect, ProgramInfo, SiblingFiles, time_law_field
 from redundpost.dialects.density import Density
 from redundpost.errors import MachineError, RedundpostError, UsageError
 from redundpost import files
@@ -84,18 +84,21 @@ class ConvertSettings:
               status: Path | None = None, input_dialect: str = "auto",
               start_from_home: bool = False, tool: str | None = None, base: str | None = None,
               max_duration_s: float | None = None, max_blocks: int | None = None,
-              rail: str | None = None, free_spin: bool = False) -> "ConvertSettings":
+              rail: str | None = None, free_spin: bool = False, s_curve: bool = False,
+              path_jerk_mm_s3: float | None = None) -> "ConvertSettings":
         """The stages' settings from the machine's defaults and the CLI's flat options (units in
         the names; None: the machine's value; the density: the dialect's default, see
         :meth:`Density.for_dialect`). ``tool`` / ``base``: ``"X,Y,Z,A,B,C"`` (mm, deg) replacing
         the machine's tool and base frames; ``input_dialect``, ``start_from_home``: how the program
         is read (:class:`redundpost.pipeline.InputOptions`). ``free_spin``: the orientation error
-        form ``axis`` (the 5-D task of position and tool axis)."""
+        form ``axis`` (the 5-D task of position and tool axis). ``s_curve`` / ``path_jerk_mm_s3``:
+        the jerk-limited time law (:meth:`Machine.with_time_law`)."""
         if free_spin:
             if orientation_error not in (None, "axis"):
                 raise UsageError(f"--free-spin and --orientation-error {orientation_error} exclude each other")
             orientation_error = "axis"
         m = machine if isinstance(machine, Machine) else load_machine(machine, tool, base)
+        m = m.with_time_law(s_curve, path_jerk_mm_s3)
         d = dialect_for(m, dialect)  # an unknown name is refused here, before any work
         verdict = Verdict.from_machine(m, path_tol_mm, path_tol_deg)
         return cls(m,
@@ -165,7 +168,8 @@ def program_info(src: Path, m: Machine, s: ClikSettings, density: Density, path_
     return ProgramInfo(version=__version__, source=src.name, machine=m.name, ipo_s=s.ipo_s,
                        gains=tuple(zip(GAIN_NAMES, (float(k) for k in s.gains))), mode=mode,
                        orientation_error=s.orientation_error, nullspace_gain=s.nullspace_gain,
-                       density=density.describe(), path_tol_mm=path_tol_mm)
+                       density=density.describe(), path_tol_mm=path_tol_mm,
+                       time_law=time_law_field(m.s_curve, m.path_jerk))
 
 
 class _EmittedCheck:

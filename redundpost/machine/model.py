@@ -34,6 +34,9 @@ Any other table or key is refused (a typo would otherwise be silently ignored)::
     orientation_speed_deg_s = 60.0   # > 0, TCP rotation rate limit
     orientation_acceleration_deg_s2 = 300.0   # > 0
     corner_angle_deg = 3.0           # in [0, 180): tangent change below which speed carries through a block end
+    jerk_mm_s3 = 20000.0             # > 0, path jerk of the S-curve time law (a 0.1 s ramp to 2000 mm/s^2)
+    s_curve = false                  # true: jerk-limited S-curve blocks instead of trapezoids (also --s-curve,
+                                     # --path-jerk MM/S3 on convert, batch, tune; verify reads it from the header)
     [verdict]
     path_tol_mm = 0.01               # > 0, largest deviation of a written program from the programmed path
     path_tol_deg = 0.01              # > 0, the same for the orientation
@@ -96,7 +99,7 @@ import re
 import stat
 import sys
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
@@ -119,7 +122,7 @@ TABLE_KEYS: dict[str, tuple[str, ...]] = {
              "singularity_gain", "singularity_zone", "max_error_mm", "manipulability_threshold",
              "damping_max"),
     "path": ("acceleration_mm_s2", "rapid_speed_mm_s", "orientation_speed_deg_s",
-             "orientation_acceleration_deg_s2", "corner_angle_deg"),
+             "orientation_acceleration_deg_s2", "corner_angle_deg", "jerk_mm_s3", "s_curve"),
     "verdict": ("path_tol_mm", "path_tol_deg"),
     "status": ("joint_margin_warn_deg", "joint_margin_fail_deg", "joint_margin_warn_mm", "joint_margin_fail_mm",
                "manipulability_warn", "manipulability_fail", "wrist_warn_deg", "wrist_fail_deg",
@@ -234,10 +237,25 @@ class Machine:
     singularity_gain: float = 0.0  # rad^2/s, singularity objective
     singularity_zone: float = 0.1  # manipulability below which it acts
     status: StatusThresholds = field(default_factory=StatusThresholds)  # [status] table
+    path_jerk: float = 20.0  # m/s^3, the S-curve's path jerk ([path] jerk_mm_s3; its default is the loader's)
+    s_curve: bool = False  # the time law is jerk-limited (redundpost.path.scurve)
     data: pin.Data = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         self.data = self.model.createData()
+
+    def with_time_law(self, s_curve: bool = False, path_jerk_mm_s3: float | None = None) -> "Machine":
+        """This machine with the S-curve time law switched on (``s_curve``, or a path jerk given in
+        mm/s^3, which implies it); unchanged when neither is given. A jerk that is not a positive
+        finite number is refused (UsageError)."""
+        if path_jerk_mm_s3 is None and not s_curve:
+            return self
+        jerk = self.path_jerk
+        if path_jerk_mm_s3 is not None:
+            if not (math.isfinite(path_jerk_mm_s3) and path_jerk_mm_s3 > 0):
+                raise UsageError(f"--path-jerk must be a positive number of mm/s^3, got {path_jerk_mm_s3:g}")
+            jerk = path_jerk_mm_s3 / 1000.0
+        return replace(self, s_curve=True, path_jerk=jerk)
 
     # --- joint vectors, model order (SI) ---------------------------------------------------
     def _by_q(self, values: list[float]) -> np.ndarray:
@@ -612,6 +630,8 @@ def _build(path: Path, cfg: dict[str, Any]) -> Machine:
         singularity_gain=clik.non_negative("singularity_gain", 0.0),
         singularity_zone=clik.positive("singularity_zone", 0.1),
         status=_status(_Table(cfg.get("status", {}), "status", path, TABLE_KEYS["status"]), path),
+        path_jerk=path_t.positive("jerk_mm_s3", 20000.0) / 1000.0,
+        s_curve=path_t.get("s_curve", bool, False),
     )
 
 

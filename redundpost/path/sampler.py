@@ -36,7 +36,8 @@ Cartesian block starts from FK(q1). A joint move is a stop junction on both side
 before it are planned to stop at its start. A ``"start"`` that gives a posture (``q_end``) puts it
 into the start sample's q.
 
-Not done: S-curves (``path_jerk`` must be None).
+S-curves: with ``law.path_jerk`` set the blocks' s(t) is the jerk-limited profile of
+:mod:`redundpost.path.scurve` (joint moves keep their trapezoid); the geometry is the same.
 """
 
 from __future__ import annotations
@@ -53,6 +54,7 @@ from redundpost.errors import GcodeError
 from redundpost.program import Event, Segment
 from redundpost.path.budget import Budget
 from redundpost.path.geometry import arc_geometry
+from redundpost.path.scurve import evaluate as scurve_evaluate
 from redundpost.rotations import abc_to_matrix, log3, skew
 from redundpost.path.timelaw import (_DWELL, _FEED, _INVERSE, _ORIENT, _RAPID, TimeLaw, _Blocks,
                                       _lookahead, _profiles)
@@ -177,6 +179,11 @@ def _prepare(raw: list[tuple[Segment, list[Event]]], carry: list[Event], law: Ti
         acc = np.minimum(acc, np.array([c[1] for c in capped]))
         vj = np.array([c[2] if len(c) > 2 else np.inf for c in capped])
     vmax = np.where(is_dwell, 0.0, np.minimum(prog_v, vcap))
+    if law.path_jerk is not None:  # the block's jerk, scaled with its acceleration (timelaw docstring)
+        o_jerk = law.path_jerk * law.orient_acc / law.path_acc
+        jerk = np.where(rot_only, o_jerk * (acc / law.orient_acc) ** 1.5, law.path_jerk * (acc / law.path_acc) ** 1.5)
+    else:
+        jerk = np.full(len(segs), np.nan)
     mode = np.where(is_dwell, _DWELL, np.where(rot_only, _ORIENT,
                     np.where(is_rapid, _RAPID, np.where(timed, _INVERSE, _FEED))))
     t_in = np.where(is_arc[:, None], arc["arc_tin"], line_dir)
@@ -184,7 +191,7 @@ def _prepare(raw: list[tuple[Segment, list[Event]]], carry: list[Event], law: Ti
     kw = np.where(trans[:, None], (R0 @ w[:, :, None])[:, :, 0] / np.where(S > 0, S, 1.0)[:, None], 0.0)
 
     a = dict(p0=p0, p1=p1, R0=R0, R1=R1, RK=RK, RKK=RKK, theta=theta, S=S, vmax=vmax, vcap=vcap,
-             acc=acc, vj=vj, dur=np.where(timed | is_dwell, dur, np.nan), mode=mode, trans=trans,
+             acc=acc, vj=vj, jerk=jerk, dur=np.where(timed | is_dwell, dur, np.nan), mode=mode, trans=trans,
              rot_only=rot_only, is_arc=is_arc, t_in=t_in, t_out=t_out, kw=kw,
              line=tab[:, 21].astype(np.int64),
              **{k: arc[k] for k in ("base", "ei", "ej", "r0", "r1", "th0", "dth", "dh", "en")})
@@ -241,7 +248,11 @@ def _evaluate(b: _Blocks, prof: dict[str, np.ndarray], bi: np.ndarray, t: np.nda
     T = prof["T"][bi]
     span = T1[bi] - T0[bi]  # equals T up to the < _EPS_T grid snap of the block end
     tau = np.where(is_end, T, (t - T0[bi]) * (T / np.where(span > 0, span, 1.0)))
-    s, sdot = _trapezoid(tau, {k: prof[k][bi] for k in ("v0", "vc", "v1", "ta", "tc")}, a["acc"][bi], a["S"][bi])
+    if "Ta" in prof:  # S-curve
+        s, sdot = scurve_evaluate(tau, {k: prof[k][bi] for k in ("v0", "vc", "Ta", "Tc", "ja", "ka", "jd", "kd")},
+                                  a["jerk"][bi], a["S"][bi])
+    else:
+        s, sdot = _trapezoid(tau, {k: prof[k][bi] for k in ("v0", "vc", "v1", "ta", "tc")}, a["acc"][bi], a["S"][bi])
     sdot = np.where(is_end, prof["v1"][bi], sdot)  # the planned junction speed, exactly
     S = a["S"][bi]
     u = np.where(is_end, 1.0, np.clip(s / np.where(S > 0, S, 1.0), 0.0, 1.0))
@@ -453,8 +464,8 @@ def sample_program(items: Iterable[Segment | Event], law: TimeLaw, chunk_size: i
     ``joints`` (the machine's FK and joint speeds) is needed for joint moves. ``budget`` refuses
     the first block over a duration or sample limit, before sampling it.
     """
-    if law.path_jerk is not None:
-        raise NotImplementedError("S-curve time law (path_jerk) is not implemented; set it to None")
+    if law.path_jerk is not None and not law.path_jerk > 0:
+        raise ValueError(f"path jerk must be > 0 m/s^3, got {law.path_jerk!r}")
     if not (law.ipo_s > 0 and law.path_acc > 0 and law.rapid_speed > 0 and law.orient_speed > 0 and law.orient_acc > 0):
         raise ValueError(f"time-law limits must be > 0: {law}")
     out = _Chunker(chunk_size)
@@ -472,7 +483,7 @@ def sample_program(items: Iterable[Segment | Event], law: TimeLaw, chunk_size: i
             continue
         blocks = (b for b in group if len(b))  # type: ignore[arg-type]
         for b, v0, v1 in _lookahead(blocks, law):
-            prof = _profiles(b, v0, v1)
+            prof = _profiles(b, v0, v1, law)
             T1 = _block_times(prof["T"], t_end, law.ipo_s)
             if budget is not None:
                 budget.check_duration(b.a["line"], T1)
@@ -542,7 +553,7 @@ def plan_program(items: Iterable[Segment | Event], law: TimeLaw, joints: JointTi
                 t_end, samples = t1, samples + n
             continue
         for b, v0, v1 in _lookahead((b for b in group if len(b)), law):  # type: ignore[arg-type]
-            prof = _profiles(b, v0, v1)
+            prof = _profiles(b, v0, v1, law)
             T1 = _block_times(prof["T"], t_end, law.ipo_s)
             budget.check_duration(b.a["line"], T1)
             T0 = np.concatenate([[t_end], T1[:-1]])

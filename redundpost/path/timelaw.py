@@ -29,6 +29,15 @@ Feed caps (``TimeLaw.caps``, per source line, from :mod:`redundpost.feedlimit`) 
 joint velocity jumps with the tangent or orientation-rate change at a smooth corner), so the
 look-ahead slows its neighbours down into it; the geometry is unchanged.
 
+S-curve (``path_jerk`` set): each block's profile is the jerk-limited 7-segment (or reduced)
+profile of :mod:`redundpost.path.scurve` between the same junction speeds, planned by the same
+look-ahead and corner rule with the jerk-limited reach in place of ``sqrt(v^2 + 2 a S)``. A
+block's jerk is ``path_jerk (acc / path_acc)^(3/2)`` (``acc`` its acceleration after the
+orientation and feed caps; rotation-only blocks: ``orient_acc`` in place of ``path_acc`` and
+``path_jerk orient_acc / path_acc`` in rad/s^3), so a block slowed in time by lambda keeps its
+shape (speeds x lambda, accelerations x lambda^2, jerk x lambda^3: the time-scaling argument
+of :mod:`redundpost.feedlimit` holds for S-curves too).
+
 Limits come from the machine TOML (:meth:`TimeLaw.from_machine`), the one place they are defaulted.
 """
 
@@ -38,6 +47,9 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
+
+from redundpost.path.scurve import profiles as scurve_profiles
+from redundpost.path.scurve import reach
 
 # motion modes for the corner rule; only equal modes below _ORIENT may carry speed
 _FEED, _INVERSE, _RAPID, _ORIENT, _DWELL = 0, 1, 2, 3, 4
@@ -53,7 +65,8 @@ class TimeLaw:
     orient_speed: float  # rad/s, limit of the TCP rotation rate
     orient_acc: float  # rad/s^2
     corner_angle: float  # rad: smoother junctions carry speed, sharper ones stop
-    path_jerk: float | None = None  # m/s^3 (S-curve; not implemented, must be None)
+    path_jerk: float | None = None  # m/s^3: None = trapezoids; a value = jerk-limited S-curves
+    # (redundpost.path.scurve; the machine's [path] jerk_mm_s3 with s_curve or --s-curve / --path-jerk)
     lookahead: int = 4096  # blocks in the look-ahead buffer (the first half is committed per pass);
     # 256 was too short for CAM point clouds: 0.001 mm blocks at F3000 ran at half the feed
     caps: dict | None = None  # source line -> (path speed cap, path acceleration cap, junction
@@ -65,7 +78,8 @@ class TimeLaw:
     def from_machine(cls, m, ipo_s: float | None = None, **overrides) -> "TimeLaw":  # m: Machine
         """The machine's limits (``ipo_s`` overrides its IPO clock; other keywords override fields)."""
         base = dict(ipo_s=m.ipo_s if ipo_s is None else ipo_s, path_acc=m.path_acc, rapid_speed=m.rapid_speed,
-                    orient_speed=m.orient_speed, orient_acc=m.orient_acc, corner_angle=m.corner_angle)
+                    orient_speed=m.orient_speed, orient_acc=m.orient_acc, corner_angle=m.corner_angle,
+                    path_jerk=m.path_jerk if m.s_curve else None)
         base.update(overrides)
         return cls(**base)
 
@@ -113,12 +127,22 @@ def _plan(b: _Blocks, v_in: float, law: TimeLaw) -> list[float]:
     """Junction speeds v[0..n] (v[0] = v_in, v[n] = 0) by a backward then a forward pass."""
     n = len(b)
     lim = [v_in] + _junction_limits(b, law).tolist() + [0.0]
-    reach = (2.0 * b.a["acc"] * b.a["S"]).tolist()  # v_out^2 - v_in^2 bound per block
+    if law.path_jerk is not None:  # S-curves: the jerk-limited reach (redundpost.path.scurve)
+        S, acc, jerk = b.a["S"].tolist(), b.a["acc"].tolist(), b.a["jerk"].tolist()
+        for j in range(n - 1, -1, -1):
+            if lim[j] > lim[j + 1]:
+                lim[j] = min(lim[j], reach(lim[j + 1], S[j], acc[j], jerk[j]))
+        lim[0] = v_in
+        for j in range(n):
+            if lim[j + 1] > lim[j]:
+                lim[j + 1] = min(lim[j + 1], reach(lim[j], S[j], acc[j], jerk[j]))
+        return lim
+    reach2 = (2.0 * b.a["acc"] * b.a["S"]).tolist()  # v_out^2 - v_in^2 bound per block
     for j in range(n - 1, -1, -1):
-        lim[j] = min(lim[j], (lim[j + 1] ** 2 + reach[j]) ** 0.5)
+        lim[j] = min(lim[j], (lim[j + 1] ** 2 + reach2[j]) ** 0.5)
     lim[0] = v_in
     for j in range(n):
-        lim[j + 1] = min(lim[j + 1], (lim[j] ** 2 + reach[j]) ** 0.5)
+        lim[j + 1] = min(lim[j + 1], (lim[j] ** 2 + reach2[j]) ** 0.5)
     return lim
 
 
@@ -144,9 +168,13 @@ def _lookahead(stream: Iterator[_Blocks], law: TimeLaw) -> Iterator[tuple[_Block
 # the profile of each block
 
 
-def _profiles(b: _Blocks, v0: np.ndarray, v1: np.ndarray) -> dict[str, np.ndarray]:
-    """Trapezoid per block: cruise speed vc, phase times ta, tc, td, total T (s)."""
+def _profiles(b: _Blocks, v0: np.ndarray, v1: np.ndarray, law: TimeLaw | None = None) -> dict[str, np.ndarray]:
+    """Trapezoid per block: cruise speed vc, phase times ta, tc, td, total T (s); with
+    ``law.path_jerk`` the S-curve of :func:`redundpost.path.scurve.profiles` (keys Ta, Tc, Td, ...)."""
     a, S, dur = b.a["acc"], b.a["S"], b.a["dur"]
+    if law is not None and law.path_jerk is not None:
+        timed = ~np.isnan(dur) & (S > 0)
+        return scurve_profiles(v0, v1, np.where(timed, b.a["vcap"], b.a["vmax"]), S, a, b.a["jerk"], dur)
     vc = np.minimum(b.a["vmax"], np.sqrt(0.5 * (2 * a * S + v0 * v0 + v1 * v1)))
     vc = np.maximum(vc, np.maximum(v0, v1))
     timed = ~np.isnan(dur) & (S > 0)

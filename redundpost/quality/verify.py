@@ -54,7 +54,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -62,7 +62,7 @@ import numpy as np
 from redundpost.errors import UsageError
 from redundpost.program import Event, Segment
 from redundpost import dialects
-from redundpost.dialects.base import DECIMALS, Dialect, JointBlock, PassThrough, parse_ipo
+from redundpost.dialects.base import DECIMALS, Dialect, JointBlock, PassThrough, parse_ipo, parse_time_law
 from redundpost.machine.model import Machine
 from redundpost.path.tracker import Location, PathTracker
 from redundpost.quality.motion import AxisLimitCheck, Finding, PlanTiming, ProgressCheck
@@ -231,6 +231,12 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     if warn is not None and written_for is not None and written_for != machine.name:
         warn(f"{joint_path}: written for machine {written_for!r}, checked with {machine.name!r}")
     ipo_s = _header_ipo(header, joint_path, warn)
+    # the time law the program was planned with: its header's S-curve jerk, else trapezoids
+    jerk = parse_time_law(header.get("time law"))
+    if header.get("time law") and jerk is None and warn is not None:
+        warn(f"{joint_path}: unreadable time law {header.get('time law')!r} in the header; trapezoids assumed")
+    machine = replace(machine, s_curve=False) if jerk is None and machine.s_curve else \
+        machine.with_time_law(path_jerk_mm_s3=jerk)
     prismatic = np.array([a.kind == "prismatic" for a in sorted(machine.axes, key=lambda a: a.q_index)])
     # a free-spin program (its header says orientation error axis) is checked on position + tool axis
     axis_only = "orientation error axis" in header.get("mode", "")
