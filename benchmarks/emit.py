@@ -6,6 +6,10 @@ The joint values (a smooth sweep through the built-in machine's joint ranges, SI
 block durations (4 ms) are generated beforehand; the figure is the writer's alone: its
 ``blocks()`` call over chunks of 4,096 blocks (as convert hands them on) into an in-memory
 text stream, best of 3 (the machine is shared). Target (issue 15): <= 0.6 us/block.
+
+Baseline in the same process: the rs274-named motion lines of the same blocks written one by one
+with ``str.format`` and ``feed_word``, as the writers did before the compiled block writer
+(redundpost/dialects/lines.py), and each writer's ratio to it.
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from redundpost import __version__, dialects
-from redundpost.dialects.base import ProgramInfo, SiblingFiles
+from redundpost.dialects.base import DECIMALS, ProgramInfo, SiblingFiles, feed_word, round_written
 from redundpost.machine.model import load_machine
 
 CHUNK = 4096
@@ -46,6 +50,24 @@ def main(blocks: int = 100_000) -> dict[str, float]:
                        gains=(("K", 50.0),), mode="clik", orientation_error="quaternion",
                        nullspace_gain=0.0, density="every 1 IPO samples")
     result = {}
+    axes = " ".join(f"{a.name}={{:.{DECIMALS[a.kind]}f}}" for a in m.axes)
+    g1 = f"N{{}} G1 {axes} F{{}}\n"
+    decimals = [DECIMALS[a.kind] for a in m.axes]
+    best = math.inf
+    for _ in range(3):
+        out = io.StringIO()
+        t0 = time.perf_counter()
+        number = 0
+        for k in range(0, blocks, CHUNK):
+            written = round_written(q[k:k + CHUNK], decimals)
+            chunk = []
+            for row, dt in zip(written.tolist(), dts[k:k + CHUNK].tolist()):
+                number += 10
+                chunk.append(g1.format(number, *row, feed_word(60.0 / dt)))
+            out.write("".join(chunk))
+        best = min(best, time.perf_counter() - t0)
+    base = best / blocks * 1e6
+    print(f"baseline str.format, rs274-named lines one by one  {base:.2f} us/block")
     for name in dialects.names():
         best = math.inf
         for _ in range(3):
@@ -55,7 +77,8 @@ def main(blocks: int = 100_000) -> dict[str, float]:
                 writer.blocks(q[k:k + CHUNK], dts[k:k + CHUNK])
             best = min(best, time.perf_counter() - t0)
         result[name] = best / blocks * 1e6
-        print(f"emit {name:<12} {result[name]:.2f} us/block  ({blocks / best:,.0f} blocks/s, best of 3)")
+        print(f"emit {name:<12} {result[name]:.2f} us/block  ({blocks / best:,.0f} blocks/s, best of 3; "
+              f"{result[name] / base:.2f} x the Python baseline)")
     return result
 
 

@@ -31,6 +31,7 @@ from typing import ClassVar, Literal, TextIO
 
 import numpy as np
 
+from redundpost.dialects.lines import Feed, Fixed, Int, LineFormat, Part, feed_word, feeds_per_min  # noqa: F401
 from redundpost.errors import MachineError
 from redundpost.machine.model import Machine
 from redundpost.program import Event
@@ -124,14 +125,6 @@ def parse_ipo(text: str | None) -> float | None:
     return value if value > 0 and math.isfinite(value) else None
 
 
-def feed_word(f: float) -> str:
-    """Inverse-time feed F (1/min) to about 8 significant digits: 4 decimals from F 1000 up (a
-    block of 60 ms or less), more below, so a long block or dwell keeps its time too
-    (F0.048602673 for 1234.5 s)."""
-    decimals = 4 if f >= 1000.0 else min(12, 7 - math.floor(math.log10(f)))
-    return f"{f:.{decimals}f}"
-
-
 def round_written(values: np.ndarray, decimals: list[int]) -> np.ndarray:
     """Values rounded to the written decimals per column; -0.0 becomes 0.0."""
     written = np.empty_like(values, dtype=float)
@@ -160,6 +153,38 @@ class BlockWriter(ABC):
     @abstractmethod
     def finish(self) -> None:
         """Program end (and whatever the format needs after the last block)."""
+
+
+def axis_fields(m: Machine, words: list[str]) -> list[Part]:
+    """The axis words of a motion line template: ``words[i]`` (``" E1="``, ``" X"``) then the i-th
+    output axis's value with its written decimals (:data:`DECIMALS`), value column i."""
+    out: list[Part] = []
+    for i, (word, axis) in enumerate(zip(words, m.axes)):
+        out += [word, Fixed(i, DECIMALS[axis.kind])]
+    return out
+
+
+class MotionLines:
+    """The vectorised block-writer path of the line-per-block dialects (rs274-named, linuxcnc):
+    the program's first block by the ``g0`` template, every other one by ``g1``, each chunk of
+    blocks in one compiled call (:mod:`redundpost.dialects.lines`, byte-identical to Python's
+    ``str.format`` of the same template). Templates: value columns 0..n-1 the written axis values,
+    column n the feed F = 60 / dt (1/min); integer column 0 the block number."""
+
+    def __init__(self, g0: list[Part], g1: list[Part]) -> None:
+        self.g0, self.g1 = LineFormat(g0), LineFormat(g1)
+
+    def text(self, written: np.ndarray, dts: np.ndarray, first: bool, numbers: np.ndarray | None = None) -> str:
+        """The lines of ``written`` (k, axes) with block times ``dts`` (k,) s; ``first``: the
+        chunk starts the program (its first block is the G0); ``numbers`` (k,) the N values."""
+        n = len(written)
+        ints = np.zeros((n, 1), np.int64) if numbers is None else np.asarray(numbers, np.int64).reshape(n, 1)
+        head = 1 if first and n else 0
+        text = self.g0.render(written[:head], ints[:head]) if head else ""
+        if n > head:
+            feeds = feeds_per_min(np.asarray(dts, dtype=float)[head:])
+            text += self.g1.render(np.column_stack([written[head:], feeds]), ints[head:])
+        return text
 
 
 class SiblingFiles(ABC):

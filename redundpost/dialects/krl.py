@@ -86,8 +86,8 @@ from typing import TextIO
 
 import numpy as np
 
-from redundpost.dialects.base import (DECIMALS, BlockWriter, Dialect, JointBlock, PassThrough, ProgramInfo,
-                                     round_written)
+from redundpost.dialects.base import (DECIMALS, BlockWriter, Dialect, Fixed, Int, JointBlock, LineFormat,
+                                     PassThrough, ProgramInfo, round_written)
 from redundpost.errors import GcodeError, MachineError, UsageError
 from redundpost.machine.model import Machine
 from redundpost.program import Event
@@ -151,8 +151,35 @@ within 1e-8 of the block time of its own (1 us in a 97 s block; with 4 decimals 
 holds."""
 
 
-def shares(times: list[float]) -> list[str]:
-    """Percent of the total per time, PART_DECIMALS decimals, adding up to exactly 100 (largest remainder)."""
+def shares(times) -> list[str]:
+    """Percent of the total per time, PART_DECIMALS decimals, adding up to exactly 100 (largest
+    remainder: the floors, then +1 to the largest remainders, ties to the earlier segment).
+    Vectorised; :func:`shares_python` is the same per element (the contract, and the path for
+    inputs whose percentages are not finite, where it raises as Python does)."""
+    base = _share_units(times)
+    if base is None:
+        return shares_python(np.asarray(times, dtype=np.float64).tolist())
+    return _PART.render(np.zeros((len(base), 0)), base[:, None]).split("\n")[:-1]
+
+
+def _share_units(times) -> np.ndarray | None:
+    """:func:`shares` as integers in units of 10^-PART_DECIMALS %; None where Python must decide."""
+    times = np.asarray(times, dtype=np.float64)
+    total = math.fsum(times.tolist())
+    scale = 10 ** PART_DECIMALS
+    with np.errstate(all="ignore"):
+        units = times / total * 100 * scale  # the same IEEE operations, in the same order
+    if total == 0.0 or not np.all(np.isfinite(units)):
+        return None
+    base = np.floor(units).astype(np.int64)
+    rest = 100 * scale - int(base.sum())
+    order = np.argsort(base - units, kind="stable")  # by remainder, ties by position
+    base[order[:rest]] += 1
+    return base
+
+
+def shares_python(times: list[float]) -> list[str]:
+    """:func:`shares`, element by element."""
     total = math.fsum(times)
     scale = 10 ** PART_DECIMALS
     units = [t / total * 100 * scale for t in times]
@@ -162,6 +189,9 @@ def shares(times: list[float]) -> list[str]:
     for i in order[:rest]:
         base[i] += 1
     return [f"{b // scale}.{b % scale:0{PART_DECIMALS}d}" for b in base]
+
+
+_PART = LineFormat([Int(0, PART_DECIMALS), "\n"])
 
 
 class KrlWriter(BlockWriter):
@@ -174,8 +204,12 @@ class KrlWriter(BlockWriter):
         self.n_blocks = 0
         self._decimals = [DECIMALS[a.kind] for a in m.axes]
         order = sorted(range(len(m.axes)), key=lambda k: COMPONENTS.index(self.o.components[k]))
-        self._target = "SPTP {{" + ",".join(f"{self.o.components[k]} {{{k}:.{self._decimals[k]}f}}"
-                                            for k in order) + "}}"
+        fields: list = ["  SPTP {"]  # targets are kept indented, as in a spline block
+        for i, k in enumerate(order):
+            fields += [("," if i else "") + f"{self.o.components[k]} ", Fixed(k, self._decimals[k])]
+        self._target = LineFormat(fields + ["}\n"])
+        # a spline segment: its target and its share of the block time (integer column 0, 10^-6 %)
+        self._segment = LineFormat(fields + ["}" + NL + "  TIME_BLOCK PART = ", Int(0, PART_DECIMALS), NL])
         ext = [c for c in self.o.components if c.startswith("E")]
         rob = [c for c in self.o.components if c.startswith("A")]
         self._limits = lambda pct, acc: (
@@ -188,11 +222,12 @@ class KrlWriter(BlockWriter):
             "  ;ENDFOLD (USER INI)", ";ENDFOLD (INI)", f"BAS (#TOOL,{self.o.tool})", f"BAS (#BASE,{self.o.base})",
             "$ADVANCE = 3"]
         self.modules = 0
-        self.module: list[str] | None = None  # lines of the open motion module
+        self.module: list[str] | None = None  # text of the open motion module, pieces of whole lines (NL ends)
         self.module_bytes = 0
-        self.block: list[tuple[str, object]] = []  # ("seg", (line, dt)) / ("line", text) of the open spline block
+        self.block: list[tuple[str, object]] = []  # ("segs", (rows, dts)) / ("line", text) of the open spline block
         self.segments = 0
-        self.last: str | None = None  # the last target written (text)
+        self.last: str | None = None  # the last target written (text, indented)
+        self.last_row: np.ndarray | None = None  # its values (as written)
         self.pending: list[str] = []  # event lines waiting for the next block or the main program
 
     # --- BlockWriter --------------------------------------------------------------------------
@@ -218,34 +253,70 @@ class KrlWriter(BlockWriter):
             self.pending.extend(texts)
 
     def blocks(self, values: np.ndarray, dts: np.ndarray, stops: np.ndarray | None = None) -> np.ndarray:
+        """The first block of the program is the approach in the main program; then a segment per
+        block into the open spline block, which closes when full or where the plan stops; a block
+        that does not move (its target written as the previous one) is a dwell, ``WAIT SEC``."""
         written = round_written(values, self._decimals)
-        stop = np.zeros(len(written), bool) if stops is None else np.asarray(stops, bool)
-        for row, dt, halt in zip(written.tolist(), np.asarray(dts, dtype=float).tolist(), stop.tolist()):
-            target = self._target.format(*row)
-            if self.n_blocks == 0:
-                self.main += self.pending
-                self.pending = []
-                self.main.append(f";approach to the start posture (BCO run), {self.o.approach_percent} % axis "
-                                 "speed, exact stop")
-                self.main += self._limits(self.o.approach_percent, False)
-                self.main.append(target)
-                self.main.append(";timed part: limits at 100 %, the time blocks set the pace")
-                self.main += self._limits(100, True)
-            elif target == self.last:  # no motion: a dwell
+        n = len(written)
+        if n == 0:
+            return written
+        stop = np.zeros(n, bool) if stops is None else np.asarray(stops, bool)
+        dts = np.asarray(dts, dtype=float)
+        k = 0
+        if self.n_blocks == 0:
+            self.main += self.pending
+            self.pending = []
+            self.main.append(f";approach to the start posture (BCO run), {self.o.approach_percent} % axis "
+                             "speed, exact stop")
+            self.main += self._limits(self.o.approach_percent, False)
+            self.main.append(self._text(written[0])[2:])
+            self.main.append(";timed part: limits at 100 %, the time blocks set the pace")
+            self.main += self._limits(100, True)
+            self.last, self.last_row = self._text(written[0]), written[0]
+            k = 1
+        dwells = self._dwells(written, k)
+        halts = np.flatnonzero(stop)
+        for d in dwells + [n]:
+            self._segments(written, dts, halts, k, d)
+            if d < n:  # no motion: a dwell
                 self._close_block()
-                self._module_line(f"WAIT SEC {dt:.6f}")
-            else:
-                if not self.block:
-                    self.block.append(("line", "PTP_SPLINE"))
-                    self.block.append(("line", "  " + self.last))
-                    self.block.append(("line", "  TIME_BLOCK START"))
-                self.block.append(("seg", (target, dt)))
-                self.segments += 1
-                if self.segments >= self.o.max_segments or halt:
-                    self._close_block()  # full, or the plan stops here (a corner): so does the robot
-            self.last = target
-            self.n_blocks += 1
+                self._module_line(f"WAIT SEC {dts[d]:.6f}")
+            k = d + 1
+        self.last, self.last_row = self._text(written[-1]), written[-1]
+        self.n_blocks += n
         return written
+
+    def _text(self, row: np.ndarray) -> str:
+        """The target of one row, indented (``  SPTP {...}``)."""
+        return self._target.render(row[None, :])[:-1]
+
+    def _dwells(self, written: np.ndarray, k: int) -> list[int]:
+        """Rows from k on whose target is written as the previous one. Compared by value, which
+        for finite values of moderate size is comparing the text (each written value is the
+        double nearest to its digits); otherwise by the text itself."""
+        prev = np.concatenate([self.last_row[None, :], written[:-1]])
+        if np.all(np.abs(written) < 1e9) and np.all(np.abs(self.last_row) < 1e9):
+            same = np.all(written == prev, axis=1)
+            same[:k] = False
+            return np.flatnonzero(same).tolist()
+        texts = self._target.render(np.concatenate([self.last_row[None, :], written])).split("\n")
+        return [i for i in range(k, len(written)) if texts[i + 1] == texts[i]]
+
+    def _segments(self, written: np.ndarray, dts: np.ndarray, halts: np.ndarray, s: int, e: int) -> None:
+        """Moving blocks s..e-1 as segments of spline blocks (opened with the posture before s)."""
+        while s < e:
+            if not self.block:
+                self.block += [("line", "PTP_SPLINE"), ("line", self._text(written[s - 1]) if s else self.last),
+                               ("line", "  TIME_BLOCK START")]
+            lim = min(e, s + self.o.max_segments - self.segments)
+            h = int(np.searchsorted(halts, s))
+            halt = h < len(halts) and halts[h] < lim
+            end = int(halts[h]) + 1 if halt else lim
+            self.block.append(("segs", (written[s:end], dts[s:end])))
+            self.segments += end - s
+            if self.segments >= self.o.max_segments or halt:
+                self._close_block()  # full, or the plan stops here (a corner): so does the robot
+            s = end
 
     def finish(self) -> None:
         self._close_block()
@@ -258,49 +329,54 @@ class KrlWriter(BlockWriter):
     def _close_block(self) -> None:
         if not self.block:
             return
-        segs = [v for kind, v in self.block if kind == "seg"]
-        parts = iter(shares([dt for _, dt in segs]))
-        last_seg = max(i for i, (kind, _) in enumerate(self.block) if kind == "seg")
+        times = np.concatenate([v[1] for kind, v in self.block if kind == "segs"])
+        base = _share_units(times)
+        if base is None:  # Python decides (and raises where it does)
+            base = np.array([int(p.replace(".", "")) for p in shares_python(times.tolist())], dtype=np.int64)
+        last_seg = max(i for i, (kind, _) in enumerate(self.block) if kind == "segs")
         after = [v for _, v in self.block[last_seg + 1:]]  # events after the last segment: after ENDSPLINE
-        lines = []
+        pieces: list[str] = []
+        p = 0
         for kind, v in self.block[:last_seg + 1]:
-            if kind == "seg":
-                lines += ["  " + v[0], f"  TIME_BLOCK PART = {next(parts)}"]
+            if kind == "segs":
+                rows = v[0]
+                pieces.append(self._segment.render(rows, base[p:p + len(rows), None]))
+                p += len(rows)
             else:
-                lines.append(v if v == "PTP_SPLINE" or v.startswith("  ") else "  " + v)
-        lines += [f"  TIME_BLOCK END = {math.fsum(dt for _, dt in segs):.6f}", "ENDSPLINE"]
+                pieces.append((v if v == "PTP_SPLINE" or v.startswith("  ") else "  " + v) + NL)
+        pieces.append(f"  TIME_BLOCK END = {math.fsum(times.tolist()):.6f}{NL}ENDSPLINE{NL}")
         self.block, self.segments = [], 0
-        self._module_lines(lines)
+        self._module_text("".join(pieces))
         self.pending += after
 
     def _module_line(self, text: str) -> None:
-        self._module_lines([text])
+        self._module_text(text + NL)
 
-    def _module_lines(self, lines: list[str]) -> None:
-        """Lines into the open motion module (a new one when this one would grow too large), the
-        events waiting since the last block first."""
-        lines = self.pending + lines
+    def _module_text(self, text: str) -> None:
+        """Whole lines (each ending NL) into the open motion module (a new one when this one would
+        grow too large), the events waiting since the last block first."""
+        text = "".join(t + NL for t in self.pending) + text
         self.pending = []
-        size = sum(len(t) + 2 for t in lines)
+        size = len(text)
         if self.module is not None and self.module_bytes + size + 8 > self.o.max_module_bytes:
             self._close_module()
         if self.module is None:
             self.modules += 1
             if self.modules > 999:
                 raise UsageError("krl: more than 999 motion modules; raise [output.krl] max_module_bytes")
-            self.module = [f"DEF {self.name}_{self.modules:03d}( )"]
-            self.module_bytes = len(self.module[0]) + 2
-        self.module += lines
+            self.module = [f"DEF {self.name}_{self.modules:03d}( )" + NL]
+            self.module_bytes = len(self.module[0])
+        self.module.append(text)
         self.module_bytes += size
 
     def _close_module(self) -> None:
         if self.module is None:
             return
-        self.module.append("END")
+        self.module.append("END" + NL)
         name = f"{self.name}_{self.modules:03d}"
         self.main.append(f"{name}( )")
         fh = self.open_sibling(name + ".src")
-        fh.write(NL.join(self.module) + NL)
+        fh.write("".join(self.module))
         self.module = None
 
 

@@ -55,8 +55,8 @@ from typing import TextIO
 
 import numpy as np
 
-from redundpost.dialects.base import (DECIMALS, BlockWriter, Dialect, JointBlock, PassThrough, ProgramInfo,
-                                     feed_word, header_comments, round_written)
+from redundpost.dialects.base import (DECIMALS, BlockWriter, Dialect, Feed, JointBlock, MotionLines, PassThrough,
+                                     ProgramInfo, axis_fields, header_comments, round_written)
 from redundpost.dialects.rs274_named import event_lines, read_header_fields
 from redundpost.errors import GcodeError, MachineError
 from redundpost.files import PendingFile
@@ -122,9 +122,8 @@ class LinuxCncWriter(BlockWriter):
         self.ended = False
         letters = letters_for(m)
         self._decimals = [DECIMALS[a.kind] for a in m.axes]
-        words = " ".join(f"{c}{{:.{DECIMALS[a.kind]}f}}" for c, a in zip(letters, m.axes))
-        self._g0 = f"G0 {words}\n"
-        self._g1 = f"G1 {words} F{{}}\n"
+        words = axis_fields(m, [f" {c}" for c in letters])
+        self._lines = MotionLines(["G0"] + words + ["\n"], ["G1"] + words + [" F", Feed(len(m.axes)), "\n"])
         for line in header:
             out.write(line + "\n")
         out.write(mode_line + "\n")
@@ -139,18 +138,28 @@ class LinuxCncWriter(BlockWriter):
         """G1 blocks (with ``exact_stops``: a block whose end the plan stops at in G61, the blocks
         after it in G64 P again; off by default, module docstring)."""
         written = round_written(values, self._decimals)
-        stop = np.zeros(len(written), bool) if stops is None else np.asarray(stops, bool)
-        out = []
-        for row, dt, halt in zip(written.tolist(), np.asarray(dts, dtype=float).tolist(), stop.tolist()):
-            if self.n_blocks == 0:
-                out.append(self._g0.format(*row))
-            else:
-                if self.exact_stops and halt != self.exact:
-                    out.append("G61\n" if halt else self.blend_line + "\n")
-                    self.exact = halt
-                out.append(self._g1.format(*row, feed_word(60.0 / dt)))
-            self.n_blocks += 1
-        self.out.write("".join(out))
+        n = len(written)
+        first = self.n_blocks == 0
+        if not self.exact_stops:
+            self.out.write(self._lines.text(written, dts, first))
+        else:
+            stop = np.zeros(n, bool) if stops is None else np.asarray(stops, bool)
+            dts = np.asarray(dts, dtype=float)
+            out = []
+            k = 0
+            if first and n:
+                out.append(self._lines.text(written[:1], dts[:1], True))
+                k = 1
+            while k < n:  # runs of blocks in one path mode, a mode line before each change
+                if stop[k] != self.exact:
+                    self.exact = bool(stop[k])
+                    out.append("G61\n" if self.exact else self.blend_line + "\n")
+                change = np.flatnonzero(stop[k:] != self.exact)
+                end = k + int(change[0]) if len(change) else n
+                out.append(self._lines.text(written[k:end], dts[k:end], False))
+                k = end
+            self.out.write("".join(out))
+        self.n_blocks += n
         return written
 
     def finish(self) -> None:

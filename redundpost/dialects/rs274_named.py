@@ -45,8 +45,8 @@ import numpy as np
 from lark import Lark, Tree
 from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedToken
 
-from redundpost.dialects.base import (DECIMALS, BlockWriter, Dialect, JointBlock, PassThrough, ProgramInfo,
-                                     feed_word, header_comments, round_written)
+from redundpost.dialects.base import (DECIMALS, BlockWriter, Dialect, Feed, Int, JointBlock, MotionLines,
+                                     PassThrough, ProgramInfo, axis_fields, header_comments, round_written)
 from redundpost.errors import GcodeError
 from redundpost.inputs.rs274.parser import read_lines
 from redundpost.machine.model import Machine
@@ -92,9 +92,9 @@ class JointWriter(BlockWriter):
         self.n_blocks = 0
         self.ended = False
         self._decimals = [DECIMALS[a.kind] for a in machine.axes]
-        axes = " ".join(f"{a.name}={{:.{DECIMALS[a.kind]}f}}" for a in machine.axes)
-        self._g0 = f"N{{}} G0 {axes}\n"
-        self._g1 = f"N{{}} G1 {axes} F{{}}\n"
+        axes = axis_fields(machine, [f" {a.name}=" for a in machine.axes])
+        self._lines = MotionLines(["N", Int(0), " G0"] + axes + ["\n"],
+                                  ["N", Int(0), " G1"] + axes + [" F", Feed(len(machine.axes)), "\n"])
         for line in header:
             out.write(line + "\n")
         out.write("G90 G93\n")
@@ -107,15 +107,10 @@ class JointWriter(BlockWriter):
 
     def blocks(self, values: np.ndarray, dts: np.ndarray, stops: np.ndarray | None = None) -> np.ndarray:
         written = round_written(values, self._decimals)
-        out = []
-        for row, dt in zip(written.tolist(), np.asarray(dts, dtype=float).tolist()):
-            self.number += 10
-            if self.n_blocks == 0:
-                out.append(self._g0.format(self.number, *row))
-            else:
-                out.append(self._g1.format(self.number, *row, feed_word(60.0 / dt)))
-            self.n_blocks += 1
-        self.out.write("".join(out))
+        numbers = self.number + 10 * np.arange(1, len(written) + 1)
+        self.out.write(self._lines.text(written, dts, self.n_blocks == 0, numbers))
+        self.number += 10 * len(written)
+        self.n_blocks += len(written)
         return written
 
     def finish(self) -> None:

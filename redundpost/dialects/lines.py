@@ -1,0 +1,272 @@
+"""Block lines by template: one compiled call writes a chunk's lines as bytes, equal to Python's formatting.
+
+A dialect describes its motion line once as a :class:`LineFormat`: literal text and numeric
+fields (:class:`Fixed`: a value column with ``d`` decimals, ``f"{x:.{d}f}"``; :class:`Feed`: the
+inverse-time feed word :func:`redundpost.dialects.base.feed_word`; :class:`Int`: an integer
+column, ``str(n)``). :meth:`LineFormat.render` writes the lines of ``n`` rows in one compiled call
+(numba, cached like the solver's kernels) into a byte buffer, about 0.1 us per 7-axis block where
+Python's ``str.format`` takes 2-3 us; :meth:`LineFormat.python_line` is the same line by Python's
+formatting, the contract the compiled path is held to byte for byte (tests/test_emit.py).
+
+Exactness. Python's ``f"{x:.{d}f}"`` is the exact binary value ``x`` correctly rounded to ``d``
+decimals, ties to even: the digits are the integer nearest to the exact product ``P = x * 10^d``.
+The compiled path computes ``y = fl(x * 10^d)`` (one rounding: ``|y - P| <= ulp(y) / 2 <=
+|y| 2^-53``; 10^d is exact for d <= 22) and ``k = rint(y)``; for ``|y| < 2^52`` the distance
+``r = |y - k|`` is computed exactly. When ``0.5 - r > |y| 2^-52`` the half-way point between two
+integers lies farther from ``y`` than ``P`` does, so ``P`` rounds to the same ``k``: the digits are
+``k``'s. Otherwise (``P`` within reach of a tie such as 0.00005, whose binary value lies just above
+or below it), or when ``x`` is not finite or ``|y| >= 2^52``, the row is written by
+:meth:`LineFormat.python_line` instead: never guessed. The sign is ``x``'s sign bit, as Python
+writes it (``-0.0`` and ``-0.00001`` give ``-0.0000``; the writers round values and add ``0.0``
+before, so they write no negative zeros).
+
+The feed word's decimals, ``4`` from ``F >= 1000``, else ``min(12, 7 - floor(log10 F))``, need
+``floor(log10 F)``: the compiled path takes ``e`` with ``10^e <= F < 10^(e+1)`` and hands rows with
+``F`` within a relative 1e-9 of a power of ten (where a last-bit difference of ``log10`` could
+matter) or ``F <= 0`` to Python; anywhere else ``floor(math.log10(F))`` is ``e``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from redundpost.solver.jit import kernel
+
+_LIT, _FIXED, _FEED, _INT = 0, 1, 2, 3
+_POW10 = np.array([10.0 ** i for i in range(23)])  # exact doubles
+_TWO52 = 2.0 ** 52
+
+
+def feed_word(f: float) -> str:
+    """Inverse-time feed F (1/min) to about 8 significant digits: 4 decimals from F 1000 up (a
+    block of 60 ms or less), more below, so a long block or dwell keeps its time too
+    (F0.048602673 for 1234.5 s)."""
+    decimals = 4 if f >= 1000.0 else min(12, 7 - math.floor(math.log10(f)))
+    return f"{f:.{decimals}f}"
+
+
+def feeds_per_min(dts: np.ndarray) -> np.ndarray:
+    """Inverse-time feeds ``60 / dt`` (1/min) of block times ``dt`` (s), as Python divides:
+    ZeroDivisionError for a zero time."""
+    dts = np.asarray(dts, dtype=np.float64)
+    if np.any(dts == 0.0):
+        raise ZeroDivisionError("float division by zero")
+    return 60.0 / dts
+
+
+@dataclass(frozen=True)
+class Fixed:
+    """Value column ``column`` with ``decimals`` decimals (``f"{x:.{decimals}f}"``)."""
+
+    column: int
+    decimals: int
+
+
+@dataclass(frozen=True)
+class Feed:
+    """Value column ``column`` as the inverse-time feed word (:func:`feed_word`)."""
+
+    column: int
+
+
+@dataclass(frozen=True)
+class Int:
+    """Integer column ``column``: ``str(n)``, or with ``decimals`` d > 0 the fixed-point number
+    n / 10^d written exactly, ``f"{n // 10**d}.{n % 10**d:0{d}d}"`` (n >= 0 in the compiled path)."""
+
+    column: int
+    decimals: int = 0
+
+
+Part = str | Fixed | Feed | Int
+
+
+class LineFormat:
+    """One line template: literal strings and fields, rendered for many rows at once."""
+
+    def __init__(self, parts: list[Part]) -> None:
+        self.parts = [p for p in parts if not (isinstance(p, str) and not p)]
+        lits = bytearray()
+        ops = []
+        bound = 0
+        for p in self.parts:
+            if isinstance(p, str):
+                raw = p.encode("ascii")
+                ops.append((_LIT, len(lits), len(raw)))
+                lits += raw
+                bound += len(raw)
+            elif isinstance(p, Fixed):
+                if not 0 <= p.decimals <= 15:
+                    raise ValueError(f"decimals {p.decimals} outside 0..15")
+                ops.append((_FIXED, p.column, p.decimals))
+                bound += 19 + p.decimals  # sign, <= 16 digits (|k| < 2^52), point
+            elif isinstance(p, Feed):
+                ops.append((_FEED, p.column, 0))
+                bound += 31
+            else:
+                ops.append((_INT, p.column, p.decimals))
+                bound += 21
+        self._ops = np.array(ops, dtype=np.int64).reshape(-1, 3)
+        self._lits = np.frombuffer(bytes(lits) or b"\0", dtype=np.uint8)
+        self._bound = bound
+        self._n_values = 1 + max([p.column for p in self.parts if isinstance(p, (Fixed, Feed))], default=-1)
+        self._n_ints = 1 + max([p.column for p in self.parts if isinstance(p, Int)], default=-1)
+
+    def python_line(self, values, ints=()) -> str:
+        """One line by Python's formatting (the contract; the fallback of :meth:`render`)."""
+        out = []
+        for p in self.parts:
+            if isinstance(p, str):
+                out.append(p)
+            elif isinstance(p, Fixed):
+                out.append(f"{float(values[p.column]):.{p.decimals}f}")
+            elif isinstance(p, Feed):
+                out.append(feed_word(float(values[p.column])))
+            elif p.decimals:
+                n, scale = int(ints[p.column]), 10 ** p.decimals
+                out.append(f"{n // scale}.{n % scale:0{p.decimals}d}")
+            else:
+                out.append(str(int(ints[p.column])))
+        return "".join(out)
+
+    def render(self, values: np.ndarray, ints: np.ndarray | None = None) -> str:
+        """The lines of every row, concatenated: ``values`` (n, columns) float, ``ints`` (n, int
+        columns) integer. Equal to ``"".join(python_line(...) for each row)``."""
+        values = np.ascontiguousarray(values, dtype=np.float64).reshape(len(values), -1)
+        n = len(values)
+        if ints is None:
+            ints = np.zeros((n, 0), dtype=np.int64)
+        ints = np.ascontiguousarray(ints, dtype=np.int64).reshape(n, -1)
+        if values.shape[1] < self._n_values or ints.shape[1] < self._n_ints:
+            raise ValueError(f"need {self._n_values} value and {self._n_ints} integer columns")
+        if n == 0:
+            return ""
+        buf = np.empty(n * self._bound, dtype=np.uint8)
+        ends = np.empty(n, dtype=np.int64)
+        _render(self._ops, self._lits, values, ints, _POW10, buf, ends)
+        if ends.min() >= 0:
+            return str(buf[:ends[-1]], "ascii")
+        done = np.maximum.accumulate(np.where(ends < 0, 0, ends))  # end of the text written up to row i
+        text = str(buf[:done[-1]], "ascii")
+        bad = np.flatnonzero(ends < 0)
+        # rows the compiled path refused (module docstring): Python writes them, in place
+        out, pos = [], 0
+        for i in bad.tolist():
+            upto = int(done[i])
+            out.append(text[pos:upto])
+            out.append(self.python_line(values[i], ints[i]))
+            pos = upto
+        out.append(text[pos:])
+        return "".join(out)
+
+
+@kernel
+def _fixed(x: float, d: int, pow10: np.ndarray, out: np.ndarray, pos: int) -> int:
+    """``f"{x:.{d}f}"`` at ``out[pos]``; the end, or -1 where the digits are not certain (module docstring)."""
+    if not math.isfinite(x):
+        return -1
+    p = pow10[d]
+    y = x * p
+    ay = abs(y)
+    if not ay < 4503599627370496.0:  # 2^52
+        return -1
+    k = (ay + 4503599627370496.0) - 4503599627370496.0  # rint(|y|), ties to even (0 <= |y| < 2^52)
+    if 0.5 - abs(ay - k) <= ay * 2.220446049250313e-16:  # 2^-52: a tie within reach
+        return -1
+    if math.copysign(1.0, x) < 0.0:
+        out[pos] = 45  # '-'
+        pos += 1
+    return _point_digits(np.uint64(k), d, out, pos)
+
+
+@kernel
+def _point_digits(u: int, d: int, out: np.ndarray, pos: int) -> int:
+    """u / 10^d written exactly at ``out[pos]`` (``u >= 0``): the digits of u, a point before the
+    last d of them (none for d = 0), at least one digit before it; returns the end."""
+    u = np.uint64(u)
+    ten = np.uint64(10)
+    n = 1
+    t = u // ten
+    while t > np.uint64(0):
+        n += 1
+        t = t // ten
+    if n < d + 1:
+        n = d + 1
+    end = pos + n + (1 if d > 0 else 0)
+    j = end - 1
+    for c in range(n):
+        if c == d and d > 0:
+            out[j] = 46  # '.'
+            j -= 1
+        q = u // ten
+        out[j] = np.uint8(np.uint64(48) + (u - q * ten))
+        u = q
+        j -= 1
+    return end
+
+
+@kernel
+def _feed_decimals(f: float, pow10: np.ndarray) -> int:
+    """feed_word's decimals for ``f``, or -1 where Python decides (module docstring)."""
+    if not (f > 0.0 and math.isfinite(f)):
+        return -1
+    if f >= 1000.0:
+        return 4
+    e = math.floor(math.log10(f))
+    if e >= 0:
+        lo = pow10[e]
+        hi = pow10[e + 1]
+    else:
+        lo = 1.0 / pow10[min(-e, 22)]
+        hi = 1.0 / pow10[min(-e - 1, 22)]
+    if not (lo * (1.0 + 1e-9) <= f and f <= hi * (1.0 - 1e-9)):
+        return -1
+    return min(12, 7 - e)
+
+
+@kernel
+def _render(ops: np.ndarray, lits: np.ndarray, values: np.ndarray, ints: np.ndarray, pow10: np.ndarray,
+            out: np.ndarray, ends: np.ndarray) -> None:
+    """Every row's line into ``out``; ``ends[i]`` the end of row i, -1 for a row left to Python
+    (written as nothing)."""
+    pos = 0
+    for i in range(values.shape[0]):
+        start = pos
+        for o in range(ops.shape[0]):
+            kind = ops[o, 0]
+            a = ops[o, 1]
+            b = ops[o, 2]
+            if kind == 0:
+                for t in range(b):
+                    out[pos + t] = lits[a + t]
+                pos += b
+            elif kind == 3:
+                v = ints[i, a]
+                if b == 0:
+                    if v < 0:
+                        out[pos] = 45
+                        pos += 1
+                        v = -v
+                    pos = _point_digits(v, 0, out, pos)
+                elif v < 0:
+                    pos = -1
+                    break
+                else:
+                    pos = _point_digits(v, b, out, pos)
+            else:
+                x = values[i, a]
+                d = b if kind == 1 else _feed_decimals(x, pow10)
+                if d < 0:
+                    pos = -1
+                else:
+                    pos = _fixed(x, d, pow10, out, pos)
+                if pos < 0:
+                    break
+        if pos < 0:
+            pos = start
+            ends[i] = -1
+        else:
+            ends[i] = pos
