@@ -11,10 +11,11 @@ measured in the same run (the machine is shared and noisy: compare ratios, not a
   ``clik.py`` times in its own process on the same samples;
 - end to end (``convert.py``: parse + sample + CLIK + emit + report + emitted check, in process,
   the process's start-up subtracted) in us/sample against that same Pinocchio floor;
-- start-up: ``redundpost convert samples/line.nc`` from the CLI (wall, best of 3 after one untimed
-  warm-up run, so numba's cache is warm), printed beside ``python -c "import numpy, pinocchio"``
-  timed the same way in the same run: the floor no conversion can go under. Wall and CPU time
-  (user + system) both: on the loaded shared machine the wall time is mostly waiting for a core.
+- start-up (``start.py``): ``redundpost convert samples/line.nc`` from the CLI (best of 5 after one
+  untimed warm-up run, so the caches are warm), printed beside ``python -c "import numpy, pinocchio"``
+  timed the same way in the same run: the floor no conversion can go under; and the first run
+  with an empty cache folder (a fresh install). Wall and CPU time (user + system) both: on the
+  loaded shared machine the wall time is mostly waiting for a core.
 
 Figures no benchmark measures yet (emitted check per sample, the dense CAM end to end, tune -j 2)
 are listed as "not measured", not left out. Exit code 1 if a benchmark failed to run or a figure
@@ -25,12 +26,8 @@ from __future__ import annotations
 
 import argparse
 import re
-import resource
-import shutil
 import subprocess
 import sys
-import tempfile
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -50,22 +47,6 @@ def number(pattern: str, text: str) -> float:
     if m is None:
         raise ValueError(f"figure not found: {pattern!r} in\n{text}")
     return float(m.group(1).replace(",", ""))
-
-
-def wall(argv: list[str], repeats: int = 3) -> tuple[float, float]:
-    """Best wall time and best CPU time (user + system, s) of ``repeats`` runs of ``argv``, after one
-    untimed warm-up run. On a loaded machine the wall time is mostly waiting for a core; the CPU
-    time is the work the process itself did."""
-    subprocess.run(argv, check=True, capture_output=True, cwd=ROOT)
-    best, best_cpu = float("inf"), float("inf")
-    for _ in range(repeats):
-        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-        t0 = time.perf_counter()
-        subprocess.run(argv, check=True, capture_output=True, cwd=ROOT)
-        best = min(best, time.perf_counter() - t0)
-        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-        best_cpu = min(best_cpu, r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime)
-    return best, best_cpu
 
 
 class Table:
@@ -170,17 +151,17 @@ def main(argv: list[str] | None = None) -> int:
 
     if "start" not in skip:
         try:
-            exe = shutil.which("redundpost", path=str(Path(sys.executable).parent)) or shutil.which("redundpost")
-            if exe is None:
-                raise FileNotFoundError("the redundpost command is not installed (pip install -e .)")
-            cli = [exe]
-            with tempfile.TemporaryDirectory() as tmp:
-                start, start_cpu = wall([*cli, "convert", str(ROOT / "samples" / "line.nc"), "-o", str(Path(tmp) / "line.nc")])
-            base, base_cpu = wall([sys.executable, "-c", "import numpy, pinocchio"])
-            t.add("start: CLI convert samples/line.nc (warm), wall", start, "s", 0.5, "<=",
-                  f"(import numpy, pinocchio: {base:.2f} s, ratio {start / base:.1f})")
-            t.add("start: the same, CPU (user + system)", start_cpu, "s", 0.5, "<=",
-                  f"(import numpy, pinocchio: {base_cpu:.2f} s, ratio {start_cpu / base_cpu:.1f})")
+            text = run("start.py")
+            warm = number(r"start warm: .*?([\d.]+) s wall", text)
+            warm_cpu = number(r"start warm: .*? ([\d.]+) s CPU", text)
+            floor = number(r"floor: .*?([\d.]+) s wall", text)
+            floor_cpu = number(r"floor: .*? ([\d.]+) s CPU", text)
+            fresh = number(r"start fresh: .*?([\d.]+) s wall", text)
+            t.add("start: CLI convert samples/line.nc (warm), wall", warm, "s", 0.5, "<=",
+                  f"(import numpy, pinocchio: {floor:.2f} s, ratio {warm / floor:.1f})")
+            t.add("start: the same, CPU (user + system)", warm_cpu, "s", 0.5, "<=",
+                  f"(import numpy, pinocchio: {floor_cpu:.2f} s, ratio {warm_cpu / floor_cpu:.1f})")
+            t.add("start: first run after a fresh install (empty caches), wall", fresh, "s", 5.0, "<=")
         except Exception as e:  # noqa: BLE001
             t.error("start-up", e)
     t.missing("tune -j 2", ">= 60 evaluations/s", "no benchmark yet")

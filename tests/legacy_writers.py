@@ -11,7 +11,7 @@ from typing import TextIO
 
 import numpy as np
 
-from redundpost.dialects.base import DECIMALS, BlockWriter, feed_word, round_written
+from redundpost.dialects.base import DECIMALS, BlockWriter, ProgramInfo, feed_word, round_written
 from redundpost.dialects.krl import NL, COMPONENTS, KrlOptions, comment as krl_comment
 from redundpost.dialects.linuxcnc import EXACT_STOPS, comment as linuxcnc_comment, letters_for
 from redundpost.dialects.rs274_named import event_lines

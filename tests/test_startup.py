@@ -10,6 +10,7 @@ loads still give the same joint program as a process that did import ``scipy.lin
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -44,3 +45,81 @@ def test_plain_convert_imports_neither_plotly_nor_scipy_linalg(tmp_path):
     with_scipy = _convert(tmp_path / "scipy.nc", pre="import scipy.linalg")
     assert "scipy.linalg" in with_scipy
     assert (tmp_path / "plain.nc").read_bytes() == (tmp_path / "scipy.nc").read_bytes()
+
+
+WARM = """
+import json, sys
+{pre}
+from redundpost.cli import main
+try:
+    main(["convert", sys.argv[1], "-o", sys.argv[2]], standalone_mode=False)
+except SystemExit as e:
+    if e.code:
+        raise
+print(json.dumps(sorted(m for m in sys.modules if m in ("numba.np.arraymath", "numba.np.npyimpl"))))
+"""
+
+
+def _warm(out: Path, cache: Path, pre: str = "") -> list[str]:
+    env = dict(os.environ, REDUNDPOST_CACHE_DIR=str(cache))
+    done = subprocess.run([sys.executable, "-c", WARM.format(pre=pre), str(ROOT / "samples" / "line.nc"), str(out)],
+                          capture_output=True, text=True, timeout=900, env=env)
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def test_cached_kernels_load_without_numbas_compiler_registries(tmp_path):
+    """A run with a warm cache loads the kernels' machine code without importing numba's
+    implementation registries (redundpost.solver.jit: only compiling needs them, ~0.3 s); the
+    first run (empty cache: it compiles) and a run that refreshed numba's whole compiler context
+    before loading write the same program."""
+    cache = tmp_path / "cache"
+    compiled = _warm(tmp_path / "compiled.nc", cache)
+    assert "numba.np.arraymath" in compiled  # compiling needs the registries
+    loaded = _warm(tmp_path / "loaded.nc", cache)
+    assert loaded == [], loaded
+    refreshed = _warm(tmp_path / "refreshed.nc", cache,
+                      pre="from numba.core.registry import cpu_target\ncpu_target.target_context.refresh()")
+    assert "numba.np.arraymath" in refreshed
+    program = (tmp_path / "compiled.nc").read_bytes()
+    assert (tmp_path / "loaded.nc").read_bytes() == program
+    assert (tmp_path / "refreshed.nc").read_bytes() == program
+
+
+PARSE = """
+import json, sys
+from redundpost.inputs.rs274 import parser
+from redundpost.dialects import rs274_named
+lines = open(sys.argv[1], encoding="utf-8").read().splitlines()
+joint = open(sys.argv[2], encoding="utf-8").read().splitlines()
+blocks = [repr(parser.parse_line(t, i + 1)) for i, t in enumerate(lines)]
+def plain(node):  # the rule name as text (a built parser names rules by Token, a loaded one by str)
+    if hasattr(node, "children"):
+        return [str(node.data), [plain(c) for c in node.children]]
+    return [node.type, str(node), node.line, node.column]
+trees = [plain(rs274_named._lark().parse(t)) for t in joint]
+print(json.dumps([blocks, trees]))
+"""
+
+
+def test_parsers_from_the_cache_parse_as_built_ones(tmp_path):
+    """Lark's parsers are built once per user and cached (redundpost.cachedir): loaded from the
+    cache, or rebuilt over a damaged cache file, they parse every line as a freshly built one."""
+    cache = tmp_path / "cache"
+    env = dict(os.environ, REDUNDPOST_CACHE_DIR=str(cache))
+    src, joint = ROOT / "samples" / "wing-edge.nc", ROOT / "tests" / "golden" / "line.joint.nc"
+
+    def parse() -> list:
+        done = subprocess.run([sys.executable, "-c", PARSE, str(src), str(joint)], capture_output=True, text=True,
+                              timeout=600, env=env)
+        assert done.returncode == 0, done.stderr
+        return json.loads(done.stdout.strip().splitlines()[-1])
+
+    built = parse()
+    files = sorted(cache.glob("lark-*/*.lark"))
+    assert [f.name.split("-")[0] for f in files] == ["gcode", "joint"]
+    assert parse() == built
+    for f in files:
+        f.write_bytes(f.read_bytes()[:100])  # a damaged (half-written) cache file
+    assert parse() == built
+    assert len(built[0]) > 100 and len(built[1]) > 100

@@ -45,6 +45,7 @@ import numpy as np
 from lark import Lark, Tree
 from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedToken
 
+from redundpost.cachedir import lark_cache_file
 from redundpost.dialects.base import (DECIMALS, BlockWriter, Dialect, Feed, Int, JointBlock, MotionLines,
                                      PassThrough, ProgramInfo, axis_fields, header_comments, round_written)
 from redundpost.errors import GcodeError
@@ -169,7 +170,7 @@ class Rs274Named(Dialect):
 @lru_cache(maxsize=1)
 def _lark() -> Lark:
     text = (resources.files("redundpost.grammars") / "joint.lark").read_text(encoding="utf-8")
-    return Lark(text, parser="lalr", lexer="contextual")
+    return Lark(text, parser="lalr", lexer="contextual", cache=lark_cache_file(text, "joint"))
 
 
 def read_joint_program(path: str | Path, axis_names: Sequence[str]) -> Iterator[JointBlock]:

@@ -1,24 +1,22 @@
 """Compiled kernels and where their machine code is cached.
 
-``kernel`` is ``numba.njit`` with an on-disk cache that lives in a per-user cache folder, never in
-the install tree (an install tree may be read-only, shared, or removed by pip while a cache file left
-in it turns the package folder into a namespace package that shadows the next install).
+``kernel`` is ``numba.njit`` with an on-disk cache in the per-user cache folder
+(:mod:`redundpost.cachedir`, subfolder ``numba-<version>``), never in the install tree. A folder
+that cannot be created or written only costs time: the kernels are compiled in memory on every
+run instead.
 
-Cache folder, first that is set:
-
-1. ``$REDUNDPOST_CACHE_DIR``
-2. ``$XDG_CACHE_HOME/redundpost``
-3. ``~/.cache/redundpost``
-
-with a subfolder per numba version. A folder that cannot be created or written (read-only, missing
-parent, no home) only costs time: the kernels are compiled in memory on every run instead.
+Loading a cached kernel (start-up, issue 15): numba refreshes its whole compiler context first
+(imports and installs every implementation registry: about 0.3 s of a 1 s start), which only
+compiling needs. :meth:`_Cache.load_overload` loads the machine code with the runtime (NRT)
+initialised and nothing else; on a cache miss numba compiles, and its compiler refreshes the
+context itself (``CompilerBase.__init__``), then with the registries loaded as
+:func:`_load_registries_without_scipy` says.
 """
 
 from __future__ import annotations
 
 import os
 import sys
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -28,28 +26,12 @@ from numba import njit
 from numba.core.caching import FunctionCache, UserProvidedCacheLocator
 from numba.core.caching import CompileResultCacheImpl
 
-CACHE_ENV = "REDUNDPOST_CACHE_DIR"
+from redundpost.cachedir import CACHE_ENV, cache_folder  # noqa: F401  (CACHE_ENV: the variable's name)
 
 
 def cache_root() -> Path | None:
     """The folder kernels are cached in (created if missing), or None where no writable one exists."""
-    env = os.environ.get(CACHE_ENV)
-    if env:
-        base = Path(env)
-    elif os.environ.get("XDG_CACHE_HOME"):
-        base = Path(os.environ["XDG_CACHE_HOME"]) / "redundpost"
-    else:
-        try:
-            base = Path.home() / ".cache" / "redundpost"
-        except RuntimeError:  # no home directory
-            return None
-    folder = base / f"numba-{numba.__version__}"
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        tempfile.TemporaryFile(dir=folder).close()
-    except OSError:
-        return None
-    return folder
+    return cache_folder(f"numba-{numba.__version__}")
 
 
 _ROOT = cache_root()
@@ -127,8 +109,17 @@ class _Cache(FunctionCache):
     _impl_class = _Impl
 
     def load_overload(self, sig: Any, target_context: Any) -> Any:
+        """The cached overload for ``sig`` with only the runtime initialised (module docstring);
+        None on a miss, after readying the registries for the compile that follows."""
+        from numba.core.runtime import rtsys
+
+        rtsys.initialize(target_context)
+        with self._guard_against_spurious_io_errors():
+            found = self._load_overload(sig, target_context)
+            if found is not None:
+                return found
         _load_registries_without_scipy()
-        return super().load_overload(sig, target_context)
+        return None
 
 
 def kernel(func: Callable[..., Any]) -> Any:

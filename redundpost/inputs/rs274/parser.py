@@ -29,6 +29,7 @@ from typing import NamedTuple
 from lark import Lark, Token, Transformer
 from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedToken, VisitError
 
+from redundpost.cachedir import lark_cache_file
 from redundpost.errors import GcodeError, RedundpostError
 
 WORD_LETTERS = frozenset("GMFSTXYZABCIJKRPHQ")
@@ -147,7 +148,8 @@ _TRANSFORMER = _ToBlock()
 def _lark() -> Lark:
     """The LALR parser built from the shipped grammar, with the block transformer built in."""
     text = (resources.files("redundpost.grammars") / "gcode.lark").read_text(encoding="utf-8")
-    return Lark(text, parser="lalr", lexer="contextual", transformer=_TRANSFORMER)
+    return Lark(text, parser="lalr", lexer="contextual", transformer=_TRANSFORMER,
+                cache=lark_cache_file(text, "gcode"))  # built once per user (redundpost.cachedir)
 
 
 class _FastPath:
@@ -165,7 +167,7 @@ class _FastPath:
         def rx(name: str) -> str:
             return str(parser.get_terminal(name).pattern.to_regexp())
 
-        ignore = "|".join(rx(name) for name in parser.ignore_tokens)
+        ignore = "|".join(rx(name) for name in parser.lexer_conf.ignore)  # also set on a cached parser
         blank = f"(?:{ignore})*"
         self.prefix = re.compile(
             f"{blank}({rx('BLOCK_DELETE')})?{blank}({rx('LINE_NUMBER')})?{blank}"
