@@ -68,7 +68,7 @@ def main() -> None:
 
 
 def input_options(func: Callable[..., Any]) -> Callable[..., Any]:
-    """``--input-dialect`` and ``--start-from-home`` (convert, batch, check, tune, verify)."""
+    """``--input-dialect``, ``--start-from-home``, ``--ijk-tool-vector`` (convert, batch, check, tune, verify)."""
     opts = [
         click.option("--input-dialect", "input_dialect", type=click.Choice(["auto", "rs274", "kukacnc", "apt"]),
                      default="auto", show_default=True,
@@ -76,6 +76,9 @@ def input_options(func: Callable[..., Any]) -> Callable[..., Any]:
                           "APT statements (GOTO/...), else RS274/NGC."),
         click.option("--start-from-home", is_flag=True,
                      help="Take the words the first positioning block leaves out from the machine's home TCP pose."),
+        click.option("--ijk-tool-vector", "ijk_tool_vector", is_flag=True,
+                     help="RS274: I J K in G0/G1 blocks are the tool vector (tip to spindle), not arc centres; "
+                          "the spin is free. G2/G3 then need the R form."),
     ]
     for opt in reversed(opts):
         func = opt(func)
@@ -105,7 +108,7 @@ def frame_options(func: Callable[..., Any]) -> Callable[..., Any]:
 @frame_options
 @report_errors
 def check_command(files: tuple[str, ...], machine_spec: str, ipo_s: float | None, input_dialect: str,
-                  start_from_home: bool, tool: str | None, base: str | None) -> None:
+                  start_from_home: bool, ijk_tool_vector: bool, tool: str | None, base: str | None) -> None:
     """Parse and interpret FILE... without converting; one summary line (or error) per file,
     with the planned duration (the machine's time law, not sampled).
 
@@ -131,7 +134,7 @@ def check_command(files: tuple[str, ...], machine_spec: str, ipo_s: float | None
         try:
             summary = check_file(path, warn=lambda text: click.echo(f"redundpost: warning: {text}", err=True),
                                  dialect=input_dialect, joints=joints, initial=initial, law=law,
-                                 joint_timing=timing)
+                                 joint_timing=timing, ijk_tool_vector=ijk_tool_vector)
         except RedundpostError as err:
             click.echo(f"redundpost: error: {err}", err=True)
             failed = True
@@ -234,6 +237,12 @@ def time_law_options(func: Callable[..., Any]) -> Callable[..., Any]:
     ])(func)
 
 
+SPIN_START = click.option(
+    "--spin-start", "spin_start_deg", type=float, default=None, metavar="DEG",
+    help="Free spin: the start posture's spin about the tool axis, deg from the program's start orientation "
+         "(default: where the start solve puts it).")
+
+
 def convert_options(func: Callable[..., Any]) -> Callable[..., Any]:
     """Options shared by ``convert`` and ``batch``."""
     opts = [
@@ -249,6 +258,7 @@ def convert_options(func: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--free-spin", is_flag=True,
                      help="Treat the spin about the tool axis as free: only the tool axis of A B C is "
                           "followed, the redundancy resolves rail and spin (same as --orientation-error axis)."),
+        SPIN_START,
         click.option("--exact-tol", "exact_tol_mm", type=float, default=None, metavar="MM",
                      help="Exact mode: corrector iterations until the pose error is below MM "
                           "(orientation: the same number in mrad)."),
@@ -306,7 +316,17 @@ def _summary(result: Any) -> str:
         f"{'stable' if r['lyapunov']['stable'] else 'NOT stable'}",
         f"  emitted program deviation max {em['position_dev_mm_max']:.2g} mm / {em['orientation_dev_deg_max']:.2g} deg"
         f" (tolerance {tol['path_tol_mm']:g} mm / {tol['path_tol_deg']:g} deg): {verdict}",
-    ] + _start_line(r) + ([f"  {result.status.line()}"] if result.status is not None else []))
+    ] + _spin_line(r) + _start_line(r) + ([f"  {result.status.line()}"] if result.status is not None else []))
+
+
+def _spin_line(report: dict[str, Any]) -> list[str]:
+    """A free-spin run: the spin range used about the tool axis and where it started."""
+    spin = report.get("free_spin")
+    if spin is None:
+        return []
+    how = "--spin-start" if spin["spin_start"] == "--spin-start" else "the start solve's"
+    return [f"  free spin: {spin['spin_deg']['min']:.1f} .. {spin['spin_deg']['max']:.1f} deg about the tool axis "
+            f"(start {spin['spin_start_deg']:.1f} deg, {how}), tool axis error max {spin['tool_axis_deg']['max']:.2g} deg"]
 
 
 def _start_line(report: dict[str, Any]) -> list[str]:
@@ -495,6 +515,7 @@ class _Progress:
                    "feed x1.5); --no-robust: the paper's plain criterion.")
 @click.option("--write", "out_toml", type=click.Path(dir_okay=False, path_type=str), default=None,
               metavar="OUT.toml", help="Write a copy of the machine TOML with the optimised gains.")
+@SPIN_START
 @input_options
 @frame_options
 @scheduler_options
@@ -503,9 +524,9 @@ class _Progress:
 @report_errors
 def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: int | None, criterion: str,
                  ipo_s: float | None, kt_max: float | None, robust: bool, out_toml: str | None,
-                 input_dialect: str, start_from_home: bool, tool: str | None, base: str | None,
-                 scheduler: str | None, connect_timeout_s: float, quiet: bool, s_curve: bool = False,
-                 path_jerk_mm_s3: float | None = None) -> None:
+                 spin_start_deg: float | None, input_dialect: str, start_from_home: bool, ijk_tool_vector: bool,
+                 tool: str | None, base: str | None, scheduler: str | None, connect_timeout_s: float,
+                 quiet: bool, s_curve: bool = False, path_jerk_mm_s3: float | None = None) -> None:
     """Optimise the six CLIK gains K for IN.nc by simulation (the paper's Table 1).
 
     Differential evolution varies ln K inside 0 < K t_IPO <= --kt-max; each candidate is scored by
@@ -520,7 +541,7 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
     kt_max = check_kt_max(KT_MAX if kt_max is None else kt_max)  # before any work: a bad value costs nothing
 
     m = load_machine(machine_spec, tool, base).with_time_law(s_curve, path_jerk_mm_s3)
-    inputs = InputOptions(input_dialect, start_from_home)
+    inputs = InputOptions(input_dialect, start_from_home, ijk_tool_vector)
     if ipo_s is not None and not (ipo_s > 0):
         from redundpost.errors import UsageError
 
@@ -537,10 +558,11 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
         if not quiet and sys.stderr.isatty():
             with click.progressbar(length=budget, label="tuning", file=sys.stderr) as bar:
                 result = tune(program, m, budget, seed, jobs or 1, criterion, ipo_s, progress=bar.update,
-                              inputs=inputs, kt_max=kt_max, robust=robust, executor=executor)
+                              inputs=inputs, kt_max=kt_max, robust=robust, executor=executor,
+                              spin_start_deg=spin_start_deg)
         else:
             result = tune(program, m, budget, seed, jobs or 1, criterion, ipo_s, inputs=inputs, kt_max=kt_max,
-                          robust=robust, executor=executor)
+                          robust=robust, executor=executor, spin_start_deg=spin_start_deg)
     click.echo(table(result))
     click.echo(summary(result))
     if out_toml is not None:
@@ -574,8 +596,8 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
 @report_errors
 def verify_command(joint_program: str, source: str, machine_spec: str, path_tol_mm: float | None,
                    path_tol_deg: float | None, dialect: str | None, input_dialect: str, start_from_home: bool,
-                   tool: str | None, base: str | None, html: Path | None, accelerations: bool,
-                   status: Path | None) -> None:
+                   ijk_tool_vector: bool, tool: str | None, base: str | None, html: Path | None,
+                   accelerations: bool, status: Path | None) -> None:
     """Check a joint program OUT.nc against the program IN.nc it was made from.
 
     FK of every block and of the joint-linear midpoint between consecutive blocks against the
@@ -591,7 +613,7 @@ def verify_command(joint_program: str, source: str, machine_spec: str, path_tol_
     from redundpost.pipeline import InputOptions
 
     m = load_machine(machine_spec, tool, base)
-    inputs = InputOptions(input_dialect, start_from_home)
+    inputs = InputOptions(input_dialect, start_from_home, ijk_tool_vector)
     record = None
     if html is not None:
         from redundpost.quality import html as page

@@ -8,7 +8,10 @@ Contract of a reader: ``reader(path, settings, warn)`` returns an iterator of
 
 Dialects (:data:`DIALECTS`):
 
-- ``rs274``: RS274/NGC (LinuxCNC) words, :mod:`redundpost.inputs.rs274`.
+- ``rs274``: RS274/NGC (LinuxCNC) words, :mod:`redundpost.inputs.rs274`. A program with Sinumerik
+  tool vectors (``A3= B3= C3=``, found by a scan of the file) or read with ``ijk_tool_vector``
+  (``--ijk-tool-vector``: I J K of G0/G1 blocks are the tool vector) is read by
+  :mod:`redundpost.inputs.rs274.toolvector` and, like APT, runs with the spin free.
 - ``kukacnc``: KUKA.CNC (ISG kernel) programs as RoboDK's and CAM posts write them,
   :mod:`redundpost.inputs.kukacnc` (``#CS``, ``#MCS``, ``#HSC``, ``#TRAFO``, ``#PTP``).
 - ``apt``: APT / CLDATA cutter-location files (``GOTO/x,y,z,i,j,k``), :mod:`redundpost.inputs.apt`.
@@ -58,19 +61,24 @@ class InputSettings:
       an error naming the missing words.
     - ``joints``: the machine's joint space, needed for joint moves (``#MCS``); None: a joint
       move is an error.
+    - ``ijk_tool_vector``: RS274 only: I J K in G0/G1 blocks are the tool vector, not arc centres.
     """
 
     initial: Pose | None = None
     joints: JointSpace | None = None
+    ijk_tool_vector: bool = False  # RS274: I J K of G0/G1 blocks are the tool vector (--ijk-tool-vector)
 
 
 Reader = Callable[[str | Path, InputSettings, Warn | None], Iterator[Segment | Event]]
 
 
 def _rs274(path: str | Path, settings: InputSettings, warn: Warn | None) -> Iterator[Segment | Event]:
+    from redundpost.inputs.rs274 import toolvector
     from redundpost.inputs.rs274.interpreter import interpret
     from redundpost.inputs.rs274.parser import parse_file
 
+    if settings.ijk_tool_vector or toolvector.uses_tool_vector(path):
+        return toolvector.read_file(path, settings.initial, warn, settings.ijk_tool_vector)
     return interpret(parse_file(path), str(path), settings.initial, warn)
 
 
@@ -90,7 +98,8 @@ DIALECTS: dict[str, Reader] = {"rs274": _rs274, "kukacnc": _kukacnc, "apt": _apt
 """Registered readers by dialect name (``--input-dialect``)."""
 CHOICES = ("auto", *DIALECTS)
 TOOL_VECTOR = frozenset({"apt"})
-"""Dialects whose programs give the tool axis only (the spin is free: orientation error ``axis``)."""
+"""Dialects whose programs give the tool axis only (the spin is free: orientation error ``axis``);
+an RS274 program does when it has tool vectors (:func:`tool_vector`)."""
 
 
 def detect(path: str | Path) -> str:
@@ -119,16 +128,33 @@ def resolve_dialect(path: str | Path, dialect: str = "auto") -> str:
     return dialect
 
 
-def tool_vector(path: str | Path, dialect: str = "auto") -> bool:
-    """Whether the program gives the tool axis only, so it runs with the spin free."""
-    return resolve_dialect(path, dialect) in TOOL_VECTOR
+def tool_vector(path: str | Path, dialect: str = "auto", ijk_tool_vector: bool = False) -> bool:
+    """Whether the program gives the tool axis only, so it runs with the spin free: a
+    :data:`TOOL_VECTOR` dialect, or an RS274 program read with ``ijk_tool_vector`` or having
+    ``A3= B3= C3=`` words."""
+    resolved = _check_ijk(path, resolve_dialect(path, dialect), ijk_tool_vector)
+    if resolved in TOOL_VECTOR or ijk_tool_vector:
+        return True
+    if resolved != "rs274":
+        return False
+    from redundpost.inputs.rs274.toolvector import uses_tool_vector
+
+    return uses_tool_vector(path)
+
+
+def _check_ijk(path: str | Path, resolved: str, ijk_tool_vector: bool) -> str:
+    if ijk_tool_vector and resolved != "rs274":
+        raise UsageError(f"{path}: --ijk-tool-vector reads RS274 programs (I J K in G0/G1 blocks); this one is "
+                         f"read as {resolved}")
+    return resolved
 
 
 def read_program(path: str | Path, dialect: str = "auto", settings: InputSettings | None = None,
                  warn: Warn | None = None) -> Iterator[Segment | Event]:
     """Segments and events of a program file in the given (or detected) dialect, lazily."""
-    reader = DIALECTS[resolve_dialect(path, dialect)]
-    return reader(path, settings or InputSettings(), warn)
+    settings = settings or InputSettings()
+    reader = DIALECTS[_check_ijk(path, resolve_dialect(path, dialect), settings.ijk_tool_vector)]
+    return reader(path, settings, warn)
 
 
 __all__ = ["CHOICES", "DIALECTS", "TOOL_VECTOR", "InputSettings", "detect", "read_program", "resolve_dialect",

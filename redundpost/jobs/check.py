@@ -10,7 +10,9 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from redundpost.inputs import InputSettings, resolve_dialect
+from redundpost.inputs import InputSettings, resolve_dialect, tool_vector
+from redundpost.inputs.rs274.toolvector import read_lines_of as read_vectors
+from redundpost.inputs.rs274.toolvector import uses_tool_vector
 from redundpost.inputs.apt.reader import read_lines_of as read_apt
 from redundpost.inputs.kukacnc.reader import read_lines_of as read_kukacnc
 from redundpost.inputs.rs274.interpreter import interpret
@@ -90,11 +92,12 @@ class _Extents:
 def check_file(path: str | Path, initial: Pose | None = None,
                warn: Callable[[str], None] | None = None, dialect: str = "auto",
                joints: JointSpace | None = None, law: TimeLaw | None = None,
-               joint_timing: JointTiming | None = None) -> CheckSummary:
+               joint_timing: JointTiming | None = None, ijk_tool_vector: bool = False) -> CheckSummary:
     """Parse and interpret ``path``; raise the first RedundpostError, else summarise it.
 
     ``initial`` fills the first positioning block (``--start-from-home``), ``joints`` reads joint
-    moves (see :class:`redundpost.inputs.InputSettings`). ``blocks`` counts the non-blank lines
+    moves (see :class:`redundpost.inputs.InputSettings`); ``ijk_tool_vector``: I J K of G0/G1 blocks
+    are the tool vector (RS274). ``blocks`` counts the non-blank lines
     read (KUKA.CNC directives and ``%`` lines included). With a time ``law`` (and the machine's
     ``joint_timing`` for joint moves) also the planned duration, in the same pass, not sampled.
 
@@ -105,7 +108,11 @@ def check_file(path: str | Path, initial: Pose | None = None,
     state = dict(segments=0, length=0.0, positioned=False)
     extents = _Extents()
     resolved = resolve_dialect(path, dialect)
-    if resolved == "rs274":
+    if ijk_tool_vector and resolved != "rs274":
+        tool_vector(path, resolved, ijk_tool_vector)  # refuses the option for the other dialects
+    if resolved == "rs274" and (ijk_tool_vector or uses_tool_vector(path)):
+        items = read_vectors(counter.count_lines(read_lines(path)), initial, name, warn, ijk_tool_vector)
+    elif resolved == "rs274":
         items = interpret(counter.count(parse_file(path)), name, initial, warn)
     elif resolved == "apt":
         items = read_apt(counter.count_lines(read_lines(path)), InputSettings(initial, joints), name, warn)

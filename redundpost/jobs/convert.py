@@ -85,14 +85,16 @@ class ConvertSettings:
               start_from_home: bool = False, tool: str | None = None, base: str | None = None,
               max_duration_s: float | None = None, max_blocks: int | None = None,
               rail: str | None = None, free_spin: bool = False, s_curve: bool = False,
-              path_jerk_mm_s3: float | None = None) -> "ConvertSettings":
+              path_jerk_mm_s3: float | None = None, ijk_tool_vector: bool = False,
+              spin_start_deg: float | None = None) -> "ConvertSettings":
         """The stages' settings from the machine's defaults and the CLI's flat options (units in
         the names; None: the machine's value; the density: the dialect's default, see
         :meth:`Density.for_dialect`). ``tool`` / ``base``: ``"X,Y,Z,A,B,C"`` (mm, deg) replacing
         the machine's tool and base frames; ``input_dialect``, ``start_from_home``: how the program
-        is read (:class:`redundpost.pipeline.InputOptions`). ``free_spin``: the orientation error
-        form ``axis`` (the 5-D task of position and tool axis). ``s_curve`` / ``path_jerk_mm_s3``:
-        the jerk-limited time law (:meth:`Machine.with_time_law`)."""
+        is read (:class:`redundpost.pipeline.InputOptions`), with ``ijk_tool_vector``. ``free_spin``:
+        the orientation error form ``axis`` (the 5-D task of position and tool axis);
+        ``spin_start_deg``: the start posture's spin about the tool axis (needs the spin free).
+        ``s_curve`` / ``path_jerk_mm_s3``: the jerk-limited time law (:meth:`Machine.with_time_law`)."""
         if free_spin:
             if orientation_error not in (None, "axis"):
                 raise UsageError(f"--free-spin and --orientation-error {orientation_error} exclude each other")
@@ -104,12 +106,13 @@ class ConvertSettings:
         return cls(m,
                    ClikSettings.from_machine(m, gains=gains, exact_tol_mm=exact_tol_mm, ipo_s=ipo_s,
                                              orientation_error=orientation_error, allow_limits=allow_limits,
-                                             rail=rail),
+                                             rail=rail,
+                                             spin_start=None if spin_start_deg is None else math.radians(spin_start_deg)),
                    Density.for_dialect(d, m, verdict.path_tol_mm, every, chord_tol_mm, min_block_s),
                    verdict,
                    d.name,
                    Outputs(report, csv, plot, html, status),
-                   InputOptions(input_dialect, start_from_home),
+                   InputOptions(input_dialect, start_from_home, ijk_tool_vector),
                    Budget.from_options(max_duration_s, max_blocks))
 
     def with_outputs(self, **paths: Path | None) -> "ConvertSettings":
@@ -167,9 +170,17 @@ def program_info(src: Path, m: Machine, s: ClikSettings, density: Density, path_
     mode = "clik" if s.tol_m is None else f"exact, tol {s.tol_m * 1e3:g} mm"
     return ProgramInfo(version=__version__, source=src.name, machine=m.name, ipo_s=s.ipo_s,
                        gains=tuple(zip(GAIN_NAMES, (float(k) for k in s.gains))), mode=mode,
-                       orientation_error=s.orientation_error, nullspace_gain=s.nullspace_gain,
+                       orientation_error=_form_text(s), nullspace_gain=s.nullspace_gain,
                        density=density.describe(), path_tol_mm=path_tol_mm,
                        time_law=time_law_field(m.s_curve, m.path_jerk))
+
+
+def _form_text(s: ClikSettings) -> str:
+    """The header's orientation error form; with --spin-start ``axis (spin start 30 deg)``, which
+    ``verify`` reads back to plan the same feed caps."""
+    if s.orientation_error == "axis" and s.spin_start is not None:
+        return f"axis (spin start {math.degrees(s.spin_start):.10g} deg)"
+    return s.orientation_error
 
 
 class _EmittedCheck:
@@ -323,8 +334,9 @@ def _check_targets(src: Path, target: Path | None, o: Outputs) -> None:
 def _run(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
          progress: Callable[[int], None] | None, warn: Callable[[str], None] | None,
          stdout: TextIO) -> ConvertResult:
-    if tool_vector(src, cs.inputs.dialect) and cs.solver.orientation_error != "axis":
-        cs = replace(cs, solver=replace(cs.solver, orientation_error="axis"))  # APT: the spin is free
+    if tool_vector(src, cs.inputs.dialect, cs.inputs.ijk_tool_vector) and cs.solver.orientation_error != "axis":
+        cs = replace(cs, solver=replace(cs.solver, orientation_error="axis"))  # tool vectors: the spin is free
+    cs.solver.check_spin_start()
     m, s, o = cs.machine, cs.solver, cs.outputs
     # where an axis cannot follow the programmed feed (the budget refuses over-long programs there too)
     feed = feedlimit.plan(src, m, s, cs.inputs, budget=replace(cs.budget, file=str(src)))

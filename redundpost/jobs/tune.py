@@ -315,8 +315,12 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
          jobs: int = 1, criterion: str = "sum", ipo_s: float | None = None,
          progress: Callable[[int], None] | None = None, k_min: float = K_MIN, kt_max: float = KT_MAX,
          max_samples: int | None = MAX_SAMPLES, inputs: InputOptions | None = None, robust: bool = True,
-         scenarios: Sequence[Scenario] = PERTURBED, executor: Executor | None = None) -> TuneResult:
+         scenarios: Sequence[Scenario] = PERTURBED, executor: Executor | None = None,
+         spin_start_deg: float | None = None) -> TuneResult:
     """Optimise the six CLIK gains for one program; see the module docstring for the maths.
+
+    A tool-vector program runs with the spin free (``spin_start_deg``: the start posture's spin
+    about the tool axis, deg; only there).
 
     ``budget``: evaluations in total (references + search + the final one); an evaluation is one
     CLIK run, or with ``robust`` one run per case (nominal + ``scenarios``,
@@ -362,14 +366,16 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
         raise UsageError(f"--budget {budget} is too small: {len(unique)} reference evaluations, a first DE "
                          f"population of {n_pop} and the final evaluation need at least {minimum}")
 
+    # every run sets its own gains; a tool-vector program (APT, RS274 tool vectors) runs with the spin free
+    opts = inputs or InputOptions()
+    free = tool_vector(path, opts.dialect, opts.ijk_tool_vector)
+    base = ClikSettings.from_machine(m, ipo_s=ipo, gains=refs["empiric"], orientation_error="axis" if free else None,
+                                     spin_start=None if spin_start_deg is None else math.radians(spin_start_deg))
+    base.check_spin_start()
     file = str(path)
     chunk = sample_file_all(path, m, ipo, max_samples=max_samples, opts=inputs)
     if not len(chunk.t):
         raise UsageError(f"{path}: the program has no motion: nothing to tune on")
-    # every run sets its own gains; a tool-vector program (APT) runs with the spin free
-    base = ClikSettings.from_machine(m, ipo_s=ipo, gains=refs["empiric"],
-                                     **({"orientation_error": "axis"}
-                                        if tool_vector(path, (inputs or InputOptions()).dialect) else {}))
     cases = [Case(NOMINAL, m, chunk, base)]
     if robust:
         cases += [prepare(sc, path, m, base, max_samples, chunk, inputs) for sc in scenarios]

@@ -80,6 +80,7 @@ class ReportBuilder:
     rail_motion: RailMotion = field(default_factory=RailMotion)
     spin_min: float = math.inf  # rad, free-spin runs: the spin range used
     spin_max: float = -math.inf
+    spin_first: float | None = None  # rad, the spin at the first sample (the start solve's)
     manip_min: float = math.inf
     iterations: int = 0
     iterations_max: int = 0
@@ -132,6 +133,8 @@ class ReportBuilder:
         self.rail_max = max(self.rail_max, float(rail.max()))
         self.rail_motion.add(ch.t, rail)
         if sol.spin is not None and len(sol.spin):
+            if self.spin_first is None:
+                self.spin_first = float(sol.spin[0])
             self.spin_min = min(self.spin_min, float(sol.spin.min()))
             self.spin_max = max(self.spin_max, float(sol.spin.max()))
         stepped = sol.manipulability > 0
@@ -216,6 +219,8 @@ class ReportBuilder:
         if self.settings.orientation_error == "axis":  # the 5-D task: error_orientation is the tool axis's
             out["free_spin"] = {
                 "spin_deg": {"min": math.degrees(self.spin_min), "max": math.degrees(self.spin_max)},
+                "spin_start_deg": math.degrees(self.spin_first or 0.0),
+                "spin_start": "start solve" if self.settings.spin_start is None else "--spin-start",
                 "tool_axis_deg": {"max": math.degrees(self.rot.max), "rms": math.degrees(self.rot.rms(n))},
             }
         if extra:

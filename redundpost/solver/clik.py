@@ -113,6 +113,7 @@ class ClikSolver:
         self.P = objectives.pack(settings.objectives(), machine, held)
         self.q: np.ndarray | None = None
         self.rows = 5 if settings.orientation_error == "axis" else 6  # task dimension
+        self.form = FORMS[settings.orientation_error]  # the task form _task uses (start: see start())
         self.delay = settings.feedback_delay
         # error at the last stored sample, then the delay's history (see kernels' module docstring)
         self.st = np.zeros(6 * (self.delay + 2) if self.delay else 6)
@@ -130,8 +131,45 @@ class ClikSolver:
         (z = 0.5 M (q_pref - q); weight 1 when its gain is 0), then all the loop's terms, so the
         start posture is their equilibrium and the loop does not jump off it in its first cycle.
         Each until |e| < ``tol`` and the null-space motion has settled. SolverError if out of reach.
+
+        Free spin with ``spin_start`` (``--spin-start``): these steps solve the full 6-D pose
+        R0 Rz(spin_start) (rotvec form) instead of the 5-D task, so the start posture has that spin
+        about the tool axis relative to R0; the loop then goes on in the 5-D task from there.
         """
         row = _rows(np.asarray(p0)[None], np.asarray(R0)[None], np.zeros(1))[0]
+        spin = self.s.spin_start if self.rows == 5 else None
+        if spin is not None:  # the start solve in 6-D, onto the given spin (see the docstring)
+            c, s_ = math.cos(spin), math.sin(spin)
+            R_spin = np.asarray(R0) @ np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+            self.rows, self.form = 6, kern.FORM_ROTVEC
+            try:
+                q = self._start_posture(_rows(np.asarray(p0)[None], R_spin[None], np.zeros(1))[0], p0, q_seed,
+                                        tol, max_iter)
+            finally:
+                self.rows, self.form = 5, kern.FORM_AXIS
+        else:
+            q = self._start_posture(row, p0, q_seed, tol, max_iter)
+        hold = None if self.rail is None else self.rail.start_target(p0)
+        Jt, e = self._task(q, row)
+        if not (np.all(np.isfinite(e)) and np.linalg.norm(e[:3]) < 1e-9 and np.linalg.norm(e[3:]) < 1e-9):
+            pitch = math.degrees(abs(pin.rpy.matrixToRpy(np.asarray(R0))[1]))
+            hint = (" - the rpy orientation error is singular at B = +-90 deg; use "
+                    "--orientation-error rotvec" if self.s.orientation_error == "rpy" and abs(pitch - 90) < 1.0 else "")
+            where = "" if hold is None else f" with the rail at {hold * 1000:.1f} mm ({self._rail_text()})"
+            spun = "" if spin is None else f" with the spin {math.degrees(spin):g} deg (--spin-start)"
+            raise SolverError(f"start pose{spun} is out of reach of the machine{where} (remaining error "
+                              f"{np.linalg.norm(e[:3]) * 1000:.3f} mm, "
+                              f"{math.degrees(np.linalg.norm(e[3:])):.3f} deg){hint}", line=line, t=0.0,
+                              file=self.file)
+        if self.rail is not None:
+            self.rail.started(p0, float(q[self.rail.j]))
+        self.q, self.prev_row = q, row
+        self._set_state(e)
+        return q
+
+    def _start_posture(self, row: np.ndarray, p0: np.ndarray, q_seed: np.ndarray | None, tol: float,
+                       max_iter: int) -> np.ndarray:
+        """The Newton phases of :meth:`start` onto ``row`` (in the current task form)."""
         seed = self.m.q_home if q_seed is None else q_seed
         q = seed.astype(float).copy()
         hold = None if self.rail is None else self.rail.start_target(p0)
@@ -144,20 +182,6 @@ class ClikSolver:
         q = self._wrap_revolute(self._newton(q, row, (posture,), tol, max_iter, hold), seed)
         if any(t.weight > 0 for t in terms[1:]) and hold is None:
             q = self._wrap_revolute(self._newton(q, row, (posture,) + terms[1:], tol, max_iter), seed)
-        Jt, e = self._task(q, row)
-        if not (np.all(np.isfinite(e)) and np.linalg.norm(e[:3]) < 1e-9 and np.linalg.norm(e[3:]) < 1e-9):
-            pitch = math.degrees(abs(pin.rpy.matrixToRpy(np.asarray(R0))[1]))
-            hint = (" - the rpy orientation error is singular at B = +-90 deg; use "
-                    "--orientation-error rotvec" if self.s.orientation_error == "rpy" and abs(pitch - 90) < 1.0 else "")
-            where = "" if hold is None else f" with the rail at {hold * 1000:.1f} mm ({self._rail_text()})"
-            raise SolverError(f"start pose is out of reach of the machine{where} (remaining error "
-                              f"{np.linalg.norm(e[:3]) * 1000:.3f} mm, "
-                              f"{math.degrees(np.linalg.norm(e[3:])):.3f} deg){hint}", line=line, t=0.0,
-                              file=self.file)
-        if self.rail is not None:
-            self.rail.started(p0, float(q[self.rail.j]))
-        self.q, self.prev_row = q, row
-        self._set_state(e)
         return q
 
     def _newton(self, q: np.ndarray, row: np.ndarray, terms: tuple, tol: float, max_iter: int,
@@ -204,7 +228,7 @@ class ClikSolver:
         J = pin.computeFrameJacobian(self.model, self.data, q, self.fid, WORLD).copy()
         H = self.data.oMf[self.fid].homogeneous
         Jt, p, R, e = np.empty((6, len(q))), np.empty(3), np.empty(9), np.empty(6)
-        form = FORMS[self.s.orientation_error]
+        form = self.form
         kern.task_jacobian(J, H, self.C, form, Jt, p, R)
         kern.pose_difference(row[0:3], row[3:12], p, R, form, e)
         self._J = J

@@ -109,6 +109,8 @@ class ClikSettings:
     rail: RailStrategy = RailStrategy()  # who places the rail (redundpost.solver.rail)
     stop_on_speed: bool = True  # False: speed violations are reported, never stop the run (the
     # feed limiter's measuring runs, redundpost.feedlimit)
+    spin_start: float | None = None  # rad, axis form only (--spin-start): the start posture's spin about
+    # the tool axis relative to the program's start orientation; None: where the start solve puts it
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "gains", np.asarray(self.gains, dtype=float).reshape(-1))
@@ -128,6 +130,8 @@ class ClikSettings:
             value = getattr(self, key)
             if not (math.isfinite(value) and value >= 0):
                 raise UsageError(f"{key} must be a finite number >= 0, got {value:g}")
+        if self.spin_start is not None and not math.isfinite(self.spin_start):
+            raise UsageError(f"--spin-start must be a finite angle in deg, got {math.degrees(self.spin_start):g}")
         if not (0 < self.joint_limit_zone <= 0.5 and self.singularity_zone > 0):
             raise UsageError(f"joint_limit_zone must be in (0, 0.5] and singularity_zone > 0, got "
                              f"{self.joint_limit_zone:g} and {self.singularity_zone:g}")
@@ -158,6 +162,13 @@ class ClikSettings:
             overrides["rail"] = RailStrategy.parse(overrides["rail"])
         base.update({k: v for k, v in overrides.items() if v is not None})
         return cls(**base)
+
+    def check_spin_start(self) -> None:
+        """``--spin-start`` needs the spin free (the axis form); called once the form is known (a
+        tool-vector program switches to it after the settings are built)."""
+        if self.spin_start is not None and self.orientation_error != "axis":
+            raise UsageError("--spin-start needs the spin free: --free-spin, or a tool-vector program "
+                             "(APT, A3= B3= C3=, --ijk-tool-vector)")
 
     def objectives(self) -> tuple:
         """The null-space terms with these weights (:mod:`redundpost.solver.objectives`)."""

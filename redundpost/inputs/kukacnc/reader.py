@@ -60,6 +60,7 @@ import numpy as np
 
 from redundpost.errors import GcodeError
 from redundpost.inputs import InputSettings
+from redundpost.inputs.rs274 import assign
 from redundpost.inputs.rs274.interpreter import DEG, _Interpreter
 from redundpost.inputs.rs274.parser import Block, Word, parse_line, read_lines
 from redundpost.program import Event, Joints, Pose, Segment
@@ -72,7 +73,6 @@ MAX_CS = 5
 
 _HEAD = re.compile(r"[ \t]*(?:[Nn][ \t]*[0-9]+[ \t]*)?")
 _DIRECTIVE = re.compile(r"#([A-Za-z_]+)")
-_ASSIGN = re.compile(r"([A-Za-z][A-Za-z0-9_]*)[ \t]*=[ \t]*([+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+))")
 _DYNAMICS = re.compile(r"\b[Gg]0*(131|133|134)[ \t]+[+-]?[0-9]+\.?[0-9]*")
 _NUMBER = re.compile(r"[ \t]*[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)[ \t]*\Z")
 _HSC_KEYS = frozenset({"BSPLINE", "PATH_DEV", "TRACK_DEV", "MERGE", "AUTO_OFF_PATH", "AUTO_OFF_TRACK",
@@ -239,23 +239,22 @@ class _Reader:
         code = _code_part(text)
         rail: tuple[float, int] | None = None
         via: dict[str, tuple[float, int]] = {}
-        for m in _ASSIGN.finditer(code) if "=" in code else ():
-            name = m.group(1).upper()
-            column = m.start() + 1
+        text, words_ = assign.split(text)
+        for name, value, _, column in words_:
             if name in ("G131", "G133", "G134"):
                 self.warn_once("G13x", number, column)
             elif name in _VIA:
                 if name in via:
                     raise self.error(f"repeated {name}= word", number, column)
-                via[name] = (float(m.group(2)), column)
+                via[name] = (value, column)
             elif name == RAIL_WORD:
                 if rail is not None:
                     raise self.error(f"repeated {RAIL_WORD}= word", number, column)
-                rail = (float(m.group(2)), column)
+                rail = (value, column)
             else:
-                raise self.error(f"{m.group(1)}= is not an axis of this machine (read: {RAIL_WORD}= the rail, "
-                                 "I1= J1= K1= a circle's via point)", number, column)
-            text = text[:m.start()] + " " * (m.end() - m.start()) + text[m.end():]
+                raise self.error(f"{code[column - 1:code.index('=', column - 1)].strip()}= is not an axis of this "
+                                 f"machine (read: {RAIL_WORD}= the rail, I1= J1= K1= a circle's via point)",
+                                 number, column)
         for m in _DYNAMICS.finditer(_code_part(text)) if "13" in code else ():
             self.warn_once("G13x", number, m.start() + 1)
             text = text[:m.start()] + " " * (m.end() - m.start()) + text[m.end():]
@@ -608,22 +607,7 @@ def _circumcentre(a: tuple[float, float], b: tuple[float, float], c: tuple[float
     return ax + ux, ay + uy
 
 
-def _code_part(text: str) -> str:
-    """The line up to its first ';' comment, with '( )' comments blanked (columns kept)."""
-    if "(" not in text:
-        end = text.find(";")
-        return text if end < 0 else text[:end]
-    out = []
-    depth = 0
-    for ch in text:
-        if depth == 0 and ch == ";":
-            break
-        if ch == "(":
-            depth += 1
-        out.append(" " if depth else ch)
-        if ch == ")" and depth:
-            depth -= 1
-    return "".join(out)
+_code_part = assign.code_part
 
 
 def _comments(text: str, code_end: int) -> list[str]:
