@@ -41,6 +41,55 @@ def wing_edge() -> str:
     return "\n".join(out) + "\n"
 
 
+def ring_chamfer(turns: float = 1.0) -> str:
+    """Chamfer around a round hole, 300 mm across, with the tool tilted 30 deg towards its centre:
+    a five-axis program (X Y Z and the tool vector A3= B3= C3=, tip to spindle, Sinumerik style),
+    2 deg chords. Its tool axis turns once about the vertical per turn; the 6-axis form of the same
+    path with the spin a table-type CAM post implies (the tool frame turning with the azimuth,
+    ``ring_chamfer_abc``) drives A6 into its limit, the spin-free run does not (README)."""
+    out = ["%", "(redundpost sample: chamfer around a 300 mm hole, tool tilted 30 deg to its centre)",
+           "(five-axis: tool vector A3= B3= C3= from the tip to the spindle; the spin is free)",
+           "N10 G90 G21 G17 G94", "N20 T1 M6 (chamfer mill D12)", "N30 S12000 M3"]
+    n = 40
+    for k, (x, y, z, v, _) in enumerate(_ring(turns)):
+        words = f"X{_f(x)} Y{_f(y)} Z{_f(z)} A3={v[0]:.6f} B3={v[1]:.6f} C3={v[2]:.6f}"
+        out.append(f"N{n} {'G0' if k == 0 else 'G1'} {words}" + (" F2000." if k == 1 else ""))
+        n += 10
+    out += [f"N{n} M5", f"N{n + 10} M30", "%"]
+    return "\n".join(out) + "\n"
+
+
+def ring_chamfer_abc(turns: float = 1.0) -> str:
+    """The same path as :func:`ring_chamfer` as a 6-axis program: A B C of the tool frame
+    Rz(theta) Ry(-30 deg) Rz(90) Rx(180) (the frame turns with the azimuth theta, as a rotary
+    table's C axis would turn the part)."""
+    out = ["(ring chamfer as a 6-axis program: the spin turns with the azimuth)", "G90 G21 G17 G94"]
+    for k, (x, y, z, _, abc) in enumerate(_ring(turns)):
+        words = f"X{_f(x)} Y{_f(y)} Z{_f(z)} A{_f(abc[0])} B{_f(abc[1])} C{_f(abc[2])}"
+        out.append(f"{'G0' if k == 0 else 'G1'} {words}" + (" F2000." if k == 1 else ""))
+    out.append("M30")
+    return "\n".join(out) + "\n"
+
+
+def _ring(turns: float, radius: float = 150.0, tilt_deg: float = 30.0, step_deg: float = 2.0,
+          centre: tuple[float, float, float] = (1500.0, 0.0, 20.0)) -> list:
+    """Points of the ring: (x, y, z mm, tool vector tip to spindle, KUKA A B C deg of the frame)."""
+    t = math.radians(tilt_deg)
+    out = []
+    for k in range(int(round(360.0 * turns / step_deg)) + 1):
+        th = math.radians(k * step_deg)
+        ct, st = math.cos(th), math.sin(th)
+        # frame columns of Rz(th) Ry(-t) Rz(90) Rx(180): x, y, z (z the TCP axis, holder to tip)
+        zc = (math.sin(t) * ct, math.sin(t) * st, -math.cos(t))
+        yc = (math.cos(t) * ct, math.cos(t) * st, math.sin(t))
+        xc = (-st, ct, 0.0)
+        # KUKA ABC of R = [x y z]: B = atan2(-R20, hypot(R00, R10)), A = atan2(R10, R00), C = atan2(R21, R22)
+        abc = (math.degrees(math.atan2(xc[1], xc[0])), math.degrees(math.atan2(-xc[2], math.hypot(xc[0], xc[1]))),
+               math.degrees(math.atan2(yc[2], zc[2])))
+        out.append((centre[0] + radius * ct, centre[1] + radius * st, centre[2], tuple(-c for c in zc), abc))
+    return out
+
+
 SMALL = {
     "line.nc": """(redundpost sample: one straight line along the rail)
 N10 G90 G21 G94
@@ -78,6 +127,7 @@ N80 M30
 
 def main() -> None:
     (HERE / "wing-edge.nc").write_text(wing_edge())
+    (HERE / "ring-chamfer.nc").write_text(ring_chamfer())
     for name, text in SMALL.items():
         (HERE / name).write_text(text)
 
