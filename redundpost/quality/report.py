@@ -81,6 +81,7 @@ class ReportBuilder:
     spin_min: float = math.inf  # rad, free-spin runs: the spin range used
     spin_max: float = -math.inf
     spin_first: float | None = None  # rad, the spin at the first sample (the start solve's)
+    spin_last: float = 0.0  # rad, unwrapped spin of the last sample seen
     manip_min: float = math.inf
     iterations: int = 0
     iterations_max: int = 0
@@ -133,10 +134,15 @@ class ReportBuilder:
         self.rail_max = max(self.rail_max, float(rail.max()))
         self.rail_motion.add(ch.t, rail)
         if sol.spin is not None and len(sol.spin):
+            # continuous along the run (a program frame that turns 270 deg while the tool does not
+            # is a 270 deg range, not -180 .. 180): unwrapped from the previous sample's spin
+            spin = np.unwrap(np.concatenate([[self.spin_last if self.spin_first is not None else sol.spin[0]],
+                                             sol.spin]))[1:]
             if self.spin_first is None:
-                self.spin_first = float(sol.spin[0])
-            self.spin_min = min(self.spin_min, float(sol.spin.min()))
-            self.spin_max = max(self.spin_max, float(sol.spin.max()))
+                self.spin_first = float(spin[0])
+            self.spin_last = float(spin[-1])
+            self.spin_min = min(self.spin_min, float(spin.min()))
+            self.spin_max = max(self.spin_max, float(spin.max()))
         stepped = sol.manipulability > 0
         if stepped.any():
             self.manip_min = min(self.manip_min, float(sol.manipulability[stepped].min()))
@@ -218,7 +224,7 @@ class ReportBuilder:
         }
         if self.settings.orientation_error == "axis":  # the 5-D task: error_orientation is the tool axis's
             out["free_spin"] = {
-                "spin_deg": {"min": math.degrees(self.spin_min), "max": math.degrees(self.spin_max)},
+                "spin_deg": {"min": math.degrees(self.spin_min), "max": math.degrees(self.spin_max)},  # unwrapped
                 "spin_start_deg": math.degrees(self.spin_first or 0.0),
                 "spin_start": "start solve" if self.settings.spin_start is None else "--spin-start",
                 "tool_axis_deg": {"max": math.degrees(self.rot.max), "rms": math.degrees(self.rot.rms(n))},
