@@ -61,7 +61,19 @@ Warn = Callable[[str], None]
 
 def uses_tool_vector(path: str | Path) -> bool:
     """Whether any line's code part has an ``A3=``, ``B3=`` or ``C3=`` word (a whole-file scan;
-    an unreadable file is False: the reader then reports it)."""
+    an unreadable file is False: the reader then reports it). A file without any ``=`` (every
+    plain RS274 program: its grammar has none) is answered from a byte search, without decoding
+    lines."""
+    try:
+        with open(path, "rb") as fh:
+            while True:
+                block = fh.read(1 << 22)
+                if not block:
+                    return False
+                if b"=" in block:
+                    break
+    except OSError:
+        return False
     try:
         for line in read_lines(path):
             if "=" in line and "3" in line and any(a.name in ORIVECT for a in assign.split(line)[1]):
