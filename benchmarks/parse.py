@@ -1,6 +1,15 @@
 """Front-end throughput: parse + interpret a generated 200,000-block CAM-like program.
 
-Prints blocks/s (target >= 50,000 on one core). Run: ``python benchmarks/parse.py [BLOCKS]``.
+The program is held in memory as the bytes of its file (reading the file is not timed) and read
+twice in the same process:
+
+- the reader as the pipeline uses it (``redundpost.inputs.rs274.reader``, ``runs=True``): plain
+  blocks through the compiled scanner into :class:`~redundpost.program.Moves` columns;
+- the baseline, the per-line path alone (Lark grammar + modal interpreter, one Segment per
+  block: the reader of before issue 15), on the first ``BLOCKS / 10`` lines (it is linear).
+
+Prints both rates and their ratio (target >= 400,000 blocks/s). The compiled kernel is loaded (or
+compiled, the first time) before timing. Run: ``python benchmarks/parse.py [BLOCKS]``.
 """
 
 from __future__ import annotations
@@ -12,6 +21,8 @@ from collections.abc import Iterator
 
 from redundpost.inputs.rs274.interpreter import interpret
 from redundpost.inputs.rs274.parser import parse_lines
+from redundpost.inputs.rs274.reader import read_bytes
+from redundpost.program import Moves
 
 
 def program(blocks: int) -> Iterator[str]:
@@ -28,11 +39,27 @@ def program(blocks: int) -> Iterator[str]:
 def main(blocks: int = 200_000) -> float:
     """Time parse + interpret of ``blocks`` blocks; return and print blocks/s."""
     lines = list(program(blocks))
+    data = ("\n".join(lines) + "\n").encode()
+    sum(1 for _ in read_bytes(data[:4096], runs=True))  # load the compiled kernel
+    best = math.inf
+    for _ in range(3):  # best of 3: the machine is shared
+        started = time.perf_counter()
+        rows = sum(len(item) if isinstance(item, Moves) else 1 for item in read_bytes(data, runs=True))
+        best = min(best, time.perf_counter() - started)
+    rate = blocks / best
     started = time.perf_counter()
-    items = sum(1 for _ in interpret(parse_lines(lines)))
-    elapsed = time.perf_counter() - started
-    rate = blocks / elapsed
-    print(f"{blocks} blocks, {items} segments/events in {elapsed:.2f} s: {rate:,.0f} blocks/s")
+    n_seg = sum(1 for _ in read_bytes(data))
+    expanded = blocks / (time.perf_counter() - started)
+    few = lines[: max(2, blocks // 10)]
+    sum(1 for _ in interpret(parse_lines(few[:100])))  # build the Lark parser before timing
+    started = time.perf_counter()
+    n_base = sum(1 for _ in interpret(parse_lines(few)))
+    base = len(few) / (time.perf_counter() - started)
+    print(f"baseline (Lark + interpreter per line): {len(few)} blocks, {n_base} segments/events: {base:,.0f} blocks/s")
+    print(f"{blocks} blocks, {rows} segments/events in {best:.2f} s (best of 3): {rate:,.0f} blocks/s "
+          f"(ratio to the baseline {rate / base:.1f})")
+    print(f"the same expanded to one Segment object per block ({n_seg} items, what readers that do not take "
+          f"runs get): {expanded:,.0f} blocks/s (ratio {expanded / base:.1f})")
     return rate
 
 

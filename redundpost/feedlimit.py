@@ -265,7 +265,7 @@ def plan(src, machine, settings, inputs=None, ipo_s: float | None = None, budget
     stuck: set[int] = set()
     for run in range(1, MAX_RUNS + 1):
         util = AxisUtilisation(machine)
-        for step in solve(sample(read_program(src, None, machine, inputs), machine, ipo, budget=budget,
+        for step in solve(sample(read_program(src, None, machine, inputs, runs=True), machine, ipo, budget=budget,
                                  caps=caps or None),
                           machine, s, str(src)):
             if step.solution is not None:

@@ -17,7 +17,7 @@ from redundpost.solver.settings import ClikSettings
 from redundpost.errors import UsageError
 from redundpost.inputs import InputSettings
 from redundpost.inputs import read_program as read_dialect
-from redundpost.program import Event, Segment
+from redundpost.program import Event, Moves, Segment
 from redundpost.machine.joints import MachineJoints
 from redundpost.machine.model import Machine
 from redundpost.path.budget import Budget
@@ -48,14 +48,16 @@ def input_settings(machine: Machine | None, opts: InputOptions) -> InputSettings
 
 
 def read_program(path: str | Path, warn: Callable[[str], None] | None = None, machine: Machine | None = None,
-                 opts: InputOptions | None = None) -> Iterator[Segment | Event]:
+                 opts: InputOptions | None = None, runs: bool = False) -> Iterator[Segment | Event | Moves]:
     """Segments and events of a program file, in program order (SI units), in the dialect of
-    ``opts`` (detected by default); ``machine`` gives the home pose and the joint space."""
+    ``opts`` (detected by default); ``machine`` gives the home pose and the joint space.
+    ``runs=True``: straight moves may come as :class:`~redundpost.program.Moves` runs (for
+    :func:`sample`, which reads their columns)."""
     opts = opts or InputOptions()
-    return read_dialect(path, opts.dialect, input_settings(machine, opts), warn)
+    return read_dialect(path, opts.dialect, input_settings(machine, opts), warn, runs)
 
 
-def sample(items: Iterable[Segment | Event], machine: Machine, ipo_s: float | None = None,
+def sample(items: Iterable[Segment | Event | Moves], machine: Machine, ipo_s: float | None = None,
            chunk_size: int = 8192, budget: Budget | None = None, caps: dict | None = None) -> Iterator[SampleChunk]:
     """Desired TCP poses of a motion stream at the IPO clock (machine's, or ``ipo_s`` in s);
     joint moves are timed by the machine's joint speed limits. ``budget`` refuses programs over
@@ -65,11 +67,13 @@ def sample(items: Iterable[Segment | Event], machine: Machine, ipo_s: float | No
                           JointTiming.from_machine(machine), budget)
 
 
-def scale_feed(items: Iterable[Segment | Event], factor: float) -> Iterator[Segment | Event]:
+def scale_feed(items: Iterable[Segment | Event | Moves], factor: float) -> Iterator[Segment | Event | Moves]:
     """A feed override: every programmed feed (G94) times ``factor``, every G93 block time divided
     by it; rapids (the machine's rapid speed), joint moves and dwells are kept."""
     for item in items:
-        if isinstance(item, Segment) and item.kind in ("line", "arc"):
+        if isinstance(item, Moves):  # NaN (no feed, no duration; rapids have neither) stays NaN
+            item = replace(item, feed=item.feed * factor, duration=item.duration / factor)
+        elif isinstance(item, Segment) and item.kind in ("line", "arc"):
             if item.feed is not None:
                 item = replace(item, feed=item.feed * factor)
             elif item.duration is not None:
@@ -85,7 +89,7 @@ def sample_file(path: str | Path, machine: Machine, ipo_s: float | None = None,
 
     ``feed_scale`` != 1 applies :func:`scale_feed` (tune's robustness term runs a second feed);
     ``caps``: feed caps per source line (:mod:`redundpost.feedlimit`)."""
-    items = read_program(path, warn, machine, opts)
+    items = read_program(path, warn, machine, opts, runs=True)
     if feed_scale != 1.0:
         items = scale_feed(items, feed_scale)
     return sample(items, machine, ipo_s, chunk_size, caps=caps)

@@ -13,12 +13,23 @@ Joint moves (``kind="joint"``, and a ``"start"`` that gives a posture) also carr
 Cartesian blocks after a joint move continue from the pose it reached. The sampler moves a joint
 segment joint-linearly (every axis from ``q_start`` to ``q_end`` in step), timed by the joint speed
 limits; the CLIK loop starts from wherever it ends.
+
+Runs of straight moves may come as one :class:`Moves` item (columns instead of one object per
+block: the rs274 reader's compiled path for plain ``G0``/``G1`` blocks). A ``Moves`` item stands
+for exactly the :class:`Segment` objects :meth:`Moves.segments` yields, in order; readers yield
+them only to a caller that asked (``read_program(..., runs=True)``), and :func:`expand` turns a
+stream with runs into the plain Segment/Event stream for every other consumer.
 """
 
 from __future__ import annotations
 
+import math
+
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import Literal, Protocol, Sequence
+
+import numpy as np
 
 Pose = tuple[float, float, float, float, float, float]
 """x, y, z in m; a, b, c in rad (KUKA ABC)."""
@@ -77,6 +88,54 @@ class Segment:
     q_start: Joints | None = None
     q_end: Joints | None = None
     filled: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True, eq=False)
+class Moves:
+    """Consecutive ``"rapid"`` / ``"line"`` segments as columns (n rows, SI as :class:`Segment`).
+
+    - ``rapid`` (n,) bool: G0 (else G1);
+    - ``start``, ``end`` (n, 6): poses (m, rad); row i's end is row i + 1's start;
+    - ``line``, ``column`` (n,) int64: source line and column of the motion word;
+    - ``feed`` (n,) m/s and ``duration`` (n,) s: NaN where the Segment has None.
+    """
+
+    rapid: np.ndarray
+    start: np.ndarray
+    end: np.ndarray
+    line: np.ndarray
+    column: np.ndarray
+    feed: np.ndarray
+    duration: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.line)
+
+    def __getitem__(self, rows: slice) -> "Moves":
+        """The run of rows ``rows`` (a slice)."""
+        return Moves(self.rapid[rows], self.start[rows], self.end[rows], self.line[rows], self.column[rows],
+                     self.feed[rows], self.duration[rows])
+
+    def segments(self) -> Iterator[Segment]:
+        """The Segment of each row, equal to the one the interpreter builds for that block."""
+        nan = math.isnan
+        for rapid, start, end, line, column, feed, duration in zip(
+                self.rapid.tolist(), self.start.tolist(), self.end.tolist(), self.line.tolist(),
+                self.column.tolist(), self.feed.tolist(), self.duration.tolist()):
+            if rapid:
+                yield Segment("rapid", tuple(start), tuple(end), line, column)  # type: ignore[arg-type]
+            else:
+                yield Segment("line", tuple(start), tuple(end), line, column,  # type: ignore[arg-type]
+                              feed=None if nan(feed) else feed, duration=None if nan(duration) else duration)
+
+
+def expand(items: Iterable[Segment | Event | Moves]) -> Iterator[Segment | Event]:
+    """The stream with every :class:`Moves` run replaced by its segments."""
+    for item in items:
+        if isinstance(item, Moves):
+            yield from item.segments()
+        else:
+            yield item
 
 
 class JointSpace(Protocol):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -172,3 +174,176 @@ def test_a_utf8_byte_order_mark_is_skipped(tmp_path) -> None:
     blocks = list(parse_file(path))
     assert [(b.words[0].letter, b.words[0].value) for b in blocks] == [("G", 0.0), ("G", 1.0)]
     assert blocks[0].words[1].column == 4  # columns count from after the mark
+
+
+# --- the compiled reader (inputs/rs274/reader.py + scan.py) against the per-line Lark path -----
+
+from redundpost.inputs.rs274 import reader as fast_reader  # noqa: E402
+from redundpost.inputs.rs274.parser import parse_file  # noqa: E402
+from redundpost.program import Moves, expand  # noqa: E402
+
+_BLANK = st.sampled_from(["", " ", "\t", "  ", " \t"])
+_EDGE_NUMBER = st.sampled_from(["1.", ".5", "+.5", "-0", "-0.0", "00012.500", "007", "0.000", "+10", "-.001", "5.",
+                                "123456789012345", "1234567890123456", "0.1234567890123456789", "999999.999999",
+                                "0.000000000000000000001", "99999999.9", "1000000.0"])
+_PLAIN_NUMBER = st.integers(0, 9).flatmap(lambda k: _EDGE_NUMBER if k == 0 else st.one_of(
+    st.integers(-9999, 9999).map(str),
+    st.decimals(-5000, 5000, places=3, allow_nan=False, allow_infinity=False).map(str),
+    st.floats(-1e4, 1e4, allow_nan=False).map(lambda v: f"{v:.{abs(hash(v)) % 9}f}")))
+_BAD_NUMBER = st.sampled_from(["1e3", "1.5E-2", "1.2.3", "+ 1", ".", "-", "9" * 20, "1" + "0" * 12, "1000000.5",
+                               "0.00000000000000000000001", "5" * 13, "1000000000.5"])
+_NUMBER = st.integers(0, 30).flatmap(lambda k: _BAD_NUMBER if k == 0 else _PLAIN_NUMBER)
+_LETTER = st.one_of(st.sampled_from(list("GXYZABCFgxyzabcfXXYYZ")), st.sampled_from(list("XYZGF")),
+                    st.sampled_from(list("MSTIRPen")))
+
+
+@st.composite
+def _word(draw: st.DrawFn, letter: str) -> str:
+    if letter in "Gg":
+        usual = draw(st.integers(0, 7))
+        return letter + draw(st.sampled_from(["0", "1", "00", "01", "1.0", "0.0", "-0", "+1"] if usual else
+                                             ["2", "91", "90", "1.5", "20", "21", "93", "94", "4", "3"]))
+    number = draw(_NUMBER)
+    if letter in "Ff" and draw(st.integers(0, 7)):
+        number = number.lstrip("+-") or "1"  # feeds mostly >= 0
+    return letter + draw(_BLANK) + number
+
+
+@st.composite
+def _words(draw: st.DrawFn) -> list[str]:
+    """Mostly distinct plain letters in any order and case, now and then a repeated or other one."""
+    letters = draw(st.lists(st.sampled_from("GXYZABCF"), unique=True, max_size=8))
+    letters = [c.lower() if draw(st.integers(0, 5)) == 0 else c for c in draw(st.permutations(letters))]
+    if draw(st.integers(0, 6)) == 0:
+        letters.insert(draw(st.integers(0, len(letters))), draw(_LETTER))
+    return [draw(_word(c)) for c in letters]
+
+
+@st.composite
+def _line(draw: st.DrawFn) -> str:
+    kind = draw(st.integers(0, 30))
+    if kind == 0:  # anything the grammar may or may not accept
+        return draw(CAM_TEXT)
+    if kind in (1, 2):
+        return draw(st.sampled_from(["", "  \t", "%", "(comment)", "; note", "M3 S1000", "G91", "G90", "G20",
+                                     "G21", "G93", "G94", "G2 X1 Y1 R5", "G3 X0 Y0 I-1 J0", "G4 P0.5",
+                                     "/G1 X1", "G1 X1 X2", "G0 G1 X1", "N12345678901234567 G1", "N1.5 X1",
+                                     "X1 (c) Y2", "G1 X1 ; end", "\u00e9 G1", "G1 X\u00e91", "#1=2", "M30", "M2",
+                                     "G1 F-5", "G1 F0 X1", "F0", "G80", "G1 X1\r", "G1 X1\r\r", "G1\rX1",
+                                     "G53 G1 X1", "O100 sub", "G1 X[1]", "x1y2z3", "G01X1Y1", "N 7 X1",
+                                     "G1 F-0.5", "F-1", "G0 X1 F-2", "G1 X1 F0.0", "G93 G1 X1", "G94"]))
+    words = draw(_words())
+    head = draw(st.sampled_from(["", "", "", "N10 ", "n 20", "N0007", "/", " "]))
+    seps = [draw(_BLANK) for _ in words]
+    return head + "".join(s + w for s, w in zip(seps, words)) + draw(_BLANK)
+
+
+_START = st.sampled_from(["G0 X0 Y0 Z0 A0 B0 C0 F100", "G1 X1 Y2 Z3 A4 B5 C6 F600", "N1 G21 G90 G94 F1000\nG0 X1 Y2 Z3 A0 B90 C0",
+                          "G20 F10\nG0 X0 Y0 Z0 A0 B0 C0\nG91", "G93\nG1 X0 Y0 Z0 A0 B0 C0 F2", "%\nG0 X0 Y0 Z0 A0 B0 C0 F50",
+                          "G1 X1 F300", ""])
+
+
+def _outcome(make) -> tuple[list, list[str], tuple[str, int, int] | None]:
+    """Items, warnings and the error (message, line, column) of reading through ``make(warn)``."""
+    items: list = []
+    warnings: list[str] = []
+    try:
+        for item in make(warnings.append):
+            items.append(item)
+    except GcodeError as err:
+        return items, warnings, (str(err), err.line, err.column)
+    return items, warnings, None
+
+
+def _both(tmp_path_factory, data: bytes, initial=None):
+    path = tmp_path_factory.mktemp("prog") / "p.nc"
+    path.write_bytes(data)
+    lark = _outcome(lambda warn: interpret(parse_file(path), str(path), initial, warn))
+    fast = _outcome(lambda warn: fast_reader.read_file(path, initial, warn, fast=True))
+    return lark, fast
+
+
+@settings(max_examples=300, deadline=None)
+@given(_START, st.lists(_line(), max_size=14), st.sampled_from(["\n", "\r\n"]), st.booleans(), st.booleans())
+def test_compiled_reader_equals_the_lark_path(tmp_path_factory, start: str, lines: list[str], end: str,
+                                              home: bool, final_newline: bool) -> None:
+    """Random programs (plain blocks, comments, N numbers, lower case, blanks, signs, leading and
+    trailing dots, exponents, long numbers, block delete, %, bad lines): the compiled reader gives
+    the per-line Lark path's segments and events, warnings and error text, line and column."""
+    text = end.join([*start.split("\n"), *lines]) + (end if final_newline else "")
+    initial = (0.5, 0.0, 1.0, 0.0, math.pi / 2, 0.0) if home else None
+    lark, fast = _both(tmp_path_factory, text.encode("utf-8"), initial)
+    assert fast == lark
+
+
+@st.composite
+def _plain_line(draw: st.DrawFn) -> str:
+    """A line the compiled path reads (or, now and then, a mode change it hands over)."""
+    if draw(st.integers(0, 12)) == 0:
+        return draw(st.sampled_from(["G91", "G90", "G20", "G21", "G93 G1 X1 F3", "G94", "M3 (spindle)", "", "G2 X0 Y1 R1"]))
+    letters = draw(st.permutations(draw(st.lists(st.sampled_from("XYZABCGF"), unique=True, max_size=8))))
+    words = []
+    for c in letters:
+        if c == "G":
+            number = draw(st.sampled_from(["0", "1", "01", "00", "1.", "+1", "-0"]))
+        elif c == "F":
+            number = draw(_PLAIN_NUMBER).lstrip("+-") or "1"
+        else:
+            number = draw(_PLAIN_NUMBER)
+        words.append((c.lower() if draw(st.integers(0, 4)) == 0 else c) + draw(_BLANK) + number)
+    head = draw(st.sampled_from(["", "", "N5 ", "n0012", "N 3"]))
+    return head + "".join(draw(_BLANK) + w for w in words) + draw(_BLANK)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.sampled_from(["G0 X0 Y0 Z0 A0 B0 C0 F100", "G1 X1 Y2 Z3 A4 B5 C6 F600", "N1 G21 G90 G94 F1000\nG0 X1 Y2 Z3 A0 B90 C0",
+                        "G20 F10\nG0 X0 Y0 Z0 A0 B0 C0\nG91", "G93\nG1 X0 Y0 Z0 A0 B0 C0 F2\nG94 F100", "G1 X1 F300"]),
+       st.lists(_plain_line(), min_size=5, max_size=40), st.booleans())
+def test_compiled_reader_equals_the_lark_path_on_plain_programs(tmp_path_factory, start: str, lines: list[str],
+                                                                home: bool) -> None:
+    """Long runs of plain blocks (the compiled path's own input) with mode changes among them."""
+    initial = (0.5, 0.0, 1.0, 0.0, math.pi / 2, 0.0) if home else None
+    lark, fast = _both(tmp_path_factory, "\n".join([start, *lines]).encode(), initial)
+    assert fast == lark
+
+
+@pytest.mark.parametrize("data", [
+    b"G0 X0 Y0 Z0 A0 B0 C0 F100\nG1 X1\n\xff G1 X2\nG1 X3\n",  # not UTF-8 after plain lines
+    b"\xef\xbb\xbfG0 X0 Y0 Z0 A0 B0 C0\nG1 X1 F10\n",  # byte order mark
+    b"%\nG0 X0 Y0 Z0 A0 B0 C0\nG1 X1 F10\n%\nG1 X(bad\n",  # after the closing %: not read
+    b"%\nG0 X0 Y0 Z0 A0 B0 C0\nG1 X1 F10\nG1 X2\n",  # no closing %
+    b"G0 X0 Y0 Z0 A0 B0 C0\nG1 X1 F10\nM30\nG1 X2\nG1 X(\n",  # after the end: warned, the bad line too
+    b"G0 X0 Y0 Z0 A0 B0 C0\nG1 X1 F10\nG1 X1e3\n",  # exponent: the grammar's message
+    b"G0 X0 Y0 Z0 A0 B0 C0\nG1 X1\n",  # G1 with no feed
+    b"G0 X0 Y0 Z0 A0 B0 C0\nG1 F10 X1\nG1 X10000000000\n",  # out of range
+    b"G0 X0 Y0 Z0 A0 B0 C0\nG1 F10 X1\nG54 X2\nG1 X3\n",  # a warning between plain runs
+    b"G0 X0 Y0 Z0 A0 B0 C0 F1\nG1 X1" + b" " * (1 << 20) + b"\nG1 X2\n",  # a line over the limit
+    b"G0 X0 Y0 Z0 A0 B0 C0 F1\nN123456789012345 G1 X1\nN1234567890123456 G1 X2\n",  # N digits limit
+    b"G0 X0 Y0 Z0 A0 B0 C0 F1\nG1 X1\nG1 X2 Y1.0000000000000002 Z99999999999999999\n",  # > 2^53 digits
+])
+def test_compiled_reader_edge_cases(tmp_path_factory, data: bytes) -> None:
+    lark, fast = _both(tmp_path_factory, data)
+    assert fast == lark
+
+
+def test_compiled_reader_across_pieces_and_runs(tmp_path_factory) -> None:
+    """A program over several 1 MiB pieces and many Moves runs, with non-plain lines here and there:
+    the same stream; with ``runs=True`` the plain blocks come as Moves that expand to it."""
+    lines = ["N1 G21 G90 G94 (start)", "G0 X500 Y0 Z800 A0 B90 C0"]
+    for i in range(3, 60000):
+        lines.append(f"N{i} G1 X{500 + math.cos(i / 500) * 200:.3f} Y{math.sin(i / 500) * 200:.3f} "
+                     f"Z{800 + (i % 50) * 0.01:.3f} A{(i % 7) * 0.5:.2f} B90 C{-180 + i % 3600 / 10:.1f} F{1200 + i % 7}")
+        if i % 9973 == 0:
+            lines.append("G91 G1 X0.1 (incremental)\nG90")
+        if i % 12345 == 0:
+            lines.append("M8")
+    data = ("\r\n".join(lines) + "\r\n").encode()
+    assert len(data) > 3 * fast_reader.CHUNK_BYTES
+    lark, fast = _both(tmp_path_factory, data)
+    assert fast == lark and lark[2] is None
+    path = tmp_path_factory.mktemp("prog") / "p.nc"
+    path.write_bytes(data)
+    items = list(fast_reader.read_file(path, runs=True))
+    moves = [it for it in items if isinstance(it, Moves)]
+    assert sum(len(m) for m in moves) > 59000 and max(len(m) for m in moves) == fast_reader.ROWS
+    assert list(expand(items)) == lark[0]

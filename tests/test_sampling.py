@@ -406,3 +406,78 @@ def test_stream_is_lazy_and_buffer_bounded() -> None:
     assert consumed < 3 * law.lookahead  # a window of blocks, not the whole program
     rest = sum(len(ch.t) for ch in it)
     assert consumed > 5000 and rest > 0
+
+
+# --- runs of moves (program.Moves, the rs274 reader's compiled path) ---------------------------
+
+
+def _program_bytes(blocks: int) -> bytes:
+    """A dense program with everything the runs have to carry through: feeds changing, rapids,
+    G93 blocks, repeated (zero-length) blocks, rotation-only blocks, comments and M words inside."""
+    out = ["G21 G90 G94 F600", "G0 X0 Y0 Z0 A0 B0 C0"]
+    for i in range(blocks):
+        x, y = 20 * math.cos(i / 40), 20 * math.sin(i / 40)
+        if i % 97 == 0:
+            out.append(f"G0 X{x:.3f} Y{y:.3f} Z5")
+        elif i % 131 == 0:
+            out.append(f"G1 X{x:.3f} Y{y:.3f} Z0 F{300 + i % 500}")
+        elif i % 53 == 0:
+            out.append(f"X{x:.3f} Y{y:.3f}" if i % 2 else f"A{i % 30}")  # repeat of the pose / rotation only
+        elif i % 211 == 0:
+            out.append(f"G93 G1 X{x:.3f} Y{y:.3f} F{50 + i % 7}\nG94 F700")
+        else:
+            out.append(f"G1 X{x:.3f} Y{y:.3f} Z{(i % 10) * 0.01:.2f} C{(i % 90) * 0.1:.1f}")
+        if i % 401 == 0:
+            out.append(f"(comment {i})\nM8")
+    return ("\n".join(out) + "\n").encode()
+
+
+@pytest.mark.parametrize("lookahead", [4096, 64, 7])
+def test_moves_runs_sample_exactly_like_their_segments(lookahead: int) -> None:
+    """The sampler reads a Moves run's columns: the samples and events are bit-identical to those of
+    the same blocks as Segment objects (batches split where runs cross them, so the same windows)."""
+    from redundpost.inputs.rs274.reader import read_bytes
+    from redundpost.program import Moves
+
+    data = _program_bytes(5000)
+    runs = list(read_bytes(data, runs=True))
+    assert sum(isinstance(item, Moves) for item in runs) >= 10
+    law = replace(LAW, lookahead=lookahead)
+    a = sample_all(runs, law)
+    b = sample_all(list(read_bytes(data)), law)
+    for key in ("t", "p", "R", "line", "v", "block_end", "omega"):
+        assert np.array_equal(getattr(a, key), getattr(b, key)), key
+    assert a.events == b.events and len(a.events) == 26
+
+
+def test_lookahead_passes_equal_the_python_loops() -> None:
+    """The compiled look-ahead passes against the two loops written out in Python (their
+    definition): equal to the bit on random limits, including 0, inf and tiny reaches."""
+    from redundpost.path.timelaw import _passes
+
+    def loops(lim: list[float], reach: list[float], v_in: float) -> list[float]:
+        for j in range(len(reach) - 1, -1, -1):
+            lim[j] = min(lim[j], (lim[j + 1] ** 2 + reach[j]) ** 0.5)
+        lim[0] = v_in
+        for j in range(len(reach)):
+            lim[j + 1] = min(lim[j + 1], (lim[j] ** 2 + reach[j]) ** 0.5)
+        return lim
+
+    rng = np.random.default_rng(15)
+    for _ in range(50):
+        n = 1000
+        lim = np.concatenate([[0.3], rng.random(n - 1) * rng.choice([1e-3, 1.0, 10.0, np.inf], n - 1), [0.0]])
+        lim[rng.random(n + 1) < 0.2] = 0.0
+        reach = rng.random(n) * rng.choice([1e-12, 1e-5, 1e-2, 1.0], n)
+        expected = loops(lim.tolist(), reach.tolist(), 0.3)
+        _passes(lim, reach, 0.3, 2.0, 0.5)
+        assert lim.tolist() == expected
+
+
+def test_feed_scale_of_runs_equals_that_of_their_segments() -> None:
+    from redundpost.inputs.rs274.reader import read_bytes
+    from redundpost.pipeline import scale_feed
+    from redundpost.program import expand
+
+    data = _program_bytes(800)
+    assert list(expand(scale_feed(read_bytes(data, runs=True), 1.3))) == list(scale_feed(read_bytes(data), 1.3))

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from redundpost.errors import UsageError
-from redundpost.program import Event, JointSpace, Pose, Segment
+from redundpost.program import Event, JointSpace, Moves, Pose, Segment, expand
 
 DETECT_LINES = 1000
 """Lines looked at by :func:`detect`."""
@@ -69,17 +69,18 @@ class InputSettings:
     ijk_tool_vector: bool = False  # RS274: I J K of G0/G1 blocks are the tool vector (--ijk-tool-vector)
 
 
-Reader = Callable[[str | Path, InputSettings, Warn | None], Iterator[Segment | Event]]
+Reader = Callable[[str | Path, InputSettings, Warn | None], Iterator[Segment | Event | Moves]]
+"""A reader may yield :class:`~redundpost.program.Moves` runs; :func:`read_program` expands them
+unless its caller takes them (``runs=True``)."""
 
 
-def _rs274(path: str | Path, settings: InputSettings, warn: Warn | None) -> Iterator[Segment | Event]:
+def _rs274(path: str | Path, settings: InputSettings, warn: Warn | None) -> Iterator[Segment | Event | Moves]:
     from redundpost.inputs.rs274 import toolvector
-    from redundpost.inputs.rs274.interpreter import interpret
-    from redundpost.inputs.rs274.parser import parse_file
+    from redundpost.inputs.rs274.reader import read_file
 
     if settings.ijk_tool_vector or toolvector.uses_tool_vector(path):
         return toolvector.read_file(path, settings.initial, warn, settings.ijk_tool_vector)
-    return interpret(parse_file(path), str(path), settings.initial, warn)
+    return read_file(path, settings.initial, warn, runs=True)
 
 
 def _kukacnc(path: str | Path, settings: InputSettings, warn: Warn | None) -> Iterator[Segment | Event]:
@@ -150,11 +151,14 @@ def _check_ijk(path: str | Path, resolved: str, ijk_tool_vector: bool) -> str:
 
 
 def read_program(path: str | Path, dialect: str = "auto", settings: InputSettings | None = None,
-                 warn: Warn | None = None) -> Iterator[Segment | Event]:
-    """Segments and events of a program file in the given (or detected) dialect, lazily."""
+                 warn: Warn | None = None, runs: bool = False) -> Iterator[Segment | Event | Moves]:
+    """Segments and events of a program file in the given (or detected) dialect, lazily;
+    ``runs=True``: runs of straight moves may come as :class:`~redundpost.program.Moves` items
+    (the sampler reads their columns), otherwise every block is one Segment."""
     settings = settings or InputSettings()
     reader = DIALECTS[_check_ijk(path, resolve_dialect(path, dialect), settings.ijk_tool_vector)]
-    return reader(path, settings, warn)
+    items = reader(path, settings, warn)
+    return items if runs else expand(items)
 
 
 __all__ = ["CHOICES", "DIALECTS", "TOOL_VECTOR", "InputSettings", "detect", "read_program", "resolve_dialect",

@@ -38,7 +38,7 @@ from redundpost.path.budget import Budget
 from redundpost.path.tracker import PathTracker
 from redundpost.path.joint_path import expand_joint_moves
 from redundpost.pipeline import InputOptions, read_program, sample, solve
-from redundpost.program import Event, Segment
+from redundpost.program import Event, Segment, expand
 from redundpost.quality import html
 from redundpost.quality.trace import Recording
 from redundpost.quality.status import PoseSteps, StatusSummary, StatusTable, line_durations
@@ -359,9 +359,9 @@ def _run(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
     # One parse feeds both the sampler and the emitted-path check (itertools.tee keeps only the
     # segments between the two: the sampler's look-ahead ahead of the check, memory stays flat).
     start: dict[str, Any] = {}
-    to_sampler, to_check = itertools.tee(_note_start(read_program(src, warn, m, cs.inputs), start))
+    to_sampler, to_check = itertools.tee(_note_start(read_program(src, warn, m, cs.inputs, runs=True), start))
     prismatic = np.array([a.kind == "prismatic" for a in sorted(m.axes, key=lambda a: a.q_index)])
-    check = _EmittedCheck(m, expand_joint_moves(to_check, m.fk_batch, prismatic), record, cs.verdict,
+    check = _EmittedCheck(m, expand_joint_moves(expand(to_check), m.fk_batch, prismatic), record, cs.verdict,
                           s.orientation_error == "axis")
     pending: list = []  # events not yet written: (global sample index, Event)
     t_prev: float | None = None

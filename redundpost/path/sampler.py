@@ -51,7 +51,7 @@ from typing import Iterable, Iterator
 import numpy as np
 
 from redundpost.errors import GcodeError
-from redundpost.program import Event, Segment
+from redundpost.program import Event, Moves, Segment
 from redundpost.path.budget import Budget
 from redundpost.path.geometry import arc_geometry
 from redundpost.path.scurve import evaluate as scurve_evaluate
@@ -131,12 +131,40 @@ def _scalars(segs: list[Segment]) -> np.ndarray:
                       s.normal, s.clockwise, s.turns, s.line) for s in segs], dtype=float).reshape(-1, 22)
 
 
-def _prepare(raw: list[tuple[Segment, list[Event]]], carry: list[Event], law: TimeLaw) -> tuple[_Blocks, list[Event]]:
+def _moves_table(m: Moves) -> np.ndarray:
+    """The :func:`_scalars` rows of a run of straight moves, from its columns."""
+    bad = ~m.rapid & ~(m.feed > 0) & ~(m.duration > 0)
+    if bad.any():  # the per-segment checks, for the rows that can fail them
+        k = int(np.flatnonzero(bad)[0])
+        _check(next(itertools.islice(m.segments(), k, None)))
+    tab = np.zeros((len(m), 22))
+    tab[:, 0:6], tab[:, 6:12] = m.start, m.end
+    tab[:, 15] = np.where(m.rapid, _KIND["rapid"], _KIND["line"])
+    tab[:, 16], tab[:, 17], tab[:, 18], tab[:, 21] = m.feed, m.duration, 2, m.line
+    return tab
+
+
+def _table(raw: list[tuple[Segment | Moves, list[Event]]]) -> np.ndarray:
+    """One :func:`_scalars` row per block of ``raw`` (segments and runs of moves, in order)."""
+    parts: list[np.ndarray] = []
+    segs: list[Segment] = []
+    for item, _ in raw:
+        if isinstance(item, Moves):
+            if segs:
+                parts.append(_scalars(segs))
+                segs = []
+            parts.append(_moves_table(item))
+        else:
+            _check(item)
+            segs.append(item)
+    if segs:
+        parts.append(_scalars(segs))
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+
+def _prepare(raw: list[tuple[Segment | Moves, list[Event]]], carry: list[Event], law: TimeLaw) -> tuple[_Blocks, list[Event]]:
     """Vectorised per-block geometry and speed limits; returns kept blocks and events left over."""
-    segs = [s for s, _ in raw]
-    for s in segs:
-        _check(s)
-    tab = _scalars(segs)
+    tab = _table(raw)
     start, end, center = tab[:, 0:6], tab[:, 6:12], tab[:, 12:15]
     kind = tab[:, 15]
     is_dwell, is_rapid, is_arc = kind == _KIND["dwell"], kind == _KIND["rapid"], kind == _KIND["arc"]
@@ -195,13 +223,20 @@ def _prepare(raw: list[tuple[Segment, list[Event]]], carry: list[Event], law: Ti
              rot_only=rot_only, is_arc=is_arc, t_in=t_in, t_out=t_out, kw=kw,
              line=tab[:, 21].astype(np.int64),
              **{k: arc[k] for k in ("base", "ei", "ej", "r0", "r1", "th0", "dth", "dh", "en")})
-    events: list[list[Event]] = []
-    pending = list(carry)
-    for (_, ev), kept in zip(raw, keep.tolist()):
-        pending.extend(ev)
-        if kept:
-            events.append(pending)
-            pending = []
+    # the events before each block go with the first kept block at or after it (sparse: most
+    # blocks have none)
+    kept = np.flatnonzero(keep)
+    events: list[list[Event]] = [[] for _ in range(len(kept))]
+    pending: list[Event] = []
+    rows, evs = ([0], [carry]) if carry else ([], [])
+    row = 0
+    for item, ev in raw:
+        if ev:
+            rows.append(row)
+            evs.append(ev)
+        row += len(item) if isinstance(item, Moves) else 1
+    for slot, ev in zip(np.searchsorted(kept, rows).tolist(), evs):
+        (events[slot] if slot < len(kept) else pending).extend(ev)
     blocks = _Blocks({k: v[keep] for k, v in a.items()}, events)
     return blocks, pending
 
@@ -413,14 +448,15 @@ def _sample_joint(move: _JointMove, t_end: float, law: TimeLaw, joints: JointTim
     return T1
 
 
-def _read(items: Iterable[Segment | Event], law: TimeLaw, out: _Chunker,
+def _read(items: Iterable[Segment | Event | Moves], law: TimeLaw, out: _Chunker,
           tail: list[Event]) -> Iterator[_Blocks | _JointMove]:
     """Consume the item stream: the start sample goes to ``out``, motion blocks come out in batches.
 
     Events before the start attach to sample 0; events left after the last block go to ``tail``.
     """
     batch = max(1, law.lookahead // 2)
-    raw: list[tuple[Segment, list[Event]]] = []
+    raw: list[tuple[Segment | Moves, list[Event]]] = []
+    rows = 0  # blocks in raw
     pending: list[Event] = []
     carry: list[Event] = []
     started = False
@@ -428,6 +464,9 @@ def _read(items: Iterable[Segment | Event], law: TimeLaw, out: _Chunker,
         if isinstance(item, Event):
             pending.append(item)
         elif not started:
+            if isinstance(item, Moves):
+                raise GcodeError("motion before the start pose is known", line=int(item.line[0]),
+                                 column=int(item.column[0]))
             if item.kind != "start":
                 raise GcodeError("motion before the start pose is known", line=item.line, column=item.column)
             out.events.extend((0, e) for e in pending)
@@ -435,19 +474,29 @@ def _read(items: Iterable[Segment | Event], law: TimeLaw, out: _Chunker,
             started = True
             out.parts.append(_start_sample(item))
             out.pending += 1
-        elif item.kind == "joint":
+        elif isinstance(item, Segment) and item.kind == "joint":
             if raw:
                 blocks, carry = _prepare(raw, carry, law)
-                raw = []
+                raw, rows = [], 0
                 yield blocks
             yield _JointMove(item, carry + pending)  # type: ignore[misc]
             carry, pending = [], []
         else:
+            # batches of exactly ``batch`` blocks, runs of moves split where needed: the same
+            # batches as the segments one by one, so the same look-ahead windows and results
+            while isinstance(item, Moves) and rows + len(item) > batch:
+                head, item = item[:batch - rows], item[batch - rows:]
+                raw.append((head, pending))
+                pending = []
+                blocks, carry = _prepare(raw, carry, law)
+                raw, rows = [], 0
+                yield blocks
             raw.append((item, pending))
             pending = []
-            if len(raw) >= batch:
+            rows += len(item) if isinstance(item, Moves) else 1
+            if rows >= batch:
                 blocks, carry = _prepare(raw, carry, law)
-                raw = []
+                raw, rows = [], 0
                 yield blocks
     if raw:
         blocks, carry = _prepare(raw, carry, law)
@@ -455,7 +504,7 @@ def _read(items: Iterable[Segment | Event], law: TimeLaw, out: _Chunker,
     tail.extend(carry + pending)
 
 
-def sample_program(items: Iterable[Segment | Event], law: TimeLaw, chunk_size: int = 8192,
+def sample_program(items: Iterable[Segment | Event | Moves], law: TimeLaw, chunk_size: int = 8192,
                    joints: JointTiming | None = None, budget: Budget | None = None) -> Iterator[SampleChunk]:
     """Sample the program at the IPO clock; yields chunks of ``chunk_size`` samples (the last shorter).
 
@@ -530,7 +579,7 @@ class Plan:
     longest_s: float
 
 
-def plan_program(items: Iterable[Segment | Event], law: TimeLaw, joints: JointTiming | None = None,
+def plan_program(items: Iterable[Segment | Event | Moves], law: TimeLaw, joints: JointTiming | None = None,
                  budget: Budget | None = None) -> Plan:
     """The same planning as :func:`sample_program` (look-ahead, profiles, block end times, grid
     counts, joint moves), without evaluating a sample: cost per block, not per sample, so

@@ -46,10 +46,12 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from redundpost.path.scurve import profiles as scurve_profiles
 from redundpost.path.scurve import reach
+from redundpost.solver.jit import kernel  # the numba cache locator (a utility: it imports numba only)
 
 # motion modes for the corner rule; only equal modes below _ORIENT may carry speed
 _FEED, _INVERSE, _RAPID, _ORIENT, _DWELL = 0, 1, 2, 3, 4
@@ -123,11 +125,11 @@ def _junction_limits(b: _Blocks, law: TimeLaw) -> np.ndarray:
     return np.where((m0 == m1) & (m0 < _ORIENT) & smooth, v, 0.0)
 
 
-def _plan(b: _Blocks, v_in: float, law: TimeLaw) -> list[float]:
+def _plan(b: _Blocks, v_in: float, law: TimeLaw) -> np.ndarray:
     """Junction speeds v[0..n] (v[0] = v_in, v[n] = 0) by a backward then a forward pass."""
     n = len(b)
-    lim = [v_in] + _junction_limits(b, law).tolist() + [0.0]
     if law.path_jerk is not None:  # S-curves: the jerk-limited reach (redundpost.path.scurve)
+        lim = [v_in] + _junction_limits(b, law).tolist() + [0.0]
         S, acc, jerk = b.a["S"].tolist(), b.a["acc"].tolist(), b.a["jerk"].tolist()
         for j in range(n - 1, -1, -1):
             if lim[j] > lim[j + 1]:
@@ -136,14 +138,54 @@ def _plan(b: _Blocks, v_in: float, law: TimeLaw) -> list[float]:
         for j in range(n):
             if lim[j + 1] > lim[j]:
                 lim[j + 1] = min(lim[j + 1], reach(lim[j], S[j], acc[j], jerk[j]))
-        return lim
-    reach2 = (2.0 * b.a["acc"] * b.a["S"]).tolist()  # v_out^2 - v_in^2 bound per block
-    for j in range(n - 1, -1, -1):
+        return np.array(lim)
+    lim_a = np.concatenate([[v_in], _junction_limits(b, law), [0.0]])
+    reach2 = 2.0 * b.a["acc"] * b.a["S"]  # v_out^2 - v_in^2 bound per block
+    if n >= COMPILED_MIN_BLOCKS:
+        _passes(lim_a, reach2, v_in, 2.0, 0.5)
+        return lim_a
+    return np.array(_passes_python(lim_a.tolist(), reach2.tolist(), v_in))
+
+
+COMPILED_MIN_BLOCKS = 1024
+"""Look-ahead buffers of at least this many blocks are planned by the compiled :func:`_passes`,
+smaller ones by :func:`_passes_python` (the same numbers; a short program does not pay the kernel's
+load)."""
+
+
+def _passes_python(lim: list[float], reach2: list[float], v_in: float) -> list[float]:
+    """The two look-ahead passes of the trapezoid law: backward
+    ``lim[j] = min(lim[j], sqrt(lim[j + 1]^2 + reach2[j]))`` (the speed block j can enter with and
+    still reach lim[j + 1]), then forward from v_in."""
+    for j in range(len(reach2) - 1, -1, -1):
         lim[j] = min(lim[j], (lim[j + 1] ** 2 + reach2[j]) ** 0.5)
     lim[0] = v_in
-    for j in range(n):
+    for j in range(len(reach2)):
         lim[j + 1] = min(lim[j + 1], (lim[j] ** 2 + reach2[j]) ** 0.5)
     return lim
+
+
+_pow = numba.types.ExternalFunction("pow", numba.types.float64(numba.types.float64, numba.types.float64))
+"""The C library's ``pow``, which Python's ``**`` calls: ``x ** 2`` and ``x ** 0.5`` through it
+give Python's values to the bit (``x * x`` and ``sqrt`` differ from them in the last bit for about
+1 value in 1000 here)."""
+
+
+@kernel
+def _passes(lim, reach2, v_in, two, half):  # pragma: no cover - compiled
+    """:func:`_passes_python` in place, operation for operation (``min`` keeps its first argument
+    unless the second is smaller). ``two`` and ``half`` are arguments, not constants, so the
+    compiler cannot turn ``pow`` into ``x * x`` / ``sqrt``."""
+    n = len(reach2)
+    for j in range(n - 1, -1, -1):
+        x = _pow(_pow(lim[j + 1], two) + reach2[j], half)
+        if x < lim[j]:
+            lim[j] = x
+    lim[0] = v_in
+    for j in range(n):
+        x = _pow(_pow(lim[j], two) + reach2[j], half)
+        if x < lim[j + 1]:
+            lim[j + 1] = x
 
 
 def _lookahead(stream: Iterator[_Blocks], law: TimeLaw) -> Iterator[tuple[_Blocks, np.ndarray, np.ndarray]]:

@@ -335,32 +335,55 @@ def _explain_number(text: str, index: int) -> str:
     return "number without a word letter (spaces inside a number are not supported)"
 
 
+class ProgramLines:
+    """The program-level rules across lines (blank lines, ``%``) for one program, line by line."""
+
+    def __init__(self, file: str = "<input>") -> None:
+        self.file = file
+        self.seen_block = False
+        self.percent_open = False
+        self.closed = False  # the closing % was read: nothing after it is read
+
+    def block(self, raw: str, number: int) -> Block | None:
+        """The block of line ``number`` (line end optional), or None (blank, ``%``)."""
+        text = raw.rstrip("\r\n")
+        if not text.strip(" \t"):
+            return None
+        block = parse_line(text, number, self.file)
+        if block.percent:
+            if self.percent_open:
+                self.closed = True
+                return None
+            if self.seen_block:
+                column = text.index("%") + 1
+                raise GcodeError("'%' is only allowed as the first line and, when the program starts "
+                                 "with one, as its closing line", self.file, number, column)
+            self.percent_open = True
+            self.seen_block = True
+            return None
+        self.seen_block = True
+        return block
+
+    def finish(self, last: int) -> None:
+        """At the end of the input (``last``: the number of lines read): a missing closing ``%``."""
+        if self.percent_open and not self.closed:
+            raise GcodeError("program starts with '%' but has no closing '%' line", self.file, last + 1, 1)
+
+
 def parse_lines(lines: Iterable[str], file: str = "<input>") -> Iterator[Block]:
     """Parse lines (line ends optional) into blocks, lazily; handles blank lines and ``%``.
 
     Raises :class:`~redundpost.errors.GcodeError` at the first malformed line.
     """
-    seen_block = False
-    percent_open = False
+    rules = ProgramLines(file)
     number = 0
     for number, raw in enumerate(lines, start=1):
-        text = raw.rstrip("\r\n")
-        if not text.strip(" \t"):
-            continue
-        block = parse_line(text, number, file)
-        if block.percent:
-            if percent_open:
-                return
-            if seen_block:
-                column = text.index("%") + 1
-                raise GcodeError("'%' is only allowed as the first line and, when the program starts "
-                                 "with one, as its closing line", file, number, column)
-            percent_open = True
-        else:
+        block = rules.block(raw, number)
+        if rules.closed:
+            return
+        if block is not None:
             yield block
-        seen_block = True
-    if percent_open:
-        raise GcodeError("program starts with '%' but has no closing '%' line", file, number + 1, 1)
+    rules.finish(number)
 
 
 def parse_text(text: str, file: str = "<input>") -> Iterator[Block]:
@@ -384,17 +407,28 @@ def read_lines(path: str | Path) -> Iterator[str]:
     A missing or unreadable file is a :class:`~redundpost.errors.RedundpostError` naming it.
     """
     name = str(path)
-    try:
-        handle = open(path, "rb")  # noqa: SIM115 - closed in the finally below
-    except OSError as err:
-        raise RedundpostError(f"{name}: cannot read file: {err.strerror or err}") from None
+    handle = open_binary(path)
     try:
         for number, raw in enumerate(_read_raw(handle, name), start=1):
             if number == 1 and raw.startswith(b"\xef\xbb\xbf"):
                 raw = raw[3:]  # a UTF-8 byte order mark, as Windows CAM posts often write
-            yield _decode(raw, name, number)
+            yield decode_line(raw, name, number)
     finally:
         handle.close()
+
+
+def open_binary(path: str | Path) -> object:
+    """The file opened for binary reading; RedundpostError naming it when it cannot be."""
+    try:
+        return open(path, "rb")  # noqa: SIM115 - the caller closes it
+    except OSError as err:
+        raise RedundpostError(f"{path}: cannot read file: {err.strerror or err}") from None
+
+
+def line_too_long(name: str, number: int) -> GcodeError:
+    """The error of a line longer than :data:`MAX_LINE_BYTES`."""
+    return GcodeError(f"line longer than {MAX_LINE_BYTES:,} bytes (the limit for one line)",
+                      name, number, MAX_LINE_BYTES + 1)
 
 
 def _read_raw(handle: object, name: str) -> Iterator[bytes]:
@@ -407,14 +441,13 @@ def _read_raw(handle: object, name: str) -> Iterator[bytes]:
                 return
             number += 1
             if len(raw) > MAX_LINE_BYTES:
-                raise GcodeError(f"line longer than {MAX_LINE_BYTES:,} bytes (the limit for one line)",
-                                 name, number, MAX_LINE_BYTES + 1)
+                raise line_too_long(name, number)
             yield raw
     except OSError as err:
         raise RedundpostError(f"{name}: cannot read file: {err.strerror or err}") from None
 
 
-def _decode(raw: bytes, name: str, number: int) -> str:
+def decode_line(raw: bytes, name: str, number: int) -> str:
     """Decode one line as UTF-8; the error names the column of the first bad byte."""
     try:
         return raw.decode("utf-8")
