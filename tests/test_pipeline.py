@@ -76,3 +76,25 @@ def test_tiny_cam_blocks_hold_the_programmed_feed(tmp_path: Path) -> None:
     chunk = sample_file_all(src, m)
     assert chunk.t[-1] == pytest.approx(0.425, abs=1e-9)
     assert chunk.v.max() == pytest.approx(0.05, rel=1e-12)
+
+
+def test_a_large_rs274_file_samples_as_through_the_per_line_path(tmp_path: Path) -> None:
+    """A file over the compiled reader's threshold: the pipeline reads it as Moves runs, and its
+    samples equal those of the per-line path (Lark + interpreter, one Segment per block)."""
+    from redundpost.inputs.rs274.interpreter import interpret
+    from redundpost.inputs.rs274.parser import parse_file
+    from redundpost.inputs.rs274.reader import FAST_MIN_BYTES
+    from redundpost.path.sampler import concat_chunks
+    from redundpost.pipeline import sample
+
+    lines = ["G21 G90 G94 F3000 (dense)", "G0 X1500 Y0 Z1200 A0 B90 C0"]
+    lines += [f"G1 X{1500 + 0.5 * k:.1f} Y{(k % 40) * 0.25:.2f} C{(k % 20) * 0.05:.2f}" for k in range(4000)]
+    path = tmp_path / "dense.nc"
+    path.write_text("\n".join(lines) + "\nM30\n")
+    assert path.stat().st_size >= FAST_MIN_BYTES
+    m = load_machine("kr500-rail")
+    fast = sample_file_all(path, m)
+    slow = concat_chunks(list(sample(interpret(parse_file(path), str(path)), m, chunk_size=65536)))
+    for key in ("t", "p", "R", "line", "v", "block_end", "omega"):
+        assert np.array_equal(getattr(fast, key), getattr(slow, key)), key
+    assert fast.events == slow.events and len(fast.events) == 2
