@@ -200,7 +200,7 @@ def _prepare(raw: list[tuple[Segment | Moves, list[Event]]], carry: list[Event],
     timed = ~np.isnan(dur) & ~is_dwell
     prog_v = np.where(timed, S / np.where(timed, dur, 1.0),
                       np.where(rot_only, np.inf, np.where(is_rapid, law.rapid_speed, feed)))
-    vj = np.full(len(segs), np.inf)  # speed cap of the junction into each block
+    vj = np.full(len(tab), np.inf)  # speed cap of the junction into each block
     if law.caps:  # feed held back where an axis cannot follow (redundpost.feedlimit)
         capped = [law.caps.get(int(x), (np.inf, np.inf, np.inf)) for x in tab[:, 21]]
         vcap = np.minimum(vcap, np.array([c[0] for c in capped]))
