@@ -91,15 +91,22 @@ def main(argv: list[str] | None = None) -> int:
     if "parse" not in skip:
         try:
             text = run("parse.py")
-            t.add("parse + interpret (200k dense blocks)", number(r"([\d,]+) blocks/s", text), "blocks/s", 400_000, ">=")
+            ratio, base = number(r"ratio to the baseline ([\d.]+)", text), number(r"baseline .*?: ([\d,]+) blocks/s", text)
+            t.add("parse + interpret (200k dense blocks)", number(r"best of 3\): ([\d,]+) blocks/s", text), "blocks/s",
+                  400_000, ">=", f"(x{ratio:.0f} the per-line Lark path's {base:,.0f} blocks/s)")
+            text = run("parse_kukacnc.py")
+            ratio = number(r"ratio to rs274 ([\d.]+)", text)
+            t.add("parse + interpret, KUKA.CNC (200k blocks, X1= on each)", number(r"kukacnc: .*?([\d,]+) blocks/s", text),
+                  "blocks/s", None, ">=", f"(ratio to the rs274 per-line path {ratio:.2f})")
         except Exception as e:  # noqa: BLE001 - reported in the table, exit code 1
             t.error("parse + interpret", e)
 
     if "sample" not in skip:
         try:
             text = run("sample.py")
-            blocks_s = number(r"\(([\d,]+) blocks/s\)", text)
-            t.add("sampling (20k short G1 blocks)", 1e6 / blocks_s, "us/block", 2.0, "<=")
+            us, base = number(r"best of 3\).*?([\d.]+) us/block", text), number(r"baseline .*?([\d.]+) us/block", text)
+            t.add("sampling (20k short G1 blocks, Moves runs)", us, "us/block", 2.0, "<=",
+                  f"(one Segment per block: {base:.2f} us/block)")
         except Exception as e:  # noqa: BLE001
             t.error("sampling", e)
 

@@ -1,8 +1,16 @@
-"""Sampler throughput: samples per second on a generated long program.
+"""Sampler throughput: samples and blocks per second on a generated long program.
 
 20,000 short G1 blocks (2 mm, feed 0.1 m/s, gentle heading and orientation changes, every 40th
-block a sharp corner), sampled at 4 ms; then the same with the S-curve time law, its rate as a
-ratio to the trapezoid's measured in the same process. Run: ``python benchmarks/sample.py [blocks]``.
+block a sharp corner), sampled at 4 ms, fed to the sampler twice in the same process:
+
+- as the rs274 reader hands plain blocks to it: :class:`~redundpost.program.Moves` runs of 2,048
+  blocks (columns), with the comments between them as events;
+- the baseline: the same blocks as one :class:`~redundpost.program.Segment` object each (the stream
+  of before issue 15, and what readers without runs give).
+
+Both give the same samples (checked here). Prints samples/s, us per block (target <= 2) and the
+ratio; then the S-curve time law (issue 14) on the runs, its rate as a ratio to the trapezoid's
+measured in the same process. Run: ``python benchmarks/sample.py [blocks]``.
 """
 
 from __future__ import annotations
@@ -12,10 +20,14 @@ import sys
 import time
 from typing import Iterator
 
-from redundpost.program import Event, Segment
+import numpy as np
+
+from redundpost.program import Event, Moves, Segment
 from redundpost.machine.model import load_machine
-from redundpost.path.sampler import sample_program
+from redundpost.path.sampler import concat_chunks, sample_program
 from redundpost.path.timelaw import TimeLaw
+
+RUN = 2048
 
 
 def program(n: int) -> Iterator[Segment | Event]:
@@ -33,26 +45,58 @@ def program(n: int) -> Iterator[Segment | Event]:
         pose = end
 
 
-def _best(items: list, law: TimeLaw) -> tuple[int, float]:
-    best, samples = math.inf, 0
+def as_runs(items: list[Segment | Event]) -> list[Segment | Event | Moves]:
+    """The same stream with each stretch of line segments (up to RUN) as one Moves item."""
+    out: list[Segment | Event | Moves] = []
+    group: list[Segment] = []
+
+    def flush() -> None:
+        if group:
+            n = len(group)
+            out.append(Moves(np.zeros(n, bool), np.array([s.start for s in group]), np.array([s.end for s in group]),
+                             np.array([s.line for s in group]), np.array([s.column for s in group]),
+                             np.array([s.feed for s in group], float), np.full(n, np.nan)))
+            group.clear()
+
+    for item in items:
+        if isinstance(item, Segment) and item.kind == "line":
+            group.append(item)
+            if len(group) == RUN:
+                flush()
+        else:
+            flush()
+            out.append(item)
+    flush()
+    return out
+
+
+def timed(items: list, law: TimeLaw) -> tuple[float, int]:
+    best = math.inf
     for _ in range(3):  # best of 3: the machine is shared
         t0 = time.perf_counter()
         samples = 0
         for chunk in sample_program(items, law):
             samples += len(chunk.t)
         best = min(best, time.perf_counter() - t0)
-    return samples, best
+    return best, samples
 
 
 def main(n: int = 20_000) -> None:
     m = load_machine("kr500-rail")
+    law = TimeLaw.from_machine(m)
     items = list(program(n))  # generated beforehand: the figure is the sampler's alone
-    samples, best = _best(items, TimeLaw.from_machine(m))
+    runs = as_runs(items)
+    a, b = concat_chunks(list(sample_program(runs, law))), concat_chunks(list(sample_program(items, law)))
+    assert all(np.array_equal(getattr(a, k), getattr(b, k)) for k in ("t", "p", "R", "v", "line")), "not the same samples"
+    base, samples = timed(items, law)
+    best, samples = timed(runs, law)
+    print(f"baseline (one Segment per block): {n} blocks -> {samples} samples in {base:.3f} s: "
+          f"{samples / base:,.0f} samples/s ({n / base:,.0f} blocks/s, {base / n * 1e6:.2f} us/block)")
     print(f"{n} blocks -> {samples} samples in {best:.3f} s (best of 3): {samples / best:,.0f} samples/s "
-          f"({n / best:,.0f} blocks/s)")
+          f"({n / best:,.0f} blocks/s, {best / n * 1e6:.2f} us/block; ratio to the baseline {base / best:.2f})")
     # the S-curve time law (issue 14) on the same blocks, in the same process: its plan is longer
     # (jerk-limited ramps), so the rate per sample and per block are both given against the above
-    s2, b2 = _best(items, TimeLaw.from_machine(m.with_time_law(True)))
+    b2, s2 = timed(runs, TimeLaw.from_machine(m.with_time_law(True)))
     print(f"S-curve (path jerk {m.path_jerk * 1e3:g} mm/s^3): {s2} samples in {b2:.3f} s: {s2 / b2:,.0f} "
           f"samples/s, {(s2 / b2) / (samples / best):.2f} x the trapezoid's samples/s, "
           f"{best / b2:.2f} x its blocks/s")
