@@ -211,7 +211,7 @@ def _prepare(raw: list[tuple[Segment | Moves, list[Event]]], carry: list[Event],
         o_jerk = law.path_jerk * law.orient_acc / law.path_acc
         jerk = np.where(rot_only, o_jerk * (acc / law.orient_acc) ** 1.5, law.path_jerk * (acc / law.path_acc) ** 1.5)
     else:
-        jerk = np.full(len(segs), np.nan)
+        jerk = np.full(len(tab), np.nan)
     mode = np.where(is_dwell, _DWELL, np.where(rot_only, _ORIENT,
                     np.where(is_rapid, _RAPID, np.where(timed, _INVERSE, _FEED))))
     t_in = np.where(is_arc[:, None], arc["arc_tin"], line_dir)
