@@ -453,7 +453,7 @@ def test_moves_runs_sample_exactly_like_their_segments(lookahead: int) -> None:
 def test_lookahead_passes_equal_the_python_loops() -> None:
     """The compiled look-ahead passes against the two loops written out in Python (their
     definition): equal to the bit on random limits, including 0, inf and tiny reaches."""
-    from redundpost.path.timelaw import _passes
+    from redundpost.path.timelaw import _passes, _passes_python
 
     def loops(lim: list[float], reach: list[float], v_in: float) -> list[float]:
         for j in range(len(reach) - 1, -1, -1):
@@ -470,6 +470,7 @@ def test_lookahead_passes_equal_the_python_loops() -> None:
         lim[rng.random(n + 1) < 0.2] = 0.0
         reach = rng.random(n) * rng.choice([1e-12, 1e-5, 1e-2, 1.0], n)
         expected = loops(lim.tolist(), reach.tolist(), 0.3)
+        assert _passes_python(lim.tolist(), reach.tolist(), 0.3) == expected
         _passes(lim, reach, 0.3, 2.0, 0.5)
         assert lim.tolist() == expected
 
@@ -481,3 +482,35 @@ def test_feed_scale_of_runs_equals_that_of_their_segments() -> None:
 
     data = _program_bytes(800)
     assert list(expand(scale_feed(read_bytes(data, runs=True), 1.3))) == list(scale_feed(read_bytes(data), 1.3))
+
+
+def _mixed_program() -> list:
+    """Arcs (three planes, helical, full turns), dwells, rotation-only and G93 blocks, rapids and
+    dense short lines: every branch of the per-sample evaluation."""
+    from redundpost.inputs.rs274.interpreter import interpret
+    from redundpost.inputs.rs274.parser import parse_text
+
+    lines = ["G21 G90 G94 F1200", "G0 X0 Y0 Z0 A0 B0 C0", "G1 X10 F600", "G3 X10 Y10 I0 J5 Z2",
+             "G18 G2 X20 Z2 I5 K0", "G19 G3 Y0 Z2 J-5 K0 P2", "G17", "G4 P0.2", "G1 A10", "G1 C-5 B3",
+             "G93 G1 X30 Y5 F20", "G94 F900"]
+    lines += [f"G1 X{30 + 0.3 * k:.2f} Y{5 + math.sin(k / 9):.4f} A{10 + k % 5}" for k in range(3000)]
+    lines += ["G0 Z50", "G1 X0 Y0 Z0 F3000", "G2 X0 Y0 I10 J0"]
+    return list(interpret(parse_text("\n".join(lines))))
+
+
+def test_compiled_samples_equal_the_numpy_evaluation(monkeypatch) -> None:
+    """The compiled per-sample kernel against the vectorised numpy evaluation it replaces: the same
+    bytes for every array, on a program with every kind of block."""
+    from redundpost.path import sampler, timelaw
+
+    items = _mixed_program()
+    law = replace(LAW, lookahead=512)
+    monkeypatch.setattr(sampler, "COMPILED_MIN_SAMPLES", 0)
+    monkeypatch.setattr(timelaw, "COMPILED_MIN_BLOCKS", 0)
+    compiled = sample_all(items, law)
+    monkeypatch.setattr(sampler, "COMPILED_MIN_SAMPLES", 1 << 60)
+    monkeypatch.setattr(timelaw, "COMPILED_MIN_BLOCKS", 1 << 60)
+    reference = sample_all(items, law)
+    assert len(compiled) > 20000
+    for key in ("t", "p", "R", "line", "v", "block_end", "omega"):
+        assert getattr(compiled, key).tobytes() == getattr(reference, key).tobytes(), key

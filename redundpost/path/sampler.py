@@ -38,6 +38,14 @@ into the start sample's q.
 
 S-curves: with ``law.path_jerk`` set the blocks' s(t) is the jerk-limited profile of
 :mod:`redundpost.path.scurve` (joint moves keep their trapezoid); the geometry is the same.
+
+Input: the stream may hold :class:`~redundpost.program.Moves` runs (the rs274 reader's plain
+blocks as columns); their rows enter the block table directly, in batches of exactly the size the
+same blocks as Segment objects would make (so the look-ahead windows and the samples are the same).
+Speed (issue 15): per-block work is vectorised over a batch (arc geometry only for arc rows); the
+per-sample evaluation of trapezoid blocks reads one stacked per-block table (:class:`_PerBlock`)
+and, for pieces of :data:`COMPILED_MIN_SAMPLES` samples or more, runs compiled (:func:`_samples`,
+the numpy expressions operation for operation: tests compare the bytes of both).
 """
 
 from __future__ import annotations
@@ -54,6 +62,7 @@ from redundpost.errors import GcodeError
 from redundpost.program import Event, Moves, Segment
 from redundpost.path.budget import Budget
 from redundpost.path.geometry import arc_geometry
+from redundpost.solver.jit import kernel  # the numba cache locator (a utility: it imports numba only)
 from redundpost.path.scurve import evaluate as scurve_evaluate
 from redundpost.rotations import abc_to_matrix, log3, skew
 from redundpost.path.timelaw import (_DWELL, _FEED, _INVERSE, _ORIENT, _RAPID, TimeLaw, _Blocks,
@@ -120,6 +129,7 @@ def _check(seg: Segment) -> None:
 
 
 _KIND = {"rapid": 0, "line": 1, "arc": 2, "dwell": 3}
+_NONE: tuple[Event, ...] = ()  # the events of a block that has none
 _NO_CENTRE = (0.0, 0.0, 0.0)
 
 
@@ -162,6 +172,23 @@ def _table(raw: list[tuple[Segment | Moves, list[Event]]]) -> np.ndarray:
     return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
 
+def _arc_rows(p0: np.ndarray, p1: np.ndarray, center: np.ndarray, tab: np.ndarray, is_arc: np.ndarray) -> dict[str, np.ndarray]:
+    """:func:`arc_geometry` of the arc rows (row by row the same numbers), zeros in the others
+    (their values are never read: every use is masked by ``is_arc``)."""
+    rows = np.flatnonzero(is_arc)
+    if len(rows) == len(tab):
+        return arc_geometry(p0, p1, center, tab[:, 18].astype(np.int64), tab[:, 19] != 0, tab[:, 20])
+    n = len(tab)
+    sub = arc_geometry(p0[rows], p1[rows], center[rows], tab[rows, 18].astype(np.int64), tab[rows, 19] != 0,
+                       tab[rows, 20])
+    out = {}
+    for key, v in sub.items():
+        full = np.zeros((n, *v.shape[1:]))
+        full[rows] = v
+        out[key] = full
+    return out
+
+
 def _prepare(raw: list[tuple[Segment | Moves, list[Event]]], carry: list[Event], law: TimeLaw) -> tuple[_Blocks, list[Event]]:
     """Vectorised per-block geometry and speed limits; returns kept blocks and events left over."""
     tab = _table(raw)
@@ -179,7 +206,7 @@ def _prepare(raw: list[tuple[Segment | Moves, list[Event]]], carry: list[Event],
     RK = R0 @ K
     RKK = RK @ K
 
-    arc = arc_geometry(p0, p1, center, tab[:, 18].astype(np.int64), tab[:, 19] != 0, tab[:, 20])
+    arc = _arc_rows(p0, p1, center, tab, is_arc)
     d = p1 - p0
     line_len = np.linalg.norm(d, axis=1)
     line_dir = d / np.where(line_len > 0, line_len, 1.0)[:, None]
@@ -226,7 +253,7 @@ def _prepare(raw: list[tuple[Segment | Moves, list[Event]]], carry: list[Event],
     # the events before each block go with the first kept block at or after it (sparse: most
     # blocks have none)
     kept = np.flatnonzero(keep)
-    events: list[list[Event]] = [[] for _ in range(len(kept))]
+    events: list[list[Event]] = [_NONE] * len(kept)  # type: ignore[list-item]  # shared, never changed
     pending: list[Event] = []
     rows, evs = ([0], [carry]) if carry else ([], [])
     row = 0
@@ -236,8 +263,11 @@ def _prepare(raw: list[tuple[Segment | Moves, list[Event]]], carry: list[Event],
             evs.append(ev)
         row += len(item) if isinstance(item, Moves) else 1
     for slot, ev in zip(np.searchsorted(kept, rows).tolist(), evs):
-        (events[slot] if slot < len(kept) else pending).extend(ev)
-    blocks = _Blocks({k: v[keep] for k, v in a.items()}, events)
+        if slot < len(kept):
+            events[slot] = [*events[slot], *ev]
+        else:
+            pending.extend(ev)
+    blocks = _Blocks(a if len(kept) == len(keep) else {k: v[keep] for k, v in a.items()}, events)
     return blocks, pending
 
 
@@ -267,27 +297,31 @@ def _sample_batch(b: _Blocks, prof: dict[str, np.ndarray], T0: np.ndarray, T1: n
                   ipo: float, lo: np.ndarray, ngrid: np.ndarray, first: np.ndarray,
                   total: int) -> Iterator[dict[str, np.ndarray]]:
     """Samples of consecutive blocks (grid times inside each block, then its end), in pieces."""
+    per_block = None if "Ta" in prof else _PerBlock(b, prof, T0, T1)  # trapezoids (not S-curves)
     for s0 in range(0, total, _PIECE):
         idx = np.arange(s0, min(total, s0 + _PIECE))
         bi = np.searchsorted(first, idx, side="right") - 1
         k = idx - first[bi]
         is_end = k >= ngrid[bi]
         t = np.where(is_end, T1[bi], (lo[bi] + k) * ipo)
-        yield _evaluate(b, prof, bi, t, is_end, T0, T1)
+        if per_block is None:
+            yield _evaluate(b, prof, bi, t, is_end, T0, T1)
+        elif len(bi) >= COMPILED_MIN_SAMPLES:
+            yield _evaluate_compiled(b, per_block, bi, t, is_end)
+        else:
+            yield _evaluate_trapezoid(b, per_block, bi, t, is_end)
 
 
 def _evaluate(b: _Blocks, prof: dict[str, np.ndarray], bi: np.ndarray, t: np.ndarray,
               is_end: np.ndarray, T0: np.ndarray, T1: np.ndarray) -> dict[str, np.ndarray]:
-    """Pose, speed of each sample from its block's time law (all vectorised over samples)."""
+    """Pose, speed of each sample of S-curve blocks (all vectorised over samples; trapezoid blocks:
+    :func:`_evaluate_trapezoid`)."""
     a = b.a
     T = prof["T"][bi]
     span = T1[bi] - T0[bi]  # equals T up to the < _EPS_T grid snap of the block end
     tau = np.where(is_end, T, (t - T0[bi]) * (T / np.where(span > 0, span, 1.0)))
-    if "Ta" in prof:  # S-curve
-        s, sdot = scurve_evaluate(tau, {k: prof[k][bi] for k in ("v0", "vc", "Ta", "Tc", "ja", "ka", "jd", "kd")},
-                                  a["jerk"][bi], a["S"][bi])
-    else:
-        s, sdot = _trapezoid(tau, {k: prof[k][bi] for k in ("v0", "vc", "v1", "ta", "tc")}, a["acc"][bi], a["S"][bi])
+    s, sdot = scurve_evaluate(tau, {k: prof[k][bi] for k in ("v0", "vc", "Ta", "Tc", "ja", "ka", "jd", "kd")},
+                              a["jerk"][bi], a["S"][bi])
     sdot = np.where(is_end, prof["v1"][bi], sdot)  # the planned junction speed, exactly
     S = a["S"][bi]
     u = np.where(is_end, 1.0, np.clip(s / np.where(S > 0, S, 1.0), 0.0, 1.0))
@@ -303,16 +337,151 @@ def _evaluate(b: _Blocks, prof: dict[str, np.ndarray], bi: np.ndarray, t: np.nda
     return dict(t=t, p=p, R=R, line=a["line"][bi], v=v, block_end=is_end, omega=omega)
 
 
-def _trapezoid(tau: np.ndarray, q: dict[str, np.ndarray], acc: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """s(tau), ds/dtau of the trapezoid: accelerate over ta, cruise over tc, then decelerate."""
-    v0, vc, ta, tc = q["v0"], q["vc"], q["ta"], q["tc"]
-    sa = v0 * ta + 0.5 * acc * ta * ta
+class _PerBlock:
+    """What :func:`_evaluate` reads of each block, stacked so one gather per kind serves all of it
+    (a row per quantity), and the trapezoid terms that depend on the block alone computed once per
+    block (the same operations in the same order as per sample: the same numbers)."""
+
+    NAMES = ("T1", "T0", "T", "v0", "vc", "ta", "tc", "acc", "S", "theta", "v1", "sa", "sc", "half_acc", "S_safe")
+
+    def __init__(self, b: _Blocks, prof: dict[str, np.ndarray], T0: np.ndarray, T1: np.ndarray) -> None:
+        a = b.a
+        v0, vc, ta, tc, acc, S = prof["v0"], prof["vc"], prof["ta"], prof["tc"], a["acc"], a["S"]
+        sa = v0 * ta + 0.5 * acc * ta * ta
+        self.f = np.stack([T1, T0, prof["T"], v0, vc, ta, tc, acc, S, a["theta"], prof["v1"], sa,
+                           sa + vc * tc, 0.5 * acc, np.where(S > 0, S, 1.0)])
+        n = len(S)
+        self.pose = np.concatenate([a["p0"], a["p1"], a["R0"].reshape(n, 9), a["RK"].reshape(n, 9),
+                                    a["RKK"].reshape(n, 9)], axis=1)
+        self.flags = np.stack([a["trans"], a["rot_only"], a["is_arc"]])
+
+
+COMPILED_MIN_SAMPLES = 4096
+"""Pieces of at least this many samples are evaluated by the compiled :func:`_samples`, smaller ones
+by :func:`_evaluate_trapezoid` (the same numbers; a short program does not pay the kernel's load)."""
+
+
+def _evaluate_compiled(b: _Blocks, per: _PerBlock, bi: np.ndarray, t: np.ndarray,
+                       is_end: np.ndarray) -> dict[str, np.ndarray]:
+    """:func:`_evaluate_trapezoid` through the compiled :func:`_samples` (the arc positions, rare in
+    dense programs, vectorised)."""
+    a = b.a
+    n = len(bi)
+    p, R, v, omega, u = np.empty((n, 3)), np.empty((n, 3, 3)), np.empty(n), np.empty(n), np.empty(n)
+    _samples(bi, t, is_end, per.f, per.pose, per.flags, a["R1"], p, R, v, omega, u)
+    arc = per.flags[2, bi] & ~is_end
+    if np.any(arc):
+        p[arc] = _arc_positions(a, bi[arc], u[arc])
+    return dict(t=t, p=p, R=R, line=a["line"][bi], v=v, block_end=is_end, omega=omega)
+
+
+@kernel
+def _samples(bi, t, is_end, f, pose, flags, R1, p, R, v, omega, u_out):  # pragma: no cover - compiled
+    """Per sample i of block b = bi[i] (rows of ``f``: :attr:`_PerBlock.NAMES`): tau, the trapezoid
+    s(tau) and ds/dtau, progress u = s / S, position p0 + u (p1 - p0), rotation
+    R0 + sin(u theta) R0 K + (1 - cos(u theta)) R0 K^2 (Rodrigues), path speed and rotation rate;
+    a block end is exactly the block's end pose and planned junction speed. The numpy expressions
+    this replaces, operation for operation (``np.clip`` and ``np.maximum``'s rules for NaN kept), so
+    the numbers are the same."""
+    for i in range(len(bi)):
+        b = bi[i]
+        T1, T0, T = f[0, b], f[1, b], f[2, b]
+        v0, vc, ta, tc, acc, S = f[3, b], f[4, b], f[5, b], f[6, b], f[7, b], f[8, b]
+        theta, v1, sa, sc, half_acc, S_safe = f[9, b], f[10, b], f[11, b], f[12, b], f[13, b], f[14, b]
+        end = is_end[i]
+        if end:
+            tau = T
+        else:
+            span = T1 - T0
+            tau = (t[i] - T0) * (T / (span if span > 0 else 1.0))
+        t1 = tau - ta
+        t2 = tau - ta - tc
+        if tau < ta:
+            s = v0 * tau + half_acc * tau * tau
+            sdot = v0 + acc * tau
+        elif t2 < 0:
+            s = sa + vc * t1
+            sdot = vc
+        else:
+            s = sc + vc * t2 - half_acc * t2 * t2
+            sdot = vc - acc * t2
+        if not math.isnan(s):  # np.clip(s, 0, S)
+            s = s if s > 0.0 else 0.0
+            s = s if s < S else S
+        if not (sdot >= 0.0 or math.isnan(sdot)):  # np.maximum(sdot, 0)
+            sdot = 0.0
+        if end:
+            sdot = v1
+            u = 1.0
+        else:
+            u = s / S_safe
+            if not math.isnan(u):  # np.clip(u, 0, 1)
+                u = u if u > 0.0 else 0.0
+                u = u if u < 1.0 else 1.0
+        u_out[i] = u
+        if end:
+            for k in range(3):
+                p[i, k] = pose[b, 3 + k]
+            for r in range(3):
+                for c in range(3):
+                    R[i, r, c] = R1[b, r, c]
+        else:
+            for k in range(3):
+                p0 = pose[b, k]
+                p[i, k] = p0 + u * (pose[b, 3 + k] - p0)
+            ang = u * theta
+            sn = math.sin(ang)
+            cs1 = 1.0 - math.cos(ang)
+            for k in range(9):
+                R[i, k // 3, k % 3] = pose[b, 6 + k] + sn * pose[b, 15 + k] + cs1 * pose[b, 24 + k]
+        if flags[0, b]:
+            v[i] = sdot
+            omega[i] = sdot * theta / S_safe
+        else:
+            v[i] = 0.0
+            omega[i] = sdot if flags[1, b] else 0.0
+
+
+def _evaluate_trapezoid(b: _Blocks, per: _PerBlock, bi: np.ndarray, t: np.ndarray,
+                        is_end: np.ndarray) -> dict[str, np.ndarray]:
+    """:func:`_evaluate` for trapezoid profiles from the :class:`_PerBlock` table: one gather per
+    kind of quantity, the per-block trapezoid terms computed once (the same numbers; the reference
+    the compiled :func:`_samples` is tested against)."""
+    a = b.a
+    T1, T0, T, v0, vc, ta, tc, acc, S, theta, v1, sa, sc, half_acc, S_safe = per.f[:, bi]
+    span = T1 - T0  # equals T up to the < _EPS_T grid snap of the block end
+    tau = np.where(is_end, T, (t - T0) * (T / np.where(span > 0, span, 1.0)))
+    # the trapezoid: accelerate over ta, cruise over tc, then decelerate
     t1 = tau - ta
     t2 = tau - ta - tc
-    s = np.where(tau < ta, v0 * tau + 0.5 * acc * tau * tau,
-                 np.where(t2 < 0, sa + vc * t1, sa + vc * tc + vc * t2 - 0.5 * acc * t2 * t2))
+    s = np.where(tau < ta, v0 * tau + half_acc * tau * tau,
+                 np.where(t2 < 0, sa + vc * t1, sc + vc * t2 - half_acc * t2 * t2))
     sdot = np.where(tau < ta, v0 + acc * tau, np.where(t2 < 0, vc, vc - acc * t2))
-    return np.clip(s, 0.0, S), np.maximum(sdot, 0.0)
+    s, sdot = np.clip(s, 0.0, S), np.maximum(sdot, 0.0)
+    sdot = np.where(is_end, v1, sdot)  # the planned junction speed, exactly
+    u = np.where(is_end, 1.0, np.clip(s / S_safe, 0.0, 1.0))
+    g = per.pose[bi]
+    p0 = g[:, 0:3]
+    p = p0 + u[:, None] * (g[:, 3:6] - p0)
+    trans, rot_only, arc = per.flags[:, bi]
+    if np.any(arc):
+        p[arc] = _arc_positions(a, bi[arc], u[arc])
+    ang = u * theta
+    sn, cs1 = np.sin(ang)[:, None], (1.0 - np.cos(ang))[:, None]
+    R = (g[:, 6:15] + sn * g[:, 15:24] + cs1 * g[:, 24:33]).reshape(-1, 3, 3)
+    p[is_end] = g[is_end, 3:6]
+    R[is_end] = a["R1"][bi[is_end]]
+    v = np.where(trans, sdot, 0.0)
+    omega = np.where(trans, sdot * theta / S_safe, np.where(rot_only, sdot, 0.0))
+    return dict(t=t, p=p, R=R, line=a["line"][bi], v=v, block_end=is_end, omega=omega)
+
+
+def _arc_positions(a: dict[str, np.ndarray], ba: np.ndarray, ua: np.ndarray) -> np.ndarray:
+    """Arc position at progress ``ua`` of the arc blocks ``ba``."""
+    th = a["th0"][ba] + ua * a["dth"][ba]
+    r = a["r0"][ba] + ua * (a["r1"][ba] - a["r0"][ba])
+    return (a["base"][ba] + (r * np.cos(th))[:, None] * a["ei"][ba] + (r * np.sin(th))[:, None] * a["ej"][ba]
+            + (ua * a["dh"][ba])[:, None] * a["en"][ba])
 
 
 def _positions(a: dict[str, np.ndarray], bi: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -544,7 +713,7 @@ def sample_program(items: Iterable[Segment | Event | Moves], law: TimeLaw, chunk
             k0 = out.index0 + out.pending  # global index of the batch's first sample
             if budget is not None:
                 budget.check_samples(b.a["line"], k0 + np.cumsum(count))
-            out.events.extend((k0 + int(f), e) for f, evs in zip(first, b.events) for e in evs)
+            out.events.extend((k0 + int(first[i]), e) for i, evs in enumerate(b.events) if evs for e in evs)
             for piece in _sample_batch(b, prof, T0, T1, law.ipo_s, lo, ngrid, first, int(count.sum())):
                 yield from out.add(piece)
     out.events.extend((out.index0 + out.pending, e) for e in tail)
