@@ -21,7 +21,7 @@ from hypothesis import given, settings, strategies as st
 
 import legacy_writers
 from redundpost import dialects
-from redundpost.dialects import krl
+from redundpost.dialects import krl, lines
 from redundpost.dialects.base import ProgramInfo, SiblingFiles
 from redundpost.dialects.lines import Feed, Fixed, Int, LineFormat, feed_word
 from redundpost.jobs.convert import ConvertSettings, convert
@@ -43,10 +43,11 @@ def _check_fixed(xs, decimals: int) -> None:
     """Each x alone on a line, and all in one render call."""
     xs = np.asarray(xs, dtype=float)
     fmt = LineFormat([Fixed(0, decimals), "\n"])
-    got = fmt.render(xs[:, None]).split("\n")[:-1]
     want = [f"{x:.{decimals}f}" for x in xs.tolist()]
-    bad = [(x, g, w) for x, g, w in zip(xs.tolist(), got, want) if g != w]
-    assert not bad, bad[:5]
+    for compiled in (True, False):
+        got = fmt.render(xs[:, None], compiled=compiled).split("\n")[:-1]
+        bad = [(x, g, w) for x, g, w in zip(xs.tolist(), got, want) if g != w]
+        assert not bad, (compiled, bad[:5])
 
 
 def _ties(decimals: int, rng: np.random.Generator, n: int = 3000) -> np.ndarray:
@@ -69,7 +70,7 @@ def test_fixed_equals_python_on_ties_and_their_neighbours(decimals):
         values = [0.00005, 0.00015, 0.00025]
         exact = [Decimal(x).quantize(Decimal("0.0001"), ROUND_HALF_EVEN) for x in values]
         assert [str(e) for e in exact] == ["0.0001", "0.0001", "0.0003"]
-        assert LineFormat([Fixed(0, 4), " "]).render(np.array(values)[:, None]) == "0.0001 0.0001 0.0003 "
+        assert LineFormat([Fixed(0, 4), " "]).render(np.array(values)[:, None], compiled=True) == "0.0001 0.0001 0.0003 "
 
 
 def test_fixed_equals_python_on_special_values():
@@ -98,10 +99,11 @@ def test_fixed_equals_python_on_joint_sized_values(xs, decimals):
 def _check_feed(fs) -> None:
     fs = np.asarray(fs, dtype=float)
     fmt = LineFormat([Feed(0), "\n"])
-    got = fmt.render(fs[:, None]).split("\n")[:-1]
     want = [feed_word(f) for f in fs.tolist()]
-    bad = [(f, g, w) for f, g, w in zip(fs.tolist(), got, want) if g != w]
-    assert not bad, bad[:5]
+    for compiled in (True, False):
+        got = fmt.render(fs[:, None], compiled=compiled).split("\n")[:-1]
+        bad = [(f, g, w) for f, g, w in zip(fs.tolist(), got, want) if g != w]
+        assert not bad, (compiled, bad[:5])
 
 
 def test_feed_equals_feed_word_at_powers_of_ten_and_block_times():
@@ -123,8 +125,9 @@ def test_feed_that_python_refuses_is_refused_alike():
     for bad in (0.0, -1.0, math.nan):
         with pytest.raises(ValueError):
             feed_word(bad)
-        with pytest.raises(ValueError):
-            LineFormat([Feed(0)]).render(np.array([[bad]]))
+        for compiled in (True, False):
+            with pytest.raises(ValueError):
+                LineFormat([Feed(0)]).render(np.array([[bad]]), compiled=compiled)
 
 
 @settings(max_examples=200, deadline=None)
@@ -135,7 +138,8 @@ def test_int_fields_equal_python(ns, decimals):
     ints = np.array(ns, dtype=np.int64)[:, None]
     scale = 10 ** decimals
     want = "".join(f"N{n};" if not decimals else f"N{n // scale}.{n % scale:0{decimals}d};" for n in ns)
-    assert fmt.render(np.zeros((len(ns), 0)), ints) == want
+    assert fmt.render(np.zeros((len(ns), 0)), ints, compiled=True) == want
+    assert fmt.render(np.zeros((len(ns), 0)), ints, compiled=False) == want
 
 
 def test_a_row_python_must_write_keeps_its_place_among_compiled_rows():
@@ -146,7 +150,8 @@ def test_a_row_python_must_write_keeps_its_place_among_compiled_rows():
     values[[0, 7, 8, 49], 0] = [0.00005, math.nan, 1e300, -0.0]  # a tie, not finite, too large, -0
     values[20, 2] = 100.0  # a power of ten: feed_word decides the decimals
     ints = np.arange(50)[:, None] * 10
-    assert fmt.render(values, ints) == _python(fmt, values, ints)
+    assert fmt.render(values, ints, compiled=True) == _python(fmt, values, ints)
+    assert fmt.render(values, ints, compiled=False) == _python(fmt, values, ints)
 
 
 def test_shares_equal_the_per_element_rule():
@@ -159,6 +164,13 @@ def test_shares_equal_the_per_element_rule():
 
 
 # --- every dialect's writer, byte for byte against the writer as it was -------------------------
+
+
+@pytest.fixture(params=["compiled", "str.format"])
+def mode(request, monkeypatch):
+    """Writers with every line by the compiled kernel, or every line by ``str.format``."""
+    monkeypatch.setattr(lines, "PYTHON_ROWS", 0 if request.param == "compiled" else 10 ** 12)
+    return request.param
 
 
 class _Memory(SiblingFiles):
@@ -223,7 +235,7 @@ def _script(m, rng: np.random.Generator, n: int, chunk_sizes=(1, 7, 300, 4096)) 
 
 
 @pytest.mark.parametrize("name", dialects.names())
-def test_writer_bytes_equal_the_legacy_writer(name):
+def test_writer_bytes_equal_the_legacy_writer(name, mode):
     m = load_machine("kr500-rail")
     rng = np.random.default_rng(11)
     for n in (1, 2, 50, 9000):
@@ -231,13 +243,13 @@ def test_writer_bytes_equal_the_legacy_writer(name):
         assert new == old
 
 
-def test_linuxcnc_exact_stops_bytes_equal_the_legacy_writer():
+def test_linuxcnc_exact_stops_bytes_equal_the_legacy_writer(mode):
     m = load_machine("kr500-rail")
     new, old = _both("linuxcnc", m, _script(m, np.random.default_rng(2), 2000), exact_stops=True)
     assert "G61" in new[0] and new == old
 
 
-def test_krl_small_blocks_and_modules_equal_the_legacy_writer(tmp_path):
+def test_krl_small_blocks_and_modules_equal_the_legacy_writer(tmp_path, mode):
     src = resolve_machine_path("kr500-rail").parent
     folder = tmp_path / "machine"
     shutil.copytree(src, folder, ignore=shutil.ignore_patterns("__pycache__", "*.py"))
@@ -272,7 +284,7 @@ class _Tee:
 
 
 @pytest.mark.parametrize("name", dialects.names())
-def test_every_sample_converts_to_the_legacy_writer_bytes(name, tmp_path, monkeypatch):
+def test_every_sample_converts_to_the_legacy_writer_bytes(name, tmp_path, monkeypatch, mode):
     """Each sample through the real pipeline; the legacy writer receives the same calls."""
     m = load_machine("kr500-rail")
     cls = type(dialects.get(name))

@@ -4,9 +4,12 @@ A dialect describes its motion line once as a :class:`LineFormat`: literal text 
 fields (:class:`Fixed`: a value column with ``d`` decimals, ``f"{x:.{d}f}"``; :class:`Feed`: the
 inverse-time feed word :func:`redundpost.dialects.base.feed_word`; :class:`Int`: an integer
 column, ``str(n)``). :meth:`LineFormat.render` writes the lines of ``n`` rows in one compiled call
-(numba, cached like the solver's kernels) into a byte buffer, about 0.1 us per 7-axis block where
-Python's ``str.format`` takes 2-3 us; :meth:`LineFormat.python_line` is the same line by Python's
-formatting, the contract the compiled path is held to byte for byte (tests/test_emit.py).
+(numba, cached like the solver's kernels; :mod:`redundpost.dialects.lines_kernels`) into a byte
+buffer, 0.3-0.4 us per 7-axis block where Python's ``str.format`` takes 2.4 us;
+:meth:`LineFormat.python_line` is the same line by Python's formatting, the contract the compiled
+path is held to byte for byte (tests/test_emit.py). The first :data:`PYTHON_ROWS` lines of a
+process are written by ``str.format`` of the same template, so a small program neither compiles
+nor loads the kernel (start-up, issue 15).
 
 Exactness. Python's ``f"{x:.{d}f}"`` is the exact binary value ``x`` correctly rounded to ``d``
 decimals, ties to even: the digits are the integer nearest to the exact product ``P = x * 10^d``.
@@ -33,11 +36,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from redundpost.solver.jit import kernel
 
-_LIT, _FIXED, _FEED, _INT = 0, 1, 2, 3
+_LIT, _FIXED, _FEED, _INT = 0, 1, 2, 3  # the kernel's op codes (lines_kernels.render_rows)
 _POW10 = np.array([10.0 ** i for i in range(23)])  # exact doubles
 _TWO52 = 2.0 ** 52
+PYTHON_ROWS = 20_000
+"""Lines a process writes by ``str.format`` before the compiled kernel takes over (about 50 ms of
+formatting): a small program never compiles the kernel (1.8 s CPU on the first run after an
+install) nor loads it from the cache (0.05 s), a large one pays that once. Both ways write the
+same bytes (tests/test_emit.py)."""
+_python_rows = 0  # lines written by str.format in this process (render with compiled=None)
 
 
 def feed_word(f: float) -> str:
@@ -114,6 +122,30 @@ class LineFormat:
         self._bound = bound
         self._n_values = 1 + max([p.column for p in self.parts if isinstance(p, (Fixed, Feed))], default=-1)
         self._n_ints = 1 + max([p.column for p in self.parts if isinstance(p, Int)], default=-1)
+        # the same line as one str.format template: {0[c]:.df} a value, {1[c]} an integer, {2[i]}
+        # the i-th preformatted word (feed words, integers with decimals), in python_line's way
+        text, self._words = [], []
+        for p in self.parts:
+            if isinstance(p, str):
+                text.append(p.replace("{", "{{").replace("}", "}}"))
+            elif isinstance(p, Fixed):
+                text.append(f"{{0[{p.column}]:.{p.decimals}f}}")
+            elif isinstance(p, Int) and not p.decimals:
+                text.append(f"{{1[{p.column}]}}")
+            else:
+                text.append(f"{{2[{len(self._words)}]}}")
+                self._words.append(p)
+        self._format = "".join(text).format
+
+    def _python(self, values: np.ndarray, ints: np.ndarray) -> str:
+        """:meth:`render` by ``str.format`` (the lines :meth:`python_line` writes)."""
+        fmt, words, out = self._format, self._words, []
+        for v, i in zip(values.tolist(), ints.tolist()):
+            extra = [feed_word(v[w.column]) if isinstance(w, Feed) else
+                     f"{i[w.column] // 10 ** w.decimals}.{i[w.column] % 10 ** w.decimals:0{w.decimals}d}"
+                     for w in words]
+            out.append(fmt(v, i, extra))
+        return "".join(out)
 
     def python_line(self, values, ints=()) -> str:
         """One line by Python's formatting (the contract; the fallback of :meth:`render`)."""
@@ -132,9 +164,11 @@ class LineFormat:
                 out.append(str(int(ints[p.column])))
         return "".join(out)
 
-    def render(self, values: np.ndarray, ints: np.ndarray | None = None) -> str:
+    def render(self, values: np.ndarray, ints: np.ndarray | None = None, compiled: bool | None = None) -> str:
         """The lines of every row, concatenated: ``values`` (n, columns) float, ``ints`` (n, int
-        columns) integer. Equal to ``"".join(python_line(...) for each row)``."""
+        columns) integer. Equal to ``"".join(python_line(...) for each row)``. ``compiled``: by
+        the compiled kernel (True), by ``str.format`` (False), or (None) by ``str.format`` for the
+        first :data:`PYTHON_ROWS` lines of the process and compiled after them."""
         values = np.ascontiguousarray(values, dtype=np.float64).reshape(len(values), -1)
         n = len(values)
         if ints is None:
@@ -144,9 +178,17 @@ class LineFormat:
             raise ValueError(f"need {self._n_values} value and {self._n_ints} integer columns")
         if n == 0:
             return ""
+        global _python_rows
+        if compiled is None:
+            compiled = _python_rows >= PYTHON_ROWS
+        if not compiled:
+            _python_rows += n
+            return self._python(values, ints)
+        from redundpost.dialects.lines_kernels import render_rows
+
         buf = np.empty(n * self._bound, dtype=np.uint8)
         ends = np.empty(n, dtype=np.int64)
-        _render(self._ops, self._lits, values, ints, _POW10, buf, ends)
+        render_rows(self._ops, self._lits, values, ints, _POW10, buf, ends)
         if ends.min() >= 0:
             return str(buf[:ends[-1]], "ascii")
         done = np.maximum.accumulate(np.where(ends < 0, 0, ends))  # end of the text written up to row i
@@ -161,112 +203,3 @@ class LineFormat:
             pos = upto
         out.append(text[pos:])
         return "".join(out)
-
-
-@kernel
-def _fixed(x: float, d: int, pow10: np.ndarray, out: np.ndarray, pos: int) -> int:
-    """``f"{x:.{d}f}"`` at ``out[pos]``; the end, or -1 where the digits are not certain (module docstring)."""
-    if not math.isfinite(x):
-        return -1
-    p = pow10[d]
-    y = x * p
-    ay = abs(y)
-    if not ay < 4503599627370496.0:  # 2^52
-        return -1
-    k = (ay + 4503599627370496.0) - 4503599627370496.0  # rint(|y|), ties to even (0 <= |y| < 2^52)
-    if 0.5 - abs(ay - k) <= ay * 2.220446049250313e-16:  # 2^-52: a tie within reach
-        return -1
-    if math.copysign(1.0, x) < 0.0:
-        out[pos] = 45  # '-'
-        pos += 1
-    return _point_digits(np.uint64(k), d, out, pos)
-
-
-@kernel
-def _point_digits(u: int, d: int, out: np.ndarray, pos: int) -> int:
-    """u / 10^d written exactly at ``out[pos]`` (``u >= 0``): the digits of u, a point before the
-    last d of them (none for d = 0), at least one digit before it; returns the end."""
-    u = np.uint64(u)
-    ten = np.uint64(10)
-    n = 1
-    t = u // ten
-    while t > np.uint64(0):
-        n += 1
-        t = t // ten
-    if n < d + 1:
-        n = d + 1
-    end = pos + n + (1 if d > 0 else 0)
-    j = end - 1
-    for c in range(n):
-        if c == d and d > 0:
-            out[j] = 46  # '.'
-            j -= 1
-        q = u // ten
-        out[j] = np.uint8(np.uint64(48) + (u - q * ten))
-        u = q
-        j -= 1
-    return end
-
-
-@kernel
-def _feed_decimals(f: float, pow10: np.ndarray) -> int:
-    """feed_word's decimals for ``f``, or -1 where Python decides (module docstring)."""
-    if not (f > 0.0 and math.isfinite(f)):
-        return -1
-    if f >= 1000.0:
-        return 4
-    e = math.floor(math.log10(f))
-    if e >= 0:
-        lo = pow10[e]
-        hi = pow10[e + 1]
-    else:
-        lo = 1.0 / pow10[min(-e, 22)]
-        hi = 1.0 / pow10[min(-e - 1, 22)]
-    if not (lo * (1.0 + 1e-9) <= f and f <= hi * (1.0 - 1e-9)):
-        return -1
-    return min(12, 7 - e)
-
-
-@kernel
-def _render(ops: np.ndarray, lits: np.ndarray, values: np.ndarray, ints: np.ndarray, pow10: np.ndarray,
-            out: np.ndarray, ends: np.ndarray) -> None:
-    """Every row's line into ``out``; ``ends[i]`` the end of row i, -1 for a row left to Python
-    (written as nothing)."""
-    pos = 0
-    for i in range(values.shape[0]):
-        start = pos
-        for o in range(ops.shape[0]):
-            kind = ops[o, 0]
-            a = ops[o, 1]
-            b = ops[o, 2]
-            if kind == 0:
-                for t in range(b):
-                    out[pos + t] = lits[a + t]
-                pos += b
-            elif kind == 3:
-                v = ints[i, a]
-                if b == 0:
-                    if v < 0:
-                        out[pos] = 45
-                        pos += 1
-                        v = -v
-                    pos = _point_digits(v, 0, out, pos)
-                elif v < 0:
-                    pos = -1
-                    break
-                else:
-                    pos = _point_digits(v, b, out, pos)
-            else:
-                x = values[i, a]
-                d = b if kind == 1 else _feed_decimals(x, pow10)
-                if d < 0:
-                    pos = -1
-                else:
-                    pos = _fixed(x, d, pow10, out, pos)
-                if pos < 0:
-                    break
-        if pos < 0:
-            pos = start
-            ends[i] = -1
-        else:
-            ends[i] = pos
