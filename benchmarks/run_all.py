@@ -127,8 +127,10 @@ def main(argv: list[str] | None = None) -> int:
             found = re.findall(r"emit (\S+)\s+([\d.]+) us/block", text)
             if not found:
                 raise ValueError(f"no emit figures in\n{text}")
+            base = number(r"baseline str\.format.*?([\d.]+) us/block", text)
             for name, us in found:
-                t.add(f"emit, {name} writer", float(us), "us/block", 0.6, "<=")
+                t.add(f"emit, {name} writer", float(us), "us/block", 0.6, "<=",
+                      f"({float(us) / base:.2f} x str.format one by one, {base:.2f} us/block in the same run)")
         except Exception as e:  # noqa: BLE001
             t.error("emit", e)
     t.missing("emitted check / --chord-tol / verify", "<= 1 us/sample", "no benchmark yet")
