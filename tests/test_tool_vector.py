@@ -249,3 +249,19 @@ def test_ring_chamfer_fixed_spin_hits_a6_free_spin_converts(tmp_path, machine) -
     assert np.degrees(np.abs(q[:, a6.q_index])).max() < 90.0  # far inside +-350 deg
     res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src)])
     assert res.exit_code == 0, res.output
+
+
+def test_exact_mode_with_spin_start_on_the_ring_verifies(tmp_path) -> None:
+    """Exact mode on the 5-D task with a given start spin: the corrector holds the tip and axis
+    within its tolerance, and verify (which replans the held-back feed in the same mode and spin)
+    passes."""
+    src = ROOT / "samples" / "ring-chamfer.nc"
+    out, rep = tmp_path / "e.nc", tmp_path / "e.json"
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--report", str(rep), "-q",
+                                    "--exact-tol", "0.0001", "--spin-start", "20"])
+    assert res.exit_code == 0, res.output
+    report = json.loads(rep.read_text())
+    assert report["mode"] == "exact (tol 0.0001 mm)" and report["error"]["position_mm"]["max"] <= 0.0001 + 1e-9
+    assert abs(report["free_spin"]["spin_start_deg"] - 20.0) < 1e-6
+    res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src)])
+    assert res.exit_code == 0 and "PASS" in res.output, res.output

@@ -327,3 +327,17 @@ def test_a_path_that_retraces_itself_is_checked_exactly(tmp_path):
     out.write_text("\n".join(tamper(lines, k, "A2", 0.1)) + "\n")
     bad = verify(out, src, m)
     assert not bad.passed and bad.position_line == k + 1 and bad.position_max_mm > 1.0
+
+
+def test_verify_replans_the_feed_caps_of_an_exact_mode_program(tmp_path):
+    """orient.nc's rotations are held back for an axis' limit (its header says so); in exact mode
+    the corrector's joint values give slightly different utilisations, so verify must replan the
+    caps in exact mode too (it replanned in CLIK mode: the block times differed by 3e-5 s)."""
+    src = Path(__file__).resolve().parents[1] / "samples" / "orient.nc"
+    out = tmp_path / "o.nc"
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--exact-tol", "0.0001", "-q"])
+    assert res.exit_code == 0, res.output
+    header = out.read_text()
+    assert "(feed limits:" in header and "exact, tol 0.0001 mm" in header
+    res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src)])
+    assert res.exit_code == 0 and "PASS" in res.output, res.output

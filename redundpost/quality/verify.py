@@ -255,11 +255,15 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         from redundpost.feedlimit import plan as feed_plan
         from redundpost.solver.settings import ClikSettings
 
-        # as convert ran: the 5-D task of a free-spin program, from the header's spin start
-        spun = re.search(r"spin start ([-+0-9.eE]+) deg", header.get("mode", ""))
+        # as convert ran: the 5-D task of a free-spin program, from the header's spin start, and
+        # exact mode's corrector (its joint values, so its measured utilisations, differ from CLIK's)
+        mode = header.get("mode", "")
+        spun = re.search(r"spin start ([-+0-9.eE]+) deg", mode)
+        exact = re.search(r"exact, tol ([-+0-9.eE]+) mm", mode)
         settings = ClikSettings.from_machine(machine, ipo_s=ipo_used, rail=header.get("rail"),
                                              orientation_error="axis" if axis_only else None,
-                                             spin_start=math.radians(float(spun.group(1))) if spun else None)
+                                             spin_start=math.radians(float(spun.group(1))) if spun else None,
+                                             exact_tol_mm=float(exact.group(1)) if exact else None)
         caps = feed_plan(source_path, machine, settings, inputs, ipo_used).caps
     plan = PlanTiming(sample_file(source_path, machine, ipo_s, opts=inputs, caps=caps), ipo_used, tol_mm * 1e-3,
                       math.radians(tol_deg), axis_only)
