@@ -21,10 +21,22 @@ sample is above a limit (``MAX_RUNS`` at most). Not time-optimal within a block:
 runs at the speed its worst sample allows. The null-space motion (not driven by the feed) is not
 scaled and counts as it is.
 
-A line whose utilisation a capped run did not lower by 10 % is not driven by the feed (an
-orientation-rate jump at a junction, the null-space motion, the end of a joint move): it gets its
-programmed feed back and is listed in ``not_feed_driven`` (speed there still stops the run as
-before; acceleration is reported, as ``verify`` reports it, not judged).
+Junctions. Where a junction carries speed (a smooth corner below ``corner_angle``), dq/ds jumps
+with the tangent and the orientation rate, so the joint velocity jumps by ``v_J (q_s+ - q_s-)``
+between the last step of one block and the first of the next: the finite difference of that
+window (the one centred on the block-end sample) is measured apart, as the line's ``junction``
+utilisation ``r_J``, and it falls with the junction speed ``v_J``, not with its square. The line
+gets a junction speed cap ``margin / r_J^2`` times the planned ``v_J`` (the square because the
+window also holds the smooth acceleration of both sides, which a slower junction does not
+lower), the look-ahead slows down into it, and where a capped run did not relieve it by 10 % the
+junction becomes a stop (no jump at all). The planned path acceleration is the change of the
+planned speed over the step between two samples (over the mean of two steps it overestimated the
+short steps next to a block end).
+
+A line whose utilisation a capped run did not lower by 10 % is not driven by the feed (the
+null-space motion, the end of a joint move): it gets its programmed feed back and is listed in
+``not_feed_driven`` (speed there still stops the run as before; acceleration is reported, as
+``verify`` reports it, not judged).
 
 Lines of joint moves (timed by the joint limits already) and samples with dt < ``MIN_DT_S`` for
 the acceleration (a block end snapped next to a grid time: the finite difference over a
