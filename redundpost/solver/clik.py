@@ -31,8 +31,16 @@ Exact mode (``tol_m``): Newton corrector steps q += J#(q) e(q) on the same machi
 CLIK step until |e_pos| <= tol_m and |e_rot| <= tol_m / (1 m) rad. Damped least squares only where
 the manipulability sqrt(det(J W^-1 J^T)) falls below a threshold.
 
-The arithmetic per sample runs in one compiled kernel (:mod:`redundpost.solver.kernels`); Pinocchio
-computes FK and the Jacobian. Everything here is SI (m, rad, s); nothing here knows G-code text.
+Each run of CLIK samples in a chunk is one compiled call (:func:`redundpost.solver.kernels.clik_loop`)
+that computes the chain's FK and Jacobian itself (:mod:`redundpost.solver.chain`, built from the
+Pinocchio model at load time and bit for bit equal to Pinocchio's on the built-in machines). Every
+option runs in it: the three orientation forms, W, damping, exact mode, every null-space objective
+(the singularity term's manipulability gradient is computed from the Jacobian inside the step),
+the rail strategies (their targets are computed per chunk beforehand) and the feedback delay. The
+per-sample reference loop (Pinocchio's FK and Jacobian, then one compiled step per sample) stays as
+the tests' oracle (``reference=True``) and runs models that are not a plain serial chain. The
+start solve, joint-move samples and error messages use Pinocchio. Everything here is SI (m, rad,
+s); nothing here knows G-code text.
 """
 
 from __future__ import annotations
@@ -49,6 +57,7 @@ from redundpost.errors import SolverError, UsageError
 from redundpost.machine.model import Machine
 from redundpost.path.sampler import SampleChunk
 from redundpost.rotations import skew
+from redundpost.solver.chain import build_chain
 from redundpost.solver.rail import RailPlanner
 from redundpost.solver.settings import ClikSettings
 
@@ -93,12 +102,18 @@ class SolutionChunk:
 class ClikSolver:
     """Runs eq. 9 over a stream of sample chunks, carrying its state from chunk to chunk."""
 
-    def __init__(self, machine: Machine, settings: ClikSettings, file: str = "<input>") -> None:
+    def __init__(self, machine: Machine, settings: ClikSettings, file: str = "<input>",
+                 reference: bool = False) -> None:
+        """``reference``: run the per-sample reference loop (Pinocchio's FK and Jacobian, one
+        compiled step per sample) instead of the compiled whole-chunk loop; the tests' oracle.
+        Models that are not a plain serial chain (:func:`redundpost.solver.chain.build_chain`
+        returns None) always run it."""
         if machine.model.nq < 6:
             raise UsageError(f"machine {machine.name} has {machine.model.nq} axes; 6 or more are needed")
         self.m, self.s, self.file = machine, settings, file
         self.model, self.data = machine.model, machine.model.createData()
         self.fid = machine.tcp_fid
+        self.chain = None if reference else build_chain(machine.model, machine.tcp_fid)
         pTw = machine.world_T_program.inverse()
         self.winv_free = 1.0 / machine.weights
         self.winv = self.winv_free.copy()
@@ -316,9 +331,20 @@ class ClikSolver:
 
     def _loop(self, q: np.ndarray, S: np.ndarray, O: np.ndarray, G: np.ndarray, chunk: SampleChunk,
               first: int = 0) -> None:
-        """Per sample: Pinocchio's Jacobian + FK, then one compiled kernel call.
+        """The run of samples in one compiled call (:func:`kernels.clik_loop`), or, without a
+        compiled chain, :meth:`_loop_reference`.
 
         ``S``, ``G`` and ``O`` may be a run of the chunk starting at sample ``first`` (for messages)."""
+        if self.chain is None:
+            self._loop_reference(q, S, O, G, chunk, first)
+            return
+        i = kern.clik_loop(self.chain, q, S, self.C, O, self.st, self.P, G)
+        if i >= 0:
+            self._diverged(i, q, S, chunk, first)
+
+    def _loop_reference(self, q: np.ndarray, S: np.ndarray, O: np.ndarray, G: np.ndarray,
+                        chunk: SampleChunk, first: int = 0) -> None:
+        """Per sample: Pinocchio's Jacobian + FK, then one compiled kernel call (the oracle)."""
         model, data, fid, C, st, P = self.model, self.data, self.fid, self.C, self.st, self.P
         cfj, oMf, step = pin.computeFrameJacobian, data.oMf, kern.clik_iteration
         n = len(O)

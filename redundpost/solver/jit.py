@@ -122,9 +122,20 @@ class _Cache(FunctionCache):
         return None
 
 
-def kernel(func: Callable[..., Any]) -> Any:
-    """``numba.njit(func)`` cached in :func:`cache_root` where there is one, uncached otherwise."""
-    dispatcher = njit(func)
+def kernel(func: Callable[..., Any] | None = None, *, inline: bool = False) -> Any:
+    """``numba.njit(func)`` cached in :func:`cache_root` where there is one, uncached otherwise.
+
+    ``@kernel(inline=True)``: numba inlines the function into its compiled callers at the IR
+    level (``njit(inline="always")``; it stays callable from Python too). A call between compiled
+    functions costs some 10-40 ns (reference counts of every array argument, no optimisation
+    across it), which for the chain's 3x3 products and the CLIK step's small helpers was most of
+    their time (issue 15: the chain's FK + Jacobian 0.84 us/sample as calls, 0.31 us inlined).
+    Inlining does not change the floating-point operations (no fast-math), so results are the
+    same bit for bit.
+    """
+    if func is None:
+        return lambda f: kernel(f, inline=inline)
+    dispatcher = njit(inline="always")(func) if inline else njit(func)
     if _ROOT is not None:
         try:
             dispatcher._cache = _Cache(dispatcher.py_func)

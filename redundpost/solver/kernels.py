@@ -1,9 +1,12 @@
 """Compiled small-matrix arithmetic of the CLIK step (numba, cached on disk after the first run).
 
-Pinocchio computes forward kinematics and Jacobians; what remains per IPO sample is 6x7 and 3x3
-arithmetic, where numpy's per-call overhead (about 1 us per call, some 20 calls per step) costs more
-than the maths. These kernels do that arithmetic in one compiled call per sample. No kinematics are
-computed here: the kernels take the Jacobian and the TCP pose Pinocchio produced.
+What the CLIK step does per IPO sample is 6x7 and 3x3 arithmetic, where numpy's per-call overhead
+(about 1 us per call, some 20 calls per step) costs more than the maths. :func:`clik_iteration` does
+one visit of a sample given the Jacobian and the TCP pose; :func:`clik_loop` runs a whole chunk in
+one compiled call, the chain's FK and Jacobian (:mod:`redundpost.solver.chain`, built from the
+Pinocchio model) computed inside it. The per-sample reference loop of :mod:`redundpost.solver.clik`
+calls :func:`clik_iteration` with Pinocchio's J and pose instead (the tests' oracle, and the path
+for models that are not a plain serial chain).
 
 Layouts (all float64):
 
@@ -32,6 +35,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from redundpost.solver.chain import _fk_jacobian, fk_work_size
 from redundpost.solver.jit import kernel
 from redundpost.solver.objectives import nullspace_step
 
@@ -56,7 +60,7 @@ def pack_constants(gains: np.ndarray, winv: np.ndarray, R_pw: np.ndarray, t_pw: 
     return np.concatenate([head, winv, [float(delay)]])
 
 
-@kernel
+@kernel(inline=True)
 def log3(R: np.ndarray, out: np.ndarray) -> None:
     """Rotation vector w with exp(skew(w)) = R (R a 9-vector, row-major; a (3, 3) array does not type)."""
     r00, r01, r02 = R[0], R[1], R[2]
@@ -94,7 +98,7 @@ def log3(R: np.ndarray, out: np.ndarray) -> None:
         out[0], out[1], out[2] = theta * a0, theta * a1, theta * a2
 
 
-@kernel
+@kernel(inline=True)
 def rpy(R: np.ndarray, out: np.ndarray) -> None:
     """Roll, pitch, yaw with R = Rz(yaw) Ry(pitch) Rx(roll) (R row-major 9-vector), as Pinocchio."""
     m = math.sqrt(R[7] * R[7] + R[8] * R[8])
@@ -108,13 +112,13 @@ def rpy(R: np.ndarray, out: np.ndarray) -> None:
     out[1] = p
 
 
-@kernel
+@kernel(inline=True)
 def _wrap(a: float) -> float:
     """Angle to (-pi, pi]."""
     return math.pi - ((math.pi - a) % (2.0 * math.pi))
 
 
-@kernel
+@kernel(inline=True)
 def _matmul3t(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
     """out = A B^T for row-major 9-vectors."""
     for i in range(3):
@@ -122,29 +126,34 @@ def _matmul3t(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
             out[3 * i + j] = A[3 * i] * B[3 * j] + A[3 * i + 1] * B[3 * j + 1] + A[3 * i + 2] * B[3 * j + 2]
 
 
-@kernel
+@kernel(inline=True)
 def pose_difference(pa: np.ndarray, Ra: np.ndarray, pb: np.ndarray, Rb: np.ndarray, form: int,
                     out: np.ndarray) -> None:
     """out = x_a - x_b in program axes: position (m), then log3(R_a R_b^T) (rotvec) or the wrapped
     RPY difference (rpy), rad. The one formula of both the pose error e = x_des - x_act and the
     feed-forward increment dx_des = x_des,i - x_des,i-1."""
+    _pose_difference(pa, Ra, pb, Rb, form, out, np.empty(9), np.empty(3), np.empty(3))
+
+
+@kernel(inline=True)
+def _pose_difference(pa: np.ndarray, Ra: np.ndarray, pb: np.ndarray, Rb: np.ndarray, form: int,
+                     out: np.ndarray, D: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
+    """:func:`pose_difference` with its scratch arrays given (D 9, a 3, b 3): an allocation costs
+    some 40 ns, more than the rest of a rotvec difference."""
     out[0], out[1], out[2] = pa[0] - pb[0], pa[1] - pb[1], pa[2] - pb[2]
     if form == FORM_ROTVEC:
-        D = np.empty(9)
         _matmul3t(Ra, Rb, D)
         log3(D, out[3:6])
     elif form == FORM_AXIS:
         axis_rotation(Rb[2], Rb[5], Rb[8], Ra[2], Ra[5], Ra[8], out[3:6])
     else:
-        a = np.empty(3)
-        b = np.empty(3)
         rpy(Ra, a)
         rpy(Rb, b)
         for j in range(3):
             out[3 + j] = _wrap(a[j] - b[j])
 
 
-@kernel
+@kernel(inline=True)
 def axis_rotation(bx: float, by: float, bz: float, ax: float, ay: float, az: float, out: np.ndarray) -> None:
     """Rotation vector (rad) of the shortest rotation taking unit vector b onto unit vector a:
     angle atan2(|b x a|, b.a) about b x a (zero for a = b; about a vector perpendicular to b for
@@ -164,7 +173,7 @@ def axis_rotation(bx: float, by: float, bz: float, ax: float, ay: float, az: flo
         out[0], out[1], out[2] = math.pi * px / n, math.pi * py / n, math.pi * pz / n
 
 
-@kernel
+@kernel(inline=True)
 def axis_basis(R: np.ndarray, B: np.ndarray) -> None:
     """Rows u, v, a (9-vector) of an orthonormal basis whose third vector is the tool axis
     a = R[:, 2] (R row-major 9-vector): u is the program x axis made perpendicular to a (y where
@@ -180,7 +189,7 @@ def axis_basis(R: np.ndarray, B: np.ndarray) -> None:
     B[6], B[7], B[8] = ax, ay, az
 
 
-@kernel
+@kernel(inline=True)
 def to_basis(B: np.ndarray, x: np.ndarray) -> None:
     """x[3:6] (program axes) -> its components on the rows of B, in place."""
     x0, x1, x2 = x[3], x[4], x[5]
@@ -188,17 +197,21 @@ def to_basis(B: np.ndarray, x: np.ndarray) -> None:
         x[3 + i] = B[3 * i] * x0 + B[3 * i + 1] * x1 + B[3 * i + 2] * x2
 
 
-@kernel
+@kernel(inline=True)
 def rotation_angle(des: np.ndarray, R: np.ndarray) -> float:
     """Angle (rad) of the rotation R_des R^T: |log3|, accurate for small angles too."""
-    D = np.empty(9)
-    w = np.empty(3)
+    return _rotation_angle(des, R, np.empty(9), np.empty(3))
+
+
+@kernel(inline=True)
+def _rotation_angle(des: np.ndarray, R: np.ndarray, D: np.ndarray, w: np.ndarray) -> float:
+    """:func:`rotation_angle` with its scratch arrays given (D 9, w 3)."""
     _matmul3t(des[3:12], R, D)
     log3(D, w)
     return math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
 
 
-@kernel
+@kernel(inline=True)
 def task_jacobian(J: np.ndarray, H: np.ndarray, C: np.ndarray, form: int,
                   Jt: np.ndarray, p: np.ndarray, R: np.ndarray) -> None:
     """Jacobian and TCP pose in program axes from Pinocchio's world-aligned J and world pose H.
@@ -206,6 +219,13 @@ def task_jacobian(J: np.ndarray, H: np.ndarray, C: np.ndarray, form: int,
     rotvec: J_t = blockdiag(R_pw, R_pw) J (geometric). rpy: angular rows mapped by E(rpy)^-1 with
     omega = E(rpy) d(rpy)/dt, E = [[cy cp, -sy, 0], [sy cp, cy, 0], [-sp, 0, 1]] (J_a of the paper).
     """
+    _task_jacobian(J, H, C, form, Jt, p, R, np.empty(9), np.empty(6), np.empty(3))
+
+
+@kernel(inline=True)
+def _task_jacobian(J: np.ndarray, H: np.ndarray, C: np.ndarray, form: int, Jt: np.ndarray,
+                   p: np.ndarray, R: np.ndarray, B: np.ndarray, w: np.ndarray, a: np.ndarray) -> None:
+    """:func:`task_jacobian` with its scratch arrays given (B 9, w 6, a 3)."""
     nq = J.shape[1]
     Rpw = C[6:15]
     for i in range(3):
@@ -217,15 +237,12 @@ def task_jacobian(J: np.ndarray, H: np.ndarray, C: np.ndarray, form: int,
             Jt[i, c] = Rpw[3 * i] * J[0, c] + Rpw[3 * i + 1] * J[1, c] + Rpw[3 * i + 2] * J[2, c]
             Jt[3 + i, c] = Rpw[3 * i] * J[3, c] + Rpw[3 * i + 1] * J[4, c] + Rpw[3 * i + 2] * J[5, c]
     if form == FORM_AXIS:
-        B = np.empty(9)
         axis_basis(R, B)
-        w = np.empty(6)
         for c in range(nq):
             w[3], w[4], w[5] = Jt[3, c], Jt[4, c], Jt[5, c]
             to_basis(B, w)
             Jt[3, c], Jt[4, c], Jt[5, c] = w[3], w[4], w[5]
     if form == FORM_RPY:
-        a = np.empty(3)
         rpy(R, a)
         sy, cy = math.sin(a[2]), math.cos(a[2])
         sp, cp = math.sin(a[1]), math.cos(a[1])
@@ -237,7 +254,7 @@ def task_jacobian(J: np.ndarray, H: np.ndarray, C: np.ndarray, form: int,
             Jt[5, c] = wz + sp * rr
 
 
-@kernel
+@kernel(inline=True)
 def _cholesky(A: np.ndarray, L: np.ndarray, m: int) -> bool:
     """Lower Cholesky factor of the leading m x m block of an SPD matrix; False if not positive definite."""
     for j in range(m):
@@ -255,7 +272,7 @@ def _cholesky(A: np.ndarray, L: np.ndarray, m: int) -> bool:
     return True
 
 
-@kernel
+@kernel(inline=True)
 def min_norm_step(Jt: np.ndarray, v: np.ndarray, winv: np.ndarray, threshold: float,
                   damping_max: float, dq: np.ndarray, m: int = 6) -> tuple[float, bool]:
     """dq = W^-1 J^T (J W^-1 J^T + lambda^2 I)^-1 v on the first ``m`` task rows (6, or 5 in the
@@ -264,8 +281,17 @@ def min_norm_step(Jt: np.ndarray, v: np.ndarray, winv: np.ndarray, threshold: fl
     manipulability = sqrt(det(J W^-1 J^T)) = prod(diag(L)); lambda = 0 unless it falls below
     ``threshold``, then lambda = damping_max (1 - (mu/threshold)^2).
     """
+    return _min_norm_step(Jt, v, winv, threshold, damping_max, dq, m, np.zeros((6, 6)), np.zeros((6, 6)),
+                          np.empty(6))
+
+
+@kernel(inline=True)
+def _min_norm_step(Jt: np.ndarray, v: np.ndarray, winv: np.ndarray, threshold: float,
+                   damping_max: float, dq: np.ndarray, m: int, A: np.ndarray, L: np.ndarray,
+                   y: np.ndarray) -> tuple[float, bool]:
+    """:func:`min_norm_step` with its scratch arrays given (A, L (6, 6), y 6; every entry read is
+    written first, so they need no clearing)."""
     nq = Jt.shape[1]
-    A = np.zeros((6, 6))
     for i in range(m):
         for j in range(i + 1):
             s = 0.0
@@ -273,7 +299,6 @@ def min_norm_step(Jt: np.ndarray, v: np.ndarray, winv: np.ndarray, threshold: fl
                 s += Jt[i, c] * winv[c] * Jt[j, c]
             A[i, j] = s
             A[j, i] = s
-    L = np.zeros((6, 6))
     ok = _cholesky(A, L, m)
     mu = 1.0
     if ok:
@@ -291,7 +316,6 @@ def min_norm_step(Jt: np.ndarray, v: np.ndarray, winv: np.ndarray, threshold: fl
             for c in range(nq):
                 dq[c] = math.nan
             return mu, damped
-    y = np.empty(6)
     for i in range(m):  # forward: L y' = v
         s = v[i]
         for k in range(i):
@@ -310,7 +334,7 @@ def min_norm_step(Jt: np.ndarray, v: np.ndarray, winv: np.ndarray, threshold: fl
     return mu, damped
 
 
-@kernel
+@kernel(inline=True)
 def clik_iteration(k: int, J: np.ndarray, H: np.ndarray, q: np.ndarray, S: np.ndarray,
                    C: np.ndarray, O: np.ndarray, st: np.ndarray, P: np.ndarray, G: np.ndarray) -> int:
     """One visit of the loop; J, H are Pinocchio's Jacobian and TCP pose at the current q.
@@ -322,34 +346,47 @@ def clik_iteration(k: int, J: np.ndarray, H: np.ndarray, q: np.ndarray, S: np.nd
     joint's move to its target G[k], :func:`redundpost.solver.objectives.nullspace_step`). Returns 1 to advance,
     0 after a corrector step, -1 if the error of sample k-1 exceeds the divergence bound (or NaN).
     """
+    return _clik_visit(k, J, H, q, S, C, O, st, P, G, workspace(q.shape[0]))
+
+
+@kernel(inline=True)
+def workspace(nq: int) -> tuple:
+    """Scratch arrays of one loop visit, allocated once per compiled loop rather than at every
+    sample (some 15 allocations of ~40 ns each were half the step's time): Jt, A, L, then p, R, B,
+    e, ec, dq, v, z, D, a, b, y, w and the chain's work vector (:func:`redundpost.solver.chain.fk_jacobian`)."""
+    return (np.empty((6, nq)), np.zeros((6, 6)), np.zeros((6, 6)), np.empty(3), np.empty(9), np.empty(9),
+            np.empty(6), np.empty(6), np.empty(nq), np.empty(6), np.empty(nq), np.empty(9), np.empty(3),
+            np.empty(3), np.empty(6), np.empty(6), np.empty(fk_work_size(nq)))
+
+
+@kernel(inline=True)
+def _clik_visit(k: int, J: np.ndarray, H: np.ndarray, q: np.ndarray, S: np.ndarray, C: np.ndarray,
+                O: np.ndarray, st: np.ndarray, P: np.ndarray, G: np.ndarray, ws: tuple) -> int:
+    """:func:`clik_iteration` with the scratch arrays of :func:`workspace`."""
+    Jt, A, L, p, R, B, e, ec, dq, v, z, D, a, b, y, w, _ = ws
     nq = q.shape[0]
     n = S.shape[0] - 1
     thr, damp, tol, max_it = C[18], C[19], C[20], int(C[21])
     form, max_err = int(C[22]), C[23]
     winv = C[25:25 + nq]
     delay = int(C[25 + nq])
-    Jt = np.empty((6, nq))
-    p = np.empty(3)
-    R = np.empty(9)
-    task_jacobian(J, H, C, form, Jt, p, R)
+    _task_jacobian(J, H, C, form, Jt, p, R, B, w, a)
     m = 5 if form == FORM_AXIS else 6
-    B = np.empty(9)
     if form == FORM_AXIS:
         axis_basis(R, B)
-    e = np.empty(6)
-    dq = np.empty(nq)
     if k >= 1:
-        pose_difference(S[k, 0:3], S[k, 3:12], p, R, form, e)
+        _pose_difference(S[k, 0:3], S[k, 3:12], p, R, form, e, D, a, b)
         ep = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
         er = e[3] * e[3] + e[4] * e[4] + e[5] * e[5]
         if not (ep <= max_err * max_err and er <= max_err * max_err):
             return -1
         row = O[k - 1]
         if tol >= 0.0 and (ep > tol * tol or er > tol * tol) and row[nq + 8] < max_it:
-            ec = e.copy()
+            for j in range(6):
+                ec[j] = e[j]
             if form == FORM_AXIS:
                 to_basis(B, ec)
-            min_norm_step(Jt, ec, winv, thr, damp, dq, m)
+            _min_norm_step(Jt, ec, winv, thr, damp, dq, m, A, L, y)
             for c in range(nq):
                 q[c] += dq[c]
             row[nq + 8] += 1.0
@@ -359,7 +396,7 @@ def clik_iteration(k: int, J: np.ndarray, H: np.ndarray, q: np.ndarray, S: np.nd
         for j in range(6):
             row[nq + j] = e[j]
             st[j] = e[j]
-        row[nq + 9] = rotation_angle(S[k], R) if form == FORM_RPY else math.sqrt(er)
+        row[nq + 9] = _rotation_angle(S[k], R, D, a) if form == FORM_RPY else math.sqrt(er)
     else:
         for j in range(6):
             e[j] = st[j]
@@ -370,10 +407,8 @@ def clik_iteration(k: int, J: np.ndarray, H: np.ndarray, q: np.ndarray, S: np.nd
         for c in range(6):
             e[c] = O[j, nq + c] if j >= 0 else st[6 + 6 * (-j - 1) + c]
     h = S[k + 1, 12]
-    v = np.empty(6)
     if h > 0.0:
-        pose_difference(S[k + 1, 0:3], S[k + 1, 3:12], S[k, 0:3], S[k, 3:12], form, v)
-        z = np.empty(nq)
+        _pose_difference(S[k + 1, 0:3], S[k + 1, 3:12], S[k, 0:3], S[k, 3:12], form, v, D, a, b)
         nullspace_step(h, q, J, P, G[k + 1], z)
         for j in range(6):
             v[j] += h * C[j] * e[j]
@@ -384,13 +419,37 @@ def clik_iteration(k: int, J: np.ndarray, H: np.ndarray, q: np.ndarray, S: np.nd
             for c in range(nq):
                 s -= Jt[j, c] * z[c]
             v[j] = s
-        mu, damped = min_norm_step(Jt, v, winv, thr, damp, dq, m)
+        mu, damped = _min_norm_step(Jt, v, winv, thr, damp, dq, m, A, L, y)
         for c in range(nq):
             q[c] += z[c] + dq[c]
         O[k, nq + 7] = 1.0 if damped else 0.0
     else:
         for j in range(6):
             v[j] = 0.0
-        mu, damped = min_norm_step(Jt, v, winv, thr, damp, dq, m)
+        mu, damped = _min_norm_step(Jt, v, winv, thr, damp, dq, m, A, L, y)
     O[k, nq + 6] = mu
     return 1
+
+
+@kernel
+def clik_loop(K: np.ndarray, q: np.ndarray, S: np.ndarray, C: np.ndarray, O: np.ndarray,
+              st: np.ndarray, P: np.ndarray, G: np.ndarray) -> int:
+    """The whole loop over a run of samples in one compiled call: at each visit the chain's FK and
+    Jacobian (:func:`redundpost.solver.chain.fk_jacobian`, packed chain ``K``) then
+    :func:`clik_iteration`, exactly the visits the per-sample reference loop makes with Pinocchio's
+    J and pose (corrector re-visits included). Returns -1 when every sample was taken, else the
+    index i >= 0 of the sample whose error exceeded the divergence bound (q then is the state the
+    error was measured at)."""
+    n = O.shape[0]
+    J = np.empty((6, q.shape[0]))
+    H = np.empty((4, 4))
+    ws = workspace(q.shape[0])
+    W = ws[16]
+    k = 0
+    while k <= n:
+        _fk_jacobian(K, q, H, J, True, W)
+        r = _clik_visit(k, J, H, q, S, C, O, st, P, G, ws)
+        if r < 0:
+            return k - 1
+        k += r
+    return -1

@@ -36,7 +36,7 @@ class JointLimits(Objective):
         return np.concatenate([[self.weight], lo, hi, self.zone * (hi - lo)])
 
 
-@kernel
+@kernel(inline=True)
 def add(h: float, q: np.ndarray, J: np.ndarray, P: np.ndarray, out: np.ndarray) -> None:
     """out += h w g(q), g the signed depth in the zones (module docstring)."""
     nq = q.shape[0]

@@ -27,7 +27,7 @@ class Posture(Objective):
         return np.concatenate([[self.weight], self.weight * machine.preferred_mask, machine.q_preferred])
 
 
-@kernel
+@kernel(inline=True)
 def add(h: float, q: np.ndarray, J: np.ndarray, P: np.ndarray, out: np.ndarray) -> None:
     """out += h w M (q_pref - q)."""
     nq = q.shape[0]
