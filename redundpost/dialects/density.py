@@ -34,6 +34,7 @@ from redundpost.errors import UsageError
 from redundpost.solver.clik import SolutionChunk
 from redundpost.machine.model import Machine
 from redundpost.rotations import rotation_angle
+from redundpost.solver.chain import compiled_fk
 
 
 @dataclass(frozen=True)
@@ -152,7 +153,7 @@ def chord_ok(m: Machine, sol: SolutionChunk, a: int, b: int, tol: float) -> bool
         return True
     t, q, ch = sol.samples.t, sol.q, sol.samples
     s = ((t[a + 1:b] - t[a]) / (t[b] - t[a]))[:, None]
-    p, R = m.fk_batch(q[a] + s * (q[b] - q[a]))
+    p, R = compiled_fk(m).fk_batch(q[a] + s * (q[b] - q[a]))
     pos = np.linalg.norm(p - ch.p[a + 1:b], axis=1)
     rot = rotation_angle(ch.R[a + 1:b] @ np.swapaxes(R, 1, 2))
     return bool(np.all(pos <= tol) and np.all(rot <= tol))
@@ -219,7 +220,7 @@ class MinBlockMerger:
     def _covers(self, sol: SolutionChunk, x: int, neighbours: tuple[int, int]) -> bool:
         """A kept neighbour's pose is within the tolerance of the dropped block end ``x``."""
         ch = sol.samples
-        P, R = self.m.fk_batch(sol.q[list(neighbours)])
+        P, R = compiled_fk(self.m).fk_batch(sol.q[list(neighbours)])
         pos = np.linalg.norm(P - ch.p[x], axis=1)
         rot = rotation_angle(ch.R[x] @ np.swapaxes(R, 1, 2))
         return bool(np.any((pos <= self.tol) & (rot <= self.tol)))

@@ -47,6 +47,7 @@ from redundpost.quality.report import CsvWriter, ReportBuilder, write_json, writ
 from redundpost.quality.verdict import Verdict
 from redundpost.quality.verify import poses_in_path_order
 from redundpost.solver.clik import SolutionChunk
+from redundpost.solver.chain import compiled_fk
 from redundpost.solver.settings import ClikSettings
 
 
@@ -206,7 +207,7 @@ class _EmittedCheck:
         before = np.concatenate([[lines[0] if self.prev is None else self.prev[1]], lines[:-1]])
         lo = np.repeat(before, 2)[1:] if self.prev is None else np.repeat(before, 2)  # aligned with src
         q = self.m.from_output(poses)
-        P, R = self.m.fk_batch(q)
+        P, R = compiled_fk(self.m).fk_batch(q)
         # each written pose is measured against the segments of the blocks it lies between
         dpos, drot = self.tracker.deviation_on_lines(P, R, lo, src)
         if self.record is not None and self.verdict is not None:
@@ -361,7 +362,7 @@ def _run(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
     start: dict[str, Any] = {}
     to_sampler, to_check = itertools.tee(_note_start(read_program(src, warn, m, cs.inputs, runs=True), start))
     prismatic = np.array([a.kind == "prismatic" for a in sorted(m.axes, key=lambda a: a.q_index)])
-    check = _EmittedCheck(m, expand_joint_moves(expand(to_check), m.fk_batch, prismatic), record, cs.verdict,
+    check = _EmittedCheck(m, expand_joint_moves(expand(to_check), compiled_fk(m).fk_batch, prismatic), record, cs.verdict,
                           s.orientation_error == "axis")
     pending: list = []  # events not yet written: (global sample index, Event)
     t_prev: float | None = None

@@ -64,6 +64,7 @@ from redundpost.errors import UsageError
 from redundpost.program import Event, Segment
 from redundpost import dialects
 from redundpost.dialects.base import DECIMALS, Dialect, JointBlock, PassThrough, parse_ipo, parse_time_law
+from redundpost.solver.chain import compiled_fk
 from redundpost.machine.model import Machine
 from redundpost.path.tracker import Location, PathTracker
 from redundpost.quality.motion import AxisLimitCheck, Finding, PlanTiming, ProgressCheck
@@ -241,7 +242,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     prismatic = np.array([a.kind == "prismatic" for a in sorted(machine.axes, key=lambda a: a.q_index)])
     # a free-spin program (its header says orientation error axis) is checked on position + tool axis
     axis_only = "orientation error axis" in header.get("mode", "")
-    tracker = PathTracker(expand_joint_moves(read_program(source_path, warn, machine, inputs), machine.fk_batch,
+    tracker = PathTracker(expand_joint_moves(read_program(source_path, warn, machine, inputs), compiled_fk(machine).fk_batch,
                                              prismatic), axis_only=axis_only)
     coverage = _Coverage(read_program(source_path, None, machine, inputs), tol_mm * 1e-3, math.radians(tol_deg),
                          axis_only)
@@ -285,7 +286,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         first_block = 0 if prev is None else 1  # values: [mid,] b0, mid, b1, ...
         prev = chunk[-1]
         q = machine.from_output(values)
-        p, R = machine.fk_batch(q)
+        p, R = compiled_fk(machine).fk_batch(q)
         b_lo, b_hi = coverage.feed(p[first_block::2], R[first_block::2], [b.line for b in chunk])
         # per pose the segments it lies between: a block those of its own move, a midpoint from
         # the start of the move before it to the end of the move after it

@@ -130,13 +130,13 @@ def fk_jacobian(K: np.ndarray, q: np.ndarray, H: np.ndarray, J: np.ndarray, want
     _fk_jacobian(K, q, H, J, want_jacobian, np.empty(fk_work_size(int(K[0]))))
 
 
-@kernel(inline=True)
+@kernel
 def fk_work_size(nj: int) -> int:
     """Length of the work vector of :func:`_fk_jacobian` for a chain of nj joints."""
     return 12 * (nj + 1) + 36
 
 
-@kernel(inline=True)
+@kernel
 def _fk_jacobian(K: np.ndarray, q: np.ndarray, H: np.ndarray, J: np.ndarray, want_jacobian: bool,
                  W: np.ndarray) -> None:
     """:func:`fk_jacobian` with its work vector given (length :func:`fk_work_size`): world R of

@@ -57,7 +57,7 @@ from redundpost.errors import SolverError, UsageError
 from redundpost.machine.model import Machine
 from redundpost.path.sampler import SampleChunk
 from redundpost.rotations import skew
-from redundpost.solver.chain import build_chain
+from redundpost.solver.chain import build_chain, compiled_fk
 from redundpost.solver.rail import RailPlanner
 from redundpost.solver.settings import ClikSettings
 
@@ -134,6 +134,10 @@ class ClikSolver:
         self.st = np.zeros(6 * (self.delay + 2) if self.delay else 6)
         self.prev_row = np.zeros(13)  # desired row of the last sample (p, R, dt)
         self.q_last: np.ndarray | None = None
+        vmax = np.full(self.model.nq, np.inf)
+        for axis in machine.axes:
+            vmax[axis.q_index] = axis.max_speed * (1 + 1e-9)
+        self._limits = (machine.q_lower, machine.q_upper, vmax)  # model order; axes without limits: none
         self._t_last: float | None = None  # time of the last sample run (None: nothing run yet)
 
     # --- start -------------------------------------------------------------------------------
@@ -380,7 +384,7 @@ class ClikSolver:
     def _with_solved_spin(self, R_des: np.ndarray, q: np.ndarray) -> np.ndarray:
         """The free-spin run's desired orientations with the spin the loop chose: the actual TCP
         rotation turned by the shortest rotation that puts its z axis onto the desired axis."""
-        _, R = self.m.fk_batch(q)
+        _, R = compiled_fk(self.m).fk_batch(q)
         a, d = R[:, :, 2], R_des[:, :, 2]
         w = np.cross(a, d)
         sn = np.linalg.norm(w, axis=1)
@@ -415,12 +419,17 @@ class ClikSolver:
             speed = np.where(dt[:, None] > 0, np.abs(Q - q_prev) / dt[:, None], 0.0)
         out: list[Violation] = []
         ch = sol.samples
+        lo, hi, vmax = self._limits
+        low, high, fast = Q < lo, Q > hi, speed > vmax
+        hit = low.any(axis=0) | high.any(axis=0) | fast.any(axis=0)  # most chunks: none at all
         for axis in self.m.axes:
             j, s = axis.q_index, axis.scale
+            if not hit[j]:
+                continue
             col = Q[:, j]
             for kind, mask, limit in (
-                ("position", col < axis.lower, axis.lower), ("position", col > axis.upper, axis.upper),
-                ("speed", speed[:, j] > axis.max_speed * (1 + 1e-9), axis.max_speed),
+                ("position", low[:, j], axis.lower), ("position", high[:, j], axis.upper),
+                ("speed", fast[:, j], axis.max_speed),
             ):
                 for i in np.flatnonzero(mask)[:1]:  # the first per axis and kind in this chunk
                     value = speed[i, j] if kind == "speed" else col[i]

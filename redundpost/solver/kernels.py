@@ -126,7 +126,7 @@ def _matmul3t(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
             out[3 * i + j] = A[3 * i] * B[3 * j] + A[3 * i + 1] * B[3 * j + 1] + A[3 * i + 2] * B[3 * j + 2]
 
 
-@kernel(inline=True)
+@kernel
 def pose_difference(pa: np.ndarray, Ra: np.ndarray, pb: np.ndarray, Rb: np.ndarray, form: int,
                     out: np.ndarray) -> None:
     """out = x_a - x_b in program axes: position (m), then log3(R_a R_b^T) (rotvec) or the wrapped
@@ -135,7 +135,7 @@ def pose_difference(pa: np.ndarray, Ra: np.ndarray, pb: np.ndarray, Rb: np.ndarr
     _pose_difference(pa, Ra, pb, Rb, form, out, np.empty(9), np.empty(3), np.empty(3))
 
 
-@kernel(inline=True)
+@kernel
 def _pose_difference(pa: np.ndarray, Ra: np.ndarray, pb: np.ndarray, Rb: np.ndarray, form: int,
                      out: np.ndarray, D: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
     """:func:`pose_difference` with its scratch arrays given (D 9, a 3, b 3): an allocation costs
@@ -197,13 +197,13 @@ def to_basis(B: np.ndarray, x: np.ndarray) -> None:
         x[3 + i] = B[3 * i] * x0 + B[3 * i + 1] * x1 + B[3 * i + 2] * x2
 
 
-@kernel(inline=True)
+@kernel
 def rotation_angle(des: np.ndarray, R: np.ndarray) -> float:
     """Angle (rad) of the rotation R_des R^T: |log3|, accurate for small angles too."""
     return _rotation_angle(des, R, np.empty(9), np.empty(3))
 
 
-@kernel(inline=True)
+@kernel
 def _rotation_angle(des: np.ndarray, R: np.ndarray, D: np.ndarray, w: np.ndarray) -> float:
     """:func:`rotation_angle` with its scratch arrays given (D 9, w 3)."""
     _matmul3t(des[3:12], R, D)
@@ -211,7 +211,7 @@ def _rotation_angle(des: np.ndarray, R: np.ndarray, D: np.ndarray, w: np.ndarray
     return math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
 
 
-@kernel(inline=True)
+@kernel
 def task_jacobian(J: np.ndarray, H: np.ndarray, C: np.ndarray, form: int,
                   Jt: np.ndarray, p: np.ndarray, R: np.ndarray) -> None:
     """Jacobian and TCP pose in program axes from Pinocchio's world-aligned J and world pose H.
@@ -222,7 +222,7 @@ def task_jacobian(J: np.ndarray, H: np.ndarray, C: np.ndarray, form: int,
     _task_jacobian(J, H, C, form, Jt, p, R, np.empty(9), np.empty(6), np.empty(3))
 
 
-@kernel(inline=True)
+@kernel
 def _task_jacobian(J: np.ndarray, H: np.ndarray, C: np.ndarray, form: int, Jt: np.ndarray,
                    p: np.ndarray, R: np.ndarray, B: np.ndarray, w: np.ndarray, a: np.ndarray) -> None:
     """:func:`task_jacobian` with its scratch arrays given (B 9, w 6, a 3)."""
@@ -272,7 +272,7 @@ def _cholesky(A: np.ndarray, L: np.ndarray, m: int) -> bool:
     return True
 
 
-@kernel(inline=True)
+@kernel
 def min_norm_step(Jt: np.ndarray, v: np.ndarray, winv: np.ndarray, threshold: float,
                   damping_max: float, dq: np.ndarray, m: int = 6) -> tuple[float, bool]:
     """dq = W^-1 J^T (J W^-1 J^T + lambda^2 I)^-1 v on the first ``m`` task rows (6, or 5 in the
@@ -285,7 +285,7 @@ def min_norm_step(Jt: np.ndarray, v: np.ndarray, winv: np.ndarray, threshold: fl
                           np.empty(6))
 
 
-@kernel(inline=True)
+@kernel
 def _min_norm_step(Jt: np.ndarray, v: np.ndarray, winv: np.ndarray, threshold: float,
                    damping_max: float, dq: np.ndarray, m: int, A: np.ndarray, L: np.ndarray,
                    y: np.ndarray) -> tuple[float, bool]:
@@ -334,7 +334,7 @@ def _min_norm_step(Jt: np.ndarray, v: np.ndarray, winv: np.ndarray, threshold: f
     return mu, damped
 
 
-@kernel(inline=True)
+@kernel
 def clik_iteration(k: int, J: np.ndarray, H: np.ndarray, q: np.ndarray, S: np.ndarray,
                    C: np.ndarray, O: np.ndarray, st: np.ndarray, P: np.ndarray, G: np.ndarray) -> int:
     """One visit of the loop; J, H are Pinocchio's Jacobian and TCP pose at the current q.

@@ -45,7 +45,7 @@ def pack(terms: tuple[Objective, ...], m, held: int = -1) -> np.ndarray:
         np.array([float(held), 0.0])
 
 
-@kernel(inline=True)
+@kernel
 def nullspace_step(h: float, q: np.ndarray, J: np.ndarray, P: np.ndarray, target: float,
                    out: np.ndarray) -> None:
     """out = z for one step of length h (s): the sum of the terms, or the held joint's move."""

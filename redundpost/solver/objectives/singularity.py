@@ -67,7 +67,7 @@ def arm_mask(machine) -> np.ndarray:
     return mask
 
 
-@kernel(inline=True)
+@kernel
 def log_manipulability_gradient(J: np.ndarray, winv: np.ndarray, grad: np.ndarray) -> float:
     """grad = d ln(mu)/dq (module docstring); returns mu (0 and grad = 0 where A is singular)."""
     nq = J.shape[1]
@@ -132,7 +132,7 @@ def log_manipulability_gradient(J: np.ndarray, winv: np.ndarray, grad: np.ndarra
     return mu
 
 
-@kernel(inline=True)
+@kernel
 def add(h: float, q: np.ndarray, J: np.ndarray, P: np.ndarray, out: np.ndarray) -> None:
     """out += h w g(q) where mu < mu_0 (module docstring)."""
     nq = q.shape[0]
