@@ -7,7 +7,12 @@ machine is shared). The floor, in the same process and for the same number of sa
 Python loop calling ``pin.computeFrameJacobian`` (which runs forward kinematics too) and reading
 ``data.oMf[fid]``, the least work any Jacobian-based step has to do per sample.
 
-Run: ``python benchmarks/clik.py [program.nc]``. Targets (issue 5): <= 10 us/sample, ratio <= 8.
+The per-sample reference loop (``ClikSolver(reference=True)``: Pinocchio's FK and Jacobian, then
+one compiled step per sample; the tests' oracle) is timed beside the compiled whole-chunk loop.
+Times are CPU time of this process (``time.process_time``): on the shared 2-core machine wall time
+is mostly waiting for a core.
+
+Run: ``python benchmarks/clik.py [program.nc]``. Targets (issue 15): <= 1.2 us/sample, ratio <= 1.0.
 """
 
 from __future__ import annotations
@@ -27,24 +32,24 @@ from redundpost.pipeline import sample_file
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def time_clik(chunks: list, machine, settings: ClikSettings) -> float:
-    """Seconds for one CLIK run over all chunks (a fresh solver: the start solve is included)."""
-    t0 = time.perf_counter()
-    solver = ClikSolver(machine, settings)
+def time_clik(chunks: list, machine, settings: ClikSettings, reference: bool = False) -> float:
+    """CPU seconds for one CLIK run over all chunks (a fresh solver: the start solve is included)."""
+    t0 = time.process_time()
+    solver = ClikSolver(machine, settings, reference=reference)
     for c in chunks:
         solver.run(c)
-    return time.perf_counter() - t0
+    return time.process_time() - t0
 
 
 def time_floor(machine, qs: np.ndarray) -> float:
     """Seconds for computeFrameJacobian + reading oMf[fid] at each of the given configurations."""
     model, data, fid = machine.model, machine.model.createData(), machine.tcp_fid
     cfj, world, oMf = pin.computeFrameJacobian, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED, data.oMf
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for q in qs:
         cfj(model, data, q, fid, world)
         _ = oMf[fid].homogeneous  # the loop reads the pose like the CLIK loop does
-    return time.perf_counter() - t0
+    return time.process_time() - t0
 
 
 def main(path: str = str(ROOT / "samples" / "wing-edge.nc")) -> None:
@@ -54,15 +59,21 @@ def main(path: str = str(ROOT / "samples" / "wing-edge.nc")) -> None:
     settings = ClikSettings.from_machine(machine)
     solver = ClikSolver(machine, settings)  # warm-up (numba compile/cache load), untimed
     qs = np.concatenate([solver.run(c).q for c in chunks])
-    clik = min(time_clik(chunks, machine, settings) for _ in range(3))
-    floor = min(time_floor(machine, qs) for _ in range(3))
+    clik, floor = float("inf"), float("inf")
+    for _ in range(3):  # interleaved: a load change hits both
+        clik = min(clik, time_clik(chunks, machine, settings))
+        floor = min(floor, time_floor(machine, qs))
+    ClikSolver(machine, settings, reference=True).run(chunks[0])
+    ref = min(time_clik(chunks, machine, settings, reference=True) for _ in range(2))
     us, us_floor = clik / n * 1e6, floor / n * 1e6
     print(f"program            {Path(path).name}: {n} IPO samples")
-    print(f"CLIK loop          {us:.2f} us/sample  ({n / clik:,.0f} samples/s, best of 3, warm)")
+    print(f"CLIK loop          {us:.2f} us/sample  ({n / clik:,.0f} samples/s, best of 3, warm, CPU)")
     print(f"Pinocchio floor    {us_floor:.2f} us/sample  (computeFrameJacobian + oMf, same samples)")
     print(f"ratio              {clik / floor:.2f}")
-    print(f"targets            <= 10 us/sample: {'met' if us <= 10 else 'MISSED'}; "
-          f"ratio <= 8: {'met' if clik / floor <= 8 else 'MISSED'}")
+    print(f"reference loop     {ref / n * 1e6:.2f} us/sample  (Pinocchio + one compiled step per sample; "
+          f"compiled / reference {clik / ref:.2f})")
+    print(f"targets            <= 1.2 us/sample: {'met' if us <= 1.2 else 'MISSED'}; "
+          f"ratio <= 1.0: {'met' if clik / floor <= 1.0 else 'MISSED'}")
     free = ClikSettings.from_machine(machine, orientation_error="axis")
     ClikSolver(machine, free).run(chunks[0])  # warm-up of the axis form
     clik5 = min(time_clik(chunks, machine, free) for _ in range(3))
