@@ -1,6 +1,6 @@
 """Every speed figure of issue 15 in one table, each beside its target, met or missed.
 
-    python benchmarks/run_all.py [--skip NAME ...]   (NAME: parse, sample, clik, emit, convert, start)
+    python benchmarks/run_all.py [--skip NAME ...]   (NAME: parse, sample, clik, emit, check, convert, start)
 
 Runs the other benchmarks of this folder as subprocesses (each in its own process, so one's
 caches and memory do not colour the next), reads the figures they print and prints one table.
@@ -17,7 +17,7 @@ measured in the same run (the machine is shared and noisy: compare ratios, not a
   with an empty cache folder (a fresh install). Wall and CPU time (user + system) both: on the
   loaded shared machine the wall time is mostly waiting for a core.
 
-Figures no benchmark measures yet (emitted check per sample, the dense CAM end to end, tune -j 2)
+Figures no benchmark measures yet (the dense CAM end to end, tune -j 2)
 are listed as "not measured", not left out. Exit code 1 if a benchmark failed to run or a figure
 could not be read from its output (a missed target is reported, not an error).
 """
@@ -83,7 +83,7 @@ class Table:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--skip", nargs="*", default=[], choices=["parse", "sample", "clik", "emit", "convert", "start"])
+    ap.add_argument("--skip", nargs="*", default=[], choices=["parse", "sample", "clik", "emit", "check", "convert", "start"])
     skip = set(ap.parse_args(argv).skip)
     t = Table()
     floor_us = None
@@ -133,7 +133,15 @@ def main(argv: list[str] | None = None) -> int:
                       f"({float(us) / base:.2f} x str.format one by one, {base:.2f} us/block in the same run)")
         except Exception as e:  # noqa: BLE001
             t.error("emit", e)
-    t.missing("emitted check / --chord-tol / verify", "<= 1 us/sample", "no benchmark yet")
+    if "check" not in skip:
+        try:
+            text = run("check.py")
+            fk_ratio = number(r"ratio ([\d.]+)", text.split("compiled FK", 1)[1])
+            t.add("emitted check (wing: FK + path distance)", number(r"emitted check\s+([\d.]+) us/sample", text),
+                  "us/sample", 1.0, "<=", f"(compiled FK / Pinocchio fk_batch {fk_ratio:.2f})")
+            t.add("verify (wing, in process)", number(r"verify\s+([\d.]+) us/sample", text), "us/sample", 1.0, "<=")
+        except Exception as e:  # noqa: BLE001
+            t.error("emitted check", e)
 
     if "convert" not in skip:
         try:

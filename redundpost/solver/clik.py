@@ -411,30 +411,27 @@ class ClikSolver:
         return f"--rail {self.s.rail.describe()}"
 
     def _check_limits(self, sol: SolutionChunk, dt: np.ndarray) -> None:
-        """Joint position and speed limits over the chunk (vectorised); stop unless allowed."""
+        """Joint position and speed limits over the chunk (one compiled pass); stop unless allowed."""
         Q = sol.q
-        q_prev = np.vstack([Q[:1] if self.q_last is None else self.q_last[None], Q[:-1]])
+        prev0 = Q[0] if self.q_last is None else self.q_last
         self.q_last = Q[-1].copy()
-        with np.errstate(divide="ignore", invalid="ignore"):
-            speed = np.where(dt[:, None] > 0, np.abs(Q - q_prev) / dt[:, None], 0.0)
+        lo, hi, vmax = self._limits
+        first = np.empty((Q.shape[1], 3), dtype=np.int64)
+        kern.first_limit_hits(Q, prev0, dt, lo, hi, vmax, first)
         out: list[Violation] = []
         ch = sol.samples
-        lo, hi, vmax = self._limits
-        low, high, fast = Q < lo, Q > hi, speed > vmax
-        hit = low.any(axis=0) | high.any(axis=0) | fast.any(axis=0)  # most chunks: none at all
         for axis in self.m.axes:
             j, s = axis.q_index, axis.scale
-            if not hit[j]:
-                continue
-            col = Q[:, j]
-            for kind, mask, limit in (
-                ("position", low[:, j], axis.lower), ("position", high[:, j], axis.upper),
-                ("speed", fast[:, j], axis.max_speed),
-            ):
-                for i in np.flatnonzero(mask)[:1]:  # the first per axis and kind in this chunk
-                    value = speed[i, j] if kind == "speed" else col[i]
-                    out.append(Violation(axis.name, kind, float(value * s), float(limit * s),
-                                         int(ch.line[i]), float(ch.t[i])))
+            for kind, i, limit in (("position", first[j, 0], axis.lower), ("position", first[j, 1], axis.upper),
+                                   ("speed", first[j, 2], axis.max_speed)):
+                if i < 0:  # the first per axis and kind in this chunk, if any
+                    continue
+                if kind == "speed":
+                    value = abs(Q[i, j] - (Q[i - 1, j] if i else prev0[j])) / dt[i]
+                else:
+                    value = Q[i, j]
+                out.append(Violation(axis.name, kind, float(value * s), float(limit * s),
+                                     int(ch.line[i]), float(ch.t[i])))
         sol.violations = sorted(out, key=lambda v: (v.t, v.axis))
         stops = [v for v in sol.violations if v.kind == "position" or self.s.stop_on_speed]
         if stops and not self.s.allow_limits:

@@ -453,3 +453,25 @@ def clik_loop(K: np.ndarray, q: np.ndarray, S: np.ndarray, C: np.ndarray, O: np.
             return k - 1
         k += r
     return -1
+
+
+@kernel
+def first_limit_hits(Q: np.ndarray, prev0: np.ndarray, dt: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                     vmax: np.ndarray, first: np.ndarray) -> None:
+    """first[j] = the first row of Q (n, nq) below lo[j], above hi[j], and moving faster than
+    vmax[j] (|q_i - q_{i-1}| / dt_i, q_{-1} = prev0; rows with dt_i <= 0 never), -1 where none."""
+    n, nq = Q.shape
+    for j in range(nq):
+        first[j, 0] = -1
+        first[j, 1] = -1
+        first[j, 2] = -1
+        for i in range(n):
+            x = Q[i, j]
+            if first[j, 0] < 0 and x < lo[j]:
+                first[j, 0] = i
+            if first[j, 1] < 0 and x > hi[j]:
+                first[j, 1] = i
+            if first[j, 2] < 0 and dt[i] > 0.0:
+                before = Q[i - 1, j] if i > 0 else prev0[j]
+                if abs(x - before) / dt[i] > vmax[j]:
+                    first[j, 2] = i
