@@ -131,7 +131,10 @@ def kernel(func: Callable[..., Any] | None = None, *, inline: bool = False) -> A
     across it), which for the chain's 3x3 products and the CLIK step's small helpers was most of
     their time (issue 15: the chain's FK + Jacobian 0.84 us/sample as calls, 0.31 us inlined).
     Inlining does not change the floating-point operations (no fast-math), so results are the
-    same bit for bit.
+    same bit for bit. It costs compile time, paid once per machine (then cached): inlining every
+    CLIK helper into the loop made the loop 0.64-0.87 x a bare ``computeFrameJacobian`` loop but
+    the first run's compile 47 s CPU (10 s before); so only the chain's 3x3 products, the CLIK
+    step's leaf helpers and the visit itself are inlined (13 s CPU first run, the loop 0.94-1.27 x).
     """
     if func is None:
         return lambda f: kernel(f, inline=inline)
