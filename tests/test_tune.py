@@ -104,7 +104,17 @@ def test_same_seed_same_gains_also_across_worker_counts(result, machine_copy):
     assert again.criterion == result.criterion
     assert [e.criterion for e in again.evaluations] == [e.criterion for e in result.evaluations]
     other = tune(LINE, machine_copy, budget=BUDGET, seed=4, jobs=1, **PLAIN)
-    assert not np.array_equal(other.gains, result.gains)  # the seed does drive the search
+    searched = [[tuple(e.gains) for e in r.evaluations] for r in (result, other)]
+    assert searched[0] != searched[1]  # the seed does drive the search
+
+
+def test_search_starts_from_the_box_corner(result):
+    """The corner K_j = kt_max / t_IPO on every active axis (inactive axes kept) is evaluated in
+    the first generation; on the line, with its error falling like 1 / K (the test below), it is
+    also the best vector of the box: the tuner returns exactly it."""
+    corner = np.where(result.active, 1.9 / result.ipo_s, result.kept)
+    assert any(np.array_equal(e.gains, corner) for e in result.evaluations[:len(result.references) + result.population])
+    assert np.array_equal(result.gains, corner)
 
 
 def test_every_evaluated_vector_is_stable_and_in_the_box(result):
@@ -304,11 +314,14 @@ def test_inactive_axes_keep_the_machine_gains(result, machine_copy, tmp_path):
 
 
 def test_final_run_re_evaluates_a_reference_winner_with_the_kept_gains(machine_copy, monkeypatch):
-    """The paper row set to the top of the box (K t_IPO = 1.9) wins the search (the error falls like 1/K)
-    but carries 475 1/s on the inactive axes: the counted final run measures it with the machine's
-    inactive gains, and that measured run is the result."""
+    """The paper row set to the top of the box on the line's one active axis (K t_IPO = 1.9, the
+    error falls like 1/K) and 1 1/s on the inactive ones wins the search: the inactive gains enter
+    the run (the loop is coupled through the Jacobian), and with 1 1/s it measures 2e-6 below the
+    box corner with the machine's 100 1/s there, the best any search vector can carry. The counted
+    final run measures the winner with the machine's inactive gains, and that measured run is the
+    result."""
     hi = 1.9 / 0.004
-    monkeypatch.setitem(tune_mod.PRESETS, "paper", (hi,) * 6)
+    monkeypatch.setitem(tune_mod.PRESETS, "paper", (1.0, hi, 1.0, 1.0, 1.0, 1.0))
     r = tune(LINE, machine_copy, budget=30, seed=2, **PLAIN)
     m = load_machine(machine_copy)
     off = ~r.active

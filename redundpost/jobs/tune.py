@@ -23,9 +23,17 @@ this program. Such an inactive axis keeps the machine's current gain (clipped in
 if the machine's gain lies outside it at this clock): the search varies only the active gains, and
 every search vector carries the kept inactive gains (the table still shows the inactive errors).
 
-Search space: u_j = ln K_j with K_j in [K_MIN, KT_MAX / t_IPO] = [0.05, 1.9 / t_IPO] 1/s, i.e. the
-discrete stability region 0 < K_j t_IPO < 2 with a 5 % margin at the top (log-scaled: the
-paper's gains (1-11 1/s) and dead-beat (1/t_IPO = 250 1/s at 4 ms) are orders of magnitude apart).
+Search space: u_j = ln K_j with K_j in [K_MIN, kt_max / t_IPO] = [0.05, 0.5 / t_IPO] 1/s by
+default (``--kt-max``, KT_MAX: inside the discrete stability region 0 < K_j t_IPO < 2 with the
+margin for feedback delay of :mod:`redundpost.solver.stability`; log-scaled: the paper's gains
+(1-11 1/s) and dead-beat (1/t_IPO = 250 1/s at 4 ms) are orders of magnitude apart).
+
+Start: DE's latin-hypercube population with its first member replaced by the box's top corner,
+K_j = kt_max / t_IPO on every active axis. The criterion is close to separable and falls like
+c_j / K_j in each gain (docs/tuning.md), so the better vectors crowd into that corner, which a
+spread start reaches only with a large budget (on the wing at K t_IPO <= 0.5 every gain must lie in
+the top 3 % of its log range to beat 100 1/s). The corner is a start, not an answer: it is one
+evaluated member, DE still searches the box, and the result is the best evaluated vector.
 Every vector handed to the simulator is checked against 0 < K_j t_IPO < 2 before it runs and is
 recorded in :attr:`TuneResult.evaluations`.
 
@@ -422,7 +430,7 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
             _objective, [(math.log(lo), math.log(hi))] * dims, strategy="best1bin", maxiter=generations,
             popsize=k, tol=0.0, atol=0.0, mutation=(0.5, 1.0), recombination=0.7,
             rng=np.random.default_rng(seed), polish=False, init="latinhypercube",
-            updating="deferred", workers=ev)
+            x0=np.full(dims, math.log(hi)), updating="deferred", workers=ev)
     except _BudgetExhausted:
         pass
     finally:
