@@ -67,22 +67,38 @@ def temp_beside(target: Path) -> tuple[int, Path]:
     while True:
         fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:  # a sweeper holds it between its lock and its unlink: it goes
-            os.close(fd)
-            continue
-        except OSError:  # no locks on this file system
-            break
-        try:  # a sweeper may have removed it between mkstemp and our lock: then make another
-            if os.stat(name).st_ino == os.fstat(fd).st_ino:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:  # a sweeper holds it between its lock and its unlink: it goes
+                os.close(fd)
+                continue
+            except OSError:  # no locks on this file system
                 break
-        except FileNotFoundError:
-            pass
-        os.close(fd)
-    mask = os.umask(0)
-    os.umask(mask)
-    os.fchmod(fd, 0o666 & ~mask)
+            try:  # a sweeper may have removed it between mkstemp and our lock: then make another
+                if os.stat(name).st_ino == os.fstat(fd).st_ino:
+                    break
+            except FileNotFoundError:
+                pass
+            os.close(fd)
+        except BaseException:  # an error or a signal before the caller holds the file: remove it
+            _close_and_remove(fd, name)
+            raise
+    try:
+        mask = os.umask(0)
+        os.umask(mask)
+        os.fchmod(fd, 0o666 & ~mask)
+    except BaseException:
+        _close_and_remove(fd, name)
+        raise
     return fd, Path(name)
+
+
+def _close_and_remove(fd: int, name: str) -> None:
+    """Close ``fd`` (if still open) and unlink ``name`` (if still there); never raises."""
+    with contextlib.suppress(OSError):
+        os.close(fd)
+    with contextlib.suppress(OSError):
+        os.unlink(name)
 
 
 class PendingFile:

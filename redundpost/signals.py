@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import sys
 from collections.abc import Iterator
 from typing import Any
 
@@ -45,8 +46,12 @@ def exit_code(signum: int) -> int:
 
 
 def install() -> None:
-    """Handlers for SIGINT, SIGTERM and SIGHUP (main thread only; a no-op elsewhere)."""
+    """Handlers for SIGINT, SIGTERM and SIGHUP (main thread only; a no-op elsewhere), and the
+    unraisable hook that keeps a swallowed :class:`Terminated` quiet (:func:`_unraisable`)."""
     _state.update(signum=0, acknowledged=False)
+    if sys.unraisablehook is not _unraisable:
+        _previous_unraisable[0] = sys.unraisablehook
+        sys.unraisablehook = _unraisable
     try:
         for sig in HANDLED:
             signal.signal(sig, _handler)
@@ -73,6 +78,19 @@ def _handler(signum: int, frame: Any) -> None:
     raise Terminated(_state["signum"])
 
 
+_previous_unraisable = [sys.__unraisablehook__]
+
+
+def _unraisable(info: Any) -> None:
+    """A :class:`Terminated` raised where Python cannot propagate it (a generator's ``finally``
+    run by the garbage collector while the run unwinds, a ``__del__``) is dropped without the
+    "Exception ignored" traceback: the SIGALRM re-arm raises it again where it can propagate.
+    Everything else goes to the previous hook."""
+    if isinstance(info.exc_value, (Terminated, KeyboardInterrupt)):
+        return
+    _previous_unraisable[0](info)
+
+
 def unwinding() -> None:
     """Cleanup has begun: cancel the SIGALRM re-arm and ignore further signals (when a signal is
     being handled at all; otherwise nothing happens)."""
@@ -86,10 +104,11 @@ def unwinding() -> None:
 
 @contextlib.contextmanager
 def deferred() -> Iterator[None]:
-    """Hold SIGINT, SIGTERM and SIGHUP back for the block (a commit of several renames); a signal
-    that came meanwhile is delivered when the block ends."""
+    """Hold SIGINT, SIGTERM and SIGHUP back for the block (a commit of several renames, a temp file
+    made and registered), and the SIGALRM of the re-arm too; a signal that came meanwhile is
+    delivered when the block ends."""
     try:
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, HANDLED)
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, HANDLED + (signal.SIGALRM,))
     except (ValueError, OSError):
         yield
         return

@@ -114,3 +114,44 @@ def test_the_sigalrm_rearm_is_cancelled_once_cleanup_begins():
     """)
     res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=30)
     assert res.returncode == 0 and res.stdout.split() == ["clean", str(int(signal.SIGTERM))], res.stderr
+
+
+def test_a_terminated_raised_in_a_generator_finaliser_prints_no_traceback():
+    """Python reports an exception raised while a generator is closed by the garbage collector as
+    "Exception ignored ... Traceback" on stderr; a Terminated there (the SIGALRM re-arm firing
+    while the run unwinds) is dropped instead, and other such exceptions are still reported."""
+    import subprocess
+    import sys
+    code = """if True:
+        import gc
+        from redundpost import signals
+        def reader(exc):
+            try:
+                yield 1
+            finally:
+                raise exc
+        signals.install()
+        for exc in (signals.Terminated(15), ValueError("kept")):
+            g = reader(exc)
+            next(g)
+            del g
+            gc.collect()
+    """
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert "Terminated" not in res.stderr and "ended by" not in res.stderr
+    assert res.stderr.count("Traceback") == 1 and "ValueError: kept" in res.stderr
+
+
+def test_a_signal_while_the_temp_file_is_made_leaves_no_file(tmp_path, monkeypatch):
+    """temp_beside: a signal (or any error) after mkstemp and before the caller holds the file
+    removes it (the caller cannot: it never got the name)."""
+    from redundpost import files, signals
+
+    def interrupted(fd, op):
+        raise signals.Terminated(15)
+
+    monkeypatch.setattr(files.fcntl, "flock", interrupted)
+    with pytest.raises(signals.Terminated):
+        files.temp_beside(tmp_path / "o.nc")
+    assert list(tmp_path.iterdir()) == []
