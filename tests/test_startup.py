@@ -2,7 +2,7 @@
 
 The start-up time itself is measured by ``benchmarks/run_all.py``, not here; this checks the part
 that is a yes/no property: a convert without ``--html`` imports neither plotly nor scipy.linalg
-(numba probes for BLAS through ``scipy.linalg`` when its registries load; ``redundpost.solver.jit``
+(numba probes for BLAS through ``scipy.linalg`` when its registries load; ``redundpost.jit``
 answers that probe without scipy, see ``_load_registries_without_scipy``), and the kernels it then
 loads still give the same joint program as a process that did import ``scipy.linalg`` first.
 """
@@ -70,7 +70,7 @@ def _warm(out: Path, cache: Path, pre: str = "") -> list[str]:
 
 def test_cached_kernels_load_without_numbas_compiler_registries(tmp_path):
     """A run with a warm cache loads the kernels' machine code without importing numba's
-    implementation registries (redundpost.solver.jit: only compiling needs them, ~0.3 s); the
+    implementation registries (redundpost.jit: only compiling needs them, ~0.3 s); the
     first run (empty cache: it compiles) and a run that refreshed numba's whole compiler context
     before loading write the same program."""
     cache = tmp_path / "cache"

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from redundpost.solver.jit import kernel
+from redundpost.jit import kernel
 
 
 @kernel

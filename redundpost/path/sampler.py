@@ -62,7 +62,7 @@ from redundpost.errors import GcodeError
 from redundpost.program import Event, Moves, Segment
 from redundpost.path.budget import Budget
 from redundpost.path.geometry import arc_geometry
-from redundpost.solver.jit import kernel  # the numba cache locator (a utility: it imports numba only)
+from redundpost.jit import kernel
 from redundpost.path.scurve import evaluate as scurve_evaluate
 from redundpost.rotations import abc_to_matrix, log3, skew
 from redundpost.path.timelaw import (_DWELL, _FEED, _INVERSE, _ORIENT, _RAPID, TimeLaw, _Blocks,

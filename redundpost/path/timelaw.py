@@ -51,7 +51,7 @@ import numpy as np
 
 from redundpost.path.scurve import profiles as scurve_profiles
 from redundpost.path.scurve import reach
-from redundpost.solver.jit import kernel  # the numba cache locator (a utility: it imports numba only)
+from redundpost.jit import kernel
 
 # motion modes for the corner rule; only equal modes below _ORIENT may carry speed
 _FEED, _INVERSE, _RAPID, _ORIENT, _DWELL = 0, 1, 2, 3, 4

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from redundpost.solver.jit import kernel
+from redundpost.jit import kernel
 
 HYSTERESIS_MM = 0.1
 MOVING_MM_S = 0.5

@@ -41,7 +41,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from redundpost.solver.jit import kernel
+from redundpost.jit import kernel
 
 _KINDS = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2, "JointModelRevoluteUnaligned": 3,
           "JointModelPX": 4, "JointModelPY": 5, "JointModelPZ": 6, "JointModelPrismaticUnaligned": 7}

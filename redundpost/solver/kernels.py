@@ -36,7 +36,7 @@ import math
 
 import numpy as np
 from redundpost.solver.chain import _fk_jacobian, fk_work_size
-from redundpost.solver.jit import kernel
+from redundpost.jit import kernel
 from redundpost.solver.objectives import nullspace_step
 
 FORM_ROTVEC = 0

@@ -33,7 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from redundpost.errors import UsageError
-from redundpost.solver.jit import kernel
+from redundpost.jit import kernel
 
 KINDS = ("auto", "fixed", "offset", "deadband")
 

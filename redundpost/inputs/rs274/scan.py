@@ -34,7 +34,7 @@ import math
 
 import numpy as np
 
-from redundpost.solver.jit import kernel  # the numba cache locator (a utility: it imports numba only)
+from redundpost.jit import kernel
 
 POSE, MOTION, FEED, UNIT, INCREMENTAL, INVERSE = 0, 6, 7, 8, 9, 10
 N_STATE = 11

@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from redundpost.solver.jit import kernel
+from redundpost.jit import kernel
 from redundpost.solver.objectives import joint_limits, posture, singularity
 from redundpost.solver.objectives.base import Objective
 from redundpost.solver.objectives.joint_limits import JointLimits

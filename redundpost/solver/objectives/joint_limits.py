@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from redundpost.solver.jit import kernel
+from redundpost.jit import kernel
 from redundpost.solver.objectives.base import Objective
 
 

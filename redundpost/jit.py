@@ -94,7 +94,7 @@ def _load_registries_without_scipy() -> None:
         return
 
     def no_blas_probe() -> None:
-        raise ImportError("BLAS probe skipped at start-up (redundpost.solver.jit)")
+        raise ImportError("BLAS probe skipped at start-up (redundpost.jit)")
 
     linalg.ensure_blas = no_blas_probe
     try:
