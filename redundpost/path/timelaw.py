@@ -52,6 +52,7 @@ import numpy as np
 from redundpost.path.scurve import profiles as scurve_profiles
 from redundpost.path.scurve import reach
 from redundpost.jit import kernel
+from redundpost.program import Event
 
 # motion modes for the corner rule; only equal modes below _ORIENT may carry speed
 _FEED, _INVERSE, _RAPID, _ORIENT, _DWELL = 0, 1, 2, 3, 4

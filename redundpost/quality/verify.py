@@ -60,7 +60,6 @@ from pathlib import Path
 
 import numpy as np
 
-from redundpost.errors import UsageError
 from redundpost.program import Event, Segment
 from redundpost import dialects
 from redundpost.dialects.base import DECIMALS, Dialect, JointBlock, PassThrough, parse_ipo, parse_time_law

@@ -64,7 +64,7 @@ from redundpost.inputs.rs274 import assign
 from redundpost.inputs.rs274.interpreter import DEG, _Interpreter
 from redundpost.inputs.rs274.parser import Block, Word, parse_line, read_lines
 from redundpost.program import Event, Joints, Pose, Segment
-from redundpost.rotations import abc_to_matrix, matrix_to_abc
+from redundpost.rotations import abc_to_matrix
 
 RAIL_WORD = "X1"
 """RoboDK's name of the first external axis (the rail) in ``X1=value`` words, mm."""

@@ -17,7 +17,6 @@ Anything the grammar does not match is a :class:`~redundpost.errors.GcodeError`
 
 from __future__ import annotations
 
-import math
 import re
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
