@@ -19,7 +19,7 @@ from pathlib import Path
 from collections.abc import Iterator
 from typing import TextIO
 
-from redundpost.errors import RedundpostError
+from redundpost.errors import RedundpostError, UsageError
 
 
 @contextlib.contextmanager
@@ -131,6 +131,26 @@ class PendingFile:
         self.fh.close()
         if self.tmp is not None:
             self.tmp.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def written(target: Path) -> Iterator[TextIO]:
+    """One text output written whole or not at all: yields the handle of a :class:`PendingFile`
+    for ``target``, committed when the block ends normally, discarded otherwise; an ``OSError``
+    (permissions, a full disk) becomes a :class:`UsageError` naming ``target``."""
+    out: PendingFile | None = None
+    try:
+        out = PendingFile(Path(target))
+        yield out.fh
+        out.commit()
+    except OSError as err:
+        if out is not None:
+            out.discard()
+        raise UsageError(f"{target}: cannot write: {err.strerror or err}") from None
+    except BaseException:
+        if out is not None:
+            out.discard()
+        raise
 
 
 def remove_stale_temps(target: Path, siblings: bool = False) -> list[Path]:

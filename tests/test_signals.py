@@ -155,3 +155,26 @@ def test_a_signal_while_the_temp_file_is_made_leaves_no_file(tmp_path, monkeypat
     with pytest.raises(signals.Terminated):
         files.temp_beside(tmp_path / "o.nc")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_written_output_is_whole_or_absent(tmp_path):
+    """files.written: the text appears under its name only when the block ends normally; an
+    OSError while writing, or a folder that cannot be made, is one UsageError naming the target and
+    leaves nothing behind."""
+    from redundpost import files
+    from redundpost.errors import UsageError
+
+    with files.written(tmp_path / "ok.csv") as fh:
+        fh.write("a,b\n")
+    assert (tmp_path / "ok.csv").read_text() == "a,b\n"
+
+    with pytest.raises(UsageError, match=r"full\.csv: cannot write: No space left on device"):
+        with files.written(tmp_path / "full.csv") as fh:
+            fh.write("partial")
+            raise OSError(28, "No space left on device")
+    blocker = tmp_path / "plain-file"
+    blocker.write_text("")
+    with pytest.raises(UsageError, match=r"x\.csv: cannot write"):
+        with files.written(blocker / "x.csv"):
+            pass
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ok.csv", "plain-file"]

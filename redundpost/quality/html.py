@@ -46,7 +46,7 @@ import numpy as np
 import pinocchio as pin
 
 from redundpost.errors import UsageError
-from redundpost.files import PendingFile
+from redundpost.files import written
 from redundpost.machine.model import Machine
 from redundpost.pipeline import InputOptions, read_program
 from redundpost.program import Event, Segment
@@ -389,16 +389,8 @@ def save_verify_page(target: Path, m: Machine, result: Any, rec: Recording, sour
     """The verify page at ``target`` (written to a temporary file, renamed when complete); the
     source is read again (as ``inputs`` say) for its programmed feeds."""
     feeds = programmed_feeds(read_program(source, None, m, inputs), np.unique(rec.trace.arrays()["src"]))
-    out = PendingFile(Path(target))
-    try:
-        write_html(out.fh, m, verify_page(result), rec, "verify", result.tol_mm, result.tol_deg, feeds)
-        out.commit()
-    except OSError as err:
-        out.discard()
-        raise UsageError(f"{target}: cannot write: {err.strerror or err}") from None
-    except BaseException:
-        out.discard()
-        raise
+    with written(target) as fh:
+        write_html(fh, m, verify_page(result), rec, "verify", result.tol_mm, result.tol_deg, feeds)
 
 
 def write_html(out: TextIO, m: Machine, page: Page, rec: Recording, kind: str, tol_mm: float,

@@ -88,7 +88,7 @@ import pinocchio as pin
 
 from redundpost import files
 from redundpost.errors import UsageError
-from redundpost.files import PendingFile
+from redundpost.files import written
 from redundpost.machine.model import STATUS_DEFAULTS, Machine, StatusThresholds
 from redundpost.rotations import orientation_angle
 
@@ -522,14 +522,6 @@ def check_target(target: Path, others: list[str | Path | None]) -> None:
 def save(target: Path, machine: Machine, table: StatusTable) -> str:
     """Write the table to ``target`` (a temporary file renamed when complete); the summary line."""
     rows = table.finish()
-    out = PendingFile(Path(target))
-    try:
-        write_csv(out.fh, machine, rows)
-        out.commit()
-    except OSError as err:
-        out.discard()
-        raise UsageError(f"{target}: cannot write: {err.strerror or err}") from None
-    except BaseException:
-        out.discard()
-        raise
+    with written(target) as fh:
+        write_csv(fh, machine, rows)
     return StatusSummary.of(rows).line()
