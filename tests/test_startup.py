@@ -26,46 +26,38 @@ try:
 except SystemExit as e:
     if e.code:
         raise
-print(json.dumps(sorted(m for m in sys.modules if m.split(".")[0] in ("scipy", "plotly"))))
+watch = json.loads(sys.argv[3])
+print(json.dumps(sorted(m for m in sys.modules if any(m == w or m.startswith(w + ".") for w in watch))))
 """
 
 
-def _convert(out: Path, pre: str = "") -> list[str]:
-    done = subprocess.run([sys.executable, "-c", CHILD.format(pre=pre), str(ROOT / "samples" / "line.nc"), str(out)],
-                          capture_output=True, text=True, timeout=600)
+def _convert(out: Path, watch: list[str], pre: str = "", env: dict[str, str] | None = None) -> list[str]:
+    """Convert samples/line.nc to ``out`` in a fresh process (``pre`` run first); the loaded modules
+    among ``watch`` and their submodules."""
+    done = subprocess.run([sys.executable, "-c", CHILD.format(pre=pre), str(ROOT / "samples" / "line.nc"), str(out),
+                           json.dumps(watch)], capture_output=True, text=True, timeout=900, env=env)
     assert done.returncode == 0, done.stderr
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+OPTIONAL = ["scipy", "plotly"]
+
+
 def test_plain_convert_imports_neither_plotly_nor_scipy_linalg(tmp_path):
-    plain = _convert(tmp_path / "plain.nc")
+    plain = _convert(tmp_path / "plain.nc", OPTIONAL)
     assert not [m for m in plain if m.startswith("plotly")], plain
     assert "scipy.linalg" not in plain, plain
     # the same conversion in a process where scipy.linalg (so numba's BLAS probe) is loaded first
-    with_scipy = _convert(tmp_path / "scipy.nc", pre="import scipy.linalg")
+    with_scipy = _convert(tmp_path / "scipy.nc", OPTIONAL, pre="import scipy.linalg")
     assert "scipy.linalg" in with_scipy
     assert (tmp_path / "plain.nc").read_bytes() == (tmp_path / "scipy.nc").read_bytes()
 
 
-WARM = """
-import json, sys
-{pre}
-from redundpost.cli import main
-try:
-    main(["convert", sys.argv[1], "-o", sys.argv[2]], standalone_mode=False)
-except SystemExit as e:
-    if e.code:
-        raise
-print(json.dumps(sorted(m for m in sys.modules if m in ("numba.np.arraymath", "numba.np.npyimpl"))))
-"""
+REGISTRIES = ["numba.np.arraymath", "numba.np.npyimpl"]
 
 
 def _warm(out: Path, cache: Path, pre: str = "") -> list[str]:
-    env = dict(os.environ, REDUNDPOST_CACHE_DIR=str(cache))
-    done = subprocess.run([sys.executable, "-c", WARM.format(pre=pre), str(ROOT / "samples" / "line.nc"), str(out)],
-                          capture_output=True, text=True, timeout=900, env=env)
-    assert done.returncode == 0, done.stderr
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    return _convert(out, REGISTRIES, pre, dict(os.environ, REDUNDPOST_CACHE_DIR=str(cache)))
 
 
 def test_cached_kernels_load_without_numbas_compiler_registries(tmp_path):
