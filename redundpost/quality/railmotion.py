@@ -7,7 +7,7 @@
 - ``moving_fraction``: share of the program time during which the rail moves faster than
   ``MOVING_MM_S`` = 0.5 mm/s (|r_i - r_{i-1}| / dt_i over each IPO step).
 
-Streamed chunk by chunk (memory flat); the sequential reversal count is one compiled loop.
+Streamed chunk by chunk (memory flat); the sequential reversal count is one compiled loop (C).
 """
 
 from __future__ import annotations
@@ -16,30 +16,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from redundpost.jit import kernel
+from redundpost import native
 
 HYSTERESIS_MM = 0.1
 MOVING_MM_S = 0.5
 
 
-@kernel
-def _reversals(r: np.ndarray, state: np.ndarray, hysteresis: float) -> int:
-    """Count direction changes of r; state = [extreme, direction (-1, 0, 1)], updated in place."""
-    ext, d = state[0], state[1]
-    count = 0
-    for x in r:
-        if d >= 0.0 and x < ext - hysteresis:
-            if d > 0.0:
-                count += 1
-            d, ext = -1.0, x
-        elif d <= 0.0 and x > ext + hysteresis:
-            if d < 0.0:
-                count += 1
-            d, ext = 1.0, x
-        elif (d > 0.0 and x > ext) or (d < 0.0 and x < ext):
-            ext = x  # further the same way: the extreme moves on
-    state[0], state[1] = ext, d
-    return count
+_reversals = native.function("rp_rail_reversals", native.INT, native.F64, native.INT, native.F64, native.DOUBLE)
+"""_reversals(r, n, state, hysteresis) -> int: the direction changes of r[:n] (float64); state =
+[extreme, direction (-1, 0, 1)], updated in place (redundpost/native/railmotion.c)."""
 
 
 @dataclass
@@ -57,7 +42,7 @@ class RailMotion:
     def add(self, t: np.ndarray, r_mm: np.ndarray) -> None:
         if not len(t):
             return
-        r = np.asarray(r_mm, dtype=float)
+        r = np.ascontiguousarray(r_mm, dtype=float)
         if self._last is None:
             self._last, self._t = float(r[0]), float(t[0])
             self._state = np.array([r[0], 0.0])
@@ -69,7 +54,7 @@ class RailMotion:
         with np.errstate(divide="ignore", invalid="ignore"):
             moving = (dt > 0) & (dr > MOVING_MM_S * dt)
         self.moving_time += float(dt[moving].sum())
-        self.reversals += int(_reversals(r, self._state, HYSTERESIS_MM))
+        self.reversals += int(_reversals(r, len(r), self._state, HYSTERESIS_MM))
         self._last, self._t = float(r[-1]), float(t[-1])
 
     def as_dict(self, strategy: str) -> dict:

@@ -1,0 +1,87 @@
+"""The compiled kernels: one C library built at install time, called through ctypes (issue 15).
+
+Where numpy's per-call overhead (about 1 us a call) costs more than the arithmetic (the CLIK
+step's 6x7 algebra, the byte scanner, the line formatter, the look-ahead), the loop is a C function
+in ``redundpost/native/*.c``; ``pip install`` compiles all of them into one shared library,
+``redundpost/_native<suffix>.so`` (setup.py says how, and why the flags keep the arithmetic
+bit-exact). Nothing is compiled at run time: the first run after an install is as fast as any
+other, and importing this module costs ctypes and one ``dlopen``.
+
+Why C and not numba (issue 15's numbers, idle 2-core machine): ``import numba`` alone took 0.2 s
+wall on top of numpy + Pinocchio's 0.17 s, loading its cached kernels another 0.1-0.3 s, and the
+first run after an install compiled for 12-13 s (the fully inlined CLIK loop: 47 s); a C library
+loads in under a millisecond and gcc inlines the whole loop at install time in a few seconds.
+
+Contract of a kernel (``rp.h``): C-contiguous float64 / int64 / uint8 arrays as pointers, sizes as
+separate arguments, no allocation, no pointer kept, no global state; ctypes releases the GIL around
+each call. Declare one with :func:`function`; an argument declared :data:`F64` and friends is
+checked (dtype, C order) on every call, so a wrong array is a TypeError, never a wild write.
+
+A missing library (the package copied without building it) is :class:`NativeMissing`, a located
+one-line error the CLI prints, raised by the first call of any kernel, not at import.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import importlib.machinery
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from redundpost.errors import RedundpostError
+
+F64 = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")
+"""Argument type: a C-contiguous float64 array (any shape)."""
+I64 = np.ctypeslib.ndpointer(np.int64, flags="C_CONTIGUOUS")
+"""Argument type: a C-contiguous int64 array (any shape)."""
+U8 = np.ctypeslib.ndpointer(np.uint8, flags="C_CONTIGUOUS")
+"""Argument type: a C-contiguous uint8 array (bytes)."""
+INT = ctypes.c_int64
+DOUBLE = ctypes.c_double
+
+
+class NativeMissing(RedundpostError):
+    """redundpost's compiled library was not built (installed without a C compiler, or copied)."""
+
+
+def _find() -> Path | None:
+    here = Path(__file__).resolve().parent
+    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+        path = here / f"_native{suffix}"
+        if path.is_file():
+            return path
+    return None
+
+
+def _load() -> ctypes.CDLL | None:
+    path = _find()
+    if path is None:
+        return None
+    return ctypes.CDLL(str(path))
+
+
+LIBRARY: ctypes.CDLL | None = _load()
+"""The loaded library, or None when it was not built."""
+
+
+def _missing(name: str) -> Callable[..., Any]:
+    def call(*args: Any) -> Any:
+        raise NativeMissing(
+            f"{Path(__file__).resolve().parent}: the compiled library _native*.so is missing "
+            f"(needed by {name}); reinstall with a C compiler present: pip install . "
+            "(Debian: apt-get install gcc)")
+    return call
+
+
+def function(name: str, restype: Any, *argtypes: Any) -> Callable[..., Any]:
+    """The kernel ``name`` of the library with its C signature (ctypes types; arrays as :data:`F64`,
+    :data:`I64`, :data:`U8`; integers :data:`INT`; floats :data:`DOUBLE`)."""
+    if LIBRARY is None:
+        return _missing(name)
+    fn = getattr(LIBRARY, name)
+    fn.restype = restype
+    fn.argtypes = list(argtypes)
+    return fn
