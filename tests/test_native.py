@@ -1,0 +1,60 @@
+"""The compiled library (redundpost/native.py): built by the install, and a clear refusal without it.
+
+A package copied without building its C library (or installed where no compiler ran) must not
+fail with a ctypes traceback deep in a run: the first kernel call raises ``NativeMissing``, which the
+CLI prints as one line naming the missing file and the fix, exit code 2, no output file left.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+from redundpost import native
+
+ROOT = Path(__file__).resolve().parents[1]
+
+WITHOUT_LIBRARY = """
+import importlib.machinery, sys
+importlib.machinery.EXTENSION_SUFFIXES[:] = []  # so redundpost.native finds no _native*.so
+from redundpost.cli import main
+main(sys.argv[1:])
+"""
+
+
+def test_the_library_is_built_and_loaded():
+    assert native.LIBRARY is not None, "redundpost/_native*.so was not built (pip install -e . builds it)"
+    path = native._find()
+    assert path is not None and path.parent == Path(native.__file__).resolve().parent
+
+
+def test_a_missing_library_is_a_one_line_error_not_a_traceback(tmp_path):
+    out = tmp_path / "out.nc"
+    done = subprocess.run([sys.executable, "-c", WITHOUT_LIBRARY, "convert", str(ROOT / "samples" / "line.nc"),
+                           "-o", str(out)], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 2, done.stderr
+    assert "Traceback" not in done.stderr, done.stderr
+    lines = [ln for ln in done.stderr.splitlines() if ln.startswith("redundpost: error:")]
+    assert len(lines) == 1, done.stderr
+    assert "_native" in lines[0] and "is missing" in lines[0] and "pip install" in lines[0]
+    assert not out.exists()
+    assert not list(tmp_path.iterdir())  # no temporary file left either
+
+
+def test_a_wrong_array_is_refused_before_the_call():
+    """An argument declared F64 is checked: an int array or a strided view is a TypeError
+    (ctypes.ArgumentError), not a read of the wrong bytes."""
+    import ctypes
+
+    import numpy as np
+    import pytest
+
+    from redundpost.quality.railmotion import _reversals
+
+    state = np.zeros(2)
+    assert _reversals(np.array([0.0, 1.0, 0.0]), 3, state, 0.1) == 1  # up 1, back down: one reversal
+    with pytest.raises(ctypes.ArgumentError):
+        _reversals(np.array([0, 1, 0]), 3, state, 0.1)
+    with pytest.raises(ctypes.ArgumentError):
+        _reversals(np.arange(6.0)[::2], 3, state, 0.1)
