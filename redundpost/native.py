@@ -18,7 +18,10 @@ each call. Declare one with :func:`function`; an argument declared :data:`F64` a
 checked (dtype, C order) on every call, so a wrong array is a TypeError, never a wild write.
 
 A missing library (the package copied without building it) is :class:`NativeMissing`, a located
-one-line error the CLI prints, raised by the first call of any kernel, not at import.
+one-line error the CLI prints, raised by the first call of any kernel, not at import. So is a stale
+one: in a checkout (an editable install), a C source newer than the library means it was edited or
+pulled after the last build, and running the old machine code would be silent and wrong; rebuild
+with ``python setup.py build_ext --inplace`` (or ``pip install -e .``).
 """
 
 from __future__ import annotations
@@ -56,23 +59,35 @@ def _find() -> Path | None:
     return None
 
 
-def _load() -> ctypes.CDLL | None:
+def _stale(path: Path) -> Path | None:
+    """The newest C source beside the package (a checkout) that is newer than the library, if any."""
+    sources = [*path.parent.glob("native/*.c"), *path.parent.glob("native/*.h")]
+    newest = max(sources, key=lambda p: p.stat().st_mtime, default=None)
+    if newest is not None and newest.stat().st_mtime > path.stat().st_mtime:
+        return newest
+    return None
+
+
+def _load() -> tuple[ctypes.CDLL | None, str]:
+    """The library and, where there is none to use, why not (the message's first part)."""
     path = _find()
     if path is None:
-        return None
-    return ctypes.CDLL(str(path))
+        return None, (f"{Path(__file__).resolve().parent}: the compiled library _native*.so is missing; "
+                      "reinstall with a C compiler present: pip install . (Debian: apt-get install gcc)")
+    newer = _stale(path)
+    if newer is not None:
+        return None, (f"{path}: the compiled library is older than its source {newer.name}; rebuild it: "
+                      "python setup.py build_ext --inplace (or pip install -e .)")
+    return ctypes.CDLL(str(path)), ""
 
 
-LIBRARY: ctypes.CDLL | None = _load()
-"""The loaded library, or None when it was not built."""
+LIBRARY, _WHY_NOT = _load()
+"""The loaded library, or None when it is missing or stale (``_WHY_NOT`` says which)."""
 
 
 def _missing(name: str) -> Callable[..., Any]:
     def call(*args: Any) -> Any:
-        raise NativeMissing(
-            f"{Path(__file__).resolve().parent}: the compiled library _native*.so is missing "
-            f"(needed by {name}); reinstall with a C compiler present: pip install . "
-            "(Debian: apt-get install gcc)")
+        raise NativeMissing(f"{_WHY_NOT} (needed by {name})")
     return call
 
 

@@ -37,7 +37,7 @@ def test_a_missing_library_is_a_one_line_error_not_a_traceback(tmp_path):
     assert "Traceback" not in done.stderr, done.stderr
     lines = [ln for ln in done.stderr.splitlines() if ln.startswith("redundpost: error:")]
     assert len(lines) == 1, done.stderr
-    assert "_native" in lines[0] and "is missing" in lines[0] and "pip install" in lines[0]
+    assert "_native" in lines[0] and "is missing" in lines[0] and "pip install" in lines[0], lines[0]
     assert not out.exists()
     assert not list(tmp_path.iterdir())  # no temporary file left either
 
@@ -58,3 +58,21 @@ def test_a_wrong_array_is_refused_before_the_call():
         _reversals(np.array([0, 1, 0]), 3, state, 0.1)
     with pytest.raises(ctypes.ArgumentError):
         _reversals(np.arange(6.0)[::2], 3, state, 0.1)
+
+
+def test_a_library_older_than_its_sources_is_not_used(tmp_path):
+    """In a checkout, a C source edited (or pulled) after the last build: the old machine code is
+    refused with the rebuild command, not run."""
+    import os
+    import shutil
+
+    pkg = tmp_path / "redundpost"
+    (pkg / "native").mkdir(parents=True)
+    lib = native._find()
+    shutil.copy(lib, pkg / lib.name)
+    src = pkg / "native" / "railmotion.c"
+    shutil.copy(ROOT / "redundpost" / "native" / "railmotion.c", src)
+    os.utime(pkg / lib.name, (1_000_000, 1_000_000))
+    assert native._stale(pkg / lib.name) == src
+    os.utime(src, (999_000, 999_000))
+    assert native._stale(pkg / lib.name) is None
