@@ -44,8 +44,8 @@ blocks as columns); their rows enter the block table directly, in batches of exa
 same blocks as Segment objects would make (so the look-ahead windows and the samples are the same).
 Speed (issue 15): per-block work is vectorised over a batch (arc geometry only for arc rows); the
 per-sample evaluation of trapezoid blocks reads one stacked per-block table (:class:`_PerBlock`)
-and, for pieces of :data:`COMPILED_MIN_SAMPLES` samples or more, runs compiled (:func:`_samples`,
-the numpy expressions operation for operation: tests compare the bytes of both).
+and runs compiled (:func:`_samples`, C in ``redundpost/native/sampler.c``: the numpy expressions of
+:func:`_evaluate_trapezoid` operation for operation; tests compare the bytes of both).
 """
 
 from __future__ import annotations
@@ -58,11 +58,11 @@ from typing import Iterable, Iterator
 
 import numpy as np
 
+from redundpost import native
 from redundpost.errors import GcodeError
 from redundpost.program import Event, Moves, Segment
 from redundpost.path.budget import Budget
 from redundpost.path.geometry import arc_geometry
-from redundpost.jit import kernel
 from redundpost.path.scurve import evaluate as scurve_evaluate
 from redundpost.rotations import abc_to_matrix, log3, skew
 from redundpost.path.timelaw import (_DWELL, _FEED, _INVERSE, _ORIENT, _RAPID, TimeLaw, _Blocks,
@@ -356,9 +356,11 @@ class _PerBlock:
         self.flags = np.stack([a["trans"], a["rot_only"], a["is_arc"]])
 
 
-COMPILED_MIN_SAMPLES = 4096
+COMPILED_MIN_SAMPLES = 0
 """Pieces of at least this many samples are evaluated by the compiled :func:`_samples`, smaller ones
-by :func:`_evaluate_trapezoid` (the same numbers; a short program does not pay the kernel's load)."""
+by :func:`_evaluate_trapezoid` (the same numbers). 0: always compiled (C costs no load time, unlike
+the numba kernel it replaces); :func:`_evaluate_trapezoid` stays as the reference tests compare the
+kernel with."""
 
 
 def _evaluate_compiled(b: _Blocks, per: _PerBlock, bi: np.ndarray, t: np.ndarray,
@@ -375,71 +377,32 @@ def _evaluate_compiled(b: _Blocks, per: _PerBlock, bi: np.ndarray, t: np.ndarray
     return dict(t=t, p=p, R=R, line=a["line"][bi], v=v, block_end=is_end, omega=omega)
 
 
-@kernel
-def _samples(bi, t, is_end, f, pose, flags, R1, p, R, v, omega, u_out):  # pragma: no cover - compiled
+_rp_samples = native.function("rp_trapezoid_samples", None, native.I64, native.F64, native.U8, native.INT,
+                              native.F64, native.INT, native.F64, native.U8, native.F64, native.F64, native.F64,
+                              native.F64, native.F64, native.F64)
+
+
+def _samples(bi: np.ndarray, t: np.ndarray, is_end: np.ndarray, f: np.ndarray, pose: np.ndarray,
+             flags: np.ndarray, R1: np.ndarray, p: np.ndarray, R: np.ndarray, v: np.ndarray,
+             omega: np.ndarray, u_out: np.ndarray) -> None:
     """Per sample i of block b = bi[i] (rows of ``f``: :attr:`_PerBlock.NAMES`): tau, the trapezoid
     s(tau) and ds/dtau, progress u = s / S, position p0 + u (p1 - p0), rotation
     R0 + sin(u theta) R0 K + (1 - cos(u theta)) R0 K^2 (Rodrigues), path speed and rotation rate;
-    a block end is exactly the block's end pose and planned junction speed. The numpy expressions
-    this replaces, operation for operation (``np.clip`` and ``np.maximum``'s rules for NaN kept), so
-    the numbers are the same."""
-    for i in range(len(bi)):
-        b = bi[i]
-        T1, T0, T = f[0, b], f[1, b], f[2, b]
-        v0, vc, ta, tc, acc, S = f[3, b], f[4, b], f[5, b], f[6, b], f[7, b], f[8, b]
-        theta, v1, sa, sc, half_acc, S_safe = f[9, b], f[10, b], f[11, b], f[12, b], f[13, b], f[14, b]
-        end = is_end[i]
-        if end:
-            tau = T
-        else:
-            span = T1 - T0
-            tau = (t[i] - T0) * (T / (span if span > 0 else 1.0))
-        t1 = tau - ta
-        t2 = tau - ta - tc
-        if tau < ta:
-            s = v0 * tau + half_acc * tau * tau
-            sdot = v0 + acc * tau
-        elif t2 < 0:
-            s = sa + vc * t1
-            sdot = vc
-        else:
-            s = sc + vc * t2 - half_acc * t2 * t2
-            sdot = vc - acc * t2
-        if not math.isnan(s):  # np.clip(s, 0, S)
-            s = s if s > 0.0 else 0.0
-            s = s if s < S else S
-        if not (sdot >= 0.0 or math.isnan(sdot)):  # np.maximum(sdot, 0)
-            sdot = 0.0
-        if end:
-            sdot = v1
-            u = 1.0
-        else:
-            u = s / S_safe
-            if not math.isnan(u):  # np.clip(u, 0, 1)
-                u = u if u > 0.0 else 0.0
-                u = u if u < 1.0 else 1.0
-        u_out[i] = u
-        if end:
-            for k in range(3):
-                p[i, k] = pose[b, 3 + k]
-            for r in range(3):
-                for c in range(3):
-                    R[i, r, c] = R1[b, r, c]
-        else:
-            for k in range(3):
-                p0 = pose[b, k]
-                p[i, k] = p0 + u * (pose[b, 3 + k] - p0)
-            ang = u * theta
-            sn = math.sin(ang)
-            cs1 = 1.0 - math.cos(ang)
-            for k in range(9):
-                R[i, k // 3, k % 3] = pose[b, 6 + k] + sn * pose[b, 15 + k] + cs1 * pose[b, 24 + k]
-        if flags[0, b]:
-            v[i] = sdot
-            omega[i] = sdot * theta / S_safe
-        else:
-            v[i] = 0.0
-            omega[i] = sdot if flags[1, b] else 0.0
+    a block end is exactly the block's end pose and planned junction speed. Compiled
+    (redundpost/native/sampler.c): the numpy expressions of :func:`_evaluate_trapezoid`,
+    operation for operation (``np.clip`` and ``np.maximum``'s rules for NaN kept), so the numbers
+    are the same. Writes ``p`` (n, 3), ``R`` (n, 3, 3), ``v``, ``omega`` and ``u_out`` (n,)."""
+    n, nb = len(bi), f.shape[1]
+    if not (len(t) == len(is_end) == n and f.shape[0] == 15 and pose.shape == (nb, 33)
+            and flags.shape == (3, nb) and R1.shape == (nb, 3, 3) and p.shape == (n, 3)
+            and R.shape == (n, 3, 3) and len(v) == len(omega) == len(u_out) == n):
+        raise ValueError("_samples: array shapes do not match")
+    if n and not (0 <= int(bi.min()) and int(bi.max()) < nb):
+        raise ValueError("_samples: block index out of range")
+    _rp_samples(np.ascontiguousarray(bi, np.int64), np.ascontiguousarray(t, float),
+                np.ascontiguousarray(is_end).view(np.uint8), n, np.ascontiguousarray(f), nb,
+                np.ascontiguousarray(pose), np.ascontiguousarray(flags).view(np.uint8),
+                np.ascontiguousarray(R1), p, R, v, omega, u_out)
 
 
 def _evaluate_trapezoid(b: _Blocks, per: _PerBlock, bi: np.ndarray, t: np.ndarray,

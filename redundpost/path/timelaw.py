@@ -46,12 +46,11 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from redundpost.path.scurve import profiles as scurve_profiles
 from redundpost.path.scurve import reach
-from redundpost.jit import kernel
+from redundpost import native
 from redundpost.program import Event
 
 # motion modes for the corner rule; only equal modes below _ORIENT may carry speed
@@ -148,10 +147,11 @@ def _plan(b: _Blocks, v_in: float, law: TimeLaw) -> np.ndarray:
     return np.array(_passes_python(lim_a.tolist(), reach2.tolist(), v_in))
 
 
-COMPILED_MIN_BLOCKS = 1024
+COMPILED_MIN_BLOCKS = 0
 """Look-ahead buffers of at least this many blocks are planned by the compiled :func:`_passes`,
-smaller ones by :func:`_passes_python` (the same numbers; a short program does not pay the kernel's
-load)."""
+smaller ones by :func:`_passes_python` (the same numbers). 0: always compiled (C costs no load time,
+unlike the numba kernel it replaces); :func:`_passes_python` stays as the reference tests compare
+the kernel with."""
 
 
 def _passes_python(lim: list[float], reach2: list[float], v_in: float) -> list[float]:
@@ -166,27 +166,20 @@ def _passes_python(lim: list[float], reach2: list[float], v_in: float) -> list[f
     return lim
 
 
-_pow = numba.types.ExternalFunction("pow", numba.types.float64(numba.types.float64, numba.types.float64))
-"""The C library's ``pow``, which Python's ``**`` calls: ``x ** 2`` and ``x ** 0.5`` through it
-give Python's values to the bit (``x * x`` and ``sqrt`` differ from them in the last bit for about
-1 value in 1000 here)."""
+_rp_passes = native.function("rp_lookahead_passes", None, native.F64, native.F64, native.INT, native.DOUBLE,
+                             native.DOUBLE, native.DOUBLE)
 
 
-@kernel
-def _passes(lim, reach2, v_in, two, half):  # pragma: no cover - compiled
-    """:func:`_passes_python` in place, operation for operation (``min`` keeps its first argument
-    unless the second is smaller). ``two`` and ``half`` are arguments, not constants, so the
-    compiler cannot turn ``pow`` into ``x * x`` / ``sqrt``."""
-    n = len(reach2)
-    for j in range(n - 1, -1, -1):
-        x = _pow(_pow(lim[j + 1], two) + reach2[j], half)
-        if x < lim[j]:
-            lim[j] = x
-    lim[0] = v_in
-    for j in range(n):
-        x = _pow(_pow(lim[j], two) + reach2[j], half)
-        if x < lim[j + 1]:
-            lim[j + 1] = x
+def _passes(lim: np.ndarray, reach2: np.ndarray, v_in: float, two: float, half: float) -> None:
+    """:func:`_passes_python` in place on the float64 arrays ``lim`` (n + 1) and ``reach2`` (n),
+    operation for operation, compiled (redundpost/native/lookahead.c). It calls the C library's
+    ``pow``, which Python's ``**`` calls too, so ``x ** 2`` and ``x ** 0.5`` give Python's values to
+    the bit (``x * x`` and ``sqrt`` differ from them in the last bit for about 1 value in 1000
+    here); ``two`` (2.0) and ``half`` (0.5) are arguments so the compiler cannot turn ``pow`` into
+    those."""
+    if len(lim) != len(reach2) + 1:
+        raise ValueError(f"lim needs {len(reach2) + 1} entries, has {len(lim)}")
+    _rp_passes(lim, reach2, len(reach2), v_in, two, half)
 
 
 def _lookahead(stream: Iterator[_Blocks], law: TimeLaw) -> Iterator[tuple[_Blocks, np.ndarray, np.ndarray]]:
