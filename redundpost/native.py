@@ -60,7 +60,11 @@ def _find() -> Path | None:
 
 
 def _stale(path: Path) -> Path | None:
-    """The newest C source beside the package (a checkout) that is newer than the library, if any."""
+    """The newest C source beside the package (a checkout) that is newer than the library, if any.
+    An installed wheel (a ``redundpost-*.dist-info`` folder beside the package) is never stale:
+    pip writes its files in archive order, the sources after the library."""
+    if any(path.parent.parent.glob(f"{path.parent.name}-*.dist-info")):
+        return None
     sources = [*path.parent.glob("native/*.c"), *path.parent.glob("native/*.h")]
     newest = max(sources, key=lambda p: p.stat().st_mtime, default=None)
     if newest is not None and newest.stat().st_mtime > path.stat().st_mtime:
