@@ -1,9 +1,10 @@
-"""The machine's serial chain as numbers, and its forward kinematics and Jacobian compiled (numba).
+"""The machine's serial chain as numbers, and its forward kinematics and Jacobian compiled (C).
 
 Pinocchio stays the model: :func:`build_chain` reads the joint placements, joint types and axes
 and the TCP frame out of the loaded Pinocchio model once, at load time, and packs them into one
 float64 vector; the compiled :func:`fk_jacobian` then gives what ``pin.computeFrameJacobian(...,
-LOCAL_WORLD_ALIGNED)`` and ``data.oMf[tcp]`` give, inside other compiled code (the CLIK loop of
+LOCAL_WORLD_ALIGNED)`` and ``data.oMf[tcp]`` give, inside other compiled code (``redundpost/native/
+chain.h``, inlined into the CLIK loop of
 :mod:`redundpost.solver.clik`, the batch FK of the emitted check), with no Python call per sample.
 The tests compare both with Pinocchio on random configurations of every built-in machine
 (``tests/test_chain.py``, <= 1e-12).
@@ -36,12 +37,10 @@ numbers), then ``X_f.R(9) X_f.p(3)``. Kinds: 0..2 revolute about x, y, z; 3 revo
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pinocchio as pin
 
-from redundpost.jit import kernel
+from redundpost import native
 
 _KINDS = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2, "JointModelRevoluteUnaligned": 3,
           "JointModelPX": 4, "JointModelPY": 5, "JointModelPZ": 6, "JointModelPrismaticUnaligned": 7}
@@ -72,138 +71,47 @@ def build_chain(model: pin.Model, fid: int) -> np.ndarray | None:
     return np.array(parts)
 
 
-@kernel(inline=True)
-def _compose(A: np.ndarray, iR: int, ip: int, B: np.ndarray, jR: int, jp: int, O: np.ndarray, oR: int,
-             op: int) -> None:
-    """(R, p) at offsets oR, op of O = (A[iR:iR+9], A[ip:ip+3]) * (B[jR:jR+9], B[jp:jp+3]): SE3
-    product on row-major 9-vectors, R = R_A R_B, p = p_A + R_A p_B (the output must not overlap the
-    inputs). Offsets, not slices: a slice costs numba a reference count per call, which was most of
-    the chain's time."""
-    for i in range(3):
-        a0, a1, a2 = A[iR + 3 * i], A[iR + 3 * i + 1], A[iR + 3 * i + 2]
-        for j in range(3):
-            O[oR + 3 * i + j] = a0 * B[jR + j] + a1 * B[jR + 3 + j] + a2 * B[jR + 6 + j]
-        O[op + i] = A[ip + i] + (a0 * B[jp] + a1 * B[jp + 1] + a2 * B[jp + 2])
+_fk_jacobian = native.function("rp_fk_jacobian", None, native.F64, native.F64, native.F64, native.F64, native.INT)
+_fk_program = native.function("rp_fk_program", None, native.F64, native.F64, native.INT, native.F64, native.F64,
+                              native.F64, native.F64)
 
 
-@kernel(inline=True)
-def _joint_motion(kind: int, ax: float, ay: float, az: float, qj: float, W: np.ndarray, oR: int,
-                  op: int) -> None:
-    """M_j(q_j) of the module docstring as (R, p) at offsets oR, op of W."""
-    W[op], W[op + 1], W[op + 2] = 0.0, 0.0, 0.0
-    if kind >= 4:
-        for i in range(9):
-            W[oR + i] = 0.0
-        W[oR], W[oR + 4], W[oR + 8] = 1.0, 1.0, 1.0
-        W[op], W[op + 1], W[op + 2] = qj * ax, qj * ay, qj * az
-        return
-    s, c = math.sin(qj), math.cos(qj)
-    if kind == 0:
-        W[oR], W[oR + 1], W[oR + 2] = 1.0, 0.0, 0.0
-        W[oR + 3], W[oR + 4], W[oR + 5] = 0.0, c, -s
-        W[oR + 6], W[oR + 7], W[oR + 8] = 0.0, s, c
-    elif kind == 1:
-        W[oR], W[oR + 1], W[oR + 2] = c, 0.0, s
-        W[oR + 3], W[oR + 4], W[oR + 5] = 0.0, 1.0, 0.0
-        W[oR + 6], W[oR + 7], W[oR + 8] = -s, 0.0, c
-    elif kind == 2:
-        W[oR], W[oR + 1], W[oR + 2] = c, -s, 0.0
-        W[oR + 3], W[oR + 4], W[oR + 5] = s, c, 0.0
-        W[oR + 6], W[oR + 7], W[oR + 8] = 0.0, 0.0, 1.0
-    else:  # Rodrigues as Pinocchio's toRotationMatrix(axis, cos, sin)
-        c1 = 1.0 - c
-        W[oR] = c1 * (ax * ax) + c
-        W[oR + 4] = c1 * (ay * ay) + c
-        W[oR + 8] = c1 * (az * az) + c
-        t, u = c1 * ax * ay, s * az
-        W[oR + 1], W[oR + 3] = t - u, t + u
-        t, u = c1 * ax * az, s * ay
-        W[oR + 2], W[oR + 6] = t + u, t - u
-        t, u = c1 * ay * az, s * ax
-        W[oR + 5], W[oR + 7] = t - u, t + u
+def _chain_size(K: np.ndarray) -> int:
+    """nq of a packed chain, after checking its length."""
+    nj = int(K[0])
+    if K.dtype != np.float64 or K.ndim != 1 or nj < 1 or K.size != 2 + _PER_JOINT * nj + 12:
+        raise ValueError("redundpost.solver.chain: K is not a packed chain (build_chain)")
+    return nj
 
 
-@kernel(inline=True)
 def fk_jacobian(K: np.ndarray, q: np.ndarray, H: np.ndarray, J: np.ndarray, want_jacobian: bool) -> None:
     """H (4, 4) = the TCP's world pose oMf, and (``want_jacobian``) J (6, nq) its world-aligned
-    Jacobian (module docstring), at joint values q."""
-    _fk_jacobian(K, q, H, J, want_jacobian, np.empty(fk_work_size(int(K[0]))))
+    Jacobian (module docstring), at joint values q (C: ``redundpost/native/chain.h``)."""
+    nq = _chain_size(K)
+    q = np.ascontiguousarray(q, dtype=np.float64)
+    if q.shape != (nq,) or H.shape != (4, 4) or (want_jacobian and J.shape != (6, nq)):
+        raise ValueError("redundpost.solver.chain.fk_jacobian: q (nq), H (4, 4), J (6, nq)")
+    _fk_jacobian(K, q, H, J if want_jacobian else H, 1 if want_jacobian else 0)
 
 
-@kernel
 def fk_work_size(nj: int) -> int:
-    """Length of the work vector of :func:`_fk_jacobian` for a chain of nj joints."""
+    """Length of the chain's work vector for nj joints (world R of each joint frame, 9 per joint
+    with entry 0 the universe I, their world p, 3 each, then M_j, X_j M_j and oMf, 12 each)."""
     return 12 * (nj + 1) + 36
 
 
-@kernel
-def _fk_jacobian(K: np.ndarray, q: np.ndarray, H: np.ndarray, J: np.ndarray, want_jacobian: bool,
-                 W: np.ndarray) -> None:
-    """:func:`fk_jacobian` with its work vector given (length :func:`fk_work_size`): world R of
-    each joint frame (9 per joint, entry 0 the universe I), then their world p (3 each), then M_j
-    (12), X_j M_j (12) and the TCP's oMf (12)."""
-    nj, f = int(K[0]), int(K[1])
-    P0 = 9 * (nj + 1)
-    M, L, F = 12 * (nj + 1), 12 * (nj + 1) + 12, 12 * (nj + 1) + 24
-    for i in range(9):
-        W[i] = 0.0
-    W[0], W[4], W[8] = 1.0, 1.0, 1.0
-    W[P0], W[P0 + 1], W[P0 + 2] = 0.0, 0.0, 0.0
-    for j in range(1, f + 1):
-        b = 2 + _PER_JOINT * (j - 1)
-        _joint_motion(int(K[b]), K[b + 1], K[b + 2], K[b + 3], q[j - 1], W, M, M + 9)
-        _compose(K, b + 4, b + 13, W, M, M + 9, W, L, L + 9)  # liMi = X_j M_j
-        _compose(W, 9 * (j - 1), P0 + 3 * (j - 1), W, L, L + 9, W, 9 * j, P0 + 3 * j)  # oMi
-    b = 2 + _PER_JOINT * nj
-    _compose(W, 9 * f, P0 + 3 * f, K, b, b + 9, W, F, F + 9)
-    for i in range(3):
-        for c in range(3):
-            H[i, c] = W[F + 3 * i + c]
-        H[i, 3] = W[F + 9 + i]
-        H[3, i] = 0.0
-    H[3, 3] = 1.0
-    if not want_jacobian:
-        return
-    pfx, pfy, pfz = W[F + 9], W[F + 10], W[F + 11]
-    for j in range(1, nj + 1):
-        c = j - 1
-        if j > f:
-            for i in range(6):
-                J[i, c] = 0.0
-            continue
-        b = 2 + _PER_JOINT * (j - 1)
-        kind = int(K[b])
-        ax, ay, az = K[b + 1], K[b + 2], K[b + 3]
-        r = 9 * j  # the joint frame after M_j (whose axis M_j leaves unchanged)
-        wx = W[r] * ax + W[r + 1] * ay + W[r + 2] * az
-        wy = W[r + 3] * ax + W[r + 4] * ay + W[r + 5] * az
-        wz = W[r + 6] * ax + W[r + 7] * ay + W[r + 8] * az
-        if kind >= 4:
-            J[0, c], J[1, c], J[2, c] = wx, wy, wz
-            J[3, c], J[4, c], J[5, c] = 0.0, 0.0, 0.0
-        else:
-            o = P0 + 3 * j
-            dx, dy, dz = pfx - W[o], pfy - W[o + 1], pfz - W[o + 2]
-            J[0, c] = wy * dz - wz * dy  # w_j x (p_f - p_j)
-            J[1, c] = wz * dx - wx * dz
-            J[2, c] = wx * dy - wy * dx
-            J[3, c], J[4, c], J[5, c] = wx, wy, wz
-
-
-@kernel
 def fk_program(K: np.ndarray, Q: np.ndarray, Rpw: np.ndarray, tpw: np.ndarray, P: np.ndarray,
                R: np.ndarray) -> None:
     """TCP poses in the program frame for joint vectors Q (n, nq): P (n, 3) m, R (n, 3, 3);
-    ``Rpw``, ``tpw`` the program frame's pose in the world inverted (program_T_world)."""
-    H = np.empty((4, 4))
-    J = np.empty((6, Q.shape[1]))
-    W = np.empty(fk_work_size(int(K[0])))
-    for k in range(Q.shape[0]):
-        _fk_jacobian(K, Q[k], H, J, False, W)
-        for i in range(3):
-            P[k, i] = (H[0, 3] * Rpw[i, 0] + H[1, 3] * Rpw[i, 1] + H[2, 3] * Rpw[i, 2]) + tpw[i]
-            for c in range(3):
-                R[k, i, c] = Rpw[i, 0] * H[0, c] + Rpw[i, 1] * H[1, c] + Rpw[i, 2] * H[2, c]
+    ``Rpw``, ``tpw`` the program frame's pose in the world inverted (program_T_world). One C call
+    for all n poses."""
+    nq = _chain_size(K)
+    Q = np.ascontiguousarray(Q, dtype=np.float64)
+    n = Q.shape[0]
+    if Q.shape != (n, nq) or P.shape != (n, 3) or R.shape != (n, 3, 3):
+        raise ValueError("redundpost.solver.chain.fk_program: Q (n, nq), P (n, 3), R (n, 3, 3)")
+    _fk_program(K, Q, n, np.ascontiguousarray(Rpw, dtype=np.float64).reshape(9),
+                np.ascontiguousarray(tpw, dtype=np.float64).reshape(3), P, R)
 
 
 class CompiledFK:

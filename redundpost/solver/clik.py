@@ -349,13 +349,14 @@ class ClikSolver:
     def _loop_reference(self, q: np.ndarray, S: np.ndarray, O: np.ndarray, G: np.ndarray,
                         chunk: SampleChunk, first: int = 0) -> None:
         """Per sample: Pinocchio's Jacobian + FK, then one compiled kernel call (the oracle)."""
-        model, data, fid, C, st, P = self.model, self.data, self.fid, self.C, self.st, self.P
-        cfj, oMf, step = pin.computeFrameJacobian, data.oMf, kern.clik_iteration
+        model, data, fid = self.model, self.data, self.fid
+        cfj, oMf = pin.computeFrameJacobian, data.oMf
+        step = kern.iteration(q, S, self.C, O, self.st, self.P, G)  # clik_iteration, arrays bound once
         n = len(O)
         k = 0
         while k <= n:
             J = cfj(model, data, q, fid, WORLD)
-            r = step(k, J, oMf[fid].homogeneous, q, S, C, O, st, P, G)
+            r = step(k, J, oMf[fid].homogeneous)
             if r < 0:
                 self._diverged(k - 1, q, S, chunk, first)
             k += r

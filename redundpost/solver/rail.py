@@ -32,8 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from redundpost import native
 from redundpost.errors import UsageError
-from redundpost.jit import kernel
 
 KINDS = ("auto", "fixed", "offset", "deadband")
 
@@ -131,14 +131,17 @@ class RailPlanner:
         return np.clip(x, self.axis.lower, self.axis.upper)
 
 
-@kernel
+_deadband_c = native.function("rp_rail_deadband", None, native.DOUBLE, native.F64, native.INT, native.DOUBLE,
+                              native.DOUBLE, native.DOUBLE, native.F64)
+
+
 def _deadband(last: float, centre: np.ndarray, half: float, lo: float, hi: float, out: np.ndarray) -> None:
-    """out_i = clip(out_{i-1}, centre_i - half, centre_i + half), clipped to the stroke [lo, hi]."""
-    r = last
-    for i in range(centre.shape[0]):
-        r = min(max(r, centre[i] - half), centre[i] + half)
-        r = min(max(r, lo), hi)
-        out[i] = r
+    """out_i = clip(out_{i-1}, centre_i - half, centre_i + half), clipped to the stroke [lo, hi]
+    (C, ``redundpost/native/rail.c``; one call per chunk)."""
+    centre = np.ascontiguousarray(centre, dtype=np.float64)
+    if out.shape != centre.shape or centre.ndim != 1:
+        raise ValueError("_deadband: centre, out (n)")
+    _deadband_c(last, centre, len(centre), half, lo, hi, out)
 
 
 def _rail_line(machine, j: int) -> tuple[np.ndarray, np.ndarray]:

@@ -12,20 +12,19 @@ Packed layout ``P`` (float64): ``held, count``, then per term ``kind, length, pa
 that joint weight 0 in the pseudoinverse, so the arm alone follows the tool (6-axis problem, no
 null space left: the terms are dropped then).
 
-A new objective: a module with an :class:`~.base.Objective` subclass and a compiled ``add``, one
-entry in ``KINDS`` and one branch in :func:`nullspace_step` (numba compiles the dispatch, so the sum
+A new objective: a module with an :class:`~.base.Objective` subclass and its ``add`` in C
+(``redundpost/native/objectives.h``, exported to Python by ``objectives.c``), one entry in ``KINDS``
+and one branch in the C ``rp_obj_nullspace_step`` (the CLIK loop inlines the dispatch, so the sum
 costs no Python call per sample).
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from redundpost.jit import kernel
+from redundpost import native
 from redundpost.solver.objectives import joint_limits, posture, singularity
-from redundpost.solver.objectives.base import Objective
+from redundpost.solver.objectives.base import Objective, checked
 from redundpost.solver.objectives.joint_limits import JointLimits
 from redundpost.solver.objectives.posture import Posture
 from redundpost.solver.objectives.singularity import Singularity
@@ -45,26 +44,14 @@ def pack(terms: tuple[Objective, ...], m, held: int = -1) -> np.ndarray:
         np.array([float(held), 0.0])
 
 
-@kernel
+_nullspace_step = native.function("rp_nullspace_step", None, native.DOUBLE, native.F64, native.INT, native.F64,
+                                  native.F64, native.DOUBLE, native.F64)
+
+
 def nullspace_step(h: float, q: np.ndarray, J: np.ndarray, P: np.ndarray, target: float,
                    out: np.ndarray) -> None:
-    """out = z for one step of length h (s): the sum of the terms, or the held joint's move."""
-    nq = q.shape[0]
-    for c in range(nq):
-        out[c] = 0.0
-    held = int(P[0])
-    if held >= 0:
-        if not math.isnan(target):
-            out[held] = target - q[held]
-        return
-    a = 2
-    for _ in range(int(P[1])):
-        kind, n = int(P[a]), int(P[a + 1])
-        p = P[a + 2:a + 2 + n]
-        if kind == 0:
-            posture.add(h, q, J, p, out)
-        elif kind == 1:
-            joint_limits.add(h, q, J, p, out)
-        elif kind == 2:
-            singularity.add(h, q, J, p, out)
-        a += 2 + n
+    """out = z for one step of length h (s): the sum of the terms, or the held joint's move
+    (``target``, NaN: none). C (``redundpost/native/objectives.h``, which the CLIK loop inlines)."""
+    q, J, P, nq = checked(q, J, P, out)
+    _nullspace_step(h, q, nq, J, P, target, out)
+

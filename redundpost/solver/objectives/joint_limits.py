@@ -19,8 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from redundpost.jit import kernel
-from redundpost.solver.objectives.base import Objective
+from redundpost.solver.objectives.base import Objective, add_function
 
 
 @dataclass(frozen=True)
@@ -36,18 +35,6 @@ class JointLimits(Objective):
         return np.concatenate([[self.weight], lo, hi, self.zone * (hi - lo)])
 
 
-@kernel(inline=True)
-def add(h: float, q: np.ndarray, J: np.ndarray, P: np.ndarray, out: np.ndarray) -> None:
-    """out += h w g(q), g the signed depth in the zones (module docstring)."""
-    nq = q.shape[0]
-    w = P[0]
-    for c in range(nq):
-        lo, hi, rho = P[1 + c], P[1 + nq + c], P[1 + 2 * nq + c]
-        g = 0.0
-        d = q[c] - lo
-        if d < rho:
-            g += rho - d
-        d = hi - q[c]
-        if d < rho:
-            g -= rho - d
-        out[c] += h * w * g
+add = add_function("rp_joint_limits_add")
+"""add(h, q, J, P, out): out += h w g(q), g the signed depth in the zones (module docstring; C,
+``redundpost/native/objectives.h``)."""

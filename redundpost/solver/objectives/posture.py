@@ -13,8 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from redundpost.jit import kernel
-from redundpost.solver.objectives.base import Objective
+from redundpost.solver.objectives.base import Objective, add_function
 
 
 @dataclass(frozen=True)
@@ -27,9 +26,5 @@ class Posture(Objective):
         return np.concatenate([[self.weight], self.weight * machine.preferred_mask, machine.q_preferred])
 
 
-@kernel(inline=True)
-def add(h: float, q: np.ndarray, J: np.ndarray, P: np.ndarray, out: np.ndarray) -> None:
-    """out += h w M (q_pref - q)."""
-    nq = q.shape[0]
-    for c in range(nq):
-        out[c] += h * P[1 + c] * (P[1 + nq + c] - q[c])
+add = add_function("rp_posture_add")
+"""add(h, q, J, P, out): out += h w M (q_pref - q) (C, ``redundpost/native/objectives.h``)."""

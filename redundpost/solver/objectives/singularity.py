@@ -33,14 +33,13 @@ term is a nudge, off in the built-in machine (``singularity_gain = 0``).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from redundpost import native
 from redundpost.errors import UsageError
-from redundpost.jit import kernel
-from redundpost.solver.objectives.base import Objective
+from redundpost.solver.objectives.base import Objective, add_function
 
 
 @dataclass(frozen=True)
@@ -67,80 +66,21 @@ def arm_mask(machine) -> np.ndarray:
     return mask
 
 
-@kernel
+_gradient = native.function("rp_log_manipulability_gradient", native.DOUBLE, native.F64, native.INT, native.F64,
+                            native.F64)
+
+
 def log_manipulability_gradient(J: np.ndarray, winv: np.ndarray, grad: np.ndarray) -> float:
-    """grad = d ln(mu)/dq (module docstring); returns mu (0 and grad = 0 where A is singular)."""
+    """grad = d ln(mu)/dq (module docstring); returns mu (0 and grad = 0 where A is singular).
+    C (``redundpost/native/objectives.h``): the Cholesky factor of A, X = A^-1 J by forward and
+    back substitution per column, then the Hessian-free sum above."""
+    J = np.ascontiguousarray(J, dtype=np.float64)
+    winv = np.ascontiguousarray(winv, dtype=np.float64)
     nq = J.shape[1]
-    A = np.zeros((6, 6))
-    for i in range(6):
-        for j in range(i + 1):
-            s = 0.0
-            for c in range(nq):
-                s += J[i, c] * winv[c] * J[j, c]
-            A[i, j] = s
-            A[j, i] = s
-    L = np.zeros((6, 6))
-    for j in range(6):  # Cholesky
-        s = A[j, j]
-        for k in range(j):
-            s -= L[j, k] * L[j, k]
-        if not s > 0.0:
-            for c in range(nq):
-                grad[c] = 0.0
-            return 0.0
-        L[j, j] = math.sqrt(s)
-        for i in range(j + 1, 6):
-            t = A[i, j]
-            for k in range(j):
-                t -= L[i, k] * L[j, k]
-            L[i, j] = t / L[j, j]
-    mu = 1.0
-    for i in range(6):
-        mu *= L[i, i]
-    X = np.empty((6, nq))  # X = A^-1 J, so J#[c, i] = winv[c] X[i, c]
-    y = np.empty(6)
-    for c in range(nq):
-        for i in range(6):
-            s = J[i, c]
-            for k in range(i):
-                s -= L[i, k] * y[k]
-            y[i] = s / L[i, i]
-        for i in range(5, -1, -1):
-            s = y[i]
-            for k in range(i + 1, 6):
-                s -= L[k, i] * y[k]
-            y[i] = s / L[i, i]
-        for i in range(6):
-            X[i, c] = y[i]
-    for k in range(nq):
-        wx, wy, wz = J[3, k], J[4, k], J[5, k]
-        vx, vy, vz = J[0, k], J[1, k], J[2, k]
-        g = 0.0
-        for c in range(nq):
-            s = winv[c]
-            if c >= k:
-                ax, ay, az = J[0, c], J[1, c], J[2, c]
-                bx, by, bz = J[3, c], J[4, c], J[5, c]
-                g += s * ((wy * az - wz * ay) * X[0, c] + (wz * ax - wx * az) * X[1, c]
-                          + (wx * ay - wy * ax) * X[2, c] + (wy * bz - wz * by) * X[3, c]
-                          + (wz * bx - wx * bz) * X[4, c] + (wx * by - wy * bx) * X[5, c])
-            else:
-                cx, cy, cz = J[3, c], J[4, c], J[5, c]
-                g += s * ((cy * vz - cz * vy) * X[0, c] + (cz * vx - cx * vz) * X[1, c]
-                          + (cx * vy - cy * vx) * X[2, c])
-        grad[k] = g
-    return mu
+    if J.shape != (6, nq) or winv.shape != (nq,) or grad.shape != (nq,):
+        raise ValueError("log_manipulability_gradient: J (6, nq), winv (nq), grad (nq)")
+    return _gradient(J, nq, winv, grad)
 
 
-@kernel
-def add(h: float, q: np.ndarray, J: np.ndarray, P: np.ndarray, out: np.ndarray) -> None:
-    """out += h w g(q) where mu < mu_0 (module docstring)."""
-    nq = q.shape[0]
-    grad = np.empty(nq)
-    mu = log_manipulability_gradient(J, P[2:2 + nq], grad)
-    if mu >= P[1] or mu <= 0.0:
-        return
-    r = mu / P[1]
-    f = h * P[0] * (1.0 - r) * r
-    for c in range(nq):
-        out[c] += f * grad[c]
+add = add_function("rp_singularity_add")
+"""add(h, q, J, P, out): out += h w g(q) where mu < mu_0 (module docstring; C)."""
