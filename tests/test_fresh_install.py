@@ -86,7 +86,8 @@ def test_convert_from_another_folder_caches_outside_the_install(installed: Path,
     assert (tmp_path / "out.nc").read_text().startswith("(redundpost")
     site = next((installed / "lib").glob("python*/site-packages"))
     assert _compiled_files(site / "redundpost") == []
-    assert _compiled_files(cache)  # the kernels were cached where the user's cache lives
+    assert list(cache.glob("lark-*/*.lark"))  # the parsers were cached where the user's cache lives
+    assert list((site / "redundpost").glob("_native*"))  # the C kernels came built in the wheel
 
 
 def test_unwritable_cache_folder_only_costs_time(installed: Path, tmp_path: Path) -> None:

@@ -3,8 +3,9 @@
 The start-up time itself is measured by ``benchmarks/run_all.py``, not here; this checks the part
 that is a yes/no property: a convert without ``--html`` imports neither plotly nor scipy.linalg
 (numba probes for BLAS through ``scipy.linalg`` when its registries load; ``redundpost.jit``
-answers that probe without scipy, see ``_load_registries_without_scipy``), and the kernels it then
-loads still give the same joint program as a process that did import ``scipy.linalg`` first.
+answers that probe without scipy, see ``_load_registries_without_scipy``), and it still gives the
+same joint program as a process that did import ``scipy.linalg`` first; a cached numba kernel loads
+without numba's compiler registries.
 """
 
 from __future__ import annotations
@@ -55,27 +56,61 @@ def test_plain_convert_imports_neither_plotly_nor_scipy_linalg(tmp_path):
 
 REGISTRIES = ["numba.np.arraymath", "numba.np.npyimpl"]
 
+PROBE = """
+import numpy as np
+from redundpost.jit import kernel
 
-def _warm(out: Path, cache: Path, pre: str = "") -> list[str]:
-    return _convert(out, REGISTRIES, pre, dict(os.environ, REDUNDPOST_CACHE_DIR=str(cache)))
+
+@kernel
+def weighted(x, w):
+    s = 0.0
+    for i in range(x.shape[0]):
+        s += x[i] * w[i] + np.sin(x[i])
+    return s
+"""
+
+KERNEL_CHILD = """
+import json, sys
+{pre}
+sys.path.insert(0, sys.argv[1])
+import numpy as np
+import rp_probe_kernel
+x = np.linspace(-3.0, 3.0, 101)
+print(json.dumps([rp_probe_kernel.weighted(x, x[::-1].copy()).hex(),
+                  sorted(m for m in sys.modules if any(m == w or m.startswith(w + ".") for w in sys.argv[2:]))]))
+"""
+
+
+def _warm(folder: Path, cache: Path, pre: str = "") -> tuple[str, list[str]]:
+    """A fresh process calling a kernel of redundpost.jit (module in ``folder``, cached in ``cache``):
+    its result (float hex) and the registries among REGISTRIES it imported."""
+    done = subprocess.run([sys.executable, "-c", KERNEL_CHILD.format(pre=pre), str(folder), *REGISTRIES],
+                          capture_output=True, text=True, timeout=900,
+                          env=dict(os.environ, REDUNDPOST_CACHE_DIR=str(cache)))
+    assert done.returncode == 0, done.stderr
+    value, modules = json.loads(done.stdout.strip().splitlines()[-1])
+    return value, modules
 
 
 def test_cached_kernels_load_without_numbas_compiler_registries(tmp_path):
-    """A run with a warm cache loads the kernels' machine code without importing numba's
-    implementation registries (redundpost.jit: only compiling needs them, ~0.3 s); the
-    first run (empty cache: it compiles) and a run that refreshed numba's whole compiler context
-    before loading write the same program."""
-    cache = tmp_path / "cache"
-    compiled = _warm(tmp_path / "compiled.nc", cache)
+    """A run with a warm cache loads a redundpost.jit kernel's machine code without importing
+    numba's implementation registries (only compiling needs them, ~0.3 s); the first run (empty
+    cache: it compiles) and a run that refreshed numba's whole compiler context before loading
+    compute the same bits. A kernel of its own: the solver's kernels are C now (a convert of
+    line.nc compiles no numba kernel), and the other numba kernels are being ported too; this
+    test goes with redundpost/jit.py."""
+    folder, cache = tmp_path / "probe", tmp_path / "cache"
+    folder.mkdir()
+    (folder / "rp_probe_kernel.py").write_text(PROBE)
+    value, compiled = _warm(folder, cache)
     assert "numba.np.arraymath" in compiled  # compiling needs the registries
-    loaded = _warm(tmp_path / "loaded.nc", cache)
+    assert list(cache.rglob("*.nbi"))  # and cached it in the user's cache folder
+    loaded_value, loaded = _warm(folder, cache)
     assert loaded == [], loaded
-    refreshed = _warm(tmp_path / "refreshed.nc", cache,
-                      pre="from numba.core.registry import cpu_target\ncpu_target.target_context.refresh()")
+    refreshed_value, refreshed = _warm(folder, cache, pre="from numba.core.registry import cpu_target\n"
+                                                            "cpu_target.target_context.refresh()")
     assert "numba.np.arraymath" in refreshed
-    program = (tmp_path / "compiled.nc").read_bytes()
-    assert (tmp_path / "loaded.nc").read_bytes() == program
-    assert (tmp_path / "refreshed.nc").read_bytes() == program
+    assert loaded_value == value and refreshed_value == value
 
 
 PARSE = """
