@@ -23,15 +23,17 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def generate(path: Path, passes: int) -> None:
-    """Back-and-forth passes over x 0..6000 mm, 20 mm blocks, F6000, orientation varying."""
+def generate(path: Path, passes: int, step_mm: float = 20.0) -> None:
+    """Back-and-forth passes over x 0..6000 mm, ``step_mm`` blocks (20: wing-like; 0.5: a dense
+    CAM point cloud), F6000, orientation varying."""
     lines = ["G90 G21 G94", "G0 X0 Y0 Z20 A90 B0 C180", "G1 Z0 F6000"]
+    n = round(6000 / step_mm)
     for k in range(passes):
-        xs = range(0, 6001, 20) if k % 2 == 0 else range(6000, -1, -20)
+        xs = [i * step_mm for i in (range(0, n + 1) if k % 2 == 0 else range(n, -1, -1))]
         y = -30.0 + (k % 13) * 5.0
         for x in xs:
             u = x / 6000.0
-            lines.append(f"G1 X{x} Y{y + 5 * math.sin(6 * math.pi * u):.3f} Z{3 * u:.3f} "
+            lines.append(f"G1 X{x:g} Y{y + 5 * math.sin(6 * math.pi * u):.3f} Z{3 * u:.3f} "
                          f"A{90 + 4 * math.sin(math.pi * u):.3f} B{5 * math.sin(2 * math.pi * u):.3f} C180")
     lines += ["G1 Z20", "M30"]
     path.write_text("\n".join(lines) + "\n")
