@@ -1,6 +1,7 @@
 """End to end through the CLI (issue 15): ``redundpost convert`` from parse to written program and report.
 
     python benchmarks/end_to_end.py [--repeats N] [--no-10x]
+    python benchmarks/end_to_end.py --stages     (where the time goes, in process)
 
 Programs (generated in a temporary folder by :func:`convert.generate`, back-and-forth passes
 along the rail with a changing tool orientation, F6000):
@@ -24,11 +25,21 @@ The floor, timed in this process in every repeat (CPU time): a bare Python loop 
 (``benchmarks/clik.py``'s :func:`time_floor`). The ratios are taken within one repeat and the
 medians over the repeats printed. Targets: <= 2.0 x the floor on the long program, <= 4 x on the
 dense one; peak RSS of long x 10 / long about 1 (memory flat in program length).
+
+``--stages``: the same two programs converted in this process under cProfile (CPU time), each
+stage's cumulative time in us/sample: parse + interpret (the RS274 reader's generator), sampling
+(the sampler's generator without the reader it pulls from), CLIK (``ClikSolver.run``, with its
+limit check), emit (the dialect's block writer: ``_emit_chunk`` without the emitted check), the
+emitted check (FK of the written blocks and midpoints, the tracker's path distance, the segments
+it reads), the report (``ReportBuilder.add``), the axis utilisation the feed plan measures
+(``AxisUtilisation.add``) and the rest. The profiler's own overhead is in every figure (a few
+percent for these chunked stages, more for the per-block Python ones).
 """
 
 from __future__ import annotations
 
 import argparse
+import cProfile
 import json
 import os
 import shutil
@@ -92,11 +103,56 @@ def floor_qs():
     return machine, np.concatenate([solver.run(c).q for c in sample_file(WING, machine)])
 
 
+#: stage: (file suffix, function) whose cumulative time it is, less the stages it calls
+STAGES = {
+    "parse + interpret": (("inputs/rs274/reader.py", "_from_file"), ()),
+    "sample": (("path/sampler.py", "sample_program"), ("parse + interpret",)),
+    "CLIK": (("solver/clik.py", "run"), ()),
+    "emit": (("jobs/convert.py", "_emit_chunk"), ("emitted check",)),
+    "emitted check": (("jobs/convert.py", "add"), ()),
+    "report": (("quality/report.py", "add"), ()),
+    "feed plan measure": (("redundpost/feedlimit.py", "add"), ()),
+}
+
+
+def stages(paths: dict[str, Path], folder: Path) -> None:
+    """Per-stage CPU time of an in-process conversion of each program (see the docstring)."""
+    from redundpost.jobs.convert import ConvertSettings, convert
+
+    convert(LINE, folder / "warm.nc", ConvertSettings.build())  # kernels loaded before profiling
+    for name, path in paths.items():
+        prof = cProfile.Profile(time.process_time)
+        c0 = time.process_time()
+        prof.enable()
+        r = convert(path, folder / "out.nc", ConvertSettings.build(report=folder / "r.json"))
+        prof.disable()
+        total = time.process_time() - c0
+        n = r.report["samples"]
+        prof.create_stats()
+        cum = {}
+        for stage, ((suffix, func), _) in STAGES.items():
+            cum[stage] = sum(v[3] for k, v in prof.stats.items() if k[0].endswith(suffix) and k[2] == func)
+        own = {stage: cum[stage] - sum(cum[s] for s in less) for stage, (_, less) in STAGES.items()}
+        parts = ", ".join(f"{stage} {t / n * 1e6:.2f}" for stage, t in own.items())
+        rest = total - sum(own.values())
+        print(f"stages {name} ({n} samples, {total / n * 1e6:.2f} us/sample CPU in process, profiled): "
+              f"{parts}, other {rest / n * 1e6:.2f} us/sample")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-10x", dest="tenfold", action="store_false", help="skip the 10x-length memory run")
+    ap.add_argument("--stages", action="store_true", help="per-stage CPU time in process (cProfile), nothing else")
     args = ap.parse_args(argv)
+    if args.stages:
+        with tempfile.TemporaryDirectory() as tmp:
+            paths = {}
+            for name, (passes, step) in PROGRAMS.items():
+                paths[name] = Path(tmp) / f"{name}.nc"
+                generate(paths[name], passes, step)
+            stages(paths, Path(tmp))
+        return 0
     machine, qs = floor_qs()
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)

@@ -137,21 +137,50 @@ class AxisUtilisation:
         self.acc_max = max(self.acc_max, float(ra.max()), float(rj.max()))
         if ch.q is not None:
             self.skip.update(int(x) for x in np.unique(ch.line[np.isfinite(ch.q[:, 0])]))
+        # per run of samples of one source line: the maxima over the run (reduceat: one pass for
+        # all runs; a max is exact, so these are the values the per-run reductions gave), then the
+        # records updated from plain floats
         starts = np.concatenate([[0], np.flatnonzero(np.diff(ch.line)) + 1])
-        for a, b in zip(starts, np.concatenate([starts[1:], [n]])):
-            line = int(ch.line[a])
-            rec = self.lines.setdefault(line, _Line())
-            sv, sa, sj = rv[a:b].max(axis=0), ra[a:b].max(axis=0), rj[a:b].max(axis=0)
-            if sv.max() > rec.speed:
-                rec.speed, rec.speed_axis = float(sv.max()), int(np.argmax(sv))
-            if sa.max() > rec.acc:
-                rec.acc, rec.acc_axis = float(sa.max()), int(np.argmax(sa))
-            if sj.max() > rec.junction:
-                k = a + int(np.argmax(rj[a:b].max(axis=1)))
-                rec.junction, rec.junction_axis, rec.vj = float(sj.max()), int(np.argmax(sj)), float(v_carry[k])
-            rec.sdot = max(rec.sdot, float(sd[a:b].max()))
-            rec.rotation = rec.rotation or bool(np.any((ch.v[a:b] == 0) & (ch.omega[a:b] > 0)))
-            rec.sddot = max(rec.sddot, float(sdd[a:b].max()))
+        per_run = [np.maximum.reduceat(x, starts, axis=0) for x in (rv, ra, rj)]
+        # the junction's sample: the first of the run whose largest axis value is the run's maximum
+        # (np.argmax of the row maxima over the run; only read where that maximum is a number)
+        rj_row = rj.max(axis=1)
+        hits = np.flatnonzero(rj_row == np.repeat(np.maximum.reduceat(rj_row, starts), np.diff(np.append(starts, n))))
+        run_of = np.searchsorted(starts, hits, side="right") - 1
+        first_hit = np.zeros(len(starts), dtype=np.int64)
+        runs_hit, at = np.unique(run_of, return_index=True)
+        first_hit[runs_hit] = hits[at]
+        v_junction = v_carry[first_hit]
+        v_max, a_max, j_max = (x.max(axis=1) for x in per_run)
+        v_arg, a_arg, j_arg = (x.argmax(axis=1) for x in per_run)
+        sd_max, sdd_max = np.maximum.reduceat(sd, starts), np.maximum.reduceat(sdd, starts)
+        rotating = np.logical_or.reduceat((ch.v == 0) & (ch.omega > 0), starts).tolist()
+        # a line met for the first time (nearly every one: a block's samples are consecutive) gets
+        # its record at once, with the values the updates below give an empty record (a NaN
+        # maximum leaves a field at 0, as the comparisons do)
+        v_on, a_on, j_on = v_max > 0, a_max > 0, j_max > 0
+        fresh = zip(np.where(v_on, v_max, 0.0).tolist(), np.where(v_on, v_arg, 0).tolist(),
+                    np.where(a_on, a_max, 0.0).tolist(), np.where(a_on, a_arg, 0).tolist(),
+                    np.where(sd_max > 0, sd_max, 0.0).tolist(), np.where(sdd_max > 0, sdd_max, 0.0).tolist(),
+                    rotating, np.where(j_on, j_max, 0.0).tolist(), np.where(j_on, j_arg, 0).tolist(),
+                    np.where(j_on, v_junction, 0.0).tolist())
+        v_max, a_max, j_max, v_arg, a_arg, j_arg = (x.tolist() for x in (v_max, a_max, j_max, v_arg, a_arg, j_arg))
+        sd_max, sdd_max, v_junction = sd_max.tolist(), sdd_max.tolist(), v_junction.tolist()
+        records = self.lines
+        for i, (line, new) in enumerate(zip(ch.line[starts].tolist(), fresh)):
+            rec = records.get(line)
+            if rec is None:
+                records[line] = _Line(*new)
+                continue
+            if v_max[i] > rec.speed:
+                rec.speed, rec.speed_axis = v_max[i], v_arg[i]
+            if a_max[i] > rec.acc:
+                rec.acc, rec.acc_axis = a_max[i], a_arg[i]
+            if j_max[i] > rec.junction:
+                rec.junction, rec.junction_axis, rec.vj = j_max[i], j_arg[i], v_junction[i]
+            rec.sdot = max(rec.sdot, sd_max[i])
+            rec.rotation = rec.rotation or rotating[i]
+            rec.sddot = max(rec.sddot, sdd_max[i])
         self._q, self._t, self._v = Q[-1].copy(), float(ch.t[-1]), V[-1].copy()
         self._dt, self._sd = float(dt[-1]), float(sd[-1])
         self._be, self._vv = bool(ch.block_end[-1] and cart[-1]), float(ch.v[-1])
@@ -259,11 +288,20 @@ class FeedPlan:
                 f"follow it; verify plans them again")
 
 
-def plan(src, machine, settings, inputs=None, ipo_s: float | None = None, budget=None) -> FeedPlan:
+def measured(machine, util: AxisUtilisation) -> FeedPlan:
+    """The plan when the run as programmed (``util``, its measurement) has no sample above a limit:
+    no caps, and the report :func:`plan` gives then (one run)."""
+    return FeedPlan({}, feed_report(machine, {}, util, util, 1, {}))
+
+
+def plan(src, machine, settings, inputs=None, ipo_s: float | None = None, budget=None,
+         first_run: AxisUtilisation | None = None) -> FeedPlan:
     """Measuring runs of ``src`` (solve only, speed violations reported, not stopping) until no
     sample is above an axis' speed or acceleration limit, or ``MAX_RUNS``; the caps that got there.
     A position limit stops the run here as it would the conversion (unless ``allow_limits``), and
-    ``budget`` (:mod:`redundpost.path.budget`) refuses an over-long program here as there."""
+    ``budget`` (:mod:`redundpost.path.budget`) refuses an over-long program here as there.
+    ``first_run``: the first run's measurement, made already (convert measures while it converts
+    as programmed); the plan then continues from it."""
     from dataclasses import replace
 
     from redundpost.pipeline import read_program, sample, solve
@@ -276,12 +314,15 @@ def plan(src, machine, settings, inputs=None, ipo_s: float | None = None, budget
     before: dict[int, float] = {}  # each capped line's utilisation in the run that capped it
     stuck: set[int] = set()
     for run in range(1, MAX_RUNS + 1):
-        util = AxisUtilisation(machine)
-        for step in solve(sample(read_program(src, None, machine, inputs, runs=True), machine, ipo, budget=budget,
-                                 caps=caps or None),
-                          machine, s, str(src)):
-            if step.solution is not None:
-                util.add(step.solution)
+        if run == 1 and first_run is not None:
+            util = first_run
+        else:
+            util = AxisUtilisation(machine)
+            for step in solve(sample(read_program(src, None, machine, inputs, runs=True), machine, ipo,
+                                     budget=budget, caps=caps or None),
+                              machine, s, str(src)):
+                if step.solution is not None:
+                    util.add(step.solution)
         first = first or util
         over = {k: r for k, r in util.over().items() if k not in stuck}
         # a line a slower feed did not relieve (by 10 %) is not driven by the feed (a junction

@@ -180,3 +180,54 @@ def test_the_samples_written_programs_keep_every_axis_acceleration(name: str) ->
     # mean of at most 2000 x 0.004 / 2 = 4 mm/s over it), then the rail at over 100 mm/s at once
     k = int(over[0])
     assert names[0] == "E1" and abs(s[k, 0]) <= 4.0 + 1e-6 and abs(s[k + 1, 0]) > 100.0
+
+
+def _plan_both_ways(src: Path):
+    """feedlimit.plan from scratch, and continued from a run as programmed measured apart."""
+    from dataclasses import replace
+
+    from redundpost import feedlimit
+    from redundpost.pipeline import read_program, sample, solve
+    from redundpost.solver.settings import ClikSettings
+
+    m = load_machine()
+    s = ClikSettings.from_machine(m)
+    util = feedlimit.AxisUtilisation(m)
+    for step in solve(sample(read_program(src, None, m, runs=True), m), m, replace(s, stop_on_speed=False)):
+        if step.solution is not None:
+            util.add(step.solution)
+    return feedlimit.plan(src, m, s), feedlimit.plan(src, m, s, first_run=util), util
+
+
+@pytest.mark.parametrize("text", [FAST, TURN])
+def test_the_plan_continued_from_a_measured_first_run_is_the_plan(tmp_path: Path, text: str) -> None:
+    """convert measures its first run while converting as programmed and hands it to the plan
+    (redundpost/jobs/convert.py): the caps and the report must be those of the plan's own runs."""
+    src = tmp_path / "p.nc"
+    src.write_text(text)
+    scratch, continued, util = _plan_both_ways(src)
+    assert util.over(), "the program must need its feed held back for this test"
+    assert scratch.caps and continued.caps == scratch.caps
+    assert continued.report.as_dict() == scratch.report.as_dict()
+
+
+def test_a_program_within_the_limits_is_solved_once(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """No feed held back: the run as programmed is the conversion (one solve, not a measuring run
+    and then the conversion); with the feed held back the plan's runs and the conversion follow."""
+    import redundpost.pipeline as pipeline
+
+    made: list[int] = []
+
+    class Counted(pipeline.ClikSolver):
+        def __init__(self, *args, **kw) -> None:
+            made.append(1)
+            super().__init__(*args, **kw)
+
+    monkeypatch.setattr(pipeline, "ClikSolver", Counted)
+    rep, _, _, _ = convert(tmp_path, "N10 G90 G21 G94\nN20 G0 X0 Y0 Z0 A90 B0 C180\nN30 G1 X500 F6000\nN40 M30\n")
+    assert rep["feed_limited"]["runs"] == 1 and not rep["feed_limited"]["stretches"]
+    assert len(made) == 1
+    made.clear()
+    rep, _, _, _ = convert(tmp_path, FAST)
+    assert rep["feed_limited"]["stretches"]
+    assert len(made) == rep["feed_limited"]["runs"] + 1  # the plan's runs, then the conversion

@@ -265,6 +265,10 @@ class _Outputs:
 
     def discard(self) -> None:
         signals.unwinding()  # a signal's SIGALRM re-arm must not interrupt the cleanup
+        self.drop()
+
+    def drop(self) -> None:
+        """Remove every pending output (none written); new ones may be opened after it."""
         for f in self.files:
             f.discard()
         self.files, self.moves = [], []
@@ -335,17 +339,53 @@ def _check_targets(src: Path, target: Path | None, o: Outputs) -> None:
 def _run(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
          progress: Callable[[int], None] | None, warn: Callable[[str], None] | None,
          stdout: TextIO) -> ConvertResult:
+    """The conversion, with the feed held back where an axis cannot follow (:mod:`redundpost.feedlimit`).
+
+    The feed plan measures a run as programmed first; most programs need no feed held back, and
+    then that run *is* the conversion. So the program is converted as programmed once, every
+    axis' utilisation measured on the way (speed limits reported, not stopping, as in the plan's
+    measuring runs); when no sample is above a limit the outputs stand as they are (the same bytes
+    the plan-then-convert order gave: the same solve, caps none, stop_on_speed irrelevant). Else
+    they are dropped, the plan continues from that measurement as its first run, and the program
+    is converted again with the caps (its warnings were printed by the first run already)."""
     if tool_vector(src, cs.inputs.dialect, cs.inputs.ijk_tool_vector) and cs.solver.orientation_error != "axis":
         cs = replace(cs, solver=replace(cs.solver, orientation_error="axis"))  # tool vectors: the spin is free
     cs.solver.check_spin_start()
+    util = feedlimit.AxisUtilisation(cs.machine)
+    result, buffer, speed_hit = _attempt(src, target, cs, outputs, progress, warn, None, util)
+    if util.over() or speed_hit:
+        outputs.drop()
+        if buffer is not None:
+            buffer.close()
+        feed = feedlimit.plan(src, cs.machine, cs.solver, cs.inputs, budget=replace(cs.budget, file=str(src)),
+                              first_run=util)
+        result, buffer, _ = _attempt(src, target, cs, outputs, progress, None, feed, None)
+    if buffer is not None:  # stdout gets the program only once the whole run succeeded
+        buffer.seek(0)
+        shutil.copyfileobj(buffer, stdout)
+        stdout.flush()
+        buffer.close()
+    return result
+
+
+def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
+             progress: Callable[[int], None] | None, warn: Callable[[str], None] | None,
+             feed: feedlimit.FeedPlan | None, util: feedlimit.AxisUtilisation | None
+             ) -> tuple[ConvertResult, TextIO | None, bool]:
+    """One conversion into ``outputs`` (the program into a temporary buffer for stdout, returned).
+
+    ``feed`` None: as programmed, measuring into ``util``, speed limits not stopping the run; then
+    the third value says whether a speed limit was reached (one that would stop the run without
+    ``--allow-limits``). Else with the plan's caps, as the conversion always ran."""
     m, s, o = cs.machine, cs.solver, cs.outputs
-    # where an axis cannot follow the programmed feed (the budget refuses over-long programs there too)
-    feed = feedlimit.plan(src, m, s, cs.inputs, budget=replace(cs.budget, file=str(src)))
+    budget = replace(cs.budget, file=str(src))
+    solving = s if feed is not None else replace(s, stop_on_speed=False)
+    header_feed = feed.header() if feed is not None else ""  # as programmed: no header line
     buffer = tempfile.TemporaryFile("w+", encoding="utf-8", newline="\n") if target is None else None
     out = buffer if buffer is not None else outputs.open(target)
     csv_writer = CsvWriter(outputs.open(o.csv), m) if o.csv else None
     info = replace(program_info(src, m, s, cs.density, cs.verdict.path_tol_mm), rail=s.rail.describe(),
-                   feed_limits=feed.header())
+                   feed_limits=header_feed)
     dialect = dialects.get(cs.dialect)
     taken = [p for p in (target, o.report, o.csv, o.html, o.status) if p is not None]
     writer = dialect.writer(out, m, info, _Siblings(src, target, outputs, taken))
@@ -366,12 +406,14 @@ def _run(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
                           s.orientation_error == "axis")
     pending: list = []  # events not yet written: (global sample index, Event)
     t_prev: float | None = None
-    for step in solve(sample(to_sampler, m, s.ipo_s, budget=replace(cs.budget, file=str(src)),
-                             caps=feed.caps or None), m, s, str(src)):
+    caps = (feed.caps or None) if feed is not None else None
+    for step in solve(sample(to_sampler, m, s.ipo_s, budget=budget, caps=caps), m, solving, str(src)):
         pending.extend(step.samples.events)
         sol = step.solution
         if sol is None:  # a chunk of events only (a program without motion)
             continue
+        if util is not None:
+            util.add(sol)
         lyapunov = builder.add(sol)
         if csv_writer is not None:
             csv_writer.add(sol, *lyapunov)
@@ -382,6 +424,10 @@ def _run(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
             progress(int(step.samples.line[-1]))
     if builder.n == 0:
         raise UsageError(f"{src}: the program has no motion: nothing to convert")
+    speed_hit = not s.allow_limits and any(v.kind == "speed" for v in builder.violations)
+    if feed is None:
+        assert util is not None
+        feed = feedlimit.measured(m, util)
     writer.events([ev for _, ev in pending])
     writer.finish()
     builder.emitted = check.as_dict()
@@ -410,12 +456,7 @@ def _run(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
         outputs.stage_dir(staging)
         for png in write_plots(staging, builder, src.stem):
             outputs.moves.append((png, Path(o.plot) / png.name))
-    if buffer is not None:  # stdout gets the program only once the whole run succeeded
-        buffer.seek(0)
-        shutil.copyfileobj(buffer, stdout)
-        stdout.flush()
-        buffer.close()
-    return ConvertResult(src, target, report, ok, problems, summary)
+    return ConvertResult(src, target, report, ok, problems, summary), buffer, speed_hit
 
 
 def _note_start(items: Iterator[Segment | Event], start: dict[str, Any]) -> Iterator[Segment | Event]:

@@ -168,6 +168,10 @@ class ReportBuilder:
     def _intervals(self, sol: SolutionChunk) -> None:
         """Contiguous runs of damped steps -> singular intervals (t, block line, min manipulability)."""
         ch = sol.samples
+        if not sol.damped.any():  # the common case: no damped step, an open interval ends here
+            if len(ch.t):
+                self._open_interval = None
+            return
         for i in range(len(ch.t)):
             if sol.damped[i]:
                 iv = self._open_interval
