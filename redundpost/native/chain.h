@@ -1,6 +1,6 @@
 /* The machine's serial chain: forward kinematics and world-aligned Jacobian (redundpost/solver/chain.py).
  *
- * static inline so that the CLIK loop (clik.c) and the batch FK (chain.c) both get it inlined. The
+ * Always inlined so that the CLIK loop (clik.c) and the batch FK (chain.c) both get it inlined. The
  * packed chain K and the maths are described in chain.py's module docstring; the products are written
  * in the order Pinocchio 3 evaluates them (bit for bit its pose and Jacobian on the built-in machines).
  * Matrices are row-major: R a 9-vector, H (4, 4) a 16-vector, J (6, nq) with J[i * nq + c].
@@ -10,17 +10,22 @@
 
 #include "rp.h"
 
+#ifndef RP_INLINE
+/* Inlined wherever it is called (the CLIK loop is one flat function; issue 15). */
+#define RP_INLINE static inline __attribute__((always_inline))
+#endif
+
 #define RP_CHAIN_PER_JOINT 16
 
 /* Length of the work vector of rp_chain_fk_jacobian for a chain of nj joints. */
-static inline int64_t rp_chain_work_size(int64_t nj)
+RP_INLINE int64_t rp_chain_work_size(int64_t nj)
 {
     return 12 * (nj + 1) + 36;
 }
 
 /* O[oR..oR+9), O[op..op+3) = (A[iR..], A[ip..]) * (B[jR..], B[jp..]): SE3 product of row-major
  * rotations, R = R_A R_B, p = p_A + R_A p_B (the output must not overlap the inputs). */
-static inline void rp_chain_compose(const double *A, const double *B, double *restrict O)
+RP_INLINE void rp_chain_compose(const double *A, const double *B, double *restrict O)
 {
     for (int i = 0; i < 3; i++) {
         double a0 = A[3 * i], a1 = A[3 * i + 1], a2 = A[3 * i + 2];
@@ -29,14 +34,14 @@ static inline void rp_chain_compose(const double *A, const double *B, double *re
     }
 }
 
-static inline void rp_chain_compose_p(const double *AR, const double *Ap, const double *Bp, double *restrict Op)
+RP_INLINE void rp_chain_compose_p(const double *AR, const double *Ap, const double *Bp, double *restrict Op)
 {
     for (int i = 0; i < 3; i++)
         Op[i] = Ap[i] + (AR[3 * i] * Bp[0] + AR[3 * i + 1] * Bp[1] + AR[3 * i + 2] * Bp[2]);
 }
 
 /* M_j(q_j) as (R 9, p 3). */
-static inline void rp_chain_joint_motion(int64_t kind, double ax, double ay, double az, double qj,
+RP_INLINE void rp_chain_joint_motion(int64_t kind, double ax, double ay, double az, double qj,
                                          double *restrict R, double *restrict p)
 {
     p[0] = 0.0;
@@ -86,13 +91,14 @@ static inline void rp_chain_joint_motion(int64_t kind, double ax, double ay, dou
     }
 }
 
-/* H (4, 4) = the TCP's world pose oMf and, if want_jacobian, J (6, nq) its world-aligned Jacobian at
- * q. W: work vector of rp_chain_work_size(nj): world R of each joint frame (9 per joint, entry 0 the
+/* H (4, 4) = the TCP's world pose oMf and, if want_jacobian, J (6, nj) its world-aligned Jacobian at
+ * q (nj = K[0]; a constant where the caller knows it, so the loops unroll). W: work vector of
+ * rp_chain_work_size(nj): world R of each joint frame (9 per joint, entry 0 the
  * universe I), then their world p (3 each), then M_j (12), X_j M_j (12) and oMf (12). */
-static inline void rp_chain_fk_jacobian(const double *K, const double *q, double *restrict H, double *restrict J,
-                                        int want_jacobian, double *restrict W)
+RP_INLINE void rp_chain_fk_jacobian_n(const double *K, int64_t nj, const double *q, double *restrict H,
+                                      double *restrict J, int want_jacobian, double *restrict W)
 {
-    int64_t nj = (int64_t)K[0], f = (int64_t)K[1];
+    int64_t f = (int64_t)K[1];
     int64_t P0 = 9 * (nj + 1);
     double *M = W + 12 * (nj + 1), *L = M + 12, *F = L + 12;
     for (int i = 0; i < 9; i++)
@@ -157,6 +163,13 @@ static inline void rp_chain_fk_jacobian(const double *K, const double *q, double
             J[5 * nq + c] = wz;
         }
     }
+}
+
+/* As rp_chain_fk_jacobian_n with nj = K[0]. */
+RP_INLINE void rp_chain_fk_jacobian(const double *K, const double *q, double *restrict H, double *restrict J,
+                                    int want_jacobian, double *restrict W)
+{
+    rp_chain_fk_jacobian_n(K, (int64_t)K[0], q, H, J, want_jacobian, W);
 }
 
 #endif

@@ -7,6 +7,7 @@
  * null-space sum (objectives.h) inlined into it. Matrices row-major: R a 9-vector, H (4, 4), J and
  * Jt (6, nq), A and L (6, 6).
  */
+#pragma GCC optimize("O3")
 #include "chain.h"
 #include "objectives.h"
 
@@ -18,18 +19,18 @@ static const double PI = 3.141592653589793;
 
 /* Python's max(a, b) / min(a, b) on floats (the first argument unless the second compares greater /
  * smaller), as numba compiles them. */
-static inline double py_max(double a, double b)
+RP_INLINE double py_max(double a, double b)
 {
     return b > a ? b : a;
 }
 
-static inline double py_min(double a, double b)
+RP_INLINE double py_min(double a, double b)
 {
     return b < a ? b : a;
 }
 
 /* Python's float a % b (result with the sign of b). */
-static inline double py_mod(double a, double b)
+RP_INLINE double py_mod(double a, double b)
 {
     double mod = fmod(a, b);
     if (mod != 0.0 || isnan(mod)) {
@@ -44,7 +45,7 @@ static inline double py_mod(double a, double b)
 }
 
 /* Rotation vector w with exp(skew(w)) = R. */
-static inline void log3(const double *R, double *out)
+RP_INLINE void log3(const double *R, double *out)
 {
     double r00 = R[0], r01 = R[1], r02 = R[2];
     double r10 = R[3], r11 = R[4], r12 = R[5];
@@ -93,7 +94,7 @@ static inline void log3(const double *R, double *out)
 }
 
 /* Roll, pitch, yaw with R = Rz(yaw) Ry(pitch) Rx(roll), as Pinocchio. */
-static inline void rpy(const double *R, double *out)
+RP_INLINE void rpy(const double *R, double *out)
 {
     double m = sqrt(R[7] * R[7] + R[8] * R[8]);
     double p = atan2(-R[6], m);
@@ -108,13 +109,13 @@ static inline void rpy(const double *R, double *out)
 }
 
 /* Angle to (-pi, pi]. */
-static inline double wrap(double a)
+RP_INLINE double wrap(double a)
 {
     return PI - py_mod(PI - a, 2.0 * PI);
 }
 
 /* out = A B^T. */
-static inline void matmul3t(const double *A, const double *B, double *restrict out)
+RP_INLINE void matmul3t(const double *A, const double *B, double *restrict out)
 {
     for (int i = 0; i < 3; i++)
         for (int j = 0; j < 3; j++)
@@ -122,7 +123,7 @@ static inline void matmul3t(const double *A, const double *B, double *restrict o
 }
 
 /* Rotation vector (rad) of the shortest rotation taking unit vector b onto unit vector a. */
-static inline void axis_rotation(double bx, double by, double bz, double ax, double ay, double az, double *out)
+RP_INLINE void axis_rotation(double bx, double by, double bz, double ax, double ay, double az, double *out)
 {
     double cx = by * az - bz * ay, cy = bz * ax - bx * az, cz = bx * ay - by * ax;
     double sn = sqrt(cx * cx + cy * cy + cz * cz);
@@ -156,7 +157,7 @@ static inline void axis_rotation(double bx, double by, double bz, double ax, dou
 }
 
 /* Rows u, v, a of an orthonormal basis whose third vector is the tool axis a = R[:, 2]. */
-static inline void axis_basis(const double *R, double *restrict B)
+RP_INLINE void axis_basis(const double *R, double *restrict B)
 {
     double ax = R[2], ay = R[5], az = R[8];
     double ux, uy, uz;
@@ -189,7 +190,7 @@ static inline void axis_basis(const double *R, double *restrict B)
 }
 
 /* x[3..6) (program axes) -> its components on the rows of B, in place. */
-static inline void to_basis(const double *B, double *x)
+RP_INLINE void to_basis(const double *B, double *x)
 {
     double x0 = x[3], x1 = x[4], x2 = x[5];
     for (int i = 0; i < 3; i++)
@@ -197,7 +198,7 @@ static inline void to_basis(const double *B, double *x)
 }
 
 /* out (6) = x_a - x_b: position, then the form's orientation difference. */
-static inline void pose_difference(const double *pa, const double *Ra, const double *pb, const double *Rb,
+RP_INLINE void pose_difference(const double *pa, const double *Ra, const double *pb, const double *Rb,
                                    int64_t form, double *out)
 {
     out[0] = pa[0] - pb[0];
@@ -219,7 +220,7 @@ static inline void pose_difference(const double *pa, const double *Ra, const dou
 }
 
 /* Angle (rad) of R_des R^T, des a desired row (its R at des[3..12)). */
-static inline double rotation_angle(const double *des, const double *R)
+RP_INLINE double rotation_angle(const double *des, const double *R)
 {
     double D[9], w[3];
     matmul3t(des + 3, R, D);
@@ -229,7 +230,7 @@ static inline double rotation_angle(const double *des, const double *R)
 
 /* Jacobian Jt (6, nq) and TCP pose p, R in program axes from the world-aligned J (6, nq) and world
  * pose H (4, 4). */
-static inline void task_jacobian(const double *J, int64_t nq, const double *H, const double *C, int64_t form,
+RP_INLINE void task_jacobian(const double *J, int64_t nq, const double *H, const double *C, int64_t form,
                                  double *restrict Jt, double *restrict p, double *restrict R)
 {
     const double *Rpw = C + 6;
@@ -273,7 +274,7 @@ static inline void task_jacobian(const double *J, int64_t nq, const double *H, c
 }
 
 /* Lower Cholesky factor of the leading m x m block of A (6, 6); 0 if not positive definite. */
-static inline int cholesky(const double *A, double *restrict L, int64_t m)
+RP_INLINE int cholesky(const double *A, double *restrict L, int64_t m)
 {
     for (int64_t j = 0; j < m; j++) {
         double s = A[6 * j + j];
@@ -294,19 +295,24 @@ static inline int cholesky(const double *A, double *restrict L, int64_t m)
 
 /* dq = W^-1 J^T (J W^-1 J^T + lambda^2 I)^-1 v on the first m task rows; returns the manipulability,
  * *damped whether damping was used. */
-static inline double min_norm_step(const double *Jt, int64_t nq, const double *v, const double *winv,
+RP_INLINE double min_norm_step(const double *Jt, int64_t nq, const double *v, const double *winv,
                                    double threshold, double damping_max, double *restrict dq, int64_t m,
                                    int *damped)
 {
     double A[36], L[36], y[6];
-    for (int64_t i = 0; i < m; i++)
+    for (int64_t i = 0; i < m; i++) {
+        const double *Ji = Jt + i * nq;
+        double *JW = dq; /* scratch: row i of J W^-1 (the same products (J_ic w_c) J_jc as before) */
+        for (int64_t c = 0; c < nq; c++)
+            JW[c] = Ji[c] * winv[c];
         for (int64_t j = 0; j <= i; j++) {
             double s = 0.0;
             for (int64_t c = 0; c < nq; c++)
-                s += Jt[i * nq + c] * winv[c] * Jt[j * nq + c];
+                s += JW[c] * Jt[j * nq + c];
             A[6 * i + j] = s;
             A[6 * j + i] = s;
         }
+    }
     int ok = cholesky(A, L, m);
     double mu = 1.0;
     if (ok) {
@@ -357,11 +363,12 @@ static inline double min_norm_step(const double *Jt, int64_t nq, const double *v
 /* One visit of the loop (kernels.clik_iteration's docstring); J, H the world-aligned Jacobian and
  * TCP pose at q. S (n + 1, 13), O (n, nq + 10). Returns 1 to advance, 0 after a corrector step, -1
  * on divergence. */
-static inline int64_t clik_visit(int64_t k, const double *J, const double *H, double *restrict q, int64_t nq,
-                                 const double *S, int64_t n, const double *C, double *O, double *st,
-                                 const double *P, const double *G)
+RP_INLINE int64_t clik_visit(int64_t k, const double *J, const double *H, double *restrict q, int64_t nq,
+                             const double *S, int64_t n, const double *C, double *restrict O, double *restrict st,
+                             const double *P, const double *G, double *restrict Jt, double *restrict dq,
+                             double *restrict z)
 {
-    double Jt[6 * nq], p[3], R[9], B[9], e[6], ec[6], dq[nq], v[6], z[nq];
+    double p[3], R[9], B[9] = {0}, e[6], ec[6], v[6]; /* B: the axis form's basis (set there) */
     int64_t no = nq + 10;
     double thr = C[18], damp = C[19], tol = C[20];
     int64_t max_it = (int64_t)C[21], form = (int64_t)C[22];
@@ -386,7 +393,10 @@ static inline int64_t clik_visit(int64_t k, const double *J, const double *H, do
                 ec[j] = e[j];
             if (form == FORM_AXIS)
                 to_basis(B, ec);
-            min_norm_step(Jt, nq, ec, winv, thr, damp, dq, m, &damped);
+            if (m == 5)
+                min_norm_step(Jt, nq, ec, winv, thr, damp, dq, 5, &damped);
+            else
+                min_norm_step(Jt, nq, ec, winv, thr, damp, dq, 6, &damped);
             for (int64_t c = 0; c < nq; c++)
                 q[c] += dq[c];
             row[nq + 8] += 1.0;
@@ -426,14 +436,16 @@ static inline int64_t clik_visit(int64_t k, const double *J, const double *H, do
                 s -= Jt[j * nq + c] * z[c];
             v[j] = s;
         }
-        mu = min_norm_step(Jt, nq, v, winv, thr, damp, dq, m, &damped);
+        mu = m == 5 ? min_norm_step(Jt, nq, v, winv, thr, damp, dq, 5, &damped)
+                    : min_norm_step(Jt, nq, v, winv, thr, damp, dq, 6, &damped);
         for (int64_t c = 0; c < nq; c++)
             q[c] += z[c] + dq[c];
         O[no * k + nq + 7] = damped ? 1.0 : 0.0;
     } else {
         for (int j = 0; j < 6; j++)
             v[j] = 0.0;
-        mu = min_norm_step(Jt, nq, v, winv, thr, damp, dq, m, &damped);
+        mu = m == 5 ? min_norm_step(Jt, nq, v, winv, thr, damp, dq, 5, &damped)
+                    : min_norm_step(Jt, nq, v, winv, thr, damp, dq, 6, &damped);
     }
     O[no * k + nq + 6] = mu;
     return 1;
@@ -497,24 +509,46 @@ RP_EXPORT int64_t rp_clik_iteration(int64_t k, const double *J, const double *H,
                                     const double *S, int64_t n, const double *C, double *O, double *st,
                                     const double *P, const double *G)
 {
-    return clik_visit(k, J, H, q, nq, S, n, C, O, st, P, G);
+    double Jt[6 * nq], dq[nq], z[nq];
+    return clik_visit(k, J, H, q, nq, S, n, C, O, st, P, G, Jt, dq, z);
 }
 
-/* The whole loop over n samples (kernels.clik_loop): the chain K's FK and Jacobian at each visit,
- * then the visit. Returns -1 when every sample was taken, else the index of the diverged sample. */
-RP_EXPORT int64_t rp_clik_loop(const double *K, double *q, int64_t nq, const double *S, int64_t n,
-                               const double *C, double *O, double *st, const double *P, const double *G)
+/* The loop over n samples with the chain's FK + Jacobian at each visit, everything inlined: nq is a
+ * constant where the caller passes one (the loops unroll), the scratch arrays are the caller's. */
+RP_INLINE int64_t clik_loop_n(const double *K, double *restrict q, int64_t nq, const double *S, int64_t n,
+                              const double *C, double *restrict O, double *restrict st, const double *P,
+                              const double *G, double *restrict J, double *restrict W, double *restrict Jt,
+                              double *restrict dq, double *restrict z)
 {
-    double J[6 * nq], H[16], W[rp_chain_work_size(nq)];
+    double H[16];
     int64_t k = 0;
     while (k <= n) {
-        rp_chain_fk_jacobian(K, q, H, J, 1, W);
-        int64_t r = clik_visit(k, J, H, q, nq, S, n, C, O, st, P, G);
+        rp_chain_fk_jacobian_n(K, nq, q, H, J, 1, W);
+        int64_t r = clik_visit(k, J, H, q, nq, S, n, C, O, st, P, G, Jt, dq, z);
         if (r < 0)
             return k - 1;
         k += r;
     }
     return -1;
+}
+
+#define RP_LOOP_FIXED(N)                                                                                  \
+    if (nq == N) {                                                                                        \
+        double J[6 * N], W[12 * (N + 1) + 36], Jt[6 * N], dq[N], z[N];                                    \
+        return clik_loop_n(K, q, N, S, n, C, O, st, P, G, J, W, Jt, dq, z);                               \
+    }
+
+/* The whole loop over n samples (kernels.clik_loop): the chain K's FK and Jacobian at each visit,
+ * then the visit. Returns -1 when every sample was taken, else the index of the diverged sample.
+ * Compiled apart for 7 and 6 axes (the built-in machines: a rail + a 6-axis arm, or an arm alone),
+ * generic otherwise; the same operations in each. */
+RP_EXPORT int64_t rp_clik_loop(const double *K, double *q, int64_t nq, const double *S, int64_t n,
+                               const double *C, double *O, double *st, const double *P, const double *G)
+{
+    RP_LOOP_FIXED(7)
+    RP_LOOP_FIXED(6)
+    double J[6 * nq], W[rp_chain_work_size(nq)], Jt[6 * nq], dq[nq], z[nq];
+    return clik_loop_n(K, q, nq, S, n, C, O, st, P, G, J, W, Jt, dq, z);
 }
 
 /* first (nq, 3): per joint the first row of Q (n, nq) below lo, above hi, faster than vmax. */

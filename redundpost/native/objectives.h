@@ -1,6 +1,6 @@
 /* The null-space objectives' terms and their packed sum (redundpost/solver/objectives/).
  *
- * static inline so that the CLIK step (clik.c) inlines them; objectives.c exports them to Python.
+ * Inlined into the CLIK step (clik.c; the singularity term is a call: see below); objectives.c exports them to Python.
  * Each add(h, q, nq, J, P, out) adds h w g(q) to out (J the world-aligned Jacobian (6, nq), P the
  * term's parameters, weight first); the maths is in each objective module's docstring. The
  * packed vector: held, count, then per term kind, length, params(length).
@@ -10,8 +10,13 @@
 
 #include "rp.h"
 
+#ifndef RP_INLINE
+/* Inlined wherever it is called (the CLIK loop is one flat function; issue 15). */
+#define RP_INLINE static inline __attribute__((always_inline))
+#endif
+
 /* posture: out += h w M (q_pref - q); P = w, w M (nq), q_pref (nq). */
-static inline void rp_obj_posture_add(double h, const double *q, int64_t nq, const double *J, const double *P,
+RP_INLINE void rp_obj_posture_add(double h, const double *q, int64_t nq, const double *J, const double *P,
                                       double *out)
 {
     for (int64_t c = 0; c < nq; c++)
@@ -19,7 +24,7 @@ static inline void rp_obj_posture_add(double h, const double *q, int64_t nq, con
 }
 
 /* joint limits: out += h w g(q), g the signed depth in the zones; P = w, lower, upper, rho (nq each). */
-static inline void rp_obj_joint_limits_add(double h, const double *q, int64_t nq, const double *J,
+RP_INLINE void rp_obj_joint_limits_add(double h, const double *q, int64_t nq, const double *J,
                                            const double *P, double *out)
 {
     double w = P[0];
@@ -37,7 +42,7 @@ static inline void rp_obj_joint_limits_add(double h, const double *q, int64_t nq
 }
 
 /* grad = d ln(mu)/dq (singularity.py's docstring); returns mu (0 and grad = 0 where A is singular). */
-static inline double rp_obj_log_manipulability_gradient(const double *J, int64_t nq, const double *winv,
+static double rp_obj_log_manipulability_gradient(const double *J, int64_t nq, const double *winv,
                                                         double *grad)
 {
     double A[36] = {0}, L[36] = {0}, X[6 * nq], y[6];
@@ -109,7 +114,8 @@ static inline double rp_obj_log_manipulability_gradient(const double *J, int64_t
 }
 
 /* singularity: out += h w g(q) where mu < mu_0; P = w, mu_0, D (nq). */
-static inline void rp_obj_singularity_add(double h, const double *q, int64_t nq, const double *J,
+/* Not inlined: its scratch arrays are sized by nq, and the term is off unless configured. */
+static __attribute__((noinline)) void rp_obj_singularity_add(double h, const double *q, int64_t nq, const double *J,
                                           const double *P, double *out)
 {
     double grad[nq];
@@ -124,7 +130,7 @@ static inline void rp_obj_singularity_add(double h, const double *q, int64_t nq,
 
 /* out = z for one step of length h (s): the sum of the packed terms, or the held joint's move to
  * target (NaN: none). */
-static inline void rp_obj_nullspace_step(double h, const double *q, int64_t nq, const double *J, const double *P,
+RP_INLINE void rp_obj_nullspace_step(double h, const double *q, int64_t nq, const double *J, const double *P,
                                          double target, double *out)
 {
     for (int64_t c = 0; c < nq; c++)

@@ -41,7 +41,6 @@ import numpy as np
 from redundpost import native
 
 F64, I64, INT, DOUBLE = native.F64, native.I64, native.INT, native.DOUBLE
-_PTR = ctypes.c_void_p
 
 FORM_ROTVEC = 0
 FORM_RPY = 1
@@ -76,19 +75,23 @@ def _need(ok: bool, what: str) -> None:
         raise ValueError(f"redundpost.solver.kernels: {what}")
 
 
-_log3 = native.function("rp_log3", None, F64, F64)
-_rpy = native.function("rp_rpy", None, F64, F64)
-_axis_rotation = native.function("rp_axis_rotation", None, *[DOUBLE] * 6, F64)
-_axis_basis = native.function("rp_axis_basis", None, F64, F64)
-_to_basis = native.function("rp_to_basis", None, F64, F64)
-_pose_difference = native.function("rp_pose_difference", None, F64, F64, F64, F64, INT, F64)
-_rotation_angle = native.function("rp_rotation_angle", DOUBLE, F64, F64)
-_task_jacobian = native.function("rp_task_jacobian", None, F64, INT, F64, F64, INT, F64, F64, F64)
-_min_norm_step = native.function("rp_min_norm_step", DOUBLE, F64, INT, F64, F64, DOUBLE, DOUBLE, F64, INT, I64)
+# The per-sample and per-Newton-step kernels take addresses (native.address: checked, and some 3 x
+# cheaper than F64 arguments, which were most of the start solve's time); the per-chunk ones F64.
+_ad, PTR = native.address, native.PTR
+_log3 = native.function("rp_log3", None, PTR, PTR)
+_rpy = native.function("rp_rpy", None, PTR, PTR)
+_axis_rotation = native.function("rp_axis_rotation", None, *[DOUBLE] * 6, PTR)
+_axis_basis = native.function("rp_axis_basis", None, PTR, PTR)
+_to_basis = native.function("rp_to_basis", None, PTR, PTR)
+_pose_difference = native.function("rp_pose_difference", None, PTR, PTR, PTR, PTR, INT, PTR)
+_rotation_angle = native.function("rp_rotation_angle", DOUBLE, PTR, PTR)
+_task_jacobian = native.function("rp_task_jacobian", None, PTR, INT, PTR, PTR, INT, PTR, PTR, PTR)
+_min_norm_step = native.function("rp_min_norm_step", DOUBLE, PTR, INT, PTR, PTR, DOUBLE, DOUBLE, PTR, INT,
+                                 ctypes.POINTER(ctypes.c_int64))
+_clik_iteration = native.function("rp_clik_iteration", INT, INT, PTR, PTR, PTR, INT, PTR, INT, PTR, PTR, PTR, PTR,
+                                  PTR)
 _clik_loop = native.function("rp_clik_loop", INT, F64, F64, INT, F64, INT, F64, F64, F64, F64, F64)
 _first_limit_hits = native.function("rp_first_limit_hits", None, F64, INT, INT, F64, F64, F64, F64, F64, I64)
-_clik_iteration_raw = native.function("rp_clik_iteration", INT, INT, _PTR, _PTR, _PTR, INT, _PTR, INT, _PTR, _PTR,
-                                      _PTR, _PTR, _PTR)
 
 
 def log3(R: np.ndarray, out: np.ndarray) -> None:
@@ -97,14 +100,16 @@ def log3(R: np.ndarray, out: np.ndarray) -> None:
     atan2, not acos(c), for the angle: acos loses ~1e-16 / sin(theta) near pi, which
     f = theta / (2 sin theta) then amplifies by another 1 / sin(theta) (2.5e-8 rad wrong at
     pi - 1.4e-4); near pi the axis comes from the symmetric part, c I + (1 - c) a a^T."""
-    _need(out.size >= 3, "log3: out needs 3 entries")
-    _log3(_f64(R).reshape(9), out)
+    R = _f64(R)
+    _need(R.size == 9 and out.size >= 3, "log3: R 9, out 3")
+    _log3(_ad(R), _ad(out, True))
 
 
 def rpy(R: np.ndarray, out: np.ndarray) -> None:
     """Roll, pitch, yaw with R = Rz(yaw) Ry(pitch) Rx(roll) (R row-major 9-vector), as Pinocchio."""
-    _need(out.size >= 3, "rpy: out needs 3 entries")
-    _rpy(_f64(R).reshape(9), out)
+    R = _f64(R)
+    _need(R.size == 9 and out.size >= 3, "rpy: R 9, out 3")
+    _rpy(_ad(R), _ad(out, True))
 
 
 def pose_difference(pa: np.ndarray, Ra: np.ndarray, pb: np.ndarray, Rb: np.ndarray, form: int,
@@ -112,8 +117,10 @@ def pose_difference(pa: np.ndarray, Ra: np.ndarray, pb: np.ndarray, Rb: np.ndarr
     """out = x_a - x_b in program axes: position (m), then log3(R_a R_b^T) (rotvec), the rotation
     taking b's tool axis onto a's (axis) or the wrapped RPY difference (rpy), rad. The one formula
     of both the pose error e = x_des - x_act and the feed-forward increment dx_des = x_des,i - x_des,i-1."""
-    _need(out.size >= 6, "pose_difference: out needs 6 entries")
-    _pose_difference(_f64(pa), _f64(Ra).reshape(9), _f64(pb), _f64(Rb).reshape(9), int(form), out)
+    pa, Ra, pb, Rb = _f64(pa), _f64(Ra), _f64(pb), _f64(Rb)
+    _need(pa.size >= 3 and pb.size >= 3 and Ra.size >= 9 and Rb.size >= 9 and out.size >= 6,
+          "pose_difference: p 3, R 9, out 6")
+    _pose_difference(_ad(pa), _ad(Ra), _ad(pb), _ad(Rb), int(form), _ad(out, True))
 
 
 def axis_rotation(bx: float, by: float, bz: float, ax: float, ay: float, az: float, out: np.ndarray) -> None:
@@ -121,29 +128,31 @@ def axis_rotation(bx: float, by: float, bz: float, ax: float, ay: float, az: flo
     angle atan2(|b x a|, b.a) about b x a (zero for a = b; about a vector perpendicular to b for
     a = -b)."""
     _need(out.size >= 3, "axis_rotation: out needs 3 entries")
-    _axis_rotation(bx, by, bz, ax, ay, az, out)
+    _axis_rotation(bx, by, bz, ax, ay, az, _ad(out, True))
 
 
 def axis_basis(R: np.ndarray, B: np.ndarray) -> None:
     """Rows u, v, a (9-vector) of an orthonormal basis whose third vector is the tool axis
     a = R[:, 2] (R row-major 9-vector): u is the program x axis made perpendicular to a (y where
     a is nearly x), v = a x u."""
-    _need(B.size >= 9, "axis_basis: B needs 9 entries")
-    _axis_basis(_f64(R).reshape(9), B)
+    R = _f64(R)
+    _need(R.size == 9 and B.size >= 9, "axis_basis: R 9, B 9")
+    _axis_basis(_ad(R), _ad(B, True))
 
 
 def to_basis(B: np.ndarray, x: np.ndarray) -> None:
     """x[3:6] (program axes) -> its components on the rows of B, in place."""
-    _need(x.size >= 6, "to_basis: x needs 6 entries")
-    _to_basis(_f64(B).reshape(9), x)
+    B = _f64(B)
+    _need(B.size == 9 and x.size >= 6, "to_basis: B 9, x 6")
+    _to_basis(_ad(B), _ad(x, True))
 
 
 def rotation_angle(des: np.ndarray, R: np.ndarray) -> float:
     """Angle (rad) of the rotation R_des R^T (R_des = des[3:12], a desired row): |log3|, accurate
     for small angles too."""
-    des = _f64(des)
-    _need(des.size >= 12, "rotation_angle: des needs 12 entries")
-    return _rotation_angle(des, _f64(R).reshape(9))
+    des, R = _f64(des), _f64(R)
+    _need(des.size >= 12 and R.size == 9, "rotation_angle: des 12, R 9")
+    return _rotation_angle(_ad(des), _ad(R))
 
 
 def task_jacobian(J: np.ndarray, H: np.ndarray, C: np.ndarray, form: int,
@@ -154,11 +163,11 @@ def task_jacobian(J: np.ndarray, H: np.ndarray, C: np.ndarray, form: int,
     omega = E(rpy) d(rpy)/dt, E = [[cy cp, -sy, 0], [sy cp, cy, 0], [-sp, 0, 1]] (J_a of the paper).
     axis: the angular rows on the basis of :func:`axis_basis`.
     """
-    J, H = _f64(J), _f64(H)
+    J, H, C = _f64(J), _f64(H), _f64(C)
     nq = J.shape[1]
-    _need(J.shape == (6, nq) and H.shape == (4, 4) and Jt.shape == (6, nq) and p.size >= 3 and R.size >= 9,
-          "task_jacobian: J, Jt (6, nq), H (4, 4), p 3, R 9")
-    _task_jacobian(J, nq, H, _f64(C), int(form), Jt, p, R)
+    _need(J.shape == (6, nq) and H.shape == (4, 4) and Jt.shape == (6, nq) and p.size >= 3 and R.size >= 9
+          and C.size >= 18, "task_jacobian: J, Jt (6, nq), H (4, 4), C of pack_constants, p 3, R 9")
+    _task_jacobian(_ad(J), nq, _ad(H), _ad(C), int(form), _ad(Jt, True), _ad(p, True), _ad(R, True))
 
 
 def min_norm_step(Jt: np.ndarray, v: np.ndarray, winv: np.ndarray, threshold: float,
@@ -173,9 +182,10 @@ def min_norm_step(Jt: np.ndarray, v: np.ndarray, winv: np.ndarray, threshold: fl
     nq = Jt.shape[1]
     _need(Jt.ndim == 2 and Jt.shape[0] >= m and 1 <= m <= 6 and v.size >= m and winv.size >= nq and dq.size >= nq,
           "min_norm_step: Jt (>= m, nq), v m, winv nq, dq nq")
-    damped = np.zeros(1, dtype=np.int64)
-    mu = _min_norm_step(Jt, nq, v, winv, threshold, damping_max, dq, int(m), damped)
-    return mu, bool(damped[0])
+    damped = ctypes.c_int64(0)
+    mu = _min_norm_step(_ad(Jt), nq, _ad(v), _ad(winv), threshold, damping_max, _ad(dq, True), int(m),
+                        ctypes.byref(damped))
+    return mu, bool(damped.value)
 
 
 def _check_loop(q: np.ndarray, S: np.ndarray, C: np.ndarray, O: np.ndarray, st: np.ndarray, P: np.ndarray,
@@ -195,24 +205,16 @@ def iteration(q: np.ndarray, S: np.ndarray, C: np.ndarray, O: np.ndarray, st: np
     """``step(k, J, H)`` = :func:`clik_iteration` ``(k, J, H, q, S, C, O, st, P, G)`` with these arrays
     checked once (they are the same for every visit of a run; the per-sample reference loop calls
     ``step`` once per visit, so it pays ctypes' argument conversion for J and H only)."""
-    for a in (q, S, C, O, st, P, G):
-        _need(type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous,
-              "loop arrays must be C-contiguous float64")
     nq, n = _check_loop(q, S, C, O, st, P, G)
-    ptrs = [a.ctypes.data for a in (q, S, C, O, st, P, G)]
-    pq, pS, pC, pO, pst, pP, pG = ptrs
+    pq, pS, pC, pO, pst, pP, pG = (_ad(a, out) for a, out in ((q, True), (S, False), (C, False), (O, True),
+                                                             (st, True), (P, False), (G, False)))
     keep = (q, S, C, O, st, P, G)  # the step holds them while it may be called
-    raw = _clik_iteration_raw
+    raw = _clik_iteration
 
     def step(k: int, J: np.ndarray, H: np.ndarray) -> int:
-        if not (J.dtype == np.float64 and J.flags.c_contiguous and J.shape == (6, nq)):
-            J = np.ascontiguousarray(J, dtype=np.float64)
-            _need(J.shape == (6, nq), "clik_iteration: J (6, nq)")
-        if not (H.dtype == np.float64 and H.flags.c_contiguous and H.shape == (4, 4)):
-            H = np.ascontiguousarray(H, dtype=np.float64)
-            _need(H.shape == (4, 4), "clik_iteration: H (4, 4)")
-        _need(0 <= k <= n, "clik_iteration: k in 0..n")
-        return raw(k, J.ctypes.data, H.ctypes.data, pq, nq, pS, n, pC, pO, pst, pP, pG)
+        J, H = _f64(J), _f64(H)
+        _need(J.shape == (6, nq) and H.shape == (4, 4) and 0 <= k <= n, "clik_iteration: J (6, nq), H (4, 4), k 0..n")
+        return raw(k, _ad(J), _ad(H), pq, nq, pS, n, pC, pO, pst, pP, pG)
 
     step.arrays = keep  # type: ignore[attr-defined]
     return step
