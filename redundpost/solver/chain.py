@@ -72,8 +72,11 @@ def build_chain(model: pin.Model, fid: int) -> np.ndarray | None:
 
 
 _fk_jacobian = native.function("rp_fk_jacobian", None, native.F64, native.F64, native.F64, native.F64, native.INT)
-_fk_program = native.function("rp_fk_program", None, native.F64, native.F64, native.INT, native.F64, native.F64,
-                              native.F64, native.F64)
+_fk_program = native.function("rp_fk_program", None, native.PTR, native.PTR, native.INT, native.PTR, native.PTR,
+                              native.PTR, native.PTR)
+"""rp_fk_program(K, Q, n, Rpw, tpw, P, R) with :func:`redundpost.native.address` arguments: the
+emitted check and the density rules call it per chunk or per candidate block of a few poses, where
+F64 arguments cost some 20 us a call."""
 
 
 def _chain_size(K: np.ndarray) -> int:
@@ -110,8 +113,11 @@ def fk_program(K: np.ndarray, Q: np.ndarray, Rpw: np.ndarray, tpw: np.ndarray, P
     n = Q.shape[0]
     if Q.shape != (n, nq) or P.shape != (n, 3) or R.shape != (n, 3, 3):
         raise ValueError("redundpost.solver.chain.fk_program: Q (n, nq), P (n, 3), R (n, 3, 3)")
-    _fk_program(K, Q, n, np.ascontiguousarray(Rpw, dtype=np.float64).reshape(9),
-                np.ascontiguousarray(tpw, dtype=np.float64).reshape(3), P, R)
+    Rpw = np.ascontiguousarray(Rpw, dtype=np.float64).reshape(9)
+    tpw = np.ascontiguousarray(tpw, dtype=np.float64).reshape(3)
+    ad = native.address
+    if n:
+        _fk_program(ad(K), ad(Q), n, ad(Rpw), ad(tpw), ad(P, True), ad(R, True))
 
 
 class CompiledFK:
@@ -124,15 +130,26 @@ class CompiledFK:
         self.machine = machine
         self.chain = build_chain(machine.model, machine.tcp_fid)
         pTw = machine.world_T_program.inverse()
-        self._Rpw, self._tpw = np.ascontiguousarray(pTw.rotation), np.ascontiguousarray(pTw.translation)
+        self._Rpw = np.ascontiguousarray(pTw.rotation, dtype=np.float64)
+        self._tpw = np.ascontiguousarray(pTw.translation, dtype=np.float64)
+        self._nq = machine.model.nq
+        if self.chain is not None:  # the constant arguments' addresses, once (the arrays live with self)
+            _chain_size(self.chain)
+            ad = native.address
+            self._fixed = (ad(self.chain), ad(self._Rpw), ad(self._tpw))
 
     def fk_batch(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """TCP poses in the program frame for joint vectors Q (n, nq): (n, 3) m, (n, 3, 3)."""
+        """TCP poses in the program frame for joint vectors Q (n, nq): (n, 3) m, (n, 3, 3). One C
+        call (a few us of call overhead, then ~0.25 us per pose)."""
         if self.chain is None:
             return self.machine.fk_batch(Q)
-        Q = np.ascontiguousarray(Q, dtype=float).reshape(-1, self.machine.model.nq)
-        P, R = np.empty((len(Q), 3)), np.empty((len(Q), 3, 3))
-        fk_program(self.chain, Q, self._Rpw, self._tpw, P, R)
+        Q = np.ascontiguousarray(Q, dtype=np.float64).reshape(-1, self._nq)
+        n = len(Q)
+        P, R = np.empty((n, 3)), np.empty((n, 3, 3))
+        if n:
+            k, r, t = self._fixed
+            ad = native.address
+            _fk_program(k, ad(Q), n, r, t, ad(P, True), ad(R, True))
         return P, R
 
 

@@ -211,10 +211,17 @@ def iteration(q: np.ndarray, S: np.ndarray, C: np.ndarray, O: np.ndarray, st: np
     keep = (q, S, C, O, st, P, G)  # the step holds them while it may be called
     raw = _clik_iteration
 
+    shape_J, shape_H = (6, nq), (4, 4)
+
     def step(k: int, J: np.ndarray, H: np.ndarray) -> int:
-        J, H = _f64(J), _f64(H)
-        _need(J.shape == (6, nq) and H.shape == (4, 4) and 0 <= k <= n, "clik_iteration: J (6, nq), H (4, 4), k 0..n")
-        return raw(k, _ad(J), _ad(H), pq, nq, pS, n, pC, pO, pst, pP, pG)
+        try:
+            pJ, pH = _ad(J), _ad(H)
+        except TypeError:  # not C-contiguous float64 (Pinocchio's are): a converted copy
+            J, H = _f64(J), _f64(H)
+            pJ, pH = _ad(J), _ad(H)
+        if J.shape != shape_J or H.shape != shape_H or not 0 <= k <= n:
+            raise ValueError("redundpost.solver.kernels: clik_iteration: J (6, nq), H (4, 4), k 0..n")
+        return raw(k, pJ, pH, pq, nq, pS, n, pC, pO, pst, pP, pG)
 
     step.arrays = keep  # type: ignore[attr-defined]
     return step
