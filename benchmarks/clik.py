@@ -1,9 +1,10 @@
 """CLIK loop throughput on the built-in machine, against a bare Pinocchio floor.
 
 The wing-edge sample (``samples/wing-edge.nc``, ~24,600 IPO samples at 4 ms) is sampled once
-beforehand (the figure is the solver's alone). The solver runs once untimed as a warm-up, so numba's
-compilation / cache loading and Pinocchio's first-call costs are excluded; then best of 3 (the
-machine is shared). The floor, in the same process and for the same number of samples, is a bare
+beforehand (the figure is the solver's alone). The solver runs once untimed as a warm-up (Pinocchio's
+first-call costs; the kernels are C, built at install time: nothing is compiled at run time); then
+5 runs interleaved with the floor's (the machine is shared): the median and the best of them, and
+the ratio of the medians. The floor, in the same process and for the same number of samples, is a bare
 Python loop calling ``pin.computeFrameJacobian`` (which runs forward kinematics too) and reading
 ``data.oMf[fid]``, the least work any Jacobian-based step has to do per sample.
 
@@ -57,26 +58,30 @@ def main(path: str = str(ROOT / "samples" / "wing-edge.nc")) -> None:
     chunks = list(sample_file(path, machine))
     n = sum(len(c) for c in chunks)
     settings = ClikSettings.from_machine(machine)
-    solver = ClikSolver(machine, settings)  # warm-up (numba compile/cache load), untimed
+    solver = ClikSolver(machine, settings)  # warm-up (Pinocchio's first calls), untimed
     qs = np.concatenate([solver.run(c).q for c in chunks])
-    clik, floor = float("inf"), float("inf")
-    for _ in range(3):  # interleaved: a load change hits both
-        clik = min(clik, time_clik(chunks, machine, settings))
-        floor = min(floor, time_floor(machine, qs))
+    cliks, floors = [], []
+    for _ in range(5):  # interleaved: a load change hits both
+        cliks.append(time_clik(chunks, machine, settings))
+        floors.append(time_floor(machine, qs))
+    clik, floor = float(np.median(cliks)), float(np.median(floors))
     ClikSolver(machine, settings, reference=True).run(chunks[0])
     ref = min(time_clik(chunks, machine, settings, reference=True) for _ in range(2))
     us, us_floor = clik / n * 1e6, floor / n * 1e6
     print(f"program            {Path(path).name}: {n} IPO samples")
-    print(f"CLIK loop          {us:.2f} us/sample  ({n / clik:,.0f} samples/s, best of 3, warm, CPU)")
-    print(f"Pinocchio floor    {us_floor:.2f} us/sample  (computeFrameJacobian + oMf, same samples)")
-    print(f"ratio              {clik / floor:.2f}")
+    print(f"CLIK loop          {us:.2f} us/sample  ({n / clik:,.0f} samples/s, median of 5, warm, CPU; "
+          f"best {min(cliks) / n * 1e6:.2f})")
+    print(f"Pinocchio floor    {us_floor:.2f} us/sample  (computeFrameJacobian + oMf, same samples; median of 5, "
+          f"best {min(floors) / n * 1e6:.2f})")
+    print(f"ratio              {clik / floor:.2f}  (medians; of the runs side by side: "
+          f"{min(c / f for c, f in zip(cliks, floors)):.2f} .. {max(c / f for c, f in zip(cliks, floors)):.2f})")
     print(f"reference loop     {ref / n * 1e6:.2f} us/sample  (Pinocchio + one compiled step per sample; "
           f"compiled / reference {clik / ref:.2f})")
     print(f"targets            <= 1.2 us/sample: {'met' if us <= 1.2 else 'MISSED'}; "
           f"ratio <= 1.0: {'met' if clik / floor <= 1.0 else 'MISSED'}")
     free = ClikSettings.from_machine(machine, orientation_error="axis")
     ClikSolver(machine, free).run(chunks[0])  # warm-up of the axis form
-    clik5 = min(time_clik(chunks, machine, free) for _ in range(3))
+    clik5 = float(np.median([time_clik(chunks, machine, free) for _ in range(5)]))
     print(f"5-D step (free spin) {clik5 / n * 1e6:.2f} us/sample beside the 6-D {us:.2f} "
           f"(ratio {clik5 / clik:.2f}; the 5-D run also turns each chunk's desired R to the solved spin)")
 
