@@ -307,3 +307,15 @@ def test_every_sample_converts_to_the_legacy_writer_bytes(name, tmp_path, monkey
         assert raw == text.getvalue(), src.name
         for sib, body in files_old.files.items():
             assert (tmp_path / sib).read_bytes().decode("utf-8") == body.getvalue(), (src.name, sib)
+
+
+@pytest.mark.parametrize("decimals", [19, 25, 40])
+def test_int_fields_with_more_decimals_than_digits_equal_python(decimals):
+    """An integer with more decimals than digits is written with all of them (0.000...n): longer
+    than 21 characters, so the line buffer's bound must count the decimals (it did not before)."""
+    ns = [0, 1, 7, 2 ** 62, 10 ** 18, 123456789]
+    fmt = LineFormat(["N", Int(0, decimals), ";"])
+    ints = np.array(ns * 50, dtype=np.int64)[:, None]
+    scale = 10 ** decimals
+    want = "".join(f"N{n // scale}.{n % scale:0{decimals}d};" for n in ns * 50)
+    assert fmt.render(np.zeros((len(ints), 0)), ints, compiled=True) == want

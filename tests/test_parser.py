@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -324,6 +325,35 @@ def test_compiled_reader_equals_the_lark_path_on_plain_programs(tmp_path_factory
 def test_compiled_reader_edge_cases(tmp_path_factory, data: bytes) -> None:
     lark, fast = _both(tmp_path_factory, data)
     assert fast == lark
+
+
+def test_compiled_reader_word_letter_table_on_every_byte(tmp_path_factory) -> None:
+    """The scanner's letter table (native/scan.c) against the grammar for every byte as a word's
+    letter, alone and after plain words: the same segments, warnings and error (or the same
+    hand-over) for the plain letters in either case, their neighbours in ASCII (@ [ ` {), digits,
+    signs, punctuation and bytes over 127."""
+    for byte in range(1, 256):
+        if byte in (10, 13):
+            continue
+        letter = bytes([byte])
+        for line in (b"G1 X1 " + letter + b"2", letter + b"3"):
+            data = b"G0 X0 Y0 Z0 A0 B0 C0 F100\n" + line + b"\nG1 X4\n"
+            lark, fast = _both(tmp_path_factory, data)
+            assert fast == lark, data
+
+
+def test_scan_refuses_a_range_outside_its_buffer() -> None:
+    """The C scanner reads buf[pos:end]: a range past the buffer is a ValueError, never a wild read."""
+    from redundpost.inputs.rs274 import scan
+
+    buf = np.frombuffer(b"G1 X1\n", np.uint8)
+    st_ = np.zeros(scan.N_STATE)
+    out_f, out_i = np.zeros((4, scan.N_F)), np.zeros((4, scan.N_I), np.int64)
+    for pos, end in ((0, 7), (-1, 3), (4, 2)):
+        with pytest.raises(ValueError):
+            scan.scan(buf, pos, end, 1, st_, out_f, out_i, 1 << 20, 1.0, 1e9, 1e9, 1e12)
+    with pytest.raises(ValueError):
+        scan.scan(buf, 0, 6, 1, st_, out_f, out_i[:3], 1 << 20, 1.0, 1e9, 1e9, 1e12)
 
 
 def test_compiled_reader_across_pieces_and_runs(tmp_path_factory) -> None:

@@ -3,13 +3,11 @@
 A dialect describes its motion line once as a :class:`LineFormat`: literal text and numeric
 fields (:class:`Fixed`: a value column with ``d`` decimals, ``f"{x:.{d}f}"``; :class:`Feed`: the
 inverse-time feed word :func:`redundpost.dialects.base.feed_word`; :class:`Int`: an integer
-column, ``str(n)``). :meth:`LineFormat.render` writes the lines of ``n`` rows in one compiled call
-(numba, cached like the solver's kernels; :mod:`redundpost.dialects.lines_kernels`) into a byte
-buffer, 0.3-0.4 us per 7-axis block where Python's ``str.format`` takes 2.4 us;
+column, ``str(n)``). :meth:`LineFormat.render` writes the lines of ``n`` rows in one call of the
+C formatter (``rp_render_rows``, redundpost/native/lines.c, loaded with the package's library)
+into a byte buffer, where Python's ``str.format`` takes about 2.4 us per 7-axis block;
 :meth:`LineFormat.python_line` is the same line by Python's formatting, the contract the compiled
-path is held to byte for byte (tests/test_emit.py). The first :data:`PYTHON_ROWS` lines of a
-process are written by ``str.format`` of the same template, so a small program neither compiles
-nor loads the kernel (start-up, issue 15).
+path is held to byte for byte (tests/test_emit.py).
 
 Exactness. Python's ``f"{x:.{d}f}"`` is the exact binary value ``x`` correctly rounded to ``d``
 decimals, ties to even: the digits are the integer nearest to the exact product ``P = x * 10^d``.
@@ -36,15 +34,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from redundpost import native
 
-_LIT, _FIXED, _FEED, _INT = 0, 1, 2, 3  # the kernel's op codes (lines_kernels.render_rows)
-_POW10 = np.array([10.0 ** i for i in range(23)])  # exact doubles
-_TWO52 = 2.0 ** 52
-PYTHON_ROWS = 20_000
-"""Lines a process writes by ``str.format`` before the compiled kernel takes over (about 50 ms of
-formatting): a small program never compiles the kernel (1.8 s CPU on the first run after an
-install) nor loads it from the cache (0.05 s), a large one pays that once. Both ways write the
-same bytes (tests/test_emit.py)."""
+_render_rows = native.function("rp_render_rows", None, native.I64, native.INT, native.U8, native.F64, native.INT,
+                               native.I64, native.INT, native.INT, native.U8, native.I64)
+"""_render_rows(ops, n_ops, lits, values, n_values, ints, n_ints, n_rows, out, ends): every row's
+line into ``out``, ``ends[i]`` the end of row i, -1 for a row left to Python (native/lines.c)."""
+
+_LIT, _FIXED, _FEED, _INT = 0, 1, 2, 3  # the kernel's op codes (native/lines.c)
+PYTHON_ROWS = 0
+"""Lines a process writes by ``str.format`` before the compiled formatter takes over. 0: the C
+library is loaded with the package (no compile, no cache), so nothing is gained by waiting (the
+numba kernel it replaced cost 1.8 s to compile on a first run, hence 20,000 then). Tests set it to
+run every writer both ways; both write the same bytes (tests/test_emit.py)."""
 _python_rows = 0  # lines written by str.format in this process (render with compiled=None)
 
 
@@ -115,8 +117,10 @@ class LineFormat:
                 ops.append((_FEED, p.column, 0))
                 bound += 31
             else:
+                if p.decimals < 0:
+                    raise ValueError(f"decimals {p.decimals} below 0")
                 ops.append((_INT, p.column, p.decimals))
-                bound += 21
+                bound += 21 + p.decimals  # sign, <= 20 digits or d + 1 of them, point
         self._ops = np.array(ops, dtype=np.int64).reshape(-1, 3)
         self._lits = np.frombuffer(bytes(lits) or b"\0", dtype=np.uint8)
         self._bound = bound
@@ -184,11 +188,10 @@ class LineFormat:
         if not compiled:
             _python_rows += n
             return self._python(values, ints)
-        from redundpost.dialects.lines_kernels import render_rows
-
         buf = np.empty(n * self._bound, dtype=np.uint8)
         ends = np.empty(n, dtype=np.int64)
-        render_rows(self._ops, self._lits, values, ints, _POW10, buf, ends)
+        _render_rows(self._ops, len(self._ops), self._lits, values, values.shape[1], ints, ints.shape[1], n, buf,
+                     ends)
         if ends.min() >= 0:
             return str(buf[:ends[-1]], "ascii")
         done = np.maximum.accumulate(np.where(ends < 0, 0, ends))  # end of the text written up to row i

@@ -147,7 +147,7 @@ def _import(st: np.ndarray, state: _State) -> None:
 
 
 def _read(src: _Source, name: str, initial: Pose | None, warn: Warn | None) -> Iterator[Segment | Event | Moves]:
-    from redundpost.inputs.rs274.scan import N_F, N_I, N_STATE, POW10, scan
+    from redundpost.inputs.rs274.scan import N_F, N_I, N_STATE, scan
 
     interp = _Interpreter(name, initial, warn)
     rules = ProgramLines(name)
@@ -161,7 +161,7 @@ def _read(src: _Source, name: str, initial: Pose | None, warn: Warn | None) -> I
             while True:
                 limit = src.limit()
                 pos, number, n = scan(src.array, src.pos, limit, number, st, out_f, out_i, MAX_LINE_BYTES, DEG,
-                                      MAX_COORDINATE, MAX_ANGLE, MAX_NUMBER, POW10)
+                                      MAX_COORDINATE, MAX_ANGLE, MAX_NUMBER)
                 src.pos = pos
                 if n:
                     yield Moves(out_i[:n, 0] == 0, out_f[:n, 0:6].copy(), out_f[:n, 6:12].copy(),
