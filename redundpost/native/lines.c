@@ -3,6 +3,8 @@
  * they are not). Op codes as in lines.py: LIT, FIXED, FEED, INT. */
 #include "rp.h"
 
+#include <string.h>
+
 enum { LIT = 0, FIXED = 1, FEED = 2, INT = 3 };
 
 /* 10^0 .. 10^22: every one an exact double. */
@@ -11,24 +13,49 @@ static const double POW10[23] = {1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e
 
 static const double TWO52 = 4503599627370496.0;
 
+/* "00" "01" .. "99": two digits per division (half the dependent divisions of one at a time). */
+static const char DIGITS2[201] =
+    "00010203040506070809101112131415161718192021222324252627282930313233343536373839"
+    "40414243444546474849505152535455565758596061626364656667686970717273747576777879"
+    "8081828384858687888990919293949596979899";
+
 /* u / 10^d written exactly at out[pos]: the digits of u, a point before the last d of them (none
- * for d = 0), at least one digit before it; returns the end. */
+ * for d = 0), at least one digit before it (zeros where u has d digits or fewer); returns the end. */
 static int64_t point_digits(uint64_t u, int64_t d, uint8_t *out, int64_t pos)
 {
-    int64_t n = 1;
-    for (uint64_t t = u / 10; t > 0; t /= 10)
-        n++;
-    if (n < d + 1)
-        n = d + 1;
-    int64_t end = pos + n + (d > 0 ? 1 : 0), j = end - 1;
-    for (int64_t c = 0; c < n; c++) {
-        if (c == d && d > 0)
-            out[j--] = '.';
-        uint64_t q = u / 10;
-        out[j--] = (uint8_t)('0' + (u - q * 10));
+    char tmp[20]; /* 2^64 has 20 digits */
+    int j = 20;
+    while (u >= 100) {
+        uint64_t q = u / 100;
+        unsigned r = (unsigned)(u - q * 100);
+        tmp[--j] = DIGITS2[2 * r + 1];
+        tmp[--j] = DIGITS2[2 * r];
         u = q;
     }
-    return end;
+    if (u >= 10) {
+        tmp[--j] = DIGITS2[2 * u + 1];
+        tmp[--j] = DIGITS2[2 * u];
+    } else {
+        tmp[--j] = (char)('0' + u);
+    }
+    int64_t n = 20 - j; /* digits of u */
+    if (d == 0) {
+        memcpy(out + pos, tmp + j, (size_t)n);
+        return pos + n;
+    }
+    if (n > d) { /* digits before the point */
+        memcpy(out + pos, tmp + j, (size_t)(n - d));
+        pos += n - d;
+        out[pos++] = '.';
+        memcpy(out + pos, tmp + j + (n - d), (size_t)d);
+        return pos + d;
+    }
+    out[pos++] = '0';
+    out[pos++] = '.';
+    memset(out + pos, '0', (size_t)(d - n));
+    pos += d - n;
+    memcpy(out + pos, tmp + j, (size_t)n);
+    return pos + n;
 }
 
 /* f"{x:.{d}f}" at out[pos] (0 <= d <= 22); the end, or -1 where the digits are not certain. */
@@ -56,7 +83,16 @@ static int64_t feed_decimals(double f)
         return -1;
     if (f >= 1000.0)
         return 4;
-    int64_t e = (int64_t)floor(log10(f));
+    /* e = floor(log10 f) away from the powers of ten, by comparison (the check below refuses f
+     * within 1e-9 of 10^e or 10^(e+1), where this e and log10's could differ) */
+    int64_t e;
+    if (f >= 1.0) {
+        e = f >= 100.0 ? 2 : f >= 10.0 ? 1 : 0;
+    } else {
+        e = -1;
+        while (e > -23 && f < 1.0 / POW10[-e])
+            e--;
+    }
     double lo, hi;
     if (e >= 0) {
         lo = POW10[e];
@@ -86,8 +122,7 @@ RP_EXPORT void rp_render_rows(const int64_t *ops, int64_t n_ops, const uint8_t *
         for (int64_t o = 0; o < n_ops && pos >= 0; o++) {
             int64_t kind = ops[3 * o], a = ops[3 * o + 1], b = ops[3 * o + 2];
             if (kind == LIT) {
-                for (int64_t t = 0; t < b; t++)
-                    out[pos + t] = lits[a + t];
+                memcpy(out + pos, lits + a, (size_t)b);
                 pos += b;
             } else if (kind == INT) {
                 int64_t x = w[a];
