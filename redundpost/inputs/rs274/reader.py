@@ -14,8 +14,8 @@ random programs).
 
 ``runs=True`` yields the ``Moves`` items themselves (the sampler reads their columns);
 otherwise they are expanded into one :class:`~redundpost.program.Segment` per block.
-Programs under :data:`FAST_MIN_BYTES` are read by the per-line path alone (the compiled one
-would cost its load time, more than it saves there).
+Programs under :data:`FAST_MIN_BYTES` are read by the per-line path alone (the numba scanner's
+load time made that worth it; the C scanner has none, but there both paths take milliseconds).
 """
 
 from __future__ import annotations
