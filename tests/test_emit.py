@@ -154,6 +154,26 @@ def test_a_row_python_must_write_keeps_its_place_among_compiled_rows():
     assert fmt.render(values, ints, compiled=False) == _python(fmt, values, ints)
 
 
+def test_groups_equal_each_group_rendered_alone():
+    """render_groups: one call, one string per group, each equal to Python's lines of its rows
+    (empty groups, a group holding a row Python must write, every row by str.format)."""
+    fmt = LineFormat(["  P {", Fixed(0, 5), ",", Fixed(1, 4), "}\r\n  PART = ", Int(0, 6), "\r\n"])
+    rng = np.random.default_rng(8)
+    values = rng.uniform(-500, 500, (40, 2))
+    ints = rng.integers(0, 10 ** 8, (40, 1))
+    counts = [0, 3, 0, 1, 20, 16, 0]
+    bounds = np.cumsum([0] + counts)
+    want = [_python(fmt, values[a:b], ints[a:b]) for a, b in zip(bounds, bounds[1:])]
+    for compiled in (True, False):
+        assert fmt.render_groups(values, ints, counts, compiled=compiled) == want
+    values[30, 0] = 0.000005  # a tie of the fifth decimal: that row by Python, in its group
+    want = [_python(fmt, values[a:b], ints[a:b]) for a, b in zip(bounds, bounds[1:])]
+    assert fmt.render_groups(values, ints, counts, compiled=True) == want
+    assert fmt.render_groups(values[:0], ints[:0], [0, 0]) == ["", ""]
+    with pytest.raises(ValueError):
+        fmt.render_groups(values, ints, [39])
+
+
 def test_shares_equal_the_per_element_rule():
     rng = np.random.default_rng(5)
     for n in (1, 2, 3, 7, 499, 500):

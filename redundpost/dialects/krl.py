@@ -162,15 +162,20 @@ def shares(times) -> list[str]:
     return _PART.render(np.zeros((len(base), 0)), base[:, None]).split("\n")[:-1]
 
 
-def _share_units(times) -> np.ndarray | None:
-    """:func:`shares` as integers in units of 10^-PART_DECIMALS %; None where Python must decide."""
+def _share_units(times, total: float | None = None) -> np.ndarray | None:
+    """:func:`shares` as integers in units of 10^-PART_DECIMALS %; None where Python must decide.
+    ``total``: ``math.fsum`` of the times, where the caller has it."""
     times = np.asarray(times, dtype=np.float64)
-    total = math.fsum(times.tolist())
+    if total is None:
+        total = math.fsum(times.tolist())
     scale = 10 ** PART_DECIMALS
-    with np.errstate(all="ignore"):
+    if 0.0 < total < math.inf and times.min() >= 0.0:  # (min is NaN if any is) each share in [0, 1]
         units = times / total * 100 * scale  # the same IEEE operations, in the same order
-    if total == 0.0 or not np.all(np.isfinite(units)):
-        return None
+    else:
+        with np.errstate(all="ignore"):
+            units = times / total * 100 * scale
+        if total == 0.0 or not np.all(np.isfinite(units)):
+            return None
     base = np.floor(units).astype(np.int64)
     rest = 100 * scale - int(base.sum())
     order = np.argsort(base - units, kind="stable")  # by remainder, ties by position
@@ -229,6 +234,9 @@ class KrlWriter(BlockWriter):
         self.last: str | None = None  # the last target written (text, indented)
         self.last_row: np.ndarray | None = None  # its values (as written)
         self.pending: list[str] = []  # event lines waiting for the next block or the main program
+        # closed spline blocks and WAIT lines not yet in a module, in order (_flush writes them,
+        # every block's targets in one render call)
+        self.queue: list[tuple] = []
 
     # --- BlockWriter --------------------------------------------------------------------------
     def events(self, events: list[Event]) -> None:
@@ -280,8 +288,9 @@ class KrlWriter(BlockWriter):
             self._segments(written, dts, halts, k, d)
             if d < n:  # no motion: a dwell
                 self._close_block()
-                self._module_line(f"WAIT SEC {dts[d]:.6f}")
+                self.queue.append(("text", f"WAIT SEC {dts[d]:.6f}" + NL))
             k = d + 1
+        self._flush()
         self.last, self.last_row = self._text(written[-1]), written[-1]
         self.n_blocks += n
         return written
@@ -306,7 +315,7 @@ class KrlWriter(BlockWriter):
         """Moving blocks s..e-1 as segments of spline blocks (opened with the posture before s)."""
         while s < e:
             if not self.block:
-                self.block += [("line", "PTP_SPLINE"), ("line", self._text(written[s - 1]) if s else self.last),
+                self.block += [("line", "PTP_SPLINE"), ("start", written[s - 1]) if s else ("line", self.last),
                                ("line", "  TIME_BLOCK START")]
             lim = min(e, s + self.o.max_segments - self.segments)
             h = int(np.searchsorted(halts, s))
@@ -320,6 +329,7 @@ class KrlWriter(BlockWriter):
 
     def finish(self) -> None:
         self._close_block()
+        self._flush()
         self._close_module()
         self.main += self.pending
         self.main.append("END")
@@ -327,30 +337,45 @@ class KrlWriter(BlockWriter):
 
     # --- blocks and modules -------------------------------------------------------------------
     def _close_block(self) -> None:
+        """The open spline block with its time shares, into the queue (:meth:`_flush` writes it)."""
         if not self.block:
             return
         times = np.concatenate([v[1] for kind, v in self.block if kind == "segs"])
-        base = _share_units(times)
+        total = math.fsum(times.tolist())
+        base = _share_units(times, total)
         if base is None:  # Python decides (and raises where it does)
             base = np.array([int(p.replace(".", "")) for p in shares_python(times.tolist())], dtype=np.int64)
         last_seg = max(i for i, (kind, _) in enumerate(self.block) if kind == "segs")
         after = [v for _, v in self.block[last_seg + 1:]]  # events after the last segment: after ENDSPLINE
-        pieces: list[str] = []
-        p = 0
-        for kind, v in self.block[:last_seg + 1]:
-            if kind == "segs":
-                rows = v[0]
-                pieces.append(self._segment.render(rows, base[p:p + len(rows), None]))
-                p += len(rows)
-            else:
-                pieces.append((v if v == "PTP_SPLINE" or v.startswith("  ") else "  " + v) + NL)
-        pieces.append(f"  TIME_BLOCK END = {math.fsum(times.tolist()):.6f}{NL}ENDSPLINE{NL}")
+        self.queue.append(("block", self.block[:last_seg + 1], base, total, after))
         self.block, self.segments = [], 0
-        self._module_text("".join(pieces))
-        self.pending += after
 
-    def _module_line(self, text: str) -> None:
-        self._module_text(text + NL)
+    def _flush(self) -> None:
+        """The queued blocks and lines into the motion modules, in order: the segments of all
+        blocks in one render call, their start targets in another."""
+        blocks = [job for job in self.queue if job[0] == "block"]
+        segs = [v[0] for job in blocks for kind, v in job[1] if kind == "segs"]
+        starts = [v for job in blocks for kind, v in job[1] if kind == "start"]
+        seg_texts = iter(self._segment.render_groups(np.concatenate(segs), np.concatenate([j[2] for j in blocks])[:, None],
+                                                     [len(r) for r in segs]) if segs else [])
+        start_texts = iter(self._target.render_groups(np.array(starts), None, [1] * len(starts)) if starts else [])
+        for job in self.queue:
+            if job[0] == "text":
+                self._module_text(job[1])
+                continue
+            _, items, _, total, after = job
+            pieces: list[str] = []
+            for kind, v in items:
+                if kind == "segs":
+                    pieces.append(next(seg_texts))
+                elif kind == "start":
+                    pieces.append(next(start_texts)[:-1] + NL)
+                else:
+                    pieces.append((v if v == "PTP_SPLINE" or v.startswith("  ") else "  " + v) + NL)
+            pieces.append(f"  TIME_BLOCK END = {total:.6f}{NL}ENDSPLINE{NL}")
+            self._module_text("".join(pieces))
+            self.pending += after
+        self.queue = []
 
     def _module_text(self, text: str) -> None:
         """Whole lines (each ending NL) into the open motion module (a new one when this one would

@@ -94,6 +94,14 @@ class Int:
 Part = str | Fixed | Feed | Int
 
 
+def _rows(a, dtype) -> np.ndarray:
+    """``a`` as C-contiguous rows (n, columns) of ``dtype`` (a 1-D array: one column per row)."""
+    a = np.ascontiguousarray(a, dtype=dtype)
+    if a.ndim == 2:
+        return a
+    return a.reshape(len(a), -1) if a.size else a.reshape(len(a), 0)
+
+
 class LineFormat:
     """One line template: literal strings and fields, rendered for many rows at once."""
 
@@ -168,30 +176,49 @@ class LineFormat:
                 out.append(str(int(ints[p.column])))
         return "".join(out)
 
-    def render(self, values: np.ndarray, ints: np.ndarray | None = None, compiled: bool | None = None) -> str:
-        """The lines of every row, concatenated: ``values`` (n, columns) float, ``ints`` (n, int
-        columns) integer. Equal to ``"".join(python_line(...) for each row)``. ``compiled``: by
-        the compiled kernel (True), by ``str.format`` (False), or (None) by ``str.format`` for the
-        first :data:`PYTHON_ROWS` lines of the process and compiled after them."""
-        values = np.ascontiguousarray(values, dtype=np.float64).reshape(len(values), -1)
+    def _columns(self, values: np.ndarray, ints: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """``values`` and ``ints`` as the kernel takes them (C-contiguous float64 / int64 rows),
+        checked against the columns the template names."""
+        values = _rows(values, np.float64)
         n = len(values)
-        if ints is None:
-            ints = np.zeros((n, 0), dtype=np.int64)
-        ints = np.ascontiguousarray(ints, dtype=np.int64).reshape(n, -1)
+        ints = np.zeros((n, 0), dtype=np.int64) if ints is None else _rows(ints, np.int64)
+        if len(ints) != n:
+            raise ValueError(f"{n} value rows but {len(ints)} integer rows")
         if values.shape[1] < self._n_values or ints.shape[1] < self._n_ints:
             raise ValueError(f"need {self._n_values} value and {self._n_ints} integer columns")
-        if n == 0:
-            return ""
+        return values, ints
+
+    @staticmethod
+    def _compiled(compiled: bool | None, n: int) -> bool:
+        """Whether ``n`` rows go through the kernel (``compiled=None``: after :data:`PYTHON_ROWS`)."""
         global _python_rows
         if compiled is None:
             compiled = _python_rows >= PYTHON_ROWS
         if not compiled:
             _python_rows += n
-            return self._python(values, ints)
+        return compiled
+
+    def _kernel(self, values: np.ndarray, ints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The kernel's bytes and row ends (-1: a row left to Python) for checked columns."""
+        n = len(values)
         buf = np.empty(n * self._bound, dtype=np.uint8)
         ends = np.empty(n, dtype=np.int64)
         _render_rows(self._ops, len(self._ops), self._lits, values, values.shape[1], ints, ints.shape[1], n, buf,
                      ends)
+        return buf, ends
+
+    def render(self, values: np.ndarray, ints: np.ndarray | None = None, compiled: bool | None = None) -> str:
+        """The lines of every row, concatenated: ``values`` (n, columns) float, ``ints`` (n, int
+        columns) integer. Equal to ``"".join(python_line(...) for each row)``. ``compiled``: by
+        the compiled kernel (True), by ``str.format`` (False), or (None) by ``str.format`` for the
+        first :data:`PYTHON_ROWS` lines of the process and compiled after them."""
+        values, ints = self._columns(values, ints)
+        n = len(values)
+        if n == 0:
+            return ""
+        if not self._compiled(compiled, n):
+            return self._python(values, ints)
+        buf, ends = self._kernel(values, ints)
         if ends.min() >= 0:
             return str(buf[:ends[-1]], "ascii")
         done = np.maximum.accumulate(np.where(ends < 0, 0, ends))  # end of the text written up to row i
@@ -206,3 +233,25 @@ class LineFormat:
             pos = upto
         out.append(text[pos:])
         return "".join(out)
+
+    def render_groups(self, values: np.ndarray, ints: np.ndarray | None, counts: list[int],
+                      compiled: bool | None = None) -> list[str]:
+        """The lines of consecutive groups of rows (``counts[j]`` rows in group j, adding up to
+        the rows), one string per group: ``[render(group j) for each j]``, in one kernel call
+        (a writer that cuts its lines into pieces pays the call's fixed cost once)."""
+        values, ints = self._columns(values, ints)
+        bounds = np.cumsum([0, *counts])
+        if bounds[-1] != len(values) or np.any(np.diff(bounds) < 0):
+            raise ValueError(f"group sizes {counts} do not add up to {len(values)} rows")
+        pairs = list(zip(bounds[:-1].tolist(), bounds[1:].tolist()))
+        if not len(values):
+            return ["" for _ in pairs]
+        if not self._compiled(compiled, len(values)):
+            return [self._python(values[a:b], ints[a:b]) for a, b in pairs]
+        buf, ends = self._kernel(values, ints)
+        if ends.min() < 0:  # a row for Python (a tie): each group through render, which puts it in place
+            return [self.render(values[a:b], ints[a:b], True) for a, b in pairs]
+        # each group decoded from the buffer (slicing one decoded text instead grew and trimmed the
+        # heap on every call: 350 page faults per 4,096 krl lines, 1.2 us each on the test machine)
+        cuts = np.concatenate([[0], ends])[bounds].tolist()
+        return [str(buf[a:b], "ascii") for a, b in zip(cuts, cuts[1:])]
