@@ -4,8 +4,10 @@
 
 The joint values (a smooth sweep through the built-in machine's joint ranges, SI units) and the
 block durations (4 ms) are generated beforehand; the figure is the writer's alone: its
-``blocks()`` call over chunks of 4,096 blocks (as convert hands them on) into an in-memory
-text stream, best of 3 (the machine is shared). Target (issue 15): <= 0.6 us/block.
+``blocks()`` calls over chunks of 4,096 blocks (as convert hands them on) and ``finish()``, into
+in-memory text streams, CPU time of this process (``time.process_time``, as benchmarks/clik.py: on the
+shared 2-core machine wall time follows the other users' load), best of 5; the wall time of the
+same runs in brackets. Target (issue 15): <= 0.6 us/block.
 
 Baseline in the same process: the rs274-named motion lines of the same blocks written one by one
 with ``str.format`` and ``feed_word``, as the writers did before the compiled block writer
@@ -39,6 +41,19 @@ class _Memory(SiblingFiles):
         return io.StringIO()
 
 
+REPEATS = 5
+
+
+def _best(run) -> tuple[float, float]:
+    """The least CPU and the least wall time (s) of REPEATS calls of ``run``."""
+    cpu = wall = math.inf
+    for _ in range(REPEATS):
+        c0, w0 = time.process_time(), time.perf_counter()
+        run()
+        cpu, wall = min(cpu, time.process_time() - c0), min(wall, time.perf_counter() - w0)
+    return cpu, wall
+
+
 def main(blocks: int = 100_000) -> dict[str, float]:
     """Print and return us/block per dialect name."""
     m = load_machine()
@@ -53,10 +68,9 @@ def main(blocks: int = 100_000) -> dict[str, float]:
     axes = " ".join(f"{a.name}={{:.{DECIMALS[a.kind]}f}}" for a in m.axes)
     g1 = f"N{{}} G1 {axes} F{{}}\n"
     decimals = [DECIMALS[a.kind] for a in m.axes]
-    best = math.inf
-    for _ in range(3):
+
+    def baseline() -> None:
         out = io.StringIO()
-        t0 = time.perf_counter()
         number = 0
         for k in range(0, blocks, CHUNK):
             written = round_written(q[k:k + CHUNK], decimals)
@@ -65,20 +79,21 @@ def main(blocks: int = 100_000) -> dict[str, float]:
                 number += 10
                 chunk.append(g1.format(number, *row, feed_word(60.0 / dt)))
             out.write("".join(chunk))
-        best = min(best, time.perf_counter() - t0)
-    base = best / blocks * 1e6
-    print(f"baseline str.format, rs274-named lines one by one  {base:.2f} us/block")
+
+    cpu, wall = _best(baseline)
+    base = cpu / blocks * 1e6
+    print(f"baseline str.format, rs274-named lines one by one  {base:.2f} us/block  (wall {wall / blocks * 1e6:.2f})")
     for name in dialects.names():
-        best = math.inf
-        for _ in range(3):
+        def write() -> None:
             writer = dialects.get(name).writer(io.StringIO(), m, info, _Memory())
-            t0 = time.perf_counter()
             for k in range(0, blocks, CHUNK):
                 writer.blocks(q[k:k + CHUNK], dts[k:k + CHUNK])
-            best = min(best, time.perf_counter() - t0)
-        result[name] = best / blocks * 1e6
-        print(f"emit {name:<12} {result[name]:.2f} us/block  ({blocks / best:,.0f} blocks/s, best of 3; "
-              f"{result[name] / base:.2f} x the Python baseline)")
+            writer.finish()
+
+        cpu, wall = _best(write)
+        result[name] = cpu / blocks * 1e6
+        print(f"emit {name:<12} {result[name]:.2f} us/block  (wall {wall / blocks * 1e6:.2f}; {blocks / cpu:,.0f} "
+              f"blocks/s CPU, best of {REPEATS}; {result[name] / base:.2f} x the Python baseline)")
     return result
 
 
