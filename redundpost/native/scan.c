@@ -21,6 +21,23 @@ static const double POW10[23] = {1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e
 static int blank(unsigned char c) { return c == ' ' || c == '\t'; }
 static int digit(unsigned char c) { return c >= '0' && c <= '9'; }
 
+/* Digits at buf[*j..stop) appended to the mantissa *m (*sig counts its significant digits):
+ * stops after the 16th significant digit or the (most + 1)-th digit; returns the digits read. */
+static int64_t digit_run(const uint8_t *buf, int64_t *j, int64_t stop, int64_t *m, int64_t *sig, int64_t most)
+{
+    int64_t count = 0;
+    while (*j < stop && digit(buf[*j])) {
+        *m = *m * 10 + (buf[*j] - '0');
+        if (*m != 0)
+            (*sig)++;
+        count++;
+        (*j)++;
+        if (*sig > 15 || count > most)
+            break;
+    }
+    return count;
+}
+
 /* One word's number at buf[*i..stop): [blanks] [+-] digits[.digits] | .digits, at most 15
  * significant and 22 fraction digits; 0 where it is not such a number (then *i is undefined). */
 static int number(const uint8_t *buf, int64_t *i, int64_t stop, double *value)
@@ -33,32 +50,16 @@ static int number(const uint8_t *buf, int64_t *i, int64_t stop, double *value)
         neg = buf[j] == '-';
         j++;
     }
-    int64_t m = 0, sig = 0, frac = 0, digits = 0;
-    while (j < stop && digit(buf[j])) {
-        m = m * 10 + (buf[j] - '0');
-        if (m != 0)
-            sig++;
-        digits++;
-        j++;
-        if (sig > 15)
-            break;
-    }
+    int64_t m = 0, sig = 0, frac = 0;
+    int64_t digits = digit_run(buf, &j, stop, &m, &sig, INT64_MAX);
     if (j < stop && buf[j] == '.' && sig <= 15) {
         j++;
-        while (j < stop && digit(buf[j])) {
-            m = m * 10 + (buf[j] - '0');
-            if (m != 0)
-                sig++;
-            digits++;
-            frac++;
-            j++;
-            if (sig > 15 || frac > 22)
-                break;
-        }
+        frac = digit_run(buf, &j, stop, &m, &sig, 22);
+        digits += frac;
     }
     if (digits == 0 || sig > 15 || frac > 22)
         return 0;
-    double v = (double)m / POW10[frac]; /* m < 10^16 < 2^53: exact; one rounding */
+    double v = (double)m / POW10[frac]; /* at most 15 digits: m < 10^15 < 2^53, exact; one rounding */
     *value = neg ? -v : v;
     *i = j;
     return 1;
