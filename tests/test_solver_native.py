@@ -1,0 +1,194 @@
+"""The solver's C kernels (issue 15) where the other tests do not reach them.
+
+- The whole-chunk loop is compiled three ways (7 axes, 6 axes, any other count; the same source,
+  with the axis count a constant in the first two): on a chain of 8 revolute joints (the generic
+  path, which no built-in machine takes) and on the 7-axis built-in machine, the loop must give
+  the bits of the same visits made one at a time through ``clik_iteration`` with the chain's own
+  FK and Jacobian (a separate C entry point compiled with the axis count unknown).
+- Python's float semantics the C code copies: ``%`` in the RPY wrap (sign of the divisor, exact
+  multiples) against Python's own ``%``; min/max in the rail deadband against Python's ``min``,
+  ``max``.
+- The limit scan against a numpy formulation of its contract.
+- The wrappers refuse arrays the C code would read or write out of bounds, and
+  ``native.address`` refuses what ``native.F64`` refuses (and read-only outputs).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from redundpost import native
+from redundpost.machine.model import load_machine
+from redundpost.solver import kernels as kern
+from redundpost.solver.chain import build_chain, compiled_fk, fk_jacobian
+from redundpost.solver.rail import _deadband
+
+
+def _chain_of(n: int) -> tuple[pin.Model, int]:
+    """n revolute joints about z, y, x in turn, 0.3 m apart along a tilted offset, a TCP frame."""
+    model = pin.Model()
+    parent = 0
+    joints = (pin.JointModelRZ, pin.JointModelRY, pin.JointModelRX)
+    for j in range(n):
+        place = pin.SE3(pin.rpy.rpyToMatrix(0.1 * j, -0.05 * j, 0.2), np.array([0.05, 0.02 * j, 0.3]))
+        parent = model.addJoint(parent, joints[j % 3](), place, f"j{j}")
+    fid = model.addFrame(pin.Frame("tcp", parent, 0, pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.15])),
+                                   pin.FrameType.OP_FRAME))
+    return model, fid
+
+
+def _desired_rows(K: np.ndarray, q0: np.ndarray, n: int, dt: float) -> np.ndarray:
+    """Rows p, R, dt of the TCP poses along a joint-space sweep from q0 (so reachable)."""
+    nq = len(q0)
+    H, J = np.empty((4, 4)), np.empty((6, nq))
+    S = np.empty((n + 1, 13))
+    for k in range(n + 1):
+        q = q0 + 0.3 * math.sin(0.01 * k) * np.linspace(1.0, -0.5, nq)
+        fk_jacobian(K, q, H, J, False)
+        S[k, :3], S[k, 3:12], S[k, 12] = H[:3, 3], H[:3, :3].reshape(9), dt if k else 0.0
+    return S
+
+
+def _both_ways(K, q0, S, C, P, G, e0):
+    """(q, O, st) after the compiled loop, and after the same visits one at a time."""
+    nq, n = len(q0), len(S) - 1
+    out = []
+    for whole in (True, False):
+        q, O, st = q0.copy(), np.zeros((n, nq + 10)), e0.copy()
+        if whole:
+            assert kern.clik_loop(K, q, S, C, O, st, P, G) == -1
+        else:
+            H, J = np.empty((4, 4)), np.empty((6, nq))
+            k = 0
+            while k <= n:
+                fk_jacobian(K, q, H, J, True)
+                r = kern.clik_iteration(k, J, H, q, S, C, O, st, P, G)
+                assert r >= 0
+                k += r
+        out.append((q, O, st))
+    return out
+
+
+@pytest.mark.parametrize("tol", [None, 1e-9], ids=["plain", "exact"])
+def test_generic_loop_of_8_joints_equals_the_visits_one_by_one(tol) -> None:
+    model, fid = _chain_of(8)
+    K = build_chain(model, fid)
+    assert K is not None and int(K[0]) == 8
+    q0 = np.linspace(-0.4, 0.6, 8)
+    S = _desired_rows(K, q0, 400, 0.004)
+    winv = np.linspace(1.0, 2.0, 8)
+    C = kern.pack_constants(np.full(6, 60.0), winv, np.eye(3), np.zeros(3), 0.0, 0.05, tol, 20,
+                            kern.FORM_ROTVEC, 1.0)
+    P = np.array([-1.0, 1.0, 0.0, 17.0, 2.0, *(2.0 * np.ones(8)), *q0])  # posture term, weight 2 1/s
+    G = np.full(len(S), np.nan)
+    (qa, Oa, sa), (qb, Ob, sb) = _both_ways(K, q0, S, C, P, G, np.zeros(6))
+    assert np.abs(Oa[:, 8:11]).max() < 1e-3  # it tracked the path (not a vacuous comparison)
+    assert np.abs(Oa[:, :8] - q0).max() > 0.1 and np.all(Oa[:, 14] > 0)  # joints moved, mu stored
+    assert qa.tobytes() == qb.tobytes() and Oa.tobytes() == Ob.tobytes() and sa.tobytes() == sb.tobytes()
+
+
+@pytest.mark.parametrize("form", [kern.FORM_ROTVEC, kern.FORM_RPY, kern.FORM_AXIS])
+def test_seven_axis_loop_equals_the_visits_one_by_one(form) -> None:
+    m = load_machine()
+    K = compiled_fk(m).chain
+    q0 = m.q_home.copy()
+    S = _desired_rows(K, q0, 300, 0.004)
+    C = kern.pack_constants(np.full(6, 100.0), 1.0 / m.weights, np.eye(3), np.zeros(3), 0.01, 0.05, None, 10,
+                            form, 1.0, delay=1)
+    P = np.array([-1.0, 0.0])
+    G = np.full(len(S), np.nan)
+    (qa, Oa, sa), (qb, Ob, sb) = _both_ways(K, q0, S, C, P, G, np.zeros(18))
+    assert np.abs(Oa[:, 7:10]).max() < 1e-3  # it tracked the path
+    assert np.abs(Oa[:, :7] - q0).max() > 0.1 and np.all(Oa[:, 13] > 0)  # joints moved, mu stored
+    assert qa.tobytes() == qb.tobytes() and Oa.tobytes() == Ob.tobytes() and sa.tobytes() == sb.tobytes()
+
+
+def test_rpy_wrap_is_pythons_float_modulo() -> None:
+    """pose_difference (rpy) = wrap(rpy(Ra) - rpy(Rb)), wrap(x) = pi - ((pi - x) % 2 pi) in Python."""
+    rng = np.random.default_rng(7)
+    a, b, out = np.empty(3), np.empty(3), np.empty(6)
+    p = np.zeros(3)
+    angles = list(rng.uniform(-math.pi, math.pi, (300, 2, 3)))
+    angles += [np.array([[math.pi, 0.0, -math.pi], [-math.pi, 0.0, math.pi]]),  # differences of +-2 pi
+               np.array([[0.5, 0.2, 0.0], [0.5, 0.2, 0.0]])]  # zero difference: exact multiple
+    for ra, rb in angles:
+        Ra, Rb = pin.rpy.rpyToMatrix(*ra).reshape(9), pin.rpy.rpyToMatrix(*rb).reshape(9)
+        kern.rpy(Ra, a)
+        kern.rpy(Rb, b)
+        kern.pose_difference(p, Ra, p, Rb, kern.FORM_RPY, out)
+        expect = [math.pi - ((math.pi - (float(x) - float(y))) % (2.0 * math.pi)) for x, y in zip(a, b)]
+        assert [float(v).hex() for v in out[3:]] == [v.hex() for v in expect]
+
+
+def test_deadband_is_pythons_min_max() -> None:
+    rng = np.random.default_rng(8)
+    centre = np.cumsum(rng.normal(0.0, 0.05, 2000))
+    out = np.empty_like(centre)
+    _deadband(0.3, centre, 0.2, -1.5, 1.5, out)
+    r, expect = 0.3, []
+    for c in centre:
+        r = min(max(r, c - 0.2), c + 0.2)
+        expect.append(min(max(r, -1.5), 1.5))
+        r = expect[-1]
+    assert out.tolist() == expect
+    assert np.any(np.abs(out) == 1.5) and np.any(np.diff(out) == 0.0)  # the stroke and the band both acted
+
+
+def test_first_limit_hits_by_numpy() -> None:
+    rng = np.random.default_rng(9)
+    Q = np.cumsum(rng.normal(0.0, 0.02, (500, 7)), axis=0)
+    prev0, dt = np.zeros(7), np.full(500, 0.004)
+    dt[::50] = 0.0  # rows with dt 0 never count for the speed
+    lo, hi, vmax = np.full(7, -0.2), np.full(7, 0.2), np.full(7, 8.0)
+    first = np.empty((7, 3), dtype=np.int64)
+    kern.first_limit_hits(Q, prev0, dt, lo, hi, vmax, first)
+    speed = np.abs(np.diff(np.vstack([prev0, Q]), axis=0)) / np.where(dt > 0, dt, np.inf)[:, None]
+
+    def first_row(mask: np.ndarray) -> int:
+        return int(np.argmax(mask)) if mask.any() else -1
+
+    for j in range(7):
+        assert first[j].tolist() == [first_row(Q[:, j] < lo[j]), first_row(Q[:, j] > hi[j]),
+                                     first_row(speed[:, j] > vmax[j])]
+    assert (first >= 0).sum() >= 7 and (first < 0).sum() >= 1  # hits and misses both occur
+
+
+def test_wrappers_refuse_arrays_the_c_code_would_overrun() -> None:
+    J, v, winv = np.ones((6, 7)), np.ones(6), np.ones(7)
+    with pytest.raises(ValueError):
+        kern.min_norm_step(J, v, winv, 0.0, 0.05, np.empty(6))  # dq shorter than nq
+    with pytest.raises(ValueError):
+        kern.log3(np.eye(3).reshape(9), np.empty(2))
+    m = load_machine()
+    K = compiled_fk(m).chain
+    C = kern.pack_constants(np.ones(6), winv, np.eye(3), np.zeros(3), 0.0, 0.05, None, 10, kern.FORM_ROTVEC, 1.0)
+    q, S, st, P, G = m.q_home.copy(), np.zeros((11, 13)), np.zeros(6), np.array([-1.0, 0.0]), np.full(11, np.nan)
+    with pytest.raises(ValueError):
+        kern.clik_loop(K, q, S, C, np.zeros((10, 16)), st, P, G)  # O one column short
+    with pytest.raises(ValueError):
+        kern.clik_loop(K, q, S, C, np.zeros((11, 17)), st, P, G)  # O one row too many for S
+    with pytest.raises(ValueError):
+        kern.clik_loop(K[:-1], q, S, C, np.zeros((10, 17)), st, P, G)  # not a chain of 7 joints
+    with pytest.raises(ValueError):
+        compiled_fk(m).fk_batch(np.zeros((3, 6)))  # 6 joint values for 7 axes
+    with pytest.raises((TypeError, ValueError)):
+        kern.clik_iteration(0, J, np.eye(4), q, S.astype(np.float32), C, np.zeros((10, 17)), st, P, G)
+
+
+def test_address_is_checked_like_f64() -> None:
+    a = np.arange(6.0)
+    assert native.address(a) == a.ctypes.data
+    for bad in (np.arange(6), a[::2], a.astype(np.float32), [1.0, 2.0]):
+        with pytest.raises(TypeError):
+            native.address(bad)
+    frozen = a.copy()
+    frozen.flags.writeable = False
+    assert native.address(frozen) == frozen.ctypes.data  # an input may be read-only
+    with pytest.raises(TypeError):
+        native.address(frozen, out=True)  # a kernel's output may not
+    with pytest.raises(TypeError):
+        kern.to_basis(np.eye(3).reshape(9), frozen)
