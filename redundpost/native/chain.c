@@ -32,7 +32,7 @@ static inline __attribute__((always_inline)) void fk_program_n(const double *K, 
 
 /* TCP poses in the program frame for the n joint vectors Q (n, nq): P (n, 3) m, R (n, 3, 3);
  * Rpw (3, 3), tpw (3) the program frame's pose in the world inverted (program_T_world). Compiled
- * apart for 7 and 6 joints, as the CLIK loop. */
+ * apart for 7 joints, as the CLIK loop. */
 RP_EXPORT void rp_fk_program(const double *K, const double *Q, int64_t n, const double *Rpw, const double *tpw,
                              double *P, double *R)
 {
@@ -40,9 +40,6 @@ RP_EXPORT void rp_fk_program(const double *K, const double *Q, int64_t n, const 
     if (nj == 7) {
         double W[12 * 8 + 36];
         fk_program_n(K, 7, Q, n, Rpw, tpw, P, R, W);
-    } else if (nj == 6) {
-        double W[12 * 7 + 36];
-        fk_program_n(K, 6, Q, n, Rpw, tpw, P, R, W);
     } else {
         double W[rp_chain_work_size(nj)];
         fk_program_n(K, nj, Q, n, Rpw, tpw, P, R, W);

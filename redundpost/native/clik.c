@@ -393,10 +393,7 @@ RP_INLINE int64_t clik_visit(int64_t k, const double *J, const double *H, double
                 ec[j] = e[j];
             if (form == FORM_AXIS)
                 to_basis(B, ec);
-            if (m == 5)
-                min_norm_step(Jt, nq, ec, winv, thr, damp, dq, 5, &damped);
-            else
-                min_norm_step(Jt, nq, ec, winv, thr, damp, dq, 6, &damped);
+            min_norm_step(Jt, nq, ec, winv, thr, damp, dq, m, &damped);
             for (int64_t c = 0; c < nq; c++)
                 q[c] += dq[c];
             row[nq + 8] += 1.0;
@@ -436,19 +433,27 @@ RP_INLINE int64_t clik_visit(int64_t k, const double *J, const double *H, double
                 s -= Jt[j * nq + c] * z[c];
             v[j] = s;
         }
-        mu = m == 5 ? min_norm_step(Jt, nq, v, winv, thr, damp, dq, 5, &damped)
-                    : min_norm_step(Jt, nq, v, winv, thr, damp, dq, 6, &damped);
+        mu = min_norm_step(Jt, nq, v, winv, thr, damp, dq, m, &damped);
         for (int64_t c = 0; c < nq; c++)
             q[c] += z[c] + dq[c];
         O[no * k + nq + 7] = damped ? 1.0 : 0.0;
     } else {
         for (int j = 0; j < 6; j++)
             v[j] = 0.0;
-        mu = m == 5 ? min_norm_step(Jt, nq, v, winv, thr, damp, dq, 5, &damped)
-                    : min_norm_step(Jt, nq, v, winv, thr, damp, dq, 6, &damped);
+        mu = min_norm_step(Jt, nq, v, winv, thr, damp, dq, m, &damped);
     }
     O[no * k + nq + 6] = mu;
     return 1;
+}
+
+/* The visit compiled once for any nq (the per-sample reference loop's step, and the loop for chains
+ * other than 7 axes); the 7-axis loop has its own inlined copy. */
+static __attribute__((noinline)) int64_t clik_visit_any(int64_t k, const double *J, const double *H, double *q,
+                                                        int64_t nq, const double *S, int64_t n, const double *C,
+                                                        double *O, double *st, const double *P, const double *G,
+                                                        double *Jt, double *dq, double *z)
+{
+    return clik_visit(k, J, H, q, nq, S, n, C, O, st, P, G, Jt, dq, z);
 }
 
 /* --- exported ------------------------------------------------------------------------------- */
@@ -510,7 +515,7 @@ RP_EXPORT int64_t rp_clik_iteration(int64_t k, const double *J, const double *H,
                                     const double *P, const double *G)
 {
     double Jt[6 * nq], dq[nq], z[nq];
-    return clik_visit(k, J, H, q, nq, S, n, C, O, st, P, G, Jt, dq, z);
+    return clik_visit_any(k, J, H, q, nq, S, n, C, O, st, P, G, Jt, dq, z);
 }
 
 /* The loop over n samples with the chain's FK + Jacobian at each visit, everything inlined: nq is a
@@ -540,15 +545,22 @@ RP_INLINE int64_t clik_loop_n(const double *K, double *restrict q, int64_t nq, c
 
 /* The whole loop over n samples (kernels.clik_loop): the chain K's FK and Jacobian at each visit,
  * then the visit. Returns -1 when every sample was taken, else the index of the diverged sample.
- * Compiled apart for 7 and 6 axes (the built-in machines: a rail + a 6-axis arm, or an arm alone),
- * generic otherwise; the same operations in each. */
+ * Compiled apart for 7 axes (the built-in machines: a rail + a 6-axis arm; the loops unroll), generic
+ * otherwise; the same operations in each (tests/test_solver_native.py compares them bit for bit). */
 RP_EXPORT int64_t rp_clik_loop(const double *K, double *q, int64_t nq, const double *S, int64_t n,
                                const double *C, double *O, double *st, const double *P, const double *G)
 {
     RP_LOOP_FIXED(7)
-    RP_LOOP_FIXED(6)
-    double J[6 * nq], W[rp_chain_work_size(nq)], Jt[6 * nq], dq[nq], z[nq];
-    return clik_loop_n(K, q, nq, S, n, C, O, st, P, G, J, W, Jt, dq, z);
+    double J[6 * nq], W[rp_chain_work_size(nq)], Jt[6 * nq], dq[nq], z[nq], H[16];
+    int64_t k = 0;
+    while (k <= n) {
+        rp_chain_fk_jacobian_n(K, nq, q, H, J, 1, W);
+        int64_t r = clik_visit_any(k, J, H, q, nq, S, n, C, O, st, P, G, Jt, dq, z);
+        if (r < 0)
+            return k - 1;
+        k += r;
+    }
+    return -1;
 }
 
 /* first (nq, 3): per joint the first row of Q (n, nq) below lo, above hi, faster than vmax. */
