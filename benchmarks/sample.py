@@ -8,8 +8,8 @@ block a sharp corner), sampled at 4 ms, fed to the sampler twice in the same pro
 - the baseline: the same blocks as one :class:`~redundpost.program.Segment` object each (the stream
   of before issue 15, and what readers without runs give).
 
-Both give the same samples (checked here). Prints samples/s, us per block (target <= 2) and the
-ratio; then the S-curve time law (issue 14) on the runs, its rate as a ratio to the trapezoid's
+Both give the same samples (checked here). Prints samples/s, us per block (target <= 2; wall, and
+the process's CPU time, which the machine's load moves less) and the ratios; then the S-curve time law (issue 14) on the runs, its rate as a ratio to the trapezoid's
 measured in the same process. Run: ``python benchmarks/sample.py [blocks]``.
 """
 
@@ -70,15 +70,16 @@ def as_runs(items: list[Segment | Event]) -> list[Segment | Event | Moves]:
     return out
 
 
-def timed(items: list, law: TimeLaw) -> tuple[float, int]:
-    best = math.inf
-    for _ in range(3):  # best of 3: the machine is shared
-        t0 = time.perf_counter()
+def timed(items: list, law: TimeLaw) -> tuple[float, int, float]:
+    """Best of 3 (the machine is shared): wall time (s), samples, CPU time of the process (s)."""
+    best = cpu = math.inf
+    for _ in range(3):
+        t0, c0 = time.perf_counter(), time.process_time()
         samples = 0
         for chunk in sample_program(items, law):
             samples += len(chunk.t)
-        best = min(best, time.perf_counter() - t0)
-    return best, samples
+        best, cpu = min(best, time.perf_counter() - t0), min(cpu, time.process_time() - c0)
+    return best, samples, cpu
 
 
 def main(n: int = 20_000) -> None:
@@ -88,15 +89,17 @@ def main(n: int = 20_000) -> None:
     runs = as_runs(items)
     a, b = concat_chunks(list(sample_program(runs, law))), concat_chunks(list(sample_program(items, law)))
     assert all(np.array_equal(getattr(a, k), getattr(b, k)) for k in ("t", "p", "R", "v", "line")), "not the same samples"
-    base, samples = timed(items, law)
-    best, samples = timed(runs, law)
+    base, samples, base_cpu = timed(items, law)
+    best, samples, cpu = timed(runs, law)
     print(f"baseline (one Segment per block): {n} blocks -> {samples} samples in {base:.3f} s: "
-          f"{samples / base:,.0f} samples/s ({n / base:,.0f} blocks/s, {base / n * 1e6:.2f} us/block)")
+          f"{samples / base:,.0f} samples/s ({n / base:,.0f} blocks/s, {base / n * 1e6:.2f} us/block; "
+          f"CPU {base_cpu / n * 1e6:.2f} us/block)")
     print(f"{n} blocks -> {samples} samples in {best:.3f} s (best of 3): {samples / best:,.0f} samples/s "
-          f"({n / best:,.0f} blocks/s, {best / n * 1e6:.2f} us/block; ratio to the baseline {base / best:.2f})")
+          f"({n / best:,.0f} blocks/s, {best / n * 1e6:.2f} us/block; ratio to the baseline {base / best:.2f}; "
+          f"CPU {cpu / n * 1e6:.2f} us/block, ratio {base_cpu / cpu:.2f})")
     # the S-curve time law (issue 14) on the same blocks, in the same process: its plan is longer
     # (jerk-limited ramps), so the rate per sample and per block are both given against the above
-    b2, s2 = timed(runs, TimeLaw.from_machine(m.with_time_law(True)))
+    b2, s2, _ = timed(runs, TimeLaw.from_machine(m.with_time_law(True)))
     print(f"S-curve (path jerk {m.path_jerk * 1e3:g} mm/s^3): {s2} samples in {b2:.3f} s: {s2 / b2:,.0f} "
           f"samples/s, {(s2 / b2) / (samples / best):.2f} x the trapezoid's samples/s, "
           f"{best / b2:.2f} x its blocks/s")

@@ -8,6 +8,17 @@ counter-clockwise (G3) seen down +e_n is a positive angle, centre ``c`` moved to
 ``r(u) = r0 + u (r1 - r0)``, ``dth`` the signed sweep (a full circle where start and end angle
 coincide) plus ``2 pi turns``, ``dh`` the helical rise; length ``S = sqrt((r dth)^2 + dh^2)`` with
 r the mean radius; curvature ``k = r dth^2 / S^2``. SI units (m, rad).
+
+Blocks (:func:`block_geometry`, per batch of the sampler's block table :data:`TABLE`): start and
+end rotation ``R0``, ``R1`` (KUKA ABC), the rotation ``w = log3(R0^T R1)`` of angle ``theta``
+(:mod:`redundpost.rotations`), the Rodrigues terms ``R0 K``, ``R0 K^2`` (``K`` the skew matrix of
+``w / theta``), ``p0``, ``p1`` (a dwell stays at its start), the path length ``S`` (line or arc
+length; the angle for a block that rotates only), entry and exit tangents, the world angular rate
+per metre ``kw = R0 w / S`` (rad/m) and which blocks translate, rotate only, are arcs, are kept.
+No time law here: speeds and accelerations are :mod:`redundpost.path.timelaw`'s. Computed in C
+(``redundpost/native/geometry.c``) except numpy's ``arctan2`` of log3 and the arc rows'
+:func:`arc_geometry` (numpy's transcendental functions are not the C library's on every machine:
+the C code takes their values from numpy, so the bits are those of the numpy code it replaced).
 """
 
 from __future__ import annotations
@@ -16,7 +27,29 @@ import math
 
 import numpy as np
 
+from redundpost import native
 from redundpost.program import Segment
+
+TABLE = ("start(6)", "end(6)", "centre(3)", "kind", "feed", "duration", "normal", "cw", "turns", "line")
+"""Columns of a block table row (22 floats): poses X Y Z (m) A B C (rad), arc centre (m), kind
+(:data:`KIND`), feed (m/s, NaN: none), G93 duration (s, NaN: none), arc normal 0/1/2 (G19/G18/G17),
+clockwise 0/1, extra full turns, source line."""
+KIND = {"rapid": 0, "line": 1, "arc": 2, "dwell": 3}
+EPS_LEN = 1e-9  # m: blocks shorter than this do not translate (geometry.c)
+EPS_ANG = 1e-9  # rad: rotations smaller than this are none (geometry.c)
+
+GEOMETRY_FIELDS = (("R0", (3, 3)), ("R1", (3, 3)), ("M", (3, 3)), ("v", (3,)), ("sin", ()), ("cos", ()),
+                   ("ang", ()), ("arc_len", ()), ("kappa", ()), ("arc_tin", (3,)), ("arc_tout", (3,)),
+                   ("theta", ()), ("RK", (3, 3)), ("RKK", (3, 3)), ("p0", (3,)), ("p1", (3,)), ("S", ()),
+                   ("t_in", (3,)), ("t_out", (3,)), ("kw", (3,)))
+"""The per-block fields of :func:`block_geometry`'s buffer, in the order of
+``redundpost/native/geometry.h`` (each a contiguous (n, *shape) float64 run)."""
+FLAG_ROWS = ("arc_row", "trans", "rot_only", "is_arc", "keep")
+"""Its flag rows (n bytes each), in the order of geometry.h."""
+
+_width = native.function("rp_geometry_width", native.INT)
+_rotations = native.function("rp_block_rotations", None, native.F64, native.INT, native.F64, native.U8)
+_geometry = native.function("rp_block_geometry", None, native.F64, native.INT, native.F64, native.U8)
 
 
 def arc_geometry(p0: np.ndarray, p1: np.ndarray, center: np.ndarray, normal: np.ndarray, cw: np.ndarray,
@@ -87,3 +120,67 @@ def arc_extremes(segment: Segment) -> list[tuple[float, float, float]]:
             p = base + r * (math.cos(quadrant) * ei + math.sin(quadrant) * ej) + float(a["dh"]) * min(along / sweep, 1.0) * en
             points.append((float(p[0]), float(p[1]), float(p[2])))
     return points
+
+
+
+def _arc_rows(tab: np.ndarray, is_arc: np.ndarray) -> dict[str, np.ndarray] | None:
+    """:func:`arc_geometry` of the arc rows of ``tab`` (row by row the same numbers), zeros in the
+    others (their values are never read: every use is masked by the arc flag); None without arcs."""
+    n = len(tab)
+    rows = np.flatnonzero(is_arc)
+    if not len(rows):
+        return None
+    if len(rows) == n:
+        return arc_geometry(tab[:, 0:3], tab[:, 6:9], tab[:, 12:15], tab[:, 18].astype(np.int64), tab[:, 19] != 0,
+                            tab[:, 20])
+    sub = arc_geometry(tab[rows, 0:3], tab[rows, 6:9], tab[rows, 12:15], tab[rows, 18].astype(np.int64),
+                       tab[rows, 19] != 0, tab[rows, 20])
+    out = {}
+    for key, v in sub.items():
+        full = np.zeros((n, *v.shape[1:]))
+        full[rows] = v
+        out[key] = full
+    return out
+
+
+def block_geometry(tab: np.ndarray) -> dict[str, np.ndarray]:
+    """The geometry of each row of a block table (:data:`TABLE`; module docstring): arrays ``p0``,
+    ``p1`` (n, 3) m, ``R0``, ``R1``, ``RK``, ``RKK`` (n, 3, 3), ``theta`` (n,) rad, ``S`` (n,) m
+    (rad when rotation only), ``t_in``, ``t_out`` (n, 3) unit tangents, ``kw`` (n, 3) rad/m,
+    ``kappa`` (n,) 1/m (arcs), flags ``trans``, ``rot_only``, ``is_arc``, ``keep`` (n,) bool (rows
+    of ``flags``, (5, n): :data:`FLAG_ROWS`), and
+    the arc parameters of :func:`arc_geometry` (zeros in rows that are not arcs). The float arrays
+    are views of one buffer (:data:`GEOMETRY_FIELDS`), filled by two compiled calls."""
+    tab = np.ascontiguousarray(tab, dtype=float)
+    n = len(tab)
+    width = sum(math.prod(shape) for _, shape in GEOMETRY_FIELDS)
+    if width != _width():
+        raise RuntimeError(f"geometry buffer: {width} fields here, {_width()} in geometry.h")
+    buf, flags = np.empty(width * n), np.empty((len(FLAG_ROWS), n), bool)
+    g, at = {}, 0
+    for name, shape in GEOMETRY_FIELDS:
+        size = math.prod(shape) * n
+        g[name] = buf[at:at + size].reshape(n, *shape)
+        at += size
+    f8 = flags.view(np.uint8)
+    _rotations(tab, n, buf, f8)
+    np.arctan2(g["sin"], g["cos"], out=g["ang"])  # numpy's, as rotations.log3 (module docstring)
+    arc = _arc_rows(tab, flags[0])
+    if arc is None:
+        arc = _NO_ARCS(n)
+    else:
+        rows = flags[0]
+        for key in ("arc_len", "kappa", "arc_tin", "arc_tout"):
+            g[key][rows] = arc[key][rows]
+    _geometry(tab, n, buf, f8)
+    out = {k: g[k] for k in ("R0", "R1", "theta", "RK", "RKK", "p0", "p1", "S", "t_in", "t_out", "kw", "kappa")}
+    out.update((k, flags[i]) for i, k in enumerate(FLAG_ROWS) if k != "arc_row")
+    out["flags"] = flags
+    out.update((k, arc[k]) for k in ("base", "ei", "ej", "en", "r0", "r1", "th0", "dth", "dh"))
+    return out
+
+
+def _NO_ARCS(n: int) -> dict[str, np.ndarray]:
+    """The arc parameters of a batch without arcs: zeros (never read)."""
+    z3, z = np.zeros((n, 3)), np.zeros(n)
+    return dict(base=z3, ei=z3, ej=z3, en=z3, r0=z, r1=z, th0=z, dth=z, dh=z)

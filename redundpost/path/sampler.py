@@ -44,12 +44,13 @@ blocks as columns); their rows enter the block table directly, in batches of exa
 same blocks as Segment objects would make (so the look-ahead windows and the samples are the same).
 Speed (issue 15): per-block work is vectorised over a batch (arc geometry only for arc rows); the
 per-sample evaluation of trapezoid blocks reads one stacked per-block table (:class:`_PerBlock`)
-and runs compiled (:func:`_samples`, C in ``redundpost/native/sampler.c``: the numpy expressions of
+and runs compiled (:func:`_piece`, C in ``redundpost/native/sampler.c``: the numpy expressions of
 :func:`_evaluate_trapezoid` operation for operation; tests compare the bytes of both).
 """
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Callable
@@ -62,15 +63,13 @@ from redundpost import native
 from redundpost.errors import GcodeError
 from redundpost.program import Event, Moves, Segment
 from redundpost.path.budget import Budget
-from redundpost.path.geometry import arc_geometry
+from redundpost.path.geometry import KIND as _KIND
+from redundpost.path.geometry import block_geometry
 from redundpost.path.scurve import evaluate as scurve_evaluate
-from redundpost.rotations import abc_to_matrix, log3, skew
-from redundpost.path.timelaw import (_DWELL, _FEED, _INVERSE, _ORIENT, _RAPID, TimeLaw, _Blocks,
-                                      _lookahead, _profiles)
+from redundpost.rotations import abc_to_matrix, log3
+from redundpost.path.timelaw import TimeLaw, _Blocks, _lookahead, _profiles, block_limits
 
 _EPS_T = 1e-9  # s: block ends closer than this to a grid time are moved onto it
-_EPS_LEN = 1e-9  # m: blocks shorter than this do not translate
-_EPS_ANG = 1e-9  # rad: rotations smaller than this are none
 _PIECE = 16384  # samples evaluated per numpy pass (fixed, so results never depend on chunk_size)
 
 
@@ -128,7 +127,6 @@ def _check(seg: Segment) -> None:
         raise GcodeError("inverse-time duration must be > 0", line=seg.line, column=seg.column)
 
 
-_KIND = {"rapid": 0, "line": 1, "arc": 2, "dwell": 3}
 _NONE: tuple[Event, ...] = ()  # the events of a block that has none
 _NO_CENTRE = (0.0, 0.0, 0.0)
 
@@ -172,84 +170,16 @@ def _table(raw: list[tuple[Segment | Moves, list[Event]]]) -> np.ndarray:
     return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
 
-def _arc_rows(p0: np.ndarray, p1: np.ndarray, center: np.ndarray, tab: np.ndarray, is_arc: np.ndarray) -> dict[str, np.ndarray]:
-    """:func:`arc_geometry` of the arc rows (row by row the same numbers), zeros in the others
-    (their values are never read: every use is masked by ``is_arc``)."""
-    rows = np.flatnonzero(is_arc)
-    if len(rows) == len(tab):
-        return arc_geometry(p0, p1, center, tab[:, 18].astype(np.int64), tab[:, 19] != 0, tab[:, 20])
-    n = len(tab)
-    sub = arc_geometry(p0[rows], p1[rows], center[rows], tab[rows, 18].astype(np.int64), tab[rows, 19] != 0,
-                       tab[rows, 20])
-    out = {}
-    for key, v in sub.items():
-        full = np.zeros((n, *v.shape[1:]))
-        full[rows] = v
-        out[key] = full
-    return out
-
-
 def _prepare(raw: list[tuple[Segment | Moves, list[Event]]], carry: list[Event], law: TimeLaw) -> tuple[_Blocks, list[Event]]:
-    """Vectorised per-block geometry and speed limits; returns kept blocks and events left over."""
+    """Per-block geometry (:func:`~redundpost.path.geometry.block_geometry`) and speed limits
+    (:func:`~redundpost.path.timelaw.block_limits`) of a batch, one compiled call each; returns the
+    kept blocks and the events left over."""
     tab = _table(raw)
-    start, end, center = tab[:, 0:6], tab[:, 6:12], tab[:, 12:15]
-    kind = tab[:, 15]
-    is_dwell, is_rapid, is_arc = kind == _KIND["dwell"], kind == _KIND["rapid"], kind == _KIND["arc"]
-    feed, dur = tab[:, 16], tab[:, 17]
-    p0, p1 = start[:, :3], np.where(is_dwell[:, None], start[:, :3], end[:, :3])
-    R0 = abc_to_matrix(start[:, 3], start[:, 4], start[:, 5])
-    R1 = np.where(is_dwell[:, None, None], R0, abc_to_matrix(end[:, 3], end[:, 4], end[:, 5]))
-    w = log3(np.swapaxes(R0, 1, 2) @ R1)
-    theta = np.linalg.norm(w, axis=1)
-    axis = w / np.where(theta > 0, theta, 1.0)[:, None]
-    K = skew(axis)
-    RK = R0 @ K
-    RKK = RK @ K
-
-    arc = _arc_rows(p0, p1, center, tab, is_arc)
-    d = p1 - p0
-    line_len = np.linalg.norm(d, axis=1)
-    line_dir = d / np.where(line_len > 0, line_len, 1.0)[:, None]
-    length = np.where(is_arc, arc["arc_len"], line_len)
-    trans = (length > _EPS_LEN) & ~is_dwell
-    rot_only = ~trans & (theta > _EPS_ANG) & ~is_dwell
-    is_arc = is_arc & trans
-    keep = trans | rot_only | (is_dwell & (np.nan_to_num(dur) > 0))
-
-    S = np.where(trans, length, np.where(rot_only, theta, 0.0))
-    rot_per_s = theta / np.where(S > 0, S, 1.0)  # rad per unit of s
-    with np.errstate(divide="ignore"):
-        o_cap_v = np.where(trans & (theta > 0), law.orient_speed / rot_per_s, np.inf)
-        o_cap_a = np.where(trans & (theta > 0), law.orient_acc / rot_per_s, np.inf)
-        k_cap = np.where(is_arc & (arc["kappa"] > 0), np.sqrt(law.path_acc / arc["kappa"]), np.inf)
-    vcap = np.where(rot_only, law.orient_speed, np.minimum(o_cap_v, k_cap))
-    acc = np.where(rot_only, law.orient_acc, np.minimum(law.path_acc, o_cap_a))
-    timed = ~np.isnan(dur) & ~is_dwell
-    prog_v = np.where(timed, S / np.where(timed, dur, 1.0),
-                      np.where(rot_only, np.inf, np.where(is_rapid, law.rapid_speed, feed)))
-    vj = np.full(len(tab), np.inf)  # speed cap of the junction into each block
-    if law.caps:  # feed held back where an axis cannot follow (redundpost.feedlimit)
-        capped = [law.caps.get(int(x), (np.inf, np.inf, np.inf)) for x in tab[:, 21]]
-        vcap = np.minimum(vcap, np.array([c[0] for c in capped]))
-        acc = np.minimum(acc, np.array([c[1] for c in capped]))
-        vj = np.array([c[2] if len(c) > 2 else np.inf for c in capped])
-    vmax = np.where(is_dwell, 0.0, np.minimum(prog_v, vcap))
-    if law.path_jerk is not None:  # the block's jerk, scaled with its acceleration (timelaw docstring)
-        o_jerk = law.path_jerk * law.orient_acc / law.path_acc
-        jerk = np.where(rot_only, o_jerk * (acc / law.orient_acc) ** 1.5, law.path_jerk * (acc / law.path_acc) ** 1.5)
-    else:
-        jerk = np.full(len(tab), np.nan)
-    mode = np.where(is_dwell, _DWELL, np.where(rot_only, _ORIENT,
-                    np.where(is_rapid, _RAPID, np.where(timed, _INVERSE, _FEED))))
-    t_in = np.where(is_arc[:, None], arc["arc_tin"], line_dir)
-    t_out = np.where(is_arc[:, None], arc["arc_tout"], line_dir)
-    kw = np.where(trans[:, None], (R0 @ w[:, :, None])[:, :, 0] / np.where(S > 0, S, 1.0)[:, None], 0.0)
-
-    a = dict(p0=p0, p1=p1, R0=R0, R1=R1, RK=RK, RKK=RKK, theta=theta, S=S, vmax=vmax, vcap=vcap,
-             acc=acc, vj=vj, jerk=jerk, dur=np.where(timed | is_dwell, dur, np.nan), mode=mode, trans=trans,
-             rot_only=rot_only, is_arc=is_arc, t_in=t_in, t_out=t_out, kw=kw,
-             line=tab[:, 21].astype(np.int64),
-             **{k: arc[k] for k in ("base", "ei", "ej", "r0", "r1", "th0", "dth", "dh", "en")})
+    g = block_geometry(tab)
+    lim = block_limits(tab, g, law)
+    keep = g.pop("keep")
+    a = dict(g, **lim, line=tab[:, 21].astype(np.int64))
+    del a["kappa"], a["flags"]
     # the events before each block go with the first kept block at or after it (sparse: most
     # blocks have none)
     kept = np.flatnonzero(keep)
@@ -298,16 +228,21 @@ def _sample_batch(b: _Blocks, prof: dict[str, np.ndarray], T0: np.ndarray, T1: n
                   total: int) -> Iterator[dict[str, np.ndarray]]:
     """Samples of consecutive blocks (grid times inside each block, then its end), in pieces."""
     per_block = None if "Ta" in prof else _PerBlock(b, prof, T0, T1)  # trapezoids (not S-curves)
+    ints = None  # first, ngrid, lo, line per block, for the compiled pieces
     for s0 in range(0, total, _PIECE):
-        idx = np.arange(s0, min(total, s0 + _PIECE))
+        n = min(total, s0 + _PIECE) - s0
+        if per_block is not None and n >= COMPILED_MIN_SAMPLES:
+            if ints is None:
+                ints = np.stack([first, ngrid, lo, b.a["line"]]).astype(np.int64, copy=False)
+            yield _evaluate_compiled(b, per_block, s0, n, ints, ipo)
+            continue
+        idx = np.arange(s0, s0 + n)
         bi = np.searchsorted(first, idx, side="right") - 1
         k = idx - first[bi]
         is_end = k >= ngrid[bi]
         t = np.where(is_end, T1[bi], (lo[bi] + k) * ipo)
         if per_block is None:
             yield _evaluate(b, prof, bi, t, is_end, T0, T1)
-        elif len(bi) >= COMPILED_MIN_SAMPLES:
-            yield _evaluate_compiled(b, per_block, bi, t, is_end)
         else:
             yield _evaluate_trapezoid(b, per_block, bi, t, is_end)
 
@@ -350,66 +285,72 @@ class _PerBlock:
         sa = v0 * ta + 0.5 * acc * ta * ta
         self.f = np.stack([T1, T0, prof["T"], v0, vc, ta, tc, acc, S, a["theta"], prof["v1"], sa,
                            sa + vc * tc, 0.5 * acc, np.where(S > 0, S, 1.0)])
-        n = len(S)
-        self.pose = np.concatenate([a["p0"], a["p1"], a["R0"].reshape(n, 9), a["RK"].reshape(n, 9),
-                                    a["RKK"].reshape(n, 9)], axis=1)
+        self.poses = tuple(np.ascontiguousarray(a[k], dtype=float) for k in ("p0", "p1", "R0", "RK", "RKK", "R1"))
         self.flags = np.stack([a["trans"], a["rot_only"], a["is_arc"]])
+        self.any_arc = bool(self.flags[2].any())
+
+    @functools.cached_property
+    def pose(self) -> np.ndarray:
+        """(n, 33): p0, p1, R0, RK, RKK per block (the numpy evaluation's one gather)."""
+        n = self.f.shape[1]
+        p0, p1, R0, RK, RKK, _ = self.poses
+        return np.concatenate([p0, p1, R0.reshape(n, 9), RK.reshape(n, 9), RKK.reshape(n, 9)], axis=1)
 
 
 COMPILED_MIN_SAMPLES = 0
-"""Pieces of at least this many samples are evaluated by the compiled :func:`_samples`, smaller ones
+"""Pieces of at least this many samples are evaluated by the compiled :func:`_piece`, smaller ones
 by :func:`_evaluate_trapezoid` (the same numbers). 0: always compiled (C costs no load time, unlike
 the numba kernel it replaces); :func:`_evaluate_trapezoid` stays as the reference tests compare the
 kernel with."""
 
 
-def _evaluate_compiled(b: _Blocks, per: _PerBlock, bi: np.ndarray, t: np.ndarray,
-                       is_end: np.ndarray) -> dict[str, np.ndarray]:
-    """:func:`_evaluate_trapezoid` through the compiled :func:`_samples` (the arc positions, rare in
-    dense programs, vectorised)."""
-    a = b.a
-    n = len(bi)
-    p, R, v, omega, u = np.empty((n, 3)), np.empty((n, 3, 3)), np.empty(n), np.empty(n), np.empty(n)
-    _samples(bi, t, is_end, per.f, per.pose, per.flags, a["R1"], p, R, v, omega, u)
-    arc = per.flags[2, bi] & ~is_end
-    if np.any(arc):
-        p[arc] = _arc_positions(a, bi[arc], u[arc])
-    return dict(t=t, p=p, R=R, line=a["line"][bi], v=v, block_end=is_end, omega=omega)
+def _evaluate_compiled(b: _Blocks, per: _PerBlock, s0: int, n: int, ints: np.ndarray,
+                       ipo: float) -> dict[str, np.ndarray]:
+    """Samples ``s0 .. s0 + n - 1`` of the batch (block ``bi`` of each, its time ``t``: the
+    :func:`_sample_batch` index arithmetic) and :func:`_evaluate_trapezoid` of them in one compiled
+    call (:func:`_piece`; the arc positions, rare in dense programs, vectorised after it). The
+    arrays are views of two buffers."""
+    fout, iout, is_end = np.empty(16 * n), np.empty((2, n), np.int64), np.empty(n, bool)
+    _piece(s0, n, ints, ipo, per, fout, iout, is_end)
+    t, p, R = fout[:n], fout[n:4 * n].reshape(n, 3), fout[4 * n:13 * n].reshape(n, 3, 3)
+    v, omega, u = fout[13 * n:14 * n], fout[14 * n:15 * n], fout[15 * n:]
+    bi = iout[0]
+    if per.any_arc:
+        arc = per.flags[2, bi] & ~is_end
+        if np.any(arc):
+            p[arc] = _arc_positions(b.a, bi[arc], u[arc])
+    return dict(t=t, p=p, R=R, line=iout[1], v=v, block_end=is_end, omega=omega)
 
 
-_rp_samples = native.function("rp_trapezoid_samples", None, native.I64, native.F64, native.U8, native.INT,
-                              native.F64, native.INT, native.F64, native.U8, native.F64, native.F64, native.F64,
-                              native.F64, native.F64, native.F64)
+_rp_piece = native.function("rp_trapezoid_piece", None, native.INT, native.INT, native.I64, native.INT, native.DOUBLE,
+                            *[native.F64] * 7, native.U8, native.F64, native.I64, native.U8)
 
 
-def _samples(bi: np.ndarray, t: np.ndarray, is_end: np.ndarray, f: np.ndarray, pose: np.ndarray,
-             flags: np.ndarray, R1: np.ndarray, p: np.ndarray, R: np.ndarray, v: np.ndarray,
-             omega: np.ndarray, u_out: np.ndarray) -> None:
-    """Per sample i of block b = bi[i] (rows of ``f``: :attr:`_PerBlock.NAMES`): tau, the trapezoid
-    s(tau) and ds/dtau, progress u = s / S, position p0 + u (p1 - p0), rotation
-    R0 + sin(u theta) R0 K + (1 - cos(u theta)) R0 K^2 (Rodrigues), path speed and rotation rate;
-    a block end is exactly the block's end pose and planned junction speed. Compiled
-    (redundpost/native/sampler.c): the numpy expressions of :func:`_evaluate_trapezoid`,
-    operation for operation (``np.clip`` and ``np.maximum``'s rules for NaN kept), so the numbers
-    are the same. Writes ``p`` (n, 3), ``R`` (n, 3, 3), ``v``, ``omega`` and ``u_out`` (n,)."""
-    n, nb = len(bi), f.shape[1]
-    if not (len(t) == len(is_end) == n and f.shape[0] == 15 and pose.shape == (nb, 33)
-            and flags.shape == (3, nb) and R1.shape == (nb, 3, 3) and p.shape == (n, 3)
-            and R.shape == (n, 3, 3) and len(v) == len(omega) == len(u_out) == n):
-        raise ValueError("_samples: array shapes do not match")
-    if n and not (0 <= int(bi.min()) and int(bi.max()) < nb):
-        raise ValueError("_samples: block index out of range")
-    _rp_samples(np.ascontiguousarray(bi, np.int64), np.ascontiguousarray(t, float),
-                np.ascontiguousarray(is_end).view(np.uint8), n, np.ascontiguousarray(f), nb,
-                np.ascontiguousarray(pose), np.ascontiguousarray(flags).view(np.uint8),
-                np.ascontiguousarray(R1), p, R, v, omega, u_out)
+def _piece(s0: int, n: int, ints: np.ndarray, ipo: float, per: _PerBlock, fout: np.ndarray, iout: np.ndarray,
+           is_end: np.ndarray) -> None:
+    """Compiled (redundpost/native/sampler.c): sample i = s0 .. s0 + n - 1 lies in block b, the
+    last with ``first[b] <= i`` (``ints`` rows: first, ngrid, lo, line per block), at the grid
+    time ``(lo[b] + k) ipo`` (k = i - first[b] < ngrid[b]) or else at its end T1; then per sample
+    (rows of ``per.f``: :attr:`_PerBlock.NAMES`) tau, the trapezoid s(tau) and ds/dtau, progress
+    u = s / S, position p0 + u (p1 - p0), rotation R0 + sin(u theta) R0 K + (1 - cos(u theta)) R0 K^2
+    (Rodrigues), path speed and rotation rate; a block end is exactly the block's end pose and
+    planned junction speed. The numpy expressions of :func:`_sample_batch` and
+    :func:`_evaluate_trapezoid`, operation for operation (``np.clip`` and ``np.maximum``'s rules for
+    NaN kept), so the numbers are the same. Writes ``fout`` (16 n: t, p, R, v, omega, u), ``iout``
+    (2, n: block, line) and ``is_end``."""
+    nb = per.f.shape[1]
+    if not (per.f.shape[0] == 15 and [x.shape for x in per.poses] == [(nb, 3)] * 2 + [(nb, 3, 3)] * 4
+            and per.flags.shape == (3, nb) and ints.shape == (4, nb) and fout.shape == (16 * n,)
+            and iout.shape == (2, n) and len(is_end) == n):
+        raise ValueError("_piece: array shapes do not match")
+    _rp_piece(s0, n, ints, nb, ipo, per.f, *per.poses, per.flags.view(np.uint8), fout, iout, is_end.view(np.uint8))
 
 
 def _evaluate_trapezoid(b: _Blocks, per: _PerBlock, bi: np.ndarray, t: np.ndarray,
                         is_end: np.ndarray) -> dict[str, np.ndarray]:
     """:func:`_evaluate` for trapezoid profiles from the :class:`_PerBlock` table: one gather per
     kind of quantity, the per-block trapezoid terms computed once (the same numbers; the reference
-    the compiled :func:`_samples` is tested against)."""
+    the compiled :func:`_piece` is tested against)."""
     a = b.a
     T1, T0, T, v0, vc, ta, tc, acc, S, theta, v1, sa, sc, half_acc, S_safe = per.f[:, bi]
     span = T1 - T0  # equals T up to the < _EPS_T grid snap of the block end
@@ -487,17 +428,33 @@ class _Chunker:
             yield self._cut(self.pending, last=True)
 
     def _cut(self, n: int, last: bool = False) -> SampleChunk:
-        if self.parts:
-            joined = {k: np.concatenate([p[k] for p in self.parts]) for k in _ARRAYS}
-            nq = next((p["q"].shape[1] for p in self.parts if "q" in p), None)
-            if nq is not None:
-                joined["q"] = np.concatenate([p["q"] if "q" in p else np.full((len(p["t"]), nq), np.nan)
-                                              for p in self.parts])
+        """The next ``n`` samples as a chunk: a view of a piece where they lie in one (most chunks),
+        the pieces they span joined otherwise (the rest stays as views)."""
+        taken: list[dict[str, np.ndarray]] = []
+        left: list[dict[str, np.ndarray]] = []
+        need = n
+        for part in self.parts:
+            size = len(part["t"])
+            if need >= size:
+                taken.append(part)
+                need -= size
+            elif need > 0:
+                taken.append({k: v[:need] for k, v in part.items()})
+                left.append({k: v[need:] for k, v in part.items()})
+                need = 0
+            else:
+                left.append(part)
+        self.parts = left
+        if not taken:
+            head = _empty()
+        elif len(taken) == 1:
+            head = dict(taken[0])
         else:
-            joined = _empty()
-        head = {k: v[:n] for k, v in joined.items()}
-        rest = {k: v[n:] for k, v in joined.items()}
-        self.parts = [rest] if len(rest["t"]) else []
+            head = {k: np.concatenate([p[k] for p in taken]) for k in _ARRAYS}
+            nq = next((p["q"].shape[1] for p in taken if "q" in p), None)
+            if nq is not None:
+                head["q"] = np.concatenate([p["q"] if "q" in p else np.full((len(p["t"]), nq), np.nan)
+                                            for p in taken])
         self.pending -= n
         end = self.index0 + n
         ev = self.events if last else [e for e in self.events if e[0] < end]
@@ -676,7 +633,8 @@ def sample_program(items: Iterable[Segment | Event | Moves], law: TimeLaw, chunk
             k0 = out.index0 + out.pending  # global index of the batch's first sample
             if budget is not None:
                 budget.check_samples(b.a["line"], k0 + np.cumsum(count))
-            out.events.extend((k0 + int(first[i]), e) for i, evs in enumerate(b.events) if evs for e in evs)
+            out.events.extend((k0 + int(first[i]), e) for i in itertools.compress(range(len(b)), b.events)
+                              for e in b.events[i])
             for piece in _sample_batch(b, prof, T0, T1, law.ipo_s, lo, ngrid, first, int(count.sum())):
                 yield from out.add(piece)
     out.events.extend((out.index0 + out.pending, e) for e in tail)

@@ -102,27 +102,98 @@ class _Blocks:
         return _Blocks({k: v[sl] for k, v in self.a.items()}, self.events[sl])
 
     @staticmethod
-    def join(x: _Blocks | None, y: _Blocks) -> _Blocks:
-        if x is None or len(x) == 0:
-            return y
-        return _Blocks({k: np.concatenate([x.a[k], y.a[k]]) for k in x.a}, x.events + y.events)
+    def concat(parts: list[_Blocks], keys: tuple[str, ...] | None = None) -> _Blocks:
+        """The blocks of ``parts`` in order (only the arrays ``keys``, default all); one part is
+        returned as it is (no copy)."""
+        if len(parts) == 1:
+            return parts[0] if keys is None else _Blocks({k: parts[0].a[k] for k in keys}, parts[0].events)
+        names = parts[0].a.keys() if keys is None else keys
+        return _Blocks({k: np.concatenate([p.a[k] for p in parts]) for k in names}, [e for p in parts for e in p.events])
+
+    @staticmethod
+    def split(parts: list[_Blocks], n: int) -> tuple[_Blocks, list[_Blocks]]:
+        """The first ``n`` blocks of ``parts`` joined, and the parts after them (views)."""
+        head: list[_Blocks] = []
+        rest: list[_Blocks] = []
+        need = n
+        for p in parts:
+            if need >= len(p):
+                head.append(p)
+                need -= len(p)
+            elif need > 0:
+                head.append(p.take(slice(0, need)))
+                rest.append(p.take(slice(need, None)))
+                need = 0
+            else:
+                rest.append(p)
+        return _Blocks.concat(head), rest
+
+
+_limits = native.function("rp_block_limits", None, native.F64, native.INT, *[native.F64] * 3, native.U8, native.INT,
+                          native.F64, *[native.DOUBLE] * 4, native.F64, native.I64)
+
+
+def block_limits(tab: np.ndarray, geom: dict[str, np.ndarray], law: TimeLaw) -> dict[str, np.ndarray]:
+    """Speed limits of each block of a block table (:data:`redundpost.path.geometry.TABLE`) with
+    its geometry (:func:`redundpost.path.geometry.block_geometry`), per the module docstring:
+    ``vcap`` (the orientation cap ``orient_speed S / theta``, the arc cap ``sqrt(path_acc / k)``
+    and the feed caps), ``acc`` (``path_acc``, the orientation cap ``orient_acc S / theta``, the
+    feed caps), ``vmax`` (F, the rapid speed or ``S / duration``, below ``vcap``; 0 for a dwell),
+    ``mode`` (the corner rule's motion kinds), ``dur`` (s; NaN unless G93 or a dwell), ``vj``
+    (junction cap into the block) and ``jerk`` (NaN for trapezoids); rotation-only blocks in rad.
+    The per-block arithmetic is C (redundpost/native/timelaw.c), the numpy expressions it replaced
+    operation for operation."""
+    tab = np.ascontiguousarray(tab, dtype=float)
+    n = len(tab)
+    if law.caps:  # feed held back where an axis cannot follow (redundpost.feedlimit)
+        capped = [law.caps.get(int(x), (np.inf, np.inf, np.inf)) for x in tab[:, 21]]
+        caps = np.array([[c[0] for c in capped], [c[1] for c in capped]], float)
+        vj = np.array([c[2] if len(c) > 2 else np.inf for c in capped], float)
+    else:
+        vj = np.full(n, np.inf)  # speed cap of the junction into each block
+        caps = vj
+    buf, mode = np.empty((4, n)), np.empty(n, np.int64)
+    _limits(tab, n, geom["S"], geom["theta"], geom["kappa"], geom["flags"][1:4].view(np.uint8),
+            int(bool(law.caps)), caps, law.orient_speed, law.orient_acc, law.path_acc, law.rapid_speed, buf, mode)
+    out = dict(vcap=buf[0], acc=buf[1], vmax=buf[2], dur=buf[3], mode=mode)
+    if law.path_jerk is not None:  # the block's jerk, scaled with its acceleration (module docstring)
+        acc, rot_only = out["acc"], geom["rot_only"]
+        o_jerk = law.path_jerk * law.orient_acc / law.path_acc
+        out["jerk"] = np.where(rot_only, o_jerk * (acc / law.orient_acc) ** 1.5, law.path_jerk * (acc / law.path_acc) ** 1.5)
+    else:
+        out["jerk"] = np.full(n, np.nan)
+    out["vj"] = vj
+    return out
 
 
 # --------------------------------------------------------------------------------------------
 # look-ahead
 
 
+_junction_cos = native.function("rp_junction_cos", None, native.F64, native.F64, native.INT, native.F64)
+_junction = native.function("rp_junction_limits", None, *[native.F64] * 4, native.I64, native.INT, native.DOUBLE,
+                            native.DOUBLE, native.F64)
+
+
 def _junction_limits(b: _Blocks, law: TimeLaw) -> np.ndarray:
-    """Speed limit at each inner junction (len(b) - 1): the corner rule of the module docstring."""
+    """Speed limit at each inner junction (len(b) - 1): the corner rule of the module docstring
+    (compiled, redundpost/native/timelaw.c, around numpy's arccos: the numpy expressions it
+    replaced, operation for operation)."""
     a = b.a
-    m0, m1 = a["mode"][:-1], a["mode"][1:]
-    cosang = np.clip((a["t_out"][:-1] * a["t_in"][1:]).sum(1), -1.0, 1.0)
-    smooth = np.arccos(cosang) < law.corner_angle
-    dk = np.linalg.norm(a["kw"][:-1] - a["kw"][1:], axis=1)
-    with np.errstate(divide="ignore"):
-        lim_o = np.where(dk > 0, law.orient_acc * law.ipo_s / dk, np.inf)
-    v = np.minimum(np.minimum(np.minimum(a["vmax"][:-1], a["vmax"][1:]), lim_o), a["vj"][1:])
-    return np.where((m0 == m1) & (m0 < _ORIENT) & smooth, v, 0.0)
+    n = len(b)
+    if n < 2:
+        return np.zeros(0)
+    t_out, t_in, kw = (np.ascontiguousarray(a[k], dtype=float) for k in ("t_out", "t_in", "kw"))
+    vmax, vj = np.ascontiguousarray(a["vmax"], dtype=float), np.ascontiguousarray(a["vj"], dtype=float)
+    mode = np.ascontiguousarray(a["mode"], dtype=np.int64)
+    if not (t_out.shape == t_in.shape == kw.shape == (n, 3) and vmax.shape == vj.shape == mode.shape == (n,)):
+        raise ValueError("_junction_limits: block arrays do not match")
+    ang = np.empty(n - 1)
+    _junction_cos(t_out, t_in, n, ang)
+    np.arccos(ang, out=ang)  # numpy's (not every machine's C library's)
+    out = np.empty(n - 1)
+    _junction(ang, vmax, vj, kw, mode, n, law.corner_angle, law.orient_acc * law.ipo_s, out)
+    return out
 
 
 def _plan(b: _Blocks, v_in: float, law: TimeLaw) -> np.ndarray:
@@ -182,22 +253,33 @@ def _passes(lim: np.ndarray, reach2: np.ndarray, v_in: float, two: float, half: 
     _rp_passes(lim, reach2, len(reach2), v_in, two, half)
 
 
+_PLAN_KEYS = ("mode", "t_out", "t_in", "kw", "vmax", "vj", "acc", "S", "jerk")
+"""The block arrays :func:`_plan` reads."""
+
+
 def _lookahead(stream: Iterator[_Blocks], law: TimeLaw) -> Iterator[tuple[_Blocks, np.ndarray, np.ndarray]]:
-    """Yield committed (blocks, v0, v1) batches; the buffer never exceeds about law.lookahead blocks."""
+    """Yield committed (blocks, v0, v1) batches; the buffer never exceeds about law.lookahead blocks.
+
+    The buffer is the list of batches it holds: the planning arrays of all of them are joined per
+    pass, the rest of a block's arrays only once it is committed (a committed half that is one
+    batch, as in a program without dropped blocks, is not copied at all)."""
     window = max(2, law.lookahead)
     half = window // 2
-    buf: _Blocks | None = None
+    parts: list[_Blocks] = []
+    count = 0
     v_in = 0.0
     for new in stream:
-        buf = _Blocks.join(buf, new)
-        while len(buf) >= window:
-            v = np.array(_plan(buf, v_in, law))
-            yield buf.take(slice(0, half)), v[:half], v[1:half + 1]
+        parts.append(new)
+        count += len(new)
+        while count >= window:
+            v = np.array(_plan(_Blocks.concat(parts, _PLAN_KEYS), v_in, law))
+            head, parts = _Blocks.split(parts, half)
+            count -= half
+            yield head, v[:half], v[1:half + 1]
             v_in = float(v[half])
-            buf = buf.take(slice(half, None))
-    if buf is not None and len(buf):
-        v = np.array(_plan(buf, v_in, law))
-        yield buf, v[:-1], v[1:]
+    if count:
+        v = np.array(_plan(_Blocks.concat(parts, _PLAN_KEYS), v_in, law))
+        yield _Blocks.concat(parts), v[:-1], v[1:]
 
 
 # --------------------------------------------------------------------------------------------
@@ -211,6 +293,25 @@ def _profiles(b: _Blocks, v0: np.ndarray, v1: np.ndarray, law: TimeLaw | None = 
     if law is not None and law.path_jerk is not None:
         timed = ~np.isnan(dur) & (S > 0)
         return scurve_profiles(v0, v1, np.where(timed, b.a["vcap"], b.a["vmax"]), S, a, b.a["jerk"], dur)
+    n = len(S)
+    cols = [np.ascontiguousarray(x, dtype=float) for x in (b.a["vmax"], b.a["vcap"], a, S, dur, v0, v1)]
+    if any(x.shape != (n,) for x in cols):
+        raise ValueError("_profiles: block arrays do not match")
+    out = np.empty((5, n))
+    _trapezoids(*cols, n, out)
+    return dict(vc=out[0], ta=out[1], tc=out[2], td=out[3], T=out[4], v0=v0, v1=v1)
+
+
+_trapezoids = native.function("rp_trapezoid_profiles", None, *[native.F64] * 7, native.INT, native.F64)
+"""rp_trapezoid_profiles(vmax, vcap, acc, S, dur, v0, v1, n, out): :func:`_profiles_numpy` of
+trapezoid blocks in one compiled pass (redundpost/native/timelaw.c, operation for operation; out
+(5, n): vc, ta, tc, td, T)."""
+
+
+def _profiles_numpy(b: _Blocks, v0: np.ndarray, v1: np.ndarray) -> dict[str, np.ndarray]:
+    """The trapezoid profiles, vectorised: the reference the compiled :func:`_profiles` is tested
+    against (cruise speed vc, phase times ta, tc, td, total T, s)."""
+    a, S, dur = b.a["acc"], b.a["S"], b.a["dur"]
     vc = np.minimum(b.a["vmax"], np.sqrt(0.5 * (2 * a * S + v0 * v0 + v1 * v1)))
     vc = np.maximum(vc, np.maximum(v0, v1))
     timed = ~np.isnan(dur) & (S > 0)
