@@ -36,11 +36,44 @@ import numpy as np
 
 from redundpost.errors import RedundpostError
 
-F64 = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")
+def _data_field_works() -> bool:
+    """Whether an array's data pointer is the word after its object header (numpy's
+    ``PyArrayObject_fields.data``, what the C API's ``PyArray_DATA`` reads), checked on arrays."""
+    try:
+        probes = [np.zeros(3), np.zeros((4, 2))[1:], np.arange(5, dtype=np.int64)]
+        return all(ctypes.c_void_p.from_address(id(a) + _HEAD).value == a.ctypes.data for a in probes)
+    except (ValueError, OverflowError):  # pragma: no cover - another interpreter layout
+        return False
+
+
+_HEAD = object.__basicsize__  # bytes of a PyObject header (16 on 64-bit builds)
+_DATA_FIELD = _data_field_works()
+
+
+class _Array:
+    """A ctypes argument type: a C-contiguous numpy array of one dtype (any shape), passed as its
+    data pointer; anything else is a TypeError (ctypes.ArgumentError from the call). The checks of
+    ``np.ctypeslib.ndpointer`` at a fraction of its cost: its ``obj.ctypes`` chain took 3-5 us per
+    array and call (most of a kernel call with ten arrays); here the pointer is read from the
+    array's data field (checked at import against ``obj.ctypes.data``, which is the fallback)."""
+
+    def __init__(self, dtype: Any) -> None:
+        self.dtype = np.dtype(dtype)
+
+    def from_param(self, obj: Any) -> ctypes.c_void_p:
+        if not isinstance(obj, np.ndarray) or obj.dtype != self.dtype or not obj.flags.c_contiguous:
+            what = f"{obj.dtype} array, C order {obj.flags.c_contiguous}" if isinstance(obj, np.ndarray) else type(obj).__name__
+            raise TypeError(f"needs a C-contiguous {self.dtype} array, got {what}")
+        if _DATA_FIELD:
+            return ctypes.c_void_p.from_address(id(obj) + _HEAD)
+        return ctypes.c_void_p(obj.ctypes.data)  # pragma: no cover
+
+
+F64 = _Array(np.float64)
 """Argument type: a C-contiguous float64 array (any shape)."""
-I64 = np.ctypeslib.ndpointer(np.int64, flags="C_CONTIGUOUS")
+I64 = _Array(np.int64)
 """Argument type: a C-contiguous int64 array (any shape)."""
-U8 = np.ctypeslib.ndpointer(np.uint8, flags="C_CONTIGUOUS")
+U8 = _Array(np.uint8)
 """Argument type: a C-contiguous uint8 array (bytes)."""
 INT = ctypes.c_int64
 DOUBLE = ctypes.c_double

@@ -123,3 +123,31 @@ RP_EXPORT void rp_trapezoid_piece(int64_t s0, int64_t n, const int64_t *ints, in
         evaluate(i, b, ti, end, f, nb, pose, flags, p, R, v, omega, u_out);
     }
 }
+
+/* Block table rows (geometry.TABLE, 22 doubles) of a run of straight moves (program.Moves columns:
+ * rapid bytes, start and end (n, 6), feed, duration (NaN: none), line): start, end, centre 0, kind
+ * (0 rapid, 1 line), feed, duration, normal 2 (G17), clockwise 0, turns 0, line. Returns the first
+ * row that is a feed move with neither a feed > 0 nor a duration > 0 (the caller raises its
+ * located error), or -1. */
+RP_EXPORT int64_t rp_moves_table(const uint8_t *rapid, const double *start, const double *end, const double *feed,
+                                 const double *duration, const int64_t *line, int64_t n, double *tab)
+{
+    int64_t bad = -1;
+    for (int64_t i = 0; i < n; i++) {
+        double *row = tab + 22 * i;
+        for (int k = 0; k < 6; k++) {
+            row[k] = start[6 * i + k];
+            row[6 + k] = end[6 * i + k];
+        }
+        row[12] = row[13] = row[14] = 0.0;
+        row[15] = rapid[i] ? 0.0 : 1.0;
+        row[16] = feed[i];
+        row[17] = duration[i];
+        row[18] = 2.0;
+        row[19] = row[20] = 0.0;
+        row[21] = (double)line[i];
+        if (bad < 0 && !rapid[i] && !(feed[i] > 0) && !(duration[i] > 0))
+            bad = i;
+    }
+    return bad;
+}

@@ -139,35 +139,47 @@ def _scalars(segs: list[Segment]) -> np.ndarray:
                       s.normal, s.clockwise, s.turns, s.line) for s in segs], dtype=float).reshape(-1, 22)
 
 
-def _moves_table(m: Moves) -> np.ndarray:
-    """The :func:`_scalars` rows of a run of straight moves, from its columns."""
-    bad = ~m.rapid & ~(m.feed > 0) & ~(m.duration > 0)
-    if bad.any():  # the per-segment checks, for the rows that can fail them
-        k = int(np.flatnonzero(bad)[0])
-        _check(next(itertools.islice(m.segments(), k, None)))
-    tab = np.zeros((len(m), 22))
-    tab[:, 0:6], tab[:, 6:12] = m.start, m.end
-    tab[:, 15] = np.where(m.rapid, _KIND["rapid"], _KIND["line"])
-    tab[:, 16], tab[:, 17], tab[:, 18], tab[:, 21] = m.feed, m.duration, 2, m.line
+_rp_moves_table = native.function("rp_moves_table", native.INT, native.U8, *[native.F64] * 4, native.I64, native.INT,
+                                  native.F64)
+
+
+def _moves_table(m: Moves, out: np.ndarray | None = None) -> np.ndarray:
+    """The :func:`_scalars` rows of a run of straight moves, from its columns (compiled:
+    redundpost/native/sampler.c), into ``out`` (len(m), 22) where given."""
+    n = len(m)
+    tab = np.empty((n, 22)) if out is None else out
+    if tab.shape != (n, 22) or not tab.flags.c_contiguous or tab.dtype != np.float64:
+        raise ValueError("_moves_table: out must be a C-contiguous float64 (n, 22) array")
+    start, end = np.ascontiguousarray(m.start, dtype=float), np.ascontiguousarray(m.end, dtype=float)
+    if start.shape != (n, 6) or end.shape != (n, 6) or not len(m.feed) == len(m.duration) == len(m.rapid) == n:
+        raise ValueError("_moves_table: Moves columns do not match")
+    bad = _rp_moves_table(np.ascontiguousarray(m.rapid, dtype=bool).view(np.uint8), start, end,
+                          np.ascontiguousarray(m.feed, dtype=float), np.ascontiguousarray(m.duration, dtype=float),
+                          np.ascontiguousarray(m.line, dtype=np.int64), n, tab)
+    if bad >= 0:  # the per-segment checks, for the row that fails them
+        _check(next(itertools.islice(m.segments(), int(bad), None)))
     return tab
 
 
 def _table(raw: list[tuple[Segment | Moves, list[Event]]]) -> np.ndarray:
     """One :func:`_scalars` row per block of ``raw`` (segments and runs of moves, in order)."""
-    parts: list[np.ndarray] = []
+    tab = np.empty((sum(len(item) if isinstance(item, Moves) else 1 for item, _ in raw), 22))
+    row = 0
     segs: list[Segment] = []
     for item, _ in raw:
         if isinstance(item, Moves):
             if segs:
-                parts.append(_scalars(segs))
+                tab[row:row + len(segs)] = _scalars(segs)
+                row += len(segs)
                 segs = []
-            parts.append(_moves_table(item))
+            _moves_table(item, tab[row:row + len(item)])
+            row += len(item)
         else:
             _check(item)
             segs.append(item)
     if segs:
-        parts.append(_scalars(segs))
-    return parts[0] if len(parts) == 1 else np.concatenate(parts)
+        tab[row:row + len(segs)] = _scalars(segs)
+    return tab
 
 
 def _prepare(raw: list[tuple[Segment | Moves, list[Event]]], carry: list[Event], law: TimeLaw) -> tuple[_Blocks, list[Event]]:
