@@ -8,7 +8,8 @@ twice in the same process:
 - the baseline, the per-line path alone (Lark grammar + modal interpreter, one Segment per
   block: the reader of before issue 15), on the first ``BLOCKS / 10`` lines (it is linear).
 
-Prints both rates and their ratio (target >= 400,000 blocks/s). The compiled kernel is loaded (or
+Prints both rates (wall time) and their ratio (target >= 400,000 blocks/s), and the reader's rate
+in CPU time of this process (on the shared machine wall time follows the other users' load). The compiled kernel is loaded (or
 compiled, the first time) before timing. Run: ``python benchmarks/parse.py [BLOCKS]``.
 """
 
@@ -41,11 +42,11 @@ def main(blocks: int = 200_000) -> float:
     lines = list(program(blocks))
     data = ("\n".join(lines) + "\n").encode()
     sum(1 for _ in read_bytes(data[:4096], runs=True))  # load the compiled kernel
-    best = math.inf
+    best = cpu = math.inf
     for _ in range(3):  # best of 3: the machine is shared
-        started = time.perf_counter()
+        started, c0 = time.perf_counter(), time.process_time()
         rows = sum(len(item) if isinstance(item, Moves) else 1 for item in read_bytes(data, runs=True))
-        best = min(best, time.perf_counter() - started)
+        best, cpu = min(best, time.perf_counter() - started), min(cpu, time.process_time() - c0)
     rate = blocks / best
     started = time.perf_counter()
     n_seg = sum(1 for _ in read_bytes(data))
@@ -57,7 +58,7 @@ def main(blocks: int = 200_000) -> float:
     base = len(few) / (time.perf_counter() - started)
     print(f"baseline (Lark + interpreter per line): {len(few)} blocks, {n_base} segments/events: {base:,.0f} blocks/s")
     print(f"{blocks} blocks, {rows} segments/events in {best:.2f} s (best of 3): {rate:,.0f} blocks/s "
-          f"(ratio to the baseline {rate / base:.1f})")
+          f"(ratio to the baseline {rate / base:.1f}; CPU time {blocks / cpu:,.0f} blocks/s)")
     print(f"the same expanded to one Segment object per block ({n_seg} items, what readers that do not take "
           f"runs get): {expanded:,.0f} blocks/s (ratio {expanded / base:.1f})")
     return rate
