@@ -3,7 +3,13 @@
  * they are not). Op codes as in lines.py: LIT, FIXED, FEED, INT. */
 #include "rp.h"
 
-#include <string.h>
+/* n bytes, n small (a literal, a number's digits): a byte loop (gcc keeps it inline), where the
+ * calls of memcpy took a quarter of the formatter's time (perf). */
+static inline void copy(uint8_t *dst, const char *src, int64_t n)
+{
+    for (int64_t t = 0; t < n; t++)
+        dst[t] = (uint8_t)src[t];
+}
 
 enum { LIT = 0, FIXED = 1, FEED = 2, INT = 3 };
 
@@ -40,21 +46,22 @@ static int64_t point_digits(uint64_t u, int64_t d, uint8_t *out, int64_t pos)
     }
     int64_t n = 20 - j; /* digits of u */
     if (d == 0) {
-        memcpy(out + pos, tmp + j, (size_t)n);
+        copy(out + pos, tmp + j, n);
         return pos + n;
     }
     if (n > d) { /* digits before the point */
-        memcpy(out + pos, tmp + j, (size_t)(n - d));
+        copy(out + pos, tmp + j, n - d);
         pos += n - d;
         out[pos++] = '.';
-        memcpy(out + pos, tmp + j + (n - d), (size_t)d);
+        copy(out + pos, tmp + j + (n - d), d);
         return pos + d;
     }
     out[pos++] = '0';
     out[pos++] = '.';
-    memset(out + pos, '0', (size_t)(d - n));
+    for (int64_t t = 0; t < d - n; t++)
+        out[pos + t] = '0';
     pos += d - n;
-    memcpy(out + pos, tmp + j, (size_t)n);
+    copy(out + pos, tmp + j, n);
     return pos + n;
 }
 
@@ -122,7 +129,7 @@ RP_EXPORT void rp_render_rows(const int64_t *ops, int64_t n_ops, const uint8_t *
         for (int64_t o = 0; o < n_ops && pos >= 0; o++) {
             int64_t kind = ops[3 * o], a = ops[3 * o + 1], b = ops[3 * o + 2];
             if (kind == LIT) {
-                memcpy(out + pos, lits + a, (size_t)b);
+                copy(out + pos, (const char *)lits + a, b);
                 pos += b;
             } else if (kind == INT) {
                 int64_t x = w[a];
