@@ -5,11 +5,13 @@
 - warm: the installed ``redundpost`` command, caches warm (one untimed run first), best of
   REPEATS (default 5) wall and CPU (user + system) times;
 - beside it, timed the same way in the same run: ``python -c "import numpy, pinocchio"`` (the
-  floor no conversion goes under) and ``python -c "import numba"`` (what the compiled kernels
-  cost before any is loaded), and the ratios;
+  floor no conversion goes under), and the ratio;
 - fresh: the same conversion with an empty cache folder (``REDUNDPOST_CACHE_DIR`` a new
-  folder: numba compiles every kernel the run calls and Lark builds its parsers, as on the first
-  run after ``pip install``), best of 2, each in its own new folder.
+  folder: Lark builds its parsers, as on the first run after ``pip install``), best of 2, each in
+  its own new folder. The compiled kernels are a C library built by ``pip install`` (setup.py),
+  so nothing is compiled at run time;
+- build: what that costs the install, once: ``python setup.py build_ext`` of the library into a
+  new temporary folder (the C compiler's time; pip adds its own unpacking and copying).
 
 Targets (issue 15): warm <= 0.5 s, fresh <= 5 s. On the shared 2-core machine the wall time is
 mostly waiting for a core when others work; the CPU time is the process's own work.
@@ -61,18 +63,20 @@ def main(repeats: int = 5) -> dict[str, float]:
         convert = [*cli, "convert", str(LINE), "-o", str(Path(tmp) / "line.nc")]
         out["warm"], out["warm_cpu"] = best(convert, repeats)
         out["floor"], out["floor_cpu"] = best([sys.executable, "-c", "import numpy, pinocchio"], repeats)
-        out["numba"], out["numba_cpu"] = best([sys.executable, "-c", "import numba"], repeats)
         fresh = []
         for i in range(2):
             env = dict(os.environ, REDUNDPOST_CACHE_DIR=str(Path(tmp) / f"cache{i}"))
             fresh.append(timed(convert, env))
         out["fresh"], out["fresh_cpu"] = min(w for w, _ in fresh), min(c for _, c in fresh)
+        build = Path(tmp) / "build"
+        out["build"], out["build_cpu"] = timed([sys.executable, "setup.py", "-q", "build_ext", "--build-lib",
+                                                str(build / "lib"), "--build-temp", str(build / "temp")])
     print(f"start warm: CLI convert samples/line.nc  {out['warm']:.3f} s wall, {out['warm_cpu']:.3f} s CPU "
           f"(best of {repeats})")
     print(f"floor: python -c 'import numpy, pinocchio'  {out['floor']:.3f} s wall, {out['floor_cpu']:.3f} s CPU; "
           f"ratio {out['warm'] / out['floor']:.1f} wall, {out['warm_cpu'] / out['floor_cpu']:.1f} CPU")
-    print(f"python -c 'import numba'  {out['numba']:.3f} s wall, {out['numba_cpu']:.3f} s CPU")
     print(f"start fresh: empty cache folder  {out['fresh']:.3f} s wall, {out['fresh_cpu']:.3f} s CPU (best of 2)")
+    print(f"install: the C library builds in {out['build']:.3f} s wall, {out['build_cpu']:.3f} s CPU")
     return out
 
 
