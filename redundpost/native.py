@@ -21,7 +21,7 @@ A missing library (the package copied without building it) is :class:`NativeMiss
 one-line error the CLI prints, raised by the first call of any kernel, not at import. So is a stale
 one: in a checkout (an editable install), a C source newer than the library means it was edited or
 pulled after the last build, and running the old machine code would be silent and wrong; rebuild
-with ``python setup.py build_ext --inplace`` (or ``pip install -e .``).
+with ``pip install -e .`` (or ``python setup.py build_ext --inplace``, setuptools >= 77).
 """
 
 from __future__ import annotations
@@ -114,7 +114,7 @@ def _load() -> tuple[ctypes.CDLL | None, str]:
     newer = _stale(path)
     if newer is not None:
         return None, (f"{path}: the compiled library is older than its source {newer.name}; rebuild it: "
-                      "python setup.py build_ext --inplace (or pip install -e .)")
+                      "pip install -e . (or, with setuptools >= 77, python setup.py build_ext --inplace)")
     return ctypes.CDLL(str(path)), ""
 
 
