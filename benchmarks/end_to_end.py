@@ -33,7 +33,9 @@ limit check), emit (the dialect's block writer: ``_emit_chunk`` without the emit
 emitted check (FK of the written blocks and midpoints, the tracker's path distance, the segments
 it reads), the report (``ReportBuilder.add``), the axis utilisation the feed plan measures
 (``AxisUtilisation.add``) and the rest. The profiler's own overhead is in every figure (a few
-percent for these chunked stages, more for the per-block Python ones).
+percent for these chunked stages, more for the per-block Python ones). A conversion of one pass of
+0.5 mm blocks before them loads every kernel, so these are steady-state figures; the CLI figures
+above include the kernels a long program loads beyond those ``samples/line.nc`` needs.
 """
 
 from __future__ import annotations
@@ -119,7 +121,9 @@ def stages(paths: dict[str, Path], folder: Path) -> None:
     """Per-stage CPU time of an in-process conversion of each program (see the docstring)."""
     from redundpost.jobs.convert import ConvertSettings, convert
 
-    convert(LINE, folder / "warm.nc", ConvertSettings.build())  # kernels loaded before profiling
+    warm = folder / "warm.nc"  # one pass of 0.5 mm blocks: past every size at which a kernel loads
+    generate(warm, 1, 0.5)
+    convert(warm, folder / "warm.joint.nc", ConvertSettings.build())  # kernels loaded before profiling
     for name, path in paths.items():
         prof = cProfile.Profile(time.process_time)
         c0 = time.process_time()

@@ -51,6 +51,8 @@ from typing import Any
 
 import numpy as np
 
+from redundpost import native
+
 MAX_RUNS = 8
 MARGIN = 0.97
 MIN_DT_S = 1e-4
@@ -76,8 +78,22 @@ class _Line:
         return max(self.speed, math.sqrt(self.acc), self.junction)
 
 
+_utilisation = native.function(
+    "rp_axis_utilisation", native.INT, native.F64, native.INT, native.INT, native.F64, native.F64, native.F64,
+    native.U8, native.U8, native.I64, native.F64, native.F64, native.F64, native.F64, native.I64, native.I64,
+    native.F64, native.U8, native.F64)
+"""The per-sample utilisation and its maxima per run of one source line (redundpost/native/feedlimit.c)."""
+
+
 class AxisUtilisation:
-    """Streams SolutionChunks; per source line the worst speed and acceleration utilisation."""
+    """Streams SolutionChunks; per source line the worst speed and acceleration utilisation.
+
+    Per sample (one compiled pass, :data:`_utilisation`): the joint velocity ``V = (q_i - q_{i-1})
+    / dt_i`` (0 where dt_i = 0), the speed utilisation ``|V| / max_speed``, the acceleration
+    ``(V_i - V_{i-1}) / (0.5 (dt_i + dt_{i-1}))`` over ``max_acceleration`` (where both steps are at
+    least ``MIN_DT_S``, or in the junction window: the sample after a block end that carries
+    speed, kept apart), and the planned path acceleration ``|s'_i - s'_{i-1}| / dt_i``; then per run
+    of samples of one source line the maxima (and their axes), merged here into the line's record."""
 
     def __init__(self, machine) -> None:  # machine: Machine
         self.m = machine
@@ -86,13 +102,14 @@ class AxisUtilisation:
         self.amax = np.array([a.max_acc for a in machine.axes])
         self.lines: dict[int, _Line] = {}
         self.skip: set[int] = set()  # joint-move lines
-        self._q: np.ndarray | None = None
-        self._t = 0.0
-        self._v: np.ndarray | None = None  # joint velocity of the last step
-        self._dt = 0.0
-        self._sd = 0.0
-        self._be = False  # the last sample was a block end
-        self._vv = 0.0  # its planned path speed
+        na = len(self.idx)
+        if na > 64:
+            raise ValueError(f"machine {machine.name}: {na} axes; the utilisation kernel takes at most 64")
+        # the sample before the chunk (feedlimit.c): [had one, t, dt, path speed, a block end that
+        # carries speed, planned speed v, joint values (na), joint velocity (na)]; work: scratch
+        self._state = np.zeros(6 + 2 * na)
+        self._work = np.empty(4 * na)
+        self.hot = False  # some run of samples had a maximum above a limit (see over())
         self.t_end = 0.0
         self.speed_max = 0.0
         self.acc_max = 0.0
@@ -102,72 +119,39 @@ class AxisUtilisation:
         n = len(ch.t)
         if not n:
             return
-        Q = sol.q[:, self.idx]
-        q_prev = np.vstack([Q[:1] if self._q is None else self._q[None], Q[:-1]])
-        t_prev = np.concatenate([[ch.t[0] if self._q is None else self._t], ch.t[:-1]])
-        dt = ch.t - t_prev
-        ok = dt > 0
-        V = np.zeros_like(Q)
-        V[ok] = (Q[ok] - q_prev[ok]) / dt[ok, None]
-        sd = np.where(ch.v > 0, ch.v, ch.omega)
-        v_prev = np.vstack([np.zeros((1, Q.shape[1])) if self._v is None else self._v[None], V[:-1]])
-        dt_prev = np.concatenate([[self._dt], dt[:-1]])
-        sd_prev = np.concatenate([[self._sd], sd[:-1]])
-        # the sample before is a block end that carries speed: the window of this sample holds the
-        # junction's jump of dq/ds (direction and orientation rate change at a corner)
+        Q = np.ascontiguousarray(sol.q[:, self.idx], dtype=float)
+        na = Q.shape[1]
         cart = np.ones(n, bool) if ch.q is None else ~np.isfinite(ch.q[:, 0])  # not a joint move's
-        be_prev = np.concatenate([[self._be], ch.block_end[:-1] & cart[:-1]])
-        v_carry = np.concatenate([[self._vv], ch.v[:-1]])
-        junction = ok & (dt_prev > 0) & be_prev & (v_carry > 0) & (self._q is not None or np.arange(n) > 0)
-        mid = 0.5 * (dt + dt_prev)
-        acc_ok = ok & (dt >= MIN_DT_S) & (dt_prev >= MIN_DT_S)
-        A = np.zeros_like(Q)
-        diff_ok = acc_ok | junction
-        A[diff_ok] = (V[diff_ok] - v_prev[diff_ok]) / mid[diff_ok, None]
-        # planned path acceleration: the change of the planned (instantaneous) speed over the step
-        # between the two samples, a mean of s'' over it (over ``mid`` it overestimated short steps)
-        sdd = np.zeros(n)
-        sd_ok = acc_ok & ~junction
-        sdd[sd_ok] = np.abs(sd[sd_ok] - sd_prev[sd_ok]) / dt[sd_ok]
-        rv = np.abs(V) / self.vmax
-        ra = np.abs(A) / self.amax
-        rj = np.where(junction[:, None], ra, 0.0)
-        ra = np.where(junction[:, None], 0.0, ra)
-        self.speed_max = max(self.speed_max, float(rv.max()))
-        self.acc_max = max(self.acc_max, float(ra.max()), float(rj.max()))
+        start, args, vals = np.empty(n, np.int64), np.empty((n, 3), np.int64), np.empty((n, 6))
+        rotating, chunk = np.empty(n, np.uint8), np.empty(3)
+        runs = _utilisation(Q, n, na, np.ascontiguousarray(ch.t, dtype=float), np.ascontiguousarray(ch.v, dtype=float),
+                            np.ascontiguousarray(np.broadcast_to(ch.omega, (n,)), dtype=float),
+                            np.ascontiguousarray(ch.block_end, dtype=bool).view(np.uint8), cart.view(np.uint8),
+                            np.ascontiguousarray(ch.line, dtype=np.int64), self.vmax, self.amax, self._state,
+                            self._work, start, args, vals, rotating, chunk)
+        self.speed_max = max(self.speed_max, float(chunk[0]))
+        self.acc_max = max(self.acc_max, float(chunk[1]), float(chunk[2]))
         if ch.q is not None:
             self.skip.update(int(x) for x in np.unique(ch.line[np.isfinite(ch.q[:, 0])]))
-        # per run of samples of one source line: the maxima over the run (reduceat: one pass for
-        # all runs; a max is exact, so these are the values the per-run reductions gave), then the
-        # records updated from plain floats
-        starts = np.concatenate([[0], np.flatnonzero(np.diff(ch.line)) + 1])
-        per_run = [np.maximum.reduceat(x, starts, axis=0) for x in (rv, ra, rj)]
-        # the junction's sample: the first of the run whose largest axis value is the run's maximum
-        # (np.argmax of the row maxima over the run; only read where that maximum is a number)
-        rj_row = rj.max(axis=1)
-        hits = np.flatnonzero(rj_row == np.repeat(np.maximum.reduceat(rj_row, starts), np.diff(np.append(starts, n))))
-        run_of = np.searchsorted(starts, hits, side="right") - 1
-        first_hit = np.zeros(len(starts), dtype=np.int64)
-        runs_hit, at = np.unique(run_of, return_index=True)
-        first_hit[runs_hit] = hits[at]
-        v_junction = v_carry[first_hit]
-        v_max, a_max, j_max = (x.max(axis=1) for x in per_run)
-        v_arg, a_arg, j_arg = (x.argmax(axis=1) for x in per_run)
-        sd_max, sdd_max = np.maximum.reduceat(sd, starts), np.maximum.reduceat(sdd, starts)
-        rotating = np.logical_or.reduceat((ch.v == 0) & (ch.omega > 0), starts).tolist()
+        start, args, vals, rotating = start[:runs], args[:runs], vals[:runs], rotating[:runs].astype(bool)
+        v_max, a_max, j_max, v_junction, sd_max, sdd_max = vals.T
+        v_arg, a_arg, j_arg = args.T
         # a line met for the first time (nearly every one: a block's samples are consecutive) gets
         # its record at once, with the values the updates below give an empty record (a NaN
         # maximum leaves a field at 0, as the comparisons do)
         v_on, a_on, j_on = v_max > 0, a_max > 0, j_max > 0
+        if not self.hot:  # a record above a limit takes its value from some run's maximum above it
+            lim = 1.0 + TOLERANCE
+            self.hot = bool(np.any((v_max > lim) | (np.sqrt(a_max) > lim) | (j_max > lim)))
         fresh = zip(np.where(v_on, v_max, 0.0).tolist(), np.where(v_on, v_arg, 0).tolist(),
                     np.where(a_on, a_max, 0.0).tolist(), np.where(a_on, a_arg, 0).tolist(),
                     np.where(sd_max > 0, sd_max, 0.0).tolist(), np.where(sdd_max > 0, sdd_max, 0.0).tolist(),
-                    rotating, np.where(j_on, j_max, 0.0).tolist(), np.where(j_on, j_arg, 0).tolist(),
+                    rotating.tolist(), np.where(j_on, j_max, 0.0).tolist(), np.where(j_on, j_arg, 0).tolist(),
                     np.where(j_on, v_junction, 0.0).tolist())
         v_max, a_max, j_max, v_arg, a_arg, j_arg = (x.tolist() for x in (v_max, a_max, j_max, v_arg, a_arg, j_arg))
-        sd_max, sdd_max, v_junction = sd_max.tolist(), sdd_max.tolist(), v_junction.tolist()
+        sd_max, sdd_max, v_junction, rotating = sd_max.tolist(), sdd_max.tolist(), v_junction.tolist(), rotating.tolist()
         records = self.lines
-        for i, (line, new) in enumerate(zip(ch.line[starts].tolist(), fresh)):
+        for i, (line, new) in enumerate(zip(ch.line[start].tolist(), fresh)):
             rec = records.get(line)
             if rec is None:
                 records[line] = _Line(*new)
@@ -181,13 +165,12 @@ class AxisUtilisation:
             rec.sdot = max(rec.sdot, sd_max[i])
             rec.rotation = rec.rotation or rotating[i]
             rec.sddot = max(rec.sddot, sdd_max[i])
-        self._q, self._t, self._v = Q[-1].copy(), float(ch.t[-1]), V[-1].copy()
-        self._dt, self._sd = float(dt[-1]), float(sd[-1])
-        self._be, self._vv = bool(ch.block_end[-1] and cart[-1]), float(ch.v[-1])
         self.t_end = float(ch.t[-1])
 
     def over(self) -> dict[int, _Line]:
         """Lines with a sample above a limit (joint-move lines left out)."""
+        if not self.hot:  # no run above a limit: no line is (not a scan of every record)
+            return {}
         return {k: r for k, r in self.lines.items() if r.ratio > 1.0 + TOLERANCE and k not in self.skip}
 
 

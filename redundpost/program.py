@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import MISSING, dataclass, fields
 from typing import Literal, Protocol, Sequence
 
 import numpy as np
@@ -90,6 +90,41 @@ class Segment:
     filled: tuple[str, ...] = ()
 
 
+def _straight_segment_maker():
+    """A builder of straight-move Segments for :meth:`Moves.segments` (one per block of a run: on
+    a dense CAM program the per-block cost of the check's segments): the frozen dataclass's
+    ``__init__`` stores its 14 slots one by one through ``object.__setattr__``; this stores them
+    through the slots' own descriptors, the fields after ``duration`` at their defaults, which
+    builds the same object in about half the time (tests compare the expanded runs with the
+    interpreter's Segments field by field)."""
+    names = [f.name for f in fields(Segment)]
+    if names[:7] != ["kind", "start", "end", "line", "column", "feed", "duration"]:
+        raise AssertionError(f"Segment's fields changed: {names}; update _straight_segment_maker")
+    kind, start, end, line, column, feed, duration, *rest = (Segment.__dict__[n].__set__ for n in names)
+    if any(f.default is MISSING for f in fields(Segment)[7:]):  # a factory's value must not be shared
+        raise AssertionError("a Segment field after duration has no plain default; update _straight_segment_maker")
+    defaults = [(setter, f.default) for setter, f in zip(rest, fields(Segment)[7:])]
+    new = object.__new__
+
+    def make(k: str, s: tuple, e: tuple, ln: int, col: int, fd: float | None, du: float | None) -> Segment:
+        seg = new(Segment)
+        kind(seg, k)
+        start(seg, s)
+        end(seg, e)
+        line(seg, ln)
+        column(seg, col)
+        feed(seg, fd)
+        duration(seg, du)
+        for setter, value in defaults:
+            setter(seg, value)
+        return seg
+
+    return make
+
+
+_straight_segment = _straight_segment_maker()
+
+
 @dataclass(frozen=True, eq=False)
 class Moves:
     """Consecutive ``"rapid"`` / ``"line"`` segments as columns (n rows, SI as :class:`Segment`).
@@ -118,15 +153,15 @@ class Moves:
 
     def segments(self) -> Iterator[Segment]:
         """The Segment of each row, equal to the one the interpreter builds for that block."""
-        nan = math.isnan
+        nan, make = math.isnan, _straight_segment
         for rapid, start, end, line, column, feed, duration in zip(
                 self.rapid.tolist(), self.start.tolist(), self.end.tolist(), self.line.tolist(),
                 self.column.tolist(), self.feed.tolist(), self.duration.tolist()):
             if rapid:
-                yield Segment("rapid", tuple(start), tuple(end), line, column)  # type: ignore[arg-type]
+                yield make("rapid", tuple(start), tuple(end), line, column, None, None)
             else:
-                yield Segment("line", tuple(start), tuple(end), line, column,  # type: ignore[arg-type]
-                              feed=None if nan(feed) else feed, duration=None if nan(duration) else duration)
+                yield make("line", tuple(start), tuple(end), line, column, None if nan(feed) else feed,
+                           None if nan(duration) else duration)
 
 
 def expand(items: Iterable[Segment | Event | Moves]) -> Iterator[Segment | Event]:

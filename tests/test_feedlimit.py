@@ -231,3 +231,105 @@ def test_a_program_within_the_limits_is_solved_once(tmp_path: Path, monkeypatch:
     rep, _, _, _ = convert(tmp_path, FAST)
     assert rep["feed_limited"]["stretches"]
     assert len(made) == rep["feed_limited"]["runs"] + 1  # the plan's runs, then the conversion
+
+
+def _reference_lines(sols: list, m) -> tuple[dict, set, float, float]:
+    """The utilisation records by the numpy formulation the compiled pass replaced (issue 14's
+    code, kept here as the oracle): per sample by whole-array operations, per line by reductions."""
+    import math
+
+    idx, vmax = m.output_index, np.array([a.max_speed for a in m.axes])
+    amax = np.array([a.max_acc for a in m.axes])
+    lines: dict[int, list] = {}
+    skip: set[int] = set()
+    q_last = t_last = v_last = None
+    dt_last = sd_last = vv_last = 0.0
+    be_last = False
+    speed_max = acc_max = 0.0
+    for sol in sols:
+        ch = sol.samples
+        n = len(ch.t)
+        Q = sol.q[:, idx]
+        q_prev = np.vstack([Q[:1] if q_last is None else q_last[None], Q[:-1]])
+        t_prev = np.concatenate([[ch.t[0] if q_last is None else t_last], ch.t[:-1]])
+        dt = ch.t - t_prev
+        ok = dt > 0
+        V = np.zeros_like(Q)
+        V[ok] = (Q[ok] - q_prev[ok]) / dt[ok, None]
+        sd = np.where(ch.v > 0, ch.v, ch.omega)
+        v_prev = np.vstack([np.zeros((1, Q.shape[1])) if v_last is None else v_last[None], V[:-1]])
+        dt_prev = np.concatenate([[dt_last], dt[:-1]])
+        sd_prev = np.concatenate([[sd_last], sd[:-1]])
+        cart = np.ones(n, bool) if ch.q is None else ~np.isfinite(ch.q[:, 0])
+        be_prev = np.concatenate([[be_last], ch.block_end[:-1] & cart[:-1]])
+        v_carry = np.concatenate([[vv_last], ch.v[:-1]])
+        junction = ok & (dt_prev > 0) & be_prev & (v_carry > 0) & (q_last is not None or np.arange(n) > 0)
+        mid = 0.5 * (dt + dt_prev)
+        acc_ok = ok & (dt >= 1e-4) & (dt_prev >= 1e-4)
+        A = np.zeros_like(Q)
+        diff_ok = acc_ok | junction
+        A[diff_ok] = (V[diff_ok] - v_prev[diff_ok]) / mid[diff_ok, None]
+        sdd = np.zeros(n)
+        sd_ok = acc_ok & ~junction
+        sdd[sd_ok] = np.abs(sd[sd_ok] - sd_prev[sd_ok]) / dt[sd_ok]
+        rv, ra = np.abs(V) / vmax, np.abs(A) / amax
+        rj = np.where(junction[:, None], ra, 0.0)
+        ra = np.where(junction[:, None], 0.0, ra)
+        speed_max = max(speed_max, float(rv.max()))
+        acc_max = max(acc_max, float(ra.max()), float(rj.max()))
+        if ch.q is not None:
+            skip.update(int(x) for x in np.unique(ch.line[np.isfinite(ch.q[:, 0])]))
+        starts = np.concatenate([[0], np.flatnonzero(np.diff(ch.line)) + 1])
+        for a, b in zip(starts, np.concatenate([starts[1:], [n]])):
+            rec = lines.setdefault(int(ch.line[a]), [0.0, 0, 0.0, 0, 0.0, 0.0, False, 0.0, 0, 0.0])
+            sv, sa, sj = rv[a:b].max(axis=0), ra[a:b].max(axis=0), rj[a:b].max(axis=0)
+            if sv.max() > rec[0]:
+                rec[0:2] = float(sv.max()), int(np.argmax(sv))
+            if sa.max() > rec[2]:
+                rec[2:4] = float(sa.max()), int(np.argmax(sa))
+            if sj.max() > rec[7]:
+                k = a + int(np.argmax(rj[a:b].max(axis=1)))
+                rec[7:10] = float(sj.max()), int(np.argmax(sj)), float(v_carry[k])
+            rec[4] = max(rec[4], float(sd[a:b].max()))
+            rec[6] = rec[6] or bool(np.any((ch.v[a:b] == 0) & (ch.omega[a:b] > 0)))
+            rec[5] = max(rec[5], float(sdd[a:b].max()))
+        q_last, t_last, v_last = Q[-1].copy(), float(ch.t[-1]), V[-1].copy()
+        dt_last, sd_last = float(dt[-1]), float(sd[-1])
+        be_last, vv_last = bool(ch.block_end[-1] and cart[-1]), float(ch.v[-1])
+    return {k: [(type(x), repr(x)) for x in v] for k, v in lines.items()}, skip, speed_max, acc_max
+
+
+@pytest.mark.parametrize("name", ["wing-edge.nc", "orient.nc", "kukacnc-cell.nc", "ring-chamfer.nc", "arc.nc", "FAST"])
+@pytest.mark.parametrize("chunk", [500, 8192])
+def test_the_compiled_utilisation_equals_the_numpy_formulation(tmp_path: Path, name: str, chunk: int) -> None:
+    """Every record (values and their Python types), the joint-move lines and the run's maxima of
+    AxisUtilisation (one C pass per chunk, redundpost/native/feedlimit.c) equal those of the
+    whole-array numpy code it replaced, on runs with junctions, rotation-only blocks, joint moves,
+    the free spin and a feed above the rail's limits, across chunk boundaries."""
+    from dataclasses import astuple, replace
+
+    from redundpost import feedlimit
+    from redundpost.inputs import tool_vector
+    from redundpost.pipeline import read_program, sample, solve
+    from redundpost.solver.settings import ClikSettings
+
+    src = Path(__file__).resolve().parents[1] / "samples" / name
+    if name == "FAST":
+        src = tmp_path / "fast.nc"
+        src.write_text(FAST)
+    m = load_machine()
+    s = ClikSettings.from_machine(m, orientation_error="axis" if tool_vector(src, "auto", False) else None)
+    s = replace(s, stop_on_speed=False, allow_limits=True)
+    sols = [step.solution for step in solve(sample(read_program(src, None, m, runs=True), m, chunk_size=chunk), m, s)
+            if step.solution is not None]
+    util = feedlimit.AxisUtilisation(m)
+    for sol in sols:
+        util.add(sol)
+    lines, skip, speed_max, acc_max = _reference_lines(sols, m)
+    assert {k: [(type(x), repr(x)) for x in astuple(v)] for k, v in util.lines.items()} == lines
+    assert list(util.lines) == list(lines) and util.skip == skip
+    assert (repr(util.speed_max), repr(util.acc_max)) == (repr(speed_max), repr(acc_max))
+    # over() answers from its flag when no run was above a limit: the same lines as a scan of all
+    scan = {k: r for k, r in util.lines.items() if r.ratio > 1.0 + feedlimit.TOLERANCE and k not in util.skip}
+    assert util.over() == scan
+    assert bool(scan) == (name in ("FAST", "kukacnc-cell.nc", "orient.nc", "ring-chamfer.nc"))
