@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from redundpost import signals
 from redundpost.errors import RedundpostError
 
 def _data_field_works() -> bool:
@@ -136,7 +137,20 @@ def function(name: str, restype: Any, *argtypes: Any) -> Callable[..., Any]:
     fn = getattr(LIBRARY, name)
     fn.restype = restype
     fn.argtypes = list(argtypes)
-    return fn
+
+    def call(*args: Any) -> Any:
+        try:
+            return fn(*args)
+        except ctypes.ArgumentError:
+            # the array checks (_Array.from_param) are Python code: a signal's Terminated raised
+            # there comes out as an ArgumentError ("argument 1: Terminated: ended by SIGHUP"), which
+            # would end the run with a traceback and exit 1; it is the signal (redundpost.signals)
+            if signals.pending():
+                raise signals.Terminated(signals.pending()) from None
+            raise
+
+    call.__name__ = call.__qualname__ = name
+    return call
 
 
 PTR = ctypes.c_void_p

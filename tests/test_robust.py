@@ -281,3 +281,52 @@ def test_search_vectors_never_round_above_the_box_top(machine):
     assert math.exp(math.log(hi)) > hi  # the rounding guarded against
     g = ev.gains_of(np.full(6, math.log(hi)))
     assert np.all(g == hi) and np.all(g * IPO <= KT_MAX)
+
+
+@pytest.mark.parametrize("program", ["wing-edge.nc", "ring-chamfer.nc", "kukacnc-cell.nc"])
+def test_cases_started_from_their_cached_posture_equal_fresh_runs(machine, program):
+    """Case.run solves the start posture once and starts later runs from it (it does not depend on
+    K): every case's statistics, for several gain vectors in a row, equal bit for bit those of a
+    fresh solver that solves its own start (the delay case with its fault injected the same way);
+    kukacnc-cell starts with a #MCS joint move, where the run itself starts and nothing is cached."""
+    from dataclasses import replace
+
+    from redundpost.inputs import tool_vector
+
+    src = ROOT / "samples" / program
+    free = tool_vector(src, "auto", False)
+    base = ClikSettings.from_machine(machine, gains=np.array(PRESETS["empiric"]),
+                                     orientation_error="axis" if free else None)
+    nominal = sample_file_all(src, machine)
+    cases = [robustness.Case(robustness.NOMINAL, machine, nominal, base)]
+    cases += [robustness.prepare(sc, src, machine, base, None, nominal) for sc in robustness.PERTURBED]
+    rng = np.random.default_rng(3)
+
+    def fresh(case, gains):
+        solver = ClikSolver(case.machine, replace(case.base, gains=gains), str(src))
+        c = case.chunk
+        if case.scenario.fault:
+            solver.start(c.p[0], c.R[0], int(c.line[0]))
+            Jt, _ = solver._task(solver.q, solver.prev_row)
+            step = np.array([robustness.FAULT_M] * 3 + [robustness.FAULT_RAD] * 3)
+            solver.disturb(-np.linalg.pinv(Jt) @ step)
+        e = np.abs(solver.run(c).e)
+        return e.sum(axis=0), e.max(axis=0)
+
+    def outcome(run):
+        try:
+            return run()
+        except SolverError as err:
+            return str(err)
+
+    for gains in (np.array(PRESETS["empiric"]), np.full(6, 100.0), rng.uniform(5.0, 120.0, 6)):
+        for case in cases:
+            got = outcome(lambda: case.run(gains, str(src)))
+            want = outcome(lambda: fresh(case, gains))
+            if isinstance(want, str):
+                assert got == want, case.scenario.name
+            else:
+                assert np.array_equal(got.sum, want[0]) and np.array_equal(got.max, want[1]), case.scenario.name
+    for k in cases:  # a joint-move start is the run's own: nothing solved, nothing cached
+        joint_start = k.chunk.q is not None and np.isfinite(k.chunk.q[0, 0])
+        assert (k.start_q is None) == (joint_start and not k.scenario.fault), k.scenario.name

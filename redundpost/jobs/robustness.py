@@ -40,7 +40,7 @@ table says so. The active axes A are the nominal criterion's.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -138,12 +138,29 @@ def joint_offsets(machine: Machine, offset_deg: float) -> np.ndarray:
 
 @dataclass
 class Case:
-    """A scenario prepared for one program: its machine, sampled path and base settings."""
+    """A scenario prepared for one program: its machine, sampled path and base settings.
+
+    The start posture (:meth:`ClikSolver.start`: Newton steps from the home posture onto the first
+    pose, the null-space terms settled) depends on the machine, the first pose and the settings'
+    null-space terms, not on the gains K; it was 11 % of a tune evaluation with the numba solver and
+    half of one with the C loop. So the case solves it once and starts every later run from it:
+    ``start(..., q_seed=q0, max_iter=0)`` takes q0 as it is (no Newton step; the turn wrap and the
+    range shift leave a posture they made alone), the same state a full start gives, bit for bit
+    (tests/test_robust.py compares every case's statistics with runs of fresh solvers)."""
 
     scenario: Scenario
     machine: Machine
     chunk: SampleChunk
     base: ClikSettings
+    start_q: np.ndarray | None = field(default=None, repr=False, compare=False)  # the solved start posture
+
+    def _start(self, solver: ClikSolver) -> None:
+        """Put a fresh solver at the start posture: solved the first time, taken as it is after."""
+        c = self.chunk
+        if self.start_q is None:
+            self.start_q = solver.start(c.p[0], c.R[0], int(c.line[0])).copy()
+        else:
+            solver.start(c.p[0], c.R[0], int(c.line[0]), q_seed=self.start_q, max_iter=0)
 
     def run(self, gains: np.ndarray, file: str) -> ErrorStats:
         """Statistics of one CLIK run with these gains (SolverError if refused)."""
@@ -153,9 +170,10 @@ class Case:
                               f"t_IPO = {self.base.ipo_s:g} s", line=int(self.chunk.line[0]), t=0.0, file=file)
         settings = replace(self.base, gains=gains)
         solver = ClikSolver(self.machine, settings, file)
+        c = self.chunk
+        if self.scenario.fault or c.q is None or not np.isfinite(c.q[0, 0]):  # the run would solve the
+            self._start(solver)  # start itself (not at a joint-move start: the run starts there)
         if self.scenario.fault:
-            c = self.chunk
-            solver.start(c.p[0], c.R[0], int(c.line[0]))
             Jt, _ = solver._task(solver.q, solver.prev_row)
             step = np.array([FAULT_M] * 3 + [FAULT_RAD] * 3)
             solver.disturb(-np.linalg.pinv(Jt) @ step)  # e = x_des - FK: moving FK by -step gives +step
