@@ -13,6 +13,10 @@
 - build: what that costs the install, once: ``python setup.py build_ext`` of the library into a
   new temporary folder (the C compiler's time; pip adds its own unpacking and copying).
 
+Every run here may write Python's bytecode cache (``PYTHONDONTWRITEBYTECODE`` is dropped from the
+children's environment): an installed package has it (pip compiles it at install), and without it
+each start recompiles every module from source (0.1-0.2 s here), which no user pays.
+
 Targets (issue 15): warm <= 0.5 s, fresh <= 5 s. On the shared 2-core machine the wall time is
 mostly waiting for a core when others work; the CPU time is the process's own work.
 """
@@ -57,6 +61,7 @@ def command() -> list[str]:
 
 
 def main(repeats: int = 5) -> dict[str, float]:
+    os.environ.pop("PYTHONDONTWRITEBYTECODE", None)  # the children may keep their bytecode (docstring)
     cli = command()
     out: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -69,14 +74,20 @@ def main(repeats: int = 5) -> dict[str, float]:
             fresh.append(timed(convert, env))
         out["fresh"], out["fresh_cpu"] = min(w for w, _ in fresh), min(c for _, c in fresh)
         build = Path(tmp) / "build"
-        out["build"], out["build_cpu"] = timed([sys.executable, "setup.py", "-q", "build_ext", "--build-lib",
-                                                str(build / "lib"), "--build-temp", str(build / "temp")])
+        try:
+            out["build"], out["build_cpu"] = timed([sys.executable, "setup.py", "-q", "build_ext", "--build-lib",
+                                                    str(build / "lib"), "--build-temp", str(build / "temp")])
+        except subprocess.CalledProcessError:  # this interpreter's setuptools is older than pyproject needs
+            out["build"] = out["build_cpu"] = float("nan")
     print(f"start warm: CLI convert samples/line.nc  {out['warm']:.3f} s wall, {out['warm_cpu']:.3f} s CPU "
           f"(best of {repeats})")
     print(f"floor: python -c 'import numpy, pinocchio'  {out['floor']:.3f} s wall, {out['floor_cpu']:.3f} s CPU; "
           f"ratio {out['warm'] / out['floor']:.1f} wall, {out['warm_cpu'] / out['floor_cpu']:.1f} CPU")
     print(f"start fresh: empty cache folder  {out['fresh']:.3f} s wall, {out['fresh_cpu']:.3f} s CPU (best of 2)")
-    print(f"install: the C library builds in {out['build']:.3f} s wall, {out['build_cpu']:.3f} s CPU")
+    if out["build"] == out["build"]:
+        print(f"install: the C library builds in {out['build']:.3f} s wall, {out['build_cpu']:.3f} s CPU")
+    else:
+        print("install: not measured (python setup.py needs setuptools >= 77 in this interpreter)")
     return out
 
 
