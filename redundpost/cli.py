@@ -419,7 +419,7 @@ def _count_lines(path: Path) -> int:
 
 def scheduler_options(func: Callable[..., Any]) -> Callable[..., Any]:
     """``--scheduler`` and ``--connect-timeout``, shared by ``batch`` and ``tune``."""
-    from redundpost.jobs.executor import CONNECT_TIMEOUT_S
+    from redundpost.jobs import CONNECT_TIMEOUT_S
 
     func = click.option("--connect-timeout", "connect_timeout_s", type=float, default=CONNECT_TIMEOUT_S,
                         show_default=True, metavar="SECONDS",

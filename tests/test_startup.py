@@ -1,8 +1,8 @@
 """Start-up: what a plain ``redundpost convert`` imports (issue 15).
 
 The start-up time itself is measured by ``benchmarks/start.py``, not here; this checks the part
-that is a yes/no property: a convert without ``--html`` imports none of plotly (``--html`` only),
-scipy (``tune`` only) or numba (no longer a dependency: the kernels are the C library of
+that is a yes/no property: a convert without ``--html`` imports none of plotly and the page code
+(``--html`` only), scipy (``tune`` only), the process pool (``batch``, ``tune``) or numba (no longer a dependency: the kernels are the C library of
 :mod:`redundpost.native`, so a plain convert loads no JIT compiler of any kind); and the Lark
 parsers load from the per-user cache exactly as built.
 """
@@ -39,7 +39,8 @@ def _convert(out: Path, watch: list[str]) -> list[str]:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-OPTIONAL = ["scipy", "plotly", "numba", "llvmlite"]
+OPTIONAL = ["scipy", "plotly", "numba", "llvmlite",
+            "redundpost.quality.html", "redundpost.jobs.executor", "multiprocessing"]
 
 
 def test_plain_convert_imports_no_optional_library_and_no_jit(tmp_path):

@@ -39,7 +39,6 @@ from redundpost.path.tracker import PathTracker
 from redundpost.path.joint_path import expand_joint_moves
 from redundpost.pipeline import InputOptions, read_program, sample, solve
 from redundpost.program import Event, Segment, expand
-from redundpost.quality import html
 from redundpost.quality.trace import Recording
 from redundpost.quality.status import PoseSteps, StatusSummary, StatusTable, line_durations
 from redundpost.quality.status import write_csv as write_status
@@ -333,6 +332,8 @@ def _check_targets(src: Path, target: Path | None, o: Outputs) -> None:
     if o.plot is not None and Path(o.plot).exists() and not Path(o.plot).is_dir():
         raise UsageError(f"--plot {o.plot} is a file, not a folder")
     if o.html is not None:
+        from redundpost.quality import html  # only for --html (plotly, the page's templates)
+
         html.require_plotly()
 
 
@@ -392,6 +393,8 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     builder = ReportBuilder(m, s, keep_series=o.plot is not None)
     record = None
     if o.html is not None:
+        from redundpost.quality import html
+
         record = Recording(html.convert_trace(m), dialect.header_lines(m, info), poses=html.verify_trace(m))
         builder.trace = record.trace
     selector = cs.density.selector(m)

@@ -47,6 +47,7 @@ from typing import Any
 
 from redundpost import signals
 from redundpost.errors import WorkerError
+from redundpost.jobs import CONNECT_TIMEOUT_S  # noqa: F401  (defined beside the jobs: the CLI reads it)
 
 
 @dataclass(frozen=True)
@@ -199,8 +200,6 @@ class LocalExecutor(Executor):
 
 # --- choosing one -------------------------------------------------------------------------------
 
-#: s: how long a ``--scheduler`` address may take to answer (and to have at least one worker)
-CONNECT_TIMEOUT_S = 10.0
 
 
 def open_executor(scheduler: str | None = None, jobs: int | None = None,
