@@ -226,3 +226,62 @@ def test_lookahead_over_a_list_of_batches_equals_one_joined_buffer(lookahead: in
     for (b1, v0, v1), (b2, w0, w1) in zip(new, old):
         assert same(v0, w0) and same(v1, w1) and b1.events == b2.events
         assert set(b1.a) == set(b2.a) and all(same(b1.a[k], b2.a[k]) for k in b2.a)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_scurve_profiles_equal_the_numpy_code(seed: int) -> None:
+    """The jerk-limited profiles (bisections, G93 timing, dwells) against their numpy version."""
+    from redundpost.path.scurve import profiles, profiles_numpy
+
+    rng = np.random.default_rng(40 + seed)
+    n = 3000
+    S = rng.choice([0.0, 1e-6, 1e-3, 0.01, 0.3], n) * rng.random(n)
+    v0, v1 = (rng.random(n) * rng.choice([0.0, 0.01, 0.2], n) for _ in range(2))
+    vmax = np.maximum(np.maximum(v0, v1), rng.random(n) * 0.3) * rng.choice([1.0, np.inf], n, p=[0.9, 0.1])
+    a, j = rng.uniform(0.5, 3.0, n), rng.uniform(5.0, 40.0, n)
+    dur = np.where(rng.random(n) < 0.2, rng.uniform(1e-3, 2.0, n), np.nan)
+    got, want = profiles(v0, v1, vmax, S, a, j, dur), profiles_numpy(v0, v1, vmax, S, a, j, dur)
+    assert (~np.isnan(dur) & (S > 0)).any() and (S == 0).any()
+    assert set(got) == set(want)
+    for key in want:
+        assert same(got[key], want[key]), key
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_scurve_lookahead_passes_equal_the_python_loops(seed: int) -> None:
+    """The compiled S-curve look-ahead (scurve.reach per junction, both branches of it) against the
+    Python loops, on random limits with stops, infinite caps and short and long blocks."""
+    from redundpost.path.timelaw import _scurve_passes, _scurve_passes_python
+
+    rng = np.random.default_rng(60 + seed)
+    n = 2000
+    lim = np.concatenate([[0.1], rng.random(n - 1) * rng.choice([1e-3, 0.1, 1.0, np.inf], n - 1), [0.0]])
+    lim[rng.random(n + 1) < 0.2] = 0.0
+    S = rng.random(n) * rng.choice([0.0, 1e-7, 1e-4, 1e-2, 1.0], n)
+    acc, jerk = rng.uniform(0.5, 3.0, n), rng.uniform(5.0, 40.0, n)
+    expected = _scurve_passes_python(lim.tolist(), S.tolist(), acc.tolist(), jerk.tolist(), 0.1)
+    _scurve_passes(lim, S, acc, jerk, n, 0.1, 2.0, 3.0, 1.0 / 3.0)
+    assert lim.tolist() == expected
+    assert 0 < sum(0 < x < 1 for x in expected)
+
+
+def test_compiled_scurve_samples_equal_the_numpy_evaluation(monkeypatch) -> None:
+    """The S-curve pieces through the compiled kernels against the numpy evaluation (scurve.evaluate
+    and the pose arithmetic): the same bytes for every array, on a program with every kind of block."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_sampling import _mixed_program, sample_all
+
+    from redundpost.path import sampler
+
+    items = _mixed_program()
+    law = replace(LAW, lookahead=512, path_jerk=20.0)
+    monkeypatch.setattr(sampler, "COMPILED_MIN_SAMPLES", 0)
+    compiled = sample_all(items, law)
+    monkeypatch.setattr(sampler, "COMPILED_MIN_SAMPLES", 1 << 60)
+    reference = sample_all(items, law)
+    assert len(compiled) > 20000
+    for key in ("t", "p", "R", "line", "v", "block_end", "omega"):
+        assert same(getattr(compiled, key), getattr(reference, key)), key

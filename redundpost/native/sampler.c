@@ -18,6 +18,41 @@
  */
 #include "rp.h"
 
+/* A sample's pose and rates from its progress u and path speed sdot (the shared tail of both
+ * profiles): the block end is exactly its end pose; else p0 + u (p1 - p0) and
+ * R0 + sin(u theta) R0 K + (1 - cos(u theta)) R0 K^2; v = sdot where the block translates, omega
+ * sdot theta / S (sdot for a rotation-only block). */
+static void place(int64_t i, int64_t b, int end, double u, double sdot, double theta, double S_safe, int64_t nb,
+                  const double *const *pose, const uint8_t *flags, double *p, double *R, double *v,
+                  double *omega, double *u_out)
+{
+    u_out[i] = u;
+    const double *p0 = pose[0] + 3 * b, *p1 = pose[1] + 3 * b, *r0 = pose[2] + 9 * b, *rk = pose[3] + 9 * b;
+    const double *rkk = pose[4] + 9 * b, *r1 = pose[5] + 9 * b;
+    double *pi = p + 3 * i, *Ri = R + 9 * i;
+    if (end) {
+        for (int k = 0; k < 3; k++)
+            pi[k] = p1[k];
+        for (int k = 0; k < 9; k++)
+            Ri[k] = r1[k];
+    } else {
+        for (int k = 0; k < 3; k++)
+            pi[k] = p0[k] + u * (p1[k] - p0[k]);
+        double ang = u * theta;
+        double sn = sin(ang);
+        double cs1 = 1.0 - cos(ang);
+        for (int k = 0; k < 9; k++)
+            Ri[k] = r0[k] + sn * rk[k] + cs1 * rkk[k];
+    }
+    if (flags[b]) {
+        v[i] = sdot;
+        omega[i] = sdot * theta / S_safe;
+    } else {
+        v[i] = 0.0;
+        omega[i] = flags[nb + b] ? sdot : 0.0;
+    }
+}
+
 static void evaluate(int64_t i, int64_t b, double ti, int end, const double *f, int64_t nb,
                      const double *const *pose, const uint8_t *flags, double *p, double *R, double *v,
                      double *omega, double *u_out)
@@ -61,31 +96,21 @@ static void evaluate(int64_t i, int64_t b, double ti, int end, const double *f, 
             u = u < 1.0 ? u : 1.0;
         }
     }
-    u_out[i] = u;
-    const double *p0 = pose[0] + 3 * b, *p1 = pose[1] + 3 * b, *r0 = pose[2] + 9 * b, *rk = pose[3] + 9 * b;
-    const double *rkk = pose[4] + 9 * b, *r1 = pose[5] + 9 * b;
-    double *pi = p + 3 * i, *Ri = R + 9 * i;
-    if (end) {
-        for (int k = 0; k < 3; k++)
-            pi[k] = p1[k];
-        for (int k = 0; k < 9; k++)
-            Ri[k] = r1[k];
-    } else {
-        for (int k = 0; k < 3; k++)
-            pi[k] = p0[k] + u * (p1[k] - p0[k]);
-        double ang = u * theta;
-        double sn = sin(ang);
-        double cs1 = 1.0 - cos(ang);
-        for (int k = 0; k < 9; k++)
-            Ri[k] = r0[k] + sn * rk[k] + cs1 * rkk[k];
+    place(i, b, end, u, sdot, theta, S_safe, nb, pose, flags, p, R, v, omega, u_out);
+}
+
+/* The last block b with first[b] <= s0 (np.searchsorted(first, s0, 'right') - 1). */
+static int64_t first_block(const int64_t *first, int64_t nb, int64_t s0)
+{
+    int64_t lo_b = 0, hi_b = nb;
+    while (hi_b - lo_b > 1) {
+        int64_t mid = lo_b + (hi_b - lo_b) / 2;
+        if (first[mid] <= s0)
+            lo_b = mid;
+        else
+            hi_b = mid;
     }
-    if (flags[b]) {
-        v[i] = sdot;
-        omega[i] = sdot * theta / S_safe;
-    } else {
-        v[i] = 0.0;
-        omega[i] = flags[nb + b] ? sdot : 0.0;
-    }
+    return lo_b;
 }
 
 RP_EXPORT void rp_trapezoid_piece(int64_t s0, int64_t n, const int64_t *ints, int64_t nb, double ipo,
@@ -100,15 +125,7 @@ RP_EXPORT void rp_trapezoid_piece(int64_t s0, int64_t n, const int64_t *ints, in
     int64_t *bi = iout, *line_out = iout + n;
     if (n <= 0 || nb <= 0)
         return;
-    int64_t lo_b = 0, hi_b = nb; /* the last b with first[b] <= s0 (np.searchsorted 'right' - 1) */
-    while (hi_b - lo_b > 1) {
-        int64_t mid = lo_b + (hi_b - lo_b) / 2;
-        if (first[mid] <= s0)
-            lo_b = mid;
-        else
-            hi_b = mid;
-    }
-    int64_t b = lo_b;
+    int64_t b = first_block(first, nb, s0);
     for (int64_t i = 0; i < n; i++) {
         int64_t idx = s0 + i;
         while (b + 1 < nb && first[b + 1] <= idx)
@@ -150,4 +167,103 @@ RP_EXPORT int64_t rp_moves_table(const uint8_t *rapid, const double *start, cons
             bad = i;
     }
     return bad;
+}
+
+/* S-curve pieces (sampler._evaluate with scurve.evaluate), in two calls around numpy's cubes
+ * (numpy's power is not the C library's pow on every machine):
+ * rp_scurve_times: per sample (found as in rp_trapezoid_piece; ints (4, nb), f (16, nb): T1 T0 T v0
+ * vc Ta Tc ja ka jd kd jerk S theta v1 S_safe) its time t, block, line, is_end and in tt (9, n):
+ * tau, then the clipped phase times t1, t3 of the accelerating and t1, t3 of the decelerating
+ * transition (rows 1-4); the caller writes their cubes into rows 5-8. */
+static double np_clip(double x, double lo, double hi) /* np.clip: NaN kept, else max then min */
+{
+    if (isnan(x))
+        return x;
+    x = x > lo ? x : lo;
+    return isnan(x) ? x : (x < hi ? x : hi);
+}
+
+RP_EXPORT void rp_scurve_times(int64_t s0, int64_t n, const int64_t *ints, int64_t nb, double ipo, const double *f,
+                               double *t, int64_t *iout, uint8_t *is_end, double *tt)
+{
+    const int64_t *first = ints, *ngrid = ints + nb, *lo = ints + 2 * nb, *line = ints + 3 * nb;
+    int64_t *bi = iout, *line_out = iout + n;
+    if (n <= 0 || nb <= 0)
+        return;
+    int64_t b = first_block(first, nb, s0);
+    for (int64_t i = 0; i < n; i++) {
+        int64_t idx = s0 + i;
+        while (b + 1 < nb && first[b + 1] <= idx)
+            b++;
+        int64_t k = idx - first[b];
+        int end = k >= ngrid[b];
+        double T1 = f[b], T0 = f[nb + b], T = f[2 * nb + b], Ta = f[5 * nb + b], Tc = f[6 * nb + b];
+        double ja = f[7 * nb + b], ka = f[8 * nb + b], jd = f[9 * nb + b], kd = f[10 * nb + b];
+        double ti = end ? T1 : (double)(lo[b] + k) * ipo;
+        t[i] = ti;
+        bi[i] = b;
+        is_end[i] = (uint8_t)end;
+        line_out[i] = line[b];
+        double span = T1 - T0;
+        double tau = end ? T : (ti - T0) * (T / (span > 0 ? span : 1.0));
+        double td = tau - Ta - Tc;
+        tt[i] = tau;
+        tt[n + i] = np_clip(tau, 0.0, ja);
+        tt[2 * n + i] = np_clip(tau - ja - ka, 0.0, ja);
+        tt[3 * n + i] = np_clip(td, 0.0, jd);
+        tt[4 * n + i] = np_clip(td - jd - kd, 0.0, jd);
+    }
+}
+
+/* scurve._transition_at for one sample: s and s' after tau of a transition from speed vs (sign +1
+ * accelerating, -1 decelerating), phases tj, tk, jerk j; t1, t3 clipped as above, c1, c3 their
+ * cubes (numpy's). */
+static void transition_at(double tau, double vs, double sign, double tj, double tk, double j, double t1,
+                          double t3, double c1, double c3, double *s, double *v)
+{
+    double ap = j * tj;
+    double t2 = np_clip(tau - tj, 0.0, tk);
+    double v1 = vs + sign * 0.5 * j * tj * tj;
+    double v2 = v1 + sign * ap * tk;
+    *s = (vs * t1 + sign * j * c1 / 6.0 + v1 * t2 + sign * 0.5 * ap * t2 * t2
+          + v2 * t3 + sign * (0.5 * ap * t3 * t3 - j * c3 / 6.0));
+    *v = vs + sign * (0.5 * j * t1 * t1 + ap * t2 + ap * t3 - 0.5 * j * t3 * t3);
+}
+
+/* rp_scurve_samples: from rp_scurve_times' rows and the cubes, s(tau) and s'(tau) of the S-curve
+ * (scurve.evaluate: the two transitions and the cruise between), the sample's progress, pose and
+ * rates (place). Writes fout as rp_trapezoid_piece (16 n: t is already there, p, R, v, omega, u). */
+RP_EXPORT void rp_scurve_samples(int64_t n, const int64_t *iout, const uint8_t *is_end, int64_t nb,
+                                 const double *f, const double *tt, const double *P0, const double *P1,
+                                 const double *R0, const double *RK, const double *RKK, const double *R1,
+                                 const uint8_t *flags, double *fout)
+{
+    const double *pose[6] = {P0, P1, R0, RK, RKK, R1};
+    double *p = fout + n, *R = fout + 4 * n, *v = fout + 13 * n, *omega = fout + 14 * n, *u_out = fout + 15 * n;
+    for (int64_t i = 0; i < n; i++) {
+        int64_t b = iout[i];
+        int end = is_end[i] != 0;
+        double v0 = f[3 * nb + b], vc = f[4 * nb + b], Ta = f[5 * nb + b], Tc = f[6 * nb + b];
+        double ja = f[7 * nb + b], ka = f[8 * nb + b], jd = f[9 * nb + b], kd = f[10 * nb + b];
+        double j = f[11 * nb + b], S = f[12 * nb + b], theta = f[13 * nb + b], v1 = f[14 * nb + b];
+        double S_safe = f[15 * nb + b];
+        double tau = tt[i], sa, va, sd, vd;
+        transition_at(tau, v0, 1.0, ja, ka, j, tt[n + i], tt[2 * n + i], tt[5 * n + i], tt[6 * n + i], &sa, &va);
+        transition_at(tau - Ta - Tc, vc, -1.0, jd, kd, j, tt[3 * n + i], tt[4 * n + i], tt[7 * n + i],
+                      tt[8 * n + i], &sd, &vd);
+        double cruise = np_clip(tau - Ta, 0.0, Tc);
+        double s = tau > Ta + Tc ? sa + vc * Tc + sd : sa + vc * cruise;
+        double sdot = tau < Ta ? va : (tau <= Ta + Tc ? vc : vd);
+        s = np_clip(s, 0.0, S);
+        if (!(sdot >= 0.0 || isnan(sdot))) /* np.maximum(v, 0) */
+            sdot = 0.0;
+        double u;
+        if (end) {
+            sdot = v1;
+            u = 1.0;
+        } else {
+            u = np_clip(s / S_safe, 0.0, 1.0);
+        }
+        place(i, b, end, u, sdot, theta, S_safe, nb, pose, flags, p, R, v, omega, u_out);
+    }
 }

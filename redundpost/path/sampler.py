@@ -42,10 +42,14 @@ S-curves: with ``law.path_jerk`` set the blocks' s(t) is the jerk-limited profil
 Input: the stream may hold :class:`~redundpost.program.Moves` runs (the rs274 reader's plain
 blocks as columns); their rows enter the block table directly, in batches of exactly the size the
 same blocks as Segment objects would make (so the look-ahead windows and the samples are the same).
-Speed (issue 15): per-block work is vectorised over a batch (arc geometry only for arc rows); the
-per-sample evaluation of trapezoid blocks reads one stacked per-block table (:class:`_PerBlock`)
-and runs compiled (:func:`_piece`, C in ``redundpost/native/sampler.c``: the numpy expressions of
-:func:`_evaluate_trapezoid` operation for operation; tests compare the bytes of both).
+Speed (issue 15): per-block work is one compiled call per batch of blocks (the block table of a
+``Moves`` run, :func:`~redundpost.path.geometry.block_geometry`,
+:func:`~redundpost.path.timelaw.block_limits`, the look-ahead, the profiles; arc geometry, numpy's,
+only for arc rows); the per-sample evaluation of trapezoid blocks reads one stacked per-block table
+(:class:`_PerBlock`) and runs compiled per piece of samples (:func:`_piece`, C in
+``redundpost/native/sampler.c``: the numpy expressions of :func:`_sample_batch` and
+:func:`_evaluate_trapezoid` operation for operation; tests compare the bytes of both). A chunk's
+arrays are views of the piece they were evaluated in.
 """
 
 from __future__ import annotations
@@ -239,21 +243,21 @@ def _sample_batch(b: _Blocks, prof: dict[str, np.ndarray], T0: np.ndarray, T1: n
                   ipo: float, lo: np.ndarray, ngrid: np.ndarray, first: np.ndarray,
                   total: int) -> Iterator[dict[str, np.ndarray]]:
     """Samples of consecutive blocks (grid times inside each block, then its end), in pieces."""
-    per_block = None if "Ta" in prof else _PerBlock(b, prof, T0, T1)  # trapezoids (not S-curves)
+    per_block = _PerBlock(b, prof, T0, T1)
     ints = None  # first, ngrid, lo, line per block, for the compiled pieces
     for s0 in range(0, total, _PIECE):
         n = min(total, s0 + _PIECE) - s0
-        if per_block is not None and n >= COMPILED_MIN_SAMPLES:
+        if n >= COMPILED_MIN_SAMPLES:
             if ints is None:
                 ints = np.stack([first, ngrid, lo, b.a["line"]]).astype(np.int64, copy=False)
-            yield _evaluate_compiled(b, per_block, s0, n, ints, ipo)
+            yield (_evaluate_scurve_compiled if per_block.scurve else _evaluate_compiled)(b, per_block, s0, n, ints, ipo)
             continue
         idx = np.arange(s0, s0 + n)
         bi = np.searchsorted(first, idx, side="right") - 1
         k = idx - first[bi]
         is_end = k >= ngrid[bi]
         t = np.where(is_end, T1[bi], (lo[bi] + k) * ipo)
-        if per_block is None:
+        if per_block.scurve:
             yield _evaluate(b, prof, bi, t, is_end, T0, T1)
         else:
             yield _evaluate_trapezoid(b, per_block, bi, t, is_end)
@@ -290,13 +294,23 @@ class _PerBlock:
     block (the same operations in the same order as per sample: the same numbers)."""
 
     NAMES = ("T1", "T0", "T", "v0", "vc", "ta", "tc", "acc", "S", "theta", "v1", "sa", "sc", "half_acc", "S_safe")
+    SCURVE_NAMES = ("T1", "T0", "T", "v0", "vc", "Ta", "Tc", "ja", "ka", "jd", "kd", "jerk", "S", "theta", "v1",
+                    "S_safe")
+    """The rows of ``f`` for trapezoids, and for S-curves (``scurve`` True)."""
 
     def __init__(self, b: _Blocks, prof: dict[str, np.ndarray], T0: np.ndarray, T1: np.ndarray) -> None:
         a = b.a
-        v0, vc, ta, tc, acc, S = prof["v0"], prof["vc"], prof["ta"], prof["tc"], a["acc"], a["S"]
-        sa = v0 * ta + 0.5 * acc * ta * ta
-        self.f = np.stack([T1, T0, prof["T"], v0, vc, ta, tc, acc, S, a["theta"], prof["v1"], sa,
-                           sa + vc * tc, 0.5 * acc, np.where(S > 0, S, 1.0)])
+        S = a["S"]
+        self.scurve = "Ta" in prof
+        if self.scurve:
+            self.f = np.stack([T1, T0, prof["T"], prof["v0"], prof["vc"], prof["Ta"], prof["Tc"], prof["ja"],
+                               prof["ka"], prof["jd"], prof["kd"], a["jerk"], S, a["theta"], prof["v1"],
+                               np.where(S > 0, S, 1.0)]).astype(float, copy=False)
+        else:
+            v0, vc, ta, tc, acc = prof["v0"], prof["vc"], prof["ta"], prof["tc"], a["acc"]
+            sa = v0 * ta + 0.5 * acc * ta * ta
+            self.f = np.stack([T1, T0, prof["T"], v0, vc, ta, tc, acc, S, a["theta"], prof["v1"], sa,
+                               sa + vc * tc, 0.5 * acc, np.where(S > 0, S, 1.0)])
         self.poses = tuple(np.ascontiguousarray(a[k], dtype=float) for k in ("p0", "p1", "R0", "RK", "RKK", "R1"))
         self.flags = np.stack([a["trans"], a["rot_only"], a["is_arc"]])
         self.any_arc = bool(self.flags[2].any())
@@ -333,6 +347,34 @@ def _evaluate_compiled(b: _Blocks, per: _PerBlock, s0: int, n: int, ints: np.nda
             p[arc] = _arc_positions(b.a, bi[arc], u[arc])
     return dict(t=t, p=p, R=R, line=iout[1], v=v, block_end=is_end, omega=omega)
 
+
+def _evaluate_scurve_compiled(b: _Blocks, per: _PerBlock, s0: int, n: int, ints: np.ndarray,
+                              ipo: float) -> dict[str, np.ndarray]:
+    """:func:`_evaluate` of the S-curve samples ``s0 .. s0 + n - 1`` in two compiled calls
+    (redundpost/native/sampler.c) around numpy's cubes of the transitions' phase times (numpy's
+    power is not the C library's on every machine): the same numbers, operation for operation."""
+    nb = per.f.shape[1]
+    if not (per.f.shape[0] == 16 and [x.shape for x in per.poses] == [(nb, 3)] * 2 + [(nb, 3, 3)] * 4
+            and per.flags.shape == (3, nb) and ints.shape == (4, nb)):
+        raise ValueError("_evaluate_scurve_compiled: array shapes do not match")
+    fout, iout, is_end, tt = np.empty(16 * n), np.empty((2, n), np.int64), np.empty(n, bool), np.empty((9, n))
+    _scurve_times(s0, n, ints, nb, ipo, per.f, fout, iout, is_end.view(np.uint8), tt)
+    np.power(tt[1:5], 3, out=tt[5:9])  # as scurve._transition_at's t ** 3
+    _scurve_samples(n, iout, is_end.view(np.uint8), nb, per.f, tt, *per.poses, per.flags.view(np.uint8), fout)
+    t, p, R = fout[:n], fout[n:4 * n].reshape(n, 3), fout[4 * n:13 * n].reshape(n, 3, 3)
+    v, omega, u = fout[13 * n:14 * n], fout[14 * n:15 * n], fout[15 * n:]
+    bi = iout[0]
+    if per.any_arc:
+        arc = per.flags[2, bi] & ~is_end
+        if np.any(arc):
+            p[arc] = _arc_positions(b.a, bi[arc], u[arc])
+    return dict(t=t, p=p, R=R, line=iout[1], v=v, block_end=is_end, omega=omega)
+
+
+_scurve_times = native.function("rp_scurve_times", None, native.INT, native.INT, native.I64, native.INT, native.DOUBLE,
+                                native.F64, native.F64, native.I64, native.U8, native.F64)
+_scurve_samples = native.function("rp_scurve_samples", None, native.INT, native.I64, native.U8, native.INT,
+                                  *[native.F64] * 8, native.U8, native.F64)
 
 _rp_piece = native.function("rp_trapezoid_piece", None, native.INT, native.INT, native.I64, native.INT, native.DOUBLE,
                             *[native.F64] * 7, native.U8, native.F64, native.I64, native.U8)

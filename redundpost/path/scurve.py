@@ -28,6 +28,11 @@ G93 (inverse time): ``vc`` by bisection so the block lasts the programmed time (
 vc grows: the faster profile is ahead at every s); where even the fastest profile is slower the
 block runs in its minimum time, where even ``vc = max(v0, v1)`` is faster it runs at that speed
 (the trapezoid's closed form has no jerk-limited counterpart).
+
+:func:`profiles` runs compiled (``redundpost/native/scurve.c``, :func:`profiles_numpy` element by
+element), and so do :func:`reach` inside the look-ahead (``native/lookahead.c``) and
+:func:`evaluate` inside the sampler's pieces (``native/sampler.c``, around numpy's cubes); the
+Python/numpy functions here are the definitions the kernels are tested against.
 """
 
 from __future__ import annotations
@@ -35,6 +40,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from redundpost import native
 
 _ITER = 64  # bisection steps: the interval shrinks by 2^-64, below double rounding
 
@@ -82,11 +89,28 @@ def _block_time(v0, v1, vc, S, a, j):
     return Ta, Td, rest
 
 
+_profiles = native.function("rp_scurve_profiles", None, *[native.F64] * 7, native.INT, native.F64)
+
+
 def profiles(v0: np.ndarray, v1: np.ndarray, vmax: np.ndarray, S: np.ndarray, a: np.ndarray,
              j: np.ndarray, dur: np.ndarray) -> dict[str, np.ndarray]:
     """Per block: cruise speed ``vc``, transition and cruise times ``Ta``, ``Tc``, ``Td``, total
     ``T`` (s; for S = 0: ``dur``, a dwell), and the phases ``ja, ka, jd, kd`` (s). ``dur``: the
-    G93 block time (NaN: none)."""
+    G93 block time (NaN: none). Compiled (redundpost/native/scurve.c): :func:`profiles_numpy`
+    element by element, operation for operation (tests compare the bits)."""
+    cols = [np.ascontiguousarray(x, dtype=float) for x in (v0, v1, vmax, S, a, j, dur)]
+    n = len(cols[0])
+    if any(x.shape != (n,) for x in cols):
+        raise ValueError("profiles: arrays of unequal length")
+    out = np.empty((9, n))
+    _profiles(*cols, n, out)
+    return dict(vc=out[0], v0=v0, v1=v1, Ta=out[1], Tc=out[2], Td=out[3], T=out[4], ja=out[5], ka=out[6],
+                jd=out[7], kd=out[8])
+
+
+def profiles_numpy(v0: np.ndarray, v1: np.ndarray, vmax: np.ndarray, S: np.ndarray, a: np.ndarray,
+                   j: np.ndarray, dur: np.ndarray) -> dict[str, np.ndarray]:
+    """:func:`profiles` vectorised in numpy (the reference of the compiled one)."""
     moving = S > 0
     a = np.where(moving, a, 1.0)
     j = np.where(moving, j, 1.0)

@@ -39,6 +39,14 @@ shape (speeds x lambda, accelerations x lambda^2, jerk x lambda^3: the time-scal
 of :mod:`redundpost.feedlimit` holds for S-curves too).
 
 Limits come from the machine TOML (:meth:`TimeLaw.from_machine`), the one place they are defaulted.
+
+Compiled (issue 15; C in ``redundpost/native/timelaw.c``, ``lookahead.c`` and ``scurve.c``, one
+call per batch or look-ahead window): the per-block limits (:func:`block_limits`), the corner rule
+(:func:`_junction_limits`, around numpy's ``arccos``), the look-ahead passes (:func:`_passes`, and
+with the S-curve's reach :data:`_scurve_passes`) and the profiles (:func:`_profiles`; the S-curve's
+in :func:`redundpost.path.scurve.profiles`), each the numpy or Python code it replaced operation
+for operation (the references :func:`_passes_python`, :func:`_scurve_passes_python`,
+:func:`_profiles_numpy` and ``scurve.profiles_numpy`` stay, and tests compare the bits).
 """
 
 from __future__ import annotations
@@ -200,16 +208,12 @@ def _plan(b: _Blocks, v_in: float, law: TimeLaw) -> np.ndarray:
     """Junction speeds v[0..n] (v[0] = v_in, v[n] = 0) by a backward then a forward pass."""
     n = len(b)
     if law.path_jerk is not None:  # S-curves: the jerk-limited reach (redundpost.path.scurve)
-        lim = [v_in] + _junction_limits(b, law).tolist() + [0.0]
-        S, acc, jerk = b.a["S"].tolist(), b.a["acc"].tolist(), b.a["jerk"].tolist()
-        for j in range(n - 1, -1, -1):
-            if lim[j] > lim[j + 1]:
-                lim[j] = min(lim[j], reach(lim[j + 1], S[j], acc[j], jerk[j]))
-        lim[0] = v_in
-        for j in range(n):
-            if lim[j + 1] > lim[j]:
-                lim[j + 1] = min(lim[j + 1], reach(lim[j], S[j], acc[j], jerk[j]))
-        return np.array(lim)
+        lim_s = np.concatenate([[v_in], _junction_limits(b, law), [0.0]])
+        S, acc, jerk = (np.ascontiguousarray(b.a[k], dtype=float) for k in ("S", "acc", "jerk"))
+        if not S.shape == acc.shape == jerk.shape == (n,):
+            raise ValueError("_plan: block arrays do not match")
+        _scurve_passes(lim_s, S, acc, jerk, n, v_in, 2.0, 3.0, 1.0 / 3.0)
+        return lim_s
     lim_a = np.concatenate([[v_in], _junction_limits(b, law), [0.0]])
     reach2 = 2.0 * b.a["acc"] * b.a["S"]  # v_out^2 - v_in^2 bound per block
     if n >= COMPILED_MIN_BLOCKS:
@@ -223,6 +227,28 @@ COMPILED_MIN_BLOCKS = 0
 smaller ones by :func:`_passes_python` (the same numbers). 0: always compiled (C costs no load time,
 unlike the numba kernel it replaces); :func:`_passes_python` stays as the reference tests compare
 the kernel with."""
+
+
+_scurve_passes = native.function("rp_scurve_passes", None, *[native.F64] * 4, native.INT, *[native.DOUBLE] * 4)
+"""rp_scurve_passes(lim, S, acc, jerk, n, v_in, 2.0, 3.0, 1 / 3): :func:`_scurve_passes_python` in
+place on lim (n + 1), compiled (redundpost/native/lookahead.c, with :func:`scurve.reach`
+operation for operation; the exponents are arguments so the compiler keeps the ``pow`` calls)."""
+
+
+def _scurve_passes_python(lim: list[float], S: list[float], acc: list[float], jerk: list[float],
+                          v_in: float) -> list[float]:
+    """The S-curve look-ahead passes: :func:`_passes_python` with the jerk-limited reach of
+    :func:`redundpost.path.scurve.reach`, each junction lowered only where its neighbour is slower
+    (the reference the compiled :data:`_scurve_passes` is tested against)."""
+    n = len(S)
+    for j in range(n - 1, -1, -1):
+        if lim[j] > lim[j + 1]:
+            lim[j] = min(lim[j], reach(lim[j + 1], S[j], acc[j], jerk[j]))
+    lim[0] = v_in
+    for j in range(n):
+        if lim[j + 1] > lim[j]:
+            lim[j + 1] = min(lim[j + 1], reach(lim[j], S[j], acc[j], jerk[j]))
+    return lim
 
 
 def _passes_python(lim: list[float], reach2: list[float], v_in: float) -> list[float]:
