@@ -155,23 +155,20 @@ def function(name: str, restype: Any, *argtypes: Any) -> Callable[..., Any]:
 
 PTR = ctypes.c_void_p
 """Argument type: an array's data address, from :func:`address` (for kernels called per sample or
-per Newton step from Python, where the :data:`F64` conversion costs more than the kernel)."""
+per Newton step from Python with arrays that stay the same over many calls: their addresses are
+taken once)."""
 _F64_DTYPE = np.dtype(np.float64)
-_CHAR, _ADDRESS = ctypes.c_char, ctypes.addressof
 
 
 def address(a: np.ndarray, out: bool = False) -> int:
     """The data address of ``a`` for a :data:`PTR` argument, checked as :data:`F64` is (a
     C-contiguous float64 array, else TypeError; ``out``: and writable, for an array the kernel
-    writes); the caller keeps ``a`` alive during the call.
-    About 3-4 x cheaper than an :data:`F64` argument (1 against 3-4 us with the machine under load:
-    ndpointer builds a ``ctypes`` view object per array and call)."""
+    writes); the caller keeps ``a`` alive while the address is used."""
     if not isinstance(a, np.ndarray) or a.dtype is not _F64_DTYPE or not a.flags.c_contiguous:
         raise TypeError(f"expected a C-contiguous float64 array, got {type(a).__name__} "
                         f"{getattr(a, 'dtype', '')} {getattr(a, 'shape', '')}")
     if out and not a.flags.writeable:
         raise TypeError("expected a writable array for a kernel's output")
-    try:
-        return _ADDRESS(_CHAR.from_buffer(a))
-    except (TypeError, ValueError):  # read-only or empty: through numpy's ctypes view
-        return a.ctypes.data
+    if _DATA_FIELD:
+        return ctypes.c_void_p.from_address(id(a) + _HEAD).value or 0
+    return a.ctypes.data  # pragma: no cover

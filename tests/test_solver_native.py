@@ -190,5 +190,3 @@ def test_address_is_checked_like_f64() -> None:
     assert native.address(frozen) == frozen.ctypes.data  # an input may be read-only
     with pytest.raises(TypeError):
         native.address(frozen, out=True)  # a kernel's output may not
-    with pytest.raises(TypeError):
-        kern.to_basis(np.eye(3).reshape(9), frozen)

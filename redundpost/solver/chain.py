@@ -75,8 +75,8 @@ _fk_jacobian = native.function("rp_fk_jacobian", None, native.F64, native.F64, n
 _fk_program = native.function("rp_fk_program", None, native.PTR, native.PTR, native.INT, native.PTR, native.PTR,
                               native.PTR, native.PTR)
 """rp_fk_program(K, Q, n, Rpw, tpw, P, R) with :func:`redundpost.native.address` arguments: the
-emitted check and the density rules call it per chunk or per candidate block of a few poses, where
-F64 arguments cost some 20 us a call."""
+emitted check and the density rules call it per chunk or per candidate block of a few poses, so
+:class:`CompiledFK` takes the constant arguments' addresses (chain, program frame) once."""
 
 
 def _chain_size(K: np.ndarray) -> int:

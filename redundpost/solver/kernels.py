@@ -75,19 +75,18 @@ def _need(ok: bool, what: str) -> None:
         raise ValueError(f"redundpost.solver.kernels: {what}")
 
 
-# The per-sample and per-Newton-step kernels take addresses (native.address: checked, and some 3 x
-# cheaper than F64 arguments, which were most of the start solve's time); the per-chunk ones F64.
-_ad, PTR = native.address, native.PTR
-_log3 = native.function("rp_log3", None, PTR, PTR)
-_rpy = native.function("rp_rpy", None, PTR, PTR)
-_axis_rotation = native.function("rp_axis_rotation", None, *[DOUBLE] * 6, PTR)
-_axis_basis = native.function("rp_axis_basis", None, PTR, PTR)
-_to_basis = native.function("rp_to_basis", None, PTR, PTR)
-_pose_difference = native.function("rp_pose_difference", None, PTR, PTR, PTR, PTR, INT, PTR)
-_rotation_angle = native.function("rp_rotation_angle", DOUBLE, PTR, PTR)
-_task_jacobian = native.function("rp_task_jacobian", None, PTR, INT, PTR, PTR, INT, PTR, PTR, PTR)
-_min_norm_step = native.function("rp_min_norm_step", DOUBLE, PTR, INT, PTR, PTR, DOUBLE, DOUBLE, PTR, INT,
+_log3 = native.function("rp_log3", None, F64, F64)
+_rpy = native.function("rp_rpy", None, F64, F64)
+_axis_rotation = native.function("rp_axis_rotation", None, *[DOUBLE] * 6, F64)
+_axis_basis = native.function("rp_axis_basis", None, F64, F64)
+_to_basis = native.function("rp_to_basis", None, F64, F64)
+_pose_difference = native.function("rp_pose_difference", None, F64, F64, F64, F64, INT, F64)
+_rotation_angle = native.function("rp_rotation_angle", DOUBLE, F64, F64)
+_task_jacobian = native.function("rp_task_jacobian", None, F64, INT, F64, F64, INT, F64, F64, F64)
+_min_norm_step = native.function("rp_min_norm_step", DOUBLE, F64, INT, F64, F64, DOUBLE, DOUBLE, F64, INT,
                                  ctypes.POINTER(ctypes.c_int64))
+# the reference loop's step: the run's arrays bound once by address (iteration), J and H per call
+_ad, PTR = native.address, native.PTR
 _clik_iteration = native.function("rp_clik_iteration", INT, INT, PTR, PTR, PTR, INT, PTR, INT, PTR, PTR, PTR, PTR,
                                   PTR)
 _clik_loop = native.function("rp_clik_loop", INT, F64, F64, INT, F64, INT, F64, F64, F64, F64, F64)
@@ -102,14 +101,14 @@ def log3(R: np.ndarray, out: np.ndarray) -> None:
     pi - 1.4e-4); near pi the axis comes from the symmetric part, c I + (1 - c) a a^T."""
     R = _f64(R)
     _need(R.size == 9 and out.size >= 3, "log3: R 9, out 3")
-    _log3(_ad(R), _ad(out, True))
+    _log3(R, out)
 
 
 def rpy(R: np.ndarray, out: np.ndarray) -> None:
     """Roll, pitch, yaw with R = Rz(yaw) Ry(pitch) Rx(roll) (R row-major 9-vector), as Pinocchio."""
     R = _f64(R)
     _need(R.size == 9 and out.size >= 3, "rpy: R 9, out 3")
-    _rpy(_ad(R), _ad(out, True))
+    _rpy(R, out)
 
 
 def pose_difference(pa: np.ndarray, Ra: np.ndarray, pb: np.ndarray, Rb: np.ndarray, form: int,
@@ -120,7 +119,7 @@ def pose_difference(pa: np.ndarray, Ra: np.ndarray, pb: np.ndarray, Rb: np.ndarr
     pa, Ra, pb, Rb = _f64(pa), _f64(Ra), _f64(pb), _f64(Rb)
     _need(pa.size >= 3 and pb.size >= 3 and Ra.size >= 9 and Rb.size >= 9 and out.size >= 6,
           "pose_difference: p 3, R 9, out 6")
-    _pose_difference(_ad(pa), _ad(Ra), _ad(pb), _ad(Rb), int(form), _ad(out, True))
+    _pose_difference(pa, Ra, pb, Rb, int(form), out)
 
 
 def axis_rotation(bx: float, by: float, bz: float, ax: float, ay: float, az: float, out: np.ndarray) -> None:
@@ -128,7 +127,7 @@ def axis_rotation(bx: float, by: float, bz: float, ax: float, ay: float, az: flo
     angle atan2(|b x a|, b.a) about b x a (zero for a = b; about a vector perpendicular to b for
     a = -b)."""
     _need(out.size >= 3, "axis_rotation: out needs 3 entries")
-    _axis_rotation(bx, by, bz, ax, ay, az, _ad(out, True))
+    _axis_rotation(bx, by, bz, ax, ay, az, out)
 
 
 def axis_basis(R: np.ndarray, B: np.ndarray) -> None:
@@ -137,14 +136,14 @@ def axis_basis(R: np.ndarray, B: np.ndarray) -> None:
     a is nearly x), v = a x u."""
     R = _f64(R)
     _need(R.size == 9 and B.size >= 9, "axis_basis: R 9, B 9")
-    _axis_basis(_ad(R), _ad(B, True))
+    _axis_basis(R, B)
 
 
 def to_basis(B: np.ndarray, x: np.ndarray) -> None:
     """x[3:6] (program axes) -> its components on the rows of B, in place."""
     B = _f64(B)
     _need(B.size == 9 and x.size >= 6, "to_basis: B 9, x 6")
-    _to_basis(_ad(B), _ad(x, True))
+    _to_basis(B, x)
 
 
 def rotation_angle(des: np.ndarray, R: np.ndarray) -> float:
@@ -152,7 +151,7 @@ def rotation_angle(des: np.ndarray, R: np.ndarray) -> float:
     for small angles too."""
     des, R = _f64(des), _f64(R)
     _need(des.size >= 12 and R.size == 9, "rotation_angle: des 12, R 9")
-    return _rotation_angle(_ad(des), _ad(R))
+    return _rotation_angle(des, R)
 
 
 def task_jacobian(J: np.ndarray, H: np.ndarray, C: np.ndarray, form: int,
@@ -167,7 +166,7 @@ def task_jacobian(J: np.ndarray, H: np.ndarray, C: np.ndarray, form: int,
     nq = J.shape[1]
     _need(J.shape == (6, nq) and H.shape == (4, 4) and Jt.shape == (6, nq) and p.size >= 3 and R.size >= 9
           and C.size >= 18, "task_jacobian: J, Jt (6, nq), H (4, 4), C of pack_constants, p 3, R 9")
-    _task_jacobian(_ad(J), nq, _ad(H), _ad(C), int(form), _ad(Jt, True), _ad(p, True), _ad(R, True))
+    _task_jacobian(J, nq, H, C, int(form), Jt, p, R)
 
 
 def min_norm_step(Jt: np.ndarray, v: np.ndarray, winv: np.ndarray, threshold: float,
@@ -183,8 +182,7 @@ def min_norm_step(Jt: np.ndarray, v: np.ndarray, winv: np.ndarray, threshold: fl
     _need(Jt.ndim == 2 and Jt.shape[0] >= m and 1 <= m <= 6 and v.size >= m and winv.size >= nq and dq.size >= nq,
           "min_norm_step: Jt (>= m, nq), v m, winv nq, dq nq")
     damped = ctypes.c_int64(0)
-    mu = _min_norm_step(_ad(Jt), nq, _ad(v), _ad(winv), threshold, damping_max, _ad(dq, True), int(m),
-                        ctypes.byref(damped))
+    mu = _min_norm_step(Jt, nq, v, winv, threshold, damping_max, dq, int(m), ctypes.byref(damped))
     return mu, bool(damped.value)
 
 

@@ -44,8 +44,8 @@ def pack(terms: tuple[Objective, ...], m, held: int = -1) -> np.ndarray:
         np.array([float(held), 0.0])
 
 
-_nullspace_step = native.function("rp_nullspace_step", None, native.DOUBLE, native.PTR, native.INT, native.PTR,
-                                  native.PTR, native.DOUBLE, native.PTR)
+_nullspace_step = native.function("rp_nullspace_step", None, native.DOUBLE, native.F64, native.INT, native.F64,
+                                  native.F64, native.DOUBLE, native.F64)
 
 
 def nullspace_step(h: float, q: np.ndarray, J: np.ndarray, P: np.ndarray, target: float,
@@ -53,6 +53,5 @@ def nullspace_step(h: float, q: np.ndarray, J: np.ndarray, P: np.ndarray, target
     """out = z for one step of length h (s): the sum of the terms, or the held joint's move
     (``target``, NaN: none). C (``redundpost/native/objectives.h``, which the CLIK loop inlines)."""
     q, J, P, nq = checked(q, J, P, out)
-    ad = native.address  # called per Newton step of the start solve: the cheaper argument passing
-    _nullspace_step(h, ad(q), nq, ad(J), ad(P), target, ad(out, True))
+    _nullspace_step(h, q, nq, J, P, target, out)
 
