@@ -38,7 +38,7 @@ from redundpost.path.budget import Budget
 from redundpost.path.tracker import PathTracker
 from redundpost.path.joint_path import expand_joint_moves
 from redundpost.pipeline import InputOptions, read_program, sample, solve
-from redundpost.program import Event, Segment, expand
+from redundpost.program import Event, Moves, Segment
 from redundpost.quality.trace import Recording
 from redundpost.quality.status import PoseSteps, StatusSummary, StatusTable, line_durations
 from redundpost.quality.status import write_csv as write_status
@@ -186,7 +186,7 @@ def _form_text(s: ClikSettings) -> str:
 class _EmittedCheck:
     """FK of the written blocks and of the midpoints between them, against the programmed path."""
 
-    def __init__(self, m: Machine, items: Iterator[Segment | Event], record: Recording | None = None,
+    def __init__(self, m: Machine, items: Iterator[Segment | Event | Moves], record: Recording | None = None,
                  verdict: Verdict | None = None, axis_only: bool = False) -> None:
         self.m = m
         self.record, self.verdict = record, verdict  # --html: the written poses for the page
@@ -405,7 +405,7 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     start: dict[str, Any] = {}
     to_sampler, to_check = itertools.tee(_note_start(read_program(src, warn, m, cs.inputs, runs=True), start))
     prismatic = np.array([a.kind == "prismatic" for a in sorted(m.axes, key=lambda a: a.q_index)])
-    check = _EmittedCheck(m, expand_joint_moves(expand(to_check), compiled_fk(m).fk_batch, prismatic), record, cs.verdict,
+    check = _EmittedCheck(m, expand_joint_moves(to_check, compiled_fk(m).fk_batch, prismatic), record, cs.verdict,
                           s.orientation_error == "axis")
     pending: list = []  # events not yet written: (global sample index, Event)
     t_prev: float | None = None

@@ -38,7 +38,18 @@ smallest angle among the segments within ``tie_m`` (default 0.1 mm) of it, so a 
 spot at a corner is measured against the rotation-only block, not the end of the line before it.
 
 Streaming: lines never decrease from call to call, so segments before the lowest line asked for
-are dropped and memory stays flat in program length.
+are dropped and memory stays flat in program length. The program may come with
+:class:`~redundpost.program.Moves` runs (the front end's columns of straight moves): their rows are
+prepared from the columns, never as Segment objects.
+
+Compiled: the per-segment geometry above is prepared with numpy (once per segment), the per-pose
+work (distance, Newton on arcs, orientation, the choice among the candidates) is one C call per
+batch of poses (``redundpost/native/pathdist.c``), in the order of the numpy functions at the end
+of this module, which stay as its reference (``PathTracker(..., compiled=False)``, the tests'
+oracle). The two agree to rounding, not bit for bit: numpy's stacked 3x3 products go through BLAS
+(fused multiply-adds, the kernel picked for the CPU at run time), the C code does not, so its
+results are also the same on every machine. The orientation is computed only for the candidates
+within ``tie_m`` of the nearest: the others count as infinity in every comparison.
 """
 
 from __future__ import annotations
@@ -48,8 +59,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from redundpost import native
 from redundpost.errors import UsageError
-from redundpost.program import Event, Segment
+from redundpost.program import Event, Moves, Segment
 from redundpost.rotations import abc_to_matrix, log3, orientation_angle, skew
 
 _EPS_LEN = 1e-9  # m: segments moving less than this are points (the sampler's rotation-only rule)
@@ -75,11 +87,31 @@ class Location:
     to_end_m: np.ndarray  # (m,) distance of the pose to that segment's end position, m
 
 
+_PACKED = ("p0", "d", "dd", "R0", "RK", "RKK", "theta", "arc", "point", "base", "ei", "ej", "en", "r0", "dr",
+           "th0", "dth", "dh")  # the columns of a row of the compiled kernel (redundpost/native/pathdist.c)
+_PACKED_WIDTH = 54
+
+
+def _pack(a: dict[str, np.ndarray]) -> np.ndarray:
+    """The segments' rows as the compiled kernel reads them: (n, 54) float64, :data:`_PACKED` in order."""
+    n = len(a["line"])
+    G = np.concatenate([np.asarray(a[k], dtype=float).reshape(n, -1) for k in _PACKED], axis=1)
+    assert G.shape[1] == _PACKED_WIDTH
+    return np.ascontiguousarray(G)
+
+
+_locate = native.function("rp_path_locate", None, native.F64, native.INT, native.F64, native.F64, native.INT,
+                          native.I64, native.I64, native.DOUBLE, native.DOUBLE, native.INT, native.F64,
+                          native.F64, native.I64, native.F64)
+"""_locate(G, n, p, R, m, first, last, tie, angle_tie, axis_only, dmin, amin, choice, u): per pose the
+nearest distance, least tied angle, chosen row and its progress (redundpost/native/pathdist.c)."""
+
+
 class _Segs:
     """Geometry of consecutive segments as arrays (one row per segment)."""
 
     FIELDS = ("p0", "d", "dd", "R0", "RK", "RKK", "theta", "arc", "point", "base", "ei", "ej", "en",
-              "r0", "dr", "th0", "dth", "dh", "line", "length", "s0", "p1")
+              "r0", "dr", "th0", "dth", "dh", "line", "length", "s0", "p1", "G")
 
     def __init__(self, a: dict[str, np.ndarray]) -> None:
         self.a = a
@@ -89,12 +121,37 @@ class _Segs:
 
     @classmethod
     def prepare(cls, segs: list[Segment]) -> "_Segs":
-        start = np.array([s.start for s in segs], dtype=float).reshape(-1, 6)
-        end = np.array([s.end for s in segs], dtype=float).reshape(-1, 6)
+        """The rows of Segment objects."""
         kinds = [s.kind for s in segs]
-        fixed = np.array([k in ("start", "dwell") for k in kinds])
+        return cls.from_columns(
+            np.array([s.start for s in segs], dtype=float).reshape(-1, 6),
+            np.array([s.end for s in segs], dtype=float).reshape(-1, 6),
+            np.array([k in ("start", "dwell") for k in kinds], dtype=bool),
+            np.array([k == "arc" for k in kinds], dtype=bool),
+            np.array([s.normal for s in segs], dtype=np.int64),
+            np.array([s.center if s.center is not None else (0.0, 0.0, 0.0) for s in segs], dtype=float).reshape(-1, 3),
+            np.array([s.clockwise for s in segs], dtype=bool),
+            np.array([s.turns for s in segs], dtype=float),
+            np.array([s.line for s in segs], dtype=np.int64))
+
+    @classmethod
+    def from_moves(cls, mv: Moves) -> "_Segs":
+        """The rows of a run of straight moves, straight from its columns (no Segment objects;
+        the values those Segments would carry: normal z, no centre, no turns)."""
+        n = len(mv)
+        no = np.zeros(n, dtype=bool)
+        return cls.from_columns(np.asarray(mv.start, dtype=float).reshape(-1, 6),
+                                np.asarray(mv.end, dtype=float).reshape(-1, 6), no, no,
+                                np.full(n, 2, dtype=np.int64), np.zeros((n, 3)), no, np.zeros(n),
+                                np.asarray(mv.line, dtype=np.int64).reshape(n))
+
+    @classmethod
+    def from_columns(cls, start: np.ndarray, end: np.ndarray, fixed: np.ndarray, is_arc: np.ndarray,
+                     normal: np.ndarray, center: np.ndarray, cw: np.ndarray, turns: np.ndarray,
+                     line: np.ndarray) -> "_Segs":
+        """Rows from per-segment columns: poses (n, 6), ``fixed`` (start, dwell: the end is the
+        start), ``is_arc``, the arc's ``normal`` axis, ``center`` (n, 3), ``cw``, ``turns``, ``line``."""
         end = np.where(fixed[:, None], start, end)
-        is_arc = np.array([k == "arc" for k in kinds])
         p0, p1 = start[:, :3], end[:, :3]
         R0 = abc_to_matrix(start[:, 3], start[:, 4], start[:, 5])
         R1 = abc_to_matrix(end[:, 3], end[:, 4], end[:, 5])
@@ -103,20 +160,15 @@ class _Segs:
         K = skew(w / np.where(theta > 0, theta, 1.0)[:, None])
         RK = R0 @ K
         d = p1 - p0
-        n = len(segs)
-        normal = np.array([s.normal for s in segs], dtype=np.int64)
+        n = len(line)
         eye = np.eye(3)
         ei, ej, en = eye[(normal + 1) % 3], eye[(normal + 2) % 3], eye[normal]
-        center = np.array([s.center if s.center is not None else (0.0, 0.0, 0.0) for s in segs],
-                          dtype=float).reshape(-1, 3)
         base = center + ((p0 - center) * en).sum(1, keepdims=True) * en
         v0, v1 = p0 - base, p1 - base
         x0, y0 = (v0 * ei).sum(1), (v0 * ej).sum(1)
         x1, y1 = (v1 * ei).sum(1), (v1 * ej).sum(1)
         r0, r1 = np.hypot(x0, y0), np.hypot(x1, y1)
         th0, th1 = np.arctan2(y0, x0), np.arctan2(y1, x1)
-        cw = np.array([s.clockwise for s in segs], dtype=bool)
-        turns = np.array([s.turns for s in segs], dtype=float)
         sweep = np.mod(np.where(cw, th0 - th1, th1 - th0), 2 * np.pi)
         sweep = np.where(sweep < 1e-12, 2 * np.pi, sweep) + 2 * np.pi * turns
         dth = np.where(cw, -sweep, sweep)
@@ -127,9 +179,9 @@ class _Segs:
         d = np.where(point[:, None], 0.0, d)
         a = dict(p0=p0, d=d, dd=(d * d).sum(1), R0=R0, RK=RK, RKK=RK @ K, theta=theta, arc=arc,
                  point=point, base=base, ei=ei, ej=ej, en=en, r0=r0, dr=r1 - r0, th0=th0, dth=dth,
-                 dh=dh, line=np.array([s.line for s in segs], dtype=np.int64).reshape(n),
-                 length=np.where(point, 0.0, length), p1=p1)
+                 dh=dh, line=line.reshape(n), length=np.where(point, 0.0, length), p1=p1)
         a["s0"] = np.cumsum(a["length"]) - a["length"]  # path length before each segment, m (shifted by the tracker)
+        a["G"] = _pack(a)
         return cls(a)
 
     @classmethod
@@ -145,16 +197,19 @@ class _Segs:
 class PathTracker:
     """Programmed path of a program (its motion segments, in order) and deviation of poses from it.
 
-    ``items`` is the interpreter's stream (events are skipped), read lazily as the lines asked for
-    grow. Call :meth:`deviation_on_lines` repeatedly with consecutive batches of poses.
+    ``items`` is the interpreter's stream (events are skipped; Moves runs taken as columns), read
+    lazily as the lines asked for grow. Call :meth:`deviation_on_lines` repeatedly with consecutive batches of poses.
     """
 
-    def __init__(self, items: Iterable[Segment | Event], tie_m: float = 1e-4, axis_only: bool = False) -> None:
-        self._items: Iterator[Segment | Event] = iter(items)
+    def __init__(self, items: Iterable[Segment | Event | Moves], tie_m: float = 1e-4, axis_only: bool = False,
+                 compiled: bool = True) -> None:
+        self._items: Iterator[Segment | Event | Moves] = iter(items)
+        self._compiled = compiled  # False: the numpy reference (the tests' oracle for the C kernel)
         self._axis_only = axis_only  # orientation deviation of the tool axis only (free spin)
         self._tie = float(tie_m)
         self._segs: _Segs | None = None
         self._base = 0  # global index of self._segs row 0
+        self._base_then = 0  # the same before the last call's drop
         self._loaded = 0  # global index one past the last loaded segment
         self._done = False
         self._length = 0.0  # path length of the segments loaded so far, m
@@ -164,19 +219,23 @@ class PathTracker:
         """Read segments until ``end`` (global index) are loaded or the program ends."""
         while self._loaded < end and not self._done:
             raw: list[Segment] = []
+            run: Moves | None = None
             for item in self._items:
-                if isinstance(item, Segment):
+                if isinstance(item, Moves):
+                    if len(item):
+                        run = item
+                        break
+                elif isinstance(item, Segment):
                     raw.append(item)
                     if len(raw) >= _LOAD_BATCH:
                         break
             else:
                 self._done = True
-            if raw:
-                new = _Segs.prepare(raw)
+            for new in ([_Segs.prepare(raw)] if raw else []) + ([_Segs.from_moves(run)] if run is not None else []):
                 new.a["s0"] += self._length
                 self._length += float(new.a["length"].sum())
                 self._segs = _Segs.join(self._segs, new)
-                self._loaded += len(raw)
+                self._loaded += len(new)
 
     def _drop_before(self, index: int) -> None:
         """Forget segments before global ``index`` (done in steps, so arrays are not copied often)."""
@@ -191,13 +250,25 @@ class PathTracker:
         point of the segments with source lines in ``[lo_i, hi_i]`` (at least the first segment at
         or after ``lo_i``), and the rotation angle (rad) between R and the programmed orientation
         there. Lines must not decrease from call to call."""
-        loc = self.locate_on_lines(p, R, lo, hi)
-        return loc.position_m, loc.orientation_rad
+        dmin, amin, _, _, _ = self._nearest(p, R, lo, hi)
+        return dmin, amin
 
     def locate_on_lines(self, p: np.ndarray, R: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> "Location":
         """As :meth:`deviation_on_lines`, with where on the path each pose lies (:class:`Location`:
         the segment of least orientation angle among those within ``tie_m`` of the nearest, its
         progress, and the path length up to that point)."""
+        p = np.asarray(p, dtype=float).reshape(-1, 3)
+        dmin, amin, j, u, s = self._nearest(p, R, lo, hi)
+        lines = s.a["line"]
+        return Location(dmin, amin, lines[j], u, self._base_then + j,
+                        s.a["s0"][j] + u * s.a["length"][j], s.a["point"][j], s.a["theta"][j],
+                        s.a["arc"][j] & (np.abs(s.a["dth"][j]) > 2 * np.pi + 1e-9), s.a["length"][j],
+                        np.linalg.norm(p - s.a["p1"][j], axis=1))
+
+    def _nearest(self, p: np.ndarray, R: np.ndarray, lo: np.ndarray,
+                 hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, "_Segs"]:
+        """dmin, amin, the chosen row j of the window s and its progress u, and s (the window
+        before the rows that are no longer needed are dropped; its row 0 is ``_base_then``)."""
         p = np.asarray(p, dtype=float).reshape(-1, 3)
         R = np.asarray(R, dtype=float).reshape(-1, 3, 3)
         lo, hi = np.asarray(lo, dtype=np.int64), np.asarray(hi, dtype=np.int64)
@@ -212,6 +283,23 @@ class PathTracker:
         last = np.maximum(np.searchsorted(lines, hi, "right"), first + 1)  # at least one candidate
         first = np.minimum(first, len(lines) - 1)
         last = np.minimum(last, len(lines))
+        if self._compiled:
+            P, Rc = np.ascontiguousarray(p), np.ascontiguousarray(R)
+            m = len(P)
+            dmin, amin, u = np.empty(m), np.empty(m), np.empty(m)
+            j = np.empty(m, dtype=np.int64)
+            _locate(s.a["G"], len(s), P, Rc, m, np.ascontiguousarray(first, dtype=np.int64),
+                    np.ascontiguousarray(last, dtype=np.int64), self._tie, _ANGLE_TIE, int(self._axis_only),
+                    dmin, amin, j, u)
+        else:
+            dmin, amin, j, u = self._reference(s, p, R, first, last)
+        self._base_then = self._base
+        self._drop_before(self._base + int(first.min()))
+        return dmin, amin, j, u, s
+
+    def _reference(self, s: _Segs, p: np.ndarray, R: np.ndarray, first: np.ndarray,
+                   last: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The numpy reference of the compiled kernel: per pose dmin, amin, the chosen row, its u."""
         count = last - first
         starts = np.cumsum(count) - count
         pose = np.repeat(np.arange(len(p)), count)
@@ -227,16 +315,11 @@ class PathTracker:
         key = np.where(tied <= amin[pose] + _ANGLE_TIE, dist, np.inf)
         kmin = np.minimum.reduceat(key, starts)
         choice = np.maximum.reduceat(np.where(key <= kmin[pose] + _ANGLE_TIE, np.arange(len(key)), -1), starts)
-        j = seg[choice]
-        out = Location(dmin, amin, lines[j], u[choice], self._base + j,
-                       s.a["s0"][j] + u[choice] * s.a["length"][j], s.a["point"][j], s.a["theta"][j],
-                       s.a["arc"][j] & (np.abs(s.a["dth"][j]) > 2 * np.pi + 1e-9), s.a["length"][j],
-                       np.linalg.norm(p - s.a["p1"][j], axis=1))
-        self._drop_before(self._base + int(first.min()))
-        return out
+        return dmin, amin, seg[choice], u[choice]
+
 
 # --------------------------------------------------------------------------------------------
-# geometry, vectorised over (poses, segments)
+# geometry, vectorised over (poses, segments): the numpy reference of redundpost/native/pathdist.c
 
 
 def _pair_distances(s: _Segs, j: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
