@@ -36,6 +36,9 @@ from redundpost.errors import MachineError
 from redundpost.machine.model import Machine
 from redundpost.program import Event
 
+RUN_ROWS = 4096
+"""Most blocks in one :class:`JointRun` a reader yields."""
+
 DECIMALS = {"prismatic": 4, "revolute": 5}
 """Decimals written per axis kind: mm to 0.1 um, deg to 1e-5 deg."""
 
@@ -55,6 +58,46 @@ class JointBlock:
     kind: Literal["G0", "G1"]
     values: np.ndarray
     time_s: float | None
+
+
+@dataclass(frozen=True, eq=False)
+class JointRun:
+    """Consecutive motion blocks as columns (k rows), standing for exactly the :class:`JointBlock`
+    objects :meth:`blocks` yields, in order: ``line``, ``number`` (k,) int64, ``rapid`` (k,) bool
+    (G0, else G1), ``values`` (k, n_axes) float64, ``time_s`` (k,) s (NaN for G0)."""
+
+    line: np.ndarray
+    number: np.ndarray
+    rapid: np.ndarray
+    values: np.ndarray
+    time_s: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.line)
+
+    def __getitem__(self, rows: slice) -> "JointRun":
+        return JointRun(self.line[rows], self.number[rows], self.rapid[rows], self.values[rows], self.time_s[rows])
+
+    def blocks(self) -> Iterator[JointBlock]:
+        for k in range(len(self)):
+            t = float(self.time_s[k])
+            yield JointBlock(int(self.line[k]), int(self.number[k]), "G0" if self.rapid[k] else "G1",
+                             self.values[k].copy(), None if math.isnan(t) else t)
+
+    @classmethod
+    def of(cls, blocks: list[JointBlock], n_axes: int) -> "JointRun":
+        """The run of ``blocks`` (JointBlock objects)."""
+        return cls(np.array([b.line for b in blocks], dtype=np.int64),
+                   np.array([b.number for b in blocks], dtype=np.int64),
+                   np.array([b.kind == "G0" for b in blocks], dtype=bool),
+                   np.array([b.values for b in blocks], dtype=float).reshape(len(blocks), n_axes),
+                   np.array([np.nan if b.time_s is None else b.time_s for b in blocks], dtype=float))
+
+    @classmethod
+    def join(cls, runs: list["JointRun"]) -> "JointRun":
+        if len(runs) == 1:
+            return runs[0]
+        return cls(*(np.concatenate([getattr(r, f) for r in runs]) for f in ("line", "number", "rapid", "values", "time_s")))
 
 
 @dataclass(frozen=True, slots=True)
@@ -244,6 +287,24 @@ class Dialect(ABC):
     def read_blocks(self, path: str | Path, m: Machine) -> Iterator[JointBlock]:
         """The motion blocks only."""
         return (b for b in self.read_items(path, m) if isinstance(b, JointBlock))
+
+    def read_runs(self, path: str | Path, m: Machine) -> Iterator["JointRun | PassThrough"]:
+        """As :meth:`read_items` with the motion blocks as :class:`JointRun` columns (the same
+        blocks, values and errors; a dialect with a compiled reader of its own lines overrides
+        this, the default groups :meth:`read_items`)."""
+        run: list[JointBlock] = []
+        for item in self.read_items(path, m):
+            if isinstance(item, JointBlock):
+                run.append(item)
+                if len(run) < RUN_ROWS:
+                    continue
+            if run:
+                yield JointRun.of(run, len(m.axes))
+                run = []
+            if isinstance(item, PassThrough):
+                yield item
+        if run:
+            yield JointRun.of(run, len(m.axes))
 
     @abstractmethod
     def read_header(self, path: str | Path) -> dict[str, str]:

@@ -55,8 +55,8 @@ from typing import TextIO
 
 import numpy as np
 
-from redundpost.dialects.base import (DECIMALS, BlockWriter, Dialect, Feed, JointBlock, MotionLines, PassThrough,
-                                     ProgramInfo, axis_fields, header_comments, round_written)
+from redundpost.dialects.base import (DECIMALS, BlockWriter, Dialect, Feed, JointBlock, JointRun, MotionLines,
+                                     PassThrough, ProgramInfo, axis_fields, header_comments, round_written)
 from redundpost.dialects.rs274_named import event_lines, read_header_fields
 from redundpost.errors import GcodeError, MachineError
 from redundpost.files import PendingFile
@@ -212,36 +212,73 @@ class LinuxCnc(Dialect):
     def read_items(self, path: str | Path, m: Machine) -> Iterator[JointBlock | PassThrough]:
         return read_linuxcnc_lines(read_lines(path), letters_for(m), str(path))
 
+    def read_runs(self, path: str | Path, m: Machine) -> Iterator[JointRun | PassThrough]:
+        return read_linuxcnc_runs(path, letters_for(m))
+
 
 def read_linuxcnc_lines(lines, letters: str, file: str = "<input>") -> Iterator[JointBlock | PassThrough]:
     """Blocks and pass-through words of a linuxcnc-dialect program (module docstring), checked."""
-    order = {c: k for k, c in enumerate(letters)}
-    modes_seen = False
-    ended_at = 0
-    count = 0
+    rules = _Rules(letters, file)
     number = 0
     for number, raw in enumerate(lines, start=1):
-        text = raw.rstrip("\r\n")
-        if ended_at:
-            raise GcodeError(f"text after the program end (M30/M2 on line {ended_at})", file, number, 1)
+        item = rules.line(raw.rstrip("\r\n"), number)
+        if item is not None:
+            yield item
+    rules.finish(number)
+
+
+def read_linuxcnc_runs(path: str | Path, letters: str) -> Iterator[JointRun | PassThrough]:
+    """As :func:`read_linuxcnc_lines` over a file, the motion blocks as :class:`JointRun` columns,
+    the emitter's motion lines through the compiled reader (:mod:`redundpost.dialects.fastread`)."""
+    from redundpost.dialects import fastread
+
+    return fastread.read_runs(path, list(letters), fastread.STYLE_LETTERS, _Rules(letters, str(path)))
+
+
+class _Rules:
+    """The program-level rules (module docstring), line by line."""
+
+    def __init__(self, letters: str, file: str) -> None:
+        self.order = {c: k for k, c in enumerate(letters)}
+        self.file = file
+        self.modes_seen = False
+        self.ended_at = 0
+        self.count = 0
+
+    def fast_ok(self) -> bool:
+        return self.modes_seen and not self.ended_at
+
+    def run(self, run: JointRun) -> JointRun:
+        """Block numbers (the ordinals) for a run of motion blocks read by the compiled path."""
+        number = np.arange(self.count + 1, self.count + 1 + len(run), dtype=np.int64)
+        self.count += len(run)
+        return JointRun(run.line, number, run.rapid, run.values, run.time_s)
+
+    def finish(self, number: int) -> None:
+        if not self.ended_at:
+            raise GcodeError("program end M30/M2 missing", self.file, number + 1, 1)
+
+    def line(self, text: str, number: int) -> JointBlock | PassThrough | None:
+        file = self.file
+        if self.ended_at:
+            raise GcodeError(f"text after the program end (M30/M2 on line {self.ended_at})", file, number, 1)
         if not text.strip(" \t"):
             raise GcodeError("blank line", file, number, 1)
         words = _words(text, number, file)
         codes = [(w.upper(), v, col) for w, v, col in words if w != "("]
         if not codes:
-            continue  # comments only
+            return None  # comments only
         first = codes[0]
         if first[0] == "G" and first[1] in ("0", "1", "00", "01"):
-            if not modes_seen:
+            if not self.modes_seen:
                 raise GcodeError("motion block before the mode line 'G17 G21 G90 G93 G64 P...'", file, number, 1)
-            count += 1
-            yield _motion(codes, order, number, count, file, len(text))
-            continue
+            self.count += 1
+            return _motion(codes, self.order, number, self.count, file, len(text))
         gwords = [c for c in codes if c[0] in "GP"]
-        if gwords and modes_seen:
+        if gwords and self.modes_seen:
             names = [f"{c}{_norm(v)}" for c, v, _ in codes if c == "G"]
             if names == ["G61"] and len(codes) == 1 or names == ["G64"] and [c for c, _, _ in codes] in (["G"], ["G", "P"]):
-                continue  # path control: exact stop before a planned stop, blending again after it
+                return None  # path control: exact stop before a planned stop, blending again after it
             raise GcodeError("outside motion blocks only 'G61' or 'G64 P<tol>' lines may follow the mode line",
                              file, number, gwords[0][2])
         if gwords:
@@ -252,22 +289,20 @@ def read_linuxcnc_lines(lines, letters: str, file: str = "<input>") -> Iterator[
                 raise GcodeError("the mode line must be 'G17 G21 G90 G93' with 'G64 P<tol>' or 'G61', alone"
                                  + (f" (missing {' '.join(missing)})" if missing else ""), file, number,
                                  gwords[0][2])
-            modes_seen = True
-            continue
+            self.modes_seen = True
+            return None
         bad = [c for c in codes if c[0] not in "MST"]
         if bad:
             raise GcodeError(f"unexpected word {bad[0][0]}{bad[0][1]} (outside motion blocks only M S T words "
                              "and comments)", file, number, bad[0][2])
-        if not modes_seen:
+        if not self.modes_seen:
             raise GcodeError("only comments may come before the mode line", file, number, codes[0][2])
         ends = [c for c in codes if c[0] == "M" and _norm(c[1]) in ("2", "30")]
         if ends:
             if len(codes) != 1:
                 raise GcodeError("program end M30/M2 must stand alone on its line", file, number, ends[0][2])
-            ended_at = number
-        yield PassThrough(number, tuple(f"{c}{v}" for c, v, _ in codes))
-    if not ended_at:
-        raise GcodeError("program end M30/M2 missing", file, number + 1, 1)
+            self.ended_at = number
+        return PassThrough(number, tuple(f"{c}{v}" for c, v, _ in codes))
 
 
 def _words(text: str, line: int, file: str) -> list[tuple[str, str, int]]:

@@ -46,8 +46,8 @@ from lark import Lark, Tree
 from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedToken
 
 from redundpost.cachedir import lark_cache_file
-from redundpost.dialects.base import (DECIMALS, BlockWriter, Dialect, Feed, Int, JointBlock, MotionLines,
-                                     PassThrough, ProgramInfo, axis_fields, header_comments, round_written)
+from redundpost.dialects.base import (DECIMALS, BlockWriter, Dialect, Feed, Int, JointBlock, JointRun,
+                                     MotionLines, PassThrough, ProgramInfo, axis_fields, header_comments, round_written)
 from redundpost.errors import GcodeError
 from redundpost.inputs.rs274.parser import read_lines
 from redundpost.machine.model import Machine
@@ -158,6 +158,9 @@ class Rs274Named(Dialect):
     def read_items(self, path: str | Path, m: Machine) -> Iterator[JointBlock | PassThrough]:
         return read_joint_items(path, [a.name for a in m.axes])
 
+    def read_runs(self, path: str | Path, m: Machine) -> Iterator[JointRun | PassThrough]:
+        return read_joint_runs(path, [a.name for a in m.axes])
+
     def read_header(self, path: str | Path) -> dict[str, str]:
         return read_header(path)
 
@@ -205,52 +208,91 @@ def read_joint_lines(lines: Iterator[str] | Sequence[str], axis_names: Sequence[
 def _read_items(lines: Iterator[str] | Sequence[str], axis_names: Sequence[str],
                 file: str = "<input>") -> Iterator[JointBlock | PassThrough]:
     """Blocks and pass-through words over lines, checking the program-level rules."""
-    order = {name: k for k, name in enumerate(axis_names)}
-    if len(order) != len(axis_names):
-        raise ValueError(f"axis names must be distinct: {list(axis_names)}")
-    modes_seen = False
-    ended_at = 0
-    last_number: int | None = None
+    rules = _Rules(axis_names, file)
     number = 0
     for number, raw in enumerate(lines, start=1):
-        text = raw.rstrip("\r\n")
-        if ended_at:
-            raise GcodeError(f"text after the program end (M30/M2 on line {ended_at})", file, number, 1)
+        item = rules.line(raw.rstrip("\r\n"), number)
+        if item is not None:
+            yield item
+    rules.finish(number)
+
+
+def read_joint_runs(path: str | Path, axis_names: Sequence[str]) -> Iterator[JointRun | PassThrough]:
+    """As :func:`read_joint_items`, the motion blocks as :class:`JointRun` columns, the emitter's
+    motion lines through the compiled reader (:mod:`redundpost.dialects.fastread`)."""
+    from redundpost.dialects import fastread
+
+    return fastread.read_runs(path, axis_names, fastread.STYLE_NAMED, _Rules(axis_names, str(path)))
+
+
+class _Rules:
+    """The program-level rules (module docstring), line by line."""
+
+    def __init__(self, axis_names: Sequence[str], file: str) -> None:
+        self.order = {name: k for k, name in enumerate(axis_names)}
+        if len(self.order) != len(axis_names):
+            raise ValueError(f"axis names must be distinct: {list(axis_names)}")
+        self.file = file
+        self.modes_seen = False
+        self.ended_at = 0
+        self.last_number: int | None = None
+
+    def fast_ok(self) -> bool:
+        return self.modes_seen and not self.ended_at
+
+    def run(self, run: JointRun) -> JointRun:
+        """N increasing over a run of motion blocks read by the compiled path."""
+        numbers = run.number
+        prev = np.concatenate([[numbers[0] - 1 if self.last_number is None else self.last_number], numbers[:-1]])
+        bad = np.flatnonzero(numbers <= prev)
+        if len(bad):
+            k = int(bad[0])
+            raise GcodeError(f"N{int(numbers[k])} does not increase (previous N{int(prev[k])})",
+                             self.file, int(run.line[k]), 1)
+        self.last_number = int(numbers[-1])
+        return run
+
+    def finish(self, number: int) -> None:
+        if not self.ended_at:
+            raise GcodeError("program end M30/M2 missing", self.file, number + 1, 1)
+
+    def line(self, text: str, number: int) -> JointBlock | PassThrough | None:
+        file = self.file
+        if self.ended_at:
+            raise GcodeError(f"text after the program end (M30/M2 on line {self.ended_at})", file, number, 1)
         if not text.strip(" \t"):
             raise GcodeError("blank line", file, number, 1)
         parts = _fast_motion(text)
         tree = None if parts is not None else _parse(text, number, file)
         if parts is not None or tree.data == "motion":
-            if not modes_seen:
+            if not self.modes_seen:
                 raise GcodeError("motion block before the 'G90 G93' line", file, number, 1)
-            block = _motion(parts if parts is not None else _parts(tree), text, order, number, file)
-            if last_number is not None and block.number <= last_number:
-                raise GcodeError(f"N{block.number} does not increase (previous N{last_number})",
+            block = _motion(parts if parts is not None else _parts(tree), text, self.order, number, file)
+            if self.last_number is not None and block.number <= self.last_number:
+                raise GcodeError(f"N{block.number} does not increase (previous N{self.last_number})",
                                  file, number, 1)
-            last_number = block.number
-            yield block
-            continue
+            self.last_number = block.number
+            return block
         words = [t for t in tree.children if t.type == "WORD"]
         gwords = [t for t in words if t.value[0] == "G"]
         if gwords:
             if [w.value for w in words] != ["G90", "G93"]:
                 raise GcodeError("the only G words allowed outside motion blocks are 'G90 G93' "
                                  "alone on their line", file, number, gwords[0].column)
-            if modes_seen:
+            if self.modes_seen:
                 raise GcodeError("a second 'G90 G93' line", file, number, gwords[0].column)
-            modes_seen = True
-            continue
+            self.modes_seen = True
+            return None
         ends = [t for t in words if t.value in ("M30", "M2", "M02")]
         if ends:
             if len(words) != 1:
                 raise GcodeError("program end M30/M2 must stand alone on its line", file, number, ends[0].column)
-            ended_at = number
-        elif words and not modes_seen:
+            self.ended_at = number
+        elif words and not self.modes_seen:
             raise GcodeError("only comments may come before the 'G90 G93' line", file, number, words[0].column)
         if words:
-            yield PassThrough(number, tuple(w.value for w in words))
-    if not ended_at:
-        raise GcodeError("program end M30/M2 missing", file, number + 1, 1)
+            return PassThrough(number, tuple(w.value for w in words))
+        return None
 
 
 def _parse(text: str, line: int, file: str) -> Tree:

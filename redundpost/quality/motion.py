@@ -42,10 +42,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from redundpost import native
 from redundpost.path.tracker import Location
-from redundpost.rotations import orientation_angle
 
 _WINDOW = 16  # plan samples compared per block at most
+
+_plan_window = native.function("rp_plan_window", None, native.F64, native.F64, native.F64, native.F64, native.INT,
+                               native.I64, native.I64, native.DOUBLE, native.DOUBLE, native.INT, native.U8,
+                               native.F64)
+"""_plan_window(pp, Rp, p, R, m, i0, i1, tol_m, tol_rad, axis_only, ok, best): per block whether a
+plan pose of its window is within the tolerances, and the least distance (native/verifycheck.c)."""
 
 
 @dataclass
@@ -236,8 +242,8 @@ class PlanTiming:
             if self._first is None:
                 self._first = float(chunk.t[0])
             self._t = np.concatenate([self._t, chunk.t - self._first])
-            self._p = np.concatenate([self._p, chunk.p])
-            self._R = np.concatenate([self._R, chunk.R])
+            self._p = np.ascontiguousarray(np.concatenate([self._p, chunk.p]), dtype=float)
+            self._R = np.ascontiguousarray(np.concatenate([self._R, chunk.R]), dtype=float)
             self.planned_end = float(self._t[-1])
 
     def feed(self, T: np.ndarray, tau: np.ndarray, p: np.ndarray, R: np.ndarray, lines: np.ndarray) -> None:
@@ -258,16 +264,12 @@ class PlanTiming:
         i1 = np.searchsorted(t, T + tau, "right")
         i0 = np.minimum(np.maximum(i0, near - _WINDOW // 2), near)
         i1 = np.maximum(np.minimum(i1, near + _WINDOW // 2 + 1), near + 1)
-        count = i1 - i0
-        starts = np.cumsum(count) - count
-        pose = np.repeat(np.arange(len(T)), count)
-        idx = i0[pose] + np.arange(len(pose)) - starts[pose]
-        dpos = np.linalg.norm(self._p[idx] - p[pose], axis=1)
-        drot = orientation_angle(np.swapaxes(self._R[idx], 1, 2) @ R[pose], self.axis_only)
-        good = (dpos <= self.tol_m) & (drot <= self.tol_rad)
-        ok = np.logical_or.reduceat(good, starts)
+        ok8, best = np.empty(len(T), np.uint8), np.empty(len(T))
+        _plan_window(self._p, self._R, np.ascontiguousarray(p, dtype=float), np.ascontiguousarray(R, dtype=float),
+                     len(T), np.ascontiguousarray(i0, dtype=np.int64), np.ascontiguousarray(i1, dtype=np.int64),
+                     self.tol_m, self.tol_rad, int(self.axis_only), ok8, best)
+        ok = ok8.astype(bool)
         dnear = np.linalg.norm(self._p[near] - p, axis=1)
-        best = np.minimum.reduceat(dpos, starts)
 
         def text(k: int) -> str:
             return (f"at t = {T[k]:.6g} s the axes put the tool {1000 * best[k]:.4g} mm from the planned "
@@ -277,7 +279,7 @@ class PlanTiming:
         self.finding.note(~ok, lines, best * 1000.0, text)
         keep = max(0, int(i0.min()) - 1)
         if keep > 4096:
-            self._t, self._p, self._R = self._t[keep:], self._p[keep:], self._R[keep:]
+            self._t, self._p, self._R = self._t[keep:], self._p[keep:].copy(), self._R[keep:].copy()
 
     def finish(self) -> None:
         """Read the rest of the plan (its end time is the planned duration)."""

@@ -60,9 +60,9 @@ from pathlib import Path
 
 import numpy as np
 
-from redundpost.program import Event, Segment
-from redundpost import dialects
-from redundpost.dialects.base import DECIMALS, Dialect, JointBlock, PassThrough, parse_ipo, parse_time_law
+from redundpost.program import Event, Moves, Segment, expand
+from redundpost import dialects, native
+from redundpost.dialects.base import DECIMALS, Dialect, JointRun, PassThrough, parse_ipo, parse_time_law
 from redundpost.solver.chain import compiled_fk
 from redundpost.machine.model import Machine
 from redundpost.path.tracker import Location, PathTracker
@@ -71,10 +71,16 @@ from redundpost.quality.status import StatusTable, TcpSteps, line_durations
 from redundpost.quality.trace import Recording
 from redundpost.quality.verdict import Verdict
 from redundpost.path.joint_path import expand_joint_moves
-from redundpost.pipeline import InputOptions, read_program, sample_file
+from redundpost.pipeline import InputOptions, read_program, sample, sample_file
 from redundpost.rotations import abc_to_matrix, orientation_angle
 
 _CHUNK = 4096  # blocks per FK + deviation pass
+SHARED_MAX_BYTES = 1 << 20  # sources smaller than this are read once for all the checks
+
+_first_match = native.function("rp_first_match", native.INT, native.F64, native.F64, native.INT, native.INT,
+                               native.F64, native.F64, native.DOUBLE, native.DOUBLE, native.INT)
+"""_first_match(p, R, i, n, q, Q, tol_m, tol_rad, axis_only) -> the first block k >= i within the
+tolerances of the pose (q, Q), else -1 (redundpost/native/verifycheck.c)."""
 F_HALF_DIGIT = 0.5e-4  # 1/min: F is written with at least 4 decimals
 TIME_REL_FLOOR = 1e-6  # smallest allowed relative difference of program time and planned time
 _EPS = float(np.finfo(float).eps)
@@ -241,11 +247,11 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     prismatic = np.array([a.kind == "prismatic" for a in sorted(machine.axes, key=lambda a: a.q_index)])
     # a free-spin program (its header says orientation error axis) is checked on position + tool axis
     axis_only = "orientation error axis" in header.get("mode", "")
-    tracker = PathTracker(expand_joint_moves(read_program(source_path, warn, machine, inputs), compiled_fk(machine).fk_batch,
-                                             prismatic), axis_only=axis_only)
-    coverage = _Coverage(read_program(source_path, None, machine, inputs), tol_mm * 1e-3, math.radians(tol_deg),
-                         axis_only)
-    events = _Events(read_program(source_path, None, machine, inputs))
+    source = _source(source_path, warn, machine, inputs)
+    tracker = PathTracker(expand_joint_moves(source(True), compiled_fk(machine).fk_batch, prismatic),
+                          axis_only=axis_only)
+    coverage = _Coverage(expand(source(False)), tol_mm * 1e-3, math.radians(tol_deg), axis_only)
+    events = _Events(source(False))
     timer = _Timer()
     limits = _axis_limits(machine)
     progress = ProgressCheck(tol_mm * 1e-3, math.radians(tol_deg))
@@ -265,28 +271,28 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
                                              spin_start=math.radians(float(spun.group(1))) if spun else None,
                                              exact_tol_mm=float(exact.group(1)) if exact else None)
         caps = feed_plan(source_path, machine, settings, inputs, ipo_used).caps
-    plan = PlanTiming(sample_file(source_path, machine, ipo_s, opts=inputs, caps=caps), ipo_used, tol_mm * 1e-3,
+    plan = PlanTiming(sample(source(False), machine, ipo_s, caps=caps), ipo_used, tol_mm * 1e-3,
                       math.radians(tol_deg), axis_only)
     clock = dict(T=0.0, bound=0.0, n=0)
     tcp_steps = TcpSteps(0.1 * tol_mm * 1e-3, 0.1 * math.radians(tol_deg), axis_only)
     worst = dict(pos=-1.0, pos_line=0, pos_src=0, ori=-1.0, ori_line=0, ori_src=0)
     counts = dict(blocks=0, mid=0, pos_over=0, ori_over=0)
-    prev: JointBlock | None = None
+    prev: tuple[np.ndarray, int] | None = None  # the last block before the chunk: values, line
     prev_lo: int | None = None  # lo line of the previous chunk's last block
-    for chunk in _chunks(dialect.read_items(joint_path, machine), events):
+    for chunk in _chunks(dialect.read_runs(joint_path, machine), events):
         timer.add(chunk)
         dt, dt_err = _block_times(chunk)
-        block_lines = np.array([b.line for b in chunk], dtype=np.int64)
-        limits.feed(np.stack([b.values for b in chunk]), dt, dt_err, block_lines)
-        values, lines = poses_in_path_order(np.stack([b.values for b in chunk]), [b.line for b in chunk],
-                                            None if prev is None else (prev.values, prev.line))
+        block_lines = chunk.line
+        limits.feed(chunk.values, dt, dt_err, block_lines)
+        values, lines = poses_in_path_order(chunk.values, block_lines, prev)
         counts["blocks"] += len(chunk)
         counts["mid"] += len(values) - len(chunk)
         first_block = 0 if prev is None else 1  # values: [mid,] b0, mid, b1, ...
-        prev = chunk[-1]
+        prev = (chunk.values[-1], int(block_lines[-1]))
         q = machine.from_output(values)
         p, R = compiled_fk(machine).fk_batch(q)
-        b_lo, b_hi = coverage.feed(p[first_block::2], R[first_block::2], [b.line for b in chunk])
+        p_blocks, R_blocks = np.ascontiguousarray(p[first_block::2]), np.ascontiguousarray(R[first_block::2])
+        b_lo, b_hi = coverage.feed(p_blocks, R_blocks, block_lines)
         # per pose the segments it lies between: a block those of its own move, a midpoint from
         # the start of the move before it to the end of the move after it
         lo = np.repeat(np.concatenate([[b_lo[0] if prev_lo is None else prev_lo], b_lo[:-1]]), 2)
@@ -343,6 +349,52 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
                         speed_ratio_max=limits.max_ratio)
 
 
+def _source(path: str | Path, warn: Callable[[str], None] | None, machine: Machine,
+            inputs: InputOptions | None) -> Callable[[bool], Iterator[Segment | Event | Moves]]:
+    """``source(first)``: an iterator over the source's items for one check (``first``: the one
+    whose read warns). A source under :data:`SHARED_MAX_BYTES` is read once, lazily, as the first
+    check asks for each item, and its items kept for the others (the checks move along the source
+    together; an error surfaces where the first of them reaches it, as with one read each); a
+    larger one is read by each check on its own, so memory stays flat in program length."""
+    try:
+        shared = Path(path).stat().st_size < SHARED_MAX_BYTES
+    except OSError:
+        shared = False  # the reader says why it cannot be read
+    if not shared:
+        return lambda first: read_program(path, warn if first else None, machine, inputs, runs=True)
+    items = _Shared(read_program(path, warn, machine, inputs, runs=True))
+    return lambda first: iter(items)
+
+
+class _Shared:
+    """The items of one iterator, read on demand and kept, for any number of readers."""
+
+    def __init__(self, items: Iterator) -> None:
+        self._source = iter(items)
+        self._items: list = []
+        self._error: BaseException | None = None
+        self._done = False
+
+    def __iter__(self) -> Iterator:
+        i = 0
+        while True:
+            if i < len(self._items):
+                yield self._items[i]
+                i += 1
+                continue
+            if self._error is not None:
+                raise self._error
+            if self._done:
+                return
+            try:
+                self._items.append(next(self._source))
+            except StopIteration:
+                self._done = True
+            except BaseException as err:  # every reader that gets this far meets the same error
+                self._error = err
+                raise
+
+
 def _axis_limits(machine: Machine) -> AxisLimitCheck:
     """Speed (and, where the machine has them, acceleration) limits of the output axes in output
     units (the machine's ``max_speed``, ``max_acceleration``); the rounding of a written value from
@@ -354,10 +406,10 @@ def _axis_limits(machine: Machine) -> AxisLimitCheck:
                           np.array([0.5 * 10.0 ** -DECIMALS[a.kind] for a in axes]), max_acc)
 
 
-def _block_times(chunk: list[JointBlock]) -> tuple[np.ndarray, np.ndarray]:
+def _block_times(chunk: JointRun) -> tuple[np.ndarray, np.ndarray]:
     """Block times (s; nan for a block without time, the start rapid) and their rounding bounds
     (s) from the F rounding (module docstring, timing)."""
-    dt = np.array([np.nan if b.time_s is None else b.time_s for b in chunk], dtype=float)
+    dt = chunk.time_s
     f = 60.0 / np.where(np.isfinite(dt), dt, 1.0)
     h = F_HALF_DIGIT
     err = np.where(np.isfinite(dt), 60.0 * h / (f * np.maximum(f - h, h)), 0.0)
@@ -398,8 +450,8 @@ class _Timer:
         self.bound_s = 0.0
         self.n = 0
 
-    def add(self, chunk: list[JointBlock]) -> None:
-        times = np.array([b.time_s for b in chunk if b.time_s is not None], dtype=float)
+    def add(self, chunk: JointRun) -> None:
+        times = chunk.time_s[~np.isnan(chunk.time_s)]
         if not len(times):
             return
         f = 60.0 / times  # the written F (to float rounding)
@@ -414,7 +466,7 @@ class _Coverage:
 
     def __init__(self, items: Iterator[Segment | Event], tol_m: float, tol_rad: float,
                  axis_only: bool = False) -> None:
-        self.ends = ((s.line, np.array(s.end[:3], dtype=float), abc_to_matrix(*s.end[3:]))
+        self.ends = ((s.line, np.array(s.end[:3], dtype=float), np.ascontiguousarray(abc_to_matrix(*s.end[3:])))
                      for s in items if isinstance(s, Segment))
         self.axis_only = axis_only
         self.tol_m, self.tol_rad = tol_m, tol_rad
@@ -471,15 +523,10 @@ class _Coverage:
 
     def _first_match(self, p: np.ndarray, R: np.ndarray, i: int,
                      end: tuple[int, np.ndarray, np.ndarray]) -> int | None:
-        """Index of the first block at or after i within tolerance of ``end`` (growing windows)."""
-        width = 16
-        while i < len(p):
-            stop = min(len(p), i + width)
-            ok = self._match(p[i:stop], R[i:stop], end)
-            if ok.any():
-                return i + int(np.argmax(ok))
-            i, width = stop, width * 4
-        return None
+        """Index of the first block at or after i within tolerance of ``end`` (one compiled scan,
+        the test of :meth:`_match`)."""
+        k = int(_first_match(p, R, i, len(p), end[1], end[2], self.tol_m, self.tol_rad, int(self.axis_only)))
+        return None if k < 0 else k
 
     def finish(self) -> None:
         """Count the ends never reached (keeping only the first and the last)."""
@@ -553,19 +600,26 @@ class _Events:
             pass
 
 
-def _chunks(items: Iterator[JointBlock | PassThrough], events: _Events) -> Iterator[list[JointBlock]]:
-    """Motion blocks in chunks of _CHUNK; pass-through words go to ``events`` as they come."""
-    chunk: list[JointBlock] = []
-    for b in items:
-        if isinstance(b, PassThrough):
-            events.feed(b)
+def _chunks(items: Iterator[JointRun | PassThrough], events: _Events) -> Iterator[JointRun]:
+    """Motion blocks in chunks of exactly _CHUNK (the last one shorter; the sums of block times
+    are summed chunk by chunk, so the chunks do not depend on how the reader cut its runs);
+    pass-through words go to ``events`` as they come."""
+    held: list[JointRun] = []
+    count = 0
+    for item in items:
+        if isinstance(item, PassThrough):
+            events.feed(item)
             continue
-        chunk.append(b)
-        if len(chunk) >= _CHUNK:
-            yield chunk
-            chunk = []
-    if chunk:
-        yield chunk
+        while len(item):
+            take = item[:_CHUNK - count]
+            held.append(take)
+            count += len(take)
+            item = item[len(take):]
+            if count == _CHUNK:
+                yield JointRun.join(held)
+                held, count = [], 0
+    if held:
+        yield JointRun.join(held)
 
 
 def poses_in_path_order(values: np.ndarray, lines: np.ndarray,

@@ -1,0 +1,56 @@
+/* verify's per-block pose comparisons (redundpost/quality/verify.py _Coverage, redundpost/quality/
+ * motion.py PlanTiming): position distance |p_a - p_b| and the orientation angle of R_a^T R_b
+ * (rotation angle atan2(|vee(M - M^T)| / 2, (tr M - 1) / 2), or with axis_only the tool-axis angle
+ * atan2(hypot(M02, M12), M22): redundpost/rotations.py orientation_angle), against tolerances. */
+#include "rp.h"
+
+static double angle_between(const double *Ra, const double *Rb, int axis_only)
+{
+    double M[9]; /* Ra^T Rb */
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            M[3 * i + j] = Ra[i] * Rb[j] + Ra[3 + i] * Rb[3 + j] + Ra[6 + i] * Rb[6 + j];
+    if (axis_only)
+        return atan2(hypot(M[2], M[5]), M[8]);
+    double v0 = M[7] - M[5], v1 = M[2] - M[6], v2 = M[3] - M[1];
+    return atan2(0.5 * sqrt(v0 * v0 + v1 * v1 + v2 * v2), 0.5 * ((M[0] + M[4] + M[8]) - 1.0));
+}
+
+static double distance(const double *a, const double *b)
+{
+    double d0 = a[0] - b[0], d1 = a[1] - b[1], d2 = a[2] - b[2];
+    return sqrt(d0 * d0 + d1 * d1 + d2 * d2);
+}
+
+/* The first block k in [i, n) (p (n,3) m, R (n,3,3)) within tol_m of position q and tol_rad of
+ * orientation Q (the angle of R_k^T Q); -1 if none. */
+RP_EXPORT int64_t rp_first_match(const double *p, const double *R, int64_t i, int64_t n, const double *q,
+                                 const double *Q, double tol_m, double tol_rad, int64_t axis_only)
+{
+    for (int64_t k = i; k < n; k++)
+        if (distance(p + 3 * k, q) <= tol_m && angle_between(R + 9 * k, Q, (int)axis_only) <= tol_rad)
+            return k;
+    return -1;
+}
+
+/* For blocks k < m (p (m,3), R (m,3,3)) and their plan windows [i0_k, i1_k) of plan poses
+ * (pp (np,3), Rp (np,3,3)): ok_k = some plan pose is within tol_m and tol_rad (the angle of
+ * Rp^T R_k), best_k = the least distance over the window. */
+RP_EXPORT void rp_plan_window(const double *pp, const double *Rp, const double *p, const double *R, int64_t m,
+                              const int64_t *i0, const int64_t *i1, double tol_m, double tol_rad,
+                              int64_t axis_only, uint8_t *ok, double *best)
+{
+    for (int64_t k = 0; k < m; k++) {
+        double b = INFINITY;
+        int good = 0;
+        for (int64_t j = i0[k]; j < i1[k]; j++) {
+            double d = distance(pp + 3 * j, p + 3 * k);
+            if (j == i0[k] || d < b)
+                b = d;
+            if (!good && d <= tol_m && angle_between(Rp + 9 * j, R + 9 * k, (int)axis_only) <= tol_rad)
+                good = 1;
+        }
+        ok[k] = (uint8_t)good;
+        best[k] = b;
+    }
+}
