@@ -121,9 +121,11 @@ def emit_rows(text: str) -> list[Row]:
 
 def check_rows(text: str) -> list[Row]:
     fk_ratio = number(r"ratio ([\d.]+)", text.split("compiled FK", 1)[1])
+    v_ratio = number(r"ratio ([\d.]+)", text.split("verify ", 1)[1])
     return [("emitted check (wing: FK + path distance)", number(r"emitted check\s+([\d.]+) us/sample", text),
              "us/sample", 1.0, "<=", f"(compiled FK / Pinocchio fk_batch {fk_ratio:.2f})"),
-            ("verify (wing, in process)", number(r"verify\s+([\d.]+) us/sample", text), "us/sample", 1.0, "<=")]
+            ("verify (wing, in process)", number(r"verify\s+([\d.]+) us/sample", text), "us/sample", 1.0, "<=",
+             f"({v_ratio:.2f} x the per-line reader in the same run)")]
 
 
 def e2e_rows(text: str) -> list[Row]:

@@ -22,11 +22,28 @@ static double distance(const double *a, const double *b)
     return sqrt(d0 * d0 + d1 * d1 + d2 * d2);
 }
 
-/* The first block k in [i, n) (p (n,3) m, R (n,3,3)) within tol_m of position q and tol_rad of
- * orientation Q (the angle of R_k^T Q); -1 if none. */
-RP_EXPORT int64_t rp_first_match(const double *p, const double *R, int64_t i, int64_t n, const double *q,
-                                 const double *Q, double tol_m, double tol_rad, int64_t axis_only)
+/* KUKA ABC (rad) -> R = Rz(a) Ry(b) Rx(c) (redundpost/rotations.py abc_to_matrix). */
+static void abc_matrix(const double *abc, double *r)
 {
+    double ca = cos(abc[0]), sa = sin(abc[0]), cb = cos(abc[1]), sb = sin(abc[1]), cc = cos(abc[2]), sc = sin(abc[2]);
+    r[0] = ca * cb;
+    r[1] = ca * sb * sc - sa * cc;
+    r[2] = ca * sb * cc + sa * sc;
+    r[3] = sa * cb;
+    r[4] = sa * sb * sc + ca * cc;
+    r[5] = sa * sb * cc - ca * sc;
+    r[6] = -sb;
+    r[7] = cb * sc;
+    r[8] = cb * cc;
+}
+
+/* The first block k in [i, n) (p (n,3) m, R (n,3,3)) within tol_m of position q and tol_rad of
+ * the orientation of KUKA ABC abc (rad) (the angle of R_k^T Q); -1 if none. */
+RP_EXPORT int64_t rp_first_match(const double *p, const double *R, int64_t i, int64_t n, const double *q,
+                                 const double *abc, double tol_m, double tol_rad, int64_t axis_only)
+{
+    double Q[9];
+    abc_matrix(abc, Q);
     for (int64_t k = i; k < n; k++)
         if (distance(p + 3 * k, q) <= tol_m && angle_between(R + 9 * k, Q, (int)axis_only) <= tol_rad)
             return k;
@@ -53,4 +70,57 @@ RP_EXPORT void rp_plan_window(const double *pp, const double *Rp, const double *
         ok[k] = (uint8_t)good;
         best[k] = b;
     }
+}
+
+/* Axis speeds and accelerations of consecutive blocks (redundpost/quality/motion.py AxisLimitCheck,
+ * the same operations element by element): values (k, n) after the block `prev` (n), block times
+ * dt (k) s (NaN: untimed) with rounding bounds dt_err (k); limits vmax, h (n), amax (n, has_acc).
+ * pv (n), ps (n), pdt: the signed speed, slack and time of the block before (has_pv: there is one).
+ * Out: flags = [some speed over its limit, some acceleration over], ratio_max = the largest
+ * |v| / vmax, v_last, s_last (n) the last block's speed and slack. */
+RP_EXPORT void rp_axis_limits(const double *values, int64_t k, int64_t n, const double *prev, const double *dt,
+                              const double *dt_err, const double *vmax, const double *h, const double *amax,
+                              int64_t has_acc, const double *pv, const double *ps, double pdt, int64_t has_pv,
+                              int64_t *flags, double *ratio_max, double *v_last, double *s_last)
+{
+    double rmax = *ratio_max;
+    int64_t speed_over = 0, acc_over = 0;
+    double vb[64], sb[64], dtb = pdt; /* the block before: speed, slack, time */
+    int tb = has_pv != 0;             /* it exists and is timed */
+    for (int64_t j = 0; j < n; j++) {
+        vb[j] = has_pv ? pv[j] : 0.0;
+        sb[j] = has_pv ? ps[j] : 0.0;
+    }
+    for (int64_t r = 0; r < k; r++) {
+        const double *x = values + r * n, *before = r ? values + (r - 1) * n : prev;
+        int timed = isfinite(dt[r]) && dt[r] > 0.0;
+        double safe = timed ? dt[r] : 1.0;
+        int both = tb && timed;
+        double span = both ? 0.5 * (dt[r] + dtb) : 1.0;
+        for (int64_t j = 0; j < n; j++) {
+            double v = (x[j] - before[j]) / safe;
+            double slack = (vmax[j] * dt_err[r] + 2.0 * h[j]) / safe;
+            if (timed && fabs(v) > vmax[j] + slack)
+                speed_over = 1;
+            double ratio = timed ? fabs(v) / vmax[j] : 0.0;
+            if (ratio > rmax)
+                rmax = ratio;
+            if (has_acc && (r || has_pv)) {
+                double a = (v - vb[j]) / span;
+                if (both && fabs(a) > amax[j] + (slack + sb[j]) / span)
+                    acc_over = 1;
+            }
+            vb[j] = v;
+            sb[j] = slack;
+        }
+        tb = timed;
+        dtb = dt[r];
+    }
+    for (int64_t j = 0; j < n; j++) {
+        v_last[j] = vb[j];
+        s_last[j] = sb[j];
+    }
+    flags[0] = speed_over;
+    flags[1] = acc_over;
+    *ratio_max = rmax;
 }

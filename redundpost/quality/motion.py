@@ -52,6 +52,11 @@ _plan_window = native.function("rp_plan_window", None, native.F64, native.F64, n
                                native.F64)
 """_plan_window(pp, Rp, p, R, m, i0, i1, tol_m, tol_rad, axis_only, ok, best): per block whether a
 plan pose of its window is within the tolerances, and the least distance (native/verifycheck.c)."""
+_axis_limits = native.function("rp_axis_limits", None, native.F64, native.INT, native.INT, native.F64, native.F64,
+                               native.F64, native.F64, native.F64, native.F64, native.INT, native.F64, native.F64,
+                               native.DOUBLE, native.INT, native.I64, native.F64, native.F64, native.F64)
+"""_axis_limits(values, k, n, prev, dt, dt_err, vmax, h, amax, has_acc, prev_v, prev_slack, prev_dt, has_pv,
+flags, ratio_max, v_last, s_last): AxisLimitCheck.feed's arithmetic in one pass (native/verifycheck.c)."""
 
 
 @dataclass
@@ -95,9 +100,9 @@ class AxisLimitCheck:
     def __init__(self, names: Sequence[str], units: Sequence[str], max_speed: np.ndarray,
                  half_digit: np.ndarray, max_acc: np.ndarray | None = None) -> None:
         self.names, self.units = list(names), list(units)
-        self.vmax = np.asarray(max_speed, dtype=float)
-        self.h = np.asarray(half_digit, dtype=float)
-        self.amax = None if max_acc is None else np.asarray(max_acc, dtype=float)
+        self.vmax = np.ascontiguousarray(max_speed, dtype=float)
+        self.h = np.ascontiguousarray(half_digit, dtype=float)
+        self.amax = None if max_acc is None else np.ascontiguousarray(max_acc, dtype=float)
         self.speed = Finding("speed")
         self.acc = Finding("acceleration")
         self._prev: np.ndarray | None = None  # values of the block before the chunk
@@ -116,6 +121,8 @@ class AxisLimitCheck:
             self._prev = values[0]
             values, dt, dt_err, lines = values[1:], dt[1:], dt_err[1:], lines[1:]
         if not len(values):
+            return
+        if self._compiled(values, dt, dt_err):
             return
         before = np.concatenate([self._prev[None], values[:-1]])
         timed = np.isfinite(dt) & (dt > 0)
@@ -138,6 +145,28 @@ class AxisLimitCheck:
         if self.amax is not None:
             self._acceleration(v, dt, slack, timed, lines)
         self._prev = values[-1]
+
+    def _compiled(self, values: np.ndarray, dt: np.ndarray, dt_err: np.ndarray) -> bool:
+        """The chunk through the compiled kernel (the same operations); True where nothing failed,
+        else False and nothing changed: the numpy code then notes the failures with their texts."""
+        k, n = values.shape
+        if n > 64:
+            return False
+        flags, rmax = np.zeros(2, np.int64), np.array([self.max_ratio])
+        v_last, s_last = np.empty(n), np.empty(n)
+        has_acc, has_pv = self.amax is not None, self._prev_v is not None
+        _axis_limits(np.ascontiguousarray(values), k, n, np.ascontiguousarray(self._prev, dtype=float),
+                     np.ascontiguousarray(dt, dtype=float), np.ascontiguousarray(dt_err, dtype=float), self.vmax,
+                     self.h, self.amax if has_acc else self.vmax, int(has_acc),
+                     self._prev_v if has_pv else self.vmax, self._prev_slack if has_pv else self.vmax,
+                     float(self._prev_dt), int(has_pv), flags, rmax, v_last, s_last)
+        if flags.any():
+            return False
+        self.max_ratio = float(rmax[0])
+        if has_acc:
+            self._prev_v, self._prev_dt, self._prev_slack = v_last, float(dt[-1]), s_last
+        self._prev = values[-1]
+        return True
 
     def _acceleration(self, v: np.ndarray, dt: np.ndarray, slack: np.ndarray, timed: np.ndarray,
                       lines: np.ndarray) -> None:
@@ -269,12 +298,13 @@ class PlanTiming:
                      len(T), np.ascontiguousarray(i0, dtype=np.int64), np.ascontiguousarray(i1, dtype=np.int64),
                      self.tol_m, self.tol_rad, int(self.axis_only), ok8, best)
         ok = ok8.astype(bool)
-        dnear = np.linalg.norm(self._p[near] - p, axis=1)
 
         def text(k: int) -> str:
+            diff = self._p[near[k]] - p[k]
+            dnear = np.sqrt(np.sum(diff * diff))  # as norm(..., axis=1) of the row
             return (f"at t = {T[k]:.6g} s the axes put the tool {1000 * best[k]:.4g} mm from the planned "
                     f"pose (nearest within +-{tau[k]:.3g} s; the plan is at t = {t[near[k]]:.6g} s there, "
-                    f"{1000 * dnear[k]:.4g} mm away)")
+                    f"{1000 * dnear:.4g} mm away)")
 
         self.finding.note(~ok, lines, best * 1000.0, text)
         keep = max(0, int(i0.min()) - 1)

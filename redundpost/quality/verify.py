@@ -79,8 +79,8 @@ SHARED_MAX_BYTES = 1 << 20  # sources smaller than this are read once for all th
 
 _first_match = native.function("rp_first_match", native.INT, native.F64, native.F64, native.INT, native.INT,
                                native.F64, native.F64, native.DOUBLE, native.DOUBLE, native.INT)
-"""_first_match(p, R, i, n, q, Q, tol_m, tol_rad, axis_only) -> the first block k >= i within the
-tolerances of the pose (q, Q), else -1 (redundpost/native/verifycheck.c)."""
+"""_first_match(p, R, i, n, q, abc, tol_m, tol_rad, axis_only) -> the first block k >= i within the
+tolerances of the pose (q m, KUKA ABC abc rad), else -1 (redundpost/native/verifycheck.c)."""
 F_HALF_DIGIT = 0.5e-4  # 1/min: F is written with at least 4 decimals
 TIME_REL_FLOOR = 1e-6  # smallest allowed relative difference of program time and planned time
 _EPS = float(np.finfo(float).eps)
@@ -305,7 +305,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         dpos, drot = loc.position_m, loc.orientation_rad
         progress.feed(_take(loc, slice(first_block, None, 2)), block_lines)
         T, tau = _clock(clock, dt, dt_err, ipo_used)
-        plan.feed(T, tau, p[first_block::2], R[first_block::2], block_lines)
+        plan.feed(T, tau, p_blocks, R_blocks, block_lines)
         pos_mm = dpos * 1000.0
         ori_deg = np.degrees(drot)
         counts["pos_over"] += int(np.count_nonzero(pos_mm > tol_mm))
@@ -466,8 +466,8 @@ class _Coverage:
 
     def __init__(self, items: Iterator[Segment | Event], tol_m: float, tol_rad: float,
                  axis_only: bool = False) -> None:
-        self.ends = ((s.line, np.array(s.end[:3], dtype=float), np.ascontiguousarray(abc_to_matrix(*s.end[3:])))
-                     for s in items if isinstance(s, Segment))
+        self.ends = ((s.line, np.array(s.end[:3], dtype=float), np.array(s.end[3:], dtype=float))
+                     for s in items if isinstance(s, Segment))  # line, position m, KUKA ABC rad
         self.axis_only = axis_only
         self.tol_m, self.tol_rad = tol_m, tol_rad
         self.next = next(self.ends, None)
@@ -485,7 +485,7 @@ class _Coverage:
 
     def _match(self, p: np.ndarray, R: np.ndarray, end: tuple[int, np.ndarray, np.ndarray]) -> np.ndarray:
         return ((np.linalg.norm(p - end[1], axis=1) <= self.tol_m)
-                & (orientation_angle(np.swapaxes(R, 1, 2) @ end[2], self.axis_only) <= self.tol_rad))
+                & (orientation_angle(np.swapaxes(R, 1, 2) @ abc_to_matrix(*end[2]), self.axis_only) <= self.tol_rad))
 
     def _advance(self) -> None:
         self.reached += 1

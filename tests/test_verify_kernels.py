@@ -1,0 +1,87 @@
+"""verify's compiled comparisons (redundpost/native/verifycheck.c) against the numpy formulations
+they replace: the axis limit check chunk by chunk (its numpy path, which still writes the texts of
+failures), the coverage cursor's first match and the plan-timing window."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from redundpost.quality import motion, verify
+from redundpost.quality.motion import AxisLimitCheck
+from redundpost.rotations import abc_to_matrix, orientation_angle
+
+
+def _chunks(rng: np.random.Generator, n_chunks: int, k: int, n: int):
+    """Random walks of block values with block times (NaN for the first G0, some zero times)."""
+    values = np.cumsum(rng.normal(scale=0.5, size=(n_chunks * k, n)), axis=0)
+    dt = rng.uniform(0.002, 0.006, n_chunks * k)
+    dt[0] = np.nan
+    dt[rng.integers(1, len(dt), 3)] = 0.0
+    err = rng.uniform(0.0, 1e-7, n_chunks * k)
+    lines = np.arange(10, 10 + len(dt), dtype=np.int64)
+    for c in range(n_chunks):
+        sl = slice(c * k, (c + 1) * k)
+        yield values[sl], dt[sl], err[sl], lines[sl]
+
+
+@pytest.mark.parametrize("vmax", [1e9, 400.0, 150.0])  # nothing fails; some blocks fail; many fail
+@pytest.mark.parametrize("with_acc", [True, False])
+def test_axis_limits_compiled_equal_the_numpy_path(vmax: float, with_acc: bool, monkeypatch) -> None:
+    rng = np.random.default_rng(int(vmax) % 97)
+    n = 7
+    args = (list("EABCDFG"), ["mm"] * n, np.full(n, vmax), np.full(n, 5e-5), np.full(n, 60 * vmax) if with_acc else None)
+    fast = AxisLimitCheck(*args)
+    slow = AxisLimitCheck(*args)
+    monkeypatch.setattr(slow, "_compiled", lambda *a: False)
+    for chunk in _chunks(rng, 5, 300, n):
+        fast.feed(*chunk)
+        slow.feed(*chunk)
+        assert fast.max_ratio == slow.max_ratio
+        for a, b in ((fast.speed, slow.speed), (fast.acc, slow.acc)):
+            assert vars(a) == vars(b)
+        assert np.array_equal(fast._prev, slow._prev)
+        if with_acc:
+            assert np.array_equal(fast._prev_v, slow._prev_v) and np.array_equal(fast._prev_slack, slow._prev_slack)
+            assert fast._prev_dt == slow._prev_dt or (np.isnan(fast._prev_dt) and np.isnan(slow._prev_dt))
+    if vmax < 1e9:
+        assert slow.speed.count > 0
+
+
+def _poses(rng: np.random.Generator, n: int, spread: float):
+    p = rng.normal(scale=spread, size=(n, 3))
+    R = abc_to_matrix(*rng.normal(scale=spread * 1e3, size=(3, n)))
+    return np.ascontiguousarray(p), np.ascontiguousarray(R)
+
+
+@pytest.mark.parametrize("axis_only", [False, True])
+def test_first_match_is_the_first_block_within_both_tolerances(axis_only: bool) -> None:
+    rng = np.random.default_rng(2)
+    p, R = _poses(rng, 400, 2e-5)
+    found = 0
+    for trial in range(50):
+        q, abc = rng.normal(scale=2e-5, size=3), rng.normal(scale=2e-2, size=3)
+        i = int(rng.integers(0, 400))
+        ok = ((np.linalg.norm(p - q, axis=1) <= 2e-5)
+              & (orientation_angle(np.swapaxes(R, 1, 2) @ abc_to_matrix(*abc), axis_only) <= 2e-2))
+        want = next((k for k in range(i, 400) if ok[k]), -1)
+        got = int(verify._first_match(p, R, i, 400, q, abc, 2e-5, 2e-2, int(axis_only)))
+        assert got == want
+        found += got >= 0
+    assert 0 < found < 50
+
+
+def test_plan_window_against_numpy() -> None:
+    rng = np.random.default_rng(4)
+    pp, Rp = _poses(rng, 500, 1e-5)
+    p, R = _poses(rng, 200, 1e-5)
+    i0 = rng.integers(0, 490, 200)
+    i1 = i0 + rng.integers(1, 10, 200)
+    ok, best = np.empty(200, np.uint8), np.empty(200)
+    motion._plan_window(pp, Rp, p, R, 200, i0.astype(np.int64), i1.astype(np.int64), 1e-5, 1e-2, 0, ok, best)
+    for k in range(200):
+        d = np.linalg.norm(pp[i0[k]:i1[k]] - p[k], axis=1)
+        a = orientation_angle(np.swapaxes(Rp[i0[k]:i1[k]], 1, 2) @ R[k])
+        assert bool(ok[k]) == bool(np.any((d <= 1e-5) & (a <= 1e-2)))
+        assert best[k] == d.min()
+    assert 0 < ok.sum() < 200
