@@ -153,3 +153,23 @@ def test_values_equal_python_float_of_the_text(tmp_path: Path) -> None:
     assert got.tobytes() == np.array(want).tobytes()
     assert math.isclose(60.0 / 12.3456, next(b for b in d.read_runs(path, m) if isinstance(b, JointRun)).time_s[0],
                         rel_tol=0, abs_tol=0)
+
+
+def test_krl_targets_in_the_written_form_read_as_the_general_parse(tmp_path: Path, monkeypatch) -> None:
+    """krl: the one-regex parse of a target as the writer writes it gives the general parse's values."""
+    import re
+
+    from redundpost.dialects import krl
+
+    m, d = load_machine(), dialects.get("krl")
+    target = tmp_path / "WING.src"
+    convert(ROOT / "samples" / "wing-edge.nc", target, ConvertSettings.build(dialect="krl", every=1))
+    fast = _outcome(lambda: d.read_items(target, m))
+    init = krl._State.__init__
+
+    def general_only(self, comps):
+        init(self, comps)
+        self.fast = re.compile(r"(?!)")  # matches nothing: every target through the general parse
+
+    monkeypatch.setattr(krl._State, "__init__", general_only)
+    assert _outcome(lambda: d.read_items(target, m)) == fast and len(fast) > 1000

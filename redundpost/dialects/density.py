@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from redundpost import native
 from redundpost.errors import UsageError
 
 from redundpost.solver.clik import SolutionChunk
@@ -128,7 +129,18 @@ class ChordSelector:
         return mask
 
     def _greedy(self, sol: SolutionChunk, a: int, b: int) -> list[int]:
-        """Kept rows strictly between a and b (both kept): exponential then binary search."""
+        """Kept rows strictly between a and b (both kept): exponential then binary search (one
+        compiled call, FK inside; the numpy :meth:`_greedy_reference` where the chain is not one
+        the compiled FK takes)."""
+        args = _compiled_args(self.m, sol)
+        if args is None:
+            return self._greedy_reference(sol, a, b)
+        kept = np.empty(max(b - a - 1, 1), np.int64)
+        n = int(_chord_greedy(*args, a, b, self.tol, kept))
+        return kept[:n].tolist()
+
+    def _greedy_reference(self, sol: SolutionChunk, a: int, b: int) -> list[int]:
+        """:meth:`_greedy` in Python with numpy's chord test (:func:`chord_ok_reference`)."""
         kept = []
         while b - a > 1 and not self._ok(sol, a, b):
             good, step = a + 1, 1
@@ -144,11 +156,45 @@ class ChordSelector:
         return kept
 
     def _ok(self, sol: SolutionChunk, a: int, b: int) -> bool:
-        return chord_ok(self.m, sol, a, b, self.tol)
+        return chord_ok_reference(self.m, sol, a, b, self.tol)
+
+
+_chord_args = (native.F64, native.F64, native.F64, native.F64, native.F64, native.F64, native.F64, native.INT,
+               native.INT, native.INT, native.DOUBLE)
+_chord_ok = native.function("rp_chord_ok", native.INT, *_chord_args)
+_chord_greedy = native.function("rp_chord_greedy", native.INT, *_chord_args, native.I64)
+"""_chord_ok(K, Rpw, tpw, Q, t, P, R, nq, a, b, tol) -> 0/1 and _chord_greedy(..., kept) -> count: the
+chord test and the greedy search with the chain's FK inside (redundpost/native/density.c)."""
+
+
+def _compiled_args(m: Machine, sol: SolutionChunk) -> tuple | None:
+    """The compiled kernels' leading arguments for a chunk, or None where the machine's chain is
+    not one the compiled FK takes (or has more than 64 joints)."""
+    K = compiled_fk(m).chain
+    if K is None or m.model.nq > 64:
+        return None
+    frames = m.__dict__.get("_chord_frames")
+    if frames is None or frames[0] is not K:
+        pTw = m.world_T_program.inverse()  # program_T_world, as CompiledFK's batch FK uses it
+        frames = (K, np.ascontiguousarray(pTw.rotation, dtype=float).reshape(9),
+                  np.ascontiguousarray(pTw.translation, dtype=float).reshape(3))
+        m.__dict__["_chord_frames"] = frames
+    ch = sol.samples
+    return (K, frames[1], frames[2], np.ascontiguousarray(sol.q, dtype=float), np.ascontiguousarray(ch.t, dtype=float),
+            np.ascontiguousarray(ch.p, dtype=float), np.ascontiguousarray(ch.R, dtype=float), m.model.nq)
 
 
 def chord_ok(m: Machine, sol: SolutionChunk, a: int, b: int, tol: float) -> bool:
-    """Joint-linear interpolation a -> b stays within ``tol`` (m; rad) at every sample between."""
+    """Joint-linear interpolation a -> b stays within ``tol`` (m; rad) at every sample between
+    (compiled, FK inside; :func:`chord_ok_reference` where the chain is not one it takes)."""
+    args = _compiled_args(m, sol)
+    if args is None:
+        return chord_ok_reference(m, sol, a, b, tol)
+    return bool(_chord_ok(*args, a, b, tol))
+
+
+def chord_ok_reference(m: Machine, sol: SolutionChunk, a: int, b: int, tol: float) -> bool:
+    """:func:`chord_ok` with the batch FK and numpy (the reference of the compiled test)."""
     if b - a < 2:
         return True
     t, q, ch = sol.samples.t, sol.q, sol.samples

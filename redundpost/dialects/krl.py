@@ -500,9 +500,19 @@ class _State:
         self.index = {c: k for k, c in enumerate(comps)}
         self.last: np.ndarray | None = None
         self.count = 0
+        # the target exactly as the writer writes it (components in KRL order, one blank each):
+        # one regex and the values in place; any other form through the general parse below
+        written = sorted(comps, key=COMPONENTS.index)
+        self.fast = re.compile(r"SPTP \{" + ",".join(f"{c} ({_NUM})" for c in written) + r"\}")
+        self.fast_index = [self.index[c] for c in written]
 
 
 def _target(text: str, st: _State, file: str, line: int) -> np.ndarray:
+    fast = st.fast.fullmatch(text)
+    if fast is not None:  # the values the general parse gives for this text (every component once)
+        values = np.empty(len(st.index))
+        values[st.fast_index] = [float(v) for v in fast.groups()]
+        return values
     m = _TARGET.fullmatch(text)
     if m is None:
         raise GcodeError("SPTP target expected: SPTP {A1 ..,A2 ..,...,E1 ..}", file, line, 1)
