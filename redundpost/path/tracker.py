@@ -259,6 +259,19 @@ class PathTracker:
         progress, and the path length up to that point)."""
         p = np.asarray(p, dtype=float).reshape(-1, 3)
         dmin, amin, j, u, s = self._nearest(p, R, lo, hi)
+        return self._location(p, dmin, amin, j, u, s)
+
+    def locate_rows(self, p: np.ndarray, R: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                    rows: slice) -> tuple[np.ndarray, np.ndarray, "Location"]:
+        """:meth:`deviation_on_lines` of every pose, with the :class:`Location` of the poses
+        ``rows`` only (verify locates its blocks, the midpoints between them need only their
+        deviations)."""
+        p = np.asarray(p, dtype=float).reshape(-1, 3)
+        dmin, amin, j, u, s = self._nearest(p, R, lo, hi)
+        return dmin, amin, self._location(p[rows], dmin[rows], amin[rows], j[rows], u[rows], s)
+
+    def _location(self, p: np.ndarray, dmin: np.ndarray, amin: np.ndarray, j: np.ndarray, u: np.ndarray,
+                  s: "_Segs") -> "Location":
         lines = s.a["line"]
         return Location(dmin, amin, lines[j], u, self._base_then + j,
                         s.a["s0"][j] + u * s.a["length"][j], s.a["point"][j], s.a["theta"][j],

@@ -65,7 +65,7 @@ from redundpost import dialects, native
 from redundpost.dialects.base import DECIMALS, Dialect, JointRun, PassThrough, parse_ipo, parse_time_law
 from redundpost.solver.chain import compiled_fk
 from redundpost.machine.model import Machine
-from redundpost.path.tracker import Location, PathTracker
+from redundpost.path.tracker import PathTracker
 from redundpost.quality.motion import AxisLimitCheck, Finding, PlanTiming, ProgressCheck
 from redundpost.quality.status import StatusTable, TcpSteps, line_durations
 from redundpost.quality.trace import Recording
@@ -301,9 +301,8 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         if prev_lo is None:
             lo, hi = lo[1:], hi[1:]
         prev_lo = int(b_lo[-1])
-        loc = tracker.locate_on_lines(p, R, lo, hi)
-        dpos, drot = loc.position_m, loc.orientation_rad
-        progress.feed(_take(loc, slice(first_block, None, 2)), block_lines)
+        dpos, drot, loc = tracker.locate_rows(p, R, lo, hi, slice(first_block, None, 2))  # loc: the blocks'
+        progress.feed(loc, block_lines)
         T, tau = _clock(clock, dt, dt_err, ipo_used)
         plan.feed(T, tau, p_blocks, R_blocks, block_lines)
         pos_mm = dpos * 1000.0
@@ -312,7 +311,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         counts["ori_over"] += int(np.count_nonzero(ori_deg > tol_deg))
         if status is not None:  # per source line: the segment a block lies on, off the path the one it moves to
             on_path = (pos_mm[first_block::2] <= tol_mm) & (ori_deg[first_block::2] <= tol_deg)
-            status.feed(q[first_block::2], T, np.where(on_path, loc.line[first_block::2], b_hi), block_lines,
+            status.feed(q[first_block::2], T, np.where(on_path, loc.line, b_hi), block_lines,
                         moving=tcp_steps.moving(p[first_block::2], R[first_block::2]))
         if record is not None:
             record.add_poses(T, q, p, lines, hi, pos_mm, ori_deg, tol_mm, tol_deg)
@@ -426,10 +425,6 @@ def _clock(clock: dict, dt: np.ndarray, dt_err: np.ndarray, ipo_s: float) -> tup
     clock.update(T=float(T[-1]), bound=float(bound[-1]), n=int(n[-1]))
     tau = ipo_s + bound + 4 * n * _EPS * T + TIME_REL_FLOOR * T
     return T, tau
-
-
-def _take(loc: Location, sl: slice) -> Location:
-    return Location(*(getattr(loc, f)[sl] for f in loc.__dataclass_fields__))
 
 
 def _header_ipo(header: dict[str, str], joint_path: str | Path, warn: Callable[[str], None] | None) -> float | None:
