@@ -14,8 +14,6 @@
  */
 #include "rp.h"
 
-#define MAX_LINE 4096
-
 static const double POW10[23] = {1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11,
                                  1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
 
@@ -70,14 +68,9 @@ RP_EXPORT void rp_read_joint_lines(const uint8_t *buf, int64_t pos, int64_t end,
                                    double *time_out)
 {
     int64_t rows = 0;
+    const uint8_t *stop = buf + end;
     while (pos < end && rows < cap) {
-        const uint8_t *s = buf + pos, *stop = buf + end;
-        const uint8_t *nl = s;
-        while (nl < stop && *nl != '\n' && nl - s < MAX_LINE)
-            nl++;
-        if (nl >= stop || *nl != '\n')
-            break;
-        const uint8_t *e = (nl > s && nl[-1] == '\r') ? nl - 1 : nl;
+        const uint8_t *s = buf + pos, *e = stop; /* the line is parsed up to its end, found at its end */
         int64_t n = 0;
         if (style == 0) {
             if (s >= e || *s != 'N')
@@ -135,13 +128,15 @@ RP_EXPORT void rp_read_joint_lines(const uint8_t *buf, int64_t pos, int64_t end,
                 break;
             t = 60.0 / f;
         }
-        if (s != e)
-            break;
+        if (s < e && *s == '\r')
+            s++;
+        if (s >= e || *s != '\n')
+            break; /* more on the line, or its end not in the buffer */
         num_out[rows] = n;
         rapid_out[rows] = rapid;
         time_out[rows] = t;
         rows++;
-        pos = (nl - buf) + 1;
+        pos = (s - buf) + 1;
     }
     io[0] = pos;
     io[1] = rows;
