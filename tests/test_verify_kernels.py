@@ -85,3 +85,40 @@ def test_plan_window_against_numpy() -> None:
         assert bool(ok[k]) == bool(np.any((d <= 1e-5) & (a <= 1e-2)))
         assert best[k] == d.min()
     assert 0 < ok.sum() < 200
+
+
+def _dense_program(path, n: int = 3000) -> None:
+    """0.5 mm blocks (over 64 KiB: the rs274 reader yields Moves runs), orientation varying."""
+    import math
+
+    lines = ["G90 G21 G94", "G0 X0 Y0 Z20 A90 B0 C180", "G1 Z0 F6000"]
+    for i in range(n):
+        x = 0.5 * i
+        lines.append(f"G1 X{x:g} Y{5 * math.sin(x / 200):.3f} Z0 A{90 + 3 * math.sin(x / 300):.3f} B0 C180")
+    path.write_text("\n".join(lines + ["M30", ""]))
+
+
+def test_verify_with_moves_runs_equals_verify_with_segments(tmp_path, monkeypatch) -> None:
+    """The coverage cursor and the path check take the source's Moves runs as columns: the verdict
+    equals the one from the same source expanded into Segment objects, intact and tampered."""
+    from redundpost.jobs.convert import ConvertSettings, convert
+    from redundpost.machine.model import load_machine
+    from redundpost.program import expand
+
+    src = tmp_path / "dense.nc"
+    _dense_program(src)
+    assert src.stat().st_size > 1 << 16
+    out = tmp_path / "dense.joint.nc"
+    convert(src, out, ConvertSettings.build())
+    lines = out.read_text().split("\n")
+    gap, cut = tmp_path / "gap.nc", tmp_path / "cut.nc"
+    gap.write_text("\n".join(lines[:2000] + lines[2200:]))
+    cut.write_text("\n".join(lines[:3000] + ["M30", ""]))
+    m = load_machine()
+    got = [verify.verify(p, src, m) for p in (out, gap, cut)]
+    real = verify.read_program
+    monkeypatch.setattr(verify, "read_program", lambda *a, **k: expand(real(*a, **k)))
+    want = [verify.verify(p, src, m) for p in (out, gap, cut)]
+    assert got == want
+    assert got[0].passed and got[0].block_ends > 3000
+    assert not got[1].coverage_ok and not got[2].coverage_ok

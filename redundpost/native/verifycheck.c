@@ -124,3 +124,37 @@ RP_EXPORT void rp_axis_limits(const double *values, int64_t k, int64_t n, const 
     flags[1] = acc_over;
     *ratio_max = rmax;
 }
+
+/* verify's coverage cursor (redundpost/quality/verify.py _Coverage.feed) over m pending ends
+ * (end_lines (m), end_poses (m, 6): x y z m, KUKA ABC rad) and the blocks p (n,3), R (n,3,3):
+ * io = [i, done, prev_line] in (the block the cursor stands at, blocks [0, done) with their lines,
+ * the line of the last end reached) and out, io[3] = the block that reached the first of these
+ * ends, io[4] = how many of them were reached in order. Each end is reached by the first block at
+ * or after i within the tolerances (the same block may reach several); the blocks from the cursor
+ * to it lie between the last end reached and it (lo, hi). */
+RP_EXPORT void rp_cover(const double *p, const double *R, int64_t n, const int64_t *end_lines,
+                        const double *end_poses, int64_t m, double tol_m, double tol_rad, int64_t axis_only,
+                        int64_t *io, int64_t *lo, int64_t *hi)
+{
+    int64_t i = io[0], done = io[1], prev = io[2], matched = 0;
+    io[3] = -1;
+    for (int64_t e = 0; e < m; e++) {
+        int64_t j = rp_first_match(p, R, i, n, end_poses + 6 * e, end_poses + 6 * e + 3, tol_m, tol_rad, axis_only);
+        if (j < 0)
+            break;
+        if (e == 0)
+            io[3] = j;
+        for (int64_t x = i < done ? i : done; x <= j; x++) {
+            lo[x] = prev;
+            hi[x] = end_lines[e];
+        }
+        done = j + 1;
+        i = j;
+        prev = end_lines[e];
+        matched++;
+    }
+    io[0] = i;
+    io[1] = done;
+    io[2] = prev;
+    io[4] = matched;
+}

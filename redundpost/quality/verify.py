@@ -79,6 +79,10 @@ SHARED_MAX_BYTES = 1 << 20  # sources smaller than this are read once for all th
 
 _first_match = native.function("rp_first_match", native.INT, native.F64, native.F64, native.INT, native.INT,
                                native.F64, native.F64, native.DOUBLE, native.DOUBLE, native.INT)
+_cover = native.function("rp_cover", None, native.F64, native.F64, native.INT, native.I64, native.F64, native.INT,
+                         native.DOUBLE, native.DOUBLE, native.INT, native.I64, native.I64, native.I64)
+"""_cover(p, R, n, end_lines, end_poses, m, tol_m, tol_rad, axis_only, io, lo, hi): the coverage cursor
+over m pending ends; io = [i, done, prev_line, first match (out), ends reached (out)]."""
 """_first_match(p, R, i, n, q, abc, tol_m, tol_rad, axis_only) -> the first block k >= i within the
 tolerances of the pose (q m, KUKA ABC abc rad), else -1 (redundpost/native/verifycheck.c)."""
 F_HALF_DIGIT = 0.5e-4  # 1/min: F is written with at least 4 decimals
@@ -250,7 +254,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     source = _source(source_path, warn, machine, inputs)
     tracker = PathTracker(expand_joint_moves(source(True), compiled_fk(machine).fk_batch, prismatic),
                           axis_only=axis_only)
-    coverage = _Coverage(expand(source(False)), tol_mm * 1e-3, math.radians(tol_deg), axis_only)
+    coverage = _Coverage(source(False), tol_mm * 1e-3, math.radians(tol_deg), axis_only)
     events = _Events(source(False))
     timer = _Timer()
     limits = _axis_limits(machine)
@@ -457,79 +461,104 @@ class _Timer:
 
 
 class _Coverage:
-    """The cursor over the programmed block ends (module docstring); holds one pending end."""
+    """The cursor over the programmed block ends (module docstring); holds the pending ends of the
+    source item it last read (one for a Segment, a whole run for a Moves item: the source is read
+    item by item exactly when the cursor needs the next end, as with one end at a time)."""
 
-    def __init__(self, items: Iterator[Segment | Event], tol_m: float, tol_rad: float,
+    def __init__(self, items: Iterator[Segment | Event | Moves], tol_m: float, tol_rad: float,
                  axis_only: bool = False) -> None:
-        self.ends = ((s.line, np.array(s.end[:3], dtype=float), np.array(s.end[3:], dtype=float))
-                     for s in items if isinstance(s, Segment))  # line, position m, KUKA ABC rad
+        self.items = iter(items)
         self.axis_only = axis_only
         self.tol_m, self.tol_rad = tol_m, tol_rad
-        self.next = next(self.ends, None)
-        self.total = 0 if self.next is None else 1  # ends pulled from the source so far
+        self._lines = np.zeros(0, np.int64)  # pending ends: source lines and poses (m, rad)
+        self._poses = np.zeros((0, 6))
+        self._k = 0  # the next end is row _k of the pending ones
+        self.total = 0  # ends pulled from the source so far
+        self.last_end: tuple[int, np.ndarray] | None = None  # the last end pulled: line, pose
+        self._pull()
         self.reached = 0
         self.blocks = 0  # joint blocks seen
         self.start_ok = False
-        self.start_line = 0 if self.next is None else self.next[0]
+        self.start_line = self.next_line if self.has_next else 0
         self.final_ok = False
         self.final_line = 0
         self.unreached_line = 0
         self.last_block: tuple[np.ndarray, np.ndarray] | None = None
-        self.last_end = self.next
         self.prev_line = self.start_line  # source line of the last block end reached
+        self._io = np.zeros(5, np.int64)
 
-    def _match(self, p: np.ndarray, R: np.ndarray, end: tuple[int, np.ndarray, np.ndarray]) -> np.ndarray:
-        return ((np.linalg.norm(p - end[1], axis=1) <= self.tol_m)
-                & (orientation_angle(np.swapaxes(R, 1, 2) @ abc_to_matrix(*end[2]), self.axis_only) <= self.tol_rad))
+    @property
+    def has_next(self) -> bool:
+        return self._k < len(self._lines)
 
-    def _advance(self) -> None:
-        self.reached += 1
-        self.next = next(self.ends, None)
-        if self.next is not None:
-            self.total += 1
-            self.last_end = self.next
+    @property
+    def next_line(self) -> int:
+        return int(self._lines[self._k])
+
+    def _pull(self) -> None:
+        """The ends of the next source item that has any (none left: no next end)."""
+        for item in self.items:
+            if isinstance(item, Moves):
+                if not len(item):
+                    continue
+                lines, poses = np.asarray(item.line, np.int64), np.asarray(item.end, dtype=float)
+            elif isinstance(item, Segment):
+                lines, poses = np.array([item.line], np.int64), np.array([item.end], dtype=float)
+            else:
+                continue
+            self._lines, self._poses, self._k = lines, np.ascontiguousarray(poses), 0
+            self.total += len(lines)
+            self.last_end = (int(lines[-1]), poses[-1])
+            return
+        self._lines, self._poses, self._k = np.zeros(0, np.int64), np.zeros((0, 6)), 0
+
+    def _match(self, p: np.ndarray, R: np.ndarray, end: tuple[int, np.ndarray]) -> np.ndarray:
+        return ((np.linalg.norm(p - end[1][:3], axis=1) <= self.tol_m)
+                & (orientation_angle(np.swapaxes(R, 1, 2) @ abc_to_matrix(*end[1][3:]), self.axis_only)
+                   <= self.tol_rad))
 
     def feed(self, p: np.ndarray, R: np.ndarray, lines: list[int]) -> tuple[np.ndarray, np.ndarray]:
         """Block poses (k, 3) m, (k, 3, 3), in file order. Returns, per block, the source lines
         (lo, hi) of the programmed segments it lies between: from the last block end reached
-        before it to the end it moves towards (the path check measures it against those)."""
+        before it to the end it moves towards (the path check measures it against those). The
+        cursor runs over the pending ends in C (rp_cover: the first block at or after the cursor
+        within tolerance of the next end; the same block may reach several ends)."""
         n = len(p)
         lo, hi = np.empty(n, np.int64), np.empty(n, np.int64)
-        i = 0  # the block the cursor stands at (it may match the following ends too)
-        done = 0  # blocks [0, done) have their lines
-        while self.next is not None and i < n:
-            j = self._first_match(p, R, i, self.next)
-            if j is None:
-                break
-            if self.reached == 0:
-                self.start_ok = self.blocks + j == 0
-            lo[min(i, done):j + 1], hi[min(i, done):j + 1] = self.prev_line, self.next[0]
-            done = j + 1
-            i = j
-            self.prev_line = self.next[0]
-            self._advance()
+        io = self._io
+        io[0], io[1], io[2] = 0, 0, self.prev_line  # i: the block the cursor stands at; done: blocks with lines
+        while self.has_next and io[0] < n:
+            k0 = self._k
+            pending = len(self._lines) - k0
+            _cover(p, R, n, self._lines[k0:], self._poses[k0:], pending, self.tol_m, self.tol_rad,
+                   int(self.axis_only), io, lo, hi)
+            matched = int(io[4])
+            if matched and self.reached == 0:
+                self.start_ok = self.blocks + int(io[3]) == 0
+            self.reached += matched
+            self._k += matched
+            if matched < pending:
+                break  # the next end is not reached in these blocks
+            self._pull()  # the next end, as soon as the last pending one is reached
+        i, done = int(io[0]), int(io[1])
+        self.prev_line = int(io[2])
         # blocks still on the way to the next end (or past the last one)
         lo[done:] = self.prev_line
-        hi[done:] = self.next[0] if self.next is not None else self.prev_line
+        hi[done:] = self.next_line if self.has_next else self.prev_line
         self.blocks += n
         if n:
             self.last_block = (p[-1], R[-1])
         return lo, hi
 
-    def _first_match(self, p: np.ndarray, R: np.ndarray, i: int,
-                     end: tuple[int, np.ndarray, np.ndarray]) -> int | None:
-        """Index of the first block at or after i within tolerance of ``end`` (one compiled scan,
-        the test of :meth:`_match`)."""
-        k = int(_first_match(p, R, i, len(p), end[1], end[2], self.tol_m, self.tol_rad, int(self.axis_only)))
-        return None if k < 0 else k
-
     def finish(self) -> None:
         """Count the ends never reached (keeping only the first and the last)."""
-        if self.next is not None:
-            self.unreached_line = self.next[0]
-            for end in self.ends:
-                self.total += 1
-                self.last_end = end
+        if self.has_next:
+            self.unreached_line = self.next_line
+            while True:
+                self._k = len(self._lines)
+                self._pull()
+                if not self.has_next:
+                    break
         if self.last_end is not None:
             self.final_line = self.last_end[0]
             if self.last_block is not None:
