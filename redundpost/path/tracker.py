@@ -87,17 +87,16 @@ class Location:
     to_end_m: np.ndarray  # (m,) distance of the pose to that segment's end position, m
 
 
-_PACKED = ("p0", "d", "dd", "R0", "RK", "RKK", "theta", "arc", "point", "base", "ei", "ej", "en", "r0", "dr",
-           "th0", "dth", "dh")  # the columns of a row of the compiled kernel (redundpost/native/pathdist.c)
+_COLUMNS = {"p0": (0, 3), "d": (3, 6), "dd": (6, None), "R0": (7, 16), "RK": (16, 25), "RKK": (25, 34),
+            "theta": (34, None), "arc_f": (35, None), "point_f": (36, None), "base": (37, 40), "ei": (40, 43),
+            "ej": (43, 46), "en": (46, 49), "r0": (49, None), "dr": (50, None), "th0": (51, None),
+            "dth": (52, None), "dh": (53, None)}
+"""The columns of a row as the compiled kernel reads them (redundpost/native/pathdist.c): name ->
+(first, end) of a vector / matrix (3x3 row-major), (column, None) of a number."""
 _PACKED_WIDTH = 54
-
-
-def _pack(a: dict[str, np.ndarray]) -> np.ndarray:
-    """The segments' rows as the compiled kernel reads them: (n, 54) float64, :data:`_PACKED` in order."""
-    n = len(a["line"])
-    G = np.concatenate([np.asarray(a[k], dtype=float).reshape(n, -1) for k in _PACKED], axis=1)
-    assert G.shape[1] == _PACKED_WIDTH
-    return np.ascontiguousarray(G)
+_EXTRA = ("line", "length", "s0", "p1", "arc", "point")
+"""Per-segment arrays kept beside the packed rows (lines, lengths, path length before, end point,
+the flags as booleans)."""
 
 
 _locate = native.function("rp_path_locate", None, native.F64, native.INT, native.F64, native.F64, native.INT,
@@ -108,16 +107,24 @@ nearest distance, least tied angle, chosen row and its progress (redundpost/nati
 
 
 class _Segs:
-    """Geometry of consecutive segments as arrays (one row per segment)."""
+    """Geometry of consecutive segments: the packed rows ``G`` (n, 54) the kernel reads and the
+    arrays of :data:`_EXTRA`; ``a`` names every field (the packed ones as views of ``G``)."""
 
-    FIELDS = ("p0", "d", "dd", "R0", "RK", "RKK", "theta", "arc", "point", "base", "ei", "ej", "en",
-              "r0", "dr", "th0", "dth", "dh", "line", "length", "s0", "p1", "G")
-
-    def __init__(self, a: dict[str, np.ndarray]) -> None:
+    def __init__(self, G: np.ndarray, extra: dict[str, np.ndarray]) -> None:
+        self.G, self.extra = G, extra
+        n = len(G)
+        a = dict(extra)
+        for name, (lo, hi) in _COLUMNS.items():
+            if hi is None:
+                a[name] = G[:, lo]
+            elif hi - lo == 9:
+                a[name] = G[:, lo:hi].reshape(n, 3, 3)
+            else:
+                a[name] = G[:, lo:hi]
         self.a = a
 
     def __len__(self) -> int:
-        return len(self.a["line"])
+        return len(self.G)
 
     @classmethod
     def prepare(cls, segs: list[Segment]) -> "_Segs":
@@ -177,21 +184,25 @@ class _Segs:
         point = length <= _EPS_LEN
         arc = is_arc & ~point
         d = np.where(point[:, None], 0.0, d)
-        a = dict(p0=p0, d=d, dd=(d * d).sum(1), R0=R0, RK=RK, RKK=RK @ K, theta=theta, arc=arc,
-                 point=point, base=base, ei=ei, ej=ej, en=en, r0=r0, dr=r1 - r0, th0=th0, dth=dth,
-                 dh=dh, line=line.reshape(n), length=np.where(point, 0.0, length), p1=p1)
-        a["s0"] = np.cumsum(a["length"]) - a["length"]  # path length before each segment, m (shifted by the tracker)
-        a["G"] = _pack(a)
-        return cls(a)
+        G = np.empty((n, _PACKED_WIDTH))
+        values = dict(p0=p0, d=d, dd=(d * d).sum(1), R0=R0, RK=RK, RKK=RK @ K, theta=theta, arc_f=arc,
+                      point_f=point, base=base, ei=ei, ej=ej, en=en, r0=r0, dr=r1 - r0, th0=th0, dth=dth, dh=dh)
+        for name, (lo, hi) in _COLUMNS.items():
+            G[:, lo if hi is None else slice(lo, hi)] = values[name] if hi is None else values[name].reshape(n, -1)
+        length = np.where(point, 0.0, length)
+        extra = dict(line=line.reshape(n), length=length, p1=np.ascontiguousarray(p1), arc=arc, point=point,
+                     s0=np.cumsum(length) - length)  # s0: path length before each segment, m (shifted by the tracker)
+        return cls(G, extra)
 
     @classmethod
     def join(cls, first: "_Segs | None", second: "_Segs") -> "_Segs":
         if first is None or not len(first):
             return second
-        return cls({k: np.concatenate([first.a[k], second.a[k]]) for k in cls.FIELDS})
+        return cls(np.concatenate([first.G, second.G]),
+                   {k: np.concatenate([first.extra[k], second.extra[k]]) for k in _EXTRA})
 
     def take(self, sl: slice) -> "_Segs":
-        return _Segs({k: v[sl] for k, v in self.a.items()})
+        return _Segs(np.ascontiguousarray(self.G[sl]), {k: v[sl] for k, v in self.extra.items()})
 
 
 class PathTracker:
@@ -301,7 +312,7 @@ class PathTracker:
             m = len(P)
             dmin, amin, u = np.empty(m), np.empty(m), np.empty(m)
             j = np.empty(m, dtype=np.int64)
-            _locate(s.a["G"], len(s), P, Rc, m, np.ascontiguousarray(first, dtype=np.int64),
+            _locate(s.G, len(s), P, Rc, m, np.ascontiguousarray(first, dtype=np.int64),
                     np.ascontiguousarray(last, dtype=np.int64), self._tie, _ANGLE_TIE, int(self._axis_only),
                     dmin, amin, j, u)
         else:
