@@ -48,6 +48,15 @@ measured and reported too, but fail the verdict only with ``accelerations=True``
 (``verify --accelerations``): the time law limits the TCP's path and rotation acceleration, not
 the axes', and a rotation rate that jumps at a junction (a line that starts turning the tool)
 gives the rail several times its 2 m/s^2 for one block, so most converted programs would fail.
+
+Speed (issue 15): the joint program is read through the dialect's ``read_runs`` (the emitter's own
+motion lines compiled into columns, every other line through its per-line reader:
+:mod:`redundpost.dialects.fastread`); a source under :data:`SHARED_MAX_BYTES` is read once for the
+path, coverage, event and timing checks (:func:`_source`); the per-pose comparisons of the path
+check (:mod:`redundpost.path.tracker`), the coverage cursor, the plan timing and the axis limits
+are C (``redundpost/native/pathdist.c``, ``verifycheck.c``), the same tests as written above (the
+3x3 products written out instead of numpy's BLAS ones: a pose within one rounding of a tolerance
+may come out the other way, nothing else changes).
 """
 
 from __future__ import annotations
