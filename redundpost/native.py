@@ -134,8 +134,8 @@ def function(name: str, restype: Any, *argtypes: Any) -> Callable[..., Any]:
     :data:`I64`, :data:`U8`; integers :data:`INT`; floats :data:`DOUBLE`)."""
     if LIBRARY is None:
         return _missing(name)
-    fn = getattr(LIBRARY, name)
-    fn.restype = restype
+    fn = LIBRARY[name]  # a new function object per declaration (getattr caches one per name, so a
+    fn.restype = restype  # second declaration would overwrite the first one's argument types)
     fn.argtypes = list(argtypes)
 
     def call(*args: Any) -> Any:

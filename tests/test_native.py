@@ -76,3 +76,18 @@ def test_a_library_older_than_its_sources_is_not_used(tmp_path):
     assert native._stale(pkg / lib.name) == src
     os.utime(src, (999_000, 999_000))
     assert native._stale(pkg / lib.name) is None
+
+
+def test_two_declarations_of_one_kernel_keep_their_own_signatures():
+    import ctypes
+
+    import numpy as np
+    import pytest
+
+    as_double = native.function("rp_rail_reversals", native.INT, native.F64, native.INT, native.F64, native.DOUBLE)
+    as_int64 = native.function("rp_rail_reversals", native.INT, native.I64, native.INT, native.F64, native.DOUBLE)
+    assert as_double(np.array([0.0, 1.0, 0.0]), 3, np.zeros(2), 0.1) == 1
+    with pytest.raises(ctypes.ArgumentError):  # the second declaration did not change the first
+        as_double(np.array([0, 1, 0]), 3, np.zeros(2), 0.1)
+    with pytest.raises(ctypes.ArgumentError):
+        as_int64(np.array([0.0, 1.0, 0.0]), 3, np.zeros(2), 0.1)
