@@ -330,3 +330,23 @@ def test_cases_started_from_their_cached_posture_equal_fresh_runs(machine, progr
     for k in cases:  # a joint-move start is the run's own: nothing solved, nothing cached
         joint_start = k.chunk.q is not None and np.isfinite(k.chunk.q[0, 0])
         assert (k.start_q is None) == (joint_start and not k.scenario.fault), k.scenario.name
+
+
+def test_error_stats_are_numpys_sum_and_max(machine):
+    """The compiled statistics (redundpost/native/errorstats.c) equal np.abs(e).sum(axis=0) and
+    .max(axis=0) bit for bit: on a real run's errors (a strided view of the solver's output), on
+    random arrays of many lengths and scales, and with a NaN (which wins the max and the sum)."""
+    chunk = sample_file_all(WING, machine)
+    e = ClikSolver(machine, ClikSettings.from_machine(machine)).run(chunk).e
+    cases = [e]
+    rng = np.random.default_rng(11)
+    for n in (1, 2, 7, 8, 9, 129, 4097, 24584):
+        cases.append(rng.standard_normal((n, 6)) * 10.0 ** rng.uniform(-12, 0))
+    with_nan = rng.standard_normal((50, 6))
+    with_nan[7, 3] = np.nan
+    cases.append(with_nan)
+    for x in cases:
+        got = robustness.error_stats(x)
+        a = np.abs(x)
+        assert np.array_equal(got.sum, a.sum(axis=0), equal_nan=True)
+        assert np.array_equal(got.max, a.max(axis=0), equal_nan=True)
