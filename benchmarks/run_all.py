@@ -4,8 +4,7 @@
 
 Runs the other benchmarks of this folder as subprocesses (each in its own process, so one's
 caches and memory do not colour the next), reads the figures they print and prints one table.
-``linuxcnc_run.py`` (a real controller, minutes) and ``convert.py`` (end to end in process, its
-start-up cost apart: the older figure, superseded by ``end_to_end.py``) are not run. Ratios are
+``linuxcnc_run.py`` (a real controller, minutes) is not run. Ratios are
 taken between figures measured in the same run (the machine is shared and noisy: compare
 ratios, not absolute times):
 
