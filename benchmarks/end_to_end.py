@@ -3,7 +3,7 @@
     python benchmarks/end_to_end.py [--repeats N] [--no-10x]
     python benchmarks/end_to_end.py --stages     (where the time goes, in process)
 
-Programs (generated in a temporary folder by :func:`convert.generate`, back-and-forth passes
+Programs (generated in a temporary folder by :func:`generate`, back-and-forth passes
 along the rail with a changing tool orientation, F6000):
 
 - long: 20 passes of 20 mm blocks, about 307,000 IPO samples (the wing's geometry, 12.5 x its length);
@@ -43,6 +43,7 @@ from __future__ import annotations
 import argparse
 import cProfile
 import json
+import math
 import os
 import shutil
 import statistics
@@ -57,12 +58,27 @@ ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 
 from clik import time_floor  # noqa: E402  (benchmarks/ is not a package)
-from convert import generate  # noqa: E402
 
 LINE = ROOT / "samples" / "line.nc"
 WING = ROOT / "samples" / "wing-edge.nc"
 PROGRAMS = {"long": (20, 20.0), "dense": (11, 0.5)}  # name: (passes, block length mm)
 TARGETS = {"long": 2.0, "dense": 4.0}  # x the floor
+
+
+def generate(path: Path, passes: int, step_mm: float = 20.0) -> None:
+    """Back-and-forth passes over x 0..6000 mm, ``step_mm`` blocks (20: wing-like; 0.5: a dense
+    CAM point cloud), F6000, orientation varying."""
+    lines = ["G90 G21 G94", "G0 X0 Y0 Z20 A90 B0 C180", "G1 Z0 F6000"]
+    n = round(6000 / step_mm)
+    for k in range(passes):
+        xs = [i * step_mm for i in (range(0, n + 1) if k % 2 == 0 else range(n, -1, -1))]
+        y = -30.0 + (k % 13) * 5.0
+        for x in xs:
+            u = x / 6000.0
+            lines.append(f"G1 X{x:g} Y{y + 5 * math.sin(6 * math.pi * u):.3f} Z{3 * u:.3f} "
+                         f"A{90 + 4 * math.sin(math.pi * u):.3f} B{5 * math.sin(2 * math.pi * u):.3f} C180")
+    lines += ["G1 Z20", "M30"]
+    path.write_text("\n".join(lines) + "\n")
 
 
 def command() -> list[str]:

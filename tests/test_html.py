@@ -237,7 +237,7 @@ def test_a_failed_conversion_lists_the_same_poses_as_verify(tmp_path: Path) -> N
 
 
 def test_page_of_a_500k_sample_program_stays_under_10_mb(pages) -> None:
-    """The trace of 522,005 samples (the size of benchmarks/convert.py's long program) rendered as a
+    """The trace of 522,005 samples (a long program's size) rendered as a
     page: decimated to at most 8192 buckets, the file under 10 MB."""
     from redundpost.quality import html
 
