@@ -113,13 +113,27 @@ static int64_t first_block(const int64_t *first, int64_t nb, int64_t s0)
     return lo_b;
 }
 
+/* Sample idx of the grid: its block (*b, advanced from its value for the previous sample), whether
+ * it is the block's end sample (*end: past the block's ngrid grid points) and its time (s): the
+ * block's end time f[b] (row 0 of f, T1) or (lo + k) ipo. ints (4, nb): first sample, ngrid, lo, line. */
+static inline double grid_step(const int64_t *ints, int64_t nb, double ipo, const double *f, int64_t idx,
+                               int64_t *b, int *end)
+{
+    const int64_t *first = ints, *ngrid = ints + nb, *lo = ints + 2 * nb;
+    while (*b + 1 < nb && first[*b + 1] <= idx)
+        (*b)++;
+    int64_t k = idx - first[*b];
+    *end = k >= ngrid[*b];
+    return *end ? f[*b] : (double)(lo[*b] + k) * ipo;
+}
+
 RP_EXPORT void rp_trapezoid_piece(int64_t s0, int64_t n, const int64_t *ints, int64_t nb, double ipo,
                                   const double *f, const double *P0, const double *P1, const double *R0,
                                   const double *RK, const double *RKK, const double *R1, const uint8_t *flags,
                                   double *fout, int64_t *iout, uint8_t *is_end)
 {
     const double *pose[6] = {P0, P1, R0, RK, RKK, R1};
-    const int64_t *first = ints, *ngrid = ints + nb, *lo = ints + 2 * nb, *line = ints + 3 * nb;
+    const int64_t *first = ints, *line = ints + 3 * nb;
     double *t = fout, *p = fout + n, *R = fout + 4 * n, *v = fout + 13 * n, *omega = fout + 14 * n;
     double *u_out = fout + 15 * n;
     int64_t *bi = iout, *line_out = iout + n;
@@ -127,12 +141,8 @@ RP_EXPORT void rp_trapezoid_piece(int64_t s0, int64_t n, const int64_t *ints, in
         return;
     int64_t b = first_block(first, nb, s0);
     for (int64_t i = 0; i < n; i++) {
-        int64_t idx = s0 + i;
-        while (b + 1 < nb && first[b + 1] <= idx)
-            b++;
-        int64_t k = idx - first[b];
-        int end = k >= ngrid[b];
-        double ti = end ? f[b] : (double)(lo[b] + k) * ipo;
+        int end;
+        double ti = grid_step(ints, nb, ipo, f, s0 + i, &b, &end);
         t[i] = ti;
         bi[i] = b;
         is_end[i] = (uint8_t)end;
@@ -186,20 +196,16 @@ static double np_clip(double x, double lo, double hi) /* np.clip: NaN kept, else
 RP_EXPORT void rp_scurve_times(int64_t s0, int64_t n, const int64_t *ints, int64_t nb, double ipo, const double *f,
                                double *t, int64_t *iout, uint8_t *is_end, double *tt)
 {
-    const int64_t *first = ints, *ngrid = ints + nb, *lo = ints + 2 * nb, *line = ints + 3 * nb;
+    const int64_t *first = ints, *line = ints + 3 * nb;
     int64_t *bi = iout, *line_out = iout + n;
     if (n <= 0 || nb <= 0)
         return;
     int64_t b = first_block(first, nb, s0);
     for (int64_t i = 0; i < n; i++) {
-        int64_t idx = s0 + i;
-        while (b + 1 < nb && first[b + 1] <= idx)
-            b++;
-        int64_t k = idx - first[b];
-        int end = k >= ngrid[b];
+        int end;
+        double ti = grid_step(ints, nb, ipo, f, s0 + i, &b, &end);
         double T1 = f[b], T0 = f[nb + b], T = f[2 * nb + b], Ta = f[5 * nb + b], Tc = f[6 * nb + b];
         double ja = f[7 * nb + b], ka = f[8 * nb + b], jd = f[9 * nb + b], kd = f[10 * nb + b];
-        double ti = end ? T1 : (double)(lo[b] + k) * ipo;
         t[i] = ti;
         bi[i] = b;
         is_end[i] = (uint8_t)end;
