@@ -17,6 +17,7 @@
  * and _evaluate_trapezoid, operation for operation, so the bits are the same.
  */
 #include "rp.h"
+#include "npsem.h"
 
 /* A sample's pose and rates from its progress u and path speed sdot (the shared tail of both
  * profiles): the block end is exactly its end pose; else p0 + u (p1 - p0) and
@@ -185,14 +186,6 @@ RP_EXPORT int64_t rp_moves_table(const uint8_t *rapid, const double *start, cons
  * vc Ta Tc ja ka jd kd jerk S theta v1 S_safe) its time t, block, line, is_end and in tt (9, n):
  * tau, then the clipped phase times t1, t3 of the accelerating and t1, t3 of the decelerating
  * transition (rows 1-4); the caller writes their cubes into rows 5-8. */
-static double np_clip(double x, double lo, double hi) /* np.clip: NaN kept, else max then min */
-{
-    if (isnan(x))
-        return x;
-    x = x > lo ? x : lo;
-    return isnan(x) ? x : (x < hi ? x : hi);
-}
-
 RP_EXPORT void rp_scurve_times(int64_t s0, int64_t n, const int64_t *ints, int64_t nb, double ipo, const double *f,
                                double *t, int64_t *iout, uint8_t *is_end, double *tt)
 {

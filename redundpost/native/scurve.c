@@ -9,20 +9,11 @@
  * it last dur. out (9, n): vc, Ta, Tc, Td, T, ja, ka, jd, kd (s, m/s).
  */
 #include "rp.h"
+#include "npsem.h"
 
 #include <float.h>
 
 #define ITER 64 /* scurve._ITER */
-
-static double np_min(double a, double b)
-{
-    return (a <= b || isnan(a)) ? a : b;
-}
-
-static double np_max(double a, double b)
-{
-    return (a >= b || isnan(a)) ? a : b;
-}
 
 static void transition(double dv, double a, double j, double *tj, double *tk)
 {
@@ -65,15 +56,6 @@ static double timed_speed(double v0, double v1, double fastest, double S, double
     double vc = 0.5 * (lo_b + hi_b);
     vc = total(v0, v1, fastest, S, a, j) >= dur ? fastest : vc;
     return lo > 0 && total(v0, v1, lo, S, a, j) <= dur ? lo : vc;
-}
-
-static double nan_to_num(double x)
-{
-    if (isnan(x))
-        return 0.0;
-    if (isinf(x))
-        return x > 0 ? DBL_MAX : -DBL_MAX;
-    return x;
 }
 
 RP_EXPORT void rp_scurve_profiles(const double *V0, const double *V1, const double *vmax, const double *Sv,

@@ -10,13 +10,9 @@
  * mode (0 feed, 1 inverse time, 2 rapid, 3 rotation only, 4 dwell).
  */
 #include "rp.h"
+#include "npsem.h"
 
 #include <float.h>
-
-static double np_min(double a, double b)
-{
-    return (a <= b || isnan(a)) ? a : b;
-}
 
 RP_EXPORT void rp_block_limits(const double *tab, int64_t n, const double *S, const double *theta,
                                const double *kappa, const uint8_t *flags, int64_t has_caps, const double *caps,
@@ -83,20 +79,6 @@ RP_EXPORT void rp_junction_limits(const double *ang, const double *vmax, const d
         int carry = mode[j] == mode[j + 1] && mode[j] < 3 && ang[j] < corner_angle;
         out[j] = carry ? v : 0.0;
     }
-}
-
-static double np_max(double a, double b)
-{
-    return (a >= b || isnan(a)) ? a : b;
-}
-
-static double nan_to_num(double x)
-{
-    if (isnan(x))
-        return 0.0;
-    if (isinf(x))
-        return x > 0 ? DBL_MAX : -DBL_MAX;
-    return x;
 }
 
 /* The trapezoid of each block (timelaw._profiles and _inverse_time_speed): cruise speed
