@@ -7,8 +7,9 @@ Contract:
 
 - :func:`install` (the CLI's entry) sets the handlers; they raise :class:`Terminated`, a
   ``BaseException`` (like ``KeyboardInterrupt``), so ``except Exception`` blocks do not swallow it.
-- An exception raised while C code runs a Python callback (numba compiling through llvmlite) is
-  swallowed there, so the handler re-arms itself on SIGALRM and raises again every second until
+- An exception raised while C code runs a Python callback (a C library calling back into Python,
+  e.g. ctypes converting a kernel's arguments: redundpost.native re-raises that one) can be swallowed
+  there, so the handler re-arms itself on SIGALRM and raises again every second until
   the unwinding takes. Cleanup code calls :func:`unwinding` first: that cancels the re-arm and
   from then on further signals are ignored, so the cleanup itself is never interrupted.
 - The CLI's top level turns :class:`Terminated` (and ``KeyboardInterrupt``) into one line on stderr
