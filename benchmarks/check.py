@@ -2,7 +2,7 @@
 
     python benchmarks/check.py [program.nc]
 
-Converts the wing sample (``samples/wing-edge.nc``) once untimed (numba's caches load), then
+Converts the wing sample (``samples/wing-edge.nc``) once untimed (the Lark parsers and the library load), then
 three times, timing in the same process (CPU time, best of 3: the shared machine is noisy):
 
 - ``emitted check``: all calls of convert's ``_EmittedCheck.add`` (poses in path order, FK of

@@ -6,7 +6,7 @@ WORKERS (default 2) processes each way, timed from the call to its return:
 
 - ``-j WORKERS``: the local pool (forked from this process, which has imported redundpost);
 - ``--scheduler local:WORKERS``: a Dask cluster started and stopped by the run (spawned worker
-  processes that import redundpost and load numba's cached kernel: the cold start a user pays
+  processes that import redundpost and load its C library: the cold start a user pays
   on ``local:N``);
 - ``--scheduler tcp://...`` of a cluster already running (started here, one thread per worker),
   twice: the first run on fresh workers, the second on workers that have imported everything
