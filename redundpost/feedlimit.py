@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from collections.abc import Iterator, Mapping
 from typing import Any
 
 import numpy as np
@@ -85,6 +86,95 @@ _utilisation = native.function(
 """The per-sample utilisation and its maxima per run of one source line (redundpost/native/feedlimit.c)."""
 
 
+class _Records(Mapping):
+    """The per-line records of one measuring run as columns (line -> :class:`_Line`, program order).
+
+    One row per source line in numpy columns grown by doubling (about 60 bytes a line, where a
+    ``_Line`` object with its floats took about 500: memory stays flat in program length, issue 15).
+    Reading a line builds its ``_Line`` (Python float, int and bool fields, as the records had);
+    records are read-only. Rows are found by binary search while the lines arrive in increasing
+    order (every program that reads top to bottom), by a dict built once they do not."""
+
+    _FLOATS = ("speed", "acc", "sdot", "sddot", "junction", "vj")
+    _AXES = ("speed_axis", "acc_axis", "junction_axis")
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.key = np.empty(0, np.int64)
+        self.f = np.empty((0, len(self._FLOATS)))  # speed, acc, sdot, sddot, junction, vj
+        self.axis = np.empty((0, 3), np.int8)  # speed_axis, acc_axis, junction_axis (na <= 64)
+        self.rotation = np.empty(0, bool)
+        self.index: dict[int, int] | None = None  # line -> row, once the lines are not increasing
+
+    def _grow(self, need: int) -> None:
+        cap = len(self.key)
+        if need <= cap:
+            return
+        cap = max(need, 2 * cap, 1024)
+        for name in ("key", "f", "axis", "rotation"):
+            old = getattr(self, name)
+            new = np.empty((cap,) + old.shape[1:], old.dtype)
+            new[:self.n] = old[:self.n]
+            setattr(self, name, new)
+
+    def row(self, line: int) -> int:
+        """The row of ``line``, -1 if it has none."""
+        if self.index is not None:
+            return self.index.get(line, -1)
+        k = int(np.searchsorted(self.key[:self.n], line))
+        return k if k < self.n and self.key[k] == line else -1
+
+    def last(self) -> int:
+        return int(self.key[self.n - 1]) if self.n else -(1 << 62)
+
+    def append(self, lines: np.ndarray, f: np.ndarray, axis: np.ndarray, rotation: np.ndarray) -> None:
+        """New rows for ``lines`` (none of which has a row)."""
+        k = len(lines)
+        if not k:
+            return
+        if self.index is None and (lines[0] <= self.last() or np.any(np.diff(lines) <= 0)):
+            self.index = {int(x): i for i, x in enumerate(self.key[:self.n].tolist())}
+        self._grow(self.n + k)
+        sl = slice(self.n, self.n + k)
+        self.key[sl], self.f[sl], self.axis[sl], self.rotation[sl] = lines, f, axis, rotation
+        if self.index is not None:
+            self.index.update((int(x), self.n + i) for i, x in enumerate(lines.tolist()))
+        self.n += k
+
+    def record(self, i: int) -> _Line:
+        speed, acc, sdot, sddot, junction, vj = self.f[i].tolist()
+        sa, aa, ja = self.axis[i].tolist()
+        return _Line(speed, sa, acc, aa, sdot, sddot, bool(self.rotation[i]), junction, ja, vj)
+
+    def store(self, i: int, rec: _Line) -> None:
+        self.f[i] = (rec.speed, rec.acc, rec.sdot, rec.sddot, rec.junction, rec.vj)
+        self.axis[i] = (rec.speed_axis, rec.acc_axis, rec.junction_axis)
+        self.rotation[i] = rec.rotation
+
+    def ratio(self) -> np.ndarray:
+        """Every row's :attr:`_Line.ratio` (the same comparisons in the same order as ``max``)."""
+        f = self.f[:self.n]
+        r = f[:, 0].copy()
+        for x in (np.sqrt(f[:, 1]), f[:, 4]):
+            r = np.where(x > r, x, r)
+        return r
+
+    def __getitem__(self, line: int) -> _Line:
+        i = self.row(line)
+        if i < 0:
+            raise KeyError(line)
+        return self.record(i)
+
+    def __contains__(self, line: object) -> bool:
+        return isinstance(line, (int, np.integer)) and self.row(int(line)) >= 0
+
+    def __iter__(self) -> Iterator[int]:
+        return iter(self.key[:self.n].tolist())
+
+    def __len__(self) -> int:
+        return self.n
+
+
 class AxisUtilisation:
     """Streams SolutionChunks; per source line the worst speed and acceleration utilisation.
 
@@ -93,14 +183,15 @@ class AxisUtilisation:
     ``(V_i - V_{i-1}) / (0.5 (dt_i + dt_{i-1}))`` over ``max_acceleration`` (where both steps are at
     least ``MIN_DT_S``, or in the junction window: the sample after a block end that carries
     speed, kept apart), and the planned path acceleration ``|s'_i - s'_{i-1}| / dt_i``; then per run
-    of samples of one source line the maxima (and their axes), merged here into the line's record."""
+    of samples of one source line the maxima (and their axes), merged here into the line's record
+    (:class:`_Records`: columns, a chunk's new lines appended at once)."""
 
     def __init__(self, machine) -> None:  # machine: Machine
         self.m = machine
         self.idx = machine.output_index
         self.vmax = np.array([a.max_speed for a in machine.axes])
         self.amax = np.array([a.max_acc for a in machine.axes])
-        self.lines: dict[int, _Line] = {}
+        self.lines = _Records()  # line -> _Line, program order
         self.skip: set[int] = set()  # joint-move lines
         na = len(self.idx)
         if na > 64:
@@ -136,42 +227,64 @@ class AxisUtilisation:
         start, args, vals, rotating = start[:runs], args[:runs], vals[:runs], rotating[:runs].astype(bool)
         v_max, a_max, j_max, v_junction, sd_max, sdd_max = vals.T
         v_arg, a_arg, j_arg = args.T
+        if not self.hot:  # a record above a limit takes its value from some run's maximum above it
+            lim = 1.0 + TOLERANCE
+            self.hot = bool(np.any((v_max > lim) | (np.sqrt(a_max) > lim) | (j_max > lim)))
         # a line met for the first time (nearly every one: a block's samples are consecutive) gets
         # its record at once, with the values the updates below give an empty record (a NaN
         # maximum leaves a field at 0, as the comparisons do)
         v_on, a_on, j_on = v_max > 0, a_max > 0, j_max > 0
-        if not self.hot:  # a record above a limit takes its value from some run's maximum above it
-            lim = 1.0 + TOLERANCE
-            self.hot = bool(np.any((v_max > lim) | (np.sqrt(a_max) > lim) | (j_max > lim)))
-        fresh = zip(np.where(v_on, v_max, 0.0).tolist(), np.where(v_on, v_arg, 0).tolist(),
-                    np.where(a_on, a_max, 0.0).tolist(), np.where(a_on, a_arg, 0).tolist(),
-                    np.where(sd_max > 0, sd_max, 0.0).tolist(), np.where(sdd_max > 0, sdd_max, 0.0).tolist(),
-                    rotating.tolist(), np.where(j_on, j_max, 0.0).tolist(), np.where(j_on, j_arg, 0).tolist(),
-                    np.where(j_on, v_junction, 0.0).tolist())
-        v_max, a_max, j_max, v_arg, a_arg, j_arg = (x.tolist() for x in (v_max, a_max, j_max, v_arg, a_arg, j_arg))
-        sd_max, sdd_max, v_junction, rotating = sd_max.tolist(), sdd_max.tolist(), v_junction.tolist(), rotating.tolist()
         records = self.lines
-        for i, (line, new) in enumerate(zip(ch.line[start].tolist(), fresh)):
-            rec = records.get(line)
-            if rec is None:
-                records[line] = _Line(*new)
-                continue
-            if v_max[i] > rec.speed:
-                rec.speed, rec.speed_axis = v_max[i], v_arg[i]
-            if a_max[i] > rec.acc:
-                rec.acc, rec.acc_axis = a_max[i], a_arg[i]
-            if j_max[i] > rec.junction:
-                rec.junction, rec.junction_axis, rec.vj = j_max[i], j_arg[i], v_junction[i]
-            rec.sdot = max(rec.sdot, sd_max[i])
-            rec.rotation = rec.rotation or rotating[i]
-            rec.sddot = max(rec.sddot, sdd_max[i])
+        lines = ch.line[start].astype(np.int64)
+        fresh_f = np.column_stack([np.where(v_on, v_max, 0.0), np.where(a_on, a_max, 0.0),
+                                   np.where(sd_max > 0, sd_max, 0.0), np.where(sdd_max > 0, sdd_max, 0.0),
+                                   np.where(j_on, j_max, 0.0), np.where(j_on, v_junction, 0.0)])
+        fresh_axis = np.column_stack([np.where(v_on, v_arg, 0), np.where(a_on, a_arg, 0), np.where(j_on, j_arg, 0)])
+        # the usual chunk: its runs' lines increase, the first one perhaps continued from the chunk
+        # before; then only that one is merged and the rest appended at once
+        first = 0
+        if records.index is None and (runs == 1 or bool(np.all(np.diff(lines) > 0))):
+            if int(lines[0]) == records.last():
+                self._merge(records.n - 1, v_max[0], a_max[0], j_max[0], v_arg[0], a_arg[0], j_arg[0], sd_max[0],
+                            sdd_max[0], v_junction[0], rotating[0])
+                first = 1
+            if first == runs or int(lines[first]) > records.last():
+                records.append(lines[first:], fresh_f[first:], fresh_axis[first:], rotating[first:])
+                self.t_end = float(ch.t[-1])
+                return
+        for i, line in enumerate(lines.tolist()[first:], first):  # any order: one run at a time
+            row = records.row(line)
+            if row < 0:
+                records.append(lines[i:i + 1], fresh_f[i:i + 1], fresh_axis[i:i + 1], rotating[i:i + 1])
+            else:
+                self._merge(row, v_max[i], a_max[i], j_max[i], v_arg[i], a_arg[i], j_arg[i], sd_max[i], sdd_max[i],
+                            v_junction[i], rotating[i])
         self.t_end = float(ch.t[-1])
+
+    def _merge(self, row: int, v_max, a_max, j_max, v_arg, a_arg, j_arg, sd_max, sdd_max, v_junction,
+               rotating) -> None:
+        """A further run of samples of the line in ``row``: its maxima merged into the record."""
+        rec = self.lines.record(row)
+        v_max, a_max, j_max, sd_max, sdd_max = float(v_max), float(a_max), float(j_max), float(sd_max), float(sdd_max)
+        if v_max > rec.speed:
+            rec.speed, rec.speed_axis = v_max, int(v_arg)
+        if a_max > rec.acc:
+            rec.acc, rec.acc_axis = a_max, int(a_arg)
+        if j_max > rec.junction:
+            rec.junction, rec.junction_axis, rec.vj = j_max, int(j_arg), float(v_junction)
+        rec.sdot = max(rec.sdot, sd_max)
+        rec.rotation = rec.rotation or bool(rotating)
+        rec.sddot = max(rec.sddot, sdd_max)
+        self.lines.store(row, rec)
 
     def over(self) -> dict[int, _Line]:
         """Lines with a sample above a limit (joint-move lines left out)."""
         if not self.hot:  # no run above a limit: no line is (not a scan of every record)
             return {}
-        return {k: r for k, r in self.lines.items() if r.ratio > 1.0 + TOLERANCE and k not in self.skip}
+        recs = self.lines
+        rows = np.flatnonzero(recs.ratio() > 1.0 + TOLERANCE).tolist()
+        keys = recs.key[:recs.n]
+        return {line: recs.record(i) for i, line in zip(rows, keys[rows].tolist()) if line not in self.skip}
 
 
 def tighten(caps: dict[int, tuple[float, float, float]], over: dict[int, _Line],

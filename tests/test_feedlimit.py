@@ -333,3 +333,35 @@ def test_the_compiled_utilisation_equals_the_numpy_formulation(tmp_path: Path, n
     scan = {k: r for k, r in util.lines.items() if r.ratio > 1.0 + feedlimit.TOLERANCE and k not in util.skip}
     assert util.over() == scan
     assert bool(scan) == (name in ("FAST", "kukacnc-cell.nc", "orient.nc", "ring-chamfer.nc"))
+
+
+@pytest.mark.parametrize("name", ["kukacnc-cell.nc", "FAST"])
+def test_the_records_looked_up_by_their_dict_equal_the_numpy_formulation(tmp_path: Path, name: str) -> None:
+    """AxisUtilisation keeps its records as columns (feedlimit._Records) and finds a line's row by
+    binary search while lines increase, by a dict once they do not: the dict path (forced here
+    from the first chunk, every run merged or appended one at a time) gives the records, their
+    order and over() of the whole-array numpy code as well."""
+    from dataclasses import astuple, replace
+
+    from redundpost import feedlimit
+    from redundpost.pipeline import read_program, sample, solve
+    from redundpost.solver.settings import ClikSettings
+
+    src = Path(__file__).resolve().parents[1] / "samples" / name
+    if name == "FAST":
+        src = tmp_path / "fast.nc"
+        src.write_text(FAST)
+    m = load_machine()
+    s = replace(ClikSettings.from_machine(m), stop_on_speed=False, allow_limits=True)
+    sols = [step.solution for step in solve(sample(read_program(src, None, m, runs=True), m, chunk_size=500), m, s)
+            if step.solution is not None]
+    util = feedlimit.AxisUtilisation(m)
+    util.lines.index = {}
+    for sol in sols:
+        util.add(sol)
+    lines, skip, _, _ = _reference_lines(sols, m)
+    assert {k: [(type(x), repr(x)) for x in astuple(v)] for k, v in util.lines.items()} == lines
+    assert list(util.lines) == list(lines) and util.skip == skip
+    scan = {k: r for k, r in util.lines.items() if r.ratio > 1.0 + feedlimit.TOLERANCE and k not in util.skip}
+    assert scan and util.over() == scan
+    assert all(k in util.lines for k in lines) and -1 not in util.lines
