@@ -225,6 +225,10 @@ def read_joint_runs(path: str | Path, axis_names: Sequence[str]) -> Iterator[Joi
     return fastread.read_runs(path, axis_names, fastread.STYLE_NAMED, _Rules(axis_names, str(path)))
 
 
+_COMMENT_LINE = re.compile(r"[ \t]*\([^()\r\n]*\)[ \t]*")
+"""A line of one comment and spaces (the grammar's COMMENT and %ignore): no words, nothing to check."""
+
+
 class _Rules:
     """The program-level rules (module docstring), line by line."""
 
@@ -262,6 +266,8 @@ class _Rules:
             raise GcodeError(f"text after the program end (M30/M2 on line {self.ended_at})", file, number, 1)
         if not text.strip(" \t"):
             raise GcodeError("blank line", file, number, 1)
+        if _COMMENT_LINE.fullmatch(text):
+            return None  # what the grammar makes of a line of one comment ("other: COMMENT", no words)
         parts = _fast_motion(text)
         tree = None if parts is not None else _parse(text, number, file)
         if parts is not None or tree.data == "motion":

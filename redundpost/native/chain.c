@@ -45,3 +45,43 @@ RP_EXPORT void rp_fk_program(const double *K, const double *Q, int64_t n, const 
         fk_program_n(K, nj, Q, n, Rpw, tpw, P, R, W);
     }
 }
+
+/* Verify's poses in path order from written values (redundpost/quality/verify.py path_poses): the
+ * k blocks V (k, na <= 64) in output units (mm, deg) and their lines L, after the block pv when
+ * has_prev, give mid(prev, b0), b0, mid(b0, b1), b1, ... (without prev: b0, mid(b0, b1), b1,
+ * ...), a midpoint 0.5 * (a + b) carrying the line of the block that ends its move; each value
+ * row to joints q[idx[i]] = (v_i - off_i) / scale_i (Machine.from_output; q entries no axis
+ * writes are 0); then their TCP poses as rp_fk_program. Qo (m, nj), Lo (m), P (m, 3), R (m, 3, 3),
+ * m = 2 k - 1 + has_prev. The same operations in the same order as the numpy code. */
+RP_EXPORT void rp_fk_output_path(const double *K, const double *V, const int64_t *L, int64_t k, int64_t na,
+                                 const double *pv, int64_t has_prev, const int64_t *idx,
+                                 const double *off, const double *scale, const double *Rpw, const double *tpw,
+                                 double *restrict Qo, int64_t *restrict Lo, double *restrict P, double *restrict R)
+{
+    int64_t nj = (int64_t)K[0];
+    int64_t m = 0;
+    double row[64];
+    for (int64_t b = 0; b < k; b++) {
+        for (int pass = 0; pass < 2; pass++) {
+            const double *cur = V + b * na;
+            if (pass == 0) { /* the midpoint before block b */
+                const double *before = b ? V + (b - 1) * na : (has_prev ? pv : 0);
+                if (!before)
+                    continue;
+                for (int64_t i = 0; i < na; i++)
+                    row[i] = 0.5 * (before[i] + cur[i]);
+            } else {
+                for (int64_t i = 0; i < na; i++)
+                    row[i] = cur[i];
+            }
+            double *q = Qo + m * nj;
+            for (int64_t j = 0; j < nj; j++)
+                q[j] = 0.0;
+            for (int64_t i = 0; i < na; i++)
+                q[idx[i]] = (row[i] - off[i]) / scale[i];
+            Lo[m] = L[b];
+            m++;
+        }
+    }
+    rp_fk_program(K, Qo, m, Rpw, tpw, P, R);
+}

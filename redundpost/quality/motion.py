@@ -261,7 +261,10 @@ class PlanTiming:
         self._first: float | None = None
 
     def _load_until(self, t_max: float) -> None:
-        while not self._done and (not len(self._t) or self._t[-1] < t_max):
+        """Plan chunks until one reaches ``t_max`` (s), appended to the window in one copy."""
+        ts, ps, Rs = [self._t], [self._p], [self._R]
+        last = self._t[-1] if len(self._t) else None
+        while not self._done and (last is None or last < t_max):
             chunk = next(self._plan, None)
             if chunk is None:
                 self._done = True
@@ -270,9 +273,14 @@ class PlanTiming:
                 continue
             if self._first is None:
                 self._first = float(chunk.t[0])
-            self._t = np.concatenate([self._t, chunk.t - self._first])
-            self._p = np.ascontiguousarray(np.concatenate([self._p, chunk.p]), dtype=float)
-            self._R = np.ascontiguousarray(np.concatenate([self._R, chunk.R]), dtype=float)
+            ts.append(chunk.t - self._first)
+            ps.append(chunk.p)
+            Rs.append(chunk.R)
+            last = ts[-1][-1]
+        if len(ts) > 1:
+            self._t = np.concatenate(ts)
+            self._p = np.ascontiguousarray(np.concatenate(ps), dtype=float)
+            self._R = np.ascontiguousarray(np.concatenate(Rs), dtype=float)
             self.planned_end = float(self._t[-1])
 
     def feed(self, T: np.ndarray, tau: np.ndarray, p: np.ndarray, R: np.ndarray, lines: np.ndarray) -> None:

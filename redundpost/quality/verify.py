@@ -291,19 +291,19 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     worst = dict(pos=-1.0, pos_line=0, pos_src=0, ori=-1.0, ori_line=0, ori_src=0)
     counts = dict(blocks=0, mid=0, pos_over=0, ori_over=0)
     prev: tuple[np.ndarray, int] | None = None  # the last block before the chunk: values, line
+    fk = compiled_fk(machine)
     prev_lo: int | None = None  # lo line of the previous chunk's last block
     for chunk in _chunks(dialect.read_runs(joint_path, machine), events):
         timer.add(chunk)
         dt, dt_err = _block_times(chunk)
         block_lines = chunk.line
         limits.feed(chunk.values, dt, dt_err, block_lines)
-        values, lines = poses_in_path_order(chunk.values, block_lines, prev)
+        # poses_in_path_order, from_output and the FK in one C call
+        q, lines, p, R = fk.path_poses(chunk.values, block_lines, prev)
         counts["blocks"] += len(chunk)
-        counts["mid"] += len(values) - len(chunk)
-        first_block = 0 if prev is None else 1  # values: [mid,] b0, mid, b1, ...
+        counts["mid"] += len(q) - len(chunk)
+        first_block = 0 if prev is None else 1  # q: [mid,] b0, mid, b1, ...
         prev = (chunk.values[-1], int(block_lines[-1]))
-        q = machine.from_output(values)
-        p, R = compiled_fk(machine).fk_batch(q)
         p_blocks, R_blocks = np.ascontiguousarray(p[first_block::2]), np.ascontiguousarray(R[first_block::2])
         b_lo, b_hi = coverage.feed(p_blocks, R_blocks, block_lines)
         # per pose the segments it lies between: a block those of its own move, a midpoint from

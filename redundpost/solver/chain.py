@@ -97,6 +97,14 @@ def fk_jacobian(K: np.ndarray, q: np.ndarray, H: np.ndarray, J: np.ndarray, want
     _fk_jacobian(K, q, H, J if want_jacobian else H, 1 if want_jacobian else 0)
 
 
+_fk_output_path = native.function("rp_fk_output_path", None, native.PTR, native.PTR, native.PTR, native.INT,
+                                  native.INT, native.PTR, native.INT, native.PTR, native.PTR, native.PTR,
+                                  native.PTR, native.PTR, native.PTR, native.PTR, native.PTR, native.PTR)
+"""rp_fk_output_path(K, V, L, k, na, pv, has_prev, idx, off, scale, Rpw, tpw, Q, Lo, P, R): verify's
+blocks and midpoints in path order from written values, to joints and TCP poses, in one call
+(:meth:`CompiledFK.path_poses`)."""
+
+
 def fk_work_size(nj: int) -> int:
     """Length of the chain's work vector for nj joints (world R of each joint frame, 9 per joint
     with entry 0 the universe I, their world p, 3 each, then M_j, X_j M_j and oMf, 12 each)."""
@@ -137,6 +145,10 @@ class CompiledFK:
             _chain_size(self.chain)
             ad = native.address
             self._fixed = (ad(self.chain), ad(self._Rpw), ad(self._tpw))
+            axes = machine.axes
+            self._out = (np.array([a.q_index for a in axes], dtype=np.int64),
+                         np.array([a.offset for a in axes], dtype=np.float64),
+                         np.array([a.sign * a.scale for a in axes], dtype=np.float64))
 
     def fk_batch(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """TCP poses in the program frame for joint vectors Q (n, nq): (n, 3) m, (n, 3, 3). One C
@@ -151,6 +163,35 @@ class CompiledFK:
             ad = native.address
             _fk_program(k, ad(Q), n, r, t, ad(P, True), ad(R, True))
         return P, R
+
+
+    def path_poses(self, values: np.ndarray, lines: np.ndarray, prev: tuple[np.ndarray, int] | None
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Blocks and the joint-linear midpoints between them in path order, as joints and TCP
+        poses: ``(q, lines, P, R)`` with ``q = machine.from_output(v)`` and ``(P, R) =
+        fk_batch(q)`` of ``v, lines = redundpost.quality.verify.poses_in_path_order(values, lines,
+        prev)``, the same operations in one C call (values (k, axes) mm, deg; q (m, nq) SI; P m)."""
+        values = np.asarray(values, dtype=np.float64)
+        k, na = values.shape
+        if self.chain is None or na > 64 or k == 0:
+            from redundpost.quality.verify import poses_in_path_order
+
+            v, out_lines = poses_in_path_order(values, lines, prev)
+            q = self.machine.from_output(v)
+            P, R = self.fk_batch(q)
+            return q, out_lines, P, R
+        values = np.ascontiguousarray(values)
+        L = np.ascontiguousarray(lines, dtype=np.int64)
+        m = 2 * k - 1 + (prev is not None)
+        pv = np.ascontiguousarray(prev[0], dtype=np.float64) if prev is not None else values[0]
+        Q, Lo = np.empty((m, self._nq)), np.empty(m, np.int64)
+        P, R = np.empty((m, 3)), np.empty((m, 3, 3))
+        idx, off, scale = self._out
+        kk, r, t = self._fixed
+        addr = native.address
+        _fk_output_path(kk, addr(values), L.ctypes.data, k, na, addr(pv), int(prev is not None), idx.ctypes.data,
+                        addr(off), addr(scale), r, t, addr(Q, True), Lo.ctypes.data, addr(P, True), addr(R, True))
+        return Q, Lo, P, R
 
 
 def compiled_fk(machine) -> CompiledFK:

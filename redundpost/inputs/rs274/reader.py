@@ -14,13 +14,16 @@ random programs).
 
 ``runs=True`` yields the ``Moves`` items themselves (the sampler reads their columns);
 otherwise they are expanded into one :class:`~redundpost.program.Segment` per block.
-Programs under :data:`FAST_MIN_BYTES` are read by the per-line path alone (the numba scanner's
-load time made that worth it; the C scanner has none, but there both paths take milliseconds).
+Regular files of any size take the compiled path (the C scanner has no load time, and on a small
+source it is still 10x the per-line path, which ``verify`` reads once per check); anything else (a
+FIFO, a character device, a name that cannot be stat'ed) is read by the per-line path alone, which
+reads line by line and reports why a file cannot be read.
 """
 
 from __future__ import annotations
 
 import math
+import stat
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -36,8 +39,8 @@ CHUNK_BYTES = 1 << 20
 """Bytes read at a time."""
 ROWS = 2048
 """Most blocks in one :class:`Moves` item."""
-FAST_MIN_BYTES = 1 << 16
-"""Files smaller than this (64 KiB, ~1000 CAM lines) are read by the per-line path only."""
+FAST_MIN_BYTES = 0
+"""Regular files of at least this many bytes take the compiled path (0: all of them)."""
 _BOM = b"\xef\xbb\xbf"
 
 Warn = Callable[[str], None]
@@ -47,12 +50,14 @@ def read_file(path: str | Path, initial: Pose | None = None, warn: Warn | None =
               fast: bool | None = None) -> Iterator[Segment | Event | Moves]:
     """Segments and events of an RS274 file, lazily (memory flat in program length).
 
-    ``fast``: None picks the compiled path for files of :data:`FAST_MIN_BYTES` or more; True /
-    False force it on / off (both give the same stream)."""
+    ``fast``: None picks the compiled path for regular files of :data:`FAST_MIN_BYTES` or more
+    (FIFOs and devices: the per-line path); True / False force it on / off (both give the same
+    stream)."""
     name = str(path)
     if fast is None:
         try:
-            fast = Path(path).stat().st_size >= FAST_MIN_BYTES
+            info = Path(path).stat()
+            fast = stat.S_ISREG(info.st_mode) and info.st_size >= FAST_MIN_BYTES
         except OSError:
             fast = False  # the per-line path reports why the file cannot be read
     if not fast:
