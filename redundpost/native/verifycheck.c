@@ -158,3 +158,71 @@ RP_EXPORT void rp_cover(const double *p, const double *R, int64_t n, const int64
     io[2] = prev;
     io[4] = matched;
 }
+
+/* numpy's searchsorted on the sorted t (nt): the number of t < x (right: t <= x; NaN x: nt, numpy
+ * sorts NaN last). *hint: a count already known for a key *hint_x <= x (0 / -inf: none): the
+ * search gallops forward from it, so keys that mostly increase cost O(1) each. */
+static int64_t sorted_index(const double *t, int64_t nt, double x, int right, int64_t *hint, double *hint_x)
+{
+    if (isnan(x))
+        return nt;
+    int64_t lo = x >= *hint_x ? *hint : 0, b = lo, step = 1;
+#define PRED(v) (right ? (v) <= x : (v) < x)
+    while (b < nt && PRED(t[b])) { /* PRED holds below lo, fails at b (or b == nt) */
+        lo = b + 1;
+        b = lo + step;
+        step <<= 1;
+    }
+    if (b > nt)
+        b = nt;
+    while (lo < b) {
+        int64_t mid = lo + (b - lo) / 2;
+        if (PRED(t[mid]))
+            lo = mid + 1;
+        else
+            b = mid;
+    }
+#undef PRED
+    *hint = lo;
+    *hint_x = x;
+    return lo;
+}
+
+/* The plan samples each block is compared with (redundpost/quality/motion.py PlanTiming.feed): for
+ * the block times T (k) s with allowances tau (k) s on the plan times t (nt >= 1) s, near the
+ * nearest sample (the earlier one on a tie), [i0, i1) the samples within T -+ tau, kept within
+ * half_w of near and including it; as the numpy expressions there. Returns the smallest i0. */
+RP_EXPORT int64_t rp_plan_bounds(const double *t, int64_t nt, const double *T, const double *tau, int64_t k,
+                                 int64_t half_w, int64_t *near_out, int64_t *i0_out, int64_t *i1_out)
+{
+    int64_t least = nt, h[3] = {0, 0, 0};
+    double hx[3] = {-INFINITY, -INFINITY, -INFINITY};
+    for (int64_t i = 0; i < k; i++) {
+        int64_t near = 0;
+        if (nt > 1) {
+            near = sorted_index(t, nt, T[i], 0, h, hx);
+            if (near < 1)
+                near = 1;
+            if (near > nt - 1)
+                near = nt - 1;
+            if (fabs(t[near - 1] - T[i]) <= fabs(t[near] - T[i]))
+                near -= 1;
+        }
+        int64_t i0 = sorted_index(t, nt, T[i] - tau[i], 0, h + 1, hx + 1);
+        int64_t i1 = sorted_index(t, nt, T[i] + tau[i], 1, h + 2, hx + 2);
+        if (i0 < near - half_w)
+            i0 = near - half_w;
+        if (i0 > near)
+            i0 = near;
+        if (i1 > near + half_w + 1)
+            i1 = near + half_w + 1;
+        if (i1 < near + 1)
+            i1 = near + 1;
+        near_out[i] = near;
+        i0_out[i] = i0;
+        i1_out[i] = i1;
+        if (i0 < least)
+            least = i0;
+    }
+    return least;
+}

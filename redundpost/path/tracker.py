@@ -104,6 +104,10 @@ _locate = native.function("rp_path_locate", None, native.F64, native.INT, native
                           native.F64, native.I64, native.F64)
 """_locate(G, n, p, R, m, first, last, tie, angle_tie, axis_only, dmin, amin, choice, u): per pose the
 nearest distance, least tied angle, chosen row and its progress (redundpost/native/pathdist.c)."""
+_windows = native.function("rp_line_windows", native.INT, native.I64, native.INT, native.I64, native.I64,
+                           native.INT, native.I64, native.I64)
+"""_windows(lines, n, lo, hi, m, first, last) -> min(first): each pose's candidate rows [first, last)
+(the searchsorted expressions of :meth:`PathTracker._nearest`, redundpost/native/pathdist.c)."""
 
 
 class _Segs:
@@ -303,10 +307,16 @@ class PathTracker:
             raise UsageError("the source program has no motion segments to measure against")
         s = self._segs
         lines = s.a["line"]
-        first = np.searchsorted(lines, lo, "left")
-        last = np.maximum(np.searchsorted(lines, hi, "right"), first + 1)  # at least one candidate
-        first = np.minimum(first, len(lines) - 1)
-        last = np.minimum(last, len(lines))
+        if self._compiled:  # the same windows in one C pass (rp_line_windows)
+            lo, hi = np.ascontiguousarray(lo), np.ascontiguousarray(hi)
+            first, last = np.empty(len(lo), np.int64), np.empty(len(lo), np.int64)
+            least = _windows(np.ascontiguousarray(lines), len(lines), lo, hi, len(lo), first, last)
+        else:
+            first = np.searchsorted(lines, lo, "left")
+            last = np.maximum(np.searchsorted(lines, hi, "right"), first + 1)  # at least one candidate
+            first = np.minimum(first, len(lines) - 1)
+            last = np.minimum(last, len(lines))
+            least = int(first.min())
         if self._compiled:
             P, Rc = np.ascontiguousarray(p), np.ascontiguousarray(R)
             m = len(P)
@@ -318,7 +328,7 @@ class PathTracker:
         else:
             dmin, amin, j, u = self._reference(s, p, R, first, last)
         self._base_then = self._base
-        self._drop_before(self._base + int(first.min()))
+        self._drop_before(self._base + int(least))
         return dmin, amin, j, u, s
 
     def _reference(self, s: _Segs, p: np.ndarray, R: np.ndarray, first: np.ndarray,

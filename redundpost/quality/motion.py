@@ -52,6 +52,9 @@ _plan_window = native.function("rp_plan_window", None, native.F64, native.F64, n
                                native.F64)
 """_plan_window(pp, Rp, p, R, m, i0, i1, tol_m, tol_rad, axis_only, ok, best): per block whether a
 plan pose of its window is within the tolerances, and the least distance (native/verifycheck.c)."""
+_plan_bounds = native.function("rp_plan_bounds", native.INT, native.F64, native.INT, native.F64, native.F64,
+                               native.INT, native.INT, native.I64, native.I64, native.I64)
+"""_plan_bounds(t, nt, T, tau, k, half_w, near, i0, i1) -> min(i0): :func:`plan_bounds` in C."""
 _axis_limits = native.function("rp_axis_limits", None, native.F64, native.INT, native.INT, native.F64, native.F64,
                                native.F64, native.F64, native.F64, native.F64, native.INT, native.F64, native.F64,
                                native.DOUBLE, native.INT, native.I64, native.F64, native.F64, native.F64)
@@ -243,6 +246,28 @@ class ProgressCheck:
         self.finding.note(bad, ln, amount, text)
 
 
+def plan_bounds(t: np.ndarray, T: np.ndarray, tau: np.ndarray, compiled: bool = True
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per block time ``T`` (k,) s with allowance ``tau`` (k,) s on the sorted plan times ``t``
+    (nt >= 1,) s: the nearest sample ``near`` (the earlier on a tie) and the samples ``[i0, i1)``
+    within ``T -+ tau``, kept within ``_WINDOW // 2`` of ``near`` and including it. ``compiled``:
+    one C pass (rp_plan_bounds), else the numpy expressions it is tested against."""
+    if compiled:
+        k = len(T)
+        near, i0, i1 = np.empty(k, np.int64), np.empty(k, np.int64), np.empty(k, np.int64)
+        _plan_bounds(np.ascontiguousarray(t, dtype=float), len(t), np.ascontiguousarray(T, dtype=float),
+                     np.ascontiguousarray(tau, dtype=float), k, _WINDOW // 2, near, i0, i1)
+        return near, i0, i1
+    near = np.clip(np.searchsorted(t, T), 1, len(t) - 1)
+    near = np.where(np.abs(t[near - 1] - T) <= np.abs(t[near] - T), near - 1, near)
+    near = np.where(len(t) == 1, 0, near)
+    i0 = np.searchsorted(t, T - tau, "left")
+    i1 = np.searchsorted(t, T + tau, "right")
+    i0 = np.minimum(np.maximum(i0, near - _WINDOW // 2), near)
+    i1 = np.maximum(np.minimum(i1, near + _WINDOW // 2 + 1), near + 1)
+    return near, i0, i1
+
+
 class PlanTiming:
     """Each block at its written time against the planned pose at that time (module docstring)."""
 
@@ -294,13 +319,7 @@ class PlanTiming:
                               lambda k: "the plan has no samples")
             return
         t = self._t
-        near = np.clip(np.searchsorted(t, T), 1, len(t) - 1)
-        near = np.where(np.abs(t[near - 1] - T) <= np.abs(t[near] - T), near - 1, near)
-        near = np.where(len(t) == 1, 0, near)
-        i0 = np.searchsorted(t, T - tau, "left")
-        i1 = np.searchsorted(t, T + tau, "right")
-        i0 = np.minimum(np.maximum(i0, near - _WINDOW // 2), near)
-        i1 = np.maximum(np.minimum(i1, near + _WINDOW // 2 + 1), near + 1)
+        near, i0, i1 = plan_bounds(t, T, tau)
         ok8, best = np.empty(len(T), np.uint8), np.empty(len(T))
         _plan_window(self._p, self._R, np.ascontiguousarray(p, dtype=float), np.ascontiguousarray(R, dtype=float),
                      len(T), np.ascontiguousarray(i0, dtype=np.int64), np.ascontiguousarray(i1, dtype=np.int64),
