@@ -16,6 +16,7 @@
  * take their length and tangents from the caller (geometry.arc_geometry, numpy).
  */
 #include "rp.h"
+#include "rotations.h"
 #include "geometry.h"
 
 #include <string.h>
@@ -50,21 +51,6 @@ static inline void matvec3(const double *A, const double *x, double *y)
         y[i] = 0.0 + fma(A[3 * i + 2], x[2], fma(A[3 * i], x[0], A[3 * i + 1] * x[1]));
 }
 
-/* rotations.abc_to_matrix */
-static void abc(double a, double b, double c, double *r)
-{
-    double ca = cos(a), sa = sin(a), cb = cos(b), sb = sin(b), cc = cos(c), sc = sin(c);
-    r[0] = ca * cb;
-    r[1] = ca * sb * sc - sa * cc;
-    r[2] = ca * sb * cc + sa * sc;
-    r[3] = sa * cb;
-    r[4] = sa * sb * sc + ca * cc;
-    r[5] = sa * sb * cc - ca * sc;
-    r[6] = -sb;
-    r[7] = cb * sc;
-    r[8] = cb * cc;
-}
-
 static double norm3(const double *v) /* np.linalg.norm over the last axis: a sequential sum */
 {
     return sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
@@ -88,13 +74,13 @@ RP_EXPORT RP_FMA_CLONES void rp_block_rotations(const double *tab, int64_t n, do
             for (int k = 0; k < 9; k++)
                 r0[k] = prev_r1[k];
         } else {
-            abc(row[3], row[4], row[5], r0);
+            rp_abc_matrix(row[3], row[4], row[5], r0);
         }
         if (row[15] == 3.0) { /* dwell: the start pose */
             for (int k = 0; k < 9; k++)
                 r1[k] = r0[k];
         } else {
-            abc(row[9], row[10], row[11], r1);
+            rp_abc_matrix(row[9], row[10], row[11], r1);
         }
         matmul3(r0, 1, r1, m);
         vi[0] = m[7] - m[5];

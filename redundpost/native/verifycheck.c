@@ -3,6 +3,7 @@
  * (rotation angle atan2(|vee(M - M^T)| / 2, (tr M - 1) / 2), or with axis_only the tool-axis angle
  * atan2(hypot(M02, M12), M22): redundpost/rotations.py orientation_angle), against tolerances. */
 #include "rp.h"
+#include "rotations.h"
 
 static double angle_between(const double *Ra, const double *Rb, int axis_only)
 {
@@ -22,28 +23,13 @@ static double distance(const double *a, const double *b)
     return sqrt(d0 * d0 + d1 * d1 + d2 * d2);
 }
 
-/* KUKA ABC (rad) -> R = Rz(a) Ry(b) Rx(c) (redundpost/rotations.py abc_to_matrix). */
-static void abc_matrix(const double *abc, double *r)
-{
-    double ca = cos(abc[0]), sa = sin(abc[0]), cb = cos(abc[1]), sb = sin(abc[1]), cc = cos(abc[2]), sc = sin(abc[2]);
-    r[0] = ca * cb;
-    r[1] = ca * sb * sc - sa * cc;
-    r[2] = ca * sb * cc + sa * sc;
-    r[3] = sa * cb;
-    r[4] = sa * sb * sc + ca * cc;
-    r[5] = sa * sb * cc - ca * sc;
-    r[6] = -sb;
-    r[7] = cb * sc;
-    r[8] = cb * cc;
-}
-
 /* The first block k in [i, n) (p (n,3) m, R (n,3,3)) within tol_m of position q and tol_rad of
  * the orientation of KUKA ABC abc (rad) (the angle of R_k^T Q); -1 if none. */
 RP_EXPORT int64_t rp_first_match(const double *p, const double *R, int64_t i, int64_t n, const double *q,
                                  const double *abc, double tol_m, double tol_rad, int64_t axis_only)
 {
     double Q[9];
-    abc_matrix(abc, Q);
+    rp_abc_matrix(abc[0], abc[1], abc[2], Q);
     for (int64_t k = i; k < n; k++)
         if (distance(p + 3 * k, q) <= tol_m && angle_between(R + 9 * k, Q, (int)axis_only) <= tol_rad)
             return k;
