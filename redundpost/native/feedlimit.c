@@ -7,13 +7,10 @@
  * (the first NaN).
  */
 #include "rp.h"
+#include "npsem.h"
 
 #define MIN_DT_S 1e-4
 
-static inline double nmax(double a, double b)
-{
-    return (a >= b || isnan(a)) ? a : b;
-}
 
 /* Index of the first maximum of x[0..n) (the first NaN if there is one). */
 static inline int64_t argmax(const double *x, int64_t n)
@@ -31,6 +28,23 @@ static inline int64_t argmax(const double *x, int64_t n)
         }
     }
     return k;
+}
+
+/* Run r's row of args and vals (see rp_axis_utilisation) from its open maxima. */
+static void close_run(int64_t r, int64_t na, const double *run_v, const double *run_a, const double *run_j,
+                      double v_junction, double sd_max, double sdd_max, int rot, int64_t *args, double *vals,
+                      uint8_t *rotating)
+{
+    args[3 * r] = argmax(run_v, na);
+    args[3 * r + 1] = argmax(run_a, na);
+    args[3 * r + 2] = argmax(run_j, na);
+    vals[6 * r] = run_v[args[3 * r]];
+    vals[6 * r + 1] = run_a[args[3 * r + 1]];
+    vals[6 * r + 2] = run_j[args[3 * r + 2]];
+    vals[6 * r + 3] = v_junction;
+    vals[6 * r + 4] = sd_max;
+    vals[6 * r + 5] = sdd_max;
+    rotating[r] = (uint8_t)rot;
 }
 
 /* Q (n, na) joint values in output order; t, v, omega (n); block_end, cart (n) 0/1; line (n);
@@ -82,29 +96,19 @@ RP_EXPORT int64_t rp_axis_utilisation(const double *Q, int64_t n, int64_t na, co
             rv[j] = fabs(V[j]) / vmax[j];
             ra[j] = junction ? 0.0 : a;
             rj[j] = junction ? a : 0.0;
-            jrow = j ? nmax(jrow, rj[j]) : rj[j];
+            jrow = j ? np_max(jrow, rj[j]) : rj[j];
         }
         /* the chunk's maxima (np.max: a NaN wins) */
         for (int64_t j = 0; j < na; j++) {
-            chunk_v = (i || j) ? nmax(chunk_v, rv[j]) : rv[j];
-            chunk_a = (i || j) ? nmax(chunk_a, ra[j]) : ra[j];
-            chunk_j = (i || j) ? nmax(chunk_j, rj[j]) : rj[j];
+            chunk_v = (i || j) ? np_max(chunk_v, rv[j]) : rv[j];
+            chunk_a = (i || j) ? np_max(chunk_a, ra[j]) : ra[j];
+            chunk_j = (i || j) ? np_max(chunk_j, rj[j]) : rj[j];
         }
         int rotating_here = v[i] == 0 && omega[i] > 0;
         if (i == 0 || line[i] != line[i - 1]) { /* a new run: close the open one */
-            if (i) {
-                int64_t r = runs - 1;
-                args[3 * r] = argmax(run_v, na);
-                args[3 * r + 1] = argmax(run_a, na);
-                args[3 * r + 2] = argmax(run_j, na);
-                vals[6 * r] = run_v[args[3 * r]];
-                vals[6 * r + 1] = run_a[args[3 * r + 1]];
-                vals[6 * r + 2] = run_j[args[3 * r + 2]];
-                vals[6 * r + 3] = v_junction;
-                vals[6 * r + 4] = sd_max;
-                vals[6 * r + 5] = sdd_max;
-                rotating[r] = (uint8_t)rot;
-            }
+            if (i)
+                close_run(runs - 1, na, run_v, run_a, run_j, v_junction, sd_max, sdd_max, rot, args, vals,
+                          rotating);
             start[runs++] = i;
             for (int64_t j = 0; j < na; j++) {
                 run_v[j] = rv[j];
@@ -118,16 +122,16 @@ RP_EXPORT int64_t rp_axis_utilisation(const double *Q, int64_t n, int64_t na, co
             rot = rotating_here;
         } else {
             for (int64_t j = 0; j < na; j++) {
-                run_v[j] = nmax(run_v[j], rv[j]);
-                run_a[j] = nmax(run_a[j], ra[j]);
-                run_j[j] = nmax(run_j[j], rj[j]);
+                run_v[j] = np_max(run_v[j], rv[j]);
+                run_a[j] = np_max(run_a[j], ra[j]);
+                run_j[j] = np_max(run_j[j], rj[j]);
             }
             if (!isnan(jrow_max) && (jrow > jrow_max || isnan(jrow))) { /* the first maximum */
                 jrow_max = jrow;
                 v_junction = vv_prev;
             }
-            sd_max = nmax(sd_max, sd);
-            sdd_max = nmax(sdd_max, sdd);
+            sd_max = np_max(sd_max, sd);
+            sdd_max = np_max(sdd_max, sdd);
             rot = rot || rotating_here;
         }
         /* this sample becomes the one before */
@@ -141,19 +145,7 @@ RP_EXPORT int64_t rp_axis_utilisation(const double *Q, int64_t n, int64_t na, co
         be_prev = block_end[i] && cart[i];
         vv_prev = v[i];
     }
-    {
-        int64_t r = runs - 1;
-        args[3 * r] = argmax(run_v, na);
-        args[3 * r + 1] = argmax(run_a, na);
-        args[3 * r + 2] = argmax(run_j, na);
-        vals[6 * r] = run_v[args[3 * r]];
-        vals[6 * r + 1] = run_a[args[3 * r + 1]];
-        vals[6 * r + 2] = run_j[args[3 * r + 2]];
-        vals[6 * r + 3] = v_junction;
-        vals[6 * r + 4] = sd_max;
-        vals[6 * r + 5] = sdd_max;
-        rotating[r] = (uint8_t)rot;
-    }
+    close_run(runs - 1, na, run_v, run_a, run_j, v_junction, sd_max, sdd_max, rot, args, vals, rotating);
     state[0] = 1.0;
     state[1] = t_prev;
     state[2] = dt_prev;
