@@ -22,13 +22,12 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Protocol
 
 import numpy as np
 
 from redundpost import native
 from redundpost.dialects.base import RUN_ROWS, JointBlock, JointRun, PassThrough
-from redundpost.errors import RedundpostError
+from redundpost.errors import GcodeError, RedundpostError
 from redundpost.inputs.rs274.parser import MAX_LINE_BYTES, decode_line, open_binary
 from redundpost.inputs.rs274.reader import _Source
 
@@ -43,25 +42,40 @@ _scan = native.function("rp_read_joint_lines", None, native.U8, native.INT, nati
 (redundpost/native/jointread.c)."""
 
 
-class LineRules(Protocol):
-    """A dialect's per-line reader with its program-level state."""
+class LineRules:
+    """A dialect's per-line reader with its program-level state. The rules every dialect we write
+    shares live here (nothing after the program end, no blank line, the end must come); a dialect
+    adds its mode line and motion rules in :meth:`line` and :meth:`run`."""
+
+    def __init__(self, file: str) -> None:
+        self.file = file
+        self.modes_seen = False  # a dialect's line() sets it at its mode line
+        self.ended_at = 0  # the line of M30/M2, once read
 
     def line(self, text: str, number: int) -> JointBlock | PassThrough | None:
         """One line (without its line end) -> its item (None: nothing to yield); errors raised."""
-        ...
-
-    def fast_ok(self) -> bool:
-        """Whether a motion line here is valid by position (after the mode line, before the end)."""
-        ...
+        raise NotImplementedError
 
     def run(self, run: JointRun) -> JointRun:
         """Check the program-level rules on a run of fast-read motion lines (raising at the first
         line that breaks one, as :meth:`line` would) and give it its block numbers."""
-        ...
+        raise NotImplementedError
+
+    def fast_ok(self) -> bool:
+        """Whether a motion line here is valid by position (after the mode line, before the end)."""
+        return self.modes_seen and not self.ended_at
+
+    def open_line(self, text: str, number: int) -> None:
+        """The checks before a line is read at all: not after the program end, not blank."""
+        if self.ended_at:
+            raise GcodeError(f"text after the program end (M30/M2 on line {self.ended_at})", self.file, number, 1)
+        if not text.strip(" \t"):
+            raise GcodeError("blank line", self.file, number, 1)
 
     def finish(self, number: int) -> None:
         """The file ended after line ``number``."""
-        ...
+        if not self.ended_at:
+            raise GcodeError("program end M30/M2 missing", self.file, number + 1, 1)
 
 
 def read_runs(path: str | Path, names: Sequence[str], style: int, rules: LineRules) -> Iterator[JointRun | PassThrough]:

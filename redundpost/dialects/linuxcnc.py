@@ -58,6 +58,7 @@ import numpy as np
 from redundpost.dialects.base import (DECIMALS, BlockWriter, Dialect, Feed, JointBlock, JointRun, MotionLines,
                                      PassThrough, ProgramInfo, axis_fields, header_comments, round_written)
 from redundpost.dialects.rs274_named import event_lines, read_header_fields
+from redundpost.dialects import fastread
 from redundpost.errors import GcodeError, MachineError
 from redundpost.files import PendingFile
 from redundpost.inputs.rs274.parser import read_lines
@@ -230,23 +231,17 @@ def read_linuxcnc_lines(lines, letters: str, file: str = "<input>") -> Iterator[
 def read_linuxcnc_runs(path: str | Path, letters: str) -> Iterator[JointRun | PassThrough]:
     """As :func:`read_linuxcnc_lines` over a file, the motion blocks as :class:`JointRun` columns,
     the emitter's motion lines through the compiled reader (:mod:`redundpost.dialects.fastread`)."""
-    from redundpost.dialects import fastread
 
     return fastread.read_runs(path, list(letters), fastread.STYLE_LETTERS, _Rules(letters, str(path)))
 
 
-class _Rules:
+class _Rules(fastread.LineRules):
     """The program-level rules (module docstring), line by line."""
 
     def __init__(self, letters: str, file: str) -> None:
+        super().__init__(file)
         self.order = {c: k for k, c in enumerate(letters)}
-        self.file = file
-        self.modes_seen = False
-        self.ended_at = 0
         self.count = 0
-
-    def fast_ok(self) -> bool:
-        return self.modes_seen and not self.ended_at
 
     def run(self, run: JointRun) -> JointRun:
         """Block numbers (the ordinals) for a run of motion blocks read by the compiled path."""
@@ -254,16 +249,9 @@ class _Rules:
         self.count += len(run)
         return JointRun(run.line, number, run.rapid, run.values, run.time_s)
 
-    def finish(self, number: int) -> None:
-        if not self.ended_at:
-            raise GcodeError("program end M30/M2 missing", self.file, number + 1, 1)
-
     def line(self, text: str, number: int) -> JointBlock | PassThrough | None:
         file = self.file
-        if self.ended_at:
-            raise GcodeError(f"text after the program end (M30/M2 on line {self.ended_at})", file, number, 1)
-        if not text.strip(" \t"):
-            raise GcodeError("blank line", file, number, 1)
+        self.open_line(text, number)
         words = _words(text, number, file)
         codes = [(w.upper(), v, col) for w, v, col in words if w != "("]
         if not codes:

@@ -48,6 +48,7 @@ from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedTok
 from redundpost.cachedir import lark_cache_file
 from redundpost.dialects.base import (DECIMALS, BlockWriter, Dialect, Feed, Int, JointBlock, JointRun,
                                      MotionLines, PassThrough, ProgramInfo, axis_fields, header_comments, round_written)
+from redundpost.dialects import fastread
 from redundpost.errors import GcodeError
 from redundpost.inputs.rs274.parser import read_lines
 from redundpost.machine.model import Machine
@@ -220,7 +221,6 @@ def _read_items(lines: Iterator[str] | Sequence[str], axis_names: Sequence[str],
 def read_joint_runs(path: str | Path, axis_names: Sequence[str]) -> Iterator[JointRun | PassThrough]:
     """As :func:`read_joint_items`, the motion blocks as :class:`JointRun` columns, the emitter's
     motion lines through the compiled reader (:mod:`redundpost.dialects.fastread`)."""
-    from redundpost.dialects import fastread
 
     return fastread.read_runs(path, axis_names, fastread.STYLE_NAMED, _Rules(axis_names, str(path)))
 
@@ -229,20 +229,15 @@ _COMMENT_LINE = re.compile(r"[ \t]*\([^()\r\n]*\)[ \t]*")
 """A line of one comment and spaces (the grammar's COMMENT and %ignore): no words, nothing to check."""
 
 
-class _Rules:
+class _Rules(fastread.LineRules):
     """The program-level rules (module docstring), line by line."""
 
     def __init__(self, axis_names: Sequence[str], file: str) -> None:
+        super().__init__(file)
         self.order = {name: k for k, name in enumerate(axis_names)}
         if len(self.order) != len(axis_names):
             raise ValueError(f"axis names must be distinct: {list(axis_names)}")
-        self.file = file
-        self.modes_seen = False
-        self.ended_at = 0
         self.last_number: int | None = None
-
-    def fast_ok(self) -> bool:
-        return self.modes_seen and not self.ended_at
 
     def run(self, run: JointRun) -> JointRun:
         """N increasing over a run of motion blocks read by the compiled path."""
@@ -256,16 +251,9 @@ class _Rules:
         self.last_number = int(numbers[-1])
         return run
 
-    def finish(self, number: int) -> None:
-        if not self.ended_at:
-            raise GcodeError("program end M30/M2 missing", self.file, number + 1, 1)
-
     def line(self, text: str, number: int) -> JointBlock | PassThrough | None:
         file = self.file
-        if self.ended_at:
-            raise GcodeError(f"text after the program end (M30/M2 on line {self.ended_at})", file, number, 1)
-        if not text.strip(" \t"):
-            raise GcodeError("blank line", file, number, 1)
+        self.open_line(text, number)
         if _COMMENT_LINE.fullmatch(text):
             return None  # what the grammar makes of a line of one comment ("other: COMMENT", no words)
         parts = _fast_motion(text)
