@@ -330,14 +330,11 @@ the numba kernel it replaces); :func:`_evaluate_trapezoid` stays as the referenc
 kernel with."""
 
 
-def _evaluate_compiled(b: _Blocks, per: _PerBlock, s0: int, n: int, ints: np.ndarray,
-                       ipo: float) -> dict[str, np.ndarray]:
-    """Samples ``s0 .. s0 + n - 1`` of the batch (block ``bi`` of each, its time ``t``: the
-    :func:`_sample_batch` index arithmetic) and :func:`_evaluate_trapezoid` of them in one compiled
-    call (:func:`_piece`; the arc positions, rare in dense programs, vectorised after it). The
-    arrays are views of two buffers."""
-    fout, iout, is_end = np.empty(16 * n), np.empty((2, n), np.int64), np.empty(n, bool)
-    _piece(s0, n, ints, ipo, per, fout, iout, is_end)
+def _piece_samples(b: _Blocks, per: _PerBlock, n: int, fout: np.ndarray, iout: np.ndarray,
+                   is_end: np.ndarray) -> dict[str, np.ndarray]:
+    """The sample arrays of a compiled piece as views of its buffers (fout (16 n): t, p, R, v,
+    omega, u; iout (2, n): block, line), the arc samples' positions set from their path parameter
+    u (numpy's arc code)."""
     t, p, R = fout[:n], fout[n:4 * n].reshape(n, 3), fout[4 * n:13 * n].reshape(n, 3, 3)
     v, omega, u = fout[13 * n:14 * n], fout[14 * n:15 * n], fout[15 * n:]
     bi = iout[0]
@@ -346,6 +343,17 @@ def _evaluate_compiled(b: _Blocks, per: _PerBlock, s0: int, n: int, ints: np.nda
         if np.any(arc):
             p[arc] = _arc_positions(b.a, bi[arc], u[arc])
     return dict(t=t, p=p, R=R, line=iout[1], v=v, block_end=is_end, omega=omega)
+
+
+def _evaluate_compiled(b: _Blocks, per: _PerBlock, s0: int, n: int, ints: np.ndarray,
+                       ipo: float) -> dict[str, np.ndarray]:
+    """Samples ``s0 .. s0 + n - 1`` of the batch (block ``bi`` of each, its time ``t``: the
+    :func:`_sample_batch` index arithmetic) and :func:`_evaluate_trapezoid` of them in one compiled
+    call (:func:`_piece`; the arc positions, rare in dense programs, vectorised after it). The
+    arrays are views of two buffers."""
+    fout, iout, is_end = np.empty(16 * n), np.empty((2, n), np.int64), np.empty(n, bool)
+    _piece(s0, n, ints, ipo, per, fout, iout, is_end)
+    return _piece_samples(b, per, n, fout, iout, is_end)
 
 
 def _evaluate_scurve_compiled(b: _Blocks, per: _PerBlock, s0: int, n: int, ints: np.ndarray,
@@ -361,14 +369,7 @@ def _evaluate_scurve_compiled(b: _Blocks, per: _PerBlock, s0: int, n: int, ints:
     _scurve_times(s0, n, ints, nb, ipo, per.f, fout, iout, is_end.view(np.uint8), tt)
     np.power(tt[1:5], 3, out=tt[5:9])  # as scurve._transition_at's t ** 3
     _scurve_samples(n, iout, is_end.view(np.uint8), nb, per.f, tt, *per.poses, per.flags.view(np.uint8), fout)
-    t, p, R = fout[:n], fout[n:4 * n].reshape(n, 3), fout[4 * n:13 * n].reshape(n, 3, 3)
-    v, omega, u = fout[13 * n:14 * n], fout[14 * n:15 * n], fout[15 * n:]
-    bi = iout[0]
-    if per.any_arc:
-        arc = per.flags[2, bi] & ~is_end
-        if np.any(arc):
-            p[arc] = _arc_positions(b.a, bi[arc], u[arc])
-    return dict(t=t, p=p, R=R, line=iout[1], v=v, block_end=is_end, omega=omega)
+    return _piece_samples(b, per, n, fout, iout, is_end)
 
 
 _scurve_times = native.function("rp_scurve_times", None, native.INT, native.INT, native.I64, native.INT, native.DOUBLE,
