@@ -65,6 +65,30 @@ def test_chain_fk_and_jacobian_equal_pinocchio(name: str, frames: dict) -> None:
     assert np.abs(P - P_pin).max() <= 1e-12 and np.abs(R - R_pin).max() <= 1e-12
 
 
+@pytest.mark.parametrize("name", builtin_machines())
+def test_batch_fk_two_at_a_time_gives_the_single_pose_bits(name: str) -> None:
+    """The batch FK works on two poses at once (chain.h rp_chain_fk_pose2_n, SIMD lanes); each
+    pose must come out bit for bit as the one-pose FK (the Jacobian code's) gives it, then the
+    program frame applied in the C's order (written out here in Python floats), for an odd count
+    (the last pose alone) and with a tool and a base frame."""
+    m = load_machine(name, tool="12.5,-40,310,15,-20,35", base="300,-150,80,30,5,-10")
+    fk = compiled_fk(m)
+    Q = _random_q(np.random.default_rng(40), m.q_lower, m.q_upper, 301)
+    Q[7] = 0.0  # an exact pose: zeros whose signs the products decide
+    P, R = fk.fk_batch(Q)
+    pTw = m.world_T_program.inverse()
+    Rpw, tpw = pTw.rotation.reshape(9).tolist(), pTw.translation.tolist()
+    H, J = np.empty((4, 4)), np.empty((6, m.model.nq))
+    for k, q in enumerate(Q):
+        fk_jacobian(fk.chain, q, H, J, False)
+        h = H.tolist()
+        p_want = [(h[0][3] * Rpw[3 * i] + h[1][3] * Rpw[3 * i + 1] + h[2][3] * Rpw[3 * i + 2]) + tpw[i] for i in range(3)]
+        R_want = [Rpw[3 * i] * h[0][c] + Rpw[3 * i + 1] * h[1][c] + Rpw[3 * i + 2] * h[2][c]
+                  for i in range(3) for c in range(3)]
+        assert P[k].tobytes() == np.array(p_want).tobytes(), k
+        assert R[k].reshape(9).tobytes() == np.array(R_want).tobytes(), k
+
+
 def test_chain_on_pinocchios_own_sample_manipulator() -> None:
     """A chain built by Pinocchio itself (not from our URDFs), TCP at an offset frame."""
     model = pin.buildSampleModelManipulator()

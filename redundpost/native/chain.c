@@ -12,20 +12,27 @@ RP_EXPORT void rp_fk_jacobian(const double *K, const double *q, double *H, doubl
 }
 
 /* TCP poses in the program frame for the n joint vectors Q (n, nj), nj a constant where the caller
- * knows it (the loops unroll). */
+ * knows it (the loops unroll); two poses at a time (chain.h rp_chain_fk_pose2_n), the last one of
+ * an odd n in both lanes. */
 static inline __attribute__((always_inline)) void fk_program_n(const double *K, int64_t nj, const double *Q,
                                                                int64_t n, const double *Rpw, const double *tpw,
-                                                               double *restrict P, double *restrict R,
-                                                               double *restrict W)
+                                                               double *restrict P, double *restrict R)
 {
-    double H[16];
-    for (int64_t k = 0; k < n; k++) {
-        rp_chain_fk_jacobian_n(K, nj, Q + k * nj, H, 0, 0, W);
-        double *Pk = P + 3 * k, *Rk = R + 9 * k;
-        for (int i = 0; i < 3; i++) {
-            Pk[i] = (H[3] * Rpw[3 * i] + H[7] * Rpw[3 * i + 1] + H[11] * Rpw[3 * i + 2]) + tpw[i];
+    rp_v2 F[12], Pp[3], Rp[9];
+    for (int64_t k = 0; k < n; k += 2) {
+        const double *qa = Q + k * nj, *qb = k + 1 < n ? qa + nj : qa;
+        rp_chain_fk_pose2_n(K, nj, qa, qb, F);
+        for (int i = 0; i < 3; i++) { /* program_T_world oMf, both lanes */
+            Pp[i] = (F[9] * Rpw[3 * i] + F[10] * Rpw[3 * i + 1] + F[11] * Rpw[3 * i + 2]) + tpw[i];
             for (int c = 0; c < 3; c++)
-                Rk[3 * i + c] = Rpw[3 * i] * H[c] + Rpw[3 * i + 1] * H[4 + c] + Rpw[3 * i + 2] * H[8 + c];
+                Rp[3 * i + c] = Rpw[3 * i] * F[c] + Rpw[3 * i + 1] * F[3 + c] + Rpw[3 * i + 2] * F[6 + c];
+        }
+        for (int lane = 0; lane < 2 && k + lane < n; lane++) {
+            double *Pk = P + 3 * (k + lane), *Rk = R + 9 * (k + lane);
+            for (int i = 0; i < 3; i++)
+                Pk[i] = Pp[i][lane];
+            for (int i = 0; i < 9; i++)
+                Rk[i] = Rp[i][lane];
         }
     }
 }
@@ -37,13 +44,10 @@ RP_EXPORT void rp_fk_program(const double *K, const double *Q, int64_t n, const 
                              double *P, double *R)
 {
     int64_t nj = (int64_t)K[0];
-    if (nj == 7) {
-        double W[12 * 8 + 36];
-        fk_program_n(K, 7, Q, n, Rpw, tpw, P, R, W);
-    } else {
-        double W[rp_chain_work_size(nj)];
-        fk_program_n(K, nj, Q, n, Rpw, tpw, P, R, W);
-    }
+    if (nj == 7)
+        fk_program_n(K, 7, Q, n, Rpw, tpw, P, R);
+    else
+        fk_program_n(K, nj, Q, n, Rpw, tpw, P, R);
 }
 
 /* Verify's poses in path order from written values (redundpost/quality/verify.py path_poses): the

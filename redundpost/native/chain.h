@@ -165,6 +165,75 @@ RP_INLINE void rp_chain_fk_jacobian_n(const double *K, int64_t nj, const double 
     }
 }
 
+/* Two doubles operated on at once (SSE2, part of every x86-64): each operation is the IEEE one
+ * on each lane, so each lane's result is bit for bit the scalar code's (no contraction to fused
+ * multiply-adds: -ffp-contract=off, setup.py). */
+typedef double rp_v2 __attribute__((vector_size(16)));
+
+/* rp_chain_compose / rp_chain_compose_p on pairs of lanes; rp_chain_compose_k2: A a constant. */
+RP_INLINE void rp_chain_compose2(const rp_v2 *A, const rp_v2 *B, rp_v2 *restrict O)
+{
+    for (int i = 0; i < 3; i++) {
+        rp_v2 a0 = A[3 * i], a1 = A[3 * i + 1], a2 = A[3 * i + 2];
+        for (int j = 0; j < 3; j++)
+            O[3 * i + j] = a0 * B[j] + a1 * B[3 + j] + a2 * B[6 + j];
+    }
+}
+
+RP_INLINE void rp_chain_compose_k2(const double *A, const rp_v2 *B, rp_v2 *restrict O)
+{
+    for (int i = 0; i < 3; i++) {
+        double a0 = A[3 * i], a1 = A[3 * i + 1], a2 = A[3 * i + 2];
+        for (int j = 0; j < 3; j++)
+            O[3 * i + j] = a0 * B[j] + a1 * B[3 + j] + a2 * B[6 + j];
+    }
+}
+
+RP_INLINE void rp_chain_compose_p2(const rp_v2 *AR, const rp_v2 *Ap, const rp_v2 *Bp, rp_v2 *restrict Op)
+{
+    for (int i = 0; i < 3; i++)
+        Op[i] = Ap[i] + (AR[3 * i] * Bp[0] + AR[3 * i + 1] * Bp[1] + AR[3 * i + 2] * Bp[2]);
+}
+
+RP_INLINE void rp_chain_compose_p_k2(const double *AR, const double *Ap, const rp_v2 *Bp, rp_v2 *restrict Op)
+{
+    for (int i = 0; i < 3; i++)
+        Op[i] = Ap[i] + (AR[3 * i] * Bp[0] + AR[3 * i + 1] * Bp[1] + AR[3 * i + 2] * Bp[2]);
+}
+
+/* The TCP pose oMf at two configurations qa, qb at once, F (R 9 row-major, then p 3; lane 0 qa's):
+ * rp_chain_fk_jacobian_n's pose with each product on a pair of lanes (the FK's 3 x 3 products take
+ * half the instructions; the joint motions, sin and cos, are the scalar code's, lane by lane).
+ * The same bits as the scalar FK (tests/test_chain.py); qa == qb is allowed. */
+RP_INLINE void rp_chain_fk_pose2_n(const double *K, int64_t nj, const double *qa, const double *qb,
+                                   rp_v2 *restrict F)
+{
+    int64_t f = (int64_t)K[1];
+    rp_v2 WR[9 * (nj + 1)], Wp[3 * (nj + 1)], M[12], L[12];
+    for (int i = 0; i < 9; i++)
+        WR[i] = (rp_v2){0.0, 0.0};
+    WR[0] = WR[4] = WR[8] = (rp_v2){1.0, 1.0};
+    Wp[0] = Wp[1] = Wp[2] = (rp_v2){0.0, 0.0};
+    for (int64_t j = 1; j <= f; j++) {
+        const double *b = K + 2 + RP_CHAIN_PER_JOINT * (j - 1);
+        double Ma[12], Mb[12];
+        rp_chain_joint_motion((int64_t)b[0], b[1], b[2], b[3], qa[j - 1], Ma, Ma + 9);
+        rp_chain_joint_motion((int64_t)b[0], b[1], b[2], b[3], qb[j - 1], Mb, Mb + 9);
+        for (int i = 0; i < 12; i++)
+            M[i] = (rp_v2){Ma[i], Mb[i]};
+        rp_chain_compose_k2(b + 4, M, L); /* liMi = X_j M_j */
+        rp_chain_compose_p_k2(b + 4, b + 13, M + 9, L + 9);
+        rp_chain_compose2(WR + 9 * (j - 1), L, WR + 9 * j); /* oMi */
+        rp_chain_compose_p2(WR + 9 * (j - 1), Wp + 3 * (j - 1), L + 9, Wp + 3 * j);
+    }
+    const double *b = K + 2 + RP_CHAIN_PER_JOINT * nj;
+    rp_v2 B[12];
+    for (int i = 0; i < 12; i++)
+        B[i] = (rp_v2){b[i], b[i]};
+    rp_chain_compose2(WR + 9 * f, B, F);
+    rp_chain_compose_p2(WR + 9 * f, Wp + 3 * f, B + 9, F + 9);
+}
+
 /* As rp_chain_fk_jacobian_n with nj = K[0]. */
 RP_INLINE void rp_chain_fk_jacobian(const double *K, const double *q, double *restrict H, double *restrict J,
                                     int want_jacobian, double *restrict W)
