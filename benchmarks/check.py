@@ -17,7 +17,12 @@ three times, timing in the same process (CPU time, best of 3: the shared machine
   compiled one) in the same run, with the ratio, and beside Pinocchio's FK of the poses verify
   measures (blocks and midpoints).
 
-Targets (issue 15): emitted check <= 1 us/sample; verify <= 1 us/sample.
+- ``--chord-tol``: the chord decimation (``ChordSelector.keep``: the greedy search with the FK
+  of every sample a candidate block spans) in a convert of the same program with
+  ``--chord-tol 0.005`` (the linuxcnc and krl dialects' default: half the 0.01 mm path
+  tolerance), per IPO sample.
+
+Targets (issue 15): emitted check, ``--chord-tol`` and verify <= 1 us/sample.
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from redundpost.dialects import density
 from redundpost.dialects.base import Dialect
 from redundpost.dialects.rs274_named import Rs274Named
 from redundpost.jobs import convert as conv
@@ -89,6 +95,7 @@ def main(path: str = str(ROOT / "samples" / "wing-edge.nc")) -> None:
         del Rs274Named.read_runs
         blocks = sum(1 for line in out.read_text().splitlines() if line.startswith("N"))
     conv._EmittedCheck.add = real_add
+    best_chord = _chord_time(src)
     Q = np.concatenate(poses)
     fk = compiled_fk(m)
     fk.fk_batch(Q[:2])
@@ -126,8 +133,38 @@ def main(path: str = str(ROOT / "samples" / "wing-edge.nc")) -> None:
     print(f"verify             {v_us:.2f} us/sample  (the whole command in process); per-line reader "
           f"{best_lines / samples * 1e6:.2f} us/sample, ratio {best_verify / best_lines:.2f}; "
           f"{best_verify / (verify_poses * pin_pose):.2f} x Pinocchio's FK of its {verify_poses} poses")
+    c_us = best_chord / samples * 1e6
+    print(f"--chord-tol        {c_us:.2f} us/sample  (the chord decimation at 0.005 mm, CPU, best of 3)")
     print(f"target             emitted check <= 1 us/sample: {'met' if us <= 1.0 else 'MISSED'}; "
+          f"--chord-tol <= 1 us/sample: {'met' if c_us <= 1.0 else 'MISSED'}; "
           f"verify <= 1 us/sample: {'met' if v_us <= 1.0 else 'MISSED'}")
+
+
+def _chord_time(src: Path) -> float:
+    """CPU seconds (best of 3 after one untimed run) of ChordSelector.keep over a convert of
+    ``src`` with --chord-tol 0.005."""
+    spent = [0.0]
+    real = density.ChordSelector.keep
+
+    def timed(self, sol, last_chunk):
+        t0 = time.process_time()
+        mask = real(self, sol, last_chunk)
+        spent[0] += time.process_time() - t0
+        return mask
+
+    density.ChordSelector.keep = timed
+    best = float("inf")
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            for k in range(4):
+                spent[0] = 0.0
+                conv.convert(src, Path(tmp) / "chord.nc",
+                             conv.ConvertSettings.build(report=Path(tmp) / "chord.json", chord_tol_mm=0.005))
+                if k:
+                    best = min(best, spent[0])
+    finally:
+        density.ChordSelector.keep = real
+    return best
 
 
 def _source_items(src: Path, m):

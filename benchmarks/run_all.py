@@ -123,6 +123,8 @@ def check_rows(text: str) -> list[Row]:
     v_ratio = number(r"ratio ([\d.]+)", text.split("verify ", 1)[1])
     return [("emitted check (wing: FK + path distance)", number(r"emitted check\s+([\d.]+) us/sample", text),
              "us/sample", 1.0, "<=", f"(compiled FK / Pinocchio fk_batch {fk_ratio:.2f})"),
+            ("--chord-tol 0.005 (wing: the chord decimation)", number(r"--chord-tol\s+([\d.]+) us/sample", text),
+             "us/sample", 1.0, "<="),
             ("verify (wing, in process)", number(r"verify\s+([\d.]+) us/sample", text), "us/sample", 1.0, "<=",
              f"({v_ratio:.2f} x the per-line reader in the same run)")]
 

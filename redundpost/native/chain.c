@@ -18,22 +18,12 @@ static inline __attribute__((always_inline)) void fk_program_n(const double *K, 
                                                                int64_t n, const double *Rpw, const double *tpw,
                                                                double *restrict P, double *restrict R)
 {
-    rp_v2 F[12], Pp[3], Rp[9];
+    double Pb[3], Rb[9]; /* the second lane of an odd n's last pair */
     for (int64_t k = 0; k < n; k += 2) {
-        const double *qa = Q + k * nj, *qb = k + 1 < n ? qa + nj : qa;
-        rp_chain_fk_pose2_n(K, nj, qa, qb, F);
-        for (int i = 0; i < 3; i++) { /* program_T_world oMf, both lanes */
-            Pp[i] = (F[9] * Rpw[3 * i] + F[10] * Rpw[3 * i + 1] + F[11] * Rpw[3 * i + 2]) + tpw[i];
-            for (int c = 0; c < 3; c++)
-                Rp[3 * i + c] = Rpw[3 * i] * F[c] + Rpw[3 * i + 1] * F[3 + c] + Rpw[3 * i + 2] * F[6 + c];
-        }
-        for (int lane = 0; lane < 2 && k + lane < n; lane++) {
-            double *Pk = P + 3 * (k + lane), *Rk = R + 9 * (k + lane);
-            for (int i = 0; i < 3; i++)
-                Pk[i] = Pp[i][lane];
-            for (int i = 0; i < 9; i++)
-                Rk[i] = Rp[i][lane];
-        }
+        const double *qa = Q + k * nj;
+        int pair = k + 1 < n;
+        rp_chain_program_poses2(K, nj, qa, pair ? qa + nj : qa, Rpw, tpw, P + 3 * k, R + 9 * k,
+                                pair ? P + 3 * (k + 1) : Pb, pair ? R + 9 * (k + 1) : Rb);
     }
 }
 

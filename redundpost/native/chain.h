@@ -234,6 +234,29 @@ RP_INLINE void rp_chain_fk_pose2_n(const double *K, int64_t nj, const double *qa
     rp_chain_compose_p2(WR + 9 * f, Wp + 3 * f, B + 9, F + 9);
 }
 
+/* The TCP poses in the program frame at qa and qb (rp_chain_fk_pose2_n, then program_T_world
+ * (Rpw 9, tpw 3) applied on both lanes): Pa, Pb (3) m, Ra, Rb (9). */
+RP_INLINE void rp_chain_program_poses2(const double *K, int64_t nj, const double *qa, const double *qb,
+                                       const double *Rpw, const double *tpw, double *restrict Pa,
+                                       double *restrict Ra, double *restrict Pb, double *restrict Rb)
+{
+    rp_v2 F[12], Pp[3], Rp[9];
+    rp_chain_fk_pose2_n(K, nj, qa, qb, F);
+    for (int i = 0; i < 3; i++) {
+        Pp[i] = (F[9] * Rpw[3 * i] + F[10] * Rpw[3 * i + 1] + F[11] * Rpw[3 * i + 2]) + tpw[i];
+        for (int c = 0; c < 3; c++)
+            Rp[3 * i + c] = Rpw[3 * i] * F[c] + Rpw[3 * i + 1] * F[3 + c] + Rpw[3 * i + 2] * F[6 + c];
+    }
+    for (int i = 0; i < 3; i++) {
+        Pa[i] = Pp[i][0];
+        Pb[i] = Pp[i][1];
+    }
+    for (int i = 0; i < 9; i++) {
+        Ra[i] = Rp[i][0];
+        Rb[i] = Rp[i][1];
+    }
+}
+
 /* As rp_chain_fk_jacobian_n with nj = K[0]. */
 RP_INLINE void rp_chain_fk_jacobian(const double *K, const double *q, double *restrict H, double *restrict J,
                                     int want_jacobian, double *restrict W)

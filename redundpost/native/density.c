@@ -6,35 +6,25 @@
  * within tol (rad) of the desired rotation R_j (the angle of R_j R^T, rotations.py rotation_angle)
  * at every sample a < j < b. The answer does not depend on the order the samples are tested in, so
  * the middle one (where a chord strays furthest on an evenly curved move) goes first and the test
- * stops at the first sample out of tolerance. The angle's product is written out here (numpy's goes
+ * stops at the first pair of samples with one out of tolerance (two samples per FK call: chain.h
+ * rp_chain_program_poses2, the same bits pose for pose). The angle's product is written out here (numpy's goes
  * through BLAS, fused multiply-adds): the two agree to rounding, a sample within one rounding of the
  * tolerance may come out the other way.
  */
 #include "chain.h"
 
-/* The TCP pose in the program frame at q (chain.c rp_fk_program for one pose). */
-static void fk_pose(const double *K, const double *q, const double *Rpw, const double *tpw, double *W,
-                    double *P, double *R)
+/* q (nq) at sample j of the chord a -> b. */
+static inline void chord_q(const double *Q, const double *t, int64_t nq, int64_t a, int64_t b, int64_t j, double *q)
 {
-    double H[16];
-    rp_chain_fk_jacobian(K, q, H, 0, 0, W);
-    for (int i = 0; i < 3; i++) {
-        P[i] = (H[3] * Rpw[3 * i] + H[7] * Rpw[3 * i + 1] + H[11] * Rpw[3 * i + 2]) + tpw[i];
-        for (int c = 0; c < 3; c++)
-            R[3 * i + c] = Rpw[3 * i] * H[c] + Rpw[3 * i + 1] * H[4 + c] + Rpw[3 * i + 2] * H[8 + c];
-    }
-}
-
-static int sample_ok(const double *K, const double *Rpw, const double *tpw, const double *Q, const double *t,
-                     const double *Pd, const double *Rd, int64_t nq, int64_t a, int64_t b, int64_t j, double tol,
-                     double *W)
-{
-    double q[64], P[3], R[9];
     double s = (t[j] - t[a]) / (t[b] - t[a]);
     const double *qa = Q + a * nq, *qb = Q + b * nq;
     for (int64_t c = 0; c < nq; c++)
         q[c] = qa[c] + s * (qb[c] - qa[c]);
-    fk_pose(K, q, Rpw, tpw, W, P, R);
+}
+
+/* The TCP pose P (3) m, R (9) within tol of sample j's desired pose. */
+static inline int pose_ok(const double *P, const double *R, const double *Pd, const double *Rd, int64_t j, double tol)
+{
     const double *pd = Pd + 3 * j, *rd = Rd + 9 * j;
     double d0 = P[0] - pd[0], d1 = P[1] - pd[1], d2 = P[2] - pd[2];
     if (!(sqrt(d0 * d0 + d1 * d1 + d2 * d2) <= tol))
@@ -48,17 +38,30 @@ static int sample_ok(const double *K, const double *Rpw, const double *tpw, cons
     return angle <= tol;
 }
 
+/* The samples a < j < b in test order, the middle one first: the k-th of them. */
+static inline int64_t tested(int64_t a, int64_t mid, int64_t k)
+{
+    if (k == 0)
+        return mid;
+    int64_t j = a + k; /* a + 1, a + 2, ... with mid left out */
+    return j >= mid ? j + 1 : j;
+}
+
 static int chord_ok(const double *K, const double *Rpw, const double *tpw, const double *Q, const double *t,
-                    const double *Pd, const double *Rd, int64_t nq, int64_t a, int64_t b, double tol, double *W)
+                    const double *Pd, const double *Rd, int64_t nq, int64_t a, int64_t b, double tol)
 {
     if (b - a < 2)
         return 1;
-    int64_t mid = (a + b) / 2;
-    if (!sample_ok(K, Rpw, tpw, Q, t, Pd, Rd, nq, a, b, mid, tol, W))
-        return 0;
-    for (int64_t j = a + 1; j < b; j++)
-        if (j != mid && !sample_ok(K, Rpw, tpw, Q, t, Pd, Rd, nq, a, b, j, tol, W))
+    int64_t mid = (a + b) / 2, count = b - a - 1;
+    double qx[64], qy[64], Px[3], Rx[9], Py[3], Ry[9];
+    for (int64_t k = 0; k < count; k += 2) { /* two samples per FK (chain.h, SIMD lanes) */
+        int64_t x = tested(a, mid, k), y = k + 1 < count ? tested(a, mid, k + 1) : x;
+        chord_q(Q, t, nq, a, b, x, qx);
+        chord_q(Q, t, nq, a, b, y, qy);
+        rp_chain_program_poses2(K, nq, qx, qy, Rpw, tpw, Px, Rx, Py, Ry);
+        if (!pose_ok(Px, Rx, Pd, Rd, x, tol) || !pose_ok(Py, Ry, Pd, Rd, y, tol))
             return 0;
+    }
     return 1;
 }
 
@@ -67,8 +70,7 @@ RP_EXPORT int64_t rp_chord_ok(const double *K, const double *Rpw, const double *
                               const double *t, const double *Pd, const double *Rd, int64_t nq, int64_t a,
                               int64_t b, double tol)
 {
-    double W[rp_chain_work_size((int64_t)K[0])];
-    return chord_ok(K, Rpw, tpw, Q, t, Pd, Rd, nq, a, b, tol, W);
+    return chord_ok(K, Rpw, tpw, Q, t, Pd, Rd, nq, a, b, tol);
 }
 
 /* ChordSelector._greedy between the kept samples a < b: the rows kept strictly between them, in
@@ -77,18 +79,17 @@ RP_EXPORT int64_t rp_chord_greedy(const double *K, const double *Rpw, const doub
                                   const double *t, const double *Pd, const double *Rd, int64_t nq, int64_t a,
                                   int64_t b, double tol, int64_t *kept)
 {
-    double W[rp_chain_work_size((int64_t)K[0])];
     int64_t n = 0;
-    while (b - a > 1 && !chord_ok(K, Rpw, tpw, Q, t, Pd, Rd, nq, a, b, tol, W)) {
+    while (b - a > 1 && !chord_ok(K, Rpw, tpw, Q, t, Pd, Rd, nq, a, b, tol)) {
         int64_t good = a + 1, step = 1;
-        while (good + step < b && chord_ok(K, Rpw, tpw, Q, t, Pd, Rd, nq, a, good + step, tol, W)) {
+        while (good + step < b && chord_ok(K, Rpw, tpw, Q, t, Pd, Rd, nq, a, good + step, tol)) {
             good += step;
             step *= 2;
         }
         int64_t lo = good, hi = good + step < b ? good + step : b;
         while (hi - lo > 1) {
             int64_t mid = (lo + hi) / 2; /* Python's // on non-negative integers */
-            if (chord_ok(K, Rpw, tpw, Q, t, Pd, Rd, nq, a, mid, tol, W))
+            if (chord_ok(K, Rpw, tpw, Q, t, Pd, Rd, nq, a, mid, tol))
                 lo = mid;
             else
                 hi = mid;
