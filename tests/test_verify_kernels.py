@@ -122,3 +122,28 @@ def test_verify_with_moves_runs_equals_verify_with_segments(tmp_path, monkeypatc
     assert got == want
     assert got[0].passed and got[0].block_ends > 3000
     assert not got[1].coverage_ok and not got[2].coverage_ok
+
+
+def _fsum_cases() -> list[np.ndarray]:
+    rng = np.random.default_rng(465)
+    big_small = np.array([1e16, 1.0, -1e16, 1e-16, 3.0, -2.0 ** -60] * 50)
+    cancel = np.concatenate([rng.normal(scale=1e12, size=500), -rng.normal(scale=1e12, size=500)])
+    cancel = np.concatenate([cancel, -cancel[:700], rng.uniform(0, 1e-9, 30)])
+    half_even = np.array([1.0, 2.0 ** -53, 2.0 ** -106, -2.0 ** -106 + 2.0 ** -159])  # rounding at a tie
+    times = rng.uniform(0.0039, 0.0041, 24584)
+    with_nan = times.copy()
+    with_nan[[0, 17, 4000]] = np.nan
+    return [np.zeros(0), np.array([np.nan]), times, with_nan, big_small, rng.permutation(cancel), half_even,
+            np.array([2.0 ** 1000, 2.0 ** 1000, -2.0 ** 1000]), rng.uniform(-1, 1, 9) * 10.0 ** rng.integers(-300, 300, 9)]
+
+
+@pytest.mark.parametrize("case", range(len(_fsum_cases())))
+def test_compiled_fsum_equals_pythons_math_fsum(case: int) -> None:
+    """verify's exact sum of the block times (native/fsum.c) against Python's math.fsum of the
+    finite entries, bit for bit: the correctly rounded sum is unique."""
+    import math
+
+    x = _fsum_cases()[case]
+    want = math.fsum(v for v in x.tolist() if math.isfinite(v))
+    got = verify._fsum_finite(np.ascontiguousarray(x), len(x))
+    assert np.float64(got).tobytes() == np.float64(want).tobytes(), (got, want)

@@ -94,6 +94,8 @@ _cover = native.function("rp_cover", None, native.F64, native.F64, native.INT, n
 over m pending ends; io = [i, done, prev_line, first match (out), ends reached (out)]."""
 """_first_match(p, R, i, n, q, abc, tol_m, tol_rad, axis_only) -> the first block k >= i within the
 tolerances of the pose (q m, KUKA ABC abc rad), else -1 (redundpost/native/verifycheck.c)."""
+_fsum_finite = native.function("rp_fsum_finite", native.DOUBLE, native.F64, native.INT)
+"""_fsum_finite(x, n): math.fsum of the finite entries of x (redundpost/native/fsum.c)."""
 F_HALF_DIGIT = 0.5e-4  # 1/min: F is written with at least 4 decimals
 TIME_REL_FLOOR = 1e-6  # smallest allowed relative difference of program time and planned time
 _EPS = float(np.finfo(float).eps)
@@ -294,8 +296,8 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     fk = compiled_fk(machine)
     prev_lo: int | None = None  # lo line of the previous chunk's last block
     for chunk in _chunks(dialect.read_runs(joint_path, machine), events):
-        timer.add(chunk)
         dt, dt_err = _block_times(chunk)
+        timer.add(dt, dt_err)
         block_lines = chunk.line
         limits.feed(chunk.values, dt, dt_err, block_lines)
         # poses_in_path_order, from_output and the FK in one C call
@@ -458,15 +460,16 @@ class _Timer:
         self.bound_s = 0.0
         self.n = 0
 
-    def add(self, chunk: JointRun) -> None:
-        times = chunk.time_s[~np.isnan(chunk.time_s)]
-        if not len(times):
+    def add(self, dt: np.ndarray, dt_err: np.ndarray) -> None:
+        """A chunk's block times and their bounds (:func:`_block_times`; NaN: no time): the
+        times summed exactly rounded (math.fsum, in C), the bounds of the timed blocks by numpy."""
+        timed = np.isfinite(dt)
+        n = int(np.count_nonzero(timed))
+        if not n:
             return
-        f = 60.0 / times  # the written F (to float rounding)
-        h = F_HALF_DIGIT
-        self.total_s += float(math.fsum(times.tolist()))
-        self.bound_s += float(np.sum(60.0 * h / (f * np.maximum(f - h, h))))
-        self.n += len(times)
+        self.total_s += float(_fsum_finite(np.ascontiguousarray(dt, dtype=float), len(dt)))
+        self.bound_s += float(np.sum(dt_err[timed]))
+        self.n += n
 
 
 class _Coverage:
