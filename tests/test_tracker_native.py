@@ -126,3 +126,29 @@ def test_moves_runs_give_the_results_of_their_segments() -> None:
             np.testing.assert_allclose(a.s_m, b.s_m, rtol=1e-14, atol=0)
         else:
             np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_compiled_progress_check_equals_the_numpy_one(seed: int) -> None:
+    """ProgressCheck.feed_rows (native/progress.c, on the tracker's rows) against ProgressCheck.feed
+    of the same poses' Location (numpy): the same failing blocks, first line and text, count and
+    worst amount, streamed in batches (the state carried over), on random programs with multi-turn
+    arcs, rotation-only blocks and dwells; the poses are shuffled within each segment and some
+    jump back, so blocks fail both ways (position and rotation)."""
+    from redundpost.quality.motion import ProgressCheck
+
+    rng = np.random.default_rng(100 + seed)
+    segs = _random_program(rng, 50)
+    P, R, lo, hi = _poses_near(rng, segs, 8)
+    back = rng.random(len(P)) < 0.1  # some poses moved back to an earlier one's place
+    for i in np.flatnonzero(back[5:]) + 5:
+        P[i], R[i] = P[i - 4], R[i - 4]
+    lines = np.arange(100, 100 + len(P), dtype=np.int64)
+    fast, slow = ProgressCheck(1e-5, 1e-5), ProgressCheck(1e-5, 1e-5)
+    t_fast, t_slow = PathTracker(segs), PathTracker(segs)
+    for batch in np.array_split(np.arange(len(P)), 4):
+        _, _, located = t_fast.locate_rows(P[batch], R[batch], lo[batch], hi[batch], slice(None))
+        fast.feed_rows(located, lines[batch])
+        slow.feed(t_slow.locate_on_lines(P[batch], R[batch], lo[batch], hi[batch]), lines[batch])
+    assert slow.finding.count > 0  # the test exercises failures
+    assert fast.finding == slow.finding

@@ -17,7 +17,9 @@
 static const double POW10[23] = {1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11,
                                  1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
 
-/* A number at *p (< end); 0 if not one the fast path takes. */
+/* A number at *p (< end); 0 if not one the fast path takes. The digits go into m as one run
+ * (the fraction's start remembered); only a number of more than 15 digits counts its significant
+ * ones (leading zeros do not count), so the usual short one costs one test per digit. */
 static int number(const uint8_t **p, const uint8_t *end, int allow_sign, double *out)
 {
     const uint8_t *s = *p;
@@ -26,33 +28,29 @@ static int number(const uint8_t **p, const uint8_t *end, int allow_sign, double 
         neg = *s == '-';
         s++;
     }
-    int64_t m = 0;
-    int sig = 0, frac = 0, digits = 0;
-    while (s < end && *s >= '0' && *s <= '9') {
-        if (m || *s != '0')
-            sig++;
-        m = m * 10 + (*s - '0');
-        digits++;
-        s++;
-        if (sig > 15)
+    const uint8_t *first = s;
+    uint64_t m = 0;
+    while (s < end && (unsigned)(*s - '0') < 10u)
+        m = m * 10 + (uint64_t)(*s++ - '0');
+    int int_digits = (int)(s - first), frac = 0;
+    if (s < end && *s == '.') {
+        const uint8_t *f = ++s;
+        while (s < end && (unsigned)(*s - '0') < 10u)
+            m = m * 10 + (uint64_t)(*s++ - '0');
+        frac = (int)(s - f);
+    }
+    int digits = int_digits + frac;
+    if (!digits || frac > 22)
+        return 0;
+    if (digits > 15) { /* count the significant digits: at most 15, else m may not be exact */
+        const uint8_t *d = first;
+        int lead = 0;
+        for (; d < s && (*d == '0' || *d == '.'); d++)
+            lead += *d == '0';
+        if (digits - lead > 15)
             return 0;
     }
-    if (s < end && *s == '.') {
-        s++;
-        while (s < end && *s >= '0' && *s <= '9') {
-            if (m || *s != '0')
-                sig++;
-            m = m * 10 + (*s - '0');
-            digits++;
-            frac++;
-            s++;
-            if (sig > 15 || frac > 22)
-                return 0;
-        }
-    }
-    if (!digits)
-        return 0;
-    double v = (double)m / POW10[frac];
+    double v = (double)(int64_t)m / POW10[frac];
     *out = neg ? -v : v;
     *p = s;
     return 1;

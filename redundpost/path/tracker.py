@@ -87,6 +87,33 @@ class Location:
     to_end_m: np.ndarray  # (m,) distance of the pose to that segment's end position, m
 
 
+@dataclass(frozen=True)
+class Located:
+    """Poses located on the programmed path, as the tracker found them: row ``j`` (m,) of the
+    segment window ``segs`` (whose row 0 is the program's segment ``base``) at progress ``u``
+    (m,), positions ``p`` (m, 3) m, deviations ``position_m`` / ``orientation_rad`` (m,). What
+    the compiled progress check reads (:meth:`redundpost.quality.motion.ProgressCheck.feed_rows`);
+    :meth:`location` gives the full :class:`Location`."""
+
+    tracker: "PathTracker"
+    p: np.ndarray
+    position_m: np.ndarray
+    orientation_rad: np.ndarray
+    j: np.ndarray
+    u: np.ndarray
+    segs: "_Segs"
+    base: int
+
+    @property
+    def line(self) -> np.ndarray:
+        """(m,) source line of the segment each pose lies on."""
+        return self.segs.a["line"][self.j]
+
+    def location(self) -> Location:
+        return self.tracker._location(self.p, self.position_m, self.orientation_rad, self.j, self.u,
+                                      self.segs, self.base)
+
+
 _COLUMNS = {"p0": (0, 3), "d": (3, 6), "dd": (6, None), "R0": (7, 16), "RK": (16, 25), "RKK": (25, 34),
             "theta": (34, None), "arc_f": (35, None), "point_f": (36, None), "base": (37, 40), "ei": (40, 43),
             "ej": (43, 46), "en": (46, 49), "r0": (49, None), "dr": (50, None), "th0": (51, None),
@@ -277,18 +304,19 @@ class PathTracker:
         return self._location(p, dmin, amin, j, u, s)
 
     def locate_rows(self, p: np.ndarray, R: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                    rows: slice) -> tuple[np.ndarray, np.ndarray, "Location"]:
-        """:meth:`deviation_on_lines` of every pose, with the :class:`Location` of the poses
-        ``rows`` only (verify locates its blocks, the midpoints between them need only their
+                    rows: slice) -> tuple[np.ndarray, np.ndarray, "Located"]:
+        """:meth:`deviation_on_lines` of every pose, with where the poses ``rows`` lie
+        (:class:`Located`: verify locates its blocks, the midpoints between them need only their
         deviations)."""
         p = np.asarray(p, dtype=float).reshape(-1, 3)
         dmin, amin, j, u, s = self._nearest(p, R, lo, hi)
-        return dmin, amin, self._location(p[rows], dmin[rows], amin[rows], j[rows], u[rows], s)
+        return dmin, amin, Located(self, np.ascontiguousarray(p[rows]), dmin[rows], amin[rows],
+                                   np.ascontiguousarray(j[rows]), np.ascontiguousarray(u[rows]), s, self._base_then)
 
     def _location(self, p: np.ndarray, dmin: np.ndarray, amin: np.ndarray, j: np.ndarray, u: np.ndarray,
-                  s: "_Segs") -> "Location":
+                  s: "_Segs", base: int | None = None) -> "Location":
         lines = s.a["line"]
-        return Location(dmin, amin, lines[j], u, self._base_then + j,
+        return Location(dmin, amin, lines[j], u, (self._base_then if base is None else base) + j,
                         s.a["s0"][j] + u * s.a["length"][j], s.a["point"][j], s.a["theta"][j],
                         s.a["arc"][j] & (np.abs(s.a["dth"][j]) > 2 * np.pi + 1e-9), s.a["length"][j],
                         np.linalg.norm(p - s.a["p1"][j], axis=1))

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from redundpost import native
-from redundpost.path.tracker import Location
+from redundpost.path.tracker import Located, Location
 
 _WINDOW = 16  # plan samples compared per block at most
 
@@ -52,6 +52,11 @@ _plan_window = native.function("rp_plan_window", None, native.F64, native.F64, n
                                native.F64)
 """_plan_window(pp, Rp, p, R, m, i0, i1, tol_m, tol_rad, axis_only, ok, best): per block whether a
 plan pose of its window is within the tolerances, and the least distance (native/verifycheck.c)."""
+_progress = native.function("rp_progress", None, native.F64, native.F64, native.F64, native.F64, native.U8, native.U8,
+                            native.I64, native.F64, native.F64, native.INT, native.INT, native.DOUBLE, native.DOUBLE,
+                            native.F64, native.I64, native.F64, native.F64, native.U8)
+"""_progress(G, s0, length, p1, point, arc, j, u, p, k, base, tol_m, tol_rad, state, seg, back, back_rot,
+bad): ProgressCheck.feed_rows' pass over k located blocks (native/progress.c)."""
 _plan_bounds = native.function("rp_plan_bounds", native.INT, native.F64, native.INT, native.F64, native.F64,
                                native.INT, native.INT, native.I64, native.I64, native.I64)
 """_plan_bounds(t, nt, T, tau, k, half_w, near, i0, i1) -> min(i0): :func:`plan_bounds` in C."""
@@ -199,12 +204,35 @@ class AxisLimitCheck:
 
 
 class ProgressCheck:
-    """Blocks move forward along the programmed path (module docstring)."""
+    """Blocks move forward along the programmed path (module docstring): :meth:`feed_rows` where
+    the tracker located the blocks (one C pass, ``redundpost/native/progress.c``), or :meth:`feed`
+    of a whole :class:`Location` (the numpy formulation, which the tests hold the C to)."""
 
     def __init__(self, tol_m: float, tol_rad: float) -> None:
         self.tol_m, self.tol_rad = tol_m, tol_rad
         self.finding = Finding("progress")
         self._prev: tuple[float, int, float, bool] | None = None  # s, segment, rotation, repeats
+        self._state = np.zeros(3)  # feed_rows' [has_prev, s, rotation] and segment
+        self._seg = np.zeros(1, np.int64)
+
+    def feed_rows(self, located: Located, lines: np.ndarray) -> None:
+        """Consecutive blocks as :meth:`PathTracker.locate_rows` located them, their ``lines``
+        (the same findings as :meth:`feed` of ``located.location()``; do not mix the two)."""
+        k = len(lines)
+        if not k:
+            return
+        a = located.segs.a
+        back, back_rot, bad = np.empty(k), np.empty(k), np.empty(k, np.uint8)
+        _progress(located.segs.G, a["s0"], a["length"], a["p1"], a["point"].view(np.uint8), a["arc"].view(np.uint8),
+                  located.j, located.u, located.p, k, located.base, self.tol_m, self.tol_rad, self._state,
+                  self._seg, back, back_rot, bad)
+        self.finding.note(bad.view(bool), lines, np.maximum(back, 0.0) * 1000.0,
+                          lambda i: self._text(float(back[i]), float(back_rot[i])))
+
+    def _text(self, back: float, back_rot: float) -> str:
+        if back > self.tol_m:
+            return f"moves {1000 * back:.4g} mm backwards along the programmed path"
+        return f"turns {np.degrees(back_rot):.4g} deg backwards on a rotation-only block"
 
     def feed(self, loc: Location, lines: np.ndarray) -> None:
         """``loc`` of consecutive blocks (:meth:`PathTracker.locate_on_lines`), their ``lines``."""
@@ -236,14 +264,7 @@ class ProgressCheck:
         back_rot = np.where(same & point[1:], rot[:-1] - rot[1:], 0.0)
         bad = ~skip & ((back > self.tol_m) | (back_rot > self.tol_rad))
         amount = np.maximum(back, 0.0) * 1000.0
-        ln = lines_all[1:]
-
-        def text(k: int) -> str:
-            if back[k] > self.tol_m:
-                return f"moves {1000 * back[k]:.4g} mm backwards along the programmed path"
-            return f"turns {np.degrees(back_rot[k]):.4g} deg backwards on a rotation-only block"
-
-        self.finding.note(bad, ln, amount, text)
+        self.finding.note(bad, lines_all[1:], amount, lambda k: self._text(float(back[k]), float(back_rot[k])))
 
 
 def plan_bounds(t: np.ndarray, T: np.ndarray, tau: np.ndarray, compiled: bool = True

@@ -317,7 +317,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
             lo, hi = lo[1:], hi[1:]
         prev_lo = int(b_lo[-1])
         dpos, drot, loc = tracker.locate_rows(p, R, lo, hi, slice(first_block, None, 2))  # loc: the blocks'
-        progress.feed(loc, block_lines)
+        progress.feed_rows(loc, block_lines)
         T, tau = _clock(clock, dt, dt_err, ipo_used)
         plan.feed(T, tau, p_blocks, R_blocks, block_lines)
         pos_mm = dpos * 1000.0
