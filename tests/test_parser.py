@@ -356,9 +356,12 @@ def test_scan_refuses_a_range_outside_its_buffer() -> None:
         scan.scan(buf, 0, 6, 1, st_, out_f, out_i[:3], 1 << 20, 1.0, 1e9, 1e9, 1e12)
 
 
-def test_compiled_reader_across_pieces_and_runs(tmp_path_factory) -> None:
+@pytest.mark.parametrize("whole", [False, True], ids=["in-pieces", "whole-file"])
+def test_compiled_reader_across_pieces_and_runs(tmp_path_factory, monkeypatch, whole: bool) -> None:
     """A program over several 1 MiB pieces and many Moves runs, with non-plain lines here and there:
-    the same stream; with ``runs=True`` the plain blocks come as Moves that expand to it."""
+    the same stream; with ``runs=True`` the plain blocks come as Moves that expand to it. Read in
+    1 MiB pieces (a file over WHOLE_MAX_BYTES) and in one piece (a file up to it)."""
+    monkeypatch.setattr(fast_reader, "WHOLE_MAX_BYTES", 64 << 20 if whole else 0)
     lines = ["N1 G21 G90 G94 (start)", "G0 X500 Y0 Z800 A0 B90 C0"]
     for i in range(3, 60000):
         lines.append(f"N{i} G1 X{500 + math.cos(i / 500) * 200:.3f} Y{math.sin(i / 500) * 200:.3f} "

@@ -147,3 +147,21 @@ def test_compiled_fsum_equals_pythons_math_fsum(case: int) -> None:
     want = math.fsum(v for v in x.tolist() if math.isfinite(v))
     got = verify._fsum_finite(np.ascontiguousarray(x), len(x))
     assert np.float64(got).tobytes() == np.float64(want).tobytes(), (got, want)
+
+
+def test_compiled_block_clock_equals_the_numpy_expressions() -> None:
+    """verify's block times in one C pass (_timed) against its numpy statement (_block_times, then
+    _clock), bit for bit, chunk after chunk (the clock carried over), NaN rapids included."""
+    from redundpost.dialects.base import JointRun
+
+    rng = np.random.default_rng(31)
+    clock_c, clock_np = np.zeros(3), dict(T=0.0, bound=0.0, n=0)
+    for k in (1, 700, 4096, 3):
+        dt = rng.uniform(1e-3, 0.03, k)
+        dt[rng.random(k) < 0.05] = np.nan
+        err_c, T_c, tau_c = verify._timed(dt, clock_c, 0.004)
+        run = JointRun(np.arange(k), np.arange(k), np.zeros(k, bool), np.zeros((k, 7)), dt)
+        d, err = verify._block_times(run)
+        T, tau = verify._clock(clock_np, d, err, 0.004)
+        assert err_c.tobytes() == err.tobytes() and T_c.tobytes() == T.tobytes() and tau_c.tobytes() == tau.tobytes()
+        assert clock_c.tolist() == [clock_np["T"], clock_np["bound"], float(clock_np["n"])]

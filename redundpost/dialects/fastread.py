@@ -29,7 +29,7 @@ from redundpost import native
 from redundpost.dialects.base import RUN_ROWS, JointBlock, JointRun, PassThrough
 from redundpost.errors import GcodeError, RedundpostError
 from redundpost.inputs.rs274.parser import MAX_LINE_BYTES, decode_line, open_binary
-from redundpost.inputs.rs274.reader import _Source
+from redundpost.inputs.rs274.reader import _Source, file_size
 
 STYLE_NAMED, STYLE_LETTERS = 0, 1
 """``N<n> G1 NAME=value ... F<f>`` (rs274-named); ``G1 Xvalue ... F<f>`` (linuxcnc)."""
@@ -83,7 +83,7 @@ def read_runs(path: str | Path, names: Sequence[str], style: int, rules: LineRul
     name = str(path)
     handle = open_binary(path)
     try:
-        yield from _read(_Source(handle.read), name, names, style, rules)  # type: ignore[attr-defined]
+        yield from _read(_Source(handle.read, file_size(handle)), name, names, style, rules)  # type: ignore[attr-defined]
     except OSError as err:
         raise RedundpostError(f"{name}: cannot read file: {err.strerror or err}") from None
     finally:

@@ -4,6 +4,7 @@
  * atan2(hypot(M02, M12), M22): redundpost/rotations.py orientation_angle), against tolerances. */
 #include "rp.h"
 #include "rotations.h"
+#include "npsem.h"
 
 static double angle_between(const double *Ra, const double *Rb, int axis_only)
 {
@@ -211,4 +212,39 @@ RP_EXPORT int64_t rp_plan_bounds(const double *t, int64_t nt, const double *T, c
             least = i0;
     }
     return least;
+}
+
+/* verify's block clock over a chunk of k blocks (verify.py _block_times and _clock, the numpy
+ * expressions' operations in their order): block times dt (s; NaN: none, the start rapid);
+ * err_i = (60 h) / (f_i max(f_i - h, h)) with f_i = 60 / dt_i (0 without a time), the bound of the
+ * F rounding (c60h = 60 h); T_i = T0 + (d_0 + ... + d_i), d the times (0 without one), the sum
+ * taken from 0 within the chunk as np.cumsum; B_i = B0 + (err_0 + ... + err_i); n_i = n0 + i + 1;
+ * tau_i = ((ipo + B_i) + (4 n_i eps) T_i) + floor T_i. clock = [T0, B0, n0] updated to the last
+ * block's. */
+RP_EXPORT void rp_block_clock(const double *dt, int64_t k, double c60h, double h, double ipo, double eps,
+                              double floor_rel, double *clock, double *err, double *T, double *tau)
+{
+    double T0 = clock[0], B0 = clock[1];
+    int64_t n0 = (int64_t)clock[2];
+    double cum_t = 0.0, cum_b = 0.0;
+    for (int64_t i = 0; i < k; i++) {
+        double d = dt[i], e = 0.0;
+        if (isfinite(d)) {
+            double f = 60.0 / d;
+            e = c60h / (f * np_max(f - h, h));
+        } else {
+            d = 0.0;
+        }
+        err[i] = e;
+        cum_t = i ? cum_t + d : d;
+        cum_b = i ? cum_b + e : e;
+        double Ti = T0 + cum_t, Bi = B0 + cum_b;
+        T[i] = Ti;
+        tau[i] = ((ipo + Bi) + ((double)(4 * (n0 + i + 1)) * eps) * Ti) + floor_rel * Ti;
+    }
+    if (k) {
+        clock[0] = T[k - 1];
+        clock[1] = B0 + cum_b;
+        clock[2] = (double)(n0 + k);
+    }
 }

@@ -94,6 +94,11 @@ _cover = native.function("rp_cover", None, native.F64, native.F64, native.INT, n
 over m pending ends; io = [i, done, prev_line, first match (out), ends reached (out)]."""
 """_first_match(p, R, i, n, q, abc, tol_m, tol_rad, axis_only) -> the first block k >= i within the
 tolerances of the pose (q m, KUKA ABC abc rad), else -1 (redundpost/native/verifycheck.c)."""
+_block_clock = native.function("rp_block_clock", None, native.F64, native.INT, native.DOUBLE, native.DOUBLE,
+                               native.DOUBLE, native.DOUBLE, native.DOUBLE, native.F64, native.F64, native.F64,
+                               native.F64)
+"""_block_clock(dt, k, 60 h, h, ipo_s, eps, floor, clock, err, T, tau): :func:`_block_times` and
+:func:`_clock` in one pass (native/verifycheck.c)."""
 _fsum_finite = native.function("rp_fsum_finite", native.DOUBLE, native.F64, native.INT)
 """_fsum_finite(x, n): math.fsum of the finite entries of x (redundpost/native/fsum.c)."""
 F_HALF_DIGIT = 0.5e-4  # 1/min: F is written with at least 4 decimals
@@ -288,7 +293,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         caps = feed_plan(source_path, machine, settings, inputs, ipo_used).caps
     plan = PlanTiming(sample(source(False), machine, ipo_s, caps=caps), ipo_used, tol_mm * 1e-3,
                       math.radians(tol_deg), axis_only)
-    clock = dict(T=0.0, bound=0.0, n=0)
+    clock = np.zeros(3)  # the written time of the last block (s), its summed F rounding bound (s), blocks
     tcp_steps = TcpSteps(0.1 * tol_mm * 1e-3, 0.1 * math.radians(tol_deg), axis_only)
     worst = dict(pos=-1.0, pos_line=0, pos_src=0, ori=-1.0, ori_line=0, ori_src=0)
     counts = dict(blocks=0, mid=0, pos_over=0, ori_over=0)
@@ -296,7 +301,8 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     fk = compiled_fk(machine)
     prev_lo: int | None = None  # lo line of the previous chunk's last block
     for chunk in _chunks(dialect.read_runs(joint_path, machine), events):
-        dt, dt_err = _block_times(chunk)
+        dt = chunk.time_s
+        dt_err, T, tau = _timed(dt, clock, ipo_used)
         timer.add(dt, dt_err)
         block_lines = chunk.line
         limits.feed(chunk.values, dt, dt_err, block_lines)
@@ -318,7 +324,6 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         prev_lo = int(b_lo[-1])
         dpos, drot, loc = tracker.locate_rows(p, R, lo, hi, slice(first_block, None, 2))  # loc: the blocks'
         progress.feed_rows(loc, block_lines)
-        T, tau = _clock(clock, dt, dt_err, ipo_used)
         plan.feed(T, tau, p_blocks, R_blocks, block_lines)
         pos_mm = dpos * 1000.0
         ori_deg = np.degrees(drot)
@@ -420,9 +425,20 @@ def _axis_limits(machine: Machine) -> AxisLimitCheck:
                           np.array([0.5 * 10.0 ** -DECIMALS[a.kind] for a in axes]), max_acc)
 
 
+def _timed(dt: np.ndarray, clock: np.ndarray, ipo_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rounding bounds ``dt_err`` (s) of a chunk's block times ``dt`` (s; NaN: none), and
+    their written times ``T`` and allowances ``tau`` (s) after the blocks ``clock`` =
+    [T, bound, count] (updated): :func:`_block_times` and :func:`_clock`, in one C pass."""
+    k = len(dt)
+    err, T, tau = np.empty(k), np.empty(k), np.empty(k)
+    _block_clock(np.ascontiguousarray(dt, dtype=float), k, 60.0 * F_HALF_DIGIT, F_HALF_DIGIT, ipo_s, _EPS,
+                 TIME_REL_FLOOR, clock, err, T, tau)
+    return err, T, tau
+
+
 def _block_times(chunk: JointRun) -> tuple[np.ndarray, np.ndarray]:
     """Block times (s; nan for a block without time, the start rapid) and their rounding bounds
-    (s) from the F rounding (module docstring, timing)."""
+    (s) from the F rounding (module docstring, timing); the numpy statement of :func:`_timed`'s."""
     dt = chunk.time_s
     f = 60.0 / np.where(np.isfinite(dt), dt, 1.0)
     h = F_HALF_DIGIT
@@ -432,7 +448,8 @@ def _block_times(chunk: JointRun) -> tuple[np.ndarray, np.ndarray]:
 
 def _clock(clock: dict, dt: np.ndarray, dt_err: np.ndarray, ipo_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Written times of the blocks (s, the first block at 0) and their allowances ``tau`` (s): one
-    IPO cycle, the summed F rounding bounds, float rounding of the sum and TIME_REL_FLOOR."""
+    IPO cycle, the summed F rounding bounds, float rounding of the sum and TIME_REL_FLOOR. The
+    numpy statement of what :func:`_timed` computes (``clock``: dict T, bound, n; the tests)."""
     d = np.where(np.isfinite(dt), dt, 0.0)
     T = clock["T"] + np.cumsum(d)
     bound = clock["bound"] + np.cumsum(dt_err)

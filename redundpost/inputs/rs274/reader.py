@@ -23,6 +23,7 @@ reads line by line and reports why a file cannot be read.
 from __future__ import annotations
 
 import math
+import os
 import stat
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -37,6 +38,10 @@ from redundpost.program import Event, Moves, Pose, Segment, expand
 
 CHUNK_BYTES = 1 << 20
 """Bytes read at a time."""
+WHOLE_MAX_BYTES = 8 << 20
+"""A file of at most this many bytes is read in one piece (one copy of its bytes, none of them
+joined to the next piece's: the joint program of the wing sample, 2.6 MB, costs a third of the
+time to read); a larger one CHUNK_BYTES at a time, so memory stays flat in its length."""
 ROWS = 2048
 """Most blocks in one :class:`Moves` item."""
 FAST_MIN_BYTES = 0
@@ -79,7 +84,7 @@ def _maybe_expand(items: Iterator[Segment | Event | Moves], runs: bool) -> Itera
 def _from_file(path: str | Path, name: str, initial: Pose | None, warn: Warn | None) -> Iterator[Segment | Event | Moves]:
     handle = open_binary(path)
     try:
-        yield from _read(_Source(handle.read), name, initial, warn)  # type: ignore[attr-defined]
+        yield from _read(_Source(handle.read, file_size(handle)), name, initial, warn)  # type: ignore[attr-defined]
     except OSError as err:
         from redundpost.errors import RedundpostError
 
@@ -88,19 +93,35 @@ def _from_file(path: str | Path, name: str, initial: Pose | None, warn: Warn | N
         handle.close()  # type: ignore[attr-defined]
 
 
-class _Source:
-    """Bytes of the input, a piece at a time; ``pos`` is the start of the next unread line."""
+def file_size(handle: object) -> int | None:
+    """The size of an open regular file in bytes, None for anything else (a pipe, a device)."""
+    try:
+        info = os.fstat(handle.fileno())  # type: ignore[attr-defined]
+    except (OSError, AttributeError, ValueError):
+        return None
+    return info.st_size if stat.S_ISREG(info.st_mode) else None
 
-    def __init__(self, read: Callable[[int], bytes]) -> None:
+
+class _Source:
+    """Bytes of the input, a piece at a time; ``pos`` is the start of the next unread line.
+    ``size``: the input's size where known (a regular file): up to :data:`WHOLE_MAX_BYTES` it is
+    read in one piece."""
+
+    def __init__(self, read: Callable[[int], bytes], size: int | None = None) -> None:
         self.read = read
         self.buf = b""
         self.array = np.zeros(0, np.uint8)
         self.pos = 0
         self.eof = False
+        self._whole = size is not None and size <= WHOLE_MAX_BYTES
+        self._size = size or 0
 
     def fill(self) -> None:
         """Read the next piece (or note the end of the input)."""
-        more = self.read(CHUNK_BYTES)
+        want = CHUNK_BYTES
+        if self._whole:  # the whole file (and one byte more, should it have grown)
+            want, self._whole = max(self._size + 1, CHUNK_BYTES), False
+        more = self.read(want)
         if not more:
             self.eof = True
             return
