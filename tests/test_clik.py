@@ -334,8 +334,10 @@ def test_speed_violation(machine: Machine, line6: list[SampleChunk], tmp_path: P
     rail_speed = np.diff(q[:, 0]) / np.diff(t)
     assert v[0].axis == "E1" and v[0].kind == "speed" and v[0].line == 3
     assert v[0].t == t[1 + np.argmax(rail_speed > 0.05)]
-    # at cruise the null-space pull has handed the whole 100 mm/s feed to the rail
-    assert max(x.value for x in v) == pytest.approx(100.0, rel=1e-6)
+    # at cruise the null-space pull has handed the whole 100 mm/s feed to the rail: the peak of
+    # the run (one record for it, however many chunks it spans), the finite differences' maximum
+    assert max(x.peak for x in v) == pytest.approx(100.0, rel=1e-6)
+    assert max(x.peak for x in v) == pytest.approx(1e3 * rail_speed.max(), rel=1e-12)
 
 
 # --- 5. start -------------------------------------------------------------------------------

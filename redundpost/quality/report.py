@@ -218,7 +218,9 @@ class ReportBuilder:
             "rail": self.rail_motion.as_dict(self.settings.rail.describe()),
             "limits": {"violations": [
                 {"axis": v.axis, "kind": v.kind, "value": v.value, "limit": v.limit, "unit": units[v.axis]
-                 + ("/s" if v.kind == "speed" else ""), "line": v.line, "t": v.t} for v in self.violations]},
+                 + ("/s" if v.kind == "speed" else ""), "line": v.line, "t": v.t,
+                 "peak": v.peak, "at_s": v.peak_t, "at_line": v.peak_line, "end_s": v.end_t}
+                for v in self.violations]},
             "singular_intervals": self.singular,
             "manipulability_min": self.manip_min if math.isfinite(self.manip_min) else None,
             "corrector": {"iterations_total": self.iterations, "iterations_max": self.iterations_max,

@@ -67,7 +67,14 @@ WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 @dataclass
 class Violation:
-    """A joint position or speed limit exceeded (output units: mm, deg, mm/s, deg/s)."""
+    """A joint position or speed limit exceeded over one run of consecutive samples (output units:
+    mm, deg, mm/s, deg/s; times in s).
+
+    ``value``, ``line``, ``t``: the run's first sample beyond the limit (where a stop happens);
+    ``peak``, ``peak_line``, ``peak_t``: its worst sample (the position farthest beyond the limit,
+    the highest speed); ``end_t``: its last sample beyond the limit. A run still beyond the limit
+    at the end of a chunk is continued by the next chunk (:meth:`ClikSolver._check_limits`
+    updates this object in place), so it is one violation however the stream is chunked."""
 
     axis: str
     kind: str  # "position" or "speed"
@@ -75,6 +82,14 @@ class Violation:
     limit: float
     line: int
     t: float
+    peak: float = math.nan
+    peak_line: int = 0
+    peak_t: float = math.nan
+    end_t: float = math.nan
+
+    def __post_init__(self) -> None:
+        if math.isnan(self.peak):  # a one-sample run: the start is the peak and the end
+            self.peak, self.peak_line, self.peak_t, self.end_t = self.value, self.line, self.t, self.t
 
     def message(self, unit: str) -> str:
         rate = "/s" if self.kind == "speed" else ""
@@ -134,6 +149,7 @@ class ClikSolver:
         self.st = np.zeros(6 * (self.delay + 2) if self.delay else 6)
         self.prev_row = np.zeros(13)  # desired row of the last sample (p, R, dt)
         self.q_last: np.ndarray | None = None
+        self._open: dict[tuple[int, int], Violation] = {}  # (joint, limit): a violation the last chunk ended in
         vmax = np.full(self.model.nq, np.inf)
         for axis in machine.axes:
             vmax[axis.q_index] = axis.max_speed * (1 + 1e-9)
@@ -412,7 +428,16 @@ class ClikSolver:
         return f"--rail {self.s.rail.describe()}"
 
     def _check_limits(self, sol: SolutionChunk, dt: np.ndarray) -> None:
-        """Joint position and speed limits over the chunk (one compiled pass); stop unless allowed."""
+        """Joint position and speed limits over the chunk; stop unless allowed.
+
+        One compiled pass finds the first sample beyond each limit (most chunks have none, and
+        then nothing else is done). Where there is one, the chunk's samples beyond that limit are
+        cut into runs of consecutive samples (for the speed only samples with dt > 0 count: a
+        zero-length step neither starts nor breaks a run), each run one :class:`Violation` with
+        its first and its worst sample; a run that reaches the chunk's last sample stays open in
+        ``self._open`` and the next chunk's run from its first sample continues it (a chunk
+        without a sample beyond the limit closes it). ``sol.violations``: the runs that start
+        in this chunk."""
         Q = sol.q
         prev0 = Q[0] if self.q_last is None else self.q_last
         self.q_last = Q[-1].copy()
@@ -423,16 +448,24 @@ class ClikSolver:
         ch = sol.samples
         for axis in self.m.axes:
             j, s = axis.q_index, axis.scale
-            for kind, i, limit in (("position", first[j, 0], axis.lower), ("position", first[j, 1], axis.upper),
-                                   ("speed", first[j, 2], axis.max_speed)):
-                if i < 0:  # the first per axis and kind in this chunk, if any
+            for c, (kind, limit) in enumerate((("position", axis.lower), ("position", axis.upper),
+                                               ("speed", axis.max_speed))):
+                key = (j, c)
+                if first[j, c] < 0:  # nothing beyond this limit here: a run open before ended
+                    if c < 2 or np.any(dt > 0):
+                        self._open.pop(key, None)
                     continue
-                if kind == "speed":
-                    value = abs(Q[i, j] - (Q[i - 1, j] if i else prev0[j])) / dt[i]
+                if c == 2:
+                    rows = np.flatnonzero(dt > 0)  # the samples that have a speed
+                    x = Q[rows, j] - np.concatenate([[prev0[j]], Q[:, j]])[rows]
+                    value = np.abs(x) / dt[rows]
+                    beyond, worse = value > vmax[j], value
                 else:
-                    value = Q[i, j]
-                out.append(Violation(axis.name, kind, float(value * s), float(limit * s),
-                                     int(ch.line[i]), float(ch.t[i])))
+                    rows = np.arange(len(Q))
+                    value = Q[:, j]
+                    beyond = value < lo[j] if c == 0 else value > hi[j]
+                    worse = -value if c == 0 else value
+                out.extend(self._runs(key, axis.name, kind, float(limit * s), s, rows, value, beyond, worse, ch))
         sol.violations = sorted(out, key=lambda v: (v.t, v.axis))
         stops = [v for v in sol.violations if v.kind == "position" or self.s.stop_on_speed]
         if stops and not self.s.allow_limits:
@@ -440,6 +473,34 @@ class ClikSolver:
             unit = next(a.unit for a in self.m.axes if a.name == v.axis)
             raise SolverError(v.message(unit) + " (--allow-limits reports it instead of stopping)",
                               line=v.line, t=v.t, file=self.file)
+
+    def _runs(self, key: tuple[int, int], name: str, kind: str, limit: float, scale: float, rows: np.ndarray,
+              value: np.ndarray, beyond: np.ndarray, worse: np.ndarray, ch: SampleChunk) -> list[Violation]:
+        """The runs of consecutive ``beyond`` entries (``rows``: their samples in the chunk,
+        ``value`` SI, ``worse``: larger is further beyond the limit) as violations in output units
+        (``scale``); the first run continues the open one of ``key`` when it starts at the first
+        entry, the last stays open when it ends at the last entry."""
+        hit = np.flatnonzero(beyond)
+        cut = np.flatnonzero(np.diff(hit) > 1)
+        starts, ends = np.concatenate([[0], cut + 1]), np.concatenate([cut, [len(hit) - 1]])
+        opened = self._open.pop(key, None)
+        new: list[Violation] = []
+        for a, b in zip(hit[starts].tolist(), hit[ends].tolist()):
+            k = a + int(np.argmax(worse[a:b + 1]))
+            i, ip, ie = int(rows[a]), int(rows[k]), int(rows[b])
+            peak, peak_line, peak_t = float(value[k] * scale), int(ch.line[ip]), float(ch.t[ip])
+            if a == 0 and opened is not None:  # the run the chunk before ended with goes on
+                v = opened
+                if (peak < v.peak) if key[1] == 0 else (peak > v.peak):  # below the lower end: the least value
+                    v.peak, v.peak_line, v.peak_t = peak, peak_line, peak_t
+                v.end_t = float(ch.t[ie])
+            else:
+                v = Violation(name, kind, float(value[a] * scale), limit, int(ch.line[i]), float(ch.t[i]),
+                              peak, peak_line, peak_t, float(ch.t[ie]))
+                new.append(v)
+            if b == len(value) - 1:
+                self._open[key] = v
+        return new
 
 
 def _rows(p: np.ndarray, R: np.ndarray, dt: np.ndarray) -> np.ndarray:
