@@ -124,6 +124,7 @@ class ProgramInfo:
     density: str  # "every 1 IPO samples", "chord-tol 0.005 mm", ...
     path_tol_mm: float = 0.01  # the verdict's path tolerance (a dialect may give part of it to blending)
     rail: str = "auto"  # the --rail strategy (a header line only when not auto)
+    limits: str = ""  # --allow-limits: :func:`limits_field` (a header line only when set)
     feed_limits: str = ""  # where the feed was held back (redundpost.feedlimit; a header line only when set)
     time_law: str = ""  # "s-curve, path jerk J mm/s^3" (a header line only for the S-curve; verify reads it)
 
@@ -141,8 +142,23 @@ class ProgramInfo:
                      f"nullspace gain {self.nullspace_gain:g} 1/s"),
             ("density", self.density),
         ] + ([("rail", self.rail)] if self.rail != "auto" else []) + (
+            [("limits", self.limits)] if self.limits else []) + (
             [("feed limits", self.feed_limits)] if self.feed_limits else []) + (
             [("time law", self.time_law)] if self.time_law else [])
+
+
+ALLOW_LIMITS = "--allow-limits: joint positions beyond an axis' range are reported, not refused"
+
+
+def limits_field(allow_limits: bool) -> str:
+    """The header's ``limits`` value: :data:`ALLOW_LIMITS` for a run with ``--allow-limits`` (its
+    positions may lie beyond the axes' ranges), "" (no line) otherwise."""
+    return ALLOW_LIMITS if allow_limits else ""
+
+
+def parse_limits(text: str | None) -> bool:
+    """Whether a header's ``limits`` field says the program was converted with ``--allow-limits``."""
+    return bool(text) and text.strip().startswith("--allow-limits")
 
 
 def time_law_field(s_curve: bool, path_jerk: float) -> str:

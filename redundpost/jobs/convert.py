@@ -27,7 +27,7 @@ import numpy as np
 
 from redundpost import __version__, signals
 from redundpost import dialects, feedlimit
-from redundpost.dialects.base import BlockWriter, Dialect, ProgramInfo, SiblingFiles, time_law_field
+from redundpost.dialects.base import BlockWriter, Dialect, ProgramInfo, SiblingFiles, limits_field, time_law_field
 from redundpost.dialects.density import Density
 from redundpost.errors import MachineError, RedundpostError, UsageError
 from redundpost import files
@@ -166,12 +166,12 @@ def dialect_for(m: Machine, name: str | None) -> Dialect:
 
 def program_info(src: Path, m: Machine, s: ClikSettings, density: Density, path_tol_mm: float) -> ProgramInfo:
     """The run's facts for the dialect's header: tool version, source, machine, IPO clock, gains,
-    mode, density, path tolerance."""
+    mode, density, path tolerance, --allow-limits."""
     mode = "clik" if s.tol_m is None else f"exact, tol {s.tol_m * 1e3:g} mm"
     return ProgramInfo(version=__version__, source=src.name, machine=m.name, ipo_s=s.ipo_s,
                        gains=tuple(zip(GAIN_NAMES, (float(k) for k in s.gains))), mode=mode,
                        orientation_error=_form_text(s), nullspace_gain=s.nullspace_gain,
-                       density=density.describe(), path_tol_mm=path_tol_mm,
+                       density=density.describe(), path_tol_mm=path_tol_mm, limits=limits_field(s.allow_limits),
                        time_law=time_law_field(m.s_curve, m.path_jerk))
 
 
