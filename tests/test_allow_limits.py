@@ -136,3 +136,113 @@ def test_a_position_violation_across_chunk_boundaries_is_the_one_of_a_single_chu
     assert runs[7] == runs[8192] and len(runs[7]) == 1
     (v,) = runs[7]
     assert v[:2] == ("A5", "position") and v[6] > v[2] > A5_MAX_DEG  # peak above the first value
+
+
+# --- verify of an --allow-limits program whose feed was held back ----------------------------
+
+OUT_NAMES = {"rs274-named": "tilt.joint.nc", "linuxcnc": "tilt.ngc", "krl": "TILT.src"}
+
+
+def finite_differences(values: np.ndarray, T: np.ndarray, m) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per written block its mean axis speeds over the block and the accelerations between
+    consecutive blocks (output units), each beside its allowance for the written rounding (half
+    the last digit: 4 decimals mm, 5 decimals deg; as tests/test_feedlimit.py)."""
+    h = np.array([0.5e-4 if a.kind == "prismatic" else 0.5e-5 for a in m.axes])
+    vmax = np.array([a.max_speed * a.scale for a in m.axes])
+    amax = np.array([a.max_acc * a.scale for a in m.axes])
+    dt = np.diff(T)
+    s = np.diff(values, axis=0) / dt[:, None]
+    s_allow = vmax * (1 + 1e-6) + 2 * h / dt[:, None]
+    mid = 0.5 * (dt[1:] + dt[:-1])
+    a = np.diff(s, axis=0) / mid[:, None]
+    a_allow = amax * (1 + 1e-6) + (2 * h / dt[1:, None] + 2 * h / dt[:-1, None]) / mid[:, None]
+    return np.abs(s), s_allow, np.abs(a), a_allow
+
+
+@pytest.mark.parametrize("dialect", sorted(OUT_NAMES))
+def test_verify_checks_an_allow_limits_program_against_the_plan_convert_made(tmp_path: Path, dialect: str) -> None:
+    """The tilt converted with --allow-limits: A5 beyond its range (reported, the program
+    written) and the feed held back for A5's acceleration. verify re-plans the feed caps from
+    the header; it used to plan them with positions beyond a range stopping the run, so it ended
+    with convert's own stop message ("axis A5 position ... beyond its limit") instead of a verdict.
+
+    What verify must say, from what the program does: it is on the path and reaches every block
+    end; its time is the held-back plan's (0.44 s longer than programmed: a verify planning other
+    caps, or none, fails the time check); the written blocks, differentiated by hand below, keep
+    every axis' speed and acceleration within its limit, so the motion checks pass too, with
+    --accelerations as well: exit 0. The positions beyond A5's range are not one of verify's
+    checks (convert's verdict failed on them, exit 1, and its report lists them); the header says
+    the program was made with --allow-limits, in every dialect, and verify says it does not check
+    positions."""
+    m = load_machine()
+    out = tmp_path / OUT_NAMES[dialect]
+    src, _, report, _ = convert_tilt(tmp_path, "--dialect", dialect, "-o", str(out))
+    limits_line = [ln for ln in out.read_text().splitlines() if re.fullmatch(r"[(;]limits: --allow-limits: .*", ln)]
+    assert len(limits_line) == 1, out.read_text()[:2000]
+    assert any(ln.startswith(("(feed limits: ", ";feed limits: ")) for ln in out.read_text().splitlines())
+    feed = report["feed_limited"]
+    assert feed["stretches"][0]["axis"] == "A5" and feed["duration_s"] > feed["programmed_s"] + 0.4
+    for extra in ([], ["--accelerations"]):
+        res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), *extra])
+        assert res.exit_code == 0, res.output
+        assert f"{out}: PASS" in res.output and "Traceback" not in res.output and "error" not in res.output
+        assert "converted with --allow-limits: verify does not check joint positions" in res.output
+        time = re.search(r"time ([0-9.]+) s \(planned ([0-9.]+) s", res.output)
+        assert time is not None and time.group(1) == time.group(2) == f"{feed['duration_s']:.3f}"
+        assert "axis speeds and accelerations within limits" in res.output
+    if dialect == "rs274-named":  # every IPO sample a block: the finite differences by hand
+        values, T = written_blocks(out, [a.name for a in m.axes])
+        assert T[-1] == pytest.approx(feed["duration_s"], abs=1e-6)
+        s, s_allow, a, a_allow = finite_differences(values, T, m)
+        assert np.all(s <= s_allow) and np.all(a <= a_allow)
+
+
+def test_verify_reports_the_acceleration_excess_of_an_allow_limits_program_as_its_finding(tmp_path: Path) -> None:
+    """samples/kukacnc-cell.nc on a rail cut to 1100 mm (a variant; the run takes the rail to
+    1147.5 mm, and position limits change no joint value), with --allow-limits: the rail beyond
+    its stroke on two runs (reported), the feed held back at line 20, and at line 17 (the first
+    Cartesian step after the #MCS joint move) the null-space pull's rail acceleration that no feed
+    relieves, which the convert summary announces. verify must give its verdict, not stop: path,
+    coverage and time pass; the acceleration excess is the acceleration finding, reported beside
+    a PASS without --accelerations and failing the verdict with it (exit 1), at the block and in
+    the number of blocks the written program's own finite differences give."""
+    m = load_machine()
+    machines = Path(__file__).resolve().parents[1] / "redundpost" / "machine" / "builtin"
+    text = (machines / "kr500-rail.toml").read_text()
+    text = text.replace('urdf = "kr500-rail.urdf"', f'urdf = "{(machines / "kr500-rail.urdf").as_posix()}"')
+    assert "max = 8500.0" in text
+    spec = tmp_path / "short-rail.toml"
+    spec.write_text(text.replace("max = 8500.0", "max = 1100.0", 1))
+    src = Path(__file__).resolve().parents[1] / "samples" / "kukacnc-cell.nc"
+    out, rep = tmp_path / "cell.joint.nc", tmp_path / "cell.json"
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--report", str(rep), "--machine", str(spec),
+                                    "--allow-limits"])
+    assert res.exit_code == 1 and "limit violation" in res.output, res.output
+    assert "a slower feed does not relieve (first: line 17, E1 acceleration" in res.output
+    report = json.loads(rep.read_text())
+    names = [a.name for a in m.axes]
+    values, T = written_blocks(out, names)
+    # the rail's position violations: their peaks are the written rail's maxima on either side of
+    # its return below 1100 mm
+    e1 = values[:, 0]
+    beyond = np.flatnonzero(e1 > 1100.0)
+    runs = np.split(beyond, np.flatnonzero(np.diff(beyond) > 1) + 1)
+    viol = report["limits"]["violations"]
+    assert [(v["axis"], v["kind"]) for v in viol] == [("E1", "position")] * len(runs) and len(runs) == 2
+    for v, run in zip(viol, runs):
+        assert v["peak"] == pytest.approx(e1[run].max(), abs=0.6e-4)
+        assert v["at_s"] == pytest.approx(T[run[np.argmax(e1[run])]], abs=1e-6)
+    # the acceleration excess by hand: which written blocks, and the file line of the first
+    s, s_allow, a, a_allow = finite_differences(values, T, m)
+    assert np.all(s <= s_allow)
+    over = np.flatnonzero((a > a_allow).any(axis=1))
+    assert len(over) >= 1 and a[over[0], 0] > 10 * m.axes[0].max_acc * 1e3  # E1, 39 times its limit
+    lines = [i for i, ln in enumerate(out.read_text().splitlines(), 1) if "E1=" in ln]
+    first_line = lines[over[0] + 2]  # a[k] lies between blocks k + 1 and k + 2: it is the later block's
+    for extra, code in (([], 0), (["--accelerations"], 1)):
+        res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), "--machine", str(spec), *extra])
+        assert res.exit_code == code, res.output
+        assert "Traceback" not in res.output and "error" not in res.output
+        assert "coverage: all 8 block ends reached" in res.output and "time FAIL" not in res.output
+        assert "0 position, 0 orientation" in res.output
+        assert f"acceleration FAIL: {len(over)} blocks, first line {first_line}: E1 at" in res.output, res.output

@@ -71,7 +71,8 @@ import numpy as np
 
 from redundpost.program import Event, Moves, Segment, expand
 from redundpost import dialects, native
-from redundpost.dialects.base import DECIMALS, Dialect, JointRun, PassThrough, parse_ipo, parse_time_law
+from redundpost.dialects.base import (DECIMALS, Dialect, JointRun, PassThrough, parse_ipo, parse_limits,
+                                      parse_time_law)
 from redundpost.solver.chain import compiled_fk
 from redundpost.machine.model import Machine
 from redundpost.path.tracker import PathTracker
@@ -258,6 +259,9 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     if warn is not None and written_for is not None and written_for != machine.name:
         warn(f"{joint_path}: written for machine {written_for!r}, checked with {machine.name!r}")
     ipo_s = _header_ipo(header, joint_path, warn)
+    if warn is not None and parse_limits(header.get("limits")):
+        warn(f"{joint_path}: converted with --allow-limits: verify does not check joint positions against the "
+             "axes' ranges (convert's report lists those beyond: limits.violations; --status: each line's margin)")
     # the time law the program was planned with: its header's S-curve jerk, else trapezoids
     jerk = parse_time_law(header.get("time law"))
     if header.get("time law") and jerk is None and warn is not None:
@@ -282,14 +286,19 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         from redundpost.solver.settings import ClikSettings
 
         # as convert ran: the 5-D task of a free-spin program, from the header's spin start, and
-        # exact mode's corrector (its joint values, so its measured utilisations, differ from CLIK's)
+        # exact mode's corrector (its joint values, so its measured utilisations, differ from CLIK's).
+        # Positions beyond an axis' range do not stop these measuring runs (allow_limits): the flag
+        # decides only whether such a sample stops a solve, never a joint value, so the caps are
+        # convert's whatever it allowed. Without --allow-limits convert's own plan never met one
+        # (it would have stopped there); with it (the header's limits field) it may have.
         mode = header.get("mode", "")
         spun = re.search(r"spin start ([-+0-9.eE]+) deg", mode)
         exact = re.search(r"exact, tol ([-+0-9.eE]+) mm", mode)
         settings = ClikSettings.from_machine(machine, ipo_s=ipo_used, rail=header.get("rail"),
                                              orientation_error="axis" if axis_only else None,
                                              spin_start=math.radians(float(spun.group(1))) if spun else None,
-                                             exact_tol_mm=float(exact.group(1)) if exact else None)
+                                             exact_tol_mm=float(exact.group(1)) if exact else None,
+                                             allow_limits=True)
         caps = feed_plan(source_path, machine, settings, inputs, ipo_used).caps
     plan = PlanTiming(sample(source(False), machine, ipo_s, caps=caps), ipo_used, tol_mm * 1e-3,
                       math.radians(tol_deg), axis_only)
