@@ -452,8 +452,8 @@ class ClikSolver:
                                                ("speed", axis.max_speed))):
                 key = (j, c)
                 if first[j, c] < 0:  # nothing beyond this limit here: a run open before ended
-                    if c < 2 or np.any(dt > 0):
-                        self._open.pop(key, None)
+                    if key in self._open and (c < 2 or np.any(dt > 0)):
+                        del self._open[key]
                     continue
                 if c == 2:
                     rows = np.flatnonzero(dt > 0)  # the samples that have a speed
