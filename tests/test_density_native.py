@@ -57,3 +57,30 @@ def test_chord_test_equals_the_reference_on_random_pairs() -> None:
         assert chord_ok(m, sol, a, b, tol) == want, (a, b, tol)
         outcomes.add(want)
     assert outcomes == {True, False}
+
+
+@pytest.mark.parametrize("tol", [1e-8, 5e-6, 1e-3, 0.3])
+def test_chord_test_at_the_orientation_tolerance(tol: float) -> None:
+    """The compiled test compares the angle with the tolerance through tan (atan2 only near the
+    boundary): a sample whose desired orientation is its chord pose's turned by tol (1 -+ 1e-6)
+    about a tilted axis, its desired position the chord pose's own, passes below and fails above
+    (the angle comes from the geometry: R_desired = R Rot(axis, theta))."""
+    from dataclasses import replace
+
+    from redundpost.rotations import skew
+    from redundpost.solver.chain import compiled_fk
+
+    m, sols = _solutions("wing-edge.nc")
+    sol = sols[0]
+    a, b, j = 100, 102, 101
+    t = sol.samples.t
+    s = (t[j] - t[a]) / (t[b] - t[a])
+    p, R = compiled_fk(m).fk_batch((sol.q[a] + s * (sol.q[b] - sol.q[a]))[None])
+    K = skew(np.array([0.3, -0.5, 0.81]) / np.linalg.norm([0.3, -0.5, 0.81]))
+    for factor, want in ((1 - 1e-6, True), (1 + 1e-6, False)):
+        theta = tol * factor
+        Pd, Rd = sol.samples.p.copy(), sol.samples.R.copy()
+        Pd[j] = p[0]
+        Rd[j] = R[0] @ (np.eye(3) + np.sin(theta) * K + (1 - np.cos(theta)) * K @ K)  # Rodrigues
+        moved = replace(sol, samples=replace(sol.samples, p=Pd, R=Rd))
+        assert chord_ok(m, moved, a, b, tol) is want, (tol, factor)

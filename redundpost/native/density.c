@@ -22,8 +22,23 @@ static inline void chord_q(const double *Q, const double *t, int64_t nq, int64_t
         q[c] = qa[c] + s * (qb[c] - qa[c]);
 }
 
-/* The TCP pose P (3) m, R (9) within tol of sample j's desired pose. */
-static inline int pose_ok(const double *P, const double *R, const double *Pd, const double *Rd, int64_t j, double tol)
+/* The multipliers of tan(tol) between which pose_ok asks atan2 (band[0] < 0: always). */
+static void tan_band(double tol, double *band)
+{
+    if (tol >= 0.0 && tol < 1.0) {
+        band[0] = tan(tol) * (1.0 - 1e-9);
+        band[1] = tan(tol) * (1.0 + 1e-9);
+    } else {
+        band[0] = band[1] = -1.0;
+    }
+}
+
+/* The TCP pose P (3) m, R (9) within tol of sample j's desired pose. The angle atan2(y, x) is
+ * compared with tol (< 1 rad) as y against x tan(tol) where x > 0 (the angle is then atan(y / x),
+ * increasing in y / x); within 1e-9 of the boundary, far beyond the rounding of atan2, tan and the
+ * product, atan2 decides: the same answers as atan2 everywhere, without its cost on most samples. */
+static inline int pose_ok(const double *P, const double *R, const double *Pd, const double *Rd, int64_t j, double tol,
+                          const double *band)
 {
     const double *pd = Pd + 3 * j, *rd = Rd + 9 * j;
     double d0 = P[0] - pd[0], d1 = P[1] - pd[1], d2 = P[2] - pd[2];
@@ -34,8 +49,14 @@ static inline int pose_ok(const double *P, const double *R, const double *Pd, co
         for (int k = 0; k < 3; k++)
             M[3 * i + k] = rd[3 * i] * R[3 * k] + rd[3 * i + 1] * R[3 * k + 1] + rd[3 * i + 2] * R[3 * k + 2];
     double v0 = M[7] - M[5], v1 = M[2] - M[6], v2 = M[3] - M[1];
-    double angle = atan2(0.5 * sqrt(v0 * v0 + v1 * v1 + v2 * v2), 0.5 * ((M[0] + M[4] + M[8]) - 1.0));
-    return angle <= tol;
+    double y = 0.5 * sqrt(v0 * v0 + v1 * v1 + v2 * v2), x = 0.5 * ((M[0] + M[4] + M[8]) - 1.0);
+    if (x > 0.0 && band[0] >= 0.0) {
+        if (y < x * band[0])
+            return 1;
+        if (y > x * band[1])
+            return 0;
+    }
+    return atan2(y, x) <= tol;
 }
 
 /* The samples a < j < b in test order, the middle one first: the k-th of them. */
@@ -48,7 +69,8 @@ static inline int64_t tested(int64_t a, int64_t mid, int64_t k)
 }
 
 static int chord_ok(const double *K, const double *Rpw, const double *tpw, const double *Q, const double *t,
-                    const double *Pd, const double *Rd, int64_t nq, int64_t a, int64_t b, double tol)
+                    const double *Pd, const double *Rd, int64_t nq, int64_t a, int64_t b, double tol,
+                    const double *band)
 {
     if (b - a < 2)
         return 1;
@@ -59,7 +81,7 @@ static int chord_ok(const double *K, const double *Rpw, const double *tpw, const
         chord_q(Q, t, nq, a, b, x, qx);
         chord_q(Q, t, nq, a, b, y, qy);
         rp_chain_program_poses2(K, nq, qx, qy, Rpw, tpw, Px, Rx, Py, Ry);
-        if (!pose_ok(Px, Rx, Pd, Rd, x, tol) || !pose_ok(Py, Ry, Pd, Rd, y, tol))
+        if (!pose_ok(Px, Rx, Pd, Rd, x, tol, band) || !pose_ok(Py, Ry, Pd, Rd, y, tol, band))
             return 0;
     }
     return 1;
@@ -70,7 +92,9 @@ RP_EXPORT int64_t rp_chord_ok(const double *K, const double *Rpw, const double *
                               const double *t, const double *Pd, const double *Rd, int64_t nq, int64_t a,
                               int64_t b, double tol)
 {
-    return chord_ok(K, Rpw, tpw, Q, t, Pd, Rd, nq, a, b, tol);
+    double band[2];
+    tan_band(tol, band);
+    return chord_ok(K, Rpw, tpw, Q, t, Pd, Rd, nq, a, b, tol, band);
 }
 
 /* ChordSelector._greedy between the kept samples a < b: the rows kept strictly between them, in
@@ -80,16 +104,18 @@ RP_EXPORT int64_t rp_chord_greedy(const double *K, const double *Rpw, const doub
                                   int64_t b, double tol, int64_t *kept)
 {
     int64_t n = 0;
-    while (b - a > 1 && !chord_ok(K, Rpw, tpw, Q, t, Pd, Rd, nq, a, b, tol)) {
+    double band[2];
+    tan_band(tol, band);
+    while (b - a > 1 && !chord_ok(K, Rpw, tpw, Q, t, Pd, Rd, nq, a, b, tol, band)) {
         int64_t good = a + 1, step = 1;
-        while (good + step < b && chord_ok(K, Rpw, tpw, Q, t, Pd, Rd, nq, a, good + step, tol)) {
+        while (good + step < b && chord_ok(K, Rpw, tpw, Q, t, Pd, Rd, nq, a, good + step, tol, band)) {
             good += step;
             step *= 2;
         }
         int64_t lo = good, hi = good + step < b ? good + step : b;
         while (hi - lo > 1) {
             int64_t mid = (lo + hi) / 2; /* Python's // on non-negative integers */
-            if (chord_ok(K, Rpw, tpw, Q, t, Pd, Rd, nq, a, mid, tol))
+            if (chord_ok(K, Rpw, tpw, Q, t, Pd, Rd, nq, a, mid, tol, band))
                 lo = mid;
             else
                 hi = mid;
