@@ -12,6 +12,7 @@
  * tolerance may come out the other way.
  */
 #include "chain.h"
+#include "rotations.h"
 
 /* q (nq) at sample j of the chord a -> b. */
 static inline void chord_q(const double *Q, const double *t, int64_t nq, int64_t a, int64_t b, int64_t j, double *q)
@@ -22,21 +23,8 @@ static inline void chord_q(const double *Q, const double *t, int64_t nq, int64_t
         q[c] = qa[c] + s * (qb[c] - qa[c]);
 }
 
-/* The multipliers of tan(tol) between which pose_ok asks atan2 (band[0] < 0: always). */
-static void tan_band(double tol, double *band)
-{
-    if (tol >= 0.0 && tol < 1.0) {
-        band[0] = tan(tol) * (1.0 - 1e-9);
-        band[1] = tan(tol) * (1.0 + 1e-9);
-    } else {
-        band[0] = band[1] = -1.0;
-    }
-}
-
-/* The TCP pose P (3) m, R (9) within tol of sample j's desired pose. The angle atan2(y, x) is
- * compared with tol (< 1 rad) as y against x tan(tol) where x > 0 (the angle is then atan(y / x),
- * increasing in y / x); within 1e-9 of the boundary, far beyond the rounding of atan2, tan and the
- * product, atan2 decides: the same answers as atan2 everywhere, without its cost on most samples. */
+/* The TCP pose P (3) m, R (9) within tol of sample j's desired pose (the angle against tol by
+ * rotations.h rp_atan2_within: atan2's answer, mostly without atan2). */
 static inline int pose_ok(const double *P, const double *R, const double *Pd, const double *Rd, int64_t j, double tol,
                           const double *band)
 {
@@ -49,14 +37,7 @@ static inline int pose_ok(const double *P, const double *R, const double *Pd, co
         for (int k = 0; k < 3; k++)
             M[3 * i + k] = rd[3 * i] * R[3 * k] + rd[3 * i + 1] * R[3 * k + 1] + rd[3 * i + 2] * R[3 * k + 2];
     double v0 = M[7] - M[5], v1 = M[2] - M[6], v2 = M[3] - M[1];
-    double y = 0.5 * sqrt(v0 * v0 + v1 * v1 + v2 * v2), x = 0.5 * ((M[0] + M[4] + M[8]) - 1.0);
-    if (x > 0.0 && band[0] >= 0.0) {
-        if (y < x * band[0])
-            return 1;
-        if (y > x * band[1])
-            return 0;
-    }
-    return atan2(y, x) <= tol;
+    return rp_atan2_within(0.5 * sqrt(v0 * v0 + v1 * v1 + v2 * v2), 0.5 * ((M[0] + M[4] + M[8]) - 1.0), tol, band);
 }
 
 /* The samples a < j < b in test order, the middle one first: the k-th of them. */
@@ -93,7 +74,7 @@ RP_EXPORT int64_t rp_chord_ok(const double *K, const double *Rpw, const double *
                               int64_t b, double tol)
 {
     double band[2];
-    tan_band(tol, band);
+    rp_tan_band(tol, band);
     return chord_ok(K, Rpw, tpw, Q, t, Pd, Rd, nq, a, b, tol, band);
 }
 
@@ -105,7 +86,7 @@ RP_EXPORT int64_t rp_chord_greedy(const double *K, const double *Rpw, const doub
 {
     int64_t n = 0;
     double band[2];
-    tan_band(tol, band);
+    rp_tan_band(tol, band);
     while (b - a > 1 && !chord_ok(K, Rpw, tpw, Q, t, Pd, Rd, nq, a, b, tol, band)) {
         int64_t good = a + 1, step = 1;
         while (good + step < b && chord_ok(K, Rpw, tpw, Q, t, Pd, Rd, nq, a, good + step, tol, band)) {

@@ -6,16 +6,18 @@
 #include "rotations.h"
 #include "npsem.h"
 
-static double angle_between(const double *Ra, const double *Rb, int axis_only)
+/* The angle of Ra^T Rb (rotation, or tool axis) within tol: the atan2 of the comment above, by
+ * rotations.h rp_atan2_within (band from rp_tan_band(tol)). */
+static int angle_within(const double *Ra, const double *Rb, int axis_only, double tol, const double *band)
 {
     double M[9]; /* Ra^T Rb */
     for (int i = 0; i < 3; i++)
         for (int j = 0; j < 3; j++)
             M[3 * i + j] = Ra[i] * Rb[j] + Ra[3 + i] * Rb[3 + j] + Ra[6 + i] * Rb[6 + j];
     if (axis_only)
-        return atan2(hypot(M[2], M[5]), M[8]);
+        return rp_atan2_within(hypot(M[2], M[5]), M[8], tol, band);
     double v0 = M[7] - M[5], v1 = M[2] - M[6], v2 = M[3] - M[1];
-    return atan2(0.5 * sqrt(v0 * v0 + v1 * v1 + v2 * v2), 0.5 * ((M[0] + M[4] + M[8]) - 1.0));
+    return rp_atan2_within(0.5 * sqrt(v0 * v0 + v1 * v1 + v2 * v2), 0.5 * ((M[0] + M[4] + M[8]) - 1.0), tol, band);
 }
 
 static double distance(const double *a, const double *b)
@@ -29,10 +31,11 @@ static double distance(const double *a, const double *b)
 RP_EXPORT int64_t rp_first_match(const double *p, const double *R, int64_t i, int64_t n, const double *q,
                                  const double *abc, double tol_m, double tol_rad, int64_t axis_only)
 {
-    double Q[9];
+    double Q[9], band[2];
     rp_abc_matrix(abc[0], abc[1], abc[2], Q);
+    rp_tan_band(tol_rad, band);
     for (int64_t k = i; k < n; k++)
-        if (distance(p + 3 * k, q) <= tol_m && angle_between(R + 9 * k, Q, (int)axis_only) <= tol_rad)
+        if (distance(p + 3 * k, q) <= tol_m && angle_within(R + 9 * k, Q, (int)axis_only, tol_rad, band))
             return k;
     return -1;
 }
@@ -44,6 +47,8 @@ RP_EXPORT void rp_plan_window(const double *pp, const double *Rp, const double *
                               const int64_t *i0, const int64_t *i1, double tol_m, double tol_rad,
                               int64_t axis_only, uint8_t *ok, double *best)
 {
+    double band[2];
+    rp_tan_band(tol_rad, band);
     for (int64_t k = 0; k < m; k++) {
         double b = INFINITY;
         int good = 0;
@@ -51,7 +56,7 @@ RP_EXPORT void rp_plan_window(const double *pp, const double *Rp, const double *
             double d = distance(pp + 3 * j, p + 3 * k);
             if (j == i0[k] || d < b)
                 b = d;
-            if (!good && d <= tol_m && angle_between(Rp + 9 * j, R + 9 * k, (int)axis_only) <= tol_rad)
+            if (!good && d <= tol_m && angle_within(Rp + 9 * j, R + 9 * k, (int)axis_only, tol_rad, band))
                 good = 1;
         }
         ok[k] = (uint8_t)good;
