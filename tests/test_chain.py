@@ -65,17 +65,29 @@ def test_chain_fk_and_jacobian_equal_pinocchio(name: str, frames: dict) -> None:
     assert np.abs(P - P_pin).max() <= 1e-12 and np.abs(R - R_pin).max() <= 1e-12
 
 
+@pytest.mark.parametrize("lanes", [2, 4, "default"])
 @pytest.mark.parametrize("name", builtin_machines())
-def test_batch_fk_two_at_a_time_gives_the_single_pose_bits(name: str) -> None:
-    """The batch FK works on two poses at once (chain.h rp_chain_fk_pose2_n, SIMD lanes); each
+def test_batch_fk_lanes_give_the_single_pose_bits(name: str, lanes) -> None:
+    """The batch FK works on 2 or 4 poses at once (chain_lanes.h: SIMD lanes, 4 with AVX2); each
     pose must come out bit for bit as the one-pose FK (the Jacobian code's) gives it, then the
-    program frame applied in the C's order (written out here in Python floats), for an odd count
-    (the last pose alone) and with a tool and a base frame."""
+    program frame applied in the C's order (written out here in Python floats), for a count that
+    leaves a short last group and with a tool and a base frame."""
+    from redundpost import native
+
     m = load_machine(name, tool="12.5,-40,310,15,-20,35", base="300,-150,80,30,5,-10")
     fk = compiled_fk(m)
     Q = _random_q(np.random.default_rng(40), m.q_lower, m.q_upper, 301)
     Q[7] = 0.0  # an exact pose: zeros whose signs the products decide
-    P, R = fk.fk_batch(Q)
+    if lanes == "default":
+        P, R = fk.fk_batch(Q)
+    else:
+        run = native.function("rp_fk_program_lanes", native.INT, native.F64, native.F64, native.INT, native.F64,
+                              native.F64, native.F64, native.F64, native.INT)
+        P, R = np.empty((len(Q), 3)), np.empty((len(Q), 3, 3))
+        pTw = m.world_T_program.inverse()
+        if not run(fk.chain, np.ascontiguousarray(Q), len(Q), np.ascontiguousarray(pTw.rotation),
+                   np.ascontiguousarray(pTw.translation), P, R, lanes):
+            pytest.skip(f"this CPU has no AVX2 for {lanes} lanes")
     pTw = m.world_T_program.inverse()
     Rpw, tpw = pTw.rotation.reshape(9).tolist(), pTw.translation.tolist()
     H, J = np.empty((4, 4)), np.empty((6, m.model.nq))

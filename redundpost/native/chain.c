@@ -1,7 +1,7 @@
-/* The serial chain's FK and Jacobian called from Python, and the batch FK of the emitted check
- * (redundpost/solver/chain.py; the maths in chain.h). */
+/* The serial chain's FK and Jacobian called from Python, and the batch FK of the emitted check and
+ * verify (redundpost/solver/chain.py; the maths in chain.h, the batch FK's lanes in chain_lanes.h). */
 #pragma GCC optimize("O3") /* as clik.c: unrolled, the same operations (no fast-math) */
-#include "chain.h"
+#include "chain_lanes_all.h"
 
 /* H (4, 4) = oMf and (want_jacobian) J (6, nq) at q, for the packed chain K. */
 RP_EXPORT void rp_fk_jacobian(const double *K, const double *q, double *H, double *J, int64_t want_jacobian)
@@ -12,32 +12,57 @@ RP_EXPORT void rp_fk_jacobian(const double *K, const double *q, double *H, doubl
 }
 
 /* TCP poses in the program frame for the n joint vectors Q (n, nj), nj a constant where the caller
- * knows it (the loops unroll); two poses at a time (chain.h rp_chain_fk_pose2_n), the last one of
- * an odd n in both lanes. */
+ * knows it (the loops unroll); lanes (2, or 4 with AVX2) poses at a time (chain_lanes.h), the
+ * lanes past the end of a last short group given the last pose, their results dropped. */
 static inline __attribute__((always_inline)) void fk_program_n(const double *K, int64_t nj, const double *Q,
                                                                int64_t n, const double *Rpw, const double *tpw,
-                                                               double *restrict P, double *restrict R)
+                                                               double *restrict P, double *restrict R, int lanes)
 {
-    double Pb[3], Rb[9]; /* the second lane of an odd n's last pair */
-    for (int64_t k = 0; k < n; k += 2) {
-        const double *qa = Q + k * nj;
-        int pair = k + 1 < n;
-        rp_chain_program_poses2(K, nj, qa, pair ? qa + nj : qa, Rpw, tpw, P + 3 * k, R + 9 * k,
-                                pair ? P + 3 * (k + 1) : Pb, pair ? R + 9 * (k + 1) : Rb);
+    double Ps[4][3], Rs[4][9]; /* the outputs of lanes past the end */
+    for (int64_t k = 0; k < n; k += lanes) {
+        const double *q[4];
+        double *Pl[4], *Rl[4];
+        for (int l = 0; l < lanes; l++) {
+            int64_t r = k + l < n ? k + l : n - 1;
+            q[l] = Q + r * nj;
+            Pl[l] = k + l < n ? P + 3 * (k + l) : Ps[l];
+            Rl[l] = k + l < n ? R + 9 * (k + l) : Rs[l];
+        }
+        if (lanes == 4)
+            rp_lanes4_program_poses(K, nj, q, Rpw, tpw, Pl, Rl);
+        else
+            rp_lanes2_program_poses(K, nj, q, Rpw, tpw, Pl, Rl);
     }
 }
 
 /* TCP poses in the program frame for the n joint vectors Q (n, nq): P (n, 3) m, R (n, 3, 3);
  * Rpw (3, 3), tpw (3) the program frame's pose in the world inverted (program_T_world). Compiled
- * apart for 7 joints, as the CLIK loop. */
-RP_EXPORT void rp_fk_program(const double *K, const double *Q, int64_t n, const double *Rpw, const double *tpw,
-                             double *P, double *R)
+ * apart for 7 joints, as the CLIK loop; lanes 4 (where rp_lanes4 says the CPU can) or 2. */
+static void fk_program(const double *K, const double *Q, int64_t n, const double *Rpw, const double *tpw,
+                       double *P, double *R, int lanes)
 {
     int64_t nj = (int64_t)K[0];
     if (nj == 7)
-        fk_program_n(K, 7, Q, n, Rpw, tpw, P, R);
+        fk_program_n(K, 7, Q, n, Rpw, tpw, P, R, lanes);
     else
-        fk_program_n(K, nj, Q, n, Rpw, tpw, P, R);
+        fk_program_n(K, nj, Q, n, Rpw, tpw, P, R, lanes);
+}
+
+RP_EXPORT void rp_fk_program(const double *K, const double *Q, int64_t n, const double *Rpw, const double *tpw,
+                             double *P, double *R)
+{
+    fk_program(K, Q, n, Rpw, tpw, P, R, rp_lanes4() ? 4 : 2);
+}
+
+/* rp_fk_program with the lanes chosen by the caller (the tests: both widths give the same bits);
+ * returns 0 (nothing computed) for 4 lanes on a CPU without AVX2. */
+RP_EXPORT int64_t rp_fk_program_lanes(const double *K, const double *Q, int64_t n, const double *Rpw,
+                                      const double *tpw, double *P, double *R, int64_t lanes)
+{
+    if (lanes != 2 && !(lanes == 4 && rp_lanes4()))
+        return 0;
+    fk_program(K, Q, n, Rpw, tpw, P, R, (int)lanes);
+    return 1;
 }
 
 /* Verify's poses in path order from written values (redundpost/quality/verify.py path_poses): the
@@ -77,5 +102,5 @@ RP_EXPORT void rp_fk_output_path(const double *K, const double *V, const int64_t
             m++;
         }
     }
-    rp_fk_program(K, Qo, m, Rpw, tpw, P, R);
+    fk_program(K, Qo, m, Rpw, tpw, P, R, rp_lanes4() ? 4 : 2);
 }

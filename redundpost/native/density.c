@@ -6,12 +6,12 @@
  * within tol (rad) of the desired rotation R_j (the angle of R_j R^T, rotations.py rotation_angle)
  * at every sample a < j < b. The answer does not depend on the order the samples are tested in, so
  * the middle one (where a chord strays furthest on an evenly curved move) goes first and the test
- * stops at the first pair of samples with one out of tolerance (two samples per FK call: chain.h
- * rp_chain_program_poses2, the same bits pose for pose). The angle's product is written out here (numpy's goes
+ * stops at the first group of samples with one out of tolerance (2 or 4 samples per FK call:
+ * chain_lanes.h, the same bits pose for pose). The angle's product is written out here (numpy's goes
  * through BLAS, fused multiply-adds): the two agree to rounding, a sample within one rounding of the
  * tolerance may come out the other way.
  */
-#include "chain.h"
+#include "chain_lanes_all.h"
 #include "rotations.h"
 
 /* q (nq) at sample j of the chord a -> b. */
@@ -56,14 +56,27 @@ static int chord_ok(const double *K, const double *Rpw, const double *tpw, const
     if (b - a < 2)
         return 1;
     int64_t mid = (a + b) / 2, count = b - a - 1;
-    double qx[64], qy[64], Px[3], Rx[9], Py[3], Ry[9];
-    for (int64_t k = 0; k < count; k += 2) { /* two samples per FK (chain.h, SIMD lanes) */
-        int64_t x = tested(a, mid, k), y = k + 1 < count ? tested(a, mid, k + 1) : x;
-        chord_q(Q, t, nq, a, b, x, qx);
-        chord_q(Q, t, nq, a, b, y, qy);
-        rp_chain_program_poses2(K, nq, qx, qy, Rpw, tpw, Px, Rx, Py, Ry);
-        if (!pose_ok(Px, Rx, Pd, Rd, x, tol, band) || !pose_ok(Py, Ry, Pd, Rd, y, tol, band))
-            return 0;
+    int wide = rp_lanes4() ? 4 : 2;
+    double qs[4][64], Ps[4][3], Rs[4][9];
+    const double *q[4] = {qs[0], qs[1], qs[2], qs[3]};
+    double *P[4] = {Ps[0], Ps[1], Ps[2], Ps[3]}, *R[4] = {Rs[0], Rs[1], Rs[2], Rs[3]};
+    /* the middle sample and one more first (2 lanes: most chords that fail, fail there), then the
+     * rest in groups of the widest lanes; a short group repeats its last sample */
+    for (int64_t k = 0; k < count;) {
+        int lanes = k ? wide : 2;
+        int64_t x[4];
+        for (int l = 0; l < lanes; l++) {
+            x[l] = tested(a, mid, k + l < count ? k + l : count - 1);
+            chord_q(Q, t, nq, a, b, x[l], qs[l]);
+        }
+        if (lanes == 4)
+            rp_lanes4_program_poses(K, nq, q, Rpw, tpw, P, R);
+        else
+            rp_lanes2_program_poses(K, nq, q, Rpw, tpw, P, R);
+        for (int l = 0; l < lanes; l++)
+            if (!pose_ok(Ps[l], Rs[l], Pd, Rd, x[l], tol, band))
+                return 0;
+        k += lanes;
     }
     return 1;
 }

@@ -22,7 +22,10 @@ LOCAL_WORLD_ALIGNED), with ``w_j = R_j a`` the joint's world axis and ``p_j`` it
 revolute ``[w_j x (p_f - p_j) ; w_j]``, prismatic ``[w_j ; 0]``; joints after f give zero
 columns. The products are written in the order Pinocchio 3 evaluates them, so on the built-in
 machines the pose comes out bit for bit equal to Pinocchio's and the Jacobian too (measured on
-random configurations; the tests only require 1e-12).
+random configurations; the tests only require 1e-12). The batch FK (:meth:`CompiledFK.fk_batch`,
+verify's :meth:`CompiledFK.path_poses`, the chord test) computes 2 poses at once in SIMD lanes, 4
+where the CPU has AVX2 (chosen at run time); each lane's pose is bit for bit the one-pose FK's
+(``redundpost/native/chain_lanes.h``; ``tests/test_chain.py`` checks both widths).
 
 Chains this module takes: one degree of freedom per joint (``nq == nv == njoints - 1``), joints
 numbered from the base (``parents[j] == j - 1``, ``idx_q == j - 1``), each of type RX, RY, RZ,
