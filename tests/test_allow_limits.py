@@ -169,11 +169,11 @@ def test_verify_checks_an_allow_limits_program_against_the_plan_convert_made(tmp
     What verify must say, from what the program does: it is on the path and reaches every block
     end; its time is the held-back plan's (0.44 s longer than programmed: a verify planning other
     caps, or none, fails the time check); the written blocks, differentiated by hand below, keep
-    every axis' speed and acceleration within its limit, so the motion checks pass too, with
-    --accelerations as well: exit 0. The positions beyond A5's range are not one of verify's
-    checks (convert's verdict failed on them, exit 1, and its report lists them); the header says
-    the program was made with --allow-limits, in every dialect, and verify says it does not check
-    positions."""
+    every axis' speed and acceleration within its limit; but A5's written values pass its range
+    (+-120 deg) on a run of blocks, which a controller refuses: the range check fails the verdict
+    (exit 1) at the first written block beyond, with the value the written program has there, and
+    nothing else fails, with --accelerations as well. The header says the program was made with
+    --allow-limits, in every dialect."""
     m = load_machine()
     out = tmp_path / OUT_NAMES[dialect]
     src, _, report, _ = convert_tilt(tmp_path, "--dialect", dialect, "-o", str(out))
@@ -182,16 +182,29 @@ def test_verify_checks_an_allow_limits_program_against_the_plan_convert_made(tmp
     assert any(ln.startswith(("(feed limits: ", ";feed limits: ")) for ln in out.read_text().splitlines())
     feed = report["feed_limited"]
     assert feed["stretches"][0]["axis"] == "A5" and feed["duration_s"] > feed["programmed_s"] + 0.4
+    dense = dialect == "rs274-named"  # every IPO sample a block, read by hand below
+    if dense:
+        a5 = [a.name for a in m.axes].index("A5")
+        values, T = written_blocks(out, [a.name for a in m.axes])
+        beyond = np.flatnonzero(np.abs(values[:, a5]) > 120.0 + 0.5e-5)  # the range and the written rounding
+        assert len(beyond) > 0
+        motion = [i for i, ln in enumerate(out.read_text().splitlines(), 1) if "E1=" in ln]
     for extra in ([], ["--accelerations"]):
         res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), *extra])
-        assert res.exit_code == 0, res.output
-        assert f"{out}: PASS" in res.output and "Traceback" not in res.output and "error" not in res.output
-        assert "converted with --allow-limits: verify does not check joint positions" in res.output
+        assert res.exit_code == 1, res.output
+        assert f"{out}: FAIL" in res.output and "Traceback" not in res.output and "error" not in res.output
+        assert "0 position, 0 orientation" in res.output and "coverage: all" in res.output
         time = re.search(r"time ([0-9.]+) s \(planned ([0-9.]+) s", res.output)
         assert time is not None and time.group(1) == time.group(2) == f"{feed['duration_s']:.3f}"
-        assert "axis speeds and accelerations within limits" in res.output
-    if dialect == "rs274-named":  # every IPO sample a block: the finite differences by hand
-        values, T = written_blocks(out, [a.name for a in m.axes])
+        found = re.search(r"range FAIL: (\d+) blocks, first line (\d+): A5 at ([0-9.]+) deg, beyond its range "
+                          r"\[-120, 120\] deg", res.output)
+        assert found is not None and float(found.group(3)) > 120.0, res.output
+        if dense:
+            assert (int(found.group(1)), int(found.group(2))) == (len(beyond), motion[beyond[0]])
+            assert found.group(3) == f"{values[beyond[0], a5]:.10g}"
+        assert "speed FAIL" not in res.output and "acceleration FAIL" not in res.output
+        assert "progress FAIL" not in res.output and "timing FAIL" not in res.output
+    if dense:  # the finite differences by hand
         assert T[-1] == pytest.approx(feed["duration_s"], abs=1e-6)
         s, s_allow, a, a_allow = finite_differences(values, T, m)
         assert np.all(s <= s_allow) and np.all(a <= a_allow)
@@ -203,9 +216,11 @@ def test_verify_reports_the_acceleration_excess_of_an_allow_limits_program_as_it
     its stroke on two runs (reported), the feed held back at line 20, and at line 17 (the first
     Cartesian step after the #MCS joint move) the null-space pull's rail acceleration that no feed
     relieves, which the convert summary announces. verify must give its verdict, not stop: path,
-    coverage and time pass; the acceleration excess is the acceleration finding, reported beside
-    a PASS without --accelerations and failing the verdict with it (exit 1), at the block and in
-    the number of blocks the written program's own finite differences give."""
+    coverage and time pass; the rail's written values beyond 1100 mm fail the range check (exit 1,
+    with and without --accelerations: a controller refuses them), at the first block and in the
+    number of blocks the written values give; the acceleration excess is the acceleration finding,
+    a note beside the verdict without --accelerations and one of its failures with it, at the
+    block and in the number of blocks the written program's own finite differences give."""
     m = load_machine()
     machines = Path(__file__).resolve().parents[1] / "redundpost" / "machine" / "builtin"
     text = (machines / "kr500-rail.toml").read_text()
@@ -239,10 +254,13 @@ def test_verify_reports_the_acceleration_excess_of_an_allow_limits_program_as_it
     assert len(over) >= 1 and a[over[0], 0] > 10 * m.axes[0].max_acc * 1e3  # E1, 39 times its limit
     lines = [i for i, ln in enumerate(out.read_text().splitlines(), 1) if "E1=" in ln]
     first_line = lines[over[0] + 2]  # a[k] lies between blocks k + 1 and k + 2: it is the later block's
-    for extra, code in (([], 0), (["--accelerations"], 1)):
+    e1_beyond = np.flatnonzero(e1 > 1100.0 + 0.5e-4)  # the written rail past the cut stroke
+    for extra, enforced in (([], False), (["--accelerations"], True)):
         res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), "--machine", str(spec), *extra])
-        assert res.exit_code == code, res.output
+        assert res.exit_code == 1, res.output  # the rail beyond its range fails the verdict either way
         assert "Traceback" not in res.output and "error" not in res.output
         assert "coverage: all 8 block ends reached" in res.output and "time FAIL" not in res.output
         assert "0 position, 0 orientation" in res.output
-        assert f"acceleration FAIL: {len(over)} blocks, first line {first_line}: E1 at" in res.output, res.output
+        assert f"range FAIL: {len(e1_beyond)} blocks, first line {lines[e1_beyond[0]]}: E1 at" in res.output
+        acc = f"acceleration FAIL: {len(over)} blocks, first line {first_line}: E1 at"
+        assert (acc in res.output) and (("note, not in the verdict" in res.output) != enforced), res.output

@@ -155,6 +155,22 @@ def test_axis_acceleration_between_blocks_by_hand():
     assert check.acc.worst == pytest.approx(1.5)
 
 
+def test_axis_range_by_hand_with_the_written_rounding():
+    # two axes, X in [0, 100] mm and A in [-120, 120] deg, written to 0.5e-4 / 0.5e-5 (half a digit):
+    # 100.00004 mm and -120.000004 deg are the rounding of a value on the range's end (pass);
+    # 100.0001 mm (line 3) and -120.2 deg (lines 5, 6, streamed in a second chunk) are beyond
+    from redundpost.quality.motion import AxisRangeCheck
+
+    check = AxisRangeCheck(["X", "A"], ["mm", "deg"], np.array([0.0, -120.0]), np.array([100.0, 120.0]),
+                           np.array([0.5e-4, 0.5e-5]))
+    check.feed(np.array([[0.0, 0.0], [100.00004, -120.000004], [100.0001, 0.0]]), np.array([1, 2, 3]))
+    check.feed(np.array([[50.0, 119.9], [50.0, -120.2], [100.0, -120.1]]), np.array([4, 5, 6]))
+    f = check.finding
+    assert f.count == 3 and f.first_line == 3
+    assert f.first_text == "X at 100.0001 mm, beyond its range [0, 100] mm"
+    assert f.worst == pytest.approx(0.2) and f.worst_line == 5  # the largest excess, in its axis' unit
+
+
 def test_axis_speed_allowance_is_the_written_rounding():
     # a plan exactly at the 100 mm/s limit, written with 0.05 mm rounding (h) per value: 4 ms at
     # 0.4 mm may read back as 0.5 mm; allowed (100 * 0.004 + 2 * 0.05) / 0.004 = 125 mm/s

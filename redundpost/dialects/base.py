@@ -156,11 +156,6 @@ def limits_field(allow_limits: bool) -> str:
     return ALLOW_LIMITS if allow_limits else ""
 
 
-def parse_limits(text: str | None) -> bool:
-    """Whether a header's ``limits`` field says the program was converted with ``--allow-limits``."""
-    return bool(text) and text.strip().startswith("--allow-limits")
-
-
 def time_law_field(s_curve: bool, path_jerk: float) -> str:
     """The header's ``time law`` value for a machine's time law ("" for trapezoids; path_jerk m/s^3)."""
     return f"s-curve, path jerk {path_jerk * 1000.0:.12g} mm/s^3" if s_curve else ""

@@ -18,6 +18,11 @@ mean speed over its interval, taken at its middle; the acceleration between bloc
 ``(s_k - s_k-1) / ((dt_k-1 + dt_k) / 2)`` with signed speeds ``s``. Allowance: the speed
 allowances of both blocks over the same interval.
 
+Axis range (:class:`AxisRangeCheck`). Every written axis value lies within the axis' range
+(the machine's ``min`` / ``max``), allowing for the written rounding (half the last digit): a
+controller refuses a value beyond it (its software limit switch), so such a program does not run
+as planned; only a program converted with ``--allow-limits`` can hold one.
+
 Progress (:class:`ProgressCheck`). Each block's pose lies at path length ``s`` (m) from the
 program's start on the programmed path (:meth:`PathTracker.locate_on_lines`); ``s`` must not
 decrease by more than the path tolerance from one block to the next, and on a rotation-only
@@ -201,6 +206,32 @@ class AxisLimitCheck:
                     f"{self.amax[j]:g} {self.units[j]}/s^2")
 
         self.acc.note(over.any(axis=1), lines[1:], ratio.max(axis=1), acc_text)
+
+
+class AxisRangeCheck:
+    """Axis positions within their ranges (module docstring). ``lower``, ``upper`` (n,) the
+    ranges in output units (mm, deg), ``half_digit`` (n,) the rounding of a written value."""
+
+    def __init__(self, names: Sequence[str], units: Sequence[str], lower: np.ndarray, upper: np.ndarray,
+                 half_digit: np.ndarray) -> None:
+        self.names, self.units = list(names), list(units)
+        self.lower, self.upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+        self._lo, self._hi = self.lower - half_digit, self.upper + half_digit
+        self.finding = Finding("range")
+
+    def feed(self, values: np.ndarray, lines: np.ndarray) -> None:
+        """Blocks: ``values`` (k, n) in output units, their ``lines`` (k,)."""
+        if not len(values) or (values.min(axis=0) >= self._lo).all() and (values.max(axis=0) <= self._hi).all():
+            return
+        beyond = np.maximum(self.lower[None] - values, values - self.upper[None])  # > 0: past an end
+        out = (values < self._lo[None]) | (values > self._hi[None])
+
+        def text(k: int) -> str:
+            j = int(np.argmax(np.where(out[k], beyond[k], -np.inf)))
+            return (f"{self.names[j]} at {values[k, j]:.10g} {self.units[j]}, beyond its range "
+                    f"[{self.lower[j]:g}, {self.upper[j]:g}] {self.units[j]}")
+
+        self.finding.note(out.any(axis=1), lines, np.where(out, beyond, 0.0).max(axis=1), text)
 
 
 class ProgressCheck:

@@ -40,8 +40,9 @@ joint program may end with an added ``M30`` when the source has no M2/M30. The v
 first mismatch (joint line and source line; 0 where a side has none).
 
 Motion: what the robot will do with the blocks (:mod:`redundpost.quality.motion`, on the parsed
-blocks only, so for every dialect): every axis' speed between consecutive blocks within its
-limit, progress along the programmed path never backwards beyond the tolerance, and every block
+blocks only, so for every dialect): every axis value within the axis' range (a program converted
+with ``--allow-limits`` may have one beyond: it fails here, as the controller would refuse it),
+every axis' speed between consecutive blocks within its limit, progress along the programmed path never backwards beyond the tolerance, and every block
 at its written time within the tolerance of the planned pose at that time, +- one IPO cycle. Each
 names its first failing line. Axis accelerations against the machine's ``max_acceleration`` are
 measured and reported too, but fail the verdict only with ``accelerations=True``
@@ -71,12 +72,11 @@ import numpy as np
 
 from redundpost.program import Event, Moves, Segment, expand
 from redundpost import dialects, native
-from redundpost.dialects.base import (DECIMALS, Dialect, JointRun, PassThrough, parse_ipo, parse_limits,
-                                      parse_time_law)
+from redundpost.dialects.base import DECIMALS, Dialect, JointRun, PassThrough, parse_ipo, parse_time_law
 from redundpost.solver.chain import compiled_fk
 from redundpost.machine.model import Machine
 from redundpost.path.tracker import PathTracker
-from redundpost.quality.motion import AxisLimitCheck, Finding, PlanTiming, ProgressCheck
+from redundpost.quality.motion import AxisLimitCheck, AxisRangeCheck, Finding, PlanTiming, ProgressCheck
 from redundpost.quality.status import StatusTable, TcpSteps, line_durations
 from redundpost.quality.trace import Recording
 from redundpost.quality.verdict import Verdict
@@ -151,6 +151,7 @@ class VerifyResult:
     acceleration_enforced: bool = False  # acceleration failures fail the verdict (verify --accelerations)
     progress: Finding = field(default_factory=lambda: Finding("progress"))
     block_timing: Finding = field(default_factory=lambda: Finding("timing"))
+    axis_range: Finding = field(default_factory=lambda: Finding("range"))
     speed_ratio_max: float = 0.0  # largest axis speed / its limit over all blocks
 
     @property
@@ -175,7 +176,7 @@ class VerifyResult:
         return all(f.ok for f in self._motion_findings())
 
     def _motion_findings(self) -> list[Finding]:
-        found = [self.speed, self.progress, self.block_timing]
+        found = [self.axis_range, self.speed, self.progress, self.block_timing]
         enforced = self.acceleration is not None and self.acceleration_enforced
         return found + ([self.acceleration] if enforced else [])
 
@@ -204,7 +205,7 @@ class VerifyResult:
         if parts:
             return "; ".join(parts)
         also = "" if acc is None else " and accelerations"
-        return (f"axis speeds{also} within limits (max {100 * self.speed_ratio_max:.0f} % of a limit), "
+        return (f"axes within their ranges, axis speeds{also} within limits (max {100 * self.speed_ratio_max:.0f} % of a limit), "
                 f"progress forward, every block on time")
 
     def _coverage_text(self) -> str:
@@ -259,9 +260,6 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     if warn is not None and written_for is not None and written_for != machine.name:
         warn(f"{joint_path}: written for machine {written_for!r}, checked with {machine.name!r}")
     ipo_s = _header_ipo(header, joint_path, warn)
-    if warn is not None and parse_limits(header.get("limits")):
-        warn(f"{joint_path}: converted with --allow-limits: verify does not check joint positions against the "
-             "axes' ranges (convert's report lists those beyond: limits.violations; --status: each line's margin)")
     # the time law the program was planned with: its header's S-curve jerk, else trapezoids
     jerk = parse_time_law(header.get("time law"))
     if header.get("time law") and jerk is None and warn is not None:
@@ -278,6 +276,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     events = _Events(source(False))
     timer = _Timer()
     limits = _axis_limits(machine)
+    ranges = _axis_ranges(machine)
     progress = ProgressCheck(tol_mm * 1e-3, math.radians(tol_deg))
     ipo_used = machine.ipo_s if ipo_s is None else ipo_s
     caps = None
@@ -315,6 +314,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         timer.add(dt, dt_err)
         block_lines = chunk.line
         limits.feed(chunk.values, dt, dt_err, block_lines)
+        ranges.feed(chunk.values, block_lines)
         # poses_in_path_order, from_output and the FK in one C call
         q, lines, p, R = fk.path_poses(chunk.values, block_lines, prev)
         counts["blocks"] += len(chunk)
@@ -373,7 +373,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
                         event_source_line=events.source_line,
                         speed=limits.speed, acceleration=limits.acc if limits.amax is not None else None,
                         acceleration_enforced=accelerations,
-                        progress=progress.finding, block_timing=plan.finding,
+                        progress=progress.finding, block_timing=plan.finding, axis_range=ranges.finding,
                         speed_ratio_max=limits.max_ratio)
 
 
@@ -443,6 +443,15 @@ def _timed(dt: np.ndarray, clock: np.ndarray, ipo_s: float) -> tuple[np.ndarray,
     _block_clock(np.ascontiguousarray(dt, dtype=float), k, 60.0 * F_HALF_DIGIT, F_HALF_DIGIT, ipo_s, _EPS,
                  TIME_REL_FLOOR, clock, err, T, tau)
     return err, T, tau
+
+
+def _axis_ranges(machine: Machine) -> AxisRangeCheck:
+    """The output axes' ranges in output units (``Machine.to_output`` of the joints' lower and
+    upper limits: offset + sign * scale * q) with the rounding of a written value."""
+    axes = machine.axes
+    ends = np.array([[a.offset + a.sign * a.scale * a.lower, a.offset + a.sign * a.scale * a.upper] for a in axes])
+    return AxisRangeCheck([a.name for a in axes], [a.unit for a in axes], ends.min(axis=1), ends.max(axis=1),
+                          np.array([0.5 * 10.0 ** -DECIMALS[a.kind] for a in axes]))
 
 
 def _block_times(chunk: JointRun) -> tuple[np.ndarray, np.ndarray]:
