@@ -23,23 +23,10 @@ from click.testing import CliRunner
 
 from redundpost.cli import main
 from redundpost.machine.model import load_machine
+from written import written_blocks
 
 TILT = "N10 G90 G21 G94\nN20 G0 X0 Y0 Z0 A90 B0 C180\nN30 G1 B-76 C215 F3000\nN40 M30\n"
 A5_MAX_DEG = 120.0  # kr500-rail's A5 range ends at 120 deg
-
-
-def written_blocks(out: Path, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """Values (k, axes) in mm / deg of the written rs274-named blocks and each block's written
-    time (s): the first block (G0 to the start) at 0, then the sum of the block times 60 / F."""
-    vals, dts = [], []
-    for line in out.read_text().splitlines():
-        if "E1=" not in line:
-            continue
-        words = dict(re.findall(r"([A-Z][A-Z0-9_]*)=(-?[0-9.]+)", line))
-        vals.append([float(words[n]) for n in names])
-        f = re.search(r" F([0-9.]+)", line)
-        dts.append(60.0 / float(f.group(1)) if f else 0.0)
-    return np.array(vals), np.cumsum(dts)
 
 
 def convert_tilt(tmp_path: Path, *args: str) -> tuple[Path, Path, dict, str]:

@@ -11,7 +11,6 @@ the block by 0.97 / 1.2, so the rail cruises at 0.97 x 2500 mm/s = 145,500 mm/mi
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +19,7 @@ from click.testing import CliRunner
 
 from redundpost.cli import main
 from redundpost.machine.model import load_machine
+from written import written_motion
 
 MACHINES = Path(__file__).resolve().parents[1] / "redundpost" / "machine" / "builtin"
 FAST = "N10 G90 G21 G94\nN20 G0 X-900 Y0 Z0 A90 B0 C180\nN30 G1 X7000 F180000\nN40 G1 X7100 F6000\nN50 M30\n"
@@ -42,20 +42,6 @@ def convert(tmp_path: Path, text: str, *args: str) -> tuple[dict, Path, Path, st
     res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--report", str(rep), *args])
     assert res.exit_code == 0, res.output
     return json.loads(rep.read_text()), src, out, res.output
-
-
-def written_motion(out: Path, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """Values (k, axes) in mm / deg and block times (k - 1,) s of the written blocks."""
-    vals, dts = [], []
-    for line in out.read_text().splitlines():
-        if "E1=" not in line:
-            continue
-        words = dict(re.findall(r"([A-Z][A-Z0-9_]*)=(-?[0-9.]+)", line))
-        vals.append([float(words[n]) for n in names])
-        f = re.search(r" F([0-9.]+)", line)
-        if vals and len(vals) > 1:
-            dts.append(60.0 / float(f.group(1)))
-    return np.array(vals), np.array(dts)
 
 
 def assert_within_limits(machine_spec: str | Path, out: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -236,8 +222,6 @@ def test_a_program_within_the_limits_is_solved_once(tmp_path: Path, monkeypatch:
 def _reference_lines(sols: list, m) -> tuple[dict, set, float, float]:
     """The utilisation records by the numpy formulation the compiled pass replaced (issue 14's
     code, kept here as the oracle): per sample by whole-array operations, per line by reductions."""
-    import math
-
     idx, vmax = m.output_index, np.array([a.max_speed for a in m.axes])
     amax = np.array([a.max_acc for a in m.axes])
     lines: dict[int, list] = {}

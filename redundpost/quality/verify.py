@@ -70,7 +70,7 @@ from pathlib import Path
 
 import numpy as np
 
-from redundpost.program import Event, Moves, Segment, expand
+from redundpost.program import Event, Moves, Segment
 from redundpost import dialects, native
 from redundpost.dialects.base import DECIMALS, Dialect, JointRun, PassThrough, parse_ipo, parse_time_law
 from redundpost.solver.chain import compiled_fk
@@ -587,7 +587,7 @@ class _Coverage:
             if matched < pending:
                 break  # the next end is not reached in these blocks
             self._pull()  # the next end, as soon as the last pending one is reached
-        i, done = int(io[0]), int(io[1])
+        done = int(io[1])
         self.prev_line = int(io[2])
         # blocks still on the way to the next end (or past the last one)
         lo[done:] = self.prev_line
