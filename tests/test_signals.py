@@ -83,17 +83,27 @@ def test_signal_to_a_running_batch_ends_workers_and_leaves_no_temp_files(tmp_pat
 
 
 def test_sighup_during_convert_leaves_no_temp_file(tmp_path):
-    out = tmp_path / "w.joint.nc"
-    proc = subprocess.Popen([*CLI, "convert", str(WING), "-o", str(out), "--report", str(tmp_path / "r.json"),
+    """A convert that runs for seconds (the wing converts in a fraction of one, too short to be
+    sure the signal lands mid-run): 200 moves along the rail, about 750,000 IPO samples."""
+    src = tmp_path / "src" / "long.nc"
+    src.parent.mkdir()
+    moves = "\n".join(f"G1 X{1500 * (k % 2 == 0)} F6000" for k in range(200))
+    src.write_text(f"G90 G21 G94\nG0 X0 Y0 Z50 A90 B0 C180\n{moves}\nM30\n")
+    work = tmp_path / "out"
+    work.mkdir()
+    out = work / "long.joint.nc"
+    proc = subprocess.Popen([*CLI, "convert", str(src), "-o", str(out), "--report", str(work / "r.json"),
                              "-q"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        assert _wait_for(lambda: len(list(tmp_path.glob(".*.tmp"))) >= 1, 120)  # the program, mid-run
+        assert _wait_for(lambda: len(list(work.glob(".*.tmp"))) >= 1, 120)  # the program, mid-run
         proc.send_signal(signal.SIGHUP)
-        code = proc.wait(30)
+        code = proc.wait(60)
+        err = proc.stderr.read()
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert code == 129 and list(tmp_path.iterdir()) == []
+    assert code == 129, err
+    assert list(work.iterdir()) == [] and "Traceback" not in err
 
 
 def test_the_sigalrm_rearm_is_cancelled_once_cleanup_begins():
