@@ -6,7 +6,6 @@ and stderr holds one line, no traceback."""
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -17,7 +16,6 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-WING = REPO / "samples" / "wing-edge.nc"
 CLI = [sys.executable, "-m", "redundpost.cli"]
 
 
@@ -57,8 +55,8 @@ def _wait_for(predicate, timeout: float) -> bool:
 def test_signal_to_a_running_batch_ends_workers_and_leaves_no_temp_files(tmp_path, sig, to_group):
     indir, outdir = tmp_path / "in", tmp_path / "out"
     indir.mkdir()
-    for k in range(4):
-        shutil.copy(WING, indir / f"w{k}.nc")
+    for k in range(4):  # programs that convert for seconds, so both workers are mid-run at the signal
+        _long_program(indir / f"w{k}.nc")
     proc = subprocess.Popen([*CLI, "batch", str(indir), "-o", str(outdir), "-j", "2", "-q"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
@@ -82,13 +80,18 @@ def test_signal_to_a_running_batch_ends_workers_and_leaves_no_temp_files(tmp_pat
     assert not [p.name for p in outdir.rglob("*") if p.name.endswith(".tmp")]
 
 
+def _long_program(path: Path) -> None:
+    """200 moves along the rail, about 750,000 IPO samples: a convert of about 2 s."""
+    moves = "\n".join(f"G1 X{1500 * (k % 2 == 0)} F6000" for k in range(200))
+    path.write_text(f"G90 G21 G94\nG0 X0 Y0 Z50 A90 B0 C180\n{moves}\nM30\n")
+
+
 def test_sighup_during_convert_leaves_no_temp_file(tmp_path):
     """A convert that runs for seconds (the wing converts in a fraction of one, too short to be
     sure the signal lands mid-run): 200 moves along the rail, about 750,000 IPO samples."""
     src = tmp_path / "src" / "long.nc"
     src.parent.mkdir()
-    moves = "\n".join(f"G1 X{1500 * (k % 2 == 0)} F6000" for k in range(200))
-    src.write_text(f"G90 G21 G94\nG0 X0 Y0 Z50 A90 B0 C180\n{moves}\nM30\n")
+    _long_program(src)
     work = tmp_path / "out"
     work.mkdir()
     out = work / "long.joint.nc"
