@@ -436,11 +436,15 @@ def scheduler_options(func: Callable[..., Any]) -> Callable[..., Any]:
               metavar="OUTDIR", help="Folder for the joint programs and reports (same relative paths).")
 @click.option("-j", "--jobs", type=click.IntRange(min=1), default=None, metavar="N",
               help="Parallel processes (default: the number of cores).")
+@click.option("--status", "with_status", is_flag=True,
+              help="Also write each program's per-line status table beside its report (NAME.status.csv).")
+@click.option("--html", "with_html", is_flag=True,
+              help="Also write each program's visual report beside its report (NAME.html; needs redundpost[html]).")
 @scheduler_options
 @convert_options
 @report_errors
-def batch_command(indir: Path, outdir: Path, jobs: int | None, scheduler: str | None, connect_timeout_s: float,
-                  quiet: bool, **kw: Any) -> None:
+def batch_command(indir: Path, outdir: Path, jobs: int | None, with_status: bool, with_html: bool,
+                  scheduler: str | None, connect_timeout_s: float, quiet: bool, **kw: Any) -> None:
     """Convert every *.nc *.ngc *.mpf *.gcode below INDIR into OUTDIR, a report beside each.
 
     Goes on past failing files; prints one summary table; exit 1 if any file failed.
@@ -448,8 +452,9 @@ def batch_command(indir: Path, outdir: Path, jobs: int | None, scheduler: str | 
     from redundpost.jobs.batch import batch, summary_table
 
     opts = _options(**kw)
+    extra = ("status",) * with_status + ("html",) * with_html
     with _Progress("converting", quiet) as bar:
-        rows = batch(indir, outdir, opts, jobs, bar.row, scheduler, connect_timeout_s)
+        rows = batch(indir, outdir, opts, jobs, bar.row, scheduler, connect_timeout_s, extra)
     click.echo(summary_table(rows))
     if not all(r.ok for r in rows):
         sys.exit(1)

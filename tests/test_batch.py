@@ -6,6 +6,7 @@ import os
 import shutil
 from pathlib import Path
 
+import pytest
 from click.testing import CliRunner
 
 from redundpost.cli import main
@@ -104,3 +105,48 @@ def test_temp_files_a_killed_run_left_are_removed_and_nothing_else(tmp_path: Pat
     finally:
         os.close(live_fd)
     assert names == sorted(["a.nc", "a.report.json", live.name] + [k.name for k in keep])
+
+
+def test_batch_status_and_html_beside_each_report_as_convert_writes_them(tmp_path: Path) -> None:
+    """``batch --status --html``: each program's status table and visual report beside its report
+    on the report's base name (the twins ``part.nc`` / ``part.mpf`` on their whole names), each
+    byte for byte the file ``convert --status --html`` writes for the same program."""
+    pytest.importorskip("plotly", reason="--html needs plotly (redundpost[html])")
+    indir = tmp_path / "in"
+    indir.mkdir()
+    shutil.copy(ROOT / "samples" / "arc.nc", indir / "arc.nc")
+    for name in ("part.nc", "part.mpf"):
+        shutil.copy(ROOT / "samples" / "line.nc", indir / name)
+    outdir = tmp_path / "out"
+    result = CliRunner().invoke(main, ["batch", str(indir), "-o", str(outdir), "-j", "2", "-q", "--status", "--html"])
+    assert result.exit_code == 0, result.output
+    names = sorted(p.name for p in outdir.iterdir())
+    assert names == ["arc.html", "arc.nc", "arc.report.json", "arc.status.csv",
+                     "part.mpf", "part.mpf.html", "part.mpf.report.json", "part.mpf.status.csv",
+                     "part.nc", "part.nc.html", "part.nc.report.json", "part.nc.status.csv"]
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    res = CliRunner().invoke(main, ["convert", str(indir / "arc.nc"), "-o", str(alone / "arc.nc"), "-q",
+                                    "--report", str(alone / "r.json"), "--status", str(alone / "s.csv"),
+                                    "--html", str(alone / "p.html")])
+    assert res.exit_code == 0, res.output
+    assert (outdir / "arc.status.csv").read_bytes() == (alone / "s.csv").read_bytes()
+    assert (outdir / "arc.html").read_bytes() == (alone / "p.html").read_bytes()
+
+
+def test_batch_html_without_plotly_is_refused_once_before_any_file(tmp_path: Path, monkeypatch) -> None:
+    """``batch --html`` where plotly is missing: one usage error (exit 2), no output folder written."""
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_plotly(name, *args, **kw):
+        if name == "plotly" or name.startswith("plotly."):
+            raise ImportError("No module named 'plotly'")
+        return real_import(name, *args, **kw)
+
+    monkeypatch.setattr(builtins, "__import__", no_plotly)
+    indir = make_folder(tmp_path)
+    result = CliRunner().invoke(main, ["batch", str(indir), "-o", str(tmp_path / "out"), "-j", "1", "--html"])
+    assert result.exit_code == 2 and "--html needs plotly" in result.output, result.output
+    assert not (tmp_path / "out").exists()

@@ -3,7 +3,9 @@
 Files taken: ``*.nc *.ngc *.mpf *.gcode`` (any case) below the input folder (recursively,
 sorted), except ``*.joint.nc`` (redundpost's own output). The report of ``part.nc`` is
 ``part.report.json``; when ``part.nc`` and ``part.mpf`` share a folder, ``part.nc.report.json``
-and ``part.mpf.report.json``. The input folder is never written to: an output folder
+and ``part.mpf.report.json``. With ``--status`` / ``--html`` the per-line status table and the
+visual report go beside it on the same base name (``part.status.csv``, ``part.html``), the same
+files ``convert --status`` / ``--html`` write. The input folder is never written to: an output folder
 inside it (or equal to it) is refused. A failing file does not stop the others, and its error
 (file, line, column) goes into the summary.
 
@@ -88,36 +90,35 @@ def find_programs(indir: Path, skipped: list[tuple[str, str]] | None = None) -> 
     return sorted(found, key=lambda p: p.relative_to(indir).as_posix())
 
 
-def outputs_for(indir: Path, outdir: Path, src: Path, files: list[Path],
-                dialect: str = dialects.DEFAULT) -> tuple[Path, Path]:
-    """Joint program and report paths of one source file: the program named by the dialect
-    (rs274-named: the source's name; others: ``<stem><suffix>``, ``<name><suffix>`` for twins),
-    ``<stem>.report.json`` beside the source's name, or ``<name>.report.json`` when another
-    program in its folder has the same stem (``part.nc`` and ``part.mpf``), so no two outputs share
-    a path."""
-    return output_names(indir, outdir, files, dialect)[src]
+EXTRA_OUTPUTS = {"status": ".status.csv", "html": ".html"}
+"""The optional outputs beside each report (``batch --status``, ``--html``): their suffixes after the
+report's base name (``part.status.csv``, ``part.html``)."""
 
 
-def _names(indir: Path, outdir: Path, src: Path, twins: bool, dialect: str) -> tuple[Path, Path]:
+def _names(indir: Path, outdir: Path, src: Path, twins: bool, dialect: str,
+           extra: tuple[str, ...]) -> tuple[Path, ...]:
     rel = src.relative_to(indir)
     out = outdir / rel.parent / dialects.get(dialect).batch_name(src.name, twins)
     base = outdir / rel
-    return out, base.with_name((base.name if twins else base.stem) + ".report.json")
+    stem = base.name if twins else base.stem
+    return (out, base.with_name(stem + ".report.json"), *(base.with_name(stem + EXTRA_OUTPUTS[k]) for k in extra))
 
 
-def output_names(indir: Path, outdir: Path, files: list[Path],
-                 dialect: str = dialects.DEFAULT) -> dict[Path, tuple[Path, Path]]:
-    """:func:`outputs_for` of every file at once. A file whose stem-based names would meet
-    another file's names (``part.nc`` and ``part.mpf``; or ``part.nc.nc``, whose stem is
-    ``part.nc``) takes the names built from its whole file name, which is unique in its folder;
-    repeated until no two outputs share a path (each round moves at least one file to its unique
-    names, so it ends)."""
+def output_names(indir: Path, outdir: Path, files: list[Path], dialect: str = dialects.DEFAULT,
+                 extra: tuple[str, ...] = ()) -> dict[Path, tuple[Path, ...]]:
+    """The output paths of every file: its joint program named by the dialect (rs274-named: the
+    source's name; others: ``<stem><suffix>``, ``<name><suffix>`` for twins), ``<stem>.report.json``
+    beside the source's name, then the ``extra`` outputs (names of :data:`EXTRA_OUTPUTS`) on the
+    report's base name. A file whose stem-based names would meet another file's names (``part.nc``
+    and ``part.mpf``; or ``part.nc.nc``, whose stem is ``part.nc``) takes the names built from its
+    whole file name, which is unique in its folder; repeated until no two outputs share a path (each
+    round moves at least one file to its unique names, so it ends)."""
     twins = {f: False for f in files}
     while True:
-        names = {f: _names(indir, outdir, f, twins[f], dialect) for f in files}
+        names = {f: _names(indir, outdir, f, twins[f], dialect, extra) for f in files}
         owners: dict[Path, list[Path]] = {}
-        for f, pair in names.items():
-            for p in pair:
+        for f, paths in names.items():
+            for p in paths:
                 owners.setdefault(p, []).append(f)
         clash = {f for group in owners.values() if len(group) > 1 for f in group if not twins[f]}
         if not clash:
@@ -135,11 +136,16 @@ class _Task:
     out: Path
     report: Path
     shown: str  # the source path as the caller named it, for error messages
+    extra: tuple[tuple[str, Path], ...] = ()  # (Outputs field, path) of the optional outputs
+
+    @property
+    def written(self) -> list[Path]:
+        return [self.out, self.report, *(path for _, path in self.extra)]
 
 
 def _convert_one(opts: ConvertSettings, task: _Task) -> BatchRow:
     try:
-        result = convert(task.src, task.out, opts.with_outputs(report=task.report))
+        result = convert(task.src, task.out, opts.with_outputs(report=task.report, **dict(task.extra)))
     except RedundpostError as err:
         message = str(err)
         if message.startswith(str(task.src)):
@@ -154,15 +160,24 @@ def _convert_one(opts: ConvertSettings, task: _Task) -> BatchRow:
 
 def batch(indir: str | Path, outdir: str | Path, opts: ConvertSettings, jobs: int | None = None,
           progress: Callable[[BatchRow | None, int], None] | None = None, scheduler: str | None = None,
-          connect_timeout_s: float = CONNECT_TIMEOUT_S) -> list[BatchRow]:
+          connect_timeout_s: float = CONNECT_TIMEOUT_S, extra: tuple[str, ...] = ()) -> list[BatchRow]:
     """Convert every program below ``indir`` into ``outdir``; one row per file: the skipped
     entries first, then the programs in path order.
 
     ``jobs``: local processes (default: the cores); ``scheduler``: a Dask scheduler address or
     ``local:N`` instead (see :func:`redundpost.jobs.executor.open_executor`). ``progress(None,
     total)`` is called once the workers are ready (``total`` rows), then ``progress(row, total)``
-    for each skipped entry and as each file finishes (in completion order).
+    for each skipped entry and as each file finishes (in completion order). ``extra``: the
+    optional outputs beside each report (``"status"``, ``"html"``: :data:`EXTRA_OUTPUTS`), as
+    convert's ``--status`` and ``--html`` write them.
     """
+    unknown = [k for k in extra if k not in EXTRA_OUTPUTS]
+    if unknown:
+        raise UsageError(f"batch: unknown extra outputs {unknown} (known: {', '.join(EXTRA_OUTPUTS)})")
+    if "html" in extra:  # refused once, not once per file
+        from redundpost.quality import html
+
+        html.require_plotly()
     indir, outdir = Path(indir), Path(outdir)
     if not indir.is_dir():
         raise UsageError(f"{indir}: not a folder")
@@ -175,15 +190,12 @@ def batch(indir: str | Path, outdir: str | Path, opts: ConvertSettings, jobs: in
         extra = f" ({len(skipped)} entries could not be taken, first: {skipped[0][0]}: {skipped[0][1]})" if skipped else ""
         raise UsageError(f"{indir}: no {' '.join(PATTERNS)} files found{extra}")
     remote = scheduler is not None
-    names = output_names(indir, outdir, files, opts.dialect)
+    names = output_names(indir, outdir, files, opts.dialect, extra)
     tasks = []
     for f in files:
-        out, report = names[f]
-        if remote:
-            tasks.append(_Task(f.relative_to(indir).as_posix(), a / f.relative_to(indir), b / out.relative_to(outdir),
-                               b / report.relative_to(outdir), str(f)))
-        else:
-            tasks.append(_Task(f.relative_to(indir).as_posix(), f, out, report, str(f)))
+        out, report, *more = names[f] if not remote else [b / p.relative_to(outdir) for p in names[f]]
+        src = a / f.relative_to(indir) if remote else f
+        tasks.append(_Task(f.relative_to(indir).as_posix(), src, out, report, str(f), tuple(zip(extra, more))))
     skip_rows = [BatchRow(rel, False, message=why, skipped=True) for rel, why in skipped]
     total = len(skip_rows) + len(tasks)
     rows: list[BatchRow | None] = [None] * len(tasks)
@@ -209,7 +221,8 @@ def batch(indir: str | Path, outdir: str | Path, opts: ConvertSettings, jobs: in
         for t in tasks:
             if opened:
                 remove_stale_temps(t.out, siblings=True)
-                remove_stale_temps(t.report)
+                for path in t.written[1:]:
+                    remove_stale_temps(path)
     return skip_rows + [r for r in rows if r is not None]
 
 
