@@ -237,6 +237,11 @@ def time_law_options(func: Callable[..., Any]) -> Callable[..., Any]:
     ])(func)
 
 
+FREE_SPIN = click.option(
+    "--free-spin", is_flag=True,
+    help="Treat the spin about the tool axis as free: only the tool axis of A B C is followed, the redundancy "
+         "resolves rail and spin (same as --orientation-error axis).")
+
 SPIN_START = click.option(
     "--spin-start", "spin_start_deg", type=float, default=None, metavar="DEG",
     help="Free spin: the start posture's spin about the tool axis, deg from the program's start orientation "
@@ -255,9 +260,7 @@ def convert_options(func: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--orientation-error", type=click.Choice(["rotvec", "rpy", "axis"]), default=None,
                      help="Orientation error form (default: the machine's; rotvec for kr500-rail); "
                           "axis: the spin about the tool axis is free (5-D task, as --free-spin)."),
-        click.option("--free-spin", is_flag=True,
-                     help="Treat the spin about the tool axis as free: only the tool axis of A B C is "
-                          "followed, the redundancy resolves rail and spin (same as --orientation-error axis)."),
+        FREE_SPIN,
         SPIN_START,
         click.option("--exact-tol", "exact_tol_mm", type=float, default=None, metavar="MM",
                      help="Exact mode: corrector iterations until the pose error is below MM "
@@ -520,6 +523,7 @@ class _Progress:
                    "feed x1.5); --no-robust: the paper's plain criterion.")
 @click.option("--write", "out_toml", type=click.Path(dir_okay=False, path_type=str), default=None,
               metavar="OUT.toml", help="Write a copy of the machine TOML with the optimised gains.")
+@FREE_SPIN
 @SPIN_START
 @input_options
 @frame_options
@@ -528,7 +532,7 @@ class _Progress:
 @time_law_options
 @report_errors
 def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: int | None, criterion: str,
-                 ipo_s: float | None, kt_max: float | None, robust: bool, out_toml: str | None,
+                 ipo_s: float | None, kt_max: float | None, robust: bool, out_toml: str | None, free_spin: bool,
                  spin_start_deg: float | None, input_dialect: str, start_from_home: bool, ijk_tool_vector: bool,
                  tool: str | None, base: str | None, scheduler: str | None, connect_timeout_s: float,
                  quiet: bool, s_curve: bool = False, path_jerk_mm_s3: float | None = None) -> None:
@@ -564,10 +568,10 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
             with click.progressbar(length=budget, label="tuning", file=sys.stderr) as bar:
                 result = tune(program, m, budget, seed, jobs or 1, criterion, ipo_s, progress=bar.update,
                               inputs=inputs, kt_max=kt_max, robust=robust, executor=executor,
-                              spin_start_deg=spin_start_deg)
+                              spin_start_deg=spin_start_deg, free_spin=free_spin)
         else:
             result = tune(program, m, budget, seed, jobs or 1, criterion, ipo_s, inputs=inputs, kt_max=kt_max,
-                          robust=robust, executor=executor, spin_start_deg=spin_start_deg)
+                          robust=robust, executor=executor, spin_start_deg=spin_start_deg, free_spin=free_spin)
     click.echo(table(result))
     click.echo(summary(result))
     if out_toml is not None:

@@ -359,3 +359,33 @@ def test_solver_errors_name_the_program(machine_copy, tmp_path):
     with pytest.raises(tune_mod.SolverError) as info:
         simulate(m, chunk, ClikSettings.from_machine(m, gains=EMPIRIC), EMPIRIC, str(prog))
     assert info.value.file == str(prog)
+
+
+def test_free_spin_tunes_the_5d_task_convert_runs(machine_copy):
+    """``tune --free-spin`` scores the gains on the run ``convert --free-spin`` makes (orientation
+    error form axis): its criterion of the best gains equals J derived from scratch from two
+    ClikSolver runs in the axis form (the orient sample turns the tool, so the orientation axes
+    count), and differs from the 6-D form's J of the same gains (the option is not ignored)."""
+    prog = ROOT / "samples" / "orient.nc"
+    res = tune(prog, machine_copy, budget=BUDGET, seed=1, jobs=1, free_spin=True, **PLAIN)
+    m = res.machine
+    chunk = sample_file_all(prog, m)
+
+    def from_scratch(form):
+        runs = [ClikSolver(m, ClikSettings.from_machine(m, gains=np.asarray(g), orientation_error=form)).run(chunk).e
+                for g in (EMPIRIC, res.gains)]
+        active = np.abs(runs[0]).max(axis=0) > 1e-9
+        return float(np.mean(np.abs(runs[1]).sum(axis=0)[active] / np.abs(runs[0]).sum(axis=0)[active]))
+
+    assert res.criterion == pytest.approx(from_scratch("axis"), rel=1e-12)
+    assert abs(res.criterion - from_scratch(None)) > 1e-6
+
+
+def test_cli_free_spin_option_reaches_tune(machine_copy):
+    res = CliRunner().invoke(main, ["tune", str(ROOT / "samples" / "orient.nc"), "--machine", str(machine_copy),
+                                    "--budget", "20", "--no-robust", "--free-spin", "-q"])
+    assert res.exit_code == 0, res.output
+    plain = CliRunner().invoke(main, ["tune", str(ROOT / "samples" / "orient.nc"), "--machine", str(machine_copy),
+                                      "--budget", "20", "--no-robust", "-q"])
+    assert plain.exit_code == 0, plain.output
+    assert res.output != plain.output  # the 5-D task gives other errors in the table

@@ -324,11 +324,12 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
          progress: Callable[[int], None] | None = None, k_min: float = K_MIN, kt_max: float = KT_MAX,
          max_samples: int | None = MAX_SAMPLES, inputs: InputOptions | None = None, robust: bool = True,
          scenarios: Sequence[Scenario] = PERTURBED, executor: Executor | None = None,
-         spin_start_deg: float | None = None) -> TuneResult:
+         spin_start_deg: float | None = None, free_spin: bool = False) -> TuneResult:
     """Optimise the six CLIK gains for one program; see the module docstring for the maths.
 
-    A tool-vector program runs with the spin free (``spin_start_deg``: the start posture's spin
-    about the tool axis, deg; only there).
+    A tool-vector program, or any program with ``free_spin`` (``tune --free-spin``, as convert's),
+    runs with the spin free (``spin_start_deg``: the start posture's spin about the tool axis, deg;
+    only there): the gains are tuned for the 5-D task the conversion will run.
 
     ``budget``: evaluations in total (references + search + the final one); an evaluation is one
     CLIK run, or with ``robust`` one run per case (nominal + ``scenarios``,
@@ -376,7 +377,7 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
 
     # every run sets its own gains; a tool-vector program (APT, RS274 tool vectors) runs with the spin free
     opts = inputs or InputOptions()
-    free = tool_vector(path, opts.dialect, opts.ijk_tool_vector)
+    free = free_spin or tool_vector(path, opts.dialect, opts.ijk_tool_vector)
     base = ClikSettings.from_machine(m, ipo_s=ipo, gains=refs["empiric"], orientation_error="axis" if free else None,
                                      spin_start=None if spin_start_deg is None else math.radians(spin_start_deg))
     base.check_spin_start()
