@@ -42,8 +42,9 @@ first mismatch (joint line and source line; 0 where a side has none).
 Motion: what the robot will do with the blocks (:mod:`redundpost.quality.motion`, on the parsed
 blocks only, so for every dialect): every axis value within the axis' range (a program converted
 with ``--allow-limits`` may have one beyond: it fails here, as the controller would refuse it),
-every axis' speed between consecutive blocks within its limit, progress along the programmed path never backwards beyond the tolerance, and every block
-at its written time within the tolerance of the planned pose at that time, +- one IPO cycle. Each
+every axis' speed between consecutive blocks within its limit, progress along the programmed
+path never backwards beyond the tolerance, and every block at its written time within the
+tolerance of the planned pose at that time, +- one IPO cycle. Each
 names its first failing line. Axis accelerations against the machine's ``max_acceleration`` are
 measured and reported too, but fail the verdict only with ``accelerations=True``
 (``verify --accelerations``): the time law limits the TCP's path and rotation acceleration, not
@@ -205,8 +206,8 @@ class VerifyResult:
         if parts:
             return "; ".join(parts)
         also = "" if acc is None else " and accelerations"
-        return (f"axes within their ranges, axis speeds{also} within limits (max {100 * self.speed_ratio_max:.0f} % of a limit), "
-                f"progress forward, every block on time")
+        return (f"axes within their ranges, axis speeds{also} within limits "
+                f"(max {100 * self.speed_ratio_max:.0f} % of a limit), progress forward, every block on time")
 
     def _coverage_text(self) -> str:
         problems = []
