@@ -400,6 +400,7 @@ def plan(src, machine, settings, inputs=None, ipo_s: float | None = None, budget
     as programmed); the plan then continues from it."""
     from dataclasses import replace
 
+    from redundpost.path.postures import Postures
     from redundpost.pipeline import read_program, sample, solve
 
     s = replace(settings, stop_on_speed=False)
@@ -414,9 +415,10 @@ def plan(src, machine, settings, inputs=None, ipo_s: float | None = None, budget
             util = first_run
         else:
             util = AxisUtilisation(machine)
+            solved = Postures()  # joint moves after Cartesian motion start from this run's posture
             for step in solve(sample(read_program(src, None, machine, inputs, runs=True), machine, ipo,
-                                     budget=budget, caps=caps or None),
-                              machine, s, str(src)):
+                                     budget=budget, caps=caps or None, postures=solved),
+                              machine, s, str(src), solved):
                 if step.solution is not None:
                     util.add(step.solution)
         first = first or util

@@ -4,13 +4,22 @@ Each stage is a generator handing plain data on (Block, Segment | Event, SampleC
 SolutionChunk), so memory stays flat in program length. Emitting and reporting read the
 SolutionChunk stream (:mod:`redundpost.jobs.convert`); convert, verify and tune all read
 programs and sample them through here.
+
+One value flows back up: a joint move after Cartesian motion starts from the solver's posture
+there (:mod:`redundpost.path.postures`). The same :class:`~redundpost.path.postures.Postures`
+goes to :func:`sample` and :func:`solve`: the sampler marks the chunk before such a move
+(``then_posture``), and :func:`solve` solves that chunk and stores its last posture before it
+asks the sampler for the next one (for every other chunk it reads one chunk ahead, for ``last``).
 """
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
+
+import numpy as np
 
 from redundpost.solver.clik import ClikSolver, SolutionChunk
 from redundpost.solver.settings import ClikSettings
@@ -21,6 +30,7 @@ from redundpost.program import Event, Moves, Segment
 from redundpost.machine.joints import MachineJoints
 from redundpost.machine.model import Machine
 from redundpost.path.budget import Budget
+from redundpost.path.postures import Postures
 from redundpost.path.timelaw import TimeLaw
 from redundpost.path.sampler import JointTiming, SampleChunk, concat_chunks, sample_program
 
@@ -58,13 +68,15 @@ def read_program(path: str | Path, warn: Callable[[str], None] | None = None, ma
 
 
 def sample(items: Iterable[Segment | Event | Moves], machine: Machine, ipo_s: float | None = None,
-           chunk_size: int = 8192, budget: Budget | None = None, caps: dict | None = None) -> Iterator[SampleChunk]:
+           chunk_size: int = 8192, budget: Budget | None = None, caps: dict | None = None,
+           postures: Postures | None = None) -> Iterator[SampleChunk]:
     """Desired TCP poses of a motion stream at the IPO clock (machine's, or ``ipo_s`` in s);
     joint moves are timed by the machine's joint speed limits. ``budget`` refuses programs over
     a duration or sample count (:mod:`redundpost.path.budget`); ``caps``: feed caps per source
-    line (:mod:`redundpost.feedlimit`)."""
+    line (:mod:`redundpost.feedlimit`); ``postures``: where joint moves after Cartesian motion
+    start (the one given to :func:`solve`, or a :class:`~redundpost.path.postures.Replay`)."""
     return sample_program(items, TimeLaw.from_machine(machine, ipo_s, caps=caps), chunk_size,
-                          JointTiming.from_machine(machine), budget)
+                          JointTiming.from_machine(machine), budget, postures)
 
 
 def scale_feed(items: Iterable[Segment | Event | Moves], factor: float) -> Iterator[Segment | Event | Moves]:
@@ -128,12 +140,41 @@ class Solved:
 
 
 def solve(chunks: Iterable[SampleChunk], machine: Machine, settings: ClikSettings,
-          file: str = "<input>") -> Iterator[Solved]:
-    """Run the CLIK loop over a stream of sample chunks, one chunk of look-ahead (for ``last``)."""
+          file: str = "<input>", postures: Postures | None = None) -> Iterator[Solved]:
+    """Run the CLIK loop over a stream of sample chunks, one chunk of look-ahead (for ``last``).
+
+    A chunk marked ``then_posture`` (the sampler reads the solved posture after it, for the joint
+    move that follows) is solved as soon as it is fetched, with the chunks before it, its last
+    posture stored in ``postures``, and the chunk after it fetched (the sampler resolves the move
+    then), all before any of them is handed on: whoever reads the program behind the solved
+    chunks (convert's emitted check) finds the move resolved. Otherwise the next chunk is fetched
+    before the current one is solved, as always."""
     solver = ClikSolver(machine, settings, file)
     it = iter(chunks)
-    chunk = next(it, None)
-    while chunk is not None:
-        nxt = next(it, None)
-        yield Solved(chunk, solver.run(chunk) if len(chunk.t) else None, nxt is None)
-        chunk = nxt
+    ahead: deque[list] = deque()  # [chunk, solution or _UNSOLVED], fetched and not yet handed on
+
+    def fetch() -> None:
+        """One more chunk; a marked one solved at once (with those before it), and the next fetched."""
+        while (chunk := next(it, None)) is not None:
+            ahead.append([chunk, _UNSOLVED])
+            if not chunk.then_posture:
+                return
+            for entry in ahead:
+                run(entry)
+            if postures is not None:
+                postures.q = np.array(ahead[-1][1].q[-1], dtype=float)
+
+    def run(entry: list) -> None:
+        if entry[1] is _UNSOLVED:
+            entry[1] = solver.run(entry[0]) if len(entry[0].t) else None
+
+    fetch()
+    while ahead:
+        if len(ahead) == 1:
+            fetch()
+        head = ahead.popleft()
+        run(head)
+        yield Solved(head[0], head[1], not ahead)
+
+
+_UNSOLVED = object()

@@ -39,6 +39,15 @@ SegmentKind = Literal["start", "rapid", "line", "arc", "dwell", "joint"]
 Joints = tuple[float, ...]
 """A joint vector in the machine's model order, SI (m, rad)."""
 
+UNKNOWN_POSE: Pose = (math.nan,) * 6  # type: ignore[assignment]
+"""A pose the reader cannot know (the end of a joint move from the solved posture): every
+component NaN. Test with :func:`pose_known`."""
+
+
+def pose_known(pose: Pose) -> bool:
+    """Whether ``pose`` is a pose, not :data:`UNKNOWN_POSE`."""
+    return pose[0] == pose[0]
+
 
 @dataclass(frozen=True, slots=True)
 class Event:
@@ -69,7 +78,9 @@ class Segment:
       ``clockwise`` (G2) seen looking down the positive normal, ``turns`` extra full turns (P - 1).
     - ``line``: 1-based source line of the block; ``column`` the column of its motion word.
     - ``q_start``, ``q_end``: joint vectors (model order, SI) of a ``"joint"`` move, and ``q_end``
-      of a ``"start"`` that programs a posture (``#MCS``); None otherwise.
+      of a ``"start"`` that programs a posture (``#MCS``); None otherwise. A joint move from the
+      solved posture has ``q_start`` None and NaN in ``q_end`` for the axes that keep their value
+      (see the module docstring).
     - ``filled``: for ``"start"``, the letters of the words taken from the machine's home pose
       (``--start-from-home``), in X Y Z A B C order; empty when the block gave all six.
     """
@@ -195,4 +206,9 @@ class JointSpace(Protocol):
 
     def pose(self, q: Joints) -> Pose:
         """TCP pose in the program frame at ``q`` (m, rad, KUKA ABC)."""
+        ...
+
+    def beyond_range(self, q: Joints) -> tuple[int, str] | None:
+        """The first axis of ``q`` outside its range (NaN entries skipped): (0..5 for A1..A6, 6 for
+        the rail; a description in controller units), or None."""
         ...

@@ -142,9 +142,12 @@ def test_hsc_trafo_ptp_percent_g4_and_dynamics(m) -> None:
             "#HSC ON [BSPLINE PATH_DEV 0.5000 TRACK_DEV 0.5000]\nG1 X5\n#HSC OFF\n#HSC ON\n"
             "G04 X0.5\nG131 100\nG133 150\n#PTP ON\nG0 Z10\n#PTP OFF\n"
             f"M5\n#TRAFO OFF\nG0 {HOME}\n#TRAFO ON\nM30\n")
-    with pytest.raises(GcodeError) as err:  # #TRAFO OFF blocks are joint moves: after Cartesian motion refused
-        list(read_text(text, InputSettings(joints=MachineJoints(m)), "t.nc", warnings.append))
-    assert (err.value.line, err.value.column) == (16, 1)
+    # #TRAFO OFF blocks are joint moves; after Cartesian motion one starts from the solved posture
+    items = list(read_text(text, InputSettings(joints=MachineJoints(m)), "t.nc", warnings.append))
+    move = next(s for s in items if isinstance(s, Segment) and s.kind == "joint")
+    assert (move.line, move.column) == (16, 1) and move.q_start is None and math.isnan(move.start[0])
+    assert np.degrees(move.q_end[1:]) == pytest.approx([90, -60, 100, 0, 50, 0], abs=1e-12)
+    assert math.isnan(move.q_end[0])  # no X1=: the rail keeps the value the CLIK gave it
     text = text.replace(f"G0 {HOME}\n", "")
     warnings.clear()
     items = list(read_text(text, InputSettings(joints=MachineJoints(m)), "t.nc", warnings.append))
@@ -170,7 +173,8 @@ def test_hsc_trafo_ptp_percent_g4_and_dynamics(m) -> None:
     ("#MCS ON [EX TOOL]\n", 1, 9, "ON or OFF"),
     ("#TRAFO\n", 1, 1, "ON or OFF"),
     ("G1 X0 Y0 Z0 A0 B0 C0 F100 Y1=5\n", 1, 27, "Y1= is not an axis"),
-    ("G1 X0 Y0 Z0 A0 B0 C0 F100\n#MCS ON\nG0 X1\n", 3, 1, "after Cartesian motion"),
+    ("G1 X0 Y0 Z0 A0 B0 C0 F100\n#MCS ON\nG0 X1\n", 3, 1,
+     "after Cartesian motion needs all of X Y Z A B C (A1..A6): Y (A2), Z (A3), A (A4), B (A5), C (A6) missing"),
     ("#MCS ON\nG2 X1 Y2 Z3 A0 B0 C0\n", 2, 1, "arcs"),
     ("#CS ON[1][0,0,0,0,30,0]\nG1 X0 Y0 Z0 A0 B0 C0 F100\nG2 X10 Y0 I5 J0\n", 3, 1, "tilts the arc plane"),
     ("# CS ON\n", 1, 1, "directive name"),

@@ -22,7 +22,7 @@ from redundpost.errors import UsageError
 from redundpost.path.budget import Budget
 from redundpost.path.sampler import JointTiming, Plan, plan_program
 from redundpost.path.timelaw import TimeLaw
-from redundpost.program import Event, JointSpace, Pose, Segment
+from redundpost.program import Event, JointSpace, Pose, Segment, pose_known
 
 _MOTION = ("rapid", "line", "arc")
 
@@ -46,14 +46,21 @@ class CheckSummary:
     extents_mm: tuple[tuple[float, float], tuple[float, float], tuple[float, float]] | None
     plan: Plan | None = None  # the time law's duration (None: not planned, no time law given)
     ipo_s: float = 0.0
+    unknown_starts: int = 0  # motion segments left out of the path length: they start where a joint
+    # move after Cartesian motion ended, a pose only the solver knows
 
     def line(self) -> str:
         """The one-line summary the CLI prints."""
         text = (f"{self.file}: ok, {self.blocks} blocks, {self.segments} motion segment{'' if self.segments == 1 else 's'}, "
                 f"path {self.path_length_mm:.3f} mm")
+        if self.unknown_starts:
+            text += (f" (without {self.unknown_starts} segment{'' if self.unknown_starts == 1 else 's'} from the "
+                     f"pose a joint move after Cartesian motion reaches)")
         if self.plan is not None:
             p = self.plan
-            text += (f", planned {_duration(p.duration_s)} ({p.samples:,} IPO samples at {self.ipo_s:g} s; "
+            upto = (f" up to line {p.unplanned_line} (a joint move after Cartesian motion, from the posture "
+                    f"the solver reaches there: convert plans the rest)") if p.unplanned_line else ""
+            text += (f", planned {_duration(p.duration_s)}{upto} ({p.samples:,} IPO samples at {self.ipo_s:g} s; "
                      f"longest block line {p.longest_line}, {_duration(p.longest_s)})")
         if self.extents_mm is None:
             return text + ", no motion"
@@ -105,7 +112,7 @@ def check_file(path: str | Path, initial: Pose | None = None,
     convert), so both agree on what is a valid program."""
     name = str(path)
     counter = _Counter()
-    state = dict(segments=0, length=0.0, positioned=False)
+    state = dict(segments=0, length=0.0, positioned=False, unknown=0)
     extents = _Extents()
     resolved = resolve_dialect(path, dialect)
     if ijk_tool_vector and resolved != "rs274":
@@ -126,7 +133,10 @@ def check_file(path: str | Path, initial: Pose | None = None,
                 extents.add(item.end)
                 if item.kind in _MOTION:
                     state["segments"] += 1
-                    state["length"] += segment_length(item)
+                    if pose_known(item.start):
+                        state["length"] += segment_length(item)
+                    else:  # starts where a joint move from the solved posture ended: unknown here
+                        state["unknown"] += 1
                     if item.kind == "arc":
                         for point in arc_extremes(item):
                             extents.add(point)
@@ -141,7 +151,7 @@ def check_file(path: str | Path, initial: Pose | None = None,
     if not state["positioned"]:
         raise UsageError(f"{name}: the program has no motion: nothing to convert")
     return CheckSummary(name, counter.blocks, int(state["segments"]), float(state["length"]) * 1e3,
-                        extents.result(), plan, 0.0 if law is None else law.ipo_s)
+                        extents.result(), plan, 0.0 if law is None else law.ipo_s, int(state["unknown"]))
 
 
 class _Counter:

@@ -37,6 +37,7 @@ from redundpost.machine.model import GAIN_NAMES, Machine, load_machine
 from redundpost.path.budget import Budget
 from redundpost.path.tracker import PathTracker
 from redundpost.path.joint_path import expand_joint_moves
+from redundpost.path.postures import Postures, Replay, with_resolved
 from redundpost.pipeline import InputOptions, read_program, sample, solve
 from redundpost.program import Event, Moves, Segment
 from redundpost.quality.trace import Recording
@@ -405,12 +406,16 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     start: dict[str, Any] = {}
     to_sampler, to_check = itertools.tee(_note_start(read_program(src, warn, m, cs.inputs, runs=True), start))
     prismatic = np.array([a.kind == "prismatic" for a in sorted(m.axes, key=lambda a: a.q_index)])
-    check = _EmittedCheck(m, expand_joint_moves(to_check, compiled_fk(m).fk_batch, prismatic), record, cs.verdict,
-                          s.orientation_error == "axis")
+    # joint moves after Cartesian motion start from the solved posture: the sampler resolves them
+    # as the solver gets there, the check (behind it) reads the resolved ones
+    solved = Postures()
+    check = _EmittedCheck(m, expand_joint_moves(with_resolved(to_check, solved), compiled_fk(m).fk_batch, prismatic),
+                          record, cs.verdict, s.orientation_error == "axis")
     pending: list = []  # events not yet written: (global sample index, Event)
     t_prev: float | None = None
     caps = (feed.caps or None) if feed is not None else None
-    for step in solve(sample(to_sampler, m, s.ipo_s, budget=budget, caps=caps), m, solving, str(src)):
+    for step in solve(sample(to_sampler, m, s.ipo_s, budget=budget, caps=caps, postures=solved), m, solving,
+                      str(src), solved):
         pending.extend(step.samples.events)
         sol = step.solution
         if sol is None:  # a chunk of events only (a program without motion)
@@ -442,7 +447,8 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     report["verdict"] = cs.verdict.as_dict(ok, problems)
     summary = None
     if table is not None:  # against the programmed plan: the source sampled without the feed caps
-        table.plan(line_durations(sample(read_program(src, None, m, cs.inputs), m, s.ipo_s)), feed.caps)
+        table.plan(line_durations(sample(read_program(src, None, m, cs.inputs), m, s.ipo_s,
+                                         postures=Replay(solved.resolved))), feed.caps)
         rows = table.finish()
         write_status(outputs.open(o.status), m, rows)
         summary = StatusSummary.of(rows)

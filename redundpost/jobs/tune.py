@@ -77,12 +77,13 @@ from redundpost.jobs.robustness import (NOMINAL, PERTURBED, Case, ErrorStats, Ou
 from redundpost.solver import stability
 from redundpost.solver.clik import ClikSolver
 from redundpost.solver.settings import PRESETS, ClikSettings, check_kt_max, within_stability_bound
-from redundpost.errors import ClusterError, MachineError, SolverError, UsageError
+from redundpost.errors import ClusterError, GcodeError, MachineError, SolverError, UsageError
 from redundpost.files import temp_beside
 from redundpost.jobs.executor import Executor, TaskLost, open_executor
 from redundpost.machine.model import GAIN_NAMES, Machine, load_machine
 from redundpost.inputs import tool_vector
 from redundpost.pipeline import InputOptions, sample_file_all
+from redundpost.path.postures import NoPosture
 from redundpost.path.sampler import SampleChunk
 
 K_MIN = 0.05  # 1/s: lower search bound of every gain
@@ -382,7 +383,12 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
                                      spin_start=None if spin_start_deg is None else math.radians(spin_start_deg))
     base.check_spin_start()
     file = str(path)
-    chunk = sample_file_all(path, m, ipo, max_samples=max_samples, opts=inputs)
+    try:
+        chunk = sample_file_all(path, m, ipo, max_samples=max_samples, opts=inputs)
+    except NoPosture as err:  # the path would depend on the gains: the joint move starts where they put the robot
+        raise GcodeError("tune: a joint move (#MCS) after Cartesian motion starts from the posture the CLIK "
+                         "reaches there, which depends on the gains, but tune samples the path once for all "
+                         "of them; tune the program without it", file, err.line, err.column) from None
     if not len(chunk.t):
         raise UsageError(f"{path}: the program has no motion: nothing to tune on")
     cases = [Case(NOMINAL, m, chunk, base)]

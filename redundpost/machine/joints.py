@@ -49,6 +49,18 @@ class MachineJoints:
             out[self.rail.q_index] = (rail_mm - self.rail.offset) / (self.rail.sign * self.rail.scale)
         return tuple(float(v) for v in out)
 
+    def beyond_range(self, q: Joints) -> tuple[int, str] | None:
+        axes = list(enumerate(self._arm())) + ([(6, self.rail)] if self.rail is not None else [])
+        for where, axis in axes:
+            value = q[axis.q_index]
+            if value == value and not axis.lower <= value <= axis.upper:  # NaN: kept from the start
+                lo, hi = sorted((axis.lower * axis.sign * axis.scale + axis.offset,
+                                 axis.upper * axis.sign * axis.scale + axis.offset))
+                shown = value * axis.sign * axis.scale + axis.offset
+                return where, (f"{axis.name} {shown:.4f} {axis.unit} is beyond its range "
+                               f"{lo:.4f}..{hi:.4f} {axis.unit}")
+        return None
+
     def pose(self, q: Joints) -> Pose:
         p, R = self.m.fk(np.asarray(q, dtype=float))
         a, b, c = matrix_to_abc(R)

@@ -65,7 +65,8 @@ import numpy as np
 
 from redundpost import native
 from redundpost.errors import GcodeError
-from redundpost.program import Event, Moves, Segment
+from redundpost.path import postures
+from redundpost.program import Event, Moves, Pose, Segment, pose_known
 from redundpost.path.budget import Budget
 from redundpost.path.geometry import KIND as _KIND
 from redundpost.path.geometry import block_geometry
@@ -108,6 +109,7 @@ class SampleChunk:
     events: list[tuple[int, Event]]  # (global sample index k, event): the event comes before sample k
     omega: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (n,) rad/s planned TCP rotation rate
     q: np.ndarray | None = None  # (n, nq) joint vectors of joint-move samples, NaN rows elsewhere; None: none
+    then_posture: bool = False  # the sampler reads the solved posture after this chunk (path/postures.py)
 
     def __len__(self) -> int:
         return len(self.t)
@@ -482,6 +484,16 @@ class _Chunker:
         if self.pending or self.events:
             yield self._cut(self.pending, last=True)
 
+    def flush(self) -> Iterator[SampleChunk]:
+        """Every pending sample as a chunk marked ``then_posture`` (the solver's posture after
+        them is read next; the events due later stay)."""
+        if not self.pending:  # add() always leaves one: the posture is that of an unyielded sample
+            raise AssertionError("no pending sample before a joint move from the solved posture")
+        if self.pending:
+            chunk = self._cut(self.pending)
+            chunk.then_posture = True
+            yield chunk
+
     def _cut(self, n: int, last: bool = False) -> SampleChunk:
         """The next ``n`` samples as a chunk: a view of a piece where they lie in one (most chunks),
         the pieces they span joined otherwise (the rest stays as views)."""
@@ -538,7 +550,7 @@ def _start_sample(seg: Segment) -> dict[str, np.ndarray]:
 
 @dataclass
 class _JointMove:
-    seg: Segment
+    seg: Segment  # a joint move from the solved posture: replaced by the resolved one before _read goes on
     events: list[Event]
 
 
@@ -604,7 +616,10 @@ def _read(items: Iterable[Segment | Event | Moves], law: TimeLaw, out: _Chunker,
     pending: list[Event] = []
     carry: list[Event] = []
     started = False
+    reached: Pose | None = None  # the end pose of the last joint move from the solved posture
     for item in items:
+        if isinstance(item, Segment) and reached is not None and not pose_known(item.start):
+            item = postures.reached(item, reached)
         if isinstance(item, Event):
             pending.append(item)
         elif not started:
@@ -623,8 +638,11 @@ def _read(items: Iterable[Segment | Event | Moves], law: TimeLaw, out: _Chunker,
                 blocks, carry = _prepare(raw, carry, law)
                 raw, rows = [], 0
                 yield blocks
-            yield _JointMove(item, carry + pending)  # type: ignore[misc]
+            move = _JointMove(item, carry + pending)  # type: ignore[misc]
+            yield move  # sample_program resolves it before it asks for more
             carry, pending = [], []
+            if postures.from_solved_posture(item):
+                reached = move.seg.end
         else:
             # batches of exactly ``batch`` blocks, runs of moves split where needed: the same
             # batches as the segments one by one, so the same look-ahead windows and results
@@ -649,13 +667,16 @@ def _read(items: Iterable[Segment | Event | Moves], law: TimeLaw, out: _Chunker,
 
 
 def sample_program(items: Iterable[Segment | Event | Moves], law: TimeLaw, chunk_size: int = 8192,
-                   joints: JointTiming | None = None, budget: Budget | None = None) -> Iterator[SampleChunk]:
+                   joints: JointTiming | None = None, budget: Budget | None = None,
+                   solved: postures.Postures | None = None) -> Iterator[SampleChunk]:
     """Sample the program at the IPO clock; yields chunks of ``chunk_size`` samples (the last shorter).
 
     Memory is bounded by ``law.lookahead`` blocks plus one piece of samples, whatever the length of
     the program. Raises :class:`GcodeError` for motion before the start block or bad blocks.
     ``joints`` (the machine's FK and joint speeds) is needed for joint moves. ``budget`` refuses
-    the first block over a duration or sample limit, before sampling it.
+    the first block over a duration or sample limit, before sampling it. ``solved``: where joint
+    moves after Cartesian motion start (:mod:`redundpost.path.postures`; None: such a move is
+    refused, :class:`~redundpost.path.postures.NoPosture`).
     """
     if law.path_jerk is not None and not law.path_jerk > 0:
         raise ValueError(f"path jerk must be > 0 m/s^3, got {law.path_jerk!r}")
@@ -665,15 +686,22 @@ def sample_program(items: Iterable[Segment | Event | Moves], law: TimeLaw, chunk
     tail: list[Event] = []
     t_end = 0.0
     stream = _read(items, law, out, tail)
+    known: np.ndarray | None = None  # the posture after the last sample, where the sampler knows it
     for is_joint, group in itertools.groupby(stream, key=lambda x: isinstance(x, _JointMove)):
         if is_joint:
             for move in group:
+                if postures.from_solved_posture(move.seg):  # type: ignore[union-attr]
+                    if known is None:
+                        yield from out.flush()  # solved before the sampler goes on (pipeline.solve)
+                    move.seg = _resolve(move.seg, known, t_end, joints, solved)  # type: ignore[union-attr]
                 if budget is not None:
                     _joint_budget(move, t_end, law, joints, out.index0 + out.pending, budget)  # type: ignore[arg-type]
                 t_end = _sample_joint(move, t_end, law, joints, out)  # type: ignore[arg-type]
                 yield from out.ready
                 out.ready.clear()
+                known = np.array(move.seg.q_end, dtype=float)  # type: ignore[union-attr]
             continue
+        known = None  # Cartesian samples (a dwell's too: the null space may move): the solver's posture
         blocks = (b for b in group if len(b))  # type: ignore[arg-type]
         for b, v0, v1 in _lookahead(blocks, law):
             prof = _profiles(b, v0, v1, law)
@@ -694,6 +722,24 @@ def sample_program(items: Iterable[Segment | Event | Moves], law: TimeLaw, chunk
                 yield from out.add(piece)
     out.events.extend((out.index0 + out.pending, e) for e in tail)
     yield from out.finish()
+
+
+def _resolve(seg: Segment, known: np.ndarray | None, t_s: float, joints: JointTiming | None,
+             solved: postures.Postures | None) -> Segment:
+    """A joint move from the solved posture, resolved (:mod:`redundpost.path.postures`): from
+    ``known`` if no sample came since the last known posture, else from ``solved``."""
+    if joints is None:
+        raise GcodeError("a joint move needs the machine's joint speeds", line=seg.line, column=seg.column)
+    if known is None:
+        if solved is None:
+            raise postures.NoPosture("a joint move after Cartesian motion starts from the solved posture there: "
+                                     "not known where the program is sampled without solving it",
+                                     line=seg.line, column=seg.column)
+        known = solved.start_of(seg, t_s)
+    seg = postures.resolve(seg, known, joints.fk_batch)
+    if solved is not None:
+        solved.record(seg)
+    return seg
 
 
 def _joint_budget(move: _JointMove, t_end: float, law: TimeLaw, joints: JointTiming | None, k0: int,
@@ -722,18 +768,22 @@ class Plan:
     samples: int
     longest_line: int
     longest_s: float
+    unplanned_line: int = 0  # a joint move from the solved posture: planned up to it only (0: none)
 
 
 def plan_program(items: Iterable[Segment | Event | Moves], law: TimeLaw, joints: JointTiming | None = None,
                  budget: Budget | None = None) -> Plan:
     """The same planning as :func:`sample_program` (look-ahead, profiles, block end times, grid
     counts, joint moves), without evaluating a sample: cost per block, not per sample, so
-    ``check`` can state the duration of a program of hours. ``budget`` refuses as
+    ``check`` can state the duration of a program of hours. A joint move from the solved posture
+    (:mod:`redundpost.path.postures`) ends the plan there (``Plan.unplanned_line``); the rest of
+    ``items`` is read through. ``budget`` refuses as
     :func:`sample_program` would (by default: nothing, the hard cap only)."""
     budget = budget or Budget(None, None)
     out = _Chunker(1 << 30)
     t_end, samples = 0.0, 0
     longest = (0, 0.0)
+    items = iter(items)
     stream = _read(items, law, out, [])
     for is_joint, group in itertools.groupby(stream, key=lambda x: isinstance(x, _JointMove)):
         if is_joint:
@@ -741,6 +791,13 @@ def plan_program(items: Iterable[Segment | Event | Moves], law: TimeLaw, joints:
                 if joints is None:
                     raise GcodeError("a joint move needs the machine's joint speeds", line=move.seg.line,
                                      column=move.seg.column)
+                if postures.from_solved_posture(move.seg):  # type: ignore[union-attr]
+                    # its duration depends on the posture the CLIK reaches there: plan up to it, and
+                    # read the rest of the program (its reader's checks) without planning it
+                    for _ in items:
+                        pass
+                    return Plan(t_end, samples + (1 if out.pending else 0), *longest,
+                                unplanned_line=move.seg.line)  # type: ignore[union-attr]
                 t1, n = _joint_budget(move, t_end, law, joints, 1 + samples, budget)  # type: ignore[arg-type]
                 if t1 - t_end > longest[1]:
                     longest = (move.seg.line, t1 - t_end)  # type: ignore[union-attr]

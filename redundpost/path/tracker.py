@@ -61,6 +61,7 @@ import numpy as np
 
 from redundpost import native
 from redundpost.errors import UsageError
+from redundpost.path.postures import PENDING
 from redundpost.program import Event, Moves, Segment
 from redundpost.rotations import abc_to_matrix, log3, orientation_angle, skew
 
@@ -262,7 +263,11 @@ class PathTracker:
         while self._loaded < end and not self._done:
             raw: list[Segment] = []
             run: Moves | None = None
+            pending = False
             for item in self._items:
+                if item is PENDING:  # a joint move from the solved posture, not resolved yet: later
+                    pending = True
+                    break
                 if isinstance(item, Moves):
                     if len(item):
                         run = item
@@ -278,6 +283,8 @@ class PathTracker:
                 self._length += float(new.a["length"].sum())
                 self._segs = _Segs.join(self._segs, new)
                 self._loaded += len(new)
+            if pending:
+                return
 
     def _drop_before(self, index: int) -> None:
         """Forget segments before global ``index`` (done in steps, so arrays are not copied often)."""
@@ -330,7 +337,11 @@ class PathTracker:
         lo, hi = np.asarray(lo, dtype=np.int64), np.asarray(hi, dtype=np.int64)
         top = int(hi.max())
         while not self._done and (self._segs is None or not len(self._segs) or self._segs.a["line"][-1] < top):
+            loaded = self._loaded
             self._load_until(self._loaded + _LOAD_BATCH)
+            if self._loaded == loaded and not self._done:  # PENDING with nothing new: the caller ran ahead
+                raise AssertionError(f"the programmed path up to line {top} is not known yet (a joint move "
+                                     f"from the solved posture before it is not resolved)")
         if self._segs is None or not len(self._segs):
             raise UsageError("the source program has no motion segments to measure against")
         s = self._segs

@@ -71,6 +71,8 @@ from pathlib import Path
 
 import numpy as np
 
+from redundpost.errors import GcodeError
+from redundpost.inputs import resolve_dialect
 from redundpost.program import Event, Moves, Segment
 from redundpost import dialects, native
 from redundpost.dialects.base import DECIMALS, Dialect, JointRun, PassThrough, parse_ipo, parse_time_law
@@ -82,6 +84,7 @@ from redundpost.quality.status import StatusTable, TcpSteps, line_durations
 from redundpost.quality.trace import Recording
 from redundpost.quality.verdict import Verdict
 from redundpost.path.joint_path import expand_joint_moves
+from redundpost.path.postures import Postures, Replay, from_solved_posture, with_resolved
 from redundpost.pipeline import InputOptions, read_program, sample, sample_file
 from redundpost.rotations import abc_to_matrix, orientation_angle
 
@@ -271,9 +274,12 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     # a free-spin program (its header says orientation error axis) is checked on position + tool axis
     axis_only = "orientation error axis" in header.get("mode", "")
     source = _source(source_path, warn, machine, inputs)
-    tracker = PathTracker(expand_joint_moves(source(True), compiled_fk(machine).fk_batch, prismatic),
-                          axis_only=axis_only)
-    coverage = _Coverage(source(False), tol_mm * 1e-3, math.radians(tol_deg), axis_only)
+    # joint moves after Cartesian motion: from the written program's posture where each starts
+    # (resolved below, before any check reads that far)
+    resolved = Postures()
+    tracker = PathTracker(expand_joint_moves(with_resolved(source(True), resolved), compiled_fk(machine).fk_batch,
+                                             prismatic), axis_only=axis_only)
+    coverage = _Coverage(with_resolved(source(False), resolved), tol_mm * 1e-3, math.radians(tol_deg), axis_only)
     events = _Events(source(False))
     timer = _Timer()
     limits = _axis_limits(machine)
@@ -300,8 +306,14 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
                                              exact_tol_mm=float(exact.group(1)) if exact else None,
                                              allow_limits=True)
         caps = feed_plan(source_path, machine, settings, inputs, ipo_used).caps
-    plan = PlanTiming(sample(source(False), machine, ipo_s, caps=caps), ipo_used, tol_mm * 1e-3,
-                      math.radians(tol_deg), axis_only)
+    if resolve_dialect(source_path, (inputs or InputOptions()).dialect) == "kukacnc" and any(
+            isinstance(item, Segment) and from_solved_posture(item) for item in source(False)):
+        written = WrittenPostures(dialect.read_runs(joint_path, machine), machine, ipo_used, str(source_path))
+        for _ in sample(source(False), machine, ipo_s, caps=caps, postures=written):
+            pass
+        resolved.resolved.extend(written.resolved)
+    plan = PlanTiming(sample(source(False), machine, ipo_s, caps=caps, postures=Replay(resolved.resolved)),
+                      ipo_used, tol_mm * 1e-3, math.radians(tol_deg), axis_only)
     clock = np.zeros(3)  # the written time of the last block (s), its summed F rounding bound (s), blocks
     tcp_steps = TcpSteps(0.1 * tol_mm * 1e-3, 0.1 * math.radians(tol_deg), axis_only)
     worst = dict(pos=-1.0, pos_line=0, pos_src=0, ori=-1.0, ori_line=0, ori_src=0)
@@ -353,7 +365,8 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
             worst.update(ori=float(ori_deg[k]), ori_line=int(lines[k]), ori_src=int(hi[k]))
     if status is not None:  # the programmed plan (no feed caps): what the written line times are measured against
         status.ipo_s = ipo_used
-        status.plan(line_durations(sample_file(source_path, machine, ipo_s, opts=inputs)), caps or ())
+        status.plan(line_durations(sample(read_program(source_path, None, machine, inputs, runs=True), machine, ipo_s,
+                                          postures=Replay(resolved.resolved))), caps or ())
     coverage.finish()
     events.finish()
     plan.finish()
@@ -376,6 +389,59 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
                         acceleration_enforced=accelerations,
                         progress=progress.finding, block_timing=plan.finding, axis_range=ranges.finding,
                         speed_ratio_max=limits.max_ratio)
+
+
+class WrittenPostures(Postures):
+    """Where a joint move after Cartesian motion starts, for verify (which does not solve): the
+    written program's own block at the planned start time of the move (see the module docstring).
+
+    ``runs``: the joint program's items (:meth:`Dialect.read_runs`), read once, forward, as the
+    moves come in program order."""
+
+    def __init__(self, runs: Iterator[JointRun | PassThrough], machine: Machine, ipo_s: float,
+                 file: str = "<input>") -> None:
+        super().__init__()
+        self._file = file
+        self._runs = (r for r in runs if isinstance(r, JointRun) and len(r))
+        self._m = machine
+        self._ipo = ipo_s
+        self._clock = 0.0  # written time (s) of the last block read
+        self._last: tuple[float, np.ndarray] | None = None  # that block: its time and values
+        self._run: JointRun | None = None
+        self._times = np.zeros(0)
+        self._row = 0
+
+    def start_of(self, seg: Segment, t_s: float) -> np.ndarray:
+        best: tuple[float, np.ndarray] | None = None
+        while True:
+            if self._last is not None:
+                t, values = self._last
+                if best is None or abs(t - t_s) < abs(best[0] - t_s):
+                    best = (t, values)
+                if t > t_s + self._ipo:
+                    break
+            if not self._next():
+                break
+        if best is None or abs(best[0] - t_s) > 0.5 * self._ipo:
+            raise GcodeError(f"the joint move (#MCS) after Cartesian motion starts from the posture the conversion "
+                             f"reached at t = {t_s:.6f} s, and the joint program has no block within half an "
+                             f"IPO cycle of that time (verify takes that posture from the written program)",
+                             self._file, seg.line, seg.column)
+        return self._m.from_output(best[1])
+
+    def _next(self) -> bool:
+        """Read the next written block into ``_last``; False at the end of the program."""
+        while self._run is None or self._row >= len(self._run):
+            self._run = next(self._runs, None)
+            if self._run is None:
+                return False
+            dt = np.where(np.isfinite(self._run.time_s), self._run.time_s, 0.0)
+            self._times = self._clock + np.cumsum(dt)
+            self._row = 0
+        self._last = (float(self._times[self._row]), self._run.values[self._row].copy())
+        self._clock = self._last[0]
+        self._row += 1
+        return True
 
 
 def _source(path: str | Path, warn: Callable[[str], None] | None, machine: Machine,

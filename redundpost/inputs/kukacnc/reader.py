@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import math
 import re
+from dataclasses import replace
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
@@ -63,7 +64,7 @@ from redundpost.inputs import InputSettings
 from redundpost.inputs.rs274 import assign
 from redundpost.inputs.rs274.interpreter import DEG, _Interpreter
 from redundpost.inputs.rs274.parser import Block, Word, parse_line, read_lines
-from redundpost.program import Event, Joints, Pose, Segment
+from redundpost.program import UNKNOWN_POSE, Event, Joints, Pose, Segment, pose_known
 from redundpost.rotations import abc_to_matrix
 
 RAIL_WORD = "X1"
@@ -186,6 +187,7 @@ class _Reader:
         self.trafo_off = False
         self.q: Joints | None = None  # known posture (None: unknown or set by CLIK)
         self.cartesian_moved = False
+        self.pose_from = 0  # line of the joint move whose end pose is unknown here (0: the pose is known)
         self.ended = False
 
     # --- helpers ----------------------------------------------------------------------------
@@ -313,7 +315,15 @@ class _Reader:
         return Block(block.line, tuple(words), block.comments, block.block_delete, block.line_number)
 
     def cartesian_block(self, block: Block) -> list[Segment | Event]:
-        """A block through the rs274 interpreter, its poses mapped from the active CS."""
+        """A block through the rs274 interpreter, its poses mapped from the active CS.
+
+        After a joint move whose end pose is unknown here (it kept the rail where the CLIK put
+        it) the interpreter's pose is unknown: the next motion block must give all of X Y Z A B
+        C absolute (a line or rapid), its start is :data:`~redundpost.program.UNKNOWN_POSE` (the
+        pose the joint move reached, resolved where the posture is known); a dwell there has that
+        pose as start and end."""
+        if self.pose_from:
+            return self.after_unknown_pose(block)
         out = self.interp.run(block)
         self.ended = self.interp.ended
         identity = self.identity
@@ -328,9 +338,45 @@ class _Reader:
             result.append(item)
         return result
 
+    def after_unknown_pose(self, block: Block) -> list[Segment | Event]:
+        """:meth:`cartesian_block` while the pose is unknown (see there)."""
+        line = self.pose_from
+        why = (f"the pose after the joint move on line {line} is unknown while reading (it keeps the rail "
+               f"where the CLIK put it; X1= there gives it)")
+        motion = [w for w in block.words if w.letter == "G" and w.value in (2.0, 3.0)]
+        if motion or (self.interp.state.motion in (2, 3) and any(w.letter in "XYZABC" for w in block.words)):
+            raise self.error(f"an arc right after a joint move: {why}; move there with G0/G1 first",
+                             block.line, (motion[0] if motion else block.words[0]).column)
+        try:
+            out = self.interp.run(block)
+        except GcodeError as err:
+            if "unknown" in err.message and "G91" in err.message:
+                raise self.error(f"{err.message}: {why}", err.line, err.column) from None
+            raise
+        self.ended = self.interp.ended
+        result: list[Segment | Event] = []
+        for item in out:
+            if isinstance(item, Segment):
+                if item.kind == "dwell":
+                    item = replace(item, start=UNKNOWN_POSE, end=UNKNOWN_POSE)
+                else:
+                    missing = [a for a, v in zip(_ARM, item.end) if v is None]
+                    if missing:
+                        raise self.error(f"{' '.join(missing)} unknown: {why}; give all of X Y Z A B C in the "
+                                         f"first block after it", item.line, item.column)
+                    item = replace(item, start=UNKNOWN_POSE)
+                    if not self.identity:
+                        item = self.map_segment(item)
+                    self.pose_from = 0
+                    self.cartesian_moved = True
+                    self.q = None
+            result.append(item)
+        return result
+
     def map_segment(self, seg: Segment) -> Segment:
         """A segment programmed in the active CS, in the program frame."""
-        start = self._last[1] if seg.start == self._last[0] else _apply(self.T, seg.start)
+        start = self._last[1] if seg.start == self._last[0] else \
+            _apply(self.T, seg.start) if pose_known(seg.start) else UNKNOWN_POSE
         end = _apply(self.T, seg.end)
         self._last = (seg.end, end)  # the next segment starts where this one ends
         if seg.kind != "arc":
@@ -375,9 +421,7 @@ class _Reader:
             values[_ARM.index(w.letter)] = w.value
         rail_mm = None if rail is None else rail[0]
         if self.q is None and self.cartesian_moved:
-            raise self.error("a joint move (#MCS) after Cartesian motion is not supported: the posture "
-                             "there is the CLIK solution, unknown while reading; put joint moves before "
-                             "the first Cartesian block", number, column)
+            return [*before, self.solved_joint_move(values, rail_mm, axis, rail, number, column), *after]
         if self.interp.state.incremental:
             if self.q is None:
                 raise self.error("G91 joint increments before the posture is known", number, column)
@@ -396,10 +440,9 @@ class _Reader:
         else:
             base = self.q  # type: ignore[assignment]
         q = joints.with_values(base, values, rail_mm)
+        self.check_range(q, axis, rail, number, column)
         pose = joints.pose(q)
-        st = self.interp.state
-        st.pose = list(_apply(_inverse(self.T), pose))
-        st.started = True
+        self.set_pose(pose)
         if first:
             seg = Segment("start", pose, pose, number, column, q_end=q, filled=filled)
         else:
@@ -407,6 +450,49 @@ class _Reader:
                           q_start=self.q, q_end=q)
         self.q = q
         return [*before, seg, *after]
+
+    def solved_joint_move(self, values: list[float | None], rail_mm: float | None, axis: list[Word],
+                          rail: tuple[float, int] | None, number: int, column: int) -> Segment:
+        """A joint move after Cartesian motion: it starts from the CLIK's posture there, unknown
+        here (``q_start`` None, :data:`~redundpost.program.UNKNOWN_POSE`); the arm goes to the six
+        programmed values, the rail to ``X1=`` or, without it, stays where it is (NaN in ``q_end``;
+        the pose reached is then unknown here too, see :meth:`cartesian_block`)."""
+        joints = self.settings.joints
+        assert joints is not None
+        if self.interp.state.incremental:
+            raise self.error("G91 joint increments after Cartesian motion: the posture there is the CLIK "
+                             "solution, unknown while reading; program the joint values absolute (G90)",
+                             number, column)
+        missing = [f"{_ARM[i]} (A{i + 1})" for i, v in enumerate(values) if v is None]
+        if missing:
+            raise self.error(f"a joint move after Cartesian motion needs all of X Y Z A B C (A1..A6): "
+                             f"{', '.join(missing)} missing (the posture there is the CLIK's, so no axis "
+                             f"value can be taken from it but the rail's)", number, column)
+        q = joints.with_values(tuple(math.nan for _ in joints.home()), values, rail_mm)
+        self.check_range(q, axis, rail, number, column)
+        known = not any(v != v for v in q)
+        pose = joints.pose(q) if known else UNKNOWN_POSE
+        self.set_pose(pose)
+        self.q = q if known else None
+        self.pose_from = 0 if known else number
+        return Segment("joint", UNKNOWN_POSE, pose, number, column, q_end=q)
+
+    def check_range(self, q: Joints, axis: list[Word], rail: tuple[float, int] | None, number: int,
+                    column: int) -> None:
+        """Programmed joint values beyond an axis' range: an error at the word."""
+        bad = self.settings.joints.beyond_range(q)  # type: ignore[union-attr]
+        if bad is None:
+            return
+        where, text = bad
+        word = rail[1] if where == 6 and rail is not None else next(
+            (w.column for w in axis if _ARM.index(w.letter) == where), column)
+        raise self.error(f"joint move: {text}", number, word)
+
+    def set_pose(self, pose: Pose) -> None:
+        """The interpreter's current pose after a joint move (in the active CS; unknown: None)."""
+        st = self.interp.state
+        st.pose = list(_apply(_inverse(self.T), pose)) if pose_known(pose) else [None] * 6
+        st.started = True
 
     # --- directives ----------------------------------------------------------------------------
     def directive(self, text: str, at: int, number: int) -> list[Segment | Event]:
