@@ -336,10 +336,14 @@ class PathTracker:
         R = np.asarray(R, dtype=float).reshape(-1, 3, 3)
         lo, hi = np.asarray(lo, dtype=np.int64), np.asarray(hi, dtype=np.int64)
         top = int(hi.max())
-        while not self._done and (self._segs is None or not len(self._segs) or self._segs.a["line"][-1] < top):
+        # every segment of line ``top`` (a joint move is many pieces of one line): until one of a
+        # later line is loaded, or the end
+        while not self._done and (self._segs is None or not len(self._segs) or self._segs.a["line"][-1] <= top):
             loaded = self._loaded
             self._load_until(self._loaded + _LOAD_BATCH)
-            if self._loaded == loaded and not self._done:  # PENDING with nothing new: the caller ran ahead
+            if self._loaded == loaded and not self._done:  # PENDING: a joint move not resolved yet comes next
+                if self._segs is not None and len(self._segs) and self._segs.a["line"][-1] >= top:
+                    break  # it belongs to a later line: line ``top`` is complete
                 raise AssertionError(f"the programmed path up to line {top} is not known yet (a joint move "
                                      f"from the solved posture before it is not resolved)")
         if self._segs is None or not len(self._segs):
