@@ -235,3 +235,31 @@ def test_check_plans_up_to_the_move_and_tune_refuses_it(m, converted) -> None:
     res = _cli(["tune", str(src), "--budget", "10"])
     assert res.exit_code == 2 and f"{src}:7:4: tune: a joint move (#MCS) after Cartesian motion" in res.output, \
         res.output
+
+
+def test_status_and_html_of_the_joint_moves(m, converted, tmp_path: Path) -> None:
+    """--status has a row per joint move (convert from the solved samples, verify from the written
+    blocks, the same lines), --html writes its page."""
+    pytest.importorskip("plotly")
+    src, _, _ = converted
+    out = tmp_path / "cell.nc"
+    res = _cli(["convert", str(src), "-o", str(out), "--status", str(tmp_path / "c.csv"),
+                "--html", str(tmp_path / "c.html"), "-q"])
+    assert res.exit_code == 0, res.output
+    res = _cli(["verify", str(out), "--against", str(src), "--status", str(tmp_path / "v.csv")])
+    assert res.exit_code == 0, res.output
+    rows = {}
+    for name in ("c", "v"):
+        text = (tmp_path / f"{name}.csv").read_text().splitlines()
+        head = text[0].split(",")
+        rows[name] = {int(r.split(",")[0]): dict(zip(head, r.split(","))) for r in text[1:]}
+    assert {5, 7, 8, 11, 12} <= set(rows["c"]) & set(rows["v"])  # the motion lines (the dwell: convert only)
+    # the joint moves, A4's peak speed as a fraction of its 90 deg/s: line 7 (60 deg) cruises at
+    # the limit (the status classes that as reaching it); line 8 (5 deg < v^2 / a = 27 deg) is a
+    # triangle peaking at sqrt(a D) = sqrt(300 * 5) deg/s
+    for name in ("c", "v"):
+        assert float(rows[name][7]["speed_A4"]) == pytest.approx(1.0, abs=1e-3)
+        assert float(rows[name][8]["speed_A4"]) == pytest.approx(math.sqrt(300 * 5) / 90, abs=0.01)
+        assert rows[name][8]["status"] == "ok"
+        assert float(rows[name][7]["duration_s"]) == pytest.approx(0.9667, abs=5e-3)
+    assert (tmp_path / "c.html").stat().st_size > 1_000_000

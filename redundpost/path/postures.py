@@ -134,11 +134,4 @@ def with_resolved(items: Iterable[Segment | Event | Moves], postures: Postures
         yield item
 
 
-def pose_of(q: np.ndarray, fk_batch: FkBatch) -> Pose:
-    """FK (KUKA ABC) of one posture."""
-    P, R = fk_batch(np.asarray(q, dtype=float)[None])
-    abc = matrix_to_abc(R)
-    return tuple(float(v) for v in (*P[0], *abc[0]))  # type: ignore[return-value]
-
-
 __all__ = ["PENDING", "NoPosture", "Postures", "Replay", "from_solved_posture", "reached", "resolve", "with_resolved"]

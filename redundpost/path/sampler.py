@@ -34,7 +34,11 @@ axis within its speed and acceleration limits, the machine's ``max_speed`` / ``m
 (``SampleChunk.q``; NaN rows for Cartesian samples): the solver takes it as it is, and the next
 Cartesian block starts from FK(q1). A joint move is a stop junction on both sides; Cartesian blocks
 before it are planned to stop at its start. A ``"start"`` that gives a posture (``q_end``) puts it
-into the start sample's q.
+into the start sample's q. A joint move from the solved posture (``q_start`` None: after Cartesian
+motion) is resolved first (:mod:`redundpost.path.postures`): the samples before it go out as a
+chunk marked ``then_posture`` and q0 is the posture the solve stage reports for its last sample
+(or, with no sample since the last joint move, that move's end); unknown starts after it become
+FK(q1).
 
 S-curves: with ``law.path_jerk`` set the blocks' s(t) is the jerk-limited profile of
 :mod:`redundpost.path.scurve` (joint moves keep their trapezoid); the geometry is the same.
@@ -489,10 +493,9 @@ class _Chunker:
         them is read next; the events due later stay)."""
         if not self.pending:  # add() always leaves one: the posture is that of an unyielded sample
             raise AssertionError("no pending sample before a joint move from the solved posture")
-        if self.pending:
-            chunk = self._cut(self.pending)
-            chunk.then_posture = True
-            yield chunk
+        chunk = self._cut(self.pending)
+        chunk.then_posture = True
+        yield chunk
 
     def _cut(self, n: int, last: bool = False) -> SampleChunk:
         """The next ``n`` samples as a chunk: a view of a piece where they lie in one (most chunks),

@@ -33,6 +33,20 @@ F is written with at least 4 decimals, so the written ``F_w`` differs from the e
 ``1e-6`` of the planned duration (covers an IPO clock that the header prints to 6 digits). A
 program written with other feeds (scaled F, blocks dropped) fails here.
 
+Joint moves after Cartesian motion (KUKA.CNC ``#MCS``) start from the posture the conversion's
+solver reached there (:mod:`redundpost.path.postures`), which verify does not compute (it does
+not solve). It takes that posture from the written program: the block whose written time (the
+sum of ``60 / F`` before it) is nearest the move's planned start time, within half an IPO cycle
+(else an error at the move's source line, exit 2); the source is sampled once more beforehand to
+find those times (with the feed caps of the header). The path, coverage and timing checks then
+measure against the move from that posture to its programmed joint values (the rail kept
+without ``X1=``). This trusts the written block as the start, and checks everything after it: a
+posture that is not where the program runs to makes the path check fail (the move's path is FK
+of the joint line from it), and the move's blocks run faster or slower than its trapezoid from
+there fail the timing checks. The written values are rounded (1e-4 mm, 1e-5 deg): the planned
+move from them differs from convert's by about that rounding over the travel of its duration
+(2e-7 for a 60 deg move), far inside the timing tolerances.
+
 Events. The M, S, T words of the joint program's pass-through lines (comments ignored), in order,
 must equal the M/S/T :class:`~redundpost.program.Event` of the source, in order, compared
 case-insensitively with numbers normalised (``M03`` == ``M3``, ``S18000.0`` == ``S18000``); the

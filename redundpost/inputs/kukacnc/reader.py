@@ -35,8 +35,14 @@ KUKA_CNC post, ros-industrial-attic/robodk_postprocessors):
   block is a joint move (``Segment(kind="joint")``) at the joint speed limits (G0 and G1 alike; F
   does not time it). The first positioning block of a program may be one: the run then starts
   in that posture (``Segment(kind="start", q_end=...)``). After ``#MCS OFF`` Cartesian motion
-  continues from the pose the joint move reached. A joint move after Cartesian motion is refused:
-  the posture there is the CLIK solution, not known while reading.
+  continues from the pose the joint move reached. Joint values beyond an axis' range are an error
+  at their word.
+- A joint move after Cartesian motion starts from the CLIK's posture there, not known while
+  reading: it must give all six arm values, absolute (G90; nothing can be taken from a posture
+  unknown here but the rail, which keeps its value without ``X1=``), and comes as a joint segment
+  with ``q_start`` None (:mod:`redundpost.path.postures` resolves it when the solver gets there).
+  Without ``X1=`` the pose it reaches is unknown here too: the next motion block must then be a
+  G0/G1 with all of X Y Z A B C (its start: the pose reached; a dwell before it holds that pose).
 - ``#TRAFO OFF`` / ``#TRAFO ON``: kinematic transformation off (axis programming: blocks read as
   under ``#MCS``) / on (Cartesian, the normal state).
 - ``#HSC ON|OFF [BSPLINE PATH_DEV d TRACK_DEV d ...]`` and the parameter form ``#HSC [...]``:
