@@ -99,7 +99,7 @@ from redundpost.quality.trace import Recording
 from redundpost.quality.verdict import Verdict
 from redundpost.path.joint_path import expand_joint_moves
 from redundpost.path.postures import Postures, Replay, from_solved_posture, with_resolved
-from redundpost.pipeline import InputOptions, read_program, sample, sample_file
+from redundpost.pipeline import InputOptions, read_program, sample
 from redundpost.rotations import abc_to_matrix, orientation_angle
 
 _CHUNK = 4096  # blocks per FK + deviation pass
