@@ -263,3 +263,23 @@ def test_status_and_html_of_the_joint_moves(m, converted, tmp_path: Path) -> Non
         assert rows[name][8]["status"] == "ok"
         assert float(rows[name][7]["duration_s"]) == pytest.approx(0.9667, abs=5e-3)
     assert (tmp_path / "c.html").stat().st_size > 1_000_000
+
+
+def test_verify_refuses_without_a_written_block_at_the_move_start(m, converted, tmp_path: Path) -> None:
+    """The blocks around the joint move's start merged into one (the same total time): verify has no
+    written posture at the move's planned start and says so at the move's source line (exit 2)."""
+    src, out, _ = converted
+    values, dt = _rows(out)
+    k0, _ = _joint_move(values)
+    lines = out.read_text().splitlines()
+    motion = [i for i, line in enumerate(lines) if " E1=" in line]
+    gone = range(k0 - 2, k0 + 3)
+    keep = motion[k0 + 3]
+    total = sum(dt[k] for k in gone) + dt[k0 + 3]
+    lines[keep] = re.sub(r"\bF[0-9.]+", f"F{60.0 / total:.8f}", lines[keep])
+    merged = tmp_path / "merged.nc"
+    merged.write_text("\n".join(line for i, line in enumerate(lines) if i not in {motion[k] for k in gone}) + "\n")
+    res = _cli(["verify", str(merged), "--against", str(src)])
+    assert res.exit_code == 2, res.output
+    assert f"{src}:7:4: the joint move (#MCS) after Cartesian motion starts from the posture" in res.output
+    assert "no block within half an IPO cycle" in res.output and "Traceback" not in res.output
