@@ -104,6 +104,23 @@ def test_joint_margin_at_a_hand_computed_value() -> None:
     assert row.margin == pytest.approx(4.0, abs=1e-9)
 
 
+def test_an_axis_at_exactly_its_speed_is_at_the_limit_not_above_it() -> None:
+    """A1 moving 0.4 deg (1 + 1e-9) in one 4 ms step: its max_speed of 100 deg/s but for a
+    rounding-sized excess (a joint move timed at max_speed gives 1.0000000000000142); the CSV
+    prints 1.0000: warn (above 0.9), not fail; 1 % faster fails. The class is the printed value's."""
+    m = load_machine("kr500-rail")
+    a1 = next(a for a in m.axes if a.name == "A1")
+    assert a1.max_speed * a1.scale == pytest.approx(100.0)
+    for step_deg, want in ((0.4 * (1 + 1e-9), "warn"), (0.404, "fail")):
+        table = StatusTable(m)
+        q0 = posture(m)
+        q1 = q0.copy()
+        q1[a1.q_index] += math.radians(step_deg)
+        table.feed(np.stack([q0, q1]), np.array([0.0, 0.004]), np.array([7, 7]))
+        (row,) = table.finish()
+        assert row.speed_axis == "A1" and row.classes["speed"] == want, (step_deg, max(row.speed))
+
+
 def test_a_jump_between_samples_is_a_configuration_change() -> None:
     """A4 and A6 turning 180 deg between two samples (a wrist flip): jump 180 deg, fail (30);
     and, in 4 ms, far above their speeds."""

@@ -361,7 +361,12 @@ class StatusTable:
 
     # --- classing --------------------------------------------------------------------------
     def _class(self, measure: str, value: float) -> str:
+        """The class of ``value`` as the CSV prints it (:data:`DECIMALS`): a joint move or a
+        held-back feed cruising at exactly an axis' speed (1.0000000000000142 by rounding) is at
+        the limit, not above it, and the class never contradicts the printed number."""
         warn, fail = self.th.warn(measure), self.th.fail(measure)
+        if math.isfinite(value):
+            value = float(_num(value, DECIMALS[measure]))
         if STATUS_DEFAULTS[measure][2] == "low":
             return "fail" if value < fail else "warn" if value < warn else "ok"
         return "fail" if value > fail else "warn" if value > warn else "ok"
@@ -482,6 +487,12 @@ def columns(machine: Machine) -> list[str]:
                "jump_axis", "jump_deg", "jump_class"])
 
 
+DECIMALS = {"joint_margin_mm": 4, "joint_margin_deg": 4, "manipulability": 6, "wrist_deg": 4, "elbow_deg": 4,
+            "shoulder_mm": 3, "speed": 4, "feed": 4, "jump_deg": 5}
+"""Decimals each measure is written with in the CSV, by its threshold name; the classes are
+taken on the printed values."""
+
+
 def _num(value: float, digits: int) -> str:
     if math.isinf(value):
         return "inf" if value > 0 else "-inf"
@@ -498,12 +509,13 @@ def write_csv(fh: TextIO, machine: Machine, rows: list[StatusRow]) -> None:
         c = r.classes
         fields = [str(r.line), str(r.joint_line) if r.joint_line else "", _num(r.t_start, 6), _num(r.duration, 6),
                   str(r.samples), r.status, r.cause,
-                  r.margin_axis, _num(r.margin, 4), r.margin_unit, c["margin"],
-                  _num(r.mu, 6), c["manipulability"], _num(r.wrist, 4), c["wrist"], _num(r.elbow, 4), c["elbow"],
-                  _num(r.shoulder, 3), c["shoulder"]]
-        fields += [_num(v, 4) for v in r.speed]
-        fields += [r.speed_axis, c["speed"], _num(r.feed, 4), "1" if r.feed_limited else "0", c["feed"],
-                   r.jump_axis, _num(r.jump, 5), c["jump"]]
+                  r.margin_axis, _num(r.margin, DECIMALS["joint_margin_" + r.margin_unit]), r.margin_unit,
+                  c["margin"], _num(r.mu, DECIMALS["manipulability"]), c["manipulability"],
+                  _num(r.wrist, DECIMALS["wrist_deg"]), c["wrist"], _num(r.elbow, DECIMALS["elbow_deg"]), c["elbow"],
+                  _num(r.shoulder, DECIMALS["shoulder_mm"]), c["shoulder"]]
+        fields += [_num(v, DECIMALS["speed"]) for v in r.speed]
+        fields += [r.speed_axis, c["speed"], _num(r.feed, DECIMALS["feed"]), "1" if r.feed_limited else "0", c["feed"],
+                   r.jump_axis, _num(r.jump, DECIMALS["jump_deg"]), c["jump"]]
         fh.write(",".join(fields) + "\n")
 
 
