@@ -134,14 +134,14 @@ def main(path: str = str(ROOT / "samples" / "wing-edge.nc")) -> None:
           f"{best_lines / samples * 1e6:.2f} us/sample, ratio {best_verify / best_lines:.2f}; "
           f"{best_verify / (verify_poses * pin_pose):.2f} x Pinocchio's FK of its {verify_poses} poses")
     c_us = best_chord / samples * 1e6
-    print(f"--chord-tol        {c_us:.2f} us/sample  (the chord decimation at 0.005 mm, CPU, best of 3)")
+    print(f"--chord-tol        {c_us:.2f} us/sample  (the chord decimation at 0.005 mm, CPU, best of 5)")
     print(f"target             emitted check <= 1 us/sample: {'met' if us <= 1.0 else 'MISSED'}; "
           f"--chord-tol <= 1 us/sample: {'met' if c_us <= 1.0 else 'MISSED'}; "
           f"verify <= 1 us/sample: {'met' if v_us <= 1.0 else 'MISSED'}")
 
 
 def _chord_time(src: Path) -> float:
-    """CPU seconds (best of 3 after one untimed run) of ChordSelector.keep over a convert of
+    """CPU seconds (best of 5 after one untimed run) of ChordSelector.keep over a convert of
     ``src`` with --chord-tol 0.005."""
     spent = [0.0]
     real = density.ChordSelector.keep
@@ -156,7 +156,7 @@ def _chord_time(src: Path) -> float:
     best = float("inf")
     try:
         with tempfile.TemporaryDirectory() as tmp:
-            for k in range(4):
+            for k in range(6):  # best of 5: a convert's garbage collections land in some of them
                 spent[0] = 0.0
                 conv.convert(src, Path(tmp) / "chord.nc",
                              conv.ConvertSettings.build(report=Path(tmp) / "chord.json", chord_tol_mm=0.005))

@@ -253,3 +253,17 @@ RP_EXPORT void rp_block_clock(const double *dt, int64_t k, double c60h, double h
         clock[2] = (double)(n0 + k);
     }
 }
+
+/* The first row r < k of values (k, n) with an entry outside [lo_j, hi_j] (NaN counts as outside),
+ * or -1: verify's range check (redundpost/quality/motion.py AxisRangeCheck) in one pass, which
+ * then describes the rows beyond in numpy. */
+RP_EXPORT int64_t rp_first_beyond(const double *values, int64_t k, int64_t n, const double *lo, const double *hi)
+{
+    for (int64_t r = 0; r < k; r++) {
+        const double *x = values + r * n;
+        for (int64_t j = 0; j < n; j++)
+            if (!(x[j] >= lo[j] && x[j] <= hi[j]))
+                return r;
+    }
+    return -1;
+}

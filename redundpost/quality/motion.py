@@ -57,6 +57,10 @@ _plan_window = native.function("rp_plan_window", None, native.F64, native.F64, n
                                native.F64)
 """_plan_window(pp, Rp, p, R, m, i0, i1, tol_m, tol_rad, axis_only, ok, best): per block whether a
 plan pose of its window is within the tolerances, and the least distance (native/verifycheck.c)."""
+_first_beyond = native.function("rp_first_beyond", native.INT, native.F64, native.INT, native.INT, native.F64,
+                                native.F64)
+"""_first_beyond(values, k, n, lo, hi) -> the first row with a value outside [lo, hi], or -1
+(native/verifycheck.c)."""
 _progress = native.function("rp_progress", None, native.F64, native.F64, native.F64, native.F64, native.U8, native.U8,
                             native.I64, native.F64, native.F64, native.INT, native.INT, native.DOUBLE, native.DOUBLE,
                             native.F64, native.I64, native.F64, native.F64, native.U8)
@@ -216,12 +220,15 @@ class AxisRangeCheck:
                  half_digit: np.ndarray) -> None:
         self.names, self.units = list(names), list(units)
         self.lower, self.upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
-        self._lo, self._hi = self.lower - half_digit, self.upper + half_digit
+        self._lo = np.ascontiguousarray(self.lower - half_digit)
+        self._hi = np.ascontiguousarray(self.upper + half_digit)
         self.finding = Finding("range")
 
     def feed(self, values: np.ndarray, lines: np.ndarray) -> None:
         """Blocks: ``values`` (k, n) in output units, their ``lines`` (k,)."""
-        if not len(values) or (values.min(axis=0) >= self._lo).all() and (values.max(axis=0) <= self._hi).all():
+        values = np.ascontiguousarray(values, dtype=float)
+        k, n = values.shape
+        if not k or _first_beyond(values, k, n, self._lo, self._hi) < 0:  # one C pass: all within
             return
         beyond = np.maximum(self.lower[None] - values, values - self.upper[None])  # > 0: past an end
         out = (values < self._lo[None]) | (values > self._hi[None])

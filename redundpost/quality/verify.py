@@ -287,6 +287,8 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     prismatic = np.array([a.kind == "prismatic" for a in sorted(machine.axes, key=lambda a: a.q_index)])
     # a free-spin program (its header says orientation error axis) is checked on position + tool axis
     axis_only = "orientation error axis" in header.get("mode", "")
+    inputs = inputs or InputOptions()  # the source's dialect detected once, for every read below
+    inputs = replace(inputs, dialect=resolve_dialect(source_path, inputs.dialect))
     source = _source(source_path, warn, machine, inputs)
     # joint moves after Cartesian motion: from the written program's posture where each starts
     # (resolved below, before any check reads that far)
@@ -320,7 +322,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
                                              exact_tol_mm=float(exact.group(1)) if exact else None,
                                              allow_limits=True)
         caps = feed_plan(source_path, machine, settings, inputs, ipo_used).caps
-    if resolve_dialect(source_path, (inputs or InputOptions()).dialect) == "kukacnc" and any(
+    if inputs.dialect == "kukacnc" and any(
             isinstance(item, Segment) and from_solved_posture(item) for item in source(False)):
         written = WrittenPostures(dialect.read_runs(joint_path, machine), machine, ipo_used, str(source_path))
         for _ in sample(source(False), machine, ipo_s, caps=caps, postures=written):
