@@ -283,3 +283,33 @@ def test_verify_refuses_without_a_written_block_at_the_move_start(m, converted, 
     assert res.exit_code == 2, res.output
     assert f"{src}:7:4: the joint move (#MCS) after Cartesian motion starts from the posture" in res.output
     assert "no block within half an IPO cycle" in res.output and "Traceback" not in res.output
+
+
+def test_a_dwell_while_the_null_space_moves_the_axes_is_written_as_the_blocks_it_takes(m, tmp_path: Path) -> None:
+    """A joint move to A1 35 deg (away from the preferred 90), then a dwell: the tool stands while
+    the null-space pull turns A1 back and moves the rail. One block over the dwell (what a dwell
+    was) strays from the standing pose far beyond the tolerance (verify measured 1.7 mm at its
+    midpoint); the dwell is now written as the blocks the chord test needs at the merge tolerance
+    (half the path tolerance), so the emitted check and verify pass, and by Pinocchio's FK of the
+    written values more than two consecutive blocks stand at the same TCP position while the rail
+    moves between them (one block over the dwell has two: its start and its end)."""
+    src = tmp_path / "dwell.nc"
+    src.write_text("N1 G90\nN2 #MCS ON\nN3 G00 X90.0 Y-60.0 Z100.0 A0.0 B50.0 C0.0\nN4 #MCS OFF\n"
+                   "N5 G01 X1400.0 Y0.0 Z900.0 A0.0 B90.0 C0.0 F6000\nN6 G01 X1500.0 F6000\n"
+                   "N7 #MCS ON\nN8 G00 X35.0 Y-60.0 Z100.0 A0.0 B50.0 C0.0\nN9 #MCS OFF\n"
+                   "N10 G04 X0.5\nN11 G01 X1500.0 Y0.0 Z900.0 A0.0 B90.0 C0.0 F6000\nN12 M30\n")
+    out = tmp_path / "dwell.joint.nc"
+    r = convert(src, out, ConvertSettings.build(report=tmp_path / "r.json"))
+    assert r.report["emitted"]["position_dev_mm_max"] <= 0.01, r.report["emitted"]
+    v = verify(out, src, m)
+    assert v.path_ok and v.coverage_ok, v.line()
+    names = [a.name for a in m.axes]
+    values = np.array([[float(w[n]) for n in names] for w in
+                       (dict(re.findall(r"([A-Z][A-Z0-9_]*)=(-?[0-9.]+)", ln))
+                        for ln in out.read_text().splitlines() if ln.startswith("N"))])
+    P, _ = m.fk_batch(m.from_output(values))
+    standing = np.linalg.norm(np.diff(P, axis=0), axis=1) < 1e-6  # the TCP the same at both blocks
+    rail_moves = np.abs(np.diff(values[:, names.index("E1")])) > 0.01  # mm
+    pairs = standing & rail_moves
+    runs = np.split(pairs, np.flatnonzero(np.diff(pairs.astype(int)) != 0) + 1)
+    assert max(int(run.sum()) for run in runs if run.all()) >= 2

@@ -85,28 +85,52 @@ class Density:
         if self.chord_tol_mm:
             inner = ChordSelector(machine, self.chord_tol_mm * 1e-3)
         else:
-            inner = EverySelector(self.every)
+            inner = EverySelector(self.every, ChordSelector(machine, self.merge_tol_mm * 1e-3))
         if self.min_block_s > 0:
             return MinBlockMerger(inner, machine, self.min_block_s, self.merge_tol_mm * 1e-3)
         return inner
 
 
 class EverySelector:
-    """Keep every N-th sample (global index), every programmed block end and the last sample."""
+    """Keep every N-th sample (global index), every programmed block end and the last sample.
 
-    def __init__(self, every: int) -> None:
+    Samples standing still (a dwell: no path speed, no rotation) are dropped: the dwell becomes one
+    block from its start to its end, not one per IPO sample. Where the axes move while the tool
+    stands (the null space pulling towards the preferred posture during the dwell) that one
+    joint-linear block would stray from the standing pose; ``dwells`` (a :class:`ChordSelector`
+    at the merge tolerance) then keeps the dwell's samples its chord test needs, so the dwell is
+    written as the blocks the robot's motion takes. Checked within a sample chunk: a dwell that
+    straddles a chunk boundary keeps the boundary's sample when its part there needs any."""
+
+    def __init__(self, every: int, dwells: "ChordSelector | None" = None) -> None:
         self.every = every
+        self.dwells = dwells
 
     def keep(self, sol: SolutionChunk, last_chunk: bool) -> np.ndarray:
         ch = sol.samples
         idx = ch.index0 + np.arange(len(ch.t))
-        # Samples standing still (a dwell: no path speed, no rotation) are dropped: the dwell
-        # becomes one block from its start to its end, not one per IPO sample.
         still = (ch.v == 0.0) & (ch.omega == 0.0) if len(ch.omega) == len(ch.t) else np.zeros(len(ch.t), bool)
         mask = ((idx % self.every == 0) & ~still) | ch.block_end
         if last_chunk:
             mask[-1] = True
+        if self.dwells is not None and (still & ~mask).any():
+            self._keep_moving_dwells(sol, mask, still & ~mask)
         return mask
+
+    def _keep_moving_dwells(self, sol: SolutionChunk, mask: np.ndarray, dropped: np.ndarray) -> None:
+        """Between consecutive kept samples (the chunk's ends standing in for the kept ones beyond
+        it) with a dropped still sample between them: the chord test, and where it fails the
+        greedy search's samples kept (the chunk's end sample too when the dwell runs over it)."""
+        n = len(mask)
+        anchors = np.flatnonzero(mask | (np.arange(n) == 0) | (np.arange(n) == n - 1))
+        dropped_before = np.cumsum(dropped)
+        for a, b in zip(anchors[:-1].tolist(), anchors[1:].tolist()):
+            if b - a < 2 or dropped_before[b - 1] == dropped_before[a]:
+                continue  # nothing dropped between, or only --every's regular gaps
+            if chord_ok(self.dwells.m, sol, a, b, self.dwells.tol):
+                continue
+            mask[a] = mask[b] = True
+            mask[self.dwells._greedy(sol, a, b)] = True
 
 
 class ChordSelector:
