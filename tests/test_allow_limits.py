@@ -251,3 +251,37 @@ def test_verify_reports_the_acceleration_excess_of_an_allow_limits_program_as_it
         assert f"range FAIL: {len(e1_beyond)} blocks, first line {lines[e1_beyond[0]]}: E1 at" in res.output
         acc = f"acceleration FAIL: {len(over)} blocks, first line {first_line}: E1 at"
         assert (acc in res.output) and (("note, not in the verdict" in res.output) != enforced), res.output
+
+
+def test_violations_are_in_the_controllers_values_with_an_axis_sign_and_offset(tmp_path: Path) -> None:
+    """The short rail of the test above (stroke cut to 1100 mm), its E1 now written with sign -1
+    and offset 2200 mm (controller value = 2200 - rail mm, so the program's X1=1100 is the same
+    rail position and the run the same): a position violation's value, peak and limit are what the
+    controller reads, as the written program has them (verify's range check's convention): limit
+    2200 - 1100 = 1100 mm, now the lower end (beyond: below it), the peak the least written E1 of
+    each run, read from the written file here."""
+    machines = Path(__file__).resolve().parents[1] / "redundpost" / "machine" / "builtin"
+    text = (machines / "kr500-rail.toml").read_text()
+    text = text.replace('urdf = "kr500-rail.urdf"', f'urdf = "{(machines / "kr500-rail.urdf").as_posix()}"')
+    block = 'name = "E1"\njoint = "rail_e1"\nsign = 1\noffset = 0.0'
+    assert block in text and "max = 8500.0" in text
+    text = text.replace(block, 'name = "E1"\njoint = "rail_e1"\nsign = -1\noffset = 2200.0')
+    spec = tmp_path / "signed-rail.toml"
+    spec.write_text(text.replace("max = 8500.0", "max = 1100.0", 1))
+    src = Path(__file__).resolve().parents[1] / "samples" / "kukacnc-cell.nc"
+    out, rep = tmp_path / "cell.joint.nc", tmp_path / "cell.json"
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--report", str(rep), "--machine", str(spec),
+                                    "--allow-limits"])
+    assert res.exit_code == 1 and "limit violation" in res.output, res.output
+    names = [a.name for a in load_machine(str(spec)).axes]
+    values, T = written_blocks(out, names)
+    e1 = values[:, 0]
+    beyond = np.flatnonzero(e1 < 1100.0)
+    runs = np.split(beyond, np.flatnonzero(np.diff(beyond) > 1) + 1)
+    viol = [v for v in json.loads(rep.read_text())["limits"]["violations"] if v["kind"] == "position"]
+    assert len(viol) == len(runs) == 2
+    for v, run in zip(viol, runs):
+        assert v["axis"] == "E1" and v["limit"] == pytest.approx(1100.0, abs=1e-9)
+        assert v["value"] < 1100.0 and v["peak"] <= v["value"]
+        assert v["peak"] == pytest.approx(e1[run].min(), abs=0.6e-4)
+        assert v["at_s"] == pytest.approx(T[run[np.argmin(e1[run])]], abs=1e-6)

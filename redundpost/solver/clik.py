@@ -70,6 +70,8 @@ class Violation:
     """A joint position or speed limit exceeded over one run of consecutive samples (output units:
     mm, deg, mm/s, deg/s; times in s).
 
+    Positions are the controller's values (``offset + sign * scale * q``, as the program is
+    written), speeds their magnitudes (``scale * |dq/dt|``).
     ``value``, ``line``, ``t``: the run's first sample beyond the limit (where a stop happens);
     ``peak``, ``peak_line``, ``peak_t``: its worst sample (the position farthest beyond the limit,
     the highest speed); ``end_t``: its last sample beyond the limit. A run still beyond the limit
@@ -86,6 +88,7 @@ class Violation:
     peak_line: int = 0
     peak_t: float = math.nan
     end_t: float = math.nan
+    peak_worse: float = field(default=-math.inf, repr=False)  # how far beyond the peak is (joint units), to compare
 
     def __post_init__(self) -> None:
         if math.isnan(self.peak):  # a one-sample run: the start is the peak and the end
@@ -450,6 +453,8 @@ class ClikSolver:
             j, s = axis.q_index, axis.scale
             for c, (kind, limit) in enumerate((("position", axis.lower), ("position", axis.upper),
                                                ("speed", axis.max_speed))):
+                # output units: a position as the controller reads it, a speed's magnitude
+                out_scale, out_offset = (s, 0.0) if c == 2 else (axis.sign * s, axis.offset)
                 key = (j, c)
                 if first[j, c] < 0:  # nothing beyond this limit here: a run open before ended
                     if key in self._open and (c < 2 or np.any(dt > 0)):
@@ -465,7 +470,8 @@ class ClikSolver:
                     value = Q[:, j]
                     beyond = value < lo[j] if c == 0 else value > hi[j]
                     worse = -value if c == 0 else value
-                out.extend(self._runs(key, axis.name, kind, float(limit * s), s, rows, value, beyond, worse, ch))
+                out.extend(self._runs(key, axis.name, kind, float(limit * out_scale + out_offset), out_scale,
+                                      out_offset, rows, value, beyond, worse, ch))
         sol.violations = sorted(out, key=lambda v: (v.t, v.axis))
         stops = [v for v in sol.violations if v.kind == "position" or self.s.stop_on_speed]
         if stops and not self.s.allow_limits:
@@ -474,12 +480,13 @@ class ClikSolver:
             raise SolverError(v.message(unit) + " (--allow-limits reports it instead of stopping)",
                               line=v.line, t=v.t, file=self.file)
 
-    def _runs(self, key: tuple[int, int], name: str, kind: str, limit: float, scale: float, rows: np.ndarray,
-              value: np.ndarray, beyond: np.ndarray, worse: np.ndarray, ch: SampleChunk) -> list[Violation]:
+    def _runs(self, key: tuple[int, int], name: str, kind: str, limit: float, scale: float, offset: float,
+              rows: np.ndarray, value: np.ndarray, beyond: np.ndarray, worse: np.ndarray,
+              ch: SampleChunk) -> list[Violation]:
         """The runs of consecutive ``beyond`` entries (``rows``: their samples in the chunk,
         ``value`` SI, ``worse``: larger is further beyond the limit) as violations in output units
-        (``scale``); the first run continues the open one of ``key`` when it starts at the first
-        entry, the last stays open when it ends at the last entry."""
+        (``value * scale + offset``); the first run continues the open one of ``key`` when it
+        starts at the first entry, the last stays open when it ends at the last entry."""
         hit = np.flatnonzero(beyond)
         cut = np.flatnonzero(np.diff(hit) > 1)
         starts, ends = np.concatenate([[0], cut + 1]), np.concatenate([cut, [len(hit) - 1]])
@@ -488,15 +495,15 @@ class ClikSolver:
         for a, b in zip(hit[starts].tolist(), hit[ends].tolist()):
             k = a + int(np.argmax(worse[a:b + 1]))
             i, ip, ie = int(rows[a]), int(rows[k]), int(rows[b])
-            peak, peak_line, peak_t = float(value[k] * scale), int(ch.line[ip]), float(ch.t[ip])
+            peak, peak_line, peak_t = float(value[k] * scale + offset), int(ch.line[ip]), float(ch.t[ip])
             if a == 0 and opened is not None:  # the run the chunk before ended with goes on
                 v = opened
-                if (peak < v.peak) if key[1] == 0 else (peak > v.peak):  # below the lower end: the least value
-                    v.peak, v.peak_line, v.peak_t = peak, peak_line, peak_t
+                if worse[k] > v.peak_worse:  # further beyond (joint space: the output's sign may flip it)
+                    v.peak, v.peak_line, v.peak_t, v.peak_worse = peak, peak_line, peak_t, float(worse[k])
                 v.end_t = float(ch.t[ie])
             else:
-                v = Violation(name, kind, float(value[a] * scale), limit, int(ch.line[i]), float(ch.t[i]),
-                              peak, peak_line, peak_t, float(ch.t[ie]))
+                v = Violation(name, kind, float(value[a] * scale + offset), limit, int(ch.line[i]), float(ch.t[i]),
+                              peak, peak_line, peak_t, float(ch.t[ie]), float(worse[k]))
                 new.append(v)
             if b == len(value) - 1:
                 self._open[key] = v
