@@ -9,6 +9,7 @@ import pytest
 
 from redundpost.program import Event, Segment
 from redundpost.path.tracker import PathTracker
+from redundpost.quality.motion import ProgressCheck
 from redundpost.rotations import abc_to_matrix
 
 D = math.radians
@@ -197,3 +198,36 @@ def test_known_lines_on_a_line_then_an_arc():
     lines = np.array([2, 2, 3])
     d_lines, _ = PathTracker(segs).deviation_on_lines(p, rot(n=3), np.array([2, 2, 2]), lines)
     np.testing.assert_allclose(d_lines, [0.001, 0.0, 0.01], atol=1e-12)  # radius 0.06 vs 0.05: 0.01 m
+
+
+def test_the_tie_band_is_the_path_tolerance_so_a_block_past_a_corner_stays_on_its_line():
+    """The puma seam weld's corner: a line along x to b, a rotation-only block at b (C 0 -> 30 deg),
+    then a line along y. Two consecutive blocks on that last line, 0.0451 and 0.0684 mm past b,
+    on it to the nanometre; the second's orientation 1 urad short of C 30 along the rotation, so
+    the rotation-only block (which holds every C from 0 to 30 at b) matches it by 1 urad better
+    than the line (C 30 throughout). Within a tie band of 0.1 mm, the least angle places the block
+    on the rotation-only point (path length that of b) and the progress check sees it 0.0451 mm
+    behind the block before it; within the 0.01 mm path tolerance the point (0.0684 mm away) is
+    no candidate, the block lies on the line at b + 0.0684 mm, and progress is forward."""
+    a = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    b = (0.1, 0.0, 0.0, 0.0, 0.0, 0.0)
+    c = (0.1, 0.0, 0.0, 0.0, 0.0, D(30))
+    d_ = (0.1, 0.1, 0.0, 0.0, 0.0, D(30))
+    segs = [start(*a), Segment("line", a, b, 2), Segment("line", b, c, 3), Segment("line", c, d_, 4)]
+    p = np.array([[0.1, 0.0451e-3, 0.0], [0.1, 0.0684e-3, 0.0]])
+    R = np.stack([abc_to_matrix(0, 0, D(30)), abc_to_matrix(0, 0, D(30) - 1e-6)])
+    lines = np.array([4, 4])
+    lo, hi = np.array([2, 2]), np.array([4, 4])
+    found = {}
+    for tie in (1e-4, 1e-5):
+        loc = PathTracker(segs, tie_m=tie).locate_on_lines(p, R, lo, hi)
+        check = ProgressCheck(1e-5, D(0.01))
+        check.feed(loc, lines)
+        found[tie] = (loc, check.finding)
+    loc, finding = found[1e-4]
+    assert loc.line.tolist() == [4, 3] and loc.s_m[1] == pytest.approx(0.1, abs=1e-12)
+    assert finding.count == 1 and finding.worst == pytest.approx(0.0451e-3 * 1000, rel=1e-6)
+    loc, finding = found[1e-5]
+    assert loc.line.tolist() == [4, 4]
+    assert loc.s_m == pytest.approx([0.1 + 0.0451e-3, 0.1 + 0.0684e-3], abs=1e-12)
+    assert finding.count == 0

@@ -191,7 +191,8 @@ class _EmittedCheck:
                  verdict: Verdict | None = None, axis_only: bool = False) -> None:
         self.m = m
         self.record, self.verdict = record, verdict  # --html: the written poses for the page
-        self.tracker = PathTracker(items, axis_only=axis_only)
+        tie_m = None if verdict is None else verdict.path_tol_mm * 1e-3  # as verify's tracker
+        self.tracker = PathTracker(items, tie_m=tie_m, axis_only=axis_only)
         self.prev: tuple[np.ndarray, int] | None = None  # the last block written: values, line
         self.pos_max = 0.0
         self.rot_max = 0.0

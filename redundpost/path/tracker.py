@@ -34,8 +34,13 @@ Which segments a pose is measured against: the caller says, per pose, the source
 places the blocks with its coverage cursor). That is exact where the path retraces itself and needs
 no search. Several of those segments may be about as near (a corner, a rotation-only block between
 two lines): the position deviation is the smallest distance; the orientation deviation is the
-smallest angle among the segments within ``tie_m`` (default 0.1 mm) of it, so a pose turning on the
-spot at a corner is measured against the rotation-only block, not the end of the line before it.
+smallest angle among the segments within ``tie_m`` of it, so a pose turning on the spot at a corner
+is measured against the rotation-only block, not the end of the line before it. ``tie_m`` is the
+caller's path tolerance (verify's and convert's check pass theirs; 0.1 mm when none is given): a
+segment farther than that beyond the nearest is not where the pose is. With 0.1 mm, a block
+0.068 mm into the line after a rotation-only block at a corner, on the line within 1 um, was
+placed on the rotation-only block by a hair's smaller angle, and verify's progress check saw it
+0.045 mm behind the block before it (the puma seam weld, tests/test_start_from_home.py).
 
 Streaming: lines never decrease from call to call, so segments before the lowest line asked for
 are dropped and memory stays flat in program length. The program may come with
@@ -68,6 +73,7 @@ from redundpost.rotations import abc_to_matrix, log3, orientation_angle, skew
 _EPS_LEN = 1e-9  # m: segments moving less than this are points (the sampler's rotation-only rule)
 _NEWTON_STEPS = 8
 _LOAD_BATCH = 64  # segments prepared per numpy pass
+TIE_M = 1e-4  # m: the tie band when the caller gives no path tolerance
 _ANGLE_TIE = 1e-9  # rad (and m): candidates this close in angle (then distance) count as equal
 
 
@@ -244,12 +250,14 @@ class PathTracker:
     lazily as the lines asked for grow. Call :meth:`deviation_on_lines` repeatedly with consecutive batches of poses.
     """
 
-    def __init__(self, items: Iterable[Segment | Event | Moves], tie_m: float = 1e-4, axis_only: bool = False,
+    def __init__(self, items: Iterable[Segment | Event | Moves], tie_m: float | None = None, axis_only: bool = False,
                  compiled: bool = True) -> None:
+        """``tie_m``: the path tolerance (m) within which of the nearest segment the least angle
+        chooses (module docstring); None: ``TIE_M``."""
         self._items: Iterator[Segment | Event | Moves] = iter(items)
         self._compiled = compiled  # False: the numpy reference (the tests' oracle for the C kernel)
         self._axis_only = axis_only  # orientation deviation of the tool axis only (free spin)
-        self._tie = float(tie_m)
+        self._tie = TIE_M if tie_m is None else float(tie_m)
         self._segs: _Segs | None = None
         self._base = 0  # global index of self._segs row 0
         self._base_then = 0  # the same before the last call's drop
