@@ -19,7 +19,8 @@ speed, its acceleration cap lambda^2 times its peak planned path acceleration (t
 capped block; where that in turn overloads an axis the next run caps them too. Runs repeat until no
 sample is above a limit (``MAX_RUNS`` at most). Not time-optimal within a block: the whole block
 runs at the speed its worst sample allows. The null-space motion (not driven by the feed) is not
-scaled and counts as it is.
+scaled and counts as it is (it keeps within its ``nullspace_share`` of each limit by itself:
+:mod:`redundpost.solver.clik`).
 
 Junctions. Where a junction carries speed (a smooth corner below ``corner_angle``), dq/ds jumps
 with the tangent and the orientation rate, so the joint velocity jumps by ``v_J (q_s+ - q_s-)``

@@ -241,7 +241,7 @@ def test_disturbance_decays_per_component(machine: Machine, form: str) -> None:
     dx0 = np.array([1.0, -2.0, 1.5, -1.0, 2.0, -1.5]) * 1e-5  # wanted initial error, all six differ
     dq = -np.linalg.pinv(Jt) @ dx0  # e = x_des - FK: moving FK by -dx0 gives e = +dx0
     solver.disturb(dq)
-    e0 = solver.st.copy()
+    e0 = solver.st[:6].copy()  # the error (the null-space rate follows it)
     np.testing.assert_allclose(e0, dx0, atol=1e-9)  # linear map holds at this size
     n = 12
     sol = solver.run(stationary(machine, n, t0=5 * IPO, index0=5))

@@ -145,9 +145,10 @@ GOLDEN = Path(__file__).resolve().parent / "golden"
 @pytest.mark.parametrize("name", ["wing-edge", "line", "arc", "g91", "orient", "kukacnc-cell"])
 def test_the_samples_written_programs_keep_every_axis_acceleration(name: str) -> None:
     """The samples as converted by default (the golden programs), differentiated on every axis:
-    within every acceleration limit, but for one known step of kukacnc-cell.nc: its first
-    Cartesian sample after the #MCS joint move, where the null-space pull starts at once (the
-    solver's term, not the feed: README "Known limitations")."""
+    within every acceleration limit. kukacnc-cell.nc had one step above: its first Cartesian
+    sample after the #MCS joint move, where the null-space pull started at once (the rail from
+    at most 4 mm/s to over 100 mm/s in one step); the pull now gathers speed within its share of
+    the limits (tests/test_nullspace_limits.py)."""
     m = load_machine("kr500-rail")
     names = [a.name for a in m.axes]
     h = np.array([0.5e-4 if a.kind == "prismatic" else 0.5e-5 for a in m.axes])
@@ -158,14 +159,7 @@ def test_the_samples_written_programs_keep_every_axis_acceleration(name: str) ->
     a = np.diff(s, axis=0) / mid[:, None]
     a_allow = amax * (1 + 1e-6) + (2 * h / dt[1:, None] + 2 * h / dt[:-1, None]) / mid[:, None]
     over = np.flatnonzero((np.abs(a) > a_allow).any(axis=1))
-    if name != "kukacnc-cell":
-        assert len(over) == 0, f"{name}: {len(over)} steps above an acceleration limit"
-        return
-    assert len(over) == 1
-    # that step: the joint move's last step, decelerating to rest at the rail's 2000 mm/s^2 (a
-    # mean of at most 2000 x 0.004 / 2 = 4 mm/s over it), then the rail at over 100 mm/s at once
-    k = int(over[0])
-    assert names[0] == "E1" and abs(s[k, 0]) <= 4.0 + 1e-6 and abs(s[k + 1, 0]) > 100.0
+    assert len(over) == 0, f"{name}: {len(over)} steps above an acceleration limit"
 
 
 def _plan_both_ways(src: Path):

@@ -125,7 +125,10 @@ def test_joint_limit_objective_carries_a_tilt_past_the_a5_limit(machine: Machine
     path.write_text(TILT)
     with pytest.raises(SolverError, match=r"axis A5 position 120\.\d+ deg beyond its limit 120"):
         _run(path, machine, joint_limit_gain=0.0)  # today's solver: the posture pull only
-    out = _run(path, machine, joint_limit_gain=50.0, joint_limit_zone=0.1)  # the README's setting
+    # the README's setting. The push at 50 1/s takes the whole of each axis' limits
+    # (nullspace_share 1.0): at the default 0.5 the rail is still gathering speed towards its
+    # 1.25 m/s share when the program ends, and the plain loop lags 14 um behind the path there
+    out = _run(path, machine, joint_limit_gain=50.0, joint_limit_zone=0.1, nullspace_share=1.0)
     a5 = out[:, 5]
     assert 110.0 < a5.max() < 116.0  # the wrist still tilts far back, but stays out of its last 5 deg
     for k, axis in enumerate(machine.axes):

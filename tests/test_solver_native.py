@@ -82,10 +82,10 @@ def test_generic_loop_of_8_joints_equals_the_visits_one_by_one(tol) -> None:
     S = _desired_rows(K, q0, 400, 0.004)
     winv = np.linspace(1.0, 2.0, 8)
     C = kern.pack_constants(np.full(6, 60.0), winv, np.eye(3), np.zeros(3), 0.0, 0.05, tol, 20,
-                            kern.FORM_ROTVEC, 1.0)
+                            kern.FORM_ROTVEC, 1.0, nullspace_acc=np.full(8, 0.5), nullspace_speed=np.full(8, 0.2))
     P = np.array([-1.0, 1.0, 0.0, 17.0, 2.0, *(2.0 * np.ones(8)), *q0])  # posture term, weight 2 1/s
     G = np.full(len(S), np.nan)
-    (qa, Oa, sa), (qb, Ob, sb) = _both_ways(K, q0, S, C, P, G, np.zeros(6))
+    (qa, Oa, sa), (qb, Ob, sb) = _both_ways(K, q0, S, C, P, G, np.zeros(kern.state_size(8, 0)))
     assert np.abs(Oa[:, 8:11]).max() < 1e-3  # it tracked the path (not a vacuous comparison)
     assert np.abs(Oa[:, :8] - q0).max() > 0.1 and np.all(Oa[:, 14] > 0)  # joints moved, mu stored
     assert qa.tobytes() == qb.tobytes() and Oa.tobytes() == Ob.tobytes() and sa.tobytes() == sb.tobytes()
@@ -101,7 +101,7 @@ def test_seven_axis_loop_equals_the_visits_one_by_one(form) -> None:
                             form, 1.0, delay=1)
     P = np.array([-1.0, 0.0])
     G = np.full(len(S), np.nan)
-    (qa, Oa, sa), (qb, Ob, sb) = _both_ways(K, q0, S, C, P, G, np.zeros(18))
+    (qa, Oa, sa), (qb, Ob, sb) = _both_ways(K, q0, S, C, P, G, np.zeros(kern.state_size(7, 1)))
     assert np.abs(Oa[:, 7:10]).max() < 1e-3  # it tracked the path
     assert np.abs(Oa[:, :7] - q0).max() > 0.1 and np.all(Oa[:, 13] > 0)  # joints moved, mu stored
     assert qa.tobytes() == qb.tobytes() and Oa.tobytes() == Ob.tobytes() and sa.tobytes() == sb.tobytes()
@@ -166,7 +166,7 @@ def test_wrappers_refuse_arrays_the_c_code_would_overrun() -> None:
     m = load_machine()
     K = compiled_fk(m).chain
     C = kern.pack_constants(np.ones(6), winv, np.eye(3), np.zeros(3), 0.0, 0.05, None, 10, kern.FORM_ROTVEC, 1.0)
-    q, S, st, P, G = m.q_home.copy(), np.zeros((11, 13)), np.zeros(6), np.array([-1.0, 0.0]), np.full(11, np.nan)
+    q, S, st, P, G = m.q_home.copy(), np.zeros((11, 13)), np.zeros(kern.state_size(7, 0)), np.array([-1.0, 0.0]), np.full(11, np.nan)
     with pytest.raises(ValueError):
         kern.clik_loop(K, q, S, C, np.zeros((10, 16)), st, P, G)  # O one column short
     with pytest.raises(ValueError):

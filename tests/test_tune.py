@@ -313,17 +313,24 @@ def test_inactive_axes_keep_the_machine_gains(result, machine_copy, tmp_path):
         assert tune_mod.GAIN_NAMES[j] in text.splitlines()[-1]
 
 
-def test_final_run_re_evaluates_a_reference_winner_with_the_kept_gains(machine_copy, monkeypatch):
-    """The paper row set to the top of the box on the line's one active axis (K t_IPO = 1.9, the
-    error falls like 1/K) and 1 1/s on the inactive ones wins the search: the inactive gains enter
-    the run (the loop is coupled through the Jacobian), and with 1 1/s it measures 2e-6 below the
-    box corner with the machine's 100 1/s there, the best any search vector can carry. The counted
-    final run measures the winner with the machine's inactive gains, and that measured run is the
-    result."""
+def test_final_run_re_evaluates_a_reference_winner_with_the_kept_gains(machine_copy, tmp_path, monkeypatch):
+    """A machine whose inactive gains are 10 1/s, and the paper row set to the top of the box on
+    the line's one active axis (K t_IPO = 1.9, the error falls like 1/K) and 300 1/s on the
+    inactive ones: that row wins the search, since the inactive gains enter the run (the loop is
+    coupled through the Jacobian) and with 300 1/s it measures 1.4e-8 below the box corner with the
+    machine's 10 1/s there, the best any search vector can carry. The counted final run measures
+    the winner with the machine's inactive gains, and that measured run is the result."""
     hi = 1.9 / 0.004
-    monkeypatch.setitem(tune_mod.PRESETS, "paper", (1.0, hi, 1.0, 1.0, 1.0, 1.0))
-    r = tune(LINE, machine_copy, budget=30, seed=2, **PLAIN)
-    m = load_machine(machine_copy)
+    text = machine_copy.read_text()
+    assert "gains = [100.0, 100.0, 100.0, 100.0, 100.0, 100.0]" in text
+    cell = tmp_path / "cell.toml"
+    cell.write_text(text.replace("gains = [100.0, 100.0, 100.0, 100.0, 100.0, 100.0]",
+                                 "gains = [10.0, 100.0, 10.0, 10.0, 10.0, 10.0]"))
+    shutil.copy(machine_copy.parent / "kr500-rail.urdf", tmp_path / "kr500-rail.urdf")
+    monkeypatch.setitem(tune_mod.PRESETS, "paper", (300.0, hi, 300.0, 300.0, 300.0, 300.0))
+    r = tune(LINE, cell, budget=30, seed=2, **PLAIN)
+    m = load_machine(cell)
+    assert list(np.flatnonzero(r.active)) == [1]
     off = ~r.active
     lead = min(r.evaluations[:-1], key=lambda e: e.criterion)
     assert lead is r.references["paper"]

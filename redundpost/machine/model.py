@@ -25,6 +25,8 @@ Any other table or key is refused (a typo would otherwise be silently ignored)::
     singularity_zone = 0.1           # > 0: manipulability sqrt(det(J W^-1 J^T)) below which that acts
                                      # (all three gains 0 = the paper's plain pseudoinverse;
                                      # redundpost/solver/objectives/ has the maths of each term)
+    nullspace_share = 0.5            # in (0, 1]: share of each axis' max_speed and max_acceleration the
+                                     # null-space motion may use (redundpost/solver/clik.py); the feed gets the rest
     max_error_mm = 1.0               # > 0, divergence guard on the pose error
     manipulability_threshold = 0.0   # >= 0, damped least squares below this (0 = never damp)
     damping_max = 0.05               # >= 0, damping lambda at zero manipulability
@@ -119,7 +121,7 @@ TABLE_KEYS: dict[str, tuple[str, ...]] = {
     "machine": ("name", "urdf", "flange_frame", "tool", "base", "tcp_frame", "program_frame", "orientation"),
     "ipo": ("clock_s",),
     "clik": ("gains", "orientation_error", "nullspace_gain", "joint_limit_gain", "joint_limit_zone",
-             "singularity_gain", "singularity_zone", "max_error_mm", "manipulability_threshold",
+             "singularity_gain", "singularity_zone", "nullspace_share", "max_error_mm", "manipulability_threshold",
              "damping_max"),
     "path": ("acceleration_mm_s2", "rapid_speed_mm_s", "orientation_speed_deg_s",
              "orientation_acceleration_deg_s2", "corner_angle_deg", "jerk_mm_s3", "s_curve"),
@@ -236,6 +238,7 @@ class Machine:
     joint_limit_zone: float = 0.1  # fraction of each axis' range
     singularity_gain: float = 0.0  # rad^2/s, singularity objective
     singularity_zone: float = 0.1  # manipulability below which it acts
+    nullspace_share: float = 0.5  # share of each axis' speed and acceleration limits the null space may use
     status: StatusThresholds = field(default_factory=StatusThresholds)  # [status] table
     path_jerk: float = 20.0  # m/s^3, the S-curve's path jerk ([path] jerk_mm_s3; its default is the loader's)
     s_curve: bool = False  # the time law is jerk-limited (redundpost.path.scurve)
@@ -597,6 +600,10 @@ def _build(path: Path, cfg: dict[str, Any]) -> Machine:
     if not jl_zone <= 0.5:
         raise MachineError(f"[clik] joint_limit_zone: must be in (0, 0.5] (a fraction of the axis range), "
                            f"got {jl_zone!r}", str(path))
+    share = clik.positive("nullspace_share", 0.5)
+    if not share <= 1.0:
+        raise MachineError(f"[clik] nullspace_share: must be in (0, 1] (a share of each axis' limits), "
+                           f"got {share!r}", str(path))
     return Machine(
         name=mach.get("name", str, path.stem),
         toml_path=path,
@@ -629,6 +636,7 @@ def _build(path: Path, cfg: dict[str, Any]) -> Machine:
         joint_limit_zone=jl_zone,
         singularity_gain=clik.non_negative("singularity_gain", 0.0),
         singularity_zone=clik.positive("singularity_zone", 0.1),
+        nullspace_share=share,
         status=_status(_Table(cfg.get("status", {}), "status", path, TABLE_KEYS["status"]), path),
         path_jerk=path_t.positive("jerk_mm_s3", 20000.0) / 1000.0,
         s_curve=path_t.get("s_curve", bool, False),

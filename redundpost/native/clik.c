@@ -293,13 +293,14 @@ RP_INLINE int cholesky(const double *A, double *restrict L, int64_t m)
     return 1;
 }
 
-/* dq = W^-1 J^T (J W^-1 J^T + lambda^2 I)^-1 v on the first m task rows; returns the manipulability,
- * *damped whether damping was used. */
-RP_INLINE double min_norm_step(const double *Jt, int64_t nq, const double *v, const double *winv,
-                                   double threshold, double damping_max, double *restrict dq, int64_t m,
-                                   int *damped)
+/* The factor L of J W^-1 J^T (+ lambda^2 I where the manipulability is below threshold) on the first
+ * m task rows; returns the manipulability, *damped whether damping was used, *ok 0 where even the
+ * damped matrix has no factor. dq (nq) is scratch. */
+RP_INLINE double normal_factor(const double *Jt, int64_t nq, const double *winv, double threshold,
+                               double damping_max, int64_t m, double *restrict L, double *restrict dq,
+                               int *damped, int *ok)
 {
-    double A[36], L[36], y[6];
+    double A[36];
     for (int64_t i = 0; i < m; i++) {
         const double *Ji = Jt + i * nq;
         double *JW = dq; /* scratch: row i of J W^-1 (the same products (J_ic w_c) J_jc as before) */
@@ -313,16 +314,16 @@ RP_INLINE double min_norm_step(const double *Jt, int64_t nq, const double *v, co
             A[6 * j + i] = s;
         }
     }
-    int ok = cholesky(A, L, m);
+    *ok = cholesky(A, L, m);
     double mu = 1.0;
-    if (ok) {
+    if (*ok) {
         for (int64_t i = 0; i < m; i++)
             mu *= L[6 * i + i];
     } else {
         mu = 0.0;
     }
     *damped = 0;
-    if (mu < threshold || !ok) {
+    if (mu < threshold || !*ok) {
         double lam;
         if (threshold > 0.0) {
             double r = mu / threshold;
@@ -333,11 +334,20 @@ RP_INLINE double min_norm_step(const double *Jt, int64_t nq, const double *v, co
         for (int64_t i = 0; i < m; i++)
             A[6 * i + i] += lam * lam;
         *damped = 1;
-        if (!cholesky(A, L, m)) {
-            for (int64_t c = 0; c < nq; c++)
-                dq[c] = NAN;
-            return mu;
-        }
+        *ok = cholesky(A, L, m);
+    }
+    return mu;
+}
+
+/* dq = W^-1 J^T (L L^T)^-1 v with normal_factor's L (NaN where it had none). */
+RP_INLINE void normal_solve(const double *L, int ok, const double *Jt, int64_t nq, const double *v,
+                            const double *winv, int64_t m, double *restrict dq)
+{
+    double y[6];
+    if (!ok) {
+        for (int64_t c = 0; c < nq; c++)
+            dq[c] = NAN;
+        return;
     }
     for (int64_t i = 0; i < m; i++) { /* forward: L y' = v */
         double s = v[i];
@@ -357,7 +367,56 @@ RP_INLINE double min_norm_step(const double *Jt, int64_t nq, const double *v, co
             s += Jt[i * nq + c] * y[i];
         dq[c] = winv[c] * s;
     }
+}
+
+/* dq = W^-1 J^T (J W^-1 J^T + lambda^2 I)^-1 v on the first m task rows; returns the manipulability,
+ * *damped whether damping was used. */
+RP_INLINE double min_norm_step(const double *Jt, int64_t nq, const double *v, const double *winv,
+                                   double threshold, double damping_max, double *restrict dq, int64_t m,
+                                   int *damped)
+{
+    double L[36];
+    int ok;
+    double mu = normal_factor(Jt, nq, winv, threshold, damping_max, m, L, dq, damped, &ok);
+    normal_solve(L, ok, Jt, nq, v, winv, m, dq);
     return mu;
+}
+
+/* The null-space motion within its share of every axis' speed and acceleration (clik.py's docstring):
+ * z (the objectives' sum for a step of h s) becomes its null-space part N = z - J# J z (J# through
+ * normal_factor's L), N scaled so no axis moves faster than vmax_c (m/s or rad/s), then moved from
+ * the last step's null-space rate (h rate) towards N by the largest fraction s <= 1 that changes no
+ * axis' rate by more than amax_c h. The result is the new rate (times h) and the z the step projects. */
+RP_INLINE void nullspace_within_limits(double h, const double *Jt, int64_t nq, int64_t m, const double *winv,
+                                       const double *L, int ok, const double *amax, const double *vmax,
+                                       double *restrict rate, double *restrict z, double *restrict dq)
+{
+    double w[6];
+    for (int64_t j = 0; j < m; j++) {
+        double s = 0.0;
+        for (int64_t c = 0; c < nq; c++)
+            s += Jt[j * nq + c] * z[c];
+        w[j] = s;
+    }
+    normal_solve(L, ok, Jt, nq, w, winv, m, dq);
+    double fv = 1.0;
+    for (int64_t c = 0; c < nq; c++) {
+        z[c] -= dq[c];
+        double lim = vmax[c] * h, a = fabs(z[c]);
+        if (a > lim)
+            fv = py_min(fv, lim / a);
+    }
+    double fa = 1.0;
+    for (int64_t c = 0; c < nq; c++) {
+        double d = fabs(fv * z[c] - h * rate[c]), lim = amax[c] * h * h;
+        if (d > lim)
+            fa = py_min(fa, lim / d);
+    }
+    for (int64_t c = 0; c < nq; c++) {
+        double prev = h * rate[c];
+        z[c] = prev + fa * (fv * z[c] - prev);
+        rate[c] = z[c] / h;
+    }
 }
 
 /* One visit of the loop (kernels.clik_iteration's docstring); J, H the world-aligned Jacobian and
@@ -375,6 +434,8 @@ RP_INLINE int64_t clik_visit(int64_t k, const double *J, const double *H, double
     double max_err = C[23];
     const double *winv = C + 25;
     int64_t delay = (int64_t)C[25 + nq];
+    const double *amax = C + 26 + nq, *vmax = C + 26 + 2 * nq; /* the null space's share of the limits */
+    double *rate = st + (delay > 0 ? 6 * (delay + 2) : 6); /* the last step's null-space rate */
     int damped;
     task_jacobian(J, nq, H, C, form, Jt, p, R);
     int64_t m = form == FORM_AXIS ? 5 : 6;
@@ -422,7 +483,12 @@ RP_INLINE int64_t clik_visit(int64_t k, const double *J, const double *H, double
     double mu;
     if (h > 0.0) {
         pose_difference(Sn, Sn + 3, Sk, Sk + 3, form, v);
+        double L[36];
+        int ok;
+        mu = normal_factor(Jt, nq, winv, thr, damp, m, L, dq, &damped, &ok); /* one factor for both solves */
         rp_obj_nullspace_step(h, q, nq, J, P, G[k + 1], z);
+        if (P[0] < 0.0 && P[1] > 0.0) /* terms, no held joint */
+            nullspace_within_limits(h, Jt, nq, m, winv, L, ok, amax, vmax, rate, z, dq);
         for (int j = 0; j < 6; j++)
             v[j] += h * C[j] * e[j];
         if (form == FORM_AXIS)
@@ -433,7 +499,7 @@ RP_INLINE int64_t clik_visit(int64_t k, const double *J, const double *H, double
                 s -= Jt[j * nq + c] * z[c];
             v[j] = s;
         }
-        mu = min_norm_step(Jt, nq, v, winv, thr, damp, dq, m, &damped);
+        normal_solve(L, ok, Jt, nq, v, winv, m, dq);
         for (int64_t c = 0; c < nq; c++)
             q[c] += z[c] + dq[c];
         O[no * k + nq + 7] = damped ? 1.0 : 0.0;

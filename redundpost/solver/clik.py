@@ -18,6 +18,17 @@ the preferred posture (g = M (q_pref - q), weight ``nullspace_gain``), joint-lim
 depth inside a zone near each limit) and singularity avoidance (the gradient of ln
 manipulability below a threshold). With all weights 0 the step is the plain pseudoinverse.
 
+The null-space motion within the axes' limits: the terms' sum z pulls at once (at rest after a
+joint move, a posture 5 deg from the preferred one asks A1 for 10 deg/s in one IPO cycle: 39
+times the rail's acceleration on samples/kukacnc-cell.nc), and no feed slows it, so each step
+takes z's null-space part N = z - J# J z, scales it so no axis moves faster than its share of
+``max_speed``, and moves it from the last step's null-space rate by the largest fraction that
+changes no axis' rate by more than its share of ``max_acceleration`` times dt (the share:
+``[clik] nullspace_share``, default 1; the rate starts at 0 at rest and after a joint move; its
+state is carried from chunk to chunk). The tool path is untouched (J# J removes what would move
+the tool); only how fast the redundancy is used changes. Not with a held joint (rail strategies
+other than auto: no null space left).
+
 Orientation error and Jacobian, two forms (``orientation_error``), both in program-frame axes:
 
 - ``rotvec`` (default): geometric Jacobian, e_rot = log3(R_des R_act^T), dx_rot =
@@ -139,17 +150,22 @@ class ClikSolver:
         held = -1 if self.rail is None else self.rail.j
         if held >= 0:  # the rail's position is prescribed: weight 0 in the pseudoinverse
             self.winv[held] = 0.0
+        n_acc, n_speed = np.full(self.model.nq, np.inf), np.full(self.model.nq, np.inf)
+        for axis in machine.axes:  # the null-space motion's share of each axis' limits
+            n_acc[axis.q_index] = settings.nullspace_share * axis.max_acc
+            n_speed[axis.q_index] = settings.nullspace_share * axis.max_speed
         self.C = kern.pack_constants(
             settings.gains, self.winv, pTw.rotation, pTw.translation, settings.manipulability_threshold,
             settings.damping_max, settings.tol_m, settings.max_corrector_iters,
-            FORMS[settings.orientation_error], settings.max_error_m, settings.feedback_delay)
+            FORMS[settings.orientation_error], settings.max_error_m, settings.feedback_delay, n_acc, n_speed)
         self.P = objectives.pack(settings.objectives(), machine, held)
         self.q: np.ndarray | None = None
         self.rows = 5 if settings.orientation_error == "axis" else 6  # task dimension
         self.form = FORMS[settings.orientation_error]  # the task form _task uses (start: see start())
         self.delay = settings.feedback_delay
-        # error at the last stored sample, then the delay's history (see kernels' module docstring)
-        self.st = np.zeros(6 * (self.delay + 2) if self.delay else 6)
+        # error at the last stored sample, the delay's history, the null-space rate (kernels' module docstring)
+        self.st = np.zeros(kern.state_size(self.model.nq, self.delay))
+        self._rate = slice(len(self.st) - self.model.nq, len(self.st))  # where st holds the rate
         self.prev_row = np.zeros(13)  # desired row of the last sample (p, R, dt)
         self.q_last: np.ndarray | None = None
         self._open: dict[tuple[int, int], Violation] = {}  # (joint, limit): a violation the last chunk ended in
@@ -294,16 +310,19 @@ class ClikSolver:
             self.st[6:12] = e
 
     def _set_state(self, e: np.ndarray) -> None:
-        """A fresh loop state: error e, and (feedback delay) every earlier error taken as e too."""
-        self.st = np.tile(e, self.delay + 2) if self.delay else e.copy()
+        """A fresh loop state at rest: error e, (feedback delay) every earlier error taken as e too,
+        and no null-space motion."""
+        errors = np.tile(e, self.delay + 2) if self.delay else e
+        self.st = np.concatenate([errors, np.zeros(self.model.nq)])
 
     def _push_errors(self, E: np.ndarray) -> None:
         """Errors of samples just taken (rows, oldest first) become the state: the newest in st[:6],
         and, with a feedback delay D, the newest D + 1 in the history rows (newest first)."""
         self.st[:6] = E[-1]
         if self.delay:
-            older = self.st[6:].reshape(self.delay + 1, 6)[::-1]
-            self.st[6:] = np.concatenate([older, E])[::-1][: self.delay + 1].ravel()
+            history = slice(6, 6 * (self.delay + 2))
+            older = self.st[history].reshape(self.delay + 1, 6)[::-1]
+            self.st[history] = np.concatenate([older, E])[::-1][: self.delay + 1].ravel()
 
     # --- the loop ----------------------------------------------------------------------------
     def run(self, chunk: SampleChunk) -> SolutionChunk:
@@ -400,6 +419,7 @@ class ClikSolver:
                 O[k, nq + 9] = np.linalg.norm(pin.log3(S[k + 1, 3:12].reshape(3, 3) @
                                                        (self._R_pw @ R).T))
             self._push_errors(O[a:b, nq:nq + 6])
+            self.st[self._rate] = 0.0  # a joint move ends at rest: the null space starts from there
 
     def _with_solved_spin(self, R_des: np.ndarray, q: np.ndarray) -> np.ndarray:
         """The free-spin run's desired orientations with the spin the loop chose: the actual TCP

@@ -25,9 +25,11 @@ row is free. Its orientation error is the rotation taking the actual axis onto t
 ``w = angle(a, d) (a x d) / |a x d|`` (program axes, no component about ``a`` by construction);
 the feed-forward term is the rotation of the desired axis from one sample to the next. The gains
 K_phi, K_theta, K_psi act on w's program-axis components, as in the rotvec form.
-- state ``st``: ``e(6)`` the error at the last stored sample, then, with a feedback delay of D
-  cycles, ``D + 1`` more rows of 6: the errors of the samples 1, 2, ..., D + 1 places before the
-  chunk's first sample (row m at ``st[6 + 6 m]``; the caller refreshes them after each chunk).
+- state ``st`` (:func:`state_size`): ``e(6)`` the error at the last stored sample, then, with a
+  feedback delay of D cycles, ``D + 1`` more rows of 6: the errors of the samples 1, 2, ..., D + 1
+  places before the chunk's first sample (row m at ``st[6 + 6 m]``; the caller refreshes them
+  after each chunk); then ``rate(nq)``, the null-space joint rate of the last step (m/s, rad/s; 0 at
+  rest), from which the next step's may differ by its share of the axis' acceleration.
 - null-space terms ``P``: :func:`redundpost.solver.objectives.pack`; held-joint targets ``G[r]``
   (m or rad, NaN: none), rows as in ``S``.
 """
@@ -46,21 +48,34 @@ FORM_ROTVEC = 0
 FORM_RPY = 1
 FORM_AXIS = 2  # free spin: the 5-D task of position + tool axis (the TCP z axis)
 _NC_FIXED = 6 + 9 + 3 + 7  # K, Rpw, tpw, [thr, damping_max, tol, max_it, form, max_err, nq]
-# then winv(nq) delay(1)
+# then winv(nq) delay(1) nullspace_acc(nq) nullspace_speed(nq)
 
 
 def pack_constants(gains: np.ndarray, winv: np.ndarray, R_pw: np.ndarray, t_pw: np.ndarray,
                    threshold: float, damping_max: float, tol: float | None, max_iter: int, form: int,
-                   max_error: float, delay: int = 0) -> np.ndarray:
+                   max_error: float, delay: int = 0, nullspace_acc: np.ndarray | None = None,
+                   nullspace_speed: np.ndarray | None = None) -> np.ndarray:
     """Constants of a run as one vector: K(6) Rpw(9) tpw(3) thr damp tol max_it form max_err nq
-    then winv(nq) delay. ``tol`` < 0 means no corrector. ``delay`` (cycles, an int >= 0) is the
-    feedback delay D of :func:`clik_iteration` (0: the plain eq. 9). The null-space terms have
+    then winv(nq) delay nullspace_acc(nq) nullspace_speed(nq). ``tol`` < 0 means no corrector.
+    ``delay`` (cycles, an int >= 0) is the feedback delay D of :func:`clik_iteration` (0: the plain
+    eq. 9). ``nullspace_acc``, ``nullspace_speed``: per joint the acceleration (m/s^2, rad/s^2) and
+    speed (m/s, rad/s) the null-space motion may use (None: unbounded). The null-space terms have
     their own vector (:func:`redundpost.solver.objectives.pack`)."""
     nq = len(winv)
     head = np.concatenate([gains, R_pw.reshape(9), t_pw,
                            [threshold, damping_max, -1.0 if tol is None else tol, float(max_iter),
                             float(form), max_error, float(nq)]])
-    return np.concatenate([head, winv, [float(delay)]])
+    unbounded = np.full(nq, np.inf)
+    acc = unbounded if nullspace_acc is None else np.asarray(nullspace_acc, dtype=float)
+    speed = unbounded if nullspace_speed is None else np.asarray(nullspace_speed, dtype=float)
+    _need(acc.shape == (nq,) and speed.shape == (nq,) and bool(np.all(acc > 0)) and bool(np.all(speed > 0)),
+          "pack_constants: nullspace_acc and nullspace_speed: nq values > 0")
+    return np.concatenate([head, winv, [float(delay)], acc, speed])
+
+
+def state_size(nq: int, delay: int) -> int:
+    """Length of the loop state ``st`` (module docstring) for nq joints and a feedback delay (cycles)."""
+    return (6 * (delay + 2) if delay else 6) + nq
 
 
 def _f64(a) -> np.ndarray:
@@ -192,8 +207,8 @@ def _check_loop(q: np.ndarray, S: np.ndarray, C: np.ndarray, O: np.ndarray, st: 
     nq, n = q.shape[0], O.shape[0]
     delay = int(C[_NC_FIXED + nq]) if C.size > _NC_FIXED + nq else -1
     _need(q.ndim == 1 and S.shape == (n + 1, 13) and O.shape == (n, nq + 10) and G.size >= n + 1
-          and C.size == _NC_FIXED + nq + 1 and int(C[24]) == nq and delay >= 0
-          and st.size >= (6 * (delay + 2) if delay else 6) and P.size >= 2,
+          and C.size == _NC_FIXED + 3 * nq + 1 and int(C[24]) == nq and delay >= 0
+          and st.size >= state_size(nq, delay) and P.size >= 2,
           "loop arrays: q (nq), S (n + 1, 13), O (n, nq + 10), G n + 1, C of pack_constants, st, P")
     return nq, n
 

@@ -106,6 +106,8 @@ class ClikSettings:
     joint_limit_zone: float = 0.1  # fraction of each axis' range
     singularity_gain: float = 0.0  # rad^2/s (objectives.singularity)
     singularity_zone: float = 0.1  # manipulability below which it acts
+    nullspace_share: float = 0.5  # in (0, 1]: share of each axis' max_speed and max_acceleration the
+    # null-space motion may use (redundpost.solver.clik); the feed limiter fits the feed into the rest
     rail: RailStrategy = RailStrategy()  # who places the rail (redundpost.solver.rail)
     stop_on_speed: bool = True  # False: speed violations are reported, never stop the run (the
     # feed limiter's measuring runs, redundpost.feedlimit)
@@ -132,6 +134,9 @@ class ClikSettings:
                 raise UsageError(f"{key} must be a finite number >= 0, got {value:g}")
         if self.spin_start is not None and not math.isfinite(self.spin_start):
             raise UsageError(f"--spin-start must be a finite angle in deg, got {math.degrees(self.spin_start):g}")
+        if not (math.isfinite(self.nullspace_share) and 0 < self.nullspace_share <= 1):
+            raise UsageError(f"nullspace_share must be in (0, 1] (a share of each axis' speed and acceleration), "
+                             f"got {self.nullspace_share:g}")
         if not (0 < self.joint_limit_zone <= 0.5 and self.singularity_zone > 0):
             raise UsageError(f"joint_limit_zone must be in (0, 0.5] and singularity_zone > 0, got "
                              f"{self.joint_limit_zone:g} and {self.singularity_zone:g}")
@@ -151,7 +156,8 @@ class ClikSettings:
                                     manipulability_threshold=m.manipulability_threshold,
                                     damping_max=m.damping_max, ipo_s=m.ipo_s,
                                     joint_limit_gain=m.joint_limit_gain, joint_limit_zone=m.joint_limit_zone,
-                                    singularity_gain=m.singularity_gain, singularity_zone=m.singularity_zone)
+                                    singularity_gain=m.singularity_gain, singularity_zone=m.singularity_zone,
+                                    nullspace_share=m.nullspace_share)
         if gains is not None:
             base["gains"] = parse_gains(gains) if isinstance(gains, str) else np.asarray(gains, dtype=float)
         if exact_tol_mm is not None:
