@@ -24,7 +24,7 @@ times the rail's acceleration on samples/kukacnc-cell.nc), and no feed slows it,
 takes z's null-space part N = z - J# J z, scales it so no axis moves faster than its share of
 ``max_speed``, and moves it from the last step's null-space rate by the largest fraction that
 changes no axis' rate by more than its share of ``max_acceleration`` times dt (the share:
-``[clik] nullspace_share``, default 1; the rate starts at 0 at rest and after a joint move; its
+``[clik] nullspace_share``, default 0.5; the rate starts at 0 at rest and after a joint move; its
 state is carried from chunk to chunk). The tool path is untouched (J# J removes what would move
 the tool); only how fast the redundancy is used changes. Not with a held joint (rail strategies
 other than auto: no null space left).
