@@ -98,10 +98,12 @@ def test_seven_axis_loop_equals_the_visits_one_by_one(form) -> None:
     q0 = m.q_home.copy()
     S = _desired_rows(K, q0, 300, 0.004)
     C = kern.pack_constants(np.full(6, 100.0), 1.0 / m.weights, np.eye(3), np.zeros(3), 0.01, 0.05, None, 10,
-                            form, 1.0, delay=1)
-    P = np.array([-1.0, 0.0])
+                            form, 1.0, delay=1, nullspace_acc=np.full(7, 0.5), nullspace_speed=np.full(7, 0.2))
+    # the posture term (5 1/s towards q0 + 0.2), its null-space rate limited: every form's limiter runs
+    P = np.array([-1.0, 1.0, 0.0, 15.0, 5.0, *(5.0 * np.ones(7)), *(q0 + 0.2)])
     G = np.full(len(S), np.nan)
     (qa, Oa, sa), (qb, Ob, sb) = _both_ways(K, q0, S, C, P, G, np.zeros(kern.state_size(7, 1)))
+    assert np.abs(sa[-7:]).max() > 0.0  # the null space moved (its rate is the state's last 7 values)
     assert np.abs(Oa[:, 7:10]).max() < 1e-3  # it tracked the path
     assert np.abs(Oa[:, :7] - q0).max() > 0.1 and np.all(Oa[:, 13] > 0)  # joints moved, mu stored
     assert qa.tobytes() == qb.tobytes() and Oa.tobytes() == Ob.tobytes() and sa.tobytes() == sb.tobytes()
