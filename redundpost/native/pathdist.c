@@ -10,6 +10,7 @@
  * Segment rows G (n, RP_SEG_W), the columns below (tracker.py _Segs.pack writes them).
  */
 #include "rp.h"
+#include "gallop.h"
 
 #define RP_SEG_W 54
 enum {
@@ -217,36 +218,12 @@ RP_EXPORT void rp_path_locate(const double *G, int64_t n, const double *p, const
     }
 }
 
+RP_GALLOP_SEARCH(lower, int64_t) /* the first k with lines[k] >= x (right: > x) */
+
 /* The candidate rows of each pose (redundpost/path/tracker.py _nearest): over the n >= 1 segment
  * lines (non-decreasing), first = searchsorted(lines, lo, left), last = max(searchsorted(lines,
  * hi, right), first + 1), first = min(first, n - 1), last = min(last, n) (numpy's searchsorted:
  * the first index whose line is >= lo, resp. > hi). Returns the smallest first. */
-static int64_t lower(const int64_t *lines, int64_t n, int64_t x, int right, int64_t *hint, int64_t *hint_x)
-{
-    /* the first k with lines[k] >= x (right: > x); galloping forward from *hint, the answer for
-     * the key *hint_x <= x (keys that mostly increase cost O(1) each) */
-    int64_t a = x >= *hint_x ? *hint : 0, b = a, step = 1;
-#define PRED(v) (right ? (v) <= x : (v) < x)
-    while (b < n && PRED(lines[b])) {
-        a = b + 1;
-        b = a + step;
-        step <<= 1;
-    }
-    if (b > n)
-        b = n;
-    while (a < b) {
-        int64_t mid = a + (b - a) / 2;
-        if (PRED(lines[mid]))
-            a = mid + 1;
-        else
-            b = mid;
-    }
-#undef PRED
-    *hint = a;
-    *hint_x = x;
-    return a;
-}
-
 RP_EXPORT int64_t rp_line_windows(const int64_t *lines, int64_t n, const int64_t *lo, const int64_t *hi, int64_t m,
                                   int64_t *first, int64_t *last)
 {

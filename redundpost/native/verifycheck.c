@@ -5,6 +5,7 @@
 #include "rp.h"
 #include "rotations.h"
 #include "npsem.h"
+#include "gallop.h"
 
 /* The angle of Ra^T Rb (rotation, or tool axis) within tol: the atan2 of the comment above, by
  * rotations.h rp_atan2_within (band from rp_tan_band(tol)). */
@@ -154,30 +155,13 @@ RP_EXPORT void rp_cover(const double *p, const double *R, int64_t n, const int64
 /* numpy's searchsorted on the sorted t (nt): the number of t < x (right: t <= x; NaN x: nt, numpy
  * sorts NaN last). *hint: a count already known for a key *hint_x <= x (0 / -inf: none): the
  * search gallops forward from it, so keys that mostly increase cost O(1) each. */
+RP_GALLOP_SEARCH(gallop_f64, double)
+
 static int64_t sorted_index(const double *t, int64_t nt, double x, int right, int64_t *hint, double *hint_x)
 {
     if (isnan(x))
         return nt;
-    int64_t lo = x >= *hint_x ? *hint : 0, b = lo, step = 1;
-#define PRED(v) (right ? (v) <= x : (v) < x)
-    while (b < nt && PRED(t[b])) { /* PRED holds below lo, fails at b (or b == nt) */
-        lo = b + 1;
-        b = lo + step;
-        step <<= 1;
-    }
-    if (b > nt)
-        b = nt;
-    while (lo < b) {
-        int64_t mid = lo + (b - lo) / 2;
-        if (PRED(t[mid]))
-            lo = mid + 1;
-        else
-            b = mid;
-    }
-#undef PRED
-    *hint = lo;
-    *hint_x = x;
-    return lo;
+    return gallop_f64(t, nt, x, right, hint, hint_x);
 }
 
 /* The plan samples each block is compared with (redundpost/quality/motion.py PlanTiming.feed): for
