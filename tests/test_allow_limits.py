@@ -23,6 +23,7 @@ from click.testing import CliRunner
 
 from redundpost.cli import main
 from redundpost.machine.model import load_machine
+from variants import builtin_variant
 from written import written_blocks
 
 TILT = "N10 G90 G21 G94\nN20 G0 X0 Y0 Z0 A90 B0 C180\nN30 G1 B-76 C215 F3000\nN40 M30\n"
@@ -210,15 +211,10 @@ def test_verify_reports_the_acceleration_excess_of_an_allow_limits_program_as_it
     a note beside the verdict without --accelerations and one of its failures with it, at the
     block and in the number of blocks the written program's own finite differences give."""
     m = load_machine()
-    machines = Path(__file__).resolve().parents[1] / "redundpost" / "machine" / "builtin"
-    text = (machines / "kr500-rail.toml").read_text()
-    text = text.replace('urdf = "kr500-rail.urdf"', f'urdf = "{(machines / "kr500-rail.urdf").as_posix()}"')
-    assert "max = 8500.0" in text and "\nnullspace_share = 0.5 " in text
     # the null space given the whole of each axis' limits (the default 0.5 leaves the feed room and
     # then no acceleration is above a limit: tests/test_nullspace_limits.py)
-    text = text.replace("\nnullspace_share = 0.5 ", "\nnullspace_share = 1.0 ", 1)
-    spec = tmp_path / "short-rail.toml"
-    spec.write_text(text.replace("max = 8500.0", "max = 1100.0", 1))
+    spec = builtin_variant(tmp_path, {"\nnullspace_share = 0.5 ": "\nnullspace_share = 1.0 ",
+                                      "max = 8500.0": "max = 1100.0"}, "short-rail.toml")
     src = Path(__file__).resolve().parents[1] / "samples" / "kukacnc-cell.nc"
     out, rep = tmp_path / "cell.joint.nc", tmp_path / "cell.json"
     res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--report", str(rep), "--machine", str(spec),
@@ -267,14 +263,9 @@ def test_violations_are_in_the_controllers_values_with_an_axis_sign_and_offset(t
     controller reads, as the written program has them (verify's range check's convention): limit
     2200 - 1100 = 1100 mm, now the lower end (beyond: below it), the peak the least written E1 of
     each run, read from the written file here."""
-    machines = Path(__file__).resolve().parents[1] / "redundpost" / "machine" / "builtin"
-    text = (machines / "kr500-rail.toml").read_text()
-    text = text.replace('urdf = "kr500-rail.urdf"', f'urdf = "{(machines / "kr500-rail.urdf").as_posix()}"')
-    block = 'name = "E1"\njoint = "rail_e1"\nsign = 1\noffset = 0.0'
-    assert block in text and "max = 8500.0" in text
-    text = text.replace(block, 'name = "E1"\njoint = "rail_e1"\nsign = -1\noffset = 2200.0')
-    spec = tmp_path / "signed-rail.toml"
-    spec.write_text(text.replace("max = 8500.0", "max = 1100.0", 1))
+    spec = builtin_variant(tmp_path, {'name = "E1"\njoint = "rail_e1"\nsign = 1\noffset = 0.0':
+                                      'name = "E1"\njoint = "rail_e1"\nsign = -1\noffset = 2200.0',
+                                      "max = 8500.0": "max = 1100.0"}, "signed-rail.toml")
     src = Path(__file__).resolve().parents[1] / "samples" / "kukacnc-cell.nc"
     out, rep = tmp_path / "cell.joint.nc", tmp_path / "cell.json"
     res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--report", str(rep), "--machine", str(spec),

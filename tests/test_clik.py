@@ -25,8 +25,8 @@ from redundpost.machine.model import Machine, load_machine
 from redundpost.pipeline import sample_file, solve
 from redundpost.rotations import abc_to_matrix
 from redundpost.path.sampler import SampleChunk
+from variants import builtin_variant
 
-MACHINES = Path(__file__).resolve().parents[1] / "redundpost" / "machine" / "builtin"
 IPO = 0.004
 LINE6 = """N10 G90 G21 G94
 N20 G0 X0 Y0 Z0 A90 B0 C180
@@ -64,14 +64,7 @@ def program(tmp_path: Path, text: str, m: Machine, name: str = "p.nc") -> list[S
 
 def machine_variant(tmp_path: Path, edit: dict[str, str]) -> Machine:
     """A copy of the built-in TOML with text replacements (first occurrence; the rail is axis 1)."""
-    text = (MACHINES / "kr500-rail.toml").read_text()
-    text = text.replace('urdf = "kr500-rail.urdf"', f'urdf = "{(MACHINES / "kr500-rail.urdf").as_posix()}"')
-    for old, new in edit.items():
-        assert old in text
-        text = text.replace(old, new, 1)
-    path = tmp_path / "variant.toml"
-    path.write_text(text)
-    return load_machine(path)
+    return load_machine(builtin_variant(tmp_path, edit))
 
 
 def true_pose_errors(m: Machine, q: np.ndarray, chunks: list[SampleChunk]) -> tuple[np.ndarray, np.ndarray]:

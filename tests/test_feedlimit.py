@@ -20,20 +20,15 @@ from click.testing import CliRunner
 from redundpost.cli import main
 from redundpost.machine.model import load_machine
 from written import written_motion
+from variants import builtin_variant
 
-MACHINES = Path(__file__).resolve().parents[1] / "redundpost" / "machine" / "builtin"
 FAST = "N10 G90 G21 G94\nN20 G0 X-900 Y0 Z0 A90 B0 C180\nN30 G1 X7000 F180000\nN40 G1 X7100 F6000\nN50 M30\n"
 # 7.9 m: long enough to reach 3 m/s at 2 m/s^2 (2 x 2.25 m of ramps)
 TURN = "N10 G90 G21 G94\nN20 G0 X0 Y0 Z0 A90 B0 C180\nN30 G1 X100 A180 F6000\nN40 M30\n"
 
 
 def variant(tmp_path: Path, old: str, new: str) -> Path:
-    text = (MACHINES / "kr500-rail.toml").read_text()
-    text = text.replace('urdf = "kr500-rail.urdf"', f'urdf = "{(MACHINES / "kr500-rail.urdf").as_posix()}"')
-    assert old in text
-    path = tmp_path / "variant.toml"
-    path.write_text(text.replace(old, new, 1))
-    return path
+    return builtin_variant(tmp_path, {old: new})
 
 
 def convert(tmp_path: Path, text: str, *args: str) -> tuple[dict, Path, Path, str]:

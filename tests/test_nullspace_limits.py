@@ -31,6 +31,7 @@ from redundpost.solver.objectives import Posture
 from redundpost.solver.settings import ClikSettings
 
 from test_allow_limits import finite_differences
+from variants import builtin_variant
 from written import written_blocks
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -95,12 +96,7 @@ def test_the_share_is_checked_where_it_is_read(tmp_path: Path) -> None:
     for bad in (0.0, 1.5, math.nan):
         with pytest.raises(UsageError, match="nullspace_share must be in"):
             ClikSettings.from_machine(m, nullspace_share=bad)
-    machines = ROOT / "redundpost" / "machine" / "builtin"
-    text = (machines / "kr500-rail.toml").read_text()
-    text = text.replace('urdf = "kr500-rail.urdf"', f'urdf = "{(machines / "kr500-rail.urdf").as_posix()}"')
-    spec = tmp_path / "m.toml"
-    assert "\nnullspace_share = 0.5 " in text
-    spec.write_text(text.replace("\nnullspace_share = 0.5 ", "\nnullspace_share = 2.0 ", 1))
+    spec = builtin_variant(tmp_path, {"\nnullspace_share = 0.5 ": "\nnullspace_share = 2.0 "})
     with pytest.raises(MachineError, match=r"nullspace_share: must be in \(0, 1\]"):
         load_machine(str(spec))
     assert objectives.pack((Posture(0.0),), m)[1] == 0.0  # no terms: the step has no null space to limit
