@@ -198,6 +198,17 @@ def test_verify_checks_an_allow_limits_program_against_the_plan_convert_made(tmp
         assert np.all(s <= s_allow) and np.all(a <= a_allow)
 
 
+def convert_cell_allowing_limits(tmp_path: Path, spec: Path):
+    """samples/kukacnc-cell.nc converted with --allow-limits on the machine ``spec``, a rail cut
+    short: (source, joint program, report, CLI result), the run's limit violations reported (exit 1)."""
+    src = Path(__file__).resolve().parents[1] / "samples" / "kukacnc-cell.nc"
+    out, rep = tmp_path / "cell.joint.nc", tmp_path / "cell.json"
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--report", str(rep), "--machine", str(spec),
+                                    "--allow-limits"])
+    assert res.exit_code == 1 and "limit violation" in res.output, res.output
+    return src, out, rep, res
+
+
 def test_verify_reports_the_acceleration_excess_of_an_allow_limits_program_as_its_finding(tmp_path: Path) -> None:
     """samples/kukacnc-cell.nc on a rail cut to 1100 mm and nullspace_share 1.0 (a variant; the run takes the rail to
     1145.4 mm, and position limits change no joint value), with --allow-limits: the rail beyond
@@ -215,11 +226,7 @@ def test_verify_reports_the_acceleration_excess_of_an_allow_limits_program_as_it
     # then no acceleration is above a limit: tests/test_nullspace_limits.py)
     spec = builtin_variant(tmp_path, {"\nnullspace_share = 0.5 ": "\nnullspace_share = 1.0 ",
                                       "max = 8500.0": "max = 1100.0"}, "short-rail.toml")
-    src = Path(__file__).resolve().parents[1] / "samples" / "kukacnc-cell.nc"
-    out, rep = tmp_path / "cell.joint.nc", tmp_path / "cell.json"
-    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--report", str(rep), "--machine", str(spec),
-                                    "--allow-limits"])
-    assert res.exit_code == 1 and "limit violation" in res.output, res.output
+    src, out, rep, res = convert_cell_allowing_limits(tmp_path, spec)
     assert "a slower feed does not relieve (first: line 17, E1 acceleration" in res.output
     report = json.loads(rep.read_text())
     names = [a.name for a in m.axes]
@@ -266,11 +273,7 @@ def test_violations_are_in_the_controllers_values_with_an_axis_sign_and_offset(t
     spec = builtin_variant(tmp_path, {'name = "E1"\njoint = "rail_e1"\nsign = 1\noffset = 0.0':
                                       'name = "E1"\njoint = "rail_e1"\nsign = -1\noffset = 2200.0',
                                       "max = 8500.0": "max = 1100.0"}, "signed-rail.toml")
-    src = Path(__file__).resolve().parents[1] / "samples" / "kukacnc-cell.nc"
-    out, rep = tmp_path / "cell.joint.nc", tmp_path / "cell.json"
-    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--report", str(rep), "--machine", str(spec),
-                                    "--allow-limits"])
-    assert res.exit_code == 1 and "limit violation" in res.output, res.output
+    _, out, rep, _ = convert_cell_allowing_limits(tmp_path, spec)
     names = [a.name for a in load_machine(str(spec)).axes]
     values, T = written_blocks(out, names)
     e1 = values[:, 0]
