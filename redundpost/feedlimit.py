@@ -14,7 +14,8 @@ utilisation measured by finite differences of the solved joint values (speed ``|
 acceleration the change of that speed over the mean of the two steps, both over the axis' limit),
 and every block whose worst utilisation ``r = max(r_speed, sqrt(r_acc))`` exceeds 1 gets
 ``lambda = margin / r`` (margin 0.97): its speed cap becomes lambda times its peak planned path
-speed, its acceleration cap lambda^2 times its peak planned path acceleration (the caps of
+speed, its acceleration cap lambda^2 times its peak planned path acceleration, each rounded down
+onto a grid 0.2 % fine (:func:`snap_down`: the same caps on every machine) (the caps of
 :class:`redundpost.path.timelaw.TimeLaw`). The look-ahead then slows the neighbours down into the
 capped block; where that in turn overloads an axis the next run caps them too. Runs repeat until no
 sample is above a limit (``MAX_RUNS`` at most). Not time-optimal within a block: the whole block
@@ -288,6 +289,20 @@ class AxisUtilisation:
         return {line: recs.record(i) for i, line in zip(rows, keys[rows].tolist()) if line not in self.skip}
 
 
+CAP_STEPS = 512
+"""Caps lie on a grid of 1/CAP_STEPS of their power of two (a relative step of 0.1-0.2 %)."""
+
+
+def snap_down(x: float) -> float:
+    """``x`` > 0 rounded down onto the caps' grid (:data:`CAP_STEPS`). A cap comes from finite
+    differences of a solved run, whose last digits differ between machines (a BLAS kernel, a C
+    library's sine); on the grid, the same program gets the same caps everywhere, so the next run
+    and the written program do not inherit that noise. Down: a snapped cap is never above the one
+    computed (at most 0.2 % slower)."""
+    mantissa, exponent = math.frexp(x)  # exact: x = mantissa * 2**exponent, 0.5 <= mantissa < 1
+    return math.ldexp(math.floor(mantissa * CAP_STEPS) / CAP_STEPS, exponent)
+
+
 def tighten(caps: dict[int, tuple[float, float, float]], over: dict[int, _Line],
             why: dict[int, tuple[str, int]]) -> dict[int, tuple[float, float, float]]:
     """New caps (line -> (path speed, path acceleration, junction speed)) for the lines ``over`` a
@@ -307,11 +322,11 @@ def tighten(caps: dict[int, tuple[float, float, float]], over: dict[int, _Line],
         inner = max(rec.speed, math.sqrt(rec.acc))
         if inner > 1.0 + TOLERANCE:
             lam = MARGIN / inner
-            v = min(v_old, lam * rec.sdot) if rec.sdot > 0 else v_old
-            a = min(a_old, lam * lam * rec.sddot) if rec.sddot > 0 else a_old
+            v = min(v_old, snap_down(lam * rec.sdot)) if rec.sdot > 0 else v_old
+            a = min(a_old, snap_down(lam * lam * rec.sddot)) if rec.sddot > 0 else a_old
         if rec.junction > 1.0 + TOLERANCE and rec.vj > 0:  # over-corrected: the window also
             # holds the smooth acceleration on both sides, which the junction speed does not lower
-            j = min(j_old, MARGIN / rec.junction ** 2 * rec.vj)
+            j = min(j_old, snap_down(MARGIN / rec.junction ** 2 * rec.vj))
         out[line] = (v, a, j)
     return out
 

@@ -54,7 +54,10 @@ def test_wing_follows_the_path_within_10_um_and_the_rail_travels(wing) -> None:
 def test_every_block_carries_all_seven_axes_with_fixed_decimals(wing) -> None:
     out, rep = wing
     lines = motion_lines(out)
-    assert len(lines) == rep["emitted"]["blocks"] == rep["samples"]
+    # one block per IPO sample but for the programmed block ends a fraction of a cycle after a
+    # sample, merged into their neighbours where the tolerance allows: a handful shorter than 4 ms stay
+    assert len(lines) == rep["emitted"]["blocks"] and 0.97 * rep["samples"] < len(lines) < rep["samples"] - 100
+    assert sum(60.0 / float(ln.rsplit("F", 1)[1]) < 0.004 - 0.5e-6 for ln in lines[1:]) < 10
     for ln in lines:
         words = re.findall(r"\b([A-Z]\d)=(-?\d+\.(\d+))", ln)
         assert [w[0] for w in words] == list(AXES), ln

@@ -109,19 +109,19 @@ def _block_times(path: Path, name: str, machine) -> np.ndarray:
 
 def test_dense_form_merges_blocks_shorter_than_the_minimum(machine, tmp_path):
     """--every 1 stays one block per IPO sample; the sub-millisecond blocks that end programmed
-    blocks (the wing has over a hundred) are merged where the tolerance allows, and the merged
-    program still passes verify (path, every block end reached, planned time)."""
+    blocks (the wing has over a hundred) are merged where the tolerance allows, whatever the
+    minimum asked for (never below one IPO cycle), and the merged program still passes verify
+    (path, every block end reached, planned time). A minimum of 5 ms merges more."""
     src = SAMPLES / "wing-edge.nc"
     plain, merged = tmp_path / "plain.ngc", tmp_path / "merged.ngc"
     r0 = convert(src, plain, ConvertSettings.build(machine, dialect="linuxcnc", every=1, min_block_s=0.0))
-    r1 = convert(src, merged, ConvertSettings.build(machine, dialect="linuxcnc", every=1))
+    r1 = convert(src, merged, ConvertSettings.build(machine, dialect="linuxcnc", every=1, min_block_s=0.005))
     assert r0.ok and r1.ok, (r0.problems, r1.problems)
     t0, t1 = _block_times(plain, "linuxcnc", machine), _block_times(merged, "linuxcnc", machine)
     samples = r0.report["samples"]
-    assert len(t0) == samples - 1  # dense: every IPO sample and block end is a block
-    short0, short1 = np.count_nonzero(t0 < 0.003), np.count_nonzero(t1 < 0.003)
-    assert short0 > 100 and short1 < short0 / 10, (short0, short1)
-    assert len(t1) >= len(t0) - short0  # only short blocks were merged
+    assert samples - 1 - 1000 < len(t0) < samples - 100  # dense, but over a hundred short ones merged
+    assert np.count_nonzero(t0 < 0.004 - 0.5e-6) < 10  # a handful shorter than the 4 ms cycle stay
+    assert np.count_nonzero(t1 < 0.005 - 0.5e-6) < len(t1) / 100 and len(t1) < len(t0)
     assert math.fsum(t1) == pytest.approx(math.fsum(t0), rel=1e-9)  # same planned time
     checked = verify(merged, src, machine)
     assert checked.passed, checked.line()

@@ -10,6 +10,8 @@ the block by 0.97 / 1.2, so the rail cruises at 0.97 x 2500 mm/s = 145,500 mm/mi
 
 from __future__ import annotations
 
+import re
+
 import json
 from pathlib import Path
 
@@ -65,12 +67,14 @@ def test_rail_speed_holds_the_feed_back(tmp_path: Path) -> None:
     first = feed["stretches"][0]
     assert (first["line"], first["axis"], first["limit"], first["unit"]) == (3, "E1", "speed", "mm/min")
     assert first["planned"] == pytest.approx(180000.0, rel=1e-9)
-    assert first["achieved"] == pytest.approx(0.97 * 2500.0 * 60.0, rel=1e-6)
+    # 97 % of the rail's 2.5 m/s, rounded down onto the feed plan's grid (1/512 of a power of two)
+    assert 0.97 * 2500.0 * 60.0 * (1 - 1 / 256) <= first["achieved"] <= 0.97 * 2500.0 * 60.0 * (1 + 1e-9)
     assert feed["longer_s"] > 0.5 and feed["duration_s"] == pytest.approx(report["duration_s"])
     speed, acc = assert_within_limits("kr500-rail", out)
     assert speed[0] == pytest.approx(0.97, abs=2e-3)  # the rail cruises at 97 % of its speed
     assert report["emitted"]["position_dev_mm_max"] < report["verdict"]["path_tol_mm"] and report["verdict"]["ok"]
-    assert "feed held back on 1 stretch (first: line 3, 180000 -> 145500 mm/min, E1 speed)" in output
+    held = re.search(r"feed held back on 1 stretch \(first: line 3, 180000 -> (\d+) mm/min, E1 speed\)", output)
+    assert held and 145500 * (1 - 1 / 256) <= int(held.group(1)) <= 145500, output
     res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src)])
     assert res.exit_code == 0, res.output  # verify plans the same caps from the header
 

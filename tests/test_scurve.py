@@ -15,6 +15,8 @@ L = 2 v sqrt(v / j)) lasts ``T = 4 (L / (2 j))^(1/3)``. kr500-rail: a = 2000 mm/
 
 from __future__ import annotations
 
+import re
+
 import json
 import math
 from pathlib import Path
@@ -144,7 +146,9 @@ def test_s_curve_with_the_feed_held_back(tmp_path):
     res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--rail", "offset=0",
                                     "--path-jerk", "10000"])
     assert res.exit_code == 0, res.output
-    assert "feed held back on 1 stretch (first: line 3, 180000 -> 145500 mm/min, E1 speed)" in res.output
+    # 97 % of the rail's speed (145500 mm/min), rounded down onto the feed plan's grid (<= 0.2 %)
+    held = re.search(r"feed held back on 1 stretch \(first: line 3, 180000 -> (\d+) mm/min, E1 speed\)", res.output)
+    assert held and 145500 * (1 - 1 / 256) <= int(held.group(1)) <= 145500, res.output
     speed, _ = assert_within_limits("kr500-rail", out)
     assert speed[0] == pytest.approx(0.97, abs=2e-3)
     res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), "--accelerations"])

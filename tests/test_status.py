@@ -7,6 +7,8 @@ from the trapezoid time law by hand; never from the table's own output.
 
 from __future__ import annotations
 
+import re
+
 import csv
 import io
 import math
@@ -222,7 +224,9 @@ def test_feed_held_back_by_hand(tmp_path: Path) -> None:
     assert (rows[3]["feed_limited"], rows[3]["feed_class"]) == ("1", "warn")
     assert (rows[4]["feed_reduction"], rows[4]["feed_limited"], rows[4]["feed_class"]) == ("0.0000", "0", "ok")
     # the rail cruises at 97 % of its speed (test_feedlimit.py): above the 90 % warn threshold too
-    assert "first warn: line 3 (E1 at 97 % of its speed, feed +18.9 % off the programmed)" in res.output
+    # the held-back speed is rounded down onto the feed plan's grid (at most 0.2 % slower): 18.9-19.1 %
+    warn = re.search(r"first warn: line 3 \(E1 at 97 % of its speed, feed \+(\d+\.\d) % off the programmed\)", res.output)
+    assert warn and 18.9 <= float(warn.group(1)) <= 19.1, res.output
     res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), "--status", str(tmp_path / "v.csv")])
     assert res.exit_code == 0, res.output
     rows = by_line(rows_of((tmp_path / "v.csv").read_text()))
@@ -291,5 +295,6 @@ def test_allow_limits_run_fails_its_line_by_the_written_overshoot(tmp_path: Path
     a5 = [float(w[3:]) for line in out.read_text().splitlines() for w in line.split() if w.startswith("A5=")]
     (row,) = rows_of(table.read_text())
     assert (row["line"], row["status"], row["margin_axis"], row["margin_class"]) == ("3", "fail", "A5", "fail")
-    assert float(row["margin"]) == pytest.approx(120.0 - max(a5), abs=2e-5)
+    # the status prints 4 decimals, the program 5: within half a unit of each
+    assert float(row["margin"]) == pytest.approx(120.0 - max(a5), abs=0.5e-4 + 0.5e-5)
     assert float(row["margin"]) < 0

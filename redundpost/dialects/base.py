@@ -17,6 +17,13 @@ Contract of every dialect (the round-trip tests hold each to it): the reader ret
 the writer wrote (rounded as written: 4 decimals for mm, 5 for deg) in the machine's output order
 and units, and G1 block times ``60 / F`` in s; the writer is deterministic (no timestamps, no
 absolute paths).
+
+Written numbers are well-conditioned, so the same input gives the same bytes on every machine (a
+BLAS kernel or C library that differs in the last bit of a product or a sine changes no digit):
+axis values are rounded far above the solver's rounding noise, and block times are taken on a
+grid of 1 / :data:`TICKS_PER_S` s (:func:`block_times`) before any feed word is computed from them,
+so a feed ``60 / dt`` is a function of whole microseconds, not of the difference of two times
+that each carry noise (a 69 us block's F would otherwise differ in its fifth digit).
 """
 
 from __future__ import annotations
@@ -177,6 +184,21 @@ def parse_ipo(text: str | None) -> float | None:
     m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][+-]?[0-9]+)?)\s*s\s*", text)
     value = float(m.group(1)) if m else float("nan")
     return value if value > 0 and math.isfinite(value) else None
+
+
+TICKS_PER_S = 1_000_000
+"""The grid the written block times lie on, 1/s: each block's end time is rounded to a whole
+microsecond, so block times are whole microseconds (a block ends at most 0.5 us off its planned
+end, never cumulatively)."""
+
+
+def block_times(t: np.ndarray, t_prev: float | None) -> np.ndarray:
+    """The times (s) of the blocks ending at ``t`` (s, increasing), the first one measured from
+    ``t_prev`` (s; None: the first block starts the program, its time is 0): differences of the end
+    times rounded to whole microseconds (:data:`TICKS_PER_S`), divided once (deterministic bits)."""
+    ticks = np.rint(np.asarray(t, dtype=np.float64) * TICKS_PER_S)
+    start = ticks[:1] if t_prev is None else np.rint(np.array([t_prev], dtype=np.float64) * TICKS_PER_S)
+    return np.diff(np.concatenate([start, ticks])) / TICKS_PER_S
 
 
 def round_written(values: np.ndarray, decimals: list[int]) -> np.ndarray:

@@ -7,14 +7,17 @@
   same number in rad per m: 0.01 mm <-> 1e-5 rad), checked with FK at every dropped sample.
   Programmed block ends and the last sample are always kept.
 
-- :class:`MinBlockMerger` then merges blocks shorter than a minimum duration (a few servo periods
-  of the target controller, which cannot execute shorter ones at their feed): of two kept samples
+- :class:`MinBlockMerger` then merges blocks shorter than a minimum duration (at least one IPO
+  cycle, whatever the dialect: a block shorter than the clock that sampled it carries a feed word
+  that is a ratio of two small numbers, and a controller cannot run it at that feed; a dialect can
+  ask for more, a few servo periods of its controller): of two kept samples
   closer than that in time, one is dropped when joint-linear interpolation over the merged block
   stays within the tolerance at every sample it spans (FK, as above). A sample that is not a
   programmed block end is dropped first; a block end only when the remaining neighbour's pose is
   within the tolerance of it too (so the end is still reached, as ``verify`` checks). Never
   dropped: a chunk's first and last kept samples, the samples where the plan comes to rest (a
-  corner stop: a controller stops exactly there), and the kept samples on either side of a
+  corner stop: a controller stops exactly there), a joint move's start and end (its programmed
+  joint values are written as they are), and the kept samples on either side of a
   pass-through event (an M word stays between the same motions). A short block whose merge would
   leave the tolerance stays.
 
@@ -30,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from redundpost import native
+from redundpost.dialects.base import TICKS_PER_S
 from redundpost.errors import UsageError
 
 from redundpost.solver.clik import SolutionChunk
@@ -41,20 +45,24 @@ from redundpost.solver.chain import compiled_fk
 @dataclass(frozen=True)
 class Density:
     """How many blocks are written: one per ``every`` IPO samples, or by chord tolerance (mm);
-    then blocks shorter than ``min_block_s`` (s, 0: none) merged within ``merge_tol_mm`` (the
-    chord tolerance, or half the verdict's path tolerance with ``every``)."""
+    then blocks shorter than ``min_block_s`` (s, 0: none asked for) or than the IPO cycle
+    ``ipo_s`` (s) merged within ``merge_tol_mm`` (the chord tolerance, or half the verdict's path
+    tolerance with ``every``)."""
 
     every: int = 1
     chord_tol_mm: float | None = None
     min_block_s: float = 0.0
     merge_tol_mm: float = 0.005
+    ipo_s: float = 0.0
 
     @classmethod
     def for_dialect(cls, dialect, machine: Machine, path_tol_mm: float, every: int | None = None,
-                    chord_tol_mm: float | None = None, min_block_s: float | None = None) -> "Density":
+                    chord_tol_mm: float | None = None, min_block_s: float | None = None,
+                    ipo_s: float | None = None) -> "Density":
         """``every`` / ``chord_tol_mm`` as given, else the dialect's default (its fraction of the
         path tolerance as chord tolerance, or every sample); the minimum block duration as given,
-        else the machine's ``[output] min_block_s``, else the dialect's."""
+        else the machine's ``[output] min_block_s``, else the dialect's; never below the IPO cycle
+        ``ipo_s`` (s; None: the machine's)."""
         if every is not None and every != 1 and chord_tol_mm is not None:
             raise UsageError("--every and --chord-tol exclude each other")
         if min_block_s is None:
@@ -62,7 +70,8 @@ class Density:
         if chord_tol_mm is None and every is None:
             chord_tol_mm = dialect.default_chord_tol_mm(path_tol_mm)
         return cls(1 if every is None else every, chord_tol_mm, min_block_s,
-                   chord_tol_mm if chord_tol_mm else 0.5 * path_tol_mm)
+                   chord_tol_mm if chord_tol_mm else 0.5 * path_tol_mm,
+                   machine.ipo_s if ipo_s is None else ipo_s)
 
     def __post_init__(self) -> None:
         if not (isinstance(self.every, int) and self.every >= 1):
@@ -86,8 +95,9 @@ class Density:
             inner = ChordSelector(machine, self.chord_tol_mm * 1e-3)
         else:
             inner = EverySelector(self.every, ChordSelector(machine, self.merge_tol_mm * 1e-3))
-        if self.min_block_s > 0:
-            return MinBlockMerger(inner, machine, self.min_block_s, self.merge_tol_mm * 1e-3)
+        shortest_s = max(self.min_block_s, self.ipo_s)
+        if shortest_s > 0:
+            return MinBlockMerger(inner, machine, shortest_s, self.merge_tol_mm * 1e-3)
         return inner
 
 
@@ -233,7 +243,10 @@ class MinBlockMerger:
     """Wraps a selector: merges kept blocks shorter than ``min_block_s`` (module docstring)."""
 
     def __init__(self, inner, machine: Machine, min_block_s: float, tol_m: float) -> None:
-        self.inner, self.m, self.min_dt, self.tol = inner, machine, min_block_s, tol_m
+        self.inner, self.m, self.tol = inner, machine, tol_m
+        # compared on the written time grid, so a block of exactly the minimum (an IPO cycle, say)
+        # is not short by the rounding of its two end times
+        self.min_ticks = round(min_block_s * TICKS_PER_S)
         self.merged = 0  # samples dropped so far
 
     def keep(self, sol: SolutionChunk, last_chunk: bool) -> np.ndarray:
@@ -242,12 +255,15 @@ class MinBlockMerger:
         if len(rows) < 3:
             return mask
         ch = sol.samples
-        t, end = ch.t, ch.block_end
-        if not np.any(np.diff(t[rows]) < self.min_dt):
+        t, end = np.rint(ch.t * TICKS_PER_S), ch.block_end
+        if not np.any(np.diff(t[rows]) < self.min_ticks):
             return mask
         protected = {rows[0], rows[-1]}
         if len(ch.omega) == len(t):  # where the plan comes to rest (a corner stop): kept exactly
             protected.update(r for r in rows if ch.v[r] == 0.0 and ch.omega[r] == 0.0)
+        if ch.q is not None:  # a joint move's start and end: its programmed joints are written exactly
+            joint = np.append(np.isfinite(ch.q[:, 0]), False)
+            protected.update(r for r in rows if end[r] and (joint[r] or joint[r + 1]))
         for k, _ in ch.events:
             r = k - ch.index0
             protected.update(rows[max(0, j)] for j in (np.searchsorted(rows, r) - 1, np.searchsorted(rows, r))
@@ -256,7 +272,7 @@ class MinBlockMerger:
         i = 1
         while i < len(rows):
             r, a = rows[i], out[-1]
-            if t[r] - t[a] >= self.min_dt:
+            if t[r] - t[a] >= self.min_ticks:
                 out.append(r)
                 i += 1
                 continue

@@ -27,7 +27,8 @@ import numpy as np
 
 from redundpost import __version__, signals
 from redundpost import dialects, feedlimit
-from redundpost.dialects.base import BlockWriter, Dialect, ProgramInfo, SiblingFiles, limits_field, time_law_field
+from redundpost.dialects.base import (BlockWriter, Dialect, ProgramInfo, SiblingFiles, block_times, limits_field,
+                                     time_law_field)
 from redundpost.dialects.density import Density
 from redundpost.errors import MachineError, RedundpostError, UsageError
 from redundpost import files
@@ -109,7 +110,7 @@ class ConvertSettings:
                                              orientation_error=orientation_error, allow_limits=allow_limits,
                                              rail=rail,
                                              spin_start=None if spin_start_deg is None else math.radians(spin_start_deg)),
-                   Density.for_dialect(d, m, verdict.path_tol_mm, every, chord_tol_mm, min_block_s),
+                   Density.for_dialect(d, m, verdict.path_tol_mm, every, chord_tol_mm, min_block_s, ipo_s),
                    verdict,
                    d.name,
                    Outputs(report, csv, plot, html, status),
@@ -486,7 +487,7 @@ def _emit_chunk(writer: BlockWriter, check: _EmittedCheck, sol: SolutionChunk, k
     if not len(rows):
         return t_prev
     t = ch.t[rows]
-    dts = np.diff(np.concatenate([[t[0] if t_prev is None else t_prev], t]))
+    dts = block_times(t, t_prev)  # on the written time grid: feeds from whole microseconds
     values = m.to_output(sol.q[rows])
     # the plan at rest at the block's end (a corner stop, the end): blending controllers stop there too
     stops = ((ch.v[rows] == 0.0) & (ch.omega[rows] == 0.0) if len(ch.omega) == len(ch.t)

@@ -38,6 +38,24 @@ UNIT_SCALE = np.array([1e3, 1e3, 1e3, 180 / math.pi, 180 / math.pi, 180 / math.p
 """m -> mm for x y z, rad -> deg for phi theta psi."""
 
 
+REPORT_DIGITS = 6
+"""Significant digits of the report's floats below 1 in magnitude; from 1 up, this many decimals
+(a rail position of 1145.3941 mm keeps its tenth of a micrometre)."""
+REPORT_FLOOR = 1e-12
+"""Floats of smaller magnitude are written as 0 (in the key's unit: mm, deg, s, ratios)."""
+ERROR_FLOOR = 1e-9
+"""mm or deg: an error statistic whose largest value is below is the FK's rounding noise (a 2 m
+reach at 1e-16 relative is 2e-13 mm), summed over samples, not an error; written as 0."""
+
+
+def _error_stats(stats: dict[str, float]) -> dict[str, float]:
+    """An error's statistics (its first entry the largest value, mm or deg); all 0 when that is
+    below :data:`ERROR_FLOOR`, so rounding noise is not written as digits that differ by machine."""
+    if next(iter(stats.values())) < ERROR_FLOOR:
+        return {k: 0.0 for k in stats}
+    return stats
+
+
 @dataclass
 class _Running:
     """Running max / sum / sum of squares of one quantity."""
@@ -192,9 +210,9 @@ class ReportBuilder:
 
     def as_dict(self, extra: dict[str, Any] | None = None) -> dict[str, Any]:
         n = self.n
-        comps = {c: {"max_abs": float(self.comp_max[j] * UNIT_SCALE[j]),
-                     "rms": float(math.sqrt(self.comp_sq[j] / n) * UNIT_SCALE[j]) if n else 0.0,
-                     "sum_abs": float(self.comp_sum[j] * UNIT_SCALE[j])} for j, c in enumerate(COMPONENTS)}
+        comps = {c: _error_stats({"max_abs": float(self.comp_max[j] * UNIT_SCALE[j]),
+                                  "rms": float(math.sqrt(self.comp_sq[j] / n) * UNIT_SCALE[j]) if n else 0.0,
+                                  "sum_abs": float(self.comp_sum[j] * UNIT_SCALE[j])}) for j, c in enumerate(COMPONENTS)}
         units = {a.name: a.unit for a in self.machine.axes}
         out: dict[str, Any] = {
             "samples": n,
@@ -204,8 +222,9 @@ class ReportBuilder:
             "mode": self.settings.mode,
             "orientation_error": self.settings.orientation_error,
             "error": {
-                "position_mm": {"max": self.pos.max * 1e3, "rms": self.pos.rms(n) * 1e3},
-                "orientation_deg": {"max": math.degrees(self.rot.max), "rms": math.degrees(self.rot.rms(n))},
+                "position_mm": _error_stats({"max": self.pos.max * 1e3, "rms": self.pos.rms(n) * 1e3}),
+                "orientation_deg": _error_stats({"max": math.degrees(self.rot.max),
+                                                 "rms": math.degrees(self.rot.rms(n))}),
                 "components": comps,
             },
             "lyapunov": {
@@ -245,9 +264,17 @@ class ReportBuilder:
 
 
 def _rounded(x: Any) -> Any:
-    """Floats to 10 significant digits: stable text for golden-file diffs, far below any tolerance."""
+    """Floats to :data:`REPORT_DIGITS` significant digits below 1, that many decimals from 1 up,
+    and 0 below :data:`REPORT_FLOOR`: stable text for golden-file diffs on every machine. A
+    statistic of small residuals (an rms of micrometre errors, a sum over ten thousand samples)
+    carries a relative rounding noise of up to 1e-8 that differs between BLAS kernels and C
+    libraries; six digits stay clear of it (and are still a thousand times finer than any
+    tolerance), and a value at the noise floor (an error component that is zero but for rounding)
+    is written as the 0 it is."""
     if isinstance(x, float):
-        return float(f"{x:.10g}")
+        if abs(x) < REPORT_FLOOR:
+            return 0.0
+        return float(f"{x:.{REPORT_DIGITS}f}" if abs(x) >= 1.0 else f"{x:.{REPORT_DIGITS}g}")
     if isinstance(x, dict):
         return {k: _rounded(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
@@ -256,7 +283,7 @@ def _rounded(x: Any) -> Any:
 
 
 def write_json(path: Path | TextIO, data: dict[str, Any]) -> None:
-    """The report as JSON, floats rounded to 10 significant digits."""
+    """The report as JSON, floats rounded by :func:`_rounded`."""
     text = json.dumps(_rounded(data), indent=2, sort_keys=False, allow_nan=False) + "\n"
     if isinstance(path, Path):
         path.write_text(text)
