@@ -104,3 +104,56 @@ def test_cli_show_and_bad_value_exit_2() -> None:
     assert bad.returncode == 2
     assert bad.stderr.strip().splitlines() == ["redundpost: error: --tool: expected six finite numbers X,Y,Z,A,B,C "
                                                 "(mm, deg), got '1,2'"]
+
+
+def _joint_rows(path: Path, m) -> np.ndarray:
+    import re
+    rows = []
+    for line in path.read_text().splitlines():
+        words = dict(re.findall(r"\b([A-Z]\d)=(-?\d+\.\d+)", line))
+        if line.startswith("N") and len(words) == len(m.axes):
+            rows.append(m.from_output(np.array([float(words[a.name]) for a in m.axes])))
+    return np.array(rows)
+
+
+def test_tool_override_takes_effect_on_a_machine_with_its_own_tool(tmp_path: Path) -> None:
+    """kr10-rail's TOML has a tool (150 mm); --tool must replace it, not return the frame made from it."""
+    from click.testing import CliRunner
+    from redundpost.cli import main
+    src = tmp_path / "line.nc"
+    src.write_text("G90 G21 G94\nN10 G0 X0 Y0 Z20 A90 B0 C180\nN20 G1 X100 F3000\nM30\n")
+    outs = {}
+    for tool in ("0,0,200,0,0,0", "30,0,180,0,0,0"):
+        out = tmp_path / f"{tool.replace(',', '_')}.nc"
+        run = CliRunner().invoke(main, ["convert", str(src), "--machine", "kr10-rail", "--tool", tool,
+                                        "-o", str(out), "-q"])
+        assert run.exit_code == 0, run.output
+        outs[tool] = out
+    texts = [o.read_text().split("\n", 2)[2] for o in outs.values()]  # past the version and source lines
+    assert texts[0] != texts[1]
+    # Independent FK: the URDF's flange from Pinocchio, the tool composed here by hand, the base
+    # of kr10-rail.toml (X 500 Y -700 Z 650, no rotation) subtracted.
+    plain = load_machine("kr10-rail")
+    R_prog = _rz(math.pi / 2) @ np.diag([1.0, -1.0, -1.0])  # A 90 B 0 C 180: Rz(90) Rx(180)
+    for tool, out in outs.items():
+        t = np.array([float(v) for v in tool.split(",")[:3]]) / 1000.0
+        rows = _joint_rows(out, plain)
+        assert len(rows) > 10
+        for q, x_mm in ((rows[0], 0.0), (rows[-1], 100.0)):
+            F = _flange_world(plain, q)
+            p = F.rotation @ t + F.translation - np.array([0.5, -0.7, 0.65])
+            assert p * 1000.0 == pytest.approx([x_mm, 0.0, 20.0], abs=0.01)
+            assert np.allclose(F.rotation, R_prog, atol=1e-6)
+
+
+def test_a_frame_the_machine_adds_must_be_new(tmp_path: Path) -> None:
+    """A URDF that already has a link named like the TCP frame redundpost adds is refused, not reused."""
+    toml = Path(load_machine("kr10-rail").toml_path)
+    urdf = toml.with_suffix(".urdf").read_text()
+    link = '<link name="flange+tool"/><joint name="extra" type="fixed"><parent link="flange"/>' \
+           '<child link="flange+tool"/><origin xyz="0 0 0.5"/></joint></robot>'
+    (tmp_path / "cell.urdf").write_text(urdf.replace("</robot>", link))
+    (tmp_path / "cell.toml").write_text(toml.read_text().replace('urdf = "kr10-rail.urdf"', 'urdf = "cell.urdf"'))
+    with pytest.raises(MachineError) as err:
+        load_machine(tmp_path / "cell.toml")
+    assert "flange+tool" in str(err.value) and "new" in str(err.value)

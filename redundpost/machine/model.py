@@ -392,15 +392,9 @@ def load_machine(spec: str | Path = "kr500-rail", tool: str | None = None, base:
     """
     path = resolve_machine_path(spec)
     cfg = _read_toml(path)
-    m = _build(path, cfg)
-    if tool is not None:
-        values = parse_xyzabc(tool, "--tool")
-        if m.flange_frame is None:
-            raise UsageError(f"--tool: machine {m.name} names its TCP by tcp_frame only; --tool needs "
-                             "its flange_frame")
-        m.tcp_fid = _attach_tool(m.model, m.flange_frame, values)
-        m.tcp_frame = m.model.frames[m.tcp_fid].name
-        m.data = m.model.createData()
+    # The override replaces the TOML's tool before the TCP frame is made, so the model gets one TCP
+    # frame, the one the run uses (a second frame of the same name would be the first one again).
+    m = _build(path, cfg, None if tool is None else parse_xyzabc(tool, "--tool"))
     if base is not None:
         m.world_T_program = _se3(parse_xyzabc(base, "--base"))
         m.program_frame = "base"
@@ -431,13 +425,21 @@ def _xyzabc(T: pin.SE3) -> tuple[float, ...]:
     return tuple(float(v) + 0.0 for v in (x, y, z, math.degrees(a), math.degrees(b), math.degrees(c)))
 
 
-def _attach_tool(model: pin.Model, flange: str, tool: tuple[float, ...]) -> int:
-    """A frame ``flange+tool`` at ``tool`` in ``flange`` (added to the model); its id."""
+def _attach_tool(model: pin.Model, flange: str, tool: tuple[float, ...], path: Path) -> int:
+    """A new frame ``flange+tool`` at ``tool`` in ``flange`` (added to the model); its id. A frame of
+    that name already in the model is refused: Pinocchio's addFrame would return the existing one
+    and the TCP would silently stay where that frame is."""
     fid = model.getFrameId(flange)
     parent = model.frames[fid]
     name = f"{flange}+tool"
+    if model.existFrame(name):
+        raise MachineError(f"[machine] tool: the model already has a frame {name!r} (a URDF link of that "
+                           "name?); the TCP frame redundpost adds must be new", str(path))
     frame = pin.Frame(name, parent.parentJoint, fid, parent.placement * _se3(tool), pin.FrameType.OP_FRAME)
-    return model.addFrame(frame)
+    added = model.addFrame(frame)
+    if added != model.nframes - 1:  # not appended: Pinocchio handed back an existing frame
+        raise MachineError(f"[machine] tool: frame {name!r} was not added as a new frame", str(path))
+    return added
 
 
 MAX_TOML_BYTES = 1 << 20
@@ -535,7 +537,9 @@ class _Table:
         return value
 
 
-def _build(path: Path, cfg: dict[str, Any]) -> Machine:
+def _build(path: Path, cfg: dict[str, Any], tool_override: tuple[float, ...] | None = None) -> Machine:
+    """The machine of a parsed TOML; ``tool_override`` (``--tool``, mm, deg) replaces its tool (and a
+    ``tcp_frame``: the TCP is then the override on ``flange_frame``)."""
     unknown = [k for k in cfg if k not in TABLE_KEYS]
     if unknown:
         tables = ", ".join(f"[{k}]" if k != "axes" else "[[axes]]" for k in TABLE_KEYS)
@@ -567,11 +571,16 @@ def _build(path: Path, cfg: dict[str, Any]) -> Machine:
         _frame_id(model, flange_frame, "flange_frame", path)
     if tcp_frame is not None:
         tcp_fid = _frame_id(model, tcp_frame, "tcp_frame", path)
-    else:
-        tcp_fid = _attach_tool(model, flange_frame, tool or (0.0,) * 6)  # type: ignore[arg-type]
+        if flange_frame is not None:
+            _check_on_flange(model, flange_frame, tcp_fid, path)
+    if tool_override is not None:
+        if flange_frame is None:
+            raise UsageError(f"--tool: machine {mach.get('name', str, path.stem)} names its TCP by tcp_frame "
+                             "only; --tool needs its flange_frame")
+        tool = tool_override
+    if tool_override is not None or tcp_frame is None:
+        tcp_fid = _attach_tool(model, flange_frame, tool or (0.0,) * 6, path)  # type: ignore[arg-type]
         tcp_frame = model.frames[tcp_fid].name
-    if flange_frame is not None and tcp_frame is not None and tool is None:
-        _check_on_flange(model, flange_frame, tcp_fid, path)
     world_T_program = _se3(base) if base is not None else _fixed_frame_pose(model, program_frame, path)
 
     ipo = _Table(cfg.get("ipo", {}), "ipo", path, TABLE_KEYS["ipo"])
