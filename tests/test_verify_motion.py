@@ -232,3 +232,50 @@ def test_axis_accelerations_from_the_machine_toml_are_checked(machine, tmp_path)
     assert r.passed and "not in the verdict (--accelerations): acceleration FAIL" in r.line()
     res = CliRunner().invoke(main, ["verify", str(bad), "--against", str(src), "--accelerations"])
     assert res.exit_code == 1 and f"first line {first}: {axis} at" in res.output
+
+
+# A full circle (start = end), entered and left along its tangent: a line to X100 Y0, G3 about
+# (100, 40) back to X100 Y0, a line on to X200 (F6000 mm/min: 0.4 mm per 4 ms block).
+CIRCLE = ("G90 G21 G94 G17\nN10 G0 X0 Y0 Z50 A90 B0 C180\nN20 G1 X100 F6000\nN30 G3 X100 Y0 I0 J40\n"
+          "N40 G1 X200\nM30\n")
+
+
+@pytest.fixture(scope="module")
+def circle(tmp_path_factory, machine):
+    from redundpost.jobs.convert import ConvertSettings, convert
+    d = tmp_path_factory.mktemp("circle")
+    src = d / "circle.nc"
+    src.write_text(CIRCLE)
+    out = d / "circle.joint.nc"
+    convert(src, out, ConvertSettings.build())
+    lines = out.read_text().split("\n")[:-1]
+    rows = _motion_rows(lines)
+    P = np.array([machine.fk(machine.from_output(np.array([_values(lines[i])[a.name] for a in machine.axes])))[0]
+                  for i in rows]) * 1000.0
+    # the two blocks at the circle's start = end point (X100 Y0 Z50): arriving, and gone round
+    at = [rows[k] for k in np.flatnonzero(np.linalg.norm(P - [100.0, 0.0, 50.0], axis=1) < 1e-3)]
+    assert len(at) == 2 and at[1] - at[0] > 500  # 251 mm of circle between them
+    return src, lines, at
+
+
+def test_a_full_circle_verifies(circle, machine, tmp_path):
+    src, lines, _ = circle
+    r = verify(_write(tmp_path, "circle.joint.nc", lines), src, machine)
+    assert r.passed and r.progress.ok, r.line()
+
+
+@pytest.mark.parametrize("where", [0, 1])
+def test_blocks_reversed_across_the_circle_closure_still_fail_progress(circle, machine, tmp_path, where):
+    """The start = end point of the circle is read as its start on arrival and its end once gone
+    round; 16 blocks reversed across it (on arrival, when gone round) still step back: the first
+    failing block inside the run, by one block (0.4 mm at F6000). (Blocks of the line before the
+    circle, reversed, lie on the circle's end as well, which it passes on the same side: where the
+    path comes back to a place, the amounts after the first one depend on which pass is chosen.)"""
+    src, lines, at = circle
+    run = list(range(at[where] - 8, at[where] + 8))
+    bad = _write(tmp_path, "rev.nc", _reverse(lines, run))
+    r = verify(bad, src, machine)
+    assert not r.passed and not r.progress.ok, r.line()
+    assert run[0] + 1 < r.progress.first_line <= run[-1] + 1
+    back = float(re.match(r"moves ([0-9.]+) mm backwards", r.progress.first_text).group(1))
+    assert back == pytest.approx(6000 / 60 * 0.004, rel=0.02)

@@ -3,9 +3,12 @@
  * the numpy feed's operations on each block in the same order (tests/test_verify_kernels.py).
  *
  * Block i lies on row j_i of the segment window at progress u_i: path length
- * s_i = s0_j + u_i len_j, moved to the segment's end (s_i + (1 - u_i) len_j) when the pose is
- * within tol_m of the end position, u_i < 0.5 and the segment moves the position (a closed arc's
- * start = end is taken at its end); rotation progress r_i = u_i theta_j. Against the block before:
+ * s_i = s0_j + u_i len_j. On a segment that moves the position, a pose within tol_m of both its
+ * start and its end position (a closed arc, a full circle: the tracker's u is 0 or 1 there, either
+ * being as near) is at the segment's end (s0_j + len_j) when the block before already lies past
+ * the segment's middle (s_prev > s0_j + len_j / 2: the tool has gone round), else at its start
+ * (s0_j: it arrives); a pose within tol_m of the end only, at u_i < 0.5, is at the end.
+ * Rotation progress r_i = u_i theta_j. Against the block before:
  * back = s_prev - s_i, and on a rotation-only point of the same segment back_rot = r_prev - r_i;
  * the block fails when back > tol_m or back_rot > tol_rad, unless both lie on one arc of more
  * than a full turn (|dth| > 2 pi + 1e-9: positions repeat, u is ambiguous).
@@ -37,8 +40,15 @@ RP_EXPORT void rp_progress(const double *G, const double *s0, const double *leng
         const double *x = p + 3 * i, *e = p1 + 3 * r;
         double d0 = x[0] - e[0], d1 = x[1] - e[1], d2 = x[2] - e[2];
         double to_end = sqrt(d0 * d0 + d1 * d1 + d2 * d2);
-        if (to_end <= tol_m && !point[r] && ui < 0.5)
-            s = s + (1.0 - ui) * len;
+        const double *b = G + RP_SEG_W * r; /* p0: columns 0..2 */
+        double c0 = x[0] - b[0], c1 = x[1] - b[1], c2 = x[2] - b[2];
+        double to_start = sqrt(c0 * c0 + c1 * c1 + c2 * c2);
+        if (to_end <= tol_m && !point[r]) {
+            if (to_start <= tol_m)
+                s = has_prev && ps > s0[r] + 0.5 * len ? s0[r] + len : s0[r];
+            else if (ui < 0.5)
+                s = s + (1.0 - ui) * len;
+        }
         double rot = ui * G[RP_SEG_W * r + RP_SEG_THETA];
         int64_t seg = base + r;
         int rep = arc[r] && fabs(G[RP_SEG_W * r + RP_SEG_DTH]) > full_turn;

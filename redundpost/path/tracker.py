@@ -92,6 +92,7 @@ class Location:
     repeats: np.ndarray  # (m,) bool: an arc of more than one turn (positions repeat, u is ambiguous)
     length_m: np.ndarray  # (m,) length of that segment, m
     to_end_m: np.ndarray  # (m,) distance of the pose to that segment's end position, m
+    to_start_m: np.ndarray  # (m,) distance of the pose to that segment's start position, m
 
 
 @dataclass(frozen=True)
@@ -334,7 +335,7 @@ class PathTracker:
         return Location(dmin, amin, lines[j], u, (self._base_then if base is None else base) + j,
                         s.a["s0"][j] + u * s.a["length"][j], s.a["point"][j], s.a["theta"][j],
                         s.a["arc"][j] & (np.abs(s.a["dth"][j]) > 2 * np.pi + 1e-9), s.a["length"][j],
-                        np.linalg.norm(p - s.a["p1"][j], axis=1))
+                        np.linalg.norm(p - s.a["p1"][j], axis=1), np.linalg.norm(p - s.a["p0"][j], axis=1))
 
     def _nearest(self, p: np.ndarray, R: np.ndarray, lo: np.ndarray,
                  hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, "_Segs"]:

@@ -27,8 +27,10 @@ Progress (:class:`ProgressCheck`). Each block's pose lies at path length ``s`` (
 program's start on the programmed path (:meth:`PathTracker.locate_on_lines`); ``s`` must not
 decrease by more than the path tolerance from one block to the next, and on a rotation-only
 block (position fixed) the rotation progress must not go back by more than the orientation
-tolerance. A point at the end of a closed arc (start = end) is taken at its end; arcs of more than
-one full turn repeat their positions, so progress inside one of them is not checked.
+tolerance. A point at the end position of a closed arc (start = end, a full circle) is at the
+arc's start when the tool arrives there and at its end when it has gone round: at the end only
+when the block before already lies past the arc's middle. Arcs of more than one full turn repeat
+their positions, so progress inside one of them is not checked.
 
 Timing (:class:`PlanTiming`). The written program puts block k at time ``T_k`` (sum of the block
 times, the first block at 0). The plan (the source sampled by the time law at the program's IPO
@@ -278,9 +280,18 @@ class ProgressCheck:
         if not n:
             return
         s = loc.s_m.copy()
-        # a pose at the end point of its segment (a closed arc's start = end) is at the end
-        at_end = (loc.to_end_m <= self.tol_m) & ~loc.point & (loc.u < 0.5)
-        s = np.where(at_end, s + (1.0 - loc.u) * loc.length_m, s)
+        # a pose at both end points of its segment (a closed arc's start = end) is at the end once
+        # the block before is past the segment's middle (it has gone round), else at the start:
+        # block by block, as each decision moves the s the next one is compared with; a pose at
+        # the end point only, read before the middle, is at the end
+        near_end = (loc.to_end_m <= self.tol_m) & ~loc.point
+        closed = near_end & (loc.to_start_m <= self.tol_m)
+        s0 = loc.s_m - loc.u * loc.length_m
+        s = np.where(near_end & ~closed & (loc.u < 0.5), s0 + loc.length_m, s)
+        for i in np.flatnonzero(closed):
+            before = s[i - 1] if i else (self._prev[0] if self._prev is not None else None)
+            gone_round = before is not None and before > s0[i] + 0.5 * loc.length_m[i]
+            s[i] = s0[i] + loc.length_m[i] if gone_round else s0[i]
         rot = loc.u * loc.theta_rad
         seg, rep = loc.segment, loc.repeats
         if self._prev is not None:
