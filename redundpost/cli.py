@@ -617,11 +617,15 @@ def verify_command(joint_program: str, source: str, machine_spec: str, path_tol_
     """
     from redundpost.machine.model import load_machine
     from redundpost.quality.verdict import Verdict
-    from redundpost.quality.verify import verify
+    from redundpost.quality.verify import header_frames, verify
 
     from redundpost.pipeline import InputOptions
 
-    m = load_machine(machine_spec, tool, base)
+    # --tool / --base as the conversion had them (its header), unless given here; a given one
+    # that differs from the header's is refused by verify
+    recorded = header_frames(joint_program, dialect)
+    m = load_machine(machine_spec, recorded.get("tool") if tool is None else tool,
+                     recorded.get("base") if base is None else base)
     inputs = InputOptions(input_dialect, start_from_home, ijk_tool_vector)
     record = None
     if html is not None:

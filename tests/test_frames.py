@@ -157,3 +157,45 @@ def test_a_frame_the_machine_adds_must_be_new(tmp_path: Path) -> None:
     with pytest.raises(MachineError) as err:
         load_machine(tmp_path / "cell.toml")
     assert "flange+tool" in str(err.value) and "new" in str(err.value)
+
+
+@pytest.mark.parametrize("dialect, ext, comment", [("rs274-named", "nc", "({})"), ("linuxcnc", "ngc", "({})"),
+                                                   ("krl", "src", ";{}")])
+def test_header_records_tool_and_base_and_verify_reads_them(tmp_path: Path, dialect: str, ext: str,
+                                                            comment: str) -> None:
+    from click.testing import CliRunner
+    from redundpost.cli import main
+    src = tmp_path / "line.nc"
+    src.write_text("G90 G21 G94\nN10 G0 X0 Y0 Z20 A90 B0 C180\nN20 G1 X100 F3000\nM30\n")
+    out = tmp_path / f"line_joint.{ext}"
+    frames = ["--tool", "0,0,200,0,0,0", "--base", "400,-700,650,0,0,10"]
+    run = CliRunner().invoke(main, ["convert", str(src), "--machine", "kr10-rail", "--dialect", dialect,
+                                    "-o", str(out), "-q"] + frames)
+    assert run.exit_code == 0, run.output
+    head = out.read_text().splitlines()[:20]
+    assert comment.format("tool: --tool 0,0,200,0,0,0") in head
+    assert comment.format("base: --base 400,-700,650,0,0,10") in head
+    base = ["verify", str(out), "--against", str(src), "--machine", "kr10-rail"]
+    ok = CliRunner().invoke(main, base)  # the frames from the header
+    assert ok.exit_code == 0 and ": PASS:" in ok.output, ok.output
+    # the same poses written otherwise (A 360 is A 0) are the same frames
+    same = CliRunner().invoke(main, base + ["--tool", "0,0,200.0,360,0,0", "--base", "400,-700,650,0,0,10"])
+    assert same.exit_code == 0, same.output
+    other = CliRunner().invoke(main, base + ["--tool", "0,0,150,0,0,0"])
+    assert other.exit_code == 2
+    assert "converted with --tool 0,0,200,0,0,0 (its header), checked with tool 0,0,150,0,0,0" in other.output
+
+
+def test_no_frame_lines_without_the_options(tmp_path: Path) -> None:
+    """The header has tool and base lines only for a run given --tool / --base (the goldens keep
+    their bytes); verify's own option then stays in force."""
+    from click.testing import CliRunner
+    from redundpost.cli import main
+    src = tmp_path / "line.nc"
+    src.write_text("G90 G21 G94\nN10 G0 X0 Y0 Z20 A90 B0 C180\nN20 G1 X100 F3000\nM30\n")
+    out = tmp_path / "line.joint.nc"
+    assert CliRunner().invoke(main, ["convert", str(src), "--machine", "kr10-rail", "-o", str(out), "-q"]).exit_code == 0
+    assert not [ln for ln in out.read_text().splitlines() if ln.startswith(("(tool:", "(base:"))]
+    moved = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), "--machine", "kr10-rail",
+                                      "--tool", "0,0,170,0,0,0"])
+    assert moved.exit_code == 1 and ": FAIL:" in moved.output  # measured with another TCP, 20 mm off

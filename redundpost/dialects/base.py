@@ -127,6 +127,8 @@ class ProgramInfo:
     limits: str = ""  # --allow-limits: :func:`limits_field` (a header line only when set)
     feed_limits: str = ""  # where the feed was held back (redundpost.feedlimit; a header line only when set)
     time_law: str = ""  # "s-curve, path jerk J mm/s^3" (a header line only for the S-curve; verify reads it)
+    tool: str = ""  # --tool as given to the run, "X,Y,Z,A,B,C" (a header line only when given; verify reads it)
+    base: str = ""  # --base, the same
 
     def fields(self) -> list[tuple[str, str]]:
         """The header as ``(key, value)`` pairs, the same in every dialect (the first one is the
@@ -144,7 +146,9 @@ class ProgramInfo:
         ] + ([("rail", self.rail)] if self.rail != "auto" else []) + (
             [("limits", self.limits)] if self.limits else []) + (
             [("feed limits", self.feed_limits)] if self.feed_limits else []) + (
-            [("time law", self.time_law)] if self.time_law else [])
+            [("time law", self.time_law)] if self.time_law else []) + (
+            [("tool", f"--tool {self.tool}")] if self.tool else []) + (
+            [("base", f"--base {self.base}")] if self.base else [])
 
 
 ALLOW_LIMITS = "--allow-limits: joint positions beyond an axis' range are reported, not refused"
@@ -168,6 +172,15 @@ def parse_time_law(text: str | None) -> float | None:
     m = re.fullmatch(r"\s*s-curve, path jerk ([0-9]*\.?[0-9]+(?:[eE][+-]?[0-9]+)?) mm/s\^3\s*", text)
     value = float(m.group(1)) if m else float("nan")
     return value if value > 0 and math.isfinite(value) else None
+
+
+def parse_frame(text: str | None, option: str) -> str | None:
+    """The ``X,Y,Z,A,B,C`` of a header's ``tool`` / ``base`` field (``"--tool 0,0,200,0,0,0"``,
+    ``option`` the option's name); None if absent or not of that form."""
+    if text is None:
+        return None
+    m = re.fullmatch(rf"\s*{re.escape(option)} (\S+)\s*", text)
+    return m.group(1) if m else None
 
 
 def parse_ipo(text: str | None) -> float | None:

@@ -33,7 +33,7 @@ from redundpost.errors import MachineError, RedundpostError, UsageError
 from redundpost import files
 from redundpost.files import PendingFile
 from redundpost.inputs import tool_vector
-from redundpost.machine.model import GAIN_NAMES, Machine, load_machine
+from redundpost.machine.model import GAIN_NAMES, Machine, load_machine, xyzabc_text
 from redundpost.path.budget import Budget
 from redundpost.path.tracker import PathTracker
 from redundpost.path.joint_path import expand_joint_moves
@@ -167,13 +167,15 @@ def dialect_for(m: Machine, name: str | None) -> Dialect:
 
 def program_info(src: Path, m: Machine, s: ClikSettings, density: Density, path_tol_mm: float) -> ProgramInfo:
     """The run's facts for the dialect's header: tool version, source, machine, IPO clock, gains,
-    mode, density, path tolerance, --allow-limits."""
+    mode, density, path tolerance, --allow-limits, --tool and --base when given."""
     mode = "clik" if s.tol_m is None else f"exact, tol {s.tol_m * 1e3:g} mm"
     return ProgramInfo(version=__version__, source=src.name, machine=m.name, ipo_s=s.ipo_s,
                        gains=tuple(zip(GAIN_NAMES, (float(k) for k in s.gains))), mode=mode,
                        orientation_error=_form_text(s), nullspace_gain=s.nullspace_gain,
                        density=density.describe(), path_tol_mm=path_tol_mm, limits=limits_field(s.allow_limits),
-                       time_law=time_law_field(m.s_curve, m.path_jerk))
+                       time_law=time_law_field(m.s_curve, m.path_jerk),
+                       tool="" if m.tool_option is None else xyzabc_text(m.tool_option),
+                       base="" if m.base_option is None else xyzabc_text(m.base_option))
 
 
 def _form_text(s: ClikSettings) -> str:

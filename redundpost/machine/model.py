@@ -242,6 +242,8 @@ class Machine:
     status: StatusThresholds = field(default_factory=StatusThresholds)  # [status] table
     path_jerk: float = 20.0  # m/s^3, the S-curve's path jerk ([path] jerk_mm_s3; its default is the loader's)
     s_curve: bool = False  # the time law is jerk-limited (redundpost.path.scurve)
+    tool_option: tuple[float, ...] | None = None  # --tool X Y Z mm A B C deg this machine was loaded with
+    base_option: tuple[float, ...] | None = None  # --base, the same
     data: pin.Data = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -351,6 +353,20 @@ class Machine:
         """The program frame in the URDF's root link as X Y Z (mm) A B C (deg)."""
         return _xyzabc(self.world_T_program)
 
+    def same_frame(self, which: str, values: tuple[float, ...], tol: float = 1e-9) -> bool:
+        """Whether ``values`` (X Y Z mm, A B C deg) place the ``"tool"`` (TCP in the flange frame)
+        or the ``"base"`` (program frame in the root link) where this machine has it: compared as
+        transforms (within ``tol`` m and rad), so equal poses written with other angles agree."""
+        if which == "tool":
+            if self.flange_frame is None:
+                return False
+            fl = self.model.frames[self.model.getFrameId(self.flange_frame)]
+            have = fl.placement.inverse() * self.model.frames[self.tcp_fid].placement
+        else:
+            have = self.world_T_program
+        diff = have.inverse() * _se3(values)
+        return bool(np.linalg.norm(diff.translation) <= tol and np.linalg.norm(pin.log3(diff.rotation)) <= tol)
+
     def tcp_abc(self, q: np.ndarray) -> tuple[float, float, float, float, float, float]:
         """TCP pose in the program frame as G-code numbers: X Y Z in mm, A B C in deg (KUKA ABC)."""
         p, R = self.fk(q)
@@ -395,8 +411,11 @@ def load_machine(spec: str | Path = "kr500-rail", tool: str | None = None, base:
     # The override replaces the TOML's tool before the TCP frame is made, so the model gets one TCP
     # frame, the one the run uses (a second frame of the same name would be the first one again).
     m = _build(path, cfg, None if tool is None else parse_xyzabc(tool, "--tool"))
+    if tool is not None:
+        m.tool_option = parse_xyzabc(tool, "--tool")
     if base is not None:
-        m.world_T_program = _se3(parse_xyzabc(base, "--base"))
+        m.base_option = parse_xyzabc(base, "--base")
+        m.world_T_program = _se3(m.base_option)
         m.program_frame = "base"
     return m
 
@@ -410,6 +429,13 @@ def parse_xyzabc(text: str, option: str) -> tuple[float, ...]:
     if len(values) != 6 or not all(math.isfinite(v) for v in values):
         raise UsageError(f"{option}: expected six finite numbers X,Y,Z,A,B,C (mm, deg), got {text!r}")
     return values
+
+
+def xyzabc_text(values: tuple[float, ...]) -> str:
+    """Six numbers as ``--tool`` / ``--base`` take them, ``X,Y,Z,A,B,C``: each the shortest text
+    that reads back as the same float (``200``, ``0.1``, ``-12.5``)."""
+    texts = (repr(float(v) + 0.0) for v in values)
+    return ",".join(t[:-2] if t.endswith(".0") else t for t in texts)
 
 
 def _se3(values: tuple[float, ...]) -> pin.SE3:

@@ -65,6 +65,14 @@ measured and reported too, but fail the verdict only with ``accelerations=True``
 the axes', and a rotation rate that jumps at a junction (a line that starts turning the tool)
 gives the rail several times its 2 m/s^2 for one block, so most converted programs would fail.
 
+Frames. A program converted with ``--tool`` / ``--base`` records them in its header (``tool:
+--tool X,Y,Z,A,B,C``, ``base: --base ...``, every dialect); the FK above needs the same TCP and
+program frame. ``redundpost verify`` takes them from the header when its own option is not given
+(:func:`header_frames`); an option that places the frame elsewhere than the header says is an
+error (exit 2, both named), never a silent choice, since a verify with another tool measures
+another TCP. A header without the line (the machine's own frame, or a program written before
+headers recorded them) leaves the option, if any, in force.
+
 Speed (issue 15): the joint program is read through the dialect's ``read_runs`` (the emitter's own
 motion lines compiled into columns, every other line through its per-line reader:
 :mod:`redundpost.dialects.fastread`); a source under :data:`SHARED_MAX_BYTES` is read once for the
@@ -89,7 +97,8 @@ from redundpost.errors import GcodeError
 from redundpost.inputs import resolve_dialect
 from redundpost.program import Event, Moves, Segment
 from redundpost import dialects, native
-from redundpost.dialects.base import DECIMALS, Dialect, JointRun, PassThrough, parse_ipo, parse_time_law
+from redundpost.dialects.base import DECIMALS, Dialect, JointRun, PassThrough, parse_frame, parse_ipo, parse_time_law
+from redundpost.errors import UsageError
 from redundpost.solver.chain import compiled_fk
 from redundpost.machine.model import Machine
 from redundpost.path.tracker import PathTracker
@@ -277,6 +286,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     written_for = header.get("machine")
     if warn is not None and written_for is not None and written_for != machine.name:
         warn(f"{joint_path}: written for machine {written_for!r}, checked with {machine.name!r}")
+    _check_frames(header, machine, joint_path)
     ipo_s = _header_ipo(header, joint_path, warn)
     # the time law the program was planned with: its header's S-curve jerk, else trapezoids
     jerk = parse_time_law(header.get("time law"))
@@ -558,6 +568,44 @@ def _clock(clock: dict, dt: np.ndarray, dt_err: np.ndarray, ipo_s: float) -> tup
     clock.update(T=float(T[-1]), bound=float(bound[-1]), n=int(n[-1]))
     tau = ipo_s + bound + 4 * n * _EPS * T + TIME_REL_FLOOR * T
     return T, tau
+
+
+_FRAME_OPTIONS = (("tool", "--tool"), ("base", "--base"))
+
+
+def header_frames(joint_path: str | Path, dialect: str | Dialect | None = None) -> dict[str, str]:
+    """The ``--tool`` / ``--base`` values (``"X,Y,Z,A,B,C"``) the header of the joint program at
+    ``joint_path`` records, by key ``"tool"`` / ``"base"`` (absent: not recorded; an unreadable
+    file gives none, its error is verify's). ``dialect`` as for :func:`verify`."""
+    if isinstance(dialect, str):
+        dialect = dialects.get(dialect)
+    if dialect is None:
+        dialect = dialects.detect(joint_path) or dialects.get(dialects.DEFAULT)
+    try:
+        header = dialect.read_header(joint_path)
+    except (OSError, GcodeError, UnicodeDecodeError):
+        return {}
+    found = {key: parse_frame(header.get(key), option) for key, option in _FRAME_OPTIONS}
+    return {key: value for key, value in found.items() if value is not None}
+
+
+def _check_frames(header: dict[str, str], machine: Machine, joint_path: str | Path) -> None:
+    """The machine's TCP and program frame where the header's ``tool`` / ``base`` put them
+    (module docstring, Frames); UsageError naming both otherwise."""
+    from redundpost.machine.model import parse_xyzabc, xyzabc_text
+
+    for key, option in _FRAME_OPTIONS:
+        text = header.get(key)
+        if text is None:
+            continue
+        value = parse_frame(text, option)
+        if value is None:
+            raise UsageError(f"{joint_path}: unreadable {key} in the header '({key}: {text})'")
+        if not machine.same_frame(key, parse_xyzabc(value, f"the header's {key}")):
+            have = getattr(machine, key)
+            raise UsageError(f"{joint_path}: converted with {option} {value} (its header), checked with {key} "
+                             f"{'none' if have is None else xyzabc_text(tuple(round(v, 6) for v in have))}: "
+                             f"give the same {option} or none (verify then takes the header's)")
 
 
 def _header_ipo(header: dict[str, str], joint_path: str | Path, warn: Callable[[str], None] | None) -> float | None:
