@@ -309,6 +309,8 @@ def _summary(result: Any) -> str:
     target = "stdout" if result.output is None else str(result.output)
     tol = r["verdict"]
     verdict = "OK" if result.ok else "FAIL: " + "; ".join(result.problems)
+    if not r["samples"]:  # a program without motion: its events only
+        return f"{result.source} -> {target}: no motion (0 IPO samples, 0 blocks): the events only: {verdict}"
     return "\n".join([
         f"{result.source} -> {target}: {r['samples']} IPO samples ({r['duration_s']:.2f} s), {em['blocks']} blocks",
         f"  rail {motion['strategy']}: {rail['min']:.1f} .. {rail['max']:.1f} mm, travel {motion['travel_mm']:.1f} mm, "

@@ -271,10 +271,12 @@ def test_outputs_get_ordinary_file_permissions(tmp_path: Path) -> None:
 
 
 def test_program_without_motion_and_folder_outputs_are_refused(tmp_path: Path) -> None:
+    """convert writes a program without motion for one (tests/test_no_motion.py); tune has nothing
+    to tune on, and a program with motion does not verify against one."""
     src = tmp_path / "comments.nc"
     src.write_text("(only a comment)\nM30\n")
     runner = CliRunner()
-    for args in (["convert", str(src), "-o", str(tmp_path / "o.nc")], ["tune", str(src), "--budget", "20"],
+    for args in (["tune", str(src), "--budget", "20"],
                  ["verify", str(ROOT / "tests" / "golden" / "line.joint.nc"), "--against", str(src)]):
         result = runner.invoke(main, args)
         assert result.exit_code == 2 and "no motion" in result.output, (args, result.output)

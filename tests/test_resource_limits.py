@@ -189,6 +189,6 @@ def test_check_and_convert_agree_on_an_empty_program(tmp_path):
         src = tmp_path / "empty.nc"
         src.write_text(text)
         chk = CliRunner().invoke(main, ["check", str(src)])
-        conv = CliRunner().invoke(main, ["convert", str(src), "-o", str(tmp_path / "o.nc"), "-q"])
-        assert chk.exit_code == conv.exit_code == 2
+        conv = CliRunner().invoke(main, ["convert", str(src), "-o", str(tmp_path / "o.nc")])
+        assert chk.exit_code == conv.exit_code == 0  # a program without motion converts to one
         assert "no motion" in chk.output and "no motion" in conv.output

@@ -148,8 +148,6 @@ def check_file(path: str | Path, initial: Pose | None = None,
             pass
     else:
         plan = plan_program(observed(), law, joint_timing, Budget(None, None, name))
-    if not state["positioned"]:
-        raise UsageError(f"{name}: the program has no motion: nothing to convert")
     return CheckSummary(name, counter.blocks, int(state["segments"]), float(state["length"]) * 1e3,
                         extents.result(), plan, 0.0 if law is None else law.ipo_s, int(state["unknown"]))
 

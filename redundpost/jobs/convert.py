@@ -433,8 +433,6 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
         t_prev = _emit_chunk(writer, check, sol, selector.keep(sol, step.last), pending, t_prev, m)
         if progress is not None:
             progress(int(step.samples.line[-1]))
-    if builder.n == 0:
-        raise UsageError(f"{src}: the program has no motion: nothing to convert")
     speed_hit = not s.allow_limits and any(v.kind == "speed" for v in builder.violations)
     if feed is None:
         assert util is not None

@@ -214,7 +214,9 @@ class ReportBuilder:
                 "negative_fraction": self.vdot_negative / self.vdot_counted if self.vdot_counted else 1.0,
                 "stable": self.stable(),
             },
-            "rail_mm": {"min": self.rail_min, "max": self.rail_max, "travel": self.rail_max - self.rail_min},
+            # a program without motion has no rail positions: null, travel 0
+            "rail_mm": {"min": self.rail_min, "max": self.rail_max, "travel": self.rail_max - self.rail_min}
+            if n else {"min": None, "max": None, "travel": 0.0},
             "rail": self.rail_motion.as_dict(self.settings.rail.describe()),
             "limits": {"violations": [
                 {"axis": v.axis, "kind": v.kind, "value": v.value, "limit": v.limit, "unit": units[v.axis]

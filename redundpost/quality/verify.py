@@ -183,10 +183,13 @@ class VerifyResult:
 
     @property
     def path_ok(self) -> bool:
-        return self.position_over == 0 and self.orientation_over == 0 and self.blocks > 0
+        # a program without motion (no block) is right for a source without motion (no block end)
+        return self.position_over == 0 and self.orientation_over == 0 and (self.blocks > 0 or self.block_ends == 0)
 
     @property
     def coverage_ok(self) -> bool:
+        if self.block_ends == 0 and self.blocks == 0:  # no motion on either side: nothing to reach
+            return True
         return self.unreached_line == 0 and self.start_ok and self.final_ok and self.block_ends > 0
 
     @property
@@ -237,7 +240,7 @@ class VerifyResult:
 
     def _coverage_text(self) -> str:
         problems = []
-        if self.block_ends == 0:
+        if self.block_ends == 0 and self.blocks:
             problems.append("the source programs no block end")
         if not self.start_ok and self.block_ends:
             problems.append(f"first block not at the start pose (source line {self.start_line})")

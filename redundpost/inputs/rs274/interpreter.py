@@ -6,7 +6,7 @@ s) as :mod:`redundpost.program` defines.
 
 What is implemented (everything else is refused with ``FILE:LINE:COL``):
 
-- motion G0 G1 G2 G3, G80 (cancel motion mode); G4 P dwell; planes G17 G18 G19; G90/G91 for
+- motion G0 G1 G2 G3, G80 (cancel motion mode); G4 P (or X) dwell; planes G17 G18 G19; G90/G91 for
   X Y Z A B C (arc centres I J K are always incremental from the start); G20/G21; G93/G94.
 - accepted as the state this post-processor already implements: G40 (no cutter compensation),
   G49 (no tool length offset), G61 (exact path).
@@ -23,7 +23,10 @@ Start of the program: the first block with axis words yields ``Segment(kind="sta
 it programs, no motion is invented from an unknown position. Axes it leaves unknown are taken from
 ``initial`` (the machine's home TCP pose, SI) when given, otherwise that block is an error naming
 the missing axes. G91 increments of a still unknown axis are always an error. The first
-positioning block cannot be an arc, and G4 before it is an error (the pose is unknown).
+positioning block cannot be an arc, and G4 before it is an error (the pose is unknown) unless
+``initial`` is given: the program then starts there (all six words from it) and dwells.
+``G4 X<s>`` (no P, X the only axis word) is a dwell of s seconds, the KUKA.CNC (ISG) and Fanuc
+form, so a RoboDK program without any ``#`` directive (read as RS274) dwells as written.
 
 Feeds: in G94 the feed of G1/G2/G3 is the last F programmed in G94 (switching G93 -> G94 forgets
 it, since G93 F values are times); a move with no or zero feed is an error. In G93 every G1/G2/G3
@@ -193,7 +196,7 @@ class _Interpreter:
         if len(words) > len(axis_words) + ("F" in words) or gs.machine or gs.tool_length:
             self.check_unused(gs, words, axis_words, block.line)
         if gs.dwell is not None:
-            out.append(self.dwell(gs.dwell, words, axis_words, block.line))
+            out.extend(self.dwell(gs.dwell, words, axis_words, block.line))
         elif axis_words:
             out.append(self.move(gs, words, axis_words, block.line))
         return out + after
@@ -306,17 +309,28 @@ class _Interpreter:
         if not axis_words or self.state.motion not in (0, 1):
             raise self.error("G53 needs a G0 or G1 move with axis words", line, word.column)
 
-    def dwell(self, word: Word, words: dict[str, Word], axis_words: list[Word], line: int) -> Segment:
-        """G4 P seconds at the current pose."""
-        if axis_words:
-            raise self.error("axis words in a G4 dwell block are not supported", line, axis_words[0].column)
+    def dwell(self, word: Word, words: dict[str, Word], axis_words: list[Word], line: int) -> list[Segment]:
+        """G4 P seconds (or G4 X seconds, KUKA.CNC's and Fanuc's form, when X is the block's only
+        axis word and there is no P) at the current pose. Before the first positioning block the
+        pose is the ``initial`` one (--start-from-home): a start segment there comes first."""
         seconds = words.get("P")
+        if seconds is None and [w.letter for w in axis_words] == ["X"]:
+            seconds, axis_words = words["X"], []
+        if axis_words:
+            raise self.error("axis words in a G4 dwell block are not supported (G4 X<s> is a dwell "
+                             "of s seconds only without P and other axis words)", line, axis_words[0].column)
         if seconds is None or seconds.value < 0:
-            raise self.error("G4 needs P with the dwell time in seconds (>= 0)", line, word.column)
+            raise self.error("G4 needs P (or X) with the dwell time in seconds (>= 0)", line, word.column)
+        out: list[Segment] = []
         if not self.state.started:
-            raise self.error("G4 dwell before the first positioning block (pose unknown)", line, word.column)
+            if self.initial is None:
+                raise self.error("G4 dwell before the first positioning block (pose unknown; "
+                                 "--start-from-home holds it at the machine's home TCP pose)", line, word.column)
+            self.state.pose = list(self.initial)
+            self.state.started = True
+            out.append(Segment("start", self.pose(), self.pose(), line, word.column, filled=tuple(AXES)))
         pose = self.pose()
-        return Segment("dwell", pose, pose, line, word.column, duration=seconds.value)
+        return out + [Segment("dwell", pose, pose, line, word.column, duration=seconds.value)]
 
     def move(self, gs: _Gs, words: dict[str, Word], axis_words: list[Word], line: int) -> Segment:
         """The segment of a block with axis words (or the start segment)."""
