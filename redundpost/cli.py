@@ -450,7 +450,8 @@ def scheduler_options(func: Callable[..., Any]) -> Callable[..., Any]:
 @report_errors
 def batch_command(indir: Path, outdir: Path, jobs: int | None, with_status: bool, with_html: bool,
                   scheduler: str | None, connect_timeout_s: float, quiet: bool, **kw: Any) -> None:
-    """Convert every *.nc *.ngc *.mpf *.gcode below INDIR into OUTDIR, a report beside each.
+    """Convert every *.nc *.ngc *.mpf *.gcode and APT/CL *.apt *.cls *.clsf *.cl below INDIR into
+    OUTDIR, a report beside each (each file read as --input-dialect says, by default as detected).
 
     Goes on past failing files; prints one summary table; exit 1 if any file failed.
     """

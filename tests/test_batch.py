@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 from pathlib import Path
@@ -150,3 +151,30 @@ def test_batch_html_without_plotly_is_refused_once_before_any_file(tmp_path: Pat
     result = CliRunner().invoke(main, ["batch", str(indir), "-o", str(tmp_path / "out"), "-j", "1", "--html"])
     assert result.exit_code == 2 and "--html needs plotly" in result.output, result.output
     assert not (tmp_path / "out").exists()
+
+
+APT_LINE = "$$ a line along the rail\nUNITS/MM\nFEDRAT/3000,MMPM\nFROM/0,0,50,0,0,1\nGOTO/{x},0,50\nFINI\n"
+
+
+def test_batch_takes_apt_and_cl_files(tmp_path: Path) -> None:
+    """*.apt *.cls *.clsf *.cl are converted (detected as APT, or as --input-dialect says), not
+    skipped; the joint program of part.apt is part.apt.nc beside part.nc's own."""
+    indir, outdir = tmp_path / "cam", tmp_path / "joint"
+    indir.mkdir()
+    (indir / "part.nc").write_text("G90 G21 G94\nG0 X0 Y0 Z50 A90 B0 C180\nG1 X60 F3000\nM30\n")
+    for i, name in enumerate(("part.apt", "op2.cls", "OP3.CLSF", "op4.cl")):
+        (indir / name).write_text(APT_LINE.format(x=40 + 10 * i))
+    run = CliRunner().invoke(main, ["batch", str(indir), "-o", str(outdir), "-q"])
+    assert run.exit_code == 0, run.output
+    made = sorted(p.name for p in outdir.iterdir() if not p.name.endswith(".json"))
+    assert made == ["OP3.CLSF.nc", "op2.cls.nc", "op4.cl.nc", "part.apt.nc", "part.nc"]
+    # each ran its own path: a line of L mm at 50 mm/s from rest to rest with kr500-rail's 2000
+    # mm/s^2 takes L / 50 + 50 / 2000 s (40, 50, 60, 70 mm; part.nc 60)
+    reports = {r["source"]: r for r in (json.loads(p.read_text()) for p in outdir.glob("*.report.json"))}
+    assert sorted(reports) == ["OP3.CLSF", "op2.cls", "op4.cl", "part.apt", "part.nc"]
+    for name, travel in (("part.apt", 40), ("op2.cls", 50), ("OP3.CLSF", 60), ("op4.cl", 70), ("part.nc", 60)):
+        assert reports[name]["duration_s"] == pytest.approx(travel / 50 + 50 / 2000, abs=0.005)
+    forced = CliRunner().invoke(main, ["batch", str(indir), "-o", str(tmp_path / "j2"), "-q",
+                                       "--input-dialect", "apt"])
+    assert forced.exit_code == 1  # part.nc is not APT: that file fails, located, the others convert
+    assert "part.nc:1:" in forced.output

@@ -56,6 +56,8 @@ from redundpost.program import Event
 
 RESERVED_WORDS = frozenset("GMNFSTPHQIJKRLOD")
 """Single letters the reader takes for G-code words, not axis values."""
+_GCODE_SUFFIXES = (".nc", ".ngc", ".mpf", ".gcode")
+"""Source names a batch keeps for the joint program (the G-code suffixes batch takes)."""
 
 
 def comment(text: str) -> str:
@@ -145,7 +147,10 @@ class Rs274Named(Dialect):
     min_block_s = 0.0
 
     def batch_name(self, name: str, twins: bool) -> str:
-        return name  # a batch writes the program under the source's own name, as before
+        # a batch writes the program under the source's own name when that is a G-code name, as
+        # before; a cutter-location source (part.apt) gets <name>.nc, so no joint program carries
+        # a CL suffix (which would read as APT)
+        return name if Path(name).suffix.lower() in _GCODE_SUFFIXES else name + ".nc"
 
     def header_lines(self, m: Machine, info: ProgramInfo) -> list[str]:
         units = ", ".join(f"{a.name} {a.unit}" for a in m.axes)

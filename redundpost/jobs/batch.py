@@ -1,7 +1,9 @@
 """Convert a folder of programs: same relative paths below the output folder, a report beside each.
 
-Files taken: ``*.nc *.ngc *.mpf *.gcode`` (any case) below the input folder (recursively,
-sorted), except ``*.joint.nc`` (redundpost's own output). The report of ``part.nc`` is
+Files taken: the G-code ``*.nc *.ngc *.mpf *.gcode`` and the APT/CL files ``*.apt *.cls *.clsf
+*.cl`` (any case) below the input folder (recursively, sorted), except ``*.joint.nc``
+(redundpost's own output); each is read as ``--input-dialect`` says, by default as detected from
+its content (an APT file by its ``$$`` comments or ``WORD/`` statements). The report of ``part.nc`` is
 ``part.report.json``; when ``part.nc`` and ``part.mpf`` share a folder, ``part.nc.report.json``
 and ``part.mpf.report.json``. With ``--status`` / ``--html`` the per-line status table and the
 visual report go beside it on the same base name (``part.status.csv``, ``part.html``), the same
@@ -37,7 +39,10 @@ from redundpost.files import remove_stale_temps
 from redundpost.jobs.convert import ConvertSettings, convert
 from redundpost.jobs.executor import CONNECT_TIMEOUT_S, TaskLost, open_executor
 
-PATTERNS = ("*.nc", "*.ngc", "*.mpf", "*.gcode")
+GCODE_PATTERNS = ("*.nc", "*.ngc", "*.mpf", "*.gcode")
+CL_PATTERNS = ("*.apt", "*.cls", "*.clsf", "*.cl")
+"""Cutter-location files (APT/CLDATA: CAMWorks ``.apt``, NX ``.cls``/``.clsf``, ``.cl``)."""
+PATTERNS = GCODE_PATTERNS + CL_PATTERNS
 
 
 @dataclass(frozen=True)
