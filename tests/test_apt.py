@@ -128,7 +128,10 @@ GOTO/this is after FINI and never read
     ("FROM/0,0,0\nGOTO/1,2,3\n", "t.apt:2:1:", "feed move before any FEDRAT"),
     ("FROM/0,0,0,0,0,0\n", "t.apt:1:1:", "tool axis i,j,k of zero length"),
     ("FROM/0,0,0\nFEDRAT/1,MMPR\n", "t.apt:2:10:", "feed per revolution is not supported"),
-    ("FROM/0,0,0\nCUTCOM/LEFT,1\n", "t.apt:2:1:", "cutter compensation is not supported"),
+    ("FROM/0,0,0\nCUTCOM/ON\n", "t.apt:2:1:", "cutter compensation is not supported"),
+    ("TRNTYP/LOCAL,0,0,0\n", "t.apt:1:1:", "only TRNTYP/WORLD"),
+    ("CSYS/1,0,0,0,0,1,0,0,0,0,1\n", "t.apt:1:1:", "expected 12 numbers"),
+    ("CSYS/1,0,0,0,0,1,0,0,0,0,-1,0\n", "t.apt:1:1:", "not a rotation"),
     ("UNITS/FEET\n", "t.apt:1:7:", "expected MM or INCHES"),
     ("FROM/0,0,0\nFEDRAT/100\nCIRCLE/0,0,0,0.6,0,0.8,5\n", "t.apt:3:1:", "only circles about the X, Y or Z"),
     ("FROM/10,0,0\nFEDRAT/100\nCIRCLE/0,0,0,0,0,1,10\nGOTO/0,11,0\n", "t.apt:4:1:", "not on the CIRCLE"),
@@ -215,3 +218,34 @@ def test_convert_and_verify_an_apt_program(tmp_path: Path) -> None:
         assert math.degrees(math.acos(min(1.0, float(R[k][:, 2] @ z)))) < 0.01
     res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src)])
     assert res.exit_code == 0 and "PASS" in res.output, res.output
+
+
+def test_camworks_words_notes_and_comments() -> None:
+    """CSI_SET_* are comments with one warning, TRNTYP/WORLD and CSYS frames do not move the
+    points (CAMWorks' CL data is in the part frame), CUTCOM/LEFT on centre-line data one note."""
+    warnings: list[str] = []
+    items = _items("""UNIT/MM
+CSI_SET_FLUTE_LENGTH/19.
+CSI_SET_EXTENSION_LENGTH/25.
+TRNTYP/WORLD,0,0,0
+CSYS/1.,0,0,0,0,1.,0,0,0,0,1.,0
+FROM/10,20,30
+FEDRAT/600,MMPM
+CUTCOM/LEFT
+GOTO/40,20,30
+CUTCOM/OFF
+TRNTYP/WORLD,0,0,0
+CSYS/0,0,1.,0,1.,0,0,0,0,1.,0,0
+GOTO/50,20,30,1,0,0
+CUTCOM/RIGHT
+GOTO/50,40,30,1,0,0
+FINI
+""", warn=warnings.append)
+    comments = [i.text for i in items if isinstance(i, Event)]
+    assert comments == ["CSI_SET_FLUTE_LENGTH 19.", "CSI_SET_EXTENSION_LENGTH 25."]
+    segs = [i for i in items if isinstance(i, Segment)]
+    assert [s.end[:3] for s in segs] == [pytest.approx(v) for v in
+                                         ((0.01, 0.02, 0.03), (0.04, 0.02, 0.03), (0.05, 0.02, 0.03), (0.05, 0.04, 0.03))]
+    assert _z(segs[-1].end) == pytest.approx((-1.0, 0.0, 0.0), abs=1e-12)  # the axis as written: +x, TCP z -x
+    assert [w.split(": ", 1)[0] for w in warnings] == ["t.apt:2:1", "t.apt:8:1", "t.apt:10:1", "t.apt:12:1"]
+    assert "no offset is applied" in warnings[1] and "CSYS work plane (z 1,0,0)" in warnings[3]

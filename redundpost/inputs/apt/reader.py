@@ -36,11 +36,22 @@ Statements read (lengths in the file's unit, ``UNITS/MM`` by default):
 - ``PARTNO``, ``PPRINT``, ``INSERT`` (with or without ``/``): comment events carrying their text.
 - ``END``: nothing; ``FINI``: end of the CL data (later lines are not read).
 - :data:`HARMLESS` words (tool description, tolerances, listing control): ignored with one
-  warning per word. ``CUTCOM/OFF`` is harmless; ``CUTCOM/ON|LEFT|RIGHT`` is refused (the CL points
-  are the tip's; no compensation is applied).
+  warning per word. ``CUTCOM/OFF`` is harmless; ``CUTCOM/LEFT|RIGHT`` on CAM output is centre-line
+  data (the points are the tool centre's): read with one note, no offset; ``CUTCOM/ON`` is refused.
+- CAMWorks: ``CSI_SET_*/...`` vendor words (tool flute and extension lengths): comment events,
+  one warning (the TCP stays the machine's tool); ``TRNTYP/WORLD,0,0,0``: the data in the part
+  frame (any other TRNTYP is refused); ``CSYS/`` (Work planes, below).
 
-Every other major word (``CYCLE``, ``CSYS``, ``TRNTYP``, ``ORIGIN``, CATIA matrices, ...) is an
-error ``FILE:LINE:COL`` at the word: it may change the frame or the motion, so it is never skipped.
+Work planes. CAMWorks writes ``CSYS/r11,r12,r13,tx,r21,r22,r23,ty,r31,r32,r33,tz`` before an
+operation: the rows of a 3x4 frame whose rotation columns are the work plane's axes in the part
+frame. The CL points after it are in the part frame already: in CAMWorks' own boss part, a
+``CSYS`` with z = (1,0,0) is followed by ``GOTO/...,1,0,0`` tool axes along x and ``CIRCLE`` axes
+along x, at x = 92 next to the top operations' x = 83..94, while applying the frame either way
+would put that face 60 mm or more off the part. The frame is checked (a rotation) and not applied
+again; a tilted one gives one note.
+
+Every other major word (``CYCLE``, ``ORIGIN``, CATIA matrices, ...) is an error ``FILE:LINE:COL``
+at the word: it may change the frame or the motion, so it is never skipped.
 
 Orientation. The tool axis (i, j, k) points from the tip to the spindle (apt.md section 2); the
 machines' TCP frames have z along the tool, holder to tip (A90 B0 C180 is the tool straight down),
@@ -317,14 +328,51 @@ class _Reader:
             self.no_args(st, allow_empty_slash=True)
         elif w == "CUTCOM":
             modes = [t.text for t in st.args]
-            if modes[:1] != ["OFF"]:
+            if modes[:1] in (["LEFT"], ["RIGHT"]):
+                # CAM output is centre-line data: the points already are the tool centre's
+                self.warn_once("CUTCOM/SIDE", f"CUTCOM/{modes[0]} on centre-line data: the points are the "
+                               "tool centre's already, no offset is applied", st.line, st.column)
+            elif modes[:1] != ["OFF"]:
                 raise self.error(f"CUTCOM/{','.join(modes)}: cutter compensation is not supported "
                                  "(the CL points must be the tool tip's)", st.line, st.column)
-            self.warn_once("CUTCOM/OFF", "CUTCOM/OFF ignored (no compensation is applied)", st.line, st.column)
+            else:
+                self.warn_once("CUTCOM/OFF", "CUTCOM/OFF ignored (no compensation is applied)", st.line, st.column)
+        elif w.startswith("CSI_SET_"):
+            # CAMWorks' tool data (flute, extension length, ...): kept in the program as a comment;
+            # the TCP is the machine's tool (--tool), which these words do not change
+            values = ",".join(t.text for t in st.args)
+            self.warn_once("CSI_SET", f"{w} and the other CSI_SET_* words are passed on as comments (the TCP "
+                           "stays the machine's tool: give --tool for another length)", st.line, st.column)
+            yield Event("comment", f"{w} {values}".strip(), st.line)
+        elif w == "TRNTYP":
+            kind = st.args[0].text if st.args else ""
+            rest = self.numbers(_Statement(w, st.line, st.column, st.args[1:], True, ""), (0, 3))
+            if kind != "WORLD" or any(rest):
+                raise self.error(f"TRNTYP/{','.join(t.text for t in st.args)}: only TRNTYP/WORLD[,0,0,0] is "
+                                 "supported (the CL data in the part frame)", st.line, st.column)
+        elif w == "CSYS":
+            self.csys(st)
         elif w in _HARMLESS_WORDS:
             self.warn_once(w, f"{w} ignored (it does not change the motion)", st.line, st.column)
         else:
             raise self.error(f"unknown or unsupported APT statement {w}", st.line, st.column)
+
+    def csys(self, st: _Statement) -> None:
+        """CAMWorks' work plane: 12 numbers, rows of a 3x4 frame (rotation columns = the plane's
+        axes, 4th column its origin, in the part frame). The CL points that follow are in the part
+        frame already (module docstring, Work planes), so the frame does not move them; it must be
+        a rotation (orthonormal, det +1) and, tilted, it is kept as a note."""
+        v = self.numbers(st, (12,))
+        M = np.array(v, dtype=float).reshape(3, 4)
+        R = M[:, :3]
+        if not (np.allclose(R @ R.T, np.eye(3), atol=1e-5) and np.linalg.det(R) > 0):
+            raise self.error("CSYS: the 3x3 part of the frame is not a rotation (orthonormal rows, det +1)",
+                             st.line, st.column)
+        if not np.allclose(M, np.hstack([np.eye(3), np.zeros((3, 1))]), atol=1e-9):
+            z = R[:, 2]
+            self.warn_once("CSYS", f"CSYS work plane (z {z[0]:g},{z[1]:g},{z[2]:g}): the CL data is in the part "
+                           "frame already (its tool axes give the plane), the frame is not applied again",
+                           st.line, st.column)
 
     def no_args(self, st: _Statement, allow_empty_slash: bool) -> None:
         if st.args:
