@@ -37,8 +37,10 @@ def test_convert_verify_batch_tune_take_the_options(tmp_path: Path) -> None:
     assert r.exit_code == 0, r.output
     v = run("verify", str(out), "--against", str(sparse), "--start-from-home", "--tool", "0,0,340,0,0,0")
     assert v.exit_code == 0, v.output
-    wrong_tool = run("verify", str(out), "--against", str(sparse), "--start-from-home")
-    assert wrong_tool.exit_code == 1  # 10 mm off along the tool: the programmed path is not where it was
+    from_header = run("verify", str(out), "--against", str(sparse), "--start-from-home")
+    assert from_header.exit_code == 0, from_header.output  # the header records --tool
+    wrong_tool = run("verify", str(out), "--against", str(sparse), "--start-from-home", "--tool", "0,0,350,0,0,0")
+    assert wrong_tool.exit_code == 2 and "converted with --tool 0,0,340,0,0,0" in wrong_tool.output
     b = run("batch", str(sparse.parent), "-o", str(tmp_path / "b"), "--start-from-home", "-j", "1", "-q")
     assert b.exit_code == 0, b.output
     t = run("tune", str(sparse), "--start-from-home", "--budget", "12", "--base", "1000,-2000,600,0,0,0")
