@@ -309,6 +309,8 @@ def _summary(result: Any) -> str:
     target = "stdout" if result.output is None else str(result.output)
     tol = r["verdict"]
     verdict = "OK" if result.ok else "FAIL: " + "; ".join(result.problems)
+    if not r["samples"]:  # a program without motion: its events only
+        return f"{result.source} -> {target}: no motion (0 IPO samples, 0 blocks): the events only: {verdict}"
     return "\n".join([
         f"{result.source} -> {target}: {r['samples']} IPO samples ({r['duration_s']:.2f} s), {em['blocks']} blocks",
         f"  rail {motion['strategy']}: {rail['min']:.1f} .. {rail['max']:.1f} mm, travel {motion['travel_mm']:.1f} mm, "
@@ -448,7 +450,8 @@ def scheduler_options(func: Callable[..., Any]) -> Callable[..., Any]:
 @report_errors
 def batch_command(indir: Path, outdir: Path, jobs: int | None, with_status: bool, with_html: bool,
                   scheduler: str | None, connect_timeout_s: float, quiet: bool, **kw: Any) -> None:
-    """Convert every *.nc *.ngc *.mpf *.gcode below INDIR into OUTDIR, a report beside each.
+    """Convert every *.nc *.ngc *.mpf *.gcode and APT/CL *.apt *.cls *.clsf *.cl below INDIR into
+    OUTDIR, a report beside each (each file read as --input-dialect says, by default as detected).
 
     Goes on past failing files; prints one summary table; exit 1 if any file failed.
     """
@@ -617,11 +620,15 @@ def verify_command(joint_program: str, source: str, machine_spec: str, path_tol_
     """
     from redundpost.machine.model import load_machine
     from redundpost.quality.verdict import Verdict
-    from redundpost.quality.verify import verify
+    from redundpost.quality.verify import header_frames, verify
 
     from redundpost.pipeline import InputOptions
 
-    m = load_machine(machine_spec, tool, base)
+    # --tool / --base as the conversion had them (its header), unless given here; a given one
+    # that differs from the header's is refused by verify
+    recorded = header_frames(joint_program, dialect)
+    m = load_machine(machine_spec, recorded.get("tool") if tool is None else tool,
+                     recorded.get("base") if base is None else base)
     inputs = InputOptions(input_dialect, start_from_home, ijk_tool_vector)
     record = None
     if html is not None:

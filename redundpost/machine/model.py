@@ -242,6 +242,8 @@ class Machine:
     status: StatusThresholds = field(default_factory=StatusThresholds)  # [status] table
     path_jerk: float = 20.0  # m/s^3, the S-curve's path jerk ([path] jerk_mm_s3; its default is the loader's)
     s_curve: bool = False  # the time law is jerk-limited (redundpost.path.scurve)
+    tool_option: tuple[float, ...] | None = None  # --tool X Y Z mm A B C deg this machine was loaded with
+    base_option: tuple[float, ...] | None = None  # --base, the same
     data: pin.Data = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -351,6 +353,20 @@ class Machine:
         """The program frame in the URDF's root link as X Y Z (mm) A B C (deg)."""
         return _xyzabc(self.world_T_program)
 
+    def same_frame(self, which: str, values: tuple[float, ...], tol: float = 1e-9) -> bool:
+        """Whether ``values`` (X Y Z mm, A B C deg) place the ``"tool"`` (TCP in the flange frame)
+        or the ``"base"`` (program frame in the root link) where this machine has it: compared as
+        transforms (within ``tol`` m and rad), so equal poses written with other angles agree."""
+        if which == "tool":
+            if self.flange_frame is None:
+                return False
+            fl = self.model.frames[self.model.getFrameId(self.flange_frame)]
+            have = fl.placement.inverse() * self.model.frames[self.tcp_fid].placement
+        else:
+            have = self.world_T_program
+        diff = have.inverse() * _se3(values)
+        return bool(np.linalg.norm(diff.translation) <= tol and np.linalg.norm(pin.log3(diff.rotation)) <= tol)
+
     def tcp_abc(self, q: np.ndarray) -> tuple[float, float, float, float, float, float]:
         """TCP pose in the program frame as G-code numbers: X Y Z in mm, A B C in deg (KUKA ABC)."""
         p, R = self.fk(q)
@@ -392,17 +408,14 @@ def load_machine(spec: str | Path = "kr500-rail", tool: str | None = None, base:
     """
     path = resolve_machine_path(spec)
     cfg = _read_toml(path)
-    m = _build(path, cfg)
+    # The override replaces the TOML's tool before the TCP frame is made, so the model gets one TCP
+    # frame, the one the run uses (a second frame of the same name would be the first one again).
+    m = _build(path, cfg, None if tool is None else parse_xyzabc(tool, "--tool"))
     if tool is not None:
-        values = parse_xyzabc(tool, "--tool")
-        if m.flange_frame is None:
-            raise UsageError(f"--tool: machine {m.name} names its TCP by tcp_frame only; --tool needs "
-                             "its flange_frame")
-        m.tcp_fid = _attach_tool(m.model, m.flange_frame, values)
-        m.tcp_frame = m.model.frames[m.tcp_fid].name
-        m.data = m.model.createData()
+        m.tool_option = parse_xyzabc(tool, "--tool")
     if base is not None:
-        m.world_T_program = _se3(parse_xyzabc(base, "--base"))
+        m.base_option = parse_xyzabc(base, "--base")
+        m.world_T_program = _se3(m.base_option)
         m.program_frame = "base"
     return m
 
@@ -418,6 +431,13 @@ def parse_xyzabc(text: str, option: str) -> tuple[float, ...]:
     return values
 
 
+def xyzabc_text(values: tuple[float, ...]) -> str:
+    """Six numbers as ``--tool`` / ``--base`` take them, ``X,Y,Z,A,B,C``: each the shortest text
+    that reads back as the same float (``200``, ``0.1``, ``-12.5``)."""
+    texts = (repr(float(v) + 0.0) for v in values)
+    return ",".join(t[:-2] if t.endswith(".0") else t for t in texts)
+
+
 def _se3(values: tuple[float, ...]) -> pin.SE3:
     """X Y Z (mm) A B C (deg, KUKA ABC) -> SE3 (m)."""
     x, y, z, a, b, c = values
@@ -431,13 +451,21 @@ def _xyzabc(T: pin.SE3) -> tuple[float, ...]:
     return tuple(float(v) + 0.0 for v in (x, y, z, math.degrees(a), math.degrees(b), math.degrees(c)))
 
 
-def _attach_tool(model: pin.Model, flange: str, tool: tuple[float, ...]) -> int:
-    """A frame ``flange+tool`` at ``tool`` in ``flange`` (added to the model); its id."""
+def _attach_tool(model: pin.Model, flange: str, tool: tuple[float, ...], path: Path) -> int:
+    """A new frame ``flange+tool`` at ``tool`` in ``flange`` (added to the model); its id. A frame of
+    that name already in the model is refused: Pinocchio's addFrame would return the existing one
+    and the TCP would silently stay where that frame is."""
     fid = model.getFrameId(flange)
     parent = model.frames[fid]
     name = f"{flange}+tool"
+    if model.existFrame(name):
+        raise MachineError(f"[machine] tool: the model already has a frame {name!r} (a URDF link of that "
+                           "name?); the TCP frame redundpost adds must be new", str(path))
     frame = pin.Frame(name, parent.parentJoint, fid, parent.placement * _se3(tool), pin.FrameType.OP_FRAME)
-    return model.addFrame(frame)
+    added = model.addFrame(frame)
+    if added != model.nframes - 1:  # not appended: Pinocchio handed back an existing frame
+        raise MachineError(f"[machine] tool: frame {name!r} was not added as a new frame", str(path))
+    return added
 
 
 MAX_TOML_BYTES = 1 << 20
@@ -535,7 +563,9 @@ class _Table:
         return value
 
 
-def _build(path: Path, cfg: dict[str, Any]) -> Machine:
+def _build(path: Path, cfg: dict[str, Any], tool_override: tuple[float, ...] | None = None) -> Machine:
+    """The machine of a parsed TOML; ``tool_override`` (``--tool``, mm, deg) replaces its tool (and a
+    ``tcp_frame``: the TCP is then the override on ``flange_frame``)."""
     unknown = [k for k in cfg if k not in TABLE_KEYS]
     if unknown:
         tables = ", ".join(f"[{k}]" if k != "axes" else "[[axes]]" for k in TABLE_KEYS)
@@ -567,11 +597,16 @@ def _build(path: Path, cfg: dict[str, Any]) -> Machine:
         _frame_id(model, flange_frame, "flange_frame", path)
     if tcp_frame is not None:
         tcp_fid = _frame_id(model, tcp_frame, "tcp_frame", path)
-    else:
-        tcp_fid = _attach_tool(model, flange_frame, tool or (0.0,) * 6)  # type: ignore[arg-type]
+        if flange_frame is not None:
+            _check_on_flange(model, flange_frame, tcp_fid, path)
+    if tool_override is not None:
+        if flange_frame is None:
+            raise UsageError(f"--tool: machine {mach.get('name', str, path.stem)} names its TCP by tcp_frame "
+                             "only; --tool needs its flange_frame")
+        tool = tool_override
+    if tool_override is not None or tcp_frame is None:
+        tcp_fid = _attach_tool(model, flange_frame, tool or (0.0,) * 6, path)  # type: ignore[arg-type]
         tcp_frame = model.frames[tcp_fid].name
-    if flange_frame is not None and tcp_frame is not None and tool is None:
-        _check_on_flange(model, flange_frame, tcp_fid, path)
     world_T_program = _se3(base) if base is not None else _fixed_frame_pose(model, program_frame, path)
 
     ipo = _Table(cfg.get("ipo", {}), "ipo", path, TABLE_KEYS["ipo"])
