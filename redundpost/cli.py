@@ -265,9 +265,10 @@ def convert_options(func: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--exact-tol", "exact_tol_mm", type=float, default=None, metavar="MM",
                      help="Exact mode: corrector iterations until the pose error is below MM "
                           "(orientation: the same number in mrad)."),
-        click.option("--rail", default=None, metavar="auto|fixed=MM|offset=MM|deadband=MM",
+        click.option("--rail", default=None, metavar="auto|plan|fixed=MM|offset=MM|deadband=MM",
                      help="Who places the rail: auto (CLIK with the null-space objectives, default), "
-                          "fixed=MM (the rail holds MM), offset=MM (the rail follows the tool at MM), "
+                          "plan (planned for the whole program first: least travel through the rail "
+                          "positions the arm reaches from), fixed=MM (the rail holds MM), offset=MM (the rail follows the tool at MM), "
                           "deadband=MM (the rail stands still while the arm stays within +-MM of its "
                           "preferred posture)."),
         click.option("--allow-limits", is_flag=True,

@@ -417,7 +417,7 @@ def plan(src, machine, settings, inputs=None, ipo_s: float | None = None, budget
     from dataclasses import replace
 
     from redundpost.path.postures import Postures
-    from redundpost.pipeline import read_program, sample, solve
+    from redundpost.pipeline import read_program, sample, solve, with_rail_plan
 
     s = replace(settings, stop_on_speed=False)
     ipo = s.ipo_s if ipo_s is None else ipo_s
@@ -432,9 +432,10 @@ def plan(src, machine, settings, inputs=None, ipo_s: float | None = None, budget
         else:
             util = AxisUtilisation(machine)
             solved = Postures()  # joint moves after Cartesian motion start from this run's posture
+            s_run = with_rail_plan(s, machine, src, inputs, ipo, caps or None, budget)
             for step in solve(sample(read_program(src, None, machine, inputs, runs=True), machine, ipo,
                                      budget=budget, caps=caps or None, postures=solved),
-                              machine, s, str(src), solved):
+                              machine, s_run, str(src), solved):
                 if step.solution is not None:
                     util.add(step.solution)
         first = first or util

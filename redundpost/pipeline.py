@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from redundpost.solver.clik import ClikSolver, SolutionChunk
+from redundpost.solver.railplan import plan_rail
 from redundpost.solver.settings import ClikSettings
 from redundpost.errors import UsageError
 from redundpost.inputs import InputSettings
@@ -127,6 +128,19 @@ def sample_file_all(path: str | Path, machine: Machine, ipo_s: float | None = No
                              f"(at t_IPO = {TimeLaw.from_machine(machine, ipo_s).ipo_s:g} s)")
         chunks.append(chunk)
     return concat_chunks(chunks)
+
+
+def with_rail_plan(settings: ClikSettings, machine: Machine, src: str | Path, opts: InputOptions | None = None,
+                   ipo_s: float | None = None, caps: dict | None = None, budget: Budget | None = None) -> ClikSettings:
+    """``settings`` with the program's rail plan where ``--rail plan`` asks for one
+    (:mod:`redundpost.solver.railplan`): the program sampled once more, with the same clock and
+    feed caps as the run it is for (the plan is in time), before that run. Other strategies:
+    ``settings`` as they are."""
+    if settings.rail.kind != "plan":
+        return settings
+    chunks = sample(read_program(src, None, machine, opts, runs=True), machine, ipo_s, budget=budget, caps=caps)
+    plan = plan_rail(chunks, machine, settings.nullspace_share, settings.ipo_s if ipo_s is None else ipo_s, str(src))
+    return replace(settings, rail_plan=plan)
 
 
 @dataclass(frozen=True)

@@ -39,7 +39,7 @@ from redundpost.path.budget import Budget
 from redundpost.path.tracker import PathTracker
 from redundpost.path.joint_path import expand_joint_moves
 from redundpost.path.postures import Postures, Replay, with_resolved
-from redundpost.pipeline import InputOptions, read_program, sample, solve
+from redundpost.pipeline import InputOptions, read_program, sample, solve, with_rail_plan
 from redundpost.program import Event, Moves, Segment
 from redundpost.quality.trace import Recording
 from redundpost.quality.status import PoseSteps, StatusSummary, StatusTable, line_durations
@@ -418,6 +418,7 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     pending: list = []  # events not yet written: (global sample index, Event)
     t_prev: float | None = None
     caps = (feed.caps or None) if feed is not None else None
+    solving = with_rail_plan(solving, m, src, cs.inputs, s.ipo_s, caps, budget)
     for step in solve(sample(to_sampler, m, s.ipo_s, budget=budget, caps=caps, postures=solved), m, solving,
                       str(src), solved):
         pending.extend(step.samples.events)
@@ -445,6 +446,8 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     if cs.inputs.start_from_home:  # which words of the first positioning block came from the home pose
         report["start_from_home"] = {"line": start.get("line", 0), "filled": start.get("filled_from_home", [])}
     report["feed_limited"] = feed.report.as_dict()
+    if solving.rail_plan is not None:  # the corridor's own lower bound on the rail's travel
+        report["rail"]["corridor_travel_mm"] = solving.rail_plan.bound_travel_m * 1000.0
     ok, problems = cs.verdict.judge(report)
     report["verdict"] = cs.verdict.as_dict(ok, problems)
     summary = None

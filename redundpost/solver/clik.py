@@ -146,7 +146,7 @@ class ClikSolver:
         pTw = machine.world_T_program.inverse()
         self.winv_free = 1.0 / machine.weights
         self.winv = self.winv_free.copy()
-        self.rail = RailPlanner(settings.rail, machine) if settings.rail.held else None
+        self.rail = RailPlanner(settings.rail, machine, settings.rail_plan) if settings.rail.held else None
         held = -1 if self.rail is None else self.rail.j
         if held >= 0:  # the rail's position is prescribed: weight 0 in the pseudoinverse
             self.winv[held] = 0.0
@@ -351,7 +351,7 @@ class ClikSolver:
         O = np.zeros((n, nq + 10))
         G = np.full(n + 1, np.nan)  # rail targets of a prescribed strategy (row 0: unused)
         if self.rail is not None:
-            G[1:] = self.rail.targets(chunk.p)
+            G[1:] = self.rail.targets(chunk.p, chunk.t)
         q = self.q.copy()
         if joint is None or not joint.any():
             self._loop(q, S, O, G, chunk)

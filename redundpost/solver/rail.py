@@ -8,6 +8,9 @@
 - ``offset=MM``: the rail follows the tool along the rail axis at a constant offset,
   ``rail(t) = a(t) + MM``, with ``a(t)`` the TCP's desired position projected on the rail axis, in
   the rail's own coordinate (the rail value that puts the carriage level with the tool).
+- ``plan``: the rail planned before the arm for the whole program (:mod:`redundpost.solver.railplan`:
+  the corridor of rail positions the arm reaches from, the least-travel rail through it, shaped
+  to the rail's speed and acceleration), then held on that plan.
 - ``deadband=MM``: the rail stands still while the arm stays within a band of +-MM around the
   preferred posture, and is dragged along at the band's edge otherwise:
   ``rail_i = clip(rail_{i-1}, c_i - MM, c_i + MM)``, ``c_i = a_i + c_0``, where ``c_0`` is the
@@ -35,7 +38,8 @@ import pinocchio as pin
 from redundpost import native
 from redundpost.errors import UsageError
 
-KINDS = ("auto", "fixed", "offset", "deadband")
+KINDS = ("auto", "plan", "fixed", "offset", "deadband")
+UNNUMBERED = ("auto", "plan")
 
 
 @dataclass(frozen=True)
@@ -47,9 +51,9 @@ class RailStrategy:
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
-            raise UsageError(f"--rail: unknown strategy {self.kind!r} (auto, fixed=MM, offset=MM, deadband=MM)")
-        if (self.kind == "auto") != (self.mm is None):
-            raise UsageError(f"--rail {self.kind}: " + ("takes no number" if self.kind == "auto"
+            raise UsageError(f"--rail: unknown strategy {self.kind!r} (auto, plan, fixed=MM, offset=MM, deadband=MM)")
+        if (self.kind in UNNUMBERED) != (self.mm is None):
+            raise UsageError(f"--rail {self.kind}: " + ("takes no number" if self.kind in UNNUMBERED
                                                         else f"needs a number: {self.kind}=MM"))
         if self.mm is not None and not math.isfinite(self.mm):
             raise UsageError(f"--rail {self.kind}: MM must be a finite number, got {self.mm!r}")
@@ -58,12 +62,14 @@ class RailStrategy:
 
     @classmethod
     def parse(cls, text: str | None) -> "RailStrategy":
-        """``auto``, ``fixed=MM``, ``offset=MM``, ``deadband=MM`` (None: auto)."""
+        """``auto``, ``plan``, ``fixed=MM``, ``offset=MM``, ``deadband=MM`` (None: auto)."""
         if text is None or text.strip() == "auto":
             return cls()
+        if text.strip() == "plan":
+            return cls("plan")
         kind, sep, value = text.strip().partition("=")
         if not sep:
-            raise UsageError(f"--rail: expected auto, fixed=MM, offset=MM or deadband=MM, got {text!r}")
+            raise UsageError(f"--rail: expected auto, plan, fixed=MM, offset=MM or deadband=MM, got {text!r}")
         try:
             mm = float(value)
         except ValueError:
@@ -76,14 +82,16 @@ class RailStrategy:
         return self.kind != "auto"
 
     def describe(self) -> str:
-        return "auto" if self.mm is None else f"{self.kind}={self.mm:g}"
+        return self.kind if self.mm is None else f"{self.kind}={self.mm:g}"
 
 
 class RailPlanner:
     """Per-sample rail targets (m) of a prescribed strategy, carried from chunk to chunk."""
 
-    def __init__(self, strategy: RailStrategy, machine) -> None:  # machine: Machine
-        self.s, self.m = strategy, machine
+    def __init__(self, strategy: RailStrategy, machine, plan=None) -> None:  # Machine, RailPlan
+        if strategy.kind == "plan" and plan is None:
+            raise UsageError("--rail plan: the solver was given no plan (redundpost.pipeline.with_rail_plan makes it)")
+        self.s, self.m, self.plan = strategy, machine, plan
         axis = next((a for a in machine.axes if a.kind == "prismatic"), None)
         if axis is None:
             raise UsageError(f"--rail {strategy.describe()}: machine {machine.name} has no prismatic (rail) axis")
@@ -107,15 +115,19 @@ class RailPlanner:
             return self._clip(np.array([self.mm]))[0]
         if self.s.kind == "offset":
             return self._clip(self.along(np.asarray(p0)[None]) + self.mm)[0]
+        if self.s.kind == "plan":
+            return float(self._clip(self.plan.r[:1])[0])
         return None
 
     def started(self, p0: np.ndarray, rail0: float) -> None:
         self.last = rail0
         self.c0 = rail0 - float(self.along(np.asarray(p0)[None])[0])
 
-    def targets(self, p: np.ndarray) -> np.ndarray:
-        """Targets (n,) m of the chunk's samples, in order."""
-        if self.s.kind == "fixed":
+    def targets(self, p: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Targets (n,) m of the chunk's samples (positions p (n, 3) m at times t (n,) s), in order."""
+        if self.s.kind == "plan":
+            out = self._clip(self.plan.at(t))
+        elif self.s.kind == "fixed":
             out = np.full(len(p), self._clip(np.array([self.mm]))[0])
         elif self.s.kind == "offset":
             out = self._clip(self.along(p) + self.mm)

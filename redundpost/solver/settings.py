@@ -109,6 +109,7 @@ class ClikSettings:
     nullspace_share: float = 0.5  # in (0, 1]: share of each axis' max_speed and max_acceleration the
     # null-space motion may use (redundpost.solver.clik); the feed limiter fits the feed into the rest
     rail: RailStrategy = RailStrategy()  # who places the rail (redundpost.solver.rail)
+    rail_plan: Any = None  # --rail plan: the program's RailPlan (redundpost.solver.railplan), made per run
     stop_on_speed: bool = True  # False: speed violations are reported, never stop the run (the
     # feed limiter's measuring runs, redundpost.feedlimit)
     spin_start: float | None = None  # rad, axis form only (--spin-start): the start posture's spin about

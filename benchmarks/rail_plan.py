@@ -1,0 +1,63 @@
+"""Rail travel, reversals, program time and verify's acceleration verdict: ``--rail plan``
+against ``--rail auto`` on every sample (and the puma seam weld of ``../shared/realworld`` when it
+is there), with the corridor's own lower bound on travel beside them.
+
+    python benchmarks/rail_plan.py
+
+Prints one table; the conversion times of both in the same process (plan samples the program
+once more and evaluates its corridor).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from click.testing import CliRunner
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from redundpost.cli import main  # noqa: E402
+
+SHARED = ROOT.parent / "shared" / "realworld"
+
+
+def run(src: Path, rail: str, extra: list[str], tmp: Path) -> dict:
+    out, rep = tmp / f"{src.stem}.{rail}.nc", tmp / f"{src.stem}.{rail}.json"
+    t0 = time.perf_counter()
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--report", str(rep), "--rail", rail, "-q", *extra])
+    wall = time.perf_counter() - t0
+    if res.exit_code not in (0, 1) or not rep.exists():
+        return {"error": (res.output.strip().splitlines() or ["?"])[-1][:60]}
+    r = json.loads(rep.read_text())
+    ver = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), "--accelerations", *extra])
+    return {"travel": r["rail"]["travel_mm"], "rev": r["rail"]["reversals"], "moving": r["rail"]["moving_fraction"],
+            "duration": r["duration_s"], "verify": "pass" if ver.exit_code == 0 else "FAIL", "wall": wall,
+            "bound": r["rail"].get("corridor_travel_mm")}
+
+
+def main_() -> None:
+    cases = [(p, []) for p in sorted((ROOT / "samples").glob("*.nc"))]
+    weld = SHARED / "puma_seam_weld.ngc"
+    if weld.exists():
+        cases.append((weld, ["--start-from-home"]))
+    print(f"{'program':<18} {'rail':<5} {'travel mm':>10} {'bound mm':>9} {'rev':>4} {'moving':>7} {'time s':>8} "
+          f"{'verify --acc':>12} {'convert s':>9}")
+    with tempfile.TemporaryDirectory() as d:
+        for src, extra in cases:
+            for rail in ("auto", "plan"):
+                r = run(src, rail, extra, Path(d))
+                if "error" in r:
+                    print(f"{src.stem:<18} {rail:<5} {r['error']}")
+                    continue
+                bound = "" if r["bound"] is None else f"{r['bound']:.1f}"
+                print(f"{src.stem:<18} {rail:<5} {r['travel']:>10.1f} {bound:>9} {r['rev']:>4} {r['moving']:>7.0%} "
+                      f"{r['duration']:>8.2f} {r['verify']:>12} {r['wall']:>9.2f}")
+
+
+if __name__ == "__main__":
+    main_()
