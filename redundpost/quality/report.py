@@ -43,6 +43,8 @@ REPORT_DIGITS = 6
 (a rail position of 1145.3941 mm keeps its tenth of a micrometre)."""
 REPORT_FLOOR = 1e-12
 """Floats of smaller magnitude are written as 0 (in the key's unit: mm, deg, s, ratios)."""
+ERROR_CHANGE_NOISE = 1e-12
+"""m or rad: a change of the CLIK error per sample within this is the FK's rounding, not a change."""
 ERROR_FLOOR = 1e-9
 """mm or deg: an error statistic whose largest value is below is the FK's rounding noise (a 2 m
 reach at 1e-16 relative is 2e-13 mm), summed over samples, not an error; written as 0."""
@@ -141,10 +143,14 @@ class ReportBuilder:
         self.rot.add(sol.angle)
         V, model, meas = self.vdot(sol)
         valid = self._dt(sol) > 0
+        # V decreases where V'_meas < 0 and the error changed beyond the FK's rounding (1e-12 m or
+        # rad): a standing error's V'_meas is rounding noise, whose sign differs between machines
+        prev = np.vstack([e[:1] if self._e_prev is None else self._e_prev[None], e[:-1]])
+        changed = np.max(np.abs(e - prev), axis=1) > ERROR_CHANGE_NOISE
         self.vdot_model_max = max(self.vdot_model_max, float(model.max()))
         if valid.any():
             self.vdot_meas_max = max(self.vdot_meas_max, float(meas[valid].max()))
-            self.vdot_negative += int(np.sum(meas[valid] < 0))
+            self.vdot_negative += int(np.sum((meas < 0) & changed & valid))
             self.vdot_counted += int(valid.sum())
         rail_axis = next((a for a in self.machine.axes if a.kind == "prismatic"), self.machine.axes[0])
         rail = sol.q[:, rail_axis.q_index] * rail_axis.scale
