@@ -76,7 +76,7 @@ from redundpost.path.geometry import KIND as _KIND
 from redundpost.path.geometry import block_geometry
 from redundpost.path.scurve import evaluate as scurve_evaluate
 from redundpost.rotations import abc_to_matrix, log3
-from redundpost.path.timelaw import TimeLaw, _Blocks, _lookahead, _profiles, block_limits
+from redundpost.path.timelaw import TimeLaw, _Blocks, _lookahead, _profiles, block_limits, limits_text, uncovered
 
 _EPS_T = 1e-9  # s: block ends closer than this to a grid time are moved onto it
 _PIECE = 16384  # samples evaluated per numpy pass (fixed, so results never depend on chunk_size)
@@ -708,6 +708,7 @@ def sample_program(items: Iterable[Segment | Event | Moves], law: TimeLaw, chunk
         blocks = (b for b in group if len(b))  # type: ignore[arg-type]
         for b, v0, v1 in _lookahead(blocks, law):
             prof = _profiles(b, v0, v1, law)
+            _check_covered(b, prof, law, budget)
             T1 = _block_times(prof["T"], t_end, law.ipo_s)
             if budget is not None:
                 budget.check_duration(b.a["line"], T1)
@@ -725,6 +726,21 @@ def sample_program(items: Iterable[Segment | Event | Moves], law: TimeLaw, chunk
                 yield from out.add(piece)
     out.events.extend((out.index0 + out.pending, e) for e in tail)
     yield from out.finish()
+
+
+def _check_covered(b: _Blocks, prof: dict[str, np.ndarray], law: TimeLaw, budget: Budget | None) -> None:
+    """:class:`GcodeError` at the first block the time law cannot move along
+    (:func:`~redundpost.path.timelaw.uncovered`): its samples would stop short of the block's end
+    and the rest of the program would run from the wrong place."""
+    k = uncovered(b, prof)
+    if k is None:
+        return
+    scale, unit = (math.degrees(1.0), "deg") if bool(b.a["rot_only"][k]) else (1000.0, "mm")
+    peak = max(prof["vc"][k], prof["v0"][k], prof["v1"][k]) * scale
+    raise GcodeError(f"the time law cannot move along this block: {b.a['S'][k] * scale:.6g} {unit} planned in "
+                     f"{prof['T'][k]:.6g} s at a peak speed of {peak:.6g} {unit}/s (degenerate time-law limits, too "
+                     f"small for floating point: {limits_text(law)})",
+                     budget.file if budget is not None else "<input>", int(b.a["line"][k]), 1)
 
 
 def _resolve(seg: Segment, known: np.ndarray | None, t_s: float, joints: JointTiming | None,
@@ -808,6 +824,7 @@ def plan_program(items: Iterable[Segment | Event | Moves], law: TimeLaw, joints:
             continue
         for b, v0, v1 in _lookahead((b for b in group if len(b)), law):  # type: ignore[arg-type]
             prof = _profiles(b, v0, v1, law)
+            _check_covered(b, prof, law, budget)
             T1 = _block_times(prof["T"], t_end, law.ipo_s)
             budget.check_duration(b.a["line"], T1)
             T0 = np.concatenate([[t_end], T1[:-1]])

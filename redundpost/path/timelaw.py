@@ -167,11 +167,44 @@ def block_limits(tab: np.ndarray, geom: dict[str, np.ndarray], law: TimeLaw) -> 
     if law.path_jerk is not None:  # the block's jerk, scaled with its acceleration (module docstring)
         acc, rot_only = out["acc"], geom["rot_only"]
         o_jerk = law.path_jerk * law.orient_acc / law.path_acc
-        out["jerk"] = np.where(rot_only, o_jerk * (acc / law.orient_acc) ** 1.5, law.path_jerk * (acc / law.path_acc) ** 1.5)
+        # the ratio picked before the power, so the branch not taken cannot overflow (a huge
+        # acceleration over orient_acc warned), the same value per block as either branch
+        ratio = np.where(rot_only, acc / law.orient_acc, acc / law.path_acc)
+        out["jerk"] = np.where(rot_only, o_jerk, law.path_jerk) * ratio ** 1.5
     else:
         out["jerk"] = np.full(n, np.nan)
     out["vj"] = vj
     return out
+
+
+def uncovered(b: _Blocks, prof: dict[str, np.ndarray]) -> int | None:
+    """Index of the first moving block whose planned profile cannot cover its length, or None.
+
+    A profile never runs faster than the largest of its entry, cruise and exit speeds, so it
+    covers at most ``max(v0, vc, v1) T``; a block whose bound falls short of ``S`` (or is NaN) was
+    planned from degenerate time-law limits: a jerk or an acceleration so small (or a speed so
+    low) that the arithmetic underflows (the S-curve's bisection for vc ends at 0, a profile of
+    0 s), and sampling it would lose the block's motion without a word."""
+    S = b.a["S"]
+    peak = np.maximum(prof["vc"], np.maximum(prof["v0"], prof["v1"]))
+    short = (S > 0) & ~(peak * prof["T"] >= S * (1.0 - _COVER_REL))
+    hit = np.flatnonzero(short)
+    return int(hit[0]) if len(hit) else None
+
+
+_COVER_REL = 1e-9
+"""Relative rounding a profile's covered length may fall short of its block's by (a correct
+profile covers S to about 1e-15)."""
+
+
+def limits_text(law: TimeLaw) -> str:
+    """The time-law limits in the units of the machine TOML's [path] table, for messages."""
+    text = (f"path acceleration {law.path_acc * 1000:g} mm/s^2, rapid speed {law.rapid_speed * 1000:g} mm/s, "
+            f"orientation speed {np.degrees(law.orient_speed):g} deg/s, orientation acceleration "
+            f"{np.degrees(law.orient_acc):g} deg/s^2")
+    if law.path_jerk is not None:
+        text += f", path jerk {law.path_jerk * 1000:g} mm/s^3"
+    return text
 
 
 # --------------------------------------------------------------------------------------------
