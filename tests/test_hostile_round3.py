@@ -75,3 +75,19 @@ def test_a_zero_time_profile_names_the_block_and_the_limits(tmp_path):
     assert res.exit_code == 2
     # the block's length as programmed (1500 mm) and the jerk given, in the user's units
     assert "1500 mm" in res.output and "path jerk 1e-300 mm/s^3" in res.output, res.output
+
+
+def test_a_written_program_short_of_the_programmed_end_never_passes(tmp_path, monkeypatch):
+    # the time law's own guard switched off: the 1500 mm line is sampled as no motion at all, and
+    # the verdict alone must see that the written program ends where it started
+    from redundpost.path import sampler
+
+    monkeypatch.setattr(sampler, "_check_covered", lambda *args: None, raising=False)
+    src = _program(tmp_path)
+    out, report = tmp_path / "o.nc", tmp_path / "o.json"
+    res = _run(["convert", str(src), "-o", str(out), "--report", str(report), "--path-jerk", "1e-300", "-q"])
+    assert res.exit_code == 1, res.output
+    verdict = json.loads(report.read_text())["verdict"]
+    assert not verdict["ok"]
+    missing = [p for p in verdict["problems"] if "programmed end" in p]
+    assert missing and re.search(r"ends 1500(\.\d+)? mm", missing[0]), verdict["problems"]

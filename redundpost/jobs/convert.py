@@ -46,6 +46,7 @@ from redundpost.quality.status import write_csv as write_status
 from redundpost.quality.report import CsvWriter, ReportBuilder, write_json, write_plots
 from redundpost.quality.verdict import Verdict
 from redundpost.quality.verify import poses_in_path_order
+from redundpost.rotations import abc_to_matrix, orientation_angle
 from redundpost.solver.clik import SolutionChunk
 from redundpost.solver.chain import compiled_fk
 from redundpost.solver.settings import ClikSettings
@@ -192,7 +193,9 @@ class _EmittedCheck:
         self.m = m
         self.record, self.verdict = record, verdict  # --html: the written poses for the page
         tie_m = None if verdict is None else verdict.path_tol_mm * 1e-3  # as verify's tracker
-        self.tracker = PathTracker(items, tie_m=tie_m, axis_only=axis_only)
+        self.ends = _LastPose(items)
+        self.axis_only = axis_only
+        self.tracker = PathTracker(self.ends, tie_m=tie_m, axis_only=axis_only)
         self.prev: tuple[np.ndarray, int] | None = None  # the last block written: values, line
         self.pos_max = 0.0
         self.rot_max = 0.0
@@ -221,9 +224,48 @@ class _EmittedCheck:
         self.blocks += len(values)
         self.prev = (values[-1].copy(), int(lines[-1]))
 
+    def end_deviation(self) -> tuple[float, float, int]:
+        """Where the written program ends against the programmed end pose: (mm, deg, the last
+        motion block's line), read independently of the time law (the program read through to its
+        end, FK of the last written block), so motion the sampler lost cannot pass the verdict."""
+        for _ in self.ends:  # the rest of the program, not needed by the path check so far
+            pass
+        if self.prev is None or self.ends.pose is None:
+            return 0.0, 0.0, 0
+        P, R = compiled_fk(self.m).fk_batch(self.m.from_output(self.prev[0][None, :]))
+        p_end, R_end = self.ends.pose
+        rel = np.swapaxes(R[0], -1, -2) @ R_end
+        return (float(np.linalg.norm(P[0] - p_end)) * 1e3,
+                math.degrees(float(orientation_angle(rel, self.axis_only))), self.ends.line)
+
     def as_dict(self) -> dict[str, Any]:
         return {"blocks": self.blocks, "position_dev_mm_max": self.pos_max * 1e3,
                 "orientation_dev_deg_max": math.degrees(self.rot_max), "position_dev_max_line": self.pos_line}
+
+
+class _LastPose:
+    """Pass a segment stream on; keep the end pose (program frame: m, rotation matrix) of its last
+    motion with a known pose, and its line."""
+
+    def __init__(self, items: Iterator[Segment | Event | Moves]) -> None:
+        self.items = iter(items)
+        self.pose: tuple[np.ndarray, np.ndarray] | None = None
+        self.line = 0
+
+    def __iter__(self) -> "_LastPose":
+        return self
+
+    def __next__(self) -> Segment | Event | Moves:
+        item = next(self.items)
+        if isinstance(item, Moves) and len(item):
+            self._keep(item.end[-1], int(item.line[-1]))
+        elif isinstance(item, Segment):
+            self._keep(np.asarray(item.end, dtype=float), item.line)
+        return item
+
+    def _keep(self, pose: np.ndarray, line: int) -> None:
+        if np.all(np.isfinite(pose)):
+            self.pose, self.line = (np.array(pose[:3]), abc_to_matrix(*pose[3:6])), line
 
 
 class _Outputs:
@@ -444,7 +486,7 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     if cs.inputs.start_from_home:  # which words of the first positioning block came from the home pose
         report["start_from_home"] = {"line": start.get("line", 0), "filled": start.get("filled_from_home", [])}
     report["feed_limited"] = feed.report.as_dict()
-    ok, problems = cs.verdict.judge(report)
+    ok, problems = cs.verdict.judge(report, check.end_deviation())
     report["verdict"] = cs.verdict.as_dict(ok, problems)
     summary = None
     if table is not None:  # against the programmed plan: the source sampled without the feed caps

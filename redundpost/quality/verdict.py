@@ -1,7 +1,7 @@
 """The pass/fail statement of a conversion, and its settings (the path tolerances).
 
 A conversion passes when the written program stays within the path tolerance (position in mm,
-orientation in deg: ``report.emitted``), exact mode converged everywhere, the Lyapunov check holds,
+orientation in deg: ``report.emitted``) and ends at the programmed end pose, exact mode converged everywhere, the Lyapunov check holds,
 and no limit violation was reported (``--allow-limits``). The tolerances default to the machine
 TOML's ``[verdict]`` table; ``verify`` uses the same settings object.
 """
@@ -34,9 +34,14 @@ class Verdict:
         return cls(m.path_tol_mm if path_tol_mm is None else path_tol_mm,
                    m.path_tol_deg if path_tol_deg is None else path_tol_deg)
 
-    def judge(self, report: dict[str, Any]) -> tuple[bool, list[str]]:
-        """(ok, problems) of a conversion report."""
+    def judge(self, report: dict[str, Any], end: tuple[float, float, int] | None = None) -> tuple[bool, list[str]]:
+        """(ok, problems) of a conversion report; ``end``: how far the written program ends from
+        the programmed end pose (mm, deg, the line of the last motion block): a program that stops
+        short of the programmed path fails whatever its deviation from the samples it has."""
         problems = []
+        if end is not None and (not end[0] <= self.path_tol_mm or not end[1] <= self.path_tol_deg):
+            problems.append(f"the written program ends {end[0]:.4g} mm / {end[1]:.4g} deg from the programmed end "
+                            f"pose (line {end[2]}): motion is missing")
         em = report["emitted"]
         if em["position_dev_mm_max"] > self.path_tol_mm:
             hint = ""
