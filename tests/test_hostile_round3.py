@@ -91,3 +91,40 @@ def test_a_written_program_short_of_the_programmed_end_never_passes(tmp_path, mo
     assert not verdict["ok"]
     missing = [p for p in verdict["problems"] if "programmed end" in p]
     assert missing and re.search(r"ends 1500(\.\d+)? mm", missing[0]), verdict["problems"]
+
+
+# --- batch output names after the dialect's transformations --------------------------------------
+
+@pytest.mark.parametrize("sources, shown", [
+    # both become the KRL identifier wing_edge (and, as twins, wing_edge_nc)
+    (["wing-edge.nc", "wing_edge.nc"], "wing_edge_nc.src"),
+    # KRL module names are cut to 20 characters: both are a_very_long_program_
+    (["a_very_long_program_name_one.nc", "a_very_long_program_name_two.nc"], "a_very_long_program_.src"),
+])
+def test_krl_batch_names_that_meet_after_the_dialect_fail_before_converting(tmp_path, sources, shown):
+    indir, outdir = tmp_path / "in", tmp_path / "out"
+    indir.mkdir()
+    for name in sources:
+        _program(indir, LINE_1500, name)
+    res = _run(["batch", str(indir), "-o", str(outdir), "--dialect", "krl", "-j", "1"])
+    assert res.exit_code == 2, res.output
+    assert all(name in res.output for name in sources) and shown in res.output, res.output
+    assert not outdir.exists() or not any(outdir.rglob("*")), "nothing may be converted"
+
+
+def test_krl_batch_names_differ_as_the_controller_compares_them(tmp_path):
+    from redundpost.jobs.batch import output_names
+
+    indir, outdir = tmp_path / "in", tmp_path / "out"
+    # Wing/wing differ only in case (KRL and the controller's file system ignore it); part_001.src
+    # is the name of part.src's first motion module
+    files = [indir / n for n in ("Wing.nc", "wing.ngc", "part.nc", "part_001.nc")]
+    names = output_names(indir, outdir, files, "krl")
+    programs = [names[f][0].name for f in files]
+    keys = [p.casefold() for p in programs]
+    assert len(set(keys)) == 4, programs
+    stems = {k[:-len(".src")] for k in keys}
+    assert not any(k[:-len(".src")].rsplit("_", 1)[0] in stems and re.fullmatch(r".+_\d{3}", k[:-len(".src")])
+                   for k in keys), programs
+    reports = [names[f][1] for f in files]
+    assert len(set(reports)) == 4

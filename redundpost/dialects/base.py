@@ -286,6 +286,16 @@ class Dialect(ABC):
         ``<name><suffix>`` for twins."""
         return (name if twins else Path(name).stem) + self.suffix
 
+    def file_key(self, name: str) -> str:
+        """What tells two of this dialect's program file names apart on its controller: two names
+        with the same key are the same file there (default: the name itself)."""
+        return name
+
+    def sibling_of(self, name: str) -> str | None:
+        """The :meth:`file_key` of the program that would write a file called ``name`` beside
+        itself (a dialect that splits its programs), or None (default: no siblings)."""
+        return None
+
     def default_output(self, src: Path) -> Path:
         """The output next to the input when no ``-o`` is given: ``<stem>.joint<suffix>``."""
         return src.with_name(src.stem + ".joint" + self.suffix)

@@ -448,6 +448,15 @@ class Krl(Dialect):
     def batch_name(self, name: str, twins: bool) -> str:
         return self._identifier(name if twins else Path(name).stem) + ".src"
 
+    def file_key(self, name: str) -> str:
+        # KRL names and the controller's (Windows) file system ignore case: WING.src is wing.src
+        return name.casefold()
+
+    def sibling_of(self, name: str) -> str | None:
+        # NAME_001.src is a motion module of NAME.src (KrlWriter._close_module)
+        mt = re.fullmatch(r"(.+)_[0-9]{3}(\.src)", name, re.IGNORECASE)
+        return self.file_key(mt.group(1) + mt.group(2)) if mt else None
+
     def writer(self, out: TextIO, m: Machine, info: ProgramInfo, files=None) -> KrlWriter:
         self.check_machine(m)
         if files is None:

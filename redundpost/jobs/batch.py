@@ -112,17 +112,38 @@ def output_names(indir: Path, outdir: Path, files: list[Path], dialect: str = di
     report's base name. A file whose stem-based names would meet another file's names (``part.nc``
     and ``part.mpf``; or ``part.nc.nc``, whose stem is ``part.nc``) takes the names built from its
     whole file name, which is unique in its folder; repeated until no two outputs share a path (each
-    round moves at least one file to its unique names, so it ends)."""
+    round moves at least one file to its unique names, so it ends).
+
+    Programs are compared as the dialect's controller tells files apart
+    (:meth:`~redundpost.dialects.base.Dialect.file_key`: krl ignores case) after every change the
+    dialect makes to a name (krl: other characters to ``_``, 20 characters at most), and a program
+    named like another's sibling file (krl's motion module ``PART_001.src`` of ``PART.src``) meets
+    it too. Names that still meet once every file involved has its whole-name form
+    (``wing-edge.nc`` and ``wing_edge.nc`` both ``wing_edge_nc.src``): :class:`UsageError` naming
+    the sources and the name, before anything is converted."""
+    d = dialects.get(dialect)
     twins = {f: False for f in files}
     while True:
         names = {f: _names(indir, outdir, f, twins[f], dialect, extra) for f in files}
-        owners: dict[Path, list[Path]] = {}
+        owners: dict[tuple[Path, str], list[Path]] = {}
         for f, paths in names.items():
-            for p in paths:
-                owners.setdefault(p, []).append(f)
-        clash = {f for group in owners.values() if len(group) > 1 for f in group if not twins[f]}
-        if not clash:
+            program, *others = paths
+            owners.setdefault((program.parent, d.file_key(program.name)), []).append(f)
+            for p in others:
+                owners.setdefault((p.parent, p.name), []).append(f)
+        groups = [(group, "") for group in owners.values() if len(group) > 1]
+        for f, paths in names.items():  # a program named like another's sibling file
+            main = d.sibling_of(paths[0].name)
+            for g in owners.get((paths[0].parent, main), []) if main is not None else []:
+                groups.append(([g, f], f" (a motion module of {names[g][0].name})"))
+        if not groups:
             return names
+        clash = {f for group, _ in groups for f in group if not twins[f]}
+        if not clash:
+            (a, b, *_), why = groups[0]
+            raise UsageError(f"batch: {a.relative_to(indir).as_posix()} and {b.relative_to(indir).as_posix()} would "
+                             f"both write {names[b][0].relative_to(outdir).as_posix()}{why}: the {dialect} dialect's "
+                             "file names cannot tell them apart; rename one of them")
         for f in clash:
             twins[f] = True
 
