@@ -128,3 +128,117 @@ def test_krl_batch_names_differ_as_the_controller_compares_them(tmp_path):
                    for k in keys), programs
     reports = [names[f][1] for f in files]
     assert len(set(reports)) == 4
+
+
+# --- inputs that are not regular files: read once, parsed as a file with the same content ---------
+
+def _cli(*args: str, stdin=None, input_bytes: bytes | None = None, timeout: float = 120,
+         memory_bytes: int | None = None) -> subprocess.CompletedProcess:
+    """``redundpost ARGS`` in a process of its own (a FIFO or /dev/stdin must be a real one)."""
+    def limit() -> None:
+        if memory_bytes is not None:
+            import resource
+
+            resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
+
+    return subprocess.run([sys.executable, "-m", "redundpost.cli", *args], stdin=stdin, input=input_bytes,
+                          capture_output=True, timeout=timeout, preexec_fn=limit)
+
+
+def _without_source(text: str) -> str:
+    """A joint program without its ``(source: NAME)`` header line (the input's name)."""
+    return "".join(line for line in text.splitlines(True) if not line.startswith("(source: "))
+
+
+def test_a_program_on_a_pipe_converts_as_the_same_file_would(tmp_path):
+    src = _program(tmp_path)
+    ref, piped = tmp_path / "ref.nc", tmp_path / "piped.nc"
+    assert _cli("convert", str(src), "-o", str(ref), "-q").returncode == 0
+    res = _cli("convert", "/dev/stdin", "-o", str(piped), "--report", str(tmp_path / "r.json"),
+               "--status", str(tmp_path / "s.csv"), "-q", input_bytes=LINE_1500.encode())
+    assert res.returncode == 0, res.stderr.decode()
+    assert _without_source(piped.read_text()) == _without_source(ref.read_text())
+    assert "no motion" not in res.stderr.decode()
+
+
+def test_a_named_fifo_is_read_once_and_never_hangs(tmp_path):
+    import threading
+
+    src = _program(tmp_path)
+    ref = tmp_path / "ref.nc"
+    assert _cli("convert", str(src), "-o", str(ref), "-q").returncode == 0
+    fifo = tmp_path / "fifo.nc"
+    os.mkfifo(fifo)
+    opened = []
+
+    def writer() -> None:  # one writer, once: a second open of the FIFO by the reader would block
+        with open(fifo, "w") as fh:
+            opened.append(1)
+            fh.write(LINE_1500)
+
+    for args in (["convert", str(fifo), "-o", str(tmp_path / "f.nc"), "--status", str(tmp_path / "f.csv"), "-q"],
+                 ["check", str(fifo)], ["verify", str(ref), "--against", str(fifo)]):
+        t = threading.Thread(target=writer, daemon=True)
+        t.start()
+        res = _cli(*args, timeout=120)
+        t.join(10)
+        assert res.returncode == 0, (args, res.stderr.decode())
+        assert len(opened) == 1 and not t.is_alive()
+        opened.clear()
+    assert _without_source((tmp_path / "f.nc").read_text()) == _without_source(ref.read_text())
+
+
+def test_a_tool_vector_program_on_a_pipe_is_scanned_from_the_same_copy(tmp_path):
+    # the tool-vector scan reads the file before the reader does: from a pipe both must see it
+    head = (REPO / "samples" / "ring-chamfer.nc").read_text().splitlines()
+    moves = [i for i, line in enumerate(head) if line.lstrip().startswith(("N", "G")) and "A3=" in line]
+    text = "\n".join(head[:moves[0] + 20]) + "\nM30\n"
+    src = _program(tmp_path, text, "tv.nc")
+    ref, piped = tmp_path / "ref.nc", tmp_path / "piped.nc"
+    assert _cli("convert", str(src), "-o", str(ref), "-q").returncode == 0
+    res = _cli("convert", "/dev/stdin", "-o", str(piped), "-q", input_bytes=text.encode())
+    assert res.returncode == 0, res.stderr.decode()
+    assert "orientation error axis" in piped.read_text()
+    assert _without_source(piped.read_text()) == _without_source(ref.read_text())
+
+
+# --- lines without end: bounded before decoding, detection included -------------------------------
+
+@pytest.mark.parametrize("args", [
+    ["convert", "/dev/zero", "-o", "{tmp}/o.nc"],
+    ["convert", "/dev/zero", "--input-dialect", "apt", "-o", "{tmp}/o.nc"],
+    ["check", "/dev/zero"],
+    ["verify", "/dev/zero", "--against", "{line}"],
+    ["verify", "{ref}", "--against", "/dev/zero"],
+])
+def test_dev_zero_is_refused_at_line_1_quickly_with_bounded_memory(tmp_path, args):
+    src = _program(tmp_path)
+    ref = tmp_path / "ref.nc"
+    assert _cli("convert", str(src), "-o", str(ref), "-q").returncode == 0
+    args = [a.format(tmp=tmp_path, line=src, ref=ref) for a in args]
+    # 3 GB of address space holds the interpreter and its libraries, not an endless line
+    res = _cli(*args, timeout=60, memory_bytes=3 << 30)
+    err = res.stderr.decode()
+    assert res.returncode == 2 and "/dev/zero:1:1048577: line longer than 1,048,576 bytes" in err, err
+    assert "Traceback" not in err and "MemoryError" not in err
+
+
+def test_detection_reads_at_most_the_line_limit_of_a_line(tmp_path):
+    # a 64 MiB line after a KUKA.CNC directive: detection decides on line 1, reads line 2 no further
+    # than the readers would, and the reader refuses line 2
+    big = tmp_path / "big.nc"
+    with open(big, "wb") as fh:
+        fh.write(b"G90\n" + b"X" * (64 << 20) + b"\n")
+    code = ("import resource, sys\n"
+            "from redundpost.inputs import detect\n"
+            "from redundpost import dialects\n"
+            f"print(detect({str(big)!r}), dialects.detect({str(big)!r}))\n"
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    found, peak_kib = res.stdout.splitlines()
+    assert found == "rs274 None"
+    base = subprocess.run([sys.executable, "-c", code.replace(str(big), str(_program(tmp_path)))],
+                          capture_output=True, text=True, timeout=60)
+    # the 64 MiB line is never held whole: the peak grows by a few MiB at most
+    assert int(peak_kib) - int(base.stdout.splitlines()[1]) < 16 << 10, (peak_kib, base.stdout)

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from redundpost.dialects.base import Dialect
 from redundpost.errors import UsageError
+from redundpost.inputs.source import bounded_lines
 
 DEFAULT = "rs274-named"
 """The dialect of a machine TOML without ``[output] dialect``."""
@@ -56,9 +57,8 @@ def get(name: str) -> Dialect:
 
 def detect(path: str | Path, lines: int = 40) -> Dialect | None:
     """The dialect whose header the first ``lines`` lines of ``path`` show (None: none does)."""
-    try:
-        with open(path, encoding="utf-8", errors="replace") as fh:
-            head = [line.rstrip("\r\n") for _, line in zip(range(lines), fh)]
+    try:  # each line cut at the readers' limit: a header line is short, a longer one is refused later
+        head = [raw.decode("utf-8", errors="replace").rstrip("\r\n") for raw in bounded_lines(path, lines)]
     except OSError:
         return None
     for name in sorted(names(), key=lambda n: n == DEFAULT):  # the loosest test last

@@ -89,6 +89,7 @@ import numpy as np
 from redundpost.dialects.base import (DECIMALS, BlockWriter, Dialect, Fixed, Int, JointBlock, LineFormat,
                                      PassThrough, ProgramInfo, round_written)
 from redundpost.errors import GcodeError, MachineError, UsageError
+from redundpost.inputs.rs274.parser import read_lines
 from redundpost.machine.model import Machine
 from redundpost.program import Event
 
@@ -466,7 +467,7 @@ class Krl(Dialect):
 
     def read_header(self, path: str | Path) -> dict[str, str]:
         fields: dict[str, str] = {}
-        for raw in _lines(Path(path)):
+        for raw in _iter_lines(Path(path)):
             text = raw.strip()
             if text.startswith(("&", "DEF ")):
                 continue
@@ -486,61 +487,15 @@ class Krl(Dialect):
 
 
 def _lines(path: Path) -> list[str]:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise GcodeError(f"cannot read: {err.strerror}", str(path), 0, 0) from None
-    except UnicodeDecodeError:
-        raise GcodeError("not UTF-8 text", str(path), 0, 0) from None
-    lines = text.split("\n")
-    if lines and lines[-1] == "":
-        lines.pop()
-    return [t[:-1] if t.endswith("\r") else t for t in lines]
+    return list(_iter_lines(path))
 
 
-_NUM = r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)"
-_TARGET = re.compile(r"SPTP \{(.*)\}")
-_LIMIT = re.compile(r"\$(VEL|ACC)_(AXIS|EXTAX)\[[1-6]\] = [0-9]+")
-_CALL = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)\( \)")
-
-
-class _State:
-    def __init__(self, comps: list[str]) -> None:
-        self.index = {c: k for k, c in enumerate(comps)}
-        self.last: np.ndarray | None = None
-        self.count = 0
-        # the target exactly as the writer writes it (components in KRL order, one blank each):
-        # one regex and the values in place; any other form through the general parse below
-        written = sorted(comps, key=COMPONENTS.index)
-        self.fast = re.compile(r"SPTP \{" + ",".join(f"{c} ({_NUM})" for c in written) + r"\}")
-        self.fast_index = [self.index[c] for c in written]
-
-
-def _target(text: str, st: _State, file: str, line: int) -> np.ndarray:
-    fast = st.fast.fullmatch(text)
-    if fast is not None:  # the values the general parse gives for this text (every component once)
-        values = np.empty(len(st.index))
-        values[st.fast_index] = [float(v) for v in fast.groups()]
-        return values
-    m = _TARGET.fullmatch(text)
-    if m is None:
-        raise GcodeError("SPTP target expected: SPTP {A1 ..,A2 ..,...,E1 ..}", file, line, 1)
-    values = np.full(len(st.index), np.nan)
-    col = text.index("{") + 2
-    for part in m.group(1).split(","):
-        mm = re.fullmatch(rf"([AE][1-6]) ({_NUM})", part)
-        if mm is None or mm.group(1) not in st.index:
-            raise GcodeError(f"bad aggregate component {part!r} (this machine's: {', '.join(st.index)})",
-                             file, line, col)
-        k = st.index[mm.group(1)]
-        if not np.isnan(values[k]):
-            raise GcodeError(f"component {mm.group(1)} given twice", file, line, col)
-        values[k] = float(mm.group(2))
-        col += len(part) + 1
-    missing = [c for c, k in st.index.items() if np.isnan(values[k])]
-    if missing:
-        raise GcodeError(f"target without {', '.join(missing)} (every axis is required)", file, line, len(text))
-    return values
+def _iter_lines(path: Path) -> Iterator[str]:
+    """The lines of a KRL file without their line ends, read as every program is (each bounded
+    before it is decoded, UTF-8 checked at its line and column)."""
+    for line in read_lines(path):
+        line = line[:-1] if line.endswith("\n") else line
+        yield line[:-1] if line.endswith("\r") else line
 
 
 def _read(main: Path, m: Machine, comps: list[str]) -> Iterator[JointBlock | PassThrough]:

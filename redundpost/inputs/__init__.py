@@ -38,6 +38,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from redundpost.errors import UsageError
+from redundpost.inputs.source import bounded_lines
 from redundpost.program import Event, JointSpace, Moves, Pose, Segment, expand
 
 DETECT_LINES = 1000
@@ -105,16 +106,13 @@ an RS274 program does when it has tool vectors (:func:`tool_vector`)."""
 
 def detect(path: str | Path) -> str:
     """The dialect of a program file by its content (see the module docstring)."""
-    try:
-        with open(path, "rb") as fh:
-            for number, raw in enumerate(fh):
-                if number >= DETECT_LINES:
-                    break
-                line = raw.lstrip(b"\xef\xbb\xbf") if number == 0 else raw
-                if _DIRECTIVE.match(line):
-                    return "kukacnc"
-                if _APT.match(line):
-                    return "apt"
+    try:  # lines cut at the reader's limit (a longer one is refused there anyway)
+        for number, raw in enumerate(bounded_lines(path, DETECT_LINES)):
+            line = raw.lstrip(b"\xef\xbb\xbf") if number == 0 else raw
+            if _DIRECTIVE.match(line):
+                return "kukacnc"
+            if _APT.match(line):
+                return "apt"
     except OSError:
         pass  # the reader reports the unreadable file with its reason
     return "rs274"

@@ -30,6 +30,7 @@ from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedTok
 
 from redundpost.cachedir import lark_cache_file
 from redundpost.errors import GcodeError, RedundpostError
+from redundpost.inputs.source import MAX_LINE_BYTES, open_source
 
 WORD_LETTERS = frozenset("GMFSTXYZABCIJKRPHQ")
 """Letters the grammar accepts as words (N is the line number, handled separately)."""
@@ -393,10 +394,6 @@ def parse_text(text: str, file: str = "<input>") -> Iterator[Block]:
     return parse_lines(lines, file)
 
 
-MAX_LINE_BYTES = 1 << 20
-"""Longest line accepted, bytes with its line end (1 MiB; CAM lines are under 200 bytes). A longer line is an error
-naming its line, found after reading at most this many bytes of it, so a hostile file (one
-200 MB line) costs neither the memory nor the time of tokenising it."""
 
 
 def read_lines(path: str | Path) -> Iterator[str]:
@@ -417,9 +414,10 @@ def read_lines(path: str | Path) -> Iterator[str]:
 
 
 def open_binary(path: str | Path) -> object:
-    """The file opened for binary reading; RedundpostError naming it when it cannot be."""
+    """The file opened for binary reading (:func:`~redundpost.inputs.source.open_source`: a pipe or
+    FIFO read once and buffered); RedundpostError naming it when it cannot be."""
     try:
-        return open(path, "rb")  # noqa: SIM115 - the caller closes it
+        return open_source(path)
     except OSError as err:
         raise RedundpostError(f"{path}: cannot read file: {err.strerror or err}") from None
 

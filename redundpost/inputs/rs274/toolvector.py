@@ -48,6 +48,7 @@ from redundpost.errors import GcodeError, RedundpostError
 from redundpost.inputs.apt.reader import tool_frame
 from redundpost.inputs.rs274 import assign
 from redundpost.inputs.rs274.interpreter import _Interpreter, _warn_after_end
+from redundpost.inputs.source import open_source
 from redundpost.inputs.rs274.parser import MAX_COORDINATE, Block, Word, parse_lines, read_lines
 from redundpost.program import Event, Pose, Segment
 from redundpost.rotations import abc_to_matrix, matrix_to_abc
@@ -65,7 +66,7 @@ def uses_tool_vector(path: str | Path) -> bool:
     plain RS274 program: its grammar has none) is answered from a byte search, without decoding
     lines."""
     try:
-        with open(path, "rb") as fh:
+        with open_source(path) as fh:
             while True:
                 block = fh.read(1 << 22)
                 if not block:
