@@ -242,3 +242,66 @@ def test_detection_reads_at_most_the_line_limit_of_a_line(tmp_path):
                           capture_output=True, text=True, timeout=60)
     # the 64 MiB line is never held whole: the peak grows by a few MiB at most
     assert int(peak_kib) - int(base.stdout.splitlines()[1]) < 16 << 10, (peak_kib, base.stdout)
+
+
+# --- workers end with their parent ---------------------------------------------------------------
+
+def _children(pid: int) -> list[int]:
+    """The processes whose parent is ``pid`` (Linux /proc)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                found.append(int(entry.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("command", ["batch", "tune"])
+def test_workers_end_when_their_parent_is_killed(tmp_path, command):
+    import signal
+    import time
+
+    indir = tmp_path / "in"
+    indir.mkdir()
+    slow = LINE_1500.replace("F6000", "F60")  # 1500 mm at 60 mm/min: 25 min of motion, seconds to convert
+    for i in range(6):
+        _program(indir, slow, f"s{i}.nc")
+    args = (["batch", str(indir), "-o", str(tmp_path / "out"), "-j", "2", "-q"] if command == "batch" else
+            ["tune", str(REPO / "samples" / "wing-edge.nc"), "--budget", "400", "-j", "2", "-q"])
+    proc = subprocess.Popen([sys.executable, "-m", "redundpost.cli", *args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 60
+        while len(workers) < 2 and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.2)
+            workers = _children(proc.pid)
+        assert len(workers) >= 2, "the workers did not start"
+        time.sleep(1.0)  # at work on their first items
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+        deadline = time.monotonic() + 30
+        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not any(_alive(w) for w in workers), "workers outlived their killed parent"
+    finally:
+        for w in set(workers + _children(proc.pid) + [proc.pid]):  # orphans too, if the test failed
+            try:
+                os.kill(w, signal.SIGKILL)
+            except OSError:
+                pass
+    if command == "batch":  # each worker removed its half-written files on the way out
+        assert not [p.name for p in (tmp_path / "out").rglob("*") if p.name.startswith(".")]

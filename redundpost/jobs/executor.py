@@ -16,6 +16,8 @@ the client. Both backends keep the same contract, so the jobs do not know where 
   errors in ``fn``).
 - Signals (:mod:`redundpost.signals`): local worker processes get the CLI's handlers; a signal in
   a worker ends that worker once its ``fn`` has unwound (convert removes its temporary files).
+  A local worker ends with its parent: a parent killed outright (SIGKILL, no handler runs) leaves
+  no worker converting the rest of the queue or waiting for work under init.
 - ``close()`` (also on leaving the ``with`` block) is idempotent. Leaving on an exception (a
   signal's :class:`~redundpost.signals.Terminated`, Ctrl-C) first calls
   :func:`redundpost.signals.unwinding`, then ends the work at once: a local pool's pending items
@@ -36,9 +38,13 @@ Backends, chosen by :func:`open_executor`:
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing as mp
 import os
 import signal
+import sys
+import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -97,12 +103,44 @@ class Executor:
 _SHARED: dict[int, Any] = {}  # in a pool process: the shared objects of this pool, by id
 
 
-def _install_shared(objects: dict[int, Any]) -> None:
+def _install_shared(objects: dict[int, Any], parent_pid: int) -> None:
     """Pool initializer: the CLI's signal handlers (inherited through fork, set anew under spawn,
-    without the parent's state) and the shared objects, once per process."""
+    without the parent's state), the end of the worker with its parent (:func:`_exit_with_parent`)
+    and the shared objects, once per process."""
     signals.install()
+    _exit_with_parent(parent_pid)
     _SHARED.clear()
     _SHARED.update(objects)
+
+
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    """A worker whose parent is gone (``kill -9`` of the batch or tune process) must not convert the
+    rest of the queue and then wait forever under init: on Linux the kernel sends it SIGTERM when
+    its parent dies (``prctl(PR_SET_PDEATHSIG)``; the handler ends it as a signal to the run does,
+    its temporary files removed), and a parent that died before that request was made ends it here
+    (its parent pid is no longer ``parent_pid``). Elsewhere a thread looks at the parent pid once a
+    second and sends the same SIGTERM."""
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) == 0:
+                if os.getppid() != parent_pid:
+                    os._exit(signals.exit_code(signal.SIGTERM))
+                return
+        except (OSError, AttributeError):
+            pass  # no prctl: the watching thread below
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(1.0)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    if os.getppid() != parent_pid:
+        os._exit(signals.exit_code(signal.SIGTERM))
+    threading.Thread(target=watch, name="redundpost-parent-watch", daemon=True).start()
 
 
 def _run_in_worker(fn: Callable[..., Any], key: int | None, item: Any) -> Any:
@@ -154,7 +192,7 @@ class LocalExecutor(Executor):
         if self._pool is None:
             ctx = mp.get_context("fork" if os.name == "posix" else "spawn")
             self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_install_shared,
-                                             initargs=({key: shared} if shared is not None else {},))
+                                             initargs=({key: shared} if shared is not None else {}, os.getpid()))
             self._shared_key, self._shared_obj = key, shared
         return self._pool
 
