@@ -498,6 +498,51 @@ def _iter_lines(path: Path) -> Iterator[str]:
         yield line[:-1] if line.endswith("\r") else line
 
 
+_NUM = r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)"
+_TARGET = re.compile(r"SPTP \{(.*)\}")
+_LIMIT = re.compile(r"\$(VEL|ACC)_(AXIS|EXTAX)\[[1-6]\] = [0-9]+")
+_CALL = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)\( \)")
+
+
+class _State:
+    def __init__(self, comps: list[str]) -> None:
+        self.index = {c: k for k, c in enumerate(comps)}
+        self.last: np.ndarray | None = None
+        self.count = 0
+        # the target exactly as the writer writes it (components in KRL order, one blank each):
+        # one regex and the values in place; any other form through the general parse below
+        written = sorted(comps, key=COMPONENTS.index)
+        self.fast = re.compile(r"SPTP \{" + ",".join(f"{c} ({_NUM})" for c in written) + r"\}")
+        self.fast_index = [self.index[c] for c in written]
+
+
+def _target(text: str, st: _State, file: str, line: int) -> np.ndarray:
+    fast = st.fast.fullmatch(text)
+    if fast is not None:  # the values the general parse gives for this text (every component once)
+        values = np.empty(len(st.index))
+        values[st.fast_index] = [float(v) for v in fast.groups()]
+        return values
+    m = _TARGET.fullmatch(text)
+    if m is None:
+        raise GcodeError("SPTP target expected: SPTP {A1 ..,A2 ..,...,E1 ..}", file, line, 1)
+    values = np.full(len(st.index), np.nan)
+    col = text.index("{") + 2
+    for part in m.group(1).split(","):
+        mm = re.fullmatch(rf"([AE][1-6]) ({_NUM})", part)
+        if mm is None or mm.group(1) not in st.index:
+            raise GcodeError(f"bad aggregate component {part!r} (this machine's: {', '.join(st.index)})",
+                             file, line, col)
+        k = st.index[mm.group(1)]
+        if not np.isnan(values[k]):
+            raise GcodeError(f"component {mm.group(1)} given twice", file, line, col)
+        values[k] = float(mm.group(2))
+        col += len(part) + 1
+    missing = [c for c, k in st.index.items() if np.isnan(values[k])]
+    if missing:
+        raise GcodeError(f"target without {', '.join(missing)} (every axis is required)", file, line, len(text))
+    return values
+
+
 def _read(main: Path, m: Machine, comps: list[str]) -> Iterator[JointBlock | PassThrough]:
     st = _State(comps)
     file = str(main)
