@@ -18,16 +18,43 @@ from typing import Any
 import click
 
 from redundpost import __version__, signals
-from redundpost.errors import RedundpostError
+from redundpost.errors import RedundpostError, StdoutClosed
+
+
+def echo(text: str) -> None:
+    """``text`` and a line end on stdout, flushed. A stdout that cannot take it is an error line,
+    not a traceback: its reader gone (EPIPE, ``| head -1``) is :class:`StdoutClosed` (a quiet exit),
+    anything else (``> /dev/full``: no space) an error naming stdout. Either way stdout is pointed
+    at /dev/null, so the interpreter's last flush of what is still buffered cannot fail again."""
+    try:
+        click.echo(text)
+    except OSError as err:
+        _stdout_to_devnull()
+        if isinstance(err, BrokenPipeError):
+            raise StdoutClosed() from None
+        raise RedundpostError(f"stdout: cannot write: {err.strerror or err}") from None
+
+
+def _stdout_to_devnull() -> None:
+    try:
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, sys.stdout.fileno())
+        os.close(fd)
+    except (OSError, ValueError):
+        pass
 
 
 def report_errors(func: Callable[..., Any]) -> Callable[..., Any]:
-    """Run a command body; turn redundpost errors into ``redundpost: <message>`` and an exit code."""
+    """Run a command body; turn redundpost errors into ``redundpost: <message>`` and an exit code
+    (:class:`StdoutClosed`: no message, as other command-line tools whose reader went away)."""
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
             return func(*args, **kwargs)
+        except StdoutClosed as err:
+            _stdout_to_devnull()
+            sys.exit(err.exit_code)
         except RedundpostError as err:
             click.echo(f"redundpost: error: {err}", err=True)
             sys.exit(err.exit_code)
@@ -139,7 +166,7 @@ def check_command(files: tuple[str, ...], machine_spec: str, ipo_s: float | None
             click.echo(f"redundpost: error: {err}", err=True)
             failed = True
             continue
-        click.echo(summary.line())
+        echo(summary.line())
         plan = summary.plan
         if plan is not None and (plan.duration_s > MAX_DURATION_S or plan.samples > MAX_SAMPLES):
             click.echo(f"redundpost: warning: {path}: convert refuses this program by default (planned "
@@ -166,7 +193,7 @@ def machine_list() -> None:
     from redundpost.machine.model import builtin_machines
 
     for name in builtin_machines():
-        click.echo(name)
+        echo(name)
 
 
 @machine.command("show")
@@ -177,7 +204,7 @@ def machine_show(spec: str) -> None:
     from redundpost.machine.model import load_machine
     from redundpost.machine.describe import describe
 
-    click.echo(describe(load_machine(spec)))
+    echo(describe(load_machine(spec)))
 
 
 @machine.group("export")
@@ -201,7 +228,7 @@ def machine_export_linuxcnc(folder: Path, machine_spec: str) -> None:
     from redundpost.machine.model import load_machine
 
     for path in export_config(load_machine(machine_spec), folder):
-        click.echo(f"wrote {path}")
+        echo(f"wrote {path}")
 
 
 # --- redundpost convert / batch (issue 6) -------------------------------------------------------
@@ -458,7 +485,7 @@ def batch_command(indir: Path, outdir: Path, jobs: int | None, with_status: bool
     extra = ("status",) * with_status + ("html",) * with_html
     with _Progress("converting", quiet) as bar:
         rows = batch(indir, outdir, opts, jobs, bar.row, scheduler, connect_timeout_s, extra)
-    click.echo(summary_table(rows))
+    echo(summary_table(rows))
     if not all(r.ok for r in rows):
         sys.exit(1)
 
@@ -572,14 +599,14 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
         else:
             result = tune(program, m, budget, seed, jobs or 1, criterion, ipo_s, inputs=inputs, kt_max=kt_max,
                           robust=robust, executor=executor, spin_start_deg=spin_start_deg, free_spin=free_spin)
-    click.echo(table(result))
-    click.echo(summary(result))
+    echo(table(result))
+    echo(summary(result))
     if out_toml is not None:
         write_toml(m, result.gains, out_toml, ipo_s,
                    note=f"tuned by redundpost tune ({result.program}, criterion {criterion}"
                         f"{', robust' if robust else ''}, K t_IPO <= {kt_max:g}, budget {budget}, seed {seed}: "
                         f"J = {result.criterion:.6g})", program=program)
-        click.echo(f"wrote {out_toml}")
+        echo(f"wrote {out_toml}")
 
 
 # --- redundpost verify (issue 6) -------------------------------------------------------------
@@ -641,11 +668,11 @@ def verify_command(joint_program: str, source: str, machine_spec: str, path_tol_
                     inputs=inputs, record=record, accelerations=accelerations, status=table)
     if record is not None:
         page.save_verify_page(html, m, result, record, source, inputs)
-    click.echo(result.line())
+    echo(result.line())
     if table is not None:
         from redundpost.quality.status import save
 
-        click.echo(save(status, m, table))
+        echo(save(status, m, table))
     if not result.passed:
         sys.exit(1)
 

@@ -49,6 +49,17 @@ class MachineError(RedundpostError):
         return f"{self.file}: {self.message}"
 
 
+class StdoutClosed(RedundpostError):
+    """Whoever read stdout went away (EPIPE: ``redundpost machine show | head -1``): the CLI exits
+    without a message, with the shell's code of a process ended by SIGPIPE, as other command-line
+    tools do."""
+
+    exit_code = 141
+
+    def __init__(self) -> None:
+        super().__init__("stdout: its reader went away")
+
+
 class UsageError(RedundpostError):
     """An option value is out of range (gains outside the stability bound, bad tolerance, ...)."""
 

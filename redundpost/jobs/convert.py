@@ -29,7 +29,7 @@ from redundpost import __version__, signals
 from redundpost import dialects, feedlimit
 from redundpost.dialects.base import BlockWriter, Dialect, ProgramInfo, SiblingFiles, limits_field, time_law_field
 from redundpost.dialects.density import Density
-from redundpost.errors import MachineError, RedundpostError, UsageError
+from redundpost.errors import MachineError, RedundpostError, StdoutClosed, UsageError
 from redundpost import files
 from redundpost.files import PendingFile
 from redundpost.inputs import tool_vector
@@ -349,6 +349,8 @@ def convert(src: str | Path, out: str | Path | None, settings: ConvertSettings,
     except OSError as err:  # an output that cannot be written (permissions, full disk, ...)
         name = outputs.target_of(err.filename) or target or "stdout"
         outputs.discard()
+        if name == "stdout" and isinstance(err, BrokenPipeError):  # -o - read by `| head`: a quiet end
+            raise StdoutClosed() from None
         raise RedundpostError(f"{name}: cannot write: {err.strerror or err}") from None
     except BaseException:
         outputs.discard()
