@@ -305,3 +305,76 @@ def test_workers_end_when_their_parent_is_killed(tmp_path, command):
                 pass
     if command == "batch":  # each worker removed its half-written files on the way out
         assert not [p.name for p in (tmp_path / "out").rglob("*") if p.name.startswith(".")]
+
+
+# --- outputs that cannot be written: one error line, never a traceback -----------------------------
+
+@pytest.mark.parametrize("args", [
+    ["verify", "{ref}", "--against", "{src}"],
+    ["check", "{src}"],
+    ["machine", "show"],
+    ["machine", "list"],
+    ["convert", "{src}", "-o", "-", "-q"],
+])
+def test_stdout_on_dev_full_is_an_error_line(tmp_path, args):
+    src = _program(tmp_path)
+    ref = tmp_path / "ref.nc"
+    assert _cli("convert", str(src), "-o", str(ref), "-q").returncode == 0
+    with open("/dev/full", "w") as full:
+        res = subprocess.run([sys.executable, "-m", "redundpost.cli", *[a.format(src=src, ref=ref) for a in args]],
+                             stdout=full, stderr=subprocess.PIPE, timeout=120)
+    err = res.stderr.decode()
+    assert res.returncode == 2 and err.strip().splitlines() == ["redundpost: error: stdout: cannot write: "
+                                                                "No space left on device"], err
+
+
+@pytest.mark.parametrize("args", [["machine", "show"], ["verify", "{ref}", "--against", "{src}"],
+                                  ["convert", "{src}", "-o", "-", "-q"]])
+def test_a_closed_stdout_ends_quietly(tmp_path, args):
+    src = _program(tmp_path)
+    ref = tmp_path / "ref.nc"
+    assert _cli("convert", str(src), "-o", str(ref), "-q").returncode == 0
+    r, w = os.pipe()
+    os.close(r)  # nobody reads: the first write gets EPIPE (SIGPIPE is ignored by Python)
+    try:
+        res = subprocess.run([sys.executable, "-m", "redundpost.cli", *[a.format(src=src, ref=ref) for a in args]],
+                             stdout=w, stderr=subprocess.PIPE, timeout=120)
+    finally:
+        os.close(w)
+    assert res.returncode == 141 and res.stderr.decode() == "", res.stderr.decode()
+
+
+def _loop(tmp_path: Path, name: str) -> Path:
+    a, b = tmp_path / name, tmp_path / f"other-{name}"
+    a.symlink_to(b)
+    b.symlink_to(a)
+    return a
+
+
+def test_symlink_loops_as_output_folders_and_files_are_clean_errors(tmp_path):
+    indir = tmp_path / "in"
+    indir.mkdir()
+    _program(indir)
+    for args, loop in ((["batch", str(indir), "-o", "{loop}", "-j", "1"], "out"),
+                       (["tune", str(REPO / "samples" / "wing-edge.nc"), "--budget", "12", "--write", "{loop}"],
+                        "tuned.toml"),
+                       (["machine", "export", "linuxcnc", "{loop}"], "cfg")):
+        target = _loop(tmp_path, loop)
+        res = _run([a.format(loop=target) for a in args])
+        assert res.exit_code == 2 and "symlink loop" in res.output and str(target) in res.output, (args, res.output)
+        assert "J_sum" not in res.output  # refused before tuning
+
+
+def test_machine_export_into_a_read_only_folder_is_a_clean_error(tmp_path):
+    if os.geteuid() == 0:  # root writes into a 0555 folder: sysfs refuses even root
+        folder = Path("/sys/kernel")
+        if not folder.is_dir():
+            pytest.skip("no /sys/kernel")
+    else:
+        folder = tmp_path / "ro"
+        folder.mkdir()
+        folder.chmod(0o555)
+    before = sorted(p.name for p in folder.iterdir())
+    res = _run(["machine", "export", "linuxcnc", str(folder)])
+    assert res.exit_code == 2 and f"redundpost: error: {folder}: cannot write" in res.output, res.output
+    assert sorted(p.name for p in folder.iterdir()) == before  # no temporary file left behind

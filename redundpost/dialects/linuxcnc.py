@@ -59,8 +59,8 @@ from redundpost.dialects.base import (DECIMALS, BlockWriter, Dialect, Feed, Join
                                      PassThrough, ProgramInfo, axis_fields, header_comments, round_written)
 from redundpost.dialects.rs274_named import event_lines, read_header_fields
 from redundpost.dialects import fastread
-from redundpost.errors import GcodeError, MachineError
-from redundpost.files import PendingFile
+from redundpost.errors import GcodeError, MachineError, RedundpostError
+from redundpost.files import PendingFile, resolve
 from redundpost.inputs.rs274.parser import read_lines
 from redundpost.machine.model import Machine
 from redundpost.program import Event
@@ -382,6 +382,7 @@ def export_config(m: Machine, folder: str | Path, sampler_depth: int = 200000) -
     temporary file and renamed).
     """
     folder = Path(folder)
+    resolve(folder)  # a symlink loop: an error naming it (exists() would call it missing)
     if folder.exists() and not folder.is_dir():
         raise MachineError(f"{folder} is a file, not a folder", str(folder))
     letters = letters_for(m)
@@ -390,17 +391,22 @@ def export_config(m: Machine, folder: str | Path, sampler_depth: int = 200000) -
              "tool.tbl": "".join(f"T{i} P{i} Z0 D0 ;redundpost pass-through tool {i}\n" for i in range(1, TOOLS + 1)),
              f"{stem}.var": "",
              "run_headless.py": (resources.files("redundpost.dialects") / "linuxcnc_headless.py").read_text("utf-8")}
-    pending = [PendingFile(folder / name) for name in files]
+    pending: list[PendingFile] = []
     try:
-        for p, text in zip(pending, files.values()):
-            p.fh.write(text)
+        for name, text in files.items():  # one by one: a failure discards the ones already begun
+            pending.append(PendingFile(folder / name))
+            pending[-1].fh.write(text)
         for p in pending:
             p.commit()
+        (folder / "run_headless.py").chmod(0o755)
+    except OSError as err:  # a read-only folder, a full disk, a file in the way
+        for p in pending:
+            p.discard()
+        raise RedundpostError(f"{folder}: cannot write the LinuxCNC configuration: {err.strerror or err}") from None
     except BaseException:
         for p in pending:
             p.discard()
         raise
-    (folder / "run_headless.py").chmod(0o755)
     return [folder / name for name in files]
 
 

@@ -33,7 +33,7 @@ from pathlib import Path
 
 from redundpost import dialects
 from redundpost.errors import RedundpostError, UsageError
-from redundpost.files import remove_stale_temps
+from redundpost.files import remove_stale_temps, resolve
 from redundpost.jobs.convert import ConvertSettings, convert
 from redundpost.jobs.executor import CONNECT_TIMEOUT_S, TaskLost, open_executor
 
@@ -202,7 +202,7 @@ def batch(indir: str | Path, outdir: str | Path, opts: ConvertSettings, jobs: in
     indir, outdir = Path(indir), Path(outdir)
     if not indir.is_dir():
         raise UsageError(f"{indir}: not a folder")
-    a, b = indir.resolve(), outdir.resolve()
+    a, b = resolve(indir), resolve(outdir)  # a symlink loop: an error naming it
     if b == a or a in b.parents:
         raise UsageError(f"output folder {outdir} lies inside the input folder {indir}: batch never writes into it")
     skipped: list[tuple[str, str]] = []

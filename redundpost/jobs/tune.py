@@ -77,8 +77,8 @@ from redundpost.jobs.robustness import (NOMINAL, PERTURBED, Case, ErrorStats, Ou
 from redundpost.solver import stability
 from redundpost.solver.clik import ClikSolver
 from redundpost.solver.settings import PRESETS, ClikSettings, check_kt_max, within_stability_bound
-from redundpost.errors import ClusterError, GcodeError, MachineError, SolverError, UsageError
-from redundpost.files import temp_beside
+from redundpost.errors import ClusterError, GcodeError, MachineError, RedundpostError, SolverError, UsageError
+from redundpost.files import resolve, temp_beside
 from redundpost.jobs.executor import Executor, TaskLost, open_executor
 from redundpost.machine.model import GAIN_NAMES, Machine, load_machine
 from redundpost.inputs import tool_vector
@@ -621,6 +621,10 @@ def check_write_target(out: str | Path, machine: Machine, program: str | Path | 
     The CLI calls this before tuning, so a bad target costs no simulator run.
     """
     out = Path(out)
+    try:
+        resolve(out)
+    except RedundpostError as err:
+        raise UsageError(f"--write {err}") from None
     inputs = [("the program", program), ("the machine TOML", machine.toml_path), ("the machine URDF", machine.urdf_path)]
     for what, src in inputs:
         if src is not None and _same_file(out, Path(src)):
