@@ -418,7 +418,7 @@ def plan(src, machine, settings, inputs=None, ipo_s: float | None = None, budget
             util = AxisUtilisation(machine)
             solved = Postures()  # joint moves after Cartesian motion start from this run's posture
             for step in solve(sample(read_program(src, None, machine, inputs, runs=True), machine, ipo,
-                                     budget=budget, caps=caps or None, postures=solved),
+                                     budget=budget, caps=caps or None, postures=solved, file=src),
                               machine, s, str(src), solved):
                 if step.solution is not None:
                     util.add(step.solution)

@@ -69,14 +69,15 @@ def read_program(path: str | Path, warn: Callable[[str], None] | None = None, ma
 
 def sample(items: Iterable[Segment | Event | Moves], machine: Machine, ipo_s: float | None = None,
            chunk_size: int = 8192, budget: Budget | None = None, caps: dict | None = None,
-           postures: Postures | None = None) -> Iterator[SampleChunk]:
+           postures: Postures | None = None, file: str | Path | None = None) -> Iterator[SampleChunk]:
     """Desired TCP poses of a motion stream at the IPO clock (machine's, or ``ipo_s`` in s);
     joint moves are timed by the machine's joint speed limits. ``budget`` refuses programs over
     a duration or sample count (:mod:`redundpost.path.budget`); ``caps``: feed caps per source
     line (:mod:`redundpost.feedlimit`); ``postures``: where joint moves after Cartesian motion
-    start (the one given to :func:`solve`, or a :class:`~redundpost.path.postures.Replay`)."""
+    start (the one given to :func:`solve`, or a :class:`~redundpost.path.postures.Replay`);
+    ``file``: the program's name in the sampler's errors (default: the budget's)."""
     return sample_program(items, TimeLaw.from_machine(machine, ipo_s, caps=caps), chunk_size,
-                          JointTiming.from_machine(machine), budget, postures)
+                          JointTiming.from_machine(machine), budget, postures, None if file is None else str(file))
 
 
 def scale_feed(items: Iterable[Segment | Event | Moves], factor: float) -> Iterator[Segment | Event | Moves]:
@@ -104,7 +105,7 @@ def sample_file(path: str | Path, machine: Machine, ipo_s: float | None = None,
     items = read_program(path, warn, machine, opts, runs=True)
     if feed_scale != 1.0:
         items = scale_feed(items, feed_scale)
-    return sample(items, machine, ipo_s, chunk_size, caps=caps)
+    return sample(items, machine, ipo_s, chunk_size, caps=caps, file=path)
 
 
 def sample_file_all(path: str | Path, machine: Machine, ipo_s: float | None = None,

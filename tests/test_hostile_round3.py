@@ -77,6 +77,18 @@ def test_a_zero_time_profile_names_the_block_and_the_limits(tmp_path):
     assert "1500 mm" in res.output and "path jerk 1e-300 mm/s^3" in res.output, res.output
 
 
+def test_verify_names_the_source_of_a_degenerate_time_law_in_the_header(tmp_path):
+    # verify plans the source with the header's time law: a tampered jerk is refused at the source's line
+    src = _program(tmp_path)
+    out = tmp_path / "o.nc"
+    assert _run(["convert", str(src), "-o", str(out), "--s-curve", "-q"]).exit_code == 0
+    text = out.read_text()
+    assert "path jerk 20000 mm/s^3" in text
+    out.write_text(text.replace("path jerk 20000 mm/s^3", "path jerk 1e-300 mm/s^3"))
+    res = _run(["verify", str(out), "--against", str(src)])
+    assert res.exit_code == 2 and f"{src}:3:1: the time law cannot move along this block" in res.output, res.output
+
+
 def test_a_written_program_short_of_the_programmed_end_never_passes(tmp_path, monkeypatch):
     # the time law's own guard switched off: the 1500 mm line is sampled as no motion at all, and
     # the verdict alone must see that the written program ends where it started

@@ -493,7 +493,7 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     summary = None
     if table is not None:  # against the programmed plan: the source sampled without the feed caps
         table.plan(line_durations(sample(read_program(src, None, m, cs.inputs), m, s.ipo_s,
-                                         postures=Replay(solved.resolved))), feed.caps)
+                                         postures=Replay(solved.resolved), file=src)), feed.caps)
         rows = table.finish()
         write_status(outputs.open(o.status), m, rows)
         summary = StatusSummary.of(rows)

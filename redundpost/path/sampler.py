@@ -671,7 +671,7 @@ def _read(items: Iterable[Segment | Event | Moves], law: TimeLaw, out: _Chunker,
 
 def sample_program(items: Iterable[Segment | Event | Moves], law: TimeLaw, chunk_size: int = 8192,
                    joints: JointTiming | None = None, budget: Budget | None = None,
-                   solved: postures.Postures | None = None) -> Iterator[SampleChunk]:
+                   solved: postures.Postures | None = None, file: str | None = None) -> Iterator[SampleChunk]:
     """Sample the program at the IPO clock; yields chunks of ``chunk_size`` samples (the last shorter).
 
     Memory is bounded by ``law.lookahead`` blocks plus one piece of samples, whatever the length of
@@ -679,7 +679,8 @@ def sample_program(items: Iterable[Segment | Event | Moves], law: TimeLaw, chunk
     ``joints`` (the machine's FK and joint speeds) is needed for joint moves. ``budget`` refuses
     the first block over a duration or sample limit, before sampling it. ``solved``: where joint
     moves after Cartesian motion start (:mod:`redundpost.path.postures`; None: such a move is
-    refused, :class:`~redundpost.path.postures.NoPosture`).
+    refused, :class:`~redundpost.path.postures.NoPosture`). ``file``: the program's name in the
+    errors of a block the time law cannot plan (default: the budget's).
     """
     if law.path_jerk is not None and not law.path_jerk > 0:
         raise ValueError(f"path jerk must be > 0 m/s^3, got {law.path_jerk!r}")
@@ -708,7 +709,7 @@ def sample_program(items: Iterable[Segment | Event | Moves], law: TimeLaw, chunk
         blocks = (b for b in group if len(b))  # type: ignore[arg-type]
         for b, v0, v1 in _lookahead(blocks, law):
             prof = _profiles(b, v0, v1, law)
-            _check_covered(b, prof, law, budget)
+            _check_covered(b, prof, law, file or (budget.file if budget is not None else "<input>"))
             T1 = _block_times(prof["T"], t_end, law.ipo_s)
             if budget is not None:
                 budget.check_duration(b.a["line"], T1)
@@ -728,7 +729,7 @@ def sample_program(items: Iterable[Segment | Event | Moves], law: TimeLaw, chunk
     yield from out.finish()
 
 
-def _check_covered(b: _Blocks, prof: dict[str, np.ndarray], law: TimeLaw, budget: Budget | None) -> None:
+def _check_covered(b: _Blocks, prof: dict[str, np.ndarray], law: TimeLaw, file: str) -> None:
     """:class:`GcodeError` at the first block the time law cannot move along
     (:func:`~redundpost.path.timelaw.uncovered`): its samples would stop short of the block's end
     and the rest of the program would run from the wrong place."""
@@ -740,7 +741,7 @@ def _check_covered(b: _Blocks, prof: dict[str, np.ndarray], law: TimeLaw, budget
     raise GcodeError(f"the time law cannot move along this block: {b.a['S'][k] * scale:.6g} {unit} planned in "
                      f"{prof['T'][k]:.6g} s at a peak speed of {peak:.6g} {unit}/s (degenerate time-law limits, too "
                      f"small for floating point: {limits_text(law)})",
-                     budget.file if budget is not None else "<input>", int(b.a["line"][k]), 1)
+                     file, int(b.a["line"][k]), 1)
 
 
 def _resolve(seg: Segment, known: np.ndarray | None, t_s: float, joints: JointTiming | None,
@@ -824,7 +825,7 @@ def plan_program(items: Iterable[Segment | Event | Moves], law: TimeLaw, joints:
             continue
         for b, v0, v1 in _lookahead((b for b in group if len(b)), law):  # type: ignore[arg-type]
             prof = _profiles(b, v0, v1, law)
-            _check_covered(b, prof, law, budget)
+            _check_covered(b, prof, law, budget.file)
             T1 = _block_times(prof["T"], t_end, law.ipo_s)
             budget.check_duration(b.a["line"], T1)
             T0 = np.concatenate([[t_end], T1[:-1]])

@@ -325,10 +325,11 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     if inputs.dialect == "kukacnc" and any(
             isinstance(item, Segment) and from_solved_posture(item) for item in source(False)):
         written = WrittenPostures(dialect.read_runs(joint_path, machine), machine, ipo_used, str(source_path))
-        for _ in sample(source(False), machine, ipo_s, caps=caps, postures=written):
+        for _ in sample(source(False), machine, ipo_s, caps=caps, postures=written, file=source_path):
             pass
         resolved.resolved.extend(written.resolved)
-    plan = PlanTiming(sample(source(False), machine, ipo_s, caps=caps, postures=Replay(resolved.resolved)),
+    plan = PlanTiming(sample(source(False), machine, ipo_s, caps=caps, postures=Replay(resolved.resolved),
+                             file=source_path),
                       ipo_used, tol_mm * 1e-3, math.radians(tol_deg), axis_only)
     clock = np.zeros(3)  # the written time of the last block (s), its summed F rounding bound (s), blocks
     tcp_steps = TcpSteps(0.1 * tol_mm * 1e-3, 0.1 * math.radians(tol_deg), axis_only)
@@ -382,7 +383,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     if status is not None:  # the programmed plan (no feed caps): what the written line times are measured against
         status.ipo_s = ipo_used
         status.plan(line_durations(sample(read_program(source_path, None, machine, inputs, runs=True), machine, ipo_s,
-                                          postures=Replay(resolved.resolved))), caps or ())
+                                          postures=Replay(resolved.resolved), file=source_path)), caps or ())
     coverage.finish()
     events.finish()
     plan.finish()
