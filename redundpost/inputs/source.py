@@ -59,11 +59,6 @@ def open_source(path: str | Path) -> BinaryIO:
     return open(_buffers[key], "rb")  # noqa: SIM115
 
 
-def is_buffered(path: str | Path) -> bool:
-    """Whether ``path`` is read from its one-time copy (it was not a regular file)."""
-    return os.fspath(path) in _buffers
-
-
 def _copy(key: str) -> Path:
     """Read the non-regular file ``key`` once into a private regular file, up to and including the
     first ``MAX_LINE_BYTES + 1`` bytes of its first over-long line (module docstring)."""
