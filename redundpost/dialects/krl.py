@@ -89,6 +89,7 @@ import numpy as np
 from redundpost.dialects.base import (DECIMALS, BlockWriter, Dialect, Fixed, Int, JointBlock, LineFormat,
                                      PassThrough, ProgramInfo, round_written)
 from redundpost.errors import GcodeError, MachineError, UsageError
+from redundpost.inputs.rs274.parser import read_lines
 from redundpost.machine.model import Machine
 from redundpost.program import Event
 
@@ -448,6 +449,15 @@ class Krl(Dialect):
     def batch_name(self, name: str, twins: bool) -> str:
         return self._identifier(name if twins else Path(name).stem) + ".src"
 
+    def file_key(self, name: str) -> str:
+        # KRL names and the controller's (Windows) file system ignore case: WING.src is wing.src
+        return name.casefold()
+
+    def sibling_of(self, name: str) -> str | None:
+        # NAME_001.src is a motion module of NAME.src (KrlWriter._close_module)
+        mt = re.fullmatch(r"(.+)_[0-9]{3}(\.src)", name, re.IGNORECASE)
+        return self.file_key(mt.group(1) + mt.group(2)) if mt else None
+
     def writer(self, out: TextIO, m: Machine, info: ProgramInfo, files=None) -> KrlWriter:
         self.check_machine(m)
         if files is None:
@@ -457,7 +467,7 @@ class Krl(Dialect):
 
     def read_header(self, path: str | Path) -> dict[str, str]:
         fields: dict[str, str] = {}
-        for raw in _lines(Path(path)):
+        for raw in _iter_lines(Path(path)):
             text = raw.strip()
             if text.startswith(("&", "DEF ")):
                 continue
@@ -477,16 +487,15 @@ class Krl(Dialect):
 
 
 def _lines(path: Path) -> list[str]:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise GcodeError(f"cannot read: {err.strerror}", str(path), 0, 0) from None
-    except UnicodeDecodeError:
-        raise GcodeError("not UTF-8 text", str(path), 0, 0) from None
-    lines = text.split("\n")
-    if lines and lines[-1] == "":
-        lines.pop()
-    return [t[:-1] if t.endswith("\r") else t for t in lines]
+    return list(_iter_lines(path))
+
+
+def _iter_lines(path: Path) -> Iterator[str]:
+    """The lines of a KRL file without their line ends, read as every program is (each bounded
+    before it is decoded, UTF-8 checked at its line and column)."""
+    for line in read_lines(path):
+        line = line[:-1] if line.endswith("\n") else line
+        yield line[:-1] if line.endswith("\r") else line
 
 
 _NUM = r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)"
