@@ -122,7 +122,8 @@ GOTO/this is after FINI and never read
 
 
 @pytest.mark.parametrize("text, where, what", [
-    ("FROM/0,0,0\nCYCLE/DRILL,5\n", "t.apt:2:1:", "unknown or unsupported APT statement CYCLE"),
+    ("FROM/0,0,0\nORIGIN/0,0,5\n", "t.apt:2:1:", "unknown or unsupported APT statement ORIGIN"),
+    ("FROM/0,0,0\nCYCLE/DRILL,5\n", "t.apt:2:13:", "CYCLE/DRILL: the value 5 has no keyword"),
     ("FROM/0,0,0\n  GOTO/1,2\n", "t.apt:2:3:", "expected x,y,z"),
     ("FROM/0,0,0\nFEDRAT/100,MMPM\nGOTO/1,$\n  2,x3\n", "t.apt:4:5:", "expected a number, got 'X3'"),
     ("FROM/0,0,0\nGOTO/1,2,3\n", "t.apt:2:1:", "feed move before any FEDRAT"),

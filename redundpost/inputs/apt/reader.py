@@ -50,7 +50,13 @@ along x, at x = 92 next to the top operations' x = 83..94, while applying the fr
 would put that face 60 mm or more off the part. The frame is checked (a rotation) and not applied
 again; a tilted one gives one note.
 
-Every other major word (``CYCLE``, ``ORIGIN``, CATIA matrices, ...) is an error ``FILE:LINE:COL``
+Drilling cycles (:mod:`redundpost.inputs.apt.cycles`): ``CYCLE/DRILL|DEEP|DEEP2,...`` makes every
+GOTO until ``CYCLE/OFF`` a hole point, expanded into the rapid, feed (pecks) and retract moves a
+post writes for it (all at the GOTO's line); ``CYCLE/INIT`` and ``CYCLE/CLEAR`` move nothing. FROM,
+GODLTA, CIRCLE and MOVARC inside a cycle, other cycles (``TAP``, ``BORE``, ...) and parameters
+other than the ones read are errors at their place.
+
+Every other major word (``ORIGIN``, CATIA matrices, ...) is an error ``FILE:LINE:COL``
 at the word: it may change the frame or the motion, so it is never skipped.
 
 Orientation. The tool axis (i, j, k) points from the tip to the spindle (apt.md section 2); the
@@ -76,6 +82,8 @@ import numpy as np
 
 from redundpost.errors import GcodeError
 from redundpost.inputs import InputSettings
+from redundpost.inputs.apt.cycles import KINDS as CYCLE_KINDS
+from redundpost.inputs.apt.cycles import Cycle, hole_steps, read_cycle
 from redundpost.inputs.rs274.interpreter import ARC_ABS_TOL, ARC_REL_TOL
 from redundpost.inputs.rs274.parser import read_lines
 from redundpost.program import Event, Pose, Segment
@@ -182,6 +190,7 @@ class _Reader:
         self.feed: float | None = None  # m/s
         self.rapid = False  # one-shot
         self.circle: tuple[np.ndarray, np.ndarray, float | None, _Statement] | None = None
+        self.cycle: Cycle | None = None  # an active CYCLE/DRILL|DEEP|DEEP2: GOTOs are hole points
 
     def error(self, message: str, line: int, column: int) -> GcodeError:
         return GcodeError(message, self.file, line, column)
@@ -265,8 +274,14 @@ class _Reader:
         if self.circle is not None and w not in ("GOTO", "FEDRAT", "RAPID", "PPRINT"):
             c = self.circle[3]
             raise self.error(f"{c.word} must be followed by the GOTO that runs on it, got {w}", st.line, st.column)
+        if self.cycle is not None and w in ("FROM", "GODLTA", "CIRCLE", "MOVARC"):
+            c = self.cycle
+            raise self.error(f"{w} inside the CYCLE/{c.kind} of line {c.line} (only GOTO hole points until CYCLE/OFF)",
+                             st.line, st.column)
         if w == "GOTO":
             yield from self.goto(st)
+        elif w == "CYCLE":
+            self.cycle_statement(st)
         elif w == "FROM":
             values = self.numbers(st, (3, 6))
             yield self.move(st, values, kind="rapid" if self.pose is not None else None)
@@ -470,7 +485,44 @@ class _Reader:
         if not values or len(values) % group:
             raise self.error(f"GOTO: expected x,y,z or x,y,z,i,j,k, got {len(values)} numbers", st.line, st.column)
         for k in range(0, len(values), group):
-            yield self.move(st, values[k:k + group], kind=None if self.pose is None else "line")
+            if self.cycle is not None:
+                yield from self.hole(st, values[k:k + group])
+            else:
+                yield self.move(st, values[k:k + group], kind=None if self.pose is None else "line")
+
+    def cycle_statement(self, st: _Statement) -> None:
+        """``CYCLE/OFF`` ends the active cycle; ``INIT`` and ``CLEAR`` (CAMWorks writes them before
+        each cycle) move nothing; ``DRILL``, ``DEEP``, ``DEEP2`` start one (:mod:`.cycles`)."""
+        kind = st.args[0] if st.args else None
+        if kind is None or kind.quoted or kind.number() is not None:
+            raise self.error("CYCLE: expected CYCLE/DRILL, DEEP, DEEP2, OFF, INIT or CLEAR", st.line, st.column)
+        if kind.text in ("OFF", "INIT", "CLEAR"):
+            if len(st.args) > 1:
+                raise self.error(f"CYCLE/{kind.text} takes no parameters", st.args[1].line, st.args[1].column)
+            if kind.text == "OFF":
+                self.cycle = None
+        elif kind.text in CYCLE_KINDS:
+            self.cycle = read_cycle(kind, st.args[1:], self.unit, st.line, st.column, self.error)
+        else:
+            raise self.error(f"CYCLE/{kind.text}: unsupported cycle (read: {', '.join(CYCLE_KINDS)}, OFF)",
+                             kind.line, kind.column)
+
+    def hole(self, st: _Statement, values: list[float]) -> Iterator[Segment]:
+        """The moves of the active cycle at the hole point ``values`` (x y z [i j k], file units)."""
+        assert self.cycle is not None
+        if self.pose is None or self.point is None:
+            raise self.error(f"GOTO: a hole of the CYCLE/{self.cycle.kind} of line {self.cycle.line} before the tool "
+                             "is positioned (FROM or GOTO before the cycle)", st.line, st.column)
+        if len(values) == 6:
+            self.axis = self.unit_axis(values[3:], st)
+        point = np.array(values[:3]) * self.unit
+        self.rapid = False  # a RAPID before a hole point: the cycle's own positioning is rapid anyway
+        for kind, target in hole_steps(self.cycle, point, self.axis, self.point):
+            if kind == "dwell":
+                yield Segment("dwell", self.pose, self.pose, st.line, st.column, duration=float(target))  # type: ignore[arg-type]
+            else:
+                yield self.move_to(st, target, "rapid" if kind == "rapid" else "line",  # type: ignore[arg-type]
+                                   feed=self.cycle.feed)
 
     def godlta(self, st: _Statement) -> Iterator[Segment]:
         values = self.numbers(st, (1, 3))
@@ -485,6 +537,11 @@ class _Reader:
         p = np.array(values[:3]) * self.unit
         if len(values) == 6:
             self.axis = self.unit_axis(values[3:], st)
+        return self.move_to(st, p, kind)
+
+    def move_to(self, st: _Statement, p: np.ndarray, kind: str | None, feed: float | None = None) -> Segment:
+        """A move of the tip to ``p`` (m) with the current axis; ``feed`` (m/s) in place of the
+        modal FEDRAT (a cycle's own feed)."""
         self.frame = tool_frame(self.axis, self.frame)
         a, b, c = matrix_to_abc(self.frame).tolist()
         end: Pose = (float(p[0]), float(p[1]), float(p[2]), a, b, c)
@@ -498,12 +555,12 @@ class _Reader:
                     raise self.error("a rapid move cannot run on a circle", st.line, st.column)
                 seg = Segment("rapid", self.pose, end, st.line, st.column)
             else:
-                if self.feed is None:
+                if feed is None and self.feed is None:
                     raise self.error(f"{st.word}: feed move before any FEDRAT", st.line, st.column)
                 if self.circle is not None:
                     seg = self.arc(st, self.pose, end)
                 else:
-                    seg = Segment("line", self.pose, end, st.line, st.column, feed=self.feed)
+                    seg = Segment("line", self.pose, end, st.line, st.column, feed=self.feed if feed is None else feed)
             self.rapid = False
         self.pose, self.point = end, p
         return seg
