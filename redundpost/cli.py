@@ -70,10 +70,10 @@ def main() -> None:
 def input_options(func: Callable[..., Any]) -> Callable[..., Any]:
     """``--input-dialect``, ``--start-from-home``, ``--ijk-tool-vector`` (convert, batch, check, tune, verify)."""
     opts = [
-        click.option("--input-dialect", "input_dialect", type=click.Choice(["auto", "rs274", "kukacnc", "apt"]),
+        click.option("--input-dialect", "input_dialect", type=click.Choice(["auto", "rs274", "kukacnc", "apt", "clsf"]),
                      default="auto", show_default=True,
-                     help="Input dialect; auto: KUKA.CNC when the program has # directives, APT when it has "
-                          "APT statements (GOTO/...), else RS274/NGC."),
+                     help="Input dialect; auto: KUKA.CNC when the program has # directives, NX CLSF when it "
+                          "has a TOOL PATH/ header, APT when it has APT statements (GOTO/...), else RS274/NGC."),
         click.option("--start-from-home", is_flag=True,
                      help="Take the words the first positioning block leaves out from the machine's home TCP pose."),
         click.option("--ijk-tool-vector", "ijk_tool_vector", is_flag=True,

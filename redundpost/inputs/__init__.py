@@ -17,11 +17,15 @@ Dialects (:data:`DIALECTS`):
 - ``apt``: APT / CLDATA cutter-location files (``GOTO/x,y,z,i,j,k``), :mod:`redundpost.inputs.apt`.
   A tool-vector dialect (:data:`TOOL_VECTOR`): its programs give the tool axis, not the spin, and
   always run with the orientation error form ``axis`` (:func:`tool_vector`).
+- ``clsf``: Siemens NX CLSF files (``TOOL PATH/``, ``MSYS/``, NX's ``CIRCLE/``, ``NURBS/``),
+  :mod:`redundpost.inputs.clsf`; a tool-vector dialect as APT is.
 - ``auto`` (default): :func:`detect` by content, the first of its first :data:`DETECT_LINES` lines
   that decides: KUKA.CNC when a line is a block (optionally numbered ``N..``) that starts with a
-  ``#`` directive word (``#CS``, ``#MCS``, ``#HSC``, any ``#`` followed by a letter); APT when a
-  line starts with a ``$$`` comment or one of the APT major words of :data:`_APT_WORDS` followed by
-  ``/`` (``GOTO/``, ``FROM/``, ``PARTNO/``, ...); otherwise RS274/NGC. RS274/NGC's own ``#``
+  ``#`` directive word (``#CS``, ``#MCS``, ``#HSC``, any ``#`` followed by a letter); NX CLSF when
+  a line starts with ``TOOL PATH/`` (NX's operation header, also after APT-like lines such as
+  ``$$`` comments); APT when a line starts with a ``$$`` comment or one of the APT major words of
+  :data:`_APT_WORDS` followed by ``/`` (``GOTO/``, ``FROM/``, ``PARTNO/``, ...) and no ``TOOL
+  PATH/`` line follows within the lines looked at; otherwise RS274/NGC. RS274/NGC's own ``#``
   (parameters ``#1``, ``#<name>``) is followed by a digit or ``<``, and RS274 has no ``$`` and no
   ``/`` after a word, so neither ever matches.
 
@@ -47,6 +51,7 @@ _DIRECTIVE = re.compile(rb"^[ \t]*(?:[Nn][ \t]*[0-9]+[ \t]*)?#[A-Za-z]")
 _APT_WORDS = (b"GOTO", b"FROM", b"FEDRAT", b"MULTAX", b"UNITS", b"UNIT", b"LOADTL", b"PARTNO", b"MACHIN",
               b"CUTTER", b"SPINDL", b"COOLNT", b"RAPID", b"PPRINT", b"MODE", b"LOAD", b"TLAXIS", b"CIRCLE",
               b"MOVARC", b"GODLTA", b"FINI")
+_CLSF = re.compile(rb"^[ \t]*TOOL[ \t]+PATH[ \t]*/", re.IGNORECASE)
 _APT = re.compile(rb"^[ \t]*(?:\$\$|(?:" + b"|".join(_APT_WORDS) + rb")[ \t]*/)", re.IGNORECASE)
 
 Warn = Callable[[str], None]
@@ -95,29 +100,40 @@ def _apt(path: str | Path, settings: InputSettings, warn: Warn | None) -> Iterat
     return read_file(path, settings, warn)
 
 
-DIALECTS: dict[str, Reader] = {"rs274": _rs274, "kukacnc": _kukacnc, "apt": _apt}
+def _clsf(path: str | Path, settings: InputSettings, warn: Warn | None) -> Iterator[Segment | Event]:
+    from redundpost.inputs.clsf.reader import read_file
+
+    return read_file(path, settings, warn)
+
+
+DIALECTS: dict[str, Reader] = {"rs274": _rs274, "kukacnc": _kukacnc, "apt": _apt, "clsf": _clsf}
 """Registered readers by dialect name (``--input-dialect``)."""
 CHOICES = ("auto", *DIALECTS)
-TOOL_VECTOR = frozenset({"apt"})
+TOOL_VECTOR = frozenset({"apt", "clsf"})
 """Dialects whose programs give the tool axis only (the spin is free: orientation error ``axis``);
 an RS274 program does when it has tool vectors (:func:`tool_vector`)."""
 
 
 def detect(path: str | Path) -> str:
     """The dialect of a program file by its content (see the module docstring)."""
+    apt = False
     try:
         with open(path, "rb") as fh:
             for number, raw in enumerate(fh):
                 if number >= DETECT_LINES:
                     break
                 line = raw.lstrip(b"\xef\xbb\xbf") if number == 0 else raw
+                if _CLSF.match(line):
+                    return "clsf"
+                if apt:
+                    continue  # an APT-like file: only NX's header can still change the answer
                 if _DIRECTIVE.match(line):
                     return "kukacnc"
                 if _APT.match(line):
-                    return "apt"
+                    apt = True
     except OSError:
         pass  # the reader reports the unreadable file with its reason
-    return "rs274"
+    return "apt" if apt else "rs274"
 
 
 def resolve_dialect(path: str | Path, dialect: str = "auto") -> str:

@@ -14,6 +14,7 @@ from redundpost.inputs import InputSettings, resolve_dialect, tool_vector
 from redundpost.inputs.rs274.toolvector import read_lines_of as read_vectors
 from redundpost.inputs.rs274.toolvector import uses_tool_vector
 from redundpost.inputs.apt.reader import read_lines_of as read_apt
+from redundpost.inputs.clsf.reader import read_lines_of as read_clsf
 from redundpost.inputs.kukacnc.reader import read_lines_of as read_kukacnc
 from redundpost.inputs.rs274.interpreter import interpret
 from redundpost.path.geometry import arc_extremes, segment_length
@@ -123,6 +124,8 @@ def check_file(path: str | Path, initial: Pose | None = None,
         items = interpret(counter.count(parse_file(path)), name, initial, warn)
     elif resolved == "apt":
         items = read_apt(counter.count_lines(read_lines(path)), InputSettings(initial, joints), name, warn)
+    elif resolved == "clsf":
+        items = read_clsf(counter.count_lines(read_lines(path)), InputSettings(initial, joints), name, warn)
     else:
         items = read_kukacnc(counter.count_lines(read_lines(path)), InputSettings(initial, joints), name, warn)
 

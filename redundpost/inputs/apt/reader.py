@@ -178,6 +178,9 @@ class _Statement:
 
 
 class _Reader:
+    SPACED_WORDS: frozenset[str] = frozenset()
+    """Major words with a space in them (NX's ``TOOL PATH``); none in APT."""
+
     def __init__(self, file: str, warn: Callable[[str], None] | None) -> None:
         self.file, self.warn = file, warn
         self.warned: set[str] = set()
@@ -235,7 +238,13 @@ class _Reader:
             if word in _TEXT_WORDS:
                 return _Statement(word, line, column, [], False, rest.strip())
             raise self.error(f"cannot read statement {head.strip()!r}: expected WORD/arguments", line, column)
-        if not _WORD.match(word):
+        spaced = " ".join(word.split())
+        if slash >= 0 and spaced in self.SPACED_WORDS:
+            word = spaced
+        elif not _WORD.match(word):
+            if spaced == "TOOL PATH":  # NX's operation header: another dialect, say which
+                raise self.error("TOOL PATH/ starts a Siemens NX CLSF operation, which the APT reader does not "
+                                 "read: use --input-dialect clsf (or auto)", line, column)
             raise self.error(f"cannot read statement {head.strip()!r}: expected WORD/arguments", line, column)
         args: list[_Token] = []
         raw = ""
