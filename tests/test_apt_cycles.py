@@ -161,3 +161,19 @@ def test_hole_steps_geometry_on_a_tilted_axis() -> None:
     assert [k for k, _ in steps] == ["rapid", "rapid", "feed", "rapid"]
     assert steps[0][1] == pytest.approx(P + 0.010 * a) and steps[1][1] == pytest.approx(P + 0.002 * a)
     assert steps[2][1] == pytest.approx(P - 0.004 * a) and steps[3][1] == pytest.approx(P + 0.010 * a)
+
+
+@pytest.mark.xfail(strict=True, reason="verify's path tracker takes, among the tied segments of one source line, the "
+                   "latest: a hole's feed and its retract share the GOTO's line and the same points, so the feed's "
+                   "blocks are located on the retract and progress reads as backwards")
+def test_verify_passes_on_a_drilled_hole(tmp_path) -> None:
+    from click.testing import CliRunner
+
+    from redundpost.cli import main
+
+    src, out = tmp_path / "hole.apt", tmp_path / "hole.nc"
+    src.write_text("FROM/1500,0,25\nCYCLE/DRILL,FEDTO,5.,MMPM,300.,RAPTO,3.,RTRCTO,25.\nGOTO/1500,0,0\nCYCLE/OFF\n")
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "-q"])
+    assert res.exit_code == 0, res.output
+    res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src)])
+    assert res.exit_code == 0, res.output

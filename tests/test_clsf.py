@@ -224,3 +224,12 @@ def test_input_dialect_option_and_check(tmp_path: Path) -> None:
     res = CliRunner().invoke(main, ["check", str(src), "--input-dialect", "clsf"])
     assert res.exit_code == 0, res.output
     assert "path 10.000 mm" in res.output
+
+
+def test_the_nx_sample_converts_and_verifies(tmp_path: Path) -> None:
+    src = Path(__file__).resolve().parents[1] / "samples" / "nx-contour.cls"
+    out = tmp_path / "nx.nc"
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "-q"])
+    assert res.exit_code == 0, res.output
+    res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src)])
+    assert res.exit_code == 0 and "PASS" in res.output, res.output

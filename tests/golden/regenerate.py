@@ -1,7 +1,7 @@
 """Regenerate the golden files after an intended change: ``python tests/golden/regenerate.py``.
 
-For every ``samples/*.nc`` it writes ``tests/golden/<stem>.joint.nc`` and ``<stem>.report.json``
-exactly as ``redundpost convert samples/<stem>.nc -o ... --report ...`` (default options) does.
+For every ``samples/*.nc`` (and the cutter-location samples ``*.apt`` ``*.cls``) it writes ``tests/golden/<stem>.joint.nc`` and ``<stem>.report.json``
+exactly as ``redundpost convert samples/<stem>.<ext> -o ... --report ...`` (default options) does.
 Review the diff before committing it.
 
 ``--into DIR`` writes the same files into DIR instead (the golden tests under other BLAS kernels
@@ -25,7 +25,9 @@ from redundpost.jobs.convert import ConvertSettings, convert  # noqa: E402
 
 
 def cases() -> list[Path]:
-    return sorted((ROOT / "samples").glob("*.nc"))
+    """The G-code samples, then the cutter-location ones (APT ``*.apt``, NX CLSF ``*.cls``)."""
+    samples = ROOT / "samples"
+    return sorted(samples.glob("*.nc")) + sorted([*samples.glob("*.apt"), *samples.glob("*.cls")])
 
 
 def regenerate(folder: Path = HERE) -> None:
