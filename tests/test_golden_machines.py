@@ -23,7 +23,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 GOLDEN = ROOT / "tests" / "golden"
-SAMPLES = sorted((ROOT / "samples").glob("*.nc"))
+SAMPLES = sorted((ROOT / "samples").glob("*.nc")) + sorted([*(ROOT / "samples").glob("*.apt"),
+                                                            *(ROOT / "samples").glob("*.cls")])
 
 
 def _cpu_flags() -> set[str]:
