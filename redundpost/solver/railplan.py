@@ -27,8 +27,9 @@ than twice that; its middle otherwise), the lazy rail ``r_i = clip(r_{i-1}, lo_i
 only where the corridor forces it, and only as far as it must: its travel is the least of any
 rail inside the corridor from the same start (every move it makes is forced by a boundary), so
 its travel in the full corridor is the corridor's lower bound on travel (reported beside the
-planned rail's). It starts in the middle of the running intersection of the corridors from the
-first sample on (a program one rail position can reach: the rail never moves).
+planned rail's). It starts in the running intersection of the corridors from the first sample on
+(a program one rail position can reach: the rail never moves): at the machine's home rail value
+where that lies in it, else in its middle.
 
 **Shaping.** The lazy rail's speed changes in steps; two moving averages over ``T`` (the time
 in which ``share * max_acceleration`` changes the speed by twice the lazy rail's peak speed)
@@ -330,7 +331,7 @@ def plan_rail(chunks: Iterable[SampleChunk], m: Machine, share: float, ipo_s: fl
         start = float(lo[a - 1]) if a > 0 else None
         bound[a:b] = _lazy(lo[a:b], hi[a:b], start)
         if start is None:
-            shaped[a:b] = _plan_stretch(t[a:b], lo[a:b], hi[a:b], None, share * rail.max_acc)
+            shaped[a:b] = _plan_stretch(t[a:b], lo[a:b], hi[a:b], None, share * rail.max_acc, rail.home)
         else:  # from the move's end, at rest
             shaped[a:b] = _plan_stretch(t[a - 1:b], lo[a - 1:b], hi[a - 1:b], start, share * rail.max_acc)[1:]
     return RailPlan(t, shaped, float(np.abs(np.diff(bound)).sum()), float(np.abs(np.diff(shaped)).sum()))
@@ -356,16 +357,17 @@ def _pick(runs: list[tuple[int, int]], prev: tuple[int, int] | None) -> tuple[in
     return max(runs, key=score)
 
 
-def _lazy(lo: np.ndarray, hi: np.ndarray, start: float | None = None) -> np.ndarray:
+def _lazy(lo: np.ndarray, hi: np.ndarray, start: float | None = None, prefer: float | None = None) -> np.ndarray:
     """The least-travel rail through [lo, hi], clipped into each interval in turn: from ``start``
-    (m), or from the middle of the running intersection of the intervals from the first on."""
+    (m), or from ``prefer`` (m: the machine's home rail) where it lies in the running intersection
+    of the intervals from the first on, else from that intersection's middle."""
     if start is None:
         a, b = lo[0], hi[0]
         for x, y in zip(lo[1:], hi[1:]):
             if max(a, x) > min(b, y):
                 break
             a, b = max(a, x), min(b, y)
-        start = 0.5 * (a + b)
+        start = prefer if prefer is not None and a <= prefer <= b else 0.5 * (a + b)
     r = np.empty(len(lo))
     prev = start
     for i in range(len(lo)):
@@ -373,20 +375,22 @@ def _lazy(lo: np.ndarray, hi: np.ndarray, start: float | None = None) -> np.ndar
     return r
 
 
-def _plan_stretch(t: np.ndarray, lo: np.ndarray, hi: np.ndarray, start: float | None, acc: float) -> np.ndarray:
-    """The shaped rail of one stretch of free samples (``start``: its first value is fixed, m)."""
+def _plan_stretch(t: np.ndarray, lo: np.ndarray, hi: np.ndarray, start: float | None, acc: float,
+                  prefer: float | None = None) -> np.ndarray:
+    """The shaped rail of one stretch of free samples (``start``: its first value is fixed, m;
+    else from ``prefer``, m, where the rail can stand there: :func:`_lazy`)."""
     inner_lo, inner_hi = lo + CLEARANCE_M, hi - CLEARANCE_M
     narrow = inner_lo > inner_hi
     mid = 0.5 * (lo + hi)
     inner_lo[narrow], inner_hi[narrow] = mid[narrow], mid[narrow]
     if start is not None:
         inner_lo[0] = inner_hi[0] = start
-    dt, T = _averaging(t, _lazy(inner_lo, inner_hi, start), acc)
+    dt, T = _averaging(t, _lazy(inner_lo, inner_hi, start, prefer), acc)
     # at rest at both ends: the rail stands still over the last T (and the first, where the start
     # is free), in the intersection of the corridors there, where there is one
     for window in [t >= t[-1] - T] + ([] if start is not None else [t <= t[0] + T]):
         _pinch(inner_lo, inner_hi, window)
-    lazy = _lazy(inner_lo, inner_hi, start)
+    lazy = _lazy(inner_lo, inner_hi, start, prefer)
     shaped = _shape(t, lazy, dt, max(T, _averaging(t, lazy, acc)[1]))
     return np.clip(shaped, lo, hi)
 
