@@ -526,6 +526,27 @@ def _note_start(items: Iterator[Segment | Event], start: dict[str, Any]) -> Iter
         yield item
 
 
+def axes_at_rest(m: Machine, sol: SolutionChunk, rows: np.ndarray) -> np.ndarray:
+    """Per kept row: every axis rests there, i.e. its step to each neighbouring IPO sample of the
+    chunk is at most what its max acceleration covers from rest over that sample, a_max dt^2 (a
+    ramp from or to rest steps a_max dt^2 / 2 at most; an axis still moving at speed v steps
+    v dt, above that once v > a_max dt). A chunk's first and last samples are judged on their
+    one side inside the chunk."""
+    q, t = sol.q, sol.samples.t
+    n = len(t)
+    a_max = np.array([a.max_acc for a in m.axes])
+    idx = np.array([a.q_index for a in m.axes])
+    ok = np.ones(len(rows), bool)
+    for side in (-1, 1):
+        other = rows + side
+        inside = (other >= 0) & (other < n)
+        r, o = rows[inside], other[inside]
+        step = np.abs(q[o][:, idx] - q[r][:, idx])
+        dt = np.abs(t[o] - t[r])[:, None]
+        ok[inside] &= np.all(step <= a_max * dt * dt, axis=1)
+    return ok
+
+
 def _emit_chunk(writer: BlockWriter, check: _EmittedCheck, sol: SolutionChunk, keep: np.ndarray,
                 pending: list, t_prev: float | None, m: Machine) -> float | None:
     """Write the kept samples of a chunk, each run of blocks preceded by the events due before it."""
@@ -536,9 +557,13 @@ def _emit_chunk(writer: BlockWriter, check: _EmittedCheck, sol: SolutionChunk, k
     t = ch.t[rows]
     dts = block_times(t, t_prev)  # on the written time grid: feeds from whole microseconds
     values = m.to_output(sol.q[rows])
-    # the plan at rest at the block's end (a corner stop, the end): blending controllers stop there too
+    # the plan at rest at the block's end (a corner stop, the end) with every axis at rest too:
+    # blending controllers stop there, and only there (a tool stop where the null space still
+    # moves the rail is no place for an exact stop)
     stops = ((ch.v[rows] == 0.0) & (ch.omega[rows] == 0.0) if len(ch.omega) == len(ch.t)
              else np.zeros(len(rows), bool))
+    if stops.any():
+        stops &= axes_at_rest(m, sol, rows)
     g = ch.index0 + rows
     # Split the kept rows where events fall due: an event at sample k goes before the first kept
     # row with global index >= k.
