@@ -372,6 +372,11 @@ class Dialect(ABC):
         """True when the first lines of a file (without line ends) are a program of this dialect."""
 
     # --- density ---------------------------------------------------------------------------
+    def min_segment_s(self, m: Machine) -> float:
+        """The shortest block the controller can run at all, s (0: no floor): blocks below it are
+        merged on the path's geometry too (:mod:`redundpost.dialects.density`)."""
+        return 0.0
+
     def default_chord_tol_mm(self, path_tol_mm: float) -> float | None:
         """Default chord tolerance in mm for the verdict's path tolerance (None: every IPO sample)."""
         return None if self.chord_fraction is None else self.chord_fraction * path_tol_mm

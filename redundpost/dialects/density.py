@@ -20,6 +20,14 @@
   joint values are written as they are), and the kept samples on either side of a
   pass-through event (an M word stays between the same motions). A short block whose merge would
   leave the tolerance stays.
+- A dialect may also name a floor below which its controller cannot run a block at all (krl: one
+  interpolation cycle of the KRC4, ``[output.krl] min_segment_s``). A block still shorter than
+  that floor after the merge above gets a second try with the tolerance measured as ``verify``
+  measures it, against the path's geometry (:func:`chord_on_path`: the distance of the merged
+  chord's poses to the nearest point of the sampled path, and the rotation there) instead of
+  against the pose at the same instant: in a ramp from rest, joint-linear interpolation in time
+  lags the quadratic start by a T^2 / 8 (18 um for 1 m/s^2 over 12 ms) while staying on the path.
+  The same samples are protected. A block that still cannot merge stays (and is counted).
 
 A selector's ``keep(sol, last_chunk)`` returns the boolean mask of the kept samples of one
 solution chunk. :class:`Density` is the stage's settings object (checked on construction).
@@ -38,7 +46,7 @@ from redundpost.errors import UsageError
 
 from redundpost.solver.clik import SolutionChunk
 from redundpost.machine.model import Machine
-from redundpost.rotations import rotation_angle
+from redundpost.rotations import log3, rotation_angle, skew
 from redundpost.solver.chain import compiled_fk
 
 
@@ -54,6 +62,7 @@ class Density:
     min_block_s: float = 0.0
     merge_tol_mm: float = 0.005
     ipo_s: float = 0.0
+    floor_s: float = 0.0  # the dialect's shortest runnable block, s (0: none); merged on the path's geometry
 
     @classmethod
     def for_dialect(cls, dialect, machine: Machine, path_tol_mm: float, every: int | None = None,
@@ -71,7 +80,7 @@ class Density:
             chord_tol_mm = dialect.default_chord_tol_mm(path_tol_mm)
         return cls(1 if every is None else every, chord_tol_mm, min_block_s,
                    chord_tol_mm if chord_tol_mm else 0.5 * path_tol_mm,
-                   machine.ipo_s if ipo_s is None else ipo_s)
+                   machine.ipo_s if ipo_s is None else ipo_s, dialect.min_segment_s(machine))
 
     def __post_init__(self) -> None:
         if not (isinstance(self.every, int) and self.every >= 1):
@@ -95,9 +104,9 @@ class Density:
             inner = ChordSelector(machine, self.chord_tol_mm * 1e-3)
         else:
             inner = EverySelector(self.every, ChordSelector(machine, self.merge_tol_mm * 1e-3))
-        shortest_s = max(self.min_block_s, self.ipo_s)
+        shortest_s = max(self.min_block_s, self.ipo_s, self.floor_s)
         if shortest_s > 0:
-            return MinBlockMerger(inner, machine, shortest_s, self.merge_tol_mm * 1e-3)
+            return MinBlockMerger(inner, machine, shortest_s, self.merge_tol_mm * 1e-3, self.floor_s)
         return inner
 
 
@@ -239,15 +248,55 @@ def chord_ok_reference(m: Machine, sol: SolutionChunk, a: int, b: int, tol: floa
     return bool(np.all(pos <= tol) and np.all(rot <= tol))
 
 
+def chord_on_path(m: Machine, sol: SolutionChunk, a: int, b: int, tol: float) -> bool:
+    """Joint-linear interpolation a -> b stays within ``tol`` (m; rad) of the sampled path a..b
+    as ``verify`` measures: each interpolated pose (at the instants of the samples between) to the
+    nearest point of the polyline through the sampled positions, its rotation against the sampled
+    orientation interpolated there (geodesic between the segment's two samples)."""
+    if b - a < 2:
+        return True
+    t, q, ch = sol.samples.t, sol.q, sol.samples
+    s = ((t[a + 1:b] - t[a]) / (t[b] - t[a]))[:, None]
+    P, R = compiled_fk(m).fk_batch(q[a] + s * (q[b] - q[a]))
+    p0, d = ch.p[a:b], ch.p[a + 1:b + 1] - ch.p[a:b]
+    dd = np.einsum("ij,ij->i", d, d)
+    for lo in range(0, len(P), 256):  # (points x segments) at a time, bounded
+        w = P[lo:lo + 256, None, :] - p0[None, :, :]
+        u = np.clip(np.einsum("kij,ij->ki", w, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+        dist = np.linalg.norm(w - u[..., None] * d[None], axis=2)
+        j = np.argmin(dist, axis=1)
+        k = np.arange(len(j))
+        if dist[k, j].max() > tol:
+            return False
+        Ra, Rb = ch.R[a + j], ch.R[a + j + 1]
+        rel = log3(np.swapaxes(Ra, 1, 2) @ Rb) * u[k, j][:, None]
+        Rp = Ra @ _exp3(rel)
+        if rotation_angle(np.swapaxes(Rp, 1, 2) @ R[lo:lo + 256]).max() > tol:
+            return False
+    return True
+
+
+def _exp3(w: np.ndarray) -> np.ndarray:
+    """Rotation vectors (k, 3) -> matrices (k, 3, 3) (Rodrigues)."""
+    t = np.linalg.norm(w, axis=1)[:, None, None]
+    K = skew(w)
+    small = t < 1e-8
+    a = np.where(small, 1.0, np.sin(t) / np.where(small, 1.0, t))
+    b = np.where(small, 0.5, (1.0 - np.cos(t)) / np.where(small, 1.0, t * t))
+    return np.eye(3)[None] + a * K + b * (K @ K)
+
+
 class MinBlockMerger:
     """Wraps a selector: merges kept blocks shorter than ``min_block_s`` (module docstring)."""
 
-    def __init__(self, inner, machine: Machine, min_block_s: float, tol_m: float) -> None:
+    def __init__(self, inner, machine: Machine, min_block_s: float, tol_m: float, floor_s: float = 0.0) -> None:
         self.inner, self.m, self.tol = inner, machine, tol_m
         # compared on the written time grid, so a block of exactly the minimum (an IPO cycle, say)
         # is not short by the rounding of its two end times
         self.min_ticks = round(min_block_s * TICKS_PER_S)
+        self.floor_ticks = round(floor_s * TICKS_PER_S)
         self.merged = 0  # samples dropped so far
+        self.under_floor = 0  # blocks left shorter than the floor (their merge would leave the tolerance)
 
     def keep(self, sol: SolutionChunk, last_chunk: bool) -> np.ndarray:
         mask = self.inner.keep(sol, last_chunk)
@@ -268,11 +317,24 @@ class MinBlockMerger:
             r = k - ch.index0
             protected.update(rows[max(0, j)] for j in (np.searchsorted(rows, r) - 1, np.searchsorted(rows, r))
                              if 0 <= j < len(rows))
+        out = self._merge(sol, rows, t, end, protected, self.min_ticks, chord_ok)
+        if self.floor_ticks and np.any(np.diff(t[out]) < self.floor_ticks):
+            out = self._merge(sol, out, t, end, protected, self.floor_ticks, chord_on_path)
+            out = self._spread(sol, out, t, end, protected)
+            self.under_floor += int(np.sum(np.diff(t[out]) < self.floor_ticks))
+        keep = np.zeros_like(mask)
+        keep[out] = True
+        return keep
+
+    def _merge(self, sol: SolutionChunk, rows: list[int], t: np.ndarray, end: np.ndarray, protected: set[int],
+               min_ticks: int, ok) -> list[int]:
+        """The kept rows after merging the blocks shorter than ``min_ticks`` where ``ok`` (a chord
+        test) holds over the merged block (module docstring)."""
         out = [rows[0]]
         i = 1
         while i < len(rows):
             r, a = rows[i], out[-1]
-            if t[r] - t[a] >= self.min_ticks:
+            if t[r] - t[a] >= min_ticks:
                 out.append(r)
                 i += 1
                 continue
@@ -285,7 +347,7 @@ class MinBlockMerger:
                 if x in protected:
                     continue
                 lo, hi = (a, nxt) if which == "r" else (before, r)
-                if lo is None or hi is None or not chord_ok(self.m, sol, lo, hi, self.tol):
+                if lo is None or hi is None or not ok(self.m, sol, lo, hi, self.tol):
                     continue
                 if end[x] and not self._covers(sol, x, (lo, hi)):
                     continue
@@ -299,9 +361,29 @@ class MinBlockMerger:
             if not done:
                 out.append(r)
                 i += 1
-        keep = np.zeros_like(mask)
-        keep[out] = True
-        return keep
+        return out
+
+    def _spread(self, sol: SolutionChunk, out: list[int], t: np.ndarray, end: np.ndarray,
+                protected: set[int]) -> list[int]:
+        """Blocks still shorter than the floor: one of their two kept samples (not protected, no
+        block end) moved to the sample nearest the middle of its two neighbours, where both new
+        blocks reach the floor and stay within the tolerance on the path (:func:`chord_on_path`)."""
+        out = list(out)
+        for i in range(len(out) - 1):
+            if t[out[i + 1]] - t[out[i]] >= self.floor_ticks:
+                continue
+            for k in (i, i + 1):  # move the block's start, else its end
+                if k == 0 or k == len(out) - 1 or out[k] in protected or end[out[k]]:
+                    continue
+                lo, hi = out[k - 1], out[k + 1]
+                if t[hi] - t[lo] < 2 * self.floor_ticks:
+                    continue
+                x = lo + 1 + int(np.argmin(np.abs(t[lo + 1:hi] - 0.5 * (t[lo] + t[hi]))))
+                if (t[x] - t[lo] >= self.floor_ticks and t[hi] - t[x] >= self.floor_ticks
+                        and chord_on_path(self.m, sol, lo, x, self.tol) and chord_on_path(self.m, sol, x, hi, self.tol)):
+                    out[k] = x
+                    break
+        return out
 
     def _covers(self, sol: SolutionChunk, x: int, neighbours: tuple[int, int]) -> bool:
         """A kept neighbour's pose is within the tolerance of the dropped block end ``x``."""
