@@ -55,22 +55,35 @@ Motion module::
   block, not the limits, sets the pace; the planned joint speeds and accelerations are inside the
   machine TOML's limits. The rail's speed and acceleration are ``$VEL_EXTAX[1]`` / ``$ACC_EXTAX[1]``
   (external axis n is ``$VEL_EXTAX[n]``, never ``$VEL_AXIS[6 + n]``, which the controller rejects).
-- Blocks: at most ``[output.krl] max_segments`` (default 500) segments per PTP_SPLINE block; a
-  block never spans modules; a motion module ends before it would exceed ``max_module_bytes``
-  (default 2,000,000 bytes: KRC4 controllers refuse large modules). A new block starts with the
-  posture the robot stands at (the previous block's last target). The controller stops between
-  spline blocks (no ``C_SPL``): a block also ends where the plan comes to rest (a programmed
-  corner), so the robot stops there instead of rounding the corner with the spline; otherwise the
-  blocks are as long as allowed.
+- Blocks: a PTP_SPLINE block ends only where the plan and every axis rest (``stops``: the
+  controller stops between spline blocks, no ``C_SPL``, so a block ending where the null space
+  still moves the rail would stop it there); between such points a block is kept whole,
+  ``max_segments`` does not cut it. A block never spans modules; a motion module ends before it
+  would exceed ``max_module_bytes`` (default 2,000,000 bytes: KRC4 controllers refuse large
+  modules), a block too large for a module of its own is refused, and so is a program (all its
+  files) over ``max_program_bytes`` (default 4,000,000: a KRC4, KSS 8.3, holds about 4 MB of
+  programs). A new block starts with the posture the robot stands at (the previous block's last
+  target).
+- Segments: the density merges those shorter than ``min_segment_s`` (default 0.012 s, the KRC4's
+  interpolation cycle) where the tolerance allows (:meth:`Krl.min_segment_s`, density module).
 - A dwell (a segment that does not move) ends the block and becomes ``WAIT SEC t``.
+- Rail limits: ``$VEL_EXTAX`` / ``$ACC_EXTAX`` are the percent asked for times the cell's
+  reduction factors ``red_vel_extax_percent`` / ``red_acc_extax_percent`` (default 100), whole
+  percent rounded down, as KUKA's bas.src applies RedVelExAx / RedAccExAx.
 - M, S, T words are cell-specific on a robot (spindle outputs, tool change programs): they are
-  kept in place as ``;@ S18000 M3`` comment lines for the integrator to replace; comments as
-  ``; text``. The program ends with ``END`` (an ``M30`` is not written).
+  kept in place as ``;@ S18000 M3`` comment lines for the integrator to replace, between blocks
+  where the axes rest. Due while an axis moves (inside a block, where KRL allows no statement),
+  they become a path trigger at the point reached, ``TRIGGER WHEN PATH=0 ONSTART DELAY=0 DO
+  NAME_EV(n) PRIO=-1 ;@ M8`` before the next segment, calling the event module ``NAME_EV.src``
+  whose ``CASE n`` holds the placeholder; comments due there follow the block. Comments
+  elsewhere as ``; text``. The program ends with ``END`` (an ``M30`` is not written).
+- Module names: a KRL identifier of at most 20 characters (24 with ``_001``), neither a KRL
+  keyword nor a KUKA system module (:data:`KEYWORDS`, :data:`SYSTEM_MODULES`).
 
 The reader (``verify``) follows the main program's calls into the module files beside it and
 yields the approach as the ``G0`` block, every timed segment as a ``G1`` block with its time
 PART / 100 * END, every ``WAIT SEC`` as a block that holds the posture; the ``;@`` words as
-pass-through. It checks the structure above (PARTs of a block adding up to 100, a block starting
+pass-through (a trigger's between the segments it stands between). It checks the structure above (PARTs of a block adding up to 100, a block starting
 where the robot stands). Line numbers in its errors and in verify's verdict are those of the
 file named. Note: the controller joins SPTP targets by a joint spline, verify checks the
 joint-linear chords between them, so the chord tolerance is kept tight (half the path tolerance).
@@ -94,9 +107,23 @@ from redundpost.machine.model import Machine
 from redundpost.program import Event
 
 NL = "\r\n"
-OPTION_KEYS = ("components", "max_segments", "max_module_bytes", "tool", "base", "approach_percent")
+OPTION_KEYS = ("components", "max_segments", "max_module_bytes", "max_program_bytes", "min_segment_s", "tool",
+               "base", "approach_percent", "red_vel_extax_percent", "red_acc_extax_percent")
 NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,19}")
 COMPONENTS = [f"A{i}" for i in range(1, 7)] + [f"E{i}" for i in range(1, 7)]
+KEYWORDS = frozenset("""
+    AND ANIN ANOUT AXIS B_AND B_EXOR B_NOT B_OR BOOL BRAKE CASE CAST_FROM CAST_TO CCLOSE CHANNEL CHAR CIRC
+    CIRC_REL CONFIRM CONST CONST_VEL CONTINUE COPEN CREAD CWRITE DECL DEF DEFAULT DEFDAT DEFFCT DELAY DIGIN
+    DISTANCE DIV DO E3AXIS E3POS E6AXIS E6POS ELSE END ENDDAT ENDFCT ENDFOR ENDIF ENDLOOP ENDSPLINE ENDSWITCH
+    ENDWHILE ENUM EXIT EXOR EXT EXTFCT FALSE FOR FRAME GLOBAL GOTO HALT IF IMPORT INT INTERRUPT IS LIN LIN_REL
+    LOOP MAXIMUM MINIMUM NOT ONSTART OR PATH POS PRIO PTP PTP_REL PTP_SPLINE PUBLIC PULSE REAL REPEAT RESUME
+    RETURN SCIRC SEC SIGNAL SLIN SPL SPLINE SPTP STEP STRUC SWITCH THEN TIME_BLOCK TO TRIGGER TRUE UNTIL WAIT
+    WHEN WHILE WITH""".split())
+"""KRL's keywords and type names: no module may be called so (KRL names ignore case)."""
+SYSTEM_MODULES = frozenset("BAS IR_STOPM SPS SPS2 CELL P00 MASREF_MAIN MASREF_USER TOOL_CAL".split())
+"""Modules of KUKA's own R1 / System folders (KSS 8.x) a program module must not shadow; the
+``$``-named data lists ($CONFIG, $MACHINE, $ROBCOR, $OPTION, $CUSTOM) cannot be met by a KRL
+identifier at all."""
 
 
 class KrlOptions:
@@ -134,11 +161,27 @@ class KrlOptions:
 
         self.max_segments = integer("max_segments", 500, 2)
         self.max_module_bytes = integer("max_module_bytes", 2_000_000, 10_000)
+        self.max_program_bytes = integer("max_program_bytes", 4_000_000, 10_000)
+        seg = raw.get("min_segment_s", 0.012)
+        if not isinstance(seg, (int, float)) or isinstance(seg, bool) or not (0 < seg < 1):
+            raise MachineError(f"[output.krl] min_segment_s: must be a duration in (0, 1) s, got {seg!r}", where)
+        self.min_segment_s = float(seg)
         self.tool = integer("tool", 1, 0)
         self.base = integer("base", 0, 0)
         self.approach_percent = integer("approach_percent", 20, 1)
         if self.approach_percent > 100:
             raise MachineError(f"[output.krl] approach_percent: must be 1..100, got {self.approach_percent}", where)
+        self.red_vel_extax = integer("red_vel_extax_percent", 100, 1)
+        self.red_acc_extax = integer("red_acc_extax_percent", 100, 1)
+        for key, v in (("red_vel_extax_percent", self.red_vel_extax), ("red_acc_extax_percent", self.red_acc_extax)):
+            if v > 100:
+                raise MachineError(f"[output.krl] {key}: must be 1..100, got {v}", where)
+
+    def extax_percent(self, pct: int, reduction: int) -> int:
+        """An external axis' $VEL_EXTAX / $ACC_EXTAX value for ``pct`` % of the axis limit under
+        the cell's reduction factor (percent, as KUKA's bas.src applies RedVelExAx / RedAccExAx):
+        whole percent, rounded down (never above what the cell allows), at least 1."""
+        return max(1, pct * reduction // 100)
 
 
 def comment(text: str) -> str:
@@ -218,9 +261,12 @@ class KrlWriter(BlockWriter):
         self._segment = LineFormat(fields + ["}" + NL + "  TIME_BLOCK PART = ", Int(0, PART_DECIMALS), NL])
         ext = [c for c in self.o.components if c.startswith("E")]
         rob = [c for c in self.o.components if c.startswith("A")]
+        vel_ext = lambda pct: self.o.extax_percent(pct, self.o.red_vel_extax)  # noqa: E731
+        acc_ext = lambda pct: self.o.extax_percent(pct, self.o.red_acc_extax)  # noqa: E731
         self._limits = lambda pct, acc: (
-            [f"$VEL_AXIS[{c[1]}] = {pct}" for c in rob] + [f"$VEL_EXTAX[{c[1]}] = {pct}" for c in ext]
-            + ([f"$ACC_AXIS[{c[1]}] = {pct}" for c in rob] + [f"$ACC_EXTAX[{c[1]}] = {pct}" for c in ext] if acc else []))
+            [f"$VEL_AXIS[{c[1]}] = {pct}" for c in rob] + [f"$VEL_EXTAX[{c[1]}] = {vel_ext(pct)}" for c in ext]
+            + ([f"$ACC_AXIS[{c[1]}] = {pct}" for c in rob] + [f"$ACC_EXTAX[{c[1]}] = {acc_ext(pct)}" for c in ext]
+               if acc else []))
         self.main: list[str] = ["&ACCESS RVP", "&REL 1", r"&PARAM TEMPLATE = C:\KRC\Roboter\Template\vorgabe",
                                 "&PARAM EDITMASK = *", f"DEF {name}( )"] + header + [
             ";FOLD INI", "  ;FOLD BASISTECH INI", "    GLOBAL INTERRUPT DECL 3 WHEN $STOPMESS==TRUE DO IR_STOPM ( )",
@@ -238,6 +284,8 @@ class KrlWriter(BlockWriter):
         # closed spline blocks and WAIT lines not yet in a module, in order (_flush writes them,
         # every block's targets in one render call)
         self.queue: list[tuple] = []
+        self.event_cases: list[list[str]] = []  # per path trigger (number = index + 1): its placeholder lines
+        self.program_bytes = 0  # of the files written so far (main program counted at the end)
 
     # --- BlockWriter --------------------------------------------------------------------------
     def events(self, events: list[Event]) -> None:
@@ -256,8 +304,8 @@ class KrlWriter(BlockWriter):
                 notes.append(comment(" " + ev.text))
             else:
                 words.append(ev.text)
-        if self.block:
-            self.block.extend(("line", t) for t in texts)
+        if self.block:  # where in the block is decided when it closes (_close_block)
+            self.block.append(("event", texts))
         else:
             self.pending.extend(texts)
 
@@ -318,23 +366,51 @@ class KrlWriter(BlockWriter):
             if not self.block:
                 self.block += [("line", "PTP_SPLINE"), ("start", written[s - 1]) if s else ("line", self.last),
                                ("line", "  TIME_BLOCK START")]
-            lim = min(e, s + self.o.max_segments - self.segments)
             h = int(np.searchsorted(halts, s))
-            halt = h < len(halts) and halts[h] < lim
-            end = int(halts[h]) + 1 if halt else lim
+            halt = h < len(halts) and halts[h] < e
+            end = int(halts[h]) + 1 if halt else e
             self.block.append(("segs", (written[s:end], dts[s:end])))
             self.segments += end - s
-            if self.segments >= self.o.max_segments or halt:
-                self._close_block()  # full, or the plan stops here (a corner): so does the robot
+            if halt:  # every axis rests here: the one place where a block may end (an exact stop)
+                self._close_block()
             s = end
 
     def finish(self) -> None:
         self._close_block()
         self._flush()
         self._close_module()
+        if self.event_cases:
+            self._write_file(self.name + "_EV.src", self._event_module())
         self.main += self.pending
         self.main.append("END")
-        self.out.write(NL.join(self.main) + NL)
+        text = NL.join(self.main) + NL
+        self._count(len(text.encode()))
+        self.out.write(text)
+
+    def _event_module(self) -> str:
+        """The subprogram the path triggers call: one CASE per trigger with its placeholder lines."""
+        lines = [f"DEF {self.name}_EV(N:IN)", "  INT N",
+                 f";the path events of {self.name} (TRIGGER ... DO {self.name}_EV(n) in its spline blocks):",
+                 ";replace each ;@ placeholder by the cell's statements (they run as the trigger's subprogram,",
+                 ";while the robot moves on)", "  SWITCH N"]
+        for k, words in enumerate(self.event_cases, start=1):
+            lines += [f"    CASE {k}"] + [f"      {w}" for w in words]
+        lines += ["  ENDSWITCH", "END"]
+        return NL.join(lines) + NL
+
+    def _count(self, size: int) -> None:
+        """Add a file's bytes to the program's total; refused above ``max_program_bytes``."""
+        self.program_bytes += size
+        if self.program_bytes > self.o.max_program_bytes:
+            raise UsageError(
+                f"krl: the program needs more than {self.o.max_program_bytes:,} bytes "
+                f"([output.krl] max_program_bytes; a KRC4 holds about 4 MB of programs, KSS 8.3): convert the "
+                "part in pieces, or load its modules one by one (DirLoader, streaming) and raise the limit")
+
+    def _write_file(self, name: str, text: str) -> None:
+        self._count(len(text.encode()))
+        fh = self.open_sibling(name)
+        fh.write(text)
 
     # --- blocks and modules -------------------------------------------------------------------
     def _close_block(self) -> None:
@@ -347,8 +423,22 @@ class KrlWriter(BlockWriter):
         if base is None:  # Python decides (and raises where it does)
             base = np.array([int(p.replace(".", "")) for p in shares_python(times.tolist())], dtype=np.int64)
         last_seg = max(i for i, (kind, _) in enumerate(self.block) if kind == "segs")
-        after = [v for _, v in self.block[last_seg + 1:]]  # events after the last segment: after ENDSPLINE
-        self.queue.append(("block", self.block[:last_seg + 1], base, total, after))
+        # events after the last segment: after ENDSPLINE, where the axes rest; between segments:
+        # a path trigger at the point reached (no statement may stand inside a spline block), its
+        # placeholder in the event module; comments there follow the block
+        after = [t for kind, v in self.block[last_seg + 1:] if kind == "event" for t in v]
+        items: list[tuple[str, object]] = []
+        for kind, v in self.block[:last_seg + 1]:
+            if kind != "event":
+                items.append((kind, v))
+                continue
+            words = [t for t in v if t.startswith(";@ ")]
+            after += [t for t in v if not t.startswith(";@ ")]
+            if words:
+                self.event_cases.append(words)
+                items.append(("line", f"  TRIGGER WHEN PATH=0 ONSTART DELAY=0 DO {self.name}_EV({len(self.event_cases)}) "
+                                      f"PRIO=-1 {' '.join(words)}"))
+        self.queue.append(("block", items, base, total, after))
         self.block, self.segments = [], 0
 
     def _flush(self) -> None:
@@ -384,6 +474,10 @@ class KrlWriter(BlockWriter):
         text = "".join(t + NL for t in self.pending) + text
         self.pending = []
         size = len(text)
+        if size + 40 > self.o.max_module_bytes:  # its own module with DEF and END would be too large
+            raise UsageError(f"krl: a spline block of {size:,} bytes (between two points where every axis "
+                             f"rests) does not fit a module of [output.krl] max_module_bytes = "
+                             f"{self.o.max_module_bytes:,}; a block may not be cut where an axis moves")
         if self.module is not None and self.module_bytes + size + 8 > self.o.max_module_bytes:
             self._close_module()
         if self.module is None:
@@ -401,8 +495,7 @@ class KrlWriter(BlockWriter):
         self.module.append("END" + NL)
         name = f"{self.name}_{self.modules:03d}"
         self.main.append(f"{name}( )")
-        fh = self.open_sibling(name + ".src")
-        fh.write("".join(self.module))
+        self._write_file(name + ".src", "".join(self.module))
         self.module = None
 
 
@@ -419,6 +512,9 @@ class Krl(Dialect):
     def check_machine(self, m: Machine) -> None:
         KrlOptions(m)
 
+    def min_segment_s(self, m: Machine) -> float:
+        return KrlOptions(m).min_segment_s
+
     def header_lines(self, m: Machine, info: ProgramInfo) -> list[str]:
         comps = KrlOptions(m).components
         fields = info.fields()
@@ -434,13 +530,21 @@ class Krl(Dialect):
         stem = target.name[:-4] if target.name.lower().endswith(".src") else target.name
         if not NAME.fullmatch(stem):
             raise UsageError(f"-o {target}: a KRL module name is a letter or _ then letters, digits or _, "
-                             f"at most 20 characters (the motion modules add _001), got {stem!r}")
+                             f"at most 20 characters (the motion modules add _001, KRL names have at most 24), "
+                             f"got {stem!r}")
+        if stem.upper() in KEYWORDS:
+            raise UsageError(f"-o {target}: {stem!r} is a KRL keyword, not a module name; choose another name")
+        if stem.upper() in SYSTEM_MODULES:
+            raise UsageError(f"-o {target}: {stem!r} is a module of the KUKA system software (KSS); a program "
+                             "of that name would shadow it: choose another name")
         return stem
 
     @staticmethod
     def _identifier(text: str) -> str:
         stem = re.sub(r"[^A-Za-z0-9_]", "_", text)[:20]
-        return ("P" + stem)[:20] if not stem or stem[0].isdigit() else stem
+        if not stem or stem[0].isdigit() or stem.upper() in KEYWORDS or stem.upper() in SYSTEM_MODULES:
+            return ("P" + stem)[:20]  # a keyword or system module name would be refused (module_name)
+        return stem
 
     def default_output(self, src: Path) -> Path:
         """``<stem>.src`` next to the input, the stem made a KRL identifier (``wing-edge`` -> ``wing_edge``)."""
@@ -454,8 +558,8 @@ class Krl(Dialect):
         return name.casefold()
 
     def sibling_of(self, name: str) -> str | None:
-        # NAME_001.src is a motion module of NAME.src (KrlWriter._close_module)
-        mt = re.fullmatch(r"(.+)_[0-9]{3}(\.src)", name, re.IGNORECASE)
+        # NAME_001.src is a motion module of NAME.src (KrlWriter._close_module), NAME_EV.src its event module
+        mt = re.fullmatch(r"(.+)_(?:[0-9]{3}|EV)(\.src)", name, re.IGNORECASE)
         return self.file_key(mt.group(1) + mt.group(2)) if mt else None
 
     def writer(self, out: TextIO, m: Machine, info: ProgramInfo, files=None) -> KrlWriter:
@@ -502,6 +606,7 @@ _NUM = r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)"
 _TARGET = re.compile(r"SPTP \{(.*)\}")
 _LIMIT = re.compile(r"\$(VEL|ACC)_(AXIS|EXTAX)\[[1-6]\] = [0-9]+")
 _CALL = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)\( \)")
+_TRIGGER = re.compile(r"TRIGGER WHEN PATH=0 ONSTART DELAY=0 DO ([A-Za-z_][A-Za-z0-9_]*)\(([0-9]+)\) PRIO=-1 ;@ (.+)")
 
 
 class _State:
@@ -509,6 +614,7 @@ class _State:
         self.index = {c: k for k, c in enumerate(comps)}
         self.last: np.ndarray | None = None
         self.count = 0
+        self.main = ""  # the main program's name (its event module is MAIN_EV)
         # the target exactly as the writer writes it (components in KRL order, one blank each):
         # one regex and the values in place; any other form through the general parse below
         written = sorted(comps, key=COMPONENTS.index)
@@ -548,6 +654,7 @@ def _read(main: Path, m: Machine, comps: list[str]) -> Iterator[JointBlock | Pas
     file = str(main)
     lines = _lines(main)
     name = main.name[:-4] if main.name.lower().endswith(".src") else main.stem
+    st.main = name
     defs = [i for i, t in enumerate(lines) if t.strip().upper().startswith("DEF ")]
     if not defs or lines[defs[0]].strip() != f"DEF {name}( )":
         raise GcodeError(f"'DEF {name}( )' expected (the module name is the file name)", file,
@@ -596,6 +703,7 @@ def _module(path: Path, name: str, st: _State) -> Iterator[JointBlock | PassThro
         raise GcodeError(f"the called module {name} has no file {path.name} beside the main program", file, 0, 0)
     lines = _lines(path)
     block: list[tuple[int, np.ndarray, float | None]] | None = None  # (line, target, part) of the open block
+    triggers: list[tuple[int, PassThrough]] = []  # (segments before it, its words) of the open block
     started = False
     ended = False
     seen_def = False
@@ -617,7 +725,7 @@ def _module(path: Path, name: str, st: _State) -> Iterator[JointBlock | PassThro
         elif text == "PTP_SPLINE":
             if block is not None:
                 raise GcodeError("PTP_SPLINE inside a spline block", file, number, 1)
-            block, started = [], False
+            block, started, triggers = [], False, []
         elif text.startswith("SPTP"):
             if block is None:
                 raise GcodeError("SPTP outside a PTP_SPLINE block", file, number, 1)
@@ -650,11 +758,22 @@ def _module(path: Path, name: str, st: _State) -> Iterator[JointBlock | PassThro
             if abs(math.fsum(parts) - 100.0) > 1e-6 or not total > 0:
                 raise GcodeError(f"the PARTs of a time block must add up to 100 (got {math.fsum(parts):.6f}) "
                                  "and END must be > 0", file, number, 1)
-            for line, target, part in block[1:]:
+            at = iter(triggers)
+            due = next(at, None)
+            for k, (line, target, part) in enumerate(block[1:]):
+                while due is not None and due[0] == k:
+                    yield due[1]
+                    due = next(at, None)
                 st.count += 1
                 st.last = target
                 yield JointBlock(line, st.count, "G1", target, part / 100.0 * total)
             block = []
+        elif (mt := _TRIGGER.fullmatch(text)) is not None:
+            if block is None or not started or len(block) < 2 or block[-1][2] is None:
+                raise GcodeError("a path trigger belongs between the segments of a spline block", file, number, 1)
+            if mt.group(1).casefold() != f"{st.main}_EV".casefold():
+                raise GcodeError(f"a path trigger calls the event module {st.main}_EV", file, number, 1)
+            triggers.append((len(block) - 1, PassThrough(number, tuple(mt.group(3).split()))))
         elif text == "ENDSPLINE":
             if block is None or block:
                 raise GcodeError("ENDSPLINE without a finished time block (TIME_BLOCK END)", file, number, 1)
