@@ -1,7 +1,10 @@
 """Today's (before issue 15) block writers, row by row with Python's formatting: the oracle the
 compiled block writer is compared with, byte for byte (tests/test_emit.py). Copied verbatim from
 redundpost/dialects/{rs274_named,linuxcnc,krl}.py as they were before the compiled writer; they
-subclass nothing new and use only interfaces that did not change (header lines, options, events)."""
+subclass nothing new and use only interfaces that did not change (header lines, options, events).
+The krl writer follows the dialect's contract as it changed since, row by row as before: blocks
+end only at ``stops`` (where every axis rests), events due inside a block become path triggers
+into the event module, the rail's limits are scaled by the cell's reduction factors."""
 
 from __future__ import annotations
 
@@ -136,9 +139,13 @@ class KrlWriter(BlockWriter):
                                             for k in order) + "}}"
         ext = [c for c in self.o.components if c.startswith("E")]
         rob = [c for c in self.o.components if c.startswith("A")]
+        vel = lambda pct: self.o.extax_percent(pct, self.o.red_vel_extax)  # noqa: E731
+        acc_ = lambda pct: self.o.extax_percent(pct, self.o.red_acc_extax)  # noqa: E731
         self._limits = lambda pct, acc: (
-            [f"$VEL_AXIS[{c[1]}] = {pct}" for c in rob] + [f"$VEL_EXTAX[{c[1]}] = {pct}" for c in ext]
-            + ([f"$ACC_AXIS[{c[1]}] = {pct}" for c in rob] + [f"$ACC_EXTAX[{c[1]}] = {pct}" for c in ext] if acc else []))
+            [f"$VEL_AXIS[{c[1]}] = {pct}" for c in rob] + [f"$VEL_EXTAX[{c[1]}] = {vel(pct)}" for c in ext]
+            + ([f"$ACC_AXIS[{c[1]}] = {pct}" for c in rob] + [f"$ACC_EXTAX[{c[1]}] = {acc_(pct)}" for c in ext]
+               if acc else []))
+        self.cases: list[list[str]] = []  # the event module's CASEs
         self.main: list[str] = ["&ACCESS RVP", "&REL 1", r"&PARAM TEMPLATE = C:\KRC\Roboter\Template\vorgabe",
                                 "&PARAM EDITMASK = *", f"DEF {name}( )"] + header + [
             ";FOLD INI", "  ;FOLD BASISTECH INI", "    GLOBAL INTERRUPT DECL 3 WHEN $STOPMESS==TRUE DO IR_STOPM ( )",
@@ -171,7 +178,7 @@ class KrlWriter(BlockWriter):
             else:
                 words.append(ev.text)
         if self.block:
-            self.block.extend(("line", t) for t in texts)
+            self.block.append(("event", texts))
         else:
             self.pending.extend(texts)
 
@@ -199,8 +206,8 @@ class KrlWriter(BlockWriter):
                     self.block.append(("line", "  TIME_BLOCK START"))
                 self.block.append(("seg", (target, dt)))
                 self.segments += 1
-                if self.segments >= self.o.max_segments or halt:
-                    self._close_block()  # full, or the plan stops here (a corner): so does the robot
+                if halt:
+                    self._close_block()  # every axis rests here
             self.last = target
             self.n_blocks += 1
         return written
@@ -208,6 +215,14 @@ class KrlWriter(BlockWriter):
     def finish(self) -> None:
         self._close_block()
         self._close_module()
+        if self.cases:
+            lines = [f"DEF {self.name}_EV(N:IN)", "  INT N",
+                     f";the path events of {self.name} (TRIGGER ... DO {self.name}_EV(n) in its spline blocks):",
+                     ";replace each ;@ placeholder by the cell's statements (they run as the trigger's subprogram,",
+                     ";while the robot moves on)", "  SWITCH N"]
+            for k, words in enumerate(self.cases, start=1):
+                lines += [f"    CASE {k}"] + [f"      {w}" for w in words]
+            self.open_sibling(self.name + "_EV.src").write(NL.join(lines + ["  ENDSWITCH", "END"]) + NL)
         self.main += self.pending
         self.main.append("END")
         self.out.write(NL.join(self.main) + NL)
@@ -219,11 +234,18 @@ class KrlWriter(BlockWriter):
         segs = [v for kind, v in self.block if kind == "seg"]
         parts = iter(shares([dt for _, dt in segs]))
         last_seg = max(i for i, (kind, _) in enumerate(self.block) if kind == "seg")
-        after = [v for _, v in self.block[last_seg + 1:]]  # events after the last segment: after ENDSPLINE
+        after = [t for kind, v in self.block[last_seg + 1:] if kind == "event" for t in v]  # after ENDSPLINE
         lines = []
         for kind, v in self.block[:last_seg + 1]:
             if kind == "seg":
                 lines += ["  " + v[0], f"  TIME_BLOCK PART = {next(parts)}"]
+            elif kind == "event":
+                words = [t for t in v if t.startswith(";@ ")]
+                after += [t for t in v if not t.startswith(";@ ")]
+                if words:
+                    self.cases.append(words)
+                    lines.append(f"  TRIGGER WHEN PATH=0 ONSTART DELAY=0 DO {self.name}_EV({len(self.cases)}) "
+                                 f"PRIO=-1 {' '.join(words)}")
             else:
                 lines.append(v if v == "PTP_SPLINE" or v.startswith("  ") else "  " + v)
         lines += [f"  TIME_BLOCK END = {math.fsum(dt for _, dt in segs):.6f}", "ENDSPLINE"]

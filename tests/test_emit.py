@@ -275,7 +275,7 @@ def test_krl_small_blocks_and_modules_equal_the_legacy_writer(tmp_path, mode):
     shutil.copytree(src, folder, ignore=shutil.ignore_patterns("__pycache__", "*.py"))
     toml = folder / "kr500-rail.toml"
     toml.write_text(toml.read_text().replace(
-        "[output.linuxcnc]", "[output.krl]\nmax_segments = 3\nmax_module_bytes = 10000\n\n[output.linuxcnc]"))
+        "[output.linuxcnc]", "[output.krl]\nmax_module_bytes = 20000\n\n[output.linuxcnc]"))  # blocks: up to 16 kB
     m = load_machine(toml)
     new, old = _both("krl", m, _script(m, np.random.default_rng(4), 3000))
     assert len(new[1]) > 5 and new == old

@@ -158,7 +158,7 @@ def test_verify_passes_and_fails_a_joint_move_run_faster(m, converted, tmp_path:
 @pytest.mark.parametrize("dialect", ["linuxcnc", "krl"])
 def test_other_dialects_convert_and_verify(m, converted, tmp_path: Path, dialect: str) -> None:
     src, _, _ = converted
-    out = tmp_path / ("cell.ngc" if dialect == "linuxcnc" else "cell.src")
+    out = tmp_path / ("cell.ngc" if dialect == "linuxcnc" else "mcs_cell.src")  # CELL is a KSS module
     result = convert(src, out, ConvertSettings.build(m, dialect=dialect))
     assert result.ok, result.problems
     r = verify(out, src, m)
