@@ -37,8 +37,8 @@ short steps next to a block end).
 
 A line whose utilisation a capped run did not lower by 10 % is not driven by the feed (the
 null-space motion, the end of a joint move): it gets its programmed feed back and is listed in
-``not_feed_driven`` (speed there still stops the run as before; acceleration is reported, as
-``verify`` reports it, not judged).
+``not_feed_driven`` (speed there still stops the run as before; acceleration fails the
+conversion's verdict, :mod:`redundpost.quality.verdict`: no feed the plan could choose keeps it).
 
 Lines of joint moves (timed by the joint limits already) and samples with dt < ``MIN_DT_S`` for
 the acceleration (a block end snapped next to a grid time: the finite difference over a

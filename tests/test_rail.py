@@ -91,15 +91,19 @@ def test_offset_rail_follows_the_tool(tmp_path: Path) -> None:
 
 def test_deadband_stands_still_inside_the_band(tmp_path: Path) -> None:
     """Band +-300 mm around X + 1000: out to X 500 the rail stands until X 300, then follows at
-    X + 700 to 1200; back to X 0 and out again the band [X + 700, X + 1300] holds 1200 all along."""
+    X + 700 to about 1200; back to X 0 and out again the band [X + 700, X + 1300] holds it there.
+    The rail ramps with nullspace_share (0.5) of its 2000 mm/s^2: up to the tool's 100 mm/s it
+    lags the band's edge by at most v^2 / (2 a) = 5 mm, and where the tool stops at X 500 (at the
+    path's 2000 mm/s^2, in 2.5 mm) the rail brakes in 5 mm: it stands 2.5 mm inside the band."""
     code, _, report, rail = convert(tmp_path, BACK_AND_FORTH, "--rail", "deadband=300")
     assert code == 0, _
     x = program_x(tmp_path)
     first = np.argmax(x >= 500.0 - 1e-6)  # end of N30
     expect = np.where(np.arange(len(x)) <= first, np.clip(1000.0, x + 700.0, x + 1300.0), 1200.0)
-    np.testing.assert_allclose(rail, expect, atol=2e-4)
+    assert (rail >= expect - 5.0 - 2e-4).all() and (rail <= expect + 2.5 + 0.3).all()
+    assert rail[-1] == pytest.approx(1202.5, abs=0.3)
     assert report["rail"]["reversals"] == 0
-    assert report["rail"]["travel_mm"] == pytest.approx(200.0, abs=1e-3)
+    assert report["rail"]["travel_mm"] == pytest.approx(202.5, abs=0.3)
     auto = convert(tmp_path, BACK_AND_FORTH)[2]
     assert auto["rail"]["reversals"] == 2 and auto["rail"]["travel_mm"] > 1400.0
     assert report["rail"]["moving_fraction"] < 0.25 * auto["rail"]["moving_fraction"]

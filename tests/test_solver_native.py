@@ -6,8 +6,8 @@
   the bits of the same visits made one at a time through ``clik_iteration`` with the chain's own
   FK and Jacobian (a separate C entry point compiled with the axis count unknown).
 - Python's float semantics the C code copies: ``%`` in the RPY wrap (sign of the divisor, exact
-  multiples) against Python's own ``%``; min/max in the rail deadband against Python's ``min``,
-  ``max``.
+  multiples) against Python's own ``%``; the rail deadband's ramp against the same operations in
+  Python floats.
 - The limit scan against a numpy formulation of its contract.
 - The wrappers refuse arrays the C code would read or write out of bounds, and
   ``native.address`` refuses what ``native.F64`` refuses (and read-only outputs).
@@ -126,18 +126,72 @@ def test_rpy_wrap_is_pythons_float_modulo() -> None:
         assert [float(v).hex() for v in out[3:]] == [v.hex() for v in expect]
 
 
-def test_deadband_is_pythons_min_max() -> None:
+def _deadband_reference(state: list[float], centre, t, half, lo, hi, acc, vmax) -> list[float]:
+    """The ramped deadband of ``native/rail.c`` in Python floats, operation for operation."""
+    def braking(g: float, dt: float) -> float:
+        u = acc * dt
+        v = u * (math.sqrt(0.25 + 2.0 * abs(g) / (u * dt)) - 0.5)
+        return -v if g < 0.0 else v
+
+    r, v, c_prev, t_prev, dt_prev = state
+    out = []
+    for c, ti in zip(centre.tolist(), t.tolist()):
+        dt = ti - t_prev
+        if not dt > 0.0:
+            out.append(r)
+            c_prev, t_prev = c, (ti if math.isnan(t_prev) else t_prev)
+            continue
+        w = (c - c_prev) / dt
+        vmin, vup = w - braking(r - (c - half), dt), w + braking(c + half - r, dt)
+        target = max(vmin, min(vup, 0.0))
+        target = max(-braking(r - lo, dt), min(braking(hi - r, dt), target))
+        dv = acc * (0.5 * (dt + dt_prev) if dt_prev > 0.0 else dt)
+        v = v - dv if v - dv > target else (v + dv if v + dv < target else target)
+        v = min(max(v, -vmax), vmax)
+        nxt = min(max(r + v * dt, lo), hi)
+        v, r = (nxt - r) / dt, nxt
+        out.append(r)
+        c_prev, t_prev, dt_prev = c, ti, dt
+    return out
+
+
+def test_deadband_ramp_is_its_python_reference() -> None:
+    """The ramped deadband against the same operations in Python floats, bit for bit, and its
+    contract: the stroke holds, each speed change is within acc times the mean step (but where
+    the stroke's end stops it), the rail
+    stands still inside the band and follows its edge after a ramp."""
     rng = np.random.default_rng(8)
-    centre = np.cumsum(rng.normal(0.0, 0.05, 2000))
+    dt = np.where(rng.random(3000) < 0.1, rng.uniform(1e-4, 4e-3, 3000), 4e-3)
+    t = np.cumsum(dt)
+    centre = 0.5 * np.sin(t) + rng.normal(0.0, 1e-6, 3000)  # up to 0.5 m/s and 0.5 m/s^2, a micron of noise
+    acc, vmax, half, lo, hi = 1.0, 2.5, 0.05, -0.3, 0.3
+    state = np.array([0.0, 0.0, np.nan, np.nan, 0.0])
     out = np.empty_like(centre)
-    _deadband(0.3, centre, 0.2, -1.5, 1.5, out)
-    r, expect = 0.3, []
-    for c in centre:
-        r = min(max(r, c - 0.2), c + 0.2)
-        expect.append(min(max(r, -1.5), 1.5))
-        r = expect[-1]
-    assert out.tolist() == expect
-    assert np.any(np.abs(out) == 1.5) and np.any(np.diff(out) == 0.0)  # the stroke and the band both acted
+    _deadband(state, centre[:1700], t[:1700], half, lo, hi, acc, vmax, out[:1700])  # two chunks
+    tail = np.empty(1300)
+    _deadband(state, centre[1700:], t[1700:], half, lo, hi, acc, vmax, tail)
+    out[1700:] = tail
+    expect = _deadband_reference([0.0, 0.0, math.nan, math.nan, 0.0], centre, t, half, lo, hi, acc, vmax)
+    assert [float(x).hex() for x in out] == [x.hex() for x in expect]
+    assert out.min() >= lo and out.max() <= hi and np.any(out == hi) and np.any(out == lo)
+    v = np.diff(out) / dt[1:]
+    ratio = np.abs(np.diff(v)) / (acc * 0.5 * (dt[2:] + dt[1:-1]))
+    # the braking curve assumes the next step as long as this one, so at the stroke's end, where
+    # the position is clipped, an uneven step can leave a little more than acc (but never twice it)
+    at_stroke = (out[2:] == lo) | (out[2:] == hi)
+    assert ratio[~at_stroke].max() <= 1 + 1e-9 and ratio.max() < 1.5
+    assert np.any(np.diff(out) == 0.0)  # standing inside the band
+    # a tool running away at 0.1 m/s from rest: the rail stands until the band's edge is its
+    # braking distance v^2 / (2 acc) = 5 mm away (0.45 s), ramps at acc to the edge's speed so the
+    # edge never passes it, and then runs on the edge (a step inside it) at the tool's speed
+    t = np.arange(1, 2001) * 4e-3
+    state = np.array([0.0, 0.0, np.nan, np.nan, 0.0])
+    out = np.empty(2000)
+    _deadband(state, 0.1 * t, t, half, -1.0, 1.0, acc, vmax, out)
+    edge = 0.1 * t - half
+    assert (out[t <= 0.45 - 0.004] == 0.0).all() and (out[t > 0.45 + 0.004] > 0.0).all()
+    assert (out >= edge - 1e-12).all()
+    assert 0.0 <= out[-1] - edge[-1] <= 0.1 * 4e-3 + 1e-9 and abs(state[1] - 0.1) < 1e-9  # a step inside
 
 
 def test_first_limit_hits_by_numpy() -> None:

@@ -1,18 +1,68 @@
 /* The rail's deadband strategy (redundpost/solver/rail.py). */
 #include "rp.h"
 
-/* out_i = clip(out_{i-1}, centre_i - half, centre_i + half), clipped to [lo, hi]; out_{-1} = last.
- * min/max as Python's (the first argument unless the second compares smaller / greater). */
-RP_EXPORT void rp_rail_deadband(double last, const double *centre, int64_t n, double half, double lo, double hi,
-                                double *out)
+/* The speed (>= 0) from which a constant deceleration acc, applied per step of dt, stops within the
+ * distance g >= 0: the largest v with v dt + (v - acc dt) dt + ... <= g, i.e. the discrete braking
+ * curve v = acc dt (sqrt(1/4 + 2 g / (acc dt^2)) - 1/2) (sqrt(2 acc g) for long distances). For
+ * g < 0 (beyond the mark) the speed towards it, negated. */
+static double braking(double g, double acc, double dt)
 {
-    double r = last;
+    double u = acc * dt;
+    double v = u * (sqrt(0.25 + 2.0 * fabs(g) / (u * dt)) - 0.5);
+    return g < 0.0 ? -v : v;
+}
+
+/* Rail targets of the deadband, ramped: the rail stands while it is inside the band
+ * [centre_i - half, centre_i + half], and where an edge would leave it behind it follows that edge,
+ * changing its speed by at most acc times the mean of the step and the one before (the finite
+ * difference the feed plan and verify measure an acceleration with) per step (so it reaches the edge's speed over a ramp, not
+ * in one step, and brakes onto the edge instead of overshooting it), at most vmax, and brakes in
+ * time for the stroke's ends [lo, hi]. Each step's speed: the one closest to rest between the
+ * lower edge's bound (edge speed - braking(gap to the lower edge)) and the upper edge's (edge speed
+ * + braking(gap to the upper edge)), the stroke's braking bounds, then the acceleration and speed
+ * limits; the position is clipped to the stroke (the braking curve takes the next step as long
+ * as this one, so where steps vary the stop at the stroke's end can change the speed a little
+ * more than the limit allows).
+ *
+ * state[5] (in/out): rail position, rail speed, the previous centre, the previous time (NaN:
+ * none yet, so the first sample holds the rail), the previous step (0: none); t: the samples' times (s). A step with
+ * dt <= 0 (a repeated time) keeps position and speed. */
+RP_EXPORT void rp_rail_deadband(double *state, const double *centre, const double *t, int64_t n, double half,
+                                double lo, double hi, double acc, double vmax, double *out)
+{
+    double r = state[0], v = state[1], c_prev = state[2], t_prev = state[3], dt_prev = state[4];
     for (int64_t i = 0; i < n; i++) {
-        double a = centre[i] - half, b = centre[i] + half;
-        r = a > r ? a : r;
-        r = b < r ? b : r;
-        r = lo > r ? lo : r;
-        r = hi < r ? hi : r;
+        double dt = t[i] - t_prev;
+        if (!(dt > 0.0)) {  /* also the first sample (t_prev NaN) */
+            out[i] = r;
+            c_prev = centre[i];
+            t_prev = isnan(t_prev) ? t[i] : t_prev;
+            continue;
+        }
+        double w = (centre[i] - c_prev) / dt;
+        double vmin = w - braking(r - (centre[i] - half), acc, dt);
+        double vup = w + braking(centre[i] + half - r, acc, dt);
+        double target = vup < 0.0 ? vup : 0.0;
+        target = vmin > target ? vmin : target;
+        double stop_hi = braking(hi - r, acc, dt), stop_lo = -braking(r - lo, acc, dt);
+        target = stop_hi < target ? stop_hi : target;
+        target = stop_lo > target ? stop_lo : target;
+        double dv = acc * (dt_prev > 0.0 ? 0.5 * (dt + dt_prev) : dt);
+        double a = v - dv, b = v + dv;
+        v = a > target ? a : (b < target ? b : target);
+        v = v > vmax ? vmax : (v < -vmax ? -vmax : v);
+        double next = r + v * dt;
+        next = next < lo ? lo : (next > hi ? hi : next);
+        v = (next - r) / dt;
+        r = next;
         out[i] = r;
+        c_prev = centre[i];
+        t_prev = t[i];
+        dt_prev = dt;
     }
+    state[0] = r;
+    state[1] = v;
+    state[2] = c_prev;
+    state[3] = t_prev;
+    state[4] = dt_prev;
 }

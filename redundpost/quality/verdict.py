@@ -2,7 +2,9 @@
 
 A conversion passes when the written program stays within the path tolerance (position in mm,
 orientation in deg: ``report.emitted``) and ends at the programmed end pose, exact mode converged everywhere, the Lyapunov check holds,
-and no limit violation was reported (``--allow-limits``). The tolerances default to the machine
+no limit violation was reported (``--allow-limits``), and no axis is above a speed or acceleration
+limit that a slower feed does not relieve (``feed_limited.not_feed_driven``: the controller would
+have to exceed the limit or refuse the program, whatever feed the plan chose). The tolerances default to the machine
 TOML's ``[verdict]`` table; ``verify`` uses the same settings object.
 """
 
@@ -60,6 +62,12 @@ class Verdict:
             problems.append("Lyapunov check failed")
         if report["limits"]["violations"]:
             problems.append(f"{len(report['limits']['violations'])} limit violation(s) reported")
+        stuck = (report.get("feed_limited") or {}).get("not_feed_driven") or []
+        if stuck:
+            worst = max(stuck, key=lambda r: r["utilisation"])
+            problems.append(f"{len(stuck)} line(s) above an axis limit that no slower feed relieves (worst: line "
+                            f"{worst['line']}, {worst['axis']} {worst['limit']} at {100 * worst['utilisation']:.0f} % "
+                            f"of its limit)")
         return not problems, problems
 
     def as_dict(self, ok: bool, problems: list[str]) -> dict[str, Any]:

@@ -146,7 +146,8 @@ class ClikSolver:
         pTw = machine.world_T_program.inverse()
         self.winv_free = 1.0 / machine.weights
         self.winv = self.winv_free.copy()
-        self.rail = RailPlanner(settings.rail, machine, settings.rail_plan) if settings.rail.held else None
+        self.rail = (RailPlanner(settings.rail, machine, settings.rail_plan, settings.nullspace_share)
+                     if settings.rail.held else None)
         held = -1 if self.rail is None else self.rail.j
         if held >= 0:  # the rail's position is prescribed: weight 0 in the pseudoinverse
             self.winv[held] = 0.0

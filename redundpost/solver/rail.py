@@ -13,10 +13,14 @@
   to the rail's speed and acceleration), then held on that plan.
 - ``deadband=MM``: the rail stands still while the arm stays within a band of +-MM around the
   preferred posture, and is dragged along at the band's edge otherwise:
-  ``rail_i = clip(rail_{i-1}, c_i - MM, c_i + MM)``, ``c_i = a_i + c_0``, where ``c_0`` is the
-  offset the preferred posture gives at the start (the ``auto`` start solve). So long stretches
-  have the rail standing still. Where the band's edge takes over, the rail starts at the tool's
-  speed along the rail within one IPO cycle (no ramp: the time law does not see the rail).
+  the band is ``[c_i - MM, c_i + MM]``, ``c_i = a_i + c_0``, where ``c_0`` is the offset the
+  preferred posture gives at the start (the ``auto`` start solve). So long stretches have the rail
+  standing still. Where an edge takes over, the rail ramps up to the edge's speed with at most
+  ``nullspace_share`` times its ``max_acceleration`` (no feed slows it, so it keeps within its
+  share by itself, as the null-space motion does) and at most its ``max_speed``, brakes onto the
+  edge rather than overshooting it, and comes to rest again inside the band the same way (and
+  before the stroke's ends). Meanwhile the arm reaches a little beyond the band (the ramp's lag,
+  ``v^2 / (2 a)``: 2.2 mm at 4000 mm/min on the KR 500's rail).
 
 For every strategy but ``auto`` the rail's position is prescribed per sample: the step moves it
 to its target (``z[rail] = target - q[rail]``) and gives it weight 0 in the pseudoinverse, so the
@@ -88,7 +92,7 @@ class RailStrategy:
 class RailPlanner:
     """Per-sample rail targets (m) of a prescribed strategy, carried from chunk to chunk."""
 
-    def __init__(self, strategy: RailStrategy, machine, plan=None) -> None:  # Machine, RailPlan
+    def __init__(self, strategy: RailStrategy, machine, plan=None, share: float = 0.5) -> None:  # Machine, RailPlan
         if strategy.kind == "plan" and plan is None:
             raise UsageError("--rail plan: the solver was given no plan (redundpost.pipeline.with_rail_plan makes it)")
         self.s, self.m, self.plan = strategy, machine, plan
@@ -103,6 +107,10 @@ class RailPlanner:
         self.mm = None if strategy.mm is None else strategy.mm / 1000.0
         self.c0: float | None = None  # deadband: rail minus a(t) at the start
         self.last: float | None = None
+        self.acc = share * axis.max_acc  # deadband: the ramp's acceleration (m/s^2)
+        # deadband: rail position (m), speed (m/s), previous centre (m), previous time (s; NaN: none),
+        # previous step (s; 0: none)
+        self.state = np.array([np.nan, 0.0, np.nan, np.nan, 0.0])
 
     def along(self, p: np.ndarray) -> np.ndarray:
         """a(t): program-frame positions (n, 3) m -> the rail value level with each (m)."""
@@ -120,8 +128,10 @@ class RailPlanner:
         return None
 
     def started(self, p0: np.ndarray, rail0: float) -> None:
+        """The rail stands at rail0 (m) with the tool at p0: the deadband's centre offset, the ramp at rest."""
         self.last = rail0
         self.c0 = rail0 - float(self.along(np.asarray(p0)[None])[0])
+        self.state[:] = (rail0, 0.0, np.nan, np.nan, 0.0)
 
     def targets(self, p: np.ndarray, t: np.ndarray) -> np.ndarray:
         """Targets (n,) m of the chunk's samples (positions p (n, 3) m at times t (n,) s), in order."""
@@ -134,7 +144,8 @@ class RailPlanner:
         else:
             centre = self.along(p) + self.c0
             out = np.empty(len(p))
-            _deadband(self.last, centre, self.mm, self.axis.lower, self.axis.upper, out)
+            _deadband(self.state, centre, np.asarray(t, dtype=np.float64), self.mm, self.axis.lower,
+                      self.axis.upper, self.acc, self.axis.max_speed, out)
         if len(out):
             self.last = float(out[-1])
         return out
@@ -143,17 +154,23 @@ class RailPlanner:
         return np.clip(x, self.axis.lower, self.axis.upper)
 
 
-_deadband_c = native.function("rp_rail_deadband", None, native.DOUBLE, native.F64, native.INT, native.DOUBLE,
-                              native.DOUBLE, native.DOUBLE, native.F64)
+_deadband_c = native.function("rp_rail_deadband", None, native.F64, native.F64, native.F64, native.INT,
+                              native.DOUBLE, native.DOUBLE, native.DOUBLE, native.DOUBLE, native.DOUBLE, native.F64)
 
 
-def _deadband(last: float, centre: np.ndarray, half: float, lo: float, hi: float, out: np.ndarray) -> None:
-    """out_i = clip(out_{i-1}, centre_i - half, centre_i + half), clipped to the stroke [lo, hi]
-    (C, ``redundpost/native/rail.c``; one call per chunk)."""
+def _deadband(state: np.ndarray, centre: np.ndarray, t: np.ndarray, half: float, lo: float, hi: float,
+              acc: float, vmax: float, out: np.ndarray) -> None:
+    """The ramped deadband's targets out (n,) m for the centres (n,) m at times t (n,) s: the rail
+    stays inside [centre - half, centre + half] where its acceleration acc (m/s^2) and speed vmax
+    (m/s) allow, within the stroke [lo, hi]; ``state`` (5,) carries position, speed, previous
+    centre, time and step from chunk to chunk (C, ``redundpost/native/rail.c``; one call per chunk)."""
     centre = np.ascontiguousarray(centre, dtype=np.float64)
-    if out.shape != centre.shape or centre.ndim != 1:
-        raise ValueError("_deadband: centre, out (n)")
-    _deadband_c(last, centre, len(centre), half, lo, hi, out)
+    t = np.ascontiguousarray(t, dtype=np.float64)
+    if out.shape != centre.shape or centre.ndim != 1 or t.shape != centre.shape or state.shape != (5,):
+        raise ValueError("_deadband: state (5), centre, t, out (n)")
+    if not (acc > 0 and vmax > 0):
+        raise ValueError("_deadband: acc and vmax must be > 0")
+    _deadband_c(state, centre, t, len(centre), half, lo, hi, acc, vmax, out)
 
 
 def _rail_line(machine, j: int) -> tuple[np.ndarray, np.ndarray]:
