@@ -198,10 +198,10 @@ def test_verify_checks_an_allow_limits_program_against_the_plan_convert_made(tmp
         assert np.all(s <= s_allow) and np.all(a <= a_allow)
 
 
-def convert_cell_allowing_limits(tmp_path: Path, spec: Path):
-    """samples/kukacnc-cell.nc converted with --allow-limits on the machine ``spec``, a rail cut
-    short: (source, joint program, report, CLI result), the run's limit violations reported (exit 1)."""
-    src = Path(__file__).resolve().parents[1] / "samples" / "kukacnc-cell.nc"
+def convert_cell_allowing_limits(tmp_path: Path, spec: Path, src: Path | None = None):
+    """samples/kukacnc-cell.nc (or ``src``) converted with --allow-limits on the machine ``spec``:
+    (source, joint program, report, CLI result), the run's limit violations reported (exit 1)."""
+    src = src or Path(__file__).resolve().parents[1] / "samples" / "kukacnc-cell.nc"
     out, rep = tmp_path / "cell.joint.nc", tmp_path / "cell.json"
     res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--report", str(rep), "--machine", str(spec),
                                     "--allow-limits"])
@@ -209,38 +209,43 @@ def convert_cell_allowing_limits(tmp_path: Path, spec: Path):
     return src, out, rep, res
 
 
+# A1's range cut to 90 deg: the cell's #MCS start puts A1 at 90 and 85 deg, within it, and its
+# Cartesian part takes A1 to 91.56 deg (the rail, kept within its stroke by the solver, cannot be
+# the axis beyond its range: tests/test_hostile_round3_rest.py)
+A1_CUT = {"\nnullspace_share = 0.5 ": "\nnullspace_share = 1.0 ", "max = 185.0": "max = 90.0"}
+
+
 def test_verify_reports_the_acceleration_excess_of_an_allow_limits_program_as_its_finding(tmp_path: Path) -> None:
-    """samples/kukacnc-cell.nc on a rail cut to 1100 mm and nullspace_share 1.0 (a variant; the run takes the rail to
-    1145.4 mm, and position limits change no joint value), with --allow-limits: the rail beyond
-    its stroke on two runs (reported), the feed held back at line 20, and at line 17 (the first
-    Cartesian step after the #MCS joint move) the rail acceleration that no feed relieves (the
-    null-space pull at its full share of the limit, the feed's ramp on top), which the convert
-    summary announces. verify must give its verdict, not stop: path,
-    coverage and time pass; the rail's written values beyond 1100 mm fail the range check (exit 1,
-    with and without --accelerations: a controller refuses them), at the first block and in the
-    number of blocks the written values give; the acceleration excess is the acceleration finding,
-    a note beside the verdict without --accelerations and one of its failures with it, at the
-    block and in the number of blocks the written program's own finite differences give."""
+    """samples/kukacnc-cell.nc with A1's range cut to 90 deg and nullspace_share 1.0 (a variant;
+    position limits change no joint value), with --allow-limits: A1 beyond its range on two runs
+    (reported), the feed held back at line 20, and at line 17 (the first Cartesian step after the
+    #MCS joint move) the rail acceleration that no feed relieves (the null-space pull at its full
+    share of the limit, the feed's ramp on top), which the convert summary announces. verify must
+    give its verdict, not stop: path, coverage and time pass; A1's written values beyond 90 deg
+    fail the range check (exit 1, with and without --accelerations: a controller refuses them), at
+    the first block and in the number of blocks the written values give; the acceleration excess
+    is the acceleration finding, a note beside the verdict without --accelerations and one of its
+    failures with it, at the block and in the number of blocks the written program's own finite
+    differences give."""
     m = load_machine()
     # the null space given the whole of each axis' limits (the default 0.5 leaves the feed room and
     # then no acceleration is above a limit: tests/test_nullspace_limits.py)
-    spec = builtin_variant(tmp_path, {"\nnullspace_share = 0.5 ": "\nnullspace_share = 1.0 ",
-                                      "max = 8500.0": "max = 1100.0"}, "short-rail.toml")
+    spec = builtin_variant(tmp_path, A1_CUT, "short-a1.toml")
     src, out, rep, res = convert_cell_allowing_limits(tmp_path, spec)
     assert "a slower feed does not relieve (first: line 17, E1 acceleration" in res.output
     report = json.loads(rep.read_text())
     names = [a.name for a in m.axes]
     values, T = written_blocks(out, names)
-    # the rail's position violations: their peaks are the written rail's maxima on either side of
-    # its return below 1100 mm
-    e1 = values[:, 0]
-    beyond = np.flatnonzero(e1 > 1100.0)
+    # A1's position violations: their peaks are the written A1's maxima on either side of its
+    # return below 90 deg
+    a1 = values[:, 1]
+    beyond = np.flatnonzero(a1 > 90.0)
     runs = np.split(beyond, np.flatnonzero(np.diff(beyond) > 1) + 1)
     viol = report["limits"]["violations"]
-    assert [(v["axis"], v["kind"]) for v in viol] == [("E1", "position")] * len(runs) and len(runs) == 2
+    assert [(v["axis"], v["kind"]) for v in viol] == [("A1", "position")] * len(runs) and len(runs) == 2
     for v, run in zip(viol, runs):
-        assert v["peak"] == pytest.approx(e1[run].max(), abs=0.6e-4)
-        assert v["at_s"] == pytest.approx(T[run[np.argmax(e1[run])]], abs=1e-6)
+        assert v["peak"] == pytest.approx(a1[run].max(), abs=0.6e-5)
+        assert v["at_s"] == pytest.approx(T[run[np.argmax(a1[run])]], abs=1e-6)
     # the acceleration excess by hand: which written blocks, and the file line of the first
     s, s_allow, a, a_allow = finite_differences(values, T, m)
     assert np.all(s <= s_allow)
@@ -251,14 +256,14 @@ def test_verify_reports_the_acceleration_excess_of_an_allow_limits_program_as_it
     # may straddle that step)
     assert np.all(a[:, 0] <= 1.25 * m.axes[0].max_acc * 1e3)
     lines = [i for i, ln in enumerate(out.read_text().splitlines(), 1) if "E1=" in ln]
-    e1_beyond = np.flatnonzero(e1 > 1100.0 + 0.5e-4)  # the written rail past the cut stroke
+    a1_beyond = np.flatnonzero(a1 > 90.0 + 0.5e-5)  # the written A1 past the cut range
     for extra, enforced in (([], False), (["--accelerations"], True)):
         res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), "--machine", str(spec), *extra])
-        assert res.exit_code == 1, res.output  # the rail beyond its range fails the verdict either way
+        assert res.exit_code == 1, res.output  # A1 beyond its range fails the verdict either way
         assert "Traceback" not in res.output and "error" not in res.output
         assert "coverage: all 8 block ends reached" in res.output and "time FAIL" not in res.output
         assert "0 position, 0 orientation" in res.output
-        assert f"range FAIL: {len(e1_beyond)} blocks, first line {lines[e1_beyond[0]]}: E1 at" in res.output
+        assert f"range FAIL: {len(a1_beyond)} blocks, first line {lines[a1_beyond[0]]}: A1 at" in res.output
         if len(over):  # a[k] lies between blocks k + 1 and k + 2: it is the later block's
             acc = f"acceleration FAIL: {len(over)} blocks, first line {lines[over[0] + 2]}: E1 at"
             assert (acc in res.output) and (("note, not in the verdict" in res.output) != enforced), res.output
@@ -267,25 +272,28 @@ def test_verify_reports_the_acceleration_excess_of_an_allow_limits_program_as_it
 
 
 def test_violations_are_in_the_controllers_values_with_an_axis_sign_and_offset(tmp_path: Path) -> None:
-    """The short rail of the test above (stroke cut to 1100 mm), its E1 now written with sign -1
-    and offset 2200 mm (controller value = 2200 - rail mm, so the program's X1=1100 is the same
-    rail position and the run the same): a position violation's value, peak and limit are what the
-    controller reads, as the written program has them (verify's range check's convention): limit
-    2200 - 1100 = 1100 mm, now the lower end (beyond: below it), the peak the least written E1 of
-    each run, read from the written file here."""
-    spec = builtin_variant(tmp_path, {'name = "E1"\njoint = "rail_e1"\nsign = 1\noffset = 0.0':
-                                      'name = "E1"\njoint = "rail_e1"\nsign = -1\noffset = 2200.0',
-                                      "max = 8500.0": "max = 1100.0"}, "signed-rail.toml")
-    _, out, rep, _ = convert_cell_allowing_limits(tmp_path, spec)
+    """The cut A1 of the test above (range to 90 deg), its A1 now written with sign -1 and offset
+    180 deg (controller value = 180 - A1 deg; the program's #MCS values are controller values, so
+    its X85 becomes X95 here for the same joint posture, and the run is the same): a position
+    violation's value, peak and limit are what the controller reads, as the written program has
+    them (verify's range check's convention): limit 180 - 90 = 90 deg, now the lower end (beyond:
+    below it), the peak the least written A1 of each run, read from the written file here."""
+    spec = builtin_variant(tmp_path, {**A1_CUT, 'name = "A1"\njoint = "a1"\nsign = 1\noffset = 0.0':
+                                      'name = "A1"\njoint = "a1"\nsign = -1\noffset = 180.0'}, "signed-a1.toml")
+    cell = (Path(__file__).resolve().parents[1] / "samples" / "kukacnc-cell.nc").read_text()
+    assert cell.count("N10 G00 X85.000000 ") == 1 and cell.count("N9 G00 X90.000000 ") == 1
+    src = tmp_path / "kukacnc-cell.nc"
+    src.write_text(cell.replace("N10 G00 X85.000000 ", "N10 G00 X95.000000 "))
+    _, out, rep, _ = convert_cell_allowing_limits(tmp_path, spec, src)
     names = [a.name for a in load_machine(str(spec)).axes]
     values, T = written_blocks(out, names)
-    e1 = values[:, 0]
-    beyond = np.flatnonzero(e1 < 1100.0)
+    a1 = values[:, 1]
+    beyond = np.flatnonzero(a1 < 90.0)
     runs = np.split(beyond, np.flatnonzero(np.diff(beyond) > 1) + 1)
     viol = [v for v in json.loads(rep.read_text())["limits"]["violations"] if v["kind"] == "position"]
     assert len(viol) == len(runs) >= 1
     for v, run in zip(viol, runs):
-        assert v["axis"] == "E1" and v["limit"] == pytest.approx(1100.0, abs=1e-9)
-        assert v["value"] < 1100.0 and v["peak"] <= v["value"]
-        assert v["peak"] == pytest.approx(e1[run].min(), abs=0.6e-4)
-        assert v["at_s"] == pytest.approx(T[run[np.argmin(e1[run])]], abs=1e-6)
+        assert v["axis"] == "A1" and v["limit"] == pytest.approx(90.0, abs=1e-9)
+        assert v["value"] < 90.0 and v["peak"] <= v["value"]
+        assert v["peak"] == pytest.approx(a1[run].min(), abs=0.6e-5)
+        assert v["at_s"] == pytest.approx(T[run[np.argmin(a1[run])]], abs=1e-6)

@@ -293,25 +293,21 @@ def test_unreachable_never_nan(machine: Machine, tmp_path: Path) -> None:
     assert all(np.isfinite(s.q).all() and np.isfinite(s.e).all() for s in done)
 
 
-def test_rail_stroke_violation(machine: Machine, line6: list[SampleChunk], tmp_path: Path) -> None:
-    """Rail stroke cut to 1500 mm: the 6 m line stops with axis, value, limit, line and time."""
+def test_rail_stroke_end_holds_the_rail_and_the_arm_takes_over(machine: Machine, line6: list[SampleChunk],
+                                                                 tmp_path: Path) -> None:
+    """Rail stroke cut to 1500 mm: the rail (home 1000 mm) follows the 6 m line, brakes before the
+    end of its stroke and stands there while the arm reaches on, until the tool is out of the arm's
+    reach: the run stops there naming the rail at its end, never with the rail beyond it."""
     short = machine_variant(tmp_path, {"max = 8500.0": "max = 1500.0"})
     with pytest.raises(SolverError) as err:
         run(line6, short)
     msg = str(err.value)
     assert err.value.line == 3
-    assert re.search(r"^<input>:3: t=\d+\.\d{3} s: axis E1 position 1500\.\d{4} mm beyond its limit "
-                     r"1500\.0000 mm \(--allow-limits reports it instead of stopping\)$", msg), msg
-    # the rail starts at 1000 mm and shares the motion with the arm (weighted pinv), so it needs
-    # more than the TCP's 5.025 s to gain 500 mm; it cannot be faster than the TCP
-    assert err.value.t > 5.0
-    sols = run(line6, short, allow_limits=True)
-    v = [x for s in sols for x in s.violations]
-    assert v and all(x.axis == "E1" and x.kind == "position" and x.limit == 1500.0 for x in v)
-    assert v[0].line == 3 and v[0].t == err.value.t
-    # the time named is that of the first sample beyond the stroke
-    q, t = stack(sols, "q"), np.concatenate([s.samples.t for s in sols])
-    assert t[np.argmax(q[:, 0] > 1.5)] == v[0].t and v[0].value > 1500.0
+    assert re.search(r"^<input>:3: t=\d+\.\d{3} s: path error .* the pose is out of reach of the arm with the rail "
+                     r"at the end of its stroke, 1500\.0 mm$", msg), msg
+    # the rail reaches 1500 mm after more than the TCP's 5.025 s (it shares the motion with the arm)
+    # and the arm then reaches on along the rail
+    assert err.value.t > 6.0
 
 
 def test_speed_violation(machine: Machine, line6: list[SampleChunk], tmp_path: Path) -> None:

@@ -89,3 +89,60 @@ def test_a_limit_no_feed_relieves_fails_the_verdict(tmp_path):
                f"E1 acceleration at {100 * worst['utilisation']:.0f} % of its limit)")
     assert report["verdict"]["problems"] == [problem]
     assert problem in res.output and out.exists()
+
+
+# --- the rail's stroke under --rail auto ----------------------------------------------------------
+
+# a line along the rail from X 1500 to X -500: the rail (home 1000 mm, stroke 0 .. 8500 mm) follows
+# the tool and would need -340 mm at the end; with the rail at 0 the arm reaches the whole line
+TO_RAIL_END = "G90 G94 G21\nG0 X1500 Y0 Z1000 A0 B90 C0\nG1 X-500 F6000\nM30\n"
+
+
+def test_auto_keeps_the_rail_within_its_stroke_and_the_arm_takes_over(tmp_path):
+    """--rail fixed=0 converts this line; --rail auto stopped at t = 18.78 s with `axis E1 position
+    -0.3380 mm beyond its limit 0.0000 mm`. Now the step brakes the rail before the end of its
+    stroke at nullspace_share (0.5) of its 2000 mm/s^2, holds it at 0 mm while the tool goes on,
+    and the arm reaches the rest: exit 0, the rail's lowest written value exactly 0, the written
+    program within the rail's acceleration (verify --accelerations)."""
+    src = _program(tmp_path, TO_RAIL_END)
+    res = _run(["convert", str(src), "-o", str(tmp_path / "f.nc"), "-q", "--rail", "fixed=0"])
+    assert res.exit_code == 0, res.output
+    out, rep = tmp_path / "a.nc", tmp_path / "a.json"
+    res = _run(["convert", str(src), "-o", str(out), "--report", str(rep), "-q"])
+    assert res.exit_code == 0, res.output
+    report = json.loads(rep.read_text())
+    assert report["rail_mm"]["min"] == 0.0 and report["verdict"]["ok"]
+    values, t = written_blocks(out, NAMES)
+    assert values[:, 0].min() == 0.0 and values[-1, 0] == 0.0
+    # the rail stands at 0 for a while before the end (the tool, at 100 mm/s, goes on without it)
+    at_end = np.flatnonzero(values[:, 0] == 0.0)
+    assert t[-1] - t[at_end[0]] > 0.5
+    acc = np.abs(_accelerations(values, t)[:, 0])
+    assert acc.max() <= 2000.0  # the feed-driven start within the rail's own limit
+    near = values[1:-1, 0] < 50.0  # braking from 100 mm/s at 1000 mm/s^2 takes 5 mm
+    # the braking curve is exact at its own steps; the step that meets it can brake up to ~6 % harder
+    assert acc[near].max() <= 1000.0 * 1.07 + 2 * 1e-4 / 0.004 ** 2 and acc[near].max() > 900.0
+    res = _run(["verify", str(out), "--against", str(src), "--accelerations"])
+    assert res.exit_code == 0, res.output
+
+
+def test_rounding_noise_at_a_limit_is_not_beyond_it():
+    """A joint at its end to the last bits of floating point (the rail at -9.8e-15 mm against its
+    0 mm end) is at the end, not beyond it; a micrometre beyond still is a violation."""
+    from redundpost.machine.model import load_machine
+    from redundpost.solver.clik import POSITION_NOISE, ClikSolver
+    from redundpost.solver.settings import ClikSettings
+    from redundpost.solver import kernels as kern
+
+    m = load_machine()
+    solver = ClikSolver(m, ClikSettings.from_machine(m))
+    lo, hi, vmax = solver._limits
+    j = next(a for a in m.axes if a.name == "E1").q_index
+    Q = np.tile(m.q_home, (3, 1))
+    Q[1, j], Q[2, j] = -9.8e-18, 8.5 + 4e-16  # m: -9.8e-15 mm, the far end plus rounding
+    first = np.empty((Q.shape[1], 3), dtype=np.int64)
+    kern.first_limit_hits(Q, Q[0], np.full(3, 0.004), lo, hi, vmax, first)
+    assert (first[j, :2] == -1).all()
+    Q[1, j] = -1e-6  # 1 um beyond: a violation
+    kern.first_limit_hits(Q, Q[0], np.full(3, 0.004), lo, hi, vmax, first)
+    assert first[j, 0] == 1 and POSITION_NOISE < 1e-6

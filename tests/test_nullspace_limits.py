@@ -59,13 +59,13 @@ def test_each_step_keeps_the_null_space_rate_within_its_share_of_the_limits() ->
     P = np.array([-1.0, 1.0, 0.0, 1.0 + 2 * nq, 20.0, *(20.0 * np.ones(nq)), *q_pref])  # posture, 20 1/s
     G = np.full(n + 1, np.nan)
     q, O, st = q0.copy(), np.zeros((n, nq + 10)), np.zeros(kern.state_size(nq, 0))
-    rates = [st[-nq:].copy()]
+    rates = [st[-nq - 2:-2].copy()]  # the null-space rate (kernels: state_size)
     k = 0
     while k <= n:
         fk_jacobian(K, q, H, J, True)
         k += kern.clik_iteration(k, J, H, q, S, C, O, st, P, G)
         if k >= 1 and len(rates) < k + 1:
-            rates.append(st[-nq:].copy())
+            rates.append(st[-nq - 2:-2].copy())
     rates = np.array(rates)
     steps = np.abs(np.diff(rates, axis=0))
     assert np.all(steps <= acc * dt * (1 + 1e-12))  # the acceleration share, every step, every axis

@@ -493,13 +493,50 @@ RP_INLINE int64_t clik_visit(int64_t k, const double *J, const double *H, double
             v[j] += h * C[j] * e[j];
         if (form == FORM_AXIS)
             to_basis(B, v);
+        double v0[6];
         for (int j = 0; j < 6; j++) {
             double s = v[j];
+            v0[j] = s;
             for (int64_t c = 0; c < nq; c++)
                 s -= Jt[j * nq + c] * z[c];
             v[j] = s;
         }
         normal_solve(L, ok, Jt, nq, v, winv, m, dq);
+        int64_t cj = (int64_t)C[26 + 3 * nq]; /* the joint kept within its stroke (-1: none) */
+        if (cj >= 0) {
+            /* the largest step towards each end from which the joint still stops before it at its
+             * braking deceleration; a step beyond: the joint is held at that step instead (weight 0,
+             * the step as its null-space part, as a prescribed rail is) and the others take the task;
+             * after a hold the joint's step ramps back to the free one by at most acc h^2 a step */
+            double lo = C[27 + 3 * nq], hi = C[28 + 3 * nq], acc = C[29 + 3 * nq];
+            double up = rp_braking_speed(hi - q[cj], acc, h) * h, down = -rp_braking_speed(q[cj] - lo, acc, h) * h;
+            up = up < hi - q[cj] ? up : hi - q[cj]; /* the curve's first step can exceed a distance below acc h^2 */
+            down = down > lo - q[cj] ? down : lo - q[cj];
+            double *hold = rate + nq; /* held at the last step (1/0), the joint's last step */
+            double step = z[cj] + dq[cj], target = step;
+            if (hold[0] != 0.0) { /* after a hold the step changes by at most acc h^2, then the braking bound */
+                double lo_step = hold[1] - acc * h * h, hi_step = hold[1] + acc * h * h;
+                target = target < lo_step ? lo_step : (target > hi_step ? hi_step : target);
+            }
+            target = target > up ? up : (target < down ? down : target);
+            hold[0] = target != step ? 1.0 : 0.0;
+            hold[1] = target;
+            if (target != step) {
+                double w2[nq], L2[36];
+                int ok2, damped2;
+                for (int64_t c = 0; c < nq; c++) {
+                    w2[c] = winv[c];
+                    z[c] = 0.0;
+                }
+                w2[cj] = 0.0;
+                z[cj] = target;
+                normal_factor(Jt, nq, w2, thr, damp, m, L2, dq, &damped2, &ok2);
+                for (int j = 0; j < 6; j++)
+                    v[j] = v0[j] - Jt[j * nq + cj] * z[cj];
+                normal_solve(L2, ok2, Jt, nq, v, w2, m, dq);
+                damped = damped || damped2;
+            }
+        }
         for (int64_t c = 0; c < nq; c++)
             q[c] += z[c] + dq[c];
         O[no * k + nq + 7] = damped ? 1.0 : 0.0;

@@ -1,25 +1,14 @@
 /* The rail's deadband strategy (redundpost/solver/rail.py). */
 #include "rp.h"
 
-/* The speed (>= 0) from which a constant deceleration acc, applied per step of dt, stops within the
- * distance g >= 0: the largest v with v dt + (v - acc dt) dt + ... <= g, i.e. the discrete braking
- * curve v = acc dt (sqrt(1/4 + 2 g / (acc dt^2)) - 1/2) (sqrt(2 acc g) for long distances). For
- * g < 0 (beyond the mark) the speed towards it, negated. */
-static double braking(double g, double acc, double dt)
-{
-    double u = acc * dt;
-    double v = u * (sqrt(0.25 + 2.0 * fabs(g) / (u * dt)) - 0.5);
-    return g < 0.0 ? -v : v;
-}
-
 /* Rail targets of the deadband, ramped: the rail stands while it is inside the band
  * [centre_i - half, centre_i + half], and where an edge would leave it behind it follows that edge,
  * changing its speed by at most acc times the mean of the step and the one before (the finite
  * difference the feed plan and verify measure an acceleration with) per step (so it reaches the edge's speed over a ramp, not
  * in one step, and brakes onto the edge instead of overshooting it), at most vmax, and brakes in
  * time for the stroke's ends [lo, hi]. Each step's speed: the one closest to rest between the
- * lower edge's bound (edge speed - braking(gap to the lower edge)) and the upper edge's (edge speed
- * + braking(gap to the upper edge)), the stroke's braking bounds, then the acceleration and speed
+ * lower edge's bound (edge speed - rp_braking_speed(gap to the lower edge)) and the upper edge's (edge speed
+ * + rp_braking_speed(gap to the upper edge)), the stroke's braking bounds, then the acceleration and speed
  * limits; the position is clipped to the stroke (the braking curve takes the next step as long
  * as this one, so where steps vary the stop at the stroke's end can change the speed a little
  * more than the limit allows).
@@ -40,11 +29,11 @@ RP_EXPORT void rp_rail_deadband(double *state, const double *centre, const doubl
             continue;
         }
         double w = (centre[i] - c_prev) / dt;
-        double vmin = w - braking(r - (centre[i] - half), acc, dt);
-        double vup = w + braking(centre[i] + half - r, acc, dt);
+        double vmin = w - rp_braking_speed(r - (centre[i] - half), acc, dt);
+        double vup = w + rp_braking_speed(centre[i] + half - r, acc, dt);
         double target = vup < 0.0 ? vup : 0.0;
         target = vmin > target ? vmin : target;
-        double stop_hi = braking(hi - r, acc, dt), stop_lo = -braking(r - lo, acc, dt);
+        double stop_hi = rp_braking_speed(hi - r, acc, dt), stop_lo = -rp_braking_speed(r - lo, acc, dt);
         target = stop_hi < target ? stop_hi : target;
         target = stop_lo > target ? stop_lo : target;
         double dv = acc * (dt_prev > 0.0 ? 0.5 * (dt + dt_prev) : dt);

@@ -13,4 +13,16 @@
 
 #define RP_EXPORT __attribute__((visibility("default")))
 
+/* The speed (>= 0) from which a constant deceleration acc, applied per step of dt, stops within the
+ * distance g >= 0: the largest v with v dt + (v - acc dt) dt + ... <= g, i.e. the discrete braking
+ * curve v = acc dt (sqrt(1/4 + 2 g / (acc dt^2)) - 1/2) (sqrt(2 acc g) for long distances). For
+ * g < 0 (beyond the mark) the speed towards it, negated. Exact at the curve's own steps; a speed
+ * that meets it between them brakes up to about 6 % harder for that step. */
+static inline double rp_braking_speed(double g, double acc, double dt)
+{
+    double u = acc * dt;
+    double v = u * (sqrt(0.25 + 2.0 * fabs(g) / (u * dt)) - 0.5);
+    return g < 0.0 ? -v : v;
+}
+
 #endif

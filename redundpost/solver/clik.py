@@ -72,6 +72,8 @@ from redundpost.solver.chain import build_chain, compiled_fk
 from redundpost.solver.rail import RailPlanner
 from redundpost.solver.settings import ClikSettings
 
+POSITION_NOISE = 1e-9  # m or rad: far below the written 4 decimals (mm) and 5 (deg), far above rounding
+
 FORMS = {"rotvec": kern.FORM_ROTVEC, "rpy": kern.FORM_RPY, "axis": kern.FORM_AXIS}
 WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -158,7 +160,8 @@ class ClikSolver:
         self.C = kern.pack_constants(
             settings.gains, self.winv, pTw.rotation, pTw.translation, settings.manipulability_threshold,
             settings.damping_max, settings.tol_m, settings.max_corrector_iters,
-            FORMS[settings.orientation_error], settings.max_error_m, settings.feedback_delay, n_acc, n_speed)
+            FORMS[settings.orientation_error], settings.max_error_m, settings.feedback_delay, n_acc, n_speed,
+            self._stroke(machine, settings) if held < 0 else None)
         self.P = objectives.pack(settings.objectives(), machine, held)
         self.q: np.ndarray | None = None
         self.rows = 5 if settings.orientation_error == "axis" else 6  # task dimension
@@ -166,17 +169,30 @@ class ClikSolver:
         self.delay = settings.feedback_delay
         # error at the last stored sample, the delay's history, the null-space rate (kernels' module docstring)
         self.st = np.zeros(kern.state_size(self.model.nq, self.delay))
-        self._rate = slice(len(self.st) - self.model.nq, len(self.st))  # where st holds the rate
+        self._rate = slice(len(self.st) - self.model.nq - 2, len(self.st) - 2)  # where st holds the rate
+        self._hold = slice(len(self.st) - 2, len(self.st))  # the stroke's hold (kernels' docstring)
         self.prev_row = np.zeros(13)  # desired row of the last sample (p, R, dt)
         self.q_last: np.ndarray | None = None
         self._open: dict[tuple[int, int], Violation] = {}  # (joint, limit): a violation the last chunk ended in
         vmax = np.full(self.model.nq, np.inf)
         for axis in machine.axes:
             vmax[axis.q_index] = axis.max_speed * (1 + 1e-9)
-        self._limits = (machine.q_lower, machine.q_upper, vmax)  # model order; axes without limits: none
+        # model order; axes without limits: none. A position within POSITION_NOISE of an end is at it:
+        # a joint held at its end (the rail at its stroke) lands there to the last bits of q + (end - q)
+        self._limits = (machine.q_lower - POSITION_NOISE, machine.q_upper + POSITION_NOISE, vmax)
         self._t_last: float | None = None  # time of the last sample run (None: nothing run yet)
 
     # --- start -------------------------------------------------------------------------------
+    @staticmethod
+    def _stroke(machine, settings) -> tuple[int, float, float, float] | None:
+        """The rail (first prismatic axis) under ``--rail auto``: kept within its stroke by the step,
+        braking at ``nullspace_share`` of its acceleration before an end and held there while the
+        task would push it beyond, the arm taking over (None: no rail)."""
+        rail = next((a for a in machine.axes if a.kind == "prismatic"), None)
+        if rail is None:
+            return None
+        return rail.q_index, rail.lower, rail.upper, settings.nullspace_share * rail.max_acc
+
     def start(self, p0: np.ndarray, R0: np.ndarray, line: int, q_seed: np.ndarray | None = None,
               tol: float = 1e-13, max_iter: int = 5000) -> np.ndarray:
         """Solve FK(q_0) = x_des(t_0) from the home seed, the rail placed by the null-space terms.
@@ -314,7 +330,7 @@ class ClikSolver:
         """A fresh loop state at rest: error e, (feedback delay) every earlier error taken as e too,
         and no null-space motion."""
         errors = np.tile(e, self.delay + 2) if self.delay else e
-        self.st = np.concatenate([errors, np.zeros(self.model.nq)])
+        self.st = np.concatenate([errors, np.zeros(self.model.nq + 2)])
 
     def _push_errors(self, E: np.ndarray) -> None:
         """Errors of samples just taken (rows, oldest first) become the state: the newest in st[:6],
@@ -421,6 +437,7 @@ class ClikSolver:
                                                        (self._R_pw @ R).T))
             self._push_errors(O[a:b, nq:nq + 6])
             self.st[self._rate] = 0.0  # a joint move ends at rest: the null space starts from there
+            self.st[self._hold] = 0.0
 
     def _with_solved_spin(self, R_des: np.ndarray, q: np.ndarray) -> np.ndarray:
         """The free-spin run's desired orientations with the spin the loop chose: the actual TCP
@@ -441,11 +458,15 @@ class ClikSolver:
 
     def _diverged(self, i: int, q: np.ndarray, S: np.ndarray, chunk: SampleChunk, first: int = 0) -> None:
         _, e = self._task(q, S[i + 1])
+        stroke = self._stroke(self.m, self.s) if self.rail is None else None
+        at_end = stroke is not None and q[stroke[0]] in (stroke[1], stroke[2])
         raise SolverError(
             f"path error {np.linalg.norm(e[:3]) * 1000:.4g} mm / {math.degrees(np.linalg.norm(e[3:])):.4g} deg "
             f"exceeds the divergence bound {self.s.max_error_m * 1000:g} mm: the pose is out of reach "
             + (f"of the arm with the rail at {q[self.rail.j] * 1000:.1f} mm ({self._rail_text()})"
-               if self.rail is not None else "or too close to a singularity"),
+               if self.rail is not None else
+               f"of the arm with the rail at the end of its stroke, {q[stroke[0]] * 1000:.1f} mm" if at_end
+               else "or too close to a singularity"),
             line=int(chunk.line[first + i]), t=float(chunk.t[first + i]), file=self.file)
 
     def _rail_text(self) -> str:
