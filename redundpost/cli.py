@@ -481,7 +481,8 @@ def batch_command(indir: Path, outdir: Path, jobs: int | None, with_status: bool
     """Convert every *.nc *.ngc *.mpf *.gcode and APT/CL *.apt *.cls *.clsf *.cl below INDIR into
     OUTDIR, a report beside each (each file read as --input-dialect says, by default as detected).
 
-    Goes on past failing files; prints one summary table; exit 1 if any file failed.
+    Goes on past failing files; prints each file's warnings as it finishes and one summary table
+    (with -q: neither, only one line per failing file on stderr); exit 1 if any file failed.
     """
     from redundpost.jobs.batch import batch, summary_table
 
@@ -489,7 +490,12 @@ def batch_command(indir: Path, outdir: Path, jobs: int | None, with_status: bool
     extra = ("status",) * with_status + ("html",) * with_html
     with _Progress("converting", quiet) as bar:
         rows = batch(indir, outdir, opts, jobs, bar.row, scheduler, connect_timeout_s, extra)
-    echo(summary_table(rows))
+    if not quiet:
+        echo(summary_table(rows))
+    else:  # the exit code's reason, nothing else
+        for r in rows:
+            if not r.ok:
+                click.echo(f"{'SKIP' if r.skipped else 'FAIL'} {r.source}: {r.message}", err=True)
     if not all(r.ok for r in rows):
         sys.exit(1)
 
@@ -516,6 +522,8 @@ class _Progress:
             self.bar.__enter__()
         if row is None:
             return
+        for text in getattr(row, "warnings", ()):  # a batch file's warnings, as convert prints them
+            click.echo(f"redundpost: warning: {text}", err=True)
         if self.bar is None:
             click.echo(f"{'ok  ' if row.ok else 'FAIL'} {row.source}", err=True)
         else:

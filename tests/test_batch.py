@@ -34,7 +34,7 @@ def test_batch_converts_the_good_ones_and_reports_the_broken_one(tmp_path: Path)
     indir = make_folder(tmp_path)
     before = snapshot(indir)
     outdir = tmp_path / "out"
-    result = CliRunner().invoke(main, ["batch", str(indir), "-o", str(outdir), "-j", "2", "-q"])
+    result = CliRunner().invoke(main, ["batch", str(indir), "-o", str(outdir), "-j", "2"])
     assert result.exit_code == 1, result.output
     files = snapshot(outdir)
     for rel in ("line.nc", "arc.ngc", "sub/g91.gcode"):
@@ -60,7 +60,7 @@ def test_batch_all_good_exits_0(tmp_path: Path) -> None:
     indir = tmp_path / "in"
     indir.mkdir()
     shutil.copy(ROOT / "samples" / "line.nc", indir / "a.nc")
-    result = CliRunner().invoke(main, ["batch", str(indir), "-o", str(tmp_path / "o"), "-j", "1", "-q"])
+    result = CliRunner().invoke(main, ["batch", str(indir), "-o", str(tmp_path / "o"), "-j", "1"])
     assert result.exit_code == 0, result.output
     assert "1 files, 1 ok, 0 failed" in result.output
 

@@ -185,7 +185,7 @@ def test_worker_killed_mid_file_the_batch_completes_without_partial_outputs(clus
     out = base / "killed"
     before = {p.pid for p in cluster.worker_processes()}
     assert len(before) == 2
-    proc = subprocess.Popen([sys.executable, "-m", "redundpost.cli", "batch", "in", "-o", "killed", "-q",
+    proc = subprocess.Popen([sys.executable, "-m", "redundpost.cli", "batch", "in", "-o", "killed",
                              "--scheduler", cluster.address], cwd=base, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     try:

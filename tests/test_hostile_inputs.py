@@ -89,7 +89,7 @@ def test_batch_lists_what_it_cannot_take_and_escapes_newlines(tmp_path):
     (indir / "two\nlines.nc").write_bytes(LINE.read_bytes())
     os.mkfifo(indir / "fifo.nc")
     (indir / "broken.nc").symlink_to(indir / "nowhere.nc")
-    res = _run(["batch", str(indir), "-o", str(outdir), "-j", "1", "-q"])
+    res = _run(["batch", str(indir), "-o", str(outdir), "-j", "1"])
     assert res.exit_code == 1  # two entries were not converted
     table = res.output.splitlines()
     assert any(ln.startswith("fifo.nc ") and "SKIP" in ln and "not a regular file" in ln for ln in table)

@@ -146,3 +146,51 @@ def test_rounding_noise_at_a_limit_is_not_beyond_it():
     Q[1, j] = -1e-6  # 1 um beyond: a violation
     kern.first_limit_hits(Q, Q[0], np.full(3, 0.004), lo, hi, vmax, first)
     assert first[j, 0] == 1 and POSITION_NOISE < 1e-6
+
+
+# --- warnings in batch; batch -q -----------------------------------------------------------------
+
+def test_batch_shows_each_files_warnings_and_stores_them_in_its_report(tmp_path):
+    """samples/kukacnc-cell.nc warns (once each) about #HSC, its G54 work offset and #PTP, which an
+    operator needs; convert printed them, batch dropped them. Now batch prints them as the file
+    finishes, naming the file as given, and each report (convert's too) has the ``warnings`` list,
+    in the order convert prints them, the file named as the report's ``source`` (its name); a file
+    without warnings has an empty list."""
+    cell = REPO / "samples" / "kukacnc-cell.nc"
+    rep = tmp_path / "c.json"
+    res = _run(["convert", str(cell), "-o", str(tmp_path / "c.nc"), "--report", str(rep)])
+    assert res.exit_code == 0, res.output
+    printed = [ln[len("redundpost: warning: "):] for ln in res.stderr.splitlines()
+               if ln.startswith("redundpost: warning: ")]
+    assert len(printed) == 3 and any("#PTP" in w for w in printed)
+    # the report names the file as its "source" does, by its name (no absolute paths)
+    assert json.loads(rep.read_text())["warnings"] == [w.replace(str(cell), "kukacnc-cell.nc") for w in printed]
+    indir, outdir = tmp_path / "in", tmp_path / "out"
+    indir.mkdir()
+    (indir / "cell.nc").write_text(cell.read_text())
+    (indir / "line.nc").write_text((REPO / "samples" / "line.nc").read_text())
+    res = _run(["batch", str(indir), "-o", str(outdir), "-j", "1"])
+    assert res.exit_code == 0, res.output
+    shown = [ln for ln in res.stderr.splitlines() if ln.startswith("redundpost: warning: ")]
+    expect = [f"redundpost: warning: {w.replace(str(cell), str(indir / 'cell.nc'))}" for w in printed]
+    assert shown == expect, res.stderr
+    stored = json.loads((outdir / "cell.report.json").read_text())["warnings"]
+    assert stored == [w.replace(str(cell), "cell.nc") for w in printed]
+    assert json.loads((outdir / "line.report.json").read_text())["warnings"] == []
+    assert "2 files, 2 ok, 0 failed" in res.stdout
+
+
+def test_batch_quiet_prints_no_table_only_the_failures(tmp_path):
+    """README: -q/--quiet is shared by convert and batch, and batch's progress says nothing with
+    -q; yet the table was printed. With -q: nothing on stdout, no warnings, no progress; a failing
+    file is one line on stderr (the exit code's reason), exit 1."""
+    indir, outdir = tmp_path / "in", tmp_path / "out"
+    indir.mkdir()
+    (indir / "cell.nc").write_text((REPO / "samples" / "kukacnc-cell.nc").read_text())
+    res = _run(["batch", str(indir), "-o", str(outdir), "-j", "1", "-q"])
+    assert res.exit_code == 0 and res.stdout == "" and res.stderr == "", res.output
+    (indir / "bad.nc").write_text("G90\nG1 X1 Q#\n")
+    res = _run(["batch", str(indir), "-o", str(outdir), "-j", "1", "-q"])
+    assert res.exit_code == 1 and res.stdout == "", res.output
+    lines = res.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"FAIL bad.nc: {indir / 'bad.nc'}:2:"), res.stderr

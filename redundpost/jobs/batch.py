@@ -9,7 +9,8 @@ and ``part.mpf.report.json``. With ``--status`` / ``--html`` the per-line status
 visual report go beside it on the same base name (``part.status.csv``, ``part.html``), the same
 files ``convert --status`` / ``--html`` write. The input folder is never written to: an output folder
 inside it (or equal to it) is refused. A failing file does not stop the others, and its error
-(file, line, column) goes into the summary.
+(file, line, column) goes into the summary. Each file's warnings come back in its row (and are in
+its report's ``warnings``, as convert writes them).
 
 One task per file on an executor (:mod:`redundpost.jobs.executor`): N local processes, or the
 workers of a Dask cluster (``scheduler``). The settings (the loaded machine included) travel to
@@ -56,6 +57,7 @@ class BatchRow:
     error_mm: float = 0.0  # CLIK position error max
     emitted_dev_mm: float = 0.0
     message: str = ""  # the error, or the verdict's problems
+    warnings: tuple[str, ...] = ()  # the conversion's warnings, in order (also in its report)
     skipped: bool = False  # not converted: not a regular file, or in a folder that cannot be read
 
 
@@ -170,18 +172,22 @@ class _Task:
 
 
 def _convert_one(opts: ConvertSettings, task: _Task) -> BatchRow:
+    warnings: list[str] = []
+
+    def shown(message: str) -> str:  # the source named as the caller gave it
+        return task.shown + message[len(str(task.src)):] if message.startswith(str(task.src)) else message
+
     try:
-        result = convert(task.src, task.out, opts.with_outputs(report=task.report, **dict(task.extra)))
+        result = convert(task.src, task.out, opts.with_outputs(report=task.report, **dict(task.extra)),
+                         warn=lambda text: warnings.append(shown(text)))
     except RedundpostError as err:
-        message = str(err)
-        if message.startswith(str(task.src)):
-            message = task.shown + message[len(str(task.src)):]
-        return BatchRow(task.rel, False, message=message)
+        return BatchRow(task.rel, False, message=shown(str(err)), warnings=tuple(warnings))
     except Exception as err:  # noqa: BLE001 - a bug in one file must not stop the batch
-        return BatchRow(task.rel, False, message=f"internal error: {type(err).__name__}: {err}")
+        return BatchRow(task.rel, False, message=f"internal error: {type(err).__name__}: {err}",
+                        warnings=tuple(warnings))
     r = result.report
     return BatchRow(task.rel, result.ok, r["samples"], r["duration_s"], r["error"]["position_mm"]["max"],
-                    r["emitted"]["position_dev_mm_max"], "; ".join(result.problems))
+                    r["emitted"]["position_dev_mm_max"], "; ".join(result.problems), tuple(warnings))
 
 
 def batch(indir: str | Path, outdir: str | Path, opts: ConvertSettings, jobs: int | None = None,

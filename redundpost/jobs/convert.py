@@ -397,19 +397,27 @@ def _run(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
     measuring runs); when no sample is above a limit the outputs stand as they are (the same bytes
     the plan-then-convert order gave: the same solve, caps none, stop_on_speed irrelevant). Else
     they are dropped, the plan continues from that measurement as its first run, and the program
-    is converted again with the caps (its warnings were printed by the first run already)."""
+    is converted again with the caps (its warnings were given by the first run already). Every
+    warning goes to ``warn`` once and into the report's ``warnings`` list, in order."""
     if tool_vector(src, cs.inputs.dialect, cs.inputs.ijk_tool_vector) and cs.solver.orientation_error != "axis":
         cs = replace(cs, solver=replace(cs.solver, orientation_error="axis"))  # tool vectors: the spin is free
     cs.solver.check_spin_start()
     util = feedlimit.AxisUtilisation(cs.machine)
-    result, buffer, speed_hit = _attempt(src, target, cs, outputs, progress, warn, None, util)
+    warnings: list[str] = []
+
+    def noted(text: str) -> None:
+        warnings.append(text)
+        if warn is not None:
+            warn(text)
+
+    result, buffer, speed_hit = _attempt(src, target, cs, outputs, progress, noted, None, util, warnings)
     if util.over() or speed_hit:
         outputs.drop()
         if buffer is not None:
             buffer.close()
         feed = feedlimit.plan(src, cs.machine, cs.solver, cs.inputs, budget=replace(cs.budget, file=str(src)),
                               first_run=util)
-        result, buffer, _ = _attempt(src, target, cs, outputs, progress, None, feed, None)
+        result, buffer, _ = _attempt(src, target, cs, outputs, progress, None, feed, None, warnings)
     if buffer is not None:  # stdout gets the program only once the whole run succeeded
         buffer.seek(0)
         shutil.copyfileobj(buffer, stdout)
@@ -420,13 +428,14 @@ def _run(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
 
 def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
              progress: Callable[[int], None] | None, warn: Callable[[str], None] | None,
-             feed: feedlimit.FeedPlan | None, util: feedlimit.AxisUtilisation | None
-             ) -> tuple[ConvertResult, TextIO | None, bool]:
+             feed: feedlimit.FeedPlan | None, util: feedlimit.AxisUtilisation | None,
+             warnings: list[str]) -> tuple[ConvertResult, TextIO | None, bool]:
     """One conversion into ``outputs`` (the program into a temporary buffer for stdout, returned).
 
     ``feed`` None: as programmed, measuring into ``util``, speed limits not stopping the run; then
     the third value says whether a speed limit was reached (one that would stop the run without
-    ``--allow-limits``). Else with the plan's caps, as the conversion always ran."""
+    ``--allow-limits``). Else with the plan's caps, as the conversion always ran. ``warnings``: the
+    run's warnings so far (``warn`` adds to it), the report's ``warnings``."""
     m, s, o = cs.machine, cs.solver, cs.outputs
     budget = replace(cs.budget, file=str(src))
     solving = s if feed is not None else replace(s, stop_on_speed=False)
@@ -494,6 +503,8 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
         report["rail"]["corridor_travel_mm"] = solving.rail_plan.bound_travel_m * 1000.0
     ok, problems = cs.verdict.judge(report, check.end_deviation())
     report["verdict"] = cs.verdict.as_dict(ok, problems)
+    # named by the source's file name, as "source" is: no absolute path in the report
+    report["warnings"] = [src.name + w[len(str(src)):] if w.startswith(str(src) + ":") else w for w in warnings]
     summary = None
     if table is not None:  # against the programmed plan: the source sampled without the feed caps
         table.plan(line_durations(sample(read_program(src, None, m, cs.inputs), m, s.ipo_s,

@@ -45,7 +45,7 @@ import math
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 
-from redundpost.errors import GcodeError
+from redundpost.errors import GcodeError, RedundpostError
 from redundpost.inputs.rs274.parser import Block, Word
 from redundpost.program import Event, Pose, Segment
 
@@ -149,14 +149,20 @@ def _is_stop(word: Word) -> bool:
 
 def _warn_after_end(blocks: Iterator[Block], end_line: int, file: str,
                     warn: Callable[[str], None] | None) -> None:
-    """Say so when words follow the program end (they are not read, as RS274/NGC says)."""
+    """Say so when words follow the program end (they are not read, as RS274/NGC says). Those
+    lines are not part of the program: what would be an error in it (a missing closing ``%``, a
+    line that does not parse) only ends this look, so a run with warnings accepts what one without
+    them (``-q``, which does not look) accepts."""
     if warn is None:
         return
-    for block in blocks:
-        if block.words:
-            warn(f"{file}:{block.line}:1: the program ended with M2/M30 on line {end_line}; "
-                 f"this and the following blocks are not read")
-            return
+    try:
+        for block in blocks:
+            if block.words:
+                warn(f"{file}:{block.line}:1: the program ended with M2/M30 on line {end_line}; "
+                     f"this and the following blocks are not read")
+                return
+    except RedundpostError:
+        return
 
 
 class _Interpreter:
