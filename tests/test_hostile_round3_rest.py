@@ -194,3 +194,15 @@ def test_batch_quiet_prints_no_table_only_the_failures(tmp_path):
     assert res.exit_code == 1 and res.stdout == "", res.output
     lines = res.stderr.splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"FAIL bad.nc: {indir / 'bad.nc'}:2:"), res.stderr
+
+
+def test_what_follows_m30_does_not_fail_a_run_with_warnings(tmp_path):
+    """A program that opens with % and ends with M30 but no closing %: with -q it converted, without
+    -q (warnings on, so the lines after M30 were read to warn about them) it failed with `program
+    starts with '%' but has no closing '%' line`. The lines after the end are not the program's:
+    both convert."""
+    src = _program(tmp_path, "%\nG90 G94 G21\nG0 X1500 Y0 Z1000 A0 B90 C0\nG1 X1600 F6000\nM30\nG1 X1700\n")
+    res = _run(["convert", str(src), "-o", str(tmp_path / "o.nc")])
+    assert res.exit_code == 0 and f"{src}:6:1: the program ended with M2/M30 on line 5" in res.stderr, res.output
+    res = _run(["convert", str(src), "-o", str(tmp_path / "o.nc"), "-q"])
+    assert res.exit_code == 0 and res.output == "", res.output
