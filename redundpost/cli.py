@@ -161,7 +161,8 @@ def check_command(files: tuple[str, ...], machine_spec: str, ipo_s: float | None
         try:
             summary = check_file(path, warn=lambda text: click.echo(f"redundpost: warning: {text}", err=True),
                                  dialect=input_dialect, joints=joints, initial=initial, law=law,
-                                 joint_timing=timing, ijk_tool_vector=ijk_tool_vector)
+                                 joint_timing=timing, ijk_tool_vector=ijk_tool_vector,
+                                 slow_feed=(m.block_warn_s, m.feed_warn))
         except RedundpostError as err:
             click.echo(f"redundpost: error: {err}", err=True)
             failed = True

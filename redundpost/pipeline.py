@@ -27,6 +27,7 @@ from redundpost.solver.settings import ClikSettings
 from redundpost.errors import UsageError
 from redundpost.inputs import InputSettings
 from redundpost.inputs import read_program as read_dialect
+from redundpost.path.slowfeed import slow_feed_warnings
 from redundpost.program import Event, Moves, Segment
 from redundpost.machine.joints import MachineJoints
 from redundpost.machine.model import Machine
@@ -65,7 +66,10 @@ def read_program(path: str | Path, warn: Callable[[str], None] | None = None, ma
     ``runs=True``: straight moves may come as :class:`~redundpost.program.Moves` runs (for
     :func:`sample`, which reads their columns)."""
     opts = opts or InputOptions()
-    return read_dialect(path, opts.dialect, input_settings(machine, opts), warn, runs)
+    items = read_dialect(path, opts.dialect, input_settings(machine, opts), warn, runs)
+    if warn is not None and machine is not None:  # the machine's [limits]: slow-feed typos
+        items = slow_feed_warnings(items, str(path), machine.block_warn_s, machine.feed_warn, warn)
+    return items
 
 
 def sample(items: Iterable[Segment | Event | Moves], machine: Machine, ipo_s: float | None = None,

@@ -206,3 +206,56 @@ def test_what_follows_m30_does_not_fail_a_run_with_warnings(tmp_path):
     assert res.exit_code == 0 and f"{src}:6:1: the program ended with M2/M30 on line 5" in res.stderr, res.output
     res = _run(["convert", str(src), "-o", str(tmp_path / "o.nc"), "-q"])
     assert res.exit_code == 0 and res.output == "", res.output
+
+
+# --- slow-feed typos -----------------------------------------------------------------------------
+
+SLOW_F = "G90 G94 G21\nG0 X1500 Y0 Z1000 A0 B90 C0\nG1 X1510 F0.1\nM30\n"  # 10 mm at 0.1 mm/min: 100 min
+SLOW_G93 = "G90 G21\nG0 X1500 Y0 Z1000 A0 B90 C0\nG93 G1 X1510 F0.001\nM30\n"  # 1 / 0.001 min: 16.7 h
+
+
+def _warnings(res) -> list[str]:
+    return [ln[len("redundpost: warning: "):] for ln in res.stderr.splitlines() if ln.startswith("redundpost: warning: ")]
+
+
+def test_a_slow_feed_typo_warns_at_its_block(tmp_path):
+    """F0.1 over 10 mm (100 min) and G93 F0.001 (one block of 1000 min) passed without a word under
+    the 24 h cap. Now: a feed move programmed longer than [limits] block_warn_s (default 300 s)
+    warns at its line, with the time (10 mm / 0.1 mm/min = 100 min; 1 / 0.001 min = 16.7 h), and
+    a G94 feed below [limits] feed_warn_mm_min (default 1 mm/min) warns too; check says so before
+    anything is sampled."""
+    slow, slow93 = _program(tmp_path, SLOW_F, "slow.nc"), _program(tmp_path, SLOW_G93, "slow93.nc")
+    res = _run(["check", str(slow)])
+    assert res.exit_code == 0
+    assert _warnings(res) == [
+        f"{slow}:3:1: feed 0.1 mm/min is far below the feeds robots mill and trim with ([limits] "
+        "feed_warn_mm_min = 1): a typo?",
+        f"{slow}:3:1: this move is programmed to take 100.0 min (10 mm at F0.1 mm/min), longer than [limits] "
+        "block_warn_s = 300 s: a feed typo?"]
+    res = _run(["check", str(slow93)])
+    assert _warnings(res) == [f"{slow93}:3:5: this move is programmed to take 16.7 h (G93 F0.001), longer than "
+                              "[limits] block_warn_s = 300 s: a feed typo?"]
+    res = _run(["check", str(REPO / "samples" / "wing-edge.nc")])  # real feeds: no warning
+    assert res.exit_code == 0 and _warnings(res) == []
+
+
+def test_the_slow_feed_thresholds_are_the_machines_and_reach_convert(tmp_path):
+    """[limits] block_warn_s = 10 on a 1500 mm line at F6000 (15 s): convert warns and its report
+    keeps the warning; block_warn_s = 0 and feed_warn_mm_min = 0 switch both off; a negative value
+    is refused naming the TOML key."""
+    src = _program(tmp_path, "G90 G94 G21\nG0 X1500 Y0 Z1000 A0 B90 C0\nG1 X3000 F6000\nM30\n")
+    spec = builtin_variant(tmp_path, {"[path]": "[limits]\nblock_warn_s = 10.0\n\n[path]"}, "ten.toml")
+    rep = tmp_path / "r.json"
+    res = _run(["convert", str(src), "-o", str(tmp_path / "o.nc"), "--machine", str(spec), "--report", str(rep)])
+    assert res.exit_code == 0, res.output
+    expect = "3:1: this move is programmed to take 15 s (1500 mm at F6000 mm/min), longer than [limits] " \
+             "block_warn_s = 10 s: a feed typo?"
+    assert _warnings(res) == [f"{src}:{expect}"]
+    assert json.loads(rep.read_text())["warnings"] == [f"p.nc:{expect}"]
+    off = builtin_variant(tmp_path, {"[path]": "[limits]\nblock_warn_s = 0.0\nfeed_warn_mm_min = 0.0\n\n[path]"},
+                          "off.toml")
+    res = _run(["check", str(_program(tmp_path, SLOW_F, "slow.nc")), "--machine", str(off)])
+    assert res.exit_code == 0 and _warnings(res) == []
+    bad = builtin_variant(tmp_path, {"[path]": "[limits]\nblock_warn_s = -1.0\n\n[path]"}, "bad.toml")
+    res = _run(["check", str(src), "--machine", str(bad)])
+    assert res.exit_code == 2 and "[limits] block_warn_s" in res.output, res.output

@@ -17,6 +17,7 @@ from redundpost.inputs.apt.reader import read_lines_of as read_apt
 from redundpost.inputs.clsf.reader import read_lines_of as read_clsf
 from redundpost.inputs.kukacnc.reader import read_lines_of as read_kukacnc
 from redundpost.inputs.rs274.interpreter import interpret
+from redundpost.path.slowfeed import slow_feed_warnings
 from redundpost.path.geometry import arc_extremes, segment_length
 from redundpost.inputs.rs274.parser import Block, parse_file, read_lines
 from redundpost.errors import UsageError
@@ -100,7 +101,8 @@ class _Extents:
 def check_file(path: str | Path, initial: Pose | None = None,
                warn: Callable[[str], None] | None = None, dialect: str = "auto",
                joints: JointSpace | None = None, law: TimeLaw | None = None,
-               joint_timing: JointTiming | None = None, ijk_tool_vector: bool = False) -> CheckSummary:
+               joint_timing: JointTiming | None = None, ijk_tool_vector: bool = False,
+               slow_feed: tuple[float, float] | None = None) -> CheckSummary:
     """Parse and interpret ``path``; raise the first RedundpostError, else summarise it.
 
     ``initial`` fills the first positioning block (``--start-from-home``), ``joints`` reads joint
@@ -108,6 +110,8 @@ def check_file(path: str | Path, initial: Pose | None = None,
     are the tool vector (RS274). ``blocks`` counts the non-blank lines
     read (KUKA.CNC directives and ``%`` lines included). With a time ``law`` (and the machine's
     ``joint_timing`` for joint moves) also the planned duration, in the same pass, not sampled.
+    ``slow_feed``: the machine's ``[limits]`` (block_warn_s s, feed_warn m/s) for the slow-feed
+    warnings (:mod:`redundpost.path.slowfeed`) given to ``warn``.
 
     A program that never positions the tool is refused as ``convert`` refuses it (nothing to
     convert), so both agree on what is a valid program."""
@@ -128,6 +132,8 @@ def check_file(path: str | Path, initial: Pose | None = None,
         items = read_clsf(counter.count_lines(read_lines(path)), InputSettings(initial, joints), name, warn)
     else:
         items = read_kukacnc(counter.count_lines(read_lines(path)), InputSettings(initial, joints), name, warn)
+    if warn is not None and slow_feed is not None:
+        items = slow_feed_warnings(items, name, *slow_feed, warn)
 
     def observed() -> Iterator[Segment | Event]:
         for item in items:

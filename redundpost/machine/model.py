@@ -39,6 +39,11 @@ Any other table or key is refused (a typo would otherwise be silently ignored)::
     jerk_mm_s3 = 20000.0             # > 0, path jerk of the S-curve time law (a 0.1 s ramp to 2000 mm/s^2)
     s_curve = false                  # true: jerk-limited S-curve blocks instead of trapezoids (also --s-curve,
                                      # --path-jerk MM/S3 on convert, batch, tune; verify reads it from the header)
+    [limits]                         # warnings about a program's feeds (a typo like F0.1 for F1000; convert,
+                                     # batch, check, tune: redundpost/inputs/slowfeed.py)
+    block_warn_s = 300.0             # >= 0, s: a feed move programmed to take longer than this warns (0: never)
+    feed_warn_mm_min = 1.0           # >= 0: a G94 feed below this (mm/min) warns (0: never); robot
+                                     # milling and trimming feeds are 100-20000 mm/min
     [verdict]
     path_tol_mm = 0.01               # > 0, largest deviation of a written program from the programmed path
     path_tol_deg = 0.01              # > 0, the same for the orientation
@@ -126,6 +131,7 @@ TABLE_KEYS: dict[str, tuple[str, ...]] = {
     "path": ("acceleration_mm_s2", "rapid_speed_mm_s", "orientation_speed_deg_s",
              "orientation_acceleration_deg_s2", "corner_angle_deg", "jerk_mm_s3", "s_curve"),
     "verdict": ("path_tol_mm", "path_tol_deg"),
+    "limits": ("block_warn_s", "feed_warn_mm_min"),
     "status": ("joint_margin_warn_deg", "joint_margin_fail_deg", "joint_margin_warn_mm", "joint_margin_fail_mm",
                "manipulability_warn", "manipulability_fail", "wrist_warn_deg", "wrist_fail_deg",
                "elbow_warn_deg", "elbow_fail_deg", "shoulder_warn_mm", "shoulder_fail_mm",
@@ -241,6 +247,8 @@ class Machine:
     nullspace_share: float = 0.5  # share of each axis' speed and acceleration limits the null space may use
     status: StatusThresholds = field(default_factory=StatusThresholds)  # [status] table
     path_jerk: float = 20.0  # m/s^3, the S-curve's path jerk ([path] jerk_mm_s3; its default is the loader's)
+    block_warn_s: float = 300.0  # [limits]: a feed move programmed longer than this warns (s; 0: never)
+    feed_warn: float = 1.0 / 60000.0  # [limits] feed_warn_mm_min: a G94 feed below this warns (m/s; 0: never)
     s_curve: bool = False  # the time law is jerk-limited (redundpost.path.scurve)
     tool_option: tuple[float, ...] | None = None  # --tool X Y Z mm A B C deg this machine was loaded with
     base_option: tuple[float, ...] | None = None  # --base, the same
@@ -613,6 +621,7 @@ def _build(path: Path, cfg: dict[str, Any], tool_override: tuple[float, ...] | N
     clik = _Table(cfg.get("clik", {}), "clik", path, TABLE_KEYS["clik"])
     path_t = _Table(cfg.get("path", {}), "path", path, TABLE_KEYS["path"])
     verdict = _Table(cfg.get("verdict", {}), "verdict", path, TABLE_KEYS["verdict"])
+    limits = _Table(cfg.get("limits", {}), "limits", path, TABLE_KEYS["limits"])
     output_cfg = cfg.get("output", {})
     if not isinstance(output_cfg, dict):
         raise MachineError("[output] must be a table", str(path))
@@ -675,6 +684,8 @@ def _build(path: Path, cfg: dict[str, Any], tool_override: tuple[float, ...] | N
         status=_status(_Table(cfg.get("status", {}), "status", path, TABLE_KEYS["status"]), path),
         path_jerk=path_t.positive("jerk_mm_s3", 20000.0) / 1000.0,
         s_curve=path_t.get("s_curve", bool, False),
+        block_warn_s=limits.non_negative("block_warn_s", 300.0),
+        feed_warn=limits.non_negative("feed_warn_mm_min", 1.0) / 60000.0,
     )
 
 
