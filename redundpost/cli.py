@@ -95,7 +95,8 @@ def main() -> None:
 
 
 def input_options(func: Callable[..., Any]) -> Callable[..., Any]:
-    """``--input-dialect``, ``--start-from-home``, ``--ijk-tool-vector`` (convert, batch, check, tune, verify)."""
+    """``--input-dialect``, ``--start-from-home``, ``--ijk-tool-vector``, ``--block-delete`` (convert, batch,
+    check, tune, verify)."""
     opts = [
         click.option("--input-dialect", "input_dialect", type=click.Choice(["auto", "rs274", "kukacnc", "apt", "clsf"]),
                      default="auto", show_default=True,
@@ -106,6 +107,10 @@ def input_options(func: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--ijk-tool-vector", "ijk_tool_vector", is_flag=True,
                      help="RS274: I J K in G0/G1 blocks are the tool vector (tip to spindle), not arc centres; "
                           "the spin is free. G2/G3 then need the R form."),
+        click.option("--block-delete", "block_delete", type=click.Choice(["on", "off"]), default="off",
+                     show_default=True, callback=lambda _ctx, _param, value: value == "on",
+                     help="The block delete switch: on skips the blocks that start with '/', as a controller "
+                          "with the switch on does; off runs them (with a warning)."),
     ]
     for opt in reversed(opts):
         func = opt(func)
@@ -135,7 +140,8 @@ def frame_options(func: Callable[..., Any]) -> Callable[..., Any]:
 @frame_options
 @report_errors
 def check_command(files: tuple[str, ...], machine_spec: str, ipo_s: float | None, input_dialect: str,
-                  start_from_home: bool, ijk_tool_vector: bool, tool: str | None, base: str | None) -> None:
+                  start_from_home: bool, ijk_tool_vector: bool, tool: str | None, base: str | None,
+                  block_delete: bool = False) -> None:
     """Parse and interpret FILE... without converting; one summary line (or error) per file,
     with the planned duration (the machine's time law, not sampled).
 
@@ -162,7 +168,7 @@ def check_command(files: tuple[str, ...], machine_spec: str, ipo_s: float | None
             summary = check_file(path, warn=lambda text: click.echo(f"redundpost: warning: {text}", err=True),
                                  dialect=input_dialect, joints=joints, initial=initial, law=law,
                                  joint_timing=timing, ijk_tool_vector=ijk_tool_vector,
-                                 slow_feed=(m.block_warn_s, m.feed_warn))
+                                 slow_feed=(m.block_warn_s, m.feed_warn), block_delete=block_delete)
         except RedundpostError as err:
             click.echo(f"redundpost: error: {err}", err=True)
             failed = True
@@ -575,7 +581,8 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
                  ipo_s: float | None, kt_max: float | None, robust: bool, out_toml: str | None, free_spin: bool,
                  spin_start_deg: float | None, input_dialect: str, start_from_home: bool, ijk_tool_vector: bool,
                  tool: str | None, base: str | None, scheduler: str | None, connect_timeout_s: float,
-                 quiet: bool, s_curve: bool = False, path_jerk_mm_s3: float | None = None) -> None:
+                 quiet: bool, s_curve: bool = False, path_jerk_mm_s3: float | None = None,
+                 block_delete: bool = False) -> None:
     """Optimise the six CLIK gains K for IN.nc by simulation (the paper's Table 1).
 
     Differential evolution varies ln K inside 0 < K t_IPO <= --kt-max; each candidate is scored by
@@ -590,7 +597,7 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
     kt_max = check_kt_max(KT_MAX if kt_max is None else kt_max)  # before any work: a bad value costs nothing
 
     m = load_machine(machine_spec, tool, base).with_time_law(s_curve, path_jerk_mm_s3)
-    inputs = InputOptions(input_dialect, start_from_home, ijk_tool_vector)
+    inputs = InputOptions(input_dialect, start_from_home, ijk_tool_vector, block_delete)
     if ipo_s is not None and not (ipo_s > 0):
         from redundpost.errors import UsageError
 
@@ -646,7 +653,7 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
 def verify_command(joint_program: str, source: str, machine_spec: str, path_tol_mm: float | None,
                    path_tol_deg: float | None, dialect: str | None, input_dialect: str, start_from_home: bool,
                    ijk_tool_vector: bool, tool: str | None, base: str | None, html: Path | None,
-                   accelerations: bool, status: Path | None) -> None:
+                   accelerations: bool, status: Path | None, block_delete: bool = False) -> None:
     """Check a joint program OUT.nc against the program IN.nc it was made from.
 
     FK of every block and of the joint-linear midpoint between consecutive blocks against the
@@ -666,7 +673,7 @@ def verify_command(joint_program: str, source: str, machine_spec: str, path_tol_
     recorded = header_frames(joint_program, dialect)
     m = load_machine(machine_spec, recorded.get("tool") if tool is None else tool,
                      recorded.get("base") if base is None else base)
-    inputs = InputOptions(input_dialect, start_from_home, ijk_tool_vector)
+    inputs = InputOptions(input_dialect, start_from_home, ijk_tool_vector, block_delete)
     record = None
     if html is not None:
         from redundpost.quality import html as page

@@ -46,6 +46,7 @@ class InputOptions:
     dialect: str = "auto"
     start_from_home: bool = False
     ijk_tool_vector: bool = False  # --ijk-tool-vector: I J K of RS274 G0/G1 blocks are the tool vector
+    block_delete: bool = False  # --block-delete on: '/' blocks are skipped (the controller's switch on)
 
 
 def input_settings(machine: Machine | None, opts: InputOptions) -> InputSettings:
@@ -53,10 +54,11 @@ def input_settings(machine: Machine | None, opts: InputOptions) -> InputSettings
     if machine is None:
         if opts.start_from_home:
             raise UsageError("--start-from-home needs a machine")
-        return InputSettings(ijk_tool_vector=opts.ijk_tool_vector)
+        return InputSettings(ijk_tool_vector=opts.ijk_tool_vector, block_delete=opts.block_delete)
     joints = MachineJoints(machine)
     initial = joints.pose(joints.home()) if opts.start_from_home else None
-    return InputSettings(initial=initial, joints=joints, ijk_tool_vector=opts.ijk_tool_vector)
+    return InputSettings(initial=initial, joints=joints, ijk_tool_vector=opts.ijk_tool_vector,
+                         block_delete=opts.block_delete)
 
 
 def read_program(path: str | Path, warn: Callable[[str], None] | None = None, machine: Machine | None = None,

@@ -259,3 +259,32 @@ def test_the_slow_feed_thresholds_are_the_machines_and_reach_convert(tmp_path):
     bad = builtin_variant(tmp_path, {"[path]": "[limits]\nblock_warn_s = -1.0\n\n[path]"}, "bad.toml")
     res = _run(["check", str(src), "--machine", str(bad)])
     assert res.exit_code == 2 and "[limits] block_warn_s" in res.output, res.output
+
+
+# --- block delete --------------------------------------------------------------------------------
+
+BLOCK_DELETE = "G90 G94 G21\nG0 X1500 Y0 Z1000 A0 B90 C0\n/G1 X1600 F6000\nG1 X1700 F6000\n/G1 X1800\nM30\n"
+
+
+@pytest.mark.parametrize("switch, path_mm, says", [
+    (None, 300.0, "this block and every later '/' block run (the block delete switch off, the default); "
+                  "--block-delete on skips them, as a controller with the switch on does"),
+    ("off", 300.0, "this block and every later '/' block run"),
+    ("on", 200.0, "this block and every later '/' block are skipped (--block-delete on)")])
+def test_block_delete_is_a_switch_and_says_which_way_it_is(tmp_path, switch, path_mm, says):
+    """Two '/' blocks (lines 3 and 5) around a plain one, at 100 mm/s: they ran without a word.
+    Now one warning at the first '/' block says whether they run (the default, the switch off:
+    X 1500 -> 1800, 300 mm) or are skipped (--block-delete on, as a controller with the switch on:
+    X 1500 -> 1700 along line 4 only, 200 mm); check reads the same."""
+    src = _program(tmp_path, BLOCK_DELETE)
+    option = [] if switch is None else ["--block-delete", switch]
+    rep = tmp_path / "r.json"
+    res = _run(["convert", str(src), "-o", str(tmp_path / "o.nc"), "--report", str(rep), *option])
+    assert res.exit_code == 0, res.output
+    warned = _warnings(res)
+    assert len(warned) == 1 and warned[0].startswith(f"{src}:3:1: block delete '/': {says}"), warned
+    report = json.loads(rep.read_text())
+    # the planned time: the path at 100 mm/s plus the ramps at 2000 mm/s^2 (0.05 s)
+    assert report["duration_s"] == pytest.approx(path_mm / 100.0 + 0.05, abs=0.01)
+    res = _run(["check", str(src), *option])
+    assert f"path {path_mm:.3f} mm" in res.stdout, res.output

@@ -68,11 +68,14 @@ class InputSettings:
     - ``joints``: the machine's joint space, needed for joint moves (``#MCS``); None: a joint
       move is an error.
     - ``ijk_tool_vector``: RS274 only: I J K in G0/G1 blocks are the tool vector, not arc centres.
+    - ``block_delete``: the block delete switch (RS274, KUKA.CNC): on, ``/`` blocks are skipped;
+      off (the default), they run (:mod:`redundpost.inputs.rs274.interpreter`).
     """
 
     initial: Pose | None = None
     joints: JointSpace | None = None
     ijk_tool_vector: bool = False  # RS274: I J K of G0/G1 blocks are the tool vector (--ijk-tool-vector)
+    block_delete: bool = False  # --block-delete on: '/' blocks are skipped
 
 
 Reader = Callable[[str | Path, InputSettings, Warn | None], Iterator[Segment | Event | Moves]]
@@ -85,8 +88,8 @@ def _rs274(path: str | Path, settings: InputSettings, warn: Warn | None) -> Iter
     from redundpost.inputs.rs274.reader import read_file
 
     if settings.ijk_tool_vector or toolvector.uses_tool_vector(path):
-        return toolvector.read_file(path, settings.initial, warn, settings.ijk_tool_vector)
-    return read_file(path, settings.initial, warn, runs=True)
+        return toolvector.read_file(path, settings.initial, warn, settings.ijk_tool_vector, settings.block_delete)
+    return read_file(path, settings.initial, warn, runs=True, block_delete=settings.block_delete)
 
 
 def _kukacnc(path: str | Path, settings: InputSettings, warn: Warn | None) -> Iterator[Segment | Event]:

@@ -102,7 +102,7 @@ def check_file(path: str | Path, initial: Pose | None = None,
                warn: Callable[[str], None] | None = None, dialect: str = "auto",
                joints: JointSpace | None = None, law: TimeLaw | None = None,
                joint_timing: JointTiming | None = None, ijk_tool_vector: bool = False,
-               slow_feed: tuple[float, float] | None = None) -> CheckSummary:
+               slow_feed: tuple[float, float] | None = None, block_delete: bool = False) -> CheckSummary:
     """Parse and interpret ``path``; raise the first RedundpostError, else summarise it.
 
     ``initial`` fills the first positioning block (``--start-from-home``), ``joints`` reads joint
@@ -111,7 +111,8 @@ def check_file(path: str | Path, initial: Pose | None = None,
     read (KUKA.CNC directives and ``%`` lines included). With a time ``law`` (and the machine's
     ``joint_timing`` for joint moves) also the planned duration, in the same pass, not sampled.
     ``slow_feed``: the machine's ``[limits]`` (block_warn_s s, feed_warn m/s) for the slow-feed
-    warnings (:mod:`redundpost.path.slowfeed`) given to ``warn``.
+    warnings (:mod:`redundpost.path.slowfeed`) given to ``warn``. ``block_delete``: the block
+    delete switch (on: ``/`` blocks are skipped).
 
     A program that never positions the tool is refused as ``convert`` refuses it (nothing to
     convert), so both agree on what is a valid program."""
@@ -123,15 +124,17 @@ def check_file(path: str | Path, initial: Pose | None = None,
     if ijk_tool_vector and resolved != "rs274":
         tool_vector(path, resolved, ijk_tool_vector)  # refuses the option for the other dialects
     if resolved == "rs274" and (ijk_tool_vector or uses_tool_vector(path)):
-        items = read_vectors(counter.count_lines(read_lines(path)), initial, name, warn, ijk_tool_vector)
+        items = read_vectors(counter.count_lines(read_lines(path)), initial, name, warn, ijk_tool_vector,
+                             block_delete)
     elif resolved == "rs274":
-        items = interpret(counter.count(parse_file(path)), name, initial, warn)
+        items = interpret(counter.count(parse_file(path)), name, initial, warn, block_delete)
     elif resolved == "apt":
         items = read_apt(counter.count_lines(read_lines(path)), InputSettings(initial, joints), name, warn)
     elif resolved == "clsf":
         items = read_clsf(counter.count_lines(read_lines(path)), InputSettings(initial, joints), name, warn)
     else:
-        items = read_kukacnc(counter.count_lines(read_lines(path)), InputSettings(initial, joints), name, warn)
+        items = read_kukacnc(counter.count_lines(read_lines(path)),
+                             InputSettings(initial, joints, block_delete=block_delete), name, warn)
     if warn is not None and slow_feed is not None:
         items = slow_feed_warnings(items, name, *slow_feed, warn)
 

@@ -89,12 +89,12 @@ class ConvertSettings:
               max_duration_s: float | None = None, max_blocks: int | None = None,
               rail: str | None = None, free_spin: bool = False, s_curve: bool = False,
               path_jerk_mm_s3: float | None = None, ijk_tool_vector: bool = False,
-              spin_start_deg: float | None = None) -> "ConvertSettings":
+              spin_start_deg: float | None = None, block_delete: bool = False) -> "ConvertSettings":
         """The stages' settings from the machine's defaults and the CLI's flat options (units in
         the names; None: the machine's value; the density: the dialect's default, see
         :meth:`Density.for_dialect`). ``tool`` / ``base``: ``"X,Y,Z,A,B,C"`` (mm, deg) replacing
         the machine's tool and base frames; ``input_dialect``, ``start_from_home``: how the program
-        is read (:class:`redundpost.pipeline.InputOptions`), with ``ijk_tool_vector``. ``free_spin``:
+        is read (:class:`redundpost.pipeline.InputOptions`), with ``ijk_tool_vector`` and ``block_delete``. ``free_spin``:
         the orientation error form ``axis`` (the 5-D task of position and tool axis);
         ``spin_start_deg``: the start posture's spin about the tool axis (needs the spin free).
         ``s_curve`` / ``path_jerk_mm_s3``: the jerk-limited time law (:meth:`Machine.with_time_law`)."""
@@ -115,7 +115,7 @@ class ConvertSettings:
                    verdict,
                    d.name,
                    Outputs(report, csv, plot, html, status),
-                   InputOptions(input_dialect, start_from_home, ijk_tool_vector),
+                   InputOptions(input_dialect, start_from_home, ijk_tool_vector, block_delete),
                    Budget.from_options(max_duration_s, max_blocks))
 
     def with_outputs(self, **paths: Path | None) -> "ConvertSettings":

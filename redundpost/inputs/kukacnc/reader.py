@@ -181,7 +181,7 @@ class _Reader:
         self.file = file
         self.settings = settings
         self.warn = warn
-        self.interp = _Interpreter(file, settings.initial, warn)
+        self.interp = _Interpreter(file, settings.initial, warn, settings.block_delete)
         self.warned: set[str] = set()
         self.defined: dict[int, tuple[Transform, bool]] = {}  # id -> (transform, has an explicit id)
         self.last_defined: int | None = None

@@ -17,7 +17,11 @@ What is implemented (everything else is refused with ``FILE:LINE:COL``):
   G90 and G0/G1).
 - M, S, T words and comments become :class:`Event` objects in source order, before the block's
   segment. M2/M30 end the program: the blocks after them are not read.
-- ``/`` block delete: the block runs (block delete switch off, as controllers start).
+- ``/`` block delete: the controller's block delete switch. Off (the default, as controllers
+  start): the block runs, with one warning at the first such block that runs (a ``/`` block is
+  the CAM's optional one: the operator must know which way the switch was). On
+  (``--block-delete on``): every ``/`` block is skipped whole, as a controller with the switch on
+  skips it, with one warning at the first.
 
 Start of the program: the first block with axis words yields ``Segment(kind="start")`` at the pose
 it programs, no motion is invented from an unknown position. Axes it leaves unknown are taken from
@@ -87,6 +91,9 @@ _WARNINGS = {
     "G43": "tool length offset G43 is ignored: the machine's TCP frame is what is programmed",
     "G64": "G64 path blending is ignored: the path is followed exactly",
     "G53": "G53 machine coordinates: equal to program coordinates, work offsets are ignored",
+    "block_delete_off": "block delete '/': this block and every later '/' block run (the block delete switch "
+                        "off, the default); --block-delete on skips them, as a controller with the switch on does",
+    "block_delete_on": "block delete '/': this block and every later '/' block are skipped (--block-delete on)",
 }
 
 
@@ -127,13 +134,15 @@ def interpret(
     file: str = "<input>",
     initial: Pose | None = None,
     warn: Callable[[str], None] | None = None,
+    block_delete: bool = False,
 ) -> Iterator[Segment | Event]:
     """Interpret blocks lazily, yielding segments and events in program order.
 
     ``initial`` (m, rad) fills the axes the first positioning block leaves unknown. ``warn``
-    receives ``FILE:LINE:COL: message`` strings (once per kind). Raises GcodeError.
+    receives ``FILE:LINE:COL: message`` strings (once per kind). ``block_delete``: the block
+    delete switch (on: ``/`` blocks are skipped). Raises GcodeError.
     """
-    machine = _Interpreter(file, initial, warn)
+    machine = _Interpreter(file, initial, warn, block_delete)
     blocks = iter(blocks)
     for block in blocks:
         yield from machine.run(block)
@@ -168,10 +177,12 @@ def _warn_after_end(blocks: Iterator[Block], end_line: int, file: str,
 class _Interpreter:
     """One program run: the modal state and the per-block rules."""
 
-    def __init__(self, file: str, initial: Pose | None, warn: Callable[[str], None] | None):
+    def __init__(self, file: str, initial: Pose | None, warn: Callable[[str], None] | None,
+                 block_delete: bool = False):
         self.file = file
         self.initial = initial
         self.warn = warn
+        self.block_delete = block_delete  # the block delete switch: on skips the '/' blocks
         self.state = _State()
         self.ended = False
 
@@ -190,7 +201,12 @@ class _Interpreter:
 
         RS274/NGC order of execution: M0 M1 M2 M30 M60 (program stop and end) act after the
         block's motion; the other M words (spindle, tool change, coolant), S and T before it.
+        A ``/`` block with the block delete switch on is nothing.
         """
+        if block.block_delete:
+            self.warn_once("block_delete_on" if self.block_delete else "block_delete_off", block.line, 1)
+            if self.block_delete:
+                return []
         gwords, events, words = self.split(block)
         before = self.events(block, [w for w in events if not _is_stop(w)])
         after = self.events(block, [w for w in events if _is_stop(w)], comments=False)

@@ -52,8 +52,9 @@ Warn = Callable[[str], None]
 
 
 def read_file(path: str | Path, initial: Pose | None = None, warn: Warn | None = None, runs: bool = False,
-              fast: bool | None = None) -> Iterator[Segment | Event | Moves]:
-    """Segments and events of an RS274 file, lazily (memory flat in program length).
+              fast: bool | None = None, block_delete: bool = False) -> Iterator[Segment | Event | Moves]:
+    """Segments and events of an RS274 file, lazily (memory flat in program length); ``block_delete``:
+    the block delete switch (:func:`redundpost.inputs.rs274.interpreter.interpret`).
 
     ``fast``: None picks the compiled path for regular files of :data:`FAST_MIN_BYTES` or more
     (FIFOs and devices: the per-line path); True / False force it on / off (both give the same
@@ -66,8 +67,8 @@ def read_file(path: str | Path, initial: Pose | None = None, warn: Warn | None =
         except OSError:
             fast = False  # the per-line path reports why the file cannot be read
     if not fast:
-        return interpret(parse_file(path), name, initial, warn)
-    return _maybe_expand(_from_file(path, name, initial, warn), runs)
+        return interpret(parse_file(path), name, initial, warn, block_delete)
+    return _maybe_expand(_from_file(path, name, initial, warn, block_delete), runs)
 
 
 def read_bytes(data: bytes, file: str = "<input>", initial: Pose | None = None, warn: Warn | None = None,
@@ -81,10 +82,12 @@ def _maybe_expand(items: Iterator[Segment | Event | Moves], runs: bool) -> Itera
     return items if runs else expand(items)
 
 
-def _from_file(path: str | Path, name: str, initial: Pose | None, warn: Warn | None) -> Iterator[Segment | Event | Moves]:
+def _from_file(path: str | Path, name: str, initial: Pose | None, warn: Warn | None,
+               block_delete: bool = False) -> Iterator[Segment | Event | Moves]:
     handle = open_binary(path)
     try:
-        yield from _read(_Source(handle.read, file_size(handle)), name, initial, warn)  # type: ignore[attr-defined]
+        yield from _read(_Source(handle.read, file_size(handle)), name, initial, warn,  # type: ignore[attr-defined]
+                         block_delete)
     except OSError as err:
         from redundpost.errors import RedundpostError
 
@@ -172,10 +175,11 @@ def _import(st: np.ndarray, state: _State) -> None:
     state.feed = None if math.isnan(st[7]) else float(st[7])
 
 
-def _read(src: _Source, name: str, initial: Pose | None, warn: Warn | None) -> Iterator[Segment | Event | Moves]:
+def _read(src: _Source, name: str, initial: Pose | None, warn: Warn | None,
+          block_delete: bool = False) -> Iterator[Segment | Event | Moves]:
     from redundpost.inputs.rs274.scan import N_F, N_I, N_STATE, scan
 
-    interp = _Interpreter(name, initial, warn)
+    interp = _Interpreter(name, initial, warn, block_delete)
     rules = ProgramLines(name)
     st = np.zeros(N_STATE)
     out_f, out_i = np.zeros((ROWS, N_F)), np.zeros((ROWS, N_I), np.int64)

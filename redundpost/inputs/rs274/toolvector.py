@@ -84,10 +84,11 @@ def uses_tool_vector(path: str | Path) -> bool:
     return False
 
 
-def read_file(path: str | Path, initial: Pose | None, warn: Warn | None = None, ijk: bool = False
-              ) -> Iterator[Segment | Event]:
-    """Read a tool-vector RS274 program lazily (memory flat in program length)."""
-    return _Reader(str(path), initial, warn, ijk).run(read_lines(path))
+def read_file(path: str | Path, initial: Pose | None, warn: Warn | None = None, ijk: bool = False,
+              block_delete: bool = False) -> Iterator[Segment | Event]:
+    """Read a tool-vector RS274 program lazily (memory flat in program length); ``block_delete``:
+    the block delete switch."""
+    return _Reader(str(path), initial, warn, ijk, block_delete).run(read_lines(path))
 
 
 def read_text(text: str, initial: Pose | None = None, file: str = "<input>", warn: Warn | None = None,
@@ -100,17 +101,19 @@ def read_text(text: str, initial: Pose | None = None, file: str = "<input>", war
 
 
 def read_lines_of(lines: Iterable[str], initial: Pose | None = None, file: str = "<input>",
-                  warn: Warn | None = None, ijk: bool = False) -> Iterator[Segment | Event]:
+                  warn: Warn | None = None, ijk: bool = False, block_delete: bool = False
+                  ) -> Iterator[Segment | Event]:
     """Read a tool-vector RS274 program from its lines (line ends optional)."""
-    return _Reader(file, initial, warn, ijk).run(lines)
+    return _Reader(file, initial, warn, ijk, block_delete).run(lines)
 
 
 class _Reader:
     """The RS274 interpreter fed with blocks whose tool vector became A B C words."""
 
-    def __init__(self, file: str, initial: Pose | None, warn: Warn | None, ijk: bool) -> None:
+    def __init__(self, file: str, initial: Pose | None, warn: Warn | None, ijk: bool,
+                 block_delete: bool = False) -> None:
         self.file, self.warn, self.ijk = file, warn, ijk
-        self.interp = _Interpreter(file, initial, warn)
+        self.interp = _Interpreter(file, initial, warn, block_delete)
         self.initial = initial
         self.frame: np.ndarray | None = None  # the representative TCP frame at the current pose
 
