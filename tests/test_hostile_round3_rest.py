@@ -288,3 +288,32 @@ def test_block_delete_is_a_switch_and_says_which_way_it_is(tmp_path, switch, pat
     assert report["duration_s"] == pytest.approx(path_mm / 100.0 + 0.05, abs=0.01)
     res = _run(["check", str(src), *option])
     assert f"path {path_mm:.3f} mm" in res.stdout, res.output
+
+
+# --- APT number ranges ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("statement, column, says", [
+    ("GOTO/1E300,0,0", 6, "number '1E300' is out of range (|value| <= 1e+12)"),
+    ("GOTO/1500,1e999,0", 11, "number '1e999' is out of range (|value| <= 1e+12)"),
+    ("GOTO/1E10,0,0", 6, "GOTO: number '1E10' is out of range for a coordinate (|value| <= 1e+09)"),
+    ("FROM/1500,0,2E9", 13, "FROM: number '2E9' is out of range for a coordinate (|value| <= 1e+09)"),
+    ("FEDRAT/1E13", 8, "number '1E13' is out of range (|value| <= 1e+12)"),
+])
+def test_apt_numbers_have_rs274s_range_limits(tmp_path, statement, column, says):
+    """GOTO/1E300 leaked numpy RuntimeWarnings and planned "inf s". APT numbers now have RS274's
+    limits (coordinates 1e9 in the file's unit, any number 1e12, infinities refused), each a
+    located exit-2 error at the number's column, with no RuntimeWarning on the way (warnings are
+    errors in this run)."""
+    import subprocess
+    import sys
+
+    src = _program(tmp_path, f"PARTNO/T\nUNITS/MM\nFROM/1500,0,1000\nFEDRAT/1000\n{statement}\nFINI\n", "a.apt")
+    line = 3 if statement.startswith("FROM") else 5
+    if statement.startswith("FROM"):
+        src.write_text(f"PARTNO/T\nUNITS/MM\n{statement}\nFEDRAT/1000\nGOTO/1600,0,1000\nFINI\n")
+    for command in (["convert", str(src), "-o", str(tmp_path / "o.nc")], ["check", str(src)]):
+        res = subprocess.run([sys.executable, "-W", "error::RuntimeWarning", "-m", "redundpost.cli", *command],
+                             capture_output=True, text=True, timeout=120)
+        assert res.returncode == 2, res.stderr
+        assert res.stderr == f"redundpost: error: {src}:{line}:{column}: {says}\n", res.stderr
+    assert not (tmp_path / "o.nc").exists()

@@ -85,7 +85,7 @@ from redundpost.inputs import InputSettings
 from redundpost.inputs.apt.cycles import KINDS as CYCLE_KINDS
 from redundpost.inputs.apt.cycles import Cycle, hole_steps, read_cycle
 from redundpost.inputs.rs274.interpreter import ARC_ABS_TOL, ARC_REL_TOL
-from redundpost.inputs.rs274.parser import read_lines
+from redundpost.inputs.rs274.parser import MAX_COORDINATE, MAX_NUMBER, read_lines
 from redundpost.program import Event, Pose, Segment
 from redundpost.rotations import matrix_to_abc
 
@@ -155,6 +155,11 @@ def tool_frame(axis: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
     u, _, vt = np.linalg.svd(out)  # keep it orthonormal along long programs
     return u @ vt
 
+
+COORDINATES = MAX_COORDINATE
+"""Largest coordinate of a point, a tool axis component, a circle's centre or radius (GOTO, FROM,
+GODLTA, CIRCLE): RS274's limit for X Y Z I J K R; any other number is within RS274's MAX_NUMBER
+(checked as the statement is read, at its column)."""
 
 @dataclass
 class _Token:
@@ -262,7 +267,12 @@ class _Reader:
                         raise self.error("unterminated quoted text", *at)
                     args.append(_Token(stripped[1:-1], at[1], at[0], quoted=True))
                 else:
-                    args.append(_Token(stripped.upper().replace(" ", ""), at[1], at[0]))
+                    token = _Token(stripped.upper().replace(" ", ""), at[1], at[0])
+                    value = token.number()
+                    if value is not None and not abs(value) <= MAX_NUMBER:  # RS274's limit, inf and NaN too
+                        raise self.error(f"number {stripped[:20]!r}{'...' if len(stripped) > 20 else ''} is out "
+                                         f"of range (|value| <= {MAX_NUMBER:g})", *at)
+                    args.append(token)
                 pos = piece_start + len(piece) + 1
             del pos
         return _Statement(word, line, column, args, slash >= 0, raw)
@@ -292,7 +302,7 @@ class _Reader:
         elif w == "CYCLE":
             self.cycle_statement(st)
         elif w == "FROM":
-            values = self.numbers(st, (3, 6))
+            values = self.numbers(st, (3, 6), COORDINATES)
             yield self.move(st, values, kind="rapid" if self.pose is not None else None)
         elif w == "GODLTA":
             yield from self.godlta(st)
@@ -402,12 +412,17 @@ class _Reader:
         if st.args:
             raise self.error(f"{st.word} takes no arguments", st.args[0].line, st.args[0].column)
 
-    def numbers(self, st: _Statement, counts: tuple[int, ...] | None) -> list[float]:
+    def numbers(self, st: _Statement, counts: tuple[int, ...] | None, limit: float = MAX_NUMBER) -> list[float]:
+        """The arguments of ``st`` as numbers (``counts``: how many there may be), each within
+        ``limit`` (:data:`COORDINATES`: RS274's X Y Z I J K R limit, in the file's unit)."""
         values = []
         for tok in st.args:
             v = tok.number()
             if v is None or not math.isfinite(v):
                 raise self.error(f"{st.word}: expected a number, got {tok.text!r}", tok.line, tok.column)
+            if not abs(v) <= limit:
+                raise self.error(f"{st.word}: number {tok.text[:20]!r} is out of range for a coordinate "
+                                 f"(|value| <= {limit:g})", tok.line, tok.column)
             values.append(v)
         if counts is not None and len(values) not in counts:
             want = " or ".join(str(c) for c in counts)
@@ -489,7 +504,7 @@ class _Reader:
     # --- motion ---------------------------------------------------------------------------------
 
     def goto(self, st: _Statement) -> Iterator[Segment]:
-        values = self.numbers(st, None)
+        values = self.numbers(st, None, COORDINATES)
         group = 6 if len(values) == 6 or (self.multax and len(values) % 6 == 0) else 3
         if not values or len(values) % group:
             raise self.error(f"GOTO: expected x,y,z or x,y,z,i,j,k, got {len(values)} numbers", st.line, st.column)
@@ -534,7 +549,7 @@ class _Reader:
                                    feed=self.cycle.feed)
 
     def godlta(self, st: _Statement) -> Iterator[Segment]:
-        values = self.numbers(st, (1, 3))
+        values = self.numbers(st, (1, 3), COORDINATES)
         self.require_pose(st)
         assert self.point is not None
         d = self.axis * values[0] if len(values) == 1 else np.array(values)
@@ -576,7 +591,7 @@ class _Reader:
 
     def circle_statement(self, st: _Statement) -> None:
         if st.word == "CIRCLE":
-            values = self.numbers(st, (6, 7))
+            values = self.numbers(st, (6, 7), COORDINATES)
         else:
             values = []
             for tok in st.args:
