@@ -317,3 +317,48 @@ def test_apt_numbers_have_rs274s_range_limits(tmp_path, statement, column, says)
         assert res.returncode == 2, res.stderr
         assert res.stderr == f"redundpost: error: {src}:{line}:{column}: {says}\n", res.stderr
     assert not (tmp_path / "o.nc").exists()
+
+
+# --- machine files: a BOM, absurd limits ---------------------------------------------------------
+
+def test_a_machine_toml_with_a_utf8_bom_is_read(tmp_path):
+    """Windows editors write a UTF-8 byte order mark: the TOML was "malformed" at line 1, column 1.
+    It is not TOML and is dropped: the machine converts the line sample as the built-in does."""
+    spec = builtin_variant(tmp_path, {}, "bom.toml")
+    spec.write_bytes(b"\xef\xbb\xbf" + spec.read_bytes())
+    line = REPO / "samples" / "line.nc"
+    with_bom, plain = tmp_path / "bom.nc", tmp_path / "plain.nc"
+    res = _run(["convert", str(line), "-o", str(with_bom), "-q", "--machine", str(spec)])
+    assert res.exit_code == 0, res.output
+    assert _run(["convert", str(line), "-o", str(plain), "-q"]).exit_code == 0
+    strip = lambda text: [ln for ln in text.splitlines() if not ln.startswith("(machine")]  # noqa: E731
+    assert strip(with_bom.read_text()) == strip(plain.read_text())
+
+
+@pytest.mark.parametrize("machine, edit, says", [
+    ("kr500-rail", ("max_speed = 2500.0", "max_speed = 1e-300"),
+     "[axes 1] E1: max_speed must be between 0.001 and 1e+09 mm/s, got 1e-300 mm/s"),
+    ("kr500-rail", ("max_acceleration = 2000.0", "max_acceleration = 1e300"),
+     "[axes 1] E1: max_acceleration must be between 0.001 and 1e+09 mm/s^2, got 1e+300 mm/s^2"),
+    ("kr10-rail", ("tool = [0.0, 0.0, 150.0, 0.0, 0.0, 0.0]", "tool = [0.0, 0.0, 1e300, 0.0, 0.0, 0.0]"),
+     "[machine] tool: Z = 1e+300 mm is out of range (|Z| <= 1e+06 mm)"),
+    ("kr500-rail", ("clock_s = 0.004", "clock_s = 1e9"),
+     "[ipo] clock_s: must be between 0.0001 and 0.1 s (controllers run 0.5 to 12 ms), got 1e+09"),
+])
+def test_absurd_machine_limits_are_refused_at_their_toml_key(tmp_path, machine, edit, says):
+    """max_speed = 1e-300 planned the line in "nan s" and blamed the G-code line; a tool 1e300 mm
+    long gave "nan mm"; clock_s = 1e9 was reported as --ipo. Each is now one exit-2 error naming
+    the machine file and its TOML key, before any work (check too)."""
+    spec = builtin_variant(tmp_path, dict([edit]), "absurd.toml", machine=machine)
+    line = REPO / "samples" / "line.nc"
+    for command in (["convert", str(line), "-o", str(tmp_path / "o.nc")], ["check", str(line)]):
+        res = _run([*command, "--machine", str(spec)])
+        assert res.exit_code == 2 and res.output == f"redundpost: error: {spec}: {says}\n", res.output
+    assert not (tmp_path / "o.nc").exists()
+
+
+def test_an_absurd_tool_option_is_refused_naming_the_option(tmp_path):
+    res = _run(["convert", str(REPO / "samples" / "line.nc"), "-o", str(tmp_path / "o.nc"),
+                "--tool", "0,0,1e300,0,0,0"])
+    assert res.exit_code == 2 and res.output == "redundpost: error: --tool: Z = 1e+300 mm is out of range " \
+                                                "(|Z| <= 1e+06 mm)\n", res.output

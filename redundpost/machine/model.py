@@ -13,7 +13,7 @@ Any other table or key is refused (a typo would otherwise be silently ignored)::
     program_frame = "world"          # older form of base: a URDF link fixed to the world
     orientation = "kuka-abc"         # A B C: R = Rz(A) Ry(B) Rx(C) (the only convention so far)
     [ipo]
-    clock_s = 0.004                  # IPO clock t_IPO in s, > 0
+    clock_s = 0.004                  # IPO clock t_IPO in s, in [0.0001, 0.1] (controllers: 0.5 to 12 ms)
     [clik]
     gains = [1, 1, 1, 10, 2, 2]      # K_x K_y K_z K_phi K_theta K_psi in 1/s (paper Table 1, empiric), each > 0
                                      # (the stability bound K t_IPO < 2 is checked when the solver starts)
@@ -78,8 +78,8 @@ Any other table or key is refused (a typo would otherwise be silently ignored)::
     sign = 1                         # controller value = sign * joint value + offset
     offset = 0.0                     # output units: mm (prismatic) or deg (revolute)
     min, max                         # joint range in mm / deg, min < max (default: the URDF limits)
-    max_speed                        # > 0, mm/s or deg/s (default: the URDF velocity limit)
-    max_acceleration                 # > 0, mm/s^2 or deg/s^2 (default: 2 * max_speed per s, i.e. full
+    max_speed                        # in [0.001, 1e9], mm/s or deg/s (default: the URDF velocity limit)
+    max_acceleration                 # in [0.001, 1e9], mm/s^2 or deg/s^2 (default: 2 * max_speed per s, i.e. full
                                      # speed in 0.5 s: a guess; give the real value)
     weight = 1.0                     # > 0, weighted pseudoinverse: larger = this axis moves less
     home = 0.0                       # in [min, max]: seed posture of the start solve, mm / deg (joint value)
@@ -118,6 +118,15 @@ from redundpost.errors import MachineError, UsageError
 from redundpost.rotations import matrix_to_abc
 
 AxisKind = Literal["prismatic", "revolute"]
+IPO_RANGE_S = (1e-4, 0.1)
+"""IPO clocks accepted (s; ``[ipo] clock_s`` and ``--ipo``): real controllers run 0.5 to 12 ms."""
+AXIS_LIMIT_RANGE = (1e-3, 1e9)
+"""``max_speed`` (mm/s, deg/s) and ``max_acceleration`` (mm/s^2, deg/s^2) accepted: beyond either end
+no axis moves that way, and the time law's squares and quotients of such limits leave floating point
+(``1e-300`` made the plan ``nan s``)."""
+MAX_FRAME_MM, MAX_FRAME_DEG = 1e6, 1e6
+"""Largest ``tool`` / ``base`` components: X Y Z mm (1 km: no cell is larger), A B C deg."""
+_BOM = "\ufeff"
 GAIN_NAMES = ("K_x", "K_y", "K_z", "K_phi", "K_theta", "K_psi")
 ORIENTATION_ERRORS = ("rotvec", "rpy", "axis")
 
@@ -436,6 +445,9 @@ def parse_xyzabc(text: str, option: str) -> tuple[float, ...]:
         values = ()
     if len(values) != 6 or not all(math.isfinite(v) for v in values):
         raise UsageError(f"{option}: expected six finite numbers X,Y,Z,A,B,C (mm, deg), got {text!r}")
+    problem = _frame_out_of_range(values)
+    if problem:
+        raise UsageError(f"{option}: {problem}")
     return values
 
 
@@ -521,6 +533,8 @@ def _decode_utf8(data: bytes, what: str, file: str) -> str:
 def _read_toml(path: Path) -> dict[str, Any]:
     text = _decode_utf8(read_regular_file(path, MAX_TOML_BYTES, "machine TOML", str(path)), "the TOML file",
                         str(path))
+    if text.startswith(_BOM):  # a UTF-8 byte order mark, as Windows editors write it: not TOML, dropped
+        text = text[len(_BOM):]
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
@@ -632,6 +646,9 @@ def _build(path: Path, cfg: dict[str, Any], tool_override: tuple[float, ...] | N
     if min_block is not None and not min_block >= 0:
         raise MachineError(f"[output] min_block_s: must be >= 0 s, got {min_block!r}", str(path))
     ipo_s = ipo.positive("clock_s", 0.004)
+    if not IPO_RANGE_S[0] <= ipo_s <= IPO_RANGE_S[1]:
+        raise MachineError(f"[ipo] clock_s: must be between {IPO_RANGE_S[0]:g} and {IPO_RANGE_S[1]:g} s "
+                           f"(controllers run 0.5 to 12 ms), got {ipo_s:g}", str(path))
     gains = _gains(clik.get("gains", list, [1.0, 1.0, 1.0, 10.0, 2.0, 2.0]), path)
     form = clik.get("orientation_error", str, "rotvec")
     if form not in ORIENTATION_ERRORS:
@@ -713,7 +730,19 @@ def _pose_key(mach: "_Table", key: str, path: Path) -> tuple[float, ...] | None:
             or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)):
         raise MachineError(f"[machine] {key}: need six finite numbers [X, Y, Z, A, B, C] (mm, deg), "
                            f"got {value!r}", str(path))
+    problem = _frame_out_of_range(value)
+    if problem:
+        raise MachineError(f"[machine] {key}: {problem}", str(path))
     return tuple(float(v) for v in value)
+
+
+def _frame_out_of_range(values) -> str:
+    """What is out of range in six frame numbers X Y Z (mm) A B C (deg) ("" when nothing is)."""
+    for i, (letter, v) in enumerate(zip("XYZABC", values)):
+        limit, unit = (MAX_FRAME_MM, "mm") if i < 3 else (MAX_FRAME_DEG, "deg")
+        if not abs(v) <= limit:
+            return f"{letter} = {v:g} {unit} is out of range (|{letter}| <= {limit:g} {unit})"
+    return ""
 
 
 def _check_on_flange(model: pin.Model, flange: str, tcp_fid: int, path: Path) -> None:
@@ -832,14 +861,21 @@ def _axis(t: _Table, model: pin.Model, path: Path) -> Axis:
         raise MachineError(f"[{t.where}] {name}: joint range must be finite with min < max "
                            f"(got {lo:g} .. {hi:g} {unit})", str(path))
     lower, upper = lo / scale, hi / scale
+    low, high = AXIS_LIMIT_RANGE
     speed = t.get("max_speed", float, float(model.velocityLimit[qi]) * scale) / scale
     if not (speed > 0 and math.isfinite(speed)):
         raise MachineError(f"[{t.where}] {name}: max_speed must be a positive finite number, "
+                           f"got {speed * scale:g} {unit}/s", str(path))
+    if not low <= speed * scale <= high:
+        raise MachineError(f"[{t.where}] {name}: max_speed must be between {low:g} and {high:g} {unit}/s, "
                            f"got {speed * scale:g} {unit}/s", str(path))
     acc = t.get("max_acceleration", float, 2.0 * speed * scale) / scale
     if not (acc > 0 and math.isfinite(acc)):
         raise MachineError(f"[{t.where}] {name}: max_acceleration must be a positive finite number, "
                            f"got {acc * scale:g} {unit}/s^2", str(path))
+    if not low <= acc * scale <= high:
+        raise MachineError(f"[{t.where}] {name}: max_acceleration must be between {low:g} and {high:g} "
+                           f"{unit}/s^2, got {acc * scale:g} {unit}/s^2", str(path))
     sign = t.get("sign", float, 1.0)
     if sign not in (1.0, -1.0):
         raise MachineError(f"[{t.where}] sign: must be 1 or -1, got {sign:g}", str(path))

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from redundpost.errors import UsageError
-from redundpost.machine.model import GAIN_NAMES, ORIENTATION_ERRORS, Machine
+from redundpost.machine.model import GAIN_NAMES, IPO_RANGE_S, ORIENTATION_ERRORS, Machine
 from redundpost.solver.rail import RailStrategy
 
 PRESETS: dict[str, tuple[float, ...]] = {
@@ -30,8 +30,6 @@ PRESETS: dict[str, tuple[float, ...]] = {
 }
 """The paper's Table 1 gain sets (1/s)."""
 
-IPO_RANGE_S = (1e-4, 0.1)
-"""IPO clocks accepted (s): real controllers run 0.5 to 12 ms."""
 
 KT_BOUND = 2.0
 """Upper end of the discrete stability region of K_j t_IPO (dimensionless)."""
