@@ -225,22 +225,32 @@ def test_csv_has_one_row_per_sample(tmp_path: Path) -> None:
 
 
 def test_limit_violation_stops_or_is_reported(tmp_path: Path) -> None:
-    # Rail stroke cut to 1200 mm (the start puts the rail at the TCP x, 1000 mm): the 1500 mm line needs the rail beyond it.
+    # Rail stroke cut to 1200 mm (the start puts the rail at the TCP x, 1000 mm): the 1500 mm line
+    # needs more rail; the solver holds the rail at the end of its stroke and the arm reaches the
+    # rest, A1 swinging from 90 to 57 deg. With A1's range cut to 60 deg as well, A1 is the limit.
     m = load_machine()
     folder = tmp_path / "cell"
     folder.mkdir()
     toml = (Path(m.toml_path)).read_text().replace("max = 8500.0", "max = 1200.0")
     (folder / "cell.toml").write_text(toml.replace('urdf = "kr500-rail.urdf"', f'urdf = "{m.urdf_path}"'))
     out = tmp_path / "o.nc"
+    result = CliRunner().invoke(main, ["convert", str(LINE), "-o", str(out), "--machine", str(folder / "cell.toml"),
+                                       "--report", str(tmp_path / "r.json")])
+    assert result.exit_code == 0, result.output
+    assert json.loads((tmp_path / "r.json").read_text())["rail_mm"]["max"] == 1200.0
+    assert toml.count("min = -185.0") == 1  # A1
+    (folder / "cell.toml").write_text(toml.replace('urdf = "kr500-rail.urdf"', f'urdf = "{m.urdf_path}"')
+                                      .replace("min = -185.0", "min = 60.0"))
+    out.unlink()
     result = CliRunner().invoke(main, ["convert", str(LINE), "-o", str(out), "--machine", str(folder / "cell.toml")])
-    assert result.exit_code == 1 and "E1" in result.output and "limit" in result.output
+    assert result.exit_code == 1 and "A1" in result.output and "limit" in result.output
     assert not out.exists()
     result = CliRunner().invoke(main, ["convert", str(LINE), "-o", str(out), "--machine", str(folder / "cell.toml"),
                                        "--allow-limits", "--report", str(tmp_path / "r.json")])
     assert result.exit_code == 1 and out.exists()
     rep = json.loads((tmp_path / "r.json").read_text())
     v = rep["limits"]["violations"][0]
-    assert v["axis"] == "E1" and v["limit"] == 1200.0 and v["value"] > 1200.0 and v["line"] == 4  # N30 G1 X1500 is line 4
+    assert v["axis"] == "A1" and v["limit"] == 60.0 and v["value"] < 60.0 and v["line"] == 4  # N30 G1 X1500 is line 4
 
 
 def test_exact_mode_is_exact(tmp_path: Path) -> None:
