@@ -27,6 +27,7 @@ from redundpost.solver.settings import ClikSettings
 from redundpost.errors import UsageError
 from redundpost.inputs import InputSettings
 from redundpost.inputs import read_program as read_dialect
+from redundpost.path.slowfeed import slow_feed_warnings
 from redundpost.program import Event, Moves, Segment
 from redundpost.machine.joints import MachineJoints
 from redundpost.machine.model import Machine
@@ -45,6 +46,7 @@ class InputOptions:
     dialect: str = "auto"
     start_from_home: bool = False
     ijk_tool_vector: bool = False  # --ijk-tool-vector: I J K of RS274 G0/G1 blocks are the tool vector
+    block_delete: bool = False  # --block-delete on: '/' blocks are skipped (the controller's switch on)
 
 
 def input_settings(machine: Machine | None, opts: InputOptions) -> InputSettings:
@@ -52,10 +54,11 @@ def input_settings(machine: Machine | None, opts: InputOptions) -> InputSettings
     if machine is None:
         if opts.start_from_home:
             raise UsageError("--start-from-home needs a machine")
-        return InputSettings(ijk_tool_vector=opts.ijk_tool_vector)
+        return InputSettings(ijk_tool_vector=opts.ijk_tool_vector, block_delete=opts.block_delete)
     joints = MachineJoints(machine)
     initial = joints.pose(joints.home()) if opts.start_from_home else None
-    return InputSettings(initial=initial, joints=joints, ijk_tool_vector=opts.ijk_tool_vector)
+    return InputSettings(initial=initial, joints=joints, ijk_tool_vector=opts.ijk_tool_vector,
+                         block_delete=opts.block_delete)
 
 
 def read_program(path: str | Path, warn: Callable[[str], None] | None = None, machine: Machine | None = None,
@@ -65,7 +68,10 @@ def read_program(path: str | Path, warn: Callable[[str], None] | None = None, ma
     ``runs=True``: straight moves may come as :class:`~redundpost.program.Moves` runs (for
     :func:`sample`, which reads their columns)."""
     opts = opts or InputOptions()
-    return read_dialect(path, opts.dialect, input_settings(machine, opts), warn, runs)
+    items = read_dialect(path, opts.dialect, input_settings(machine, opts), warn, runs)
+    if warn is not None and machine is not None:  # the machine's [limits]: slow-feed typos
+        items = slow_feed_warnings(items, str(path), machine.block_warn_s, machine.feed_warn, warn)
+    return items
 
 
 def sample(items: Iterable[Segment | Event | Moves], machine: Machine, ipo_s: float | None = None,

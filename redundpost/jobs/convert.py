@@ -89,12 +89,12 @@ class ConvertSettings:
               max_duration_s: float | None = None, max_blocks: int | None = None,
               rail: str | None = None, free_spin: bool = False, s_curve: bool = False,
               path_jerk_mm_s3: float | None = None, ijk_tool_vector: bool = False,
-              spin_start_deg: float | None = None) -> "ConvertSettings":
+              spin_start_deg: float | None = None, block_delete: bool = False) -> "ConvertSettings":
         """The stages' settings from the machine's defaults and the CLI's flat options (units in
         the names; None: the machine's value; the density: the dialect's default, see
         :meth:`Density.for_dialect`). ``tool`` / ``base``: ``"X,Y,Z,A,B,C"`` (mm, deg) replacing
         the machine's tool and base frames; ``input_dialect``, ``start_from_home``: how the program
-        is read (:class:`redundpost.pipeline.InputOptions`), with ``ijk_tool_vector``. ``free_spin``:
+        is read (:class:`redundpost.pipeline.InputOptions`), with ``ijk_tool_vector`` and ``block_delete``. ``free_spin``:
         the orientation error form ``axis`` (the 5-D task of position and tool axis);
         ``spin_start_deg``: the start posture's spin about the tool axis (needs the spin free).
         ``s_curve`` / ``path_jerk_mm_s3``: the jerk-limited time law (:meth:`Machine.with_time_law`)."""
@@ -115,7 +115,7 @@ class ConvertSettings:
                    verdict,
                    d.name,
                    Outputs(report, csv, plot, html, status),
-                   InputOptions(input_dialect, start_from_home, ijk_tool_vector),
+                   InputOptions(input_dialect, start_from_home, ijk_tool_vector, block_delete),
                    Budget.from_options(max_duration_s, max_blocks))
 
     def with_outputs(self, **paths: Path | None) -> "ConvertSettings":
@@ -397,19 +397,27 @@ def _run(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
     measuring runs); when no sample is above a limit the outputs stand as they are (the same bytes
     the plan-then-convert order gave: the same solve, caps none, stop_on_speed irrelevant). Else
     they are dropped, the plan continues from that measurement as its first run, and the program
-    is converted again with the caps (its warnings were printed by the first run already)."""
+    is converted again with the caps (its warnings were given by the first run already). Every
+    warning goes to ``warn`` once and into the report's ``warnings`` list, in order."""
     if tool_vector(src, cs.inputs.dialect, cs.inputs.ijk_tool_vector) and cs.solver.orientation_error != "axis":
         cs = replace(cs, solver=replace(cs.solver, orientation_error="axis"))  # tool vectors: the spin is free
     cs.solver.check_spin_start()
     util = feedlimit.AxisUtilisation(cs.machine)
-    result, buffer, speed_hit = _attempt(src, target, cs, outputs, progress, warn, None, util)
+    warnings: list[str] = []
+
+    def noted(text: str) -> None:
+        warnings.append(text)
+        if warn is not None:
+            warn(text)
+
+    result, buffer, speed_hit = _attempt(src, target, cs, outputs, progress, noted, None, util, warnings)
     if util.over() or speed_hit:
         outputs.drop()
         if buffer is not None:
             buffer.close()
         feed = feedlimit.plan(src, cs.machine, cs.solver, cs.inputs, budget=replace(cs.budget, file=str(src)),
                               first_run=util)
-        result, buffer, _ = _attempt(src, target, cs, outputs, progress, None, feed, None)
+        result, buffer, _ = _attempt(src, target, cs, outputs, progress, None, feed, None, warnings)
     if buffer is not None:  # stdout gets the program only once the whole run succeeded
         buffer.seek(0)
         shutil.copyfileobj(buffer, stdout)
@@ -420,13 +428,14 @@ def _run(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
 
 def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
              progress: Callable[[int], None] | None, warn: Callable[[str], None] | None,
-             feed: feedlimit.FeedPlan | None, util: feedlimit.AxisUtilisation | None
-             ) -> tuple[ConvertResult, TextIO | None, bool]:
+             feed: feedlimit.FeedPlan | None, util: feedlimit.AxisUtilisation | None,
+             warnings: list[str]) -> tuple[ConvertResult, TextIO | None, bool]:
     """One conversion into ``outputs`` (the program into a temporary buffer for stdout, returned).
 
     ``feed`` None: as programmed, measuring into ``util``, speed limits not stopping the run; then
     the third value says whether a speed limit was reached (one that would stop the run without
-    ``--allow-limits``). Else with the plan's caps, as the conversion always ran."""
+    ``--allow-limits``). Else with the plan's caps, as the conversion always ran. ``warnings``: the
+    run's warnings so far (``warn`` adds to it), the report's ``warnings``."""
     m, s, o = cs.machine, cs.solver, cs.outputs
     budget = replace(cs.budget, file=str(src))
     solving = s if feed is not None else replace(s, stop_on_speed=False)
@@ -494,6 +503,8 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
         report["rail"]["corridor_travel_mm"] = solving.rail_plan.bound_travel_m * 1000.0
     ok, problems = cs.verdict.judge(report, check.end_deviation())
     report["verdict"] = cs.verdict.as_dict(ok, problems)
+    # named by the source's file name, as "source" is: no absolute path in the report
+    report["warnings"] = [src.name + w[len(str(src)):] if w.startswith(str(src) + ":") else w for w in warnings]
     summary = None
     if table is not None:  # against the programmed plan: the source sampled without the feed caps
         table.plan(line_durations(sample(read_program(src, None, m, cs.inputs), m, s.ipo_s,
