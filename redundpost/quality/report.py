@@ -119,13 +119,17 @@ class ReportBuilder:
         t = sol.samples.t
         return np.diff(np.concatenate([[t[0] if self._e_prev is None else self._t_prev], t]))
 
+    def _previous(self, e: np.ndarray) -> np.ndarray:
+        """Each sample's previous CLIK error (the run's first sample: its own)."""
+        return np.vstack([e[:1] if self._e_prev is None else self._e_prev[None], e[:-1]])
+
     def vdot(self, sol: SolutionChunk) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """V, V'_model and V'_measured per sample of a chunk (e in m and rad, K in 1/s)."""
         K = self.settings.gains
         e = sol.e
         V = 0.5 * np.einsum("ij,j,ij->i", e, K, e)
         model = -np.einsum("ij,j,ij->i", e, K * K, e)
-        prev = np.vstack([e[:1] if self._e_prev is None else self._e_prev[None], e[:-1]])
+        prev = self._previous(e)
         dt = self._dt(sol)
         safe = np.where(dt > 0, dt, 1.0)
         meas = np.where(dt > 0, np.einsum("ij,j,ij->i", e, K, e - prev) / safe, 0.0)
@@ -145,8 +149,7 @@ class ReportBuilder:
         valid = self._dt(sol) > 0
         # V decreases where V'_meas < 0 and the error changed beyond the FK's rounding (1e-12 m or
         # rad): a standing error's V'_meas is rounding noise, whose sign differs between machines
-        prev = np.vstack([e[:1] if self._e_prev is None else self._e_prev[None], e[:-1]])
-        changed = np.max(np.abs(e - prev), axis=1) > ERROR_CHANGE_NOISE
+        changed = np.max(np.abs(e - self._previous(e)), axis=1) > ERROR_CHANGE_NOISE
         self.vdot_model_max = max(self.vdot_model_max, float(model.max()))
         if valid.any():
             self.vdot_meas_max = max(self.vdot_meas_max, float(meas[valid].max()))

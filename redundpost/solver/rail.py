@@ -101,7 +101,7 @@ class RailPlanner:
             raise UsageError(f"--rail {strategy.describe()}: machine {machine.name} has no prismatic (rail) axis")
         self.axis = axis
         self.j = axis.q_index
-        self.origin, self.direction = _rail_line(machine, axis.q_index)
+        self.origin, self.direction = rail_line(machine, axis.q_index)
         pTw = machine.world_T_program
         self.R_wp, self.t_wp = pTw.rotation, pTw.translation
         self.mm = None if strategy.mm is None else strategy.mm / 1000.0
@@ -173,7 +173,7 @@ def _deadband(state: np.ndarray, centre: np.ndarray, t: np.ndarray, half: float,
     _deadband_c(state, centre, t, len(centre), half, lo, hi, acc, vmax, out)
 
 
-def _rail_line(machine, j: int) -> tuple[np.ndarray, np.ndarray]:
+def rail_line(machine, j: int) -> tuple[np.ndarray, np.ndarray]:
     """World origin (rail value 0) and unit direction of the carriage of prismatic joint q index j,
     from the placement of the joint's frame at two rail values (home posture elsewhere)."""
     model, data = machine.model, machine.model.createData()

@@ -61,6 +61,7 @@ from redundpost.errors import SolverError, UsageError
 from redundpost.machine.model import Machine
 from redundpost.path.sampler import SampleChunk
 from redundpost.solver.chain import compiled_fk
+from redundpost.solver.rail import rail_line
 
 JOINT_MARGIN = 0.03
 """Share of each arm joint's range kept free at both ends of the reach map and of A5's range."""
@@ -129,7 +130,7 @@ class ReachMap:
         q0[rail.q_index] = 0.0
         pin.forwardKinematics(model, data, q0)
         o1_0 = data.oMi[jid[arm[0].q_index]].translation.copy()
-        self.d = _rail_direction(model, data, q0, jid[rail.q_index])
+        self.d = rail_line(m, rail.q_index)[1]
         if abs(float(self.d @ u1)) > 1e-6:
             raise UsageError(f"--rail plan: machine {m.name}'s A1 axis is not square to the rail")
         self.o, self.u1 = o1_0, u1 / np.linalg.norm(u1)
@@ -250,17 +251,6 @@ def _line_distance(o: np.ndarray, u: np.ndarray, x: np.ndarray) -> float:
     u = u / np.linalg.norm(u)
     d = x - o
     return float(np.linalg.norm(d - (d @ u) * u))
-
-
-def _rail_direction(model, data, q: np.ndarray, jid: int) -> np.ndarray:
-    pts = []
-    for value in (0.0, 1.0):
-        qq = q.copy()
-        qq[model.joints[jid].idx_q] = value
-        pin.forwardKinematics(model, data, qq)
-        pts.append(data.oMi[jid].translation.copy())
-    d = pts[1] - pts[0]
-    return d / np.linalg.norm(d)
 
 
 def plan_rail(chunks: Iterable[SampleChunk], m: Machine, share: float, ipo_s: float,
