@@ -7,7 +7,7 @@ three times, timing in the same process (CPU time, best of 3: the shared machine
 
 - ``emitted check``: all calls of convert's ``_EmittedCheck.add`` (poses in path order, FK of
   every written block and midpoint, the tracker's path distance), per IPO sample of the program;
-- ``FK``: the compiled batch FK (:mod:`redundpost.solver.chain`) of those same poses, and
+- ``FK``: the compiled batch FK (:mod:`redundpost.machine.chain`) of those same poses, and
   Pinocchio's (``Machine.fk_batch``: ``forwardKinematics`` + ``updateFramePlacement`` per pose)
   on them, with the ratio;
 - ``path distance``: the tracker's compiled kernel on those poses against its numpy reference
@@ -41,7 +41,7 @@ from redundpost.jobs import convert as conv
 from redundpost.machine.model import load_machine
 from redundpost.path import tracker as tracker_module
 from redundpost.quality.verify import verify
-from redundpost.solver.chain import compiled_fk
+from redundpost.machine.chain import compiled_fk
 
 ROOT = Path(__file__).resolve().parents[1]
 

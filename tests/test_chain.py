@@ -2,7 +2,7 @@
 per-sample reference loop (Pinocchio's FK and Jacobian, then one compiled step per sample).
 
 Pinocchio is the independent method here: the chain is packed from the model, but its FK and
-Jacobian are computed by different code (redundpost.solver.chain) and must agree with
+Jacobian are computed by different code (redundpost.machine.chain) and must agree with
 ``pin.computeFrameJacobian`` / ``data.oMf`` to 1e-12 on random configurations, including
 Pinocchio's own sample manipulator (a chain not from our URDFs). The compiled loop must give the
 reference loop's joint values to 1e-12 for every orientation form and option, on the bundled
@@ -22,7 +22,7 @@ import pytest
 from redundpost.errors import SolverError
 from redundpost.machine.model import builtin_machines, load_machine
 from redundpost.pipeline import sample_file
-from redundpost.solver.chain import build_chain, compiled_fk, fk_jacobian
+from redundpost.machine.chain import build_chain, compiled_fk, fk_jacobian
 from redundpost.solver.clik import ClikSolver
 from redundpost.solver.settings import ClikSettings
 

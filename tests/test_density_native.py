@@ -68,7 +68,7 @@ def test_chord_test_at_the_orientation_tolerance(tol: float) -> None:
     from dataclasses import replace
 
     from redundpost.rotations import skew
-    from redundpost.solver.chain import compiled_fk
+    from redundpost.machine.chain import compiled_fk
 
     m, sols = _solutions("wing-edge.nc")
     sol = sols[0]

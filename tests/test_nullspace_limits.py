@@ -26,7 +26,7 @@ from redundpost.errors import MachineError, UsageError
 from redundpost.machine import load_machine
 from redundpost.solver import kernels as kern
 from redundpost.solver import objectives
-from redundpost.solver.chain import compiled_fk, fk_jacobian
+from redundpost.machine.chain import compiled_fk, fk_jacobian
 from redundpost.solver.objectives import Posture
 from redundpost.solver.settings import ClikSettings
 

@@ -24,7 +24,7 @@ import pytest
 from redundpost import native
 from redundpost.machine.model import load_machine
 from redundpost.solver import kernels as kern
-from redundpost.solver.chain import build_chain, compiled_fk, fk_jacobian
+from redundpost.machine.chain import build_chain, compiled_fk, fk_jacobian
 from redundpost.solver.rail import _deadband
 
 

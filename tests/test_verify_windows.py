@@ -13,8 +13,8 @@ import pytest
 from redundpost.machine.model import load_machine
 from redundpost.path import tracker
 from redundpost.quality.motion import plan_bounds
-from redundpost.quality.verify import poses_in_path_order
-from redundpost.solver.chain import compiled_fk
+from redundpost.machine.chain import poses_in_path_order
+from redundpost.machine.chain import compiled_fk
 
 
 def test_line_windows_equal_searchsorted() -> None:

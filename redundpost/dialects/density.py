@@ -47,7 +47,7 @@ from redundpost.errors import UsageError
 from redundpost.solver.clik import SolutionChunk
 from redundpost.machine.model import Machine
 from redundpost.rotations import log3, rotation_angle, skew
-from redundpost.solver.chain import compiled_fk
+from redundpost.machine.chain import compiled_fk
 
 
 @dataclass(frozen=True)

@@ -58,7 +58,7 @@ import numpy as np
 from redundpost.dialects.base import (DECIMALS, BlockWriter, Dialect, Feed, JointBlock, JointRun, MotionLines,
                                      PassThrough, ProgramInfo, axis_fields, header_comments, round_written)
 from redundpost.dialects.rs274_named import event_lines, read_header_fields
-from redundpost.dialects import fastread
+import redundpost.dialects.fastread as fastread
 from redundpost.errors import GcodeError, MachineError, RedundpostError
 from redundpost.files import PendingFile, resolve
 from redundpost.inputs.rs274.parser import read_lines

@@ -48,7 +48,7 @@ from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedTok
 from redundpost.cachedir import lark_cache_file
 from redundpost.dialects.base import (DECIMALS, BlockWriter, Dialect, Feed, Int, JointBlock, JointRun,
                                      MotionLines, PassThrough, ProgramInfo, axis_fields, header_comments, round_written)
-from redundpost.dialects import fastread
+import redundpost.dialects.fastread as fastread
 from redundpost.errors import GcodeError
 from redundpost.inputs.rs274.parser import read_lines
 from redundpost.machine.model import Machine

@@ -38,12 +38,12 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
 from pathlib import Path
 
 from redundpost.errors import UsageError
+from redundpost.inputs.settings import InputSettings
 from redundpost.inputs.source import bounded_lines
-from redundpost.program import Event, JointSpace, Moves, Pose, Segment, expand
+from redundpost.program import Event, Moves, Segment, expand
 
 DETECT_LINES = 1000
 """Lines looked at by :func:`detect`."""
@@ -56,26 +56,6 @@ _CLSF = re.compile(rb"^[ \t]*TOOL[ \t]+PATH[ \t]*/", re.IGNORECASE)
 _APT = re.compile(rb"^[ \t]*(?:\$\$|(?:" + b"|".join(_APT_WORDS) + rb")[ \t]*/)", re.IGNORECASE)
 
 Warn = Callable[[str], None]
-
-
-@dataclass(frozen=True)
-class InputSettings:
-    """What readers take from outside the program file.
-
-    - ``initial``: pose (m, rad) whose components fill the words the first positioning block
-      leaves out (the machine's home TCP pose with ``--start-from-home``); None: such a block is
-      an error naming the missing words.
-    - ``joints``: the machine's joint space, needed for joint moves (``#MCS``); None: a joint
-      move is an error.
-    - ``ijk_tool_vector``: RS274 only: I J K in G0/G1 blocks are the tool vector, not arc centres.
-    - ``block_delete``: the block delete switch (RS274, KUKA.CNC): on, ``/`` blocks are skipped;
-      off (the default), they run (:mod:`redundpost.inputs.rs274.interpreter`).
-    """
-
-    initial: Pose | None = None
-    joints: JointSpace | None = None
-    ijk_tool_vector: bool = False  # RS274: I J K of G0/G1 blocks are the tool vector (--ijk-tool-vector)
-    block_delete: bool = False  # --block-delete on: '/' blocks are skipped
 
 
 Reader = Callable[[str | Path, InputSettings, Warn | None], Iterator[Segment | Event | Moves]]

@@ -38,7 +38,8 @@ from redundpost import dialects
 from redundpost.errors import RedundpostError, UsageError
 from redundpost.files import remove_stale_temps, resolve
 from redundpost.jobs.convert import ConvertSettings, convert
-from redundpost.jobs.executor import CONNECT_TIMEOUT_S, TaskLost, open_executor
+from redundpost.jobs.executor import CONNECT_TIMEOUT_S, open_executor
+from redundpost.jobs.executor_base import TaskLost
 
 GCODE_PATTERNS = ("*.nc", "*.ngc", "*.mpf", "*.gcode")
 CL_PATTERNS = ("*.apt", "*.cls", "*.clsf", "*.cl")

@@ -20,7 +20,6 @@ from redundpost.inputs.rs274.interpreter import interpret
 from redundpost.path.slowfeed import slow_feed_warnings
 from redundpost.path.geometry import arc_extremes, segment_length
 from redundpost.inputs.rs274.parser import Block, parse_file, read_lines
-from redundpost.errors import UsageError
 from redundpost.path.budget import Budget
 from redundpost.path.sampler import JointTiming, Plan, plan_program
 from redundpost.path.timelaw import TimeLaw

@@ -46,10 +46,10 @@ from redundpost.quality.status import PoseSteps, StatusSummary, StatusTable, lin
 from redundpost.quality.status import write_csv as write_status
 from redundpost.quality.report import CsvWriter, ReportBuilder, write_json, write_plots
 from redundpost.quality.verdict import Verdict
-from redundpost.quality.verify import poses_in_path_order
+from redundpost.machine.chain import poses_in_path_order
 from redundpost.rotations import abc_to_matrix, orientation_angle
 from redundpost.solver.clik import SolutionChunk
-from redundpost.solver.chain import compiled_fk
+from redundpost.machine.chain import compiled_fk
 from redundpost.solver.settings import ClikSettings
 
 

@@ -39,7 +39,7 @@ from typing import Any
 
 from redundpost import __version__
 from redundpost.errors import ClusterError, UsageError
-from redundpost.jobs.executor import Executor, TaskLost
+from redundpost.jobs.executor_base import Executor, TaskLost
 
 try:
     import dask

@@ -79,7 +79,8 @@ from redundpost.solver.clik import ClikSolver
 from redundpost.solver.settings import PRESETS, ClikSettings, check_kt_max, within_stability_bound
 from redundpost.errors import ClusterError, GcodeError, MachineError, RedundpostError, SolverError, UsageError
 from redundpost.files import resolve, temp_beside
-from redundpost.jobs.executor import Executor, TaskLost, open_executor
+from redundpost.jobs.executor import open_executor
+from redundpost.jobs.executor_base import Executor, TaskLost
 from redundpost.machine.model import GAIN_NAMES, Machine, load_machine
 from redundpost.inputs import tool_vector
 from redundpost.pipeline import InputOptions, sample_file_all

@@ -1,5 +1,5 @@
 /* The serial chain's FK and Jacobian called from Python, and the batch FK of the emitted check and
- * verify (redundpost/solver/chain.py; the maths in chain.h, the batch FK's lanes in chain_lanes.h). */
+ * verify (redundpost/machine/chain.py; the maths in chain.h, the batch FK's lanes in chain_lanes.h). */
 #pragma GCC optimize("O3") /* as clik.c: unrolled, the same operations (no fast-math) */
 #include "chain_lanes_all.h"
 

@@ -1,4 +1,4 @@
-/* The machine's serial chain: forward kinematics and world-aligned Jacobian (redundpost/solver/chain.py).
+/* The machine's serial chain: forward kinematics and world-aligned Jacobian (redundpost/machine/chain.py).
  *
  * Always inlined so that the CLIK loop (clik.c) and the batch FK (chain.c) both get it inlined. The
  * packed chain K and the maths are described in chain.py's module docstring; the products are written

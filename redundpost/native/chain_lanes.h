@@ -1,5 +1,5 @@
 /* The chain's TCP pose at several configurations at once, one per lane of a vector of doubles
- * (redundpost/solver/chain.py; the maths and the order of the products are chain.h's).
+ * (redundpost/machine/chain.py; the maths and the order of the products are chain.h's).
  *
  * Each operation on a vector is the IEEE operation on each lane, and nothing is contracted to fused
  * multiply-adds (-ffp-contract=off, setup.py), so every lane's pose is bit for bit the one-pose FK's

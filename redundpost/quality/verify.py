@@ -99,7 +99,7 @@ from redundpost.program import Event, Moves, Segment
 from redundpost import dialects, native
 from redundpost.dialects.base import DECIMALS, Dialect, JointRun, PassThrough, parse_frame, parse_ipo, parse_time_law
 from redundpost.errors import UsageError
-from redundpost.solver.chain import compiled_fk
+from redundpost.machine.chain import compiled_fk
 from redundpost.machine.model import Machine
 from redundpost.path.tracker import PathTracker
 from redundpost.quality.motion import AxisLimitCheck, AxisRangeCheck, Finding, PlanTiming, ProgressCheck
@@ -826,25 +826,3 @@ def _chunks(items: Iterator[JointRun | PassThrough], events: _Events) -> Iterato
                 held, count = [], 0
     if held:
         yield JointRun.join(held)
-
-
-def poses_in_path_order(values: np.ndarray, lines: np.ndarray,
-                        prev: tuple[np.ndarray, int] | None) -> tuple[np.ndarray, np.ndarray]:
-    """Blocks and the joint-linear midpoints between them, in path order, with their lines.
-
-    ``values`` (k, axes) output values (mm, deg) of consecutive blocks, ``lines`` (k,) their lines;
-    ``prev`` the block before them (values, line) or None at the program's first block. Returns
-    mid(prev, b0), b0, mid(b0, b1), b1, ... (without prev: b0, mid(b0, b1), b1, ...); a midpoint
-    carries the line of the block that ends its move.
-    """
-    lines = np.asarray(lines, dtype=np.int64)
-    if prev is not None:
-        values = np.concatenate([prev[0][None], values])
-        lines = np.concatenate([[prev[1]], lines])
-    out = np.empty((2 * len(values) - 1, values.shape[1]))
-    out_lines = np.empty(len(out), dtype=np.int64)
-    out[0::2], out[1::2] = values, 0.5 * (values[:-1] + values[1:])
-    out_lines[0::2], out_lines[1::2] = lines, lines[1:]
-    if prev is not None:  # prev itself was measured with the blocks before
-        out, out_lines = out[1:], out_lines[1:]
-    return out, out_lines

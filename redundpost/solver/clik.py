@@ -43,7 +43,7 @@ CLIK step until |e_pos| <= tol_m and |e_rot| <= tol_m / (1 m) rad. Damped least 
 the manipulability sqrt(det(J W^-1 J^T)) falls below a threshold.
 
 Each run of CLIK samples in a chunk is one compiled call (:func:`redundpost.solver.kernels.clik_loop`)
-that computes the chain's FK and Jacobian itself (:mod:`redundpost.solver.chain`, built from the
+that computes the chain's FK and Jacobian itself (:mod:`redundpost.machine.chain`, built from the
 Pinocchio model at load time and bit for bit equal to Pinocchio's on the built-in machines). Every
 option runs in it: the three orientation forms, W, damping, exact mode, every null-space objective
 (the singularity term's manipulability gradient is computed from the Jacobian inside the step),
@@ -68,7 +68,7 @@ from redundpost.errors import SolverError, UsageError
 from redundpost.machine.model import Machine
 from redundpost.path.sampler import SampleChunk
 from redundpost.rotations import skew
-from redundpost.solver.chain import build_chain, compiled_fk
+from redundpost.machine.chain import build_chain, compiled_fk
 from redundpost.solver.rail import RailPlanner
 from redundpost.solver.settings import ClikSettings
 
@@ -137,7 +137,7 @@ class ClikSolver:
                  reference: bool = False) -> None:
         """``reference``: run the per-sample reference loop (Pinocchio's FK and Jacobian, one
         compiled step per sample) instead of the compiled whole-chunk loop; the tests' oracle.
-        Models that are not a plain serial chain (:func:`redundpost.solver.chain.build_chain`
+        Models that are not a plain serial chain (:func:`redundpost.machine.chain.build_chain`
         returns None) always run it."""
         if machine.model.nq < 6:
             raise UsageError(f"machine {machine.name} has {machine.model.nq} axes; 6 or more are needed")

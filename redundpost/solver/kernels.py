@@ -5,7 +5,7 @@ What the CLIK step does per IPO sample is 6x7 and 3x3 arithmetic, where numpy's 
 install time, :mod:`redundpost.native`); the functions here are thin ctypes wrappers with the old
 numba kernels' names and arguments, computing the same bits. :func:`clik_iteration` does
 one visit of a sample given the Jacobian and the TCP pose; :func:`clik_loop` runs a whole chunk in
-one compiled call, the chain's FK and Jacobian (:mod:`redundpost.solver.chain`, built from the
+one compiled call, the chain's FK and Jacobian (:mod:`redundpost.machine.chain`, built from the
 Pinocchio model) computed inside it. The per-sample reference loop of :mod:`redundpost.solver.clik`
 calls :func:`clik_iteration` with Pinocchio's J and pose instead (the tests' oracle, and the path
 for models that are not a plain serial chain).
@@ -268,7 +268,7 @@ def clik_iteration(k: int, J: np.ndarray, H: np.ndarray, q: np.ndarray, S: np.nd
 def clik_loop(K: np.ndarray, q: np.ndarray, S: np.ndarray, C: np.ndarray, O: np.ndarray,
               st: np.ndarray, P: np.ndarray, G: np.ndarray) -> int:
     """The whole loop over a run of samples in one compiled call: at each visit the chain's FK and
-    Jacobian (:func:`redundpost.solver.chain.fk_jacobian`, packed chain ``K``) then
+    Jacobian (:func:`redundpost.machine.chain.fk_jacobian`, packed chain ``K``) then
     :func:`clik_iteration`, exactly the visits the per-sample reference loop makes with Pinocchio's
     J and pose (corrector re-visits included). Returns -1 when every sample was taken, else the
     index i >= 0 of the sample whose error exceeded the divergence bound (q then is the state the

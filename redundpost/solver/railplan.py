@@ -60,7 +60,7 @@ import pinocchio as pin
 from redundpost.errors import SolverError, UsageError
 from redundpost.machine.model import Machine
 from redundpost.path.sampler import SampleChunk
-from redundpost.solver.chain import compiled_fk
+from redundpost.machine.chain import compiled_fk
 from redundpost.solver.rail import rail_line
 
 JOINT_MARGIN = 0.03

@@ -81,7 +81,7 @@ from pathlib import Path
 import numpy as np
 
 from redundpost.errors import GcodeError
-from redundpost.inputs import InputSettings
+from redundpost.inputs.settings import InputSettings
 from redundpost.inputs.apt.cycles import KINDS as CYCLE_KINDS
 from redundpost.inputs.apt.cycles import Cycle, hole_steps, read_cycle
 from redundpost.inputs.rs274.interpreter import ARC_ABS_TOL, ARC_REL_TOL

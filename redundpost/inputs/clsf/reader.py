@@ -48,7 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
-from redundpost.inputs import InputSettings
+from redundpost.inputs.settings import InputSettings
 from redundpost.inputs.apt.reader import HARMLESS, _Reader, _Statement
 from redundpost.inputs.clsf import nurbs
 from redundpost.inputs.rs274.parser import read_lines

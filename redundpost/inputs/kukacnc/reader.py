@@ -66,7 +66,7 @@ from pathlib import Path
 import numpy as np
 
 from redundpost.errors import GcodeError
-from redundpost.inputs import InputSettings
+from redundpost.inputs.settings import InputSettings
 from redundpost.inputs.rs274 import assign
 from redundpost.inputs.rs274.interpreter import DEG, _Interpreter
 from redundpost.inputs.rs274.parser import Block, Word, parse_line, read_lines

@@ -86,7 +86,7 @@ def _chain_size(K: np.ndarray) -> int:
     """nq of a packed chain, after checking its length."""
     nj = int(K[0])
     if K.dtype != np.float64 or K.ndim != 1 or nj < 1 or K.size != 2 + _PER_JOINT * nj + 12:
-        raise ValueError("redundpost.solver.chain: K is not a packed chain (build_chain)")
+        raise ValueError("redundpost.machine.chain: K is not a packed chain (build_chain)")
     return nj
 
 
@@ -96,7 +96,7 @@ def fk_jacobian(K: np.ndarray, q: np.ndarray, H: np.ndarray, J: np.ndarray, want
     nq = _chain_size(K)
     q = np.ascontiguousarray(q, dtype=np.float64)
     if q.shape != (nq,) or H.shape != (4, 4) or (want_jacobian and J.shape != (6, nq)):
-        raise ValueError("redundpost.solver.chain.fk_jacobian: q (nq), H (4, 4), J (6, nq)")
+        raise ValueError("redundpost.machine.chain.fk_jacobian: q (nq), H (4, 4), J (6, nq)")
     _fk_jacobian(K, q, H, J if want_jacobian else H, 1 if want_jacobian else 0)
 
 
@@ -123,12 +123,34 @@ def fk_program(K: np.ndarray, Q: np.ndarray, Rpw: np.ndarray, tpw: np.ndarray, P
     Q = np.ascontiguousarray(Q, dtype=np.float64)
     n = Q.shape[0]
     if Q.shape != (n, nq) or P.shape != (n, 3) or R.shape != (n, 3, 3):
-        raise ValueError("redundpost.solver.chain.fk_program: Q (n, nq), P (n, 3), R (n, 3, 3)")
+        raise ValueError("redundpost.machine.chain.fk_program: Q (n, nq), P (n, 3), R (n, 3, 3)")
     Rpw = np.ascontiguousarray(Rpw, dtype=np.float64).reshape(9)
     tpw = np.ascontiguousarray(tpw, dtype=np.float64).reshape(3)
     ad = native.address
     if n:
         _fk_program(ad(K), ad(Q), n, ad(Rpw), ad(tpw), ad(P, True), ad(R, True))
+
+
+def poses_in_path_order(values: np.ndarray, lines: np.ndarray,
+                        prev: tuple[np.ndarray, int] | None) -> tuple[np.ndarray, np.ndarray]:
+    """Blocks and the joint-linear midpoints between them, in path order, with their lines.
+
+    ``values`` (k, axes) output values (mm, deg) of consecutive blocks, ``lines`` (k,) their lines;
+    ``prev`` the block before them (values, line) or None at the program's first block. Returns
+    mid(prev, b0), b0, mid(b0, b1), b1, ... (without prev: b0, mid(b0, b1), b1, ...); a midpoint
+    carries the line of the block that ends its move.
+    """
+    lines = np.asarray(lines, dtype=np.int64)
+    if prev is not None:
+        values = np.concatenate([prev[0][None], values])
+        lines = np.concatenate([[prev[1]], lines])
+    out = np.empty((2 * len(values) - 1, values.shape[1]))
+    out_lines = np.empty(len(out), dtype=np.int64)
+    out[0::2], out[1::2] = values, 0.5 * (values[:-1] + values[1:])
+    out_lines[0::2], out_lines[1::2] = lines, lines[1:]
+    if prev is not None:  # prev itself was measured with the blocks before
+        out, out_lines = out[1:], out_lines[1:]
+    return out, out_lines
 
 
 class CompiledFK:
@@ -172,13 +194,11 @@ class CompiledFK:
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Blocks and the joint-linear midpoints between them in path order, as joints and TCP
         poses: ``(q, lines, P, R)`` with ``q = machine.from_output(v)`` and ``(P, R) =
-        fk_batch(q)`` of ``v, lines = redundpost.quality.verify.poses_in_path_order(values, lines,
+        fk_batch(q)`` of ``v, lines = poses_in_path_order(values, lines,
         prev)``, the same operations in one C call (values (k, axes) mm, deg; q (m, nq) SI; P m)."""
         values = np.asarray(values, dtype=np.float64)
         k, na = values.shape
         if self.chain is None or na > 64 or k == 0:
-            from redundpost.quality.verify import poses_in_path_order
-
             v, out_lines = poses_in_path_order(values, lines, prev)
             q = self.machine.from_output(v)
             P, R = self.fk_batch(q)
