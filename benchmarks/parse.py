@@ -6,7 +6,8 @@ twice in the same process:
 - the reader as the pipeline uses it (``redundpost.inputs.rs274.reader``, ``runs=True``): plain
   blocks through the compiled scanner into :class:`~redundpost.program.Moves` columns;
 - the baseline, the per-line path alone (Lark grammar + modal interpreter, one Segment per
-  block: the reader of before issue 15), on the first ``BLOCKS / 10`` lines (it is linear).
+  block), on the first ``BLOCKS / 10`` lines (it is linear);
+- ``redundpost check`` (:func:`redundpost.jobs.check.check_file`) on the same program as a file.
 
 Prints both rates (wall time) and their ratio (target >= 400,000 blocks/s), and the reader's rate
 in CPU time of this process (on the shared machine wall time follows the other users' load). The compiled kernel is loaded (or
@@ -17,10 +18,13 @@ from __future__ import annotations
 
 import math
 import sys
+import tempfile
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 from redundpost.inputs.rs274.interpreter import interpret
+from redundpost.jobs.check import check_file
 from redundpost.inputs.rs274.parser import parse_lines
 from redundpost.inputs.rs274.reader import read_bytes
 from redundpost.program import Moves
@@ -61,6 +65,14 @@ def main(blocks: int = 200_000) -> float:
           f"(ratio to the baseline {rate / base:.1f}; CPU time {blocks / cpu:,.0f} blocks/s)")
     print(f"the same expanded to one Segment object per block ({n_seg} items, what readers that do not take "
           f"runs get): {expanded:,.0f} blocks/s (ratio {expanded / base:.1f})")
+    with tempfile.TemporaryDirectory() as folder:  # redundpost check on the same program, as a file
+        path = Path(folder) / "bench.ngc"
+        path.write_bytes(data)
+        started = time.perf_counter()
+        summary = check_file(path)
+        checked = blocks / (time.perf_counter() - started)
+    print(f"redundpost check (the same reader, plus length and extents): {summary.blocks} blocks: "
+          f"{checked:,.0f} blocks/s (ratio {checked / base:.1f})")
     return rate
 
 

@@ -68,3 +68,21 @@ def test_warnings_go_to_stderr(tmp_path: Path) -> None:
     path = write(tmp_path, "w.ngc", "G54\n" + SQUARE_ARC)
     result = CliRunner().invoke(main, ["check", path])
     assert result.exit_code == 0 and "warning" in result.output and "work offsets" in result.output
+
+
+def test_check_reads_plain_blocks_as_convert_does(tmp_path: Path) -> None:
+    """Plain G0/G1 blocks (the compiled scanner's), blank lines among them, modal-only lines, a
+    comment, an arc (the per-line path) and a block after M30: counted and measured by hand.
+    Blocks: lines 1-3, 5, 6, 8-10, 12 (M30); the block after the end is not read. Path: the rapid
+    lines of 30, 40 and 50 mm (a 3-4-5 triangle scaled by 10) and a clockwise quarter circle of
+    radius 10 (5 pi); the start pose is not a motion segment."""
+    text = ("G21 G90\n(plain blocks follow)\nG0 X0 Y0 Z0 A0 B0 C0\n\nG1 X30 F600\nF300\n  \n"
+            "G1 Y40\nG1 X0 Y0\nG2 X-10 Y10 I0 J10\n\nM30\nG1 X5\n")
+    path = write(tmp_path, "plain.ngc", text)
+    summary = check_file(path)
+    assert summary.blocks == 9
+    assert summary.segments == 4
+    assert math.isclose(summary.path_length_mm, 30 + 40 + 50 + 5 * math.pi, rel_tol=1e-12)
+    flat = [value for span in summary.extents_mm for value in span]
+    # the arc from (0, 0) about (0, 10) clockwise to (-10, 10) stays within x >= -10, y >= 0
+    assert all(math.isclose(a, b, abs_tol=1e-9) for a, b in zip(flat, [-10, 30, 0, 40, 0, 0]))

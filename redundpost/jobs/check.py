@@ -10,20 +10,23 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from redundpost.inputs import InputSettings, resolve_dialect, tool_vector
 from redundpost.inputs.rs274.toolvector import read_lines_of as read_vectors
 from redundpost.inputs.rs274.toolvector import uses_tool_vector
 from redundpost.inputs.apt.reader import read_lines_of as read_apt
 from redundpost.inputs.clsf.reader import read_lines_of as read_clsf
 from redundpost.inputs.kukacnc.reader import read_lines_of as read_kukacnc
-from redundpost.inputs.rs274.interpreter import interpret
 from redundpost.path.slowfeed import slow_feed_warnings
 from redundpost.path.geometry import arc_extremes, segment_length
-from redundpost.inputs.rs274.parser import Block, parse_file, read_lines
+from redundpost.inputs.rs274.parser import read_lines
+from redundpost.inputs.rs274.reader import BlockCount
+from redundpost.inputs.rs274.reader import read_file as read_rs274
 from redundpost.path.budget import Budget
 from redundpost.path.sampler import JointTiming, Plan, plan_program
 from redundpost.path.timelaw import TimeLaw
-from redundpost.program import Event, JointSpace, Pose, Segment, pose_known
+from redundpost.program import Event, JointSpace, Moves, Pose, Segment, pose_known
 
 _MOTION = ("rapid", "line", "arc")
 
@@ -125,8 +128,10 @@ def check_file(path: str | Path, initial: Pose | None = None,
     if resolved == "rs274" and (ijk_tool_vector or uses_tool_vector(path)):
         items = read_vectors(counter.count_lines(read_lines(path)), initial, name, warn, ijk_tool_vector,
                              block_delete)
-    elif resolved == "rs274":
-        items = interpret(counter.count(parse_file(path)), name, initial, warn, block_delete)
+    elif resolved == "rs274":  # convert's reader: plain blocks through the compiled scanner
+        count = BlockCount()
+        counter.of = count
+        items = read_rs274(path, initial, warn, runs=True, block_delete=block_delete, count=count)
     elif resolved == "apt":
         items = read_apt(counter.count_lines(read_lines(path)), InputSettings(initial, joints), name, warn)
     elif resolved == "clsf":
@@ -137,9 +142,17 @@ def check_file(path: str | Path, initial: Pose | None = None,
     if warn is not None and slow_feed is not None:
         items = slow_feed_warnings(items, name, *slow_feed, warn)
 
-    def observed() -> Iterator[Segment | Event]:
+    def observed() -> Iterator[Segment | Event | Moves]:
         for item in items:
-            if isinstance(item, Segment):
+            if isinstance(item, Moves):
+                state["positioned"] = True
+                known = np.isfinite(item.start[:, :3]).all(axis=1)
+                state["segments"] += len(item)
+                state["unknown"] += int(len(item) - known.sum())
+                state["length"] += float(np.linalg.norm(item.end[known, :3] - item.start[known, :3], axis=1).sum())
+                extents.add(item.end[:, :3].min(axis=0).tolist())
+                extents.add(item.end[:, :3].max(axis=0).tolist())
+            elif isinstance(item, Segment):
                 state["positioned"] = True
                 extents.add(item.end)
                 if item.kind in _MOTION:
@@ -159,7 +172,7 @@ def check_file(path: str | Path, initial: Pose | None = None,
             pass
     else:
         plan = plan_program(observed(), law, joint_timing, Budget(None, None, name))
-    return CheckSummary(name, counter.blocks, int(state["segments"]), float(state["length"]) * 1e3,
+    return CheckSummary(name, counter.total(), int(state["segments"]), float(state["length"]) * 1e3,
                         extents.result(), plan, 0.0 if law is None else law.ipo_s, int(state["unknown"]))
 
 
@@ -168,6 +181,10 @@ class _Counter:
 
     def __init__(self) -> None:
         self.blocks = 0
+        self.of: BlockCount | None = None  # a reader that counts its own blocks
+
+    def total(self) -> int:
+        return self.blocks + (self.of.blocks if self.of is not None else 0)
 
     def count_lines(self, lines: Iterator[str]) -> Iterator[str]:
         """Pass ``lines`` through, counting the non-blank ones."""
@@ -175,10 +192,3 @@ class _Counter:
             if line.strip():
                 self.blocks += 1
             yield line
-
-    def count(self, blocks: Iterator[Block]) -> Iterator[Block]:
-        """Pass ``blocks`` through, counting them."""
-        for block in blocks:
-            self.blocks += 1
-            yield block
-

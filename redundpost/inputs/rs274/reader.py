@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import stat
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -51,10 +52,25 @@ _BOM = b"\xef\xbb\xbf"
 Warn = Callable[[str], None]
 
 
+class BlockCount:
+    """The blocks a reader has read so far: the non-blank lines up to the program's end (``%``
+    lines excluded), counted as they pass (``check`` reports it)."""
+
+    __slots__ = ("blocks",)
+
+    def __init__(self) -> None:
+        self.blocks = 0
+
+
+_NON_BLANK = re.compile(rb"^[ \t]*[^ \t\r\n]", re.MULTILINE)
+
+
 def read_file(path: str | Path, initial: Pose | None = None, warn: Warn | None = None, runs: bool = False,
-              fast: bool | None = None, block_delete: bool = False) -> Iterator[Segment | Event | Moves]:
+              fast: bool | None = None, block_delete: bool = False,
+              count: BlockCount | None = None) -> Iterator[Segment | Event | Moves]:
     """Segments and events of an RS274 file, lazily (memory flat in program length); ``block_delete``:
-    the block delete switch (:func:`redundpost.inputs.rs274.interpreter.interpret`).
+    the block delete switch (:func:`redundpost.inputs.rs274.interpreter.interpret`); ``count``, if
+    given, counts the blocks read.
 
     ``fast``: None picks the compiled path for regular files of :data:`FAST_MIN_BYTES` or more
     (FIFOs and devices: the per-line path); True / False force it on / off (both give the same
@@ -67,8 +83,15 @@ def read_file(path: str | Path, initial: Pose | None = None, warn: Warn | None =
         except OSError:
             fast = False  # the per-line path reports why the file cannot be read
     if not fast:
-        return interpret(parse_file(path), name, initial, warn, block_delete)
-    return _maybe_expand(_from_file(path, name, initial, warn, block_delete), runs)
+        blocks = parse_file(path)
+        return interpret(blocks if count is None else _counted(blocks, count), name, initial, warn, block_delete)
+    return _maybe_expand(_from_file(path, name, initial, warn, block_delete, count), runs)
+
+
+def _counted(blocks: Iterator[Block], count: BlockCount) -> Iterator[Block]:
+    for block in blocks:
+        count.blocks += 1
+        yield block
 
 
 def read_bytes(data: bytes, file: str = "<input>", initial: Pose | None = None, warn: Warn | None = None,
@@ -83,11 +106,11 @@ def _maybe_expand(items: Iterator[Segment | Event | Moves], runs: bool) -> Itera
 
 
 def _from_file(path: str | Path, name: str, initial: Pose | None, warn: Warn | None,
-               block_delete: bool = False) -> Iterator[Segment | Event | Moves]:
+               block_delete: bool = False, count: BlockCount | None = None) -> Iterator[Segment | Event | Moves]:
     handle = open_binary(path)
     try:
         yield from _read(_Source(handle.read, file_size(handle)), name, initial, warn,  # type: ignore[attr-defined]
-                         block_delete)
+                         block_delete, count)
     except OSError as err:
         from redundpost.errors import RedundpostError
 
@@ -176,7 +199,7 @@ def _import(st: np.ndarray, state: _State) -> None:
 
 
 def _read(src: _Source, name: str, initial: Pose | None, warn: Warn | None,
-          block_delete: bool = False) -> Iterator[Segment | Event | Moves]:
+          block_delete: bool = False, count: BlockCount | None = None) -> Iterator[Segment | Event | Moves]:
     from redundpost.inputs.rs274.scan import N_F, N_I, N_STATE, scan
 
     interp = _Interpreter(name, initial, warn, block_delete)
@@ -192,6 +215,8 @@ def _read(src: _Source, name: str, initial: Pose | None, warn: Warn | None,
                 limit = src.limit()
                 pos, number, n = scan(src.array, src.pos, limit, number, st, out_f, out_i, MAX_LINE_BYTES, DEG,
                                       MAX_COORDINATE, MAX_ANGLE, MAX_NUMBER)
+                if count is not None:  # the scanner skips blank lines; every other line it took is a block
+                    count.blocks += len(_NON_BLANK.findall(src.buf, src.pos, pos))
                 src.pos = pos
                 if n:
                     yield Moves(out_i[:n, 0] == 0, out_f[:n, 0:6].copy(), out_f[:n, 6:12].copy(),
@@ -212,6 +237,8 @@ def _read(src: _Source, name: str, initial: Pose | None, warn: Warn | None,
         if rules.closed:
             return
         if block is not None:
+            if count is not None:
+                count.blocks += 1
             yield from interp.run(block)
             if interp.ended:
                 _warn_after_end(_rest(src, rules, name, number + 1), number, name, warn)
