@@ -274,7 +274,8 @@ def time_law_options(func: Callable[..., Any]) -> Callable[..., Any]:
 FREE_SPIN = click.option(
     "--free-spin", is_flag=True,
     help="Treat the spin about the tool axis as free: only the tool axis of A B C is followed, the redundancy "
-         "resolves rail and spin (same as --orientation-error axis).")
+         "resolves rail and spin (the orientation error form axis; in a run file or machine file: "
+         "[clik] orientation_error = \"axis\").")
 
 SPIN_START = click.option(
     "--spin-start", "spin_start_deg", type=float, default=None, metavar="DEG",
@@ -291,9 +292,9 @@ def convert_options(func: Callable[..., Any]) -> Callable[..., Any]:
                      help="IPO clock in s (default: the machine's, 0.004 for kr500-rail)."),
         click.option("--gains", default=None, metavar="PRESET|K6",
                      help="empiric, paper, or KX,KY,KZ,KPHI,KTHETA,KPSI in 1/s (default: the machine's)."),
-        click.option("--orientation-error", type=click.Choice(["rotvec", "rpy", "axis"]), default=None,
-                     help="Orientation error form (default: the machine's; rotvec for kr500-rail); "
-                          "axis: the spin about the tool axis is free (5-D task, as --free-spin)."),
+        click.option("--orientation-error", type=click.Choice(["rotvec", "rpy"]), default=None,
+                     help="Orientation error form of the 6-D task (default: the machine's; rotvec for "
+                          "kr500-rail); --free-spin for the 5-D task of position and tool axis."),
         FREE_SPIN,
         SPIN_START,
         click.option("--exact-tol", "exact_tol_mm", type=float, default=None, metavar="MM",
@@ -326,15 +327,26 @@ def convert_options(func: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--max-blocks", "max_blocks", type=click.IntRange(min=0, max=10**15), default=None, metavar="N",
                      help="Refuse programs of more IPO samples (blocks) than N (default 25000000; 0: no limit)."),
         click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary."),
+        click.option("--config", "run_file", type=click.Path(dir_okay=False, path_type=Path), default=None,
+                     metavar="RUN.toml",
+                     help="Take the settings from a run file (the machine file's tables: [machine] name, "
+                          "[clik] rail, [output] dialect, ...; README \"Run files\"); options given here override it."),
     ]
     return time_law_options(frame_options(input_options(apply_options(opts)(func))))
 
 
-def _options(machine_spec: str, **kw: Any):  # -> ConvertSettings
+def _options(machine_spec: str, run_file: Path | None = None, **kw: Any):  # -> ConvertSettings
     from redundpost.jobs.convert import ConvertSettings
+    from redundpost.jobs.options import read_run_file
 
     kw.pop("quiet", None)
-    return ConvertSettings.build(machine_spec, **kw)
+    kw["machine_spec"] = machine_spec
+    if run_file is not None:
+        ctx = click.get_current_context()
+        for name, value in read_run_file(run_file).items():
+            if ctx.get_parameter_source(name) in (None, click.core.ParameterSource.DEFAULT):
+                kw[name] = value
+    return ConvertSettings.build(kw.pop("machine_spec"), **kw)
 
 
 def _summary(result: Any) -> str:
