@@ -22,7 +22,7 @@ three times, timing in the same process (CPU time, best of 3: the shared machine
   ``--chord-tol 0.005`` (the linuxcnc and krl dialects' default: half the 0.01 mm path
   tolerance), per IPO sample.
 
-Targets (issue 15): emitted check, ``--chord-tol`` and verify <= 1 us/sample.
+Targets: emitted check, ``--chord-tol`` and verify <= 1 us/sample.
 """
 
 from __future__ import annotations

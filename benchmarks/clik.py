@@ -13,7 +13,7 @@ one compiled step per sample; the tests' oracle) is timed beside the compiled wh
 Times are CPU time of this process (``time.process_time``): on the shared 2-core machine wall time
 is mostly waiting for a core.
 
-Run: ``python benchmarks/clik.py [program.nc]``. Targets (issue 15): <= 1.2 us/sample, ratio <= 1.0.
+Run: ``python benchmarks/clik.py [program.nc]``. Targets: <= 1.2 us/sample, ratio <= 1.0.
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ block durations (4 ms) are generated beforehand; the figure is the writer's alon
 ``blocks()`` calls over chunks of 4,096 blocks (as convert hands them on) and ``finish()``, into
 in-memory text streams, CPU time of this process (``time.process_time``, as benchmarks/clik.py: on the
 shared 2-core machine wall time follows the other users' load), best of 5; the wall time of the
-same runs in brackets. Target (issue 15): <= 0.6 us/block.
+same runs in brackets. Target: <= 0.6 us/block.
 
 Baseline in the same process: the rs274-named motion lines of the same blocks written one by one
 with ``str.format`` and ``feed_word``, as the writers did before the compiled block writer

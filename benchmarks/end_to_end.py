@@ -1,4 +1,4 @@
-"""End to end through the CLI (issue 15): ``redundpost convert`` from parse to written program and report.
+"""End to end through the CLI: ``redundpost convert`` from parse to written program and report.
 
     python benchmarks/end_to_end.py [--repeats N] [--no-10x]
     python benchmarks/end_to_end.py --stages     (where the time goes, in process)

@@ -1,4 +1,4 @@
-"""Five-axis: the same path as a full 6-axis program and as a tool-vector program (issue 13).
+"""Five-axis: the same path as a full 6-axis program and as a tool-vector program.
 
 For each path the CLIK loop runs on the same time law (the programmed feed, no feed caps, so
 both runs see the same IPO samples of the tool tip) three ways:

@@ -20,7 +20,7 @@
    controller blends block ends, so ``verify``'s "every block end within the tolerance" is
    reported, not required).
 
-Targets (issue 11): executed / planned <= 1.02, TCP deviation within the path tolerance (0.01 mm).
+Targets: executed / planned <= 1.02, TCP deviation within the path tolerance (0.01 mm).
 Needs /usr/bin/python3 with LinuxCNC's ``linuxcnc`` module, ``linuxcnc`` and ``halsampler`` on PATH.
 """
 

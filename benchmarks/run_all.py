@@ -1,4 +1,4 @@
-"""Every speed figure of issue 15 in one table, each beside its target, met or missed.
+"""Every throughput figure in one table, each beside its target, met or missed.
 
     python benchmarks/run_all.py [--skip NAME ...]   (NAME: parse, sample, clik, emit, check, e2e, start, tune)
 

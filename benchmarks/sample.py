@@ -6,10 +6,10 @@ block a sharp corner), sampled at 4 ms, fed to the sampler twice in the same pro
 - as the rs274 reader hands plain blocks to it: :class:`~redundpost.program.Moves` runs of 2,048
   blocks (columns), with the comments between them as events;
 - the baseline: the same blocks as one :class:`~redundpost.program.Segment` object each (the stream
-  of before issue 15, and what readers without runs give).
+  readers without runs give).
 
 Both give the same samples (checked here). Prints samples/s, us per block (target <= 2; wall, and
-the process's CPU time, which the machine's load moves less) and the ratios; then the S-curve time law (issue 14) on the runs, its rate as a ratio to the trapezoid's
+the process's CPU time, which the machine's load moves less) and the ratios; then the S-curve time law on the runs, its rate as a ratio to the trapezoid's
 measured in the same process. Run: ``python benchmarks/sample.py [blocks]``.
 """
 
@@ -97,7 +97,7 @@ def main(n: int = 20_000) -> None:
     print(f"{n} blocks -> {samples} samples in {best:.3f} s (best of 3): {samples / best:,.0f} samples/s "
           f"({n / best:,.0f} blocks/s, {best / n * 1e6:.2f} us/block; ratio to the baseline {base / best:.2f}; "
           f"CPU {cpu / n * 1e6:.2f} us/block, ratio {base_cpu / cpu:.2f})")
-    # the S-curve time law (issue 14) on the same blocks, in the same process: its plan is longer
+    # the S-curve time law on the same blocks, in the same process: its plan is longer
     # (jerk-limited ramps), so the rate per sample and per block are both given against the above
     b2, s2, _ = timed(runs, TimeLaw.from_machine(m.with_time_law(True)))
     print(f"S-curve (path jerk {m.path_jerk * 1e3:g} mm/s^3): {s2} samples in {b2:.3f} s: {s2 / b2:,.0f} "

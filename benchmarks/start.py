@@ -17,7 +17,7 @@ Every run here may write Python's bytecode cache (``PYTHONDONTWRITEBYTECODE`` is
 children's environment): an installed package has it (pip compiles it at install), and without it
 each start recompiles every module from source (0.1-0.2 s here), which no user pays.
 
-Targets (issue 15): warm <= 0.5 s, fresh <= 5 s. On the shared 2-core machine the wall time is
+Targets: warm <= 0.5 s, fresh <= 5 s. On the shared 2-core machine the wall time is
 mostly waiting for a core when others work; the CPU time is the process's own work.
 """
 

@@ -1,4 +1,4 @@
-"""``redundpost tune`` throughput (issue 15): wing-length evaluations per second with ``-j 2``.
+"""``redundpost tune`` throughput: wing-length evaluations per second with ``-j 2``.
 
     python benchmarks/tune.py [--jobs 2] [--budgets 60 160]
 
@@ -9,7 +9,7 @@ nominal one and four perturbed ones (``delay``, ``clock`` at 1.05 t_IPO, ``offse
 1.5: the last two sampled anew, so the clock case has 1/1.05 and the feed case about 1/1.5 of the
 nominal samples), a candidate refused in one case skipping the cases after it. So this prints
 both: evaluations/s as tune counts them, and wing-length CLIK runs/s (the IPO samples of every
-run made, from the evaluations' records, over the wing's 24,584), the rate the issue's target
+run made, from the evaluations' records, over the wing's 24,584), the rate the target
 (>= 60 wing-length evaluations/s, set when an evaluation was one run) is about.
 
 The wing (``samples/wing-edge.nc``) is tuned in this process with ``jobs`` local worker

@@ -91,7 +91,7 @@ def main() -> None:
     signals.install()  # SIGINT, SIGTERM, SIGHUP unwind: temp files go, exit 130 / 143 / 129
 
 
-# --- redundpost check (G-code front end, issue 3) ------------------------------------------------
+# --- redundpost check (the G-code front end alone) ----------------------------------------------
 
 
 def input_options(func: Callable[..., Any]) -> Callable[..., Any]:
@@ -238,7 +238,7 @@ def machine_export_linuxcnc(folder: Path, machine_spec: str) -> None:
         echo(f"wrote {path}")
 
 
-# --- redundpost convert / batch (issue 6) -------------------------------------------------------
+# --- redundpost convert / batch ----------------------------------------------------------------
 
 
 def path_tol_options(what: str) -> list[Callable[..., Any]]:
@@ -553,7 +553,7 @@ class _Progress:
             self.bar.__exit__(*exc)
 
 
-# --- redundpost tune (gain tuning, issue 7) ------------------------------------------------------
+# --- redundpost tune (gain tuning) --------------------------------------------------------------
 
 
 @main.command("tune")
@@ -641,7 +641,7 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
         echo(f"wrote {out_toml}")
 
 
-# --- redundpost verify (issue 6) -------------------------------------------------------------
+# --- redundpost verify -----------------------------------------------------------------------
 
 
 @main.command("verify")

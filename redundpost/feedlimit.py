@@ -92,7 +92,7 @@ class _Records(Mapping):
     """The per-line records of one measuring run as columns (line -> :class:`_Line`, program order).
 
     One row per source line in numpy columns grown by doubling (about 60 bytes a line, where a
-    ``_Line`` object with its floats took about 500: memory stays flat in program length, issue 15).
+    ``_Line`` object with its floats took about 500: memory stays flat in program length).
     Reading a line builds its ``_Line`` (Python float, int and bool fields, as the records had);
     records are read-only. Rows are found by binary search while the lines arrive in increasing
     order (every program that reads top to bottom), by a dict built once they do not."""

@@ -1,4 +1,4 @@
-"""The compiled kernels: one C library built at install time, called through ctypes (issue 15).
+"""The compiled kernels: one C library built at install time, called through ctypes.
 
 Where numpy's per-call overhead (about 1 us a call) costs more than the arithmetic (the CLIK
 step's 6x7 algebra, the byte scanner, the line formatter, the look-ahead), the loop is a C function
@@ -7,7 +7,7 @@ in ``redundpost/native/*.c``; ``pip install`` compiles all of them into one shar
 bit-exact). Nothing is compiled at run time: the first run after an install is as fast as any
 other, and importing this module costs ctypes and one ``dlopen``.
 
-Why C and not numba (issue 15's numbers, idle 2-core machine): ``import numba`` alone took 0.2 s
+Why C and not a JIT compiler such as numba (measured on an idle 2-core machine): ``import numba`` alone took 0.2 s
 wall on top of numpy + Pinocchio's 0.17 s, loading its cached kernels another 0.1-0.3 s, and the
 first run after an install compiled for 12-13 s (the fully inlined CLIK loop: 47 s); a C library
 loads in under a millisecond and gcc inlines the whole loop at install time in a few seconds.

@@ -1,4 +1,4 @@
-"""Today's (before issue 15) block writers, row by row with Python's formatting: the oracle the
+"""The block writers as they were before the compiled writer, row by row with Python's formatting: the oracle the
 compiled block writer is compared with, byte for byte (tests/test_emit.py). Copied verbatim from
 redundpost/dialects/{rs274_named,linuxcnc,krl}.py as they were before the compiled writer; they
 subclass nothing new and use only interfaces that did not change (header lines, options, events).

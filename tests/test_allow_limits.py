@@ -1,4 +1,4 @@
-"""Programs converted with ``--allow-limits`` (issue 14's two leftovers): the report's
+"""Programs converted with ``--allow-limits``: the report's
 ``limits.violations`` records each violation's peak (worst sample of its run) and where it
 occurs, and ``verify`` checks such a program against the plan convert made.
 

@@ -1,4 +1,4 @@
-"""The compiled chain (issue 15) against Pinocchio, and the compiled CLIK loop against the
+"""The compiled chain against Pinocchio, and the compiled CLIK loop against the
 per-sample reference loop (Pinocchio's FK and Jacobian, then one compiled step per sample).
 
 Pinocchio is the independent method here: the chain is packed from the model, but its FK and

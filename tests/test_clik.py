@@ -1,4 +1,4 @@
-"""CLIK engine acceptance tests (issue 5), expected values from independent derivations.
+"""CLIK engine acceptance tests, expected values from independent derivations.
 
 Geometry of the built-in machine kr500-rail (shared/reference/robot-kr500-rail.md and the URDF):
 rail along world +x, A1 axis 1.045 m above the carriage, A2 0.5 m out from A1, upper arm 1.3 m,

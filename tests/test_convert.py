@@ -1,4 +1,4 @@
-"""End-to-end conversion: the main job of the tool (issue 6)."""
+"""End-to-end conversion: the main job of the tool."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""batch and tune on a real Dask cluster (issue 17), compared byte for byte with local runs.
+"""batch and tune on a real Dask cluster, compared byte for byte with local runs.
 
 The cluster is a real ``dask scheduler`` and a ``dask worker`` process (2 worker processes, 1
 thread each) on 127.0.0.1, started here in their own sessions; the redundpost runs are separate

@@ -1,4 +1,4 @@
-"""The compiled block writer (issue 15): every byte equal to Python's formatting.
+"""The compiled block writer: every byte equal to Python's formatting.
 
 Two oracles, both independent of the compiled path: Python's own ``f"{x:.{d}f}"`` / ``feed_word``
 / ``str(int)`` for the formatter (random and adversarial values: exact ties of the binary value,

@@ -1,4 +1,4 @@
-"""Feed held back where an axis cannot follow (issue 14): the written program, differentiated by
+"""Feed held back where an axis cannot follow: the written program, differentiated by
 finite differences, keeps every axis within its speed and acceleration limits and the path within
 tolerance; expected feeds from the machine's limits by hand.
 
@@ -213,8 +213,8 @@ def test_a_program_within_the_limits_is_solved_once(tmp_path: Path, monkeypatch:
 
 
 def _reference_lines(sols: list, m) -> tuple[dict, set, float, float]:
-    """The utilisation records by the numpy formulation the compiled pass replaced (issue 14's
-    code, kept here as the oracle): per sample by whole-array operations, per line by reductions."""
+    """The utilisation records by the numpy formulation the compiled pass replaced (the
+    first implementation, kept here as the oracle): per sample by whole-array operations, per line by reductions."""
     idx, vmax = m.output_index, np.array([a.max_speed for a in m.axes])
     amax = np.array([a.max_acc for a in m.axes])
     lines: dict[int, list] = {}

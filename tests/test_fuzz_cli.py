@@ -1,4 +1,4 @@
-"""A hypothesis fuzz of the whole CLI (issue 18): random bytes, random words and random numbers
+"""A hypothesis fuzz of the whole CLI: random bytes, random words and random numbers
 inside valid programs, through ``check`` and ``convert``. Whatever the input: exit code 0, 1 or 2,
 never a traceback, and a failed run (exit 2) leaves no file behind. Bounded: a few dozen examples,
 ``--max-duration 30`` so a random slow feed is refused instead of sampled for hours."""

@@ -1,4 +1,4 @@
-"""Careless and hostile input that used to end in a traceback or a silent overwrite (issue 18):
+"""Careless and hostile input that used to end in a traceback or a silent overwrite:
 each is now one clean error (exit 2, the place named) or a distinct output."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The visual report (issue 16): the decimating trace, the page's data, and the page in a real browser.
+"""The visual report: the decimating trace, the page's data, and the page in a real browser.
 
 Expected poses come from the URDF by hand: the rail runs along world +x from the origin, A1's
 origin sits 1045 mm above the carriage, the workpiece frame is the world shifted by

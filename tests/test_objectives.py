@@ -1,4 +1,4 @@
-"""Null-space objectives (issue 14): each term's gradient against an independent derivation, and a
+"""Null-space objectives: each term's gradient against an independent derivation, and a
 tilt where the plain posture pull stops at the A5 limit while the joint-limit term carries it.
 
 Independent references: the joint-limit measure H written out again here in numpy and

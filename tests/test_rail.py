@@ -1,4 +1,4 @@
-"""Rail strategies (issue 14): expected rail values from the machine's geometry by hand.
+"""Rail strategies: expected rail values from the machine's geometry by hand.
 
 kr500-rail: the rail runs along world +x with the carriage at world x = rail value (the rail
 value 0 lies at world x = 0); the program frame ``workpiece`` sits at world (1.0, -2.0, 0.6) m

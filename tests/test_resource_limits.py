@@ -1,4 +1,4 @@
-"""Resources bounded by the work, not by the input's shape (issue 18): one enormous line, machine
+"""Resources bounded by the work, not by the input's shape: one enormous line, machine
 files that never end or block, programs planned for hours. Each is one clean error (exit 2, the
 place named), found without reading or tokenising more than the documented limit."""
 

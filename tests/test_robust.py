@@ -1,4 +1,4 @@
-"""Issue 19: stability margins, the feedback-delay hook, the perturbed cases and robust tuning."""
+"""Stability margins, the feedback-delay hook, the perturbed cases and robust tuning."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Jerk-limited (S-curve) time law (issue 14): durations by the closed forms, the sampled path's
+"""Jerk-limited (S-curve) time law: durations by the closed forms, the sampled path's
 acceleration and jerk by finite differences against the limits, the converted program on the path.
 
 Hand derivation (redundpost/path/scurve.py states the same model): a speed change by dv with zero

@@ -1,4 +1,4 @@
-"""Signals to real running processes (issue 18): a batch with two workers and a convert, ended by
+"""Signals to real running processes: a batch with two workers and a convert, ended by
 SIGTERM, SIGHUP or a terminal's Ctrl-C (SIGINT to the process group). Afterwards no process of
 the tree is alive, no temporary file is left in the output folder, the exit code is 128 + signal
 and stderr holds one line, no traceback."""

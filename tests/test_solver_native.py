@@ -1,4 +1,4 @@
-"""The solver's C kernels (issue 15) where the other tests do not reach them.
+"""The solver's C kernels where the other tests do not reach them.
 
 - The whole-chunk loop is compiled three ways (7 axes, 6 axes, any other count; the same source,
   with the axis count a constant in the first two): on a chain of 8 revolute joints (the generic

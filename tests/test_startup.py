@@ -1,4 +1,4 @@
-"""Start-up: what a plain ``redundpost convert`` imports (issue 15).
+"""Start-up: what a plain ``redundpost convert`` imports.
 
 The start-up time itself is measured by ``benchmarks/start.py``, not here; this checks the part
 that is a yes/no property: a convert without ``--html`` imports none of plotly and the page code

@@ -1,4 +1,4 @@
-"""Per-line status (issue 14): ``convert --status`` and ``verify --status`` tables.
+"""Per-line status: ``convert --status`` and ``verify --status`` tables.
 
 Expected values come from the arm's geometry by hand (the joint table of
 ../shared/reference/robot-kr500-rail.md and kr10.md, copied below), from the machine's limits, and

@@ -1,4 +1,4 @@
-"""Timing with extreme but valid numbers (issue 18): inverse-time blocks of days and of
+"""Timing with extreme but valid numbers: inverse-time blocks of days and of
 milliseconds last what they program (G93: a block lasts 1/F min), and a dwell of 21 digits is
 planned as written or refused as too long to sample, never misreported."""
 

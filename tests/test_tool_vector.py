@@ -1,4 +1,4 @@
-"""RS274 tool-vector input (issue 13): Sinumerik ``A3= B3= C3=``, ``--ijk-tool-vector``, ``--spin-start``.
+"""RS274 tool-vector input: Sinumerik ``A3= B3= C3=``, ``--ijk-tool-vector``, ``--spin-start``.
 
 Expected values come from outside the converter: the programs of the round-trip tests are made by
 FK of a known joint trajectory (the tool tip and the TCP z axis of a posture the machine can

@@ -1,4 +1,4 @@
-"""Gain tuning (issue 7): criterion, budget, stability box, reproducibility, --write, CLI errors.
+"""Gain tuning: criterion, budget, stability box, reproducibility, --write, CLI errors.
 
 Most tests here check the machinery with the paper's plain criterion (``robust=False``) and the old
 box top K t_IPO = 1.9 (``PLAIN``); the robustness term and the default box are tested in

@@ -1,7 +1,7 @@
 """verify checks what the robot will do: tampered programs whose every block lies on the path,
 whose block ends are all reached and whose total time is right still fail, at the tampered line.
 
-The programs are the wing sample's converted output (the issue's repro) and a straight line at
+The programs are the wing sample's converted output (where the defect was found) and a straight line at
 F3000 built by tests/test_verify.py's fixture. Expected lines and amounts are derived here from
 the program text (axis values, F) and the geometry, not from verify's own code.
 """
@@ -199,7 +199,7 @@ def _first_over_acceleration(text: list[str], limits: dict[str, float]) -> tuple
 
 def test_axis_accelerations_from_the_machine_toml_are_checked(machine, tmp_path):
     # samples/orient.nc turns the tool on the spot. Converted, every axis stays within its
-    # acceleration (the feed plan holds each rotation back, issue 14), by finite differences of
+    # acceleration (the feed plan holds each rotation back), by finite differences of
     # the text. One block written in half its time and the next in 1.5 times (the total and every
     # position unchanged) makes the axes jump in speed: verify must name the first such line
     from redundpost.jobs.convert import ConvertSettings, convert

@@ -1,4 +1,4 @@
-"""verify's per-chunk C passes against the numpy expressions they replace (issue 15).
+"""verify's per-chunk C passes against the numpy expressions they replace.
 
 ``rp_line_windows`` (the tracker's candidate rows), ``rp_plan_bounds`` (the plan samples a block is
 compared with) and ``CompiledFK.path_poses`` (blocks and midpoints in path order, from_output and

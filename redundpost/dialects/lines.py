@@ -44,8 +44,7 @@ line into ``out``, ``ends[i]`` the end of row i, -1 for a row left to Python (na
 _LIT, _FIXED, _FEED, _INT = 0, 1, 2, 3  # the kernel's op codes (native/lines.c)
 PYTHON_ROWS = 0
 """Lines a process writes by ``str.format`` before the compiled formatter takes over. 0: the C
-library is loaded with the package (no compile, no cache), so nothing is gained by waiting (the
-numba kernel it replaced cost 1.8 s to compile on a first run, hence 20,000 then). Tests set it to
+library is loaded with the package (no compile, no cache), so nothing is gained by waiting. Tests set it to
 run every writer both ways; both write the same bytes (tests/test_emit.py)."""
 _python_rows = 0  # lines written by str.format in this process (render with compiled=None)
 

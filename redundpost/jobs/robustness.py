@@ -154,8 +154,7 @@ class Case:
 
     The start posture (:meth:`ClikSolver.start`: Newton steps from the home posture onto the first
     pose, the null-space terms settled) depends on the machine, the first pose and the settings'
-    null-space terms, not on the gains K; it was 11 % of a tune evaluation with the numba solver and
-    half of one with the C loop. So the case solves it once and starts every later run from it:
+    null-space terms, not on the gains K; it was half of a tune evaluation with the C loop. So the case solves it once and starts every later run from it:
     ``start(..., q_seed=q0, max_iter=0)`` takes q0 as it is (no Newton step; the turn wrap and the
     range shift leave a posture they made alone), the same state a full start gives, bit for bit
     (tests/test_robust.py compares every case's statistics with runs of fresh solvers)."""

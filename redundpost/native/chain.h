@@ -11,7 +11,7 @@
 #include "rp.h"
 
 #ifndef RP_INLINE
-/* Inlined wherever it is called (the CLIK loop is one flat function; issue 15). */
+/* Inlined wherever it is called (the CLIK loop is one flat function). */
 #define RP_INLINE static inline __attribute__((always_inline))
 #endif
 

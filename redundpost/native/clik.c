@@ -1,9 +1,9 @@
 /* The CLIK step and the whole loop over a chunk (redundpost/solver/kernels.py says the maths and the
  * layouts of S, C, O, st, P, G; redundpost/solver/clik.py the loop around it).
  *
- * Every function here computes exactly what the numba kernels it replaces computed, with the
- * floating-point operations in the same order (Python's float % and min/max included), so the
- * results are the same bits. The loop rp_clik_loop has the chain's FK + Jacobian (chain.h) and the
+ * Every function here computes exactly what its Python reference in redundpost/solver computes,
+ * with the floating-point operations in the same order (Python's float % and min/max included),
+ * so the results are the same bits. The loop rp_clik_loop has the chain's FK + Jacobian (chain.h) and the
  * null-space sum (objectives.h) inlined into it. Matrices row-major: R a 9-vector, H (4, 4), J and
  * Jt (6, nq), A and L (6, 6).
  */
@@ -18,7 +18,7 @@
 static const double PI = 3.141592653589793;
 
 /* Python's max(a, b) / min(a, b) on floats (the first argument unless the second compares greater /
- * smaller), as numba compiles them. */
+ * smaller). */
 RP_INLINE double py_max(double a, double b)
 {
     return b > a ? b : a;

@@ -46,7 +46,7 @@ S-curves: with ``law.path_jerk`` set the blocks' s(t) is the jerk-limited profil
 Input: the stream may hold :class:`~redundpost.program.Moves` runs (the rs274 reader's plain
 blocks as columns); their rows enter the block table directly, in batches of exactly the size the
 same blocks as Segment objects would make (so the look-ahead windows and the samples are the same).
-Speed (issue 15): per-block work is one compiled call per batch of blocks (the block table of a
+Speed: per-block work is one compiled call per batch of blocks (the block table of a
 ``Moves`` run, :func:`~redundpost.path.geometry.block_geometry`,
 :func:`~redundpost.path.timelaw.block_limits`, the look-ahead, the profiles; arc geometry, numpy's,
 only for arc rows); the per-sample evaluation of trapezoid blocks reads one stacked per-block table
@@ -331,8 +331,8 @@ class _PerBlock:
 
 COMPILED_MIN_SAMPLES = 0
 """Pieces of at least this many samples are evaluated by the compiled :func:`_piece`, smaller ones
-by :func:`_evaluate_trapezoid` (the same numbers). 0: always compiled (C costs no load time, unlike
-the numba kernel it replaces); :func:`_evaluate_trapezoid` stays as the reference tests compare the
+by :func:`_evaluate_trapezoid` (the same numbers). 0: always compiled (C costs no load
+time); :func:`_evaluate_trapezoid` stays as the reference tests compare the
 kernel with."""
 
 

@@ -40,7 +40,7 @@ of :mod:`redundpost.feedlimit` holds for S-curves too).
 
 Limits come from the machine TOML (:meth:`TimeLaw.from_machine`), the one place they are defaulted.
 
-Compiled (issue 15; C in ``redundpost/native/timelaw.c``, ``lookahead.c`` and ``scurve.c``, one
+Compiled (C in ``redundpost/native/timelaw.c``, ``lookahead.c`` and ``scurve.c``, one
 call per batch or look-ahead window): the per-block limits (:func:`block_limits`), the corner rule
 (:func:`_junction_limits`, around numpy's ``arccos``), the look-ahead passes (:func:`_passes`, and
 with the S-curve's reach :data:`_scurve_passes`) and the profiles (:func:`_profiles`; the S-curve's
@@ -257,8 +257,8 @@ def _plan(b: _Blocks, v_in: float, law: TimeLaw) -> np.ndarray:
 
 COMPILED_MIN_BLOCKS = 0
 """Look-ahead buffers of at least this many blocks are planned by the compiled :func:`_passes`,
-smaller ones by :func:`_passes_python` (the same numbers). 0: always compiled (C costs no load time,
-unlike the numba kernel it replaces); :func:`_passes_python` stays as the reference tests compare
+smaller ones by :func:`_passes_python` (the same numbers). 0: always compiled (C costs no load
+time); :func:`_passes_python` stays as the reference tests compare
 the kernel with."""
 
 

@@ -2,8 +2,7 @@
 
 What the CLIK step does per IPO sample is 6x7 and 3x3 arithmetic, where numpy's per-call overhead
 (about 1 us per call, some 20 calls per step) costs more than the maths, so it is C (built at
-install time, :mod:`redundpost.native`); the functions here are thin ctypes wrappers with the old
-numba kernels' names and arguments, computing the same bits. :func:`clik_iteration` does
+install time, :mod:`redundpost.native`); the functions here are thin ctypes wrappers. :func:`clik_iteration` does
 one visit of a sample given the Jacobian and the TCP pose; :func:`clik_loop` runs a whole chunk in
 one compiled call, the chain's FK and Jacobian (:mod:`redundpost.machine.chain`, built from the
 Pinocchio model) computed inside it. The per-sample reference loop of :mod:`redundpost.solver.clik`

@@ -9,7 +9,7 @@ A B C in degrees).
 
 Tool words: LinuxCNC 2.9's interpreter reads tool data from a shared tool mmap that a running
 LinuxCNC creates; without one, a T word crashes the gcode module (segmentation fault). As a
-colleague found (scratch notes of issue 11), libtooldata creates a private one: the mmap file is
+colleague found, libtooldata creates a private one: the mmap file is
 ``$HOME/.tool.mmap``, so HOME points at a temporary folder, ``tool_mmap_creator`` makes it (from a
 zeroed EMC_TOOL_STAT), and ``tooldata_load`` reads a tool table with tools T1..T99 into it, as
 the exported configuration's tool.tbl does.

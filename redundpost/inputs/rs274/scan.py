@@ -28,9 +28,8 @@ Output rows: ``out_f`` start(6) end(6) feed (m/s, NaN none) duration (s, NaN non
 motion (0 rapid, 1 line), source line, column of the motion word (else of the first axis word).
 
 The letter dispatch is one 256-entry table (byte -> word slot, either case), so a letter the
-scanner does not take and a repeated word stop it alike. Before issue 15's move to C this was
-a numba kernel, statement for statement the same; the C version keeps every floating-point
-operation and its order.
+scanner does not take and a repeated word stop it alike. The C keeps every floating-point
+operation of the interpreter's and its order.
 """
 
 from __future__ import annotations
