@@ -106,9 +106,13 @@ def test_altered_lines_read_as_the_per_line_reader_reads_them(written, tmp_path:
     motion = [i for i, t in enumerate(lines) if t.startswith((b"N", b"G1", b"G0")) and b"F" in t]
     rng = np.random.default_rng(5)
     checked = 0
-    for k in rng.choice(motion, 6, replace=False):
+    head, tail = lines[:motion[0] + 1], lines[motion[-1] + 1:]  # the header and first block; the end
+    for k in rng.choice(motion[4:-4], 6, replace=False):
+        # the altered line among three written neighbours each side: what either reader sees of a
+        # line's context (the modal state, the N order), without re-reading the whole program
+        near = lines[k - 3:k], lines[k + 1:k + 4]
         for variant in _mutations(lines[k].decode()):
-            altered = lines[:k] + [variant.encode()] + lines[k + 1:]
+            altered = head + near[0] + [variant.encode()] + near[1] + tail
             path = tmp_path / f"x{d.suffix}"
             path.write_bytes(b"\n".join(altered))
             fast, slow = _both(d, path, m)

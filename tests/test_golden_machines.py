@@ -50,7 +50,6 @@ VARIANTS = [
 ]
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("env, cores, needs", [v[1:] for v in VARIANTS], ids=[v[0] for v in VARIANTS])
 def test_golden_files_hold_under(env: dict[str, str], cores: set[str] | None, needs: set[str], tmp_path: Path) -> None:
     if not X86:

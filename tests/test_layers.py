@@ -12,6 +12,7 @@ the package, so a lazy import cannot hide an edge).
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1] / "redundpost"
@@ -37,6 +38,7 @@ def _module_name(path: Path) -> str:
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
+@functools.cache
 def _modules() -> dict[str, Path]:
     return {_module_name(p): p for p in sorted(ROOT.rglob("*.py"))}
 
@@ -70,6 +72,7 @@ def _unit(module: str) -> str:
     return parts[1] if len(parts) > 1 else ""
 
 
+@functools.cache
 def _edges() -> list[tuple[str, str, int]]:
     modules = _modules()
     return [(m, _resolve(t, modules), line) for m, p in modules.items() for t, line in _imports(m, p, modules)
