@@ -397,7 +397,7 @@ class FeedPlan:
             return ""
         n = len(self.caps)
         return (f"{n} block{'s' if n > 1 else ''} held back below the programmed feed where an axis cannot "
-                f"follow it; verify plans them again")
+                f"follow it; the caps are in the feed caps lines")
 
 
 def measured(machine, util: AxisUtilisation) -> FeedPlan:

@@ -342,3 +342,26 @@ def test_the_records_looked_up_by_their_dict_equal_the_numpy_formulation(tmp_pat
     scan = {k: r for k, r in util.lines.items() if r.ratio > 1.0 + feedlimit.TOLERANCE and k not in util.skip}
     assert scan and util.over() == scan
     assert all(k in util.lines for k in lines) and -1 not in util.lines
+
+
+def test_the_header_carries_the_caps_verify_plans_with(tmp_path: Path) -> None:
+    """The caps are in the header, as the rail's limit gives them by hand (line 3 capped to about
+    0.97 x 2.5 m/s); verify plans with them and solves nothing: caps changed in the header make
+    the written program's times disagree with the plan, a part removed is refused, exit 2."""
+    _, src, out, _ = convert(tmp_path, FAST, "--rail", "offset=0")
+    text = out.read_text()
+    head = re.search(r"\(feed caps: (\{.*\})\)", text)
+    assert head and json.loads(head.group(1))["format"] == 1
+    part = re.search(r"\(feed caps 1: (\[.*\])\)", text)
+    caps = {entry[0]: entry[1:] for entry in json.loads(part.group(1))}
+    assert 3 in caps and 0.97 * 2.5 * (1 - 1 / 256) <= caps[3][0] <= 0.97 * 2.5 * (1 + 1e-9)
+    faster = json.dumps([[line, *(None if v is None else 1.1 * v for v in cap)] for line, cap in caps.items()],
+                        separators=(",", ":"))
+    tampered = tmp_path / "tampered.nc"
+    tampered.write_text(text.replace(part.group(1), faster))
+    res = CliRunner().invoke(main, ["verify", str(tampered), "--against", str(src)])
+    assert res.exit_code == 1 and "time" in res.output.lower(), res.output
+    cut = tmp_path / "cut.nc"
+    cut.write_text(text.replace(part.group(0) + "\n", ""))
+    res = CliRunner().invoke(main, ["verify", str(cut), "--against", str(src)])
+    assert res.exit_code == 2 and "feed caps part 1 of 1 is missing" in res.output and "Traceback" not in res.output

@@ -28,6 +28,7 @@ that each carry noise (a 69 us block's F would otherwise differ in its fifth dig
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from abc import ABC, abstractmethod
@@ -133,6 +134,8 @@ class ProgramInfo:
     rail: str = "auto"  # the --rail strategy (a header line only when not auto)
     limits: str = ""  # --allow-limits: :func:`limits_field` (a header line only when set)
     feed_limits: str = ""  # where the feed was held back (redundpost.feedlimit; a header line only when set)
+    feed_caps: tuple[tuple[int, float, float, float], ...] = ()  # the time law's caps by source line
+    # (line, path speed m/s, path acceleration m/s^2, junction speed m/s): :func:`feed_caps_fields`
     time_law: str = ""  # "s-curve, path jerk J mm/s^3" (a header line only for the S-curve; verify reads it)
     tool: str = ""  # --tool as given to the run, "X,Y,Z,A,B,C" (a header line only when given; verify reads it)
     base: str = ""  # --base, the same
@@ -153,6 +156,7 @@ class ProgramInfo:
         ] + ([("rail", self.rail)] if self.rail != "auto" else []) + (
             [("limits", self.limits)] if self.limits else []) + (
             [("feed limits", self.feed_limits)] if self.feed_limits else []) + (
+            feed_caps_fields(self.feed_caps)) + (
             [("time law", self.time_law)] if self.time_law else []) + (
             [("tool", f"--tool {self.tool}")] if self.tool else []) + (
             [("base", f"--base {self.base}")] if self.base else [])
@@ -170,6 +174,60 @@ def limits_field(allow_limits: bool) -> str:
 def time_law_field(s_curve: bool, path_jerk: float) -> str:
     """The header's ``time law`` value for a machine's time law ("" for trapezoids; path_jerk m/s^3)."""
     return f"s-curve, path jerk {path_jerk * 1000.0:.12g} mm/s^3" if s_curve else ""
+
+
+FEED_CAPS_FORMAT = 1
+"""The version of the ``feed caps`` header lines' layout."""
+FEED_CAPS_PER_LINE = 3
+"""Caps per ``feed caps N`` header line: at most about 150 characters, within LinuxCNC's 255-character
+line limit and every controller editor's width."""
+
+
+def feed_caps_fields(caps: Iterable[tuple[int, float, float, float]]) -> list[tuple[str, str]]:
+    """The header's ``feed caps`` fields: what the time law was capped to, by source line, so that
+    ``verify`` plans the program with the caps convert used instead of solving it again.
+
+    ``feed caps``: ``{"format": 1, "lines": N, "parts": P}``; then ``feed caps 1`` .. ``feed caps P``,
+    each a JSON array of up to :data:`FEED_CAPS_PER_LINE` entries ``[line, path speed m/s, path
+    acceleration m/s^2, junction speed m/s]`` (``null``: not capped), in line order. The numbers
+    are the caps' own floats written exactly (shortest repr; the feed plan puts them on a coarse
+    grid, so they are the same on every machine)."""
+    rows = [[int(line), *(float(v) if math.isfinite(v) else None for v in cap)] for line, *cap in sorted(caps)]
+    if not rows:
+        return []
+    parts = [rows[i:i + FEED_CAPS_PER_LINE] for i in range(0, len(rows), FEED_CAPS_PER_LINE)]
+    head = json.dumps({"format": FEED_CAPS_FORMAT, "lines": len(rows), "parts": len(parts)}, separators=(", ", ": "))
+    return [("feed caps", head)] + [(f"feed caps {i}", json.dumps(part, separators=(",", ":")))
+                                    for i, part in enumerate(parts, 1)]
+
+
+def parse_feed_caps(header: dict[str, str]) -> dict[int, tuple[float, float, float]] | None:
+    """The caps of a header's ``feed caps`` fields (:func:`feed_caps_fields`), None when it has none;
+    ValueError saying what is wrong when they are malformed, incomplete or of another format."""
+    head = header.get("feed caps")
+    if head is None:
+        return None
+    try:
+        meta = json.loads(head)
+        ok = isinstance(meta, dict) and meta.get("format") == FEED_CAPS_FORMAT
+        if not ok:
+            raise ValueError(f"feed caps of an unknown format: {head!r}")
+        caps: dict[int, tuple[float, float, float]] = {}
+        for i in range(1, int(meta["parts"]) + 1):
+            text = header.get(f"feed caps {i}")
+            if text is None:
+                raise ValueError(f"feed caps part {i} of {meta['parts']} is missing")
+            for entry in json.loads(text):
+                line, *cap = entry
+                if not isinstance(line, int) or len(cap) != 3 or not all(
+                        v is None or isinstance(v, (int, float)) and v >= 0 for v in cap):
+                    raise ValueError(f"feed caps part {i}: not [line, speed, acceleration, junction]: {entry!r}")
+                caps[line] = tuple(math.inf if v is None else float(v) for v in cap)  # type: ignore[assignment]
+        if len(caps) != int(meta["lines"]):
+            raise ValueError(f"feed caps: {len(caps)} lines, the header says {meta['lines']}")
+    except (json.JSONDecodeError, KeyError, TypeError) as err:
+        raise ValueError(f"unreadable feed caps: {err}") from None
+    return caps
 
 
 def parse_time_law(text: str | None) -> float | None:

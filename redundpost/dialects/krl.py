@@ -575,7 +575,7 @@ class Krl(Dialect):
             text = raw.strip()
             if text.startswith(("&", "DEF ")):
                 continue
-            mt = re.fullmatch(r";([a-z ]+): (.*)", text)
+            mt = re.fullmatch(r";([a-z0-9 ]+): (.*)", text)
             if mt:
                 fields.setdefault(mt.group(1), mt.group(2))
             elif not text.startswith(";"):

@@ -123,7 +123,7 @@ class JointWriter(BlockWriter):
             self.out.write("M30\n")
 
 
-def read_header_fields(lines: Iterable[str], pattern: str = r"\(([a-z ]+): (.*)\)",
+def read_header_fields(lines: Iterable[str], pattern: str = r"\(([a-z0-9 ]+): (.*)\)",
                        is_comment=lambda text: text.startswith("(")) -> dict[str, str]:
     """The ``key: value`` comments of a header, up to the first line that is not a comment."""
     fields: dict[str, str] = {}

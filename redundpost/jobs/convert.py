@@ -444,7 +444,8 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     out = buffer if buffer is not None else outputs.open(target)
     csv_writer = CsvWriter(outputs.open(o.csv), m) if o.csv else None
     info = replace(program_info(src, m, s, cs.density, cs.verdict.path_tol_mm), rail=s.rail.describe(),
-                   feed_limits=header_feed)
+                   feed_limits=header_feed,
+                   feed_caps=tuple((line, *cap) for line, cap in feed.caps.items()) if feed is not None else ())
     dialect = dialects.get(cs.dialect)
     taken = [p for p in (target, o.report, o.csv, o.html, o.status) if p is not None]
     writer = dialect.writer(out, m, info, _Siblings(src, target, outputs, taken))

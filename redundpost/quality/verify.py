@@ -24,7 +24,9 @@ its tail, a gap) fails here even though each remaining block lies on the path.
 
 Timing. The sum of the block times ``60 / F`` of the G1 blocks is compared with the planned
 duration: the source re-sampled (:func:`redundpost.pipeline.sample_file`) at the IPO clock of the
-file's ``(ipo: ... s)`` header (else the machine's), last sample time minus first. Tolerance:
+file's ``(ipo: ... s)`` header (else the machine's), with the feed caps its ``feed caps`` header
+lines give where convert held the feed back (verify plans with them, it does not solve the
+program again), last sample time minus first. Tolerance:
 F is written with at least 4 decimals, so the written ``F_w`` differs from the exact ``60 / dt`` by at most
 ``h = 0.5e-4`` 1/min and the block time ``60 / F_w`` from ``dt`` by at most
 ``60 h / (F_w (F_w - h))`` s (``|60/F_w - 60/F| = 60 |F - F_w| / (F F_w)`` with ``F >= F_w - h``;
@@ -86,7 +88,6 @@ may come out the other way, nothing else changes).
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -97,7 +98,8 @@ from redundpost.errors import GcodeError
 from redundpost.inputs import resolve_dialect
 from redundpost.program import Event, Moves, Segment
 from redundpost import dialects, native
-from redundpost.dialects.base import DECIMALS, Dialect, JointRun, PassThrough, parse_frame, parse_ipo, parse_time_law
+from redundpost.dialects.base import (DECIMALS, Dialect, JointRun, PassThrough, parse_feed_caps, parse_frame,
+                                      parse_ipo, parse_time_law)
 from redundpost.errors import UsageError
 from redundpost.machine.chain import compiled_fk
 from redundpost.machine.model import Machine
@@ -315,26 +317,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     ranges = _axis_ranges(machine)
     progress = ProgressCheck(tol_mm * 1e-3, math.radians(tol_deg))
     ipo_used = machine.ipo_s if ipo_s is None else ipo_s
-    caps = None
-    if header.get("feed limits"):  # convert held the feed back: plan the same caps again
-        from redundpost.feedlimit import plan as feed_plan
-        from redundpost.solver.settings import ClikSettings
-
-        # as convert ran: the 5-D task of a free-spin program, from the header's spin start, and
-        # exact mode's corrector (its joint values, so its measured utilisations, differ from CLIK's).
-        # Positions beyond an axis' range do not stop these measuring runs (allow_limits): the flag
-        # decides only whether such a sample stops a solve, never a joint value, so the caps are
-        # convert's whatever it allowed. Without --allow-limits convert's own plan never met one
-        # (it would have stopped there); with it (the header's limits field) it may have.
-        mode = header.get("mode", "")
-        spun = re.search(r"spin start ([-+0-9.eE]+) deg", mode)
-        exact = re.search(r"exact, tol ([-+0-9.eE]+) mm", mode)
-        settings = ClikSettings.from_machine(machine, ipo_s=ipo_used, rail=header.get("rail"),
-                                             orientation_error="axis" if axis_only else None,
-                                             spin_start=math.radians(float(spun.group(1))) if spun else None,
-                                             exact_tol_mm=float(exact.group(1)) if exact else None,
-                                             allow_limits=True)
-        caps = feed_plan(source_path, machine, settings, inputs, ipo_used).caps
+    caps = _feed_caps(header, joint_path)
     if inputs.dialect == "kukacnc" and any(
             isinstance(item, Segment) and from_solved_posture(item) for item in source(False)):
         written = WrittenPostures(dialect.read_runs(joint_path, machine), machine, ipo_used, str(source_path))
@@ -610,6 +593,19 @@ def _check_frames(header: dict[str, str], machine: Machine, joint_path: str | Pa
             raise UsageError(f"{joint_path}: converted with {option} {value} (its header), checked with {key} "
                              f"{'none' if have is None else xyzabc_text(tuple(round(v, 6) for v in have))}: "
                              f"give the same {option} or none (verify then takes the header's)")
+
+
+def _feed_caps(header: dict[str, str], joint_path: str | Path) -> dict[int, tuple[float, float, float]] | None:
+    """The feed caps convert planned with (its header's ``feed caps``), None where it held nothing
+    back; the program is planned with the same caps, not solved again."""
+    try:
+        caps = parse_feed_caps(header)
+    except ValueError as err:
+        raise UsageError(f"{joint_path}: {err}") from None
+    if caps is None and header.get("feed limits"):
+        raise UsageError(f"{joint_path}: the header says the feed was held back ({header['feed limits']}) but "
+                         "gives no feed caps (a program written by an older redundpost): convert it again")
+    return caps
 
 
 def _header_ipo(header: dict[str, str], joint_path: str | Path, warn: Callable[[str], None] | None) -> float | None:

@@ -5,7 +5,9 @@
 (gains: K_x=100 K_y=100 K_z=100 K_phi=100 K_theta=100 K_psi=100 1/s)
 (mode: clik, orientation error rotvec, nullspace gain 2 1/s)
 (density: every 1 IPO samples)
-(feed limits: 1 block held back below the programmed feed where an axis cannot follow it; verify plans them again)
+(feed limits: 1 block held back below the programmed feed where an axis cannot follow it; the caps are in the feed caps lines)
+(feed caps: {"format": 1, "lines": 1, "parts": 1})
+(feed caps 1: [[20,0.076904296875,1.1875,0.00034332275390625]])
 (axes: E1 mm, A1 deg, A2 deg, A3 deg, A4 deg, A5 deg, A6 deg; feed G93 inverse time, F = 60 / block time in s)
 G90 G93
 (program: kukacnc-cell [hand-written in the form RoboDK's KUKA.CNC post writes])

@@ -5,7 +5,10 @@
 (gains: K_x=100 K_y=100 K_z=100 K_phi=100 K_theta=100 K_psi=100 1/s)
 (mode: clik, orientation error axis, nullspace gain 2 1/s)
 (density: every 1 IPO samples)
-(feed limits: 6 blocks held back below the programmed feed where an axis cannot follow it; verify plans them again)
+(feed limits: 6 blocks held back below the programmed feed where an axis cannot follow it; the caps are in the feed caps lines)
+(feed caps: {"format": 1, "lines": 6, "parts": 2})
+(feed caps 1: [[24,0.01507568359375,0.681640625,0.0],[25,0.01611328125,0.779296875,null],[26,null,null,0.00025463104248046875]])
+(feed caps 2: [[27,0.0159912109375,0.771484375,0.00032329559326171875],[28,0.015625,0.736328125,null],[29,null,null,0.00025272369384765625]])
 (axes: E1 mm, A1 deg, A2 deg, A3 deg, A4 deg, A5 deg, A6 deg; feed G93 inverse time, F = 60 / block time in s)
 G90 G93
 (TOOL PATH CONTOUR_5AX,TOOL,EM12)

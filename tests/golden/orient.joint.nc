@@ -5,7 +5,9 @@
 (gains: K_x=100 K_y=100 K_z=100 K_phi=100 K_theta=100 K_psi=100 1/s)
 (mode: clik, orientation error rotvec, nullspace gain 2 1/s)
 (density: every 1 IPO samples)
-(feed limits: 3 blocks held back below the programmed feed where an axis cannot follow it; verify plans them again)
+(feed limits: 3 blocks held back below the programmed feed where an axis cannot follow it; the caps are in the feed caps lines)
+(feed caps: {"format": 1, "lines": 3, "parts": 1})
+(feed caps 1: [[4,0.33203125,2.109375,null],[5,0.421875,3.40625,null],[6,0.451171875,3.890625,null]])
 (axes: E1 mm, A1 deg, A2 deg, A3 deg, A4 deg, A5 deg, A6 deg; feed G93 inverse time, F = 60 / block time in s)
 G90 G93
 (redundpost sample: orientation-only moves, timed by the orientation speed limit)
