@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import glob
+import io
 import os
 import re
 import shutil
@@ -101,6 +102,40 @@ def _close_and_remove(fd: int, name: str) -> None:
         os.unlink(name)
 
 
+class _NamedText(io.TextIOWrapper):
+    """A UTF-8 text file whose write errors (a full disk, a quota) name ``target``: an OSError
+    from a write carries no file name, and the message must say which output failed."""
+
+    def __init__(self, raw: io.BufferedWriter, target: Path) -> None:
+        super().__init__(raw, encoding="utf-8", newline="\n")
+        self._target = str(target)
+
+    def _named(self, err: OSError) -> OSError:
+        return OSError(err.errno, err.strerror, self._target)
+
+    def write(self, text: str) -> int:
+        try:
+            return super().write(text)
+        except OSError as err:
+            raise self._named(err) from None
+
+    def writelines(self, lines) -> None:  # type: ignore[override]
+        for line in lines:
+            self.write(line)
+
+    def flush(self) -> None:
+        try:
+            super().flush()
+        except OSError as err:
+            raise self._named(err) from None
+
+    def close(self) -> None:
+        try:
+            super().close()
+        except OSError as err:
+            raise self._named(err) from None
+
+
 class PendingFile:
     """A text output being written; it becomes ``target`` on :meth:`commit`, nothing on :meth:`discard`."""
 
@@ -113,13 +148,18 @@ class PendingFile:
             self.fh: TextIO = tempfile.TemporaryFile("w+", encoding="utf-8", newline="\n")
         else:
             fd, self.tmp = temp_beside(self.real)
-            self.fh = os.fdopen(fd, "w", encoding="utf-8", newline="\n")
+            self.fh = _NamedText(os.fdopen(fd, "wb"), self.target)
 
     def commit(self) -> None:
+        """Rename the temporary file onto the target, or copy into the device or pipe the target
+        is; an OSError names the target (a write error alone names no file)."""
         if self.stream:
             self.fh.seek(0)
-            with open(self.real, "w", encoding="utf-8", newline="\n") as out:
-                shutil.copyfileobj(self.fh, out)
+            try:
+                with open(self.real, "w", encoding="utf-8", newline="\n") as out:
+                    shutil.copyfileobj(self.fh, out)
+            except OSError as err:
+                raise OSError(err.errno, err.strerror, str(self.target)) from None
             self.fh.close()
         else:
             assert self.tmp is not None
@@ -128,7 +168,8 @@ class PendingFile:
             self.fh.close()
 
     def discard(self) -> None:
-        self.fh.close()
+        with contextlib.suppress(OSError):  # closing flushes, and the disk may be the reason
+            self.fh.close()
         if self.tmp is not None:
             self.tmp.unlink(missing_ok=True)
 

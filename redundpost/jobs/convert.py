@@ -301,7 +301,8 @@ class _Outputs:
         """All renames with SIGINT/SIGTERM/SIGHUP held back (delivered right after), so a signal
         never leaves a program without its report."""
         with signals.deferred(), files.folder_locks([f.real for f in self.files] + [t for _, t in self.moves]):
-            for f in self.files:
+            # devices and pipes first: a write into one can fail, and then no file is renamed
+            for f in sorted(self.files, key=lambda f: not f.stream):
                 f.commit()
             for tmp, target in self.moves:
                 target.parent.mkdir(parents=True, exist_ok=True)
