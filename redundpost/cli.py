@@ -648,8 +648,9 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
 @click.argument("joint_program", metavar="OUT.nc", type=click.Path(dir_okay=False, path_type=str))
 @click.option("--against", "source", required=True, metavar="IN.nc",
               type=click.Path(dir_okay=False, path_type=str), help="The Cartesian source program.")
-@click.option("--machine", "machine_spec", default="kr500-rail", show_default=True, metavar="NAME|PATH",
-              help="Built-in machine name or path to a machine TOML file.")
+@click.option("--machine", "machine_spec", default=None, metavar="NAME|PATH",
+              help="Built-in machine name or path to a machine TOML file (default: the built-in machine the "
+                   "header names, else kr500-rail).")
 @apply_options(path_tol_options("joint program"))
 @click.option("--dialect", default=None, metavar="NAME",
               help="Dialect of OUT.nc (default: detected from its header).")
@@ -676,13 +677,18 @@ def verify_command(joint_program: str, source: str, machine_spec: str, path_tol_
     """
     from redundpost.machine.model import load_machine
     from redundpost.quality.verdict import Verdict
-    from redundpost.quality.verify import header_frames, verify
+    from redundpost.machine.model import builtin_machines
+    from redundpost.quality.verify import header_setup, verify
 
     from redundpost.pipeline import InputOptions
 
     # --tool / --base as the conversion had them (its header), unless given here; a given one
-    # that differs from the header's is refused by verify
-    recorded = header_frames(joint_program, dialect)
+    # that differs from the header's is refused by verify; the machine the header names when it
+    # is a built-in one and --machine is not given (a machine file's path is not in the header)
+    recorded = header_setup(joint_program, dialect)
+    if machine_spec is None:
+        named = recorded.get("machine")
+        machine_spec = named if named in builtin_machines() else "kr500-rail"
     m = load_machine(machine_spec, recorded.get("tool") if tool is None else tool,
                      recorded.get("base") if base is None else base)
     inputs = InputOptions(input_dialect, start_from_home, ijk_tool_vector, block_delete)

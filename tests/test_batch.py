@@ -62,7 +62,7 @@ def test_batch_all_good_exits_0(tmp_path: Path) -> None:
     shutil.copy(ROOT / "samples" / "line.nc", indir / "a.nc")
     result = CliRunner().invoke(main, ["batch", str(indir), "-o", str(tmp_path / "o"), "-j", "1"])
     assert result.exit_code == 0, result.output
-    assert "1 files, 1 ok, 0 failed" in result.output
+    assert "1 file, 1 ok, 0 failed" in result.output
 
 
 def test_twin_stems_get_their_own_reports_and_upper_case_suffixes_count(tmp_path: Path) -> None:

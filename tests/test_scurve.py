@@ -162,7 +162,7 @@ def test_the_machine_toml_switches_it_on_and_refuses_a_bad_jerk(tmp_path):
     chunks = list(sample_file(line(tmp_path, 1000.0, 15000.0), m))
     assert chunks[-1].t[-1] == pytest.approx(4.0 + 2.0 * math.sqrt(0.25 / 5.0), rel=1e-9)
     res = CliRunner().invoke(main, ["check", str(tmp_path / "line.nc"), "--machine", str(spec)])
-    assert res.exit_code == 0 and "planned 4.44721 s" in res.output, res.output  # check plans it too
+    assert res.exit_code == 0 and "programmed time 4.44721 s" in res.output, res.output  # check plans it too
     bad = variant(tmp_path, "corner_angle_deg = 3.0", "corner_angle_deg = 3.0\njerk_mm_s3 = 0")
     res = CliRunner().invoke(main, ["machine", "show", str(bad)])
     assert res.exit_code == 2 and "jerk_mm_s3" in res.output

@@ -278,5 +278,5 @@ def summary_table(rows: list[BatchRow]) -> str:
                 if r.samples else f"{'-':>8} {'-':>8} {'-':>9} {'-':>9}")
         lines.append(f"{r.source:<{width}}  {status:<6} {nums}  {r.message}")
     failed = sum(not r.ok for r in rows)
-    lines.append(f"{len(rows)} files, {len(rows) - failed} ok, {failed} failed")
+    lines.append(f"{len(rows)} file{'' if len(rows) == 1 else 's'}, {len(rows) - failed} ok, {failed} failed")
     return "\n".join(lines)

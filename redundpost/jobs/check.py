@@ -64,7 +64,8 @@ class CheckSummary:
             p = self.plan
             upto = (f" up to line {p.unplanned_line} (a joint move after Cartesian motion, from the posture "
                     f"the solver reaches there: convert plans the rest)") if p.unplanned_line else ""
-            text += (f", planned {_duration(p.duration_s)}{upto} ({p.samples:,} IPO samples at {self.ipo_s:g} s; "
+            text += (f", programmed time {_duration(p.duration_s)}{upto} (at the programmed feeds, before convert "
+                     f"holds any back for the axes; {p.samples:,} IPO samples at {self.ipo_s:g} s; "
                      f"longest block line {p.longest_line}, {_duration(p.longest_s)})")
         if self.extents_mm is None:
             return text + ", no motion"

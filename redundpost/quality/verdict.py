@@ -18,17 +18,28 @@ from redundpost.errors import UsageError
 from redundpost.machine.model import Machine
 
 
+MAX_PATH_TOL_MM = 100.0
+"""The largest position tolerance taken (mm): beyond it a program that misses the part is within it."""
+MAX_PATH_TOL_DEG = 45.0
+"""The largest orientation tolerance taken (deg)."""
+
+
 @dataclass(frozen=True)
 class Verdict:
-    """Path tolerances of the verdict: position (mm) and orientation (deg), both finite and > 0."""
+    """Path tolerances of the verdict: position (mm, in (0, :data:`MAX_PATH_TOL_MM`]) and
+    orientation (deg, in (0, :data:`MAX_PATH_TOL_DEG`])."""
 
     path_tol_mm: float
     path_tol_deg: float
 
     def __post_init__(self) -> None:
-        for name, value in (("--path-tol", self.path_tol_mm), ("--path-tol-deg", self.path_tol_deg)):
+        for name, value, most, unit in (("--path-tol", self.path_tol_mm, MAX_PATH_TOL_MM, "mm"),
+                                        ("--path-tol-deg", self.path_tol_deg, MAX_PATH_TOL_DEG, "deg")):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise UsageError(f"{name} must be a positive number, got {value!r}")
+            if value > most:
+                raise UsageError(f"{name} {value:g} {unit} is no path check (at most {most:g} {unit}): "
+                                 "a program that misses the part would pass it")
 
     @classmethod
     def from_machine(cls, m: Machine, path_tol_mm: float | None = None,

@@ -70,7 +70,7 @@ gives the rail several times its 2 m/s^2 for one block, so most converted progra
 Frames. A program converted with ``--tool`` / ``--base`` records them in its header (``tool:
 --tool X,Y,Z,A,B,C``, ``base: --base ...``, every dialect); the FK above needs the same TCP and
 program frame. ``redundpost verify`` takes them from the header when its own option is not given
-(:func:`header_frames`); an option that places the frame elsewhere than the header says is an
+(:func:`header_setup`); an option that places the frame elsewhere than the header says is an
 error (exit 2, both named), never a silent choice, since a verify with another tool measures
 another TCP. A header without the line (the machine's own frame, or a program written before
 headers recorded them) leaves the option, if any, in force.
@@ -284,7 +284,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     if isinstance(dialect, str):
         dialect = dialects.get(dialect)
     if dialect is None:
-        dialect = dialects.detect(joint_path) or dialects.get(dialects.DEFAULT)
+        dialect = dialects.detect(joint_path) or _not_a_joint_program(joint_path, source_path)
     header = dialect.read_header(joint_path)
     if record is not None:
         record.header = [value if not key else f"{key}: {value}" for key, value in header.items()]
@@ -560,10 +560,27 @@ def _clock(clock: dict, dt: np.ndarray, dt_err: np.ndarray, ipo_s: float) -> tup
 _FRAME_OPTIONS = (("tool", "--tool"), ("base", "--base"))
 
 
-def header_frames(joint_path: str | Path, dialect: str | Dialect | None = None) -> dict[str, str]:
-    """The ``--tool`` / ``--base`` values (``"X,Y,Z,A,B,C"``) the header of the joint program at
-    ``joint_path`` records, by key ``"tool"`` / ``"base"`` (absent: not recorded; an unreadable
-    file gives none, its error is verify's). ``dialect`` as for :func:`verify`."""
+def _not_a_joint_program(joint_path: str | Path, source_path: str | Path) -> Dialect:
+    """The default dialect for a file no dialect's header detects, when it cannot be read (the
+    reader then says why); a readable one is no joint program redundpost wrote: refused, saying
+    which argument is which (a Cartesian program given as OUT is the likely mistake)."""
+    try:
+        with open(joint_path, "rb") as fh:
+            empty = not fh.read(1)
+    except OSError:
+        return dialects.get(dialects.DEFAULT)
+    if empty:
+        return dialects.get(dialects.DEFAULT)
+    raise UsageError(f"{joint_path}: not a joint program written by redundpost (no dialect's header in its first "
+                     f"lines): verify takes the written joint program as OUT and its source with --against "
+                     f"(here {source_path}); --dialect NAME reads a file whose header was removed")
+
+
+def header_setup(joint_path: str | Path, dialect: str | Dialect | None = None) -> dict[str, str]:
+    """What the header of the joint program at ``joint_path`` records of the run's setup: the
+    ``--tool`` / ``--base`` values (``"X,Y,Z,A,B,C"``) by key ``"tool"`` / ``"base"`` and the
+    machine's name by ``"machine"`` (absent: not recorded; an unreadable file gives none, its
+    error is verify's). ``dialect`` as for :func:`verify`."""
     if isinstance(dialect, str):
         dialect = dialects.get(dialect)
     if dialect is None:
@@ -573,6 +590,7 @@ def header_frames(joint_path: str | Path, dialect: str | Dialect | None = None) 
     except (OSError, GcodeError, UnicodeDecodeError):
         return {}
     found = {key: parse_frame(header.get(key), option) for key, option in _FRAME_OPTIONS}
+    found["machine"] = header.get("machine")
     return {key: value for key, value in found.items() if value is not None}
 
 
