@@ -146,14 +146,15 @@ def test_check_prints_the_planned_duration_by_hand(tmp_path):
     src.write_text(H + "G1 X100 F6000\nM30\n")
     res = CliRunner().invoke(main, ["check", str(src)])
     assert res.exit_code == 0, res.output
-    assert "planned 1.05 s (264 IPO samples at 0.004 s; longest block line 3, 1.05 s)" in res.output
+    assert "programmed time 1.05 s (at the programmed feeds, before convert holds any back for the axes; " \
+           "264 IPO samples at 0.004 s; longest block line 3, 1.05 s)" in res.output
 
 
 def test_a_feed_typo_planned_for_1000_hours_is_refused_at_its_block(tmp_path):
     src = tmp_path / "typo.nc"
     src.write_text(H + "G1 X6000 F0.1\nM30\n")  # F100 meant: 6000 mm at 0.1 mm/min = 3.6e6 s
     res = CliRunner().invoke(main, ["check", str(src)])
-    assert res.exit_code == 0 and "planned 3.6e+06 s (1000 h)" in res.output
+    assert res.exit_code == 0 and "programmed time 3.6e+06 s (1000 h)" in res.output
     assert "convert refuses this program by default" in res.output
     out = tmp_path / "typo.joint.nc"
     res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--report", str(tmp_path / "r.json")])

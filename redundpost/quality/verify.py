@@ -88,6 +88,8 @@ may come out the other way, nothing else changes).
 from __future__ import annotations
 
 import math
+import os
+import stat
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -96,6 +98,7 @@ import numpy as np
 
 from redundpost.errors import GcodeError
 from redundpost.inputs import resolve_dialect
+from redundpost.inputs.source import MAX_LINE_BYTES, bounded_lines
 from redundpost.program import Event, Moves, Segment
 from redundpost import dialects, native
 from redundpost.dialects.base import (DECIMALS, Dialect, JointRun, PassThrough, parse_feed_caps, parse_frame,
@@ -561,15 +564,16 @@ _FRAME_OPTIONS = (("tool", "--tool"), ("base", "--base"))
 
 
 def _not_a_joint_program(joint_path: str | Path, source_path: str | Path) -> Dialect:
-    """The default dialect for a file no dialect's header detects, when it cannot be read (the
-    reader then says why); a readable one is no joint program redundpost wrote: refused, saying
-    which argument is which (a Cartesian program given as OUT is the likely mistake)."""
+    """The default dialect for a file no dialect's header detects, when the reader will say what
+    is wrong with it (it cannot be read, is no regular file, is empty or starts with a line over
+    the limit); any other such file is no joint program redundpost wrote: refused, saying which
+    argument is which (a Cartesian program given as OUT is the likely mistake)."""
     try:
-        with open(joint_path, "rb") as fh:
-            empty = not fh.read(1)
+        regular = stat.S_ISREG(os.stat(joint_path).st_mode)
+        head = list(bounded_lines(joint_path, 2)) if regular else []
     except OSError:
         return dialects.get(dialects.DEFAULT)
-    if empty:
+    if not head or any(len(line) > MAX_LINE_BYTES for line in head):  # empty, or a line the reader refuses
         return dialects.get(dialects.DEFAULT)
     raise UsageError(f"{joint_path}: not a joint program written by redundpost (no dialect's header in its first "
                      f"lines): verify takes the written joint program as OUT and its source with --against "
