@@ -163,9 +163,6 @@ def test_hole_steps_geometry_on_a_tilted_axis() -> None:
     assert steps[2][1] == pytest.approx(P - 0.004 * a) and steps[3][1] == pytest.approx(P + 0.010 * a)
 
 
-@pytest.mark.xfail(strict=True, reason="verify's path tracker takes, among the tied segments of one source line, the "
-                   "latest: a hole's feed and its retract share the GOTO's line and the same points, so the feed's "
-                   "blocks are located on the retract and progress reads as backwards")
 def test_verify_passes_on_a_drilled_hole(tmp_path) -> None:
     from click.testing import CliRunner
 

@@ -130,9 +130,6 @@ def test_plan_takes_no_number(text: str) -> None:
         RailStrategy.parse(text)
 
 
-@pytest.mark.xfail(strict=True, reason="verify's tracker places the block 0.5 mm before a tangential circle "
-                   "closure on the circle's end (0.003 mm off the circle, inside the tolerance), so the block "
-                   "at the closure reads as gone round: a continuity rule for the tracker's choice is needed")
 def test_a_full_circle_converted_with_the_planned_rail_verifies(tmp_path: Path) -> None:
     text = ("G90 G21 G94 G17\nN10 G0 X0 Y0 Z50 A90 B0 C180\nN20 G1 X100 F6000\nN30 G3 X100 Y0 I0 J40\n"
             "N40 G1 X200\nM30\n")

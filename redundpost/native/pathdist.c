@@ -4,8 +4,9 @@
  * order of the numpy reference (tracker.py's _pair_distances, _arc_distances, _orientation):
  * lines by the clamped projection, arcs by Newton on g'(u) = 0 from one start per turn and both
  * ends, the orientation by the slerp R(u) = R0 + sin(u theta) RK + (1 - cos(u theta)) RKK (on a
- * rotation-only point the nearest angle along the geodesic), then per pose the candidate of least
- * orientation angle among those within `tie` of the nearest, then the nearest, then the latest.
+ * rotation-only point the nearest angle along the geodesic), then per pose the candidate among
+ * those within `tie` of the nearest: in the window just ahead of the block before on the path
+ * where one is, then the least orientation angle, the least path length, the nearest, the latest.
  *
  * Segment rows G (n, RP_SEG_W), the columns below (tracker.py _Segs.pack writes them).
  */
@@ -153,69 +154,146 @@ static double distance(const double *g, const double *x, double *u)
     return sqrt(e0 * e0 + e1 * e1 + e2 * e2);
 }
 
-/* For poses i < m (p (m,3) m, R (m,3,3)) and their candidate rows [first_i, last_i) of G (n, W):
- * dmin_i the distance to the nearest, amin_i the least angle among those within `tie` of it, and
- * the chosen row choice_i with its progress u_i (tracker.py locate_on_lines): least angle among
- * the tied, then the nearest, then the latest row. Only the tied candidates need their angle (the
- * others are infinity in every comparison), so the orientation is computed for those alone. */
+/* One candidate row of a pose: its distance d, progress u (on a point: the rotation fraction),
+ * whether it is within the tie band of the nearest, its angle at u (tied rows only) and path
+ * length s = s0 + u len. Where the nearest u says nothing about the place, u is read from the
+ * reference: at a closed segment's start = end point (a full circle; within `tie` of both, u 0
+ * and 1 are as near) u = 1 once the reference is past the segment's middle (gone round), else 0
+ * (arriving), and within `tie` of the end only, a u < 0.5 is 1 (the progress check's reading,
+ * progress.c); on an arc of more than one turn, behind the reference, s is the reference itself
+ * as far as the arc reaches, since its positions repeat and the turn Newton found says nothing. */
+typedef struct {
+    double d, u, ang, s;
+    int tied;
+} candidate;
+
+static void candidate_eval(const double *g, const double *x, const double *Ri, int axis_only, double best_d,
+                           double tie, double s0, double len, const double *p1, int has_ref, double s_ref,
+                           candidate *c)
+{
+    c->d = distance(g, x, &c->u);
+    c->tied = c->d <= best_d + tie;
+    c->ang = INFINITY;
+    c->s = INFINITY;
+    if (!c->tied)
+        return; /* not tied: its angle counts as infinity */
+    if (g[S_POINT] == 0.0) {
+        double e0 = x[0] - p1[0], e1 = x[1] - p1[1], e2 = x[2] - p1[2];
+        double b0 = x[0] - g[S_P0], b1 = x[1] - g[S_P0 + 1], b2 = x[2] - g[S_P0 + 2];
+        if (sqrt(e0 * e0 + e1 * e1 + e2 * e2) <= tie) {
+            if (sqrt(b0 * b0 + b1 * b1 + b2 * b2) <= tie)
+                c->u = has_ref && s_ref > s0 + 0.5 * len ? 1.0 : 0.0;
+            else if (c->u < 0.5)
+                c->u = 1.0;
+        }
+    }
+    c->ang = orientation(g, Ri, &c->u, axis_only);
+    c->s = s0 + c->u * len;
+    if (has_ref && g[S_ARC] != 0.0 && fabs(g[S_DTH]) > TWO_PI + 1e-9 && c->s < s_ref)
+        c->s = s_ref < s0 + len ? s_ref : s0 + len;
+}
+
+/* For poses i < m (p (m,3) m, R (m,3,3)) and their candidate rows [first_i, last_i) of G (n, W)
+ * (s0, len, p1: each row's path length before it, its length, m, its end position (n, 3) m): dmin_i the distance to the
+ * nearest, amin_i the least angle among those within `tie` of it, and the chosen row choice_i with
+ * its progress u_i (tracker.py locate_on_lines). The choice is continuous along the path: among
+ * the tied rows in the window ahead of the reference, s_ref - tie <= s <= s_ref + 2 |x - x_ref| +
+ * 4 tie (s_ref, x_ref: path length and position of the last pose with is_ref set; the path
+ * between two consecutive blocks lies within one segment, the emitter writing a block at every
+ * programmed end, so it is about as long as their distance, at most twice it on an arc of up
+ * to 217 deg, and at a block within `tie` of a reversal point the way there and back is within
+ * 4 tie) when there is one; else all tied rows (a pose that lies only behind or far ahead: a
+ * block out of place, which the progress check reports). Among those the least angle, then the
+ * least path length (in the window; outside it the least distance along the path from s_ref),
+ * every row within `tie` of it: the first place ahead where the pose lies, so a pose where the
+ * path passes twice is on the pass it reaches first; then the nearest, then the latest row.
+ * ref = [has_ref, s_ref, x_ref (3)], updated by each pose with is_ref set. Only the tied
+ * candidates need their angle, so the orientation is computed for those alone. */
 RP_EXPORT void rp_path_locate(const double *G, int64_t n, const double *p, const double *R, int64_t m,
                               const int64_t *first, const int64_t *last, double tie, double angle_tie,
-                              int64_t axis_only, double *dmin, double *amin, int64_t *choice, double *u_out)
+                              int64_t axis_only, const double *s0, const double *len, const double *p1,
+                              const uint8_t *is_ref,
+                              double *ref, double *dmin, double *amin, int64_t *choice, double *u_out)
 {
     enum { CAP = 64 }; /* candidates kept per pose; beyond, the later passes compute them again */
-    double dist_c[CAP], ang_c[CAP], u_c[CAP];
+    candidate cache[CAP];
+    int has_ref = ref[0] != 0.0;
+    double s_ref = ref[1], x_ref[3] = {ref[2], ref[3], ref[4]};
+    (void)n;
     for (int64_t i = 0; i < m; i++) {
         const double *x = p + 3 * i, *Ri = R + 9 * i;
         int64_t a = first[i], b = last[i];
-        double best_d = INFINITY, best_a = INFINITY, best_k = INFINITY;
+        double best_d = INFINITY;
         for (int64_t j = a; j < b; j++) { /* the nearest distance */
             double u, d = distance(G + RP_SEG_W * j, x, &u);
-            if (j - a < CAP) {
-                dist_c[j - a] = d;
-                u_c[j - a] = u;
-            }
             if (j == a || d < best_d)
                 best_d = d;
         }
-        for (int pass = 0; pass < 3; pass++) {
+        /* pass 0: angles and path lengths of the tied, the least angle of all tied, whether one
+         * lies ahead; 1: the least angle of the eligible; 2: their least path length; 3: the
+         * nearest of those; 4: the latest of them */
+        double all_a = INFINITY, best_a = INFINITY, best_s = INFINITY, best_k = INFINITY, chosen_s = s_ref;
+        double r0 = x[0] - x_ref[0], r1 = x[1] - x_ref[1], r2 = x[2] - x_ref[2];
+        double reach = s_ref + 2.0 * sqrt(r0 * r0 + r1 * r1 + r2 * r2) + 4.0 * tie; /* the window's end */
+        int ahead = 0;
+        for (int pass = 0; pass < 5; pass++) {
             for (int64_t j = a; j < b; j++) {
-                const double *g = G + RP_SEG_W * j;
-                double d, ang, u;
-                if (j - a < CAP) {
-                    d = dist_c[j - a];
-                    u = u_c[j - a];
-                } else {
-                    d = distance(g, x, &u);
-                }
-                if (!(d <= best_d + tie))
-                    continue; /* not tied: its angle counts as infinity */
-                if (pass == 0 || j - a >= CAP) {
-                    ang = orientation(g, Ri, &u, (int)axis_only);
-                    if (j - a < CAP) {
-                        ang_c[j - a] = ang;
-                        u_c[j - a] = u;
-                    }
-                } else {
-                    ang = ang_c[j - a];
-                }
-                if (pass == 0) { /* the least angle among the tied */
-                    if (ang < best_a)
-                        best_a = ang;
+                candidate cj, *c = j - a < CAP ? cache + (j - a) : &cj;
+                if (pass == 0 || j - a >= CAP)
+                    candidate_eval(G + RP_SEG_W * j, x, Ri, (int)axis_only, best_d, tie, s0[j], len[j], p1 + 3 * j,
+                                   has_ref, s_ref, c);
+                if (!c->tied)
+                    continue;
+                if (pass == 0) {
+                    if (c->ang < all_a)
+                        all_a = c->ang;
+                    if (has_ref && c->s >= s_ref - tie && c->s <= reach)
+                        ahead = 1;
                     continue;
                 }
-                double key = ang <= best_a + angle_tie ? d : INFINITY;
-                if (pass == 1) { /* the nearest among those */
-                    if (key < best_k)
-                        best_k = key;
-                } else if (key <= best_k + angle_tie) { /* the latest of them */
+                /* none in the window: the least distance along the path from the reference */
+                double key_s = has_ref && !ahead ? fabs(c->s - s_ref) : c->s;
+                if (ahead && !(c->s >= s_ref - tie && c->s <= reach))
+                    continue; /* outside the window while another lies in it */
+                if (pass == 1) {
+                    if (c->ang < best_a)
+                        best_a = c->ang;
+                    continue;
+                }
+                if (!(c->ang <= best_a + angle_tie))
+                    continue;
+                if (pass == 2) {
+                    if (key_s < best_s)
+                        best_s = key_s;
+                    continue;
+                }
+                if (!(key_s <= best_s + tie))
+                    continue;
+                if (pass == 3) {
+                    if (c->d < best_k)
+                        best_k = c->d;
+                } else if (c->d <= best_k + angle_tie) {
                     choice[i] = j;
-                    u_out[i] = u;
+                    u_out[i] = c->u;
+                    chosen_s = c->s;
                 }
             }
         }
+        if (is_ref[i]) {
+            has_ref = 1;
+            s_ref = chosen_s;
+            x_ref[0] = x[0];
+            x_ref[1] = x[1];
+            x_ref[2] = x[2];
+        }
         dmin[i] = best_d;
-        amin[i] = best_a;
+        amin[i] = all_a;
     }
+    ref[0] = has_ref;
+    ref[1] = s_ref;
+    ref[2] = x_ref[0];
+    ref[3] = x_ref[1];
+    ref[4] = x_ref[2];
 }
 
 RP_GALLOP_SEARCH(lower, int64_t) /* the first k with lines[k] >= x (right: > x) */

@@ -42,6 +42,30 @@ segment farther than that beyond the nearest is not where the pose is. With 0.1 
 placed on the rotation-only block by a hair's smaller angle, and verify's progress check saw it
 0.045 mm behind the block before it (the puma seam weld, tests/test_start_from_home.py).
 
+Continuity: where the path comes back to a place (a 180 deg reversal along a line, a drill's feed
+and retract over the same points, the line before a tangential full circle running 3 um beside
+the circle's last stretch), a pose lies within ``tie_m`` of several passes, and the nearest or the
+latest of them is not where the program is. The choice among the tied segments is continuous along
+the path from the reference: the path length ``s_ref`` where the last located block was placed
+and its position ``x_ref`` (verify's blocks; every pose where the caller does not say which are
+blocks). First the tied segments in the window ``s_ref - tie_m <= s <= s_ref + 2 |x - x_ref| +
+4 tie_m`` (``s = s0 + u len``): the emitter writes a block at every programmed end, so the path
+between two consecutive blocks lies within one segment and is about as long as their distance (at
+most twice it on an arc of up to 217 deg; at a block within ``tie_m`` of a reversal point, the way
+there and back is within the ``4 tie_m``). When none lies in the window, all tied segments (a block
+out of place: behind, or further ahead than it can have moved), and among them the one nearest
+the reference along the path, so the progress check reports the step it makes. Among those the
+least angle, then the least path length (every one within ``tie_m`` of it: the first place ahead
+where the pose lies, so a pose where the path passes twice is on the pass it reaches first), then
+the nearest, then the latest. Where the nearest ``u`` says nothing about the place it is read from
+the reference, as the progress check reads it: at a closed segment's start = end point (within
+``tie_m`` of both) ``u = 1`` once the reference is past the segment's middle, else 0; within
+``tie_m`` of the end only, a ``u < 0.5`` is 1; on an arc of more than one turn, behind the
+reference, ``s`` is the reference itself as far as the arc reaches (its positions repeat). Before
+the first block there is no reference and every tied segment is in the window. The reported
+deviations do not depend on the choice: the nearest distance, the least angle among all tied
+segments.
+
 Streaming: lines never decrease from call to call, so segments before the lowest line asked for
 are dropped and memory stays flat in program length. The program may come with
 :class:`~redundpost.program.Moves` runs (the front end's columns of straight moves): their rows are
@@ -136,9 +160,11 @@ the flags as booleans)."""
 
 _locate = native.function("rp_path_locate", None, native.F64, native.INT, native.F64, native.F64, native.INT,
                           native.I64, native.I64, native.DOUBLE, native.DOUBLE, native.INT, native.F64,
-                          native.F64, native.I64, native.F64)
-"""_locate(G, n, p, R, m, first, last, tie, angle_tie, axis_only, dmin, amin, choice, u): per pose the
-nearest distance, least tied angle, chosen row and its progress (redundpost/native/pathdist.c)."""
+                          native.F64, native.F64, native.U8, native.F64, native.F64, native.F64, native.I64,
+                          native.F64)
+"""_locate(G, n, p, R, m, first, last, tie, angle_tie, axis_only, s0, length, p1, is_ref, ref, dmin, amin,
+choice, u): per pose the nearest distance, least tied angle, chosen row and its progress, the choice
+continuous from the reference ``ref`` = [has_ref, s, x (3)] (redundpost/native/pathdist.c)."""
 _windows = native.function("rp_line_windows", native.INT, native.I64, native.INT, native.I64, native.I64,
                            native.INT, native.I64, native.I64)
 """_windows(lines, n, lo, hi, m, first, last) -> min(first): each pose's candidate rows [first, last)
@@ -265,6 +291,8 @@ class PathTracker:
         self._loaded = 0  # global index one past the last loaded segment
         self._done = False
         self._length = 0.0  # path length of the segments loaded so far, m
+        self._ref = np.zeros(5)  # [has_ref, s, x (3)]: path length (m) where the last reference pose was
+        # placed, and its position (m)
 
     # --- segment window ---------------------------------------------------------------------
     def _load_until(self, end: int) -> None:
@@ -308,7 +336,7 @@ class PathTracker:
         point of the segments with source lines in ``[lo_i, hi_i]`` (at least the first segment at
         or after ``lo_i``), and the rotation angle (rad) between R and the programmed orientation
         there. Lines must not decrease from call to call."""
-        dmin, amin, _, _, _ = self._nearest(p, R, lo, hi)
+        dmin, amin, _, _, _ = self._nearest(p, R, lo, hi, slice(None))
         return dmin, amin
 
     def locate_on_lines(self, p: np.ndarray, R: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> "Location":
@@ -316,16 +344,18 @@ class PathTracker:
         the segment of least orientation angle among those within ``tie_m`` of the nearest, its
         progress, and the path length up to that point)."""
         p = np.asarray(p, dtype=float).reshape(-1, 3)
-        dmin, amin, j, u, s = self._nearest(p, R, lo, hi)
+        dmin, amin, j, u, s = self._nearest(p, R, lo, hi, slice(None))
         return self._location(p, dmin, amin, j, u, s)
 
     def locate_rows(self, p: np.ndarray, R: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                     rows: slice) -> tuple[np.ndarray, np.ndarray, "Located"]:
         """:meth:`deviation_on_lines` of every pose, with where the poses ``rows`` lie
         (:class:`Located`: verify locates its blocks, the midpoints between them need only their
-        deviations)."""
+        deviations). The blocks ``rows`` alone are the references of the continuity rule (a
+        midpoint, off the path by its chord, is placed from the block before it but places
+        nothing after it)."""
         p = np.asarray(p, dtype=float).reshape(-1, 3)
-        dmin, amin, j, u, s = self._nearest(p, R, lo, hi)
+        dmin, amin, j, u, s = self._nearest(p, R, lo, hi, rows)
         return dmin, amin, Located(self, np.ascontiguousarray(p[rows]), dmin[rows], amin[rows],
                                    np.ascontiguousarray(j[rows]), np.ascontiguousarray(u[rows]), s, self._base_then)
 
@@ -337,11 +367,14 @@ class PathTracker:
                         s.a["arc"][j] & (np.abs(s.a["dth"][j]) > 2 * np.pi + 1e-9), s.a["length"][j],
                         np.linalg.norm(p - s.a["p1"][j], axis=1), np.linalg.norm(p - s.a["p0"][j], axis=1))
 
-    def _nearest(self, p: np.ndarray, R: np.ndarray, lo: np.ndarray,
-                 hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, "_Segs"]:
+    def _nearest(self, p: np.ndarray, R: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                 refs: slice) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, "_Segs"]:
         """dmin, amin, the chosen row j of the window s and its progress u, and s (the window
-        before the rows that are no longer needed are dropped; its row 0 is ``_base_then``)."""
+        before the rows that are no longer needed are dropped; its row 0 is ``_base_then``).
+        The poses ``refs`` are the references of the continuity rule (module docstring)."""
         p = np.asarray(p, dtype=float).reshape(-1, 3)
+        is_ref = np.zeros(len(p), dtype=np.uint8)
+        is_ref[refs] = 1
         R = np.asarray(R, dtype=float).reshape(-1, 3, 3)
         lo, hi = np.asarray(lo, dtype=np.int64), np.asarray(hi, dtype=np.int64)
         top = int(hi.max())
@@ -376,15 +409,15 @@ class PathTracker:
             j = np.empty(m, dtype=np.int64)
             _locate(s.G, len(s), P, Rc, m, np.ascontiguousarray(first, dtype=np.int64),
                     np.ascontiguousarray(last, dtype=np.int64), self._tie, _ANGLE_TIE, int(self._axis_only),
-                    dmin, amin, j, u)
+                    s.a["s0"], s.a["length"], s.a["p1"], is_ref, self._ref, dmin, amin, j, u)
         else:
-            dmin, amin, j, u = self._reference(s, p, R, first, last)
+            dmin, amin, j, u = self._reference(s, p, R, first, last, is_ref)
         self._base_then = self._base
         self._drop_before(self._base + int(least))
         return dmin, amin, j, u, s
 
-    def _reference(self, s: _Segs, p: np.ndarray, R: np.ndarray, first: np.ndarray,
-                   last: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _reference(self, s: _Segs, p: np.ndarray, R: np.ndarray, first: np.ndarray, last: np.ndarray,
+                   is_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The numpy reference of the compiled kernel: per pose dmin, amin, the chosen row, its u."""
         count = last - first
         starts = np.cumsum(count) - count
@@ -393,15 +426,59 @@ class PathTracker:
         dist, u = _pair_distances(s, seg, p[pose])
         ang, u = _orientation(s, seg, u, R[pose], self._axis_only)
         dmin = np.minimum.reduceat(dist, starts)
-        tied = np.where(dist <= dmin[pose] + self._tie, ang, np.inf)
-        amin = np.minimum.reduceat(tied, starts)
-        # the chosen candidate: least angle among the tied, then the nearest, then the latest
-        # segment (a pose where the path turns back on itself lies on both passes: the later
-        # one is where the program is, the earlier one already done)
-        key = np.where(tied <= amin[pose] + _ANGLE_TIE, dist, np.inf)
-        kmin = np.minimum.reduceat(key, starts)
-        choice = np.maximum.reduceat(np.where(key <= kmin[pose] + _ANGLE_TIE, np.arange(len(key)), -1), starts)
-        return dmin, amin, seg[choice], u[choice]
+        tied = dist <= dmin[pose] + self._tie
+        amin = np.empty(len(p))
+        a = s.a
+        s0, length = a["s0"][seg], a["length"][seg]
+        x = p[pose]
+        e, b = x - a["p1"][seg], x - a["p0"][seg]
+        to_end = np.sqrt(e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1] + e[:, 2] * e[:, 2])
+        to_start = np.sqrt(b[:, 0] * b[:, 0] + b[:, 1] * b[:, 1] + b[:, 2] * b[:, 2])
+        moves = ~a["point"][seg]
+        repeats = a["arc"][seg] & (np.abs(a["dth"][seg]) > 2 * np.pi + 1e-9)
+        choice = np.empty(len(p), dtype=np.int64)
+        chosen_u = np.empty(len(p))
+        has_ref, s_ref, x_ref = bool(self._ref[0]), float(self._ref[1]), self._ref[2:].copy()
+        tie = self._tie
+        # pose by pose, since each reference pose's choice moves the reference of the next
+        for i in range(len(p)):
+            k = slice(starts[i], starts[i] + count[i])
+            ok, uk, ak = tied[k].copy(), u[k].copy(), ang[k].copy()
+            # where u says nothing about the place, from the reference: a closed segment's start =
+            # end point is its end once the reference is past the middle, else its start; near
+            # the end only, a u < 0.5 is the end (progress.c's reading); the angle there again
+            near_end = ok & moves[k] & (to_end[k] <= tie)
+            closed = near_end & (to_start[k] <= tie)
+            round_ = has_ref & (s_ref > s0[k] + 0.5 * length[k])
+            new_u = np.where(closed, np.where(round_, 1.0, 0.0), np.where(near_end & (uk < 0.5), 1.0, uk))
+            moved = np.flatnonzero(new_u != uk)
+            if len(moved):
+                rows = starts[i] + moved
+                ak[moved], uk[moved] = _orientation(s, seg[rows], new_u[moved], R[pose[rows]], self._axis_only)
+            sc = s0[k] + uk * length[k]
+            if has_ref:  # a multi-turn arc behind the reference: at it, as far as the arc reaches
+                wrap = repeats[k] & (sc < s_ref)
+                sc[wrap] = np.minimum(s_ref, s0[k][wrap] + length[k][wrap])
+            r = p[i] - x_ref
+            reach = s_ref + 2.0 * np.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]) + 4.0 * tie
+            window = (sc >= s_ref - tie) & (sc <= reach)
+            ahead = has_ref and bool(np.any(ok & window))
+            if ahead:
+                ok &= window
+            amin[i] = np.where(tied[k], ak, np.inf).min()
+            angle = np.where(ok, ak, np.inf)
+            ok &= angle <= angle.min() + _ANGLE_TIE
+            key_s = np.where(ok, np.abs(sc - s_ref) if has_ref and not ahead else sc, np.inf)
+            ok &= key_s <= key_s.min() + tie
+            key = np.where(ok, dist[k], np.inf)
+            ok &= key <= key.min() + _ANGLE_TIE
+            c = int(np.flatnonzero(ok)[-1])
+            choice[i] = starts[i] + c
+            chosen_u[i] = uk[c]
+            if is_ref[i]:
+                has_ref, s_ref, x_ref = True, float(sc[c]), p[i].copy()
+        self._ref[:] = (float(has_ref), s_ref, *x_ref)
+        return dmin, amin, seg[choice], chosen_u
 
 
 # --------------------------------------------------------------------------------------------

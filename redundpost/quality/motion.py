@@ -24,7 +24,9 @@ controller refuses a value beyond it (its software limit switch), so such a prog
 as planned; only a program converted with ``--allow-limits`` can hold one.
 
 Progress (:class:`ProgressCheck`). Each block's pose lies at path length ``s`` (m) from the
-program's start on the programmed path (:meth:`PathTracker.locate_on_lines`); ``s`` must not
+program's start on the programmed path (:meth:`PathTracker.locate_on_lines`; where the path passes
+a place more than once, on the pass at or ahead of the block before it: the tracker's continuity
+rule, so a correct program reads forward and a block that lies only behind reads as behind); ``s`` must not
 decrease by more than the path tolerance from one block to the next, and on a rotation-only
 block (position fixed) the rotation progress must not go back by more than the orientation
 tolerance. A point at the end position of a closed arc (start = end, a full circle) is at the
