@@ -300,9 +300,11 @@ def convert_options(func: Callable[..., Any]) -> Callable[..., Any]:
                      help="Exact mode: corrector iterations until the pose error is below MM "
                           "(orientation: the same number in mrad)."),
         click.option("--rail", default=None, metavar="auto|plan|fixed=MM|offset=MM|deadband=MM",
-                     help="Who places the rail: auto (CLIK with the null-space objectives, default), "
-                          "plan (planned for the whole program first: least travel through the rail "
-                          "positions the arm reaches from), fixed=MM (the rail holds MM), offset=MM (the rail follows the tool at MM), "
+                     help="Who places the rail: plan (planned for the whole program first: least travel "
+                          "through the rail positions the arm reaches from; the default, falling back to auto "
+                          "where no plan can be made or its run fails the verdict, as the report's rail "
+                          "strategy says; given explicitly, no fallback), auto (CLIK with the null-space "
+                          "objectives), fixed=MM (the rail holds MM), offset=MM (the rail follows the tool at MM), "
                           "deadband=MM (the rail stands still while the arm stays within +-MM of its "
                           "preferred posture)."),
         click.option("--allow-limits", is_flag=True,

@@ -30,7 +30,7 @@ from redundpost import dialects, feedlimit
 from redundpost.dialects.base import (BlockWriter, Dialect, ProgramInfo, SiblingFiles, block_times, limits_field,
                                      time_law_field)
 from redundpost.dialects.density import Density
-from redundpost.errors import MachineError, RedundpostError, StdoutClosed, UsageError
+from redundpost.errors import MachineError, RedundpostError, SolverError, StdoutClosed, UsageError
 from redundpost import files
 from redundpost.files import PendingFile
 from redundpost.inputs import tool_vector
@@ -50,6 +50,7 @@ from redundpost.quality.verify import poses_in_path_order
 from redundpost.rotations import abc_to_matrix, orientation_angle
 from redundpost.solver.clik import SolutionChunk
 from redundpost.solver.chain import compiled_fk
+from redundpost.solver.rail import RailStrategy
 from redundpost.solver.settings import ClikSettings
 
 
@@ -109,7 +110,7 @@ class ConvertSettings:
         return cls(m,
                    ClikSettings.from_machine(m, gains=gains, exact_tol_mm=exact_tol_mm, ipo_s=ipo_s,
                                              orientation_error=orientation_error, allow_limits=allow_limits,
-                                             rail=rail,
+                                             rail=RailStrategy.default() if rail is None else rail,
                                              spin_start=None if spin_start_deg is None else math.radians(spin_start_deg)),
                    Density.for_dialect(d, m, verdict.path_tol_mm, every, chord_tol_mm, min_block_s, ipo_s),
                    verdict,
@@ -389,6 +390,52 @@ def _check_targets(src: Path, target: Path | None, o: Outputs) -> None:
 def _run(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
          progress: Callable[[int], None] | None, warn: Callable[[str], None] | None,
          stdout: TextIO) -> ConvertResult:
+    """The conversion (:func:`_run_strategy`), with the default rail strategy's fallback.
+
+    The default (no ``--rail``: plan, falling back) converts with the planned rail first. Where the
+    plan cannot be made (no rail position reaches a pose, a joint move after Cartesian motion, a
+    machine the plan does not model: its UsageError or SolverError) or its run fails the verdict,
+    that run's outputs are dropped and the program is converted with ``auto``, the report's
+    ``rail.strategy`` saying ``auto (plan fell back: REASON)``. The planned run's warnings are held
+    until it stands (the auto run gives its own). An explicit ``--rail`` runs as it is."""
+    if not cs.solver.rail.fallback:
+        result, buffer = _run_strategy(src, target, cs, outputs, progress, warn, None)
+        _to_stdout(buffer, stdout)
+        return result
+    held: list[str] = []
+    try:
+        result, buffer = _run_strategy(src, target, cs, outputs, progress, held.append, None)
+    except (UsageError, SolverError) as err:
+        reason = str(err).splitlines()[0].replace(str(src), src.name)
+    else:
+        if result.ok:
+            for text in held:
+                if warn is not None:
+                    warn(text)
+            _to_stdout(buffer, stdout)
+            return result
+        reason = "its run fails the verdict: " + (result.problems[0] if result.problems else "")
+        if buffer is not None:
+            buffer.close()
+    outputs.drop()
+    auto = replace(cs, solver=replace(cs.solver, rail=RailStrategy()))
+    result, buffer = _run_strategy(src, target, auto, outputs, progress, warn, reason)
+    _to_stdout(buffer, stdout)
+    return result
+
+
+def _to_stdout(buffer: TextIO | None, stdout: TextIO) -> None:
+    """stdout gets the program only once the whole run succeeded."""
+    if buffer is not None:
+        buffer.seek(0)
+        shutil.copyfileobj(buffer, stdout)
+        stdout.flush()
+        buffer.close()
+
+
+def _run_strategy(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
+                  progress: Callable[[int], None] | None, warn: Callable[[str], None] | None,
+                  fallback: str | None) -> tuple[ConvertResult, TextIO | None]:
     """The conversion, with the feed held back where an axis cannot follow (:mod:`redundpost.feedlimit`).
 
     The feed plan measures a run as programmed first; most programs need no feed held back, and
@@ -398,7 +445,9 @@ def _run(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
     the plan-then-convert order gave: the same solve, caps none, stop_on_speed irrelevant). Else
     they are dropped, the plan continues from that measurement as its first run, and the program
     is converted again with the caps (its warnings were given by the first run already). Every
-    warning goes to ``warn`` once and into the report's ``warnings`` list, in order."""
+    warning goes to ``warn`` once and into the report's ``warnings`` list, in order. ``fallback``:
+    why the default plan fell back to this (auto) run, for the report; the program in a buffer
+    for stdout is returned with the result."""
     if tool_vector(src, cs.inputs.dialect, cs.inputs.ijk_tool_vector) and cs.solver.orientation_error != "axis":
         cs = replace(cs, solver=replace(cs.solver, orientation_error="axis"))  # tool vectors: the spin is free
     cs.solver.check_spin_start()
@@ -410,26 +459,21 @@ def _run(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
         if warn is not None:
             warn(text)
 
-    result, buffer, speed_hit = _attempt(src, target, cs, outputs, progress, noted, None, util, warnings)
+    result, buffer, speed_hit = _attempt(src, target, cs, outputs, progress, noted, None, util, warnings, fallback)
     if util.over() or speed_hit:
         outputs.drop()
         if buffer is not None:
             buffer.close()
         feed = feedlimit.plan(src, cs.machine, cs.solver, cs.inputs, budget=replace(cs.budget, file=str(src)),
                               first_run=util)
-        result, buffer, _ = _attempt(src, target, cs, outputs, progress, None, feed, None, warnings)
-    if buffer is not None:  # stdout gets the program only once the whole run succeeded
-        buffer.seek(0)
-        shutil.copyfileobj(buffer, stdout)
-        stdout.flush()
-        buffer.close()
-    return result
+        result, buffer, _ = _attempt(src, target, cs, outputs, progress, None, feed, None, warnings, fallback)
+    return result, buffer
 
 
 def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
              progress: Callable[[int], None] | None, warn: Callable[[str], None] | None,
              feed: feedlimit.FeedPlan | None, util: feedlimit.AxisUtilisation | None,
-             warnings: list[str]) -> tuple[ConvertResult, TextIO | None, bool]:
+             warnings: list[str], fallback: str | None = None) -> tuple[ConvertResult, TextIO | None, bool]:
     """One conversion into ``outputs`` (the program into a temporary buffer for stdout, returned).
 
     ``feed`` None: as programmed, measuring into ``util``, speed limits not stopping the run; then
@@ -496,6 +540,8 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     writer.finish()
     builder.emitted = check.as_dict()
     report = builder.as_dict({"source": src.name, "machine": m.name, "tool_version": __version__})
+    if fallback is not None:  # the default plan could not stand: this is its auto run
+        report["rail"]["strategy"] = f"{s.rail.describe()} (plan fell back: {fallback})"
     if cs.inputs.start_from_home:  # which words of the first positioning block came from the home pose
         report["start_from_home"] = {"line": start.get("line", 0), "filled": start.get("filled_from_home", [])}
     report["feed_limited"] = feed.report.as_dict()

@@ -48,10 +48,14 @@ UNNUMBERED = ("auto", "plan")
 
 @dataclass(frozen=True)
 class RailStrategy:
-    """``kind`` one of KINDS; ``mm`` its number (None for auto), mm."""
+    """``kind`` one of KINDS; ``mm`` its number (None for auto and plan), mm. ``fallback``: the
+    default ``plan`` (no ``--rail`` given), which convert replaces by ``auto`` where the plan cannot
+    be made or its run fails the verdict (:func:`redundpost.jobs.convert.convert`); an explicit
+    ``--rail plan`` stands or fails as it is."""
 
     kind: str = "auto"
     mm: float | None = None
+    fallback: bool = False
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -61,8 +65,15 @@ class RailStrategy:
                                                         else f"needs a number: {self.kind}=MM"))
         if self.mm is not None and not math.isfinite(self.mm):
             raise UsageError(f"--rail {self.kind}: MM must be a finite number, got {self.mm!r}")
+        if self.fallback and self.kind != "plan":
+            raise UsageError(f"--rail {self.kind}: only the default plan falls back to auto")
         if self.kind == "deadband" and not self.mm > 0:
             raise UsageError(f"--rail deadband=MM: the band's half-width must be > 0 mm, got {self.mm:g}")
+
+    @classmethod
+    def default(cls) -> "RailStrategy":
+        """Convert's strategy when no ``--rail`` is given: ``plan``, falling back to ``auto``."""
+        return cls("plan", fallback=True)
 
     @classmethod
     def parse(cls, text: str | None) -> "RailStrategy":
