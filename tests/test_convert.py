@@ -44,11 +44,14 @@ def test_wing_follows_the_path_within_10_um_and_the_rail_travels(wing) -> None:
     out, rep = wing
     assert rep["emitted"]["position_dev_mm_max"] < 0.01
     assert rep["emitted"]["orientation_dev_deg_max"] < 0.01
-    assert rep["rail_mm"]["max"] - rep["rail_mm"]["min"] > 5000.0
+    # the default rail is planned (least travel through the corridor); the wing's 6 m edge is longer
+    # than the arm reaches along the rail, so the rail moves over more than 1 m all the same
+    assert rep["rail"]["strategy"] == "plan"
+    assert rep["rail_mm"]["max"] - rep["rail_mm"]["min"] > 1000.0
     assert rep["lyapunov"]["stable"] and rep["verdict"]["ok"]
-    # The rail column of the written program itself moves more than 5 m.
+    # The rail column of the written program itself moves as far.
     rail = [axis_values(ln)["E1"] for ln in motion_lines(out)]
-    assert max(rail) - min(rail) > 5000.0
+    assert max(rail) - min(rail) > 1000.0
 
 
 def test_every_block_carries_all_seven_axes_with_fixed_decimals(wing) -> None:
@@ -234,19 +237,21 @@ def test_limit_violation_stops_or_is_reported(tmp_path: Path) -> None:
     toml = (Path(m.toml_path)).read_text().replace("max = 8500.0", "max = 1200.0")
     (folder / "cell.toml").write_text(toml.replace('urdf = "kr500-rail.urdf"', f'urdf = "{m.urdf_path}"'))
     out = tmp_path / "o.nc"
+    # the auto strategy's stroke hold on purpose (the planned rail would stay put on this line)
     result = CliRunner().invoke(main, ["convert", str(LINE), "-o", str(out), "--machine", str(folder / "cell.toml"),
-                                       "--report", str(tmp_path / "r.json")])
+                                       "--report", str(tmp_path / "r.json"), "--rail", "auto"])
     assert result.exit_code == 0, result.output
     assert json.loads((tmp_path / "r.json").read_text())["rail_mm"]["max"] == 1200.0
     assert toml.count("min = -185.0") == 1  # A1
     (folder / "cell.toml").write_text(toml.replace('urdf = "kr500-rail.urdf"', f'urdf = "{m.urdf_path}"')
                                       .replace("min = -185.0", "min = 60.0"))
     out.unlink()
-    result = CliRunner().invoke(main, ["convert", str(LINE), "-o", str(out), "--machine", str(folder / "cell.toml")])
+    result = CliRunner().invoke(main, ["convert", str(LINE), "-o", str(out), "--machine", str(folder / "cell.toml"),
+                                       "--rail", "auto"])
     assert result.exit_code == 1 and "A1" in result.output and "limit" in result.output
     assert not out.exists()
     result = CliRunner().invoke(main, ["convert", str(LINE), "-o", str(out), "--machine", str(folder / "cell.toml"),
-                                       "--allow-limits", "--report", str(tmp_path / "r.json")])
+                                       "--allow-limits", "--report", str(tmp_path / "r.json"), "--rail", "auto"])
     assert result.exit_code == 1 and out.exists()
     rep = json.loads((tmp_path / "r.json").read_text())
     v = rep["limits"]["violations"][0]
@@ -358,7 +363,8 @@ def test_the_rail_is_the_prismatic_axis_wherever_it_stands(tmp_path: Path) -> No
     head, *axes = text.split("[[axes]]")
     moved = tmp_path / "moved.toml"
     moved.write_text(head + "[[axes]]" + "[[axes]]".join(axes[1:] + [axes[0].rstrip() + "\n"]))
-    a = convert(LINE, tmp_path / "a.nc", ConvertSettings.build()).report["rail_mm"]
-    b = convert(LINE, tmp_path / "b.nc", ConvertSettings.build(machine=moved)).report["rail_mm"]
+    # auto, whose rail moves along the line (the planned one stands still on it)
+    a = convert(LINE, tmp_path / "a.nc", ConvertSettings.build(rail="auto")).report["rail_mm"]
+    b = convert(LINE, tmp_path / "b.nc", ConvertSettings.build(machine=moved, rail="auto")).report["rail_mm"]
     assert load_machine(moved).axes[-1].name == "E1"
     assert b == a and a["travel"] > 1000.0

@@ -75,10 +75,11 @@ def test_a_limit_no_feed_relieves_fails_the_verdict(tmp_path):
     limit (the rail at up to 754 % on line 157: README, Known limitations), which the report lists
     under feed_limited.not_feed_driven. A controller cannot follow that whatever the feed: the
     verdict fails (exit 1), naming the worst line, its axis and its utilisation; the program and
-    the report are written for inspection."""
+    the report are written for inspection. Under --rail auto (the planned rail, the default, stands
+    still on this ring and leaves no such line)."""
     src = REPO / "samples" / "ring-chamfer.nc"
     out, rep = tmp_path / "r.nc", tmp_path / "r.json"
-    res = _run(["convert", str(src), "-o", str(out), "--report", str(rep)])
+    res = _run(["convert", str(src), "-o", str(out), "--report", str(rep), "--rail", "auto"])
     assert res.exit_code == 1, res.output
     report = json.loads(rep.read_text())
     stuck = report["feed_limited"]["not_feed_driven"]
@@ -108,7 +109,7 @@ def test_auto_keeps_the_rail_within_its_stroke_and_the_arm_takes_over(tmp_path):
     res = _run(["convert", str(src), "-o", str(tmp_path / "f.nc"), "-q", "--rail", "fixed=0"])
     assert res.exit_code == 0, res.output
     out, rep = tmp_path / "a.nc", tmp_path / "a.json"
-    res = _run(["convert", str(src), "-o", str(out), "--report", str(rep), "-q"])
+    res = _run(["convert", str(src), "-o", str(out), "--report", str(rep), "-q", "--rail", "auto"])
     assert res.exit_code == 0, res.output
     report = json.loads(rep.read_text())
     assert report["rail_mm"]["min"] == 0.0 and report["verdict"]["ok"]

@@ -410,7 +410,7 @@ def test_moving_the_slider_changes_the_pose(pages, browser, convert_loaded) -> N
     np.testing.assert_allclose(arm0, pts[0, :-1], atol=1e-3)
     np.testing.assert_allclose(arm1, pts[k, :-1], atol=1e-3)
     np.testing.assert_allclose(np.array(moved[3:]).T[-1], FINAL_WORLD, atol=0.01)  # the TCP at the final pose
-    assert arm1[0, 0] - arm0[0, 0] > 5000.0  # the carriage travelled along the rail
+    assert arm1[0, 0] - arm0[0, 0] > 1000.0  # the carriage travelled along the rail (the planned rail: 2.37 m)
     changed = int(np.sum(np.any(np.abs(after - before) > 30, axis=2)))
     assert changed > 2000, changed  # and the picture shows it
     label = browser.execute_script("return document.getElementById('time').textContent")

@@ -32,14 +32,16 @@ def _machine_with(tmp_path: Path, krl_table: str):
 @pytest.fixture(scope="module")
 def wing(tmp_path_factory):
     """The wing in krl, unsplit (one module) and split into modules of at most 39,000 bytes (its
-    cut is one spline block of about 38.5 kB: no axis rests inside it)."""
+    cut is one spline block of about 38.5 kB: no axis rests inside it). Under --rail auto, whose
+    rail comes to rest often enough to cut there (the planned rail rests at the start and the end
+    only, an 85 kB block: the default falls back to auto there)."""
     tmp = tmp_path_factory.mktemp("krl")
     m = load_machine("kr500-rail")
     one = tmp / "one" / "WING.src"
-    r1 = convert(SAMPLES / "wing-edge.nc", one, ConvertSettings.build(m, dialect="krl"))
+    r1 = convert(SAMPLES / "wing-edge.nc", one, ConvertSettings.build(m, dialect="krl", rail="auto"))
     ms = _machine_with(tmp, "[output.krl]\nmax_module_bytes = 39000")
     split = tmp / "split" / "WING.src"
-    r2 = convert(SAMPLES / "wing-edge.nc", split, ConvertSettings.build(ms, dialect="krl"))
+    r2 = convert(SAMPLES / "wing-edge.nc", split, ConvertSettings.build(ms, dialect="krl", rail="auto"))
     return m, ms, one, split, r1, r2
 
 
@@ -151,10 +153,10 @@ N110 M30
 PART_S = 1e-8  # a segment time read back from PART (6 decimals of %) is within 1e-8 of the block time
 
 
-def _convert(tmp_path: Path, src: Path, m=None, name: str = "P.src"):
+def _convert(tmp_path: Path, src: Path, m=None, name: str = "P.src", rail: str | None = None):
     m = m or load_machine("kr500-rail")
     out = tmp_path / "out" / name
-    res = convert(src, out, ConvertSettings.build(m, dialect="krl"))
+    res = convert(src, out, ConvertSettings.build(m, dialect="krl", rail=rail))
     return m, out, res
 
 
@@ -163,7 +165,7 @@ def events(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("krl-events")
     src = tmp / "events.nc"
     src.write_text(EVENTS)
-    m, out, res = _convert(tmp, src)
+    m, out, res = _convert(tmp, src, rail="auto")  # auto: the rail moves where the M8 falls due
     assert res.ok, res.problems
     return m, src, out, read_program(out)
 

@@ -58,7 +58,7 @@ def test_cartesian_program_end_to_end(name: str, tmp_path: Path) -> None:
     src = tmp_path / "cell.nc"
     src.write_text(_cartesian(m))
     out = tmp_path / "cell.joint.nc"
-    r = convert(src, out, ConvertSettings.build(name))
+    r = convert(src, out, ConvertSettings.build(name, rail="auto"))  # auto: the weighted rail on purpose
     rep = r.report
     assert r.ok, r.problems
     assert rep["emitted"]["position_dev_mm_max"] < 0.01 and rep["lyapunov"]["stable"]
@@ -76,7 +76,7 @@ def test_cartesian_program_end_to_end(name: str, tmp_path: Path) -> None:
     assert P[:, 0].max() == pytest.approx(x + 0.44, abs=1e-5)
     assert verify(out, src, m).passed
     again = tmp_path / "again.nc"
-    convert(src, again, ConvertSettings.build(name))
+    convert(src, again, ConvertSettings.build(name, rail="auto"))
     assert again.read_bytes() == out.read_bytes()
 
 

@@ -104,7 +104,7 @@ def test_deadband_stands_still_inside_the_band(tmp_path: Path) -> None:
     assert rail[-1] == pytest.approx(1202.5, abs=0.3)
     assert report["rail"]["reversals"] == 0
     assert report["rail"]["travel_mm"] == pytest.approx(202.5, abs=0.3)
-    auto = convert(tmp_path, BACK_AND_FORTH)[2]
+    auto = convert(tmp_path, BACK_AND_FORTH, "--rail", "auto")[2]
     assert auto["rail"]["reversals"] == 2 and auto["rail"]["travel_mm"] > 1400.0
     assert report["rail"]["moving_fraction"] < 0.25 * auto["rail"]["moving_fraction"]
     assert report["emitted"]["position_dev_mm_max"] < 0.01

@@ -160,7 +160,9 @@ def wrist_program(path: Path) -> Path:
 def test_wrist_singularity_fails_at_exactly_its_line(tmp_path: Path, dialect: str) -> None:
     src = wrist_program(tmp_path / "wrist.nc")
     out, conv, ver = tmp_path / "wrist.out", tmp_path / "c.csv", tmp_path / "v.csv"
-    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--dialect", dialect, "--status", str(conv)])
+    # auto: the rail the poses were made for (the planned rail keeps the wrist away from A5 = 0)
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--dialect", dialect, "--status", str(conv),
+                                    "--rail", "auto"])
     assert res.exit_code == 0, res.output
     assert "first fail: line 4 (" in res.output and "wrist 0 deg" in res.output
     res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), "--status", str(ver)])

@@ -226,14 +226,16 @@ def test_spin_start_sets_the_start_spin_about_the_tool_axis(tmp_path, machine) -
 def test_ring_chamfer_fixed_spin_hits_a6_free_spin_converts(tmp_path, machine) -> None:
     six = tmp_path / "ring6.nc"
     six.write_text(make_samples.ring_chamfer_abc())
-    res = CliRunner().invoke(main, ["convert", str(six), "-o", str(tmp_path / "six.nc"), "-q"])
+    # under --rail auto (the default planned rail places the arm so that A6 stays in range)
+    res = CliRunner().invoke(main, ["convert", str(six), "-o", str(tmp_path / "six.nc"), "-q", "--rail", "auto"])
     assert res.exit_code == 1 and "axis A6 position" in res.output and "beyond its limit" in res.output
     src = ROOT / "samples" / "ring-chamfer.nc"
     assert src.read_text() == make_samples.ring_chamfer()
     out = tmp_path / "ring.nc"
-    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "-q"])
-    # on the path; the verdict fails on the rail's accelerations the feed plan cannot relieve with
-    # the spin free (README, Known limitations), and the program is written for inspection
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "-q", "--rail", "auto"])
+    # on the path; under --rail auto the verdict fails on the rail's accelerations the feed plan
+    # cannot relieve with the spin free (README, Known limitations), and the program is written for
+    # inspection (the default planned rail stands still on the ring and passes)
     assert res.exit_code == 1 and out.exists(), res.output
     q, p, R = _emitted(out, machine)
     # the cone by hand: tip on the circle r = 150 mm about (1500, 0, 20), the TCP z axis
@@ -260,8 +262,9 @@ def test_exact_mode_with_spin_start_on_the_ring_verifies(tmp_path) -> None:
     src = ROOT / "samples" / "ring-chamfer.nc"
     out, rep = tmp_path / "e.nc", tmp_path / "e.json"
     res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--report", str(rep), "-q",
-                                    "--exact-tol", "0.0001", "--spin-start", "20"])
-    # the verdict fails on the accelerations no feed relieves (as without exact mode), not on the path
+                                    "--exact-tol", "0.0001", "--spin-start", "20", "--rail", "auto"])
+    # under auto (its held-back feed is what verify replans) the verdict fails on the accelerations
+    # no feed relieves (as without exact mode), not on the path
     assert res.exit_code == 1, res.output
     assert json.loads(rep.read_text())["verdict"]["problems"][0].endswith("no slower feed relieves (worst: line 148, "
                                                                           "E1 acceleration at 1188 % of its limit)")

@@ -37,7 +37,8 @@ def machine():
 def wing(tmp_path_factory):
     from redundpost.jobs.convert import ConvertSettings, convert
     out = tmp_path_factory.mktemp("wing") / "wing.joint.nc"
-    convert(WING, out, ConvertSettings.build())
+    # auto: the tampers below are derived from the rail's column (E1), which moves with every block
+    convert(WING, out, ConvertSettings.build(rail="auto"))
     return out, out.read_text().split("\n")[:-1]
 
 
