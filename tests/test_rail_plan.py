@@ -137,3 +137,54 @@ def test_a_full_circle_converted_with_the_planned_rail_verifies(tmp_path: Path) 
     assert res.exit_code == 0, res.output
     res = CliRunner().invoke(main, ["verify", str(tmp_path / "p.joint.nc"), "--against", str(tmp_path / "p.nc")])
     assert res.exit_code == 0, res.output
+
+
+# --- the default: plan, falling back to auto -----------------------------------------------------
+
+def _default(tmp_path: Path, src: Path, *args: str) -> tuple[object, dict, str]:
+    """(CLI result, report, written program text) of a conversion without --rail."""
+    out, rep = tmp_path / "d.joint.nc", tmp_path / "d.json"
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--report", str(rep), "-q", *args])
+    return res, json.loads(rep.read_text()), out.read_text()
+
+
+def test_the_default_is_the_planned_rail(tmp_path: Path) -> None:
+    """The line along the rail: the arm reaches all of it from the home rail (the corridor's
+    least travel is 0), so the default's planned rail stands still, and the header says plan."""
+    res, rep, text = _default(tmp_path, ROOT / "samples" / "line.nc")
+    assert res.exit_code == 0, res.output
+    assert rep["rail"]["strategy"] == "plan" and rep["rail"]["travel_mm"] == 0.0
+    assert "(rail: plan)" in text.splitlines()[:12]
+
+
+def test_the_default_falls_back_to_auto_where_no_plan_can_be_made(tmp_path: Path) -> None:
+    """A KUKA.CNC joint move after Cartesian motion: --rail plan refuses it (exit 2, the test
+    above); the default converts it with auto, says so in the report's rail strategy, writes no
+    rail line (auto's header), and the program verifies."""
+    src = tmp_path / "p.nc"
+    src.write_text("N1 G90\nN2 #MCS ON\nN3 G00 X90 Y-60 Z100 A0 B50 C0\nN4 #MCS OFF\nN5 G01 X40 Y0 Z0 F6000\n"
+                   "N6 #MCS ON\nN7 G00 X90 Y-60 Z100 A0 B50 C0\nN8 #MCS OFF\nN9 M30\n")
+    res, rep, text = _default(tmp_path, src)
+    assert res.exit_code == 0, res.output
+    strategy = rep["rail"]["strategy"]
+    assert strategy.startswith("auto (plan fell back: p.nc: --rail plan: a joint move after Cartesian motion"), strategy
+    assert "corridor_travel_mm" not in rep["rail"] and "(rail:" not in text
+    res = CliRunner().invoke(main, ["verify", str(tmp_path / "d.joint.nc"), "--against", str(src)])
+    assert res.exit_code == 0, res.output
+
+
+def test_the_default_falls_back_to_auto_where_the_corridor_is_empty(tmp_path: Path) -> None:
+    """The rail's stroke cut to 1200 mm and A1's range to 60 .. 185 deg: the line runs on to
+    X 1500, and where it leaves the arm's reach from the stroke's end with A1 in range no rail
+    position reaches the tool, so there is no plan; with
+    --allow-limits auto converts and reports A1's violation (exit 1, as under --rail auto), the
+    report saying why the plan fell back."""
+    m = load_machine()
+    cell = tmp_path / "cell.toml"
+    cell.write_text(Path(m.toml_path).read_text().replace('urdf = "kr500-rail.urdf"', f'urdf = "{m.urdf_path}"')
+                    .replace("max = 8500.0", "max = 1200.0").replace("min = -185.0", "min = 60.0"))
+    res, rep, _ = _default(tmp_path, ROOT / "samples" / "line.nc", "--machine", str(cell), "--allow-limits")
+    assert res.exit_code == 1, res.output
+    assert rep["rail"]["strategy"].startswith("auto (plan fell back: ")
+    assert "no rail position reaches this pose" in rep["rail"]["strategy"]
+    assert rep["limits"]["violations"][0]["axis"] == "A1"
