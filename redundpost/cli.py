@@ -649,15 +649,19 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
               help="Axis accelerations over the machine's max_acceleration fail the verdict (default: reported only).")
 @click.option("--status", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="S.csv",
               help="Write the per-line status table of the written program (CSV) and print its counts.")
+@click.option("--interpolation", type=click.Choice(["model", "chord"]), default="model", show_default=True,
+              help="How the controller moves between blocks: the dialect's model (krl: a cubic spline in time "
+                   "through each spline block's targets; linuxcnc: chords blended within G64 P) or joint-linear chords.")
 @report_errors
 def verify_command(joint_program: str, source: str, machine_spec: str, path_tol_mm: float | None,
                    path_tol_deg: float | None, dialect: str | None, input_dialect: str, start_from_home: bool,
                    ijk_tool_vector: bool, tool: str | None, base: str | None, html: Path | None,
-                   accelerations: bool, status: Path | None, block_delete: bool = False) -> None:
+                   accelerations: bool, status: Path | None, block_delete: bool = False,
+                   interpolation: str = "model") -> None:
     """Check a joint program OUT.nc against the program IN.nc it was made from.
 
-    FK of every block and of the joint-linear midpoint between consecutive blocks against the
-    programmed path; every programmed block end reached, in order, from the start pose to the
+    FK of every block and of the motion between consecutive blocks (the dialect's interpolation
+    model, or the joint-linear midpoint with --interpolation chord) against the programmed path; every programmed block end reached, in order, from the start pose to the
     final pose; the block times adding up to the planned program time; the M/S/T words in the
     source's order. Prints one verdict line; exit 0 when all hold, 1 when one fails, 2 on bad
     input.
@@ -689,7 +693,8 @@ def verify_command(joint_program: str, source: str, machine_spec: str, path_tol_
         table = StatusTable(m)
     result = verify(joint_program, source, m, Verdict.from_machine(m, path_tol_mm, path_tol_deg),
                     warn=lambda text: click.echo(f"redundpost: warning: {text}", err=True), dialect=dialect,
-                    inputs=inputs, record=record, accelerations=accelerations, status=table)
+                    inputs=inputs, record=record, accelerations=accelerations, status=table,
+                    interpolation=interpolation)
     if record is not None:
         page.save_verify_page(html, m, result, record, source, inputs)
     echo(result.line())

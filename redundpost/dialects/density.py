@@ -42,6 +42,7 @@ import numpy as np
 
 from redundpost import native
 from redundpost.dialects.base import TICKS_PER_S
+from redundpost.dialects.interpolation import Interpolation, TimeSpline
 from redundpost.errors import UsageError
 
 from redundpost.solver.clik import SolutionChunk
@@ -63,6 +64,7 @@ class Density:
     merge_tol_mm: float = 0.005
     ipo_s: float = 0.0
     floor_s: float = 0.0  # the dialect's shortest runnable block, s (0: none); merged on the path's geometry
+    model: Interpolation | None = None  # the controller's interpolation, when the blocks are chosen for it (a spline)
 
     @classmethod
     def for_dialect(cls, dialect, machine: Machine, path_tol_mm: float, every: int | None = None,
@@ -80,7 +82,8 @@ class Density:
             chord_tol_mm = dialect.default_chord_tol_mm(path_tol_mm)
         return cls(1 if every is None else every, chord_tol_mm, min_block_s,
                    chord_tol_mm if chord_tol_mm else 0.5 * path_tol_mm,
-                   machine.ipo_s if ipo_s is None else ipo_s, dialect.min_segment_s(machine))
+                   machine.ipo_s if ipo_s is None else ipo_s, dialect.min_segment_s(machine),
+                   _refined(dialect.interpolation()))
 
     def __post_init__(self) -> None:
         if not (isinstance(self.every, int) and self.every >= 1):
@@ -106,8 +109,17 @@ class Density:
             inner = EverySelector(self.every, ChordSelector(machine, self.merge_tol_mm * 1e-3))
         shortest_s = max(self.min_block_s, self.ipo_s, self.floor_s)
         if shortest_s > 0:
-            return MinBlockMerger(inner, machine, shortest_s, self.merge_tol_mm * 1e-3, self.floor_s)
+            inner = MinBlockMerger(inner, machine, shortest_s, self.merge_tol_mm * 1e-3, self.floor_s)
+        if self.model is not None:
+            tol_mm = self.chord_tol_mm if self.chord_tol_mm else self.merge_tol_mm
+            return SplineRefiner(inner, machine, self.model, tol_mm * 1e-3, shortest_s)
         return inner
+
+
+def _refined(model: Interpolation) -> Interpolation | None:
+    """The model the density refines its blocks for: a spline (the one model that is not local to
+    a move and its corners, so the chord's test says nothing about it); None for the others."""
+    return model if isinstance(model, TimeSpline) else None
 
 
 class EverySelector:
@@ -392,3 +404,144 @@ class MinBlockMerger:
         pos = np.linalg.norm(P - ch.p[x], axis=1)
         rot = rotation_angle(ch.R[x] @ np.swapaxes(R, 1, 2))
         return bool(np.any((pos <= self.tol) & (rot <= self.tol)))
+
+
+def axes_at_rest(m: Machine, sol: SolutionChunk, rows: np.ndarray) -> np.ndarray:
+    """Per kept row: every axis rests there, i.e. its step to each neighbouring IPO sample of the
+    chunk is at most what its max acceleration covers from rest over that sample, a_max dt^2 (a
+    ramp from or to rest steps a_max dt^2 / 2 at most; an axis still moving at speed v steps
+    v dt, above that once v > a_max dt). A chunk's first and last samples are judged on their
+    one side inside the chunk."""
+    q, t = sol.q, sol.samples.t
+    n = len(t)
+    a_max = np.array([a.max_acc for a in m.axes])
+    idx = np.array([a.q_index for a in m.axes])
+    ok = np.ones(len(rows), bool)
+    for side in (-1, 1):
+        other = rows + side
+        inside = (other >= 0) & (other < n)
+        r, o = rows[inside], other[inside]
+        step = np.abs(q[o][:, idx] - q[r][:, idx])
+        dt = np.abs(t[o] - t[r])[:, None]
+        ok[inside] &= np.all(step <= a_max * dt * dt, axis=1)
+    return ok
+
+
+class SplineRefiner:
+    """Wraps a selector: adds kept samples until the controller's spline through the kept ones
+    stays within ``tol_m`` (m; rad) of the desired pose at every sample (:class:`TimeSpline`).
+
+    The spline of a piece depends on all of its targets, so a chord test on each block says
+    nothing about it: where a long block follows a short one (a 12 ms ramp step, then a 14 s line)
+    the spline overshoots the long one. Each round, per piece of kept samples (split where the plan
+    rests and at the chunk's ends): the spline in time through the kept joints (joint units: the
+    spline commutes with the affine map to output units), clamped at the joints' sampled speed at
+    the piece's ends (central differences; about 0 where the plan rests, where a spline block
+    ends; the spline's own speed where it runs on across a chunk's end), evaluated at every sample
+    between, FK, position and rotation against the desired pose at that instant. In every move
+    with a sample out of tolerance the worst sample is kept, moved if need be to keep both new
+    moves at least ``shortest_s`` long (a move shorter than twice that is left as it is); until no
+    sample is out, or 40 rounds. ``unresolved``: samples still out when it stopped."""
+
+    ROUNDS = 40
+
+    def __init__(self, inner, machine: Machine, model: TimeSpline, tol_m: float, shortest_s: float) -> None:
+        self.inner, self.m, self.model, self.tol = inner, machine, model, tol_m
+        self.shortest_ticks = round(shortest_s * TICKS_PER_S)
+        self.added = 0  # samples kept for the spline
+        self.unresolved = 0
+
+    @property
+    def merged(self) -> int:  # the merger's count, as reported without this stage
+        return getattr(self.inner, "merged", 0)
+
+    @property
+    def under_floor(self) -> int:
+        return getattr(self.inner, "under_floor", 0)
+
+    def keep(self, sol: SolutionChunk, last_chunk: bool) -> np.ndarray:
+        mask = self.inner.keep(sol, last_chunk)
+        ch = sol.samples
+        n = len(ch.t)
+        if n < 3:
+            return mask
+        t, ticks = ch.t, np.rint(ch.t * TICKS_PER_S)
+        q = sol.q
+        speed = np.gradient(q, t, axis=0) if n > 1 else np.zeros_like(q)
+        # where the writers end a spline block: the plan and every axis at rest
+        rest = (ch.v == 0.0) & (ch.omega == 0.0) if len(ch.omega) == n else np.zeros(n, bool)
+        if rest.any():
+            at = np.flatnonzero(rest)
+            rest[at] = axes_at_rest(self.m, sol, at)
+        fk = compiled_fk(self.m)
+        for _ in range(self.ROUNDS):
+            rows = np.flatnonzero(mask)
+            bad = self._worst(sol, rows, rest, speed, fk)
+            if not bad:
+                self.unresolved = 0
+                break
+            added = 0
+            for lo, hi, x in bad:
+                x = self._split(ticks, lo, hi, x)
+                if x is None:  # too short to split: halve its longer neighbour (the ratio between them)
+                    k = int(np.searchsorted(rows, lo))
+                    sides = [(rows[k - 1], lo) if k > 0 else None, (hi, rows[k + 2]) if k + 2 < len(rows) else None]
+                    sides = [sd for sd in sides if sd is not None]
+                    sides.sort(key=lambda sd: ticks[sd[0]] - ticks[sd[1]])
+                    for a_, b_ in sides:
+                        x = self._split(ticks, int(a_), int(b_), (int(a_) + int(b_)) // 2)
+                        if x is not None:
+                            break
+                if x is None or mask[x]:
+                    continue
+                mask[x] = True
+                added += 1
+            self.added += added
+            if not added:
+                self.unresolved = len(bad)
+                break
+        else:
+            self.unresolved = len(self._worst(sol, np.flatnonzero(mask), rest, speed, fk))
+        return mask
+
+    def _split(self, ticks: np.ndarray, lo: int, hi: int, x: int) -> int | None:
+        """The sample nearest ``x`` strictly between the kept ``lo`` and ``hi`` that leaves both
+        new moves at least the shortest block long; None if there is none."""
+        a, b = ticks[lo] + self.shortest_ticks, ticks[hi] - self.shortest_ticks
+        if a > b or hi - lo < 2:
+            return None
+        if a <= ticks[x] <= b and lo < x < hi:
+            return x
+        inside = np.flatnonzero((ticks[lo + 1:hi] >= a) & (ticks[lo + 1:hi] <= b)) + lo + 1
+        return int(inside[np.argmin(np.abs(inside - x))]) if len(inside) else None
+
+    def _worst(self, sol: SolutionChunk, rows: np.ndarray, rest: np.ndarray, speed: np.ndarray,
+               fk) -> list[tuple[int, int, int]]:
+        """Per move with a sample out of tolerance: (its first kept row, its last, the worst row)."""
+        ch, q, t = sol.samples, sol.q, sol.samples.t
+        cuts = [0] + [k for k in range(1, len(rows) - 1) if rest[rows[k]]] + [len(rows) - 1]
+        out: list[tuple[int, int, int]] = []
+        for c0, c1 in zip(cuts[:-1], cuts[1:]):
+            knots = rows[c0:c1 + 1]
+            if len(knots) < 2 or knots[-1] - knots[0] < 2:
+                continue
+            inner = np.arange(knots[0] + 1, knots[-1])
+            inner = inner[~np.isin(inner, knots)]
+            if not len(inner):
+                continue
+            seg = np.searchsorted(knots, inner) - 1
+            h = np.diff(t[knots])
+            u = (t[inner] - t[knots[seg]]) / h[seg]
+            y = self.model.at(q[knots], h, seg, u, speed[knots[0]], speed[knots[-1]])
+            P, R = fk.fk_batch(y)
+            pos = np.linalg.norm(P - ch.p[inner], axis=1)
+            rot = rotation_angle(ch.R[inner] @ np.swapaxes(R, 1, 2))
+            err = np.maximum(pos, rot)
+            over = err > self.tol
+            if not over.any():
+                continue
+            for s_ in np.unique(seg[over]):
+                sel = seg == s_
+                worst = inner[sel][int(np.argmax(err[sel]))]
+                out.append((int(knots[s_]), int(knots[s_ + 1]), int(worst)))
+        return out

@@ -101,6 +101,7 @@ import numpy as np
 
 from redundpost.dialects.base import (DECIMALS, BlockWriter, Dialect, Fixed, Int, JointBlock, LineFormat,
                                      PassThrough, ProgramInfo, round_written)
+from redundpost.dialects.interpolation import TimeSpline
 from redundpost.errors import GcodeError, MachineError, UsageError
 from redundpost.inputs.rs274.parser import read_lines
 from redundpost.machine.model import Machine
@@ -512,6 +513,12 @@ class Krl(Dialect):
     def check_machine(self, m: Machine) -> None:
         KrlOptions(m)
 
+    def interpolation(self, path=None, info=None) -> TimeSpline:
+        """A KRC4 joins the timed ``SPTP`` targets of a ``PTP_SPLINE`` block by a spline in time:
+        modelled as the C2 cubic spline through them, clamped at rest at the block's ends
+        (:class:`~redundpost.dialects.interpolation.TimeSpline`; a KRC4 must confirm the form)."""
+        return TimeSpline("clamped")
+
     def min_segment_s(self, m: Machine) -> float:
         return KrlOptions(m).min_segment_s
 
@@ -677,7 +684,7 @@ def _read(main: Path, m: Machine, comps: list[str]) -> Iterator[JointBlock | Pas
                 raise GcodeError("only one SPTP (the approach) in the main program", file, number, 1)
             st.last = _target(text, st, file, number)
             st.count += 1
-            yield JointBlock(number, st.count, "G0", st.last, None)
+            yield JointBlock(number, st.count, "G0", st.last, None, True)
         elif text == "END":
             ended = True
         elif (mc := _CALL.fullmatch(text)) is not None:
@@ -694,7 +701,7 @@ def _read(main: Path, m: Machine, comps: list[str]) -> Iterator[JointBlock | Pas
 
 def _wait(mw: re.Match, st: _State, number: int) -> JointBlock:
     st.count += 1
-    return JointBlock(number, st.count, "G1", st.last.copy(), float(mw.group(1)))
+    return JointBlock(number, st.count, "G1", st.last.copy(), float(mw.group(1)), True)
 
 
 def _module(path: Path, name: str, st: _State) -> Iterator[JointBlock | PassThrough]:
@@ -766,7 +773,8 @@ def _module(path: Path, name: str, st: _State) -> Iterator[JointBlock | PassThro
                     due = next(at, None)
                 st.count += 1
                 st.last = target
-                yield JointBlock(line, st.count, "G1", target, part / 100.0 * total)
+                # the block's last segment ends in an exact stop (ENDSPLINE without C_SPL)
+                yield JointBlock(line, st.count, "G1", target, part / 100.0 * total, k == len(block) - 2)
             block = []
         elif (mt := _TRIGGER.fullmatch(text)) is not None:
             if block is None or not started or len(block) < 2 or block[-1][2] is None:

@@ -59,6 +59,7 @@ from redundpost.dialects.base import (DECIMALS, BlockWriter, Dialect, Feed, Join
                                      PassThrough, ProgramInfo, axis_fields, header_comments, round_written)
 from redundpost.dialects.rs274_named import event_lines, read_header_fields
 from redundpost.dialects import fastread
+from redundpost.dialects.interpolation import Chord, Interpolation, ParabolicBlend
 from redundpost.errors import GcodeError, MachineError, RedundpostError
 from redundpost.files import PendingFile, resolve
 from redundpost.inputs.rs274.parser import read_lines
@@ -198,6 +199,21 @@ class LinuxCnc(Dialect):
 
     def mode_line(self, info: ProgramInfo) -> str:
         return "G17 G21 G90 G93 " + self.blend_line(info)
+
+    def interpolation(self, path=None, info=None) -> Interpolation:
+        """LinuxCNC blends the blocks within the mode line's ``G64 P`` (joint units, each axis in
+        its own: mm, deg): :class:`~redundpost.dialects.interpolation.ParabolicBlend` with that P,
+        the largest blend it allows; ``G61`` (P = 0) is the chord. From ``info`` for a program being
+        written, else from the mode line of the file at ``path`` (its first 200 lines)."""
+        if info is not None:
+            return ParabolicBlend(blend_tol_mm(info))
+        if path is not None:
+            with open(path, encoding="utf-8", errors="replace") as fh:
+                for _, line in zip(range(200), fh):
+                    mode = re.match(r"\s*G17 G21 G90 G93 (?:G64 P([0-9]*\.?[0-9]+)|G61)\s*$", line)
+                    if mode:
+                        return ParabolicBlend(float(mode.group(1))) if mode.group(1) else Chord()
+        return Chord()
 
     def writer(self, out: TextIO, m: Machine, info: ProgramInfo, files=None) -> LinuxCncWriter:
         self.check_machine(m)

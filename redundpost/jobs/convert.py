@@ -29,7 +29,7 @@ from redundpost import __version__, signals
 from redundpost import dialects, feedlimit
 from redundpost.dialects.base import (BlockWriter, Dialect, ProgramInfo, SiblingFiles, block_times, limits_field,
                                      time_law_field)
-from redundpost.dialects.density import Density
+from redundpost.dialects.density import Density, axes_at_rest
 from redundpost.errors import MachineError, RedundpostError, StdoutClosed, UsageError
 from redundpost import files
 from redundpost.files import PendingFile
@@ -535,27 +535,6 @@ def _note_start(items: Iterator[Segment | Event], start: dict[str, Any]) -> Iter
         if isinstance(item, Segment) and item.kind == "start":
             start.update(line=item.line, filled_from_home=list(item.filled), posture=item.q_end is not None)
         yield item
-
-
-def axes_at_rest(m: Machine, sol: SolutionChunk, rows: np.ndarray) -> np.ndarray:
-    """Per kept row: every axis rests there, i.e. its step to each neighbouring IPO sample of the
-    chunk is at most what its max acceleration covers from rest over that sample, a_max dt^2 (a
-    ramp from or to rest steps a_max dt^2 / 2 at most; an axis still moving at speed v steps
-    v dt, above that once v > a_max dt). A chunk's first and last samples are judged on their
-    one side inside the chunk."""
-    q, t = sol.q, sol.samples.t
-    n = len(t)
-    a_max = np.array([a.max_acc for a in m.axes])
-    idx = np.array([a.q_index for a in m.axes])
-    ok = np.ones(len(rows), bool)
-    for side in (-1, 1):
-        other = rows + side
-        inside = (other >= 0) & (other < n)
-        r, o = rows[inside], other[inside]
-        step = np.abs(q[o][:, idx] - q[r][:, idx])
-        dt = np.abs(t[o] - t[r])[:, None]
-        ok[inside] &= np.all(step <= a_max * dt * dt, axis=1)
-    return ok
 
 
 def _emit_chunk(writer: BlockWriter, check: _EmittedCheck, sol: SolutionChunk, keep: np.ndarray,

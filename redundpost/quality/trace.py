@@ -160,19 +160,24 @@ class Recording:
         return self.trace if self.poses is None else self.poses
 
     def add_poses(self, T: np.ndarray, q: np.ndarray, p: np.ndarray, lines: np.ndarray, src: np.ndarray,
-                  pos_mm: np.ndarray, ori_deg: np.ndarray, tol_mm: float, tol_deg: float) -> None:
+                  pos_mm: np.ndarray, ori_deg: np.ndarray, tol_mm: float, tol_deg: float,
+                  t_poses: np.ndarray | None = None) -> None:
         """Written poses of consecutive blocks in path order ([mid(prev, b0),] b0, mid(b0, b1), b1,
         ...: the previous call's last block is ``prev``), ``T`` the blocks' times (s): a block is
         shown at its time, a midpoint halfway between its two blocks. ``q`` joint values (model
         order, SI), ``p`` FK positions (m, program frame), ``lines`` the poses' lines (verify: of
         the joint program; convert: of the source), ``src`` their source lines, deviations in mm
-        and deg; those over ``tol_mm`` or ``tol_deg`` are listed."""
+        and deg; those over ``tol_mm`` or ``tol_deg`` are listed. ``t_poses``: each pose's own
+        time (s) where the poses are an interpolation model's samples, not block and midpoint."""
         T = np.asarray(T, dtype=float)
-        tb = T if self._t_last is None else np.concatenate([[self._t_last], T])
-        t = np.empty(2 * len(tb) - 1)
-        t[0::2], t[1::2] = tb, 0.5 * (tb[:-1] + tb[1:])
-        if self._t_last is not None:
-            t = t[1:]
+        if t_poses is not None:
+            t = np.asarray(t_poses, dtype=float)
+        else:
+            tb = T if self._t_last is None else np.concatenate([[self._t_last], T])
+            t = np.empty(2 * len(tb) - 1)
+            t[0::2], t[1::2] = tb, 0.5 * (tb[:-1] + tb[1:])
+            if self._t_last is not None:
+                t = t[1:]
         self._t_last = float(T[-1])
         self.path.add(t=t, line=lines, src=src, q=q, p=p, err=pos_mm, ang=ori_deg, pw=p, lw=lines, sw=src, tw=t)
         over = np.flatnonzero((pos_mm > tol_mm) | (ori_deg > tol_deg))

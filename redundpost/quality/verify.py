@@ -98,6 +98,7 @@ from redundpost.inputs import resolve_dialect
 from redundpost.program import Event, Moves, Segment
 from redundpost import dialects, native
 from redundpost.dialects.base import DECIMALS, Dialect, JointRun, PassThrough, parse_frame, parse_ipo, parse_time_law
+from redundpost.dialects.interpolation import MODELS, Chord, modelled
 from redundpost.errors import UsageError
 from redundpost.solver.chain import compiled_fk
 from redundpost.machine.model import Machine
@@ -180,6 +181,7 @@ class VerifyResult:
     block_timing: Finding = field(default_factory=lambda: Finding("timing"))
     axis_range: Finding = field(default_factory=lambda: Finding("range"))
     speed_ratio_max: float = 0.0  # largest axis speed / its limit over all blocks
+    interpolation: str = "chord"  # the interpolation model the path was measured with (Interpolation.describe)
 
     @property
     def path_ok(self) -> bool:
@@ -217,7 +219,8 @@ class VerifyResult:
     def line(self) -> str:
         """The one-line verdict the CLI prints."""
         verdict = "PASS" if self.passed else "FAIL"
-        return (f"{self.joint_file}: {verdict}: {self.blocks} blocks + {self.midpoints} midpoints vs "
+        between = "midpoints" if self.interpolation == "chord" else f"poses of the {self.interpolation}"
+        return (f"{self.joint_file}: {verdict}: {self.blocks} blocks + {self.midpoints} {between} vs "
                 f"{self.source_file}; max position deviation {self.position_max_mm:.4f} mm "
                 f"(line {self.position_line}, source line {self.position_source_line}), "
                 f"max orientation deviation {self.orientation_max_deg:.5f} deg "
@@ -267,7 +270,8 @@ class VerifyResult:
 def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, verdict: Verdict | None = None,
            warn: Callable[[str], None] | None = None, dialect: str | Dialect | None = None,
            inputs: InputOptions | None = None, record: Recording | None = None,
-           accelerations: bool = False, status: StatusTable | None = None) -> VerifyResult:
+           accelerations: bool = False, status: StatusTable | None = None,
+           interpolation: str = "model") -> VerifyResult:
     """Check the joint program at ``joint_path`` against the program in ``source_path``: path,
     coverage of the block ends, program time and pass-through events (see the module docstring).
 
@@ -276,7 +280,11 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     (:func:`redundpost.dialects.detect`), falling back to the default dialect. ``record``: keeps
     the header, a decimated trace of every pose and the poses over tolerance for ``--html``.
     ``status``: fed the written blocks (FK side) and the programmed plan for ``--status``
-    (:mod:`redundpost.quality.status`)."""
+    (:mod:`redundpost.quality.status`). ``interpolation``: ``"model"`` measures the motion the
+    dialect's controller makes between the blocks (:meth:`Dialect.interpolation`: krl's spline,
+    linuxcnc's blend), ``"chord"`` the joint-linear midpoints."""
+    if interpolation not in MODELS:
+        raise UsageError(f"--interpolation: one of {', '.join(MODELS)}, not {interpolation!r}")
     v = Verdict.from_machine(machine) if verdict is None else verdict
     tol_mm, tol_deg = v.path_tol_mm, v.path_tol_deg
     if isinstance(dialect, str):
@@ -284,6 +292,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     if dialect is None:
         dialect = dialects.detect(joint_path) or dialects.get(dialects.DEFAULT)
     header = dialect.read_header(joint_path)
+    model = dialect.interpolation(joint_path) if interpolation == "model" else Chord()
     if record is not None:
         record.header = [value if not key else f"{key}: {value}" for key, value in header.items()]
     written_for = header.get("machine")
@@ -351,30 +360,46 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     prev: tuple[np.ndarray, int] | None = None  # the last block before the chunk: values, line
     fk = compiled_fk(machine)
     prev_lo: int | None = None  # lo line of the previous chunk's last block
-    for chunk in _chunks(dialect.read_runs(joint_path, machine), events):
+    clock_prev = 0.0  # the written time of the previous chunk's last block, s
+    runs = dialect.read_runs(joint_path, machine)
+    chord = isinstance(model, Chord)
+    S = 1 if chord else len(model.fractions)  # poses per move before its block
+    for chunk in _chunks(runs if chord else modelled(runs, model), events):
         dt = chunk.time_s
         dt_err, T, tau = _timed(dt, clock, ipo_used)
         timer.add(dt, dt_err)
         block_lines = chunk.line
         limits.feed(chunk.values, dt, dt_err, block_lines)
         ranges.feed(chunk.values, block_lines)
-        # poses_in_path_order, from_output and the FK in one C call
-        q, lines, p, R = fk.path_poses(chunk.values, block_lines, prev)
+        first_block = 0 if prev is None else S  # q: [S poses,] b0, S poses, b1, ...
+        t_poses = None
+        if chord:  # poses_in_path_order, from_output and the FK in one C call
+            q, lines, p, R = fk.path_poses(chunk.values, block_lines, prev)
+        else:  # the model's poses inside each move, then its block
+            v = np.concatenate([chunk.between, chunk.values[:, None, :]], axis=1)
+            lines = np.repeat(block_lines, S + 1)
+            T0 = np.concatenate([[clock_prev], T[:-1]])
+            t_poses = T0[:, None] + np.append(model.fractions, 1.0)[None, :] * (T - T0)[:, None]
+            v, lines, t_poses = v.reshape(-1, v.shape[2])[S - first_block:], lines[S - first_block:], \
+                t_poses.reshape(-1)[S - first_block:]
+            q = machine.from_output(v)
+            p, R = fk.fk_batch(q)
+            clock_prev = float(T[-1])
         counts["blocks"] += len(chunk)
         counts["mid"] += len(q) - len(chunk)
-        first_block = 0 if prev is None else 1  # q: [mid,] b0, mid, b1, ...
         prev = (chunk.values[-1], int(block_lines[-1]))
-        p_blocks, R_blocks = np.ascontiguousarray(p[first_block::2]), np.ascontiguousarray(R[first_block::2])
+        p_blocks = np.ascontiguousarray(p[first_block::S + 1])
+        R_blocks = np.ascontiguousarray(R[first_block::S + 1])
         b_lo, b_hi = coverage.feed(p_blocks, R_blocks, block_lines)
-        # per pose the segments it lies between: a block those of its own move, a midpoint from
-        # the start of the move before it to the end of the move after it
-        lo = np.repeat(np.concatenate([[b_lo[0] if prev_lo is None else prev_lo], b_lo[:-1]]), 2)
-        hi = np.repeat(b_hi, 2)
-        lo[1::2] = b_lo
+        # per pose the segments it lies between: a block those of its own move, a pose inside a
+        # move from the start of the move before it to the end of the move after it
+        lo = np.repeat(np.concatenate([[b_lo[0] if prev_lo is None else prev_lo], b_lo[:-1]]), S + 1)
+        hi = np.repeat(b_hi, S + 1)
+        lo[S::S + 1] = b_lo
         if prev_lo is None:
-            lo, hi = lo[1:], hi[1:]
+            lo, hi = lo[S:], hi[S:]
         prev_lo = int(b_lo[-1])
-        dpos, drot, loc = tracker.locate_rows(p, R, lo, hi, slice(first_block, None, 2))  # loc: the blocks'
+        dpos, drot, loc = tracker.locate_rows(p, R, lo, hi, slice(first_block, None, S + 1))  # loc: the blocks'
         progress.feed_rows(loc, block_lines)
         plan.feed(T, tau, p_blocks, R_blocks, block_lines)
         pos_mm = dpos * 1000.0
@@ -382,11 +407,12 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         counts["pos_over"] += int(np.count_nonzero(pos_mm > tol_mm))
         counts["ori_over"] += int(np.count_nonzero(ori_deg > tol_deg))
         if status is not None:  # per source line: the segment a block lies on, off the path the one it moves to
-            on_path = (pos_mm[first_block::2] <= tol_mm) & (ori_deg[first_block::2] <= tol_deg)
-            status.feed(q[first_block::2], T, np.where(on_path, loc.line, b_hi), block_lines,
-                        moving=tcp_steps.moving(p[first_block::2], R[first_block::2]))
+            rows = slice(first_block, None, S + 1)
+            on_path = (pos_mm[rows] <= tol_mm) & (ori_deg[rows] <= tol_deg)
+            status.feed(q[rows], T, np.where(on_path, loc.line, b_hi), block_lines,
+                        moving=tcp_steps.moving(p[rows], R[rows]))
         if record is not None:
-            record.add_poses(T, q, p, lines, hi, pos_mm, ori_deg, tol_mm, tol_deg)
+            record.add_poses(T, q, p, lines, hi, pos_mm, ori_deg, tol_mm, tol_deg, t_poses)
         k = int(np.argmax(pos_mm))
         if pos_mm[k] > worst["pos"]:
             worst.update(pos=float(pos_mm[k]), pos_line=int(lines[k]), pos_src=int(hi[k]))
@@ -418,7 +444,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
                         speed=limits.speed, acceleration=limits.acc if limits.amax is not None else None,
                         acceleration_enforced=accelerations,
                         progress=progress.finding, block_timing=plan.finding, axis_range=ranges.finding,
-                        speed_ratio_max=limits.max_ratio)
+                        speed_ratio_max=limits.max_ratio, interpolation=model.describe())
 
 
 class WrittenPostures(Postures):
