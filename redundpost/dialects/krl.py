@@ -85,8 +85,10 @@ yields the approach as the ``G0`` block, every timed segment as a ``G1`` block w
 PART / 100 * END, every ``WAIT SEC`` as a block that holds the posture; the ``;@`` words as
 pass-through (a trigger's between the segments it stands between). It checks the structure above (PARTs of a block adding up to 100, a block starting
 where the robot stands). Line numbers in its errors and in verify's verdict are those of the
-file named. Note: the controller joins SPTP targets by a joint spline, verify checks the
-joint-linear chords between them, so the chord tolerance is kept tight (half the path tolerance).
+file named. The controller joins SPTP targets by a spline in time: :meth:`Krl.interpolation`
+is the model verify measures (a C2 cubic spline clamped at rest at the block's ends), the density
+keeps the targets that spline needs, and krl plans with the S-curve time law by default
+(:attr:`Krl.smooth_time_law`: a C2 spline cannot follow a trapezoid's acceleration steps).
 """
 
 from __future__ import annotations
@@ -506,7 +508,8 @@ class Krl(Dialect):
     name = "krl"
     suffix = ".src"
     reserved = frozenset()
-    chord_fraction = 0.5  # the controller's spline between targets is not the checked chord: keep it tight
+    chord_fraction = 0.5  # half the path tolerance for the density's chord and spline tests
+    smooth_time_law = True  # the KRC4's spline is C2: trapezoids' acceleration steps leave the path
     min_block_s = 0.024  # 2 cycles of the KRC4's 12 ms interpolation clock (research notes of issue 11;
     # the 4 ms clock is the sensor / position-control cycle): shorter segments add nothing there
 

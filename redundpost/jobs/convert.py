@@ -30,6 +30,8 @@ from redundpost import dialects, feedlimit
 from redundpost.dialects.base import (BlockWriter, Dialect, ProgramInfo, SiblingFiles, block_times, limits_field,
                                      time_law_field)
 from redundpost.dialects.density import Density, axes_at_rest
+from redundpost.dialects.base import JointRun
+from redundpost.dialects.interpolation import Chord, Interpolation, ModelStream
 from redundpost.errors import MachineError, RedundpostError, StdoutClosed, UsageError
 from redundpost import files
 from redundpost.files import PendingFile
@@ -103,8 +105,10 @@ class ConvertSettings:
                 raise UsageError(f"--free-spin and --orientation-error {orientation_error} exclude each other")
             orientation_error = "axis"
         m = machine if isinstance(machine, Machine) else load_machine(machine, tool, base)
-        m = m.with_time_law(s_curve, path_jerk_mm_s3)
         d = dialect_for(m, dialect)  # an unknown name is refused here, before any work
+        # a dialect whose controller joins the targets by a C2 spline needs a plan it can follow:
+        # a trapezoid's acceleration steps leave the spline's path at the 12 ms floor
+        m = m.with_time_law(s_curve or d.smooth_time_law, path_jerk_mm_s3)
         verdict = Verdict.from_machine(m, path_tol_mm, path_tol_deg)
         return cls(m,
                    ClikSettings.from_machine(m, gains=gains, exact_tol_mm=exact_tol_mm, ipo_s=ipo_s,
@@ -189,11 +193,15 @@ def _form_text(s: ClikSettings) -> str:
 
 
 class _EmittedCheck:
-    """FK of the written blocks and of the midpoints between them, against the programmed path."""
+    """FK of the written blocks and of the motion between them (the dialect's interpolation
+    model; the chord: the midpoints), against the programmed path."""
 
     def __init__(self, m: Machine, items: Iterator[Segment | Event | Moves], record: Recording | None = None,
-                 verdict: Verdict | None = None, axis_only: bool = False) -> None:
+                 verdict: Verdict | None = None, axis_only: bool = False, model: Interpolation | None = None) -> None:
         self.m = m
+        # a model other than the chord: the blocks go through its stream, measured as it completes them
+        self.stream = None if model is None or isinstance(model, Chord) else ModelStream(model)
+        self.t_last = 0.0  # the time of the last block measured, s
         self.record, self.verdict = record, verdict  # --html: the written poses for the page
         tie_m = None if verdict is None else verdict.path_tol_mm * 1e-3  # as verify's tracker
         self.ends = _LastPose(items)
@@ -204,10 +212,28 @@ class _EmittedCheck:
         self.rot_max = 0.0
         self.pos_line = 0
         self.blocks = 0
+        self.last_written: np.ndarray | None = None  # the last block given (dwells: a block written as it)
 
-    def add(self, values: np.ndarray, lines: np.ndarray, t: np.ndarray) -> None:
-        """Written blocks (k, axes) in output units, with their source lines and times (s)."""
+    def add(self, values: np.ndarray, lines: np.ndarray, t: np.ndarray, dts: np.ndarray | None = None,
+            stops: np.ndarray | None = None) -> None:
+        """Written blocks (k, axes) in output units, with their source lines, times (s), block
+        times (s, as written) and the writer's stops (k,) bool."""
         if not len(values):
+            return
+        if self.stream is not None:
+            k = len(values)
+            first = self.prev is None and self.blocks == 0 and not self.stream.held
+            rapid = np.zeros(k, bool)
+            rapid[0] = first  # the approach: no modelled move into it
+            stop = np.zeros(k, bool) if stops is None else np.asarray(stops, bool).copy()
+            # a block that does not move is a dwell: the controller rests before it and after it
+            before = np.concatenate([values[:1] if self.last_written is None else self.last_written[None], values[:-1]])
+            still = np.all(values == before, axis=1)
+            stop |= still | np.append(still[1:], False)
+            self.last_written = values[-1].copy()
+            run = JointRun(np.asarray(lines, np.int64), np.zeros(k, np.int64), rapid, values,
+                           np.asarray(t if dts is None else dts, dtype=float), stop)
+            self._between(self.stream.feed(run), np.asarray(t, dtype=float))
             return
         poses, src = poses_in_path_order(values, lines, self.prev)
         lines = np.asarray(lines, dtype=np.int64)
@@ -226,6 +252,43 @@ class _EmittedCheck:
         self.rot_max = max(self.rot_max, float(np.max(drot)))
         self.blocks += len(values)
         self.prev = (values[-1].copy(), int(lines[-1]))
+
+    def _between(self, runs: list[JointRun], t: np.ndarray) -> None:
+        """Measure the runs the model completed: per block its modelled poses, then the block."""
+        for run in runs:
+            k, S = len(run), run.between.shape[1]
+            v = np.concatenate([run.between, run.values[:, None, :]], axis=1).reshape(-1, run.values.shape[1])
+            src = np.repeat(run.line, S + 1)
+            before = np.concatenate([[run.line[0] if self.prev is None else self.prev[1]], run.line[:-1]])
+            lo = np.repeat(before, S + 1)
+            lo[S::S + 1] = run.line
+            T = self.t_last + np.cumsum(np.where(np.isfinite(run.time_s), run.time_s, 0.0))
+            T0 = np.concatenate([[self.t_last], T[:-1]])
+            tp = (T0[:, None] + np.append(self.stream.model.fractions, 1.0)[None, :] * (T - T0)[:, None]).reshape(-1)
+            if self.prev is None:  # the program's first block has no move before it
+                v, src, lo, tp = v[S:], src[S:], lo[S:], tp[S:]
+            self.t_last = float(T[-1])
+            self._measure(v, src, lo, T, tp)
+            self.blocks += k
+            self.prev = (run.values[-1].copy(), int(run.line[-1]))
+
+    def _measure(self, poses: np.ndarray, src: np.ndarray, lo: np.ndarray, t: np.ndarray,
+                 t_poses: np.ndarray | None) -> None:
+        q = self.m.from_output(poses)
+        P, R = compiled_fk(self.m).fk_batch(q)
+        dpos, drot = self.tracker.deviation_on_lines(P, R, lo, src)
+        if self.record is not None and self.verdict is not None:
+            self.record.add_poses(t, q, P, src, src, dpos * 1e3, np.degrees(drot), self.verdict.path_tol_mm,
+                                  self.verdict.path_tol_deg, t_poses)
+        i = int(np.argmax(dpos))
+        if dpos[i] > self.pos_max:
+            self.pos_max, self.pos_line = float(dpos[i]), int(src[i])
+        self.rot_max = max(self.rot_max, float(np.max(drot)))
+
+    def finish(self) -> None:
+        """The blocks the model still holds (the program's end is a rest)."""
+        if self.stream is not None:
+            self._between(self.stream.finish(), np.zeros(0))
 
     def end_deviation(self) -> tuple[float, float, int]:
         """Where the written program ends against the programmed end pose: (mm, deg, the last
@@ -467,7 +530,7 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     # as the solver gets there, the check (behind it) reads the resolved ones
     solved = Postures()
     check = _EmittedCheck(m, expand_joint_moves(with_resolved(to_check, solved), compiled_fk(m).fk_batch, prismatic),
-                          record, cs.verdict, s.orientation_error == "axis")
+                          record, cs.verdict, s.orientation_error == "axis", dialect.interpolation(info=info))
     pending: list = []  # events not yet written: (global sample index, Event)
     t_prev: float | None = None
     caps = (feed.caps or None) if feed is not None else None
@@ -494,6 +557,7 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
         feed = feedlimit.measured(m, util)
     writer.events([ev for _, ev in pending])
     writer.finish()
+    check.finish()
     builder.emitted = check.as_dict()
     report = builder.as_dict({"source": src.name, "machine": m.name, "tool_version": __version__})
     if cs.inputs.start_from_home:  # which words of the first positioning block came from the home pose
@@ -569,5 +633,5 @@ def _emit_chunk(writer: BlockWriter, check: _EmittedCheck, sol: SolutionChunk, k
             pending[:] = [(k, ev) for k, ev in pending if k > g[cut]]
             start = cut
     written.append(writer.blocks(values[start:], dts[start:], stops[start:]))
-    check.add(np.vstack(written), ch.line[rows], t)
+    check.add(np.vstack(written), ch.line[rows], t, dts, stops)
     return float(t[-1])

@@ -10,7 +10,11 @@ the midpoint is where a chord strays furthest for a short, evenly curved move). 
 against the source's programmed path with :class:`~redundpost.path.tracker.PathTracker` (distance to the
 nearest path point, m; angle to the programmed orientation there, rad), in path order:
 block 0, midpoint 0-1, block 1, midpoint 1-2, ... A midpoint is reported at the line of the block
-that ends its move. Over tolerance (``tol_mm``, ``tol_deg``) anywhere fails.
+that ends its move. Over tolerance (``tol_mm``, ``tol_deg``) anywhere fails. That is the chord
+model (``interpolation="chord"``); by default the poses between two blocks are the dialect's
+interpolation model's (:meth:`Dialect.interpolation`, :mod:`redundpost.dialects.interpolation`:
+krl's spline at 8 points per segment, linuxcnc's blend at 4), in path order before the block that
+ends their move, measured the same way.
 
 Coverage. The emitter writes a block exactly at every programmed block end (the ``end`` pose of
 every :class:`~redundpost.program.Segment`: start, rapid, line, arc, dwell). A cursor walks
