@@ -427,6 +427,21 @@ def axes_at_rest(m: Machine, sol: SolutionChunk, rows: np.ndarray) -> np.ndarray
     return ok
 
 
+
+def stop_rows(m: Machine, sol: SolutionChunk, rows: np.ndarray) -> np.ndarray:
+    """Per kept row: a place for an exact stop, where every axis rests (:func:`axes_at_rest`) and
+    either the plan rests (a corner stop, the end) or a programmed block ends (a joint move's end,
+    whose plan speed is the joints', not the tool's). Blending controllers stop there, and only
+    there: a tool stop where the null space still moves the rail is none."""
+    rows = np.asarray(rows)
+    ch = sol.samples
+    here = ((ch.v[rows] == 0.0) & (ch.omega[rows] == 0.0) if len(ch.omega) == len(ch.t)
+            else np.zeros(len(rows), bool)) | ch.block_end[rows]
+    if here.any():
+        here &= axes_at_rest(m, sol, rows)
+    return here
+
+
 class SplineRefiner:
     """Wraps a selector: adds kept samples until the controller's spline through the kept ones
     stays within ``tol_m`` (m; rad) of the desired pose at every sample (:class:`TimeSpline`).
@@ -468,11 +483,7 @@ class SplineRefiner:
         t, ticks = ch.t, np.rint(ch.t * TICKS_PER_S)
         q = sol.q
         speed = np.gradient(q, t, axis=0) if n > 1 else np.zeros_like(q)
-        # where the writers end a spline block: the plan and every axis at rest
-        rest = (ch.v == 0.0) & (ch.omega == 0.0) if len(ch.omega) == n else np.zeros(n, bool)
-        if rest.any():
-            at = np.flatnonzero(rest)
-            rest[at] = axes_at_rest(self.m, sol, at)
+        rest = stop_rows(self.m, sol, np.arange(n))  # where the writers end a spline block
         fk = compiled_fk(self.m)
         for _ in range(self.ROUNDS):
             rows = np.flatnonzero(mask)

@@ -29,7 +29,7 @@ from redundpost import __version__, signals
 from redundpost import dialects, feedlimit
 from redundpost.dialects.base import (BlockWriter, Dialect, ProgramInfo, SiblingFiles, block_times, limits_field,
                                      time_law_field)
-from redundpost.dialects.density import Density, axes_at_rest
+from redundpost.dialects.density import Density, stop_rows
 from redundpost.dialects.base import JointRun
 from redundpost.dialects.interpolation import Chord, Interpolation, ModelStream
 from redundpost.errors import MachineError, RedundpostError, StdoutClosed, UsageError
@@ -197,8 +197,10 @@ class _EmittedCheck:
     model; the chord: the midpoints), against the programmed path."""
 
     def __init__(self, m: Machine, items: Iterator[Segment | Event | Moves], record: Recording | None = None,
-                 verdict: Verdict | None = None, axis_only: bool = False, model: Interpolation | None = None) -> None:
+                 verdict: Verdict | None = None, axis_only: bool = False, model: Interpolation | None = None,
+                 stops_written: bool = False) -> None:
         self.m = m
+        self.stops_written = stops_written  # the writer's stops are exact stops in the file (else blended)
         # a model other than the chord: the blocks go through its stream, measured as it completes them
         self.stream = None if model is None or isinstance(model, Chord) else ModelStream(model)
         self.t_last = 0.0  # the time of the last block measured, s
@@ -225,11 +227,12 @@ class _EmittedCheck:
             first = self.prev is None and self.blocks == 0 and not self.stream.held
             rapid = np.zeros(k, bool)
             rapid[0] = first  # the approach: no modelled move into it
-            stop = np.zeros(k, bool) if stops is None else np.asarray(stops, bool).copy()
-            # a block that does not move is a dwell: the controller rests before it and after it
-            before = np.concatenate([values[:1] if self.last_written is None else self.last_written[None], values[:-1]])
-            still = np.all(values == before, axis=1)
-            stop |= still | np.append(still[1:], False)
+            stop = np.asarray(stops, bool).copy() if stops is not None and self.stops_written else np.zeros(k, bool)
+            if self.stops_written:  # a block that does not move is a dwell (krl: WAIT SEC), at rest on both sides
+                before = np.concatenate([values[:1] if self.last_written is None else self.last_written[None],
+                                         values[:-1]])
+                still = np.all(values == before, axis=1)
+                stop |= still | np.append(still[1:], False)
             self.last_written = values[-1].copy()
             run = JointRun(np.asarray(lines, np.int64), np.zeros(k, np.int64), rapid, values,
                            np.asarray(t if dts is None else dts, dtype=float), stop)
@@ -530,7 +533,8 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     # as the solver gets there, the check (behind it) reads the resolved ones
     solved = Postures()
     check = _EmittedCheck(m, expand_joint_moves(with_resolved(to_check, solved), compiled_fk(m).fk_batch, prismatic),
-                          record, cs.verdict, s.orientation_error == "axis", dialect.interpolation(info=info))
+                          record, cs.verdict, s.orientation_error == "axis", dialect.interpolation(info=info),
+                          dialect.writes_stops)
     pending: list = []  # events not yet written: (global sample index, Event)
     t_prev: float | None = None
     caps = (feed.caps or None) if feed is not None else None
@@ -611,13 +615,8 @@ def _emit_chunk(writer: BlockWriter, check: _EmittedCheck, sol: SolutionChunk, k
     t = ch.t[rows]
     dts = block_times(t, t_prev)  # on the written time grid: feeds from whole microseconds
     values = m.to_output(sol.q[rows])
-    # the plan at rest at the block's end (a corner stop, the end) with every axis at rest too:
-    # blending controllers stop there, and only there (a tool stop where the null space still
-    # moves the rail is no place for an exact stop)
-    stops = ((ch.v[rows] == 0.0) & (ch.omega[rows] == 0.0) if len(ch.omega) == len(ch.t)
-             else np.zeros(len(rows), bool))
-    if stops.any():
-        stops &= axes_at_rest(m, sol, rows)
+    # where the controller may stop exactly (density.stop_rows: every axis at rest)
+    stops = stop_rows(m, sol, rows)
     g = ch.index0 + rows
     # Split the kept rows where events fall due: an event at sample k goes before the first kept
     # row with global index >= k.
