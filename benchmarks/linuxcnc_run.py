@@ -1,9 +1,12 @@
-"""The wing sample on a real controller: LinuxCNC 2.9 (Debian linuxcnc-uspace), headless simulation.
+"""Programs on a real controller: LinuxCNC 2.9 (Debian linuxcnc-uspace), headless simulation.
 
-    python benchmarks/linuxcnc_run.py [--every N | --chord-tol MM] [--keep DIR] [--user NAME]
+    python benchmarks/linuxcnc_run.py [--source IN.nc ...] [--every N | --chord-tol MM] [--keep DIR] [--user NAME]
 
-1. converts ``samples/wing-edge.nc`` to the ``linuxcnc`` dialect (its default density unless
-   ``--every`` / ``--chord-tol`` say otherwise);
+For each program (default: the wing, arc, a wandering wrist made here, ring-chamfer and the realworld
+puma_seam_weld; one table row each at the end):
+
+1. converts it to the ``linuxcnc`` dialect (its default density unless ``--every`` /
+   ``--chord-tol`` say otherwise);
 2. writes the machine's configuration (``redundpost machine export linuxcnc``) into a work folder;
 3. runs ``linuxcnc <machine>.ini`` with the exported headless driver, which homes, runs the program
    and records the commanded joint positions every servo period (1 ms) with ``halsampler``.
@@ -153,9 +156,30 @@ def executed_program(samples: np.ndarray, m, path: Path) -> int:
     return i1 - i0 + 1
 
 
+def wandering_wrist(path: Path) -> Path:
+    """A wing-like program whose tool orientation wanders along the cut: 120 G1 blocks over 1.2 m,
+    A and B on two slow sines (+-12, +-8 deg), Z on a third (2 mm), F 3000."""
+    lines = ["(benchmark: a wing-like cut with a wandering wrist)", "G90 G21 G94",
+             "G0 X0 Y0 Z50 A90 B0 C180"]
+    for k in range(1, 121):
+        x = 10.0 * k
+        lines.append(f"G1 X{x:.3f} Y{30 * math.sin(k / 19):.3f} Z{50 + 2 * math.sin(k / 7):.3f} "
+                     f"A{90 + 12 * math.sin(k / 11):.3f} B{8 * math.sin(k / 17):.3f} C180 F3000")
+    lines.append("M30")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+DEFAULT_SOURCES = [ROOT / "samples" / "wing-edge.nc", ROOT / "samples" / "arc.nc", "wandering-wrist",
+                   ROOT / "samples" / "ring-chamfer.nc", Path("/work/shared/realworld/puma_seam_weld.ngc")]
+"""The programs of the table (README): the wing, arcs, a wandering wrist (made here), ring-chamfer,
+puma_seam_weld (a realworld program: where it is missing it is left out)."""
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--source", type=Path, default=ROOT / "samples" / "wing-edge.nc")
+    ap.add_argument("--source", type=Path, action="append", default=None,
+                    help="a program to run (repeatable; default: the table's programs)")
     ap.add_argument("--every", type=int, default=None)
     ap.add_argument("--chord-tol", type=float, default=None)
     ap.add_argument("--keep", type=Path, default=None, help="work folder to keep (default: a temporary one)")
@@ -175,17 +199,42 @@ def main() -> int:
             print(f"running as root: LinuxCNC needs an unprivileged user; create {user!r} "
                   f"(useradd -m {user}) or pass --user", file=sys.stderr)
             return 2
-    work = Path(a.keep) if a.keep else Path(tempfile.mkdtemp(prefix="rp-linuxcnc."))
-    work.mkdir(parents=True, exist_ok=True)
-    os.chmod(work, 0o755)
+    base = Path(a.keep) if a.keep else Path(tempfile.mkdtemp(prefix="rp-linuxcnc."))
+    base.mkdir(parents=True, exist_ok=True)
+    os.chmod(base, 0o755)
+    sources = a.source or DEFAULT_SOURCES
+    rows, ok = [], True
+    for src in sources:
+        if str(src) == "wandering-wrist":
+            src = wandering_wrist(base / "wandering-wrist.nc")
+        src = Path(src)
+        if not src.exists():
+            print(f"{src}: missing, left out")
+            continue
+        work = base / src.stem if len(sources) > 1 else base
+        work.mkdir(parents=True, exist_ok=True)
+        os.chmod(work, 0o755)
+        row = run_one(src, work, a, user)
+        rows.append(row)
+        ok = ok and row["ok"]
+    print("\n| program | blocks | executed / planned | TCP deviation max mm | within 1.02x and tolerance |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['program']} | {r['blocks']} | {r['ratio']:.4f} | {r['dev_mm']:.4f} | {'yes' if r['ok'] else 'no'} |")
+    return 0 if ok else 1
+
+
+def run_one(source: Path, work: Path, a, user: str | None) -> dict:
+    """One program converted, run and measured (the module docstring's steps 1-4); its table row."""
     m = load_machine("kr500-rail")
-    program = work / "wing.ngc"
+    program = work / "program.ngc"
     t0 = time.perf_counter()
-    result = convert(a.source, program, ConvertSettings.build(m, dialect="linuxcnc", every=a.every,
-                                                              chord_tol_mm=a.chord_tol))
+    result = convert(source, program, ConvertSettings.build(m, dialect="linuxcnc", every=a.every,
+                                                            chord_tol_mm=a.chord_tol))
     convert_s = time.perf_counter() - t0
     planned_s = float(result.report["duration_s"])
     blocks = result.report["emitted"]["blocks"]
+    row = {"program": source.name, "blocks": blocks, "ratio": float("nan"), "dev_mm": float("nan"), "ok": False}
     cfg = work / "cfg"
     files = export_config(m, cfg)
     ini = next(p for p in files if p.suffix == ".ini")
@@ -197,7 +246,7 @@ def main() -> int:
     wall_s = time.perf_counter() - t0
     errors = [e.get("text", "") for e in run.get("errors", [])]
     samples = np.loadtxt(work / "samples.txt", ndmin=2) if (work / "samples.txt").exists() else np.zeros((0, 10))
-    print(f"program: {a.source.name} -> linuxcnc dialect, {blocks} blocks ({result.report['samples']} IPO "
+    print(f"program: {source.name} -> linuxcnc dialect, {blocks} blocks ({result.report['samples']} IPO "
           f"samples), converted in {convert_s:.1f} s; verdict {'OK' if result.ok else 'FAIL'}")
     waited = run.get("waited_s", 0.0)
     print(f"linuxcnc: {'ran without error' if run.get('ok') else 'FAILED'} in {wall_s - waited:.1f} s wall"
@@ -205,7 +254,7 @@ def main() -> int:
           + (f"; errors: {errors[:3]}" if errors else "") + f"; {len(samples)} servo samples")
     if not len(samples) or not np.any(samples[:, 1 + len(m.axes) + 1].astype(int) == FEED):
         print(f"no feed motion recorded (see {work})")
-        return 1
+        return row
     mtype = samples[:, 1 + len(m.axes) + 1].astype(int)
     feed = np.flatnonzero(mtype == FEED)
     i0, i1 = int(feed[0]), int(feed[-1])
@@ -214,7 +263,7 @@ def main() -> int:
     executed_s = (tags[i1] - tags[i0] + 1) * SERVO_PERIOD_S
     ratio = executed_s / planned_s
     executed_program(samples, m, work / "executed.ngc")  # kept for inspection / redundpost verify
-    Pd, Rd, ends = desired_path(a.source, m)
+    Pd, Rd, ends = desired_path(source, m)
     Pe, Re = m.fk_batch(m.from_output(samples[max(i0 - 1, 0):i1 + 2, 1:1 + len(m.axes)]))
     dist, seg, u = polyline_distance(Pe * 1e3, Pd * 1e3)
     near = np.where(u > 0.5, seg + 1, seg)
@@ -238,8 +287,10 @@ def main() -> int:
     print(f"end posture: largest joint difference to the program's last block {end_err:.2g} (mm / deg): "
           f"{'the program ran to its end' if at_end else 'NOT at the end of the program'}; "
           f"{gaps} gaps in the servo samples; work folder {work}")
-    ok = run.get("ok") and at_end and gaps == 0 and ratio <= 1.02 and within
-    return 0 if ok else 1
+    ok = bool(run.get("ok") and at_end and gaps == 0 and ratio <= 1.02 and within)
+    row.update(ratio=ratio, dev_mm=float(dist.max()), ok=ok)
+    return row
+
 
 
 if __name__ == "__main__":

@@ -119,3 +119,58 @@ def test_verify_measures_the_spline_not_the_chord(tmp_path, monkeypatch):
     assert chord.passed and chord.position_max_mm <= 0.01
     assert not model.passed and model.position_max_mm > 0.05, model.line()
     assert "cubic spline" in model.line()
+
+
+@pytest.mark.parametrize("model", [TimeSpline(), ParabolicBlend(0.05), Chord()], ids=lambda m: m.name)
+def test_the_stream_gives_the_same_moves_however_the_runs_are_cut(model):
+    """ModelStream over one run and over the same blocks in runs of 1..7 (and a small hold): the
+    same modelled values, each piece ending at the stops."""
+    from redundpost.dialects.base import JointRun
+    from redundpost.dialects.interpolation import ModelStream
+
+    rng = np.random.default_rng(5)
+    k = 60
+    values = np.cumsum(rng.normal(size=(k, 3)), axis=0)
+    dt = rng.uniform(0.012, 0.5, k)
+    dt[0] = np.nan
+    stop = np.zeros(k, bool)
+    stop[[0, 20, 41, k - 1]] = True
+    rapid = np.zeros(k, bool)
+    rapid[0] = True
+    whole = JointRun(np.arange(k), np.arange(k), rapid, values, dt, stop)
+
+    def run_all(cuts, hold):
+        stream = ModelStream(model, hold)
+        out = []
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            out += stream.feed(whole[a:b])
+        out += stream.finish()
+        return JointRun.join(out)
+
+    one = run_all([0, k], 4096)
+    rng2 = np.random.default_rng(6)
+    cuts = np.unique(np.concatenate([[0, k], np.cumsum(rng2.integers(1, 8, k))]))
+    cuts = cuts[cuts <= k]
+    many = run_all(list(cuts), 5)
+    assert len(one) == len(many) == k
+    np.testing.assert_allclose(many.between, one.between, rtol=0, atol=1e-9)
+    # at a stop the move after it starts from rest: a spline piece is the piece alone
+    if isinstance(model, TimeSpline):
+        t = np.concatenate([[0.0], np.cumsum(dt[21:42])])
+        ref = CubicSpline(t, values[20:42], bc_type=((1, np.zeros(3)), (1, np.zeros(3))))
+        u = model.fractions
+        expect = ref(t[:-1, None] + u[None, :] * dt[21:42, None])
+        np.testing.assert_allclose(one.between[21:42], expect, atol=1e-9)
+
+
+def test_verify_measures_linuxcncs_blend_by_default(tmp_path):
+    """A linuxcnc program: verify names the blend within its mode line's G64 P, and the blend's
+    poses are measured (four per block, not one midpoint)."""
+    m = load_machine("kr500-rail")
+    out = tmp_path / "g91.ngc"
+    convert(SAMPLES / "g91.nc", out, ConvertSettings.build(m, dialect="linuxcnc"))
+    model = verify(out, SAMPLES / "g91.nc", m)
+    chord = verify(out, SAMPLES / "g91.nc", m, interpolation="chord")
+    assert model.passed and chord.passed
+    assert "G64 P0.005" in model.line()
+    assert model.midpoints == 4 * chord.midpoints

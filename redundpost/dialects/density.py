@@ -28,6 +28,11 @@
   against the pose at the same instant: in a ramp from rest, joint-linear interpolation in time
   lags the quadratic start by a T^2 / 8 (18 um for 1 m/s^2 over 12 ms) while staying on the path.
   The same samples are protected. A block that still cannot merge stays (and is counted).
+- A dialect whose controller joins the targets by a spline (krl: :class:`TimeSpline`) gets a last
+  stage, :class:`SplineRefiner`: the chord test says nothing about a spline, which depends on
+  every target of its block (a long segment after a short one overshoots), so samples are kept
+  until the spline through the kept ones stays within the tolerance at every sample. Where the
+  writers may end a block with an exact stop is :func:`stop_rows`, the same rule for both.
 
 A selector's ``keep(sol, last_chunk)`` returns the boolean mask of the kept samples of one
 solution chunk. :class:`Density` is the stage's settings object (checked on construction).

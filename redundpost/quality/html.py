@@ -365,7 +365,7 @@ def verify_page(result: Any) -> Page:
     r = result
     numbers = [
         ("joint program / source", f"{r.joint_file} / {r.source_file}"),
-        ("poses checked", f"{r.blocks:,} blocks + {r.midpoints:,} midpoints"),
+        ("poses checked", f"{r.blocks:,} blocks + {r.midpoints:,} {r.between}"),
         ("position deviation max", f"{r.position_max_mm:.4g} mm (line {r.position_line}, "
                                    f"source line {r.position_source_line})"),
         ("orientation deviation max", f"{r.orientation_max_deg:.4g} deg (line {r.orientation_line}, "

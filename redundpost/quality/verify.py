@@ -220,11 +220,15 @@ class VerifyResult:
     def passed(self) -> bool:
         return self.path_ok and self.coverage_ok and self.timing_ok and self.events_ok and self.motion_ok
 
+    @property
+    def between(self) -> str:
+        """What the poses between the blocks are: the chord's midpoints or the model's poses."""
+        return "midpoints" if self.interpolation == "chord" else f"poses of the {self.interpolation}"
+
     def line(self) -> str:
         """The one-line verdict the CLI prints."""
         verdict = "PASS" if self.passed else "FAIL"
-        between = "midpoints" if self.interpolation == "chord" else f"poses of the {self.interpolation}"
-        return (f"{self.joint_file}: {verdict}: {self.blocks} blocks + {self.midpoints} {between} vs "
+        return (f"{self.joint_file}: {verdict}: {self.blocks} blocks + {self.midpoints} {self.between} vs "
                 f"{self.source_file}; max position deviation {self.position_max_mm:.4f} mm "
                 f"(line {self.position_line}, source line {self.position_source_line}), "
                 f"max orientation deviation {self.orientation_max_deg:.5f} deg "
