@@ -52,7 +52,7 @@ from redundpost.dialects.base import ProgramInfo  # noqa: E402
 from redundpost.dialects.linuxcnc import SERVO_PERIOD_S, export_config  # noqa: E402
 from redundpost.jobs.convert import ConvertSettings, convert  # noqa: E402
 from redundpost.machine.model import load_machine  # noqa: E402
-from redundpost.pipeline import sample_file  # noqa: E402
+from redundpost.pipeline import InputOptions, sample_file  # noqa: E402
 from redundpost.rotations import rotation_angle  # noqa: E402
 
 FEED = 2  # motion.motion-type of a feed move (EMC_MOTION_TYPE_FEED)
@@ -128,11 +128,11 @@ def polyline_distance(points: np.ndarray, poly: np.ndarray, back: int = 8, ahead
     return dist, where, frac
 
 
-def desired_path(source: Path, m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def desired_path(source: Path, m, start_from_home: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The source's desired TCP poses at the IPO clock (on the programmed path): positions (n, 3)
     in m, rotations (n, 3, 3), and which of them are programmed block ends."""
     P, R, ends = [], [], []
-    for chunk in sample_file(source, m):
+    for chunk in sample_file(source, m, opts=InputOptions(start_from_home=start_from_home)):
         P.append(chunk.p)
         R.append(chunk.R)
         ends.append(chunk.block_end)
@@ -229,8 +229,10 @@ def run_one(source: Path, work: Path, a, user: str | None) -> dict:
     m = load_machine("kr500-rail")
     program = work / "program.ngc"
     t0 = time.perf_counter()
+    # a realworld program may leave its start pose's rotations to the machine's home (puma_seam_weld)
+    home = source.suffix == ".ngc"
     result = convert(source, program, ConvertSettings.build(m, dialect="linuxcnc", every=a.every,
-                                                            chord_tol_mm=a.chord_tol))
+                                                            chord_tol_mm=a.chord_tol, start_from_home=home))
     convert_s = time.perf_counter() - t0
     planned_s = float(result.report["duration_s"])
     blocks = result.report["emitted"]["blocks"]
@@ -263,7 +265,7 @@ def run_one(source: Path, work: Path, a, user: str | None) -> dict:
     executed_s = (tags[i1] - tags[i0] + 1) * SERVO_PERIOD_S
     ratio = executed_s / planned_s
     executed_program(samples, m, work / "executed.ngc")  # kept for inspection / redundpost verify
-    Pd, Rd, ends = desired_path(source, m)
+    Pd, Rd, ends = desired_path(source, m, home)
     Pe, Re = m.fk_batch(m.from_output(samples[max(i0 - 1, 0):i1 + 2, 1:1 + len(m.axes)]))
     dist, seg, u = polyline_distance(Pe * 1e3, Pd * 1e3)
     near = np.where(u > 0.5, seg + 1, seg)

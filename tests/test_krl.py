@@ -135,15 +135,16 @@ from krl_written import read_program  # noqa: E402
 from redundpost.cli import main  # noqa: E402
 from redundpost.errors import MachineError  # noqa: E402
 
-EVENTS = """(events: M8 where the tool rests but the null space still moves the rail, a dwell)
+EVENTS = """(events: M8 while the tool moves on along a line, a dwell)
 N10 G90 G21 G94
 N20 T1 M6 (tool change)
 N30 S12000 M3
 N40 G0 X1650.0 Y0.0 Z20.0 A90 B0 C180
 N50 G1 X1700.0 F3000
-N60 G1 X1750.0 Y20
+N55 M8
+N60 G1 X1750.0
+N65 G1 X1750.0 Y20
 N70 G4 P1.5
-N80 M8
 N90 G1 X1800.0 Y0
 N100 M5
 N110 M30
@@ -170,7 +171,7 @@ def events(tmp_path_factory):
 
 
 def test_a_spline_block_holds_only_sptp_trigger_and_time_block_lines(events):
-    """The M8 falls due while the rail still moves (no block may end there): it is a path trigger
+    """The M8 falls due while the tool moves on along a line (no block may end there): it is a path trigger
     calling the event module, whose CASE holds the placeholder; the M/S/T before and after the
     motion stand outside the blocks; verify reads the trigger's words in place."""
     m, src, out, prog = events
@@ -181,15 +182,12 @@ def test_a_spline_block_holds_only_sptp_trigger_and_time_block_lines(events):
                             line), line
             if line.startswith("TRIGGER"):
                 triggers.append(line)
+    assert triggers == ["TRIGGER WHEN PATH=0 ONSTART DELAY=0 DO P_EV(1) PRIO=-1 ;@ M8"]
+    ev = (out.parent / "P_EV.src").read_bytes().decode()
+    assert re.search(r"DEF P_EV\(N:IN\)\r\n  INT N\r\n.*SWITCH N\r\n    CASE 1\r\n      ;@ M8\r\n  ENDSWITCH\r\nEND\r\n$",
+                     ev, re.S)
     outside = [v for k, v in prog.items if k == "line" and v.startswith(";@")]
-    if triggers:  # due while an axis moves
-        assert triggers == ["TRIGGER WHEN PATH=0 ONSTART DELAY=0 DO P_EV(1) PRIO=-1 ;@ M8"]
-        ev = (out.parent / "P_EV.src").read_bytes().decode()
-        assert re.search(r"DEF P_EV\(N:IN\)\r\n  INT N\r\n.*SWITCH N\r\n    CASE 1\r\n      ;@ M8\r\n  ENDSWITCH\r\nEND\r\n$",
-                         ev, re.S)
-        assert outside == [";@ T1 M6", ";@ S12000 M3", ";@ M5", ";@ M30"]
-    else:  # krl's S-curve plan brings every axis to rest at the dwell: the M8 stands between blocks
-        assert outside == [";@ T1 M6", ";@ S12000 M3", ";@ M8", ";@ M5", ";@ M30"]
+    assert outside == [";@ T1 M6", ";@ S12000 M3", ";@ M5", ";@ M30"]
     from redundpost.dialects.base import PassThrough
     words = [x.words for x in dialects.get("krl").read_items(out, m) if isinstance(x, PassThrough)]
     assert words == [("T1", "M6"), ("S12000", "M3"), ("M8",), ("M5",), ("M30",)]
