@@ -174,3 +174,15 @@ def test_verify_measures_linuxcncs_blend_by_default(tmp_path):
     assert model.passed and chord.passed
     assert "G64 P0.005" in model.line()
     assert model.midpoints == 4 * chord.midpoints
+
+
+@pytest.mark.parametrize("sample", sorted(p.name for p in SAMPLES.iterdir() if p.suffix in (".nc", ".apt", ".cls")))
+def test_every_sample_in_krl_stays_within_the_tolerance_under_the_spline(sample, tmp_path):
+    """Each sample converted to krl: verify's path check under the KRC4 spline model finds no pose
+    over the tolerance (the verdict may fail elsewhere: ring-chamfer's rail accelerations)."""
+    m = load_machine("kr500-rail")
+    out = tmp_path / "P.src"
+    convert(SAMPLES / sample, out, ConvertSettings.build(m, dialect="krl"))
+    r = verify(out, SAMPLES / sample, m)
+    assert r.path_ok and r.coverage_ok and r.timing_ok, r.line()
+    assert "cubic spline" in r.interpolation
