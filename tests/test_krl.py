@@ -31,15 +31,15 @@ def _machine_with(tmp_path: Path, krl_table: str):
 
 @pytest.fixture(scope="module")
 def wing(tmp_path_factory):
-    """The wing in krl, unsplit (one module) and split into modules of at most 39,000 bytes (its
-    cut is one spline block of about 38.5 kB: no axis rests inside it). Under --rail auto, whose
-    rail comes to rest often enough to cut there (the planned rail rests at the start and the end
-    only, an 85 kB block: the default falls back to auto there)."""
+    """The wing in krl, unsplit (one module) and split into modules of at most 116,000 bytes (its
+    cut is one spline block of about 114 kB, with the targets its spline needs: no axis rests
+    inside it). Under --rail auto, whose rail comes to rest often enough to cut there (the planned
+    rail rests at the start and the end only: the default falls back to auto there)."""
     tmp = tmp_path_factory.mktemp("krl")
     m = load_machine("kr500-rail")
     one = tmp / "one" / "WING.src"
     r1 = convert(SAMPLES / "wing-edge.nc", one, ConvertSettings.build(m, dialect="krl", rail="auto"))
-    ms = _machine_with(tmp, "[output.krl]\nmax_module_bytes = 39000")
+    ms = _machine_with(tmp, "[output.krl]\nmax_module_bytes = 116000")
     split = tmp / "split" / "WING.src"
     r2 = convert(SAMPLES / "wing-edge.nc", split, ConvertSettings.build(ms, dialect="krl", rail="auto"))
     return m, ms, one, split, r1, r2
@@ -56,7 +56,7 @@ def test_main_program_calls_the_modules_in_order_and_each_stays_under_the_limit(
     assert calls == [p.stem for p in modules]
     for p in modules:
         raw = p.read_bytes()
-        assert len(raw) <= 39000
+        assert len(raw) <= 116000
         assert raw.count(b"\r\n") == raw.count(b"\n")  # CRLF throughout
         text = raw.decode()
         assert text.startswith(f"DEF {p.stem}( )\r\n") and text.endswith("END\r\n")
@@ -136,15 +136,16 @@ from krl_written import read_program  # noqa: E402
 from redundpost.cli import main  # noqa: E402
 from redundpost.errors import MachineError  # noqa: E402
 
-EVENTS = """(events: M8 where the tool rests but the null space still moves the rail, a dwell)
+EVENTS = """(events: M8 while the tool moves on along a line, a dwell)
 N10 G90 G21 G94
 N20 T1 M6 (tool change)
 N30 S12000 M3
 N40 G0 X1650.0 Y0.0 Z20.0 A90 B0 C180
 N50 G1 X1700.0 F3000
-N60 G1 X1750.0 Y20
+N55 M8
+N60 G1 X1750.0
+N65 G1 X1750.0 Y20
 N70 G4 P1.5
-N80 M8
 N90 G1 X1800.0 Y0
 N100 M5
 N110 M30
@@ -171,7 +172,7 @@ def events(tmp_path_factory):
 
 
 def test_a_spline_block_holds_only_sptp_trigger_and_time_block_lines(events):
-    """The M8 falls due while the rail still moves (no block may end there): it is a path trigger
+    """The M8 falls due while the tool moves on along a line (no block may end there): it is a path trigger
     calling the event module, whose CASE holds the placeholder; the M/S/T before and after the
     motion stand outside the blocks; verify reads the trigger's words in place."""
     m, src, out, prog = events
@@ -261,10 +262,10 @@ def test_external_axis_limits_scaled_by_the_cell_reduction_factors(tmp_path):
 
 
 def test_the_program_size_is_checked_as_a_whole(tmp_path):
-    """Modules of 39,000 bytes each, but the program over 40,000 bytes in total: refused before
+    """Modules of 116,000 bytes each, but the program over 117,000 bytes in total: refused before
     anything is written."""
-    ms = _machine_with(tmp_path, "[output.krl]\nmax_module_bytes = 39000\nmax_program_bytes = 40000")
-    with pytest.raises(UsageError, match=r"more than 40,000 bytes .*max_program_bytes.*4 MB"):
+    ms = _machine_with(tmp_path, "[output.krl]\nmax_module_bytes = 116000\nmax_program_bytes = 117000")
+    with pytest.raises(UsageError, match=r"more than 117,000 bytes .*max_program_bytes.*4 MB"):
         _convert(tmp_path, SAMPLES / "wing-edge.nc", ms)
     assert not (tmp_path / "out").exists() or list((tmp_path / "out").iterdir()) == []
 

@@ -35,86 +35,21 @@ from abc import ABC, abstractmethod
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import ClassVar, Literal, TextIO
+from typing import TYPE_CHECKING, ClassVar, TextIO
 
 import numpy as np
 
+from redundpost.dialects.blocks import RUN_ROWS, JointBlock, JointRun, PassThrough  # noqa: F401  (every dialect's)
 from redundpost.dialects.lines import Feed, Fixed, Int, LineFormat, Part, feed_word, feeds_per_min  # noqa: F401
 from redundpost.errors import MachineError
 from redundpost.machine.model import Machine
 from redundpost.program import Event
 
-RUN_ROWS = 4096
-"""Most blocks in one :class:`JointRun` a reader yields."""
+if TYPE_CHECKING:
+    from redundpost.dialects.interpolation import Interpolation
 
 DECIMALS = {"prismatic": 4, "revolute": 5}
 """Decimals written per axis kind: mm to 0.1 um, deg to 1e-5 deg."""
-
-
-@dataclass(frozen=True, slots=True)
-class JointBlock:
-    """One motion block of a joint program.
-
-    ``line`` the 1-based file line, ``number`` its N value (the block's ordinal where the dialect
-    writes no N), ``kind`` ``"G0"`` (the rapid to the start posture) or ``"G1"`` (a timed move),
-    ``values`` (n_axes,) in the machine's output order and units (mm, deg), ``time_s`` the block
-    time in s for G1, None for G0.
-    """
-
-    line: int
-    number: int
-    kind: Literal["G0", "G1"]
-    values: np.ndarray
-    time_s: float | None
-
-
-@dataclass(frozen=True, eq=False)
-class JointRun:
-    """Consecutive motion blocks as columns (k rows), standing for exactly the :class:`JointBlock`
-    objects :meth:`blocks` yields, in order: ``line``, ``number`` (k,) int64, ``rapid`` (k,) bool
-    (G0, else G1), ``values`` (k, n_axes) float64, ``time_s`` (k,) s (NaN for G0)."""
-
-    line: np.ndarray
-    number: np.ndarray
-    rapid: np.ndarray
-    values: np.ndarray
-    time_s: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.line)
-
-    def __getitem__(self, rows: slice) -> "JointRun":
-        return JointRun(self.line[rows], self.number[rows], self.rapid[rows], self.values[rows], self.time_s[rows])
-
-    def blocks(self) -> Iterator[JointBlock]:
-        for k in range(len(self)):
-            t = float(self.time_s[k])
-            yield JointBlock(int(self.line[k]), int(self.number[k]), "G0" if self.rapid[k] else "G1",
-                             self.values[k].copy(), None if math.isnan(t) else t)
-
-    @classmethod
-    def of(cls, blocks: list[JointBlock], n_axes: int) -> "JointRun":
-        """The run of ``blocks`` (JointBlock objects)."""
-        return cls(np.array([b.line for b in blocks], dtype=np.int64),
-                   np.array([b.number for b in blocks], dtype=np.int64),
-                   np.array([b.kind == "G0" for b in blocks], dtype=bool),
-                   np.array([b.values for b in blocks], dtype=float).reshape(len(blocks), n_axes),
-                   np.array([np.nan if b.time_s is None else b.time_s for b in blocks], dtype=float))
-
-    @classmethod
-    def join(cls, runs: list["JointRun"]) -> "JointRun":
-        if len(runs) == 1:
-            return runs[0]
-        return cls(*(np.concatenate([getattr(r, f) for r in runs]) for f in ("line", "number", "rapid", "values", "time_s")))
-
-
-@dataclass(frozen=True, slots=True)
-class PassThrough:
-    """The M, S, T words of one non-motion line (``line`` 1-based), as written (``"M03"``, ``"S18000"``);
-    comments are dropped, lines holding only comments and the dialect's mode lines are not yielded."""
-
-    line: int
-    words: tuple[str, ...]
 
 
 @dataclass(frozen=True)
@@ -352,6 +287,12 @@ class Dialect(ABC):
     reserved: ClassVar[frozenset[str]] = frozenset()  # axis names this dialect cannot write
     chord_fraction: ClassVar[float | None] = None  # default chord tolerance / path tolerance (None: dense)
     min_block_s: ClassVar[float] = 0.0  # default minimum block duration of the target controller, s
+    # the jerk-limited (S-curve) time law by default: the controller's interpolation is C2 (a
+    # spline), so it cannot follow the acceleration steps of trapezoids within the tolerance
+    smooth_time_law: ClassVar[bool] = False
+    # the writer's ``stops`` become exact stops in the file (krl: ENDSPLINE), which its reader
+    # marks (JointBlock.stop) and its interpolation model does not blend through
+    writes_stops: ClassVar[bool] = False
 
     # --- writing ---------------------------------------------------------------------------
     def check_machine(self, m: Machine) -> None:
@@ -428,6 +369,15 @@ class Dialect(ABC):
     @abstractmethod
     def detects(cls, head: list[str]) -> bool:
         """True when the first lines of a file (without line ends) are a program of this dialect."""
+
+    # --- motion between the targets -----------------------------------------------------------
+    def interpolation(self, path: str | Path | None = None, info: ProgramInfo | None = None) -> "Interpolation":
+        """How the target controller moves between the written targets
+        (:mod:`redundpost.dialects.interpolation`) for the program at ``path`` or the one being
+        written with ``info``; default: the chord (joint-linear moves)."""
+        from redundpost.dialects.interpolation import Chord  # the models build on this module's JointRun
+
+        return Chord()
 
     # --- density ---------------------------------------------------------------------------
     def min_segment_s(self, m: Machine) -> float:

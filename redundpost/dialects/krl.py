@@ -85,8 +85,10 @@ yields the approach as the ``G0`` block, every timed segment as a ``G1`` block w
 PART / 100 * END, every ``WAIT SEC`` as a block that holds the posture; the ``;@`` words as
 pass-through (a trigger's between the segments it stands between). It checks the structure above (PARTs of a block adding up to 100, a block starting
 where the robot stands). Line numbers in its errors and in verify's verdict are those of the
-file named. Note: the controller joins SPTP targets by a joint spline, verify checks the
-joint-linear chords between them, so the chord tolerance is kept tight (half the path tolerance).
+file named. The controller joins SPTP targets by a spline in time: :meth:`Krl.interpolation`
+is the model verify measures (a C2 cubic spline clamped at rest at the block's ends), the density
+keeps the targets that spline needs, and krl plans with the S-curve time law by default
+(:attr:`Krl.smooth_time_law`: a C2 spline cannot follow a trapezoid's acceleration steps).
 """
 
 from __future__ import annotations
@@ -101,6 +103,7 @@ import numpy as np
 
 from redundpost.dialects.base import (DECIMALS, BlockWriter, Dialect, Fixed, Int, JointBlock, LineFormat,
                                      PassThrough, ProgramInfo, round_written)
+from redundpost.dialects.interpolation import TimeSpline
 from redundpost.errors import GcodeError, MachineError, UsageError
 from redundpost.inputs.rs274.parser import read_lines
 from redundpost.machine.model import Machine
@@ -505,12 +508,20 @@ class Krl(Dialect):
     name = "krl"
     suffix = ".src"
     reserved = frozenset()
-    chord_fraction = 0.5  # the controller's spline between targets is not the checked chord: keep it tight
+    chord_fraction = 0.5  # half the path tolerance for the density's chord and spline tests
+    smooth_time_law = True  # the KRC4's spline is C2: trapezoids' acceleration steps leave the path
+    writes_stops = True  # a spline block ends at each of the writer's stops
     min_block_s = 0.024  # 2 cycles of the KRC4's 12 ms interpolation clock (research notes of issue 11;
     # the 4 ms clock is the sensor / position-control cycle): shorter segments add nothing there
 
     def check_machine(self, m: Machine) -> None:
         KrlOptions(m)
+
+    def interpolation(self, path=None, info=None) -> TimeSpline:
+        """A KRC4 joins the timed ``SPTP`` targets of a ``PTP_SPLINE`` block by a spline in time:
+        modelled as the C2 cubic spline through them, clamped at rest at the block's ends
+        (:class:`~redundpost.dialects.interpolation.TimeSpline`; a KRC4 must confirm the form)."""
+        return TimeSpline("clamped")
 
     def min_segment_s(self, m: Machine) -> float:
         return KrlOptions(m).min_segment_s
@@ -677,7 +688,7 @@ def _read(main: Path, m: Machine, comps: list[str]) -> Iterator[JointBlock | Pas
                 raise GcodeError("only one SPTP (the approach) in the main program", file, number, 1)
             st.last = _target(text, st, file, number)
             st.count += 1
-            yield JointBlock(number, st.count, "G0", st.last, None)
+            yield JointBlock(number, st.count, "G0", st.last, None, True)
         elif text == "END":
             ended = True
         elif (mc := _CALL.fullmatch(text)) is not None:
@@ -694,7 +705,7 @@ def _read(main: Path, m: Machine, comps: list[str]) -> Iterator[JointBlock | Pas
 
 def _wait(mw: re.Match, st: _State, number: int) -> JointBlock:
     st.count += 1
-    return JointBlock(number, st.count, "G1", st.last.copy(), float(mw.group(1)))
+    return JointBlock(number, st.count, "G1", st.last.copy(), float(mw.group(1)), True)
 
 
 def _module(path: Path, name: str, st: _State) -> Iterator[JointBlock | PassThrough]:
@@ -766,7 +777,8 @@ def _module(path: Path, name: str, st: _State) -> Iterator[JointBlock | PassThro
                     due = next(at, None)
                 st.count += 1
                 st.last = target
-                yield JointBlock(line, st.count, "G1", target, part / 100.0 * total)
+                # the block's last segment ends in an exact stop (ENDSPLINE without C_SPL)
+                yield JointBlock(line, st.count, "G1", target, part / 100.0 * total, k == len(block) - 2)
             block = []
         elif (mt := _TRIGGER.fullmatch(text)) is not None:
             if block is None or not started or len(block) < 2 or block[-1][2] is None:
