@@ -117,6 +117,14 @@ def input_options(func: Callable[..., Any]) -> Callable[..., Any]:
     return func
 
 
+def cell_option(func: Callable[..., Any]) -> Callable[..., Any]:
+    """``--cell FILE``: the obstacles and the clearance to keep (convert, batch, verify, tune)."""
+    return click.option("--cell", "cell", default=None, metavar="CELL.toml",
+                        type=click.Path(dir_okay=False, path_type=str),
+                        help="Cell file: obstacles and min_clearance_mm, checked on every sample with the "
+                             "machine's self-collision (default: the machine's [cell] table).")(func)
+
+
 def frame_options(func: Callable[..., Any]) -> Callable[..., Any]:
     """``--tool`` and ``--base``: the machine's tool and base frames for one run."""
     opts = [
@@ -327,7 +335,7 @@ def convert_options(func: Callable[..., Any]) -> Callable[..., Any]:
                      help="Refuse programs of more IPO samples (blocks) than N (default 25000000; 0: no limit)."),
         click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary."),
     ]
-    return time_law_options(frame_options(input_options(apply_options(opts)(func))))
+    return cell_option(time_law_options(frame_options(input_options(apply_options(opts)(func)))))
 
 
 def _options(machine_spec: str, **kw: Any):  # -> ConvertSettings
@@ -574,6 +582,7 @@ class _Progress:
 @input_options
 @frame_options
 @scheduler_options
+@cell_option
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar.")
 @time_law_options
 @report_errors
@@ -582,7 +591,7 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
                  spin_start_deg: float | None, input_dialect: str, start_from_home: bool, ijk_tool_vector: bool,
                  tool: str | None, base: str | None, scheduler: str | None, connect_timeout_s: float,
                  quiet: bool, s_curve: bool = False, path_jerk_mm_s3: float | None = None,
-                 block_delete: bool = False) -> None:
+                 block_delete: bool = False, cell: str | None = None) -> None:
     """Optimise the six CLIK gains K for IN.nc by simulation (the paper's Table 1).
 
     Differential evolution varies ln K inside 0 < K t_IPO <= --kt-max; each candidate is scored by
@@ -596,7 +605,7 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
 
     kt_max = check_kt_max(KT_MAX if kt_max is None else kt_max)  # before any work: a bad value costs nothing
 
-    m = load_machine(machine_spec, tool, base).with_time_law(s_curve, path_jerk_mm_s3)
+    m = load_machine(machine_spec, tool, base, cell).with_time_law(s_curve, path_jerk_mm_s3)
     inputs = InputOptions(input_dialect, start_from_home, ijk_tool_vector, block_delete)
     if ipo_s is not None and not (ipo_s > 0):
         from redundpost.errors import UsageError
@@ -649,11 +658,13 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
               help="Axis accelerations over the machine's max_acceleration fail the verdict (default: reported only).")
 @click.option("--status", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="S.csv",
               help="Write the per-line status table of the written program (CSV) and print its counts.")
+@cell_option
 @report_errors
 def verify_command(joint_program: str, source: str, machine_spec: str, path_tol_mm: float | None,
                    path_tol_deg: float | None, dialect: str | None, input_dialect: str, start_from_home: bool,
                    ijk_tool_vector: bool, tool: str | None, base: str | None, html: Path | None,
-                   accelerations: bool, status: Path | None, block_delete: bool = False) -> None:
+                   accelerations: bool, status: Path | None, block_delete: bool = False,
+                   cell: str | None = None) -> None:
     """Check a joint program OUT.nc against the program IN.nc it was made from.
 
     FK of every block and of the joint-linear midpoint between consecutive blocks against the
@@ -672,7 +683,7 @@ def verify_command(joint_program: str, source: str, machine_spec: str, path_tol_
     # that differs from the header's is refused by verify
     recorded = header_frames(joint_program, dialect)
     m = load_machine(machine_spec, recorded.get("tool") if tool is None else tool,
-                     recorded.get("base") if base is None else base)
+                     recorded.get("base") if base is None else base, cell)
     inputs = InputOptions(input_dialect, start_from_home, ijk_tool_vector, block_delete)
     record = None
     if html is not None:

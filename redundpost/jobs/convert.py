@@ -34,6 +34,7 @@ from redundpost.errors import MachineError, RedundpostError, StdoutClosed, Usage
 from redundpost import files
 from redundpost.files import PendingFile
 from redundpost.inputs import tool_vector
+from redundpost.machine.cell import load_cell
 from redundpost.machine.model import GAIN_NAMES, Machine, load_machine, xyzabc_text
 from redundpost.path.budget import Budget
 from redundpost.path.tracker import PathTracker
@@ -45,6 +46,7 @@ from redundpost.quality.trace import Recording
 from redundpost.quality.status import PoseSteps, StatusSummary, StatusTable, line_durations
 from redundpost.quality.status import write_csv as write_status
 from redundpost.quality.report import CsvWriter, ReportBuilder, write_json, write_plots
+from redundpost.quality.clearance import ClearanceCheck
 from redundpost.quality.verdict import Verdict
 from redundpost.quality.verify import poses_in_path_order
 from redundpost.rotations import abc_to_matrix, orientation_angle
@@ -89,7 +91,8 @@ class ConvertSettings:
               max_duration_s: float | None = None, max_blocks: int | None = None,
               rail: str | None = None, free_spin: bool = False, s_curve: bool = False,
               path_jerk_mm_s3: float | None = None, ijk_tool_vector: bool = False,
-              spin_start_deg: float | None = None, block_delete: bool = False) -> "ConvertSettings":
+              spin_start_deg: float | None = None, block_delete: bool = False,
+              cell: str | Path | None = None) -> "ConvertSettings":
         """The stages' settings from the machine's defaults and the CLI's flat options (units in
         the names; None: the machine's value; the density: the dialect's default, see
         :meth:`Density.for_dialect`). ``tool`` / ``base``: ``"X,Y,Z,A,B,C"`` (mm, deg) replacing
@@ -97,12 +100,15 @@ class ConvertSettings:
         is read (:class:`redundpost.pipeline.InputOptions`), with ``ijk_tool_vector`` and ``block_delete``. ``free_spin``:
         the orientation error form ``axis`` (the 5-D task of position and tool axis);
         ``spin_start_deg``: the start posture's spin about the tool axis (needs the spin free).
-        ``s_curve`` / ``path_jerk_mm_s3``: the jerk-limited time law (:meth:`Machine.with_time_law`)."""
+        ``s_curve`` / ``path_jerk_mm_s3``: the jerk-limited time law (:meth:`Machine.with_time_law`).
+        ``cell``: a cell file (``--cell``) in place of the machine's ``[cell]`` obstacles."""
         if free_spin:
             if orientation_error not in (None, "axis"):
                 raise UsageError(f"--free-spin and --orientation-error {orientation_error} exclude each other")
             orientation_error = "axis"
-        m = machine if isinstance(machine, Machine) else load_machine(machine, tool, base)
+        m = machine if isinstance(machine, Machine) else load_machine(machine, tool, base, cell)
+        if isinstance(machine, Machine) and cell is not None:
+            m = replace(m, cell=m.cell.replaced_by(load_cell(cell)))
         m = m.with_time_law(s_curve, path_jerk_mm_s3)
         d = dialect_for(m, dialect)  # an unknown name is refused here, before any work
         verdict = Verdict.from_machine(m, path_tol_mm, path_tol_deg)
@@ -458,6 +464,7 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     selector = cs.density.selector(m)
     table = StatusTable(m, s.ipo_s) if o.status is not None else None
     steps = PoseSteps()
+    clearance = ClearanceCheck(m)  # self-collision always, the cell's obstacles when given
     # One parse feeds both the sampler and the emitted-path check (itertools.tee keeps only the
     # segments between the two: the sampler's look-ahead ahead of the check, memory stays flat).
     start: dict[str, Any] = {}
@@ -483,8 +490,12 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
         lyapunov = builder.add(sol)
         if csv_writer is not None:
             csv_writer.add(sol, *lyapunov)
+        per_line = clearance.add(sol.q, sol.samples.t, sol.samples.line)
         if table is not None:
-            table.feed(sol.q, sol.samples.t, sol.samples.line, moving=steps.moving(sol.samples))
+            table.feed(sol.q, sol.samples.t, sol.samples.line, moving=steps.moving(sol.samples),
+                       clearance=per_line)
+        if record is not None:
+            record.add_clearance(sol.samples.line, per_line)
         t_prev = _emit_chunk(writer, check, sol, selector.keep(sol, step.last), pending, t_prev, m)
         if progress is not None:
             progress(int(step.samples.line[-1]))
@@ -501,6 +512,7 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     report["feed_limited"] = feed.report.as_dict()
     if solving.rail_plan is not None:  # the corridor's own lower bound on the rail's travel
         report["rail"]["corridor_travel_mm"] = solving.rail_plan.bound_travel_m * 1000.0
+    report["clearance"] = clearance.as_dict()
     ok, problems = cs.verdict.judge(report, check.end_deviation())
     report["verdict"] = cs.verdict.as_dict(ok, problems)
     # named by the source's file name, as "source" is: no absolute path in the report

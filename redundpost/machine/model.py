@@ -115,6 +115,7 @@ import numpy as np
 import pinocchio as pin
 
 from redundpost.errors import MachineError, UsageError
+from redundpost.machine.cell import Cell, load_cell, parse_cell
 from redundpost.rotations import matrix_to_abc
 
 AxisKind = Literal["prismatic", "revolute"]
@@ -146,6 +147,7 @@ TABLE_KEYS: dict[str, tuple[str, ...]] = {
                "elbow_warn_deg", "elbow_fail_deg", "shoulder_warn_mm", "shoulder_fail_mm",
                "speed_warn", "speed_fail", "feed_warn", "feed_fail", "jump_warn_deg", "jump_fail_deg"),
     "output": ("dialect", "min_block_s"),  # plus one sub-table per dialect, [output.NAME]
+    "cell": ("min_clearance_mm", "exclude_pairs", "obstacles"),  # checked by redundpost/machine/cell.py
     "axes": ("name", "joint", "sign", "offset", "min", "max", "max_speed", "max_acceleration", "weight", "home",
              "preferred"),
 }
@@ -261,6 +263,7 @@ class Machine:
     s_curve: bool = False  # the time law is jerk-limited (redundpost.path.scurve)
     tool_option: tuple[float, ...] | None = None  # --tool X Y Z mm A B C deg this machine was loaded with
     base_option: tuple[float, ...] | None = None  # --base, the same
+    cell: Cell = field(default_factory=Cell)  # [cell] table or --cell: obstacles, clearance (redundpost/machine/cell.py)
     data: pin.Data = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -417,11 +420,14 @@ def resolve_machine_path(spec: str | Path) -> Path:
     return path
 
 
-def load_machine(spec: str | Path = "kr500-rail", tool: str | None = None, base: str | None = None) -> Machine:
+def load_machine(spec: str | Path = "kr500-rail", tool: str | None = None, base: str | None = None,
+                 cell: str | Path | None = None) -> Machine:
     """Load a machine from a built-in name or a TOML path; raise MachineError on any problem.
 
     ``tool`` / ``base``: ``"X,Y,Z,A,B,C"`` (mm, deg) overriding the machine's (``--tool``,
-    ``--base``); a bad value is a UsageError.
+    ``--base``); a bad value is a UsageError. ``cell``: a cell file (``--cell``) replacing the
+    machine's ``[cell]`` obstacles (:mod:`redundpost.machine.cell`), checked against the machine's
+    collision model here, before any work.
     """
     path = resolve_machine_path(spec)
     cfg = _read_toml(path)
@@ -434,6 +440,11 @@ def load_machine(spec: str | Path = "kr500-rail", tool: str | None = None, base:
         m.base_option = parse_xyzabc(base, "--base")
         m.world_T_program = _se3(m.base_option)
         m.program_frame = "base"
+    if cell is not None:
+        m.cell = m.cell.replaced_by(load_cell(cell))
+    from redundpost.machine.collision import CollisionModel  # same layer; it reads the loaded machine
+
+    CollisionModel(m)  # names in exclude_pairs, obstacle names, the URDF's shapes: refused now
     return m
 
 
@@ -703,6 +714,7 @@ def _build(path: Path, cfg: dict[str, Any], tool_override: tuple[float, ...] | N
         s_curve=path_t.get("s_curve", bool, False),
         block_warn_s=limits.non_negative("block_warn_s", 300.0),
         feed_warn=limits.non_negative("feed_warn_mm_min", 1.0) / 60000.0,
+        cell=parse_cell(cfg["cell"], path, path.read_text(encoding="utf-8"), "cell") if "cell" in cfg else Cell(),
     )
 
 

@@ -56,6 +56,11 @@ pose; verify: the FK pose of the written blocks, by more than a tenth of the pat
 while the tool stands), and a line without motion time
 (the start pose, a dwell, a zero-length block) is joined to the next one.
 
+Clearance: the smallest distance of the line's samples (blocks and midpoints in verify) between
+two bodies of the machine or the machine and an obstacle of the cell (mm, the pair named;
+:mod:`redundpost.quality.clearance`): fails below the cell's ``min_clearance_mm``, warns below
+``CLEARANCE_WARN_FACTOR`` (2) times it.
+
 Speed utilisation, per axis: ``|q_i - q_i-1| / (t_i - t_i-1)`` over its ``max_speed`` (a step
 with no time and a change: infinite), the row's peak per axis.
 
@@ -89,12 +94,13 @@ import pinocchio as pin
 from redundpost import files
 from redundpost.errors import UsageError
 from redundpost.files import written
+from redundpost.machine.cell import CLEARANCE_WARN_FACTOR
 from redundpost.machine.model import STATUS_DEFAULTS, Machine, StatusThresholds
 from redundpost.rotations import orientation_angle
 
 CLASSES = ("ok", "warn", "fail")
 # the classed measures, in the order of the CSV and of a row's cause
-MEASURES = ("margin", "manipulability", "wrist", "elbow", "shoulder", "speed", "feed", "jump")
+MEASURES = ("margin", "manipulability", "wrist", "elbow", "shoulder", "speed", "feed", "jump", "clearance")
 
 
 class ArmGeometry:
@@ -215,6 +221,8 @@ class _Row:
     speed: np.ndarray = field(default_factory=lambda: np.zeros(0))  # per output axis, fraction
     jump: float = 0.0  # deg
     jump_axis: int = -1  # output axis index, -1: none
+    clearance: float = math.inf  # mm, smallest distance to an obstacle or the machine itself
+    clearance_pair: str = ""
 
 
 @dataclass(frozen=True)
@@ -240,6 +248,8 @@ class StatusRow:
     jump_axis: str
     jump: float
     classes: dict[str, str]
+    clearance: float = math.inf  # mm (inf: not measured)
+    clearance_pair: str = ""  # "link_3 - fixture"
 
     @property
     def status(self) -> str:
@@ -260,6 +270,8 @@ class StatusRow:
             return f"{self.jump_axis} jumps {self.jump:.4g} deg"
         if measure == "feed":
             return f"feed {100 * self.feed:+.1f} % off the programmed"
+        if measure == "clearance":
+            return f"clearance {self.clearance:.3f} mm ({self.clearance_pair})"
         return {"manipulability": f"manipulability {self.mu:.3g}", "wrist": f"wrist {self.wrist:.3g} deg",
                 "elbow": f"elbow {self.elbow:.3g} deg", "shoulder": f"shoulder {self.shoulder:.4g} mm"}[measure]
 
@@ -287,11 +299,14 @@ class StatusTable:
         self.capped: set[int] = set()
 
     def feed(self, Q: np.ndarray, t: np.ndarray, lines: np.ndarray, joint_lines: np.ndarray | None = None,
-             moving: np.ndarray | None = None) -> None:
+             moving: np.ndarray | None = None,
+             clearance: dict[int, tuple[float, tuple[str, str]]] | None = None) -> None:
         """Consecutive samples: joint vectors ``Q`` (n, nq) model order SI, times ``t`` (n,) s,
         source ``lines`` (n,), the joint program's lines (verify) or None; ``moving`` (n,) the
         steps that count as motion time (convert: the desired pose moves, :class:`PoseSteps`;
-        verify: the tool moves, :class:`TcpSteps`; None: some axis moves)."""
+        verify: the tool moves, :class:`TcpSteps`; None: some axis moves); ``clearance``: the
+        smallest clearance per line of these samples, mm and pair
+        (:meth:`redundpost.quality.clearance.ClearanceCheck.add`)."""
         Q = np.asarray(Q, dtype=float)
         n = len(Q)
         if not n:
@@ -352,6 +367,10 @@ class StatusTable:
             jm = jumps[a:b].max(axis=0)
             if jm.max() > row.jump:
                 row.jump, row.jump_axis = float(jm.max()), int(np.argmax(jm))
+        for line, (d_mm, pair) in (clearance or {}).items():
+            row = self.rows.get(line)
+            if row is not None and d_mm < row.clearance:
+                row.clearance, row.clearance_pair = d_mm, f"{pair[0]} - {pair[1]}"
         self._prev = (X[-1].copy(), float(t[-1]), signs[-1].copy())
 
     def plan(self, durations: dict[int, float], capped: Iterable[int] = ()) -> None:
@@ -399,13 +418,20 @@ class StatusTable:
                 "speed": self._class("speed", float(row.speed.max())),
                 "feed": self._class("feed", abs(feed)),
                 "jump": self._class("jump_deg", row.jump),
+                "clearance": self._clearance_class(row.clearance),
             }
             out.append(StatusRow(row.line, row.joint_line, row.t_start, row.duration, row.samples,
                                  self.names[j], float(row.margin[j]), self.units[j], row.mu, row.wrist,
                                  row.elbow, row.shoulder, tuple(float(v) for v in row.speed),
                                  self.names[int(np.argmax(row.speed))], feed, row.line in self.capped,
-                                 self.names[row.jump_axis] if row.jump_axis >= 0 else "", row.jump, classes))
+                                 self.names[row.jump_axis] if row.jump_axis >= 0 else "", row.jump, classes,
+                                 row.clearance, row.clearance_pair))
         return out
+
+    def _clearance_class(self, d_mm: float) -> str:
+        """Below the cell's min_clearance_mm fails, below CLEARANCE_WARN_FACTOR times it warns."""
+        limit = self.m.cell.min_clearance_mm
+        return "fail" if d_mm < limit else "warn" if d_mm < CLEARANCE_WARN_FACTOR * limit else "ok"
 
 
 def _merge_still(rows: list[_Row]) -> list[_Row]:
@@ -442,6 +468,8 @@ def _join(row: _Row, other: _Row) -> None:
     row.speed = np.maximum(row.speed, other.speed)
     if other.jump > row.jump:
         row.jump, row.jump_axis = other.jump, other.jump_axis
+    if other.clearance < row.clearance:
+        row.clearance, row.clearance_pair = other.clearance, other.clearance_pair
 
 
 @dataclass(frozen=True)
@@ -484,7 +512,7 @@ def columns(machine: Machine) -> list[str]:
              "shoulder_mm", "shoulder_class"]
             + [f"speed_{a.name}" for a in machine.axes]
             + ["speed_axis", "speed_class", "feed_reduction", "feed_limited", "feed_class",
-               "jump_axis", "jump_deg", "jump_class"])
+               "jump_axis", "jump_deg", "jump_class", "clearance_mm", "clearance_pair", "clearance_class"])
 
 
 DECIMALS = {"joint_margin_mm": 4, "joint_margin_deg": 4, "manipulability": 6, "wrist_deg": 4, "elbow_deg": 4,
@@ -515,7 +543,8 @@ def write_csv(fh: TextIO, machine: Machine, rows: list[StatusRow]) -> None:
                   _num(r.shoulder, DECIMALS["shoulder_mm"]), c["shoulder"]]
         fields += [_num(v, DECIMALS["speed"]) for v in r.speed]
         fields += [r.speed_axis, c["speed"], _num(r.feed, DECIMALS["feed"]), "1" if r.feed_limited else "0", c["feed"],
-                   r.jump_axis, _num(r.jump, DECIMALS["jump_deg"]), c["jump"]]
+                   r.jump_axis, _num(r.jump, DECIMALS["jump_deg"]), c["jump"],
+                   "" if math.isinf(r.clearance) else _num(r.clearance, 3), r.clearance_pair, c["clearance"]]
         fh.write(",".join(fields) + "\n")
 
 

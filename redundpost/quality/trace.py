@@ -153,6 +153,12 @@ class Recording:
     failing: list[dict[str, Any]] = field(default_factory=list)
     failing_total: int = 0
     _t_last: float | None = None  # time of the last written block taken in, s
+    clearance: dict[int, float] = field(default_factory=dict)  # source line -> smallest clearance, mm
+
+    def add_clearance(self, lines: np.ndarray, per_line: dict[int, tuple[float, tuple[str, str]]]) -> None:
+        """A chunk's smallest clearance per source line (mm, pair: :class:`redundpost.quality.clearance.ClearanceCheck`)."""
+        for line, (d_mm, _pair) in per_line.items():
+            self.clearance[line] = min(d_mm, self.clearance.get(line, d_mm))
 
     @property
     def path(self) -> Trace:

@@ -4,7 +4,9 @@ A conversion passes when the written program stays within the path tolerance (po
 orientation in deg: ``report.emitted``) and ends at the programmed end pose, exact mode converged everywhere, the Lyapunov check holds,
 no limit violation was reported (``--allow-limits``), and no axis is above a speed or acceleration
 limit that a slower feed does not relieve (``feed_limited.not_feed_driven``: the controller would
-have to exceed the limit or refuse the program, whatever feed the plan chose). The tolerances default to the machine
+have to exceed the limit or refuse the program, whatever feed the plan chose), and no sample comes
+closer than the cell's ``min_clearance_mm`` to an obstacle or to the machine itself (``report.clearance``,
+:mod:`redundpost.quality.clearance`). The tolerances default to the machine
 TOML's ``[verdict]`` table; ``verify`` uses the same settings object.
 """
 
@@ -68,7 +70,19 @@ class Verdict:
             problems.append(f"{len(stuck)} line(s) above an axis limit that no slower feed relieves (worst: line "
                             f"{worst['line']}, {worst['axis']} {worst['limit']} at {100 * worst['utilisation']:.0f} % "
                             f"of its limit)")
+        clear = report.get("clearance")
+        if clear and clear["lines_below"]:
+            problems.append(clearance_problem(clear))
         return not problems, problems
 
     def as_dict(self, ok: bool, problems: list[str]) -> dict[str, Any]:
         return {"ok": ok, "problems": problems, "path_tol_mm": self.path_tol_mm, "path_tol_deg": self.path_tol_deg}
+
+
+def clearance_problem(clear: dict[str, Any]) -> str:
+    """The verdict's words for a report's ``clearance`` below the minimum: line, time, pair."""
+    d, line, t = clear["min_mm"], clear["line"], clear["time_s"]
+    what = "contact" if d <= 0 else f"clearance {d:.3f} mm < {clear['min_clearance_mm']:g} mm"
+    below = clear["lines_below"]
+    more = f" ({len(below)} lines below, the first line {below[0]})" if len(below) > 1 else ""
+    return f"{what} at line {line}, t={t:.3f} s: {clear['pair'][0]} - {clear['pair'][1]}{more}"

@@ -103,9 +103,10 @@ from redundpost.solver.chain import compiled_fk
 from redundpost.machine.model import Machine
 from redundpost.path.tracker import PathTracker
 from redundpost.quality.motion import AxisLimitCheck, AxisRangeCheck, Finding, PlanTiming, ProgressCheck
+from redundpost.quality.clearance import ClearanceCheck
 from redundpost.quality.status import StatusTable, TcpSteps, line_durations
 from redundpost.quality.trace import Recording
-from redundpost.quality.verdict import Verdict
+from redundpost.quality.verdict import Verdict, clearance_problem
 from redundpost.path.joint_path import expand_joint_moves
 from redundpost.path.postures import Postures, Replay, from_solved_posture, with_resolved
 from redundpost.pipeline import InputOptions, read_program, sample
@@ -180,6 +181,11 @@ class VerifyResult:
     block_timing: Finding = field(default_factory=lambda: Finding("timing"))
     axis_range: Finding = field(default_factory=lambda: Finding("range"))
     speed_ratio_max: float = 0.0  # largest axis speed / its limit over all blocks
+    clearance: dict[str, Any] | None = None  # the report's clearance object (redundpost.quality.clearance)
+
+    @property
+    def clearance_ok(self) -> bool:
+        return not (self.clearance and self.clearance["lines_below"])
 
     @property
     def path_ok(self) -> bool:
@@ -212,7 +218,8 @@ class VerifyResult:
 
     @property
     def passed(self) -> bool:
-        return self.path_ok and self.coverage_ok and self.timing_ok and self.events_ok and self.motion_ok
+        return (self.path_ok and self.coverage_ok and self.timing_ok and self.events_ok and self.motion_ok
+                and self.clearance_ok)
 
     def line(self) -> str:
         """The one-line verdict the CLI prints."""
@@ -225,7 +232,15 @@ class VerifyResult:
                 f"over tolerance ({self.tol_mm:g} mm / {self.tol_deg:g} deg): "
                 f"{self.position_over} position, {self.orientation_over} orientation; "
                 f"{self._coverage_text()}; {self._timing_text()}; {self._events_text()}; "
-                f"{self._motion_text()}")
+                f"{self._motion_text()}{self._clearance_text()}")
+
+    def _clearance_text(self) -> str:
+        c = self.clearance
+        if not c or c["min_mm"] is None:
+            return ""
+        if not self.clearance_ok:
+            return "; clearance FAIL: " + clearance_problem(c)
+        return f"; clearance {c['min_mm']:.3f} mm (line {c['line']}: {c['pair'][0]} - {c['pair'][1]})"
 
     def _motion_text(self) -> str:
         parts = [f.describe() for f in self._motion_findings() if not f.ok]
@@ -351,6 +366,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     prev: tuple[np.ndarray, int] | None = None  # the last block before the chunk: values, line
     fk = compiled_fk(machine)
     prev_lo: int | None = None  # lo line of the previous chunk's last block
+    clearance = ClearanceCheck(machine)  # the written poses' distances, the same model as convert's
     for chunk in _chunks(dialect.read_runs(joint_path, machine), events):
         dt = chunk.time_s
         dt_err, T, tau = _timed(dt, clock, ipo_used)
@@ -381,10 +397,12 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         ori_deg = np.degrees(drot)
         counts["pos_over"] += int(np.count_nonzero(pos_mm > tol_mm))
         counts["ori_over"] += int(np.count_nonzero(ori_deg > tol_deg))
+        # blocks and midpoints, each at the time of the block it moves to, by its source line
+        per_line = clearance.add(q, np.repeat(T, 2)[1 - first_block:], hi)
         if status is not None:  # per source line: the segment a block lies on, off the path the one it moves to
             on_path = (pos_mm[first_block::2] <= tol_mm) & (ori_deg[first_block::2] <= tol_deg)
             status.feed(q[first_block::2], T, np.where(on_path, loc.line, b_hi), block_lines,
-                        moving=tcp_steps.moving(p[first_block::2], R[first_block::2]))
+                        moving=tcp_steps.moving(p[first_block::2], R[first_block::2]), clearance=per_line)
         if record is not None:
             record.add_poses(T, q, p, lines, hi, pos_mm, ori_deg, tol_mm, tol_deg)
         k = int(np.argmax(pos_mm))
@@ -418,7 +436,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
                         speed=limits.speed, acceleration=limits.acc if limits.amax is not None else None,
                         acceleration_enforced=accelerations,
                         progress=progress.finding, block_timing=plan.finding, axis_range=ranges.finding,
-                        speed_ratio_max=limits.max_ratio)
+                        speed_ratio_max=limits.max_ratio, clearance=clearance.as_dict())
 
 
 class WrittenPostures(Postures):

@@ -1,7 +1,10 @@
 <?xml version="1.0"?>
 <!--
   Draft machine kr10-rail: KUKA KR 10 R1100 sixx (KR AGILUS) on a linear rail along +x.
-  Kinematics only (no inertias, no meshes). Joint values equal KUKA axis values A1..A6
+  Kinematics and collision shapes (no inertias, no meshes): boxes, cylinders and capsules
+  (a cylinder with a sphere at each end) sized from the kinematics and the data sheets' outlines,
+  each link's comment says from what; an outline not public is a machine setting, sized generously.
+  Joint values equal KUKA axis values A1..A6
   (radians here, degrees on the controller; no offsets, no sign flips).
 
   Arm chain: numbers from ROS-Industrial kuka_experimental,
@@ -17,16 +20,51 @@
   The tool (spindle) and the program frame (table) are settings of kr10-rail.toml (tool, base).
 -->
 <robot name="kr10-rail">
-  <link name="world"/>
-  <link name="carriage"/>
-  <link name="base_link"/>
-  <link name="link_1"/>
-  <link name="link_2"/>
-  <link name="link_3"/>
-  <link name="link_4"/>
-  <link name="link_5"/>
-  <link name="link_6"/>
-  <link name="flange"/>
+  <link name="world">
+    <!-- rail bed 3.8 m x 0.5 m x 0.15 m below the carriage (KL 100-2 outline class; not public, a machine setting) -->
+    <collision><origin xyz="1.5 0 -0.075" rpy="0 0 0"/><geometry><box size="3.8 0.5 0.15"/></geometry></collision>
+  </link>
+  <link name="carriage">
+    <!-- carriage with its riser: 0.5 x 0.5 m, 0.356 m up to $ROBROOT (kroshu kl100_2_macro.xacro) -->
+    <collision><origin xyz="0 0 0.178" rpy="0 0 0"/><geometry><box size="0.5 0.5 0.356"/></geometry></collision>
+  </link>
+  <link name="base_link">
+    <!-- KR 10 fixed base: cylinder r 0.14 m, 0.2 m high (data sheet footprint 0.32 m) -->
+    <collision><origin xyz="0 0 0.1" rpy="0 0 0"/><geometry><cylinder radius="0.14" length="0.2"/></geometry></collision>
+  </link>
+  <link name="link_1">
+    <!-- rotating column: cylinder r 0.13 m from the base top to A2's height (A2 0.4 m up, 0.025 m out, xacro), the shoulder housing sphere r 0.1 m at A2 -->
+    <collision><origin xyz="0 0 -0.1" rpy="0 0 0"/><geometry><cylinder radius="0.13" length="0.2"/></geometry></collision>
+    <collision><origin xyz="0.025 0 0" rpy="0 0 0"/><geometry><sphere radius="0.1"/></geometry></collision>
+  </link>
+  <link name="link_2">
+    <!-- lower arm A2 -> A3, 0.56 m (xacro): capsule r 0.07 m from A2 to 0.44 m; the elbow housing (link_3) covers the last 0.12 m -->
+    <collision><origin xyz="0.22 0 0" rpy="0 1.5707963267948966 0"/><geometry><cylinder radius="0.07" length="0.44"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.07"/></geometry></collision>
+    <collision><origin xyz="0.44 0 0" rpy="0 0 0"/><geometry><sphere radius="0.07"/></geometry></collision>
+  </link>
+  <link name="link_3">
+    <!-- elbow housing at A3 (A4 0.035 m above): sphere r 0.085 m -->
+    <collision><origin xyz="0 0 0.02" rpy="0 0 0"/><geometry><sphere radius="0.085"/></geometry></collision>
+  </link>
+  <link name="link_4">
+    <!-- forearm A4 -> A5, 0.515 m (xacro): capsule r 0.055 m from 0.1 m to 0.45 m, between the elbow and wrist housings -->
+    <collision><origin xyz="0.275 0 0" rpy="0 1.5707963267948966 0"/><geometry><cylinder radius="0.055" length="0.35"/></geometry></collision>
+    <collision><origin xyz="0.1 0 0" rpy="0 0 0"/><geometry><sphere radius="0.055"/></geometry></collision>
+    <collision><origin xyz="0.45 0 0" rpy="0 0 0"/><geometry><sphere radius="0.055"/></geometry></collision>
+  </link>
+  <link name="link_5">
+    <!-- wrist housing at A5: sphere r 0.06 m (A6 flange 0.08 m ahead, xacro) -->
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.06"/></geometry></collision>
+  </link>
+  <link name="link_6">
+    <!-- flange disc r 0.04 m, 0.02 m thick behind the flange face -->
+    <collision><origin xyz="-0.01 0 0" rpy="0 1.5707963267948966 0"/><geometry><cylinder radius="0.04" length="0.02"/></geometry></collision>
+  </link>
+  <link name="flange">
+    <!-- small spindle r 0.035 m from the flange to 0.09 m; the last 60 mm to the TCP (tool 150 mm, kr10-rail.toml) is the cutter, not checked: it is meant to touch the part -->
+    <collision><origin xyz="0 0 0.045" rpy="0 0 0"/><geometry><cylinder radius="0.035" length="0.09"/></geometry></collision>
+  </link>
 
   <!-- E1: linear unit (KL 100-2 model, kroshu): along +x, 2.5 m/s. Stroke 3 m: machine setting. -->
   <joint name="rail_e1" type="prismatic">

@@ -1,23 +1,57 @@
 <?xml version="1.0"?>
 <!--
   Built-in machine kr500-rail: KUKA KR 500 R2830 on a linear rail along +x.
-  Kinematics only (no inertias, no meshes). Joint values equal KUKA axis values A1..A6.
+  Kinematics and collision shapes (no inertias, no meshes): boxes, cylinders and capsules
+  (a cylinder with a sphere at each end) sized from the kinematics and the data sheets' outlines,
+  each link's comment says from what; an outline not public is a machine setting, sized generously. Joint values equal KUKA axis values A1..A6.
   Arm chain: modified-DH table of the KR 500 R2830 (SaltworkerMLU/robotkinematicscatalogue, numbers
   from RoboDK's robot library; numbers only), as written out in shared/reference/robot-kr500-rail.md.
   Rail: prismatic joint along +x, 8.5 m stroke (KUKA KL 4000 size class; stroke not public, a machine
   setting); carriage top at z = 0 (carriage height not public, a machine setting).
 -->
 <robot name="kr500-rail">
-  <link name="world"/>
-  <link name="carriage"/>
-  <link name="base_link"/>
-  <link name="link_1"/>
-  <link name="link_2"/>
-  <link name="link_3"/>
+  <link name="world">
+    <!-- rail bed: 10 m x 1.2 m x 0.25 m below the carriage (bed not public: a machine setting, sized to carry the 8.5 m stroke with the 1.4 m carriage) -->
+    <collision><origin xyz="4.25 0 -0.325" rpy="0 0 0"/><geometry><box size="10.0 1.2 0.25"/></geometry></collision>
+  </link>
+  <link name="carriage">
+    <!-- carriage plate 1.4 x 1.2 x 0.2 m under the carriage top z = 0 (KL 4000 class outline, not public) -->
+    <collision><origin xyz="0 0 -0.1" rpy="0 0 0"/><geometry><box size="1.4 1.2 0.2"/></geometry></collision>
+  </link>
+  <link name="base_link">
+    <!-- fixed base of the KR 500: cylinder r 0.5 m, 0.45 m high (data sheet footprint about 1.05 m) -->
+    <collision><origin xyz="0 0 0.225" rpy="0 0 0"/><geometry><cylinder radius="0.5" length="0.45"/></geometry></collision>
+  </link>
+  <link name="link_1">
+    <!-- rotating column: cylinder r 0.45 m from the base top to 0.1 m below A2, and the shoulder housing at A2 (sphere r 0.35 m); A2 is 0.5 m out and 1.045 m up (DH table) -->
+    <collision><origin xyz="0 0 -0.35" rpy="0 0 0"/><geometry><cylinder radius="0.45" length="0.5"/></geometry></collision>
+    <collision><origin xyz="0.5 0 0" rpy="0 0 0"/><geometry><sphere radius="0.35"/></geometry></collision>
+  </link>
+  <link name="link_2">
+    <!-- lower arm A2 -> A3, 1.3 m (DH): capsule r 0.22 m -->
+    <collision><origin xyz="0.65 0 0" rpy="0 1.5707963267948966 0"/><geometry><cylinder radius="0.22" length="1.3"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.22"/></geometry></collision>
+    <collision><origin xyz="1.3 0 0" rpy="0 0 0"/><geometry><sphere radius="0.22"/></geometry></collision>
+  </link>
+  <link name="link_3">
+    <!-- forearm A3 -> wrist (1.025 m, 0.055 m down, DH): capsule r 0.2 m from 0.3 m behind A3 (the A3/A4 motors) to 0.85 m, short of the wrist housing -->
+    <collision><origin xyz="0.275 0 -0.045" rpy="0 1.5707963267948966 0"/><geometry><cylinder radius="0.2" length="1.15"/></geometry></collision>
+    <collision><origin xyz="-0.3 0 -0.045" rpy="0 0 0"/><geometry><sphere radius="0.2"/></geometry></collision>
+    <collision><origin xyz="0.85 0 -0.045" rpy="0 0 0"/><geometry><sphere radius="0.2"/></geometry></collision>
+  </link>
   <link name="link_4"/>
-  <link name="link_5"/>
-  <link name="link_6"/>
-  <link name="flange"/>
+  <link name="link_5">
+    <!-- wrist housing at the wrist centre: sphere r 0.17 m (A6 flange 0.29 m ahead, DH) -->
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.17"/></geometry></collision>
+  </link>
+  <link name="link_6">
+    <!-- flange disc r 0.12 m, 0.06 m thick behind the flange face -->
+    <collision><origin xyz="-0.03 0 0" rpy="0 1.5707963267948966 0"/><geometry><cylinder radius="0.12" length="0.06"/></geometry></collision>
+  </link>
+  <link name="flange">
+    <!-- milling spindle r 0.09 m from the flange to 0.25 m; the last 0.1 m to the TCP (0.35 m) is the cutter, not checked: it is meant to touch the part -->
+    <collision><origin xyz="0 0 0.125" rpy="0 0 0"/><geometry><cylinder radius="0.09" length="0.25"/></geometry></collision>
+  </link>
   <link name="tcp"/>
   <link name="workpiece"/>
 

@@ -1,0 +1,99 @@
+"""The clearance check: the machine's distance to itself and to the cell's obstacles, per line.
+
+Fed the joint vectors of every IPO sample (convert) or of every written block and the midpoints
+between them (verify: the written program's FK, the independent side), with their times and
+source lines; keeps each line's smallest distance, its pair and when it occurs
+(:class:`redundpost.machine.collision.CollisionModel`, exact by branch and bound). A distance
+below the cell's ``min_clearance_mm`` (a contact: <= 0) fails the verdict, named by line, time
+and pair. Without a cell the machine's self-collision is checked all the same, at the machine's
+``[cell] min_clearance_mm``.
+
+Written figures: mm to :data:`CLEARANCE_DECIMALS` decimals (1 um), times to 6 (1 us), so libm
+and BLAS variants give the same report bytes.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from redundpost.machine.cell import CLEARANCE_WARN_FACTOR
+from redundpost.machine.collision import CollisionModel
+from redundpost.machine.model import Machine
+
+CLEARANCE_DECIMALS = 3
+"""Decimals of a written clearance in mm."""
+
+
+def mm(distance_m: float) -> float:
+    """A distance in m as the report writes it: mm, :data:`CLEARANCE_DECIMALS` decimals, no -0."""
+    return round(distance_m * 1000.0, CLEARANCE_DECIMALS) + 0.0
+
+
+class ClearanceCheck:
+    """Per-line smallest clearance over a stream of samples (module docstring)."""
+
+    def __init__(self, machine: Machine) -> None:
+        self.m = machine
+        self.model = CollisionModel(machine)
+        self.min_clearance_mm = machine.cell.min_clearance_mm
+        self.lines: dict[int, tuple[float, tuple[str, str], float]] = {}  # line -> (m, pair, t)
+
+    def add(self, Q: np.ndarray, t: np.ndarray, lines: np.ndarray) -> dict[int, tuple[float, tuple[str, str]]]:
+        """Samples Q (n, nq) model order SI, times t (n,) s, source lines (n,); returns this
+        chunk's smallest clearance per line, (mm as written, pair)."""
+        lines = np.asarray(lines, dtype=np.int64)
+        out = {}
+        for line, c in self.model.minima(Q, lines).items():
+            if not math.isfinite(c.distance_m):
+                continue
+            out[line] = (mm(c.distance_m), c.pair)
+            have = self.lines.get(line)
+            if have is None or c.distance_m < have[0]:
+                self.lines[line] = (c.distance_m, c.pair, float(t[c.index]))
+        return out
+
+    def worst(self) -> tuple[int, float, tuple[str, str], float] | None:
+        """(line, m, pair, t) of the smallest clearance (the first line of equal ones), None: none."""
+        if not self.lines:
+            return None
+        line = min(self.lines, key=lambda k: (self.lines[k][0], k))
+        d, pair, t = self.lines[line]
+        return line, d, pair, t
+
+    def failing(self) -> list[int]:
+        """The lines below the minimum clearance, in program order."""
+        return sorted(k for k, v in self.lines.items() if mm(v[0]) < self.min_clearance_mm)
+
+    def problems(self) -> list[str]:
+        """The verdict's problem, naming the worst line, its time and pair (empty: clear)."""
+        w = self.worst()
+        bad = self.failing()
+        if w is None or not bad:
+            return []
+        line, d, pair, t = w
+        what = "contact" if d <= 0 else f"clearance {mm(d):.3f} mm < {self.min_clearance_mm:g} mm"
+        more = f" ({len(bad)} line(s) below, first line {bad[0]})" if len(bad) > 1 else ""
+        return [f"{what} at line {line}, t={t:.3f} s: {pair[0]} - {pair[1]}{more}"]
+
+    def as_dict(self) -> dict[str, Any]:
+        """The report's ``clearance`` object."""
+        w = self.worst()
+        cell = self.m.cell
+        out: dict[str, Any] = {"min_mm": None, "pair": None, "line": None, "time_s": None}
+        if w is not None:
+            line, d, pair, t = w
+            out = {"min_mm": mm(d), "pair": list(pair), "line": line, "time_s": round(t, 6) + 0.0}
+        out.update({"min_clearance_mm": self.min_clearance_mm,
+                    "cell": Path(cell.file).name if cell.given and cell.file else None,
+                    "obstacles": len(cell.obstacles), "pairs_checked": int(len(self.model.pairs)),
+                    "lines_below": self.failing()})
+        return out
+
+
+def warn_mm(min_clearance_mm: float) -> float:
+    """The per-line status warns below this clearance (mm)."""
+    return CLEARANCE_WARN_FACTOR * min_clearance_mm
