@@ -12,8 +12,10 @@ zero-length ``link_4``, is skipped over), every moving link against every obstac
 ``exclude_pairs`` of the cell and the machine.
 
 Cost: the poses of every joint for a whole run of samples at once (numpy, the joint placements
-and axes read from the Pinocchio model), from them each shape's bounding sphere, and so a lower
-bound ``|c_a - c_b| - r_a - r_b`` of every pair's distance at every sample. A line's smallest
+and axes read from the Pinocchio model), from them each shape's bounding capsule, and so a lower
+bound of every pair's distance at every sample: the distance between the two shapes' bounding
+capsules (a sphere's centre, a cylinder's axis, a box's longest axis; exact for the capsules the
+built-in machines are made of). A line's smallest
 clearance is found by branch and bound: its samples in the order of their smallest bound, each
 one's exact distance (its pairs in the order of their bounds, stopping where a bound exceeds
 the best distance found) until the next sample's bound exceeds the line's best. So a line costs a
@@ -38,6 +40,9 @@ except ImportError:  # Pinocchio 3.3 ships the same library as hppfcl
 from redundpost.machine.cell import Cell, CellError, Obstacle
 
 Transform = getattr(coal, "Transform3s", None) or getattr(coal, "Transform3f")
+BOUND_TOL_M = 1e-7
+"""A bound within this of the best distance found cannot beat it by a written digit (the report
+writes clearances to 1 um): the branch and bound stops there."""
 
 
 @dataclass(frozen=True)
@@ -56,7 +61,8 @@ class _Shape:
     joint: int  # Pinocchio joint it moves with (0: fixed in the world)
     R: np.ndarray  # placement in the joint's frame
     p: np.ndarray
-    centre: np.ndarray  # bounding sphere centre in the joint's frame
+    a: np.ndarray  # bounding capsule: segment a-b in the joint's frame, radius
+    b: np.ndarray
     radius: float
 
 
@@ -105,19 +111,26 @@ class CollisionModel:
                     continue
                 pairs.append((i, j))
         self.pairs = np.array(pairs, dtype=np.int64).reshape(-1, 2)
+        # pairs with an obstacle (the clearance objective pushes only these)
+        self.obstacle_pairs = np.array([k for k, (i, j) in enumerate(pairs)
+                                        if self.shapes[i].body in obstacles or self.shapes[j].body in obstacles],
+                                       dtype=np.int64)
         self.min_clearance_m = self.cell.min_clearance_m
         self._chain = _Chain(model)
         self._req = coal.DistanceRequest()
         self._res = coal.DistanceResult()
         self._joint = np.array([s.joint for s in self.shapes], dtype=np.int64)
-        self._centre = np.array([s.centre for s in self.shapes]).reshape(-1, 3)
+        self._a = np.array([s.a for s in self.shapes]).reshape(-1, 3)
+        self._b = np.array([s.b for s in self.shapes]).reshape(-1, 3)
         self._radius = np.array([s.radius for s in self.shapes])
+        # pairs' first and second shapes' fields, gathered once
+        self._pa, self._pb = self.pairs[:, 0], self.pairs[:, 1]
+        self._rsum = self._radius[self._pa] + self._radius[self._pb]
 
     def _add(self, body: str, geometry, joint: int, placement: pin.SE3) -> None:
-        geometry.computeLocalAABB()
-        c = np.array(geometry.aabb_center, dtype=float)
+        a, b, r = _bounding_capsule(geometry)
         R, p = np.array(placement.rotation), np.array(placement.translation)
-        self.shapes.append(_Shape(body, geometry, int(joint), R, p, R @ c + p, float(geometry.aabb_radius)))
+        self.shapes.append(_Shape(body, geometry, int(joint), R, p, R @ a + p, R @ b + p, r))
 
     # --- names ---------------------------------------------------------------------------------
     def pair_names(self, k: int) -> tuple[str, str]:
@@ -134,10 +147,13 @@ class CollisionModel:
         return self._chain.poses(np.asarray(Q, dtype=float).reshape(-1, self.model.nq))
 
     def lower_bounds(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """(n, pairs): each pair's bounding-sphere lower bound of its distance, m."""
-        c = np.einsum("nsij,sj->nsi", R[:, self._joint], self._centre) + p[:, self._joint]
-        a, b = self.pairs[:, 0], self.pairs[:, 1]
-        return np.linalg.norm(c[:, a] - c[:, b], axis=2) - self._radius[a] - self._radius[b]
+        """(n, pairs): each pair's lower bound of its distance (m): the distance of the two shapes'
+        bounding capsules (segment to segment, minus both radii)."""
+        Rs, ps = R[:, self._joint], p[:, self._joint]
+        A = np.einsum("nsij,sj->nsi", Rs, self._a) + ps
+        B = np.einsum("nsij,sj->nsi", Rs, self._b) + ps
+        i, j = self._pa, self._pb
+        return segment_distance(A[:, i], B[:, i], A[:, j], B[:, j]) - self._rsum
 
     def _transform(self, s: int, R: np.ndarray, p: np.ndarray):
         sh = self.shapes[s]
@@ -161,7 +177,7 @@ class CollisionModel:
         when none is nearer)."""
         best, arg = below, -1
         for k in np.argsort(lb, kind="stable"):
-            if lb[k] >= best:
+            if lb[k] >= best - BOUND_TOL_M:
                 break
             d = self.pair_distance(int(k), R, p)[0]
             if d < best:
@@ -189,7 +205,7 @@ class CollisionModel:
         for a, b in zip(starts, np.r_[starts[1:], len(order)]):
             best, arg, at = math.inf, -1, -1
             for i in order[a:b]:
-                if low[i] >= best:
+                if low[i] >= best - BOUND_TOL_M:
                     break
                 d, k = self.sample_minimum(lb[i], R[i], p[i], best)
                 if k >= 0:
@@ -197,23 +213,29 @@ class CollisionModel:
             out[int(groups[order[a]])] = Clearance(best, self.pair_names(arg), at)
         return out
 
-    def closest(self, q: np.ndarray, zone: float) -> list[tuple[float, int, np.ndarray, np.ndarray]]:
-        """Every pair nearer than ``zone`` (m) at posture q: (distance, pair, witness points)."""
+    def closest(self, q: np.ndarray, zone: float, obstacles_only: bool = False
+                ) -> list[tuple[float, int, np.ndarray, np.ndarray]]:
+        """Every pair nearer than ``zone`` (m) at posture q: (distance, pair, witness points);
+        ``obstacles_only``: the pairs with an obstacle only."""
         R, p = self.joint_poses(np.asarray(q, dtype=float)[None])
         lb = self.lower_bounds(R, p)[0]
         out = []
-        for k in np.flatnonzero(lb < zone):
+        candidates = np.flatnonzero(lb < zone)
+        if obstacles_only:
+            candidates = np.intersect1d(candidates, self.obstacle_pairs)
+        for k in candidates:
             d, w1, w2 = self.pair_distance(int(k), R[0], p[0])
             if d < zone:
                 out.append((d, int(k), w1, w2))
         return out
 
     def gradient(self, q: np.ndarray, zone: float) -> tuple[float, np.ndarray]:
-        """Ascent direction of the clearance at q: sum over the pairs nearer than ``zone`` of
+        """Ascent direction of the clearance to the obstacles at q: sum over the link-obstacle
+        pairs nearer than ``zone`` of
         (zone - d) * dd/dq, dd/dq = n^T (J_1 - J_2) (n the unit vector between the witness
         points, J_k the linear Jacobian of the witness point on its body; an obstacle's is 0);
         and the smallest distance found (inf: none within the zone)."""
-        near = self.closest(q, zone)
+        near = self.closest(q, zone, obstacles_only=True)
         g = np.zeros(self.model.nq)
         if not near:
             return math.inf, g
@@ -276,6 +298,54 @@ class _Chain:
             else:
                 R[:, j], p[:, j] = RX, pX + (RX @ a) * qj[:, None]
         return R, p
+
+
+def segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> np.ndarray:
+    """Distances between segments p1-q1 and p2-q2 (arrays (..., 3)): the closest points' parameters
+    clamped to [0, 1] (Ericson, Real-Time Collision Detection, 5.1.9), degenerate segments (points)
+    included."""
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a = np.einsum("...i,...i->...", d1, d1)
+    e = np.einsum("...i,...i->...", d2, d2)
+    f = np.einsum("...i,...i->...", d2, r)
+    c = np.einsum("...i,...i->...", d1, r)
+    b = np.einsum("...i,...i->...", d1, d2)
+    tiny = 1e-18
+    denom = a * e - b * b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(denom > tiny, np.clip((b * f - c * e) / np.where(denom > tiny, denom, 1.0), 0.0, 1.0), 0.0)
+        t = np.where(e > tiny, (b * s + f) / np.where(e > tiny, e, 1.0), 0.0)
+        # t outside [0, 1]: clamp it and recompute s for the clamped t
+        t_c = np.clip(t, 0.0, 1.0)
+        s = np.where((t != t_c) & (a > tiny), np.clip((b * t_c - c) / np.where(a > tiny, a, 1.0), 0.0, 1.0),
+                     np.where(a > tiny, s, 0.0))
+    t = t_c
+    diff = r + d1 * s[..., None] - d2 * t[..., None]
+    return np.sqrt(np.einsum("...i,...i->...", diff, diff))
+
+
+def _bounding_capsule(geometry) -> tuple[np.ndarray, np.ndarray, float]:
+    """A capsule (segment a-b, radius, in the shape's frame) holding the shape: a sphere's centre, a
+    cylinder's or capsule's axis, a box's (or any other shape's local box's) longest axis with
+    the half diagonal of its cross-section."""
+    if isinstance(geometry, coal.Sphere):
+        return np.zeros(3), np.zeros(3), float(geometry.radius)
+    if isinstance(geometry, (coal.Cylinder, coal.Capsule)):
+        h, r = float(geometry.halfLength), float(geometry.radius)
+        if isinstance(geometry, coal.Cylinder) and r > h:  # a disc: its sphere is the closer bound
+            return np.zeros(3), np.zeros(3), math.hypot(r, h)
+        return np.array([0.0, 0.0, -h]), np.array([0.0, 0.0, h]), r
+    if isinstance(geometry, coal.Box):
+        centre, half = np.zeros(3), np.array(geometry.halfSide, dtype=float)
+    else:
+        geometry.computeLocalAABB()
+        box = geometry.aabb_local
+        lo, hi = np.array(box.min_, dtype=float), np.array(box.max_, dtype=float)
+        centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    k = int(np.argmax(half))
+    axis = np.zeros(3)
+    axis[k] = half[k]
+    return centre - axis, centre + axis, float(np.hypot(*np.delete(half, k)))
 
 
 def _geometry_model(model: pin.Model, urdf: Path) -> pin.GeometryModel:

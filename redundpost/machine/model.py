@@ -25,6 +25,8 @@ Any other table or key is refused (a typo would otherwise be silently ignored)::
     singularity_zone = 0.1           # > 0: manipulability sqrt(det(J W^-1 J^T)) below which that acts
                                      # (all three gains 0 = the paper's plain pseudoinverse;
                                      # redundpost/solver/objectives/ has the maths of each term)
+    clearance_gain = 20.0            # 1/s, >= 0, null-space push away from obstacles (only with a cell's obstacles)
+    clearance_zone_mm = 100.0        # > 0: beyond [cell] min_clearance_mm, the distance where that push starts
     nullspace_share = 0.5            # in (0, 1]: share of each axis' max_speed and max_acceleration the
                                      # null-space motion may use (redundpost/solver/clik.py); the feed gets the rest
     max_error_mm = 1.0               # > 0, divergence guard on the pose error
@@ -66,6 +68,8 @@ Any other table or key is refused (a typo would otherwise be silently ignored)::
     feed_fail = 0.5                  # >= warn: this fraction (time law's line duration) warns / fails
     jump_warn_deg = 10.0             # > 0: a revolute axis moving more than this between consecutive
     jump_fail_deg = 30.0             # >= warn: samples (blocks in verify) warns / fails: a configuration change
+    [cell]                           # obstacles and clearance (redundpost/machine/cell.py has its keys;
+                                     # --cell FILE replaces its obstacles and min_clearance_mm)
     [output]
     dialect = "rs274-named"          # default output dialect (redundpost.dialects.names(); --dialect overrides)
     min_block_s                      # >= 0, s: shortest block written (default: the dialect's, a few servo
@@ -136,7 +140,7 @@ TABLE_KEYS: dict[str, tuple[str, ...]] = {
     "machine": ("name", "urdf", "flange_frame", "tool", "base", "tcp_frame", "program_frame", "orientation"),
     "ipo": ("clock_s",),
     "clik": ("gains", "orientation_error", "nullspace_gain", "joint_limit_gain", "joint_limit_zone",
-             "singularity_gain", "singularity_zone", "nullspace_share", "max_error_mm", "manipulability_threshold",
+             "singularity_gain", "singularity_zone", "clearance_gain", "clearance_zone_mm", "nullspace_share", "max_error_mm", "manipulability_threshold",
              "damping_max"),
     "path": ("acceleration_mm_s2", "rapid_speed_mm_s", "orientation_speed_deg_s",
              "orientation_acceleration_deg_s2", "corner_angle_deg", "jerk_mm_s3", "s_curve"),
@@ -255,6 +259,8 @@ class Machine:
     joint_limit_zone: float = 0.1  # fraction of each axis' range
     singularity_gain: float = 0.0  # rad^2/s, singularity objective
     singularity_zone: float = 0.1  # manipulability below which it acts
+    clearance_gain: float = 20.0  # 1/s, clearance objective (acts only with a cell's obstacles)
+    clearance_zone: float = 0.1  # m beyond the cell's min clearance where it acts
     nullspace_share: float = 0.5  # share of each axis' speed and acceleration limits the null space may use
     status: StatusThresholds = field(default_factory=StatusThresholds)  # [status] table
     path_jerk: float = 20.0  # m/s^3, the S-curve's path jerk ([path] jerk_mm_s3; its default is the loader's)
@@ -708,6 +714,8 @@ def _build(path: Path, cfg: dict[str, Any], tool_override: tuple[float, ...] | N
         joint_limit_zone=jl_zone,
         singularity_gain=clik.non_negative("singularity_gain", 0.0),
         singularity_zone=clik.positive("singularity_zone", 0.1),
+        clearance_gain=clik.non_negative("clearance_gain", 20.0),
+        clearance_zone=clik.positive("clearance_zone_mm", 100.0) / 1000.0,
         nullspace_share=share,
         status=_status(_Table(cfg.get("status", {}), "status", path, TABLE_KEYS["status"]), path),
         path_jerk=path_t.positive("jerk_mm_s3", 20000.0) / 1000.0,

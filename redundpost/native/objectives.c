@@ -28,3 +28,8 @@ RP_EXPORT double rp_log_manipulability_gradient(const double *J, int64_t nq, con
 {
     return rp_obj_log_manipulability_gradient(J, nq, winv, grad);
 }
+
+RP_EXPORT void rp_clearance_add(double h, const double *q, int64_t nq, const double *J, const double *P, double *out)
+{
+    rp_obj_clearance_add(h, q, nq, J, P, out);
+}

@@ -128,6 +128,15 @@ static __attribute__((noinline)) void rp_obj_singularity_add(double h, const dou
         out[c] += f * grad[c];
 }
 
+/* clearance: out += h w g, g the clearance gradient the solver wrote into P for this sample (it
+ * needs the collision model's distances, which are Python's); P = w, g (nq). */
+RP_INLINE void rp_obj_clearance_add(double h, const double *q, int64_t nq, const double *J, const double *P,
+                                        double *out)
+{
+    for (int64_t c = 0; c < nq; c++)
+        out[c] += h * P[0] * P[1 + c];
+}
+
 /* out = z for one step of length h (s): the sum of the packed terms, or the held joint's move to
  * target (NaN: none). */
 RP_INLINE void rp_obj_nullspace_step(double h, const double *q, int64_t nq, const double *J, const double *P,
@@ -151,6 +160,8 @@ RP_INLINE void rp_obj_nullspace_step(double h, const double *q, int64_t nq, cons
             rp_obj_joint_limits_add(h, q, nq, J, p, out);
         else if (kind == 2)
             rp_obj_singularity_add(h, q, nq, J, p, out);
+        else if (kind == 3)
+            rp_obj_clearance_add(h, q, nq, J, p, out);
         a += 2 + n;
     }
 }

@@ -163,6 +163,16 @@ class ClikSolver:
             FORMS[settings.orientation_error], settings.max_error_m, settings.feedback_delay, n_acc, n_speed,
             self._stroke(machine, settings) if held < 0 else None)
         self.P = objectives.pack(settings.objectives(), machine, held)
+        # the clearance term's gradient needs coal's distances per sample: the per-sample loop
+        # writes it into P before each step (redundpost.solver.objectives.clearance)
+        slot = objectives.clearance_slot(self.P)
+        self.clearance = None
+        if slot is not None:
+            from redundpost.solver.objectives.clearance import Clearance, ClearanceField
+
+            term = next(t for t in settings.objectives() if isinstance(t, Clearance))
+            self.clearance = (ClearanceField(machine, term), slot)
+            self.chain = None
         self.q: np.ndarray | None = None
         self.rows = 5 if settings.orientation_error == "axis" else 6  # task dimension
         self.form = FORMS[settings.orientation_error]  # the task form _task uses (start: see start())
@@ -409,8 +419,12 @@ class ClikSolver:
         step = kern.iteration(q, S, self.C, O, self.st, self.P, G)  # clik_iteration, arrays bound once
         n = len(O)
         k = 0
+        P = self.P
+        field, slot = self.clearance if self.clearance is not None else (None, None)
         while k <= n:
             J = cfj(model, data, q, fid, WORLD)
+            if field is not None and k < n:  # the clearance gradient at this q, for the step into sample k
+                field.write(q, P[slot])
             r = step(k, J, oMf[fid].homogeneous)
             if r < 0:
                 self._diverged(k - 1, q, S, chunk, first)

@@ -104,6 +104,8 @@ class ClikSettings:
     joint_limit_zone: float = 0.1  # fraction of each axis' range
     singularity_gain: float = 0.0  # rad^2/s (objectives.singularity)
     singularity_zone: float = 0.1  # manipulability below which it acts
+    clearance_gain: float = 0.0  # 1/s (objectives.clearance); 0 without a cell
+    clearance_zone: float = 0.1  # m beyond the cell's min_clearance where the push starts
     nullspace_share: float = 0.5  # in (0, 1]: share of each axis' max_speed and max_acceleration the
     # null-space motion may use (redundpost.solver.clik); the feed limiter fits the feed into the rest
     rail: RailStrategy = RailStrategy()  # who places the rail (redundpost.solver.rail)
@@ -127,7 +129,7 @@ class ClikSettings:
             raise UsageError(f"feedback delay must be a whole number of IPO cycles >= 0, got {self.feedback_delay!r}")
         if self.tol_m is not None and not (math.isfinite(self.tol_m) and self.tol_m > 0):
             raise UsageError(f"--exact-tol must be a positive length in mm, got {self.tol_m * 1e3:g}")
-        for key in ("nullspace_gain", "joint_limit_gain", "singularity_gain"):
+        for key in ("nullspace_gain", "joint_limit_gain", "singularity_gain", "clearance_gain"):
             value = getattr(self, key)
             if not (math.isfinite(value) and value >= 0):
                 raise UsageError(f"{key} must be a finite number >= 0, got {value:g}")
@@ -156,7 +158,10 @@ class ClikSettings:
                                     damping_max=m.damping_max, ipo_s=m.ipo_s,
                                     joint_limit_gain=m.joint_limit_gain, joint_limit_zone=m.joint_limit_zone,
                                     singularity_gain=m.singularity_gain, singularity_zone=m.singularity_zone,
-                                    nullspace_share=m.nullspace_share)
+                                    nullspace_share=m.nullspace_share,
+                                    # the clearance push needs obstacles: only with a cell
+                                    clearance_gain=m.clearance_gain if m.cell.given else 0.0,
+                                    clearance_zone=m.clearance_zone)
         if gains is not None:
             base["gains"] = parse_gains(gains) if isinstance(gains, str) else np.asarray(gains, dtype=float)
         if exact_tol_mm is not None:
@@ -177,10 +182,11 @@ class ClikSettings:
 
     def objectives(self) -> tuple:
         """The null-space terms with these weights (:mod:`redundpost.solver.objectives`)."""
-        from redundpost.solver.objectives import JointLimits, Posture, Singularity
+        from redundpost.solver.objectives import Clearance, JointLimits, Posture, Singularity
 
         return (Posture(self.nullspace_gain), JointLimits(self.joint_limit_gain, self.joint_limit_zone),
-                Singularity(self.singularity_gain, self.singularity_zone))
+                Singularity(self.singularity_gain, self.singularity_zone),
+                Clearance(self.clearance_gain, self.clearance_zone))
 
     @property
     def mode(self) -> str:

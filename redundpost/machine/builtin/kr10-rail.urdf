@@ -58,8 +58,9 @@
     <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.06"/></geometry></collision>
   </link>
   <link name="link_6">
-    <!-- flange disc r 0.04 m, 0.02 m thick behind the flange face -->
-    <collision><origin xyz="-0.01 0 0" rpy="0 1.5707963267948966 0"/><geometry><cylinder radius="0.04" length="0.02"/></geometry></collision>
+    <!-- flange and the A6 drive behind it: sphere r 0.04 m about the flange centre, 0.01 m behind the face
+         (a sphere rather than a disc: its distance bound is exact, see redundpost/machine/collision.py) -->
+    <collision><origin xyz="-0.01 0 0" rpy="0 0 0"/><geometry><sphere radius="0.04"/></geometry></collision>
   </link>
   <link name="flange">
     <!-- small spindle r 0.035 m from the flange to 0.09 m; the last 60 mm to the TCP (tool 150 mm, kr10-rail.toml) is the cutter, not checked: it is meant to touch the part -->

@@ -45,8 +45,9 @@
     <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.17"/></geometry></collision>
   </link>
   <link name="link_6">
-    <!-- flange disc r 0.12 m, 0.06 m thick behind the flange face -->
-    <collision><origin xyz="-0.03 0 0" rpy="0 1.5707963267948966 0"/><geometry><cylinder radius="0.12" length="0.06"/></geometry></collision>
+    <!-- flange and the A6 drive behind it: sphere r 0.12 m about the flange centre, 0.03 m behind the face
+         (a sphere rather than a disc: its distance bound is exact, see redundpost/machine/collision.py) -->
+    <collision><origin xyz="-0.03 0 0" rpy="0 0 0"/><geometry><sphere radius="0.12"/></geometry></collision>
   </link>
   <link name="flange">
     <!-- milling spindle r 0.09 m from the flange to 0.25 m; the last 0.1 m to the TCP (0.35 m) is the cutter, not checked: it is meant to touch the part -->

@@ -2,7 +2,8 @@
 
 Each objective is a module here (:mod:`.base` says what one provides): :mod:`.posture` (the
 preferred posture, ``[clik] nullspace_gain``), :mod:`.joint_limits` (``joint_limit_gain``,
-``joint_limit_zone``), :mod:`.singularity` (``singularity_gain``, ``singularity_zone``). Their
+``joint_limit_zone``), :mod:`.singularity` (``singularity_gain``, ``singularity_zone``), :mod:`.clearance`
+(``clearance_gain``, ``clearance_zone_mm``; only with a cell). Their
 weights come from the machine TOML's ``[clik]`` table; all weights 0 is the paper's plain
 pseudoinverse.
 
@@ -25,11 +26,12 @@ import numpy as np
 from redundpost import native
 from redundpost.solver.objectives import joint_limits, posture, singularity
 from redundpost.solver.objectives.base import Objective, checked
+from redundpost.solver.objectives.clearance import Clearance
 from redundpost.solver.objectives.joint_limits import JointLimits
 from redundpost.solver.objectives.posture import Posture
 from redundpost.solver.objectives.singularity import Singularity
 
-KINDS: dict[type, int] = {Posture: 0, JointLimits: 1, Singularity: 2}
+KINDS: dict[type, int] = {Posture: 0, JointLimits: 1, Singularity: 2, Clearance: 3}
 """Objective class -> the kind number :func:`nullspace_step` dispatches on."""
 
 
@@ -55,3 +57,14 @@ def nullspace_step(h: float, q: np.ndarray, J: np.ndarray, P: np.ndarray, target
     q, J, P, nq = checked(q, J, P, out)
     _nullspace_step(h, q, nq, J, P, target, out)
 
+
+
+def clearance_slot(P: np.ndarray) -> slice | None:
+    """Where the clearance term's gradient sits in a packed vector (None: no such term)."""
+    a, count = 2, int(P[1])
+    for _ in range(count):
+        kind, n = int(P[a]), int(P[a + 1])
+        if kind == KINDS[Clearance]:
+            return slice(a + 3, a + 2 + n)
+        a += 2 + n
+    return None
