@@ -40,6 +40,8 @@ except ImportError:  # Pinocchio 3.3 ships the same library as hppfcl
 from redundpost.machine.cell import Cell, CellError, Obstacle
 
 Transform = getattr(coal, "Transform3s", None) or getattr(coal, "Transform3f")
+GJK_TOL = 1e-9
+"""Tolerance of coal's GJK and EPA (relative to the shapes' sizes, about metres here)."""
 BOUND_TOL_M = 1e-7
 """A bound within this of the best distance found cannot beat it by a written digit (the report
 writes clearances to 1 um): the branch and bound stops there."""
@@ -118,6 +120,9 @@ class CollisionModel:
         self.min_clearance_m = self.cell.min_clearance_m
         self._chain = _Chain(model)
         self._req = coal.DistanceRequest()
+        # GJK/EPA to 1e-9 (coal's default 1e-6 leaves a box-cylinder distance 5e-8 m off): well
+        # below the 1 um the report writes, so no rounding of the written figure depends on it
+        self._req.gjk_tolerance = self._req.epa_tolerance = GJK_TOL
         self._res = coal.DistanceResult()
         self._joint = np.array([s.joint for s in self.shapes], dtype=np.int64)
         self._a = np.array([s.a for s in self.shapes]).reshape(-1, 3)
@@ -314,6 +319,8 @@ def segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndar
     denom = a * e - b * b
     with np.errstate(divide="ignore", invalid="ignore"):
         s = np.where(denom > tiny, np.clip((b * f - c * e) / np.where(denom > tiny, denom, 1.0), 0.0, 1.0), 0.0)
+        # the second segment a point: the first one's point nearest it
+        s = np.where(e > tiny, s, np.where(a > tiny, np.clip(-c / np.where(a > tiny, a, 1.0), 0.0, 1.0), 0.0))
         t = np.where(e > tiny, (b * s + f) / np.where(e > tiny, e, 1.0), 0.0)
         # t outside [0, 1]: clamp it and recompute s for the clamped t
         t_c = np.clip(t, 0.0, 1.0)
