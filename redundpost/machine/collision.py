@@ -11,8 +11,8 @@ Pairs checked: two links that do not move together (not on the same joint) and a
 zero-length ``link_4``, is skipped over), every moving link against every obstacle, minus the
 ``exclude_pairs`` of the cell and the machine.
 
-Cost: the poses of every joint for a whole run of samples at once (numpy, the joint placements
-and axes read from the Pinocchio model), from them each shape's bounding capsule, and so a lower
+Cost: the poses of every joint for a whole run of samples at once (C, ``native/clearance.c``, from
+the joint placements and axes read from the Pinocchio model), from them each shape's bounding capsule, and so a lower
 bound of every pair's distance at every sample: the distance between the two shapes' bounding
 capsules (a sphere's centre, a cylinder's axis, a box's longest axis; exact for the capsules the
 built-in machines are made of). A line's smallest
@@ -37,6 +37,7 @@ try:
 except ImportError:  # Pinocchio 3.3 ships the same library as hppfcl
     import hppfcl as coal  # type: ignore[no-redef]
 
+from redundpost import native
 from redundpost.machine.cell import Cell, CellError, Obstacle
 
 Transform = getattr(coal, "Transform3s", None) or getattr(coal, "Transform3f")
@@ -63,9 +64,7 @@ class _Shape:
     joint: int  # Pinocchio joint it moves with (0: fixed in the world)
     R: np.ndarray  # placement in the joint's frame
     p: np.ndarray
-    a: np.ndarray  # bounding capsule: segment a-b in the joint's frame, radius
-    b: np.ndarray
-    radius: float
+    capsules: tuple[tuple[np.ndarray, np.ndarray, float], ...]  # covering capsules: a, b (joint frame), radius
 
 
 class CollisionModel:
@@ -119,23 +118,29 @@ class CollisionModel:
                                        dtype=np.int64)
         self.min_clearance_m = self.cell.min_clearance_m
         self._chain = _Chain(model)
+        caps, first = [], []
+        for s in self.shapes:
+            first.append(len(caps))
+            caps.extend([s.joint, *a, *b, r, 0.5 * float(np.linalg.norm(b - a)) + r] for a, b, r in s.capsules)
+        self._C = np.array(caps, dtype=float).reshape(-1, 9)
+        cpairs, owner = [], []
+        for k, (i, j) in enumerate(self.pairs):
+            for u in range(len(self.shapes[i].capsules)):
+                for v in range(len(self.shapes[j].capsules)):
+                    cpairs.append((first[i] + u, first[j] + v))
+                    owner.append(k)
+        self._cpairs = np.array(cpairs, dtype=np.int64).reshape(-1, 2)
+        self._owner = np.array(owner, dtype=np.int64)
         self._req = coal.DistanceRequest()
         # GJK/EPA to 1e-9 (coal's default 1e-6 leaves a box-cylinder distance 5e-8 m off): well
         # below the 1 um the report writes, so no rounding of the written figure depends on it
         self._req.gjk_tolerance = self._req.epa_tolerance = GJK_TOL
         self._res = coal.DistanceResult()
-        self._joint = np.array([s.joint for s in self.shapes], dtype=np.int64)
-        self._a = np.array([s.a for s in self.shapes]).reshape(-1, 3)
-        self._b = np.array([s.b for s in self.shapes]).reshape(-1, 3)
-        self._radius = np.array([s.radius for s in self.shapes])
-        # pairs' first and second shapes' fields, gathered once
-        self._pa, self._pb = self.pairs[:, 0], self.pairs[:, 1]
-        self._rsum = self._radius[self._pa] + self._radius[self._pb]
 
     def _add(self, body: str, geometry, joint: int, placement: pin.SE3) -> None:
-        a, b, r = _bounding_capsule(geometry)
         R, p = np.array(placement.rotation), np.array(placement.translation)
-        self.shapes.append(_Shape(body, geometry, int(joint), R, p, R @ a + p, R @ b + p, r))
+        caps = tuple((R @ a + p, R @ b + p, r) for a, b, r in _bounding_capsules(geometry))
+        self.shapes.append(_Shape(body, geometry, int(joint), R, p, caps))
 
     # --- names ---------------------------------------------------------------------------------
     def pair_names(self, k: int) -> tuple[str, str]:
@@ -147,18 +152,29 @@ class CollisionModel:
         return list(dict.fromkeys(s.body for s in self.shapes))
 
     # --- distances -----------------------------------------------------------------------------
+    def poses(self, Q: np.ndarray) -> np.ndarray:
+        """Every joint's world pose for joint vectors Q (n, nq): (n, njoints, 12), the rotation
+        (row-major) then the position (C, ``native/clearance.c``)."""
+        Q = np.ascontiguousarray(Q, dtype=float).reshape(-1, self.model.nq)
+        return self._chain.poses(Q)
+
     def joint_poses(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Every joint's world pose for joint vectors Q (n, nq): R (n, njoints, 3, 3), p (n, njoints, 3)."""
-        return self._chain.poses(np.asarray(Q, dtype=float).reshape(-1, self.model.nq))
+        """:meth:`poses` as R (n, njoints, 3, 3) and p (n, njoints, 3)."""
+        X = self.poses(Q)
+        return X[..., :9].reshape(X.shape[:2] + (3, 3)), X[..., 9:]
+
+    def bounds(self, X: np.ndarray) -> np.ndarray:
+        """(n, pairs): each pair's lower bound of its distance (m) at the poses X (:meth:`poses`):
+        the distance of the two shapes' bounding capsules (C, ``native/clearance.c``)."""
+        LB = np.empty((len(X), len(self.pairs)))
+        _capsule_bounds(X, len(X), X.shape[1], self._C, len(self._C), self._cpairs, self._owner, len(self._owner),
+                        len(self.pairs), FAR_M, LB)
+        return LB
 
     def lower_bounds(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """(n, pairs): each pair's lower bound of its distance (m): the distance of the two shapes'
-        bounding capsules (segment to segment, minus both radii)."""
-        Rs, ps = R[:, self._joint], p[:, self._joint]
-        A = np.einsum("nsij,sj->nsi", Rs, self._a) + ps
-        B = np.einsum("nsij,sj->nsi", Rs, self._b) + ps
-        i, j = self._pa, self._pb
-        return segment_distance(A[:, i], B[:, i], A[:, j], B[:, j]) - self._rsum
+        """:meth:`bounds` of poses given as R (n, nj, 3, 3), p (n, nj, 3)."""
+        n, nj = p.shape[:2]
+        return self.bounds(np.ascontiguousarray(np.concatenate([R.reshape(n, nj, 9), p], axis=2)))
 
     def _transform(self, s: int, R: np.ndarray, p: np.ndarray):
         sh = self.shapes[s]
@@ -200,8 +216,9 @@ class CollisionModel:
         Q = np.asarray(Q, dtype=float)
         if not len(self.pairs) or not len(Q):
             return {}
-        R, p = self.joint_poses(Q)
-        lb = self.lower_bounds(R, p)
+        X = self.poses(Q)
+        R, p = X[..., :9].reshape(X.shape[:2] + (3, 3)), X[..., 9:]
+        lb = self.bounds(X)
         low = lb.min(axis=1)
         out: dict[int, Clearance] = {}
         groups = np.asarray(groups)
@@ -222,8 +239,9 @@ class CollisionModel:
                 ) -> list[tuple[float, int, np.ndarray, np.ndarray]]:
         """Every pair nearer than ``zone`` (m) at posture q: (distance, pair, witness points);
         ``obstacles_only``: the pairs with an obstacle only."""
-        R, p = self.joint_poses(np.asarray(q, dtype=float)[None])
-        lb = self.lower_bounds(R, p)[0]
+        X = self.poses(np.asarray(q, dtype=float)[None])
+        R, p = X[..., :9].reshape(X.shape[:2] + (3, 3)), X[..., 9:]
+        lb = self.bounds(X)[0]
         out = []
         candidates = np.flatnonzero(lb < zone)
         if obstacles_only:
@@ -270,39 +288,32 @@ class CollisionModel:
 
 
 class _Chain:
-    """Joint poses of many samples at once, from the Pinocchio model's placements and axes."""
+    """Joint poses of many samples at once, from the Pinocchio model's placements and axes (packed
+    for ``rp_joint_poses``, ``native/clearance.c``: per joint parent, kind, axis, placement, q index)."""
 
     def __init__(self, model: pin.Model) -> None:
-        self.parents = [int(model.parents[j]) for j in range(model.njoints)]
-        self.X = [(np.array(model.jointPlacements[j].rotation), np.array(model.jointPlacements[j].translation))
-                  for j in range(model.njoints)]
-        self.kind: list[tuple[str, np.ndarray, int]] = [("fixed", np.zeros(3), 0)]
+        self.nj = model.njoints
+        J = np.zeros((model.njoints, 18))
         for j in range(1, model.njoints):
             jm = model.joints[j]
             S = np.array(jm.createData().S, dtype=float).ravel()  # motion subspace: linear, angular
             revolute = jm.shortname().startswith("JointModelR")
-            self.kind.append(("revolute" if revolute else "prismatic", S[3:] if revolute else S[:3], jm.idx_q))
+            X = model.jointPlacements[j]
+            J[j] = [model.parents[j], 0.0 if revolute else 1.0, *(S[3:] if revolute else S[:3]),
+                    *np.array(X.rotation).ravel(), *np.array(X.translation), jm.idx_q]
+        self.J = J
 
-    def poses(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        n, nj = len(Q), len(self.parents)
-        R = np.empty((n, nj, 3, 3))
-        p = np.empty((n, nj, 3))
-        R[:, 0], p[:, 0] = np.eye(3), 0.0
-        for j in range(1, nj):
-            kind, a, iq = self.kind[j]
-            XR, Xp = self.X[j]
-            par = self.parents[j]
-            RX = R[:, par] @ XR
-            pX = p[:, par] + R[:, par] @ Xp
-            qj = Q[:, iq]
-            if kind == "revolute":
-                K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-                s, c = np.sin(qj)[:, None, None], np.cos(qj)[:, None, None]
-                Rj = np.eye(3) + s * K + (1 - c) * (K @ K)
-                R[:, j], p[:, j] = RX @ Rj, pX
-            else:
-                R[:, j], p[:, j] = RX, pX + (RX @ a) * qj[:, None]
-        return R, p
+    def poses(self, Q: np.ndarray) -> np.ndarray:
+        out = np.empty((len(Q), self.nj, 12))
+        _joint_poses(self.J, self.nj, Q, len(Q), Q.shape[1], out)
+        return out
+
+
+_joint_poses = native.function("rp_joint_poses", None, native.F64, native.INT, native.F64, native.INT, native.INT,
+                               native.F64)
+_capsule_bounds = native.function("rp_capsule_bounds", None, native.F64, native.INT, native.INT, native.F64,
+                                  native.INT, native.I64, native.I64, native.INT, native.INT, native.DOUBLE,
+                                  native.F64)
 
 
 def segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> np.ndarray:
@@ -331,17 +342,33 @@ def segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndar
     return np.sqrt(np.einsum("...i,...i->...", diff, diff))
 
 
-def _bounding_capsule(geometry) -> tuple[np.ndarray, np.ndarray, float]:
-    """A capsule (segment a-b, radius, in the shape's frame) holding the shape: a sphere's centre, a
-    cylinder's or capsule's axis, a box's (or any other shape's local box's) longest axis with
-    the half diagonal of its cross-section."""
+FAR_M = 0.5
+"""Capsule pairs whose bounding spheres are this far apart get this as their bound (lower than
+their own): the capsules' distance is computed only where it may decide a nearest pair (a line
+whose nearest pair is farther than this costs more exact distances, not a wrong figure)."""
+MAX_CAPSULES = 8
+"""Most capsules one shape's bound is made of (a flat plate: strips of capsules)."""
+
+
+def _bounding_capsules(geometry) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """Capsules (segment a-b, radius, in the shape's frame) whose union holds the shape: a sphere's
+    centre; a cylinder's or capsule's axis (a disc, radius above half its length: chords across
+    it); a box (or any other shape's local box) as strips along its longest axis, as many as its
+    middle edge is longer than its shortest (at most :data:`MAX_CAPSULES`), each holding its strip."""
     if isinstance(geometry, coal.Sphere):
-        return np.zeros(3), np.zeros(3), float(geometry.radius)
+        return [(np.zeros(3), np.zeros(3), float(geometry.radius))]
     if isinstance(geometry, (coal.Cylinder, coal.Capsule)):
         h, r = float(geometry.halfLength), float(geometry.radius)
-        if isinstance(geometry, coal.Cylinder) and r > h:  # a disc: its sphere is the closer bound
-            return np.zeros(3), np.zeros(3), math.hypot(r, h)
-        return np.array([0.0, 0.0, -h]), np.array([0.0, 0.0, h]), r
+        if isinstance(geometry, coal.Capsule) or r <= h:
+            return [(np.array([0.0, 0.0, -h]), np.array([0.0, 0.0, h]), r)]
+        m = min(MAX_CAPSULES, math.ceil(r / h))  # chords along x, the disc cut into m strips across y
+        out = []
+        for k in range(m):
+            y0, y1 = -r + 2 * r * k / m, -r + 2 * r * (k + 1) / m
+            y = 0.5 * (y0 + y1)
+            half = math.sqrt(max(r * r - min(y0 * y0, y1 * y1) * (y0 * y1 > 0), 0.0))  # the strip's widest chord
+            out.append((np.array([-half, y, 0.0]), np.array([half, y, 0.0]), math.hypot(r / m, h)))
+        return out
     if isinstance(geometry, coal.Box):
         centre, half = np.zeros(3), np.array(geometry.halfSide, dtype=float)
     else:
@@ -349,10 +376,16 @@ def _bounding_capsule(geometry) -> tuple[np.ndarray, np.ndarray, float]:
         box = geometry.aabb_local
         lo, hi = np.array(box.min_, dtype=float), np.array(box.max_, dtype=float)
         centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
-    k = int(np.argmax(half))
-    axis = np.zeros(3)
-    axis[k] = half[k]
-    return centre - axis, centre + axis, float(np.hypot(*np.delete(half, k)))
+    i1, i2, i3 = np.argsort(-half, kind="stable")
+    m = min(MAX_CAPSULES, max(1, math.ceil(half[i2] / max(half[i3], 1e-12))))
+    out = []
+    for k in range(m):
+        off = np.zeros(3)
+        off[i2] = -half[i2] + (2 * k + 1) * half[i2] / m
+        axis = np.zeros(3)
+        axis[i1] = half[i1]
+        out.append((centre + off - axis, centre + off + axis, math.hypot(half[i2] / m, half[i3])))
+    return out
 
 
 def _geometry_model(model: pin.Model, urdf: Path) -> pin.GeometryModel:

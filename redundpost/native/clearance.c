@@ -1,0 +1,159 @@
+/* The collision model's joint poses and distance bounds (redundpost/machine/collision.py).
+ *
+ * rp_joint_poses: every joint's world pose for n joint vectors, from the Pinocchio model's joint
+ * placements and axes (packed by collision.py: per joint j >= 1, 18 numbers: parent, kind (0
+ * revolute, 1 prismatic), axis (3), placement rotation (9, row-major), placement translation (3),
+ * q index; row 0 unused): oMi_j = oMi_parent * X_j * M_j(q), M_j the rotation about the axis
+ * (Rodrigues) or the translation along it. Out: (n, nj, 12), rotation (9, row-major) then position.
+ *
+ * rp_capsule_bounds: for each sample and pair of shapes, the smallest distance between a capsule
+ * of the one and a capsule of the other (each shape covered by one or more capsules: a segment
+ * a-b in the joint's frame and a radius, 9 numbers: joint, a (3), b (3), radius, the radius of its
+ * sphere (half the segment plus the radius); the capsule pairs
+ * cpairs (m, 2) each belonging to the shape pair owner[k]), segment to segment minus both radii:
+ * a lower bound of the shapes' distance. Capsule pairs whose spheres are at least ``far`` apart
+ * get ``far`` (lower still, and never the bound a nearest pair is decided by).
+ */
+#include "rp.h"
+
+static void rp_matmul3(const double *A, const double *B, double *C)
+{
+    for (int r = 0; r < 3; r++)
+        for (int c = 0; c < 3; c++)
+            C[3 * r + c] = A[3 * r] * B[c] + A[3 * r + 1] * B[3 + c] + A[3 * r + 2] * B[6 + c];
+}
+
+static void rp_matvec3(const double *A, const double *v, double *out)
+{
+    for (int r = 0; r < 3; r++)
+        out[r] = A[3 * r] * v[0] + A[3 * r + 1] * v[1] + A[3 * r + 2] * v[2];
+}
+
+RP_EXPORT void rp_joint_poses(const double *J, int64_t nj, const double *Q, int64_t n, int64_t nq, double *out)
+{
+    for (int64_t i = 0; i < n; i++) {
+        const double *q = Q + i * nq;
+        double *X = out + i * nj * 12;
+        for (int k = 0; k < 12; k++)
+            X[k] = (k == 0 || k == 4 || k == 8) ? 1.0 : 0.0;
+        for (int64_t j = 1; j < nj; j++) {
+            const double *P = J + j * 18;
+            const double *par = X + (int64_t)P[0] * 12;
+            double *me = X + j * 12;
+            const double *a = P + 2;
+            double RX[9], pX[3], t[3];
+            rp_matmul3(par, P + 5, RX);
+            rp_matvec3(par, P + 14, t);
+            for (int k = 0; k < 3; k++)
+                pX[k] = par[9 + k] + t[k];
+            double qj = q[(int64_t)P[17]];
+            if (P[1] == 0.0) { /* revolute: R = RX (I + s K + (1 - c) K K) */
+                double s = sin(qj), c = 1.0 - cos(qj);
+                double K[9] = {0.0, -a[2], a[1], a[2], 0.0, -a[0], -a[1], a[0], 0.0};
+                double K2[9], M[9];
+                rp_matmul3(K, K, K2);
+                for (int k = 0; k < 9; k++)
+                    M[k] = ((k == 0 || k == 4 || k == 8) ? 1.0 : 0.0) + s * K[k] + c * K2[k];
+                rp_matmul3(RX, M, me);
+                for (int k = 0; k < 3; k++)
+                    me[9 + k] = pX[k];
+            } else { /* prismatic: p = pX + RX a q */
+                double d[3];
+                rp_matvec3(RX, a, d);
+                for (int k = 0; k < 9; k++)
+                    me[k] = RX[k];
+                for (int k = 0; k < 3; k++)
+                    me[9 + k] = pX[k] + d[k] * qj;
+            }
+        }
+    }
+}
+
+static double rp_dot3(const double *u, const double *v)
+{
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2];
+}
+
+static double rp_clamp01(double x)
+{
+    return x < 0.0 ? 0.0 : x > 1.0 ? 1.0 : x;
+}
+
+/* Distance between segments p1-q1 and p2-q2 (Ericson, Real-Time Collision Detection, 5.1.9). */
+static double rp_segment_distance(const double *p1, const double *q1, const double *p2, const double *q2)
+{
+    const double tiny = 1e-18;
+    double d1[3], d2[3], r[3];
+    for (int k = 0; k < 3; k++) {
+        d1[k] = q1[k] - p1[k];
+        d2[k] = q2[k] - p2[k];
+        r[k] = p1[k] - p2[k];
+    }
+    double a = rp_dot3(d1, d1), e = rp_dot3(d2, d2), f = rp_dot3(d2, r);
+    double s, t;
+    if (a <= tiny && e <= tiny) {
+        s = t = 0.0;
+    } else if (a <= tiny) {
+        s = 0.0;
+        t = rp_clamp01(f / e);
+    } else {
+        double c = rp_dot3(d1, r);
+        if (e <= tiny) {
+            t = 0.0;
+            s = rp_clamp01(-c / a);
+        } else {
+            double b = rp_dot3(d1, d2), denom = a * e - b * b;
+            s = denom > tiny ? rp_clamp01((b * f - c * e) / denom) : 0.0;
+            t = (b * s + f) / e;
+            if (t < 0.0) {
+                t = 0.0;
+                s = rp_clamp01(-c / a);
+            } else if (t > 1.0) {
+                t = 1.0;
+                s = rp_clamp01((b - c) / a);
+            }
+        }
+    }
+    double w[3];
+    for (int k = 0; k < 3; k++)
+        w[k] = r[k] + d1[k] * s - d2[k] * t;
+    return sqrt(rp_dot3(w, w));
+}
+
+RP_EXPORT void rp_capsule_bounds(const double *X, int64_t n, int64_t nj, const double *C, int64_t nc,
+                                 const int64_t *cpairs, const int64_t *owner, int64_t m, int64_t np, double far,
+                                 double *LB)
+{
+    double W[nc > 0 ? 6 * nc : 1]; /* one sample's capsule end points in the world */
+    for (int64_t i = 0; i < n; i++) {
+        const double *Xi = X + i * nj * 12;
+        for (int64_t s = 0; s < nc; s++) {
+            const double *sh = C + 9 * s;
+            const double *T = Xi + (int64_t)sh[0] * 12;
+            for (int e = 0; e < 2; e++) {
+                double v[3];
+                rp_matvec3(T, sh + 1 + 3 * e, v);
+                for (int k = 0; k < 3; k++)
+                    W[6 * s + 3 * e + k] = v[k] + T[9 + k];
+            }
+        }
+        double *row = LB + i * np;
+        for (int64_t k = 0; k < np; k++)
+            row[k] = INFINITY;
+        for (int64_t k = 0; k < m; k++) {
+            int64_t u = cpairs[2 * k], v = cpairs[2 * k + 1];
+            /* the capsules' spheres first (centre the mid point, radius rho = half the segment plus
+             * the capsule's, C[8]): a pair at least far apart gets far as its bound (lower still) */
+            const double *wu = W + 6 * u, *wv = W + 6 * v;
+            double dc[3];
+            for (int e = 0; e < 3; e++)
+                dc[e] = 0.5 * (wu[e] + wu[3 + e] - wv[e] - wv[3 + e]);
+            double reach = C[9 * u + 8] + C[9 * v + 8] + far;
+            double d = far;
+            if (rp_dot3(dc, dc) < reach * reach)
+                d = rp_segment_distance(wu, wu + 3, wv, wv + 3) - C[9 * u + 7] - C[9 * v + 7];
+            if (d < row[owner[k]])
+                row[owner[k]] = d;
+        }
+    }
+}
