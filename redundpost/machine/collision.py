@@ -11,15 +11,18 @@ Pairs checked: two links that do not move together (not on the same joint) and a
 zero-length ``link_4``, is skipped over), every moving link against every obstacle, minus the
 ``exclude_pairs`` of the cell and the machine.
 
-Cost: the poses of every joint for a whole run of samples at once (C, ``native/clearance.c``, from
-the joint placements and axes read from the Pinocchio model), from them each shape's bounding capsule, and so a lower
-bound of every pair's distance at every sample: the distance between the two shapes' bounding
-capsules (a sphere's centre, a cylinder's axis, a box's longest axis; exact for the capsules the
-built-in machines are made of). A line's smallest
-clearance is found by branch and bound: its samples in the order of their smallest bound, each
-one's exact distance (its pairs in the order of their bounds, stopping where a bound exceeds
-the best distance found) until the next sample's bound exceeds the line's best. So a line costs a
-few exact distances, whatever its sample count; the result is the exact minimum all the same.
+Cost: the poses of every joint for a whole run of samples at once, and from them a lower bound of
+every pair's distance at every sample, both in C (``native/clearance.c``): each shape is covered by
+capsules (a sphere's centre, a cylinder's axis, a disc's chords, a box's strips along its longest
+axis: exact for the capsules the built-in machines are made of), and a pair's bound is the
+smallest distance between a capsule of the one and a capsule of the other; capsules whose boxes
+are farther apart than the closest two capsule mid points (an upper bound of the sample's
+smallest distance) are not computed. A line's smallest clearance is then found by branch and
+bound: its samples in the order of their smallest bound, each one's exact distance (coal; its
+pairs in the order of their bounds, stopping where a bound reaches the best distance found)
+until the next sample's bound reaches the line's best. So a line costs a few exact distances,
+whatever its sample count, and the result is the exact minimum all the same
+(``benchmarks/collision.py`` has the figures).
 Everything here is SI (m, rad).
 """
 
@@ -121,16 +124,17 @@ class CollisionModel:
         caps, first = [], []
         for s in self.shapes:
             first.append(len(caps))
-            caps.extend([s.joint, *a, *b, r, 0.5 * float(np.linalg.norm(b - a)) + r] for a, b, r in s.capsules)
+            inside = 1.0 if _primitive(s.geometry) else 0.0  # its segments lie inside the shape
+            caps.extend([s.joint, *a, *b, r, inside] for a, b, r in s.capsules)
         self._C = np.array(caps, dtype=float).reshape(-1, 9)
-        cpairs, owner = [], []
-        for k, (i, j) in enumerate(self.pairs):
+        cpairs, cstart = [], [0]
+        for i, j in self.pairs:
             for u in range(len(self.shapes[i].capsules)):
                 for v in range(len(self.shapes[j].capsules)):
                     cpairs.append((first[i] + u, first[j] + v))
-                    owner.append(k)
+            cstart.append(len(cpairs))
         self._cpairs = np.array(cpairs, dtype=np.int64).reshape(-1, 2)
-        self._owner = np.array(owner, dtype=np.int64)
+        self._cstart = np.array(cstart, dtype=np.int64)
         self._req = coal.DistanceRequest()
         # GJK/EPA to 1e-9 (coal's default 1e-6 leaves a box-cylinder distance 5e-8 m off): well
         # below the 1 um the report writes, so no rounding of the written figure depends on it
@@ -167,8 +171,8 @@ class CollisionModel:
         """(n, pairs): each pair's lower bound of its distance (m) at the poses X (:meth:`poses`):
         the distance of the two shapes' bounding capsules (C, ``native/clearance.c``)."""
         LB = np.empty((len(X), len(self.pairs)))
-        _capsule_bounds(X, len(X), X.shape[1], self._C, len(self._C), self._cpairs, self._owner, len(self._owner),
-                        len(self.pairs), FAR_M, LB)
+        _capsule_bounds(X, len(X), X.shape[1], self._C, len(self._C), self.pairs, len(self.pairs),
+                        self._cpairs, self._cstart, LB)
         return LB
 
     def lower_bounds(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -312,8 +316,12 @@ class _Chain:
 _joint_poses = native.function("rp_joint_poses", None, native.F64, native.INT, native.F64, native.INT, native.INT,
                                native.F64)
 _capsule_bounds = native.function("rp_capsule_bounds", None, native.F64, native.INT, native.INT, native.F64,
-                                  native.INT, native.I64, native.I64, native.INT, native.INT, native.DOUBLE,
-                                  native.F64)
+                                  native.INT, native.I64, native.INT, native.I64, native.I64, native.F64)
+
+
+def _primitive(geometry) -> bool:
+    """A sphere, cylinder, capsule or box: its bounding capsules' segments lie inside it."""
+    return isinstance(geometry, (coal.Sphere, coal.Cylinder, coal.Capsule, coal.Box))
 
 
 def segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> np.ndarray:
@@ -342,10 +350,6 @@ def segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndar
     return np.sqrt(np.einsum("...i,...i->...", diff, diff))
 
 
-FAR_M = 0.5
-"""Capsule pairs whose bounding spheres are this far apart get this as their bound (lower than
-their own): the capsules' distance is computed only where it may decide a nearest pair (a line
-whose nearest pair is farther than this costs more exact distances, not a wrong figure)."""
 MAX_CAPSULES = 8
 """Most capsules one shape's bound is made of (a flat plate: strips of capsules)."""
 

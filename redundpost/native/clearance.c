@@ -8,11 +8,14 @@
  *
  * rp_capsule_bounds: for each sample and pair of shapes, the smallest distance between a capsule
  * of the one and a capsule of the other (each shape covered by one or more capsules: a segment
- * a-b in the joint's frame and a radius, 9 numbers: joint, a (3), b (3), radius, the radius of its
- * sphere (half the segment plus the radius); the capsule pairs
+ * a-b in the joint's frame and a radius, 9 numbers: joint, a (3), b (3), radius, 1 where the
+ * segment lies inside the shape (a primitive's) else 0; the capsule pairs
  * cpairs (m, 2) each belonging to the shape pair owner[k]), segment to segment minus both radii:
- * a lower bound of the shapes' distance. Capsule pairs whose spheres are at least ``far`` apart
- * get ``far`` (lower still, and never the bound a nearest pair is decided by).
+ * a lower bound of the shapes' distance (shape pair k's capsule pairs: cpairs[cstart[k] ..
+ * cstart[k + 1])). Per sample an upper bound of its smallest distance comes first (the closest
+ * mid points of two capsules of primitives, which lie inside their shapes); capsule pairs whose
+ * boxes are at least that far apart are not computed and count as that bound (no more than their
+ * distance, and never below the sample's smallest).
  */
 #include "rp.h"
 
@@ -121,10 +124,11 @@ static double rp_segment_distance(const double *p1, const double *q1, const doub
 }
 
 RP_EXPORT void rp_capsule_bounds(const double *X, int64_t n, int64_t nj, const double *C, int64_t nc,
-                                 const int64_t *cpairs, const int64_t *owner, int64_t m, int64_t np, double far,
+                                 const int64_t *pairs, int64_t np, const int64_t *cpairs, const int64_t *cstart,
                                  double *LB)
 {
-    double W[nc > 0 ? 6 * nc : 1]; /* one sample's capsule end points in the world */
+    double W[nc > 0 ? 6 * nc : 1];   /* one sample's capsule end points in the world */
+    double Bx[nc > 0 ? 6 * nc : 1];  /* their boxes: lo (3), hi (3), the radius included */
     for (int64_t i = 0; i < n; i++) {
         const double *Xi = X + i * nj * 12;
         for (int64_t s = 0; s < nc; s++) {
@@ -136,24 +140,50 @@ RP_EXPORT void rp_capsule_bounds(const double *X, int64_t n, int64_t nj, const d
                 for (int k = 0; k < 3; k++)
                     W[6 * s + 3 * e + k] = v[k] + T[9 + k];
             }
+            for (int k = 0; k < 3; k++) {
+                double a = W[6 * s + k], b = W[6 * s + 3 + k];
+                Bx[6 * s + k] = (a < b ? a : b) - sh[7];
+                Bx[6 * s + 3 + k] = (a > b ? a : b) + sh[7];
+            }
         }
-        double *row = LB + i * np;
-        for (int64_t k = 0; k < np; k++)
-            row[k] = INFINITY;
-        for (int64_t k = 0; k < m; k++) {
-            int64_t u = cpairs[2 * k], v = cpairs[2 * k + 1];
-            /* the capsules' spheres first (centre the mid point, radius rho = half the segment plus
-             * the capsule's, C[8]): a pair at least far apart gets far as its bound (lower still) */
-            const double *wu = W + 6 * u, *wv = W + 6 * v;
+        /* an upper bound of the sample's smallest distance: the mid points of two capsules lie
+         * inside their shapes (C[8] = 1: a primitive's capsule), so the shapes are no farther apart */
+        double top2 = INFINITY;
+        for (int64_t c = 0; c < cstart[np]; c++) {
+            int64_t u = cpairs[2 * c], v = cpairs[2 * c + 1];
+            if (C[9 * u + 8] == 0.0 || C[9 * v + 8] == 0.0)
+                continue;
             double dc[3];
             for (int e = 0; e < 3; e++)
-                dc[e] = 0.5 * (wu[e] + wu[3 + e] - wv[e] - wv[3 + e]);
-            double reach = C[9 * u + 8] + C[9 * v + 8] + far;
-            double d = far;
-            if (rp_dot3(dc, dc) < reach * reach)
-                d = rp_segment_distance(wu, wu + 3, wv, wv + 3) - C[9 * u + 7] - C[9 * v + 7];
-            if (d < row[owner[k]])
-                row[owner[k]] = d;
+                dc[e] = 0.5 * (W[6 * u + e] + W[6 * u + 3 + e] - W[6 * v + e] - W[6 * v + 3 + e]);
+            double d2 = rp_dot3(dc, dc);
+            if (d2 < top2)
+                top2 = d2;
+        }
+        double top = sqrt(top2);
+        double *row = LB + i * np;
+        for (int64_t k = 0; k < np; k++) {
+            double best = INFINITY;
+            for (int64_t c = cstart[k]; c < cstart[k + 1]; c++) {
+                int64_t u = cpairs[2 * c], v = cpairs[2 * c + 1];
+                /* the boxes' gap first: capsules at least top apart cannot hold the sample's
+                 * nearest pair, and count as top (no more than their distance) */
+                double g2 = 0.0;
+                for (int e = 0; e < 3; e++) {
+                    double g = Bx[6 * v + e] - Bx[6 * u + 3 + e];
+                    double h = Bx[6 * u + e] - Bx[6 * v + 3 + e];
+                    g = g > h ? g : h;
+                    if (g > 0.0)
+                        g2 += g * g;
+                }
+                double d = top;
+                if (g2 < top2)
+                    d = rp_segment_distance(W + 6 * u, W + 6 * u + 3, W + 6 * v, W + 6 * v + 3) - C[9 * u + 7]
+                        - C[9 * v + 7];
+                if (d < best)
+                    best = d;
+            }
+            row[k] = best;
         }
     }
 }
