@@ -90,10 +90,7 @@ class CollisionModel:
         for ob in self.cell.obstacles:
             if ob.name in links or model.existFrame(ob.name):
                 raise CellError(f"obstacle {ob.name!r}: a link of the machine has that name", ob.file, ob.line)
-            pose = _se3(ob.pose)
-            if ob.frame == "program":
-                pose = machine.world_T_program * pose
-            self._add(ob.name, _obstacle_geometry(ob), 0, pose)
+            self._add(ob.name, _obstacle_geometry(ob), 0, obstacle_pose(machine, ob))
         names = links | {o.name for o in self.cell.obstacles}
         excluded = set()
         for a, b in self.cell.exclude_pairs:
@@ -433,6 +430,12 @@ def _obstacle_geometry(ob: Obstacle):
     bvh.addTriangles(np.arange(len(tri), dtype=np.int32).reshape(-1, 3))
     bvh.endModel()
     return bvh
+
+
+def obstacle_pose(machine, ob: Obstacle) -> pin.SE3:
+    """An obstacle's pose in the world (its ``frame = "program"``: placed by the program frame)."""
+    pose = _se3(ob.pose)
+    return machine.world_T_program * pose if ob.frame == "program" else pose
 
 
 def _se3(pose: tuple[float, ...]) -> pin.SE3:

@@ -171,7 +171,8 @@ def _f32(x: np.ndarray) -> np.ndarray:
 
 
 def _scene(m: Machine, sk: _Skeleton, a: dict[str, np.ndarray], pa: dict[str, np.ndarray], tol_mm: float,
-           kind: str, failing: list[dict[str, Any]]) -> tuple[Any, dict[str, Any]]:
+           kind: str, failing: list[dict[str, Any]], clearance: dict[int, float] | None = None
+           ) -> tuple[Any, dict[str, Any]]:
     """The 3D figure (world frame, mm) and the animation data for the page's script: ``a`` the
     rows the animation plays, ``pa`` the written poses (path, colours, worst points)."""
     import plotly.graph_objects as go
@@ -205,6 +206,10 @@ def _scene(m: Machine, sk: _Skeleton, a: dict[str, np.ndarray], pa: dict[str, np
                                          colorscale=[[0, "#1a9850"], [0.5, "#fee08b"], [1, "#d73027"]],
                                          colorbar=dict(title=dict(text="mm"), len=0.6, x=1.0))))
     path_index = len(fig.data) - 1
+    clear_index = _clearance_path(fig, m, path, pa["src"], clearance or {})
+    if clear_index is not None and m.cell.given:  # with a cell the clearance colours the path first
+        fig.data[path_index].visible = "legendonly"
+    _obstacles(fig, m)
     worst = _worst(err, _world(m, pa["pw"]))
     if len(worst):
         pw = _world(m, pa["pw"][worst])
@@ -256,7 +261,12 @@ def _scene(m: Machine, sk: _Skeleton, a: dict[str, np.ndarray], pa: dict[str, np
             dict(label="colour: 0 .. tolerance", method="restyle",
                  args=[{"line.cmax": [tol_mm]}, [path_index]]),
             dict(label="colour: 0 .. largest error", method="restyle",
-                 args=[{"line.cmax": [emax if emax > 0 else tol_mm]}, [path_index]])])])
+                 args=[{"line.cmax": [emax if emax > 0 else tol_mm]}, [path_index]])]
+            + ([] if clear_index is None else [
+                dict(label="colour: clearance", method="restyle",
+                     args=[{"visible": [True, "legendonly"]}, [clear_index, path_index]]),
+                dict(label="colour: deviation", method="restyle",
+                     args=[{"visible": ["legendonly", True]}, [clear_index, path_index]])]))])
     anim = {"t": _b64(a["t"][frames]), "n": int(len(frames)), "points": int(pts.shape[1]),
             "pts": _b64(pts.reshape(-1)), "arm": arm_index, "tool": tool_index,
             "carriages": [[i, c] for i, c in carriage_idx], "box": box.round(3).tolist()}
@@ -356,8 +366,19 @@ def convert_page(report: dict[str, Any], source: str) -> Page:
         ("limit violations / singular intervals",
          f"{len(r['limits']['violations'])} / {len(r['singular_intervals'])}"),
     ]
+    if r.get("clearance"):
+        numbers.append(("clearance", clearance_text(r["clearance"])))
     verdict = "OK" if v["ok"] else "FAIL"
     return Page(f"redundpost convert: {source}", bool(v["ok"]), verdict, numbers, list(v["problems"]))
+
+
+def clearance_text(c: dict[str, Any]) -> str:
+    """``88.133 mm (line 5, t 1.234 s: link_3 - link_6; cell part.toml, 3 obstacles, min 10 mm)``"""
+    if c.get("min_mm") is None:
+        return "no pair checked"
+    cell = f"cell {c['cell']}, {c['obstacles']} obstacles" if c.get("cell") else "no cell: self-collision"
+    return (f"{c['min_mm']:.3f} mm (line {c['line']}, t {c['time_s']:.3f} s: {c['pair'][0]} - {c['pair'][1]}; "
+            f"{cell}, min {c['min_clearance_mm']:g} mm)")
 
 
 def verify_page(result: Any) -> Page:
@@ -376,6 +397,8 @@ def verify_page(result: Any) -> Page:
         ("time", f"{r.time_s:.3f} s (planned {r.planned_s:.3f} s at ipo {r.ipo_s:g} s)"),
         ("events", f"{r.events} of {r.source_events} match"),
     ]
+    if r.clearance:
+        numbers.append(("clearance", clearance_text(r.clearance)))
     problems = [part.strip() for part in r.line().split(";") if "FAIL" in part and not part.strip().endswith(": FAIL")]
     if not r.path_ok:
         problems.insert(0, f"path: {r.position_over} position and {r.orientation_over} orientation poses over "
@@ -393,6 +416,66 @@ def save_verify_page(target: Path, m: Machine, result: Any, rec: Recording, sour
         write_html(fh, m, verify_page(result), rec, "verify", result.tol_mm, result.tol_deg, feeds)
 
 
+def _clearance_path(fig: Any, m: Machine, path: np.ndarray, src: np.ndarray, clearance: dict[int, float]) -> int | None:
+    """The written path again, coloured by the smallest clearance of each pose's source line
+    (mm: red at or below the cell's min_clearance_mm, green from ten times it); its trace index,
+    None without clearance figures."""
+    import plotly.graph_objects as go
+
+    if not clearance or not len(path):
+        return None
+    limit = m.cell.min_clearance_mm
+    top = 10.0 * limit if limit > 0 else max(clearance.values())
+    values = np.array([clearance.get(int(s), math.nan) for s in src], dtype=float)
+    known = np.isfinite(values)
+    values = np.where(known, values, top)
+    hover = [f"source line {int(s)}<br>clearance {v:.3f} mm" if k else f"source line {int(s)}"
+             for s, v, k in zip(src, values, known)]
+    fig.add_trace(go.Scatter3d(x=_f32(path[:, 0]), y=_f32(path[:, 1]), z=_f32(path[:, 2]), mode="lines",
+                               name="written path: clearance of its line", text=hover, hoverinfo="text",
+                               visible=True if m.cell.given else "legendonly",
+                               line=dict(width=6, color=_f32(values), cmin=0.0, cmax=top,
+                                         colorscale=[[0, "#d73027"], [min(limit / top, 1.0) if top else 0.1, "#d73027"],
+                                                     [min(2 * limit / top, 1.0) if top else 0.2, "#fee08b"],
+                                                     [1, "#1a9850"]],
+                                         colorbar=dict(title=dict(text="clearance mm"), len=0.6, x=1.08))))
+    return len(fig.data) - 1
+
+
+def _obstacles(fig: Any, m: Machine) -> None:
+    """The cell's obstacles (world frame, mm): each the convex hull of its outline's points, drawn
+    half transparent (a mesh: of its vertices, the hull of the part)."""
+    import plotly.graph_objects as go
+
+    from redundpost.machine.collision import obstacle_pose
+
+    for ob in m.cell.obstacles:
+        pts = _outline(ob)
+        T = obstacle_pose(m, ob)
+        world = (pts @ T.rotation.T + T.translation) * 1000.0
+        fig.add_trace(go.Mesh3d(x=_f32(world[:, 0]), y=_f32(world[:, 1]), z=_f32(world[:, 2]), alphahull=0,
+                                color="#8c564b", opacity=0.35, name=f"obstacle {ob.name}", showlegend=True,
+                                hovertext=f"{ob.name} ({ob.shape})", hoverinfo="text", flatshading=True))
+
+
+def _outline(ob: Any) -> np.ndarray:
+    """Points of an obstacle's outline in its own frame (m): a box's corners, a cylinder's two rims,
+    a sphere's meridians, a mesh's vertices (at most 2000 of them, evenly picked)."""
+    ring = np.linspace(0.0, 2 * math.pi, 24, endpoint=False)
+    if ob.shape == "box":
+        hx, hy, hz = (0.5 * s for s in ob.size)
+        return np.array([[x, y, z] for x in (-hx, hx) for y in (-hy, hy) for z in (-hz, hz)])
+    if ob.shape == "cylinder":
+        c, s = ob.radius * np.cos(ring), ob.radius * np.sin(ring)
+        return np.concatenate([np.stack([c, s, np.full_like(c, z)], axis=1) for z in (-ob.length / 2, ob.length / 2)])
+    if ob.shape == "sphere":
+        lat = np.linspace(-math.pi / 2, math.pi / 2, 9)
+        return np.array([[ob.radius * math.cos(b) * math.cos(a), ob.radius * math.cos(b) * math.sin(a),
+                          ob.radius * math.sin(b)] for b in lat for a in ring])
+    v = np.asarray(ob.triangles, dtype=float).reshape(-1, 3)
+    return v[:: max(1, len(v) // 2000)]
+
+
 def write_html(out: TextIO, m: Machine, page: Page, rec: Recording, kind: str, tol_mm: float,
                tol_deg: float, feeds: dict[int, float]) -> None:
     """The page for a convert (``kind="convert"``) or verify (``"verify"``) run onto ``out``."""
@@ -405,7 +488,7 @@ def write_html(out: TextIO, m: Machine, page: Page, rec: Recording, kind: str, t
     pa = rec.path.arrays() if rec.path.rows else a
     sk = _Skeleton(m)
     src_lines = a["line"] if kind == "convert" else a["src"]
-    scene, anim = _scene(m, sk, a, pa, tol_mm, kind, rec.failing)
+    scene, anim = _scene(m, sk, a, pa, tol_mm, kind, rec.failing, rec.clearance)
     figs: list[tuple[str, Any]] = [("scene", scene), ("axes", _axes_figure(m, a))]
     t = a["t"]
     deviation = [("written program: position deviation (mm)", pa["err"], {}, pa["t"]),

@@ -399,6 +399,8 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         counts["ori_over"] += int(np.count_nonzero(ori_deg > tol_deg))
         # blocks and midpoints, each at the time of the block it moves to, by its source line
         per_line = clearance.add(q, np.repeat(T, 2)[1 - first_block:], hi)
+        if record is not None:
+            record.add_clearance(hi, per_line)
         if status is not None:  # per source line: the segment a block lies on, off the path the one it moves to
             on_path = (pos_mm[first_block::2] <= tol_mm) & (ori_deg[first_block::2] <= tol_deg)
             status.feed(q[first_block::2], T, np.where(on_path, loc.line, b_hi), block_lines,
