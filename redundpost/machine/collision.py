@@ -116,6 +116,8 @@ class CollisionModel:
         self.obstacle_pairs = np.array([k for k, (i, j) in enumerate(pairs)
                                         if self.shapes[i].body in obstacles or self.shapes[j].body in obstacles],
                                        dtype=np.int64)
+        self._obstacle_mask = np.zeros(len(self.pairs), bool)
+        self._obstacle_mask[self.obstacle_pairs] = True
         self.min_clearance_m = self.cell.min_clearance_m
         self._chain = _Chain(model)
         caps, first = [], []
@@ -132,6 +134,8 @@ class CollisionModel:
             cstart.append(len(cpairs))
         self._cpairs = np.array(cpairs, dtype=np.int64).reshape(-1, 2)
         self._cstart = np.array(cstart, dtype=np.int64)
+        self._data = model.createData()  # the gradient's Jacobians
+        self._P = np.array([[s.joint, *s.R.ravel(), *s.p] for s in self.shapes], dtype=float).reshape(-1, 13)
         self._req = coal.DistanceRequest()
         # GJK/EPA to 1e-9 (coal's default 1e-6 leaves a box-cylinder distance 5e-8 m off): well
         # below the 1 um the report writes, so no rounding of the written figure depends on it
@@ -177,31 +181,40 @@ class CollisionModel:
         n, nj = p.shape[:2]
         return self.bounds(np.ascontiguousarray(np.concatenate([R.reshape(n, nj, 9), p], axis=2)))
 
-    def _transform(self, s: int, R: np.ndarray, p: np.ndarray):
-        sh = self.shapes[s]
-        j = sh.joint
-        return Transform(R[j] @ sh.R, R[j] @ sh.p + p[j])
+    def shape_poses(self, Xi: np.ndarray) -> np.ndarray:
+        """Every shape's world pose (ns, 12: rotation row-major, position) at one sample's joint
+        poses Xi (nj, 12) (C, ``native/clearance.c``)."""
+        W = np.empty((len(self.shapes), 12))
+        _shape_poses(np.ascontiguousarray(Xi), len(Xi), self._P, len(self._P), W)
+        return W
 
-    def pair_distance(self, k: int, R: np.ndarray, p: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-        """Pair k's exact distance (m, <= 0 in contact) at one sample's joint poses (R (nj,3,3), p (nj,3)),
-        and its witness points in the world (on the pair's first and second shape)."""
+    def distance(self, k: int, W: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+        """Pair k's exact distance (m, <= 0 in contact) at the shapes' world poses W
+        (:meth:`shape_poses`), and its witness points in the world (on the pair's first and second shape)."""
         i, j = self.pairs[k]
         res = self._res
         res.clear()
-        d = coal.distance(self.shapes[i].geometry, self._transform(i, R, p), self.shapes[j].geometry,
-                          self._transform(j, R, p), self._req, res)
+        d = coal.distance(self.shapes[i].geometry, Transform(W[i, :9].reshape(3, 3), W[i, 9:]),
+                          self.shapes[j].geometry, Transform(W[j, :9].reshape(3, 3), W[j, 9:]), self._req, res)
         return float(d), np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2())
 
-    def sample_minimum(self, lb: np.ndarray, R: np.ndarray, p: np.ndarray,
-                       below: float = math.inf) -> tuple[float, int]:
-        """The exact smallest distance of one sample (its pairs' bounds ``lb``) and its pair, by
-        branch and bound; ``below``: pairs whose bound is at least this are not needed ((inf, -1)
-        when none is nearer)."""
+    def pair_distance(self, k: int, R: np.ndarray, p: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+        """:meth:`distance` at one sample's joint poses given as R (nj, 3, 3), p (nj, 3)."""
+        Xi = np.concatenate([np.asarray(R).reshape(-1, 9), np.asarray(p).reshape(-1, 3)], axis=1)
+        return self.distance(k, self.shape_poses(Xi))
+
+    def sample_minimum(self, lb: np.ndarray, Xi: np.ndarray, below: float = math.inf) -> tuple[float, int]:
+        """The exact smallest distance of one sample (its pairs' bounds ``lb``, its joint poses
+        ``Xi``) and its pair, by branch and bound; ``below``: pairs whose bound is at least this
+        are not needed ((inf, -1) when none is nearer)."""
         best, arg = below, -1
+        W = None
         for k in np.argsort(lb, kind="stable"):
             if lb[k] >= best - BOUND_TOL_M:
                 break
-            d = self.pair_distance(int(k), R, p)[0]
+            if W is None:
+                W = self.shape_poses(Xi)
+            d = self.distance(int(k), W)[0]
             if d < best:
                 best, arg = d, int(k)
         return best, arg
@@ -218,7 +231,6 @@ class CollisionModel:
         if not len(self.pairs) or not len(Q):
             return {}
         X = self.poses(Q)
-        R, p = X[..., :9].reshape(X.shape[:2] + (3, 3)), X[..., 9:]
         lb = self.bounds(X)
         low = lb.min(axis=1)
         out: dict[int, Clearance] = {}
@@ -230,7 +242,7 @@ class CollisionModel:
             for i in order[a:b]:
                 if low[i] >= best - BOUND_TOL_M:
                     break
-                d, k = self.sample_minimum(lb[i], R[i], p[i], best)
+                d, k = self.sample_minimum(lb[i], X[i], best)
                 if k >= 0:
                     best, arg, at = d, k, int(i)
             out[int(groups[order[a]])] = Clearance(best, self.pair_names(arg), at)
@@ -241,14 +253,15 @@ class CollisionModel:
         """Every pair nearer than ``zone`` (m) at posture q: (distance, pair, witness points);
         ``obstacles_only``: the pairs with an obstacle only."""
         X = self.poses(np.asarray(q, dtype=float)[None])
-        R, p = X[..., :9].reshape(X.shape[:2] + (3, 3)), X[..., 9:]
         lb = self.bounds(X)[0]
         out = []
-        candidates = np.flatnonzero(lb < zone)
+        near = lb < zone
         if obstacles_only:
-            candidates = np.intersect1d(candidates, self.obstacle_pairs)
+            near &= self._obstacle_mask
+        candidates = np.flatnonzero(near)
+        W = self.shape_poses(X[0]) if len(candidates) else None
         for k in candidates:
-            d, w1, w2 = self.pair_distance(int(k), R[0], p[0])
+            d, w1, w2 = self.distance(int(k), W)
             if d < zone:
                 out.append((d, int(k), w1, w2))
         return out
@@ -263,8 +276,7 @@ class CollisionModel:
         g = np.zeros(self.model.nq)
         if not near:
             return math.inf, g
-        data = self.model.createData() if not hasattr(self, "_data") else self._data
-        self._data = data
+        data = self._data
         pin.computeJointJacobians(self.model, data, np.asarray(q, dtype=float))
         dmin = math.inf
         for d, k, w1, w2 in near:
@@ -282,8 +294,8 @@ class CollisionModel:
                     continue
                 J = pin.getJointJacobian(self.model, data, jt, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
                 r = w - data.oMi[jt].translation
-                Jp = J[:3] - np.cross(r[None, :], J[3:].T).T  # v_point = v_o + w x r
-                grad += sign * (n @ Jp)
+                # n . (v_o + w x r) = n . v_o + (r x n) . w
+                grad += sign * (n @ J[:3] + np.cross(r, n) @ J[3:])
             g += (zone - d) * grad
         return dmin, g
 
@@ -314,6 +326,9 @@ _joint_poses = native.function("rp_joint_poses", None, native.F64, native.INT, n
                                native.F64)
 _capsule_bounds = native.function("rp_capsule_bounds", None, native.F64, native.INT, native.INT, native.F64,
                                   native.INT, native.I64, native.INT, native.I64, native.I64, native.F64)
+
+
+_shape_poses = native.function("rp_shape_poses", None, native.F64, native.INT, native.F64, native.INT, native.F64)
 
 
 def _primitive(geometry) -> bool:

@@ -187,3 +187,19 @@ RP_EXPORT void rp_capsule_bounds(const double *X, int64_t n, int64_t nj, const d
         }
     }
 }
+
+/* The world pose of every shape at one sample's joint poses Xi (nj, 12): per shape 13 numbers P
+ * (joint, rotation (9), translation (3): its placement in the joint's frame); out (ns, 12). */
+RP_EXPORT void rp_shape_poses(const double *Xi, int64_t nj, const double *P, int64_t ns, double *out)
+{
+    for (int64_t s = 0; s < ns; s++) {
+        const double *sh = P + 13 * s;
+        const double *T = Xi + (int64_t)sh[0] * 12;
+        double *o = out + 12 * s;
+        double t[3];
+        rp_matmul3(T, sh + 1, o);
+        rp_matvec3(T, sh + 10, t);
+        for (int k = 0; k < 3; k++)
+            o[9 + k] = T[9 + k] + t[k];
+    }
+}
