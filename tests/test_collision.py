@@ -372,3 +372,47 @@ def test_load_cell_frame_program_places_by_the_base(tmp_path: Path) -> None:
     s = next(sh for sh in cm.shapes if sh.body == "s")
     # the program frame of kr500-rail is the workpiece link at world (1.0, -2.0, 0.6) m
     assert s.p == pytest.approx([1.1, -2.0, 0.6])
+
+
+def test_rail_plan_corridor_leaves_out_where_the_base_meets_an_obstacle() -> None:
+    """A box on the floor beside the bed: x 2.9 .. 3.1 m, y 0.45 .. 0.65, z 0.1 .. 0.3. The base
+    (cylinder r 0.5 m about the A1 axis at x = E1, z 0 .. 0.45) reaches y 0.45 where its x is
+    within sqrt(0.5^2 - 0.45^2) = 0.218 m of E1, so it overlaps the box for E1 within 0.1 + 0.218 m
+    of 3.0 m; 10 mm of clearance add a little more. Rail positions 0.5 m away are free."""
+    m = with_obstacles(load_machine("kr500-rail"),
+                       Obstacle("crate", "box", (3.0, 0.55, 0.2, 0, 0, 0), size=(0.2, 0.2, 0.2)))
+    cm = CollisionModel(m)
+    rail = m.axes[0]
+    joint = m.model.getJointId(rail.joint)
+    r = np.array([2.5, 2.7, 2.9, 3.0, 3.1, 3.3, 3.5])
+    blocked = cm.rail_blocked(joint, rail.q_index, r, m.q_home)
+    assert blocked.tolist() == [False, True, True, True, True, True, False]
+    inner = 0.1 + math.sqrt(0.5 ** 2 - 0.45 ** 2)  # overlap while |E1 - 3| < 0.318 m
+    edge = cm.rail_blocked(joint, rail.q_index, np.array([3.0 - inner + 0.002, 3.0 - inner - 0.05]), m.q_home)
+    assert edge.tolist() == [True, False]
+
+
+CRATE = """[[obstacles]]
+name = "crate"
+shape = "box"
+size = [200.0, 200.0, 200.0]
+pose = [1500.0, 550.0, 200.0, 0.0, 0.0, 0.0]
+"""
+# A crate beside the bed at x 1.4 .. 1.6 m, y 0.45 .. 0.65, z 0.1 .. 0.3: the base meets it for
+# E1 within 0.318 m of 1.5 m (the test above). samples/line.nc moves the tool from world x 1.0
+# to 2.5 m along the rail.
+
+
+def test_rail_plan_keeps_the_base_off_the_crate(tmp_path: Path) -> None:
+    src = Path(__file__).resolve().parents[1] / "samples" / "line.nc"
+    (tmp_path / "crate.toml").write_text(CRATE)
+    r = convert(src, tmp_path / "plan.nc", ConvertSettings.build(cell=tmp_path / "crate.toml", rail="plan"))
+    assert r.ok, r.problems
+    rail = r.report["rail_mm"]
+    assert rail["max"] < 1500.0 - 318.0 or rail["min"] > 1500.0 + 318.0
+    # under --rail auto the rail follows the tool until the arm runs out of reach, then carries the
+    # base through the crate: refused, on the one motion line (N30, file line 4), with its pair
+    r = convert(src, tmp_path / "auto.nc", ConvertSettings.build(cell=tmp_path / "crate.toml"))
+    assert not r.ok
+    assert r.report["clearance"]["lines_below"] == [4]
+    assert r.report["clearance"]["pair"] == ["base_link", "crate"]

@@ -248,9 +248,29 @@ class CollisionModel:
             out[int(groups[order[a]])] = Clearance(best, self.pair_names(arg), at)
         return out
 
+    def rail_blocked(self, rail_joint: int, rail_q_index: int, positions: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """Where the shapes that move with the rail alone (its carriage, the robot's base: their pose
+        depends on the rail position only) come closer than the cell's minimum clearance to an
+        obstacle, for rail positions ``positions`` (m; the other joints as in ``q``): (n,) bool."""
+        mask = self._obstacle_mask & np.array([rail_joint in (self.shapes[i].joint, self.shapes[j].joint)
+                                               for i, j in self.pairs], dtype=bool)
+        blocked = np.zeros(len(positions), bool)
+        if not mask.any():
+            return blocked
+        Q = np.repeat(np.asarray(q, dtype=float)[None], len(positions), axis=0)
+        Q[:, rail_q_index] = positions
+        X = self.poses(Q)
+        lb = self.bounds(X)
+        for i in np.flatnonzero((lb[:, mask] < self.min_clearance_m).any(axis=1)):
+            W = self.shape_poses(X[i])
+            blocked[i] = any(self.distance(int(k), W)[0] < self.min_clearance_m
+                             for k in np.flatnonzero(mask & (lb[i] < self.min_clearance_m)))
+        return blocked
+
     def closest(self, q: np.ndarray, zone: float, obstacles_only: bool = False
-                ) -> list[tuple[float, int, np.ndarray, np.ndarray]]:
-        """Every pair nearer than ``zone`` (m) at posture q: (distance, pair, witness points);
+                ) -> list[tuple[float, int, np.ndarray, np.ndarray, np.ndarray]]:
+        """Every pair nearer than ``zone`` (m) at posture q: (distance, pair, witness points, coal's
+        normal from the first shape to the second);
         ``obstacles_only``: the pairs with an obstacle only."""
         X = self.poses(np.asarray(q, dtype=float)[None])
         lb = self.bounds(X)[0]
@@ -263,14 +283,15 @@ class CollisionModel:
         for k in candidates:
             d, w1, w2 = self.distance(int(k), W)
             if d < zone:
-                out.append((d, int(k), w1, w2))
+                out.append((d, int(k), w1, w2, np.array(self._res.normal, dtype=float)))
         return out
 
     def gradient(self, q: np.ndarray, zone: float) -> tuple[float, np.ndarray]:
         """Ascent direction of the clearance to the obstacles at q: sum over the link-obstacle
         pairs nearer than ``zone`` of
-        (zone - d) * dd/dq, dd/dq = n^T (J_1 - J_2) (n the unit vector between the witness
-        points, J_k the linear Jacobian of the witness point on its body; an obstacle's is 0);
+        (zone - d) * dd/dq, dd/dq = n^T (J_1 - J_2) (n the unit vector from the second shape to the
+        first, coal's normal reversed, in contact too; J_k the linear Jacobian of the witness point
+        on its body; an obstacle's is 0);
         and the smallest distance found (inf: none within the zone)."""
         near = self.closest(q, zone, obstacles_only=True)
         g = np.zeros(self.model.nq)
@@ -279,13 +300,9 @@ class CollisionModel:
         data = self._data
         pin.computeJointJacobians(self.model, data, np.asarray(q, dtype=float))
         dmin = math.inf
-        for d, k, w1, w2 in near:
+        for d, k, w1, w2, normal in near:
             dmin = min(dmin, d)
-            n = w1 - w2
-            norm = np.linalg.norm(n)
-            if norm < 1e-12:
-                continue
-            n = n / norm if d >= 0 else -n / norm  # in contact coal's witness points swap sides
+            n = -normal  # coal's normal points from the first shape to the second, in contact too
             i, j = self.pairs[k]
             grad = np.zeros(self.model.nq)
             for s, w, sign in ((i, w1, 1.0), (j, w2, -1.0)):

@@ -42,6 +42,13 @@ corridor moves too fast for that, the window shortens until an intersection exis
 rail deviates from the lazy one by at most a quarter of T times the speed change; it is clipped
 to the full corridor.
 
+**Obstacles.** With a cell, rail positions where the carriage or the robot's base (the shapes
+that move with the rail alone) would come closer than the cell's ``min_clearance_mm`` to an
+obstacle are taken out of every corridor (:meth:`redundpost.machine.collision.CollisionModel.rail_blocked`).
+The arm's own links are not: their pose at a rail position needs the arm's posture there, which
+the corridor does not solve; the clearance check and, under ``--rail auto``, the clearance term
+see to them.
+
 The CLIK then holds the rail on the plan (a prescribed rail: :mod:`redundpost.solver.rail`):
 the arm follows the tool with the paper's loop, its gains K and its Lyapunov report unchanged.
 Programs with a joint move after Cartesian motion are refused (the move's start is the solver's
@@ -260,6 +267,12 @@ def plan_rail(chunks: Iterable[SampleChunk], m: Machine, share: float, ipo_s: fl
     reach = ReachMap(m)
     rail = reach.rail
     grid = np.arange(rail.lower, rail.upper + 0.5 * RAIL_STEP_M, RAIL_STEP_M)
+    blocked = None
+    if m.cell.given:
+        from redundpost.machine.collision import CollisionModel
+
+        joint = next(j for j in range(1, m.model.njoints) if m.model.joints[j].idx_q == rail.q_index)
+        blocked = CollisionModel(m).rail_blocked(joint, rail.q_index, grid, m.q_home)
     every = max(1, int(round(EVERY_S / ipo_s)))
     ts, los, his, fixed = [], [], [], []
     prev: tuple[int, int] | None = None
@@ -285,6 +298,9 @@ def plan_rail(chunks: Iterable[SampleChunk], m: Machine, share: float, ipo_s: fl
             continue
         joint = None if chunk.q is None else np.isfinite(chunk.q[idx, 0])
         ok = reach.corridor(chunk.p[idx], chunk.R[idx], grid)
+        reachable = ok.any(axis=1)
+        if blocked is not None:
+            ok &= ~blocked[None, :]
         if joint is not None and joint.any():  # a joint move: the rail where the move puts it
             at = np.abs(grid[None, :] - chunk.q[idx][:, rail.q_index][:, None]) <= 0.5 * RAIL_STEP_M
             ok[joint] = at[joint]
@@ -292,8 +308,10 @@ def plan_rail(chunks: Iterable[SampleChunk], m: Machine, share: float, ipo_s: fl
             runs = _runs(ok[k])
             if not runs:
                 i = idx[k]
-                raise SolverError(f"--rail plan: no rail position reaches this pose with the arm within its "
-                                  f"ranges (position {np.round(chunk.p[i] * 1000, 1).tolist()} mm)",
+                why = ("every rail position that reaches this pose brings the carriage or the base within "
+                       f"{m.cell.min_clearance_mm:g} mm of an obstacle" if reachable[k] else
+                       "no rail position reaches this pose with the arm within its ranges")
+                raise SolverError(f"--rail plan: {why} (position {np.round(chunk.p[i] * 1000, 1).tolist()} mm)",
                                   line=int(chunk.line[i]), t=float(chunk.t[i]))
             run = _pick(runs, prev)
             prev = run
