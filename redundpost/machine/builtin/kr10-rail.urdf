@@ -48,19 +48,20 @@
     <collision><origin xyz="0 0 0.02" rpy="0 0 0"/><geometry><sphere radius="0.085"/></geometry></collision>
   </link>
   <link name="link_4">
-    <!-- forearm A4 -> A5, 0.515 m (xacro): capsule r 0.055 m from 0.1 m to 0.45 m, between the elbow and wrist housings -->
-    <collision><origin xyz="0.275 0 0" rpy="0 1.5707963267948966 0"/><geometry><cylinder radius="0.055" length="0.35"/></geometry></collision>
+    <!-- forearm A4 -> A5, 0.515 m (xacro): capsule r 0.055 m from 0.1 m to 0.38 m, between the elbow and
+         the wrist housing (link_5), short enough for the flange to clear it at A5 +-120 deg -->
+    <collision><origin xyz="0.24 0 0" rpy="0 1.5707963267948966 0"/><geometry><cylinder radius="0.055" length="0.28"/></geometry></collision>
     <collision><origin xyz="0.1 0 0" rpy="0 0 0"/><geometry><sphere radius="0.055"/></geometry></collision>
-    <collision><origin xyz="0.45 0 0" rpy="0 0 0"/><geometry><sphere radius="0.055"/></geometry></collision>
+    <collision><origin xyz="0.38 0 0" rpy="0 0 0"/><geometry><sphere radius="0.055"/></geometry></collision>
   </link>
   <link name="link_5">
     <!-- wrist housing at A5: sphere r 0.06 m (A6 flange 0.08 m ahead, xacro) -->
     <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.06"/></geometry></collision>
   </link>
   <link name="link_6">
-    <!-- flange and the A6 drive behind it: sphere r 0.04 m about the flange centre, 0.01 m behind the face
-         (a sphere rather than a disc: its distance bound is exact, see redundpost/machine/collision.py) -->
-    <collision><origin xyz="-0.01 0 0" rpy="0 0 0"/><geometry><sphere radius="0.04"/></geometry></collision>
+    <!-- flange and the A6 drive behind it: sphere r 0.035 m about the flange centre, 0.005 m behind the
+         face (a sphere rather than a disc: its distance bound is exact, see redundpost/machine/collision.py) -->
+    <collision><origin xyz="-0.005 0 0" rpy="0 0 0"/><geometry><sphere radius="0.035"/></geometry></collision>
   </link>
   <link name="flange">
     <!-- small spindle r 0.035 m from the flange to 0.09 m; the last 60 mm to the TCP (tool 150 mm, kr10-rail.toml) is the cutter, not checked: it is meant to touch the part -->

@@ -34,10 +34,12 @@
     <collision><origin xyz="1.3 0 0" rpy="0 0 0"/><geometry><sphere radius="0.22"/></geometry></collision>
   </link>
   <link name="link_3">
-    <!-- forearm A3 -> wrist (1.025 m, 0.055 m down, DH): capsule r 0.2 m from 0.3 m behind A3 (the A3/A4 motors) to 0.85 m, short of the wrist housing -->
-    <collision><origin xyz="0.275 0 -0.045" rpy="0 1.5707963267948966 0"/><geometry><cylinder radius="0.2" length="1.15"/></geometry></collision>
+    <!-- forearm A3 -> wrist (1.025 m, 0.055 m down, DH): capsule r 0.2 m from 0.3 m behind A3 (the A3/A4
+         motors) to 0.65 m; the forearm narrows towards the wrist housing (link_5), so the flange
+         clears it at A5 +-120 deg -->
+    <collision><origin xyz="0.175 0 -0.045" rpy="0 1.5707963267948966 0"/><geometry><cylinder radius="0.2" length="0.95"/></geometry></collision>
     <collision><origin xyz="-0.3 0 -0.045" rpy="0 0 0"/><geometry><sphere radius="0.2"/></geometry></collision>
-    <collision><origin xyz="0.85 0 -0.045" rpy="0 0 0"/><geometry><sphere radius="0.2"/></geometry></collision>
+    <collision><origin xyz="0.65 0 -0.045" rpy="0 0 0"/><geometry><sphere radius="0.2"/></geometry></collision>
   </link>
   <link name="link_4"/>
   <link name="link_5">
@@ -45,9 +47,10 @@
     <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.17"/></geometry></collision>
   </link>
   <link name="link_6">
-    <!-- flange and the A6 drive behind it: sphere r 0.12 m about the flange centre, 0.03 m behind the face
-         (a sphere rather than a disc: its distance bound is exact, see redundpost/machine/collision.py) -->
-    <collision><origin xyz="-0.03 0 0" rpy="0 0 0"/><geometry><sphere radius="0.12"/></geometry></collision>
+    <!-- flange (ISO 9409-1-200: 200 mm across) and the A6 drive behind it: sphere r 0.1 m about the
+         flange centre, 0.02 m behind the face (a sphere rather than a disc: its distance bound is
+         exact, see redundpost/machine/collision.py) -->
+    <collision><origin xyz="-0.02 0 0" rpy="0 0 0"/><geometry><sphere radius="0.1"/></geometry></collision>
   </link>
   <link name="flange">
     <!-- milling spindle r 0.09 m from the flange to 0.25 m; the last 0.1 m to the TCP (0.35 m) is the cutter, not checked: it is meant to touch the part -->
