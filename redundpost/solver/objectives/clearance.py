@@ -15,9 +15,10 @@ clearance_gain``) a pair that entered the zone by delta is opened at ``w delta``
 space allows: the rail, and the spin about the tool axis where it is free; the tool path is not
 changed (``J# J`` takes out what would move the tool), and the step keeps the null-space motion
 within ``nullspace_share`` of each axis' speed and acceleration (:mod:`redundpost.solver.clik`).
-The machine's own pairs are checked (:mod:`redundpost.quality.clearance`), not pushed: the built-in
-arms keep some of them within the zone by design (the forearm and the flange at 70 mm), and the
-posture term already holds the arm near its preferred posture.
+The machine's own pairs are checked (:mod:`redundpost.quality.clearance`), not pushed: the wrist
+brings some of them within the zone by design (the flange comes within 30 mm of the forearm at the
+ends of A5's range), which the rail cannot change, and the posture term already holds the arm near
+its preferred posture.
 
 Only with a cell (``--cell`` or ``[cell]`` obstacles): the distances are coal's, per sample in
 Python, so the solver then runs its per-sample loop (Pinocchio's Jacobian, one compiled step per
