@@ -79,6 +79,7 @@ class CollisionModel:
         model = machine.model
         self.model = model
         self.shapes: list[_Shape] = []
+        self._boxes: list[list[float]] = []  # box shapes: joint, rotation, centre, half extents
         gm = _geometry_model(model, Path(machine.urdf_path))
         link_of: dict[int, str] = {}
         for g in gm.geometryObjects:
@@ -134,6 +135,7 @@ class CollisionModel:
             cstart.append(len(cpairs))
         self._cpairs = np.array(cpairs, dtype=np.int64).reshape(-1, 2)
         self._cstart = np.array(cstart, dtype=np.int64)
+        self._Bo = np.array(self._boxes, dtype=float).reshape(-1, 16)
         self._data = model.createData()  # the gradient's Jacobians
         self._P = np.array([[s.joint, *s.R.ravel(), *s.p] for s in self.shapes], dtype=float).reshape(-1, 13)
         self._req = coal.DistanceRequest()
@@ -144,7 +146,11 @@ class CollisionModel:
 
     def _add(self, body: str, geometry, joint: int, placement: pin.SE3) -> None:
         R, p = np.array(placement.rotation), np.array(placement.translation)
-        caps = tuple((R @ a + p, R @ b + p, r) for a, b, r in _bounding_capsules(geometry))
+        if isinstance(geometry, coal.Box):  # a box is its own bound (its index as a negative radius)
+            self._boxes.append([joint, *R.ravel(), *p, *np.array(geometry.halfSide, dtype=float)])
+            caps = ((p, p, -float(len(self._boxes))),)
+        else:
+            caps = tuple((R @ a + p, R @ b + p, r) for a, b, r in _bounding_capsules(geometry))
         self.shapes.append(_Shape(body, geometry, int(joint), R, p, caps))
 
     # --- names ---------------------------------------------------------------------------------
@@ -172,8 +178,8 @@ class CollisionModel:
         """(n, pairs): each pair's lower bound of its distance (m) at the poses X (:meth:`poses`):
         the distance of the two shapes' bounding capsules (C, ``native/clearance.c``)."""
         LB = np.empty((len(X), len(self.pairs)))
-        _capsule_bounds(X, len(X), X.shape[1], self._C, len(self._C), self.pairs, len(self.pairs),
-                        self._cpairs, self._cstart, LB)
+        _capsule_bounds(X, len(X), X.shape[1], self._C, len(self._C), self._Bo, len(self._Bo), self.pairs,
+                        len(self.pairs), self._cpairs, self._cstart, LB)
         return LB
 
     def lower_bounds(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -342,7 +348,8 @@ class _Chain:
 _joint_poses = native.function("rp_joint_poses", None, native.F64, native.INT, native.F64, native.INT, native.INT,
                                native.F64)
 _capsule_bounds = native.function("rp_capsule_bounds", None, native.F64, native.INT, native.INT, native.F64,
-                                  native.INT, native.I64, native.INT, native.I64, native.I64, native.F64)
+                                  native.INT, native.F64, native.INT, native.I64, native.INT, native.I64, native.I64,
+                                  native.F64)
 
 
 _shape_poses = native.function("rp_shape_poses", None, native.F64, native.INT, native.F64, native.INT, native.F64)

@@ -7,7 +7,9 @@
  * (Rodrigues) or the translation along it. Out: (n, nj, 12), rotation (9, row-major) then position.
  *
  * rp_capsule_bounds: for each sample and pair of shapes, the smallest distance between a capsule
- * of the one and a capsule of the other (each shape covered by one or more capsules: a segment
+ * (or box) of the one and a capsule (or box) of the other (boxes: Bo, 16 numbers each: joint,
+ * rotation (9), centre (3), half extents (3) in the joint's frame, given as a capsule row whose
+ * radius is -1 - the box's index; each other shape covered by one or more capsules: a segment
  * a-b in the joint's frame and a radius, 9 numbers: joint, a (3), b (3), radius, 1 where the
  * segment lies inside the shape (a primitive's) else 0; the capsule pairs
  * cpairs (m, 2) each belonging to the shape pair owner[k]), segment to segment minus both radii:
@@ -123,14 +125,81 @@ static double rp_segment_distance(const double *p1, const double *q1, const doub
     return sqrt(rp_dot3(w, w));
 }
 
+/* Distance from point x to the box [-h, h] (its own frame). */
+static double rp_point_box(const double *x, const double *h)
+{
+    double s = 0.0;
+    for (int k = 0; k < 3; k++) {
+        double d = fabs(x[k]) - h[k];
+        if (d > 0.0)
+            s += d * d;
+    }
+    return sqrt(s);
+}
+
+/* A lower bound of the distance from segment a-b to the box [-h, h] (a, b in the box's frame):
+ * the distance along the segment is convex, so golden-section search brackets its minimum; the
+ * bracket's end value less the most the function can fall over the final bracket (it is
+ * 1-Lipschitz in the point) bounds it from below. */
+static double rp_segment_box(const double *a, const double *b, const double *h)
+{
+    const double g = 0.6180339887498949;
+    double d[3], lo = 0.0, hi = 1.0, x[3];
+    for (int k = 0; k < 3; k++)
+        d[k] = b[k] - a[k];
+    double len = sqrt(rp_dot3(d, d));
+    if (len < 1e-12)
+        return rp_point_box(a, h);
+    double t1 = hi - g * (hi - lo), t2 = lo + g * (hi - lo), f1, f2;
+    for (int k = 0; k < 3; k++)
+        x[k] = a[k] + t1 * d[k];
+    f1 = rp_point_box(x, h);
+    for (int k = 0; k < 3; k++)
+        x[k] = a[k] + t2 * d[k];
+    f2 = rp_point_box(x, h);
+    for (int it = 0; it < 40; it++) {
+        if (f1 <= f2) {
+            hi = t2;
+            t2 = t1;
+            f2 = f1;
+            t1 = hi - g * (hi - lo);
+            for (int k = 0; k < 3; k++)
+                x[k] = a[k] + t1 * d[k];
+            f1 = rp_point_box(x, h);
+        } else {
+            lo = t1;
+            t1 = t2;
+            f1 = f2;
+            t2 = lo + g * (hi - lo);
+            for (int k = 0; k < 3; k++)
+                x[k] = a[k] + t2 * d[k];
+            f2 = rp_point_box(x, h);
+        }
+    }
+    double f = f1 < f2 ? f1 : f2;
+    return f - (hi - lo) * len;
+}
+
 RP_EXPORT void rp_capsule_bounds(const double *X, int64_t n, int64_t nj, const double *C, int64_t nc,
-                                 const int64_t *pairs, int64_t np, const int64_t *cpairs, const int64_t *cstart,
-                                 double *LB)
+                                 const double *Bo, int64_t nb, const int64_t *pairs, int64_t np,
+                                 const int64_t *cpairs, const int64_t *cstart, double *LB)
 {
     double W[nc > 0 ? 6 * nc : 1];   /* one sample's capsule end points in the world */
     double Bx[nc > 0 ? 6 * nc : 1];  /* their boxes: lo (3), hi (3), the radius included */
+    double Bw[nb > 0 ? 15 * nb : 1]; /* the boxes' world poses: rotation (9), centre (3), world half extents (3) */
     for (int64_t i = 0; i < n; i++) {
         const double *Xi = X + i * nj * 12;
+        for (int64_t b = 0; b < nb; b++) {
+            const double *bo = Bo + 16 * b;
+            const double *T = Xi + (int64_t)bo[0] * 12;
+            double *w = Bw + 15 * b, t3[3];
+            rp_matmul3(T, bo + 1, w);
+            rp_matvec3(T, bo + 10, t3);
+            for (int k = 0; k < 3; k++) {
+                w[9 + k] = T[9 + k] + t3[k];
+                w[12 + k] = fabs(w[3 * k]) * bo[13] + fabs(w[3 * k + 1]) * bo[14] + fabs(w[3 * k + 2]) * bo[15];
+            }
+        }
         for (int64_t s = 0; s < nc; s++) {
             const double *sh = C + 9 * s;
             const double *T = Xi + (int64_t)sh[0] * 12;
@@ -142,12 +211,14 @@ RP_EXPORT void rp_capsule_bounds(const double *X, int64_t n, int64_t nj, const d
             }
             for (int k = 0; k < 3; k++) {
                 double a = W[6 * s + k], b = W[6 * s + 3 + k];
-                Bx[6 * s + k] = (a < b ? a : b) - sh[7];
-                Bx[6 * s + 3 + k] = (a > b ? a : b) + sh[7];
+                double r = sh[7] >= 0.0 ? sh[7] : Bw[15 * (int64_t)(-sh[7] - 1.0) + 12 + k];
+                Bx[6 * s + k] = (a < b ? a : b) - r;
+                Bx[6 * s + 3 + k] = (a > b ? a : b) + r;
             }
         }
         /* an upper bound of the sample's smallest distance: the mid points of two capsules lie
-         * inside their shapes (C[8] = 1: a primitive's capsule), so the shapes are no farther apart */
+         * inside their shapes (C[8] = 1: a primitive's capsule, a box's centre), so the shapes are
+         * no farther apart */
         double top2 = INFINITY;
         for (int64_t c = 0; c < cstart[np]; c++) {
             int64_t u = cpairs[2 * c], v = cpairs[2 * c + 1];
@@ -177,9 +248,33 @@ RP_EXPORT void rp_capsule_bounds(const double *X, int64_t n, int64_t nj, const d
                         g2 += g * g;
                 }
                 double d = top;
-                if (g2 < top2)
-                    d = rp_segment_distance(W + 6 * u, W + 6 * u + 3, W + 6 * v, W + 6 * v + 3) - C[9 * u + 7]
-                        - C[9 * v + 7];
+                if (g2 < top2) {
+                    double ru = C[9 * u + 7], rv = C[9 * v + 7];
+                    if (ru >= 0.0 && rv >= 0.0) {
+                        d = rp_segment_distance(W + 6 * u, W + 6 * u + 3, W + 6 * v, W + 6 * v + 3) - ru - rv;
+                    } else if (ru < 0.0 && rv < 0.0) { /* two boxes: their spheres */
+                        const double *hu = Bo + 16 * (int64_t)(-ru - 1.0) + 13, *hv = Bo + 16 * (int64_t)(-rv - 1.0) + 13;
+                        double dc[3];
+                        for (int e = 0; e < 3; e++)
+                            dc[e] = W[6 * u + e] - W[6 * v + e];
+                        d = sqrt(rp_dot3(dc, dc)) - sqrt(rp_dot3(hu, hu)) - sqrt(rp_dot3(hv, hv));
+                    } else { /* a capsule and a box: the segment in the box's frame */
+                        int64_t cap = ru >= 0.0 ? u : v;
+                        double rb = ru >= 0.0 ? rv : ru;
+                        const double *w = Bw + 15 * (int64_t)(-rb - 1.0);
+                        const double *h = Bo + 16 * (int64_t)(-rb - 1.0) + 13;
+                        double la[3], lb[3], ra[3], rbv[3];
+                        for (int e = 0; e < 3; e++) {
+                            ra[e] = W[6 * cap + e] - w[9 + e];
+                            rbv[e] = W[6 * cap + 3 + e] - w[9 + e];
+                        }
+                        for (int e = 0; e < 3; e++) { /* R^T (x - centre) */
+                            la[e] = w[e] * ra[0] + w[3 + e] * ra[1] + w[6 + e] * ra[2];
+                            lb[e] = w[e] * rbv[0] + w[3 + e] * rbv[1] + w[6 + e] * rbv[2];
+                        }
+                        d = rp_segment_box(la, lb, h) - C[9 * cap + 7];
+                    }
+                }
                 if (d < best)
                     best = d;
             }

@@ -57,10 +57,10 @@ class ClearanceCheck:
         return out
 
     def worst(self) -> tuple[int, float, tuple[str, str], float] | None:
-        """(line, m, pair, t) of the smallest clearance (the first line of equal ones), None: none."""
+        """(line, m, pair, t) of the smallest clearance (the first line of those equal as written), None: none."""
         if not self.lines:
             return None
-        line = min(self.lines, key=lambda k: (self.lines[k][0], k))
+        line = min(self.lines, key=lambda k: (mm(self.lines[k][0]), k))
         d, pair, t = self.lines[line]
         return line, d, pair, t
 

@@ -64,8 +64,11 @@
     <collision><origin xyz="-0.005 0 0" rpy="0 0 0"/><geometry><sphere radius="0.035"/></geometry></collision>
   </link>
   <link name="flange">
-    <!-- small spindle r 0.035 m from the flange to 0.09 m; the last 60 mm to the TCP (tool 150 mm, kr10-rail.toml) is the cutter, not checked: it is meant to touch the part -->
-    <collision><origin xyz="0 0 0.045" rpy="0 0 0"/><geometry><cylinder radius="0.035" length="0.09"/></geometry></collision>
+    <!-- small spindle: capsule r 0.035 m along the flange's z, its nose 0.09 m out; the last 60 mm to the
+         TCP (tool 150 mm, kr10-rail.toml) is the cutter, not checked: it is meant to touch the part -->
+    <collision><origin xyz="0 0 0.0275" rpy="0 0 0"/><geometry><cylinder radius="0.035" length="0.055"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.035"/></geometry></collision>
+    <collision><origin xyz="0 0 0.055" rpy="0 0 0"/><geometry><sphere radius="0.035"/></geometry></collision>
   </link>
 
   <!-- E1: linear unit (KL 100-2 model, kroshu): along +x, 2.5 m/s. Stroke 3 m: machine setting. -->

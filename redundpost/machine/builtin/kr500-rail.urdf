@@ -53,8 +53,11 @@
     <collision><origin xyz="-0.02 0 0" rpy="0 0 0"/><geometry><sphere radius="0.1"/></geometry></collision>
   </link>
   <link name="flange">
-    <!-- milling spindle r 0.09 m from the flange to 0.25 m; the last 0.1 m to the TCP (0.35 m) is the cutter, not checked: it is meant to touch the part -->
-    <collision><origin xyz="0 0 0.125" rpy="0 0 0"/><geometry><cylinder radius="0.09" length="0.25"/></geometry></collision>
+    <!-- milling spindle: capsule r 0.09 m along the flange's z, its nose 0.25 m out; the last 0.1 m to the
+         TCP (0.35 m) is the cutter, not checked: it is meant to touch the part -->
+    <collision><origin xyz="0 0 0.08" rpy="0 0 0"/><geometry><cylinder radius="0.09" length="0.16"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.09"/></geometry></collision>
+    <collision><origin xyz="0 0 0.16" rpy="0 0 0"/><geometry><sphere radius="0.09"/></geometry></collision>
   </link>
   <link name="tcp"/>
   <link name="workpiece"/>
