@@ -416,3 +416,39 @@ def test_rail_plan_keeps_the_base_off_the_crate(tmp_path: Path) -> None:
     assert not r.ok
     assert r.report["clearance"]["lines_below"] == [4]
     assert r.report["clearance"]["pair"] == ["base_link", "crate"]
+
+
+@pytest.mark.parametrize("name", ["kr500-rail", "kr10-rail"])
+def test_bounds_never_exceed_the_exact_distances(name: str) -> None:
+    """The branch and bound finds every contact and the exact smallest distance only if every
+    pair's bound is at most its distance where the shapes are apart, and at most 0 where they
+    touch: checked on random postures, with obstacles of every primitive kind turned about all axes."""
+    m0 = load_machine(name)
+    rng = np.random.default_rng(7)
+    home = m0.fk(m0.q_home)[0] @ m0.world_T_program.rotation.T + m0.world_T_program.translation
+    obstacles = [Obstacle(f"b{i}", "box", (*(home + rng.normal(0, 0.4, 3)), *rng.uniform(-3, 3, 3)),
+                          size=tuple(rng.uniform(0.02, 0.6, 3))) for i in range(4)]
+    obstacles += [Obstacle(f"c{i}", "cylinder", (*(home + rng.normal(0, 0.4, 3)), *rng.uniform(-3, 3, 3)),
+                           radius=float(rng.uniform(0.02, 0.3)), length=float(rng.uniform(0.02, 1.0))) for i in range(3)]
+    obstacles += [Obstacle(f"s{i}", "sphere", (*(home + rng.normal(0, 0.4, 3)), 0, 0, 0),
+                           radius=float(rng.uniform(0.02, 0.3))) for i in range(2)]
+    m = with_obstacles(m0, *obstacles)
+    cm = CollisionModel(m)
+    Q = rng.uniform(m.q_lower, m.q_upper, (40, m.model.nq))
+    X = cm.poses(Q)
+    LB = cm.bounds(X)
+    worst = -np.inf
+    for i in range(len(Q)):
+        W = cm.shape_poses(X[i])
+        exact = np.array([cm.distance(k, W)[0] for k in range(len(cm.pairs))])
+        worst = max(worst, float(np.max(LB[i] - np.maximum(exact, 0.0))))
+    assert worst <= 1e-7
+    # and where nothing touches, the minimum found by branch and bound is the smallest exact distance
+    for i in range(len(Q)):
+        W = cm.shape_poses(X[i])
+        smallest = min(cm.distance(k, W)[0] for k in range(len(cm.pairs)))
+        c = cm.minimum(Q[i:i + 1])
+        if smallest > 0:
+            assert c.distance_m == pytest.approx(smallest, abs=1e-9)
+        else:
+            assert c.distance_m <= 0

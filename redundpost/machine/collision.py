@@ -136,6 +136,10 @@ class CollisionModel:
         self._cpairs = np.array(cpairs, dtype=np.int64).reshape(-1, 2)
         self._cstart = np.array(cstart, dtype=np.int64)
         self._Bo = np.array(self._boxes, dtype=float).reshape(-1, 16)
+        # each shape's size: the radius of a sphere about a point of it holding it all
+        self._size = np.array([max(float(np.linalg.norm(b - a)) + r if r >= 0 else
+                                   2.0 * float(np.linalg.norm(self._Bo[int(-r) - 1, 13:16]))
+                                   for a, b, r in s.capsules) for s in self.shapes])
         self._data = model.createData()  # the gradient's Jacobians
         self._P = np.array([[s.joint, *s.R.ravel(), *s.p] for s in self.shapes], dtype=float).reshape(-1, 13)
         self._req = coal.DistanceRequest()
@@ -176,7 +180,10 @@ class CollisionModel:
 
     def bounds(self, X: np.ndarray) -> np.ndarray:
         """(n, pairs): each pair's lower bound of its distance (m) at the poses X (:meth:`poses`):
-        the distance of the two shapes' bounding capsules (C, ``native/clearance.c``)."""
+        the distance of the two shapes' covering capsules and boxes (C, ``native/clearance.c``).
+        Where the shapes are apart it is at most their distance; in contact it is at most 0, not
+        necessarily below the depth of the contact (so a contact is always found, and the depth
+        reported is that of a contact, not necessarily the deepest)."""
         LB = np.empty((len(X), len(self.pairs)))
         _capsule_bounds(X, len(X), X.shape[1], self._C, len(self._C), self._Bo, len(self._Bo), self.pairs,
                         len(self.pairs), self._cpairs, self._cstart, LB)
@@ -202,7 +209,9 @@ class CollisionModel:
         res.clear()
         d = coal.distance(self.shapes[i].geometry, Transform(W[i, :9].reshape(3, 3), W[i, 9:]),
                           self.shapes[j].geometry, Transform(W[j, :9].reshape(3, 3), W[j, 9:]), self._req, res)
-        return float(d), np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2())
+        # deep in contact coal's EPA can fail (-DBL_MAX): no penetration is deeper than both sizes
+        d = max(float(d), -(self._size[i] + self._size[j]))
+        return d, np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2())
 
     def pair_distance(self, k: int, R: np.ndarray, p: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
         """:meth:`distance` at one sample's joint poses given as R (nj, 3, 3), p (nj, 3)."""
