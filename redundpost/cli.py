@@ -117,6 +117,14 @@ def input_options(func: Callable[..., Any]) -> Callable[..., Any]:
     return func
 
 
+def cell_option(func: Callable[..., Any]) -> Callable[..., Any]:
+    """``--cell FILE``: the obstacles and the clearance to keep (convert, batch, verify, tune)."""
+    return click.option("--cell", "cell", default=None, metavar="CELL.toml",
+                        type=click.Path(dir_okay=False, path_type=str),
+                        help="Cell file: obstacles and min_clearance_mm, checked on every sample with the "
+                             "machine's self-collision (default: the machine's [cell] table).")(func)
+
+
 def frame_options(func: Callable[..., Any]) -> Callable[..., Any]:
     """``--tool`` and ``--base``: the machine's tool and base frames for one run."""
     opts = [
@@ -334,7 +342,7 @@ def convert_options(func: Callable[..., Any]) -> Callable[..., Any]:
                      help="Take the settings from a run file (the machine file's tables: [machine] name, "
                           "[clik] rail, [output] dialect, ...; README \"Run files\"); options given here override it."),
     ]
-    return time_law_options(frame_options(input_options(apply_options(opts)(func))))
+    return cell_option(time_law_options(frame_options(input_options(apply_options(opts)(func)))))
 
 
 def _options(machine_spec: str, run_file: Path | None = None, **kw: Any):  # -> ConvertSettings
@@ -588,6 +596,7 @@ class _Progress:
 @input_options
 @frame_options
 @scheduler_options
+@cell_option
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar.")
 @time_law_options
 @report_errors
@@ -596,7 +605,7 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
                  spin_start_deg: float | None, input_dialect: str, start_from_home: bool, ijk_tool_vector: bool,
                  tool: str | None, base: str | None, scheduler: str | None, connect_timeout_s: float,
                  quiet: bool, s_curve: bool = False, path_jerk_mm_s3: float | None = None,
-                 block_delete: bool = False) -> None:
+                 block_delete: bool = False, cell: str | None = None) -> None:
     """Optimise the six CLIK gains K for IN.nc by simulation (the paper's Table 1).
 
     Differential evolution varies ln K inside 0 < K t_IPO <= --kt-max; each candidate is scored by
@@ -610,7 +619,7 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
 
     kt_max = check_kt_max(KT_MAX if kt_max is None else kt_max)  # before any work: a bad value costs nothing
 
-    m = load_machine(machine_spec, tool, base).with_time_law(s_curve, path_jerk_mm_s3)
+    m = load_machine(machine_spec, tool, base, cell).with_time_law(s_curve, path_jerk_mm_s3)
     inputs = InputOptions(input_dialect, start_from_home, ijk_tool_vector, block_delete)
     if ipo_s is not None and not (ipo_s > 0):
         from redundpost.errors import UsageError
@@ -667,12 +676,13 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
 @click.option("--interpolation", type=click.Choice(["model", "chord"]), default="model", show_default=True,
               help="How the controller moves between blocks: the dialect's model (krl: a cubic spline in time "
                    "through each spline block's targets; linuxcnc: chords blended within G64 P) or joint-linear chords.")
+@cell_option
 @report_errors
 def verify_command(joint_program: str, source: str, machine_spec: str, path_tol_mm: float | None,
                    path_tol_deg: float | None, dialect: str | None, input_dialect: str, start_from_home: bool,
                    ijk_tool_vector: bool, tool: str | None, base: str | None, html: Path | None,
                    accelerations: bool, status: Path | None, block_delete: bool = False,
-                   interpolation: str = "model") -> None:
+                   interpolation: str = "model", cell: str | None = None) -> None:
     """Check a joint program OUT.nc against the program IN.nc it was made from.
 
     FK of every block and of the motion between consecutive blocks (the dialect's interpolation
@@ -696,7 +706,7 @@ def verify_command(joint_program: str, source: str, machine_spec: str, path_tol_
         named = recorded.get("machine")
         machine_spec = named if named in builtin_machines() else "kr500-rail"
     m = load_machine(machine_spec, recorded.get("tool") if tool is None else tool,
-                     recorded.get("base") if base is None else base)
+                     recorded.get("base") if base is None else base, cell)
     inputs = InputOptions(input_dialect, start_from_home, ijk_tool_vector, block_delete)
     record = None
     if html is not None:

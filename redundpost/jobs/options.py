@@ -10,6 +10,7 @@ machine file (``clock_s`` s, ``chord_tol_mm`` mm, ``jerk_mm_s3`` mm/s^3)::
     [machine]
     name = "kr10-rail"            # a built-in machine, or a machine TOML relative to this file
     tool = [0, 0, 120, 0, 0, 0]   # mm, KUKA ABC deg: the TCP in the flange frame (or "X,Y,Z,A,B,C")
+    cell = "cell.toml"            # the cell's obstacles (--cell), relative to this file
     [clik]
     rail = "plan"
     orientation_error = "axis"
@@ -40,7 +41,8 @@ class Option:
     """One setting: ``name`` the keyword of :meth:`ConvertSettings.build` (and the click
     parameter), ``flag`` its command-line option, ``table``/``key`` its place in a run file,
     ``kind`` what the run file may give: ``float``, ``int``, ``bool``, ``str``, ``"frame"`` (six
-    numbers or their comma-separated text) or ``"gains"`` (a preset name or six numbers)."""
+    numbers or their comma-separated text), ``"gains"`` (a preset name or six numbers) or
+    ``"file"`` (a file name, relative to the run file)."""
 
     name: str
     flag: str
@@ -53,6 +55,7 @@ OPTIONS: tuple[Option, ...] = (
     Option("machine_spec", "--machine", "machine", "name", str),
     Option("tool", "--tool", "machine", "tool", "frame"),
     Option("base", "--base", "machine", "base", "frame"),
+    Option("cell", "--cell", "machine", "cell", "file"),
     Option("ipo_s", "--ipo", "ipo", "clock_s", float),
     Option("gains", "--gains", "clik", "gains", "gains"),
     Option("orientation_error", "--orientation-error", "clik", "orientation_error", str),
@@ -121,6 +124,10 @@ def _value(option: Option, value: Any, where: str, folder: Path) -> Any:
         return ",".join(repr(float(v)) for v in value)
     if kind in ("frame", "gains"):
         kind = str
+    if kind == "file":
+        if not isinstance(value, str):
+            raise UsageError(f"{where}: must be a file name, got {value!r}")
+        return str(folder / value)  # relative to the run file
     if kind is float and _number(value):
         value = float(value)
         if not math.isfinite(value):

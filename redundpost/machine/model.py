@@ -25,6 +25,8 @@ Any other table or key is refused (a typo would otherwise be silently ignored)::
     singularity_zone = 0.1           # > 0: manipulability sqrt(det(J W^-1 J^T)) below which that acts
                                      # (all three gains 0 = the paper's plain pseudoinverse;
                                      # redundpost/solver/objectives/ has the maths of each term)
+    clearance_gain = 20.0            # 1/s, >= 0, null-space push away from obstacles (only with a cell's obstacles)
+    clearance_zone_mm = 100.0        # > 0: beyond [cell] min_clearance_mm, the distance where that push starts
     nullspace_share = 0.5            # in (0, 1]: share of each axis' max_speed and max_acceleration the
                                      # null-space motion may use (redundpost/solver/clik.py); the feed gets the rest
     max_error_mm = 1.0               # > 0, divergence guard on the pose error
@@ -66,6 +68,8 @@ Any other table or key is refused (a typo would otherwise be silently ignored)::
     feed_fail = 0.5                  # >= warn: this fraction (time law's line duration) warns / fails
     jump_warn_deg = 10.0             # > 0: a revolute axis moving more than this between consecutive
     jump_fail_deg = 30.0             # >= warn: samples (blocks in verify) warns / fails: a configuration change
+    [cell]                           # obstacles and clearance (redundpost/machine/cell.py has its keys;
+                                     # --cell FILE replaces its obstacles and min_clearance_mm)
     [output]
     dialect = "rs274-named"          # default output dialect (redundpost.dialects.names(); --dialect overrides)
     min_block_s                      # >= 0, s: shortest block written (default: the dialect's, a few servo
@@ -101,10 +105,7 @@ before reading), UTF-8, the TOML at most 1 MiB and the URDF at most 64 MiB (``MA
 from __future__ import annotations
 
 import math
-import os
 import re
-import stat
-import sys
 import tomllib
 from dataclasses import dataclass, field, replace
 from importlib import resources
@@ -115,6 +116,8 @@ import numpy as np
 import pinocchio as pin
 
 from redundpost.errors import MachineError, UsageError
+from redundpost.machine.cell import Cell, load_cell, parse_cell
+from redundpost.machine.reading import read_regular_file, stderr_silenced
 from redundpost.rotations import matrix_to_abc
 
 AxisKind = Literal["prismatic", "revolute"]
@@ -135,7 +138,7 @@ TABLE_KEYS: dict[str, tuple[str, ...]] = {
     "machine": ("name", "urdf", "flange_frame", "tool", "base", "tcp_frame", "program_frame", "orientation"),
     "ipo": ("clock_s",),
     "clik": ("gains", "orientation_error", "nullspace_gain", "joint_limit_gain", "joint_limit_zone",
-             "singularity_gain", "singularity_zone", "nullspace_share", "max_error_mm", "manipulability_threshold",
+             "singularity_gain", "singularity_zone", "clearance_gain", "clearance_zone_mm", "nullspace_share", "max_error_mm", "manipulability_threshold",
              "damping_max"),
     "path": ("acceleration_mm_s2", "rapid_speed_mm_s", "orientation_speed_deg_s",
              "orientation_acceleration_deg_s2", "corner_angle_deg", "jerk_mm_s3", "s_curve"),
@@ -146,6 +149,7 @@ TABLE_KEYS: dict[str, tuple[str, ...]] = {
                "elbow_warn_deg", "elbow_fail_deg", "shoulder_warn_mm", "shoulder_fail_mm",
                "speed_warn", "speed_fail", "feed_warn", "feed_fail", "jump_warn_deg", "jump_fail_deg"),
     "output": ("dialect", "min_block_s"),  # plus one sub-table per dialect, [output.NAME]
+    "cell": ("min_clearance_mm", "exclude_pairs", "obstacles"),  # checked by redundpost/machine/cell.py
     "axes": ("name", "joint", "sign", "offset", "min", "max", "max_speed", "max_acceleration", "weight", "home",
              "preferred"),
 }
@@ -253,6 +257,8 @@ class Machine:
     joint_limit_zone: float = 0.1  # fraction of each axis' range
     singularity_gain: float = 0.0  # rad^2/s, singularity objective
     singularity_zone: float = 0.1  # manipulability below which it acts
+    clearance_gain: float = 20.0  # 1/s, clearance objective (acts only with a cell's obstacles)
+    clearance_zone: float = 0.1  # m beyond the cell's min clearance where it acts
     nullspace_share: float = 0.5  # share of each axis' speed and acceleration limits the null space may use
     status: StatusThresholds = field(default_factory=StatusThresholds)  # [status] table
     path_jerk: float = 20.0  # m/s^3, the S-curve's path jerk ([path] jerk_mm_s3; its default is the loader's)
@@ -261,6 +267,7 @@ class Machine:
     s_curve: bool = False  # the time law is jerk-limited (redundpost.path.scurve)
     tool_option: tuple[float, ...] | None = None  # --tool X Y Z mm A B C deg this machine was loaded with
     base_option: tuple[float, ...] | None = None  # --base, the same
+    cell: Cell = field(default_factory=Cell)  # [cell] table or --cell: obstacles, clearance (redundpost/machine/cell.py)
     data: pin.Data = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -417,11 +424,14 @@ def resolve_machine_path(spec: str | Path) -> Path:
     return path
 
 
-def load_machine(spec: str | Path = "kr500-rail", tool: str | None = None, base: str | None = None) -> Machine:
+def load_machine(spec: str | Path = "kr500-rail", tool: str | None = None, base: str | None = None,
+                 cell: str | Path | None = None) -> Machine:
     """Load a machine from a built-in name or a TOML path; raise MachineError on any problem.
 
     ``tool`` / ``base``: ``"X,Y,Z,A,B,C"`` (mm, deg) overriding the machine's (``--tool``,
-    ``--base``); a bad value is a UsageError.
+    ``--base``); a bad value is a UsageError. ``cell``: a cell file (``--cell``) replacing the
+    machine's ``[cell]`` obstacles (:mod:`redundpost.machine.cell`), checked against the machine's
+    collision model here, before any work.
     """
     path = resolve_machine_path(spec)
     cfg = _read_toml(path)
@@ -434,6 +444,11 @@ def load_machine(spec: str | Path = "kr500-rail", tool: str | None = None, base:
         m.base_option = parse_xyzabc(base, "--base")
         m.world_T_program = _se3(m.base_option)
         m.program_frame = "base"
+    if cell is not None:
+        m.cell = m.cell.replaced_by(load_cell(cell))
+    from redundpost.machine.collision import CollisionModel  # same layer; it reads the loaded machine
+
+    CollisionModel(m)  # names in exclude_pairs, obstacle names, the URDF's shapes: refused now
     return m
 
 
@@ -492,33 +507,6 @@ MAX_TOML_BYTES = 1 << 20
 """Largest machine TOML read, bytes (1 MiB; the built-in one is 5 kB)."""
 MAX_URDF_BYTES = 64 << 20
 """Largest URDF read, bytes (64 MiB; the built-in one is 12 kB, meshes are separate files)."""
-
-
-def read_regular_file(path: Path, limit: int, what: str, file: str, prefix: str = "") -> bytes:
-    """The bytes of ``path``, refusing anything but a regular file of at most ``limit`` bytes with one
-    :class:`MachineError` naming ``file``: a FIFO, a device (``/dev/zero``, ``/dev/urandom``), a
-    folder or a socket would block forever or never end. Opened non-blocking, so opening a FIFO
-    does not wait for a writer; size checked before reading and again while reading (a growing file)."""
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
-    except OSError as err:
-        raise MachineError(f"{prefix}cannot read {what} {path}: {err.strerror or err}", file) from None
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            raise MachineError(f"{prefix}{what} {path} is not a regular file", file)
-        if st.st_size > limit:
-            raise MachineError(f"{prefix}{what} {path} is {st.st_size:,} bytes, more than the limit of {limit:,}", file)
-        os.set_blocking(fd, True)
-        with os.fdopen(fd, "rb", closefd=False) as fh:
-            data = fh.read(limit + 1)
-    except OSError as err:
-        raise MachineError(f"{prefix}cannot read {what} {path}: {err.strerror or err}", file) from None
-    finally:
-        os.close(fd)
-    if len(data) > limit:
-        raise MachineError(f"{prefix}{what} {path} is more than the limit of {limit:,} bytes", file)
-    return data
 
 
 def _decode_utf8(data: bytes, what: str, file: str) -> str:
@@ -697,12 +685,15 @@ def _build(path: Path, cfg: dict[str, Any], tool_override: tuple[float, ...] | N
         joint_limit_zone=jl_zone,
         singularity_gain=clik.non_negative("singularity_gain", 0.0),
         singularity_zone=clik.positive("singularity_zone", 0.1),
+        clearance_gain=clik.non_negative("clearance_gain", 20.0),
+        clearance_zone=clik.positive("clearance_zone_mm", 100.0) / 1000.0,
         nullspace_share=share,
         status=_status(_Table(cfg.get("status", {}), "status", path, TABLE_KEYS["status"]), path),
         path_jerk=path_t.positive("jerk_mm_s3", 20000.0) / 1000.0,
         s_curve=path_t.get("s_curve", bool, False),
         block_warn_s=limits.non_negative("block_warn_s", 300.0),
         feed_warn=limits.non_negative("feed_warn_mm_min", 1.0) / 60000.0,
+        cell=parse_cell(cfg["cell"], path, path.read_text(encoding="utf-8"), "cell") if "cell" in cfg else Cell(),
     )
 
 
@@ -755,42 +746,11 @@ def _load_urdf(urdf_path: Path, toml_path: Path) -> pin.Model:
     data = read_regular_file(urdf_path, MAX_URDF_BYTES, "URDF", str(toml_path), "[machine] urdf: ")
     text = _decode_utf8(data, f"[machine] urdf: URDF {urdf_path}", str(toml_path))
     try:
-        with _stderr_silenced():
+        with stderr_silenced():
             return pin.buildModelFromXML(text)
     except (ValueError, RuntimeError) as err:
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise MachineError(f"malformed URDF: {first}", str(urdf_path)) from None
-
-
-class _stderr_silenced:
-    """Point the process's file descriptor 2 at /dev/null for the block (urdfdom's C++ parser prints
-    ``at line ... in /project/urdfdom/...`` there before raising; our own error says what is wrong)."""
-
-    def __enter__(self) -> None:
-        self.saved = None
-        try:
-            sys.stderr.flush()
-        except (AttributeError, ValueError, OSError):
-            pass
-        try:
-            self.saved = os.dup(2)
-            devnull = os.open(os.devnull, os.O_WRONLY)
-        except OSError:  # no fd 2 to redirect (or no /dev/null): leave stderr as it is
-            if self.saved is not None:
-                os.close(self.saved)
-                self.saved = None
-            return
-        try:
-            os.dup2(devnull, 2)
-        finally:
-            os.close(devnull)
-
-    def __exit__(self, *exc: object) -> None:
-        if self.saved is not None:
-            try:
-                os.dup2(self.saved, 2)
-            finally:
-                os.close(self.saved)
 
 
 def _frame_id(model: pin.Model, name: str, key: str, path: Path) -> int:

@@ -113,9 +113,10 @@ from redundpost.machine.chain import compiled_fk
 from redundpost.machine.model import Machine
 from redundpost.path.tracker import PathTracker
 from redundpost.quality.motion import AxisLimitCheck, AxisRangeCheck, Finding, PlanTiming, ProgressCheck
+from redundpost.quality.clearance import ClearanceCheck
 from redundpost.quality.status import StatusTable, TcpSteps, line_durations
 from redundpost.quality.trace import Recording
-from redundpost.quality.verdict import Verdict
+from redundpost.quality.verdict import Verdict, clearance_problem
 from redundpost.path.joint_path import expand_joint_moves
 from redundpost.path.postures import Postures, Replay, from_solved_posture, with_resolved
 from redundpost.pipeline import InputOptions, read_program, sample
@@ -191,6 +192,11 @@ class VerifyResult:
     axis_range: Finding = field(default_factory=lambda: Finding("range"))
     speed_ratio_max: float = 0.0  # largest axis speed / its limit over all blocks
     interpolation: str = "chord"  # the interpolation model the path was measured with (Interpolation.describe)
+    clearance: dict[str, Any] | None = None  # the report's clearance object (redundpost.quality.clearance)
+
+    @property
+    def clearance_ok(self) -> bool:
+        return not (self.clearance and self.clearance["lines_below"])
 
     @property
     def path_ok(self) -> bool:
@@ -223,7 +229,8 @@ class VerifyResult:
 
     @property
     def passed(self) -> bool:
-        return self.path_ok and self.coverage_ok and self.timing_ok and self.events_ok and self.motion_ok
+        return (self.path_ok and self.coverage_ok and self.timing_ok and self.events_ok and self.motion_ok
+                and self.clearance_ok)
 
     @property
     def between(self) -> str:
@@ -241,7 +248,15 @@ class VerifyResult:
                 f"over tolerance ({self.tol_mm:g} mm / {self.tol_deg:g} deg): "
                 f"{self.position_over} position, {self.orientation_over} orientation; "
                 f"{self._coverage_text()}; {self._timing_text()}; {self._events_text()}; "
-                f"{self._motion_text()}")
+                f"{self._motion_text()}{self._clearance_text()}")
+
+    def _clearance_text(self) -> str:
+        c = self.clearance
+        if not c or c["min_mm"] is None:
+            return ""
+        if not self.clearance_ok:
+            return "; clearance FAIL: " + clearance_problem(c)
+        return f"; clearance {c['min_mm']:.3f} mm (line {c['line']}: {c['pair'][0]} - {c['pair'][1]})"
 
     def _motion_text(self) -> str:
         parts = [f.describe() for f in self._motion_findings() if not f.ok]
@@ -354,6 +369,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     prev: tuple[np.ndarray, int] | None = None  # the last block before the chunk: values, line
     fk = compiled_fk(machine)
     prev_lo: int | None = None  # lo line of the previous chunk's last block
+    clearance = ClearanceCheck(machine)  # the written poses' distances, the same model as convert's
     clock_prev = 0.0  # the written time of the previous chunk's last block, s
     runs = dialect.read_runs(joint_path, machine)
     chord = isinstance(model, Chord)
@@ -400,11 +416,15 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         ori_deg = np.degrees(drot)
         counts["pos_over"] += int(np.count_nonzero(pos_mm > tol_mm))
         counts["ori_over"] += int(np.count_nonzero(ori_deg > tol_deg))
+        # blocks and the poses between them, each at the time of the block it moves to, by its source line
+        per_line = clearance.add(q, np.repeat(T, S + 1)[S - first_block:], hi)
+        if record is not None:
+            record.add_clearance(hi, per_line)
         if status is not None:  # per source line: the segment a block lies on, off the path the one it moves to
             rows = slice(first_block, None, S + 1)
             on_path = (pos_mm[rows] <= tol_mm) & (ori_deg[rows] <= tol_deg)
             status.feed(q[rows], T, np.where(on_path, loc.line, b_hi), block_lines,
-                        moving=tcp_steps.moving(p[rows], R[rows]))
+                        moving=tcp_steps.moving(p[rows], R[rows]), clearance=per_line)
         if record is not None:
             record.add_poses(T, q, p, lines, hi, pos_mm, ori_deg, tol_mm, tol_deg, t_poses)
         k = int(np.argmax(pos_mm))
@@ -438,7 +458,8 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
                         speed=limits.speed, acceleration=limits.acc if limits.amax is not None else None,
                         acceleration_enforced=accelerations,
                         progress=progress.finding, block_timing=plan.finding, axis_range=ranges.finding,
-                        speed_ratio_max=limits.max_ratio, interpolation=model.describe())
+                        speed_ratio_max=limits.max_ratio, interpolation=model.describe(),
+                        clearance=clearance.as_dict())
 
 
 class WrittenPostures(Postures):
