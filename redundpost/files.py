@@ -25,18 +25,23 @@ from redundpost.errors import RedundpostError, UsageError
 
 @contextlib.contextmanager
 def folder_locks(targets: list[Path]) -> Iterator[None]:
-    """Exclusive ``flock`` on the folders of ``targets`` (sorted, so two runs never deadlock) while
+    """Exclusive ``flock`` on the folders of ``targets`` (each once, by device and inode, in that
+    order, so two runs never deadlock) while
     a run renames its outputs into place: two runs writing the same program and report commit
     one after the other, so a program is never paired with the other run's report."""
     fds: list[int] = []
     try:
+        by_identity: dict[tuple[int, int], int] = {}  # one folder named two ways ("." and its path) is one lock
         for folder in sorted({str(Path(t).parent if str(Path(t).parent) else Path(".")) for t in targets}):
             try:
                 fd = os.open(folder, os.O_RDONLY)
             except OSError:
                 continue  # not there (made by the rename) or unreadable: nothing to lock
             fds.append(fd)
-            fcntl.flock(fd, fcntl.LOCK_EX)
+            st = os.fstat(fd)
+            by_identity.setdefault((st.st_dev, st.st_ino), fd)
+        for key in sorted(by_identity):  # the same order in every run, however it names the folders
+            fcntl.flock(by_identity[key], fcntl.LOCK_EX)
         yield
     finally:
         for fd in fds:

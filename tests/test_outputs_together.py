@@ -48,3 +48,13 @@ def test_an_output_on_a_full_file_system_is_the_one_named(tmp_path: Path) -> Non
         assert not out.exists() and os.listdir(small) == []
     finally:
         subprocess.run(["umount", str(small)], check=False)
+
+
+def test_one_folder_named_two_ways_is_locked_once(tmp_path: Path) -> None:
+    """``-o /abs/dir/x.nc --report x.json`` run from /abs/dir names one folder two ways ("/abs/dir"
+    and "."): the commit locks each folder once, by its identity, instead of waiting forever on its
+    own lock."""
+    r = subprocess.run([sys.executable, "-m", "redundpost.cli", "convert", str(LINE), "-o", str(tmp_path / "x.nc"),
+                        "--report", "x.json", "-q"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "x.nc").is_file() and (tmp_path / "x.json").is_file()

@@ -312,7 +312,7 @@ def plan_rail(chunks: Iterable[SampleChunk], m: Machine, share: float, ipo_s: fl
                        f"{m.cell.min_clearance_mm:g} mm of an obstacle" if reachable[k] else
                        "no rail position reaches this pose with the arm within its ranges")
                 raise SolverError(f"--rail plan: {why} (position {np.round(chunk.p[i] * 1000, 1).tolist()} mm)",
-                                  line=int(chunk.line[i]), t=float(chunk.t[i]))
+                                  line=int(chunk.line[i]), t=float(chunk.t[i]), file=file)
             run = _pick(runs, prev)
             prev = run
             ts.append(float(chunk.t[idx[k]]))
