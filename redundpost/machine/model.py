@@ -81,6 +81,9 @@ Any other table or key is refused (a typo would otherwise be silently ignored)::
     max_speed                        # in [0.001, 1e9], mm/s or deg/s (default: the URDF velocity limit)
     max_acceleration                 # in [0.001, 1e9], mm/s^2 or deg/s^2 (default: 2 * max_speed per s, i.e. full
                                      # speed in 0.5 s: a guess; give the real value)
+    max_jerk                         # in [0.001, 1e12], mm/s^3 or deg/s^3 (default: max_acceleration / 0.1 s, i.e.
+                                     # full acceleration in 0.1 s, as [path] jerk_mm_s3: a guess; give the real
+                                     # value). verify measures and reports it; the time law does not limit it yet
     weight = 1.0                     # > 0, weighted pseudoinverse: larger = this axis moves less
     home = 0.0                       # in [min, max]: seed posture of the start solve, mm / deg (joint value)
     preferred                        # in [min, max]: posture the null-space term pulls to (omit: no preference)
@@ -124,6 +127,12 @@ AXIS_LIMIT_RANGE = (1e-3, 1e9)
 """``max_speed`` (mm/s, deg/s) and ``max_acceleration`` (mm/s^2, deg/s^2) accepted: beyond either end
 no axis moves that way, and the time law's squares and quotients of such limits leave floating point
 (``1e-300`` made the plan ``nan s``)."""
+JERK_LIMIT_RANGE = (1e-3, 1e12)
+"""``max_jerk`` accepted (mm/s^3, deg/s^3): a jerk reached in one 0.1 ms IPO cycle from 1e9 is 1e13."""
+JERK_RAMP_S = 0.1
+"""Default ``max_jerk`` = ``max_acceleration / JERK_RAMP_S``: full acceleration in 0.1 s, the ramp of
+the path's default S-curve jerk ([path] jerk_mm_s3 = 20000 against 2000 mm/s^2). No data sheet found
+gives an axis jerk (KUKA publishes none; the ROS descriptions of the built-in arms say ``has_jerk: false``)."""
 MAX_FRAME_MM, MAX_FRAME_DEG = 1e6, 1e6
 """Largest ``tool`` / ``base`` components: X Y Z mm (1 km: no cell is larger), A B C deg."""
 _BOM = "\ufeff"
@@ -146,8 +155,8 @@ TABLE_KEYS: dict[str, tuple[str, ...]] = {
                "elbow_warn_deg", "elbow_fail_deg", "shoulder_warn_mm", "shoulder_fail_mm",
                "speed_warn", "speed_fail", "feed_warn", "feed_fail", "jump_warn_deg", "jump_fail_deg"),
     "output": ("dialect", "min_block_s"),  # plus one sub-table per dialect, [output.NAME]
-    "axes": ("name", "joint", "sign", "offset", "min", "max", "max_speed", "max_acceleration", "weight", "home",
-             "preferred"),
+    "axes": ("name", "joint", "sign", "offset", "min", "max", "max_speed", "max_acceleration", "max_jerk", "weight",
+             "home", "preferred"),
 }
 AXIS_NAME = re.compile(r"[A-Z][A-Z0-9_]*")
 
@@ -169,6 +178,12 @@ class Axis:
     weight: float
     home: float  # m or rad
     preferred: float | None  # m or rad
+    max_jerk: float | None = None  # m/s^3 or rad/s^3; None: max_acc / JERK_RAMP_S (the loader always sets it)
+
+    @property
+    def jerk_limit(self) -> float:
+        """The axis' jerk limit, m/s^3 or rad/s^3 (``max_jerk``, else the default ramp's)."""
+        return self.max_acc / JERK_RAMP_S if self.max_jerk is None else self.max_jerk
 
     @property
     def scale(self) -> float:
@@ -876,6 +891,14 @@ def _axis(t: _Table, model: pin.Model, path: Path) -> Axis:
     if not low <= acc * scale <= high:
         raise MachineError(f"[{t.where}] {name}: max_acceleration must be between {low:g} and {high:g} "
                            f"{unit}/s^2, got {acc * scale:g} {unit}/s^2", str(path))
+    jerk = t.get("max_jerk", float, acc * scale / JERK_RAMP_S) / scale
+    jlow, jhigh = JERK_LIMIT_RANGE
+    if not (jerk > 0 and math.isfinite(jerk)):
+        raise MachineError(f"[{t.where}] {name}: max_jerk must be a positive finite number, "
+                           f"got {jerk * scale:g} {unit}/s^3", str(path))
+    if not jlow <= jerk * scale <= jhigh:
+        raise MachineError(f"[{t.where}] {name}: max_jerk must be between {jlow:g} and {jhigh:g} "
+                           f"{unit}/s^3, got {jerk * scale:g} {unit}/s^3", str(path))
     sign = t.get("sign", float, 1.0)
     if sign not in (1.0, -1.0):
         raise MachineError(f"[{t.where}] sign: must be 1 or -1, got {sign:g}", str(path))
@@ -891,5 +914,5 @@ def _axis(t: _Table, model: pin.Model, path: Path) -> Axis:
         name=name, joint=joint, kind=kind, q_index=qi, sign=sign,
         offset=t.get("offset", float, 0.0), lower=lower, upper=upper, max_speed=speed, max_acc=acc,
         weight=weight, home=home / scale,
-        preferred=None if preferred is None else preferred / scale,
+        preferred=None if preferred is None else preferred / scale, max_jerk=jerk,
     )
