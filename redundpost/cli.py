@@ -660,15 +660,19 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
 @frame_options
 @click.option("--html", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="R.html",
               help="Write the visual report: the machine playing the joint program, plots, the failing lines (needs redundpost[html]).")
-@click.option("--accelerations", is_flag=True,
-              help="Axis accelerations over the machine's max_acceleration fail the verdict (default: reported only).")
+@click.option("--accelerations/--no-accelerations", default=True,
+              help="Axis accelerations over the machine's max_acceleration, and axes still moving after the last "
+                   "block, fail the verdict (default; --no-accelerations: reported only).")
+@click.option("--jerk", is_flag=True,
+              help="Axis jerks over the machine's max_jerk fail the verdict (default: reported per axis only; the "
+                   "time law does not limit the axes' jerk yet).")
 @click.option("--status", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="S.csv",
               help="Write the per-line status table of the written program (CSV) and print its counts.")
 @report_errors
 def verify_command(joint_program: str, source: str, machine_spec: str, path_tol_mm: float | None,
                    path_tol_deg: float | None, dialect: str | None, input_dialect: str, start_from_home: bool,
                    ijk_tool_vector: bool, tool: str | None, base: str | None, html: Path | None,
-                   accelerations: bool, status: Path | None, block_delete: bool = False) -> None:
+                   accelerations: bool, jerk: bool, status: Path | None, block_delete: bool = False) -> None:
     """Check a joint program OUT.nc against the program IN.nc it was made from.
 
     FK of every block and of the joint-linear midpoint between consecutive blocks against the
@@ -709,7 +713,8 @@ def verify_command(joint_program: str, source: str, machine_spec: str, path_tol_
         table = StatusTable(m)
     result = verify(joint_program, source, m, Verdict.from_machine(m, path_tol_mm, path_tol_deg),
                     warn=lambda text: click.echo(f"redundpost: warning: {text}", err=True), dialect=dialect,
-                    inputs=inputs, record=record, accelerations=accelerations, status=table)
+                    inputs=inputs, record=record, accelerations=accelerations, status=table,
+                    jerks=jerk)
     if record is not None:
         page.save_verify_page(html, m, result, record, source, inputs)
     echo(result.line())

@@ -1,4 +1,5 @@
-"""What the robot will do with a joint program: axis speeds and accelerations, progress, timing.
+"""What the robot will do with a joint program: axis speeds, accelerations and jerks, rest at the end,
+progress, timing.
 
 These checks read parsed joint blocks only (per block: the output values in the machine's output
 units mm / deg, the block time in s, the file line), never the program's text, so they hold for
@@ -17,6 +18,20 @@ Axis acceleration (only where the machine gives per-axis limits). The speed of b
 mean speed over its interval, taken at its middle; the acceleration between blocks k-1 and k is
 ``(s_k - s_k-1) / ((dt_k-1 + dt_k) / 2)`` with signed speeds ``s``. Allowance: the speed
 allowances of both blocks over the same interval.
+
+Axis jerk (:class:`AxisJerkCheck`). The acceleration between blocks k-1 and k lies midway between
+their middles; the jerk between two consecutive accelerations ``a_k`` and ``a_k+1`` is
+``(a_k+1 - a_k) / span`` with ``span`` the time between where they lie (the mean of their two
+spans: ``dt_k`` for even blocks). Allowance: the acceleration allowances of both over the same
+span. Measured and reported per axis against ``max_jerk``; it fails the verdict only on request
+(``verify --jerk``): the time law limits the axes' speeds and accelerations, not their jerk, so a
+trapezoid's acceleration step reads as ``max_acceleration / ipo_s`` (25x a 0.1 s ramp's jerk at 4 ms).
+
+At rest at the end (:class:`StopCheck`). The controller holds each axis' speed over a block and
+stops it after the program's last block, within one IPO cycle if it is to stay within its
+acceleration: the last block's speed of every axis must be at most ``max_acceleration * ipo_s``,
+plus that block's speed allowance. A program that ends with an axis moving (cut off mid-motion, or
+a null-space motion that does not come to rest) fails, naming the axis and the line.
 
 Axis range (:class:`AxisRangeCheck`). Every written axis value lies within the axis' range
 (the machine's ``min`` / ``max``), allowing for the written rounding (half the last digit): a
@@ -214,6 +229,135 @@ class AxisLimitCheck:
                     f"{self.amax[j]:g} {self.units[j]}/s^2")
 
         self.acc.note(over.any(axis=1), lines[1:], ratio.max(axis=1), acc_text)
+
+
+def _speeds(values: np.ndarray, before: np.ndarray, dt: np.ndarray, dt_err: np.ndarray, vmax: np.ndarray,
+            h: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per block the signed mean speed ``v`` (k, n), its allowance ``slack`` (k, n) for the written
+    rounding (module docstring, axis speed) and whether it is timed (k,): as AxisLimitCheck.feed."""
+    timed = np.isfinite(dt) & (dt > 0)
+    safe_dt = np.where(timed, dt, 1.0)[:, None]
+    v = (values - before) / safe_dt
+    slack = (vmax[None] * dt_err[:, None] + 2.0 * h[None]) / safe_dt
+    return v, slack, timed
+
+
+class AxisJerkCheck:
+    """Axis jerks between consecutive block accelerations (module docstring), per axis: the worst
+    ``|jerk| / max_jerk`` (``ratio``, (n,)) and the blocks over their allowance (``finding``).
+
+    ``max_speed`` (n,) output units per s (for the F rounding's share of the speed allowance, as the
+    speed check), ``half_digit`` (n,) the rounding of a written value, ``max_jerk`` (n,) output units
+    per s^3."""
+
+    def __init__(self, names: Sequence[str], units: Sequence[str], max_speed: np.ndarray, half_digit: np.ndarray,
+                 max_jerk: np.ndarray) -> None:
+        self.names, self.units = list(names), list(units)
+        self.vmax = np.asarray(max_speed, dtype=float)
+        self.h = np.asarray(half_digit, dtype=float)
+        self.jmax = np.asarray(max_jerk, dtype=float)
+        self.finding = Finding("jerk")
+        self.ratio = np.zeros(len(self.names))
+        self._prev: np.ndarray | None = None  # values of the block before the chunk
+        # the last two blocks before the chunk: speed, slack (2, n), time, timed, line
+        self._tail: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def feed(self, values: np.ndarray, dt: np.ndarray, dt_err: np.ndarray, lines: np.ndarray) -> None:
+        """Consecutive blocks, as :meth:`AxisLimitCheck.feed`."""
+        values = np.asarray(values, dtype=float)
+        if self._prev is None:
+            if not len(values):
+                return
+            self._prev = values[0]
+            values, dt, dt_err, lines = values[1:], dt[1:], dt_err[1:], lines[1:]
+        if not len(values):
+            return
+        before = np.concatenate([self._prev[None], values[:-1]])
+        v, slack, timed = _speeds(values, before, np.asarray(dt, dtype=float), np.asarray(dt_err, dtype=float),
+                                  self.vmax, self.h)
+        dt = np.where(timed, dt, 0.0)
+        lines = np.asarray(lines)
+        if self._tail is not None:
+            pv, ps, pdt, pt, pl = self._tail
+            v, slack = np.concatenate([pv, v]), np.concatenate([ps, slack])
+            dt, timed, lines = np.concatenate([pdt, dt]), np.concatenate([pt, timed]), np.concatenate([pl, lines])
+        self._prev = values[-1]
+        self._tail = (v[-2:], slack[-2:], dt[-2:], timed[-2:], lines[-2:])
+        if len(v) < 3:
+            return
+        # accelerations between blocks i-1 and i (i >= 1), then jerks between accelerations i and i+1
+        both = timed[1:] & timed[:-1]
+        span = np.where(both, 0.5 * (dt[1:] + dt[:-1]), 1.0)
+        a = (v[1:] - v[:-1]) / span[:, None]
+        a_slack = (slack[1:] + slack[:-1]) / span[:, None]
+        three = both[1:] & both[:-1]
+        jspan = np.where(three, 0.5 * (span[1:] + span[:-1]), 1.0)[:, None]
+        j = (a[1:] - a[:-1]) / jspan
+        allowed = self.jmax[None] + (a_slack[1:] + a_slack[:-1]) / jspan
+        over = three[:, None] & (np.abs(j) > allowed)
+        ratio = np.where(three[:, None], np.abs(j) / self.jmax[None], 0.0)
+        self.ratio = np.maximum(self.ratio, ratio.max(axis=0))
+
+        def text(k: int) -> str:
+            i = int(np.argmax(np.where(over[k], ratio[k], -1.0)))
+            return (f"{self.names[i]} at {abs(j[k, i]):.6g} {self.units[i]}/s^3, limit "
+                    f"{self.jmax[i]:g} {self.units[i]}/s^3")
+
+        self.finding.note(over.any(axis=1), lines[2:], ratio.max(axis=1), text)
+
+    def utilisation(self) -> dict[str, float]:
+        """Per axis name the worst ``|jerk| / max_jerk`` seen."""
+        return {name: float(r) for name, r in zip(self.names, self.ratio)}
+
+
+class StopCheck:
+    """Every axis at rest after the program's last block (module docstring): its speed over the
+    last block at most ``max_acceleration * ipo_s`` plus its allowance. ``max_speed``,
+    ``half_digit``, ``max_acc`` (n,) in output units (per s, -, per s^2)."""
+
+    def __init__(self, names: Sequence[str], units: Sequence[str], max_speed: np.ndarray, half_digit: np.ndarray,
+                 max_acc: np.ndarray, ipo_s: float) -> None:
+        self.names, self.units = list(names), list(units)
+        self.vmax = np.asarray(max_speed, dtype=float)
+        self.h = np.asarray(half_digit, dtype=float)
+        self.amax = np.asarray(max_acc, dtype=float)
+        self.ipo_s = float(ipo_s)
+        self.finding = Finding("stop")
+        self._prev: np.ndarray | None = None  # values of the block before the last one
+        self._last: tuple[np.ndarray, np.ndarray, bool, int] | None = None  # speed, slack, timed, line
+        self.end_ratio = 0.0  # largest last-block speed / (max_acceleration * ipo_s)
+
+    def feed(self, values: np.ndarray, dt: np.ndarray, dt_err: np.ndarray, lines: np.ndarray) -> None:
+        """Consecutive blocks, as :meth:`AxisLimitCheck.feed`; only the last one is kept."""
+        values = np.asarray(values, dtype=float)
+        if not len(values):
+            return
+        if len(values) == 1 and self._prev is None:  # the first block (the start rapid): no speed
+            self._prev = values[0]
+            return
+        before = values[-2] if len(values) > 1 else self._prev
+        v, slack, timed = _speeds(values[-1:], before[None], np.asarray(dt[-1:], dtype=float),
+                                  np.asarray(dt_err[-1:], dtype=float), self.vmax, self.h)
+        self._last = (v[0], slack[0], bool(timed[0]), int(lines[-1]))
+        self._prev = values[-1]
+
+    def finish(self) -> None:
+        """Judge the last block read."""
+        if self._last is None or not self._last[2]:
+            return
+        v, slack, _, line = self._last
+        rest = self.amax * self.ipo_s
+        ratio = np.abs(v) / rest
+        self.end_ratio = float(ratio.max())
+        over = np.abs(v) > rest + slack
+        if not over.any():
+            return
+        i = int(np.argmax(np.where(over, ratio, -1.0)))
+        self.finding.note(np.array([True]), np.array([line]), np.array([ratio[i]]),
+                          lambda k: (f"the program ends with {self.names[i]} moving at {abs(v[i]):.6g} "
+                                     f"{self.units[i]}/s over its last block, more than it can stop from in one "
+                                     f"IPO cycle ({rest[i]:.6g} {self.units[i]}/s = max_acceleration "
+                                     f"{self.amax[i]:g} {self.units[i]}/s^2 x {self.ipo_s:g} s)"))
 
 
 class AxisRangeCheck:

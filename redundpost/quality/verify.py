@@ -61,11 +61,12 @@ with ``--allow-limits`` may have one beyond: it fails here, as the controller wo
 every axis' speed between consecutive blocks within its limit, progress along the programmed
 path never backwards beyond the tolerance, and every block at its written time within the
 tolerance of the planned pose at that time, +- one IPO cycle. Each
-names its first failing line. Axis accelerations against the machine's ``max_acceleration`` are
-measured and reported too, but fail the verdict only with ``accelerations=True``
-(``verify --accelerations``): the time law limits the TCP's path and rotation acceleration, not
-the axes', and a rotation rate that jumps at a junction (a line that starts turning the tool)
-gives the rail several times its 2 m/s^2 for one block, so most converted programs would fail.
+names its first failing line. Axis accelerations against the machine's ``max_acceleration``, and
+every axis at rest after the last block (its speed there at most ``max_acceleration * ipo_s``),
+are in the verdict too unless ``accelerations=False`` (``verify --no-accelerations``: then measured
+and reported only), as convert's verdict fails an acceleration no slower feed relieves. Axis jerks
+against ``max_jerk`` are measured and reported per axis, in the verdict only with ``jerks=True``
+(``verify --jerk``): the time law does not limit the axes' jerk yet.
 
 Frames. A program converted with ``--tool`` / ``--base`` records them in its header (``tool:
 --tool X,Y,Z,A,B,C``, ``base: --base ...``, every dialect); the FK above needs the same TCP and
@@ -107,7 +108,8 @@ from redundpost.errors import UsageError
 from redundpost.machine.chain import compiled_fk
 from redundpost.machine.model import Machine
 from redundpost.path.tracker import PathTracker
-from redundpost.quality.motion import AxisLimitCheck, AxisRangeCheck, Finding, PlanTiming, ProgressCheck
+from redundpost.quality.motion import (AxisJerkCheck, AxisLimitCheck, AxisRangeCheck, Finding, PlanTiming,
+                                       ProgressCheck, StopCheck)
 from redundpost.quality.status import StatusTable, TcpSteps, line_durations
 from redundpost.quality.trace import Recording
 from redundpost.quality.verdict import Verdict
@@ -180,7 +182,11 @@ class VerifyResult:
     # what the robot does (redundpost.quality.motion): first failing line and counts of each
     speed: Finding = field(default_factory=lambda: Finding("speed"))
     acceleration: Finding | None = None  # None: the machine gives no per-axis accelerations
-    acceleration_enforced: bool = False  # acceleration failures fail the verdict (verify --accelerations)
+    acceleration_enforced: bool = True  # acceleration and stop failures fail the verdict (not --no-accelerations)
+    stop: Finding = field(default_factory=lambda: Finding("stop"))  # axes at rest after the last block
+    jerk: Finding | None = None  # None: not measured
+    jerk_enforced: bool = False  # jerk failures fail the verdict (verify --jerk)
+    jerk_utilisation: dict[str, float] = field(default_factory=dict)  # per axis: max |jerk| / max_jerk
     progress: Finding = field(default_factory=lambda: Finding("progress"))
     block_timing: Finding = field(default_factory=lambda: Finding("timing"))
     axis_range: Finding = field(default_factory=lambda: Finding("range"))
@@ -212,8 +218,9 @@ class VerifyResult:
 
     def _motion_findings(self) -> list[Finding]:
         found = [self.axis_range, self.speed, self.progress, self.block_timing]
-        enforced = self.acceleration is not None and self.acceleration_enforced
-        return found + ([self.acceleration] if enforced else [])
+        if self.acceleration_enforced:
+            found += ([] if self.acceleration is None else [self.acceleration]) + [self.stop]
+        return found + ([self.jerk] if self.jerk is not None and self.jerk_enforced else [])
 
     @property
     def passed(self) -> bool:
@@ -235,13 +242,22 @@ class VerifyResult:
     def _motion_text(self) -> str:
         parts = [f.describe() for f in self._motion_findings() if not f.ok]
         acc = self.acceleration
-        if acc is not None and not acc.ok and not self.acceleration_enforced:
-            parts.append(f"note, not in the verdict (--accelerations): {acc.describe()}")
-        if parts:
-            return "; ".join(parts)
-        also = "" if acc is None else " and accelerations"
-        return (f"axes within their ranges, axis speeds{also} within limits "
-                f"(max {100 * self.speed_ratio_max:.0f} % of a limit), progress forward, every block on time")
+        if not parts:
+            also = "" if acc is None or not self.acceleration_enforced else " and accelerations"
+            rest = ", at rest at the end" if self.acceleration_enforced else ""
+            parts.append(f"axes within their ranges, axis speeds{also} within limits "
+                         f"(max {100 * self.speed_ratio_max:.0f} % of a limit), progress forward, every block on "
+                         f"time{rest}")
+        for f, enforced, option in ((acc, self.acceleration_enforced, "--no-accelerations"),
+                                    (self.stop, self.acceleration_enforced, "--no-accelerations"),
+                                    (self.jerk, self.jerk_enforced, "no --jerk")):
+            if f is not None and not f.ok and not enforced:
+                parts.append(f"note, not in the verdict ({option}): {f.describe()}")
+        if self.jerk_utilisation:
+            per_axis = ", ".join(f"{name} {100 * r:.0f} %" for name, r in self.jerk_utilisation.items())
+            where = "in the verdict" if self.jerk_enforced else "not in the verdict"
+            parts.append(f"jerk of max_jerk ({where}): {per_axis}")
+        return "; ".join(parts)
 
     def _coverage_text(self) -> str:
         problems = []
@@ -272,7 +288,7 @@ class VerifyResult:
 def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, verdict: Verdict | None = None,
            warn: Callable[[str], None] | None = None, dialect: str | Dialect | None = None,
            inputs: InputOptions | None = None, record: Recording | None = None,
-           accelerations: bool = False, status: StatusTable | None = None) -> VerifyResult:
+           accelerations: bool = True, status: StatusTable | None = None, jerks: bool = False) -> VerifyResult:
     """Check the joint program at ``joint_path`` against the program in ``source_path``: path,
     coverage of the block ends, program time and pass-through events (see the module docstring).
 
@@ -281,7 +297,8 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     (:func:`redundpost.dialects.detect`), falling back to the default dialect. ``record``: keeps
     the header, a decimated trace of every pose and the poses over tolerance for ``--html``.
     ``status``: fed the written blocks (FK side) and the programmed plan for ``--status``
-    (:mod:`redundpost.quality.status`)."""
+    (:mod:`redundpost.quality.status`). ``accelerations`` / ``jerks``: those findings (the
+    acceleration one with the rest at the end) fail the verdict, else they are reported only."""
     v = Verdict.from_machine(machine) if verdict is None else verdict
     tol_mm, tol_deg = v.path_tol_mm, v.path_tol_deg
     if isinstance(dialect, str):
@@ -320,6 +337,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     ranges = _axis_ranges(machine)
     progress = ProgressCheck(tol_mm * 1e-3, math.radians(tol_deg))
     ipo_used = machine.ipo_s if ipo_s is None else ipo_s
+    jerk_check, stop_check = _axis_dynamics(machine, ipo_used)
     caps = _feed_caps(header, joint_path)
     if inputs.dialect == "kukacnc" and any(
             isinstance(item, Segment) and from_solved_posture(item) for item in source(False)):
@@ -343,6 +361,8 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         timer.add(dt, dt_err)
         block_lines = chunk.line
         limits.feed(chunk.values, dt, dt_err, block_lines)
+        jerk_check.feed(chunk.values, dt, dt_err, block_lines)
+        stop_check.feed(chunk.values, dt, dt_err, block_lines)
         ranges.feed(chunk.values, block_lines)
         # poses_in_path_order, from_output and the FK in one C call
         q, lines, p, R = fk.path_poses(chunk.values, block_lines, prev)
@@ -384,6 +404,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         status.plan(line_durations(sample(read_program(source_path, None, machine, inputs, runs=True), machine, ipo_s,
                                           postures=Replay(resolved.resolved), file=source_path)), caps or ())
     coverage.finish()
+    stop_check.finish()
     events.finish()
     plan.finish()
     planned = plan.planned_end
@@ -402,7 +423,8 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
                         event_mismatch=events.mismatch, event_line=events.joint_line,
                         event_source_line=events.source_line,
                         speed=limits.speed, acceleration=limits.acc if limits.amax is not None else None,
-                        acceleration_enforced=accelerations,
+                        acceleration_enforced=accelerations, stop=stop_check.finding, jerk=jerk_check.finding,
+                        jerk_enforced=jerks, jerk_utilisation=jerk_check.utilisation(),
                         progress=progress.finding, block_timing=plan.finding, axis_range=ranges.finding,
                         speed_ratio_max=limits.max_ratio)
 
@@ -515,6 +537,17 @@ def _axis_limits(machine: Machine) -> AxisLimitCheck:
     return AxisLimitCheck([a.name for a in axes], [a.unit for a in axes],
                           np.array([a.max_speed * a.scale for a in axes]),
                           np.array([0.5 * 10.0 ** -DECIMALS[a.kind] for a in axes]), max_acc)
+
+
+def _axis_dynamics(machine: Machine, ipo_s: float) -> tuple[AxisJerkCheck, StopCheck]:
+    """The jerk check (the machine's ``max_jerk``) and the rest-at-the-end check (its
+    ``max_acceleration`` over one IPO cycle ``ipo_s``) of the output axes, in output units."""
+    axes = machine.axes
+    names, units = [a.name for a in axes], [a.unit for a in axes]
+    vmax = np.array([a.max_speed * a.scale for a in axes])
+    h = np.array([0.5 * 10.0 ** -DECIMALS[a.kind] for a in axes])
+    return (AxisJerkCheck(names, units, vmax, h, np.array([a.jerk_limit * a.scale for a in axes])),
+            StopCheck(names, units, vmax, h, np.array([a.max_acc * a.scale for a in axes]), ipo_s))
 
 
 def _timed(dt: np.ndarray, clock: np.ndarray, ipo_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
