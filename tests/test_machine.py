@@ -333,6 +333,25 @@ def test_acceleration_defaults_to_full_speed_in_half_a_second(tmp_path: Path) ->
     assert m.axes[1].max_acc == pytest.approx(math.radians(300.0))
 
 
+def test_jerk_defaults_to_the_acceleration_over_a_tenth_of_a_second(tmp_path: Path) -> None:
+    # without max_jerk: max_acceleration / 0.1 s; E1's 2000 mm/s^2 -> 20000 mm/s^3 = 20 m/s^3, A1's
+    # 300 deg/s^2 -> 3000 deg/s^3; a given value is taken as written (E1 5000 mm/s^3 = 5 m/s^3)
+    m = load_machine(_edit(tmp_path, "max_jerk = 20000.0", ""))
+    assert m.axes[0].jerk_limit == pytest.approx(20.0)
+    (tmp_path / "given").mkdir()
+    toml = _edit(tmp_path / "given", "max_jerk = 20000.0", "max_jerk = 5000.0")
+    toml.write_text(toml.read_text().replace("max_jerk = 3000.0", "", 1))
+    m = load_machine(toml)
+    assert m.axes[0].jerk_limit == pytest.approx(5.0) and m.axes[1].jerk_limit == pytest.approx(math.radians(3000.0))
+
+
+@pytest.mark.parametrize("new, words", [("max_jerk = -1.0", ["E1", "max_jerk", "positive"]),
+                                        ("max_jerk = 1e13", ["E1", "max_jerk", "between", "mm/s^3"]),
+                                        ("max_jerk = 0.0", ["E1", "max_jerk", "positive"])])
+def test_jerk_key_is_checked(tmp_path: Path, new: str, words: list[str]) -> None:
+    _refused(_edit(tmp_path, "max_jerk = 20000.0", new), *words)
+
+
 @pytest.mark.parametrize("old, new, words", [
     ('dialect = "rs274-named"', 'dialect = "sinumerik"', ["[output] dialect", "'sinumerik'", "known:"]),
     ("[output.linuxcnc]", "[output.linuxcnc]\nletter = 3", ["[output.linuxcnc]", "'letter'", "letters"]),

@@ -251,7 +251,11 @@ def test_ring_chamfer_fixed_spin_hits_a6_free_spin_converts(tmp_path, machine) -
     assert angle.max() < TOL_DEG + 0.005
     a6 = next(a for a in machine.axes if a.name == "A6")
     assert np.degrees(np.abs(q[:, a6.q_index])).max() < 90.0  # far inside +-350 deg
+    # verify agrees with the conversion's verdict: the rail's accelerations fail it (in the verdict
+    # by default), and without them the written program is on the path, complete and on time
     res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src)])
+    assert res.exit_code == 1 and "acceleration FAIL" in res.output and ": E1 at " in res.output, res.output
+    res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), "--no-accelerations"])
     assert res.exit_code == 0, res.output
 
 
@@ -271,5 +275,9 @@ def test_exact_mode_with_spin_start_on_the_ring_verifies(tmp_path) -> None:
     report = json.loads(rep.read_text())
     assert report["mode"] == "exact (tol 0.0001 mm)" and report["error"]["position_mm"]["max"] <= 0.0001 + 1e-9
     assert abs(report["free_spin"]["spin_start_deg"] - 20.0) < 1e-6
+    # verify as the conversion's verdict: fails on the accelerations (by default in the verdict),
+    # passes without them
     res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src)])
+    assert res.exit_code == 1 and "acceleration FAIL" in res.output and ": E1 at " in res.output, res.output
+    res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), "--no-accelerations"])
     assert res.exit_code == 0 and "PASS" in res.output, res.output

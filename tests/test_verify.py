@@ -57,10 +57,28 @@ def built(tmp_path_factory, machine):
     return src, good, out
 
 
+# The fixture's program is the plain CLIK solve with the posture pull of the machine's null space:
+# its rail does not come to rest where the tool does (the last block, 1 ms, has E1 at 9 mm/s, more
+# than the 2000 mm/s^2 x 4 ms = 8 mm/s it stops from in one IPO cycle), so its verdict with the
+# accelerations (verify's default) fails on that stop; the checks of this file are of the path,
+# coverage, timing and events, and are run without them (accelerations=False, --no-accelerations).
+NO_ACC = dict(accelerations=False)
+
+
 def test_independently_built_program_passes(built, machine):
     src, good, lines = built
-    r = verify(good, src, machine)
+    r = verify(good, src, machine, **NO_ACC)
     assert r.passed
+    # with the accelerations in the verdict, the stop alone fails, at the last block, on E1: by
+    # the file's last two blocks E1 moves faster than 8 mm/s (plus 2 x 0.5e-4 mm rounding) there
+    last, before = (dict(re.findall(r"([A-Z][A-Z0-9]*)=(-?[0-9.]+)", ln)) for ln in (lines[-2], lines[-3]))
+    e1 = abs(float(last["E1"]) - float(before["E1"])) / (60.0 / float(lines[-2].rsplit(" F", 1)[1]))
+    dt = 60.0 / float(lines[-2].rsplit(" F", 1)[1])
+    assert e1 > 2000.0 * 0.004 + 1e-4 / dt
+    r = verify(good, src, machine)
+    assert not r.passed and not r.stop.ok and r.stop.first_line == len(lines) - 1
+    assert r.stop.first_text.startswith("the program ends with E1 moving at")
+    assert r.acceleration is not None and r.acceleration.ok and r.path_ok and r.coverage_ok and r.timing_ok
     assert r.blocks == len(lines) - 3
     assert r.midpoints == r.blocks - 1
     assert r.position_max_mm < 0.01 and r.orientation_max_deg < 0.01
@@ -98,7 +116,8 @@ def test_tampered_block_fails_at_its_line(built, tmp_path, axis):
 
 def test_pass_exits_0_and_prints_one_line(built):
     src, good, _ = built
-    res = CliRunner().invoke(main, ["verify", str(good), "--against", str(src), "--path-tol", "0.01"])
+    res = CliRunner().invoke(main, ["verify", str(good), "--against", str(src), "--path-tol", "0.01",
+                                    "--no-accelerations"])  # NO_ACC: the fixture's rail at the end
     assert res.exit_code == 0, res.output
     assert res.output.count("\n") == 1 and "PASS" in res.output
 
@@ -152,7 +171,7 @@ def test_warns_when_the_file_was_written_for_another_machine(built, tmp_path):
     other = tmp_path / "other.nc"
     other.write_text(text)
     seen = []
-    r = verify(other, src, load_machine("kr500-rail"), warn=seen.append)
+    r = verify(other, src, load_machine("kr500-rail"), warn=seen.append, **NO_ACC)
     assert r.passed
     assert any("written for machine 'kr1000-titan', checked with 'kr500-rail'" in w for w in seen)
 
@@ -283,7 +302,7 @@ def test_timing_tolerance_is_the_relative_floor_for_dense_programs(built, machin
         def bump(m: re.Match, scale: float = scale) -> str:
             return f" F{float(m.group(1)) * scale:.4f}"
         scaled = [re.sub(r" F([0-9.]+)$", bump, line) for line in lines]
-        r = verify(_write(tmp_path, "scaled.nc", scaled), src, machine)
+        r = verify(_write(tmp_path, "scaled.nc", scaled), src, machine, **NO_ACC)
         assert r.time_tol_s == pytest.approx(1e-6 * r.planned_s)
         assert r.timing_ok is ok and r.passed is ok
 
@@ -298,7 +317,7 @@ def test_events_normalised_and_added_program_end(built, machine, tmp_path):
     assert r.events_ok and r.events == 3, r.line()
     # a source without program end: the joint program's M30 is the one the emitter adds
     s3 = _write(tmp_path, "noend.nc", src.read_text().replace("M30\n", "").rstrip("\n").split("\n"))
-    r = verify(good, s3, machine)
+    r = verify(good, s3, machine, **NO_ACC)
     assert r.events_ok and r.events == 0 and r.passed, r.line()
     # a source ending with M2: the joint's M30 is a mismatch
     s4 = _write(tmp_path, "m2.nc", src.read_text().replace("M30\n", "M2\n").rstrip("\n").split("\n"))

@@ -137,7 +137,8 @@ def test_sped_up_then_slowed_blocks_keep_the_total_but_fail_block_timing(built, 
 
 def test_unchanged_programs_pass_the_motion_checks(built, wing, machine):  # noqa: F811
     src, good, _ = built
-    r = verify(good, src, machine)
+    # without the accelerations: the fixture's rail does not stop with the tool (test_verify.NO_ACC)
+    r = verify(good, src, machine, accelerations=False)
     assert r.motion_ok and r.passed, r.line()
     r = verify(wing[0], WING, machine)
     assert r.motion_ok and r.passed, r.line()
@@ -228,11 +229,13 @@ def test_axis_accelerations_from_the_machine_toml_are_checked(machine, tmp_path)
     assert r.acceleration is not None
     assert r.acceleration.first_line == first and r.acceleration.first_text.startswith(f"{axis} at ")
     assert r.speed.ok and r.progress.ok and r.block_timing.ok and r.path_ok and not r.passed
-    # by default reported, not in the verdict
+    # in the verdict by default; --no-accelerations reports them beside it
     r = verify(bad, src, machine)
-    assert r.passed and "not in the verdict (--accelerations): acceleration FAIL" in r.line()
-    res = CliRunner().invoke(main, ["verify", str(bad), "--against", str(src), "--accelerations"])
+    assert not r.passed and r.acceleration.first_line == first
+    res = CliRunner().invoke(main, ["verify", str(bad), "--against", str(src)])
     assert res.exit_code == 1 and f"first line {first}: {axis} at" in res.output
+    res = CliRunner().invoke(main, ["verify", str(bad), "--against", str(src), "--no-accelerations"])
+    assert res.exit_code == 0 and "not in the verdict (--no-accelerations): acceleration FAIL" in res.output
 
 
 # A full circle (start = end), entered and left along its tangent: a line to X100 Y0, G3 about
