@@ -85,6 +85,9 @@ SLOW: dict[str, set[str]] = {
                      "test_same_seed_same_gains_also_across_worker_counts"},
     "test_verify.py": {"test_bad_joint_file_is_a_clean_error"},
     "test_verify_kernels.py": {"test_verify_with_moves_runs_equals_verify_with_segments"},
+    "test_verify_jerk_stop.py": {"test_a_program_cut_off_mid_motion_fails_naming_the_axis_and_the_line",
+                                 "test_converted_samples_end_at_rest_and_report_their_jerk",
+                                 "test_jerk_is_in_the_verdict_only_with_the_option"},
     "test_verify_motion.py": {"test_axis_accelerations_from_the_machine_toml_are_checked",
                               "test_wing_with_64_blocks_reversed_fails_speed_progress_and_timing"},
 }
