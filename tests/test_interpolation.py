@@ -115,8 +115,10 @@ def test_verify_measures_the_spline_not_the_chord(tmp_path, monkeypatch):
     monkeypatch.setattr(density, "_refined", lambda model: None)
     out = tmp_path / "LINE.src"
     convert(SAMPLES / "line.nc", out, ConvertSettings.build(m, dialect="krl", rail="auto"))
-    model = verify(out, SAMPLES / "line.nc", m)
-    chord = verify(out, SAMPLES / "line.nc", m, interpolation="chord")
+    # the path alone: under --rail auto the rail is still moving at the last block, which the
+    # accelerations' rest-at-the-end check would fail whatever the model
+    model = verify(out, SAMPLES / "line.nc", m, accelerations=False)
+    chord = verify(out, SAMPLES / "line.nc", m, interpolation="chord", accelerations=False)
     assert chord.passed and chord.position_max_mm <= 0.01
     assert not model.passed and model.position_max_mm > 0.05, model.line()
     assert "cubic spline" in model.line()

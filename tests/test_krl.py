@@ -192,7 +192,10 @@ def test_a_spline_block_holds_only_sptp_trigger_and_time_block_lines(events):
     from redundpost.dialects.base import PassThrough
     words = [x.words for x in dialects.get("krl").read_items(out, m) if isinstance(x, PassThrough)]
     assert words == [("T1", "M6"), ("S12000", "M3"), ("M8",), ("M5",), ("M30",)]
-    assert verify(out, src, m).passed
+    # krl plans with the S-curve time law, whose end brings every axis to rest: the program
+    # passes with the accelerations and the rest at the end in the verdict
+    r = verify(out, src, m)
+    assert r.passed and r.stop.ok and r.acceleration is not None and r.acceleration.ok, r.line()
 
 
 def _at_rest(m, before: np.ndarray, after: np.ndarray, dt: float) -> bool:
