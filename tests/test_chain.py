@@ -257,3 +257,34 @@ def test_chunk_continuity_small_chunks_equal_one_run(programs: dict[str, Path]) 
     small = np.concatenate([s.q for s in _run(m, settings, chunks, False)])
     assert np.abs(whole - small).max() <= 1e-12
     assert math.isfinite(float(whole.sum()))
+
+
+def test_a_pickled_compiled_chain_computes_in_the_process_that_loads_it() -> None:
+    """A machine is sent to Dask workers by pickle, its cached compiled chain with it: the copy's
+    kernel arguments must be the copy's arrays (the sender's addresses mean nothing there; a
+    worker crashed on them), so the copy gives Pinocchio's poses after the original is gone."""
+    import gc
+    import pickle
+    import subprocess
+    import sys
+
+    from redundpost import native
+    from redundpost.machine.chain import compiled_fk
+    from redundpost.machine.model import load_machine
+
+    m = load_machine("kr500-rail")
+    fk = compiled_fk(m)
+    copy = pickle.loads(pickle.dumps(fk))
+    del fk, m
+    gc.collect()
+    assert copy._fixed[0] == native.address(copy.chain)
+    q = np.tile(copy.machine.q_home, (5, 1))
+    P, R = copy.fk_batch(q)
+    P_ref, R_ref = copy.machine.fk_batch(q)
+    assert np.allclose(P, P_ref, atol=1e-12) and np.allclose(R, R_ref, atol=1e-12)
+    # and in another process, as a Dask worker would load it
+    code = ("import pickle, sys, numpy as np; fk = pickle.loads(sys.stdin.buffer.read()); "
+            "q = np.tile(fk.machine.q_home, (3, 1)); P, _ = fk.fk_batch(q); P0, _ = fk.machine.fk_batch(q); "
+            "sys.exit(0 if np.allclose(P, P0, atol=1e-12) else 1)")
+    r = subprocess.run([sys.executable, "-c", code], input=pickle.dumps(copy), capture_output=True, timeout=120)
+    assert r.returncode == 0, r.stderr.decode()[-2000:]

@@ -168,12 +168,29 @@ class CompiledFK:
         self._nq = machine.model.nq
         if self.chain is not None:  # the constant arguments' addresses, once (the arrays live with self)
             _chain_size(self.chain)
-            ad = native.address
-            self._fixed = (ad(self.chain), ad(self._Rpw), ad(self._tpw))
+            self._take_addresses()
             axes = machine.axes
             self._out = (np.array([a.q_index for a in axes], dtype=np.int64),
                          np.array([a.offset for a in axes], dtype=np.float64),
                          np.array([a.sign * a.scale for a in axes], dtype=np.float64))
+
+    def _take_addresses(self) -> None:
+        ad = native.address
+        self._fixed = (ad(self.chain), ad(self._Rpw), ad(self._tpw))
+
+    def __getstate__(self) -> dict:
+        """Without the arrays' addresses: they belong to this process (a machine sent to a Dask
+        worker carries its cached chain; the worker's copies of the arrays live elsewhere)."""
+        return {k: v for k, v in self.__dict__.items() if k != "_fixed"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        for name in ("chain", "_Rpw", "_tpw"):  # fresh arrays of the canonical float64 (an unpickled
+            value = getattr(self, name)         # array's dtype is an equal but other object)
+            if value is not None:
+                setattr(self, name, np.ascontiguousarray(value).astype(np.float64))
+        if self.chain is not None:
+            self._take_addresses()
 
     def fk_batch(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """TCP poses in the program frame for joint vectors Q (n, nq): (n, 3) m, (n, 3, 3). One C
