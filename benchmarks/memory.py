@@ -1,0 +1,128 @@
+"""Peak memory against program length: ``redundpost convert`` (with and without ``--status``) and
+``redundpost verify`` (with and without ``--status``) on generated point-cloud programs.
+
+The programs are CAM-like point clouds: ``G1 X Y Z A B C F`` blocks of 1 mm along a spiral
+from 150 mm to 50 mm around the workpiece origin of ``kr500-rail`` (the tool down, A90 B0 C180,
+a slight Z wave; the turns closer together the longer the program, never crossing, so verify
+locates every block), so the robot stays in the same place however long the program is and
+little but its length changes between sizes. Each run is its own subprocess, started from a helper process of
+its own, and its peak RSS is the helper's ``resource.getrusage(RUSAGE_CHILDREN).ru_maxrss`` (the
+maximum over the children waited for: with one child per helper, that child's). Bytes per block: ``(RSS(N) - RSS(N0)) / (N - N0)`` against the smallest size N0,
+the memory that grows with the program; the ratio ``RSS(N) / RSS(N0)`` is near 1 when memory is
+flat in program length.
+
+Fast options, to keep a 1M-block run within minutes on a shared machine: ``--ipo 0.016`` (the
+coarsest clock the machine's default gains allow, ``K * t_IPO < 2``; a 1 mm block at 3000 mm/min
+lasts 20 ms, about one IPO sample per block, as in a dense point cloud: blocks shorter than the
+clock are what ``verify`` currently fails on, so they are not used) and ``--rail auto`` (no
+whole-program rail plan before the run). Both are options of the benchmark (``--ipo``,
+``--rail``); neither changes what is kept per block.
+
+Run: ``python benchmarks/memory.py [--sizes 100000,1000000] [--ten-million] [--no-verify]``
+(default sizes 0.1M and 1M; ``--ten-million`` adds 10M blocks, a long run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import subprocess
+import sys
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+STEP_MM = 1.0  # block length
+# the CLI as the console script runs it, with this interpreter
+BIN = [sys.executable, "-c", "import sys; from redundpost.cli import main; sys.argv[0] = 'redundpost'; main()"]
+
+
+def program(blocks: int) -> Iterator[str]:
+    """A point cloud of ``blocks`` blocks (module docstring)."""
+    yield "N1 G90 G21 G17 G94 (generated point cloud)"
+    r0, r1 = 150.0, 50.0  # the spiral's outer and inner radius, mm
+    theta_end = blocks * STEP_MM / (0.5 * (r0 + r1))  # about the angle the blocks' arc length covers
+    yield f"N2 G0 X{r0:.3f} Y0. Z20. A90. B0. C180."
+    theta = 0.0
+    for i in range(3, blocks + 1):
+        r = r0 - (r0 - r1) * min(theta / theta_end, 1.0)
+        theta += STEP_MM / r
+        x, y, z = r * math.cos(theta), r * math.sin(theta), 0.2 * math.sin(3 * theta)
+        yield f"N{i} G1 X{x:.3f} Y{y:.3f} Z{z:.3f} A90. B0. C180. F{3000 + i % 7}"
+    yield "M30"
+
+
+def write_program(path: Path, blocks: int) -> None:
+    with open(path, "w", encoding="ascii", newline="\n") as fh:
+        for line in program(blocks):
+            fh.write(line + "\n")
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", default="100000,1000000", help="program lengths in blocks, comma-separated")
+    ap.add_argument("--ten-million", action="store_true", help="add a 10,000,000-block program (long)")
+    ap.add_argument("--ipo", default="0.016", help="IPO clock in s (default 0.016: fast)")
+    ap.add_argument("--rail", default="auto", help="rail strategy (default auto: no rail plan pass)")
+    ap.add_argument("--no-verify", action="store_true", help="skip verify")
+    ap.add_argument("--keep", type=Path, default=None, help="folder for the programs (default: a temporary one)")
+    args = ap.parse_args(argv)
+    sizes = sorted({int(s) for s in args.sizes.split(",")} | ({10_000_000} if args.ten_million else set()))
+    kinds = ["convert", "convert --status"] + ([] if args.no_verify else ["verify", "verify --status"])
+    # ru_maxrss of RUSAGE_CHILDREN is the maximum over all children so far: one child process of
+    # this script per measurement keeps the figures apart (each kind runs in its own helper)
+    results: dict[str, list[tuple[int, int, float, int]]] = {k: [] for k in kinds}
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = args.keep or Path(tmp)
+        folder.mkdir(parents=True, exist_ok=True)
+        for n in sizes:
+            src = folder / f"cloud{n}.ngc"
+            if not src.exists():
+                write_program(src, n)
+            out = folder / f"cloud{n}.joint.nc"
+            status = folder / f"cloud{n}.status.csv"
+            opts = ["--ipo", args.ipo, "--rail", args.rail, "-q"]
+            cmds = {"convert": BIN + ["convert", str(src), "-o", str(out)] + opts,
+                    "convert --status": BIN + ["convert", str(src), "-o", str(out), "--status", str(status)] + opts,
+                    "verify": BIN + ["verify", str(out), "--against", str(src)],
+                    "verify --status": BIN + ["verify", str(out), "--against", str(src), "--status", str(status)]}
+            for kind in kinds:
+                rss, wall, rc = _isolated(cmds[kind])
+                results[kind].append((n, rss, wall, rc))
+                print(f"{kind:17s} {n:>10,d} blocks: peak RSS {rss / 2**20:8.1f} MiB, {wall:7.1f} s, exit {rc}",
+                      file=sys.stderr, flush=True)
+    print(f"{'run':17s} {'blocks':>11s} {'peak RSS MiB':>13s} {'B/block':>9s} {'ratio':>7s} {'time s':>8s}")
+    for kind in kinds:
+        rows = results[kind]
+        n0, r0 = rows[0][0], rows[0][1] or math.nan
+        for n, rss, wall, rc in rows:
+            per = (rss - r0) / (n - n0) if n != n0 else float("nan")
+            per_text = "-" if n == n0 else f"{per:9.0f}"
+            print(f"{kind:17s} {n:>11,d} {rss / 2**20:13.1f} {per_text:>9s} {rss / r0:7.2f} {wall:8.1f}"
+                  + ("" if rc in (0, 1) else f"  (exit {rc})"))
+
+
+def _isolated(cmd: list[str]) -> tuple[int, float, int]:
+    """Run ``cmd`` from a fresh helper process, so its RUSAGE_CHILDREN holds this command alone:
+    the peak RSS (bytes), wall time (s), exit code."""
+    import json
+
+    code = ("import json, resource, subprocess, sys, time\n"
+            "t0 = time.perf_counter()\n"
+            "done = subprocess.run(json.loads(sys.argv[1]), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)\n"
+            "wall = time.perf_counter() - t0\n"
+            "sys.stderr.write(done.stderr if done.returncode not in (0, 1) else '')\n"
+            "print(json.dumps([resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024, wall, done.returncode]))\n")
+
+    done = subprocess.run([sys.executable, "-c", code, json.dumps(cmd)], capture_output=True, text=True,
+                          env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    if done.returncode:
+        sys.stderr.write(done.stderr)
+        return 0, math.nan, done.returncode
+    rss, wall, rc = json.loads(done.stdout)
+    return int(rss), float(wall), int(rc)
+
+
+if __name__ == "__main__":
+    main()
