@@ -706,7 +706,7 @@ def verify_command(joint_program: str, source: str, machine_spec: str, path_tol_
         from redundpost.quality.status import StatusTable, check_target
 
         check_target(status, [joint_program, source, html])
-        table = StatusTable(m)
+        table = StatusTable.spooled(m)  # rows to a temporary file as they are finished, not held
     result = verify(joint_program, source, m, Verdict.from_machine(m, path_tol_mm, path_tol_deg),
                     warn=lambda text: click.echo(f"redundpost: warning: {text}", err=True), dialect=dialect,
                     inputs=inputs, record=record, accelerations=accelerations, status=table)

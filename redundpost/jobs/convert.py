@@ -42,8 +42,7 @@ from redundpost.path.postures import Postures, Replay, with_resolved
 from redundpost.pipeline import InputOptions, read_program, sample, solve, with_rail_plan
 from redundpost.program import Event, Moves, Segment
 from redundpost.quality.trace import Recording
-from redundpost.quality.status import PoseSteps, StatusSummary, StatusTable, line_durations
-from redundpost.quality.status import write_csv as write_status
+from redundpost.quality.status import PoseSteps, StatusSummary, StatusTable
 from redundpost.quality.report import CsvWriter, ReportBuilder, write_json, write_plots
 from redundpost.quality.verdict import Verdict
 from redundpost.machine.chain import poses_in_path_order
@@ -502,7 +501,7 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
         record = Recording(html.convert_trace(m), dialect.header_lines(m, info), poses=html.verify_trace(m))
         builder.trace = record.trace
     selector = cs.density.selector(m)
-    table = StatusTable(m, s.ipo_s) if o.status is not None else None
+    table = StatusTable(m, s.ipo_s, outputs.open(o.status)) if o.status is not None else None
     steps = PoseSteps()
     # One parse feeds both the sampler and the emitted-path check (itertools.tee keeps only the
     # segments between the two: the sampler's look-ahead ahead of the check, memory stays flat).
@@ -512,6 +511,10 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     # joint moves after Cartesian motion start from the solved posture: the sampler resolves them
     # as the solver gets there, the check (behind it) reads the resolved ones
     solved = Postures()
+    if table is not None:  # against the programmed plan: the source sampled without the feed caps, alongside
+        table.plan_alongside(sample(read_program(src, None, m, cs.inputs), m, s.ipo_s,
+                                    postures=Replay(solved.resolved, live=True), file=src),
+                             feed.caps if feed is not None else ())
     check = _EmittedCheck(m, expand_joint_moves(with_resolved(to_check, solved), compiled_fk(m).fk_batch, prismatic),
                           record, cs.verdict, s.orientation_error == "axis")
     pending: list = []  # events not yet written: (global sample index, Event)
@@ -554,12 +557,9 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     # named by the source's file name, as "source" is: no absolute path in the report
     report["warnings"] = [src.name + w[len(str(src)):] if w.startswith(str(src) + ":") else w for w in warnings]
     summary = None
-    if table is not None:  # against the programmed plan: the source sampled without the feed caps
-        table.plan(line_durations(sample(read_program(src, None, m, cs.inputs), m, s.ipo_s,
-                                         postures=Replay(solved.resolved), file=src)), feed.caps)
-        rows = table.finish()
-        write_status(outputs.open(o.status), m, rows)
-        summary = StatusSummary.of(rows)
+    if table is not None:  # its rows are written as the run went
+        table.finish()
+        summary = table.summary()
         report["status"] = summary.as_dict()
     if o.report is not None:
         write_json(outputs.open(o.report), report)

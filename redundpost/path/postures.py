@@ -69,11 +69,14 @@ class Postures:
 
 
 class Replay(Postures):
-    """The moves another run of the same program resolved (``resolved``, in order), again."""
+    """The moves another run of the same program resolved (``resolved``, in order), again.
 
-    def __init__(self, resolved: list[Segment]) -> None:
+    ``live``: ``resolved`` is the list of a run still going (its :class:`Postures`' own), read as
+    it grows, for a second sampling of the program that follows behind that run."""
+
+    def __init__(self, resolved: list[Segment], live: bool = False) -> None:
         super().__init__()
-        self._given = list(resolved)
+        self._given = resolved if live else list(resolved)
 
     def start_of(self, seg: Segment, t_s: float) -> np.ndarray:
         k = len(self.resolved)

@@ -78,6 +78,8 @@ Deterministic: fixed columns and number formats (:data:`COLUMNS`, :func:`write_c
 from __future__ import annotations
 
 import math
+import shutil
+import tempfile
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -177,19 +179,54 @@ class TcpSteps:
 def line_durations(chunks: Iterable[Any]) -> dict[int, float]:
     """Motion time per source line (s) of a SampleChunk stream: each sample's step from the one
     before it belongs to the sample's line; steps that do not move the pose (dwells) left out."""
-    out: dict[int, float] = {}
-    t_prev: float | None = None
-    steps = PoseSteps()
-    for ch in chunks:
-        if not len(ch.t):
-            continue
-        t = np.asarray(ch.t, dtype=float)
-        dt = np.diff(np.concatenate([[t[0] if t_prev is None else t_prev], t]))
-        dt = np.where(steps.moving(ch), dt, 0.0)
-        for line, d in _sum_by_line(np.asarray(ch.line), dt):
-            out[line] = out.get(line, 0.0) + d
-        t_prev = float(t[-1])
-    return out
+    plan = PlanLines(chunks)
+    plan.pull()
+    return plan.sums
+
+
+class PlanLines:
+    """:func:`line_durations` as the stream goes: the chunks are read only as far as a line's
+    time is asked for (:meth:`duration`), and the lines before the one asked for are dropped, so
+    the programmed plan is sampled alongside the run it is compared with, in constant memory.
+
+    The sampler's lines come in program order: a line's time is final once a chunk holds a
+    later line, or the stream has ended."""
+
+    def __init__(self, chunks: Iterable[Any]) -> None:
+        self._chunks = iter(chunks)
+        self.sums: dict[int, float] = {}  # the lines read and not yet dropped, in program order
+        self._last = -1  # the latest line read
+        self._done = False
+        self._t_prev: float | None = None
+        self._steps = PoseSteps()
+
+    def pull(self, past: int | None = None) -> None:
+        """Read chunks until one holds a line after ``past`` (None: to the end)."""
+        while not self._done and (past is None or self._last <= past):
+            ch = next(self._chunks, None)
+            if ch is None:
+                self._done = True
+                break
+            if not len(ch.t):
+                continue
+            t = np.asarray(ch.t, dtype=float)
+            dt = np.diff(np.concatenate([[t[0] if self._t_prev is None else self._t_prev], t]))
+            dt = np.where(self._steps.moving(ch), dt, 0.0)
+            for line, d in _sum_by_line(np.asarray(ch.line), dt):
+                self.sums[line] = self.sums.get(line, 0.0) + d
+                self._last = max(self._last, line)
+            self._t_prev = float(t[-1])
+
+    def duration(self, line: int) -> float:
+        """The plan's motion time of ``line`` (0: none); the lines before it are dropped."""
+        self.pull(line)
+        sums = self.sums
+        while sums:
+            first = next(iter(sums))
+            if first >= line:
+                break
+            del sums[first]
+        return sums.get(line, 0.0)
 
 
 def _sum_by_line(lines: np.ndarray, values: np.ndarray) -> list[tuple[int, float]]:
@@ -265,9 +302,19 @@ class StatusRow:
 
 
 class StatusTable:
-    """Streams joint vectors with their times and source lines; rows per line (module docstring)."""
+    """Streams joint vectors with their times and source lines; rows per line (module docstring).
 
-    def __init__(self, machine: Machine, ipo_s: float | None = None) -> None:
+    Memory stays flat in program length: a line's row is finished once the stream has moved past
+    the line (the samples of a line come in one run, in program order), joined into the next row
+    with motion if it has none, and written (or, without ``out``, kept) once the row with motion
+    after it has started, whose first step its feed column needs; the programmed plan's time of
+    its line is read then, the plan sampled alongside (:class:`PlanLines`). Only the open row,
+    the rows without motion waiting for the next one, the last row with motion, the counts per
+    class and the first warn and fail row are held."""
+
+    def __init__(self, machine: Machine, ipo_s: float | None = None, out: TextIO | None = None) -> None:
+        """``out``: the CSV is written there as the rows are finished (its header at once), the
+        rows are not kept; None: kept for :meth:`finish`."""
         self.m = machine
         self.th: StatusThresholds = machine.status
         self.geometry = ArmGeometry(machine)
@@ -281,10 +328,24 @@ class StatusTable:
         self.revolute = np.array([a.kind == "revolute" for a in axes])
         self.names = [a.name for a in axes]
         self.units = [a.unit for a in axes]
-        self.rows: dict[int, _Row] = {}
+        self._open: _Row | None = None  # the row of the line the stream is on
+        self._held: list[_Row] = []  # rows without motion time, for the next row with motion
+        self._last: _Row | None = None  # the latest row with motion, to write once the next one is known
         self._prev: tuple[np.ndarray, float, np.ndarray] | None = None  # q (output order, SI), t, signs
-        self.plan_s: dict[int, float] | None = None
+        self.plan_s: dict[int, float] | PlanLines | None = None
         self.capped: set[int] = set()
+        self._out = out
+        self._rows: list[StatusRow] = []  # the finished rows, kept only without an ``out``
+        self._count = dict.fromkeys(CLASSES, 0)
+        self._first: dict[str, StatusRow | None] = {"warn": None, "fail": None}
+        if out is not None:
+            out.write(",".join(columns(machine)) + "\n")
+
+    @classmethod
+    def spooled(cls, machine: Machine, ipo_s: float | None = None) -> "StatusTable":
+        """A table whose rows go to an unnamed temporary file as they are finished (:func:`save`
+        copies it to the target): the rows are not held in memory."""
+        return cls(machine, ipo_s, tempfile.TemporaryFile("w+", encoding="utf-8", newline="\n"))
 
     def feed(self, Q: np.ndarray, t: np.ndarray, lines: np.ndarray, joint_lines: np.ndarray | None = None,
              moving: np.ndarray | None = None) -> None:
@@ -299,6 +360,10 @@ class StatusTable:
         X = Q[:, self.idx]  # output order, SI
         t = np.asarray(t, dtype=float)
         lines = np.asarray(lines, dtype=np.int64)
+        # the rows only advance: a sample of a line the stream has moved past (verify: a block off
+        # the path moving back towards an earlier block end) counts in the row the stream is on
+        floor = self._open.line if self._open is not None else np.iinfo(np.int64).min
+        lines = np.maximum.accumulate(np.concatenate([[floor], lines]))[1:]
         g = self.geometry.measures(Q)
         signs = np.stack([np.sign(g["wrist"]), np.sign(g["elbow"]), np.sign(g["shoulder_sign"])], axis=1)
         wrist, elbow, shoulder = np.abs(g["wrist"]), np.abs(g["elbow"]), g["shoulder"].copy()
@@ -332,12 +397,14 @@ class StatusTable:
         starts = np.concatenate([[0], np.flatnonzero(np.diff(lines)) + 1])
         for a, b in zip(starts, np.concatenate([starts[1:], [n]])):
             line = int(lines[a])
-            row = self.rows.get(line)
-            if row is None:
-                row = self.rows[line] = _Row(line, 0 if joint_lines is None else int(joint_lines[a]),
-                                             float(t_before[a]), float(t[a]),
-                                             margin=np.full(len(self.idx), np.inf), speed=np.zeros(len(self.idx)),
-                                             )
+            row = self._open
+            if row is None or row.line != line:
+                if row is not None:
+                    self._close(row)
+                row = self._open = _Row(line, 0 if joint_lines is None else int(joint_lines[a]),
+                                        float(t_before[a]), float(t[a]),
+                                        margin=np.full(len(self.idx), np.inf), speed=np.zeros(len(self.idx)),
+                                        )
             if row.first_step == 0.0 and dt_move[a:b].any():
                 row.first_step = float(dt_move[a:b][np.flatnonzero(dt_move[a:b])[0]])
             row.samples += b - a
@@ -359,6 +426,12 @@ class StatusTable:
         self.plan_s = dict(durations)
         self.capped = set(capped)
 
+    def plan_alongside(self, chunks: Iterable[Any], capped: Iterable[int] = ()) -> None:
+        """The programmed plan as a SampleChunk stream, read as the rows are finished
+        (:class:`PlanLines`), and the lines the feed plan caps; given before the samples."""
+        self.plan_s = PlanLines(chunks)
+        self.capped = set(capped)
+
     # --- classing --------------------------------------------------------------------------
     def _class(self, measure: str, value: float) -> str:
         """The class of ``value`` as the CSV prints it (:data:`DECIMALS`): a joint move or a
@@ -374,63 +447,89 @@ class StatusTable:
     def _feed(self, row: _Row, after: _Row | None) -> float:
         if self.plan_s is None or row.duration <= 0:
             return 0.0
-        planned = self.plan_s.get(row.line, 0.0)
+        planned = (self.plan_s.duration(row.line) if isinstance(self.plan_s, PlanLines)
+                   else self.plan_s.get(row.line, 0.0))
         slack = self.ipo_s + row.first_step + (after.first_step if after is not None else 0.0)
         if abs(row.duration - planned) <= slack * (1 + 1e-9):
             return 0.0
         return 1.0 - planned / row.duration
 
-    def finish(self) -> list[StatusRow]:
-        """The rows in program order, classed."""
-        out = []
-        rows = _merge_still(list(self.rows.values()))
-        for i, row in enumerate(rows):
-            kinds = ["joint_margin_mm" if u == "mm" else "joint_margin_deg" for u in self.units]
-            per_axis = [self._class(k, float(v)) for k, v in zip(kinds, row.margin)]
-            score = [float(v) / self.th.warn(k) for k, v in zip(kinds, row.margin)]
-            j = min(range(len(per_axis)), key=lambda i: (-CLASSES.index(per_axis[i]), score[i]))
-            feed = self._feed(row, rows[i + 1] if i + 1 < len(rows) else None)
-            classes = {
-                "margin": per_axis[j],
-                "manipulability": self._class("manipulability", row.mu),
-                "wrist": self._class("wrist_deg", row.wrist),
-                "elbow": self._class("elbow_deg", row.elbow),
-                "shoulder": self._class("shoulder_mm", row.shoulder),
-                "speed": self._class("speed", float(row.speed.max())),
-                "feed": self._class("feed", abs(feed)),
-                "jump": self._class("jump_deg", row.jump),
-            }
-            out.append(StatusRow(row.line, row.joint_line, row.t_start, row.duration, row.samples,
-                                 self.names[j], float(row.margin[j]), self.units[j], row.mu, row.wrist,
-                                 row.elbow, row.shoulder, tuple(float(v) for v in row.speed),
-                                 self.names[int(np.argmax(row.speed))], feed, row.line in self.capped,
-                                 self.names[row.jump_axis] if row.jump_axis >= 0 else "", row.jump, classes))
-        return out
-
-
-def _merge_still(rows: list[_Row]) -> list[_Row]:
-    """Rows without motion time (the start pose, a zero-length block) joined to the next row (the
-    last one to the row before it): a table of lines with motion."""
-    out: list[_Row] = []
-    held: list[_Row] = []
-    for row in rows:
+    # --- finishing rows ----------------------------------------------------------------------
+    def _close(self, row: _Row) -> None:
+        """The stream has moved past ``row``'s line: a row without motion time waits for the next
+        row with motion (it is joined to it); one with motion takes the waiting ones and lets the
+        row with motion before it go (its feed needs this row's first step)."""
         if row.duration <= 0:
-            held.append(row)
-            continue
-        for still in held:
+            self._held.append(row)
+            return
+        for still in self._held:
             _join(row, still)
             row.t_start = min(row.t_start, still.t_start)
             row.joint_line = still.joint_line or row.joint_line
-        held = []
-        out.append(row)
-    if out:
-        for still in held:
-            _join(out[-1], still)
-    else:
-        out = held[:1]
-        for still in held[1:]:
-            _join(out[0], still)
-    return out
+        self._held = []
+        if self._last is not None:
+            self._emit(self._last, row)
+        self._last = row
+
+    def _end(self) -> None:
+        """The stream has ended: rows without motion at the end join the last row with motion (a
+        table without motion is one row of them all), and the last row goes."""
+        if self._open is not None:
+            self._close(self._open)
+            self._open = None
+        held, self._held = self._held, []
+        if self._last is None and held:
+            self._last, held = held[0], held[1:]
+        if self._last is not None:
+            for still in held:
+                _join(self._last, still)
+            self._emit(self._last, None)
+            self._last = None
+
+    def _emit(self, row: _Row, after: _Row | None) -> None:
+        """Class ``row`` (``after``: the row with motion after it), then write or keep it."""
+        done = self._finished(row, after)
+        self._count[done.status] += 1
+        if done.status in self._first and self._first[done.status] is None:
+            self._first[done.status] = done
+        if self._out is not None:
+            write_rows(self._out, [done])
+        else:
+            self._rows.append(done)
+
+    def finish(self) -> list[StatusRow]:
+        """The rows in program order, classed (a table without ``out``; with one, the rows are
+        in it and this returns none)."""
+        self._end()
+        rows, self._rows = self._rows, []
+        return rows
+
+    def summary(self) -> "StatusSummary":
+        """Counts per class and the first warn and fail row of the rows finished (all of them
+        after :meth:`finish`)."""
+        return StatusSummary(sum(self._count.values()), dict(self._count), self._first["warn"], self._first["fail"])
+
+    def _finished(self, row: _Row, after: _Row | None) -> StatusRow:
+        kinds = ["joint_margin_mm" if u == "mm" else "joint_margin_deg" for u in self.units]
+        per_axis = [self._class(k, float(v)) for k, v in zip(kinds, row.margin)]
+        score = [float(v) / self.th.warn(k) for k, v in zip(kinds, row.margin)]
+        j = min(range(len(per_axis)), key=lambda i: (-CLASSES.index(per_axis[i]), score[i]))
+        feed = self._feed(row, after)
+        classes = {
+            "margin": per_axis[j],
+            "manipulability": self._class("manipulability", row.mu),
+            "wrist": self._class("wrist_deg", row.wrist),
+            "elbow": self._class("elbow_deg", row.elbow),
+            "shoulder": self._class("shoulder_mm", row.shoulder),
+            "speed": self._class("speed", float(row.speed.max())),
+            "feed": self._class("feed", abs(feed)),
+            "jump": self._class("jump_deg", row.jump),
+        }
+        return StatusRow(row.line, row.joint_line, row.t_start, row.duration, row.samples,
+                         self.names[j], float(row.margin[j]), self.units[j], row.mu, row.wrist,
+                         row.elbow, row.shoulder, tuple(float(v) for v in row.speed),
+                         self.names[int(np.argmax(row.speed))], feed, row.line in self.capped,
+                         self.names[row.jump_axis] if row.jump_axis >= 0 else "", row.jump, classes)
 
 
 def _join(row: _Row, other: _Row) -> None:
@@ -505,6 +604,11 @@ def _num(value: float, digits: int) -> str:
 def write_csv(fh: TextIO, machine: Machine, rows: list[StatusRow]) -> None:
     """The table onto ``fh``: a header line, one line per row, fixed decimals."""
     fh.write(",".join(columns(machine)) + "\n")
+    write_rows(fh, rows)
+
+
+def write_rows(fh: TextIO, rows: Iterable[StatusRow]) -> None:
+    """The CSV lines of ``rows`` (no header) onto ``fh``."""
     for r in rows:
         c = r.classes
         fields = [str(r.line), str(r.joint_line) if r.joint_line else "", _num(r.t_start, 6), _num(r.duration, 6),
@@ -532,8 +636,15 @@ def check_target(target: Path, others: list[str | Path | None]) -> None:
 
 
 def save(target: Path, machine: Machine, table: StatusTable) -> str:
-    """Write the table to ``target`` (a temporary file renamed when complete); the summary line."""
+    """Write the table to ``target`` (a temporary file renamed when complete); the summary line.
+    A :meth:`StatusTable.spooled` table is copied from its spool."""
     rows = table.finish()
+    spool = table._out
     with written(target) as fh:
-        write_csv(fh, machine, rows)
-    return StatusSummary.of(rows).line()
+        if spool is None:
+            write_csv(fh, machine, rows)
+        else:
+            spool.seek(0)
+            shutil.copyfileobj(spool, fh)
+            spool.close()
+    return table.summary().line()

@@ -108,7 +108,7 @@ from redundpost.machine.chain import compiled_fk
 from redundpost.machine.model import Machine
 from redundpost.path.tracker import PathTracker
 from redundpost.quality.motion import AxisLimitCheck, AxisRangeCheck, Finding, PlanTiming, ProgressCheck
-from redundpost.quality.status import StatusTable, TcpSteps, line_durations
+from redundpost.quality.status import StatusTable, TcpSteps
 from redundpost.quality.trace import Recording
 from redundpost.quality.verdict import Verdict
 from redundpost.path.joint_path import expand_joint_moves
@@ -330,6 +330,10 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     plan = PlanTiming(sample(source(False), machine, ipo_s, caps=caps, postures=Replay(resolved.resolved),
                              file=source_path),
                       ipo_used, tol_mm * 1e-3, math.radians(tol_deg), axis_only)
+    if status is not None:  # the programmed plan (no feed caps), sampled alongside: what the written line times are measured against
+        status.ipo_s = ipo_used
+        status.plan_alongside(sample(read_program(source_path, None, machine, inputs, runs=True), machine, ipo_s,
+                                     postures=Replay(resolved.resolved, live=True), file=source_path), caps or ())
     clock = np.zeros(3)  # the written time of the last block (s), its summed F rounding bound (s), blocks
     tcp_steps = TcpSteps(0.1 * tol_mm * 1e-3, 0.1 * math.radians(tol_deg), axis_only)
     worst = dict(pos=-1.0, pos_line=0, pos_src=0, ori=-1.0, ori_line=0, ori_src=0)
@@ -379,10 +383,8 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         k = int(np.argmax(ori_deg))
         if ori_deg[k] > worst["ori"]:
             worst.update(ori=float(ori_deg[k]), ori_line=int(lines[k]), ori_src=int(hi[k]))
-    if status is not None:  # the programmed plan (no feed caps): what the written line times are measured against
-        status.ipo_s = ipo_used
-        status.plan(line_durations(sample(read_program(source_path, None, machine, inputs, runs=True), machine, ipo_s,
-                                          postures=Replay(resolved.resolved), file=source_path)), caps or ())
+    if status is not None:
+        status.finish()
     coverage.finish()
     events.finish()
     plan.finish()
