@@ -359,6 +359,8 @@ def feed_report(machine, caps: dict[int, tuple[float, float, float]], first: Axi
     junction into that line was slowed, ``junction_planned`` / ``junction_achieved`` (mm/min: the
     planned path speed at that junction, 0 where it became a stop)."""
     rep = FeedReport(runs, first.t_end, last.t_end, [], last.speed_max, last.acc_max)
+    if not caps:  # no stretch: not a list of every line (the usual run, at its end, where memory peaks)
+        return rep
     keys = list(first.lines)  # program order
     stretch: dict[str, Any] | None = None
     prev = -2
