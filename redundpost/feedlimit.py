@@ -47,7 +47,9 @@ microsecond step is the sampling's, not the robot's) are left out.
 
 from __future__ import annotations
 
+import bisect
 import math
+import tempfile
 from dataclasses import dataclass, field
 from collections.abc import Iterator, Mapping
 from typing import Any
@@ -89,45 +91,87 @@ _utilisation = native.function(
 
 
 class _Records(Mapping):
-    """The per-line records of one measuring run as columns (line -> :class:`_Line`, program order).
-
-    One row per source line in numpy columns grown by doubling (about 60 bytes a line, where a
-    ``_Line`` object with its floats took about 500: memory stays flat in program length).
-    Reading a line builds its ``_Line`` (Python float, int and bool fields, as the records had);
-    records are read-only. Rows are found by binary search while the lines arrive in increasing
-    order (every program that reads top to bottom), by a dict built once they do not."""
+    """The per-line records of one measuring run as rows of a packed record type (line ->
+    :class:`_Line`, program order), 60 bytes a line, where a ``_Line`` object with its floats took
+    about 500. Memory stays flat in program length: the rows are held in blocks of
+    :data:`BLOCK_ROWS`, and a full block goes to an unnamed temporary file (the operating system's
+    page cache, not the process' memory), read back a block at a time by the feed plan's later
+    passes (:meth:`blocks`) and a record at a time where a line is looked up. Reading a line
+    builds its ``_Line`` (Python float, int and bool fields, as the records had); records are
+    read-only. Rows are found by binary search while the lines arrive in increasing order (every
+    program that reads top to bottom), by a dict built once they do not."""
 
     _FLOATS = ("speed", "acc", "sdot", "sddot", "junction", "vj")
     _AXES = ("speed_axis", "acc_axis", "junction_axis")
+    DTYPE = np.dtype([("key", "<i8"), ("f", "<f8", (6,)), ("axis", "i1", (3,)), ("rotation", "?")])
+    BLOCK_ROWS = 1 << 16  # rows held in memory before a block goes to the file (3.75 MiB)
 
     def __init__(self) -> None:
-        self.n = 0
-        self.key = np.empty(0, np.int64)
-        self.f = np.empty((0, len(self._FLOATS)))  # speed, acc, sdot, sddot, junction, vj
-        self.axis = np.empty((0, 3), np.int8)  # speed_axis, acc_axis, junction_axis (na <= 64)
-        self.rotation = np.empty(0, bool)
+        self.n = 0  # rows in all
+        self.spilled = 0  # rows in the file (whole blocks, before the ones in memory)
+        self._tail = np.empty(0, self.DTYPE)  # the rows after the file's, grown by doubling
+        self._file: Any = None
+        self._last_keys: list[int] = []  # each block in the file: its last line (binary search)
         self.index: dict[int, int] | None = None  # line -> row, once the lines are not increasing
 
+    # --- storage ------------------------------------------------------------------------------
     def _grow(self, need: int) -> None:
-        cap = len(self.key)
+        cap = len(self._tail)
         if need <= cap:
             return
-        cap = max(need, 2 * cap, 1024)
-        for name in ("key", "f", "axis", "rotation"):
-            old = getattr(self, name)
-            new = np.empty((cap,) + old.shape[1:], old.dtype)
-            new[:self.n] = old[:self.n]
-            setattr(self, name, new)
+        new = np.empty(max(need, 2 * cap, 1024), self.DTYPE)
+        new[:self.n - self.spilled] = self._tail[:self.n - self.spilled]
+        self._tail = new
 
+    def _spill(self) -> None:
+        """Whole blocks of the rows in memory to the file."""
+        held = self.n - self.spilled
+        if held < self.BLOCK_ROWS:
+            return
+        if self._file is None:
+            self._file = tempfile.TemporaryFile()
+        whole = held - held % self.BLOCK_ROWS
+        self._file.seek(self.spilled * self.DTYPE.itemsize)
+        self._file.write(self._tail[:whole].tobytes())
+        self._last_keys += self._tail[self.BLOCK_ROWS - 1:whole:self.BLOCK_ROWS]["key"].tolist()
+        rest = self._tail[whole:held].copy()
+        self._tail = np.empty(max(len(rest), 1024), self.DTYPE)
+        self._tail[:len(rest)] = rest
+        self.spilled += whole
+
+    def _read(self, start: int, count: int) -> np.ndarray:
+        """Rows ``start`` .. ``start + count`` of the file."""
+        self._file.seek(start * self.DTYPE.itemsize)
+        return np.frombuffer(self._file.read(count * self.DTYPE.itemsize), self.DTYPE).copy()
+
+    def _at(self, i: int) -> np.void:
+        return self._tail[i - self.spilled] if i >= self.spilled else self._read(i, 1)[0]
+
+    def blocks(self) -> Iterator[tuple[int, np.ndarray]]:
+        """(first row, rows) of every block in order: those of the file read one at a time."""
+        for start in range(0, self.spilled, self.BLOCK_ROWS):
+            yield start, self._read(start, self.BLOCK_ROWS)
+        if self.n > self.spilled:
+            yield self.spilled, self._tail[:self.n - self.spilled]
+
+    # --- lookups ------------------------------------------------------------------------------
     def row(self, line: int) -> int:
         """The row of ``line``, -1 if it has none."""
         if self.index is not None:
             return self.index.get(line, -1)
-        k = int(np.searchsorted(self.key[:self.n], line))
-        return k if k < self.n and self.key[k] == line else -1
+        if self.n > self.spilled and line >= int(self._tail[0]["key"]):
+            base, keys = self.spilled, self._tail[:self.n - self.spilled]["key"]
+        else:
+            b = bisect.bisect_left(self._last_keys, line)
+            if b >= len(self._last_keys):
+                return -1
+            base = b * self.BLOCK_ROWS
+            keys = self._read(base, self.BLOCK_ROWS)["key"]
+        k = int(np.searchsorted(keys, line))
+        return base + k if k < len(keys) and keys[k] == line else -1
 
     def last(self) -> int:
-        return int(self.key[self.n - 1]) if self.n else -(1 << 62)
+        return int(self._at(self.n - 1)["key"]) if self.n else -(1 << 62)
 
     def append(self, lines: np.ndarray, f: np.ndarray, axis: np.ndarray, rotation: np.ndarray) -> None:
         """New rows for ``lines`` (none of which has a row)."""
@@ -135,27 +179,38 @@ class _Records(Mapping):
         if not k:
             return
         if self.index is None and (lines[0] <= self.last() or np.any(np.diff(lines) <= 0)):
-            self.index = {int(x): i for i, x in enumerate(self.key[:self.n].tolist())}
+            self.index = {int(x): i for i, x in enumerate(self)}
         self._grow(self.n + k)
-        sl = slice(self.n, self.n + k)
-        self.key[sl], self.f[sl], self.axis[sl], self.rotation[sl] = lines, f, axis, rotation
+        sl = slice(self.n - self.spilled, self.n - self.spilled + k)
+        tail = self._tail
+        tail["key"][sl], tail["f"][sl], tail["axis"][sl], tail["rotation"][sl] = lines, f, axis, rotation
         if self.index is not None:
             self.index.update((int(x), self.n + i) for i, x in enumerate(lines.tolist()))
         self.n += k
+        self._spill()
 
     def record(self, i: int) -> _Line:
-        speed, acc, sdot, sddot, junction, vj = self.f[i].tolist()
-        sa, aa, ja = self.axis[i].tolist()
-        return _Line(speed, sa, acc, aa, sdot, sddot, bool(self.rotation[i]), junction, ja, vj)
+        rec = self._at(i)
+        speed, acc, sdot, sddot, junction, vj = rec["f"].tolist()
+        sa, aa, ja = rec["axis"].tolist()
+        return _Line(speed, sa, acc, aa, sdot, sddot, bool(rec["rotation"]), junction, ja, vj)
 
     def store(self, i: int, rec: _Line) -> None:
-        self.f[i] = (rec.speed, rec.acc, rec.sdot, rec.sddot, rec.junction, rec.vj)
-        self.axis[i] = (rec.speed_axis, rec.acc_axis, rec.junction_axis)
-        self.rotation[i] = rec.rotation
+        if i >= self.spilled:
+            rows, k = self._tail, i - self.spilled
+        else:  # a line met again (a chunk's first run continues the line before it) in the file
+            rows, k = self._read(i, 1), 0
+        rows["f"][k] = (rec.speed, rec.acc, rec.sdot, rec.sddot, rec.junction, rec.vj)
+        rows["axis"][k] = (rec.speed_axis, rec.acc_axis, rec.junction_axis)
+        rows["rotation"][k] = rec.rotation
+        if i < self.spilled:
+            self._file.seek(i * self.DTYPE.itemsize)
+            self._file.write(rows.tobytes())
 
-    def ratio(self) -> np.ndarray:
+    @staticmethod
+    def ratio(rows: np.ndarray) -> np.ndarray:
         """Every row's :attr:`_Line.ratio` (the same comparisons in the same order as ``max``)."""
-        f = self.f[:self.n]
+        f = rows["f"]
         r = f[:, 0].copy()
         for x in (np.sqrt(f[:, 1]), f[:, 4]):
             r = np.where(x > r, x, r)
@@ -171,7 +226,8 @@ class _Records(Mapping):
         return isinstance(line, (int, np.integer)) and self.row(int(line)) >= 0
 
     def __iter__(self) -> Iterator[int]:
-        return iter(self.key[:self.n].tolist())
+        for _, rows in self.blocks():
+            yield from rows["key"].tolist()
 
     def __len__(self) -> int:
         return self.n
@@ -284,9 +340,13 @@ class AxisUtilisation:
         if not self.hot:  # no run above a limit: no line is (not a scan of every record)
             return {}
         recs = self.lines
-        rows = np.flatnonzero(recs.ratio() > 1.0 + TOLERANCE).tolist()
-        keys = recs.key[:recs.n]
-        return {line: recs.record(i) for i, line in zip(rows, keys[rows].tolist()) if line not in self.skip}
+        out: dict[int, _Line] = {}
+        for base, block in recs.blocks():
+            rows = np.flatnonzero(recs.ratio(block) > 1.0 + TOLERANCE).tolist()
+            for i, line in zip(rows, block["key"][rows].tolist()):
+                if line not in self.skip:
+                    out[line] = recs.record(base + i)
+        return out
 
 
 CAP_STEPS = 512
