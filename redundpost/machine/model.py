@@ -811,6 +811,21 @@ def _axes(entries: Any, model: pin.Model, path: Path) -> tuple[Axis, ...]:
     return axes
 
 
+def _axis_limit(t: "_Table", name: str, key: str, default: float, bounds: tuple[float, float], unit: str,
+                path: Path) -> float:
+    """An axis' speed, acceleration or jerk limit in the file's units (mm or deg per s^k): the key's
+    value or ``default``, positive, finite and within ``bounds``; MachineError naming the axis."""
+    value = t.get(key, float, default)
+    if not (value > 0 and math.isfinite(value)):
+        raise MachineError(f"[{t.where}] {name}: {key} must be a positive finite number, got {value:g} {unit}",
+                           str(path))
+    low, high = bounds
+    if not low <= value <= high:
+        raise MachineError(f"[{t.where}] {name}: {key} must be between {low:g} and {high:g} {unit}, "
+                           f"got {value:g} {unit}", str(path))
+    return value
+
+
 def _axis(t: _Table, model: pin.Model, path: Path) -> Axis:
     name = t.get("name", str)
     if not AXIS_NAME.fullmatch(name):
@@ -836,29 +851,10 @@ def _axis(t: _Table, model: pin.Model, path: Path) -> Axis:
         raise MachineError(f"[{t.where}] {name}: joint range must be finite with min < max "
                            f"(got {lo:g} .. {hi:g} {unit})", str(path))
     lower, upper = lo / scale, hi / scale
-    low, high = AXIS_LIMIT_RANGE
-    speed = t.get("max_speed", float, float(model.velocityLimit[qi]) * scale) / scale
-    if not (speed > 0 and math.isfinite(speed)):
-        raise MachineError(f"[{t.where}] {name}: max_speed must be a positive finite number, "
-                           f"got {speed * scale:g} {unit}/s", str(path))
-    if not low <= speed * scale <= high:
-        raise MachineError(f"[{t.where}] {name}: max_speed must be between {low:g} and {high:g} {unit}/s, "
-                           f"got {speed * scale:g} {unit}/s", str(path))
-    acc = t.get("max_acceleration", float, 2.0 * speed * scale) / scale
-    if not (acc > 0 and math.isfinite(acc)):
-        raise MachineError(f"[{t.where}] {name}: max_acceleration must be a positive finite number, "
-                           f"got {acc * scale:g} {unit}/s^2", str(path))
-    if not low <= acc * scale <= high:
-        raise MachineError(f"[{t.where}] {name}: max_acceleration must be between {low:g} and {high:g} "
-                           f"{unit}/s^2, got {acc * scale:g} {unit}/s^2", str(path))
-    jerk = t.get("max_jerk", float, acc * scale / JERK_RAMP_S) / scale
-    jlow, jhigh = JERK_LIMIT_RANGE
-    if not (jerk > 0 and math.isfinite(jerk)):
-        raise MachineError(f"[{t.where}] {name}: max_jerk must be a positive finite number, "
-                           f"got {jerk * scale:g} {unit}/s^3", str(path))
-    if not jlow <= jerk * scale <= jhigh:
-        raise MachineError(f"[{t.where}] {name}: max_jerk must be between {jlow:g} and {jhigh:g} "
-                           f"{unit}/s^3, got {jerk * scale:g} {unit}/s^3", str(path))
+    speed = _axis_limit(t, name, "max_speed", float(model.velocityLimit[qi]) * scale, AXIS_LIMIT_RANGE,
+                        f"{unit}/s", path) / scale
+    acc = _axis_limit(t, name, "max_acceleration", 2.0 * speed * scale, AXIS_LIMIT_RANGE, f"{unit}/s^2", path) / scale
+    jerk = _axis_limit(t, name, "max_jerk", acc * scale / JERK_RAMP_S, JERK_LIMIT_RANGE, f"{unit}/s^3", path) / scale
     sign = t.get("sign", float, 1.0)
     if sign not in (1.0, -1.0):
         raise MachineError(f"[{t.where}] sign: must be 1 or -1, got {sign:g}", str(path))
