@@ -122,6 +122,11 @@ def test_show_prints_axes_gains_ipo_and_home_pose() -> None:
     out = result.output
     for word in ("E1", "A6", "prismatic", "revolute", "4 ms", "K_phi=10", "tcp at home"):
         assert word in out
+    # the jerk column: kr500-rail.toml gives E1 max_jerk = 20000 mm/s^3 and A1 3000 deg/s^3
+    head = next(line for line in out.splitlines() if line.startswith("axis"))
+    col = head.split().index("jerk")
+    rows = {line.split()[0]: line.split() for line in out.splitlines() if line[:2] in ("E1", "A1")}
+    assert float(rows["E1"][col]) == 20000.0 and float(rows["A1"][col]) == 3000.0
 
 
 def test_every_command_has_help_and_the_tool_a_version() -> None:

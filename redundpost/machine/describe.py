@@ -8,7 +8,7 @@ from redundpost.machine.model import GAIN_NAMES, Machine
 
 
 def describe(m: Machine) -> str:
-    """Axes with joint types, limits, speeds (unit/s) and accelerations (unit/s^2); IPO clock;
+    """Axes with joint types, limits, speeds (unit/s), accelerations (unit/s^2) and jerks (unit/s^3); IPO clock;
     gains; output dialect; TCP pose at home."""
     lines = [
         f"machine   {m.name}",
@@ -29,7 +29,7 @@ def describe(m: Machine) -> str:
         + ("the dialect's" if m.min_block_s is None else f"{m.min_block_s:g} s")
         + "".join(f"  [output.{k}]" for k in sorted(m.dialect_options)),
         "",
-        f"{'axis':<5} {'joint':<10} {'type':<9} {'min':>10} {'max':>10} {'speed':>9} {'acc':>9} {'unit':<4}"
+        f"{'axis':<5} {'joint':<10} {'type':<9} {'min':>10} {'max':>10} {'speed':>9} {'acc':>9} {'jerk':>9} {'unit':<4}"
         f" {'sign':>4} {'offset':>8} {'weight':>6} {'home':>9} {'pref':>9}",
     ]
     for a in m.axes:
@@ -37,7 +37,8 @@ def describe(m: Machine) -> str:
         pref = "-" if a.preferred is None else f"{a.preferred * s:.3f}"
         lines.append(
             f"{a.name:<5} {a.joint:<10} {a.kind:<9} {a.lower * s:>10.3f} {a.upper * s:>10.3f}"
-            f" {a.max_speed * s:>9.2f} {a.max_acc * s:>9.1f} {a.unit:<4} {a.sign:>4g} {a.offset:>8g} {a.weight:>6g}"
+            f" {a.max_speed * s:>9.2f} {a.max_acc * s:>9.1f} {a.jerk_limit * s:>9.0f} {a.unit:<4} {a.sign:>4g}"
+            f" {a.offset:>8g} {a.weight:>6g}"
             f" {a.home * s:>9.3f} {pref:>9}"
         )
     x, y, z, aa, bb, cc = m.tcp_abc(m.q_home)
