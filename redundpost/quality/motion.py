@@ -150,21 +150,13 @@ class AxisLimitCheck:
     def feed(self, values: np.ndarray, dt: np.ndarray, dt_err: np.ndarray, lines: np.ndarray) -> None:
         """Consecutive blocks: ``values`` (k, n), ``dt`` (k,) block times s (nan: no time, the
         start rapid), ``dt_err`` (k,) their rounding bound s, ``lines`` (k,)."""
-        values = np.asarray(values, dtype=float)
-        if self._prev is None:
-            if not len(values):
-                return
-            self._prev = values[0]
-            values, dt, dt_err, lines = values[1:], dt[1:], dt_err[1:], lines[1:]
-        if not len(values):
+        chunk = _after_first(self, values, dt, dt_err, lines)
+        if chunk is None:
             return
+        values, before, dt, dt_err, lines = chunk
         if self._compiled(values, dt, dt_err):
             return
-        before = np.concatenate([self._prev[None], values[:-1]])
-        timed = np.isfinite(dt) & (dt > 0)
-        safe_dt = np.where(timed, dt, 1.0)[:, None]
-        v = (values - before) / safe_dt  # signed mean speed over each block
-        slack = (self.vmax[None] * dt_err[:, None] + 2.0 * self.h[None]) / safe_dt
+        v, slack, timed = _speeds(values, before, dt, dt_err, self.vmax, self.h)  # signed mean speeds
         allowed = self.vmax[None] + slack
         over = timed[:, None] & (np.abs(v) > allowed)
         ratio = np.where(timed[:, None], np.abs(v) / self.vmax[None], 0.0)
@@ -231,10 +223,28 @@ class AxisLimitCheck:
         self.acc.note(over.any(axis=1), lines[1:], ratio.max(axis=1), acc_text)
 
 
+def _after_first(check: AxisLimitCheck | AxisJerkCheck, values: np.ndarray, dt: np.ndarray, dt_err: np.ndarray,
+                 lines: np.ndarray) -> tuple[np.ndarray, ...] | None:
+    """A chunk of consecutive blocks for a check that measures each block against the one before
+    (``check._prev``, the last block of the previous chunk): the program's first block (the start
+    rapid, no speed) only becomes ``_prev``. Returns ``values, before, dt, dt_err, lines`` of the
+    blocks to measure (``before`` (k, n) the values of the block before each), or None."""
+    values = np.asarray(values, dtype=float)
+    if check._prev is None:
+        if not len(values):
+            return None
+        check._prev = values[0]
+        values, dt, dt_err, lines = values[1:], dt[1:], dt_err[1:], lines[1:]
+    if not len(values):
+        return None
+    before = np.concatenate([check._prev[None], values[:-1]])
+    return values, before, np.asarray(dt, dtype=float), np.asarray(dt_err, dtype=float), np.asarray(lines)
+
+
 def _speeds(values: np.ndarray, before: np.ndarray, dt: np.ndarray, dt_err: np.ndarray, vmax: np.ndarray,
             h: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per block the signed mean speed ``v`` (k, n), its allowance ``slack`` (k, n) for the written
-    rounding (module docstring, axis speed) and whether it is timed (k,): as AxisLimitCheck.feed."""
+    rounding (module docstring, axis speed) and whether it is timed (k,)."""
     timed = np.isfinite(dt) & (dt > 0)
     safe_dt = np.where(timed, dt, 1.0)[:, None]
     v = (values - before) / safe_dt
@@ -264,19 +274,12 @@ class AxisJerkCheck:
 
     def feed(self, values: np.ndarray, dt: np.ndarray, dt_err: np.ndarray, lines: np.ndarray) -> None:
         """Consecutive blocks, as :meth:`AxisLimitCheck.feed`."""
-        values = np.asarray(values, dtype=float)
-        if self._prev is None:
-            if not len(values):
-                return
-            self._prev = values[0]
-            values, dt, dt_err, lines = values[1:], dt[1:], dt_err[1:], lines[1:]
-        if not len(values):
+        chunk = _after_first(self, values, dt, dt_err, lines)
+        if chunk is None:
             return
-        before = np.concatenate([self._prev[None], values[:-1]])
-        v, slack, timed = _speeds(values, before, np.asarray(dt, dtype=float), np.asarray(dt_err, dtype=float),
-                                  self.vmax, self.h)
+        values, before, dt, dt_err, lines = chunk
+        v, slack, timed = _speeds(values, before, dt, dt_err, self.vmax, self.h)
         dt = np.where(timed, dt, 0.0)
-        lines = np.asarray(lines)
         if self._tail is not None:
             pv, ps, pdt, pt, pl = self._tail
             v, slack = np.concatenate([pv, v]), np.concatenate([ps, slack])
