@@ -147,7 +147,7 @@ OPTIONS = {
 
 def _weighted(m):
     """The machine with unequal axis weights W (the rail moving less)."""
-    m.axes = tuple(replace(a, weight=4.0 if a.kind == "prismatic" else 1.0 + 0.25 * i) for i, a in enumerate(m.axes))
+    m = replace(m, axes=tuple(replace(a, weight=4.0 if a.kind == "prismatic" else 1.0 + 0.25 * i) for i, a in enumerate(m.axes)))
     return m
 
 

@@ -233,12 +233,12 @@ def _compiled_args(m: Machine, sol: SolutionChunk) -> tuple | None:
     K = compiled_fk(m).chain
     if K is None or m.model.nq > 64:
         return None
-    frames = m.__dict__.get("_chord_frames")
+    frames = m.cache.get("chord_frames")
     if frames is None or frames[0] is not K:
         pTw = m.world_T_program.inverse()  # program_T_world, as CompiledFK's batch FK uses it
         frames = (K, np.ascontiguousarray(pTw.rotation, dtype=float).reshape(9),
                   np.ascontiguousarray(pTw.translation, dtype=float).reshape(3))
-        m.__dict__["_chord_frames"] = frames
+        m.cache["chord_frames"] = frames
     ch = sol.samples
     return (K, frames[1], frames[2], np.ascontiguousarray(sol.q, dtype=float), np.ascontiguousarray(ch.t, dtype=float),
             np.ascontiguousarray(ch.p, dtype=float), np.ascontiguousarray(ch.R, dtype=float), m.model.nq)

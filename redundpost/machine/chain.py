@@ -237,8 +237,8 @@ class CompiledFK:
 def compiled_fk(machine) -> CompiledFK:
     """The machine's :class:`CompiledFK`, built once per machine object and TCP/program frame."""
     key = (machine.tcp_fid, machine.world_T_program.homogeneous.tobytes())
-    cached = machine.__dict__.get("_compiled_fk")
+    cached = machine.cache.get("compiled_fk")
     if cached is None or cached[0] != key:
         cached = (key, CompiledFK(machine))
-        machine.__dict__["_compiled_fk"] = cached
+        machine.cache["compiled_fk"] = cached
     return cached[1]

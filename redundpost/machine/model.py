@@ -237,9 +237,16 @@ class StatusThresholds:
         return self.limits[measure][1]
 
 
-@dataclass
+@dataclass(frozen=True)
 class Machine:
-    """A loaded machine: the Pinocchio model, frames, axes, IPO clock, gains and path limits."""
+    """A loaded machine: the Pinocchio model, frames, axes, IPO clock, gains and path limits.
+
+    Frozen: a stage that needs another machine (a different time law, a tool) makes one with
+    :func:`dataclasses.replace`. ``data`` is the Pinocchio workspace of ``model`` and ``cache`` holds
+    what other modules derive from this machine once (the compiled chain, the chord test's frames),
+    each under its own key and checked by its owner against what it was derived from; neither is
+    configuration, and a replaced machine starts with both fresh.
+    """
 
     name: str
     toml_path: Path
@@ -283,10 +290,12 @@ class Machine:
     tool_option: tuple[float, ...] | None = None  # --tool X Y Z mm A B C deg this machine was loaded with
     base_option: tuple[float, ...] | None = None  # --base, the same
     cell: Cell = field(default_factory=Cell)  # [cell] table or --cell: obstacles, clearance (redundpost/machine/cell.py)
-    data: pin.Data = field(init=False, repr=False)
+    data: pin.Data = field(init=False, repr=False, compare=False)
+    cache: dict[str, Any] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        self.data = self.model.createData()
+        object.__setattr__(self, "data", self.model.createData())
+        object.__setattr__(self, "cache", {})
 
     def with_time_law(self, s_curve: bool = False, path_jerk_mm_s3: float | None = None) -> "Machine":
         """This machine with the S-curve time law switched on (``s_curve``, or a path jerk given in
@@ -454,13 +463,12 @@ def load_machine(spec: str | Path = "kr500-rail", tool: str | None = None, base:
     # frame, the one the run uses (a second frame of the same name would be the first one again).
     m = _build(path, cfg, None if tool is None else parse_xyzabc(tool, "--tool"))
     if tool is not None:
-        m.tool_option = parse_xyzabc(tool, "--tool")
+        m = replace(m, tool_option=parse_xyzabc(tool, "--tool"))
     if base is not None:
-        m.base_option = parse_xyzabc(base, "--base")
-        m.world_T_program = _se3(m.base_option)
-        m.program_frame = "base"
+        base_option = parse_xyzabc(base, "--base")
+        m = replace(m, base_option=base_option, world_T_program=_se3(base_option), program_frame="base")
     if cell is not None:
-        m.cell = m.cell.replaced_by(load_cell(cell))
+        m = replace(m, cell=m.cell.replaced_by(load_cell(cell)))
     from redundpost.machine.collision import CollisionModel  # same layer; it reads the loaded machine
 
     CollisionModel(m)  # names in exclude_pairs, obstacle names, the URDF's shapes: refused now
