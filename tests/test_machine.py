@@ -374,3 +374,22 @@ def test_dialect_settings_are_checked_when_converting(tmp_path: Path, old: str, 
     line = result.output.strip().splitlines()[-1]
     for w in words:
         assert w in line, line
+
+
+def test_more_joints_than_the_kernels_take_is_refused_by_name(tmp_path: Path) -> None:
+    """A URDF chain of 65 revolute joints: one more than the compiled kernels' fixed work arrays
+    (RP_MAX_JOINTS in native/rp.h, the same number as MAX_JOINTS) hold: refused when loaded."""
+    from redundpost.machine.model import MAX_JOINTS
+
+    rp_h = (Path(__file__).resolve().parents[1] / "redundpost" / "native" / "rp.h").read_text()
+    assert f"#define RP_MAX_JOINTS {MAX_JOINTS}\n" in rp_h
+    n = MAX_JOINTS + 1
+    links = "".join(f'<link name="l{i}"/>' for i in range(n + 1))
+    joints = "".join(f'<joint name="j{i}" type="revolute"><parent link="l{i}"/><child link="l{i + 1}"/>'
+                     f'<origin xyz="0 0 0.1"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" '
+                     f'velocity="1"/></joint>' for i in range(n))
+    (tmp_path / "long.urdf").write_text(f'<robot name="long">{links}{joints}</robot>')
+    axes = "".join(f'[[axes]]\nname = "J{i}"\njoint = "j{i}"\n' for i in range(n))
+    toml = tmp_path / "long.toml"
+    toml.write_text(f'[machine]\nname = "long"\nurdf = "long.urdf"\ntcp_frame = "l{n}"\n{axes}')
+    _refused(toml, "65 joint coordinates", "at most 64")

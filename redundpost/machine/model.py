@@ -125,6 +125,9 @@ from redundpost.rotations import matrix_to_abc
 
 AxisKind = Literal["prismatic", "revolute"]
 IPO_RANGE_S = (1e-4, 0.1)
+MAX_JOINTS = 64
+"""The most joints (URDF degrees of freedom) a machine may have: the compiled kernels' per-joint
+work arrays have this fixed size (``RP_MAX_JOINTS`` in redundpost/native/rp.h, the same number)."""
 """IPO clocks accepted (s; ``[ipo] clock_s`` and ``--ipo``): real controllers run 0.5 to 12 ms."""
 AXIS_LIMIT_RANGE = (1e-3, 1e9)
 """``max_speed`` (mm/s, deg/s) and ``max_acceleration`` (mm/s^2, deg/s^2) accepted: beyond either end
@@ -609,6 +612,9 @@ def _build(path: Path, cfg: dict[str, Any], tool_override: tuple[float, ...] | N
     mach = _Table(cfg["machine"], "machine", path, TABLE_KEYS["machine"])
     urdf_path = (path.parent / mach.get("urdf", str)).resolve()
     model = _load_urdf(urdf_path, path)
+    if model.nq > MAX_JOINTS:
+        raise MachineError(f"{urdf_path.name}: {model.nq} joint coordinates; a machine may have at most "
+                           f"{MAX_JOINTS}", str(path))
     tcp_frame = mach.get("tcp_frame", str, None)
     flange_frame = mach.get("flange_frame", str, None)
     tool = _pose_key(mach, "tool", path)

@@ -7,7 +7,7 @@
 RP_EXPORT void rp_fk_jacobian(const double *K, const double *q, double *H, double *J, int64_t want_jacobian)
 {
     int64_t nj = (int64_t)K[0];
-    double W[rp_chain_work_size(nj)];
+    double W[RP_CHAIN_WORK_MAX];
     rp_chain_fk_jacobian(K, q, H, J, want_jacobian != 0, W);
 }
 

@@ -23,6 +23,9 @@ RP_INLINE int64_t rp_chain_work_size(int64_t nj)
     return 12 * (nj + 1) + 36;
 }
 
+/* rp_chain_work_size of the largest chain a machine may have: the fixed size of a work array. */
+#define RP_CHAIN_WORK_MAX (12 * (RP_MAX_JOINTS + 1) + 36)
+
 /* O[oR..oR+9), O[op..op+3) = (A[iR..], A[ip..]) * (B[jR..], B[jp..]): SE3 product of row-major
  * rotations, R = R_A R_B, p = p_A + R_A p_B (the output must not overlap the inputs). */
 RP_INLINE void rp_chain_compose(const double *A, const double *B, double *restrict O)

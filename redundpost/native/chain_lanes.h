@@ -52,7 +52,7 @@ RP_LATTR static inline void RP_LN(program_poses)(const double *K, int64_t nj, co
                                                  double *const *R)
 {
     int64_t f = (int64_t)K[1];
-    RP_LT WR[9 * (nj + 1)], Wp[3 * (nj + 1)], M[12], L[12], F[12], Pp[3], Rp[9];
+    RP_LT WR[9 * (RP_MAX_JOINTS + 1)], Wp[3 * (RP_MAX_JOINTS + 1)], M[12], L[12], F[12], Pp[3], Rp[9];
     const RP_LT zero = {0.0};
     for (int i = 0; i < 9; i++)
         WR[i] = zero;

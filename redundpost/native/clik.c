@@ -522,7 +522,7 @@ RP_INLINE int64_t clik_visit(int64_t k, const double *J, const double *H, double
             hold[0] = target != step ? 1.0 : 0.0;
             hold[1] = target;
             if (target != step) {
-                double w2[nq], L2[36];
+                double w2[RP_MAX_JOINTS], L2[36];
                 int ok2, damped2;
                 for (int64_t c = 0; c < nq; c++) {
                     w2[c] = winv[c];
@@ -617,7 +617,7 @@ RP_EXPORT int64_t rp_clik_iteration(int64_t k, const double *J, const double *H,
                                     const double *S, int64_t n, const double *C, double *O, double *st,
                                     const double *P, const double *G)
 {
-    double Jt[6 * nq], dq[nq], z[nq];
+    double Jt[6 * RP_MAX_JOINTS], dq[RP_MAX_JOINTS], z[RP_MAX_JOINTS];
     return clik_visit_any(k, J, H, q, nq, S, n, C, O, st, P, G, Jt, dq, z);
 }
 
@@ -654,7 +654,7 @@ RP_EXPORT int64_t rp_clik_loop(const double *K, double *q, int64_t nq, const dou
                                const double *C, double *O, double *st, const double *P, const double *G)
 {
     RP_LOOP_FIXED(7)
-    double J[6 * nq], W[rp_chain_work_size(nq)], Jt[6 * nq], dq[nq], z[nq], H[16];
+    double J[6 * RP_MAX_JOINTS], W[RP_CHAIN_WORK_MAX], Jt[6 * RP_MAX_JOINTS], dq[RP_MAX_JOINTS], z[RP_MAX_JOINTS], H[16];
     int64_t k = 0;
     while (k <= n) {
         rp_chain_fk_jacobian_n(K, nq, q, H, J, 1, W);

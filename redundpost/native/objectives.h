@@ -45,7 +45,7 @@ RP_INLINE void rp_obj_joint_limits_add(double h, const double *q, int64_t nq, co
 static double rp_obj_log_manipulability_gradient(const double *J, int64_t nq, const double *winv,
                                                         double *grad)
 {
-    double A[36] = {0}, L[36] = {0}, X[6 * nq], y[6];
+    double A[36] = {0}, L[36] = {0}, X[6 * RP_MAX_JOINTS], y[6];
     for (int i = 0; i < 6; i++)
         for (int j = 0; j <= i; j++) {
             double s = 0.0;
@@ -118,7 +118,7 @@ static double rp_obj_log_manipulability_gradient(const double *J, int64_t nq, co
 static __attribute__((noinline)) void rp_obj_singularity_add(double h, const double *q, int64_t nq, const double *J,
                                           const double *P, double *out)
 {
-    double grad[nq];
+    double grad[RP_MAX_JOINTS];
     double mu = rp_obj_log_manipulability_gradient(J, nq, P + 2, grad);
     if (mu >= P[1] || mu <= 0.0)
         return;

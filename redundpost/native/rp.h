@@ -13,6 +13,11 @@
 
 #define RP_EXPORT __attribute__((visibility("default")))
 
+/* The most joints a machine may have (redundpost.machine.model.MAX_JOINTS, checked when a machine is
+ * loaded): every per-joint work array of a kernel has this fixed size, on the stack, so no kernel
+ * needs a variable-length array (C11 makes them optional; MSVC has none). */
+#define RP_MAX_JOINTS 64
+
 /* The speed (>= 0) from which a constant deceleration acc, applied per step of dt, stops within the
  * distance g >= 0: the largest v with v dt + (v - acc dt) dt + ... <= g, i.e. the discrete braking
  * curve v = acc dt (sqrt(1/4 + 2 g / (acc dt^2)) - 1/2) (sqrt(2 acc g) for long distances). For
