@@ -100,3 +100,13 @@ def test_unwritable_cache_folder_only_costs_time(installed: Path, tmp_path: Path
     assert "Traceback" not in run.stderr
     site = next((installed / "lib").glob("python*/site-packages"))
     assert _compiled_files(site / "redundpost") == []
+
+
+def test_wheel_carries_every_package_of_the_checkout(installed: Path, tmp_path: Path) -> None:
+    """Every folder of the checkout with an ``__init__.py`` is importable from the installed wheel
+    (a package missing from pyproject's list would be silently left out of it)."""
+    names = sorted(".".join(p.parent.relative_to(REPO).parts) for p in (REPO / "redundpost").rglob("__init__.py"))
+    script = "import importlib, sys\nfor n in sys.argv[1:]:\n    importlib.import_module(n)\nprint('ok')"
+    run = _run(installed, ["-c", script, *names], tmp_path, str(tmp_path / "cache"))
+    assert run.returncode == 0 and run.stdout.strip() == "ok", run.stderr[-500:]
+    assert "redundpost.inputs.clsf" in names
