@@ -1,12 +1,13 @@
 /* The serial chain's FK and Jacobian called from Python, and the batch FK of the emitted check and
  * verify (redundpost/machine/chain.py; the maths in chain.h, the batch FK's lanes in chain_lanes.h). */
+#if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC optimize("O3") /* as clik.c: unrolled, the same operations (no fast-math) */
+#endif
 #include "chain_lanes_all.h"
 
 /* H (4, 4) = oMf and (want_jacobian) J (6, nq) at q, for the packed chain K. */
 RP_EXPORT void rp_fk_jacobian(const double *K, const double *q, double *H, double *J, int64_t want_jacobian)
 {
-    int64_t nj = (int64_t)K[0];
     double W[RP_CHAIN_WORK_MAX];
     rp_chain_fk_jacobian(K, q, H, J, want_jacobian != 0, W);
 }
@@ -14,7 +15,7 @@ RP_EXPORT void rp_fk_jacobian(const double *K, const double *q, double *H, doubl
 /* TCP poses in the program frame for the n joint vectors Q (n, nj), nj a constant where the caller
  * knows it (the loops unroll); lanes (2, or 4 with AVX2) poses at a time (chain_lanes.h), the
  * lanes past the end of a last short group given the last pose, their results dropped. */
-static inline __attribute__((always_inline)) void fk_program_n(const double *K, int64_t nj, const double *Q,
+RP_ALWAYS_INLINE void fk_program_n(const double *K, int64_t nj, const double *Q,
                                                                int64_t n, const double *Rpw, const double *tpw,
                                                                double *restrict P, double *restrict R, int lanes)
 {

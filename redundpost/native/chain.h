@@ -12,7 +12,7 @@
 
 #ifndef RP_INLINE
 /* Inlined wherever it is called (the CLIK loop is one flat function). */
-#define RP_INLINE static inline __attribute__((always_inline))
+#define RP_INLINE RP_ALWAYS_INLINE
 #endif
 
 #define RP_CHAIN_PER_JOINT 16

@@ -7,9 +7,9 @@
  * beside sin and cos, then take a half (2 lanes, SSE2, every x86-64 and arm64) or a quarter
  * (4 lanes, AVX2 where the CPU has it, chosen at run time: rp_lanes4) of the instructions.
  *
- * Instantiated twice by chain_lanes_all.h: RP_LANES (2 or 4), the vector type RP_LT, the suffix of
- * the function names RP_LN(name), the function attributes RP_LATTR (the target) and RP_LPACK(a, i),
- * the vector of a[0][i] .. a[RP_LANES - 1][i].
+ * Instantiated by chain_lanes_all.h: RP_LANES (1, 2 or 4), the vector type RP_LT, the suffix of
+ * the function names RP_LN(name), the function attributes RP_LATTR (the target), RP_LPACK(a, i),
+ * the vector of a[0][i] .. a[RP_LANES - 1][i], and RP_LGET(v, l), lane l of v.
  */
 
 /* rp_chain_compose / rp_chain_compose_p lane by lane; the _k forms: A a constant. */
@@ -83,8 +83,8 @@ RP_LATTR static inline void RP_LN(program_poses)(const double *K, int64_t nj, co
     }
     for (int l = 0; l < RP_LANES; l++) {
         for (int i = 0; i < 3; i++)
-            P[l][i] = Pp[i][l];
+            P[l][i] = RP_LGET(Pp[i], l);
         for (int i = 0; i < 9; i++)
-            R[l][i] = Rp[i][l];
+            R[l][i] = RP_LGET(Rp[i], l);
     }
 }

@@ -7,7 +7,9 @@
  * null-space sum (objectives.h) inlined into it. Matrices row-major: R a 9-vector, H (4, 4), J and
  * Jt (6, nq), A and L (6, 6).
  */
+#if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC optimize("O3") /* unrolled and paired by the vectoriser; no fast-math, so the same bits (15 % faster) */
+#endif
 #include "chain.h"
 #include "objectives.h"
 
@@ -551,7 +553,7 @@ RP_INLINE int64_t clik_visit(int64_t k, const double *J, const double *H, double
 
 /* The visit compiled once for any nq (the per-sample reference loop's step, and the loop for chains
  * other than 7 axes); the 7-axis loop has its own inlined copy. */
-static __attribute__((noinline)) int64_t clik_visit_any(int64_t k, const double *J, const double *H, double *q,
+static RP_NOINLINE int64_t clik_visit_any(int64_t k, const double *J, const double *H, double *q,
                                                         int64_t nq, const double *S, int64_t n, const double *C,
                                                         double *O, double *st, const double *P, const double *G,
                                                         double *Jt, double *dq, double *z)

@@ -25,7 +25,7 @@
  * where fma() is that one instruction, and for the others, where it is the C library's (a call,
  * about 40 per block). fma is correctly rounded either way, and nothing else may be contracted
  * (-ffp-contract=off), so both give the same bits. */
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#if RP_GNU && defined(__x86_64__) && !defined(__clang__)
 #define RP_FMA_CLONES __attribute__((target_clones("fma", "default")))
 #else
 #define RP_FMA_CLONES

@@ -12,7 +12,7 @@
 
 #ifndef RP_INLINE
 /* Inlined wherever it is called (the CLIK loop is one flat function). */
-#define RP_INLINE static inline __attribute__((always_inline))
+#define RP_INLINE RP_ALWAYS_INLINE
 #endif
 
 /* posture: out += h w M (q_pref - q); P = w, w M (nq), q_pref (nq). */
@@ -115,7 +115,7 @@ static double rp_obj_log_manipulability_gradient(const double *J, int64_t nq, co
 
 /* singularity: out += h w g(q) where mu < mu_0; P = w, mu_0, D (nq). */
 /* Not inlined: its scratch arrays are sized by nq, and the term is off unless configured. */
-static __attribute__((noinline)) void rp_obj_singularity_add(double h, const double *q, int64_t nq, const double *J,
+static RP_NOINLINE void rp_obj_singularity_add(double h, const double *q, int64_t nq, const double *J,
                                           const double *P, double *out)
 {
     double grad[RP_MAX_JOINTS];

@@ -11,7 +11,26 @@
 #include <stdint.h>
 #include <math.h>
 
+/* Compiler-specific spellings, in this one place. GCC and clang (Linux, macOS) get their attributes;
+ * MSVC its own; any other C11 compiler, and a build with RP_ISO_C defined (tests/test_native.py
+ * compiles every kernel that way, with -pedantic-errors, to keep them ISO C), none: the same
+ * operations, only the hints differ, so the bits do not. */
+#if (defined(__GNUC__) || defined(__clang__)) && !defined(RP_ISO_C)
+#define RP_GNU 1
 #define RP_EXPORT __attribute__((visibility("default")))
+#define RP_ALWAYS_INLINE static inline __attribute__((always_inline))
+#define RP_NOINLINE __attribute__((noinline))
+#elif defined(_MSC_VER) && !defined(RP_ISO_C)
+#define RP_GNU 0
+#define RP_EXPORT __declspec(dllexport)
+#define RP_ALWAYS_INLINE static __forceinline
+#define RP_NOINLINE __declspec(noinline)
+#else
+#define RP_GNU 0
+#define RP_EXPORT
+#define RP_ALWAYS_INLINE static inline
+#define RP_NOINLINE
+#endif
 
 /* The most joints a machine may have (redundpost.machine.model.MAX_JOINTS, checked when a machine is
  * loaded): every per-joint work array of a kernel has this fixed size, on the stack, so no kernel
