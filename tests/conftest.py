@@ -133,7 +133,8 @@ SLOW: dict[str, set[str]] = {
         "test_status_and_html_of_the_joint_moves",
         "test_the_joint_move_starts_from_the_written_posture_and_reaches_its_joints",
     },
-    "test_native.py": {"test_a_missing_library_is_a_one_line_error_not_a_traceback"},
+    "test_native.py": {"test_a_missing_library_is_a_one_line_error_not_a_traceback",
+                       "test_the_kernels_build_with_other_compilers_and_give_the_same_bits"},
     "test_native_signatures.py": {"test_every_declaration_matches_its_prototype"},
     "test_nullspace_limits.py": {"test_kukacnc_cell_written_program_keeps_every_axis_within_its_limits"},
     "test_outputs_together.py": {

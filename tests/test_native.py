@@ -11,6 +11,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from redundpost import native
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -93,11 +95,13 @@ def test_two_declarations_of_one_kernel_keep_their_own_signatures():
         as_int64(np.array([0.0, 1.0, 0.0]), 3, np.zeros(2), 0.1)
 
 
-def test_the_kernels_are_iso_c_and_give_the_same_bits_without_compiler_extensions(tmp_path):
-    """Every kernel built as plain ISO C11 (RP_ISO_C: no GNU attributes, vector types or CPU
-    dispatch, as a compiler without them such as MSVC gets; -pedantic-errors, no variable-length
-    arrays), then the batch FK, whose lanes are GNU vectors in the normal build and one double
-    twice in this one, compared with the installed library's bit for bit on the KR 500's chain."""
+@pytest.mark.parametrize("compiler, mode", [("gcc", "iso"), ("clang", "gnu"), ("clang", "iso")])
+def test_the_kernels_build_with_other_compilers_and_give_the_same_bits(tmp_path, compiler, mode):
+    """Every kernel built by another compiler or as plain ISO C11 (``iso``: RP_ISO_C, no GNU
+    attributes, vector types or CPU dispatch, as a compiler without them such as MSVC gets;
+    -pedantic-errors, no variable-length arrays; ``gnu``: clang with its vector types, as on
+    macOS), then the batch FK, whose lanes differ between these builds (GNU vectors of 2 or 4,
+    one double twice), compared with the installed library's bit for bit on the KR 500's chain."""
     import ctypes
     import shutil
 
@@ -106,19 +110,18 @@ def test_the_kernels_are_iso_c_and_give_the_same_bits_without_compiler_extension
     from redundpost.machine.chain import build_chain, fk_program
     from redundpost.machine.model import load_machine
 
-    gcc = shutil.which("gcc")
-    if gcc is None:
-        import pytest
-
-        pytest.skip("gcc is not installed")
+    cc = shutil.which(compiler)
+    if cc is None:
+        pytest.skip(f"{compiler} is not installed (.ci/run installs it with apt-get)")
     native_dir = Path(native.__file__).resolve().parent / "native"
-    lib = tmp_path / "iso.so"
-    build = subprocess.run([gcc, "-shared", "-fPIC", "-O2", "-std=c11", "-DRP_ISO_C", "-pedantic-errors",
-                            "-Werror=vla", "-Wall", "-Wextra", "-Wno-unused-parameter", "-Werror",
-                            "-ffp-contract=off", "-fno-math-errno", *sorted(str(p) for p in native_dir.glob("*.c") if p.name != "clearance.c"),
-                            "-o", str(lib), "-lm"], capture_output=True, text=True)
+    lib = tmp_path / f"{compiler}-{mode}.so"
+    iso = ["-std=c11", "-DRP_ISO_C", "-pedantic-errors"] if mode == "iso" else ["-std=c99"]
+    sources = sorted(str(p) for p in native_dir.glob("*.c") if p.name != "clearance.c")
+    build = subprocess.run([cc, "-shared", "-fPIC", "-O2", *iso, "-Werror=vla", "-Wall", "-Wextra",
+                            "-Wno-unused-parameter", "-Werror", "-ffp-contract=off", "-fno-math-errno",
+                            *sources, "-o", str(lib), "-lm"], capture_output=True, text=True)
     assert build.returncode == 0, build.stderr[-2000:]
-    iso = ctypes.CDLL(str(lib))
+    other = ctypes.CDLL(str(lib))
     m = load_machine("kr500-rail")
     K = build_chain(m.model, m.tcp_fid)
     rng = np.random.default_rng(7)
@@ -129,7 +132,7 @@ def test_the_kernels_are_iso_c_and_give_the_same_bits_without_compiler_extension
     fk_program(K, Q, Rpw, tpw, P, R)
     P2, R2 = np.empty((37, 3)), np.empty((37, 3, 3))
     c = ctypes.c_void_p
-    iso.rp_fk_program(c(K.ctypes.data), c(Q.ctypes.data), ctypes.c_int64(37), c(Rpw.ctypes.data),
-                      c(tpw.ctypes.data), c(P2.ctypes.data), c(R2.ctypes.data))
+    other.rp_fk_program(c(K.ctypes.data), c(Q.ctypes.data), ctypes.c_int64(37), c(Rpw.ctypes.data),
+                        c(tpw.ctypes.data), c(P2.ctypes.data), c(R2.ctypes.data))
     assert P.tobytes() == P2.tobytes() and R.tobytes() == R2.tobytes()
     assert np.abs(P).max() > 0.1  # real poses, not two untouched buffers
