@@ -2,8 +2,9 @@
 
 ctypes checks nothing against the library: a missing or extra argument, a float passed where the
 C takes an integer or an array where it takes a number is undefined behaviour at run time. This
-test reads both sides from source, the ``RP_EXPORT`` prototypes of ``redundpost/native/*.c`` and
-every ``native.function("rp_...", restype, *argtypes)`` call in the package (an AST walk), and
+test reads both sides, the exported prototypes of ``redundpost/native/*.c`` as the compiler sees
+them (``gcc -aux-info``) and every ``native.function("rp_...", restype, *argtypes)`` call in the
+package (an AST walk), and
 requires the same kernels with the same arity and, argument by argument, a ctypes type that
 passes what the C type takes:
 
@@ -24,7 +25,12 @@ from __future__ import annotations
 import ast
 import functools
 import re
+import shutil
+import subprocess
+import tempfile
 from pathlib import Path
+
+import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "redundpost"
 
@@ -54,14 +60,38 @@ def _c_type(text: str) -> str:
 
 @functools.cache
 def c_prototypes() -> dict[str, tuple[str, list[str]]]:
+    """``name: (result, [argument types])`` of every function the C files export, as the compiler
+    sees them: ``gcc -aux-info`` writes each function definition's prototype after preprocessing
+    (macros, ``#if`` branches and typedef names resolved as they are in the build), so no
+    declaration hidden behind a macro is misread. Each must also be an ``RP_EXPORT`` in the source."""
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        pytest.skip("gcc is not installed: the prototypes are read from the compiler")
     found: dict[str, tuple[str, list[str]]] = {}
-    for path in sorted((PACKAGE / "native").glob("*.c")):
-        text = re.sub(r"/\*.*?\*/", " ", path.read_text(encoding="utf-8"), flags=re.S)
-        for result, name, params in _PROTOTYPE.findall(text):
-            args = [] if params.strip() in ("", "void") else [_c_type(p) for p in params.split(",")]
-            assert name not in found, f"{name} exported twice"
-            found[name] = (_c_type(result + " r"), args)
+    native = PACKAGE / "native"
+    with tempfile.TemporaryDirectory() as tmp:
+        for path in sorted(native.glob("*.c")):
+            aux = Path(tmp) / f"{path.stem}.aux"
+            run = subprocess.run([gcc, "-std=c99", "-fsyntax-only", "-aux-info", str(aux), f"-I{native}", str(path)],
+                                 capture_output=True, text=True)
+            assert run.returncode == 0, run.stderr[-1000:]
+            text = re.sub(r"/\*.*?\*/", " ", path.read_text(encoding="utf-8"), flags=re.S)
+            exported = {name for _, name, _ in _PROTOTYPE.findall(text)}
+            for line in aux.read_text(encoding="utf-8").splitlines():
+                m = _AUX.match(line)
+                if m is None or Path(m["file"]).resolve() != path.resolve():
+                    continue  # a declaration from a header, or a static function
+                result, name, params = m["result"], m["name"], m["params"]
+                assert name in exported, f"{path.name}: {name} is defined extern without RP_EXPORT"
+                args = [] if params.strip() in ("", "void") else [_c_type(p) for p in params.split(",")]
+                assert name not in found, f"{name} exported twice"
+                found[name] = (_c_type(result + " r"), args)
+            assert exported <= set(found), f"{path.name}: RP_EXPORT not seen by the compiler: {exported - set(found)}"
     return found
+
+
+_AUX = re.compile(r"/\* (?P<file>[^:]+):\d+:NF \*/ extern (?P<result>[A-Za-z_][A-Za-z0-9_ ]*?\s*\**)\s*"
+                  r"(?P<name>rp_[A-Za-z0-9_]+) \((?P<params>[^)]*)\);")
 
 
 def _ctypes_name(node: ast.expr) -> str:
