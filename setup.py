@@ -9,7 +9,7 @@ one machine gives the same bits on another, so golden files hold everywhere).
 Per compiler: GCC and clang (Linux, macOS) get ``-std=c99 -ffp-contract=off -fno-math-errno``;
 MSVC gets ``/std:c11 /fp:precise`` (no contraction under /fp:precise from Visual Studio 2022 on;
 ``/fp:contract`` would allow it) and no libm. The kernels are ISO C (rp.h's macros; no
-variable-length arrays), which tests/test_native.py checks with ``-DRP_ISO_C -pedantic-errors``.
+variable-length arrays), which tests/unit/core/test_native.py checks with ``-DRP_ISO_C -pedantic-errors``.
 The library is not a Python module: it exports no ``PyInit`` function, so none is asked for.
 """
 

@@ -1,6 +1,6 @@
 """Test tiers: markers by what a test needs and how long it takes, set here in one place.
 
-- ``cluster``: a real Dask scheduler and workers (``tests/test_dask.py``);
+- ``cluster``: a real Dask scheduler and workers (``tests/e2e/test_dask.py``);
 - ``browser``: headless Chromium (every test that takes the ``browser`` fixture);
 - ``linuxcnc``: LinuxCNC's interpreter or the shared harness that runs it;
 - ``install``: a fresh interpreter or a wheel built and installed for the test;

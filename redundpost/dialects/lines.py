@@ -7,7 +7,7 @@ column, ``str(n)``). :meth:`LineFormat.render` writes the lines of ``n`` rows in
 C formatter (``rp_render_rows``, redundpost/native/lines.c, loaded with the package's library)
 into a byte buffer, where Python's ``str.format`` takes about 2.4 us per 7-axis block;
 :meth:`LineFormat.python_line` is the same line by Python's formatting, the contract the compiled
-path is held to byte for byte (tests/test_emit.py).
+path is held to byte for byte (tests/unit/dialects/test_emit.py).
 
 Exactness. Python's ``f"{x:.{d}f}"`` is the exact binary value ``x`` correctly rounded to ``d``
 decimals, ties to even: the digits are the integer nearest to the exact product ``P = x * 10^d``.
@@ -45,7 +45,7 @@ _LIT, _FIXED, _FEED, _INT = 0, 1, 2, 3  # the kernel's op codes (native/lines.c)
 PYTHON_ROWS = 0
 """Lines a process writes by ``str.format`` before the compiled formatter takes over. 0: the C
 library is loaded with the package (no compile, no cache), so nothing is gained by waiting. Tests set it to
-run every writer both ways; both write the same bytes (tests/test_emit.py)."""
+run every writer both ways; both write the same bytes (tests/unit/dialects/test_emit.py)."""
 _python_rows = 0  # lines written by str.format in this process (render with compiled=None)
 
 

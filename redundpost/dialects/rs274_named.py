@@ -369,7 +369,7 @@ _FAST_ASSIGN = re.compile(rf" ([A-Za-z_][A-Za-z0-9_]*)=({_NUMBER})")
 def _fast_motion(text: str) -> _MotionParts | None:
     """Motion lines as the emitter writes them (single blanks, no comments), by one regex built
     from the grammar's terminals; anything else (None) goes to the grammar. The equivalence of the
-    two is a property test (tests/test_rs274_named.py)."""
+    two is a property test (tests/unit/dialects/test_rs274_named.py)."""
     m = _FAST_LINE.fullmatch(text)
     if m is None:
         return None

@@ -157,7 +157,7 @@ class Case:
     null-space terms, not on the gains K; it was half of a tune evaluation with the C loop. So the case solves it once and starts every later run from it:
     ``start(..., q_seed=q0, max_iter=0)`` takes q0 as it is (no Newton step; the turn wrap and the
     range shift leave a posture they made alone), the same state a full start gives, bit for bit
-    (tests/test_robust.py compares every case's statistics with runs of fresh solvers)."""
+    (tests/unit/solver/test_robust.py compares every case's statistics with runs of fresh solvers)."""
 
     scenario: Scenario
     machine: Machine

@@ -7,7 +7,7 @@ LOCAL_WORLD_ALIGNED)`` and ``data.oMf[tcp]`` give, inside other compiled code (`
 chain.h``, inlined into the CLIK loop of
 :mod:`redundpost.solver.clik`, the batch FK of the emitted check), with no Python call per sample.
 The tests compare both with Pinocchio on random configurations of every built-in machine
-(``tests/test_chain.py``, <= 1e-12).
+(``tests/unit/machine/test_chain.py``, <= 1e-12).
 
 Kinematics (Pinocchio's conventions, world = the URDF root; SE3 products ``R = R1 R2``,
 ``p = p1 + R1 p2``):
@@ -25,7 +25,7 @@ machines the pose comes out bit for bit equal to Pinocchio's and the Jacobian to
 random configurations; the tests only require 1e-12). The batch FK (:meth:`CompiledFK.fk_batch`,
 verify's :meth:`CompiledFK.path_poses`, the chord test) computes 2 poses at once in SIMD lanes, 4
 where the CPU has AVX2 (chosen at run time); each lane's pose is bit for bit the one-pose FK's
-(``redundpost/native/chain_lanes.h``; ``tests/test_chain.py`` checks both widths).
+(``redundpost/native/chain_lanes.h``; ``tests/unit/machine/test_chain.py`` checks both widths).
 
 Chains this module takes: one degree of freedom per joint (``nq == nv == njoints - 1``), joints
 numbered from the base (``parents[j] == j - 1``, ``idx_q == j - 1``), each of type RX, RY, RZ,

@@ -40,7 +40,7 @@ caller's path tolerance (verify's and convert's check pass theirs; 0.1 mm when n
 segment farther than that beyond the nearest is not where the pose is. With 0.1 mm, a block
 0.068 mm into the line after a rotation-only block at a corner, on the line within 1 um, was
 placed on the rotation-only block by a hair's smaller angle, and verify's progress check saw it
-0.045 mm behind the block before it (the puma seam weld, tests/test_start_from_home.py).
+0.045 mm behind the block before it (the puma seam weld, tests/e2e/test_start_from_home.py).
 
 Continuity: where the path comes back to a place (a 180 deg reversal along a line, a drill's feed
 and retract over the same points, the line before a tangential full circle running 3 um beside
