@@ -14,7 +14,7 @@ from click.testing import CliRunner
 
 from redundpost.cli import main
 from variants import builtin_variant
-from written import written_blocks
+from oracles.written import written_blocks
 
 REPO = Path(__file__).resolve().parents[2]
 WING = REPO / "samples" / "wing-edge.nc"

@@ -24,7 +24,7 @@ from click.testing import CliRunner
 from redundpost.cli import main
 from redundpost.machine.model import load_machine
 from variants import builtin_variant
-from written import written_blocks
+from oracles.written import written_blocks
 
 TILT = "N10 G90 G21 G94\nN20 G0 X0 Y0 Z0 A90 B0 C180\nN30 G1 B-76 C215 F3000\nN40 M30\n"
 A5_MAX_DEG = 120.0  # kr500-rail's A5 range ends at 120 deg

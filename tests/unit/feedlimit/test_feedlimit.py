@@ -20,7 +20,7 @@ from click.testing import CliRunner
 
 from redundpost.cli import main
 from redundpost.machine.model import load_machine
-from written import written_motion
+from oracles.written import written_motion
 from variants import builtin_variant
 
 FAST = "N10 G90 G21 G94\nN20 G0 X-900 Y0 Z0 A90 B0 C180\nN30 G1 X7000 F180000\nN40 G1 X7100 F6000\nN50 M30\n"

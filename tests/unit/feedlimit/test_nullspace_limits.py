@@ -32,7 +32,7 @@ from redundpost.solver.settings import ClikSettings
 
 from test_allow_limits import finite_differences
 from variants import builtin_variant
-from written import written_blocks
+from oracles.written import written_blocks
 
 ROOT = Path(__file__).resolve().parents[3]
 CELL = ROOT / "samples" / "kukacnc-cell.nc"
