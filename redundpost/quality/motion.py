@@ -465,25 +465,15 @@ class ProgressCheck:
         self.finding.note(bad, lines_all[1:], amount, lambda k: self._text(float(back[k]), float(back_rot[k])))
 
 
-def plan_bounds(t: np.ndarray, T: np.ndarray, tau: np.ndarray, compiled: bool = True
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def plan_bounds(t: np.ndarray, T: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per block time ``T`` (k,) s with allowance ``tau`` (k,) s on the sorted plan times ``t``
     (nt >= 1,) s: the nearest sample ``near`` (the earlier on a tie) and the samples ``[i0, i1)``
-    within ``T -+ tau``, kept within ``_WINDOW // 2`` of ``near`` and including it. ``compiled``:
-    one C pass (rp_plan_bounds), else the numpy expressions it is tested against."""
-    if compiled:
-        k = len(T)
-        near, i0, i1 = np.empty(k, np.int64), np.empty(k, np.int64), np.empty(k, np.int64)
-        _plan_bounds(np.ascontiguousarray(t, dtype=float), len(t), np.ascontiguousarray(T, dtype=float),
-                     np.ascontiguousarray(tau, dtype=float), k, _WINDOW // 2, near, i0, i1)
-        return near, i0, i1
-    near = np.clip(np.searchsorted(t, T), 1, len(t) - 1)
-    near = np.where(np.abs(t[near - 1] - T) <= np.abs(t[near] - T), near - 1, near)
-    near = np.where(len(t) == 1, 0, near)
-    i0 = np.searchsorted(t, T - tau, "left")
-    i1 = np.searchsorted(t, T + tau, "right")
-    i0 = np.minimum(np.maximum(i0, near - _WINDOW // 2), near)
-    i1 = np.maximum(np.minimum(i1, near + _WINDOW // 2 + 1), near + 1)
+    within ``T -+ tau``, kept within ``_WINDOW // 2`` of ``near`` and including it. One C pass
+    (rp_plan_bounds; tests/oracles/verify.py has the same in numpy, which the tests compare)."""
+    k = len(T)
+    near, i0, i1 = np.empty(k, np.int64), np.empty(k, np.int64), np.empty(k, np.int64)
+    _plan_bounds(np.ascontiguousarray(t, dtype=float), len(t), np.ascontiguousarray(T, dtype=float),
+                 np.ascontiguousarray(tau, dtype=float), k, _WINDOW // 2, near, i0, i1)
     return near, i0, i1
 
 

@@ -12,9 +12,12 @@ import pytest
 
 from redundpost.machine.model import load_machine
 from redundpost.path import tracker
+from redundpost.quality import motion
 from redundpost.quality.motion import plan_bounds
 from redundpost.machine.chain import poses_in_path_order
 from redundpost.machine.chain import compiled_fk
+
+from oracles import verify as oracle
 
 
 def test_line_windows_equal_searchsorted() -> None:
@@ -48,7 +51,7 @@ def test_plan_bounds_equal_numpy() -> None:
         tau = rng.uniform(0.0, 0.05, k)
         if trial % 2:  # increasing, as verify's block times (the kernel gallops from the last key)
             T.sort()
-        c, r = plan_bounds(t, T, tau), plan_bounds(t, T, tau, compiled=False)
+        c, r = plan_bounds(t, T, tau), oracle.plan_bounds(t, T, tau, motion._WINDOW)
         for a, b in zip(c, r):
             assert np.array_equal(a, b)
 
