@@ -453,3 +453,50 @@ def test_bounds_never_exceed_the_exact_distances(name: str) -> None:
             assert c.distance_m == pytest.approx(smallest, abs=1e-9)
         else:
             assert c.distance_m <= 0
+
+
+@pytest.mark.parametrize("name", ["kr10-rail", "kr500-rail"])
+def test_line_minima_match_every_pair_at_every_sample(name: str) -> None:
+    """The scan's per-line smallest distance (bounds carried between samples by the joints' travel,
+    closed-form capsule and box distances, coal for the rest) is the smallest of coal's distances
+    of every pair at every sample: a smooth random motion through obstacles of every kind (boxes,
+    spheres, long and flat cylinders, all turned), cut into lines of uneven length."""
+    m0 = load_machine(name)
+    rng = np.random.default_rng(11)
+    s = 0.39 if name == "kr10-rail" else 1.0
+    home = m0.fk(m0.q_home)[0] @ m0.world_T_program.rotation.T + m0.world_T_program.translation
+
+    def pose() -> tuple[float, ...]:
+        return (*(home + rng.normal(0, 0.35 * s, 3)), *rng.uniform(-3, 3, 3))
+
+    obstacles = [Obstacle(f"b{i}", "box", pose(), size=tuple(rng.uniform(0.02, 0.5, 3) * s)) for i in range(3)]
+    obstacles += [Obstacle("long", "cylinder", pose(), radius=0.05 * s, length=0.8 * s),
+                  Obstacle("flat", "cylinder", pose(), radius=0.25 * s, length=0.04 * s),
+                  Obstacle("ball", "sphere", pose(), radius=0.1 * s)]
+    m = with_obstacles(m0, *obstacles)
+    cm = CollisionModel(m)
+    t = np.linspace(0.0, 1.0, 90)[:, None]
+    span = 0.25 * (m.q_upper - m.q_lower)
+    Q = m.q_home + span * 0.5 * np.sin(2 * np.pi * (t * rng.uniform(0.3, 1.2, m.model.nq) + rng.uniform(0, 1, m.model.nq)))
+    Q = np.clip(Q, m.q_lower, m.q_upper)
+    lines = np.repeat(np.arange(7), [1, 30, 2, 20, 5, 31, 1])
+    X = cm.poses(Q)
+    exact = np.empty((len(Q), len(cm.pairs)))
+    for i in range(len(Q)):
+        W = cm.shape_poses(X[i])
+        exact[i] = [cm.distance(k, W)[0] for k in range(len(cm.pairs))]
+    found = cm.minima(Q, lines)
+    assert sorted(found) == list(range(7))
+    for line, c in found.items():
+        rows = np.flatnonzero(lines == line)
+        smallest = float(exact[rows].min())
+        if smallest > 0:
+            assert c.distance_m == pytest.approx(smallest, abs=2e-7)
+            i, k = np.unravel_index(np.argmin(exact[rows]), exact[rows].shape)
+            # the pair found is one at that distance (ties: another pair of the same two bodies or as near)
+            assert exact[c.index, [kk for kk in range(len(cm.pairs)) if cm.pair_names(kk) == c.pair]].min() \
+                == pytest.approx(smallest, abs=2e-7)
+        else:
+            assert c.distance_m <= 0
+    # the motion comes close: some lines are decided by pairs within a few centimetres
+    assert min(float(exact[lines == k].min()) for k in range(7)) < 0.05

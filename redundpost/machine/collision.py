@@ -11,17 +11,21 @@ Pairs checked: two links that do not move together (not on the same joint) and a
 zero-length ``link_4``, is skipped over), every moving link against every obstacle, minus the
 ``exclude_pairs`` of the cell and the machine.
 
-Cost: the poses of every joint for a whole run of samples at once, and from them a lower bound of
-every pair's distance at every sample, both in C (``native/clearance.c``): each shape is covered by
+Cost (``native/clearance.c``, rp_clearance_scan, one pass per chunk): each shape is covered by
 capsules (a sphere's centre, a cylinder's axis, a disc's chords, a box's strips along its longest
-axis: exact for the capsules the built-in machines are made of), and a pair's bound is the
-smallest distance between a capsule of the one and a capsule of the other; capsules whose boxes
-are farther apart than the closest two capsule mid points (an upper bound of the sample's
-smallest distance) are not computed. A line's smallest clearance is then found by branch and
-bound: its samples in the order of their smallest bound, each one's exact distance (coal; its
-pairs in the order of their bounds, stopping where a bound reaches the best distance found)
-until the next sample's bound reaches the line's best. So a line costs a few exact distances,
-whatever its sample count, and the result is the exact minimum all the same
+axis; a cylinder with a sphere of its radius on each end face, as URDFs write capsules, is that
+capsule), a box is its own bound; a pair's bound is the smallest distance of a capsule of the one to
+a capsule (closed form) or box (closed form; two boxes: their separating axes) of the other, and
+*is* the pair's distance where both shapes are their capsules or boxes (a cylinder: where the
+closest point is not on an end cap) and they are apart. Distances are 1-Lipschitz in the joints'
+motion: no pair's distance changes by more than sum_q |dq_q| L_q between two samples
+(:meth:`CollisionModel._levers`), so a bound at one sample bounds the pair at the next ones by
+itself less the joints' travel since, times L. A line's smallest distance is then found by branch
+and bound over its pairs and samples: the previous line's closest pair first, then every pair
+whose carried bound is under the best so far, its samples bisected down to a few where the bound
+of a half is under the best. Only bounds that are not distances (contact, end caps, discs, meshes,
+box pairs) and are under a line's best go to coal, in the order of their bounds. The result is the
+exact minimum all the same (to :data:`BOUND_TOL_M`), measured at a few samples per pair and line
 (``benchmarks/collision.py`` has the figures).
 Everything here is SI (m, rad).
 """
@@ -29,7 +33,7 @@ Everything here is SI (m, rad).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -69,7 +73,7 @@ class _Shape:
     joint: int  # Pinocchio joint it moves with (0: fixed in the world)
     R: np.ndarray  # placement in the joint's frame
     p: np.ndarray
-    capsules: tuple[tuple[np.ndarray, np.ndarray, float], ...]  # covering capsules: a, b (joint frame), radius
+    capsules: tuple[tuple[np.ndarray, np.ndarray, float, float], ...]  # covering capsules: a, b (joint frame), radius, kind
 
 
 class CollisionModel:
@@ -89,6 +93,7 @@ class CollisionModel:
             link_of[g.parentFrame] = body
             self._add(body, g.geometry, g.parentJoint, g.placement)
         links = set(link_of.values())
+        self.shapes = [self._capsule_of_capped(i) for i in range(len(self.shapes))]
         parent = {body: _geometric_parent(model, fid, set(link_of)) for fid, body in link_of.items()}
         for ob in self.cell.obstacles:
             if ob.name in links or model.existFrame(ob.name):
@@ -126,9 +131,9 @@ class CollisionModel:
         caps, first = [], []
         for s in self.shapes:
             first.append(len(caps))
-            inside = 1.0 if _primitive(s.geometry) else 0.0  # its segments lie inside the shape
-            caps.extend([s.joint, *a, *b, r, inside] for a, b, r in s.capsules)
-        self._C = np.array(caps, dtype=float).reshape(-1, 9)
+            inside = 1.0 if _primitive(s.geometry) else 0.0  # its segments' mid points lie inside the shape
+            caps.extend([s.joint, *a, *b, r, inside, kind] for a, b, r, kind in s.capsules)
+        self._C = np.array(caps, dtype=float).reshape(-1, 10)
         cpairs, cstart = [], [0]
         for i, j in self.pairs:
             for u in range(len(self.shapes[i].capsules)):
@@ -141,7 +146,9 @@ class CollisionModel:
         # each shape's size: the radius of a sphere about a point of it holding it all
         self._size = np.array([max(float(np.linalg.norm(b - a)) + r if r >= 0 else
                                    2.0 * float(np.linalg.norm(self._Bo[int(-r) - 1, 13:16]))
-                                   for a, b, r in s.capsules) for s in self.shapes])
+                                   for a, b, r, _ in s.capsules) for s in self.shapes])
+        self._L = self._levers()
+        self._cap = 256  # candidates for coal per scan (grown when a scan needs more)
         self._data = model.createData()  # the gradient's Jacobians
         self._P = np.array([[s.joint, *s.R.ravel(), *s.p] for s in self.shapes], dtype=float).reshape(-1, 13)
         self._req = coal.DistanceRequest()
@@ -154,10 +161,69 @@ class CollisionModel:
         R, p = np.array(placement.rotation), np.array(placement.translation)
         if isinstance(geometry, coal.Box):  # a box is its own bound (its index as a negative radius)
             self._boxes.append([joint, *R.ravel(), *p, *np.array(geometry.halfSide, dtype=float)])
-            caps = ((p, p, -float(len(self._boxes))),)
+            caps = ((p, p, -float(len(self._boxes)), CAPSULE_IS_SHAPE),)
         else:
-            caps = tuple((R @ a + p, R @ b + p, r) for a, b, r in _bounding_capsules(geometry))
+            caps = tuple((R @ a + p, R @ b + p, r, kind) for a, b, r, kind in _bounding_capsules(geometry))
         self.shapes.append(_Shape(body, geometry, int(joint), R, p, caps))
+
+    def _capsule_of_capped(self, i: int) -> _Shape:
+        """Shape i, or where it is a cylinder with a sphere of its radius on each end face's centre
+        on the same link (how a URDF without ``<capsule>`` writes a capsule) the cylinder bounded by
+        the capsule of its axis as the shape itself: the three together are that capsule, so its
+        distance is the link's, exact."""
+        s = self.shapes[i]
+        if not isinstance(s.geometry, coal.Cylinder):
+            return s
+        h, r = float(s.geometry.halfLength), float(s.geometry.radius)
+        ends = [s.R @ np.array([0.0, 0.0, z]) + s.p for z in (-h, h)]
+        centres = [o.capsules[0][0] for o in self.shapes if o.body == s.body and o.joint == s.joint
+                   and isinstance(o.geometry, coal.Sphere) and abs(float(o.geometry.radius) - r) <= 1e-9 * max(r, 1.0)]
+        if all(any(np.linalg.norm(c - e) <= 1e-9 for c in centres) for e in ends):
+            return replace(s, capsules=((ends[0], ends[1], r, CAPSULE_IS_SHAPE),))
+        return s
+
+    def _levers(self) -> np.ndarray:
+        """Per pair (np, nq): how far, at most, any point of its two shapes moves per unit of each
+        joint (m/rad, m/m) relative to the other, in any posture: 1 for a prismatic joint up a
+        shape's chain; for a revolute one the distance from its origin to the shape's joint (the
+        placements' lengths between them, plus the travel of prismatic joints between) plus the
+        shape's extent from its joint (its capsules' and boxes' farthest point); the sum of the
+        two shapes', 0 for a joint up both chains."""
+        model = self.model
+        lo, hi = np.asarray(model.lowerPositionLimit, float), np.asarray(model.upperPositionLimit, float)
+        per_shape = np.zeros((len(self.shapes), model.nq))
+        for si, sh in enumerate(self.shapes):
+            if sh.joint == 0:
+                continue
+            extent = max((float(max(np.linalg.norm(a), np.linalg.norm(b))) + r if r >= 0 else
+                          float(np.linalg.norm(a)) + float(np.linalg.norm(self._Bo[int(-r) - 1, 13:16])))
+                         for a, b, r, _ in sh.capsules)
+            reach, j = 0.0, sh.joint  # from joint j's origin to the shape's joint's, at most
+            while j > 0:
+                iq = model.joints[j].idx_q
+                prismatic = self._chain.J[j, 1] == 1.0
+                per_shape[si, iq] = 1.0 if prismatic else reach + extent
+                reach += float(np.linalg.norm(model.jointPlacements[j].translation))
+                if prismatic:
+                    reach += float(max(abs(lo[iq]), abs(hi[iq])))
+                j = model.parents[j]
+        if not np.all(np.isfinite(per_shape)):
+            raise MachineError("collision shapes: a prismatic joint without finite limits", str(self.m.urdf_path))
+
+        def up(j: int) -> set[int]:  # joint j and the joints up its chain
+            out = set()
+            while j > 0:
+                out.add(j)
+                j = model.parents[j]
+            return out
+
+        L = np.zeros((len(self.pairs), model.nq))
+        for k, (i, j) in enumerate(self.pairs):
+            L[k] = per_shape[i] + per_shape[j]
+            # a joint up both shapes' chains moves them together: their distance does not change
+            for c in up(self.shapes[i].joint) & up(self.shapes[j].joint):
+                L[k, model.joints[c].idx_q] = 0.0
+        return L
 
     # --- names ---------------------------------------------------------------------------------
     def pair_names(self, k: int) -> tuple[str, str]:
@@ -220,22 +286,6 @@ class CollisionModel:
         Xi = np.concatenate([np.asarray(R).reshape(-1, 9), np.asarray(p).reshape(-1, 3)], axis=1)
         return self.distance(k, self.shape_poses(Xi))
 
-    def sample_minimum(self, lb: np.ndarray, Xi: np.ndarray, below: float = math.inf) -> tuple[float, int]:
-        """The exact smallest distance of one sample (its pairs' bounds ``lb``, its joint poses
-        ``Xi``) and its pair, by branch and bound; ``below``: pairs whose bound is at least this
-        are not needed ((inf, -1) when none is nearer)."""
-        best, arg = below, -1
-        W = None
-        for k in np.argsort(lb, kind="stable"):
-            if lb[k] >= best - BOUND_TOL_M:
-                break
-            if W is None:
-                W = self.shape_poses(Xi)
-            d = self.distance(int(k), W)[0]
-            if d < best:
-                best, arg = d, int(k)
-        return best, arg
-
     def minimum(self, Q: np.ndarray) -> Clearance | None:
         """The smallest distance over the samples Q (n, nq) (None: no pair to check)."""
         out = self.minima(Q, np.zeros(len(Q), dtype=np.int64))
@@ -243,26 +293,52 @@ class CollisionModel:
 
     def minima(self, Q: np.ndarray, groups: np.ndarray) -> dict[int, Clearance]:
         """Per group of samples (``groups`` (n,): the source line of each sample) its smallest
-        distance, exact, by branch and bound over its samples (module docstring)."""
-        Q = np.asarray(Q, dtype=float)
+        distance, exact, by branch and bound over its pairs and samples (module docstring)."""
+        Q = np.ascontiguousarray(Q, dtype=float).reshape(-1, self.model.nq)
         if not len(self.pairs) or not len(Q):
             return {}
-        X = self.poses(Q)
-        lb = self.bounds(X)
-        low = lb.min(axis=1)
-        out: dict[int, Clearance] = {}
         groups = np.asarray(groups)
-        order = np.lexsort((low, groups))  # by group, then by bound
-        starts = np.flatnonzero(np.r_[True, groups[order][1:] != groups[order][:-1]])
-        for a, b in zip(starts, np.r_[starts[1:], len(order)]):
-            best, arg, at = math.inf, -1, -1
-            for i in order[a:b]:
-                if low[i] >= best - BOUND_TOL_M:
+        n, nj, nq, npairs = len(Q), self._chain.nj, self.model.nq, len(self.pairs)
+        starts = np.flatnonzero(np.r_[True, groups[1:] != groups[:-1]])
+        runs = np.ascontiguousarray(np.r_[starts, n], dtype=np.int64)
+        nr = len(starts)
+        X, TV, P = np.empty((n, nj, 12)), np.empty((n, nq)), np.empty(npairs)
+        best, best_pair, best_sample = np.empty(nr), np.empty(nr, np.int64), np.empty(nr, np.int64)
+        while True:
+            have = np.zeros(n, np.int64)
+            cand, cand_v = np.empty((self._cap, 3), np.int64), np.empty(self._cap)
+            count = _scan(self._chain.J, nj, Q, n, nq, self._C, self._Bo, self.pairs, npairs, self._cpairs,
+                          self._cstart, self._L, runs, nr, BOUND_TOL_M, SCAN_LEAF, X, have, TV, P,
+                          best, best_pair, best_sample, cand, cand_v, self._cap)
+            if count <= self._cap:
+                break
+            self._cap = int(count)
+        # the bounds that are not distances, each run's in the order of its bounds: coal's exact
+        # distance until a bound reaches the run's best
+        cand, cand_v = cand[:count], cand_v[:count]
+        order = np.lexsort((cand_v, cand[:, 0]))
+        cand, cand_v = cand[order], cand_v[order]
+        W_of: dict[int, np.ndarray] = {}
+        bounds = np.flatnonzero(np.r_[True, cand[1:, 0] != cand[:-1, 0]]) if count else np.zeros(0, np.int64)
+        for a, b in zip(bounds, np.r_[bounds[1:], count]):
+            r = int(cand[a, 0])
+            for c in range(a, b):
+                if cand_v[c] >= best[r] - BOUND_TOL_M:
                     break
-                d, k = self.sample_minimum(lb[i], X[i], best)
-                if k >= 0:
-                    best, arg, at = d, k, int(i)
-            out[int(groups[order[a]])] = Clearance(best, self.pair_names(arg), at)
+                i, k = int(cand[c, 1]), int(cand[c, 2])
+                if i not in W_of:
+                    W_of[i] = self.shape_poses(X[i])
+                d = self.distance(k, W_of[i])[0]
+                if d < best[r]:
+                    best[r], best_pair[r], best_sample[r] = d, k, i
+        out: dict[int, Clearance] = {}
+        for r in range(nr):
+            if best_pair[r] < 0:
+                continue
+            g = int(groups[starts[r]])
+            have_g = out.get(g)
+            if have_g is None or best[r] < have_g.distance_m:
+                out[g] = Clearance(float(best[r]), self.pair_names(int(best_pair[r])), int(best_sample[r]))
         return out
 
     def rail_blocked(self, rail_joint: int, rail_q_index: int, positions: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -364,6 +440,12 @@ _capsule_bounds = native.function("rp_capsule_bounds", None, native.F64, native.
 
 
 _shape_poses = native.function("rp_shape_poses", None, native.F64, native.INT, native.F64, native.INT, native.F64)
+_scan = native.function("rp_clearance_scan", native.INT, native.F64, native.INT, native.F64, native.INT, native.INT,
+                        native.F64, native.F64, native.I64, native.INT, native.I64, native.I64, native.F64,
+                        native.I64, native.INT, native.DOUBLE, native.INT, native.F64, native.I64, native.F64,
+                        native.F64, native.F64, native.I64, native.I64, native.I64, native.F64, native.INT)
+SCAN_LEAF = 4
+"""Samples a pair's range in a run is measured at one by one, not bisected further."""
 
 
 def _primitive(geometry) -> bool:
@@ -399,26 +481,34 @@ def segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndar
 
 MAX_CAPSULES = 8
 """Most capsules one shape's bound is made of (a flat plate: strips of capsules)."""
+CAPSULE_IS_SHAPE, CAPSULE_IS_CYLINDER, CAPSULE_COVERS = 0.0, 1.0, 2.0
+"""A covering capsule's kind (``native/clearance.c``, rp_clearance_scan): the shape itself (a
+sphere, a capsule; a box is its own bound); a cylinder's axis with its radius (the shape wherever
+the closest point is not on an end cap); a cover only (a disc's chords, a box's strips of another
+shape's local box)."""
 
 
-def _bounding_capsules(geometry) -> list[tuple[np.ndarray, np.ndarray, float]]:
+def _bounding_capsules(geometry) -> list[tuple[np.ndarray, np.ndarray, float, float]]:
     """Capsules (segment a-b, radius, in the shape's frame) whose union holds the shape: a sphere's
     centre; a cylinder's or capsule's axis (a disc, radius above half its length: chords across
     it); a box (or any other shape's local box) as strips along its longest axis, as many as its
-    middle edge is longer than its shortest (at most :data:`MAX_CAPSULES`), each holding its strip."""
+    middle edge is longer than its shortest (at most :data:`MAX_CAPSULES`), each holding its strip;
+    each with its kind (:data:`CAPSULE_IS_SHAPE`)."""
     if isinstance(geometry, coal.Sphere):
-        return [(np.zeros(3), np.zeros(3), float(geometry.radius))]
+        return [(np.zeros(3), np.zeros(3), float(geometry.radius), CAPSULE_IS_SHAPE)]
     if isinstance(geometry, (coal.Cylinder, coal.Capsule)):
         h, r = float(geometry.halfLength), float(geometry.radius)
-        if isinstance(geometry, coal.Capsule) or r <= h:
-            return [(np.array([0.0, 0.0, -h]), np.array([0.0, 0.0, h]), r)]
+        if isinstance(geometry, coal.Capsule):
+            return [(np.array([0.0, 0.0, -h]), np.array([0.0, 0.0, h]), r, CAPSULE_IS_SHAPE)]
+        if r <= h:  # its axis: the cylinder wherever the closest point is not on an end cap
+            return [(np.array([0.0, 0.0, -h]), np.array([0.0, 0.0, h]), r, CAPSULE_IS_CYLINDER)]
         m = min(MAX_CAPSULES, math.ceil(r / h))  # chords along x, the disc cut into m strips across y
         out = []
         for k in range(m):
             y0, y1 = -r + 2 * r * k / m, -r + 2 * r * (k + 1) / m
             y = 0.5 * (y0 + y1)
             half = math.sqrt(max(r * r - min(y0 * y0, y1 * y1) * (y0 * y1 > 0), 0.0))  # the strip's widest chord
-            out.append((np.array([-half, y, 0.0]), np.array([half, y, 0.0]), math.hypot(r / m, h)))
+            out.append((np.array([-half, y, 0.0]), np.array([half, y, 0.0]), math.hypot(r / m, h), CAPSULE_COVERS))
         return out
     if isinstance(geometry, coal.Box):
         centre, half = np.zeros(3), np.array(geometry.halfSide, dtype=float)
@@ -435,7 +525,7 @@ def _bounding_capsules(geometry) -> list[tuple[np.ndarray, np.ndarray, float]]:
         off[i2] = -half[i2] + (2 * k + 1) * half[i2] / m
         axis = np.zeros(3)
         axis[i1] = half[i1]
-        out.append((centre + off - axis, centre + off + axis, math.hypot(half[i2] / m, half[i3])))
+        out.append((centre + off - axis, centre + off + axis, math.hypot(half[i2] / m, half[i3]), CAPSULE_COVERS))
     return out
 
 
