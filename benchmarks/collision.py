@@ -7,9 +7,12 @@ and a cylinder above it: near enough that the bounds do not settle every pair, n
 Then, interleaved 5 times in the same process (the machine is shared): one CLIK run over the
 samples (``ClikSolver.run``, the compiled whole-chunk loop), and the clearance check of the
 solved samples (:class:`redundpost.quality.clearance.ClearanceCheck`, as convert runs it: the
-joint poses and capsule bounds in C, the exact distances by coal), without a cell (the machine's
-self-collision) and with the 10 obstacles. The medians per sample and their ratio to the CLIK
-step. Times are CPU time of this process (``time.process_time``).
+branch and bound over pairs and samples in C, coal for the bounds that are not distances),
+without a cell (the machine's self-collision) and with the 10 obstacles. The medians per sample
+and their ratio to the CLIK step. Last, once per machine, the CLIK run with the cell's clearance
+term on (its per-sample loop: Pinocchio's Jacobian, the clearance gradient, one compiled step per
+sample) over the first chunk, per sample and against the plain CLIK step.
+Times are CPU time of this process (``time.process_time``).
 
 Run: ``python benchmarks/collision.py``. Goal: the check at most 1x the CLIK step.
 """
@@ -80,6 +83,15 @@ def clik(m, chunks) -> tuple[float, list]:
     return time.process_time() - t0, sols
 
 
+def clik_with_term(m, chunk) -> float:
+    """CPU seconds of a CLIK run over one chunk with the machine's settings (with a cell: the
+    clearance term on, the per-sample loop)."""
+    s = ClikSettings.from_machine(m)
+    t0 = time.process_time()
+    ClikSolver(m, s).run(chunk)
+    return time.process_time() - t0
+
+
 def check(m, sols) -> tuple[float, dict]:
     t0 = time.process_time()
     c = ClearanceCheck(m)
@@ -110,6 +122,11 @@ def bench(name: str, program: Path, scale: float, tmp: Path) -> None:
     print(f"{name:11s} {program.name:15s} {n:7d} samples  CLIK {a:6.2f} us/sample  "
           f"check self {b:6.2f} us ({b / a:4.1f}x)  with 10 obstacles {c:6.2f} us ({c / a:4.1f}x)  "
           f"min {rep['min_mm']} mm {'-'.join(rep['pair'])} line {rep['line']}")
+    assert ClikSettings.from_machine(with_cell).clearance_gain > 0
+    t_plain, t_term = clik_with_term(m, chunks[0]), clik_with_term(with_cell, chunks[0])
+    k = len(chunks[0])
+    print(f"{'':11s} CLIK with the clearance term over {k} samples: {1e6 * t_term / k:6.2f} us/sample "
+          f"({t_term / t_plain:4.1f}x the CLIK step without it, {1e6 * t_plain / k:.2f} us)")
 
 
 def main() -> None:

@@ -500,3 +500,59 @@ def test_line_minima_match_every_pair_at_every_sample(name: str) -> None:
             assert c.distance_m <= 0
     # the motion comes close: some lines are decided by pairs within a few centimetres
     assert min(float(exact[lines == k].min()) for k in range(7)) < 0.05
+
+
+def test_clearance_gradient_is_the_derivative_of_the_measure() -> None:
+    """The clearance term's gradient (closed-form witness points and Jacobians in C, coal for the
+    rest) against central differences of H(q) = -1/2 sum_k max(0, zone - d_k)^2 with every d_k
+    coal's (a capped cylinder as the coal capsule it closes, its end spheres not again), on
+    postures near obstacles of every kind."""
+    from redundpost.machine.collision import Transform, coal
+
+    m0 = load_machine("kr10-rail")
+    rng = np.random.default_rng(5)
+    home = m0.fk(m0.q_home)[0] @ m0.world_T_program.rotation.T + m0.world_T_program.translation
+    obstacles = [Obstacle(f"b{i}", "box", (*(home + rng.normal(0, 0.12, 3)), *rng.uniform(-3, 3, 3)),
+                          size=tuple(rng.uniform(0.02, 0.15, 3))) for i in range(3)]
+    obstacles += [Obstacle("ball", "sphere", (*(home + rng.normal(0, 0.12, 3)), 0, 0, 0), radius=0.04),
+                  Obstacle("post", "cylinder", (*(home + rng.normal(0, 0.12, 3)), 0.3, 1.0, 0), radius=0.02, length=0.3)]
+    cm = CollisionModel(with_obstacles(m0, *obstacles))
+    zone = 0.06
+    capsule_of = {}
+    for s_i, sh in enumerate(cm.shapes):
+        if isinstance(sh.geometry, coal.Cylinder) and sh.capsules[0][3] == 0.0:  # capped: the capsule it closes
+            capsule_of[s_i] = coal.Capsule(float(sh.geometry.radius), 2 * float(sh.geometry.halfLength))
+    end_spheres = {s_i for s_i, sh in enumerate(cm.shapes) if isinstance(sh.geometry, coal.Sphere) and sh.joint
+                   and any(cm.shapes[c].body == sh.body and min(np.linalg.norm(sh.p - (cm.shapes[c].R @ [0, 0, z] + cm.shapes[c].p))
+                                                           for z in (-cm.shapes[c].geometry.halfLength, cm.shapes[c].geometry.halfLength)) < 1e-9
+                           for c in capsule_of)}
+    assert capsule_of and end_spheres  # the KR 10's lower arm, forearm and spindle
+    pairs = [k for k in cm.obstacle_pairs if not set(map(int, cm.pairs[k])) & end_spheres]
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+    req.gjk_tolerance = req.epa_tolerance = 1e-12
+
+    def H(q: np.ndarray) -> float:
+        W = cm.shape_poses(cm.poses(q[None])[0])
+        total = 0.0
+        for k in pairs:
+            i, j = (int(x) for x in cm.pairs[k])
+            res.clear()
+            gi = capsule_of.get(i, cm.shapes[i].geometry)
+            d = coal.distance(gi, Transform(W[i, :9].reshape(3, 3), W[i, 9:]), cm.shapes[j].geometry,
+                              Transform(W[j, :9].reshape(3, 3), W[j, 9:]), req, res)
+            total -= 0.5 * max(0.0, zone - d) ** 2
+        return total
+
+    checked = 0
+    for _ in range(400):
+        q = np.clip(m0.q_home + rng.normal(0, 0.25, m0.model.nq), m0.q_lower, m0.q_upper)
+        d, g = cm.gradient(q, zone)
+        if not (0.0 < d < zone - 0.005):
+            continue
+        h = 1e-6
+        fd = np.array([(H(q + h * e) - H(q - h * e)) / (2 * h) for e in np.eye(m0.model.nq)])
+        assert g == pytest.approx(fd, abs=1e-6 + 1e-4 * float(np.max(np.abs(fd))))
+        checked += 1
+        if checked == 6:
+            break
+    assert checked == 6

@@ -93,12 +93,17 @@ class CollisionModel:
             link_of[g.parentFrame] = body
             self._add(body, g.geometry, g.parentJoint, g.placement)
         links = set(link_of.values())
+        self._end_spheres: set[int] = set()  # spheres that close a capped cylinder (the capsule holds them)
         self.shapes = [self._capsule_of_capped(i) for i in range(len(self.shapes))]
         parent = {body: _geometric_parent(model, fid, set(link_of)) for fid, body in link_of.items()}
         for ob in self.cell.obstacles:
             if ob.name in links or model.existFrame(ob.name):
                 raise CellError(f"obstacle {ob.name!r}: a link of the machine has that name", ob.file, ob.line)
             self._add(ob.name, _obstacle_geometry(ob), 0, obstacle_pose(machine, ob))
+        # what coal measures: a capped cylinder as the capsule it closes (the scan's exact distance)
+        self._measured = [coal.Capsule(float(s.geometry.radius), 2.0 * float(s.geometry.halfLength))
+                          if isinstance(s.geometry, coal.Cylinder) and s.capsules[0][3] == CAPSULE_IS_SHAPE
+                          else s.geometry for s in self.shapes]
         names = links | {o.name for o in self.cell.obstacles}
         excluded = set()
         for a, b in self.cell.exclude_pairs:
@@ -124,6 +129,9 @@ class CollisionModel:
         self.obstacle_pairs = np.array([k for k, (i, j) in enumerate(pairs)
                                         if self.shapes[i].body in obstacles or self.shapes[j].body in obstacles],
                                        dtype=np.int64)
+        # the clearance term's pairs: those, less a capped cylinder's end spheres (its capsule counts once)
+        self._push_pairs = np.array([k for k in self.obstacle_pairs
+                                     if not {int(x) for x in self.pairs[k]} & self._end_spheres], dtype=np.int64)
         self._obstacle_mask = np.zeros(len(self.pairs), bool)
         self._obstacle_mask[self.obstacle_pairs] = True
         self.min_clearance_m = self.cell.min_clearance_m
@@ -148,9 +156,11 @@ class CollisionModel:
                                    2.0 * float(np.linalg.norm(self._Bo[int(-r) - 1, 13:16]))
                                    for a, b, r, _ in s.capsules) for s in self.shapes])
         self._L = self._levers()
+        self._grad = None  # the gradient kernel's arrays (_gradient_arrays), made on first use
         self._cap = 256  # candidates for coal per scan (grown when a scan needs more)
         self._data = model.createData()  # the gradient's Jacobians
         self._P = np.array([[s.joint, *s.R.ravel(), *s.p] for s in self.shapes], dtype=float).reshape(-1, 13)
+        self._shape_joint = np.ascontiguousarray(self._P[:, 0])
         self._req = coal.DistanceRequest()
         # GJK/EPA to 1e-9 (coal's default 1e-6 leaves a box-cylinder distance 5e-8 m off): well
         # below the 1 um the report writes, so no rounding of the written figure depends on it
@@ -176,9 +186,11 @@ class CollisionModel:
             return s
         h, r = float(s.geometry.halfLength), float(s.geometry.radius)
         ends = [s.R @ np.array([0.0, 0.0, z]) + s.p for z in (-h, h)]
-        centres = [o.capsules[0][0] for o in self.shapes if o.body == s.body and o.joint == s.joint
-                   and isinstance(o.geometry, coal.Sphere) and abs(float(o.geometry.radius) - r) <= 1e-9 * max(r, 1.0)]
-        if all(any(np.linalg.norm(c - e) <= 1e-9 for c in centres) for e in ends):
+        caps = [n for n, o in enumerate(self.shapes) if o.body == s.body and o.joint == s.joint
+                and isinstance(o.geometry, coal.Sphere) and abs(float(o.geometry.radius) - r) <= 1e-9 * max(r, 1.0)
+                and any(np.linalg.norm(o.capsules[0][0] - e) <= 1e-9 for e in ends)]
+        if all(any(np.linalg.norm(self.shapes[n].capsules[0][0] - e) <= 1e-9 for n in caps) for e in ends):
+            self._end_spheres.update(caps)
             return replace(s, capsules=((ends[0], ends[1], r, CAPSULE_IS_SHAPE),))
         return s
 
@@ -275,8 +287,8 @@ class CollisionModel:
         i, j = self.pairs[k]
         res = self._res
         res.clear()
-        d = coal.distance(self.shapes[i].geometry, Transform(W[i, :9].reshape(3, 3), W[i, 9:]),
-                          self.shapes[j].geometry, Transform(W[j, :9].reshape(3, 3), W[j, 9:]), self._req, res)
+        d = coal.distance(self._measured[i], Transform(W[i, :9].reshape(3, 3), W[i, 9:]),
+                          self._measured[j], Transform(W[j, :9].reshape(3, 3), W[j, 9:]), self._req, res)
         # deep in contact coal's EPA can fail (-DBL_MAX): no penetration is deeper than both sizes
         d = max(float(d), -(self._size[i] + self._size[j]))
         return d, np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2())
@@ -379,23 +391,66 @@ class CollisionModel:
                 out.append((d, int(k), w1, w2, np.array(self._res.normal, dtype=float)))
         return out
 
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_grad"] = None  # addresses of this process's arrays: a copy takes its own
+        return state
+
+    def _gradient_arrays(self) -> tuple[tuple[np.ndarray, ...], tuple[int, ...]]:
+        """The gradient kernel's arrays and their addresses, taken once (it runs per sample): the
+        model's, each capsule row's bounding sphere (centre in its joint's frame, radius), and the
+        work and output arrays."""
+        spheres = []
+        for row in self._C:
+            a, b, r = row[1:4], row[4:7], row[7]
+            if r >= 0:
+                spheres.append([*(0.5 * (a + b)), 0.5 * float(np.linalg.norm(b - a)) + r])
+            else:
+                spheres.append([*a, float(np.linalg.norm(self._Bo[int(-r) - 1, 13:16]))])
+        arrays = (self._chain.J, self._C, self._Bo, self.pairs, self._cpairs, self._cstart, self._shape_joint,
+                  np.array(spheres, dtype=float).reshape(-1, 4), self._push_pairs, np.empty((self._chain.nj, 12)),
+                  np.empty((len(self._C), 3)), np.zeros(self.model.nq), np.empty(1),
+                  np.empty(len(self._push_pairs), np.int64))
+        arrays = tuple(np.ascontiguousarray(a) for a in arrays)
+        return arrays, tuple(int(a.ctypes.data) for a in arrays)
+
     def gradient(self, q: np.ndarray, zone: float) -> tuple[float, np.ndarray]:
         """Ascent direction of the clearance to the obstacles at q: sum over the link-obstacle
-        pairs nearer than ``zone`` of
-        (zone - d) * dd/dq, dd/dq = n^T (J_1 - J_2) (n the unit vector from the second shape to the
-        first, coal's normal reversed, in contact too; J_k the linear Jacobian of the witness point
-        on its body; an obstacle's is 0);
-        and the smallest distance found (inf: none within the zone)."""
-        near = self.closest(q, zone, obstacles_only=True)
-        g = np.zeros(self.model.nq)
-        if not near:
-            return math.inf, g
+        pairs nearer than ``zone`` (m) (a capped cylinder's capsule once, its end spheres not
+        again) of
+        (zone - d) * dd/dq, dd/dq = n^T (J_1 - J_2) (n the unit vector from the second shape's
+        witness point to the first's; J_k the linear Jacobian of the witness point on its body; an
+        obstacle's is 0);
+        and the smallest distance found (inf: none within the zone). The pairs whose bound is their
+        distance (capsules, boxes: ``native/clearance.c``, rp_clearance_gradient) in C; the rest
+        (contact, end caps, discs, meshes) by coal's distance, witness points and normal (coal's
+        normal points from the first shape to the second, in contact too) and Pinocchio's Jacobians."""
+        q = np.ascontiguousarray(q, dtype=float)
+        if not len(self._push_pairs):
+            return math.inf, np.zeros(self.model.nq)
+        if self._grad is None:
+            self._grad = self._gradient_arrays()
+        arrays, addresses = self._grad
+        Xi, g, dmin, rest = arrays[-5], arrays[-3], arrays[-2], arrays[-1]
+        pJ, pC, pBo, ppairs, pcpairs, pcstart, pjoint, pSp, pks, pX, pCw, pg, pdmin, prest = addresses
+        count = _gradient(pJ, self._chain.nj, native.address(q), self.model.nq, pC, len(self._C), pBo, ppairs,
+                          pcpairs, pcstart, pjoint, pSp, pks, len(self._push_pairs), zone, pX, pCw, pg, pdmin, prest)
+        g = g.copy()
+        best = float(dmin[0])
+        if not count:
+            return best, g
+        W = self.shape_poses(Xi)
         data = self._data
-        pin.computeJointJacobians(self.model, data, np.asarray(q, dtype=float))
-        dmin = math.inf
-        for d, k, w1, w2, normal in near:
-            dmin = min(dmin, d)
-            n = -normal  # coal's normal points from the first shape to the second, in contact too
+        jacobians = False
+        for k in rest[:count]:
+            d, w1, w2 = self.distance(int(k), W)
+            if d >= zone:
+                continue
+            if not jacobians:
+                pin.computeJointJacobians(self.model, data, q)
+                jacobians = True
+            best = min(best, d)
+            n = -np.array(self._res.normal, dtype=float)
             i, j = self.pairs[k]
             grad = np.zeros(self.model.nq)
             for s, w, sign in ((i, w1, 1.0), (j, w2, -1.0)):
@@ -407,7 +462,7 @@ class CollisionModel:
                 # n . (v_o + w x r) = n . v_o + (r x n) . w
                 grad += sign * (n @ J[:3] + np.cross(r, n) @ J[3:])
             g += (zone - d) * grad
-        return dmin, g
+        return best, g
 
 
 class _Chain:
@@ -446,6 +501,11 @@ _scan = native.function("rp_clearance_scan", native.INT, native.F64, native.INT,
                         native.F64, native.F64, native.I64, native.I64, native.I64, native.F64, native.INT)
 SCAN_LEAF = 4
 """Samples a pair's range in a run is measured at one by one, not bisected further."""
+_gradient = native.function("rp_clearance_gradient", native.INT, native.PTR, native.INT, native.PTR, native.INT,
+                            native.PTR, native.INT, native.PTR, native.PTR, native.PTR, native.PTR, native.PTR,
+                            native.PTR, native.PTR, native.INT, native.DOUBLE, native.PTR, native.PTR, native.PTR,
+                            native.PTR, native.PTR)
+"""The gradient kernel with its arrays' addresses (:meth:`CollisionModel._gradient_arrays`)."""
 
 
 def _primitive(geometry) -> bool:

@@ -22,6 +22,7 @@
  * distance, and never below the sample's smallest).
  */
 #include "rp.h"
+#include <stddef.h>
 
 static void rp_matmul3(const double *A, const double *B, double *C)
 {
@@ -457,14 +458,32 @@ static void rp_box_world(const double *bo, const double *Xi, double *R, double *
         c[k] = T[9 + k] + t[k];
 }
 
+/* Witness points from the cores' closest points wit (first, second): each moved towards the other
+ * by its radius (where they coincide, in contact, they stay). */
+static void rp_witness_out(double *wit, double r1, double r2)
+{
+    double n[3];
+    for (int k = 0; k < 3; k++)
+        n[k] = wit[k] - wit[3 + k];
+    double l = sqrt(rp_dot3(n, n));
+    if (l <= 0.0)
+        return;
+    for (int k = 0; k < 3; k++) {
+        wit[k] -= r1 * n[k] / l;
+        wit[3 + k] += r2 * n[k] / l;
+    }
+}
+
 /* A capsule of kind 'kind' is its shape at the closest point of parameter x (module comment). */
 static int rp_capsule_is_shape(double kind, double x)
 {
     return kind == 0.0 || (kind == 1.0 && x > 1e-9 && x < 1.0 - 1e-9);
 }
 
-/* Shape pair k's distance bound at sample pose Xi; *exact: it is the shapes' distance (apart). */
-static double rp_pair_value(const rp_scan *S, int64_t k, const double *Xi, int *exact)
+/* Shape pair k's distance bound at sample pose Xi; *exact: it is the shapes' distance (apart).
+ * wit (NULL: not wanted): the closest capsule or box pair's witness points in the world, on the
+ * pair's first shape (3) then its second (3). */
+static double rp_pair_value(const rp_scan *S, int64_t k, const double *Xi, int *exact, double *wit)
 {
     double best = INFINITY;
     int best_exact = 0;
@@ -478,6 +497,13 @@ static double rp_pair_value(const rp_scan *S, int64_t k, const double *Xi, int *
             rp_capsule_world(cv, Xi, wv);
             d = rp_segment_distance_st(wu, wu + 3, wv, wv + 3, &s, &t) - ru - rv;
             ex = rp_capsule_is_shape(cu[9], s) && rp_capsule_is_shape(cv[9], t);
+            if (wit != NULL && d < best)
+                for (int k2 = 0; k2 < 3; k2++) { /* the cores' closest points, then out by the radii */
+                    wit[k2] = wu[k2] + s * (wu[3 + k2] - wu[k2]);
+                    wit[3 + k2] = wv[k2] + t * (wv[3 + k2] - wv[k2]);
+                }
+            if (wit != NULL && d < best)
+                rp_witness_out(wit, ru, rv);
         } else if (ru < 0.0 && rv < 0.0) {
             const double *bu = S->Bo + 16 * (int64_t)(-ru - 1.0), *bv = S->Bo + 16 * (int64_t)(-rv - 1.0);
             double Ru[9], pu[3], Rv[9], pv[3];
@@ -500,6 +526,21 @@ static double rp_pair_value(const rp_scan *S, int64_t k, const double *Xi, int *
             double g = rp_segment_box_t(l, l + 3, bo + 13, &t);
             d = g - cap[7];
             ex = g > 0.0 && rp_capsule_is_shape(cap[9], t);
+            if (wit != NULL && d < best) {
+                double x[3], y[3], yl[3];
+                for (int k2 = 0; k2 < 3; k2++) {
+                    x[k2] = w[k2] + t * (w[3 + k2] - w[k2]);
+                    double lt = l[k2] + t * (l[3 + k2] - l[k2]), h = bo[13 + k2];
+                    yl[k2] = lt > h ? h : lt < -h ? -h : lt;
+                }
+                rp_matvec3(R, yl, y);
+                double *wc = wit + (ru >= 0.0 ? 0 : 3), *wb = wit + (ru >= 0.0 ? 3 : 0);
+                for (int k2 = 0; k2 < 3; k2++) {
+                    wc[k2] = x[k2];
+                    wb[k2] = y[k2] + p[k2];
+                }
+                rp_witness_out(wit, ru >= 0.0 ? cap[7] : 0.0, ru >= 0.0 ? 0.0 : cap[7]);
+            }
         }
         if (d < best) {
             best = d;
@@ -523,7 +564,7 @@ static double rp_scan_fall(const rp_scan *S, int64_t k, int64_t i, int64_t j)
 static double rp_scan_visit(rp_scan *S, int64_t k, int64_t i)
 {
     int exact;
-    double v = rp_pair_value(S, k, rp_scan_pose(S, i), &exact);
+    double v = rp_pair_value(S, k, rp_scan_pose(S, i), &exact, NULL);
     const double *tv = S->TV + i * S->nq, *L = S->L + k * S->nq;
     double anchor = v;
     for (int64_t q = 0; q < S->nq; q++)
@@ -631,4 +672,101 @@ RP_EXPORT int64_t rp_clearance_scan(const double *J, int64_t nj, const double *Q
             prev = S.best_pair;
     }
     return S.count;
+}
+
+/* rp_clearance_gradient: the clearance term's gradient (redundpost/solver/objectives/clearance.py)
+ * at joint vector q from the pairs ks (m of them; the link-obstacle pairs) whose distance is
+ * exact here (rp_pair_value): for each under zone, with witness points w1, w2 (on its first and
+ * second shape) and n = (w1 - w2) / |w1 - w2|, g += (zone - d) n^T (J_1(w1) - J_2(w2)), J the
+ * linear Jacobian of a point on its shape's joint (revolute j: a_j x (w - o_j); prismatic: a_j;
+ * a_j the joint's axis in the world; an obstacle's 0). Pairs whose capsules' bounding spheres
+ * (Sp, per capsule row: centre (3) in the joint's frame, radius) are all zone or more apart (from
+ * each other, or from a box) are skipped. Out: g (nq, zeroed here), X (nj, 12) the joint poses, Cw (nc, 3) work, *dmin the
+ * smallest exact distance under zone (inf: none), and the pairs under zone whose bound is not
+ * their distance (count returned, in rest) for the caller's coal. */
+RP_EXPORT int64_t rp_clearance_gradient(const double *J, int64_t nj, const double *q, int64_t nq,
+                                        const double *C, int64_t nc, const double *Bo, const int64_t *pairs,
+                                        const int64_t *cpairs, const int64_t *cstart, const double *shape_joint,
+                                        const double *Sp, const int64_t *ks, int64_t m, double zone, double *X,
+                                        double *Cw, double *g, double *dmin, int64_t *rest)
+{
+    rp_scan S = {.J = J, .Q = q, .C = C, .Bo = Bo, .pairs = pairs, .cpairs = cpairs, .cstart = cstart,
+                 .nj = nj, .nq = nq, .leaf = 1, .X = X, .best = INFINITY, .best_pair = -1, .best_sample = -1};
+    rp_pose_one(J, nj, q, X);
+    for (int64_t u = 0; u < nc; u++) {
+        const double *T = X + (int64_t)C[10 * u] * 12;
+        rp_matvec3(T, Sp + 4 * u, Cw + 3 * u);
+        for (int e = 0; e < 3; e++)
+            Cw[3 * u + e] += T[9 + e];
+    }
+    for (int64_t k = 0; k < nq; k++)
+        g[k] = 0.0;
+    int64_t count = 0;
+    *dmin = INFINITY;
+    for (int64_t c = 0; c < m; c++) {
+        int64_t k = ks[c];
+        int near = 0;
+        for (int64_t cc = cstart[k]; cc < cstart[k + 1] && !near; cc++) {
+            int64_t u = cpairs[2 * cc], v = cpairs[2 * cc + 1];
+            double dc[3];
+            for (int e = 0; e < 3; e++)
+                dc[e] = Cw[3 * u + e] - Cw[3 * v + e];
+            double ru = C[10 * u + 7], rv = C[10 * v + 7];
+            if ((ru < 0.0) != (rv < 0.0)) { /* a box and a capsule: the sphere's centre to the box */
+                int64_t o = ru < 0.0 ? v : u;
+                const double *bo = Bo + 16 * (int64_t)(-(ru < 0.0 ? ru : rv) - 1.0);
+                double R[9], p[3], r3[3], l[3];
+                rp_box_world(bo, X, R, p);
+                for (int e = 0; e < 3; e++)
+                    r3[e] = Cw[3 * o + e] - p[e];
+                for (int e = 0; e < 3; e++)
+                    l[e] = R[e] * r3[0] + R[3 + e] * r3[1] + R[6 + e] * r3[2];
+                near = rp_point_box(l, bo + 13) - Sp[4 * o + 3] < zone;
+            } else {
+                near = sqrt(rp_dot3(dc, dc)) - Sp[4 * u + 3] - Sp[4 * v + 3] < zone;
+            }
+        }
+        if (!near)
+            continue;
+        int exact;
+        double wit[6];
+        double d = rp_pair_value(&S, k, X, &exact, wit);
+        if (d >= zone)
+            continue;
+        if (!exact) {
+            rest[count++] = k;
+            continue;
+        }
+        if (d < *dmin)
+            *dmin = d;
+        double n[3];
+        for (int e = 0; e < 3; e++)
+            n[e] = wit[e] - wit[3 + e];
+        double l = sqrt(rp_dot3(n, n));
+        for (int e = 0; e < 3; e++)
+            n[e] /= l;
+        for (int side = 0; side < 2; side++) {
+            const double *w = wit + 3 * side;
+            double sign = side == 0 ? 1.0 : -1.0;
+            int64_t j = (int64_t)shape_joint[pairs[2 * k + side]];
+            while (j > 0) {
+                const double *P = J + j * 18, *T = X + j * 12;
+                double a[3], r[3], rn[3];
+                rp_matvec3(T, P + 2, a);
+                int64_t iq = (int64_t)P[17];
+                if (P[1] == 0.0) { /* n . (a x r) = a . (r x n) */
+                    for (int e = 0; e < 3; e++)
+                        r[e] = w[e] - T[9 + e];
+                    rn[0] = r[1] * n[2] - r[2] * n[1];
+                    rn[1] = r[2] * n[0] - r[0] * n[2];
+                    rn[2] = r[0] * n[1] - r[1] * n[0];
+                    g[iq] += (zone - d) * sign * rp_dot3(a, rn);
+                } else {
+                    g[iq] += (zone - d) * sign * rp_dot3(a, n);
+                }
+                j = (int64_t)P[0];
+            }
+        }
+    }
+    return count;
 }

@@ -20,11 +20,13 @@ brings some of them within the zone by design (the flange comes within 30 mm of 
 ends of A5's range), which the rail cannot change, and the posture term already holds the arm near
 its preferred posture.
 
-Only with a cell (``--cell`` or ``[cell]`` obstacles): the distances are coal's, per sample in
-Python, so the solver then runs its per-sample loop (Pinocchio's Jacobian, one compiled step per
+Only with a cell (``--cell`` or ``[cell]`` obstacles): ``g`` is computed per sample
+(:meth:`redundpost.machine.collision.CollisionModel.gradient`: closed-form distances, witness
+points and Jacobians in C where the shapes are capsules and boxes, coal and Pinocchio for the
+rest), so the solver then runs its per-sample loop (Pinocchio's Jacobian, one compiled step per
 sample) and writes ``g`` into the packed parameters before each step; the compiled term adds
-``h w g``. Where no pair is within the zone (the lower bounds of the bounding spheres say so) g is
-0 and costs one bound computation.
+``h w g``. A capped cylinder (a cylinder with a sphere of its radius on each end) counts once, as
+the capsule it closes. Pairs whose bounding spheres are outside the zone cost one sphere test.
 """
 
 from __future__ import annotations
