@@ -709,8 +709,16 @@ def verify_command(joint_program: str, source: str, machine_spec: str, path_tol_
     if machine_spec is None:
         named = recorded.get("machine")
         machine_spec = named if named in builtin_machines() else "kr500-rail"
+    recorded_cell = None if cell is not None else _header_cell(joint_program, recorded.get("cell"))
     m = load_machine(machine_spec, recorded.get("tool") if tool is None else tool,
-                     recorded.get("base") if base is None else base, cell)
+                     recorded.get("base") if base is None else base, cell if cell is not None else
+                     (recorded_cell[1] if recorded_cell else None))
+    if recorded_cell is not None and m.cell.digest != recorded_cell[0]:
+        from redundpost.errors import UsageError
+
+        raise UsageError(f"{joint_program}: the cell file {recorded_cell[1]} has changed since the conversion "
+                         f"(sha256 {m.cell.digest}, the header's {recorded_cell[0]}): give --cell FILE to check "
+                         "against a cell anyway")
     inputs = InputOptions(input_dialect, start_from_home, ijk_tool_vector, block_delete)
     record = None
     if html is not None:
@@ -738,6 +746,26 @@ def verify_command(joint_program: str, source: str, machine_spec: str, path_tol_
         echo(save(status, m, table))
     if not result.passed:
         sys.exit(1)
+
+
+def _header_cell(joint_program: str, text: str | None) -> tuple[str, str] | None:
+    """The cell a joint program was converted in (its header's ``cell`` field): (digest, the cell
+    file's path, relative paths from the program's folder); None: converted without --cell. A field
+    that cannot be read, or a cell file that is not there, is a UsageError naming it."""
+    from redundpost.dialects.base import parse_cell_field
+    from redundpost.errors import UsageError
+
+    if text is None:
+        return None
+    parsed = parse_cell_field(text)
+    if parsed is None:
+        raise UsageError(f"{joint_program}: unreadable cell in the header '(cell: {text})': give --cell FILE")
+    digest, written = parsed
+    path = (Path(written) if Path(written).is_absolute() else Path(joint_program).resolve().parent / written).resolve()
+    if not path.is_file():
+        raise UsageError(f"{joint_program}: converted with --cell {written} (its header), and {path} is not there: "
+                         "give --cell FILE")
+    return digest, str(path)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -7,6 +7,7 @@ sizes in each test), never copied from a run.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import struct
@@ -300,10 +301,27 @@ def test_verify_checks_the_written_program_against_the_cell(tmp_path: Path) -> N
                                     "--machine", str(tmp_path / "nopush.toml"), "--cell", str(tmp_path / "cell.toml")])
     assert out.exit_code == 1
     assert "clearance FAIL" in out.output and "post" in out.output
-    # without the cell the same program is clear of itself
-    out = CliRunner().invoke(main, ["verify", str(tmp_path / "rail.joint.nc"), "--against", str(tmp_path / "rail.nc"),
-                                    "--machine", str(tmp_path / "nopush.toml")])
+    # the header records the cell (its path from the program's folder, its digest): verify finds it
+    # without --cell
+    header = (tmp_path / "rail.joint.nc").read_text().split("\n", 40)
+    digest = hashlib.sha256((tmp_path / "cell.toml").read_bytes()).hexdigest()[:16]
+    assert any(f"cell: sha256 {digest} --cell cell.toml" in line for line in header)
+    against = ["verify", str(tmp_path / "rail.joint.nc"), "--against", str(tmp_path / "rail.nc"),
+               "--machine", str(tmp_path / "nopush.toml")]
+    out = CliRunner().invoke(main, against)
+    assert out.exit_code == 1 and "clearance FAIL" in out.output and "post" in out.output
+    # --cell overrides it: a cell without obstacles, and the same program is clear of itself
+    (tmp_path / "empty.toml").write_text("min_clearance_mm = 10.0\n")
+    out = CliRunner().invoke(main, against + ["--cell", str(tmp_path / "empty.toml")])
     assert "clearance FAIL" not in out.output and "clearance " in out.output
+    # a changed cell file, and a missing one, are refused, named
+    (tmp_path / "cell.toml").write_text(POST.replace("700.0", "710.0"))
+    out = CliRunner().invoke(main, against)
+    assert out.exit_code == 2 and "cell.toml has changed since the conversion" in out.output
+    (tmp_path / "cell.toml").unlink()
+    out = CliRunner().invoke(main, against)
+    assert out.exit_code == 2 and "converted with --cell cell.toml (its header)" in out.output
+    assert "Traceback" not in out.output
 
 
 def test_clearance_term_adds_h_w_g() -> None:

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 from abc import ABC, abstractmethod
 from collections.abc import Iterable, Iterator
@@ -74,6 +75,7 @@ class ProgramInfo:
     time_law: str = ""  # "s-curve, path jerk J mm/s^3" (a header line only for the S-curve; verify reads it)
     tool: str = ""  # --tool as given to the run, "X,Y,Z,A,B,C" (a header line only when given; verify reads it)
     base: str = ""  # --base, the same
+    cell: str = ""  # --cell: :func:`cell_field` (a header line only when given; verify reads it)
 
     def fields(self) -> list[tuple[str, str]]:
         """The header as ``(key, value)`` pairs, the same in every dialect (the first one is the
@@ -94,7 +96,8 @@ class ProgramInfo:
             feed_caps_fields(self.feed_caps)) + (
             [("time law", self.time_law)] if self.time_law else []) + (
             [("tool", f"--tool {self.tool}")] if self.tool else []) + (
-            [("base", f"--base {self.base}")] if self.base else [])
+            [("base", f"--base {self.base}")] if self.base else []) + (
+            [("cell", self.cell)] if self.cell else [])
 
 
 ALLOW_LIMITS = "--allow-limits: joint positions beyond an axis' range are reported, not refused"
@@ -181,6 +184,28 @@ def parse_frame(text: str | None, option: str) -> str | None:
         return None
     m = re.fullmatch(rf"\s*{re.escape(option)} (\S+)\s*", text)
     return m.group(1) if m else None
+
+
+def cell_field(cell_path: str, digest: str, program: str | Path | None) -> str:
+    """The header's ``cell`` value: ``sha256 DIGEST --cell PATH``, PATH the cell file relative to
+    the program's folder (``program`` None, written to stdout: absolute), with ``/``; the digest
+    first, so a comment cut short loses the path's end, not the digest."""
+    folder = Path(program).resolve().parent if program is not None else None
+    where = Path(cell_path)
+    if folder is not None:
+        try:
+            where = Path(os.path.relpath(cell_path, folder))
+        except ValueError:  # another drive
+            pass
+    return f"sha256 {digest} --cell {where.as_posix()}"
+
+
+def parse_cell_field(text: str | None) -> tuple[str, str] | None:
+    """(digest, path as written) of a header's ``cell`` field; None if absent or not of that form."""
+    if text is None:
+        return None
+    m = re.fullmatch(r"\s*sha256 ([0-9a-f]+) --cell (.+?)\s*", text)
+    return (m.group(1), m.group(2)) if m else None
 
 
 def parse_ipo(text: str | None) -> float | None:

@@ -27,8 +27,8 @@ import numpy as np
 
 from redundpost import __version__, signals
 from redundpost import dialects, feedlimit
-from redundpost.dialects.base import (BlockWriter, Dialect, ProgramInfo, SiblingFiles, block_times, limits_field,
-                                     time_law_field)
+from redundpost.dialects.base import (BlockWriter, Dialect, ProgramInfo, SiblingFiles, block_times, cell_field,
+                                     limits_field, time_law_field)
 from redundpost.dialects.density import Density, stop_rows
 from redundpost.dialects.base import JointRun
 from redundpost.dialects.interpolation import Chord, Interpolation, ModelStream
@@ -561,6 +561,7 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     csv_writer = CsvWriter(outputs.open(o.csv), m) if o.csv else None
     info = replace(program_info(src, m, s, cs.density, cs.verdict.path_tol_mm), rail=s.rail.describe(),
                    feed_limits=header_feed,
+                   cell="" if m.cell_option is None else cell_field(m.cell_option, m.cell.digest, target),
                    feed_caps=tuple((line, *cap) for line, cap in feed.caps.items()) if feed is not None else ())
     dialect = dialects.get(cs.dialect)
     taken = [p for p in (target, o.report, o.csv, o.html, o.status) if p is not None]

@@ -25,11 +25,12 @@ and what is wrong. Internally everything is SI (m, rad).
 
 from __future__ import annotations
 
+import hashlib
 import math
 import re
 import struct
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -91,6 +92,7 @@ class Cell:
     exclude_pairs: tuple[tuple[str, str], ...] = ()
     file: str = ""  # where it was read ("" : the default, no cell given)
     given: bool = False  # a cell with obstacles was given (--cell or [cell] obstacles)
+    digest: str = ""  # a cell file's: :func:`cell_digest` of its bytes and its meshes' triangles
 
     @property
     def min_clearance_mm(self) -> float:
@@ -99,7 +101,7 @@ class Cell:
     def replaced_by(self, other: "Cell") -> "Cell":
         """``other`` (a --cell file) in place of this one (the machine's), keeping this one's exclusions."""
         pairs = tuple(dict.fromkeys(self.exclude_pairs + other.exclude_pairs))
-        return Cell(other.min_clearance_m, other.obstacles, pairs, other.file, True)
+        return Cell(other.min_clearance_m, other.obstacles, pairs, other.file, True, other.digest)
 
 
 def load_cell(path: str | Path) -> Cell:
@@ -116,7 +118,23 @@ def load_cell(path: str | Path) -> Cell:
     except tomllib.TOMLDecodeError as err:
         m = re.search(r"line (\d+)", str(err))
         raise CellError(f"malformed TOML: {err}", str(path), int(m.group(1)) if m else 0) from None
-    return parse_cell(cfg, path, text, "")
+    cell = parse_cell(cfg, path, text, "")
+    return replace(cell, digest=cell_digest(data, cell.obstacles))
+
+
+DIGEST_HEX = 16
+"""Hex digits of a cell's digest in a program's header (64 bits of SHA-256)."""
+
+
+def cell_digest(data: bytes, obstacles: tuple[Obstacle, ...]) -> str:
+    """SHA-256 of a cell file's bytes and, in order, its mesh obstacles' triangles (m, float64
+    little-endian), as :data:`DIGEST_HEX` hex digits: what a program's header records of the cell
+    it was converted in, so verify finds a changed cell file or mesh."""
+    h = hashlib.sha256(data)
+    for ob in obstacles:
+        if ob.triangles is not None:
+            h.update(np.ascontiguousarray(ob.triangles, dtype="<f8").tobytes())
+    return h.hexdigest()[:DIGEST_HEX]
 
 
 def parse_cell(cfg: Any, path: Path, text: str, table: str) -> Cell:

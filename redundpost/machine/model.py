@@ -282,6 +282,7 @@ class Machine:
     s_curve: bool = False  # the time law is jerk-limited (redundpost.path.scurve)
     tool_option: tuple[float, ...] | None = None  # --tool X Y Z mm A B C deg this machine was loaded with
     base_option: tuple[float, ...] | None = None  # --base, the same
+    cell_option: str | None = None  # --cell: the cell file's absolute path this machine was loaded with
     cell: Cell = field(default_factory=Cell)  # [cell] table or --cell: obstacles, clearance (redundpost/machine/cell.py)
     data: pin.Data = field(init=False, repr=False)
 
@@ -461,6 +462,7 @@ def load_machine(spec: str | Path = "kr500-rail", tool: str | None = None, base:
         m.program_frame = "base"
     if cell is not None:
         m.cell = m.cell.replaced_by(load_cell(cell))
+        m.cell_option = str(Path(cell).resolve())
     from redundpost.machine.collision import CollisionModel  # same layer; it reads the loaded machine
 
     CollisionModel(m)  # names in exclude_pairs, obstacle names, the URDF's shapes: refused now

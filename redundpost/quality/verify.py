@@ -674,8 +674,8 @@ def _not_a_joint_program(joint_path: str | Path, source_path: str | Path) -> Dia
 
 def header_setup(joint_path: str | Path, dialect: str | Dialect | None = None) -> dict[str, str]:
     """What the header of the joint program at ``joint_path`` records of the run's setup: the
-    ``--tool`` / ``--base`` values (``"X,Y,Z,A,B,C"``) by key ``"tool"`` / ``"base"`` and the
-    machine's name by ``"machine"`` (absent: not recorded; an unreadable file gives none, its
+    ``--tool`` / ``--base`` values (``"X,Y,Z,A,B,C"``) by key ``"tool"`` / ``"base"``, the
+    machine's name by ``"machine"`` and the ``cell`` field as written by ``"cell"`` (absent: not recorded; an unreadable file gives none, its
     error is verify's). ``dialect`` as for :func:`verify`."""
     if isinstance(dialect, str):
         dialect = dialects.get(dialect)
@@ -687,6 +687,7 @@ def header_setup(joint_path: str | Path, dialect: str | Dialect | None = None) -
         return {}
     found = {key: parse_frame(header.get(key), option) for key, option in _FRAME_OPTIONS}
     found["machine"] = header.get("machine")
+    found["cell"] = header.get("cell")  # --cell: "sha256 DIGEST --cell PATH" (dialects.base.parse_cell_field)
     return {key: value for key, value in found.items() if value is not None}
 
 
