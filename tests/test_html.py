@@ -26,6 +26,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from click.testing import CliRunner
 
@@ -416,6 +417,32 @@ def test_moving_the_slider_changes_the_pose(pages, browser, convert_loaded) -> N
     label = browser.execute_script("return document.getElementById('time').textContent")
     t = np.frombuffer(base64.b64decode(data["anim"]["t"]), dtype="<f4")
     assert label == f"t = {t[k]:.3f} s"
+
+
+def test_collision_shapes_move_with_the_machine(pages, browser, convert_loaded) -> None:
+    """The links' collision shapes (no licensed visual meshes: the URDF's shapes are drawn) follow
+    the joint values in the page's script: at a frame, every drawn outline point is where
+    Pinocchio's forward kinematics of that frame's joint values puts it."""
+    _open_again_if_left(browser, pages["convert"])
+    data = page_data(pages["convert"])
+    a = data["anim"]
+    m = load_machine()
+    model, pdata = m.model, m.model.createData()
+    Q = np.frombuffer(base64.b64decode(a["q"]), dtype="<f4").astype(float).reshape(a["n"], a["nq"])
+    shapes = a["shapes"]
+    assert len(shapes) >= 12  # the KR 500's carriage, base, column, arms, wrist, flange, spindle
+    for k in (a["n"] // 3, a["n"] - 1):
+        browser.execute_script(f"window.redundpostShow({k});")
+        got = browser.execute_script(
+            "var d = document.getElementById('scene').data;"
+            f"return {json.dumps([s[0] for s in shapes])}.map(function (i) {{"
+            " return [Array.from(d[i].x), Array.from(d[i].y), Array.from(d[i].z)]; });")
+        pin.forwardKinematics(model, pdata, Q[k])
+        for (index, joint, local_b64), xyz in zip(shapes, got):
+            local = np.frombuffer(base64.b64decode(local_b64), dtype="<f4").astype(float).reshape(-1, 3)
+            T = pdata.oMi[joint]
+            want = local @ np.asarray(T.rotation).T + np.asarray(T.translation) * 1000.0
+            np.testing.assert_allclose(np.array(xyz).T, want, atol=0.05)
 
 
 def test_verify_page_renders_the_failing_lines_in_chromium(pages, browser) -> None:

@@ -250,6 +250,15 @@ def _scene(m: Machine, sk: _Skeleton, a: dict[str, np.ndarray], pa: dict[str, np
                                line=dict(color="#17becf", width=8), marker=dict(size=[2, 5], color="#17becf"),
                                hoverinfo="skip"))
     tool_index = len(fig.data) - 1
+    shape_traces, chain = _link_shapes(fig, m)
+    if shape_traces:  # the first frame's posture until the script moves them
+        from redundpost.machine.collision import CollisionModel
+
+        X = CollisionModel(m, cell=type(m.cell)()).poses(a["q"][frames[:1]])[0]  # (njoints, 12), m
+        for index, joint, local in shape_traces:
+            R, p = X[joint, :9].reshape(3, 3), X[joint, 9:] * 1000.0
+            w = local @ R.T + p
+            fig.data[index].update(x=_f32(w[:, 0]), y=_f32(w[:, 1]), z=_f32(w[:, 2]))
     emax = float(err.max()) if len(err) else 0.0
     fig.update_layout(
         template="plotly_white", height=620, margin=dict(l=0, r=0, t=30, b=0),
@@ -269,7 +278,10 @@ def _scene(m: Machine, sk: _Skeleton, a: dict[str, np.ndarray], pa: dict[str, np
                      args=[{"visible": ["legendonly", True]}, [clear_index, path_index]])]))])
     anim = {"t": _b64(a["t"][frames]), "n": int(len(frames)), "points": int(pts.shape[1]),
             "pts": _b64(pts.reshape(-1)), "arm": arm_index, "tool": tool_index,
-            "carriages": [[i, c] for i, c in carriage_idx], "box": box.round(3).tolist()}
+            "carriages": [[i, c] for i, c in carriage_idx], "box": box.round(3).tolist(),
+            "chain": chain, "q": _b64(a["q"][frames].reshape(-1)) if shape_traces else "",
+            "nq": int(m.model.nq),
+            "shapes": [[index, joint, _b64(local.reshape(-1))] for index, joint, local in shape_traces]}
     return fig, anim
 
 
@@ -458,6 +470,75 @@ def _obstacles(fig: Any, m: Machine) -> None:
                                 hovertext=f"{ob.name} ({ob.shape})", hoverinfo="text", flatshading=True))
 
 
+def _link_shapes(fig: Any, m: Machine) -> tuple[list[tuple[int, int, np.ndarray]], list[list[float]]]:
+    """The machine's collision shapes (its URDF's ``<collision>`` elements: there are no licensed
+    visual meshes of the built-in machines), each the convex hull of its outline, half
+    transparent: those fixed in the world drawn where they are, the moving ones as traces the
+    page's script places per frame from the joint values (its forward kinematics of the chain's
+    joint table, :class:`redundpost.machine.collision._Chain`, translations in mm). Returns
+    (trace index, joint, outline points in the joint's frame mm) per moving shape, and the table."""
+    import plotly.graph_objects as go
+    from scipy.spatial import ConvexHull, QhullError
+
+    from redundpost.machine.collision import CollisionModel
+
+    cm = CollisionModel(m, cell=type(m.cell)())  # the links only: the obstacles are drawn by _obstacles
+    out: list[tuple[int, int, np.ndarray]] = []
+    drawn = 0
+    for s in cm.shapes:
+        pts = _shape_outline(s.geometry)
+        local = (pts @ s.R.T + s.p) * 1000.0  # in the joint's frame, mm
+        try:
+            hull = ConvexHull(local)
+        except (QhullError, ValueError):  # flat or degenerate: not drawn
+            continue
+        i, j, k = hull.simplices.T
+        fixed = s.joint == 0
+        fig.add_trace(go.Mesh3d(x=_f32(local[:, 0]), y=_f32(local[:, 1]), z=_f32(local[:, 2]), i=i, j=j, k=k,
+                                color="#9ecae1", opacity=0.25, name="collision shapes", legendgroup="shapes",
+                                showlegend=not drawn, hovertext=s.body, hoverinfo="text", flatshading=True))
+        drawn += 1
+        if not fixed:
+            out.append((len(fig.data) - 1, s.joint, local))
+    chain = cm._chain.J.copy()
+    chain[:, 14:17] *= 1000.0  # placements' translations in mm
+    chain[:, 1] = [0.0 if kind == 0.0 else 1000.0 for kind in chain[:, 1]]  # prismatic: m -> mm per unit
+    return out, chain.round(12).tolist()
+
+
+def _shape_outline(geometry: Any) -> np.ndarray:
+    """Points of a collision shape's outline in its own frame (m): a box's corners, a cylinder's
+    or capsule's rims (a capsule's caps as meridians), a sphere's meridians, a mesh's vertices
+    (at most 2000, evenly picked)."""
+    from redundpost.machine.collision import coal
+
+    ring = np.linspace(0.0, 2 * math.pi, 16, endpoint=False)
+    lat = np.linspace(-math.pi / 2, math.pi / 2, 7)
+    if isinstance(geometry, coal.Box):
+        hx, hy, hz = (float(v) for v in geometry.halfSide)
+        return np.array([[x, y, z] for x in (-hx, hx) for y in (-hy, hy) for z in (-hz, hz)])
+    if isinstance(geometry, coal.Sphere):
+        r = float(geometry.radius)
+        return np.array([[r * math.cos(b) * math.cos(a), r * math.cos(b) * math.sin(a), r * math.sin(b)]
+                         for b in lat for a in ring])
+    if isinstance(geometry, (coal.Cylinder, coal.Capsule)):
+        r, h = float(geometry.radius), float(geometry.halfLength)
+        c, sn = r * np.cos(ring), r * np.sin(ring)
+        rims = np.concatenate([np.stack([c, sn, np.full_like(c, z)], axis=1) for z in (-h, h)])
+        if isinstance(geometry, coal.Capsule):
+            caps = np.array([[r * math.cos(b) * math.cos(a), r * math.cos(b) * math.sin(a),
+                              r * math.sin(b) + (h if b > 0 else -h)] for b in lat for a in ring])
+            rims = np.concatenate([rims, caps])
+        return rims
+    geometry.computeLocalAABB()
+    try:
+        v = np.asarray(geometry.vertices(), dtype=float).reshape(-1, 3)
+    except (AttributeError, TypeError):  # a shape without vertices: its local box
+        lo, hi = np.array(geometry.aabb_local.min_), np.array(geometry.aabb_local.max_)
+        v = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    return v[:: max(1, len(v) // 2000)]
+
+
 def _outline(ob: Any) -> np.ndarray:
     """Points of an obstacle's outline in its own frame (m): a box's corners, a cylinder's two rims,
     a sphere's meridians, a mesh's vertices (at most 2000 of them, evenly picked)."""
@@ -608,6 +689,32 @@ _JS = r"""
     return new Float32Array(u.buffer);
   }
   var A = D.anim, T = f32(A.t), P = f32(A.pts), NP = A.points;
+  var Q = A.q ? f32(A.q) : null, SL = A.shapes.map(function (sh) { return f32(sh[2]); });
+  function mul(a, b) {  // 3x3 row-major
+    var c = [];
+    for (var r = 0; r < 3; r++)
+      for (var k = 0; k < 3; k++) c.push(a[3 * r] * b[k] + a[3 * r + 1] * b[3 + k] + a[3 * r + 2] * b[6 + k]);
+    return c;
+  }
+  function pose(f) {  // every joint's world pose at frame f (rotation row-major, position mm)
+    var X = [1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0];
+    for (var j = 1; j < A.chain.length; j++) {
+      var P = A.chain[j], o = P[0] * 12, par = X.slice(o, o + 12), a = P.slice(2, 5);
+      var RX = mul(par, P.slice(5, 14)), t = P.slice(14, 17), p = [], q = Q[f * A.nq + P[17]], M, R;
+      for (var r = 0; r < 3; r++) p.push(par[9 + r] + par[3 * r] * t[0] + par[3 * r + 1] * t[1] + par[3 * r + 2] * t[2]);
+      if (P[1] === 0) {  // revolute about a: Rodrigues
+        var s = Math.sin(q), c = 1 - Math.cos(q), K = [0, -a[2], a[1], a[2], 0, -a[0], -a[1], a[0], 0], K2 = mul(K, K);
+        M = [];
+        for (var k = 0; k < 9; k++) M.push((k % 4 === 0 ? 1 : 0) + s * K[k] + c * K2[k]);
+        R = mul(RX, M);
+      } else {  // prismatic along a (m, shown in mm)
+        R = RX;
+        for (var r2 = 0; r2 < 3; r2++) p[r2] += P[1] * q * (RX[3 * r2] * a[0] + RX[3 * r2 + 1] * a[1] + RX[3 * r2 + 2] * a[2]);
+      }
+      X = X.concat(R, p);
+    }
+    return X;
+  }
   var names = ["scene", "axes", "error", "deviation", "vdot", "feed"];
   names.forEach(function (name) {
     var fig = D.plots[name], div = document.getElementById(name);
@@ -630,6 +737,17 @@ _JS = r"""
     }
     var scene = document.getElementById("scene");
     Plotly.restyle(scene, {x: [arm[0], tool[0]], y: [arm[1], tool[1]], z: [arm[2], tool[2]]}, [A.arm, A.tool]);
+    var sx = [], sy = [], sz = [], si = [], X = A.shapes.length ? pose(f) : null;
+    A.shapes.forEach(function (sh, n) {
+      var o = sh[1] * 12, L = SL[n], x = [], y = [], z = [];
+      for (var v = 0; v < L.length; v += 3) {
+        x.push(X[o] * L[v] + X[o + 1] * L[v + 1] + X[o + 2] * L[v + 2] + X[o + 9]);
+        y.push(X[o + 3] * L[v] + X[o + 4] * L[v + 1] + X[o + 5] * L[v + 2] + X[o + 10]);
+        z.push(X[o + 6] * L[v] + X[o + 7] * L[v + 1] + X[o + 8] * L[v + 2] + X[o + 11]);
+      }
+      sx.push(x); sy.push(y); sz.push(z); si.push(sh[0]);
+    });
+    if (si.length) Plotly.restyle(scene, {x: sx, y: sy, z: sz}, si);
     A.carriages.forEach(function (ci) {
       var bx = [], by = [], bz = [];
       A.box.forEach(function (o) {
