@@ -574,3 +574,21 @@ def test_clearance_gradient_is_the_derivative_of_the_measure() -> None:
         if checked == 6:
             break
     assert checked == 6
+
+
+def test_rail_plan_corridor_leaves_out_where_the_column_meets_an_obstacle() -> None:
+    """The column turns about the A1 axis in place (a cylinder r 0.45 m along it, z 0.445 .. 0.945
+    m): its place depends on the rail alone, like the base's. The post (x 1.9 .. 2.1 m, y -0.1 ..
+    0.1, z 0.6 .. 0.8, at the column's height, above the base's top at z 0.45) is nearer than 10 mm
+    to it while 1.9 - E1 - 0.45 < 0.01 and E1 - 2.1 - 0.45 < 0.01: for E1 in (1.44, 2.56) m. The
+    shoulder housing (a sphere 0.5 m off the axis) turns with A1: not the rail's alone."""
+    m = with_obstacles(load_machine("kr500-rail"), Obstacle("post", "box", (2.0, 0.0, 0.7, 0, 0, 0), size=(0.2, 0.2, 0.2)))
+    cm = CollisionModel(m)
+    in_place = {(cm.shapes[i].body, type(cm.shapes[i].geometry).__name__) for i in range(len(cm.shapes))
+                if cm._turns_in_place(i)}
+    assert ("link_1", "Cylinder") in in_place and ("link_1", "Sphere") not in in_place
+    rail = m.axes[0]
+    joint = m.model.getJointId(rail.joint)
+    r = np.array([1.0, 1.43, 1.45, 1.8, 2.0, 2.3, 2.55, 2.57, 3.0])
+    blocked = cm.rail_blocked(joint, rail.q_index, r, m.q_home)
+    assert blocked.tolist() == [False, False, True, True, True, True, True, False, False]

@@ -354,11 +354,16 @@ class CollisionModel:
         return out
 
     def rail_blocked(self, rail_joint: int, rail_q_index: int, positions: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """Where the shapes that move with the rail alone (its carriage, the robot's base: their pose
-        depends on the rail position only) come closer than the cell's minimum clearance to an
-        obstacle, for rail positions ``positions`` (m; the other joints as in ``q``): (n,) bool."""
-        mask = self._obstacle_mask & np.array([rail_joint in (self.shapes[i].joint, self.shapes[j].joint)
-                                               for i, j in self.pairs], dtype=bool)
+        """Where the shapes whose place depends on the rail position alone come closer than the
+        cell's minimum clearance to an obstacle, for rail positions ``positions`` (m; the other
+        joints as in ``q``): (n,) bool. Those shapes: the ones that move with the rail (its
+        carriage, the robot's base), and those on a revolute joint right below it that its
+        rotation leaves in place (:meth:`_turns_in_place`: a column about the A1 axis)."""
+        moves_with_rail = [self.shapes[i].joint == rail_joint or
+                           (self.model.parents[self.shapes[i].joint] == rail_joint and self._turns_in_place(i))
+                           for i in range(len(self.shapes))]
+        mask = self._obstacle_mask & np.array([moves_with_rail[i] or moves_with_rail[j] for i, j in self.pairs],
+                                              dtype=bool)
         blocked = np.zeros(len(positions), bool)
         if not mask.any():
             return blocked
@@ -371,6 +376,23 @@ class CollisionModel:
             blocked[i] = any(self.distance(int(k), W)[0] < self.min_clearance_m
                              for k in np.flatnonzero(mask & (lb[i] < self.min_clearance_m)))
         return blocked
+
+    def _turns_in_place(self, i: int) -> bool:
+        """Shape i is on a revolute joint and that joint's rotation leaves its volume in place: a
+        sphere centred on the joint's axis, a cylinder or capsule along it (to 1e-9 m, 1e-9 rad)."""
+        s = self.shapes[i]
+        J = self._chain.J[s.joint]
+        if s.joint == 0 or J[1] != 0.0:
+            return False
+        axis = J[2:5] / np.linalg.norm(J[2:5])
+        off = s.p - (s.p @ axis) * axis  # the shape's centre from the axis
+        if np.linalg.norm(off) > 1e-9:
+            return False
+        if isinstance(s.geometry, coal.Sphere):
+            return True
+        if isinstance(s.geometry, (coal.Cylinder, coal.Capsule)):
+            return float(np.linalg.norm(np.cross(s.R[:, 2], axis))) <= 1e-9
+        return False
 
     def closest(self, q: np.ndarray, zone: float, obstacles_only: bool = False
                 ) -> list[tuple[float, int, np.ndarray, np.ndarray, np.ndarray]]:
