@@ -592,3 +592,28 @@ def test_rail_plan_corridor_leaves_out_where_the_column_meets_an_obstacle() -> N
     r = np.array([1.0, 1.43, 1.45, 1.8, 2.0, 2.3, 2.55, 2.57, 3.0])
     blocked = cm.rail_blocked(joint, rail.q_index, r, m.q_home)
     assert blocked.tolist() == [False, False, True, True, True, True, True, False, False]
+
+
+def test_clearance_gradient_unmeasured_only_where_no_pair_can_be_in_the_zone() -> None:
+    """Along a smooth motion towards and past obstacles, the gradient that skips postures whose
+    pairs cannot have come within the zone since the last one measured (the joints' travel times
+    the levers) equals the one measured afresh at every posture, and skips a good part of the far
+    ones."""
+    m0 = load_machine("kr10-rail")
+    t = np.linspace(0.0, 1.0, 1200)  # steps of up to 6 mrad on A1
+    Q = m0.q_home + np.outer(np.sin(2 * np.pi * t), [0.3, 1.2, 0.2, 0.0, 0.0, 0.0, 0.0])  # E1 m, A1, A2 rad
+    tcp = [m0.fk(Q[k])[0] @ m0.world_T_program.rotation.T + m0.world_T_program.translation for k in (300, 900)]
+    # above the tool tip where the motion turns back: the spindle comes near them
+    m = with_obstacles(m0, Obstacle("b", "box", (*(tcp[1] + [0.0, 0.0, 0.15]), 0, 0, 0), size=(0.1, 0.1, 0.1)),
+                       Obstacle("s", "sphere", (*(tcp[0] + [0.0, 0.0, 0.15]), 0, 0, 0), radius=0.04))
+    skipping, fresh = CollisionModel(m), CollisionModel(m)
+    skipped = near = 0
+    for q in Q:
+        before = skipping._grad_anchor
+        d1, g1 = skipping.gradient(q, 0.08)
+        fresh._grad_anchor = None
+        d0, g0 = fresh.gradient(q, 0.08)
+        assert d1 == d0 and np.array_equal(g1, g0)
+        skipped += skipping._grad_anchor is before
+        near += math.isfinite(d0)
+    assert near > 200 and skipped > (len(Q) - near) // 3  # (the levers hold for any posture: loose)

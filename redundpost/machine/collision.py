@@ -157,6 +157,9 @@ class CollisionModel:
                                    for a, b, r, _ in s.capsules) for s in self.shapes])
         self._L = self._levers()
         self._grad = None  # the gradient kernel's arrays (_gradient_arrays), made on first use
+        self._grad_anchor = None  # (zone, q, bound of every pushed pair's distance) of the last measure
+        # per joint, the most any pushed pair's distance changes per unit of it
+        self._push_lever = self._L[self._push_pairs].max(axis=0) if len(self._push_pairs) else np.zeros(model.nq)
         self._cap = 256  # candidates for coal per scan (grown when a scan needs more)
         self._data = model.createData()  # the gradient's Jacobians
         self._P = np.array([[s.joint, *s.R.ravel(), *s.p] for s in self.shapes], dtype=float).reshape(-1, 13)
@@ -416,6 +419,7 @@ class CollisionModel:
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         state["_grad"] = None  # addresses of this process's arrays: a copy takes its own
+        state["_grad_anchor"] = None
         return state
 
     def _gradient_arrays(self) -> tuple[tuple[np.ndarray, ...], tuple[int, ...]]:
@@ -431,7 +435,7 @@ class CollisionModel:
                 spheres.append([*a, float(np.linalg.norm(self._Bo[int(-r) - 1, 13:16]))])
         arrays = (self._chain.J, self._C, self._Bo, self.pairs, self._cpairs, self._cstart, self._shape_joint,
                   np.array(spheres, dtype=float).reshape(-1, 4), self._push_pairs, np.empty((self._chain.nj, 12)),
-                  np.empty((len(self._C), 3)), np.zeros(self.model.nq), np.empty(1),
+                  np.empty((len(self._C), 3)), np.zeros(self.model.nq), np.empty(2),
                   np.empty(len(self._push_pairs), np.int64))
         arrays = tuple(np.ascontiguousarray(a) for a in arrays)
         return arrays, tuple(int(a.ctypes.data) for a in arrays)
@@ -446,12 +450,20 @@ class CollisionModel:
         and the smallest distance found (inf: none within the zone). The pairs whose bound is their
         distance (capsules, boxes: ``native/clearance.c``, rp_clearance_gradient) in C; the rest
         (contact, end caps, discs, meshes) by coal's distance, witness points and normal (coal's
-        normal points from the first shape to the second, in contact too) and Pinocchio's Jacobians."""
+        normal points from the first shape to the second, in contact too) and Pinocchio's Jacobians.
+        Where the last posture measured bounds every pair's distance, less the most the joints'
+        travel since can bring them nearer (:meth:`_levers`), at the zone or more, g is 0 unmeasured."""
         q = np.ascontiguousarray(q, dtype=float)
         if not len(self._push_pairs):
             return math.inf, np.zeros(self.model.nq)
         if self._grad is None:
             self._grad = self._gradient_arrays()
+        # no pair can have come within the zone since the last posture measured: its bound of
+        # every pair's distance less the most the joints' travel since can bring them nearer
+        last = self._grad_anchor
+        if last is not None and last[0] == zone and \
+                last[2] - float(np.abs(q - last[1]) @ self._push_lever) >= zone:
+            return math.inf, np.zeros(self.model.nq)
         arrays, addresses = self._grad
         Xi, g, dmin, rest = arrays[-5], arrays[-3], arrays[-2], arrays[-1]
         pJ, pC, pBo, ppairs, pcpairs, pcstart, pjoint, pSp, pks, pX, pCw, pg, pdmin, prest = addresses
@@ -459,6 +471,7 @@ class CollisionModel:
                           pcpairs, pcstart, pjoint, pSp, pks, len(self._push_pairs), zone, pX, pCw, pg, pdmin, prest)
         g = g.copy()
         best = float(dmin[0])
+        self._grad_anchor = (zone, q.copy(), float(dmin[1]))
         if not count:
             return best, g
         W = self.shape_poses(Xi)

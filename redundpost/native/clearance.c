@@ -681,9 +681,10 @@ RP_EXPORT int64_t rp_clearance_scan(const double *J, int64_t nj, const double *Q
  * linear Jacobian of a point on its shape's joint (revolute j: a_j x (w - o_j); prismatic: a_j;
  * a_j the joint's axis in the world; an obstacle's 0). Pairs whose capsules' bounding spheres
  * (Sp, per capsule row: centre (3) in the joint's frame, radius) are all zone or more apart (from
- * each other, or from a box) are skipped. Out: g (nq, zeroed here), X (nj, 12) the joint poses, Cw (nc, 3) work, *dmin the
- * smallest exact distance under zone (inf: none), and the pairs under zone whose bound is not
- * their distance (count returned, in rest) for the caller's coal. */
+ * each other, or from a box) are skipped. Out: g (nq, zeroed here), X (nj, 12) the joint poses,
+ * Cw (nc, 3) work, dmin[0] the smallest exact distance under zone (inf: none), dmin[1] a lower
+ * bound of every pair's distance, and the pairs under zone whose bound is not their distance
+ * (count returned, in rest) for the caller's coal. */
 RP_EXPORT int64_t rp_clearance_gradient(const double *J, int64_t nj, const double *q, int64_t nq,
                                         const double *C, int64_t nc, const double *Bo, const int64_t *pairs,
                                         const int64_t *cpairs, const int64_t *cstart, const double *shape_joint,
@@ -702,10 +703,11 @@ RP_EXPORT int64_t rp_clearance_gradient(const double *J, int64_t nj, const doubl
     for (int64_t k = 0; k < nq; k++)
         g[k] = 0.0;
     int64_t count = 0;
-    *dmin = INFINITY;
+    dmin[0] = dmin[1] = INFINITY;
     for (int64_t c = 0; c < m; c++) {
         int64_t k = ks[c];
         int near = 0;
+        double low = INFINITY; /* the pair's bound: its capsule pairs' spheres' */
         for (int64_t cc = cstart[k]; cc < cstart[k + 1] && !near; cc++) {
             int64_t u = cpairs[2 * cc], v = cpairs[2 * cc + 1];
             double dc[3];
@@ -721,16 +723,23 @@ RP_EXPORT int64_t rp_clearance_gradient(const double *J, int64_t nj, const doubl
                     r3[e] = Cw[3 * o + e] - p[e];
                 for (int e = 0; e < 3; e++)
                     l[e] = R[e] * r3[0] + R[3 + e] * r3[1] + R[6 + e] * r3[2];
-                near = rp_point_box(l, bo + 13) - Sp[4 * o + 3] < zone;
+                double b = rp_point_box(l, bo + 13) - Sp[4 * o + 3];
+                low = b < low ? b : low;
+                near = b < zone;
             } else {
-                near = sqrt(rp_dot3(dc, dc)) - Sp[4 * u + 3] - Sp[4 * v + 3] < zone;
+                double b = sqrt(rp_dot3(dc, dc)) - Sp[4 * u + 3] - Sp[4 * v + 3];
+                low = b < low ? b : low;
+                near = b < zone;
             }
         }
-        if (!near)
+        if (!near) {
+            dmin[1] = low < dmin[1] ? low : dmin[1];
             continue;
+        }
         int exact;
         double wit[6];
         double d = rp_pair_value(&S, k, X, &exact, wit);
+        dmin[1] = d < dmin[1] ? d : dmin[1];
         if (d >= zone)
             continue;
         if (!exact) {
