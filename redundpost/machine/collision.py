@@ -4,7 +4,8 @@ The links' shapes come from the URDF through Pinocchio (``buildGeomFromUrdf(mode
 COLLISION)``), so a user's URDF with its own meshes is read the same way as the built-in
 primitives; the obstacles of the machine's :class:`~redundpost.machine.cell.Cell` are coal shapes
 fixed in the world (``frame = "program"``: placed by the machine's program frame). Distances are
-coal's (``coal.distance``; ``hppfcl`` under Pinocchio 3.3's name).
+closed form where both shapes are capsules or boxes (below), coal's otherwise (``coal.distance``;
+``hppfcl`` under Pinocchio 3.3's name).
 
 Pairs checked: two links that do not move together (not on the same joint) and are not adjacent
 (a link and the nearest link with shapes up the URDF tree: a link without shapes, like the KR 500's
@@ -272,11 +273,6 @@ class CollisionModel:
                         len(self.pairs), self._cpairs, self._cstart, LB)
         return LB
 
-    def lower_bounds(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """:meth:`bounds` of poses given as R (n, nj, 3, 3), p (n, nj, 3)."""
-        n, nj = p.shape[:2]
-        return self.bounds(np.ascontiguousarray(np.concatenate([R.reshape(n, nj, 9), p], axis=2)))
-
     def shape_poses(self, Xi: np.ndarray) -> np.ndarray:
         """Every shape's world pose (ns, 12: rotation row-major, position) at one sample's joint
         poses Xi (nj, 12) (C, ``native/clearance.c``)."""
@@ -396,25 +392,6 @@ class CollisionModel:
         if isinstance(s.geometry, (coal.Cylinder, coal.Capsule)):
             return float(np.linalg.norm(np.cross(s.R[:, 2], axis))) <= 1e-9
         return False
-
-    def closest(self, q: np.ndarray, zone: float, obstacles_only: bool = False
-                ) -> list[tuple[float, int, np.ndarray, np.ndarray, np.ndarray]]:
-        """Every pair nearer than ``zone`` (m) at posture q: (distance, pair, witness points, coal's
-        normal from the first shape to the second);
-        ``obstacles_only``: the pairs with an obstacle only."""
-        X = self.poses(np.asarray(q, dtype=float)[None])
-        lb = self.bounds(X)[0]
-        out = []
-        near = lb < zone
-        if obstacles_only:
-            near &= self._obstacle_mask
-        candidates = np.flatnonzero(near)
-        W = self.shape_poses(X[0]) if len(candidates) else None
-        for k in candidates:
-            d, w1, w2 = self.distance(int(k), W)
-            if d < zone:
-                out.append((d, int(k), w1, w2, np.array(self._res.normal, dtype=float)))
-        return out
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
