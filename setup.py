@@ -20,7 +20,7 @@ from setuptools.command.build_ext import build_ext
 
 FLAGS = {
     "unix": ["-O2", "-std=c99", "-ffp-contract=off", "-fno-math-errno", "-Wall", "-Wextra",
-             "-Wno-unused-parameter"],
+             "-Wno-unused-parameter", "-Werror=vla"],
     "msvc": ["/O2", "/std:c11", "/fp:precise"],
 }
 

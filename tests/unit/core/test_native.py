@@ -116,7 +116,7 @@ def test_the_kernels_build_with_other_compilers_and_give_the_same_bits(tmp_path,
     native_dir = Path(native.__file__).resolve().parent / "native"
     lib = tmp_path / f"{compiler}-{mode}.so"
     iso = ["-std=c11", "-DRP_ISO_C", "-pedantic-errors"] if mode == "iso" else ["-std=c99"]
-    sources = sorted(str(p) for p in native_dir.glob("*.c") if p.name != "clearance.c")
+    sources = sorted(map(str, native_dir.glob("*.c")))
     build = subprocess.run([cc, "-shared", "-fPIC", "-O2", *iso, "-Werror=vla", "-Wall", "-Wextra",
                             "-Wno-unused-parameter", "-Werror", "-ffp-contract=off", "-fno-math-errno",
                             *sources, "-o", str(lib), "-lm"], capture_output=True, text=True)

@@ -7,6 +7,7 @@ sizes in each test), never copied from a run.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import struct
@@ -300,10 +301,27 @@ def test_verify_checks_the_written_program_against_the_cell(tmp_path: Path) -> N
                                     "--machine", str(tmp_path / "nopush.toml"), "--cell", str(tmp_path / "cell.toml")])
     assert out.exit_code == 1
     assert "clearance FAIL" in out.output and "post" in out.output
-    # without the cell the same program is clear of itself
-    out = CliRunner().invoke(main, ["verify", str(tmp_path / "rail.joint.nc"), "--against", str(tmp_path / "rail.nc"),
-                                    "--machine", str(tmp_path / "nopush.toml")])
+    # the header records the cell (its path from the program's folder, its digest): verify finds it
+    # without --cell
+    header = (tmp_path / "rail.joint.nc").read_text().split("\n", 40)
+    digest = hashlib.sha256((tmp_path / "cell.toml").read_bytes()).hexdigest()[:16]
+    assert any(f"cell: sha256 {digest} --cell cell.toml" in line for line in header)
+    against = ["verify", str(tmp_path / "rail.joint.nc"), "--against", str(tmp_path / "rail.nc"),
+               "--machine", str(tmp_path / "nopush.toml")]
+    out = CliRunner().invoke(main, against)
+    assert out.exit_code == 1 and "clearance FAIL" in out.output and "post" in out.output
+    # --cell overrides it: a cell without obstacles, and the same program is clear of itself
+    (tmp_path / "empty.toml").write_text("min_clearance_mm = 10.0\n")
+    out = CliRunner().invoke(main, against + ["--cell", str(tmp_path / "empty.toml")])
     assert "clearance FAIL" not in out.output and "clearance " in out.output
+    # a changed cell file, and a missing one, are refused, named
+    (tmp_path / "cell.toml").write_text(POST.replace("700.0", "710.0"))
+    out = CliRunner().invoke(main, against)
+    assert out.exit_code == 2 and "cell.toml has changed since the conversion" in out.output
+    (tmp_path / "cell.toml").unlink()
+    out = CliRunner().invoke(main, against)
+    assert out.exit_code == 2 and "converted with --cell cell.toml (its header)" in out.output
+    assert "Traceback" not in out.output
 
 
 def test_clearance_term_adds_h_w_g() -> None:
@@ -453,3 +471,149 @@ def test_bounds_never_exceed_the_exact_distances(name: str) -> None:
             assert c.distance_m == pytest.approx(smallest, abs=1e-9)
         else:
             assert c.distance_m <= 0
+
+
+@pytest.mark.parametrize("name", ["kr10-rail", "kr500-rail"])
+def test_line_minima_match_every_pair_at_every_sample(name: str) -> None:
+    """The scan's per-line smallest distance (bounds carried between samples by the joints' travel,
+    closed-form capsule and box distances, coal for the rest) is the smallest of coal's distances
+    of every pair at every sample: a smooth random motion through obstacles of every kind (boxes,
+    spheres, long and flat cylinders, all turned), cut into lines of uneven length."""
+    m0 = load_machine(name)
+    rng = np.random.default_rng(11)
+    s = 0.39 if name == "kr10-rail" else 1.0
+    home = m0.fk(m0.q_home)[0] @ m0.world_T_program.rotation.T + m0.world_T_program.translation
+
+    def pose() -> tuple[float, ...]:
+        return (*(home + rng.normal(0, 0.35 * s, 3)), *rng.uniform(-3, 3, 3))
+
+    obstacles = [Obstacle(f"b{i}", "box", pose(), size=tuple(rng.uniform(0.02, 0.5, 3) * s)) for i in range(3)]
+    obstacles += [Obstacle("long", "cylinder", pose(), radius=0.05 * s, length=0.8 * s),
+                  Obstacle("flat", "cylinder", pose(), radius=0.25 * s, length=0.04 * s),
+                  Obstacle("ball", "sphere", pose(), radius=0.1 * s)]
+    m = with_obstacles(m0, *obstacles)
+    cm = CollisionModel(m)
+    t = np.linspace(0.0, 1.0, 90)[:, None]
+    span = 0.25 * (m.q_upper - m.q_lower)
+    Q = m.q_home + span * 0.5 * np.sin(2 * np.pi * (t * rng.uniform(0.3, 1.2, m.model.nq) + rng.uniform(0, 1, m.model.nq)))
+    Q = np.clip(Q, m.q_lower, m.q_upper)
+    lines = np.repeat(np.arange(7), [1, 30, 2, 20, 5, 31, 1])
+    X = cm.poses(Q)
+    exact = np.empty((len(Q), len(cm.pairs)))
+    for i in range(len(Q)):
+        W = cm.shape_poses(X[i])
+        exact[i] = [cm.distance(k, W)[0] for k in range(len(cm.pairs))]
+    found = cm.minima(Q, lines)
+    assert sorted(found) == list(range(7))
+    for line, c in found.items():
+        rows = np.flatnonzero(lines == line)
+        smallest = float(exact[rows].min())
+        if smallest > 0:
+            assert c.distance_m == pytest.approx(smallest, abs=2e-7)
+            i, k = np.unravel_index(np.argmin(exact[rows]), exact[rows].shape)
+            # the pair found is one at that distance (ties: another pair of the same two bodies or as near)
+            assert exact[c.index, [kk for kk in range(len(cm.pairs)) if cm.pair_names(kk) == c.pair]].min() \
+                == pytest.approx(smallest, abs=2e-7)
+        else:
+            assert c.distance_m <= 0
+    # the motion comes close: some lines are decided by pairs within a few centimetres
+    assert min(float(exact[lines == k].min()) for k in range(7)) < 0.05
+
+
+def test_clearance_gradient_is_the_derivative_of_the_measure() -> None:
+    """The clearance term's gradient (closed-form witness points and Jacobians in C, coal for the
+    rest) against central differences of H(q) = -1/2 sum_k max(0, zone - d_k)^2 with every d_k
+    coal's (a capped cylinder as the coal capsule it closes, its end spheres not again), on
+    postures near obstacles of every kind."""
+    from redundpost.machine.collision import Transform, coal
+
+    m0 = load_machine("kr10-rail")
+    rng = np.random.default_rng(5)
+    home = m0.fk(m0.q_home)[0] @ m0.world_T_program.rotation.T + m0.world_T_program.translation
+    obstacles = [Obstacle(f"b{i}", "box", (*(home + rng.normal(0, 0.12, 3)), *rng.uniform(-3, 3, 3)),
+                          size=tuple(rng.uniform(0.02, 0.15, 3))) for i in range(3)]
+    obstacles += [Obstacle("ball", "sphere", (*(home + rng.normal(0, 0.12, 3)), 0, 0, 0), radius=0.04),
+                  Obstacle("post", "cylinder", (*(home + rng.normal(0, 0.12, 3)), 0.3, 1.0, 0), radius=0.02, length=0.3)]
+    cm = CollisionModel(with_obstacles(m0, *obstacles))
+    zone = 0.06
+    capsule_of = {}
+    for s_i, sh in enumerate(cm.shapes):
+        if isinstance(sh.geometry, coal.Cylinder) and sh.capsules[0][3] == 0.0:  # capped: the capsule it closes
+            capsule_of[s_i] = coal.Capsule(float(sh.geometry.radius), 2 * float(sh.geometry.halfLength))
+    end_spheres = {s_i for s_i, sh in enumerate(cm.shapes) if isinstance(sh.geometry, coal.Sphere) and sh.joint
+                   and any(cm.shapes[c].body == sh.body and min(np.linalg.norm(sh.p - (cm.shapes[c].R @ [0, 0, z] + cm.shapes[c].p))
+                                                           for z in (-cm.shapes[c].geometry.halfLength, cm.shapes[c].geometry.halfLength)) < 1e-9
+                           for c in capsule_of)}
+    assert capsule_of and end_spheres  # the KR 10's lower arm, forearm and spindle
+    pairs = [k for k in cm.obstacle_pairs if not set(map(int, cm.pairs[k])) & end_spheres]
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+    req.gjk_tolerance = req.epa_tolerance = 1e-12
+
+    def H(q: np.ndarray) -> float:
+        W = cm.shape_poses(cm.poses(q[None])[0])
+        total = 0.0
+        for k in pairs:
+            i, j = (int(x) for x in cm.pairs[k])
+            res.clear()
+            gi = capsule_of.get(i, cm.shapes[i].geometry)
+            d = coal.distance(gi, Transform(W[i, :9].reshape(3, 3), W[i, 9:]), cm.shapes[j].geometry,
+                              Transform(W[j, :9].reshape(3, 3), W[j, 9:]), req, res)
+            total -= 0.5 * max(0.0, zone - d) ** 2
+        return total
+
+    checked = 0
+    for _ in range(400):
+        q = np.clip(m0.q_home + rng.normal(0, 0.25, m0.model.nq), m0.q_lower, m0.q_upper)
+        d, g = cm.gradient(q, zone)
+        if not (0.0 < d < zone - 0.005):
+            continue
+        h = 1e-6
+        fd = np.array([(H(q + h * e) - H(q - h * e)) / (2 * h) for e in np.eye(m0.model.nq)])
+        assert g == pytest.approx(fd, abs=1e-6 + 1e-4 * float(np.max(np.abs(fd))))
+        checked += 1
+        if checked == 6:
+            break
+    assert checked == 6
+
+
+def test_rail_plan_corridor_leaves_out_where_the_column_meets_an_obstacle() -> None:
+    """The column turns about the A1 axis in place (a cylinder r 0.45 m along it, z 0.445 .. 0.945
+    m): its place depends on the rail alone, like the base's. The post (x 1.9 .. 2.1 m, y -0.1 ..
+    0.1, z 0.6 .. 0.8, at the column's height, above the base's top at z 0.45) is nearer than 10 mm
+    to it while 1.9 - E1 - 0.45 < 0.01 and E1 - 2.1 - 0.45 < 0.01: for E1 in (1.44, 2.56) m. The
+    shoulder housing (a sphere 0.5 m off the axis) turns with A1: not the rail's alone."""
+    m = with_obstacles(load_machine("kr500-rail"), Obstacle("post", "box", (2.0, 0.0, 0.7, 0, 0, 0), size=(0.2, 0.2, 0.2)))
+    cm = CollisionModel(m)
+    in_place = {(cm.shapes[i].body, type(cm.shapes[i].geometry).__name__) for i in range(len(cm.shapes))
+                if cm._turns_in_place(i)}
+    assert ("link_1", "Cylinder") in in_place and ("link_1", "Sphere") not in in_place
+    rail = m.axes[0]
+    joint = m.model.getJointId(rail.joint)
+    r = np.array([1.0, 1.43, 1.45, 1.8, 2.0, 2.3, 2.55, 2.57, 3.0])
+    blocked = cm.rail_blocked(joint, rail.q_index, r, m.q_home)
+    assert blocked.tolist() == [False, False, True, True, True, True, True, False, False]
+
+
+def test_clearance_gradient_unmeasured_only_where_no_pair_can_be_in_the_zone() -> None:
+    """Along a smooth motion towards and past obstacles, the gradient that skips postures whose
+    pairs cannot have come within the zone since the last one measured (the joints' travel times
+    the levers) equals the one measured afresh at every posture, and skips a good part of the far
+    ones."""
+    m0 = load_machine("kr10-rail")
+    t = np.linspace(0.0, 1.0, 1200)  # steps of up to 6 mrad on A1
+    Q = m0.q_home + np.outer(np.sin(2 * np.pi * t), [0.3, 1.2, 0.2, 0.0, 0.0, 0.0, 0.0])  # E1 m, A1, A2 rad
+    tcp = [m0.fk(Q[k])[0] @ m0.world_T_program.rotation.T + m0.world_T_program.translation for k in (300, 900)]
+    # above the tool tip where the motion turns back: the spindle comes near them
+    m = with_obstacles(m0, Obstacle("b", "box", (*(tcp[1] + [0.0, 0.0, 0.15]), 0, 0, 0), size=(0.1, 0.1, 0.1)),
+                       Obstacle("s", "sphere", (*(tcp[0] + [0.0, 0.0, 0.15]), 0, 0, 0), radius=0.04))
+    skipping, fresh = CollisionModel(m), CollisionModel(m)
+    skipped = near = 0
+    for q in Q:
+        before = skipping._grad_anchor
+        d1, g1 = skipping.gradient(q, 0.08)
+        fresh._grad_anchor = None
+        d0, g0 = fresh.gradient(q, 0.08)
+        assert d1 == d0 and np.array_equal(g1, g0)
+        skipped += skipping._grad_anchor is before
+        near += math.isfinite(d0)
+    assert near > 200 and skipped > (len(Q) - near) // 3  # (the levers hold for any posture: loose)
