@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from redundpost.solver.clik import ClikSolver, SolutionChunk
-from redundpost.solver.railplan import plan_rail
+from redundpost.solver.railplan import RailPlan
 from redundpost.solver.settings import ClikSettings
 from redundpost.errors import UsageError
 from redundpost.inputs import InputSettings
@@ -32,7 +32,7 @@ from redundpost.program import Event, Moves, Segment
 from redundpost.machine.joints import MachineJoints
 from redundpost.machine.model import Machine
 from redundpost.path.budget import Budget
-from redundpost.path.postures import Postures
+from redundpost.path.postures import Postures, Replay
 from redundpost.path.timelaw import TimeLaw
 from redundpost.path.sampler import JointTiming, SampleChunk, concat_chunks, sample_program
 
@@ -141,12 +141,18 @@ def with_rail_plan(settings: ClikSettings, machine: Machine, src: str | Path, op
                    ipo_s: float | None = None, caps: dict | None = None, budget: Budget | None = None) -> ClikSettings:
     """``settings`` with the program's rail plan where ``--rail plan`` asks for one
     (:mod:`redundpost.solver.railplan`): the program sampled once more, with the same clock and
-    feed caps as the run it is for (the plan is in time), before that run. Other strategies:
-    ``settings`` as they are."""
+    feed caps as the run it is for (the plan is in time), ahead of that run; its joint moves after
+    Cartesian motion replayed from the run's own record (:func:`solve` binds the plan to the
+    run's postures). Other strategies: ``settings`` as they are."""
     if settings.rail.kind != "plan":
         return settings
-    chunks = sample(read_program(src, None, machine, opts, runs=True), machine, ipo_s, budget=budget, caps=caps)
-    plan = plan_rail(chunks, machine, settings.nullspace_share, settings.ipo_s if ipo_s is None else ipo_s, str(src))
+
+    def chunks_of(postures: Postures | None) -> Iterator[SampleChunk]:
+        replay = None if postures is None else Replay(postures.resolved, live=True)
+        return sample(read_program(src, None, machine, opts, runs=True), machine, ipo_s, budget=budget, caps=caps,
+                      postures=replay, file=src)
+
+    plan = RailPlan(chunks_of, machine, settings.nullspace_share, settings.ipo_s if ipo_s is None else ipo_s, str(src))
     return replace(settings, rail_plan=plan)
 
 
@@ -170,6 +176,8 @@ def solve(chunks: Iterable[SampleChunk], machine: Machine, settings: ClikSetting
     then), all before any of them is handed on: whoever reads the program behind the solved
     chunks (convert's emitted check) finds the move resolved. Otherwise the next chunk is fetched
     before the current one is solved, as always."""
+    if isinstance(settings.rail_plan, RailPlan):  # planned ahead of this run, its joint moves from this run's
+        settings.rail_plan.bind(postures)
     solver = ClikSolver(machine, settings, file)
     it = iter(chunks)
     ahead: deque[list] = deque()  # [chunk, solution or _UNSOLVED], fetched and not yet handed on

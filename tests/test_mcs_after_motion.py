@@ -108,7 +108,7 @@ def converted(m, tmp_path_factory):
     src = folder / "cell.nc"
     src.write_text(_program(m))
     out = folder / "cell.joint.nc"
-    result = convert(src, out, ConvertSettings.build(m, report=folder / "cell.json"))
+    result = convert(src, out, ConvertSettings.build(m, report=folder / "cell.json", rail="auto"))
     return src, out, result
 
 
@@ -135,13 +135,30 @@ def test_the_joint_move_starts_from_the_written_posture_and_reaches_its_joints(m
     assert result.report["emitted"]["position_dev_mm_max"] <= 0.01
 
 
-# A joint move after Cartesian motion makes the planned rail fall back to auto, whose null-space
-# motion still moves the rail where the joint move (which holds it) starts: E1 stops within one
-# block (about 7000 mm/s^2 against its 2000), and again at the program's end (the last block's
-# rail speed above the 8 mm/s it stops from in one IPO cycle). Convert's feed plan leaves the
-# joint move's lines out, so its verdict does not see that step; verify's accelerations do. The
-# tests of the joint move below check it without them (NO_ACC); this one shows what fails.
+# The program converted with --rail auto (the fixture): the CLIK moves the rail (the tests of the
+# joint move's mechanics read where it put it), and its null-space motion still moves the rail
+# where the joint move (which holds it) starts: E1 stops within one block (about 7000 mm/s^2
+# against its 2000), and again at the program's end (the last block's rail speed above the 8 mm/s
+# it stops from in one IPO cycle). Convert's feed plan leaves the joint move's lines out, so its
+# verdict does not see that step; verify's accelerations do. The tests of the joint move below
+# check it without them (NO_ACC); this one shows what fails. The default, the planned rail, rests
+# there (test_the_planned_rail_rests_where_the_joint_moves_start).
 NO_ACC = dict(accelerations=False)
+
+
+def test_the_planned_rail_rests_where_the_joint_moves_start(m, tmp_path: Path) -> None:
+    """The same program with the default rail (plan): the 200 mm line is within one rail
+    position's reach, so the rail stands at its home 1000 mm throughout, the joint moves keep it,
+    and verify passes with the axes' accelerations and the rest at the end in its verdict."""
+    src = tmp_path / "cell.nc"
+    src.write_text(_program(m))
+    out = tmp_path / "cell.joint.nc"
+    result = convert(src, out, ConvertSettings.build(m))
+    assert result.ok and result.report["rail"]["strategy"] == "plan", result.report["rail"]
+    values, _ = _rows(out)
+    assert np.all(values[:, 0] == 1000.0)
+    r = verify(out, src, m)
+    assert r.passed and r.acceleration is not None and r.acceleration.ok and r.stop.ok, r.line()
 
 
 def test_verify_passes_and_fails_a_joint_move_run_faster(m, converted, tmp_path: Path) -> None:
@@ -317,7 +334,7 @@ def test_a_dwell_while_the_null_space_moves_the_axes_is_written_as_the_blocks_it
                    "N7 #MCS ON\nN8 G00 X35.0 Y-60.0 Z100.0 A0.0 B50.0 C0.0\nN9 #MCS OFF\n"
                    "N10 G04 X0.5\nN11 G01 X1500.0 Y0.0 Z900.0 A0.0 B90.0 C0.0 F6000\nN12 M30\n")
     out = tmp_path / "dwell.joint.nc"
-    r = convert(src, out, ConvertSettings.build(report=tmp_path / "r.json"))
+    r = convert(src, out, ConvertSettings.build(report=tmp_path / "r.json", rail="auto"))  # the null space moves
     assert r.report["emitted"]["position_dev_mm_max"] <= 0.01, r.report["emitted"]
     v = verify(out, src, m)
     assert v.path_ok and v.coverage_ok, v.line()

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -102,11 +103,99 @@ def test_no_rail_position_reaches_is_an_error_at_the_line(tmp_path: Path) -> Non
     assert ":3:" in res.output or "line 3" in res.output, res.output
 
 
-def test_a_joint_move_after_cartesian_motion_is_refused_with_the_way_out(tmp_path: Path) -> None:
-    text = ("N1 G90\nN2 #MCS ON\nN3 G00 X90 Y-60 Z100 A0 B50 C0\nN4 #MCS OFF\nN5 G01 X40 Y0 Z0 F6000\n"
-            "N6 #MCS ON\nN7 G00 X90 Y-60 Z100 A0 B50 C0\nN8 #MCS OFF\nN9 M30\n")
-    res, _, _, _ = convert(tmp_path, text)
-    assert res.exit_code == 2 and "--rail auto" in res.output and "Traceback" not in res.output, res.output
+JOINT_MOVE = ("N1 G90\nN2 #MCS ON\nN3 G00 X90 Y-60 Z100 A0 B50 C0\nN4 #MCS OFF\nN5 G01 X40 Y0 Z0 F12000\n"
+              "N6 G01 X6000\nN7 #MCS ON\nN8 G00 X90 Y-60 Z100 A0 B50 C0 X1=3000\nN9 #MCS OFF\n"
+              "N10 G01 X1000 Y0 Z0\nN11 M30\n")
+"""A KUKA.CNC program with a joint move after Cartesian motion: the tool runs 6 m along the rail
+(program x from 40 to 6000 mm is rail value 1040 .. 7000, beyond the 2 x 1997 mm the arm reaches
+from one rail position), then an #MCS move takes the rail to X1 = 3000 mm, and the tool goes back
+5 m. E1 rises to its highest while the tool goes out, and falls while the joint move takes it back
+to 3000: the joint move begins where the written E1 first falls after its highest."""
+
+
+def _written(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(E1 mm, block times s) of a written rs274-named program."""
+    rail, dt = [], []
+    for line in path.read_text().splitlines():
+        if "E1=" in line:
+            rail.append(float(line.split("E1=")[1].split()[0]))
+            dt.append(60.0 / float(line.rsplit("F", 1)[1]) if " F" in line else 0.0)
+    return np.array(rail), np.array(dt)
+
+
+def test_a_joint_move_after_cartesian_motion_is_planned_at_rest_where_it_starts(tmp_path: Path) -> None:
+    res, rep, rail, dt = convert(tmp_path, JOINT_MOVE)
+    assert res.exit_code == 0, res.output
+    assert rep["rail"]["strategy"] == "plan"
+    top = int(np.argmax(rail))
+    assert rail[top] >= 7000.0 - 1997.0 - 1.0  # the reach demands the rail out there
+    falls = top + int(np.flatnonzero(np.diff(rail[top:]) < -1e-3)[0])  # the joint move's first block
+    assert abs(rail[-1] - 3000.0) < 3000.0  # (the tool's return keeps it inside the stroke)
+    # at rest where the joint move starts: the speed into that block is one a rail stops from
+    # within one 4 ms IPO cycle at its 2000 mm/s^2 (verify's last-block rule), and before it at rest
+    v = np.diff(rail[:falls + 1]) / dt[1:falls + 1]
+    assert np.all(np.abs(v[-5:]) <= 2000.0 * 0.004), v[-5:]
+    out = tmp_path / "p.joint.nc"
+    ver = CliRunner().invoke(main, ["verify", str(out), "--against", str(tmp_path / "p.nc")])
+    assert ver.exit_code == 0 and "PASS" in ver.output, ver.output
+    # the same program under --rail auto: the rail still moving into the joint move, which verify
+    # fails on E1's acceleration (so the check above can fail)
+    auto = tmp_path / "auto.nc"
+    res = CliRunner().invoke(main, ["convert", str(tmp_path / "p.nc"), "-o", str(auto), "--rail", "auto", "-q"])
+    assert res.exit_code == 0, res.output
+    ver = CliRunner().invoke(main, ["verify", str(auto), "--against", str(tmp_path / "p.nc")])
+    assert ver.exit_code == 1 and "E1 at" in ver.output, ver.output
+
+
+def test_the_rail_rests_through_a_dwell_and_at_a_stop_junction(tmp_path: Path) -> None:
+    """A 6 m line along the rail in three parts, a 0.5 s dwell after the first and a square corner
+    (10 mm aside, a junction the corner rule stops at) after the second: the rail must move (6 m
+    is beyond one rail position's reach), and while the tool dwells every axis stands still: the
+    written dwell is one block of 0.5 s (G93 F = 60 / 0.5 = 120) whose axis words are those of
+    the block before it, and the rail comes into it at rest. At the corner, the written block
+    nearest program (4500, 0, 0) mm by Pinocchio's FK of its joint values, the rail is at rest
+    too (its speed into and out of that block one it stops from within one 4 ms IPO cycle)."""
+    text = ("N10 G90 G21 G94\nN20 G0 X0 Y0 Z0 A90 B0 C180\nN30 G1 X2500 F12000\nN40 G4 P0.5\n"
+            "N50 G1 X4500\nN60 G1 Y-10\nN70 G1 X6000\nN80 M30\n")
+    res, rep, rail, dt = convert(tmp_path, text)
+    assert res.exit_code == 0, res.output
+    assert rep["rail"]["travel_mm"] > 1000.0
+    blocks = [ln for ln in (tmp_path / "p.joint.nc").read_text().splitlines() if "E1=" in ln]
+    dwell = next(i for i, ln in enumerate(blocks) if ln.endswith(" F120.00000"))
+
+    def words(ln: str) -> str:
+        return ln.split(" ", 2)[2].rsplit(" F", 1)[0]
+    assert words(blocks[dwell]) == words(blocks[dwell - 1])
+    v = np.diff(rail) / np.where(dt[1:] > 0, dt[1:], np.inf)
+    assert np.all(np.abs(v[dwell - 5:dwell]) <= 2000.0 * 0.004), v[dwell - 5:dwell]
+    m = load_machine()
+    names = [a.name for a in m.axes]
+    values = np.array([[float(w) for w in re.findall(r"=(-?[0-9.]+)", words(ln))] for ln in blocks])
+    assert values.shape[1] == len(names)
+    P, _ = m.fk_batch(m.from_output(values))
+    corner = int(np.argmin(np.linalg.norm(P - [4.5, 0.0, 0.0], axis=1)))
+    assert np.linalg.norm(P[corner] - [4.5, 0.0, 0.0]) < 1e-5
+    assert np.all(np.abs(v[corner - 3:corner + 2]) <= 2000.0 * 0.004), v[corner - 3:corner + 2]
+    ver = CliRunner().invoke(main, ["verify", str(tmp_path / "p.joint.nc"), "--against", str(tmp_path / "p.nc")])
+    assert ver.exit_code == 0 and "PASS" in ver.output, ver.output
+
+
+def test_the_small_arm_on_its_rail_ends_the_line_at_rest(tmp_path: Path) -> None:
+    """kr10-rail on samples/line.nc: the arm reaches the whole 1.5 m line from one rail position
+    (the corridor's least travel is 0), so the planned rail stands still, and the program ends at
+    rest, which verify's last-block check asks (E1 within 1000 mm/s^2 x 4 ms = 4 mm/s)."""
+    src = ROOT / "samples" / "line.nc"
+    out, rep = tmp_path / "l.nc", tmp_path / "l.json"
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--report", str(rep), "--machine",
+                                    "kr10-rail", "-q"])
+    assert res.exit_code == 0, res.output
+    report = json.loads(rep.read_text())
+    assert report["rail"]["strategy"] == "plan" and report["rail"]["corridor_travel_mm"] == 0.0
+    assert report["rail"]["travel_mm"] == 0.0
+    rail, _ = _written(out)
+    assert np.all(rail == rail[0])
+    ver = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), "--machine", "kr10-rail"])
+    assert ver.exit_code == 0 and "PASS" in ver.output, ver.output
 
 
 def test_the_plan_lies_in_its_corridor_and_holds_its_share_of_the_rails_acceleration() -> None:
@@ -155,22 +244,6 @@ def test_the_default_is_the_planned_rail(tmp_path: Path) -> None:
     assert res.exit_code == 0, res.output
     assert rep["rail"]["strategy"] == "plan" and rep["rail"]["travel_mm"] == 0.0
     assert "(rail: plan)" in text.splitlines()[:12]
-
-
-def test_the_default_falls_back_to_auto_where_no_plan_can_be_made(tmp_path: Path) -> None:
-    """A KUKA.CNC joint move after Cartesian motion: --rail plan refuses it (exit 2, the test
-    above); the default converts it with auto, says so in the report's rail strategy, writes no
-    rail line (auto's header), and the program verifies."""
-    src = tmp_path / "p.nc"
-    src.write_text("N1 G90\nN2 #MCS ON\nN3 G00 X90 Y-60 Z100 A0 B50 C0\nN4 #MCS OFF\nN5 G01 X40 Y0 Z0 F6000\n"
-                   "N6 #MCS ON\nN7 G00 X90 Y-60 Z100 A0 B50 C0\nN8 #MCS OFF\nN9 M30\n")
-    res, rep, text = _default(tmp_path, src)
-    assert res.exit_code == 0, res.output
-    strategy = rep["rail"]["strategy"]
-    assert strategy.startswith("auto (plan fell back: p.nc: --rail plan: a joint move after Cartesian motion"), strategy
-    assert "corridor_travel_mm" not in rep["rail"] and "(rail:" not in text
-    res = CliRunner().invoke(main, ["verify", str(tmp_path / "d.joint.nc"), "--against", str(src)])
-    assert res.exit_code == 0, res.output
 
 
 def test_the_default_falls_back_to_auto_where_the_corridor_is_empty(tmp_path: Path) -> None:

@@ -1,5 +1,6 @@
 """The rail planned before the arm (``--rail plan``): a corridor of reachable rail positions per
-path sample, the least-travel rail through it, shaped to the rail's speed and acceleration.
+path sample, the least-travel rail through it, shaped to the rail's speed, acceleration and jerk,
+at rest wherever the program stops.
 
 SI inside (m, rad, s).
 
@@ -22,25 +23,44 @@ runs the one overlapping the previous sample's (the start: the run holding the r
 intersection below) is taken. A sample with an empty corridor stops the plan with an error
 naming its line and the pose.
 
-**Least travel.** In the corridor narrowed by :data:`CLEARANCE_M` on each side (where it is wider
-than twice that; its middle otherwise), the lazy rail ``r_i = clip(r_{i-1}, lo_i, hi_i)`` moves
-only where the corridor forces it, and only as far as it must: its travel is the least of any
-rail inside the corridor from the same start (every move it makes is forced by a boundary), so
-its travel in the full corridor is the corridor's lower bound on travel (reported beside the
-planned rail's). It starts in the running intersection of the corridors from the first sample on
-(a program one rail position can reach: the rail never moves): at the machine's home rail value
-where that lies in it, else in its middle.
+**Least travel.** The lazy rail ``r_i = clip(r_{i-1}, lo_i, hi_i)`` moves only where the
+corridor forces it, and only as far as it must: its travel is the least of any rail inside the
+corridor from the same start (every move it makes is forced by a boundary), so its travel in the
+full corridor is the corridor's lower bound on travel (reported beside the planned rail's). It
+starts in the running intersection of the corridors from the first sample on (a program one rail
+position can reach: the rail never moves): at the machine's home rail value where that lies in
+it, else in its middle. The plan draws it in the corridor narrowed on each side by the largest of
+:data:`CLEARANCE_M`, its half, quarter and eighth (0 at last) that adds at most
+:data:`TRAVEL_SLACK` of the least travel (at least :data:`TRAVEL_SLACK_M`): off the corridor's
+edges where that costs little travel (a corridor narrower than twice the margin: its middle).
 
-**Shaping.** The lazy rail's speed changes in steps; two moving averages over ``T`` (the time
-in which ``share * max_acceleration`` changes the speed by twice the lazy rail's peak speed)
-bound the acceleration by ``share * max_acceleration`` and make it continuous, and never raise
-the peak speed (which the corridor's boundaries set: the tool's own speed along the rail). At
-rest at both ends: before the lazy rail is drawn, the narrowed corridors of the last T of the
-stretch (and of the first T where its start is free) are replaced by their intersection, so the
-lazy rail stands still there and the averages (which hold the ends) end at rest; where the
-corridor moves too fast for that, the window shortens until an intersection exists. The shaped
-rail deviates from the lazy one by at most a quarter of T times the speed change; it is clipped
-to the full corridor.
+**Rests.** The rail is at rest wherever the tool is: at the program's start and end, at every
+sample where the planned path speed and turn rate are 0 (stop junctions, dwells, an ``M0``,
+``M1`` or ``M6`` where the time law stops the tool), and at both ends of every joint move. (A
+rest where the tool moves on would have the arm take the rail's part of the motion and the
+corridor push the rail on at once.) These cut each stretch of Cartesian samples into segments,
+each shaped on its own from where the one before left the rail, at rest at both ends.
+
+**Shaping** (per segment). The lazy rail is drawn within a speed ``V`` (a backward pass narrows
+each corridor to where the later ones stay reachable at ``V``, so the lazy rail never moves
+faster), from the lazy rail's own sustained speed (over :data:`SUSTAIN_S`) up, by half again,
+until the rests below fit, at most ``share * max_speed``. Two moving averages over
+``T = max(2 V / A, 2 A / J)`` (``A``, ``J``: ``share`` of the rail's acceleration and jerk
+limits) then bound the acceleration by ``2 V / T <= A`` (a full reversal from V to -V) and the
+jerk by ``2 V / T^2 <= J / 2``, and never raise the speed. At rest at both ends: before the lazy rail is drawn, the narrowed
+corridors of the last T (and two knots) of the segment and of the first are replaced by their
+intersection (the full corridors' where the narrowed ones have none, kept off its edges as far
+as it allows), so the lazy rail stands still there and the averages (which hold the ends) end at
+rest; where the corridor moves too fast for that, the window shortens until an intersection
+exists, and a fixed start is then met by a smoothstep correction over T rather than a jump. The
+result, on knots :data:`KNOT_S` apart and clipped to the full corridor, is a cubic Hermite curve
+with slopes that never overshoot the knots (0 at rests).
+
+**Joint moves.** A joint move after Cartesian motion starts from the solver's posture there,
+which is not known before the run: the plan is made stretch by stretch, as the run gets there
+(:class:`RailPlan`). The stretch before such a move ends at rest where the plan puts the rail
+(the CLIK holds it there), so the move starts from it; the stretch after is planned from the
+move's end once the run has resolved the move.
 
 **Obstacles.** With a cell, rail positions where the carriage or the robot's base (the shapes
 that move with the rail alone) would come closer than the cell's ``min_clearance_mm`` to an
@@ -51,15 +71,13 @@ see to them.
 
 The CLIK then holds the rail on the plan (a prescribed rail: :mod:`redundpost.solver.rail`):
 the arm follows the tool with the paper's loop, its gains K and its Lyapunov report unchanged.
-Programs with a joint move after Cartesian motion are refused (the move's start is the solver's
-posture, which the plan would have to know first): use ``--rail auto`` there.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
-from dataclasses import dataclass
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -85,23 +103,16 @@ SHOULDER_CLEAR_M = 0.2
 EVERY_S = 0.05
 """The corridor is evaluated on samples about this far apart in time (s; at 250 mm/s the tool moves
 12 mm, well inside the clearance), where a joint move begins and ends, and at the last one."""
+KNOT_S = EVERY_S / 2
+"""The shaped rail's knots are this far apart at most (s)."""
+TRAVEL_SLACK = 0.05
+"""The narrowed corridor may cost this share of the least travel more (at least TRAVEL_SLACK_M)."""
+TRAVEL_SLACK_M = 0.02
+"""... and at least this much more travel (m)."""
+SUSTAIN_S = 0.25
+"""The least-travel rail's speed is measured over windows this long (s)."""
 GRID_STEP = math.radians(0.4)
 """A2 x A3 grid of the reach map (rad): 9 mm at the end of the KR 500's 1.3 m upper arm, under a cell."""
-
-
-@dataclass(frozen=True)
-class RailPlan:
-    """The planned rail ``r`` (m, joint value) at times ``t`` (s, increasing), and what the plan
-    found: the corridor's lower bound on travel (m) and the planned rail's travel (m)."""
-
-    t: np.ndarray
-    r: np.ndarray
-    bound_travel_m: float
-    travel_m: float
-
-    def at(self, t: np.ndarray) -> np.ndarray:
-        """The planned rail at times ``t`` (s): linear between the plan's points, held beyond."""
-        return np.interp(t, self.t, self.r)
 
 
 class ReachMap:
@@ -260,89 +271,253 @@ def _line_distance(o: np.ndarray, u: np.ndarray, x: np.ndarray) -> float:
     return float(np.linalg.norm(d - (d @ u) * u))
 
 
-def plan_rail(chunks: Iterable[SampleChunk], m: Machine, share: float, ipo_s: float,
-              file: str = "<input>") -> RailPlan:
-    """The rail plan of a sampled program (module docstring); ``share`` of the rail's
-    acceleration the plan may use (the null-space share)."""
-    reach = ReachMap(m)
-    rail = reach.rail
-    grid = np.arange(rail.lower, rail.upper + 0.5 * RAIL_STEP_M, RAIL_STEP_M)
-    blocked = None
-    if m.cell.given:
-        from redundpost.machine.collision import CollisionModel
+class RailPlan:
+    """The planned rail (module docstring), planned stretch by stretch as the solver gets there.
 
-        joint = next(j for j in range(1, m.model.njoints) if m.model.joints[j].idx_q == rail.q_index)
-        blocked = CollisionModel(m).rail_blocked(joint, rail.q_index, grid, m.q_home)
-    every = max(1, int(round(EVERY_S / ipo_s)))
-    ts, los, his, fixed = [], [], [], []
-    prev: tuple[int, int] | None = None
-    start_run: np.ndarray | None = None
-    last_chunk = None
-    for chunk in chunks:
-        if chunk.then_posture:
-            raise UsageError(f"{file}: --rail plan: a joint move after Cartesian motion starts where the solver "
-                             "is then, which the plan cannot know beforehand; use --rail auto for this program")
+    ``chunks_of(postures)``: the program sampled once more, with the clock and feed caps of the run
+    the plan is for; ``postures`` (:class:`~redundpost.path.postures.Postures` or None) is that
+    run's, given by :meth:`bind` before the run starts. A stretch ends at a joint move after
+    Cartesian motion (the sampler's chunk marked ``then_posture``), whose start is the run's solved
+    posture there: the rail stands still at the end of the stretch before, where the plan put it,
+    and the stretch after the move is planned only when the solver asks for a time beyond the plan
+    so far, by which time the run has resolved the move (its record is what the sampling here
+    replays). A program without such moves is one stretch, planned before the first sample is
+    solved (an empty corridor stops the run before it solves anything).
+
+    :meth:`at` gives the rail (m) at any time (s): a cubic Hermite curve through the knots of the
+    shaped rail (25 ms apart; slopes from the shaped rail, 0 where it rests), held beyond them.
+    ``bound_travel_m`` / ``travel_m``: the corridor's lower bound on travel and the planned
+    rail's, over what is planned so far (the whole program once the run is done)."""
+
+    def __init__(self, chunks_of: Callable[[Any], Iterable[SampleChunk]], m: Machine, share: float,
+                 ipo_s: float, file: str = "<input>") -> None:
+        self.reach = ReachMap(m)
+        self.m, self.file, self.rail = m, file, self.reach.rail
+        rail = self.rail
+        self.grid = np.arange(rail.lower, rail.upper + 0.5 * RAIL_STEP_M, RAIL_STEP_M)
+        self.blocked = None
+        if m.cell.given:
+            from redundpost.machine.collision import CollisionModel
+
+            joint = next(j for j in range(1, m.model.njoints) if m.model.joints[j].idx_q == rail.q_index)
+            self.blocked = CollisionModel(m).rail_blocked(joint, rail.q_index, self.grid, m.q_home)
+        self.every = max(1, int(round(EVERY_S / ipo_s)))
+        self.share = share
+        self.acc = share * rail.max_acc
+        self.jerk = share * rail.jerk_limit
+        self._chunks_of = chunks_of
+        self._chunks: Iterator[SampleChunk] | None = None
+        self._done = False
+        self._run: tuple[int, int] | None = None  # the corridor run of the last corridor sample
+        self._knots: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (t s, r m, dr/dt m/s)
+        self._joined: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._corridor: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (t s, lo m, hi m)
+        self.bound_travel_m = 0.0
+        self.travel_m = 0.0
+
+    def bind(self, postures: Any) -> None:
+        """Sample the program with the run's ``postures`` (before the run's first solve)."""
+        if self._chunks is None:
+            self._chunks = iter(self._chunks_of(postures))
+
+    @property
+    def t(self) -> np.ndarray:
+        """The knots' times (s), at least the first stretch's."""
+        return self._arrays()[0]
+
+    @property
+    def r(self) -> np.ndarray:
+        """The rail at the knots (m), at least the first stretch's."""
+        return self._arrays()[1]
+
+    def corridor(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The corridor at its samples so far: times (s), lowest and highest rail position (m) that
+        reaches the pose (a joint move: the rail where it puts it)."""
+        if not self._corridor:
+            return np.zeros(0), np.zeros(0), np.zeros(0)
+        return tuple(np.concatenate(col) for col in zip(*self._corridor))  # type: ignore[return-value]
+
+    def at(self, t: np.ndarray) -> np.ndarray:
+        """The planned rail at times ``t`` (s), planning the stretches up to the latest of them."""
+        t = np.asarray(t, dtype=float)
+        if not len(t):
+            return np.zeros(0)
+        latest = float(np.max(t))
+        while not self._done and (not self._knots or latest > float(self._knots[-1][0][-1])):
+            self._extend()
+        tk, rk, vk = self._arrays()
+        return _hermite(tk, rk, vk, t)
+
+    def finish(self) -> "RailPlan":
+        """Plan the rest of the program (every joint move in it resolved); ``self``."""
+        while not self._done:
+            self._extend()
+        return self
+
+    def _arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if not self._knots and not self._done:
+            self._extend()
+        if not self._knots:
+            return np.zeros(1), np.array([self.rail.home]), np.zeros(1)
+        if self._joined is None or len(self._joined[0]) != sum(len(k[0]) for k in self._knots):
+            self._joined = tuple(np.concatenate(col) for col in zip(*self._knots))  # type: ignore[assignment]
+        return self._joined  # type: ignore[return-value]
+
+    def _extend(self) -> None:
+        """Plan the next stretch: the samples up to the next joint move after Cartesian motion."""
+        if self._chunks is None:
+            self.bind(None)
+        assert self._chunks is not None
+        cols: list[list] = [[], [], [], [], []]  # t, lo, hi, held, rest
+        for chunk in self._chunks:
+            self._corridor_of(chunk, cols)
+            if chunk.then_posture:
+                break
+        else:
+            self._done = True
+        if not cols[0]:
+            return
+        t, lo, hi = (np.concatenate(c) for c in cols[:3])
+        held, rest = (np.concatenate(c).astype(bool) for c in cols[3:])
+        self._corridor.append((t, lo, hi))
+        joined = bool(self._knots)
+        if joined:  # from where the rail stands at the end of the plan so far (at rest there)
+            t0, r0 = float(self._knots[-1][0][-1]), float(self._knots[-1][1][-1])
+            t, lo, hi = np.concatenate([[t0], t]), np.concatenate([[r0], lo]), np.concatenate([[r0], hi])
+            held, rest = np.concatenate([[True], held]), np.concatenate([[True], rest])
+        pieces, bound = self._plan(t, lo, hi, held, rest)
+        tk, rk, vk = (np.concatenate(col) for col in zip(*pieces))
+        if joined:  # the join's own knot is the plan's last one already
+            tk, rk, vk = tk[1:], rk[1:], vk[1:]
+        if len(tk):
+            previous = [self._knots[-1][1][-1:]] if self._knots else []
+            self.travel_m += float(np.abs(np.diff(np.concatenate(previous + [rk]))).sum())
+            self._knots.append((tk, rk, vk))
+        self.bound_travel_m += float(np.abs(np.diff(bound)).sum())
+
+    def _corridor_of(self, chunk: SampleChunk, cols: list[list]) -> None:
+        """The corridor at the chunk's corridor samples, appended to ``cols`` (t, lo, hi, held, rest)."""
         n = len(chunk.t)
         if not n:
-            continue
-        last_chunk = chunk
-        pick = (chunk.index0 + np.arange(n)) % every == 0
+            return
+        pick = (chunk.index0 + np.arange(n)) % self.every == 0
+        pick[-1] = True
+        cartesian = np.ones(n, bool) if chunk.q is None else ~np.isfinite(chunk.q[:, 0])
         if chunk.q is not None:  # both sides of where a joint move ends or begins, exactly
-            moving = np.isfinite(chunk.q[:, 0])
-            change = np.flatnonzero(moving[1:] != moving[:-1])
+            change = np.flatnonzero(cartesian[1:] != cartesian[:-1])
             pick[change] = pick[change + 1] = True
-            if moving[-1]:
-                pick[-1] = True
+        # the tool at rest (a dwell, a stop junction, an M0/M1/M6 the time law stops at, the start)
+        omega = chunk.omega if len(chunk.omega) == n else np.zeros(n)
+        still = cartesian & (chunk.v == 0.0) & (omega == 0.0)
+        edges = np.flatnonzero(np.diff(np.concatenate([[False], still, [False]]).astype(np.int8)))
+        pick[edges[0::2]] = True  # the first and the last sample of each run of rest
+        pick[edges[1::2] - 1] = True
         idx = np.flatnonzero(pick)
-        if not len(idx):
-            continue
-        joint = None if chunk.q is None else np.isfinite(chunk.q[idx, 0])
-        ok = reach.corridor(chunk.p[idx], chunk.R[idx], grid)
+        joint = ~cartesian[idx]
+        ok = self.reach.corridor(chunk.p[idx], chunk.R[idx], self.grid)
         reachable = ok.any(axis=1)
-        if blocked is not None:
-            ok &= ~blocked[None, :]
-        if joint is not None and joint.any():  # a joint move: the rail where the move puts it
-            at = np.abs(grid[None, :] - chunk.q[idx][:, rail.q_index][:, None]) <= 0.5 * RAIL_STEP_M
-            ok[joint] = at[joint]
+        if self.blocked is not None:
+            ok &= ~self.blocked[None, :]
+        j = self.rail.q_index
+        lo, hi = np.empty(len(idx)), np.empty(len(idx))
         for k in range(len(idx)):
+            if joint[k]:  # exactly where the move puts the rail
+                lo[k] = hi[k] = float(chunk.q[idx[k], j])
+                at = np.abs(self.grid - lo[k]) <= 0.5 * RAIL_STEP_M
+                runs = _runs(at)
+                self._run = runs[0] if runs else self._run
+                continue
             runs = _runs(ok[k])
             if not runs:
                 i = idx[k]
                 why = ("every rail position that reaches this pose brings the carriage or the base within "
-                       f"{m.cell.min_clearance_mm:g} mm of an obstacle" if reachable[k] else
+                       f"{self.m.cell.min_clearance_mm:g} mm of an obstacle" if reachable[k] else
                        "no rail position reaches this pose with the arm within its ranges")
                 raise SolverError(f"--rail plan: {why} (position {np.round(chunk.p[i] * 1000, 1).tolist()} mm)",
-                                  line=int(chunk.line[i]), t=float(chunk.t[i]), file=file)
-            run = _pick(runs, prev)
-            prev = run
-            ts.append(float(chunk.t[idx[k]]))
-            is_joint = joint is not None and bool(joint[k])
-            fixed.append(is_joint)
-            if is_joint:  # exactly where the move puts the rail
-                los.append(float(chunk.q[idx[k], rail.q_index]))
-                his.append(los[-1])
-            else:
-                los.append(grid[run[0]])
-                his.append(grid[run[1]])
-    if last_chunk is None or not ts:
-        return RailPlan(np.zeros(1), np.array([rail.home]), 0.0, 0.0)
-    if ts[-1] < float(last_chunk.t[-1]):  # the last sample too
-        ts.append(float(last_chunk.t[-1]))
-        los.append(los[-1])
-        his.append(his[-1])
-        fixed.append(fixed[-1])
-    t, lo, hi, held = np.array(ts), np.array(los), np.array(his), np.array(fixed)
-    bound, shaped = lo.copy(), lo.copy()
-    # each stretch of Cartesian samples on its own, from the joint move before it (if any)
-    edges = np.flatnonzero(np.diff(np.concatenate([[True], held, [True]]).astype(np.int8)))
-    for a, b in zip(edges[0::2], edges[1::2]):  # free samples a..b-1
-        start = float(lo[a - 1]) if a > 0 else None
-        bound[a:b] = _lazy(lo[a:b], hi[a:b], start)
-        if start is None:
-            shaped[a:b] = _plan_stretch(t[a:b], lo[a:b], hi[a:b], None, share * rail.max_acc, rail.home)
-        else:  # from the move's end, at rest
-            shaped[a:b] = _plan_stretch(t[a - 1:b], lo[a - 1:b], hi[a - 1:b], start, share * rail.max_acc)[1:]
-    return RailPlan(t, shaped, float(np.abs(np.diff(bound)).sum()), float(np.abs(np.diff(shaped)).sum()))
+                                  line=int(chunk.line[i]), t=float(chunk.t[i]), file=self.file)
+            self._run = run = _pick(runs, self._run)
+            lo[k], hi[k] = self.grid[run[0]], self.grid[run[1]]
+        for col, values in zip(cols, (chunk.t[idx].astype(float), lo, hi, joint, still[idx])):
+            col.append(values)
+
+    def _plan(self, t: np.ndarray, lo: np.ndarray, hi: np.ndarray, held: np.ndarray, rest: np.ndarray
+              ) -> tuple[list[tuple[np.ndarray, np.ndarray, np.ndarray]], np.ndarray]:
+        """Knot pieces (t, r, dr/dt) of a stretch's corridor samples, in order, and the corridor's
+        least-travel rail at them. Held samples (joint moves) are knots at their rail value; each
+        run of free samples is shaped from where the sample before it left the rail (the program's
+        start: :func:`_free_start`), at rest at its ends and its rest samples."""
+        n = len(t)
+        pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        bound = lo.copy()
+        i = 0
+        while i < n:
+            if held[i]:
+                pieces.append((t[i:i + 1], lo[i:i + 1], np.zeros(1)))
+                i += 1
+                continue
+            b = i
+            while b < n and not held[b]:
+                b += 1
+            start = float(lo[i - 1]) if i > 0 else None
+            bound[i:b] = _lazy(lo[i:b], hi[i:b], start)
+            first = i - 1
+            if start is None:  # the program's start: where the whole stretch's least travel can begin
+                start, first = _free_start(*_narrowed(lo[i:b], hi[i:b], None, None), self.rail.home), i
+                pieces.append((t[i:i + 1], np.array([start]), np.zeros(1)))
+            at_rest = rest[first:b].copy()
+            at_rest[[0, -1]] = True
+            if b - first > 1:
+                u, ru, vu = self._segment(t[first:b], lo[first:b], hi[first:b], start, at_rest)
+                pieces.append((u[1:], ru[1:], vu[1:]))
+            i = b
+        return pieces, bound
+
+    def _segment(self, t: np.ndarray, lo: np.ndarray, hi: np.ndarray, start: float, rest: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The shaped rail of one run of free samples (module docstring, "Shaping"): knots (t s,
+        r m, dr/dt m/s) from t[0] to t[-1], from ``start`` (m), at rest at the samples of ``rest``
+        (the ends among them)."""
+        ilo, ihi = _narrowed(lo, hi, start, None)
+        flo, fhi = lo.copy(), hi.copy()
+        flo[0] = fhi[0] = start
+        v_max = self.share * self.rail.max_speed
+        speed = min(max(_sustained_speed(t, _lazy(ilo, ihi, start)), 1e-3), v_max)
+        count = max(2, int(math.ceil((t[-1] - t[0]) / KNOT_S - 1e-9)) + 1)
+        u = np.linspace(t[0], t[-1], count)
+        du = (t[-1] - t[0]) / (count - 1)
+        while True:
+            T = max(2.0 * speed / self.acc, 2.0 * self.acc / self.jerk)
+            width = int(math.ceil(T / du - 1e-9)) if du > 0 else 0
+            hold = (width + 2) * du  # the averages reach ``width`` knots; two more at rest
+            plo, phi = ilo.copy(), ihi.copy()
+            for c0, c1, ta, tb in _rest_windows(t, rest, hold):
+                _pinch(plo, phi, flo, fhi, t, c0, c1, ta, tb)
+            pinched = plo.copy(), phi.copy()
+            if _within_speed(plo, phi, t, speed, start):
+                break
+            if speed >= v_max:  # not even at the rail's share of its speed: the rests as they fit
+                plo, phi = pinched
+                break
+            speed = min(1.5 * speed, v_max)
+        lazy = _lazy(plo, phi, start)
+        ru = np.interp(u, t, lazy)
+        if width >= 2 and not np.all(ru == ru[0]):
+            for _ in range(2):
+                ru = _box(ru, width)
+        if ru[0] != start:  # a rest window the corridor did not allow: no jump
+            ru += (start - ru[0]) * _fade(u, t[0], T)
+        ru = np.clip(ru, np.interp(u, t, lo), np.interp(u, t, hi))
+        ru[0] = start
+        return u, ru, _slopes(u, ru)
+
+
+def plan_rail(chunks: Iterable[SampleChunk], m: Machine, share: float, ipo_s: float,
+              file: str = "<input>", postures: Any = None) -> RailPlan:
+    """The whole rail plan of a sampled program at once (module docstring); ``share`` of the
+    rail's acceleration and jerk the plan may use (the null-space share)."""
+    plan = RailPlan(lambda _: chunks, m, share, ipo_s, file)
+    plan.bind(postures)
+    return plan.finish()
 
 
 def _runs(ok: np.ndarray) -> list[tuple[int, int]]:
@@ -383,60 +558,98 @@ def _lazy(lo: np.ndarray, hi: np.ndarray, start: float | None = None, prefer: fl
     return r
 
 
-def _plan_stretch(t: np.ndarray, lo: np.ndarray, hi: np.ndarray, start: float | None, acc: float,
-                  prefer: float | None = None) -> np.ndarray:
-    """The shaped rail of one stretch of free samples (``start``: its first value is fixed, m;
-    else from ``prefer``, m, where the rail can stand there: :func:`_lazy`)."""
-    inner_lo, inner_hi = lo + CLEARANCE_M, hi - CLEARANCE_M
-    narrow = inner_lo > inner_hi
-    mid = 0.5 * (lo + hi)
-    inner_lo[narrow], inner_hi[narrow] = mid[narrow], mid[narrow]
-    if start is not None:
-        inner_lo[0] = inner_hi[0] = start
-    dt, T = _averaging(t, _lazy(inner_lo, inner_hi, start, prefer), acc)
-    # at rest at both ends: the rail stands still over the last T (and the first, where the start
-    # is free), in the intersection of the corridors there, where there is one
-    for window in [t >= t[-1] - T] + ([] if start is not None else [t <= t[0] + T]):
-        _pinch(inner_lo, inner_hi, window)
-    lazy = _lazy(inner_lo, inner_hi, start, prefer)
-    shaped = _shape(t, lazy, dt, max(T, _averaging(t, lazy, acc)[1]))
-    return np.clip(shaped, lo, hi)
+def _free_start(lo: np.ndarray, hi: np.ndarray, home: float) -> float:
+    """Where the rail starts a stretch with no joint move before it (``lo``/``hi``: its narrowed
+    corridors): in the running intersection of its corridors from the first on (from anywhere in
+    it the least travel is the same), at the machine's home rail where that lies in it kept
+    CLEARANCE_M off its edges as far as it allows, else the nearest such point."""
+    a, b = lo[0], hi[0]
+    for x, y in zip(lo[1:], hi[1:]):
+        if max(a, x) > min(b, y):
+            break
+        a, b = max(a, x), min(b, y)
+    c = min(CLEARANCE_M, 0.5 * (b - a))
+    return float(min(max(home, a + c), b - c))
 
 
-def _pinch(lo: np.ndarray, hi: np.ndarray, window: np.ndarray) -> None:
-    """Narrow the corridors of ``window``'s samples to their intersection (shortening the window
-    from its inner side until there is one)."""
-    idx = np.flatnonzero(window)
-    while len(idx) > 1:
+def _narrowed(lo: np.ndarray, hi: np.ndarray, start: float | None, home: float | None
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """The corridor narrowed by the largest of CLEARANCE_M, its half, quarter, eighth (0 at last)
+    whose least-travel rail travels at most TRAVEL_SLACK (share, at least TRAVEL_SLACK_M m) more
+    than the full corridor's: off the corridor's edges where that costs little travel. Where a
+    corridor is narrower than twice the margin, its middle."""
+    least = float(np.abs(np.diff(_lazy(lo, hi, start, home))).sum())
+    for c in (CLEARANCE_M, CLEARANCE_M / 2, CLEARANCE_M / 4, CLEARANCE_M / 8, 0.0):
+        ilo, ihi = lo + c, hi - c
+        narrow = ilo > ihi
+        mid = 0.5 * (lo + hi)
+        ilo[narrow], ihi[narrow] = mid[narrow], mid[narrow]
+        if start is not None:
+            ilo[0] = ihi[0] = start
+        travel = float(np.abs(np.diff(_lazy(ilo, ihi, start, home))).sum())
+        if travel <= least + max(TRAVEL_SLACK * least, TRAVEL_SLACK_M):
+            return ilo, ihi
+    return ilo, ihi
+
+
+def _rest_windows(t: np.ndarray, rest: np.ndarray, hold: float) -> list[tuple[int, int, float, float]]:
+    """The windows the rail stands still in: each run of rest samples (first and last index c0,
+    c1) widened by ``hold`` (s) on both sides (times ta, tb), overlapping ones merged."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[False], rest, [False]]).astype(np.int8)))
+    out: list[tuple[int, int, float, float]] = []
+    for c0, c1 in zip(edges[0::2].tolist(), (edges[1::2] - 1).tolist()):
+        ta, tb = float(t[c0]) - hold, float(t[c1]) + hold
+        if out and ta <= out[-1][3]:
+            out[-1] = (out[-1][0], c1, out[-1][2], tb)
+        else:
+            out.append((c0, c1, ta, tb))
+    return out
+
+
+def _pinch(lo: np.ndarray, hi: np.ndarray, full_lo: np.ndarray, full_hi: np.ndarray, t: np.ndarray,
+           c0: int, c1: int, ta: float, tb: float) -> None:
+    """Narrow the corridors of the samples in [ta, tb] (s) to their intersection, so the rail
+    stands still there: of the narrowed corridors ``lo``/``hi``, else of the full ones
+    ``full_lo``/``full_hi`` kept off their edges by up to CLEARANCE_M; shortening the window
+    towards its rest samples c0 .. c1 until there is one."""
+    for _ in range(24):
+        idx = np.flatnonzero((t >= ta) & (t <= tb))
+        idx = np.union1d(idx, np.arange(c0, c1 + 1))
         a, b = float(lo[idx].max()), float(hi[idx].min())
         if a <= b:
             lo[idx], hi[idx] = a, b
             return
-        idx = idx[len(idx) // 4:] if idx[-1] == len(lo) - 1 else idx[:len(idx) - len(idx) // 4]
+        a, b = float(full_lo[idx].max()), float(full_hi[idx].min())
+        if a <= b:
+            c = min(CLEARANCE_M, 0.5 * (b - a))
+            lo[idx], hi[idx] = a + c, b - c
+            return
+        if len(idx) <= c1 - c0 + 1:
+            return
+        ta, tb = t[c0] - 0.75 * (t[c0] - ta), t[c1] + 0.75 * (tb - t[c1])
 
 
-def _averaging(t: np.ndarray, r: np.ndarray, acc: float) -> tuple[float, float]:
-    """(grid step s, averaging time T s) for a rail ``r`` at times ``t``: T in which ``acc`` (m/s^2)
-    changes the speed by twice the rail's peak speed."""
-    steps = np.diff(t)
-    dt = max(float(np.min(steps[steps > 0], initial=EVERY_S)), EVERY_S / 2)
-    if len(t) < 3 or acc <= 0:
-        return dt, 0.0
-    u = np.arange(t[0], t[-1] + dt, dt)
-    v_peak = float(np.max(np.abs(np.diff(np.interp(u, t, r))), initial=0.0) / dt)
-    return dt, 2.0 * v_peak / acc
+def _sustained_speed(t: np.ndarray, r: np.ndarray) -> float:
+    """The rail's peak speed (m/s) over windows of SUSTAIN_S (the corridor's steps of one grid
+    cell averaged out)."""
+    if len(t) < 2 or t[-1] <= t[0]:
+        return 0.0
+    u = np.arange(t[0], t[-1] + SUSTAIN_S, SUSTAIN_S)
+    return float(np.max(np.abs(np.diff(np.interp(u, t, r))), initial=0.0) / SUSTAIN_S)
 
 
-def _shape(t: np.ndarray, r: np.ndarray, dt: float, T: float) -> np.ndarray:
-    """Two moving averages over T (module docstring) on a uniform grid of ``dt``, back onto ``t``."""
-    width = int(math.ceil(T / dt))
-    if len(t) < 3 or width < 2 or np.all(r == r[0]):
-        return r.copy()
-    u = np.arange(t[0], t[-1] + dt, dt)
-    ru = np.interp(u, t, r)
-    for _ in range(2):
-        ru = _box(ru, width)
-    return np.interp(t, u, ru)
+def _within_speed(lo: np.ndarray, hi: np.ndarray, t: np.ndarray, speed: float, start: float | None) -> bool:
+    """Narrow ``lo``/``hi`` in place to where a rail moving at most ``speed`` (m/s) can still
+    reach every later corridor (a backward pass); whether that leaves every corridor (and the
+    start) non-empty. Then the least-travel rail through them (:func:`_lazy`) moves at most
+    ``speed``: from inside one narrowed corridor the next lies within ``speed * dt``."""
+    dt = np.diff(t)
+    for i in range(len(lo) - 2, -1, -1):
+        lo[i] = max(lo[i], lo[i + 1] - speed * dt[i])
+        hi[i] = min(hi[i], hi[i + 1] + speed * dt[i])
+        if lo[i] > hi[i]:
+            return False
+    return start is None or lo[0] <= start <= hi[0]
 
 
 def _box(x: np.ndarray, width: int) -> np.ndarray:
@@ -445,3 +658,41 @@ def _box(x: np.ndarray, width: int) -> np.ndarray:
     padded = np.concatenate([np.full(half, x[0]), x, np.full(width - half, x[-1])])
     c = np.concatenate([[0.0], np.cumsum(padded)])
     return (c[width:width + len(x)] - c[:len(x)]) / width
+
+
+def _fade(u: np.ndarray, t0: float, T: float) -> np.ndarray:
+    """1 at t0 falling to 0 at t0 + T, with zero slope at both (a smoothstep; 0 after)."""
+    if T <= 0:
+        return (u == t0).astype(float)
+    x = np.clip((u - t0) / T, 0.0, 1.0)
+    return 1.0 - x * x * (3.0 - 2.0 * x)
+
+
+def _slopes(u: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Slopes at the knots (u, r) for the Hermite curve through them: those of the cubic spline at
+    rest at both ends (zero slope; continuous in acceleration), limited so the curve never
+    overshoots the knots (0 where the rail turns or rests, at most three times either secant:
+    Hyman's filter of the Fritsch-Carlson condition)."""
+    m = np.zeros(len(u))
+    if len(u) < 3:
+        return m
+    from scipy.interpolate import CubicSpline
+
+    spline = CubicSpline(u, r, bc_type="clamped")(u[1:-1], 1)
+    d = np.diff(r) / np.diff(u)
+    limit = 3.0 * np.minimum(np.abs(d[:-1]), np.abs(d[1:]))
+    m[1:-1] = np.where(d[:-1] * d[1:] > 0, np.sign(spline) * np.minimum(np.abs(spline), limit), 0.0)
+    m[1:-1] = np.where(np.sign(spline) == np.sign(d[1:]), m[1:-1], 0.0)
+    return m
+
+
+def _hermite(tk: np.ndarray, rk: np.ndarray, vk: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The cubic Hermite curve through knots (tk, rk) with slopes vk at times t, held beyond."""
+    if len(tk) == 1:
+        return np.full(len(t), float(rk[0]))
+    i = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, len(tk) - 2)
+    h = tk[i + 1] - tk[i]
+    s = np.clip((t - tk[i]) / h, 0.0, 1.0)
+    s2, s3 = s * s, s * s * s
+    # r_i + (r_i+1 - r_i) h01 + h (v_i h10 + v_i+1 h11): exactly r_i where the rail rests
+    return rk[i] + (rk[i + 1] - rk[i]) * (3 * s2 - 2 * s3) + h * (vk[i] * (s3 - 2 * s2 + s) + vk[i + 1] * (s3 - s2))
