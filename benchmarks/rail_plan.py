@@ -1,11 +1,13 @@
-"""Rail travel, reversals, program time and verify's acceleration verdict: ``--rail plan``
-against ``--rail auto`` on every sample (and the puma seam weld of ``../shared/realworld`` when it
-is there), with the corridor's own lower bound on travel beside them.
+"""Rail travel, reversals, the arm's least manipulability, program time and verify's verdict:
+``--rail plan`` against ``--rail auto`` on every sample (and the puma seam weld of
+``../shared/realworld`` when it is there), with the corridor's own lower bound on travel beside
+them; then, on the wing edge, what keeping the planned rail further off the corridor's edges
+(``railplan.CLEARANCE_M``, ``TRAVEL_SLACK``) costs in travel and gives in manipulability.
 
     python benchmarks/rail_plan.py
 
-Prints one table; the conversion times of both in the same process (plan samples the program
-once more and evaluates its corridor).
+Prints two tables; the conversion times of both strategies in the same process (plan samples
+the program once more and evaluates its corridor).
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ def run(src: Path, rail: str, extra: list[str], tmp: Path) -> dict:
     ver = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), "--accelerations", *extra])
     return {"travel": r["rail"]["travel_mm"], "rev": r["rail"]["reversals"], "moving": r["rail"]["moving_fraction"],
             "duration": r["duration_s"], "verify": "pass" if ver.exit_code == 0 else "FAIL", "wall": wall,
-            "bound": r["rail"].get("corridor_travel_mm")}
+            "bound": r["rail"].get("corridor_travel_mm"), "manip": r.get("manipulability_min")}
 
 
 def main_() -> None:
@@ -45,8 +47,8 @@ def main_() -> None:
     weld = SHARED / "puma_seam_weld.ngc"
     if weld.exists():
         cases.append((weld, ["--start-from-home"]))
-    print(f"{'program':<18} {'rail':<5} {'travel mm':>10} {'bound mm':>9} {'rev':>4} {'moving':>7} {'time s':>8} "
-          f"{'verify --acc':>12} {'convert s':>9}")
+    print(f"{'program':<18} {'rail':<5} {'travel mm':>10} {'bound mm':>9} {'rev':>4} {'moving':>7} {'manip':>6} "
+          f"{'time s':>8} {'verify':>7} {'convert s':>9}")
     with tempfile.TemporaryDirectory() as d:
         for src, extra in cases:
             for rail in ("auto", "plan"):
@@ -55,8 +57,31 @@ def main_() -> None:
                     print(f"{src.stem:<18} {rail:<5} {r['error']}")
                     continue
                 bound = "" if r["bound"] is None else f"{r['bound']:.1f}"
+                manip = "" if r["manip"] is None else f"{r['manip']:.2f}"
                 print(f"{src.stem:<18} {rail:<5} {r['travel']:>10.1f} {bound:>9} {r['rev']:>4} {r['moving']:>7.0%} "
-                      f"{r['duration']:>8.2f} {r['verify']:>12} {r['wall']:>9.2f}")
+                      f"{manip:>6} {r['duration']:>8.2f} {r['verify']:>7} {r['wall']:>9.2f}")
+        margins(Path(d))
+
+
+def margins(tmp: Path) -> None:
+    """The wing edge under --rail plan with the corridor narrowed by up to CLEARANCE_M for up to
+    TRAVEL_SLACK more travel: travel, reversals and the arm's least manipulability."""
+    from redundpost.solver import railplan
+
+    src = ROOT / "samples" / "wing-edge.nc"
+    saved = railplan.CLEARANCE_M, railplan.TRAVEL_SLACK
+    print(f"\n{src.stem}: {'margin m':>8} {'slack':>6} {'travel mm':>10} {'bound mm':>9} {'rev':>4} {'manip':>6}")
+    try:
+        for clearance, slack in ((0.0, 0.0), (0.1, 0.05), (0.3, 0.25), (0.5, 0.5), (1.0, 1.0)):
+            railplan.CLEARANCE_M, railplan.TRAVEL_SLACK = clearance, slack
+            r = run(src, "plan", [], tmp)
+            if "error" in r:
+                print(f"{'':>10} {clearance:>8.2f} {slack:>6.0%} {r['error']}")
+                continue
+            print(f"{'':>10} {clearance:>8.2f} {slack:>6.0%} {r['travel']:>10.1f} {r['bound']:>9.1f} {r['rev']:>4} "
+                  f"{r['manip']:>6.2f}")
+    finally:
+        railplan.CLEARANCE_M, railplan.TRAVEL_SLACK = saved
 
 
 if __name__ == "__main__":

@@ -261,3 +261,41 @@ def test_the_default_falls_back_to_auto_where_the_corridor_is_empty(tmp_path: Pa
     assert rep["rail"]["strategy"].startswith("auto (plan fell back: ")
     assert "no rail position reaches this pose" in rep["rail"]["strategy"]
     assert rep["limits"]["violations"][0]["axis"] == "A1"
+
+
+def _page_data(page: Path) -> dict:
+    import re as _re
+
+    text = page.read_text()
+    blob = _re.search(r'<script id="report-data" type="application/json">(.*?)</script>', text, _re.S).group(1)
+    return json.loads(blob.replace("<\\/", "</"))
+
+
+def _floats(column) -> np.ndarray:
+    """A plotly figure column: a list, or a typed array {"dtype", "bdata": base64}."""
+    import base64
+
+    if isinstance(column, dict):
+        return np.frombuffer(base64.b64decode(column["bdata"]), dtype=np.dtype(column.get("dtype", "f8"))).astype(float)
+    return np.asarray(column, dtype=float)
+
+
+def test_the_html_page_draws_the_corridor_and_the_rail_through_it(tmp_path: Path) -> None:
+    """samples/line.nc (the tool from program x 0 to 1500 mm, 2.0 m beside the rail, which puts
+    it level with rail value x + 1000): the arm reaches at most 1997 mm ahead of or behind the
+    carriage (the module docstring), so the corridor drawn at the start lies within
+    1000 -+ 1997 mm (and the stroke from 0) and at the end within 2500 -+ 1997 mm; the rail's path
+    drawn lies inside the corridor, and the numbers name the corridor's least travel."""
+    src = ROOT / "samples" / "line.nc"
+    page = tmp_path / "l.html"
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(tmp_path / "l.nc"), "--html", str(page), "-q"])
+    assert res.exit_code == 0, res.output
+    fig = _page_data(page)["plots"]["rail"]
+    lowest, highest, path = fig["data"]
+    t_c, lo, hi = _floats(lowest["x"]), _floats(lowest["y"]), _floats(highest["y"])
+    t_p, r = _floats(path["x"]), _floats(path["y"])
+    assert t_c[0] == 0.0 and np.all(lo <= hi)
+    assert lo[0] >= 0.0 and hi[0] <= 1000.0 + 1997.0
+    assert lo[-1] >= 2500.0 - 1997.0 and hi[-1] <= 2500.0 + 1997.0
+    assert np.all(r >= np.interp(t_p, t_c, lo) - 0.5) and np.all(r <= np.interp(t_p, t_c, hi) + 0.5)
+    assert "the corridor&#x27;s least travel 0.0 mm" in page.read_text()

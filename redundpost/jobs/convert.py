@@ -647,7 +647,8 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
         feeds = html.programmed_feeds(read_program(src, None, m, cs.inputs),
                                       np.unique(record.trace.arrays()["line"]))
         html.write_html(outputs.open(o.html), m, html.convert_page(report, src.name), record, "convert",
-                        cs.verdict.path_tol_mm, cs.verdict.path_tol_deg, feeds)
+                        cs.verdict.path_tol_mm, cs.verdict.path_tol_deg, feeds,
+                        solving.rail_plan.corridor() if solving.rail_plan is not None else None)
     if o.plot is not None:
         staging = Path(tempfile.mkdtemp(prefix=".redundpost-plots.", dir=_folder_of(Path(o.plot))))
         outputs.stage_dir(staging)

@@ -17,7 +17,8 @@ What the page shows, and where each number comes from:
   to the largest deviation), the five worst places marked, the poses over tolerance as red
   crosses; play / pause, a time slider and a speed factor;
 - plots over time: every axis (output units) with its limits (the rail is the first prismatic
-  axis), the CLIK path error (the paper's Fig. 3: e_x, e_y, e_z and the norm; convert only), the
+  axis), the rail plan's corridor (``--rail plan``, convert: the band of rail positions from which
+  the arm reaches each pose, :mod:`redundpost.solver.railplan`) with the rail's path through it, the CLIK path error (the paper's Fig. 3: e_x, e_y, e_z and the norm; convert only), the
   written program's position and orientation deviation with the tolerance, V-dot (the paper's
   Fig. 4: eq. 14 measured, eq. 16 model; convert only: verify has no CLIK run), and the feed:
   the programmed F of each source block against the planned path speed of the time law
@@ -304,6 +305,33 @@ def _axes_figure(m: Machine, a: dict[str, np.ndarray]) -> Any:
     return fig
 
 
+def _rail_figure(m: Machine, a: dict[str, np.ndarray], corridor: tuple[np.ndarray, np.ndarray, np.ndarray]) -> Any:
+    """The rail plan's corridor over time (the band of rail positions from which the arm reaches
+    the pose; a joint move: where it puts the rail) and the rail's path through it, in the rail's
+    output units."""
+    import plotly.graph_objects as go
+
+    ax = next(x for x in m.axes if x.kind == "prismatic")
+    k = m.axes.index(ax)
+    t_c, lo, hi = corridor
+    ends = np.sort(np.stack([ax.sign * lo * ax.scale + ax.offset, ax.sign * hi * ax.scale + ax.offset]), axis=0)
+    path = m.to_output(a["q"])[:, k]
+    fig = go.Figure()
+    fig.add_trace(go.Scatter(x=_f32(t_c), y=_f32(ends[0]), mode="lines", name="corridor: lowest",
+                             line=dict(width=0.5, color="#9ecae1")))
+    fig.add_trace(go.Scatter(x=_f32(t_c), y=_f32(ends[1]), mode="lines", name="corridor: highest",
+                             line=dict(width=0.5, color="#9ecae1"), fill="tonexty",
+                             fillcolor="rgba(158, 202, 225, 0.35)"))
+    fig.add_trace(go.Scatter(x=_f32(a["t"]), y=_f32(path), mode="lines", name=f"{ax.name} (planned rail)",
+                             line=dict(width=1.6, color="#08519c")))
+    fig.update_layout(template="plotly_white", height=330, margin=dict(l=70, r=20, t=50, b=40),
+                      title=dict(text="rail plan: the corridor of rail positions that reach each pose, and the "
+                                      "rail's path through it", x=0.01),
+                      xaxis_title="t in s", yaxis_title=f"{ax.name} in {ax.unit}", shapes=[_cursor()],
+                      legend=dict(orientation="h", y=1.02, x=1, xanchor="right", yanchor="bottom"))
+    return fig
+
+
 def _time_figure(t: np.ndarray, curves: list[tuple], title: str, ylabel: str) -> Any:
     """Curves ``(name, y, style)`` over ``t``, or ``(name, y, style, x)`` over their own times."""
     import plotly.graph_objects as go
@@ -358,6 +386,7 @@ def convert_page(report: dict[str, Any], source: str) -> Page:
         ("Lyapunov", f"{'stable' if ly['stable'] else 'NOT stable'}; V' model max {ly['vdot_model_max']:.3g}, "
                      f"V' measured max {ly['vdot_measured_max']:.3g}, negative {ly['negative_fraction']:.1%}"),
         ("rail", f"{rail['min']:.1f} .. {rail['max']:.1f} mm (travel {rail['travel']:.1f} mm)"),
+        ("rail strategy", rail_text(r.get("rail", {}))),
         ("written program: blocks", f"{em.get('blocks', 0):,}"),
         ("written program: deviation max",
          f"{em.get('position_dev_mm_max', 0.0):.4g} mm (line {em.get('position_dev_max_line', 0)}) / "
@@ -370,6 +399,18 @@ def convert_page(report: dict[str, Any], source: str) -> Page:
         numbers.append(("clearance", clearance_text(r["clearance"])))
     verdict = "OK" if v["ok"] else "FAIL"
     return Page(f"redundpost convert: {source}", bool(v["ok"]), verdict, numbers, list(v["problems"]))
+
+
+def rail_text(rail: dict[str, Any]) -> str:
+    """The report's ``rail`` table in a line: strategy, travel, reversals, moving share, and the
+    corridor's own lower bound on travel where the rail was planned."""
+    if not rail:
+        return ""
+    text = (f"{rail.get('strategy', '?')}: travel {rail.get('travel_mm', 0.0):.1f} mm, "
+            f"{rail.get('reversals', 0)} reversals, moving {rail.get('moving_fraction', 0.0):.0%} of the time")
+    if "corridor_travel_mm" in rail:
+        text += f"; the corridor's least travel {rail['corridor_travel_mm']:.1f} mm"
+    return text
 
 
 def clearance_text(c: dict[str, Any]) -> str:
@@ -477,8 +518,11 @@ def _outline(ob: Any) -> np.ndarray:
 
 
 def write_html(out: TextIO, m: Machine, page: Page, rec: Recording, kind: str, tol_mm: float,
-               tol_deg: float, feeds: dict[int, float]) -> None:
-    """The page for a convert (``kind="convert"``) or verify (``"verify"``) run onto ``out``."""
+               tol_deg: float, feeds: dict[int, float],
+               corridor: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> None:
+    """The page for a convert (``kind="convert"``) or verify (``"verify"``) run onto ``out``;
+    ``corridor``: the rail plan's (times s, lowest and highest rail value m, joint values), drawn
+    with the rail's path through it."""
     import plotly.io as pio
     from plotly.offline import get_plotlyjs
 
@@ -490,6 +534,8 @@ def write_html(out: TextIO, m: Machine, page: Page, rec: Recording, kind: str, t
     src_lines = a["line"] if kind == "convert" else a["src"]
     scene, anim = _scene(m, sk, a, pa, tol_mm, kind, rec.failing, rec.clearance)
     figs: list[tuple[str, Any]] = [("scene", scene), ("axes", _axes_figure(m, a))]
+    if corridor is not None and len(corridor[0]):
+        figs.append(("rail", _rail_figure(m, a, corridor)))
     t = a["t"]
     deviation = [("written program: position deviation (mm)", pa["err"], {}, pa["t"]),
                  ("written program: orientation deviation (deg)", pa["ang"], {}, pa["t"]),
@@ -571,6 +617,7 @@ def _document(page: Page, rec: Recording, kind: str, decimation: str, plots: dic
 <label>speed <select id="speed"><option>0.25</option><option selected>1</option><option>4</option>
 <option>16</option><option>64</option></select> x</label></div>
 <div id="axes" class="plot"></div>
+<div id="rail" class="plot"></div>
 <div id="error" class="plot"></div>
 <div id="deviation" class="plot"></div>
 {vdot_note}<div id="vdot" class="plot"></div>
@@ -608,7 +655,7 @@ _JS = r"""
     return new Float32Array(u.buffer);
   }
   var A = D.anim, T = f32(A.t), P = f32(A.pts), NP = A.points;
-  var names = ["scene", "axes", "error", "deviation", "vdot", "feed"];
+  var names = ["scene", "axes", "rail", "error", "deviation", "vdot", "feed"];
   names.forEach(function (name) {
     var fig = D.plots[name], div = document.getElementById(name);
     if (!fig) { div.style.display = "none"; return; }
