@@ -95,7 +95,8 @@ CELL_M = 0.02
 RAIL_STEP_M = 0.02
 """Grid of candidate rail positions (m)."""
 CLEARANCE_M = 0.1
-"""The lazy rail keeps this far inside the corridor where it is wide enough (m)."""
+"""The planned rail keeps up to this far inside the corridor (m), where that costs little travel
+(:data:`TRAVEL_SLACK`)."""
 WRIST_CLEAR = math.radians(10.0)
 """Away from the wrist singularity: |A5| at least this (rad) where any rail position gives it."""
 SHOULDER_CLEAR_M = 0.2
@@ -256,6 +257,19 @@ class ReachMap:
         return ok & (a1 + k * two_pi <= hi)
 
 
+def reach_map(m: Machine) -> ReachMap:
+    """The machine's :class:`ReachMap`, built once per machine object (about a second: every run
+    of a conversion, the feed plan's and the default's fallback among them, plans with it) and
+    again where its TCP, program frame, home posture or axis ranges changed."""
+    key = (m.tcp_fid, m.world_T_program.homogeneous.tobytes(), np.asarray(m.q_home).tobytes(),
+           tuple((a.q_index, a.lower, a.upper) for a in m.axes))
+    cached = m.__dict__.get("_reach_map")
+    if cached is None or cached[0] != key:
+        cached = (key, ReachMap(m))
+        m.__dict__["_reach_map"] = cached
+    return cached[1]
+
+
 def _joint_axis(model, jid: int) -> np.ndarray:
     """The axis of a revolute or prismatic joint in its own frame."""
     j = model.joints[jid]
@@ -291,7 +305,7 @@ class RailPlan:
 
     def __init__(self, chunks_of: Callable[[Any], Iterable[SampleChunk]], m: Machine, share: float,
                  ipo_s: float, file: str = "<input>") -> None:
-        self.reach = ReachMap(m)
+        self.reach = reach_map(m)
         self.m, self.file, self.rail = m, file, self.reach.rail
         rail = self.rail
         self.grid = np.arange(rail.lower, rail.upper + 0.5 * RAIL_STEP_M, RAIL_STEP_M)
