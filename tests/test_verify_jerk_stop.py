@@ -104,6 +104,28 @@ def test_stop_by_hand_with_the_written_rounding():
             assert check.finding.first_text.startswith("the program ends with X moving at 4.05 mm/s")
 
 
+def test_a_dwell_by_hand_must_be_arrived_at_at_rest():
+    """A dwell is a 0.5 s block that holds the axis where the block before left it: the axis must
+    arrive at rest, its speed over that block before within 1000 mm/s^2 x 4 ms = 4 mm/s plus the
+    rounding's 0.025 mm/s. Arriving at 4.025 mm/s (0.0161 mm in 4 ms) passes, 4.05 mm/s fails at
+    the dwell's line; so does a dwell split over two chunks; the program then goes on and ends at
+    rest (no second failure), and a second standing block right after the first is no arrival."""
+    for last, fails in ((0.0161, False), (0.0162, True)):
+        for split in (False, True):
+            check = StopCheck(["X"], ["mm"], np.array([100.0]), np.array([0.5e-4]), np.array([1000.0]), 0.004)
+            x = np.array([0.0, 1.0, 1.0 + last, 1.0 + last, 1.0 + last, 1.0 + last])
+            dt = np.array([np.nan, 0.1, 0.004, 0.5, 0.5, 0.004])
+            rows = (slice(0, 3), slice(3, 6)) if split else (slice(0, 6),)
+            for r in rows:
+                check.feed(x[r, None], dt[r], np.zeros(len(x[r])), np.arange(1, 7)[r])
+            check.finish()
+            assert (check.finding.count == 1) == fails, (last, split)
+            if fails:
+                assert check.finding.first_line == 4
+                assert check.finding.first_text.startswith(
+                    "the program stands still over this block (a dwell) with X arriving at 4.05 mm/s")
+
+
 def test_converted_samples_end_at_rest_and_report_their_jerk(machine):
     # every sample's written program: the last block's speed of every axis, by finite differences
     # of the file, within its acceleration over one IPO cycle; verify passes with accelerations in

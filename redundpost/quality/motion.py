@@ -31,7 +31,10 @@ At rest at the end (:class:`StopCheck`). The controller holds each axis' speed o
 stops it after the program's last block, within one IPO cycle if it is to stay within its
 acceleration: the last block's speed of every axis must be at most ``max_acceleration * ipo_s``,
 plus that block's speed allowance. A program that ends with an axis moving (cut off mid-motion, or
-a null-space motion that does not come to rest) fails, naming the axis and the line.
+a null-space motion that does not come to rest) fails, naming the axis and the line. The same
+rule holds where the program stands still (a dwell: a timed block that holds every axis where the
+block before left it): the speeds over the block before it must be ones the axes stop from in one
+IPO cycle, or the controller stops them there with a step beyond their acceleration.
 
 Axis range (:class:`AxisRangeCheck`). Every written axis value lies within the axis' range
 (the machine's ``min`` / ``max``), allowing for the written rounding (half the last digit): a
@@ -311,9 +314,10 @@ class AxisJerkCheck:
 
 
 class StopCheck:
-    """Every axis at rest after the program's last block (module docstring): its speed over the
-    last block at most ``max_acceleration * ipo_s`` plus its allowance. ``max_speed``,
-    ``half_digit``, ``max_acc`` (n,) in output units (per s, -, per s^2)."""
+    """Every axis at rest after the program's last block and where the program stands still
+    (module docstring): its speed over the last block, and over the block before a block that
+    holds every axis where it was (a dwell), at most ``max_acceleration * ipo_s`` plus its
+    allowance. ``max_speed``, ``half_digit``, ``max_acc`` (n,) in output units (per s, -, per s^2)."""
 
     def __init__(self, names: Sequence[str], units: Sequence[str], max_speed: np.ndarray, half_digit: np.ndarray,
                  max_acc: np.ndarray, ipo_s: float) -> None:
@@ -323,22 +327,50 @@ class StopCheck:
         self.amax = np.asarray(max_acc, dtype=float)
         self.ipo_s = float(ipo_s)
         self.finding = Finding("stop")
-        self._prev: np.ndarray | None = None  # values of the block before the last one
+        self._prev: np.ndarray | None = None  # values of the block before the chunk
         self._last: tuple[np.ndarray, np.ndarray, bool, int] | None = None  # speed, slack, timed, line
+        self._standing = False  # whether the last block read held every axis
         self.end_ratio = 0.0  # largest last-block speed / (max_acceleration * ipo_s)
 
     def feed(self, values: np.ndarray, dt: np.ndarray, dt_err: np.ndarray, lines: np.ndarray) -> None:
-        """Consecutive blocks, as :meth:`AxisLimitCheck.feed`; only the last one is kept."""
+        """Consecutive blocks, as :meth:`AxisLimitCheck.feed`: the blocks a dwell follows judged
+        here, the last one kept for :meth:`finish`."""
         values = np.asarray(values, dtype=float)
         if not len(values):
             return
-        if len(values) == 1 and self._prev is None:  # the first block (the start rapid): no speed
-            self._prev = values[0]
-            return
-        before = values[-2] if len(values) > 1 else self._prev
-        v, slack, timed = _speeds(values[-1:], before[None], np.asarray(dt[-1:], dtype=float),
-                                  np.asarray(dt_err[-1:], dtype=float), self.vmax, self.h)
-        self._last = (v[0], slack[0], bool(timed[0]), int(lines[-1]))
+        first = self._prev is None  # the first block (the start rapid): no speed
+        before = np.vstack([values[:1] if first else self._prev[None], values[:-1]])
+        v, slack, timed = _speeds(values, before, np.asarray(dt, dtype=float), np.asarray(dt_err, dtype=float),
+                                  self.vmax, self.h)
+        if first:
+            timed[0] = False
+        lines = np.asarray(lines)
+        standing = timed & np.all(values == before, axis=1)
+        # the block before each standing one: the axes must arrive at rest there
+        if self._last is not None:
+            pv = np.vstack([self._last[0][None], v[:-1]])
+            ps = np.vstack([self._last[1][None], slack[:-1]])
+            pt = np.concatenate([[self._last[2]], timed[:-1]])
+            pstand = np.concatenate([[self._standing], standing[:-1]])
+        else:
+            pv, ps, pt, pstand = np.vstack([v[:1], v[:-1]]), np.vstack([slack[:1], slack[:-1]]), \
+                np.concatenate([[False], timed[:-1]]), np.concatenate([[False], standing[:-1]])
+        rest = self.amax * self.ipo_s
+        arriving = standing & pt & ~pstand
+        over = arriving[:, None] & (np.abs(pv) > rest[None] + ps)
+        if over.any():
+            ratio = np.abs(pv) / rest[None]
+            worst = np.argmax(np.where(over, ratio, -1.0), axis=1)
+
+            def text(k: int) -> str:
+                i = int(worst[k])
+                return (f"the program stands still over this block (a dwell) with {self.names[i]} arriving at "
+                        f"{abs(pv[k, i]):.6g} {self.units[i]}/s, more than it can stop from in one IPO cycle "
+                        f"({rest[i]:.6g} {self.units[i]}/s = max_acceleration {self.amax[i]:g} {self.units[i]}/s^2 "
+                        f"x {self.ipo_s:g} s)")
+            self.finding.note(over.any(axis=1), lines, ratio[np.arange(len(worst)), worst], text)
+        self._last = (v[-1], slack[-1], bool(timed[-1]), int(lines[-1]))
+        self._standing = bool(standing[-1])
         self._prev = values[-1]
 
     def finish(self) -> None:

@@ -299,7 +299,8 @@ class RailPlan:
     solved (an empty corridor stops the run before it solves anything).
 
     :meth:`at` gives the rail (m) at any time (s): a cubic Hermite curve through the knots of the
-    shaped rail (25 ms apart; slopes from the shaped rail, 0 where it rests), held beyond them.
+    shaped rail (:data:`KNOT_S` apart at most; the slopes of the cubic spline through them, limited
+    so the curve never overshoots them: :func:`_slopes`), held beyond them.
     ``bound_travel_m`` / ``travel_m``: the corridor's lower bound on travel and the planned
     rail's, over what is planned so far (the whole program once the run is done)."""
 
