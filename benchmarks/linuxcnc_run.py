@@ -53,7 +53,7 @@ from redundpost.dialects.linuxcnc import SERVO_PERIOD_S, export_config  # noqa: 
 from redundpost.jobs.convert import ConvertSettings, convert  # noqa: E402
 from redundpost.machine.model import load_machine  # noqa: E402
 from redundpost.pipeline import InputOptions, sample_file  # noqa: E402
-from redundpost.rotations import rotation_angle  # noqa: E402
+from redundpost.rotations import log3, rotation_angle, skew  # noqa: E402
 
 FEED = 2  # motion.motion-type of a feed move (EMC_MOTION_TYPE_FEED)
 LOCK = "/tmp/redundpost-linuxcnc.lock"
@@ -105,11 +105,61 @@ def run_linuxcnc(cfg: Path, ini: Path, program: Path, work: Path, user: str | No
     return result
 
 
+def path_distance(P: np.ndarray, R: np.ndarray, Pd: np.ndarray, Rd: np.ndarray, mm_per_rad: float,
+                  back: int = 8, ahead: int = 256) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Each executed pose (positions ``P`` (n, 3) mm, rotations ``R`` (n, 3, 3), in path order)
+    against the programmed path, the poses ``Pd``, ``Rd`` (m) joined segment by segment (position
+    linear, rotation geodesic): the nearest point of the segments in a window that moves with the
+    last match (``back`` segments behind, ``ahead`` ahead). A segment's point is the projection of
+    the executed position on it, or, where the segment hardly moves the tool (less than 1e-6 mm:
+    an in-place reorientation, a dwell), the projection of the executed rotation on its rotation.
+    "Nearest" is in the combined measure position + ``mm_per_rad`` * angle, and among points equally
+    near (within 1e-9) the furthest along the path: without both, a pose standing still while the
+    path turns in place matches the window's first segment, the window walks backwards, and once
+    the motion moves on the nearest point is out of reach (a deviation of tens of mm that is none).
+    Returns the position distance (mm), the angle (rad), segment index and fraction per pose."""
+    dP = np.diff(Pd, axis=0)
+    l2 = np.einsum("ij,ij->i", dP, dP)
+    rel = log3(np.swapaxes(Rd[:-1], 1, 2) @ Rd[1:])  # each segment's rotation vector, in its start frame
+    r2 = np.einsum("ij,ij->i", rel, rel)
+    turn = l2 < 1e-12
+    n = len(P)
+    dist, ang = np.empty(n), np.empty(n)
+    where, frac = np.empty(n, np.int64), np.empty(n)
+    j = 0
+    for i in range(n):
+        lo, hi = max(0, j - back), min(len(dP), j + ahead)
+        d = P[i] - Pd[lo:hi]
+        e = log3(np.swapaxes(Rd[lo:hi], 1, 2) @ R[i])  # the executed rotation in each segment's start frame
+        u_pos = np.einsum("ij,ij->i", d, dP[lo:hi]) / np.where(turn[lo:hi], 1.0, l2[lo:hi])
+        u_rot = np.einsum("ij,ij->i", e, rel[lo:hi]) / np.where(r2[lo:hi] > 0, r2[lo:hi], 1.0)
+        u = np.clip(np.where(turn[lo:hi], u_rot, u_pos), 0.0, 1.0)
+        pos = np.linalg.norm(d - u[:, None] * dP[lo:hi], axis=1)
+        at = Rd[lo:hi] @ _exp3(u[:, None] * rel[lo:hi])
+        a_ = rotation_angle(np.swapaxes(at, 1, 2) @ R[i])
+        score = pos + mm_per_rad * a_
+        k = int(np.flatnonzero(score <= score.min() + 1e-9)[-1])
+        j = lo + k
+        dist[i], ang[i], where[i], frac[i] = pos[k], a_[k], j, u[k]
+    return dist, ang, where, frac
+
+
+def _exp3(w: np.ndarray) -> np.ndarray:
+    """Rotation vectors (k, 3) -> matrices (k, 3, 3) (Rodrigues)."""
+    t = np.linalg.norm(w, axis=1)[:, None, None]
+    K = skew(w)
+    small = t < 1e-8
+    a = np.where(small, 1.0, np.sin(t) / np.where(small, 1.0, t))
+    b = np.where(small, 0.5, (1.0 - np.cos(t)) / np.where(small, 1.0, t * t))
+    return np.eye(3)[None] + a * K + b * (K @ K)
+
+
 def polyline_distance(points: np.ndarray, poly: np.ndarray, back: int = 8, ahead: int = 256
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Distance (same units) of each of ``points`` (n, 3), taken in path order, to the polyline
     ``poly`` (m, 3): the nearest point on the segments in a window that moves with the last match
-    (``back`` segments behind, ``ahead`` ahead). Returns distances, segment index, fraction on it."""
+    (``back`` segments behind, ``ahead`` ahead; among equally near ones the furthest along).
+    Returns distances, segment index, fraction on it."""
     seg = np.diff(poly, axis=0)
     l2 = np.maximum(np.einsum("ij,ij->i", seg, seg), 1e-30)
     dist = np.empty(len(points))
@@ -122,10 +172,31 @@ def polyline_distance(points: np.ndarray, poly: np.ndarray, back: int = 8, ahead
         u = np.clip(np.einsum("ij,ij->i", d, seg[lo:hi]) / l2[lo:hi], 0.0, 1.0)
         r = d - u[:, None] * seg[lo:hi]
         r2 = np.einsum("ij,ij->i", r, r)
-        k = int(np.argmin(r2))
+        k = int(np.flatnonzero(r2 <= r2.min() + 1e-18)[-1])
         j = lo + k
         dist[i], where[i], frac[i] = math.sqrt(r2[k]), j, u[k]
     return dist, where, frac
+
+
+def block_end_distance(Pd: np.ndarray, Rd: np.ndarray, ends: np.ndarray, ipo_s: float, Pe: np.ndarray,
+                       Re: np.ndarray, ratio: float, mm_per_rad: float) -> np.ndarray:
+    """How close the executed poses (``Pe`` mm, ``Re``, one per servo period) pass each programmed
+    block end (``Pd[ends]``, ``Rd[ends]``), in position (mm): the nearest pose of the executed
+    motion (:func:`path_distance`, position + ``mm_per_rad`` * angle, so a block end that only
+    turns the tool in place is found at the end of the turn) among the servo samples from the
+    previous end's match up to four times the planned time between the two ends, stretched by the
+    run's time ``ratio`` (a short block can run several times slower than planned), and 2 s more. The window keeps a path that comes back to a place (puma_seam_weld's
+    square ends where it began) from matching a block end to a later visit."""
+    idx = np.flatnonzero(ends)
+    out = np.empty(len(idx))
+    j, t_prev = 0, 0.0
+    for n, k in enumerate(idx):
+        t_k = k * ipo_s
+        span = int(((t_k - t_prev) * max(ratio, 1.0) * 4.0 + 2.0) / SERVO_PERIOD_S)
+        lo, hi = max(0, j - 64), min(len(Pe), j + span + 2)
+        d, _, w, _ = path_distance(Pd[k][None], Rd[k][None], Pe[lo:hi], Re[lo:hi], mm_per_rad, back=0, ahead=hi - lo)
+        out[n], j, t_prev = d[0], lo + int(w[0]), t_k
+    return out
 
 
 def desired_path(source: Path, m, start_from_home: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -267,12 +338,11 @@ def run_one(source: Path, work: Path, a, user: str | None) -> dict:
     executed_program(samples, m, work / "executed.ngc")  # kept for inspection / redundpost verify
     Pd, Rd, ends = desired_path(source, m, home)
     Pe, Re = m.fk_batch(m.from_output(samples[max(i0 - 1, 0):i1 + 2, 1:1 + len(m.axes)]))
-    dist, seg, u = polyline_distance(Pe * 1e3, Pd * 1e3)
-    near = np.where(u > 0.5, seg + 1, seg)
-    ang = np.degrees(rotation_angle(Rd[near] @ np.swapaxes(Re, 1, 2)))
     tol_mm, tol_deg = result.report["verdict"]["path_tol_mm"], result.report["verdict"]["path_tol_deg"]
+    dist, ang, seg, u = path_distance(Pe * 1e3, Re, Pd * 1e3, Rd, tol_mm / math.radians(tol_deg))
+    ang = np.degrees(ang)
     end_pts = Pd[ends] * 1e3
-    end_dist, _, _ = polyline_distance(end_pts, Pe * 1e3, back=64, ahead=len(Pe))  # 244 points: no window needed
+    end_dist = block_end_distance(Pd * 1e3, Rd, ends, m.ipo_s, Pe * 1e3, Re, ratio, tol_mm / math.radians(tol_deg))
     within = dist.max() <= tol_mm and ang.max() <= tol_deg
     print(f"time: executed {executed_s:.3f} s / planned {planned_s:.3f} s = {ratio:.4f} (target <= 1.02)")
     k = int(np.argmax(dist))
