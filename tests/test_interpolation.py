@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 
@@ -39,6 +40,17 @@ def test_the_blend_stays_within_p_of_the_corner_and_is_the_chord_at_rest():
     corner = blend[0, -1]  # u = 1: at the corner
     assert np.max(np.abs(corner - y[1])) == pytest.approx(0.05)
     np.testing.assert_allclose(ParabolicBlend(0.0).piece(y, h)[:, 1], Chord().piece(y, h)[:, 0])
+
+
+def test_the_blend_without_p_takes_half_of_the_shorter_block():
+    """G64 without P: tau = half the shorter of the two moves (1 s and 2 s: 0.5 s), so the corner
+    is left by (w2 - w1) tau / 4: w1 = (10, 0) / 1 s, w2 = (0, 10) / 2 s, (-10, 5) * 0.5 / 4."""
+    y = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
+    h = np.array([1.0, 2.0])
+    blend = ParabolicBlend(math.inf).piece(y, h)
+    np.testing.assert_allclose(blend[0, -1], [10.0 - 1.25, 0.625], atol=1e-12)
+    # half-way into the blend (u = 3/4 of the first move, s = -tau / 2): (s + tau)^2 / (4 tau) = tau / 16
+    np.testing.assert_allclose(blend[0, 2], [7.5 - 10.0 * 0.5 / 16, 5.0 * 0.5 / 16], atol=1e-12)
 
 
 def _read_krl(main: Path) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -167,15 +179,15 @@ def test_the_stream_gives_the_same_moves_however_the_runs_are_cut(model):
 
 
 def test_verify_measures_linuxcncs_blend_by_default(tmp_path):
-    """A linuxcnc program: verify names the blend within its mode line's G64 P, and the blend's
-    poses are measured (four per block, not one midpoint)."""
+    """A linuxcnc program: verify names the blend of its mode line's G64, and the blend's poses are
+    measured (four per block, not one midpoint)."""
     m = load_machine("kr500-rail")
     out = tmp_path / "g91.ngc"
     convert(SAMPLES / "g91.nc", out, ConvertSettings.build(m, dialect="linuxcnc"))
     model = verify(out, SAMPLES / "g91.nc", m)
     chord = verify(out, SAMPLES / "g91.nc", m, interpolation="chord")
     assert model.passed and chord.passed
-    assert "G64 P0.005" in model.line()
+    assert "G64 P" not in out.read_text() and "blended by G64" in model.line()
     assert model.midpoints == 4 * chord.midpoints
 
 

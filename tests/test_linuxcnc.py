@@ -9,6 +9,7 @@ import re
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from redundpost.dialects.linuxcnc import export_config, letters_for
@@ -141,7 +142,7 @@ def test_reader_takes_blocks_words_and_path_control_lines():
     ("G1 X1.5 A2 B3 C4 U5 V6 W7", 5, "G1 block without F", 26),
     ("G1 X1.5 A2 B3 C4 U5 V6 W7 Y3 F100", 5, "unexpected word Y3", 27),
     ("G1 X1.5 A2 B3 C4 U5 V6 W7 F100 (open", 5, "unclosed or nested comment", 32),
-    ("G2 X1", 5, "only 'G61' or 'G64 P<tol>'", 1),
+    ("G2 X1", 5, "only 'G61' or 'G64' (or 'G64 P<tol>')", 1),
     ("E1=960.0", 5, "'=' is not LinuxCNC G-code", 3),
     ("G1 X1.5 A2 B3 C4 U5 V6 W7 F", 5, "bad number after 'F'", 28),
 ])
@@ -169,3 +170,99 @@ def test_batch_writes_each_dialect_under_its_own_names(tmp_path):
     names = sorted(p.name for p in (tmp_path / "out").iterdir())
     assert names == ["arc.ngc", "arc.report.json", "line.mpf.ngc", "line.mpf.report.json", "line.nc.ngc",
                      "line.nc.report.json"]
+
+
+def _simulation_missing() -> str | None:
+    """Why LinuxCNC's simulation cannot run here (None: it can)."""
+    import os
+    import pwd
+    import shutil
+
+    if shutil.which("linuxcnc") is None or shutil.which("halsampler") is None:
+        return "LinuxCNC not installed (Debian package linuxcnc-uspace: linuxcnc, halsampler)"
+    if NO_LINUXCNC is not None:
+        return NO_LINUXCNC
+    if os.geteuid() == 0:
+        try:
+            pwd.getpwnam(LCNC_USER)
+        except KeyError:
+            return f"running as root: rtapi_app refuses root and the user {LCNC_USER!r} to run LinuxCNC as is missing"
+    return None
+
+
+LCNC_USER = "lcnc"
+NO_SIMULATION = _simulation_missing()
+
+
+@pytest.mark.skipif(NO_SIMULATION is not None, reason=NO_SIMULATION or "")
+def test_linuxcnc_runs_the_circle_in_the_planned_time_on_the_path(tmp_path, machine):
+    """The arc sample (a full circle of radius 200 mm about X200 Y0 at Z20, constant orientation)
+    in the linuxcnc dialect, run on LinuxCNC 2.9 headless with the exported configuration: the
+    feed moves take at most 1.02 x the block times written in the file (60 / F, read off the
+    text), and every executed servo sample (1 ms, the commanded joints) puts the tool tip, by
+    Pinocchio's FK, within 0.01 mm of that circle and within 0.01 deg of the start orientation."""
+    import os
+    import sys
+
+    sys.path.insert(0, str(HERE.parent / "benchmarks"))
+    import linuxcnc_run  # the benchmark's runner: the lock (one LinuxCNC per machine), the user
+
+    import pinocchio as pin
+
+    work = tmp_path / "run"
+    work.mkdir()
+    os.chmod(tmp_path, 0o755)
+    os.chmod(work, 0o755)
+    program = work / "arc.ngc"
+    result = convert(SAMPLES / "arc.nc", program, ConvertSettings.build(machine, dialect="linuxcnc"))
+    assert result.ok, result.problems
+    files = export_config(machine, work / "cfg")
+    ini = next(p for p in files if p.suffix == ".ini")
+    run = linuxcnc_run.run_linuxcnc(work / "cfg", ini, program, work, LCNC_USER if os.geteuid() == 0 else None, 600.0)
+    assert run.get("ok"), run
+    planned_s = sum(60.0 / float(f) for f in re.findall(r"^G1 .* F([0-9.]+)$", program.read_text(), flags=re.M))
+    samples = np.loadtxt(work / "samples.txt", ndmin=2)
+    n = len(machine.axes)
+    feed = np.flatnonzero(samples[:, n + 2].astype(int) == 2)  # motion.motion-type 2: a feed move
+    tags = samples[:, 0].astype(np.int64)
+    assert np.all(np.diff(tags) == 1), "halsampler lost samples"
+    executed_s = (tags[feed[-1]] - tags[feed[0]] + 1) * 0.001
+    assert executed_s <= 1.02 * planned_s, (executed_s, planned_s)
+    q = machine.from_output(samples[feed[0]:feed[-1] + 1, 1:1 + n])
+    data = machine.model.createData()
+    pTw = machine.world_T_program.inverse()
+    P = np.empty((len(q), 3))
+    R = np.empty((len(q), 3, 3))
+    for k, qk in enumerate(q):
+        pin.framesForwardKinematics(machine.model, data, qk)
+        pose = pTw * data.oMf[machine.tcp_fid]
+        P[k], R[k] = pose.translation * 1000.0, pose.rotation
+    off = np.hypot(np.hypot(P[:, 0] - 200.0, P[:, 1]) - 200.0, P[:, 2] - 20.0)
+    assert off.max() <= 0.01, off.max()
+    turn = np.degrees(np.arccos(np.clip((np.einsum("ij,kij->k", R[0], R) - 1.0) / 2.0, -1.0, 1.0)))
+    assert turn.max() <= 0.01, turn.max()
+    # the run went round the circle: the far side (X400) and both half circles (Y +-200) reached
+    assert P[:, 0].max() > 399.99 and P[:, 1].max() > 199.99 and P[:, 1].min() < -199.99
+
+
+def test_the_mode_line_is_plain_g64_and_names_its_model(tmp_path, machine):
+    """The written mode line is G64 without P (P would cap LinuxCNC's blend speed, not bound it:
+    the dialect's docstring), read back as the largest parabolic blend; G64 P<tol> of older output
+    as that P, G61 as the chord."""
+    import math
+
+    from redundpost.dialects import get
+    from redundpost.dialects.interpolation import Chord, ParabolicBlend
+
+    out = tmp_path / "line.ngc"
+    convert(SAMPLES / "line.nc", out, ConvertSettings.build(machine, dialect="linuxcnc"))
+    assert "\nG17 G21 G90 G93 G64\n" in out.read_text()
+    d = get("linuxcnc")
+    model = d.interpolation(path=out)
+    assert isinstance(model, ParabolicBlend) and math.isinf(model.p)
+    for mode, want in (("G64 P0.0050", 0.005), ("G61", None)):
+        old = tmp_path / f"{mode[:3]}.ngc"
+        old.write_text(out.read_text().replace("G93 G64\n", f"G93 {mode}\n"))
+        got = d.interpolation(path=old)
+        assert isinstance(got, Chord) if want is None else got.p == want
+        assert len(list(d.read_blocks(old, machine))) == len(list(d.read_blocks(out, machine)))

@@ -287,6 +287,7 @@ class Dialect(ABC):
     reserved: ClassVar[frozenset[str]] = frozenset()  # axis names this dialect cannot write
     chord_fraction: ClassVar[float | None] = None  # default chord tolerance / path tolerance (None: dense)
     min_block_s: ClassVar[float] = 0.0  # default minimum block duration of the target controller, s
+    parabolic_blends: ClassVar[bool] = False  # the controller stops each block in a blend (density's BlendSpreader)
     # the jerk-limited (S-curve) time law by default: the controller's interpolation is C2 (a
     # spline), so it cannot follow the acceleration steps of trapezoids within the tolerance
     smooth_time_law: ClassVar[bool] = False

@@ -33,6 +33,11 @@
   every target of its block (a long segment after a short one overshoots), so samples are kept
   until the spline through the kept ones stays within the tolerance at every sample. Where the
   writers may end a block with an exact stop is :func:`stop_rows`, the same rule for both.
+- A dialect whose controller blends every block parabolically (linuxcnc: LinuxCNC 2.9 on blocks
+  that move a rotary or U V W letter) gets :class:`BlendSpreader`: such a controller runs a
+  block at its speed only if it lasts as long as its fastest axis takes to stop at half its
+  acceleration, so a short block the chord selection leaves beside a programmed block end is
+  evened out with its neighbour where the chord test allows.
 
 A selector's ``keep(sol, last_chunk)`` returns the boolean mask of the kept samples of one
 solution chunk. :class:`Density` is the stage's settings object (checked on construction).
@@ -70,6 +75,7 @@ class Density:
     ipo_s: float = 0.0
     floor_s: float = 0.0  # the dialect's shortest runnable block, s (0: none); merged on the path's geometry
     model: Interpolation | None = None  # the controller's interpolation, when the blocks are chosen for it (a spline)
+    spread: bool = False  # the controller blends parabolically: blocks evened out to their need (BlendSpreader)
 
     @classmethod
     def for_dialect(cls, dialect, machine: Machine, path_tol_mm: float, every: int | None = None,
@@ -88,7 +94,7 @@ class Density:
         return cls(1 if every is None else every, chord_tol_mm, min_block_s,
                    chord_tol_mm if chord_tol_mm else 0.5 * path_tol_mm,
                    machine.ipo_s if ipo_s is None else ipo_s, dialect.min_segment_s(machine),
-                   _refined(dialect.interpolation()))
+                   _refined(dialect.interpolation()), dialect.parabolic_blends)
 
     def __post_init__(self) -> None:
         if not (isinstance(self.every, int) and self.every >= 1):
@@ -115,6 +121,8 @@ class Density:
         shortest_s = max(self.min_block_s, self.ipo_s, self.floor_s)
         if shortest_s > 0:
             inner = MinBlockMerger(inner, machine, shortest_s, self.merge_tol_mm * 1e-3, self.floor_s)
+        if self.spread:
+            inner = BlendSpreader(inner, machine, self.merge_tol_mm * 1e-3)
         if self.model is not None:
             tol_mm = self.chord_tol_mm if self.chord_tol_mm else self.merge_tol_mm
             return SplineRefiner(inner, machine, self.model, tol_mm * 1e-3, shortest_s)
@@ -303,6 +311,23 @@ def _exp3(w: np.ndarray) -> np.ndarray:
     return np.eye(3)[None] + a * K + b * (K @ K)
 
 
+def protected_rows(ch, rows: list[int]) -> set[int]:
+    """The kept rows a later stage must neither drop nor move (module docstring): the chunk's
+    first and last, where the plan rests, a joint move's start and end, the rows beside an event."""
+    protected = {rows[0], rows[-1]}
+    end = ch.block_end
+    if len(ch.omega) == len(ch.t):  # where the plan comes to rest (a corner stop): kept exactly
+        protected.update(r for r in rows if ch.v[r] == 0.0 and ch.omega[r] == 0.0)
+    if ch.q is not None:  # a joint move's start and end: its programmed joints are written exactly
+        joint = np.append(np.isfinite(ch.q[:, 0]), False)
+        protected.update(r for r in rows if end[r] and (joint[r] or joint[r + 1]))
+    for k, _ in ch.events:
+        r = k - ch.index0
+        protected.update(rows[max(0, j)] for j in (np.searchsorted(rows, r) - 1, np.searchsorted(rows, r))
+                         if 0 <= j < len(rows))
+    return protected
+
+
 class MinBlockMerger:
     """Wraps a selector: merges kept blocks shorter than ``min_block_s`` (module docstring)."""
 
@@ -324,16 +349,7 @@ class MinBlockMerger:
         t, end = np.rint(ch.t * TICKS_PER_S), ch.block_end
         if not np.any(np.diff(t[rows]) < self.min_ticks):
             return mask
-        protected = {rows[0], rows[-1]}
-        if len(ch.omega) == len(t):  # where the plan comes to rest (a corner stop): kept exactly
-            protected.update(r for r in rows if ch.v[r] == 0.0 and ch.omega[r] == 0.0)
-        if ch.q is not None:  # a joint move's start and end: its programmed joints are written exactly
-            joint = np.append(np.isfinite(ch.q[:, 0]), False)
-            protected.update(r for r in rows if end[r] and (joint[r] or joint[r + 1]))
-        for k, _ in ch.events:
-            r = k - ch.index0
-            protected.update(rows[max(0, j)] for j in (np.searchsorted(rows, r) - 1, np.searchsorted(rows, r))
-                             if 0 <= j < len(rows))
+        protected = protected_rows(ch, rows)
         out = self._merge(sol, rows, t, end, protected, self.min_ticks, chord_ok)
         if self.floor_ticks and np.any(np.diff(t[out]) < self.floor_ticks):
             out = self._merge(sol, out, t, end, protected, self.floor_ticks, chord_on_path)
@@ -561,3 +577,86 @@ class SplineRefiner:
                 worst = inner[sel][int(np.argmax(err[sel]))]
                 out.append((int(knots[s_]), int(knots[s_ + 1]), int(worst)))
         return out
+
+
+class BlendSpreader:
+    """Wraps a selector: evens out the blocks a parabolic-blending controller cannot run at speed.
+
+    Such a controller (LinuxCNC 2.9 on any block that moves a rotary or U V W letter) ends every
+    block by decelerating it to rest while the next one accelerates from rest, each at half the
+    axes' accelerations, and lets a block give at most half of itself to a blend. A block keeps
+    its planned speed only if it lasts at least ``2 max_j |w_j| / a_j`` (``w_j`` its axes' speeds,
+    ``a_j`` their accelerations ``acc``, joint units): the time its fastest axis, relative to its
+    acceleration, takes to stop at half of it. A block shorter than that, and its neighbours whose
+    blends it shortens, run slower. The chord selection leaves such blocks where a programmed block
+    end cuts a long chord short (a long block, a few milliseconds to the block end, a long block).
+    Here each block shorter than its need gets one try: the end it shares with a neighbour (not
+    protected, no programmed block end: :func:`protected_rows`) moves to the sample that splits
+    the two blocks' span in the ratio of their needs, or nearer its old place, the first where
+    both new blocks pass the chord test (:func:`chord_ok` at ``tol_m``) and the shorter one
+    gains. The number of blocks stays the same. ``moved``: ends moved so far."""
+
+    def __init__(self, inner, machine: Machine, tol_m: float) -> None:
+        self.inner, self.m, self.tol = inner, machine, tol_m
+        self.acc = np.array([a.max_acc for a in machine.axes])
+        self.idx = np.array([a.q_index for a in machine.axes])
+        self.moved = 0
+
+    @property
+    def merged(self) -> int:
+        return getattr(self.inner, "merged", 0)
+
+    @property
+    def under_floor(self) -> int:
+        return getattr(self.inner, "under_floor", 0)
+
+    def need(self, sol: SolutionChunk, a: int, b: int) -> float:
+        """The shortest time (s) the block a -> b runs at its speed (class docstring)."""
+        t = sol.samples.t
+        h = t[b] - t[a]
+        if h <= 0:
+            return 0.0
+        w = np.abs(sol.q[b, self.idx] - sol.q[a, self.idx]) / h
+        return float(2.0 * np.max(w / self.acc))
+
+    def keep(self, sol: SolutionChunk, last_chunk: bool) -> np.ndarray:
+        mask = self.inner.keep(sol, last_chunk)
+        rows = np.flatnonzero(mask).tolist()
+        if len(rows) < 3 or sol.q is None:
+            return mask
+        ch = sol.samples
+        t = ch.t
+        protected = protected_rows(ch, rows)
+        free = [r not in protected and not ch.block_end[r] for r in rows]
+        for k in range(1, len(rows)):
+            a, b = rows[k - 1], rows[k]
+            if t[b] - t[a] >= self.need(sol, a, b):
+                continue
+            # move b towards the next row, else a towards the row before
+            for j, lo, hi in ((k, k - 1, k + 1), (k - 1, k - 2, k)):
+                if not (0 <= lo and hi < len(rows)) or not free[j]:
+                    continue
+                if self._move(sol, rows, j, lo, hi):
+                    break
+        keep = np.zeros_like(mask)
+        keep[rows] = True
+        return keep
+
+    def _move(self, sol: SolutionChunk, rows: list[int], j: int, lo: int, hi: int) -> bool:
+        """Move ``rows[j]`` between ``rows[lo]`` and ``rows[hi]`` (class docstring); True if moved."""
+        t = sol.samples.t
+        a, x0, b = rows[lo], rows[j], rows[hi]
+        n1, n2 = self.need(sol, a, x0), self.need(sol, x0, b)
+        short = min((t[x0] - t[a]) / max(n1, 1e-9), (t[b] - t[x0]) / max(n2, 1e-9))
+        f = n1 / (n1 + n2) if n1 + n2 > 0 else 0.5
+        target = int(np.argmin(np.abs(t[a + 1:b] - (t[a] + f * (t[b] - t[a]))))) + a + 1
+        step = 1 if target < x0 else -1
+        for x in range(target, x0, step):  # from the even split back towards the old place
+            gain = min((t[x] - t[a]) / max(self.need(sol, a, x), 1e-9), (t[b] - t[x]) / max(self.need(sol, x, b), 1e-9))
+            if gain <= short:
+                continue
+            if chord_ok(self.m, sol, a, x, self.tol) and chord_ok(self.m, sol, x, b, self.tol):
+                rows[j] = x
+                self.moved += 1
+                return True
+        return False

@@ -28,16 +28,21 @@ an exact stop, the end): its first target is where the robot stands, its last wh
   documents only as "a spline through the points, planned together"); clamped at rest because a
   block starts where the robot stands and ends in an exact stop (no ``C_SPL``), where the axes'
   speed is zero whatever the spline's form inside. A real KRC4 must confirm the form (README).
-- :class:`ParabolicBlend`: LinuxCNC's ``G64 P`` in joint units, the conservative bound. Each move
-  is the chord at its constant speed ``w_i = (y_i - y_{i-1}) / h_i``; at a target the controller
-  does not stop at, the two chords are joined by a parabola over ``[t_i - tau, t_i + tau]``:
+- :class:`ParabolicBlend`: LinuxCNC's ``G64`` blends. Each move is the chord at its constant
+  speed ``w_i = (y_i - y_{i-1}) / h_i``; at a target the controller does not stop at, the two
+  chords are joined by a parabola over ``[t_i - tau, t_i + tau]``:
   ``y(t_i + s) = y_i + w_i s + (w_{i+1} - w_i) (s + tau)^2 / (4 tau)``, which leaves the corner by
-  ``|w_{i+1} - w_i| tau / 4`` at ``s = 0``; ``tau`` is the largest the tolerance allows,
-  ``min(4 P / max_j |w_{i+1,j} - w_{i,j}|, h_i / 2, h_{i+1} / 2)`` (every axis within ``P`` of the
-  corner, in its own unit, the blend within half of each move). LinuxCNC's planner blends less
-  (it slows to blend within P, and its tolerance is never exceeded), so measuring the largest
-  blend the tolerance admits bounds what it runs. Sampled at ``u = 1/4, 1/2, 3/4, 1`` (``u = 1``:
-  at the corner, the blend's furthest point). ``P = 0`` (``G61``) is the chord.
+  ``|w_{i+1} - w_i| tau / 4`` at ``s = 0``. LinuxCNC 2.9's planner makes exactly this blend where A
+  B C U V W move (the first block decelerating to rest at half its acceleration while the second
+  accelerates, its speed tied to the first one's progress), with ``tau`` the time the block's
+  fastest axis takes to stop at its full acceleration, and never more than half of either block:
+  so ``tau = min(h_i / 2, h_{i+1} / 2)``, the largest blend it makes, bounds it (the corner's
+  deviation grows with ``tau``). With a ``P`` (``G64 P``, as older output wrote it: a bound in
+  joint units, each axis in its own), ``tau`` is also at most ``4 P / max_j |w_{i+1,j} - w_{i,j}|``
+  (every axis within ``P`` of the corner); LinuxCNC itself does not apply P so (it caps the
+  blend's speed only through the angle between the blocks' X Y Z directions). Sampled at
+  ``u = 1/4, 1/2, 3/4, 1`` (``u = 1``: at the corner, the blend's furthest point). ``P = 0``
+  (``G61``) is the chord.
 
 :func:`modelled` streams a reader's :class:`~redundpost.dialects.base.JointRun` items through a
 model, filling each run's ``between`` column: a global model (the spline) holds the blocks of a
@@ -46,6 +51,7 @@ piece until its stop, a local one (chord, blend) at most one block.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from typing import ClassVar
@@ -168,8 +174,8 @@ class TimeSpline(Interpolation):
 
 
 class ParabolicBlend(Interpolation):
-    """Chords joined by parabolic blends within ``P`` (joint units) at every target but the
-    piece's ends (module docstring)."""
+    """Chords joined by parabolic blends at every target but the piece's ends, within ``P`` (joint
+    units; ``math.inf``: no P, half of the shorter block) (module docstring)."""
 
     name = "blend"
 
@@ -181,6 +187,8 @@ class ParabolicBlend(Interpolation):
         return np.array([0.25, 0.5, 0.75, 1.0])
 
     def describe(self) -> str:
+        if math.isinf(self.p):
+            return "chords blended by G64 (parabolic, the largest blend: half of the shorter block at each corner)"
         return f"chords blended within G64 P{self.p:g} (parabolic, the largest blend P allows)"
 
     def taus(self, w: np.ndarray, h: np.ndarray) -> np.ndarray:

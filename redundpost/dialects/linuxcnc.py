@@ -6,7 +6,7 @@ Format (the writer writes exactly this, the reader accepts it)::
     (dialect: linuxcnc)
     (source: wing-edge.nc)                       ... the header fields of every dialect
     (axes: X=E1 mm, A=A1 deg, ..., W=A6 deg; feed G93 inverse time, F = 60 / block time in s)
-    G17 G21 G90 G93 G64 P0.005                   the mode line
+    G17 G21 G90 G93 G64                          the mode line
     G0 X960.0000 A90.00000 B-52.05508 C95.94000 U0.00000 V46.11508 W0.00000
     T1 M6 (router D10)
     G1 X960.0000 A90.00000 B-52.05456 C95.94019 U0.00000 V46.11436 W0.00000 F15000.0000
@@ -19,18 +19,26 @@ Format (the writer writes exactly this, the reader accepts it)::
   6-axis arm's wrist rides on U V W: with ``G21`` and trivkins every letter is 1:1 with its joint
   (mm or deg), and in G93 the block time does not depend on which letters move.
 - Mode line: plane G17, units G21 (mm), absolute G90, inverse time G93, and the blending mode
-  ``G64 P<tol>`` with tol = half the verdict's path tolerance in mm: the chord decimation keeps
-  the interpolated joints within the other half (:attr:`LinuxCnc.chord_fraction`). Not G61 (exact
-  stop): it stops at every block end, so the program could never run in the planned time. (On
-  trivkins machines moving A B C U V W, LinuxCNC's planner does no tangent blending and blends
-  parabolically within this tolerance.)
+  ``G64`` without P. What LinuxCNC 2.9's planner (tp.c) does with these blocks: a block that moves
+  any of A B C U V W gets neither a tangent nor an arc blend, and its look-ahead
+  (``ARC_BLEND_OPTIMIZATION_DEPTH``) walks tangent blocks only, so every block ends in a parabolic
+  blend: it decelerates to rest while the next one accelerates from rest, each at half the axes'
+  accelerations, and neither gives more than half of itself to the blend. ``P`` does not bound
+  that blend at the tool tip nor in joint units: it only caps the blend's speed through the
+  angle between the two blocks' X Y Z directions (here the rail alone), which with the rail
+  moving steadily on is no cap at all, and where the rail stands slows the blends (puma_seam_weld
+  ran 1.40 x its planned time with ``P0.005``, 1.36 x without). So no P; the blend is modelled
+  as the largest the planner makes (:meth:`LinuxCnc.interpolation`) and measured by convert's
+  check and ``verify``, and the chord decimation keeps the chords within half the path tolerance
+  (:attr:`LinuxCnc.chord_fraction`). Not G61 (exact stop): it stops at every block end, so the
+  program could never run in the planned time.
 - No exact stops at the plan's corner stops (:data:`EXACT_STOPS` off): LinuxCNC blends every block
-  end at the block's constant G93 speed, and where A B C U V W move its parabolic blend ignores
-  the G64 tolerance, so it rounds block ends; on the wing the executed TCP stayed within 0.005 mm
+  end at the block's constant G93 speed, and where A B C U V W move its parabolic blend rounds
+  block ends; on the wing the executed TCP stayed within 0.005 mm
   of the programmed path all the same (the blocks that end at a corner stop are short and slow),
-  while writing those blocks in ``G61`` (a ``G61`` line before them, ``G64 P`` after) cost 1 % of
+  while writing those blocks in ``G61`` (a ``G61`` line before them, ``G64`` after) cost 1 % of
   the run time (executed / planned 1.014 -> 1.023, benchmarks/linuxcnc_run.py). The reader
-  accepts such ``G61`` / ``G64 P`` lines.
+  accepts such ``G61`` / ``G64`` lines (and ``G64 P<tol>``, as older output wrote).
 - Motion: ``G0`` (no F) to the start posture, then ``G1`` blocks with every letter and
   ``F = 60 / dt`` (1/min, about 8 significant digits), no N words (LinuxCNC needs none, and
   older interpreters refuse N above 99999), 4 decimals for mm, 5 for deg.
@@ -109,16 +117,11 @@ def comment(text: str) -> str:
     return "(" + text + ")"
 
 
-def blend_tol_mm(info: ProgramInfo) -> float:
-    """The G64 P tolerance, mm: the part of the path tolerance the chord decimation leaves free."""
-    return (1.0 - LinuxCnc.chord_fraction) * info.path_tol_mm
-
-
 class LinuxCncWriter(BlockWriter):
     def __init__(self, out: TextIO, m: Machine, header: list[str], mode_line: str, blend_line: str) -> None:
         self.out = out
         self.n_blocks = 0
-        self.blend_line = blend_line  # "G64 P<tol>": back to blending after an exact stop
+        self.blend_line = blend_line  # "G64": back to blending after an exact stop
         self.exact = False
         self.exact_stops = EXACT_STOPS
         self.ended = False
@@ -138,7 +141,7 @@ class LinuxCncWriter(BlockWriter):
 
     def blocks(self, values: np.ndarray, dts: np.ndarray, stops: np.ndarray | None = None) -> np.ndarray:
         """G1 blocks (with ``exact_stops``: a block whose end the plan stops at in G61, the blocks
-        after it in G64 P again; off by default, module docstring)."""
+        after it in G64 again; off by default, module docstring)."""
         written = round_written(values, self._decimals)
         n = len(written)
         first = self.n_blocks == 0
@@ -175,13 +178,14 @@ _MODE_REQUIRED = ("G17", "G21", "G90", "G93")
 
 
 class LinuxCnc(Dialect):
-    """LinuxCNC 2.9 on a trivkins machine: single letters, G21 G90 G93 with G64 P blending."""
+    """LinuxCNC 2.9 on a trivkins machine: single letters, G21 G90 G93 with G64 blending."""
 
     name = "linuxcnc"
     suffix = ".ngc"
     reserved = frozenset()  # axis names are not written; letters are checked by letters_for
-    chord_fraction = 0.5  # chord tolerance = half the path tolerance; G64 P the other half
+    chord_fraction = 0.5  # chord tolerance = half the path tolerance; the blends within the other half
     min_block_s = 3 * SERVO_PERIOD_S  # 3 servo periods of the exported configuration
+    parabolic_blends = True  # no tangent blending where A B C U V W move (module docstring)
 
     def check_machine(self, m: Machine) -> None:
         letters_for(m)
@@ -195,24 +199,28 @@ class LinuxCnc(Dialect):
         return header_comments(fields, comment)
 
     def blend_line(self, info: ProgramInfo) -> str:
-        return f"G64 P{blend_tol_mm(info):.4f}"
+        return "G64"
 
     def mode_line(self, info: ProgramInfo) -> str:
         return "G17 G21 G90 G93 " + self.blend_line(info)
 
     def interpolation(self, path=None, info=None) -> Interpolation:
-        """LinuxCNC blends the blocks within the mode line's ``G64 P`` (joint units, each axis in
-        its own: mm, deg): :class:`~redundpost.dialects.interpolation.ParabolicBlend` with that P,
-        the largest blend it allows; ``G61`` (P = 0) is the chord. From ``info`` for a program being
-        written, else from the mode line of the file at ``path`` (its first 200 lines)."""
+        """How LinuxCNC blends the blocks (module docstring): the mode line's ``G64``, the largest
+        blend its planner makes, half of the shorter of the two blocks on either side of each
+        corner (:class:`~redundpost.dialects.interpolation.ParabolicBlend` without a P); ``G64
+        P<tol>`` as older output wrote it, that P read as a bound in joint units; ``G61`` the chord.
+        From ``info`` for a program being written, else from the mode line of the file at ``path``
+        (its first 200 lines)."""
         if info is not None:
-            return ParabolicBlend(blend_tol_mm(info))
+            return ParabolicBlend(math.inf)
         if path is not None:
             with open(path, encoding="utf-8", errors="replace") as fh:
                 for _, line in zip(range(200), fh):
-                    mode = re.match(r"\s*G17 G21 G90 G93 (?:G64 P([0-9]*\.?[0-9]+)|G61)\s*$", line)
+                    mode = re.match(r"\s*G17 G21 G90 G93 (?:G64(?: P([0-9]*\.?[0-9]+))?|(G61))\s*$", line)
                     if mode:
-                        return ParabolicBlend(float(mode.group(1))) if mode.group(1) else Chord()
+                        if mode.group(2):
+                            return Chord()
+                        return ParabolicBlend(float(mode.group(1)) if mode.group(1) else math.inf)
         return Chord()
 
     def writer(self, out: TextIO, m: Machine, info: ProgramInfo, files=None) -> LinuxCncWriter:
@@ -275,7 +283,7 @@ class _Rules(fastread.LineRules):
         first = codes[0]
         if first[0] == "G" and first[1] in ("0", "1", "00", "01"):
             if not self.modes_seen:
-                raise GcodeError("motion block before the mode line 'G17 G21 G90 G93 G64 P...'", file, number, 1)
+                raise GcodeError("motion block before the mode line 'G17 G21 G90 G93 G64'", file, number, 1)
             self.count += 1
             return _motion(codes, self.order, number, self.count, file, len(text))
         gwords = [c for c in codes if c[0] in "GP"]
@@ -283,14 +291,14 @@ class _Rules(fastread.LineRules):
             names = [f"{c}{_norm(v)}" for c, v, _ in codes if c == "G"]
             if names == ["G61"] and len(codes) == 1 or names == ["G64"] and [c for c, _, _ in codes] in (["G"], ["G", "P"]):
                 return None  # path control: exact stop before a planned stop, blending again after it
-            raise GcodeError("outside motion blocks only 'G61' or 'G64 P<tol>' lines may follow the mode line",
+            raise GcodeError("outside motion blocks only 'G61' or 'G64' (or 'G64 P<tol>') lines may follow the mode line",
                              file, number, gwords[0][2])
         if gwords:
             names = [f"{c}{_norm(v)}" for c, v, _ in codes if c == "G"]
             others = [c for c in codes if c[0] not in "GP"]
             missing = [g for g in _MODE_REQUIRED if g not in names]
             if others or missing or not ("G61" in names or "G64" in names):
-                raise GcodeError("the mode line must be 'G17 G21 G90 G93' with 'G64 P<tol>' or 'G61', alone"
+                raise GcodeError("the mode line must be 'G17 G21 G90 G93' with 'G64' (or 'G64 P<tol>') or 'G61', alone"
                                  + (f" (missing {' '.join(missing)})" if missing else ""), file, number,
                                  gwords[0][2])
             self.modes_seen = True
