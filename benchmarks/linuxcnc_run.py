@@ -53,7 +53,7 @@ from redundpost.dialects.linuxcnc import SERVO_PERIOD_S, export_config  # noqa: 
 from redundpost.jobs.convert import ConvertSettings, convert  # noqa: E402
 from redundpost.machine.model import load_machine  # noqa: E402
 from redundpost.pipeline import InputOptions, sample_file  # noqa: E402
-from redundpost.rotations import log3, rotation_angle, skew  # noqa: E402
+from redundpost.rotations import log3, orientation_angle, skew  # noqa: E402
 
 FEED = 2  # motion.motion-type of a feed move (EMC_MOTION_TYPE_FEED)
 LOCK = "/tmp/redundpost-linuxcnc.lock"
@@ -106,7 +106,7 @@ def run_linuxcnc(cfg: Path, ini: Path, program: Path, work: Path, user: str | No
 
 
 def path_distance(P: np.ndarray, R: np.ndarray, Pd: np.ndarray, Rd: np.ndarray, mm_per_rad: float,
-                  back: int = 8, ahead: int = 256) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                  back: int = 8, ahead: int = 64, axis_only: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Each executed pose (positions ``P`` (n, 3) mm, rotations ``R`` (n, 3, 3), in path order)
     against the programmed path, the poses ``Pd``, ``Rd`` (m) joined segment by segment (position
     linear, rotation geodesic): the nearest point of the segments in a window that moves with the
@@ -117,7 +117,8 @@ def path_distance(P: np.ndarray, R: np.ndarray, Pd: np.ndarray, Rd: np.ndarray, 
     near (within 1e-9) the furthest along the path: without both, a pose standing still while the
     path turns in place matches the window's first segment, the window walks backwards, and once
     the motion moves on the nearest point is out of reach (a deviation of tens of mm that is none).
-    Returns the position distance (mm), the angle (rad), segment index and fraction per pose."""
+    ``axis_only``: the angle between the tool axes only (a free-spin program, where the rotation
+    about the tool axis is left to the solver). Returns the position distance (mm), the angle (rad), segment index and fraction per pose."""
     dP = np.diff(Pd, axis=0)
     l2 = np.einsum("ij,ij->i", dP, dP)
     rel = log3(np.swapaxes(Rd[:-1], 1, 2) @ Rd[1:])  # each segment's rotation vector, in its start frame
@@ -136,7 +137,7 @@ def path_distance(P: np.ndarray, R: np.ndarray, Pd: np.ndarray, Rd: np.ndarray, 
         u = np.clip(np.where(turn[lo:hi], u_rot, u_pos), 0.0, 1.0)
         pos = np.linalg.norm(d - u[:, None] * dP[lo:hi], axis=1)
         at = Rd[lo:hi] @ _exp3(u[:, None] * rel[lo:hi])
-        a_ = rotation_angle(np.swapaxes(at, 1, 2) @ R[i])
+        a_ = orientation_angle(np.swapaxes(at, 1, 2) @ R[i], axis_only)
         score = pos + mm_per_rad * a_
         k = int(np.flatnonzero(score <= score.min() + 1e-9)[-1])
         j = lo + k
@@ -179,7 +180,7 @@ def polyline_distance(points: np.ndarray, poly: np.ndarray, back: int = 8, ahead
 
 
 def block_end_distance(Pd: np.ndarray, Rd: np.ndarray, ends: np.ndarray, ipo_s: float, Pe: np.ndarray,
-                       Re: np.ndarray, ratio: float, mm_per_rad: float) -> np.ndarray:
+                       Re: np.ndarray, ratio: float, mm_per_rad: float, axis_only: bool = False) -> np.ndarray:
     """How close the executed poses (``Pe`` mm, ``Re``, one per servo period) pass each programmed
     block end (``Pd[ends]``, ``Rd[ends]``), in position (mm): the nearest pose of the executed
     motion (:func:`path_distance`, position + ``mm_per_rad`` * angle, so a block end that only
@@ -194,7 +195,8 @@ def block_end_distance(Pd: np.ndarray, Rd: np.ndarray, ends: np.ndarray, ipo_s: 
         t_k = k * ipo_s
         span = int(((t_k - t_prev) * max(ratio, 1.0) * 4.0 + 2.0) / SERVO_PERIOD_S)
         lo, hi = max(0, j - 64), min(len(Pe), j + span + 2)
-        d, _, w, _ = path_distance(Pd[k][None], Rd[k][None], Pe[lo:hi], Re[lo:hi], mm_per_rad, back=0, ahead=hi - lo)
+        d, _, w, _ = path_distance(Pd[k][None], Rd[k][None], Pe[lo:hi], Re[lo:hi], mm_per_rad, back=0, ahead=hi - lo,
+                                   axis_only=axis_only)
         out[n], j, t_prev = d[0], lo + int(w[0]), t_k
     return out
 
@@ -339,10 +341,12 @@ def run_one(source: Path, work: Path, a, user: str | None) -> dict:
     Pd, Rd, ends = desired_path(source, m, home)
     Pe, Re = m.fk_batch(m.from_output(samples[max(i0 - 1, 0):i1 + 2, 1:1 + len(m.axes)]))
     tol_mm, tol_deg = result.report["verdict"]["path_tol_mm"], result.report["verdict"]["path_tol_deg"]
-    dist, ang, seg, u = path_distance(Pe * 1e3, Re, Pd * 1e3, Rd, tol_mm / math.radians(tol_deg))
+    axis_only = result.report.get("orientation_error") == "axis"  # a free-spin program: the tool axis
+    dist, ang, seg, u = path_distance(Pe * 1e3, Re, Pd * 1e3, Rd, tol_mm / math.radians(tol_deg), axis_only=axis_only)
     ang = np.degrees(ang)
     end_pts = Pd[ends] * 1e3
-    end_dist = block_end_distance(Pd * 1e3, Rd, ends, m.ipo_s, Pe * 1e3, Re, ratio, tol_mm / math.radians(tol_deg))
+    end_dist = block_end_distance(Pd * 1e3, Rd, ends, m.ipo_s, Pe * 1e3, Re, ratio, tol_mm / math.radians(tol_deg),
+                                  axis_only)
     within = dist.max() <= tol_mm and ang.max() <= tol_deg
     print(f"time: executed {executed_s:.3f} s / planned {planned_s:.3f} s = {ratio:.4f} (target <= 1.02)")
     k = int(np.argmax(dist))
@@ -352,8 +356,19 @@ def run_one(source: Path, work: Path, a, user: str | None) -> dict:
           f"{'within' if within else 'OUTSIDE'}")
     print(f"programmed block ends ({len(end_pts)}): the executed motion passes them within max "
           f"{end_dist.max():.4f} mm ({np.count_nonzero(end_dist > tol_mm)} farther than {tol_mm:g} mm)")
+    q_ex = samples[i0:i1 + 1, 1:1 + len(m.axes)]
+    acc_out = np.array([a.max_acc * a.scale for a in m.axes])  # the exported INI's, output units
+    share = np.abs(np.diff(q_ex[::4], 2, axis=0)).max(axis=0) / (4 * SERVO_PERIOD_S) ** 2 / acc_out
+    blocks_read = list(get_dialect("linuxcnc").read_blocks(program, m))
+    y = np.array([b.values for b in blocks_read])
+    h = np.array([b.time_s if b.time_s else np.nan for b in blocks_read])[1:]
+    need = 2.0 * np.max(np.abs(np.diff(y, axis=0)) / h[:, None] / acc_out, axis=1)
+    short = np.isfinite(h) & (h < need)
+    print(f"executed joint accelerations (over 4 ms) as a share of the machine's: max {share.max():.2f} "
+          f"({m.axes[int(np.argmax(share))].name}); blocks shorter than their parabolic blends need "
+          f"(2 max |w| / a): {int(short.sum())} of {len(h)}, {np.nansum(h[short]):.2f} s of the plan")
     final = samples[-1, 1:1 + len(m.axes)]
-    last = next(iter(reversed(list(get_dialect("linuxcnc").read_blocks(program, m))))).values
+    last = blocks_read[-1].values
     end_err = float(np.max(np.abs(final - last)))
     at_end = end_err < 1e-3
     print(f"end posture: largest joint difference to the program's last block {end_err:.2g} (mm / deg): "

@@ -679,7 +679,8 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
               help="Write the per-line status table of the written program (CSV) and print its counts.")
 @click.option("--interpolation", type=click.Choice(["model", "chord"]), default="model", show_default=True,
               help="How the controller moves between blocks: the dialect's model (krl: a cubic spline in time "
-                   "through each spline block's targets; linuxcnc: chords blended within G64 P) or joint-linear chords.")
+                   "through each spline block's targets; linuxcnc: chords blended by G64, the planner's largest blend) "
+                   "or joint-linear chords.")
 @cell_option
 @report_errors
 def verify_command(joint_program: str, source: str, machine_spec: str, path_tol_mm: float | None,
