@@ -195,24 +195,27 @@ NO_SIMULATION = _simulation_missing()
 
 
 @pytest.mark.skipif(NO_SIMULATION is not None, reason=NO_SIMULATION or "")
-def test_linuxcnc_runs_the_circle_in_the_planned_time_on_the_path(tmp_path, machine):
+def test_linuxcnc_runs_the_circle_in_the_planned_time_on_the_path(request, machine):
     """The arc sample (a full circle of radius 200 mm about X200 Y0 at Z20, constant orientation)
     in the linuxcnc dialect, run on LinuxCNC 2.9 headless with the exported configuration: the
     feed moves take at most 1.02 x the block times written in the file (60 / F, read off the
     text), and every executed servo sample (1 ms, the commanded joints) puts the tool tip, by
     Pinocchio's FK, within 0.01 mm of that circle and within 0.01 deg of the start orientation."""
     import os
+    import shutil
     import sys
+    import tempfile
 
     sys.path.insert(0, str(HERE.parent / "benchmarks"))
     import linuxcnc_run  # the benchmark's runner: the lock (one LinuxCNC per machine), the user
 
     import pinocchio as pin
 
-    work = tmp_path / "run"
-    work.mkdir()
-    os.chmod(tmp_path, 0o755)
+    # LinuxCNC runs as an unprivileged user when we are root: a folder it can read (pytest's
+    # tmp_path is private to us), removed at the end
+    work = Path(tempfile.mkdtemp(prefix="rp-linuxcnc-test."))
     os.chmod(work, 0o755)
+    request.addfinalizer(lambda: shutil.rmtree(work, ignore_errors=True))
     program = work / "arc.ngc"
     result = convert(SAMPLES / "arc.nc", program, ConvertSettings.build(machine, dialect="linuxcnc"))
     assert result.ok, result.problems
