@@ -18,10 +18,13 @@ puma_seam_weld; one table row each at the end):
    deviation of the executed motion: FK of every executed servo sample, its distance to the
    programmed path (the polyline through the source's desired poses at the IPO clock, which for
    a program of straight G1 blocks like the wing is the programmed path itself: every block end
-   is a sample) found by a monotone nearest-segment search, and the rotation angle to the desired
-   orientation there. Also: how close the executed motion passes each programmed block end (the
-   controller blends block ends, so ``verify``'s "every block end within the tolerance" is
-   reported, not required).
+   is a sample; rotations geodesic between samples) found by a monotone nearest-pose search
+   (:func:`path_distance`), and the rotation angle to the desired orientation there (the tool
+   axis only for a free-spin program). Also: how close the executed motion passes each programmed
+   block end (the controller blends block ends, so ``verify``'s "every block end within the
+   tolerance" is reported, not required), the executed joint accelerations against the machine's
+   and the blocks shorter than LinuxCNC's parabolic blends need (README "LinuxCNC in the planned
+   time").
 
 Targets: executed / planned <= 1.02, TCP deviation within the path tolerance (0.01 mm).
 Needs /usr/bin/python3 with LinuxCNC's ``linuxcnc`` module, ``linuxcnc`` and ``halsampler`` on PATH.
