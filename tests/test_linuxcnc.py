@@ -269,3 +269,42 @@ def test_the_mode_line_is_plain_g64_and_names_its_model(tmp_path, machine):
         got = d.interpolation(path=old)
         assert isinstance(got, Chord) if want is None else got.p == want
         assert len(list(d.read_blocks(old, machine))) == len(list(d.read_blocks(out, machine)))
+
+
+def _blocks_of(text: str) -> tuple[np.ndarray, np.ndarray]:
+    """The G1 blocks' values (k, 7) and times (k,) s of a linuxcnc program, read off the text."""
+    rows = re.findall(r"^G[01] X(\S+) A(\S+) B(\S+) C(\S+) U(\S+) V(\S+) W(\S+)(?: F(\S+))?$", text, flags=re.M)
+    values = np.array([[float(v) for v in r[:7]] for r in rows])
+    times = np.array([60.0 / float(r[7]) if r[7] else np.nan for r in rows])
+    return values, times
+
+
+def test_the_density_evens_out_blocks_too_short_for_linuxcncs_blends(tmp_path, machine, monkeypatch):
+    """A wing-like cut whose wrist wanders (the benchmark's): with the blend stage, blocks shorter
+    than LinuxCNC's parabolic blends need (2 max_j |w_j| / a_j, read off the written text with the
+    machine's accelerations) lose under 0.6 of the time they lose without it (0.37 s -> 0.20 s;
+    the rest is the ramps from rest, whose blocks the chord test keeps short), in as many blocks
+    and the same planned time, within the tolerance (on LinuxCNC 2.9 the wandering wrist ran
+    1.028 x its planned time without the stage, 1.008 x with it)."""
+    import sys
+
+    import redundpost.dialects.linuxcnc as lcnc
+
+    sys.path.insert(0, str(HERE.parent / "benchmarks"))
+    import linuxcnc_run
+
+    src = linuxcnc_run.wandering_wrist(tmp_path / "ww.nc")
+    acc = np.array([a.max_acc * a.scale for a in machine.axes])
+    got = {}
+    for spread in (False, True):
+        monkeypatch.setattr(lcnc.LinuxCnc, "parabolic_blends", spread)
+        out = tmp_path / f"ww-{spread}.ngc"
+        result = convert(src, out, ConvertSettings.build(machine, dialect="linuxcnc"))
+        assert result.ok, result.problems
+        y, h = _blocks_of(out.read_text())
+        h = h[1:]
+        need = 2.0 * np.max(np.abs(np.diff(y, axis=0)) / h[:, None] / acc, axis=1)
+        # a block shorter than its need runs in about sqrt(h * need) (at the blend's speed cap)
+        got[spread] = (len(h), h.sum(), float(np.sum(np.maximum(h, np.sqrt(h * need)) - h)))
+    assert got[True][0] == got[False][0] and got[True][1] == pytest.approx(got[False][1], abs=1e-6)
+    assert got[True][2] < 0.6 * got[False][2], got
