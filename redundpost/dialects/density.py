@@ -75,7 +75,7 @@ class Density:
     ipo_s: float = 0.0
     floor_s: float = 0.0  # the dialect's shortest runnable block, s (0: none); merged on the path's geometry
     model: Interpolation | None = None  # the controller's interpolation, when the blocks are chosen for it (a spline)
-    spread: bool = False  # the controller blends parabolically: blocks evened out to their need (BlendSpreader)
+    spread: bool = False  # the controller blends parabolically: chord blocks evened out to their need (BlendSpreader)
 
     @classmethod
     def for_dialect(cls, dialect, machine: Machine, path_tol_mm: float, every: int | None = None,
@@ -121,7 +121,7 @@ class Density:
         shortest_s = max(self.min_block_s, self.ipo_s, self.floor_s)
         if shortest_s > 0:
             inner = MinBlockMerger(inner, machine, shortest_s, self.merge_tol_mm * 1e-3, self.floor_s)
-        if self.spread:
+        if self.spread and self.chord_tol_mm:  # --every N keeps its samples where they are
             inner = BlendSpreader(inner, machine, self.merge_tol_mm * 1e-3)
         if self.model is not None:
             tol_mm = self.chord_tol_mm if self.chord_tol_mm else self.merge_tol_mm
