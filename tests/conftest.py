@@ -107,6 +107,7 @@ SLOW: dict[str, set[str]] = {
         "test_batch_shows_each_files_warnings_and_stores_them_in_its_report",
         "test_deadband_ramps_the_rail_within_its_share_of_the_acceleration",
     },
+    "test_hostile_round4.py": {"test_a_thousand_turn_helix_converts_and_a_sigterm_ends_it_at_once"},
     "test_html.py": {
         "test_a_failed_conversion_lists_the_same_poses_as_verify",
         "test_convert_page_shows_the_machine_at_the_programmed_start_and_final_pose",

@@ -2,9 +2,9 @@
  *
  * The maths is tracker.py's module docstring, written per pose and per candidate segment in the
  * order of the numpy reference (tracker.py's _pair_distances, _arc_distances, _orientation):
- * lines by the clamped projection, arcs by Newton on g'(u) = 0 from one start per turn and both
- * ends, the orientation by the slerp R(u) = R0 + sin(u theta) RK + (1 - cos(u theta)) RKK (on a
- * rotation-only point the nearest angle along the geodesic), then per pose the candidate among
+ * lines by the clamped projection, arcs by Newton on g'(u) = 0 from both ends and from the starts
+ * of the turns that can hold the nearest point (arc_distance), the orientation by the slerp
+ * R(u) = R0 + sin(u theta) RK + (1 - cos(u theta)) RKK (on a rotation-only point the nearest angle along the geodesic), then per pose the candidate among
  * those within `tie` of the nearest: in the window just ahead of the block before on the path
  * where one is, then the least orientation angle, the least path length, the nearest, the latest.
  *
@@ -51,7 +51,43 @@ static double pymod(double a, double b)
     return m;
 }
 
-/* Nearest point of arc row g to x: distance (return) and progress *u. */
+/* Newton on g'(u) = 0 from u (steps of at most max_step, u in [0, 1]): the squared distance at the
+ * u it ends on (*u updated). */
+static double arc_newton(double T0, double DT, double R0, double DR, double DH, double X, double Y, double H,
+                         double max_step, double *u_io)
+{
+    double u = clip01(*u_io);
+    for (int it = 0; it < 8; it++) {
+        double th = T0 + u * DT;
+        double c = cos(th), sn = sin(th);
+        double r = R0 + u * DR;
+        double ex = r * c - X, ey = r * sn - Y, ez = u * DH - H;
+        double px = DR * c - r * DT * sn, py = DR * sn + r * DT * c;
+        double qx = -2.0 * DR * DT * sn - r * DT * DT * c;
+        double qy = 2.0 * DR * DT * c - r * DT * DT * sn;
+        double g1 = ex * px + ey * py + ez * DH;
+        double g2 = px * px + py * py + DH * DH + ex * qx + ey * qy;
+        double step = g2 > 0.0 ? -g1 / g2 : -sign(g1) * max_step;
+        u = clip01(u + clip(step, -max_step, max_step));
+    }
+    double th = T0 + u * DT;
+    double r = R0 + u * DR;
+    double a = r * cos(th) - X, b = r * sin(th) - Y, h = u * DH - H;
+    *u_io = u;
+    return a * a + b * b + h * h;
+}
+
+/* Nearest point of arc row g to x: distance (return) and progress *u.
+ *
+ * Newton starts from both ends and from the start of each turn where th(u) equals x's polar angle
+ * (turn k: u_k = (delta + 2 pi k) / |dth|, its stretch u_k +- half a turn). The turns are not all
+ * tried: with rho = |(X, Y)|, g(u) = q(u) + 2 r(u) rho (1 - cos(th(u) - phi)) >= q(u) =
+ * (r(u) - rho)^2 + (u dh - H)^2, a convex quadratic. So the turn holding q's minimum is tried
+ * first (always), then the turns on either side outward, each side until a turn's least q is no
+ * nearer than the best found (less `slack`, 1e-12 of the arc's size, so turns that repeat the same
+ * positions on a flat multi-turn arc are not all tried): the cost per pose is a few turns whatever
+ * the turn count, and the result is the nearest point to within `slack` (of equal distances the
+ * start of the smallest turn index, then u = 0, then u = 1, as in the numpy reference). */
 static double arc_distance(const double *g, const double *x, double *u_out)
 {
     double rel[3] = {x[0] - g[S_BASE], x[1] - g[S_BASE + 1], x[2] - g[S_BASE + 2]};
@@ -64,36 +100,41 @@ static double arc_distance(const double *g, const double *x, double *u_out)
     double phi = atan2(Y, X);
     double delta = pymod(sign(DT) * (phi - T0), TWO_PI);
     double max_step = (0.5 * PI) / adth;
+    double rho = hypot(X, Y);
+    double slack = 1e-12 * (fabs(R0) + fabs(DR) + fabs(DH) + rho + fabs(H));
+    /* q(u) = (R0 - rho + u DR)^2 + (u DH - H)^2, least at uq */
+    double qa = DR * DR + DH * DH;
+    double uq = qa > 0.0 ? clip01((DR * (rho - R0) + DH * H) / qa) : 0.0;
     double best_d2 = INFINITY, best_u = 0.0;
-    int found = 0;
-    for (int64_t k = 0; k < nturn + 2; k++) {
-        double u;
-        if (k < nturn)
-            u = (delta + TWO_PI * (double)k) / adth;
-        else
-            u = k == nturn ? 0.0 : 1.0;
-        u = clip01(u);
-        for (int it = 0; it < 8; it++) {
-            double th = T0 + u * DT;
-            double c = cos(th), sn = sin(th);
-            double r = R0 + u * DR;
-            double ex = r * c - X, ey = r * sn - Y, ez = u * DH - H;
-            double px = DR * c - r * DT * sn, py = DR * sn + r * DT * c;
-            double qx = -2.0 * DR * DT * sn - r * DT * DT * c;
-            double qy = 2.0 * DR * DT * c - r * DT * DT * sn;
-            double g1 = ex * px + ey * py + ez * DH;
-            double g2 = px * px + py * py + DH * DH + ex * qx + ey * qy;
-            double step = g2 > 0.0 ? -g1 / g2 : -sign(g1) * max_step;
-            u = clip01(u + clip(step, -max_step, max_step));
-        }
-        double th = T0 + u * DT;
-        double r = R0 + u * DR;
-        double a = r * cos(th) - X, b = r * sin(th) - Y, h = u * DH - H;
-        double d2 = a * a + b * b + h * h;
-        if (!found || d2 < best_d2) { /* the first of equal minima, as numpy's argmin */
+    int64_t best_k = -1;
+    /* the ends (indices nturn, nturn + 1) */
+    for (int64_t k = nturn; k < nturn + 2; k++) {
+        double u = k == nturn ? 0.0 : 1.0;
+        double d2 = arc_newton(T0, DT, R0, DR, DH, X, Y, H, max_step, &u);
+        if (best_k < 0 || d2 < best_d2) {
             best_d2 = d2;
             best_u = u;
-            found = 1;
+            best_k = k;
+        }
+    }
+    double k_q = floor((uq * adth - delta) / TWO_PI + 0.5);
+    int64_t k0 = k_q < 0.0 ? 0 : (k_q > (double)(nturn - 1) ? nturn - 1 : (int64_t)k_q);
+    for (int side = 0; side < 2; side++) {
+        for (int64_t k = side == 0 ? k0 : k0 + 1; k >= 0 && k < nturn; k += side == 0 ? -1 : 1) {
+            double mid = (delta + TWO_PI * (double)k) / adth;
+            double lo = clip01(mid - PI / adth), hi = clip01(mid + PI / adth);
+            double ul = clip(uq, lo, hi);
+            double a = R0 - rho + ul * DR, b = ul * DH - H;
+            double bound = sqrt(a * a + b * b);
+            if (k != k0 && bound >= sqrt(best_d2) - slack)
+                break; /* this turn and those beyond it on this side are no nearer */
+            double u = mid;
+            double d2 = arc_newton(T0, DT, R0, DR, DH, X, Y, H, max_step, &u);
+            if (d2 < best_d2 || (d2 == best_d2 && k < best_k)) {
+                best_d2 = d2;
+                best_u = u;
+                best_k = k;
+            }
         }
     }
     *u_out = best_u;

@@ -18,7 +18,11 @@ Path pieces (per segment, progress ``u`` in [0, 1]; ``p0``, ``p1`` start/end pos
   coincide) plus ``2 pi turns``, ``dh`` the rise along e_n. Nearest point: ``g(u) = |p(u) - x|^2``
   is minimised by Newton steps on ``g'(u) = 0`` (step at most a quarter turn, ``u`` clamped to
   [0, 1]) from one start per turn where ``th(u)`` equals the point's polar angle (the exact answer
-  for a planar arc), and from both ends; the smallest distance wins.
+  for a planar arc), and from both ends; the smallest distance wins. The compiled kernel tries only
+  the turns that can hold it: ``g(u) >= (r(u) - rho)^2 + (u dh - H)^2`` (``rho``, ``H`` the point's
+  distance from the axis and height), a convex quadratic, so the turns are tried outward from the
+  one holding its minimum until one's least bound is no nearer than the best found (a few turns
+  per pose whatever the turn count; the numpy reference tries them all).
 - point (start block, dwell, rotation-only block of less than 1e-9 m): ``p(u) = p0``.
 
 Orientation at progress ``u``: ``R(u) = R0 exp(u [w]x)``, ``w = log3(R0^T R1)`` (the slerp on the
@@ -97,6 +101,7 @@ from redundpost.rotations import abc_to_matrix, log3, orientation_angle, skew
 _EPS_LEN = 1e-9  # m: segments moving less than this are points (the sampler's rotation-only rule)
 _NEWTON_STEPS = 8
 _LOAD_BATCH = 64  # segments prepared per numpy pass
+_LOCATE_CHUNK = 4096  # poses per compiled call (signals are handled between calls)
 TIE_M = 1e-4  # m: the tie band when the caller gives no path tolerance
 _ANGLE_TIE = 1e-9  # rad (and m): candidates this close in angle (then distance) count as equal
 
@@ -407,9 +412,14 @@ class PathTracker:
             m = len(P)
             dmin, amin, u = np.empty(m), np.empty(m), np.empty(m)
             j = np.empty(m, dtype=np.int64)
-            _locate(s.G, len(s), P, Rc, m, np.ascontiguousarray(first, dtype=np.int64),
-                    np.ascontiguousarray(last, dtype=np.int64), self._tie, _ANGLE_TIE, int(self._axis_only),
-                    s.a["s0"], s.a["length"], s.a["p1"], is_ref, self._ref, dmin, amin, j, u)
+            first, last = np.ascontiguousarray(first, dtype=np.int64), np.ascontiguousarray(last, dtype=np.int64)
+            # in chunks of poses, so a signal is handled between calls (the reference ``_ref`` carries
+            # over from chunk to chunk as from pose to pose)
+            for c in range(0, m, _LOCATE_CHUNK):
+                k = slice(c, min(c + _LOCATE_CHUNK, m))
+                _locate(s.G, len(s), P[k], Rc[k], k.stop - k.start, first[k], last[k], self._tie, _ANGLE_TIE,
+                        int(self._axis_only), s.a["s0"], s.a["length"], s.a["p1"], is_ref[k], self._ref,
+                        dmin[k], amin[k], j[k], u[k])
         else:
             dmin, amin, j, u = self._reference(s, p, R, first, last, is_ref)
         self._base_then = self._base

@@ -1,0 +1,111 @@
+"""Careless and hostile input, round 4: multi-turn arcs at a cost per pose independent of the turn
+count, the rail at its stroke under --rail auto, the rail after an initial #MCS joint move."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from redundpost.path.tracker import PathTracker
+from redundpost.program import Segment
+from redundpost.rotations import abc_to_matrix
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+# --- multi-turn arcs ------------------------------------------------------------------------------
+
+def _helix(turns: int, radius_m: float, rise_m: float, radius_end_m: float | None = None) -> list[Segment]:
+    """A start at (r, 0, 0) and one counter-clockwise G17 arc of ``turns`` extra turns about the
+    origin, rising ``rise_m``, ending at (radius_end_m, 0, rise_m) (a spiral when it differs)."""
+    r1 = radius_m if radius_end_m is None else radius_end_m
+    start = (radius_m, 0.0, 0.0, 0.0, math.pi, 0.0)
+    end = (r1, 0.0, rise_m, 0.0, math.pi, 0.0)
+    return [Segment("start", start, start, 1),
+            Segment("arc", start, end, 2, center=(0.0, 0.0, 0.0), normal=2, clockwise=False, turns=turns)]
+
+
+def test_the_nearest_point_of_a_helix_of_ten_million_turns_is_found_on_its_own_turn() -> None:
+    """Poses 0.2 mm off a 10-million-turn helix (radius 20 mm, 1 m rise: a pitch of 0.1 um) at
+    known parameters u, radially outward: the nearest point is the helix point of the same u, at
+    0.2 mm (the radial direction is normal to a helix's tangent; the next turn lies a pitch away
+    along the axis, so farther). Newton used to start from every turn: 10^7 starts x 8 steps per
+    pose, minutes for these 40 poses, in one C call that no signal could end; now a few turns per
+    pose (the convex lower bound of tracker.py's arc distance), so the call is instant."""
+    turns, r, rise, off = 10_000_000, 0.02, 1.0, 2e-4
+    segs = _helix(turns, r, rise)
+    dth = 2 * math.pi * (turns + 1)  # a full circle (start = end angle) plus the extra turns
+    u = np.sort(np.random.default_rng(5).random(40))
+    th = u * dth
+    P = np.column_stack([(r + off) * np.cos(th), (r + off) * np.sin(th), u * rise])
+    R = np.repeat(abc_to_matrix(0.0, math.pi, 0.0)[None], len(u), axis=0)
+    lines = np.full(len(u), 2)
+    t0 = time.perf_counter()
+    loc = PathTracker(segs).locate_on_lines(P, R, lines, lines)
+    took_s = time.perf_counter() - t0
+    np.testing.assert_allclose(loc.position_m, off, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(loc.u, u, rtol=0, atol=1e-9)
+    assert took_s < 5.0, f"{took_s:.1f} s for {len(u)} poses"  # before: minutes
+
+
+@pytest.mark.parametrize("shape", ["helix", "spiral", "flat", "spiral-helix"])
+def test_the_pruned_turns_give_the_exhaustive_nearest_point(shape: str) -> None:
+    """On arcs of 40 turns (a helix, a flat spiral, a flat multi-turn circle, a rising spiral),
+    poses near the path, inside the radius, beyond it and far off: the compiled kernel (which tries
+    a few turns per pose) gives the distance of the numpy reference (which tries every turn) to
+    1e-10 m, and on the helices and spirals, where the turns are apart, the same progress."""
+    rng = np.random.default_rng(11)
+    turns = 40
+    rise, r1 = {"helix": (0.2, None), "spiral": (0.0, 0.06), "flat": (0.0, None),
+                "spiral-helix": (0.1, 0.005)}[shape]
+    segs = _helix(turns, 0.03, rise, r1)
+    u = np.sort(rng.random(300))
+    dth = 2 * math.pi * (turns + 1)
+    rr = 0.03 + u * ((r1 if r1 is not None else 0.03) - 0.03)
+    P = np.column_stack([rr * np.cos(u * dth), rr * np.sin(u * dth), u * rise])
+    P += rng.normal(scale=[2e-3] * 3, size=P.shape) * rng.choice([0.01, 1.0, 30.0], size=(len(u), 1))
+    R = np.repeat(abc_to_matrix(0.0, math.pi, 0.0)[None], len(u), axis=0)
+    lines = np.full(len(u), 2)
+    got = PathTracker(segs).locate_on_lines(P, R, lines, lines)
+    want = PathTracker(segs, compiled=False).locate_on_lines(P, R, lines, lines)
+    np.testing.assert_allclose(got.position_m, want.position_m, rtol=0, atol=1e-10)
+    if shape != "flat":
+        np.testing.assert_allclose(got.u, want.u, rtol=0, atol=1e-9)
+
+
+def test_a_thousand_turn_helix_converts_and_a_sigterm_ends_it_at_once(tmp_path: Path) -> None:
+    """The repro: G2 with P20000 (a 0.05 mm radius helix, 125 s of motion, 31,000 IPO samples).
+    Convert's check of the emitted program measured every pose against every turn (6 x 10^8
+    Newton starts, minutes, not interruptible); now it converts in seconds, and a SIGTERM during a
+    longer one (P1000 at radius 20 mm, 42 min of motion) ends it with 143 within a second or two."""
+    src = tmp_path / "helix.nc"
+    src.write_text("G90 G21 G17 G94\nG0 X0 Y0 Z20 A90 B0 C180\nG2 X0 Y0 Z10 I0.05 J0 P20000 F3000\nM30\n")
+    out = tmp_path / "helix.src"
+    res = subprocess.run([sys.executable, "-m", "redundpost.cli", "convert", str(src), "-o", str(out), "-q"],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert "Traceback" not in res.stderr
+    assert out.stat().st_size > 0
+
+    src.write_text("G90 G21 G17 G94\nG0 X0 Y0 Z20 A90 B0 C180\nG2 X0 Y0 Z10 I20 J0 P1000 F3000\nM30\n")
+    proc = subprocess.Popen([sys.executable, "-m", "redundpost.cli", "convert", str(src), "-o", str(out), "-q"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    time.sleep(6.0)  # into the sampling and the check
+    assert proc.poll() is None, "finished before the signal"
+    t0 = time.perf_counter()
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    waited_s = time.perf_counter() - t0
+    assert proc.returncode == 143, err
+    assert "Traceback" not in err
+    assert waited_s < 3.0, f"the signal took {waited_s:.1f} s"
+    assert not out.exists() or out.stat().st_size > 0  # the first run's output, never a partial one
+    assert not [p for p in os.listdir(tmp_path) if p.startswith(".") or p.endswith(".tmp")]
