@@ -83,7 +83,14 @@ SLOW: dict[str, set[str]] = {
         "test_tool_override_takes_effect_on_a_machine_with_its_own_tool",
     },
     "test_free_spin.py": {"test_free_spin_converts_and_follows_position_and_tool_axis"},
-    "test_fuzz_cli.py": {"test_check_never_crashes", "test_convert_never_crashes_and_leaves_nothing_on_failure"},
+    "test_fuzz_cli.py": {
+        "test_check_never_crashes",
+        "test_convert_never_crashes_and_leaves_nothing_on_failure",
+        "test_verify_never_crashes_and_writes_no_partial_report",
+        "test_batch_never_crashes_and_leaves_no_partial_outputs",
+        "test_tune_never_crashes_and_writes_nothing_on_failure",
+        "test_machine_export_never_crashes_and_writes_nothing_on_failure",
+    },
     "test_golden.py": {"test_sample_matches_its_golden_files"},
     "test_golden_machines.py": {"test_golden_files_hold_under"},
     "test_hostile_inputs.py": {
@@ -107,7 +114,11 @@ SLOW: dict[str, set[str]] = {
         "test_batch_shows_each_files_warnings_and_stores_them_in_its_report",
         "test_deadband_ramps_the_rail_within_its_share_of_the_acceleration",
     },
-    "test_hostile_round4.py": {"test_a_thousand_turn_helix_converts_and_a_sigterm_ends_it_at_once"},
+    "test_hostile_round4.py": {
+        "test_a_thousand_turn_helix_converts_and_a_sigterm_ends_it_at_once",
+        "test_fixed_ramps_the_rail_from_where_a_joint_move_left_it",
+        "test_offset_after_a_joint_move_names_the_gap_and_the_offset_that_has_none",
+    },
     "test_html.py": {
         "test_a_failed_conversion_lists_the_same_poses_as_verify",
         "test_convert_page_shows_the_machine_at_the_programmed_start_and_final_pose",

@@ -1,6 +1,8 @@
 """A hypothesis fuzz of the whole CLI: random bytes, random words and random numbers
-inside valid programs, through ``check`` and ``convert``. Whatever the input: exit code 0, 1 or 2,
-never a traceback, and a failed run (exit 2) leaves no file behind. Bounded: a few dozen examples,
+inside valid programs, through ``check``, ``convert``, ``verify`` (tampered joint programs and
+sources), ``batch``, ``tune`` and ``machine export`` (tampered machine files). Whatever the input:
+exit code 0, 1 or 2, never a traceback, the inputs untouched, and a failed run (exit 2) leaves no
+file behind. Bounded: a few dozen examples,
 ``--max-duration 30`` so a random slow feed is refused instead of sampled for hours."""
 
 from __future__ import annotations
@@ -90,3 +92,154 @@ def test_convert_never_crashes_and_leaves_nothing_on_failure(data):
         else:  # 1: a failed verdict writes both, a stopped solver neither; never one, never a temp file
             assert left in (["p.nc"], ["o.json", "o.nc", "p.nc"]), (left, res.output)
         assert src.read_bytes() == data  # the input is never touched
+
+
+# --- verify, batch, tune, machine export -------------------------------------------------------
+
+VALID = H + "G1 X20 F6000\nG1 Y10 A95\nM30\n"
+BUILTIN = Path(__file__).resolve().parents[1] / "redundpost" / "machine" / "builtin"
+
+
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def _no_temp_files(folder: Path) -> None:
+    left = [p.name for p in folder.rglob("*") if p.name.endswith(".tmp") or p.name.startswith(".")]
+    assert not left, left
+
+
+_WRITTEN: dict[str, bytes] = {}
+
+
+def _written() -> bytes:
+    """A joint program convert wrote from VALID (made once per session)."""
+    if "out" not in _WRITTEN:
+        with _program(VALID.encode(), "fuzz-written-") as src:
+            res = CliRunner().invoke(main, ["convert", str(src), "-o", str(src.parent / "o.nc"), "-q"])
+            assert res.exit_code == 0, res.output
+            _WRITTEN["out"] = (src.parent / "o.nc").read_bytes()
+    return _WRITTEN["out"]
+
+
+@st.composite
+def mutated(draw, base: bytes) -> bytes:
+    """``base`` with bytes overwritten, lines dropped, duplicated or swapped, or random lines spliced in."""
+    lines_ = base.split(b"\n")
+    for _ in range(draw(st.integers(1, 3))):
+        kind = draw(st.sampled_from(["byte", "drop", "dup", "swap", "splice"]))
+        i = draw(st.integers(0, len(lines_) - 1))
+        if kind == "drop" and len(lines_) > 1:
+            del lines_[i]
+        elif kind == "dup":
+            lines_.insert(i, lines_[i])
+        elif kind == "swap":
+            j = draw(st.integers(0, len(lines_) - 1))
+            lines_[i], lines_[j] = lines_[j], lines_[i]
+        elif kind == "splice":
+            lines_.insert(i, draw(st.one_of(lines, raw)).encode("utf-8", "surrogateescape"))
+        else:
+            line = bytearray(lines_[i] or b" ")
+            line[draw(st.integers(0, len(line) - 1))] = draw(st.integers(0, 255))
+            lines_[i] = bytes(line)
+    return b"\n".join(lines_)
+
+
+@settings(FUZZ, max_examples=30)
+@given(st.data())
+def test_verify_never_crashes_and_writes_no_partial_report(data):
+    """A tampered joint program (or a tampered source) against the program it came from: exit 0, 1
+    or 2, no traceback, both inputs untouched, a report only from a finished run (never after a
+    refusal), no temporary file left."""
+    out_bytes, src_bytes = _written(), VALID.encode()
+    if data.draw(st.booleans()):
+        out_bytes = data.draw(mutated(out_bytes))
+    else:
+        src_bytes = data.draw(programs())
+    with _program(src_bytes, "fuzz-verify-") as src:
+        folder = src.parent
+        out = folder / "o.nc"
+        out.write_bytes(out_bytes)
+        before = _snapshot(folder)
+        res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), "--report", str(folder / "r.json")])
+        _clean(res)
+        after = _snapshot(folder)
+        assert {k: after[k] for k in before} == before  # the inputs never touched
+        if res.exit_code == 2:
+            assert set(after) == set(before), (sorted(after), res.output)
+        _no_temp_files(folder)
+
+
+@settings(FUZZ, max_examples=12)
+@given(st.lists(programs(), min_size=1, max_size=3))
+def test_batch_never_crashes_and_leaves_no_partial_outputs(datas):
+    """A folder of fuzzed programs and one valid one: exit 0, 1 or 2, no traceback, the inputs
+    untouched, no temporary file in the output folder, the valid program converted (its program
+    and report written) whatever the others do, a refused file leaving no program of its own."""
+    folder = Path(tempfile.mkdtemp(prefix="fuzz-batch-"))
+    try:
+        indir, outdir = folder / "in", folder / "out"
+        indir.mkdir()
+        (indir / "good.nc").write_text(VALID)
+        for k, data in enumerate(datas):
+            (indir / f"f{k}.nc").write_bytes(data)
+        before = _snapshot(indir)
+        res = CliRunner().invoke(main, ["batch", str(indir), "-o", str(outdir), "-j", "1", "-q",
+                                        "--max-duration", "30"])
+        _clean(res)
+        assert _snapshot(indir) == before
+        _no_temp_files(outdir if outdir.exists() else folder)
+        if res.exit_code in (0, 1):
+            names = sorted(p.name for p in outdir.iterdir())
+            good = [n for n in names if n.startswith("good")]
+            assert len(good) == 2, (names, res.output)  # its program and its report
+    finally:
+        shutil.rmtree(folder)
+
+
+@settings(FUZZ, max_examples=8)
+@given(programs())
+def test_tune_never_crashes_and_writes_nothing_on_failure(data):
+    """tune on a fuzzed program with the smallest budget and --write: exit 0, 1 or 2, no traceback,
+    the input untouched, the TOML written only when the run finished (exit 0), no temp file."""
+    with _program(data, "fuzz-tune-") as src:
+        folder = src.parent
+        res = CliRunner().invoke(main, ["tune", str(src), "--budget", "12", "--write", str(folder / "k.toml"), "-q"])
+        _clean(res)
+        assert src.read_bytes() == data
+        names = sorted(p.name for p in folder.iterdir())
+        assert names in (["p.nc"], ["k.toml", "p.nc"]), (names, res.output)
+        if res.exit_code == 2:
+            assert names == ["p.nc"], (names, res.output)
+        _no_temp_files(folder)
+
+
+@settings(FUZZ, max_examples=25)
+@given(st.data())
+def test_machine_export_never_crashes_and_writes_nothing_on_failure(data):
+    """machine export linuxcnc with a fuzzed machine TOML (its URDF beside it, sometimes fuzzed too):
+    exit 0 or 2, no traceback, the machine files untouched, the configuration folder written
+    whole or not at all (never a part of it), no temporary file."""
+    toml = (BUILTIN / "kr500-rail.toml").read_bytes()
+    urdf = (BUILTIN / "kr500-rail.urdf").read_bytes()
+    toml = data.draw(mutated(toml))
+    if data.draw(st.integers(0, 4)) == 0:
+        urdf = data.draw(mutated(urdf))
+    folder = Path(tempfile.mkdtemp(prefix="fuzz-export-"))
+    try:
+        (folder / "kr500-rail.toml").write_bytes(toml)
+        (folder / "kr500-rail.urdf").write_bytes(urdf)
+        before = _snapshot(folder)
+        target = folder / "cfg"
+        res = CliRunner().invoke(main, ["machine", "export", "linuxcnc", str(target), "--machine",
+                                        str(folder / "kr500-rail.toml")])
+        _clean(res)
+        assert res.exit_code in (0, 2), (res.exit_code, res.output)
+        assert {k: v for k, v in _snapshot(folder).items() if not k.startswith("cfg")} == before
+        if res.exit_code == 2:
+            assert not target.exists() or not any(target.iterdir()), res.output
+        else:
+            assert any(target.iterdir())
+        _no_temp_files(folder)
+    finally:
+        shutil.rmtree(folder)
