@@ -17,6 +17,7 @@ import pytest
 from redundpost.path.tracker import PathTracker
 from redundpost.program import Segment
 from redundpost.rotations import abc_to_matrix
+from written import written_blocks
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -109,3 +110,98 @@ def test_a_thousand_turn_helix_converts_and_a_sigterm_ends_it_at_once(tmp_path: 
     assert waited_s < 3.0, f"the signal took {waited_s:.1f} s"
     assert not out.exists() or out.stat().st_size > 0  # the first run's output, never a partial one
     assert not [p for p in os.listdir(tmp_path) if p.startswith(".") or p.endswith(".tmp")]
+
+
+# --- the rail after an initial #MCS joint move (KUKA.CNC) -----------------------------------------
+
+# two joint moves (#MCS) leave the rail at X1=1100 mm, then Cartesian lines 800 mm along the rail
+AFTER_MCS = ("N1 G90\nN8 #MCS ON\n"
+             "N9 G00 X90.0 Y-60.0 Z100.0 A0.0 B50.0 C0.0\n"
+             "N10 G00 X85.0 Y-58.0 Z98.0 A0.0 B52.0 C0.0 X1=1100.0\n"
+             "N11 #MCS OFF\nN14 G01 X1900 Y0 Z1000 A0 B90 C0 F6000\nN15 G01 X2000\nN25 M30\n")
+NAMES = ["E1", "A1", "A2", "A3", "A4", "A5", "A6"]
+
+
+def _accelerations(values: np.ndarray, t: np.ndarray) -> np.ndarray:
+    dt = np.diff(t)
+    v = np.diff(values, axis=0) / dt[:, None]
+    return np.diff(v, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None]
+
+
+def test_fixed_ramps_the_rail_from_where_a_joint_move_left_it(tmp_path):
+    """--rail fixed=800 after the #MCS moves that leave the rail at 1100 mm: the target jumped to
+    800 mm in one IPO cycle and the run stopped with `path error 23.88 mm ... out of reach of the
+    arm with the rail at 800.0 mm`, a symptom. Now the rail ramps from 1100 mm within
+    nullspace_share (0.5) of its 2000 mm/s^2 onto 800 mm: exit 0, the written rail starts the
+    Cartesian part at 1100 mm, its finite-difference acceleration from there stays within 1000
+    mm/s^2 (plus what the written 4 decimals' rounding, 0.5e-4 mm a value, makes of a second
+    difference at 4 ms), it ends at 800 mm, and verify passes the program."""
+    from click.testing import CliRunner
+
+    from redundpost.cli import main
+
+    src = tmp_path / "mcs.nc"
+    src.write_text(AFTER_MCS)
+    out = tmp_path / "mcs.out.nc"
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "-q", "--rail", "fixed=800"])
+    assert res.exit_code == 0, res.output
+    values, t = written_blocks(out, NAMES)
+    rail_mm = values[:, 0]
+    at_1100 = np.flatnonzero(np.abs(rail_mm - 1100.0) < 1e-3)  # the joint move's end, at rest
+    assert len(at_1100) and abs(rail_mm.max() - 1100.0) < 1e-3
+    acc = np.abs(_accelerations(values, t)[:, 0])
+    assert acc[at_1100[0]:].max() <= 1000.0 + 4 * 0.5e-4 / 0.004 ** 2
+    assert abs(rail_mm[-1] - 800.0) < 0.01
+    res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src)])
+    assert res.exit_code == 0, res.output
+
+
+def test_offset_after_a_joint_move_names_the_gap_and_the_offset_that_has_none(tmp_path):
+    """--rail offset=0 after the same joint moves: the rail was made to jump onto the tool's rail
+    value and the run failed with a path error (7.355 mm at line 6). An offset moves the rail with
+    the tool (its acceleration is the tool's, up to the rail's limit), so no gap can close on top
+    of it within the limit: refused at line 6 naming the rail the joint moves left, the target and
+    the offset they leave. With that offset the refusal is gone, and the written rail then differs
+    from offset=0's on a program without the joint moves by exactly that offset at the end (both
+    end with the tool at X2000, where the rail is the tool's rail value plus the offset)."""
+    import re
+
+    from click.testing import CliRunner
+
+    from redundpost.cli import main
+
+    src = tmp_path / "mcs.nc"
+    src.write_text(AFTER_MCS)
+    out = tmp_path / "mcs.out.nc"
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "-q", "--rail", "offset=0"])
+    assert res.exit_code == 1 and "Traceback" not in res.output
+    assert "mcs.nc:6:" in res.output and "leave it at 1100.000 mm" in res.output
+    offset = re.search(r"use --rail offset=(-?[0-9.]+)", res.output)
+    assert offset, res.output
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "-q", "--rail", f"offset={offset[1]}"])
+    assert "joint moves before" not in res.output and out.exists()
+    plain = tmp_path / "plain.nc"
+    plain.write_text("N1 G90\nN14 G01 X1900 Y0 Z1000 A0 B90 C0 F6000\nN15 G01 X2000\nN25 M30\n")
+    res = CliRunner().invoke(main, ["convert", str(plain), "-o", str(tmp_path / "plain.out.nc"), "-q",
+                                    "--rail", "offset=0"])
+    assert res.exit_code == 0, res.output
+    values, _ = written_blocks(out, NAMES)
+    alone, _ = written_blocks(tmp_path / "plain.out.nc", NAMES)
+    assert abs(values[-1, 0] - (alone[-1, 0] + float(offset[1]))) < 0.002
+
+
+def test_a_pose_lost_during_the_ramp_is_blamed_on_the_ramp(tmp_path):
+    """--rail fixed=8500 after the joint moves: the rail ramps from 1100 mm toward 8500 mm and the
+    tool near X 2000 falls out of the arm's reach on the way. The error says so (the ramp from
+    1100 mm the joint moves left, what to do), not only a rail value the strategy never asked for."""
+    from click.testing import CliRunner
+
+    from redundpost.cli import main
+
+    src = tmp_path / "mcs.nc"
+    src.write_text(AFTER_MCS)
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(tmp_path / "o.nc"), "-q", "--rail", "fixed=8500"])
+    assert res.exit_code == 1
+    assert "mcs.nc:6:" in res.output
+    assert "ramping from 1100.0 mm, where the joint moves before left it" in res.output
+    assert "X1=" in res.output and "Traceback" not in res.output

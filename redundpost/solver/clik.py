@@ -378,7 +378,7 @@ class ClikSolver:
         O = np.zeros((n, nq + 10))
         G = np.full(n + 1, np.nan)  # rail targets of a prescribed strategy (row 0: unused)
         if self.rail is not None:
-            G[1:] = self.rail.targets(chunk.p, chunk.t)
+            G[1:] = self.rail.targets(chunk.p, chunk.t, chunk.q, chunk.line, self.file)
         q = self.q.copy()
         if joint is None or not joint.any():
             self._loop(q, S, O, G, chunk)
@@ -477,7 +477,8 @@ class ClikSolver:
         raise SolverError(
             f"path error {np.linalg.norm(e[:3]) * 1000:.4g} mm / {math.degrees(np.linalg.norm(e[3:])):.4g} deg "
             f"exceeds the divergence bound {self.s.max_error_m * 1000:g} mm: the pose is out of reach "
-            + (f"of the arm with the rail at {q[self.rail.j] * 1000:.1f} mm ({self._rail_text()})"
+            + (f"of the arm with the rail at {q[self.rail.j] * 1000:.1f} mm ({self._rail_text()}"
+               f"{self.rail.ramp_text(float(chunk.t[first + i]))})"
                if self.rail is not None else
                f"of the arm with the rail at the end of its stroke, {q[stroke[0]] * 1000:.1f} mm" if at_end
                else "or too close to a singularity"),

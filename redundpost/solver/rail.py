@@ -40,7 +40,7 @@ import numpy as np
 import pinocchio as pin
 
 from redundpost import native
-from redundpost.errors import UsageError
+from redundpost.errors import SolverError, UsageError
 
 KINDS = ("auto", "plan", "fixed", "offset", "deadband")
 UNNUMBERED = ("auto", "plan")
@@ -119,9 +119,15 @@ class RailPlanner:
         self.c0: float | None = None  # deadband: rail minus a(t) at the start
         self.last: float | None = None
         self.acc = share * axis.max_acc  # deadband: the ramp's acceleration (m/s^2)
+        self.share = share
         # deadband: rail position (m), speed (m/s), previous centre (m), previous time (s; NaN: none),
         # previous step (s; 0: none)
         self.state = np.array([np.nan, 0.0, np.nan, np.nan, 0.0])
+        # fixed/offset after a joint move: the ramp (None: none; see _from_joint_moves)
+        self.ramp: tuple[float, float, float] | None = None
+        # the last ramp: its first sample's time (s), the time it reached its target (s; inf: not
+        # yet), the rail value it started from (m)
+        self.ramped = (np.inf, np.inf, 0.0)
 
     def along(self, p: np.ndarray) -> np.ndarray:
         """a(t): program-frame positions (n, 3) m -> the rail value level with each (m)."""
@@ -144,14 +150,25 @@ class RailPlanner:
         self.c0 = rail0 - float(self.along(np.asarray(p0)[None])[0])
         self.state[:] = (rail0, 0.0, np.nan, np.nan, 0.0)
 
-    def targets(self, p: np.ndarray, t: np.ndarray) -> np.ndarray:
-        """Targets (n,) m of the chunk's samples (positions p (n, 3) m at times t (n,) s), in order."""
+    def targets(self, p: np.ndarray, t: np.ndarray, q: np.ndarray | None = None, lines: np.ndarray | None = None,
+                file: str = "<input>") -> np.ndarray:
+        """Targets (n,) m of the chunk's samples (positions p (n, 3) m at times t (n,) s), in order.
+        ``q`` (n, nq): the chunk's joint-move rows (rows of NaN: the CLIK samples), None: none;
+        ``lines``, ``file``: the samples' source lines and the program, for an error.
+
+        A joint move (KUKA.CNC ``#MCS``) puts the rail where its program says, not where ``fixed``
+        or ``offset`` holds it: with ``fixed``, from the end of a joint run (at rest) the target
+        ramps from there to the strategy's value within ``share`` of the rail's acceleration and
+        speed (:meth:`_from_joint_moves`), then is the strategy's value; ``offset`` moves with the
+        tool from the first sample on (its own acceleration up to the rail's limit, which the feed
+        plan keeps), so a gap closing on top of it would exceed the limit, and a rail a joint
+        run leaves elsewhere is refused (SolverError at that line, with the value to program)."""
         if self.s.kind == "plan":
             out = self._clip(self.plan.at(t))
         elif self.s.kind == "fixed":
-            out = np.full(len(p), self._clip(np.array([self.mm]))[0])
+            out = self._from_joint_moves(np.full(len(p), self._clip(np.array([self.mm]))[0]), t, q, lines, file)
         elif self.s.kind == "offset":
-            out = self._clip(self.along(p) + self.mm)
+            out = self._from_joint_moves(self._clip(self.along(p) + self.mm), t, q, lines, file)
         else:
             centre = self.along(p) + self.c0
             out = np.empty(len(p))
@@ -163,6 +180,88 @@ class RailPlanner:
 
     def _clip(self, x: np.ndarray) -> np.ndarray:
         return np.clip(x, self.axis.lower, self.axis.upper)
+
+    def _from_joint_moves(self, exact: np.ndarray, t: np.ndarray, q: np.ndarray | None,
+                          lines: np.ndarray | None = None, file: str = "<input>") -> np.ndarray:
+        """``exact`` (the held targets, m) where no joint move came before; after one, for
+        ``fixed``, ``exact`` plus a gap that closes from what the joint run left (the rail where
+        the run ended, at rest, less the first target after it) to 0 by the minimum-time
+        rest-to-rest profile within ``share`` of the rail's acceleration and speed
+        (:func:`_closing`), then ``exact`` alone; for ``offset`` ``exact`` where the gap is within
+        ``_CAUGHT_M``, else the refusal (:meth:`targets`).
+        The ramp carries over from chunk to chunk (``self.ramp``: the joint run's last time (s), its
+        rail value (m), the gap (m; NaN until the first target after the run is known))."""
+        joint = None if q is None else np.isfinite(q[:, 0])
+        if self.ramp is None and (joint is None or not joint.any()):
+            return exact
+        out = exact.copy()
+        if joint is None:
+            joint = np.zeros(len(exact), dtype=bool)
+        cuts = np.flatnonzero(np.diff(joint.astype(np.int8))) + 1
+        for a, b in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [len(joint)]])):
+            if joint[a]:  # the rail where the run ends, at rest; the ramp starts at its last sample
+                self.ramp = (float(t[b - 1]), float(q[b - 1, self.j]), np.nan)
+                continue
+            if self.ramp is None:
+                continue
+            t0, rail0, gap = self.ramp
+            if np.isnan(gap):
+                gap = rail0 - float(exact[a])
+                self.ramp = (t0, rail0, gap)
+                self.ramped = (float(t[a]), np.inf, rail0)
+            if self.s.kind == "offset":
+                if abs(gap) > _CAUGHT_M:
+                    line = int(lines[a]) if lines is not None else 0
+                    raise SolverError(
+                        f"--rail {self.s.describe()} puts the rail at {exact[a] * 1000:.3f} mm level with the "
+                        f"tool here, but the joint moves before (#MCS) leave it at {rail0 * 1000:.3f} mm: the "
+                        f"offset moves with the tool, so closing the {abs(gap) * 1000:.3f} mm on top of that "
+                        f"would exceed the rail's acceleration; the joint moves leave the rail "
+                        f"{(rail0 - exact[a]) * 1000 + self.mm * 1000:.3f} mm from the tool: use "
+                        f"--rail offset={(rail0 - exact[a]) * 1000 + self.mm * 1000:.3f}, or --rail fixed= (which "
+                        "ramps from there) or --rail auto",
+                        line=line, t=float(t[a]), file=file)
+                self.ramp = None
+                continue
+            d, done_s = _closing(gap, np.asarray(t[a:b], dtype=np.float64) - t0, self.acc,
+                                 self.share * self.axis.max_speed)
+            out[a:b] = np.clip(exact[a:b] + d, self.axis.lower, self.axis.upper)
+            if t[b - 1] - t0 >= done_s:
+                self.ramp = None
+                self.ramped = (self.ramped[0], t0 + done_s, self.ramped[2])
+        return out
+
+    def ramp_text(self, t: float) -> str:
+        """At time t (s) during a ramp after a joint move, what the rail is doing (for a message:
+        the pose may be out of reach on the way, not at the strategy's value); else ''."""
+        t0, t1, start = self.ramped
+        if not t0 <= t < t1:
+            return ""
+        return (f", ramping from {start * 1000:.1f} mm, where the joint moves before left it, at "
+                f"{self.acc * 1000:g} mm/s^2 and {self.share * self.axis.max_speed * 1000:g} mm/s: program "
+                "the rail's value on the joint move (X1=), or use --rail auto")
+
+
+_CAUGHT_M = 1e-6  # m: a rail this close to the offset's target after a joint move is at it
+
+
+def _closing(gap: float, tau: np.ndarray, acc: float, vmax: float) -> tuple[np.ndarray, float]:
+    """What is left (m) at times tau (s, from rest at tau = 0) of a gap (m) closed in minimum time
+    at acceleration acc (m/s^2) and speed vmax (m/s), at rest at both ends (the trapezoid, or the
+    triangle where vmax is not reached), and the time (s) it is closed."""
+    D = abs(gap)
+    if D == 0.0:
+        return np.zeros(len(tau)), 0.0
+    t1 = min(vmax / acc, math.sqrt(D / acc))  # the ramp up (and down)
+    v1 = acc * t1
+    cruise = (D - acc * t1 * t1) / v1
+    T = 2 * t1 + cruise
+    x = np.clip(tau, 0.0, T)
+    up = 0.5 * acc * np.minimum(x, t1) ** 2
+    flat = v1 * np.clip(x - t1, 0.0, cruise)
+    y = np.clip(x - t1 - cruise, 0.0, t1)
+    down = v1 * y - 0.5 * acc * y * y
+    return math.copysign(1.0, gap) * np.maximum(D - (up + flat + down), 0.0), T
 
 
 _deadband_c = native.function("rp_rail_deadband", None, native.F64, native.F64, native.F64, native.INT,
