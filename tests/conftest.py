@@ -118,6 +118,8 @@ SLOW: dict[str, set[str]] = {
         "test_a_thousand_turn_helix_converts_and_a_sigterm_ends_it_at_once",
         "test_fixed_ramps_the_rail_from_where_a_joint_move_left_it",
         "test_offset_after_a_joint_move_names_the_gap_and_the_offset_that_has_none",
+        "test_the_clearance_check_holds_only_the_open_lines",
+        "test_the_folded_clearance_is_the_smallest_over_all_samples",
     },
     "test_html.py": {
         "test_a_failed_conversion_lists_the_same_poses_as_verify",

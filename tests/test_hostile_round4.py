@@ -205,3 +205,72 @@ def test_a_pose_lost_during_the_ramp_is_blamed_on_the_ramp(tmp_path):
     assert "mcs.nc:6:" in res.output
     assert "ramping from 1100.0 mm, where the joint moves before left it" in res.output
     assert "X1=" in res.output and "Traceback" not in res.output
+
+
+# --- the clearance check's memory -----------------------------------------------------------------
+
+def _clearance_samples(m, lines: int, per_line: int = 2, seed: int = 0):
+    """Joint vectors about home (the arm swung a little), per_line samples per line, in order."""
+    rng = np.random.default_rng(seed)
+    n = lines * per_line
+    Q = np.tile(m.q_home, (n, 1))
+    Q[:, 1:] += rng.normal(scale=0.2, size=(n, Q.shape[1] - 1))
+    return Q, np.arange(n) * 0.004, np.repeat(np.arange(10, 10 + lines), per_line)
+
+
+def test_the_clearance_check_holds_only_the_open_lines() -> None:
+    """ClearanceCheck kept every line's smallest clearance (a tuple, a pair, a Clearance: about
+    250 bytes a line, the most of convert's remaining memory per block on a point cloud). Now it
+    holds the lines a later chunk can still reach and folds the rest: tracemalloc's peak over 4000
+    lines is within 64 KiB of 1000 lines' (before: about 750 KB more)."""
+    import tracemalloc
+
+    from redundpost.machine.model import load_machine
+    from redundpost.quality.clearance import ClearanceCheck
+
+    m = load_machine("kr500-rail")
+
+    def peak(lines: int) -> int:
+        Q, t, ln = _clearance_samples(m, lines)
+        check = ClearanceCheck(m)
+        check.add(Q[:50], t[:50], ln[:50])  # the model's own set-up outside the measurement
+        tracemalloc.start()
+        try:
+            for a in range(50, len(t), 200):
+                check.add(Q[a:a + 200], t[a:a + 200], ln[a:a + 200])
+            check.worst()
+            return tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+
+    short, long = peak(1000), peak(4000)
+    assert long - short < 64 * 1024, (short, long)
+
+
+def test_the_folded_clearance_is_the_smallest_over_all_samples() -> None:
+    """The worst line, its distance and the lines below the minimum, streamed in chunks that cut
+    lines and revisit earlier ones (a line reached again later), against the per-sample distances
+    of the same collision model reduced here by line with numpy (minimum over every sample of a
+    line; the worst line the first of equal written minima)."""
+    from redundpost.machine.collision import CollisionModel
+    from redundpost.machine.model import load_machine
+    from redundpost.quality.clearance import ClearanceCheck, mm
+
+    m = load_machine("kr500-rail")
+    Q, t, ln = _clearance_samples(m, 300, per_line=3, seed=4)
+    ln = ln.copy()
+    ln[600:620] = ln[100]  # a later stretch back on an earlier line
+    model = CollisionModel(m)
+    per_sample = np.array([model.minima(Q[i:i + 1], ln[i:i + 1])[int(ln[i])].distance_m for i in range(len(t))])
+    want = {}
+    for k, d in zip(ln.tolist(), per_sample.tolist()):
+        want[k] = min(want.get(k, np.inf), d)
+    worst_line = min(want, key=lambda k: (mm(want[k]), k))
+    check = ClearanceCheck(m)
+    check.min_clearance_mm = float(np.median([mm(d) for d in want.values()]))  # about half the lines below
+    for a in range(0, len(t), 37):
+        check.add(Q[a:a + 37], t[a:a + 37], ln[a:a + 37])
+    line, d, _, _ = check.worst()
+    assert line == worst_line and d == pytest.approx(want[worst_line], abs=1e-12)
+    assert check.failing() == sorted(k for k, v in want.items() if mm(v) < check.min_clearance_mm)
+    assert len(check.failing()) > 50

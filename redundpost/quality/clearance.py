@@ -34,13 +34,21 @@ def mm(distance_m: float) -> float:
 
 
 class ClearanceCheck:
-    """Per-line smallest clearance over a stream of samples (module docstring)."""
+    """Per-line smallest clearance over a stream of samples (module docstring).
+
+    Memory is flat in program length: only the lines a later chunk can still reach are held (the
+    lines from the chunk's last line on: samples come in program order); the others are folded
+    into the smallest clearance so far and the set of lines below the minimum. A line a later
+    chunk reaches again (joint moves, verify's blocks out of place) is folded again: the smallest
+    over all its samples is what counts, as when every line was held."""
 
     def __init__(self, machine: Machine) -> None:
         self.m = machine
         self.model = CollisionModel(machine)
         self.min_clearance_mm = machine.cell.min_clearance_mm
-        self.lines: dict[int, tuple[float, tuple[str, str], float]] = {}  # line -> (m, pair, t)
+        self.lines: dict[int, tuple[float, tuple[str, str], float]] = {}  # open lines -> (m, pair, t)
+        self._worst: tuple[tuple[float, int], int, float, tuple[str, str], float] | None = None
+        self._below: set[int] = set()
 
     def add(self, Q: np.ndarray, t: np.ndarray, lines: np.ndarray) -> dict[int, tuple[float, tuple[str, str]]]:
         """Samples Q (n, nq) model order SI, times t (n,) s, source lines (n,); returns this
@@ -54,19 +62,33 @@ class ClearanceCheck:
             have = self.lines.get(line)
             if have is None or c.distance_m < have[0]:
                 self.lines[line] = (c.distance_m, c.pair, float(t[c.index]))
+        if len(lines):
+            self._fold(int(lines[-1]))
         return out
+
+    def _fold(self, before: int | None = None) -> None:
+        """Fold the held lines below ``before`` (None: all) into the worst so far and the lines below."""
+        done = [k for k in self.lines if before is None or k < before]
+        for k in done:
+            d, pair, t = self.lines.pop(k)
+            key = (mm(d), k)
+            if self._worst is None or key < self._worst[0]:
+                self._worst = (key, k, d, pair, t)
+            if mm(d) < self.min_clearance_mm:
+                self._below.add(k)
 
     def worst(self) -> tuple[int, float, tuple[str, str], float] | None:
         """(line, m, pair, t) of the smallest clearance (the first line of those equal as written), None: none."""
-        if not self.lines:
+        self._fold()
+        if self._worst is None:
             return None
-        line = min(self.lines, key=lambda k: (mm(self.lines[k][0]), k))
-        d, pair, t = self.lines[line]
+        _, line, d, pair, t = self._worst
         return line, d, pair, t
 
     def failing(self) -> list[int]:
         """The lines below the minimum clearance, in program order."""
-        return sorted(k for k, v in self.lines.items() if mm(v[0]) < self.min_clearance_mm)
+        self._fold()
+        return sorted(self._below)
 
     def problems(self) -> list[str]:
         """The verdict's problem, naming the worst line, its time and pair (empty: clear)."""
