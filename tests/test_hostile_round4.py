@@ -175,7 +175,7 @@ def test_offset_after_a_joint_move_names_the_gap_and_the_offset_that_has_none(tm
     out = tmp_path / "mcs.out.nc"
     res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "-q", "--rail", "offset=0"])
     assert res.exit_code == 1 and "Traceback" not in res.output
-    assert "mcs.nc:6:" in res.output and "leave it at 1100.000 mm" in res.output
+    assert "mcs.nc:6:" in res.output and "leave the rail at 1100.000 mm" in res.output
     offset = re.search(r"use --rail offset=(-?[0-9.]+)", res.output)
     assert offset, res.output
     res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "-q", "--rail", f"offset={offset[1]}"])

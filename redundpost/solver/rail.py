@@ -162,7 +162,7 @@ class RailPlanner:
         speed (:meth:`_from_joint_moves`), then is the strategy's value; ``offset`` moves with the
         tool from the first sample on (its own acceleration up to the rail's limit, which the feed
         plan keeps), so a gap closing on top of it would exceed the limit, and a rail a joint
-        run leaves elsewhere is refused (SolverError at that line, with the value to program)."""
+        run leaves elsewhere is refused (SolverError at that line, with the offset to use)."""
         if self.s.kind == "plan":
             out = self._clip(self.plan.at(t))
         elif self.s.kind == "fixed":
@@ -213,13 +213,12 @@ class RailPlanner:
                 if abs(gap) > _CAUGHT_M:
                     line = int(lines[a]) if lines is not None else 0
                     raise SolverError(
-                        f"--rail {self.s.describe()} puts the rail at {exact[a] * 1000:.3f} mm level with the "
-                        f"tool here, but the joint moves before (#MCS) leave it at {rail0 * 1000:.3f} mm: the "
-                        f"offset moves with the tool, so closing the {abs(gap) * 1000:.3f} mm on top of that "
-                        f"would exceed the rail's acceleration; the joint moves leave the rail "
-                        f"{(rail0 - exact[a]) * 1000 + self.mm * 1000:.3f} mm from the tool: use "
-                        f"--rail offset={(rail0 - exact[a]) * 1000 + self.mm * 1000:.3f}, or --rail fixed= (which "
-                        "ramps from there) or --rail auto",
+                        f"--rail {self.s.describe()} puts the rail at {exact[a] * 1000:.3f} mm here (the tool's "
+                        f"rail value {'+' if self.mm >= 0 else '-'} {abs(self.mm) * 1000:g} mm), but the joint moves "
+                        f"before it (#MCS) leave the rail at {rail0 * 1000:.3f} mm, {abs(gap) * 1000:.3f} mm away; "
+                        "the offset moves the rail with the tool, so that gap cannot close within the rail's "
+                        f"acceleration: use --rail offset={(rail0 - exact[a] + self.mm) * 1000:.3f} (the offset "
+                        "the joint moves leave), --rail fixed= (which ramps from there) or --rail auto",
                         line=line, t=float(t[a]), file=file)
                 self.ramp = None
                 continue
