@@ -17,9 +17,9 @@ import pytest
 from redundpost.path.tracker import PathTracker
 from redundpost.program import Segment
 from redundpost.rotations import abc_to_matrix
-from written import written_blocks
+from oracles.written import written_blocks
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 # --- multi-turn arcs ------------------------------------------------------------------------------
