@@ -55,7 +55,9 @@ def test_a_position_violation_records_the_peak_of_its_run_where_the_written_prog
     beyond = np.flatnonzero(a5 > A5_MAX_DEG)
     assert len(beyond) > 2 and np.all(np.diff(beyond) == 1)  # one run of consecutive blocks
     k_peak = beyond[np.argmax(a5[beyond])]
-    assert beyond[0] < k_peak < beyond[-1]  # the peak lies inside the run: neither its start nor its end
+    # the peak is not the run's start (the null space rests where the path does, per unit of path
+    # length: the run may peak at its last sample, where the tilt ends)
+    assert beyond[0] < k_peak <= beyond[-1]
     assert a5[k_peak] - a5[beyond[0]] > 0.1  # and well above the first value (0.22 deg here)
     (v,) = report["limits"]["violations"]
     assert (v["axis"], v["kind"], v["unit"], v["limit"]) == ("A5", "position", "deg", A5_MAX_DEG)
@@ -218,9 +220,9 @@ A1_CUT = {"\nnullspace_share = 0.5 ": "\nnullspace_share = 1.0 ", "max = 185.0":
 def test_verify_reports_the_acceleration_excess_of_an_allow_limits_program_as_its_finding(tmp_path: Path) -> None:
     """samples/kukacnc-cell.nc with A1's range cut to 90 deg and nullspace_share 1.0 (a variant;
     position limits change no joint value), with --allow-limits: A1 beyond its range on two runs
-    (reported), the feed held back at line 20, and at line 17 (the first Cartesian step after the
-    #MCS joint move) the rail acceleration that no feed relieves (the null-space pull at its full
-    share of the limit, the feed's ramp on top), which the convert summary announces. verify must
+    (reported), the feed held back at line 17 (the first Cartesian step after the #MCS joint
+    move: the null-space pull at its full share of the limit per unit of path length, the feed's
+    ramp on top, both slowed by a slower feed) and at line 20. verify must
     give its verdict, not stop: path, coverage and time pass; A1's written values beyond 90 deg
     fail the range check (exit 1, with and without --accelerations: a controller refuses them), at
     the first block and in the number of blocks the written values give; the acceleration excess
@@ -232,7 +234,10 @@ def test_verify_reports_the_acceleration_excess_of_an_allow_limits_program_as_it
     # then no acceleration is above a limit: tests/test_nullspace_limits.py)
     spec = builtin_variant(tmp_path, A1_CUT, "short-a1.toml")
     src, out, rep, res = convert_cell_allowing_limits(tmp_path, spec)
-    assert "a slower feed does not relieve (first: line 17, E1 acceleration" in res.output
+    # the null-space pull is per unit of path length, so a slower feed slows it too: the feed plan
+    # relieves the rail's acceleration at line 17 (it used to be announced as one no feed relieves)
+    assert "a slower feed does not relieve" not in res.output
+    assert "feed held back on" in res.output and "(first: line 17, 6000 -> " in res.output
     report = json.loads(rep.read_text())
     names = [a.name for a in m.axes]
     values, T = written_blocks(out, names)
@@ -245,7 +250,8 @@ def test_verify_reports_the_acceleration_excess_of_an_allow_limits_program_as_it
     assert [(v["axis"], v["kind"]) for v in viol] == [("A1", "position")] * len(runs) and len(runs) == 2
     for v, run in zip(viol, runs):
         assert v["peak"] == pytest.approx(a1[run].max(), abs=0.6e-5)
-        assert v["at_s"] == pytest.approx(T[run[np.argmax(a1[run])]], abs=1e-6)
+        ties = run[np.abs(a1[run] - a1[run].max()) <= 1e-5]  # the axes standing at the peak: any of them
+        assert np.abs(T[ties] - v["at_s"]).min() <= 1e-6
     # the acceleration excess by hand: which written blocks, and the file line of the first
     s, s_allow, a, a_allow = finite_differences(values, T, m)
     assert np.all(s <= s_allow)
@@ -296,4 +302,7 @@ def test_violations_are_in_the_controllers_values_with_an_axis_sign_and_offset(t
         assert v["axis"] == "A1" and v["limit"] == pytest.approx(90.0, abs=1e-9)
         assert v["value"] < 90.0 and v["peak"] <= v["value"]
         assert v["peak"] == pytest.approx(a1[run].min(), abs=0.6e-5)
-        assert v["at_s"] == pytest.approx(T[run[np.argmin(a1[run])]], abs=1e-6)
+        # where the axes stand at the peak (the path at rest, so the null space too), every block
+        # written there has the peak's value: the record's time is one of theirs
+        ties = run[np.abs(a1[run] - a1[run].min()) <= 1e-5]
+        assert np.abs(T[ties] - v["at_s"]).min() <= 1e-6

@@ -121,29 +121,23 @@ CORNER = ("N10 G90 G21 G94\nN20 G0 X0 Y0 Z0 A90 B0 C180\nN30 G1 X1500 F60000\nN4
 
 
 def test_smooth_corners_are_slowed_for_the_joint_accelerations(tmp_path: Path) -> None:
-    """The junctions the corner rule lets through at full feed: the feed plan slows the junction
-    (the joint velocity jump is the junction speed times the jump of dq/ds), and the written
-    program, differentiated on every axis, stays within every acceleration limit and on the path."""
+    """The junctions the corner rule lets through at full feed, 1 m/s (20 times the null space's
+    reference path speed, so its pull per unit of path length asks 400 times its per-second
+    acceleration of the rail there): the feed plan holds the tool back where an axis cannot follow,
+    and the written program, differentiated on every axis, stays within every acceleration limit
+    and on the path, the junctions included; the null space at rest with the tool at the end."""
     report, src, out, output = convert(tmp_path, CORNER)
     first = report["feed_limited"]["stretches"][0]
-    assert first["line"] == 4 and first["limit"] == "acceleration"
-    assert first["junction_planned"] == pytest.approx(60000.0, rel=1e-9)  # the feed, carried through
-    assert first["junction_achieved"] < 0.2 * 60000.0
+    assert first["limit"] == "acceleration" and first["line"] <= 4 <= first["last_line"]
     assert report["feed_limited"]["not_feed_driven"] == []
+    assert report["feed_limited"]["duration_s"] > report["feed_limited"]["programmed_s"]
     assert_within_limits("kr500-rail", out)
     assert report["emitted"]["position_dev_mm_max"] < report["verdict"]["path_tol_mm"] and report["verdict"]["ok"]
-    assert "junction 60000 -> " in output
-    # verify: every acceleration within its limit; the planned rail fell back to auto here (its run
-    # lags the path by 0.019 mm), whose null-space motion does not come to rest with the tool: the
-    # rail still moves at the last block (E1 about 0.33 mm in 2 ms), which fails the rest at the
-    # end and nothing else
+    # verify with the accelerations: within every limit and at rest at the end; the axis jerk is
+    # not limited yet (a note beside the verdict)
     res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src)])
-    assert res.exit_code == 1 and "acceleration FAIL" not in res.output, res.output
-    assert re.findall(r"(\w+) FAIL:", res.output) == ["stop", "jerk"] and "stop FAIL: 1 blocks" in res.output
-    assert "note, not in the verdict (no --jerk): jerk FAIL" in res.output
-    assert "the program ends with E1 moving at" in res.output
-    res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), "--no-accelerations"])
-    assert res.exit_code == 0, res.output
+    assert res.exit_code == 0 and "acceleration FAIL" not in res.output and "stop FAIL" not in res.output, res.output
+    assert "at rest at the end" in res.output
 
 
 GOLDEN = Path(__file__).resolve().parent / "golden"

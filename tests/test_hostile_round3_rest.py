@@ -102,7 +102,8 @@ TO_RAIL_END = "G90 G94 G21\nG0 X1500 Y0 Z1000 A0 B90 C0\nG1 X-500 F6000\nM30\n"
 def test_auto_keeps_the_rail_within_its_stroke_and_the_arm_takes_over(tmp_path):
     """--rail fixed=0 converts this line; --rail auto stopped at t = 18.78 s with `axis E1 position
     -0.3380 mm beyond its limit 0.0000 mm`. Now the step brakes the rail before the end of its
-    stroke at nullspace_share (0.5) of its 2000 mm/s^2, holds it at 0 mm while the tool goes on,
+    stroke at nullspace_share (0.5) of its 2000 mm/s^2 (per unit of path length: at the null space's
+    reference path speed), holds it at 0 mm while the tool goes on,
     and the arm reaches the rest: exit 0, the rail's lowest written value exactly 0, the written
     program within the rail's acceleration (verify --accelerations)."""
     src = _program(tmp_path, TO_RAIL_END)
@@ -121,8 +122,10 @@ def test_auto_keeps_the_rail_within_its_stroke_and_the_arm_takes_over(tmp_path):
     acc = np.abs(_accelerations(values, t)[:, 0])
     assert acc.max() <= 2000.0  # the feed-driven start within the rail's own limit
     near = values[1:-1, 0] < 50.0  # braking from 100 mm/s at 1000 mm/s^2 takes 5 mm
-    # the braking curve is exact at its own steps; the step that meets it can brake up to ~6 % harder
-    assert acc[near].max() <= 1000.0 * 1.07 + 2 * 1e-4 / 0.004 ** 2 and acc[near].max() > 900.0
+    # the braking curve is per unit of path length (1000 mm/s^2 at the null space's reference path
+    # speed, 50 mm/s; four times that in time at 100 mm/s): the feed plan holds the tool back
+    # there so the rail brakes within its own 2000 mm/s^2 (plus the written rounding), and it brakes
+    assert acc[near].max() <= 2000.0 + 2 * 1e-4 / 0.004 ** 2 and acc[near].max() > 900.0
     res = _run(["verify", str(out), "--against", str(src), "--accelerations"])
     assert res.exit_code == 0, res.output
 

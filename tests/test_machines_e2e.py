@@ -74,10 +74,11 @@ def test_cartesian_program_end_to_end(name: str, tmp_path: Path) -> None:
     assert P[on_line, 0].min() == pytest.approx(x, abs=1e-5) and P[on_line, 0].max() == pytest.approx(x + 0.4, abs=1e-5)
     assert np.count_nonzero(on_line) > 100
     assert P[:, 0].max() == pytest.approx(x + 0.44, abs=1e-5)
-    # auto's null-space motion does not come to rest with the tool (the rail still moves at the last
-    # block), which fails the rest at the end: checked here without the accelerations
+    # auto's null-space motion is per unit of path length: it comes to rest with the tool, so the
+    # verdict with the accelerations (and the rest at the end) passes too
     assert verify(out, src, m, accelerations=False).passed
-    assert not verify(out, src, m).stop.ok
+    done = verify(out, src, m)
+    assert done.passed and done.stop.ok
     again = tmp_path / "again.nc"
     convert(src, again, ConvertSettings.build(name, rail="auto"))
     assert again.read_bytes() == out.read_bytes()

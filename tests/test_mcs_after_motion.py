@@ -135,12 +135,10 @@ def test_the_joint_move_starts_from_the_written_posture_and_reaches_its_joints(m
     assert result.report["emitted"]["position_dev_mm_max"] <= 0.01
 
 
-# A joint move after Cartesian motion makes the planned rail fall back to auto, whose null-space
-# motion still moves the rail where the joint move (which holds it) starts: E1 stops within one
-# block (about 7000 mm/s^2 against its 2000), and again at the program's end (the last block's
-# rail speed above the 8 mm/s it stops from in one IPO cycle). Convert's feed plan leaves the
-# joint move's lines out, so its verdict does not see that step; verify's accelerations do. The
-# tests of the joint move below check it without them (NO_ACC); this one shows what fails.
+# A joint move after Cartesian motion makes the planned rail fall back to auto. Its null-space
+# motion is per unit of path length, so it is at rest where the path is: where the joint move
+# (which holds the rail) starts and at the program's end. The tests of the joint move below check
+# the path and timing without the accelerations (NO_ACC); this one checks them too.
 NO_ACC = dict(accelerations=False)
 
 
@@ -148,12 +146,17 @@ def test_verify_passes_and_fails_a_joint_move_run_faster(m, converted, tmp_path:
     src, out, _ = converted
     r = verify(out, src, m)
     values, dt = _rows(out)
-    assert not r.passed and r.acceleration is not None and not r.acceleration.ok and not r.stop.ok
-    assert r.acceleration.first_text.startswith("E1 at ")
-    # by the file: E1's speeds per block and their changes over the mean block time, above 2000 mm/s^2
-    v = np.diff(values[:, 0]) / dt[1:]
-    acc = np.abs(np.diff(v)) / (0.5 * (dt[1:-1] + dt[2:]))
-    assert acc.max() > 2000.0 * 1.5 and abs(v[-1]) > 2000.0 * 0.004
+    assert r.passed and r.acceleration is not None and r.acceleration.ok and r.stop.ok, r.line()
+    # by the file: E1's speeds per block and their changes over the mean block time, within 2000
+    # mm/s^2 (plus the written rounding, 0.5e-4 mm a value), and the last block's speed below the
+    # 2000 mm/s^2 x 4 ms it stops from in one IPO cycle
+    keep = dt[1:] > 1e-4
+    v = np.diff(values[:, 0])[keep] / dt[1:][keep]
+    mid = 0.5 * (dt[1:][keep][1:] + dt[1:][keep][:-1])
+    acc = np.abs(np.diff(v)) / mid
+    allow = 2000.0 * (1 + 1e-6) + 2e-4 / (dt[1:][keep][1:] * mid)
+    assert np.all(acc <= allow + 2e-4 / (dt[1:][keep][:-1] * mid)) and abs(v[-1]) <= 2000.0 * 0.004 + 1e-4 / dt[-1]
+    assert np.ptp(values[:, 0]) > 50.0  # the rail did move (not a vacuous bound)
     r = verify(out, src, m, **NO_ACC)
     assert r.passed, r.line()
     assert r.path_ok and r.timing_ok and r.coverage_ok and r.motion_ok
@@ -303,14 +306,12 @@ def test_verify_refuses_without_a_written_block_at_the_move_start(m, converted, 
     assert "no block within half an IPO cycle" in res.output and "Traceback" not in res.output
 
 
-def test_a_dwell_while_the_null_space_moves_the_axes_is_written_as_the_blocks_it_takes(m, tmp_path: Path) -> None:
-    """A joint move to A1 35 deg (away from the preferred 90), then a dwell: the tool stands while
-    the null-space pull turns A1 back and moves the rail. One block over the dwell (what a dwell
-    was) strays from the standing pose far beyond the tolerance (verify measured 1.7 mm at its
-    midpoint); the dwell is now written as the blocks the chord test needs at the merge tolerance
-    (half the path tolerance), so the emitted check and verify pass, and by Pinocchio's FK of the
-    written values more than two consecutive blocks stand at the same TCP position while the rail
-    moves between them (one block over the dwell has two: its start and its end)."""
+def test_a_dwell_after_a_joint_move_away_from_the_preferred_posture_leaves_the_axes_standing(m, tmp_path: Path) -> None:
+    """A joint move to A1 35 deg (away from the preferred 90), then a dwell: the tool stands, and
+    the null-space pull, per unit of path length, stands with it (it used to turn A1 back and move
+    the rail during the dwell). By Pinocchio's FK of the written values: wherever two consecutive
+    blocks have the same TCP position, no axis moves between them (beyond the written rounding);
+    the pull does its work once the path moves again, and the emitted check and verify pass."""
     src = tmp_path / "dwell.nc"
     src.write_text("N1 G90\nN2 #MCS ON\nN3 G00 X90.0 Y-60.0 Z100.0 A0.0 B50.0 C0.0\nN4 #MCS OFF\n"
                    "N5 G01 X1400.0 Y0.0 Z900.0 A0.0 B90.0 C0.0 F6000\nN6 G01 X1500.0 F6000\n"
@@ -327,7 +328,5 @@ def test_a_dwell_while_the_null_space_moves_the_axes_is_written_as_the_blocks_it
                         for ln in out.read_text().splitlines() if ln.startswith("N"))])
     P, _ = m.fk_batch(m.from_output(values))
     standing = np.linalg.norm(np.diff(P, axis=0), axis=1) < 1e-6  # the TCP the same at both blocks
-    rail_moves = np.abs(np.diff(values[:, names.index("E1")])) > 0.01  # mm
-    pairs = standing & rail_moves
-    runs = np.split(pairs, np.flatnonzero(np.diff(pairs.astype(int)) != 0) + 1)
-    assert max(int(run.sum()) for run in runs if run.all()) >= 2
+    moves = np.abs(np.diff(values, axis=0)).max(axis=1) > 2e-5  # beyond 2 x the last written digit
+    assert standing.sum() >= 1 and not np.any(standing & moves)

@@ -57,11 +57,10 @@ def built(tmp_path_factory, machine):
     return src, good, out
 
 
-# The fixture's program is the plain CLIK solve with the posture pull of the machine's null space:
-# its rail does not come to rest where the tool does (the last block, 1 ms, has E1 at 9 mm/s, more
-# than the 2000 mm/s^2 x 4 ms = 8 mm/s it stops from in one IPO cycle), so its verdict with the
-# accelerations (verify's default) fails on that stop; the checks of this file are of the path,
-# coverage, timing and events, and are run without them (accelerations=False, --no-accelerations).
+# The fixture's program is the plain CLIK solve with the posture pull of the machine's null space,
+# per unit of path length: its rail comes to rest where the tool does. The checks of this file are
+# of the path, coverage, timing and events, and are run without the accelerations
+# (accelerations=False, --no-accelerations) so they do not depend on the timing of the solve.
 NO_ACC = dict(accelerations=False)
 
 
@@ -69,15 +68,15 @@ def test_independently_built_program_passes(built, machine):
     src, good, lines = built
     r = verify(good, src, machine, **NO_ACC)
     assert r.passed
-    # with the accelerations in the verdict, the stop alone fails, at the last block, on E1: by
-    # the file's last two blocks E1 moves faster than 8 mm/s (plus 2 x 0.5e-4 mm rounding) there
+    # with the accelerations in the verdict it passes too: the null space rests where the path does,
+    # so by the file's last two blocks E1 moves slower than the 2000 mm/s^2 x 4 ms = 8 mm/s it
+    # stops from in one IPO cycle (plus 2 x 0.5e-4 mm rounding)
     last, before = (dict(re.findall(r"([A-Z][A-Z0-9]*)=(-?[0-9.]+)", ln)) for ln in (lines[-2], lines[-3]))
-    e1 = abs(float(last["E1"]) - float(before["E1"])) / (60.0 / float(lines[-2].rsplit(" F", 1)[1]))
     dt = 60.0 / float(lines[-2].rsplit(" F", 1)[1])
-    assert e1 > 2000.0 * 0.004 + 1e-4 / dt
+    e1 = abs(float(last["E1"]) - float(before["E1"])) / dt
+    assert e1 <= 2000.0 * 0.004 + 1e-4 / dt
     r = verify(good, src, machine)
-    assert not r.passed and not r.stop.ok and r.stop.first_line == len(lines) - 1
-    assert r.stop.first_text.startswith("the program ends with E1 moving at")
+    assert r.passed and r.stop.ok
     assert r.acceleration is not None and r.acceleration.ok and r.path_ok and r.coverage_ok and r.timing_ok
     assert r.blocks == len(lines) - 3
     assert r.midpoints == r.blocks - 1

@@ -29,6 +29,8 @@ Any other table or key is refused (a typo would otherwise be silently ignored)::
     clearance_zone_mm = 100.0        # > 0: beyond [cell] min_clearance_mm, the distance where that push starts
     nullspace_share = 0.5            # in (0, 1]: share of each axis' max_speed and max_acceleration the
                                      # null-space motion may use (redundpost/solver/clik.py); the feed gets the rest
+    nullspace_speed_mm_s = 50.0      # > 0: the null-space terms act per unit of path length, at this path
+                                     # speed as their per-second gains say (the joint path does not depend on the feed)
     max_error_mm = 1.0               # > 0, divergence guard on the pose error
     manipulability_threshold = 0.0   # >= 0, damped least squares below this (0 = never damp)
     damping_max = 0.05               # >= 0, damping lambda at zero manipulability
@@ -147,7 +149,7 @@ TABLE_KEYS: dict[str, tuple[str, ...]] = {
     "machine": ("name", "urdf", "flange_frame", "tool", "base", "tcp_frame", "program_frame", "orientation"),
     "ipo": ("clock_s",),
     "clik": ("gains", "orientation_error", "nullspace_gain", "joint_limit_gain", "joint_limit_zone",
-             "singularity_gain", "singularity_zone", "clearance_gain", "clearance_zone_mm", "nullspace_share", "max_error_mm", "manipulability_threshold",
+             "singularity_gain", "singularity_zone", "clearance_gain", "clearance_zone_mm", "nullspace_share", "nullspace_speed_mm_s", "max_error_mm", "manipulability_threshold",
              "damping_max"),
     "path": ("acceleration_mm_s2", "rapid_speed_mm_s", "orientation_speed_deg_s",
              "orientation_acceleration_deg_s2", "corner_angle_deg", "jerk_mm_s3", "s_curve"),
@@ -275,6 +277,7 @@ class Machine:
     clearance_gain: float = 20.0  # 1/s, clearance objective (acts only with a cell's obstacles)
     clearance_zone: float = 0.1  # m beyond the cell's min clearance where it acts
     nullspace_share: float = 0.5  # share of each axis' speed and acceleration limits the null space may use
+    nullspace_speed: float = 0.05  # m/s: the path speed at which the per-length null-space terms act per second
     status: StatusThresholds = field(default_factory=StatusThresholds)  # [status] table
     path_jerk: float = 20.0  # m/s^3, the S-curve's path jerk ([path] jerk_mm_s3; its default is the loader's)
     block_warn_s: float = 300.0  # [limits]: a feed move programmed longer than this warns (s; 0: never)
@@ -703,6 +706,7 @@ def _build(path: Path, cfg: dict[str, Any], tool_override: tuple[float, ...] | N
         clearance_gain=clik.non_negative("clearance_gain", 20.0),
         clearance_zone=clik.positive("clearance_zone_mm", 100.0) / 1000.0,
         nullspace_share=share,
+        nullspace_speed=clik.positive("nullspace_speed_mm_s", 50.0) / 1000.0,
         status=_status(_Table(cfg.get("status", {}), "status", path, TABLE_KEYS["status"]), path),
         path_jerk=path_t.positive("jerk_mm_s3", 20000.0) / 1000.0,
         s_curve=path_t.get("s_curve", bool, False),

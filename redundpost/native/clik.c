@@ -486,9 +486,23 @@ RP_INLINE int64_t clik_visit(int64_t k, const double *J, const double *H, double
         double L[36];
         int ok;
         mu = normal_factor(Jt, nq, winv, thr, damp, m, L, dq, &damped, &ok); /* one factor for both solves */
-        rp_obj_nullspace_step(h, q, nq, J, P, G[k + 1], z);
-        if (P[0] < 0.0 && P[1] > 0.0) /* terms, no held joint */
-            nullspace_within_limits(h, Jt, nq, m, winv, L, ok, amax, vmax, rate, z, dq);
+        /* the null-space step's length hn: per second (h) without path speeds, else the step's
+         * length along the programmed path over those speeds, hypot(|dp| / v_ref, |dtheta| /
+         * w_ref) (s at the reference speeds): the same for the same geometry whatever the feed, 0
+         * where the path stands still (a dwell), where the null space then does not move */
+        double v_ref = C[30 + 3 * nq], w_ref = C[31 + 3 * nq], hn = h;
+        if (v_ref > 0.0) {
+            double dp = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+            double dr = sqrt(v[3] * v[3] + v[4] * v[4] + v[5] * v[5]);
+            hn = hypot(dp / v_ref, dr / w_ref);
+        }
+        if (P[0] >= 0.0 || hn > 0.0) /* a held joint's target is a position, not a rate */
+            rp_obj_nullspace_step(hn, q, nq, J, P, G[k + 1], z);
+        else
+            for (int64_t c = 0; c < nq; c++)
+                z[c] = 0.0;
+        if (P[0] < 0.0 && P[1] > 0.0 && hn > 0.0) /* terms, no held joint */
+            nullspace_within_limits(hn, Jt, nq, m, winv, L, ok, amax, vmax, rate, z, dq);
         for (int j = 0; j < 6; j++)
             v[j] += h * C[j] * e[j];
         if (form == FORM_AXIS)
@@ -503,19 +517,19 @@ RP_INLINE int64_t clik_visit(int64_t k, const double *J, const double *H, double
         }
         normal_solve(L, ok, Jt, nq, v, winv, m, dq);
         int64_t cj = (int64_t)C[26 + 3 * nq]; /* the joint kept within its stroke (-1: none) */
-        if (cj >= 0) {
+        if (cj >= 0 && hn > 0.0) { /* braking over the null-space step: the same geometry at any feed */
             /* the largest step towards each end from which the joint still stops before it at its
              * braking deceleration; a step beyond: the joint is held at that step instead (weight 0,
              * the step as its null-space part, as a prescribed rail is) and the others take the task;
-             * after a hold the joint's step ramps back to the free one by at most acc h^2 a step */
+             * after a hold the joint's step ramps back to the free one by at most acc hn^2 a step */
             double lo = C[27 + 3 * nq], hi = C[28 + 3 * nq], acc = C[29 + 3 * nq];
-            double up = rp_braking_speed(hi - q[cj], acc, h) * h, down = -rp_braking_speed(q[cj] - lo, acc, h) * h;
-            up = up < hi - q[cj] ? up : hi - q[cj]; /* the curve's first step can exceed a distance below acc h^2 */
+            double up = rp_braking_speed(hi - q[cj], acc, hn) * hn, down = -rp_braking_speed(q[cj] - lo, acc, hn) * hn;
+            up = up < hi - q[cj] ? up : hi - q[cj]; /* the curve's first step can exceed a distance below acc hn^2 */
             down = down > lo - q[cj] ? down : lo - q[cj];
             double *hold = rate + nq; /* held at the last step (1/0), the joint's last step */
             double step = z[cj] + dq[cj], target = step;
-            if (hold[0] != 0.0) { /* after a hold the step changes by at most acc h^2, then the braking bound */
-                double lo_step = hold[1] - acc * h * h, hi_step = hold[1] + acc * h * h;
+            if (hold[0] != 0.0) { /* after a hold the step changes by at most acc hn^2, then the braking bound */
+                double lo_step = hold[1] - acc * hn * hn, hi_step = hold[1] + acc * hn * hn;
                 target = target < lo_step ? lo_step : (target > hi_step ? hi_step : target);
             }
             target = target > up ? up : (target < down ? down : target);

@@ -29,6 +29,18 @@ state is carried from chunk to chunk). The tool path is untouched (J# J removes 
 the tool); only how fast the redundancy is used changes. Not with a held joint (rail strategies
 other than auto: no null space left).
 
+Per unit of path length (``nullspace_speed``, machine ``[clik] nullspace_speed_mm_s``): the
+null-space part of a step (the terms' z, the share of the limits and the rail's braking at its
+stroke) is taken over the step's length along the programmed path, ``hn = hypot(|dp| / v_ref,
+|dtheta| / w_ref)`` (dp, dtheta: the desired pose's change over the step; v_ref =
+``nullspace_speed``, w_ref the machine's ``orientation_speed_deg_s``), in place of its duration
+dt. That is the null-space velocity scaled by the path speed: ``z = dt (s' / v_ref) sum w_k g_k``,
+so dq/ds of the null-space motion is the same at every feed (the joint path q(s) does not depend
+on the timing; the time law can be chosen afterwards) and at rest wherever the path is (a dwell,
+a stop, the program's start and end). At the path speed v_ref the step is the per-second one
+above; the weights keep their per-second meaning at that speed. The task part (``dt K e``, the
+loop and its Lyapunov bound) is unchanged: K acts per second on the tracking error.
+
 Orientation error and Jacobian, two forms (``orientation_error``), both in program-frame axes:
 
 - ``rotvec`` (default): geometric Jacobian, e_rot = log3(R_des R_act^T), dx_rot =
@@ -161,7 +173,8 @@ class ClikSolver:
             settings.gains, self.winv, pTw.rotation, pTw.translation, settings.manipulability_threshold,
             settings.damping_max, settings.tol_m, settings.max_corrector_iters,
             FORMS[settings.orientation_error], settings.max_error_m, settings.feedback_delay, n_acc, n_speed,
-            self._stroke(machine, settings) if held < 0 else None)
+            self._stroke(machine, settings) if held < 0 else None,
+            None if settings.nullspace_speed is None else (settings.nullspace_speed, machine.orient_speed))
         self.P = objectives.pack(settings.objectives(), machine, held)
         # the clearance term's gradient needs coal's distances per sample: the per-sample loop
         # writes it into P before each step (redundpost.solver.objectives.clearance)

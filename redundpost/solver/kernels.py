@@ -27,11 +27,12 @@ K_phi, K_theta, K_psi act on w's program-axis components, as in the rotvec form.
 - state ``st`` (:func:`state_size`): ``e(6)`` the error at the last stored sample, then, with a
   feedback delay of D cycles, ``D + 1`` more rows of 6: the errors of the samples 1, 2, ..., D + 1
   places before the chunk's first sample (row m at ``st[6 + 6 m]``; the caller refreshes them
-  after each chunk); then ``rate(nq)``, the null-space joint rate of the last step (m/s, rad/s; 0 at
-  rest), from which the next step's may differ by its share of the axis' acceleration; then
-  ``hold(2)``: 1 where the last step held the stroke's joint (``pack_constants``' ``stroke``) at
-  its braking step, else 0, and that joint's last step (m), from which a step after a hold may
-  differ by its deceleration times h^2.
+  after each chunk); then ``rate(nq)``, the null-space joint rate of the last step (per second of
+  its null-space step ``hn``, :func:`pack_constants`' ``path_speeds``; 0 at rest), from which the
+  next step's may differ by its share of the axis' acceleration; then ``hold(2)``: 1 where the
+  last step held the stroke's joint (``pack_constants``' ``stroke``) at its braking step, else 0,
+  and that joint's last step (m), from which a step after a hold may differ by its deceleration
+  times hn^2.
 - null-space terms ``P``: :func:`redundpost.solver.objectives.pack`; held-joint targets ``G[r]``
   (m or rad, NaN: none), rows as in ``S``.
 """
@@ -39,6 +40,7 @@ K_phi, K_theta, K_psi act on w's program-axis components, as in the rotvec form.
 from __future__ import annotations
 
 import ctypes
+import math
 
 import numpy as np
 
@@ -50,14 +52,15 @@ FORM_ROTVEC = 0
 FORM_RPY = 1
 FORM_AXIS = 2  # free spin: the 5-D task of position + tool axis (the TCP z axis)
 _NC_FIXED = 6 + 9 + 3 + 7  # K, Rpw, tpw, [thr, damping_max, tol, max_it, form, max_err, nq]
-# then winv(nq) delay(1) nullspace_acc(nq) nullspace_speed(nq) stroke(4)
+# then winv(nq) delay(1) nullspace_acc(nq) nullspace_speed(nq) stroke(4) path_speeds(2)
 
 
 def pack_constants(gains: np.ndarray, winv: np.ndarray, R_pw: np.ndarray, t_pw: np.ndarray,
                    threshold: float, damping_max: float, tol: float | None, max_iter: int, form: int,
                    max_error: float, delay: int = 0, nullspace_acc: np.ndarray | None = None,
                    nullspace_speed: np.ndarray | None = None,
-                   stroke: tuple[int, float, float, float] | None = None) -> np.ndarray:
+                   stroke: tuple[int, float, float, float] | None = None,
+                   path_speeds: tuple[float, float] | None = None) -> np.ndarray:
     """Constants of a run as one vector: K(6) Rpw(9) tpw(3) thr damp tol max_it form max_err nq
     then winv(nq) delay nullspace_acc(nq) nullspace_speed(nq). ``tol`` < 0 means no corrector.
     ``delay`` (cycles, an int >= 0) is the feedback delay D of :func:`clik_iteration` (0: the plain
@@ -65,8 +68,12 @@ def pack_constants(gains: np.ndarray, winv: np.ndarray, R_pw: np.ndarray, t_pw: 
     speed (m/s, rad/s) the null-space motion may use (None: unbounded). ``stroke``: (joint index,
     lower, upper, deceleration m/s^2) of a joint the step keeps within its range by braking it
     before an end and holding it there while the task would push it beyond (the rail under
-    ``--rail auto``; None: no joint). The null-space terms have their own vector
-    (:func:`redundpost.solver.objectives.pack`)."""
+    ``--rail auto``; None: no joint). ``path_speeds``: (v_ref m/s, w_ref rad/s), the null-space
+    terms per unit of path length: a step's null-space part (the terms, the share of the limits
+    and the stroke's braking) is taken over ``hn = hypot(|dp| / v_ref, |dtheta| / w_ref)``, dp and
+    dtheta the desired pose's change over the step, in place of its duration, so the joint path
+    does not depend on the feed (None: per second, hn = dt). The null-space terms have their own
+    vector (:func:`redundpost.solver.objectives.pack`)."""
     nq = len(winv)
     head = np.concatenate([gains, R_pw.reshape(9), t_pw,
                            [threshold, damping_max, -1.0 if tol is None else tol, float(max_iter),
@@ -78,7 +85,10 @@ def pack_constants(gains: np.ndarray, winv: np.ndarray, R_pw: np.ndarray, t_pw: 
           "pack_constants: nullspace_acc and nullspace_speed: nq values > 0")
     j, lo, hi, dec = (-1, 0.0, 0.0, 0.0) if stroke is None else stroke
     _need(stroke is None or (0 <= j < nq and lo <= hi and dec > 0), "pack_constants: stroke (j, lo <= hi, deceleration > 0)")
-    return np.concatenate([head, winv, [float(delay)], acc, speed, [float(j), lo, hi, dec]])
+    v_ref, w_ref = (0.0, 0.0) if path_speeds is None else (float(path_speeds[0]), float(path_speeds[1]))
+    _need(path_speeds is None or (math.isfinite(v_ref) and math.isfinite(w_ref) and v_ref > 0 and w_ref > 0),
+          "pack_constants: path_speeds (v_ref > 0, w_ref > 0)")
+    return np.concatenate([head, winv, [float(delay)], acc, speed, [float(j), lo, hi, dec, v_ref, w_ref]])
 
 
 def state_size(nq: int, delay: int) -> int:
@@ -215,7 +225,7 @@ def _check_loop(q: np.ndarray, S: np.ndarray, C: np.ndarray, O: np.ndarray, st: 
     nq, n = q.shape[0], O.shape[0]
     delay = int(C[_NC_FIXED + nq]) if C.size > _NC_FIXED + nq else -1
     _need(q.ndim == 1 and S.shape == (n + 1, 13) and O.shape == (n, nq + 10) and G.size >= n + 1
-          and C.size == _NC_FIXED + 3 * nq + 5 and int(C[24]) == nq and delay >= 0
+          and C.size == _NC_FIXED + 3 * nq + 7 and int(C[24]) == nq and delay >= 0
           and st.size >= state_size(nq, delay) and P.size >= 2,
           "loop arrays: q (nq), S (n + 1, 13), O (n, nq + 10), G n + 1, C of pack_constants, st, P")
     return nq, n

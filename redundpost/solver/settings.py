@@ -108,6 +108,8 @@ class ClikSettings:
     clearance_zone: float = 0.1  # m beyond the cell's min_clearance where the push starts
     nullspace_share: float = 0.5  # in (0, 1]: share of each axis' max_speed and max_acceleration the
     # null-space motion may use (redundpost.solver.clik); the feed limiter fits the feed into the rest
+    nullspace_speed: float | None = None  # m/s: the null-space terms per unit of path length, acting
+    # at this path speed as their per-second weights say (redundpost.solver.clik); None: per second
     rail: RailStrategy = RailStrategy()  # who places the rail (redundpost.solver.rail)
     rail_plan: Any = None  # --rail plan: the program's RailPlan (redundpost.solver.railplan), made per run
     stop_on_speed: bool = True  # False: speed violations are reported, never stop the run (the
@@ -138,6 +140,9 @@ class ClikSettings:
         if not (math.isfinite(self.nullspace_share) and 0 < self.nullspace_share <= 1):
             raise UsageError(f"nullspace_share must be in (0, 1] (a share of each axis' speed and acceleration), "
                              f"got {self.nullspace_share:g}")
+        if self.nullspace_speed is not None and not (math.isfinite(self.nullspace_speed) and self.nullspace_speed > 0):
+            raise UsageError(f"nullspace_speed must be a positive path speed (mm/s in the machine file), "
+                             f"got {self.nullspace_speed * 1000:g} mm/s")
         if not (0 < self.joint_limit_zone <= 0.5 and self.singularity_zone > 0):
             raise UsageError(f"joint_limit_zone must be in (0, 0.5] and singularity_zone > 0, got "
                              f"{self.joint_limit_zone:g} and {self.singularity_zone:g}")
@@ -158,7 +163,7 @@ class ClikSettings:
                                     damping_max=m.damping_max, ipo_s=m.ipo_s,
                                     joint_limit_gain=m.joint_limit_gain, joint_limit_zone=m.joint_limit_zone,
                                     singularity_gain=m.singularity_gain, singularity_zone=m.singularity_zone,
-                                    nullspace_share=m.nullspace_share,
+                                    nullspace_share=m.nullspace_share, nullspace_speed=m.nullspace_speed,
                                     # the clearance push needs obstacles: only with a cell
                                     clearance_gain=m.clearance_gain if m.cell.given else 0.0,
                                     clearance_zone=m.clearance_zone)

@@ -1,0 +1,165 @@
+"""Time-optimal path parameterisation by reachability analysis (TOPP-RA), SI inside.
+
+Pham & Pham, "A New Approach to Time-Optimal Path Parameterization Based on Reachability Analysis",
+IEEE T-RO 34(3), 2018. The path is fixed (here: the joint path q(s) the CLIK resolved, with its
+derivatives ``q_s = dq/ds`` and ``q_ss = d2q/ds2`` per grid point); only the timing s(t) is chosen.
+With ``x = s'^2`` and ``u = s''`` every constraint is linear in (u, x) at each grid point:
+
+- speed bounds, ``x <= x_max`` (the tool tip's ``|p_s| s' <= F``, each axis' ``|q_s| s' <= v_max``:
+  ``x_max = min((F / |p_s|)^2, min_j (v_max_j / |q_s_j|)^2)``, given by the caller);
+- acceleration bounds, ``|a_k u + b_k x| <= c_k`` per row k (each axis: ``a = q_s``, ``b = q_ss``,
+  ``c = max_acceleration``; the tool's tangential acceleration, if wanted, the same way).
+
+Grid ``s_0 < ... < s_N``, steps ``D_i = s_{i+1} - s_i``; u is constant over a step, so
+``x_{i+1} = x_i + 2 D_i u_i`` (the paper's first-order scheme: exact for a constant path
+acceleration, e.g. every trapezoid). Backward pass: the controllable sets ``K_i = [lo_i, hi_i]``
+(the x at grid point i from which some admissible u reaches K_{i+1}), from ``K_N = [x_end,
+x_end]``; with u's admissible interval ``[L(x), H(x)]`` (the largest lower and smallest upper bound
+of the rows, each linear in x) eliminating u (Fourier-Motzkin) leaves linear inequalities in x, so
+K_i is an interval found in closed form. Forward pass: from ``x_0``, at each grid point the largest
+admissible u whose next x stays in K_{i+1} (greedy: time-optimal, Theorem 3 of the paper). The
+duration of a step is ``2 D_i / (sqrt(x_i) + sqrt(x_{i+1}))``.
+
+A grid point where the path must stop (rest at a stop, the program's start and end) gets
+``x_max = 0``. Rows with ``a_k = 0`` bound x alone (``|b_k| x <= c_k``).
+
+Memory: the grid's arrays (per point: s, x_max, the rows' a, b, c, K and the result x).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+class Infeasible(ValueError):
+    """No admissible timing: the start speed is outside the controllable set (a constraint no speed
+    satisfies, such as an acceleration row with ``|b| x > c`` at x = 0, cannot happen with c >= 0)."""
+
+
+def _u_bounds(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                                     np.ndarray, np.ndarray]:
+    """Per grid point and row, u's bounds as lines in x: ``u >= lo0 + lo1 x`` and
+    ``u <= hi0 + hi1 x`` (rows with a = 0: no bound on u, infinite), and the largest x the rows
+    with a = 0 allow (``|b| x <= c``)."""
+    moving = a != 0.0
+    safe = np.where(moving, a, 1.0)
+    # -c <= a u + b x <= c  ->  (-c - b x) / a <= u <= (c - b x) / a for a > 0, swapped for a < 0
+    p0, p1 = -c / safe, -b / safe  # the bound from -c
+    q0, q1 = c / safe, -b / safe  # the bound from +c
+    pos = a > 0.0
+    lo0 = np.where(moving, np.where(pos, p0, q0), -np.inf)
+    lo1 = np.where(moving, p1, 0.0)
+    hi0 = np.where(moving, np.where(pos, q0, p0), np.inf)
+    hi1 = np.where(moving, q1, 0.0)
+    still = ~moving & (b != 0.0)
+    xcap = np.where(still, c / np.where(still, np.abs(b), 1.0), np.inf).min(axis=1) if a.shape[1] else \
+        np.full(a.shape[0], np.inf)
+    return lo0, lo1, hi0, hi1, xcap
+
+
+def _static_xmax(lo0, lo1, hi0, hi1) -> np.ndarray:
+    """Per grid point the largest x >= 0 with L(x) <= H(x): every pair lower <= upper bound,
+    ``lo0_k + lo1_k x <= hi0_l + hi1_l x`` (the maximum velocity curve of the acceleration rows)."""
+    n, m = lo0.shape
+    out = np.full(n, np.inf)
+    for k in range(m):
+        for l in range(m):
+            d0 = hi0[:, l] - lo0[:, k]  # need d0 + d1 x >= 0
+            d1 = hi1[:, l] - lo1[:, k]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                lim = np.where(d1 < 0.0, d0 / np.where(d1 < 0.0, -d1, 1.0), np.inf)
+            lim = np.where(np.isnan(d0) | np.isinf(d0), np.inf, lim)
+            out = np.minimum(out, lim)
+    return np.maximum(out, 0.0)
+
+
+def parameterize(s: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray,
+                 x_start: float = 0.0, x_end: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """The time-optimal ``x = s'^2`` at each grid point ``s`` (N + 1) and the duration of each
+    step (N), for speed bounds ``x_max`` (N + 1) and acceleration rows ``a, b, c`` ((N + 1, m):
+    ``|a u + b x| <= c``, the constraint of grid point i on the step from it). Raises
+    :class:`Infeasible` if ``x_start`` is not controllable."""
+    s = np.asarray(s, dtype=float)
+    n = len(s) - 1
+    if n < 1:
+        raise ValueError("parameterize: a grid of at least two points")
+    D = np.diff(s)
+    if not np.all(D > 0):
+        raise ValueError("parameterize: the grid must increase strictly")
+    a, b, c = (np.asarray(z, dtype=float).reshape(n + 1, -1) for z in (a, b, c))
+    lo0, lo1, hi0, hi1, xcap = _u_bounds(a, b, c)
+    X = np.minimum(np.minimum(np.asarray(x_max, dtype=float), xcap), _static_xmax(lo0, lo1, hi0, hi1))
+    X = np.maximum(X, 0.0)
+    # backward pass: K_i = [klo_i, khi_i]
+    klo, khi = np.empty(n + 1), np.empty(n + 1)
+    klo[n] = khi[n] = min(x_end, X[n])
+    L0, L1, H0, H1 = lo0.tolist(), lo1.tolist(), hi0.tolist(), hi1.tolist()
+    Xl, Dl = X.tolist(), D.tolist()
+    for i in range(n - 1, -1, -1):
+        lo_next, hi_next, d2 = klo[i + 1], khi[i + 1], 2.0 * Dl[i]
+        xl, xh = 0.0, Xl[i]
+        # x + d2 L(x) <= hi_next: each lower bound line k, x (1 + d2 lo1_k) <= hi_next - d2 lo0_k
+        for k0, k1 in zip(L0[i], L1[i]):
+            if k0 == -math.inf:
+                continue
+            A, B = 1.0 + d2 * k1, hi_next - d2 * k0
+            if A > 0.0:
+                xh = min(xh, B / A)
+            elif A < 0.0:
+                xl = max(xl, B / A)
+            elif B < 0.0:
+                xh = -1.0
+        # x + d2 H(x) >= lo_next: each upper bound line l, x (1 + d2 hi1_l) >= lo_next - d2 hi0_l
+        for l0, l1 in zip(H0[i], H1[i]):
+            if l0 == math.inf:
+                continue
+            A, B = 1.0 + d2 * l1, lo_next - d2 * l0
+            if A > 0.0:
+                xl = max(xl, B / A)
+            elif A < 0.0:
+                xh = min(xh, B / A)
+            elif B > 0.0:
+                xh = -1.0
+        # with no row bounding u from below (above), x + d2 u reaches any value below (above)
+        if xh < xl:  # empty: no x here reaches K_{i+1}; the path cannot be run
+            raise Infeasible(f"no admissible speed at grid point {i} (s = {s[i]:.6g})")
+        klo[i], khi[i] = xl, xh
+    if not (klo[0] - 1e-12 * max(1.0, khi[0]) <= x_start <= khi[0] + 1e-12 * max(1.0, khi[0])):
+        raise Infeasible(f"the start speed^2 {x_start:g} is outside the controllable set [{klo[0]:g}, {khi[0]:g}]")
+    # forward pass: the largest admissible u that stays controllable
+    x = np.empty(n + 1)
+    x[0] = min(max(x_start, klo[0]), khi[0])
+    xi = float(x[0])
+    for i in range(n):
+        d2 = 2.0 * Dl[i]
+        H = min((h0 + h1 * xi for h0, h1 in zip(H0[i], H1[i])), default=math.inf)
+        L = max((l0 + l1 * xi for l0, l1 in zip(L0[i], L1[i])), default=-math.inf)
+        u = min(H, (khi[i + 1] - xi) / d2)
+        u = max(u, L, (klo[i + 1] - xi) / d2)  # rounding only: K_i guarantees L <= H and a u in reach
+        xn = xi + d2 * u
+        xn = min(max(xn, klo[i + 1], 0.0), khi[i + 1])
+        x[i + 1] = xn
+        xi = xn
+    r = np.sqrt(x)
+    den = r[:-1] + r[1:]
+    with np.errstate(divide="ignore"):
+        dt = np.where(den > 0.0, 2.0 * D / np.where(den > 0.0, den, 1.0), np.inf)
+    return x, dt
+
+
+def times(x: np.ndarray, dt: np.ndarray) -> np.ndarray:
+    """The time at each grid point (0 at the first)."""
+    return np.concatenate([[0.0], np.cumsum(dt)])
+
+
+def position_at(t: np.ndarray, s: np.ndarray, x: np.ndarray, dt: np.ndarray) -> np.ndarray:
+    """s(t) of the profile at the times ``t`` (within [0, total]): within a step the path
+    acceleration is constant, ``s = s_i + sqrt(x_i) tau + u_i tau^2 / 2``."""
+    T = times(x, dt)
+    i = np.clip(np.searchsorted(T, t, side="right") - 1, 0, len(dt) - 1)
+    tau = np.clip(t - T[i], 0.0, dt[i])
+    D = s[i + 1] - s[i]
+    u = (x[i + 1] - x[i]) / (2.0 * D)
+    return np.minimum(s[i] + np.sqrt(x[i]) * tau + 0.5 * u * tau * tau, s[i + 1])
