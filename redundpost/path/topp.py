@@ -38,24 +38,31 @@ class Infeasible(ValueError):
     satisfies, such as an acceleration row with ``|b| x > c`` at x = 0, cannot happen with c >= 0)."""
 
 
+A_ZERO = 1e-12
+"""A row's ``|a|`` at most this is taken as 0 (an axis that moves 1e-12 of its unit per unit of
+path: its bound on u would overflow, and is no bound at any speed the path can have)."""
+
+
 def _u_bounds(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                                      np.ndarray, np.ndarray]:
     """Per grid point and row, u's bounds as lines in x: ``u >= lo0 + lo1 x`` and
     ``u <= hi0 + hi1 x`` (rows with a = 0: no bound on u, infinite), and the largest x the rows
     with a = 0 allow (``|b| x <= c``)."""
-    moving = a != 0.0
+    moving = np.abs(a) > A_ZERO
     safe = np.where(moving, a, 1.0)
     # -c <= a u + b x <= c  ->  (-c - b x) / a <= u <= (c - b x) / a for a > 0, swapped for a < 0
-    p0, p1 = -c / safe, -b / safe  # the bound from -c
-    q0, q1 = c / safe, -b / safe  # the bound from +c
+    with np.errstate(over="ignore"):  # a bound beyond the floats: none (inf)
+        p0, p1 = -c / safe, -b / safe  # the bound from -c
+        q0, q1 = c / safe, -b / safe  # the bound from +c
     pos = a > 0.0
     lo0 = np.where(moving, np.where(pos, p0, q0), -np.inf)
     lo1 = np.where(moving, p1, 0.0)
     hi0 = np.where(moving, np.where(pos, q0, p0), np.inf)
     hi1 = np.where(moving, q1, 0.0)
-    still = ~moving & (b != 0.0)
-    xcap = np.where(still, c / np.where(still, np.abs(b), 1.0), np.inf).min(axis=1) if a.shape[1] else \
-        np.full(a.shape[0], np.inf)
+    still = ~moving & (b != 0.0)  # |a| <= A_ZERO: the row bounds x alone
+    with np.errstate(over="ignore"):  # a tiny curvature: no bound (inf)
+        xcap = np.where(still, c / np.where(still, np.abs(b), 1.0), np.inf).min(axis=1) if a.shape[1] else \
+            np.full(a.shape[0], np.inf)
     return lo0, lo1, hi0, hi1, xcap
 
 
@@ -79,7 +86,7 @@ def parameterize(s: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarray,
                  x_start: float = 0.0, x_end: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """The time-optimal ``x = s'^2`` at each grid point ``s`` (N + 1) and the duration of each
     step (N), for speed bounds ``x_max`` (N + 1) and acceleration rows ``a, b, c`` ((N + 1, m):
-    ``|a u + b x| <= c``, the constraint of grid point i on the step from it). Raises
+    ``|a u + b x| <= c``, the constraint of grid point i on the step from it; ``c >= 0``). Raises
     :class:`Infeasible` if ``x_start`` is not controllable."""
     s = np.asarray(s, dtype=float)
     n = len(s) - 1
@@ -163,3 +170,75 @@ def position_at(t: np.ndarray, s: np.ndarray, x: np.ndarray, dt: np.ndarray) -> 
     D = s[i + 1] - s[i]
     u = (x[i + 1] - x[i]) / (2.0 * D)
     return np.minimum(s[i] + np.sqrt(x[i]) * tau + 0.5 * u * tau * tau, s[i + 1])
+
+
+def derivatives(s: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``dq/ds`` and ``d2q/ds2`` at the grid points ``s`` of the samples ``q`` ((N + 1, nq)), by the
+    three-point differences of a non-uniform grid (second order inside, first order at the two
+    ends, whose second derivative is its neighbour's)."""
+    s = np.asarray(s, dtype=float)
+    q = np.asarray(q, dtype=float).reshape(len(s), -1)
+    if len(s) < 3:
+        d = (q[-1] - q[0]) / (s[-1] - s[0])
+        return np.tile(d, (len(s), 1)), np.zeros_like(q)
+    h0, h1 = (s[1:-1] - s[:-2])[:, None], (s[2:] - s[1:-1])[:, None]
+    qm, q0, qp = q[:-2], q[1:-1], q[2:]
+    d1 = np.empty_like(q)
+    d2 = np.empty_like(q)
+    d1[1:-1] = (-h1 / (h0 * (h0 + h1))) * qm + ((h1 - h0) / (h0 * h1)) * q0 + (h0 / (h1 * (h0 + h1))) * qp
+    d2[1:-1] = 2.0 * (qm / (h0 * (h0 + h1)) - q0 / (h0 * h1) + qp / (h1 * (h0 + h1)))
+    d1[0] = (q[1] - q[0]) / (s[1] - s[0])
+    d1[-1] = (q[-1] - q[-2]) / (s[-1] - s[-2])
+    d2[0], d2[-1] = d2[1], d2[-2]
+    return d1, d2
+
+
+def joint_path_problem(p: np.ndarray, R: np.ndarray, q: np.ndarray, feed: np.ndarray, v_max: np.ndarray,
+                       a_max: np.ndarray, path_acc: float, orient_speed: float, orient_acc: float,
+                       min_step: float = 1e-9):
+    """The TOPP-RA problem of one rest-to-rest stretch of a resolved joint path, with the limits
+    of the time law it replaces: the tool tip's positions ``p`` (n, 3) and rotations ``R`` (n, 3,
+    3), the joints ``q`` (n, nq) at the same samples, the tool speed bound ``feed`` (n,) (the
+    programmed F, m/s), the axes' ``v_max`` and ``a_max`` (nq,), the tool's ``path_acc`` (m/s^2,
+    along the path and across it on arcs), ``orient_speed`` and ``orient_acc`` (rad/s, rad/s^2, the
+    tool's rotation).
+
+    The path coordinate is ``sigma``, the cumulative ``hypot(|dp|, |dtheta| 1 m)`` (dtheta the
+    rotation angle between samples), so rotation-only blocks have one too; samples closer than
+    ``min_step`` to the last one kept are left out. Two virtual axes ride along with the joints:
+    the tool's arc length l(sigma) (speed bound ``feed``, acceleration bound ``path_acc``) and its
+    rotation angle theta(sigma) (``orient_speed``, ``orient_acc``); the tool's acceleration across
+    the path is a row with a = 0, ``|p_ss - (p_ss . t) t| x <= path_acc``. Returns ``(sigma,
+    x_max, a, b, c, keep)`` for :func:`parameterize` and the samples kept."""
+    p = np.asarray(p, dtype=float)
+    R = np.asarray(R, dtype=float)
+    dl = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    D = np.einsum("nij,nkj->nik", R[1:], R[:-1])  # R_{i+1} R_i^T
+    cos = np.clip((np.trace(D, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    dth = np.arccos(cos)
+    step = np.hypot(dl, dth)
+    keep = np.concatenate([[True], step >= min_step])
+    idx = np.flatnonzero(keep)
+    # the steps between kept samples (a left-out sample's step joins the next kept one's)
+    sig_all = np.concatenate([[0.0], np.cumsum(step)])
+    l_all = np.concatenate([[0.0], np.cumsum(dl)])
+    th_all = np.concatenate([[0.0], np.cumsum(dth)])
+    sig = sig_all[idx]
+    virt = np.column_stack([l_all[idx], th_all[idx]])
+    Q = np.column_stack([np.asarray(q, dtype=float)[idx], virt])
+    qs, qss = derivatives(sig, Q)
+    P = p[idx]
+    ps, pss = derivatives(sig, P)
+    tn = np.linalg.norm(ps, axis=1)
+    t = ps / np.where(tn > 0, tn, 1.0)[:, None]
+    normal = np.linalg.norm(pss - np.einsum("ij,ij->i", pss, t)[:, None] * t, axis=1)
+    vmax = np.concatenate([np.asarray(v_max, dtype=float), [0.0, orient_speed]])
+    vmax = np.broadcast_to(vmax, qs.shape).copy()
+    vmax[:, -2] = np.asarray(feed, dtype=float)[idx]
+    with np.errstate(divide="ignore", over="ignore"):
+        x_max = np.min(np.where(qs != 0.0, (vmax / np.where(qs != 0.0, np.abs(qs), 1.0)) ** 2, np.inf), axis=1)
+    amax = np.concatenate([np.asarray(a_max, dtype=float), [path_acc, orient_acc]])
+    a = np.column_stack([qs, np.zeros(len(sig))])
+    b = np.column_stack([qss, normal])
+    c = np.column_stack([np.broadcast_to(amax, qs.shape), np.full(len(sig), path_acc)])
+    return sig, x_max, a, b, c, keep

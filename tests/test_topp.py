@@ -1,0 +1,91 @@
+"""TOPP-RA on a fixed joint path (redundpost/path/topp.py), against closed forms and finite
+differences of the timed path, not its own numbers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from redundpost.path import topp
+
+
+def _rail_problem(D: float, n: int, F: float, v_rail: float, a_rail: float):
+    """The tool along the rail's direction by D with only the rail moving: q(s) = (s, 0, ...)."""
+    s = np.linspace(0.0, D, n + 1)
+    qs, qss = np.zeros((n + 1, 7)), np.zeros((n + 1, 7))
+    qs[:, 0] = 1.0
+    vmax = np.array([v_rail] + [1.0] * 6)
+    amax = np.array([a_rail] + [1.0] * 6)
+    x_max = np.minimum((v_rail / 1.0) ** 2, F * F) * np.ones(n + 1)
+    return s, x_max, qs, qss, np.broadcast_to(amax, qs.shape)
+
+
+@pytest.mark.parametrize("D, F, v, a, expected", [
+    (1.0, 0.3, 0.25, 0.5, 1.0 / 0.25 + 0.25 / 0.5),  # trapezoid: D / v + v / a, v the rail's (below F)
+    (1.0, 0.2, 0.25, 0.5, 1.0 / 0.2 + 0.2 / 0.5),  # the feed below the rail's speed: F sets v
+    (0.1, 0.3, 0.25, 0.5, 2.0 * math.sqrt(0.1 / 0.5)),  # too short to reach v: triangle 2 sqrt(D / a)
+])
+def test_a_straight_rail_move_takes_the_closed_form_trapezoid(D, F, v, a, expected) -> None:
+    s, x_max, qs, qss, amax = _rail_problem(D, 2000, F, v, a)
+    x, dt = topp.parameterize(s, x_max, qs, qss, amax)
+    assert dt.sum() == pytest.approx(expected, rel=2e-5)
+    assert x[0] == 0.0 and x[-1] == 0.0
+    assert math.sqrt(x.max()) <= min(F, v) * (1 + 1e-12)
+
+
+def test_a_curvature_bound_caps_the_speed() -> None:
+    """A second axis that does not move with s (dq/ds = 0) but is curved, d2q/ds2 = k: its
+    acceleration k s'^2 caps the speed at sqrt(a_2 / k) (the maximum velocity curve), so the
+    rest-to-rest time is D / v + v / a_1 with that v."""
+    n, D, k, a1, a2 = 4000, 2.0, 4.0, 0.5, 1.0
+    s = np.linspace(0.0, D, n + 1)
+    qs, qss = np.zeros((n + 1, 2)), np.zeros((n + 1, 2))
+    qs[:, 0], qss[:, 1] = 1.0, k
+    x, dt = topp.parameterize(s, np.full(n + 1, np.inf), qs, qss, np.broadcast_to([a1, a2], (n + 1, 2)))
+    v = math.sqrt(a2 / k)
+    assert dt.sum() == pytest.approx(D / v + v / a1, rel=1e-4)
+
+
+def test_a_timed_curved_path_keeps_every_axis_within_its_limits_by_finite_differences() -> None:
+    """q(s) = (s, 0.3 sin 5s, 0.2 cos 3s), every axis limited in speed and acceleration: sampled at
+    a 1 ms clock from the profile and differentiated by hand, no axis speed or acceleration is
+    above its limit (by more than the discretisation: 1 %), and some are at it (time-optimal:
+    one constraint is active almost everywhere)."""
+    n, D = 3000, 1.5
+    s = np.linspace(0.0, D, n + 1)
+
+    def q_of(z):
+        return np.column_stack([z, 0.3 * np.sin(5 * z), 0.2 * np.cos(3 * z)])
+
+    qs = np.column_stack([np.ones_like(s), 1.5 * np.cos(5 * s), -0.6 * np.sin(3 * s)])
+    qss = np.column_stack([np.zeros_like(s), -7.5 * np.sin(5 * s), -1.8 * np.cos(3 * s)])
+    vmax, amax = np.array([0.5, 0.4, 0.3]), np.array([1.0, 2.0, 1.5])
+    with np.errstate(divide="ignore"):  # an axis at rest (dq/ds = 0) bounds no speed
+        x_max = np.min(np.where(qs != 0, (vmax / np.abs(qs)) ** 2, np.inf), axis=1)
+    x, dt = topp.parameterize(s, x_max, qs, qss, np.broadcast_to(amax, qs.shape))
+    T = dt.sum()
+    t = np.arange(0.0, T, 1e-3)
+    Q = q_of(topp.position_at(t, s, x, dt))
+    V = np.diff(Q, axis=0) / 1e-3
+    A = np.diff(V, axis=0) / 1e-3
+    assert np.all(np.abs(V) <= vmax * 1.01)
+    assert np.all(np.abs(A) <= amax * 1.01)
+    busy = np.max(np.maximum(np.abs(V[1:]) / vmax, np.abs(A) / amax), axis=1)
+    assert np.median(busy) > 0.95
+
+
+def test_derivatives_are_exact_for_a_quadratic_on_a_non_uniform_grid() -> None:
+    s = np.cumsum(np.concatenate([[0.0], np.linspace(0.01, 0.05, 40)]))
+    q = np.column_stack([3 * s * s - s + 2, -0.5 * s * s])
+    d1, d2 = topp.derivatives(s, q)
+    assert np.abs(d1[1:-1] - np.column_stack([6 * s - 1, -s])[1:-1]).max() < 1e-10
+    assert np.abs(d2 - np.array([6.0, -1.0])).max() < 1e-8
+
+
+def test_a_start_speed_that_cannot_stop_in_time_is_refused() -> None:
+    s, x_max, qs, qss, amax = _rail_problem(0.01, 100, 1.0, 1.0, 0.5)
+    # from 0.2 m/s the rail needs 0.04 m to stop at 0.5 m/s^2; the path has 0.01 m
+    with pytest.raises(topp.Infeasible, match="outside the controllable set"):
+        topp.parameterize(s, x_max, qs, qss, amax, x_start=0.04)
