@@ -26,6 +26,7 @@ BY_MODULE = {
 """Modules every test of which needs one component."""
 
 SLOW: dict[str, set[str]] = {
+    "test_time_optimal.py": {"test_a_timed_sample_keeps_every_axis_within_its_limits_and_ends_at_rest"},
     "test_allow_limits.py": {"test_verify_checks_an_allow_limits_program_against_the_plan_convert_made"},
     "test_apt.py": {"test_convert_and_verify_an_apt_program"},
     "test_batch.py": {

@@ -26,7 +26,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("solver",),
     ("pipeline",),
     ("dialects",),
-    ("feedlimit",),
+    ("feedlimit", "timeoptimal"),
     ("quality",),
     ("jobs",),
     ("cli",),

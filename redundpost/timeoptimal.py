@@ -1,0 +1,341 @@
+"""Path first, then time: one solve, one time-optimal time law on its joint path, one tracking solve.
+
+1. **The joint path.** The program solved once as the trapezoid law times it (read -> sample ->
+   CLIK: :mod:`redundpost.pipeline`). Its null-space terms act per unit of path length
+   (:mod:`redundpost.solver.clik`), so the joint path q(s) it resolves is the one every timing
+   runs on. Kept per sample (:class:`Recorded`): time, desired position and rotation, joints,
+   planned path speed and rotation rate, line, block end, joint-move row; about 200 bytes a
+   sample, the whole program (the time law needs each stretch whole before its first sample).
+2. **The time law.** The path cut into rest-to-rest stretches (wherever the trapezoid law is at
+   rest inside the program: sharp corners, the program's start and end, around joint moves,
+   dwells, M0/M1/M6 and every other stop the law has). Per stretch the TOPP-RA problem of
+   :func:`redundpost.path.topp.joint_path_problem` (the tool's speed within the block's planned
+   peak speed, F wherever the block reaches it; every axis within :data:`SPEED_SHARE` of its
+   ``max_speed`` and :data:`ACC_SHARE` of its ``max_acceleration``, the margin for the tracking
+   solve's few-micrometre difference from the recorded path; the tool's path acceleration and
+   rotation limits of ``[path]``), solved by :func:`redundpost.path.topp.parameterize`, at rest
+   at both ends. Joint moves, dwells and standing samples keep their recorded durations.
+3. **The tracking solve.** The new time law sampled at the IPO clock (a grid ``k ipo_s`` plus one
+   sample at every block end, as the sampler's): within a TOPP step the path acceleration is
+   constant, so the step's progress is exact; the desired pose between two recorded samples is
+   their linear interpolation in position and the geodesic between their rotations (exact on
+   lines and for the orientation law; on an arc the chord of one recorded step, at most
+   ``path_acc ipo^2 / 8``: 4 um on the built-in machines). The CLIK then tracks it; a rail a
+   strategy prescribes (``plan``, ``fixed``, ``offset``, ``deadband``) is held on the recorded
+   rail at the same path position, so the rail keeps its path too.
+
+Not yet the conversion's time law: ``convert`` and ``verify`` plan the trapezoid law with feed
+caps (:mod:`redundpost.feedlimit`), which verify re-plans from the header to check a program's
+timing; :func:`convert_timed` is the library's entry (tests/test_time_optimal.py). What keeps it
+from being that, measured by finite differences of the tracking solve's joints (steps of 0.1 ms
+or more) on the samples:
+
+- with the default rail plan, line, arc, g91, orient, ring-chamfer and the drilling APT keep
+  every axis within its limits; at junctions that carry speed the joint velocity jumps, and
+  nx-contour's (A5) and kukacnc-cell's (A6) read 1.4 to 1.6 times the acceleration at the
+  uneven steps beside a block end despite the junction bound above; the rail plan is a time
+  trajectory (redundpost/solver/railplan.py) that keeps moving where the tool stands at a stop,
+  which a path-position replay compresses into no time (wing-edge's end: E1 3.7 times);
+- under ``--rail auto`` the tracking solve does not reproduce the recorded null-space path right
+  after a stop or a joint move (kukacnc-cell: up to 1.6 mm of rail), though the same program at
+  two feeds does (tests/test_path_first.py); E1 then reads up to 2.6 times its acceleration.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from redundpost.path import topp
+from redundpost.path.postures import Postures
+from redundpost.path.sampler import SampleChunk
+from redundpost.pipeline import InputOptions, Solved, read_program, sample, solve, with_rail_plan
+from redundpost.solver.rail import RailStrategy
+from redundpost.solver.settings import ClikSettings
+
+SPEED_SHARE = 0.98
+ACC_SHARE = 0.95
+"""The shares of each axis' ``max_speed`` and ``max_acceleration`` the time law plans with: the
+tracking solve's joints differ from the recorded ones by the loop's discretisation (micrometres,
+and a step size that changes with the timing), which finite differences of a written program see."""
+
+
+@dataclass
+class Recorded:
+    """The one solve's samples (module docstring, item 1), whole program, in order."""
+
+    t: np.ndarray  # (n,) s, the trapezoid law's time
+    p: np.ndarray  # (n, 3) m, desired tool position, program frame
+    R: np.ndarray  # (n, 3, 3) desired rotation (the program's: a free spin's solved one is not kept)
+    q: np.ndarray  # (n, nq) solved joints, model order
+    v: np.ndarray  # (n,) m/s planned path speed
+    omega: np.ndarray  # (n,) rad/s planned rotation rate
+    line: np.ndarray  # (n,) int64
+    end: np.ndarray  # (n,) bool block end
+    joint: np.ndarray  # (n,) bool joint-move sample (its q prescribed)
+    events: list  # (global sample index, Event)
+
+
+def record(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None) -> Recorded:
+    """The program solved once as programmed (the conversion's first run: speeds over a limit are
+    measured, not stopping), every sample kept."""
+    s = with_rail_plan(replace(settings, stop_on_speed=False), machine, src, inputs)
+    postures = Postures()
+    cols: dict[str, list] = {k: [] for k in ("t", "p", "R", "q", "v", "omega", "line", "end", "joint")}
+    events: list = []
+    for step in solve(sample(read_program(src, None, machine, inputs, runs=True), machine, postures=postures,
+                             file=src), machine, s, str(src), postures):
+        ch = step.samples
+        events.extend(ch.events)
+        if step.solution is None:
+            continue
+        n = len(ch.t)
+        cols["t"].append(ch.t)
+        cols["p"].append(ch.p)
+        cols["R"].append(ch.R)
+        cols["q"].append(step.solution.q)
+        cols["v"].append(ch.v)
+        cols["omega"].append(np.broadcast_to(ch.omega, (n,)))
+        cols["line"].append(ch.line)
+        cols["end"].append(ch.block_end)
+        cols["joint"].append(np.zeros(n, bool) if ch.q is None else np.isfinite(ch.q[:, 0]))
+    a = {k: np.concatenate(v) for k, v in cols.items()}
+    return Recorded(events=events, **a)
+
+
+def _angles(R: np.ndarray) -> np.ndarray:
+    """Rotation angle between consecutive rotations (rad)."""
+    D = np.einsum("nij,nkj->nik", R[1:], R[:-1])
+    return np.arccos(np.clip((np.trace(D, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0))
+
+
+def stretches(rec: Recorded) -> list[slice]:
+    """Rest-to-rest runs of Cartesian samples that move or turn the tool: a sample the law plans at
+    rest (neither moving nor turning) inside the program ends one and starts the next; joint-move
+    samples are none's."""
+    n = len(rec.t)
+    rest = ((rec.v == 0.0) & (rec.omega == 0.0)) | rec.joint
+    out, start = [], None
+    for i in np.flatnonzero(rest).tolist():
+        if rec.joint[i]:  # a joint move (at rest at its end): the Cartesian rest before it closed the
+            start = i  # stretch already; the next one starts from the move's end
+            continue
+        if start is not None and i > start:
+            out.append(slice(start, i + 1))
+        start = i
+    if start is not None and start < n - 1:  # a program whose last sample is not planned at rest
+        out.append(slice(start, n))
+    keep = []
+    for sl in out:
+        if sl.stop - sl.start < 3:
+            continue
+        moved = np.linalg.norm(np.diff(rec.p[sl], axis=0), axis=1).sum() + _angles(rec.R[sl]).sum()
+        if moved > 1e-9:
+            keep.append(sl)
+    return keep
+
+
+def block_feed(rec: Recorded) -> np.ndarray:
+    """Per sample the largest planned path speed of its block (F where the block reaches it): the
+    samples after one block end up to and with the next are that block's."""
+    block = np.concatenate([[0], np.cumsum(rec.end[:-1])])
+    peak = np.zeros(int(block[-1]) + 1)
+    np.maximum.at(peak, block, rec.v)
+    return peak[block]
+
+
+@dataclass
+class Timing:
+    """The new time of every recorded sample, and per recorded step (i - 1 -> i) the TOPP step's
+    path coordinate length and its x = s'^2 at both ends (NaN where the step keeps its recorded
+    duration: joint moves, dwells, standing samples)."""
+
+    t: np.ndarray  # (n,) s
+    ds: np.ndarray  # (n,) path coordinate of the step into sample i (NaN: copied step)
+    x0: np.ndarray
+    x1: np.ndarray
+    dl: np.ndarray  # (n,) the tool's arc length of the step (m)
+    dth: np.ndarray  # (n,) its rotation (rad)
+    m0: np.ndarray  # (n, 4) d(p, rail)/dsigma at the step's start, on its block's side (Hermite)
+    m1: np.ndarray  # (n, 4) the same at its end
+
+
+def retime(rec: Recorded, machine, ipo_s: float) -> Timing:
+    """The time-optimal time law of :func:`stretches` (module docstring, item 2)."""
+    n = len(rec.t)
+    vmax = SPEED_SHARE * np.array([a.max_speed for a in machine.axes])
+    amax = ACC_SHARE * np.array([a.max_acc for a in machine.axes])
+    idx = machine.output_index
+    feed = block_feed(rec)
+    dt = np.concatenate([[0.0], np.diff(rec.t)])
+    ds, x0, x1 = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
+    dl = np.concatenate([[0.0], np.linalg.norm(np.diff(rec.p, axis=0), axis=1)])
+    dth = np.concatenate([[0.0], _angles(rec.R)])
+    rail = next((a.q_index for a in machine.axes if a.kind == "prismatic"), None)
+    Y = np.column_stack([rec.p, rec.q[:, rail] if rail is not None else np.zeros(n)])
+    m0, m1 = np.zeros((n, 4)), np.zeros((n, 4))
+    for sl in stretches(rec):
+        sig, x_max, a, b, c, keep = topp.joint_path_problem(rec.p[sl], rec.R[sl], rec.q[sl][:, idx], feed[sl],
+                                                            vmax, amax, machine.path_acc, machine.orient_speed,
+                                                            machine.orient_acc)
+        if len(sig) < 2:
+            continue
+        kept = np.flatnonzero(keep) + sl.start
+        # a junction that carries speed: the joints' dq/dsigma turns there within no length, so the
+        # joint velocity jumps by s' |dq/dsigma+ - dq/dsigma-| from one sample to the next; over the
+        # two steps around a block end (one IPO cycle between them, at least half of it a mean
+        # step) that reads as 2 s' J / ipo: s' is held to ACC_SHARE a_max ipo / (2 J) there
+        cuts = [j for j in range(1, len(kept) - 1) if rec.end[kept[j]]]
+        for j in cuts:
+            if j < 2 or j > len(kept) - 3:
+                continue
+            left = (rec.q[kept[j], idx] - rec.q[kept[j - 1], idx]) / (sig[j] - sig[j - 1])
+            right = (rec.q[kept[j + 1], idx] - rec.q[kept[j], idx]) / (sig[j + 1] - sig[j])
+            J = np.abs(right - left)
+            with np.errstate(divide="ignore"):
+                cap = np.min(np.where(J > 0, amax * ipo_s / (2.0 * np.where(J > 0, J, 1.0)), np.inf))
+            x_max[j] = min(x_max[j], cap * cap)
+        x, steps = topp.parameterize(sig, x_max, a, b, c)
+        # the TOPP step between kept samples k0 -> k1 is the recorded step into k1; standing samples
+        # between them (left out: no length) take no time
+        dt[sl.start + 1:sl.stop] = 0.0
+        dt[kept[1:]] = steps
+        ds[kept[1:]] = np.diff(sig)
+        x0[kept[1:]], x1[kept[1:]] = x[:-1], x[1:]
+        # the step's tool length and rotation between kept samples (left-out ones joined)
+        dl[kept[1:]] = np.diff(np.concatenate([[0.0], np.cumsum(dl[sl.start + 1:sl.stop])])[kept - sl.start])
+        dth[kept[1:]] = np.diff(np.concatenate([[0.0], np.cumsum(dth[sl.start + 1:sl.stop])])[kept - sl.start])
+        # the tangents of the tool's position and the rail along the path coordinate, per block (a
+        # block end's own on each side: the corner the path has there stays)
+        cuts = [0] + [j for j in range(1, len(kept) - 1) if rec.end[kept[j]]] + [len(kept) - 1]
+        for j0, j1 in zip(cuts[:-1], cuts[1:]):
+            seg = kept[j0:j1 + 1]
+            d1 = topp.derivatives(sig[j0:j1 + 1], Y[seg])[0] if len(seg) >= 3 else \
+                np.tile((Y[seg[-1]] - Y[seg[0]]) / (sig[j1] - sig[j0]), (len(seg), 1))
+            m0[seg[1:]], m1[seg[1:]] = d1[:-1], d1[1:]
+    return Timing(np.cumsum(dt), ds, x0, x1, dl, dth, m0, m1)
+
+
+def _slerp(Ra: np.ndarray, Rb: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """Ra exp(lam log(Ra^T Rb)) per row (the geodesic; Rodrigues)."""
+    D = np.einsum("nji,njk->nik", Ra, Rb)  # Ra^T Rb
+    ang = np.arccos(np.clip((np.trace(D, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0))
+    w = np.stack([D[:, 2, 1] - D[:, 1, 2], D[:, 0, 2] - D[:, 2, 0], D[:, 1, 0] - D[:, 0, 1]], axis=1)
+    sn = np.linalg.norm(w, axis=1)
+    k = w / np.where(sn > 0, sn, 1.0)[:, None]
+    th = lam * ang
+    K = np.zeros((len(k), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
+    E = np.eye(3) + np.sin(th)[:, None, None] * K + (1.0 - np.cos(th))[:, None, None] * (K @ K)
+    return np.where((sn > 0)[:, None, None], Ra @ E, Ra)
+
+
+def resample(rec: Recorded, tm: Timing, machine, ipo_s: float,
+             chunk_size: int = 8192) -> tuple[list[SampleChunk], np.ndarray, np.ndarray | None]:
+    """The new time law at the IPO clock (module docstring, item 3), in chunks; the new samples'
+    times and the recorded rail at each (None: no rail)."""
+    T = tm.t
+    grid = np.arange(1, int(math.floor(T[-1] / ipo_s + 1e-9)) + 1) * ipo_s
+    ends = T[rec.end]
+    near = np.abs(grid[:, None] - ends[None, :]).min(axis=1) < 1e-9 if len(ends) and len(grid) else \
+        np.zeros(len(grid), bool)
+    tau = np.unique(np.concatenate([[0.0], grid[~near], ends, [T[-1]]]))
+    tau = tau[np.concatenate([[True], np.diff(tau) > 1e-9])]
+    # the recorded step each new sample lies in: i - 1 -> i with T[i - 1] < tau <= T[i]
+    il = np.searchsorted(T, tau, side="left")
+    ir = np.searchsorted(T, tau, side="right") - 1
+    exact = ir >= il  # a recorded sample at this time (the last of those at it: zero-length steps)
+    i = np.clip(np.where(exact, ir, il), 0, len(T) - 1)
+    cend = np.cumsum(rec.end)
+    at_end = exact & ((cend[ir] - np.where(il > 0, cend[np.maximum(il - 1, 0)], 0)) > 0)
+    lo = np.maximum(i - 1, 0)
+    span = T[i] - T[lo]
+    d = tau - T[lo]
+    lam = np.where(span > 0, d / np.where(span > 0, span, 1.0), 1.0)
+    topp_step = np.isfinite(tm.ds[i]) & (span > 0)
+    if np.any(topp_step):  # constant path acceleration over the step: its exact progress
+        D, xa, xb = tm.ds[i], tm.x0[i], tm.x1[i]
+        u = (xb - xa) / (2.0 * np.where(topp_step, D, 1.0))
+        sig = np.sqrt(np.maximum(xa, 0.0)) * d + 0.5 * u * d * d
+        lam = np.where(topp_step, np.clip(sig / np.where(topp_step, D, 1.0), 0.0, 1.0), lam)
+    lam = np.where(exact, 1.0, lam)
+    p = rec.p[lo] + lam[:, None] * (rec.p[i] - rec.p[lo])
+    rail = next((a.q_index for a in machine.axes if a.kind == "prismatic"), None)
+    rail_at = rec.q[lo, rail] + lam * (rec.q[i, rail] - rec.q[lo, rail]) if rail is not None else None
+    if np.any(topp_step):  # within a TOPP step: the cubic Hermite through its ends and tangents, so the
+        # path's direction turns smoothly between recorded samples (a chord polygon would turn it at
+        # each sample, and the joints with it)
+        L, D = lam[:, None], np.where(topp_step, tm.ds[i], 0.0)[:, None]
+        h00, h10, h01, h11 = 2 * L**3 - 3 * L**2 + 1, L**3 - 2 * L**2 + L, -2 * L**3 + 3 * L**2, L**3 - L**2
+        Ylo = np.column_stack([rec.p[lo], rec.q[lo, rail] if rail is not None else np.zeros(len(lo))])
+        Yi = np.column_stack([rec.p[i], rec.q[i, rail] if rail is not None else np.zeros(len(i))])
+        H = h00 * Ylo + h10 * D * tm.m0[i] + h01 * Yi + h11 * D * tm.m1[i]
+        p = np.where(topp_step[:, None], H[:, :3], p)
+        if rail is not None:
+            rail_at = np.where(topp_step, H[:, 3], rail_at)
+    R = _slerp(rec.R[lo], rec.R[i], lam)
+    q = rec.q[lo] + lam[:, None] * (rec.q[i] - rec.q[lo])
+    joint = rec.joint[i]
+    # planned speeds: the TOPP's s' times the step's length per unit of path coordinate; copied steps
+    # their recorded speeds, interpolated
+    sdot = np.sqrt(np.maximum(np.where(topp_step, tm.x0[i] + 2.0 * ((tm.x1[i] - tm.x0[i]) / (2.0 * np.where(
+        topp_step, tm.ds[i], 1.0))) * (lam * np.where(topp_step, tm.ds[i], 0.0)), 0.0), 0.0))
+    per = np.where(topp_step, 1.0 / np.where(topp_step, tm.ds[i], 1.0), 0.0)
+    v = np.where(topp_step, sdot * tm.dl[i] * per, rec.v[lo] + lam * (rec.v[i] - rec.v[lo]))
+    om = np.where(topp_step, sdot * tm.dth[i] * per, rec.omega[lo] + lam * (rec.omega[i] - rec.omega[lo]))
+    block_end = at_end
+    line = rec.line[i]
+    # events: before the first new sample of the recorded step that ends at their sample
+    ev_at = np.searchsorted(i, [k for k, _ in rec.events], side="left")
+    events = sorted(((int(k), e) for k, (_, e) in zip(ev_at.tolist(), rec.events)), key=lambda x: x[0])
+    n = len(tau)
+    e_pos = 0
+    chunks = []
+    for a in range(0, n, chunk_size):
+        b = min(n, a + chunk_size)
+        ev = []
+        while e_pos < len(events) and (events[e_pos][0] < b or b == n):
+            ev.append(events[e_pos])
+            e_pos += 1
+        Qj = np.where(joint[a:b, None], q[a:b], np.nan) if np.any(joint[a:b]) else None
+        chunks.append(SampleChunk(a, tau[a:b].copy(), p[a:b], R[a:b], line[a:b].astype(np.int64), v[a:b],
+                                  block_end[a:b], ev, om[a:b], Qj))
+    return chunks, tau, rail_at
+
+
+@dataclass
+class _RailReplay:
+    """A prescribed rail held on the recorded rail at the same path position: the recorded rail
+    values at their new times (the interface of :class:`redundpost.solver.railplan.RailPlan`)."""
+
+    t: np.ndarray
+    r: np.ndarray
+
+    def at(self, t: np.ndarray) -> np.ndarray:
+        return np.interp(t, self.t, self.r)
+
+
+@dataclass
+class TimedRun:
+    """What :func:`convert_timed` made: the tracking solve's steps, the recorded time law's and the
+    new duration (s)."""
+
+    steps: list[Solved]
+    recorded_s: float
+    duration_s: float
+
+
+def convert_timed(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None) -> TimedRun:
+    """One solve, the time-optimal time law, the tracking solve (module docstring)."""
+    rec = record(src, machine, settings, inputs)
+    tm = retime(rec, machine, settings.ipo_s)
+    s = replace(settings, stop_on_speed=False)
+    chunks, tau, rail_at = resample(rec, tm, machine, settings.ipo_s)
+    if settings.rail.held and rail_at is not None:  # the rail on its recorded path, at the new times
+        s = replace(s, rail=RailStrategy("plan"), rail_plan=_RailReplay(tau, rail_at))
+    steps = list(solve(chunks, machine, s, str(src)))
+    return TimedRun(steps, float(rec.t[-1]), float(tm.t[-1]))

@@ -1,0 +1,76 @@
+"""One solve, the TOPP-RA time law on its joint path, one tracking solve (redundpost/timeoptimal.py).
+
+Expectations from outside the code: the closed-form trapezoid of a straight move along the rail,
+and finite differences of the tracking solve's joints against each axis' limits.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from redundpost.machine import load_machine
+from redundpost.solver.settings import ClikSettings
+from redundpost.timeoptimal import ACC_SHARE, SPEED_SHARE, convert_timed
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _joints(run, m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    sols = [s.solution for s in run.steps if s.solution is not None]
+    t = np.concatenate([x.samples.t for x in sols])
+    q = np.concatenate([x.q for x in sols])[:, m.output_index]
+    e = np.concatenate([x.e for x in sols])
+    return t, q, e
+
+
+def _utilisation(t: np.ndarray, q: np.ndarray, m) -> tuple[np.ndarray, np.ndarray]:
+    """Per axis the largest |speed| / max_speed and |acceleration| / max_acceleration by finite
+    differences (steps of at least 0.1 ms: a block end next to a grid time makes a shorter one)."""
+    vmax = np.array([a.max_speed for a in m.axes])
+    amax = np.array([a.max_acc for a in m.axes])
+    dt = np.diff(t)
+    V = np.diff(q, axis=0) / dt[:, None]
+    A = np.diff(V, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None]
+    ok = (dt[1:] > 1e-4) & (dt[:-1] > 1e-4)
+    return (np.abs(V) / vmax).max(axis=0), (np.abs(A[ok]) / amax).max(axis=0)
+
+
+def test_a_straight_move_along_the_rail_takes_the_closed_form_trapezoid(tmp_path: Path) -> None:
+    """4 m along the rail at F180000 (3 m/s) with the rail the tool's X + 1000 mm (--rail
+    offset=0): the rail moves with the tool, the arm stands. The rail's 2500 mm/s and 2000 mm/s^2
+    (at the law's shares) are below the feed and the path acceleration, so the move is the
+    rest-to-rest trapezoid ``D / v + v / a`` with ``v = 0.98 x 2.5 m/s``, ``a = 0.95 x 2 m/s^2``;
+    the trapezoid law as programmed ran it at 3 m/s, over the rail's speed."""
+    m = load_machine()
+    src = tmp_path / "rail.nc"
+    src.write_text("N10 G90 G21 G94\nN20 G0 X-900 Y0 Z0 A90 B0 C180\nN30 G1 X3100 F180000\nN40 M30\n")
+    run = convert_timed(src, m, ClikSettings.from_machine(m, rail="offset=0"))
+    v, a = SPEED_SHARE * 2.5, ACC_SHARE * 2.0
+    assert run.duration_s == pytest.approx(4.0 / v + v / a, abs=0.01)  # the grid's step: 4 ms
+    t, q, e = _joints(run, m)
+    speed, acc = _utilisation(t, q, m)
+    assert speed[0] == pytest.approx(SPEED_SHARE, rel=2e-3) and acc[0] <= 1.0
+    assert np.all(speed <= 1.0) and np.all(acc <= 1.0)
+    assert np.abs(e[:, :3]).max() < 1e-5  # on the path (m)
+    assert run.recorded_s < run.duration_s  # the programmed law was faster: over the rail's speed
+
+
+@pytest.mark.parametrize("name", ["ring-chamfer.nc", "arc.nc", "orient.nc"])
+def test_a_timed_sample_keeps_every_axis_within_its_limits_and_ends_at_rest(name: str) -> None:
+    """ring-chamfer (the spin free), arc, orient (rotation-only blocks timed by the orientation
+    limits), with convert's default rail plan: the tracking solve's joints, differentiated by hand, within every axis' speed and
+    acceleration, on the path, and at rest at the end (the last step's speed below what an axis
+    stops from in one IPO cycle)."""
+    m = load_machine()
+    run = convert_timed(ROOT / "samples" / name, m, ClikSettings.from_machine(m, rail="plan"))  # convert's default
+    t, q, e = _joints(run, m)
+    speed, acc = _utilisation(t, q, m)
+    assert np.all(speed <= 1.0) and np.all(acc <= 1.0), (speed, acc)
+    assert np.abs(e[:, :3]).max() < 1e-5
+    amax = np.array([a.max_acc for a in m.axes])
+    assert np.all(np.abs(q[-1] - q[-2]) / (t[-1] - t[-2]) <= amax * m.ipo_s)
+    assert math.isfinite(run.duration_s) and run.duration_s > 0
