@@ -26,9 +26,10 @@ Per program, in this process:
    re-solves until no axis is over a limit) timed, and its program duration put beside the
    program's TOPP-RA optimum (the stretches' optima plus the untouched parts' planned time).
 
-Conversion time: today's convert (CPU time, in process) against one solve plus the TOPP-RA
-of every stretch (ours); the time law replacing the re-solves would add one tracking solve, so
-the projected figure is ``2 x solve + TOPP-RA``.
+5. :func:`redundpost.timeoptimal.convert_timed` (one solve, the TOPP-RA time law, one tracking
+   solve): its duration beside the optimum, the largest axis acceleration of its tracked joints
+   over the axis' limit (finite differences, steps of 0.1 ms or more), and its CPU time against
+   today's convert's (which also writes and checks the program, and re-solves where it caps).
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ from redundpost.machine import load_machine  # noqa: E402
 from redundpost.path import topp  # noqa: E402
 from redundpost.path.postures import Postures  # noqa: E402
 from redundpost.pipeline import read_program, sample, solve, with_rail_plan  # noqa: E402
+from redundpost.timeoptimal import convert_timed  # noqa: E402
 
 
 def solved_path(src: Path, m, settings):
@@ -192,6 +194,18 @@ def bench(src: Path, m, settings) -> dict:
         t2 = cpu()
         r = convert(src, Path(d) / "out.nc", ConvertSettings.build(report=Path(d) / "r.json"))
         t_convert = cpu() - t2
+    t3 = cpu()
+    timed = convert_timed(src, m, settings)
+    t_timed = cpu() - t3
+    sols = [x.solution for x in timed.steps if x.solution is not None]
+    tq = np.concatenate([x.samples.t for x in sols])
+    qq = np.concatenate([x.q for x in sols])[:, idx]
+    dtq = np.diff(tq)
+    V = np.diff(qq, axis=0) / dtq[:, None]
+    A = np.diff(V, axis=0) / (0.5 * (dtq[1:] + dtq[:-1]))[:, None]
+    ok = (dtq[1:] > 1e-4) & (dtq[:-1] > 1e-4)
+    got.update(timed_s=timed.duration_s, t_timed=t_timed,
+               timed_acc=float((np.abs(A[ok]) / amax).max()) if ok.any() else 0.0)
     fl = r.report.get("feed_limited") or {}
     got.update(today_s=float(fl.get("duration_s", total_planned)), runs=int(fl.get("runs", 1)),
                t_convert=t_convert, t_solve=t_solve, t_topp=t_topp)
@@ -211,7 +225,7 @@ def main(argv: list[str]) -> int:
                                                  *(ROOT / "samples").glob("*.cls")])
     print(f"{'program':16s} {'samples':>8s} {'str':>4s} {'toppra s':>9s} {'ours s':>9s} {'ours/lib':>8s} "
           f"{'fd/lib':>7s} {'today s':>8s} {'optimum s':>9s} {'today/opt':>9s} {'runs':>4s} "
-          f"{'convert s':>9s} {'1 solve+topp s':>14s} {'2 solves+topp/convert':>21s}")
+          f"{'convert s':>9s} {'timed s':>8s} {'timed/opt':>9s} {'acc max':>7s} {'cpu timed/convert':>17s}")
     ratios = []
     for src in programs:
         g = bench(src, m, settings)
@@ -219,10 +233,10 @@ def main(argv: list[str]) -> int:
         fd = g["ours_fd"] / g["toppra"] if g["toppra"] > 0 else float("nan")
         if g["toppra"] > 0:
             ratios.append(same)
-        proj = 2 * g["t_solve"] + g["t_topp"]
         print(f"{g['name']:16s} {g['samples']:8d} {g['stretches']:4d} {g['toppra']:9.3f} {g['ours_same']:9.3f} "
               f"{same:8.4f} {fd:7.4f} {g['today_s']:8.3f} {g['optimum_s']:9.3f} {g['today_s'] / g['optimum_s']:9.4f} "
-              f"{g['runs']:4d} {g['t_convert']:9.3f} {g['t_solve'] + g['t_topp']:14.3f} {proj / g['t_convert']:21.3f}"
+              f"{g['runs']:4d} {g['t_convert']:9.3f} {g['timed_s']:8.3f} {g['timed_s'] / g['optimum_s']:9.4f} "
+              f"{g['timed_acc']:7.3f} {g['t_timed'] / g['t_convert']:17.3f}"
               + (f"  ({g['failed']} stretches toppra found no profile for)" if g["failed"] else ""))
     if ratios:
         print(f"ours / toppra on the same problem: max {max(ratios):.4f}, median {np.median(ratios):.4f} "
