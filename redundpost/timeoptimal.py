@@ -30,12 +30,10 @@ timing; :func:`convert_timed` is the library's entry (tests/test_time_optimal.py
 from being that, measured by finite differences of the tracking solve's joints (steps of 0.1 ms
 or more) on the samples:
 
-- with the default rail plan, line, arc, g91, orient, ring-chamfer and the drilling APT keep
-  every axis within its limits; at junctions that carry speed the joint velocity jumps, and
-  nx-contour's (A5) and kukacnc-cell's (A6) read 1.4 to 1.6 times the acceleration at the
-  uneven steps beside a block end despite the junction bound above; the rail plan is a time
-  trajectory (redundpost/solver/railplan.py) that keeps moving where the tool stands at a stop,
-  which a path-position replay compresses into no time (wing-edge's end: E1 3.7 times);
+- with the default rail plan every sample but the wing keeps every axis within its limits; the
+  rail plan is a time trajectory (redundpost/solver/railplan.py) that keeps moving where the tool
+  slows to a stop, so the rail is no function of the path position there, which a path-position
+  replay compresses (wing-edge's stops: E1 3.7 times its acceleration);
 - under ``--rail auto`` the tracking solve does not reproduce the recorded null-space path right
   after a stop or a joint move (kukacnc-cell: up to 1.6 mm of rail), though the same program at
   two feeds does (tests/test_path_first.py); E1 then reads up to 2.6 times its acceleration.
@@ -61,6 +59,10 @@ ACC_SHARE = 0.95
 """The shares of each axis' ``max_speed`` and ``max_acceleration`` the time law plans with: the
 tracking solve's joints differ from the recorded ones by the loop's discretisation (micrometres,
 and a step size that changes with the timing), which finite differences of a written program see."""
+
+JUMP_SHARE = 0.8
+"""The share of each axis' ``max_acceleration`` a junction's jump of the joint velocity may take
+(the rest is for the smooth acceleration beside it, in the same finite difference)."""
 
 
 @dataclass
@@ -168,6 +170,7 @@ def retime(rec: Recorded, machine, ipo_s: float) -> Timing:
     n = len(rec.t)
     vmax = SPEED_SHARE * np.array([a.max_speed for a in machine.axes])
     amax = ACC_SHARE * np.array([a.max_acc for a in machine.axes])
+    jump = JUMP_SHARE * np.array([a.max_acc for a in machine.axes])
     idx = machine.output_index
     feed = block_feed(rec)
     dt = np.concatenate([[0.0], np.diff(rec.t)])
@@ -187,7 +190,8 @@ def retime(rec: Recorded, machine, ipo_s: float) -> Timing:
         # a junction that carries speed: the joints' dq/dsigma turns there within no length, so the
         # joint velocity jumps by s' |dq/dsigma+ - dq/dsigma-| from one sample to the next; over the
         # two steps around a block end (one IPO cycle between them, at least half of it a mean
-        # step) that reads as 2 s' J / ipo: s' is held to ACC_SHARE a_max ipo / (2 J) there
+        # step) that reads as 2 s' J / ipo: s' is held to JUMP_SHARE a_max ipo / (2 J) there and
+        # within one and a half IPO steps of it
         cuts = [j for j in range(1, len(kept) - 1) if rec.end[kept[j]]]
         for j in cuts:
             if j < 2 or j > len(kept) - 3:
@@ -196,8 +200,12 @@ def retime(rec: Recorded, machine, ipo_s: float) -> Timing:
             right = (rec.q[kept[j + 1], idx] - rec.q[kept[j], idx]) / (sig[j + 1] - sig[j])
             J = np.abs(right - left)
             with np.errstate(divide="ignore"):
-                cap = np.min(np.where(J > 0, amax * ipo_s / (2.0 * np.where(J > 0, J, 1.0)), np.inf))
-            x_max[j] = min(x_max[j], cap * cap)
+                cap = np.min(np.where(J > 0, jump * ipo_s / (2.0 * np.where(J > 0, J, 1.0)), np.inf))
+            # over the IPO steps beside the block end, not at its grid point alone (the speed of
+            # those steps is what the jump is taken at)
+            near = np.abs(sig - sig[j]) <= 1.5 * cap * ipo_s
+            near[j - 1:j + 2] = True  # and its neighbours on the grid, however far they are
+            x_max[near] = np.minimum(x_max[near], cap * cap)
         x, steps = topp.parameterize(sig, x_max, a, b, c)
         # the TOPP step between kept samples k0 -> k1 is the recorded step into k1; standing samples
         # between them (left out: no length) take no time

@@ -59,17 +59,20 @@ def test_a_straight_move_along_the_rail_takes_the_closed_form_trapezoid(tmp_path
     assert run.recorded_s < run.duration_s  # the programmed law was faster: over the rail's speed
 
 
-@pytest.mark.parametrize("name", ["ring-chamfer.nc", "arc.nc", "orient.nc"])
+@pytest.mark.parametrize("name", ["ring-chamfer.nc", "arc.nc", "orient.nc", "line.nc", "g91.nc", "kukacnc-cell.nc",
+                                  "nx-contour.cls", "camworks-drill.apt"])
 def test_a_timed_sample_keeps_every_axis_within_its_limits_and_ends_at_rest(name: str) -> None:
-    """ring-chamfer (the spin free), arc, orient (rotation-only blocks timed by the orientation
-    limits), with convert's default rail plan: the tracking solve's joints, differentiated by hand, within every axis' speed and
+    """Every sample but the wing (whose planned rail moves while the tool stands at its stops:
+    redundpost/timeoptimal.py), among them ring-chamfer (the spin free), orient (rotation-only
+    blocks timed by the orientation limits), nx-contour and kukacnc-cell (junctions that carry
+    speed where the orientation rate jumps), with convert's default rail plan: the tracking solve's joints, differentiated by hand, within every axis' speed and
     acceleration, on the path, and at rest at the end (the last step's speed below what an axis
     stops from in one IPO cycle)."""
     m = load_machine()
     run = convert_timed(ROOT / "samples" / name, m, ClikSettings.from_machine(m, rail="plan"))  # convert's default
     t, q, e = _joints(run, m)
     speed, acc = _utilisation(t, q, m)
-    assert np.all(speed <= 1.0) and np.all(acc <= 1.0), (speed, acc)
+    assert np.all(speed <= 1.0 + 1e-6) and np.all(acc <= 1.0 + 1e-6), (speed, acc)  # 1e-6: rounding
     assert np.abs(e[:, :3]).max() < 1e-5
     amax = np.array([a.max_acc for a in m.axes])
     assert np.all(np.abs(q[-1] - q[-2]) / (t[-1] - t[-2]) <= amax * m.ipo_s)
