@@ -34,9 +34,14 @@ or more) on the samples:
   rail plan is a time trajectory (redundpost/solver/railplan.py) that keeps moving where the tool
   slows to a stop, so the rail is no function of the path position there, which a path-position
   replay compresses (wing-edge's stops: E1 3.7 times its acceleration);
-- under ``--rail auto`` the tracking solve does not reproduce the recorded null-space path right
-  after a stop or a joint move (kukacnc-cell: up to 1.6 mm of rail), though the same program at
-  two feeds does (tests/test_path_first.py); E1 then reads up to 2.6 times its acceleration.
+- under ``--rail auto`` the null-space motion is the CLIK's Euler integration over steps of
+  the path coordinate; the tracking solve's steps differ from the recorded ones where the timing
+  changes, and so does its rail by a fraction of a millimetre, which the time law planned from
+  the recorded joints does not see: E1 reads up to 1.10 (kukacnc-cell), 1.14 (ring-chamfer) and
+  1.34 (nx-contour) times its acceleration. (With the same steps the tracking solve gives the
+  recorded joints bit for bit.)
+- the axis jerk is not limited (``[[axes]] max_jerk``); ``--s-curve`` still shapes the trapezoid
+  law's path profile, not this one.
 """
 
 from __future__ import annotations
@@ -285,8 +290,13 @@ def resample(rec: Recorded, tm: Timing, machine, ipo_s: float,
         p = np.where(topp_step[:, None], H[:, :3], p)
         if rail is not None:
             rail_at = np.where(topp_step, H[:, 3], rail_at)
+    p[exact] = rec.p[i[exact]]  # a recorded sample's pose as it was (a standing pose stays bit for bit)
+    if rail is not None:
+        rail_at[exact] = rec.q[i[exact], rail]
     R = _slerp(rec.R[lo], rec.R[i], lam)
+    R[exact] = rec.R[i[exact]]
     q = rec.q[lo] + lam[:, None] * (rec.q[i] - rec.q[lo])
+    q[exact] = rec.q[i[exact]]
     joint = rec.joint[i]
     # planned speeds: the TOPP's s' times the step's length per unit of path coordinate; copied steps
     # their recorded speeds, interpolated

@@ -68,12 +68,15 @@ def _pose_rows(m, q0: np.ndarray, n: int, dt: float, step: np.ndarray) -> np.nda
     return S
 
 
-def test_a_standing_tool_leaves_the_null_space_at_rest() -> None:
+@pytest.mark.parametrize("noise_m", [0.0, 1e-14])
+def test_a_standing_tool_leaves_the_null_space_at_rest(noise_m: float) -> None:
     """200 IPO cycles of the same pose (a dwell), 0.3 rad (m) off the preferred posture: per length
-    nothing moves (the path has no length); per second the pull moves the joints."""
+    nothing moves (the path has no length; a pose that stands to within rounding, 1e-14 m from
+    cycle to cycle, neither); per second the pull moves the joints."""
     m = load_machine()
     q0 = m.q_home + 0.3
     S = _pose_rows(m, q0, 200, 0.004, np.zeros(3))
+    S[1:, :3] += noise_m * (-1.0) ** np.arange(200)[:, None]
     per_length = _run_kernel(m, S, q0, (0.05, 1.0))
     per_second = _run_kernel(m, S, q0, None)
     assert np.abs(per_length - q0).max() < 1e-12

@@ -494,7 +494,9 @@ RP_INLINE int64_t clik_visit(int64_t k, const double *J, const double *H, double
         if (v_ref > 0.0) {
             double dp = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
             double dr = sqrt(v[3] * v[3] + v[4] * v[4] + v[5] * v[5]);
-            hn = hypot(dp / v_ref, dr / w_ref);
+            /* a change below 1e-12 m and 1e-12 rad is rounding of a pose that stands (a dwell
+             * written by arithmetic), not motion: the null space stands too */
+            hn = dp <= 1e-12 && dr <= 1e-12 ? 0.0 : hypot(dp / v_ref, dr / w_ref);
         }
         if (P[0] >= 0.0 || hn > 0.0) /* a held joint's target is a position, not a rate */
             rp_obj_nullspace_step(hn, q, nq, J, P, G[k + 1], z);
