@@ -89,3 +89,25 @@ def test_a_start_speed_that_cannot_stop_in_time_is_refused() -> None:
     # from 0.2 m/s the rail needs 0.04 m to stop at 0.5 m/s^2; the path has 0.01 m
     with pytest.raises(topp.Infeasible, match="outside the controllable set"):
         topp.parameterize(s, x_max, qs, qss, amax, x_start=0.04)
+
+
+def test_the_compiled_passes_are_the_python_ones_to_the_bit() -> None:
+    """Random rows (some without a bound on u, some bounding x alone), both passes compiled
+    (redundpost/native/topp.c) and in Python: the same controllable sets and profile, bit for bit."""
+    rng = np.random.default_rng(7)
+    n, m = 400, 5
+    s = np.cumsum(np.concatenate([[0.0], rng.uniform(1e-4, 2e-3, n)]))
+    a = rng.normal(size=(n + 1, m))
+    a[:, 0] = 0.0  # a row that bounds x alone
+    b = rng.normal(size=(n + 1, m)) * 3.0
+    c = rng.uniform(0.5, 2.0, size=(n + 1, m))
+    x_max = rng.uniform(0.05, 0.2, n + 1)
+    lo0, lo1, hi0, hi1, xcap = topp._u_bounds(a, b, c)
+    X = np.maximum(np.minimum(np.minimum(x_max, xcap), topp._static_xmax(lo0, lo1, hi0, hi1)), 0.0)
+    D = np.diff(s)
+    empty, klo, khi = topp._backward_python(D, X, lo0, lo1, hi0, hi1, 0.0)
+    assert empty == -1
+    x_ref = topp._forward_python(D, lo0, lo1, hi0, hi1, klo, khi, 0.0)
+    x, dt = topp.parameterize(s, x_max, a, b, c)
+    assert x.tobytes() == x_ref.tobytes()
+    assert np.all(np.isfinite(dt)) and x.max() > 0.0

@@ -24,6 +24,10 @@ A grid point where the path must stop (rest at a stop, the program's start and e
 ``x_max = 0``. Rows with ``a_k = 0`` bound x alone (``|b_k| x <= c_k``).
 
 Memory: the grid's arrays (per point: s, x_max, the rows' a, b, c, K and the result x).
+
+Both passes are compiled (``redundpost/native/topp.c``, one call each): the Python loops
+:func:`_backward_python` and :func:`_forward_python` operation for operation, kept as the
+reference the tests compare the bits with.
 """
 
 from __future__ import annotations
@@ -31,6 +35,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from redundpost import native
 
 
 class Infeasible(ValueError):
@@ -99,14 +105,47 @@ def parameterize(s: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarray,
     lo0, lo1, hi0, hi1, xcap = _u_bounds(a, b, c)
     X = np.minimum(np.minimum(np.asarray(x_max, dtype=float), xcap), _static_xmax(lo0, lo1, hi0, hi1))
     X = np.maximum(X, 0.0)
-    # backward pass: K_i = [klo_i, khi_i]
     klo, khi = np.empty(n + 1), np.empty(n + 1)
-    klo[n] = khi[n] = min(x_end, X[n])
-    L0, L1, H0, H1 = lo0.tolist(), lo1.tolist(), hi0.tolist(), hi1.tolist()
-    Xl, Dl = X.tolist(), D.tolist()
+    rows = [np.ascontiguousarray(z, dtype=float) for z in (lo0, lo1, hi0, hi1)]
+    m = rows[0].shape[1]
+    D = np.ascontiguousarray(D, dtype=float)
+    X = np.ascontiguousarray(X, dtype=float)
+    empty = int(_backward(D, X, *rows, n, m, float(min(x_end, X[n])), klo, khi))
+    if empty >= 0:  # no x there reaches K_{i+1}: the path cannot be run
+        raise Infeasible(f"no admissible speed at grid point {empty} (s = {s[empty]:.6g})")
+    if not (klo[0] - 1e-12 * max(1.0, khi[0]) <= x_start <= khi[0] + 1e-12 * max(1.0, khi[0])):
+        raise Infeasible(f"the start speed^2 {x_start:g} is outside the controllable set [{klo[0]:g}, {khi[0]:g}]")
+    x = np.empty(n + 1)
+    x[0] = min(max(x_start, klo[0]), khi[0])
+    _forward(D, *rows, n, m, klo, khi, x)
+    r = np.sqrt(x)
+    den = r[:-1] + r[1:]
+    with np.errstate(divide="ignore"):
+        dt = np.where(den > 0.0, 2.0 * D / np.where(den > 0.0, den, 1.0), np.inf)
+    return x, dt
+
+
+_backward = native.function("rp_topp_backward", native.INT, native.F64, native.F64, native.F64, native.F64,
+                            native.F64, native.F64, native.INT, native.INT, native.DOUBLE, native.F64, native.F64)
+"""rp_topp_backward(D, X, L0, L1, H0, H1, n, m, x_end, klo, khi): :func:`_backward_python`
+compiled (redundpost/native/topp.c, operation for operation); -1, or the grid point whose
+controllable set is empty."""
+_forward = native.function("rp_topp_forward", None, native.F64, native.F64, native.F64, native.F64, native.F64,
+                           native.INT, native.INT, native.F64, native.F64, native.F64)
+"""rp_topp_forward(D, L0, L1, H0, H1, n, m, klo, khi, x): :func:`_forward_python` compiled, in
+place on x (x[0] given)."""
+
+
+def _backward_python(D, X, L0, L1, H0, H1, x_end):
+    """The backward pass (module docstring): the controllable sets (klo, khi), or the grid point
+    whose set is empty (the reference the compiled one is tested against)."""
+    n = len(D)
+    klo, khi = [0.0] * (n + 1), [0.0] * (n + 1)
+    klo[n] = khi[n] = x_end
+    L0, L1, H0, H1, X, D = (z.tolist() for z in (L0, L1, H0, H1, X, D))
     for i in range(n - 1, -1, -1):
-        lo_next, hi_next, d2 = klo[i + 1], khi[i + 1], 2.0 * Dl[i]
-        xl, xh = 0.0, Xl[i]
+        lo_next, hi_next, d2 = klo[i + 1], khi[i + 1], 2.0 * D[i]
+        xl, xh = 0.0, X[i]
         # x + d2 L(x) <= hi_next: each lower bound line k, x (1 + d2 lo1_k) <= hi_next - d2 lo0_k
         for k0, k1 in zip(L0[i], L1[i]):
             if k0 == -math.inf:
@@ -129,18 +168,20 @@ def parameterize(s: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarray,
                 xh = min(xh, B / A)
             elif B > 0.0:
                 xh = -1.0
-        # with no row bounding u from below (above), x + d2 u reaches any value below (above)
-        if xh < xl:  # empty: no x here reaches K_{i+1}; the path cannot be run
-            raise Infeasible(f"no admissible speed at grid point {i} (s = {s[i]:.6g})")
+        if xh < xl:
+            return i, None, None
         klo[i], khi[i] = xl, xh
-    if not (klo[0] - 1e-12 * max(1.0, khi[0]) <= x_start <= khi[0] + 1e-12 * max(1.0, khi[0])):
-        raise Infeasible(f"the start speed^2 {x_start:g} is outside the controllable set [{klo[0]:g}, {khi[0]:g}]")
-    # forward pass: the largest admissible u that stays controllable
-    x = np.empty(n + 1)
-    x[0] = min(max(x_start, klo[0]), khi[0])
-    xi = float(x[0])
+    return -1, np.array(klo), np.array(khi)
+
+
+def _forward_python(D, L0, L1, H0, H1, klo, khi, x0):
+    """The greedy forward pass (module docstring) from x0 (the compiled one's reference)."""
+    n = len(D)
+    x = [x0] + [0.0] * n
+    xi = x0
+    L0, L1, H0, H1, D, klo, khi = (z.tolist() for z in (L0, L1, H0, H1, D, klo, khi))
     for i in range(n):
-        d2 = 2.0 * Dl[i]
+        d2 = 2.0 * D[i]
         H = min((h0 + h1 * xi for h0, h1 in zip(H0[i], H1[i])), default=math.inf)
         L = max((l0 + l1 * xi for l0, l1 in zip(L0[i], L1[i])), default=-math.inf)
         u = min(H, (khi[i + 1] - xi) / d2)
@@ -149,11 +190,7 @@ def parameterize(s: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarray,
         xn = min(max(xn, klo[i + 1], 0.0), khi[i + 1])
         x[i + 1] = xn
         xi = xn
-    r = np.sqrt(x)
-    den = r[:-1] + r[1:]
-    with np.errstate(divide="ignore"):
-        dt = np.where(den > 0.0, 2.0 * D / np.where(den > 0.0, den, 1.0), np.inf)
-    return x, dt
+    return np.array(x)
 
 
 def times(x: np.ndarray, dt: np.ndarray) -> np.ndarray:

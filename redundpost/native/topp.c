@@ -1,0 +1,102 @@
+/* The TOPP-RA passes of redundpost/path/topp.py (parameterize): the backward pass of the
+ * controllable sets and the greedy forward pass, the Python loops (_backward_python,
+ * _forward_python) operation for operation, so the results are the same bits.
+ *
+ * Per grid point i (0..n) and row k (m rows, row-major (n + 1, m)): u's bounds as lines in x,
+ * u >= L0 + L1 x (L0 = -inf: no bound) and u <= H0 + H1 x (H0 = +inf: none); X the speed bound
+ * (x <= X); D (n) the steps. min and max keep their first argument unless the other is smaller
+ * (larger), as Python's do.
+ */
+#include "rp.h"
+
+/* K_i = [klo_i, khi_i] from K_n = [x_end, x_end] (x_end already within X_n); returns -1, or the
+ * grid point whose set is empty. */
+RP_EXPORT int64_t rp_topp_backward(const double *D, const double *X, const double *L0, const double *L1,
+                                   const double *H0, const double *H1, int64_t n, int64_t m, double x_end,
+                                   double *klo, double *khi)
+{
+    klo[n] = x_end;
+    khi[n] = x_end;
+    for (int64_t i = n - 1; i >= 0; i--) {
+        double lo_next = klo[i + 1], hi_next = khi[i + 1], d2 = 2.0 * D[i];
+        double xl = 0.0, xh = X[i];
+        const double *l0 = L0 + i * m, *l1 = L1 + i * m, *h0 = H0 + i * m, *h1 = H1 + i * m;
+        for (int64_t k = 0; k < m; k++) {
+            if (l0[k] == -INFINITY)
+                continue;
+            double A = 1.0 + d2 * l1[k], B = hi_next - d2 * l0[k];
+            if (A > 0.0) {
+                double r = B / A;
+                if (r < xh)
+                    xh = r;
+            } else if (A < 0.0) {
+                double r = B / A;
+                if (r > xl)
+                    xl = r;
+            } else if (B < 0.0) {
+                xh = -1.0;
+            }
+        }
+        for (int64_t k = 0; k < m; k++) {
+            if (h0[k] == INFINITY)
+                continue;
+            double A = 1.0 + d2 * h1[k], B = lo_next - d2 * h0[k];
+            if (A > 0.0) {
+                double r = B / A;
+                if (r > xl)
+                    xl = r;
+            } else if (A < 0.0) {
+                double r = B / A;
+                if (r < xh)
+                    xh = r;
+            } else if (B > 0.0) {
+                xh = -1.0;
+            }
+        }
+        if (xh < xl)
+            return i;
+        klo[i] = xl;
+        khi[i] = xh;
+    }
+    return -1;
+}
+
+/* x[1..n] from x[0] (within K_0): the largest admissible u that stays controllable. */
+RP_EXPORT void rp_topp_forward(const double *D, const double *L0, const double *L1, const double *H0,
+                               const double *H1, int64_t n, int64_t m, const double *klo, const double *khi,
+                               double *x)
+{
+    double xi = x[0];
+    for (int64_t i = 0; i < n; i++) {
+        double d2 = 2.0 * D[i];
+        const double *l0 = L0 + i * m, *l1 = L1 + i * m, *h0 = H0 + i * m, *h1 = H1 + i * m;
+        double H = INFINITY, L = -INFINITY;
+        for (int64_t k = 0; k < m; k++) {
+            double v = h0[k] + h1[k] * xi;
+            if (k == 0 || v < H)
+                H = v;
+        }
+        for (int64_t k = 0; k < m; k++) {
+            double v = l0[k] + l1[k] * xi;
+            if (k == 0 || v > L)
+                L = v;
+        }
+        double w = (khi[i + 1] - xi) / d2, u = H;
+        if (w < u)
+            u = w;
+        double z = (klo[i + 1] - xi) / d2;
+        if (L > u)
+            u = L;
+        if (z > u)
+            u = z;
+        double xn = xi + d2 * u;
+        if (klo[i + 1] > xn)
+            xn = klo[i + 1];
+        if (0.0 > xn)
+            xn = 0.0;
+        if (khi[i + 1] < xn)
+            xn = khi[i + 1];
+        x[i + 1] = xn;
+        xi = xn;
+    }
+}
