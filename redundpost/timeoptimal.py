@@ -4,8 +4,11 @@
    CLIK: :mod:`redundpost.pipeline`). Its null-space terms act per unit of path length
    (:mod:`redundpost.solver.clik`), so the joint path q(s) it resolves is the one every timing
    runs on. Kept per sample (:class:`Recorded`): time, desired position and rotation, joints,
-   planned path speed and rotation rate, line, block end, joint-move row; about 200 bytes a
-   sample, the whole program (the time law needs each stretch whole before its first sample).
+   planned path speed and rotation rate, line, block end, joint-move row: about 190 bytes a
+   sample, the whole program (the time law needs each stretch whole before its first sample), and
+   the new time law's 14 values a sample (110 bytes). The resampled stream and its solution are
+   held whole too (about 200 and 300 bytes a new sample): a library entry, not the streaming
+   conversion.
 2. **The time law.** The path cut into rest-to-rest stretches (wherever the trapezoid law is at
    rest inside the program: sharp corners, the program's start and end, around joint moves,
    dwells, M0/M1/M6 and every other stop the law has). Per stretch the TOPP-RA problem of
