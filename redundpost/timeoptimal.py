@@ -29,7 +29,7 @@
 
 Not yet the conversion's time law: ``convert`` and ``verify`` plan the trapezoid law with feed
 caps (:mod:`redundpost.feedlimit`), which verify re-plans from the header to check a program's
-timing; :func:`convert_timed` is the library's entry (tests/test_time_optimal.py). What keeps it
+timing; :func:`convert_timed` is the library's entry (tests/unit/feedlimit/test_time_optimal.py). What keeps it
 from being that, measured by finite differences of the tracking solve's joints (steps of 0.1 ms
 or more) on the samples:
 

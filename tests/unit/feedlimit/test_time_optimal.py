@@ -16,7 +16,7 @@ from redundpost.machine import load_machine
 from redundpost.solver.settings import ClikSettings
 from redundpost.timeoptimal import ACC_SHARE, SPEED_SHARE, convert_timed
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def _joints(run, m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
