@@ -683,6 +683,30 @@ def _fade(u: np.ndarray, t0: float, T: float) -> np.ndarray:
     return 1.0 - x * x * (3.0 - 2.0 * x)
 
 
+def _clamped_spline_slopes(u: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """The slopes at the interior knots of the cubic spline through (u, r) with zero slope at both
+    ends: the tridiagonal system of its continuous second derivative,
+    ``h_i m_{i-1} + 2 (h_{i-1} + h_i) m_i + h_{i-1} m_{i+1} = 3 (h_i d_{i-1} + h_{i-1} d_i)``
+    (``h`` the knot steps, ``d`` the secants, ``m_0 = m_n = 0``), by the Thomas algorithm (the
+    matrix is diagonally dominant: no pivoting needed)."""
+    h = np.diff(u)
+    d = np.diff(r) / h
+    n = len(u) - 2  # interior knots
+    lower, diag, upper = h[1:], 2.0 * (h[:-1] + h[1:]), h[:-1]
+    rhs = 3.0 * (h[1:] * d[:-1] + h[:-1] * d[1:])
+    c, g = np.empty(n), np.empty(n)
+    c[0], g[0] = upper[0] / diag[0], rhs[0] / diag[0]
+    for i in range(1, n):
+        w = diag[i] - lower[i] * c[i - 1]
+        c[i] = upper[i] / w
+        g[i] = (rhs[i] - lower[i] * g[i - 1]) / w
+    m = np.empty(n)
+    m[-1] = g[-1]
+    for i in range(n - 2, -1, -1):
+        m[i] = g[i] - c[i] * m[i + 1]
+    return m
+
+
 def _slopes(u: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Slopes at the knots (u, r) for the Hermite curve through them: those of the cubic spline at
     rest at both ends (zero slope; continuous in acceleration), limited so the curve never
@@ -691,9 +715,7 @@ def _slopes(u: np.ndarray, r: np.ndarray) -> np.ndarray:
     m = np.zeros(len(u))
     if len(u) < 3:
         return m
-    from scipy.interpolate import CubicSpline
-
-    spline = CubicSpline(u, r, bc_type="clamped")(u[1:-1], 1)
+    spline = _clamped_spline_slopes(u, r)
     d = np.diff(r) / np.diff(u)
     limit = 3.0 * np.minimum(np.abs(d[:-1]), np.abs(d[1:]))
     m[1:-1] = np.where(d[:-1] * d[1:] > 0, np.sign(spline) * np.minimum(np.abs(spline), limit), 0.0)

@@ -97,7 +97,7 @@ def test_convert_never_crashes_and_leaves_nothing_on_failure(data):
 # --- verify, batch, tune, machine export -------------------------------------------------------
 
 VALID = H + "G1 X20 F6000\nG1 Y10 A95\nM30\n"
-BUILTIN = Path(__file__).resolve().parents[1] / "redundpost" / "machine" / "builtin"
+BUILTIN = Path(__file__).resolve().parents[2] / "redundpost" / "machine" / "builtin"
 
 
 def _snapshot(folder: Path) -> dict[str, bytes]:

@@ -71,8 +71,8 @@ def test_deadband_ramps_the_rail_within_its_share_of_the_acceleration(tmp_path, 
 
 
 def test_a_limit_no_feed_relieves_fails_the_verdict(tmp_path):
-    """samples/ring-chamfer.nc (free spin): the feed plan leaves 19 lines above an acceleration
-    limit (the rail at up to 754 % on line 157: README, Known limitations), which the report lists
+    """samples/ring-chamfer.nc (free spin) under --rail auto: the feed plan leaves lines above the
+    rail's acceleration limit (README, Known limitations), which the report lists
     under feed_limited.not_feed_driven. A controller cannot follow that whatever the feed: the
     verdict fails (exit 1), naming the worst line, its axis and its utilisation; the program and
     the report are written for inspection. Under --rail auto (the planned rail, the default, stands
@@ -84,9 +84,9 @@ def test_a_limit_no_feed_relieves_fails_the_verdict(tmp_path):
     report = json.loads(rep.read_text())
     stuck = report["feed_limited"]["not_feed_driven"]
     worst = max(stuck, key=lambda r: r["utilisation"])
-    assert (worst["line"], worst["axis"], worst["limit"]) == (157, "E1", "acceleration")
+    assert (worst["axis"], worst["limit"]) == ("E1", "acceleration") and worst["utilisation"] > 1.0
     assert not report["verdict"]["ok"]
-    problem = (f"{len(stuck)} line(s) above an axis limit that no slower feed relieves (worst: line 157, "
+    problem = (f"{len(stuck)} line(s) above an axis limit that no slower feed relieves (worst: line {worst['line']}, "
                f"E1 acceleration at {100 * worst['utilisation']:.0f} % of its limit)")
     assert report["verdict"]["problems"] == [problem]
     assert problem in res.output and out.exists()

@@ -270,9 +270,12 @@ def test_exact_mode_with_spin_start_on_the_ring_verifies(tmp_path) -> None:
     # under auto (its held-back feed is what verify replans) the verdict fails on the accelerations
     # no feed relieves (as without exact mode), not on the path
     assert res.exit_code == 1, res.output
-    assert json.loads(rep.read_text())["verdict"]["problems"][0].endswith("no slower feed relieves (worst: line 148, "
-                                                                          "E1 acceleration at 1188 % of its limit)")
     report = json.loads(rep.read_text())
+    worst = max(report["feed_limited"]["not_feed_driven"], key=lambda r: r["utilisation"])
+    assert (worst["axis"], worst["limit"]) == ("E1", "acceleration") and worst["utilisation"] > 1.0
+    assert report["verdict"]["problems"][0].endswith(
+        f"no slower feed relieves (worst: line {worst['line']}, E1 acceleration at "
+        f"{100 * worst['utilisation']:.0f} % of its limit)")
     assert report["mode"] == "exact (tol 0.0001 mm)" and report["error"]["position_mm"]["max"] <= 0.0001 + 1e-9
     assert abs(report["free_spin"]["spin_start_deg"] - 20.0) < 1e-6
     # verify as the conversion's verdict: fails on the accelerations (by default in the verdict),

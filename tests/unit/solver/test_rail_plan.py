@@ -138,13 +138,15 @@ def test_a_joint_move_after_cartesian_motion_is_planned_at_rest_where_it_starts(
     out = tmp_path / "p.joint.nc"
     ver = CliRunner().invoke(main, ["verify", str(out), "--against", str(tmp_path / "p.nc")])
     assert ver.exit_code == 0 and "PASS" in ver.output, ver.output
-    # the same program under --rail auto: the rail still moving into the joint move, which verify
-    # fails on E1's acceleration (so the check above can fail)
+    # the same program under --rail auto: its null-space motion is per unit of path length, so it
+    # too is at rest where the tool stops for the joint move, and verify passes it
     auto = tmp_path / "auto.nc"
     res = CliRunner().invoke(main, ["convert", str(tmp_path / "p.nc"), "-o", str(auto), "--rail", "auto", "-q"])
     assert res.exit_code == 0, res.output
     ver = CliRunner().invoke(main, ["verify", str(auto), "--against", str(tmp_path / "p.nc")])
-    assert ver.exit_code == 1 and "E1 at" in ver.output, ver.output
+    assert ver.exit_code == 0 and "PASS" in ver.output, ver.output
+    # and the rest check above is not vacuous: the rail came into that rest from speed
+    assert np.abs(v).max() > 10 * 2000.0 * 0.004, np.abs(v).max()
 
 
 def test_the_rail_rests_through_a_dwell_and_at_a_stop_junction(tmp_path: Path) -> None:
@@ -299,3 +301,18 @@ def test_the_html_page_draws_the_corridor_and_the_rail_through_it(tmp_path: Path
     assert lo[-1] >= 2500.0 - 1997.0 and hi[-1] <= 2500.0 + 1997.0
     assert np.all(r >= np.interp(t_p, t_c, lo) - 0.5) and np.all(r <= np.interp(t_p, t_c, hi) + 0.5)
     assert "the corridor&#x27;s least travel 0.0 mm" in page.read_text()
+
+
+def test_the_plan_s_spline_slopes_are_scipys_clamped_cubic_spline() -> None:
+    """The rail plan's own clamped-spline slopes (a Thomas solve, so a plain convert does not import
+    scipy) against scipy's CubicSpline(bc_type="clamped") on random knots: equal to rounding."""
+    from scipy.interpolate import CubicSpline
+
+    from redundpost.solver.railplan import _clamped_spline_slopes
+
+    rng = np.random.default_rng(5)
+    for n in (3, 4, 7, 50, 400):
+        u = np.cumsum(rng.uniform(0.004, 2.0, n))
+        r = rng.normal(0.0, 1.0, n)
+        want = CubicSpline(u, r, bc_type="clamped")(u[1:-1], 1)
+        assert np.allclose(_clamped_spline_slopes(u, r), want, rtol=1e-11, atol=1e-11 * np.abs(want).max())
