@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from redundpost.program import Event, Segment
-from redundpost.path.tracker import PathTracker
+from redundpost.path.tracker import TIE_M, TIE_RAD, PathTracker
 from redundpost.quality.motion import ProgressCheck
 from redundpost.rotations import abc_to_matrix
 
@@ -108,8 +108,15 @@ def test_orientation_deviation_is_the_rotation_angle():
     R = np.stack([abc_to_matrix(D(90), 0.0, D(187)), R_mid @ Ry, R_mid])
     p = np.array([[0.1, 0.0, 0.0]] * 3)
     d, ang = anywhere(t, p, R)
-    np.testing.assert_allclose(d, 0.0, atol=1e-15)
-    np.testing.assert_allclose(ang, [D(2), 0.01, 0.0], atol=1e-12)
+    # position and orientation at one path point, the least (d / tie)^2 + (angle / tol)^2 (the
+    # defaults TIE_M, TIE_RAD): for C = 187 the path turns about the same axis, k = 10 deg / 0.2 m,
+    # so at s along the line d = s and the angle 2 deg - k s: least at s = k a0 wr / (wt + k^2 wr);
+    # the tilt about y is least at s = 0 (the trace of Rx(-k s) Ry(0.01) is even in s)
+    k, a0 = D(10) / 0.2, D(2)
+    wt, wr = 1.0 / TIE_M ** 2, 1.0 / TIE_RAD ** 2
+    s_star = k * a0 * wr / (wt + k * k * wr)
+    np.testing.assert_allclose(d, [s_star, 0.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(ang, [a0 - k * s_star, 0.01, 0.0], atol=1e-12)
 
 
 def test_rotation_only_segment_takes_the_nearest_orientation_on_its_geodesic():

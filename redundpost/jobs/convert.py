@@ -214,7 +214,8 @@ class _EmittedCheck:
         tie_m = None if verdict is None else verdict.path_tol_mm * 1e-3  # as verify's tracker
         self.ends = _LastPose(items)
         self.axis_only = axis_only
-        self.tracker = PathTracker(self.ends, tie_m=tie_m, axis_only=axis_only)
+        tol_rad = None if verdict is None else math.radians(verdict.path_tol_deg)
+        self.tracker = PathTracker(self.ends, tie_m=tie_m, axis_only=axis_only, tol_rad=tol_rad)
         self.prev: tuple[np.ndarray, int] | None = None  # the last block written: values, line
         self.pos_max = 0.0
         self.rot_max = 0.0

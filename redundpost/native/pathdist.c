@@ -142,6 +142,95 @@ static double orientation(const double *g, const double *R, double *u, int axis_
     return atan2(0.5 * sqrt(v0 * v0 + v1 * v1 + v2 * v2), 0.5 * ((rel[0] + rel[4] + rel[8]) - 1.0));
 }
 
+/* Position derivatives of row g at progress u for the pose position x: half the derivatives of
+ * |p(u) - x|^2, g1 = (p - x).p' and g2 = |p'|^2 + (p - x).p'' (a line: p'' = 0), and the
+ * distance |p(u) - x| (return); the arc's expressions are arc_distance's Newton step. */
+static double position_at(const double *g, const double *x, double u, double *g1, double *g2)
+{
+    if (g[S_ARC] != 0.0) {
+        double rel[3] = {x[0] - g[S_BASE], x[1] - g[S_BASE + 1], x[2] - g[S_BASE + 2]};
+        double X = rel[0] * g[S_EI] + rel[1] * g[S_EI + 1] + rel[2] * g[S_EI + 2];
+        double Y = rel[0] * g[S_EJ] + rel[1] * g[S_EJ + 1] + rel[2] * g[S_EJ + 2];
+        double H = rel[0] * g[S_EN] + rel[1] * g[S_EN + 1] + rel[2] * g[S_EN + 2];
+        double T0 = g[S_TH0], DT = g[S_DTH], R0 = g[S_R0A], DR = g[S_DR], DH = g[S_DH];
+        double th = T0 + u * DT;
+        double c = cos(th), sn = sin(th);
+        double r = R0 + u * DR;
+        double ex = r * c - X, ey = r * sn - Y, ez = u * DH - H;
+        double px = DR * c - r * DT * sn, py = DR * sn + r * DT * c;
+        double qx = -2.0 * DR * DT * sn - r * DT * DT * c;
+        double qy = 2.0 * DR * DT * c - r * DT * DT * sn;
+        *g1 = ex * px + ey * py + ez * DH;
+        *g2 = px * px + py * py + DH * DH + ex * qx + ey * qy;
+        return sqrt(ex * ex + ey * ey + ez * ez);
+    }
+    double e0 = g[S_P0] + u * g[S_D] - x[0], e1 = g[S_P0 + 1] + u * g[S_D + 1] - x[1];
+    double e2 = g[S_P0 + 2] + u * g[S_D + 2] - x[2];
+    *g1 = e0 * g[S_D] + e1 * g[S_D + 1] + e2 * g[S_D + 2];
+    *g2 = g[S_DD];
+    return sqrt(e0 * e0 + e1 * e1 + e2 * e2);
+}
+
+/* h = 2 (1 - cos a) for the angle a between R and R(phi) = R0 + sin phi RK + (1 - cos phi) RKK
+ * (phi = u theta), and its derivatives h1, h2 in phi: h = |E|^2 / 2 with E = R(phi) - R (the
+ * Frobenius norm: 3 - tr(R(phi)^T R)); axis_only: h = |e|^2 with e = z(phi) - z, their z axes. No
+ * cancellation: E is small where the angle is. Returns h. */
+static double angle_terms(const double *g, const double *R, int axis_only, double phi, double *h1, double *h2)
+{
+    const double *R0 = g + S_R0, *RK = g + S_RK, *RKK = g + S_RKK;
+    double s = sin(phi), c = cos(phi), c1 = 1.0 - c;
+    double h = 0.0, d1 = 0.0, d2 = 0.0;
+    for (int k = axis_only ? 2 : 0; k < 9; k += axis_only ? 3 : 1) {
+        double e = R0[k] + s * RK[k] + c1 * RKK[k] - R[k];
+        double e1 = c * RK[k] + s * RKK[k], e2 = c * RKK[k] - s * RK[k];
+        h += e * e;
+        d1 += e * e1;
+        d2 += e1 * e1 + e * e2;
+    }
+    double sigma = axis_only ? 1.0 : 0.5;
+    *h1 = 2.0 * sigma * d1;
+    *h2 = 2.0 * sigma * d2;
+    return sigma * h;
+}
+
+/* The progress u of row g (moving and rotating) where position and orientation deviations of the
+ * pose (x, R) are least together: f(u) = (|p(u) - x| / tie)^2 + (a(u) / ori_tol)^2, from the
+ * nearest-position u0 with deviations d, ang (in: the candidate's; out: at the returned u, when f
+ * is less there). Six Newton steps on f'(u) = 0, u within w = tie sqrt(f(u0)) / len of u0 (beyond,
+ * the position term alone exceeds f(u0) on a line): with h = 4 sin^2(a / 2) (angle_terms),
+ * a = 2 asin(sqrt(h) / 2) and (a^2)' = (a / sin a) h' exactly, (a^2)'' ~ (a / sin a) h''. */
+static double joint_refine(const double *g, const double *x, const double *R, int axis_only, double tie,
+                           double ori_tol, double len, double u0, double *d, double *ang)
+{
+    double theta = g[S_THETA];
+    double wt = 1.0 / (tie * tie), wr = 1.0 / (ori_tol * ori_tol);
+    double f0 = *d * *d * wt + *ang * *ang * wr;
+    double w = len > 0.0 ? tie * sqrt(f0) / len : 1.0;
+    double lo = u0 - w < 0.0 ? 0.0 : u0 - w, hi = u0 + w > 1.0 ? 1.0 : u0 + w;
+    double u = u0;
+    for (int it = 0; it < 6; it++) {
+        double g1, g2, h1, h2;
+        position_at(g, x, u, &g1, &g2);
+        double h = angle_terms(g, R, axis_only, u * theta, &h1, &h2);
+        double half = 0.5 * sqrt(h);
+        double a = 2.0 * asin(half < 1.0 ? half : 1.0);
+        double r = a > 1e-8 ? a / sin(a) : 1.0; /* (a^2)' = r h' */
+        double f1 = 2.0 * g1 * wt + r * theta * h1 * wr;
+        double f2 = 2.0 * g2 * wt + r * theta * theta * h2 * wr;
+        double step = f2 > 0.0 ? -f1 / f2 : -sign(f1) * w;
+        u = clip(u + clip(step, -w, w), lo, hi);
+    }
+    double g1, g2, ur = u;
+    double dr = position_at(g, x, u, &g1, &g2);
+    double ar = orientation(g, R, &ur, axis_only);
+    if (dr * dr * wt + ar * ar * wr < f0) {
+        *d = dr;
+        *ang = ar;
+        return u;
+    }
+    return u0;
+}
+
 /* Distance of x to row g (return), with the progress *u of the nearest point. */
 static double distance(const double *g, const double *x, double *u)
 {
@@ -163,20 +252,23 @@ static double distance(const double *g, const double *x, double *u)
  * progress.c); on an arc of more than one turn, behind the reference, s is the reference itself
  * as far as the arc reaches, since its positions repeat and the turn Newton found says nothing. */
 typedef struct {
-    double d, u, ang, s;
+    double d, u, ang, s, dj, f;
     int tied;
 } candidate;
 
 static void candidate_eval(const double *g, const double *x, const double *Ri, int axis_only, double best_d,
-                           double tie, double s0, double len, const double *p1, int has_ref, double s_ref,
-                           candidate *c)
+                           double tie, double ori_tol, double s0, double len, const double *p1, int has_ref,
+                           double s_ref, candidate *c)
 {
     c->d = distance(g, x, &c->u);
     c->tied = c->d <= best_d + tie;
     c->ang = INFINITY;
     c->s = INFINITY;
+    c->dj = INFINITY;
+    c->f = INFINITY;
     if (!c->tied)
         return; /* not tied: its angle counts as infinity */
+    double u_near = c->u;
     if (g[S_POINT] == 0.0) {
         double e0 = x[0] - p1[0], e1 = x[1] - p1[1], e2 = x[2] - p1[2];
         double b0 = x[0] - g[S_P0], b1 = x[1] - g[S_P0 + 1], b2 = x[2] - g[S_P0 + 2];
@@ -188,6 +280,15 @@ static void candidate_eval(const double *g, const double *x, const double *Ri, i
         }
     }
     c->ang = orientation(g, Ri, &c->u, axis_only);
+    c->dj = c->d;
+    if (g[S_POINT] == 0.0) {
+        double g1, g2;
+        if (c->u != u_near) /* read from the reference: the distance there */
+            c->dj = position_at(g, x, c->u, &g1, &g2);
+        if (g[S_THETA] > 0.0 && c->ang > 0.0) /* position and orientation at one u */
+            c->u = joint_refine(g, x, Ri, axis_only, tie, ori_tol, len, c->u, &c->dj, &c->ang);
+    }
+    c->f = c->dj * c->dj / (tie * tie) + c->ang * c->ang / (ori_tol * ori_tol);
     c->s = s0 + c->u * len;
     if (has_ref && g[S_ARC] != 0.0 && fabs(g[S_DTH]) > TWO_PI + 1e-9 && c->s < s_ref)
         c->s = s_ref < s0 + len ? s_ref : s0 + len;
@@ -210,7 +311,8 @@ static void candidate_eval(const double *g, const double *x, const double *Ri, i
  * ref = [has_ref, s_ref, x_ref (3)], updated by each pose with is_ref set. Only the tied
  * candidates need their angle, so the orientation is computed for those alone. */
 RP_EXPORT void rp_path_locate(const double *G, int64_t n, const double *p, const double *R, int64_t m,
-                              const int64_t *first, const int64_t *last, double tie, double angle_tie,
+                              const int64_t *first, const int64_t *last, double tie, double ori_tol,
+                              double angle_tie,
                               int64_t axis_only, const double *s0, const double *len, const double *p1,
                               const uint8_t *is_ref,
                               double *ref, double *dmin, double *amin, int64_t *choice, double *u_out)
@@ -232,7 +334,7 @@ RP_EXPORT void rp_path_locate(const double *G, int64_t n, const double *p, const
         /* pass 0: angles and path lengths of the tied, the least angle of all tied, whether one
          * lies ahead; 1: the least angle of the eligible; 2: their least path length; 3: the
          * nearest of those; 4: the latest of them */
-        double all_a = INFINITY, best_a = INFINITY, best_s = INFINITY, best_k = INFINITY, chosen_s = s_ref;
+        double all_a = INFINITY, all_d = best_d, best_f = INFINITY, best_a = INFINITY, best_s = INFINITY, best_k = INFINITY, chosen_s = s_ref;
         double r0 = x[0] - x_ref[0], r1 = x[1] - x_ref[1], r2 = x[2] - x_ref[2];
         double reach = s_ref + 2.0 * sqrt(r0 * r0 + r1 * r1 + r2 * r2) + 4.0 * tie; /* the window's end */
         int ahead = 0;
@@ -240,13 +342,16 @@ RP_EXPORT void rp_path_locate(const double *G, int64_t n, const double *p, const
             for (int64_t j = a; j < b; j++) {
                 candidate cj, *c = j - a < CAP ? cache + (j - a) : &cj;
                 if (pass == 0 || j - a >= CAP)
-                    candidate_eval(G + RP_SEG_W * j, x, Ri, (int)axis_only, best_d, tie, s0[j], len[j], p1 + 3 * j,
-                                   has_ref, s_ref, c);
+                    candidate_eval(G + RP_SEG_W * j, x, Ri, (int)axis_only, best_d, tie, ori_tol, s0[j], len[j],
+                                   p1 + 3 * j, has_ref, s_ref, c);
                 if (!c->tied)
                     continue;
                 if (pass == 0) {
-                    if (c->ang < all_a)
+                    if (c->f < best_f) { /* the reported pair: the least f, the first of equal ones */
+                        best_f = c->f;
                         all_a = c->ang;
+                        all_d = c->dj;
+                    }
                     if (has_ref && c->s >= s_ref - tie && c->s <= reach)
                         ahead = 1;
                     continue;
@@ -286,7 +391,7 @@ RP_EXPORT void rp_path_locate(const double *G, int64_t n, const double *p, const
             x_ref[1] = x[1];
             x_ref[2] = x[2];
         }
-        dmin[i] = best_d;
+        dmin[i] = all_d;
         amin[i] = all_a;
     }
     ref[0] = has_ref;

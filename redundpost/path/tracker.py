@@ -29,13 +29,26 @@ geodesic: with ``M = R0^T R``, ``K = [w/|w|]x``, ``tr(exp(-phi K) M) = tr M - a 
 b (1 - cos phi)`` (``a = tr(K M)``, ``b = tr(K^2 M)``) is largest at ``phi = atan2(-a, -b)``,
 else at the nearer end of ``[0, |w|]``.
 
+Position and orientation at one path point: on a segment that moves and turns, the point nearest
+in position is not where the pose is when the tool axis turns quickly over a short move (NX
+5-axis: 5.7 deg over 0.047 mm, where 3 um of allowed lag along the path reads as 0.36 deg at the
+nearest point). From the nearest ``u0`` the point is moved to the least of
+``f(u) = (|p(u) - x| / tie_m)^2 + (angle(u) / tol_rad)^2`` (the caller's position and
+orientation tolerances weigh the two): six Newton steps on ``f'(u) = 0`` within
+``|u - u0| len <= tie_m sqrt(f(u0))`` (farther, the position term alone exceeds ``f(u0)``), with
+``h = 4 sin^2(angle / 2)`` the squared distance of the orientations (``|R(u) - R|^2 / 2``, the
+tool axis ``|z(u) - z|^2``: no cancellation near 0), ``angle = 2 asin(sqrt(h) / 2)`` and
+``(angle^2)' = (angle / sin angle) h'``; the point is kept only where ``f`` is less than at
+``u0``. Both deviations are then read there: a pose within both tolerances of one path point
+passes, and no pose passes on a position from one point and an orientation from another.
+
 Which segments a pose is measured against: the caller says, per pose, the source lines
 ``[lo, hi]`` it lies between (convert's check knows the block each written pose comes from; verify
 places the blocks with its coverage cursor). That is exact where the path retraces itself and needs
 no search. Several of those segments may be about as near (a corner, a rotation-only block between
-two lines): the position deviation is the smallest distance; the orientation deviation is the
-smallest angle among the segments within ``tie_m`` of it, so a pose turning on the spot at a corner
-is measured against the rotation-only block, not the end of the line before it. ``tie_m`` is the
+two lines): the reported deviations are the pair of the segment (among those within ``tie_m`` of
+the nearest) with the least ``f``, so a pose turning on the spot at a corner is measured against
+the rotation-only block, not the end of the line before it. ``tie_m`` is the
 caller's path tolerance (verify's and convert's check pass theirs; 0.1 mm when none is given): a
 segment farther than that beyond the nearest is not where the pose is. With 0.1 mm, a block
 0.068 mm into the line after a rotation-only block at a corner, on the line within 1 um, was
@@ -63,8 +76,7 @@ the reference, as the progress check reads it: at a closed segment's start = end
 ``tie_m`` of the end only, a ``u < 0.5`` is 1; on an arc of more than one turn, behind the
 reference, ``s`` is the reference itself as far as the arc reaches (its positions repeat). Before
 the first block there is no reference and every tied segment is in the window. The reported
-deviations do not depend on the choice: the nearest distance, the least angle among all tied
-segments.
+deviations do not depend on the choice: the pair of least ``f`` among all tied segments.
 
 Streaming: lines never decrease from call to call, so segments before the lowest line asked for
 are dropped and memory stays flat in program length. The program may come with
@@ -83,6 +95,7 @@ within ``tie_m`` of the nearest: the others count as infinity in every compariso
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
@@ -98,6 +111,7 @@ _EPS_LEN = 1e-9  # m: segments moving less than this are points (the sampler's r
 _NEWTON_STEPS = 8
 _LOAD_BATCH = 64  # segments prepared per numpy pass
 TIE_M = 1e-4  # m: the tie band when the caller gives no path tolerance
+TIE_RAD = math.radians(0.1)  # rad: the orientation's weight when the caller gives no tolerance (as TIE_M to 0.1 mm)
 _ANGLE_TIE = 1e-9  # rad (and m): candidates this close in angle (then distance) count as equal
 
 
@@ -159,10 +173,10 @@ the flags as booleans)."""
 
 
 _locate = native.function("rp_path_locate", None, native.F64, native.INT, native.F64, native.F64, native.INT,
-                          native.I64, native.I64, native.DOUBLE, native.DOUBLE, native.INT, native.F64,
+                          native.I64, native.I64, native.DOUBLE, native.DOUBLE, native.DOUBLE, native.INT, native.F64,
                           native.F64, native.F64, native.U8, native.F64, native.F64, native.F64, native.I64,
                           native.F64)
-"""_locate(G, n, p, R, m, first, last, tie, angle_tie, axis_only, s0, length, p1, is_ref, ref, dmin, amin,
+"""_locate(G, n, p, R, m, first, last, tie, ori_tol, angle_tie, axis_only, s0, length, p1, is_ref, ref, dmin, amin,
 choice, u): per pose the nearest distance, least tied angle, chosen row and its progress, the choice
 continuous from the reference ``ref`` = [has_ref, s, x (3)] (redundpost/native/pathdist.c)."""
 _windows = native.function("rp_line_windows", native.INT, native.I64, native.INT, native.I64, native.I64,
@@ -278,13 +292,18 @@ class PathTracker:
     """
 
     def __init__(self, items: Iterable[Segment | Event | Moves], tie_m: float | None = None, axis_only: bool = False,
-                 compiled: bool = True) -> None:
+                 compiled: bool = True, tol_rad: float | None = None) -> None:
         """``tie_m``: the path tolerance (m) within which of the nearest segment the least angle
-        chooses (module docstring); None: ``TIE_M``."""
+        chooses (module docstring); None: ``TIE_M``. ``tol_rad``: the orientation tolerance (rad)
+        that weighs the orientation against the position (``tie_m``) where both are measured at
+        one path point (module docstring); None: ``TIE_RAD``."""
         self._items: Iterator[Segment | Event | Moves] = iter(items)
         self._compiled = compiled  # False: the numpy reference (the tests' oracle for the C kernel)
         self._axis_only = axis_only  # orientation deviation of the tool axis only (free spin)
         self._tie = TIE_M if tie_m is None else float(tie_m)
+        self._ori_tol = TIE_RAD if tol_rad is None else float(tol_rad)
+        if not (self._tie > 0 and self._ori_tol > 0):
+            raise UsageError(f"the path tracker's tolerances must be positive (got {self._tie} m, {self._ori_tol} rad)")
         self._segs: _Segs | None = None
         self._base = 0  # global index of self._segs row 0
         self._base_then = 0  # the same before the last call's drop
@@ -408,7 +427,7 @@ class PathTracker:
             dmin, amin, u = np.empty(m), np.empty(m), np.empty(m)
             j = np.empty(m, dtype=np.int64)
             _locate(s.G, len(s), P, Rc, m, np.ascontiguousarray(first, dtype=np.int64),
-                    np.ascontiguousarray(last, dtype=np.int64), self._tie, _ANGLE_TIE, int(self._axis_only),
+                    np.ascontiguousarray(last, dtype=np.int64), self._tie, self._ori_tol, _ANGLE_TIE, int(self._axis_only),
                     s.a["s0"], s.a["length"], s.a["p1"], is_ref, self._ref, dmin, amin, j, u)
         else:
             dmin, amin, j, u = self._reference(s, p, R, first, last, is_ref)
@@ -452,9 +471,19 @@ class PathTracker:
             round_ = has_ref & (s_ref > s0[k] + 0.5 * length[k])
             new_u = np.where(closed, np.where(round_, 1.0, 0.0), np.where(near_end & (uk < 0.5), 1.0, uk))
             moved = np.flatnonzero(new_u != uk)
+            dj = dist[k].copy()
             if len(moved):
                 rows = starts[i] + moved
                 ak[moved], uk[moved] = _orientation(s, seg[rows], new_u[moved], R[pose[rows]], self._axis_only)
+                step = moved[moves[k][moved]]  # read from the reference on a moving segment: the distance there
+                if len(step):
+                    dj[step] = _position_at(s, seg[starts[i] + step], uk[step], p[i])[0]
+            both = np.flatnonzero(ok & moves[k] & (a["theta"][seg[k]] > 0) & (ak > 0))
+            if len(both):  # position and orientation at one u
+                rows = starts[i] + both
+                uk[both], dj[both], ak[both] = _joint_refine(s, seg[rows], p[i], R[i], uk[both], dj[both], ak[both],
+                                                             tie, self._ori_tol, self._axis_only)
+            fk = np.where(ok, dj * dj / (tie * tie) + ak * ak / (self._ori_tol * self._ori_tol), np.inf)
             sc = s0[k] + uk * length[k]
             if has_ref:  # a multi-turn arc behind the reference: at it, as far as the arc reaches
                 wrap = repeats[k] & (sc < s_ref)
@@ -465,7 +494,8 @@ class PathTracker:
             ahead = has_ref and bool(np.any(ok & window))
             if ahead:
                 ok &= window
-            amin[i] = np.where(tied[k], ak, np.inf).min()
+            best = int(np.argmin(fk))  # the reported pair: the least f, the first of equal ones
+            amin[i], dmin[i] = ak[best], dj[best]
             angle = np.where(ok, ak, np.inf)
             ok &= angle <= angle.min() + _ANGLE_TIE
             key_s = np.where(ok, np.abs(sc - s_ref) if has_ref and not ahead else sc, np.inf)
@@ -564,3 +594,78 @@ def _orientation(s: _Segs, j: np.ndarray, u: np.ndarray, R: np.ndarray,
     Ru = R0 + np.sin(ang)[:, None, None] * RK + (1.0 - np.cos(ang))[:, None, None] * RKK
     rel = np.swapaxes(Ru, 1, 2) @ R
     return orientation_angle(rel, axis_only), u
+
+
+def _position_at(s: _Segs, j: np.ndarray, u: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distance (k,) of the pose position x (3,) to segment j[i] at progress u[i], and half the
+    derivatives of its square, g1 = (p - x).p', g2 = |p'|^2 + (p - x).p'' (pathdist.c position_at)."""
+    a = s.a
+    e = a["p0"][j] + u[:, None] * a["d"][j] - x
+    d = a["d"][j]
+    g1 = e[:, 0] * d[:, 0] + e[:, 1] * d[:, 1] + e[:, 2] * d[:, 2]
+    g2 = a["dd"][j].copy()
+    dist = np.sqrt(e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1] + e[:, 2] * e[:, 2])
+    arcs = a["arc"][j]
+    if np.any(arcs):
+        k = j[arcs]
+        rel = x - a["base"][k]
+        X, Y, H = ((rel * a[f][k]).sum(1) for f in ("ei", "ej", "en"))
+        T0, DT, R0, DR, DH = (a[f][k] for f in ("th0", "dth", "r0", "dr", "dh"))
+        ua = u[arcs]
+        th = T0 + ua * DT
+        c, sn = np.cos(th), np.sin(th)
+        r = R0 + ua * DR
+        ex, ey, ez = r * c - X, r * sn - Y, ua * DH - H
+        px, py = DR * c - r * DT * sn, DR * sn + r * DT * c
+        qx = -2.0 * DR * DT * sn - r * DT * DT * c
+        qy = 2.0 * DR * DT * c - r * DT * DT * sn
+        g1[arcs] = ex * px + ey * py + ez * DH
+        g2[arcs] = px * px + py * py + DH * DH + ex * qx + ey * qy
+        dist[arcs] = np.sqrt(ex * ex + ey * ey + ez * ez)
+    return dist, g1, g2
+
+
+def _angle_terms(s: _Segs, j: np.ndarray, R: np.ndarray, phi: np.ndarray,
+                 axis_only: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``h = 2 (1 - cos a)`` for the angle a between R (3, 3) and segment j[i]'s orientation at
+    rotation phi[i], and its first and second derivatives in phi (pathdist.c angle_terms:
+    ``|R(phi) - R|^2 / 2``, the axis: ``|z(phi) - z|^2``)."""
+    a = s.a
+    R0, RK, RKK = (a[f][j].reshape(-1, 9) for f in ("R0", "RK", "RKK"))
+    Rf = R.reshape(9)
+    if axis_only:
+        R0, RK, RKK, Rf = R0[:, 2::3], RK[:, 2::3], RKK[:, 2::3], Rf[2::3]
+    sn, c = np.sin(phi)[:, None], np.cos(phi)[:, None]
+    e = R0 + sn * RK + (1.0 - c) * RKK - Rf
+    e1, e2 = c * RK + sn * RKK, c * RKK - sn * RK
+    sigma = 1.0 if axis_only else 0.5
+    return sigma * (e * e).sum(1), 2.0 * sigma * (e * e1).sum(1), 2.0 * sigma * (e1 * e1 + e * e2).sum(1)
+
+
+def _joint_refine(s: _Segs, j: np.ndarray, x: np.ndarray, R: np.ndarray, u0: np.ndarray, d: np.ndarray,
+                  ang: np.ndarray, tie: float, ori_tol: float,
+                  axis_only: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where on segments j (moving and rotating) the pose (x, R) has its least
+    ``f = (|p(u) - x| / tie)^2 + (a(u) / ori_tol)^2`` from u0 with deviations d, ang there: u, and
+    the deviations at u (kept at u0 unless f is less): pathdist.c joint_refine's Newton steps
+    (``h = 4 sin^2(a / 2)``, ``(a^2)' = (a / sin a) h'``)."""
+    theta = s.a["theta"][j]
+    wt, wr = 1.0 / (tie * tie), 1.0 / (ori_tol * ori_tol)
+    f0 = d * d * wt + ang * ang * wr
+    length = s.a["length"][j]
+    w = np.where(length > 0, tie * np.sqrt(f0) / np.where(length > 0, length, 1.0), 1.0)
+    lo, hi = np.maximum(u0 - w, 0.0), np.minimum(u0 + w, 1.0)
+    u = u0.copy()
+    for _ in range(6):
+        _, g1, g2 = _position_at(s, j, u, x)
+        h, h1, h2 = _angle_terms(s, j, R, u * theta, axis_only)
+        ang_u = 2.0 * np.arcsin(np.minimum(0.5 * np.sqrt(h), 1.0))
+        r = np.where(ang_u > 1e-8, ang_u / np.sin(np.where(ang_u > 1e-8, ang_u, 1.0)), 1.0)  # (a^2)' = r h'
+        f1 = 2.0 * g1 * wt + r * theta * h1 * wr
+        f2 = 2.0 * g2 * wt + r * theta * theta * h2 * wr
+        step = np.where(f2 > 0, -f1 / np.where(f2 > 0, f2, 1.0), -np.sign(f1) * w)
+        u = np.clip(u + np.clip(step, -w, w), lo, hi)
+    dr = _position_at(s, j, u, x)[0]
+    ar, _ = _orientation(s, j, u, np.broadcast_to(R, (len(j), 3, 3)), axis_only)
+    better = dr * dr * wt + ar * ar * wr < f0
+    return np.where(better, u, u0), np.where(better, dr, d), np.where(better, ar, ang)

@@ -363,7 +363,8 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     # (resolved below, before any check reads that far)
     resolved = Postures()
     tracker = PathTracker(expand_joint_moves(with_resolved(source(True), resolved), compiled_fk(machine).fk_batch,
-                                             prismatic), tie_m=tol_mm * 1e-3, axis_only=axis_only)
+                                             prismatic), tie_m=tol_mm * 1e-3, axis_only=axis_only,
+                          tol_rad=math.radians(tol_deg))
     coverage = _Coverage(with_resolved(source(False), resolved), tol_mm * 1e-3, math.radians(tol_deg), axis_only)
     events = _Events(source(False))
     timer = _Timer()

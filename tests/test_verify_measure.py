@@ -1,0 +1,112 @@
+"""What verify measures: position and orientation at one path point, the segment a block lies on
+where blocks are shorter than the IPO clock, the start that does not match, and memory.
+
+Expected values by hand geometry (closed forms written in each test) or by Pinocchio's FK
+directly, never from the tracker's or verify's own output."""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from redundpost.cli import main
+from redundpost.path.tracker import PathTracker
+from redundpost.program import Segment
+from redundpost.rotations import abc_to_matrix
+
+D = math.radians
+
+
+def _start(*pose: float) -> Segment:
+    return Segment("start", pose, pose, 1)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+@pytest.mark.parametrize("axis_only", [False, True])
+def test_quick_turn_over_a_tiny_move_is_measured_at_one_path_point(compiled: bool, axis_only: bool) -> None:
+    """NX 5-axis: the tool axis turns 5.7 deg over 0.047 mm. A pose exactly on the path at u = 0.5
+    but 3 um further along it (a lag the position tolerance allows) lies, in position, nearest the
+    path point 3 um ahead, where the programmed orientation is k * 3 um = 0.36 deg away (k the
+    turn per metre): measured there, a correct program fails. At one path point, the least
+    (d / tol_m)^2 + (angle / tol_rad)^2: the path turns about y (B), so sigma behind the nearest
+    point d = sigma and the angle is k (delta - sigma) exactly, least at
+    sigma* = k^2 delta wr / (wt + k^2 wr); the tool axis turns by the same angle (axis_only)."""
+    L, turn, delta = 47e-6, D(5.7), 3e-6
+    s = (0.5, 0.0, 0.2, 0.0, 0.0, 0.0)
+    e = (0.5 + L, 0.0, 0.2, 0.0, turn, 0.0)
+    tol_m, tol_rad = 1e-5, D(0.01)
+    t = PathTracker([_start(*s), Segment("line", s, e, 2)], tie_m=tol_m, tol_rad=tol_rad, axis_only=axis_only,
+                    compiled=compiled)
+    p = np.array([[0.5 + 0.5 * L + delta, 0.0, 0.2]])
+    R = abc_to_matrix(0.0, 0.5 * turn, 0.0)[None]
+    loc = t.locate_on_lines(p, R, np.array([1]), np.array([2]))
+    k = turn / L
+    wt, wr = 1.0 / tol_m ** 2, 1.0 / tol_rad ** 2
+    sigma = k * k * delta * wr / (wt + k * k * wr)
+    np.testing.assert_allclose(loc.position_m, [sigma], rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(loc.orientation_rad, [k * (delta - sigma)], rtol=1e-6, atol=1e-12)
+    assert k * delta > 30 * tol_rad  # nearest in position alone: 0.36 deg, 36 times the tolerance
+    assert loc.position_m[0] <= tol_m and loc.orientation_rad[0] <= tol_rad
+    np.testing.assert_allclose(loc.u, [0.5 + (delta - sigma) / L], rtol=0, atol=1e-9)
+
+
+def test_a_misoriented_pose_on_a_quick_turn_still_fails() -> None:
+    """The joint measure cannot buy orientation with position beyond the tolerances: a pose on
+    the path in position whose orientation is 0.05 deg off about x (across the turn about y) has,
+    at every path point, an angle of at least 0.05 deg (the x rotation is orthogonal to the path's
+    y geodesic: the trace of Ry(-phi) Rx(0.05 deg) is cos phi + cos b + cos phi cos b, largest
+    at phi = 0)."""
+    L, turn = 47e-6, D(5.7)
+    s = (0.5, 0.0, 0.2, 0.0, 0.0, 0.0)
+    e = (0.5 + L, 0.0, 0.2, 0.0, turn, 0.0)
+    t = PathTracker([_start(*s), Segment("line", s, e, 2)], tie_m=1e-5, tol_rad=D(0.01))
+    p = np.array([[0.5 + 0.5 * L, 0.0, 0.2]])
+    R = (abc_to_matrix(0.0, 0.5 * turn, 0.0) @ abc_to_matrix(0.0, 0.0, D(0.05)))[None]
+    loc = t.locate_on_lines(p, R, np.array([1]), np.array([2]))
+    assert loc.orientation_rad[0] == pytest.approx(D(0.05), rel=1e-9)
+    assert loc.position_m[0] == pytest.approx(0.0, abs=1e-15)
+
+
+QUICK_TURN = """N10 G90 G21 G17 G94
+N40 G0 X1650.0 Y0.0 Z20.0 A3=0 B3=0 C3=1
+N50 G1 X1660.0 Y0.0 Z20.0 F2000.
+N60 G1 X1660.047 Y0.0 Z20.0 A3=0.0993 B3=0 C3=0.99506
+N70 G1 X1670.047 Y0.0 Z20.0
+N80 M30
+"""
+
+
+def _verify_line(res) -> str:
+    return [ln for ln in res.output.splitlines() if ": PASS" in ln or ": FAIL" in ln][-1]
+
+
+def test_a_tool_vector_program_with_a_quick_turn_verifies_and_a_tilted_block_fails(tmp_path: Path) -> None:
+    """The program of a 5.7 deg turn over 0.047 mm (tool vectors): convert's own check and verify
+    agree that it follows the path (before: both failed it at 0.03 deg, the CLIK error being
+    0.00024 deg); A5 of one block moved by 0.05 deg tilts the tool axis by that much there (A5
+    is a wrist axis across the tool axis): verify fails it."""
+    src = tmp_path / "turn.nc"
+    src.write_text(QUICK_TURN)
+    out = tmp_path / "turn.joint.nc"
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    assert re.search(r"emitted program deviation max [0-9.]+ mm / [0-9.e-]+ deg .*: OK", res.output), res.output
+    res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src)])
+    assert res.exit_code == 0, res.output
+    assert "over tolerance (0.01 mm / 0.01 deg): 0 position, 0 orientation" in _verify_line(res)
+    lines = out.read_text().splitlines()
+    motion = [i for i, ln in enumerate(lines) if " G1 " in ln and " A5=" in ln]
+    k = motion[len(motion) // 2]
+    value = float(re.search(r" A5=(-?[0-9.]+)", lines[k]).group(1))
+    lines[k] = re.sub(r" A5=-?[0-9.]+", f" A5={value + 0.05:.5f}", lines[k])
+    bad = tmp_path / "tilted.nc"
+    bad.write_text("\n".join(lines) + "\n")
+    res = CliRunner().invoke(main, ["verify", str(bad), "--against", str(src)])
+    assert res.exit_code == 1, res.output
+    verdict = _verify_line(res)
+    assert re.search(r"over tolerance \(0.01 mm / 0.01 deg\): \d+ position, [1-9]\d* orientation", verdict), verdict
