@@ -18,7 +18,13 @@ clock are what ``verify`` currently fails on, so they are not used) and ``--rail
 whole-program rail plan before the run). Both are options of the benchmark (``--ipo``,
 ``--rail``); neither changes what is kept per block.
 
-Run: ``python benchmarks/memory.py [--sizes 100000,1000000] [--ten-million] [--no-verify]``
+Decimated output (``--decimated``): programs of N lines of 400 mm at F600 along the rail (a
+zig-zag, 40 s each, 2,500 IPO samples at 16 ms), written with ``--dialect linuxcnc`` whose chord
+density keeps about one block per 48 samples; verify then compares each block with the tens of
+plan samples it spans. Sizes are the programmed lines (``--sizes 50,400,1600``: 0.13M, 1M, 4M
+samples); B/block is per written block. Only ``convert`` and ``verify`` are run.
+
+Run: ``python benchmarks/memory.py [--sizes 100000,1000000] [--ten-million] [--no-verify] [--decimated]``
 (default sizes 0.1M and 1M; ``--ten-million`` adds 10M blocks, a long run).
 """
 
@@ -59,6 +65,21 @@ def write_program(path: Path, blocks: int) -> None:
             fh.write(line + "\n")
 
 
+def decimated_program(lines: int) -> Iterator[str]:
+    """``lines`` lines of 400 mm at F600 across the rail's workspace (module docstring)."""
+    yield "N1 G90 G21 G94 (generated long lines)"
+    yield "N2 G0 X1500 Y-200 Z400 A0 B90 C0"
+    for i in range(lines):
+        yield f"N{3 + i} G1 X{1500 + (i % 3) * 5} Y{200 if i % 2 == 0 else -200} F600"
+    yield "M30"
+
+
+def written_blocks(path: Path) -> int:
+    """Motion blocks of a written program (its G0/G1 lines)."""
+    with open(path, encoding="ascii") as fh:
+        return sum(1 for line in fh if line.startswith("N") and (" G1 " in line or " G0 " in line))
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="100000,1000000", help="program lengths in blocks, comma-separated")
@@ -67,9 +88,14 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--rail", default="auto", help="rail strategy (default auto: no rail plan pass)")
     ap.add_argument("--no-verify", action="store_true", help="skip verify")
     ap.add_argument("--keep", type=Path, default=None, help="folder for the programs (default: a temporary one)")
+    ap.add_argument("--decimated", action="store_true", help="long lines written by linuxcnc's chord density")
     args = ap.parse_args(argv)
+    if args.decimated and args.sizes == ap.get_default("sizes"):
+        args.sizes = "50,400,1600"
     sizes = sorted({int(s) for s in args.sizes.split(",")} | ({10_000_000} if args.ten_million else set()))
     kinds = ["convert", "convert --status"] + ([] if args.no_verify else ["verify", "verify --status"])
+    if args.decimated:
+        kinds = ["convert"] + ([] if args.no_verify else ["verify"])
     # ru_maxrss of RUSAGE_CHILDREN is the maximum over all children so far: one child process of
     # this script per measurement keeps the figures apart (each kind runs in its own helper)
     results: dict[str, list[tuple[int, int, float, int]]] = {k: [] for k in kinds}
@@ -77,18 +103,24 @@ def main(argv: list[str] | None = None) -> None:
         folder = args.keep or Path(tmp)
         folder.mkdir(parents=True, exist_ok=True)
         for n in sizes:
-            src = folder / f"cloud{n}.ngc"
+            stem = f"lines{n}" if args.decimated else f"cloud{n}"
+            src = folder / f"{stem}.ngc"
             if not src.exists():
-                write_program(src, n)
-            out = folder / f"cloud{n}.joint.nc"
-            status = folder / f"cloud{n}.status.csv"
-            opts = ["--ipo", args.ipo, "--rail", args.rail, "-q"]
+                if args.decimated:
+                    src.write_text("\n".join(decimated_program(n)) + "\n", encoding="ascii")
+                else:
+                    write_program(src, n)
+            out = folder / f"{stem}.joint.nc"
+            status = folder / f"{stem}.status.csv"
+            opts = ["--ipo", args.ipo, "--rail", args.rail, "-q"] + (["--dialect", "linuxcnc"] if args.decimated else [])
             cmds = {"convert": BIN + ["convert", str(src), "-o", str(out)] + opts,
                     "convert --status": BIN + ["convert", str(src), "-o", str(out), "--status", str(status)] + opts,
                     "verify": BIN + ["verify", str(out), "--against", str(src)],
                     "verify --status": BIN + ["verify", str(out), "--against", str(src), "--status", str(status)]}
             for kind in kinds:
                 rss, wall, rc = _isolated(cmds[kind])
+                if args.decimated:  # per written block
+                    n = written_blocks(out)
                 results[kind].append((n, rss, wall, rc))
                 print(f"{kind:17s} {n:>10,d} blocks: peak RSS {rss / 2**20:8.1f} MiB, {wall:7.1f} s, exit {rc}",
                       file=sys.stderr, flush=True)

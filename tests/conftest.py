@@ -202,7 +202,12 @@ SLOW: dict[str, set[str]] = {
         "test_jerk_is_in_the_verdict_only_with_the_option",
     },
     "test_verify_kernels.py": {"test_verify_with_moves_runs_equals_verify_with_segments"},
-    "test_verify_measure.py": {"test_a_tool_vector_program_with_a_quick_turn_verifies_and_a_tilted_block_fails"},
+    "test_verify_measure.py": {
+        "test_a_tool_vector_program_with_a_quick_turn_verifies_and_a_tilted_block_fails",
+        "test_blocks_far_shorter_than_the_ipo_clock_are_measured_on_their_own_segment",
+        "test_blocks_shorter_than_a_coarse_ipo_clock_verify",
+        "test_a_first_block_off_the_start_is_said_and_nothing_else_is_measured",
+    },
     "test_verify_motion.py": {
         "test_axis_accelerations_from_the_machine_toml_are_checked",
         "test_wing_with_64_blocks_reversed_fails_speed_progress_and_timing",

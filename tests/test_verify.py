@@ -265,7 +265,10 @@ def test_tail_only_program_fails_start_not_reached(wing, machine, tmp_path):
     assert not r.passed and not r.start_ok
     assert r.start_line == ends[0] == 7
     assert r.unreached_line == ends[0] and r.ends_reached == 0
-    assert f"first block not at the start pose (source line {ends[0]})" in r.line()
+    # said so, and nothing measured from the wrong place
+    assert r.start_miss is not None and r.start_miss[0] > 10.0
+    assert f"from the start pose of {WING} (source line {ends[0]};" in r.line()
+    assert "nothing else was measured" in r.line() and "deviation" not in r.line()
 
 
 def test_removed_event_line_fails_events(wing, machine, tmp_path):

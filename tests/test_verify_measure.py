@@ -110,3 +110,108 @@ def test_a_tool_vector_program_with_a_quick_turn_verifies_and_a_tilted_block_fai
     assert res.exit_code == 1, res.output
     verdict = _verify_line(res)
     assert re.search(r"over tolerance \(0.01 mm / 0.01 deg\): \d+ position, [1-9]\d* orientation", verdict), verdict
+
+
+def _written(path: Path, machine) -> np.ndarray:
+    """The joint values of the motion blocks of an rs274-named program, in output order."""
+    names = [a.name for a in machine.axes]
+    rows = []
+    for line in path.read_text().splitlines():
+        if re.match(r"N\d+ G[01] ", line):
+            words = dict(re.findall(r"(\w+)=(-?[0-9.]+)", line))
+            rows.append([float(words[n]) for n in names])
+    return np.array(rows)
+
+
+def _line_program(lines: list[str]) -> str:
+    return "\n".join(["N1 G90 G21 G94", "N2 G0 X1500 Y0 Z400 A0 B90 C0", *lines, "M30"]) + "\n"
+
+
+def test_blocks_far_shorter_than_the_ipo_clock_are_measured_on_their_own_segment(tmp_path: Path) -> None:
+    """2000 blocks of 0.1 um along X, then a 10 mm line: the density merges the tiny blocks (58
+    written for 2002 programmed ends), so no block stands at most of those ends. Before, the
+    coverage cursor waited at the first end no block reached (coverage FAIL, 260 of 2002) and
+    measured every later block against it (9.97 mm). Now an end on the chord between two blocks
+    is reached there, and a block that reaches several ends is measured from the segment before
+    the first. Expected: the programmed path is the segment y = 0, z = 400 mm, x from 1500 to
+    1510 mm, so a pose's deviation is its distance to that segment; every block and chord
+    midpoint by Pinocchio's FK of the written joint values (Machine.fk_batch)."""
+    from redundpost.machine.model import load_machine
+
+    body = [f"N{3 + i} G1 X{1500 + 0.0001 * (i + 1):.4f} F3000" for i in range(2000)] + ["N2003 G1 X1510 F3000"]
+    src = tmp_path / "tiny.nc"
+    src.write_text(_line_program(body))
+    out = tmp_path / "tiny.joint.nc"
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    m = load_machine()
+    v = _written(out, m)
+    q = m.from_output(v)
+    qm = 0.5 * (q[1:] + q[:-1])
+    p, _ = m.fk_batch(np.vstack([q, qm]))
+    dx = np.maximum(np.maximum(1.5 - p[:, 0], p[:, 0] - 1.51), 0.0)  # beyond the line's ends: to the end
+    expected_mm = 1000.0 * float(np.max(np.sqrt(dx * dx + p[:, 1] ** 2 + (p[:, 2] - 0.4) ** 2)))
+    assert expected_mm < 1e-3
+    res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), "--interpolation", "chord"])
+    assert res.exit_code == 0, res.output
+    verdict = _verify_line(res)
+    assert "coverage: all 2002 block ends reached" in verdict
+    got = float(re.search(r"max position deviation ([0-9.]+) mm", verdict).group(1))
+    assert got == pytest.approx(expected_mm, abs=0.00006)  # printed to 4 decimals
+
+
+def test_blocks_shorter_than_a_coarse_ipo_clock_verify(tmp_path: Path) -> None:
+    """0.2 mm blocks at F3000 under --ipo 0.016 (0.8 mm per IPO cycle), along an arc of 20 mm
+    radius: convert and verify agree. (Passed before this change too; kept as the repro's test.)
+    Expected: every block and midpoint within the printed maximum of its distance to the circle
+    |hypot(x - 1500 mm, y - 20 mm) - 20 mm| (the chords of 0.2 mm on r = 20 mm sag 0.25 um),
+    by Pinocchio's FK."""
+    from redundpost.machine.model import load_machine
+
+    body = []
+    for i in range(1, 300):
+        th = i * 0.2 / 20.0
+        body.append(f"N{2 + i} G1 X{1500 + 20 * math.sin(th):.4f} Y{20 * (1 - math.cos(th)):.4f} F3000")
+    src = tmp_path / "cloud.nc"
+    src.write_text(_line_program(body))
+    out = tmp_path / "cloud.joint.nc"
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--ipo", "0.016"])
+    assert res.exit_code == 0, res.output
+    res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), "--interpolation", "chord"])
+    assert res.exit_code == 0, res.output
+    verdict = _verify_line(res)
+    assert "coverage: all 300 block ends reached" in verdict
+    m = load_machine()
+    q = m.from_output(_written(out, m))
+    p, _ = m.fk_batch(np.vstack([q, 0.5 * (q[1:] + q[:-1])]))
+    radial_mm = 1000.0 * np.abs(np.hypot(p[:, 0] - 1.5, p[:, 1] - 0.02) - 0.02)
+    got = float(re.search(r"max position deviation ([0-9.]+) mm", verdict).group(1))
+    # the polygon of 0.2 mm chords lies within 0.25 um inside the circle: the distance to the
+    # programmed chords is the radial one within that
+    assert got <= float(radial_mm.max()) + 0.00025 + 0.00005
+
+
+def test_a_first_block_off_the_start_is_said_and_nothing_else_is_measured(tmp_path: Path) -> None:
+    """verify at a tolerance tighter than the conversion's: the first block lies 0.25 um from the
+    start pose, beyond 0.1 um. Before: 115 poses 'over tolerance' by up to 10 mm, every block
+    measured against the start point the cursor never left. Now one FAIL naming the start line and
+    the first block's distance from the start pose (Pinocchio's FK of its joint values against
+    X1500 Y0 Z400), exit 1, and no deviations."""
+    from redundpost.machine.model import load_machine
+
+    body = [f"N{3 + i} G1 X{1500 + 0.0001 * (i + 1):.4f} F3000" for i in range(20)] + ["N23 G1 X1510 F3000"]
+    src = tmp_path / "p.nc"
+    src.write_text(_line_program(body))
+    out = tmp_path / "p.joint.nc"
+    assert CliRunner().invoke(main, ["convert", str(src), "-o", str(out)]).exit_code == 0
+    m = load_machine()
+    p, _ = m.fk_batch(m.from_output(_written(out, m)[:1]))
+    off_mm = 1000.0 * float(np.linalg.norm(p[0] - [1.5, 0.0, 0.4]))
+    tol = off_mm / 2
+    res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), "--path-tol", f"{tol:.6f}"])
+    assert res.exit_code == 1, res.output
+    verdict = _verify_line(res)
+    got = float(re.search(r"its first block is ([0-9.]+) mm", verdict).group(1))
+    assert got == pytest.approx(off_mm, abs=1e-6)
+    assert "(source line 2;" in verdict and "nothing else was measured" in verdict
+    assert "deviation" not in verdict

@@ -118,31 +118,105 @@ RP_EXPORT void rp_axis_limits(const double *values, int64_t k, int64_t n, const 
     *ratio_max = rmax;
 }
 
+/* Whether the chord from block pose (pa, Ra) to (pb, Rb) passes within tol_m of position q and
+ * tol_rad of the orientation Q there: the nearest point a + t (b - a) of the straight segment
+ * (t clamped to [0, 1]), the orientation at t on the geodesic Ra exp(t w), w = log(Ra^T Rb) (the
+ * rotation angle atan2(|v| / 2, (tr - 1) / 2), v = vee(M - M^T); consecutive blocks turn by far
+ * less than 180 deg, where the axis of v is exact). */
+static int chord_passes(const double *pa, const double *Ra, const double *pb, const double *Rb, const double *q,
+                        const double *Q, double tol_m, double tol_rad, int axis_only, const double *band)
+{
+    double d[3] = {pb[0] - pa[0], pb[1] - pa[1], pb[2] - pa[2]};
+    double r[3] = {q[0] - pa[0], q[1] - pa[1], q[2] - pa[2]};
+    double dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    double t = dd > 0.0 ? (r[0] * d[0] + r[1] * d[1] + r[2] * d[2]) / dd : 0.0;
+    t = t < 0.0 ? 0.0 : (t > 1.0 ? 1.0 : t);
+    double e0 = r[0] - t * d[0], e1 = r[1] - t * d[1], e2 = r[2] - t * d[2];
+    if (!(sqrt(e0 * e0 + e1 * e1 + e2 * e2) <= tol_m))
+        return 0;
+    double M[9]; /* Ra^T Rb */
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            M[3 * i + j] = Ra[i] * Rb[j] + Ra[3 + i] * Rb[3 + j] + Ra[6 + i] * Rb[6 + j];
+    double v[3] = {M[7] - M[5], M[2] - M[6], M[3] - M[1]};
+    double nv = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+    double Rt[9];
+    for (int k = 0; k < 9; k++)
+        Rt[k] = Ra[k];
+    if (nv > 0.0) {
+        double theta = atan2(0.5 * nv, 0.5 * ((M[0] + M[4] + M[8]) - 1.0));
+        double k0 = v[0] / nv, k1 = v[1] / nv, k2 = v[2] / nv;
+        double K[9] = {0.0, -k2, k1, k2, 0.0, -k0, -k1, k0, 0.0}, K2[9], E[9];
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++)
+                K2[3 * i + j] = K[3 * i] * K[j] + K[3 * i + 1] * K[3 + j] + K[3 * i + 2] * K[6 + j];
+        double sn = sin(t * theta), c1 = 1.0 - cos(t * theta);
+        for (int k = 0; k < 9; k++)
+            E[k] = (k % 4 == 0 ? 1.0 : 0.0) + sn * K[k] + c1 * K2[k];
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++)
+                Rt[3 * i + j] = Ra[3 * i] * E[j] + Ra[3 * i + 1] * E[3 + j] + Ra[3 * i + 2] * E[6 + j];
+    }
+    return angle_within(Rt, Q, axis_only, tol_rad, band);
+}
+
 /* verify's coverage cursor (redundpost/quality/verify.py _Coverage.feed) over m pending ends
- * (end_lines (m), end_poses (m, 6): x y z m, KUKA ABC rad) and the blocks p (n,3), R (n,3,3):
- * io = [i, done, prev_line] in (the block the cursor stands at, blocks [0, done) with their lines,
- * the line of the last end reached) and out, io[3] = the block that reached the first of these
- * ends, io[4] = how many of them were reached in order. Each end is reached by the first block at
- * or after i within the tolerances (the same block may reach several); the blocks from the cursor
- * to it lie between the last end reached and it (lo, hi). */
+ * (end_lines (m), end_poses (m, 6): x y z m, KUKA ABC rad) and the blocks p (n,3), R (n,3,3),
+ * after the block (prev_p, prev_R) of the chunk before (has_prev): io = [i, done, prev_line,
+ * -, -, chord] in (the block the cursor stands at, blocks [0, done) with their lines, the line of
+ * the last end reached, whether the chord into block i may still reach an end) and out,
+ * io[3] = the block that reached the first of these ends, io[4] = how many of them were reached
+ * in order. Each end is reached by the first block k at or after i within the tolerances of it
+ * (the same block may reach several), or whose chord from the block before passes within them
+ * (a chord from block i only where io[5] says so: the blocks merged where the density dropped
+ * ends shorter than the IPO clock, the programmed ends lie on the chord, not at a block; the
+ * start is reached by a block only, verify.py). The blocks from the cursor to a block that
+ * reaches the end lie between the last end reached and it (lo, hi); a block that reaches several
+ * ends lies between the end before the first of them and the last (it may stand up to the
+ * tolerance before any of them: the segments between are all where it may lie); a chord that
+ * reaches it places the blocks before its far block so, and the far block after it. */
 RP_EXPORT void rp_cover(const double *p, const double *R, int64_t n, const int64_t *end_lines,
                         const double *end_poses, int64_t m, double tol_m, double tol_rad, int64_t axis_only,
-                        int64_t *io, int64_t *lo, int64_t *hi)
+                        int64_t *io, int64_t *lo, int64_t *hi, const double *prev_p, const double *prev_R,
+                        int64_t has_prev)
 {
     int64_t i = io[0], done = io[1], prev = io[2], matched = 0;
+    int chord = io[5] != 0;
+    double band[2];
+    rp_tan_band(tol_rad, band);
     io[3] = -1;
     for (int64_t e = 0; e < m; e++) {
-        int64_t j = rp_first_match(p, R, i, n, end_poses + 6 * e, end_poses + 6 * e + 3, tol_m, tol_rad, axis_only);
+        const double *q = end_poses + 6 * e;
+        double Q[9];
+        rp_abc_matrix(q[3], q[4], q[5], Q);
+        int64_t j = -1, by_chord = 0;
+        for (int64_t k = i; k < n; k++) {
+            if (distance(p + 3 * k, q) <= tol_m && angle_within(R + 9 * k, Q, (int)axis_only, tol_rad, band)) {
+                j = k;
+                break;
+            }
+            if ((k > i || chord) && (k > 0 || has_prev)) {
+                const double *pa = k ? p + 3 * (k - 1) : prev_p, *Ra = k ? R + 9 * (k - 1) : prev_R;
+                if (chord_passes(pa, Ra, p + 3 * k, R + 9 * k, q, Q, tol_m, tol_rad, (int)axis_only, band)) {
+                    j = k;
+                    by_chord = 1;
+                    break;
+                }
+            }
+        }
         if (j < 0)
             break;
         if (e == 0)
             io[3] = j;
-        for (int64_t x = i < done ? i : done; x <= j; x++) {
-            lo[x] = prev;
+        for (int64_t x = i < done ? i : done; x < j + 1 - by_chord; x++) {
+            if (x >= done) /* a block reaching several ends keeps the line before the first */
+                lo[x] = prev;
             hi[x] = end_lines[e];
         }
-        done = j + 1;
+        if (j + 1 - by_chord > done)
+            done = j + 1 - by_chord;
         i = j;
+        chord = (int)by_chord;
         prev = end_lines[e];
         matched++;
     }
@@ -150,6 +224,7 @@ RP_EXPORT void rp_cover(const double *p, const double *R, int64_t n, const int64
     io[1] = done;
     io[2] = prev;
     io[4] = matched;
+    io[5] = chord;
 }
 
 /* numpy's searchsorted on the sorted t (nt): the number of t < x (right: t <= x; NaN x: nt, numpy

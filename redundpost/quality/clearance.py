@@ -40,7 +40,10 @@ class ClearanceCheck:
         self.m = machine
         self.model = CollisionModel(machine)
         self.min_clearance_mm = machine.cell.min_clearance_mm
-        self.lines: dict[int, tuple[float, tuple[str, str], float]] = {}  # line -> (m, pair, t)
+        # held: the smallest clearance so far (its line, m, pair, t) and the lines below the minimum,
+        # not every line's (memory flat in program length)
+        self._worst: tuple[int, float, tuple[str, str], float] | None = None
+        self._below: set[int] = set()
 
     def add(self, Q: np.ndarray, t: np.ndarray, lines: np.ndarray) -> dict[int, tuple[float, tuple[str, str]]]:
         """Samples Q (n, nq) model order SI, times t (n,) s, source lines (n,); returns this
@@ -51,22 +54,23 @@ class ClearanceCheck:
             if not math.isfinite(c.distance_m):
                 continue
             out[line] = (mm(c.distance_m), c.pair)
-            have = self.lines.get(line)
-            if have is None or c.distance_m < have[0]:
-                self.lines[line] = (c.distance_m, c.pair, float(t[c.index]))
+            if mm(c.distance_m) < self.min_clearance_mm:
+                self._below.add(line)
+            # the least (mm as written, line), and of one line its least distance: a line's
+            # smallest clearance only decreases, so the running least is the least of every line's
+            w = self._worst
+            key = (mm(c.distance_m), line)
+            if w is None or key < (mm(w[1]), w[0]) or (key == (mm(w[1]), w[0]) and c.distance_m < w[1]):
+                self._worst = (line, c.distance_m, c.pair, float(t[c.index]))
         return out
 
     def worst(self) -> tuple[int, float, tuple[str, str], float] | None:
         """(line, m, pair, t) of the smallest clearance (the first line of those equal as written), None: none."""
-        if not self.lines:
-            return None
-        line = min(self.lines, key=lambda k: (mm(self.lines[k][0]), k))
-        d, pair, t = self.lines[line]
-        return line, d, pair, t
+        return self._worst
 
     def failing(self) -> list[int]:
         """The lines below the minimum clearance, in program order."""
-        return sorted(k for k, v in self.lines.items() if mm(v[0]) < self.min_clearance_mm)
+        return sorted(self._below)
 
     def problems(self) -> list[str]:
         """The verdict's problem, naming the worst line, its time and pair (empty: clear)."""

@@ -484,6 +484,10 @@ def plan_bounds(t: np.ndarray, T: np.ndarray, tau: np.ndarray, compiled: bool = 
     return near, i0, i1
 
 
+PLAN_SPAN_CYCLES = 8192  # IPO cycles of written time per group of blocks the plan is compared with
+PLAN_DROP = 4096  # plan samples behind the window dropped once at least this many
+
+
 class PlanTiming:
     """Each block at its written time against the planned pose at that time (module docstring)."""
 
@@ -526,7 +530,18 @@ class PlanTiming:
 
     def feed(self, T: np.ndarray, tau: np.ndarray, p: np.ndarray, R: np.ndarray, lines: np.ndarray) -> None:
         """Blocks at written times ``T`` (k,) s with time allowance ``tau`` (k,) s, FK poses
-        ``p`` (k, 3) m, ``R`` (k, 3, 3), file ``lines``."""
+        ``p`` (k, 3) m, ``R`` (k, 3, 3), file ``lines``. Taken in groups of blocks that span at most
+        ``PLAN_SPAN_CYCLES`` IPO cycles (at least one block each), the plan window dropped behind
+        each: the plan samples held stay bounded however many samples a block spans (decimated
+        output: one block per tens of samples)."""
+        span = PLAN_SPAN_CYCLES * self.ipo_s
+        g0 = 0
+        while g0 < len(T):
+            g1 = max(g0 + 1, int(np.searchsorted(T, T[g0] + span, "right")))
+            self._feed(T[g0:g1], tau[g0:g1], p[g0:g1], R[g0:g1], lines[g0:g1])
+            g0 = g1
+
+    def _feed(self, T: np.ndarray, tau: np.ndarray, p: np.ndarray, R: np.ndarray, lines: np.ndarray) -> None:
         if not len(T):
             return
         self._load_until(float(T[-1] + tau[-1]))
@@ -551,7 +566,7 @@ class PlanTiming:
 
         self.finding.note(~ok, lines, best * 1000.0, text)
         keep = max(0, int(i0.min()) - 1)
-        if keep > 4096:
+        if keep > PLAN_DROP:
             self._t, self._p, self._R = self._t[keep:], self._p[keep:].copy(), self._R[keep:].copy()
 
     def finish(self) -> None:

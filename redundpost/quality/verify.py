@@ -131,9 +131,11 @@ SHARED_MAX_BYTES = 1 << 20  # sources smaller than this are read once for all th
 _first_match = native.function("rp_first_match", native.INT, native.F64, native.F64, native.INT, native.INT,
                                native.F64, native.F64, native.DOUBLE, native.DOUBLE, native.INT)
 _cover = native.function("rp_cover", None, native.F64, native.F64, native.INT, native.I64, native.F64, native.INT,
-                         native.DOUBLE, native.DOUBLE, native.INT, native.I64, native.I64, native.I64)
-"""_cover(p, R, n, end_lines, end_poses, m, tol_m, tol_rad, axis_only, io, lo, hi): the coverage cursor
-over m pending ends; io = [i, done, prev_line, first match (out), ends reached (out)]."""
+                         native.DOUBLE, native.DOUBLE, native.INT, native.I64, native.I64, native.I64, native.F64,
+                         native.F64, native.INT)
+"""_cover(p, R, n, end_lines, end_poses, m, tol_m, tol_rad, axis_only, io, lo, hi, prev_p, prev_R, has_prev):
+the coverage cursor over m pending ends after the block (prev_p, prev_R); io = [i, done, prev_line,
+first match (out), ends reached (out), chord into block i allowed]."""
 """_first_match(p, R, i, n, q, abc, tol_m, tol_rad, axis_only) -> the first block k >= i within the
 tolerances of the pose (q m, KUKA ABC abc rad), else -1 (redundpost/native/verifycheck.c)."""
 _block_clock = native.function("rp_block_clock", None, native.F64, native.INT, native.DOUBLE, native.DOUBLE,
@@ -200,6 +202,8 @@ class VerifyResult:
     speed_ratio_max: float = 0.0  # largest axis speed / its limit over all blocks
     interpolation: str = "chord"  # the interpolation model the path was measured with (Interpolation.describe)
     clearance: dict[str, Any] | None = None  # the report's clearance object (redundpost.quality.clearance)
+    start_miss: tuple[float, float] | None = None  # the first block off the start pose: (mm, deg) from it; then
+    # nothing else is measured (the checks would measure every block from the wrong place)
 
     @property
     def clearance_ok(self) -> bool:
@@ -237,6 +241,8 @@ class VerifyResult:
 
     @property
     def passed(self) -> bool:
+        if self.start_miss is not None:
+            return False
         return (self.path_ok and self.coverage_ok and self.timing_ok and self.events_ok and self.motion_ok
                 and self.clearance_ok)
 
@@ -247,6 +253,13 @@ class VerifyResult:
 
     def line(self) -> str:
         """The one-line verdict the CLI prints."""
+        if self.start_miss is not None:
+            d_mm, a_deg = self.start_miss
+            return (f"{self.joint_file}: FAIL: its first block is {d_mm:.6f} mm / {a_deg:.6f} deg from the start pose "
+                    f"of {self.source_file} (source line {self.start_line}; tolerance {self.tol_mm:g} mm / "
+                    f"{self.tol_deg:g} deg): it does not start where the source does (another source, a cut or "
+                    f"tampered program, other --tool/--base, or a tolerance tighter than the conversion's), so "
+                    f"nothing else was measured")
         verdict = "PASS" if self.passed else "FAIL"
         return (f"{self.joint_file}: {verdict}: {self.blocks} blocks + {self.midpoints} {self.between} vs "
                 f"{self.source_file}; max position deviation {self.position_max_mm:.4f} mm "
@@ -428,6 +441,8 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         p_blocks = np.ascontiguousarray(p[first_block::S + 1])
         R_blocks = np.ascontiguousarray(R[first_block::S + 1])
         b_lo, b_hi = coverage.feed(p_blocks, R_blocks, block_lines)
+        if coverage.start_miss is not None:  # every distance would be measured from the wrong place: stop
+            break
         # per pose the segments it lies between: a block those of its own move, a pose inside a
         # move from the start of the move before it to the end of the move after it
         lo = np.repeat(np.concatenate([[b_lo[0] if prev_lo is None else prev_lo], b_lo[:-1]]), S + 1)
@@ -486,7 +501,9 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
                         jerk_enforced=jerks, jerk_utilisation=jerk_check.utilisation(),
                         progress=progress.finding, block_timing=plan.finding, axis_range=ranges.finding,
                         speed_ratio_max=limits.max_ratio, interpolation=model.describe(),
-                        clearance=clearance.as_dict())
+                        clearance=clearance.as_dict(),
+                        start_miss=None if coverage.start_miss is None else
+                        (coverage.start_miss[0] * 1000.0, math.degrees(coverage.start_miss[1])))
 
 
 class WrittenPostures(Postures):
@@ -778,7 +795,8 @@ class _Coverage:
         self.unreached_line = 0
         self.last_block: tuple[np.ndarray, np.ndarray] | None = None
         self.prev_line = self.start_line  # source line of the last block end reached
-        self._io = np.zeros(5, np.int64)
+        self._io = np.zeros(6, np.int64)
+        self.start_miss: tuple[float, float] | None = None  # the first block off the start: (m, rad) from it
 
     @property
     def has_next(self) -> bool:
@@ -815,16 +833,23 @@ class _Coverage:
         (lo, hi) of the programmed segments it lies between: from the last block end reached
         before it to the end it moves towards (the path check measures it against those). The
         cursor runs over the pending ends in C (rp_cover: the first block at or after the cursor
-        within tolerance of the next end; the same block may reach several ends)."""
+        within tolerance of the next end, or whose chord from the block before passes within it,
+        where the density merged blocks shorter than the IPO clock; the same block may reach
+        several ends). A first block not at the start pose sets ``start_miss``."""
         n = len(p)
         lo, hi = np.empty(n, np.int64), np.empty(n, np.int64)
         io = self._io
-        io[0], io[1], io[2] = 0, 0, self.prev_line  # i: the block the cursor stands at; done: blocks with lines
+        start = self._poses[self._k].copy() if n and self.blocks == 0 and self.has_next else None
+        # i: the block the cursor stands at; done: blocks with lines; the chord from the block
+        # before the chunk into its first block may reach an end
+        io[0], io[1], io[2], io[5] = 0, 0, self.prev_line, int(self.last_block is not None)
+        prev_p, prev_R = self.last_block if self.last_block is not None else (np.zeros(3), np.eye(3))
+        prev_p, prev_R = np.ascontiguousarray(prev_p, dtype=float), np.ascontiguousarray(prev_R, dtype=float)
         while self.has_next and io[0] < n:
             k0 = self._k
             pending = len(self._lines) - k0
             _cover(p, R, n, self._lines[k0:], self._poses[k0:], pending, self.tol_m, self.tol_rad,
-                   int(self.axis_only), io, lo, hi)
+                   int(self.axis_only), io, lo, hi, prev_p, prev_R, int(self.last_block is not None))
             matched = int(io[4])
             if matched and self.reached == 0:
                 self.start_ok = self.blocks + int(io[3]) == 0
@@ -833,6 +858,9 @@ class _Coverage:
             if matched < pending:
                 break  # the next end is not reached in these blocks
             self._pull()  # the next end, as soon as the last pending one is reached
+        if start is not None and not self.start_ok:  # the first block is not at the start pose: how far
+            self.start_miss = (float(np.linalg.norm(p[0] - start[:3])),
+                               float(orientation_angle((R[0].T @ abc_to_matrix(*start[3:]))[None], self.axis_only)[0]))
         done = int(io[1])
         self.prev_line = int(io[2])
         # blocks still on the way to the next end (or past the last one)
@@ -840,7 +868,7 @@ class _Coverage:
         hi[done:] = self.next_line if self.has_next else self.prev_line
         self.blocks += n
         if n:
-            self.last_block = (p[-1], R[-1])
+            self.last_block = (p[-1].copy(), R[-1].copy())
         return lo, hi
 
     def finish(self) -> None:
