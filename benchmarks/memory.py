@@ -21,8 +21,9 @@ whole-program rail plan before the run). Both are options of the benchmark (``--
 Decimated output (``--decimated``): programs of N lines of 400 mm at F600 along the rail (a
 zig-zag, 40 s each, 2,500 IPO samples at 16 ms), written with ``--dialect linuxcnc`` whose chord
 density keeps about one block per 48 samples; verify then compares each block with the tens of
-plan samples it spans. Sizes are the programmed lines (``--sizes 50,400,1600``: 0.13M, 1M, 4M
-samples); B/block is per written block. Only ``convert`` and ``verify`` are run.
+plan samples it spans. Sizes are the programmed lines (default ``400,1600,4000``: 1M, 4M, 10M
+samples; verify's chunk of 4096 blocks is full from the smallest on); B/block is per written
+block. Only ``convert`` and ``verify`` are run.
 
 Run: ``python benchmarks/memory.py [--sizes 100000,1000000] [--ten-million] [--no-verify] [--decimated]``
 (default sizes 0.1M and 1M; ``--ten-million`` adds 10M blocks, a long run).
@@ -75,9 +76,12 @@ def decimated_program(lines: int) -> Iterator[str]:
 
 
 def written_blocks(path: Path) -> int:
-    """Motion blocks of a written program (its G0/G1 lines)."""
+    """Motion blocks of a written program (its G0/G1 lines, numbered or not)."""
+    import re
+
+    motion = re.compile(r"(N\d+ )?G[01] ")
     with open(path, encoding="ascii") as fh:
-        return sum(1 for line in fh if line.startswith("N") and (" G1 " in line or " G0 " in line))
+        return sum(1 for line in fh if motion.match(line))
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -91,7 +95,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--decimated", action="store_true", help="long lines written by linuxcnc's chord density")
     args = ap.parse_args(argv)
     if args.decimated and args.sizes == ap.get_default("sizes"):
-        args.sizes = "50,400,1600"
+        args.sizes = "400,1600,4000"
     sizes = sorted({int(s) for s in args.sizes.split(",")} | ({10_000_000} if args.ten_million else set()))
     kinds = ["convert", "convert --status"] + ([] if args.no_verify else ["verify", "verify --status"])
     if args.decimated:

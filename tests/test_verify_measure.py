@@ -215,3 +215,31 @@ def test_a_first_block_off_the_start_is_said_and_nothing_else_is_measured(tmp_pa
     assert got == pytest.approx(off_mm, abs=1e-6)
     assert "(source line 2;" in verdict and "nothing else was measured" in verdict
     assert "deviation" not in verdict
+
+
+def test_a_block_that_reaches_ends_ahead_of_it_is_measured_where_it_lies() -> None:
+    """Ends 1 um apart along x (CAM output with moves shorter than the tolerance), the tolerance
+    10 um: the block at the start reaches every end up to x = 10 um, the next block, at
+    x = 3 um, the ends up to 13 um (each within 10 um of it). It lies on the segment 2 -> 3 um,
+    before all of them. Before, verify measured it against the segment before the last end it
+    reached (12 -> 13 um): 9 um, at the wrong source line, toward the tolerance (CamBam's
+    enclosure: 0.0096 mm where convert measured 0.0010 mm). Now each block is measured from
+    the segment the block before it lies on; every block here lies on the line: 0 by hand."""
+    from redundpost.quality.verify import _Coverage
+
+    pose = lambda x: (x, 0.0, 0.0, 0.0, 0.0, 0.0)  # noqa: E731
+    segs = [_start(*pose(0.0))]
+    for k in range(1, 41):
+        segs.append(Segment("line", pose((k - 1) * 1e-6), pose(k * 1e-6), 1 + k))
+    segs.append(Segment("line", pose(40e-6), pose(0.01), 42))
+    tol_m, tol_rad = 1e-5, D(0.01)
+    cov = _Coverage(iter(segs), tol_m, tol_rad)
+    p = np.array([[0.0, 0.0, 0.0], [3e-6, 0.0, 0.0], [20e-6, 0.0, 0.0], [33e-6, 0.0, 0.0], [0.005, 0.0, 0.0],
+                  [0.01, 0.0, 0.0]])
+    R = np.repeat(np.eye(3)[None], len(p), axis=0)
+    lo, hi = cov.feed(p, R, list(range(10, 16)))
+    cov.finish()
+    assert cov.start_ok and cov.final_ok and cov.unreached_line == 0 and cov.reached == 42
+    d, a = PathTracker(iter(segs), tie_m=tol_m, tol_rad=tol_rad).deviation_on_lines(p, R, lo, hi)
+    np.testing.assert_allclose(d, 0.0, atol=1e-15)
+    np.testing.assert_allclose(a, 0.0, atol=1e-12)

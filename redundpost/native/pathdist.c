@@ -281,13 +281,10 @@ static void candidate_eval(const double *g, const double *x, const double *Ri, i
     }
     c->ang = orientation(g, Ri, &c->u, axis_only);
     c->dj = c->d;
-    if (g[S_POINT] == 0.0) {
-        double g1, g2;
-        if (c->u != u_near) /* read from the reference: the distance there */
-            c->dj = position_at(g, x, c->u, &g1, &g2);
-        if (g[S_THETA] > 0.0 && c->ang > 0.0) /* position and orientation at one u */
-            c->u = joint_refine(g, x, Ri, axis_only, tie, ori_tol, len, c->u, &c->dj, &c->ang);
-    }
+    /* position and orientation at one u; not where u was read from the reference (a closed
+     * segment's start = end point, near the end: the place, the nearest distance stays) */
+    if (g[S_POINT] == 0.0 && c->u == u_near && g[S_THETA] > 0.0 && c->ang > 0.0)
+        c->u = joint_refine(g, x, Ri, axis_only, tie, ori_tol, len, c->u, &c->dj, &c->ang);
     c->f = c->dj * c->dj / (tie * tie) + c->ang * c->ang / (ori_tol * ori_tol);
     c->s = s0 + c->u * len;
     if (has_ref && g[S_ARC] != 0.0 && fabs(g[S_DTH]) > TWO_PI + 1e-9 && c->s < s_ref)

@@ -475,10 +475,8 @@ class PathTracker:
             if len(moved):
                 rows = starts[i] + moved
                 ak[moved], uk[moved] = _orientation(s, seg[rows], new_u[moved], R[pose[rows]], self._axis_only)
-                step = moved[moves[k][moved]]  # read from the reference on a moving segment: the distance there
-                if len(step):
-                    dj[step] = _position_at(s, seg[starts[i] + step], uk[step], p[i])[0]
-            both = np.flatnonzero(ok & moves[k] & (a["theta"][seg[k]] > 0) & (ak > 0))
+            # position and orientation at one u, not where u was read from the reference
+            both = np.flatnonzero(ok & moves[k] & (a["theta"][seg[k]] > 0) & (ak > 0) & (new_u == u[k]))
             if len(both):  # position and orientation at one u
                 rows = starts[i] + both
                 uk[both], dj[both], ak[both] = _joint_refine(s, seg[rows], p[i], R[i], uk[both], dj[both], ak[both],

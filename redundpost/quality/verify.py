@@ -797,6 +797,7 @@ class _Coverage:
         self.prev_line = self.start_line  # source line of the last block end reached
         self._io = np.zeros(6, np.int64)
         self.start_miss: tuple[float, float] | None = None  # the first block off the start: (m, rad) from it
+        self._own_before = self.start_line  # the last block's own lo (the end before the first it reached)
 
     @property
     def has_next(self) -> bool:
@@ -866,6 +867,15 @@ class _Coverage:
         # blocks still on the way to the next end (or past the last one)
         lo[done:] = self.prev_line
         hi[done:] = self.next_line if self.has_next else self.prev_line
+        # lo so far: per block the last end reached before the first it reaches (a block may
+        # stand up to the tolerance before the ends it reaches, so the one after it may still lie
+        # on the segment before them): each block is measured from the segment the block
+        # before it lies on
+        if n:
+            own_last = int(lo[-1])
+            lo[1:] = lo[:-1].copy()
+            lo[0] = self._own_before
+            self._own_before = own_last
         self.blocks += n
         if n:
             self.last_block = (p[-1].copy(), R[-1].copy())
