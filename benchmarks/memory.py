@@ -21,9 +21,10 @@ whole-program rail plan before the run). Both are options of the benchmark (``--
 Decimated output (``--decimated``): programs of N lines of 400 mm at F600 along the rail (a
 zig-zag, 40 s each, 2,500 IPO samples at 16 ms), written with ``--dialect linuxcnc`` whose chord
 density keeps about one block per 48 samples; verify then compares each block with the tens of
-plan samples it spans. Sizes are the programmed lines (default ``400,1600,4000``: 1M, 4M, 10M
-samples; verify's chunk of 4096 blocks is full from the smallest on); B/block is per written
-block. Only ``convert`` and ``verify`` are run.
+plan samples it spans. Sizes are the programmed lines (default ``400,1000,2000``: 1M, 2.5M, 5M
+samples, 21k to 105k blocks; 2000 lines run 22 h, near the 24 h cap; verify's chunk of 4096
+blocks is full from the smallest on); B/block is per written block. Only ``convert`` and
+``verify`` are run.
 
 Run: ``python benchmarks/memory.py [--sizes 100000,1000000] [--ten-million] [--no-verify] [--decimated]``
 (default sizes 0.1M and 1M; ``--ten-million`` adds 10M blocks, a long run).
@@ -95,7 +96,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--decimated", action="store_true", help="long lines written by linuxcnc's chord density")
     args = ap.parse_args(argv)
     if args.decimated and args.sizes == ap.get_default("sizes"):
-        args.sizes = "400,1600,4000"
+        args.sizes = "400,1000,2000"
     sizes = sorted({int(s) for s in args.sizes.split(",")} | ({10_000_000} if args.ten_million else set()))
     kinds = ["convert", "convert --status"] + ([] if args.no_verify else ["verify", "verify --status"])
     if args.decimated:
@@ -123,7 +124,7 @@ def main(argv: list[str] | None = None) -> None:
                     "verify --status": BIN + ["verify", str(out), "--against", str(src), "--status", str(status)]}
             for kind in kinds:
                 rss, wall, rc = _isolated(cmds[kind])
-                if args.decimated:  # per written block
+                if args.decimated and out.exists():  # per written block
                     n = written_blocks(out)
                 results[kind].append((n, rss, wall, rc))
                 print(f"{kind:17s} {n:>10,d} blocks: peak RSS {rss / 2**20:8.1f} MiB, {wall:7.1f} s, exit {rc}",

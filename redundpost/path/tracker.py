@@ -40,7 +40,9 @@ orientation tolerances weigh the two): six Newton steps on ``f'(u) = 0`` within
 tool axis ``|z(u) - z|^2``: no cancellation near 0), ``angle = 2 asin(sqrt(h) / 2)`` and
 ``(angle^2)' = (angle / sin angle) h'``; the point is kept only where ``f`` is less than at
 ``u0``. Both deviations are then read there: a pose within both tolerances of one path point
-passes, and no pose passes on a position from one point and an orientation from another.
+passes, and no pose passes on a position from one point and an orientation from another. Where
+``u`` is read from the reference instead (the continuity rule below: a closed segment's start =
+end point, near a segment's end), the nearest distance stays and ``u`` is not moved.
 
 Which segments a pose is measured against: the caller says, per pose, the source lines
 ``[lo, hi]`` it lies between (convert's check knows the block each written pose comes from; verify

@@ -7,8 +7,10 @@ the TCP pose ``(p_k, R_k) = FK(q_k)`` in the program frame; and between consecut
 joint-linear midpoint ``q = (q_{k-1} + q_k) / 2`` (the controller interpolates joints linearly;
 the midpoint is where a chord strays furthest for a short, evenly curved move). The first block
 (G0 to the start) is checked as a block; there is no midpoint before it. Each pose is measured
-against the source's programmed path with :class:`~redundpost.path.tracker.PathTracker` (distance to the
-nearest path point, m; angle to the programmed orientation there, rad), in path order:
+against the source's programmed path with :class:`~redundpost.path.tracker.PathTracker` (distance
+and angle, m and rad, at one path point: the nearest in position, moved along the path to the
+least ``(d / tol_mm)^2 + (angle / tol_deg)^2``, so a tool axis that turns quickly over a short
+move is not measured where micrometres of lag put it), in path order:
 block 0, midpoint 0-1, block 1, midpoint 1-2, ... A midpoint is reported at the line of the block
 that ends its move. Over tolerance (``tol_mm``, ``tol_deg``) anywhere fails. That is the chord
 model (``interpolation="chord"``); by default the poses between two blocks are the dialect's
@@ -21,10 +23,21 @@ every :class:`~redundpost.program.Segment`: start, rapid, line, arc, dwell). A c
 the programmed block ends in order while the joint blocks are read in order: a block whose FK pose
 lies within ``tol_mm`` (position) and ``tol_deg`` (rotation angle of ``R_end^T R``, R of the ends
 from KUKA ABC) of the next expected end moves the cursor on, and the same block may match several
-consecutive ends that coincide (a dwell, a block too short to move). Fails unless every end was
-reached, the first block is at the start pose and the last block at the final pose; the verdict
-names the source line of the first end never reached. A path with parts cut out (truncated, only
-its tail, a gap) fails here even though each remaining block lies on the path.
+consecutive ends that coincide (a dwell, a block too short to move). An end also counts as reached
+where the chord from one block to the next passes within those tolerances of it (position on the
+straight segment between their FK poses, orientation on the geodesic between them there): the
+density merges blocks shorter than the IPO clock where the tolerance allows, so a point cloud of
+0.1 um blocks has no block at most of its ends. The start must be reached by the first block
+itself: where it is not, the verdict says how far the first block is from the start pose and
+nothing else is measured (every later block would be measured from the wrong place). Fails
+unless every end was reached, the first block is at the start pose and the last block at the
+final pose; the verdict names the source line of the first end never reached. A path with parts
+cut out (truncated, a gap) fails here even though each remaining block lies on the path.
+
+The path check measures each block against the segments from the one the block before it lies
+on (the end before the first end that block reached) to the end it moves towards: a block within
+the tolerance of ends still ahead of it reaches them, and the next block may still lie before
+them.
 
 Timing. The sum of the block times ``60 / F`` of the G1 blocks is compared with the planned
 duration: the source re-sampled (:func:`redundpost.pipeline.sample_file`) at the IPO clock of the
