@@ -223,8 +223,9 @@ def test_a_block_that_reaches_ends_ahead_of_it_is_measured_where_it_lies() -> No
     x = 3 um, the ends up to 13 um (each within 10 um of it). It lies on the segment 2 -> 3 um,
     before all of them. Before, verify measured it against the segment before the last end it
     reached (12 -> 13 um): 9 um, at the wrong source line, toward the tolerance (CamBam's
-    enclosure: 0.0096 mm where convert measured 0.0010 mm). Now each block is measured from
-    the segment the block before it lies on; every block here lies on the line: 0 by hand."""
+    enclosure: 0.0096 mm where convert measured 0.0010 mm). Now the block after one that
+    reached ends at several places is measured from the segment that one lies on; every block
+    here lies on the line: 0 by hand."""
     from redundpost.quality.verify import _Coverage
 
     pose = lambda x: (x, 0.0, 0.0, 0.0, 0.0, 0.0)  # noqa: E731

@@ -174,11 +174,14 @@ static int chord_passes(const double *pa, const double *Ra, const double *pb, co
  * reaches the end lie between the last end reached and it (lo, hi); a block that reaches several
  * ends lies between the end before the first of them and the last (it may stand up to the
  * tolerance before any of them: the segments between are all where it may lie); a chord that
- * reaches it places the blocks before its far block so, and the far block after it. */
+ * reaches it places the blocks before its far block so, and the far block after it. spread (n):
+ * set to 1 for a block that reaches ends at more than one place (it may stand before the later
+ * ones), 0 for one that reaches ends at one place; left as it is for the rest. anchor (3, in and
+ * out): the position of the first end the block at the cursor reached. */
 RP_EXPORT void rp_cover(const double *p, const double *R, int64_t n, const int64_t *end_lines,
                         const double *end_poses, int64_t m, double tol_m, double tol_rad, int64_t axis_only,
                         int64_t *io, int64_t *lo, int64_t *hi, const double *prev_p, const double *prev_R,
-                        int64_t has_prev)
+                        int64_t has_prev, int64_t *spread, double *anchor)
 {
     int64_t i = io[0], done = io[1], prev = io[2], matched = 0;
     int chord = io[5] != 0;
@@ -208,6 +211,15 @@ RP_EXPORT void rp_cover(const double *p, const double *R, int64_t n, const int64
             break;
         if (e == 0)
             io[3] = j;
+        if (!by_chord && j < done) { /* block j reaches another end: one at another place? */
+            if (anchor[0] != q[0] || anchor[1] != q[1] || anchor[2] != q[2])
+                spread[j] = 1;
+        } else if (!by_chord) {
+            anchor[0] = q[0];
+            anchor[1] = q[1];
+            anchor[2] = q[2];
+            spread[j] = 0;
+        }
         for (int64_t x = i < done ? i : done; x < j + 1 - by_chord; x++) {
             if (x >= done) /* a block reaching several ends keeps the line before the first */
                 lo[x] = prev;

@@ -34,10 +34,10 @@ unless every end was reached, the first block is at the start pose and the last 
 final pose; the verdict names the source line of the first end never reached. A path with parts
 cut out (truncated, a gap) fails here even though each remaining block lies on the path.
 
-The path check measures each block against the segments from the one the block before it lies
-on (the end before the first end that block reached) to the end it moves towards: a block within
-the tolerance of ends still ahead of it reaches them, and the next block may still lie before
-them.
+The path check measures each block against the segments from the last end reached before it to
+the end it moves towards; after a block that reached ends at more than one place (ends closer
+than the tolerance: it may stand before the later ones), from the segment that block lies on
+(the end before the first it reached).
 
 Timing. The sum of the block times ``60 / F`` of the G1 blocks is compared with the planned
 duration: the source re-sampled (:func:`redundpost.pipeline.sample_file`) at the IPO clock of the
@@ -145,10 +145,12 @@ _first_match = native.function("rp_first_match", native.INT, native.F64, native.
                                native.F64, native.F64, native.DOUBLE, native.DOUBLE, native.INT)
 _cover = native.function("rp_cover", None, native.F64, native.F64, native.INT, native.I64, native.F64, native.INT,
                          native.DOUBLE, native.DOUBLE, native.INT, native.I64, native.I64, native.I64, native.F64,
-                         native.F64, native.INT)
-"""_cover(p, R, n, end_lines, end_poses, m, tol_m, tol_rad, axis_only, io, lo, hi, prev_p, prev_R, has_prev):
-the coverage cursor over m pending ends after the block (prev_p, prev_R); io = [i, done, prev_line,
-first match (out), ends reached (out), chord into block i allowed]."""
+                         native.F64, native.INT, native.I64, native.F64)
+"""_cover(p, R, n, end_lines, end_poses, m, tol_m, tol_rad, axis_only, io, lo, hi, prev_p, prev_R, has_prev,
+spread, anchor): the coverage cursor over m pending ends after the block (prev_p, prev_R); io = [i, done,
+prev_line, first match (out), ends reached (out), chord into block i allowed]; spread: 1 for a block
+that reached ends at more than one place; anchor (3,): where the first end reached by the block at
+the cursor is (kept across calls)."""
 """_first_match(p, R, i, n, q, abc, tol_m, tol_rad, axis_only) -> the first block k >= i within the
 tolerances of the pose (q m, KUKA ABC abc rad), else -1 (redundpost/native/verifycheck.c)."""
 _block_clock = native.function("rp_block_clock", None, native.F64, native.INT, native.DOUBLE, native.DOUBLE,
@@ -811,6 +813,8 @@ class _Coverage:
         self._io = np.zeros(6, np.int64)
         self.start_miss: tuple[float, float] | None = None  # the first block off the start: (m, rad) from it
         self._own_before = self.start_line  # the last block's own lo (the end before the first it reached)
+        self._spread_before = 0  # whether it reached ends at more than one place
+        self._anchor = np.zeros(3)  # the first end the block at the cursor reached: its position, m
 
     @property
     def has_next(self) -> bool:
@@ -859,11 +863,12 @@ class _Coverage:
         io[0], io[1], io[2], io[5] = 0, 0, self.prev_line, int(self.last_block is not None)
         prev_p, prev_R = self.last_block if self.last_block is not None else (np.zeros(3), np.eye(3))
         prev_p, prev_R = np.ascontiguousarray(prev_p, dtype=float), np.ascontiguousarray(prev_R, dtype=float)
+        spread = np.zeros(n, np.int64)
         while self.has_next and io[0] < n:
             k0 = self._k
             pending = len(self._lines) - k0
             _cover(p, R, n, self._lines[k0:], self._poses[k0:], pending, self.tol_m, self.tol_rad,
-                   int(self.axis_only), io, lo, hi, prev_p, prev_R, int(self.last_block is not None))
+                   int(self.axis_only), io, lo, hi, prev_p, prev_R, int(self.last_block is not None), spread, self._anchor)
             matched = int(io[4])
             if matched and self.reached == 0:
                 self.start_ok = self.blocks + int(io[3]) == 0
@@ -880,15 +885,16 @@ class _Coverage:
         # blocks still on the way to the next end (or past the last one)
         lo[done:] = self.prev_line
         hi[done:] = self.next_line if self.has_next else self.prev_line
-        # lo so far: per block the last end reached before the first it reaches (a block may
-        # stand up to the tolerance before the ends it reaches, so the one after it may still lie
-        # on the segment before them): each block is measured from the segment the block
-        # before it lies on
+        # lo so far: per block the last end reached before the first it reaches. A block that
+        # reaches ends at several places may stand up to the tolerance before the later ones, so
+        # the block after it may still lie on a segment before them: that one is measured from
+        # the segment the block before it lies on
         if n:
-            own_last = int(lo[-1])
-            lo[1:] = lo[:-1].copy()
-            lo[0] = self._own_before
-            self._own_before = own_last
+            own = lo.copy()
+            before = np.concatenate([[self._own_before], own[:-1]])
+            wide = np.concatenate([[self._spread_before], spread[:-1]]).astype(bool)
+            lo = np.where(wide, np.minimum(before, own), own)
+            self._own_before, self._spread_before = int(own[-1]), int(spread[-1])
         self.blocks += n
         if n:
             self.last_block = (p[-1].copy(), R[-1].copy())
