@@ -34,20 +34,15 @@ def mm(distance_m: float) -> float:
 
 
 class ClearanceCheck:
-    """Per-line smallest clearance over a stream of samples (module docstring).
-
-    Memory is flat in program length: only the lines a later chunk can still reach are held (the
-    lines from the chunk's last line on: samples come in program order); the others are folded
-    into the smallest clearance so far and the set of lines below the minimum. A line a later
-    chunk reaches again (joint moves, verify's blocks out of place) is folded again: the smallest
-    over all its samples is what counts, as when every line was held."""
+    """Per-line smallest clearance over a stream of samples (module docstring)."""
 
     def __init__(self, machine: Machine) -> None:
         self.m = machine
         self.model = CollisionModel(machine)
         self.min_clearance_mm = machine.cell.min_clearance_mm
-        self.lines: dict[int, tuple[float, tuple[str, str], float]] = {}  # open lines -> (m, pair, t)
-        self._worst: tuple[tuple[float, int], int, float, tuple[str, str], float] | None = None
+        # held: the smallest clearance so far (its line, m, pair, t) and the lines below the minimum,
+        # not every line's (memory flat in program length)
+        self._worst: tuple[int, float, tuple[str, str], float] | None = None
         self._below: set[int] = set()
 
     def add(self, Q: np.ndarray, t: np.ndarray, lines: np.ndarray) -> dict[int, tuple[float, tuple[str, str]]]:
@@ -59,35 +54,22 @@ class ClearanceCheck:
             if not math.isfinite(c.distance_m):
                 continue
             out[line] = (mm(c.distance_m), c.pair)
-            have = self.lines.get(line)
-            if have is None or c.distance_m < have[0]:
-                self.lines[line] = (c.distance_m, c.pair, float(t[c.index]))
-        if len(lines):
-            self._fold(int(lines[-1]))
+            if mm(c.distance_m) < self.min_clearance_mm:
+                self._below.add(line)
+            # the least (mm as written, line), and of one line its least distance: a line's
+            # smallest clearance only decreases, so the running least is the least of every line's
+            w = self._worst
+            key = (mm(c.distance_m), line)
+            if w is None or key < (mm(w[1]), w[0]) or (key == (mm(w[1]), w[0]) and c.distance_m < w[1]):
+                self._worst = (line, c.distance_m, c.pair, float(t[c.index]))
         return out
-
-    def _fold(self, before: int | None = None) -> None:
-        """Fold the held lines below ``before`` (None: all) into the worst so far and the lines below."""
-        done = [k for k in self.lines if before is None or k < before]
-        for k in done:
-            d, pair, t = self.lines.pop(k)
-            key = (mm(d), k)
-            if self._worst is None or key < self._worst[0]:
-                self._worst = (key, k, d, pair, t)
-            if mm(d) < self.min_clearance_mm:
-                self._below.add(k)
 
     def worst(self) -> tuple[int, float, tuple[str, str], float] | None:
         """(line, m, pair, t) of the smallest clearance (the first line of those equal as written), None: none."""
-        self._fold()
-        if self._worst is None:
-            return None
-        _, line, d, pair, t = self._worst
-        return line, d, pair, t
+        return self._worst
 
     def failing(self) -> list[int]:
         """The lines below the minimum clearance, in program order."""
-        self._fold()
         return sorted(self._below)
 
     def problems(self) -> list[str]:
