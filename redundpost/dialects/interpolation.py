@@ -203,7 +203,6 @@ class ParabolicBlend(Interpolation):
     def piece(self, y, h, v0=None, v1=None):
         """``v0`` / ``v1`` here: the chord speed of the move before / after the piece where the
         controller blends into / out of it (None: at rest there)."""
-        m = len(h)
         w = np.diff(y, axis=0) / h[:, None]
         ww = np.concatenate([w[:1] if v0 is None else v0[None], w, w[-1:] if v1 is None else v1[None]])
         hh = np.concatenate([h[:1], h, h[-1:]])

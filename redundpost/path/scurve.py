@@ -29,8 +29,8 @@ vc grows: the faster profile is ahead at every s); where even the fastest profil
 block runs in its minimum time, where even ``vc = max(v0, v1)`` is faster it runs at that speed
 (the trapezoid's closed form has no jerk-limited counterpart).
 
-:func:`profiles` runs compiled (``redundpost/native/scurve.c``, :func:`profiles_numpy` element by
-element), and so do :func:`reach` inside the look-ahead (``native/lookahead.c``) and
+:func:`profiles` runs compiled (``redundpost/native/scurve.c``; its numpy reference, element by
+element, is ``scurve_profiles`` in tests/oracles/timelaw.py), and so do :func:`reach` inside the look-ahead (``native/lookahead.c``) and
 :func:`evaluate` inside the sampler's pieces (``native/sampler.c``, around numpy's cubes); the
 Python/numpy functions here are the definitions the kernels are tested against.
 """
@@ -96,8 +96,8 @@ def profiles(v0: np.ndarray, v1: np.ndarray, vmax: np.ndarray, S: np.ndarray, a:
              j: np.ndarray, dur: np.ndarray) -> dict[str, np.ndarray]:
     """Per block: cruise speed ``vc``, transition and cruise times ``Ta``, ``Tc``, ``Td``, total
     ``T`` (s; for S = 0: ``dur``, a dwell), and the phases ``ja, ka, jd, kd`` (s). ``dur``: the
-    G93 block time (NaN: none). Compiled (redundpost/native/scurve.c): :func:`profiles_numpy`
-    element by element, operation for operation (tests compare the bits)."""
+    G93 block time (NaN: none). Compiled (redundpost/native/scurve.c): tests/oracles/timelaw.py's
+    ``scurve_profiles`` element by element, operation for operation (tests compare the bits)."""
     cols = [np.ascontiguousarray(x, dtype=float) for x in (v0, v1, vmax, S, a, j, dur)]
     n = len(cols[0])
     if any(x.shape != (n,) for x in cols):
@@ -106,54 +106,6 @@ def profiles(v0: np.ndarray, v1: np.ndarray, vmax: np.ndarray, S: np.ndarray, a:
     _profiles(*cols, n, out)
     return dict(vc=out[0], v0=v0, v1=v1, Ta=out[1], Tc=out[2], Td=out[3], T=out[4], ja=out[5], ka=out[6],
                 jd=out[7], kd=out[8])
-
-
-def profiles_numpy(v0: np.ndarray, v1: np.ndarray, vmax: np.ndarray, S: np.ndarray, a: np.ndarray,
-                   j: np.ndarray, dur: np.ndarray) -> dict[str, np.ndarray]:
-    """:func:`profiles` vectorised in numpy (the reference of the compiled one)."""
-    moving = S > 0
-    a = np.where(moving, a, 1.0)
-    j = np.where(moving, j, 1.0)
-    lo = np.maximum(v0, v1)
-    # a jerk-limited change needs at least the trapezoid's distance (v^2 - u^2) / (2 a), so no vc
-    # above the trapezoid's peak fits (this also bounds an infinite cap)
-    hi = np.maximum(lo, np.minimum(vmax, np.sqrt(a * S + 0.5 * (v0 * v0 + v1 * v1))))
-    fits = _block_time(v0, v1, hi, S, a, j)[2] >= 0
-    lo_b, hi_b = lo.copy(), hi.copy()
-    for _ in range(_ITER):  # the largest vc whose transitions fit in S
-        mid = 0.5 * (lo_b + hi_b)
-        ok = _block_time(v0, v1, mid, S, a, j)[2] >= 0
-        lo_b, hi_b = np.where(ok, mid, lo_b), np.where(ok, hi_b, mid)
-    vc = np.where(fits, hi, lo_b)
-    timed = ~np.isnan(dur) & moving
-    if np.any(timed):
-        vc = np.where(timed, _timed_speed(v0, v1, vc, S, a, j, np.where(timed, dur, 1.0)), vc)
-    Ta, Td, rest = _block_time(v0, v1, vc, S, a, j)
-    Tc = np.where(vc > 0, np.maximum(rest, 0.0) / np.where(vc > 0, vc, 1.0), 0.0)
-    ja, ka = transition(vc - v0, a, j)
-    jd, kd = transition(vc - v1, a, j)
-    z = np.zeros_like(vc)
-    T = np.where(moving, Ta + Tc + Td, np.nan_to_num(dur))
-    return dict(vc=vc, v0=v0, v1=v1, Ta=np.where(moving, Ta, z), Tc=np.where(moving, Tc, z),
-                Td=np.where(moving, Td, z), T=T, ja=ja, ka=ka, jd=jd, kd=kd)
-
-
-def _timed_speed(v0, v1, fastest, S, a, j, dur):
-    """vc making the block last ``dur`` (bisection between max(v0, v1) and the fastest vc)."""
-    def total(vc):
-        Ta, Td, rest = _block_time(v0, v1, vc, S, a, j)
-        return Ta + Td + np.maximum(rest, 0.0) / np.where(vc > 0, vc, np.inf)
-
-    lo = np.minimum(np.maximum(v0, v1), fastest)
-    hi = fastest.copy()
-    lo_b, hi_b = lo.copy(), hi.copy()
-    for _ in range(_ITER):
-        mid = 0.5 * (lo_b + hi_b)
-        slow = total(mid) > dur  # still too slow: go faster
-        lo_b, hi_b = np.where(slow, mid, lo_b), np.where(slow, hi_b, mid)
-    vc = 0.5 * (lo_b + hi_b)
-    vc = np.where(total(fastest) >= dur, fastest, vc)  # cannot make it: minimum time
-    return np.where((lo > 0) & (total(lo) <= dur), lo, vc)
 
 
 def _transition_at(tau, vs, sign, tj, tk, j):

@@ -45,8 +45,8 @@ call per batch or look-ahead window): the per-block limits (:func:`block_limits`
 (:func:`_junction_limits`, around numpy's ``arccos``), the look-ahead passes (:func:`_passes`, and
 with the S-curve's reach :data:`_scurve_passes`) and the profiles (:func:`_profiles`; the S-curve's
 in :func:`redundpost.path.scurve.profiles`), each the numpy or Python code it replaced operation
-for operation (the references :func:`_passes_python`, :func:`_scurve_passes_python`,
-:func:`_profiles_numpy` and ``scurve.profiles_numpy`` stay, and tests compare the bits).
+for operation (the references :func:`_passes_python` and :func:`_scurve_passes_python` stay here;
+the profiles' numpy references are in tests/oracles/timelaw.py; tests compare the bits).
 """
 
 from __future__ import annotations
@@ -362,45 +362,8 @@ def _profiles(b: _Blocks, v0: np.ndarray, v1: np.ndarray, law: TimeLaw | None = 
 
 
 _trapezoids = native.function("rp_trapezoid_profiles", None, *[native.F64] * 7, native.INT, native.F64)
-"""rp_trapezoid_profiles(vmax, vcap, acc, S, dur, v0, v1, n, out): :func:`_profiles_numpy` of
-trapezoid blocks in one compiled pass (redundpost/native/timelaw.c, operation for operation; out
+"""rp_trapezoid_profiles(vmax, vcap, acc, S, dur, v0, v1, n, out): the trapezoid profiles of
+blocks (cruise speed, G93's exact-time speed by the cancellation-free root) in one compiled pass (redundpost/native/timelaw.c, operation for operation; out
 (5, n): vc, ta, tc, td, T)."""
 
 
-def _profiles_numpy(b: _Blocks, v0: np.ndarray, v1: np.ndarray) -> dict[str, np.ndarray]:
-    """The trapezoid profiles, vectorised: the reference the compiled :func:`_profiles` is tested
-    against (cruise speed vc, phase times ta, tc, td, total T, s)."""
-    a, S, dur = b.a["acc"], b.a["S"], b.a["dur"]
-    vc = np.minimum(b.a["vmax"], np.sqrt(0.5 * (2 * a * S + v0 * v0 + v1 * v1)))
-    vc = np.maximum(vc, np.maximum(v0, v1))
-    timed = ~np.isnan(dur) & (S > 0)
-    if np.any(timed):
-        vc = np.where(timed, _inverse_time_speed(a, S, np.where(timed, dur, 1.0), v0, v1, b.a["vcap"]), vc)
-    moving = S > 0
-    asafe = np.where(moving, a, 1.0)
-    ta = np.where(moving, (vc - v0) / asafe, 0.0)
-    td = np.where(moving, (vc - v1) / asafe, 0.0)
-    dc = S - (vc * vc - v0 * v0) / (2 * asafe) - (vc * vc - v1 * v1) / (2 * asafe)
-    tc = np.where(moving, np.maximum(dc, 0.0) / np.where(vc > 0, vc, 1.0), 0.0)
-    T = np.where(moving, ta + tc + td, np.nan_to_num(dur))
-    return dict(vc=vc, ta=ta, tc=tc, td=td, T=T, v0=v0, v1=v1)
-
-
-def _inverse_time_speed(a: np.ndarray, S: np.ndarray, T: np.ndarray, v0: np.ndarray, v1: np.ndarray,
-                        vcap: np.ndarray) -> np.ndarray:
-    """Cruise speed making the block last exactly T (G93); falls back to the minimum-time profile.
-
-    The smaller root of ``vc^2 - B vc + C = 0`` (``B = a T + v0 + v1``, ``C = a S + (v0^2 + v1^2) / 2``)
-    in the cancellation-free form ``vc = 2 C / (B + sqrt(B^2 - 4 C))``: for a long block (B^2 >> C,
-    ``G93 G1 X10 F0.000001``: 694 days) ``(B - sqrt(B^2 - 4C)) / 2`` cancels to 0 and the block was
-    timed as the minimum-time profile (10 ms) instead."""
-    B = a * T + v0 + v1
-    C = a * S + 0.5 * (v0 * v0 + v1 * v1)
-    disc = B * B - 4 * C
-    root = np.sqrt(np.maximum(disc, 0.0))
-    den = B + root
-    vc = np.where(den > 0, 2.0 * C / np.where(den > 0, den, 1.0), 0.0)
-    ok = (disc >= 0) & (vc <= vcap * (1 + 1e-12)) & (vc >= np.maximum(v0, v1) * (1 - 1e-12))
-    ok &= (2 * vc * vc - v0 * v0 - v1 * v1) / (2 * a) <= S * (1 + 1e-12)
-    slowest = np.maximum(np.minimum(vcap, np.sqrt(0.5 * (2 * a * S + v0 * v0 + v1 * v1))), np.maximum(v0, v1))
-    return np.where(ok, vc, slowest)

@@ -8,7 +8,6 @@ run has them, while ``redundpost`` itself can only come from the wheel.
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 from pathlib import Path

@@ -19,8 +19,10 @@ import pytest
 
 from redundpost.path import timelaw
 from redundpost.path.geometry import KIND, arc_geometry, block_geometry
-from redundpost.path.timelaw import TimeLaw, _Blocks, _junction_limits, _lookahead, _profiles, _profiles_numpy, block_limits
+from redundpost.path.timelaw import TimeLaw, _Blocks, _junction_limits, _lookahead, _profiles, block_limits
 from redundpost.rotations import abc_to_matrix, log3, skew
+
+from oracles.timelaw import scurve_profiles, trapezoid_profiles
 
 LAW = TimeLaw(ipo_s=0.004, path_acc=2.0, rapid_speed=1.0, orient_speed=1.0, orient_acc=5.0, corner_angle=0.05)
 
@@ -179,7 +181,7 @@ def test_junction_limits_and_profiles_equal_the_numpy_code(seed: int) -> None:
     v[rng.random(len(v)) < 0.3] = 0.0
     v0, v1 = v[:-1], v[1:]
     assert (~np.isnan(a["dur"]) & (a["S"] > 0)).any()  # G93 rows: the inverse-time root
-    got, want = _profiles(b, v0, v1), _profiles_numpy(b, v0, v1)
+    got, want = _profiles(b, v0, v1), trapezoid_profiles(b, v0, v1)
     for key in ("vc", "ta", "tc", "td", "T"):
         assert same(got[key], want[key]), key
 
@@ -231,7 +233,7 @@ def test_lookahead_over_a_list_of_batches_equals_one_joined_buffer(lookahead: in
 @pytest.mark.parametrize("seed", range(4))
 def test_scurve_profiles_equal_the_numpy_code(seed: int) -> None:
     """The jerk-limited profiles (bisections, G93 timing, dwells) against their numpy version."""
-    from redundpost.path.scurve import profiles, profiles_numpy
+    from redundpost.path.scurve import profiles
 
     rng = np.random.default_rng(40 + seed)
     n = 3000
@@ -240,7 +242,7 @@ def test_scurve_profiles_equal_the_numpy_code(seed: int) -> None:
     vmax = np.maximum(np.maximum(v0, v1), rng.random(n) * 0.3) * rng.choice([1.0, np.inf], n, p=[0.9, 0.1])
     a, j = rng.uniform(0.5, 3.0, n), rng.uniform(5.0, 40.0, n)
     dur = np.where(rng.random(n) < 0.2, rng.uniform(1e-3, 2.0, n), np.nan)
-    got, want = profiles(v0, v1, vmax, S, a, j, dur), profiles_numpy(v0, v1, vmax, S, a, j, dur)
+    got, want = profiles(v0, v1, vmax, S, a, j, dur), scurve_profiles(v0, v1, vmax, S, a, j, dur)
     assert (~np.isnan(dur) & (S > 0)).any() and (S == 0).any()
     assert set(got) == set(want)
     for key in want:

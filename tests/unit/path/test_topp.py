@@ -16,7 +16,6 @@ def _rail_problem(D: float, n: int, F: float, v_rail: float, a_rail: float):
     s = np.linspace(0.0, D, n + 1)
     qs, qss = np.zeros((n + 1, 7)), np.zeros((n + 1, 7))
     qs[:, 0] = 1.0
-    vmax = np.array([v_rail] + [1.0] * 6)
     amax = np.array([a_rail] + [1.0] * 6)
     x_max = np.minimum((v_rail / 1.0) ** 2, F * F) * np.ones(n + 1)
     return s, x_max, qs, qss, np.broadcast_to(amax, qs.shape)
