@@ -56,7 +56,7 @@ from redundpost.dialects.linuxcnc import SERVO_PERIOD_S, export_config  # noqa: 
 from redundpost.jobs.convert import ConvertSettings, convert  # noqa: E402
 from redundpost.machine.model import load_machine  # noqa: E402
 from redundpost.pipeline import InputOptions, sample_file  # noqa: E402
-from redundpost.rotations import log3, orientation_angle, skew  # noqa: E402
+from redundpost.rotations import exp3, log3, orientation_angle  # noqa: E402
 
 FEED = 2  # motion.motion-type of a feed move (EMC_MOTION_TYPE_FEED)
 LOCK = "/tmp/redundpost-linuxcnc.lock"
@@ -139,23 +139,13 @@ def path_distance(P: np.ndarray, R: np.ndarray, Pd: np.ndarray, Rd: np.ndarray, 
         u_rot = np.einsum("ij,ij->i", e, rel[lo:hi]) / np.where(r2[lo:hi] > 0, r2[lo:hi], 1.0)
         u = np.clip(np.where(turn[lo:hi], u_rot, u_pos), 0.0, 1.0)
         pos = np.linalg.norm(d - u[:, None] * dP[lo:hi], axis=1)
-        at = Rd[lo:hi] @ _exp3(u[:, None] * rel[lo:hi])
+        at = Rd[lo:hi] @ exp3(u[:, None] * rel[lo:hi])
         a_ = orientation_angle(np.swapaxes(at, 1, 2) @ R[i], axis_only)
         score = pos + mm_per_rad * a_
         k = int(np.flatnonzero(score <= score.min() + 1e-9)[-1])
         j = lo + k
         dist[i], ang[i], where[i], frac[i] = pos[k], a_[k], j, u[k]
     return dist, ang, where, frac
-
-
-def _exp3(w: np.ndarray) -> np.ndarray:
-    """Rotation vectors (k, 3) -> matrices (k, 3, 3) (Rodrigues)."""
-    t = np.linalg.norm(w, axis=1)[:, None, None]
-    K = skew(w)
-    small = t < 1e-8
-    a = np.where(small, 1.0, np.sin(t) / np.where(small, 1.0, t))
-    b = np.where(small, 0.5, (1.0 - np.cos(t)) / np.where(small, 1.0, t * t))
-    return np.eye(3)[None] + a * K + b * (K @ K)
 
 
 def polyline_distance(points: np.ndarray, poly: np.ndarray, back: int = 8, ahead: int = 256

@@ -33,6 +33,18 @@ def skew(w: ArrayLike) -> F64:
     return k
 
 
+def exp3(w: ArrayLike) -> F64:
+    """Rotation vectors ``(k, 3)`` (rad) -> matrices ``(k, 3, 3)`` (Rodrigues), the inverse of
+    :func:`log3`; below 1e-8 rad the series' first terms."""
+    w = np.asarray(w, dtype=float)
+    t = np.linalg.norm(w, axis=1)[:, None, None]
+    K = skew(w)
+    small = t < 1e-8
+    a = np.where(small, 1.0, np.sin(t) / np.where(small, 1.0, t))
+    b = np.where(small, 0.5, (1.0 - np.cos(t)) / np.where(small, 1.0, t * t))
+    return np.eye(3)[None] + a * K + b * (K @ K)
+
+
 def abc_to_matrix(a: ArrayLike, b: ArrayLike, c: ArrayLike) -> F64:
     """KUKA ABC (rad) -> rotation matrix ``Rz(a) Ry(b) Rx(c)``, shape ``broadcast(a,b,c) + (3, 3)``."""
     a, b, c = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (a, b, c)))

@@ -57,7 +57,7 @@ from redundpost.errors import UsageError
 
 from redundpost.solver.clik import SolutionChunk
 from redundpost.machine.model import Machine
-from redundpost.rotations import log3, rotation_angle, skew
+from redundpost.rotations import exp3, log3, rotation_angle
 from redundpost.machine.chain import compiled_fk
 
 
@@ -295,20 +295,10 @@ def chord_on_path(m: Machine, sol: SolutionChunk, a: int, b: int, tol: float) ->
             return False
         Ra, Rb = ch.R[a + j], ch.R[a + j + 1]
         rel = log3(np.swapaxes(Ra, 1, 2) @ Rb) * u[k, j][:, None]
-        Rp = Ra @ _exp3(rel)
+        Rp = Ra @ exp3(rel)
         if rotation_angle(np.swapaxes(Rp, 1, 2) @ R[lo:lo + 256]).max() > tol:
             return False
     return True
-
-
-def _exp3(w: np.ndarray) -> np.ndarray:
-    """Rotation vectors (k, 3) -> matrices (k, 3, 3) (Rodrigues)."""
-    t = np.linalg.norm(w, axis=1)[:, None, None]
-    K = skew(w)
-    small = t < 1e-8
-    a = np.where(small, 1.0, np.sin(t) / np.where(small, 1.0, t))
-    b = np.where(small, 0.5, (1.0 - np.cos(t)) / np.where(small, 1.0, t * t))
-    return np.eye(3)[None] + a * K + b * (K @ K)
 
 
 def protected_rows(ch, rows: list[int]) -> set[int]:

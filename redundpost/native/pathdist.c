@@ -51,6 +51,24 @@ static double pymod(double a, double b)
     return m;
 }
 
+/* The arc (start angle T0, sweep DT, radius R0 + u DR, rise u DH) at progress u against the point
+ * (X, Y, H) in the arc's frame: half the derivatives of the squared distance g(u), g1 = (p - x).p'
+ * and g2 = |p'|^2 + (p - x).p'', and the squared distance (return). */
+static inline double arc_terms(double T0, double DT, double R0, double DR, double DH, double X, double Y, double H,
+                               double u, double *g1, double *g2)
+{
+    double th = T0 + u * DT;
+    double c = cos(th), sn = sin(th);
+    double r = R0 + u * DR;
+    double ex = r * c - X, ey = r * sn - Y, ez = u * DH - H;
+    double px = DR * c - r * DT * sn, py = DR * sn + r * DT * c;
+    double qx = -2.0 * DR * DT * sn - r * DT * DT * c;
+    double qy = 2.0 * DR * DT * c - r * DT * DT * sn;
+    *g1 = ex * px + ey * py + ez * DH;
+    *g2 = px * px + py * py + DH * DH + ex * qx + ey * qy;
+    return ex * ex + ey * ey + ez * ez;
+}
+
 /* Newton on g'(u) = 0 from u (steps of at most max_step, u in [0, 1]): the squared distance at the
  * u it ends on (*u updated). */
 static double arc_newton(double T0, double DT, double R0, double DR, double DH, double X, double Y, double H,
@@ -58,15 +76,8 @@ static double arc_newton(double T0, double DT, double R0, double DR, double DH, 
 {
     double u = clip01(*u_io);
     for (int it = 0; it < 8; it++) {
-        double th = T0 + u * DT;
-        double c = cos(th), sn = sin(th);
-        double r = R0 + u * DR;
-        double ex = r * c - X, ey = r * sn - Y, ez = u * DH - H;
-        double px = DR * c - r * DT * sn, py = DR * sn + r * DT * c;
-        double qx = -2.0 * DR * DT * sn - r * DT * DT * c;
-        double qy = 2.0 * DR * DT * c - r * DT * DT * sn;
-        double g1 = ex * px + ey * py + ez * DH;
-        double g2 = px * px + py * py + DH * DH + ex * qx + ey * qy;
+        double g1, g2;
+        arc_terms(T0, DT, R0, DR, DH, X, Y, H, u, &g1, &g2);
         double step = g2 > 0.0 ? -g1 / g2 : -sign(g1) * max_step;
         u = clip01(u + clip(step, -max_step, max_step));
     }
@@ -185,7 +196,7 @@ static double orientation(const double *g, const double *R, double *u, int axis_
 
 /* Position derivatives of row g at progress u for the pose position x: half the derivatives of
  * |p(u) - x|^2, g1 = (p - x).p' and g2 = |p'|^2 + (p - x).p'' (a line: p'' = 0), and the
- * distance |p(u) - x| (return); the arc's expressions are arc_distance's Newton step. */
+ * distance |p(u) - x| (return); an arc's by arc_terms, as arc_distance's Newton step. */
 static double position_at(const double *g, const double *x, double u, double *g1, double *g2)
 {
     if (g[S_ARC] != 0.0) {
@@ -193,17 +204,7 @@ static double position_at(const double *g, const double *x, double u, double *g1
         double X = rel[0] * g[S_EI] + rel[1] * g[S_EI + 1] + rel[2] * g[S_EI + 2];
         double Y = rel[0] * g[S_EJ] + rel[1] * g[S_EJ + 1] + rel[2] * g[S_EJ + 2];
         double H = rel[0] * g[S_EN] + rel[1] * g[S_EN + 1] + rel[2] * g[S_EN + 2];
-        double T0 = g[S_TH0], DT = g[S_DTH], R0 = g[S_R0A], DR = g[S_DR], DH = g[S_DH];
-        double th = T0 + u * DT;
-        double c = cos(th), sn = sin(th);
-        double r = R0 + u * DR;
-        double ex = r * c - X, ey = r * sn - Y, ez = u * DH - H;
-        double px = DR * c - r * DT * sn, py = DR * sn + r * DT * c;
-        double qx = -2.0 * DR * DT * sn - r * DT * DT * c;
-        double qy = 2.0 * DR * DT * c - r * DT * DT * sn;
-        *g1 = ex * px + ey * py + ez * DH;
-        *g2 = px * px + py * py + DH * DH + ex * qx + ey * qy;
-        return sqrt(ex * ex + ey * ey + ez * ez);
+        return sqrt(arc_terms(g[S_TH0], g[S_DTH], g[S_R0A], g[S_DR], g[S_DH], X, Y, H, u, g1, g2));
     }
     double e0 = g[S_P0] + u * g[S_D] - x[0], e1 = g[S_P0 + 1] + u * g[S_D + 1] - x[1];
     double e2 = g[S_P0 + 2] + u * g[S_D + 2] - x[2];

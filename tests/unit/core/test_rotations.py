@@ -81,3 +81,21 @@ def test_log3_shortest_rotation_of_abc_wrap() -> None:
 def test_skew_is_cross_product() -> None:
     w, v = RNG.normal(size=3), RNG.normal(size=3)
     assert np.allclose(skew(w) @ v, np.cross(w, v), atol=1e-15)
+
+
+def test_exp3_is_pinocchios_and_inverts_log3() -> None:
+    """Rotation vectors to matrices against Pinocchio's exp3 (an independent implementation), for
+    angles from 0 and 1e-9 rad (the series) to nearly pi, and log3 of the result back."""
+    import pinocchio as pin
+
+    from redundpost.rotations import exp3, log3
+
+    rng = np.random.default_rng(9)
+    axes = rng.normal(size=(40, 3))
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    angles = np.concatenate([[0.0, 1e-9, 1e-7], rng.uniform(0.0, np.pi - 1e-3, 37)])
+    w = axes * angles[:, None]
+    R = exp3(w)
+    for k in range(len(w)):
+        assert np.allclose(R[k], pin.exp3(w[k]), atol=1e-14)
+        assert np.allclose(log3(R[k]), w[k], atol=1e-12)
