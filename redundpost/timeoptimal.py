@@ -87,13 +87,16 @@ class Recorded:
     end: np.ndarray  # (n,) bool block end
     joint: np.ndarray  # (n,) bool joint-move sample (its q prescribed)
     events: list  # (global sample index, Event)
+    rail_plan: object = None  # the rail plan the solve tracked (redundpost.solver.railplan.RailPlan), if any
 
 
-def record(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None) -> Recorded:
+def record(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
+           postures: Postures | None = None) -> Recorded:
     """The program solved once as programmed (the conversion's first run: speeds over a limit are
-    measured, not stopping), every sample kept."""
+    measured, not stopping), every sample kept; ``postures``: where joint moves after Cartesian
+    motion start (filled by the solve, for a reader of the program behind it)."""
     s = with_rail_plan(replace(settings, stop_on_speed=False), machine, src, inputs)
-    postures = Postures()
+    postures = Postures() if postures is None else postures
     cols: dict[str, list] = {k: [] for k in ("t", "p", "R", "q", "v", "omega", "line", "end", "joint")}
     events: list = []
     for step in solve(sample(read_program(src, None, machine, inputs, runs=True), machine, postures=postures,
@@ -113,7 +116,7 @@ def record(src: str | Path, machine, settings: ClikSettings, inputs: InputOption
         cols["end"].append(ch.block_end)
         cols["joint"].append(np.zeros(n, bool) if ch.q is None else np.isfinite(ch.q[:, 0]))
     a = {k: np.concatenate(v) for k, v in cols.items()}
-    return Recorded(events=events, **a)
+    return Recorded(events=events, rail_plan=s.rail_plan, **a)
 
 
 def _angles(R: np.ndarray) -> np.ndarray:
@@ -348,15 +351,18 @@ class TimedRun:
     steps: list[Solved]
     recorded_s: float
     duration_s: float
+    rail_plan: object = None  # the one solve's rail plan (its corridor for the report), if any
 
 
-def convert_timed(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None) -> TimedRun:
-    """One solve, the time-optimal time law, the tracking solve (module docstring)."""
-    rec = record(src, machine, settings, inputs)
+def convert_timed(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
+                  postures: Postures | None = None) -> TimedRun:
+    """One solve, the time-optimal time law, the tracking solve (module docstring); ``postures``:
+    as :func:`record`'s."""
+    rec = record(src, machine, settings, inputs, postures)
     tm = retime(rec, machine, settings.ipo_s)
     s = replace(settings, stop_on_speed=False)
     chunks, tau, rail_at = resample(rec, tm, machine, settings.ipo_s)
     if settings.rail.held and rail_at is not None:  # the rail on its recorded path, at the new times
         s = replace(s, rail=RailStrategy("plan"), rail_plan=_RailReplay(tau, rail_at))
     steps = list(solve(chunks, machine, s, str(src)))
-    return TimedRun(steps, float(rec.t[-1]), float(tm.t[-1]))
+    return TimedRun(steps, float(rec.t[-1]), float(tm.t[-1]), rec.rail_plan)

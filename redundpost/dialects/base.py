@@ -109,9 +109,30 @@ def limits_field(allow_limits: bool) -> str:
     return ALLOW_LIMITS if allow_limits else ""
 
 
-def time_law_field(s_curve: bool, path_jerk: float) -> str:
-    """The header's ``time law`` value for a machine's time law ("" for trapezoids; path_jerk m/s^3)."""
+def time_law_field(s_curve: bool, path_jerk: float, law: str = "trapezoid") -> str:
+    """The header's ``time law`` value for a machine's time law ("" for trapezoids; path_jerk m/s^3;
+    ``law`` "optimal": :data:`OPTIMAL_LAW_FORMAT`'s ``optimal, format N``)."""
+    if law == "optimal":
+        return f"optimal, format {OPTIMAL_LAW_FORMAT}"
     return f"s-curve, path jerk {path_jerk * 1000.0:.12g} mm/s^3" if s_curve else ""
+
+
+OPTIMAL_LAW_FORMAT = 1
+"""The version of the ``time law: optimal, format N`` header line: the program timed by the
+time-optimal law (redundpost/timeoptimal.py), which verify checks by the tool's speed against the
+programmed feed instead of re-planning its timing."""
+
+
+def is_optimal_law(text: str | None) -> bool:
+    """Whether a header's ``time law`` field says the optimal law; ValueError for an optimal law of
+    a format this version does not read."""
+    m = re.fullmatch(r"\s*optimal, format (\S+)\s*", text or "")
+    if m is None:
+        return False
+    if m.group(1) != str(OPTIMAL_LAW_FORMAT):
+        raise ValueError(f"time law {text.strip()!r}: a format this version does not read (it reads format "
+                         f"{OPTIMAL_LAW_FORMAT})")
+    return True
 
 
 FEED_CAPS_FORMAT = 1

@@ -26,7 +26,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from redundpost import __version__, signals
-from redundpost import dialects, feedlimit
+from redundpost import dialects, feedlimit, timeoptimal
 from redundpost.dialects.base import (BlockWriter, Dialect, ProgramInfo, SiblingFiles, block_times, cell_field,
                                      limits_field, time_law_field)
 from redundpost.dialects.density import Density, stop_rows
@@ -94,7 +94,7 @@ class ConvertSettings:
               rail: str | None = None, free_spin: bool = False, s_curve: bool = False,
               path_jerk_mm_s3: float | None = None, ijk_tool_vector: bool = False,
               spin_start_deg: float | None = None, block_delete: bool = False,
-              cell: str | Path | None = None) -> "ConvertSettings":
+              cell: str | Path | None = None, time_law: str | None = None) -> "ConvertSettings":
         """The stages' settings from the machine's defaults and the CLI's flat options (units in
         the names; None: the machine's value; the density: the dialect's default, see
         :meth:`Density.for_dialect`). ``tool`` / ``base``: ``"X,Y,Z,A,B,C"`` (mm, deg) replacing
@@ -103,7 +103,8 @@ class ConvertSettings:
         the orientation error form ``axis`` (the 5-D task of position and tool axis);
         ``spin_start_deg``: the start posture's spin about the tool axis (needs the spin free).
         ``s_curve`` / ``path_jerk_mm_s3``: the jerk-limited time law (:meth:`Machine.with_time_law`).
-        ``cell``: a cell file (``--cell``) in place of the machine's ``[cell]`` obstacles."""
+        ``cell``: a cell file (``--cell``) in place of the machine's ``[cell]`` obstacles.
+        ``time_law``: ``trapezoid`` or ``optimal`` (:data:`redundpost.machine.model.TIME_LAWS`; None: the machine's)."""
         if free_spin:
             if orientation_error not in (None, "axis"):
                 raise UsageError(f"--free-spin and --orientation-error {orientation_error} exclude each other")
@@ -114,7 +115,12 @@ class ConvertSettings:
         d = dialect_for(m, dialect)  # an unknown name is refused here, before any work
         # a dialect whose controller joins the targets by a C2 spline needs a plan it can follow:
         # a trapezoid's acceleration steps leave the spline's path at the 12 ms floor
-        m = m.with_time_law(s_curve or d.smooth_time_law, path_jerk_mm_s3)
+        m = m.with_time_law(s_curve or d.smooth_time_law, path_jerk_mm_s3, time_law)
+        if m.time_law == "optimal" and m.s_curve:
+            why = (f"the {d.name} dialect (its controller's spline needs the S-curve law)" if d.smooth_time_law
+                   else "the S-curve law (--s-curve, --path-jerk, [path] s_curve)")
+            raise UsageError(f"--time-law optimal plans the path acceleration itself and does not limit the "
+                             f"jerk; it excludes {why}")
         verdict = Verdict.from_machine(m, path_tol_mm, path_tol_deg)
         return cls(m,
                    ClikSettings.from_machine(m, gains=gains, exact_tol_mm=exact_tol_mm, ipo_s=ipo_s,
@@ -185,7 +191,7 @@ def program_info(src: Path, m: Machine, s: ClikSettings, density: Density, path_
                        gains=tuple(zip(GAIN_NAMES, (float(k) for k in s.gains))), mode=mode,
                        orientation_error=_form_text(s), nullspace_gain=s.nullspace_gain,
                        density=density.describe(), path_tol_mm=path_tol_mm, limits=limits_field(s.allow_limits),
-                       time_law=time_law_field(m.s_curve, m.path_jerk),
+                       time_law=time_law_field(m.s_curve, m.path_jerk, m.time_law),
                        tool="" if m.tool_option is None else xyzabc_text(m.tool_option),
                        base="" if m.base_option is None else xyzabc_text(m.base_option))
 
@@ -531,6 +537,12 @@ def _run_strategy(src: Path, target: Path | None, cs: ConvertSettings, outputs: 
         if warn is not None:
             warn(text)
 
+    if cs.machine.time_law == "optimal":  # one solve, the time-optimal law on its joint path, one tracking solve
+        solved = Postures()
+        timed = timeoptimal.convert_timed(src, cs.machine, cs.solver, cs.inputs, solved)
+        result, buffer, _ = _attempt(src, target, cs, outputs, progress, noted, None, util, warnings, fallback,
+                                     (timed, solved))
+        return result, buffer
     result, buffer, speed_hit = _attempt(src, target, cs, outputs, progress, noted, None, util, warnings, fallback)
     if util.over() or speed_hit:
         outputs.drop()
@@ -545,8 +557,12 @@ def _run_strategy(src: Path, target: Path | None, cs: ConvertSettings, outputs: 
 def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outputs,
              progress: Callable[[int], None] | None, warn: Callable[[str], None] | None,
              feed: feedlimit.FeedPlan | None, util: feedlimit.AxisUtilisation | None,
-             warnings: list[str], fallback: str | None = None) -> tuple[ConvertResult, TextIO | None, bool]:
+             warnings: list[str], fallback: str | None = None,
+             timed: tuple[timeoptimal.TimedRun, Postures] | None = None) -> tuple[ConvertResult, TextIO | None, bool]:
     """One conversion into ``outputs`` (the program into a temporary buffer for stdout, returned).
+
+    ``timed``: the optimal time law's tracking solve (:func:`redundpost.timeoptimal.convert_timed`)
+    and the postures its solve resolved: its steps are written instead of a solve of their own.
 
     ``feed`` None: as programmed, measuring into ``util``, speed limits not stopping the run; then
     the third value says whether a speed limit was reached (one that would stop the run without
@@ -580,11 +596,14 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     # One parse feeds both the sampler and the emitted-path check (itertools.tee keeps only the
     # segments between the two: the sampler's look-ahead ahead of the check, memory stays flat).
     start: dict[str, Any] = {}
-    to_sampler, to_check = itertools.tee(_note_start(read_program(src, warn, m, cs.inputs, runs=True), start))
+    if timed is None:
+        to_sampler, to_check = itertools.tee(_note_start(read_program(src, warn, m, cs.inputs, runs=True), start))
+    else:  # solved already: the check reads the program alone
+        to_check = _note_start(read_program(src, warn, m, cs.inputs, runs=True), start)
     prismatic = np.array([a.kind == "prismatic" for a in sorted(m.axes, key=lambda a: a.q_index)])
     # joint moves after Cartesian motion start from the solved posture: the sampler resolves them
     # as the solver gets there, the check (behind it) reads the resolved ones
-    solved = Postures()
+    solved = Postures() if timed is None else timed[1]
     if table is not None:  # against the programmed plan: the source sampled without the feed caps, alongside
         table.plan_alongside(sample(read_program(src, None, m, cs.inputs), m, s.ipo_s,
                                     postures=Replay(solved.resolved, live=True), file=src),
@@ -595,9 +614,15 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     pending: list = []  # events not yet written: (global sample index, Event)
     t_prev: float | None = None
     caps = (feed.caps or None) if feed is not None else None
-    solving = with_rail_plan(solving, m, src, cs.inputs, s.ipo_s, caps, budget)
-    for step in solve(sample(to_sampler, m, s.ipo_s, budget=budget, caps=caps, postures=solved), m, solving,
-                      str(src), solved):
+    if timed is None:
+        solving = with_rail_plan(solving, m, src, cs.inputs, s.ipo_s, caps, budget)
+        rail_plan = solving.rail_plan
+        stream = solve(sample(to_sampler, m, s.ipo_s, budget=budget, caps=caps, postures=solved), m, solving,
+                       str(src), solved)
+    else:
+        rail_plan = timed[0].rail_plan
+        stream = iter(timed[0].steps)
+    for step in stream:
         pending.extend(step.samples.events)
         sol = step.solution
         if sol is None:  # a chunk of events only (a program without motion)
@@ -630,10 +655,18 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     if cs.inputs.start_from_home:  # which words of the first positioning block came from the home pose
         report["start_from_home"] = {"line": start.get("line", 0), "filled": start.get("filled_from_home", [])}
     report["feed_limited"] = feed.report.as_dict()
-    if solving.rail_plan is not None:  # the corridor's own lower bound on the rail's travel
-        report["rail"]["corridor_travel_mm"] = solving.rail_plan.bound_travel_m * 1000.0
+    if timed is not None:  # the law and its duration beside the trapezoid law's as programmed
+        report["time_law"] = {"law": "optimal", "duration_s": timed[0].duration_s,
+                              "trapezoid_as_programmed_s": timed[0].recorded_s}
+    if rail_plan is not None:  # the corridor's own lower bound on the rail's travel
+        report["rail"]["corridor_travel_mm"] = rail_plan.bound_travel_m * 1000.0
     report["clearance"] = clearance.as_dict()
     ok, problems = cs.verdict.judge(report, check.end_deviation())
+    if timed is not None and ok:  # what verify says of the program as written
+        passed, problem = _verify_written(buffer if buffer is not None else out, target, src, cs, outputs)
+        report["time_law"]["verify"] = "PASS" if passed else "FAIL"
+        if not passed:
+            ok, problems = False, problems + [problem]
     report["verdict"] = cs.verdict.as_dict(ok, problems)
     # named by the source's file name, as "source" is: no absolute path in the report
     report["warnings"] = [src.name + w[len(str(src)):] if w.startswith(str(src) + ":") else w for w in warnings]
@@ -649,13 +682,46 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
                                       np.unique(record.trace.arrays()["line"]))
         html.write_html(outputs.open(o.html), m, html.convert_page(report, src.name), record, "convert",
                         cs.verdict.path_tol_mm, cs.verdict.path_tol_deg, feeds,
-                        solving.rail_plan.corridor() if solving.rail_plan is not None else None)
+                        rail_plan.corridor() if rail_plan is not None else None)
     if o.plot is not None:
         staging = Path(tempfile.mkdtemp(prefix=".redundpost-plots.", dir=_folder_of(Path(o.plot))))
         outputs.stage_dir(staging)
         for png in write_plots(staging, builder, src.stem):
             outputs.moves.append((png, Path(o.plot) / png.name))
     return ConvertResult(src, target, report, ok, problems, summary), buffer, speed_hit
+
+
+def _verify_written(fh: TextIO, target: Path | None, src: Path, cs: ConvertSettings,
+                    outputs: _Outputs) -> tuple[bool, str]:
+    """An optimal-law program checked by ``verify`` as written (its timing by the tool's speed
+    against the programmed feeds, the axes' speeds, accelerations and rest at the end) before it
+    stands, so that a program verify would reject fails convert's verdict: (passed, what failed)."""
+    from redundpost.quality.verify import verify  # the check of a written program, run on this one
+
+    pending = next((f for f in outputs.files if target is not None and f.target == target), None)
+    fh.flush()
+    copy = None
+    if pending is not None and pending.tmp is not None:
+        path = pending.tmp
+    else:  # stdout or a device: the text so far into a temporary file
+        fh.seek(0)
+        copy = tempfile.NamedTemporaryFile("w", suffix=".nc", encoding="utf-8", newline="\n", delete=False)
+        with copy:
+            shutil.copyfileobj(fh, copy)
+        fh.seek(0, os.SEEK_END)
+        path = Path(copy.name)
+    try:
+        check = verify(path, src, cs.machine, cs.verdict, dialect=cs.dialect, inputs=cs.inputs)
+    finally:
+        if copy is not None:
+            os.unlink(copy.name)
+    if check.passed:
+        return True, ""
+    failed = [text for ok, text in ((check.path_ok and check.coverage_ok, "path or coverage"),
+                                    (check.timing_ok, check._timing_text()), (check.events_ok, check._events_text()),
+                                    (check.motion_ok, check._motion_text()), (check.clearance_ok, "clearance"))
+              if not ok]
+    return False, "verify of the written program (time law optimal) fails: " + "; ".join(failed)
 
 
 def _note_start(items: Iterator[Segment | Event], start: dict[str, Any]) -> Iterator[Segment | Event]:

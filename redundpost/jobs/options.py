@@ -65,6 +65,7 @@ OPTIONS: tuple[Option, ...] = (
     Option("rail", "--rail", "clik", "rail", str),
     Option("s_curve", "--s-curve", "path", "s_curve", bool),
     Option("path_jerk_mm_s3", "--path-jerk", "path", "jerk_mm_s3", float),
+    Option("time_law", "--time-law", "path", "time_law", str),
     Option("dialect", "--dialect", "output", "dialect", str),
     Option("every", "--every", "output", "every", int),
     Option("chord_tol_mm", "--chord-tol", "output", "chord_tol_mm", float),

@@ -43,6 +43,9 @@ Any other table or key is refused (a typo would otherwise be silently ignored)::
     jerk_mm_s3 = 20000.0             # > 0, path jerk of the S-curve time law (a 0.1 s ramp to 2000 mm/s^2)
     s_curve = false                  # true: jerk-limited S-curve blocks instead of trapezoids (also --s-curve,
                                      # --path-jerk MM/S3 on convert, batch, tune; verify reads it from the header)
+    time_law = "trapezoid"           # "trapezoid": the feed plan (redundpost/feedlimit.py); "optimal": the joint
+                                     # path first, then a time-optimal law on it (redundpost/timeoptimal.py;
+                                     # also convert --time-law; verify reads it from the header)
     [limits]                         # warnings about a program's feeds (a typo like F0.1 for F1000; convert,
                                      # batch, check, tune: redundpost/inputs/slowfeed.py)
     block_warn_s = 300.0             # >= 0, s: a feed move programmed to take longer than this warns (0: never)
@@ -155,7 +158,7 @@ TABLE_KEYS: dict[str, tuple[str, ...]] = {
              "singularity_gain", "singularity_zone", "clearance_gain", "clearance_zone_mm", "nullspace_share", "nullspace_speed_mm_s", "max_error_mm", "manipulability_threshold",
              "damping_max"),
     "path": ("acceleration_mm_s2", "rapid_speed_mm_s", "orientation_speed_deg_s",
-             "orientation_acceleration_deg_s2", "corner_angle_deg", "jerk_mm_s3", "s_curve"),
+             "orientation_acceleration_deg_s2", "corner_angle_deg", "jerk_mm_s3", "s_curve", "time_law"),
     "verdict": ("path_tol_mm", "path_tol_deg"),
     "limits": ("block_warn_s", "feed_warn_mm_min"),
     "status": ("joint_margin_warn_deg", "joint_margin_fail_deg", "joint_margin_warn_mm", "joint_margin_fail_mm",
@@ -293,6 +296,7 @@ class Machine:
     block_warn_s: float = 300.0  # [limits]: a feed move programmed longer than this warns (s; 0: never)
     feed_warn: float = 1.0 / 60000.0  # [limits] feed_warn_mm_min: a G94 feed below this warns (m/s; 0: never)
     s_curve: bool = False  # the time law is jerk-limited (redundpost.path.scurve)
+    time_law: str = "trapezoid"  # one of TIME_LAWS: the conversion's time law ([path] time_law, --time-law)
     tool_option: tuple[float, ...] | None = None  # --tool X Y Z mm A B C deg this machine was loaded with
     base_option: tuple[float, ...] | None = None  # --base, the same
     cell_option: str | None = None  # --cell: the cell file's absolute path this machine was loaded with
@@ -304,10 +308,16 @@ class Machine:
         object.__setattr__(self, "data", self.model.createData())
         object.__setattr__(self, "cache", {})
 
-    def with_time_law(self, s_curve: bool = False, path_jerk_mm_s3: float | None = None) -> "Machine":
+    def with_time_law(self, s_curve: bool = False, path_jerk_mm_s3: float | None = None,
+                      time_law: str | None = None) -> "Machine":
         """This machine with the S-curve time law switched on (``s_curve``, or a path jerk given in
-        mm/s^3, which implies it); unchanged when neither is given. A jerk that is not a positive
-        finite number is refused (UsageError)."""
+        mm/s^3, which implies it), and with ``time_law`` (one of :data:`TIME_LAWS`; None: the
+        machine's); unchanged when none is given. A jerk that is not a positive finite number or an
+        unknown time law is refused (UsageError)."""
+        if time_law is not None:
+            if time_law not in TIME_LAWS:
+                raise UsageError(f"--time-law: one of {', '.join(TIME_LAWS)}, not {time_law!r}")
+            return replace(self, time_law=time_law).with_time_law(s_curve, path_jerk_mm_s3)
         if path_jerk_mm_s3 is None and not s_curve:
             return self
         jerk = self.path_jerk
@@ -603,6 +613,19 @@ class _Table:
         return value
 
 
+TIME_LAWS = ("trapezoid", "optimal")
+"""The conversion's time laws: ``trapezoid`` the feed plan's trapezoid (or S-curve) blocks with feed
+caps (redundpost/feedlimit.py), ``optimal`` a time-optimal law on the joint path solved once
+(redundpost/timeoptimal.py)."""
+
+
+def _time_law(path_t: "_Table") -> str:
+    law = path_t.get("time_law", str, "trapezoid")
+    if law not in TIME_LAWS:
+        raise path_t._fail("time_law", f"one of {', '.join(map(repr, TIME_LAWS))}, got {law!r}")
+    return law
+
+
 def _build(path: Path, cfg: dict[str, Any], tool_override: tuple[float, ...] | None = None) -> Machine:
     """The machine of a parsed TOML; ``tool_override`` (``--tool``, mm, deg) replaces its tool (and a
     ``tcp_frame``: the TCP is then the override on ``flange_frame``)."""
@@ -725,6 +748,7 @@ def _build(path: Path, cfg: dict[str, Any], tool_override: tuple[float, ...] | N
         status=_status(_Table(cfg.get("status", {}), "status", path, TABLE_KEYS["status"]), path),
         path_jerk=path_t.positive("jerk_mm_s3", 20000.0) / 1000.0,
         s_curve=path_t.get("s_curve", bool, False),
+        time_law=_time_law(path_t),
         block_warn_s=limits.non_negative("block_warn_s", 300.0),
         feed_warn=limits.non_negative("feed_warn_mm_min", 1.0) / 60000.0,
         cell=parse_cell(cfg["cell"], path, path.read_text(encoding="utf-8"), "cell") if "cell" in cfg else Cell(),

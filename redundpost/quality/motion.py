@@ -64,6 +64,7 @@ fails with its line.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
@@ -582,3 +583,72 @@ class PlanTiming:
     def finish(self) -> None:
         """Read the rest of the plan (its end time is the planned duration)."""
         self._load_until(np.inf)
+
+
+class ToolSpeedCheck:
+    """Tool speed (the optimal time law's timing check): the tool tip's mean speed over every timed
+    block, ``|p_k - p_k-1| / dt_k`` with ``p`` the FK of the written blocks (m, program frame), at
+    most the programmed speed of the source lines the move lies on (``bound``: source line -> m/s,
+    the largest over the lines from the block end reached before block k-1 to the end block k moves
+    towards; a line without one, a joint move, bounds nothing). The chord is at most the path's
+    length between the two blocks, so a program at its programmed feed reads at or below it.
+    Allowance for the written rounding: the written joint values move the tool tip by at most
+    ``eps_m`` (m) each (:func:`redundpost.quality.verify.tcp_rounding_m`), the block time by at most
+    ``dt_err``, so a block at the feed reads as at most ``(F (dt + dt_err) + 2 eps) / dt``; beyond it
+    the block is faster than programmed and fails, naming its line."""
+
+    def __init__(self, bound: dict[int, float], eps_m: float) -> None:
+        self.lines = np.array(sorted(bound), dtype=np.int64)
+        self.F = np.array([bound[int(k)] for k in self.lines], dtype=float)
+        self.eps = float(eps_m)
+        self.finding = Finding("tool speed")
+        self.max_ratio = 0.0  # largest block mean speed / its programmed speed
+        self._prev: tuple[np.ndarray, int] | None = None  # the block before the chunk: position, lo line
+
+    def _bounds(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """The largest programmed speed over the source lines [a_k, b_k] (inf: a line without one)."""
+        i0 = np.searchsorted(self.lines, a, side="left")
+        i1 = np.searchsorted(self.lines, b, side="right")
+        out = np.full(len(a), math.inf)
+        pairs, inverse = np.unique(np.stack([i0, i1], axis=1), axis=0, return_inverse=True)
+        values = np.array([self.F[x:y].max() if y > x else math.inf for x, y in pairs.tolist()])
+        if len(pairs):
+            out = values[np.asarray(inverse).reshape(-1)]
+        return out
+
+    def feed(self, p: np.ndarray, dt: np.ndarray, dt_err: np.ndarray, lines: np.ndarray, lo: np.ndarray,
+             hi: np.ndarray) -> None:
+        """Consecutive written blocks: ``p`` (k, 3) their tool positions (m), ``dt`` (k,) block
+        times s (NaN: untimed), ``dt_err`` (k,) their rounding bounds s, ``lines`` (k,) their file
+        lines, ``lo`` / ``hi`` (k,) the source lines of the block ends each lies between."""
+        p = np.asarray(p, dtype=float)
+        dt, dt_err = np.asarray(dt, dtype=float), np.asarray(dt_err, dtype=float)
+        lines, lo, hi = np.asarray(lines), np.asarray(lo, np.int64), np.asarray(hi, np.int64)
+        if self._prev is None:
+            if not len(p):
+                return
+            self._prev = (p[0], int(lo[0]))
+            p, dt, dt_err, lines, lo, hi = p[1:], dt[1:], dt_err[1:], lines[1:], lo[1:], hi[1:]
+        if not len(p):
+            return
+        before = np.concatenate([self._prev[0][None], p[:-1]])
+        lo_before = np.concatenate([[self._prev[1]], lo[:-1]])
+        self._prev = (p[-1], int(lo[-1]))
+        chord = np.linalg.norm(p - before, axis=1)
+        F = self._bounds(np.minimum(lo_before, hi), np.maximum(lo_before, hi))
+        timed = np.isfinite(dt) & (dt > 0) & np.isfinite(F)
+        safe_dt = np.where(timed, dt, 1.0)
+        speed = chord / safe_dt
+        allowed = np.where(timed, F * (dt + np.where(timed, dt_err, 0.0)) + 2.0 * self.eps, math.inf)
+        over = timed & (chord > allowed)
+        ratio = np.where(timed & (F > 0), speed / np.where(F > 0, F, 1.0), np.where(over, math.inf, 0.0))
+        if ratio.size:
+            self.max_ratio = max(self.max_ratio, float(ratio.max()))
+
+        def text(k: int) -> str:
+            return (f"the tool at {speed[k] * 60000.0:.6g} mm/min over the block, programmed "
+                    f"F{F[k] * 60000.0:.6g} on source line{'s' if lo_before[k] != hi[k] else ''} "
+                    f"{min(lo_before[k], hi[k])}{'' if lo_before[k] == hi[k] else f'-{max(lo_before[k], hi[k])}'} "
+                    f"(faster than programmed)")
+
+        self.finding.note(over, lines, ratio, text)

@@ -105,17 +105,18 @@ import numpy as np
 from redundpost.errors import GcodeError
 from redundpost.inputs import resolve_dialect
 from redundpost.inputs.source import MAX_LINE_BYTES, bounded_lines
-from redundpost.program import Event, Moves, Segment
+from redundpost.program import Event, Moves, Segment, expand
+from redundpost.path.geometry import segment_length
 from redundpost import dialects, native
 from redundpost.dialects.base import (DECIMALS, Dialect, JointRun, PassThrough, parse_feed_caps, parse_frame,
-                                      parse_ipo, parse_time_law)
+                                      is_optimal_law, parse_ipo, parse_time_law)
 from redundpost.dialects.interpolation import MODELS, Chord, modelled
 from redundpost.errors import UsageError
 from redundpost.machine.chain import compiled_fk
 from redundpost.machine.model import Machine
 from redundpost.path.tracker import PathTracker
 from redundpost.quality.motion import (AxisJerkCheck, AxisLimitCheck, AxisRangeCheck, Finding, PlanTiming,
-                                       ProgressCheck, StopCheck)
+                                       ProgressCheck, StopCheck, ToolSpeedCheck)
 from redundpost.quality.clearance import ClearanceCheck
 from redundpost.quality.status import StatusTable, TcpSteps
 from redundpost.quality.trace import Recording
@@ -199,6 +200,9 @@ class VerifyResult:
     axis_range: Finding = field(default_factory=lambda: Finding("range"))
     speed_ratio_max: float = 0.0  # largest axis speed / its limit over all blocks
     interpolation: str = "chord"  # the interpolation model the path was measured with (Interpolation.describe)
+    time_law: str = "planned"  # "planned": the timing re-planned and compared; "optimal": the program's
+    # header says the optimal law: planned_s is the least time (path over feed), block_timing the tool speed
+    tool_speed_ratio_max: float = 0.0  # optimal: the largest block mean tool speed / its programmed speed
     clearance: dict[str, Any] | None = None  # the report's clearance object (redundpost.quality.clearance)
 
     @property
@@ -218,6 +222,8 @@ class VerifyResult:
 
     @property
     def timing_ok(self) -> bool:
+        if self.time_law == "optimal":  # no shorter than the programmed path at its feeds
+            return self.time_s >= self.planned_s - self.time_tol_s
         return abs(self.time_s - self.planned_s) <= self.time_tol_s
 
     @property
@@ -273,8 +279,10 @@ class VerifyResult:
             also = "" if acc is None or not self.acceleration_enforced else " and accelerations"
             rest = ", at rest at the end" if self.acceleration_enforced else ""
             parts.append(f"axes within their ranges, axis speeds{also} within limits "
-                         f"(max {100 * self.speed_ratio_max:.0f} % of a limit), progress forward, every block on "
-                         f"time{rest}")
+                         f"(max {100 * self.speed_ratio_max:.0f} % of a limit), progress forward, "
+                         + (f"no block faster than programmed (the tool at most {100 * self.tool_speed_ratio_max:.1f} % "
+                            f"of F)" if self.time_law == "optimal" else "every block on time")
+                         + rest)
         for f, enforced, option in ((acc, self.acceleration_enforced, "--no-accelerations"),
                                     (self.stop, self.acceleration_enforced, "--no-accelerations"),
                                     (self.jerk, self.jerk_enforced, "no --jerk")):
@@ -303,6 +311,9 @@ class VerifyResult:
 
     def _timing_text(self) -> str:
         head = "time" if self.timing_ok else "time FAIL:"
+        if self.time_law == "optimal":
+            return (f"{head} {self.time_s:.3f} s (time law optimal: at least {self.planned_s:.3f} s, the programmed "
+                    f"path over its feeds, allowed {self.time_tol_s:.2g} s less)")
         return (f"{head} {self.time_s:.3f} s (planned {self.planned_s:.3f} s at ipo {self.ipo_s:g} s, "
                 f"difference {self.time_s - self.planned_s:.3g} s, allowed {self.time_tol_s:.2g} s)")
 
@@ -347,9 +358,14 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         warn(f"{joint_path}: written for machine {written_for!r}, checked with {machine.name!r}")
     _check_frames(header, machine, joint_path)
     ipo_s = _header_ipo(header, joint_path, warn)
-    # the time law the program was planned with: its header's S-curve jerk, else trapezoids
-    jerk = parse_time_law(header.get("time law"))
-    if header.get("time law") and jerk is None and warn is not None:
+    # the time law the program was planned with: the optimal law (its timing checked by the tool's
+    # speed, not re-planned), else its header's S-curve jerk, else trapezoids
+    try:
+        optimal = is_optimal_law(header.get("time law"))
+    except ValueError as err:
+        raise UsageError(f"{joint_path}: {err}") from None
+    jerk = None if optimal else parse_time_law(header.get("time law"))
+    if header.get("time law") and jerk is None and not optimal and warn is not None:
         warn(f"{joint_path}: unreadable time law {header.get('time law')!r} in the header; trapezoids assumed")
     machine = replace(machine, s_curve=False) if jerk is None and machine.s_curve else \
         machine.with_time_law(path_jerk_mm_s3=jerk)
@@ -379,9 +395,14 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         for _ in sample(source(False), machine, ipo_s, caps=caps, postures=written, file=source_path):
             pass
         resolved.resolved.extend(written.resolved)
-    plan = PlanTiming(sample(source(False), machine, ipo_s, caps=caps, postures=Replay(resolved.resolved),
-                             file=source_path),
-                      ipo_used, tol_mm * 1e-3, math.radians(tol_deg), axis_only)
+    plan, tool_speed, least_s = None, None, 0.0
+    if optimal:  # the tool's speed against the programmed feeds, the program no shorter than the path over them
+        bound, least_s = programmed_speeds(source(False), machine)
+        tool_speed = ToolSpeedCheck(bound, tcp_rounding_m(machine))
+    else:
+        plan = PlanTiming(sample(source(False), machine, ipo_s, caps=caps, postures=Replay(resolved.resolved),
+                                 file=source_path),
+                          ipo_used, tol_mm * 1e-3, math.radians(tol_deg), axis_only)
     if status is not None:  # the programmed plan (no feed caps), sampled alongside: what the written line times are measured against
         status.ipo_s = ipo_used
         status.plan_alongside(sample(read_program(source_path, None, machine, inputs, runs=True), machine, ipo_s,
@@ -437,7 +458,10 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         prev_lo = int(b_lo[-1])
         dpos, drot, loc = tracker.locate_rows(p, R, lo, hi, slice(first_block, None, S + 1))  # loc: the blocks'
         progress.feed_rows(loc, block_lines)
-        plan.feed(T, tau, p_blocks, R_blocks, block_lines)
+        if plan is not None:
+            plan.feed(T, tau, p_blocks, R_blocks, block_lines)
+        else:
+            tool_speed.feed(p_blocks, dt, dt_err, block_lines, b_lo, b_hi)
         pos_mm = dpos * 1000.0
         ori_deg = np.degrees(drot)
         counts["pos_over"] += int(np.count_nonzero(pos_mm > tol_mm))
@@ -464,8 +488,9 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     coverage.finish()
     stop_check.finish()
     events.finish()
-    plan.finish()
-    planned = plan.planned_end
+    if plan is not None:
+        plan.finish()
+    planned = plan.planned_end if plan is not None else least_s
     time_tol = max(TIME_REL_FLOOR * planned, timer.bound_s + 4 * timer.n * _EPS * max(planned, timer.total_s))
     return VerifyResult(str(joint_path), str(source_path), counts["blocks"], counts["mid"],
                         max(worst["pos"], 0.0), worst["pos_line"], worst["pos_src"],
@@ -483,7 +508,10 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
                         speed=limits.speed, acceleration=limits.acc if limits.amax is not None else None,
                         acceleration_enforced=accelerations, stop=stop_check.finding, jerk=jerk_check.finding,
                         jerk_enforced=jerks, jerk_utilisation=jerk_check.utilisation(),
-                        progress=progress.finding, block_timing=plan.finding, axis_range=ranges.finding,
+                        progress=progress.finding,
+                        block_timing=plan.finding if plan is not None else tool_speed.finding,
+                        axis_range=ranges.finding, time_law="optimal" if optimal else "planned",
+                        tool_speed_ratio_max=tool_speed.max_ratio if tool_speed is not None else 0.0,
                         speed_ratio_max=limits.max_ratio, interpolation=model.describe(),
                         clearance=clearance.as_dict())
 
@@ -585,6 +613,72 @@ class _Shared:
             except BaseException as err:  # every reader that gets this far meets the same error
                 self._error = err
                 raise
+
+
+def programmed_speeds(items: Iterator[Segment | Event | Moves], machine: Machine) -> tuple[dict[int, float], float]:
+    """Per source line the tool's programmed speed (m/s: a feed move's F, a G93 move's length over
+    its time, a rapid's ``[path] rapid_speed_mm_s``, 0 for a dwell or the start; the largest of a
+    line's moves; a joint move's line infinity: not bounded), and the least time the program takes at them (s): its
+    path's length over those speeds plus its dwells."""
+    bound: dict[int, float] = {}
+    least = 0.0
+    for seg in expand(items):
+        if not isinstance(seg, Segment):
+            continue
+        if seg.kind == "joint":  # joint-interpolated: no tool speed programmed
+            bound[seg.line] = math.inf
+            continue
+        length = segment_length(seg) if seg.kind in ("line", "arc", "rapid") else 0.0
+        if seg.kind == "dwell":
+            v, t = 0.0, seg.duration or 0.0
+        elif seg.kind == "start":
+            v, t = 0.0, 0.0
+        elif seg.kind == "rapid":
+            v = machine.rapid_speed
+            t = length / v
+        elif seg.duration is not None:  # G93: the block's programmed time
+            v, t = (length / seg.duration if seg.duration > 0 else math.inf), seg.duration
+        elif seg.feed is not None and seg.feed > 0:
+            v, t = seg.feed, length / seg.feed
+        else:
+            v, t = math.inf, 0.0
+        bound[seg.line] = max(bound.get(seg.line, 0.0), v)
+        least += t
+    return bound, least
+
+
+def tcp_rounding_m(machine: Machine) -> float:
+    """An upper bound (m) of how far the written rounding of the joint values (half the last
+    written digit: :data:`DECIMALS`) moves the tool tip: per axis its rounding in SI times the
+    longest the tip can be from that axis (a prismatic axis: 1), bounded along the chain by the
+    triangle inequality: the joint placements after it, the TCP frame's placement and the ranges of
+    the prismatic axes after it."""
+    model = machine.model
+    frame = model.frames[machine.tcp_fid]
+    parent = int(frame.parentJoint if hasattr(type(frame), "parentJoint") else frame.parent)
+    chain = []
+    j = parent
+    while j > 0:
+        chain.append(j)
+        j = int(model.parents[j])
+    chain.reverse()  # root to tip
+    reach = {}
+    tail = float(np.linalg.norm(frame.placement.translation))
+    for j in reversed(chain):
+        reach[j] = tail
+        tail += float(np.linalg.norm(model.jointPlacements[j].translation))
+        iq = model.joints[j].idx_q
+        if iq >= 0 and model.joints[j].shortname().startswith("JointModelP"):
+            tail += float(max(abs(model.lowerPositionLimit[iq]), abs(model.upperPositionLimit[iq])))
+    by_q = {int(model.joints[j].idx_q): j for j in chain}
+    eps = 0.0
+    for a in machine.axes:
+        h = 0.5 * 10.0 ** -DECIMALS[a.kind] / abs(a.scale)  # SI: m or rad
+        j = by_q.get(int(a.q_index))
+        if j is None:
+            continue
+        eps += h * (1.0 if a.kind == "prismatic" else reach[j])
+    return eps
 
 
 def _axis_limits(machine: Machine) -> AxisLimitCheck:
