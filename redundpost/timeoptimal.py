@@ -27,24 +27,21 @@
    strategy prescribes (``plan``, ``fixed``, ``offset``, ``deadband``) is held on the recorded
    rail at the same path position, so the rail keeps its path too.
 
-Not yet the conversion's time law: ``convert`` and ``verify`` plan the trapezoid law with feed
-caps (:mod:`redundpost.feedlimit`), which verify re-plans from the header to check a program's
-timing; :func:`convert_timed` is the library's entry (tests/unit/feedlimit/test_time_optimal.py). What keeps it
-from being that, measured by finite differences of the tracking solve's joints (steps of 0.1 ms
-or more) on the samples:
+``convert --time-law optimal`` writes it (:mod:`redundpost.jobs.convert`): verify cannot re-plan this
+timing, so it checks such a program (its header ``time law: optimal, format 1``) by the tool's speed
+against the programmed feeds and the program's least time (:mod:`redundpost.quality.verify`), and
+convert runs that verify on what it wrote. What it does not do, measured by finite differences of
+the tracking solve's joints (steps of 0.1 ms or more) on the samples:
 
-- with the default rail plan every sample but the wing keeps every axis within its limits; the
-  rail plan is a time trajectory (redundpost/solver/railplan.py) that keeps moving where the tool
-  slows to a stop, so the rail is no function of the path position there, which a path-position
-  replay compresses (wing-edge's stops: E1 3.7 times its acceleration);
 - under ``--rail auto`` the null-space motion is the CLIK's Euler integration over steps of
   the path coordinate; the tracking solve's steps differ from the recorded ones where the timing
   changes, and so does its rail by a fraction of a millimetre, which the time law planned from
   the recorded joints does not see: E1 reads up to 1.10 (kukacnc-cell), 1.14 (ring-chamfer) and
   1.34 (nx-contour) times its acceleration. (With the same steps the tracking solve gives the
-  recorded joints bit for bit.)
+  recorded joints bit for bit.) With the default rail plan, which rests wherever the tool rests,
+  every sample keeps every axis within its limits (tests/unit/feedlimit/test_time_optimal.py).
 - the axis jerk is not limited (``[[axes]] max_jerk``); ``--s-curve`` still shapes the trapezoid
-  law's path profile, not this one.
+  law's path profile, not this one (convert refuses the two together).
 """
 
 from __future__ import annotations

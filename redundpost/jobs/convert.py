@@ -712,6 +712,8 @@ def _verify_written(fh: TextIO, target: Path | None, src: Path, cs: ConvertSetti
         path = Path(copy.name)
     try:
         check = verify(path, src, cs.machine, cs.verdict, dialect=cs.dialect, inputs=cs.inputs)
+    except RedundpostError as err:  # what verify refuses to check (a joint move's start it cannot find)
+        return False, f"verify of the written program (time law optimal) refuses it: {str(err).splitlines()[0]}"
     finally:
         if copy is not None:
             os.unlink(copy.name)

@@ -39,6 +39,15 @@ F is written with at least 4 decimals, so the written ``F_w`` differs from the e
 ``1e-6`` of the planned duration (covers an IPO clock that the header prints to 6 digits). A
 program written with other feeds (scaled F, blocks dropped) fails here.
 
+Timing of a program whose header says ``time law: optimal, format 1`` (``convert --time-law
+optimal``: a time law verify cannot re-plan, it does not solve): the sum of the block times must be
+at least the least time the source takes at its programmed speeds (:func:`programmed_speeds`: the
+path's length over the feeds plus the dwells), less the same F rounding bound; and every block's
+tool-tip mean speed (:class:`redundpost.quality.motion.ToolSpeedCheck`, FK of the written blocks)
+at most the programmed speed of its source lines plus the written rounding's allowance
+(:func:`tcp_rounding_m`), in place of the plan timing of the motion checks below. The axis
+checks are the same for both laws.
+
 Joint moves after Cartesian motion (KUKA.CNC ``#MCS``) start from the posture the conversion's
 solver reached there (:mod:`redundpost.path.postures`), which verify does not compute (it does
 not solve). It takes that posture from the written program: the block whose written time (the
@@ -619,7 +628,8 @@ def programmed_speeds(items: Iterator[Segment | Event | Moves], machine: Machine
     """Per source line the tool's programmed speed (m/s: a feed move's F, a G93 move's length over
     its time, a rapid's ``[path] rapid_speed_mm_s``, 0 for a dwell or the start; the largest of a
     line's moves; a joint move's line infinity: not bounded), and the least time the program takes at them (s): its
-    path's length over those speeds plus its dwells."""
+    path's length over those speeds plus its dwells (a move whose start only the solver knows,
+    after a joint move from the solved posture, adds no length)."""
     bound: dict[int, float] = {}
     least = 0.0
     for seg in expand(items):
@@ -629,6 +639,8 @@ def programmed_speeds(items: Iterator[Segment | Event | Moves], machine: Machine
             bound[seg.line] = math.inf
             continue
         length = segment_length(seg) if seg.kind in ("line", "arc", "rapid") else 0.0
+        if not math.isfinite(length):  # its start only the solver knows (after a joint move from the
+            length = 0.0  # solved posture): it adds nothing to the least time
         if seg.kind == "dwell":
             v, t = 0.0, seg.duration or 0.0
         elif seg.kind == "start":

@@ -59,11 +59,11 @@ def test_a_straight_move_along_the_rail_takes_the_closed_form_trapezoid(tmp_path
     assert run.recorded_s < run.duration_s  # the programmed law was faster: over the rail's speed
 
 
-@pytest.mark.parametrize("name", ["ring-chamfer.nc", "arc.nc", "orient.nc", "line.nc", "g91.nc", "kukacnc-cell.nc",
+@pytest.mark.parametrize("name", ["wing-edge.nc", "ring-chamfer.nc", "arc.nc", "orient.nc", "line.nc", "g91.nc", "kukacnc-cell.nc",
                                   "nx-contour.cls", "camworks-drill.apt"])
 def test_a_timed_sample_keeps_every_axis_within_its_limits_and_ends_at_rest(name: str) -> None:
-    """Every sample but the wing (whose planned rail moves while the tool stands at its stops:
-    redundpost/timeoptimal.py), among them ring-chamfer (the spin free), orient (rotation-only
+    """Every sample, the wing (its planned rail at rest at the tool's stops, so the rail replayed
+    by path position does not compress there) among them, and ring-chamfer (the spin free), orient (rotation-only
     blocks timed by the orientation limits), nx-contour and kukacnc-cell (junctions that carry
     speed where the orientation rate jumps), with convert's default rail plan: the tracking solve's joints, differentiated by hand, within every axis' speed and
     acceleration, on the path, and at rest at the end (the last step's speed below what an axis
