@@ -377,7 +377,7 @@ def _summary(result: Any) -> str:
         f"{result.source} -> {target}: {r['samples']} IPO samples ({r['duration_s']:.2f} s), {em['blocks']} blocks",
         f"  rail {motion['strategy']}: {rail['min']:.1f} .. {rail['max']:.1f} mm, travel {motion['travel_mm']:.1f} mm, "
         f"{motion['reversals']} reversals, moving {100 * motion['moving_fraction']:.0f} % of the time",
-        _feed_line(r.get("feed_limited")),
+        _feed_line(r.get("feed_limited")) if "time_law" not in r else _law_line(r["time_law"]),
         f"  CLIK error max "
         f"{err['position_mm']['max']:.2g} mm / {err['orientation_deg']['max']:.2g} deg; Lyapunov "
         f"{'stable' if r['lyapunov']['stable'] else 'NOT stable'}",
@@ -403,6 +403,12 @@ def _start_line(report: dict[str, Any]) -> list[str]:
         return []
     filled = " ".join(start["filled"]) or "none"
     return [f"  start from home: line {start['line']}: {filled} taken from the machine's home pose"]
+
+
+def _law_line(law: dict[str, Any]) -> str:
+    """The summary's time law line of an optimal-law run: its duration beside the trapezoid's."""
+    return (f"  time law {law['law']}: {law['duration_s']:.3f} s (the trapezoid law as programmed "
+            f"{law['trapezoid_as_programmed_s']:.3f} s); verify of the written program: {law.get('verify', 'not run')}")
 
 
 def _feed_line(feed: dict | None) -> str:

@@ -37,8 +37,9 @@ the tracking solve's joints (steps of 0.1 ms or more) on the samples:
   the path coordinate; the tracking solve's steps differ from the recorded ones where the timing
   changes, and so does its rail by a fraction of a millimetre, which the time law planned from
   the recorded joints does not see: E1 reads up to 1.10 (kukacnc-cell), 1.14 (ring-chamfer) and
-  1.34 (nx-contour) times its acceleration. (With the same steps the tracking solve gives the
-  recorded joints bit for bit.) With the default rail plan, which rests wherever the tool rests,
+  1.34 (nx-contour) times its acceleration at steps of 0.1 ms; in the written blocks verify reads
+  kukacnc-cell's E1 at 1.10 times it, and convert's verdict fails that program (the others pass).
+  (With the same steps the tracking solve gives the recorded joints bit for bit.) With the default rail plan, which rests wherever the tool rests,
   every sample keeps every axis within its limits (tests/unit/feedlimit/test_time_optimal.py).
 - the axis jerk is not limited (``[[axes]] max_jerk``); ``--s-curve`` still shapes the trapezoid
   law's path profile, not this one (convert refuses the two together).

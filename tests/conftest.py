@@ -33,7 +33,8 @@ SLOW: dict[str, set[str]] = {
                                  "test_every_f_word_raised_fails_the_least_time_as_well",
                                  "test_an_optimal_law_of_an_unknown_format_is_refused",
                                  "test_the_time_law_from_a_run_file_and_the_s_curve_refused",
-                                 "test_every_sample_converts_under_the_optimal_law_and_passes_verify"},
+                                 "test_every_sample_converts_under_the_optimal_law_and_passes_verify",
+                                 "test_a_program_verify_rejects_fails_convert_as_well"},
     "test_allow_limits.py": {"test_verify_checks_an_allow_limits_program_against_the_plan_convert_made"},
     "test_apt.py": {"test_convert_and_verify_an_apt_program"},
     "test_batch.py": {

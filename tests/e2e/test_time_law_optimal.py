@@ -161,3 +161,19 @@ def test_every_sample_converts_under_the_optimal_law_and_passes_verify(src: Path
 
 KNOWN_FAILING: set[str] = set()
 """Samples the optimal law cannot time within verify's checks (README, known limitations)."""
+
+
+def test_a_program_verify_rejects_fails_convert_as_well(tmp_path: Path) -> None:
+    """kukacnc-cell under ``--rail auto``: the tracking solve's rail differs from the recorded one
+    by a fraction of a millimetre where the timing changes (redundpost/timeoptimal.py), which reads
+    as E1 above its acceleration in the written blocks. Verify rejects the program; convert, which
+    runs that verify on what it wrote, fails its verdict with the same reason (exit 1)."""
+    src = ROOT / "samples" / "kukacnc-cell.nc"
+    out = tmp_path / "cell.joint.nc"
+    code, rep, text = _convert(src, out, "--time-law", "optimal", "--rail", "auto")
+    assert code == 1, text
+    assert rep["time_law"]["verify"] == "FAIL"
+    problem = next(p for p in rep["verdict"]["problems"] if "verify of the written program" in p)
+    assert "acceleration FAIL" in problem and "E1" in problem
+    vcode, vtext = _verify(out, src)
+    assert vcode == 1 and "acceleration FAIL" in vtext, vtext
