@@ -77,3 +77,15 @@ def test_a_timed_sample_keeps_every_axis_within_its_limits_and_ends_at_rest(name
     amax = np.array([a.max_acc for a in m.axes])
     assert np.all(np.abs(q[-1] - q[-2]) / (t[-1] - t[-2]) <= amax * m.ipo_s)
     assert math.isfinite(run.duration_s) and run.duration_s > 0
+
+
+def test_the_machine_toml_sets_the_time_law_and_refuses_an_unknown_one(tmp_path: Path) -> None:
+    from variants import builtin_variant
+    from redundpost.errors import MachineError
+
+    spec = builtin_variant(tmp_path, {"corner_angle_deg = 3.0": 'corner_angle_deg = 3.0\ntime_law = "optimal"'})
+    assert load_machine(spec).time_law == "optimal"
+    assert load_machine().time_law == "trapezoid"  # the built-in default
+    bad = builtin_variant(tmp_path, {"corner_angle_deg = 3.0": 'corner_angle_deg = 3.0\ntime_law = "fast"'}, "bad.toml")
+    with pytest.raises(MachineError, match=r"\[path\] time_law: one of 'trapezoid', 'optimal', got 'fast'"):
+        load_machine(bad)
