@@ -308,6 +308,11 @@ def convert_options(func: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--exact-tol", "exact_tol_mm", type=float, default=None, metavar="MM",
                      help="Exact mode: corrector iterations until the pose error is below MM "
                           "(orientation: the same number in mrad)."),
+        click.option("--time-law", "time_law", type=click.Choice(["trapezoid", "optimal"]), default=None,
+                     help="trapezoid (the default: the feed plan's blocks, the feed held back where an axis "
+                          "cannot follow) or optimal (the joint path solved once, then timed in least time "
+                          "within the feeds and every axis' speed and acceleration; no --s-curve; in a run "
+                          "or machine file: [path] time_law)."),
         click.option("--rail", default=None, metavar="auto|plan|fixed=MM|offset=MM|deadband=MM",
                      help="Who places the rail: plan (planned for the whole program first: least travel "
                           "through the rail positions the arm reaches from; the default, falling back to auto "
@@ -372,7 +377,7 @@ def _summary(result: Any) -> str:
         f"{result.source} -> {target}: {r['samples']} IPO samples ({r['duration_s']:.2f} s), {em['blocks']} blocks",
         f"  rail {motion['strategy']}: {rail['min']:.1f} .. {rail['max']:.1f} mm, travel {motion['travel_mm']:.1f} mm, "
         f"{motion['reversals']} reversals, moving {100 * motion['moving_fraction']:.0f} % of the time",
-        _feed_line(r.get("feed_limited")),
+        _feed_line(r.get("feed_limited")) if "time_law" not in r else _law_line(r["time_law"]),
         f"  CLIK error max "
         f"{err['position_mm']['max']:.2g} mm / {err['orientation_deg']['max']:.2g} deg; Lyapunov "
         f"{'stable' if r['lyapunov']['stable'] else 'NOT stable'}",
@@ -398,6 +403,12 @@ def _start_line(report: dict[str, Any]) -> list[str]:
         return []
     filled = " ".join(start["filled"]) or "none"
     return [f"  start from home: line {start['line']}: {filled} taken from the machine's home pose"]
+
+
+def _law_line(law: dict[str, Any]) -> str:
+    """The summary's time law line of an optimal-law run: its duration beside the trapezoid's."""
+    return (f"  time law {law['law']}: {law['duration_s']:.3f} s (the trapezoid law as programmed "
+            f"{law['trapezoid_as_programmed_s']:.3f} s); verify of the written program: {law.get('verify', 'not run')}")
 
 
 def _feed_line(feed: dict | None) -> str:

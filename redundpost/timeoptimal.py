@@ -27,24 +27,22 @@
    strategy prescribes (``plan``, ``fixed``, ``offset``, ``deadband``) is held on the recorded
    rail at the same path position, so the rail keeps its path too.
 
-Not yet the conversion's time law: ``convert`` and ``verify`` plan the trapezoid law with feed
-caps (:mod:`redundpost.feedlimit`), which verify re-plans from the header to check a program's
-timing; :func:`convert_timed` is the library's entry (tests/unit/feedlimit/test_time_optimal.py). What keeps it
-from being that, measured by finite differences of the tracking solve's joints (steps of 0.1 ms
-or more) on the samples:
+``convert --time-law optimal`` writes it (:mod:`redundpost.jobs.convert`): verify cannot re-plan this
+timing, so it checks such a program (its header ``time law: optimal, format 1``) by the tool's speed
+against the programmed feeds and the program's least time (:mod:`redundpost.quality.verify`), and
+convert runs that verify on what it wrote. What it does not do, measured by finite differences of
+the tracking solve's joints (steps of 0.1 ms or more) on the samples:
 
-- with the default rail plan every sample but the wing keeps every axis within its limits; the
-  rail plan is a time trajectory (redundpost/solver/railplan.py) that keeps moving where the tool
-  slows to a stop, so the rail is no function of the path position there, which a path-position
-  replay compresses (wing-edge's stops: E1 3.7 times its acceleration);
 - under ``--rail auto`` the null-space motion is the CLIK's Euler integration over steps of
   the path coordinate; the tracking solve's steps differ from the recorded ones where the timing
   changes, and so does its rail by a fraction of a millimetre, which the time law planned from
   the recorded joints does not see: E1 reads up to 1.10 (kukacnc-cell), 1.14 (ring-chamfer) and
-  1.34 (nx-contour) times its acceleration. (With the same steps the tracking solve gives the
-  recorded joints bit for bit.)
+  1.34 (nx-contour) times its acceleration at steps of 0.1 ms; in the written blocks verify reads
+  kukacnc-cell's E1 at 1.10 times it, and convert's verdict fails that program (the others pass).
+  (With the same steps the tracking solve gives the recorded joints bit for bit.) With the default rail plan, which rests wherever the tool rests,
+  every sample keeps every axis within its limits (tests/unit/feedlimit/test_time_optimal.py).
 - the axis jerk is not limited (``[[axes]] max_jerk``); ``--s-curve`` still shapes the trapezoid
-  law's path profile, not this one.
+  law's path profile, not this one (convert refuses the two together).
 """
 
 from __future__ import annotations
@@ -87,13 +85,16 @@ class Recorded:
     end: np.ndarray  # (n,) bool block end
     joint: np.ndarray  # (n,) bool joint-move sample (its q prescribed)
     events: list  # (global sample index, Event)
+    rail_plan: object = None  # the rail plan the solve tracked (redundpost.solver.railplan.RailPlan), if any
 
 
-def record(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None) -> Recorded:
+def record(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
+           postures: Postures | None = None) -> Recorded:
     """The program solved once as programmed (the conversion's first run: speeds over a limit are
-    measured, not stopping), every sample kept."""
+    measured, not stopping), every sample kept; ``postures``: where joint moves after Cartesian
+    motion start (filled by the solve, for a reader of the program behind it)."""
     s = with_rail_plan(replace(settings, stop_on_speed=False), machine, src, inputs)
-    postures = Postures()
+    postures = Postures() if postures is None else postures
     cols: dict[str, list] = {k: [] for k in ("t", "p", "R", "q", "v", "omega", "line", "end", "joint")}
     events: list = []
     for step in solve(sample(read_program(src, None, machine, inputs, runs=True), machine, postures=postures,
@@ -113,7 +114,7 @@ def record(src: str | Path, machine, settings: ClikSettings, inputs: InputOption
         cols["end"].append(ch.block_end)
         cols["joint"].append(np.zeros(n, bool) if ch.q is None else np.isfinite(ch.q[:, 0]))
     a = {k: np.concatenate(v) for k, v in cols.items()}
-    return Recorded(events=events, **a)
+    return Recorded(events=events, rail_plan=s.rail_plan, **a)
 
 
 def _angles(R: np.ndarray) -> np.ndarray:
@@ -348,15 +349,18 @@ class TimedRun:
     steps: list[Solved]
     recorded_s: float
     duration_s: float
+    rail_plan: object = None  # the one solve's rail plan (its corridor for the report), if any
 
 
-def convert_timed(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None) -> TimedRun:
-    """One solve, the time-optimal time law, the tracking solve (module docstring)."""
-    rec = record(src, machine, settings, inputs)
+def convert_timed(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
+                  postures: Postures | None = None) -> TimedRun:
+    """One solve, the time-optimal time law, the tracking solve (module docstring); ``postures``:
+    as :func:`record`'s."""
+    rec = record(src, machine, settings, inputs, postures)
     tm = retime(rec, machine, settings.ipo_s)
     s = replace(settings, stop_on_speed=False)
     chunks, tau, rail_at = resample(rec, tm, machine, settings.ipo_s)
     if settings.rail.held and rail_at is not None:  # the rail on its recorded path, at the new times
         s = replace(s, rail=RailStrategy("plan"), rail_plan=_RailReplay(tau, rail_at))
     steps = list(solve(chunks, machine, s, str(src)))
-    return TimedRun(steps, float(rec.t[-1]), float(tm.t[-1]))
+    return TimedRun(steps, float(rec.t[-1]), float(tm.t[-1]), rec.rail_plan)
