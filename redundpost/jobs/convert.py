@@ -54,6 +54,7 @@ from redundpost.rotations import abc_to_matrix, orientation_angle
 from redundpost.solver.clik import SolutionChunk
 from redundpost.machine.chain import compiled_fk
 from redundpost.solver.rail import RailStrategy
+from redundpost.solver.railplan import RailPlan
 from redundpost.solver.settings import ClikSettings
 
 
@@ -616,6 +617,9 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
         t_prev = _emit_chunk(writer, check, sol, selector.keep(sol, step.last), pending, t_prev, m)
         if progress is not None:
             progress(int(step.samples.line[-1]))
+    note = solving.rail_plan.relaxed_note() if isinstance(solving.rail_plan, RailPlan) else None
+    if note is not None and warn is not None:  # the corridor held poses only with the margins relaxed
+        warn(note)
     speed_hit = not s.allow_limits and any(v.kind == "speed" for v in builder.violations)
     if feed is None:
         assert util is not None

@@ -165,44 +165,66 @@ class ReachMap:
         self.e_home = vh / np.linalg.norm(vh)
         a1, a5 = arm[0], arm[4]
         self.a5_max = min(abs(a5.lower), abs(a5.upper)) - JOINT_MARGIN * (a5.upper - a5.lower)
+        self.a5_full = min(abs(a5.lower), abs(a5.upper))
         span = a1.upper - a1.lower
         self.a1_home, self.a1_lim = float(q[a1.q_index]), (a1.lower + JOINT_MARGIN * span, a1.upper - JOINT_MARGIN * span)
+        self.a1_full = (a1.lower, a1.upper)
         self._build(q)
 
     def _build(self, q: np.ndarray) -> None:
-        """Sample A2 x A3 (elbow on the home side) into the cells' reach and forearm angle."""
+        """Sample A2 x A3 (elbow on the home side) into the cells' reach and forearm angle: the
+        map within the ranges less their margins, eroded (``reach``), and the relaxed map over the
+        full ranges, not eroded (``reach_full``: the strict grid carried on by its step to the
+        ranges' ends, the ends themselves among them)."""
         a2, a3 = self.arm[1], self.arm[2]
-        m = self.m
         lim = []
         for a in (a2, a3):
             span = a.upper - a.lower
             lim.append((a.lower + JOINT_MARGIN * span, a.upper - JOINT_MARGIN * span))
         g2 = np.arange(lim[0][0], lim[0][1] + 1e-12, GRID_STEP)
         g3 = np.arange(lim[1][0], lim[1][1] + 1e-12, GRID_STEP)
-        Q = np.repeat(q[None], len(g2) * len(g3), axis=0)
-        Q[:, a2.q_index] = np.repeat(g2, len(g3))
-        Q[:, a3.q_index] = np.tile(g3, len(g2))
-        # the home rail and A1: wrist centres in world, then in the home plane's coordinates
-        p, R = compiled_fk(m).fk_batch(Q)
-        Tw = m.world_T_program
-        pw = p @ Tw.rotation.T + Tw.translation
-        Rw = np.einsum("ij,njk->nik", Tw.rotation, R)
-        w = pw + Rw @ self.w_tcp
-        a6 = Rw @ self.a6_tcp
-        o1 = self.o + q[self.rail.q_index] * self.d
-        v = w - o1
-        h = v @ self.u1
-        rho = v @ self.e_home
+        rho, h, a6 = self._wrist(q, np.repeat(g2, len(g3)), np.tile(g3, len(g2)))
         # elbow side: the home posture's side of the stretched arm (the A3 of the largest reach)
         dist = np.hypot(rho, h).reshape(len(g2), len(g3))
         a3_straight = g3[int(np.argmax(dist.mean(axis=0)))]
         side = np.sign(q[a3.q_index] - a3_straight) or 1.0
         keep = np.tile(np.sign(g3 - a3_straight) == side, len(g2))
         rho, h, a6 = rho[keep], h[keep], a6[keep]
+        self.rho0, self.h0, self.reach, self.alpha = self._cells(rho, h, a6, erode=True)
+        # the relaxed map: the samples above and those of the grids carried on to the full ranges
+        f2, f3 = _carried(g2, a2.lower, a2.upper), _carried(g3, a3.lower, a3.upper)
+        F2, F3 = np.repeat(f2, len(f3)), np.tile(f3, len(f2))
+        extra = ~(np.isin(F2, g2) & np.isin(F3, g3)) & (np.sign(F3 - a3_straight) == side)
+        xr, xh, xa = self._wrist(q, F2[extra], F3[extra])
+        self.rho0_full, self.h0_full, self.reach_full, self.alpha_full = self._cells(
+            np.concatenate([rho, xr]), np.concatenate([h, xh]), np.concatenate([a6, xa]), erode=False)
+
+    def _wrist(self, q: np.ndarray, q2: np.ndarray, q3: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The wrist centre (rho, h: m) and the A6 axis (world) at the home rail and A1, A2 = q2 and
+        A3 = q3 (rad), the wrist as at home (A4 .. A6 = 0)."""
+        a2, a3 = self.arm[1], self.arm[2]
+        Q = np.repeat(q[None], len(q2), axis=0)
+        Q[:, a2.q_index] = q2
+        Q[:, a3.q_index] = q3
+        # the home rail and A1: wrist centres in world, then in the home plane's coordinates
+        p, R = compiled_fk(self.m).fk_batch(Q)
+        Tw = self.m.world_T_program
+        pw = p @ Tw.rotation.T + Tw.translation
+        Rw = np.einsum("ij,njk->nik", Tw.rotation, R)
+        w = pw + Rw @ self.w_tcp
+        a6 = Rw @ self.a6_tcp
+        o1 = self.o + q[self.rail.q_index] * self.d
+        v = w - o1
+        return v @ self.e_home, v @ self.u1, a6
+
+    def _cells(self, rho: np.ndarray, h: np.ndarray, a6: np.ndarray, erode: bool
+               ) -> tuple[float, float, np.ndarray, np.ndarray]:
+        """The cells (origin rho0, h0 m; reached; forearm angle alpha rad) of wrist centres (rho, h)
+        with A6 axes a6; ``erode``: a cell counts only where its four neighbours are reached too."""
         alpha = np.arctan2(a6 @ self.u1, a6 @ self.e_home)  # forearm direction in the plane (A5 = 0)
-        self.rho0, self.h0 = float(rho.min()) - 2 * CELL_M, float(h.min()) - 2 * CELL_M
-        i = np.floor((rho - self.rho0) / CELL_M).astype(np.int64)
-        j = np.floor((h - self.h0) / CELL_M).astype(np.int64)
+        rho0, h0 = float(rho.min()) - 2 * CELL_M, float(h.min()) - 2 * CELL_M
+        i = np.floor((rho - rho0) / CELL_M).astype(np.int64)
+        j = np.floor((h - h0) / CELL_M).astype(np.int64)
         shape = (int(i.max()) + 3, int(j.max()) + 3)
         count = np.zeros(shape)
         cs, sn = np.zeros(shape), np.zeros(shape)
@@ -210,16 +232,20 @@ class ReachMap:
         np.add.at(cs, (i, j), np.cos(alpha))
         np.add.at(sn, (i, j), np.sin(alpha))
         reach = count > 0
-        # erode by one cell: a cell counts where it and its four neighbours are reached
-        inner = reach.copy()
-        inner[1:-1, 1:-1] &= reach[:-2, 1:-1] & reach[2:, 1:-1] & reach[1:-1, :-2] & reach[1:-1, 2:]
-        inner[[0, -1], :] = False
-        inner[:, [0, -1]] = False
-        self.reach = inner
-        self.alpha = np.arctan2(sn, cs)
+        if erode:  # a cell counts where it and its four neighbours are reached
+            inner = reach.copy()
+            inner[1:-1, 1:-1] &= reach[:-2, 1:-1] & reach[2:, 1:-1] & reach[1:-1, :-2] & reach[1:-1, 2:]
+            inner[[0, -1], :] = False
+            inner[:, [0, -1]] = False
+            reach = inner
+        return rho0, h0, reach, np.arctan2(sn, cs)
 
-    def corridor(self, p: np.ndarray, R: np.ndarray, grid: np.ndarray) -> np.ndarray:
-        """Feasible rail positions: (n, len(grid)) bool for program-frame poses p (n, 3), R (n, 3, 3)."""
+    def corridor(self, p: np.ndarray, R: np.ndarray, grid: np.ndarray, relaxed: bool = False) -> np.ndarray:
+        """Feasible rail positions: (n, len(grid)) bool for program-frame poses p (n, 3), R (n, 3, 3).
+        ``relaxed``: the joints' full ranges and the map not eroded (the arm near, but within, its
+        ranges and reach; a cell at the reach's edge may hold poses up to a cell beyond it)."""
+        rho0, h0, cells, alpha = ((self.rho0_full, self.h0_full, self.reach_full, self.alpha_full) if relaxed
+                                  else (self.rho0, self.h0, self.reach, self.alpha))
         Tw = self.m.world_T_program
         pw = p @ Tw.rotation.T + Tw.translation
         Rw = np.einsum("ij,njk->nik", Tw.rotation, R)
@@ -232,26 +258,26 @@ class ReachMap:
         across = vh0 - along[:, None] * self.d  # horizontal, square to the rail: constant in r
         rel = along[:, None] - grid[None, :]  # (n, g) the wrist centre along the rail from the A1 axis
         rho = np.sqrt(rel * rel + np.einsum("ni,ni->n", across, across)[:, None])
-        i = np.floor((rho - self.rho0) / CELL_M).astype(np.int64)
-        j = np.broadcast_to(np.floor((h - self.h0) / CELL_M).astype(np.int64)[:, None], i.shape)
-        inside = (i >= 0) & (i < self.reach.shape[0]) & (j >= 0) & (j < self.reach.shape[1])
+        i = np.floor((rho - rho0) / CELL_M).astype(np.int64)
+        j = np.broadcast_to(np.floor((h - h0) / CELL_M).astype(np.int64)[:, None], i.shape)
+        inside = (i >= 0) & (i < cells.shape[0]) & (j >= 0) & (j < cells.shape[1])
         ic, jc = np.where(inside, i, 0), np.where(inside, j, 0)
-        ok = inside & self.reach[ic, jc]
+        ok = inside & cells[ic, jc]
         # the forearm: the plane's radial direction towards w, tilted by the cell's alpha
         with np.errstate(invalid="ignore", divide="ignore"):
             e = (rel[..., None] * self.d + across[:, None, :]) / rho[..., None]
-        al = self.alpha[ic, jc]
+        al = alpha[ic, jc]
         f = np.cos(al)[..., None] * e + np.sin(al)[..., None] * self.u1
         cos5 = np.clip(np.einsum("ngi,ni->ng", f, a6), -1.0, 1.0)
         a5 = np.arccos(cos5)
-        ok &= a5 <= self.a5_max
+        ok &= a5 <= (self.a5_full if relaxed else self.a5_max)
         # away from the wrist and shoulder singularities, for each pose where that leaves any rail position
         clear = ok & (a5 >= WRIST_CLEAR) & (rho >= SHOULDER_CLEAR_M)
         ok = np.where(clear.any(axis=1)[:, None], clear, ok)
         # A1: the turn from the home plane to the plane through w, within its range (either wind)
         turn = np.arctan2(np.einsum("ngi,i->ng", np.cross(self.e_home, e), self.u1), e @ self.e_home)
         a1 = self.a1_home + turn
-        lo, hi = self.a1_lim
+        lo, hi = self.a1_full if relaxed else self.a1_lim
         two_pi = 2.0 * math.pi
         k = np.ceil((lo - a1) / two_pi)  # the first wind of a1 at or above lo
         return ok & (a1 + k * two_pi <= hi)
@@ -268,6 +294,15 @@ def reach_map(m: Machine) -> ReachMap:
         cached = (key, ReachMap(m))
         m.__dict__["_reach_map"] = cached
     return cached[1]
+
+
+def _carried(g: np.ndarray, lower: float, upper: float) -> np.ndarray:
+    """The grid ``g`` (its step GRID_STEP) carried on by its step down to ``lower`` and up to
+    ``upper`` (rad), the two ends themselves added."""
+    below = g[0] - GRID_STEP * np.arange(1, int((g[0] - lower) / GRID_STEP) + 1)
+    above = g[-1] + GRID_STEP * np.arange(1, int((upper - g[-1]) / GRID_STEP) + 1)
+    full = np.concatenate([[lower], below[::-1], g, above, [upper]])
+    return np.unique(full[(full >= lower) & (full <= upper)])
 
 
 def _joint_axis(model, jid: int) -> np.ndarray:
@@ -329,6 +364,18 @@ class RailPlan:
         self._corridor: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (t s, lo m, hi m)
         self.bound_travel_m = 0.0
         self.travel_m = 0.0
+        self.relaxed: list[tuple[int, float]] = []  # (line, t s) of corridor samples with the margins relaxed
+
+    def relaxed_note(self) -> str | None:
+        """The warning where the plan relaxed the margins (None where it did not): the first line
+        and how many corridor samples."""
+        if not self.relaxed:
+            return None
+        lines = sorted({line for line, _ in self.relaxed})
+        where = f"line {lines[0]}" if len(lines) == 1 else f"lines {lines[0]} .. {lines[-1]}"
+        return (f"{self.file}:{lines[0]}: --rail plan: no rail position reaches the pose with the arm "
+                f"{JOINT_MARGIN * 100:g} % inside its joint ranges on {where}: the plan relaxes the margins "
+                f"there ({len(self.relaxed)} corridor samples; the arm near, but within, its ranges and reach)")
 
     def bind(self, postures: Any) -> None:
         """Sample the program with the run's ``postures`` (before the run's first solve)."""
@@ -383,7 +430,7 @@ class RailPlan:
         if self._chunks is None:
             self.bind(None)
         assert self._chunks is not None
-        cols: list[list] = [[], [], [], [], []]  # t, lo, hi, held, rest
+        cols: list[list] = [[], [], [], [], [], []]  # t, lo, hi, held, rest, relaxed
         for chunk in self._chunks:
             self._corridor_of(chunk, cols)
             if chunk.then_posture:
@@ -393,7 +440,8 @@ class RailPlan:
         if not cols[0]:
             return
         t, lo, hi = (np.concatenate(c) for c in cols[:3])
-        held, rest = (np.concatenate(c).astype(bool) for c in cols[3:])
+        held, rest, relaxed = (np.concatenate(c).astype(bool) for c in cols[3:])
+        rest |= _rest_around(lo, hi, relaxed, held)
         self._corridor.append((t, lo, hi))
         joined = bool(self._knots)
         if joined:  # from where the rail stands at the end of the plan so far (at rest there)
@@ -430,9 +478,21 @@ class RailPlan:
         idx = np.flatnonzero(pick)
         joint = ~cartesian[idx]
         ok = self.reach.corridor(chunk.p[idx], chunk.R[idx], self.grid)
-        reachable = ok.any(axis=1)
         if self.blocked is not None:
             ok &= ~self.blocked[None, :]
+        # an empty corridor: the arm near, but within, its ranges and reach (the margins relaxed)
+        tight = np.flatnonzero(~ok.any(axis=1) & ~joint)
+        reachable = np.ones(len(idx), bool)
+        relaxed = np.zeros(len(idx), bool)
+        if len(tight):
+            loose = self.reach.corridor(chunk.p[idx[tight]], chunk.R[idx[tight]], self.grid, relaxed=True)
+            reachable[tight] = loose.any(axis=1)
+            if self.blocked is not None:
+                loose &= ~self.blocked[None, :]
+            ok[tight] = loose
+            relaxed[tight] = ok[tight].any(axis=1)
+            for k in np.flatnonzero(relaxed).tolist():
+                self.relaxed.append((int(chunk.line[idx[k]]), float(chunk.t[idx[k]])))
         j = self.rail.q_index
         lo, hi = np.empty(len(idx)), np.empty(len(idx))
         for k in range(len(idx)):
@@ -452,7 +512,7 @@ class RailPlan:
                                   line=int(chunk.line[i]), t=float(chunk.t[i]), file=self.file)
             self._run = run = _pick(runs, self._run)
             lo[k], hi[k] = self.grid[run[0]], self.grid[run[1]]
-        for col, values in zip(cols, (chunk.t[idx].astype(float), lo, hi, joint, still[idx])):
+        for col, values in zip(cols, (chunk.t[idx].astype(float), lo, hi, joint, still[idx], relaxed)):
             col.append(values)
 
     def _plan(self, t: np.ndarray, lo: np.ndarray, hi: np.ndarray, held: np.ndarray, rest: np.ndarray
@@ -533,6 +593,32 @@ def plan_rail(chunks: Iterable[SampleChunk], m: Machine, share: float, ipo_s: fl
     plan = RailPlan(lambda _: chunks, m, share, ipo_s, file)
     plan.bind(postures)
     return plan.finish()
+
+
+def _rest_around(lo: np.ndarray, hi: np.ndarray, relaxed: np.ndarray, held: np.ndarray) -> np.ndarray:
+    """Where the rail rests about each run of corridor samples with the margins relaxed (m: lo,
+    hi): those corridors are too narrow to keep the plan off their edges (the arm near its ranges
+    takes the motion, as at the stroke's end), so the rail stands still through the run at their
+    intersection, and on either side up to the nearest sample whose corridor holds the
+    intersection so far with CLEARANCE_M to spare (the rail's shaping rounds its corners inside
+    that), as long as the intersection is not empty."""
+    rest = np.zeros(len(lo), bool)
+    edges = np.flatnonzero(np.diff(np.concatenate([[False], relaxed, [False]]).astype(np.int8)))
+    for c0, c1 in zip(edges[0::2].tolist(), (edges[1::2] - 1).tolist()):
+        a, b = float(lo[c0:c1 + 1].max()), float(hi[c0:c1 + 1].min())
+        if a > b:  # the corridor moves through the run: no one place to rest at
+            continue
+        rest[c0:c1 + 1] = True
+        for order in (range(c0 - 1, -1, -1), range(c1 + 1, len(lo))):
+            for k in order:
+                na, nb = max(a, float(lo[k])), min(b, float(hi[k]))
+                if held[k] or na > nb:
+                    break
+                rest[k] = True
+                a, b = na, nb
+                if lo[k] <= a - CLEARANCE_M or hi[k] >= b + CLEARANCE_M:
+                    break
+    return rest
 
 
 def _runs(ok: np.ndarray) -> list[tuple[int, int]]:
