@@ -173,6 +173,8 @@ SLOW: dict[str, set[str]] = {
     },
     "test_rail_plan.py": {
         "test_a_joint_move_after_cartesian_motion_is_planned_at_rest_where_it_starts",
+        "test_a_pose_at_the_stroke_end_the_margins_refuse_is_planned_with_them_relaxed",
+        "test_a_pose_beyond_the_reach_from_the_stroke_end_is_refused_at_its_line",
         "test_a_long_line_along_the_rail_travels_what_the_reach_demands_once_and_at_rest_at_both_ends",
         "test_the_html_page_draws_the_corridor_and_the_rail_through_it",
         "test_the_plan_lies_in_its_corridor_and_holds_its_share_of_the_rails_acceleration",

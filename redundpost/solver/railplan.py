@@ -20,8 +20,13 @@ from the singularities: where any rail position keeps |A5| >= :data:`WRIST_CLEAR
 :data:`SHOULDER_CLEAR_M` from the A1 axis, only those count. So the corridor of a sample is the set of rail positions r on a grid of
 :data:`RAIL_STEP_M` over the stroke with w in the reach map and A5 within range; of its connected
 runs the one overlapping the previous sample's (the start: the run holding the running
-intersection below) is taken. A sample with an empty corridor stops the plan with an error
-naming its line and the pose.
+intersection below) is taken. A sample whose corridor is empty only because of the margins is
+given the relaxed corridor: the joints' full ranges and the reach map over them not eroded (the
+arm near, but within, its ranges, as with the rail at the end of its stroke; a cell at the edge
+of the reach may hold poses up to a cell beyond it, which the run then finds out of reach); the
+rail rests through such samples (their corridors are too narrow to keep the shaped rail off
+their edges), and the run warns where the plan relaxed them. A sample with an empty relaxed
+corridor stops the plan with an error naming its line and the pose.
 
 **Least travel.** The lazy rail ``r_i = clip(r_{i-1}, lo_i, hi_i)`` moves only where the
 corridor forces it, and only as far as it must: its travel is the least of any rail inside the

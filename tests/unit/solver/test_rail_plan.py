@@ -299,3 +299,56 @@ def test_the_html_page_draws_the_corridor_and_the_rail_through_it(tmp_path: Path
     assert lo[-1] >= 2500.0 - 1997.0 and hi[-1] <= 2500.0 + 1997.0
     assert np.all(r >= np.interp(t_p, t_c, lo) - 0.5) and np.all(r <= np.interp(t_p, t_c, hi) + 0.5)
     assert "the corridor&#x27;s least travel 0.0 mm" in page.read_text()
+
+
+# A line to program X 9450 mm at Z 50, tool down: the wrist centre (0.35 + 0.29 m above the tool)
+# stands at world height 0.6 + 0.05 + 0.64 = 1.29 m, 0.245 m above the A2 axis (1.045 m), and
+# 2.0 m beside the rail line; the stretched arm (1.3 + hypot(1.025, 0.055) m from A2, A2 0.5 m
+# from A1) puts it at most 0.5 + sqrt(L^2 - 0.245^2) = 2.8135 m from the A1 axis, so at most
+# sqrt(2.8135^2 - 2.0^2) = 1.979 m ahead of the carriage. The tool ends at world x 10.45 m: the
+# rail must end at 10450 - 1979 = 8471 mm or beyond, 29 mm short of its 8500 mm stroke's end,
+# the arm nearly stretched (inside the reach map's 3 % margins and erosion no rail position is).
+STROKE_END_LINE = "N10 G90 G21 G94\nN20 G0 X0 Y0 Z50 A90 B0 C180\nN30 G1 X{x:.0f} F6000\nN40 M30\n"
+
+
+def _stretched_ahead_m(z_mm: float) -> float:
+    """How far ahead of the A1 axis the stretched arm puts the tool-down wrist (m) at program Z."""
+    arm = 1.3 + math.hypot(1.025, 0.055)
+    dz = 0.6 + z_mm / 1000.0 + 0.35 + 0.29 - 1.045
+    return math.sqrt((0.5 + math.sqrt(arm ** 2 - dz ** 2)) ** 2 - 2.0 ** 2)
+
+
+def test_a_pose_at_the_stroke_end_the_margins_refuse_is_planned_with_them_relaxed(tmp_path: Path) -> None:
+    src = tmp_path / "p.nc"
+    src.write_text(STROKE_END_LINE.format(x=9450))
+    res, rep, text = _default(tmp_path, src)
+    assert res.exit_code == 0, res.output
+    assert rep["rail"]["strategy"] == "plan"  # the plan stands: no fallback to auto
+    assert any(w.startswith("p.nc:3: --rail plan:") and "relaxes the margins" in w for w in rep["warnings"])
+    rail, _ = _written(tmp_path / "d.joint.nc")
+    least_mm = 9450.0 + 1000.0 - 1000.0 * _stretched_ahead_m(50.0)
+    assert 8470.0 < least_mm < 8500.0  # the geometry above: within 30 mm of the stroke's end
+    assert least_mm <= rail[-1] <= 8500.0 and rail.max() <= 8500.0
+    assert rail[-1] == rail[-2] == rail[-3]  # at rest at the end
+    ver = CliRunner().invoke(main, ["verify", str(tmp_path / "d.joint.nc"), "--against", str(src), "--accelerations"])
+    assert ver.exit_code == 0 and "PASS" in ver.output, ver.output
+
+
+def test_a_pose_beyond_the_reach_from_the_stroke_end_is_refused_at_its_line(tmp_path: Path) -> None:
+    # X 9600: the tool ends at world x 10.6 m, 10600 - 1979 = 8621 mm of rail needed, 121 mm past
+    # the stroke (six reach-map cells beyond what the relaxed map may overstate)
+    assert 9600.0 + 1000.0 - 1000.0 * _stretched_ahead_m(50.0) > 8500.0 + 100.0
+    res, _, _, _ = convert(tmp_path, STROKE_END_LINE.format(x=9600))
+    assert res.exit_code in (1, 2) and "Traceback" not in res.output
+    assert ":3:" in res.output and "no rail position reaches this pose" in res.output, res.output
+    # refused where the tool leaves the stretched arm's reach from the stroke's end, program X
+    # 8500 + 1979 - 1000 = 9479 mm, to within a reach-map cell (20 mm) and a corridor sample (5 mm)
+    found = re.search(r"position \[(\d+\.\d), 0\.0, 50\.0\] mm", res.output)
+    assert found, res.output
+    edge_mm = 8500.0 + 1000.0 * _stretched_ahead_m(50.0) - 1000.0
+    assert edge_mm - 25.0 <= float(found.group(1)) <= edge_mm + 25.0, (found.group(1), edge_mm)
+    # the default falls back to auto, which cannot reach it either: a located error, no program
+    out = tmp_path / "d.joint.nc"
+    res = CliRunner().invoke(main, ["convert", str(tmp_path / "p.nc"), "-o", str(out), "-q"])
+    assert res.exit_code in (1, 2) and "Traceback" not in res.output and not out.exists()
+    assert ":3:" in res.output and "out of reach" in res.output, res.output
