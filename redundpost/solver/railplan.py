@@ -178,9 +178,9 @@ class ReachMap:
 
     def _build(self, q: np.ndarray) -> None:
         """Sample A2 x A3 (elbow on the home side) into the cells' reach and forearm angle: the
-        map within the ranges less their margins, eroded (``reach``), and the relaxed map over the
-        full ranges, not eroded (``reach_full``: the strict grid carried on by its step to the
-        ranges' ends, the ends themselves among them)."""
+        map within the ranges less their margins, eroded (``reach``); the relaxed map over the
+        full ranges, not eroded, is built from these samples when first needed (:meth:`_relaxed`:
+        the strict grid carried on by its step to the ranges' ends, the ends themselves among them)."""
         a2, a3 = self.arm[1], self.arm[2]
         lim = []
         for a in (a2, a3):
@@ -196,13 +196,23 @@ class ReachMap:
         keep = np.tile(np.sign(g3 - a3_straight) == side, len(g2))
         rho, h, a6 = rho[keep], h[keep], a6[keep]
         self.rho0, self.h0, self.reach, self.alpha = self._cells(rho, h, a6, erode=True)
-        # the relaxed map: the samples above and those of the grids carried on to the full ranges
-        f2, f3 = _carried(g2, a2.lower, a2.upper), _carried(g3, a3.lower, a3.upper)
-        F2, F3 = np.repeat(f2, len(f3)), np.tile(f3, len(f2))
-        extra = ~(np.isin(F2, g2) & np.isin(F3, g3)) & (np.sign(F3 - a3_straight) == side)
-        xr, xh, xa = self._wrist(q, F2[extra], F3[extra])
-        self.rho0_full, self.h0_full, self.reach_full, self.alpha_full = self._cells(
-            np.concatenate([rho, xr]), np.concatenate([h, xh]), np.concatenate([a6, xa]), erode=False)
+        self._strict_samples = (q, g2, g3, a3_straight, side, rho, h, a6)
+        self._full: tuple[float, float, np.ndarray, np.ndarray] | None = None
+
+    def _relaxed(self) -> tuple[float, float, np.ndarray, np.ndarray]:
+        """The relaxed map (rho0, h0 m, reached, alpha rad), built on first use (a plan whose
+        corridors are never empty does without it): the strict map's samples and those of its
+        grids carried on to the full ranges, on the same elbow side."""
+        if self._full is None:
+            q, g2, g3, a3_straight, side, rho, h, a6 = self._strict_samples
+            a2, a3 = self.arm[1], self.arm[2]
+            f2, f3 = _carried(g2, a2.lower, a2.upper), _carried(g3, a3.lower, a3.upper)
+            F2, F3 = np.repeat(f2, len(f3)), np.tile(f3, len(f2))
+            extra = ~(np.isin(F2, g2) & np.isin(F3, g3)) & (np.sign(F3 - a3_straight) == side)
+            xr, xh, xa = self._wrist(q, F2[extra], F3[extra])
+            self._full = self._cells(np.concatenate([rho, xr]), np.concatenate([h, xh]),
+                                     np.concatenate([a6, xa]), erode=False)
+        return self._full
 
     def _wrist(self, q: np.ndarray, q2: np.ndarray, q3: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The wrist centre (rho, h: m) and the A6 axis (world) at the home rail and A1, A2 = q2 and
@@ -249,8 +259,7 @@ class ReachMap:
         """Feasible rail positions: (n, len(grid)) bool for program-frame poses p (n, 3), R (n, 3, 3).
         ``relaxed``: the joints' full ranges and the map not eroded (the arm near, but within, its
         ranges and reach; a cell at the reach's edge may hold poses up to a cell beyond it)."""
-        rho0, h0, cells, alpha = ((self.rho0_full, self.h0_full, self.reach_full, self.alpha_full) if relaxed
-                                  else (self.rho0, self.h0, self.reach, self.alpha))
+        rho0, h0, cells, alpha = self._relaxed() if relaxed else (self.rho0, self.h0, self.reach, self.alpha)
         Tw = self.m.world_T_program
         pw = p @ Tw.rotation.T + Tw.translation
         Rw = np.einsum("ij,njk->nik", Tw.rotation, R)

@@ -33,8 +33,10 @@ A5_MAX_DEG = 120.0  # kr500-rail's A5 range ends at 120 deg
 def convert_tilt(tmp_path: Path, *args: str) -> tuple[Path, Path, dict, str]:
     src, out, rep = tmp_path / "tilt.nc", tmp_path / "tilt.joint.nc", tmp_path / "tilt.json"
     src.write_text(TILT)
+    # --rail auto: the CLIK's own rail, which lets A5 pass its limit (the default's planned rail
+    # stands where the arm keeps A5 within its range, its margin relaxed)
     res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--report", str(rep), "--allow-limits",
-                                    *args])
+                                    "--rail", "auto", *args])
     # exit 1: the program is written, the verdict fails on the reported limit violation
     assert res.exit_code == 1 and "limit violation" in res.output, res.output
     return src, out, json.loads(rep.read_text()), res.output
