@@ -292,7 +292,10 @@ def test_allow_limits_run_fails_its_line_by_the_written_overshoot(tmp_path: Path
     A5 with the margin 120 deg minus the largest A5 of the written program."""
     src, out, table = tmp_path / "tilt.nc", tmp_path / "tilt.joint.nc", tmp_path / "s.csv"
     src.write_text("N10 G90 G21 G94\nN20 G0 X0 Y0 Z0 A90 B0 C180\nN30 G1 B-76 C215 F3000\nN40 M30\n")
-    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--allow-limits", "--status", str(table)])
+    # --rail auto: the CLIK's own rail lets A5 pass its limit (the default's planned rail stands
+    # where the arm keeps A5 within its range, its margin relaxed)
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--allow-limits", "--rail", "auto",
+                                    "--status", str(table)])
     assert res.exit_code == 1, res.output  # the verdict reports the violation
     a5 = [float(w[3:]) for line in out.read_text().splitlines() for w in line.split() if w.startswith("A5=")]
     (row,) = rows_of(table.read_text())
