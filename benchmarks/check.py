@@ -52,9 +52,9 @@ def main(path: str = str(ROOT / "samples" / "wing-edge.nc")) -> None:
     poses: list[np.ndarray] = []
     real_add = conv._EmittedCheck.add
 
-    def timed_add(self, values, lines, t):
+    def timed_add(self, values, lines, t, *rest):
         t0 = time.process_time()
-        real_add(self, values, lines, t)
+        real_add(self, values, lines, t, *rest)
         spent[0] += time.process_time() - t0
         poses.append(self.m.from_output(np.asarray(values)))
 

@@ -20,6 +20,7 @@ import io
 import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -56,11 +57,17 @@ def _best(run) -> tuple[float, float]:
 
 def main(blocks: int = 100_000) -> dict[str, float]:
     """Print and return us/block per dialect name."""
+    # krl's program size limit (a KRC4's memory) raised: the benchmark writes 100,000 blocks in one
     m = load_machine()
+    m = replace(m, dialect_options={**m.dialect_options,
+                                    "krl": {**m.dialect_options.get("krl", {}), "max_program_bytes": 1 << 30}})
     lo, hi = m.q_lower, m.q_upper
     s = np.linspace(0.0, 1.0, blocks)[:, None]
     q = lo + (hi - lo) * (0.5 + 0.4 * np.sin(2 * math.pi * s * np.arange(1, len(lo) + 1)))
     dts = np.full(blocks, 0.004)
+    # the plan at rest every 1000 blocks (a corner): where krl may end a spline block, as in a real
+    # program (one spline block of the whole path would be refused as too large for a module)
+    stops = np.arange(blocks) % 1000 == 999
     info = ProgramInfo(version=__version__, source="bench.nc", machine=m.name, ipo_s=0.004,
                        gains=(("K", 50.0),), mode="clik", orientation_error="quaternion",
                        nullspace_gain=0.0, density="every 1 IPO samples")
@@ -87,7 +94,7 @@ def main(blocks: int = 100_000) -> dict[str, float]:
         def write() -> None:
             writer = dialects.get(name).writer(io.StringIO(), m, info, _Memory())
             for k in range(0, blocks, CHUNK):
-                writer.blocks(q[k:k + CHUNK], dts[k:k + CHUNK])
+                writer.blocks(q[k:k + CHUNK], dts[k:k + CHUNK], stops[k:k + CHUNK])
             writer.finish()
 
         cpu, wall = _best(write)
