@@ -45,6 +45,7 @@ solution chunk. :class:`Density` is the stage's settings object (checked on cons
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -247,9 +248,14 @@ def _compiled_args(m: Machine, sol: SolutionChunk) -> tuple | None:
         frames = (K, np.ascontiguousarray(pTw.rotation, dtype=float).reshape(9),
                   np.ascontiguousarray(pTw.translation, dtype=float).reshape(3))
         m.cache["chord_frames"] = frames
+    held = m.cache.get("chord_chunk")
+    if held is not None and held[0] is sol and held[1] is K:
+        return held[2]  # the same chunk again (the merge tests many chords of one chunk)
     ch = sol.samples
-    return (K, frames[1], frames[2], np.ascontiguousarray(sol.q, dtype=float), np.ascontiguousarray(ch.t, dtype=float),
+    args = (K, frames[1], frames[2], np.ascontiguousarray(sol.q, dtype=float), np.ascontiguousarray(ch.t, dtype=float),
             np.ascontiguousarray(ch.p, dtype=float), np.ascontiguousarray(ch.R, dtype=float), m.model.nq)
+    m.cache["chord_chunk"] = (sol, K, args)  # one chunk held: its contiguous copies are made once
+    return args
 
 
 def chord_ok(m: Machine, sol: SolutionChunk, a: int, b: int, tol: float) -> bool:
@@ -354,12 +360,18 @@ class MinBlockMerger:
         """The kept rows after merging the blocks shorter than ``min_ticks`` where ``ok`` (a chord
         test) holds over the merged block (module docstring)."""
         out = [rows[0]]
+        tr = t[rows]
+        short = (np.flatnonzero(np.diff(tr) < min_ticks) + 1).tolist()  # i with rows[i - 1] -> rows[i] short
         i = 1
         while i < len(rows):
             r, a = rows[i], out[-1]
             if t[r] - t[a] >= min_ticks:
-                out.append(r)
-                i += 1
+                # rows[i] and the rows up to the next short step are kept as they are: each is at
+                # least min_ticks after the row before it, which is then the last one kept
+                k = bisect.bisect_right(short, i)
+                j = short[k] if k < len(short) else len(rows)
+                out.extend(rows[i:j])
+                i = j
                 continue
             nxt = rows[i + 1] if i + 1 < len(rows) else None
             before = out[-2] if len(out) >= 2 else None
@@ -392,8 +404,8 @@ class MinBlockMerger:
         block end) moved to the sample nearest the middle of its two neighbours, where both new
         blocks reach the floor and stay within the tolerance on the path (:func:`chord_on_path`)."""
         out = list(out)
-        for i in range(len(out) - 1):
-            if t[out[i + 1]] - t[out[i]] >= self.floor_ticks:
+        for i in (np.flatnonzero(np.diff(t[out]) < self.floor_ticks)).tolist():  # short before any move
+            if t[out[i + 1]] - t[out[i]] >= self.floor_ticks:  # (a move before made it long enough)
                 continue
             for k in (i, i + 1):  # move the block's start, else its end
                 if k == 0 or k == len(out) - 1 or out[k] in protected or end[out[k]]:
