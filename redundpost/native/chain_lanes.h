@@ -3,7 +3,7 @@
  *
  * Each operation on a vector is the IEEE operation on each lane, and nothing is contracted to fused
  * multiply-adds (-ffp-contract=off, setup.py), so every lane's pose is bit for bit the one-pose FK's
- * (rp_chain_fk_jacobian_n; tests/test_chain.py). The 3 x 3 products, two thirds of the FK's time
+ * (rp_chain_fk_jacobian_n; tests/unit/machine/test_chain.py). The 3 x 3 products, two thirds of the FK's time
  * beside sin and cos, then take a half (2 lanes, SSE2, every x86-64 and arm64) or a quarter
  * (4 lanes, AVX2 where the CPU has it, chosen at run time: rp_lanes4) of the instructions.
  *

@@ -667,7 +667,7 @@ RP_INLINE int64_t clik_loop_n(const double *K, double *restrict q, int64_t nq, c
 /* The whole loop over n samples (kernels.clik_loop): the chain K's FK and Jacobian at each visit,
  * then the visit. Returns -1 when every sample was taken, else the index of the diverged sample.
  * Compiled apart for 7 axes (the built-in machines: a rail + a 6-axis arm; the loops unroll), generic
- * otherwise; the same operations in each (tests/test_solver_native.py compares them bit for bit). */
+ * otherwise; the same operations in each (tests/unit/solver/test_solver_native.py compares them bit for bit). */
 RP_EXPORT int64_t rp_clik_loop(const double *K, double *q, int64_t nq, const double *S, int64_t n,
                                const double *C, double *O, double *st, const double *P, const double *G)
 {

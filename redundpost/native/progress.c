@@ -1,6 +1,6 @@
 /* verify's progress check (redundpost/quality/motion.py ProgressCheck.feed_rows): blocks move
  * forward along the programmed path, from where the tracker located them (tracker.py _Segs rows),
- * the numpy feed's operations on each block in the same order (tests/test_verify_kernels.py).
+ * the numpy feed's operations on each block in the same order (tests/unit/quality/test_verify_kernels.py).
  *
  * Block i lies on row j_i of the segment window at progress u_i: path length
  * s_i = s0_j + u_i len_j. On a segment that moves the position, a pose within tol_m of both its

@@ -12,7 +12,7 @@
 #include <math.h>
 
 /* Compiler-specific spellings, in this one place. GCC and clang (Linux, macOS) get their attributes;
- * MSVC its own; any other C11 compiler, and a build with RP_ISO_C defined (tests/test_native.py
+ * MSVC its own; any other C11 compiler, and a build with RP_ISO_C defined (tests/unit/core/test_native.py
  * compiles every kernel that way, with -pedantic-errors, to keep them ISO C), none: the same
  * operations, only the hints differ, so the bits do not. */
 #if (defined(__GNUC__) || defined(__clang__)) && !defined(RP_ISO_C)
