@@ -72,6 +72,15 @@ def other_linuxcnc() -> bool:
     return False
 
 
+def runuser() -> str:
+    """util-linux's ``runuser`` (in /usr/sbin, which a plain user's or CI's PATH may leave out)."""
+    found = shutil.which("runuser") or next((p for p in ("/usr/sbin/runuser", "/sbin/runuser") if os.access(p, os.X_OK)),
+                                            None)
+    if found is None:
+        raise SystemExit("runuser (util-linux) not found: needed to run LinuxCNC as --user when root")
+    return found
+
+
 def run_linuxcnc(cfg: Path, ini: Path, program: Path, work: Path, user: str | None, timeout_s: float) -> dict:
     env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), "RP_PROGRAM": str(program),
            "RP_SAMPLES": str(work / "samples.txt"), "RP_RESULT": str(work / "result.json"),
@@ -82,7 +91,7 @@ def run_linuxcnc(cfg: Path, ini: Path, program: Path, work: Path, user: str | No
         for path in [work, *work.rglob("*")]:
             os.chown(path, pw.pw_uid, pw.pw_gid)
         env["HOME"] = pw.pw_dir
-        cmd = ["runuser", "-u", user, "--", "env", "-i", *[f"{k}={v}" for k, v in env.items()], *cmd]
+        cmd = [runuser(), "-u", user, "--", "env", "-i", *[f"{k}={v}" for k, v in env.items()], *cmd]
     else:
         env["HOME"] = os.environ.get("HOME", str(work))  # no DISPLAY: nothing tries to open a window
     try:  # our own runs queue here; other LinuxCNC users are waited for below
