@@ -16,6 +16,10 @@ Contract of a kernel (``rp.h``): C-contiguous float64 / int64 / uint8 arrays as 
 separate arguments, no allocation, no pointer kept, no global state; ctypes releases the GIL around
 each call. Declare one with :func:`function`; an argument declared :data:`F64` and friends is
 checked (dtype, C order) on every call, so a wrong array is a TypeError, never a wild write.
+The declarations themselves are checked by the compiler: ``tests/unit/core/test_native_signatures.py``
+compiles, with gcc and clang, a call of every kernel with the C types its declaration passes
+against the kernel's definition, warnings as errors (arity, pointer types, number conversions,
+result type), the check cffi's API mode makes at build time, without a binding module to build.
 
 A missing library (the package copied without building it) is :class:`NativeMissing`, a located
 one-line error the CLI prints, raised by the first call of any kernel, not at import. So is a stale

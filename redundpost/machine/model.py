@@ -308,6 +308,15 @@ class Machine:
         object.__setattr__(self, "data", self.model.createData())
         object.__setattr__(self, "cache", {})
 
+    def __getstate__(self) -> dict[str, Any]:
+        """What a pickled machine carries (a Dask or process-pool worker's copy): its configuration
+        and model, not the workspace or the cache, which the copy derives afresh as it needs them."""
+        return {k: v for k, v in self.__dict__.items() if k not in ("data", "cache")}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self.__post_init__()
+
     def with_time_law(self, s_curve: bool = False, path_jerk_mm_s3: float | None = None,
                       time_law: str | None = None) -> "Machine":
         """This machine with the S-curve time law switched on (``s_curve``, or a path jerk given in

@@ -1,23 +1,28 @@
-"""Every ctypes declaration of a compiled kernel against the kernel's C prototype.
+"""Every ctypes declaration of a compiled kernel checked by the compiler, as a call.
 
 ctypes checks nothing against the library: a missing or extra argument, a float passed where the
-C takes an integer or an array where it takes a number is undefined behaviour at run time. This
-test reads both sides, the exported prototypes of ``redundpost/native/*.c`` as the compiler sees
-them (``gcc -aux-info``) and every ``native.function("rp_...", restype, *argtypes)`` call in the
-package (an AST walk), and
-requires the same kernels with the same arity and, argument by argument, a ctypes type that
-passes what the C type takes:
+C takes an integer or an array where it takes a number is undefined behaviour at run time. So the
+compiler checks every declaration as a call (what cffi's API mode does at build time): the
+``native.function("rp_...", restype, *argtypes)`` calls of the package are read by an AST walk,
+and for each C file a translation unit that includes it calls each kernel declared from Python
+with arguments of the C types the ctypes declaration passes:
 
-=====================  ==========================================
-C (``const``, ``restrict`` ignored)  ctypes declaration
-=====================  ==========================================
-``double *``           ``native.F64``, ``native.PTR`` (an address), ``POINTER(c_double)``
-``int64_t *``          ``native.I64``, ``native.PTR``, ``POINTER(c_int64)``
-``uint8_t *``          ``native.U8`` or ``native.PTR``
-``int64_t``            ``native.INT``
-``double``             ``native.DOUBLE``
-``void`` (result)      ``None``
-=====================  ==========================================
+=====================================  ==========================
+ctypes declaration                     C argument passed
+=====================================  ==========================
+``native.F64``, ``POINTER(c_double)``  ``double *``
+``native.I64``, ``POINTER(c_int64)``   ``int64_t *``
+``native.U8``                          ``uint8_t *``
+``native.PTR`` (an address)            ``void *``
+``native.INT``                         ``int64_t`` (a variable)
+``native.DOUBLE``                      ``double`` (a variable)
+restype ``None`` / ``INT`` / ``DOUBLE``  result ``void`` / ``int64_t`` / ``double``
+=====================================  ==========================
+
+compiled with ``-Werror`` for pointer mismatches and implicit number conversions, by gcc and by
+clang where present, the result type asserted. A wrong arity, an array for a number, an integer
+for a double or a wrong result type is a compile error naming the declaration. The exported
+kernels themselves are listed by the compiler too (``gcc -aux-info``), so none goes undeclared.
 """
 
 from __future__ import annotations
@@ -34,14 +39,6 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[3] / "redundpost"
 
-ACCEPTS = {
-    "double*": {"F64", "PTR", "POINTER(c_double)"},
-    "int64_t*": {"I64", "PTR", "POINTER(c_int64)"},
-    "uint8_t*": {"U8", "PTR"},
-    "int64_t": {"INT"},
-    "double": {"DOUBLE"},
-    "void": {"None"},
-}
 
 _PROTOTYPE = re.compile(r"RP_EXPORT\s+(?:RP_FMA_CLONES\s+)?([A-Za-z_][A-Za-z0-9_]*\s*\**)\s*"
                         r"(rp_[A-Za-z0-9_]+)\s*\(([^)]*)\)", re.S)
@@ -163,32 +160,6 @@ def _argtypes(nodes: list[ast.expr], tuples: dict[str, list[ast.expr]], where: s
     return [_ctypes_name(a) for a in args]
 
 
-def mismatches(protos: dict[str, tuple[str, list[str]]], decls: list[tuple[str, str, list[str], str]]) -> list[str]:
-    bad = []
-    for name, restype, args, where in decls:
-        if name not in protos:
-            bad.append(f"{where}: {name} is not an RP_EXPORT function of redundpost/native")
-            continue
-        c_result, c_args = protos[name]
-        if restype not in ACCEPTS.get(c_result, set()):
-            bad.append(f"{where}: {name} returns {c_result}, declared {restype}")
-        if len(args) != len(c_args):
-            bad.append(f"{where}: {name} takes {len(c_args)} arguments, declared with {len(args)}")
-            continue
-        for i, (py, c) in enumerate(zip(args, c_args), 1):
-            if py not in ACCEPTS.get(c, set()):
-                bad.append(f"{where}: {name} argument {i} is {c}, declared {py}")
-    return bad
-
-
-def test_every_declaration_matches_its_prototype() -> None:
-    protos = c_prototypes()
-    decls = python_declarations()
-    assert len(protos) > 40 and len(decls) > 40  # both sides were read
-    bad = mismatches(protos, decls)
-    assert not bad, "\n".join(bad)
-
-
 def test_every_exported_kernel_is_declared_once_or_used_by_tests() -> None:
     """An exported kernel nothing declares is dead code or a binding that went missing."""
     declared = {name for name, *_ in python_declarations()}
@@ -197,14 +168,86 @@ def test_every_exported_kernel_is_declared_once_or_used_by_tests() -> None:
     assert not unused, f"exported but never declared: {unused}"
 
 
-def test_the_checker_sees_a_wrong_declaration() -> None:
-    """A missing argument, an integer for a double, an array for a number and a kernel that does
-    not exist are each reported, on a real prototype (rp_fsum_finite: double (const double *, int64_t))."""
-    protos = c_prototypes()
-    assert protos["rp_fsum_finite"] == ("double", ["double*", "int64_t"])
-    wrong = [("rp_fsum_finite", "DOUBLE", ["F64"], "a"), ("rp_fsum_finite", "INT", ["F64", "INT"], "b"),
-             ("rp_fsum_finite", "DOUBLE", ["F64", "F64"], "c"), ("rp_no_such_kernel", "None", [], "d")]
-    found = mismatches(protos, wrong)
-    assert [line.split(":")[0] for line in found] == ["a", "b", "c", "d"], found
-    assert mismatches(protos, [("rp_fsum_finite", "DOUBLE", ["F64", "INT"], "ok")]) == []
-    assert _c_type("const double *restrict P") == "double*" and _c_type("int64_t n") == "int64_t"
+
+C_ARG = {"F64": "double *", "POINTER(c_double)": "double *", "I64": "int64_t *", "POINTER(c_int64)": "int64_t *",
+         "U8": "uint8_t *", "PTR": "void *", "INT": "int64_t", "DOUBLE": "double"}
+C_RESULT = {"None": "void", "INT": "int64_t", "DOUBLE": "double"}
+STRICT = ["-std=c11", "-fsyntax-only", "-Werror", "-Wconversion", "-Wincompatible-pointer-types",
+          "-Wint-conversion", "-Wno-unused-function", "-Wno-sign-conversion"]
+
+
+def call_unit(source: Path, decls: list[tuple[str, str, list[str], str]]) -> str:
+    """A translation unit that includes ``source`` and calls each of ``decls`` (kernel, restype,
+    argtypes, where) as its ctypes declaration passes the arguments; the result's type is asserted
+    with ``__builtin_types_compatible_p`` (gcc and clang)."""
+    lines = [f'#include "{source}"', ""]
+    for k, (name, restype, args, where) in enumerate(decls):
+        params = ", ".join(f"{C_ARG.get(a, 'struct unknown_ctypes_type')} a{i}" for i, a in enumerate(args))
+        call = f"{name}({', '.join(f'a{i}' for i in range(len(args)))})"
+        result = C_RESULT.get(restype, "struct unknown_ctypes_type")
+        lines += [f"/* {where} */",
+                  f"void rp_check_{k}({params or 'void'});",
+                  f"void rp_check_{k}({params or 'void'}) {{",
+                  f'    _Static_assert(__builtin_types_compatible_p(__typeof__({call}), {result}), '
+                  f'"{where}: {name} does not return {result}");',
+                  f"    {call};" if result == "void" else f"    {result} r = {call}; (void)r;",
+                  "}", ""]
+    return "\n".join(lines)
+
+
+def compile_errors(compiler: str, source: Path, decls: list[tuple[str, str, list[str], str]]) -> str:
+    """The compiler's diagnostics for :func:`call_unit` (empty when it compiles)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        unit = Path(tmp) / f"calls_{source.stem}.c"
+        unit.write_text(call_unit(source.resolve(), decls), encoding="utf-8")
+        run = subprocess.run([compiler, *STRICT, f"-I{source.parent}", str(unit)], capture_output=True, text=True)
+        return "" if run.returncode == 0 else (run.stderr or run.stdout or f"exit {run.returncode}")
+
+
+def _compilers() -> list[str]:
+    found = [c for c in ("gcc", "clang") if shutil.which(c)]
+    if not found:
+        pytest.skip("no C compiler: the calls are checked by gcc or clang")
+    return found
+
+
+def test_the_compiler_accepts_every_declaration_as_a_call() -> None:
+    """Every ``native.function`` declaration, called with the C types it passes, compiles without a
+    warning against the kernel's own definition, with every compiler present."""
+    home = {name: path for path in sorted((PACKAGE / "native").glob("*.c"))
+            for _, name, _ in _PROTOTYPE.findall(re.sub(r"/\*.*?\*/", " ", path.read_text(encoding="utf-8"), flags=re.S))}
+    decls = python_declarations()
+    unknown = [d for d in decls if d[0] not in home]
+    assert not unknown, f"declared, not exported by any C file: {unknown}"
+    checked = 0
+    for compiler in _compilers():
+        for path in sorted(set(home.values())):
+            own = [d for d in decls if home[d[0]] == path]
+            if own:
+                errors = compile_errors(compiler, path, own)
+                assert not errors, f"{compiler}, {path.name}:\n{errors[-3000:]}"
+                checked += len(own)
+    assert checked == len(decls) * len(_compilers()) and len(decls) > 40  # every declaration, by each compiler
+
+
+@pytest.mark.parametrize("wrong", [
+    ("rp_fsum_finite", "DOUBLE", ["F64"], "too few arguments"),
+    ("rp_fsum_finite", "DOUBLE", ["F64", "INT", "INT"], "too many arguments"),
+    ("rp_fsum_finite", "INT", ["F64", "INT"], "an integer result for a double"),
+    ("rp_fsum_finite", "DOUBLE", ["F64", "DOUBLE"], "a double for an int64_t"),
+    ("rp_fsum_finite", "DOUBLE", ["I64", "INT"], "an int64 array for a double array"),
+    ("rp_fsum_finite", "DOUBLE", ["INT", "INT"], "a number for an array"),
+    ("rp_fsum_finite", "None", ["F64", "INT"], "no result for a double"),
+])
+def test_the_compiler_refuses_a_wrong_declaration(wrong) -> None:
+    """Each kind of mistake on a real kernel (rp_fsum_finite: double (const double *, int64_t)) is a
+    compile error, by every compiler present."""
+    source = PACKAGE / "native" / "fsum.c"
+    for compiler in _compilers():
+        assert compile_errors(compiler, source, [wrong]) != "", f"{compiler} accepted {wrong[3]}"
+
+
+def test_the_compiler_accepts_the_right_declaration() -> None:
+    """The check of the refusals above compiles the right declaration of the same kernel."""
+    for compiler in _compilers():
+        assert compile_errors(compiler, PACKAGE / "native" / "fsum.c", [("rp_fsum_finite", "DOUBLE", ["F64", "INT"], "ok")]) == ""

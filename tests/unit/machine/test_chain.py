@@ -288,3 +288,26 @@ def test_a_pickled_compiled_chain_computes_in_the_process_that_loads_it() -> Non
             "sys.exit(0 if np.allclose(P, P0, atol=1e-12) else 1)")
     r = subprocess.run([sys.executable, "-c", code], input=pickle.dumps(copy), capture_output=True, timeout=120)
     assert r.returncode == 0, r.stderr.decode()[-2000:]
+
+
+def test_a_pickled_machine_leaves_its_cache_behind_and_derives_it_afresh() -> None:
+    """A worker's copy of a machine carries its configuration, not what the sender derived from it
+    (the compiled chain, the chord test's last chunk): the pickle is no bigger with a full cache,
+    the copy starts with an empty cache and its own workspace, and its FK equals Pinocchio's."""
+    import pickle
+
+    from redundpost.machine.chain import compiled_fk
+    from redundpost.machine.model import load_machine
+
+    m = load_machine("kr500-rail")
+    bare = len(pickle.dumps(m))
+    compiled_fk(m)
+    m.cache["chord_chunk"] = np.zeros(100_000)  # as a chord test's copied chunk would sit there
+    assert len(pickle.dumps(m)) == bare
+    copy = pickle.loads(pickle.dumps(m))
+    assert copy.cache == {} and copy.data is not m.data
+    assert copy.name == m.name and copy.axes == m.axes and np.array_equal(copy.gains, m.gains)
+    q = np.tile(m.q_home, (3, 1))
+    P, R = compiled_fk(copy).fk_batch(q)
+    P_ref, R_ref = m.fk_batch(q)
+    assert np.allclose(P, P_ref, atol=1e-12) and np.allclose(R, R_ref, atol=1e-12)
