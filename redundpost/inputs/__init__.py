@@ -42,7 +42,7 @@ from pathlib import Path
 
 from redundpost.errors import UsageError
 from redundpost.inputs.settings import InputSettings
-from redundpost.inputs.source import bounded_lines
+from redundpost.inputs.source import bounded_lines, known
 from redundpost.program import Event, Moves, Segment, expand
 
 DETECT_LINES = 1000
@@ -99,7 +99,12 @@ an RS274 program does when it has tool vectors (:func:`tool_vector`)."""
 
 
 def detect(path: str | Path) -> str:
-    """The dialect of a program file by its content (see the module docstring)."""
+    """The dialect of a program file by its content (see the module docstring); looked at once per
+    content (:func:`redundpost.inputs.source.known`)."""
+    return known("dialect", path, _detect)
+
+
+def _detect(path: str | Path) -> str:
     apt = False
     try:  # lines cut at the reader's limit (a longer one is refused there anyway)
         for number, raw in enumerate(bounded_lines(path, DETECT_LINES)):

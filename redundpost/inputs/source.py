@@ -1,8 +1,10 @@
 """Opening program files for reading: every reader of a program (G-code, joint program, header
 and dialect detection, the tool-vector scan) opens it through :func:`open_source`.
 
-A regular file is opened as it is, once per reader: a conversion reads its input several times
-(dialect detection, the tool-vector scan, the feed plan, the run, the status table, the HTML page).
+A regular file is opened as it is, once per reader: a conversion reads its input once for the
+rail plan (which needs the whole program ahead of the run) and once for the run; what the scans
+of a file found (its dialect, its tool vectors) is kept per content (:func:`known`), so they read
+it once per process.
 A file that cannot be read twice (a pipe ``convert <(cat f.nc)``, a named FIFO, a character device
 such as ``/dev/stdin``) is read exactly once, on its first open, into a private temporary regular
 file, and every later open of the same path in this process reads that copy: the program is
@@ -25,9 +27,9 @@ import os
 import shutil
 import stat
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 MAX_LINE_BYTES = 1 << 20
 """Longest line accepted, bytes with its line end (1 MiB; CAM lines are under 200 bytes). A longer
@@ -83,6 +85,41 @@ def _copy(key: str) -> Path:
     return target
 
 
+_facts: dict[tuple, Any] = {}  # (question, path, identity) -> answer, see known()
+
+
+def identity(path: str | Path) -> tuple | None:
+    """What names one content of ``path`` in this process: the regular file's device, inode, size
+    and modification time in ns (its one-time copy's, for a non-regular input already read; None
+    when it cannot be looked at, or is a non-regular input not read yet)."""
+    key = os.fspath(path)
+    target = _buffers.get(key, key)
+    try:
+        st = os.stat(target)
+    except OSError:
+        return None
+    if not stat.S_ISREG(st.st_mode):
+        return None
+    return (key, st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+def known(question: str, path: str | Path, answer: Callable[[str | Path], Any]) -> Any:
+    """``answer(path)``, computed once per content of ``path`` (:func:`identity`) and
+    ``question``: a conversion's passes (the rail plan's, the run's, the check's) each ask which
+    dialect the file is and whether it has tool vectors, and the scans behind those answers read
+    the file; an edited file (another size or modification time) is asked again."""
+    before = identity(path)
+    if before is not None and (question, before) in _facts:
+        return _facts[(question, before)]
+    result = answer(path)
+    after = identity(path)  # a non-regular input has its copy now
+    if after is not None and (before is None or before == after):
+        if len(_facts) > 256:  # a batch asks about every file: keep the memory bounded
+            _facts.clear()
+        _facts[(question, after)] = result
+    return result
+
+
 def bounded_lines(path: str | Path, count: int) -> Iterator[bytes]:
     """The first ``count`` lines of ``path`` as bytes, each cut to ``MAX_LINE_BYTES + 1`` bytes
     (a reader refuses a longer one; a look at the head need not hold it whole), ending at the
@@ -101,6 +138,7 @@ def discard_buffers() -> None:
     """Remove the copies of non-regular inputs (at exit; tests call it between runs)."""
     global _folder
     _buffers.clear()
+    _facts.clear()
     if _folder is not None and _owner == os.getpid():
         shutil.rmtree(_folder, ignore_errors=True)
     _folder = None

@@ -48,7 +48,7 @@ from redundpost.errors import GcodeError, RedundpostError
 from redundpost.inputs.apt.reader import tool_frame
 from redundpost.inputs.rs274 import assign
 from redundpost.inputs.rs274.interpreter import _Interpreter, _warn_after_end
-from redundpost.inputs.source import open_source
+from redundpost.inputs.source import known, open_source
 from redundpost.inputs.rs274.parser import MAX_COORDINATE, Block, Word, parse_lines, read_lines
 from redundpost.program import Event, Pose, Segment
 from redundpost.rotations import abc_to_matrix, matrix_to_abc
@@ -64,7 +64,11 @@ def uses_tool_vector(path: str | Path) -> bool:
     """Whether any line's code part has an ``A3=``, ``B3=`` or ``C3=`` word (a whole-file scan;
     an unreadable file is False: the reader then reports it). A file without any ``=`` (every
     plain RS274 program: its grammar has none) is answered from a byte search, without decoding
-    lines."""
+    lines. Scanned once per content (:func:`redundpost.inputs.source.known`)."""
+    return known("tool vector", path, _scan)
+
+
+def _scan(path: str | Path) -> bool:
     try:
         with open_source(path) as fh:
             while True:
