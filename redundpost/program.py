@@ -62,6 +62,23 @@ class Event:
     line: int
 
 
+STOP_WORDS = frozenset({0.0, 1.0, 6.0, 60.0})
+"""The M words at which the controller stops every axis before going on: M0 (program stop), M1
+(optional stop), M6 (tool change), M60 (pallet change). The time law brings the tool to rest at
+the block before one, the null space rests there with it, and verify checks every axis at rest on
+both sides of it in the written program. (M2 / M30 end the program, at rest anyway.)"""
+
+
+def is_stop(ev: Event) -> bool:
+    """Whether ``ev`` is an M word of :data:`STOP_WORDS` (``M0``, ``M00``, ``M6``, ``m1``...)."""
+    if ev.kind != "M":
+        return False
+    try:
+        return float(ev.text[1:]) in STOP_WORDS
+    except ValueError:
+        return False
+
+
 @dataclass(frozen=True, slots=True)
 class Segment:
     """One programmed move (or dwell) of the TCP, as the sampler needs it.

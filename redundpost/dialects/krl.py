@@ -72,7 +72,10 @@ Motion module::
   percent rounded down, as KUKA's bas.src applies RedVelExAx / RedAccExAx.
 - M, S, T words are cell-specific on a robot (spindle outputs, tool change programs): they are
   kept in place as ``;@ S18000 M3`` comment lines for the integrator to replace, between blocks
-  where the axes rest. Due while an axis moves (inside a block, where KRL allows no statement),
+  where the axes rest. A program stop (``M0``, ``M1``, ``M6``, ``M60``: the time law brings every
+  axis to rest before it) always stands between blocks: ``M0`` is followed by ``HALT`` (KRL's
+  program stop: the robot waits for Start), ``M1`` (KRL has no optional stop switch) and the tool
+  change ``T1 M6`` stay placeholders at the rest for the cell's own statements. Due while an axis moves (inside a block, where KRL allows no statement),
   they become a path trigger at the point reached, ``TRIGGER WHEN PATH=0 ONSTART DELAY=0 DO
   NAME_EV(n) PRIO=-1 ;@ M8`` before the next segment, calling the event module ``NAME_EV.src``
   whose ``CASE n`` holds the placeholder; comments due there follow the block. Comments
@@ -107,7 +110,7 @@ from redundpost.dialects.interpolation import TimeSpline
 from redundpost.errors import GcodeError, MachineError, UsageError
 from redundpost.inputs.rs274.parser import read_lines
 from redundpost.machine.model import Machine
-from redundpost.program import Event
+from redundpost.program import Event, is_stop
 
 NL = "\r\n"
 OPTION_KEYS = ("components", "max_segments", "max_module_bytes", "max_program_bytes", "min_segment_s", "tool",
@@ -292,21 +295,29 @@ class KrlWriter(BlockWriter):
 
     # --- BlockWriter --------------------------------------------------------------------------
     def events(self, events: list[Event]) -> None:
-        """Per source line: its M S T words as one ``;@`` line, then its comments as ``;`` lines."""
+        """Per source line: its M S T words as one ``;@`` line (with ``HALT`` after it for an
+        ``M0``), then its comments as ``;`` lines. A program stop among them (``M0``, ``M1``,
+        ``M6``, ``M60``: the plan rests there) ends the open spline block, so its lines stand
+        between blocks where the axes rest, never in a path trigger."""
         texts: list[str] = []
-        line, words, notes = None, [], []
+        line, words, notes, halt = None, [], [], False
         for ev in events + [None]:
             if ev is None or ev.line != line:
                 if words:
                     texts.append(";@ " + " ".join(words))
+                if halt:
+                    texts.append("HALT")
                 texts += notes
                 if ev is None:
                     break
-                line, words, notes = ev.line, [], []
+                line, words, notes, halt = ev.line, [], [], False
             if ev.kind == "comment":
                 notes.append(comment(" " + ev.text))
             else:
                 words.append(ev.text)
+                halt |= is_stop(ev) and float(ev.text[1:]) == 0.0
+        if self.block and any(is_stop(ev) for ev in events):
+            self._close_block()
         if self.block:  # where in the block is decided when it closes (_close_block)
             self.block.append(("event", texts))
         else:
@@ -697,6 +708,8 @@ def _read(main: Path, m: Machine, comps: list[str]) -> Iterator[JointBlock | Pas
             yield from _module(main.with_name(mc.group(1) + ".src"), mc.group(1), st)
         elif (mw := re.fullmatch(rf"WAIT SEC ({_NUM})", text)) is not None:
             yield _wait(mw, st, number)
+        elif text == "HALT":
+            continue
         else:
             raise GcodeError(f"unexpected statement {text[:40]!r}", file, number, raw.index(text[0]) + 1)
     if not ended:
@@ -794,6 +807,9 @@ def _module(path: Path, name: str, st: _State) -> Iterator[JointBlock | PassThro
             if block is not None:
                 raise GcodeError("WAIT SEC inside a spline block", file, number, 1)
             yield _wait(mw, st, number)
+        elif text == "HALT":
+            if block is not None:
+                raise GcodeError("HALT inside a spline block", file, number, 1)
         elif text == "END":
             if block is not None:
                 raise GcodeError("END inside a spline block (ENDSPLINE missing)", file, number, 1)

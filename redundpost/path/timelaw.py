@@ -16,7 +16,9 @@ junction speed is ``min(vmax_1, vmax_2)`` (a feed change decelerates to the lowe
 slower block) and also ``<= orient_acc * ipo_s / |k1 - k2|``, where ``k`` is the world angular rate
 per metre of path (rad/m), so the TCP angular velocity jumps by at most one IPO cycle of
 orient_acc. Every other junction is a stop (v = 0): sharper corners, dwells, rotation-only
-blocks, G0 <-> G1 and G93 <-> G94 changes, and program end.
+blocks, G0 <-> G1 and G93 <-> G94 changes, program end, and the junction before a program stop
+(an ``M0``, ``M1``, ``M6`` or ``M60`` event, :func:`redundpost.program.is_stop`: the controller
+stops every axis there, so the tool decelerates to rest at the end of the block before it).
 
 G93 (inverse time): the look-ahead plans with ``vmax = S / duration``; then the cruise speed is
 solved so the block, with its planned entry/exit speeds, takes exactly ``duration``:
@@ -59,7 +61,7 @@ import numpy as np
 from redundpost.path.scurve import profiles as scurve_profiles
 from redundpost.path.scurve import reach
 from redundpost import native
-from redundpost.program import Event
+from redundpost.program import Event, is_stop
 
 # motion modes for the corner rule; only equal modes below _ORIENT may carry speed
 _FEED, _INVERSE, _RAPID, _ORIENT, _DWELL = 0, 1, 2, 3, 4
@@ -237,17 +239,27 @@ def _junction_limits(b: _Blocks, law: TimeLaw) -> np.ndarray:
     return out
 
 
+def _halts(b: _Blocks) -> list[int]:
+    """The blocks the controller stops every axis before: an M0, M1, M6 or M60 among the events
+    that come before the block (:func:`redundpost.program.is_stop`)."""
+    return [j for j, ev in enumerate(b.events) if ev and any(is_stop(e) for e in ev)]
+
+
 def _plan(b: _Blocks, v_in: float, law: TimeLaw) -> np.ndarray:
-    """Junction speeds v[0..n] (v[0] = v_in, v[n] = 0) by a backward then a forward pass."""
+    """Junction speeds v[0..n] (v[0] = v_in, v[n] = 0) by a backward then a forward pass; 0 at
+    the entry of a block a program stop comes before (:func:`_halts`)."""
     n = len(b)
+    halts = _halts(b)
     if law.path_jerk is not None:  # S-curves: the jerk-limited reach (redundpost.path.scurve)
         lim_s = np.concatenate([[v_in], _junction_limits(b, law), [0.0]])
+        lim_s[halts] = 0.0
         S, acc, jerk = (np.ascontiguousarray(b.a[k], dtype=float) for k in ("S", "acc", "jerk"))
         if not S.shape == acc.shape == jerk.shape == (n,):
             raise ValueError("_plan: block arrays do not match")
         _scurve_passes(lim_s, S, acc, jerk, n, v_in, 2.0, 3.0, 1.0 / 3.0)
         return lim_s
     lim_a = np.concatenate([[v_in], _junction_limits(b, law), [0.0]])
+    lim_a[halts] = 0.0
     reach2 = 2.0 * b.a["acc"] * b.a["S"]  # v_out^2 - v_in^2 bound per block
     if n >= COMPILED_MIN_BLOCKS:
         _passes(lim_a, reach2, v_in, 2.0, 0.5)

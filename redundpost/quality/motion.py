@@ -34,7 +34,11 @@ plus that block's speed allowance. A program that ends with an axis moving (cut 
 a null-space motion that does not come to rest) fails, naming the axis and the line. The same
 rule holds where the program stands still (a dwell: a timed block that holds every axis where the
 block before left it): the speeds over the block before it must be ones the axes stop from in one
-IPO cycle, or the controller stops them there with a step beyond their acceleration.
+IPO cycle, or the controller stops them there with a step beyond their acceleration. And where the
+program stops between two blocks (an ``M0``, ``M1``, ``M6`` or ``M60`` word,
+:func:`redundpost.program.is_stop`: the controller halts every axis there, for the operator, the
+optional stop switch or the tool change): both the block before the word and the block after it
+must be ones the axes stop from, or start from, in one IPO cycle.
 
 Axis range (:class:`AxisRangeCheck`). Every written axis value lies within the axis' range
 (the machine's ``min`` / ``max``), allowing for the written rounding (half the last digit): a
@@ -335,6 +339,53 @@ class StopCheck:
         self._last: tuple[np.ndarray, np.ndarray, bool, int] | None = None  # speed, slack, timed, line
         self._standing = False  # whether the last block read held every axis
         self.end_ratio = 0.0  # largest last-block speed / (max_acceleration * ipo_s)
+        self._fed = 0  # blocks fed so far
+        self._halts: list[tuple[int, str, int]] = []  # (blocks before it, word, line) of stops not yet judged
+        self.halts = 0  # program stops seen (halt)
+
+    def halt(self, blocks_before: int, word: str, line: int) -> None:
+        """A program stop ``word`` (``M0``...) at file ``line``, after the first ``blocks_before``
+        blocks of the program (the blocks fed and to be fed count alike): the block before it
+        (when already fed: judged now) and the block after it (when fed) must be at rest."""
+        self.halts += 1
+        if blocks_before == self._fed and self._last is not None:
+            v, slack, timed, _ = self._last
+            self._judge_halt(v[None], slack[None], np.array([timed]), np.array([line]), word, "arriving at")
+        self._halts.append((blocks_before, word, line))
+
+    def _judge_halt(self, v: np.ndarray, slack: np.ndarray, timed: np.ndarray, lines: np.ndarray, word: str,
+                    how: str) -> None:
+        """Blocks (rows) beside a program stop: each timed one's speeds within one IPO cycle of rest."""
+        rest = self.amax * self.ipo_s
+        over = timed[:, None] & (np.abs(v) > rest[None] + slack)
+        if not over.any():
+            return
+        ratio = np.abs(v) / rest[None]
+        worst = np.argmax(np.where(over, ratio, -1.0), axis=1)
+
+        def text(k: int) -> str:
+            i = int(worst[k])
+            return (f"the program stops at {word} (line {int(lines[k])}) with {self.names[i]} {how} "
+                    f"{abs(v[k, i]):.6g} {self.units[i]}/s, more than it can stop from in one IPO cycle "
+                    f"({rest[i]:.6g} {self.units[i]}/s = max_acceleration {self.amax[i]:g} {self.units[i]}/s^2 "
+                    f"x {self.ipo_s:g} s)")
+        self.finding.note(over.any(axis=1), lines, ratio[np.arange(len(worst)), worst], text)
+
+    def _halts_in(self, v: np.ndarray, slack: np.ndarray, timed: np.ndarray, lines: np.ndarray) -> None:
+        """Judge the blocks of the chunk just fed (global rows ``self._fed`` on) beside a stop."""
+        g0, n = self._fed, len(v)
+        keep = []
+        for pos, word, line in self._halts:
+            before, after = pos - 1 - g0, pos - g0
+            if 0 <= before < n:
+                self._judge_halt(v[before:before + 1], slack[before:before + 1], timed[before:before + 1],
+                                 np.array([line]), word, "arriving at")
+            if 0 <= after < n:
+                self._judge_halt(v[after:after + 1], slack[after:after + 1], timed[after:after + 1],
+                                 np.array([line]), word, "leaving at")
+            elif after >= n:
+                keep.append((pos, word, line))
+        self._halts = keep
 
     def feed(self, values: np.ndarray, dt: np.ndarray, dt_err: np.ndarray, lines: np.ndarray) -> None:
         """Consecutive blocks, as :meth:`AxisLimitCheck.feed`: the blocks a dwell follows judged
@@ -373,6 +424,9 @@ class StopCheck:
                         f"({rest[i]:.6g} {self.units[i]}/s = max_acceleration {self.amax[i]:g} {self.units[i]}/s^2 "
                         f"x {self.ipo_s:g} s)")
             self.finding.note(over.any(axis=1), lines, ratio[np.arange(len(worst)), worst], text)
+        if self._halts:
+            self._halts_in(v, slack, timed, lines)
+        self._fed += len(values)
         self._last = (v[-1], slack[-1], bool(timed[-1]), int(lines[-1]))
         self._standing = bool(standing[-1])
         self._prev = values[-1]

@@ -127,7 +127,7 @@ import numpy as np
 from redundpost.errors import GcodeError
 from redundpost.inputs import resolve_dialect
 from redundpost.inputs.source import MAX_LINE_BYTES, bounded_lines
-from redundpost.program import Event, Moves, Segment, expand
+from redundpost.program import Event, Moves, Segment, expand, is_stop
 from redundpost.path.geometry import segment_length
 from redundpost import dialects, native
 from redundpost.dialects.base import (DECIMALS, Dialect, JointRun, PassThrough, parse_feed_caps, parse_frame,
@@ -218,6 +218,7 @@ class VerifyResult:
     acceleration: Finding | None = None  # None: the machine gives no per-axis accelerations
     acceleration_enforced: bool = True  # acceleration and stop failures fail the verdict (not --no-accelerations)
     stop: Finding = field(default_factory=lambda: Finding("stop"))  # axes at rest after the last block
+    halts: int = 0  # program stops (M0 M1 M6 M60) in the written program, each checked at rest on both sides
     jerk: Finding | None = None  # None: not measured
     jerk_enforced: bool = False  # jerk failures fail the verdict (verify --jerk)
     jerk_utilisation: dict[str, float] = field(default_factory=dict)  # per axis: max |jerk| / max_jerk
@@ -314,7 +315,8 @@ class VerifyResult:
         acc = self.acceleration
         if not parts:
             also = "" if acc is None or not self.acceleration_enforced else " and accelerations"
-            rest = ", at rest at the end" if self.acceleration_enforced else ""
+            stops = "" if not self.halts else f" and at its {self.halts} program stop{'s' * (self.halts > 1)}"
+            rest = f", at rest at the end{stops}" if self.acceleration_enforced else ""
             parts.append(f"axes within their ranges, axis speeds{also} within limits "
                          f"(max {100 * self.speed_ratio_max:.0f} % of a limit), progress forward, "
                          + (f"no block faster than programmed (the tool at most {100 * self.tool_speed_ratio_max:.1f} % "
@@ -457,7 +459,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     runs = dialect.read_runs(joint_path, machine)
     chord = isinstance(model, Chord)
     S = 1 if chord else len(model.fractions)  # poses per move before its block
-    for chunk in _chunks(runs if chord else modelled(runs, model), events):
+    for chunk in _chunks(runs if chord else modelled(runs, model), events, stop_check):
         dt = chunk.time_s
         dt_err, T, tau = _timed(dt, clock, ipo_used)
         timer.add(dt, dt_err)
@@ -546,7 +548,8 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
                         event_mismatch=events.mismatch, event_line=events.joint_line,
                         event_source_line=events.source_line,
                         speed=limits.speed, acceleration=limits.acc if limits.amax is not None else None,
-                        acceleration_enforced=accelerations, stop=stop_check.finding, jerk=jerk_check.finding,
+                        acceleration_enforced=accelerations, stop=stop_check.finding, halts=stop_check.halts,
+                        jerk=jerk_check.finding,
                         jerk_enforced=jerks, jerk_utilisation=jerk_check.utilisation(),
                         progress=progress.finding,
                         block_timing=plan.finding if plan is not None else tool_speed.finding,
@@ -1081,16 +1084,24 @@ class _Events:
             pass
 
 
-def _chunks(items: Iterator[JointRun | PassThrough], events: _Events) -> Iterator[JointRun]:
+def _chunks(items: Iterator[JointRun | PassThrough], events: _Events,
+            stops: StopCheck | None = None) -> Iterator[JointRun]:
     """Motion blocks in chunks of exactly _CHUNK (the last one shorter; the sums of block times
     are summed chunk by chunk, so the chunks do not depend on how the reader cut its runs);
-    pass-through words go to ``events`` as they come."""
+    pass-through words go to ``events`` as they come, and a program stop among them
+    (:func:`redundpost.program.is_stop`) to ``stops`` with the number of blocks before it."""
     held: list[JointRun] = []
     count = 0
+    blocks = 0  # read so far
     for item in items:
         if isinstance(item, PassThrough):
             events.feed(item)
+            if stops is not None:
+                for word in map(_norm_word, item.words):
+                    if is_stop(Event("M", word, item.line)):
+                        stops.halt(blocks, word, item.line)
             continue
+        blocks += len(item)
         while len(item):
             take = item[:_CHUNK - count]
             held.append(take)
