@@ -71,7 +71,7 @@ both sides of it in the written program. (M2 / M30 end the program, at rest anyw
 
 def is_stop(ev: Event) -> bool:
     """Whether ``ev`` is an M word of :data:`STOP_WORDS` (``M0``, ``M00``, ``M6``, ``m1``...)."""
-    if ev.kind != "M":
+    if ev.kind != "M" or ev.text[:1] not in ("M", "m"):
         return False
     try:
         return float(ev.text[1:]) in STOP_WORDS

@@ -46,6 +46,7 @@ def test_the_stop_words():
     assert [is_stop(Event("M", w, 1)) for w in ("M0", "M00", "M1", "M6", "M60", "m6")] == [True] * 6
     assert not any(is_stop(Event("M", w, 1)) for w in ("M3", "M5", "M2", "M30", "M8", "M6.1"))
     assert not is_stop(Event("T", "T0", 1)) and not is_stop(Event("comment", "M0", 1))
+    assert not is_stop(Event("M", "T1", 1)) and not is_stop(Event("M", "S0", 1))  # a word of another letter
 
 
 @pytest.mark.parametrize("word", ["M0", "M1", "M6", "M60"])
