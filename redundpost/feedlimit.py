@@ -35,9 +35,13 @@ junction becomes a stop (no jump at all). The planned path acceleration is the c
 planned speed over the step between two samples (over the mean of two steps it overestimated the
 short steps next to a block end).
 
-A line whose utilisation a capped run did not lower by 10 % is not driven by the feed (the
-null-space motion, the end of a joint move): it gets its programmed feed back and is listed in
-``not_feed_driven`` (speed there still stops the run as before; acceleration fails the
+A line whose utilisation a capped run did not lower by 10 % is not driven by the feed (the end
+of a joint move; the null-space motion acts per unit of path length, so it is feed-driven like
+the rest): it gets its programmed feed back and is listed in ``not_feed_driven``. Judged per kind
+(:func:`unrelieved`): inside the blocks against inside, the junction against the junction, so a
+line whose junction cap worked but whose blocks are now over their acceleration (the tool slowing
+down into the slower junction and speeding up again, times the rail's large dq/ds on a free-spin
+ring) gets an acceleration cap, not its feed back (speed there still stops the run as before; acceleration fails the
 conversion's verdict, :mod:`redundpost.quality.verdict`: no feed the plan could choose keeps it).
 
 Lines of joint moves (timed by the joint limits already) and samples with dt < ``MIN_DT_S`` for
@@ -172,6 +176,11 @@ class _Records(Mapping):
 
     def last(self) -> int:
         return int(self._at(self.n - 1)["key"]) if self.n else -(1 << 62)
+
+    def neighbours(self, line: int) -> list[int]:
+        """The lines recorded just before and just after ``line`` (program order), where there are."""
+        r = self.row(line)
+        return [] if r < 0 else [int(self._at(i)["key"]) for i in (r - 1, r + 1) if 0 <= i < self.n]
 
     def append(self, lines: np.ndarray, f: np.ndarray, axis: np.ndarray, rotation: np.ndarray) -> None:
         """New rows for ``lines`` (none of which has a row)."""
@@ -363,6 +372,24 @@ def snap_down(x: float) -> float:
     return math.ldexp(math.floor(mantissa * CAP_STEPS) / CAP_STEPS, exponent)
 
 
+def _inner(rec: _Line) -> float:
+    """A line's utilisation inside its blocks, ``max(r_speed, sqrt(r_acc))`` (what its path speed
+    and acceleration caps act on)."""
+    return max(rec.speed, math.sqrt(rec.acc))
+
+
+def unrelieved(rec: _Line, inner_before: float, junction_before: float) -> bool:
+    """Whether a capped run left a line's worst utilisation where it was: the kind that is over now
+    (inside the blocks, or at the junction into the line) was over when the line was capped and is
+    within 10 % of what it was. A kind over only now, or risen by more than 10 %, is not judged:
+    the caps of its neighbours put it there (a junction held slower makes the tool slow down and
+    speed up inside the line, a neighbour given its feed back comes in faster), which the line's
+    own caps relieve, so it is capped again, not given up."""
+    inner = _inner(rec)
+    now, before = (inner, inner_before) if inner >= rec.junction else (rec.junction, junction_before)
+    return before > 1.0 + TOLERANCE and 0.9 * before < now <= 1.1 * before
+
+
 def tighten(caps: dict[int, tuple[float, float, float]], over: dict[int, _Line],
             why: dict[int, tuple[str, int]]) -> dict[int, tuple[float, float, float]]:
     """New caps (line -> (path speed, path acceleration, junction speed)) for the lines ``over`` a
@@ -388,6 +415,30 @@ def tighten(caps: dict[int, tuple[float, float, float]], over: dict[int, _Line],
             # holds the smooth acceleration on both sides, which the junction speed does not lower
             j = min(j_old, snap_down(MARGIN / rec.junction ** 2 * rec.vj))
         out[line] = (v, a, j)
+    return out
+
+
+def shared_with_neighbours(caps: dict[int, tuple[float, float, float]], over: dict[int, _Line], records: _Records,
+                           left_out: set[int], why: dict[int, tuple[str, int]]) -> dict[int, tuple[float, float, float]]:
+    """The caps with each line capped for its acceleration inside its blocks sharing its path
+    acceleration cap with the lines recorded either side of it (not rotation-only ones, not
+    ``left_out``). The look-ahead slows the tool down into a capped line inside its neighbours, at
+    their acceleration; the joint path's dq/ds there is about the line's own (on a free-spin ring
+    the rail moves ten times the tool's path), so without the cap the neighbour goes over in the
+    next run, and so the next one after it, a line a run."""
+    out = dict(caps)
+    for line, rec in over.items():
+        inner_acc = math.sqrt(rec.acc)
+        a = out.get(line, (math.inf, math.inf, math.inf))[1]
+        if rec.rotation or not math.isfinite(a) or not (inner_acc > 1.0 + TOLERANCE and inner_acc >= rec.speed):
+            continue
+        for k in records.neighbours(line):
+            if k in left_out or k in over or records[k].rotation:
+                continue
+            v0, a0, j0 = out.get(k, (math.inf, math.inf, math.inf))
+            if a < a0:
+                out[k] = (v0, a, j0)
+                why.setdefault(k, ("acceleration", rec.acc_axis))
     return out
 
 
@@ -425,7 +476,9 @@ def feed_report(machine, caps: dict[int, tuple[float, float, float]], first: Axi
     stretch: dict[str, Any] | None = None
     prev = -2
     for pos, line in enumerate(keys):
-        if line not in caps:
+        # a line with an acceleration cap alone (a capped line's neighbour, shared_with_neighbours)
+        # slows no feed of its own: not a stretch, nor the bridge between two
+        if line not in caps or (caps[line][0] == math.inf and caps[line][2] == math.inf):
             continue
         rec, now = first.lines[line], last.lines.get(line, first.lines[line])
         scale = 60.0 * 180.0 / math.pi if rec.rotation else 60e3
@@ -486,7 +539,7 @@ def plan(src, machine, settings, inputs=None, ipo_s: float | None = None, budget
     caps: dict[int, tuple[float, float, float]] = {}
     why: dict[int, tuple[str, int]] = {}
     first: AxisUtilisation | None = None
-    before: dict[int, float] = {}  # each capped line's utilisation in the run that capped it
+    before: dict[int, tuple[float, float]] = {}  # each capped line's (inner, junction) utilisation when capped
     stuck: set[int] = set()
     for run in range(1, MAX_RUNS + 1):
         if run == 1 and first_run is not None:
@@ -502,15 +555,17 @@ def plan(src, machine, settings, inputs=None, ipo_s: float | None = None, budget
                     util.add(step.solution)
         first = first or util
         over = {k: r for k, r in util.over().items() if k not in stuck}
-        # a line a slower feed did not relieve (by 10 %) is not driven by the feed (a junction
-        # spike, the null-space motion, the end of a joint move): it gets its feed back
-        new = {k for k, r in over.items() if k in before and r.ratio > 0.9 * before[k]}
+        # a line a slower feed did not relieve (by 10 %) is not driven by the feed (the end of a
+        # joint move): it gets its feed back. Judged per kind (:func:`unrelieved`): a junction cap
+        # that relieved its junction may leave the line over its acceleration where the tool
+        # now slows down into it, which an acceleration cap relieves
+        new = {k for k, r in over.items() if k in before and unrelieved(r, *before[k])}
         for k in sorted(new):  # a junction can always be relieved: a stop there has no jump
             r = over[k]
             v, a, j = caps.get(k, (math.inf, math.inf, math.inf))
-            if r.junction >= max(r.speed, math.sqrt(r.acc)) and j > 0:
+            if r.junction >= _inner(r) and j > 0:
                 caps[k] = (v, a, 0.0)
-                before[k] = r.ratio
+                before[k] = (_inner(r), r.junction)
                 new.discard(k)
                 why.setdefault(k, ("acceleration", r.junction_axis))
         if new:
@@ -520,8 +575,8 @@ def plan(src, machine, settings, inputs=None, ipo_s: float | None = None, budget
                 continue
         if not over or run == MAX_RUNS:
             break
-        before.update({k: r.ratio for k, r in over.items()})
-        caps = tighten(caps, over, why)
+        before.update({k: (_inner(r), r.junction) for k, r in over.items()})
+        caps = shared_with_neighbours(tighten(caps, over, why), over, first.lines, stuck | util.skip, why)
     rep = feed_report(machine, caps, first, util, run, why)
     for k in sorted(stuck, key=list(first.lines).index):
         rec = util.lines.get(k, first.lines[k])

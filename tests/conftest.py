@@ -37,6 +37,8 @@ SLOW: dict[str, set[str]] = {
                                  "test_a_program_verify_rejects_fails_convert_as_well"},
     "test_allow_limits.py": {"test_verify_checks_an_allow_limits_program_against_the_plan_convert_made"},
     "test_apt.py": {"test_convert_and_verify_an_apt_program"},
+    "test_feed_plan_neighbours.py": {"test_the_free_spin_ring_under_auto_converts_within_every_acceleration"},
+    "test_time_optimal_differences.py": {"test_kukacnc_cell_under_auto_runs_the_optimal_law_within_its_accelerations"},
     "test_program_stops.py": {"test_every_axis_and_the_tool_rest_at_an_m0",
                               "test_verify_fails_a_program_whose_rail_moves_through_the_stop",
                               "test_krl_halts_between_spline_blocks_at_an_m0"},
