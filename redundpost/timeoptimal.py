@@ -23,9 +23,12 @@
    constant, so the step's progress is exact; the desired pose between two recorded samples is
    their linear interpolation in position and the geodesic between their rotations (exact on
    lines and for the orientation law; on an arc the chord of one recorded step, at most
-   ``path_acc ipo^2 / 8``: 4 um on the built-in machines). The CLIK then tracks it; a rail a
-   strategy prescribes (``plan``, ``fixed``, ``offset``, ``deadband``) is held on the recorded
-   rail at the same path position, so the rail keeps its path too.
+   ``path_acc ipo^2 / 8``: 4 um on the built-in machines). The CLIK then tracks it with the rail
+   held on the recorded rail at the same path position, so the rail keeps its path too: under
+   ``--rail auto`` as well, where the null space would otherwise integrate the rail again over
+   the new steps of the path coordinate (its Euler steps differ from the recorded ones where the
+   timing changes, and the rail by a fraction of a millimetre, which the law planned from the
+   recorded joints does not see: E1 read 1.10 times its acceleration on kukacnc-cell).
 
 ``convert --time-law optimal`` writes it (:mod:`redundpost.jobs.convert`): verify cannot re-plan this
 timing, so it checks such a program (its header ``time law: optimal, format 1``) by the tool's speed
@@ -33,14 +36,13 @@ against the programmed feeds and the program's least time (:mod:`redundpost.qual
 convert runs that verify on what it wrote. What it does not do, measured by finite differences of
 the tracking solve's joints (steps of 0.1 ms or more) on the samples:
 
-- under ``--rail auto`` the null-space motion is the CLIK's Euler integration over steps of
-  the path coordinate; the tracking solve's steps differ from the recorded ones where the timing
-  changes, and so does its rail by a fraction of a millimetre, which the time law planned from
-  the recorded joints does not see: E1 reads up to 1.10 (kukacnc-cell), 1.14 (ring-chamfer) and
-  1.34 (nx-contour) times its acceleration at steps of 0.1 ms; in the written blocks verify reads
-  kukacnc-cell's E1 at 1.10 times it, and convert's verdict fails that program (the others pass).
-  (With the same steps the tracking solve gives the recorded joints bit for bit.) With the default rail plan, which rests wherever the tool rests,
-  every sample keeps every axis within its limits (tests/unit/feedlimit/test_time_optimal.py).
+- with the spin free (``--free-spin``, tool-vector programs) the spin is the null space's still,
+  integrated again over the tracking solve's steps (the rail is held as above). The law is checked
+  on the recorded joints by finite differences over its own steps (:func:`_within_by_differences`:
+  TOPP-RA holds the accelerations at its grid points only, with q'' from three-point
+  differences); with the default rail plan every sample keeps every axis within its limits
+  (tests/unit/feedlimit/test_time_optimal.py), and kukacnc-cell under ``--rail auto`` passes
+  verify (tests/unit/feedlimit/test_time_optimal_differences.py).
 - the axis jerk is not limited (``[[axes]] max_jerk``); ``--s-curve`` still shapes the trapezoid
   law's path profile, not this one (convert refuses the two together).
 """
@@ -215,7 +217,7 @@ def retime(rec: Recorded, machine, ipo_s: float) -> Timing:
             near = np.abs(sig - sig[j]) <= 1.5 * cap * ipo_s
             near[j - 1:j + 2] = True  # and its neighbours on the grid, however far they are
             x_max[near] = np.minimum(x_max[near], cap * cap)
-        x, steps = topp.parameterize(sig, x_max, a, b, c)
+        x, steps = _within_by_differences(sig, x_max, a, b, c, rec.q[kept][:, idx], amax)
         # the TOPP step between kept samples k0 -> k1 is the recorded step into k1; standing samples
         # between them (left out: no length) take no time
         dt[sl.start + 1:sl.stop] = 0.0
@@ -234,6 +236,39 @@ def retime(rec: Recorded, machine, ipo_s: float) -> Timing:
                 np.tile((Y[seg[-1]] - Y[seg[0]]) / (sig[j1] - sig[j0]), (len(seg), 1))
             m0[seg[1:]], m1[seg[1:]] = d1[:-1], d1[1:]
     return Timing(np.cumsum(dt), ds, x0, x1, dl, dth, m0, m1)
+
+
+DIFFERENCE_PASSES = 6
+"""Re-solves of a stretch at most whose joints, by finite differences over the new steps, are
+above their acceleration share (:func:`_within_by_differences`)."""
+
+
+def _within_by_differences(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray,
+                           q: np.ndarray, amax: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`redundpost.path.topp.parameterize`, then the joints ``q`` (N + 1, axes) read as a
+    written program reads them: the speed of each step ``dq / dt``, the acceleration the change of
+    that speed over the mean of two steps. TOPP-RA holds ``|q' u + q'' x| <= amax`` at the grid
+    points, with q'' from three-point differences; where the joint path's curvature changes within
+    a step (the null-space pull's rate limit engaging under ``--rail auto``: the rail reverses
+    just after a joint move, kukacnc-cell's line 17 at 1.05 times its share), the differences read
+    more. There x_max is lowered by that ratio at the grid point and its neighbours (speeds times
+    lambda: accelerations times lambda^2 = x times lambda^2) and the stretch solved again, at
+    most :data:`DIFFERENCE_PASSES` times. Returns ``(x, steps)``."""
+    x_max = np.array(x_max, dtype=float)
+    for _ in range(DIFFERENCE_PASSES):
+        x, steps = topp.parameterize(sig, x_max, a, b, c)
+        if len(steps) < 2:
+            return x, steps
+        V = np.diff(q, axis=0) / steps[:, None]
+        A = np.diff(V, axis=0) / (0.5 * (steps[1:] + steps[:-1]))[:, None]
+        ratio = np.max(np.abs(A) / amax[None, :], axis=1)  # at interior grid point j + 1
+        over = np.flatnonzero(ratio > 1.0 + 1e-6)
+        if not len(over):
+            return x, steps
+        for j in over.tolist():
+            near = slice(j, j + 3)
+            x_max[near] = np.minimum(x_max[near], x[near] / ratio[j])
+    return topp.parameterize(sig, x_max, a, b, c)
 
 
 def _slerp(Ra: np.ndarray, Rb: np.ndarray, lam: np.ndarray) -> np.ndarray:
@@ -360,7 +395,7 @@ def convert_timed(src: str | Path, machine, settings: ClikSettings, inputs: Inpu
     tm = retime(rec, machine, settings.ipo_s)
     s = replace(settings, stop_on_speed=False)
     chunks, tau, rail_at = resample(rec, tm, machine, settings.ipo_s)
-    if settings.rail.held and rail_at is not None:  # the rail on its recorded path, at the new times
+    if rail_at is not None:  # the rail on its recorded path at the new times, auto's too (module docstring)
         s = replace(s, rail=RailStrategy("plan"), rail_plan=_RailReplay(tau, rail_at))
     steps = list(solve(chunks, machine, s, str(src)))
     return TimedRun(steps, float(rec.t[-1]), float(tm.t[-1]), rec.rail_plan)

@@ -163,11 +163,14 @@ KNOWN_FAILING: set[str] = set()
 """Samples the optimal law cannot time within verify's checks (README, known limitations)."""
 
 
-def test_a_program_verify_rejects_fails_convert_as_well(tmp_path: Path) -> None:
-    """kukacnc-cell under ``--rail auto``: the tracking solve's rail differs from the recorded one
-    by a fraction of a millimetre where the timing changes (redundpost/timeoptimal.py), which reads
-    as E1 above its acceleration in the written blocks. Verify rejects the program; convert, which
-    runs that verify on what it wrote, fails its verdict with the same reason (exit 1)."""
+def test_a_program_verify_rejects_fails_convert_as_well(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """kukacnc-cell under ``--rail auto`` with the law planning at 1.3 times every axis'
+    acceleration (its share raised here): the rail's ramps read as E1 above its acceleration in
+    the written blocks. Verify rejects the program; convert, which runs that verify on what it
+    wrote, fails its verdict with the same reason (exit 1)."""
+    from redundpost import timeoptimal
+
+    monkeypatch.setattr(timeoptimal, "ACC_SHARE", 1.3)
     src = ROOT / "samples" / "kukacnc-cell.nc"
     out = tmp_path / "cell.joint.nc"
     code, rep, text = _convert(src, out, "--time-law", "optimal", "--rail", "auto")
