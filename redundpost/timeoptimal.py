@@ -250,7 +250,7 @@ def _within_by_differences(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b:
     that speed over the mean of two steps. TOPP-RA holds ``|q' u + q'' x| <= amax`` at the grid
     points, with q'' from three-point differences; where the joint path's curvature changes within
     a step (the null-space pull's rate limit engaging under ``--rail auto``: the rail reverses
-    just after a joint move, kukacnc-cell's line 17 at 1.05 times its share), the differences read
+    just after a joint move, kukacnc-cell's line 17 at 1.11 times its share), the differences read
     more. There x_max is lowered by that ratio at the grid point and its neighbours (speeds times
     lambda: accelerations times lambda^2 = x times lambda^2) and the stretch solved again, at
     most :data:`DIFFERENCE_PASSES` times. Returns ``(x, steps)``."""
