@@ -41,7 +41,8 @@ SLOW: dict[str, set[str]] = {
     "test_time_optimal_differences.py": {"test_kukacnc_cell_under_auto_runs_the_optimal_law_within_its_accelerations"},
     "test_program_stops.py": {"test_every_axis_and_the_tool_rest_at_an_m0",
                               "test_verify_fails_a_program_whose_rail_moves_through_the_stop",
-                              "test_krl_halts_between_spline_blocks_at_an_m0"},
+                              "test_krl_halts_between_spline_blocks_at_an_m0",
+                              "test_an_apt_stop_converts_to_a_rest_and_its_word"},
     "test_batch.py": {
         "test_batch_converts_the_good_ones_and_reports_the_broken_one",
         "test_batch_status_and_html_beside_each_report_as_convert_writes_them",

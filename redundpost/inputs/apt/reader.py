@@ -34,6 +34,7 @@ Statements read (lengths in the file's unit, ``UNITS/MM`` by default):
   (parsed by keyword, in any order): ``S<n>`` then ``M3`` (CLW, ON, the default) or ``M4`` (CCLW);
   ``SPINDL/OFF``: ``M5``. ``COOLNT/ON|FLOOD|THRU``: ``M8``, ``MIST``: ``M7``, ``OFF``: ``M9``.
 - ``PARTNO``, ``PPRINT``, ``INSERT`` (with or without ``/``): comment events carrying their text.
+- ``STOP``: event ``M0`` (program stop); ``OPSTOP``: ``M1`` (optional stop); the axes rest there.
 - ``END``: nothing; ``FINI``: end of the CL data (later lines are not read).
 - :data:`HARMLESS` words (tool description, tolerances, listing control): ignored with one
   warning per word. ``CUTCOM/OFF`` is harmless; ``CUTCOM/LEFT|RIGHT`` on CAM output is centre-line
@@ -102,6 +103,7 @@ _NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?\Z")
 _WORD = re.compile(r"[A-Z][A-Z0-9_-]*\Z")
 _TEXT_WORDS = frozenset({"PARTNO", "PPRINT", "INSERT"})
 _COOLANT = {"ON": "M8", "FLOOD": "M8", "THRU": "M8", "MIST": "M7", "OFF": "M9"}
+_STOP_WORDS = {"STOP": "M0", "OPSTOP": "M1"}
 DOWN = (0.0, 0.0, 1.0)
 """The tool axis (tip to spindle) before any is programmed: vertical, the tool pointing down."""
 
@@ -358,6 +360,9 @@ class _Reader:
             # quoted texts without their quotes; unquoted text as written (PPRINT/OP1 SWARF, PARTNO NAME)
             text = " ".join(t.text for t in st.args) if st.args and all(t.quoted for t in st.args) else st.raw
             yield Event("comment", f"{w} {text}".strip(), st.line)
+        elif w in _STOP_WORDS:  # the program stop and the optional stop: M0 and M1, where the axes rest
+            self.no_args(st, allow_empty_slash=True)
+            yield Event("M", _STOP_WORDS[w], st.line)
         elif w == "END":
             self.no_args(st, allow_empty_slash=True)
         elif w == "CUTCOM":

@@ -61,7 +61,7 @@ NURBS_TOL = 1e-6
 DIALECT = "NX CLSF"
 
 _FROM_APT = frozenset({"GOTO", "FROM", "RAPID", "UNITS", "UNIT", "MULTAX", "TLAXIS", "DELAY", "LOAD", "LOADTL",
-                       "SPINDL", "COOLNT", "PARTNO", "PPRINT", "INSERT", "END", "CUTCOM"}
+                       "SPINDL", "COOLNT", "PARTNO", "PPRINT", "INSERT", "END", "CUTCOM", "STOP", "OPSTOP"}
                       | {w for w in HARMLESS if "/" not in w and w != "END-OF-PATH"})
 """APT statements read here as the APT reader reads them."""
 

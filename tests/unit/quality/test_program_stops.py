@@ -19,6 +19,7 @@ import pytest
 from click.testing import CliRunner
 
 from redundpost.cli import main
+from redundpost.inputs.apt.reader import read_text
 from redundpost.machine.model import load_machine
 from redundpost.path.sampler import concat_chunks, sample_program
 from redundpost.path.timelaw import TimeLaw
@@ -183,3 +184,36 @@ def test_krl_halts_between_spline_blocks_at_an_m0(tmp_path: Path):
     assert lines[at + 3] == "PTP_SPLINE" and not any("TRIGGER" in t for t in lines)
     r = verify(out, src, m)
     assert r.passed and r.halts == 2, r.line()
+
+
+APT = """FROM/1000,0,100,0,0,1
+FEDRAT/6000,MMPM
+GOTO/1300,0,100
+STOP
+GOTO/1600,0,100
+OPSTOP
+GOTO/1600,200,100
+FINI
+"""
+
+
+def test_apt_stop_and_opstop_are_program_stops():
+    events = [(e.kind, e.text, e.line) for e in read_text(APT, file="t.apt") if isinstance(e, Event)]
+    assert events == [("M", "M0", 4), ("M", "M1", 6)]
+    with pytest.raises(Exception, match="STOP takes no arguments"):
+        list(read_text("FROM/0,0,0\nSTOP/1\n", file="t.apt"))
+
+
+def test_an_apt_stop_converts_to_a_rest_and_its_word(tmp_path: Path):
+    """The two stops of APT, converted: the written program has M0 and M1 at their places, the
+    tool and every axis at rest beside each (verify's check of both sides), and verify passes."""
+    m = load_machine("kr500-rail")
+    src = tmp_path / "stops.apt"
+    src.write_text(APT)
+    out = tmp_path / "stops.nc"
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--rail", "auto"])
+    assert res.exit_code == 0, res.output
+    lines = out.read_text().splitlines()
+    assert [t for t in lines if t in ("M0", "M1")] == ["M0", "M1"]
+    r = verify(out, src, m)
+    assert r.passed and r.stop.ok and r.halts == 2, r.line()
