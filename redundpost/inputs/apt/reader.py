@@ -537,9 +537,7 @@ class _Reader:
         if self.pose is None or self.point is None:
             raise self.error(f"GOTO: a hole of the CYCLE/{self.cycle.kind} of line {self.cycle.line} before the tool "
                              "is positioned (FROM or GOTO before the cycle)", st.line, st.column)
-        if len(values) == 6:
-            self.axis = self.unit_axis(values[3:], st)
-        point = np.array(values[:3]) * self.unit
+        point = self.hole_point(st, values)
         self.rapid = False  # a RAPID before a hole point: the cycle's own positioning is rapid anyway
         for kind, target in hole_steps(self.cycle, point, self.axis, self.point):
             if kind == "dwell":
@@ -547,6 +545,12 @@ class _Reader:
             else:
                 yield self.move_to(st, target, "rapid" if kind == "rapid" else "line",  # type: ignore[arg-type]
                                    feed=self.cycle.feed)
+
+    def hole_point(self, st: _Statement, values: list[float]) -> np.ndarray:
+        """The hole point (m) of a GOTO's x y z [i j k] (file units); i j k set the tool axis."""
+        if len(values) == 6:
+            self.axis = self.unit_axis(values[3:], st)
+        return np.array(values[:3]) * self.unit
 
     def godlta(self, st: _Statement) -> Iterator[Segment]:
         values = self.numbers(st, (1, 3), COORDINATES)

@@ -27,8 +27,21 @@ NX's own statements:
 - ``CIRCLE/xc,yc,zc,i,j,k,r,tol,thick,dia,corner`` (11 numbers; the 7-number APT form too): the
   next GOTO runs on the circle *clockwise* about i j k. NX's direction is the opposite of
   NCL/Fusion's: in NX contour files the arcs are tangent to the moves before and after them only
-  that way round (all of several hundred arcs checked). ``TIMES,n`` (repeated full circles) is
-  refused. The other limits are APT's: circles about the program's X, Y or Z axis only.
+  that way round (all of several hundred arcs checked). ``...,TIMES,n`` after the 11 numbers: the
+  move runs n - 1 full turns before the arc from its start to the GOTO (a closed circle: n turns).
+  Geometry shows it: NX's helical entries of one tool (``TIMES,2`` on radius 56.25 mm with 77.7 deg
+  from start to end, ``TIMES,3`` on radius 25 mm with 264.8 deg, both falling 3 mm) then have the
+  same length, 429.7 mm, the ramp NX keeps per tool; with n turns they would be 783 and 587 mm. The
+  other limits are APT's: circles about the program's X, Y or Z axis only.
+- ``CYCLE/DRILL[,DEEP|,BRKCHP],RAPTO,r,FEDTO,f[,RTRCTO,c][,STEP,s],MMPM,v`` ... ``CYCLE/OFF``: the
+  GOTOs between are hole points, expanded as NX's own post expands them
+  (:func:`redundpost.inputs.apt.cycles.read_nx_cycle`, :func:`~redundpost.inputs.apt.cycles.hole_steps`,
+  the APT reader's expansion with NX's approach and peck restart); a hole as the first positioning
+  starts at its rapid plane (NX's initial move). ``RTRCTO,AUTO``, dwells and every other cycle
+  (``TAP``, ``BORE``, ...) are refused: their motion is not in the CL data or not confirmed.
+- ``GOHOME/x,y,z[,i,j,k]``: a rapid to that point of the MCS (NX's post moves to the gohome point
+  as a rapid: ``MOM_gohome_move`` calls ``MOM_rapid_move`` in its Post Builder templates); as the
+  first positioning, the start pose.
 - ``NURBS/``, ``KNOT/``..., ``CNTRL/x,y,z``...: a B-spline feed move from the current point
   (:mod:`redundpost.inputs.clsf.nurbs`: the knots NX leaves out, the degree from the counts, de
   Boor's evaluation), written as chords within :data:`NURBS_TOL` of the curve; the tool axis is
@@ -36,20 +49,21 @@ NX's own statements:
 - ``CUTCOM/LEFT|RIGHT[,XYPLAN]`` on NX's "centerline data": the points are the tool centre's, no
   offset (one note); ``CUTCOM/OFF``.
 
-Every other statement (``CYCLE/``, ``GOHOME/``, ``GODLTA/``, CAMWorks' ``CSYS/`` ...) is an error
-``FILE:LINE:COL`` naming the dialect and the statement: NX's cycle parameters, for one, are not
-confirmed, and a statement skipped could change the motion.
+Every other statement (``GODLTA/``, CAMWorks' ``CSYS/`` ...) is an error ``FILE:LINE:COL`` naming
+the dialect and the statement: a statement skipped could change the motion.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
 
 from redundpost.inputs.settings import InputSettings
-from redundpost.inputs.apt.reader import HARMLESS, _Reader, _Statement
+from redundpost.inputs.apt.cycles import NX_KINDS, read_nx_cycle
+from redundpost.inputs.apt.reader import COORDINATES, HARMLESS, _Reader, _Statement
 from redundpost.inputs.clsf import nurbs
 from redundpost.inputs.rs274.parser import read_lines
 from redundpost.program import Event, Segment
@@ -95,6 +109,7 @@ class _ClsfReader(_Reader):
         self.mcs: tuple[np.ndarray, np.ndarray] | None = None  # the first MSYS: origin (m), rotation
         self.xform: tuple[np.ndarray, np.ndarray] | None = None  # R, t (m): this MCS into the first one
         self.spline: dict | None = None  # a NURBS being read: statement, knots, controls
+        self.circle_turns = 0  # extra full turns of the pending CIRCLE (TIMES n: n - 1)
 
     def run(self, lines: Iterable[str]) -> Iterator[Segment | Event]:
         for st in self.statements(lines):
@@ -121,6 +136,13 @@ class _ClsfReader(_Reader):
             yield from self.end_spline()
         if w == "PAINT":
             return  # display colours and speed of NX's tool path replay
+        if self.circle is not None and w in ("CYCLE", "GOHOME", "MSYS", "CIRCLE"):
+            c = self.circle[3]
+            raise self.error(f"{c.word} must be followed by the GOTO that runs on it, got {w}", st.line, st.column)
+        if self.cycle is not None and w in ("GOHOME", "CIRCLE", "NURBS", "MSYS", "END-OF-PATH"):
+            c = self.cycle
+            raise self.error(f"{w} inside the CYCLE/{c.kind} of line {c.line} (only GOTO hole points until CYCLE/OFF)",
+                             st.line, st.column)
         if w == "TOOL PATH":
             names = ",".join(t.text for t in st.args)
             yield Event("comment", f"TOOL PATH {names}".strip(), st.line)
@@ -135,6 +157,12 @@ class _ClsfReader(_Reader):
                            st.line, st.column)
         elif w == "MSYS":
             self.msys(st)
+        elif w == "CYCLE":
+            self.nx_cycle(st)
+        elif w == "GOHOME":
+            # NX's post moves to the gohome point as a rapid (MOM_gohome_move calls MOM_rapid_move)
+            values = self.numbers(st, (3, 6), COORDINATES)
+            yield self.move(st, values, kind="rapid" if self.pose is not None else None)
         elif w == "FEDRAT":
             self.fedrat(st)
         elif w == "CIRCLE":
@@ -208,11 +236,53 @@ class _ClsfReader(_Reader):
             args = [args[1], args[0]]  # NX's FEDRAT/MMPM,f: the unit first
         super().fedrat(_Statement(st.word, st.line, st.column, args, st.slash, st.raw))
 
+    def nx_cycle(self, st: _Statement) -> None:
+        """``CYCLE/OFF`` ends the active cycle; ``CYCLE/DRILL[,DEEP|,BRKCHP],...`` starts one
+        (:func:`redundpost.inputs.apt.cycles.read_nx_cycle`); any other cycle is refused."""
+        kind = st.args[0] if st.args else None
+        if kind is None or kind.quoted or kind.number() is not None:
+            raise self.error("CYCLE: expected CYCLE/DRILL[,DEEP|,BRKCHP],... or CYCLE/OFF", st.line, st.column)
+        if kind.text == "OFF":
+            if len(st.args) > 1:
+                raise self.error("CYCLE/OFF takes no parameters", st.args[1].line, st.args[1].column)
+            self.cycle = None
+        elif kind.text == "DRILL":
+            self.cycle = read_nx_cycle(st.args, self.unit, st.line, st.column, self.error,
+                                       lambda m, line, col: self.warn_once("CYCLE-STEP", m, line, col))
+        else:
+            raise self.error(f"CYCLE/{kind.text}: unsupported {DIALECT} cycle (read: {', '.join(NX_KINDS)}, OFF)",
+                             kind.line, kind.column)
+
+    def hole_point(self, st: _Statement, values: list[float]) -> np.ndarray:
+        p, axis = self.to_program(values)
+        if axis is not None:
+            self.axis = self.unit_axis(list(axis), st)
+        return p
+
+    def hole(self, st: _Statement, values: list[float]) -> Iterator[Segment]:
+        assert self.cycle is not None
+        if self.pose is None:
+            # a cycle's hole as the first positioning: NX's post makes the initial move to the
+            # hole's rapid plane (mom_pos + mom_cycle_rapid_to * axis), the start pose here
+            p = self.hole_point(st, values)
+            yield self.move_to(st, p + self.cycle.rapto * self.axis, None)
+        yield from super().hole(st, values)
+
     def nx_circle(self, st: _Statement) -> None:
-        for tok in st.args:
+        args = st.args
+        self.circle_turns = 0
+        for k, tok in enumerate(args):
             if tok.text == "TIMES":
-                raise self.error("CIRCLE/...,TIMES,n (repeated full circles) is not supported", tok.line, tok.column)
-        values = self.numbers(st, (7, 11))
+                n = args[k + 1].number() if k + 1 < len(args) else None
+                if n is None or n != int(n) or n < 1 or len(args) != k + 2:
+                    raise self.error("CIRCLE: TIMES must be followed by a whole number n >= 1, last", tok.line,
+                                     tok.column)
+                if k != 11:
+                    raise self.error("CIRCLE: TIMES,n follows NX's 11 numbers", tok.line, tok.column)
+                self.circle_turns = int(n) - 1
+                args = args[:k]
+                break
+        values = self.numbers(_Statement(st.word, st.line, st.column, args, st.slash, st.raw), (7, 11))
         centre, axis = self.to_program(values[:6])
         assert axis is not None
         # NX runs its circles clockwise about the written axis: counter-clockwise about its opposite
@@ -221,6 +291,11 @@ class _ClsfReader(_Reader):
             raise self.error(f"CIRCLE: only circles about the X, Y or Z axis are supported "
                              f"(axis {values[3]:g},{values[4]:g},{values[5]:g})", st.line, st.column)
         self.circle = (centre, normal, values[6] * self.unit, st)
+
+    def arc(self, st: _Statement, start, end) -> Segment:
+        seg = super().arc(st, start, end)
+        turns, self.circle_turns = self.circle_turns, 0
+        return dataclasses.replace(seg, turns=turns) if turns else seg
 
     def end_spline(self) -> Iterator[Segment]:
         """The chords of the NURBS just read (module docstring), if any."""

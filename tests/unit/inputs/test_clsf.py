@@ -195,11 +195,9 @@ GOTO/40,0,20
 
 
 @pytest.mark.parametrize("text, where, what", [
-    (HEAD + "GOTO/0,0,9\nCYCLE/DRILL,RAPTO,3,FEDTO,0,MMPM,250\n", "t.cls:8:1", "unsupported NX CLSF statement CYCLE/"),
-    (HEAD + "GOHOME/0,0,9\n", "t.cls:7:1", "unsupported NX CLSF statement GOHOME/"),
+    (HEAD + "GOTO/0,0,9\nGODLTA/0,0,5\n", "t.cls:8:1", "unsupported NX CLSF statement GODLTA/"),
+    (HEAD + "GOTO/0,0,9\nCYCLE/TAP,RAPTO,3,FEDTO,-5,MMPM,250\n", "t.cls:8:7", "unsupported NX CLSF cycle"),
     (HEAD + "CSYS/1,0,0,0,0,1,0,0,0,0,1,0\n", "t.cls:7:1", "unsupported NX CLSF statement CSYS/"),
-    (HEAD + "GOTO/0,0,0\nFEDRAT/MMPM,100\nCIRCLE/5,0,0,0,0,1,5,0.06,0.5,10,1,TIMES,2\n", "t.cls:9:36",
-     "TIMES"),
     (HEAD + "GOTO/0,0,0\nFEDRAT/MMPM,100\nNURBS/\nKNOT/0.5,0.7,1.0\nCNTRL/1,0,0\n", "t.cls:9:1", "do not make a spline"),
     (HEAD + "GOTO/0,0,0\nCNTRL/1,0,0\n", "t.cls:8:1", "CNTRL outside a NURBS"),
     ("TOOL PATH/A,TOOL,B\nMSYS/0,0,0,1,0,0,1,0,0\n", "t.cls:2:1", "orthonormal"),
