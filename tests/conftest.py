@@ -50,6 +50,8 @@ SLOW: dict[str, set[str]] = {
     "test_clik.py": {"test_rotvec_fine_at_b90_rpy_not"},
     "test_clsf.py": {"test_the_nx_sample_converts_and_verifies"},
     "test_clsf_cycles.py": {"test_cycles_times_and_gohome_convert_and_verify"},
+    "test_verify_coverage_arcs.py": {"test_the_camworks_shape_converts_and_verifies"},
+    "test_realworld.py": {"test_camworks_full_circles_convert_and_verify"},
     "test_collision.py": {
         "test_clearance_gradient_unmeasured_only_where_no_pair_can_be_in_the_zone",
         "test_rail_plan_keeps_the_base_off_the_crate",

@@ -177,11 +177,15 @@ static int chord_passes(const double *pa, const double *Ra, const double *pb, co
  * reaches it places the blocks before its far block so, and the far block after it. spread (n):
  * set to 1 for a block that reaches ends at more than one place (it may stand before the later
  * ones), 0 for one that reaches ends at one place; left as it is for the rest. anchor (3, in and
- * out): the position of the first end the block at the cursor reached. */
+ * out): the position of the first end the block at the cursor reached. end_min (m): per end the
+ * path length the blocks must have travelled (the sum of their chords) since the block that
+ * reached the end before it, so a segment whose path passes its own end before it ends (a full
+ * circle's start = end, the turns of a multi-turn arc) is not reached on the way. travel (in and
+ * out): that length at block io[0] (a chord's reach: from the end to its far block). */
 RP_EXPORT void rp_cover(const double *p, const double *R, int64_t n, const int64_t *end_lines,
                         const double *end_poses, int64_t m, double tol_m, double tol_rad, int64_t axis_only,
                         int64_t *io, int64_t *lo, int64_t *hi, const double *prev_p, const double *prev_R,
-                        int64_t has_prev, int64_t *spread, double *anchor)
+                        int64_t has_prev, int64_t *spread, double *anchor, const double *end_min, double *travel)
 {
     int64_t i = io[0], done = io[1], prev = io[2], matched = 0;
     int chord = io[5] != 0;
@@ -193,7 +197,12 @@ RP_EXPORT void rp_cover(const double *p, const double *R, int64_t n, const int64
         double Q[9];
         rp_abc_matrix(q[3], q[4], q[5], Q);
         int64_t j = -1, by_chord = 0;
+        double t = travel[0];
         for (int64_t k = i; k < n; k++) {
+            if (k > i)
+                t += distance(p + 3 * k, p + 3 * (k - 1));
+            if (t < end_min[e])
+                continue;
             if (distance(p + 3 * k, q) <= tol_m && angle_within(R + 9 * k, Q, (int)axis_only, tol_rad, band)) {
                 j = k;
                 break;
@@ -209,6 +218,7 @@ RP_EXPORT void rp_cover(const double *p, const double *R, int64_t n, const int64
         }
         if (j < 0)
             break;
+        travel[0] = by_chord ? distance(p + 3 * j, q) : 0.0;
         if (e == 0)
             io[3] = j;
         if (!by_chord && j < done) { /* block j reaches another end: one at another place? */

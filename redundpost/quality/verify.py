@@ -27,7 +27,12 @@ consecutive ends that coincide (a dwell, a block too short to move). An end also
 where the chord from one block to the next passes within those tolerances of it (position on the
 straight segment between their FK poses, orientation on the geodesic between them there): the
 density merges blocks shorter than the IPO clock where the tolerance allows, so a point cloud of
-0.1 um blocks has no block at most of its ends. The start must be reached by the first block
+0.1 um blocks has no block at most of its ends. An arc that passes its own end point before it
+ends (a full circle, start = end; the turns of a multi-turn arc) is reached only once the blocks
+have travelled (the sum of their chords) its length less half a turn less 4 tolerances since the
+end before it: else a lead-in arc's end would also reach the circle's end, the cursor would go on
+to the lead-out arc whose end the circle passes 4 deg in, and the rest of the circle be measured
+against the moves after it (CAMWorks' boss part: 59.99 mm). The start must be reached by the first block
 itself: where it is not, the verdict says how far the first block is from the start pose and
 nothing else is measured (every later block would be measured from the wrong place). Fails
 unless every end was reached, the first block is at the start pose and the last block at the
@@ -155,12 +160,13 @@ _first_match = native.function("rp_first_match", native.INT, native.F64, native.
                                native.F64, native.F64, native.DOUBLE, native.DOUBLE, native.INT)
 _cover = native.function("rp_cover", None, native.F64, native.F64, native.INT, native.I64, native.F64, native.INT,
                          native.DOUBLE, native.DOUBLE, native.INT, native.I64, native.I64, native.I64, native.F64,
-                         native.F64, native.INT, native.I64, native.F64)
+                         native.F64, native.INT, native.I64, native.F64, native.F64, native.F64)
 """_cover(p, R, n, end_lines, end_poses, m, tol_m, tol_rad, axis_only, io, lo, hi, prev_p, prev_R, has_prev,
-spread, anchor): the coverage cursor over m pending ends after the block (prev_p, prev_R); io = [i, done,
-prev_line, first match (out), ends reached (out), chord into block i allowed]; spread: 1 for a block
-that reached ends at more than one place; anchor (3,): where the first end reached by the block at
-the cursor is (kept across calls)."""
+spread, anchor, end_min, travel): the coverage cursor over m pending ends after the block (prev_p, prev_R);
+io = [i, done, prev_line, first match (out), ends reached (out), chord into block i allowed]; spread: 1 for
+a block that reached ends at more than one place; anchor (3,): where the first end reached by the block at
+the cursor is (kept across calls); end_min (m,): per end the path length (m) the blocks must have travelled
+since the end before it (:func:`_end_min`); travel (1,): that length at block i (in and out)."""
 """_first_match(p, R, i, n, q, abc, tol_m, tol_rad, axis_only) -> the first block k >= i within the
 tolerances of the pose (q m, KUKA ABC abc rad), else -1 (redundpost/native/verifycheck.c)."""
 _block_clock = native.function("rp_block_clock", None, native.F64, native.INT, native.DOUBLE, native.DOUBLE,
@@ -892,6 +898,22 @@ class _Timer:
         self.n += n
 
 
+def _end_min(seg: Segment, tol_m: float) -> float:
+    """The path length (m) the blocks must travel from the end before ``seg`` before they reach
+    its end: an arc passes its own end point before it ends when it is closed (start = end) or
+    turns more than once, at most one turn (at least 2 pi r) before; half a turn less its length,
+    less 4 tolerances (the blocks may stand a tolerance before or after either end), leaves the
+    chords of a written arc room to be shorter than the arc. Other segments: 0 (a line reaches its
+    end only at its end)."""
+    if seg.kind != "arc" or seg.center is None:
+        return 0.0
+    n = seg.normal
+    u, v = [k for k in range(3) if k != n]
+    c = seg.center
+    r = min(math.hypot(seg.start[u] - c[u], seg.start[v] - c[v]), math.hypot(seg.end[u] - c[u], seg.end[v] - c[v]))
+    return max(0.0, segment_length(seg) - math.pi * r - 4.0 * tol_m)
+
+
 class _Coverage:
     """The cursor over the programmed block ends (module docstring); holds the pending ends of the
     source item it last read (one for a Segment, a whole run for a Moves item: the source is read
@@ -904,6 +926,9 @@ class _Coverage:
         self.tol_m, self.tol_rad = tol_m, tol_rad
         self._lines = np.zeros(0, np.int64)  # pending ends: source lines and poses (m, rad)
         self._poses = np.zeros((0, 6))
+        self._min = np.zeros(0)  # per pending end the travel (m) before it can be reached (_end_min)
+        self._travel = np.zeros(1)  # the blocks' travel since the last end reached, at the cursor block
+        self._carry = 0.0  # that travel at the last block fed (m)
         self._k = 0  # the next end is row _k of the pending ones
         self.total = 0  # ends pulled from the source so far
         self.last_end: tuple[int, np.ndarray] | None = None  # the last end pulled: line, pose
@@ -938,15 +963,19 @@ class _Coverage:
                 if not len(item):
                     continue
                 lines, poses = np.asarray(item.line, np.int64), np.asarray(item.end, dtype=float)
+                least = np.zeros(len(lines))  # straight moves: a line passes its end only at its end
             elif isinstance(item, Segment):
                 lines, poses = np.array([item.line], np.int64), np.array([item.end], dtype=float)
+                least = np.array([_end_min(item, self.tol_m)])
             else:
                 continue
             self._lines, self._poses, self._k = lines, np.ascontiguousarray(poses), 0
+            self._min = least
             self.total += len(lines)
             self.last_end = (int(lines[-1]), poses[-1])
             return
         self._lines, self._poses, self._k = np.zeros(0, np.int64), np.zeros((0, 6)), 0
+        self._min = np.zeros(0)
 
     def _match(self, p: np.ndarray, R: np.ndarray, end: tuple[int, np.ndarray]) -> np.ndarray:
         return ((np.linalg.norm(p - end[1][:3], axis=1) <= self.tol_m)
@@ -971,11 +1000,14 @@ class _Coverage:
         prev_p, prev_R = self.last_block if self.last_block is not None else (np.zeros(3), np.eye(3))
         prev_p, prev_R = np.ascontiguousarray(prev_p, dtype=float), np.ascontiguousarray(prev_R, dtype=float)
         spread = np.zeros(n, np.int64)
+        if n:  # the travel since the last end reached, at the chunk's first block
+            self._travel[0] = self._carry + (float(np.linalg.norm(p[0] - prev_p)) if self.last_block is not None else 0.0)
         while self.has_next and io[0] < n:
             k0 = self._k
             pending = len(self._lines) - k0
             _cover(p, R, n, self._lines[k0:], self._poses[k0:], pending, self.tol_m, self.tol_rad,
-                   int(self.axis_only), io, lo, hi, prev_p, prev_R, int(self.last_block is not None), spread, self._anchor)
+                   int(self.axis_only), io, lo, hi, prev_p, prev_R, int(self.last_block is not None), spread, self._anchor,
+                   np.ascontiguousarray(self._min[k0:]), self._travel)
             matched = int(io[4])
             if matched and self.reached == 0:
                 self.start_ok = self.blocks + int(io[3]) == 0
@@ -1005,6 +1037,8 @@ class _Coverage:
         self.blocks += n
         if n:
             self.last_block = (p[-1].copy(), R[-1].copy())
+            i = min(int(io[0]), n - 1)
+            self._carry = float(self._travel[0] + np.linalg.norm(np.diff(p[i:], axis=0), axis=1).sum())
         return lo, hi
 
     def finish(self) -> None:

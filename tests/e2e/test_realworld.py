@@ -13,7 +13,9 @@ import re
 from pathlib import Path
 
 import pytest
+from click.testing import CliRunner
 
+from redundpost.cli import main
 from redundpost.jobs.check import check_file
 from redundpost.errors import GcodeError
 
@@ -86,3 +88,22 @@ def test_refused_dialects(name: str, line: int, column: int, message: str) -> No
         check_file(path)
     assert (err.value.file, err.value.line, err.value.column) == (str(path), line, column)
     assert message in err.value.message
+
+
+def test_camworks_full_circles_convert_and_verify(tmp_path: Path) -> None:
+    """CAMWorks' boss part (camworks_boss.apt, GPL-3.0 test data read in place): its header (lines
+    1-12) and its fourth operation (lines 5395-5541), five depths of a lead-in arc onto a circle's
+    lowest point, the full circle from there and a lead-out arc 4 deg on. verify reached the full
+    circle's end at its start and the lead-out's end 4 deg into the circle, then measured the rest
+    of the circle against the moves after it: 59.99 mm (the circle's diameter) and "moves
+    backwards" where convert measured 0.0056 mm. The operation must pass, its deviation within
+    the tolerance, as convert's."""
+    lines = realworld("camworks_boss.apt").read_text(encoding="utf-8").splitlines()
+    assert lines[5394].startswith("CSYS/") and lines[5540].startswith("GOTO/")  # the operation as cited
+    src, out = tmp_path / "boss-op4.apt", tmp_path / "boss-op4.nc"
+    src.write_text("\n".join(lines[:12] + lines[5394:5541] + ["FINI"]) + "\n", encoding="utf-8")
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "-q", "--base", "2000,-60,0,0,0,0"])
+    assert res.exit_code == 0, res.output
+    res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src)])
+    assert res.exit_code == 0 and "PASS" in res.output and "progress forward" in res.output, res.output
+    assert "over tolerance (0.01 mm / 0.01 deg): 0 position, 0 orientation" in res.output

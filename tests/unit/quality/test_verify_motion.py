@@ -270,16 +270,39 @@ def test_a_full_circle_verifies(circle, machine, tmp_path):
 
 @pytest.mark.parametrize("where", [0, 1])
 def test_blocks_reversed_across_the_circle_closure_still_fail_progress(circle, machine, tmp_path, where):
-    """The start = end point of the circle is read as its start on arrival and its end once gone
-    round; 16 blocks reversed across it (on arrival, when gone round) still step back: the first
-    failing block inside the run, by one block (0.4 mm at F6000). (Blocks of the line before the
-    circle, reversed, lie on the circle's end as well, which it passes on the same side: where the
-    path comes back to a place, the amounts after the first one depend on which pass is chosen.)"""
+    """16 blocks reversed across the circle's start = end point still step back. The cursor
+    reaches the circle's end only once the tool has gone round (not at its start), so each block
+    of the run is measured on the segments up to the end it waits for; the step back by hand from
+    the blocks' FK positions (centre C = (100, 40), radius 40, the circle's start S = (100, 0)):
+
+    - on arrival (where 0): the run's blocks taken from the circle wait for the line's end (they
+      lie at it); the closure block stands at S, and the next one, taken from the line, steps
+      back by its distance to S along the line: |P[at - 1] - S|, at the run's 9th block.
+    - gone round (where 1): the run's first block, taken from the line after the circle, comes
+      while the circle's end is awaited: it is where the circle's start passes by, an arc of
+      40 phi(x) from S (phi the angle at C from S), while the block before stands 40 phi(before)
+      short of the end: 2 pi 40 - 40 phi(before) - 40 phi(first) back, at the run's first block."""
     src, lines, at = circle
     run = list(range(at[where] - 8, at[where] + 8))
     bad = _write(tmp_path, "rev.nc", _reverse(lines, run))
     r = verify(bad, src, machine)
     assert not r.passed and not r.progress.ok, r.line()
-    assert run[0] + 1 < r.progress.first_line <= run[-1] + 1
     back = float(re.match(r"moves ([0-9.]+) mm backwards", r.progress.first_text).group(1))
-    assert back == pytest.approx(6000 / 60 * 0.004, rel=0.02)
+
+    def position(row: int) -> np.ndarray:
+        v = _values(lines[row])
+        return machine.fk(machine.from_output(np.array([v[a.name] for a in machine.axes])))[0] * 1000.0
+
+    S, C = np.array([100.0, 0.0, 50.0]), np.array([100.0, 40.0, 50.0])
+
+    def phi(x: np.ndarray) -> float:
+        a, b = S - C, x - C
+        return float(np.arccos(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b))))
+
+    if where == 0:
+        assert r.progress.first_line == run[8] + 1
+        assert back == pytest.approx(np.linalg.norm(position(at[0] - 1) - S), rel=0.01)
+    else:
+        assert r.progress.first_line == run[0] + 1
+        by_hand = 2 * np.pi * 40 - 40 * phi(position(run[0] - 1)) - 40 * phi(position(run[-1]))
+        assert back == pytest.approx(by_hand, abs=0.05)  # the message gives 4 digits
