@@ -684,8 +684,8 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
               help="Axis accelerations over the machine's max_acceleration, and axes still moving after the last "
                    "block, fail the verdict (default; --no-accelerations: reported only).")
 @click.option("--jerk", is_flag=True,
-              help="Axis jerks over the machine's max_jerk fail the verdict (default: reported per axis only; the "
-                   "time law does not limit the axes' jerk yet).")
+              help="Axis jerks over the machine's max_jerk fail the verdict (default: reported per axis only; only "
+                   "the optimal time law with the S-curve limits the axes' jerk).")
 @click.option("--status", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="S.csv",
               help="Write the per-line status table of the written program (CSV) and print its counts.")
 @click.option("--interpolation", type=click.Choice(["model", "chord"]), default="model", show_default=True,

@@ -41,19 +41,26 @@ the tracking solve's joints (steps of 0.1 ms or more) on the samples:
   kukacnc-cell's E1 at 1.10 times it, and convert's verdict fails that program (the others pass).
   (With the same steps the tracking solve gives the recorded joints bit for bit.) With the default rail plan, which rests wherever the tool rests,
   every sample keeps every axis within its limits (tests/unit/feedlimit/test_time_optimal.py).
-- the axis jerk is not limited (``[[axes]] max_jerk``); ``--s-curve`` still shapes the trapezoid
-  law's path profile, not this one (convert refuses the two together).
+- the axis jerk (``[[axes]] max_jerk``) is limited only with the S-curve on (``--s-curve``,
+  ``[path] s_curve``, the ``krl`` dialect): then each stretch's TOPP-RA profile is averaged in time
+  (:func:`jerk_limited`, :mod:`redundpost.path.jerk`: every axis within :data:`JERK_SHARE` of its
+  ``max_jerk`` and the tool within ``[path] jerk_mm_s3`` at every IPO cycle of the profile, the
+  joint path's curvature terms included); its header says ``optimal, format 1, axis jerk
+  limited, path jerk J mm/s^3``. A block end that carries speed where the joints' direction turns
+  (dq/ds jumps) keeps the acceleration cap above: the joint velocity steps there, which a jerk
+  finite-differenced over one IPO cycle reads as far over ``max_jerk`` (kukacnc-cell,
+  nx-contour, ring-chamfer's wrist), so those programs do not pass ``verify --jerk``.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
-from redundpost.path import topp
+from redundpost.path import jerk, topp
 from redundpost.path.postures import Postures
 from redundpost.path.sampler import SampleChunk
 from redundpost.pipeline import InputOptions, Solved, read_program, sample, solve, with_rail_plan
@@ -65,6 +72,10 @@ ACC_SHARE = 0.95
 """The shares of each axis' ``max_speed`` and ``max_acceleration`` the time law plans with: the
 tracking solve's joints differ from the recorded ones by the loop's discretisation (micrometres,
 and a step size that changes with the timing), which finite differences of a written program see."""
+
+JERK_SHARE = 0.95
+"""The share of each axis' ``max_jerk`` (and of the tool's ``[path] jerk_mm_s3``) the S-curve's jerk
+limit plans with (the tracking solve's joints differ from the recorded ones, as for the speeds)."""
 
 JUMP_SHARE = 0.8
 """The share of each axis' ``max_acceleration`` a junction's jump of the joint velocity may take
@@ -160,35 +171,111 @@ def block_feed(rec: Recorded) -> np.ndarray:
 
 @dataclass
 class Timing:
-    """The new time of every recorded sample, and per recorded step (i - 1 -> i) the TOPP step's
-    path coordinate length and its x = s'^2 at both ends (NaN where the step keeps its recorded
-    duration: joint moves, dwells, standing samples)."""
+    """The new time of every recorded sample, and per recorded step (i - 1 -> i) its stretch's
+    index (-1 where the step keeps its recorded duration: joint moves, dwells, standing samples),
+    the path coordinate of sample i in that stretch and the step's length there; per stretch its
+    (averaged) profile and its start time."""
 
     t: np.ndarray  # (n,) s
+    stretch: np.ndarray  # (n,) int, -1: copied step
+    sig: np.ndarray  # (n,) path coordinate of sample i in its stretch (NaN: copied step)
     ds: np.ndarray  # (n,) path coordinate of the step into sample i (NaN: copied step)
-    x0: np.ndarray
-    x1: np.ndarray
     dl: np.ndarray  # (n,) the tool's arc length of the step (m)
     dth: np.ndarray  # (n,) its rotation (rad)
     m0: np.ndarray  # (n, 4) d(p, rail)/dsigma at the step's start, on its block's side (Hermite)
     m1: np.ndarray  # (n, 4) the same at its end
+    profiles: list = field(default_factory=list)  # per stretch its jerk.Averaged
+    starts: np.ndarray = field(default_factory=lambda: np.zeros(0))  # per stretch its start time (s)
+
+
+def limits(machine) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The speed, acceleration and jerk each output axis is planned with (SI, the law's shares)."""
+    return (SPEED_SHARE * np.array([a.max_speed for a in machine.axes]),
+            ACC_SHARE * np.array([a.max_acc for a in machine.axes]),
+            JERK_SHARE * np.array([a.jerk_limit for a in machine.axes]))
+
+
+def jerk_limited(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray, Q: np.ndarray,
+                 cuts: list[int], v_max: np.ndarray, a_max: np.ndarray, j_max: np.ndarray,
+                 step_s: float) -> jerk.Averaged:
+    """The TOPP-RA profile of one stretch averaged in time so that every axis (the columns of
+    ``a`` but the last: joints and the tool's virtual axes, whose values at the grid are ``Q``)
+    stays within ``v_max``, ``a_max`` and ``j_max`` (:mod:`redundpost.path.jerk`'s rounds; ``cuts``
+    the block ends inside). ``step_s``: where it is measured (the IPO clock)."""
+    qs = a[:, :-1]
+    qss, qsss = jerk.curvature(sig, Q, cuts)
+    X = np.array(x_max, dtype=float)
+    x, steps = topp.parameterize(sig, X, a, b, c)
+    u = (x[1:] - x[:-1]) / (2.0 * np.diff(sig))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        width = float(np.nanmax(np.where(np.isfinite(j_max), np.abs(qs[:-1] * u[:, None]) / j_max, 0.0), initial=0.0))
+    prof = jerk.Averaged(sig, x, steps, width)
+    bound = np.sqrt(np.maximum(np.asarray(x_max, dtype=float), 0.0))
+    for _ in range(jerk.MAX_ROUNDS):
+        got = jerk.measure(prof, qs, qss, qsss, v_max / SPEED_SHARE, a_max / ACC_SHARE, j_max, step_s)
+        over = np.maximum(np.maximum(got.speed, got.acc), got.jerk) > 1.0
+        # the speed bound of the grid (the feed, the junction caps) where the average passes each point
+        fast = prof.at(prof.time_of(sig))[1] > bound * (1.0 + 1e-9) + 1e-12
+        if not np.any(over) and not np.any(fast):
+            break
+        if np.any(fast) and not np.any(over):  # the average above a grid point's own bound: lower its window
+            X = np.minimum(X, np.where(_spread(fast, prof, sig), np.maximum(x, 0.0) * 0.9, np.inf))
+            x, steps = topp.parameterize(sig, X, a, b, c)
+            prof = jerk.Averaged(sig, x, steps, prof.width)
+            continue
+        # the path jerk term alone over its limit: a wider average; else a lower speed where the
+        # window of each sample over its limits averages the profile
+        pj = over & (got.path_jerk > 1.0)
+        if np.any(pj):
+            prof = jerk.Averaged(sig, x, steps, prof.width * min(2.0, 1.02 * float(got.path_jerk[pj].max())))
+            continue
+        scale = np.ones(len(sig))
+        for k in np.flatnonzero(over):
+            f = min(1.0 / max(got.speed[k], 1.0) ** 2, 1.0 / max(got.acc[k], 1.0),
+                    1.0 / max(got.jerk[k], 1.0) ** (2.0 / 3.0)) * 0.98
+            s_lo = prof.raw(np.array([got.t[k] - prof.width]))[0][0]
+            s_hi = prof.raw(np.array([got.t[k]]))[0][0]
+            i0 = max(int(np.searchsorted(sig, s_lo, side="right")) - 1, 0)
+            i1 = min(int(np.searchsorted(sig, s_hi, side="left")), len(sig) - 1)
+            scale[i0:i1 + 1] = np.minimum(scale[i0:i1 + 1], f)
+        X = np.minimum(X, np.maximum(x, 0.0) * scale)
+        x, steps = topp.parameterize(sig, X, a, b, c)
+        prof = jerk.Averaged(sig, x, steps, prof.width)
+    return prof
+
+
+def _spread(mask: np.ndarray, prof: jerk.Averaged, sig: np.ndarray) -> np.ndarray:
+    """The grid points the average at the marked grid points takes its speed from: those within
+    the path the profile runs in the average's width before each."""
+    out = mask.copy()
+    for i in np.flatnonzero(mask).tolist():
+        t_i = prof.time_of(sig[i:i + 1])
+        s_lo = prof.raw(t_i - prof.width)[0][0]
+        s_hi = prof.raw(t_i)[0][0]
+        out[max(int(np.searchsorted(sig, s_lo, side="right")) - 1, 0):int(np.searchsorted(sig, s_hi)) + 1] = True
+    return out
 
 
 def retime(rec: Recorded, machine, ipo_s: float) -> Timing:
-    """The time-optimal time law of :func:`stretches` (module docstring, item 2)."""
+    """The time-optimal time law of :func:`stretches` (module docstring, item 2), with the axes'
+    jerk limited where the machine's S-curve law is on (``machine.s_curve``)."""
     n = len(rec.t)
-    vmax = SPEED_SHARE * np.array([a.max_speed for a in machine.axes])
-    amax = ACC_SHARE * np.array([a.max_acc for a in machine.axes])
+    vmax, amax, jmax = limits(machine)
     jump = JUMP_SHARE * np.array([a.max_acc for a in machine.axes])
     idx = machine.output_index
     feed = block_feed(rec)
     dt = np.concatenate([[0.0], np.diff(rec.t)])
-    ds, x0, x1 = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
+    stretch = np.full(n, -1, dtype=np.int64)
+    sig1, ds = np.full(n, np.nan), np.full(n, np.nan)
     dl = np.concatenate([[0.0], np.linalg.norm(np.diff(rec.p, axis=0), axis=1)])
     dth = np.concatenate([[0.0], _angles(rec.R)])
     rail = next((a.q_index for a in machine.axes if a.kind == "prismatic"), None)
     Y = np.column_stack([rec.p, rec.q[:, rail] if rail is not None else np.zeros(n)])
     m0, m1 = np.zeros((n, 4)), np.zeros((n, 4))
+    profiles, first = [], []
+    # the tool's virtual axes (arc length, rotation angle): the path jerk of [path] jerk_mm_s3, the
+    # rotation none
+    jv = np.concatenate([jmax, [JERK_SHARE * machine.path_jerk, np.inf]])
     for sl in stretches(rec):
         sig, x_max, a, b, c, keep = topp.joint_path_problem(rec.p[sl], rec.R[sl], rec.q[sl][:, idx], feed[sl],
                                                             vmax, amax, machine.path_acc, machine.orient_speed,
@@ -215,13 +302,26 @@ def retime(rec: Recorded, machine, ipo_s: float) -> Timing:
             near = np.abs(sig - sig[j]) <= 1.5 * cap * ipo_s
             near[j - 1:j + 2] = True  # and its neighbours on the grid, however far they are
             x_max[near] = np.minimum(x_max[near], cap * cap)
-        x, steps = topp.parameterize(sig, x_max, a, b, c)
-        # the TOPP step between kept samples k0 -> k1 is the recorded step into k1; standing samples
+        if machine.s_curve:
+            vv = np.concatenate([vmax, [np.inf, np.inf]])  # the virtual axes' speeds are x_max's already
+            av = np.concatenate([amax, [machine.path_acc, machine.orient_acc]])
+            l_k = np.concatenate([[0.0], np.cumsum(dl[sl.start + 1:sl.stop])])[kept - sl.start]
+            th_k = np.concatenate([[0.0], np.cumsum(dth[sl.start + 1:sl.stop])])[kept - sl.start]
+            Q = np.column_stack([rec.q[kept][:, idx], l_k, th_k])
+            prof = jerk_limited(sig, x_max, a, b, c, Q, cuts, vv, av, jv, ipo_s)
+        else:
+            x, steps = topp.parameterize(sig, x_max, a, b, c)
+            prof = jerk.Averaged(sig, x, steps, 0.0)
+        tk = prof.time_of(sig)
+        # the step between kept samples k0 -> k1 is the recorded step into k1; standing samples
         # between them (left out: no length) take no time
         dt[sl.start + 1:sl.stop] = 0.0
-        dt[kept[1:]] = steps
+        dt[kept[1:]] = np.diff(tk)
+        stretch[kept[1:]] = len(profiles)
+        sig1[kept[1:]] = sig[1:]
         ds[kept[1:]] = np.diff(sig)
-        x0[kept[1:]], x1[kept[1:]] = x[:-1], x[1:]
+        profiles.append(prof)
+        first.append(kept[0])
         # the step's tool length and rotation between kept samples (left-out ones joined)
         dl[kept[1:]] = np.diff(np.concatenate([[0.0], np.cumsum(dl[sl.start + 1:sl.stop])])[kept - sl.start])
         dth[kept[1:]] = np.diff(np.concatenate([[0.0], np.cumsum(dth[sl.start + 1:sl.stop])])[kept - sl.start])
@@ -233,7 +333,8 @@ def retime(rec: Recorded, machine, ipo_s: float) -> Timing:
             d1 = topp.derivatives(sig[j0:j1 + 1], Y[seg])[0] if len(seg) >= 3 else \
                 np.tile((Y[seg[-1]] - Y[seg[0]]) / (sig[j1] - sig[j0]), (len(seg), 1))
             m0[seg[1:]], m1[seg[1:]] = d1[:-1], d1[1:]
-    return Timing(np.cumsum(dt), ds, x0, x1, dl, dth, m0, m1)
+    t = np.cumsum(dt)
+    return Timing(t, stretch, sig1, ds, dl, dth, m0, m1, profiles, t[np.array(first, dtype=np.int64)])
 
 
 def _slerp(Ra: np.ndarray, Rb: np.ndarray, lam: np.ndarray) -> np.ndarray:
@@ -274,11 +375,15 @@ def resample(rec: Recorded, tm: Timing, machine, ipo_s: float,
     d = tau - T[lo]
     lam = np.where(span > 0, d / np.where(span > 0, span, 1.0), 1.0)
     topp_step = np.isfinite(tm.ds[i]) & (span > 0)
-    if np.any(topp_step):  # constant path acceleration over the step: its exact progress
-        D, xa, xb = tm.ds[i], tm.x0[i], tm.x1[i]
-        u = (xb - xa) / (2.0 * np.where(topp_step, D, 1.0))
-        sig = np.sqrt(np.maximum(xa, 0.0)) * d + 0.5 * u * d * d
-        lam = np.where(topp_step, np.clip(sig / np.where(topp_step, D, 1.0), 0.0, 1.0), lam)
+    sdot = np.zeros(len(tau))
+    if np.any(topp_step):  # the stretch's profile at the new time: its exact progress in the step
+        k = np.where(topp_step, tm.stretch[i], -1)
+        for j in np.unique(k[k >= 0]).tolist():
+            sel = np.flatnonzero(k == j)
+            s_at, v_at = tm.profiles[j].at(tau[sel] - tm.starts[j])[:2]
+            D = tm.ds[i[sel]]
+            lam[sel] = np.clip((s_at - (tm.sig[i[sel]] - D)) / D, 0.0, 1.0)
+            sdot[sel] = v_at
     lam = np.where(exact, 1.0, lam)
     p = rec.p[lo] + lam[:, None] * (rec.p[i] - rec.p[lo])
     rail = next((a.q_index for a in machine.axes if a.kind == "prismatic"), None)
@@ -304,8 +409,6 @@ def resample(rec: Recorded, tm: Timing, machine, ipo_s: float,
     joint = rec.joint[i]
     # planned speeds: the TOPP's s' times the step's length per unit of path coordinate; copied steps
     # their recorded speeds, interpolated
-    sdot = np.sqrt(np.maximum(np.where(topp_step, tm.x0[i] + 2.0 * ((tm.x1[i] - tm.x0[i]) / (2.0 * np.where(
-        topp_step, tm.ds[i], 1.0))) * (lam * np.where(topp_step, tm.ds[i], 0.0)), 0.0), 0.0))
     per = np.where(topp_step, 1.0 / np.where(topp_step, tm.ds[i], 1.0), 0.0)
     v = np.where(topp_step, sdot * tm.dl[i] * per, rec.v[lo] + lam * (rec.v[i] - rec.v[lo]))
     om = np.where(topp_step, sdot * tm.dth[i] * per, rec.omega[lo] + lam * (rec.omega[i] - rec.omega[lo]))

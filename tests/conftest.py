@@ -26,13 +26,15 @@ BY_MODULE = {
 """Modules every test of which needs one component."""
 
 SLOW: dict[str, set[str]] = {
-    "test_time_optimal.py": {"test_a_timed_sample_keeps_every_axis_within_its_limits_and_ends_at_rest"},
+    "test_time_optimal.py": {"test_a_timed_sample_keeps_every_axis_within_its_limits_and_ends_at_rest",
+                             "test_with_the_jerk_limit_the_straight_move_takes_the_closed_form_double_s"},
     "test_time_law_optimal.py": {"test_a_straight_move_along_the_rail_takes_the_closed_form_trapezoid",
                                  "test_the_untampered_optimal_program_passes_verify",
                                  "test_a_block_whose_f_word_is_raised_fails_verify_naming_its_line",
                                  "test_every_f_word_raised_fails_the_least_time_as_well",
                                  "test_an_optimal_law_of_an_unknown_format_is_refused",
-                                 "test_the_time_law_from_a_run_file_and_the_s_curve_refused",
+                                 "test_the_time_law_from_a_run_file_and_the_s_curve_its_jerk_limit",
+                                 "test_the_wing_with_the_jerk_limit_passes_verify_with_the_jerks",
                                  "test_every_sample_converts_under_the_optimal_law_and_passes_verify",
                                  "test_a_program_verify_rejects_fails_convert_as_well"},
     "test_allow_limits.py": {"test_verify_checks_an_allow_limits_program_against_the_plan_convert_made"},

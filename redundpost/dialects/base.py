@@ -111,9 +111,11 @@ def limits_field(allow_limits: bool) -> str:
 
 def time_law_field(s_curve: bool, path_jerk: float, law: str = "trapezoid") -> str:
     """The header's ``time law`` value for a machine's time law ("" for trapezoids; path_jerk m/s^3;
-    ``law`` "optimal": :data:`OPTIMAL_LAW_FORMAT`'s ``optimal, format N``)."""
+    ``law`` "optimal": :data:`OPTIMAL_LAW_FORMAT`'s ``optimal, format N``, followed by the jerk
+    limit's ``, axis jerk limited, path jerk J mm/s^3`` where ``s_curve``)."""
     if law == "optimal":
-        return f"optimal, format {OPTIMAL_LAW_FORMAT}"
+        jerk = f", axis jerk limited, path jerk {path_jerk * 1000.0:.12g} mm/s^3" if s_curve else ""
+        return f"optimal, format {OPTIMAL_LAW_FORMAT}{jerk}"
     return f"s-curve, path jerk {path_jerk * 1000.0:.12g} mm/s^3" if s_curve else ""
 
 
@@ -126,7 +128,7 @@ programmed feed instead of re-planning its timing."""
 def is_optimal_law(text: str | None) -> bool:
     """Whether a header's ``time law`` field says the optimal law; ValueError for an optimal law of
     a format this version does not read."""
-    m = re.fullmatch(r"\s*optimal, format (\S+)\s*", text or "")
+    m = re.fullmatch(r"\s*optimal, format ([^,\s]+)(?:, axis jerk limited, path jerk \S+ mm/s\^3)?\s*", text or "")
     if m is None:
         return False
     if m.group(1) != str(OPTIMAL_LAW_FORMAT):

@@ -116,12 +116,8 @@ class ConvertSettings:
         d = dialect_for(m, dialect)  # an unknown name is refused here, before any work
         # a dialect whose controller joins the targets by a C2 spline needs a plan it can follow:
         # a trapezoid's acceleration steps leave the spline's path at the 12 ms floor
+        # (under the optimal law the S-curve is its axis jerk limit: redundpost.path.jerk)
         m = m.with_time_law(s_curve or d.smooth_time_law, path_jerk_mm_s3, time_law)
-        if m.time_law == "optimal" and m.s_curve:
-            why = (f"the {d.name} dialect (its controller's spline needs the S-curve law)" if d.smooth_time_law
-                   else "the S-curve law (--s-curve, --path-jerk, [path] s_curve)")
-            raise UsageError(f"--time-law optimal plans the path acceleration itself and does not limit the "
-                             f"jerk; it excludes {why}")
         verdict = Verdict.from_machine(m, path_tol_mm, path_tol_deg)
         return cls(m,
                    ClikSettings.from_machine(m, gains=gains, exact_tol_mm=exact_tol_mm, ipo_s=ipo_s,
@@ -705,23 +701,30 @@ def _verify_written(fh: TextIO, target: Path | None, src: Path, cs: ConvertSetti
 
     pending = next((f for f in outputs.files if target is not None and f.target == target), None)
     fh.flush()
-    copy = None
-    if pending is not None and pending.tmp is not None:
+    folder = None
+    if pending is not None and pending.tmp is not None and pending.tmp.name == target.name:
         path = pending.tmp
-    else:  # stdout or a device: the text so far into a temporary file
-        fh.seek(0)
-        copy = tempfile.NamedTemporaryFile("w", suffix=".nc", encoding="utf-8", newline="\n", delete=False)
-        with copy:
-            shutil.copyfileobj(fh, copy)
-        fh.seek(0, os.SEEK_END)
-        path = Path(copy.name)
+    else:  # stdout, a device, or a staged file whose name is not the program's (a KRL module's name
+        # is its file's): the text so far into a temporary folder under the program's name
+        folder = Path(tempfile.mkdtemp(prefix=".redundpost-verify."))
+        path = folder / (target.name if target is not None else "program.nc")
+        if pending is not None and pending.tmp is not None:  # with its siblings (a KRL program's modules)
+            for f in outputs.files:
+                if f.tmp is not None and f.target is not None and f.target.parent == target.parent:
+                    f.fh.flush()
+                    shutil.copyfile(f.tmp, folder / f.target.name)
+        else:
+            fh.seek(0)
+            with open(path, "w", encoding="utf-8", newline="\n") as copy:
+                shutil.copyfileobj(fh, copy)
+            fh.seek(0, os.SEEK_END)
     try:
         check = verify(path, src, cs.machine, cs.verdict, dialect=cs.dialect, inputs=cs.inputs)
     except RedundpostError as err:  # what verify refuses to check (a joint move's start it cannot find)
         return False, f"verify of the written program (time law optimal) refuses it: {str(err).splitlines()[0]}"
     finally:
-        if copy is not None:
-            os.unlink(copy.name)
+        if folder is not None:
+            shutil.rmtree(folder, ignore_errors=True)
     if check.passed:
         return True, ""
     failed = [text for ok, text in ((check.path_ok and check.coverage_ok, "path or coverage"),

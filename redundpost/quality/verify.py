@@ -92,7 +92,7 @@ every axis at rest after the last block (its speed there at most ``max_accelerat
 are in the verdict too unless ``accelerations=False`` (``verify --no-accelerations``: then measured
 and reported only), as convert's verdict fails an acceleration no slower feed relieves. Axis jerks
 against ``max_jerk`` are measured and reported per axis, in the verdict only with ``jerks=True``
-(``verify --jerk``): the time law does not limit the axes' jerk yet.
+(``verify --jerk``): only the optimal law with the S-curve limits the axes' jerk.
 
 Frames. A program converted with ``--tool`` / ``--base`` records them in its header (``tool:
 --tool X,Y,Z,A,B,C``, ``base: --base ...``, every dialect); the FK above needs the same TCP and

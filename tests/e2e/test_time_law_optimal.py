@@ -124,7 +124,7 @@ def test_an_optimal_law_of_an_unknown_format_is_refused(line_program, tmp_path: 
     assert code == 2 and "format 2" in text and "Traceback" not in text, text
 
 
-def test_the_time_law_from_a_run_file_and_the_s_curve_refused(tmp_path: Path) -> None:
+def test_the_time_law_from_a_run_file_and_the_s_curve_its_jerk_limit(tmp_path: Path) -> None:
     src = ROOT / "samples" / "line.nc"
     run = tmp_path / "run.toml"
     run.write_text('[path]\ntime_law = "optimal"\n')
@@ -135,10 +135,14 @@ def test_the_time_law_from_a_run_file_and_the_s_curve_refused(tmp_path: Path) ->
     run.write_text('[path]\ntime_law = "fastest"\n')
     code, _, text = _convert(src, tmp_path / "x.nc", "--config", str(run))
     assert code == 2 and "fastest" in text, text
-    code, _, text = _convert(src, tmp_path / "y.nc", "--time-law", "optimal", "--s-curve")
-    assert code == 2 and "S-curve" in text, text
-    code, _, text = _convert(src, tmp_path / "z.src", "--time-law", "optimal", "--dialect", "krl")
-    assert code == 2 and "krl" in text, text
+    # the S-curve is the optimal law's axis jerk limit: its program passes verify with the jerks
+    # in the verdict, as krl's does (its controller's spline plans with the S-curve)
+    for out, extra in ((tmp_path / "y.nc", ("--s-curve",)), (tmp_path / "z.src", ("--dialect", "krl"))):
+        code, rep, text = _convert(src, out, "--time-law", "optimal", *extra)
+        assert code == 0 and rep["time_law"]["verify"] == "PASS", text
+        assert "time law: optimal, format 1, axis jerk limited, path jerk 20000 mm/s^3" in out.read_text()
+        r = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), "--jerk"])
+        assert r.exit_code == 0 and "jerk of max_jerk (in the verdict)" in r.output, r.output
 
 
 @pytest.mark.parametrize("src", SAMPLES, ids=lambda p: p.name)
@@ -177,3 +181,20 @@ def test_a_program_verify_rejects_fails_convert_as_well(tmp_path: Path) -> None:
     assert "acceleration FAIL" in problem and "E1" in problem
     vcode, vtext = _verify(out, src)
     assert vcode == 1 and "acceleration FAIL" in vtext, vtext
+
+
+def test_the_wing_with_the_jerk_limit_passes_verify_with_the_jerks(tmp_path: Path) -> None:
+    """The wing (a long contour at its feeds) under the optimal law with the S-curve: verify reads
+    every axis' jerk from the written blocks (second differences of their speeds) and passes it
+    with the jerks in the verdict; the law is slower than without the jerk limit, by at least one
+    jerk ramp per rest-to-rest stretch and by little more than that."""
+    src = ROOT / "samples" / "wing-edge.nc"
+    out = tmp_path / "wing.nc"
+    code, rep, text = _convert(src, out, "--time-law", "optimal", "--s-curve")
+    assert code == 0 and rep["time_law"]["verify"] == "PASS", text
+    r = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), "--jerk"])
+    assert r.exit_code == 0 and "jerk of max_jerk (in the verdict)" in r.output, r.output
+    plain = tmp_path / "plain.nc"
+    code, rep0, text = _convert(src, plain, "--time-law", "optimal")
+    assert code == 0, text
+    assert rep0["time_law"]["duration_s"] + 0.1 < rep["time_law"]["duration_s"] < 1.05 * rep0["time_law"]["duration_s"]

@@ -14,7 +14,7 @@ import pytest
 
 from redundpost.machine import load_machine
 from redundpost.solver.settings import ClikSettings
-from redundpost.timeoptimal import ACC_SHARE, SPEED_SHARE, convert_timed
+from redundpost.timeoptimal import ACC_SHARE, JERK_SHARE, SPEED_SHARE, convert_timed
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -57,6 +57,32 @@ def test_a_straight_move_along_the_rail_takes_the_closed_form_trapezoid(tmp_path
     assert np.all(speed <= 1.0) and np.all(acc <= 1.0)
     assert np.abs(e[:, :3]).max() < 1e-5  # on the path (m)
     assert run.recorded_s < run.duration_s  # the programmed law was faster: over the rail's speed
+
+
+def test_with_the_jerk_limit_the_straight_move_takes_the_closed_form_double_s(tmp_path: Path) -> None:
+    """The same move with the S-curve on (the axes' jerk limited): the rail binds again, now with
+    its 20000 mm/s^3 (at the law's share), so the move is the rest-to-rest double-S of the rail's
+    limits, ``D / v + v / a + a / j`` (the trapezoid's time and one jerk ramp; the acceleration
+    reached for longer than a / j and the speed cruised). Its joints differentiated three times by
+    hand: the rail's jerk at its limit, within it everywhere."""
+    m = load_machine().with_time_law(s_curve=True)
+    src = tmp_path / "rail.nc"
+    src.write_text("N10 G90 G21 G94\nN20 G0 X-900 Y0 Z0 A90 B0 C180\nN30 G1 X3100 F180000\nN40 M30\n")
+    run = convert_timed(src, m, ClikSettings.from_machine(m, rail="offset=0"))
+    v, a, j = SPEED_SHARE * 2.5, ACC_SHARE * 2.0, JERK_SHARE * 20.0
+    assert v / a > a / j and 4.0 > v * (v / a + a / j)  # the acceleration and the speed are reached
+    assert run.duration_s == pytest.approx(4.0 / v + v / a + a / j, abs=0.004)  # the grid's step
+    t, q, e = _joints(run, m)
+    dt = np.diff(t)
+    V = np.diff(q, axis=0) / dt[:, None]
+    tv = 0.5 * (t[1:] + t[:-1])
+    A = np.diff(V, axis=0) / np.diff(tv)[:, None]
+    ta = 0.5 * (tv[1:] + tv[:-1])
+    J = np.diff(A, axis=0) / np.diff(ta)[:, None]
+    jmax = np.array([ax.jerk_limit for ax in m.axes])
+    assert np.abs(J[:, 0]).max() == pytest.approx(j, rel=2e-3)
+    assert np.all(np.abs(J).max(axis=0) <= jmax)
+    assert np.abs(e[:, :3]).max() < 1e-5
 
 
 @pytest.mark.parametrize("name", ["wing-edge.nc", "ring-chamfer.nc", "arc.nc", "orient.nc", "line.nc", "g91.nc", "kukacnc-cell.nc",
