@@ -215,11 +215,13 @@ def jerk_limited(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarra
         got = jerk.measure(prof, qs, qss, qsss, v_max / SPEED_SHARE, a_max / ACC_SHARE, j_max, step_s)
         over = np.maximum(np.maximum(got.speed, got.acc), got.jerk) > 1.0
         # the speed bound of the grid (the feed, the junction caps) where the average passes each point
-        fast = prof.at(prof.time_of(sig))[1] > bound * (1.0 + 1e-9) + 1e-12
+        v_at = prof.at(prof.time_of(sig))[1]
+        fast = v_at > bound * (1.0 + 1e-9) + 1e-12
         if not np.any(over) and not np.any(fast):
             break
         if np.any(fast) and not np.any(over):  # the average above a grid point's own bound: lower its window
-            X = np.minimum(X, np.where(_spread(fast, prof, sig), np.maximum(x, 0.0) * 0.9, np.inf))
+            ratio = np.where(fast, (bound / np.where(fast, v_at, 1.0)) ** 2, 1.0)
+            X = np.minimum(X, np.maximum(x, 0.0) * _spread(fast, ratio * 0.99, prof, sig))
             x, steps = topp.parameterize(sig, X, a, b, c)
             prof = jerk.Averaged(sig, x, steps, prof.width)
             continue
@@ -244,15 +246,16 @@ def jerk_limited(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarra
     return prof
 
 
-def _spread(mask: np.ndarray, prof: jerk.Averaged, sig: np.ndarray) -> np.ndarray:
-    """The grid points the average at the marked grid points takes its speed from: those within
-    the path the profile runs in the average's width before each."""
-    out = mask.copy()
-    for i in np.flatnonzero(mask).tolist():
-        t_i = prof.time_of(sig[i:i + 1])
-        s_lo = prof.raw(t_i - prof.width)[0][0]
-        s_hi = prof.raw(t_i)[0][0]
-        out[max(int(np.searchsorted(sig, s_lo, side="right")) - 1, 0):int(np.searchsorted(sig, s_hi)) + 1] = True
+def _spread(mask: np.ndarray, factor: np.ndarray, prof: jerk.Averaged, sig: np.ndarray) -> np.ndarray:
+    """Per grid point the least ``factor`` of the marked grid points whose average takes its speed
+    from it (those within the path the profile runs in the average's width before each); 1 elsewhere."""
+    out = np.ones(len(sig))
+    marked = np.flatnonzero(mask)
+    t_i = prof.time_of(sig[marked])
+    i0 = np.maximum(np.searchsorted(sig, prof.raw(t_i - prof.width)[0], side="right") - 1, 0)
+    i1 = np.searchsorted(sig, prof.raw(t_i)[0]) + 1
+    for a, b, f in zip(i0.tolist(), i1.tolist(), factor[marked].tolist()):
+        out[a:b] = np.minimum(out[a:b], f)
     return out
 
 

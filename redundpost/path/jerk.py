@@ -107,20 +107,30 @@ class Averaged:
         return s, (s1 - s0) / W, (v1 - v0) / W, (a1 - a0) / W
 
     def time_of(self, s: np.ndarray) -> np.ndarray:
-        """The times at which the averaged profile passes the path coordinates ``s`` (bisection on
-        its increasing s(t); the first time for the start, the end for S)."""
+        """The times at which the averaged profile passes the path coordinates ``s``: bracketed on a
+        grid of times (its s(t) increases), then Newton's steps on s(t) - s with s' (a bisection of
+        the bracket where a step would leave it); the start for sig[0], the end for S."""
         s = np.asarray(s, dtype=float)
-        lo = np.zeros_like(s)
-        hi = np.full_like(s, self.duration_s)
-        for _ in range(64):
-            mid = 0.5 * (lo + hi)
-            below = self.at(mid)[0] < s
-            lo = np.where(below, mid, lo)
-            hi = np.where(below, hi, mid)
-        out = hi
-        out[s <= self.sig[0]] = 0.0
-        out[s >= self.sig[-1]] = self.duration_s
-        return out
+        tg = np.linspace(0.0, self.duration_s, max(2 * len(self.sig), 64))
+        sg = self.at(tg)[0]
+        k = np.clip(np.searchsorted(sg, s, side="right") - 1, 0, len(tg) - 2)
+        lo, hi = tg[k], tg[k + 1]
+        gap = sg[k + 1] - sg[k]
+        t = np.where(gap > 0, lo + (s - sg[k]) / np.where(gap > 0, gap, 1.0) * (hi - lo), lo)
+        tol = 1e-14 * max(1.0, abs(float(self.sig[-1])))
+        for _ in range(16):
+            st, vt = self.at(t)[:2]
+            if np.all(np.abs(st - s) <= tol):
+                break
+            below = st < s
+            lo, hi = np.where(below, t, lo), np.where(below, hi, t)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                tn = t + (s - st) / vt
+            bad = ~np.isfinite(tn) | (tn <= lo) | (tn >= hi)
+            t = np.where(st == s, t, np.where(bad, 0.5 * (lo + hi), tn))
+        t[s <= self.sig[0]] = 0.0
+        t[s >= self.sig[-1]] = self.duration_s
+        return t
 
 
 SMOOTH_POINTS = 9
