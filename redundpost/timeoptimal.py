@@ -4,11 +4,16 @@
    CLIK: :mod:`redundpost.pipeline`). Its null-space terms act per unit of path length
    (:mod:`redundpost.solver.clik`), so the joint path q(s) it resolves is the one every timing
    runs on. Kept per sample (:class:`Recorded`): time, desired position and rotation, joints,
-   planned path speed and rotation rate, line, block end, joint-move row: about 190 bytes a
-   sample, the whole program (the time law needs each stretch whole before its first sample), and
-   the new time law's 14 values a sample (110 bytes). The resampled stream and its solution are
-   held whole too (about 200 and 300 bytes a new sample): a library entry, not the streaming
-   conversion.
+   planned path speed and rotation rate, line, block end, joint-move row (about 190 bytes a
+   sample), in pieces (:func:`pieces`): the time law needs each rest-to-rest stretch whole before
+   its first sample, so a piece ends at the last planned rest in the buffer once it holds
+   :data:`PIECE_MIN` samples; the next piece starts with that rest. :func:`stream_timed` times,
+   resamples and hands on one piece while the one solve makes the next, so the memory is that of
+   the longest stretch plus the buffer, not the program's (a program with no rest for its whole
+   length is one piece). Each piece's times are summed on from the last piece's in the order the
+   whole program's would be, its chunks end at the whole program's chunk boundaries and the rail
+   is replayed across the seams, so the pieces give the same bits as the whole program in one.
+   Within a stretch there is no receding window: the stretch's TOPP-RA solve is whole.
 2. **The time law.** The path cut into rest-to-rest stretches (wherever the trapezoid law is at
    rest inside the program: sharp corners, the program's start and end, around joint moves,
    dwells, M0/M1/M6 and every other stop the law has). Per stretch the TOPP-RA problem of
@@ -57,6 +62,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Iterable, Iterator
 
 import numpy as np
 
@@ -72,6 +78,11 @@ ACC_SHARE = 0.95
 """The shares of each axis' ``max_speed`` and ``max_acceleration`` the time law plans with: the
 tracking solve's joints differ from the recorded ones by the loop's discretisation (micrometres,
 and a step size that changes with the timing), which finite differences of a written program see."""
+
+PIECE_MIN = 4096
+"""Samples the one solve's buffer holds at least before it hands a piece on (:func:`pieces`): a
+piece ends at the last planned rest in the buffer, so the buffer is at most the longest
+rest-to-rest stretch plus this."""
 
 JERK_SHARE = 0.95
 """The share of each axis' ``max_jerk`` (and of the tool's ``[path] jerk_mm_s3``) the S-curve's jerk
@@ -99,15 +110,41 @@ class Recorded:
     rail_plan: object = None  # the rail plan the solve tracked (redundpost.solver.railplan.RailPlan), if any
 
 
-def record(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
-           postures: Postures | None = None) -> Recorded:
+_COLUMNS = ("t", "p", "R", "q", "v", "omega", "line", "end", "joint")
+
+
+def pieces(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
+           postures: Postures | None = None, rail: list | None = None) -> Iterator[Recorded]:
     """The program solved once as programmed (the conversion's first run: speeds over a limit are
-    measured, not stopping), every sample kept; ``postures``: where joint moves after Cartesian
-    motion start (filled by the solve, for a reader of the program behind it)."""
+    measured, not stopping), in pieces that end at a sample the law plans at rest (module
+    docstring, item 1): every rest-to-rest stretch lies whole in one piece, and consecutive pieces
+    share that sample (the next piece starts with it). Events carry their index in the piece.
+    ``postures``: where joint moves after Cartesian motion start (filled by the solve, for a
+    reader of the program behind it); ``rail``: given a list, the solve's rail plan is put in it
+    before the first piece."""
     s = with_rail_plan(replace(settings, stop_on_speed=False), machine, src, inputs)
+    if rail is not None:
+        rail.append(s.rail_plan)
     postures = Postures() if postures is None else postures
-    cols: dict[str, list] = {k: [] for k in ("t", "p", "R", "q", "v", "omega", "line", "end", "joint")}
+    cols: dict[str, list] = {k: [] for k in _COLUMNS}
     events: list = []
+    base = 0  # the global index of the buffer's first sample
+    held = 0  # samples in the buffer
+    pending: Recorded | None = None  # a piece cut and not yet handed on (the program may end after it)
+
+    def cut(upto: int, last: bool = False) -> Recorded:
+        """The buffer's samples 0..upto as a piece (its events, and the last piece every event
+        left); the buffer keeps upto.. on."""
+        nonlocal base, held, events
+        a = {k: np.concatenate(v) for k, v in cols.items()}
+        mine = [(k - base, e) for k, e in events if last or k <= base + upto]
+        events = [(k, e) for k, e in events if not last and k > base + upto]
+        for k in _COLUMNS:
+            cols[k] = [a[k][upto:]]
+        base += upto
+        held -= upto
+        return Recorded(events=mine, rail_plan=s.rail_plan, **{k: a[k][:upto + 1] for k in _COLUMNS})
+
     for step in solve(sample(read_program(src, None, machine, inputs, runs=True), machine, postures=postures,
                              file=src), machine, s, str(src), postures):
         ch = step.samples
@@ -123,9 +160,33 @@ def record(src: str | Path, machine, settings: ClikSettings, inputs: InputOption
         cols["omega"].append(np.broadcast_to(ch.omega, (n,)))
         cols["line"].append(ch.line)
         cols["end"].append(ch.block_end)
-        cols["joint"].append(np.zeros(n, bool) if ch.q is None else np.isfinite(ch.q[:, 0]))
-    a = {k: np.concatenate(v) for k, v in cols.items()}
-    return Recorded(events=events, rail_plan=s.rail_plan, **a)
+        joint = np.zeros(n, bool) if ch.q is None else np.isfinite(ch.q[:, 0])
+        cols["joint"].append(joint)
+        rest = np.flatnonzero((ch.v == 0.0) & (np.broadcast_to(ch.omega, (n,)) == 0.0) & ~joint) + held
+        held += n
+        if len(rest) and rest[-1] > 0 and held > PIECE_MIN:
+            if pending is not None:
+                yield pending
+            pending = cut(int(rest[-1]))
+    if pending is not None and held <= 1:  # nothing after the last piece's end but its events
+        pending.events.extend((k - base + len(pending.t) - 1, e) for k, e in events)
+        yield pending
+    elif held:
+        if pending is not None:
+            yield pending
+        yield cut(held - 1, last=True)
+
+
+def record(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
+           postures: Postures | None = None) -> Recorded:
+    """The one solve's samples, the whole program in one (:func:`pieces` joined)."""
+    parts = list(pieces(src, machine, settings, inputs, postures))
+    cols = {k: np.concatenate([getattr(r, k)[(1 if i else 0):] for i, r in enumerate(parts)]) for k in _COLUMNS}
+    events, base = [], 0
+    for i, r in enumerate(parts):
+        events.extend((k + base, e) for k, e in r.events)
+        base += len(r.t) - 1
+    return Recorded(events=events, rail_plan=parts[0].rail_plan if parts else None, **cols)
 
 
 def _angles(R: np.ndarray) -> np.ndarray:
@@ -259,9 +320,10 @@ def _spread(mask: np.ndarray, factor: np.ndarray, prof: jerk.Averaged, sig: np.n
     return out
 
 
-def retime(rec: Recorded, machine, ipo_s: float) -> Timing:
+def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0) -> Timing:
     """The time-optimal time law of :func:`stretches` (module docstring, item 2), with the axes'
-    jerk limited where the machine's S-curve law is on (``machine.s_curve``)."""
+    jerk limited where the machine's S-curve law is on (``machine.s_curve``); ``t0`` the new time
+    of the first sample (a piece's: the times summed on from it in the order the whole program's are)."""
     n = len(rec.t)
     vmax, amax, jmax = limits(machine)
     jump = JUMP_SHARE * np.array([a.max_acc for a in machine.axes])
@@ -315,11 +377,11 @@ def retime(rec: Recorded, machine, ipo_s: float) -> Timing:
         else:
             x, steps = topp.parameterize(sig, x_max, a, b, c)
             prof = jerk.Averaged(sig, x, steps, 0.0)
-        tk = prof.time_of(sig)
-        # the step between kept samples k0 -> k1 is the recorded step into k1; standing samples
-        # between them (left out: no length) take no time
+        # the step between kept samples k0 -> k1 is the recorded step into k1 (the profile's own
+        # step where it is not averaged); standing samples between them (left out: no length) take
+        # no time
         dt[sl.start + 1:sl.stop] = 0.0
-        dt[kept[1:]] = np.diff(tk)
+        dt[kept[1:]] = prof.dt if prof.width == 0.0 else np.diff(prof.time_of(sig))
         stretch[kept[1:]] = len(profiles)
         sig1[kept[1:]] = sig[1:]
         ds[kept[1:]] = np.diff(sig)
@@ -336,6 +398,7 @@ def retime(rec: Recorded, machine, ipo_s: float) -> Timing:
             d1 = topp.derivatives(sig[j0:j1 + 1], Y[seg])[0] if len(seg) >= 3 else \
                 np.tile((Y[seg[-1]] - Y[seg[0]]) / (sig[j1] - sig[j0]), (len(seg), 1))
             m0[seg[1:]], m1[seg[1:]] = d1[:-1], d1[1:]
+    dt[0] = t0
     t = np.cumsum(dt)
     return Timing(t, stretch, sig1, ds, dl, dth, m0, m1, profiles, t[np.array(first, dtype=np.int64)])
 
@@ -355,17 +418,24 @@ def _slerp(Ra: np.ndarray, Rb: np.ndarray, lam: np.ndarray) -> np.ndarray:
     return np.where((sn > 0)[:, None, None], Ra @ E, Ra)
 
 
-def resample(rec: Recorded, tm: Timing, machine, ipo_s: float,
-             chunk_size: int = 8192) -> tuple[list[SampleChunk], np.ndarray, np.ndarray | None]:
+def resample(rec: Recorded, tm: Timing, machine, ipo_s: float, chunk_size: int = 8192, first: bool = True,
+             index0: int = 0) -> tuple[list[SampleChunk], np.ndarray, np.ndarray | None]:
     """The new time law at the IPO clock (module docstring, item 3), in chunks; the new samples'
-    times and the recorded rail at each (None: no rail)."""
+    times and the recorded rail at each (None: no rail). ``first`` False: a piece after the first
+    (:func:`pieces`), whose first sample the piece before wrote already; ``index0`` the global
+    index of the piece's first new sample."""
     T = tm.t
-    grid = np.arange(1, int(math.floor(T[-1] / ipo_s + 1e-9)) + 1) * ipo_s
+    grid = np.arange(int(math.floor(T[0] / ipo_s + 1e-9)) + 1, int(math.floor(T[-1] / ipo_s + 1e-9)) + 1) * ipo_s
     ends = T[rec.end]
-    near = np.abs(grid[:, None] - ends[None, :]).min(axis=1) < 1e-9 if len(ends) and len(grid) else \
-        np.zeros(len(grid), bool)
-    tau = np.unique(np.concatenate([[0.0], grid[~near], ends, [T[-1]]]))
+    near = np.zeros(len(grid), bool)
+    if len(ends) and len(grid):  # a grid time within 1e-9 s of a block end's (the nearest end on either side)
+        e = np.sort(ends)
+        j = np.searchsorted(e, grid)
+        near = (np.abs(grid - e[np.minimum(j, len(e) - 1)]) < 1e-9) | (np.abs(grid - e[np.maximum(j - 1, 0)]) < 1e-9)
+    tau = np.unique(np.concatenate([[T[0]], grid[~near], ends, [T[-1]]]))
     tau = tau[np.concatenate([[True], np.diff(tau) > 1e-9])]
+    if not first:
+        tau = tau[1:]
     # the recorded step each new sample lies in: i - 1 -> i with T[i - 1] < tau <= T[i]
     il = np.searchsorted(T, tau, side="left")
     ir = np.searchsorted(T, tau, side="right") - 1
@@ -423,25 +493,38 @@ def resample(rec: Recorded, tm: Timing, machine, ipo_s: float,
     n = len(tau)
     e_pos = 0
     chunks = []
-    for a in range(0, n, chunk_size):
-        b = min(n, a + chunk_size)
+    # chunks end at the global multiples of chunk_size, as one piece of the whole program would
+    # cut them (the solve's and the writer's chunks do not depend on where the pieces end)
+    cuts = [0] + list(range(chunk_size - index0 % chunk_size, n, chunk_size)) + [n]
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        if b <= a:
+            continue
         ev = []
         while e_pos < len(events) and (events[e_pos][0] < b or b == n):
             ev.append(events[e_pos])
             e_pos += 1
         Qj = np.where(joint[a:b, None], q[a:b], np.nan) if np.any(joint[a:b]) else None
-        chunks.append(SampleChunk(a, tau[a:b].copy(), p[a:b], R[a:b], line[a:b].astype(np.int64), v[a:b],
-                                  block_end[a:b], ev, om[a:b], Qj))
+        chunks.append(SampleChunk(index0 + a, tau[a:b].copy(), p[a:b], R[a:b], line[a:b].astype(np.int64), v[a:b],
+                                  block_end[a:b], [(k + index0, e) for k, e in ev], om[a:b], Qj))
     return chunks, tau, rail_at
 
 
 @dataclass
 class _RailReplay:
     """A prescribed rail held on the recorded rail at the same path position: the recorded rail
-    values at their new times (the interface of :class:`redundpost.solver.railplan.RailPlan`)."""
+    values at their new times (the interface of :class:`redundpost.solver.railplan.RailPlan`), from
+    the chunk before the newest handed on (the solve fetches one chunk ahead of the one it solves)."""
 
     t: np.ndarray
     r: np.ndarray
+
+    def extend(self, t: np.ndarray, r: np.ndarray) -> None:
+        self.t, self.r = np.concatenate([self.t, t]), np.concatenate([self.r, r])
+
+    def forget_before(self, t: float) -> None:
+        """Drops the values before ``t`` but the last of them (what is left interpolates from ``t`` on)."""
+        k = max(int(np.searchsorted(self.t, t, side="left")) - 1, 0)
+        self.t, self.r = self.t[k:], self.r[k:]
 
     def at(self, t: np.ndarray) -> np.ndarray:
         return np.interp(t, self.t, self.r)
@@ -449,24 +532,81 @@ class _RailReplay:
 
 @dataclass
 class TimedRun:
-    """What :func:`convert_timed` made: the tracking solve's steps, the recorded time law's and the
-    new duration (s)."""
+    """What :func:`stream_timed` makes: the tracking solve's steps (a stream: the durations are
+    the program's once it is read to its end), the recorded time law's and the new duration (s)."""
 
-    steps: list[Solved]
+    steps: Iterable[Solved]
     recorded_s: float
     duration_s: float
     rail_plan: object = None  # the one solve's rail plan (its corridor for the report), if any
 
 
+def stream_timed(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
+                 postures: Postures | None = None) -> TimedRun:
+    """One solve, the time-optimal time law, the tracking solve (module docstring), streamed by the
+    pieces of :func:`pieces`: the one solve runs a piece ahead of the tracking solve, so what is
+    held is a piece's samples and their new ones, not the program's; ``postures``: as
+    :func:`pieces`'."""
+    run = TimedRun([], 0.0, 0.0)
+    rail: list = []
+    source = pieces(src, machine, settings, inputs, postures, rail)
+    head = next(source, None)  # the rail plan is made before the first piece
+    run.rail_plan = rail[0] if rail else None
+    s = replace(settings, stop_on_speed=False)
+    has_rail = any(a.kind == "prismatic" for a in machine.axes)
+    replay = _RailReplay(np.zeros(0), np.zeros(0)) if settings.rail.held and has_rail else None
+    if replay is not None:  # the rail on its recorded path, at the new times
+        s = replace(s, rail=RailStrategy("plan"), rail_plan=replay)
+
+    def chunks() -> Iterator[SampleChunk]:
+        piece, k, offset, index0 = head, 0, 0.0, 0
+        partial: SampleChunk | None = None  # a piece's last chunk short of chunk_size: joined to the next
+        before = 0.0  # the first time of the chunk handed on last (the solve may not have solved it)
+        while piece is not None:
+            tm = retime(piece, machine, settings.ipo_s, offset)
+            out, tau, rail_at = resample(piece, tm, machine, settings.ipo_s, chunk_size=CHUNK, first=k == 0,
+                                         index0=index0)
+            if replay is not None and rail_at is not None:
+                replay.extend(tau, rail_at)
+            index0 += len(tau)
+            offset = float(tm.t[-1])
+            run.recorded_s, run.duration_s = float(piece.t[-1]), offset
+            piece, k = next(source, None), k + 1
+            for ch in out:
+                if partial is not None:
+                    ch, partial = _joined(partial, ch), None
+                if piece is not None and ch is out[-1] and (ch.index0 + len(ch)) % CHUNK:
+                    partial = ch  # the whole program's chunk goes on into the next piece
+                else:
+                    if replay is not None:
+                        replay.forget_before(before)
+                    before = float(ch.t[0])
+                    yield ch
+        if partial is not None:
+            yield partial
+
+    run.steps = solve(chunks(), machine, s, str(src))
+    return run
+
+
+CHUNK = 8192
+"""New samples per chunk of the tracking solve (:func:`resample`'s ``chunk_size``)."""
+
+
+def _joined(a: SampleChunk, b: SampleChunk) -> SampleChunk:
+    """Two consecutive chunks as one."""
+    q = None
+    if a.q is not None or b.q is not None:
+        nq = (a.q if a.q is not None else b.q).shape[1]
+        q = np.concatenate([x.q if x.q is not None else np.full((len(x), nq), np.nan) for x in (a, b)])
+    return SampleChunk(a.index0, *(np.concatenate([getattr(a, f), getattr(b, f)]) for f in
+                                   ("t", "p", "R", "line", "v", "block_end")),
+                       a.events + b.events, np.concatenate([a.omega, b.omega]), q)
+
+
 def convert_timed(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
                   postures: Postures | None = None) -> TimedRun:
-    """One solve, the time-optimal time law, the tracking solve (module docstring); ``postures``:
-    as :func:`record`'s."""
-    rec = record(src, machine, settings, inputs, postures)
-    tm = retime(rec, machine, settings.ipo_s)
-    s = replace(settings, stop_on_speed=False)
-    chunks, tau, rail_at = resample(rec, tm, machine, settings.ipo_s)
-    if settings.rail.held and rail_at is not None:  # the rail on its recorded path, at the new times
-        s = replace(s, rail=RailStrategy("plan"), rail_plan=_RailReplay(tau, rail_at))
-    steps = list(solve(chunks, machine, s, str(src)))
-    return TimedRun(steps, float(rec.t[-1]), float(tm.t[-1]), rec.rail_plan)
+    """:func:`stream_timed`, its steps solved to the end (a list) and so its durations known."""
+    run = stream_timed(src, machine, settings, inputs, postures)
+    run.steps = list(run.steps)
+    return run

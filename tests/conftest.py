@@ -27,7 +27,9 @@ BY_MODULE = {
 
 SLOW: dict[str, set[str]] = {
     "test_time_optimal.py": {"test_a_timed_sample_keeps_every_axis_within_its_limits_and_ends_at_rest",
-                             "test_with_the_jerk_limit_the_straight_move_takes_the_closed_form_double_s"},
+                             "test_with_the_jerk_limit_the_straight_move_takes_the_closed_form_double_s",
+                             "test_the_one_solve_is_held_a_stretch_at_a_time_not_the_program",
+                             "test_the_pieces_give_the_joints_the_whole_program_in_one_piece_gives"},
     "test_time_law_optimal.py": {"test_a_straight_move_along_the_rail_takes_the_closed_form_trapezoid",
                                  "test_the_untampered_optimal_program_passes_verify",
                                  "test_a_block_whose_f_word_is_raised_fails_verify_naming_its_line",

@@ -537,7 +537,7 @@ def _run_strategy(src: Path, target: Path | None, cs: ConvertSettings, outputs: 
 
     if cs.machine.time_law == "optimal":  # one solve, the time-optimal law on its joint path, one tracking solve
         solved = Postures()
-        timed = timeoptimal.convert_timed(src, cs.machine, cs.solver, cs.inputs, solved)
+        timed = timeoptimal.stream_timed(src, cs.machine, cs.solver, cs.inputs, solved)
         result, buffer, _ = _attempt(src, target, cs, outputs, progress, noted, None, util, warnings, fallback,
                                      (timed, solved))
         return result, buffer
@@ -559,7 +559,7 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
              timed: tuple[timeoptimal.TimedRun, Postures] | None = None) -> tuple[ConvertResult, TextIO | None, bool]:
     """One conversion into ``outputs`` (the program into a temporary buffer for stdout, returned).
 
-    ``timed``: the optimal time law's tracking solve (:func:`redundpost.timeoptimal.convert_timed`)
+    ``timed``: the optimal time law's tracking solve (:func:`redundpost.timeoptimal.stream_timed`)
     and the postures its solve resolved: its steps are written instead of a solve of their own.
 
     ``feed`` None: as programmed, measuring into ``util``, speed limits not stopping the run; then

@@ -115,3 +115,60 @@ def test_the_machine_toml_sets_the_time_law_and_refuses_an_unknown_one(tmp_path:
     bad = builtin_variant(tmp_path, {"corner_angle_deg = 3.0": 'corner_angle_deg = 3.0\ntime_law = "fast"'}, "bad.toml")
     with pytest.raises(MachineError, match=r"\[path\] time_law: one of 'trapezoid', 'optimal', got 'fast'"):
         load_machine(bad)
+
+
+def _passes(path: Path, passes: int) -> None:
+    """Back-and-forth passes of 1 m along the rail, 10 mm blocks: each reversal a sharp corner, at
+    rest."""
+    lines = ["N1 G90 G21 G94", "N2 G0 X-500 Y0 Z0 A90 B0 C180"]
+    for k in range(passes):
+        xs = range(-500, 501, 10) if k % 2 == 0 else range(500, -501, -10)
+        lines += [f"G1 X{x} F30000" for x in list(xs)[1:]]
+    lines.append("M30")
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_the_one_solve_is_held_a_stretch_at_a_time_not_the_program(tmp_path: Path) -> None:
+    """The one solve handed on in pieces that end at a rest (redundpost.timeoptimal.pieces): the
+    largest piece of a program of 8 passes and of one of 24 is at most the buffer's floor, one
+    sampler chunk (8192 samples) and one pass, however many passes; the 24 take 3 times as long as
+    the 8 up to one pass (the first and last start and end at the program's rests, the others alike)."""
+    from redundpost.timeoptimal import PIECE_MIN, pieces, stream_timed
+
+    m = load_machine()
+    s = ClikSettings.from_machine(m, rail="offset=0")
+    sizes, totals, durations = [], [], []
+    for n in (8, 24):
+        src = tmp_path / f"p{n}.nc"
+        _passes(src, n)
+        got = [len(p.t) for p in pieces(src, m, s)]
+        sizes.append(max(got))
+        totals.append(sum(got))
+        run = stream_timed(src, m, s)
+        for _ in run.steps:
+            pass
+        durations.append(run.duration_s)
+    one_pass = 1.0 / (SPEED_SHARE * 2.5) + SPEED_SHARE * 2.5 / (ACC_SHARE * 2.0)  # the rail's trapezoid
+    bound = PIECE_MIN + 8192 + 2 * 1.0 / m.ipo_s  # a pass of the first solve: at most 1 m at 0.5 m/s
+    assert max(sizes) <= bound < totals[1]
+    assert durations[1] == pytest.approx(3 * durations[0], abs=one_pass)
+
+
+def test_the_pieces_give_the_joints_the_whole_program_in_one_piece_gives(tmp_path: Path,
+                                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    """Streamed by pieces or held whole (the buffer's floor beyond the program), the tracking
+    solve's times and joints are the same bits: a piece's times are summed on from the last one's
+    in the whole program's order, its chunks end where the whole program's do, and the rail is
+    replayed over the pieces' seams."""
+    import redundpost.timeoptimal as timeoptimal
+
+    m = load_machine()
+    s = ClikSettings.from_machine(m, rail="plan")
+    src = tmp_path / "p24.nc"
+    _passes(src, 24)
+    assert len(list(timeoptimal.pieces(src, m, s))) >= 2
+    t1, q1, _ = _joints(convert_timed(src, m, s), m)
+    monkeypatch.setattr(timeoptimal, "PIECE_MIN", 10 ** 9)
+    assert len(list(timeoptimal.pieces(src, m, s))) == 1
+    t2, q2, _ = _joints(convert_timed(src, m, s), m)
+    assert np.array_equal(t1, t2) and np.array_equal(q1, q2)
