@@ -177,18 +177,6 @@ def pieces(src: str | Path, machine, settings: ClikSettings, inputs: InputOption
         yield cut(held - 1, last=True)
 
 
-def record(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
-           postures: Postures | None = None) -> Recorded:
-    """The one solve's samples, the whole program in one (:func:`pieces` joined)."""
-    parts = list(pieces(src, machine, settings, inputs, postures))
-    cols = {k: np.concatenate([getattr(r, k)[(1 if i else 0):] for i, r in enumerate(parts)]) for k in _COLUMNS}
-    events, base = [], 0
-    for i, r in enumerate(parts):
-        events.extend((k + base, e) for k, e in r.events)
-        base += len(r.t) - 1
-    return Recorded(events=events, rail_plan=parts[0].rail_plan if parts else None, **cols)
-
-
 def _angles(R: np.ndarray) -> np.ndarray:
     """Rotation angle between consecutive rotations (rad)."""
     D = np.einsum("nij,nkj->nik", R[1:], R[:-1])
