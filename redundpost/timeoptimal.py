@@ -4,11 +4,16 @@
    CLIK: :mod:`redundpost.pipeline`). Its null-space terms act per unit of path length
    (:mod:`redundpost.solver.clik`), so the joint path q(s) it resolves is the one every timing
    runs on. Kept per sample (:class:`Recorded`): time, desired position and rotation, joints,
-   planned path speed and rotation rate, line, block end, joint-move row: about 190 bytes a
-   sample, the whole program (the time law needs each stretch whole before its first sample), and
-   the new time law's 14 values a sample (110 bytes). The resampled stream and its solution are
-   held whole too (about 200 and 300 bytes a new sample): a library entry, not the streaming
-   conversion.
+   planned path speed and rotation rate, line, block end, joint-move row (about 190 bytes a
+   sample), in pieces (:func:`pieces`): the time law needs each rest-to-rest stretch whole before
+   its first sample, so a piece ends at the last planned rest in the buffer once it holds
+   :data:`PIECE_MIN` samples; the next piece starts with that rest. :func:`stream_timed` times,
+   resamples and hands on one piece while the one solve makes the next, so the memory is that of
+   the longest stretch plus the buffer, not the program's (a program with no rest for its whole
+   length is one piece). Each piece's times are summed on from the last piece's in the order the
+   whole program's would be, its chunks end at the whole program's chunk boundaries and the rail
+   is replayed across the seams, so the pieces give the same bits as the whole program in one.
+   Within a stretch there is no receding window: the stretch's TOPP-RA solve is whole.
 2. **The time law.** The path cut into rest-to-rest stretches (wherever the trapezoid law is at
    rest inside the program: sharp corners, the program's start and end, around joint moves,
    dwells, M0/M1/M6 and every other stop the law has). Per stretch the TOPP-RA problem of
@@ -43,19 +48,27 @@ the tracking solve's joints (steps of 0.1 ms or more) on the samples:
   differences); with the default rail plan every sample keeps every axis within its limits
   (tests/unit/feedlimit/test_time_optimal.py), and kukacnc-cell under ``--rail auto`` passes
   verify (tests/unit/feedlimit/test_time_optimal_differences.py).
-- the axis jerk is not limited (``[[axes]] max_jerk``); ``--s-curve`` still shapes the trapezoid
-  law's path profile, not this one (convert refuses the two together).
+- the axis jerk (``[[axes]] max_jerk``) is limited only with the S-curve on (``--s-curve``,
+  ``[path] s_curve``, the ``krl`` dialect): then each stretch's TOPP-RA profile is averaged in time
+  (:func:`jerk_limited`, :mod:`redundpost.path.jerk`: every axis within :data:`JERK_SHARE` of its
+  ``max_jerk`` and the tool within ``[path] jerk_mm_s3`` at every IPO cycle of the profile, the
+  joint path's curvature terms included); its header says ``optimal, format 1, axis jerk
+  limited, path jerk J mm/s^3``. A block end that carries speed where the joints' direction turns
+  (dq/ds jumps) keeps the acceleration cap above: the joint velocity steps there, which a jerk
+  finite-differenced over one IPO cycle reads as far over ``max_jerk`` (kukacnc-cell,
+  nx-contour, ring-chamfer's wrist), so those programs do not pass ``verify --jerk``.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Iterable, Iterator
 
 import numpy as np
 
-from redundpost.path import topp
+from redundpost.path import jerk, topp
 from redundpost.path.postures import Postures
 from redundpost.path.sampler import SampleChunk
 from redundpost.pipeline import InputOptions, Solved, read_program, sample, solve, with_rail_plan
@@ -67,6 +80,15 @@ ACC_SHARE = 0.95
 """The shares of each axis' ``max_speed`` and ``max_acceleration`` the time law plans with: the
 tracking solve's joints differ from the recorded ones by the loop's discretisation (micrometres,
 and a step size that changes with the timing), which finite differences of a written program see."""
+
+PIECE_MIN = 4096
+"""Samples the one solve's buffer holds at least before it hands a piece on (:func:`pieces`): a
+piece ends at the last planned rest in the buffer, so the buffer is at most the longest
+rest-to-rest stretch plus this."""
+
+JERK_SHARE = 0.95
+"""The share of each axis' ``max_jerk`` (and of the tool's ``[path] jerk_mm_s3``) the S-curve's jerk
+limit plans with (the tracking solve's joints differ from the recorded ones, as for the speeds)."""
 
 JUMP_SHARE = 0.8
 """The share of each axis' ``max_acceleration`` a junction's jump of the joint velocity may take
@@ -90,15 +112,41 @@ class Recorded:
     rail_plan: object = None  # the rail plan the solve tracked (redundpost.solver.railplan.RailPlan), if any
 
 
-def record(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
-           postures: Postures | None = None) -> Recorded:
+_COLUMNS = ("t", "p", "R", "q", "v", "omega", "line", "end", "joint")
+
+
+def pieces(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
+           postures: Postures | None = None, rail: list | None = None) -> Iterator[Recorded]:
     """The program solved once as programmed (the conversion's first run: speeds over a limit are
-    measured, not stopping), every sample kept; ``postures``: where joint moves after Cartesian
-    motion start (filled by the solve, for a reader of the program behind it)."""
+    measured, not stopping), in pieces that end at a sample the law plans at rest (module
+    docstring, item 1): every rest-to-rest stretch lies whole in one piece, and consecutive pieces
+    share that sample (the next piece starts with it). Events carry their index in the piece.
+    ``postures``: where joint moves after Cartesian motion start (filled by the solve, for a
+    reader of the program behind it); ``rail``: given a list, the solve's rail plan is put in it
+    before the first piece."""
     s = with_rail_plan(replace(settings, stop_on_speed=False), machine, src, inputs)
+    if rail is not None:
+        rail.append(s.rail_plan)
     postures = Postures() if postures is None else postures
-    cols: dict[str, list] = {k: [] for k in ("t", "p", "R", "q", "v", "omega", "line", "end", "joint")}
+    cols: dict[str, list] = {k: [] for k in _COLUMNS}
     events: list = []
+    base = 0  # the global index of the buffer's first sample
+    held = 0  # samples in the buffer
+    pending: Recorded | None = None  # a piece cut and not yet handed on (the program may end after it)
+
+    def cut(upto: int, last: bool = False) -> Recorded:
+        """The buffer's samples 0..upto as a piece (its events, and the last piece every event
+        left); the buffer keeps upto.. on."""
+        nonlocal base, held, events
+        a = {k: np.concatenate(v) for k, v in cols.items()}
+        mine = [(k - base, e) for k, e in events if last or k <= base + upto]
+        events = [(k, e) for k, e in events if not last and k > base + upto]
+        for k in _COLUMNS:
+            cols[k] = [a[k][upto:]]
+        base += upto
+        held -= upto
+        return Recorded(events=mine, rail_plan=s.rail_plan, **{k: a[k][:upto + 1] for k in _COLUMNS})
+
     for step in solve(sample(read_program(src, None, machine, inputs, runs=True), machine, postures=postures,
                              file=src), machine, s, str(src), postures):
         ch = step.samples
@@ -114,9 +162,21 @@ def record(src: str | Path, machine, settings: ClikSettings, inputs: InputOption
         cols["omega"].append(np.broadcast_to(ch.omega, (n,)))
         cols["line"].append(ch.line)
         cols["end"].append(ch.block_end)
-        cols["joint"].append(np.zeros(n, bool) if ch.q is None else np.isfinite(ch.q[:, 0]))
-    a = {k: np.concatenate(v) for k, v in cols.items()}
-    return Recorded(events=events, rail_plan=s.rail_plan, **a)
+        joint = np.zeros(n, bool) if ch.q is None else np.isfinite(ch.q[:, 0])
+        cols["joint"].append(joint)
+        rest = np.flatnonzero((ch.v == 0.0) & (np.broadcast_to(ch.omega, (n,)) == 0.0) & ~joint) + held
+        held += n
+        if len(rest) and rest[-1] > 0 and held > PIECE_MIN:
+            if pending is not None:
+                yield pending
+            pending = cut(int(rest[-1]))
+    if pending is not None and held <= 1:  # nothing after the last piece's end but its events
+        pending.events.extend((k - base + len(pending.t) - 1, e) for k, e in events)
+        yield pending
+    elif held:
+        if pending is not None:
+            yield pending
+        yield cut(held - 1, last=True)
 
 
 def _angles(R: np.ndarray) -> np.ndarray:
@@ -162,35 +222,115 @@ def block_feed(rec: Recorded) -> np.ndarray:
 
 @dataclass
 class Timing:
-    """The new time of every recorded sample, and per recorded step (i - 1 -> i) the TOPP step's
-    path coordinate length and its x = s'^2 at both ends (NaN where the step keeps its recorded
-    duration: joint moves, dwells, standing samples)."""
+    """The new time of every recorded sample, and per recorded step (i - 1 -> i) its stretch's
+    index (-1 where the step keeps its recorded duration: joint moves, dwells, standing samples),
+    the path coordinate of sample i in that stretch and the step's length there; per stretch its
+    (averaged) profile and its start time."""
 
     t: np.ndarray  # (n,) s
+    stretch: np.ndarray  # (n,) int, -1: copied step
+    sig: np.ndarray  # (n,) path coordinate of sample i in its stretch (NaN: copied step)
     ds: np.ndarray  # (n,) path coordinate of the step into sample i (NaN: copied step)
-    x0: np.ndarray
-    x1: np.ndarray
     dl: np.ndarray  # (n,) the tool's arc length of the step (m)
     dth: np.ndarray  # (n,) its rotation (rad)
     m0: np.ndarray  # (n, 4) d(p, rail)/dsigma at the step's start, on its block's side (Hermite)
     m1: np.ndarray  # (n, 4) the same at its end
+    profiles: list = field(default_factory=list)  # per stretch its jerk.Averaged
+    starts: np.ndarray = field(default_factory=lambda: np.zeros(0))  # per stretch its start time (s)
 
 
-def retime(rec: Recorded, machine, ipo_s: float) -> Timing:
-    """The time-optimal time law of :func:`stretches` (module docstring, item 2)."""
+def limits(machine) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The speed, acceleration and jerk each output axis is planned with (SI, the law's shares)."""
+    return (SPEED_SHARE * np.array([a.max_speed for a in machine.axes]),
+            ACC_SHARE * np.array([a.max_acc for a in machine.axes]),
+            JERK_SHARE * np.array([a.jerk_limit for a in machine.axes]))
+
+
+def jerk_limited(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray, Q: np.ndarray,
+                 cuts: list[int], v_max: np.ndarray, a_max: np.ndarray, j_max: np.ndarray,
+                 step_s: float) -> jerk.Averaged:
+    """The TOPP-RA profile of one stretch averaged in time so that every axis (the columns of
+    ``a`` but the last: joints and the tool's virtual axes, whose values at the grid are ``Q``)
+    stays within ``v_max``, ``a_max`` and ``j_max`` (:mod:`redundpost.path.jerk`'s rounds; ``cuts``
+    the block ends inside). ``step_s``: where it is measured (the IPO clock)."""
+    qs = a[:, :-1]
+    qss, qsss = jerk.curvature(sig, Q, cuts)
+    X = np.array(x_max, dtype=float)
+    x, steps = topp.parameterize(sig, X, a, b, c)
+    u = (x[1:] - x[:-1]) / (2.0 * np.diff(sig))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        width = float(np.nanmax(np.where(np.isfinite(j_max), np.abs(qs[:-1] * u[:, None]) / j_max, 0.0), initial=0.0))
+    prof = jerk.Averaged(sig, x, steps, width)
+    bound = np.sqrt(np.maximum(np.asarray(x_max, dtype=float), 0.0))
+    for _ in range(jerk.MAX_ROUNDS):
+        got = jerk.measure(prof, qs, qss, qsss, v_max / SPEED_SHARE, a_max / ACC_SHARE, j_max, step_s)
+        over = np.maximum(np.maximum(got.speed, got.acc), got.jerk) > 1.0
+        # the speed bound of the grid (the feed, the junction caps) where the average passes each point
+        v_at = prof.at(prof.time_of(sig))[1]
+        fast = v_at > bound * (1.0 + 1e-9) + 1e-12
+        if not np.any(over) and not np.any(fast):
+            break
+        if np.any(fast) and not np.any(over):  # the average above a grid point's own bound: lower its window
+            ratio = np.where(fast, (bound / np.where(fast, v_at, 1.0)) ** 2, 1.0)
+            X = np.minimum(X, np.maximum(x, 0.0) * _spread(fast, ratio * 0.99, prof, sig))
+            x, steps = topp.parameterize(sig, X, a, b, c)
+            prof = jerk.Averaged(sig, x, steps, prof.width)
+            continue
+        # the path jerk term alone over its limit: a wider average; else a lower speed where the
+        # window of each sample over its limits averages the profile
+        pj = over & (got.path_jerk > 1.0)
+        if np.any(pj):
+            prof = jerk.Averaged(sig, x, steps, prof.width * min(2.0, 1.02 * float(got.path_jerk[pj].max())))
+            continue
+        scale = np.ones(len(sig))
+        for k in np.flatnonzero(over):
+            f = min(1.0 / max(got.speed[k], 1.0) ** 2, 1.0 / max(got.acc[k], 1.0),
+                    1.0 / max(got.jerk[k], 1.0) ** (2.0 / 3.0)) * 0.98
+            s_lo = prof.raw(np.array([got.t[k] - prof.width]))[0][0]
+            s_hi = prof.raw(np.array([got.t[k]]))[0][0]
+            i0 = max(int(np.searchsorted(sig, s_lo, side="right")) - 1, 0)
+            i1 = min(int(np.searchsorted(sig, s_hi, side="left")), len(sig) - 1)
+            scale[i0:i1 + 1] = np.minimum(scale[i0:i1 + 1], f)
+        X = np.minimum(X, np.maximum(x, 0.0) * scale)
+        x, steps = topp.parameterize(sig, X, a, b, c)
+        prof = jerk.Averaged(sig, x, steps, prof.width)
+    return prof
+
+
+def _spread(mask: np.ndarray, factor: np.ndarray, prof: jerk.Averaged, sig: np.ndarray) -> np.ndarray:
+    """Per grid point the least ``factor`` of the marked grid points whose average takes its speed
+    from it (those within the path the profile runs in the average's width before each); 1 elsewhere."""
+    out = np.ones(len(sig))
+    marked = np.flatnonzero(mask)
+    t_i = prof.time_of(sig[marked])
+    i0 = np.maximum(np.searchsorted(sig, prof.raw(t_i - prof.width)[0], side="right") - 1, 0)
+    i1 = np.searchsorted(sig, prof.raw(t_i)[0]) + 1
+    for a, b, f in zip(i0.tolist(), i1.tolist(), factor[marked].tolist()):
+        out[a:b] = np.minimum(out[a:b], f)
+    return out
+
+
+def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0) -> Timing:
+    """The time-optimal time law of :func:`stretches` (module docstring, item 2), with the axes'
+    jerk limited where the machine's S-curve law is on (``machine.s_curve``); ``t0`` the new time
+    of the first sample (a piece's: the times summed on from it in the order the whole program's are)."""
     n = len(rec.t)
-    vmax = SPEED_SHARE * np.array([a.max_speed for a in machine.axes])
-    amax = ACC_SHARE * np.array([a.max_acc for a in machine.axes])
+    vmax, amax, jmax = limits(machine)
     jump = JUMP_SHARE * np.array([a.max_acc for a in machine.axes])
     idx = machine.output_index
     feed = block_feed(rec)
     dt = np.concatenate([[0.0], np.diff(rec.t)])
-    ds, x0, x1 = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
+    stretch = np.full(n, -1, dtype=np.int64)
+    sig1, ds = np.full(n, np.nan), np.full(n, np.nan)
     dl = np.concatenate([[0.0], np.linalg.norm(np.diff(rec.p, axis=0), axis=1)])
     dth = np.concatenate([[0.0], _angles(rec.R)])
     rail = next((a.q_index for a in machine.axes if a.kind == "prismatic"), None)
     Y = np.column_stack([rec.p, rec.q[:, rail] if rail is not None else np.zeros(n)])
     m0, m1 = np.zeros((n, 4)), np.zeros((n, 4))
+    profiles, first = [], []
+    # the tool's virtual axes (arc length, rotation angle): the path jerk of [path] jerk_mm_s3, the
+    # rotation none
+    jv = np.concatenate([jmax, [JERK_SHARE * machine.path_jerk, np.inf]])
     for sl in stretches(rec):
         sig, x_max, a, b, c, keep = topp.joint_path_problem(rec.p[sl], rec.R[sl], rec.q[sl][:, idx], feed[sl],
                                                             vmax, amax, machine.path_acc, machine.orient_speed,
@@ -217,13 +357,26 @@ def retime(rec: Recorded, machine, ipo_s: float) -> Timing:
             near = np.abs(sig - sig[j]) <= 1.5 * cap * ipo_s
             near[j - 1:j + 2] = True  # and its neighbours on the grid, however far they are
             x_max[near] = np.minimum(x_max[near], cap * cap)
-        x, steps = _within_by_differences(sig, x_max, a, b, c, rec.q[kept][:, idx], amax)
-        # the TOPP step between kept samples k0 -> k1 is the recorded step into k1; standing samples
-        # between them (left out: no length) take no time
+        if machine.s_curve:
+            vv = np.concatenate([vmax, [np.inf, np.inf]])  # the virtual axes' speeds are x_max's already
+            av = np.concatenate([amax, [machine.path_acc, machine.orient_acc]])
+            l_k = np.concatenate([[0.0], np.cumsum(dl[sl.start + 1:sl.stop])])[kept - sl.start]
+            th_k = np.concatenate([[0.0], np.cumsum(dth[sl.start + 1:sl.stop])])[kept - sl.start]
+            Q = np.column_stack([rec.q[kept][:, idx], l_k, th_k])
+            prof = jerk_limited(sig, x_max, a, b, c, Q, cuts, vv, av, jv, ipo_s)
+        else:
+            x, steps = _within_by_differences(sig, x_max, a, b, c, rec.q[kept][:, idx], amax)
+            prof = jerk.Averaged(sig, x, steps, 0.0)
+        # the step between kept samples k0 -> k1 is the recorded step into k1 (the profile's own
+        # step where it is not averaged); standing samples between them (left out: no length) take
+        # no time
         dt[sl.start + 1:sl.stop] = 0.0
-        dt[kept[1:]] = steps
+        dt[kept[1:]] = prof.dt if prof.width == 0.0 else np.diff(prof.time_of(sig))
+        stretch[kept[1:]] = len(profiles)
+        sig1[kept[1:]] = sig[1:]
         ds[kept[1:]] = np.diff(sig)
-        x0[kept[1:]], x1[kept[1:]] = x[:-1], x[1:]
+        profiles.append(prof)
+        first.append(kept[0])
         # the step's tool length and rotation between kept samples (left-out ones joined)
         dl[kept[1:]] = np.diff(np.concatenate([[0.0], np.cumsum(dl[sl.start + 1:sl.stop])])[kept - sl.start])
         dth[kept[1:]] = np.diff(np.concatenate([[0.0], np.cumsum(dth[sl.start + 1:sl.stop])])[kept - sl.start])
@@ -235,7 +388,9 @@ def retime(rec: Recorded, machine, ipo_s: float) -> Timing:
             d1 = topp.derivatives(sig[j0:j1 + 1], Y[seg])[0] if len(seg) >= 3 else \
                 np.tile((Y[seg[-1]] - Y[seg[0]]) / (sig[j1] - sig[j0]), (len(seg), 1))
             m0[seg[1:]], m1[seg[1:]] = d1[:-1], d1[1:]
-    return Timing(np.cumsum(dt), ds, x0, x1, dl, dth, m0, m1)
+    dt[0] = t0
+    t = np.cumsum(dt)
+    return Timing(t, stretch, sig1, ds, dl, dth, m0, m1, profiles, t[np.array(first, dtype=np.int64)])
 
 
 DIFFERENCE_PASSES = 6
@@ -286,17 +441,24 @@ def _slerp(Ra: np.ndarray, Rb: np.ndarray, lam: np.ndarray) -> np.ndarray:
     return np.where((sn > 0)[:, None, None], Ra @ E, Ra)
 
 
-def resample(rec: Recorded, tm: Timing, machine, ipo_s: float,
-             chunk_size: int = 8192) -> tuple[list[SampleChunk], np.ndarray, np.ndarray | None]:
+def resample(rec: Recorded, tm: Timing, machine, ipo_s: float, chunk_size: int = 8192, first: bool = True,
+             index0: int = 0) -> tuple[list[SampleChunk], np.ndarray, np.ndarray | None]:
     """The new time law at the IPO clock (module docstring, item 3), in chunks; the new samples'
-    times and the recorded rail at each (None: no rail)."""
+    times and the recorded rail at each (None: no rail). ``first`` False: a piece after the first
+    (:func:`pieces`), whose first sample the piece before wrote already; ``index0`` the global
+    index of the piece's first new sample."""
     T = tm.t
-    grid = np.arange(1, int(math.floor(T[-1] / ipo_s + 1e-9)) + 1) * ipo_s
+    grid = np.arange(int(math.floor(T[0] / ipo_s + 1e-9)) + 1, int(math.floor(T[-1] / ipo_s + 1e-9)) + 1) * ipo_s
     ends = T[rec.end]
-    near = np.abs(grid[:, None] - ends[None, :]).min(axis=1) < 1e-9 if len(ends) and len(grid) else \
-        np.zeros(len(grid), bool)
-    tau = np.unique(np.concatenate([[0.0], grid[~near], ends, [T[-1]]]))
+    near = np.zeros(len(grid), bool)
+    if len(ends) and len(grid):  # a grid time within 1e-9 s of a block end's (the nearest end on either side)
+        e = np.sort(ends)
+        j = np.searchsorted(e, grid)
+        near = (np.abs(grid - e[np.minimum(j, len(e) - 1)]) < 1e-9) | (np.abs(grid - e[np.maximum(j - 1, 0)]) < 1e-9)
+    tau = np.unique(np.concatenate([[T[0]], grid[~near], ends, [T[-1]]]))
     tau = tau[np.concatenate([[True], np.diff(tau) > 1e-9])]
+    if not first:
+        tau = tau[1:]
     # the recorded step each new sample lies in: i - 1 -> i with T[i - 1] < tau <= T[i]
     il = np.searchsorted(T, tau, side="left")
     ir = np.searchsorted(T, tau, side="right") - 1
@@ -309,11 +471,15 @@ def resample(rec: Recorded, tm: Timing, machine, ipo_s: float,
     d = tau - T[lo]
     lam = np.where(span > 0, d / np.where(span > 0, span, 1.0), 1.0)
     topp_step = np.isfinite(tm.ds[i]) & (span > 0)
-    if np.any(topp_step):  # constant path acceleration over the step: its exact progress
-        D, xa, xb = tm.ds[i], tm.x0[i], tm.x1[i]
-        u = (xb - xa) / (2.0 * np.where(topp_step, D, 1.0))
-        sig = np.sqrt(np.maximum(xa, 0.0)) * d + 0.5 * u * d * d
-        lam = np.where(topp_step, np.clip(sig / np.where(topp_step, D, 1.0), 0.0, 1.0), lam)
+    sdot = np.zeros(len(tau))
+    if np.any(topp_step):  # the stretch's profile at the new time: its exact progress in the step
+        k = np.where(topp_step, tm.stretch[i], -1)
+        for j in np.unique(k[k >= 0]).tolist():
+            sel = np.flatnonzero(k == j)
+            s_at, v_at = tm.profiles[j].at(tau[sel] - tm.starts[j])[:2]
+            D = tm.ds[i[sel]]
+            lam[sel] = np.clip((s_at - (tm.sig[i[sel]] - D)) / D, 0.0, 1.0)
+            sdot[sel] = v_at
     lam = np.where(exact, 1.0, lam)
     p = rec.p[lo] + lam[:, None] * (rec.p[i] - rec.p[lo])
     rail = next((a.q_index for a in machine.axes if a.kind == "prismatic"), None)
@@ -339,8 +505,6 @@ def resample(rec: Recorded, tm: Timing, machine, ipo_s: float,
     joint = rec.joint[i]
     # planned speeds: the TOPP's s' times the step's length per unit of path coordinate; copied steps
     # their recorded speeds, interpolated
-    sdot = np.sqrt(np.maximum(np.where(topp_step, tm.x0[i] + 2.0 * ((tm.x1[i] - tm.x0[i]) / (2.0 * np.where(
-        topp_step, tm.ds[i], 1.0))) * (lam * np.where(topp_step, tm.ds[i], 0.0)), 0.0), 0.0))
     per = np.where(topp_step, 1.0 / np.where(topp_step, tm.ds[i], 1.0), 0.0)
     v = np.where(topp_step, sdot * tm.dl[i] * per, rec.v[lo] + lam * (rec.v[i] - rec.v[lo]))
     om = np.where(topp_step, sdot * tm.dth[i] * per, rec.omega[lo] + lam * (rec.omega[i] - rec.omega[lo]))
@@ -352,25 +516,38 @@ def resample(rec: Recorded, tm: Timing, machine, ipo_s: float,
     n = len(tau)
     e_pos = 0
     chunks = []
-    for a in range(0, n, chunk_size):
-        b = min(n, a + chunk_size)
+    # chunks end at the global multiples of chunk_size, as one piece of the whole program would
+    # cut them (the solve's and the writer's chunks do not depend on where the pieces end)
+    cuts = [0] + list(range(chunk_size - index0 % chunk_size, n, chunk_size)) + [n]
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        if b <= a:
+            continue
         ev = []
         while e_pos < len(events) and (events[e_pos][0] < b or b == n):
             ev.append(events[e_pos])
             e_pos += 1
         Qj = np.where(joint[a:b, None], q[a:b], np.nan) if np.any(joint[a:b]) else None
-        chunks.append(SampleChunk(a, tau[a:b].copy(), p[a:b], R[a:b], line[a:b].astype(np.int64), v[a:b],
-                                  block_end[a:b], ev, om[a:b], Qj))
+        chunks.append(SampleChunk(index0 + a, tau[a:b].copy(), p[a:b], R[a:b], line[a:b].astype(np.int64), v[a:b],
+                                  block_end[a:b], [(k + index0, e) for k, e in ev], om[a:b], Qj))
     return chunks, tau, rail_at
 
 
 @dataclass
 class _RailReplay:
     """A prescribed rail held on the recorded rail at the same path position: the recorded rail
-    values at their new times (the interface of :class:`redundpost.solver.railplan.RailPlan`)."""
+    values at their new times (the interface of :class:`redundpost.solver.railplan.RailPlan`), from
+    the chunk before the newest handed on (the solve fetches one chunk ahead of the one it solves)."""
 
     t: np.ndarray
     r: np.ndarray
+
+    def extend(self, t: np.ndarray, r: np.ndarray) -> None:
+        self.t, self.r = np.concatenate([self.t, t]), np.concatenate([self.r, r])
+
+    def forget_before(self, t: float) -> None:
+        """Drops the values before ``t`` but the last of them (what is left interpolates from ``t`` on)."""
+        k = max(int(np.searchsorted(self.t, t, side="left")) - 1, 0)
+        self.t, self.r = self.t[k:], self.r[k:]
 
     def at(self, t: np.ndarray) -> np.ndarray:
         return np.interp(t, self.t, self.r)
@@ -378,24 +555,81 @@ class _RailReplay:
 
 @dataclass
 class TimedRun:
-    """What :func:`convert_timed` made: the tracking solve's steps, the recorded time law's and the
-    new duration (s)."""
+    """What :func:`stream_timed` makes: the tracking solve's steps (a stream: the durations are
+    the program's once it is read to its end), the recorded time law's and the new duration (s)."""
 
-    steps: list[Solved]
+    steps: Iterable[Solved]
     recorded_s: float
     duration_s: float
     rail_plan: object = None  # the one solve's rail plan (its corridor for the report), if any
 
 
+def stream_timed(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
+                 postures: Postures | None = None) -> TimedRun:
+    """One solve, the time-optimal time law, the tracking solve (module docstring), streamed by the
+    pieces of :func:`pieces`: the one solve runs a piece ahead of the tracking solve, so what is
+    held is a piece's samples and their new ones, not the program's; ``postures``: as
+    :func:`pieces`'."""
+    run = TimedRun([], 0.0, 0.0)
+    rail: list = []
+    source = pieces(src, machine, settings, inputs, postures, rail)
+    head = next(source, None)  # the rail plan is made before the first piece
+    run.rail_plan = rail[0] if rail else None
+    s = replace(settings, stop_on_speed=False)
+    has_rail = any(a.kind == "prismatic" for a in machine.axes)
+    replay = _RailReplay(np.zeros(0), np.zeros(0)) if has_rail else None
+    if replay is not None:  # the rail on its recorded path at the new times, auto's too (module docstring)
+        s = replace(s, rail=RailStrategy("plan"), rail_plan=replay)
+
+    def chunks() -> Iterator[SampleChunk]:
+        piece, k, offset, index0 = head, 0, 0.0, 0
+        partial: SampleChunk | None = None  # a piece's last chunk short of chunk_size: joined to the next
+        before = 0.0  # the first time of the chunk handed on last (the solve may not have solved it)
+        while piece is not None:
+            tm = retime(piece, machine, settings.ipo_s, offset)
+            out, tau, rail_at = resample(piece, tm, machine, settings.ipo_s, chunk_size=CHUNK, first=k == 0,
+                                         index0=index0)
+            if replay is not None and rail_at is not None:
+                replay.extend(tau, rail_at)
+            index0 += len(tau)
+            offset = float(tm.t[-1])
+            run.recorded_s, run.duration_s = float(piece.t[-1]), offset
+            piece, k = next(source, None), k + 1
+            for ch in out:
+                if partial is not None:
+                    ch, partial = _joined(partial, ch), None
+                if piece is not None and ch is out[-1] and (ch.index0 + len(ch)) % CHUNK:
+                    partial = ch  # the whole program's chunk goes on into the next piece
+                else:
+                    if replay is not None:
+                        replay.forget_before(before)
+                    before = float(ch.t[0])
+                    yield ch
+        if partial is not None:
+            yield partial
+
+    run.steps = solve(chunks(), machine, s, str(src))
+    return run
+
+
+CHUNK = 8192
+"""New samples per chunk of the tracking solve (:func:`resample`'s ``chunk_size``)."""
+
+
+def _joined(a: SampleChunk, b: SampleChunk) -> SampleChunk:
+    """Two consecutive chunks as one."""
+    q = None
+    if a.q is not None or b.q is not None:
+        nq = (a.q if a.q is not None else b.q).shape[1]
+        q = np.concatenate([x.q if x.q is not None else np.full((len(x), nq), np.nan) for x in (a, b)])
+    return SampleChunk(a.index0, *(np.concatenate([getattr(a, f), getattr(b, f)]) for f in
+                                   ("t", "p", "R", "line", "v", "block_end")),
+                       a.events + b.events, np.concatenate([a.omega, b.omega]), q)
+
+
 def convert_timed(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
                   postures: Postures | None = None) -> TimedRun:
-    """One solve, the time-optimal time law, the tracking solve (module docstring); ``postures``:
-    as :func:`record`'s."""
-    rec = record(src, machine, settings, inputs, postures)
-    tm = retime(rec, machine, settings.ipo_s)
-    s = replace(settings, stop_on_speed=False)
-    chunks, tau, rail_at = resample(rec, tm, machine, settings.ipo_s)
-    if rail_at is not None:  # the rail on its recorded path at the new times, auto's too (module docstring)
-        s = replace(s, rail=RailStrategy("plan"), rail_plan=_RailReplay(tau, rail_at))
-    steps = list(solve(chunks, machine, s, str(src)))
-    return TimedRun(steps, float(rec.t[-1]), float(tm.t[-1]), rec.rail_plan)
+    """:func:`stream_timed`, its steps solved to the end (a list) and so its durations known."""
+    run = stream_timed(src, machine, settings, inputs, postures)
+    run.steps = list(run.steps)
+    return run
