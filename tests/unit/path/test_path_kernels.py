@@ -21,6 +21,7 @@ from redundpost.path import timelaw
 from redundpost.path.geometry import KIND, arc_geometry, block_geometry
 from redundpost.path.timelaw import TimeLaw, _Blocks, _junction_limits, _lookahead, _profiles, block_limits
 from redundpost.rotations import abc_to_matrix, log3, skew
+from redundpost.program import Event
 
 from oracles.timelaw import scurve_profiles, trapezoid_profiles
 
@@ -222,7 +223,7 @@ def test_lookahead_over_a_list_of_batches_equals_one_joined_buffer(lookahead: in
         keep = a.pop("keep")
         del a["flags"], a["kappa"]
         a = {k: v[keep] for k, v in a.items()}
-        batches.append(_Blocks(a, [[seed]] * int(keep.sum())))
+        batches.append(_Blocks(a, [[Event("comment", f"batch {seed}", 0)]] * int(keep.sum())))
     new, old = list(_lookahead(iter(batches), law)), list(old_lookahead(iter(batches), law))
     assert len(new) == len(old) > 8
     for (b1, v0, v1), (b2, w0, w1) in zip(new, old):
