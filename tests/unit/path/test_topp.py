@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from redundpost.path import topp
+from oracles import topp as topp_oracle
 
 
 def _rail_problem(D: float, n: int, F: float, v_rail: float, a_rail: float):
@@ -104,9 +105,9 @@ def test_the_compiled_passes_are_the_python_ones_to_the_bit() -> None:
     lo0, lo1, hi0, hi1, xcap = topp._u_bounds(a, b, c)
     X = np.maximum(np.minimum(np.minimum(x_max, xcap), topp._static_xmax(lo0, lo1, hi0, hi1)), 0.0)
     D = np.diff(s)
-    empty, klo, khi = topp._backward_python(D, X, lo0, lo1, hi0, hi1, 0.0)
+    empty, klo, khi = topp_oracle.backward(D, X, lo0, lo1, hi0, hi1, 0.0)
     assert empty == -1
-    x_ref = topp._forward_python(D, lo0, lo1, hi0, hi1, klo, khi, 0.0)
+    x_ref = topp_oracle.forward(D, lo0, lo1, hi0, hi1, klo, khi, 0.0)
     x, dt = topp.parameterize(s, x_max, a, b, c)
     assert x.tobytes() == x_ref.tobytes()
     assert np.all(np.isfinite(dt)) and x.max() > 0.0
