@@ -31,7 +31,6 @@ loops in Python operation for operation, is ``tests/oracles/topp.py``.
 
 from __future__ import annotations
 
-
 import numpy as np
 
 from redundpost import native
