@@ -356,8 +356,16 @@ class StopCheck:
     def _judge_halt(self, v: np.ndarray, slack: np.ndarray, timed: np.ndarray, lines: np.ndarray, word: str,
                     how: str) -> None:
         """Blocks (rows) beside a program stop: each timed one's speeds within one IPO cycle of rest."""
+        self._judge_rest(v, slack, timed, lines, how,
+                         lambda k: f"the program stops at {word} (line {int(lines[k])})")
+
+    def _judge_rest(self, v: np.ndarray, slack: np.ndarray, judged: np.ndarray, lines: np.ndarray, how: str,
+                    where: Callable[[int], str]) -> None:
+        """Rows ``judged`` of the block speeds ``v`` (each with its ``slack``) must be within one IPO
+        cycle of rest (``max_acceleration * ipo_s`` per axis); an axis over it is noted at its line
+        as ``where(row)`` with the axis ``how`` (arriving at, leaving at) its speed."""
         rest = self.amax * self.ipo_s
-        over = timed[:, None] & (np.abs(v) > rest[None] + slack)
+        over = judged[:, None] & (np.abs(v) > rest[None] + slack)
         if not over.any():
             return
         ratio = np.abs(v) / rest[None]
@@ -365,7 +373,7 @@ class StopCheck:
 
         def text(k: int) -> str:
             i = int(worst[k])
-            return (f"the program stops at {word} (line {int(lines[k])}) with {self.names[i]} {how} "
+            return (f"{where(k)} with {self.names[i]} {how} "
                     f"{abs(v[k, i]):.6g} {self.units[i]}/s, more than it can stop from in one IPO cycle "
                     f"({rest[i]:.6g} {self.units[i]}/s = max_acceleration {self.amax[i]:g} {self.units[i]}/s^2 "
                     f"x {self.ipo_s:g} s)")
@@ -410,20 +418,8 @@ class StopCheck:
         else:
             pv, ps, pt, pstand = np.vstack([v[:1], v[:-1]]), np.vstack([slack[:1], slack[:-1]]), \
                 np.concatenate([[False], timed[:-1]]), np.concatenate([[False], standing[:-1]])
-        rest = self.amax * self.ipo_s
-        arriving = standing & pt & ~pstand
-        over = arriving[:, None] & (np.abs(pv) > rest[None] + ps)
-        if over.any():
-            ratio = np.abs(pv) / rest[None]
-            worst = np.argmax(np.where(over, ratio, -1.0), axis=1)
-
-            def text(k: int) -> str:
-                i = int(worst[k])
-                return (f"the program stands still over this block (a dwell) with {self.names[i]} arriving at "
-                        f"{abs(pv[k, i]):.6g} {self.units[i]}/s, more than it can stop from in one IPO cycle "
-                        f"({rest[i]:.6g} {self.units[i]}/s = max_acceleration {self.amax[i]:g} {self.units[i]}/s^2 "
-                        f"x {self.ipo_s:g} s)")
-            self.finding.note(over.any(axis=1), lines, ratio[np.arange(len(worst)), worst], text)
+        self._judge_rest(pv, ps, standing & pt & ~pstand, lines, "arriving at",
+                         lambda k: "the program stands still over this block (a dwell)")
         if self._halts:
             self._halts_in(v, slack, timed, lines)
         self._fed += len(values)

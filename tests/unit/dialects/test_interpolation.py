@@ -7,7 +7,6 @@ import re
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 import pytest
 from scipy.interpolate import CubicSpline
 
@@ -16,6 +15,7 @@ from redundpost.dialects.interpolation import Chord, ParabolicBlend, TimeSpline
 from redundpost.jobs.convert import ConvertSettings, convert
 from redundpost.machine.model import load_machine
 from redundpost.quality.verify import verify
+from oracles.fk import tip_mm
 
 SAMPLES = Path(__file__).resolve().parents[3] / "samples"
 
@@ -98,24 +98,9 @@ def test_the_krc4_spline_through_the_written_targets_stays_on_the_path(sample, s
         t = np.concatenate([[0.0], np.cumsum(times)])
         spline = CubicSpline(t, targets, bc_type=((1, np.zeros(targets.shape[1])), (1, np.zeros(targets.shape[1]))))
         s = np.concatenate([np.linspace(t[i], t[i + 1], 20, endpoint=False) for i in range(len(times))] + [t[-1:]])
-        p = _tip(m, spline(s), ["A1", "A2", "A3", "A4", "A5", "A6", "E1"])
+        p = tip_mm(m, spline(s), ["A1", "A2", "A3", "A4", "A5", "A6", "E1"])
         worst = max(worst, float(np.max(_to_polyline(p, CORNERS[sample]))))
     assert worst <= 0.01, worst
-
-
-def _tip(m, values: np.ndarray, order: list[str]) -> np.ndarray:
-    """Tool tip positions (k, 3) mm in the program frame by Pinocchio, from rows of written values
-    in component ``order`` (the machine's axes by name: the rail E1, A1..A6)."""
-    names = [a.name for a in m.axes]
-    cols = [order.index(n) for n in names]
-    q_all = m.from_output(values[:, cols])
-    data = m.model.createData()
-    pTw = m.world_T_program.inverse()
-    out = np.empty((len(values), 3))
-    for k, q in enumerate(q_all):
-        pin.framesForwardKinematics(m.model, data, q)
-        out[k] = (pTw * data.oMf[m.tcp_fid]).translation * 1000.0
-    return out
 
 
 def test_verify_measures_the_spline_not_the_chord(tmp_path, monkeypatch):

@@ -14,7 +14,6 @@ import re
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 import pytest
 from click.testing import CliRunner
 
@@ -26,7 +25,8 @@ from redundpost.path.timelaw import TimeLaw
 from redundpost.program import Event, Segment, is_stop
 from redundpost.quality.motion import StopCheck
 from redundpost.quality.verify import verify
-from tests.oracles.written import written_motion
+from oracles.fk import tip_mm
+from oracles.written import written_motion
 
 AXES = ["E1", "A1", "A2", "A3", "A4", "A5", "A6"]
 MAX_ACC = np.array([2000.0] + [300.0] * 6)  # kr500-rail.toml, mm/s^2 and deg/s^2
@@ -102,19 +102,6 @@ def test_a_program_stop_by_hand_must_be_arrived_at_and_left_at_rest():
                                                                "4.05 mm/s")
 
 
-def _tool_mm(m, values: np.ndarray) -> np.ndarray:
-    """Tool tip positions (k, 3) mm in the program frame by Pinocchio, from written rows (AXES order)."""
-    names = [a.name for a in m.axes]
-    q_all = m.from_output(values[:, [AXES.index(n) for n in names]])
-    data = m.model.createData()
-    pTw = m.world_T_program.inverse()
-    out = np.empty((len(values), 3))
-    for k, q in enumerate(q_all):
-        pin.framesForwardKinematics(m.model, data, q)
-        out[k] = (pTw * data.oMf[m.tcp_fid]).translation * 1000.0
-    return out
-
-
 @pytest.mark.parametrize("rail", ["plan", "auto"])
 def test_every_axis_and_the_tool_rest_at_an_m0(tmp_path: Path, rail: str):
     m = load_machine("kr500-rail")
@@ -129,7 +116,7 @@ def test_every_axis_and_the_tool_rest_at_an_m0(tmp_path: Path, rail: str):
     before = sum(1 for i in motion if i < at)  # blocks written before the M0
     values, dts = written_motion(out, AXES)
     speed = np.abs(np.diff(values, axis=0)) / dts[:, None]  # per block after the first, mm/s, deg/s
-    tool = np.linalg.norm(np.diff(_tool_mm(m, values), axis=0), axis=1) / dts  # mm/s
+    tool = np.linalg.norm(np.diff(tip_mm(m, values, AXES), axis=0), axis=1) / dts  # mm/s
     rest = MAX_ACC * IPO_S + 2 * HALF / dts[:, None]
     for k in (before - 2, before - 1):  # the block into the M0, the block out of it
         assert (speed[k] <= rest[k]).all(), (k, speed[k])
@@ -156,7 +143,7 @@ def test_verify_fails_a_program_whose_rail_moves_through_the_stop(tmp_path: Path
     assert res.exit_code == 0, res.output
     text = out.read_text().splitlines()
     values, dts = written_motion(out, AXES)
-    tool = _tool_mm(m, values)
+    tool = tip_mm(m, values, AXES)
     motion = [i for i, t in enumerate(text) if "E1=" in t]
     k = int(np.argmin(np.abs(tool[:, 0] - 600.0)))  # the block nearest the junction
     edited = tmp_path / "edited.out"
