@@ -230,10 +230,13 @@ class ChordSelector:
 
 _chord_args = (native.F64, native.F64, native.F64, native.F64, native.F64, native.F64, native.F64, native.INT,
                native.INT, native.INT, native.DOUBLE)
-_chord_ok = native.function("rp_chord_ok", native.INT, *_chord_args)
 _chord_greedy = native.function("rp_chord_greedy", native.INT, *_chord_args, native.I64)
-"""_chord_ok(K, Rpw, tpw, Q, t, P, R, nq, a, b, tol) -> 0/1 and _chord_greedy(..., kept) -> count: the
-chord test and the greedy search with the chain's FK inside (redundpost/native/density.c)."""
+_chord_ok_at = native.function("rp_chord_ok", native.INT, *[native.PTR] * 7, native.INT, native.INT, native.INT,
+                               native.DOUBLE)
+"""_chord_greedy(K, Rpw, tpw, Q, t, P, R, nq, a, b, tol, kept) -> count and _chord_ok_at(the same seven
+arrays as addresses, nq, a, b, tol) -> 0/1: the greedy search and the chord test with the chain's FK
+inside (redundpost/native/density.c). The test takes addresses: the merge tests a chord or two per
+short block, many per chunk, so a chunk's arrays are checked once (:func:`_chunk_args`), not per call."""
 
 
 def _compiled_args(m: Machine, sol: SolutionChunk) -> tuple | None:
@@ -248,23 +251,36 @@ def _compiled_args(m: Machine, sol: SolutionChunk) -> tuple | None:
         frames = (K, np.ascontiguousarray(pTw.rotation, dtype=float).reshape(9),
                   np.ascontiguousarray(pTw.translation, dtype=float).reshape(3))
         m.cache["chord_frames"] = frames
+    return _chunk_args(m, sol, K, frames)[0]
+
+
+def _chunk_args(m: Machine, sol: SolutionChunk, K: np.ndarray, frames: tuple) -> tuple[tuple, tuple]:
+    """The chunk's leading kernel arguments as arrays and as their addresses (checked once: the
+    arrays are held with them, one chunk at a time)."""
     held = m.cache.get("chord_chunk")
     if held is not None and held[0] is sol and held[1] is K:
-        return held[2]  # the same chunk again (the merge tests many chords of one chunk)
+        return held[2], held[3]  # the same chunk again (the merge tests many chords of one chunk)
     ch = sol.samples
     args = (K, frames[1], frames[2], np.ascontiguousarray(sol.q, dtype=float), np.ascontiguousarray(ch.t, dtype=float),
             np.ascontiguousarray(ch.p, dtype=float), np.ascontiguousarray(ch.R, dtype=float), m.model.nq)
-    m.cache["chord_chunk"] = (sol, K, args)  # one chunk held: its contiguous copies are made once
-    return args
+    at = tuple(native.address(x) for x in args[:7]) + (m.model.nq,)
+    m.cache["chord_chunk"] = (sol, K, args, at)  # one chunk held: its contiguous copies are made once
+    return args, at
 
 
 def chord_ok(m: Machine, sol: SolutionChunk, a: int, b: int, tol: float) -> bool:
     """Joint-linear interpolation a -> b stays within ``tol`` (m; rad) at every sample between
     (compiled, FK inside; :func:`chord_ok_reference` where the chain is not one it takes)."""
-    args = _compiled_args(m, sol)
-    if args is None:
-        return chord_ok_reference(m, sol, a, b, tol)
-    return bool(_chord_ok(*args, a, b, tol))
+    return chord_test(m, sol)(a, b, tol)
+
+
+def chord_test(m: Machine, sol: SolutionChunk):
+    """:func:`chord_ok` bound to one chunk: ``test(a, b, tol)`` (its arrays checked once, for the
+    many chords a merge tests in it)."""
+    if _compiled_args(m, sol) is None:
+        return lambda a, b, tol: chord_ok_reference(m, sol, a, b, tol)
+    at = m.cache["chord_chunk"][3]
+    return lambda a, b, tol: bool(_chord_ok_at(*at, a, b, tol))
 
 
 def chord_ok_reference(m: Machine, sol: SolutionChunk, a: int, b: int, tol: float) -> bool:
@@ -346,9 +362,10 @@ class MinBlockMerger:
         if not np.any(np.diff(t[rows]) < self.min_ticks):
             return mask
         protected = protected_rows(ch, rows)
-        out = self._merge(sol, rows, t, end, protected, self.min_ticks, chord_ok)
+        out = self._merge(sol, rows, t, end, protected, self.min_ticks, chord_test(self.m, sol))
         if self.floor_ticks and np.any(np.diff(t[out]) < self.floor_ticks):
-            out = self._merge(sol, out, t, end, protected, self.floor_ticks, chord_on_path)
+            out = self._merge(sol, out, t, end, protected, self.floor_ticks,
+                              lambda a, b, tol: chord_on_path(self.m, sol, a, b, tol))
             out = self._spread(sol, out, t, end, protected)
             self.under_floor += int(np.sum(np.diff(t[out]) < self.floor_ticks))
         keep = np.zeros_like(mask)
@@ -357,8 +374,8 @@ class MinBlockMerger:
 
     def _merge(self, sol: SolutionChunk, rows: list[int], t: np.ndarray, end: np.ndarray, protected: set[int],
                min_ticks: int, ok) -> list[int]:
-        """The kept rows after merging the blocks shorter than ``min_ticks`` where ``ok`` (a chord
-        test) holds over the merged block (module docstring)."""
+        """The kept rows after merging the blocks shorter than ``min_ticks`` where ``ok(a, b, tol)``
+        (a chord test in this chunk) holds over the merged block (module docstring)."""
         out = [rows[0]]
         tr = t[rows]
         short = (np.flatnonzero(np.diff(tr) < min_ticks) + 1).tolist()  # i with rows[i - 1] -> rows[i] short
@@ -382,7 +399,7 @@ class MinBlockMerger:
                 if x in protected:
                     continue
                 lo, hi = (a, nxt) if which == "r" else (before, r)
-                if lo is None or hi is None or not ok(self.m, sol, lo, hi, self.tol):
+                if lo is None or hi is None or not ok(lo, hi, self.tol):
                     continue
                 if end[x] and not self._covers(sol, x, (lo, hi)):
                     continue

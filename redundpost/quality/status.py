@@ -88,6 +88,7 @@ import tempfile
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any, TextIO
 
 import numpy as np
@@ -350,6 +351,11 @@ class StatusTable:
         self._rows: list[StatusRow] = []  # the finished rows, kept only without an ``out``
         self._count = dict.fromkeys(CLASSES, 0)
         self._first: dict[str, StatusRow | None] = {"warn": None, "fail": None}
+        # per measure: its warn and fail thresholds, whether low is bad, a unit of its last printed
+        # decimal and the decimals (the classing's constants, looked up once)
+        self._rules = MappingProxyType({k: (self.th.warn(k), self.th.fail(k), STATUS_DEFAULTS[k][2] == "low",
+                                            _UNIT[k], DECIMALS[k]) for k in DECIMALS})  # read-only: fixed per machine
+        self._margin_kinds = ["joint_margin_mm" if u == "mm" else "joint_margin_deg" for u in self.units]
         if out is not None:
             out.write(",".join(columns(machine)) + "\n")
 
@@ -415,31 +421,50 @@ class StatusTable:
         margin = np.minimum(X - self.lower, self.upper - X) * self.scale
         wrist_deg = np.degrees(np.arcsin(np.minimum(wrist, 1.0)))
         elbow_deg = np.degrees(np.arcsin(np.minimum(elbow, 1.0)))
+        # each measure reduced over every run of one line at once (min and max are exact in any
+        # order), the rows then updated from plain floats, one line at a time
         starts = np.concatenate([[0], np.flatnonzero(np.diff(lines)) + 1])
-        for a, b in zip(starts, np.concatenate([starts[1:], [n]])):
-            line = int(lines[a])
+        ends = np.concatenate([starts[1:], [n]])
+        seg_margin = np.minimum.reduceat(margin, starts, axis=0)
+        seg_speed = np.maximum.reduceat(speed, starts, axis=0)
+        seg_jump = np.maximum.reduceat(jumps, starts, axis=0)
+        jump_max, jump_axis = seg_jump.max(axis=1).tolist(), np.argmax(seg_jump, axis=1).tolist()
+        seg_mu = np.minimum.reduceat(g["mu"], starts).tolist()
+        seg_wrist = np.minimum.reduceat(wrist_deg, starts).tolist()
+        seg_elbow = np.minimum.reduceat(elbow_deg, starts).tolist()
+        seg_shoulder = np.minimum.reduceat(shoulder, starts).tolist()
+        moved = dt_move != 0.0
+        first_moved = np.flatnonzero(moved)
+        k_first = np.searchsorted(first_moved, starts)
+        t_list, tb_list = t.tolist(), t_before.tolist()
+        seg_lines = lines[starts].tolist()
+        seg_joint = None if joint_lines is None else np.asarray(joint_lines)[starts].tolist()
+        for s_, (a, b) in enumerate(zip(starts.tolist(), ends.tolist())):
+            line = seg_lines[s_]
             row = self._open
             if row is None or row.line != line:
                 if row is not None:
                     self._close(row)
-                row = self._open = _Row(line, 0 if joint_lines is None else int(joint_lines[a]),
-                                        float(t_before[a]), float(t[a]),
+                row = self._open = _Row(line, 0 if seg_joint is None else int(seg_joint[s_]),
+                                        tb_list[a], t_list[a],
                                         margin=np.full(len(self.idx), np.inf), speed=np.zeros(len(self.idx)),
                                         )
-            if row.first_step == 0.0 and dt_move[a:b].any():
-                row.first_step = float(dt_move[a:b][np.flatnonzero(dt_move[a:b])[0]])
+            k = int(k_first[s_])
+            has_motion = k < len(first_moved) and first_moved[k] < b
+            if row.first_step == 0.0 and has_motion:
+                row.first_step = float(dt_move[first_moved[k]])
             row.samples += b - a
-            row.duration += float(dt_move[a:b].sum())
-            row.t_end = float(t[b - 1])
-            row.margin = np.minimum(row.margin, margin[a:b].min(axis=0))
-            row.mu = min(row.mu, float(g["mu"][a:b].min()))
-            row.wrist = min(row.wrist, float(wrist_deg[a:b].min()))
-            row.elbow = min(row.elbow, float(elbow_deg[a:b].min()))
-            row.shoulder = min(row.shoulder, float(shoulder[a:b].min()) * 1000.0)
-            row.speed = np.maximum(row.speed, speed[a:b].max(axis=0))
-            jm = jumps[a:b].max(axis=0)
-            if jm.max() > row.jump:
-                row.jump, row.jump_axis = float(jm.max()), int(np.argmax(jm))
+            # the same sum as before, slice by slice (numpy's pairwise order for long runs)
+            row.duration += float(dt_move[a:b].sum()) if has_motion else 0.0
+            row.t_end = t_list[b - 1]
+            row.margin = np.minimum(row.margin, seg_margin[s_])
+            row.mu = min(row.mu, seg_mu[s_])
+            row.wrist = min(row.wrist, seg_wrist[s_])
+            row.elbow = min(row.elbow, seg_elbow[s_])
+            row.shoulder = min(row.shoulder, seg_shoulder[s_] * 1000.0)
+            row.speed = np.maximum(row.speed, seg_speed[s_])
+            if jump_max[s_] > row.jump:
+                row.jump, row.jump_axis = jump_max[s_], jump_axis[s_]
             _clear(row, near.pop(line, None))
         for value in near.values():  # lines of no sample here: the row the stream is on
             _clear(self._open, value)
@@ -461,10 +486,12 @@ class StatusTable:
         """The class of ``value`` as the CSV prints it (:data:`DECIMALS`): a joint move or a
         held-back feed cruising at exactly an axis' speed (1.0000000000000142 by rounding) is at
         the limit, not above it, and the class never contradicts the printed number."""
-        warn, fail = self.th.warn(measure), self.th.fail(measure)
-        if math.isfinite(value):
-            value = float(_num(value, DECIMALS[measure]))
-        if STATUS_DEFAULTS[measure][2] == "low":
+        warn, fail, low, unit, digits = self._rules[measure]
+        # the printed value is within half a unit of its last decimal of the value: only a value
+        # that close to a threshold can class differently printed, and only it is printed here
+        if (abs(value - warn) <= unit or abs(value - fail) <= unit) and math.isfinite(value):
+            value = float(_num(value, digits))
+        if low:
             return "fail" if value < fail else "warn" if value < warn else "ok"
         return "fail" if value > fail else "warn" if value > warn else "ok"
 
@@ -513,9 +540,10 @@ class StatusTable:
     def _emit(self, row: _Row, after: _Row | None) -> None:
         """Class ``row`` (``after``: the row with motion after it), then write or keep it."""
         done = self._finished(row, after)
-        self._count[done.status] += 1
-        if done.status in self._first and self._first[done.status] is None:
-            self._first[done.status] = done
+        status = done.status
+        self._count[status] += 1
+        if status in self._first and self._first[status] is None:
+            self._first[status] = done
         if self._out is not None:
             write_rows(self._out, [done])
         else:
@@ -534,9 +562,9 @@ class StatusTable:
         return StatusSummary(sum(self._count.values()), dict(self._count), self._first["warn"], self._first["fail"])
 
     def _finished(self, row: _Row, after: _Row | None) -> StatusRow:
-        kinds = ["joint_margin_mm" if u == "mm" else "joint_margin_deg" for u in self.units]
-        per_axis = [self._class(k, float(v)) for k, v in zip(kinds, row.margin)]
-        score = [float(v) / self.th.warn(k) for k, v in zip(kinds, row.margin)]
+        kinds, margin = self._margin_kinds, row.margin.tolist()
+        per_axis = [self._class(k, v) for k, v in zip(kinds, margin)]
+        score = [v / self._rules[k][0] for k, v in zip(kinds, margin)]
         j = min(range(len(per_axis)), key=lambda i: (-CLASSES.index(per_axis[i]), score[i]))
         feed = self._feed(row, after)
         classes = {
@@ -551,8 +579,8 @@ class StatusTable:
             "clearance": self._clearance_class(row.clearance),
         }
         return StatusRow(row.line, row.joint_line, row.t_start, row.duration, row.samples,
-                         self.names[j], float(row.margin[j]), self.units[j], row.mu, row.wrist,
-                         row.elbow, row.shoulder, tuple(float(v) for v in row.speed),
+                         self.names[j], margin[j], self.units[j], row.mu, row.wrist,
+                         row.elbow, row.shoulder, tuple(row.speed.tolist()),
                          self.names[int(np.argmax(row.speed))], feed, row.line in self.capped,
                          self.names[row.jump_axis] if row.jump_axis >= 0 else "", row.jump, classes,
                          row.clearance, row.clearance_pair)
@@ -629,15 +657,18 @@ DECIMALS = {"joint_margin_mm": 4, "joint_margin_deg": 4, "manipulability": 6, "w
             "shoulder_mm": 3, "speed": 4, "feed": 4, "jump_deg": 5}
 """Decimals each measure is written with in the CSV, by its threshold name; the classes are
 taken on the printed values."""
+_UNIT = {k: 10.0 ** -d for k, d in DECIMALS.items()}  # a unit of the last decimal written
 
 
 def _num(value: float, digits: int) -> str:
-    if math.isinf(value):
-        return "inf" if value > 0 else "-inf"
-    if math.isnan(value):
-        return "nan"
+    """``value`` with ``digits`` decimals (inf, -inf, nan as such; no negative zero)."""
     text = f"{value:.{digits}f}"
-    return "0." + "0" * digits if text == "-0." + "0" * digits else text
+    if text[0] == "-" and text == _NEGATIVE_ZERO[digits]:
+        return text[1:]
+    return text
+
+
+_NEGATIVE_ZERO = {d: "-0." + "0" * d for d in range(17)}
 
 
 def write_csv(fh: TextIO, machine: Machine, rows: list[StatusRow]) -> None:

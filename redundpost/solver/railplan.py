@@ -255,6 +255,13 @@ class ReachMap:
             reach = inner
         return rho0, h0, reach, np.arctan2(sn, cs)
 
+    def _trig(self, alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """cos and sin of a map's forearm angles per cell (computed once per map)."""
+        held = self.__dict__.setdefault("_trig_of", {})
+        if id(alpha) not in held:
+            held[id(alpha)] = (alpha, np.cos(alpha), np.sin(alpha))  # alpha kept: its id stays its own
+        return held[id(alpha)][1:]
+
     def corridor(self, p: np.ndarray, R: np.ndarray, grid: np.ndarray, relaxed: bool = False) -> np.ndarray:
         """Feasible rail positions: (n, len(grid)) bool for program-frame poses p (n, 3), R (n, 3, 3).
         ``relaxed``: the joints' full ranges and the map not eroded (the arm near, but within, its
@@ -275,26 +282,35 @@ class ReachMap:
         i = np.floor((rho - rho0) / CELL_M).astype(np.int64)
         j = np.broadcast_to(np.floor((h - h0) / CELL_M).astype(np.int64)[:, None], i.shape)
         inside = (i >= 0) & (i < cells.shape[0]) & (j >= 0) & (j < cells.shape[1])
-        ic, jc = np.where(inside, i, 0), np.where(inside, j, 0)
-        ok = inside & cells[ic, jc]
+        ok = inside & cells[np.where(inside, i, 0), np.where(inside, j, 0)]
+        # the wrist and A1 tests where the wrist centre is in reach only (elsewhere the answer is
+        # no already): K the flat indices of those (pose, rail position) pairs, r their poses
+        K = np.flatnonzero(ok)
+        r = K // len(grid)
+        relk, rhok = rel.ravel()[K], rho.ravel()[K]
         # the forearm: the plane's radial direction towards w, tilted by the cell's alpha
         with np.errstate(invalid="ignore", divide="ignore"):
-            e = (rel[..., None] * self.d + across[:, None, :]) / rho[..., None]
-        al = alpha[ic, jc]
-        f = np.cos(al)[..., None] * e + np.sin(al)[..., None] * self.u1
-        cos5 = np.clip(np.einsum("ngi,ni->ng", f, a6), -1.0, 1.0)
-        a5 = np.arccos(cos5)
-        ok &= a5 <= (self.a5_full if relaxed else self.a5_max)
+            e = (relk[:, None] * self.d + across[r]) / rhok[:, None]
+        cos_al, sin_al = self._trig(alpha)
+        cell = (i.ravel()[K], j.ravel()[K])
+        f = cos_al[cell][:, None] * e + sin_al[cell][:, None] * self.u1
+        a5 = np.arccos(np.clip(np.einsum("ki,ki->k", f, a6[r]), -1.0, 1.0))
+        good = a5 <= (self.a5_full if relaxed else self.a5_max)
         # away from the wrist and shoulder singularities, for each pose where that leaves any rail position
-        clear = ok & (a5 >= WRIST_CLEAR) & (rho >= SHOULDER_CLEAR_M)
-        ok = np.where(clear.any(axis=1)[:, None], clear, ok)
+        clear = good & (a5 >= WRIST_CLEAR) & (rhok >= SHOULDER_CLEAR_M)
+        any_clear = np.zeros(len(p), bool)
+        any_clear[r[clear]] = True
+        good &= clear | ~any_clear[r]
         # A1: the turn from the home plane to the plane through w, within its range (either wind)
-        turn = np.arctan2(np.einsum("ngi,i->ng", np.cross(self.e_home, e), self.u1), e @ self.e_home)
+        turn = np.arctan2(np.einsum("ki,i->k", np.cross(self.e_home, e), self.u1), e @ self.e_home)
         a1 = self.a1_home + turn
         lo, hi = self.a1_full if relaxed else self.a1_lim
         two_pi = 2.0 * math.pi
         k = np.ceil((lo - a1) / two_pi)  # the first wind of a1 at or above lo
-        return ok & (a1 + k * two_pi <= hi)
+        good &= a1 + k * two_pi <= hi
+        out = np.zeros(ok.shape, bool)
+        out.ravel()[K[good]] = True
+        return out
 
 
 def reach_map(m: Machine) -> ReachMap:
@@ -509,6 +525,12 @@ class RailPlan:
                 self.relaxed.append((int(chunk.line[idx[k]]), float(chunk.t[idx[k]])))
         j = self.rail.q_index
         lo, hi = np.empty(len(idx)), np.empty(len(idx))
+        # every row's connected runs at once: row k's are first[span[k]:span[k + 1]] .. last[...]
+        edge = np.diff(np.pad(ok.astype(np.int8), ((0, 0), (1, 1))), axis=1)
+        rows_of, first = np.nonzero(edge == 1)
+        last = np.nonzero(edge == -1)[1] - 1
+        span = np.concatenate([[0], np.cumsum(np.bincount(rows_of, minlength=len(idx)))]).tolist()
+        first, last = first.tolist(), last.tolist()
         for k in range(len(idx)):
             if joint[k]:  # exactly where the move puts the rail
                 lo[k] = hi[k] = float(chunk.q[idx[k], j])
@@ -516,7 +538,7 @@ class RailPlan:
                 runs = _runs(at)
                 self._run = runs[0] if runs else self._run
                 continue
-            runs = _runs(ok[k])
+            runs = list(zip(first[span[k]:span[k + 1]], last[span[k]:span[k + 1]]))
             if not runs:
                 i = idx[k]
                 why = ("every rail position that reaches this pose brings the carriage or the base within "
@@ -524,7 +546,7 @@ class RailPlan:
                        "no rail position reaches this pose with the arm within its ranges")
                 raise SolverError(f"--rail plan: {why} (position {np.round(chunk.p[i] * 1000, 1).tolist()} mm)",
                                   line=int(chunk.line[i]), t=float(chunk.t[i]), file=self.file)
-            self._run = run = _pick(runs, self._run)
+            self._run = run = runs[0] if len(runs) == 1 else _pick(runs, self._run)
             lo[k], hi[k] = self.grid[run[0]], self.grid[run[1]]
         for col, values in zip(cols, (chunk.t[idx].astype(float), lo, hi, joint, still[idx], relaxed)):
             col.append(values)
@@ -661,16 +683,17 @@ def _lazy(lo: np.ndarray, hi: np.ndarray, start: float | None = None, prefer: fl
     of the intervals from the first on, else from that intersection's middle."""
     if start is None:
         a, b = lo[0], hi[0]
-        for x, y in zip(lo[1:], hi[1:]):
+        for x, y in zip(lo[1:].tolist(), hi[1:].tolist()):
             if max(a, x) > min(b, y):
                 break
             a, b = max(a, x), min(b, y)
         start = prefer if prefer is not None and a <= prefer <= b else 0.5 * (a + b)
-    r = np.empty(len(lo))
+    out = []
     prev = start
-    for i in range(len(lo)):
-        prev = r[i] = min(max(prev, lo[i]), hi[i])
-    return r
+    for x, y in zip(lo.tolist(), hi.tolist()):  # plain floats: a tenth of numpy scalars' cost
+        prev = min(max(prev, x), y)
+        out.append(prev)
+    return np.array(out, dtype=float)
 
 
 def _free_start(lo: np.ndarray, hi: np.ndarray, home: float) -> float:
@@ -679,7 +702,7 @@ def _free_start(lo: np.ndarray, hi: np.ndarray, home: float) -> float:
     it the least travel is the same), at the machine's home rail where that lies in it kept
     CLEARANCE_M off its edges as far as it allows, else the nearest such point."""
     a, b = lo[0], hi[0]
-    for x, y in zip(lo[1:], hi[1:]):
+    for x, y in zip(lo[1:].tolist(), hi[1:].tolist()):
         if max(a, x) > min(b, y):
             break
         a, b = max(a, x), min(b, y)
