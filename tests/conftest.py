@@ -180,6 +180,7 @@ SLOW: dict[str, set[str]] = {
         "test_lookahead_over_a_list_of_batches_equals_one_joined_buffer",
     },
     "test_rail_plan.py": {
+        "test_compiled_corridor_is_the_numpy_reference",
         "test_a_joint_move_after_cartesian_motion_is_planned_at_rest_where_it_starts",
         "test_a_pose_at_the_stroke_end_the_margins_refuse_is_planned_with_them_relaxed",
         "test_a_pose_beyond_the_reach_from_the_stroke_end_is_refused_at_its_line",

@@ -87,6 +87,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from redundpost import native
 from redundpost.errors import SolverError, UsageError
 from redundpost.machine.model import Machine
 from redundpost.path.sampler import SampleChunk
@@ -255,17 +256,23 @@ class ReachMap:
             reach = inner
         return rho0, h0, reach, np.arctan2(sn, cs)
 
-    def _trig(self, alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """cos and sin of a map's forearm angles per cell (computed once per map)."""
-        held = self.__dict__.setdefault("_trig_of", {})
-        if id(alpha) not in held:
-            held[id(alpha)] = (alpha, np.cos(alpha), np.sin(alpha))  # alpha kept: its id stays its own
+    def _tables(self, cells: np.ndarray, alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A map's cells as the corridor kernel reads them: reached (uint8), cos and sin of the
+        forearm angle (computed once per map)."""
+        held = self.__dict__.setdefault("_tables_of", {})
+        if id(alpha) not in held:  # alpha kept with them: its id stays its own
+            held[id(alpha)] = (alpha, np.ascontiguousarray(cells, dtype=np.uint8),
+                               np.ascontiguousarray(np.cos(alpha)), np.ascontiguousarray(np.sin(alpha)))
         return held[id(alpha)][1:]
 
     def corridor(self, p: np.ndarray, R: np.ndarray, grid: np.ndarray, relaxed: bool = False) -> np.ndarray:
         """Feasible rail positions: (n, len(grid)) bool for program-frame poses p (n, 3), R (n, 3, 3).
         ``relaxed``: the joints' full ranges and the map not eroded (the arm near, but within, its
-        ranges and reach; a cell at the reach's edge may hold poses up to a cell beyond it)."""
+        ranges and reach; a cell at the reach's edge may hold poses up to a cell beyond it).
+
+        Per pose (numpy): the wrist centre and the A6 axis in the A1 axis' frame at the rail's zero;
+        per pose and rail position (compiled, :data:`_corridor`): the reach map's cell, the A5
+        angle of the forearm there, the A1 turn, the singularities (module docstring)."""
         rho0, h0, cells, alpha = self._relaxed() if relaxed else (self.rho0, self.h0, self.reach, self.alpha)
         Tw = self.m.world_T_program
         pw = p @ Tw.rotation.T + Tw.translation
@@ -277,40 +284,26 @@ class ReachMap:
         vh0 = v0 - h[:, None] * self.u1
         along = vh0 @ self.d
         across = vh0 - along[:, None] * self.d  # horizontal, square to the rail: constant in r
-        rel = along[:, None] - grid[None, :]  # (n, g) the wrist centre along the rail from the A1 axis
-        rho = np.sqrt(rel * rel + np.einsum("ni,ni->n", across, across)[:, None])
-        i = np.floor((rho - rho0) / CELL_M).astype(np.int64)
-        j = np.broadcast_to(np.floor((h - h0) / CELL_M).astype(np.int64)[:, None], i.shape)
-        inside = (i >= 0) & (i < cells.shape[0]) & (j >= 0) & (j < cells.shape[1])
-        ok = inside & cells[np.where(inside, i, 0), np.where(inside, j, 0)]
-        # the wrist and A1 tests where the wrist centre is in reach only (elsewhere the answer is
-        # no already): K the flat indices of those (pose, rail position) pairs, r their poses
-        K = np.flatnonzero(ok)
-        r = K // len(grid)
-        relk, rhok = rel.ravel()[K], rho.ravel()[K]
-        # the forearm: the plane's radial direction towards w, tilted by the cell's alpha
-        with np.errstate(invalid="ignore", divide="ignore"):
-            e = (relk[:, None] * self.d + across[r]) / rhok[:, None]
-        cos_al, sin_al = self._trig(alpha)
-        cell = (i.ravel()[K], j.ravel()[K])
-        f = cos_al[cell][:, None] * e + sin_al[cell][:, None] * self.u1
-        a5 = np.arccos(np.clip(np.einsum("ki,ki->k", f, a6[r]), -1.0, 1.0))
-        good = a5 <= (self.a5_full if relaxed else self.a5_max)
-        # away from the wrist and shoulder singularities, for each pose where that leaves any rail position
-        clear = good & (a5 >= WRIST_CLEAR) & (rhok >= SHOULDER_CLEAR_M)
-        any_clear = np.zeros(len(p), bool)
-        any_clear[r[clear]] = True
-        good &= clear | ~any_clear[r]
-        # A1: the turn from the home plane to the plane through w, within its range (either wind)
-        turn = np.arctan2(np.einsum("ki,i->k", np.cross(self.e_home, e), self.u1), e @ self.e_home)
-        a1 = self.a1_home + turn
+        j = np.floor((h - h0) / CELL_M).astype(np.int64)
+        reach, cos_al, sin_al = self._tables(cells, alpha)
+        grid = np.ascontiguousarray(grid, dtype=float)
+        ok = np.empty((len(p), len(grid)), np.uint8)
         lo, hi = self.a1_full if relaxed else self.a1_lim
-        two_pi = 2.0 * math.pi
-        k = np.ceil((lo - a1) / two_pi)  # the first wind of a1 at or above lo
-        good &= a1 + k * two_pi <= hi
-        out = np.zeros(ok.shape, bool)
-        out.ravel()[K[good]] = True
-        return out
+        c = np.ascontiguousarray
+        _corridor(c(along, dtype=float), c(across, dtype=float), c(j), c(a6, dtype=float), len(p), grid, len(grid),
+                  rho0, CELL_M, reach, cos_al, sin_al, cells.shape[0], cells.shape[1],
+                  c(self.d, dtype=float), c(self.u1, dtype=float), c(self.e_home, dtype=float),
+                  self.a5_full if relaxed else self.a5_max, WRIST_CLEAR, SHOULDER_CLEAR_M, self.a1_home, lo, hi, ok)
+        return ok.view(bool)
+
+
+_corridor = native.function("rp_rail_corridor", None, native.F64, native.F64, native.I64, native.F64, native.INT,
+                            native.F64, native.INT, native.DOUBLE, native.DOUBLE, native.U8, native.F64, native.F64,
+                            native.INT, native.INT, native.F64, native.F64, native.F64, native.DOUBLE, native.DOUBLE,
+                            native.DOUBLE, native.DOUBLE, native.DOUBLE, native.DOUBLE, native.U8)
+"""rp_rail_corridor(along, across, jj, a6, n, grid, g, rho0, cell_m, reach, cos_al, sin_al, ni, nj, d, u1,
+e_home, a5_lim, wrist_clear, shoulder_clear, a1_home, a1_lo, a1_hi, ok): the corridor of n poses
+on g rail positions (redundpost/native/corridor.c; its numpy reference: tests/oracles/railplan.py)."""
 
 
 def reach_map(m: Machine) -> ReachMap:

@@ -369,3 +369,33 @@ def test_a_pose_beyond_the_reach_from_the_stroke_end_is_refused_at_its_line(tmp_
     res = CliRunner().invoke(main, ["convert", str(tmp_path / "p.nc"), "-o", str(out), "-q"])
     assert res.exit_code in (1, 2) and "Traceback" not in res.output and not out.exists()
     assert ":3:" in res.output and "out of reach" in res.output, res.output
+
+
+def test_compiled_corridor_is_the_numpy_reference() -> None:
+    """The compiled corridor test gives the numpy reference's answer (tests/oracles/railplan.py)
+    at every pose and rail position: poses of the wing's sampled path, and random tool poses
+    spread over and beyond the arm's reach (so every branch is met: out of the map, out of A5,
+    out of A1, near the singularities), strict and relaxed."""
+    from oracles.railplan import corridor_reference
+    from redundpost.pipeline import sample_file
+    from redundpost.rotations import exp3
+
+    m = load_machine("kr500-rail")
+    reach = ReachMap(m)
+    grid = np.arange(reach.rail.lower, reach.rail.upper + 0.01, 0.02)
+    chunk = next(iter(sample_file(ROOT / "samples" / "wing-edge.nc", m)))
+    rng = np.random.default_rng(7)
+    n = 400
+    p = np.column_stack([rng.uniform(-1.5, 9.0, n), rng.uniform(-4.5, 0.5, n), rng.uniform(-1.2, 2.5, n)])
+    R = exp3(rng.normal(size=(n, 3)) * 1.5) @ chunk.R[0]
+    cases = [(chunk.p[::7], chunk.R[::7]), (p, R)]
+    counts = []
+    for poses, rots in cases:
+        for relaxed in (False, True):
+            got = reach.corridor(np.ascontiguousarray(poses), np.ascontiguousarray(rots), grid, relaxed)
+            want = corridor_reference(reach, poses, rots, grid, relaxed)
+            assert got.dtype == bool and got.shape == want.shape
+            assert np.array_equal(got, want), (relaxed, int((got != want).sum()))
+            counts.append((int(want.any(axis=1).sum()), int((~want).any(axis=1).sum())))
+    # the random poses are partly reachable and partly not: both answers occur
+    assert all(c[0] > 0 and c[1] > 0 for c in counts), counts
