@@ -11,15 +11,15 @@ maximum over the children waited for: with one child per helper, that child's). 
 the memory that grows with the program; the ratio ``RSS(N) / RSS(N0)`` is near 1 when memory is
 flat in program length.
 
-Fast options, to keep a 1M-block run within minutes on a shared machine: ``--ipo 0.016`` (the
-coarsest clock the machine's default gains allow, ``K * t_IPO < 2``; a 1 mm block at 3000 mm/min
-lasts 20 ms, about one IPO sample per block, as in a dense point cloud: blocks shorter than the
-clock are what ``verify`` currently fails on, so they are not used) and ``--rail auto`` (no
-whole-program rail plan before the run). Both are options of the benchmark (``--ipo``,
-``--rail``); neither changes what is kept per block.
+Options as a user converts such a program: none (the machine's IPO clock, 4 ms on
+``kr500-rail``: about six samples a block; the default rail plan, which samples the program once
+more ahead of the run). ``--ipo S`` and ``--rail R`` pass other ones (``--ipo 0.016 --rail auto``:
+about one sample a block, no rail plan, a quarter of the time); neither changes what is kept per
+block.
 
 Decimated output (``--decimated``): programs of N lines of 400 mm at F600 along the rail (a
-zig-zag, 40 s each, 2,500 IPO samples at 16 ms), written with ``--dialect linuxcnc`` whose chord
+zig-zag, 40 s each, 2,500 IPO samples at 16 ms: ``--decimated`` converts at ``--ipo 0.016 --rail auto``
+unless told otherwise), written with ``--dialect linuxcnc`` whose chord
 density keeps about one block per 48 samples; verify then compares each block with the tens of
 plan samples it spans. Sizes are the programmed lines (default ``400,1000,2000``: 1M, 2.5M, 5M
 samples, 21k to 105k blocks; 2000 lines run 22 h, near the 24 h cap; verify's chunk of 4096
@@ -89,14 +89,16 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="100000,1000000", help="program lengths in blocks, comma-separated")
     ap.add_argument("--ten-million", action="store_true", help="add a 10,000,000-block program (long)")
-    ap.add_argument("--ipo", default="0.016", help="IPO clock in s (default 0.016: fast)")
-    ap.add_argument("--rail", default="auto", help="rail strategy (default auto: no rail plan pass)")
+    ap.add_argument("--ipo", default=None, help="IPO clock in s (default: the machine's)")
+    ap.add_argument("--rail", default=None, help="rail strategy (default: convert's, the plan)")
     ap.add_argument("--no-verify", action="store_true", help="skip verify")
     ap.add_argument("--keep", type=Path, default=None, help="folder for the programs (default: a temporary one)")
     ap.add_argument("--decimated", action="store_true", help="long lines written by linuxcnc's chord density")
     args = ap.parse_args(argv)
     if args.decimated and args.sizes == ap.get_default("sizes"):
         args.sizes = "400,1000,2000"
+    if args.decimated:  # its figures are at the 16 ms clock without a rail plan (docstring)
+        args.ipo, args.rail = args.ipo or "0.016", args.rail or "auto"
     sizes = sorted({int(s) for s in args.sizes.split(",")} | ({10_000_000} if args.ten_million else set()))
     kinds = ["convert", "convert --status"] + ([] if args.no_verify else ["verify", "verify --status"])
     if args.decimated:
@@ -117,7 +119,8 @@ def main(argv: list[str] | None = None) -> None:
                     write_program(src, n)
             out = folder / f"{stem}.joint.nc"
             status = folder / f"{stem}.status.csv"
-            opts = ["--ipo", args.ipo, "--rail", args.rail, "-q"] + (["--dialect", "linuxcnc"] if args.decimated else [])
+            opts = ((["--ipo", args.ipo] if args.ipo else []) + (["--rail", args.rail] if args.rail else []) + ["-q"]
+                    + (["--dialect", "linuxcnc"] if args.decimated else []))
             cmds = {"convert": BIN + ["convert", str(src), "-o", str(out)] + opts,
                     "convert --status": BIN + ["convert", str(src), "-o", str(out), "--status", str(status)] + opts,
                     "verify": BIN + ["verify", str(out), "--against", str(src)],

@@ -344,13 +344,16 @@ class CollisionModel:
                 if d < best[r]:
                     best[r], best_pair[r], best_sample[r] = d, k, i
         out: dict[int, Clearance] = {}
-        for r in range(nr):
-            if best_pair[r] < 0:
+        names: dict[int, tuple[str, str]] = {}
+        # plain ints and floats, one run (a source line, nearly always) at a time
+        for g, d, k, i in zip(groups[starts].tolist(), best.tolist(), best_pair.tolist(), best_sample.tolist()):
+            if k < 0:
                 continue
-            g = int(groups[starts[r]])
             have_g = out.get(g)
-            if have_g is None or best[r] < have_g.distance_m:
-                out[g] = Clearance(float(best[r]), self.pair_names(int(best_pair[r])), int(best_sample[r]))
+            if have_g is None or d < have_g.distance_m:
+                if k not in names:
+                    names[k] = self.pair_names(k)
+                out[g] = Clearance(d, names[k], i)
         return out
 
     def rail_blocked(self, rail_joint: int, rail_q_index: int, positions: np.ndarray, q: np.ndarray) -> np.ndarray:

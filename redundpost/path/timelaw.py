@@ -154,9 +154,16 @@ def block_limits(tab: np.ndarray, geom: dict[str, np.ndarray], law: TimeLaw) -> 
     tab = np.ascontiguousarray(tab, dtype=float)
     n = len(tab)
     if law.caps:  # feed held back where an axis cannot follow (redundpost.feedlimit)
-        capped = [law.caps.get(int(x), (np.inf, np.inf, np.inf)) for x in tab[:, 21]]
-        caps = np.array([[c[0] for c in capped], [c[1] for c in capped]], float)
-        vj = np.array([c[2] if len(c) > 2 else np.inf for c in capped], float)
+        # each block's line looked up among the capped lines at once (sorted keys, binary search)
+        keys = np.array(sorted(law.caps), dtype=np.int64)
+        table = np.array([[*law.caps[k][:2], law.caps[k][2] if len(law.caps[k]) > 2 else np.inf] for k in keys.tolist()],
+                         float).reshape(-1, 3)
+        line = tab[:, 21].astype(np.int64)  # int(x) of each line number, as a dict key
+        at = np.minimum(np.searchsorted(keys, line), len(keys) - 1)
+        hit = keys[at] == line
+        rows = np.where(hit[:, None], table[at], np.inf)
+        caps = np.ascontiguousarray(rows[:, :2].T)
+        vj = np.ascontiguousarray(rows[:, 2])
     else:
         vj = np.full(n, np.inf)  # speed cap of the junction into each block
         caps = vj

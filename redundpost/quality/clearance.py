@@ -43,6 +43,7 @@ class ClearanceCheck:
         # held: the smallest clearance so far (its line, m, pair, t) and the lines below the minimum,
         # not every line's (memory flat in program length)
         self._worst: tuple[int, float, tuple[str, str], float] | None = None
+        self._worst_mm = math.inf  # the held least as written (mm(self._worst[1]))
         self._below: set[int] = set()
 
     def add(self, Q: np.ndarray, t: np.ndarray, lines: np.ndarray) -> dict[int, tuple[float, tuple[str, str]]]:
@@ -51,17 +52,19 @@ class ClearanceCheck:
         lines = np.asarray(lines, dtype=np.int64)
         out = {}
         for line, c in self.model.minima(Q, lines).items():
-            if not math.isfinite(c.distance_m):
+            d = c.distance_m
+            if not math.isfinite(d):
                 continue
-            out[line] = (mm(c.distance_m), c.pair)
-            if mm(c.distance_m) < self.min_clearance_mm:
+            d_mm = mm(d)
+            out[line] = (d_mm, c.pair)
+            if d_mm < self.min_clearance_mm:
                 self._below.add(line)
             # the least (mm as written, line), and of one line its least distance: a line's
             # smallest clearance only decreases, so the running least is the least of every line's
             w = self._worst
-            key = (mm(c.distance_m), line)
-            if w is None or key < (mm(w[1]), w[0]) or (key == (mm(w[1]), w[0]) and c.distance_m < w[1]):
-                self._worst = (line, c.distance_m, c.pair, float(t[c.index]))
+            key = (d_mm, line)
+            if w is None or key < (self._worst_mm, w[0]) or (key == (self._worst_mm, w[0]) and d < w[1]):
+                self._worst, self._worst_mm = (line, d, c.pair, float(t[c.index])), d_mm
         return out
 
     def worst(self) -> tuple[int, float, tuple[str, str], float] | None:
