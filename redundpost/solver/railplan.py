@@ -87,6 +87,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from redundpost import native
 from redundpost.errors import SolverError, UsageError
 from redundpost.machine.model import Machine
 from redundpost.path.sampler import SampleChunk
@@ -255,10 +256,23 @@ class ReachMap:
             reach = inner
         return rho0, h0, reach, np.arctan2(sn, cs)
 
+    def _tables(self, cells: np.ndarray, alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A map's cells as the corridor kernel reads them: reached (uint8), cos and sin of the
+        forearm angle (computed once per map)."""
+        held = self.__dict__.setdefault("_tables_of", {})
+        if id(alpha) not in held:  # alpha kept with them: its id stays its own
+            held[id(alpha)] = (alpha, np.ascontiguousarray(cells, dtype=np.uint8),
+                               np.ascontiguousarray(np.cos(alpha)), np.ascontiguousarray(np.sin(alpha)))
+        return held[id(alpha)][1:]
+
     def corridor(self, p: np.ndarray, R: np.ndarray, grid: np.ndarray, relaxed: bool = False) -> np.ndarray:
         """Feasible rail positions: (n, len(grid)) bool for program-frame poses p (n, 3), R (n, 3, 3).
         ``relaxed``: the joints' full ranges and the map not eroded (the arm near, but within, its
-        ranges and reach; a cell at the reach's edge may hold poses up to a cell beyond it)."""
+        ranges and reach; a cell at the reach's edge may hold poses up to a cell beyond it).
+
+        Per pose (numpy): the wrist centre and the A6 axis in the A1 axis' frame at the rail's zero;
+        per pose and rail position (compiled, :data:`_corridor`): the reach map's cell, the A5
+        angle of the forearm there, the A1 turn, the singularities (module docstring)."""
         rho0, h0, cells, alpha = self._relaxed() if relaxed else (self.rho0, self.h0, self.reach, self.alpha)
         Tw = self.m.world_T_program
         pw = p @ Tw.rotation.T + Tw.translation
@@ -270,31 +284,26 @@ class ReachMap:
         vh0 = v0 - h[:, None] * self.u1
         along = vh0 @ self.d
         across = vh0 - along[:, None] * self.d  # horizontal, square to the rail: constant in r
-        rel = along[:, None] - grid[None, :]  # (n, g) the wrist centre along the rail from the A1 axis
-        rho = np.sqrt(rel * rel + np.einsum("ni,ni->n", across, across)[:, None])
-        i = np.floor((rho - rho0) / CELL_M).astype(np.int64)
-        j = np.broadcast_to(np.floor((h - h0) / CELL_M).astype(np.int64)[:, None], i.shape)
-        inside = (i >= 0) & (i < cells.shape[0]) & (j >= 0) & (j < cells.shape[1])
-        ic, jc = np.where(inside, i, 0), np.where(inside, j, 0)
-        ok = inside & cells[ic, jc]
-        # the forearm: the plane's radial direction towards w, tilted by the cell's alpha
-        with np.errstate(invalid="ignore", divide="ignore"):
-            e = (rel[..., None] * self.d + across[:, None, :]) / rho[..., None]
-        al = alpha[ic, jc]
-        f = np.cos(al)[..., None] * e + np.sin(al)[..., None] * self.u1
-        cos5 = np.clip(np.einsum("ngi,ni->ng", f, a6), -1.0, 1.0)
-        a5 = np.arccos(cos5)
-        ok &= a5 <= (self.a5_full if relaxed else self.a5_max)
-        # away from the wrist and shoulder singularities, for each pose where that leaves any rail position
-        clear = ok & (a5 >= WRIST_CLEAR) & (rho >= SHOULDER_CLEAR_M)
-        ok = np.where(clear.any(axis=1)[:, None], clear, ok)
-        # A1: the turn from the home plane to the plane through w, within its range (either wind)
-        turn = np.arctan2(np.einsum("ngi,i->ng", np.cross(self.e_home, e), self.u1), e @ self.e_home)
-        a1 = self.a1_home + turn
+        j = np.floor((h - h0) / CELL_M).astype(np.int64)
+        reach, cos_al, sin_al = self._tables(cells, alpha)
+        grid = np.ascontiguousarray(grid, dtype=float)
+        ok = np.empty((len(p), len(grid)), np.uint8)
         lo, hi = self.a1_full if relaxed else self.a1_lim
-        two_pi = 2.0 * math.pi
-        k = np.ceil((lo - a1) / two_pi)  # the first wind of a1 at or above lo
-        return ok & (a1 + k * two_pi <= hi)
+        c = np.ascontiguousarray
+        _corridor(c(along, dtype=float), c(across, dtype=float), c(j), c(a6, dtype=float), len(p), grid, len(grid),
+                  rho0, CELL_M, reach, cos_al, sin_al, cells.shape[0], cells.shape[1],
+                  c(self.d, dtype=float), c(self.u1, dtype=float), c(self.e_home, dtype=float),
+                  self.a5_full if relaxed else self.a5_max, WRIST_CLEAR, SHOULDER_CLEAR_M, self.a1_home, lo, hi, ok)
+        return ok.view(bool)
+
+
+_corridor = native.function("rp_rail_corridor", None, native.F64, native.F64, native.I64, native.F64, native.INT,
+                            native.F64, native.INT, native.DOUBLE, native.DOUBLE, native.U8, native.F64, native.F64,
+                            native.INT, native.INT, native.F64, native.F64, native.F64, native.DOUBLE, native.DOUBLE,
+                            native.DOUBLE, native.DOUBLE, native.DOUBLE, native.DOUBLE, native.U8)
+"""rp_rail_corridor(along, across, jj, a6, n, grid, g, rho0, cell_m, reach, cos_al, sin_al, ni, nj, d, u1,
+e_home, a5_lim, wrist_clear, shoulder_clear, a1_home, a1_lo, a1_hi, ok): the corridor of n poses
+on g rail positions (redundpost/native/corridor.c; its numpy reference: tests/oracles/railplan.py)."""
 
 
 def reach_map(m: Machine) -> ReachMap:
@@ -509,6 +518,12 @@ class RailPlan:
                 self.relaxed.append((int(chunk.line[idx[k]]), float(chunk.t[idx[k]])))
         j = self.rail.q_index
         lo, hi = np.empty(len(idx)), np.empty(len(idx))
+        # every row's connected runs at once: row k's are first[span[k]:span[k + 1]] .. last[...]
+        edge = np.diff(np.pad(ok.astype(np.int8), ((0, 0), (1, 1))), axis=1)
+        rows_of, first = np.nonzero(edge == 1)
+        last = np.nonzero(edge == -1)[1] - 1
+        span = np.concatenate([[0], np.cumsum(np.bincount(rows_of, minlength=len(idx)))]).tolist()
+        first, last = first.tolist(), last.tolist()
         for k in range(len(idx)):
             if joint[k]:  # exactly where the move puts the rail
                 lo[k] = hi[k] = float(chunk.q[idx[k], j])
@@ -516,7 +531,7 @@ class RailPlan:
                 runs = _runs(at)
                 self._run = runs[0] if runs else self._run
                 continue
-            runs = _runs(ok[k])
+            runs = list(zip(first[span[k]:span[k + 1]], last[span[k]:span[k + 1]]))
             if not runs:
                 i = idx[k]
                 why = ("every rail position that reaches this pose brings the carriage or the base within "
@@ -524,7 +539,7 @@ class RailPlan:
                        "no rail position reaches this pose with the arm within its ranges")
                 raise SolverError(f"--rail plan: {why} (position {np.round(chunk.p[i] * 1000, 1).tolist()} mm)",
                                   line=int(chunk.line[i]), t=float(chunk.t[i]), file=self.file)
-            self._run = run = _pick(runs, self._run)
+            self._run = run = runs[0] if len(runs) == 1 else _pick(runs, self._run)
             lo[k], hi[k] = self.grid[run[0]], self.grid[run[1]]
         for col, values in zip(cols, (chunk.t[idx].astype(float), lo, hi, joint, still[idx], relaxed)):
             col.append(values)
@@ -661,16 +676,17 @@ def _lazy(lo: np.ndarray, hi: np.ndarray, start: float | None = None, prefer: fl
     of the intervals from the first on, else from that intersection's middle."""
     if start is None:
         a, b = lo[0], hi[0]
-        for x, y in zip(lo[1:], hi[1:]):
+        for x, y in zip(lo[1:].tolist(), hi[1:].tolist()):
             if max(a, x) > min(b, y):
                 break
             a, b = max(a, x), min(b, y)
         start = prefer if prefer is not None and a <= prefer <= b else 0.5 * (a + b)
-    r = np.empty(len(lo))
+    out = []
     prev = start
-    for i in range(len(lo)):
-        prev = r[i] = min(max(prev, lo[i]), hi[i])
-    return r
+    for x, y in zip(lo.tolist(), hi.tolist()):  # plain floats: a tenth of numpy scalars' cost
+        prev = min(max(prev, x), y)
+        out.append(prev)
+    return np.array(out, dtype=float)
 
 
 def _free_start(lo: np.ndarray, hi: np.ndarray, home: float) -> float:
@@ -679,7 +695,7 @@ def _free_start(lo: np.ndarray, hi: np.ndarray, home: float) -> float:
     it the least travel is the same), at the machine's home rail where that lies in it kept
     CLEARANCE_M off its edges as far as it allows, else the nearest such point."""
     a, b = lo[0], hi[0]
-    for x, y in zip(lo[1:], hi[1:]):
+    for x, y in zip(lo[1:].tolist(), hi[1:].tolist()):
         if max(a, x) > min(b, y):
             break
         a, b = max(a, x), min(b, y)
