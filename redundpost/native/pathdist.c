@@ -235,11 +235,29 @@ static double angle_terms(const double *g, const double *R, int axis_only, doubl
     return sigma * h;
 }
 
+/* a / sin a for the angle a = 2 asin(sqrt(h) / 2) (h = 4 sin^2(a / 2)): below h = 1e-8 (a < 1e-4 rad)
+ * its series in h, 1 + h / 6 + h^2 / 30 (the next term is below 1e-25), without asin and sin. */
+static inline double angle_ratio(double h)
+{
+    if (h < 1e-8)
+        return 1.0 + h * (1.0 / 6.0 + h * (1.0 / 30.0));
+    double half = 0.5 * sqrt(h);
+    double a = 2.0 * asin(half < 1.0 ? half : 1.0);
+    return a / sin(a);
+}
+
+/* Newton on the combined deviation stops once a step moves the point by no more than 1e-10
+ * tolerances (|du| (len / tie + theta / ori_tol)): near the least f the steps shrink quadratically,
+ * so the steps after it are smaller still (the six steps ran on in rounding noise), and the
+ * deviations read there are within about 1e-10 of the tolerances of those after six steps. */
+#define REFINE_STOP 1e-10
+
 /* The progress u of row g (moving and rotating) where position and orientation deviations of the
  * pose (x, R) are least together: f(u) = (|p(u) - x| / tie)^2 + (a(u) / ori_tol)^2, from the
  * nearest-position u0 with deviations d, ang (in: the candidate's; out: at the returned u, when f
- * is less there). Six Newton steps on f'(u) = 0, u within w = tie sqrt(f(u0)) / len of u0 (beyond,
- * the position term alone exceeds f(u0) on a line): with h = 4 sin^2(a / 2) (angle_terms),
+ * is less there). Up to six Newton steps on f'(u) = 0 (until one moves less than REFINE_STOP), u
+ * within w = tie sqrt(f(u0)) / len of u0 (beyond, the position term alone exceeds f(u0) on a
+ * line): with h = 4 sin^2(a / 2) (angle_terms),
  * a = 2 asin(sqrt(h) / 2) and (a^2)' = (a / sin a) h' exactly, (a^2)'' ~ (a / sin a) h''. */
 static double joint_refine(const double *g, const double *x, const double *R, int axis_only, double tie,
                            double ori_tol, double len, double u0, double *d, double *ang)
@@ -250,17 +268,20 @@ static double joint_refine(const double *g, const double *x, const double *R, in
     double w = len > 0.0 ? tie * sqrt(f0) / len : 1.0;
     double lo = u0 - w < 0.0 ? 0.0 : u0 - w, hi = u0 + w > 1.0 ? 1.0 : u0 + w;
     double u = u0;
+    double scale = len / tie + theta / ori_tol; /* a change of u in tolerance units (position + angle) */
     for (int it = 0; it < 6; it++) {
         double g1, g2, h1, h2;
         position_at(g, x, u, &g1, &g2);
         double h = angle_terms(g, R, axis_only, u * theta, &h1, &h2);
-        double half = 0.5 * sqrt(h);
-        double a = 2.0 * asin(half < 1.0 ? half : 1.0);
-        double r = a > 1e-8 ? a / sin(a) : 1.0; /* (a^2)' = r h' */
+        double r = angle_ratio(h); /* (a^2)' = r h' */
         double f1 = 2.0 * g1 * wt + r * theta * h1 * wr;
         double f2 = 2.0 * g2 * wt + r * theta * theta * h2 * wr;
         double step = f2 > 0.0 ? -f1 / f2 : -sign(f1) * w;
-        u = clip(u + clip(step, -w, w), lo, hi);
+        double next = clip(u + clip(step, -w, w), lo, hi);
+        double moved = fabs(next - u);
+        u = next;
+        if (moved * scale <= REFINE_STOP)
+            break; /* converged: Newton's next steps are smaller still (quadratically) */
     }
     double g1, g2, ur = u;
     double dr = position_at(g, x, u, &g1, &g2);
@@ -300,9 +321,10 @@ typedef struct {
 
 static void candidate_eval(const double *g, const double *x, const double *Ri, int axis_only, double best_d,
                            double tie, double ori_tol, double s0, double len, const double *p1, int has_ref,
-                           double s_ref, candidate *c)
+                           double s_ref, int known, candidate *c)
 {
-    c->d = distance(g, x, &c->u);
+    if (!known) /* else c->d, c->u hold distance()'s results already */
+        c->d = distance(g, x, &c->u);
     c->tied = c->d <= best_d + tie;
     c->ang = INFINITY;
     c->s = INFINITY;
@@ -365,8 +387,12 @@ RP_EXPORT void rp_path_locate(const double *G, int64_t n, const double *p, const
         const double *x = p + 3 * i, *Ri = R + 9 * i;
         int64_t a = first[i], b = last[i];
         double best_d = INFINITY;
-        for (int64_t j = a; j < b; j++) { /* the nearest distance */
+        for (int64_t j = a; j < b; j++) { /* the nearest distance (kept for pass 0 where cached) */
             double u, d = distance(G + RP_SEG_W * j, x, &u);
+            if (j - a < CAP) {
+                cache[j - a].d = d;
+                cache[j - a].u = u;
+            }
             if (j == a || d < best_d)
                 best_d = d;
         }
@@ -382,7 +408,7 @@ RP_EXPORT void rp_path_locate(const double *G, int64_t n, const double *p, const
                 candidate cj, *c = j - a < CAP ? cache + (j - a) : &cj;
                 if (pass == 0 || j - a >= CAP)
                     candidate_eval(G + RP_SEG_W * j, x, Ri, (int)axis_only, best_d, tie, ori_tol, s0[j], len[j],
-                                   p1 + 3 * j, has_ref, s_ref, c);
+                                   p1 + 3 * j, has_ref, s_ref, pass == 0 && j - a < CAP, c);
                 if (!c->tied)
                     continue;
                 if (pass == 0) {

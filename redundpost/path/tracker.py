@@ -38,7 +38,7 @@ in position is not where the pose is when the tool axis turns quickly over a sho
 5-axis: 5.7 deg over 0.047 mm, where 3 um of allowed lag along the path reads as 0.36 deg at the
 nearest point). From the nearest ``u0`` the point is moved to the least of
 ``f(u) = (|p(u) - x| / tie_m)^2 + (angle(u) / tol_rad)^2`` (the caller's position and
-orientation tolerances weigh the two): six Newton steps on ``f'(u) = 0`` within
+orientation tolerances weigh the two): up to six Newton steps on ``f'(u) = 0`` within
 ``|u - u0| len <= tie_m sqrt(f(u0))`` (farther, the position term alone exceeds ``f(u0)``), with
 ``h = 4 sin^2(angle / 2)`` the squared distance of the orientations (``|R(u) - R|^2 / 2``, the
 tool axis ``|z(u) - z|^2``: no cancellation near 0), ``angle = 2 asin(sqrt(h) / 2)`` and
@@ -120,6 +120,7 @@ _LOCATE_CHUNK = 4096  # poses per compiled call (signals are handled between cal
 TIE_M = 1e-4  # m: the tie band when the caller gives no path tolerance
 TIE_RAD = math.radians(0.1)  # rad: the orientation's weight when the caller gives no tolerance (as TIE_M to 0.1 mm)
 _ANGLE_TIE = 1e-9  # rad (and m): candidates this close in angle (then distance) count as equal
+_REFINE_STOP = 1e-10  # the combined Newton stops once a step moves the point by this many tolerances
 
 
 @dataclass(frozen=True)
@@ -658,7 +659,8 @@ def _joint_refine(s: _Segs, j: np.ndarray, x: np.ndarray, R: np.ndarray, u0: np.
     """Where on segments j (moving and rotating) the pose (x, R) has its least
     ``f = (|p(u) - x| / tie)^2 + (a(u) / ori_tol)^2`` from u0 with deviations d, ang there: u, and
     the deviations at u (kept at u0 unless f is less): pathdist.c joint_refine's Newton steps
-    (``h = 4 sin^2(a / 2)``, ``(a^2)' = (a / sin a) h'``)."""
+    (``h = 4 sin^2(a / 2)``, ``(a^2)' = (a / sin a) h'``), each stopping once a step moves it by
+    no more than ``_REFINE_STOP`` tolerances (``|du| (len / tie + theta / ori_tol)``)."""
     theta = s.a["theta"][j]
     wt, wr = 1.0 / (tie * tie), 1.0 / (ori_tol * ori_tol)
     f0 = d * d * wt + ang * ang * wr
@@ -666,6 +668,8 @@ def _joint_refine(s: _Segs, j: np.ndarray, x: np.ndarray, R: np.ndarray, u0: np.
     w = np.where(length > 0, tie * np.sqrt(f0) / np.where(length > 0, length, 1.0), 1.0)
     lo, hi = np.maximum(u0 - w, 0.0), np.minimum(u0 + w, 1.0)
     u = u0.copy()
+    scale = length / tie + theta / ori_tol  # a change of u in tolerance units
+    active = np.ones(len(u), dtype=bool)
     for _ in range(6):
         _, g1, g2 = _position_at(s, j, u, x)
         h, h1, h2 = _angle_terms(s, j, R, u * theta, axis_only)
@@ -674,7 +678,12 @@ def _joint_refine(s: _Segs, j: np.ndarray, x: np.ndarray, R: np.ndarray, u0: np.
         f1 = 2.0 * g1 * wt + r * theta * h1 * wr
         f2 = 2.0 * g2 * wt + r * theta * theta * h2 * wr
         step = np.where(f2 > 0, -f1 / np.where(f2 > 0, f2, 1.0), -np.sign(f1) * w)
-        u = np.clip(u + np.clip(step, -w, w), lo, hi)
+        nxt = np.clip(u + np.clip(step, -w, w), lo, hi)
+        moved = np.abs(nxt - u)
+        u = np.where(active, nxt, u)
+        active &= moved * scale > _REFINE_STOP  # converged: stopped, as the kernel's Newton stops
+        if not active.any():
+            break
     dr = _position_at(s, j, u, x)[0]
     ar, _ = _orientation(s, j, u, np.broadcast_to(R, (len(j), 3, 3)), axis_only)
     better = dr * dr * wt + ar * ar * wr < f0
