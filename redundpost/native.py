@@ -93,6 +93,12 @@ def _find() -> Path | None:
     return None
 
 
+def library_path() -> Path | None:
+    """The compiled library's file (None where it is missing): what a cache of results computed
+    with its kernels names among its inputs."""
+    return _find()
+
+
 def _stale(path: Path) -> Path | None:
     """The newest C source beside the package (a checkout) that is newer than the library, if any.
     An installed wheel (a ``redundpost-*.dist-info`` folder beside the package) is never stale:

@@ -189,6 +189,7 @@ SLOW: dict[str, set[str]] = {
         "test_the_rail_rests_through_a_dwell_and_at_a_stop_junction",
         "test_the_small_arm_on_its_rail_ends_the_line_at_rest",
         "test_verify_passes_the_planned_samples_with_accelerations",
+        "test_the_reach_map_loaded_from_the_cache_is_the_one_built",
     },
     "test_resource_limits.py": {"test_a_20_mb_line_is_refused_with_its_line_in_flat_memory"},
     "test_robust.py": {

@@ -80,13 +80,20 @@ the arm follows the tool with the paper's loop, its gains K and its Lyapunov rep
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
+import pickle
+import tempfile
 from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
+from redundpost import native
+from redundpost.cachedir import cache_folder
 from redundpost.errors import SolverError, UsageError
 from redundpost.machine.model import Machine
 from redundpost.path.sampler import SampleChunk
@@ -188,16 +195,39 @@ class ReachMap:
             lim.append((a.lower + JOINT_MARGIN * span, a.upper - JOINT_MARGIN * span))
         g2 = np.arange(lim[0][0], lim[0][1] + 1e-12, GRID_STEP)
         g3 = np.arange(lim[1][0], lim[1][1] + 1e-12, GRID_STEP)
-        rho, h, a6 = self._wrist(q, np.repeat(g2, len(g3)), np.tile(g3, len(g2)))
-        # elbow side: the home posture's side of the stretched arm (the A3 of the largest reach)
-        dist = np.hypot(rho, h).reshape(len(g2), len(g3))
-        a3_straight = g3[int(np.argmax(dist.mean(axis=0)))]
-        side = np.sign(q[a3.q_index] - a3_straight) or 1.0
-        keep = np.tile(np.sign(g3 - a3_straight) == side, len(g2))
-        rho, h, a6 = rho[keep], h[keep], a6[keep]
-        self.rho0, self.h0, self.reach, self.alpha = self._cells(rho, h, a6, erode=True)
+        key = self._cache_key(q, g2, g3)
+        built = _cache_load(key)
+        if built is None:
+            rho, h, a6 = self._wrist(q, np.repeat(g2, len(g3)), np.tile(g3, len(g2)))
+            # elbow side: the home posture's side of the stretched arm (the A3 of the largest reach)
+            dist = np.hypot(rho, h).reshape(len(g2), len(g3))
+            a3_straight = g3[int(np.argmax(dist.mean(axis=0)))]
+            side = np.sign(q[a3.q_index] - a3_straight) or 1.0
+            keep = np.tile(np.sign(g3 - a3_straight) == side, len(g2))
+            rho, h, a6 = rho[keep], h[keep], a6[keep]
+            built = (self._cells(rho, h, a6, erode=True), (a3_straight, side, rho, h, a6))
+            _cache_store(key, built)
+        (self.rho0, self.h0, self.reach, self.alpha), (a3_straight, side, rho, h, a6) = built
         self._strict_samples = (q, g2, g3, a3_straight, side, rho, h, a6)
         self._full: tuple[float, float, np.ndarray, np.ndarray] | None = None
+
+    def _cache_key(self, q: np.ndarray, g2: np.ndarray, g3: np.ndarray) -> str | None:
+        """The name of this map's entry in the per-user cache: a digest of everything the map is
+        computed from (the packed chain and program frame the batch FK reads, the home posture,
+        the grids, the wrist and plane vectors, the cell size, this module's source, the compiled
+        library and numpy's version), or None where the FK is not the compiled chain."""
+        fk = compiled_fk(self.m)
+        if fk.chain is None:
+            return None
+        digest = hashlib.sha256()
+        for part in (fk.chain, fk._Rpw, fk._tpw, self.m.world_T_program.homogeneous, q, g2, g3, self.w_tcp,
+                     self.a6_tcp, self.o, self.d, self.u1, self.e_home,
+                     np.array([CELL_M, self.rail.q_index, self.arm[1].q_index, self.arm[2].q_index], dtype=float)):
+            digest.update(np.ascontiguousarray(part, dtype=np.float64).tobytes())
+        for path in (Path(__file__), native.library_path()):
+            digest.update(b"\0" if path is None else path.read_bytes())
+        digest.update(np.__version__.encode())
+        return digest.hexdigest()[:32]
 
     def _relaxed(self) -> tuple[float, float, np.ndarray, np.ndarray]:
         """The relaxed map (rho0, h0 m, reached, alpha rad), built on first use (a plan whose
@@ -298,9 +328,11 @@ class ReachMap:
 
 
 def reach_map(m: Machine) -> ReachMap:
-    """The machine's :class:`ReachMap`, built once per machine object (about a second: every run
-    of a conversion, the feed plan's and the default's fallback among them, plans with it) and
-    again where its TCP, program frame, home posture or axis ranges changed."""
+    """The machine's :class:`ReachMap`, built once per machine object (every run of a conversion,
+    the feed plan's and the default's fallback among them, plans with it) and again where its TCP,
+    program frame, home posture or axis ranges changed. Its cells and samples (0.25 s of batch FK
+    and numpy on the KR 500) are stored in the per-user cache (:mod:`redundpost.cachedir`, under
+    a digest of what they are computed from), so a later run of the same machine loads them."""
     key = (m.tcp_fid, m.world_T_program.homogeneous.tobytes(), np.asarray(m.q_home).tobytes(),
            tuple((a.q_index, a.lower, a.upper) for a in m.axes))
     cached = m.__dict__.get("_reach_map")
@@ -308,6 +340,46 @@ def reach_map(m: Machine) -> ReachMap:
         cached = (key, ReachMap(m))
         m.__dict__["_reach_map"] = cached
     return cached[1]
+
+
+def _cache_file(key: str | None) -> Path | None:
+    if key is None:
+        return None
+    folder = cache_folder("reach")
+    return None if folder is None else folder / f"{key}.pickle"
+
+
+def _cache_load(key: str | None) -> Any:
+    """The reach map's cells and samples stored under ``key`` (:meth:`ReachMap._cache_key`), or None
+    (none stored, or unreadable: built again)."""
+    path = _cache_file(key)
+    if path is None or not path.is_file():
+        return None
+    try:
+        with open(path, "rb") as f:
+            built = pickle.load(f)
+        (rho0, h0, reach, alpha), (a3_straight, side, rho, h, a6) = built
+        if not (isinstance(reach, np.ndarray) and isinstance(a6, np.ndarray) and a6.shape == (len(rho), 3)):
+            return None
+        return built
+    except Exception:  # a damaged or foreign file: the map is built again (and stored over it)
+        return None
+
+
+def _cache_store(key: str | None, built: Any) -> None:
+    """Store the map under ``key``, whole (a temporary file renamed), where a cache folder is writable."""
+    path = _cache_file(key)
+    if path is None:
+        return
+    try:
+        with tempfile.NamedTemporaryFile("wb", dir=path.parent, delete=False, suffix=".tmp") as f:
+            pickle.dump(built, f, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(f.name, path)
+    except OSError:
+        try:
+            os.unlink(f.name)
+        except (OSError, NameError):
+            pass
 
 
 def _carried(g: np.ndarray, lower: float, upper: float) -> np.ndarray:
@@ -728,8 +800,10 @@ def _pinch(lo: np.ndarray, hi: np.ndarray, full_lo: np.ndarray, full_hi: np.ndar
     ``full_lo``/``full_hi`` kept off their edges by up to CLEARANCE_M; shortening the window
     towards its rest samples c0 .. c1 until there is one."""
     for _ in range(24):
-        idx = np.flatnonzero((t >= ta) & (t <= tb))
-        idx = np.union1d(idx, np.arange(c0, c1 + 1))
+        # the samples in [ta, tb] and c0 .. c1, in order (np.union1d's result, without the numpy.ma
+        # import its unique costs a start)
+        i = np.arange(len(t))
+        idx = np.flatnonzero(((t >= ta) & (t <= tb)) | ((i >= c0) & (i <= c1)))
         a, b = float(lo[idx].max()), float(hi[idx].min())
         if a <= b:
             lo[idx], hi[idx] = a, b

@@ -369,3 +369,31 @@ def test_a_pose_beyond_the_reach_from_the_stroke_end_is_refused_at_its_line(tmp_
     res = CliRunner().invoke(main, ["convert", str(tmp_path / "p.nc"), "-o", str(out), "-q"])
     assert res.exit_code in (1, 2) and "Traceback" not in res.output and not out.exists()
     assert ":3:" in res.output and "out of reach" in res.output, res.output
+
+
+def test_the_reach_map_loaded_from_the_cache_is_the_one_built(tmp_path: Path, monkeypatch) -> None:
+    """The reach map is stored in the per-user cache once built: a later map of the same machine
+    loads it (the same cells, forearm angles and samples, bit for bit, and the same relaxed map),
+    a damaged entry is built again, and another machine frame is another entry."""
+    monkeypatch.setenv("REDUNDPOST_CACHE_DIR", str(tmp_path))
+    m = load_machine()
+    built = ReachMap(m)
+    entries = list((tmp_path / "reach").glob("*.pickle"))
+    assert len(entries) == 1
+    loaded = ReachMap(m)
+
+    def same(a: ReachMap, b: ReachMap) -> None:
+        assert (a.rho0, a.h0) == (b.rho0, b.h0)
+        np.testing.assert_array_equal(a.reach, b.reach)
+        np.testing.assert_array_equal(a.alpha, b.alpha)
+        for x, y in zip(a._strict_samples, b._strict_samples):
+            np.testing.assert_array_equal(x, y)
+        for x, y in zip(a._relaxed(), b._relaxed()):
+            np.testing.assert_array_equal(x, y)
+
+    same(built, loaded)
+    entries[0].write_bytes(b"not a pickle")
+    same(built, ReachMap(m))  # built again over the damaged entry
+    assert entries[0].read_bytes() != b"not a pickle"
+    other = ReachMap(load_machine(tool="0,0,300,0,0,0"))  # another TCP: another entry, its own map
+    assert len(list((tmp_path / "reach").glob("*.pickle"))) == 2
