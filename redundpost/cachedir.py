@@ -1,4 +1,4 @@
-"""The per-user cache folder: the built Lark parsers that later runs reuse.
+"""The per-user cache folder: the built Lark parsers and the rail plan's reach maps that later runs reuse.
 
 First that is set:
 
@@ -8,7 +8,8 @@ First that is set:
 
 never the install tree (it may be read-only, shared, or removed by pip; a cache file left in it
 turns the package folder into a namespace package that shadows the next install). Each user of
-it takes a subfolder named after its tool's version (``lark-1.2.2``), so an
+it takes a subfolder named after its tool's version (``lark-1.2.2``), or names its entries by a
+digest of everything they are computed from (``reach/``: :mod:`redundpost.solver.railplan`), so an
 upgrade never reads an old entry. A folder that cannot be created or written (read-only, missing
 parent, no home) only costs time: nothing is cached and everything is built in memory instead.
 Entries are only ever added whole (written to a temporary file, then renamed), or by the tool's
