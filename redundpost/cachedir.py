@@ -58,3 +58,55 @@ def lark_cache_file(grammar: str, name: str) -> str | bool:
         return False
     digest = hashlib.sha256(grammar.encode("utf-8")).hexdigest()[:16]
     return str(folder / f"{name}-{digest}.lark")
+
+
+def package_digest(name: str) -> str:
+    """A digest of the installed package ``name``'s ``__init__`` file (where its version is), found
+    without importing it; "" where it is not installed. Names cache entries computed with it."""
+    import importlib.util
+
+    try:
+        spec = importlib.util.find_spec(name)
+    except (ImportError, ValueError):
+        return ""
+    if spec is None or not spec.origin:
+        return ""
+    try:
+        return hashlib.sha256(Path(spec.origin).read_bytes()).hexdigest()[:16]
+    except OSError:
+        return ""
+
+
+def load_entry(sub: str, name: str) -> object:
+    """The JSON value stored as ``<cache root>/<sub>/<name>``, or None (none, unreadable or damaged)."""
+    import json
+
+    folder = cache_folder(sub)
+    if folder is None:
+        return None
+    try:
+        return json.loads((folder / name).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
+def store_entry(sub: str, name: str, value: object) -> None:
+    """Store ``value`` as JSON in ``<cache root>/<sub>/<name>``, whole (a temporary file renamed);
+    nothing where no cache folder is writable."""
+    import json
+
+    folder = cache_folder(sub)
+    if folder is None:
+        return
+    tmp = None
+    try:
+        with tempfile.NamedTemporaryFile("w", dir=folder, delete=False, suffix=".tmp", encoding="utf-8") as f:
+            tmp = f.name
+            json.dump(value, f)
+        os.replace(tmp, folder / name)
+    except OSError:
+        if tmp is not None:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass

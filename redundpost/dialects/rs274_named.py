@@ -39,11 +39,9 @@ from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
-from typing import Literal, TextIO
+from typing import TYPE_CHECKING, Literal, TextIO
 
 import numpy as np
-from lark import Lark, Tree
-from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedToken
 
 from redundpost.cachedir import lark_cache_file
 from redundpost.dialects.base import (DECIMALS, BlockWriter, Dialect, Feed, Int, JointBlock, JointRun,
@@ -53,6 +51,10 @@ from redundpost.errors import GcodeError
 from redundpost.inputs.rs274.parser import read_lines
 from redundpost.machine.model import Machine
 from redundpost.program import Event
+
+if TYPE_CHECKING:  # lark is imported where a line is parsed with it (a convert that only writes never)
+    from lark import Lark, Tree
+    from lark.exceptions import UnexpectedInput
 
 RESERVED_WORDS = frozenset("GMNFSTPHQIJKRLOD")
 """Single letters the reader takes for G-code words, not axis values."""
@@ -178,6 +180,8 @@ class Rs274Named(Dialect):
 
 @lru_cache(maxsize=1)
 def _lark() -> Lark:
+    from lark import Lark
+
     text = (resources.files("redundpost.grammars") / "joint.lark").read_text(encoding="utf-8")
     return Lark(text, parser="lalr", lexer="contextual", cache=lark_cache_file(text, "joint"))
 
@@ -296,6 +300,8 @@ class _Rules(fastread.LineRules):
 
 def _parse(text: str, line: int, file: str) -> Tree:
     """One line -> its parse tree; grammar failures become GcodeError with the column."""
+    from lark.exceptions import UnexpectedInput
+
     try:
         return _lark().parse(text)
     except UnexpectedInput as err:
@@ -304,6 +310,8 @@ def _parse(text: str, line: int, file: str) -> Tree:
 
 
 def _explain(text: str, err: UnexpectedInput, column: int) -> str:
+    from lark.exceptions import UnexpectedCharacters, UnexpectedToken
+
     if isinstance(err, UnexpectedToken):
         tok = err.token
         if tok.type == "$END":
@@ -382,6 +390,8 @@ def _fast_motion(text: str) -> _MotionParts | None:
 
 def _parts(tree: Tree) -> _MotionParts:
     """The grammar's motion tree as :class:`_MotionParts`."""
+    from lark import Tree
+
     tokens = [c for c in tree.children if not isinstance(c, Tree)]
     assigns = [_Assign(n.value, n.column, e.column, v.value, v.column)
                for n, e, v in (a.children for a in tree.children if isinstance(a, Tree))]

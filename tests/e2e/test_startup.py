@@ -30,11 +30,11 @@ print(json.dumps(sorted(m for m in sys.modules if any(m == w or m.startswith(w +
 """
 
 
-def _convert(out: Path, watch: list[str]) -> list[str]:
+def _convert(out: Path, watch: list[str], env: dict[str, str] | None = None) -> list[str]:
     """Convert samples/line.nc to ``out`` in a fresh process; the loaded modules among ``watch``
     and their submodules."""
     done = subprocess.run([sys.executable, "-c", CHILD, str(ROOT / "samples" / "line.nc"), str(out),
-                           json.dumps(watch)], capture_output=True, text=True, timeout=900)
+                           json.dumps(watch)], capture_output=True, text=True, timeout=900, env=env)
     assert done.returncode == 0, done.stderr
     return json.loads(done.stdout.strip().splitlines()[-1])
 
@@ -46,6 +46,22 @@ OPTIONAL = ["scipy", "plotly", "numba", "llvmlite",
 def test_plain_convert_imports_no_optional_library_and_no_jit(tmp_path):
     assert _convert(tmp_path / "plain.nc", OPTIONAL) == []
     assert (tmp_path / "plain.nc").stat().st_size > 0
+
+
+def test_a_plain_convert_imports_lark_only_to_fill_the_cache(tmp_path):
+    """The compiled scanner reads plain blocks and the fast path's patterns come from the cache
+    (named by the grammar and lark's version), so a second plain convert never imports lark (40 ms
+    of start-up), writes the same bytes, and a damaged entry is built again."""
+    env = dict(os.environ, REDUNDPOST_CACHE_DIR=str(tmp_path / "cache"))
+    assert _convert(tmp_path / "first.nc", ["lark"], env) != []  # an empty cache: built with lark
+    assert _convert(tmp_path / "second.nc", ["lark"], env) == []
+    assert (tmp_path / "second.nc").read_bytes() == (tmp_path / "first.nc").read_bytes()
+    entries = list((tmp_path / "cache" / "fastpath").glob("gcode-*.json"))
+    assert len(entries) == 1
+    entries[0].write_text('{"prefix": "(", "items": 3}')
+    assert _convert(tmp_path / "third.nc", ["lark"], env) != []  # damaged: lark builds it again
+    assert (tmp_path / "third.nc").read_bytes() == (tmp_path / "first.nc").read_bytes()
+    assert _convert(tmp_path / "fourth.nc", ["lark"], env) == []
 
 
 PARSE = """

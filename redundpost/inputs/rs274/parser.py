@@ -17,18 +17,16 @@ Anything the grammar does not match is a :class:`~redundpost.errors.GcodeError`
 
 from __future__ import annotations
 
+import hashlib
 import re
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
-from lark import Lark, Token, Transformer
-from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedToken, VisitError
-
-from redundpost.cachedir import lark_cache_file
+from redundpost.cachedir import lark_cache_file, load_entry, package_digest, store_entry
 from redundpost.errors import GcodeError, RedundpostError
 from redundpost.inputs.source import MAX_LINE_BYTES, open_source
 
@@ -93,8 +91,14 @@ class Block:
     percent: bool = False
 
 
-class _ToBlock(Transformer):  # type: ignore[type-arg]
-    """Builds the :class:`Block` of one line while the LALR parser reduces (no tree is built)."""
+if TYPE_CHECKING:  # lark is imported where a line needs the LALR parser (most never do: _FastPath)
+    from lark import Lark, Token
+    from lark.exceptions import UnexpectedInput
+
+
+class _BlockBuilder:
+    """Builds the :class:`Block` of one line while the LALR parser reduces (no tree is built); a
+    lark ``Transformer`` once :func:`_transformer` mixes it in."""
 
     line = 0
 
@@ -141,14 +145,25 @@ class _Refusal(Exception):
         self.column = column
 
 
-_TRANSFORMER = _ToBlock()
+@lru_cache(maxsize=1)
+def _transformer() -> _BlockBuilder:
+    """The block transformer, a lark ``Transformer`` (lark imported on first use)."""
+    from lark import Transformer
+
+    return type("_ToBlock", (_BlockBuilder, Transformer), {})()
+
+
+def _grammar() -> str:
+    return (resources.files("redundpost.grammars") / "gcode.lark").read_text(encoding="utf-8")
 
 
 @lru_cache(maxsize=1)
 def _lark() -> Lark:
     """The LALR parser built from the shipped grammar, with the block transformer built in."""
-    text = (resources.files("redundpost.grammars") / "gcode.lark").read_text(encoding="utf-8")
-    return Lark(text, parser="lalr", lexer="contextual", transformer=_TRANSFORMER,
+    from lark import Lark
+
+    text = _grammar()
+    return Lark(text, parser="lalr", lexer="contextual", transformer=_transformer(),
                 cache=lark_cache_file(text, "gcode"))  # built once per user (redundpost.cachedir)
 
 
@@ -163,22 +178,39 @@ class _FastPath:
     tests check that both paths give identical blocks.
     """
 
-    def __init__(self, parser: Lark) -> None:
+    def __init__(self, prefix: str, items: str) -> None:
+        self.patterns = {"prefix": prefix, "items": items}
+        self.prefix = re.compile(prefix)
+        self.items = re.compile(items)
+
+    @classmethod
+    def of(cls, parser: Lark) -> "_FastPath":
+        """The patterns of the parser's terminals."""
         def rx(name: str) -> str:
             return str(parser.get_terminal(name).pattern.to_regexp())
 
         ignore = "|".join(rx(name) for name in parser.lexer_conf.ignore)  # also set on a cached parser
         blank = f"(?:{ignore})*"
-        self.prefix = re.compile(
-            f"{blank}({rx('BLOCK_DELETE')})?{blank}({rx('LINE_NUMBER')})?{blank}"
-        )
-        self.items = re.compile(
-            f"((?:{ignore})*)(?:({rx('WORD')})|({rx('COMMENT')})|\\Z)")
+        return cls(f"{blank}({rx('BLOCK_DELETE')})?{blank}({rx('LINE_NUMBER')})?{blank}",
+                   f"((?:{ignore})*)(?:({rx('WORD')})|({rx('COMMENT')})|\\Z)")
 
 
 @lru_cache(maxsize=1)
 def _fast() -> _FastPath:
-    return _FastPath(_lark())
+    """The fast path's patterns: from the per-user cache (named by the grammar's text and lark's
+    version), else from the parser's terminals and stored there, so a run whose lines all take the
+    fast path (or the compiled scanner) never imports lark."""
+    text = _grammar()
+    name = f"gcode-{hashlib.sha256((text + package_digest('lark')).encode('utf-8')).hexdigest()[:16]}.json"
+    stored = load_entry("fastpath", name)
+    if isinstance(stored, dict) and isinstance(stored.get("prefix"), str) and isinstance(stored.get("items"), str):
+        try:
+            return _FastPath(stored["prefix"], stored["items"])
+        except re.error:  # a damaged entry: built again below
+            pass
+    fast = _FastPath.of(_lark())
+    store_entry("fastpath", name, fast.patterns)
+    return fast
 
 
 def parse_line(text: str, line: int = 1, file: str = "<input>") -> Block:
@@ -186,7 +218,9 @@ def parse_line(text: str, line: int = 1, file: str = "<input>") -> Block:
     block = _parse_fast(text, line, file)
     if block is not None:
         return block
-    _TRANSFORMER.line = line
+    from lark.exceptions import UnexpectedInput, VisitError
+
+    _transformer().line = line  # type: ignore[attr-defined]
     try:
         return _lark().parse(text)  # type: ignore[no-any-return]
     except UnexpectedInput as err:
@@ -240,6 +274,8 @@ def _parse_fast(text: str, line: int, file: str) -> Block | None:
 
 def _explain(text: str, err: UnexpectedInput, column: int) -> tuple[str, int]:
     """A human message and its column for where the grammar stopped matching (1-based)."""
+    from lark.exceptions import UnexpectedCharacters, UnexpectedToken
+
     if isinstance(err, UnexpectedToken) and err.token.type != "$END":
         return _explain_token(err.token), column
     if not isinstance(err, UnexpectedCharacters):

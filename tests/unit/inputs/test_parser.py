@@ -17,7 +17,7 @@ from redundpost.inputs.rs274.parser import Block, parse_line, parse_text
 
 def lalr(text: str, line: int = 1) -> Block:
     """The block from the Lark LALR path alone (no fast path)."""
-    p._TRANSFORMER.line = line
+    p._transformer().line = line
     return p._lark().parse(text)
 
 
@@ -122,6 +122,8 @@ def test_grammar_file_is_the_parser_source() -> None:
     grammar = (p.resources.files("redundpost.grammars") / "gcode.lark").read_text()
     assert "WORD:" in grammar and "COMMENT:" in grammar
     assert p._lark().get_terminal("WORD").pattern.to_regexp() in p._fast().items.pattern
+    # the patterns the cache holds are the parser's own
+    assert p._fast().patterns == p._FastPath.of(p._lark()).patterns
 
 
 CAM_TEXT = st.text(alphabet="GXYZABCFMNn(); /%.+-0123456789 \tgxe#[]=L", max_size=40)
