@@ -49,7 +49,6 @@ from redundpost.quality.status import PoseSteps, StatusSummary, StatusTable
 from redundpost.quality.report import CsvWriter, ReportBuilder, write_json, write_plots
 from redundpost.quality.clearance import ClearanceCheck
 from redundpost.quality.verdict import Verdict
-from redundpost.machine.chain import poses_in_path_order
 from redundpost.rotations import abc_to_matrix, orientation_angle
 from redundpost.solver.clik import SolutionChunk
 from redundpost.machine.chain import compiled_fk
@@ -252,12 +251,12 @@ class _EmittedCheck:
                            np.asarray(t if dts is None else dts, dtype=float), stop)
             self._between(self.stream.feed(run), np.asarray(t, dtype=float))
             return
-        poses, src = poses_in_path_order(values, lines, self.prev)
+        # blocks and midpoints in path order, their joints and TCP poses: one compiled call
+        # (poses_in_path_order, from_output and fk_batch, the same values)
+        q, src, P, R = compiled_fk(self.m).path_poses(values, lines, self.prev)
         lines = np.asarray(lines, dtype=np.int64)
         before = np.concatenate([[lines[0] if self.prev is None else self.prev[1]], lines[:-1]])
         lo = np.repeat(before, 2)[1:] if self.prev is None else np.repeat(before, 2)  # aligned with src
-        q = self.m.from_output(poses)
-        P, R = compiled_fk(self.m).fk_batch(q)
         # each written pose is measured against the segments of the blocks it lies between
         dpos, drot = self.tracker.deviation_on_lines(P, R, lo, src)
         if self.record is not None and self.verdict is not None:
