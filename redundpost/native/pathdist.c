@@ -251,6 +251,11 @@ static inline double angle_ratio(double h)
  * so the steps after it are smaller still (the six steps ran on in rounding noise), and the
  * deviations read there are within about 1e-10 of the tolerances of those after six steps. */
 #define REFINE_STOP 1e-10
+/* ... and after a first step of no more than 1e-5 tolerances from an angle below 1e-4 rad: the
+ * position term is quadratic in u on a line (on an arc its cubic term is the tie over the radius
+ * per tolerance), the angle term's the orientation tolerance in rad, and (a^2)'' is exact to a^2 / 3
+ * < 1e-8, so the step after it is below 1e-10 tolerances too. */
+#define REFINE_FIRST 1e-5
 
 /* The progress u of row g (moving and rotating) where position and orientation deviations of the
  * pose (x, R) are least together: f(u) = (|p(u) - x| / tie)^2 + (a(u) / ori_tol)^2, from the
@@ -269,18 +274,20 @@ static double joint_refine(const double *g, const double *x, const double *R, in
     double lo = u0 - w < 0.0 ? 0.0 : u0 - w, hi = u0 + w > 1.0 ? 1.0 : u0 + w;
     double u = u0;
     double scale = len / tie + theta / ori_tol; /* a change of u in tolerance units (position + angle) */
+    int small = 0; /* the angle below 1e-4 rad where the last step started */
     for (int it = 0; it < 6; it++) {
         double g1, g2, h1, h2;
         position_at(g, x, u, &g1, &g2);
         double h = angle_terms(g, R, axis_only, u * theta, &h1, &h2);
         double r = angle_ratio(h); /* (a^2)' = r h' */
+        small = h < 1e-8;
         double f1 = 2.0 * g1 * wt + r * theta * h1 * wr;
         double f2 = 2.0 * g2 * wt + r * theta * theta * h2 * wr;
         double step = f2 > 0.0 ? -f1 / f2 : -sign(f1) * w;
         double next = clip(u + clip(step, -w, w), lo, hi);
         double moved = fabs(next - u);
         u = next;
-        if (moved * scale <= REFINE_STOP)
+        if (moved * scale <= (it == 0 && small ? REFINE_FIRST : REFINE_STOP))
             break; /* converged: Newton's next steps are smaller still (quadratically) */
     }
     double g1, g2, ur = u;

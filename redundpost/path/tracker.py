@@ -120,7 +120,8 @@ _LOCATE_CHUNK = 4096  # poses per compiled call (signals are handled between cal
 TIE_M = 1e-4  # m: the tie band when the caller gives no path tolerance
 TIE_RAD = math.radians(0.1)  # rad: the orientation's weight when the caller gives no tolerance (as TIE_M to 0.1 mm)
 _ANGLE_TIE = 1e-9  # rad (and m): candidates this close in angle (then distance) count as equal
-_REFINE_STOP = 1e-10  # the combined Newton stops once a step moves the point by this many tolerances
+_REFINE_STOP = 1e-10  # the combined Newton stops once a step moves the point by this many tolerances,
+_REFINE_FIRST = 1e-5  # or its first step from an angle below 1e-4 rad by this many (pathdist.c REFINE_FIRST)
 
 
 @dataclass(frozen=True)
@@ -660,7 +661,8 @@ def _joint_refine(s: _Segs, j: np.ndarray, x: np.ndarray, R: np.ndarray, u0: np.
     ``f = (|p(u) - x| / tie)^2 + (a(u) / ori_tol)^2`` from u0 with deviations d, ang there: u, and
     the deviations at u (kept at u0 unless f is less): pathdist.c joint_refine's Newton steps
     (``h = 4 sin^2(a / 2)``, ``(a^2)' = (a / sin a) h'``), each stopping once a step moves it by
-    no more than ``_REFINE_STOP`` tolerances (``|du| (len / tie + theta / ori_tol)``)."""
+    no more than ``_REFINE_STOP`` tolerances (``|du| (len / tie + theta / ori_tol)``), or its
+    first step from an angle below 1e-4 rad by no more than ``_REFINE_FIRST``."""
     theta = s.a["theta"][j]
     wt, wr = 1.0 / (tie * tie), 1.0 / (ori_tol * ori_tol)
     f0 = d * d * wt + ang * ang * wr
@@ -670,7 +672,7 @@ def _joint_refine(s: _Segs, j: np.ndarray, x: np.ndarray, R: np.ndarray, u0: np.
     u = u0.copy()
     scale = length / tie + theta / ori_tol  # a change of u in tolerance units
     active = np.ones(len(u), dtype=bool)
-    for _ in range(6):
+    for it in range(6):
         _, g1, g2 = _position_at(s, j, u, x)
         h, h1, h2 = _angle_terms(s, j, R, u * theta, axis_only)
         ang_u = 2.0 * np.arcsin(np.minimum(0.5 * np.sqrt(h), 1.0))
@@ -681,7 +683,8 @@ def _joint_refine(s: _Segs, j: np.ndarray, x: np.ndarray, R: np.ndarray, u0: np.
         nxt = np.clip(u + np.clip(step, -w, w), lo, hi)
         moved = np.abs(nxt - u)
         u = np.where(active, nxt, u)
-        active &= moved * scale > _REFINE_STOP  # converged: stopped, as the kernel's Newton stops
+        stop = np.where((h < 1e-8) & (it == 0), _REFINE_FIRST, _REFINE_STOP)
+        active &= moved * scale > stop  # converged: stopped, as the kernel's Newton stops
         if not active.any():
             break
     dr = _position_at(s, j, u, x)[0]
