@@ -12,6 +12,7 @@
  */
 #include "rp.h"
 #include "gallop.h"
+#include <stddef.h>
 
 #define RP_SEG_W 54
 enum {
@@ -152,8 +153,9 @@ static double arc_distance(const double *g, const double *x, double *u_out)
     return sqrt(best_d2);
 }
 
-/* Angle (rad) between R and the orientation of row g at progress *u (updated on points). */
-static double orientation(const double *g, const double *R, double *u, int axis_only)
+/* Angle (rad) between R and the orientation of row g at progress *u (updated on points); sc (or
+ * NULL) receives the sine and cosine of the rotation angle *u theta there. */
+static double orientation(const double *g, const double *R, double *u, int axis_only, double *sc)
 {
     const double *R0 = g + S_R0, *RK = g + S_RK, *RKK = g + S_RKK;
     double theta = g[S_THETA];
@@ -181,7 +183,11 @@ static double orientation(const double *g, const double *R, double *u, int axis_
         *u = phi / theta;
     }
     double ang = *u * theta;
-    double s = sin(ang), c1 = 1.0 - cos(ang);
+    double s = sin(ang), cs = cos(ang), c1 = 1.0 - cs;
+    if (sc != NULL) {
+        sc[0] = s;
+        sc[1] = cs;
+    }
     double Ru[9], rel[9];
     for (int k = 0; k < 9; k++)
         Ru[k] = R0[k] + s * RK[k] + c1 * RKK[k];
@@ -217,10 +223,11 @@ static double position_at(const double *g, const double *x, double u, double *g1
  * (phi = u theta), and its derivatives h1, h2 in phi: h = |E|^2 / 2 with E = R(phi) - R (the
  * Frobenius norm: 3 - tr(R(phi)^T R)); axis_only: h = |e|^2 with e = z(phi) - z, their z axes. No
  * cancellation: E is small where the angle is. Returns h. */
-static double angle_terms(const double *g, const double *R, int axis_only, double phi, double *h1, double *h2)
+static double angle_terms(const double *g, const double *R, int axis_only, double phi, const double *sc,
+                          double *h1, double *h2)
 {
     const double *R0 = g + S_R0, *RK = g + S_RK, *RKK = g + S_RKK;
-    double s = sin(phi), c = cos(phi), c1 = 1.0 - c;
+    double s = sc != NULL ? sc[0] : sin(phi), c = sc != NULL ? sc[1] : cos(phi), c1 = 1.0 - c;
     double h = 0.0, d1 = 0.0, d2 = 0.0;
     for (int k = axis_only ? 2 : 0; k < 9; k += axis_only ? 3 : 1) {
         double e = R0[k] + s * RK[k] + c1 * RKK[k] - R[k];
@@ -263,9 +270,10 @@ static inline double angle_ratio(double h)
  * is less there). Up to six Newton steps on f'(u) = 0 (until one moves less than REFINE_STOP), u
  * within w = tie sqrt(f(u0)) / len of u0 (beyond, the position term alone exceeds f(u0) on a
  * line): with h = 4 sin^2(a / 2) (angle_terms),
- * a = 2 asin(sqrt(h) / 2) and (a^2)' = (a / sin a) h' exactly, (a^2)'' ~ (a / sin a) h''. */
+ * a = 2 asin(sqrt(h) / 2) and (a^2)' = (a / sin a) h' exactly, (a^2)'' ~ (a / sin a) h''. sc0: the
+ * sine and cosine of u0 theta (orientation's, so the first step computes them not again). */
 static double joint_refine(const double *g, const double *x, const double *R, int axis_only, double tie,
-                           double ori_tol, double len, double u0, double *d, double *ang)
+                           double ori_tol, double len, double u0, const double *sc0, double *d, double *ang)
 {
     double theta = g[S_THETA];
     double wt = 1.0 / (tie * tie), wr = 1.0 / (ori_tol * ori_tol);
@@ -278,7 +286,7 @@ static double joint_refine(const double *g, const double *x, const double *R, in
     for (int it = 0; it < 6; it++) {
         double g1, g2, h1, h2;
         position_at(g, x, u, &g1, &g2);
-        double h = angle_terms(g, R, axis_only, u * theta, &h1, &h2);
+        double h = angle_terms(g, R, axis_only, u * theta, it == 0 ? sc0 : NULL, &h1, &h2);
         double r = angle_ratio(h); /* (a^2)' = r h' */
         small = h < 1e-8;
         double f1 = 2.0 * g1 * wt + r * theta * h1 * wr;
@@ -292,7 +300,7 @@ static double joint_refine(const double *g, const double *x, const double *R, in
     }
     double g1, g2, ur = u;
     double dr = position_at(g, x, u, &g1, &g2);
-    double ar = orientation(g, R, &ur, axis_only);
+    double ar = orientation(g, R, &ur, axis_only, NULL);
     if (dr * dr * wt + ar * ar * wr < f0) {
         *d = dr;
         *ang = ar;
@@ -350,12 +358,13 @@ static void candidate_eval(const double *g, const double *x, const double *Ri, i
                 c->u = 1.0;
         }
     }
-    c->ang = orientation(g, Ri, &c->u, axis_only);
+    double sc[2];
+    c->ang = orientation(g, Ri, &c->u, axis_only, sc);
     c->dj = c->d;
     /* position and orientation at one u; not where u was read from the reference (a closed
      * segment's start = end point, near the end: the place, the nearest distance stays) */
     if (g[S_POINT] == 0.0 && c->u == u_near && g[S_THETA] > 0.0 && c->ang > 0.0)
-        c->u = joint_refine(g, x, Ri, axis_only, tie, ori_tol, len, c->u, &c->dj, &c->ang);
+        c->u = joint_refine(g, x, Ri, axis_only, tie, ori_tol, len, c->u, sc, &c->dj, &c->ang);
     c->f = c->dj * c->dj / (tie * tie) + c->ang * c->ang / (ori_tol * ori_tol);
     c->s = s0 + c->u * len;
     if (has_ref && g[S_ARC] != 0.0 && fabs(g[S_DTH]) > TWO_PI + 1e-9 && c->s < s_ref)
