@@ -169,8 +169,9 @@ class ReachMap:
         pin.forwardKinematics(model, data, q)
         pin.updateFramePlacements(model, data)
         T = data.oMf[m.tcp_fid]
-        self.w_tcp = T.rotation.T @ (w - T.translation)
-        self.a6_tcp = T.rotation.T @ (u6 / np.linalg.norm(u6))
+        Rt = np.ascontiguousarray(np.asarray(T.rotation).T)  # products by element: no BLAS kernel's sums
+        self.w_tcp = _rotate(Rt, (w - T.translation)[None])[0]
+        self.a6_tcp = _rotate(Rt, (u6 / np.linalg.norm(u6))[None])[0]
         # the arm's plane at home: radial direction from the A1 axis to the wrist centre
         v = w - o1
         vh = v - (v @ self.u1) * self.u1
@@ -252,21 +253,24 @@ class ReachMap:
         Q[:, a2.q_index] = q2
         Q[:, a3.q_index] = q3
         # the home rail and A1: wrist centres in world, then in the home plane's coordinates
+        # the products written out element by element (no BLAS kernel, whose sums the CPU picks at
+        # run time), so the map has the same bits on every machine and the cached one is the map
         p, R = compiled_fk(self.m).fk_batch(Q)
         Tw = self.m.world_T_program
-        pw = p @ Tw.rotation.T + Tw.translation
-        Rw = np.einsum("ij,njk->nik", Tw.rotation, R)
-        w = pw + Rw @ self.w_tcp
-        a6 = Rw @ self.a6_tcp
+        T = np.asarray(Tw.rotation)
+        pw = _rotate(T, p) + Tw.translation
+        Rw = np.stack([_rotate(T, R[:, :, j]) for j in range(3)], axis=2)  # Tw R per pose
+        w = pw + _apply(Rw, self.w_tcp)
+        a6 = _apply(Rw, self.a6_tcp)
         o1 = self.o + q[self.rail.q_index] * self.d
         v = w - o1
-        return v @ self.e_home, v @ self.u1, a6
+        return _dot(v, self.e_home), _dot(v, self.u1), a6
 
     def _cells(self, rho: np.ndarray, h: np.ndarray, a6: np.ndarray, erode: bool
                ) -> tuple[float, float, np.ndarray, np.ndarray]:
         """The cells (origin rho0, h0 m; reached; forearm angle alpha rad) of wrist centres (rho, h)
         with A6 axes a6; ``erode``: a cell counts only where its four neighbours are reached too."""
-        alpha = np.arctan2(a6 @ self.u1, a6 @ self.e_home)  # forearm direction in the plane (A5 = 0)
+        alpha = np.arctan2(_dot(a6, self.u1), _dot(a6, self.e_home))  # forearm direction in the plane (A5 = 0)
         rho0, h0 = float(rho.min()) - 2 * CELL_M, float(h.min()) - 2 * CELL_M
         i = np.floor((rho - rho0) / CELL_M).astype(np.int64)
         j = np.floor((h - h0) / CELL_M).astype(np.int64)
@@ -340,6 +344,21 @@ def reach_map(m: Machine) -> ReachMap:
         cached = (key, ReachMap(m))
         m.__dict__["_reach_map"] = cached
     return cached[1]
+
+
+def _dot(x: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """x (n, 3) . e (3,) per row, summed in index order."""
+    return x[:, 0] * e[0] + x[:, 1] * e[1] + x[:, 2] * e[2]
+
+
+def _rotate(M: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """M (3, 3) x_i for the rows x_i of x (n, 3), summed in index order."""
+    return np.stack([_dot(x, M[i]) for i in range(3)], axis=1)
+
+
+def _apply(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """A_i x (3,) for the matrices A_i of A (n, 3, 3), summed in index order."""
+    return np.stack([A[:, i, 0] * x[0] + A[:, i, 1] * x[1] + A[:, i, 2] * x[2] for i in range(3)], axis=1)
 
 
 def _cache_file(key: str | None) -> Path | None:

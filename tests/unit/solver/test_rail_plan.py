@@ -10,9 +10,13 @@ length L along the rail needs at least L - 2 * 1997 mm of rail travel, whatever 
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
+import os
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -395,5 +399,18 @@ def test_the_reach_map_loaded_from_the_cache_is_the_one_built(tmp_path: Path, mo
     entries[0].write_bytes(b"not a pickle")
     same(built, ReachMap(m))  # built again over the damaged entry
     assert entries[0].read_bytes() != b"not a pickle"
+    # the map's products are written out element by element: the same bits under every BLAS
+    # kernel, so a map cached under one is the map another computes
+    for kernel in ("Prescott", "Haswell"):
+        code = ("import hashlib, numpy as np; from redundpost.machine.model import load_machine; "
+                "from redundpost.solver.railplan import ReachMap; r = ReachMap(load_machine()); "
+                "print(hashlib.sha256(b''.join(np.ascontiguousarray(a).tobytes() for a in "
+                "(r.reach, r.alpha, *r._strict_samples[5:]))).hexdigest())")
+        env = dict(os.environ, OPENBLAS_CORETYPE=kernel, REDUNDPOST_CACHE_DIR=str(tmp_path / kernel))
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+        assert done.returncode == 0, done.stderr
+        want = hashlib.sha256(b"".join(np.ascontiguousarray(a).tobytes() for a in
+                                       (built.reach, built.alpha, *built._strict_samples[5:]))).hexdigest()
+        assert done.stdout.strip() == want, kernel
     other = ReachMap(load_machine(tool="0,0,300,0,0,0"))  # another TCP: another entry, its own map
     assert len(list((tmp_path / "reach").glob("*.pickle"))) == 2
