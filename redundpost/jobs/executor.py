@@ -67,8 +67,36 @@ def _install_shared(objects: dict[int, Any], parent_pid: int) -> None:
     and the shared objects, once per process."""
     signals.install()
     _exit_with_parent(parent_pid)
+    _blas_one_thread()
     _SHARED.clear()
     _SHARED.update(objects)
+
+
+def _blas_one_thread() -> None:
+    """One OpenBLAS thread in this worker: the pool's processes share the cores already, and
+    OpenBLAS's own threads (one per core, spinning a while after each call) took them from the
+    other workers (a --no-robust tune evaluation: 39 ms of workers' CPU with them, 32 without).
+    Best effort: numpy's bundled OpenBLAS, found among the loaded libraries; else nothing."""
+    import ctypes
+
+    try:
+        with open("/proc/self/maps", encoding="utf-8", errors="replace") as maps:
+            paths = sorted({line.split()[-1] for line in maps if "openblas" in line.lower() and "/" in line})
+    except OSError:
+        return
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads",
+                     "openblas_set_num_threads64_", "openblas_set_num_threads"):
+            fn = getattr(lib, name, None)
+            if fn is not None:
+                fn.argtypes = [ctypes.c_int]
+                fn.restype = None
+                fn(1)
+                return
 
 
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h
