@@ -12,6 +12,7 @@
  */
 #include "rp.h"
 #include "gallop.h"
+#include <stddef.h>
 
 #define RP_SEG_W 54
 enum {
@@ -152,8 +153,9 @@ static double arc_distance(const double *g, const double *x, double *u_out)
     return sqrt(best_d2);
 }
 
-/* Angle (rad) between R and the orientation of row g at progress *u (updated on points). */
-static double orientation(const double *g, const double *R, double *u, int axis_only)
+/* Angle (rad) between R and the orientation of row g at progress *u (updated on points); sc (or
+ * NULL) receives the sine and cosine of the rotation angle *u theta there. */
+static double orientation(const double *g, const double *R, double *u, int axis_only, double *sc)
 {
     const double *R0 = g + S_R0, *RK = g + S_RK, *RKK = g + S_RKK;
     double theta = g[S_THETA];
@@ -181,7 +183,11 @@ static double orientation(const double *g, const double *R, double *u, int axis_
         *u = phi / theta;
     }
     double ang = *u * theta;
-    double s = sin(ang), c1 = 1.0 - cos(ang);
+    double s = sin(ang), cs = cos(ang), c1 = 1.0 - cs;
+    if (sc != NULL) {
+        sc[0] = s;
+        sc[1] = cs;
+    }
     double Ru[9], rel[9];
     for (int k = 0; k < 9; k++)
         Ru[k] = R0[k] + s * RK[k] + c1 * RKK[k];
@@ -217,10 +223,11 @@ static double position_at(const double *g, const double *x, double u, double *g1
  * (phi = u theta), and its derivatives h1, h2 in phi: h = |E|^2 / 2 with E = R(phi) - R (the
  * Frobenius norm: 3 - tr(R(phi)^T R)); axis_only: h = |e|^2 with e = z(phi) - z, their z axes. No
  * cancellation: E is small where the angle is. Returns h. */
-static double angle_terms(const double *g, const double *R, int axis_only, double phi, double *h1, double *h2)
+static double angle_terms(const double *g, const double *R, int axis_only, double phi, const double *sc,
+                          double *h1, double *h2)
 {
     const double *R0 = g + S_R0, *RK = g + S_RK, *RKK = g + S_RKK;
-    double s = sin(phi), c = cos(phi), c1 = 1.0 - c;
+    double s = sc != NULL ? sc[0] : sin(phi), c = sc != NULL ? sc[1] : cos(phi), c1 = 1.0 - c;
     double h = 0.0, d1 = 0.0, d2 = 0.0;
     for (int k = axis_only ? 2 : 0; k < 9; k += axis_only ? 3 : 1) {
         double e = R0[k] + s * RK[k] + c1 * RKK[k] - R[k];
@@ -235,14 +242,38 @@ static double angle_terms(const double *g, const double *R, int axis_only, doubl
     return sigma * h;
 }
 
+/* a / sin a for the angle a = 2 asin(sqrt(h) / 2) (h = 4 sin^2(a / 2)): below h = 1e-8 (a < 1e-4 rad)
+ * its series in h, 1 + h / 6 + h^2 / 30 (the next term is below 1e-25), without asin and sin. */
+static inline double angle_ratio(double h)
+{
+    if (h < 1e-8)
+        return 1.0 + h * (1.0 / 6.0 + h * (1.0 / 30.0));
+    double half = 0.5 * sqrt(h);
+    double a = 2.0 * asin(half < 1.0 ? half : 1.0);
+    return a / sin(a);
+}
+
+/* Newton on the combined deviation stops once a step moves the point by no more than 1e-10
+ * tolerances (|du| (len / tie + theta / ori_tol)): near the least f the steps shrink quadratically,
+ * so the steps after it are smaller still (the six steps ran on in rounding noise), and the
+ * deviations read there are within about 1e-10 of the tolerances of those after six steps. */
+#define REFINE_STOP 1e-10
+/* ... and after a first step of no more than 1e-5 tolerances from an angle below 1e-4 rad: the
+ * position term is quadratic in u on a line (on an arc its cubic term is the tie over the radius
+ * per tolerance), the angle term's the orientation tolerance in rad, and (a^2)'' is exact to a^2 / 3
+ * < 1e-8, so the step after it is below 1e-10 tolerances too. */
+#define REFINE_FIRST 1e-5
+
 /* The progress u of row g (moving and rotating) where position and orientation deviations of the
  * pose (x, R) are least together: f(u) = (|p(u) - x| / tie)^2 + (a(u) / ori_tol)^2, from the
  * nearest-position u0 with deviations d, ang (in: the candidate's; out: at the returned u, when f
- * is less there). Six Newton steps on f'(u) = 0, u within w = tie sqrt(f(u0)) / len of u0 (beyond,
- * the position term alone exceeds f(u0) on a line): with h = 4 sin^2(a / 2) (angle_terms),
- * a = 2 asin(sqrt(h) / 2) and (a^2)' = (a / sin a) h' exactly, (a^2)'' ~ (a / sin a) h''. */
+ * is less there). Up to six Newton steps on f'(u) = 0 (until one moves less than REFINE_STOP), u
+ * within w = tie sqrt(f(u0)) / len of u0 (beyond, the position term alone exceeds f(u0) on a
+ * line): with h = 4 sin^2(a / 2) (angle_terms),
+ * a = 2 asin(sqrt(h) / 2) and (a^2)' = (a / sin a) h' exactly, (a^2)'' ~ (a / sin a) h''. sc0: the
+ * sine and cosine of u0 theta (orientation's, so the first step computes them not again). */
 static double joint_refine(const double *g, const double *x, const double *R, int axis_only, double tie,
-                           double ori_tol, double len, double u0, double *d, double *ang)
+                           double ori_tol, double len, double u0, const double *sc0, double *d, double *ang)
 {
     double theta = g[S_THETA];
     double wt = 1.0 / (tie * tie), wr = 1.0 / (ori_tol * ori_tol);
@@ -250,21 +281,26 @@ static double joint_refine(const double *g, const double *x, const double *R, in
     double w = len > 0.0 ? tie * sqrt(f0) / len : 1.0;
     double lo = u0 - w < 0.0 ? 0.0 : u0 - w, hi = u0 + w > 1.0 ? 1.0 : u0 + w;
     double u = u0;
+    double scale = len / tie + theta / ori_tol; /* a change of u in tolerance units (position + angle) */
+    int small = 0; /* the angle below 1e-4 rad where the last step started */
     for (int it = 0; it < 6; it++) {
         double g1, g2, h1, h2;
         position_at(g, x, u, &g1, &g2);
-        double h = angle_terms(g, R, axis_only, u * theta, &h1, &h2);
-        double half = 0.5 * sqrt(h);
-        double a = 2.0 * asin(half < 1.0 ? half : 1.0);
-        double r = a > 1e-8 ? a / sin(a) : 1.0; /* (a^2)' = r h' */
+        double h = angle_terms(g, R, axis_only, u * theta, it == 0 ? sc0 : NULL, &h1, &h2);
+        double r = angle_ratio(h); /* (a^2)' = r h' */
+        small = h < 1e-8;
         double f1 = 2.0 * g1 * wt + r * theta * h1 * wr;
         double f2 = 2.0 * g2 * wt + r * theta * theta * h2 * wr;
         double step = f2 > 0.0 ? -f1 / f2 : -sign(f1) * w;
-        u = clip(u + clip(step, -w, w), lo, hi);
+        double next = clip(u + clip(step, -w, w), lo, hi);
+        double moved = fabs(next - u);
+        u = next;
+        if (moved * scale <= (it == 0 && small ? REFINE_FIRST : REFINE_STOP))
+            break; /* converged: Newton's next steps are smaller still (quadratically) */
     }
     double g1, g2, ur = u;
     double dr = position_at(g, x, u, &g1, &g2);
-    double ar = orientation(g, R, &ur, axis_only);
+    double ar = orientation(g, R, &ur, axis_only, NULL);
     if (dr * dr * wt + ar * ar * wr < f0) {
         *d = dr;
         *ang = ar;
@@ -300,9 +336,10 @@ typedef struct {
 
 static void candidate_eval(const double *g, const double *x, const double *Ri, int axis_only, double best_d,
                            double tie, double ori_tol, double s0, double len, const double *p1, int has_ref,
-                           double s_ref, candidate *c)
+                           double s_ref, int known, candidate *c)
 {
-    c->d = distance(g, x, &c->u);
+    if (!known) /* else c->d, c->u hold distance()'s results already */
+        c->d = distance(g, x, &c->u);
     c->tied = c->d <= best_d + tie;
     c->ang = INFINITY;
     c->s = INFINITY;
@@ -321,12 +358,13 @@ static void candidate_eval(const double *g, const double *x, const double *Ri, i
                 c->u = 1.0;
         }
     }
-    c->ang = orientation(g, Ri, &c->u, axis_only);
+    double sc[2];
+    c->ang = orientation(g, Ri, &c->u, axis_only, sc);
     c->dj = c->d;
     /* position and orientation at one u; not where u was read from the reference (a closed
      * segment's start = end point, near the end: the place, the nearest distance stays) */
     if (g[S_POINT] == 0.0 && c->u == u_near && g[S_THETA] > 0.0 && c->ang > 0.0)
-        c->u = joint_refine(g, x, Ri, axis_only, tie, ori_tol, len, c->u, &c->dj, &c->ang);
+        c->u = joint_refine(g, x, Ri, axis_only, tie, ori_tol, len, c->u, sc, &c->dj, &c->ang);
     c->f = c->dj * c->dj / (tie * tie) + c->ang * c->ang / (ori_tol * ori_tol);
     c->s = s0 + c->u * len;
     if (has_ref && g[S_ARC] != 0.0 && fabs(g[S_DTH]) > TWO_PI + 1e-9 && c->s < s_ref)
@@ -365,8 +403,12 @@ RP_EXPORT void rp_path_locate(const double *G, int64_t n, const double *p, const
         const double *x = p + 3 * i, *Ri = R + 9 * i;
         int64_t a = first[i], b = last[i];
         double best_d = INFINITY;
-        for (int64_t j = a; j < b; j++) { /* the nearest distance */
+        for (int64_t j = a; j < b; j++) { /* the nearest distance (kept for pass 0 where cached) */
             double u, d = distance(G + RP_SEG_W * j, x, &u);
+            if (j - a < CAP) {
+                cache[j - a].d = d;
+                cache[j - a].u = u;
+            }
             if (j == a || d < best_d)
                 best_d = d;
         }
@@ -382,7 +424,7 @@ RP_EXPORT void rp_path_locate(const double *G, int64_t n, const double *p, const
                 candidate cj, *c = j - a < CAP ? cache + (j - a) : &cj;
                 if (pass == 0 || j - a >= CAP)
                     candidate_eval(G + RP_SEG_W * j, x, Ri, (int)axis_only, best_d, tie, ori_tol, s0[j], len[j],
-                                   p1 + 3 * j, has_ref, s_ref, c);
+                                   p1 + 3 * j, has_ref, s_ref, pass == 0 && j - a < CAP, c);
                 if (!c->tied)
                     continue;
                 if (pass == 0) {

@@ -80,14 +80,20 @@ the arm follows the tool with the paper's loop, its gains K and its Lyapunov rep
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
+import pickle
+import tempfile
 from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from redundpost import native
+from redundpost.cachedir import cache_folder
 from redundpost.errors import SolverError, UsageError
 from redundpost.machine.model import Machine
 from redundpost.path.sampler import SampleChunk
@@ -163,8 +169,9 @@ class ReachMap:
         pin.forwardKinematics(model, data, q)
         pin.updateFramePlacements(model, data)
         T = data.oMf[m.tcp_fid]
-        self.w_tcp = T.rotation.T @ (w - T.translation)
-        self.a6_tcp = T.rotation.T @ (u6 / np.linalg.norm(u6))
+        Rt = np.ascontiguousarray(np.asarray(T.rotation).T)  # products by element: no BLAS kernel's sums
+        self.w_tcp = _rotate(Rt, (w - T.translation)[None])[0]
+        self.a6_tcp = _rotate(Rt, (u6 / np.linalg.norm(u6))[None])[0]
         # the arm's plane at home: radial direction from the A1 axis to the wrist centre
         v = w - o1
         vh = v - (v @ self.u1) * self.u1
@@ -189,16 +196,39 @@ class ReachMap:
             lim.append((a.lower + JOINT_MARGIN * span, a.upper - JOINT_MARGIN * span))
         g2 = np.arange(lim[0][0], lim[0][1] + 1e-12, GRID_STEP)
         g3 = np.arange(lim[1][0], lim[1][1] + 1e-12, GRID_STEP)
-        rho, h, a6 = self._wrist(q, np.repeat(g2, len(g3)), np.tile(g3, len(g2)))
-        # elbow side: the home posture's side of the stretched arm (the A3 of the largest reach)
-        dist = np.hypot(rho, h).reshape(len(g2), len(g3))
-        a3_straight = g3[int(np.argmax(dist.mean(axis=0)))]
-        side = np.sign(q[a3.q_index] - a3_straight) or 1.0
-        keep = np.tile(np.sign(g3 - a3_straight) == side, len(g2))
-        rho, h, a6 = rho[keep], h[keep], a6[keep]
-        self.rho0, self.h0, self.reach, self.alpha = self._cells(rho, h, a6, erode=True)
+        key = self._cache_key(q, g2, g3)
+        built = _cache_load(key)
+        if built is None:
+            rho, h, a6 = self._wrist(q, np.repeat(g2, len(g3)), np.tile(g3, len(g2)))
+            # elbow side: the home posture's side of the stretched arm (the A3 of the largest reach)
+            dist = np.hypot(rho, h).reshape(len(g2), len(g3))
+            a3_straight = g3[int(np.argmax(dist.mean(axis=0)))]
+            side = np.sign(q[a3.q_index] - a3_straight) or 1.0
+            keep = np.tile(np.sign(g3 - a3_straight) == side, len(g2))
+            rho, h, a6 = rho[keep], h[keep], a6[keep]
+            built = (self._cells(rho, h, a6, erode=True), (a3_straight, side, rho, h, a6))
+            _cache_store(key, built)
+        (self.rho0, self.h0, self.reach, self.alpha), (a3_straight, side, rho, h, a6) = built
         self._strict_samples = (q, g2, g3, a3_straight, side, rho, h, a6)
         self._full: tuple[float, float, np.ndarray, np.ndarray] | None = None
+
+    def _cache_key(self, q: np.ndarray, g2: np.ndarray, g3: np.ndarray) -> str | None:
+        """The name of this map's entry in the per-user cache: a digest of everything the map is
+        computed from (the packed chain and program frame the batch FK reads, the home posture,
+        the grids, the wrist and plane vectors, the cell size, this module's source, the compiled
+        library and numpy's version), or None where the FK is not the compiled chain."""
+        fk = compiled_fk(self.m)
+        if fk.chain is None:
+            return None
+        digest = hashlib.sha256()
+        for part in (fk.chain, fk._Rpw, fk._tpw, self.m.world_T_program.homogeneous, q, g2, g3, self.w_tcp,
+                     self.a6_tcp, self.o, self.d, self.u1, self.e_home,
+                     np.array([CELL_M, self.rail.q_index, self.arm[1].q_index, self.arm[2].q_index], dtype=float)):
+            digest.update(np.ascontiguousarray(part, dtype=np.float64).tobytes())
+        for path in (Path(__file__), native.library_path()):
+            digest.update(b"\0" if path is None else path.read_bytes())
+        digest.update(np.__version__.encode())
+        return digest.hexdigest()[:32]
 
     def _relaxed(self) -> tuple[float, float, np.ndarray, np.ndarray]:
         """The relaxed map (rho0, h0 m, reached, alpha rad), built on first use (a plan whose
@@ -223,21 +253,24 @@ class ReachMap:
         Q[:, a2.q_index] = q2
         Q[:, a3.q_index] = q3
         # the home rail and A1: wrist centres in world, then in the home plane's coordinates
+        # the products written out element by element (no BLAS kernel, whose sums the CPU picks at
+        # run time), so the map has the same bits on every machine and the cached one is the map
         p, R = compiled_fk(self.m).fk_batch(Q)
         Tw = self.m.world_T_program
-        pw = p @ Tw.rotation.T + Tw.translation
-        Rw = np.einsum("ij,njk->nik", Tw.rotation, R)
-        w = pw + Rw @ self.w_tcp
-        a6 = Rw @ self.a6_tcp
+        T = np.asarray(Tw.rotation)
+        pw = _rotate(T, p) + Tw.translation
+        Rw = np.stack([_rotate(T, R[:, :, j]) for j in range(3)], axis=2)  # Tw R per pose
+        w = pw + _apply(Rw, self.w_tcp)
+        a6 = _apply(Rw, self.a6_tcp)
         o1 = self.o + q[self.rail.q_index] * self.d
         v = w - o1
-        return v @ self.e_home, v @ self.u1, a6
+        return _dot(v, self.e_home), _dot(v, self.u1), a6
 
     def _cells(self, rho: np.ndarray, h: np.ndarray, a6: np.ndarray, erode: bool
                ) -> tuple[float, float, np.ndarray, np.ndarray]:
         """The cells (origin rho0, h0 m; reached; forearm angle alpha rad) of wrist centres (rho, h)
         with A6 axes a6; ``erode``: a cell counts only where its four neighbours are reached too."""
-        alpha = np.arctan2(a6 @ self.u1, a6 @ self.e_home)  # forearm direction in the plane (A5 = 0)
+        alpha = np.arctan2(_dot(a6, self.u1), _dot(a6, self.e_home))  # forearm direction in the plane (A5 = 0)
         rho0, h0 = float(rho.min()) - 2 * CELL_M, float(h.min()) - 2 * CELL_M
         i = np.floor((rho - rho0) / CELL_M).astype(np.int64)
         j = np.floor((h - h0) / CELL_M).astype(np.int64)
@@ -307,9 +340,11 @@ on g rail positions (redundpost/native/corridor.c; its numpy reference: tests/or
 
 
 def reach_map(m: Machine) -> ReachMap:
-    """The machine's :class:`ReachMap`, built once per machine object (about a second: every run
-    of a conversion, the feed plan's and the default's fallback among them, plans with it) and
-    again where its TCP, program frame, home posture or axis ranges changed."""
+    """The machine's :class:`ReachMap`, built once per machine object (every run of a conversion,
+    the feed plan's and the default's fallback among them, plans with it) and again where its TCP,
+    program frame, home posture or axis ranges changed. Its cells and samples (0.25 s of batch FK
+    and numpy on the KR 500) are stored in the per-user cache (:mod:`redundpost.cachedir`, under
+    a digest of what they are computed from), so a later run of the same machine loads them."""
     key = (m.tcp_fid, m.world_T_program.homogeneous.tobytes(), np.asarray(m.q_home).tobytes(),
            tuple((a.q_index, a.lower, a.upper) for a in m.axes))
     cached = m.__dict__.get("_reach_map")
@@ -317,6 +352,61 @@ def reach_map(m: Machine) -> ReachMap:
         cached = (key, ReachMap(m))
         m.__dict__["_reach_map"] = cached
     return cached[1]
+
+
+def _dot(x: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """x (n, 3) . e (3,) per row, summed in index order."""
+    return x[:, 0] * e[0] + x[:, 1] * e[1] + x[:, 2] * e[2]
+
+
+def _rotate(M: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """M (3, 3) x_i for the rows x_i of x (n, 3), summed in index order."""
+    return np.stack([_dot(x, M[i]) for i in range(3)], axis=1)
+
+
+def _apply(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """A_i x (3,) for the matrices A_i of A (n, 3, 3), summed in index order."""
+    return np.stack([A[:, i, 0] * x[0] + A[:, i, 1] * x[1] + A[:, i, 2] * x[2] for i in range(3)], axis=1)
+
+
+def _cache_file(key: str | None) -> Path | None:
+    if key is None:
+        return None
+    folder = cache_folder("reach")
+    return None if folder is None else folder / f"{key}.pickle"
+
+
+def _cache_load(key: str | None) -> Any:
+    """The reach map's cells and samples stored under ``key`` (:meth:`ReachMap._cache_key`), or None
+    (none stored, or unreadable: built again)."""
+    path = _cache_file(key)
+    if path is None or not path.is_file():
+        return None
+    try:
+        with open(path, "rb") as f:
+            built = pickle.load(f)
+        (rho0, h0, reach, alpha), (a3_straight, side, rho, h, a6) = built
+        if not (isinstance(reach, np.ndarray) and isinstance(a6, np.ndarray) and a6.shape == (len(rho), 3)):
+            return None
+        return built
+    except Exception:  # a damaged or foreign file: the map is built again (and stored over it)
+        return None
+
+
+def _cache_store(key: str | None, built: Any) -> None:
+    """Store the map under ``key``, whole (a temporary file renamed), where a cache folder is writable."""
+    path = _cache_file(key)
+    if path is None:
+        return
+    try:
+        with tempfile.NamedTemporaryFile("wb", dir=path.parent, delete=False, suffix=".tmp") as f:
+            pickle.dump(built, f, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(f.name, path)
+    except OSError:
+        try:
+            os.unlink(f.name)
+        except (OSError, NameError):
+            pass
 
 
 def _carried(g: np.ndarray, lower: float, upper: float) -> np.ndarray:
@@ -744,8 +834,10 @@ def _pinch(lo: np.ndarray, hi: np.ndarray, full_lo: np.ndarray, full_hi: np.ndar
     ``full_lo``/``full_hi`` kept off their edges by up to CLEARANCE_M; shortening the window
     towards its rest samples c0 .. c1 until there is one."""
     for _ in range(24):
-        idx = np.flatnonzero((t >= ta) & (t <= tb))
-        idx = np.union1d(idx, np.arange(c0, c1 + 1))
+        # the samples in [ta, tb] and c0 .. c1, in order (np.union1d's result, without the numpy.ma
+        # import its unique costs a start)
+        i = np.arange(len(t))
+        idx = np.flatnonzero(((t >= ta) & (t <= tb)) | ((i >= c0) & (i <= c1)))
         a, b = float(lo[idx].max()), float(hi[idx].min())
         if a <= b:
             lo[idx], hi[idx] = a, b

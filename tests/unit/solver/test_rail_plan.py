@@ -10,9 +10,13 @@ length L along the rail needs at least L - 2 * 1997 mm of rail travel, whatever 
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
+import os
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -399,3 +403,44 @@ def test_compiled_corridor_is_the_numpy_reference() -> None:
             counts.append((int(want.any(axis=1).sum()), int((~want).any(axis=1).sum())))
     # the random poses are partly reachable and partly not: both answers occur
     assert all(c[0] > 0 and c[1] > 0 for c in counts), counts
+
+
+def test_the_reach_map_loaded_from_the_cache_is_the_one_built(tmp_path: Path, monkeypatch) -> None:
+    """The reach map is stored in the per-user cache once built: a later map of the same machine
+    loads it (the same cells, forearm angles and samples, bit for bit, and the same relaxed map),
+    a damaged entry is built again, and another machine frame is another entry."""
+    monkeypatch.setenv("REDUNDPOST_CACHE_DIR", str(tmp_path))
+    m = load_machine()
+    built = ReachMap(m)
+    entries = list((tmp_path / "reach").glob("*.pickle"))
+    assert len(entries) == 1
+    loaded = ReachMap(m)
+
+    def same(a: ReachMap, b: ReachMap) -> None:
+        assert (a.rho0, a.h0) == (b.rho0, b.h0)
+        np.testing.assert_array_equal(a.reach, b.reach)
+        np.testing.assert_array_equal(a.alpha, b.alpha)
+        for x, y in zip(a._strict_samples, b._strict_samples):
+            np.testing.assert_array_equal(x, y)
+        for x, y in zip(a._relaxed(), b._relaxed()):
+            np.testing.assert_array_equal(x, y)
+
+    same(built, loaded)
+    entries[0].write_bytes(b"not a pickle")
+    same(built, ReachMap(m))  # built again over the damaged entry
+    assert entries[0].read_bytes() != b"not a pickle"
+    # the map's products are written out element by element: the same bits under every BLAS
+    # kernel, so a map cached under one is the map another computes
+    for kernel in ("Prescott", "Haswell"):
+        code = ("import hashlib, numpy as np; from redundpost.machine.model import load_machine; "
+                "from redundpost.solver.railplan import ReachMap; r = ReachMap(load_machine()); "
+                "print(hashlib.sha256(b''.join(np.ascontiguousarray(a).tobytes() for a in "
+                "(r.reach, r.alpha, *r._strict_samples[5:]))).hexdigest())")
+        env = dict(os.environ, OPENBLAS_CORETYPE=kernel, REDUNDPOST_CACHE_DIR=str(tmp_path / kernel))
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+        assert done.returncode == 0, done.stderr
+        want = hashlib.sha256(b"".join(np.ascontiguousarray(a).tobytes() for a in
+                                       (built.reach, built.alpha, *built._strict_samples[5:]))).hexdigest()
+        assert done.stdout.strip() == want, kernel
+    ReachMap(load_machine(tool="0,0,300,0,0,0"))  # another TCP: another entry, its own map
+    assert len(list((tmp_path / "reach").glob("*.pickle"))) == 2
