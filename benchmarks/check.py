@@ -11,7 +11,7 @@ three times, timing in the same process (CPU time, best of 3: the shared machine
   Pinocchio's (``Machine.fk_batch``: ``forwardKinematics`` + ``updateFramePlacement`` per pose)
   on them, with the ratio;
 - ``path distance``: the tracker's compiled kernel on those poses against its numpy reference
-  (``PathTracker(..., compiled=False)``) in the same run, with the ratio;
+  (``tests/oracles/tracker.py``'s ``ReferenceTracker``) in the same run, with the ratio;
 - ``verify``: ``redundpost.quality.verify.verify`` of the written program, per IPO sample, beside
   the same verify reading the program line by line (the dialect's per-line reader, as before the
   compiled one) in the same run, with the ratio, and beside Pinocchio's FK of the poses verify
@@ -44,6 +44,8 @@ from redundpost.quality.verify import verify
 from redundpost.machine.chain import compiled_fk
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))  # the numpy reference of the tracker's kernel
+from oracles.tracker import ReferenceTracker  # noqa: E402
 
 
 def main(path: str = str(ROOT / "samples" / "wing-edge.nc")) -> None:
@@ -111,7 +113,7 @@ def main(path: str = str(ROOT / "samples" / "wing-edge.nc")) -> None:
     n_located = sum(len(c[0]) for c in located)
     items = list(_source_items(src, m))  # read once: the figure is the tracker's own work
     for compiled in (True, False, True, False, True):
-        t = tracker_module.PathTracker(items, axis_only=False, compiled=compiled)
+        t = (tracker_module.PathTracker if compiled else ReferenceTracker)(items, axis_only=False)
         t0 = time.process_time()
         for p, R, lo, hi in located:
             t.deviation_on_lines(p, R, lo, hi)

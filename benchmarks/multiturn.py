@@ -8,20 +8,25 @@ For helices of 10, 1000, 100,000 and 10,000,000 turns (radius 20 mm, 1 m rise), 
 the call convert's emitted check and verify make per batch of written poses). Printed per turn
 count: microseconds per pose (CPU time, best of 3) and the ratio against the 10-turn arc in the
 same run; flat (near 1) when the cost per pose does not depend on the turn count. The numpy
-reference (``compiled=False``, every turn tried) is timed beside it on the 10- and 1000-turn arcs
+reference (``tests/oracles/tracker.py``, every turn tried) is timed beside it on the 10- and 1000-turn arcs
 (beyond, its (poses, turns) arrays do not fit in memory).
 """
 
 from __future__ import annotations
 
 import math
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 from redundpost.path.tracker import PathTracker
 from redundpost.program import Segment
 from redundpost.rotations import abc_to_matrix
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the numpy reference
+from oracles.tracker import ReferenceTracker  # noqa: E402
 
 RADIUS_M, RISE_M, OFF_M, POSES = 0.02, 1.0, 2e-4, 2000
 
@@ -42,7 +47,7 @@ def _per_pose_us(turns: int, compiled: bool) -> float:
     segs, P, R, lines = _case(turns)
     best = math.inf
     for _ in range(3):
-        tracker = PathTracker(segs, compiled=compiled)
+        tracker = (PathTracker if compiled else ReferenceTracker)(segs)
         t0 = time.process_time()
         loc = tracker.locate_on_lines(P, R, lines, lines)
         best = min(best, time.process_time() - t0)

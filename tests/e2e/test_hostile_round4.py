@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from redundpost.path.tracker import PathTracker
+from oracles.tracker import ReferenceTracker
 from redundpost.program import Segment
 from redundpost.rotations import abc_to_matrix
 from oracles.written import written_blocks
@@ -76,7 +77,7 @@ def test_the_pruned_turns_give_the_exhaustive_nearest_point(shape: str) -> None:
     R = np.repeat(abc_to_matrix(0.0, math.pi, 0.0)[None], len(u), axis=0)
     lines = np.full(len(u), 2)
     got = PathTracker(segs).locate_on_lines(P, R, lines, lines)
-    want = PathTracker(segs, compiled=False).locate_on_lines(P, R, lines, lines)
+    want = ReferenceTracker(segs).locate_on_lines(P, R, lines, lines)
     np.testing.assert_allclose(got.position_m, want.position_m, rtol=0, atol=1e-10)
     if shape != "flat":
         np.testing.assert_allclose(got.u, want.u, rtol=0, atol=1e-9)

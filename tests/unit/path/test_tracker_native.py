@@ -16,6 +16,7 @@ import pytest
 
 from redundpost.machine.model import load_machine
 from redundpost.path.tracker import PathTracker
+from oracles.tracker import ReferenceTracker
 from redundpost.pipeline import read_program
 from redundpost.program import Moves, Segment, expand
 from redundpost.rotations import abc_to_matrix
@@ -82,7 +83,7 @@ def test_compiled_kernel_equals_the_numpy_reference_on_random_programs(seed: int
     segs = _random_program(rng, 60)
     P, R, lo, hi = _poses_near(rng, segs, 12)
     got = PathTracker(segs, axis_only=axis_only)
-    want = PathTracker(segs, axis_only=axis_only, compiled=False)
+    want = ReferenceTracker(segs, axis_only=axis_only)
     for batch in np.array_split(np.arange(len(P)), 3):  # streamed in consecutive batches
         _assert_same(got.locate_on_lines(P[batch], R[batch], lo[batch], hi[batch]),
                      want.locate_on_lines(P[batch], R[batch], lo[batch], hi[batch]))
@@ -95,7 +96,7 @@ def test_many_candidates_per_pose() -> None:
     P, R, _, _ = _poses_near(rng, segs, 2)
     lo, hi = np.full(len(P), 1), np.full(len(P), 151)
     _assert_same(PathTracker(segs).locate_on_lines(P, R, lo, hi),
-                 PathTracker(segs, compiled=False).locate_on_lines(P, R, lo, hi))
+                 ReferenceTracker(segs).locate_on_lines(P, R, lo, hi))
 
 
 @pytest.mark.parametrize("src", SAMPLES, ids=[p.stem for p in SAMPLES])
@@ -104,7 +105,7 @@ def test_compiled_kernel_equals_the_numpy_reference_on_the_samples(src: Path) ->
     segs = [s for s in read_program(src, None, m) if isinstance(s, Segment) and s.kind != "joint"]
     P, R, lo, hi = _poses_near(np.random.default_rng(1), segs, 20)
     _assert_same(PathTracker(segs).locate_on_lines(P, R, lo, hi),
-                 PathTracker(segs, compiled=False).locate_on_lines(P, R, lo, hi))
+                 ReferenceTracker(segs).locate_on_lines(P, R, lo, hi))
 
 
 def test_moves_runs_give_the_results_of_their_segments() -> None:

@@ -23,6 +23,7 @@ from click.testing import CliRunner
 
 from redundpost.cli import main
 from redundpost.path.tracker import PathTracker
+from oracles.tracker import ReferenceTracker
 from redundpost.program import Segment
 from redundpost.quality.motion import ProgressCheck
 from redundpost.rotations import abc_to_matrix
@@ -40,7 +41,7 @@ def _at(x, y=0.0, z=0.0):
 def _locate(segs, p, lo, hi, compiled):
     p = np.asarray(p, dtype=float)
     R = np.repeat(abc_to_matrix(0.0, 0.0, 0.0)[None], len(p), axis=0)
-    t = PathTracker(segs, tie_m=TOL, compiled=compiled)
+    t = (PathTracker if compiled else ReferenceTracker)(segs, tie_m=TOL)
     return t.locate_on_lines(p, R, np.asarray(lo, np.int64), np.asarray(hi, np.int64))
 
 

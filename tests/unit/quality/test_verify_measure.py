@@ -16,6 +16,7 @@ from click.testing import CliRunner
 
 from redundpost.cli import main
 from redundpost.path.tracker import PathTracker
+from oracles.tracker import ReferenceTracker
 from redundpost.program import Segment
 from redundpost.rotations import abc_to_matrix
 
@@ -40,8 +41,8 @@ def test_quick_turn_over_a_tiny_move_is_measured_at_one_path_point(compiled: boo
     s = (0.5, 0.0, 0.2, 0.0, 0.0, 0.0)
     e = (0.5 + L, 0.0, 0.2, 0.0, turn, 0.0)
     tol_m, tol_rad = 1e-5, D(0.01)
-    t = PathTracker([_start(*s), Segment("line", s, e, 2)], tie_m=tol_m, tol_rad=tol_rad, axis_only=axis_only,
-                    compiled=compiled)
+    t = (PathTracker if compiled else ReferenceTracker)([_start(*s), Segment("line", s, e, 2)], tie_m=tol_m,
+                                                        tol_rad=tol_rad, axis_only=axis_only)
     p = np.array([[0.5 + 0.5 * L + delta, 0.0, 0.2]])
     R = abc_to_matrix(0.0, 0.5 * turn, 0.0)[None]
     loc = t.locate_on_lines(p, R, np.array([1]), np.array([2]))
