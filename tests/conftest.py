@@ -173,6 +173,7 @@ SLOW: dict[str, set[str]] = {
     },
     "test_native.py": {"test_a_missing_library_is_a_one_line_error_not_a_traceback",
                        "test_the_kernels_build_with_other_compilers_and_give_the_same_bits"},
+    "test_benchmarks_run.py": {"test_the_benchmark_runs_and_prints_its_figure"},
     "test_source.py": {"test_a_conversion_opens_its_source_once_per_pass"},
     "test_native_signatures.py": {"test_the_compiler_accepts_every_declaration_as_a_call",
                                   "test_every_exported_kernel_is_declared_once_or_used_by_tests"},
