@@ -71,25 +71,29 @@ def test_deadband_ramps_the_rail_within_its_share_of_the_acceleration(tmp_path, 
 
 
 def test_a_limit_no_feed_relieves_fails_the_verdict(tmp_path):
-    """samples/ring-chamfer.nc (free spin) under --rail auto: the feed plan leaves lines above the
-    rail's acceleration limit (README, Known limitations), which the report lists
-    under feed_limited.not_feed_driven. A controller cannot follow that whatever the feed: the
-    verdict fails (exit 1), naming the worst line, its axis and its utilisation; the program and
-    the report are written for inspection. Under --rail auto (the planned rail, the default, stands
-    still on this ring and leaves no such line)."""
+    """samples/ring-chamfer.nc (free spin) under --rail auto: its feed plan converges (every line
+    whose cap helped kept it, a capped line's neighbours share its acceleration cap), so no line
+    is left above a limit and both the conversion's verdict and verify (axis accelerations in its
+    verdict) pass. A line a slower feed does not relieve would fail the verdict, naming the worst
+    line, its axis and its utilisation: the rule on that conversion's own report with such a line."""
+    from redundpost.machine.model import load_machine
+    from redundpost.quality.verdict import Verdict
+
     src = REPO / "samples" / "ring-chamfer.nc"
     out, rep = tmp_path / "r.nc", tmp_path / "r.json"
     res = _run(["convert", str(src), "-o", str(out), "--report", str(rep), "--rail", "auto"])
-    assert res.exit_code == 1, res.output
+    assert res.exit_code == 0, res.output
     report = json.loads(rep.read_text())
-    stuck = report["feed_limited"]["not_feed_driven"]
-    worst = max(stuck, key=lambda r: r["utilisation"])
-    assert (worst["axis"], worst["limit"]) == ("E1", "acceleration") and worst["utilisation"] > 1.0
-    assert not report["verdict"]["ok"]
-    problem = (f"{len(stuck)} line(s) above an axis limit that no slower feed relieves (worst: line {worst['line']}, "
-               f"E1 acceleration at {100 * worst['utilisation']:.0f} % of its limit)")
-    assert report["verdict"]["problems"] == [problem]
-    assert problem in res.output and out.exists()
+    assert report["feed_limited"]["not_feed_driven"] == [] and report["verdict"]["ok"]
+    res = _run(["verify", str(out), "--against", str(src)])
+    assert res.exit_code == 0 and "PASS" in res.output, res.output
+    verdict = Verdict.from_machine(load_machine())
+    assert verdict.judge(report) == (True, [])
+    stuck = [{"line": 171, "axis": "E1", "limit": "acceleration", "utilisation": 9.47},
+             {"line": 12, "axis": "A4", "limit": "speed", "utilisation": 1.2}]
+    report["feed_limited"]["not_feed_driven"] = stuck
+    assert verdict.judge(report) == (False, ["2 line(s) above an axis limit that no slower feed relieves (worst: "
+                                             "line 171, E1 acceleration at 947 % of its limit)"])
 
 
 # --- the rail's stroke under --rail auto ----------------------------------------------------------

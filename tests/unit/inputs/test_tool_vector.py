@@ -233,10 +233,9 @@ def test_ring_chamfer_fixed_spin_hits_a6_free_spin_converts(tmp_path, machine) -
     assert src.read_text() == make_samples.ring_chamfer()
     out = tmp_path / "ring.nc"
     res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "-q", "--rail", "auto"])
-    # on the path; under --rail auto the verdict fails on the rail's accelerations the feed plan
-    # cannot relieve with the spin free (README, Known limitations), and the program is written for
-    # inspection (the default planned rail stands still on the ring and passes)
-    assert res.exit_code == 1 and out.exists(), res.output
+    # on the path, and under --rail auto within every axis' limits too (the feed plan holds the
+    # feed back where the rail follows the spin)
+    assert res.exit_code == 0 and out.exists(), res.output
     q, p, R = _emitted(out, machine)
     # the cone by hand: tip on the circle r = 150 mm about (1500, 0, 20), the TCP z axis
     # (sin 30 cos th, sin 30 sin th, -cos 30) with th the tip's azimuth
@@ -251,12 +250,9 @@ def test_ring_chamfer_fixed_spin_hits_a6_free_spin_converts(tmp_path, machine) -
     assert angle.max() < TOL_DEG + 0.005
     a6 = next(a for a in machine.axes if a.name == "A6")
     assert np.degrees(np.abs(q[:, a6.q_index])).max() < 90.0  # far inside +-350 deg
-    # verify agrees with the conversion's verdict: the rail's accelerations fail it (in the verdict
-    # by default), and without them the written program is on the path, complete and on time
+    # verify agrees with the conversion's verdict, the axes' accelerations in it (by default)
     res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src)])
-    assert res.exit_code == 1 and "acceleration FAIL" in res.output and ": E1 at " in res.output, res.output
-    res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), "--no-accelerations"])
-    assert res.exit_code == 0, res.output
+    assert res.exit_code == 0 and "PASS" in res.output, res.output
 
 
 def test_exact_mode_with_spin_start_on_the_ring_verifies(tmp_path) -> None:
@@ -267,20 +263,12 @@ def test_exact_mode_with_spin_start_on_the_ring_verifies(tmp_path) -> None:
     out, rep = tmp_path / "e.nc", tmp_path / "e.json"
     res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--report", str(rep), "-q",
                                     "--exact-tol", "0.0001", "--spin-start", "20", "--rail", "auto"])
-    # under auto (its held-back feed is what verify replans) the verdict fails on the accelerations
-    # no feed relieves (as without exact mode), not on the path
-    assert res.exit_code == 1, res.output
+    # under auto (its held-back feed is what verify replans) every line's feed relieves its axes
+    assert res.exit_code == 0, res.output
     report = json.loads(rep.read_text())
-    worst = max(report["feed_limited"]["not_feed_driven"], key=lambda r: r["utilisation"])
-    assert (worst["axis"], worst["limit"]) == ("E1", "acceleration") and worst["utilisation"] > 1.0
-    assert report["verdict"]["problems"][0].endswith(
-        f"no slower feed relieves (worst: line {worst['line']}, E1 acceleration at "
-        f"{100 * worst['utilisation']:.0f} % of its limit)")
+    assert report["feed_limited"]["not_feed_driven"] == [] and report["verdict"]["ok"]
     assert report["mode"] == "exact (tol 0.0001 mm)" and report["error"]["position_mm"]["max"] <= 0.0001 + 1e-9
     assert abs(report["free_spin"]["spin_start_deg"] - 20.0) < 1e-6
-    # verify as the conversion's verdict: fails on the accelerations (by default in the verdict),
-    # passes without them
+    # verify as the conversion's verdict, the accelerations in it (by default)
     res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src)])
-    assert res.exit_code == 1 and "acceleration FAIL" in res.output and ": E1 at " in res.output, res.output
-    res = CliRunner().invoke(main, ["verify", str(out), "--against", str(src), "--no-accelerations"])
     assert res.exit_code == 0 and "PASS" in res.output, res.output
