@@ -357,6 +357,28 @@ def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0) -> Timing:
             near = np.abs(sig - sig[j]) <= 1.5 * cap * ipo_s
             near[j - 1:j + 2] = True  # and its neighbours on the grid, however far they are
             x_max[near] = np.minimum(x_max[near], cap * cap)
+        # the tangents of the tool's position and the rail along the path coordinate, per block (a
+        # block end's own on each side: the corner the path has there stays); the resampling runs
+        # the cubic Hermite through them (resample)
+        bounds = [0] + [j for j in range(1, len(kept) - 1) if rec.end[kept[j]]] + [len(kept) - 1]
+        for j0, j1 in zip(bounds[:-1], bounds[1:]):
+            seg = kept[j0:j1 + 1]
+            d1 = topp.derivatives(sig[j0:j1 + 1], Y[seg])[0] if len(seg) >= 3 else \
+                np.tile((Y[seg[-1]] - Y[seg[0]]) / (sig[j1] - sig[j0]), (len(seg), 1))
+            m0[seg[1:]], m1[seg[1:]] = d1[:-1], d1[1:]
+        # the tool's speed as resampled: within step i the Hermite's |dp/dsigma| (its largest over
+        # the step) times s', and s'^2 is linear between the step's grid points, so the feed holds
+        # over the whole step when it holds at both its ends with that largest factor (the
+        # three-point derivative of the grid alone reads less where |dp/dsigma| changes from one
+        # step to the next: 1.003 F on the long benchmark program, beyond verify's allowance)
+        fac = hermite_speed(rec.p[kept[:-1]], rec.p[kept[1:]], m0[kept[1:], :3], m1[kept[1:], :3], np.diff(sig))
+        f_step = feed[kept[1:]]  # the step's block's (the step into a sample is its block's)
+        # (a block without a planned tool speed, rotation only, has no feed bound: its steps' factor
+        # is the rounding's, as the grid's A_ZERO)
+        bounded = (fac > topp.A_ZERO) & (f_step > 0.0)
+        cap = np.where(bounded, (f_step / np.where(bounded, fac, 1.0)) ** 2, np.inf)
+        x_max[:-1] = np.minimum(x_max[:-1], cap)
+        x_max[1:] = np.minimum(x_max[1:], cap)
         if machine.s_curve:
             vv = np.concatenate([vmax, [np.inf, np.inf]])  # the virtual axes' speeds are x_max's already
             av = np.concatenate([amax, [machine.path_acc, machine.orient_acc]])
@@ -380,17 +402,28 @@ def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0) -> Timing:
         # the step's tool length and rotation between kept samples (left-out ones joined)
         dl[kept[1:]] = np.diff(np.concatenate([[0.0], np.cumsum(dl[sl.start + 1:sl.stop])])[kept - sl.start])
         dth[kept[1:]] = np.diff(np.concatenate([[0.0], np.cumsum(dth[sl.start + 1:sl.stop])])[kept - sl.start])
-        # the tangents of the tool's position and the rail along the path coordinate, per block (a
-        # block end's own on each side: the corner the path has there stays)
-        cuts = [0] + [j for j in range(1, len(kept) - 1) if rec.end[kept[j]]] + [len(kept) - 1]
-        for j0, j1 in zip(cuts[:-1], cuts[1:]):
-            seg = kept[j0:j1 + 1]
-            d1 = topp.derivatives(sig[j0:j1 + 1], Y[seg])[0] if len(seg) >= 3 else \
-                np.tile((Y[seg[-1]] - Y[seg[0]]) / (sig[j1] - sig[j0]), (len(seg), 1))
-            m0[seg[1:]], m1[seg[1:]] = d1[:-1], d1[1:]
     dt[0] = t0
     t = np.cumsum(dt)
     return Timing(t, stretch, sig1, ds, dl, dth, m0, m1, profiles, t[np.array(first, dtype=np.int64)])
+
+
+HERMITE_POINTS = 33
+"""Points per step at which :func:`hermite_speed` evaluates the Hermite's speed (its derivative is
+a quadratic in the step's parameter: between points 1/32 apart its norm departs from the largest
+sampled by a few 1e-7 of itself on the samples, within verify's rounding allowance)."""
+
+
+def hermite_speed(p0: np.ndarray, p1: np.ndarray, m0: np.ndarray, m1: np.ndarray, D: np.ndarray) -> np.ndarray:
+    """Per step the largest ``|dH/dsigma|`` of the cubic Hermite from ``p0`` to ``p1`` (k, 3) with
+    tangents ``m0``, ``m1`` (k, 3, per unit of path coordinate) over a step of ``D`` (k,) (the
+    curve :func:`resample` runs: ``H(lam) = h00 p0 + h10 D m0 + h01 p1 + h11 D m1``, lam = the
+    step's share of the path coordinate, so ``dH/dsigma = H'(lam) / D``)."""
+    lam = np.linspace(0.0, 1.0, HERMITE_POINTS)[None, :, None]
+    d = (p1 - p0)[:, None, :]
+    Dm0, Dm1 = (D[:, None] * m0)[:, None, :], (D[:, None] * m1)[:, None, :]
+    dH = (6 * lam - 6 * lam**2) * d + (3 * lam**2 - 4 * lam + 1) * Dm0 + (3 * lam**2 - 2 * lam) * Dm1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(D > 0, np.linalg.norm(dH, axis=2).max(axis=1) / np.where(D > 0, D, 1.0), 0.0)
 
 
 DIFFERENCE_PASSES = 6
