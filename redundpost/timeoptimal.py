@@ -116,15 +116,17 @@ _COLUMNS = ("t", "p", "R", "q", "v", "omega", "line", "end", "joint")
 
 
 def pieces(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
-           postures: Postures | None = None, rail: list | None = None) -> Iterator[Recorded]:
+           postures: Postures | None = None, rail: list | None = None, budget=None) -> Iterator[Recorded]:
     """The program solved once as programmed (the conversion's first run: speeds over a limit are
     measured, not stopping), in pieces that end at a sample the law plans at rest (module
     docstring, item 1): every rest-to-rest stretch lies whole in one piece, and consecutive pieces
     share that sample (the next piece starts with it). Events carry their index in the piece.
     ``postures``: where joint moves after Cartesian motion start (filled by the solve, for a
     reader of the program behind it); ``rail``: given a list, the solve's rail plan is put in it
-    before the first piece."""
-    s = with_rail_plan(replace(settings, stop_on_speed=False), machine, src, inputs)
+    before the first piece; ``budget``: the conversion's (:mod:`redundpost.path.budget`: a program
+    over its duration or sample count, or one whose limits cannot be sampled, is refused at its
+    line, by the rail plan's sampling as by the solve's)."""
+    s = with_rail_plan(replace(settings, stop_on_speed=False), machine, src, inputs, budget=budget)
     if rail is not None:
         rail.append(s.rail_plan)
     postures = Postures() if postures is None else postures
@@ -147,8 +149,8 @@ def pieces(src: str | Path, machine, settings: ClikSettings, inputs: InputOption
         held -= upto
         return Recorded(events=mine, rail_plan=s.rail_plan, **{k: a[k][:upto + 1] for k in _COLUMNS})
 
-    for step in solve(sample(read_program(src, None, machine, inputs, runs=True), machine, postures=postures,
-                             file=src), machine, s, str(src), postures):
+    for step in solve(sample(read_program(src, None, machine, inputs, runs=True), machine, budget=budget,
+                             postures=postures, file=src), machine, s, str(src), postures):
         ch = step.samples
         events.extend(ch.events)
         if step.solution is None:
@@ -598,14 +600,14 @@ class TimedRun:
 
 
 def stream_timed(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
-                 postures: Postures | None = None) -> TimedRun:
+                 postures: Postures | None = None, budget=None) -> TimedRun:
     """One solve, the time-optimal time law, the tracking solve (module docstring), streamed by the
     pieces of :func:`pieces`: the one solve runs a piece ahead of the tracking solve, so what is
     held is a piece's samples and their new ones, not the program's; ``postures``: as
-    :func:`pieces`'."""
+    :func:`pieces`', ``budget`` too."""
     run = TimedRun([], 0.0, 0.0)
     rail: list = []
-    source = pieces(src, machine, settings, inputs, postures, rail)
+    source = pieces(src, machine, settings, inputs, postures, rail, budget)
     head = next(source, None)  # the rail plan is made before the first piece
     run.rail_plan = rail[0] if rail else None
     s = replace(settings, stop_on_speed=False)

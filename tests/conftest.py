@@ -121,6 +121,7 @@ SLOW: dict[str, set[str]] = {
         "test_concurrent_converts_onto_one_target_keep_program_and_report_paired",
     },
     "test_hostile_round3.py": {
+        "test_degenerate_limits_under_the_optimal_law_are_located_errors_too",
         "test_a_closed_stdout_ends_quietly",
         "test_a_named_fifo_is_read_once_and_never_hangs",
         "test_a_program_on_a_pipe_converts_as_the_same_file_would",

@@ -537,7 +537,8 @@ def _run_strategy(src: Path, target: Path | None, cs: ConvertSettings, outputs: 
 
     if cs.machine.time_law == "optimal":  # one solve, the time-optimal law on its joint path, one tracking solve
         solved = Postures()
-        timed = timeoptimal.stream_timed(src, cs.machine, cs.solver, cs.inputs, solved)
+        timed = timeoptimal.stream_timed(src, cs.machine, cs.solver, cs.inputs, solved,
+                                         budget=replace(cs.budget, file=str(src)))
         result, buffer, _ = _attempt(src, target, cs, outputs, progress, noted, None, util, warnings, fallback,
                                      (timed, solved))
         return result, buffer

@@ -69,6 +69,21 @@ def test_degenerate_time_law_limits_of_a_machine_are_located_errors(tmp_path, ed
     assert not out.exists()
 
 
+@pytest.mark.parametrize("edits, text", [
+    ({"acceleration_mm_s2 = 2000.0": "acceleration_mm_s2 = 1e-300"}, LINE_1500),
+    ({"orientation_speed_deg_s = 30.0": "orientation_speed_deg_s = 1e-300"}, TURN_30),
+])
+def test_degenerate_limits_under_the_optimal_law_are_located_errors_too(tmp_path, edits, text):
+    # the optimal law's one solve samples the program (and its rail plan) under the same budget:
+    # the block that cannot be sampled is refused at its line, not an array past numpy's size
+    machine = builtin_variant(tmp_path, edits)
+    src = _program(tmp_path, text)
+    out = tmp_path / "o.nc"
+    res = _run(["convert", str(src), "-o", str(out), "-q", "--machine", str(machine), "--time-law", "optimal"])
+    assert res.exit_code == 2 and f"{src}:3:1: " in res.output, res.output
+    assert not out.exists()
+
+
 def test_a_zero_time_profile_names_the_block_and_the_limits(tmp_path):
     src = _program(tmp_path)
     res = _run(["convert", str(src), "-o", str(tmp_path / "o.nc"), "--path-jerk", "1e-300"])
