@@ -179,6 +179,11 @@ def pieces(src: str | Path, machine, settings: ClikSettings, inputs: InputOption
         if pending is not None:
             yield pending
         yield cut(held - 1, last=True)
+    elif events:  # no motion at all (a program of events only): its events, in a piece of no samples
+        nq = machine.model.nq
+        yield Recorded(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, nq)), np.zeros(0),
+                       np.zeros(0), np.zeros(0, np.int64), np.zeros(0, bool), np.zeros(0, bool),
+                       [(0, e) for _, e in events], s.rail_plan)
 
 
 def _angles(R: np.ndarray) -> np.ndarray:
@@ -621,6 +626,12 @@ def stream_timed(src: str | Path, machine, settings: ClikSettings, inputs: Input
         partial: SampleChunk | None = None  # a piece's last chunk short of chunk_size: joined to the next
         before = 0.0  # the first time of the chunk handed on last (the solve may not have solved it)
         while piece is not None:
+            if not len(piece.t):  # events only: handed on as they are, nothing to time or solve
+                yield SampleChunk(index0, np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros(0, np.int64),
+                                  np.zeros(0), np.zeros(0, bool), [(index0 + i, e) for i, e in piece.events],
+                                  np.zeros(0))
+                piece, k = next(source, None), k + 1
+                continue
             tm = retime(piece, machine, settings.ipo_s, offset)
             out, tau, rail_at = resample(piece, tm, machine, settings.ipo_s, chunk_size=CHUNK, first=k == 0,
                                          index0=index0)

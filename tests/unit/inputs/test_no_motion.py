@@ -91,3 +91,16 @@ def test_a_program_of_events_only_converts_to_its_events(tmp_path: Path, dialect
     assert check.exit_code == 0 and "0 motion segments" in check.output
     verify = _run("verify", str(out), "--against", str(src))
     assert verify.exit_code == 0 and ": PASS: 0 blocks" in verify.output, verify.output
+
+
+def test_a_program_of_events_only_keeps_its_events_under_the_optimal_law(tmp_path: Path) -> None:
+    # the one solve has no sample to time: the events are handed on alone, as the trapezoid law's
+    src = tmp_path / "spindle.nc"
+    src.write_text("(spindle test)\nS1000 M3\nM5\nM30\n")
+    out = tmp_path / "spindle_joint.nc"
+    run = _run("convert", str(src), "-o", str(out), "--time-law", "optimal")
+    assert run.exit_code == 0 and "no motion" in run.output, run.output
+    text = out.read_text()
+    assert not _motion(out) and text.index("S1000 M3") < text.index("M5") < text.index("M30")
+    verify = _run("verify", str(out), "--against", str(src))
+    assert verify.exit_code == 0 and ": PASS: 0 blocks" in verify.output, verify.output
