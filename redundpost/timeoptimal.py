@@ -116,15 +116,17 @@ _COLUMNS = ("t", "p", "R", "q", "v", "omega", "line", "end", "joint")
 
 
 def pieces(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
-           postures: Postures | None = None, rail: list | None = None) -> Iterator[Recorded]:
+           postures: Postures | None = None, rail: list | None = None, budget=None) -> Iterator[Recorded]:
     """The program solved once as programmed (the conversion's first run: speeds over a limit are
     measured, not stopping), in pieces that end at a sample the law plans at rest (module
     docstring, item 1): every rest-to-rest stretch lies whole in one piece, and consecutive pieces
     share that sample (the next piece starts with it). Events carry their index in the piece.
     ``postures``: where joint moves after Cartesian motion start (filled by the solve, for a
     reader of the program behind it); ``rail``: given a list, the solve's rail plan is put in it
-    before the first piece."""
-    s = with_rail_plan(replace(settings, stop_on_speed=False), machine, src, inputs)
+    before the first piece; ``budget``: the conversion's (:mod:`redundpost.path.budget`: a program
+    over its duration or sample count, or one whose limits cannot be sampled, is refused at its
+    line, by the rail plan's sampling as by the solve's)."""
+    s = with_rail_plan(replace(settings, stop_on_speed=False), machine, src, inputs, budget=budget)
     if rail is not None:
         rail.append(s.rail_plan)
     postures = Postures() if postures is None else postures
@@ -147,8 +149,8 @@ def pieces(src: str | Path, machine, settings: ClikSettings, inputs: InputOption
         held -= upto
         return Recorded(events=mine, rail_plan=s.rail_plan, **{k: a[k][:upto + 1] for k in _COLUMNS})
 
-    for step in solve(sample(read_program(src, None, machine, inputs, runs=True), machine, postures=postures,
-                             file=src), machine, s, str(src), postures):
+    for step in solve(sample(read_program(src, None, machine, inputs, runs=True), machine, budget=budget,
+                             postures=postures, file=src), machine, s, str(src), postures):
         ch = step.samples
         events.extend(ch.events)
         if step.solution is None:
@@ -177,6 +179,11 @@ def pieces(src: str | Path, machine, settings: ClikSettings, inputs: InputOption
         if pending is not None:
             yield pending
         yield cut(held - 1, last=True)
+    elif events:  # no motion at all (a program of events only): its events, in a piece of no samples
+        nq = machine.model.nq
+        yield Recorded(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, nq)), np.zeros(0),
+                       np.zeros(0), np.zeros(0, np.int64), np.zeros(0, bool), np.zeros(0, bool),
+                       [(0, e) for _, e in events], s.rail_plan)
 
 
 def _angles(R: np.ndarray) -> np.ndarray:
@@ -357,6 +364,28 @@ def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0) -> Timing:
             near = np.abs(sig - sig[j]) <= 1.5 * cap * ipo_s
             near[j - 1:j + 2] = True  # and its neighbours on the grid, however far they are
             x_max[near] = np.minimum(x_max[near], cap * cap)
+        # the tangents of the tool's position and the rail along the path coordinate, per block (a
+        # block end's own on each side: the corner the path has there stays); the resampling runs
+        # the cubic Hermite through them (resample)
+        bounds = [0] + [j for j in range(1, len(kept) - 1) if rec.end[kept[j]]] + [len(kept) - 1]
+        for j0, j1 in zip(bounds[:-1], bounds[1:]):
+            seg = kept[j0:j1 + 1]
+            d1 = topp.derivatives(sig[j0:j1 + 1], Y[seg])[0] if len(seg) >= 3 else \
+                np.tile((Y[seg[-1]] - Y[seg[0]]) / (sig[j1] - sig[j0]), (len(seg), 1))
+            m0[seg[1:]], m1[seg[1:]] = d1[:-1], d1[1:]
+        # the tool's speed as resampled: within step i the Hermite's |dp/dsigma| (its largest over
+        # the step) times s', and s'^2 is linear between the step's grid points, so the feed holds
+        # over the whole step when it holds at both its ends with that largest factor (the
+        # three-point derivative of the grid alone reads less where |dp/dsigma| changes from one
+        # step to the next: 1.003 F on the long benchmark program, beyond verify's allowance)
+        fac = hermite_speed(rec.p[kept[:-1]], rec.p[kept[1:]], m0[kept[1:], :3], m1[kept[1:], :3], np.diff(sig))
+        f_step = feed[kept[1:]]  # the step's block's (the step into a sample is its block's)
+        # (a block without a planned tool speed, rotation only, has no feed bound: its steps' factor
+        # is the rounding's, as the grid's A_ZERO)
+        bounded = (fac > topp.A_ZERO) & (f_step > 0.0)
+        cap = np.where(bounded, (f_step / np.where(bounded, fac, 1.0)) ** 2, np.inf)
+        x_max[:-1] = np.minimum(x_max[:-1], cap)
+        x_max[1:] = np.minimum(x_max[1:], cap)
         if machine.s_curve:
             vv = np.concatenate([vmax, [np.inf, np.inf]])  # the virtual axes' speeds are x_max's already
             av = np.concatenate([amax, [machine.path_acc, machine.orient_acc]])
@@ -380,17 +409,28 @@ def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0) -> Timing:
         # the step's tool length and rotation between kept samples (left-out ones joined)
         dl[kept[1:]] = np.diff(np.concatenate([[0.0], np.cumsum(dl[sl.start + 1:sl.stop])])[kept - sl.start])
         dth[kept[1:]] = np.diff(np.concatenate([[0.0], np.cumsum(dth[sl.start + 1:sl.stop])])[kept - sl.start])
-        # the tangents of the tool's position and the rail along the path coordinate, per block (a
-        # block end's own on each side: the corner the path has there stays)
-        cuts = [0] + [j for j in range(1, len(kept) - 1) if rec.end[kept[j]]] + [len(kept) - 1]
-        for j0, j1 in zip(cuts[:-1], cuts[1:]):
-            seg = kept[j0:j1 + 1]
-            d1 = topp.derivatives(sig[j0:j1 + 1], Y[seg])[0] if len(seg) >= 3 else \
-                np.tile((Y[seg[-1]] - Y[seg[0]]) / (sig[j1] - sig[j0]), (len(seg), 1))
-            m0[seg[1:]], m1[seg[1:]] = d1[:-1], d1[1:]
     dt[0] = t0
     t = np.cumsum(dt)
     return Timing(t, stretch, sig1, ds, dl, dth, m0, m1, profiles, t[np.array(first, dtype=np.int64)])
+
+
+HERMITE_POINTS = 33
+"""Points per step at which :func:`hermite_speed` evaluates the Hermite's speed (its derivative is
+a quadratic in the step's parameter: between points 1/32 apart its norm departs from the largest
+sampled by a few 1e-7 of itself on the samples, within verify's rounding allowance)."""
+
+
+def hermite_speed(p0: np.ndarray, p1: np.ndarray, m0: np.ndarray, m1: np.ndarray, D: np.ndarray) -> np.ndarray:
+    """Per step the largest ``|dH/dsigma|`` of the cubic Hermite from ``p0`` to ``p1`` (k, 3) with
+    tangents ``m0``, ``m1`` (k, 3, per unit of path coordinate) over a step of ``D`` (k,) (the
+    curve :func:`resample` runs: ``H(lam) = h00 p0 + h10 D m0 + h01 p1 + h11 D m1``, lam = the
+    step's share of the path coordinate, so ``dH/dsigma = H'(lam) / D``)."""
+    lam = np.linspace(0.0, 1.0, HERMITE_POINTS)[None, :, None]
+    d = (p1 - p0)[:, None, :]
+    Dm0, Dm1 = (D[:, None] * m0)[:, None, :], (D[:, None] * m1)[:, None, :]
+    dH = (6 * lam - 6 * lam**2) * d + (3 * lam**2 - 4 * lam + 1) * Dm0 + (3 * lam**2 - 2 * lam) * Dm1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(D > 0, np.linalg.norm(dH, axis=2).max(axis=1) / np.where(D > 0, D, 1.0), 0.0)
 
 
 DIFFERENCE_PASSES = 6
@@ -565,14 +605,14 @@ class TimedRun:
 
 
 def stream_timed(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
-                 postures: Postures | None = None) -> TimedRun:
+                 postures: Postures | None = None, budget=None) -> TimedRun:
     """One solve, the time-optimal time law, the tracking solve (module docstring), streamed by the
     pieces of :func:`pieces`: the one solve runs a piece ahead of the tracking solve, so what is
     held is a piece's samples and their new ones, not the program's; ``postures``: as
-    :func:`pieces`'."""
+    :func:`pieces`', ``budget`` too."""
     run = TimedRun([], 0.0, 0.0)
     rail: list = []
-    source = pieces(src, machine, settings, inputs, postures, rail)
+    source = pieces(src, machine, settings, inputs, postures, rail, budget)
     head = next(source, None)  # the rail plan is made before the first piece
     run.rail_plan = rail[0] if rail else None
     s = replace(settings, stop_on_speed=False)
@@ -586,6 +626,12 @@ def stream_timed(src: str | Path, machine, settings: ClikSettings, inputs: Input
         partial: SampleChunk | None = None  # a piece's last chunk short of chunk_size: joined to the next
         before = 0.0  # the first time of the chunk handed on last (the solve may not have solved it)
         while piece is not None:
+            if not len(piece.t):  # events only: handed on as they are, nothing to time or solve
+                yield SampleChunk(index0, np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros(0, np.int64),
+                                  np.zeros(0), np.zeros(0, bool), [(index0 + i, e) for i, e in piece.events],
+                                  np.zeros(0))
+                piece, k = next(source, None), k + 1
+                continue
             tm = retime(piece, machine, settings.ipo_s, offset)
             out, tau, rail_at = resample(piece, tm, machine, settings.ipo_s, chunk_size=CHUNK, first=k == 0,
                                          index0=index0)
