@@ -126,7 +126,8 @@ def pieces(src: str | Path, machine, settings: ClikSettings, inputs: InputOption
     before the first piece; ``budget``: the conversion's (:mod:`redundpost.path.budget`: a program
     over its duration or sample count, or one whose limits cannot be sampled, is refused at its
     line, by the rail plan's sampling as by the solve's)."""
-    s = with_rail_plan(replace(settings, stop_on_speed=False), machine, src, inputs, budget=budget)
+    s = with_rail_plan(replace(settings, stop_on_speed=False), machine, src, inputs, ipo_s=settings.ipo_s,
+                       budget=budget)
     if rail is not None:
         rail.append(s.rail_plan)
     postures = Postures() if postures is None else postures
@@ -149,8 +150,8 @@ def pieces(src: str | Path, machine, settings: ClikSettings, inputs: InputOption
         held -= upto
         return Recorded(events=mine, rail_plan=s.rail_plan, **{k: a[k][:upto + 1] for k in _COLUMNS})
 
-    for step in solve(sample(read_program(src, None, machine, inputs, runs=True), machine, budget=budget,
-                             postures=postures, file=src), machine, s, str(src), postures):
+    for step in solve(sample(read_program(src, None, machine, inputs, runs=True), machine, settings.ipo_s,
+                             budget=budget, postures=postures, file=src), machine, s, str(src), postures):
         ch = step.samples
         events.extend(ch.events)
         if step.solution is None:

@@ -172,3 +172,20 @@ def test_the_pieces_give_the_joints_the_whole_program_in_one_piece_gives(tmp_pat
     assert len(list(timeoptimal.pieces(src, m, s))) == 1
     t2, q2, _ = _joints(convert_timed(src, m, s), m)
     assert np.array_equal(t1, t2) and np.array_equal(q1, q2)
+
+
+def test_the_one_solve_samples_at_the_runs_clock_not_the_machines(tmp_path: Path) -> None:
+    """With a clock other than the machine's (``--ipo 0.016`` against kr500-rail's 4 ms) the one
+    solve samples at that clock too: its recorded steps are the run's 16 ms (shorter only at a
+    block end, which the sampler adds), as the tracking solve's are."""
+    from redundpost.timeoptimal import pieces
+
+    m = load_machine()
+    assert m.ipo_s == pytest.approx(0.004)
+    src = tmp_path / "line.nc"
+    src.write_text("N10 G90 G21 G94\nN20 G0 X0 Y0 Z50 A90 B0 C180\nN30 G1 X500 F6000\nN40 G1 Y200\nN50 M30\n")
+    s = ClikSettings.from_machine(m, ipo_s=0.016)
+    steps = np.concatenate([np.diff(p.t) for p in pieces(src, m, s)])
+    steps = steps[steps > 0]
+    assert steps.max() <= 0.016 + 1e-12
+    assert np.count_nonzero(np.abs(steps - 0.016) < 1e-9) >= 0.9 * len(steps)
