@@ -77,32 +77,28 @@ def package_digest(name: str) -> str:
         return ""
 
 
-def load_entry(sub: str, name: str) -> object:
-    """The JSON value stored as ``<cache root>/<sub>/<name>``, or None (none, unreadable or damaged)."""
-    import json
-
+def load_bytes(sub: str, name: str) -> bytes | None:
+    """The bytes stored as ``<cache root>/<sub>/<name>``, or None (none, or unreadable)."""
     folder = cache_folder(sub)
     if folder is None:
         return None
     try:
-        return json.loads((folder / name).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        return (folder / name).read_bytes()
+    except OSError:
         return None
 
 
-def store_entry(sub: str, name: str, value: object) -> None:
-    """Store ``value`` as JSON in ``<cache root>/<sub>/<name>``, whole (a temporary file renamed);
-    nothing where no cache folder is writable."""
-    import json
-
+def store_bytes(sub: str, name: str, data: bytes) -> None:
+    """Store ``data`` as ``<cache root>/<sub>/<name>``, whole (a temporary file renamed); nothing
+    where no cache folder is writable."""
     folder = cache_folder(sub)
     if folder is None:
         return
     tmp = None
     try:
-        with tempfile.NamedTemporaryFile("w", dir=folder, delete=False, suffix=".tmp", encoding="utf-8") as f:
+        with tempfile.NamedTemporaryFile("wb", dir=folder, delete=False, suffix=".tmp") as f:
             tmp = f.name
-            json.dump(value, f)
+            f.write(data)
         os.replace(tmp, folder / name)
     except OSError:
         if tmp is not None:
@@ -110,3 +106,23 @@ def store_entry(sub: str, name: str, value: object) -> None:
                 os.unlink(tmp)
             except OSError:
                 pass
+
+
+def load_entry(sub: str, name: str) -> object:
+    """The JSON value stored as ``<cache root>/<sub>/<name>``, or None (none, unreadable or damaged)."""
+    import json
+
+    data = load_bytes(sub, name)
+    if data is None:
+        return None
+    try:
+        return json.loads(data.decode("utf-8"))
+    except ValueError:  # UnicodeDecodeError too
+        return None
+
+
+def store_entry(sub: str, name: str, value: object) -> None:
+    """Store ``value`` as JSON in ``<cache root>/<sub>/<name>`` (:func:`store_bytes`)."""
+    import json
+
+    store_bytes(sub, name, json.dumps(value).encode("utf-8"))

@@ -82,9 +82,7 @@ from __future__ import annotations
 
 import hashlib
 import math
-import os
 import pickle
-import tempfile
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
@@ -93,7 +91,7 @@ import numpy as np
 import pinocchio as pin
 
 from redundpost import native
-from redundpost.cachedir import cache_folder
+from redundpost.cachedir import load_bytes, store_bytes
 from redundpost.errors import SolverError, UsageError
 from redundpost.machine.model import Machine
 from redundpost.path.sampler import SampleChunk
@@ -369,22 +367,14 @@ def _apply(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.stack([A[:, i, 0] * x[0] + A[:, i, 1] * x[1] + A[:, i, 2] * x[2] for i in range(3)], axis=1)
 
 
-def _cache_file(key: str | None) -> Path | None:
-    if key is None:
-        return None
-    folder = cache_folder("reach")
-    return None if folder is None else folder / f"{key}.pickle"
-
-
 def _cache_load(key: str | None) -> Any:
     """The reach map's cells and samples stored under ``key`` (:meth:`ReachMap._cache_key`), or None
     (none stored, or unreadable: built again)."""
-    path = _cache_file(key)
-    if path is None or not path.is_file():
+    data = None if key is None else load_bytes("reach", f"{key}.pickle")
+    if data is None:
         return None
     try:
-        with open(path, "rb") as f:
-            built = pickle.load(f)
+        built = pickle.loads(data)
         (rho0, h0, reach, alpha), (a3_straight, side, rho, h, a6) = built
         if not (isinstance(reach, np.ndarray) and isinstance(a6, np.ndarray) and a6.shape == (len(rho), 3)):
             return None
@@ -394,19 +384,9 @@ def _cache_load(key: str | None) -> Any:
 
 
 def _cache_store(key: str | None, built: Any) -> None:
-    """Store the map under ``key``, whole (a temporary file renamed), where a cache folder is writable."""
-    path = _cache_file(key)
-    if path is None:
-        return
-    try:
-        with tempfile.NamedTemporaryFile("wb", dir=path.parent, delete=False, suffix=".tmp") as f:
-            pickle.dump(built, f, protocol=pickle.HIGHEST_PROTOCOL)
-        os.replace(f.name, path)
-    except OSError:
-        try:
-            os.unlink(f.name)
-        except (OSError, NameError):
-            pass
+    """Store the map under ``key`` (:func:`redundpost.cachedir.store_bytes`: whole, where writable)."""
+    if key is not None:
+        store_bytes("reach", f"{key}.pickle", pickle.dumps(built, protocol=pickle.HIGHEST_PROTOCOL))
 
 
 def _carried(g: np.ndarray, lower: float, upper: float) -> np.ndarray:
