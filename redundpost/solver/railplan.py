@@ -209,6 +209,7 @@ class ReachMap:
         (self.rho0, self.h0, self.reach, self.alpha), (a3_straight, side, rho, h, a6) = built
         self._strict_samples = (q, g2, g3, a3_straight, side, rho, h, a6)
         self._full: tuple[float, float, np.ndarray, np.ndarray] | None = None
+        self._kernel_maps: dict[bool, tuple] = {}  # strict / relaxed: the maps as the corridor kernel reads them
 
     def _cache_key(self, q: np.ndarray, g2: np.ndarray, g3: np.ndarray) -> str | None:
         """The name of this map's entry in the per-user cache: a digest of everything the map is
@@ -251,18 +252,32 @@ class ReachMap:
         Q[:, a2.q_index] = q2
         Q[:, a3.q_index] = q3
         # the home rail and A1: wrist centres in world, then in the home plane's coordinates
-        # the products written out element by element (no BLAS kernel, whose sums the CPU picks at
-        # run time), so the map has the same bits on every machine and the cached one is the map
-        p, R = compiled_fk(self.m).fk_batch(Q)
+        w, a6 = self._world_wrist(*compiled_fk(self.m).fk_batch(Q))
+        o1 = self.o + q[self.rail.q_index] * self.d
+        v = w - o1
+        return _dot(v, self.e_home), _dot(v, self.u1), a6
+
+    def _world_wrist(self, p: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The wrist centre (m) and the A6 axis in world of TCP poses ``p`` (n, 3), ``R`` (n, 3, 3)
+        in the program frame. The products are written out element by element (no BLAS kernel,
+        whose sums the CPU picks at run time), so the map and the corridors have the same bits on
+        every machine, and a cached map is the one any machine computes."""
         Tw = self.m.world_T_program
         T = np.asarray(Tw.rotation)
         pw = _rotate(T, p) + Tw.translation
         Rw = np.stack([_rotate(T, R[:, :, j]) for j in range(3)], axis=2)  # Tw R per pose
-        w = pw + _apply(Rw, self.w_tcp)
-        a6 = _apply(Rw, self.a6_tcp)
-        o1 = self.o + q[self.rail.q_index] * self.d
-        v = w - o1
-        return _dot(v, self.e_home), _dot(v, self.u1), a6
+        return pw + _apply(Rw, self.w_tcp), _apply(Rw, self.a6_tcp)
+
+    def pose_terms(self, p: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """What the corridor test takes per program-frame pose: the wrist centre along the rail from
+        the A1 axis at the rail's zero (m), its horizontal offset square to the rail (n, 3: constant
+        in the rail position), its height on the A1 axis (m), and the A6 axis in world (n, 3)."""
+        w, a6 = self._world_wrist(p, R)
+        v0 = w - self.o
+        h = _dot(v0, self.u1)
+        vh0 = v0 - h[:, None] * self.u1
+        along = _dot(vh0, self.d)
+        return along, vh0 - along[:, None] * self.d, h, a6
 
     def _cells(self, rho: np.ndarray, h: np.ndarray, a6: np.ndarray, erode: bool
                ) -> tuple[float, float, np.ndarray, np.ndarray]:
@@ -287,14 +302,14 @@ class ReachMap:
             reach = inner
         return rho0, h0, reach, np.arctan2(sn, cs)
 
-    def _tables(self, cells: np.ndarray, alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """A map's cells as the corridor kernel reads them: reached (uint8), cos and sin of the
-        forearm angle (computed once per map)."""
-        held = self.__dict__.setdefault("_tables_of", {})
-        if id(alpha) not in held:  # alpha kept with them: its id stays its own
-            held[id(alpha)] = (alpha, np.ascontiguousarray(cells, dtype=np.uint8),
-                               np.ascontiguousarray(np.cos(alpha)), np.ascontiguousarray(np.sin(alpha)))
-        return held[id(alpha)][1:]
+    def _tables(self, relaxed: bool) -> tuple[float, float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The strict or relaxed map as the corridor kernel reads it: rho0, h0 (m), the cells
+        (for their shape), reached (uint8), cos and sin of the forearm angle (computed once per map)."""
+        if relaxed not in self._kernel_maps:
+            rho0, h0, cells, alpha = self._relaxed() if relaxed else (self.rho0, self.h0, self.reach, self.alpha)
+            self._kernel_maps[relaxed] = (rho0, h0, cells, np.ascontiguousarray(cells, dtype=np.uint8),
+                                          np.ascontiguousarray(np.cos(alpha)), np.ascontiguousarray(np.sin(alpha)))
+        return self._kernel_maps[relaxed]
 
     def corridor(self, p: np.ndarray, R: np.ndarray, grid: np.ndarray, relaxed: bool = False) -> np.ndarray:
         """Feasible rail positions: (n, len(grid)) bool for program-frame poses p (n, 3), R (n, 3, 3).
@@ -304,19 +319,9 @@ class ReachMap:
         Per pose (numpy): the wrist centre and the A6 axis in the A1 axis' frame at the rail's zero;
         per pose and rail position (compiled, :data:`_corridor`): the reach map's cell, the A5
         angle of the forearm there, the A1 turn, the singularities (module docstring)."""
-        rho0, h0, cells, alpha = self._relaxed() if relaxed else (self.rho0, self.h0, self.reach, self.alpha)
-        Tw = self.m.world_T_program
-        pw = p @ Tw.rotation.T + Tw.translation
-        Rw = np.einsum("ij,njk->nik", Tw.rotation, R)
-        w = pw + Rw @ self.w_tcp
-        a6 = Rw @ self.a6_tcp
-        v0 = w - self.o
-        h = v0 @ self.u1
-        vh0 = v0 - h[:, None] * self.u1
-        along = vh0 @ self.d
-        across = vh0 - along[:, None] * self.d  # horizontal, square to the rail: constant in r
+        rho0, h0, cells, reach, cos_al, sin_al = self._tables(relaxed)
+        along, across, h, a6 = self.pose_terms(p, R)
         j = np.floor((h - h0) / CELL_M).astype(np.int64)
-        reach, cos_al, sin_al = self._tables(cells, alpha)
         grid = np.ascontiguousarray(grid, dtype=float)
         ok = np.empty((len(p), len(grid)), np.uint8)
         lo, hi = self.a1_full if relaxed else self.a1_lim
@@ -345,10 +350,10 @@ def reach_map(m: Machine) -> ReachMap:
     a digest of what they are computed from), so a later run of the same machine loads them."""
     key = (m.tcp_fid, m.world_T_program.homogeneous.tobytes(), np.asarray(m.q_home).tobytes(),
            tuple((a.q_index, a.lower, a.upper) for a in m.axes))
-    cached = m.__dict__.get("_reach_map")
+    cached = m.cache.get("reach_map")
     if cached is None or cached[0] != key:
         cached = (key, ReachMap(m))
-        m.__dict__["_reach_map"] = cached
+        m.cache["reach_map"] = cached
     return cached[1]
 
 

@@ -1,6 +1,7 @@
 """The rail plan's corridor test in numpy (the reference of the compiled ``rp_rail_corridor``,
-:meth:`redundpost.solver.railplan.ReachMap.corridor`): the same geometry on whole (pose x rail
-position) arrays, as the plan computed it before the kernel."""
+:meth:`redundpost.solver.railplan.ReachMap.corridor`): from the same per-pose terms
+(:meth:`~redundpost.solver.railplan.ReachMap.pose_terms`), the kernel's geometry on whole
+(pose x rail position) arrays, as the plan computed it before the kernel."""
 
 from __future__ import annotations
 
@@ -15,16 +16,7 @@ def corridor_reference(self: ReachMap, p: np.ndarray, R: np.ndarray, grid: np.nd
                        relaxed: bool = False) -> np.ndarray:
     """:meth:`ReachMap.corridor` of ``self`` in numpy: (n, len(grid)) bool."""
     rho0, h0, cells, alpha = self._relaxed() if relaxed else (self.rho0, self.h0, self.reach, self.alpha)
-    Tw = self.m.world_T_program
-    pw = p @ Tw.rotation.T + Tw.translation
-    Rw = np.einsum("ij,njk->nik", Tw.rotation, R)
-    w = pw + Rw @ self.w_tcp
-    a6 = Rw @ self.a6_tcp
-    v0 = w - self.o
-    h = v0 @ self.u1
-    vh0 = v0 - h[:, None] * self.u1
-    along = vh0 @ self.d
-    across = vh0 - along[:, None] * self.d
+    along, across, h, a6 = self.pose_terms(p, R)  # the kernel's inputs, as the plan prepares them
     rel = along[:, None] - grid[None, :]
     rho = np.sqrt(rel * rel + np.einsum("ni,ni->n", across, across)[:, None])
     i = np.floor((rho - rho0) / CELL_M).astype(np.int64)
