@@ -70,7 +70,7 @@ import numpy as np
 
 from redundpost.path import jerk, topp
 from redundpost.path.postures import Postures
-from redundpost.path.sampler import SampleChunk
+from redundpost.path.sampler import SampleChunk, concat_chunks, empty_chunk
 from redundpost.pipeline import InputOptions, Solved, read_program, sample, solve, with_rail_plan
 from redundpost.solver.rail import RailStrategy
 from redundpost.solver.settings import ClikSettings
@@ -387,11 +387,13 @@ def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0) -> Timing:
         cap = np.where(bounded, (f_step / np.where(bounded, fac, 1.0)) ** 2, np.inf)
         x_max[:-1] = np.minimum(x_max[:-1], cap)
         x_max[1:] = np.minimum(x_max[1:], cap)
+        # the tool's arc length and rotation at the kept samples from the stretch's start (left-out
+        # ones joined): the virtual axes' values, and their steps the steps' length and rotation
+        l_k = np.concatenate([[0.0], np.cumsum(dl[sl.start + 1:sl.stop])])[kept - sl.start]
+        th_k = np.concatenate([[0.0], np.cumsum(dth[sl.start + 1:sl.stop])])[kept - sl.start]
         if machine.s_curve:
             vv = np.concatenate([vmax, [np.inf, np.inf]])  # the virtual axes' speeds are x_max's already
             av = np.concatenate([amax, [machine.path_acc, machine.orient_acc]])
-            l_k = np.concatenate([[0.0], np.cumsum(dl[sl.start + 1:sl.stop])])[kept - sl.start]
-            th_k = np.concatenate([[0.0], np.cumsum(dth[sl.start + 1:sl.stop])])[kept - sl.start]
             Q = np.column_stack([rec.q[kept][:, idx], l_k, th_k])
             prof = jerk_limited(sig, x_max, a, b, c, Q, cuts, vv, av, jv, ipo_s)
         else:
@@ -407,9 +409,7 @@ def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0) -> Timing:
         ds[kept[1:]] = np.diff(sig)
         profiles.append(prof)
         first.append(kept[0])
-        # the step's tool length and rotation between kept samples (left-out ones joined)
-        dl[kept[1:]] = np.diff(np.concatenate([[0.0], np.cumsum(dl[sl.start + 1:sl.stop])])[kept - sl.start])
-        dth[kept[1:]] = np.diff(np.concatenate([[0.0], np.cumsum(dth[sl.start + 1:sl.stop])])[kept - sl.start])
+        dl[kept[1:]], dth[kept[1:]] = np.diff(l_k), np.diff(th_k)
     dt[0] = t0
     t = np.cumsum(dt)
     return Timing(t, stretch, sig1, ds, dl, dth, m0, m1, profiles, t[np.array(first, dtype=np.int64)])
@@ -628,9 +628,7 @@ def stream_timed(src: str | Path, machine, settings: ClikSettings, inputs: Input
         before = 0.0  # the first time of the chunk handed on last (the solve may not have solved it)
         while piece is not None:
             if not len(piece.t):  # events only: handed on as they are, nothing to time or solve
-                yield SampleChunk(index0, np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros(0, np.int64),
-                                  np.zeros(0), np.zeros(0, bool), [(index0 + i, e) for i, e in piece.events],
-                                  np.zeros(0))
+                yield empty_chunk(index0, [(index0 + i, e) for i, e in piece.events])
                 piece, k = next(source, None), k + 1
                 continue
             tm = retime(piece, machine, settings.ipo_s, offset)
@@ -644,7 +642,7 @@ def stream_timed(src: str | Path, machine, settings: ClikSettings, inputs: Input
             piece, k = next(source, None), k + 1
             for ch in out:
                 if partial is not None:
-                    ch, partial = _joined(partial, ch), None
+                    ch, partial = concat_chunks([partial, ch]), None
                 if piece is not None and ch is out[-1] and (ch.index0 + len(ch)) % CHUNK:
                     partial = ch  # the whole program's chunk goes on into the next piece
                 else:
@@ -661,17 +659,6 @@ def stream_timed(src: str | Path, machine, settings: ClikSettings, inputs: Input
 
 CHUNK = 8192
 """New samples per chunk of the tracking solve (:func:`resample`'s ``chunk_size``)."""
-
-
-def _joined(a: SampleChunk, b: SampleChunk) -> SampleChunk:
-    """Two consecutive chunks as one."""
-    q = None
-    if a.q is not None or b.q is not None:
-        nq = (a.q if a.q is not None else b.q).shape[1]
-        q = np.concatenate([x.q if x.q is not None else np.full((len(x), nq), np.nan) for x in (a, b)])
-    return SampleChunk(a.index0, *(np.concatenate([getattr(a, f), getattr(b, f)]) for f in
-                                   ("t", "p", "R", "line", "v", "block_end")),
-                       a.events + b.events, np.concatenate([a.omega, b.omega]), q)
 
 
 def convert_timed(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,

@@ -840,10 +840,16 @@ def plan_program(items: Iterable[Segment | Event | Moves], law: TimeLaw, joints:
     return Plan(t_end, samples + (1 if out.pending else 0), *longest)
 
 
+def empty_chunk(index0: int = 0, events: list[tuple[int, Event]] | None = None) -> SampleChunk:
+    """A chunk of no samples (``events`` only: a program without motion) at global index ``index0``."""
+    return SampleChunk(index0=index0, events=[] if events is None else events, **_empty())
+
+
 def concat_chunks(chunks: list[SampleChunk]) -> SampleChunk:
-    """Consecutive chunks of one stream joined into one (an empty chunk for none)."""
+    """Consecutive chunks of one stream joined into one, from the first one's global index (an
+    empty chunk for none)."""
     if not chunks:
-        return SampleChunk(index0=0, events=[], **_empty())
+        return empty_chunk()
     if len(chunks) == 1:
         return chunks[0]
     arrays = {k: np.concatenate([getattr(c, k) for c in chunks]) for k in _ARRAYS}
@@ -851,4 +857,4 @@ def concat_chunks(chunks: list[SampleChunk]) -> SampleChunk:
     if nq is not None:
         arrays["q"] = np.concatenate([c.q if c.q is not None else np.full((len(c.t), nq), np.nan)
                                       for c in chunks])
-    return SampleChunk(index0=0, events=[e for c in chunks for e in c.events], **arrays)
+    return SampleChunk(index0=chunks[0].index0, events=[e for c in chunks for e in c.events], **arrays)
