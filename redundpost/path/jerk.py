@@ -40,6 +40,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from redundpost.path.topp import derivatives
+
 MAX_ROUNDS = 12
 """Rounds of (TOPP-RA, average, measure) per stretch at most."""
 
@@ -143,8 +145,6 @@ def curvature(sig: np.ndarray, Q: np.ndarray, cuts: list[int]) -> tuple[np.ndarr
     (``cuts``: the grid indices of the block ends inside, where ``dq/ds`` turns within no length: a
     corner's jump is the junction cap's, not a curvature), ``d2q/ds2`` smoothed over
     :data:`SMOOTH_POINTS` before its derivative."""
-    from redundpost.path.topp import derivatives
-
     qss, qsss = np.zeros_like(Q), np.zeros_like(Q)
     edges = [0] + sorted(cuts) + [len(sig) - 1]
     for j0, j1 in zip(edges[:-1], edges[1:]):
