@@ -201,11 +201,11 @@ class ChordSelector:
         """Kept rows strictly between a and b (both kept): exponential then binary search (one
         compiled call, FK inside; the numpy :meth:`_greedy_reference` where the chain is not one
         the compiled FK takes)."""
-        args = _compiled_args(self.m, sol)
-        if args is None:
+        compiled = _compiled_args(self.m, sol)
+        if compiled is None:
             return self._greedy_reference(sol, a, b)
         kept = np.empty(max(b - a - 1, 1), np.int64)
-        n = int(_chord_greedy(*args, a, b, self.tol, kept))
+        n = int(_chord_greedy(*compiled[0], a, b, self.tol, kept))
         return kept[:n].tolist()
 
     def _greedy_reference(self, sol: SolutionChunk, a: int, b: int) -> list[int]:
@@ -239,9 +239,10 @@ inside (redundpost/native/density.c). The test takes addresses: the merge tests 
 short block, many per chunk, so a chunk's arrays are checked once (:func:`_chunk_args`), not per call."""
 
 
-def _compiled_args(m: Machine, sol: SolutionChunk) -> tuple | None:
-    """The compiled kernels' leading arguments for a chunk, or None where the machine's chain is
-    not one the compiled FK takes (or has more than 64 joints)."""
+def _compiled_args(m: Machine, sol: SolutionChunk) -> tuple[tuple, tuple] | None:
+    """The compiled kernels' leading arguments for a chunk, as arrays and as their addresses
+    (:func:`_chunk_args`), or None where the machine's chain is not one the compiled FK takes (or
+    has more than 64 joints)."""
     K = compiled_fk(m).chain
     if K is None or m.model.nq > 64:
         return None
@@ -251,7 +252,7 @@ def _compiled_args(m: Machine, sol: SolutionChunk) -> tuple | None:
         frames = (K, np.ascontiguousarray(pTw.rotation, dtype=float).reshape(9),
                   np.ascontiguousarray(pTw.translation, dtype=float).reshape(3))
         m.cache["chord_frames"] = frames
-    return _chunk_args(m, sol, K, frames)[0]
+    return _chunk_args(m, sol, K, frames)
 
 
 def _chunk_args(m: Machine, sol: SolutionChunk, K: np.ndarray, frames: tuple) -> tuple[tuple, tuple]:
@@ -277,9 +278,10 @@ def chord_ok(m: Machine, sol: SolutionChunk, a: int, b: int, tol: float) -> bool
 def chord_test(m: Machine, sol: SolutionChunk):
     """:func:`chord_ok` bound to one chunk: ``test(a, b, tol)`` (its arrays checked once, for the
     many chords a merge tests in it)."""
-    if _compiled_args(m, sol) is None:
+    compiled = _compiled_args(m, sol)
+    if compiled is None:
         return lambda a, b, tol: chord_ok_reference(m, sol, a, b, tol)
-    at = m.cache["chord_chunk"][3]
+    at = compiled[1]
     return lambda a, b, tol: bool(_chord_ok_at(*at, a, b, tol))
 
 
