@@ -126,6 +126,8 @@ import pinocchio as pin
 from redundpost.errors import MachineError, UsageError
 from redundpost.machine.cell import Cell, load_cell, parse_cell
 from redundpost.machine.reading import read_regular_file, stderr_silenced
+from redundpost.machine.tables import (LimitsTable, MachineDefaults, OutputTable, PathTable, SolverTable,
+                                       StatusThresholds as _Status, Table, VerdictTable)
 from redundpost.rotations import matrix_to_abc
 
 AxisKind = Literal["prismatic", "revolute"]
@@ -301,6 +303,7 @@ class Machine:
     base_option: tuple[float, ...] | None = None  # --base, the same
     cell_option: str | None = None  # --cell: the cell file's absolute path this machine was loaded with
     cell: Cell = field(default_factory=Cell)  # [cell] table or --cell: obstacles, clearance (redundpost/machine/cell.py)
+    defaults: MachineDefaults = field(default_factory=MachineDefaults)  # the per-stage tables of the TOML
     data: pin.Data = field(init=False, repr=False, compare=False)
     cache: dict[str, Any] = field(init=False, repr=False, compare=False)
 
@@ -718,6 +721,18 @@ def _build(path: Path, cfg: dict[str, Any], tool_override: tuple[float, ...] | N
     if not share <= 1.0:
         raise MachineError(f"[clik] nullspace_share: must be in (0, 1] (a share of each axis' limits), "
                            f"got {share!r}", str(path))
+
+    def table(name: str) -> Table:
+        return Table(cfg.get(name, {}), name, path, TABLE_KEYS[name])
+
+    defaults = MachineDefaults(
+        solver=SolverTable.load(table("clik")),
+        path=PathTable.load(table("path")),
+        verdict=VerdictTable.load(table("verdict")),
+        limits=LimitsTable.load(table("limits")),
+        status=_Status.load(table("status")),
+        output=OutputTable.load(output_cfg, path, TABLE_KEYS["output"]),
+    )
     return Machine(
         name=mach.get("name", str, path.stem),
         toml_path=path,
@@ -761,6 +776,7 @@ def _build(path: Path, cfg: dict[str, Any], tool_override: tuple[float, ...] | N
         block_warn_s=limits.non_negative("block_warn_s", 300.0),
         feed_warn=limits.non_negative("feed_warn_mm_min", 1.0) / 60000.0,
         cell=parse_cell(cfg["cell"], path, path.read_text(encoding="utf-8"), "cell") if "cell" in cfg else Cell(),
+        defaults=defaults,
     )
 
 
