@@ -174,7 +174,7 @@ class ClikSolver:
             settings.damping_max, settings.tol_m, settings.max_corrector_iters,
             FORMS[settings.orientation_error], settings.max_error_m, settings.feedback_delay, n_acc, n_speed,
             self._stroke(machine, settings) if held < 0 else None,
-            None if settings.nullspace_speed is None else (settings.nullspace_speed, machine.orient_speed))
+            None if settings.nullspace_speed is None else (settings.nullspace_speed, machine.defaults.path.orient_speed))
         self.P = objectives.pack(settings.objectives(), machine, held)
         # the clearance term's gradient needs coal's distances per sample: the per-sample loop
         # writes it into P before each step (redundpost.solver.objectives.clearance)

@@ -21,7 +21,8 @@ from typing import Any
 import numpy as np
 
 from redundpost.errors import UsageError
-from redundpost.machine.model import GAIN_NAMES, IPO_RANGE_S, ORIENTATION_ERRORS, Machine
+from redundpost.machine.model import IPO_RANGE_S, Machine
+from redundpost.machine.tables import GAIN_NAMES, ORIENTATION_ERRORS
 from redundpost.solver.rail import RailStrategy
 
 PRESETS: dict[str, tuple[float, ...]] = {
@@ -157,16 +158,17 @@ class ClikSettings:
         Other keywords are field names (``ipo_s``,
         ``orientation_error``, ``allow_limits``, ...).
         """
-        base: dict[str, Any] = dict(gains=m.gains.copy(), orientation_error=m.orientation_error,
-                                    nullspace_gain=m.nullspace_gain, max_error_m=m.max_error_m,
-                                    manipulability_threshold=m.manipulability_threshold,
-                                    damping_max=m.damping_max, ipo_s=m.ipo_s,
-                                    joint_limit_gain=m.joint_limit_gain, joint_limit_zone=m.joint_limit_zone,
-                                    singularity_gain=m.singularity_gain, singularity_zone=m.singularity_zone,
-                                    nullspace_share=m.nullspace_share, nullspace_speed=m.nullspace_speed,
+        t = m.defaults.solver  # the machine file's [clik] table
+        base: dict[str, Any] = dict(gains=t.gain_array, orientation_error=t.orientation_error,
+                                    nullspace_gain=t.nullspace_gain, max_error_m=t.max_error_m,
+                                    manipulability_threshold=t.manipulability_threshold,
+                                    damping_max=t.damping_max, ipo_s=m.ipo_s,
+                                    joint_limit_gain=t.joint_limit_gain, joint_limit_zone=t.joint_limit_zone,
+                                    singularity_gain=t.singularity_gain, singularity_zone=t.singularity_zone,
+                                    nullspace_share=t.nullspace_share, nullspace_speed=t.nullspace_speed,
                                     # the clearance push needs obstacles: only with a cell
-                                    clearance_gain=m.clearance_gain if m.cell.given else 0.0,
-                                    clearance_zone=m.clearance_zone)
+                                    clearance_gain=t.clearance_gain if m.cell.given else 0.0,
+                                    clearance_zone=t.clearance_zone)
         if gains is not None:
             base["gains"] = parse_gains(gains) if isinstance(gains, str) else np.asarray(gains, dtype=float)
         if exact_tol_mm is not None:
