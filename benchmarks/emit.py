@@ -59,8 +59,10 @@ def main(blocks: int = 100_000) -> dict[str, float]:
     """Print and return us/block per dialect name."""
     # krl's program size limit (a KRC4's memory) raised: the benchmark writes 100,000 blocks in one
     m = load_machine()
-    m = replace(m, dialect_options={**m.dialect_options,
-                                    "krl": {**m.dialect_options.get("krl", {}), "max_program_bytes": 1 << 30}})
+    out = m.defaults.output
+    out = replace(out, dialect_options={**out.dialect_options,
+                                        "krl": {**out.dialect_options.get("krl", {}), "max_program_bytes": 1 << 30}})
+    m = replace(m, defaults=replace(m.defaults, output=out))
     lo, hi = m.q_lower, m.q_upper
     s = np.linspace(0.0, 1.0, blocks)[:, None]
     q = lo + (hi - lo) * (0.5 + 0.4 * np.sin(2 * math.pi * s * np.arange(1, len(lo) + 1)))

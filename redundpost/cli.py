@@ -176,7 +176,7 @@ def check_command(files: tuple[str, ...], machine_spec: str, ipo_s: float | None
             summary = check_file(path, warn=lambda text: click.echo(f"redundpost: warning: {text}", err=True),
                                  dialect=input_dialect, joints=joints, initial=initial, law=law,
                                  joint_timing=timing, ijk_tool_vector=ijk_tool_vector,
-                                 slow_feed=(m.block_warn_s, m.feed_warn), block_delete=block_delete)
+                                 slow_feed=(m.defaults.limits.block_warn_s, m.defaults.limits.feed_warn), block_delete=block_delete)
         except RedundpostError as err:
             click.echo(f"redundpost: error: {err}", err=True)
             failed = True

@@ -70,7 +70,8 @@ def read_program(path: str | Path, warn: Callable[[str], None] | None = None, ma
     opts = opts or InputOptions()
     items = read_dialect(path, opts.dialect, input_settings(machine, opts), warn, runs)
     if warn is not None and machine is not None:  # the machine's [limits]: slow-feed typos
-        items = slow_feed_warnings(items, str(path), machine.block_warn_s, machine.feed_warn, warn)
+        limits = machine.defaults.limits
+        items = slow_feed_warnings(items, str(path), limits.block_warn_s, limits.feed_warn, warn)
     return items
 
 

@@ -89,7 +89,8 @@ class Density:
         if every is not None and every != 1 and chord_tol_mm is not None:
             raise UsageError("--every and --chord-tol exclude each other")
         if min_block_s is None:
-            min_block_s = machine.min_block_s if machine.min_block_s is not None else dialect.min_block_s
+            table = machine.defaults.output.min_block_s
+            min_block_s = table if table is not None else dialect.min_block_s
         if chord_tol_mm is None and every is None:
             chord_tol_mm = dialect.default_chord_tol_mm(path_tol_mm)
         return cls(1 if every is None else every, chord_tol_mm, min_block_s,

@@ -136,7 +136,7 @@ class KrlOptions:
     """``[output.krl]`` of the machine TOML, checked (module docstring)."""
 
     def __init__(self, m: Machine) -> None:
-        raw = dict(m.dialect_options.get("krl", {}))
+        raw = dict(m.defaults.output.dialect_options.get("krl", {}))
         where = str(m.toml_path)
         unknown = [k for k in raw if k not in OPTION_KEYS]
         if unknown:

@@ -86,7 +86,7 @@ SERVO_PERIOD_S = 0.001
 
 def letters_for(m: Machine) -> str:
     """The machine's LinuxCNC letters, one per output axis (module docstring); MachineError if bad."""
-    opts = m.dialect_options.get("linuxcnc", {})
+    opts = m.defaults.output.dialect_options.get("linuxcnc", {})
     unknown = [k for k in opts if k not in OPTION_KEYS]
     if unknown:
         raise MachineError(f"[output.linuxcnc] unknown key{'s' if len(unknown) > 1 else ''} "

@@ -168,13 +168,14 @@ def dialect_for(m: Machine, name: str | None) -> Dialect:
     """The output dialect ``name``, else the machine's ``[output] dialect``; checked against the
     machine (its axes, its ``[output.NAME]`` tables)."""
     known = dialects.names()
-    unknown = [k for k in m.dialect_options if k not in known]
+    output = m.defaults.output  # the machine file's [output] table
+    unknown = [k for k in output.dialect_options if k not in known]
     if unknown:
         raise MachineError(f"[output.{unknown[0]}]: no such dialect (known: {', '.join(known)})", str(m.toml_path))
-    if name is None and m.dialect not in known:
-        raise MachineError(f"[output] dialect: unknown dialect {m.dialect!r} (known: {', '.join(known)})",
+    if name is None and output.dialect not in known:
+        raise MachineError(f"[output] dialect: unknown dialect {output.dialect!r} (known: {', '.join(known)})",
                            str(m.toml_path))
-    d = dialects.get(name or m.dialect)
+    d = dialects.get(name or output.dialect)
     d.check_machine(m)
     return d
 

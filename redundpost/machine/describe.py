@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import math
 
-from redundpost.machine.model import GAIN_NAMES, Machine
+from redundpost.machine.model import Machine
+from redundpost.machine.tables import GAIN_NAMES
 
 
 def describe(m: Machine) -> str:
     """Axes with joint types, limits, speeds (unit/s), accelerations (unit/s^2) and jerks (unit/s^3); IPO clock;
     gains; output dialect; TCP pose at home."""
+    clik, path, out = m.defaults.solver, m.defaults.path, m.defaults.output
     lines = [
         f"machine   {m.name}",
         f"toml      {m.toml_path.name}",
@@ -20,14 +22,14 @@ def describe(m: Machine) -> str:
                         else "- (TCP given as tcp_frame only)"),
         "base      " + _xyzabc(m.base) + "  (program frame in the URDF's root link)",
         f"ipo       {m.ipo_s * 1000:g} ms",
-        "gains     " + "  ".join(f"{n}={k:g}" for n, k in zip(GAIN_NAMES, m.gains)) + "  (1/s)",
-        f"clik      orientation_error={m.orientation_error}  nullspace_gain={m.nullspace_gain:g} 1/s"
-        f"  max_error={m.max_error_m * 1000:g} mm",
-        f"path      acc={m.path_acc * 1000:g} mm/s^2  rapid={m.rapid_speed * 1000:g} mm/s"
-        f"  orient={math.degrees(m.orient_speed):g} deg/s  corner={math.degrees(m.corner_angle):g} deg",
-        f"output    dialect={m.dialect}  min_block="
-        + ("the dialect's" if m.min_block_s is None else f"{m.min_block_s:g} s")
-        + "".join(f"  [output.{k}]" for k in sorted(m.dialect_options)),
+        "gains     " + "  ".join(f"{n}={k:g}" for n, k in zip(GAIN_NAMES, clik.gains)) + "  (1/s)",
+        f"clik      orientation_error={clik.orientation_error}  nullspace_gain={clik.nullspace_gain:g} 1/s"
+        f"  max_error={clik.max_error_m * 1000:g} mm",
+        f"path      acc={path.path_acc * 1000:g} mm/s^2  rapid={path.rapid_speed * 1000:g} mm/s"
+        f"  orient={math.degrees(path.orient_speed):g} deg/s  corner={math.degrees(path.corner_angle):g} deg",
+        f"output    dialect={out.dialect}  min_block="
+        + ("the dialect's" if out.min_block_s is None else f"{out.min_block_s:g} s")
+        + "".join(f"  [output.{k}]" for k in sorted(out.dialect_options)),
         "",
         f"{'axis':<5} {'joint':<10} {'type':<9} {'min':>10} {'max':>10} {'speed':>9} {'acc':>9} {'jerk':>9} {'unit':<4}"
         f" {'sign':>4} {'offset':>8} {'weight':>6} {'home':>9} {'pref':>9}",

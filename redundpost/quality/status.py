@@ -8,7 +8,7 @@ the sampler's line) or block (verify: the line of the programmed segment its FK 
 :meth:`redundpost.path.tracker.PathTracker.locate_on_lines`; a block off the path by more than
 the tolerance: the line whose block end it moves towards, so an edited block stays at its line) belongs to a line, and a line
 without motion time (the start pose, a zero-length block) is joined to the next one. The thresholds are the machine TOML's
-``[status]`` table (:class:`redundpost.machine.model.StatusThresholds`, defaults documented in
+``[status]`` table (:class:`redundpost.machine.tables.StatusThresholds`, defaults documented in
 :mod:`redundpost.machine.model`); a "low" measure warns below its warn threshold and fails below
 its fail threshold, a "high" one above.
 
@@ -98,7 +98,8 @@ from redundpost import files
 from redundpost.errors import UsageError
 from redundpost.files import written
 from redundpost.machine.cell import CLEARANCE_WARN_FACTOR
-from redundpost.machine.model import STATUS_DEFAULTS, Machine, StatusThresholds
+from redundpost.machine.model import Machine
+from redundpost.machine.tables import STATUS_DEFAULTS, StatusThresholds
 from redundpost.rotations import orientation_angle
 
 CLASSES = ("ok", "warn", "fail")
@@ -329,7 +330,7 @@ class StatusTable:
         """``out``: the CSV is written there as the rows are finished (its header at once), the
         rows are not kept; None: kept for :meth:`finish`."""
         self.m = machine
-        self.th: StatusThresholds = machine.status
+        self.th: StatusThresholds = machine.defaults.status
         self.geometry = ArmGeometry(machine)
         self.ipo_s = machine.ipo_s if ipo_s is None else ipo_s
         axes = machine.axes

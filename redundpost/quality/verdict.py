@@ -46,8 +46,9 @@ class Verdict:
     @classmethod
     def from_machine(cls, m: Machine, path_tol_mm: float | None = None,
                      path_tol_deg: float | None = None) -> "Verdict":
-        return cls(m.path_tol_mm if path_tol_mm is None else path_tol_mm,
-                   m.path_tol_deg if path_tol_deg is None else path_tol_deg)
+        t = m.defaults.verdict  # the machine file's [verdict] table
+        return cls(t.path_tol_mm if path_tol_mm is None else path_tol_mm,
+                   t.path_tol_deg if path_tol_deg is None else path_tol_deg)
 
     def judge(self, report: dict[str, Any], end: tuple[float, float, int] | None = None) -> tuple[bool, list[str]]:
         """(ok, problems) of a conversion report; ``end``: how far the written program ends from
