@@ -99,8 +99,8 @@ def main(n: int = 20_000) -> None:
           f"CPU {cpu / n * 1e6:.2f} us/block, ratio {base_cpu / cpu:.2f})")
     # the S-curve time law on the same blocks, in the same process: its plan is longer
     # (jerk-limited ramps), so the rate per sample and per block are both given against the above
-    b2, s2, _ = timed(runs, TimeLaw.from_machine(m.with_time_law(True)))
-    print(f"S-curve (path jerk {m.path_jerk * 1e3:g} mm/s^3): {s2} samples in {b2:.3f} s: {s2 / b2:,.0f} "
+    b2, s2, _ = timed(runs, TimeLaw.from_machine(m, s_curve=True))
+    print(f"S-curve (path jerk {m.defaults.path.path_jerk * 1e3:g} mm/s^3): {s2} samples in {b2:.3f} s: {s2 / b2:,.0f} "
           f"samples/s, {(s2 / b2) / (samples / best):.2f} x the trapezoid's samples/s, "
           f"{best / b2:.2f} x its blocks/s")
 

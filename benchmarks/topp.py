@@ -165,8 +165,8 @@ def bench(src: Path, m, settings) -> dict:
     t_topp = 0.0
     for sl in parts:
         p, R, q = rec["p"][sl], rec["R"][sl], rec["q"][sl][:, idx]
-        s, x_max, a, b, c, keep = topp.joint_path_problem(p, R, q, feed[sl], vmax, amax, m.path_acc,
-                                                          m.orient_speed, m.orient_acc)
+        s, x_max, a, b, c, keep = topp.joint_path_problem(p, R, q, feed[sl], vmax, amax, m.defaults.path.path_acc,
+                                                          m.defaults.path.orient_speed, m.defaults.path.orient_acc)
         if len(s) < 4:
             continue
         t1 = cpu()
@@ -178,8 +178,8 @@ def bench(src: Path, m, settings) -> dict:
         Q = np.column_stack([q[keep], np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p[keep], axis=0), axis=1))]),
                              np.concatenate([[0.0], np.cumsum(_angles(R[keep]))])])
         v_all = np.column_stack([np.broadcast_to(vmax, (len(s), len(vmax))), feed[sl][keep],
-                                 np.full(len(s), m.orient_speed)])
-        a_all = np.concatenate([amax, [m.path_acc, m.orient_acc]])
+                                 np.full(len(s), m.defaults.path.orient_speed)])
+        a_all = np.concatenate([amax, [m.defaults.path.path_acc, m.defaults.path.orient_acc]])
         T_lib, d1, d2 = with_toppra(s, Q, v_all, a_all)
         if T_lib is None:
             got["failed"] += 1

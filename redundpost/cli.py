@@ -630,7 +630,10 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
 
     kt_max = check_kt_max(KT_MAX if kt_max is None else kt_max)  # before any work: a bad value costs nothing
 
-    m = load_machine(machine_spec, tool, base, cell).with_time_law(s_curve, path_jerk_mm_s3)
+    from redundpost.path.timelaw import TimeLaw
+
+    m = load_machine(machine_spec, tool, base, cell)
+    law = TimeLaw.from_machine(m, s_curve=s_curve, path_jerk_mm_s3=path_jerk_mm_s3)
     inputs = InputOptions(input_dialect, start_from_home, ijk_tool_vector, block_delete)
     if ipo_s is not None and not (ipo_s > 0):
         from redundpost.errors import UsageError
@@ -649,10 +652,11 @@ def tune_command(program: str, machine_spec: str, budget: int, seed: int, jobs: 
             with click.progressbar(length=budget, label="tuning", file=sys.stderr) as bar:
                 result = tune(program, m, budget, seed, jobs or 1, criterion, ipo_s, progress=bar.update,
                               inputs=inputs, kt_max=kt_max, robust=robust, executor=executor,
-                              spin_start_deg=spin_start_deg, free_spin=free_spin)
+                              spin_start_deg=spin_start_deg, free_spin=free_spin, law=law)
         else:
             result = tune(program, m, budget, seed, jobs or 1, criterion, ipo_s, inputs=inputs, kt_max=kt_max,
-                          robust=robust, executor=executor, spin_start_deg=spin_start_deg, free_spin=free_spin)
+                          robust=robust, executor=executor, spin_start_deg=spin_start_deg, free_spin=free_spin,
+                          law=law)
     echo(table(result))
     echo(summary(result))
     if out_toml is not None:

@@ -522,13 +522,14 @@ def measured(machine, util: AxisUtilisation) -> FeedPlan:
 
 
 def plan(src, machine, settings, inputs=None, ipo_s: float | None = None, budget=None,
-         first_run: AxisUtilisation | None = None) -> FeedPlan:
+         first_run: AxisUtilisation | None = None, law=None) -> FeedPlan:
     """Measuring runs of ``src`` (solve only, speed violations reported, not stopping) until no
     sample is above an axis' speed or acceleration limit, or ``MAX_RUNS``; the caps that got there.
     A position limit stops the run here as it would the conversion (unless ``allow_limits``), and
     ``budget`` (:mod:`redundpost.path.budget`) refuses an over-long program here as there.
     ``first_run``: the first run's measurement, made already (convert measures while it converts
-    as programmed); the plan then continues from it."""
+    as programmed); the plan then continues from it. ``law``: the runs' time law (a
+    :class:`~redundpost.path.timelaw.TimeLaw`; None: the machine file's)."""
     from dataclasses import replace
 
     from redundpost.path.postures import Postures
@@ -547,9 +548,9 @@ def plan(src, machine, settings, inputs=None, ipo_s: float | None = None, budget
         else:
             util = AxisUtilisation(machine)
             solved = Postures()  # joint moves after Cartesian motion start from this run's posture
-            s_run = with_rail_plan(s, machine, src, inputs, ipo, caps or None, budget)
+            s_run = with_rail_plan(s, machine, src, inputs, ipo, caps or None, budget, law=law)
             for step in solve(sample(read_program(src, None, machine, inputs, runs=True), machine, ipo,
-                                     budget=budget, caps=caps or None, postures=solved, file=src),
+                                     budget=budget, caps=caps or None, postures=solved, file=src, law=law),
                               machine, s_run, str(src), solved):
                 if step.solution is not None:
                     util.add(step.solution)

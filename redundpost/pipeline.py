@@ -77,14 +77,21 @@ def read_program(path: str | Path, warn: Callable[[str], None] | None = None, ma
 
 def sample(items: Iterable[Segment | Event | Moves], machine: Machine, ipo_s: float | None = None,
            chunk_size: int = 8192, budget: Budget | None = None, caps: dict | None = None,
-           postures: Postures | None = None, file: str | Path | None = None) -> Iterator[SampleChunk]:
-    """Desired TCP poses of a motion stream at the IPO clock (machine's, or ``ipo_s`` in s);
+           postures: Postures | None = None, file: str | Path | None = None,
+           law: TimeLaw | None = None) -> Iterator[SampleChunk]:
+    """Desired TCP poses of a motion stream at the IPO clock (machine's, or ``ipo_s`` in s), by the
+    time law ``law`` (None: the machine file's, :meth:`TimeLaw.from_machine`; its clock ``ipo_s``
+    when that is given);
     joint moves are timed by the machine's joint speed limits. ``budget`` refuses programs over
     a duration or sample count (:mod:`redundpost.path.budget`); ``caps``: feed caps per source
     line (:mod:`redundpost.feedlimit`); ``postures``: where joint moves after Cartesian motion
     start (the one given to :func:`solve`, or a :class:`~redundpost.path.postures.Replay`);
     ``file``: the program's name in the sampler's errors (default: the budget's)."""
-    return sample_program(items, TimeLaw.from_machine(machine, ipo_s, caps=caps), chunk_size,
+    if law is None:
+        law = TimeLaw.from_machine(machine, ipo_s)
+    elif ipo_s is not None:
+        law = replace(law, ipo_s=ipo_s)
+    return sample_program(items, replace(law, caps=caps), chunk_size,
                           JointTiming.from_machine(machine), budget, postures, None if file is None else str(file))
 
 
@@ -105,21 +112,22 @@ def scale_feed(items: Iterable[Segment | Event | Moves], factor: float) -> Itera
 def sample_file(path: str | Path, machine: Machine, ipo_s: float | None = None,
                 warn: Callable[[str], None] | None = None, chunk_size: int = 8192,
                 opts: InputOptions | None = None, feed_scale: float = 1.0,
-                caps: dict | None = None) -> Iterator[SampleChunk]:
+                caps: dict | None = None, law: TimeLaw | None = None) -> Iterator[SampleChunk]:
     """Desired TCP poses of a program file at the IPO clock (machine's, or ``ipo_s`` in s).
 
     ``feed_scale`` != 1 applies :func:`scale_feed` (tune's robustness term runs a second feed);
-    ``caps``: feed caps per source line (:mod:`redundpost.feedlimit`)."""
+    ``caps``: feed caps per source line (:mod:`redundpost.feedlimit`); ``law``: the time law
+    (:func:`sample`)."""
     items = read_program(path, warn, machine, opts, runs=True)
     if feed_scale != 1.0:
         items = scale_feed(items, feed_scale)
-    return sample(items, machine, ipo_s, chunk_size, caps=caps, file=path)
+    return sample(items, machine, ipo_s, chunk_size, caps=caps, file=path, law=law)
 
 
 def sample_file_all(path: str | Path, machine: Machine, ipo_s: float | None = None,
                     warn: Callable[[str], None] | None = None, max_samples: int | None = None,
                     chunk_size: int = 65536, opts: InputOptions | None = None,
-                    feed_scale: float = 1.0) -> SampleChunk:
+                    feed_scale: float = 1.0, law: TimeLaw | None = None) -> SampleChunk:
     """The whole sampled path as one chunk (the tuner reuses it for every evaluation).
 
     The samples are streamed in chunks of ``chunk_size`` and joined at the end. ``max_samples``
@@ -129,20 +137,21 @@ def sample_file_all(path: str | Path, machine: Machine, ipo_s: float | None = No
     """
     chunks: list[SampleChunk] = []
     count = 0
-    for chunk in sample_file(path, machine, ipo_s, warn, chunk_size, opts, feed_scale):
+    for chunk in sample_file(path, machine, ipo_s, warn, chunk_size, opts, feed_scale, law=law):
         count += len(chunk)
         if max_samples is not None and count > max_samples:
             raise UsageError(f"{path}: program too long for tune: more than {max_samples:,} IPO samples "
-                             f"(at t_IPO = {TimeLaw.from_machine(machine, ipo_s).ipo_s:g} s)")
+                             f"(at t_IPO = {machine.ipo_s if ipo_s is None else ipo_s:g} s)")
         chunks.append(chunk)
     return concat_chunks(chunks)
 
 
 def with_rail_plan(settings: ClikSettings, machine: Machine, src: str | Path, opts: InputOptions | None = None,
-                   ipo_s: float | None = None, caps: dict | None = None, budget: Budget | None = None) -> ClikSettings:
+                   ipo_s: float | None = None, caps: dict | None = None, budget: Budget | None = None,
+                   law: TimeLaw | None = None) -> ClikSettings:
     """``settings`` with the program's rail plan where ``--rail plan`` asks for one
     (:mod:`redundpost.solver.railplan`): the program sampled once more, with the same clock and
-    feed caps as the run it is for (the plan is in time), ahead of that run; its joint moves after
+    feed caps and time law ``law`` as the run it is for (the plan is in time), ahead of that run; its joint moves after
     Cartesian motion replayed from the run's own record (:func:`solve` binds the plan to the
     run's postures). Other strategies: ``settings`` as they are."""
     if settings.rail.kind != "plan":
@@ -151,7 +160,7 @@ def with_rail_plan(settings: ClikSettings, machine: Machine, src: str | Path, op
     def chunks_of(postures: Postures | None) -> Iterator[SampleChunk]:
         replay = None if postures is None else Replay(postures.resolved, live=True)
         return sample(read_program(src, None, machine, opts, runs=True), machine, ipo_s, budget=budget, caps=caps,
-                      postures=replay, file=src)
+                      postures=replay, file=src, law=law)
 
     plan = RailPlan(chunks_of, machine, settings.nullspace_share, settings.ipo_s if ipo_s is None else ipo_s, str(src))
     return replace(settings, rail_plan=plan)

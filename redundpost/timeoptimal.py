@@ -71,6 +71,7 @@ import numpy as np
 from redundpost.path import jerk, topp
 from redundpost.path.postures import Postures
 from redundpost.path.sampler import SampleChunk, concat_chunks, empty_chunk
+from redundpost.path.timelaw import TimeLaw
 from redundpost.pipeline import InputOptions, Solved, read_program, sample, solve, with_rail_plan
 from redundpost.solver.rail import RailStrategy
 from redundpost.solver.settings import ClikSettings
@@ -116,7 +117,8 @@ _COLUMNS = ("t", "p", "R", "q", "v", "omega", "line", "end", "joint")
 
 
 def pieces(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
-           postures: Postures | None = None, rail: list | None = None, budget=None) -> Iterator[Recorded]:
+           postures: Postures | None = None, rail: list | None = None, budget=None,
+           law: TimeLaw | None = None) -> Iterator[Recorded]:
     """The program solved once as programmed (the conversion's first run: speeds over a limit are
     measured, not stopping), in pieces that end at a sample the law plans at rest (module
     docstring, item 1): every rest-to-rest stretch lies whole in one piece, and consecutive pieces
@@ -125,9 +127,10 @@ def pieces(src: str | Path, machine, settings: ClikSettings, inputs: InputOption
     reader of the program behind it); ``rail``: given a list, the solve's rail plan is put in it
     before the first piece; ``budget``: the conversion's (:mod:`redundpost.path.budget`: a program
     over its duration or sample count, or one whose limits cannot be sampled, is refused at its
-    line, by the rail plan's sampling as by the solve's)."""
+    line, by the rail plan's sampling as by the solve's); ``law``: the time law of that solve (None:
+    the machine file's)."""
     s = with_rail_plan(replace(settings, stop_on_speed=False), machine, src, inputs, ipo_s=settings.ipo_s,
-                       budget=budget)
+                       budget=budget, law=law)
     if rail is not None:
         rail.append(s.rail_plan)
     postures = Postures() if postures is None else postures
@@ -151,7 +154,7 @@ def pieces(src: str | Path, machine, settings: ClikSettings, inputs: InputOption
         return Recorded(events=mine, rail_plan=s.rail_plan, **{k: a[k][:upto + 1] for k in _COLUMNS})
 
     for step in solve(sample(read_program(src, None, machine, inputs, runs=True), machine, settings.ipo_s,
-                             budget=budget, postures=postures, file=src), machine, s, str(src), postures):
+                             budget=budget, postures=postures, file=src, law=law), machine, s, str(src), postures):
         ch = step.samples
         events.extend(ch.events)
         if step.solution is None:
@@ -318,10 +321,12 @@ def _spread(mask: np.ndarray, factor: np.ndarray, prof: jerk.Averaged, sig: np.n
     return out
 
 
-def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0) -> Timing:
+def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0, law: TimeLaw | None = None) -> Timing:
     """The time-optimal time law of :func:`stretches` (module docstring, item 2), with the axes'
-    jerk limited where the machine's S-curve law is on (``machine.s_curve``); ``t0`` the new time
-    of the first sample (a piece's: the times summed on from it in the order the whole program's are)."""
+    jerk limited where the S-curve law is on (``law.s_curve``; ``law`` None: the machine file's
+    :class:`TimeLaw`, whose path limits it also takes); ``t0`` the new time of the first sample (a
+    piece's: the times summed on from it in the order the whole program's are)."""
+    law = TimeLaw.from_machine(machine, ipo_s) if law is None else law
     n = len(rec.t)
     vmax, amax, jmax = limits(machine)
     jump = JUMP_SHARE * np.array([a.max_acc for a in machine.axes])
@@ -338,11 +343,11 @@ def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0) -> Timing:
     profiles, first = [], []
     # the tool's virtual axes (arc length, rotation angle): the path jerk of [path] jerk_mm_s3, the
     # rotation none
-    jv = np.concatenate([jmax, [JERK_SHARE * machine.path_jerk, np.inf]])
+    jv = np.concatenate([jmax, [JERK_SHARE * law.path_jerk, np.inf]]) if law.s_curve else None
     for sl in stretches(rec):
         sig, x_max, a, b, c, keep = topp.joint_path_problem(rec.p[sl], rec.R[sl], rec.q[sl][:, idx], feed[sl],
-                                                            vmax, amax, machine.path_acc, machine.orient_speed,
-                                                            machine.orient_acc)
+                                                            vmax, amax, law.path_acc, law.orient_speed,
+                                                            law.orient_acc)
         if len(sig) < 2:
             continue
         kept = np.flatnonzero(keep) + sl.start
@@ -391,9 +396,9 @@ def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0) -> Timing:
         # ones joined): the virtual axes' values, and their steps the steps' length and rotation
         l_k = np.concatenate([[0.0], np.cumsum(dl[sl.start + 1:sl.stop])])[kept - sl.start]
         th_k = np.concatenate([[0.0], np.cumsum(dth[sl.start + 1:sl.stop])])[kept - sl.start]
-        if machine.s_curve:
+        if law.s_curve:
             vv = np.concatenate([vmax, [np.inf, np.inf]])  # the virtual axes' speeds are x_max's already
-            av = np.concatenate([amax, [machine.path_acc, machine.orient_acc]])
+            av = np.concatenate([amax, [law.path_acc, law.orient_acc]])
             Q = np.column_stack([rec.q[kept][:, idx], l_k, th_k])
             prof = jerk_limited(sig, x_max, a, b, c, Q, cuts, vv, av, jv, ipo_s)
         else:
@@ -606,14 +611,16 @@ class TimedRun:
 
 
 def stream_timed(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
-                 postures: Postures | None = None, budget=None) -> TimedRun:
+                 postures: Postures | None = None, budget=None, law: TimeLaw | None = None) -> TimedRun:
     """One solve, the time-optimal time law, the tracking solve (module docstring), streamed by the
     pieces of :func:`pieces`: the one solve runs a piece ahead of the tracking solve, so what is
     held is a piece's samples and their new ones, not the program's; ``postures``: as
-    :func:`pieces`', ``budget`` too."""
+    :func:`pieces`', ``budget`` too; ``law``: the run's time law (its path limits, whether the
+    S-curve is on; None: the machine file's)."""
+    law = TimeLaw.from_machine(machine, settings.ipo_s) if law is None else law
     run = TimedRun([], 0.0, 0.0)
     rail: list = []
-    source = pieces(src, machine, settings, inputs, postures, rail, budget)
+    source = pieces(src, machine, settings, inputs, postures, rail, budget, law)
     head = next(source, None)  # the rail plan is made before the first piece
     run.rail_plan = rail[0] if rail else None
     s = replace(settings, stop_on_speed=False)
@@ -631,7 +638,7 @@ def stream_timed(src: str | Path, machine, settings: ClikSettings, inputs: Input
                 yield empty_chunk(index0, [(index0 + i, e) for i, e in piece.events])
                 piece, k = next(source, None), k + 1
                 continue
-            tm = retime(piece, machine, settings.ipo_s, offset)
+            tm = retime(piece, machine, settings.ipo_s, offset, law)
             out, tau, rail_at = resample(piece, tm, machine, settings.ipo_s, chunk_size=CHUNK, first=k == 0,
                                          index0=index0)
             if replay is not None and rail_at is not None:
@@ -662,8 +669,8 @@ CHUNK = 8192
 
 
 def convert_timed(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
-                  postures: Postures | None = None) -> TimedRun:
+                  postures: Postures | None = None, law: TimeLaw | None = None) -> TimedRun:
     """:func:`stream_timed`, its steps solved to the end (a list) and so its durations known."""
-    run = stream_timed(src, machine, settings, inputs, postures)
+    run = stream_timed(src, machine, settings, inputs, postures, law=law)
     run.steps = list(run.steps)
     return run

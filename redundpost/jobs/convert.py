@@ -37,11 +37,13 @@ from redundpost import files
 from redundpost.files import PendingFile
 from redundpost.inputs import tool_vector
 from redundpost.machine.cell import load_cell
-from redundpost.machine.model import GAIN_NAMES, Machine, load_machine, xyzabc_text
+from redundpost.machine.model import Machine, load_machine, xyzabc_text
+from redundpost.machine.tables import GAIN_NAMES, TIME_LAWS
 from redundpost.path.budget import Budget
 from redundpost.path.tracker import PathTracker
 from redundpost.path.joint_path import expand_joint_moves
 from redundpost.path.postures import Postures, Replay, with_resolved
+from redundpost.path.timelaw import TimeLaw
 from redundpost.pipeline import InputOptions, read_program, sample, solve, with_rail_plan
 from redundpost.program import Event, Moves, Segment
 from redundpost.quality.trace import Recording
@@ -76,6 +78,8 @@ class ConvertSettings:
     solver: ClikSettings
     density: Density
     verdict: Verdict
+    law: TimeLaw  # the path's time law at the solver's IPO clock (trapezoid or S-curve blocks; no caps)
+    time_law: str  # one of TIME_LAWS: the feed plan's blocks, or the time-optimal law on the joint path
     dialect: str = dialects.DEFAULT  # output dialect name
     outputs: Outputs = Outputs()
     inputs: InputOptions = InputOptions()  # input dialect, --start-from-home
@@ -102,9 +106,10 @@ class ConvertSettings:
         is read (:class:`redundpost.pipeline.InputOptions`), with ``ijk_tool_vector`` and ``block_delete``. ``free_spin``:
         the orientation error form ``axis`` (the 5-D task of position and tool axis);
         ``spin_start_deg``: the start posture's spin about the tool axis (needs the spin free).
-        ``s_curve`` / ``path_jerk_mm_s3``: the jerk-limited time law (:meth:`Machine.with_time_law`).
+        ``s_curve`` / ``path_jerk_mm_s3``: the jerk-limited time law (:meth:`TimeLaw.from_machine`).
         ``cell``: a cell file (``--cell``) in place of the machine's ``[cell]`` obstacles.
-        ``time_law``: ``trapezoid`` or ``optimal`` (:data:`redundpost.machine.model.TIME_LAWS`; None: the machine's)."""
+        ``time_law``: ``trapezoid`` or ``optimal`` (:data:`redundpost.machine.tables.TIME_LAWS`; None: the
+        machine file's ``[path] time_law``)."""
         if free_spin:
             if orientation_error not in (None, "axis"):
                 raise UsageError(f"--free-spin and --orientation-error {orientation_error} exclude each other")
@@ -116,7 +121,9 @@ class ConvertSettings:
         # a dialect whose controller joins the targets by a C2 spline needs a plan it can follow:
         # a trapezoid's acceleration steps leave the spline's path at the 12 ms floor
         # (under the optimal law the S-curve is its axis jerk limit: redundpost.path.jerk)
-        m = m.with_time_law(s_curve or d.smooth_time_law, path_jerk_mm_s3, time_law)
+        law = TimeLaw.from_machine(m, ipo_s, s_curve=s_curve or d.smooth_time_law, path_jerk_mm_s3=path_jerk_mm_s3)
+        if time_law is not None and time_law not in TIME_LAWS:
+            raise UsageError(f"--time-law: one of {', '.join(TIME_LAWS)}, not {time_law!r}")
         verdict = Verdict.from_machine(m, path_tol_mm, path_tol_deg)
         return cls(m,
                    ClikSettings.from_machine(m, gains=gains, exact_tol_mm=exact_tol_mm, ipo_s=ipo_s,
@@ -125,6 +132,8 @@ class ConvertSettings:
                                              spin_start=None if spin_start_deg is None else math.radians(spin_start_deg)),
                    Density.for_dialect(d, m, verdict.path_tol_mm, every, chord_tol_mm, min_block_s, ipo_s),
                    verdict,
+                   law,
+                   m.defaults.path.time_law if time_law is None else time_law,
                    d.name,
                    Outputs(report, csv, plot, html, status),
                    InputOptions(input_dialect, start_from_home, ijk_tool_vector, block_delete),
@@ -132,6 +141,7 @@ class ConvertSettings:
 
     def with_outputs(self, **paths: Path | None) -> "ConvertSettings":
         return replace(self, outputs=replace(self.outputs, **paths))
+
 
 
 @dataclass
@@ -180,15 +190,19 @@ def dialect_for(m: Machine, name: str | None) -> Dialect:
     return d
 
 
-def program_info(src: Path, m: Machine, s: ClikSettings, density: Density, path_tol_mm: float) -> ProgramInfo:
+def program_info(src: Path, m: Machine, s: ClikSettings, density: Density, path_tol_mm: float,
+                 law: TimeLaw | None = None, time_law: str = "trapezoid") -> ProgramInfo:
     """The run's facts for the dialect's header: tool version, source, machine, IPO clock, gains,
-    mode, density, path tolerance, --allow-limits, --tool and --base when given."""
+    mode, density, path tolerance, --allow-limits, the time law (``law``, ``time_law``; None: the
+    machine file's trapezoids), --tool and --base when given."""
+    law = TimeLaw.from_machine(m, s.ipo_s) if law is None else law
     mode = "clik" if s.tol_m is None else f"exact, tol {s.tol_m * 1e3:g} mm"
     return ProgramInfo(version=__version__, source=src.name, machine=m.name, ipo_s=s.ipo_s,
                        gains=tuple(zip(GAIN_NAMES, (float(k) for k in s.gains))), mode=mode,
                        orientation_error=_form_text(s), nullspace_gain=s.nullspace_gain,
                        density=density.describe(), path_tol_mm=path_tol_mm, limits=limits_field(s.allow_limits),
-                       time_law=time_law_field(m.s_curve, m.path_jerk, m.time_law),
+                       time_law=time_law_field(law.s_curve, m.defaults.path.path_jerk if law.path_jerk is None
+                                               else law.path_jerk, time_law),
                        tool="" if m.tool_option is None else xyzabc_text(m.tool_option),
                        base="" if m.base_option is None else xyzabc_text(m.base_option))
 
@@ -535,10 +549,10 @@ def _run_strategy(src: Path, target: Path | None, cs: ConvertSettings, outputs: 
         if warn is not None:
             warn(text)
 
-    if cs.machine.time_law == "optimal":  # one solve, the time-optimal law on its joint path, one tracking solve
+    if cs.time_law == "optimal":  # one solve, the time-optimal law on its joint path, one tracking solve
         solved = Postures()
         timed = timeoptimal.stream_timed(src, cs.machine, cs.solver, cs.inputs, solved,
-                                         budget=replace(cs.budget, file=str(src)))
+                                         budget=replace(cs.budget, file=str(src)), law=cs.law)
         result, buffer, _ = _attempt(src, target, cs, outputs, progress, noted, None, util, warnings, fallback,
                                      (timed, solved))
         return result, buffer
@@ -548,7 +562,7 @@ def _run_strategy(src: Path, target: Path | None, cs: ConvertSettings, outputs: 
         if buffer is not None:
             buffer.close()
         feed = feedlimit.plan(src, cs.machine, cs.solver, cs.inputs, budget=replace(cs.budget, file=str(src)),
-                              first_run=util)
+                              first_run=util, law=cs.law)
         result, buffer, _ = _attempt(src, target, cs, outputs, progress, None, feed, None, warnings, fallback)
     return result, buffer
 
@@ -574,8 +588,8 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     buffer = tempfile.TemporaryFile("w+", encoding="utf-8", newline="\n") if target is None else None
     out = buffer if buffer is not None else outputs.open(target)
     csv_writer = CsvWriter(outputs.open(o.csv), m) if o.csv else None
-    info = replace(program_info(src, m, s, cs.density, cs.verdict.path_tol_mm), rail=s.rail.describe(),
-                   feed_limits=header_feed,
+    info = replace(program_info(src, m, s, cs.density, cs.verdict.path_tol_mm, cs.law, cs.time_law),
+                   rail=s.rail.describe(), feed_limits=header_feed,
                    cell="" if m.cell_option is None else cell_field(m.cell_option, m.cell.digest, target),
                    feed_caps=tuple((line, *cap) for line, cap in feed.caps.items()) if feed is not None else ())
     dialect = dialects.get(cs.dialect)
@@ -605,7 +619,7 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     solved = Postures() if timed is None else timed[1]
     if table is not None:  # against the programmed plan: the source sampled without the feed caps, alongside
         table.plan_alongside(sample(read_program(src, None, m, cs.inputs), m, s.ipo_s,
-                                    postures=Replay(solved.resolved, live=True), file=src),
+                                    postures=Replay(solved.resolved, live=True), file=src, law=cs.law),
                              feed.caps if feed is not None else ())
     check = _EmittedCheck(m, expand_joint_moves(with_resolved(to_check, solved), compiled_fk(m).fk_batch, prismatic),
                           record, cs.verdict, s.orientation_error == "axis", dialect.interpolation(info=info),
@@ -614,9 +628,9 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     t_prev: float | None = None
     caps = (feed.caps or None) if feed is not None else None
     if timed is None:
-        solving = with_rail_plan(solving, m, src, cs.inputs, s.ipo_s, caps, budget)
+        solving = with_rail_plan(solving, m, src, cs.inputs, s.ipo_s, caps, budget, law=cs.law)
         rail_plan = solving.rail_plan
-        stream = solve(sample(to_sampler, m, s.ipo_s, budget=budget, caps=caps, postures=solved), m, solving,
+        stream = solve(sample(to_sampler, m, s.ipo_s, budget=budget, caps=caps, postures=solved, law=cs.law), m, solving,
                        str(src), solved)
     else:
         rail_plan = timed[0].rail_plan

@@ -193,9 +193,9 @@ class Case:
 
 def prepare(scenario: Scenario, path: str | Path, machine: Machine, base: ClikSettings,
             max_samples: int | None, nominal: SampleChunk | None = None,
-            opts: InputOptions | None = None) -> Case:
+            opts: InputOptions | None = None, law=None) -> Case:
     """Build the case: perturbed machine, path sampled at the case's clock and feed (the program
-    read as ``opts`` says), settings. ``nominal``: the nominal samples, reused where they fit."""
+    read as ``opts`` says, by the time law ``law``: None the machine file's), settings. ``nominal``: the nominal samples, reused where they fit."""
     m = machine
     if scenario.offset_deg:
         m = with_joint_offsets(machine, joint_offsets(machine, scenario.offset_deg))
@@ -203,7 +203,7 @@ def prepare(scenario: Scenario, path: str | Path, machine: Machine, base: ClikSe
     if nominal is not None and scenario.clock == 1.0 and scenario.feed == 1.0:
         chunk = nominal  # the path does not depend on the model: the nominal samples
     else:
-        chunk = sample_file_all(path, m, ipo, max_samples=max_samples, opts=opts, feed_scale=scenario.feed)
+        chunk = sample_file_all(path, m, ipo, max_samples=max_samples, opts=opts, feed_scale=scenario.feed, law=law)
     return Case(scenario, m, chunk, replace(base, ipo_s=ipo, feedback_delay=scenario.delay))
 
 

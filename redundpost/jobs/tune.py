@@ -81,8 +81,10 @@ from redundpost.errors import ClusterError, GcodeError, MachineError, Redundpost
 from redundpost.files import resolve, temp_beside
 from redundpost.jobs.executor import open_executor
 from redundpost.jobs.executor_base import Executor, TaskLost
-from redundpost.machine.model import GAIN_NAMES, Machine, load_machine
+from redundpost.machine.model import Machine, load_machine
+from redundpost.machine.tables import GAIN_NAMES
 from redundpost.inputs import tool_vector
+from redundpost.path.timelaw import TimeLaw
 from redundpost.pipeline import InputOptions, sample_file_all
 from redundpost.path.postures import NoPosture
 from redundpost.path.sampler import SampleChunk
@@ -326,7 +328,7 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
          progress: Callable[[int], None] | None = None, k_min: float = K_MIN, kt_max: float = KT_MAX,
          max_samples: int | None = MAX_SAMPLES, inputs: InputOptions | None = None, robust: bool = True,
          scenarios: Sequence[Scenario] = PERTURBED, executor: Executor | None = None,
-         spin_start_deg: float | None = None, free_spin: bool = False) -> TuneResult:
+         spin_start_deg: float | None = None, free_spin: bool = False, law: TimeLaw | None = None) -> TuneResult:
     """Optimise the six CLIK gains for one program; see the module docstring for the maths.
 
     A tool-vector program, or any program with ``free_spin`` (``tune --free-spin``, as convert's),
@@ -339,7 +341,8 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
     ``KT_MAX``). ``jobs``: local worker processes of the search; or ``executor`` (e.g. a Dask
     cluster from :func:`redundpost.jobs.executor.open_executor`, left open for the caller to
     close) runs the search's evaluations instead. ``ipo_s``: IPO clock in s (default: the
-    machine's). ``progress(n)`` is called after each evaluation. ``max_samples``: a program with
+    machine's). ``law``: the path's time law (None: the machine file's, :meth:`TimeLaw.from_machine`;
+    sampled at ``ipo_s``). ``progress(n)`` is called after each evaluation. ``max_samples``: a program with
     more IPO samples is refused (UsageError) while it is being sampled, before the path fills the
     memory.
     """
@@ -359,7 +362,7 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
     refs: dict[str, np.ndarray] = {}
     skipped: list[str] = []
     for name, g in (("empiric", np.array(PRESETS["empiric"])), ("paper", np.array(PRESETS["paper"])),
-                    ("machine", m.gains.astype(float))):
+                    ("machine", m.defaults.solver.gain_array)):
         if within_stability_bound(g, ipo) and np.all(g >= lo) and np.all(g <= hi):
             refs[name] = g
         elif name == "empiric":
@@ -385,7 +388,7 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
     base.check_spin_start()
     file = str(path)
     try:
-        chunk = sample_file_all(path, m, ipo, max_samples=max_samples, opts=inputs)
+        chunk = sample_file_all(path, m, ipo, max_samples=max_samples, opts=inputs, law=law)
     except NoPosture as err:  # the path would depend on the gains: the joint move starts where they put the robot
         raise GcodeError("tune: a joint move (#MCS) after Cartesian motion starts from the posture the CLIK "
                          "reaches there, which depends on the gains, but tune samples the path once for all "
@@ -394,7 +397,7 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
         raise UsageError(f"{path}: the program has no motion: nothing to tune on")
     cases = [Case(NOMINAL, m, chunk, base)]
     if robust:
-        cases += [prepare(sc, path, m, base, max_samples, chunk, inputs) for sc in scenarios]
+        cases += [prepare(sc, path, m, base, max_samples, chunk, inputs, law) for sc in scenarios]
     ev = _Evaluator(cases, budget, progress, file)
     ev.bounds = (lo, hi)
     ev.limit = budget - 1  # the last run is the final re-evaluation
@@ -422,7 +425,7 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
                       for e in ev.evaluations]
     references = {name: next(e for e in ev.evaluations if np.array_equal(e.gains, g)) for name, g in refs.items()}
     ev.active = crit.active.copy()
-    ev.kept = np.clip(m.gains.astype(float), lo, hi)
+    ev.kept = np.clip(m.defaults.solver.gain_array, lo, hi)
     dims = int(ev.active.sum())
     n_pop = population_size(budget, dims)  # <= the six-axis population the budget check used
     k = population_size(budget) // 6
@@ -529,7 +532,7 @@ def _kept_notes(result: TuneResult) -> list[str]:
     if not off:
         return []
     names = ", ".join(GAIN_NAMES[j] for j in off)
-    clipped = [GAIN_NAMES[j] for j in off if result.kept[j] != float(result.machine.gains[j])]
+    clipped = [GAIN_NAMES[j] for j in off if result.kept[j] != result.machine.defaults.solver.gains[j]]
     text = (f"{names}: the program does not excite {'this axis' if len(off) == 1 else 'these axes'} (n/a), "
             f"so the optimised column keeps the machine's gain")
     if clipped:
@@ -683,8 +686,9 @@ def write_toml(machine: Machine, gains: np.ndarray, out: str | Path, ipo_s: floa
             fh.write(text)
             fh.flush()
             back = load_machine(tmp)
-            if not np.array_equal(back.gains, gains):
-                raise MachineError(f"written gains read back as {back.gains}, not {gains}", str(out))
+            got = back.defaults.solver.gain_array
+            if not np.array_equal(got, gains):
+                raise MachineError(f"written gains read back as {got}, not {gains}", str(out))
             os.replace(tmp, out)
     except BaseException:
         tmp.unlink(missing_ok=True)

@@ -53,11 +53,13 @@ the profiles' numpy references are in tests/oracles/timelaw.py; tests compare th
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
 
+from redundpost.errors import UsageError
 from redundpost.path.scurve import profiles as scurve_profiles
 from redundpost.path.scurve import reach
 from redundpost import native
@@ -87,13 +89,29 @@ class TimeLaw:
     # below the first two, and the junction into it (when it carries speed) below the third
 
     @classmethod
-    def from_machine(cls, m, ipo_s: float | None = None, **overrides) -> "TimeLaw":  # m: Machine
-        """The machine's limits (``ipo_s`` overrides its IPO clock; other keywords override fields)."""
-        base = dict(ipo_s=m.ipo_s if ipo_s is None else ipo_s, path_acc=m.path_acc, rapid_speed=m.rapid_speed,
-                    orient_speed=m.orient_speed, orient_acc=m.orient_acc, corner_angle=m.corner_angle,
-                    path_jerk=m.path_jerk if m.s_curve else None)
+    def from_machine(cls, m, ipo_s: float | None = None, *, s_curve: bool = False,
+                     path_jerk_mm_s3: float | None = None, **overrides) -> "TimeLaw":  # m: Machine
+        """The machine file's ``[path]`` limits (``m.defaults.path``) at its IPO clock (``ipo_s``
+        overrides it). The S-curve law is on where the file's ``s_curve`` says so, with ``s_curve``
+        (``--s-curve``) or with a path jerk given in mm/s^3 (``--path-jerk``, which implies it; one
+        that is not a positive finite number is a UsageError). Other keywords override fields."""
+        t = m.defaults.path
+        jerk = t.path_jerk
+        if path_jerk_mm_s3 is not None:
+            if not (math.isfinite(path_jerk_mm_s3) and path_jerk_mm_s3 > 0):
+                raise UsageError(f"--path-jerk must be a positive number of mm/s^3, got {path_jerk_mm_s3:g}")
+            jerk = path_jerk_mm_s3 / 1000.0
+        on = t.s_curve or s_curve or path_jerk_mm_s3 is not None
+        base = dict(ipo_s=m.ipo_s if ipo_s is None else ipo_s, path_acc=t.path_acc, rapid_speed=t.rapid_speed,
+                    orient_speed=t.orient_speed, orient_acc=t.orient_acc, corner_angle=t.corner_angle,
+                    path_jerk=jerk if on else None)
         base.update(overrides)
         return cls(**base)
+
+    @property
+    def s_curve(self) -> bool:
+        """Whether the blocks are jerk-limited S-curves (``path_jerk`` set)."""
+        return self.path_jerk is not None
 
 
 # --------------------------------------------------------------------------------------------

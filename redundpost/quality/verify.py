@@ -150,6 +150,7 @@ from redundpost.quality.trace import Recording
 from redundpost.quality.verdict import Verdict, clearance_problem
 from redundpost.path.joint_path import expand_joint_moves
 from redundpost.path.postures import Postures, Replay, from_solved_posture, with_resolved
+from redundpost.path.timelaw import TimeLaw
 from redundpost.pipeline import InputOptions, read_program, sample
 from redundpost.rotations import abc_to_matrix, orientation_angle
 
@@ -412,8 +413,8 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     jerk = None if optimal else parse_time_law(header.get("time law"))
     if header.get("time law") and jerk is None and not optimal and warn is not None:
         warn(f"{joint_path}: unreadable time law {header.get('time law')!r} in the header; trapezoids assumed")
-    machine = replace(machine, s_curve=False) if jerk is None and machine.s_curve else \
-        machine.with_time_law(path_jerk_mm_s3=jerk)
+    law = TimeLaw.from_machine(machine, path_jerk=None) if jerk is None else \
+        TimeLaw.from_machine(machine, path_jerk_mm_s3=jerk)
     prismatic = np.array([a.kind == "prismatic" for a in sorted(machine.axes, key=lambda a: a.q_index)])
     # a free-spin program (its header says orientation error axis) is checked on position + tool axis
     axis_only = "orientation error axis" in header.get("mode", "")
@@ -438,7 +439,7 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     if inputs.dialect == "kukacnc" and any(
             isinstance(item, Segment) and from_solved_posture(item) for item in source(False)):
         written = WrittenPostures(dialect.read_runs(joint_path, machine), machine, ipo_used, str(source_path))
-        for _ in sample(source(False), machine, ipo_s, caps=caps, postures=written, file=source_path):
+        for _ in sample(source(False), machine, ipo_s, caps=caps, postures=written, file=source_path, law=law):
             pass
         resolved.resolved.extend(written.resolved)
     plan, tool_speed, least_s = None, None, 0.0
@@ -447,12 +448,13 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
         tool_speed = ToolSpeedCheck(bound, tcp_rounding_m(machine))
     else:
         plan = PlanTiming(sample(source(False), machine, ipo_s, caps=caps, postures=Replay(resolved.resolved),
-                                 file=source_path),
+                                 file=source_path, law=law),
                           ipo_used, tol_mm * 1e-3, math.radians(tol_deg), axis_only)
     if status is not None:  # the programmed plan (no feed caps), sampled alongside: what the written line times are measured against
         status.ipo_s = ipo_used
         status.plan_alongside(sample(read_program(source_path, None, machine, inputs, runs=True), machine, ipo_s,
-                                     postures=Replay(resolved.resolved, live=True), file=source_path), caps or ())
+                                     postures=Replay(resolved.resolved, live=True), file=source_path, law=law),
+                              caps or ())
     clock = np.zeros(3)  # the written time of the last block (s), its summed F rounding bound (s), blocks
     tcp_steps = TcpSteps(0.1 * tol_mm * 1e-3, 0.1 * math.radians(tol_deg), axis_only)
     worst = dict(pos=-1.0, pos_line=0, pos_src=0, ori=-1.0, ori_line=0, ori_src=0)
@@ -688,7 +690,7 @@ def programmed_speeds(items: Iterator[Segment | Event | Moves], machine: Machine
         elif seg.kind == "start":
             v, t = 0.0, 0.0
         elif seg.kind == "rapid":
-            v = machine.rapid_speed
+            v = machine.defaults.path.rapid_speed
             t = length / v
         elif seg.duration is not None:  # G93: the block's programmed time
             v, t = (length / seg.duration if seg.duration > 0 else math.inf), seg.duration

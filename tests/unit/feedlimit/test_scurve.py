@@ -27,6 +27,7 @@ from click.testing import CliRunner
 
 from redundpost.cli import main
 from redundpost.machine.model import load_machine
+from redundpost.path.timelaw import TimeLaw
 from redundpost.pipeline import sample_file
 
 from test_feedlimit import FAST, assert_within_limits, variant
@@ -43,8 +44,8 @@ def line(tmp_path: Path, length_mm: float, feed: float, name: str = "line.nc") -
 
 def planned(src: Path, jerk_mm_s3: float | None, machine: str | Path = "kr500-rail"):
     """Time, planned path speed and position of every sample of the S-curve plan."""
-    m = load_machine(machine).with_time_law(True, jerk_mm_s3)
-    chunks = list(sample_file(src, m))
+    m = load_machine(machine)
+    chunks = list(sample_file(src, m, law=TimeLaw.from_machine(m, s_curve=True, path_jerk_mm_s3=jerk_mm_s3)))
     return (np.concatenate([c.t for c in chunks]), np.concatenate([c.v for c in chunks]),
             np.concatenate([c.p for c in chunks]))
 
@@ -158,7 +159,7 @@ def test_s_curve_with_the_feed_held_back(tmp_path):
 def test_the_machine_toml_switches_it_on_and_refuses_a_bad_jerk(tmp_path):
     spec = variant(tmp_path, "corner_angle_deg = 3.0", "corner_angle_deg = 3.0\ns_curve = true\njerk_mm_s3 = 5000.0")
     m = load_machine(spec)
-    assert m.s_curve and m.path_jerk == pytest.approx(5.0)
+    assert m.defaults.path.s_curve and m.defaults.path.path_jerk == pytest.approx(5.0)
     chunks = list(sample_file(line(tmp_path, 1000.0, 15000.0), m))
     assert chunks[-1].t[-1] == pytest.approx(4.0 + 2.0 * math.sqrt(0.25 / 5.0), rel=1e-9)
     res = CliRunner().invoke(main, ["check", str(tmp_path / "line.nc"), "--machine", str(spec)])

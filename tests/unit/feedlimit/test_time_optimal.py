@@ -14,6 +14,7 @@ import pytest
 
 from redundpost.machine import load_machine
 from redundpost.solver.settings import ClikSettings
+from redundpost.path.timelaw import TimeLaw
 from redundpost.timeoptimal import ACC_SHARE, JERK_SHARE, SPEED_SHARE, convert_timed
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -65,10 +66,10 @@ def test_with_the_jerk_limit_the_straight_move_takes_the_closed_form_double_s(tm
     limits, ``D / v + v / a + a / j`` (the trapezoid's time and one jerk ramp; the acceleration
     reached for longer than a / j and the speed cruised). Its joints differentiated three times by
     hand: the rail's jerk at its limit, within it everywhere."""
-    m = load_machine().with_time_law(s_curve=True)
+    m = load_machine()
     src = tmp_path / "rail.nc"
     src.write_text("N10 G90 G21 G94\nN20 G0 X-900 Y0 Z0 A90 B0 C180\nN30 G1 X3100 F180000\nN40 M30\n")
-    run = convert_timed(src, m, ClikSettings.from_machine(m, rail="offset=0"))
+    run = convert_timed(src, m, ClikSettings.from_machine(m, rail="offset=0"), law=TimeLaw.from_machine(m, s_curve=True))
     v, a, j = SPEED_SHARE * 2.5, ACC_SHARE * 2.0, JERK_SHARE * 20.0
     assert v / a > a / j and 4.0 > v * (v / a + a / j)  # the acceleration and the speed are reached
     assert run.duration_s == pytest.approx(4.0 / v + v / a + a / j, abs=0.004)  # the grid's step
@@ -110,8 +111,8 @@ def test_the_machine_toml_sets_the_time_law_and_refuses_an_unknown_one(tmp_path:
     from redundpost.errors import MachineError
 
     spec = builtin_variant(tmp_path, {"corner_angle_deg = 3.0": 'corner_angle_deg = 3.0\ntime_law = "optimal"'})
-    assert load_machine(spec).time_law == "optimal"
-    assert load_machine().time_law == "trapezoid"  # the built-in default
+    assert load_machine(spec).defaults.path.time_law == "optimal"
+    assert load_machine().defaults.path.time_law == "trapezoid"  # the built-in default
     bad = builtin_variant(tmp_path, {"corner_angle_deg = 3.0": 'corner_angle_deg = 3.0\ntime_law = "fast"'}, "bad.toml")
     with pytest.raises(MachineError, match=r"\[path\] time_law: one of 'trapezoid', 'optimal', got 'fast'"):
         load_machine(bad)
