@@ -37,7 +37,7 @@ from redundpost import files
 from redundpost.files import PendingFile
 from redundpost.inputs import tool_vector
 from redundpost.machine.cell import load_cell
-from redundpost.machine.model import Machine, load_machine, xyzabc_text
+from redundpost.machine.model import Machine, load_machine, parse_xyzabc, xyzabc_text
 from redundpost.machine.tables import GAIN_NAMES, TIME_LAWS
 from redundpost.path.budget import Budget
 from redundpost.path.tracker import PathTracker
@@ -71,6 +71,16 @@ class Outputs:
 
 
 @dataclass(frozen=True)
+class RunFrames:
+    """The ``--tool``, ``--base`` and ``--cell`` a run was given (None: the machine file's), as the
+    program's header records them for ``verify``."""
+
+    tool: tuple[float, ...] | None = None  # X Y Z mm, A B C deg
+    base: tuple[float, ...] | None = None  # the same
+    cell: str | None = None  # the cell file's absolute path
+
+
+@dataclass(frozen=True)
 class ConvertSettings:
     """Everything a conversion needs, one settings object per stage (each checked when built)."""
 
@@ -84,6 +94,7 @@ class ConvertSettings:
     outputs: Outputs = Outputs()
     inputs: InputOptions = InputOptions()  # input dialect, --start-from-home
     budget: Budget = Budget()  # longest planned motion and most IPO samples (path/budget.py)
+    frames: RunFrames = RunFrames()  # --tool, --base, --cell as given, for the header
 
     @classmethod
     def build(cls, machine: str | Path | Machine = "kr500-rail", *, ipo_s: float | None = None,
@@ -102,7 +113,8 @@ class ConvertSettings:
         """The stages' settings from the machine's defaults and the CLI's flat options (units in
         the names; None: the machine's value; the density: the dialect's default, see
         :meth:`Density.for_dialect`). ``tool`` / ``base``: ``"X,Y,Z,A,B,C"`` (mm, deg) replacing
-        the machine's tool and base frames; ``input_dialect``, ``start_from_home``: how the program
+        the machine's tool and base frames, recorded in the program's header (given a loaded
+        ``Machine``: the frames it was loaded with, checked against it); ``input_dialect``, ``start_from_home``: how the program
         is read (:class:`redundpost.pipeline.InputOptions`), with ``ijk_tool_vector`` and ``block_delete``. ``free_spin``:
         the orientation error form ``axis`` (the 5-D task of position and tool axis);
         ``spin_start_deg``: the start posture's spin about the tool axis (needs the spin free).
@@ -125,6 +137,7 @@ class ConvertSettings:
         if time_law is not None and time_law not in TIME_LAWS:
             raise UsageError(f"--time-law: one of {', '.join(TIME_LAWS)}, not {time_law!r}")
         verdict = Verdict.from_machine(m, path_tol_mm, path_tol_deg)
+        frames = _run_frames(m, tool, base, None if isinstance(machine, Machine) or cell is None else cell)
         return cls(m,
                    ClikSettings.from_machine(m, gains=gains, exact_tol_mm=exact_tol_mm, ipo_s=ipo_s,
                                              orientation_error=orientation_error, allow_limits=allow_limits,
@@ -137,11 +150,25 @@ class ConvertSettings:
                    d.name,
                    Outputs(report, csv, plot, html, status),
                    InputOptions(input_dialect, start_from_home, ijk_tool_vector, block_delete),
-                   Budget.from_options(max_duration_s, max_blocks))
+                   Budget.from_options(max_duration_s, max_blocks),
+                   frames)
 
     def with_outputs(self, **paths: Path | None) -> "ConvertSettings":
         return replace(self, outputs=replace(self.outputs, **paths))
 
+
+def _run_frames(m: Machine, tool: str | None, base: str | None, cell: str | Path | None) -> RunFrames:
+    """The ``--tool`` / ``--base`` / ``--cell`` of a run for its header; a tool or base that is not
+    where the machine ``m`` has it (a machine loaded without it) is refused (UsageError): the header
+    would name frames the program was not converted with."""
+    given = {}
+    for which, text, option in (("tool", tool, "--tool"), ("base", base, "--base")):
+        if text is not None:
+            given[which] = parse_xyzabc(text, option)
+            if not m.same_frame(which, given[which]):
+                raise UsageError(f"{option} {text}: machine {m.name} has another {which}; load it with that "
+                                 f"{which} (load_machine(..., {which}=...)) or give the machine's name")
+    return RunFrames(given.get("tool"), given.get("base"), None if cell is None else str(Path(cell).resolve()))
 
 
 @dataclass
@@ -191,10 +218,11 @@ def dialect_for(m: Machine, name: str | None) -> Dialect:
 
 
 def program_info(src: Path, m: Machine, s: ClikSettings, density: Density, path_tol_mm: float,
-                 law: TimeLaw | None = None, time_law: str = "trapezoid") -> ProgramInfo:
+                 law: TimeLaw | None = None, time_law: str = "trapezoid",
+                 frames: RunFrames = RunFrames()) -> ProgramInfo:
     """The run's facts for the dialect's header: tool version, source, machine, IPO clock, gains,
     mode, density, path tolerance, --allow-limits, the time law (``law``, ``time_law``; None: the
-    machine file's trapezoids), --tool and --base when given."""
+    machine file's trapezoids), --tool and --base when given (``frames``)."""
     law = TimeLaw.from_machine(m, s.ipo_s) if law is None else law
     mode = "clik" if s.tol_m is None else f"exact, tol {s.tol_m * 1e3:g} mm"
     return ProgramInfo(version=__version__, source=src.name, machine=m.name, ipo_s=s.ipo_s,
@@ -203,8 +231,8 @@ def program_info(src: Path, m: Machine, s: ClikSettings, density: Density, path_
                        density=density.describe(), path_tol_mm=path_tol_mm, limits=limits_field(s.allow_limits),
                        time_law=time_law_field(law.s_curve, m.defaults.path.path_jerk if law.path_jerk is None
                                                else law.path_jerk, time_law),
-                       tool="" if m.tool_option is None else xyzabc_text(m.tool_option),
-                       base="" if m.base_option is None else xyzabc_text(m.base_option))
+                       tool="" if frames.tool is None else xyzabc_text(frames.tool),
+                       base="" if frames.base is None else xyzabc_text(frames.base))
 
 
 def _form_text(s: ClikSettings) -> str:
@@ -588,9 +616,9 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
     buffer = tempfile.TemporaryFile("w+", encoding="utf-8", newline="\n") if target is None else None
     out = buffer if buffer is not None else outputs.open(target)
     csv_writer = CsvWriter(outputs.open(o.csv), m) if o.csv else None
-    info = replace(program_info(src, m, s, cs.density, cs.verdict.path_tol_mm, cs.law, cs.time_law),
+    info = replace(program_info(src, m, s, cs.density, cs.verdict.path_tol_mm, cs.law, cs.time_law, cs.frames),
                    rail=s.rail.describe(), feed_limits=header_feed,
-                   cell="" if m.cell_option is None else cell_field(m.cell_option, m.cell.digest, target),
+                   cell="" if cs.frames.cell is None else cell_field(cs.frames.cell, m.cell.digest, target),
                    feed_caps=tuple((line, *cap) for line, cap in feed.caps.items()) if feed is not None else ())
     dialect = dialects.get(cs.dialect)
     taken = [p for p in (target, o.report, o.csv, o.html, o.status) if p is not None]
