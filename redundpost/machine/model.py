@@ -1,7 +1,10 @@
 """Machine description: a URDF (kinematics) plus a TOML file (everything else), loaded with Pinocchio.
 
 The TOML (units: mm, deg, s) has these tables; keys marked * are required, the rest default as shown.
-Any other table or key is refused (a typo would otherwise be silently ignored)::
+Any other table or key is refused (a typo would otherwise be silently ignored). ``[machine]``,
+``[ipo]``, ``[[axes]]`` and ``[cell]`` make the kinematic :class:`Machine`; every other table loads
+into its stage's frozen table in ``machine.defaults`` (:mod:`redundpost.machine.tables`, where the
+defaults below are the fields' defaults), which that stage's settings read::
 
     [machine]
     name = "my-cell"                 # default: the TOML file stem
@@ -127,7 +130,7 @@ from redundpost.errors import MachineError, UsageError
 from redundpost.machine.cell import Cell, load_cell, parse_cell
 from redundpost.machine.reading import read_regular_file, stderr_silenced
 from redundpost.machine.tables import (LimitsTable, MachineDefaults, OutputTable, PathTable, SolverTable,
-                                       StatusThresholds as _Status, Table, VerdictTable)
+                                       StatusThresholds, Table, VerdictTable)
 from redundpost.rotations import matrix_to_abc
 
 AxisKind = Literal["prismatic", "revolute"]
@@ -149,8 +152,6 @@ gives an axis jerk (KUKA publishes none; the ROS descriptions of the built-in ar
 MAX_FRAME_MM, MAX_FRAME_DEG = 1e6, 1e6
 """Largest ``tool`` / ``base`` components: X Y Z mm (1 km: no cell is larger), A B C deg."""
 _BOM = "\ufeff"
-GAIN_NAMES = ("K_x", "K_y", "K_z", "K_phi", "K_theta", "K_psi")
-ORIENTATION_ERRORS = ("rotvec", "rpy", "axis")
 
 # Known keys of every table; anything else is a typo and refused.
 TABLE_KEYS: dict[str, tuple[str, ...]] = {
@@ -209,53 +210,19 @@ class Axis:
         return "mm" if self.kind == "prismatic" else "deg"
 
 
-# [status] defaults, key -> (warn, fail) in the TOML's units; "low": a value below the threshold
-# is bad (margins, singularity proximities), "high": above it (utilisations, jumps).
-STATUS_DEFAULTS: dict[str, tuple[float, float, str]] = {
-    "joint_margin_deg": (5.0, 0.0, "low"),
-    "joint_margin_mm": (50.0, 0.0, "low"),
-    "manipulability": (0.1, 0.01, "low"),
-    "wrist_deg": (10.0, 1.0, "low"),
-    "elbow_deg": (10.0, 1.0, "low"),
-    "shoulder_mm": (100.0, 10.0, "low"),
-    "speed": (0.9, 1.0, "high"),
-    "feed": (0.01, 0.5, "high"),
-    "jump_deg": (10.0, 30.0, "high"),
-}
-
-
-def _status_key(measure: str, which: str) -> str:
-    """``joint_margin_deg``, ``warn`` -> ``joint_margin_warn_deg`` (the unit stays last)."""
-    for unit in ("_deg", "_mm"):
-        if measure.endswith(unit):
-            return f"{measure[: -len(unit)]}_{which}{unit}"
-    return f"{measure}_{which}"
-
-
-@dataclass(frozen=True)
-class StatusThresholds:
-    """The ``[status]`` table: per measure (``STATUS_DEFAULTS``' names) the warn and fail
-    thresholds in the TOML's units (mm, deg, m^3, fractions)."""
-
-    limits: dict[str, tuple[float, float]] = field(
-        default_factory=lambda: {k: (w, f) for k, (w, f, _) in STATUS_DEFAULTS.items()})
-
-    def warn(self, measure: str) -> float:
-        return self.limits[measure][0]
-
-    def fail(self, measure: str) -> float:
-        return self.limits[measure][1]
-
-
 @dataclass(frozen=True)
 class Machine:
-    """A loaded machine: the Pinocchio model, frames, axes, IPO clock, gains and path limits.
+    """A loaded machine: the Pinocchio model, frames, axes with their limits, IPO clock and cell:
+    the kinematics every stage shares.
 
-    Frozen: a stage that needs another machine (a different time law, a tool) makes one with
-    :func:`dataclasses.replace`. ``data`` is the Pinocchio workspace of ``model`` and ``cache`` holds
-    what other modules derive from this machine once (the compiled chain, the chord test's frames),
-    each under its own key and checked by its owner against what it was derived from; neither is
-    configuration, and a replaced machine starts with both fresh.
+    Frozen: a stage that needs another machine (a tool, a cell) makes one with
+    :func:`dataclasses.replace`. ``defaults`` holds the TOML's per-stage tables
+    (:class:`redundpost.machine.tables.MachineDefaults`), each read only by its stage's settings
+    (``ClikSettings.from_machine``, ``TimeLaw.from_machine``, ...); a run's options never change
+    them, they go into those settings. ``data`` is the Pinocchio workspace of ``model`` and
+    ``cache`` holds what other modules derive from this machine once (the compiled chain, the chord
+    test's frames), each under its own key and checked by its owner against what it was derived
+    from; neither is configuration, and a replaced machine starts with both fresh.
     """
 
     name: str
@@ -268,40 +235,7 @@ class Machine:
     world_T_program: pin.SE3
     axes: tuple[Axis, ...]
     ipo_s: float
-    gains: np.ndarray  # (6,) 1/s
-    orientation_error: str
-    nullspace_gain: float  # 1/s, posture objective
-    max_error_m: float
-    manipulability_threshold: float
-    damping_max: float
-    path_acc: float  # m/s^2
-    rapid_speed: float  # m/s
-    orient_speed: float  # rad/s
-    orient_acc: float  # rad/s^2
-    corner_angle: float  # rad
-    path_tol_mm: float  # verdict: position tolerance of a written program, mm
-    path_tol_deg: float  # verdict: orientation tolerance, deg
-    dialect: str = "rs274-named"  # default output dialect
-    min_block_s: float | None = None  # shortest block written, s (None: the dialect's default)
-    dialect_options: dict[str, dict[str, Any]] = field(default_factory=dict)  # [output.NAME] tables, raw
     flange_frame: str | None = None  # URDF link the tool is mounted on (None: TCP given as tcp_frame only)
-    joint_limit_gain: float = 0.0  # 1/s, joint-limit objective
-    joint_limit_zone: float = 0.1  # fraction of each axis' range
-    singularity_gain: float = 0.0  # rad^2/s, singularity objective
-    singularity_zone: float = 0.1  # manipulability below which it acts
-    clearance_gain: float = 20.0  # 1/s, clearance objective (acts only with a cell's obstacles)
-    clearance_zone: float = 0.1  # m beyond the cell's min clearance where it acts
-    nullspace_share: float = 0.5  # share of each axis' speed and acceleration limits the null space may use
-    nullspace_speed: float = 0.05  # m/s: the path speed at which the per-length null-space terms act per second
-    status: StatusThresholds = field(default_factory=StatusThresholds)  # [status] table
-    path_jerk: float = 20.0  # m/s^3, the S-curve's path jerk ([path] jerk_mm_s3; its default is the loader's)
-    block_warn_s: float = 300.0  # [limits]: a feed move programmed longer than this warns (s; 0: never)
-    feed_warn: float = 1.0 / 60000.0  # [limits] feed_warn_mm_min: a G94 feed below this warns (m/s; 0: never)
-    s_curve: bool = False  # the time law is jerk-limited (redundpost.path.scurve)
-    time_law: str = "trapezoid"  # one of TIME_LAWS: the conversion's time law ([path] time_law, --time-law)
-    tool_option: tuple[float, ...] | None = None  # --tool X Y Z mm A B C deg this machine was loaded with
-    base_option: tuple[float, ...] | None = None  # --base, the same
-    cell_option: str | None = None  # --cell: the cell file's absolute path this machine was loaded with
     cell: Cell = field(default_factory=Cell)  # [cell] table or --cell: obstacles, clearance (redundpost/machine/cell.py)
     defaults: MachineDefaults = field(default_factory=MachineDefaults)  # the per-stage tables of the TOML
     data: pin.Data = field(init=False, repr=False, compare=False)
@@ -319,25 +253,6 @@ class Machine:
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self.__post_init__()
-
-    def with_time_law(self, s_curve: bool = False, path_jerk_mm_s3: float | None = None,
-                      time_law: str | None = None) -> "Machine":
-        """This machine with the S-curve time law switched on (``s_curve``, or a path jerk given in
-        mm/s^3, which implies it), and with ``time_law`` (one of :data:`TIME_LAWS`; None: the
-        machine's); unchanged when none is given. A jerk that is not a positive finite number or an
-        unknown time law is refused (UsageError)."""
-        if time_law is not None:
-            if time_law not in TIME_LAWS:
-                raise UsageError(f"--time-law: one of {', '.join(TIME_LAWS)}, not {time_law!r}")
-            return replace(self, time_law=time_law).with_time_law(s_curve, path_jerk_mm_s3)
-        if path_jerk_mm_s3 is None and not s_curve:
-            return self
-        jerk = self.path_jerk
-        if path_jerk_mm_s3 is not None:
-            if not (math.isfinite(path_jerk_mm_s3) and path_jerk_mm_s3 > 0):
-                raise UsageError(f"--path-jerk must be a positive number of mm/s^3, got {path_jerk_mm_s3:g}")
-            jerk = path_jerk_mm_s3 / 1000.0
-        return replace(self, s_curve=True, path_jerk=jerk)
 
     # --- joint vectors, model order (SI) ---------------------------------------------------
     def _by_q(self, values: list[float]) -> np.ndarray:
@@ -491,13 +406,10 @@ def load_machine(spec: str | Path = "kr500-rail", tool: str | None = None, base:
     # The override replaces the TOML's tool before the TCP frame is made, so the model gets one TCP
     # frame, the one the run uses (a second frame of the same name would be the first one again).
     m = _build(path, cfg, None if tool is None else parse_xyzabc(tool, "--tool"))
-    if tool is not None:
-        m = replace(m, tool_option=parse_xyzabc(tool, "--tool"))
     if base is not None:
-        base_option = parse_xyzabc(base, "--base")
-        m = replace(m, base_option=base_option, world_T_program=_se3(base_option), program_frame="base")
+        m = replace(m, world_T_program=_se3(parse_xyzabc(base, "--base")), program_frame="base")
     if cell is not None:
-        m = replace(m, cell=m.cell.replaced_by(load_cell(cell)), cell_option=str(Path(cell).resolve()))
+        m = replace(m, cell=m.cell.replaced_by(load_cell(cell)))
     from redundpost.machine.collision import CollisionModel  # same layer; it reads the loaded machine
 
     CollisionModel(m)  # names in exclude_pairs, obstacle names, the URDF's shapes: refused now
@@ -583,61 +495,6 @@ def _read_toml(path: Path) -> dict[str, Any]:
         raise MachineError("malformed TOML: arrays or tables nested too deeply", str(path)) from None
 
 
-class _Table:
-    """Typed access to one TOML table, with errors naming the file and the key."""
-
-    def __init__(self, data: Any, where: str, file: Path, known: tuple[str, ...]) -> None:
-        if not isinstance(data, dict):
-            raise MachineError(f"[{where}] must be a table", str(file))
-        self.data, self.where, self.file = data, where, file
-        unknown = [k for k in data if k not in known]
-        if unknown:
-            raise MachineError(f"[{where}] unknown key{'s' if len(unknown) > 1 else ''} "
-                               f"{', '.join(map(repr, unknown))} (known: {', '.join(known)})", str(file))
-
-    def _fail(self, key: str, what: str) -> MachineError:
-        return MachineError(f"[{self.where}] {key}: {what}", str(self.file))
-
-    def get(self, key: str, kind: type, default: Any = ..., ) -> Any:
-        if key not in self.data:
-            if default is ...:
-                raise self._fail(key, "required key is missing")
-            return default
-        value = self.data[key]
-        if kind is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
-            raise self._fail(key, f"must be a {kind.__name__}, got {value!r}")
-        if kind is float and not math.isfinite(value):
-            raise self._fail(key, f"must be a finite number, got {value!r}")
-        return value
-
-    def positive(self, key: str, default: float) -> float:
-        value = self.get(key, float, default)
-        if not value > 0 or not math.isfinite(value):
-            raise self._fail(key, f"must be a positive number, got {value!r}")
-        return value
-
-    def non_negative(self, key: str, default: float) -> float:
-        value = self.get(key, float, default)
-        if not value >= 0:
-            raise self._fail(key, f"must be >= 0, got {value!r}")
-        return value
-
-
-TIME_LAWS = ("trapezoid", "optimal")
-"""The conversion's time laws: ``trapezoid`` the feed plan's trapezoid (or S-curve) blocks with feed
-caps (redundpost/feedlimit.py), ``optimal`` a time-optimal law on the joint path solved once
-(redundpost/timeoptimal.py)."""
-
-
-def _time_law(path_t: "_Table") -> str:
-    law = path_t.get("time_law", str, "trapezoid")
-    if law not in TIME_LAWS:
-        raise path_t._fail("time_law", f"one of {', '.join(map(repr, TIME_LAWS))}, got {law!r}")
-    return law
-
-
 def _build(path: Path, cfg: dict[str, Any], tool_override: tuple[float, ...] | None = None) -> Machine:
     """The machine of a parsed TOML; ``tool_override`` (``--tool``, mm, deg) replaces its tool (and a
     ``tcp_frame``: the TCP is then the override on ``flange_frame``)."""
@@ -648,7 +505,7 @@ def _build(path: Path, cfg: dict[str, Any], tool_override: tuple[float, ...] | N
                            f"{', '.join(map(repr, unknown))} at the top level (known tables: {tables})", str(path))
     if "machine" not in cfg:
         raise MachineError("[machine] table is missing", str(path))
-    mach = _Table(cfg["machine"], "machine", path, TABLE_KEYS["machine"])
+    mach = Table(cfg["machine"], "machine", path, TABLE_KEYS["machine"])
     urdf_path = (path.parent / mach.get("urdf", str)).resolve()
     model = _load_urdf(urdf_path, path)
     if model.nq > MAX_JOINTS:
@@ -687,40 +544,12 @@ def _build(path: Path, cfg: dict[str, Any], tool_override: tuple[float, ...] | N
         tcp_frame = model.frames[tcp_fid].name
     world_T_program = _se3(base) if base is not None else _fixed_frame_pose(model, program_frame, path)
 
-    ipo = _Table(cfg.get("ipo", {}), "ipo", path, TABLE_KEYS["ipo"])
-    clik = _Table(cfg.get("clik", {}), "clik", path, TABLE_KEYS["clik"])
-    path_t = _Table(cfg.get("path", {}), "path", path, TABLE_KEYS["path"])
-    verdict = _Table(cfg.get("verdict", {}), "verdict", path, TABLE_KEYS["verdict"])
-    limits = _Table(cfg.get("limits", {}), "limits", path, TABLE_KEYS["limits"])
-    output_cfg = cfg.get("output", {})
-    if not isinstance(output_cfg, dict):
-        raise MachineError("[output] must be a table", str(path))
-    dialect_options = {k: v for k, v in output_cfg.items() if isinstance(v, dict)}
-    output = _Table({k: v for k, v in output_cfg.items() if not isinstance(v, dict)}, "output", path,
-                    TABLE_KEYS["output"])
-    min_block = output.get("min_block_s", float, None)
-    if min_block is not None and not min_block >= 0:
-        raise MachineError(f"[output] min_block_s: must be >= 0 s, got {min_block!r}", str(path))
+    ipo = Table(cfg.get("ipo", {}), "ipo", path, TABLE_KEYS["ipo"])
     ipo_s = ipo.positive("clock_s", 0.004)
     if not IPO_RANGE_S[0] <= ipo_s <= IPO_RANGE_S[1]:
         raise MachineError(f"[ipo] clock_s: must be between {IPO_RANGE_S[0]:g} and {IPO_RANGE_S[1]:g} s "
                            f"(controllers run 0.5 to 12 ms), got {ipo_s:g}", str(path))
-    gains = _gains(clik.get("gains", list, [1.0, 1.0, 1.0, 10.0, 2.0, 2.0]), path)
-    form = clik.get("orientation_error", str, "rotvec")
-    if form not in ORIENTATION_ERRORS:
-        raise MachineError(f"[clik] orientation_error: must be one of {ORIENTATION_ERRORS}, got {form!r}", str(path))
-    corner = path_t.non_negative("corner_angle_deg", 3.0)
-    if not corner < 180.0:
-        raise MachineError(f"[path] corner_angle_deg: must be in [0, 180) deg, got {corner!r}", str(path))
     axes = _axes(cfg.get("axes"), model, path)
-    jl_zone = clik.positive("joint_limit_zone", 0.1)
-    if not jl_zone <= 0.5:
-        raise MachineError(f"[clik] joint_limit_zone: must be in (0, 0.5] (a fraction of the axis range), "
-                           f"got {jl_zone!r}", str(path))
-    share = clik.positive("nullspace_share", 0.5)
-    if not share <= 1.0:
-        raise MachineError(f"[clik] nullspace_share: must be in (0, 1] (a share of each axis' limits), "
-                           f"got {share!r}", str(path))
 
     def table(name: str) -> Table:
         return Table(cfg.get(name, {}), name, path, TABLE_KEYS[name])
@@ -730,8 +559,8 @@ def _build(path: Path, cfg: dict[str, Any], tool_override: tuple[float, ...] | N
         path=PathTable.load(table("path")),
         verdict=VerdictTable.load(table("verdict")),
         limits=LimitsTable.load(table("limits")),
-        status=_Status.load(table("status")),
-        output=OutputTable.load(output_cfg, path, TABLE_KEYS["output"]),
+        status=StatusThresholds.load(table("status")),
+        output=OutputTable.load(cfg.get("output", {}), path, TABLE_KEYS["output"]),
     )
     return Machine(
         name=mach.get("name", str, path.stem),
@@ -744,58 +573,13 @@ def _build(path: Path, cfg: dict[str, Any], tool_override: tuple[float, ...] | N
         world_T_program=world_T_program,
         axes=axes,
         ipo_s=ipo_s,
-        gains=gains,
-        orientation_error=form,
-        nullspace_gain=clik.non_negative("nullspace_gain", 0.0),
-        max_error_m=clik.positive("max_error_mm", 1.0) / 1000.0,
-        manipulability_threshold=clik.non_negative("manipulability_threshold", 0.0),
-        damping_max=clik.non_negative("damping_max", 0.05),
-        path_acc=path_t.positive("acceleration_mm_s2", 2000.0) / 1000.0,
-        rapid_speed=path_t.positive("rapid_speed_mm_s", 1000.0) / 1000.0,
-        orient_speed=math.radians(path_t.positive("orientation_speed_deg_s", 60.0)),
-        orient_acc=math.radians(path_t.positive("orientation_acceleration_deg_s2", 300.0)),
-        corner_angle=math.radians(corner),
-        path_tol_mm=verdict.positive("path_tol_mm", 0.01),
-        path_tol_deg=verdict.positive("path_tol_deg", 0.01),
-        dialect=output.get("dialect", str, "rs274-named"),
-        min_block_s=min_block,
-        dialect_options=dialect_options,
         flange_frame=flange_frame,
-        joint_limit_gain=clik.non_negative("joint_limit_gain", 0.0),
-        joint_limit_zone=jl_zone,
-        singularity_gain=clik.non_negative("singularity_gain", 0.0),
-        singularity_zone=clik.positive("singularity_zone", 0.1),
-        clearance_gain=clik.non_negative("clearance_gain", 20.0),
-        clearance_zone=clik.positive("clearance_zone_mm", 100.0) / 1000.0,
-        nullspace_share=share,
-        nullspace_speed=clik.positive("nullspace_speed_mm_s", 50.0) / 1000.0,
-        status=_status(_Table(cfg.get("status", {}), "status", path, TABLE_KEYS["status"]), path),
-        path_jerk=path_t.positive("jerk_mm_s3", 20000.0) / 1000.0,
-        s_curve=path_t.get("s_curve", bool, False),
-        time_law=_time_law(path_t),
-        block_warn_s=limits.non_negative("block_warn_s", 300.0),
-        feed_warn=limits.non_negative("feed_warn_mm_min", 1.0) / 60000.0,
         cell=parse_cell(cfg["cell"], path, path.read_text(encoding="utf-8"), "cell") if "cell" in cfg else Cell(),
         defaults=defaults,
     )
 
 
-def _status(t: "_Table", path: Path) -> StatusThresholds:
-    """The [status] thresholds: warn > 0; fail on the bad side of warn (<= for "low" measures,
-    >= for "high" ones), and >= 0."""
-    limits: dict[str, tuple[float, float]] = {}
-    for measure, (warn_default, fail_default, side) in STATUS_DEFAULTS.items():
-        wkey, fkey = _status_key(measure, "warn"), _status_key(measure, "fail")
-        warn = t.positive(wkey, warn_default)
-        fail = t.non_negative(fkey, fail_default)
-        if (side == "low" and fail > warn) or (side == "high" and fail < warn):
-            rel = "<=" if side == "low" else ">="
-            raise MachineError(f"[status] {fkey}: must be {rel} {wkey} ({warn:g}), got {fail:g}", str(path))
-        limits[measure] = (warn, fail)
-    return StatusThresholds(limits)
-
-
-def _pose_key(mach: "_Table", key: str, path: Path) -> tuple[float, ...] | None:
+def _pose_key(mach: "Table", key: str, path: Path) -> tuple[float, ...] | None:
     """``tool`` / ``base``: six finite numbers X Y Z (mm) A B C (deg), or None when absent."""
     if key not in mach.data:
         return None
@@ -852,19 +636,10 @@ def _fixed_frame_pose(model: pin.Model, name: str, path: Path) -> pin.SE3:
     return frame.placement.copy()
 
 
-def _gains(values: list[Any], path: Path) -> np.ndarray:
-    if len(values) != 6 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
-        raise MachineError(f"[clik] gains: need 6 numbers {', '.join(GAIN_NAMES)} in 1/s, got {values!r}", str(path))
-    for name, k in zip(GAIN_NAMES, values):
-        if not (math.isfinite(k) and k > 0):
-            raise MachineError(f"[clik] gains: {name} must be a positive finite number in 1/s, got {k!r}", str(path))
-    return np.array(values, dtype=float)
-
-
 def _axes(entries: Any, model: pin.Model, path: Path) -> tuple[Axis, ...]:
     if not isinstance(entries, list) or not entries:
         raise MachineError("[[axes]]: at least one output axis is required", str(path))
-    axes = tuple(_axis(_Table(e, f"axes {i + 1}", path, TABLE_KEYS["axes"]), model, path)
+    axes = tuple(_axis(Table(e, f"axes {i + 1}", path, TABLE_KEYS["axes"]), model, path)
                  for i, e in enumerate(entries))
     names = [a.name for a in axes]
     joints = [a.joint for a in axes]
@@ -879,7 +654,7 @@ def _axes(entries: Any, model: pin.Model, path: Path) -> tuple[Axis, ...]:
     return axes
 
 
-def _axis_limit(t: "_Table", name: str, key: str, default: float, bounds: tuple[float, float], unit: str,
+def _axis_limit(t: "Table", name: str, key: str, default: float, bounds: tuple[float, float], unit: str,
                 path: Path) -> float:
     """An axis' speed, acceleration or jerk limit in the file's units (mm or deg per s^k): the key's
     value or ``default``, positive, finite and within ``bounds``; MachineError naming the axis."""
@@ -894,7 +669,7 @@ def _axis_limit(t: "_Table", name: str, key: str, default: float, bounds: tuple[
     return value
 
 
-def _axis(t: _Table, model: pin.Model, path: Path) -> Axis:
+def _axis(t: Table, model: pin.Model, path: Path) -> Axis:
     name = t.get("name", str)
     if not AXIS_NAME.fullmatch(name):
         raise MachineError(f"[{t.where}] name: {name!r} is not an upper-case word (a letter A-Z, then A-Z, 0-9 "

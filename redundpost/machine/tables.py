@@ -49,8 +49,6 @@ class Table:
     def fail(self, key: str, what: str) -> MachineError:
         return MachineError(f"[{self.where}] {key}: {what}", str(self.file))
 
-    _fail = fail
-
     def get(self, key: str, kind: type, default: Any = ..., ) -> Any:
         if key not in self.data:
             if default is ...:

@@ -82,8 +82,8 @@ def test_written_toml_reproduces_the_criterion_bit_for_bit(result, machine_copy,
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)  # the urdf path must not depend on the working directory
     m2 = load_machine(out)
-    assert np.array_equal(m2.gains, result.gains)
-    assert criterion_from_scratch(m2, m2.gains) == result.criterion
+    assert np.array_equal(m2.defaults.solver.gain_array, result.gains)
+    assert criterion_from_scratch(m2, m2.defaults.solver.gain_array) == result.criterion
     assert not list(out.parent.glob("*.tmp"))  # the temp file was renamed, not left behind
     # everything but the gains, the urdf line and their comments is kept verbatim
     old = machine_copy.read_text().splitlines()
@@ -191,7 +191,7 @@ def test_cli_prints_the_criterion_the_written_toml_reproduces(machine_copy, tmp_
     assert "evaluations/s" in res.output and "optimised" in res.output
     printed = float(re.search(r"J_sum = (\S+)", res.output).group(1))
     m2 = load_machine(out)
-    assert criterion_from_scratch(m2, m2.gains) == printed < 0.5
+    assert criterion_from_scratch(m2, m2.defaults.solver.gain_array) == printed < 0.5
 
 
 @pytest.mark.parametrize("args, text", [
@@ -299,14 +299,14 @@ def test_inactive_axes_keep_the_machine_gains(result, machine_copy, tmp_path):
     off = ~result.active
     assert off.any()  # line.nc leaves at least the orientation axes at rounding noise
     # inside the box at 4 ms (100 1/s < 475 1/s), so kept as they are
-    assert np.array_equal(result.gains[off], m.gains[off])
+    assert np.array_equal(result.gains[off], m.defaults.solver.gain_array[off])
     # every search vector and the final run carry them; the references come first
     n_ref = result.runs - result.search_runs - 1
     for e in result.evaluations[n_ref:]:
-        assert np.array_equal(e.gains[off], m.gains[off])
+        assert np.array_equal(e.gains[off], m.defaults.solver.gain_array[off])
     out = write_toml(result.machine, result.gains, tmp_path / "kept.toml")
     back = load_machine(out)
-    assert np.array_equal(back.gains[off], m.gains[off])
+    assert np.array_equal(back.defaults.solver.gain_array[off], m.defaults.solver.gain_array[off])
     text = tune_mod.table(result)
     assert "keeps the machine's gain" in text
     for j in np.flatnonzero(off):
@@ -335,10 +335,10 @@ def test_final_run_re_evaluates_a_reference_winner_with_the_kept_gains(machine_c
     lead = min(r.evaluations[:-1], key=lambda e: e.criterion)
     assert lead is r.references["paper"]
     final = r.evaluations[-1]
-    assert np.array_equal(final.gains, np.where(r.active, hi, m.gains))
+    assert np.array_equal(final.gains, np.where(r.active, hi, m.defaults.solver.gain_array))
     assert r.runs == 30 == len(r.evaluations)
-    assert np.array_equal(r.gains[off], m.gains[off])
-    assert r.criterion == min(e.criterion for e in r.evaluations if np.array_equal(e.gains[off], m.gains[off]))
+    assert np.array_equal(r.gains[off], m.defaults.solver.gain_array[off])
+    assert r.criterion == min(e.criterion for e in r.evaluations if np.array_equal(e.gains[off], m.defaults.solver.gain_array[off]))
     assert criterion_from_scratch(m, r.gains) == r.criterion
 
 

@@ -306,7 +306,7 @@ def test_a_pickled_machine_leaves_its_cache_behind_and_derives_it_afresh() -> No
     assert len(pickle.dumps(m)) == bare
     copy = pickle.loads(pickle.dumps(m))
     assert copy.cache == {} and copy.data is not m.data
-    assert copy.name == m.name and copy.axes == m.axes and np.array_equal(copy.gains, m.gains)
+    assert copy.name == m.name and copy.axes == m.axes and copy.defaults == m.defaults
     q = np.tile(m.q_home, (3, 1))
     P, R = compiled_fk(copy).fk_batch(q)
     P_ref, R_ref = m.fk_batch(q)

@@ -239,7 +239,7 @@ def test_range_edges_are_accepted(tmp_path: Path) -> None:
     text = text.replace("home = 90.0", "home = -185.0")
     toml.write_text(text)
     m = load_machine(toml)
-    assert m.nullspace_gain == 0.0 and m.damping_max == 0.0 and m.corner_angle == 0.0
+    assert m.defaults.solver.nullspace_gain == 0.0 and m.defaults.solver.damping_max == 0.0 and m.defaults.path.corner_angle == 0.0
     assert m.axes[0].home == pytest.approx(8.5) and math.degrees(m.axes[1].home) == pytest.approx(-185.0)
 
 

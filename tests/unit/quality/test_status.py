@@ -268,8 +268,8 @@ def variant(tmp_path: Path, table: str) -> Path:
 
 def test_status_thresholds_from_the_toml(tmp_path: Path) -> None:
     m = load_machine(variant(tmp_path, "[status]\nwrist_warn_deg = 25.0\nwrist_fail_deg = 15\n"))
-    assert m.status.limits["wrist_deg"] == (25.0, 15.0)
-    assert m.status.limits["speed"] == (0.9, 1.0)  # the loader's default
+    assert m.defaults.status.limits["wrist_deg"] == (25.0, 15.0)
+    assert m.defaults.status.limits["speed"] == (0.9, 1.0)  # the loader's default
     table = StatusTable(m)
     table.feed(np.stack([posture(m, a5=20.0)] * 2), np.array([0.0, 0.004]), np.array([3, 3]))
     assert table.finish()[0].classes["wrist"] == "warn"

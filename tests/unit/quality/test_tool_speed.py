@@ -60,9 +60,9 @@ def test_the_least_time_is_the_path_over_its_feeds_plus_the_dwells(tmp_path: Pat
     src = tmp_path / "p.nc"
     src.write_text("G90 G21 G94\nG0 X0 Y0 Z50 A90 B0 C180\nG1 X100 F6000\nG4 P0.5\nG1 Y100 F3000\nG0 Z100\nM30\n")
     bound, least = programmed_speeds(read_program(src, None, m, None, runs=True), m)
-    assert least == pytest.approx(3.5 + 0.05 / m.rapid_speed)
+    assert least == pytest.approx(3.5 + 0.05 / m.defaults.path.rapid_speed)
     assert bound[3] == pytest.approx(0.1) and bound[5] == pytest.approx(0.05) and bound[4] == 0.0
-    assert bound[6] == pytest.approx(m.rapid_speed)
+    assert bound[6] == pytest.approx(m.defaults.path.rapid_speed)
 
 
 @pytest.mark.parametrize("name", ["kr500-rail", "kr10-rail"])

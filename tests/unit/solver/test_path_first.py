@@ -144,4 +144,4 @@ def test_the_reference_speed_is_checked_where_it_is_read(tmp_path: Path) -> None
     spec = builtin_variant(tmp_path, {"\n[clik]\n": "\n[clik]\nnullspace_speed_mm_s = 0.0\n"})
     with pytest.raises(MachineError, match="nullspace_speed_mm_s"):
         load_machine(str(spec))
-    assert load_machine().nullspace_speed == pytest.approx(0.05)
+    assert load_machine().defaults.solver.nullspace_speed == pytest.approx(0.05)

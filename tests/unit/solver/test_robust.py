@@ -203,7 +203,7 @@ def test_plain_gains_diverge_with_one_cycle_of_delay_robust_ones_stay_in_toleran
     # the plain optimum runs to the top of the stability region, past the one-cycle-delay bound 1
     assert plain.gains[y] * IPO > 1.0
     assert robust.gains[y] * IPO < stability.delay_bound(1)
-    tol_mm = machine.path_tol_mm
+    tol_mm = machine.defaults.verdict.path_tol_mm
     assert run_with_delay(machine, plain.gains, 0) < tol_mm  # fine on the exact loop ...
     assert run_with_delay(machine, plain.gains, 1) == math.inf  # ... diverges with one cycle of delay
     assert run_with_delay(machine, robust.gains, 1) < tol_mm
@@ -258,7 +258,7 @@ def test_wing_with_the_defaults_writes_gains_within_the_default_bound(tmp_path):
     out = tmp_path / "wing.toml"
     res = CliRunner().invoke(main, ["tune", str(WING), "--budget", "10", "-j", "2", "--write", str(out)])
     assert res.exit_code == 0, res.output
-    written = load_machine(out).gains
+    written = load_machine(out).defaults.solver.gain_array
     assert KT_MAX == 0.5 and np.all(written * IPO <= KT_MAX)
     assert "J_robust (sum) *" in res.output and "max stable delay [IPO]" in res.output
     for name in ("x", "y", "z", "phi", "theta", "psi"):
