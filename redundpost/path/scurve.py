@@ -19,7 +19,8 @@ grows with vc). A rest-to-rest line that reaches its feed F therefore lasts
 path acceleration, so the acceleration is continuous along the whole program and the jerk |s'''|
 never exceeds ``j``.
 
-Look-ahead: the largest speed reachable from u within S (:func:`reach`) replaces the trapezoid's
+Look-ahead: the largest speed reachable from u within S (the reach of ``native/lookahead.c``)
+replaces the trapezoid's
 ``sqrt(u^2 + 2 a S)``: with ``x = sqrt(dv)`` and no constant-acceleration phase,
 ``S = (2 u + x^2) x / sqrt(j)``, the cubic ``x^3 + 2 u x - S sqrt(j) = 0`` (Cardano, one real
 root, polished by Newton); with one, ``S = (2 u + dv) (dv / a + a / j) / 2``, a quadratic in dv.
@@ -30,14 +31,14 @@ block runs in its minimum time, where even ``vc = max(v0, v1)`` is faster it run
 (the trapezoid's closed form has no jerk-limited counterpart).
 
 :func:`profiles` runs compiled (``redundpost/native/scurve.c``; its numpy reference, element by
-element, is ``scurve_profiles`` in tests/oracles/timelaw.py), and so do :func:`reach` inside the look-ahead (``native/lookahead.c``) and
-:func:`evaluate` inside the sampler's pieces (``native/sampler.c``, around numpy's cubes); the
+element, is ``scurve_profiles`` in tests/oracles/timelaw.py), and so do the reach inside the
+look-ahead (``native/lookahead.c``; its Python reference ``reach`` is in tests/oracles/timelaw.py)
+and :func:`evaluate` inside the sampler's pieces (``native/sampler.c``, around numpy's cubes); the
 Python/numpy functions here are the definitions the kernels are tested against.
 """
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
@@ -59,26 +60,6 @@ def distance(u: np.ndarray, w: np.ndarray, a: np.ndarray, j: np.ndarray) -> np.n
     """Path length (m) of the transition between speeds u and w."""
     tj, tk = transition(w - u, a, j)
     return 0.5 * (u + w) * (2.0 * tj + tk)
-
-
-def reach(u: float, S: float, a: float, j: float) -> float:
-    """Largest speed w >= u that a transition from u reaches within distance S (floats)."""
-    if not S > 0:
-        return u
-    d_star = (2.0 * u + a * a / j) * a / j  # distance of the change by a^2 / j
-    if S <= d_star:
-        p, q = 2.0 * u, -S * math.sqrt(j)
-        disc = math.sqrt(0.25 * q * q + p ** 3 / 27.0)
-        y1, y2 = -0.5 * q + disc, -0.5 * q - disc
-        x = math.copysign(abs(y1) ** (1.0 / 3.0), y1) + math.copysign(abs(y2) ** (1.0 / 3.0), y2)
-        for _ in range(3):  # Newton on x^3 + p x + q (Cardano's sum cancels for small S)
-            df = 3.0 * x * x + p
-            if df > 0:
-                x -= (x ** 3 + p * x + q) / df
-        return u + max(x, 0.0) ** 2
-    B = 2.0 * u + a * a / j
-    C = 2.0 * u * a * a / j - 2.0 * S * a  # < 0 here
-    return u + (-2.0 * C) / (B + math.sqrt(B * B - 4.0 * C))
 
 
 def _block_time(v0, v1, vc, S, a, j):

@@ -46,9 +46,9 @@ Compiled (C in ``redundpost/native/timelaw.c``, ``lookahead.c`` and ``scurve.c``
 call per batch or look-ahead window): the per-block limits (:func:`block_limits`), the corner rule
 (:func:`_junction_limits`, around numpy's ``arccos``), the look-ahead passes (:func:`_passes`, and
 with the S-curve's reach :data:`_scurve_passes`) and the profiles (:func:`_profiles`; the S-curve's
-in :func:`redundpost.path.scurve.profiles`), each the numpy or Python code it replaced operation
-for operation (the references :func:`_passes_python` and :func:`_scurve_passes_python` stay here;
-the profiles' numpy references are in tests/oracles/timelaw.py; tests compare the bits).
+in :func:`redundpost.path.scurve.profiles`), each the one implementation of its step; their Python
+and numpy references are in tests/oracles/timelaw.py (the passes' loops, the reach, the profiles),
+which the tests compare them with.
 """
 
 from __future__ import annotations
@@ -61,7 +61,6 @@ import numpy as np
 
 from redundpost.errors import UsageError
 from redundpost.path.scurve import profiles as scurve_profiles
-from redundpost.path.scurve import reach
 from redundpost import native
 from redundpost.program import Event, is_stop
 
@@ -286,51 +285,17 @@ def _plan(b: _Blocks, v_in: float, law: TimeLaw) -> np.ndarray:
     lim_a = np.concatenate([[v_in], _junction_limits(b, law), [0.0]])
     lim_a[halts] = 0.0
     reach2 = 2.0 * b.a["acc"] * b.a["S"]  # v_out^2 - v_in^2 bound per block
-    if n >= COMPILED_MIN_BLOCKS:
-        _passes(lim_a, reach2, v_in, 2.0, 0.5)
-        return lim_a
-    return np.array(_passes_python(lim_a.tolist(), reach2.tolist(), v_in))
-
-
-COMPILED_MIN_BLOCKS = 0
-"""Look-ahead buffers of at least this many blocks are planned by the compiled :func:`_passes`,
-smaller ones by :func:`_passes_python` (the same numbers). 0: always compiled (C costs no load
-time); :func:`_passes_python` stays as the reference tests compare
-the kernel with."""
+    _passes(lim_a, reach2, v_in, 2.0, 0.5)
+    return lim_a
 
 
 _scurve_passes = native.function("rp_scurve_passes", None, *[native.F64] * 4, native.INT, *[native.DOUBLE] * 4)
-"""rp_scurve_passes(lim, S, acc, jerk, n, v_in, 2.0, 3.0, 1 / 3): :func:`_scurve_passes_python` in
-place on lim (n + 1), compiled (redundpost/native/lookahead.c, with :func:`scurve.reach`
-operation for operation; the exponents are arguments so the compiler keeps the ``pow`` calls)."""
-
-
-def _scurve_passes_python(lim: list[float], S: list[float], acc: list[float], jerk: list[float],
-                          v_in: float) -> list[float]:
-    """The S-curve look-ahead passes: :func:`_passes_python` with the jerk-limited reach of
-    :func:`redundpost.path.scurve.reach`, each junction lowered only where its neighbour is slower
-    (the reference the compiled :data:`_scurve_passes` is tested against)."""
-    n = len(S)
-    for j in range(n - 1, -1, -1):
-        if lim[j] > lim[j + 1]:
-            lim[j] = min(lim[j], reach(lim[j + 1], S[j], acc[j], jerk[j]))
-    lim[0] = v_in
-    for j in range(n):
-        if lim[j + 1] > lim[j]:
-            lim[j + 1] = min(lim[j + 1], reach(lim[j], S[j], acc[j], jerk[j]))
-    return lim
-
-
-def _passes_python(lim: list[float], reach2: list[float], v_in: float) -> list[float]:
-    """The two look-ahead passes of the trapezoid law: backward
-    ``lim[j] = min(lim[j], sqrt(lim[j + 1]^2 + reach2[j]))`` (the speed block j can enter with and
-    still reach lim[j + 1]), then forward from v_in."""
-    for j in range(len(reach2) - 1, -1, -1):
-        lim[j] = min(lim[j], (lim[j + 1] ** 2 + reach2[j]) ** 0.5)
-    lim[0] = v_in
-    for j in range(len(reach2)):
-        lim[j + 1] = min(lim[j + 1], (lim[j] ** 2 + reach2[j]) ** 0.5)
-    return lim
+"""rp_scurve_passes(lim, S, acc, jerk, n, v_in, 2.0, 3.0, 1 / 3): the S-curve look-ahead passes in
+place on lim (n + 1): :func:`_passes` with the jerk-limited reach of a transition (module docstring
+of :mod:`redundpost.path.scurve`) in place of ``sqrt(u^2 + 2 a S)``, each junction lowered only
+where its neighbour is slower (redundpost/native/lookahead.c; the exponents are arguments so the
+compiler keeps the ``pow`` calls; the Python reference is ``scurve_lookahead_passes`` in
+tests/oracles/timelaw.py)."""
 
 
 _rp_passes = native.function("rp_lookahead_passes", None, native.F64, native.F64, native.INT, native.DOUBLE,
@@ -338,12 +303,14 @@ _rp_passes = native.function("rp_lookahead_passes", None, native.F64, native.F64
 
 
 def _passes(lim: np.ndarray, reach2: np.ndarray, v_in: float, two: float, half: float) -> None:
-    """:func:`_passes_python` in place on the float64 arrays ``lim`` (n + 1) and ``reach2`` (n),
-    operation for operation, compiled (redundpost/native/lookahead.c). It calls the C library's
-    ``pow``, which Python's ``**`` calls too, so ``x ** 2`` and ``x ** 0.5`` give Python's values to
-    the bit (``x * x`` and ``sqrt`` differ from them in the last bit for about 1 value in 1000
-    here); ``two`` (2.0) and ``half`` (0.5) are arguments so the compiler cannot turn ``pow`` into
-    those."""
+    """The two look-ahead passes of the trapezoid law in place on the float64 arrays ``lim`` (n + 1)
+    and ``reach2`` (n): backward ``lim[j] = min(lim[j], sqrt(lim[j + 1]^2 + reach2[j]))`` (the speed
+    block j can enter with and still reach lim[j + 1]), then forward from ``v_in``; compiled
+    (redundpost/native/lookahead.c; the Python loops are ``lookahead_passes`` in
+    tests/oracles/timelaw.py). It calls the C library's ``pow``, which Python's ``**`` calls too, so
+    ``x ** 2`` and ``x ** 0.5`` give Python's values to the bit (``x * x`` and ``sqrt`` differ from
+    them in the last bit for about 1 value in 1000 here); ``two`` (2.0) and ``half`` (0.5) are
+    arguments so the compiler cannot turn ``pow`` into those."""
     if len(lim) != len(reach2) + 1:
         raise ValueError(f"lim needs {len(reach2) + 1} entries, has {len(lim)}")
     _rp_passes(lim, reach2, len(reach2), v_in, two, half)

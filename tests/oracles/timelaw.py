@@ -1,8 +1,11 @@
-"""numpy references of the time laws' compiled block profiles (redundpost/native/timelaw.c and
-scurve.c), which tests/unit/path/test_path_kernels.py compares the kernels with bit for bit: the
-same operations, element by element, vectorised."""
+"""References of the time laws' compiled kernels: the numpy block profiles (redundpost/native/timelaw.c
+and scurve.c), which tests/unit/path/test_path_kernels.py compares the kernels with bit for bit
+(the same operations, element by element, vectorised), and the look-ahead passes written out as
+Python loops (redundpost/native/lookahead.c), compared within a relative 1e-12."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -95,3 +98,50 @@ def _timed_speed(v0, v1, fastest, S, a, j, dur):
     vc = 0.5 * (lo_b + hi_b)
     vc = np.where(total(fastest) >= dur, fastest, vc)  # cannot make it: minimum time
     return np.where((lo > 0) & (total(lo) <= dur), lo, vc)
+
+
+def lookahead_passes(lim: list[float], reach2: list[float], v_in: float) -> list[float]:
+    """The two look-ahead passes of the trapezoid law: backward
+    ``lim[j] = min(lim[j], sqrt(lim[j + 1]^2 + reach2[j]))`` (the speed block j can enter with and
+    still reach lim[j + 1]), then forward from v_in."""
+    for j in range(len(reach2) - 1, -1, -1):
+        lim[j] = min(lim[j], (lim[j + 1] ** 2 + reach2[j]) ** 0.5)
+    lim[0] = v_in
+    for j in range(len(reach2)):
+        lim[j + 1] = min(lim[j + 1], (lim[j] ** 2 + reach2[j]) ** 0.5)
+    return lim
+
+
+def reach(u: float, S: float, a: float, j: float) -> float:
+    """Largest speed w >= u that a transition from u reaches within distance S (floats)."""
+    if not S > 0:
+        return u
+    d_star = (2.0 * u + a * a / j) * a / j  # distance of the change by a^2 / j
+    if S <= d_star:
+        p, q = 2.0 * u, -S * math.sqrt(j)
+        disc = math.sqrt(0.25 * q * q + p ** 3 / 27.0)
+        y1, y2 = -0.5 * q + disc, -0.5 * q - disc
+        x = math.copysign(abs(y1) ** (1.0 / 3.0), y1) + math.copysign(abs(y2) ** (1.0 / 3.0), y2)
+        for _ in range(3):  # Newton on x^3 + p x + q (Cardano's sum cancels for small S)
+            df = 3.0 * x * x + p
+            if df > 0:
+                x -= (x ** 3 + p * x + q) / df
+        return u + max(x, 0.0) ** 2
+    B = 2.0 * u + a * a / j
+    C = 2.0 * u * a * a / j - 2.0 * S * a  # < 0 here
+    return u + (-2.0 * C) / (B + math.sqrt(B * B - 4.0 * C))
+
+
+def scurve_lookahead_passes(lim: list[float], S: list[float], acc: list[float], jerk: list[float],
+                            v_in: float) -> list[float]:
+    """The S-curve look-ahead passes: :func:`lookahead_passes` with the jerk-limited :func:`reach`,
+    each junction lowered only where its neighbour is slower."""
+    n = len(S)
+    for j in range(n - 1, -1, -1):
+        if lim[j] > lim[j + 1]:
+            lim[j] = min(lim[j], reach(lim[j + 1], S[j], acc[j], jerk[j]))
+    lim[0] = v_in
+    for j in range(n):
+        if lim[j + 1] > lim[j]:
+            lim[j + 1] = min(lim[j + 1], reach(lim[j], S[j], acc[j], jerk[j]))
+    return lim

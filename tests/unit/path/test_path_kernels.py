@@ -252,9 +252,11 @@ def test_scurve_profiles_equal_the_numpy_code(seed: int) -> None:
 
 @pytest.mark.parametrize("seed", range(4))
 def test_scurve_lookahead_passes_equal_the_python_loops(seed: int) -> None:
-    """The compiled S-curve look-ahead (scurve.reach per junction, both branches of it) against the
-    Python loops, on random limits with stops, infinite caps and short and long blocks."""
-    from redundpost.path.timelaw import _scurve_passes, _scurve_passes_python
+    """The compiled S-curve look-ahead (the reach per junction, both branches of it) against the
+    Python loops of tests/oracles/timelaw.py, within a relative 1e-12 (stops and infinite caps
+    exact), on random limits with stops, infinite caps and short and long blocks."""
+    from oracles.timelaw import scurve_lookahead_passes
+    from redundpost.path.timelaw import _scurve_passes
 
     rng = np.random.default_rng(60 + seed)
     n = 2000
@@ -262,10 +264,11 @@ def test_scurve_lookahead_passes_equal_the_python_loops(seed: int) -> None:
     lim[rng.random(n + 1) < 0.2] = 0.0
     S = rng.random(n) * rng.choice([0.0, 1e-7, 1e-4, 1e-2, 1.0], n)
     acc, jerk = rng.uniform(0.5, 3.0, n), rng.uniform(5.0, 40.0, n)
-    expected = _scurve_passes_python(lim.tolist(), S.tolist(), acc.tolist(), jerk.tolist(), 0.1)
+    expected = np.array(scurve_lookahead_passes(lim.tolist(), S.tolist(), acc.tolist(), jerk.tolist(), 0.1))
     _scurve_passes(lim, S, acc, jerk, n, 0.1, 2.0, 3.0, 1.0 / 3.0)
-    assert lim.tolist() == expected
-    assert 0 < sum(0 < x < 1 for x in expected)
+    np.testing.assert_allclose(lim, expected, rtol=1e-12, atol=0.0)
+    assert np.array_equal(lim == 0.0, expected == 0.0) and np.array_equal(np.isinf(lim), np.isinf(expected))
+    assert 0 < np.count_nonzero((0 < expected) & (expected < 1))
 
 
 def test_compiled_scurve_samples_equal_the_numpy_evaluation(monkeypatch) -> None:

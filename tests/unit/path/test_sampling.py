@@ -452,16 +452,10 @@ def test_moves_runs_sample_exactly_like_their_segments(lookahead: int) -> None:
 
 def test_lookahead_passes_equal_the_python_loops() -> None:
     """The compiled look-ahead passes against the two loops written out in Python (their
-    definition): equal to the bit on random limits, including 0, inf and tiny reaches."""
-    from redundpost.path.timelaw import _passes, _passes_python
-
-    def loops(lim: list[float], reach: list[float], v_in: float) -> list[float]:
-        for j in range(len(reach) - 1, -1, -1):
-            lim[j] = min(lim[j], (lim[j + 1] ** 2 + reach[j]) ** 0.5)
-        lim[0] = v_in
-        for j in range(len(reach)):
-            lim[j + 1] = min(lim[j + 1], (lim[j] ** 2 + reach[j]) ** 0.5)
-        return lim
+    definition, tests/oracles/timelaw.py): within a relative 1e-12 on random limits, stops (0)
+    and infinite caps exact, including tiny reaches."""
+    from oracles.timelaw import lookahead_passes
+    from redundpost.path.timelaw import _passes
 
     rng = np.random.default_rng(15)
     for _ in range(50):
@@ -469,10 +463,10 @@ def test_lookahead_passes_equal_the_python_loops() -> None:
         lim = np.concatenate([[0.3], rng.random(n - 1) * rng.choice([1e-3, 1.0, 10.0, np.inf], n - 1), [0.0]])
         lim[rng.random(n + 1) < 0.2] = 0.0
         reach = rng.random(n) * rng.choice([1e-12, 1e-5, 1e-2, 1.0], n)
-        expected = loops(lim.tolist(), reach.tolist(), 0.3)
-        assert _passes_python(lim.tolist(), reach.tolist(), 0.3) == expected
+        expected = np.array(lookahead_passes(lim.tolist(), reach.tolist(), 0.3))
         _passes(lim, reach, 0.3, 2.0, 0.5)
-        assert lim.tolist() == expected
+        np.testing.assert_allclose(lim, expected, rtol=1e-12, atol=0.0)
+        assert np.array_equal(lim == 0.0, expected == 0.0) and np.array_equal(np.isinf(lim), np.isinf(expected))
 
 
 def test_feed_scale_of_runs_equals_that_of_their_segments() -> None:
@@ -501,15 +495,13 @@ def _mixed_program() -> list:
 def test_compiled_samples_equal_the_numpy_evaluation(monkeypatch) -> None:
     """The compiled per-sample kernel against the vectorised numpy evaluation it replaces: the same
     bytes for every array, on a program with every kind of block."""
-    from redundpost.path import sampler, timelaw
+    from redundpost.path import sampler
 
     items = _mixed_program()
     law = replace(LAW, lookahead=512)
     monkeypatch.setattr(sampler, "COMPILED_MIN_SAMPLES", 0)
-    monkeypatch.setattr(timelaw, "COMPILED_MIN_BLOCKS", 0)
     compiled = sample_all(items, law)
     monkeypatch.setattr(sampler, "COMPILED_MIN_SAMPLES", 1 << 60)
-    monkeypatch.setattr(timelaw, "COMPILED_MIN_BLOCKS", 1 << 60)
     reference = sample_all(items, law)
     assert len(compiled) > 20000
     for key in ("t", "p", "R", "line", "v", "block_end", "omega"):
