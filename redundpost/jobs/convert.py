@@ -130,12 +130,12 @@ class ConvertSettings:
         if isinstance(machine, Machine) and cell is not None:
             m = replace(m, cell=m.cell.replaced_by(load_cell(cell)))
         d = dialect_for(m, dialect)  # an unknown name is refused here, before any work
+        if time_law is not None and time_law not in TIME_LAWS:
+            raise UsageError(f"--time-law: one of {', '.join(TIME_LAWS)}, not {time_law!r}")
         # a dialect whose controller joins the targets by a C2 spline needs a plan it can follow:
         # a trapezoid's acceleration steps leave the spline's path at the 12 ms floor
         # (under the optimal law the S-curve is its axis jerk limit: redundpost.path.jerk)
         law = TimeLaw.from_machine(m, ipo_s, s_curve=s_curve or d.smooth_time_law, path_jerk_mm_s3=path_jerk_mm_s3)
-        if time_law is not None and time_law not in TIME_LAWS:
-            raise UsageError(f"--time-law: one of {', '.join(TIME_LAWS)}, not {time_law!r}")
         verdict = Verdict.from_machine(m, path_tol_mm, path_tol_deg)
         frames = _run_frames(m, tool, base, None if isinstance(machine, Machine) or cell is None else cell)
         return cls(m,
