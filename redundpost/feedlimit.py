@@ -522,7 +522,7 @@ def measured(machine, util: AxisUtilisation) -> FeedPlan:
 
 
 def plan(src, machine, settings, inputs=None, ipo_s: float | None = None, budget=None,
-         first_run: AxisUtilisation | None = None, law=None) -> FeedPlan:
+         first_run: AxisUtilisation | None = None, *, law=None) -> FeedPlan:
     """Measuring runs of ``src`` (solve only, speed violations reported, not stopping) until no
     sample is above an axis' speed or acceleration limit, or ``MAX_RUNS``; the caps that got there.
     A position limit stops the run here as it would the conversion (unless ``allow_limits``), and

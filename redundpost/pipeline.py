@@ -77,7 +77,7 @@ def read_program(path: str | Path, warn: Callable[[str], None] | None = None, ma
 
 def sample(items: Iterable[Segment | Event | Moves], machine: Machine, ipo_s: float | None = None,
            chunk_size: int = 8192, budget: Budget | None = None, caps: dict | None = None,
-           postures: Postures | None = None, file: str | Path | None = None,
+           postures: Postures | None = None, file: str | Path | None = None, *,
            law: TimeLaw | None = None) -> Iterator[SampleChunk]:
     """Desired TCP poses of a motion stream at the IPO clock (machine's, or ``ipo_s`` in s), by the
     time law ``law`` (None: the machine file's, :meth:`TimeLaw.from_machine`; its clock ``ipo_s``
@@ -112,7 +112,7 @@ def scale_feed(items: Iterable[Segment | Event | Moves], factor: float) -> Itera
 def sample_file(path: str | Path, machine: Machine, ipo_s: float | None = None,
                 warn: Callable[[str], None] | None = None, chunk_size: int = 8192,
                 opts: InputOptions | None = None, feed_scale: float = 1.0,
-                caps: dict | None = None, law: TimeLaw | None = None) -> Iterator[SampleChunk]:
+                caps: dict | None = None, *, law: TimeLaw | None = None) -> Iterator[SampleChunk]:
     """Desired TCP poses of a program file at the IPO clock (machine's, or ``ipo_s`` in s).
 
     ``feed_scale`` != 1 applies :func:`scale_feed` (tune's robustness term runs a second feed);
@@ -127,7 +127,7 @@ def sample_file(path: str | Path, machine: Machine, ipo_s: float | None = None,
 def sample_file_all(path: str | Path, machine: Machine, ipo_s: float | None = None,
                     warn: Callable[[str], None] | None = None, max_samples: int | None = None,
                     chunk_size: int = 65536, opts: InputOptions | None = None,
-                    feed_scale: float = 1.0, law: TimeLaw | None = None) -> SampleChunk:
+                    feed_scale: float = 1.0, *, law: TimeLaw | None = None) -> SampleChunk:
     """The whole sampled path as one chunk (the tuner reuses it for every evaluation).
 
     The samples are streamed in chunks of ``chunk_size`` and joined at the end. ``max_samples``
@@ -147,7 +147,7 @@ def sample_file_all(path: str | Path, machine: Machine, ipo_s: float | None = No
 
 
 def with_rail_plan(settings: ClikSettings, machine: Machine, src: str | Path, opts: InputOptions | None = None,
-                   ipo_s: float | None = None, caps: dict | None = None, budget: Budget | None = None,
+                   ipo_s: float | None = None, caps: dict | None = None, budget: Budget | None = None, *,
                    law: TimeLaw | None = None) -> ClikSettings:
     """``settings`` with the program's rail plan where ``--rail plan`` asks for one
     (:mod:`redundpost.solver.railplan`): the program sampled once more, with the same clock and

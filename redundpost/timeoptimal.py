@@ -117,7 +117,7 @@ _COLUMNS = ("t", "p", "R", "q", "v", "omega", "line", "end", "joint")
 
 
 def pieces(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
-           postures: Postures | None = None, rail: list | None = None, budget=None,
+           postures: Postures | None = None, rail: list | None = None, budget=None, *,
            law: TimeLaw | None = None) -> Iterator[Recorded]:
     """The program solved once as programmed (the conversion's first run: speeds over a limit are
     measured, not stopping), in pieces that end at a sample the law plans at rest (module
@@ -321,7 +321,7 @@ def _spread(mask: np.ndarray, factor: np.ndarray, prof: jerk.Averaged, sig: np.n
     return out
 
 
-def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0, law: TimeLaw | None = None) -> Timing:
+def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0, *, law: TimeLaw | None = None) -> Timing:
     """The time-optimal time law of :func:`stretches` (module docstring, item 2), with the axes'
     jerk limited where the S-curve law is on (``law.s_curve``; ``law`` None: the machine file's
     :class:`TimeLaw`, whose path limits it also takes); ``t0`` the new time of the first sample (a
@@ -611,7 +611,7 @@ class TimedRun:
 
 
 def stream_timed(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
-                 postures: Postures | None = None, budget=None, law: TimeLaw | None = None) -> TimedRun:
+                 postures: Postures | None = None, budget=None, *, law: TimeLaw | None = None) -> TimedRun:
     """One solve, the time-optimal time law, the tracking solve (module docstring), streamed by the
     pieces of :func:`pieces`: the one solve runs a piece ahead of the tracking solve, so what is
     held is a piece's samples and their new ones, not the program's; ``postures``: as
@@ -620,7 +620,7 @@ def stream_timed(src: str | Path, machine, settings: ClikSettings, inputs: Input
     law = TimeLaw.from_machine(machine, settings.ipo_s) if law is None else law
     run = TimedRun([], 0.0, 0.0)
     rail: list = []
-    source = pieces(src, machine, settings, inputs, postures, rail, budget, law)
+    source = pieces(src, machine, settings, inputs, postures, rail, budget, law=law)
     head = next(source, None)  # the rail plan is made before the first piece
     run.rail_plan = rail[0] if rail else None
     s = replace(settings, stop_on_speed=False)
@@ -638,7 +638,7 @@ def stream_timed(src: str | Path, machine, settings: ClikSettings, inputs: Input
                 yield empty_chunk(index0, [(index0 + i, e) for i, e in piece.events])
                 piece, k = next(source, None), k + 1
                 continue
-            tm = retime(piece, machine, settings.ipo_s, offset, law)
+            tm = retime(piece, machine, settings.ipo_s, offset, law=law)
             out, tau, rail_at = resample(piece, tm, machine, settings.ipo_s, chunk_size=CHUNK, first=k == 0,
                                          index0=index0)
             if replay is not None and rail_at is not None:
@@ -669,7 +669,7 @@ CHUNK = 8192
 
 
 def convert_timed(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
-                  postures: Postures | None = None, law: TimeLaw | None = None) -> TimedRun:
+                  postures: Postures | None = None, *, law: TimeLaw | None = None) -> TimedRun:
     """:func:`stream_timed`, its steps solved to the end (a list) and so its durations known."""
     run = stream_timed(src, machine, settings, inputs, postures, law=law)
     run.steps = list(run.steps)

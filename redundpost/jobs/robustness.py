@@ -193,7 +193,7 @@ class Case:
 
 def prepare(scenario: Scenario, path: str | Path, machine: Machine, base: ClikSettings,
             max_samples: int | None, nominal: SampleChunk | None = None,
-            opts: InputOptions | None = None, law=None) -> Case:
+            opts: InputOptions | None = None, *, law=None) -> Case:
     """Build the case: perturbed machine, path sampled at the case's clock and feed (the program
     read as ``opts`` says, by the time law ``law``: None the machine file's), settings. ``nominal``: the nominal samples, reused where they fit."""
     m = machine

@@ -397,7 +397,7 @@ def tune(path: str | Path, machine: str | Path | Machine = "kr500-rail", budget:
         raise UsageError(f"{path}: the program has no motion: nothing to tune on")
     cases = [Case(NOMINAL, m, chunk, base)]
     if robust:
-        cases += [prepare(sc, path, m, base, max_samples, chunk, inputs, law) for sc in scenarios]
+        cases += [prepare(sc, path, m, base, max_samples, chunk, inputs, law=law) for sc in scenarios]
     ev = _Evaluator(cases, budget, progress, file)
     ev.bounds = (lo, hi)
     ev.limit = budget - 1  # the last run is the final re-evaluation
