@@ -84,7 +84,27 @@ and a step size that changes with the timing), which finite differences of a wri
 PIECE_MIN = 4096
 """Samples the one solve's buffer holds at least before it hands a piece on (:func:`pieces`): a
 piece ends at the last planned rest in the buffer, so the buffer is at most the longest
-rest-to-rest stretch plus this."""
+rest-to-rest stretch plus this, or a receding window (:data:`WINDOW`) where no rest comes."""
+
+WINDOW = 8192
+"""Recorded samples of one receding-horizon window (:func:`pieces`): a stretch that has not come
+to rest within this many samples is timed a window at a time. The window's TOPP-RA solve ends at
+rest at its last sample (so every state it commits can still stop within the window), its first
+``WINDOW - HORIZON`` samples are committed, and the next window starts at the last committed
+sample with its speed (and, with the jerk limit, the profile its moving average still reads).
+A fixed constant: the output's bytes depend on the program and the machine only."""
+
+HORIZON = 2048
+"""The window's last samples that are solved but not committed (:data:`WINDOW`): the committed
+part is the whole stretch's optimum wherever the stopping distance from the speed reached fits in
+these samples (the backward pass's controllable sets then meet the whole stretch's before the
+committed part: 2048 recorded samples are 8 s at 4 ms of the recorded law; a rail at 2.45 m/s
+stopping at 1.9 m/s^2 needs 1.3 s), and slower where it does not (still within every limit)."""
+
+CONTEXT = 64
+"""Recorded samples a window keeps before the part it times (:func:`retime`): the joint path's
+differences, the junction caps and the tangents at the seam are those the window before computed
+there, so the speed carried over is admissible in the new window too."""
 
 JERK_SHARE = 0.95
 """The share of each axis' ``max_jerk`` (and of the tool's ``[path] jerk_mm_s3``) the S-curve's jerk
@@ -110,17 +130,36 @@ class Recorded:
     joint: np.ndarray  # (n,) bool joint-move sample (its q prescribed)
     events: list  # (global sample index, Event)
     rail_plan: object = None  # the rail plan the solve tracked (redundpost.solver.railplan.RailPlan), if any
+    base: int = 0  # the one solve's index of sample 0
+    lead: int = 0  # the first sample this piece times (the samples before it are a window's context)
+    commit: int | None = None  # the last sample it times (None: its last; else a receding window)
+
+    def committed(self) -> "Recorded":
+        """The samples this piece times (``lead`` .. ``commit``), its events' indices in them."""
+        hi = len(self.t) if self.commit is None else self.commit + 1
+        if self.lead == 0 and hi == len(self.t):
+            return self
+        cols = {k: getattr(self, k)[self.lead:hi] for k in _COLUMNS}
+        return Recorded(events=[(k - self.lead, e) for k, e in self.events], rail_plan=self.rail_plan,
+                        base=self.base + self.lead, **cols)
 
 
 _COLUMNS = ("t", "p", "R", "q", "v", "omega", "line", "end", "joint")
 
 
 def pieces(src: str | Path, machine, settings: ClikSettings, inputs: InputOptions | None = None,
-           postures: Postures | None = None, rail: list | None = None, budget=None) -> Iterator[Recorded]:
+           postures: Postures | None = None, rail: list | None = None, budget=None,
+           seams: list | None = None) -> Iterator[Recorded]:
     """The program solved once as programmed (the conversion's first run: speeds over a limit are
     measured, not stopping), in pieces that end at a sample the law plans at rest (module
     docstring, item 1): every rest-to-rest stretch lies whole in one piece, and consecutive pieces
     share that sample (the next piece starts with it). Events carry their index in the piece.
+    A stretch that does not rest within :data:`WINDOW` samples is handed on in receding windows:
+    a piece of ``lead + WINDOW`` samples whose ``commit`` is :data:`HORIZON` samples before its
+    end; the next piece starts :data:`CONTEXT` samples (or, given ``seams``, from the one solve's
+    index the consumer appended to it after timing the window: :attr:`Seam.keep_from`) before
+    that commit, its ``lead`` the commit, and carries the events after it. A window holds no
+    joint-move sample (a buffer with one waits for the rest after it).
     ``postures``: where joint moves after Cartesian motion start (filled by the solve, for a
     reader of the program behind it); ``rail``: given a list, the solve's rail plan is put in it
     before the first piece; ``budget``: the conversion's (:mod:`redundpost.path.budget`: a program
@@ -135,20 +174,61 @@ def pieces(src: str | Path, machine, settings: ClikSettings, inputs: InputOption
     events: list = []
     base = 0  # the global index of the buffer's first sample
     held = 0  # samples in the buffer
+    lead = 0  # the buffer's first sample to time (those before it: a window's context)
+    rests = np.zeros(0, np.int64)  # the buffer's rests after its first sample
     pending: Recorded | None = None  # a piece cut and not yet handed on (the program may end after it)
 
     def cut(upto: int, last: bool = False) -> Recorded:
         """The buffer's samples 0..upto as a piece (its events, and the last piece every event
         left); the buffer keeps upto.. on."""
-        nonlocal base, held, events
+        nonlocal base, held, events, lead, rests
         a = {k: np.concatenate(v) for k, v in cols.items()}
         mine = [(k - base, e) for k, e in events if last or k <= base + upto]
         events = [(k, e) for k, e in events if not last and k > base + upto]
         for k in _COLUMNS:
             cols[k] = [a[k][upto:]]
+        piece = Recorded(events=mine, rail_plan=s.rail_plan, base=base, lead=lead,
+                         **{k: a[k][:upto + 1] for k in _COLUMNS})
         base += upto
         held -= upto
-        return Recorded(events=mine, rail_plan=s.rail_plan, **{k: a[k][:upto + 1] for k in _COLUMNS})
+        lead, rests = 0, rests[rests > upto] - upto
+        return piece
+
+    def window() -> Recorded:
+        """The buffer's first ``lead + WINDOW`` samples as a receding window, committed up to
+        HORIZON samples before its end (at a sample that moves, so a grid point of the law)."""
+        nonlocal events
+        a = {k: np.concatenate(v) for k, v in cols.items()}
+        for k in _COLUMNS:
+            cols[k] = [a[k]]
+        end = lead + WINDOW
+        c = end - 1 - HORIZON
+        step = np.linalg.norm(np.diff(a["p"][lead:end], axis=0), axis=1) + _angles(a["R"][lead:end])
+        while c > lead + 1 and (step[c - lead - 1] < 1e-7 or step[c - lead] < 1e-7):
+            c -= 1
+        mine = [(k - base, e) for k, e in events if k <= base + c]
+        events = [(k, e) for k, e in events if k > base + c]
+        return Recorded(events=mine, rail_plan=s.rail_plan, base=base, lead=lead, commit=c,
+                        **{k: a[k][:end] for k in _COLUMNS})
+
+    def slide(piece: Recorded, keep_from: int) -> None:
+        """The buffer from the one solve's index ``keep_from`` on (at most the window's committed
+        part before its commit, at least CONTEXT samples), the commit its new lead."""
+        nonlocal base, held, lead, rests
+        c = piece.commit
+        k0 = min(max(keep_from - base, c - (WINDOW - HORIZON), 0), c)
+        for k in _COLUMNS:
+            cols[k] = [cols[k][0][k0:]]
+        base += k0
+        held -= k0
+        lead = c - k0
+        rests = rests[rests > k0] - k0
+
+    def long_stretch() -> bool:
+        """The buffer starts a stretch longer than a window, whose window is in it (no rest nor
+        joint-move sample in the window)."""
+        return held >= lead + WINDOW and not (len(rests) and rests[0] < lead + WINDOW) and \
+            not np.concatenate(cols["joint"])[:lead + WINDOW].any()
 
     for step in solve(sample(read_program(src, None, machine, inputs, runs=True), machine, settings.ipo_s,
                              budget=budget, postures=postures, file=src), machine, s, str(src), postures):
@@ -168,11 +248,27 @@ def pieces(src: str | Path, machine, settings: ClikSettings, inputs: InputOption
         joint = np.zeros(n, bool) if ch.q is None else np.isfinite(ch.q[:, 0])
         cols["joint"].append(joint)
         rest = np.flatnonzero((ch.v == 0.0) & (np.broadcast_to(ch.omega, (n,)) == 0.0) & ~joint) + held
+        rests = np.concatenate([rests, rest[rest > 0]])
         held += n
-        if len(rest) and rest[-1] > 0 and held > PIECE_MIN:
-            if pending is not None:
-                yield pending
-            pending = cut(int(rest[-1]))
+        for again in (True, False):
+            while long_stretch():  # a stretch longer than a window: timed a window at a time
+                if pending is not None:
+                    yield pending
+                    pending = None
+                asked = len(seams) if seams is not None else 0
+                piece = window()
+                yield piece
+                keep = seams[-1] if seams is not None and len(seams) > asked else piece.base + piece.commit - CONTEXT
+                slide(piece, keep)
+            if not again or not len(rests):
+                break
+            if (len(rest) and rest[-1] > 0 and held > PIECE_MIN) or held >= lead + WINDOW:
+                # (the second: a rest in an earlier chunk, a stretch after it as long as a window)
+                if pending is not None:
+                    yield pending
+                pending = cut(int(rests[-1]))
+            else:
+                break
     if pending is not None and held <= 1:  # nothing after the last piece's end but its events
         pending.events.extend((k - base + len(pending.t) - 1, e) for k, e in events)
         yield pending
@@ -193,13 +289,14 @@ def _angles(R: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip((np.trace(D, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0))
 
 
-def stretches(rec: Recorded) -> list[slice]:
+def stretches(rec: Recorded, open_start: bool = False) -> list[slice]:
     """Rest-to-rest runs of Cartesian samples that move or turn the tool: a sample the law plans at
     rest (neither moving nor turning) inside the program ends one and starts the next; joint-move
-    samples are none's."""
+    samples are none's. ``open_start``: the first sample starts one wherever it is (a receding
+    window's continuation, :class:`Seam`)."""
     n = len(rec.t)
     rest = ((rec.v == 0.0) & (rec.omega == 0.0)) | rec.joint
-    out, start = [], None
+    out, start = [], (0 if open_start and n and not rec.joint[0] else None)
     for i in np.flatnonzero(rest).tolist():
         if rec.joint[i]:  # a joint move (at rest at its end): the Cartesian rest before it closed the
             start = i  # stretch already; the next one starts from the move's end
@@ -245,6 +342,26 @@ class Timing:
     m1: np.ndarray  # (n, 4) the same at its end
     profiles: list = field(default_factory=list)  # per stretch its jerk.Averaged
     starts: np.ndarray = field(default_factory=lambda: np.zeros(0))  # per stretch its start time (s)
+    seam: "Seam | None" = None  # a receding window's: where the next window goes on
+
+
+@dataclass
+class Seam:
+    """Where a receding window's committed part ends (:data:`WINDOW`), for the next window: the
+    raw TOPP-RA profile it continues, at the one solve's sample indices of its grid points (the
+    last one is where the next window's own solve starts, at its speed; before it, with the jerk
+    limit, the profile the moving average of width ``width`` still reads at the committed part's
+    end, so the average goes on unchanged), their ``x = s'^2``, the steps' durations, the time of
+    the first grid point (s, the stretch's profile's clock), and the one solve's index from which
+    the next window holds the recorded samples (:data:`CONTEXT` before the first grid point or the
+    commit)."""
+
+    grid: np.ndarray
+    x: np.ndarray
+    dt: np.ndarray
+    width: float
+    start_s: float
+    keep_from: int
 
 
 def limits(machine) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -254,40 +371,95 @@ def limits(machine) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             JERK_SHARE * np.array([a.jerk_limit for a in machine.axes]))
 
 
+@dataclass
+class Prefix:
+    """The raw TOPP-RA profile a receding window continues over its first grid points
+    (:class:`Seam`): ``x`` there, the steps' durations between them, the average's width."""
+
+    x: np.ndarray
+    dt: np.ndarray
+    width: float
+
+    @property
+    def r(self) -> int:
+        """The grid point the window's own solve starts at."""
+        return len(self.x) - 1
+
+
+SEAM_TOL = 1e-9
+"""How far (of the controllable set's upper end) the speed a window carries over may lie outside
+the next window's controllable set at the seam and be brought into it: the rounding of the path
+coordinate summed from another sample (:func:`redundpost.path.topp.parameterize`'s ``start_tol``)."""
+
+
+def _solve(sig: np.ndarray, X: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray,
+           pre: Prefix | None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`redundpost.path.topp.parameterize` of a stretch, at rest at its end; from rest at its
+    start, or (``pre``) with its first grid points' profile given and solved on from the last of
+    them at its speed."""
+    if pre is None:
+        return topp.parameterize(sig, X, a, b, c)
+    r = pre.r
+    x, dt = topp.parameterize(sig[r:], X[r:], a[r:], b[r:], c[r:], x_start=float(pre.x[-1]), start_tol=SEAM_TOL)
+    return np.concatenate([pre.x[:-1], x]), np.concatenate([pre.dt, dt])
+
+
 def jerk_limited(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray, Q: np.ndarray,
                  cuts: list[int], v_max: np.ndarray, a_max: np.ndarray, j_max: np.ndarray,
-                 step_s: float) -> jerk.Averaged:
+                 step_s: float, pre: Prefix | None = None, t_from: float = 0.0, g_from: int = 0,
+                 g_to: int | None = None) -> jerk.Averaged:
     """The TOPP-RA profile of one stretch averaged in time so that every axis (the columns of
     ``a`` but the last: joints and the tool's virtual axes, whose values at the grid are ``Q``)
     stays within ``v_max``, ``a_max`` and ``j_max`` (:mod:`redundpost.path.jerk`'s rounds; ``cuts``
-    the block ends inside). ``step_s``: where it is measured (the IPO clock)."""
+    the block ends inside). ``step_s``: where it is measured (the IPO clock). ``pre``: a receding
+    window's continuation (:func:`_solve`): the average keeps the prefix's width, and only what
+    comes after the committed part (times from ``t_from``, grid points from ``g_from``) is measured
+    and changed. ``g_to``: a receding window's commit (its grid point), after which nothing is
+    measured (the stop at the window's end is never run: the next window solves on from the
+    commit; its deceleration, straight from the acceleration, would widen the average for nothing)."""
     qs = a[:, :-1]
     qss, qsss = jerk.curvature(sig, Q, cuts)
     X = np.array(x_max, dtype=float)
-    x, steps = topp.parameterize(sig, X, a, b, c)
-    u = (x[1:] - x[:-1]) / (2.0 * np.diff(sig))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        width = float(np.nanmax(np.where(np.isfinite(j_max), np.abs(qs[:-1] * u[:, None]) / j_max, 0.0), initial=0.0))
+    x, steps = _solve(sig, X, a, b, c, pre)
+    if pre is None:
+        u = (x[1:] - x[:-1]) / (2.0 * np.diff(sig))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            width = float(np.nanmax(np.where(np.isfinite(j_max), np.abs(qs[:-1] * u[:, None]) / j_max, 0.0),
+                                    initial=0.0))
+    else:
+        width = pre.width
     prof = jerk.Averaged(sig, x, steps, width)
     bound = np.sqrt(np.maximum(np.asarray(x_max, dtype=float), 0.0))
+    fixed = np.zeros(len(sig), bool)
+    if pre is not None:
+        fixed[:pre.r + 1] = True  # the prefix's bounds are the window before's (its start speed among them)
     for _ in range(jerk.MAX_ROUNDS):
         got = jerk.measure(prof, qs, qss, qsss, v_max / SPEED_SHARE, a_max / ACC_SHARE, j_max, step_s)
-        over = np.maximum(np.maximum(got.speed, got.acc), got.jerk) > 1.0
+        over = (np.maximum(np.maximum(got.speed, got.acc), got.jerk) > 1.0) & (got.t >= t_from)
         # the speed bound of the grid (the feed, the junction caps) where the average passes each point
-        v_at = prof.at(prof.time_of(sig))[1]
-        fast = v_at > bound * (1.0 + 1e-9) + 1e-12
+        at = prof.time_of(sig)
+        v_at = prof.at(at)[1]
+        fast = (v_at > bound * (1.0 + 1e-9) + 1e-12) & (np.arange(len(sig)) >= g_from)
+        if g_to is not None:
+            over &= got.t <= at[g_to]
+            fast[g_to + 1:] = False
         if not np.any(over) and not np.any(fast):
             break
         if np.any(fast) and not np.any(over):  # the average above a grid point's own bound: lower its window
             ratio = np.where(fast, (bound / np.where(fast, v_at, 1.0)) ** 2, 1.0)
-            X = np.minimum(X, np.maximum(x, 0.0) * _spread(fast, ratio * 0.99, prof, sig))
-            x, steps = topp.parameterize(sig, X, a, b, c)
+            Xn = np.where(fixed, X, np.minimum(X, np.maximum(x, 0.0) * _spread(fast, ratio * 0.99, prof, sig)))
+            try:
+                x, steps = _solve(sig, Xn, a, b, c, pre)
+            except topp.Infeasible:  # the speed carried over cannot slow down for it: what is over is measured
+                break
+            X = Xn
             prof = jerk.Averaged(sig, x, steps, prof.width)
             continue
-        # the path jerk term alone over its limit: a wider average; else a lower speed where the
-        # window of each sample over its limits averages the profile
+        # the path jerk term alone over its limit: a wider average (not in a window that goes on
+        # from another: the committed part was averaged with the width it has); else a lower speed
+        # where the window of each sample over its limits averages the profile
         pj = over & (got.path_jerk > 1.0)
-        if np.any(pj):
+        if np.any(pj) and pre is None:
             prof = jerk.Averaged(sig, x, steps, prof.width * min(2.0, 1.02 * float(got.path_jerk[pj].max())))
             continue
         scale = np.ones(len(sig))
@@ -299,8 +471,12 @@ def jerk_limited(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarra
             i0 = max(int(np.searchsorted(sig, s_lo, side="right")) - 1, 0)
             i1 = min(int(np.searchsorted(sig, s_hi, side="left")), len(sig) - 1)
             scale[i0:i1 + 1] = np.minimum(scale[i0:i1 + 1], f)
-        X = np.minimum(X, np.maximum(x, 0.0) * scale)
-        x, steps = topp.parameterize(sig, X, a, b, c)
+        Xn = np.where(fixed, X, np.minimum(X, np.maximum(x, 0.0) * scale))
+        try:
+            x, steps = _solve(sig, Xn, a, b, c, pre)
+        except topp.Infeasible:  # as above
+            break
+        X = Xn
         prof = jerk.Averaged(sig, x, steps, prof.width)
     return prof
 
@@ -318,11 +494,66 @@ def _spread(mask: np.ndarray, factor: np.ndarray, prof: jerk.Averaged, sig: np.n
     return out
 
 
-def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0) -> Timing:
+def _junction_caps(sig: np.ndarray, q: np.ndarray, cuts: list[int], jump: np.ndarray, ipo_s: float,
+                   x_max: np.ndarray) -> None:
+    """In place on ``x_max``: the speed cap of each block end ``cuts`` (grid indices, the joints
+    ``q`` at the grid) that carries speed where the joints turn (:func:`retime`): s' at most
+    ``jump ipo / (2 |dq/dsigma+ - dq/dsigma-|)`` within one and a half IPO steps of it (path
+    coordinate within ``1.5 cap ipo``) and at its grid neighbours. The caps are per block end in
+    one pass over arrays, the grid points each reaches found by bisection of the grid."""
+    c = np.array([j for j in cuts if 2 <= j <= len(sig) - 3], dtype=np.int64)
+    if not len(c):
+        return
+    left = (q[c] - q[c - 1]) / (sig[c] - sig[c - 1])[:, None]
+    right = (q[c + 1] - q[c]) / (sig[c + 1] - sig[c])[:, None]
+    J = np.abs(right - left)
+    with np.errstate(divide="ignore"):
+        cap = np.min(np.where(J > 0, jump * ipo_s / (2.0 * np.where(J > 0, J, 1.0)), np.inf), axis=1)
+    reach = 1.5 * cap * ipo_s
+    finite = np.isfinite(cap)  # no turn: no cap
+    c, cap, reach = c[finite], cap[finite], reach[finite]
+    lo = np.minimum(np.searchsorted(sig, sig[c] - reach, side="left") - 1, c - 1).clip(0)
+    hi = np.maximum(np.searchsorted(sig, sig[c] + reach, side="right") + 1, c + 2).clip(max=len(sig))
+    for j, cj, rj, a, b in zip(c.tolist(), cap.tolist(), reach.tolist(), lo.tolist(), hi.tolist()):
+        near = np.abs(sig[a:b] - sig[j]) <= rj
+        near[j - 1 - a:j + 2 - a] = True  # and its neighbours on the grid, however far they are
+        view = x_max[a:b]
+        view[near] = np.minimum(view[near], cj * cj)
+
+
+def _block_tangents(sig: np.ndarray, Y: np.ndarray, bounds: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """Per grid step k (k - 1 -> k) the tangents ``dY/dsigma`` at its start and its end within its
+    block (``bounds``: the grid indices of the blocks' ends, the first and last grid points among
+    them): the three-point difference of :func:`redundpost.path.topp.derivatives` inside a block,
+    the one-sided one at its ends (a block of two grid points: its chord), as that function gives
+    them per block, for all blocks in one pass."""
+    D = (Y[1:] - Y[:-1]) / (sig[1:] - sig[:-1])[:, None]  # one-sided, the step from p
+    C = np.zeros_like(Y)
+    if len(sig) >= 3:
+        h0, h1 = (sig[1:-1] - sig[:-2])[:, None], (sig[2:] - sig[1:-1])[:, None]
+        C[1:-1] = (-h1 / (h0 * (h0 + h1))) * Y[:-2] + ((h1 - h0) / (h0 * h1)) * Y[1:-1] + \
+            (h0 / (h1 * (h0 + h1))) * Y[2:]
+    k = np.arange(1, len(sig))
+    b = np.asarray(bounds, dtype=np.int64)
+    blk = np.searchsorted(b, k, side="left") - 1
+    start, end = b[blk], b[blk + 1]
+    m0 = np.where((k - 1 == start)[:, None], D, C[:-1])
+    m1 = np.where((k == end)[:, None], D, C[1:])
+    return m0, m1
+
+
+def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0, seam: Seam | None = None) -> Timing:
     """The time-optimal time law of :func:`stretches` (module docstring, item 2), with the axes'
     jerk limited where the machine's S-curve law is on (``machine.s_curve``); ``t0`` the new time
-    of the first sample (a piece's: the times summed on from it in the order the whole program's are)."""
+    of the first sample (a piece's: the times summed on from it in the order the whole program's are).
+    For the samples ``rec.lead`` .. ``rec.commit`` (:meth:`Recorded.committed`; ``t0`` the time of
+    the first of them): a receding window (``commit`` set) solves its last stretch to rest at the
+    window's end and commits it up to ``commit``, its :class:`Seam` in the result; the window after
+    (``seam``, the one before's) builds the first stretch's problem over its context too and solves
+    it on from the seam's profile."""
     n = len(rec.t)
+    lo = rec.lead
+    hi = n - 1 if rec.commit is None else rec.commit
     vmax, amax, jmax = limits(machine)
     jump = JUMP_SHARE * np.array([a.max_acc for a in machine.axes])
     idx = machine.output_index
@@ -335,11 +566,11 @@ def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0) -> Timing:
     rail = next((a.q_index for a in machine.axes if a.kind == "prismatic"), None)
     Y = np.column_stack([rec.p, rec.q[:, rail] if rail is not None else np.zeros(n)])
     m0, m1 = np.zeros((n, 4)), np.zeros((n, 4))
-    profiles, first = [], []
+    profiles, first, kepts = [], [], []
     # the tool's virtual axes (arc length, rotation angle): the path jerk of [path] jerk_mm_s3, the
     # rotation none
     jv = np.concatenate([jmax, [JERK_SHARE * machine.path_jerk, np.inf]])
-    for sl in stretches(rec):
+    for sl in stretches(rec, open_start=seam is not None):
         sig, x_max, a, b, c, keep = topp.joint_path_problem(rec.p[sl], rec.R[sl], rec.q[sl][:, idx], feed[sl],
                                                             vmax, amax, machine.path_acc, machine.orient_speed,
                                                             machine.orient_acc)
@@ -351,29 +582,12 @@ def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0) -> Timing:
         # two steps around a block end (one IPO cycle between them, at least half of it a mean
         # step) that reads as 2 s' J / ipo: s' is held to JUMP_SHARE a_max ipo / (2 J) there and
         # within one and a half IPO steps of it
-        cuts = [j for j in range(1, len(kept) - 1) if rec.end[kept[j]]]
-        for j in cuts:
-            if j < 2 or j > len(kept) - 3:
-                continue
-            left = (rec.q[kept[j], idx] - rec.q[kept[j - 1], idx]) / (sig[j] - sig[j - 1])
-            right = (rec.q[kept[j + 1], idx] - rec.q[kept[j], idx]) / (sig[j + 1] - sig[j])
-            J = np.abs(right - left)
-            with np.errstate(divide="ignore"):
-                cap = np.min(np.where(J > 0, jump * ipo_s / (2.0 * np.where(J > 0, J, 1.0)), np.inf))
-            # over the IPO steps beside the block end, not at its grid point alone (the speed of
-            # those steps is what the jump is taken at)
-            near = np.abs(sig - sig[j]) <= 1.5 * cap * ipo_s
-            near[j - 1:j + 2] = True  # and its neighbours on the grid, however far they are
-            x_max[near] = np.minimum(x_max[near], cap * cap)
+        cuts = (np.flatnonzero(rec.end[kept[1:-1]]) + 1).tolist()
+        _junction_caps(sig, rec.q[kept][:, idx], cuts, jump, ipo_s, x_max)
         # the tangents of the tool's position and the rail along the path coordinate, per block (a
         # block end's own on each side: the corner the path has there stays); the resampling runs
         # the cubic Hermite through them (resample)
-        bounds = [0] + [j for j in range(1, len(kept) - 1) if rec.end[kept[j]]] + [len(kept) - 1]
-        for j0, j1 in zip(bounds[:-1], bounds[1:]):
-            seg = kept[j0:j1 + 1]
-            d1 = topp.derivatives(sig[j0:j1 + 1], Y[seg])[0] if len(seg) >= 3 else \
-                np.tile((Y[seg[-1]] - Y[seg[0]]) / (sig[j1] - sig[j0]), (len(seg), 1))
-            m0[seg[1:]], m1[seg[1:]] = d1[:-1], d1[1:]
+        m0[kept[1:]], m1[kept[1:]] = _block_tangents(sig, Y[kept], [0] + cuts + [len(kept) - 1])
         # the tool's speed as resampled: within step i the Hermite's |dp/dsigma| (its largest over
         # the step) times s', and s'^2 is linear between the step's grid points, so the feed holds
         # over the whole step when it holds at both its ends with that largest factor (the
@@ -391,13 +605,29 @@ def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0) -> Timing:
         # ones joined): the virtual axes' values, and their steps the steps' length and rotation
         l_k = np.concatenate([[0.0], np.cumsum(dl[sl.start + 1:sl.stop])])[kept - sl.start]
         th_k = np.concatenate([[0.0], np.cumsum(dth[sl.start + 1:sl.stop])])[kept - sl.start]
+        pre, start_s, g_from, t_from = None, None, 0, 0.0
+        if seam is not None and sl.start == 0:  # the window before's profile goes on: its grid points
+            # here, the problem from the first of them on (the context before it only for the
+            # differences, caps and tangents)
+            at = np.searchsorted(kept, seam.grid - rec.base)
+            if np.any(at >= len(kept)) or not np.array_equal(kept[np.minimum(at, len(kept) - 1)], seam.grid - rec.base):
+                raise RuntimeError("a receding window's seam is not on the next window's grid")
+            g0 = int(at[0])
+            sig, x_max, a, b, c = sig[g0:], x_max[g0:], a[g0:], b[g0:], c[g0:]
+            kept, l_k, th_k = kept[g0:], l_k[g0:], th_k[g0:]
+            cuts = [j - g0 for j in cuts if 1 <= j - g0 <= len(kept) - 2]
+            pre = Prefix(np.asarray(seam.x, dtype=float), np.asarray(seam.dt, dtype=float), seam.width)
+            start_s, g_from, t_from = seam.start_s, int(np.searchsorted(kept, lo)), t0 - seam.start_s
         if machine.s_curve:
             vv = np.concatenate([vmax, [np.inf, np.inf]])  # the virtual axes' speeds are x_max's already
             av = np.concatenate([amax, [machine.path_acc, machine.orient_acc]])
             Q = np.column_stack([rec.q[kept][:, idx], l_k, th_k])
-            prof = jerk_limited(sig, x_max, a, b, c, Q, cuts, vv, av, jv, ipo_s)
+            g_to = None
+            if rec.commit is not None and kept[0] <= hi < kept[-1]:
+                g_to = int(np.searchsorted(kept, hi))
+            prof = jerk_limited(sig, x_max, a, b, c, Q, cuts, vv, av, jv, ipo_s, pre, t_from, g_from, g_to)
         else:
-            x, steps = _within_by_differences(sig, x_max, a, b, c, rec.q[kept][:, idx], amax)
+            x, steps = _within_by_differences(sig, x_max, a, b, c, rec.q[kept][:, idx], amax, pre)
             prof = jerk.Averaged(sig, x, steps, 0.0)
         # the step between kept samples k0 -> k1 is the recorded step into k1 (the profile's own
         # step where it is not averaged); standing samples between them (left out: no length) take
@@ -408,11 +638,45 @@ def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0) -> Timing:
         sig1[kept[1:]] = sig[1:]
         ds[kept[1:]] = np.diff(sig)
         profiles.append(prof)
-        first.append(kept[0])
+        first.append((kept[0], start_s))
+        kepts.append(kept)
         dl[kept[1:]], dth[kept[1:]] = np.diff(l_k), np.diff(th_k)
-    dt[0] = t0
+    dt[:lo] = 0.0  # the context's samples: the window before timed them
+    dt[lo] = t0
     t = np.cumsum(dt)
-    return Timing(t, stretch, sig1, ds, dl, dth, m0, m1, profiles, t[np.array(first, dtype=np.int64)])
+    starts = np.array([t[k] if s0 is None else s0 for k, s0 in first], dtype=float)
+    out = None
+    if rec.commit is not None:
+        out = _seam(rec, t, profiles[-1], kepts[-1], float(starts[-1]), hi) if kepts and kepts[-1][0] <= hi \
+            < kepts[-1][-1] else None
+        if out is None:
+            raise RuntimeError("a receding window's commit is not in its last stretch")
+    part = slice(lo, hi + 1)
+    return Timing(t[part], stretch[part], sig1[part], ds[part], dl[part], dth[part], m0[part], m1[part], profiles,
+                  starts, out)
+
+
+def _seam(rec: Recorded, t: np.ndarray, prof: jerk.Averaged, kept: np.ndarray, start_s: float, c: int) -> Seam:
+    """A receding window's :class:`Seam` at its commit ``c`` (a grid point of its last stretch,
+    whose profile ``prof`` on the samples ``kept`` started at ``start_s``): the raw profile's grid
+    points from the last one the average at ``t[c]`` reads (``width`` before it) to the first at or
+    after it; without the average (width 0) the commit alone."""
+    gc = int(np.searchsorted(kept, c))
+    if gc >= len(kept) or kept[gc] != c:
+        raise RuntimeError("a receding window's commit is not a grid point")
+    if prof.width == 0.0:
+        g0 = g1 = gc
+        t_first = float(t[c])
+    else:
+        tl = float(t[c]) - start_s
+        g1 = max(int(np.searchsorted(prof.T, tl, side="left")), gc)
+        g0 = min(max(int(np.searchsorted(prof.T, tl - prof.width, side="right")) - 1, 0), gc)
+        t_first = start_s + float(prof.T[g0])
+    if g1 >= len(kept) - 1:
+        raise RuntimeError("a receding window's seam reaches its end")
+    grid = kept[g0:g1 + 1] + rec.base
+    return Seam(grid, prof.x[g0:g1 + 1].copy(), prof.dt[g0:g1].copy(), prof.width, t_first,
+                int(grid[0]) - CONTEXT)
 
 
 HERMITE_POINTS = 33
@@ -440,7 +704,7 @@ above their acceleration share (:func:`_within_by_differences`)."""
 
 
 def _within_by_differences(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray,
-                           q: np.ndarray, amax: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                           q: np.ndarray, amax: np.ndarray, pre: Prefix | None = None) -> tuple[np.ndarray, np.ndarray]:
     """:func:`redundpost.path.topp.parameterize`, then the joints ``q`` (N + 1, axes) read as a
     written program reads them: the speed of each step ``dq / dt``, the acceleration the change of
     that speed over the mean of two steps. TOPP-RA holds ``|q' u + q'' x| <= amax`` at the grid
@@ -449,22 +713,34 @@ def _within_by_differences(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b:
     just after a joint move, kukacnc-cell's line 17 at 1.11 times its share), the differences read
     more. There x_max is lowered by that ratio at the grid point and its neighbours (speeds times
     lambda: accelerations times lambda^2 = x times lambda^2) and the stretch solved again, at
-    most :data:`DIFFERENCE_PASSES` times. Returns ``(x, steps)``."""
+    most :data:`DIFFERENCE_PASSES` times. Returns ``(x, steps)``. ``pre``: a receding window's
+    continuation (:func:`_solve`), whose prefix is the window before's and is neither read nor
+    lowered (the start speed carried over stays; where it cannot slow down for a lowered bound,
+    the last admissible pass is kept)."""
     x_max = np.array(x_max, dtype=float)
+    r = 0 if pre is None else pre.r
+    x, steps = _solve(sig, x_max, a, b, c, pre)
     for _ in range(DIFFERENCE_PASSES):
-        x, steps = topp.parameterize(sig, x_max, a, b, c)
         if len(steps) < 2:
             return x, steps
         V = np.diff(q, axis=0) / steps[:, None]
         A = np.diff(V, axis=0) / (0.5 * (steps[1:] + steps[:-1]))[:, None]
         ratio = np.max(np.abs(A) / amax[None, :], axis=1)  # at interior grid point j + 1
-        over = np.flatnonzero(ratio > 1.0 + 1e-6)
+        over = np.flatnonzero((ratio > 1.0 + 1e-6) & (np.arange(1, len(ratio) + 1) > r))
         if not len(over):
             return x, steps
+        lowered = x_max.copy()
         for j in over.tolist():
-            near = slice(j, j + 3)
-            x_max[near] = np.minimum(x_max[near], x[near] / ratio[j])
-    return topp.parameterize(sig, x_max, a, b, c)
+            near = slice(max(j, r + 1 if pre is not None else 0), j + 3)
+            lowered[near] = np.minimum(lowered[near], x[near] / ratio[j])
+        try:
+            x, steps = _solve(sig, lowered, a, b, c, pre)
+        except topp.Infeasible:
+            if pre is None:
+                raise
+            return x, steps
+        x_max = lowered
+    return x, steps
 
 
 def _slerp(Ra: np.ndarray, Rb: np.ndarray, lam: np.ndarray) -> np.ndarray:
@@ -483,11 +759,13 @@ def _slerp(Ra: np.ndarray, Rb: np.ndarray, lam: np.ndarray) -> np.ndarray:
 
 
 def resample(rec: Recorded, tm: Timing, machine, ipo_s: float, chunk_size: int = 8192, first: bool = True,
-             index0: int = 0) -> tuple[list[SampleChunk], np.ndarray, np.ndarray | None]:
+             index0: int = 0, last: bool = True) -> tuple[list[SampleChunk], np.ndarray, np.ndarray | None]:
     """The new time law at the IPO clock (module docstring, item 3), in chunks; the new samples'
     times and the recorded rail at each (None: no rail). ``first`` False: a piece after the first
     (:func:`pieces`), whose first sample the piece before wrote already; ``index0`` the global
-    index of the piece's first new sample."""
+    index of the piece's first new sample; ``last`` False: a receding window's committed part,
+    whose last time is a new sample only where the IPO grid or a block end has one (the samples
+    do not depend on where the windows end)."""
     T = tm.t
     grid = np.arange(int(math.floor(T[0] / ipo_s + 1e-9)) + 1, int(math.floor(T[-1] / ipo_s + 1e-9)) + 1) * ipo_s
     ends = T[rec.end]
@@ -496,7 +774,7 @@ def resample(rec: Recorded, tm: Timing, machine, ipo_s: float, chunk_size: int =
         e = np.sort(ends)
         j = np.searchsorted(e, grid)
         near = (np.abs(grid - e[np.minimum(j, len(e) - 1)]) < 1e-9) | (np.abs(grid - e[np.maximum(j - 1, 0)]) < 1e-9)
-    tau = np.unique(np.concatenate([[T[0]], grid[~near], ends, [T[-1]]]))
+    tau = np.unique(np.concatenate([[T[0]], grid[~near], ends, [T[-1]] if last else []]))
     tau = tau[np.concatenate([[True], np.diff(tau) > 1e-9])]
     if not first:
         tau = tau[1:]
@@ -613,7 +891,8 @@ def stream_timed(src: str | Path, machine, settings: ClikSettings, inputs: Input
     :func:`pieces`', ``budget`` too."""
     run = TimedRun([], 0.0, 0.0)
     rail: list = []
-    source = pieces(src, machine, settings, inputs, postures, rail, budget)
+    seams: list = []  # where each window's successor holds the recorded samples from (pieces)
+    source = pieces(src, machine, settings, inputs, postures, rail, budget, seams)
     head = next(source, None)  # the rail plan is made before the first piece
     run.rail_plan = rail[0] if rail else None
     s = replace(settings, stop_on_speed=False)
@@ -624,6 +903,7 @@ def stream_timed(src: str | Path, machine, settings: ClikSettings, inputs: Input
 
     def chunks() -> Iterator[SampleChunk]:
         piece, k, offset, index0 = head, 0, 0.0, 0
+        seam: Seam | None = None  # the last window's, for the piece after it
         partial: SampleChunk | None = None  # a piece's last chunk short of chunk_size: joined to the next
         before = 0.0  # the first time of the chunk handed on last (the solve may not have solved it)
         while piece is not None:
@@ -631,9 +911,13 @@ def stream_timed(src: str | Path, machine, settings: ClikSettings, inputs: Input
                 yield empty_chunk(index0, [(index0 + i, e) for i, e in piece.events])
                 piece, k = next(source, None), k + 1
                 continue
-            tm = retime(piece, machine, settings.ipo_s, offset)
+            tm = retime(piece, machine, settings.ipo_s, offset, seam)
+            seam = tm.seam
+            if seam is not None:
+                seams.append(seam.keep_from)
+            piece = piece.committed()
             out, tau, rail_at = resample(piece, tm, machine, settings.ipo_s, chunk_size=CHUNK, first=k == 0,
-                                         index0=index0)
+                                         index0=index0, last=seam is None)
             if replay is not None and rail_at is not None:
                 replay.extend(tau, rail_at)
             index0 += len(tau)

@@ -86,11 +86,13 @@ def _static_xmax(lo0, lo1, hi0, hi1) -> np.ndarray:
 
 
 def parameterize(s: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray,
-                 x_start: float = 0.0, x_end: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+                 x_start: float = 0.0, x_end: float = 0.0, start_tol: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
     """The time-optimal ``x = s'^2`` at each grid point ``s`` (N + 1) and the duration of each
     step (N), for speed bounds ``x_max`` (N + 1) and acceleration rows ``a, b, c`` ((N + 1, m):
-    ``|a u + b x| <= c``, the constraint of grid point i on the step from it; ``c >= 0``). Raises
-    :class:`Infeasible` if ``x_start`` is not controllable."""
+    ``|a u + b x| <= c``, the constraint of grid point i on the step from it; ``c >= 0``), from
+    ``x_start`` to ``x_end``. Raises :class:`Infeasible` if ``x_start`` is not controllable; one
+    outside the controllable set ``K_0`` by at most ``start_tol`` of its upper end (the rounding of
+    a grid rebuilt around the same point: a receding window's seam) is brought into it."""
     s = np.asarray(s, dtype=float)
     n = len(s) - 1
     if n < 1:
@@ -110,7 +112,7 @@ def parameterize(s: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarray,
     empty = int(_backward(D, X, *rows, n, m, float(min(x_end, X[n])), klo, khi))
     if empty >= 0:  # no x there reaches K_{i+1}: the path cannot be run
         raise Infeasible(f"no admissible speed at grid point {empty} (s = {s[empty]:.6g})")
-    if not (klo[0] - 1e-12 * max(1.0, khi[0]) <= x_start <= khi[0] + 1e-12 * max(1.0, khi[0])):
+    if not (klo[0] - start_tol * max(1.0, khi[0]) <= x_start <= khi[0] + start_tol * max(1.0, khi[0])):
         raise Infeasible(f"the start speed^2 {x_start:g} is outside the controllable set [{klo[0]:g}, {khi[0]:g}]")
     x = np.empty(n + 1)
     x[0] = min(max(x_start, klo[0]), khi[0])

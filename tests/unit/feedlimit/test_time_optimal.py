@@ -156,7 +156,7 @@ def test_the_one_solve_is_held_a_stretch_at_a_time_not_the_program(tmp_path: Pat
 
 def test_the_pieces_give_the_joints_the_whole_program_in_one_piece_gives(tmp_path: Path,
                                                                          monkeypatch: pytest.MonkeyPatch) -> None:
-    """Streamed by pieces or held whole (the buffer's floor beyond the program), the tracking
+    """Streamed by pieces or held whole (the buffer's floor and the window beyond the program), the tracking
     solve's times and joints are the same bits: a piece's times are summed on from the last one's
     in the whole program's order, its chunks end where the whole program's do, and the rail is
     replayed over the pieces' seams."""
@@ -169,6 +169,7 @@ def test_the_pieces_give_the_joints_the_whole_program_in_one_piece_gives(tmp_pat
     assert len(list(timeoptimal.pieces(src, m, s))) >= 2
     t1, q1, _ = _joints(convert_timed(src, m, s), m)
     monkeypatch.setattr(timeoptimal, "PIECE_MIN", 10 ** 9)
+    monkeypatch.setattr(timeoptimal, "WINDOW", 10 ** 9)  # a buffer as long as a window is cut at its last rest
     assert len(list(timeoptimal.pieces(src, m, s))) == 1
     t2, q2, _ = _joints(convert_timed(src, m, s), m)
     assert np.array_equal(t1, t2) and np.array_equal(q1, q2)
