@@ -86,7 +86,7 @@ PIECE_MIN = 4096
 piece ends at the last planned rest in the buffer, so the buffer is at most the longest
 rest-to-rest stretch plus this, or a receding window (:data:`WINDOW`) where no rest comes."""
 
-WINDOW = 8192
+WINDOW = 16384
 """Recorded samples of one receding-horizon window (:func:`pieces`): a stretch that has not come
 to rest within this many samples is timed a window at a time. The window's TOPP-RA solve ends at
 rest at its last sample (so every state it commits can still stop within the window), its first
@@ -514,11 +514,12 @@ def _junction_caps(sig: np.ndarray, q: np.ndarray, cuts: list[int], jump: np.nda
     c, cap, reach = c[finite], cap[finite], reach[finite]
     lo = np.minimum(np.searchsorted(sig, sig[c] - reach, side="left") - 1, c - 1).clip(0)
     hi = np.maximum(np.searchsorted(sig, sig[c] + reach, side="right") + 1, c + 2).clip(max=len(sig))
-    for j, cj, rj, a, b in zip(c.tolist(), cap.tolist(), reach.tolist(), lo.tolist(), hi.tolist()):
-        near = np.abs(sig[a:b] - sig[j]) <= rj
-        near[j - 1 - a:j + 2 - a] = True  # and its neighbours on the grid, however far they are
-        view = x_max[a:b]
-        view[near] = np.minimum(view[near], cj * cj)
+    # every block end's grid points lo..hi - 1 in one array (the block end each belongs to: own)
+    size = hi - lo
+    own = np.repeat(np.arange(len(c)), size)
+    at = np.arange(int(size.sum())) - np.repeat(np.cumsum(size) - size, size) + lo[own]
+    near = (np.abs(sig[at] - sig[c[own]]) <= reach[own]) | (np.abs(at - c[own]) <= 1)
+    np.minimum.at(x_max, at[near], (cap * cap)[own[near]])
 
 
 def _block_tangents(sig: np.ndarray, Y: np.ndarray, bounds: list[int]) -> tuple[np.ndarray, np.ndarray]:
@@ -690,12 +691,19 @@ def hermite_speed(p0: np.ndarray, p1: np.ndarray, m0: np.ndarray, m1: np.ndarray
     tangents ``m0``, ``m1`` (k, 3, per unit of path coordinate) over a step of ``D`` (k,) (the
     curve :func:`resample` runs: ``H(lam) = h00 p0 + h10 D m0 + h01 p1 + h11 D m1``, lam = the
     step's share of the path coordinate, so ``dH/dsigma = H'(lam) / D``)."""
-    lam = np.linspace(0.0, 1.0, HERMITE_POINTS)[None, :, None]
-    d = (p1 - p0)[:, None, :]
-    Dm0, Dm1 = (D[:, None] * m0)[:, None, :], (D[:, None] * m1)[:, None, :]
-    dH = (6 * lam - 6 * lam**2) * d + (3 * lam**2 - 4 * lam + 1) * Dm0 + (3 * lam**2 - 2 * lam) * Dm1
+    lam = np.linspace(0.0, 1.0, HERMITE_POINTS)[None, :]
+    c0, c1, c2 = 6 * lam - 6 * lam**2, 3 * lam**2 - 4 * lam + 1, 3 * lam**2 - 2 * lam
+    d = p1 - p0
+    Dm0, Dm1 = D[:, None] * m0, D[:, None] * m1
+    # per axis (k, points): the squared norm summed as np.linalg.norm sums it, its largest over the
+    # step, then the root (the largest root is the root of the largest)
+    sq = None
+    for ax in range(3):
+        h = c0 * d[:, ax, None] + c1 * Dm0[:, ax, None] + c2 * Dm1[:, ax, None]
+        sq = h * h if sq is None else sq + h * h
+    top = np.sqrt(sq.max(axis=1)) if len(d) else np.zeros(0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(D > 0, np.linalg.norm(dH, axis=2).max(axis=1) / np.where(D > 0, D, 1.0), 0.0)
+        return np.where(D > 0, top / np.where(D > 0, D, 1.0), 0.0)
 
 
 DIFFERENCE_PASSES = 6

@@ -71,17 +71,20 @@ def _u_bounds(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, 
 
 def _static_xmax(lo0, lo1, hi0, hi1) -> np.ndarray:
     """Per grid point the largest x >= 0 with L(x) <= H(x): every pair lower <= upper bound,
-    ``lo0_k + lo1_k x <= hi0_l + hi1_l x`` (the maximum velocity curve of the acceleration rows)."""
+    ``lo0_k + lo1_k x <= hi0_l + hi1_l x`` (the maximum velocity curve of the acceleration rows),
+    all pairs of a block of grid points at once (the least over them does not depend on their order)."""
     n, m = lo0.shape
     out = np.full(n, np.inf)
-    for k in range(m):
-        for l in range(m):
-            d0 = hi0[:, l] - lo0[:, k]  # need d0 + d1 x >= 0
-            d1 = hi1[:, l] - lo1[:, k]
-            with np.errstate(invalid="ignore", divide="ignore"):
-                lim = np.where(d1 < 0.0, d0 / np.where(d1 < 0.0, -d1, 1.0), np.inf)
-            lim = np.where(np.isnan(d0) | np.isinf(d0), np.inf, lim)
-            out = np.minimum(out, lim)
+    step = max(1, 65536 // max(m * m, 1))  # grid points per block: arrays of about 64k pairs
+    for i in range(0, n, step):
+        sl = slice(i, i + step)
+        d0 = hi0[sl, None, :] - lo0[sl, :, None]  # [point, k, l]: need d0 + d1 x >= 0
+        d1 = hi1[sl, None, :] - lo1[sl, :, None]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            lim = np.where(d1 < 0.0, d0 / np.where(d1 < 0.0, -d1, 1.0), np.inf)
+        lim = np.where(np.isnan(d0) | np.isinf(d0), np.inf, lim)
+        if m:
+            out[sl] = np.minimum(out[sl], lim.reshape(lim.shape[0], -1).min(axis=1))
     return np.maximum(out, 0.0)
 
 
