@@ -8,12 +8,21 @@
    sample), in pieces (:func:`pieces`): the time law needs each rest-to-rest stretch whole before
    its first sample, so a piece ends at the last planned rest in the buffer once it holds
    :data:`PIECE_MIN` samples; the next piece starts with that rest. :func:`stream_timed` times,
-   resamples and hands on one piece while the one solve makes the next, so the memory is that of
-   the longest stretch plus the buffer, not the program's (a program with no rest for its whole
-   length is one piece). Each piece's times are summed on from the last piece's in the order the
-   whole program's would be, its chunks end at the whole program's chunk boundaries and the rail
-   is replayed across the seams, so the pieces give the same bits as the whole program in one.
-   Within a stretch there is no receding window: the stretch's TOPP-RA solve is whole.
+   resamples and hands on one piece while the one solve makes the next. Each piece's times are
+   summed on from the last piece's in the order the whole program's would be, its chunks end at
+   the whole program's chunk boundaries and the rail is replayed across the seams, so the pieces
+   give the same bits as the whole program in one. A stretch longer than :data:`WINDOW` samples
+   (a point cloud that never rests) is timed in receding windows: each window's TOPP-RA solve
+   ends at rest at the window's last sample, so every state it commits can still come to rest
+   within the window; its first ``WINDOW - HORIZON`` samples are committed, and the next window
+   (:class:`Seam`) solves on from the commit's speed (with the jerk limit, from the raw profile
+   the moving average still reads there, averaged with the same width), its first
+   :data:`CONTEXT` samples the last window's, for the differences, caps and tangents at the seam.
+   Where the stop from the speed reached fits in the :data:`HORIZON` samples, the committed part
+   is the whole stretch's optimum (the backward pass's controllable sets meet the whole
+   stretch's before the commit); where it does not, slower, within every limit. The resampled
+   samples are the IPO grid and the block ends, wherever the windows end. So the memory is a
+   window's (or a rest-to-rest stretch's up to a window and a sampler chunk), not the program's.
 2. **The time law.** The path cut into rest-to-rest stretches (wherever the trapezoid law is at
    rest inside the program: sharp corners, the program's start and end, around joint moves,
    dwells, M0/M1/M6 and every other stop the law has). Per stretch the TOPP-RA problem of
@@ -310,8 +319,8 @@ def stretches(rec: Recorded, open_start: bool = False) -> list[slice]:
     for sl in out:
         if sl.stop - sl.start < 3:
             continue
-        moved = np.linalg.norm(np.diff(rec.p[sl], axis=0), axis=1).sum() + _angles(rec.R[sl]).sum()
-        if moved > 1e-9:
+        moved = np.linalg.norm(np.diff(rec.p[sl], axis=0), axis=1).sum()
+        if moved > 1e-9 or moved + _angles(rec.R[sl]).sum() > 1e-9:  # (the turn only where the moves are not enough)
             keep.append(sl)
     return keep
 

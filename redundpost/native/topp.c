@@ -100,3 +100,60 @@ RP_EXPORT void rp_topp_forward(const double *D, const double *L0, const double *
         xi = xn;
     }
 }
+
+/* u's bounds as lines in x per grid point i and row k (a, b, c row-major (n + 1, m)): a row with
+ * |a| > a_zero gives u >= L0 + L1 x and u <= H0 + H1 x from -c <= a u + b x <= c; one with
+ * |a| <= a_zero none (L0 = -inf, H0 = +inf, L1 = H1 = 0) and, with b != 0, x <= c / |b|, the least
+ * of which per grid point is xcap (+inf: none; NaN propagates, as numpy's min does). */
+RP_EXPORT void rp_topp_bounds(const double *a, const double *b, const double *c, int64_t n1, int64_t m,
+                              double a_zero, double *L0, double *L1, double *H0, double *H1, double *xcap)
+{
+    for (int64_t i = 0; i < n1; i++) {
+        double xc = INFINITY;
+        for (int64_t k = 0; k < m; k++) {
+            int64_t j = i * m + k;
+            double ak = a[j], bk = b[j], ck = c[j];
+            if (fabs(ak) > a_zero) {
+                double p0 = (-ck) / ak, q0 = ck / ak, s1 = (-bk) / ak;
+                L0[j] = ak > 0.0 ? p0 : q0;
+                H0[j] = ak > 0.0 ? q0 : p0;
+                L1[j] = s1;
+                H1[j] = s1;
+            } else {
+                L0[j] = -INFINITY;
+                H0[j] = INFINITY;
+                L1[j] = 0.0;
+                H1[j] = 0.0;
+                if (bk != 0.0) {
+                    double v = ck / fabs(bk);
+                    if (isnan(v) || v < xc)
+                        xc = v;
+                }
+            }
+        }
+        xcap[i] = xc;
+    }
+}
+
+/* Per grid point the largest x >= 0 with L(x) <= H(x) (the maximum velocity curve of the rows):
+ * the least over the row pairs (k, l) with H1_l - L1_k < 0 of (H0_l - L0_k) / (L1_k - H1_l),
+ * pairs whose H0_l - L0_k is not finite bounding nothing. */
+RP_EXPORT void rp_topp_static_xmax(const double *L0, const double *L1, const double *H0, const double *H1,
+                                   int64_t n1, int64_t m, double *out)
+{
+    for (int64_t i = 0; i < n1; i++) {
+        const double *l0 = L0 + i * m, *l1 = L1 + i * m, *h0 = H0 + i * m, *h1 = H1 + i * m;
+        double best = INFINITY;
+        for (int64_t k = 0; k < m; k++) {
+            for (int64_t l = 0; l < m; l++) {
+                double d0 = h0[l] - l0[k], d1 = h1[l] - l1[k];
+                if (!(d1 < 0.0) || isnan(d0) || isinf(d0))
+                    continue;
+                double lim = d0 / (-d1);
+                if (lim < best)
+                    best = lim;
+            }
+        }
+        out[i] = best >= 0.0 ? best : 0.0; /* numpy's maximum(best, 0): a -0.0 stays */
+    }
+}

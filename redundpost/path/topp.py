@@ -25,8 +25,9 @@ A grid point where the path must stop (rest at a stop, the program's start and e
 
 Memory: the grid's arrays (per point: s, x_max, the rows' a, b, c, K and the result x).
 
-Both passes are compiled (``redundpost/native/topp.c``, one call each); their reference, the same
-loops in Python operation for operation, is ``tests/oracles/topp.py``.
+Both passes are compiled (``redundpost/native/topp.c``, one call each), and so are u's bounds and
+the maximum velocity curve before them; their reference, the same operations in Python and numpy,
+is ``tests/oracles/topp.py``.
 """
 
 from __future__ import annotations
@@ -49,43 +50,26 @@ path: its bound on u would overflow, and is no bound at any speed the path can h
 def _u_bounds(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                                      np.ndarray, np.ndarray]:
     """Per grid point and row, u's bounds as lines in x: ``u >= lo0 + lo1 x`` and
-    ``u <= hi0 + hi1 x`` (rows with a = 0: no bound on u, infinite), and the largest x the rows
-    with a = 0 allow (``|b| x <= c``)."""
-    moving = np.abs(a) > A_ZERO
-    safe = np.where(moving, a, 1.0)
-    # -c <= a u + b x <= c  ->  (-c - b x) / a <= u <= (c - b x) / a for a > 0, swapped for a < 0
-    with np.errstate(over="ignore"):  # a bound beyond the floats: none (inf)
-        p0, p1 = -c / safe, -b / safe  # the bound from -c
-        q0, q1 = c / safe, -b / safe  # the bound from +c
-    pos = a > 0.0
-    lo0 = np.where(moving, np.where(pos, p0, q0), -np.inf)
-    lo1 = np.where(moving, p1, 0.0)
-    hi0 = np.where(moving, np.where(pos, q0, p0), np.inf)
-    hi1 = np.where(moving, q1, 0.0)
-    still = ~moving & (b != 0.0)  # |a| <= A_ZERO: the row bounds x alone
-    with np.errstate(over="ignore"):  # a tiny curvature: no bound (inf)
-        xcap = np.where(still, c / np.where(still, np.abs(b), 1.0), np.inf).min(axis=1) if a.shape[1] else \
-            np.full(a.shape[0], np.inf)
+    ``u <= hi0 + hi1 x`` (rows with |a| <= :data:`A_ZERO`: no bound on u, infinite), and the
+    largest x the rows with a = 0 allow (``|b| x <= c``). Compiled (``rp_topp_bounds``; its
+    reference in numpy: ``tests/oracles/topp.py``)."""
+    a, b, c = (np.ascontiguousarray(z, dtype=float) for z in (a, b, c))
+    n1, m = a.shape
+    lo0, lo1, hi0, hi1 = (np.empty((n1, m)) for _ in range(4))
+    xcap = np.empty(n1)
+    _bounds(a, b, c, n1, m, A_ZERO, lo0, lo1, hi0, hi1, xcap)
     return lo0, lo1, hi0, hi1, xcap
 
 
 def _static_xmax(lo0, lo1, hi0, hi1) -> np.ndarray:
     """Per grid point the largest x >= 0 with L(x) <= H(x): every pair lower <= upper bound,
-    ``lo0_k + lo1_k x <= hi0_l + hi1_l x`` (the maximum velocity curve of the acceleration rows),
-    all pairs of a block of grid points at once (the least over them does not depend on their order)."""
-    n, m = lo0.shape
-    out = np.full(n, np.inf)
-    step = max(1, 65536 // max(m * m, 1))  # grid points per block: arrays of about 64k pairs
-    for i in range(0, n, step):
-        sl = slice(i, i + step)
-        d0 = hi0[sl, None, :] - lo0[sl, :, None]  # [point, k, l]: need d0 + d1 x >= 0
-        d1 = hi1[sl, None, :] - lo1[sl, :, None]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            lim = np.where(d1 < 0.0, d0 / np.where(d1 < 0.0, -d1, 1.0), np.inf)
-        lim = np.where(np.isnan(d0) | np.isinf(d0), np.inf, lim)
-        if m:
-            out[sl] = np.minimum(out[sl], lim.reshape(lim.shape[0], -1).min(axis=1))
-    return np.maximum(out, 0.0)
+    ``lo0_k + lo1_k x <= hi0_l + hi1_l x`` (the maximum velocity curve of the acceleration rows).
+    Compiled (``rp_topp_static_xmax``; its reference in numpy: ``tests/oracles/topp.py``)."""
+    rows = [np.ascontiguousarray(z, dtype=float) for z in (lo0, lo1, hi0, hi1)]
+    n1, m = rows[0].shape
+    out = np.empty(n1)
+    _static(*rows, n1, m, out)
+    return out
 
 
 def parameterize(s: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray,
@@ -127,6 +111,12 @@ def parameterize(s: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarray,
     return x, dt
 
 
+_bounds = native.function("rp_topp_bounds", None, native.F64, native.F64, native.F64, native.INT, native.INT,
+                          native.DOUBLE, native.F64, native.F64, native.F64, native.F64, native.F64)
+"""rp_topp_bounds(a, b, c, n + 1, m, a_zero, L0, L1, H0, H1, xcap): :func:`_u_bounds`."""
+_static = native.function("rp_topp_static_xmax", None, native.F64, native.F64, native.F64, native.F64, native.INT,
+                          native.INT, native.F64)
+"""rp_topp_static_xmax(L0, L1, H0, H1, n + 1, m, out): :func:`_static_xmax`."""
 _backward = native.function("rp_topp_backward", native.INT, native.F64, native.F64, native.F64, native.F64,
                             native.F64, native.F64, native.INT, native.INT, native.DOUBLE, native.F64, native.F64)
 """rp_topp_backward(D, X, L0, L1, H0, H1, n, m, x_end, klo, khi): the backward pass (module

@@ -1,6 +1,7 @@
 """The TOPP-RA passes of redundpost/path/topp.py in Python, operation for operation as
-redundpost/native/topp.c computes them: the reference tests/unit/path/test_topp.py compares the
-compiled passes with, bit for bit."""
+redundpost/native/topp.c computes them, and u's bounds and the maximum velocity curve before them
+in numpy, row pair by row pair: the reference tests/unit/path/test_topp.py compares the compiled
+kernels with, bit for bit."""
 
 from __future__ import annotations
 
@@ -64,3 +65,42 @@ def forward(D, L0, L1, H0, H1, klo, khi, x0):
         x[i + 1] = xn
         xi = xn
     return np.array(x)
+
+
+def u_bounds(a: np.ndarray, b: np.ndarray, c: np.ndarray,
+             a_zero: float = 1e-12) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per grid point and row, u's bounds as lines in x: ``u >= lo0 + lo1 x`` and
+    ``u <= hi0 + hi1 x`` (rows with a = 0: no bound on u, infinite), and the largest x the rows
+    with a = 0 allow (``|b| x <= c``)."""
+    moving = np.abs(a) > a_zero
+    safe = np.where(moving, a, 1.0)
+    # -c <= a u + b x <= c  ->  (-c - b x) / a <= u <= (c - b x) / a for a > 0, swapped for a < 0
+    with np.errstate(over="ignore"):  # a bound beyond the floats: none (inf)
+        p0, p1 = -c / safe, -b / safe  # the bound from -c
+        q0, q1 = c / safe, -b / safe  # the bound from +c
+    pos = a > 0.0
+    lo0 = np.where(moving, np.where(pos, p0, q0), -np.inf)
+    lo1 = np.where(moving, p1, 0.0)
+    hi0 = np.where(moving, np.where(pos, q0, p0), np.inf)
+    hi1 = np.where(moving, q1, 0.0)
+    still = ~moving & (b != 0.0)  # |a| <= A_ZERO: the row bounds x alone
+    with np.errstate(over="ignore"):  # a tiny curvature: no bound (inf)
+        xcap = np.where(still, c / np.where(still, np.abs(b), 1.0), np.inf).min(axis=1) if a.shape[1] else \
+            np.full(a.shape[0], np.inf)
+    return lo0, lo1, hi0, hi1, xcap
+
+
+def static_xmax(lo0, lo1, hi0, hi1) -> np.ndarray:
+    """Per grid point the largest x >= 0 with L(x) <= H(x): every pair lower <= upper bound,
+    ``lo0_k + lo1_k x <= hi0_l + hi1_l x`` (the maximum velocity curve of the acceleration rows)."""
+    n, m = lo0.shape
+    out = np.full(n, np.inf)
+    for k in range(m):
+        for l in range(m):
+            d0 = hi0[:, l] - lo0[:, k]  # need d0 + d1 x >= 0
+            d1 = hi1[:, l] - lo1[:, k]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                lim = np.where(d1 < 0.0, d0 / np.where(d1 < 0.0, -d1, 1.0), np.inf)
+            lim = np.where(np.isnan(d0) | np.isinf(d0), np.inf, lim)
+            out = np.minimum(out, lim)
+    return np.maximum(out, 0.0)

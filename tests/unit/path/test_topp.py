@@ -111,3 +111,25 @@ def test_the_compiled_passes_are_the_python_ones_to_the_bit() -> None:
     x, dt = topp.parameterize(s, x_max, a, b, c)
     assert x.tobytes() == x_ref.tobytes()
     assert np.all(np.isfinite(dt)) and x.max() > 0.0
+
+
+def test_the_compiled_bounds_and_maximum_velocity_curve_are_the_numpy_reference_bit_for_bit() -> None:
+    """u's bounds and the maximum velocity curve (redundpost/native/topp.c) against their numpy
+    reference (tests/oracles/topp.py), on random rows with every kind the law makes: rows that
+    bound x alone (a = 0), a tiny a below A_ZERO, b = 0, negative a, a NaN and an infinite c."""
+    rng = np.random.default_rng(11)
+    n, m = 300, 7
+    a = rng.normal(size=(n, m))
+    b = rng.normal(size=(n, m)) * 3.0
+    c = rng.uniform(0.5, 2.0, size=(n, m))
+    a[:, 0] = 0.0
+    a[::5, 1] = 1e-13
+    b[::3, 0] = 0.0
+    a[7, 3], b[9, 0], c[11, 4] = np.nan, np.nan, np.inf
+    got = topp._u_bounds(a, b, c)
+    ref = topp_oracle.u_bounds(a, b, c, topp.A_ZERO)
+    for g, r in zip(got, ref):
+        assert g.tobytes() == r.tobytes()
+    lo0, lo1, hi0, hi1, _ = ref
+    assert topp._static_xmax(lo0, lo1, hi0, hi1).tobytes() == topp_oracle.static_xmax(lo0, lo1, hi0, hi1).tobytes()
+    assert np.isnan(got[4][9]) and np.isfinite(topp._static_xmax(lo0, lo1, hi0, hi1)).sum() > n // 2
