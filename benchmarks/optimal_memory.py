@@ -8,8 +8,9 @@ in receding windows (``redundpost.timeoptimal.WINDOW``). Each size is converted 
 each run in its own subprocess started from a helper process of its own (benchmarks/memory.py's
 ``_isolated``: the peak RSS is that child's ``ru_maxrss``), with convert's defaults otherwise (the
 rail plan; the optimal law verifies what it wrote, as convert does). Printed per size: each law's
-peak RSS and wall time, the optimal law's over the trapezoid's (the memory and the time ratios),
-and each law's RSS over its RSS at the smallest size (near 1: flat in program length).
+peak RSS, wall and CPU time (user + system: on a loaded machine the wall time is mostly waiting),
+the optimal law's over the trapezoid's (the memory and the CPU time ratios), and each law's RSS
+over its RSS at the smallest size (near 1: flat in program length).
 
 Run: ``python benchmarks/optimal_memory.py [--sizes 30000,100000,300000] [--keep DIR]``.
 """
@@ -22,9 +23,32 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from memory import BIN, _isolated, write_program  # noqa: E402
+from memory import BIN, write_program  # noqa: E402
 
 LAWS = ("trapezoid", "optimal")
+
+
+def _isolated(cmd: list[str]) -> tuple[int, float, float, int]:
+    """Run ``cmd`` from a fresh helper process (benchmarks/memory.py's way): its peak RSS (bytes),
+    wall time and CPU time (user + system, s: the figure to compare on a loaded machine) and exit code."""
+    import json
+    import os
+    import subprocess
+
+    code = ("import json, resource, subprocess, sys, time\n"
+            "t0 = time.perf_counter()\n"
+            "done = subprocess.run(json.loads(sys.argv[1]), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)\n"
+            "wall = time.perf_counter() - t0\n"
+            "sys.stderr.write(done.stderr if done.returncode not in (0, 1) else '')\n"
+            "r = resource.getrusage(resource.RUSAGE_CHILDREN)\n"
+            "print(json.dumps([r.ru_maxrss * 1024, wall, r.ru_utime + r.ru_stime, done.returncode]))\n")
+    done = subprocess.run([sys.executable, "-c", code, json.dumps(cmd)], capture_output=True, text=True,
+                          env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    if done.returncode:
+        sys.stderr.write(done.stderr)
+        return 0, float("nan"), float("nan"), done.returncode
+    rss, wall, cpu, rc = json.loads(done.stdout)
+    return int(rss), float(wall), float(cpu), int(rc)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -33,7 +57,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--keep", type=Path, default=None, help="folder for the programs (default: a temporary one)")
     args = ap.parse_args(argv)
     sizes = sorted({int(s) for s in args.sizes.split(",")})
-    rows: list[tuple[int, dict[str, tuple[int, float, int]]]] = []
+    rows: list[tuple[int, dict[str, tuple[int, float, float, int]]]] = []
     with tempfile.TemporaryDirectory() as tmp:
         folder = args.keep or Path(tmp)
         folder.mkdir(parents=True, exist_ok=True)
@@ -45,17 +69,17 @@ def main(argv: list[str] | None = None) -> None:
             for law in LAWS:
                 out = folder / f"cloud{n}.{law}.nc"
                 got[law] = _isolated(BIN + ["convert", str(src), "-o", str(out), "-q", "--time-law", law])
-                rss, wall, rc = got[law]
-                print(f"{law:9s} {n:>9,d} blocks: peak RSS {rss / 2**20:8.1f} MiB, {wall:7.1f} s, exit {rc}",
-                      file=sys.stderr, flush=True)
+                rss, wall, cpu, rc = got[law]
+                print(f"{law:9s} {n:>9,d} blocks: peak RSS {rss / 2**20:8.1f} MiB, {wall:7.1f} s wall, "
+                      f"{cpu:7.1f} s CPU, exit {rc}", file=sys.stderr, flush=True)
             rows.append((n, got))
     base = rows[0][1]
-    print(f"{'blocks':>9s} {'trap MiB':>9s} {'opt MiB':>8s} {'RSS ratio':>9s} {'trap s':>7s} {'opt s':>7s} "
-          f"{'time ratio':>10s} {'trap flat':>9s} {'opt flat':>8s}")
+    print(f"{'blocks':>9s} {'trap MiB':>9s} {'opt MiB':>8s} {'RSS ratio':>9s} {'trap wall':>9s} {'opt wall':>8s} "
+          f"{'trap CPU':>8s} {'opt CPU':>7s} {'CPU ratio':>9s} {'trap flat':>9s} {'opt flat':>8s}")
     for n, got in rows:
-        (rt, wt, ct), (ro, wo, co) = got["trapezoid"], got["optimal"]
-        print(f"{n:>9,d} {rt / 2**20:9.1f} {ro / 2**20:8.1f} {ro / rt:9.2f} {wt:7.1f} {wo:7.1f} {wo / wt:10.2f} "
-              f"{rt / base['trapezoid'][0]:9.2f} {ro / base['optimal'][0]:8.2f}"
+        (rt, wt, ut, ct), (ro, wo, uo, co) = got["trapezoid"], got["optimal"]
+        print(f"{n:>9,d} {rt / 2**20:9.1f} {ro / 2**20:8.1f} {ro / rt:9.2f} {wt:9.1f} {wo:8.1f} {ut:8.1f} {uo:7.1f} "
+              f"{uo / ut:9.2f} {rt / base['trapezoid'][0]:9.2f} {ro / base['optimal'][0]:8.2f}"
               + ("" if ct in (0, 1) and co in (0, 1) else f"  (exit {ct}, {co})"))
 
 
