@@ -221,11 +221,11 @@ def pieces(src: str | Path, machine, settings: ClikSettings, inputs: InputOption
                         **{k: a[k][:end] for k in _COLUMNS})
 
     def slide(piece: Recorded, keep_from: int) -> None:
-        """The buffer from the one solve's index ``keep_from`` on (at most the window's committed
-        part before its commit, at least CONTEXT samples), the commit its new lead."""
+        """The buffer from the one solve's index ``keep_from`` on (within the window, at most its
+        commit), the commit its new lead."""
         nonlocal base, held, lead, rests
         c = piece.commit
-        k0 = min(max(keep_from - base, c - (WINDOW - HORIZON), 0), c)
+        k0 = min(max(keep_from - base, 0), c)
         for k in _COLUMNS:
             cols[k] = [cols[k][0][k0:]]
         base += k0

@@ -30,6 +30,7 @@ SLOW: dict[str, set[str]] = {
                              "test_with_the_jerk_limit_the_straight_move_takes_the_closed_form_double_s",
                              "test_the_one_solve_is_held_a_stretch_at_a_time_not_the_program",
                              "test_the_pieces_give_the_joints_the_whole_program_in_one_piece_gives"},
+    "test_receding_window.py": {"test_a_program_that_never_rests_is_held_a_window_at_a_time"},
     "test_time_law_optimal.py": {"test_a_straight_move_along_the_rail_takes_the_closed_form_trapezoid",
                                  "test_the_untampered_optimal_program_passes_verify",
                                  "test_a_block_whose_f_word_is_raised_fails_verify_naming_its_line",
