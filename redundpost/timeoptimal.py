@@ -293,8 +293,29 @@ def pieces(src: str | Path, machine, settings: ClikSettings, inputs: InputOption
 
 
 def _angles(R: np.ndarray) -> np.ndarray:
-    """Rotation angle between consecutive rotations (rad)."""
-    D = np.einsum("nij,nkj->nik", R[1:], R[:-1])
+    """Rotation angle between consecutive rotations (rad). A run of consecutive rotations of the
+    same bits has one angle (each pair's is its first rotation's with itself: the rounding of
+    R R^T, a few 1e-8 rad), computed once (a program of one orientation is one run)."""
+    R = np.asarray(R, dtype=float)
+    if len(R) < 2:
+        return np.zeros(0)
+    same = np.all(R[1:] == R[:-1], axis=(1, 2))
+    if not same.any():
+        return _pair_angles(R[1:], R[:-1])
+    out = np.empty(len(R) - 1)
+    moved = np.flatnonzero(~same)
+    out[moved] = _pair_angles(R[1:][moved], R[:-1][moved])
+    rows = np.flatnonzero(same)
+    start = np.concatenate([[True], np.diff(rows) > 1])  # a run's first pair
+    run = np.cumsum(start) - 1
+    first = R[rows[start]]
+    out[rows] = _pair_angles(first, first)[run]
+    return out
+
+
+def _pair_angles(Rb: np.ndarray, Ra: np.ndarray) -> np.ndarray:
+    """The rotation angle from each ``Ra`` to its ``Rb`` (rad)."""
+    D = np.einsum("nij,nkj->nik", Rb, Ra)
     return np.arccos(np.clip((np.trace(D, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0))
 
 
@@ -583,7 +604,7 @@ def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0, seam: Seam | N
     for sl in stretches(rec, open_start=seam is not None):
         sig, x_max, a, b, c, keep = topp.joint_path_problem(rec.p[sl], rec.R[sl], rec.q[sl][:, idx], feed[sl],
                                                             vmax, amax, machine.path_acc, machine.orient_speed,
-                                                            machine.orient_acc)
+                                                            machine.orient_acc, dth=dth[sl.start + 1:sl.stop])
         if len(sig) < 2:
             continue
         kept = np.flatnonzero(keep) + sl.start
@@ -761,7 +782,18 @@ def _within_by_differences(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b:
 
 
 def _slerp(Ra: np.ndarray, Rb: np.ndarray, lam: np.ndarray) -> np.ndarray:
-    """Ra exp(lam log(Ra^T Rb)) per row (the geodesic; Rodrigues)."""
+    """Ra exp(lam log(Ra^T Rb)) per row (the geodesic; Rodrigues). A row whose two rotations are
+    the same bits is Ra (its Ra^T Ra is symmetric to the bit: no axis), so only the others are
+    computed (a program of one orientation has none)."""
+    turn = np.flatnonzero(np.any(Ra != Rb, axis=(1, 2)))
+    out = np.array(Ra, dtype=float)
+    if len(turn):
+        out[turn] = _geodesic(Ra[turn], Rb[turn], np.asarray(lam)[turn])
+    return out
+
+
+def _geodesic(Ra: np.ndarray, Rb: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """:func:`_slerp` of every row."""
     D = np.einsum("nji,njk->nik", Ra, Rb)  # Ra^T Rb
     ang = np.arccos(np.clip((np.trace(D, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0))
     w = np.stack([D[:, 2, 1] - D[:, 1, 2], D[:, 0, 2] - D[:, 2, 0], D[:, 1, 0] - D[:, 0, 1]], axis=1)

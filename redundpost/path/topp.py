@@ -166,7 +166,7 @@ def derivatives(s: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def joint_path_problem(p: np.ndarray, R: np.ndarray, q: np.ndarray, feed: np.ndarray, v_max: np.ndarray,
                        a_max: np.ndarray, path_acc: float, orient_speed: float, orient_acc: float,
-                       min_step: float = 1e-9):
+                       min_step: float = 1e-9, dth: np.ndarray | None = None):
     """The TOPP-RA problem of one rest-to-rest stretch of a resolved joint path, with the limits
     of the time law it replaces: the tool tip's positions ``p`` (n, 3) and rotations ``R`` (n, 3,
     3), the joints ``q`` (n, nq) at the same samples, the tool speed bound ``feed`` (n,) (the
@@ -175,8 +175,9 @@ def joint_path_problem(p: np.ndarray, R: np.ndarray, q: np.ndarray, feed: np.nda
     tool's rotation).
 
     The path coordinate is ``sigma``, the cumulative ``hypot(|dp|, |dtheta| 1 m)`` (dtheta the
-    rotation angle between samples), so rotation-only blocks have one too; samples closer than
-    ``min_step`` to the last one kept are left out. Two virtual axes ride along with the joints:
+    rotation angle between samples, or ``dth`` (n - 1) where the caller has those angles), so
+    rotation-only blocks have one too; samples closer than ``min_step`` to the last one kept are
+    left out. Two virtual axes ride along with the joints:
     the tool's arc length l(sigma) (speed bound ``feed``, acceleration bound ``path_acc``) and its
     rotation angle theta(sigma) (``orient_speed``, ``orient_acc``); the tool's acceleration across
     the path is a row with a = 0, ``|p_ss - (p_ss . t) t| x <= path_acc``. Returns ``(sigma,
@@ -184,9 +185,10 @@ def joint_path_problem(p: np.ndarray, R: np.ndarray, q: np.ndarray, feed: np.nda
     p = np.asarray(p, dtype=float)
     R = np.asarray(R, dtype=float)
     dl = np.linalg.norm(np.diff(p, axis=0), axis=1)
-    D = np.einsum("nij,nkj->nik", R[1:], R[:-1])  # R_{i+1} R_i^T
-    cos = np.clip((np.trace(D, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
-    dth = np.arccos(cos)
+    if dth is None:
+        D = np.einsum("nij,nkj->nik", R[1:], R[:-1])  # R_{i+1} R_i^T
+        cos = np.clip((np.trace(D, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+        dth = np.arccos(cos)
     step = np.hypot(dl, dth)
     keep = np.concatenate([[True], step >= min_step])
     idx = np.flatnonzero(keep)
