@@ -481,6 +481,8 @@ def jerk_limited(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarra
             try:
                 x, steps = _solve(sig, Xn, a, b, c, pre)
             except topp.Infeasible:  # the speed carried over cannot slow down for it: what is over is measured
+                if pre is None:
+                    raise
                 break
             X = Xn
             prof = jerk.Averaged(sig, x, steps, prof.width)
@@ -505,6 +507,8 @@ def jerk_limited(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarra
         try:
             x, steps = _solve(sig, Xn, a, b, c, pre)
         except topp.Infeasible:  # as above
+            if pre is None:
+                raise
             break
         X = Xn
         prof = jerk.Averaged(sig, x, steps, prof.width)
