@@ -434,19 +434,44 @@ def _solve(sig: np.ndarray, X: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.n
     return np.concatenate([pre.x[:-1], x]), np.concatenate([pre.dt, dt])
 
 
+def _lowered(sig: np.ndarray, X: np.ndarray, Xn: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray,
+             pre: Prefix | None) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]] | None:
+    """The stretch solved (:func:`_solve`) with the lowered speed bound ``Xn`` (``X`` the one before
+    it): ``(bound, (x, steps))``. In a window that goes on from another, the speed carried over may
+    not slow down in time for the lowered bound just after the prefix: there the bound before is
+    kept over 8, 16, 32, ... grid points after the prefix, the first that can be run is taken
+    (None: none; what is over is then measured, not hidden)."""
+    try:
+        return Xn, _solve(sig, Xn, a, b, c, pre)
+    except topp.Infeasible:
+        if pre is None:
+            raise
+    k = 8
+    while pre.r + k < len(sig):
+        Xk = Xn.copy()
+        Xk[:pre.r + 1 + k] = X[:pre.r + 1 + k]
+        try:
+            return Xk, _solve(sig, Xk, a, b, c, pre)
+        except topp.Infeasible:
+            k *= 2
+    return None
+
+
 def jerk_limited(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray, Q: np.ndarray,
                  cuts: list[int], v_max: np.ndarray, a_max: np.ndarray, j_max: np.ndarray,
                  step_s: float, pre: Prefix | None = None, t_from: float = 0.0, g_from: int = 0,
-                 g_to: int | None = None) -> jerk.Averaged:
+                 g_to: tuple[int, int] | None = None) -> jerk.Averaged:
     """The TOPP-RA profile of one stretch averaged in time so that every axis (the columns of
     ``a`` but the last: joints and the tool's virtual axes, whose values at the grid are ``Q``)
     stays within ``v_max``, ``a_max`` and ``j_max`` (:mod:`redundpost.path.jerk`'s rounds; ``cuts``
     the block ends inside). ``step_s``: where it is measured (the IPO clock). ``pre``: a receding
     window's continuation (:func:`_solve`): the average keeps the prefix's width, and only what
     comes after the committed part (times from ``t_from``, grid points from ``g_from``) is measured
-    and changed. ``g_to``: a receding window's commit (its grid point), after which nothing is
-    measured (the stop at the window's end is never run: the next window solves on from the
-    commit; its deceleration, straight from the acceleration, would widen the average for nothing)."""
+    and changed. ``g_to``: in a receding window, its commit's grid point and the one after which
+    nothing is measured (the stop at the window's end is never run: the next window solves on from
+    the commit; its deceleration, straight from the acceleration, would widen the average for
+    nothing): the time the average passes the latter, or the raw profile's time where its last
+    deceleration (to the window's end) begins, if that is before it, but not before the commit."""
     qs = a[:, :-1]
     qss, qsss = jerk.curvature(sig, Q, cuts)
     X = np.array(x_max, dtype=float)
@@ -470,21 +495,22 @@ def jerk_limited(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarra
         at = prof.time_of(sig)
         v_at = prof.at(at)[1]
         fast = (v_at > bound * (1.0 + 1e-9) + 1e-12) & (np.arange(len(sig)) >= g_from)
-        if g_to is not None:
-            over &= got.t <= at[g_to]
-            fast[g_to + 1:] = False
+        if g_to is not None:  # (the average reads the raw profile's last deceleration from its start's raw time)
+            rising = np.flatnonzero(np.diff(prof.x) > 0.0)
+            stop = int(rising[-1]) + 1 if len(rising) else 0  # the raw profile falls from here to the end
+            # (just before that raw time: at it the raw profile's acceleration is the deceleration's)
+            t_end = max(float(at[g_to[0]]), min(float(at[g_to[1]]), float(prof.T[stop]) - 1e-9))
+            over &= got.t <= t_end
+            fast &= at <= t_end
         if not np.any(over) and not np.any(fast):
             break
         if np.any(fast) and not np.any(over):  # the average above a grid point's own bound: lower its window
             ratio = np.where(fast, (bound / np.where(fast, v_at, 1.0)) ** 2, 1.0)
-            Xn = np.where(fixed, X, np.minimum(X, np.maximum(x, 0.0) * _spread(fast, ratio * 0.99, prof, sig)))
-            try:
-                x, steps = _solve(sig, Xn, a, b, c, pre)
-            except topp.Infeasible:  # the speed carried over cannot slow down for it: what is over is measured
-                if pre is None:
-                    raise
+            got_x = _lowered(sig, X, np.where(fixed, X, np.minimum(X, np.maximum(x, 0.0) * _spread(
+                fast, ratio * 0.99, prof, sig))), a, b, c, pre)
+            if got_x is None:
                 break
-            X = Xn
+            X, (x, steps) = got_x
             prof = jerk.Averaged(sig, x, steps, prof.width)
             continue
         # the path jerk term alone over its limit: a wider average (not in a window that goes on
@@ -503,14 +529,10 @@ def jerk_limited(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarra
             i0 = max(int(np.searchsorted(sig, s_lo, side="right")) - 1, 0)
             i1 = min(int(np.searchsorted(sig, s_hi, side="left")), len(sig) - 1)
             scale[i0:i1 + 1] = np.minimum(scale[i0:i1 + 1], f)
-        Xn = np.where(fixed, X, np.minimum(X, np.maximum(x, 0.0) * scale))
-        try:
-            x, steps = _solve(sig, Xn, a, b, c, pre)
-        except topp.Infeasible:  # as above
-            if pre is None:
-                raise
+        got_x = _lowered(sig, X, np.where(fixed, X, np.minimum(X, np.maximum(x, 0.0) * scale)), a, b, c, pre)
+        if got_x is None:
             break
-        X = Xn
+        X, (x, steps) = got_x
         prof = jerk.Averaged(sig, x, steps, prof.width)
     return prof
 
@@ -659,7 +681,12 @@ def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0, seam: Seam | N
             Q = np.column_stack([rec.q[kept][:, idx], l_k, th_k])
             g_to = None
             if rec.commit is not None and kept[0] <= hi < kept[-1]:
-                g_to = int(np.searchsorted(kept, hi))
+                # measured up to half the horizon beyond the commit: the next window goes on from
+                # the profile the average reads at the commit and from its speed, so what follows
+                # the commit must already be within the limits there (the next window could not
+                # slow down for it in time); the stop at the window's end is not run
+                g_to = (int(np.searchsorted(kept, hi)), min(int(np.searchsorted(kept, hi + HORIZON // 2)),
+                                                            len(kept) - 1))
             prof = jerk_limited(sig, x_max, a, b, c, Q, cuts, vv, av, jv, ipo_s, pre, t_from, g_from, g_to)
         else:
             x, steps = _within_by_differences(sig, x_max, a, b, c, rec.q[kept][:, idx], amax, pre)
