@@ -77,6 +77,7 @@ from typing import Iterable, Iterator
 
 import numpy as np
 
+from redundpost import native
 from redundpost.path import jerk, topp
 from redundpost.path.postures import Postures
 from redundpost.path.sampler import SampleChunk, concat_chunks, empty_chunk
@@ -752,19 +753,22 @@ def hermite_speed(p0: np.ndarray, p1: np.ndarray, m0: np.ndarray, m1: np.ndarray
     tangents ``m0``, ``m1`` (k, 3, per unit of path coordinate) over a step of ``D`` (k,) (the
     curve :func:`resample` runs: ``H(lam) = h00 p0 + h10 D m0 + h01 p1 + h11 D m1``, lam = the
     step's share of the path coordinate, so ``dH/dsigma = H'(lam) / D``)."""
-    lam = np.linspace(0.0, 1.0, HERMITE_POINTS)[None, :]
-    c0, c1, c2 = 6 * lam - 6 * lam**2, 3 * lam**2 - 4 * lam + 1, 3 * lam**2 - 2 * lam
-    d = p1 - p0
-    Dm0, Dm1 = D[:, None] * m0, D[:, None] * m1
-    # per axis (k, points): the squared norm summed as np.linalg.norm sums it, its largest over the
-    # step, then the root (the largest root is the root of the largest)
-    sq = None
-    for ax in range(3):
-        h = c0 * d[:, ax, None] + c1 * Dm0[:, ax, None] + c2 * Dm1[:, ax, None]
-        sq = h * h if sq is None else sq + h * h
-    top = np.sqrt(sq.max(axis=1)) if len(d) else np.zeros(0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(D > 0, top / np.where(D > 0, D, 1.0), 0.0)
+    p0, p1, m0, m1 = (np.ascontiguousarray(z, dtype=float).reshape(-1, 3) for z in (p0, p1, m0, m1))
+    D = np.ascontiguousarray(D, dtype=float)
+    out = np.empty(len(D))
+    _hermite(p0, p1, m0, m1, D, len(D), *_HERMITE_COEFFS, HERMITE_POINTS, out)
+    return out
+
+
+_HERMITE_COEFFS = tuple(np.ascontiguousarray(z) for z in (
+    6 * np.linspace(0.0, 1.0, HERMITE_POINTS) - 6 * np.linspace(0.0, 1.0, HERMITE_POINTS) ** 2,
+    3 * np.linspace(0.0, 1.0, HERMITE_POINTS) ** 2 - 4 * np.linspace(0.0, 1.0, HERMITE_POINTS) + 1,
+    3 * np.linspace(0.0, 1.0, HERMITE_POINTS) ** 2 - 2 * np.linspace(0.0, 1.0, HERMITE_POINTS)))
+"""The coefficients of ``d = p1 - p0``, ``D m0`` and ``D m1`` in ``H'(lam)`` at the step's points."""
+_hermite = native.function("rp_hermite_speed", None, native.F64, native.F64, native.F64, native.F64, native.F64,
+                           native.INT, native.F64, native.F64, native.F64, native.INT, native.F64)
+"""rp_hermite_speed(p0, p1, m0, m1, D, k, c0, c1, c2, points, out): :func:`hermite_speed`
+(``redundpost/native/topp.c``; its reference in numpy: ``tests/oracles/hermite.py``)."""
 
 
 DIFFERENCE_PASSES = 6

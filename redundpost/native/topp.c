@@ -157,3 +157,41 @@ RP_EXPORT void rp_topp_static_xmax(const double *L0, const double *L1, const dou
         out[i] = best >= 0.0 ? best : 0.0; /* numpy's maximum(best, 0): a -0.0 stays */
     }
 }
+
+/* Per step i (k steps) the largest |dH/dsigma| of the cubic Hermite from p0 to p1 ((k, 3)) with
+ * tangents m0, m1 ((k, 3)) over a step of D (redundpost/timeoptimal.py, hermite_speed), at the
+ * step's points whose coefficients of d = p1 - p0, D m0 and D m1 in H'(lam) are c0, c1, c2
+ * (points each): per point the squared norm summed over the axes in order, the largest (NaN
+ * propagates, as numpy's max does), its root over D (0 where D is not above 0). */
+RP_EXPORT void rp_hermite_speed(const double *p0, const double *p1, const double *m0, const double *m1,
+                                const double *D, int64_t k, const double *c0, const double *c1, const double *c2,
+                                int64_t points, double *out)
+{
+    for (int64_t i = 0; i < k; i++) {
+        double d[3], a0[3], a1[3];
+        for (int ax = 0; ax < 3; ax++) {
+            d[ax] = p1[3 * i + ax] - p0[3 * i + ax];
+            a0[ax] = D[i] * m0[3 * i + ax];
+            a1[ax] = D[i] * m1[3 * i + ax];
+        }
+        double top = -INFINITY;
+        int nan = 0;
+        for (int64_t p = 0; p < points; p++) {
+            double h = c0[p] * d[0] + c1[p] * a0[0];
+            h = h + c2[p] * a1[0];
+            double sq = h * h;
+            h = c0[p] * d[1] + c1[p] * a0[1];
+            h = h + c2[p] * a1[1];
+            sq = sq + h * h;
+            h = c0[p] * d[2] + c1[p] * a0[2];
+            h = h + c2[p] * a1[2];
+            sq = sq + h * h;
+            if (isnan(sq))
+                nan = 1;
+            else if (sq > top)
+                top = sq;
+        }
+        double r = nan ? NAN : sqrt(top);
+        out[i] = D[i] > 0.0 ? r / D[i] : 0.0;
+    }
+}

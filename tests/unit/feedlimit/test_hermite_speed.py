@@ -42,3 +42,21 @@ def test_against_dense_differences_of_the_curve():
         # the sampled maximum is at most the true one and within the curve's change over 1/32 of it
         assert got[j] <= speed * (1 + 1e-6)
         assert got[j] >= speed * (1 - 2e-3)
+
+
+def test_the_compiled_factor_is_the_numpy_reference_bit_for_bit():
+    """redundpost/native/topp.c's rp_hermite_speed against tests/oracles/hermite.py, on random
+    steps with zero, negative and NaN step lengths among them."""
+    from oracles.hermite import hermite_speed as reference
+
+    rng = np.random.default_rng(3)
+    k = 5000
+    p0, p1 = rng.normal(size=(k, 3)), rng.normal(size=(k, 3))
+    m0, m1 = rng.normal(size=(k, 3)) * 3.0, rng.normal(size=(k, 3))
+    D = rng.uniform(1e-5, 2.0, size=k)
+    D[::97], D[5], D[11] = 0.0, -1.0, np.nan
+    m0[17, 1] = np.nan
+    got = hermite_speed(p0, p1, m0, m1, D)
+    ref = reference(p0, p1, m0, m1, D)
+    assert got.tobytes() == ref.tobytes()
+    assert np.isnan(got[17]) and got[5] == 0.0 and got[11] == 0.0
