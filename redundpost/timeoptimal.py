@@ -383,9 +383,10 @@ class Seam:
     last one is where the next window's own solve starts, at its speed; before it, with the jerk
     limit, the profile the moving average of width ``width`` still reads at the committed part's
     end, so the average goes on unchanged), their ``x = s'^2``, the steps' durations, the time of
-    the first grid point (s, the stretch's profile's clock), and the one solve's index from which
+    the first grid point (s, the stretch's profile's clock), the one solve's index from which
     the next window holds the recorded samples (:data:`CONTEXT` before the first grid point or the
-    commit)."""
+    commit), and the block feed at the commit (a block longer than the next window's context:
+    its peak may lie before it)."""
 
     grid: np.ndarray
     x: np.ndarray
@@ -393,6 +394,7 @@ class Seam:
     width: float
     start_s: float
     keep_from: int
+    feed: float = 0.0  # the planned peak speed of the block the commit is in (m/s; block_feed)
 
 
 def limits(machine) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -424,14 +426,24 @@ coordinate summed from another sample (:func:`redundpost.path.topp.parameterize`
 
 
 def _solve(sig: np.ndarray, X: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray,
-           pre: Prefix | None) -> tuple[np.ndarray, np.ndarray]:
+           pre: Prefix | None, first: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """:func:`redundpost.path.topp.parameterize` of a stretch, at rest at its end; from rest at its
     start, or (``pre``) with its first grid points' profile given and solved on from the last of
-    them at its speed."""
+    them at its speed. ``first``: a window's first solve, whose bounds are the path's own (the
+    window before's at the seam): should the speed carried over still lie above what the window
+    can run (it cannot, to the rounding), it is brought down to it, a step of the speed the
+    tracking solve's joints and convert's verdict measure, not a refusal."""
     if pre is None:
         return topp.parameterize(sig, X, a, b, c)
     r = pre.r
-    x, dt = topp.parameterize(sig[r:], X[r:], a[r:], b[r:], c[r:], x_start=float(pre.x[-1]), start_tol=SEAM_TOL)
+    try:
+        x, dt = topp.parameterize(sig[r:], X[r:], a[r:], b[r:], c[r:], x_start=float(pre.x[-1]),
+                                  start_tol=SEAM_TOL)
+    except topp.Infeasible:
+        if not first:
+            raise
+        x, dt = topp.parameterize(sig[r:], X[r:], a[r:], b[r:], c[r:], x_start=float(pre.x[-1]),
+                                  start_tol=np.inf)
     return np.concatenate([pre.x[:-1], x]), np.concatenate([pre.dt, dt])
 
 
@@ -476,7 +488,7 @@ def jerk_limited(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarra
     qs = a[:, :-1]
     qss, qsss = jerk.curvature(sig, Q, cuts)
     X = np.array(x_max, dtype=float)
-    x, steps = _solve(sig, X, a, b, c, pre)
+    x, steps = _solve(sig, X, a, b, c, pre, first=True)
     if pre is None:
         u = (x[1:] - x[:-1]) / (2.0 * np.diff(sig))
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -616,6 +628,10 @@ def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0, seam: Seam | N
     jump = JUMP_SHARE * np.array([a.max_acc for a in machine.axes])
     idx = machine.output_index
     feed = block_feed(rec)
+    if seam is not None and n:  # the block the last window's commit is in: its peak, wherever it was
+        block = np.concatenate([[0], np.cumsum(rec.end[:-1])])
+        mine = block == block[lo]
+        feed[mine] = np.maximum(feed[mine], seam.feed)
     dt = np.concatenate([[0.0], np.diff(rec.t)])
     stretch = np.full(n, -1, dtype=np.int64)
     sig1, ds = np.full(n, np.nan), np.full(n, np.nan)
@@ -710,8 +726,8 @@ def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0, seam: Seam | N
     starts = np.array([t[k] if s0 is None else s0 for k, s0 in first], dtype=float)
     out = None
     if rec.commit is not None:
-        out = _seam(rec, t, profiles[-1], kepts[-1], float(starts[-1]), hi) if kepts and kepts[-1][0] <= hi \
-            < kepts[-1][-1] else None
+        out = _seam(rec, t, profiles[-1], kepts[-1], float(starts[-1]), hi, feed) if kepts and \
+            kepts[-1][0] <= hi < kepts[-1][-1] else None
         if out is None:
             raise RuntimeError("a receding window's commit is not in its last stretch")
     part = slice(lo, hi + 1)
@@ -719,7 +735,8 @@ def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0, seam: Seam | N
                   starts, out)
 
 
-def _seam(rec: Recorded, t: np.ndarray, prof: jerk.Averaged, kept: np.ndarray, start_s: float, c: int) -> Seam:
+def _seam(rec: Recorded, t: np.ndarray, prof: jerk.Averaged, kept: np.ndarray, start_s: float, c: int,
+          feed: np.ndarray) -> Seam:
     """A receding window's :class:`Seam` at its commit ``c`` (a grid point of its last stretch,
     whose profile ``prof`` on the samples ``kept`` started at ``start_s``): the raw profile's grid
     points from the last one the average at ``t[c]`` reads (``width`` before it) to the first at or
@@ -739,7 +756,7 @@ def _seam(rec: Recorded, t: np.ndarray, prof: jerk.Averaged, kept: np.ndarray, s
         raise RuntimeError("a receding window's seam reaches its end")
     grid = kept[g0:g1 + 1] + rec.base
     return Seam(grid, prof.x[g0:g1 + 1].copy(), prof.dt[g0:g1].copy(), prof.width, t_first,
-                int(grid[0]) - CONTEXT)
+                int(grid[0]) - CONTEXT, float(feed[c]))
 
 
 HERMITE_POINTS = 33
@@ -792,7 +809,7 @@ def _within_by_differences(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b:
     the last admissible pass is kept)."""
     x_max = np.array(x_max, dtype=float)
     r = 0 if pre is None else pre.r
-    x, steps = _solve(sig, x_max, a, b, c, pre)
+    x, steps = _solve(sig, x_max, a, b, c, pre, first=True)
     for _ in range(DIFFERENCE_PASSES):
         if len(steps) < 2:
             return x, steps
