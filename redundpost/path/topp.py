@@ -25,8 +25,9 @@ A grid point where the path must stop (rest at a stop, the program's start and e
 
 Memory: the grid's arrays (per point: s, x_max, the rows' a, b, c, K and the result x).
 
-Both passes are compiled (``redundpost/native/topp.c``, one call each); their reference, the same
-loops in Python operation for operation, is ``tests/oracles/topp.py``.
+Both passes are compiled (``redundpost/native/topp.c``, one call each), and so are u's bounds and
+the maximum velocity curve before them; their reference, the same operations in Python and numpy,
+is ``tests/oracles/topp.py``.
 """
 
 from __future__ import annotations
@@ -49,48 +50,36 @@ path: its bound on u would overflow, and is no bound at any speed the path can h
 def _u_bounds(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                                      np.ndarray, np.ndarray]:
     """Per grid point and row, u's bounds as lines in x: ``u >= lo0 + lo1 x`` and
-    ``u <= hi0 + hi1 x`` (rows with a = 0: no bound on u, infinite), and the largest x the rows
-    with a = 0 allow (``|b| x <= c``)."""
-    moving = np.abs(a) > A_ZERO
-    safe = np.where(moving, a, 1.0)
-    # -c <= a u + b x <= c  ->  (-c - b x) / a <= u <= (c - b x) / a for a > 0, swapped for a < 0
-    with np.errstate(over="ignore"):  # a bound beyond the floats: none (inf)
-        p0, p1 = -c / safe, -b / safe  # the bound from -c
-        q0, q1 = c / safe, -b / safe  # the bound from +c
-    pos = a > 0.0
-    lo0 = np.where(moving, np.where(pos, p0, q0), -np.inf)
-    lo1 = np.where(moving, p1, 0.0)
-    hi0 = np.where(moving, np.where(pos, q0, p0), np.inf)
-    hi1 = np.where(moving, q1, 0.0)
-    still = ~moving & (b != 0.0)  # |a| <= A_ZERO: the row bounds x alone
-    with np.errstate(over="ignore"):  # a tiny curvature: no bound (inf)
-        xcap = np.where(still, c / np.where(still, np.abs(b), 1.0), np.inf).min(axis=1) if a.shape[1] else \
-            np.full(a.shape[0], np.inf)
+    ``u <= hi0 + hi1 x`` (rows with |a| <= :data:`A_ZERO`: no bound on u, infinite), and the
+    largest x the rows with a = 0 allow (``|b| x <= c``). Compiled (``rp_topp_bounds``; its
+    reference in numpy: ``tests/oracles/topp.py``)."""
+    a, b, c = (np.ascontiguousarray(z, dtype=float) for z in (a, b, c))
+    n1, m = a.shape
+    lo0, lo1, hi0, hi1 = (np.empty((n1, m)) for _ in range(4))
+    xcap = np.empty(n1)
+    _bounds(a, b, c, n1, m, A_ZERO, lo0, lo1, hi0, hi1, xcap)
     return lo0, lo1, hi0, hi1, xcap
 
 
 def _static_xmax(lo0, lo1, hi0, hi1) -> np.ndarray:
     """Per grid point the largest x >= 0 with L(x) <= H(x): every pair lower <= upper bound,
-    ``lo0_k + lo1_k x <= hi0_l + hi1_l x`` (the maximum velocity curve of the acceleration rows)."""
-    n, m = lo0.shape
-    out = np.full(n, np.inf)
-    for k in range(m):
-        for l in range(m):
-            d0 = hi0[:, l] - lo0[:, k]  # need d0 + d1 x >= 0
-            d1 = hi1[:, l] - lo1[:, k]
-            with np.errstate(invalid="ignore", divide="ignore"):
-                lim = np.where(d1 < 0.0, d0 / np.where(d1 < 0.0, -d1, 1.0), np.inf)
-            lim = np.where(np.isnan(d0) | np.isinf(d0), np.inf, lim)
-            out = np.minimum(out, lim)
-    return np.maximum(out, 0.0)
+    ``lo0_k + lo1_k x <= hi0_l + hi1_l x`` (the maximum velocity curve of the acceleration rows).
+    Compiled (``rp_topp_static_xmax``; its reference in numpy: ``tests/oracles/topp.py``)."""
+    rows = [np.ascontiguousarray(z, dtype=float) for z in (lo0, lo1, hi0, hi1)]
+    n1, m = rows[0].shape
+    out = np.empty(n1)
+    _static(*rows, n1, m, out)
+    return out
 
 
 def parameterize(s: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray,
-                 x_start: float = 0.0, x_end: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+                 x_start: float = 0.0, x_end: float = 0.0, start_tol: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
     """The time-optimal ``x = s'^2`` at each grid point ``s`` (N + 1) and the duration of each
     step (N), for speed bounds ``x_max`` (N + 1) and acceleration rows ``a, b, c`` ((N + 1, m):
-    ``|a u + b x| <= c``, the constraint of grid point i on the step from it; ``c >= 0``). Raises
-    :class:`Infeasible` if ``x_start`` is not controllable."""
+    ``|a u + b x| <= c``, the constraint of grid point i on the step from it; ``c >= 0``), from
+    ``x_start`` to ``x_end``. Raises :class:`Infeasible` if ``x_start`` is not controllable; one
+    outside the controllable set ``K_0`` by at most ``start_tol`` of its upper end (the rounding of
+    a grid rebuilt around the same point: a receding window's seam) is brought into it."""
     s = np.asarray(s, dtype=float)
     n = len(s) - 1
     if n < 1:
@@ -110,7 +99,7 @@ def parameterize(s: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarray,
     empty = int(_backward(D, X, *rows, n, m, float(min(x_end, X[n])), klo, khi))
     if empty >= 0:  # no x there reaches K_{i+1}: the path cannot be run
         raise Infeasible(f"no admissible speed at grid point {empty} (s = {s[empty]:.6g})")
-    if not (klo[0] - 1e-12 * max(1.0, khi[0]) <= x_start <= khi[0] + 1e-12 * max(1.0, khi[0])):
+    if not (klo[0] - start_tol * max(1.0, khi[0]) <= x_start <= khi[0] + start_tol * max(1.0, khi[0])):
         raise Infeasible(f"the start speed^2 {x_start:g} is outside the controllable set [{klo[0]:g}, {khi[0]:g}]")
     x = np.empty(n + 1)
     x[0] = min(max(x_start, klo[0]), khi[0])
@@ -122,6 +111,12 @@ def parameterize(s: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarray,
     return x, dt
 
 
+_bounds = native.function("rp_topp_bounds", None, native.F64, native.F64, native.F64, native.INT, native.INT,
+                          native.DOUBLE, native.F64, native.F64, native.F64, native.F64, native.F64)
+"""rp_topp_bounds(a, b, c, n + 1, m, a_zero, L0, L1, H0, H1, xcap): :func:`_u_bounds`."""
+_static = native.function("rp_topp_static_xmax", None, native.F64, native.F64, native.F64, native.F64, native.INT,
+                          native.INT, native.F64)
+"""rp_topp_static_xmax(L0, L1, H0, H1, n + 1, m, out): :func:`_static_xmax`."""
 _backward = native.function("rp_topp_backward", native.INT, native.F64, native.F64, native.F64, native.F64,
                             native.F64, native.F64, native.INT, native.INT, native.DOUBLE, native.F64, native.F64)
 """rp_topp_backward(D, X, L0, L1, H0, H1, n, m, x_end, klo, khi): the backward pass (module
@@ -171,7 +166,7 @@ def derivatives(s: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def joint_path_problem(p: np.ndarray, R: np.ndarray, q: np.ndarray, feed: np.ndarray, v_max: np.ndarray,
                        a_max: np.ndarray, path_acc: float, orient_speed: float, orient_acc: float,
-                       min_step: float = 1e-9):
+                       min_step: float = 1e-9, dth: np.ndarray | None = None):
     """The TOPP-RA problem of one rest-to-rest stretch of a resolved joint path, with the limits
     of the time law it replaces: the tool tip's positions ``p`` (n, 3) and rotations ``R`` (n, 3,
     3), the joints ``q`` (n, nq) at the same samples, the tool speed bound ``feed`` (n,) (the
@@ -180,8 +175,9 @@ def joint_path_problem(p: np.ndarray, R: np.ndarray, q: np.ndarray, feed: np.nda
     tool's rotation).
 
     The path coordinate is ``sigma``, the cumulative ``hypot(|dp|, |dtheta| 1 m)`` (dtheta the
-    rotation angle between samples), so rotation-only blocks have one too; samples closer than
-    ``min_step`` to the last one kept are left out. Two virtual axes ride along with the joints:
+    rotation angle between samples, or ``dth`` (n - 1) where the caller has those angles), so
+    rotation-only blocks have one too; samples closer than ``min_step`` to the last one kept are
+    left out. Two virtual axes ride along with the joints:
     the tool's arc length l(sigma) (speed bound ``feed``, acceleration bound ``path_acc``) and its
     rotation angle theta(sigma) (``orient_speed``, ``orient_acc``); the tool's acceleration across
     the path is a row with a = 0, ``|p_ss - (p_ss . t) t| x <= path_acc``. Returns ``(sigma,
@@ -189,9 +185,10 @@ def joint_path_problem(p: np.ndarray, R: np.ndarray, q: np.ndarray, feed: np.nda
     p = np.asarray(p, dtype=float)
     R = np.asarray(R, dtype=float)
     dl = np.linalg.norm(np.diff(p, axis=0), axis=1)
-    D = np.einsum("nij,nkj->nik", R[1:], R[:-1])  # R_{i+1} R_i^T
-    cos = np.clip((np.trace(D, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
-    dth = np.arccos(cos)
+    if dth is None:
+        D = np.einsum("nij,nkj->nik", R[1:], R[:-1])  # R_{i+1} R_i^T
+        cos = np.clip((np.trace(D, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+        dth = np.arccos(cos)
     step = np.hypot(dl, dth)
     keep = np.concatenate([[True], step >= min_step])
     idx = np.flatnonzero(keep)
