@@ -371,8 +371,9 @@ def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0) -> Timing:
         bounds = [0] + [j for j in range(1, len(kept) - 1) if rec.end[kept[j]]] + [len(kept) - 1]
         for j0, j1 in zip(bounds[:-1], bounds[1:]):
             seg = kept[j0:j1 + 1]
-            d1 = topp.derivatives(sig[j0:j1 + 1], Y[seg])[0] if len(seg) >= 3 else \
+            d1 = topp.tangents(sig[j0:j1 + 1], Y[seg]) if len(seg) >= 3 else \
                 np.tile((Y[seg[-1]] - Y[seg[0]]) / (sig[j1] - sig[j0]), (len(seg), 1))
+            d1[:, 3] = topp.monotone(sig[j0:j1 + 1], Y[seg, 3], d1[:, 3])  # the rail never beyond its samples
             m0[seg[1:]], m1[seg[1:]] = d1[:-1], d1[1:]
         # the tool's speed as resampled: within step i the Hermite's |dp/dsigma| (its largest over
         # the step) times s', and s'^2 is linear between the step's grid points, so the feed holds
@@ -397,7 +398,11 @@ def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0) -> Timing:
             Q = np.column_stack([rec.q[kept][:, idx], l_k, th_k])
             prof = jerk_limited(sig, x_max, a, b, c, Q, cuts, vv, av, jv, ipo_s)
         else:
-            x, steps = _within_by_differences(sig, x_max, a, b, c, rec.q[kept][:, idx], amax)
+            on_rail = None
+            if rail is not None:  # the rail as the resampling runs it (the Hermite through its tangents)
+                col = list(idx).index(rail)
+                on_rail = RailCurve(rec.q[kept, rail], m0[kept[1:], 3], m1[kept[1:], 3], float(amax[col]), ipo_s)
+            x, steps = _within_by_differences(sig, x_max, a, b, c, rec.q[kept][:, idx], amax, on_rail)
             prof = jerk.Averaged(sig, x, steps, 0.0)
         # the step between kept samples k0 -> k1 is the recorded step into k1 (the profile's own
         # step where it is not averaged); standing samples between them (left out: no length) take
@@ -440,7 +445,8 @@ above their acceleration share (:func:`_within_by_differences`)."""
 
 
 def _within_by_differences(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray,
-                           q: np.ndarray, amax: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                           q: np.ndarray, amax: np.ndarray,
+                           rail: "RailCurve | None" = None) -> tuple[np.ndarray, np.ndarray]:
     """:func:`redundpost.path.topp.parameterize`, then the joints ``q`` (N + 1, axes) read as a
     written program reads them: the speed of each step ``dq / dt``, the acceleration the change of
     that speed over the mean of two steps. TOPP-RA holds ``|q' u + q'' x| <= amax`` at the grid
@@ -449,7 +455,11 @@ def _within_by_differences(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b:
     just after a joint move, kukacnc-cell's line 17 at 1.11 times its share), the differences read
     more. There x_max is lowered by that ratio at the grid point and its neighbours (speeds times
     lambda: accelerations times lambda^2 = x times lambda^2) and the stretch solved again, at
-    most :data:`DIFFERENCE_PASSES` times. Returns ``(x, steps)``."""
+    most :data:`DIFFERENCE_PASSES` times. ``rail``: the rail as :func:`resample` runs it (its cubic
+    Hermite between the grid points, :class:`RailCurve`), read by the second difference over one IPO
+    cycle as well (a written program's), which sees the Hermite's curvature within a step where
+    the rail brakes to its stroke end under ``--rail auto`` (the grid's own steps read 0.95 of E1's
+    acceleration there, the IPO cycles 1.06). Returns ``(x, steps)``."""
     x_max = np.array(x_max, dtype=float)
     for _ in range(DIFFERENCE_PASSES):
         x, steps = topp.parameterize(sig, x_max, a, b, c)
@@ -458,6 +468,8 @@ def _within_by_differences(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b:
         V = np.diff(q, axis=0) / steps[:, None]
         A = np.diff(V, axis=0) / (0.5 * (steps[1:] + steps[:-1]))[:, None]
         ratio = np.max(np.abs(A) / amax[None, :], axis=1)  # at interior grid point j + 1
+        if rail is not None:
+            ratio = np.maximum(ratio, rail.ratio(sig, x, steps)[1:-1])
         over = np.flatnonzero(ratio > 1.0 + 1e-6)
         if not len(over):
             return x, steps
@@ -465,6 +477,53 @@ def _within_by_differences(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b:
             near = slice(j, j + 3)
             x_max[near] = np.minimum(x_max[near], x[near] / ratio[j])
     return topp.parameterize(sig, x_max, a, b, c)
+
+
+RAIL_PHASES = 4
+"""Phases per IPO cycle at which :class:`RailCurve` reads the rail's second difference (the written
+program's IPO grid lies anywhere against a stretch's start)."""
+
+
+@dataclass
+class RailCurve:
+    """The rail along one stretch as :func:`resample` runs it: its values at the grid points ``r``
+    (N + 1) and per step the Hermite tangents at its start and end ``m0``, ``m1`` (N, per unit of
+    path coordinate), its acceleration share ``amax`` and the IPO clock ``ipo_s``."""
+
+    r: np.ndarray
+    m0: np.ndarray
+    m1: np.ndarray
+    amax: float
+    ipo_s: float
+
+    def ratio(self, sig: np.ndarray, x: np.ndarray, steps: np.ndarray) -> np.ndarray:
+        """Per grid point the largest |second difference over one IPO cycle| / amax of the rail
+        under the profile ``(x, steps)``, the differences centred in the steps beside the point
+        (read at :data:`RAIL_PHASES` phases per cycle)."""
+        T = np.concatenate([[0.0], np.cumsum(steps)])
+        h = self.ipo_s
+        out = np.zeros(len(sig))
+        if not np.isfinite(T[-1]) or T[-1] <= 2 * h:
+            return out
+        tc = np.arange(h, T[-1] - h, h / RAIL_PHASES)
+        r = [self._at(tc + d, sig, x, T) for d in (-h, 0.0, h)]
+        A = np.abs(r[0] - 2 * r[1] + r[2]) / (h * h) / self.amax
+        i = np.clip(np.searchsorted(T, tc, side="right") - 1, 0, len(steps) - 1)
+        np.maximum.at(out, i, A)  # the step's start and end grid points
+        np.maximum.at(out, i + 1, A)
+        return out
+
+    def _at(self, t: np.ndarray, sig: np.ndarray, x: np.ndarray, T: np.ndarray) -> np.ndarray:
+        """The rail at the profile's times ``t``: the step's exact progress (constant path
+        acceleration), then the Hermite at that share of the step."""
+        i = np.clip(np.searchsorted(T, t, side="right") - 1, 0, len(T) - 2)
+        D = sig[i + 1] - sig[i]
+        tau = np.clip(t - T[i], 0.0, T[i + 1] - T[i])
+        u = (x[i + 1] - x[i]) / (2.0 * D)
+        lam = np.clip((np.sqrt(np.maximum(x[i], 0.0)) * tau + 0.5 * u * tau * tau) / D, 0.0, 1.0)
+        L = lam
+        return ((2 * L**3 - 3 * L**2 + 1) * self.r[i] + (L**3 - 2 * L**2 + L) * D * self.m0[i]
+                + (-2 * L**3 + 3 * L**2) * self.r[i + 1] + (L**3 - L**2) * D * self.m1[i])
 
 
 def _slerp(Ra: np.ndarray, Rb: np.ndarray, lam: np.ndarray) -> np.ndarray:

@@ -169,6 +169,55 @@ def derivatives(s: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return d1, d2
 
 
+def tangents(s: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``dq/ds`` at the grid points ``s`` of the samples ``q`` ((N + 1, nq)) for a C1 interpolation
+    through them: per point and column the median of three second-order estimates, the parabola
+    through the point and its two neighbours (:func:`derivatives`), through the two before it and
+    through the two after it. On smooth samples the three agree to second order; where the second
+    derivative steps at a sample (a rail that starts to brake, or stops, at its stroke end) the
+    centred parabola straddles the step and is off by a share of the step, while both one-sided
+    parabolas lie on one side of it and are exact. Grids of fewer than four points: the centred one."""
+    s = np.asarray(s, dtype=float)
+    q = np.asarray(q, dtype=float).reshape(len(s), -1)
+    d1 = derivatives(s, q)[0]
+    if len(s) < 4:
+        return d1
+    h0, h1 = (s[1:-1] - s[:-2])[:, None], (s[2:] - s[1:-1])[:, None]
+    # the parabola through i - 2, i - 1, i at its right end, and through i, i + 1, i + 2 at its left end
+    left = ((h1 / (h0 * (h0 + h1))) * q[:-2] - ((h0 + h1) / (h0 * h1)) * q[1:-1]
+            + ((2 * h1 + h0) / (h1 * (h0 + h1))) * q[2:])  # at point i + 2 of the window: q[2:]
+    right = (-((2 * h0 + h1) / (h0 * (h0 + h1))) * q[:-2] + ((h0 + h1) / (h0 * h1)) * q[1:-1]
+             - (h0 / (h1 * (h0 + h1))) * q[2:])  # at point i of the window: q[:-2]
+    lo = np.full_like(q, np.nan)
+    hi = np.full_like(q, np.nan)
+    lo[2:] = left
+    hi[:-2] = right
+    out = d1.copy()
+    inner = slice(2, len(s) - 2)
+    out[inner] = np.median(np.stack([lo[inner], d1[inner], hi[inner]]), axis=0)
+    return out
+
+
+def monotone(s: np.ndarray, y: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """The tangents ``m`` (N + 1,) of samples ``y`` at ``s`` limited so that the cubic Hermite through
+    them stays monotone wherever the samples are (Fritsch & Carlson, SIAM J. Numer. Anal. 17(2),
+    1980): zero at a sample whose two chords differ in sign or either is flat (a rail that stands at
+    its stroke end stays there, and is not carried a micrometre beyond it), and at most three
+    times each adjacent chord's slope."""
+    s = np.asarray(s, dtype=float)
+    y = np.asarray(y, dtype=float)
+    out = np.array(m, dtype=float)
+    if len(s) < 2:
+        return out
+    d = np.diff(y) / np.diff(s)  # the chords' slopes
+    left = np.concatenate([[d[0]], d])  # the chord before each sample (the first: its own)
+    right = np.concatenate([d, [d[-1]]])
+    flat = (left * right <= 0.0) | (out * right < 0.0)
+    out = np.where(flat, 0.0, out)
+    bound = 3.0 * np.minimum(np.abs(left), np.abs(right))
+    return np.clip(out, -bound, bound)
+
+
 def joint_path_problem(p: np.ndarray, R: np.ndarray, q: np.ndarray, feed: np.ndarray, v_max: np.ndarray,
                        a_max: np.ndarray, path_acc: float, orient_speed: float, orient_acc: float,
                        min_step: float = 1e-9):

@@ -67,3 +67,29 @@ def test_kukacnc_cell_under_auto_runs_the_optimal_law_within_its_accelerations(t
     allow = 2000.0 * (1 + 1e-6) + (2 * 0.5e-4 / dt[1:] + 2 * 0.5e-4 / dt[:-1]) / mid
     assert np.all(np.abs(a[:, e1]) <= allow), np.max(np.abs(a[:, e1]) / allow)
     assert np.ptp(V[:, e1]) > 100.0  # the null space moved the rail
+
+
+def test_the_rail_braking_to_its_stroke_end_under_auto_stays_within_its_acceleration(tmp_path: Path):
+    """samples/line.nc on kr500-rail with the rail's stroke cut to 1200 mm, --rail auto: the null
+    space brakes the rail to its stroke end (per unit of path length) and the arm reaches on. The
+    written blocks by finite differences keep E1 within 2000 mm/s^2 (allowing the written
+    rounding), where the resampled rail's Hermite read 2112 mm/s^2 over the IPO cycles while the
+    law's own grid steps read 1900, and the rail is never written beyond 1200 mm."""
+    m = load_machine("kr500-rail")
+    toml = Path(m.toml_path).read_text().replace("max = 8500.0", "max = 1200.0")
+    spec = tmp_path / "cell.toml"
+    spec.write_text(toml.replace('urdf = "kr500-rail.urdf"', f'urdf = "{m.urdf_path}"'))
+    src, out = ROOT / "samples" / "line.nc", tmp_path / "line.joint.nc"
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--machine", str(spec), "--rail", "auto",
+                                    "--time-law", "optimal"])
+    assert res.exit_code == 0, res.output
+    names = [a.name for a in m.axes]
+    V, dt = written_motion(out, names)
+    e1 = names.index("E1")
+    assert V[:, e1].max() <= 1200.0 and V[:, e1].max() > 1199.99  # it reaches the stroke end
+    s = np.diff(V, axis=0) / dt[:, None]
+    mid = 0.5 * (dt[1:] + dt[:-1])
+    a = np.diff(s, axis=0) / mid[:, None]
+    allow = 2000.0 * (1 + 1e-6) + (2 * 0.5e-4 / dt[1:] + 2 * 0.5e-4 / dt[:-1]) / mid
+    assert np.all(np.abs(a[:, e1]) <= allow), np.max(np.abs(a[:, e1]) / allow)
+    assert np.abs(a[:, e1]).max() > 1500.0  # it brakes near its limit

@@ -84,6 +84,44 @@ def test_derivatives_are_exact_for_a_quadratic_on_a_non_uniform_grid() -> None:
     assert np.abs(d2 - np.array([6.0, -1.0])).max() < 1e-8
 
 
+def test_tangents_are_exact_on_a_quadratic_and_on_both_sides_of_a_curvature_step() -> None:
+    """On a quadratic (non-uniform grid) the tangents are its derivative at every inner point; on
+    a line that turns into a parabola at a grid point (a rail that starts braking there, q'' 0 then
+    -400 /m) the tangent there is the line's slope by hand, 1, where the centred parabola reads the
+    mean of the two sides' curvature into it (0.96 on the 0.4 mm grid)."""
+    s = np.cumsum(np.concatenate([[0.0], np.linspace(0.01, 0.05, 40)]))
+    q = np.column_stack([3 * s * s - s + 2, -0.5 * s * s])
+    assert np.abs(topp.tangents(s, q)[1:-1] - np.column_stack([6 * s - 1, -s])[1:-1]).max() < 1e-10
+    s = np.arange(20) * 4e-4
+    sb = s[10]
+    r = np.where(s <= sb, s, s - 200.0 * (s - sb) ** 2)
+    slope = np.where(s <= sb, 1.0, 1.0 - 400.0 * (s - sb))
+    assert abs(topp.derivatives(s, r)[0][10, 0] - 1.0) > 0.03  # the case the median is for
+    assert np.abs(topp.tangents(s, r)[1:-1, 0] - slope[1:-1]).max() < 1e-9
+
+
+def test_monotone_tangents_keep_the_hermite_within_its_samples() -> None:
+    """A rail that reaches its stroke end and stands (values by hand): with the unlimited tangents
+    the cubic Hermite of the step after the arrival climbs beyond the end (its tangent at the
+    arrival is positive, the samples after it equal); with the limited ones every step stays
+    within its two samples."""
+    s = np.arange(8) * 1e-3
+    y = np.array([0.0, 0.4, 0.7, 0.9, 1.0, 1.0, 1.0, 1.0])
+    m = topp.derivatives(s, y)[0][:, 0]
+
+    def peak(tan: np.ndarray) -> float:
+        lam = np.linspace(0.0, 1.0, 201)[:, None]
+        D = np.diff(s)[None, :]
+        H = ((2 * lam**3 - 3 * lam**2 + 1) * y[:-1] + (lam**3 - 2 * lam**2 + lam) * D * tan[:-1]
+             + (-2 * lam**3 + 3 * lam**2) * y[1:] + (lam**3 - lam**2) * D * tan[1:])
+        return float(H.max())
+
+    assert peak(m) > 1.0 + 1e-3
+    limited = topp.monotone(s, y, m)
+    assert peak(limited) <= 1.0 + 1e-15
+    assert np.all(limited[:4] > 0.0) and np.all(limited[4:] == 0.0)
+
+
 def test_a_start_speed_that_cannot_stop_in_time_is_refused() -> None:
     s, x_max, qs, qss, amax = _rail_problem(0.01, 100, 1.0, 1.0, 0.5)
     # from 0.2 m/s the rail needs 0.04 m to stop at 0.5 m/s^2; the path has 0.01 m
