@@ -78,7 +78,10 @@ posture that is not where the program runs to makes the path check fail (the mov
 of the joint line from it), and the move's blocks run faster or slower than its trapezoid from
 there fail the timing checks. The written values are rounded (1e-4 mm, 1e-5 deg): the planned
 move from them differs from convert's by about that rounding over the travel of its duration
-(2e-7 for a 60 deg move), far inside the timing tolerances.
+(2e-7 for a 60 deg move), far inside the timing tolerances. A program of the optimal law (its
+header) retimes the Cartesian motion before the move, so no planned time finds its start: there
+the start is the written block where the move's straight joint-space line to its programmed
+joints begins (:class:`WrittenJointPostures`).
 
 Events. The M, S, T words of the joint program's pass-through lines (comments ignored), in order,
 must equal the M/S/T :class:`~redundpost.program.Event` of the source, in order, compared
@@ -122,6 +125,7 @@ from __future__ import annotations
 import math
 import os
 import stat
+from collections import deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -437,7 +441,9 @@ def verify(joint_path: str | Path, source_path: str | Path, machine: Machine, ve
     caps = _feed_caps(header, joint_path)
     if inputs.dialect == "kukacnc" and any(
             isinstance(item, Segment) and from_solved_posture(item) for item in source(False)):
-        written = WrittenPostures(dialect.read_runs(joint_path, machine), machine, ipo_used, str(source_path))
+        # the optimal law retimes the motion before a move: its start found by the written joints, not the time
+        written = (WrittenJointPostures if optimal else WrittenPostures)(dialect.read_runs(joint_path, machine),
+                                                                         machine, ipo_used, str(source_path))
         for _ in sample(source(False), machine, ipo_s, caps=caps, postures=written, file=source_path):
             pass
         resolved.resolved.extend(written.resolved)
@@ -618,6 +624,55 @@ class WrittenPostures(Postures):
         self._clock = self._last[0]
         self._row += 1
         return True
+
+
+class WrittenJointPostures(WrittenPostures):
+    """Where a joint move after Cartesian motion starts in a program of the optimal law, whose
+    block times verify cannot plan (the law retimes the Cartesian motion before the move): the
+    written program's own block where the straight joint-space line of the move begins. Forward
+    to the first block at the move's programmed joints q1 (its named axes within the written
+    rounding of their values), then back while each block before lies on the line from the block
+    before it to q1 (every axis within three times its last written digit, :data:`DECIMALS`: the
+    three blocks' rounding and that of the share along the line): the Cartesian motion before the
+    move leaves that line, by more than that at its last step (a step shorter than that is the
+    posture within the written rounding). The
+    blocks since the last move's arrival are held (at most :data:`HELD_BLOCKS`)."""
+
+    HELD_BLOCKS = 1 << 18
+
+    def __init__(self, runs: Iterator[JointRun | PassThrough], machine: Machine, ipo_s: float,
+                 file: str = "<input>") -> None:
+        super().__init__(runs, machine, ipo_s, file)
+        self._held: deque[np.ndarray] = deque(maxlen=self.HELD_BLOCKS)
+        self._tol = np.array([10.0 ** -DECIMALS[a.kind] for a in machine.axes])  # output units
+
+    def start_of(self, seg: Segment, t_s: float) -> np.ndarray:
+        target = np.asarray(seg.q_end, dtype=float)
+        named = np.isfinite(target)[self._m.output_index]  # the move's programmed axes, output order
+        want = self._m.to_output(np.where(np.isnan(target), 0.0, target))
+        while True:
+            if self._last is not None and (not self._held or self._held[-1] is not self._last[1]):
+                self._held.append(self._last[1])
+            if self._held and np.all(np.abs(self._held[-1][named] - want[named]) <= 0.5 * self._tol[named]):
+                break
+            if not self._next():
+                raise GcodeError("the joint move (#MCS) after Cartesian motion starts from the posture the "
+                                 "conversion reached, and the joint program never reaches the move's programmed "
+                                 "joints (verify takes that posture from the written program)",
+                                 self._file, seg.line, seg.column)
+        held = list(self._held)
+        q1 = held[-1]
+        k = len(held) - 1
+        while k > 0:  # is block k on the line from block k - 1 to q1?
+            r0, r1 = held[k - 1] - q1, held[k] - q1
+            a = int(np.argmax(np.abs(r0) / self._tol))
+            f = r1[a] / r0[a] if r0[a] != 0.0 else 0.0
+            if not (-1e-9 <= f <= 1.0 + 1e-9) or np.any(np.abs(r1 - f * r0) > 3.0 * self._tol):
+                break
+            k -= 1
+        self._held.clear()
+        self._held.append(q1)  # the next move may start where this one arrives
+        return self._m.from_output(held[k])
 
 
 def _source(path: str | Path, warn: Callable[[str], None] | None, machine: Machine,

@@ -112,6 +112,17 @@ def converted(m, tmp_path_factory):
     return src, out, result
 
 
+@pytest.fixture(scope="module")
+def converted_trapezoid(m, converted):
+    """The same program under the trapezoid law (verify re-plans its block times, and takes the
+    joint move's start posture at the move's planned start time)."""
+    src = converted[0]
+    out = src.parent / "cell.trapezoid.nc"
+    result = convert(src, out, ConvertSettings.build(m, rail="auto", time_law="trapezoid"))
+    assert result.ok, result.problems
+    return src, out, result
+
+
 def test_the_joint_move_starts_from_the_written_posture_and_reaches_its_joints(m, converted) -> None:
     src, out, result = converted
     assert result.ok, result.problems
@@ -159,8 +170,10 @@ def test_the_planned_rail_rests_where_the_joint_moves_start(m, tmp_path: Path) -
     assert r.passed and r.acceleration is not None and r.acceleration.ok and r.stop.ok, r.line()
 
 
-def test_verify_passes_and_fails_a_joint_move_run_faster(m, converted, tmp_path: Path) -> None:
-    src, out, _ = converted
+def test_verify_passes_and_fails_a_joint_move_run_faster(m, converted_trapezoid, tmp_path: Path) -> None:
+    """The trapezoid law's program (verify re-plans its block times: a joint move run faster fails
+    the timing; the optimal law's timing is checked by the tool's speed, not the joint move's)."""
+    src, out, _ = converted_trapezoid
     r = verify(out, src, m)
     values, dt = _rows(out)
     assert r.passed and r.acceleration is not None and r.acceleration.ok and r.stop.ok, r.line()
@@ -303,10 +316,11 @@ def test_status_and_html_of_the_joint_moves(m, converted, tmp_path: Path) -> Non
     assert (tmp_path / "c.html").stat().st_size > 1_000_000
 
 
-def test_verify_refuses_without_a_written_block_at_the_move_start(m, converted, tmp_path: Path) -> None:
+def test_verify_refuses_without_a_written_block_at_the_move_start(m, converted_trapezoid, tmp_path: Path) -> None:
     """The blocks around the joint move's start merged into one (the same total time): verify has no
-    written posture at the move's planned start and says so at the move's source line (exit 2)."""
-    src, out, _ = converted
+    written posture at the move's planned start and says so at the move's source line (exit 2; the
+    trapezoid law's program, whose block times verify plans)."""
+    src, out, _ = converted_trapezoid
     values, dt = _rows(out)
     k0, _ = _joint_move(values)
     lines = out.read_text().splitlines()
@@ -347,3 +361,52 @@ def test_a_dwell_after_a_joint_move_away_from_the_preferred_posture_leaves_the_a
     standing = np.linalg.norm(np.diff(P, axis=0), axis=1) < 1e-6  # the TCP the same at both blocks
     moves = np.abs(np.diff(values, axis=0)).max(axis=1) > 2e-5  # beyond 2 x the last written digit
     assert standing.sum() >= 1 and not np.any(standing & moves)
+
+
+DWELL_PROGRAM = ("N1 G90\nN2 #MCS ON\nN3 G00 X90.0 Y-60.0 Z100.0 A0.0 B50.0 C0.0\nN4 #MCS OFF\n"
+                 "N5 G01 X1400.0 Y0.0 Z900.0 A0.0 B90.0 C0.0 F6000\nN6 G01 X1500.0 F6000\n"
+                 "N7 #MCS ON\nN8 G00 X35.0 Y-60.0 Z100.0 A0.0 B50.0 C0.0\nN9 #MCS OFF\n"
+                 "N10 G04 X0.5\nN11 G01 X1500.0 Y0.0 Z900.0 A0.0 B90.0 C0.0 F6000\nN12 M30\n")
+
+
+def test_verify_finds_the_joint_move_start_of_an_optimal_law_program_by_its_joints(m, tmp_path: Path) -> None:
+    """The optimal law retimes the Cartesian motion before the joint move N8 (--rail auto: the
+    written program reaches the move's start 0.1 s away from the trapezoid law's time), so verify
+    cannot take the move's start posture at its planned time: it takes the block where the written
+    joint-space line to the programmed joints begins (_joint_move's rule here, by the file). The
+    program passes verify; the same program with one block in the middle of the move pushed 0.5 deg
+    off that line in A2 fails the path check."""
+    src = tmp_path / "dwell.nc"
+    src.write_text(DWELL_PROGRAM)
+    out = tmp_path / "dwell.joint.nc"
+    assert convert(src, out, ConvertSettings.build(m, rail="auto", time_law="optimal")).ok
+    trap = tmp_path / "dwell.trapezoid.nc"
+    assert convert(src, trap, ConvertSettings.build(m, rail="auto", time_law="trapezoid")).ok
+    target = [35.0, -60.0, 100.0, 0.0, 50.0, 0.0]
+    starts = []
+    for path in (out, trap):
+        values, dt = _rows(path)
+        k1 = int(np.flatnonzero(np.all(np.abs(values[:, 1:] - target) < 0.5e-5, axis=1))[0])
+        k0 = k1 - 1
+        d = values[k1 - 1] - values[k1]
+        d /= np.linalg.norm(d)
+        while k0 > 0:
+            r = values[k0 - 1] - values[k1]
+            if np.linalg.norm(r - (r @ d) * d) > 1e-3 + 1e-5 * np.linalg.norm(r):
+                break
+            d = r / np.linalg.norm(r)
+            k0 -= 1
+        starts.append(float(np.cumsum(dt)[k0]))
+    assert abs(starts[0] - starts[1]) > 0.05  # the written times of the move's start differ
+    r = verify(out, src, m)
+    assert r.passed and r.coverage_ok and r.position_max_mm <= 0.01, r.line()
+    values, _ = _rows(out)
+    k1 = int(np.flatnonzero(np.all(np.abs(values[:, 1:] - target) < 0.5e-5, axis=1))[0])
+    lines = out.read_text().splitlines()
+    motion = [i for i, line in enumerate(lines) if " E1=" in line]
+    i = motion[k1 - 100]  # within the move (its 55 deg of A1 take over a second)
+    lines[i] = re.sub(r"A2=(-?[0-9.]+)", lambda mt: f"A2={float(mt.group(1)) + 0.5:.5f}", lines[i])
+    bent = tmp_path / "bent.nc"
+    bent.write_text("\n".join(lines) + "\n")
+    r = verify(bent, src, m)
+    assert not r.path_ok and r.position_max_mm > 1.0, r.line()
