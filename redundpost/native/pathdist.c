@@ -382,9 +382,11 @@ static void candidate_eval(const double *g, const double *x, const double *Ri, i
  * to 217 deg, and at a block within `tie` of a reversal point the way there and back is within
  * 4 tie) when there is one; else all tied rows (a pose that lies only behind or far ahead: a
  * block out of place, which the progress check reports). Among those the least angle, then the
- * least path length (in the window; outside it the least distance along the path from s_ref),
- * every row within `tie` of it: the first place ahead where the pose lies, so a pose where the
- * path passes twice is on the pass it reaches first; then the nearest, then the latest row.
+ * least distance along the path from s_ref (without a reference the least path length), every
+ * row within `tie` of it: the first place ahead where the pose lies, so a pose where the path
+ * passes twice is on the pass it reaches first, and a pose just past a reversal point, behind it
+ * on the way there by as much as ahead of it on the way back, is on the way back once the
+ * reference is; then the nearest, then the latest row.
  * ref = [has_ref, s_ref, x_ref (3)], updated by each pose with is_ref set. Only the tied
  * candidates need their angle, so the orientation is computed for those alone. */
 RP_EXPORT void rp_path_locate(const double *G, int64_t n, const double *p, const double *R, int64_t m,
@@ -437,8 +439,9 @@ RP_EXPORT void rp_path_locate(const double *G, int64_t n, const double *p, const
                         ahead = 1;
                     continue;
                 }
-                /* none in the window: the least distance along the path from the reference */
-                double key_s = has_ref && !ahead ? fabs(c->s - s_ref) : c->s;
+                /* the distance along the path from the reference (in the window the window's
+                 * tie allows a row behind it: a pass just behind it loses to one just ahead) */
+                double key_s = has_ref ? fabs(c->s - s_ref) : c->s;
                 if (ahead && !(c->s >= s_ref - tie && c->s <= reach))
                     continue; /* outside the window while another lies in it */
                 if (pass == 1) {

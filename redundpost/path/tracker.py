@@ -74,9 +74,11 @@ most twice it on an arc of up to 217 deg; at a block within ``tie_m`` of a rever
 there and back is within the ``4 tie_m``). When none lies in the window, all tied segments (a block
 out of place: behind, or further ahead than it can have moved), and among them the one nearest
 the reference along the path, so the progress check reports the step it makes. Among those the
-least angle, then the least path length (every one within ``tie_m`` of it: the first place ahead
-where the pose lies, so a pose where the path passes twice is on the pass it reaches first), then
-the nearest, then the latest. Where the nearest ``u`` says nothing about the place it is read from
+least angle, then the least distance along the path from the reference (every one within
+``tie_m`` of it: the first place ahead where the pose lies, so a pose where the path passes twice
+is on the pass it reaches first, and a pose just past a reversal point, as far behind the
+reference on the way there as ahead of it on the way back, stays on the way back), then the
+nearest, then the latest. Where the nearest ``u`` says nothing about the place it is read from
 the reference, as the progress check reads it: at a closed segment's start = end point (within
 ``tie_m`` of both) ``u = 1`` once the reference is past the segment's middle, else 0; within
 ``tie_m`` of the end only, a ``u < 0.5`` is 1; on an arc of more than one turn, behind the

@@ -89,7 +89,7 @@ class ReferenceTracker(PathTracker):
             amin[i], dmin[i] = ak[best], dj[best]
             angle = np.where(ok, ak, np.inf)
             ok &= angle <= angle.min() + _ANGLE_TIE
-            key_s = np.where(ok, np.abs(sc - s_ref) if has_ref and not ahead else sc, np.inf)
+            key_s = np.where(ok, np.abs(sc - s_ref) if has_ref else sc, np.inf)
             ok &= key_s <= key_s.min() + tie
             key = np.where(ok, dist[k], np.inf)
             ok &= key <= key.min() + _ANGLE_TIE

@@ -67,6 +67,27 @@ def test_a_reversal_along_one_line_keeps_each_pose_on_its_own_pass(compiled):
 
 
 @pytest.mark.parametrize("compiled", [True, False])
+def test_a_slow_start_back_from_a_reversal_stays_on_the_way_back(compiled):
+    """The same reversal, left from rest as a time law starting from it writes the blocks: 2, 5,
+    10, 24 and 47 um back from x = 0.1 (a TOPP profile's first IPO steps). A pose d back from the
+    reversal lies on both passes, at s = 0.1 - d on the way there and 0.1 + d on the way back (by
+    hand); once a block is on the way back, the next, further back, is on it too: with the block
+    before at 0.1 + 2 um, the one at 5 um back is 7 um behind it on the way there (within the
+    window's tie) and 3 um ahead on the way back. The old choice (the least path length in the
+    window) put the poses from 5 um on the way there, and the progress check read them going
+    backwards."""
+    segs = [Segment("start", POSE0, POSE0, 1), Segment("line", POSE0, _at(0.1), 2),
+            Segment("line", _at(0.1), POSE0, 3)]
+    back = [0.0, 2e-6, 5e-6, 10e-6, 24e-6, 47e-6, 100e-6]
+    xs = [0.099, 0.0999] + [0.1 - d for d in back]
+    loc = _locate(segs, [[x, 0.0, 0.0] for x in xs], [1] * len(xs), [3] * len(xs), compiled)
+    want = [0.099, 0.0999] + [0.1 + d for d in back]
+    np.testing.assert_allclose(loc.s_m, want, rtol=0, atol=1e-12)
+    assert loc.line.tolist()[:2] == [2, 2] and loc.line.tolist()[3:] == [3] * (len(xs) - 3)
+    assert _progress(loc, len(xs)).count == 0
+
+
+@pytest.mark.parametrize("compiled", [True, False])
 def test_a_drill_feed_and_retract_on_one_source_line(compiled):
     """A hole as an APT cycle gives it: one source line (3) for the rapid down to z = 0.003, the
     feed to z = -0.005 and the retract to z = 0.025, from z = 0.025. Lengths 0.022, 0.008, 0.030:

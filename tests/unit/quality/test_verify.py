@@ -344,7 +344,12 @@ def test_a_path_that_retraces_itself_is_checked_exactly(tmp_path):
     good = verify(out, src, m)
     assert good.passed and good.position_max_mm < 0.01, good.line()
     lines = out.read_text().splitlines()
-    k = next(i for i, ln in enumerate(lines) if ln.startswith("N") and i > 0.8 * len(lines))  # in the 5th-6th pass
+    # a block inside a programmed block in the 5th-6th pass (it and its neighbours one IPO cycle
+    # long, F = 60 / 0.004 s): a block at a block end moved off the path also leaves that end
+    # unreached, and the path check then measures the blocks after it from the end before
+    cycle = "F15000.0000"
+    k = next(i for i, ln in enumerate(lines) if ln.startswith("N") and i > 0.8 * len(lines)
+             and all(cycle in lines[j] for j in (i - 1, i, i + 1)))
     out.write_text("\n".join(tamper(lines, k, "A2", 0.1)) + "\n")
     bad = verify(out, src, m)
     assert not bad.passed and bad.position_line == k + 1 and bad.position_max_mm > 1.0
