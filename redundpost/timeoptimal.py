@@ -537,8 +537,10 @@ def _slerp(Ra: np.ndarray, Rb: np.ndarray, lam: np.ndarray) -> np.ndarray:
     K = np.zeros((len(k), 3, 3))
     K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
     K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
-    E = np.eye(3) + np.sin(th)[:, None, None] * K + (1.0 - np.cos(th))[:, None, None] * (K @ K)
-    return np.where((sn > 0)[:, None, None], Ra @ E, Ra)
+    # products by einsum, not matmul: numpy's matmul of stacked 3 x 3 matrices calls the BLAS, whose
+    # kernels (OPENBLAS_CORETYPE) sum in different orders, and the written digits would follow them
+    E = np.eye(3) + np.sin(th)[:, None, None] * K + (1.0 - np.cos(th))[:, None, None] * np.einsum("nij,njk->nik", K, K)
+    return np.where((sn > 0)[:, None, None], np.einsum("nij,njk->nik", Ra, E), Ra)
 
 
 def resample(rec: Recorded, tm: Timing, machine, ipo_s: float, chunk_size: int = 8192, first: bool = True,

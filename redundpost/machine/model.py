@@ -411,7 +411,9 @@ class Machine:
             H[i] = frame(model, data, fid).homogeneous
         pTw = self.world_T_program.inverse()
         Rp, tp = pTw.rotation, pTw.translation
-        return H[:, :3, 3] @ Rp.T + tp, np.einsum("ij,njk->nik", Rp, H[:, :3, :3])
+        # einsum, not matmul: numpy's matmul calls the BLAS, whose kernels (OPENBLAS_CORETYPE) round
+        # differently, and the optimal time law's second differences of the path would follow them
+        return np.einsum("nj,ij->ni", H[:, :3, 3], Rp) + tp, np.einsum("ij,njk->nik", Rp, H[:, :3, :3])
 
     @property
     def tool(self) -> tuple[float, ...] | None:

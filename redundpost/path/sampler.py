@@ -596,7 +596,7 @@ def _sample_joint(move: _JointMove, t_end: float, law: TimeLaw, joints: JointTim
     dt = np.diff(np.concatenate([[t_end], t]))
     dp = np.diff(np.concatenate([p_prev, P]), axis=0)
     Rs = np.concatenate([R_prev, R])
-    ang = np.linalg.norm(log3(np.swapaxes(Rs[:-1], 1, 2) @ Rs[1:]), axis=1)
+    ang = np.linalg.norm(log3(np.einsum("nji,njk->nik", Rs[:-1], Rs[1:])), axis=1)  # not the BLAS's matmul
     n = len(t)
     block_end = np.zeros(n, bool)
     block_end[-1] = True

@@ -129,33 +129,52 @@ def read_text(text: str, settings: InputSettings | None = None, file: str = "<in
     return _Reader(file, warn).run(lines)
 
 
+def _dot3(a: np.ndarray, b: np.ndarray) -> float:
+    """a . b of two 3-vectors, summed in this order (numpy's dot and norm call the BLAS, whose
+    kernels, OPENBLAS_CORETYPE, round differently: the frames, and the written digits, would follow)."""
+    return float(a[0] * b[0] + a[1] * b[1] + a[2] * b[2])
+
+
+def _mul3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The 3x3 product ``a b`` without the BLAS (einsum), as :func:`_dot3`."""
+    return np.einsum("ij,jk->ik", a, b)
+
+
+POLAR_STEPS = 3
+"""Newton-Schulz steps ``X (3 I - X^T X) / 2`` that keep a turned frame orthonormal (quadratic
+from a frame a few ulps off: one step leaves it at the rounding)."""
+
+
 def tool_frame(axis: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
     """The representative TCP frame (3x3) whose z is ``-axis`` (``axis`` unit, tip to spindle).
 
     ``previous`` None: x is the program's x made perpendicular to z (y when z is along x).
     Otherwise ``previous`` turned by the shortest rotation taking its z onto the new z (parallel
-    transport; for opposite z axes, a half turn about the previous x)."""
+    transport; for opposite z axes, a half turn about the previous x), then made orthonormal
+    again (its polar factor, by :data:`POLAR_STEPS` Newton-Schulz steps) along long programs.
+    Computed without the BLAS, so the frames are the same bits under every BLAS kernel."""
     z = -np.asarray(axis, dtype=float)
     if previous is None:
         ref = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 1.0 - 1e-6 else np.array([0.0, 1.0, 0.0])
-        x = ref - np.dot(ref, z) * z
-        x /= np.linalg.norm(x)
+        x = ref - _dot3(ref, z) * z
+        x /= math.sqrt(_dot3(x, x))
         return np.column_stack([x, np.cross(z, x), z])
     z0 = previous[:, 2]
     v = np.cross(z0, z)
-    s, c = float(np.linalg.norm(v)), float(np.dot(z0, z))
+    s, c = math.sqrt(_dot3(v, v)), _dot3(z0, z)
     if s < 1e-12:
         if c > 0:
             return previous.copy()
         k = previous[:, 0]
-        rot = 2.0 * np.outer(k, k) - np.eye(3)  # half turn about the previous x
+        rot = 2.0 * np.multiply.outer(k, k) - np.eye(3)  # half turn about the previous x
     else:
         k = v / s
         kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-        rot = np.eye(3) + s * kx + (1.0 - c) * (kx @ kx)
-    out = rot @ previous
-    u, _, vt = np.linalg.svd(out)  # keep it orthonormal along long programs
-    return u @ vt
+        rot = np.eye(3) + s * kx + (1.0 - c) * _mul3(kx, kx)
+    out = _mul3(rot, previous)
+    for _ in range(POLAR_STEPS):
+        out = _mul3(out, 1.5 * np.eye(3) - 0.5 * _mul3(out.T, out))
+    return out
 
 
 COORDINATES = MAX_COORDINATE

@@ -136,12 +136,14 @@ def cs_transform(values: list[float], unit: float) -> Transform:
     return R, np.array(v[:3], dtype=float) * unit
 
 
+# the products by einsum, not matmul: numpy's matmul calls the BLAS, whose kernels (OPENBLAS_CORETYPE)
+# round differently, and the optimal time law's second differences of the path would follow them
 def _compose(a: Transform, b: Transform) -> Transform:
-    return a[0] @ b[0], a[0] @ b[1] + a[1]
+    return np.einsum("ij,jk->ik", a[0], b[0]), np.einsum("ij,j->i", a[0], b[1]) + a[1]
 
 
 def _inverse(a: Transform) -> Transform:
-    return a[0].T, -(a[0].T @ a[1])
+    return a[0].T, -np.einsum("ji,j->i", a[0], a[1])
 
 
 def _apply(T: Transform, pose: Pose) -> Pose:
@@ -393,7 +395,7 @@ class _Reader:
         if not np.allclose(R[:, n], np.eye(3)[n], atol=1e-12):
             raise self.error("arc in a #CS whose rotation tilts the arc plane: not supported "
                              "(only rotations about the plane's normal keep it)", seg.line, seg.column)
-        c = R @ np.array(seg.center) + t  # type: ignore[arg-type]
+        c = np.einsum("ij,j->i", R, np.array(seg.center)) + t  # type: ignore[arg-type]
         return Segment("arc", start, end, seg.line, seg.column, seg.feed, seg.duration,
                        center=(float(c[0]), float(c[1]), float(c[2])), normal=n,
                        clockwise=seg.clockwise, turns=seg.turns)

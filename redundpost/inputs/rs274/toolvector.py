@@ -202,7 +202,7 @@ class _Reader:
             raise self.error("zero tool vector: every component is 0 (the tool axis needs a direction)",
                              line, column)
         v = v / size
-        v /= np.linalg.norm(v)
+        v /= math.sqrt(float(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]))  # not the BLAS's norm (kernel-dependent)
         if self.frame is None and st.started:  # started from home without a vector: its frame
             self.frame = abc_to_matrix(*st.pose[3:6])  # type: ignore[misc]
         frame = tool_frame(v, self.frame)
