@@ -68,6 +68,7 @@ from typing import Iterable, Iterator
 
 import numpy as np
 
+from redundpost.rotations import acos, sin_cos
 from redundpost.path import jerk, topp
 from redundpost.path.postures import Postures
 from redundpost.path.sampler import SampleChunk, concat_chunks, empty_chunk
@@ -190,7 +191,7 @@ def pieces(src: str | Path, machine, settings: ClikSettings, inputs: InputOption
 def _angles(R: np.ndarray) -> np.ndarray:
     """Rotation angle between consecutive rotations (rad)."""
     D = np.einsum("nij,nkj->nik", R[1:], R[:-1])
-    return np.arccos(np.clip((np.trace(D, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0))
+    return acos(np.clip((np.trace(D, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0))
 
 
 def stretches(rec: Recorded) -> list[slice]:
@@ -529,7 +530,7 @@ class RailCurve:
 def _slerp(Ra: np.ndarray, Rb: np.ndarray, lam: np.ndarray) -> np.ndarray:
     """Ra exp(lam log(Ra^T Rb)) per row (the geodesic; Rodrigues)."""
     D = np.einsum("nji,njk->nik", Ra, Rb)  # Ra^T Rb
-    ang = np.arccos(np.clip((np.trace(D, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0))
+    ang = acos(np.clip((np.trace(D, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0))
     w = np.stack([D[:, 2, 1] - D[:, 1, 2], D[:, 0, 2] - D[:, 2, 0], D[:, 1, 0] - D[:, 0, 1]], axis=1)
     sn = np.linalg.norm(w, axis=1)
     k = w / np.where(sn > 0, sn, 1.0)[:, None]
@@ -539,7 +540,8 @@ def _slerp(Ra: np.ndarray, Rb: np.ndarray, lam: np.ndarray) -> np.ndarray:
     K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
     # products by einsum, not matmul: numpy's matmul of stacked 3 x 3 matrices calls the BLAS, whose
     # kernels (OPENBLAS_CORETYPE) sum in different orders, and the written digits would follow them
-    E = np.eye(3) + np.sin(th)[:, None, None] * K + (1.0 - np.cos(th))[:, None, None] * np.einsum("nij,njk->nik", K, K)
+    sn, cs = sin_cos(th)
+    E = np.eye(3) + sn[:, None, None] * K + (1.0 - cs)[:, None, None] * np.einsum("nij,njk->nik", K, K)
     return np.where((sn > 0)[:, None, None], np.einsum("nij,njk->nik", Ra, E), Ra)
 
 

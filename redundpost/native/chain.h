@@ -9,6 +9,7 @@
 #define RP_CHAIN_H
 
 #include "rp.h"
+#include "detmath.h"
 
 #ifndef RP_INLINE
 /* Inlined wherever it is called (the CLIK loop is one flat function). */
@@ -61,7 +62,8 @@ RP_INLINE void rp_chain_joint_motion(int64_t kind, double ax, double ay, double 
         p[2] = qj * az;
         return;
     }
-    double s = sin(qj), c = cos(qj);
+    double s, c;
+    rp_sin_cos(qj, &s, &c);
     if (kind == 0) {
         R[0] = 1.0; R[1] = 0.0; R[2] = 0.0;
         R[3] = 0.0; R[4] = c;   R[5] = -s;

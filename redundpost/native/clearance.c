@@ -22,6 +22,7 @@
  * distance, and never below the sample's smallest).
  */
 #include "rp.h"
+#include "detmath.h"
 #include <stddef.h>
 
 static void rp_matmul3(const double *A, const double *B, double *C)
@@ -54,7 +55,9 @@ static void rp_pose_one(const double *J, int64_t nj, const double *q, double *X)
             pX[k] = par[9 + k] + t[k];
         double qj = q[(int64_t)P[17]];
         if (P[1] == 0.0) { /* revolute: R = RX (I + s K + (1 - c) K K) */
-            double s = sin(qj), c = 1.0 - cos(qj);
+            double s, c;
+            rp_sin_cos(qj, &s, &c);
+            c = 1.0 - c;
             double K[9] = {0.0, -a[2], a[1], a[2], 0.0, -a[0], -a[1], a[0], 0.0};
             double K2[9], M[9];
             rp_matmul3(K, K, K2);

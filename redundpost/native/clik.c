@@ -56,7 +56,7 @@ RP_INLINE void log3(const double *R, double *out)
     double wx = r21 - r12, wy = r02 - r20, wz = r10 - r01;
     double s2 = sqrt(wx * wx + wy * wy + wz * wz); /* 2 sin theta */
     /* atan2, not acos(c): acos loses ~1e-16 / sin(theta) near pi (kernels.py) */
-    double theta = atan2(0.5 * s2, c);
+    double theta = rp_atan2(0.5 * s2, c);
     c = py_min(1.0, py_max(-1.0, c));
     if (theta < 1e-4) {
         double t2 = theta * theta;
@@ -99,13 +99,13 @@ RP_INLINE void log3(const double *R, double *out)
 RP_INLINE void rpy(const double *R, double *out)
 {
     double m = sqrt(R[7] * R[7] + R[8] * R[8]);
-    double p = atan2(-R[6], m);
+    double p = rp_atan2(-R[6], m);
     if (fabs(fabs(p) - 0.5 * PI) < 1e-3) {
         out[0] = 0.0;
-        out[2] = atan2(-R[1], R[4]);
+        out[2] = rp_atan2(-R[1], R[4]);
     } else {
-        out[2] = atan2(R[3], R[0]);
-        out[0] = atan2(R[7], R[8]);
+        out[2] = rp_atan2(R[3], R[0]);
+        out[0] = rp_atan2(R[7], R[8]);
     }
     out[1] = p;
 }
@@ -130,7 +130,7 @@ RP_INLINE void axis_rotation(double bx, double by, double bz, double ax, double 
     double cx = by * az - bz * ay, cy = bz * ax - bx * az, cz = bx * ay - by * ax;
     double sn = sqrt(cx * cx + cy * cy + cz * cz);
     double cs = bx * ax + by * ay + bz * az;
-    double ang = atan2(sn, cs);
+    double ang = rp_atan2(sn, cs);
     if (sn > 1e-300) {
         double f = ang / sn;
         out[0] = cx * f;
@@ -263,8 +263,9 @@ RP_INLINE void task_jacobian(const double *J, int64_t nq, const double *H, const
     if (form == FORM_RPY) {
         double a[3];
         rpy(R, a);
-        double sy = sin(a[2]), cy = cos(a[2]);
-        double sp = sin(a[1]), cp = cos(a[1]);
+        double sy, cy, sp, cp;
+        rp_sin_cos(a[2], &sy, &cy);
+        rp_sin_cos(a[1], &sp, &cp);
         for (int64_t c = 0; c < nq; c++) {
             double wx = Jt[3 * nq + c], wy = Jt[4 * nq + c], wz = Jt[5 * nq + c];
             double rr = (cy * wx + sy * wy) / cp;

@@ -1,5 +1,6 @@
 /* The rail plan's corridor test (redundpost/solver/railplan.py, ReachMap.corridor). */
 #include "rp.h"
+#include "detmath.h"
 
 /* For n wrist-centre poses and g candidate rail positions: whether the rail at grid[k] lets the
  * arm reach pose i (ok[i * g + k] = 1). Per pose, in the A1 axis' frame at the rail's zero:
@@ -48,7 +49,7 @@ RP_EXPORT void rp_rail_corridor(const double *along, const double *across, const
             double cos5 = f[0] * w[0] + f[1] * w[1];
             cos5 = cos5 + f[2] * w[2];
             cos5 = cos5 < -1.0 ? -1.0 : (cos5 > 1.0 ? 1.0 : cos5);
-            double a5 = acos(cos5);
+            double a5 = rp_acos(cos5);
             if (!(a5 <= a5_lim))
                 continue;
             /* clear of the singularities decides before the A1 test which positions count */
@@ -62,7 +63,7 @@ RP_EXPORT void rp_rail_corridor(const double *along, const double *across, const
             y = y + x2 * u1[2];
             double x = e[0] * e_home[0] + e[1] * e_home[1];
             x = x + e[2] * e_home[2];
-            double a1 = a1_home + atan2(y, x);
+            double a1 = a1_home + rp_atan2(y, x);
             double wind = ceil((a1_lo - a1) / two_pi);
             int turn_ok = a1 + wind * two_pi <= a1_hi;
             /* bit 0: within A5 and A1; bit 1: clear of the singularities */

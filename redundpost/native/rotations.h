@@ -7,9 +7,14 @@
 
 #include <math.h>
 
+#include "detmath.h"
+
 static inline void rp_abc_matrix(double a, double b, double c, double *r)
 {
-    double ca = cos(a), sa = sin(a), cb = cos(b), sb = sin(b), cc = cos(c), sc = sin(c);
+    double ca, sa, cb, sb, cc, sc;
+    rp_sin_cos(a, &sa, &ca);
+    rp_sin_cos(b, &sb, &cb);
+    rp_sin_cos(c, &sc, &cc);
     r[0] = ca * cb;
     r[1] = ca * sb * sc - sa * cc;
     r[2] = ca * sb * cc + sa * sc;

@@ -18,6 +18,7 @@
  */
 #include "rp.h"
 #include "npsem.h"
+#include "detmath.h"
 
 /* A sample's pose and rates from its progress u and path speed sdot (the shared tail of both
  * profiles): the block end is exactly its end pose; else p0 + u (p1 - p0) and
@@ -40,8 +41,9 @@ static void place(int64_t i, int64_t b, int end, double u, double sdot, double t
         for (int k = 0; k < 3; k++)
             pi[k] = p0[k] + u * (p1[k] - p0[k]);
         double ang = u * theta;
-        double sn = sin(ang);
-        double cs1 = 1.0 - cos(ang);
+        double sn, cs;
+        rp_sin_cos(ang, &sn, &cs);
+        double cs1 = 1.0 - cs;
         for (int k = 0; k < 9; k++)
             Ri[k] = r0[k] + sn * rk[k] + cs1 * rkk[k];
     }

@@ -27,6 +27,7 @@ import math
 
 import numpy as np
 
+from redundpost.rotations import atan2, sin_cos
 from redundpost import native
 from redundpost.program import Segment
 
@@ -63,7 +64,7 @@ def arc_geometry(p0: np.ndarray, p1: np.ndarray, center: np.ndarray, normal: np.
     x0, y0 = (d0 * ei).sum(1), (d0 * ej).sum(1)
     x1, y1 = (d1 * ei).sum(1), (d1 * ej).sum(1)
     r0, r1 = np.hypot(x0, y0), np.hypot(x1, y1)
-    th0, th1 = np.arctan2(y0, x0), np.arctan2(y1, x1)
+    th0, th1 = atan2(y0, x0), atan2(y1, x1)
     ccw = np.mod(th1 - th0, 2 * np.pi)
     cwd = np.mod(th0 - th1, 2 * np.pi)
     sweep = np.where(cw, cwd, ccw)
@@ -75,7 +76,8 @@ def arc_geometry(p0: np.ndarray, p1: np.ndarray, center: np.ndarray, normal: np.
     kappa = rm * dth * dth / np.maximum(length * length, 1e-300)
 
     def tangent(th: np.ndarray, r: np.ndarray) -> np.ndarray:
-        ct, st = np.cos(th)[:, None], np.sin(th)[:, None]
+        st, ct = sin_cos(th)
+        st, ct = st[:, None], ct[:, None]
         d = (r * dth)[:, None] * (-st * ei + ct * ej) + (r1 - r0)[:, None] * (ct * ei + st * ej)
         d = d + dh[:, None] * en
         return d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
@@ -164,7 +166,7 @@ def block_geometry(tab: np.ndarray) -> dict[str, np.ndarray]:
         at += size
     f8 = flags.view(np.uint8)
     _rotations(tab, n, buf, f8)
-    np.arctan2(g["sin"], g["cos"], out=g["ang"])  # numpy's, as rotations.log3 (module docstring)
+    g["ang"][...] = atan2(g["sin"], g["cos"])  # as rotations.log3 (module docstring)
     arc = _arc_rows(tab, flags[0])
     if arc is None:
         arc = _NO_ARCS(n)

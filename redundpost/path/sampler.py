@@ -75,7 +75,7 @@ from redundpost.path.budget import Budget
 from redundpost.path.geometry import KIND as _KIND
 from redundpost.path.geometry import block_geometry
 from redundpost.path.scurve import evaluate as scurve_evaluate
-from redundpost.rotations import abc_to_matrix, log3
+from redundpost.rotations import abc_to_matrix, log3, sin_cos
 from redundpost.path.timelaw import TimeLaw, _Blocks, _lookahead, _profiles, block_limits, limits_text, uncovered
 
 _EPS_T = 1e-9  # s: block ends closer than this to a grid time are moved onto it
@@ -284,7 +284,8 @@ def _evaluate(b: _Blocks, prof: dict[str, np.ndarray], bi: np.ndarray, t: np.nda
     u = np.where(is_end, 1.0, np.clip(s / np.where(S > 0, S, 1.0), 0.0, 1.0))
     p = _positions(a, bi, u)
     ang = u * a["theta"][bi]
-    sn, cs1 = np.sin(ang)[:, None, None], (1.0 - np.cos(ang))[:, None, None]
+    sn, cs = sin_cos(ang)
+    sn, cs1 = sn[:, None, None], (1.0 - cs)[:, None, None]
     R = a["R0"][bi] + sn * a["RK"][bi] + cs1 * a["RKK"][bi]
     p[is_end] = a["p1"][bi[is_end]]
     R[is_end] = a["R1"][bi[is_end]]
@@ -432,7 +433,8 @@ def _evaluate_trapezoid(b: _Blocks, per: _PerBlock, bi: np.ndarray, t: np.ndarra
     if np.any(arc):
         p[arc] = _arc_positions(a, bi[arc], u[arc])
     ang = u * theta
-    sn, cs1 = np.sin(ang)[:, None], (1.0 - np.cos(ang))[:, None]
+    sn, cs = sin_cos(ang)
+    sn, cs1 = sn[:, None], (1.0 - cs)[:, None]
     R = (g[:, 6:15] + sn * g[:, 15:24] + cs1 * g[:, 24:33]).reshape(-1, 3, 3)
     p[is_end] = g[is_end, 3:6]
     R[is_end] = a["R1"][bi[is_end]]
@@ -445,7 +447,8 @@ def _arc_positions(a: dict[str, np.ndarray], ba: np.ndarray, ua: np.ndarray) -> 
     """Arc position at progress ``ua`` of the arc blocks ``ba``."""
     th = a["th0"][ba] + ua * a["dth"][ba]
     r = a["r0"][ba] + ua * (a["r1"][ba] - a["r0"][ba])
-    return (a["base"][ba] + (r * np.cos(th))[:, None] * a["ei"][ba] + (r * np.sin(th))[:, None] * a["ej"][ba]
+    sn, cs = sin_cos(th)
+    return (a["base"][ba] + (r * cs)[:, None] * a["ei"][ba] + (r * sn)[:, None] * a["ej"][ba]
             + (ua * a["dh"][ba])[:, None] * a["en"][ba])
 
 
@@ -458,7 +461,8 @@ def _positions(a: dict[str, np.ndarray], bi: np.ndarray, u: np.ndarray) -> np.nd
         ba, ua = bi[arc], u[arc]
         th = a["th0"][ba] + ua * a["dth"][ba]
         r = a["r0"][ba] + ua * (a["r1"][ba] - a["r0"][ba])
-        p[arc] = (a["base"][ba] + (r * np.cos(th))[:, None] * a["ei"][ba] + (r * np.sin(th))[:, None] * a["ej"][ba]
+        sn, cs = sin_cos(th)
+        p[arc] = (a["base"][ba] + (r * cs)[:, None] * a["ei"][ba] + (r * sn)[:, None] * a["ej"][ba]
                   + (ua * a["dh"][ba])[:, None] * a["en"][ba])
     return p
 

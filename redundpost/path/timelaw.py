@@ -58,6 +58,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from redundpost.rotations import acos
 from redundpost.path.scurve import profiles as scurve_profiles
 from redundpost.path.scurve import reach
 from redundpost import native
@@ -240,7 +241,7 @@ def _junction_limits(b: _Blocks, law: TimeLaw) -> np.ndarray:
         raise ValueError("_junction_limits: block arrays do not match")
     ang = np.empty(n - 1)
     _junction_cos(t_out, t_in, n, ang)
-    np.arccos(ang, out=ang)  # numpy's (not every machine's C library's)
+    ang = acos(ang)  # redundpost.rotations': not the machine's C library's
     out = np.empty(n - 1)
     _junction(ang, vmax, vj, kw, mode, n, law.corner_angle, law.orient_acc * law.ipo_s, out)
     return out

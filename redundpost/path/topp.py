@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from redundpost.rotations import acos
 from redundpost import native
 
 
@@ -240,7 +241,7 @@ def joint_path_problem(p: np.ndarray, R: np.ndarray, q: np.ndarray, feed: np.nda
     dl = np.linalg.norm(np.diff(p, axis=0), axis=1)
     D = np.einsum("nij,nkj->nik", R[1:], R[:-1])  # R_{i+1} R_i^T
     cos = np.clip((np.trace(D, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
-    dth = np.arccos(cos)
+    dth = acos(cos)
     step = np.hypot(dl, dth)
     keep = np.concatenate([[True], step >= min_step])
     idx = np.flatnonzero(keep)

@@ -79,7 +79,7 @@ from redundpost.solver import objectives
 from redundpost.errors import SolverError, UsageError
 from redundpost.machine.model import Machine
 from redundpost.path.sampler import SampleChunk
-from redundpost.rotations import skew
+from redundpost.rotations import skew, atan2, sin_cos
 from redundpost.machine.chain import build_chain, compiled_fk
 from redundpost.solver.rail import RailPlanner
 from redundpost.solver.settings import ClikSettings
@@ -233,7 +233,7 @@ class ClikSolver:
         row = _rows(np.asarray(p0)[None], np.asarray(R0)[None], np.zeros(1))[0]
         spin = self.s.spin_start if self.rows == 5 else None
         if spin is not None:  # the start solve in 6-D, onto the given spin (see the docstring)
-            c, s_ = math.cos(spin), math.sin(spin)
+            s_, c = (float(v) for v in sin_cos(spin))
             R_spin = np.asarray(R0) @ np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
             self.rows, self.form = 6, kern.FORM_ROTVEC
             try:
@@ -404,7 +404,7 @@ class ClikSolver:
         if self.rows == 5:  # free spin: downstream, the desired pose is the axis with the spin solved
             R_solved = self._with_solved_spin(chunk.R, O[:, :nq])
             D = np.swapaxes(chunk.R, 1, 2) @ R_solved  # a rotation about z: the spin
-            spin = np.arctan2(D[:, 1, 0], D[:, 0, 0])
+            spin = atan2(D[:, 1, 0], D[:, 0, 0])
             chunk = replace(chunk, R=R_solved)
         sol = SolutionChunk(chunk, O[:, :nq], O[:, nq:nq + 6], O[:, nq + 8].astype(np.int64),
                             O[:, nq + 6], O[:, nq + 7] > 0.5, O[:, nq + 9], spin=spin)
@@ -473,10 +473,11 @@ class ClikSolver:
         a, d = R[:, :, 2], R_des[:, :, 2]
         w = np.cross(a, d)
         sn = np.linalg.norm(w, axis=1)
-        ang = np.arctan2(sn, np.einsum("ij,ij->i", a, d))
+        ang = atan2(sn, np.einsum("ij,ij->i", a, d))
         k = w / np.where(sn > 0, sn, 1.0)[:, None]
         K = skew(k)
-        turn = np.eye(3) + np.sin(ang)[:, None, None] * K + (1 - np.cos(ang))[:, None, None] * (K @ K)
+        s_ang, c_ang = sin_cos(ang)
+        turn = np.eye(3) + s_ang[:, None, None] * K + (1 - c_ang)[:, None, None] * (K @ K)
         return turn @ R
 
     @property

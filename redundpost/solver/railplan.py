@@ -90,6 +90,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from redundpost.rotations import atan2, sin_cos
 from redundpost import native
 from redundpost.cachedir import load_bytes, store_bytes
 from redundpost.errors import SolverError, UsageError
@@ -283,7 +284,7 @@ class ReachMap:
                ) -> tuple[float, float, np.ndarray, np.ndarray]:
         """The cells (origin rho0, h0 m; reached; forearm angle alpha rad) of wrist centres (rho, h)
         with A6 axes a6; ``erode``: a cell counts only where its four neighbours are reached too."""
-        alpha = np.arctan2(_dot(a6, self.u1), _dot(a6, self.e_home))  # forearm direction in the plane (A5 = 0)
+        alpha = atan2(_dot(a6, self.u1), _dot(a6, self.e_home))  # forearm direction in the plane (A5 = 0)
         rho0, h0 = float(rho.min()) - 2 * CELL_M, float(h.min()) - 2 * CELL_M
         i = np.floor((rho - rho0) / CELL_M).astype(np.int64)
         j = np.floor((h - h0) / CELL_M).astype(np.int64)
@@ -291,8 +292,9 @@ class ReachMap:
         count = np.zeros(shape)
         cs, sn = np.zeros(shape), np.zeros(shape)
         np.add.at(count, (i, j), 1.0)
-        np.add.at(cs, (i, j), np.cos(alpha))
-        np.add.at(sn, (i, j), np.sin(alpha))
+        s_al, c_al = sin_cos(alpha)
+        np.add.at(cs, (i, j), c_al)
+        np.add.at(sn, (i, j), s_al)
         reach = count > 0
         if erode:  # a cell counts where it and its four neighbours are reached
             inner = reach.copy()
@@ -300,7 +302,7 @@ class ReachMap:
             inner[[0, -1], :] = False
             inner[:, [0, -1]] = False
             reach = inner
-        return rho0, h0, reach, np.arctan2(sn, cs)
+        return rho0, h0, reach, atan2(sn, cs)
 
     def _tables(self, relaxed: bool) -> tuple[float, float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The strict or relaxed map as the corridor kernel reads it: rho0, h0 (m), the cells
@@ -308,7 +310,7 @@ class ReachMap:
         if relaxed not in self._kernel_maps:
             rho0, h0, cells, alpha = self._relaxed() if relaxed else (self.rho0, self.h0, self.reach, self.alpha)
             self._kernel_maps[relaxed] = (rho0, h0, cells, np.ascontiguousarray(cells, dtype=np.uint8),
-                                          np.ascontiguousarray(np.cos(alpha)), np.ascontiguousarray(np.sin(alpha)))
+                                          np.ascontiguousarray(sin_cos(alpha)[1]), np.ascontiguousarray(sin_cos(alpha)[0]))
         return self._kernel_maps[relaxed]
 
     def corridor(self, p: np.ndarray, R: np.ndarray, grid: np.ndarray, relaxed: bool = False) -> np.ndarray:

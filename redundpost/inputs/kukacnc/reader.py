@@ -71,7 +71,7 @@ from redundpost.inputs.rs274 import assign
 from redundpost.inputs.rs274.interpreter import DEG, _Interpreter
 from redundpost.inputs.rs274.parser import Block, Word, parse_line, read_lines
 from redundpost.program import UNKNOWN_POSE, Event, Joints, Pose, Segment, pose_known
-from redundpost.rotations import abc_to_matrix
+from redundpost.rotations import abc_to_matrix, atan2, sin_cos
 
 RAIL_WORD = "X1"
 """RoboDK's name of the first external axis (the rail) in ``X1=value`` words, mm."""
@@ -153,7 +153,7 @@ def _apply(T: Transform, pose: Pose) -> Pose:
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = T[0].tolist()
     t0, t1, t2 = T[1].tolist()
     x, y, z, a, b, c = pose
-    ca, sa, cb, sb, cc, sc = math.cos(a), math.sin(a), math.cos(b), math.sin(b), math.cos(c), math.sin(c)
+    (sa, sb, sc), (ca, cb, cc) = (v.tolist() for v in sin_cos(np.array([a, b, c])))  # not math's (CPU variants)
     m = ((ca * cb, ca * sb * sc - sa * cc, ca * sb * cc + sa * sc),
          (sa * cb, sa * sb * sc + ca * cc, sa * sb * cc - ca * sc),
          (-sb, cb * sc, cb * cc))
@@ -163,11 +163,11 @@ def _apply(T: Transform, pose: Pose) -> Pose:
     n21 = r20 * m[0][1] + r21 * m[1][1] + r22 * m[2][1]
     n22 = r20 * m[0][2] + r21 * m[1][2] + r22 * m[2][2]
     cbn = math.hypot(n00, n10)
-    bn = math.atan2(-n20, cbn)
+    bn = float(atan2(-n20, cbn))
     if cbn < 1e-12:
-        an, cn = math.atan2(-n01, n11), 0.0
+        an, cn = float(atan2(-n01, n11)), 0.0
     else:
-        an, cn = math.atan2(n10, n00), math.atan2(n21, n22)
+        an, cn = float(atan2(n10, n00)), float(atan2(n21, n22))
     return (r00 * x + r01 * y + r02 * z + t0, r10 * x + r11 * y + r12 * z + t1, r20 * x + r21 * y + r22 * z + t2,
             an, bn, cn)
 

@@ -99,3 +99,27 @@ def test_exp3_is_pinocchios_and_inverts_log3() -> None:
     for k in range(len(w)):
         assert np.allclose(R[k], pin.exp3(w[k]), atol=1e-14)
         assert np.allclose(log3(R[k]), w[k], atol=1e-12)
+
+
+def test_our_sin_cos_atan2_acos_are_within_two_ulp_of_the_c_librarys() -> None:
+    """redundpost.rotations' sin, cos, atan2 and acos (fdlibm's kernels in plain IEEE arithmetic,
+    the same bits on every machine) against numpy's (the C library's): within 2 ulp over angles of
+    +-1000 rad, ratios over 16 decades and every quadrant, and exact at the special values by hand."""
+    from redundpost.rotations import acos, atan2, sin_cos
+
+    rng = np.random.default_rng(11)
+    x = np.concatenate([rng.uniform(-1000.0, 1000.0, 200_000), np.linspace(-7.0, 7.0, 100_001)])
+    s, c = sin_cos(x)
+
+    def ulps(got, want):
+        return np.abs(got - want) / np.spacing(np.maximum(np.abs(want), 1e-300))
+
+    assert ulps(s, np.sin(x)).max() <= 2.0 and ulps(c, np.cos(x)).max() <= 2.0
+    y = rng.normal(size=200_000) * 10.0 ** rng.uniform(-8, 8, 200_000)
+    z = rng.normal(size=200_000) * 10.0 ** rng.uniform(-8, 8, 200_000)
+    assert ulps(atan2(y, z), np.arctan2(y, z)).max() <= 2.0
+    u = rng.uniform(-1.0, 1.0, 200_000)
+    assert np.abs(acos(u) - np.arccos(u)).max() <= 4 * np.spacing(np.pi)
+    assert sin_cos(0.0) == (0.0, 1.0)
+    assert atan2(0.0, 1.0) == 0.0 and atan2(1.0, 0.0) == np.pi / 2 and atan2(0.0, -1.0) == np.pi
+    assert atan2(-1.0, 0.0) == -np.pi / 2 and acos(1.0) == 0.0 and acos(-1.0) == np.pi
