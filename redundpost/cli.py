@@ -309,10 +309,10 @@ def convert_options(func: Callable[..., Any]) -> Callable[..., Any]:
                      help="Exact mode: corrector iterations until the pose error is below MM "
                           "(orientation: the same number in mrad)."),
         click.option("--time-law", "time_law", type=click.Choice(["trapezoid", "optimal"]), default=None,
-                     help="trapezoid (the default: the feed plan's blocks, the feed held back where an axis "
-                          "cannot follow) or optimal (the joint path solved once, then timed in least time "
-                          "within the feeds and every axis' speed and acceleration; no --s-curve; in a run "
-                          "or machine file: [path] time_law)."),
+                     help="optimal (the default: the joint path solved once, then timed in least time "
+                          "within the feeds and every axis' speed, acceleration and, with --s-curve, jerk) or "
+                          "trapezoid (the feed plan's blocks, the feed held back where an axis cannot follow; "
+                          "the krl dialect's default); in a run or machine file: [path] time_law."),
         click.option("--rail", default=None, metavar="auto|plan|fixed=MM|offset=MM|deadband=MM",
                      help="Who places the rail: plan (planned for the whole program first: least travel "
                           "through the rail positions the arm reaches from; the default, falling back to auto "

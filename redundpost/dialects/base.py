@@ -339,6 +339,9 @@ class Dialect(ABC):
     # the jerk-limited (S-curve) time law by default: the controller's interpolation is C2 (a
     # spline), so it cannot follow the acceleration steps of trapezoids within the tolerance
     smooth_time_law: ClassVar[bool] = False
+    # the time law when neither --time-law nor the machine's [path] time_law names one (one of
+    # redundpost.machine.model.TIME_LAWS): the time-optimal law on the joint path solved once
+    default_time_law: ClassVar[str] = "optimal"
     # the writer's ``stops`` become exact stops in the file (krl: ENDSPLINE), which its reader
     # marks (JointBlock.stop) and its interpolation model does not blend through
     writes_stops: ClassVar[bool] = False

@@ -104,7 +104,9 @@ class ConvertSettings:
         ``spin_start_deg``: the start posture's spin about the tool axis (needs the spin free).
         ``s_curve`` / ``path_jerk_mm_s3``: the jerk-limited time law (:meth:`Machine.with_time_law`).
         ``cell``: a cell file (``--cell``) in place of the machine's ``[cell]`` obstacles.
-        ``time_law``: ``trapezoid`` or ``optimal`` (:data:`redundpost.machine.model.TIME_LAWS`; None: the machine's)."""
+        ``time_law``: ``trapezoid`` or ``optimal`` (:data:`redundpost.machine.model.TIME_LAWS`; None: the
+        machine's ``[path] time_law``, or where that is left out the dialect's
+        :attr:`~redundpost.dialects.base.Dialect.default_time_law`)."""
         if free_spin:
             if orientation_error not in (None, "axis"):
                 raise UsageError(f"--free-spin and --orientation-error {orientation_error} exclude each other")
@@ -116,7 +118,9 @@ class ConvertSettings:
         # a dialect whose controller joins the targets by a C2 spline needs a plan it can follow:
         # a trapezoid's acceleration steps leave the spline's path at the 12 ms floor
         # (under the optimal law the S-curve is its axis jerk limit: redundpost.path.jerk)
-        m = m.with_time_law(s_curve or d.smooth_time_law, path_jerk_mm_s3, time_law)
+        # the time law: --time-law, else the machine's [path] time_law, else the dialect's default
+        law = time_law or m.time_law or d.default_time_law
+        m = m.with_time_law(s_curve or d.smooth_time_law, path_jerk_mm_s3, law)
         verdict = Verdict.from_machine(m, path_tol_mm, path_tol_deg)
         return cls(m,
                    ClikSettings.from_machine(m, gains=gains, exact_tol_mm=exact_tol_mm, ipo_s=ipo_s,

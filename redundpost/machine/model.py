@@ -43,9 +43,10 @@ Any other table or key is refused (a typo would otherwise be silently ignored)::
     jerk_mm_s3 = 20000.0             # > 0, path jerk of the S-curve time law (a 0.1 s ramp to 2000 mm/s^2)
     s_curve = false                  # true: jerk-limited S-curve blocks instead of trapezoids (also --s-curve,
                                      # --path-jerk MM/S3 on convert, batch, tune; verify reads it from the header)
-    time_law = "trapezoid"           # "trapezoid": the feed plan (redundpost/feedlimit.py); "optimal": the joint
-                                     # path first, then a time-optimal law on it (redundpost/timeoptimal.py;
-                                     # also convert --time-law; verify reads it from the header)
+    time_law = "optimal"             # "optimal": the joint path first, then a time-optimal law on it
+                                     # (redundpost/timeoptimal.py); "trapezoid": the feed plan
+                                     # (redundpost/feedlimit.py); also convert --time-law; left out: the
+                                     # dialect's default (optimal; krl: trapezoid); verify reads the header
     [limits]                         # warnings about a program's feeds (a typo like F0.1 for F1000; convert,
                                      # batch, check, tune: redundpost/inputs/slowfeed.py)
     block_warn_s = 300.0             # >= 0, s: a feed move programmed to take longer than this warns (0: never)
@@ -296,7 +297,8 @@ class Machine:
     block_warn_s: float = 300.0  # [limits]: a feed move programmed longer than this warns (s; 0: never)
     feed_warn: float = 1.0 / 60000.0  # [limits] feed_warn_mm_min: a G94 feed below this warns (m/s; 0: never)
     s_curve: bool = False  # the time law is jerk-limited (redundpost.path.scurve)
-    time_law: str = "trapezoid"  # one of TIME_LAWS: the conversion's time law ([path] time_law, --time-law)
+    time_law: str | None = None  # one of TIME_LAWS: the conversion's time law ([path] time_law, --time-law;
+    # None: not named, the dialect's default, Dialect.default_time_law, chosen by ConvertSettings.build)
     tool_option: tuple[float, ...] | None = None  # --tool X Y Z mm A B C deg this machine was loaded with
     base_option: tuple[float, ...] | None = None  # --base, the same
     cell_option: str | None = None  # --cell: the cell file's absolute path this machine was loaded with
@@ -630,9 +632,10 @@ caps (redundpost/feedlimit.py), ``optimal`` a time-optimal law on the joint path
 (redundpost/timeoptimal.py)."""
 
 
-def _time_law(path_t: "_Table") -> str:
-    law = path_t.get("time_law", str, "trapezoid")
-    if law not in TIME_LAWS:
+def _time_law(path_t: "_Table") -> str | None:
+    """``[path] time_law``; None when left out (the dialect's default is chosen at conversion)."""
+    law = path_t.get("time_law", str, None)
+    if law is not None and law not in TIME_LAWS:
         raise path_t._fail("time_law", f"one of {', '.join(map(repr, TIME_LAWS))}, got {law!r}")
     return law
 

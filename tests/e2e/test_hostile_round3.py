@@ -93,10 +93,11 @@ def test_a_zero_time_profile_names_the_block_and_the_limits(tmp_path):
 
 
 def test_verify_names_the_source_of_a_degenerate_time_law_in_the_header(tmp_path):
-    # verify plans the source with the header's time law: a tampered jerk is refused at the source's line
+    # verify plans the source with the header's time law (the trapezoid law's S-curve, which verify
+    # re-plans): a tampered jerk is refused at the source's line
     src = _program(tmp_path)
     out = tmp_path / "o.nc"
-    assert _run(["convert", str(src), "-o", str(out), "--s-curve", "-q"]).exit_code == 0
+    assert _run(["convert", str(src), "-o", str(out), "--s-curve", "--time-law", "trapezoid", "-q"]).exit_code == 0
     text = out.read_text()
     assert "path jerk 20000 mm/s^3" in text
     out.write_text(text.replace("path jerk 20000 mm/s^3", "path jerk 1e-300 mm/s^3"))

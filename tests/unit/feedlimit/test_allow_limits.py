@@ -34,9 +34,10 @@ def convert_tilt(tmp_path: Path, *args: str) -> tuple[Path, Path, dict, str]:
     src, out, rep = tmp_path / "tilt.nc", tmp_path / "tilt.joint.nc", tmp_path / "tilt.json"
     src.write_text(TILT)
     # --rail auto: the CLIK's own rail, which lets A5 pass its limit (the default's planned rail
-    # stands where the arm keeps A5 within its range, its margin relaxed)
+    # stands where the arm keeps A5 within its range, its margin relaxed); the trapezoid law, whose
+    # feed plan holds the tilt back (the header's feed caps, which verify plans with)
     res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--report", str(rep), "--allow-limits",
-                                    "--rail", "auto", *args])
+                                    "--rail", "auto", "--time-law", "trapezoid", *args])
     # exit 1: the program is written, the verdict fails on the reported limit violation
     assert res.exit_code == 1 and "limit violation" in res.output, res.output
     return src, out, json.loads(rep.read_text()), res.output
@@ -204,11 +205,14 @@ def test_verify_checks_an_allow_limits_program_against_the_plan_convert_made(tmp
 
 def convert_cell_allowing_limits(tmp_path: Path, spec: Path, src: Path | None = None):
     """samples/kukacnc-cell.nc (or ``src``) converted with --allow-limits on the machine ``spec``:
-    (source, joint program, report, CLI result), the run's limit violations reported (exit 1)."""
+    (source, joint program, report, CLI result), the run's limit violations reported (exit 1). The
+    trapezoid law: its feed plan (the planned rail fails the verdict by the CLIK lag there and
+    falls back to auto, whose rail lets A1 pass its range; the optimal law on the planned rail
+    keeps A1 within it)."""
     src = src or Path(__file__).resolve().parents[3] / "samples" / "kukacnc-cell.nc"
     out, rep = tmp_path / "cell.joint.nc", tmp_path / "cell.json"
     res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--report", str(rep), "--machine", str(spec),
-                                    "--allow-limits"])
+                                    "--allow-limits", "--time-law", "trapezoid"])
     assert res.exit_code == 1 and "limit violation" in res.output, res.output
     return src, out, rep, res
 

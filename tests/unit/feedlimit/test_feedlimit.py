@@ -33,9 +33,11 @@ def variant(tmp_path: Path, old: str, new: str) -> Path:
 
 
 def convert(tmp_path: Path, text: str, *args: str) -> tuple[dict, Path, Path, str]:
+    """``text`` converted under the trapezoid law (the feed plan these tests are about)."""
     src, out, rep = tmp_path / "p.nc", tmp_path / "p.joint.nc", tmp_path / "p.json"
     src.write_text(text)
-    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--report", str(rep), *args])
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--report", str(rep),
+                                    "--time-law", "trapezoid", *args])
     assert res.exit_code == 0, res.output
     return json.loads(rep.read_text()), src, out, res.output
 

@@ -120,9 +120,12 @@ def test_the_wing_plan_stays_within_acceleration_and_jerk():
 
 
 def test_convert_with_s_curve_stays_on_the_path_and_verify_plans_it_again(tmp_path):
+    # the trapezoid law's S-curve (the path coordinate's profile, which verify plans again); the
+    # optimal law's jerk limit: tests/unit/feedlimit/test_time_optimal.py
     src = line(tmp_path, 1000.0, 15000.0)
     out, rep = tmp_path / "line.joint.nc", tmp_path / "line.json"
-    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--report", str(rep), "--s-curve", "-q"])
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--report", str(rep), "--s-curve",
+                                    "--time-law", "trapezoid", "-q"])
     assert res.exit_code == 0, res.output
     report = json.loads(rep.read_text())
     assert report["duration_s"] == pytest.approx(4.225, rel=1e-9)
@@ -139,12 +142,13 @@ def test_convert_with_s_curve_stays_on_the_path_and_verify_plans_it_again(tmp_pa
 
 
 def test_s_curve_with_the_feed_held_back(tmp_path):
-    # tests/unit/feedlimit/test_feedlimit.py's rail at 120 % of its speed, now with S-curves: still within limits
+    # tests/unit/feedlimit/test_feedlimit.py's rail at 120 % of its speed, now with S-curves: still
+    # within limits (the trapezoid law's feed plan)
     src = tmp_path / "fast.nc"
     src.write_text(FAST)
     out = tmp_path / "fast.joint.nc"
     res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--rail", "offset=0",
-                                    "--path-jerk", "10000"])
+                                    "--path-jerk", "10000", "--time-law", "trapezoid"])
     assert res.exit_code == 0, res.output
     # 97 % of the rail's speed (145500 mm/min), rounded down onto the feed plan's grid (<= 0.2 %)
     held = re.search(r"feed held back on 1 stretch \(first: line 3, 180000 -> (\d+) mm/min, E1 speed\)", res.output)

@@ -111,10 +111,31 @@ def test_the_machine_toml_sets_the_time_law_and_refuses_an_unknown_one(tmp_path:
 
     spec = builtin_variant(tmp_path, {"corner_angle_deg = 3.0": 'corner_angle_deg = 3.0\ntime_law = "optimal"'})
     assert load_machine(spec).time_law == "optimal"
-    assert load_machine().time_law == "trapezoid"  # the built-in default
+    assert load_machine().time_law is None  # left out: the dialect's default, chosen at conversion
     bad = builtin_variant(tmp_path, {"corner_angle_deg = 3.0": 'corner_angle_deg = 3.0\ntime_law = "fast"'}, "bad.toml")
     with pytest.raises(MachineError, match=r"\[path\] time_law: one of 'trapezoid', 'optimal', got 'fast'"):
         load_machine(bad)
+
+
+def test_the_time_law_left_out_is_the_dialects_default_and_a_named_one_stands(tmp_path: Path) -> None:
+    """Neither --time-law nor [path] time_law: optimal, but krl's stated trapezoid (its S-curve
+    feed plan); the option and the machine file's key override the dialect either way."""
+    from variants import builtin_variant
+    from redundpost.jobs.convert import ConvertSettings
+
+    def law(**kw) -> str:
+        return ConvertSettings.build(**kw).machine.time_law
+
+    assert law() == "optimal"
+    assert law(dialect="linuxcnc") == "optimal" and law(dialect="rs274-named") == "optimal"
+    assert law(dialect="krl") == "trapezoid"
+    assert law(dialect="krl", time_law="optimal") == "optimal"
+    assert law(time_law="trapezoid") == "trapezoid"
+    spec = builtin_variant(tmp_path, {"corner_angle_deg = 3.0": 'corner_angle_deg = 3.0\ntime_law = "optimal"'})
+    assert law(machine=spec, dialect="krl") == "optimal"
+    spec = builtin_variant(tmp_path, {"corner_angle_deg = 3.0": 'corner_angle_deg = 3.0\ntime_law = "trapezoid"'},
+                           "trap.toml")
+    assert law(machine=spec) == "trapezoid"
 
 
 def _passes(path: Path, passes: int) -> None:

@@ -211,11 +211,12 @@ def test_feed_held_back_by_hand(tmp_path: Path) -> None:
     next line's 0.1 m/s at 2 m/s^2) is scaled by lambda = 0.97 / 1.2, speed and acceleration.
     Programmed: 1.5 s up, 1.45 s down, 3.4025 m / 3 m/s cruise = 4.0842 s; held back: the same
     ramps' lengths at lambda^2 * 2 m/s^2 and the cruise at 2.425 m/s = 5.0385 s; reduction
-    1 - 4.0842 / 5.0385 = 0.1894. Line 4 runs as programmed."""
+    1 - 4.0842 / 5.0385 = 0.1894. Line 4 runs as programmed. The trapezoid law (its feed plan)."""
     src, out, table = tmp_path / "fast.nc", tmp_path / "fast.joint.nc", tmp_path / "s.csv"
     src.write_text("N10 G90 G21 G94\nN20 G0 X-900 Y0 Z0 A90 B0 C180\nN30 G1 X7000 F180000\n"
                    "N40 G1 X7100 F6000\nN50 M30\n")
-    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--rail", "offset=0", "--status", str(table)])
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--rail", "offset=0", "--status", str(table),
+                                    "--time-law", "trapezoid"])
     assert res.exit_code == 0, res.output
     lam, a = 0.97 / 1.2, 2.0
     plan = 3.0 / a + (3.0 - 0.1) / a + (7.9 - 9.0 / (2 * a) - (9.0 - 0.01) / (2 * a)) / 3.0

@@ -200,9 +200,10 @@ def _f_times(lines: list[str]) -> float:
 
 @pytest.fixture(scope="module")
 def wing(tmp_path_factory):
+    # the trapezoid law: verify re-plans its block times (the timing tests below scale them)
     from redundpost.jobs.convert import ConvertSettings, convert
     out = tmp_path_factory.mktemp("wing") / "wing.joint.nc"
-    convert(WING, out, ConvertSettings.build())
+    convert(WING, out, ConvertSettings.build(time_law="trapezoid"))
     return out, out.read_text().split("\n")[:-1]
 
 
@@ -358,10 +359,12 @@ def test_a_path_that_retraces_itself_is_checked_exactly(tmp_path):
 def test_verify_replans_the_feed_caps_of_an_exact_mode_program(tmp_path):
     """orient.nc's rotations are held back for an axis' limit (its header says so); in exact mode
     the corrector's joint values give slightly different utilisations, so verify must replan the
-    caps in exact mode too (it replanned in CLIK mode: the block times differed by 3e-5 s)."""
+    caps in exact mode too (it replanned in CLIK mode: the block times differed by 3e-5 s). The
+    trapezoid law, whose feed plan writes the caps."""
     src = Path(__file__).resolve().parents[3] / "samples" / "orient.nc"
     out = tmp_path / "o.nc"
-    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--exact-tol", "0.0001", "-q"])
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "--exact-tol", "0.0001", "--time-law",
+                                    "trapezoid", "-q"])
     assert res.exit_code == 0, res.output
     header = out.read_text()
     assert "(feed limits:" in header and "exact, tol 0.0001 mm" in header
