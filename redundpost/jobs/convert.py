@@ -643,7 +643,8 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
         t_prev = _emit_chunk(writer, check, sol, selector.keep(sol, step.last), pending, t_prev, m)
         if progress is not None:
             progress(int(step.samples.line[-1]))
-    note = solving.rail_plan.relaxed_note() if isinstance(solving.rail_plan, RailPlan) else None
+    # the run's rail plan (the optimal law's one solve's: its tracking solve replays the rail)
+    note = rail_plan.relaxed_note() if isinstance(rail_plan, RailPlan) else None
     if note is not None and warn is not None:  # the corridor held poses only with the margins relaxed
         warn(note)
     speed_hit = not s.allow_limits and any(v.kind == "speed" for v in builder.violations)
