@@ -51,10 +51,12 @@ def test_deadband_ramps_the_rail_within_its_share_of_the_acceleration(tmp_path, 
     relieved it (726 % of the rail's acceleration) and the verdict still said OK. Now it ramps
     within nullspace_share (0.5) x 2000 mm/s^2 = 1000 mm/s^2: the feed as programmed, no line
     above a limit, and the written rail's own finite differences within that share plus what the
-    written 4 decimals' rounding (0.5e-4 mm a value) can make of each difference."""
+    written 4 decimals' rounding (0.5e-4 mm a value) can make of each difference. The trapezoid
+    law's feed plan (the share is the null space's in time there; the optimal law retimes the
+    recorded rail within 0.95 of the axis' own acceleration, not the share)."""
     out, rep = tmp_path / "w.nc", tmp_path / "w.json"
     res = _run(["convert", str(WING), "-o", str(out), "--report", str(rep), "--rail", "deadband=300", "-q",
-                *extra])
+                "--time-law", "trapezoid", *extra])
     assert res.exit_code == 0, res.output
     report = json.loads(rep.read_text())
     assert report["feed_limited"]["stretches"] == [] and report["feed_limited"]["not_feed_driven"] == []

@@ -136,7 +136,9 @@ def test_fixed_ramps_the_rail_from_where_a_joint_move_left_it(tmp_path):
     nullspace_share (0.5) of its 2000 mm/s^2 onto 800 mm: exit 0, the written rail starts the
     Cartesian part at 1100 mm, its finite-difference acceleration from there stays within 1000
     mm/s^2 (plus what the written 4 decimals' rounding, 0.5e-4 mm a value, makes of a second
-    difference at 4 ms), it ends at 800 mm, and verify passes the program."""
+    difference at 4 ms), it ends at 800 mm, and verify passes the program. The trapezoid law (the
+    share is the null space's in time there; the optimal law retimes the recorded rail within 0.95
+    of the axis' own acceleration, not the share)."""
     from click.testing import CliRunner
 
     from redundpost.cli import main
@@ -144,7 +146,8 @@ def test_fixed_ramps_the_rail_from_where_a_joint_move_left_it(tmp_path):
     src = tmp_path / "mcs.nc"
     src.write_text(AFTER_MCS)
     out = tmp_path / "mcs.out.nc"
-    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "-q", "--rail", "fixed=800"])
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "-q", "--rail", "fixed=800",
+                                    "--time-law", "trapezoid"])
     assert res.exit_code == 0, res.output
     values, t = written_blocks(out, NAMES)
     rail_mm = values[:, 0]

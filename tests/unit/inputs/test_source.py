@@ -59,7 +59,8 @@ def test_an_edited_file_is_looked_at_again(tmp_path: Path) -> None:
 
 
 def test_a_conversion_opens_its_source_once_per_pass(tmp_path: Path, monkeypatch) -> None:
-    """The rail plan's pass and the run's; detection and the tool-vector scan once each."""
+    """The rail plan's pass and the run's; detection and the tool-vector scan once each (the
+    trapezoid law's conversion: the optimal law's verifies what it wrote, reading the source again)."""
     from click.testing import CliRunner
 
     from redundpost.cli import main
@@ -67,6 +68,7 @@ def test_a_conversion_opens_its_source_once_per_pass(tmp_path: Path, monkeypatch
     prog = tmp_path / "two.nc"
     prog.write_text("G90 G21 G94\nG0 X0 Y0 Z50 A90 B0 C180\nG1 X500 F6000\nG1 Y100\nM30\n")
     opened = _count_opens(monkeypatch, "two.nc")
-    r = CliRunner().invoke(main, ["convert", str(prog), "-o", str(tmp_path / "out.nc"), "-q"])
+    r = CliRunner().invoke(main, ["convert", str(prog), "-o", str(tmp_path / "out.nc"), "-q", "--time-law",
+                                  "trapezoid"])
     assert r.exit_code == 0, r.output
     assert len(opened) <= 4, opened

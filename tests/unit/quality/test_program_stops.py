@@ -121,7 +121,9 @@ def test_every_axis_and_the_tool_rest_at_an_m0(tmp_path: Path, rail: str):
     for k in (before - 2, before - 1):  # the block into the M0, the block out of it
         assert (speed[k] <= rest[k]).all(), (k, speed[k])
         assert tool[k] <= 2000.0 * IPO_S + 0.01, tool[k]  # the path acceleration over one cycle
-    assert tool.max() == pytest.approx(100.0, rel=1e-3)  # F6000 between: the tool did move
+    # F6000 between: the tool did move (the default optimal law plans at F itself, so the written
+    # rounding and the tracking solve's micrometres read up to 0.2 % above it: verify's allowance)
+    assert tool.max() == pytest.approx(100.0, rel=2e-3)
     if rail == "auto":  # the null space moved the rail with the tool and stopped it there
         assert speed[:, 0].max() > 10 * MAX_ACC[0] * IPO_S
     r = verify(out, src, m)
