@@ -559,7 +559,17 @@ def resample(rec: Recorded, tm: Timing, machine, ipo_s: float, chunk_size: int =
         e = np.sort(ends)
         j = np.searchsorted(e, grid)
         near = (np.abs(grid - e[np.minimum(j, len(e) - 1)]) < 1e-9) | (np.abs(grid - e[np.maximum(j - 1, 0)]) < 1e-9)
-    tau = np.unique(np.concatenate([[T[0]], grid[~near], ends, [T[-1]]]))
+    # a joint move keeps its recorded samples at their new times, not the grid: its steps keep their
+    # recorded durations, and a grid of another phase would interpolate its trapezoid linearly
+    # between them (the first step from rest then read 1.24 times the acceleration)
+    joint = np.flatnonzero(rec.joint)
+    if len(joint):
+        run0 = joint[np.concatenate([[True], np.diff(joint) > 1])]  # each joint move's first and last sample
+        run1 = joint[np.concatenate([np.diff(joint) > 1, [True]])]
+        lo_t, hi_t = T[np.maximum(run0 - 1, 0)], T[run1]
+        k = np.maximum(np.searchsorted(lo_t, grid, side="left") - 1, 0)
+        near = near | ((grid > lo_t[k]) & (grid <= hi_t[k]))
+    tau = np.unique(np.concatenate([[T[0]], grid[~near], ends, T[joint], [T[-1]]]))
     tau = tau[np.concatenate([[True], np.diff(tau) > 1e-9])]
     if not first:
         tau = tau[1:]
