@@ -78,6 +78,7 @@ from typing import Iterable, Iterator
 import numpy as np
 
 from redundpost import native
+from redundpost.rotations import acos, sin_cos
 from redundpost.path import jerk, topp
 from redundpost.path.postures import Postures
 from redundpost.path.sampler import SampleChunk, concat_chunks, empty_chunk
@@ -319,7 +320,7 @@ def _angles(R: np.ndarray) -> np.ndarray:
 def _pair_angles(Rb: np.ndarray, Ra: np.ndarray) -> np.ndarray:
     """The rotation angle from each ``Ra`` to its ``Rb`` (rad)."""
     D = np.einsum("nij,nkj->nik", Rb, Ra)
-    return np.arccos(np.clip((np.trace(D, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0))
+    return acos(np.clip((np.trace(D, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0))
 
 
 def stretches(rec: Recorded, open_start: bool = False) -> list[slice]:
@@ -593,27 +594,6 @@ def _junction_caps(sig: np.ndarray, q: np.ndarray, cuts: list[int], jump: np.nda
     np.minimum.at(x_max, at[near], (cap * cap)[own[near]])
 
 
-def _block_tangents(sig: np.ndarray, Y: np.ndarray, bounds: list[int]) -> tuple[np.ndarray, np.ndarray]:
-    """Per grid step k (k - 1 -> k) the tangents ``dY/dsigma`` at its start and its end within its
-    block (``bounds``: the grid indices of the blocks' ends, the first and last grid points among
-    them): the three-point difference of :func:`redundpost.path.topp.derivatives` inside a block,
-    the one-sided one at its ends (a block of two grid points: its chord), as that function gives
-    them per block, for all blocks in one pass."""
-    D = (Y[1:] - Y[:-1]) / (sig[1:] - sig[:-1])[:, None]  # one-sided, the step from p
-    C = np.zeros_like(Y)
-    if len(sig) >= 3:
-        h0, h1 = (sig[1:-1] - sig[:-2])[:, None], (sig[2:] - sig[1:-1])[:, None]
-        C[1:-1] = (-h1 / (h0 * (h0 + h1))) * Y[:-2] + ((h1 - h0) / (h0 * h1)) * Y[1:-1] + \
-            (h0 / (h1 * (h0 + h1))) * Y[2:]
-    k = np.arange(1, len(sig))
-    b = np.asarray(bounds, dtype=np.int64)
-    blk = np.searchsorted(b, k, side="left") - 1
-    start, end = b[blk], b[blk + 1]
-    m0 = np.where((k - 1 == start)[:, None], D, C[:-1])
-    m1 = np.where((k == end)[:, None], D, C[1:])
-    return m0, m1
-
-
 def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0, seam: Seam | None = None, *,
            law: TimeLaw | None = None) -> Timing:
     """The time-optimal time law of :func:`stretches` (module docstring, item 2), with the axes'
@@ -666,7 +646,13 @@ def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0, seam: Seam | N
         # the tangents of the tool's position and the rail along the path coordinate, per block (a
         # block end's own on each side: the corner the path has there stays); the resampling runs
         # the cubic Hermite through them (resample)
-        m0[kept[1:]], m1[kept[1:]] = _block_tangents(sig, Y[kept], [0] + cuts + [len(kept) - 1])
+        bounds = [0] + cuts + [len(kept) - 1]
+        for j0, j1 in zip(bounds[:-1], bounds[1:]):
+            seg = kept[j0:j1 + 1]
+            d1 = topp.tangents(sig[j0:j1 + 1], Y[seg]) if len(seg) >= 3 else \
+                np.tile((Y[seg[-1]] - Y[seg[0]]) / (sig[j1] - sig[j0]), (len(seg), 1))
+            d1[:, 3] = topp.monotone(sig[j0:j1 + 1], Y[seg, 3], d1[:, 3])  # the rail never beyond its samples
+            m0[seg[1:]], m1[seg[1:]] = d1[:-1], d1[1:]
         # the tool's speed as resampled: within step i the Hermite's |dp/dsigma| (its largest over
         # the step) times s', and s'^2 is linear between the step's grid points, so the feed holds
         # over the whole step when it holds at both its ends with that largest factor (the
@@ -711,7 +697,11 @@ def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0, seam: Seam | N
                                                             len(kept) - 1))
             prof = jerk_limited(sig, x_max, a, b, c, Q, cuts, vv, av, jv, ipo_s, pre, t_from, g_from, g_to)
         else:
-            x, steps = _within_by_differences(sig, x_max, a, b, c, rec.q[kept][:, idx], amax, pre)
+            on_rail = None
+            if rail is not None:  # the rail as the resampling runs it (the Hermite through its tangents)
+                col = list(idx).index(rail)
+                on_rail = RailCurve(rec.q[kept, rail], m0[kept[1:], 3], m1[kept[1:], 3], float(amax[col]), ipo_s)
+            x, steps = _within_by_differences(sig, x_max, a, b, c, rec.q[kept][:, idx], amax, pre, on_rail)
             prof = jerk.Averaged(sig, x, steps, 0.0)
         # the step between kept samples k0 -> k1 is the recorded step into k1 (the profile's own
         # step where it is not averaged); standing samples between them (left out: no length) take
@@ -799,7 +789,8 @@ above their acceleration share (:func:`_within_by_differences`)."""
 
 
 def _within_by_differences(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray,
-                           q: np.ndarray, amax: np.ndarray, pre: Prefix | None = None) -> tuple[np.ndarray, np.ndarray]:
+                           q: np.ndarray, amax: np.ndarray, pre: Prefix | None = None,
+                           rail: "RailCurve | None" = None) -> tuple[np.ndarray, np.ndarray]:
     """:func:`redundpost.path.topp.parameterize`, then the joints ``q`` (N + 1, axes) read as a
     written program reads them: the speed of each step ``dq / dt``, the acceleration the change of
     that speed over the mean of two steps. TOPP-RA holds ``|q' u + q'' x| <= amax`` at the grid
@@ -808,10 +799,14 @@ def _within_by_differences(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b:
     just after a joint move, kukacnc-cell's line 17 at 1.11 times its share), the differences read
     more. There x_max is lowered by that ratio at the grid point and its neighbours (speeds times
     lambda: accelerations times lambda^2 = x times lambda^2) and the stretch solved again, at
-    most :data:`DIFFERENCE_PASSES` times. Returns ``(x, steps)``. ``pre``: a receding window's
-    continuation (:func:`_solve`), whose prefix is the window before's and is neither read nor
-    lowered (the start speed carried over stays; where it cannot slow down for a lowered bound,
-    the last admissible pass is kept)."""
+    most :data:`DIFFERENCE_PASSES` times. ``pre``: a receding window's continuation
+    (:func:`_solve`), whose prefix is the window before's and is neither read nor lowered (the
+    start speed carried over stays; where it cannot slow down for a lowered bound, the last
+    admissible pass is kept). ``rail``: the rail as :func:`resample` runs it (its cubic Hermite
+    between the grid points, :class:`RailCurve`), read by the second difference over one IPO cycle
+    as well (a written program's), which sees the Hermite's curvature within a step where the rail
+    brakes to its stroke end under ``--rail auto`` (the grid's own steps read 0.95 of E1's
+    acceleration there, the IPO cycles 1.06). Returns ``(x, steps)``."""
     x_max = np.array(x_max, dtype=float)
     r = 0 if pre is None else pre.r
     x, steps = _solve(sig, x_max, a, b, c, pre, first=True)
@@ -821,6 +816,8 @@ def _within_by_differences(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b:
         V = np.diff(q, axis=0) / steps[:, None]
         A = np.diff(V, axis=0) / (0.5 * (steps[1:] + steps[:-1]))[:, None]
         ratio = np.max(np.abs(A) / amax[None, :], axis=1)  # at interior grid point j + 1
+        if rail is not None:
+            ratio = np.maximum(ratio, rail.ratio(sig, x, steps)[1:-1])
         over = np.flatnonzero((ratio > 1.0 + 1e-6) & (np.arange(1, len(ratio) + 1) > r))
         if not len(over):
             return x, steps
@@ -838,6 +835,53 @@ def _within_by_differences(sig: np.ndarray, x_max: np.ndarray, a: np.ndarray, b:
     return x, steps
 
 
+RAIL_PHASES = 4
+"""Phases per IPO cycle at which :class:`RailCurve` reads the rail's second difference (the written
+program's IPO grid lies anywhere against a stretch's start)."""
+
+
+@dataclass
+class RailCurve:
+    """The rail along one stretch as :func:`resample` runs it: its values at the grid points ``r``
+    (N + 1) and per step the Hermite tangents at its start and end ``m0``, ``m1`` (N, per unit of
+    path coordinate), its acceleration share ``amax`` and the IPO clock ``ipo_s``."""
+
+    r: np.ndarray
+    m0: np.ndarray
+    m1: np.ndarray
+    amax: float
+    ipo_s: float
+
+    def ratio(self, sig: np.ndarray, x: np.ndarray, steps: np.ndarray) -> np.ndarray:
+        """Per grid point the largest |second difference over one IPO cycle| / amax of the rail
+        under the profile ``(x, steps)``, the differences centred in the steps beside the point
+        (read at :data:`RAIL_PHASES` phases per cycle)."""
+        T = np.concatenate([[0.0], np.cumsum(steps)])
+        h = self.ipo_s
+        out = np.zeros(len(sig))
+        if not np.isfinite(T[-1]) or T[-1] <= 2 * h:
+            return out
+        tc = np.arange(h, T[-1] - h, h / RAIL_PHASES)
+        r = [self._at(tc + d, sig, x, T) for d in (-h, 0.0, h)]
+        A = np.abs(r[0] - 2 * r[1] + r[2]) / (h * h) / self.amax
+        i = np.clip(np.searchsorted(T, tc, side="right") - 1, 0, len(steps) - 1)
+        np.maximum.at(out, i, A)  # the step's start and end grid points
+        np.maximum.at(out, i + 1, A)
+        return out
+
+    def _at(self, t: np.ndarray, sig: np.ndarray, x: np.ndarray, T: np.ndarray) -> np.ndarray:
+        """The rail at the profile's times ``t``: the step's exact progress (constant path
+        acceleration), then the Hermite at that share of the step."""
+        i = np.clip(np.searchsorted(T, t, side="right") - 1, 0, len(T) - 2)
+        D = sig[i + 1] - sig[i]
+        tau = np.clip(t - T[i], 0.0, T[i + 1] - T[i])
+        u = (x[i + 1] - x[i]) / (2.0 * D)
+        lam = np.clip((np.sqrt(np.maximum(x[i], 0.0)) * tau + 0.5 * u * tau * tau) / D, 0.0, 1.0)
+        L = lam
+        return ((2 * L**3 - 3 * L**2 + 1) * self.r[i] + (L**3 - 2 * L**2 + L) * D * self.m0[i]
+                + (-2 * L**3 + 3 * L**2) * self.r[i + 1] + (L**3 - L**2) * D * self.m1[i])
+
+
 def _slerp(Ra: np.ndarray, Rb: np.ndarray, lam: np.ndarray) -> np.ndarray:
     """Ra exp(lam log(Ra^T Rb)) per row (the geodesic; Rodrigues). A row whose two rotations are
     the same bits is Ra (its Ra^T Ra is symmetric to the bit: no axis), so only the others are
@@ -852,7 +896,7 @@ def _slerp(Ra: np.ndarray, Rb: np.ndarray, lam: np.ndarray) -> np.ndarray:
 def _geodesic(Ra: np.ndarray, Rb: np.ndarray, lam: np.ndarray) -> np.ndarray:
     """:func:`_slerp` of every row."""
     D = np.einsum("nji,njk->nik", Ra, Rb)  # Ra^T Rb
-    ang = np.arccos(np.clip((np.trace(D, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0))
+    ang = acos(np.clip((np.trace(D, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0))
     w = np.stack([D[:, 2, 1] - D[:, 1, 2], D[:, 0, 2] - D[:, 2, 0], D[:, 1, 0] - D[:, 0, 1]], axis=1)
     sn = np.linalg.norm(w, axis=1)
     k = w / np.where(sn > 0, sn, 1.0)[:, None]
@@ -860,8 +904,11 @@ def _geodesic(Ra: np.ndarray, Rb: np.ndarray, lam: np.ndarray) -> np.ndarray:
     K = np.zeros((len(k), 3, 3))
     K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
     K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
-    E = np.eye(3) + np.sin(th)[:, None, None] * K + (1.0 - np.cos(th))[:, None, None] * (K @ K)
-    return np.where((sn > 0)[:, None, None], Ra @ E, Ra)
+    # products by einsum, not matmul: numpy's matmul of stacked 3 x 3 matrices calls the BLAS, whose
+    # kernels (OPENBLAS_CORETYPE) sum in different orders, and the written digits would follow them
+    sn, cs = sin_cos(th)
+    E = np.eye(3) + sn[:, None, None] * K + (1.0 - cs)[:, None, None] * np.einsum("nij,njk->nik", K, K)
+    return np.where((sn > 0)[:, None, None], np.einsum("nij,njk->nik", Ra, E), Ra)
 
 
 def resample(rec: Recorded, tm: Timing, machine, ipo_s: float, chunk_size: int = 8192, first: bool = True,
@@ -880,7 +927,17 @@ def resample(rec: Recorded, tm: Timing, machine, ipo_s: float, chunk_size: int =
         e = np.sort(ends)
         j = np.searchsorted(e, grid)
         near = (np.abs(grid - e[np.minimum(j, len(e) - 1)]) < 1e-9) | (np.abs(grid - e[np.maximum(j - 1, 0)]) < 1e-9)
-    tau = np.unique(np.concatenate([[T[0]], grid[~near], ends, [T[-1]] if last else []]))
+    # a joint move keeps its recorded samples at their new times, not the grid: its steps keep their
+    # recorded durations, and a grid of another phase would interpolate its trapezoid linearly
+    # between them (the first step from rest then read 1.24 times the acceleration)
+    joint = np.flatnonzero(rec.joint)
+    if len(joint):
+        run0 = joint[np.concatenate([[True], np.diff(joint) > 1])]  # each joint move's first and last sample
+        run1 = joint[np.concatenate([np.diff(joint) > 1, [True]])]
+        lo_t, hi_t = T[np.maximum(run0 - 1, 0)], T[run1]
+        k = np.maximum(np.searchsorted(lo_t, grid, side="left") - 1, 0)
+        near = near | ((grid > lo_t[k]) & (grid <= hi_t[k]))
+    tau = np.unique(np.concatenate([[T[0]], grid[~near], ends, T[joint], [T[-1]] if last else []]))
     tau = tau[np.concatenate([[True], np.diff(tau) > 1e-9])]
     if not first:
         tau = tau[1:]

@@ -121,7 +121,8 @@ class ConvertSettings:
         ``s_curve`` / ``path_jerk_mm_s3``: the jerk-limited time law (:meth:`TimeLaw.from_machine`).
         ``cell``: a cell file (``--cell``) in place of the machine's ``[cell]`` obstacles.
         ``time_law``: ``trapezoid`` or ``optimal`` (:data:`redundpost.machine.tables.TIME_LAWS`; None: the
-        machine file's ``[path] time_law``)."""
+        machine file's ``[path] time_law``, or where that is left out the dialect's
+        :attr:`~redundpost.dialects.base.Dialect.default_time_law`)."""
         if free_spin:
             if orientation_error not in (None, "axis"):
                 raise UsageError(f"--free-spin and --orientation-error {orientation_error} exclude each other")
@@ -146,7 +147,7 @@ class ConvertSettings:
                    Density.for_dialect(d, m, verdict.path_tol_mm, every, chord_tol_mm, min_block_s, ipo_s),
                    verdict,
                    law,
-                   m.defaults.path.time_law if time_law is None else time_law,
+                   time_law or m.defaults.path.time_law or d.default_time_law,
                    d.name,
                    Outputs(report, csv, plot, html, status),
                    InputOptions(input_dialect, start_from_home, ijk_tool_vector, block_delete),
@@ -682,7 +683,8 @@ def _attempt(src: Path, target: Path | None, cs: ConvertSettings, outputs: _Outp
         t_prev = _emit_chunk(writer, check, sol, selector.keep(sol, step.last), pending, t_prev, m)
         if progress is not None:
             progress(int(step.samples.line[-1]))
-    note = solving.rail_plan.relaxed_note() if isinstance(solving.rail_plan, RailPlan) else None
+    # the run's rail plan (the optimal law's one solve's: its tracking solve replays the rail)
+    note = rail_plan.relaxed_note() if isinstance(rail_plan, RailPlan) else None
     if note is not None and warn is not None:  # the corridor held poses only with the margins relaxed
         warn(note)
     speed_hit = not s.allow_limits and any(v.kind == "speed" for v in builder.violations)

@@ -46,9 +46,10 @@ defaults below are the fields' defaults), which that stage's settings read::
     jerk_mm_s3 = 20000.0             # > 0, path jerk of the S-curve time law (a 0.1 s ramp to 2000 mm/s^2)
     s_curve = false                  # true: jerk-limited S-curve blocks instead of trapezoids (also --s-curve,
                                      # --path-jerk MM/S3 on convert, batch, tune; verify reads it from the header)
-    time_law = "trapezoid"           # "trapezoid": the feed plan (redundpost/feedlimit.py); "optimal": the joint
-                                     # path first, then a time-optimal law on it (redundpost/timeoptimal.py;
-                                     # also convert --time-law; verify reads it from the header)
+    time_law = "optimal"             # "optimal": the joint path first, then a time-optimal law on it
+                                     # (redundpost/timeoptimal.py); "trapezoid": the feed plan
+                                     # (redundpost/feedlimit.py); also convert --time-law; left out: the
+                                     # dialect's default (optimal; krl: trapezoid); verify reads the header
     [limits]                         # warnings about a program's feeds (a typo like F0.1 for F1000; convert,
                                      # batch, check, tune: redundpost/inputs/slowfeed.py)
     block_warn_s = 300.0             # >= 0, s: a feed move programmed to take longer than this warns (0: never)
@@ -329,7 +330,9 @@ class Machine:
             H[i] = frame(model, data, fid).homogeneous
         pTw = self.world_T_program.inverse()
         Rp, tp = pTw.rotation, pTw.translation
-        return H[:, :3, 3] @ Rp.T + tp, np.einsum("ij,njk->nik", Rp, H[:, :3, :3])
+        # einsum, not matmul: numpy's matmul calls the BLAS, whose kernels (OPENBLAS_CORETYPE) round
+        # differently, and the optimal time law's second differences of the path would follow them
+        return np.einsum("nj,ij->ni", H[:, :3, 3], Rp) + tp, np.einsum("ij,njk->nik", Rp, H[:, :3, :3])
 
     @property
     def tool(self) -> tuple[float, ...] | None:

@@ -167,7 +167,8 @@ class PathTable:
     corner_angle: float = math.radians(3.0)  # rad: tangent change below which speed carries through a block end
     path_jerk: float = 20.0  # m/s^3, the S-curve's path jerk
     s_curve: bool = False  # jerk-limited S-curve blocks instead of trapezoids (redundpost.path.scurve)
-    time_law: str = "trapezoid"  # one of TIME_LAWS: the conversion's time law
+    time_law: str | None = None  # one of TIME_LAWS: the conversion's time law (None: not named, the
+    # dialect's default, Dialect.default_time_law, chosen by ConvertSettings.build)
 
     @classmethod
     def load(cls, t: Table) -> "PathTable":
@@ -176,7 +177,7 @@ class PathTable:
         if "corner_angle_deg" in t.data and not t.data["corner_angle_deg"] < 180.0:
             raise t.fail("corner_angle_deg", f"must be in [0, 180) deg, got {float(t.data['corner_angle_deg'])!r}")
         law = t.get("time_law", str, d.time_law)
-        if law not in TIME_LAWS:
+        if law is not None and law not in TIME_LAWS:
             raise t.fail("time_law", f"one of {', '.join(map(repr, TIME_LAWS))}, got {law!r}")
         return cls(
             path_acc=t.si("acceleration_mm_s2", d.path_acc, "positive", _mm),

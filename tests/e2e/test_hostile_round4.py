@@ -87,11 +87,14 @@ def test_a_thousand_turn_helix_converts_and_a_sigterm_ends_it_at_once(tmp_path: 
     """The repro: G2 with P20000 (a 0.05 mm radius helix, 125 s of motion, 31,000 IPO samples).
     Convert's check of the emitted program measured every pose against every turn (6 x 10^8
     Newton starts, minutes, not interruptible); now it converts in seconds, and a SIGTERM during a
-    longer one (P1000 at radius 20 mm, 42 min of motion) ends it with 143 within a second or two."""
+    longer one (P1000 at radius 20 mm, 42 min of motion) ends it with 143 within a second or two.
+    The first under the trapezoid law: the optimal law's convert verifies what it wrote, and
+    verify's coverage does not reach this helix's end (README, known limitations)."""
     src = tmp_path / "helix.nc"
     src.write_text("G90 G21 G17 G94\nG0 X0 Y0 Z20 A90 B0 C180\nG2 X0 Y0 Z10 I0.05 J0 P20000 F3000\nM30\n")
     out = tmp_path / "helix.src"
-    res = subprocess.run([sys.executable, "-m", "redundpost.cli", "convert", str(src), "-o", str(out), "-q"],
+    res = subprocess.run([sys.executable, "-m", "redundpost.cli", "convert", str(src), "-o", str(out), "-q",
+                          "--time-law", "trapezoid"],
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     assert "Traceback" not in res.stderr
@@ -136,7 +139,9 @@ def test_fixed_ramps_the_rail_from_where_a_joint_move_left_it(tmp_path):
     nullspace_share (0.5) of its 2000 mm/s^2 onto 800 mm: exit 0, the written rail starts the
     Cartesian part at 1100 mm, its finite-difference acceleration from there stays within 1000
     mm/s^2 (plus what the written 4 decimals' rounding, 0.5e-4 mm a value, makes of a second
-    difference at 4 ms), it ends at 800 mm, and verify passes the program."""
+    difference at 4 ms), it ends at 800 mm, and verify passes the program. The trapezoid law (the
+    share is the null space's in time there; the optimal law retimes the recorded rail within 0.95
+    of the axis' own acceleration, not the share)."""
     from click.testing import CliRunner
 
     from redundpost.cli import main
@@ -144,7 +149,8 @@ def test_fixed_ramps_the_rail_from_where_a_joint_move_left_it(tmp_path):
     src = tmp_path / "mcs.nc"
     src.write_text(AFTER_MCS)
     out = tmp_path / "mcs.out.nc"
-    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "-q", "--rail", "fixed=800"])
+    res = CliRunner().invoke(main, ["convert", str(src), "-o", str(out), "-q", "--rail", "fixed=800",
+                                    "--time-law", "trapezoid"])
     assert res.exit_code == 0, res.output
     values, t = written_blocks(out, NAMES)
     rail_mm = values[:, 0]

@@ -71,7 +71,7 @@ from redundpost.inputs.rs274 import assign
 from redundpost.inputs.rs274.interpreter import DEG, _Interpreter
 from redundpost.inputs.rs274.parser import Block, Word, parse_line, read_lines
 from redundpost.program import UNKNOWN_POSE, Event, Joints, Pose, Segment, pose_known
-from redundpost.rotations import abc_to_matrix
+from redundpost.rotations import abc_to_matrix, atan2, sin_cos
 
 RAIL_WORD = "X1"
 """RoboDK's name of the first external axis (the rail) in ``X1=value`` words, mm."""
@@ -136,12 +136,14 @@ def cs_transform(values: list[float], unit: float) -> Transform:
     return R, np.array(v[:3], dtype=float) * unit
 
 
+# the products by einsum, not matmul: numpy's matmul calls the BLAS, whose kernels (OPENBLAS_CORETYPE)
+# round differently, and the optimal time law's second differences of the path would follow them
 def _compose(a: Transform, b: Transform) -> Transform:
-    return a[0] @ b[0], a[0] @ b[1] + a[1]
+    return np.einsum("ij,jk->ik", a[0], b[0]), np.einsum("ij,j->i", a[0], b[1]) + a[1]
 
 
 def _inverse(a: Transform) -> Transform:
-    return a[0].T, -(a[0].T @ a[1])
+    return a[0].T, -np.einsum("ji,j->i", a[0], a[1])
 
 
 def _apply(T: Transform, pose: Pose) -> Pose:
@@ -151,7 +153,7 @@ def _apply(T: Transform, pose: Pose) -> Pose:
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = T[0].tolist()
     t0, t1, t2 = T[1].tolist()
     x, y, z, a, b, c = pose
-    ca, sa, cb, sb, cc, sc = math.cos(a), math.sin(a), math.cos(b), math.sin(b), math.cos(c), math.sin(c)
+    (sa, sb, sc), (ca, cb, cc) = (v.tolist() for v in sin_cos(np.array([a, b, c])))  # not math's (CPU variants)
     m = ((ca * cb, ca * sb * sc - sa * cc, ca * sb * cc + sa * sc),
          (sa * cb, sa * sb * sc + ca * cc, sa * sb * cc - ca * sc),
          (-sb, cb * sc, cb * cc))
@@ -161,11 +163,11 @@ def _apply(T: Transform, pose: Pose) -> Pose:
     n21 = r20 * m[0][1] + r21 * m[1][1] + r22 * m[2][1]
     n22 = r20 * m[0][2] + r21 * m[1][2] + r22 * m[2][2]
     cbn = math.hypot(n00, n10)
-    bn = math.atan2(-n20, cbn)
+    bn = float(atan2(-n20, cbn))
     if cbn < 1e-12:
-        an, cn = math.atan2(-n01, n11), 0.0
+        an, cn = float(atan2(-n01, n11)), 0.0
     else:
-        an, cn = math.atan2(n10, n00), math.atan2(n21, n22)
+        an, cn = float(atan2(n10, n00)), float(atan2(n21, n22))
     return (r00 * x + r01 * y + r02 * z + t0, r10 * x + r11 * y + r12 * z + t1, r20 * x + r21 * y + r22 * z + t2,
             an, bn, cn)
 
@@ -393,7 +395,7 @@ class _Reader:
         if not np.allclose(R[:, n], np.eye(3)[n], atol=1e-12):
             raise self.error("arc in a #CS whose rotation tilts the arc plane: not supported "
                              "(only rotations about the plane's normal keep it)", seg.line, seg.column)
-        c = R @ np.array(seg.center) + t  # type: ignore[arg-type]
+        c = np.einsum("ij,j->i", R, np.array(seg.center)) + t  # type: ignore[arg-type]
         return Segment("arc", start, end, seg.line, seg.column, seg.feed, seg.duration,
                        center=(float(c[0]), float(c[1]), float(c[2])), normal=n,
                        clockwise=seg.clockwise, turns=seg.turns)

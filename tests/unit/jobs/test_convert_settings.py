@@ -18,9 +18,11 @@ def header(cs: ConvertSettings):
 
 def test_the_time_law_switches_go_into_the_law_not_the_machine() -> None:
     plain = ConvertSettings.build()
-    assert plain.law.path_jerk is None and header(plain).time_law == ""
-    assert plain.time_law == plain.machine.defaults.path.time_law  # none given: the machine file's
-    jerk = ConvertSettings.build(path_jerk_mm_s3=8000.0)
+    assert plain.law.path_jerk is None and header(plain).time_law == "optimal, format 1"
+    trapezoid = ConvertSettings.build(time_law="trapezoid")
+    assert trapezoid.law.path_jerk is None and header(trapezoid).time_law == ""  # no header line
+    assert plain.machine.defaults.path.time_law is None and plain.time_law == "optimal"  # none named: the dialect's
+    jerk = ConvertSettings.build(path_jerk_mm_s3=8000.0, time_law="trapezoid")
     assert jerk.law.path_jerk == 8.0 and header(jerk).time_law == "s-curve, path jerk 8000 mm/s^3"
     spline = ConvertSettings.build(dialect="krl")  # a C2 spline controller: S-curves, the file's 20000 mm/s^3
     assert spline.law.path_jerk == 20.0 and spline.machine.defaults.path.s_curve is False

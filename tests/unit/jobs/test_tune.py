@@ -7,6 +7,7 @@ tests/unit/solver/test_robust.py."""
 from __future__ import annotations
 
 import hashlib
+import math
 import re
 import shutil
 import time
@@ -314,12 +315,13 @@ def test_inactive_axes_keep_the_machine_gains(result, machine_copy, tmp_path):
 
 
 def test_final_run_re_evaluates_a_reference_winner_with_the_kept_gains(machine_copy, tmp_path, monkeypatch):
-    """A machine whose inactive gains are 10 1/s, and the paper row set to the top of the box on
-    the line's one active axis (K t_IPO = 1.9, the error falls like 1/K) and 300 1/s on the
-    inactive ones: that row wins the search, since the inactive gains enter the run (the loop is
-    coupled through the Jacobian) and with 300 1/s it measures 1.4e-8 below the box corner with the
-    machine's 10 1/s there, the best any search vector can carry. The counted final run measures
-    the winner with the machine's inactive gains, and that measured run is the result."""
+    """A machine whose inactive gains are 10 1/s and the paper row set to the top of the box on the
+    line's one active axis (K t_IPO = 1.9; the error falls like 1/K) and 300 1/s on the inactive
+    ones; the search replaced by one that proposes only active gains at most half the box top (each
+    a real CLIK run, and each, by the 1/K law, measurably worse than the top): a reference, the
+    paper row, leads when the search ends. The counted final run measures that winner's active gain
+    with the machine's inactive gains, and of the runs that carry the machine's inactive gains that
+    measured run is the best, so it is the result."""
     hi = 1.9 / 0.004
     text = machine_copy.read_text()
     assert "gains = [100.0, 100.0, 100.0, 100.0, 100.0, 100.0]" in text
@@ -328,16 +330,28 @@ def test_final_run_re_evaluates_a_reference_winner_with_the_kept_gains(machine_c
                                  "gains = [10.0, 100.0, 10.0, 10.0, 10.0, 10.0]"))
     shutil.copy(machine_copy.parent / "kr500-rail.urdf", tmp_path / "kr500-rail.urdf")
     monkeypatch.setitem(tune_mod.PRESETS, "paper", (300.0, hi, 300.0, 300.0, 300.0, 300.0))
+
+    def low_search(func, bounds, *, workers, x0, **_):
+        """Rows of ln K_active stepping down from half the box top until the budget ends."""
+        lo_u, top = bounds[0][0], float(x0[0])
+        for k in range(1, 1000):
+            workers(func, [np.full(len(bounds), max(lo_u, top - math.log(2.0) - 0.01 * k))])
+
+    monkeypatch.setattr(tune_mod, "differential_evolution", low_search)
     r = tune(LINE, cell, budget=30, seed=2, **PLAIN)
     m = load_machine(cell)
     assert list(np.flatnonzero(r.active)) == [1]
     off = ~r.active
+    searched = [e for e in r.evaluations[:-1] if all(e is not ref for ref in r.references.values())]
+    assert searched and all(e.gains[1] <= hi / 2 for e in searched)
     lead = min(r.evaluations[:-1], key=lambda e: e.criterion)
     assert lead is r.references["paper"]
+    assert lead.criterion < min(e.criterion for e in searched) * 0.9  # ahead by the 1/K law, not by rounding
     final = r.evaluations[-1]
     assert np.array_equal(final.gains, np.where(r.active, hi, m.defaults.solver.gain_array))
     assert r.runs == 30 == len(r.evaluations)
     assert np.array_equal(r.gains[off], m.defaults.solver.gain_array[off])
+    assert r.best is final and r.criterion == final.criterion
     assert r.criterion == min(e.criterion for e in r.evaluations if np.array_equal(e.gains[off], m.defaults.solver.gain_array[off]))
     assert criterion_from_scratch(m, r.gains) == r.criterion
 

@@ -44,7 +44,7 @@ def test_a_file_without_stage_tables_has_the_documented_defaults(tmp_path: Path)
     assert p.orient_speed == pytest.approx(math.pi / 3, rel=1e-15)
     assert p.orient_acc == pytest.approx(5 * math.pi / 3, rel=1e-15)
     assert p.corner_angle == pytest.approx(math.pi / 60, rel=1e-15)
-    assert p.s_curve is False and p.time_law == "trapezoid"
+    assert p.s_curve is False and p.time_law is None  # left out: the dialect's default
     assert (d.verdict.path_tol_mm, d.verdict.path_tol_deg) == (0.01, 0.01)
     assert d.limits.block_warn_s == 300.0 and d.limits.feed_warn == pytest.approx(1.0 / 60000.0, rel=1e-15)
     assert d.output.dialect == "rs274-named" and d.output.min_block_s is None and d.output.dialect_options == {}
