@@ -646,13 +646,8 @@ def retime(rec: Recorded, machine, ipo_s: float, t0: float = 0.0, seam: Seam | N
         # the tangents of the tool's position and the rail along the path coordinate, per block (a
         # block end's own on each side: the corner the path has there stays); the resampling runs
         # the cubic Hermite through them (resample)
-        bounds = [0] + cuts + [len(kept) - 1]
-        for j0, j1 in zip(bounds[:-1], bounds[1:]):
-            seg = kept[j0:j1 + 1]
-            d1 = topp.tangents(sig[j0:j1 + 1], Y[seg]) if len(seg) >= 3 else \
-                np.tile((Y[seg[-1]] - Y[seg[0]]) / (sig[j1] - sig[j0]), (len(seg), 1))
-            d1[:, 3] = topp.monotone(sig[j0:j1 + 1], Y[seg, 3], d1[:, 3])  # the rail never beyond its samples
-            m0[seg[1:]], m1[seg[1:]] = d1[:-1], d1[1:]
+        # (the rail's monotone: never beyond its samples)
+        m0[kept[1:]], m1[kept[1:]] = topp.block_tangents(sig, Y[kept], [0] + cuts + [len(kept) - 1], monotone=3)
         # the tool's speed as resampled: within step i the Hermite's |dp/dsigma| (its largest over
         # the step) times s', and s'^2 is linear between the step's grid points, so the feed holds
         # over the whole step when it holds at both its ends with that largest factor (the

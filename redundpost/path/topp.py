@@ -165,53 +165,63 @@ def derivatives(s: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return d1, d2
 
 
-def tangents(s: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """``dq/ds`` at the grid points ``s`` of the samples ``q`` ((N + 1, nq)) for a C1 interpolation
-    through them: per point and column the median of three second-order estimates, the parabola
-    through the point and its two neighbours (:func:`derivatives`), through the two before it and
-    through the two after it. On smooth samples the three agree to second order; where the second
-    derivative steps at a sample (a rail that starts to brake, or stops, at its stroke end) the
-    centred parabola straddles the step and is off by a share of the step, while both one-sided
-    parabolas lie on one side of it and are exact. Grids of fewer than four points: the centred one."""
+def block_tangents(s: np.ndarray, q: np.ndarray, bounds, monotone: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Per grid step k (k - 1 -> k) the tangents ``dq/ds`` at its start and at its end within its
+    block, for a C1 interpolation through the samples ``q`` ((N + 1, nq)) at the grid points ``s``,
+    all blocks in one pass; ``bounds``: the grid indices of the blocks' ends (the first and the last
+    grid point among them); each block's tangents depend on its own samples only.
+
+    Within a block of grid points a..b: at a and b the one-sided chord (a block of two points: its
+    chord); inside, the centred parabola through the point and its two neighbours (the three-point
+    difference of :func:`derivatives`); from a + 2 to b - 2 the median of that and the two one-sided
+    parabolas, through the two points before and through the two after. On smooth samples the
+    three agree to second order; where the second derivative steps at a sample (a rail that starts
+    to brake, or stops, at its stroke end) the centred parabola straddles the step and is off by a
+    share of it, while both one-sided ones lie on one side of it and are exact.
+
+    ``monotone``: a column whose tangents are then limited so that the cubic Hermite through them
+    stays monotone wherever the samples are (Fritsch & Carlson, SIAM J. Numer. Anal. 17(2), 1980):
+    zero at a sample whose two chords within the block differ in sign or either is flat (a rail that
+    stands at its stroke end stays there, and is not carried a micrometre beyond it; a block's end
+    takes its one chord for both), and at most three times each adjacent chord's slope."""
     s = np.asarray(s, dtype=float)
     q = np.asarray(q, dtype=float).reshape(len(s), -1)
-    d1 = derivatives(s, q)[0]
-    if len(s) < 4:
-        return d1
-    h0, h1 = (s[1:-1] - s[:-2])[:, None], (s[2:] - s[1:-1])[:, None]
-    # the parabola through i - 2, i - 1, i at its right end, and through i, i + 1, i + 2 at its left end
-    left = ((h1 / (h0 * (h0 + h1))) * q[:-2] - ((h0 + h1) / (h0 * h1)) * q[1:-1]
-            + ((2 * h1 + h0) / (h1 * (h0 + h1))) * q[2:])  # at point i + 2 of the window: q[2:]
-    right = (-((2 * h0 + h1) / (h0 * (h0 + h1))) * q[:-2] + ((h0 + h1) / (h0 * h1)) * q[1:-1]
-             - (h0 / (h1 * (h0 + h1))) * q[2:])  # at point i of the window: q[:-2]
-    lo = np.full_like(q, np.nan)
-    hi = np.full_like(q, np.nan)
-    lo[2:] = left
-    hi[:-2] = right
-    out = d1.copy()
-    inner = slice(2, len(s) - 2)
-    out[inner] = np.median(np.stack([lo[inner], d1[inner], hi[inner]]), axis=0)
-    return out
+    n = len(s)
+    D = (q[1:] - q[:-1]) / (s[1:] - s[:-1])[:, None]  # chord of step j -> j + 1, at index j
+    C = np.zeros_like(q)
+    lo = np.zeros_like(q)  # the parabola through i - 2, i - 1, i at its right end
+    hi = np.zeros_like(q)  # the parabola through i, i + 1, i + 2 at its left end
+    if n >= 3:
+        h0, h1 = (s[1:-1] - s[:-2])[:, None], (s[2:] - s[1:-1])[:, None]
+        qm, q0, qp = q[:-2], q[1:-1], q[2:]
+        C[1:-1] = (-h1 / (h0 * (h0 + h1))) * qm + ((h1 - h0) / (h0 * h1)) * q0 + (h0 / (h1 * (h0 + h1))) * qp
+        lo[2:] = (h1 / (h0 * (h0 + h1))) * qm - ((h0 + h1) / (h0 * h1)) * q0 + ((2 * h1 + h0) / (h1 * (h0 + h1))) * qp
+        hi[:-2] = -((2 * h0 + h1) / (h0 * (h0 + h1))) * qm + ((h0 + h1) / (h0 * h1)) * q0 - (h0 / (h1 * (h0 + h1))) * qp
+    k = np.arange(1, n)
+    b = np.asarray(bounds, dtype=np.int64)
+    blk = np.searchsorted(b, k, side="left") - 1
+    start, end = b[blk], b[blk + 1]
 
-
-def monotone(s: np.ndarray, y: np.ndarray, m: np.ndarray) -> np.ndarray:
-    """The tangents ``m`` (N + 1,) of samples ``y`` at ``s`` limited so that the cubic Hermite through
-    them stays monotone wherever the samples are (Fritsch & Carlson, SIAM J. Numer. Anal. 17(2),
-    1980): zero at a sample whose two chords differ in sign or either is flat (a rail that stands at
-    its stroke end stays there, and is not carried a micrometre beyond it), and at most three
-    times each adjacent chord's slope."""
-    s = np.asarray(s, dtype=float)
-    y = np.asarray(y, dtype=float)
-    out = np.array(m, dtype=float)
-    if len(s) < 2:
+    def at(i: np.ndarray) -> np.ndarray:
+        out = C[i]
+        inner = ((i >= start + 2) & (i <= end - 2))[:, None]
+        med = np.maximum(np.minimum(lo[i], C[i]), np.minimum(np.maximum(lo[i], C[i]), hi[i]))
+        out = np.where(inner, med, out)
+        out = np.where((i == start)[:, None], D[np.minimum(start, n - 2)], out)
+        out = np.where((i == end)[:, None], D[np.maximum(end - 1, 0)], out)
+        if monotone is not None:
+            j = monotone
+            left = np.where(i > start, D[np.maximum(i - 1, 0), j], D[np.minimum(start, n - 2), j])
+            right = np.where(i < end, D[np.minimum(i, n - 2), j], D[np.maximum(end - 1, 0), j])
+            m = out[:, j]
+            m = np.where((left * right <= 0.0) | (m * right < 0.0), 0.0, m)
+            bound = 3.0 * np.minimum(np.abs(left), np.abs(right))
+            out[:, j] = np.clip(m, -bound, bound)
         return out
-    d = np.diff(y) / np.diff(s)  # the chords' slopes
-    left = np.concatenate([[d[0]], d])  # the chord before each sample (the first: its own)
-    right = np.concatenate([d, [d[-1]]])
-    flat = (left * right <= 0.0) | (out * right < 0.0)
-    out = np.where(flat, 0.0, out)
-    bound = 3.0 * np.minimum(np.abs(left), np.abs(right))
-    return np.clip(out, -bound, bound)
+
+    if n < 2:
+        return np.zeros((0, q.shape[1])), np.zeros((0, q.shape[1]))
+    return at(k - 1), at(k)
 
 
 def joint_path_problem(p: np.ndarray, R: np.ndarray, q: np.ndarray, feed: np.ndarray, v_max: np.ndarray,

@@ -104,3 +104,60 @@ def static_xmax(lo0, lo1, hi0, hi1) -> np.ndarray:
             lim = np.where(np.isnan(d0) | np.isinf(d0), np.inf, lim)
             out = np.minimum(out, lim)
     return np.maximum(out, 0.0)
+
+
+def tangents(s, q):
+    """The per-block definition :func:`redundpost.path.topp.block_tangents` computes for all blocks
+    at once: ``dq/ds`` of one block's samples, the median of the centred and the two one-sided
+    parabolas from the third point to the third last, the centred one (``topp.derivatives``) elsewhere."""
+    from redundpost.path.topp import derivatives
+    s = np.asarray(s, dtype=float)
+    q = np.asarray(q, dtype=float).reshape(len(s), -1)
+    d1 = derivatives(s, q)[0]
+    if len(s) < 4:
+        return d1
+    h0, h1 = (s[1:-1] - s[:-2])[:, None], (s[2:] - s[1:-1])[:, None]
+    left = ((h1 / (h0 * (h0 + h1))) * q[:-2] - ((h0 + h1) / (h0 * h1)) * q[1:-1]
+            + ((2 * h1 + h0) / (h1 * (h0 + h1))) * q[2:])
+    right = (-((2 * h0 + h1) / (h0 * (h0 + h1))) * q[:-2] + ((h0 + h1) / (h0 * h1)) * q[1:-1]
+             - (h0 / (h1 * (h0 + h1))) * q[2:])
+    lo = np.full_like(q, np.nan)
+    hi = np.full_like(q, np.nan)
+    lo[2:] = left
+    hi[:-2] = right
+    out = d1.copy()
+    inner = slice(2, len(s) - 2)
+    out[inner] = np.median(np.stack([lo[inner], d1[inner], hi[inner]]), axis=0)
+    return out
+
+
+def monotone(s, y, m):
+    """Fritsch-Carlson limits of one block's tangents ``m`` of samples ``y`` at ``s``."""
+    s = np.asarray(s, dtype=float)
+    y = np.asarray(y, dtype=float)
+    out = np.array(m, dtype=float)
+    if len(s) < 2:
+        return out
+    d = np.diff(y) / np.diff(s)
+    left = np.concatenate([[d[0]], d])
+    right = np.concatenate([d, [d[-1]]])
+    flat = (left * right <= 0.0) | (out * right < 0.0)
+    out = np.where(flat, 0.0, out)
+    bound = 3.0 * np.minimum(np.abs(left), np.abs(right))
+    return np.clip(out, -bound, bound)
+
+
+def block_tangents(s, Y, bounds, col=None):
+    """Per block the tangents of :func:`tangents` (a block of two points: its chord) and, in column
+    ``col``, :func:`monotone`'s limits; per step (start, end) as ``topp.block_tangents`` returns them."""
+    n = len(s)
+    m0 = np.zeros((n - 1, Y.shape[1]))
+    m1 = np.zeros((n - 1, Y.shape[1]))
+    for j0, j1 in zip(bounds[:-1], bounds[1:]):
+        seg = np.arange(j0, j1 + 1)
+        d1 = tangents(s[seg], Y[seg]) if len(seg) >= 3 else \
+            np.tile((Y[j1] - Y[j0]) / (s[j1] - s[j0]), (len(seg), 1))
+        if col is not None:
+            d1[:, col] = monotone(s[seg], Y[seg, col], d1[:, col])
+        m0[j0:j1], m1[j0:j1] = d1[:-1], d1[1:]
+    return m0, m1

@@ -84,6 +84,24 @@ def test_derivatives_are_exact_for_a_quadratic_on_a_non_uniform_grid() -> None:
     assert np.abs(d2 - np.array([6.0, -1.0])).max() < 1e-8
 
 
+def _point_tangents(s: np.ndarray, q: np.ndarray, monotone: int | None = None) -> np.ndarray:
+    """One block's tangents at its grid points, from the steps' start and end tangents."""
+    m0, m1 = topp.block_tangents(s, q, [0, len(s) - 1], monotone)
+    return np.concatenate([m0, m1[-1:]])
+
+
+def test_block_tangents_are_the_per_block_definition_bit_for_bit() -> None:
+    """All blocks in one pass against the per-block loop of the reference (tests/oracles/topp.py):
+    blocks of 2, 3, 4, 5 and more grid points, a rail column that stands still and reverses."""
+    rng = np.random.default_rng(7)
+    s = np.cumsum(np.concatenate([[0.0], rng.uniform(1e-4, 2e-3, 60)]))
+    Y = np.column_stack([np.sin(40 * s), s * s, np.cos(9 * s), np.where(s > s[30], s[30], s) - 0.1 * (s > s[45]) * (s - s[45])])
+    bounds = [0, 1, 3, 6, 10, 15, 30, 31, 45, 60]
+    m0, m1 = topp.block_tangents(s, Y, bounds, monotone=3)
+    r0, r1 = topp_oracle.block_tangents(s, Y, bounds, col=3)
+    assert np.array_equal(m0, r0) and np.array_equal(m1, r1)
+
+
 def test_tangents_are_exact_on_a_quadratic_and_on_both_sides_of_a_curvature_step() -> None:
     """On a quadratic (non-uniform grid) the tangents are its derivative at every inner point; on
     a line that turns into a parabola at a grid point (a rail that starts braking there, q'' 0 then
@@ -91,13 +109,13 @@ def test_tangents_are_exact_on_a_quadratic_and_on_both_sides_of_a_curvature_step
     mean of the two sides' curvature into it (0.96 on the 0.4 mm grid)."""
     s = np.cumsum(np.concatenate([[0.0], np.linspace(0.01, 0.05, 40)]))
     q = np.column_stack([3 * s * s - s + 2, -0.5 * s * s])
-    assert np.abs(topp.tangents(s, q)[1:-1] - np.column_stack([6 * s - 1, -s])[1:-1]).max() < 1e-10
+    assert np.abs(_point_tangents(s, q)[1:-1] - np.column_stack([6 * s - 1, -s])[1:-1]).max() < 1e-10
     s = np.arange(20) * 4e-4
     sb = s[10]
     r = np.where(s <= sb, s, s - 200.0 * (s - sb) ** 2)
     slope = np.where(s <= sb, 1.0, 1.0 - 400.0 * (s - sb))
     assert abs(topp.derivatives(s, r)[0][10, 0] - 1.0) > 0.03  # the case the median is for
-    assert np.abs(topp.tangents(s, r)[1:-1, 0] - slope[1:-1]).max() < 1e-9
+    assert np.abs(_point_tangents(s, r)[1:-1, 0] - slope[1:-1]).max() < 1e-9
 
 
 def test_monotone_tangents_keep_the_hermite_within_its_samples() -> None:
@@ -117,7 +135,7 @@ def test_monotone_tangents_keep_the_hermite_within_its_samples() -> None:
         return float(H.max())
 
     assert peak(m) > 1.0 + 1e-3
-    limited = topp.monotone(s, y, m)
+    limited = _point_tangents(s, y, monotone=0)[:, 0]
     assert peak(limited) <= 1.0 + 1e-15
     assert np.all(limited[:4] > 0.0) and np.all(limited[4:] == 0.0)
 
