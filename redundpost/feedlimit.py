@@ -120,6 +120,7 @@ class _Records(Mapping):
 
     # --- storage ------------------------------------------------------------------------------
     def _grow(self, need: int) -> None:
+        """Room for ``need`` rows in memory (the rows after the file's, not all rows)."""
         cap = len(self._tail)
         if need <= cap:
             return
@@ -189,7 +190,7 @@ class _Records(Mapping):
             return
         if self.index is None and (lines[0] <= self.last() or np.any(np.diff(lines) <= 0)):
             self.index = {int(x): i for i, x in enumerate(self)}
-        self._grow(self.n + k)
+        self._grow(self.n - self.spilled + k)  # the rows held, not all rows: the file has the others
         sl = slice(self.n - self.spilled, self.n - self.spilled + k)
         tail = self._tail
         tail["key"][sl], tail["f"][sl], tail["axis"][sl], tail["rotation"][sl] = lines, f, axis, rotation

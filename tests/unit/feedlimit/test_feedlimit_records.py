@@ -45,3 +45,21 @@ def test_records_spilled_to_the_file_are_the_records_held(monkeypatch, name: str
         assert spilled.lines.row(line) == held.lines.row(line)
     assert spilled.lines.last() == held.lines.last()
     np.testing.assert_array_equal(np.concatenate([b["key"] for _, b in spilled.lines.blocks()]), keys)
+
+
+def test_records_held_in_memory_stay_bounded_by_the_block(monkeypatch) -> None:
+    """Rows appended chunk by chunk: the rows held in memory (and the room for them) never exceed
+    a block and a chunk however many rows there are, the rest being in the file; and every row is
+    still there."""
+    block, chunk = 64, 10
+    monkeypatch.setattr(feedlimit._Records, "BLOCK_ROWS", block)
+    recs = feedlimit._Records()
+    for first in range(0, 5000, chunk):
+        lines = np.arange(first, first + chunk, dtype=np.int64)
+        f = np.column_stack([lines * 0.5] * 6).astype(float)
+        recs.append(lines, f, np.zeros((chunk, 3), np.int64), np.zeros(chunk, bool))
+        assert recs.n - recs.spilled < block
+        assert len(recs._tail) <= max(1024, 2 * (block + chunk))  # grown from what is held, not from recs.n
+    assert recs.n == 5000 and recs.spilled == 5000 - 5000 % block
+    assert list(recs) == list(range(5000))
+    assert recs[4321].speed == 4321 * 0.5 and recs[17].vj == 17 * 0.5
