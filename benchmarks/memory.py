@@ -41,7 +41,8 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-STEP_MM = 1.0  # block length
+STEP_MM = 0.5  # block length
+FEED_MM_MIN = 6000  # about: each block adds 0..6 mm/min, so no two in a row are alike
 # the CLI as the console script runs it, with this interpreter
 BIN = [sys.executable, "-c", "import sys; from redundpost.cli import main; sys.argv[0] = 'redundpost'; main()"]
 
@@ -57,7 +58,7 @@ def program(blocks: int) -> Iterator[str]:
         r = r0 - (r0 - r1) * min(theta / theta_end, 1.0)
         theta += STEP_MM / r
         x, y, z = r * math.cos(theta), r * math.sin(theta), 0.2 * math.sin(3 * theta)
-        yield f"N{i} G1 X{x:.3f} Y{y:.3f} Z{z:.3f} A90. B0. C180. F{3000 + i % 7}"
+        yield f"N{i} G1 X{x:.3f} Y{y:.3f} Z{z:.3f} A90. B0. C180. F{FEED_MM_MIN + i % 7}"
     yield "M30"
 
 

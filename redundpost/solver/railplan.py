@@ -67,6 +67,18 @@ which is not known before the run: the plan is made stretch by stretch, as the r
 (the CLIK holds it there), so the move starts from it; the stretch after is planned from the
 move's end once the run has resolved the move.
 
+**Windows.** A stretch longer than :data:`WINDOW` corridor samples is planned a window at a time,
+so the memory the plan takes does not grow with the program: once :data:`WINDOW` samples and
+:data:`LOOKAHEAD` more are read, the window is cut at a sample of the look-ahead where the rail
+stands still anyway (a rest sample of the program, else the middle of the longest run over which
+the least-travel rail of the look-ahead does not move; never a held or relaxed sample or one next
+to them), planned as a stretch that ends at rest there, and the samples after the cut go on with the next
+window, planned from where the rail stands at the cut as after a joint move. What is planned up to a
+cut depends on nothing beyond the look-ahead; a stretch of up to :data:`WINDOW` + :data:`LOOKAHEAD`
+samples is planned at once, as before. The corridor's lower bound on travel runs on through the cuts.
+Knots and corridor samples the run has passed go to an unnamed temporary file
+(:class:`_Spool`) and are read back only where asked for (the html page's corridor).
+
 **Obstacles.** With a cell, rail positions where the carriage or the robot's base (the shapes
 that move with the rail alone) would come closer than the cell's ``min_clearance_mm`` to an
 obstacle are taken out of every corridor (:meth:`redundpost.machine.collision.CollisionModel.rail_blocked`).
@@ -83,6 +95,7 @@ from __future__ import annotations
 import hashlib
 import math
 import pickle
+import tempfile
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
@@ -124,6 +137,13 @@ SUSTAIN_S = 0.25
 """The least-travel rail's speed is measured over windows this long (s)."""
 GRID_STEP = math.radians(0.4)
 """A2 x A3 grid of the reach map (rad): 9 mm at the end of the KR 500's 1.3 m upper arm, under a cell."""
+WINDOW = 1 << 14
+"""A stretch longer than this many corridor samples (about 14 min of motion at EVERY_S) is planned
+in windows of at least this many (module docstring, "Windows")."""
+LOOKAHEAD = 1 << 12
+"""... with this many corridor samples (about 3.4 min) read beyond each window, where it is cut."""
+HELD_ROWS = 1 << 15
+"""Knots and corridor samples kept in memory before the older ones go to a temporary file."""
 
 
 class ReachMap:
@@ -457,9 +477,13 @@ class RailPlan:
         self._chunks: Iterator[SampleChunk] | None = None
         self._done = False
         self._run: tuple[int, int] | None = None  # the corridor run of the last corridor sample
-        self._knots: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (t s, r m, dr/dt m/s)
-        self._joined: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._corridor: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (t s, lo m, hi m)
+        self._knots = _Spool(3)  # (t s, r m, dr/dt m/s)
+        self._corridor = _Spool(3)  # (t s, lo m, hi m)
+        self._pending: list[list] | None = None  # the samples after a window's cut, for the next window
+        self._continues = False  # the last window was cut inside its stretch: the next one goes on from it
+        # where the corridor's least-travel rail stands at the last sample planned (m), or, where
+        # it has not moved yet in the stretch, the running intersection of its corridors (m, m)
+        self._bound_last: float | tuple[float, float] = 0.0
         self.bound_travel_m = 0.0
         self.travel_m = 0.0
         self.relaxed: list[tuple[int, float]] = []  # (line, t s) of corridor samples with the margins relaxed
@@ -495,18 +519,24 @@ class RailPlan:
         reaches the pose (a joint move: the rail where it puts it)."""
         if not self._corridor:
             return np.zeros(0), np.zeros(0), np.zeros(0)
-        return tuple(np.concatenate(col) for col in zip(*self._corridor))  # type: ignore[return-value]
+        return tuple(np.ascontiguousarray(col) for col in self._corridor.all().T)  # type: ignore[return-value]
 
     def at(self, t: np.ndarray) -> np.ndarray:
         """The planned rail at times ``t`` (s), planning the stretches up to the latest of them."""
         t = np.asarray(t, dtype=float)
         if not len(t):
             return np.zeros(0)
-        latest = float(np.max(t))
-        while not self._done and (not self._knots or latest > float(self._knots[-1][0][-1])):
+        latest, earliest = float(np.max(t)), float(np.min(t))
+        while not self._done and (not self._knots or latest > float(self._knots.last()[0])):
             self._extend()
-        tk, rk, vk = self._arrays()
-        return _hermite(tk, rk, vk, t)
+        if not self._knots:
+            tk, rk, vk = self._arrays()
+        else:  # the knots held in memory, unless a time before them is asked (then all of them)
+            rows = self._knots.held()
+            tk, rk, vk = (rows if earliest >= rows[0, 0] else self._knots.all()).T
+        out = _hermite(tk, rk, vk, t)
+        self._knots.spill(before=earliest)  # the run has passed the knots before these times
+        return out
 
     def finish(self) -> "RailPlan":
         """Plan the rest of the program (every joint move in it resolved); ``self``."""
@@ -519,42 +549,77 @@ class RailPlan:
             self._extend()
         if not self._knots:
             return np.zeros(1), np.array([self.rail.home]), np.zeros(1)
-        if self._joined is None or len(self._joined[0]) != sum(len(k[0]) for k in self._knots):
-            self._joined = tuple(np.concatenate(col) for col in zip(*self._knots))  # type: ignore[assignment]
-        return self._joined  # type: ignore[return-value]
+        return tuple(np.ascontiguousarray(col) for col in self._knots.all().T)  # type: ignore[return-value]
 
     def _extend(self) -> None:
-        """Plan the next stretch: the samples up to the next joint move after Cartesian motion."""
+        """Plan the next stretch (the samples up to the next joint move after Cartesian motion), or
+        of a long one its next window (module docstring, "Windows")."""
         if self._chunks is None:
             self.bind(None)
         assert self._chunks is not None
-        cols: list[list] = [[], [], [], [], [], []]  # t, lo, hi, held, rest, relaxed
-        for chunk in self._chunks:
+        cols: list[list] = self._pending or [[], [], [], [], [], []]  # t, lo, hi, held, rest, relaxed
+        self._pending = None
+        count, check = sum(len(c) for c in cols[0]), WINDOW + LOOKAHEAD
+        cut = None
+        while True:
+            chunk = next(self._chunks, None)
+            if chunk is None:
+                self._done = True
+                break
+            pieces = len(cols[0])
             self._corridor_of(chunk, cols)
             if chunk.then_posture:
                 break
-        else:
-            self._done = True
-        if not cols[0]:
+            count += sum(len(c) for c in cols[0][pieces:])
+            if count >= check:  # a window and its look-ahead: cut where the rail can stand still
+                cols = [[np.concatenate(c)] for c in cols]
+                held, relaxed = cols[3][0].astype(bool), cols[5][0].astype(bool)
+                cut = _cut(cols[0][0], cols[1][0], cols[2][0], held, relaxed, WINDOW, self._rest_span())
+                if cut is not None:
+                    break
+                check = count + LOOKAHEAD  # nowhere to stand still yet: read on
+        if not cols[0] or not sum(len(c) for c in cols[0]):
             return
         t, lo, hi = (np.concatenate(c) for c in cols[:3])
         held, rest, relaxed = (np.concatenate(c).astype(bool) for c in cols[3:])
-        rest |= _rest_around(lo, hi, relaxed, held)
-        self._corridor.append((t, lo, hi))
+        if cut is not None:  # the samples after the cut go to the next window, their rests found again there
+            self._pending = [[a[cut + 1:]] for a in (t, lo, hi, held, rest, relaxed)]
+        rest = rest | _rest_around(lo, hi, relaxed, held)  # over the look-ahead too
+        if cut is not None:
+            t, lo, hi, held, rest = t[:cut + 1], lo[:cut + 1], hi[:cut + 1], held[:cut + 1], rest[:cut + 1]
+        self._corridor.append(t, lo, hi)
+        self._corridor.spill()
         joined = bool(self._knots)
+        free = not joined and not held.any()  # the bound's start not fixed yet: the running intersection
         if joined:  # from where the rail stands at the end of the plan so far (at rest there)
-            t0, r0 = float(self._knots[-1][0][-1]), float(self._knots[-1][1][-1])
+            t0, r0 = (float(x) for x in self._knots.last()[:2])
             t, lo, hi = np.concatenate([[t0], t]), np.concatenate([[r0], lo]), np.concatenate([[r0], hi])
             held, rest = np.concatenate([[True], held]), np.concatenate([[True], rest])
-        pieces, bound = self._plan(t, lo, hi, held, rest)
+        carried = self._bound_last if self._continues else None
+        pieces, bound = self._plan(t, lo, hi, held, rest, carried)
+        self._continues = cut is not None
         tk, rk, vk = (np.concatenate(col) for col in zip(*pieces))
         if joined:  # the join's own knot is the plan's last one already
             tk, rk, vk = tk[1:], rk[1:], vk[1:]
         if len(tk):
-            previous = [self._knots[-1][1][-1:]] if self._knots else []
+            previous = [self._knots.last()[1:2]] if self._knots else []
             self.travel_m += float(np.abs(np.diff(np.concatenate(previous + [rk]))).sum())
-            self._knots.append((tk, rk, vk))
+            self._knots.append(tk, rk, vk)
         self.bound_travel_m += float(np.abs(np.diff(bound)).sum())
+        self._bound_last = float(bound[-1])
+        if cut is not None and (free or (isinstance(carried, tuple) and not held[1:].any())):
+            a, b, broken = _running(lo[1:] if joined else lo, hi[1:] if joined else hi,
+                                    carried if isinstance(carried, tuple) else None)
+            if not broken:  # the least-travel rail has not had to move: where it starts is still open
+                self._bound_last = (a, b)
+
+    def _rest_span(self) -> float:
+        """How long the rail must be able to stand still about a window's cut (s): both windows'
+        rest windows at the longest averaging time the shaping may take (the rail's share of its
+        speed), two knots each."""
+        v_max = self.share * self.rail.max_speed
+        T = max(2.0 * v_max / self.acc, 2.0 * self.acc / self.jerk)
+        return 2.0 * (T + 3 * KNOT_S)
 
     def _corridor_of(self, chunk: SampleChunk, cols: list[list]) -> None:
         """The corridor at the chunk's corridor samples, appended to ``cols`` (t, lo, hi, held, rest)."""
@@ -619,12 +684,16 @@ class RailPlan:
         for col, values in zip(cols, (chunk.t[idx].astype(float), lo, hi, joint, still[idx], relaxed)):
             col.append(values)
 
-    def _plan(self, t: np.ndarray, lo: np.ndarray, hi: np.ndarray, held: np.ndarray, rest: np.ndarray
+    def _plan(self, t: np.ndarray, lo: np.ndarray, hi: np.ndarray, held: np.ndarray, rest: np.ndarray,
+              lazy_from: float | tuple[float, float] | None = None
               ) -> tuple[list[tuple[np.ndarray, np.ndarray, np.ndarray]], np.ndarray]:
         """Knot pieces (t, r, dr/dt) of a stretch's corridor samples, in order, and the corridor's
         least-travel rail at them. Held samples (joint moves) are knots at their rail value; each
         run of free samples is shaped from where the sample before it left the rail (the program's
-        start: :func:`_free_start`), at rest at its ends and its rest samples."""
+        start: :func:`_free_start`), at rest at its ends and its rest samples. ``lazy_from``: the
+        window before was cut inside the stretch (its knot is the first sample here), and the
+        least-travel rail goes on from its value there (m), not from the planned rail, or, where it
+        has not moved yet, from the running intersection of the corridors so far (lo, hi m)."""
         n = len(t)
         pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         bound = lo.copy()
@@ -638,7 +707,12 @@ class RailPlan:
             while b < n and not held[b]:
                 b += 1
             start = float(lo[i - 1]) if i > 0 else None
-            bound[i:b] = _lazy(lo[i:b], hi[i:b], start)
+            if lazy_from is not None and i == 1:  # the window before's least-travel rail goes on
+                bound[i:b] = _lazy(lo[i:b], hi[i:b], None, None, lazy_from) if isinstance(lazy_from, tuple) \
+                    else _lazy(lo[i:b], hi[i:b], lazy_from)
+                bound[0] = bound[1] if isinstance(lazy_from, tuple) else lazy_from
+            else:
+                bound[i:b] = _lazy(lo[i:b], hi[i:b], start)
             first = i - 1
             if start is None:  # the program's start: where the whole stretch's least travel can begin
                 start, first = _free_start(*_narrowed(lo[i:b], hi[i:b], None, None), self.rail.home), i
@@ -688,6 +762,95 @@ class RailPlan:
         ru = np.clip(ru, np.interp(u, t, lo), np.interp(u, t, hi))
         ru[0] = start
         return u, ru, _slopes(u, ru)
+
+
+class _Spool:
+    """Rows of float64 columns in time order (column 0 the time, s): the latest pieces in memory,
+    the older ones, once more than :data:`HELD_ROWS` rows are held, in an unnamed temporary file
+    (the operating system's page cache, not the process' memory), read back only where all rows
+    are asked for. The last piece stays in memory."""
+
+    def __init__(self, width: int) -> None:
+        self.width = width
+        self._pieces: list[np.ndarray] = []  # (n, width) in memory
+        self._rows = 0  # rows in memory
+        self._filed = 0  # rows in the file, before those in memory
+        self._file: Any = None
+        self._joined: np.ndarray | None = None
+
+    def __bool__(self) -> bool:
+        return self._rows + self._filed > 0
+
+    def append(self, *cols: np.ndarray) -> None:
+        piece = np.column_stack([np.asarray(c, dtype=float) for c in cols])
+        if len(piece):
+            self._pieces.append(piece)
+            self._rows += len(piece)
+            self._joined = None
+
+    def last(self) -> np.ndarray:
+        """The last row."""
+        return self._pieces[-1][-1]
+
+    def held(self) -> np.ndarray:
+        """The rows in memory (n, width), joined once per change."""
+        if self._joined is None:
+            self._joined = self._pieces[0] if len(self._pieces) == 1 else np.concatenate(self._pieces)
+        return self._joined
+
+    def all(self) -> np.ndarray:
+        """Every row: the file's, then those in memory."""
+        held = self.held() if self._pieces else np.zeros((0, self.width))
+        if not self._filed:
+            return held
+        self._file.seek(0)
+        filed = np.frombuffer(self._file.read(self._filed * self.width * 8), dtype=np.float64)
+        return np.concatenate([filed.reshape(-1, self.width), held])
+
+    def spill(self, before: float = math.inf) -> None:
+        """While more than HELD_ROWS rows are in memory, the first piece to the file if all its
+        times are before ``before`` (s), never the last piece."""
+        moved = False
+        while self._rows > HELD_ROWS and len(self._pieces) > 1 and self._pieces[0][-1, 0] < before:
+            if self._file is None:
+                self._file = tempfile.TemporaryFile()
+            first = self._pieces.pop(0)
+            self._file.seek(self._filed * self.width * 8)
+            self._file.write(np.ascontiguousarray(first).tobytes())
+            self._filed += len(first)
+            self._rows -= len(first)
+            moved = True
+        if moved:
+            self._joined = None
+
+
+def _cut(t: np.ndarray, lo: np.ndarray, hi: np.ndarray, held: np.ndarray, relaxed: np.ndarray, first: int,
+         span_s: float) -> int | None:
+    """Where to cut a window (module docstring, "Windows"), from sample ``first`` on: in the longest
+    run over which the least-travel rail through the corridors from ``first`` on (m: lo, hi) keeps
+    one value, if it lasts at least ``span_s`` (s), the sample nearest its middle in time, at least
+    ``span_s / 2`` from both of its ends, neither held nor relaxed nor next to such a sample (the
+    rail rests there, as the two windows' rest windows have it, and the corridors allow it over
+    that time); else None."""
+    if len(t) - first < 3:
+        return None
+    bad = held | relaxed
+    bad = bad | np.concatenate([[False], bad[:-1]]) | np.concatenate([bad[1:], [False]])
+    tt = t[first:]
+    still = _lazy(lo[first:], hi[first:])
+    edges = np.flatnonzero(still[1:] != still[:-1]) + 1
+    starts, ends = np.concatenate([[0], edges]), np.concatenate([edges - 1, [len(still) - 1]])
+    for k in np.argsort(-(tt[ends] - tt[starts]), kind="stable").tolist():
+        a, b = int(starts[k]), int(ends[k])
+        if tt[b] - tt[a] < span_s:
+            return None
+        mid = 0.5 * (tt[a] + tt[b])
+        inner = np.arange(a, b + 1)
+        inner = inner[(tt[inner] - tt[a] >= 0.5 * span_s) & (tt[b] - tt[inner] >= 0.5 * span_s)
+                      & ~bad[first + inner] & (first + inner < len(t) - 1)]
+        if len(inner):
+            return first + int(inner[np.argmin(np.abs(tt[inner] - mid))])
+    return None
 
 
 def plan_rail(chunks: Iterable[SampleChunk], m: Machine, share: float, ipo_s: float,
@@ -745,16 +908,31 @@ def _pick(runs: list[tuple[int, int]], prev: tuple[int, int] | None) -> tuple[in
     return max(runs, key=score)
 
 
-def _lazy(lo: np.ndarray, hi: np.ndarray, start: float | None = None, prefer: float | None = None) -> np.ndarray:
+def _running(lo: np.ndarray, hi: np.ndarray, within: tuple[float, float] | None = None
+             ) -> tuple[float, float, bool]:
+    """The running intersection of the intervals [lo, hi] from the first on (from ``within``, the
+    intersection of the intervals before these, where given), up to the first interval that
+    would empty it: (its ends m, whether one did)."""
+    if within is None:
+        a, b = lo[0], hi[0]
+        lo, hi = lo[1:], hi[1:]
+    else:
+        a, b = within
+    for x, y in zip(lo.tolist(), hi.tolist()):
+        if max(a, x) > min(b, y):
+            return float(a), float(b), True
+        a, b = max(a, x), min(b, y)
+    return float(a), float(b), False
+
+
+def _lazy(lo: np.ndarray, hi: np.ndarray, start: float | None = None, prefer: float | None = None,
+          within: tuple[float, float] | None = None) -> np.ndarray:
     """The least-travel rail through [lo, hi], clipped into each interval in turn: from ``start``
     (m), or from ``prefer`` (m: the machine's home rail) where it lies in the running intersection
-    of the intervals from the first on, else from that intersection's middle."""
+    of the intervals from the first on (from ``within``, that of the intervals before these:
+    :func:`_running`), else from that intersection's middle."""
     if start is None:
-        a, b = lo[0], hi[0]
-        for x, y in zip(lo[1:].tolist(), hi[1:].tolist()):
-            if max(a, x) > min(b, y):
-                break
-            a, b = max(a, x), min(b, y)
+        a, b, _ = _running(lo, hi, within)
         start = prefer if prefer is not None and a <= prefer <= b else 0.5 * (a + b)
     out = []
     prev = start
