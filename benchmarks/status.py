@@ -2,8 +2,11 @@
 
 The wing-edge sample is sampled and solved once; then, best of 3 in the same process (the machine
 is shared): the CLIK loop over the samples, and the status table fed the solved joint values
-(one Pinocchio ``computeJointJacobians`` per sample plus the vectorised measures). Prints both in
-us/sample and their ratio: what ``--status`` adds to a conversion.
+(the singularity measures from the packed chain's joint placements, all of a chunk's samples at
+once, then the per-line rows). Prints both in us/sample and their ratio: what ``--status`` adds to
+a conversion; and the singularity measures alone, from the packed chain against Pinocchio's
+``computeJointJacobians`` per sample (the path of a model outside the packed chain), in us/sample
+and their ratio.
 
 Run: ``python benchmarks/status.py [program.nc]``.
 """
@@ -16,7 +19,7 @@ from pathlib import Path
 
 from redundpost.machine.model import load_machine
 from redundpost.pipeline import sample_file
-from redundpost.quality.status import StatusTable
+from redundpost.quality.status import ArmGeometry, StatusTable
 from redundpost.solver.clik import ClikSolver
 from redundpost.solver.settings import ClikSettings
 
@@ -47,6 +50,20 @@ def main() -> None:
     a, b = min(clik) / n * 1e6, min(table) / n * 1e6
     print(f"{Path(src).name}: {n} samples; CLIK {a:.2f} us/sample, status table {b:.2f} us/sample; "
           f"ratio status / CLIK {b / a:.2f}")
+    geo = ArmGeometry(m)
+    batch, per_sample = [], []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        for sol in solved:
+            geo.measures(sol.q)
+        batch.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        for sol in solved:
+            geo._measures(*geo._pinocchio(sol.q))
+        per_sample.append(time.perf_counter() - t0)
+    c, d = min(batch) / n * 1e6, min(per_sample) / n * 1e6
+    print(f"singularity measures: packed chain {c:.2f} us/sample, Pinocchio per sample {d:.2f} us/sample; "
+          f"ratio chain / Pinocchio {c / d:.2f}")
 
 
 if __name__ == "__main__":

@@ -131,6 +131,53 @@ def fk_program(K: np.ndarray, Q: np.ndarray, Rpw: np.ndarray, tpw: np.ndarray, P
         _fk_program(ad(K), ad(Q), n, ad(Rpw), ad(tpw), ad(P, True), ad(R, True))
 
 
+def joint_frames(K: np.ndarray, Q: np.ndarray, upto: int) -> tuple[np.ndarray, np.ndarray]:
+    """The world placements ``oMi`` of joints 1 .. ``upto`` at joint vectors Q (n, nq), all n at
+    once (numpy, a few array operations per joint): rotations (n, upto, 3, 3) and origins
+    (n, upto, 3) m, the products of :func:`fk_jacobian` in its order, element by element (the
+    same to rounding: numpy's sine and cosine are not the C library's). For measures of the
+    chain's own joints (the status table's singularities, :mod:`redundpost.quality.status`)."""
+    nq = _chain_size(K)
+    Q = np.asarray(Q, dtype=np.float64).reshape(-1, nq)
+    n = len(Q)
+    if not 1 <= upto <= nq:
+        raise ValueError(f"redundpost.machine.chain.joint_frames: joints 1 .. {nq}, not {upto}")
+    R_out, p_out = np.empty((n, upto, 3, 3)), np.empty((n, upto, 3))
+    one, zero = np.ones(n), np.zeros(n)
+    W = [one, zero, zero, zero, one, zero, zero, zero, one]  # the universe: I, 0
+    P = [zero, zero, zero]
+    for j in range(1, upto + 1):
+        b = K[2 + _PER_JOINT * (j - 1):2 + _PER_JOINT * j]
+        kind, (ax, ay, az), X, Xp = int(b[0]), b[1:4], b[4:13], b[13:16]
+        q = Q[:, j - 1]
+        if kind >= 4:
+            M = [one, zero, zero, zero, one, zero, zero, zero, one]
+            Mp = [q * ax, q * ay, q * az]
+        else:
+            s, c = np.sin(q), np.cos(q)
+            Mp = [zero, zero, zero]
+            if kind == 0:
+                M = [one, zero, zero, zero, c, -s, zero, s, c]
+            elif kind == 1:
+                M = [c, zero, s, zero, one, zero, -s, zero, c]
+            elif kind == 2:
+                M = [c, -s, zero, s, c, zero, zero, zero, one]
+            else:  # Rodrigues, as rp_chain_joint_motion
+                c1 = 1.0 - c
+                t1, u1 = c1 * ax * ay, s * az
+                t2, u2 = c1 * ax * az, s * ay
+                t3, u3 = c1 * ay * az, s * ax
+                M = [c1 * (ax * ax) + c, t1 - u1, t2 + u2, t1 + u1, c1 * (ay * ay) + c, t3 - u3,
+                     t2 - u2, t3 + u3, c1 * (az * az) + c]
+        L = [X[3 * i] * M[k] + X[3 * i + 1] * M[3 + k] + X[3 * i + 2] * M[6 + k] for i in range(3) for k in range(3)]
+        Lp = [Xp[i] + (X[3 * i] * Mp[0] + X[3 * i + 1] * Mp[1] + X[3 * i + 2] * Mp[2]) for i in range(3)]
+        P = [P[i] + (W[3 * i] * Lp[0] + W[3 * i + 1] * Lp[1] + W[3 * i + 2] * Lp[2]) for i in range(3)]
+        W = [W[3 * i] * L[k] + W[3 * i + 1] * L[3 + k] + W[3 * i + 2] * L[6 + k] for i in range(3) for k in range(3)]
+        R_out[:, j - 1] = np.stack(W, axis=1).reshape(n, 3, 3)
+        p_out[:, j - 1] = np.stack(P, axis=1)
+    return R_out, p_out
+
+
 def poses_in_path_order(values: np.ndarray, lines: np.ndarray,
                         prev: tuple[np.ndarray, int] | None) -> tuple[np.ndarray, np.ndarray]:
     """Blocks and the joint-linear midpoints between them, in path order, with their lines.

@@ -98,6 +98,7 @@ from redundpost import files
 from redundpost.errors import UsageError
 from redundpost.files import written
 from redundpost.machine.cell import CLEARANCE_WARN_FACTOR
+from redundpost.machine.chain import compiled_fk, joint_frames
 from redundpost.machine.model import STATUS_DEFAULTS, Machine, StatusThresholds
 from redundpost.rotations import orientation_angle
 
@@ -107,7 +108,10 @@ MEASURES = ("margin", "manipulability", "wrist", "elbow", "shoulder", "speed", "
 
 
 class ArmGeometry:
-    """The singularity measures of a KUKA-type 6R arm (module docstring) at joint vectors."""
+    """The singularity measures of a KUKA-type 6R arm (module docstring) at joint vectors: the
+    joint placements of a chunk's samples all at once from the machine's packed chain
+    (:func:`redundpost.machine.chain.joint_frames`), or, for a model that is not such a chain,
+    from Pinocchio per sample (``computeJointJacobians``); the same measures to rounding."""
 
     def __init__(self, machine: Machine) -> None:
         model = machine.model
@@ -118,10 +122,33 @@ class ArmGeometry:
         self.jid = [model.getJointId(a.joint) for a in revolute]
         self.vcol = [model.joints[j].idx_v for j in self.jid]
         self.model, self.data = model, model.createData()
+        self.chain = compiled_fk(machine).chain
+        if self.chain is not None:  # each arm joint's axis in its own frame, from the packed chain
+            self._axes = [self.chain[3 + 16 * (j - 1):6 + 16 * (j - 1)] for j in self.jid]
 
     def measures(self, Q: np.ndarray) -> dict[str, np.ndarray]:
         """Per joint vector (n, nq) model order SI: ``mu`` (m^3), signed ``wrist``, ``elbow``
         (sines), ``shoulder`` (m, >= 0) and ``shoulder_sign``."""
+        Q = np.asarray(Q, dtype=float)
+        if self.chain is None:
+            return self._measures(*self._pinocchio(Q))
+        Rj, pj = joint_frames(self.chain, Q, max(self.jid))
+        n = len(Q)
+        J = np.empty((n, 6, 6))
+        for c, (j, a) in enumerate(zip(self.jid, self._axes)):
+            r, p = Rj[:, j - 1], pj[:, j - 1]
+            w = [r[:, i, 0] * a[0] + r[:, i, 1] * a[1] + r[:, i, 2] * a[2] for i in range(3)]
+            # the world-frame column of a revolute joint (Pinocchio's): [p x w; w]
+            J[:, 0, c] = p[:, 1] * w[2] - p[:, 2] * w[1]
+            J[:, 1, c] = p[:, 2] * w[0] - p[:, 0] * w[2]
+            J[:, 2, c] = p[:, 0] * w[1] - p[:, 1] * w[0]
+            J[:, 3, c], J[:, 4, c], J[:, 5, c] = w
+        P = pj[:, [self.jid[0] - 1, self.jid[1] - 1, self.jid[2] - 1, self.jid[4] - 1]]
+        return self._measures(J, P)
+
+    def _pinocchio(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The arm's world-frame Jacobian columns (n, 6, 6) and the origins of A1, A2, A3, A5
+        (n, 4, 3), Pinocchio per sample."""
         n = len(Q)
         model, data, jid = self.model, self.data, self.jid
         J_all = np.empty((n, 6, model.nv))
@@ -129,11 +156,15 @@ class ArmGeometry:
         oMi = data.oMi
         j1, j2, j3, j5 = jid[0], jid[1], jid[2], jid[4]
         jacobians = pin.computeJointJacobians
-        for i, q in enumerate(np.asarray(Q, dtype=float)):
+        for i, q in enumerate(Q):
             J_all[i] = jacobians(model, data, q)
             P[i, 0], P[i, 1], P[i, 2], P[i, 3] = (oMi[j1].translation, oMi[j2].translation,
                                                   oMi[j3].translation, oMi[j5].translation)
-        J = J_all[:, :, self.vcol]
+        return J_all[:, :, self.vcol], P
+
+    @staticmethod
+    def _measures(J: np.ndarray, P: np.ndarray) -> dict[str, np.ndarray]:
+        """The measures of the arm's Jacobian columns J (n, 6, 6) and origins P (n, 4, 3)."""
         W = np.swapaxes(J[:, 3:, :], 1, 2)  # world axes of A1..A6
         mu = np.abs(np.linalg.det(J))
         wrist = np.einsum("ni,ni->n", W[:, 3], np.cross(W[:, 4], W[:, 5]))

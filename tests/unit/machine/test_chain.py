@@ -311,3 +311,21 @@ def test_a_pickled_machine_leaves_its_cache_behind_and_derives_it_afresh() -> No
     P, R = compiled_fk(copy).fk_batch(q)
     P_ref, R_ref = m.fk_batch(q)
     assert np.allclose(P, P_ref, atol=1e-12) and np.allclose(R, R_ref, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", builtin_machines())
+def test_joint_frames_are_pinocchios_joint_placements(name: str) -> None:
+    """joint_frames (numpy, every sample at once) against Pinocchio's ``data.oMi`` after
+    ``forwardKinematics``, per configuration: every joint's rotation and origin to 1e-12."""
+    from redundpost.machine.chain import joint_frames
+
+    m = load_machine(name)
+    model, data = m.model, m.model.createData()
+    K = build_chain(model, m.tcp_fid)
+    Q = _random_q(np.random.default_rng(7), model.lowerPositionLimit, model.upperPositionLimit, 64)
+    R, p = joint_frames(K, Q, model.njoints - 1)
+    for i, q in enumerate(Q):
+        pin.forwardKinematics(model, data, q)
+        for j in range(1, model.njoints):
+            np.testing.assert_allclose(R[i, j - 1], data.oMi[j].rotation, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(p[i, j - 1], data.oMi[j].translation, rtol=0, atol=1e-12)

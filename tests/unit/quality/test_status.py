@@ -303,3 +303,23 @@ def test_allow_limits_run_fails_its_line_by_the_written_overshoot(tmp_path: Path
     # the status prints 4 decimals, the program 5: within half a unit of each
     assert float(row["margin"]) == pytest.approx(120.0 - max(a5), abs=0.5e-4 + 0.5e-5)
     assert float(row["margin"]) < 0
+
+
+@pytest.mark.parametrize("name", ["kr500-rail", "kr10-rail"])
+def test_batch_measures_are_pinocchios_per_sample(name: str) -> None:
+    """The measures from the packed chain's joint placements (all samples at once) against those
+    from Pinocchio's computeJointJacobians per sample (the path a model outside the packed chain
+    takes), on random postures within the ranges and on postures through the wrist and elbow
+    singularities: the same to 1e-12 (sines, m, m^3)."""
+    m = load_machine(name)
+    geo = ArmGeometry(m)
+    assert geo.chain is not None
+    rng = np.random.default_rng(3)
+    lo, hi = m.model.lowerPositionLimit, m.model.upperPositionLimit
+    Q = np.vstack([rng.uniform(lo, hi, (200, len(lo))),
+                   np.stack([posture(m, a5=a5) for a5 in (-1e-9, 0.0, 1e-9, 30.0)])])
+    batch = geo.measures(Q)
+    reference = geo._measures(*geo._pinocchio(Q))
+    for key in ("mu", "wrist", "elbow", "shoulder", "shoulder_sign"):
+        np.testing.assert_allclose(batch[key], reference[key], rtol=0, atol=1e-12, err_msg=key)
+    assert np.min(np.abs(batch["wrist"][-3:-1])) < 1e-12  # at A5 = 0: through the wrist singularity
