@@ -1,7 +1,8 @@
 """Peak memory against program length: ``redundpost convert`` (with and without ``--status``) and
 ``redundpost verify`` (with and without ``--status``) on generated point-cloud programs.
 
-The programs are CAM-like point clouds: ``G1 X Y Z A B C F`` blocks of 1 mm along a spiral
+The programs are CAM-like point clouds: ``G1 X Y Z A B C F`` blocks of 0.5 mm at F6000 to
+F6006 (5 ms a block, so 10M blocks are 13.9 h of motion, under the 24 h cap) along a spiral
 from 150 mm to 50 mm around the workpiece origin of ``kr500-rail`` (the tool down, A90 B0 C180,
 a slight Z wave; the turns closer together the longer the program, never crossing, so verify
 locates every block), so the robot stays in the same place however long the program is and
@@ -12,10 +13,10 @@ the memory that grows with the program; the ratio ``RSS(N) / RSS(N0)`` is near 1
 flat in program length.
 
 Options as a user converts such a program: none (the machine's IPO clock, 4 ms on
-``kr500-rail``: about six samples a block; the default rail plan, which samples the program once
-more ahead of the run). ``--ipo S`` and ``--rail R`` pass other ones (``--ipo 0.016 --rail auto``:
-about one sample a block, no rail plan, a quarter of the time); neither changes what is kept per
-block.
+``kr500-rail``: about 1.4 samples a block, every block end among them; the default rail plan,
+which samples the program once more ahead of the run and plans it in windows of 2^14 corridor
+samples, about 14 min of motion: from about 170,000 blocks on). ``--ipo S`` and ``--rail R`` pass
+other ones; neither changes what is kept per block.
 
 Decimated output (``--decimated``): programs of N lines of 400 mm at F600 along the rail (a
 zig-zag, 40 s each, 2,500 IPO samples at 16 ms: ``--decimated`` converts at ``--ipo 0.016 --rail auto``

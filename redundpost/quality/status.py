@@ -21,9 +21,10 @@ Joint-linear interpolation between samples or blocks puts the extremes at them, 
 over them is the minimum over the motion.
 
 Singularities of the KUKA arm (six revolute joints A1..A6, a spherical wrist, any number of rails
-before them; the model's revolute axes in chain order). From the joint placements and the
-Jacobian of one Pinocchio call (``computeJointJacobians``: world-frame joint axes ``w_k``, the
-angular rows of J, and joint origins ``p_k``), with the wrist centre ``c = p_5`` (the A5 origin,
+before them; the model's revolute axes in chain order). From the joint placements (world-frame
+joint axes ``w_k`` and joint origins ``p_k``) and the world-frame Jacobian columns ``[p_k x w_k;
+w_k]`` (Pinocchio's ``computeJointJacobians``: its angular rows are the ``w_k``), of a chunk's
+samples at once from the packed chain (:func:`redundpost.machine.chain.joint_frames`), with the wrist centre ``c = p_5`` (the A5 origin,
 on the A4 axis for both KUKA arms: A4 to A5 is an offset along A4's own axis, and A6's axis runs
 through it):
 
