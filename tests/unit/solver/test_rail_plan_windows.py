@@ -121,3 +121,25 @@ def test_a_stretch_within_a_window_is_planned_at_once(monkeypatch, wing) -> None
     plan = plan_rail(iter(chunks), m, 0.5, m.ipo_s)
     assert len(plan.corridor()[0]) < railplan.WINDOW + railplan.LOOKAHEAD
     assert plan.travel_m == pytest.approx(2.26, abs=0.01)  # the wing's planned travel (docs/performance.md)
+
+
+def test_a_window_is_cut_in_the_middle_of_where_the_rail_can_stand_still_and_nowhere_else() -> None:
+    """Corridors 0.05 s apart: from 0 to 10 s a 0.2 m wide band that moves at 0.1 m/s (the
+    least-travel rail moves with it: nowhere to stand), then 4 s of a fixed band (standing still),
+    then moving again. From sample 20 on and a span of 3 s, the cut is the still run's middle
+    sample (t = 12 s); asking for 4.5 s, there is none; a held sample at the middle moves the cut
+    to the nearest sample neither it nor next to it."""
+    t = np.arange(0.0, 20.0, 0.05)
+    centre = np.where(t < 10.0, 0.1 * t, np.where(t <= 14.0, 1.0, 1.0 + 0.1 * (t - 14.0)))
+    lo, hi = centre - 0.1, centre + 0.1
+    held, relaxed = np.zeros(len(t), bool), np.zeros(len(t), bool)
+    # from t = 1 s the running intersection empties at 3 s (the band's lower edge reaching 0.2 m),
+    # so the lazy rail starts at 0.2 m and is pushed by the lower edge up to 0.9 m at t = 10 s,
+    # stands there while the band is fixed and is pushed on at once after 14 s: the still run is
+    # 10 .. 14 s, its middle 12 s
+    k = railplan._cut(t, lo, hi, held, relaxed, 20, 3.0)
+    assert k is not None and t[k] == pytest.approx(12.0, abs=1e-9)
+    assert railplan._cut(t, lo, hi, held, relaxed, 20, 4.5) is None
+    held[k] = True
+    k2 = railplan._cut(t, lo, hi, held, relaxed, 20, 3.0)
+    assert k2 is not None and abs(k2 - k) == 2
