@@ -255,6 +255,19 @@ def block_times(t: np.ndarray, t_prev: float | None) -> np.ndarray:
     return np.diff(np.concatenate([start, ticks])) / TICKS_PER_S
 
 
+def new_ticks(t: np.ndarray, t_prev: float | None) -> np.ndarray:
+    """Per time of ``t`` (s, increasing): it lies on a later tick of the written time grid
+    (:data:`TICKS_PER_S`) than ``t_prev`` (s; None: every one does). A block that ends on the tick
+    its start is written at has no time (``60 / 0`` as its feed): a chunk's first kept sample
+    within half a microsecond of the last one written before it, which the short-block merge of
+    either chunk cannot see, is left out (its pose is the one written within that half
+    microsecond of motion)."""
+    t = np.asarray(t, dtype=np.float64)
+    if t_prev is None:
+        return np.ones(len(t), bool)
+    return np.rint(t * TICKS_PER_S) > np.rint(np.float64(t_prev) * TICKS_PER_S)
+
+
 def round_written(values: np.ndarray, decimals: list[int]) -> np.ndarray:
     """Values rounded to the written decimals per column; -0.0 becomes 0.0."""
     written = np.empty_like(values, dtype=float)

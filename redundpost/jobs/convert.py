@@ -28,7 +28,7 @@ import numpy as np
 from redundpost import __version__, signals
 from redundpost import dialects, feedlimit, timeoptimal
 from redundpost.dialects.base import (BlockWriter, Dialect, ProgramInfo, SiblingFiles, block_times, cell_field,
-                                     limits_field, time_law_field)
+                                     limits_field, new_ticks, time_law_field)
 from redundpost.dialects.density import Density, stop_rows
 from redundpost.dialects.base import JointRun
 from redundpost.dialects.interpolation import Chord, Interpolation, ModelStream
@@ -793,6 +793,7 @@ def _emit_chunk(writer: BlockWriter, check: _EmittedCheck, sol: SolutionChunk, k
     """Write the kept samples of a chunk, each run of blocks preceded by the events due before it."""
     ch = sol.samples
     rows = np.flatnonzero(keep)
+    rows = rows[new_ticks(ch.t[rows], t_prev)]
     if not len(rows):
         return t_prev
     t = ch.t[rows]

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from redundpost.dialects.base import block_times
+from redundpost.dialects.base import TICKS_PER_S, block_times, new_ticks
 from redundpost.feedlimit import CAP_STEPS, snap_down
 from redundpost.quality.report import _rounded
 
@@ -48,3 +48,17 @@ def test_caps_are_rounded_down_onto_a_grid_of_1_512_of_their_power_of_two() -> N
 ])
 def test_report_floats(value: float, written: float) -> None:
     assert _rounded(value) == written
+
+
+def test_a_sample_on_the_tick_written_last_is_left_out_and_no_block_has_no_time() -> None:
+    """Two chunks whose boundary falls 0.08 us after the last block written (a block end and the
+    next chunk's first sample: neither chunk's short-block merge sees the pair): on the written
+    microsecond grid that block would take 0 us and its feed 60 / 0. By hand: t_prev = 6479.4800004 s
+    is tick 6479480000; 6479.48000048 s rounds to the same tick (left out); 6479.4800006 s is the
+    next tick (kept, a block of 1 us) and 6479.484 s is 4000 ticks on."""
+    t_prev = 6479.4800004
+    t = np.array([6479.48000048, 6479.4800006, 6479.484])
+    keep = new_ticks(t, t_prev)
+    assert keep.tolist() == [False, True, True]
+    assert np.array_equal(block_times(t[keep], t_prev) * TICKS_PER_S, [1.0, 3999.0])
+    assert new_ticks(t, None).all()  # the program's first block: nothing written before it
