@@ -128,7 +128,7 @@ def main(argv: list[str] | None = None) -> None:
                     "verify": BIN + ["verify", str(out), "--against", str(src)],
                     "verify --status": BIN + ["verify", str(out), "--against", str(src), "--status", str(status)]}
             for kind in kinds:
-                rss, wall, rc = _isolated(cmds[kind])
+                rss, wall, _, rc = _isolated(cmds[kind])
                 if args.decimated and out.exists():  # per written block
                     n = written_blocks(out)
                 results[kind].append((n, rss, wall, rc))
@@ -145,9 +145,10 @@ def main(argv: list[str] | None = None) -> None:
                   + ("" if rc in (0, 1) else f"  (exit {rc})"))
 
 
-def _isolated(cmd: list[str]) -> tuple[int, float, int]:
+def _isolated(cmd: list[str]) -> tuple[int, float, float, int]:
     """Run ``cmd`` from a fresh helper process, so its RUSAGE_CHILDREN holds this command alone:
-    the peak RSS (bytes), wall time (s), exit code."""
+    the peak RSS (bytes), wall time and CPU time (user + system, s: the figure to compare on a
+    loaded machine), exit code."""
     import json
 
     code = ("import json, resource, subprocess, sys, time\n"
@@ -155,15 +156,15 @@ def _isolated(cmd: list[str]) -> tuple[int, float, int]:
             "done = subprocess.run(json.loads(sys.argv[1]), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)\n"
             "wall = time.perf_counter() - t0\n"
             "sys.stderr.write(done.stderr if done.returncode not in (0, 1) else '')\n"
-            "print(json.dumps([resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024, wall, done.returncode]))\n")
-
+            "r = resource.getrusage(resource.RUSAGE_CHILDREN)\n"
+            "print(json.dumps([r.ru_maxrss * 1024, wall, r.ru_utime + r.ru_stime, done.returncode]))\n")
     done = subprocess.run([sys.executable, "-c", code, json.dumps(cmd)], capture_output=True, text=True,
                           env={**os.environ, "PYTHONUNBUFFERED": "1"})
     if done.returncode:
         sys.stderr.write(done.stderr)
-        return 0, math.nan, done.returncode
-    rss, wall, rc = json.loads(done.stdout)
-    return int(rss), float(wall), int(rc)
+        return 0, math.nan, math.nan, done.returncode
+    rss, wall, cpu, rc = json.loads(done.stdout)
+    return int(rss), float(wall), float(cpu), int(rc)
 
 
 if __name__ == "__main__":

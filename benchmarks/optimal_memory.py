@@ -23,32 +23,9 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from memory import BIN, write_program  # noqa: E402
+from memory import BIN, _isolated, write_program  # noqa: E402
 
 LAWS = ("trapezoid", "optimal")
-
-
-def _isolated(cmd: list[str]) -> tuple[int, float, float, int]:
-    """Run ``cmd`` from a fresh helper process (benchmarks/memory.py's way): its peak RSS (bytes),
-    wall time and CPU time (user + system, s: the figure to compare on a loaded machine) and exit code."""
-    import json
-    import os
-    import subprocess
-
-    code = ("import json, resource, subprocess, sys, time\n"
-            "t0 = time.perf_counter()\n"
-            "done = subprocess.run(json.loads(sys.argv[1]), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)\n"
-            "wall = time.perf_counter() - t0\n"
-            "sys.stderr.write(done.stderr if done.returncode not in (0, 1) else '')\n"
-            "r = resource.getrusage(resource.RUSAGE_CHILDREN)\n"
-            "print(json.dumps([r.ru_maxrss * 1024, wall, r.ru_utime + r.ru_stime, done.returncode]))\n")
-    done = subprocess.run([sys.executable, "-c", code, json.dumps(cmd)], capture_output=True, text=True,
-                          env={**os.environ, "PYTHONUNBUFFERED": "1"})
-    if done.returncode:
-        sys.stderr.write(done.stderr)
-        return 0, float("nan"), float("nan"), done.returncode
-    rss, wall, cpu, rc = json.loads(done.stdout)
-    return int(rss), float(wall), float(cpu), int(rc)
 
 
 def main(argv: list[str] | None = None) -> None:
