@@ -39,7 +39,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal, TextIO
+from typing import TYPE_CHECKING, Literal, NamedTuple, TextIO
 
 import numpy as np
 
@@ -266,8 +266,9 @@ class _Rules(fastread.LineRules):
         if _COMMENT_LINE.fullmatch(text):
             return None  # what the grammar makes of a line of one comment ("other: COMMENT", no words)
         parts = _fast_motion(text)
-        tree = None if parts is not None else _parse(text, number, file)
-        if parts is not None or tree.data == "motion":
+        words = None if parts is not None else _plain_words(text)
+        tree = None if parts is not None or words is not None else _parse(text, number, file)
+        if parts is not None or (tree is not None and tree.data == "motion"):
             if not self.modes_seen:
                 raise GcodeError("motion block before the 'G90 G93' line", file, number, 1)
             block = _motion(parts if parts is not None else _parts(tree), text, self.order, number, file)
@@ -276,7 +277,8 @@ class _Rules(fastread.LineRules):
                                  file, number, 1)
             self.last_number = block.number
             return block
-        words = [t for t in tree.children if t.type == "WORD"]
+        if words is None:
+            words = [t for t in tree.children if t.type == "WORD"]
         gwords = [t for t in words if t.value[0] == "G"]
         if gwords:
             if [w.value for w in words] != ["G90", "G93"]:
@@ -296,6 +298,25 @@ class _Rules(fastread.LineRules):
         if words:
             return PassThrough(number, tuple(w.value for w in words))
         return None
+
+
+class _Word(NamedTuple):
+    """A word of a line of words alone, as the grammar's WORD token gives it (value, 1-based column)."""
+
+    value: str
+    column: int
+
+
+_WORDS_LINE = re.compile(r"[GMST][0-9]+(?: [GMST][0-9]+)*")
+"""A line of integer G/M/S/T words separated by single blanks (``G90 G93``, ``M30``): the grammar's
+``other`` of WORD tokens only, no line number, so no motion; read without the grammar."""
+
+
+def _plain_words(text: str) -> list[_Word] | None:
+    """The words of a line of :data:`_WORDS_LINE`'s form; None for any other line (the grammar's)."""
+    if _WORDS_LINE.fullmatch(text) is None:
+        return None
+    return [_Word(m.group(), m.start() + 1) for m in re.finditer(r"\S+", text)]
 
 
 def _parse(text: str, line: int, file: str) -> Tree:

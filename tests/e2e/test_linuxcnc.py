@@ -285,7 +285,9 @@ def test_the_density_evens_out_blocks_too_short_for_linuxcncs_blends(tmp_path, m
     machine's accelerations) lose under 0.6 of the time they lose without it (0.37 s -> 0.20 s;
     the rest is the ramps from rest, whose blocks the chord test keeps short), in as many blocks
     and the same planned time, within the tolerance (on LinuxCNC 2.9 the wandering wrist ran
-    1.028 x its planned time without the stage, 1.008 x with it)."""
+    1.028 x its planned time without the stage, 1.008 x with it). Under the trapezoid law, whose
+    blocks those figures are of (the optimal law's blocks lose less without the stage, 0.38 s, and
+    0.70 of that with it)."""
     import sys
 
     import redundpost.dialects.linuxcnc as lcnc
@@ -299,7 +301,7 @@ def test_the_density_evens_out_blocks_too_short_for_linuxcncs_blends(tmp_path, m
     for spread in (False, True):
         monkeypatch.setattr(lcnc.LinuxCnc, "parabolic_blends", spread)
         out = tmp_path / f"ww-{spread}.ngc"
-        result = convert(src, out, ConvertSettings.build(machine, dialect="linuxcnc"))
+        result = convert(src, out, ConvertSettings.build(machine, dialect="linuxcnc", time_law="trapezoid"))
         assert result.ok, result.problems
         y, h = _blocks_of(out.read_text())
         h = h[1:]

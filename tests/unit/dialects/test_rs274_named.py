@@ -149,3 +149,22 @@ def test_fast_path_agrees_with_the_grammar(text: str) -> None:
 def test_fast_path_takes_the_emitters_lines() -> None:
     assert _fast_motion(G1) is not None
     assert _fast_motion(G1 + " (comment)") is None and _fast_motion(G1 + " ") is None
+
+
+@pytest.mark.parametrize("text", ["G90 G93", "M30", "M2", "M3 S1000 T4", "M0", "G90 G93 M8"])
+def test_a_line_of_words_reads_as_the_grammar_reads_it(text: str) -> None:
+    """The lines of words alone are read without the grammar: the same words and 1-based columns
+    as the grammar's WORD tokens (the reference); a line the grammar reads otherwise is not taken."""
+    from redundpost.dialects.rs274_named import _plain_words
+
+    tree = _parse(text, 1, "x.nc")
+    assert tree.data == "other"
+    want = [(t.value, t.column) for t in tree.children if t.type == "WORD"]
+    assert [(w.value, w.column) for w in _plain_words(text)] == want
+
+
+@pytest.mark.parametrize("text", ["N1 G1 E1=0", "G1.5", "M30 (end)", "G90  G93", " M30", "X1"])
+def test_other_lines_go_to_the_grammar(text: str) -> None:
+    from redundpost.dialects.rs274_named import _plain_words
+
+    assert _plain_words(text) is None
