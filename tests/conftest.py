@@ -173,6 +173,7 @@ SLOW: dict[str, set[str]] = {
         "test_verify_refuses_without_a_written_block_at_the_move_start",
         "test_a_dwell_while_the_null_space_moves_the_axes_is_written_as_the_blocks_it_takes",
         "test_other_dialects_convert_and_verify",
+        "test_krl_joint_moves_come_to_rest_before_the_dwell",
         "test_robodk_program_ending_with_the_home_movej",
         "test_status_and_html_of_the_joint_moves",
         "test_the_joint_move_starts_from_the_written_posture_and_reaches_its_joints",

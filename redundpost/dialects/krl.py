@@ -523,9 +523,9 @@ class Krl(Dialect):
     smooth_time_law = True  # the KRC4's spline is C2: trapezoids' acceleration steps leave the path
     # the trapezoid law's S-curve blocks (the feed plan), not the optimal law: with the S-curve the
     # optimal law keeps a joint velocity step at block ends that carry speed where the joints turn
-    # (verify --jerk fails), a joint move into a dwell arrives faster than one IPO cycle stops
-    # (verify's stop check), and its blocks between rests outgrow a module; --time-law optimal
-    # still asks for it
+    # (verify --jerk fails), and its blocks between rests outgrow a module (its jerk limit slows
+    # the path down and up again at such block ends, and the spline needs 12 ms targets to follow
+    # each dip); --time-law optimal still asks for it
     default_time_law = "trapezoid"
     writes_stops = True  # a spline block ends at each of the writer's stops
     min_block_s = 0.024  # 2 cycles of the KRC4's 12 ms interpolation clock (research notes of issue 11;

@@ -41,7 +41,7 @@ chunk marked ``then_posture`` and q0 is the posture the solve stage reports for 
 FK(q1).
 
 S-curves: with ``law.path_jerk`` set the blocks' s(t) is the jerk-limited profile of
-:mod:`redundpost.path.scurve` (joint moves keep their trapezoid); the geometry is the same.
+:mod:`redundpost.path.scurve`, and joint moves within their axes' ``max_jerk`` too (:func:`_joint_profile`); the geometry is the same.
 
 Input: the stream may hold :class:`~redundpost.program.Moves` runs (the rs274 reader's plain
 blocks as columns); their rows enter the block table directly, in batches of exactly the size the
@@ -75,6 +75,7 @@ from redundpost.path.budget import Budget
 from redundpost.path.geometry import KIND as _KIND
 from redundpost.path.geometry import block_geometry
 from redundpost.path.scurve import evaluate as scurve_evaluate
+from redundpost.path.scurve import profiles as scurve_profiles
 from redundpost.rotations import abc_to_matrix, log3, sin_cos
 from redundpost.path.timelaw import TimeLaw, _Blocks, _lookahead, _profiles, block_limits, limits_text, uncovered
 
@@ -90,13 +91,16 @@ class JointTiming:
     fk_batch: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]  # (n, nq) -> p (n, 3), R (n, 3, 3)
     max_speed: np.ndarray  # (nq,) m/s or rad/s per joint
     max_acc: np.ndarray  # (nq,) m/s^2 or rad/s^2 per joint
+    max_jerk: np.ndarray | None = None  # (nq,) m/s^3 or rad/s^3 per joint (the S-curve's; None: none)
 
     @classmethod
     def from_machine(cls, m) -> "JointTiming":  # m: redundpost.machine.model.Machine
-        speed, acc = np.zeros(m.model.nq), np.zeros(m.model.nq)
+        speed, acc, jerk = np.zeros(m.model.nq), np.zeros(m.model.nq), np.full(m.model.nq, np.inf)
         for axis in m.axes:
             speed[axis.q_index], acc[axis.q_index] = axis.max_speed, axis.max_acc
-        return cls(m.fk_batch, speed, acc)
+            if axis.max_jerk is not None:
+                jerk[axis.q_index] = axis.max_jerk
+        return cls(m.fk_batch, speed, acc, jerk)
 
 
 @dataclass
@@ -561,15 +565,29 @@ class _JointMove:
     events: list[Event]
 
 
-def _joint_profile(dq: np.ndarray, joints: JointTiming) -> tuple[float, float, float]:
-    """Rest-to-rest trapezoid in s in [0, 1]: (acceleration 1/s^2, cruise rate 1/s, duration s)."""
+def _joint_profile(dq: np.ndarray, joints: JointTiming,
+                   s_curve: bool = False) -> tuple[float, float, float, dict | None, float]:
+    """Rest-to-rest profile in s in [0, 1]: (acceleration 1/s^2, cruise rate 1/s, duration s, the
+    S-curve's :func:`~redundpost.path.scurve.profiles` rows or None, its jerk 1/s^3). With
+    ``s_curve`` (the law's S-curve on) and the joints' ``max_jerk`` known, the jerk-limited
+    profile of :mod:`redundpost.path.scurve` with jerk ``min_j max_jerk_j / |dq_j|``: every axis
+    within its jerk too, so the move comes to rest with its acceleration ramped down (a controller
+    that joins the targets by a C2 spline cannot follow a trapezoid's acceleration step); else the
+    trapezoid."""
     with np.errstate(divide="ignore"):
-        rate = float(np.min(np.where(np.abs(dq) > 0, joints.max_speed / np.abs(dq), np.inf)))
-        acc = float(np.min(np.where(np.abs(dq) > 0, joints.max_acc / np.abs(dq), np.inf)))
+        moving = np.abs(dq) > 0
+        rate = float(np.min(np.where(moving, joints.max_speed / np.abs(dq), np.inf)))
+        acc = float(np.min(np.where(moving, joints.max_acc / np.abs(dq), np.inf)))
+        jerk = (float(np.min(np.where(moving, joints.max_jerk / np.abs(dq), np.inf)))
+                if s_curve and joints.max_jerk is not None else math.inf)
+    if math.isfinite(jerk):
+        one = np.ones(1)
+        q = scurve_profiles(0 * one, 0 * one, rate * one, one, acc * one, jerk * one, np.full(1, np.nan))
+        return acc, float(q["vc"][0]), float(q["T"][0]), q, jerk
     if rate * rate / acc >= 1.0:  # never reaches the rate: a triangle
         ta = math.sqrt(1.0 / acc)
-        return acc, acc * ta, 2.0 * ta
-    return acc, rate, 1.0 / rate + rate / acc
+        return acc, acc * ta, 2.0 * ta, None, math.inf
+    return acc, rate, 1.0 / rate + rate / acc, None, math.inf
 
 
 def _sample_joint(move: _JointMove, t_end: float, law: TimeLaw, joints: JointTiming | None,
@@ -584,14 +602,18 @@ def _sample_joint(move: _JointMove, t_end: float, law: TimeLaw, joints: JointTim
     out.events.extend((k0, e) for e in move.events)
     if not np.any(np.abs(dq) > 1e-12):
         return t_end
-    acc, vc, T = _joint_profile(dq, joints)
+    acc, vc, T, prof, jerk = _joint_profile(dq, joints, law.path_jerk is not None)
     T1 = float(_block_times(np.array([T]), t_end, law.ipo_s)[0])
     lo, ngrid = _grid_counts(np.array([t_end]), np.array([T1]), law.ipo_s)
     t = np.concatenate([(lo[0] + np.arange(ngrid[0])) * law.ipo_s, [T1]])
     tau = (t - t_end) * (T / (T1 - t_end))
-    ta = vc / acc
-    s = np.where(tau < ta, 0.5 * acc * tau * tau,
-                 np.where(tau < T - ta, vc * (tau - 0.5 * ta), 1.0 - 0.5 * acc * (T - tau) ** 2))
+    if prof is not None:
+        n = len(tau)
+        s = scurve_evaluate(tau, {k: np.repeat(v, n) for k, v in prof.items()}, np.full(n, jerk), np.ones(n))[0]
+    else:
+        ta = vc / acc
+        s = np.where(tau < ta, 0.5 * acc * tau * tau,
+                     np.where(tau < T - ta, vc * (tau - 0.5 * ta), 1.0 - 0.5 * acc * (T - tau) ** 2))
     s = np.clip(s, 0.0, 1.0)
     Q = q0 + s[:, None] * dq
     Q[-1] = q1
@@ -774,7 +796,7 @@ def _joint_budget(move: _JointMove, t_end: float, law: TimeLaw, joints: JointTim
     dq = np.array(seg.q_end, dtype=float) - np.array(seg.q_start, dtype=float)
     if joints is None or not np.any(np.abs(dq) > 1e-12):
         return t_end, 0
-    T = _joint_profile(dq, joints)[2]
+    T = _joint_profile(dq, joints, law.path_jerk is not None)[2]
     T1 = _block_times(np.array([T]), t_end, law.ipo_s)
     line = np.array([seg.line], np.int64)
     budget.check_duration(line, T1)

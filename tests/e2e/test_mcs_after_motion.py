@@ -410,3 +410,32 @@ def test_verify_finds_the_joint_move_start_of_an_optimal_law_program_by_its_join
     bent.write_text("\n".join(lines) + "\n")
     r = verify(bent, src, m)
     assert not r.path_ok and r.position_max_mm > 1.0, r.line()
+
+
+@pytest.mark.parametrize("law", ["trapezoid", "optimal"])
+def test_krl_joint_moves_come_to_rest_before_the_dwell(m, converted, tmp_path: Path, law: str) -> None:
+    """krl (its S-curve on): the joint move NEXT (A4 alone, 60 -> 65 deg, right before the dwell)
+    is jerk-limited as its Cartesian blocks are, so the spline block ends with the acceleration
+    ramped down and the last target arrives slowly enough to stop in one IPO cycle (verify's rest
+    check, accelerations in the verdict). Its duration from the closed form: a rest-to-rest move
+    of D = 5 deg that reaches neither A4's acceleration nor its speed is four jerk phases,
+    D = 2 J tj^3, T = 4 (D / (2 J))^(1/3), with J = A4's max_jerk read from the machine TOML here
+    (a trapezoid in time lasts 2 sqrt(D / a) = 0.258 s instead)."""
+    import tomllib
+
+    src, _, _ = converted
+    out = tmp_path / "mcs_cell.src"
+    result = convert(src, out, ConvertSettings.build(m, dialect="krl", time_law=law))
+    assert result.ok, result.problems
+    r = verify(out, src, m)
+    assert r.passed and r.stop.ok, r.line()
+    axes = {a["name"]: a for a in tomllib.loads(m.toml_path.read_text())["axes"]}
+    jerk = float(axes["A4"].get("max_jerk", axes["A4"]["max_acceleration"] / 0.1))
+    acc, speed = float(axes["A4"]["max_acceleration"]), float(axes["A4"]["max_speed"])
+    D = NEXT[3] - PARK[3]
+    tj = (D / (2.0 * jerk)) ** (1.0 / 3.0)
+    assert jerk * tj < acc and jerk * tj * tj < speed  # neither limit reached: the four-phase form holds
+    text = "".join(p.read_text() for p in sorted(tmp_path.glob("*_0*.src")))  # the motion modules
+    block = re.search(r"A4 60\.00000[^\n]*\n  TIME_BLOCK START\n(.*?)TIME_BLOCK END = ([0-9.]+)", text, re.S)
+    assert block is not None
+    assert float(block.group(2)) == pytest.approx(4.0 * tj, abs=2e-6)
