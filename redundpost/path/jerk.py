@@ -140,23 +140,52 @@ SMOOTH_POINTS = 9
 path's micrometre noise, differenced three times over steps of one IPO cycle, would read as jerk)."""
 
 
+SHORT_STEP = 0.5
+"""A grid point whose step on one side is shorter than this share of its step on the other (the
+IPO grid point a fraction of a cycle before a block end's own sample) is left out of the three-point
+second differences: their weights grow as ``1 / (h0 h1)``, so the solved joints' micrometre noise
+across such a step reads as a curvature, and its derivative as a jerk, hundreds of times the axis'
+(the rail under ``--rail auto`` at the wing's block ends: 320 x ``max_jerk``, where the written
+program's finite differences read 96 %). Its ``d2q/ds2`` is interpolated along the path from its
+neighbours'."""
+
+
+def _even_points(s: np.ndarray) -> np.ndarray:
+    """The grid points of one block kept for its second differences (:data:`SHORT_STEP`): its two
+    ends, and every inner point whose shorter step is at least that share of its longer one."""
+    keep = np.ones(len(s), dtype=bool)
+    if len(s) > 3:
+        h = np.diff(s)
+        lo, hi = np.minimum(h[:-1], h[1:]), np.maximum(h[:-1], h[1:])
+        keep[1:-1] = lo >= SHORT_STEP * hi
+    return keep if keep.sum() >= 3 else np.ones(len(s), dtype=bool)
+
+
 def curvature(sig: np.ndarray, Q: np.ndarray, cuts: list[int]) -> tuple[np.ndarray, np.ndarray]:
     """``d2q/ds2`` and ``d3q/ds3`` at the grid points of the axes ``Q`` ((N + 1, nq)), per block
     (``cuts``: the grid indices of the block ends inside, where ``dq/ds`` turns within no length: a
     corner's jump is the junction cap's, not a curvature), ``d2q/ds2`` smoothed over
-    :data:`SMOOTH_POINTS` before its derivative."""
+    :data:`SMOOTH_POINTS` before its derivative, both differences taken over the points of even
+    steps (:func:`_even_points`) and interpolated along the path at the others."""
     qss, qsss = np.zeros_like(Q), np.zeros_like(Q)
     edges = [0] + sorted(cuts) + [len(sig) - 1]
     for j0, j1 in zip(edges[:-1], edges[1:]):
         if j1 - j0 < 2:
             continue
-        d2 = derivatives(sig[j0:j1 + 1], Q[j0:j1 + 1])[1]
+        s, q = sig[j0:j1 + 1], Q[j0:j1 + 1]
+        keep = _even_points(s)
+        d2 = derivatives(s[keep], q[keep])[1]
+        if not keep.all():
+            d2 = np.column_stack([np.interp(s, s[keep], d2[:, c]) for c in range(d2.shape[1])])
         k = min(SMOOTH_POINTS, len(d2))
         ker = np.ones(k)
         norm = np.convolve(np.ones(len(d2)), ker, mode="same")
         sm = np.column_stack([np.convolve(d2[:, c], ker, mode="same") / norm for c in range(d2.shape[1])])
+        d3 = derivatives(s[keep], sm[keep])[0]
+        if not keep.all():
+            d3 = np.column_stack([np.interp(s, s[keep], d3[:, c]) for c in range(d3.shape[1])])
         qss[j0:j1 + 1] = d2
-        qsss[j0:j1 + 1] = derivatives(sig[j0:j1 + 1], sm)[0]
+        qsss[j0:j1 + 1] = d3
     return qss, qsss
 
 

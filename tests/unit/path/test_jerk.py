@@ -60,3 +60,27 @@ def test_width_zero_is_the_profile_itself() -> None:
     s, sd, _, sddd = prof.at(T)
     assert np.allclose(s, sig, atol=1e-12) and np.allclose(sd, np.sqrt(x), atol=1e-9)
     assert np.all(sddd == 0.0)
+
+
+def test_a_short_step_before_a_block_end_does_not_turn_the_joints_noise_into_jerk() -> None:
+    """A cubic q(s) = c s^3 (d3q/ds3 = 6 c everywhere, by hand) sampled on an even grid of 1 mm
+    steps, but with the sample before the block's end 1 um short of it (the IPO grid point just
+    before a block end's own sample), and 1e-9 of noise (the solved joints' micrometre rounding)
+    alternating in sign. The jerk term d3q/ds3 must read the same beside the short step as on the
+    even grid elsewhere; the three-point differences across the 1 um step would weigh the noise by
+    1 / (1 mm x 1 um) there (2.6e5 instead of 6 at the block end)."""
+    from redundpost.path.jerk import curvature
+
+    c = 1.0
+    sig = np.concatenate([np.arange(0.0, 0.1, 1e-3), [0.1 - 1e-6, 0.1]])
+    noise = 1e-9 * np.where(np.arange(len(sig)) % 2 == 0, 1.0, -1.0)
+    Q = (c * sig ** 3 + noise)[:, None]
+    qss, qsss = curvature(sig, Q, [])
+    inner = slice(12, len(sig) - 14)  # the smoothing window whole: exact
+    assert np.max(np.abs(qsss[inner, 0] - 6.0 * c)) < 0.01
+    # within a window of either end the cut-short smoothing reads less than 6 c: the end with the
+    # short step no worse than the block's start, on its even grid, reads
+    err_start = np.max(np.abs(qsss[:12, 0] - 6.0 * c))
+    err_end = np.max(np.abs(qsss[-14:, 0] - 6.0 * c))
+    assert err_end <= err_start + 0.5
+    assert np.max(np.abs(qss[1:-1, 0] - 6.0 * c * sig[1:-1])) < 0.05  # d2q/ds2 = 6 c s
