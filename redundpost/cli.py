@@ -311,8 +311,8 @@ def convert_options(func: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--time-law", "time_law", type=click.Choice(["trapezoid", "optimal"]), default=None,
                      help="optimal (the default: the joint path solved once, then timed in least time "
                           "within the feeds and every axis' speed, acceleration and, with --s-curve, jerk) or "
-                          "trapezoid (the feed plan's blocks, the feed held back where an axis cannot follow; "
-                          "the krl dialect's default); in a run or machine file: [path] time_law."),
+                          "trapezoid (the feed plan's blocks, the feed held back where an axis cannot follow); "
+                          "in a run or machine file: [path] time_law."),
         click.option("--rail", default=None, metavar="auto|plan|fixed=MM|offset=MM|deadband=MM",
                      help="Who places the rail: plan (planned for the whole program first: least travel "
                           "through the rail positions the arm reaches from; the default, falling back to auto "

@@ -90,7 +90,7 @@ pass-through (a trigger's between the segments it stands between). It checks the
 where the robot stands). Line numbers in its errors and in verify's verdict are those of the
 file named. The controller joins SPTP targets by a spline in time: :meth:`Krl.interpolation`
 is the model verify measures (a C2 cubic spline clamped at rest at the block's ends), the density
-keeps the targets that spline needs, and krl plans with the S-curve time law by default
+keeps the targets that spline needs, and krl plans with the jerk limit by default
 (:attr:`Krl.smooth_time_law`: a C2 spline cannot follow a trapezoid's acceleration steps).
 """
 
@@ -521,12 +521,9 @@ class Krl(Dialect):
     reserved = frozenset()
     chord_fraction = 0.5  # half the path tolerance for the density's chord and spline tests
     smooth_time_law = True  # the KRC4's spline is C2: trapezoids' acceleration steps leave the path
-    # the trapezoid law's S-curve blocks (the feed plan), not the optimal law: with the S-curve the
-    # optimal law keeps a joint velocity step at block ends that carry speed where the joints turn
-    # (verify --jerk fails), and its blocks between rests outgrow a module (its jerk limit slows
-    # the path down and up again at such block ends, and the spline needs 12 ms targets to follow
-    # each dip); --time-law optimal still asks for it
-    default_time_law = "trapezoid"
+    # the time-optimal law, with the S-curve's jerk limit (smooth_time_law); at block ends that
+    # carry speed where the joints turn it keeps a joint velocity step (verify --jerk fails there)
+    default_time_law = "optimal"
     writes_stops = True  # a spline block ends at each of the writer's stops
     min_block_s = 0.024  # 2 cycles of the KRC4's 12 ms interpolation clock (research notes of issue 11;
     # the 4 ms clock is the sensor / position-control cycle): shorter segments add nothing there

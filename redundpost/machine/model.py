@@ -49,7 +49,7 @@ defaults below are the fields' defaults), which that stage's settings read::
     time_law = "optimal"             # "optimal": the joint path first, then a time-optimal law on it
                                      # (redundpost/timeoptimal.py); "trapezoid": the feed plan
                                      # (redundpost/feedlimit.py); also convert --time-law; left out: the
-                                     # dialect's default (optimal; krl: trapezoid); verify reads the header
+                                     # dialect's default (optimal); verify reads the header
     [limits]                         # warnings about a program's feeds (a typo like F0.1 for F1000; convert,
                                      # batch, check, tune: redundpost/inputs/slowfeed.py)
     block_warn_s = 300.0             # >= 0, s: a feed move programmed to take longer than this warns (0: never)

@@ -31,7 +31,7 @@ def _machine_with(tmp_path: Path, krl_table: str):
 @pytest.fixture(scope="module")
 def wing(tmp_path_factory):
     """The wing in krl, unsplit (one module) and split into modules of at most 116,000 bytes (its
-    cut is one spline block of about 114 kB, with the targets its spline needs: no axis rests
+    cut is one spline block of about 109 kB, with the targets its spline needs: no axis rests
     inside it). Under --rail auto, whose rail comes to rest often enough to cut there (the planned
     rail rests at the start and the end only: the default falls back to auto there)."""
     tmp = tmp_path_factory.mktemp("krl")

@@ -119,8 +119,8 @@ def test_the_machine_toml_sets_the_time_law_and_refuses_an_unknown_one(tmp_path:
 
 
 def test_the_time_law_left_out_is_the_dialects_default_and_a_named_one_stands(tmp_path: Path) -> None:
-    """Neither --time-law nor [path] time_law: optimal, but krl's stated trapezoid (its S-curve
-    feed plan); the option and the machine file's key override the dialect either way."""
+    """Neither --time-law nor [path] time_law: optimal, for every dialect (krl's with its jerk
+    limit); the option and the machine file's key override the dialect's default either way."""
     from variants import builtin_variant
     from redundpost.jobs.convert import ConvertSettings
 
@@ -129,11 +129,11 @@ def test_the_time_law_left_out_is_the_dialects_default_and_a_named_one_stands(tm
 
     assert law() == "optimal"
     assert law(dialect="linuxcnc") == "optimal" and law(dialect="rs274-named") == "optimal"
-    assert law(dialect="krl") == "trapezoid"
-    assert law(dialect="krl", time_law="optimal") == "optimal"
+    assert law(dialect="krl") == "optimal"
+    assert law(dialect="krl", time_law="trapezoid") == "trapezoid"
     assert law(time_law="trapezoid") == "trapezoid"
-    spec = builtin_variant(tmp_path, {"corner_angle_deg = 3.0": 'corner_angle_deg = 3.0\ntime_law = "optimal"'})
-    assert law(machine=spec, dialect="krl") == "optimal"
+    spec = builtin_variant(tmp_path, {"corner_angle_deg = 3.0": 'corner_angle_deg = 3.0\ntime_law = "trapezoid"'})
+    assert law(machine=spec, dialect="krl") == "trapezoid"
     spec = builtin_variant(tmp_path, {"corner_angle_deg = 3.0": 'corner_angle_deg = 3.0\ntime_law = "trapezoid"'},
                            "trap.toml")
     assert law(machine=spec) == "trapezoid"
