@@ -1,7 +1,9 @@
 """How the rail moved: travel, reversals, moving fraction (the report's ``rail`` table), mm and s.
 
 - ``travel_mm``: the rail's path length, sum |r_i - r_{i-1}| (not max - min: a rail that goes back
-  and forth travels more than its range).
+  and forth travels more than its range), of the steps longer than ``STILL_MM`` = 1e-9 mm: a rail
+  held still reads 0, not the last bits its solved values carry (1.8e-12 mm on a held rail at
+  other library versions), so the written figure does not depend on them.
 - ``reversals``: direction changes, each counted once the rail has gone ``HYSTERESIS_MM`` = 0.1 mm
   the other way from its last extreme (so servo-level wobble is not a reversal).
 - ``moving_fraction``: share of the program time during which the rail moves faster than
@@ -20,6 +22,7 @@ from redundpost import native
 
 HYSTERESIS_MM = 0.1
 MOVING_MM_S = 0.5
+STILL_MM = 1e-9
 
 
 _reversals = native.function("rp_rail_reversals", native.INT, native.F64, native.INT, native.F64, native.DOUBLE)
@@ -49,7 +52,7 @@ class RailMotion:
         prev_r = np.concatenate([[self._last], r[:-1]])
         prev_t = np.concatenate([[self._t], t[:-1]])
         dr, dt = np.abs(r - prev_r), t - prev_t
-        self.travel += float(dr.sum())
+        self.travel += float(dr[dr > STILL_MM].sum())
         self.time += float(dt.sum())
         with np.errstate(divide="ignore", invalid="ignore"):
             moving = (dt > 0) & (dr > MOVING_MM_S * dt)
