@@ -650,6 +650,37 @@ class PlanTiming:
         self._load_until(np.inf)
 
 
+@dataclass(frozen=True)
+class SpeedTable:
+    """Per source line its programmed tool speed (m/s): ``lines`` (n,) increasing, ``speeds`` (n,),
+    16 bytes a line (a dict of floats held about 100)."""
+
+    lines: np.ndarray
+    speeds: np.ndarray
+
+    @classmethod
+    def of(cls, bound: dict[int, float]) -> "SpeedTable":
+        lines = np.array(sorted(bound), dtype=np.int64)
+        return cls(lines, np.array([bound[int(k)] for k in lines.tolist()], dtype=float))
+
+    @classmethod
+    def collected(cls, lines: np.ndarray, speeds: np.ndarray) -> "SpeedTable":
+        """From (line, speed) pairs in any order: per line the largest of its speeds."""
+        lines, speeds = np.asarray(lines, dtype=np.int64), np.asarray(speeds, dtype=float)
+        if len(lines) and np.any(np.diff(lines) <= 0):  # lines met out of order or more than once
+            order = np.argsort(lines, kind="stable")
+            lines, speeds = lines[order], speeds[order]
+            first = np.flatnonzero(np.concatenate([[True], np.diff(lines) > 0]))
+            lines, speeds = lines[first], np.maximum.reduceat(speeds, first)
+        return cls(lines, speeds)
+
+    def __getitem__(self, line: int) -> float:
+        i = int(np.searchsorted(self.lines, line))
+        if i >= len(self.lines) or self.lines[i] != line:
+            raise KeyError(line)
+        return float(self.speeds[i])
+
+
 class ToolSpeedCheck:
     """Tool speed (the optimal time law's timing check): the tool tip's mean speed over every timed
     block, ``|p_k - p_k-1| / dt_k`` with ``p`` the FK of the written blocks (m, program frame), at
@@ -662,9 +693,9 @@ class ToolSpeedCheck:
     ``dt_err``, so a block at the feed reads as at most ``(F (dt + dt_err) + 2 eps) / dt``; beyond it
     the block is faster than programmed and fails, naming its line."""
 
-    def __init__(self, bound: dict[int, float], eps_m: float) -> None:
-        self.lines = np.array(sorted(bound), dtype=np.int64)
-        self.F = np.array([bound[int(k)] for k in self.lines], dtype=float)
+    def __init__(self, bound: "SpeedTable | dict[int, float]", eps_m: float) -> None:
+        table = bound if isinstance(bound, SpeedTable) else SpeedTable.of(bound)
+        self.lines, self.F = table.lines, table.speeds
         self.eps = float(eps_m)
         self.finding = Finding("tool speed")
         self.max_ratio = 0.0  # largest block mean speed / its programmed speed

@@ -125,6 +125,7 @@ from __future__ import annotations
 import math
 import os
 import stat
+from array import array
 from collections import deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
@@ -147,7 +148,7 @@ from redundpost.machine.chain import compiled_fk
 from redundpost.machine.model import Machine
 from redundpost.path.tracker import PathTracker
 from redundpost.quality.motion import (AxisJerkCheck, AxisLimitCheck, AxisRangeCheck, Finding, PlanTiming,
-                                       ProgressCheck, StopCheck, ToolSpeedCheck)
+                                       ProgressCheck, SpeedTable, StopCheck, ToolSpeedCheck)
 from redundpost.quality.clearance import ClearanceCheck
 from redundpost.quality.status import StatusTable, TcpSteps
 from redundpost.quality.trace import Recording
@@ -723,19 +724,28 @@ class _Shared:
                 raise
 
 
-def programmed_speeds(items: Iterator[Segment | Event | Moves], machine: Machine) -> tuple[dict[int, float], float]:
+def programmed_speeds(items: Iterator[Segment | Event | Moves], machine: Machine) -> tuple[SpeedTable, float]:
     """Per source line the tool's programmed speed (m/s: a feed move's F, a G93 move's length over
     its time, a rapid's ``[path] rapid_speed_mm_s``, 0 for a dwell or the start; the largest of a
     line's moves; a joint move's line infinity: not bounded), and the least time the program takes at them (s): its
     path's length over those speeds plus its dwells (a move whose start only the solver knows,
-    after a joint move from the solved posture, adds no length)."""
-    bound: dict[int, float] = {}
+    after a joint move from the solved posture, adds no length). The speeds are kept in arrays
+    (16 bytes a line), a line's moves in a row merged as they come."""
+    lines, speeds = array("q"), array("d")
+
+    def bound(line: int, v: float) -> None:
+        if lines and lines[-1] == line:
+            speeds[-1] = max(speeds[-1], v)
+        else:
+            lines.append(line)
+            speeds.append(max(0.0, v))
+
     least = 0.0
     for seg in expand(items):
         if not isinstance(seg, Segment):
             continue
         if seg.kind == "joint":  # joint-interpolated: no tool speed programmed
-            bound[seg.line] = math.inf
+            bound(seg.line, math.inf)
             continue
         length = segment_length(seg) if seg.kind in ("line", "arc", "rapid") else 0.0
         if not math.isfinite(length):  # its start only the solver knows (after a joint move from the
@@ -753,9 +763,9 @@ def programmed_speeds(items: Iterator[Segment | Event | Moves], machine: Machine
             v, t = seg.feed, length / seg.feed
         else:
             v, t = math.inf, 0.0
-        bound[seg.line] = max(bound.get(seg.line, 0.0), v)
+        bound(seg.line, v)
         least += t
-    return bound, least
+    return SpeedTable.collected(np.frombuffer(lines, dtype=np.int64), np.frombuffer(speeds, dtype=float)), least
 
 
 def tcp_rounding_m(machine: Machine) -> float:

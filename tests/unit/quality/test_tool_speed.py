@@ -91,3 +91,15 @@ def test_the_header_line() -> None:
     assert not is_optimal_law(None)
     with pytest.raises(ValueError, match="format 2"):
         is_optimal_law("optimal, format 2")
+
+
+def test_the_speed_table_takes_each_lines_largest_speed_in_any_order() -> None:
+    """Lines met out of order and more than once (a subprogram called twice, a cycle's moves):
+    per line the largest speed, by hand; a line never met is not in the table."""
+    from redundpost.quality.motion import SpeedTable
+
+    table = SpeedTable.collected(np.array([7, 3, 3, 9, 3, 7]), np.array([0.05, 0.1, 0.2, 0.0, 0.15, float("inf")]))
+    assert table.lines.tolist() == [3, 7, 9] and table.speeds.tolist() == [0.2, float("inf"), 0.0]
+    assert table[3] == 0.2
+    with pytest.raises(KeyError):
+        table[4]
