@@ -223,7 +223,10 @@ CS = st.tuples(st.floats(-60, 60), st.floats(-60, 60), st.floats(-30, 30),
 @settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(cs=CS)
 def test_cs_program_equals_the_same_path_in_the_base_frame(m, tmp_path_factory, cs) -> None:
-    """A path written in a #CS converts to the joint program of the same path written in the base."""
+    """A path written in a #CS converts to the joint program of the same path written in the base.
+    Under the trapezoid law: the two sources differ in the 12th digit (the base frame's coordinates
+    written out), which the optimal law's re-timing can carry into its sample grid (1742 against
+    1744 samples for one frame), a property of that law, not of the frame."""
     tmp = tmp_path_factory.mktemp("cs")
     path = [((0, 0, 0), (90, 0, 180)), ((50, 0, 0), (90, 0, 180)), ((50, 40, 10), (80, 5, 175))]
     R_cs = _rz(math.radians(cs[5])) @ _ry(math.radians(cs[4])) @ _rx(math.radians(cs[3]))
@@ -241,7 +244,7 @@ def test_cs_program_equals_the_same_path_in_the_base_frame(m, tmp_path_factory, 
     rows = []
     for src in (a_src, b_src):
         out = tmp / (src.stem + ".joint.nc")
-        convert(src, out, ConvertSettings.build(m))
+        convert(src, out, ConvertSettings.build(m, time_law="trapezoid"))
         rows.append(np.array(_joint_rows(out)))
     assert rows[0].shape == rows[1].shape
     assert np.max(np.abs(rows[0] - rows[1])) <= 2e-4  # one unit in the last written digit
