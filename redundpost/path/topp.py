@@ -187,6 +187,8 @@ def block_tangents(s: np.ndarray, q: np.ndarray, bounds, monotone: int | None = 
     s = np.asarray(s, dtype=float)
     q = np.asarray(q, dtype=float).reshape(len(s), -1)
     n = len(s)
+    if n < 2:
+        return np.zeros((0, q.shape[1])), np.zeros((0, q.shape[1]))
     D = (q[1:] - q[:-1]) / (s[1:] - s[:-1])[:, None]  # chord of step j -> j + 1, at index j
     C = np.zeros_like(q)
     lo = np.zeros_like(q)  # the parabola through i - 2, i - 1, i at its right end
@@ -200,27 +202,23 @@ def block_tangents(s: np.ndarray, q: np.ndarray, bounds, monotone: int | None = 
     k = np.arange(1, n)
     b = np.asarray(bounds, dtype=np.int64)
     blk = np.searchsorted(b, k, side="left") - 1
-    start, end = b[blk], b[blk + 1]
+    start, end = b[blk], b[blk + 1]  # the block of each step
 
     def at(i: np.ndarray) -> np.ndarray:
-        out = C[i]
+        # the chords within the block before and after each point (a block end: its one chord)
+        left, right = D[np.maximum(i - 1, start)], D[np.minimum(i, end - 1)]
         inner = ((i >= start + 2) & (i <= end - 2))[:, None]
         med = np.maximum(np.minimum(lo[i], C[i]), np.minimum(np.maximum(lo[i], C[i]), hi[i]))
-        out = np.where(inner, med, out)
-        out = np.where((i == start)[:, None], D[np.minimum(start, n - 2)], out)
-        out = np.where((i == end)[:, None], D[np.maximum(end - 1, 0)], out)
+        out = np.where(inner, med, C[i])
+        out = np.where((i == start)[:, None], right, out)
+        out = np.where((i == end)[:, None], left, out)
         if monotone is not None:
             j = monotone
-            left = np.where(i > start, D[np.maximum(i - 1, 0), j], D[np.minimum(start, n - 2), j])
-            right = np.where(i < end, D[np.minimum(i, n - 2), j], D[np.maximum(end - 1, 0), j])
-            m = out[:, j]
-            m = np.where((left * right <= 0.0) | (m * right < 0.0), 0.0, m)
-            bound = 3.0 * np.minimum(np.abs(left), np.abs(right))
+            m = np.where((left[:, j] * right[:, j] <= 0.0) | (out[:, j] * right[:, j] < 0.0), 0.0, out[:, j])
+            bound = 3.0 * np.minimum(np.abs(left[:, j]), np.abs(right[:, j]))
             out[:, j] = np.clip(m, -bound, bound)
         return out
 
-    if n < 2:
-        return np.zeros((0, q.shape[1])), np.zeros((0, q.shape[1]))
     return at(k - 1), at(k)
 
 
